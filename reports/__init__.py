@@ -1,0 +1,1 @@
+"""Experiment grids, profiles, figures, tables, the HTML report, and the command line (top layer)."""

@@ -1,0 +1,27 @@
+"""``socialdrive bench TARGET``: benchmarks that print ratios against a reference measured in the
+same run. Not tests: tests check correctness, benchmarks check speed."""
+from __future__ import annotations
+
+import importlib
+
+#: target -> module with ``add_arguments(parser)`` (optional) and ``run(args)``
+TARGETS = {
+    "centrality": "reports.bench_centrality",
+    "highway": "reports.bench_highway",
+    "sim": "reports.bench_sim",
+    "marl": "reports.bench_marl",
+}
+
+
+def add_arguments(parser):
+    parser.add_argument("target", choices=[*TARGETS, "all"], help="what to measure")
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions (a quick look, noisier)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object per benchmark")
+
+
+def run(args) -> int:
+    targets = list(TARGETS) if args.target == "all" else [args.target]
+    status = 0
+    for target in targets:
+        status |= int(importlib.import_module(TARGETS[target]).run(args) or 0)
+    return status

@@ -1,0 +1,20 @@
+"""Simulation layer: driver models, scenarios, backends, trajectories, metrics (a leaf package)."""
+from . import drivers, presets
+from .params import DriverParams, DriverParamArrays
+from .scenarios import BEHAVIORS, SCENARIOS, RoadLayout, default_layout
+from .trajectory import Trajectory
+
+__all__ = ["DriverParams", "DriverParamArrays", "Trajectory", "RoadLayout", "default_layout",
+           "SCENARIOS", "BEHAVIORS", "drivers", "presets", "make_env", "make_simulator"]
+
+
+def make_env(*args, **kwargs):
+    """Single-episode gymnasium env of a scenario; see ``traffic.envs.make_env``."""
+    from .envs import make_env as _make_env
+    return _make_env(*args, **kwargs)
+
+
+def make_simulator(*args, **kwargs):
+    """Batched simulator of B episodes on either backend; see ``traffic.backends.make_simulator``."""
+    from .backends import make_simulator as _make_simulator
+    return _make_simulator(*args, **kwargs)

@@ -1,0 +1,152 @@
+"""Driver presets: the paper's Table 3, a versioned JSON file format, and interpolation.
+
+File format (``schema`` = "socialdrive/presets", ``version`` = 1)::
+
+    {"schema": "socialdrive/presets", "version": 1,
+     "presets": {"aggressive": {...DriverParams fields...}, "moderate": {...}, "conservative": {...}},
+     "classifier": {...optional, written by calibration...},
+     "provenance": {...optional: scenario, samples, seeds, backend, package version...}}
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping
+
+from .params import LATERAL_FIELDS, LONGITUDINAL_FIELDS, DriverParams, FIELD_RANGES
+
+SCHEMA = "socialdrive/presets"
+VERSION = 1
+NAMES = ("aggressive", "moderate", "conservative")
+
+_PAPER = {
+    "aggressive": DriverParams(politeness=0.0, lane_change_threshold=0.0, safe_braking=12.0,
+                               time_headway=0.5, min_gap=1.0, max_accel=7.0, comfort_decel=12.0),
+    "moderate": DriverParams(politeness=0.3, lane_change_threshold=0.1, safe_braking=6.0,
+                             time_headway=1.0, min_gap=2.0, max_accel=3.0, comfort_decel=7.0),
+    "conservative": DriverParams(politeness=1.0, lane_change_threshold=0.4, safe_braking=2.0,
+                                 time_headway=3.0, min_gap=6.0, max_accel=1.0, comfort_decel=2.0),
+}
+
+
+def paper() -> dict[str, DriverParams]:
+    """The paper's Table 3: ``{"aggressive", "moderate", "conservative"}`` -> DriverParams."""
+    return dict(_PAPER)
+
+
+class PresetsFileError(ValueError):
+    """A presets file that is missing, corrupt, or not a socialdrive presets file."""
+
+
+def read(path: str | os.PathLike) -> dict[str, Any]:
+    """Read and validate a whole presets document; ``presets`` values become DriverParams."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise PresetsFileError(f"presets file {str(path)!r} does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise PresetsFileError(f"presets file {str(path)!r} is not valid JSON ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
+        raise PresetsFileError(f"{str(path)!r} is not a socialdrive presets file (expected \"schema\": \"{SCHEMA}\")")
+    if doc.get("version") != VERSION:
+        raise PresetsFileError(f"{str(path)!r} has presets schema version {doc.get('version')!r}; "
+                               f"this socialdrive reads version {VERSION}")
+    raw = doc.get("presets")
+    if not isinstance(raw, dict) or not raw:
+        raise PresetsFileError(f"{str(path)!r} has no \"presets\" object")
+    presets = {}
+    for name, values in raw.items():
+        if not isinstance(values, dict) or set(values) != set(FIELD_RANGES):
+            raise PresetsFileError(f"{str(path)!r}: preset {name!r} must give exactly the fields "
+                                   f"{', '.join(FIELD_RANGES)}")
+        try:
+            presets[name] = DriverParams(**values)
+        except ValueError as exc:
+            raise PresetsFileError(f"{str(path)!r}: preset {name!r}: {exc}") from None
+    doc = dict(doc)
+    doc["presets"] = presets
+    return doc
+
+
+def load(path: str | os.PathLike) -> dict[str, DriverParams]:
+    """Load the presets of a versioned JSON presets file: name -> DriverParams."""
+    return read(path)["presets"]
+
+
+def save(presets: Mapping[str, DriverParams], path: str | os.PathLike, *,
+         classifier: Mapping | None = None, provenance: Mapping | None = None) -> Path:
+    """Write a presets file atomically (a crash never leaves a half-written file)."""
+    doc: dict[str, Any] = {"schema": SCHEMA, "version": VERSION,
+                           "presets": {name: p.to_dict() for name, p in presets.items()}}
+    if classifier is not None:
+        doc["classifier"] = dict(classifier)
+    if provenance is not None:
+        doc["provenance"] = dict(provenance)
+    return write_json_atomic(doc, path)
+
+
+def write_json_atomic(doc: Any, path: str | os.PathLike) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(doc, fh, indent=2, sort_keys=False)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _check_t(t: float) -> float:
+    t = float(t)
+    if not 0.0 <= t <= 1.0:
+        raise ValueError(f"t={t!r} is outside its accepted range [0, 1]")
+    return t
+
+
+def interpolate(a: DriverParams, b: DriverParams, t: float,
+                fields: tuple[str, ...] | None = None) -> DriverParams:
+    """Linear interpolation ``(1 - t) a + t b`` of the given fields (all fields by default);
+    other fields keep ``a``'s values. ``t = 0`` gives ``a``, ``t = 1`` gives ``b``.
+
+    >>> p = paper()
+    >>> interpolate(p["conservative"], p["aggressive"], 0.5).time_headway
+    1.75
+    """
+    t = _check_t(t)
+    names = tuple(FIELD_RANGES) if fields is None else fields
+    unknown = set(names) - set(FIELD_RANGES)
+    if unknown:
+        raise ValueError(f"unknown driver parameter(s) {', '.join(sorted(unknown))}; accepted: {', '.join(FIELD_RANGES)}")
+    values = a.to_dict()
+    for name in names:
+        values[name] = (1.0 - t) * getattr(a, name) + t * getattr(b, name)
+    return DriverParams(**values)
+
+
+def interpolate_lateral(a: DriverParams, b: DriverParams, t: float) -> DriverParams:
+    """Interpolate only the MOBIL fields (politeness, lane_change_threshold, safe_braking)."""
+    return interpolate(a, b, t, LATERAL_FIELDS)
+
+
+def interpolate_longitudinal(a: DriverParams, b: DriverParams, t: float) -> DriverParams:
+    """Interpolate only the IDM fields (time_headway, min_gap, max_accel, comfort_decel, ...)."""
+    return interpolate(a, b, t, LONGITUDINAL_FIELDS)
+
+
+def aggressiveness(level: float, lateral: float | None = None, longitudinal: float | None = None,
+                   presets: Mapping[str, DriverParams] | None = None) -> DriverParams:
+    """A driver at aggressiveness ``level`` in [0, 1] (0 = conservative, 1 = aggressive), or with
+    separate lateral / longitudinal levels for the 2-D study."""
+    p = dict(presets or paper())
+    lat = level if lateral is None else lateral
+    lon = level if longitudinal is None else longitudinal
+    cons, aggr = p["conservative"], p["aggressive"]
+    mixed = interpolate_lateral(cons, aggr, lat)
+    return interpolate(mixed, aggr, lon, LONGITUDINAL_FIELDS)

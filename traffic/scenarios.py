@@ -1,0 +1,189 @@
+"""Scenario definitions shared by every backend: road layout, initial conditions, behaviours.
+
+Both backends build the same road from a ``RoadLayout`` and start an episode from the same
+``initial_conditions(...)`` for a seed, so a seed means the same start on either backend.
+
+Coordinates: ``x`` along the highway [m]; lanes are straight, lane ``i`` is centred at
+``y = i * lane_width`` (lane 0 leftmost, as in highway-env). The auxiliary lane has index
+``lanes`` (below the rightmost main lane):
+
+- ``merge`` (f_m): the on-ramp runs at the auxiliary lane's y from ``ramp_start`` to
+  ``aux_start`` (no lane change possible there), then runs beside the rightmost main lane until
+  it ends at ``aux_end``, where a vehicle that has not merged meets the lane end (a stopped
+  obstacle for IDM). Success: the mission vehicle is on a main lane with x > ``aux_end``.
+- ``exit`` (f_e): the exit lane runs beside the rightmost main lane from ``aux_start`` to
+  ``aux_end``, then continues as the off-ramp up to ``ramp_end``. Success: the mission vehicle
+  is on the auxiliary lane with x > ``aux_end``.
+
+Only the mission vehicle may change into the auxiliary lane; lane changes between it and the
+rightmost main lane are possible for ``aux_start <= x <= aux_end`` only. The mission fails on a
+crash of the mission vehicle or at the episode's end.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, asdict
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .params import DriverParams
+from . import presets as _presets
+
+SCENARIOS = ("merge", "exit")
+BEHAVIORS = ("aggressive", "moderate", "conservative", "mixed")
+VEHICLE_LENGTH = 5.0  # [m], highway-env's Vehicle.LENGTH
+VEHICLE_WIDTH = 2.0   # [m]
+
+
+def check_choice(name: str, value, choices: Sequence[str]) -> str:
+    if value not in choices:
+        raise ValueError(f"unknown {name} {value!r}; accepted: {', '.join(choices)}")
+    return value
+
+
+@dataclass(frozen=True)
+class RoadLayout:
+    scenario: str
+    lanes: int = 3
+    lane_width: float = 4.0
+    length: float = 1200.0       # main road, x in [0, length]
+    aux_start: float = 300.0     # auxiliary lane becomes adjacent to the rightmost main lane
+    aux_end: float = 400.0       # merge: the merge lane ends; exit: the off-ramp begins
+    ramp_start: float = 120.0    # merge: the on-ramp's first x
+    ramp_end: float = 600.0      # exit: the off-ramp's last x
+    spawn_start: float = 50.0    # main-lane vehicles start with x in [spawn_start, spawn_end]
+    spawn_end: float = 350.0
+    spawn_spacing: float = 25.0  # minimum centre-to-centre spacing of starting vehicles [m]
+    spawn_speed: tuple[float, float] = (20.0, 26.0)  # uniform range of starting speeds [m/s]
+    mission_x: float = 0.0       # mission vehicle's starting x (0: scenario default)
+    mission_speed: float = 20.0
+
+    def __post_init__(self):
+        check_choice("scenario", self.scenario, SCENARIOS)
+        if int(self.lanes) != self.lanes or not 1 <= self.lanes <= 6:
+            raise ValueError(f"lanes={self.lanes!r} is outside its accepted range 1..6")
+        if not self.lane_width > 0:
+            raise ValueError(f"lane_width={self.lane_width!r} must be > 0 m")
+        if not (0 <= self.spawn_start < self.spawn_end <= self.length):
+            raise ValueError("spawn window must satisfy 0 <= spawn_start < spawn_end <= length")
+        if not self.aux_start < self.aux_end < self.length:
+            raise ValueError("auxiliary lane must satisfy aux_start < aux_end < length")
+        if self.spawn_spacing < VEHICLE_LENGTH:
+            raise ValueError(f"spawn_spacing={self.spawn_spacing!r} must be >= the vehicle length {VEHICLE_LENGTH} m")
+
+    @property
+    def aux_lane(self) -> int:
+        return self.lanes
+
+    @property
+    def mission_start(self) -> tuple[float, int]:
+        """(x, lane) where the mission vehicle starts."""
+        if self.scenario == "merge":
+            return (self.mission_x or self.aux_start - 80.0, self.aux_lane)
+        return (self.mission_x or self.spawn_start + 100.0, 0)
+
+    @property
+    def lane_capacity(self) -> int:
+        """How many vehicles fit in the spawn window of one main lane."""
+        return int((self.spawn_end - self.spawn_start) // self.spawn_spacing) + 1
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def default_layout(scenario: str, **overrides) -> RoadLayout:
+    check_choice("scenario", scenario, SCENARIOS)
+    unknown = set(overrides) - set(RoadLayout.__dataclass_fields__) - {"scenario"}
+    if unknown:
+        raise ValueError(f"unknown road option(s) {', '.join(sorted(unknown))}; accepted: "
+                         f"{', '.join(f for f in RoadLayout.__dataclass_fields__ if f != 'scenario')}")
+    if scenario == "exit":
+        overrides = {"aux_start": 400.0, "aux_end": 500.0, "ramp_end": 650.0, **overrides}
+    return RoadLayout(scenario=scenario, **overrides)
+
+
+@dataclass
+class InitialConditions:
+    """Arrays (N,) in vehicle order: AVs first (``av_i`` is vehicle ``i``), then HVs.
+    The mission vehicle is ``av_0`` when the mission vehicle is an AV, else vehicle ``n_avs``."""
+
+    x: np.ndarray
+    lane: np.ndarray
+    speed: np.ndarray
+    kind: np.ndarray        # "AV" | "HV"
+    is_mission: np.ndarray  # bool
+    mission_index: int
+
+
+def initial_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.Generator,
+                       mission: str = "HV") -> InitialConditions:
+    """Draw a start for one episode.
+
+    The mission vehicle starts at ``layout.mission_start``. The other vehicles take distinct
+    slots of ``spawn_spacing`` on the main lanes of the spawn window, with a uniform jitter of
+    +-20 % of the spacing and speeds uniform in ``spawn_speed``; AVs take random slots.
+    More vehicles than the slots is a ``ValueError`` naming the capacity.
+    """
+    check_choice("mission", mission, ("HV", "AV"))
+    n_avs, n_hvs = int(n_avs), int(n_hvs)
+    if n_avs < 0 or n_hvs < 0:
+        raise ValueError(f"n_avs={n_avs} and n_hvs={n_hvs} must be >= 0")
+    if mission == "AV" and n_avs == 0:
+        raise ValueError("mission='AV' needs n_avs >= 1")
+    if mission == "HV" and n_hvs == 0:
+        raise ValueError("mission='HV' needs n_hvs >= 1 (the mission vehicle is an HV)")
+    n = n_avs + n_hvs
+    mission_index = 0 if mission == "AV" else n_avs
+    n_main = n - 1
+    mx, mlane = layout.mission_start
+    # Slots on the main lanes, minus those too close to the mission vehicle in its own lane.
+    xs = layout.spawn_start + layout.spawn_spacing * np.arange(layout.lane_capacity)
+    slots = [(lane, x) for lane in range(layout.lanes) for x in xs
+             if not (lane == mlane and abs(x - mx) < layout.spawn_spacing)]
+    if n_main > len(slots):
+        raise ValueError(f"{n} vehicles do not fit: the {layout.scenario} road's spawn window holds at most "
+                         f"{len(slots) + 1} (n_avs + n_hvs); lower n_hvs/n_avs or widen the window")
+    chosen = rng.choice(len(slots), size=n_main, replace=False)
+    jitter = rng.uniform(-0.2, 0.2, size=n_main) * layout.spawn_spacing
+    speeds = rng.uniform(*layout.spawn_speed, size=n_main)
+    others = [i for i in range(n) if i != mission_index]
+    x = np.empty(n)
+    lane = np.empty(n, dtype=np.int64)
+    speed = np.empty(n)
+    order = rng.permutation(n_main)  # which slot goes to which vehicle (AVs get random slots)
+    for k, vehicle in enumerate(others):
+        lane_k, x_k = slots[chosen[order[k]]]
+        x[vehicle] = x_k + jitter[order[k]]
+        lane[vehicle] = lane_k
+        speed[vehicle] = speeds[order[k]]
+    x[mission_index], lane[mission_index], speed[mission_index] = mx, mlane, layout.mission_speed
+    kind = np.array(["AV"] * n_avs + ["HV"] * n_hvs, dtype=object)
+    is_mission = np.zeros(n, dtype=bool)
+    is_mission[mission_index] = True
+    return InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission,
+                             mission_index=mission_index)
+
+
+Behavior = str | DriverParams | Sequence[DriverParams]
+
+
+def resolve_behavior(behavior: Behavior, n_hvs: int, rng: np.random.Generator,
+                     presets: Mapping[str, DriverParams] | None = None) -> list[DriverParams]:
+    """One DriverParams per HV from a preset name, ``"mixed"`` (each HV draws a preset
+    uniformly), one DriverParams for all, or a list with one per HV."""
+    table = dict(presets) if presets is not None else _presets.paper()
+    if isinstance(behavior, DriverParams):
+        return [behavior] * n_hvs
+    if isinstance(behavior, str):
+        names = tuple(table) if behavior != "mixed" else ()
+        if behavior == "mixed":
+            keys = [k for k in ("aggressive", "moderate", "conservative") if k in table]
+            picks = rng.integers(0, len(keys), size=n_hvs)
+            return [table[keys[i]] for i in picks]
+        if behavior not in table:
+            raise ValueError(f"unknown behavior {behavior!r}; accepted: {', '.join((*names, 'mixed'))}")
+        return [table[behavior]] * n_hvs
+    behavior = list(behavior)
+    if len(behavior) != n_hvs or not all(isinstance(b, DriverParams) for b in behavior):
+        raise ValueError(f"behavior list must hold one DriverParams per HV ({n_hvs}), got {len(behavior)} items")
+    return behavior
