@@ -1,0 +1,120 @@
+"""The state every backend reports after each policy step, and the batched-simulator interface.
+
+``TrafficState`` holds arrays of shape (B, N): B episodes stepped together, N vehicles each, in the
+vehicle order of ``traffic.scenarios.initial_conditions`` (AVs first: ``av_i`` is vehicle i).
+Consumers (metrics, ``marl``'s VelocityMap, SVO reward and safety prioritizer, trajectories) read
+only this, never a simulator object, so they work the same on every backend.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Any, Protocol
+
+import numpy as np
+
+from .scenarios import RoadLayout
+
+#: The AV meta-actions (paper, equation action_space), as in highway-env's DiscreteMetaAction.
+ACTIONS = ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
+LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER = range(5)
+
+
+@dataclass
+class TrafficState:
+    """Batched state after a policy step. Per vehicle (B, N) unless noted.
+
+    x, y [m]; vx, vy, speed [m/s]; heading [rad]; lane: current lane index (-1 absent);
+    target_lane: lane being changed to (== lane when keeping); present: on the road;
+    crashed: has crashed in this episode; is_av, is_mission: (N,) bools;
+    time: (B,) seconds since the episode's start; mission_done: (B,) the mission succeeded;
+    mission_time: (B,) time of success (NaN before); episode: (B,) index of the episode each
+    slot is running (episode seeds derive from it, so outcomes do not depend on B).
+    target_speed: (B, N) the AVs' meta-action target speed (NaN for HVs).
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+    speed: np.ndarray
+    heading: np.ndarray
+    lane: np.ndarray
+    target_lane: np.ndarray
+    present: np.ndarray
+    crashed: np.ndarray
+    target_speed: np.ndarray
+    is_av: np.ndarray
+    is_mission: np.ndarray
+    time: np.ndarray
+    mission_done: np.ndarray
+    mission_time: np.ndarray
+    episode: np.ndarray
+    layout: RoadLayout
+    length: float = 5.0
+    width: float = 2.0
+
+    @property
+    def num_envs(self) -> int:
+        return self.x.shape[0]
+
+    @property
+    def n_vehicles(self) -> int:
+        return self.x.shape[1]
+
+    @property
+    def n_avs(self) -> int:
+        return int(self.is_av.sum())
+
+    def slot(self, b: int) -> "TrafficState":
+        """The state of episode slot ``b`` as a batch of one."""
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray) and f.name not in ("is_av", "is_mission"):
+                v = v[b:b + 1].copy()
+            out[f.name] = v
+        return TrafficState(**out)
+
+
+@dataclass
+class StepInfo:
+    """What ``step`` reports besides the state.
+
+    terminated: (B,) the episode ended (mission vehicle crashed, all AVs crashed, or the
+    mission resolved and the scenario says so); truncated: (B,) the time limit was reached.
+    Slots that ended were reset in place: ``state`` already shows the new episode, and
+    ``final_state[b]`` / ``episode_metrics[b]`` / ``trajectories[b]`` hold the finished one
+    (None for slots still running; trajectories only when recording).
+    """
+
+    terminated: np.ndarray
+    truncated: np.ndarray
+    final_state: list[TrafficState | None]
+    episode_metrics: list[dict[str, Any] | None]
+    trajectories: list[Any] = field(default_factory=list)
+
+
+class BatchedSimulator(Protocol):
+    """The one interface of both backends (``traffic.make_simulator(..., backend=...)``).
+
+    ``reset(seed)`` starts episodes 0..B-1 of that seed; ``step(actions)`` takes AV meta-actions
+    of shape (B, n_avs) (ints in 0..4; ``None``: every AV drives with the scripted IDM
+    autopilot) and returns ``(TrafficState, StepInfo)``, auto-resetting ended slots with the next
+    episode index.
+    """
+
+    num_envs: int
+    n_avs: int
+    n_vehicles: int
+    layout: RoadLayout
+    policy_dt: float
+
+    def reset(self, seed: int | None = None) -> TrafficState: ...
+
+    def step(self, actions: np.ndarray | None) -> tuple[TrafficState, StepInfo]: ...
+
+
+def episode_rng(seed: int, episode: int) -> np.random.Generator:
+    """The generator of episode ``episode`` of run ``seed``: the same on every backend and for
+    every batch size, so a seed fixes each episode's start."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), int(episode)]))
