@@ -1,0 +1,188 @@
+"""Episode metrics from a ``Trajectory`` and their summaries over many episodes.
+
+Definitions (DESIGN.md, "Definitions used in reports"):
+
+- C (%): share of episodes with any crash (``crashed``).
+- MF (%): share of episodes whose mission failed (``mission_failed``).
+- DT (m): mean distance travelled by the AVs (``distance_travelled_av``); the same over every
+  vehicle is ``distance_travelled_all``.
+
+Each summary figure carries a 95 % interval: Wilson for rates, a seeded percentile bootstrap for
+means, so the same episodes always give the same interval.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from .trajectory import Trajectory
+
+#: z for a two-sided 95 % interval.
+Z95 = 1.959963984540054
+BOOTSTRAP_SEED = 20240601
+BOOTSTRAP_RESAMPLES = 2000
+
+
+def _path_length(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(N,) length of each vehicle's path [m] over the frames where it is present.
+
+    Summed over consecutive present frames only, so a vehicle that leaves and comes back is not
+    credited with the jump between."""
+    dx, dy = np.diff(x, axis=0), np.diff(y, axis=0)
+    step = np.hypot(dx, dy)
+    return np.nansum(np.where(np.isnan(step), 0.0, step), axis=0)
+
+
+def _mean_or_nan(values: np.ndarray) -> float:
+    values = np.asarray(values, dtype=float)
+    values = values[~np.isnan(values)]
+    return float(values.mean()) if values.size else float("nan")
+
+
+def collided_kinds(trajectory: Trajectory, contact: float | None = None) -> list[str]:
+    """Kinds of the vehicle pairs that collided, e.g. ``["AV-HV", "HV-HV"]`` (sorted, unique).
+
+    A crash is attributed to the nearest other vehicle at the frame the crash flag first rises
+    (the frame is recorded after the collision, so the partner is the closest vehicle then).
+    A mission vehicle counts as ``"M"`` in place of its kind. A crash with no other vehicle within
+    ``contact`` metres (default: two vehicle lengths) is with the road (a lane end): ``"X-road"``.
+    """
+    contact = 10.0 if contact is None else float(contact)
+    crashed = trajectory.crashed
+    if not crashed.any():
+        return []
+    label = np.where(trajectory.is_mission, "M", trajectory.kind.astype(str)).astype(object)
+    first = np.argmax(crashed, axis=0)
+    pairs = set()
+    for v in np.nonzero(crashed.any(axis=0))[0]:
+        t = first[v]
+        dx = trajectory.x[t] - trajectory.x[t, v]
+        dy = trajectory.y[t] - trajectory.y[t, v]
+        d = np.hypot(dx, dy)
+        d[v] = np.inf
+        d = np.where(np.isnan(d), np.inf, d)
+        partner = int(np.argmin(d)) if d.size else -1
+        if partner < 0 or not d[partner] <= contact:
+            pairs.add(f"{label[v]}-road")
+        else:
+            pairs.add("-".join(sorted((label[v], label[partner]))))
+    return sorted(pairs)
+
+
+def episode_metrics(trajectory: Trajectory) -> dict[str, Any]:
+    """Metrics of one episode.
+
+    ``crashed``: any vehicle crashed; ``mission_failed`` / ``mission_success``: from the
+    trajectory's mission status (``"failed"`` / ``"success"``; a ``"running"`` mission at the end
+    counts as failed, ``"none"`` as neither); ``distance_travelled_av`` / ``_all`` [m]: mean path
+    length over the AVs (NaN with no AVs) / every vehicle; ``mean_speed_av`` / ``_hv`` / ``_all``
+    [m/s]: mean over present (vehicle, frame) samples; ``lane_changes``: total count of changes of
+    ``lane`` between consecutive present frames, and per vehicle-minute of presence;
+    ``n_crashed``; ``collided_kinds``; ``n_frames``; ``duration`` [s] = (n_frames - 1) dt.
+
+    >>> import numpy as np
+    >>> t = Trajectory(x=np.array([[0.0], [10.0]]), y=np.zeros((2, 1)), vx=np.full((2, 1), 10.0),
+    ...                vy=np.zeros((2, 1)), heading=np.zeros((2, 1)), lane=np.zeros((2, 1)),
+    ...                crashed=np.zeros((2, 1), bool), kind=np.array(["AV"]),
+    ...                is_mission=np.array([False]), dt=1.0)
+    >>> episode_metrics(t)["distance_travelled_av"]
+    10.0
+    """
+    tr = trajectory
+    present = tr.present
+    is_av = tr.kind.astype(str) == "AV"
+    dist = _path_length(tr.x, tr.y)
+    ever = present.any(axis=0)
+    speeds = tr.speeds
+    lane = np.where(present, tr.lane, -1)
+    both = present[1:] & present[:-1]
+    changes = int(((lane[1:] != lane[:-1]) & both).sum())
+    vehicle_minutes = float(both.sum()) * tr.dt / 60.0
+    status = tr.mission_status
+    return {
+        "crashed": bool(tr.crashed.any()),
+        "n_crashed": int(tr.crashed.any(axis=0).sum()),
+        "mission_failed": status in ("failed", "running"),
+        "mission_success": status == "success",
+        "distance_travelled_av": _mean_or_nan(dist[is_av & ever]),
+        "distance_travelled_all": _mean_or_nan(dist[ever]),
+        "mean_speed_av": _mean_or_nan(speeds[:, is_av][present[:, is_av]]),
+        "mean_speed_hv": _mean_or_nan(speeds[:, ~is_av][present[:, ~is_av]]),
+        "mean_speed_all": _mean_or_nan(speeds[present]),
+        "lane_changes": changes,
+        "lane_changes_per_vehicle_minute": changes / vehicle_minutes if vehicle_minutes > 0 else float("nan"),
+        "collided_kinds": collided_kinds(tr),
+        "n_frames": int(tr.n_frames),
+        "duration": float(max(tr.n_frames - 1, 0) * tr.dt),
+    }
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion.
+
+    p~ = (k + z^2/2) / (n + z^2),  half-width = z sqrt(n p (1 - p) + z^2/4) / (n + z^2),
+    with p = k / n. ``n = 0`` gives (NaN, NaN).
+
+    >>> [round(v, 3) for v in wilson_interval(0, 10)]
+    [0.0, 0.278]
+    """
+    successes, n = int(successes), int(n)
+    if n < 0 or not 0 <= successes <= n:
+        raise ValueError(f"wilson_interval needs 0 <= successes <= n, got successes={successes}, n={n}")
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    denom = n + z * z
+    centre = (successes + z * z / 2.0) / denom
+    half = z * math.sqrt(n * p * (1.0 - p) + z * z / 4.0) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def bootstrap_ci(values: Sequence[float], level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES,
+                 seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of ``values`` (NaNs dropped), seeded so the same
+    values always give the same interval. No values gives (NaN, NaN); one value gives (v, v).
+
+    >>> bootstrap_ci([1.0, 1.0, 1.0])
+    (1.0, 1.0)
+    """
+    v = np.asarray(list(values), dtype=float)
+    v = v[~np.isnan(v)]
+    if v.size == 0:
+        return (float("nan"), float("nan"))
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level={level!r} must be in (0, 1)")
+    rng = np.random.default_rng(seed)
+    means = v[rng.integers(0, v.size, size=(int(resamples), v.size))].mean(axis=1)
+    alpha = (1.0 - level) / 2.0
+    low, high = np.quantile(means, [alpha, 1.0 - alpha])
+    return (float(low), float(high))
+
+
+def _rate(flags: list[bool]) -> tuple[float, list[float]]:
+    n, k = len(flags), int(sum(bool(f) for f in flags))
+    return (k / n if n else float("nan")), list(wilson_interval(k, n))
+
+
+def _mean(values: list[float]) -> tuple[float, list[float]]:
+    return _mean_or_nan(np.asarray(values, dtype=float)), list(bootstrap_ci(values))
+
+
+def summarize(metrics: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
+    """Summary of many episodes' ``episode_metrics``: the ``socialdrive simulate --json`` object.
+
+    Keys: ``episodes``; ``crash_rate``, ``mission_failure_rate`` (in [0, 1], Wilson 95 % ``_ci``);
+    ``distance_travelled_av``, ``distance_travelled_all``, ``mean_speed_av``, ``mean_speed_hv``,
+    ``mean_speed_all``, ``lane_changes_per_vehicle_minute`` (means over episodes, bootstrap 95 %
+    ``_ci``). A mean with no values (e.g. no AVs) is NaN.
+    """
+    metrics = list(metrics)
+    out: dict[str, Any] = {"episodes": len(metrics)}
+    for key, src in (("crash_rate", "crashed"), ("mission_failure_rate", "mission_failed")):
+        out[key], out[f"{key}_ci"] = _rate([m[src] for m in metrics])
+    for key in ("distance_travelled_av", "distance_travelled_all", "mean_speed_av", "mean_speed_hv",
+                "mean_speed_all", "lane_changes_per_vehicle_minute"):
+        out[key], out[f"{key}_ci"] = _mean([m[key] for m in metrics])
+    return out
