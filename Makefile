@@ -22,6 +22,7 @@ demo: $(STAMP)
 	$(BIN)/socialdrive demo
 
 test: $(STAMP)
+	-@bash scripts/ensure-browser.sh
 	$(BIN)/python -m pytest -q
 
 test-slow: $(STAMP)
