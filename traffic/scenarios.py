@@ -18,6 +18,49 @@ Coordinates: ``x`` along the highway [m]; lanes are straight, lane ``i`` is cent
 Only the mission vehicle may change into the auxiliary lane; lane changes between it and the
 rightmost main lane are possible for ``aux_start <= x <= aux_end`` only. The mission fails on a
 crash of the mission vehicle or at the episode's end.
+
+Semantics both backends implement (the highway backend, ``traffic.envs``, is the reference):
+
+- Episode ``k`` of a run with seed ``S`` draws, from ``rng = traffic.state.episode_rng(S, k)``
+  and in this order, ``initial_conditions(layout, n_avs, n_hvs, rng, mission)`` and then
+  ``resolve_behavior(behavior, n_hvs, rng, presets)`` (one DriverParams per HV, HV order; the
+  mission HV takes its own entry). Nothing else of an episode is random. Slots that end in the
+  same step take the next unused episode indices in increasing slot order.
+- Lanes for neighbour search: a vehicle counts as on lane ``i`` when ``|y - i w| <= w/2 + 1 m``
+  (highway-env's ``on_lane`` margin), so a vehicle half-way through a lane change is seen in
+  both lanes. Main lanes are continuous in x (no section boundaries); the auxiliary lane exists
+  for ``ramp_start <= x <= aux_end`` (merge) / ``aux_start <= x <= ramp_end`` (exit). The merge
+  lane end is a stopped obstacle (length 2 m, highway-env's ``Obstacle``) centred at
+  ``(aux_end, aux y)``. Gaps are bumper to bumper: centre distance minus the mean of the two lengths.
+- HV longitudinal: ``traffic.drivers.idm_acceleration`` with the HV's own DriverParams toward
+  the nearest leader of its lane (free road: ``gap = inf``); during a lane change the minimum of
+  the commands toward the leaders of the current and the target lane; clipped to
+  ``+-max(6, max_accel)`` m/s^2 (highway-env's ``ACC_MAX`` raised where a preset needs it).
+  A vehicle never exceeds 40 m/s (highway-env's ``MAX_SPEED``).
+- HV lateral (MOBIL): every ``LANE_CHANGE_DELAY = 1 s`` of the vehicle's own timer (started at
+  ``(x + y) pi mod 1``, as highway-env), when not already changing lane and moving (> 1 m/s), each
+  side lane in the order left then right (a later accepted lane overrides an earlier one, as
+  highway-env) is tried with ``traffic.drivers.mobil_accepts``; every acceleration in it is the
+  IDM acceleration of that vehicle with its own parameters (AVs: the moderate preset), and a
+  missing follower contributes 0. A change in progress is aborted when another vehicle changing
+  into the same target lane is ahead with ``0 < centre distance < d* + length``.
+  Non-mission HVs never consider the auxiliary lane.
+- Mission vehicle (an HV): longitudinally an IDM driver with its DriverParams; laterally it
+  follows its route: while not on its goal lane (merge: the rightmost main lane, reached from the
+  ramp; exit: rightmost main lane, then the auxiliary lane within ``aux_start..aux_end``) it
+  considers only the side lane toward the goal and changes when both safety criteria hold:
+  new follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe`` (no incentive term); it never
+  moves away from the goal. Once the merge succeeded it drives as a normal HV.
+- AVs: highway-env ``MDPVehicle`` semantics (target speeds 20, 25, 30 m/s; speed control
+  ``(v_target - v)/0.6 s``; lateral controller of ``ControlledVehicle``). Without actions they
+  drive the autopilot: IDM with the moderate preset, no lane changes. A non-mission AV's
+  lane-change action into the auxiliary lane is ignored.
+- Collisions: overlapping vehicle rectangles (highway-env). A crashed vehicle brakes to a stop
+  (acceleration = -speed) and stays on the road as an obstacle. A vehicle past the end of its
+  road (main: ``x > length``; exit ramp: ``x > ramp_end``) leaves (``present`` False).
+- Episode end: terminated when the mission vehicle crashes or, with AVs, when every AV has
+  crashed (and at mission success if the config ``end_on_mission_success`` is True; default
+  False); truncated when ``time >= duration``.
 """
 from __future__ import annotations
 
