@@ -1,0 +1,613 @@
+"""The fast backend: B episodes of a scenario stepped at once as numpy arrays of shape (B, N).
+
+``FastSimulator`` implements the ``traffic.state.BatchedSimulator`` interface with the semantics
+of the highway backend (``traffic.envs``, highway-env 1.12.1), written out in the
+``traffic.scenarios`` docstring. Per simulation step (``1 / simulation_frequency`` s), in
+highway-env's order:
+
+1. AV meta-actions (first sub-step of a policy step only): ``MDPVehicle.act``.
+2. Decisions of every vehicle (``Road.act``): HV lane-change policy (abort rule; MOBIL through
+   ``traffic.drivers.mobil_accepts`` every ``LANE_CHANGE_DELAY`` of the vehicle's timer; the
+   mission vehicle's route), steering toward the target lane, IDM acceleration
+   (``traffic.drivers.idm_acceleration``) toward the leader of the current lane and, while
+   changing lane, of the target lane.
+3. Kinematics (``Vehicle.step``: bicycle model, explicit Euler), pending impacts, lanes.
+4. Collisions: separating-axis test of every pair of rectangles (``Road.step``).
+
+Neighbours are found for all vehicles at once from the (B, N, N) matrix of longitudinal
+distances masked by lane membership; a vehicle mid-way through a lane change counts in both
+lanes, as highway-env's ``on_lane`` margin makes it. The only Python loops are over sub-steps,
+over the four separating axes, and over slots when episodes start.
+
+>>> sim = FastSimulator("merge", "moderate", num_envs=2, n_avs=1, n_hvs=4, seed=0, duration=2)
+>>> state = sim.reset()
+>>> state.x.shape
+(2, 5)
+>>> state, info = sim.step(None)
+>>> state.time.tolist()
+[1.0, 1.0]
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import fields as dc_fields
+from typing import Any, Mapping
+
+import numpy as np
+
+from . import drivers
+from . import fast_kernels as K
+from .params import FIELD_RANGES, DriverParamArrays, DriverParams
+from .presets import paper as paper_presets
+from .scenarios import (RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_choice, default_layout,
+                        initial_conditions, resolve_behavior)
+from .metrics import episode_metrics
+from .state import (FASTER, IDLE, LANE_LEFT, LANE_RIGHT, SLOWER, StepInfo, TrafficState,
+                    episode_rng)
+from .trajectory import Trajectory
+
+# IDMVehicle / MDPVehicle constants (highway_env.vehicle.behavior, controller).
+ACC_MAX = 6.0                      # [m/s^2], raised per vehicle to max(6, max_accel)
+LANE_CHANGE_DELAY = 1.0            # [s]
+TARGET_SPEEDS = np.linspace(20.0, 30.0, 3)   # MDPVehicle.DEFAULT_TARGET_SPEEDS [m/s]
+ON_LANE_MARGIN = 1.0               # [m], Road.neighbour_vehicles uses on_lane(margin=1)
+OBSTACLE_LENGTH = 2.0              # [m], highway-env Obstacle (RoadObject.LENGTH, WIDTH)
+OBSTACLE_WIDTH = 2.0
+
+#: Scenario options besides the road (``RoadLayout``) options, with their defaults.
+SIM_DEFAULTS: dict[str, Any] = {
+    "simulation_frequency": 15,
+    "policy_frequency": 1,
+    "duration": 20.0,
+    "mission": "HV",
+    "end_on_mission_success": False,
+}
+ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
+
+
+def default_config() -> dict[str, Any]:
+    """Every scenario option of the fast backend and its default (road options from ``RoadLayout``)."""
+    return dict(SIM_DEFAULTS)
+
+
+def _check_positive_int(name: str, value) -> int:
+    if isinstance(value, bool) or not float(value).is_integer() or int(value) < 1:
+        raise ValueError(f"{name}={value!r} must be an integer >= 1")
+    return int(value)
+
+
+class FastSimulator:
+    """Vectorised simulator of B episodes of ``scenario`` (``"merge"`` | ``"exit"``).
+
+    Parameters mirror ``traffic.make_simulator``: ``behavior`` is a preset name, ``"mixed"``, one
+    ``DriverParams`` or a list with one per HV; ``presets`` the preset table (default: the
+    paper's); ``record=True`` hands out each finished episode's ``Trajectory`` in
+    ``StepInfo.trajectories``. ``config``: ``simulation_frequency`` (15 Hz),
+    ``policy_frequency`` (1 Hz), ``duration`` (20 s), ``mission`` (``"HV"`` | ``"AV"``),
+    ``end_on_mission_success`` (False) and the road options of ``RoadLayout`` (``lanes`` ...).
+    """
+
+    def __init__(self, scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
+                 seed: int | None = None, presets: Mapping[str, DriverParams] | None = None,
+                 record: bool = False, **config):
+        check_choice("scenario", scenario, ("merge", "exit"))
+        self.num_envs = _check_positive_int("num_envs", num_envs)
+        unknown = set(config) - set(SIM_DEFAULTS) - set(ROAD_OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown scenario option(s) {', '.join(sorted(unknown))}; accepted: "
+                             f"{', '.join((*SIM_DEFAULTS, *ROAD_OPTIONS))}")
+        self.config = {**SIM_DEFAULTS, **{k: v for k, v in config.items() if k in SIM_DEFAULTS}}
+        self.layout = default_layout(scenario, **{k: v for k, v in config.items() if k in ROAD_OPTIONS})
+        self.scenario = scenario
+        sim_f = _check_positive_int("simulation_frequency", self.config["simulation_frequency"])
+        pol_f = _check_positive_int("policy_frequency", self.config["policy_frequency"])
+        if sim_f % pol_f:
+            raise ValueError(f"simulation_frequency={sim_f} must be a multiple of policy_frequency={pol_f}")
+        duration = float(self.config["duration"])
+        if not duration > 0 or not math.isfinite(duration):
+            raise ValueError(f"duration={self.config['duration']!r} must be > 0 s")
+        check_choice("mission", self.config["mission"], ("HV", "AV"))
+        self.sim_dt = 1.0 / sim_f
+        self.policy_dt = 1.0 / pol_f
+        self.frames_per_step = sim_f // pol_f
+        self.duration = duration
+        self.max_steps = int(math.ceil(duration * pol_f - 1e-9))
+        self.behavior = behavior
+        self.presets = dict(presets) if presets is not None else paper_presets()
+        self.av_params = self.presets.get("moderate", paper_presets()["moderate"])
+        self.record = bool(record)
+        self._default_seed = seed
+        # Check the counts and the behaviour now (a clear error before any episode runs).
+        probe = np.random.default_rng(0)
+        ic = initial_conditions(self.layout, n_avs, n_hvs, probe, mission=self.config["mission"])
+        resolve_behavior(behavior, int(n_hvs), probe, self.presets)
+        self.n_avs, self.n_hvs = int(n_avs), int(n_hvs)
+        self.n_vehicles = self.n_avs + self.n_hvs
+        self.is_av = ic.kind == "AV"
+        self.is_mission = ic.is_mission.copy()
+        self.mission_index = ic.mission_index
+        self._build_road()
+        self.seed: int | None = None
+        self._next_episode = 0
+        self._ready = False
+
+    # -- road -------------------------------------------------------------------------------
+    def _build_road(self) -> None:
+        """Lanes 0..lanes-1 (main, continuous in x) and the auxiliary lane ``lanes`` with its x
+        extent; static columns for the lane-end obstacle (merge)."""
+        L = self.layout
+        n_l = L.lanes + 1
+        self.n_lanes = n_l
+        self.lane_y = np.arange(n_l) * L.lane_width
+        self.lane_x0 = np.zeros(n_l)
+        self.lane_x1 = np.full(n_l, L.length)
+        if L.scenario == "merge":
+            self.lane_x0[L.aux_lane], self.lane_x1[L.aux_lane] = L.ramp_start, L.aux_end
+            self.obstacles = np.array([[L.aux_end, L.aux_lane * L.lane_width]])
+        else:
+            self.lane_x0[L.aux_lane], self.lane_x1[L.aux_lane] = L.aux_start, L.ramp_end
+            self.obstacles = np.zeros((0, 2))
+        N, M = self.n_vehicles, len(self.obstacles)
+        self.n_total = N + M
+        self.length = np.r_[np.full(N, VEHICLE_LENGTH), np.full(M, OBSTACLE_LENGTH)]
+        self.width = np.r_[np.full(N, VEHICLE_WIDTH), np.full(M, OBSTACLE_WIDTH)]
+        self.diagonal = np.hypot(self.length, self.width)
+        self.is_vehicle = np.r_[np.ones(N, bool), np.zeros(M, bool)]
+
+    # -- episodes -----------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> TrafficState:
+        """Start episodes 0..B-1 of ``seed`` (the constructor's seed, else a fresh one)."""
+        from .backends import resolve_seed
+
+        self.seed = resolve_seed(self._default_seed if seed is None else seed)
+        B, Nt, N = self.num_envs, self.n_total, self.n_vehicles
+        f = lambda v=0.0: np.full((B, Nt), v, dtype=float)  # noqa: E731
+        self.x, self.y, self.heading, self.speed = f(), f(), f(), f()
+        self.lane = np.zeros((B, Nt), dtype=np.int64)
+        self.target = np.zeros((B, Nt), dtype=np.int64)
+        self.crashed = np.zeros((B, Nt), dtype=bool)
+        self.present = np.zeros((B, Nt), dtype=bool)
+        self.timer = f()
+        self.target_speed = f(np.nan)
+        self.impact_x, self.impact_y = f(), f()
+        self.impact = np.zeros((B, Nt), dtype=bool)
+        self.params = {name: np.zeros((B, N)) for name in FIELD_RANGES}
+        self.acc_max = np.zeros((B, N))
+        self.time = np.zeros(B)
+        self.steps = np.zeros(B, dtype=np.int64)
+        self.episode = np.zeros(B, dtype=np.int64)
+        self.mission_done = np.zeros(B, dtype=bool)
+        self.mission_time = np.full(B, np.nan)
+        T = self.max_steps + 1
+        self._frames = {k: np.zeros((T, B, N)) for k in ("x", "y", "vx", "vy", "heading")}
+        self._frames["lane"] = np.zeros((T, B, N), dtype=np.int64)
+        self._frames["crashed"] = np.zeros((T, B, N), dtype=bool)
+        self._frames["present"] = np.zeros((T, B, N), dtype=bool)
+        for b in range(B):
+            self._start_episode(b, b)
+        self._next_episode = B
+        self._ready = True
+        state = self._state()
+        self._record_frame(state, np.arange(B))
+        return state
+
+    def _start_episode(self, b: int, episode: int) -> None:
+        """Slot ``b`` starts episode ``episode`` of the run seed: the same draws, in the same
+        order, as the highway backend (``initial_conditions`` then ``resolve_behavior``)."""
+        rng = episode_rng(self.seed, episode)
+        ic = initial_conditions(self.layout, self.n_avs, self.n_hvs, rng, mission=self.config["mission"])
+        hv_params = resolve_behavior(self.behavior, self.n_hvs, rng, self.presets)
+        N, L = self.n_vehicles, self.layout
+        lane_y = ic.lane * L.lane_width
+        self.x[b, :N], self.y[b, :N], self.speed[b, :N] = ic.x, lane_y, ic.speed
+        self.heading[b] = 0.0
+        self.lane[b, :N] = ic.lane
+        self.target[b, :N] = ic.lane
+        self.crashed[b] = False
+        self.present[b, :N] = True
+        self.impact[b] = False
+        self.impact_x[b] = self.impact_y[b] = 0.0
+        M = len(self.obstacles)
+        if M:
+            self.x[b, N:], self.y[b, N:] = self.obstacles[:, 0], self.obstacles[:, 1]
+            self.speed[b, N:] = 0.0
+            self.lane[b, N:] = self.target[b, N:] = self._closest_lane(self.x[b, N:], self.y[b, N:])
+            self.present[b, N:] = True
+        # IDMVehicle timer: (x + y) pi mod LANE_CHANGE_DELAY, from the starting position.
+        self.timer[b, :N] = np.mod((ic.x + lane_y) * np.pi, LANE_CHANGE_DELAY)
+        all_params = [self.av_params] * self.n_avs + list(hv_params)
+        for name in FIELD_RANGES:
+            self.params[name][b] = [getattr(p, name) for p in all_params]
+        self.acc_max[b] = np.maximum(ACC_MAX, self.params["max_accel"][b])
+        # MDPVehicle: target speed = the allowed speed closest to the initial speed.
+        ts = np.full(N, np.nan)
+        ts[self.is_av] = TARGET_SPEEDS[_speed_to_index(ic.speed[self.is_av])]
+        self.target_speed[b, :N] = ts
+        self.time[b] = 0.0
+        self.steps[b] = 0
+        self.episode[b] = episode
+        self.mission_done[b] = False
+        self.mission_time[b] = np.nan
+
+    # -- lanes and neighbours -----------------------------------------------------------------
+    def _closest_lane(self, x, y):
+        """highway-env's ``get_closest_lane_index`` on straight lanes: argmin over lanes of
+        |lateral| + distance beyond the lane's ends (the heading term is the same for all)."""
+        x = np.asarray(x)[..., None]
+        y = np.asarray(y)[..., None]
+        d = (np.abs(y - self.lane_y) + np.maximum(x - self.lane_x1, 0.0)
+             + np.maximum(self.lane_x0 - x, 0.0))
+        return np.argmin(d, axis=-1)
+
+    def _membership(self):
+        """(B, L, Nt) whether each object is on each lane for neighbour search (``on_lane`` with
+        margin 1 m; longitudinally within the lane's extent, highway-env's +-VEHICLE_LENGTH)."""
+        y = self.y[:, None, :]
+        x = self.x[:, None, :]
+        half = self.layout.lane_width / 2.0 + ON_LANE_MARGIN
+        on = np.abs(y - self.lane_y[None, :, None]) <= half
+        on &= (x >= self.lane_x0[None, :, None] - VEHICLE_LENGTH) & (x < self.lane_x1[None, :, None] + VEHICLE_LENGTH)
+        on &= self.present[:, None, :]
+        return on
+
+    def _neighbours(self, on, b, i, q):
+        """Leader and follower of vehicle ``i`` of slot ``b`` on lane ``q`` (flat index arrays of
+        one length): column indices, -1 for none (``Road.neighbour_vehicles``)."""
+        mask = on[b, q]                                   # (M, Nt)
+        ds = self.x[b] - self.x[b, i][:, None]            # s_v - s along the (straight) lane
+        cols = np.arange(self.n_total)
+        mask = mask & (cols[None, :] != i[:, None])
+        ahead = mask & (ds >= 0.0)
+        behind = mask & (ds < 0.0)
+        d_front = np.where(ahead, ds, np.inf)
+        d_rear = np.where(behind, ds, -np.inf)
+        front = np.argmin(d_front, axis=1)
+        rear = np.argmax(d_rear, axis=1)
+        front = np.where(ahead.any(axis=1), front, -1)
+        rear = np.where(behind.any(axis=1), rear, -1)
+        return front, rear
+
+    def _param_rows(self, b, i) -> DriverParamArrays:
+        return DriverParamArrays(**{name: self.params[name][b, i] for name in FIELD_RANGES})
+
+    def _idm(self, b, ego, front, params: DriverParamArrays | None = None):
+        """IDM acceleration of vehicle ``ego`` (with its own parameters unless ``params``) toward
+        ``front`` (-1: free road). ``ego`` -1 or an obstacle gives 0 (highway-env: not a vehicle)."""
+        valid = ego >= 0
+        e = np.where(valid, ego, 0)
+        is_veh = valid & self.is_vehicle[e]
+        e_veh = np.where(is_veh, e, 0)
+        has = front >= 0
+        fr = np.where(has, front, 0)
+        v_e = self.speed[b, e]
+        h_e = self.heading[b, e]
+        gap = np.where(has, self.x[b, fr] - self.x[b, e] - 0.5 * (self.length[e] + self.length[fr]), np.inf)
+        # Approach rate projected on the ego's direction: (v_e - v_f) . d_e (highway-env's desired_gap).
+        approach = np.where(has, v_e - self.speed[b, fr] * np.cos(self.heading[b, fr] - h_e), 0.0)
+        if params is None:
+            params = self._param_rows(b, e_veh)
+        acc = drivers.idm_acceleration(params, v_e, gap, approach)
+        return np.where(is_veh, acc, 0.0)
+
+    # -- stepping -----------------------------------------------------------------------------
+    def _check_actions(self, actions):
+        if actions is None:
+            return None
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs, self.n_avs):
+            raise ValueError(f"actions must have shape (num_envs, n_avs) = ({self.num_envs}, {self.n_avs}), "
+                             f"got {a.shape}")
+        if a.size and (not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() > 4):
+            raise ValueError("actions must be integers in 0..4 (LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER)")
+        return a.astype(np.int64)
+
+    def step(self, actions: np.ndarray | None = None) -> tuple[TrafficState, StepInfo]:
+        """Advance every slot by one policy step; ended slots start their next episode."""
+        if not self._ready:
+            raise RuntimeError("call reset() before step()")
+        actions = self._check_actions(actions)
+        for frame in range(self.frames_per_step):
+            if frame == 0 and actions is not None:
+                self._meta_actions(actions)
+            self._act(autopilot=actions is None)
+            self._integrate()
+            self._collide()
+            self._update_mission()
+        self.time += self.policy_dt
+        self.steps += 1
+        B = self.num_envs
+        mission_crashed = (self.crashed[:, :self.n_vehicles] & self.is_mission).any(axis=1)
+        terminated = mission_crashed.copy()
+        if self.n_avs:
+            terminated |= self.crashed[:, :self.n_vehicles][:, self.is_av].all(axis=1)
+        if self.config["end_on_mission_success"]:
+            terminated |= self.mission_done
+        truncated = ~terminated & (self.steps >= self.max_steps)
+        state = self._state()
+        self._record_frame(state, np.arange(B))
+        ended = np.nonzero(terminated | truncated)[0]
+        final_state: list[TrafficState | None] = [None] * B
+        metrics: list[dict[str, Any] | None] = [None] * B
+        trajectories: list[Any] = [None] * B
+        for b in ended:
+            final_state[b] = state.slot(b)
+            traj = self._trajectory(b)
+            metrics[b] = episode_metrics(traj)
+            if self.record:
+                trajectories[b] = traj
+            self._start_episode(b, self._next_episode)
+            self._next_episode += 1
+        if len(ended):
+            state = self._state()
+            self._record_frame(state, ended)
+        return state, StepInfo(terminated=terminated, truncated=truncated, final_state=final_state,
+                               episode_metrics=metrics, trajectories=trajectories if self.record else [])
+
+    def _meta_actions(self, actions) -> None:
+        """``MDPVehicle.act`` of each AV: FASTER/SLOWER move the speed index of the current
+        speed by one; LANE_LEFT/RIGHT move the target lane by one when reachable."""
+        av = np.nonzero(self.is_av)[0]
+        spd = self.speed[:, av]
+        idx = _speed_to_index(spd)
+        faster, slower = actions == FASTER, actions == SLOWER
+        new_idx = np.clip(np.where(faster, idx + 1, idx - 1), 0, len(TARGET_SPEEDS) - 1)
+        ts = self.target_speed[:, av]
+        self.target_speed[:, av] = np.where(faster | slower, TARGET_SPEEDS[new_idx], ts)
+        tgt = self.target[:, av]
+        step = np.where(actions == LANE_LEFT, -1, np.where(actions == LANE_RIGHT, 1, 0))
+        top = np.where(self.is_mission[av], self.layout.lanes, self.layout.lanes - 1)  # aux for the mission AV only
+        cand = np.clip(tgt + step, 0, top[None, :])
+        ok = (step != 0) & self._reachable(self.x[:, av], self.y[:, av], cand)
+        ok &= ~self.crashed[:, av] & self.present[:, av]
+        self.target[:, av] = np.where(ok, cand, tgt)
+
+    def _reachable(self, x, y, lane):
+        """``AbstractLane.is_reachable_from``: |lateral| <= 2 w and 0 <= s < length + 5."""
+        w = self.layout.lane_width
+        return ((np.abs(y - self.lane_y[lane]) <= 2.0 * w)
+                & (x - self.lane_x0[lane] >= 0.0) & (x - self.lane_x0[lane] < self.lane_x1[lane] - self.lane_x0[lane] + VEHICLE_LENGTH))
+
+    def _act(self, autopilot: bool) -> None:
+        B, N = self.num_envs, self.n_vehicles
+        on = self._membership()
+        bb = np.repeat(np.arange(B), N)
+        ii = np.tile(np.arange(N), B)
+        lane = self.lane[:, :N]
+        alive = self.present[:, :N] & ~self.crashed[:, :N]
+        hv = ~self.is_av[None, :] & alive
+        front_cur, rear_cur = self._neighbours(on, bb, ii, lane.ravel())
+        front_cur, rear_cur = front_cur.reshape(B, N), rear_cur.reshape(B, N)
+        self._lane_change_policy(on, hv, front_cur, rear_cur)
+        target = self.target[:, :N]
+        lane_y = self.lane_y[target]
+        steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N], lane_y)
+        # Longitudinal: IDM toward the current lane's leader, and the target lane's while changing.
+        acc = self._idm(bb, ii, front_cur.ravel()).reshape(B, N)
+        changing = target != lane
+        if changing.any():
+            cb, ci = np.nonzero(changing)
+            f_t, _ = self._neighbours(on, cb, ci, target[cb, ci])
+            acc[cb, ci] = np.minimum(acc[cb, ci], self._idm(cb, ci, f_t))
+        acc = np.clip(acc, -self.acc_max, self.acc_max)
+        if self.n_avs and not autopilot:
+            av = self.is_av
+            acc[:, av] = K.speed_control(self.speed[:, :N][:, av], self.target_speed[:, :N][:, av])
+        self._steering = steering
+        self._acceleration = acc
+
+    def _lane_change_policy(self, on, hv, front_cur, rear_cur) -> None:
+        """``IDMVehicle.change_lane_policy`` of every HV (and the mission HV's route)."""
+        B, N = self.num_envs, self.n_vehicles
+        lane, target = self.lane[:, :N], self.target[:, :N]
+        changing = hv & (lane != target)
+        old_target = target.copy()
+        # MOBIL decisions first (they read positions and speeds only, so their order does not
+        # matter); the abort rule below sees the new targets of vehicles earlier in the list.
+        due = hv & ~changing & (self.timer[:, :N] > LANE_CHANGE_DELAY)
+        self.timer[:, :N] = np.where(due, 0.0, self.timer[:, :N])
+        moving = np.abs(self.speed[:, :N]) >= 1.0
+        new_target = target.copy()
+        if due.any():
+            mission_col = self.mission_index if self.config["mission"] == "HV" else -1
+            for side in (-1, 1):  # left, then right: a later acceptance overrides (highway-env)
+                cand_lane = lane + side
+                ok = due & moving & (cand_lane >= 0) & (cand_lane <= self.layout.lanes - 1) & (lane <= self.layout.lanes - 1)
+                if mission_col >= 0:
+                    ok[:, mission_col] = False
+                if ok.any():
+                    cb, ci = np.nonzero(ok)
+                    accept = self._mobil(on, cb, ci, cand_lane[cb, ci], front_cur[cb, ci], rear_cur[cb, ci])
+                    new_target[cb[accept], ci[accept]] = cand_lane[cb[accept], ci[accept]]
+            if mission_col >= 0:
+                self._mission_route(on, due[:, mission_col], front_cur, rear_cur, new_target)
+        # Abort rule (changes already in progress).
+        if changing.any():
+            cb, ci = np.nonzero(changing)
+            tgt = target[cb, ci]
+            # Other vehicles' targets as highway-env's sequential loop sees them: updated for
+            # vehicles before i in the list, previous for those after.
+            cols = np.arange(N)
+            before = cols[None, :] < ci[:, None]
+            others_t = np.where(before, new_target[cb], old_target[cb])
+            others_l = lane[cb]
+            rival = (others_t == tgt[:, None]) & (others_l != tgt[:, None]) & (cols[None, :] != ci[:, None])
+            rival &= self.present[cb, :N] & ~self.crashed[cb, :N]
+            d = self.x[cb, :N] - self.x[cb, ci][:, None]
+            params = self._param_rows(cb, ci)
+            v_i = self.speed[cb, ci][:, None]
+            approach = v_i - self.speed[cb, :N] * np.cos(self.heading[cb, :N] - self.heading[cb, ci][:, None])
+            pr = DriverParamArrays(**{k: getattr(params, k)[:, None] for k in FIELD_RANGES})
+            d_star = drivers.desired_gap(pr, v_i, approach) + VEHICLE_LENGTH
+            abort = (rival & (d > 0) & (d < d_star)).any(axis=1)
+            new_target[cb[abort], ci[abort]] = lane[cb[abort], ci[abort]]
+        self.target[:, :N] = new_target
+
+    def _mobil(self, on, b, i, cand, front_cur, rear_cur):
+        """MOBIL for candidate changes of vehicles (b, i) into lanes ``cand``; every acceleration
+        is the IDM of that vehicle with its own parameters; a missing follower contributes 0."""
+        new_pre, new_fol = self._neighbours(on, b, i, cand)
+        ego = i
+        a_n = self._idm(b, new_fol, new_pre)
+        a_n_new = self._idm(b, new_fol, np.where(new_fol >= 0, ego, -1))
+        a_ego = self._idm(b, ego, front_cur)
+        a_ego_new = self._idm(b, ego, new_pre)
+        a_o = self._idm(b, rear_cur, np.where(rear_cur >= 0, ego, -1))
+        a_o_new = self._idm(b, rear_cur, front_cur)
+        return np.asarray(drivers.mobil_accepts(self._param_rows(b, i), a_ego, a_ego_new, a_n, a_n_new,
+                                                a_o, a_o_new), dtype=bool)
+
+    def _mission_route(self, on, due, front_cur, rear_cur, new_target) -> None:
+        """The mission HV's lateral rule: toward its goal lane only, when the new follower and
+        itself need not brake harder than b_safe (no incentive term)."""
+        L = self.layout
+        m = self.mission_index
+        lane = self.lane[:, m]
+        x = self.x[:, m]
+        alive = self.present[:, m] & ~self.crashed[:, m]
+        in_window = (x >= L.aux_start) & (x <= L.aux_end)
+        if L.scenario == "merge":
+            goal_side = np.where((lane == L.aux_lane) & in_window, -1, 0)
+        else:
+            goal_side = np.where(lane < L.lanes - 1, 1, np.where((lane == L.lanes - 1) & in_window, 1, 0))
+        want = due & alive & (goal_side != 0) & ~self.mission_done & (np.abs(self.speed[:, m]) >= 1.0)
+        if not want.any():
+            return
+        cb = np.nonzero(want)[0]
+        ci = np.full(len(cb), m)
+        cand = lane[cb] + goal_side[cb]
+        new_pre, new_fol = self._neighbours(on, cb, ci, cand)
+        a_n_new = self._idm(cb, new_fol, np.where(new_fol >= 0, ci, -1))
+        a_ego_new = self._idm(cb, ci, new_pre)
+        b_safe = self.params["safe_braking"][cb, m]
+        accept = (a_n_new > -b_safe) & (a_ego_new > -b_safe)
+        new_target[cb[accept], m] = cand[accept]
+
+    def _integrate(self) -> None:
+        """``IDMVehicle.step`` / ``Vehicle.step`` of every present vehicle; then its lane."""
+        N = self.n_vehicles
+        moving = self.present[:, :N]
+        x, y, h, v = (a[:, :N].copy() for a in (self.x, self.y, self.heading, self.speed))
+        self.timer[:, :N] += np.where(~self.is_av[None, :], self.sim_dt, 0.0)
+        K.bicycle_step(x, y, h, v, self._steering, self._acceleration, self.crashed[:, :N], self.sim_dt)
+        # Pending impacts (from the previous collision check) move the vehicle and crash it.
+        imp = self.impact[:, :N]
+        x += np.where(imp, self.impact_x[:, :N], 0.0)
+        y += np.where(imp, self.impact_y[:, :N], 0.0)
+        self.crashed[:, :N] |= imp & moving
+        self.impact[:, :N] = False
+        for arr, new in ((self.x, x), (self.y, y), (self.heading, h), (self.speed, v)):
+            arr[:, :N] = np.where(moving, new, arr[:, :N])
+        self.lane[:, :N] = np.where(moving, self._closest_lane(self.x[:, :N], self.y[:, :N]), self.lane[:, :N])
+        # Leaving the road: past the main road's end, or past the end of the exit ramp.
+        L = self.layout
+        on_ramp = self.lane[:, :N] == L.aux_lane
+        end = np.where(on_ramp & (L.scenario == "exit"), L.ramp_end, L.length)
+        self.present[:, :N] &= ~(self.x[:, :N] > end)
+
+    def _collide(self) -> None:
+        """``Road.step`` collisions: every pair (i < j) of present objects; an intersection crashes
+        both, a predicted one within dt gives each half the separating translation (all of it
+        against an obstacle), applied at the next step (which also marks the crash)."""
+        Nt, N = self.n_total, self.n_vehicles
+        dt = self.sim_dt
+        iu, ju = np.triu_indices(Nt, k=1)
+        keep = self.is_vehicle[iu]          # obstacle-obstacle pairs never matter
+        iu, ju = iu[keep], ju[keep]
+        dist = np.hypot(self.x[:, ju] - self.x[:, iu], self.y[:, ju] - self.y[:, iu])
+        near = dist <= (self.diagonal[iu] + self.diagonal[ju]) / 2.0 + self.speed[:, iu] * dt
+        near &= self.present[:, iu] & self.present[:, ju]
+        if not near.any():
+            return
+        pb, pk = np.nonzero(near)
+        a, c = iu[pk], ju[pk]
+        vxa = self.speed[pb, a] * np.cos(self.heading[pb, a])
+        vya = self.speed[pb, a] * np.sin(self.heading[pb, a])
+        vxc = self.speed[pb, c] * np.cos(self.heading[pb, c])
+        vyc = self.speed[pb, c] * np.sin(self.heading[pb, c])
+        inter, will, tx, ty = K.rectangles_collide(
+            self.x[pb, a], self.y[pb, a], self.heading[pb, a], self.length[a], self.width[a], vxa, vya,
+            self.x[pb, c], self.y[pb, c], self.heading[pb, c], self.length[c], self.width[c], vxc, vyc, dt)
+        self.crashed[pb[inter], a[inter]] = True
+        self.crashed[pb[inter], c[inter]] = True
+        if will.any():
+            pb, a, c, tx, ty = pb[will], a[will], c[will], tx[will], ty[will]
+            obstacle = ~self.is_vehicle[c]
+            share = np.where(obstacle, 1.0, 0.5)
+            # Vehicle a gets +share t, vehicle c (if a vehicle) gets -t/2.
+            rows_b = np.concatenate([pb, pb[~obstacle]])
+            rows_v = np.concatenate([a, c[~obstacle]])
+            rows_tx = np.concatenate([share * tx, -0.5 * tx[~obstacle]])
+            rows_ty = np.concatenate([share * ty, -0.5 * ty[~obstacle]])
+            # Processing position of each write in highway-env's loop: pair (i, j) is handled
+            # while iterating i, in order of j (objects after all vehicles).
+            rank = np.concatenate([a * Nt + c, (a * Nt + c)[~obstacle]])
+            o = np.argsort(rank, kind="stable")
+            self.impact_x[rows_b[o], rows_v[o]] = rows_tx[o]
+            self.impact_y[rows_b[o], rows_v[o]] = rows_ty[o]
+            self.impact[rows_b[o], rows_v[o]] = True
+
+    def _update_mission(self) -> None:
+        """Mission success: merge, on a main lane past the merge section; exit, on the off-ramp
+        past the end of the exit lane."""
+        L = self.layout
+        m = self.mission_index
+        lane, x = self.lane[:, m], self.x[:, m]
+        ok = self.present[:, m] & ~self.crashed[:, m]
+        if L.scenario == "merge":
+            success = ok & (lane <= L.lanes - 1) & (x > L.aux_end)
+        else:
+            success = ok & (lane == L.aux_lane) & (x > L.aux_end)
+        new = success & ~self.mission_done
+        self.mission_time = np.where(new, self.time + 0.0, self.mission_time)
+        self.mission_done |= success
+
+    # -- reporting ----------------------------------------------------------------------------
+    def _state(self) -> TrafficState:
+        N = self.n_vehicles
+        sl = np.s_[:, :N]
+        speed = self.speed[sl].copy()
+        heading = self.heading[sl].copy()
+        present = self.present[sl].copy()
+        lane = np.where(present, self.lane[sl], -1)
+        return TrafficState(
+            x=self.x[sl].copy(), y=self.y[sl].copy(), vx=speed * np.cos(heading), vy=speed * np.sin(heading),
+            speed=speed, heading=heading, lane=lane, target_lane=np.where(present, self.target[sl], -1),
+            present=present, crashed=self.crashed[sl].copy(), target_speed=self.target_speed[sl].copy(),
+            is_av=self.is_av.copy(), is_mission=self.is_mission.copy(), time=self.time.copy(),
+            mission_done=self.mission_done.copy(), mission_time=self.mission_time.copy(),
+            episode=self.episode.copy(), layout=self.layout, length=VEHICLE_LENGTH, width=VEHICLE_WIDTH)
+
+    def _record_frame(self, state: TrafficState, slots) -> None:
+        t = self.steps[slots]
+        for name in ("x", "y", "vx", "vy", "heading", "lane", "crashed", "present"):
+            self._frames[name][t, slots] = getattr(state, name)[slots]
+
+    def _trajectory(self, b: int) -> Trajectory:
+        T = int(self.steps[b]) + 1
+        fr = {k: v[:T, b] for k, v in self._frames.items()}
+        present = fr.pop("present")
+        arrays = {k: np.where(present, fr[k], np.nan) for k in ("x", "y", "vx", "vy", "heading")}
+        lane = np.where(present, fr["lane"], -1)
+        mission_crashed = bool((fr["crashed"][-1] & self.is_mission).any())
+        if not self.is_mission.any():
+            status = "none"
+        elif self.mission_done[b]:
+            status = "success"
+        else:
+            status = "failed"
+        del mission_crashed
+        return Trajectory(**arrays, lane=lane, crashed=fr["crashed"].copy(),
+                          kind=np.where(self.is_av, "AV", "HV").astype(object), is_mission=self.is_mission.copy(),
+                          dt=self.policy_dt, mission_status=status,
+                          meta={"backend": "fast", "scenario": self.scenario, "seed": self.seed,
+                                "episode": int(self.episode[b])})
+
+    def close(self) -> None:
+        pass
+
+
+def _speed_to_index(speed):
+    """``MDPVehicle.speed_to_index``: the closest allowed target speed's index (numpy rounding)."""
+    ts = TARGET_SPEEDS
+    x = (np.asarray(speed, dtype=float) - ts[0]) / (ts[-1] - ts[0])
+    return np.clip(np.round(x * (ts.size - 1)), 0, ts.size - 1).astype(np.int64)
