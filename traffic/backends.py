@@ -13,6 +13,7 @@ import numpy as np
 
 from .metrics import episode_metrics
 from .params import DriverParams
+from .scenarios import resolve_seed
 from .state import StepInfo, TrafficState
 
 BACKENDS = ("highway", "fast")
@@ -22,15 +23,6 @@ def _check_num_envs(num_envs) -> int:
     if isinstance(num_envs, bool) or int(num_envs) != num_envs or int(num_envs) < 1:
         raise ValueError(f"num_envs={num_envs!r} must be an integer >= 1")
     return int(num_envs)
-
-
-def resolve_seed(seed) -> int:
-    """A run seed: the given one, or a fresh one from the OS when ``None`` (recorded in metadata)."""
-    if seed is None:
-        return int(np.random.SeedSequence().generate_state(1)[0])
-    if isinstance(seed, bool) or int(seed) != seed or int(seed) < 0:
-        raise ValueError(f"seed={seed!r} must be a non-negative integer or None")
-    return int(seed)
 
 
 def stack_states(states: list[TrafficState]) -> TrafficState:

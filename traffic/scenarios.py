@@ -207,6 +207,15 @@ def initial_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.rando
                              mission_index=mission_index)
 
 
+def resolve_seed(seed) -> int:
+    """A run seed: the given one, or a fresh one from the OS when ``None`` (record it to repeat the run)."""
+    if seed is None:
+        return int(np.random.SeedSequence().generate_state(1)[0])
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or int(seed) < 0:
+        raise ValueError(f"seed={seed!r} must be a non-negative integer or None")
+    return int(seed)
+
+
 Behavior = str | DriverParams | Sequence[DriverParams]
 
 
