@@ -1,0 +1,83 @@
+"""Classify any parameter set with the classifier stored in a calibrated presets file.
+
+The presets file written by a sweep holds the classifier (``calibration.classifier``) and the
+probe protocol it was fitted under; ``classify_params`` simulates that protocol for the given
+``DriverParams`` and applies the rule, so a new parameter set is judged exactly as the sweep's
+samples were.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Mapping
+
+from traffic import presets as _presets
+from traffic.params import DriverParams
+
+from .classifier import Classifier
+from .protocol import Protocol, aggregate, run_sample
+
+DATA_DIR = Path(__file__).resolve().parent.parent / "data" / "presets"
+
+
+def shipped_presets(scenario: str) -> Path:
+    """The presets file shipped for a scenario (``data/presets/SCENARIO.json``)."""
+    return DATA_DIR / f"{scenario}.json"
+
+
+def parse_params(text: str) -> DriverParams:
+    """A JSON object of DriverParams fields; missing fields take the moderate preset's values."""
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--params is not valid JSON ({exc.msg} at position {exc.pos}); "
+                         "give an object such as '{\"time_headway\": 0.5}'") from None
+    if not isinstance(data, dict):
+        raise ValueError("--params must be a JSON object such as '{\"time_headway\": 0.5}'")
+    return DriverParams.from_dict(data, base=_presets.paper()["moderate"])
+
+
+def load_classifier(path: str | Path, scenario: str | None = None) -> tuple[Classifier, dict[str, Any]]:
+    """The classifier and provenance of a calibrated presets file (a ``PresetsFileError`` /
+    ``ValueError`` naming the file when it is not one, or was calibrated on another scenario)."""
+    doc = _presets.read(path)
+    raw = doc.get("classifier")
+    if raw is None:
+        raise _presets.PresetsFileError(f"{str(path)!r} holds presets but no classifier "
+                                        "(write one with `socialdrive calibrate`)")
+    try:
+        clf = Classifier.from_dict(raw)
+        Protocol.from_dict(clf.protocol)
+    except (ValueError, TypeError) as exc:
+        raise _presets.PresetsFileError(f"{str(path)!r}: classifier: {exc}") from None
+    provenance = doc.get("provenance") or {}
+    calibrated_on = clf.protocol.get("scenario")
+    if scenario is not None and calibrated_on != scenario:
+        raise ValueError(f"{str(path)!r} was calibrated on scenario {calibrated_on!r}, not {scenario!r}; "
+                         f"give --presets of a {scenario} sweep")
+    return clf, provenance
+
+
+def classify_params(params: DriverParams, scenario: str, presets_path: str | Path | None = None,
+                    seeds: int | None = None, backend: str | None = None) -> dict[str, Any]:
+    """Simulate the stored protocol for ``params`` and classify: ``{"behavior", "sle_l", "sle_o",
+    "score", "thresholds", "seeds", "backend", "presets"}``."""
+    path = Path(presets_path) if presets_path else shipped_presets(scenario)
+    clf, _ = load_classifier(path, scenario)
+    protocol = Protocol.from_dict(clf.protocol)
+    if backend is not None:
+        protocol = protocol.replace(backend=backend)
+    n = int(seeds if seeds is not None else (clf.seeds or 3))
+    if n < 1:
+        raise ValueError(f"--seeds {n} must be a positive integer")
+    agg = aggregate(run_sample(params, protocol, n))
+    score = clf.score(agg["sle_l"], agg["sle_o"])
+    return {"behavior": clf.classify_score(score), "sle_l": agg["sle_l"], "sle_o": agg["sle_o"],
+            "score": float(score), "thresholds": list(clf.thresholds), "seeds": n,
+            "backend": protocol.backend, "presets": str(path), **{k: agg[k] for k in agg if k not in ("sle_l", "sle_o")}}
+
+
+def classify_presets(presets: Mapping[str, DriverParams], scenario: str, presets_path: str | Path | None = None,
+                     seeds: int | None = None) -> dict[str, str]:
+    """Class of each named parameter set (e.g. the paper's Table 3)."""
+    return {name: classify_params(p, scenario, presets_path, seeds)["behavior"] for name, p in presets.items()}

@@ -1,0 +1,111 @@
+"""``summary.md`` of a calibration sweep: calibrated presets beside the paper's Table 3, the
+classifier's rule and numbers, the figures per class, and the provenance."""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from traffic import presets as _presets
+from traffic.params import FIELD_RANGES
+
+from .classifier import CLASSES
+
+SYMBOLS = {"politeness": "sin φ_e", "lane_change_threshold": "Δa_th (m/s²)", "safe_braking": "b_safe (m/s²)",
+           "time_headway": "T0 (s)", "min_gap": "d0 (m)", "max_accel": "acc_max (m/s²)",
+           "comfort_decel": "acc_des (m/s²)", "desired_speed": "v0 (m/s)", "accel_exponent": "δ"}
+
+
+def _fmt(v) -> str:
+    if isinstance(v, str):
+        return v
+    v = float(v)
+    if np.isinf(v):
+        return "∞"
+    if np.isnan(v):
+        return "–"
+    return f"{v:.3g}"
+
+
+def render(config, samples, clf, presets: Mapping, validation: Mapping, provenance: Mapping) -> str:
+    paper = _presets.paper()
+    protocol = config.protocol
+    lines = [f"# Calibrated driver presets: {protocol.scenario}", ""]
+    lines += [f"{config.samples} samples ({config.sampler}, seed {config.seed}) x {config.seeds} seeds, "
+              f"backend `{protocol.backend}`, socialdrive {provenance.get('package_version', '?')}.", ""]
+    lines += ["## Presets (calibrated | paper Table 3)", "",
+              "| field | " + " | ".join(f"{n} cal. | {n} paper" for n in CLASSES) + " |",
+              "|---|" + "---|" * (2 * len(CLASSES))]
+    for f in FIELD_RANGES:
+        cells = []
+        for n in CLASSES:
+            cells += [_fmt(getattr(presets[n], f)), _fmt(getattr(paper[n], f))]
+        varied = "" if f in config.space.ranges else " (fixed)"
+        lines.append(f"| `{f}` {SYMBOLS[f]}{varied} | " + " | ".join(cells) + " |")
+    lines += ["", "Representative preset of a class: the per-field median over the sweep samples of that class.", ""]
+
+    lines += ["## Classifier", "",
+              f"- score s = w_l z_l + w_o z_o with z = (log(1 + SLE) - median) / (IQR / 1.349) over the sweep;",
+              f"  centre {_fmt(clf.center[0])}, {_fmt(clf.center[1])}; scale {_fmt(clf.scale[0])}, {_fmt(clf.scale[1])}",
+              f"- weights w_l = {clf.weights[0]:.3f}, w_o = {clf.weights[1]:.3f} (direction from the conservative to "
+              "the aggressive anchor, negative parts set to 0)",
+              f"- rule `{clf.rule}`: conservative if s < {clf.thresholds[0]:.3f}, aggressive if s > "
+              f"{clf.thresholds[1]:.3f}, moderate otherwise" + (f" ({clf.note})" if clf.note else ""), ""]
+    lines += ["| preset (same protocol) | SLE_l | SLE_o | score | class |", "|---|---|---|---|---|"]
+    for n in CLASSES:
+        a = clf.anchors.get(n)
+        if a:
+            lines.append(f"| paper {n} | {_fmt(a['sle_l'])} | {_fmt(a['sle_o'])} | {a['score']:.3f} | "
+                         f"{clf.classify(a['sle_l'], a['sle_o'])} |")
+    for n in CLASSES:
+        v = validation[n]
+        lines.append(f"| calibrated {n} | {_fmt(v['sle_l'])} | {_fmt(v['sle_o'])} | {v['score']:.3f} | {v['behavior']} |")
+    lines.append("")
+
+    sweep = samples[samples["role"] == "sweep"]
+    cols = ("sle_l", "sle_o", "mean_speed", "lane_changes_per_vehicle_minute", "min_ttc", "crash_rate")
+    lines += ["## Samples per class (medians over the class's samples)", "",
+              "| class | samples | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
+    for n in CLASSES:
+        part = sweep[sweep["behavior"] == n]
+        vals = [_fmt(np.median(part[c])) if len(part) else "–" for c in cols]
+        lines.append(f"| {n} | {len(part)} | " + " | ".join(vals) + " |")
+    lines.append("")
+    # How strongly each varied field drives the score: Spearman rank correlation over the sweep.
+    from scipy.stats import spearmanr
+
+    lines += ["## Which parameters drive the score (Spearman ρ over the sweep)", "", "| field | ρ |", "|---|---|"]
+    for f in config.space.names:
+        rho = spearmanr(sweep[f], sweep["score"]).statistic if sweep[f].nunique() > 1 else float("nan")
+        lines.append(f"| `{f}` | {_fmt(rho)} |")
+    lines.append("")
+
+    lines += ["## Protocol", "",
+              f"{protocol.n_probes} probe HVs carry the sample among {protocol.n_hvs - protocol.n_probes} background HVs "
+              f"(the `moderate` preset, desired speeds spread over {protocol.background_speed[0]:g}-"
+              f"{protocol.background_speed[1]:g} m/s), {protocol.n_avs} AVs; {protocol.duration:g} s at "
+              f"{protocol.policy_frequency:g} Hz, radius {protocol.radius:g} m, SLE statistic `{protocol.statistic}`; "
+              f"episode seeds {protocol.seed}..{protocol.seed + config.seeds - 1} for every sample. "
+              "Per sample: SLE = median over probes and seeds; mean speed, lane changes per vehicle-minute and "
+              "crash rate = means over seeds; min TTC = median over seeds of the probes' minimum.", "",
+              "Figures: `figures/sle_scatter.png`, `figures/params_vs_score.png`, `figures/sle_timeseries.png`.", ""]
+    if provenance.get("notes"):
+        lines += ["Notes: " + "; ".join(provenance["notes"]), ""]
+    return "\n".join(lines)
+
+
+def write_summary(path: Path, config, samples, clf, presets, validation, provenance) -> Path:
+    text = render(config, samples, clf, presets, validation, provenance)
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

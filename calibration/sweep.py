@@ -1,0 +1,291 @@
+"""The calibration sweep: sample parameters -> simulate the probe protocol -> score -> presets.
+
+``run_sweep(config, out_dir, workers=W, executor="local"|"ray")`` writes into ``out_dir``:
+
+- ``config.json``: the sweep configuration (space, sampler, samples, seeds, protocol). A
+  directory holding a different configuration is refused, never mixed;
+- ``parts/part-*.parquet``: finished chunks of samples, each written atomically by the parent
+  process as it arrives, so an interruption loses at most the chunks in flight, and a re-run
+  skips every finished sample;
+- ``sweep.parquet``: one row per (sample, seed): the sample's parameters, the probes' figures
+  (``calibration.protocol``), and after the fit its ``score`` and ``behavior`` (class). Rows with
+  ``role = "anchor"`` are the paper's three presets simulated under the same protocol
+  (``sample`` -1, -2, -3 for aggressive, moderate, conservative): the classifier's anchors;
+- ``presets.json``, ``figures/``, ``summary.md`` (``calibration.summary``).
+
+Results do not depend on the number of workers or the executor: a sample's rows depend only on
+its parameters and the protocol (fixed episode seeds), samples come from the seeded sampler, and
+rows are sorted before anything is fitted.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from traffic import presets as _presets
+from traffic.params import FIELD_RANGES, DriverParams
+
+from .protocol import Protocol, aggregate, run_samples
+from .space import SAMPLERS, ParameterSpace, check_samples
+
+CONFIG_FORMAT = "socialdrive/calibration-sweep"
+CONFIG_VERSION = 1
+EXECUTORS = ("local", "ray")
+ANCHOR_IDS = {"aggressive": -1, "moderate": -2, "conservative": -3}
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """Everything that determines a sweep's numbers (workers and executor do not)."""
+
+    space: ParameterSpace = field(default_factory=ParameterSpace)
+    protocol: Protocol = field(default_factory=Protocol)
+    samples: int = 1000
+    seeds: int = 3
+    sampler: str = "lhs"
+    seed: int = 0  # the sampler's seed
+
+    def __post_init__(self):
+        object.__setattr__(self, "samples", check_samples(self.samples))
+        if int(self.seeds) != self.seeds or int(self.seeds) < 1:
+            raise ValueError(f"seeds={self.seeds!r} must be a positive integer (>= 1)")
+        object.__setattr__(self, "seeds", int(self.seeds))
+        if self.sampler not in SAMPLERS:
+            raise ValueError(f"unknown sampler {self.sampler!r}; accepted: {', '.join(SAMPLERS)}")
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise ValueError(f"seed={self.seed!r} must be a non-negative integer")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"format": CONFIG_FORMAT, "version": CONFIG_VERSION, "samples": self.samples,
+                "seeds": self.seeds, "sampler": self.sampler, "seed": int(self.seed),
+                "space": self.space.to_dict(), "protocol": self.protocol.to_dict()}
+
+    def sample_table(self) -> list[tuple[int, str, str, DriverParams]]:
+        """(sample id, role, name, params) of every sample: the sweep's, then the anchors."""
+        points = self.space.sample(self.samples, self.sampler, self.seed)
+        rows = [(i, "sweep", "", p) for i, p in enumerate(points)]
+        paper = _presets.paper()
+        for name, sid in ANCHOR_IDS.items():
+            rows.append((sid, "anchor", name, paper[name]))
+        return rows
+
+
+# -- the worker side ---------------------------------------------------------------------------
+def _limit_threads() -> None:
+    """One thread per worker: workers are the parallelism (2 shared cores)."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    try:
+        import torch
+        torch.set_num_threads(1)
+    except Exception:  # torch is not needed here; only limit it when present
+        pass
+
+
+def run_chunk(task: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Simulate and score one chunk of samples (runs in a worker; plain data in and out)."""
+    _limit_threads()
+    protocol = Protocol.from_dict(task["protocol"])
+    params = [DriverParams.from_dict(p) for p in task["params"]]
+    per_sample = run_samples(params, protocol, int(task["seeds"]))
+    out = []
+    for (sid, role, name), p, rows in zip(task["ids"], params, per_sample):
+        for row in rows:
+            out.append({"sample": int(sid), "role": role, "name": name, **p.to_dict(), **row})
+    return out
+
+
+# -- the directory -----------------------------------------------------------------------------
+def _canonical(doc: Any) -> str:
+    return json.dumps(doc, sort_keys=True, default=float)
+
+
+def prepare_dir(config: SweepConfig, out_dir: str | os.PathLike) -> Path:
+    """Create ``out_dir`` with ``config.json``, or check that it holds this configuration."""
+    out = Path(out_dir)
+    cfg_path = out / "config.json"
+    doc = config.to_dict()
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} exists and is not a directory")
+    if cfg_path.exists():
+        try:
+            old = json.loads(cfg_path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise ValueError(f"{str(cfg_path)!r} is corrupt; remove {str(out)!r} or choose another --out") from None
+        if _canonical(old) != _canonical(json.loads(_canonical(doc))):
+            diff = sorted(k for k in set(old) | set(doc) if _canonical(old.get(k)) != _canonical(doc.get(k)))
+            raise ValueError(f"{str(out)!r} holds a sweep with a different configuration (differs in: "
+                             f"{', '.join(diff)}); use another --out, or the same options to resume")
+        return out
+    if out.exists() and any(out.iterdir()):
+        raise ValueError(f"{str(out)!r} is not empty and holds no calibration sweep (no config.json); "
+                         "choose a new or empty --out")
+    out.mkdir(parents=True, exist_ok=True)
+    _presets.write_json_atomic(doc, cfg_path)
+    return out
+
+
+def _write_parquet_atomic(df, path: Path) -> Path:
+    import tempfile
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        df.to_parquet(tmp, index=False)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_rows(out_dir: str | os.PathLike):
+    """All finished rows of a sweep directory (parts), sorted by (role, sample, seed), deduplicated."""
+    import pandas as pd
+
+    parts = sorted((Path(out_dir) / "parts").glob("part-*.parquet"))
+    if not parts:
+        return pd.DataFrame()
+    df = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
+    df = df.drop_duplicates(subset=["sample", "seed"], keep="first")
+    return df.sort_values(["sample", "seed"], key=_anchor_last).reset_index(drop=True)
+
+
+def _anchor_last(col):
+    # Sweep samples 0..n-1 first, then the anchors -1, -2, -3.
+    if col.name == "sample":
+        return col.where(col >= 0, 10**9 - col)
+    return col
+
+
+# -- executors ---------------------------------------------------------------------------------
+def _chunks(todo: Sequence[tuple[int, str, str, DriverParams]], size: int, protocol: Protocol,
+            seeds: int) -> list[dict[str, Any]]:
+    tasks = []
+    for i in range(0, len(todo), size):
+        part = todo[i:i + size]
+        tasks.append({"ids": [(sid, role, name) for sid, role, name, _ in part],
+                      "params": [p.to_dict() for *_, p in part],
+                      "protocol": protocol.to_dict(), "seeds": seeds})
+    return tasks
+
+
+def _run_local(tasks, workers: int):
+    """Yield each chunk's rows as it finishes (in-process for one worker, else a process pool)."""
+    if workers <= 1:
+        for task in tasks:
+            yield run_chunk(task)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    # spawn: workers start clean (no inherited threads or simulator state) on every platform.
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                               initializer=_limit_threads)
+    try:
+        pending = {pool.submit(run_chunk, t) for t in tasks}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                yield fut.result()
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _run_ray(tasks, workers: int, address: str | None):
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--executor ray needs Ray: pip install 'socialdrive[ray]'") from None
+    started = False
+    if not ray.is_initialized():
+        kwargs = {"address": address} if address else {"num_cpus": max(1, workers), "include_dashboard": False}
+        try:
+            ray.init(ignore_reinit_error=True, log_to_driver=False, **kwargs)
+        except ConnectionError as exc:
+            raise ValueError(f"cannot reach the Ray cluster at --ray-address {address!r} ({exc})") from None
+        started = True
+    remote = ray.remote(num_cpus=1)(run_chunk)
+    pending = [remote.remote(t) for t in tasks]
+    try:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                yield ray.get(ref)
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        if started and not address:
+            ray.shutdown()
+
+
+def default_chunk(backend: str) -> int:
+    """Samples per task: the fast backend batches a chunk's episodes in one simulator."""
+    return 8 if backend == "fast" else 1
+
+
+def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1, executor: str = "local",
+              ray_address: str | None = None, chunk: int | None = None, progress: bool = True,
+              finish: bool = True) -> dict[str, Any]:
+    """Run (or resume) a sweep into ``out_dir`` and, with ``finish``, fit and write the results.
+
+    Returns ``{"dir", "rows", "simulated", "skipped", "seconds", "samples_per_minute", ...}``
+    plus, when finished, the fit (``calibration.summary.finish``'s result).
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r}; accepted: {', '.join(EXECUTORS)}")
+    if int(workers) != workers or workers < 1:
+        raise ValueError(f"workers={workers!r} must be a positive integer")
+    workers = int(workers)
+    out = prepare_dir(config, out_dir)
+    table = config.sample_table()
+    done = read_rows(out)
+    finished = set()
+    if len(done):
+        counts = done.groupby("sample")["seed"].nunique()
+        finished = set(int(s) for s, n in counts.items() if n >= config.seeds)
+    todo = [t for t in table if t[0] not in finished]
+    size = int(chunk or default_chunk(config.protocol.backend))
+    if size < 1:
+        raise ValueError(f"chunk={chunk!r} must be >= 1")
+    tasks = _chunks(todo, size, config.protocol, config.seeds)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(table), initial=len(table) - len(todo), unit="sample", desc="calibrate",
+                   dynamic_ncols=True)
+    t0 = time.perf_counter()
+    stream = _run_local(tasks, workers) if executor == "local" else _run_ray(tasks, workers, ray_address)
+    import pandas as pd
+
+    n_done = 0
+    try:
+        for rows in stream:
+            first = rows[0]["sample"] if rows else 0
+            name = f"part-{'a' if first < 0 else 's'}{abs(first):07d}-{os.getpid()}-{time.time_ns()}.parquet"
+            _write_parquet_atomic(pd.DataFrame(rows), out / "parts" / name)
+            k = len({r["sample"] for r in rows})
+            n_done += k
+            if bar is not None:
+                bar.update(k)
+    finally:
+        if bar is not None:
+            bar.close()
+        close = getattr(stream, "close", None)
+        if close:
+            close()
+    seconds = time.perf_counter() - t0
+    result = {"dir": str(out), "simulated": n_done, "skipped": len(table) - len(todo),
+              "seconds": seconds, "samples_per_minute": (60.0 * n_done / seconds) if n_done and seconds > 0 else float("nan"),
+              "workers": workers, "executor": executor}
+    if finish:
+        from .fit import finish as _finish
+        result.update(_finish(config, out))
+    return result

@@ -1,0 +1,83 @@
+"""``socialdrive calibrate``: sweep driver parameters, classify behaviour by SLE, write presets.
+
+    socialdrive calibrate --scenario merge --samples 1000 --seeds 3 --sampler lhs --workers 2 --out runs/cal-merge
+
+writes ``DIR/sweep.parquet``, ``DIR/presets.json``, ``DIR/figures/`` and ``DIR/summary.md``
+(``calibration.sweep``). Running the same command again resumes; a DIR from a different
+configuration is refused.
+"""
+from __future__ import annotations
+
+import json
+
+
+def add_arguments(parser):
+    from calibration.protocol import BACKENDS, STATISTICS, Protocol
+    from calibration.space import SAMPLERS
+    from calibration.sweep import EXECUTORS
+
+    d = Protocol()
+    parser.add_argument("--scenario", required=True, choices=("merge", "exit"), help="road scenario")
+    parser.add_argument("--samples", type=int, default=1000, help="parameter sets to sample (default 1000)")
+    parser.add_argument("--seeds", type=int, default=3, help="episodes (seeds) per sample (default 3)")
+    parser.add_argument("--sampler", default="lhs", choices=SAMPLERS, help="sampler (default lhs)")
+    parser.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    parser.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
+    parser.add_argument("--out", required=True, help="output directory (resumed when it holds this sweep)")
+    parser.add_argument("--executor", default="local", choices=EXECUTORS, help="local process pool or Ray")
+    parser.add_argument("--ray-address", default=None, help="address of a running Ray cluster (default: start a local one)")
+    parser.add_argument("--backend", default=d.backend, choices=BACKENDS, help=f"simulator (default {d.backend})")
+    parser.add_argument("--space", default=None, metavar="FILE.toml",
+                        help="parameter space: [ranges] field = [low, high], [fixed] field = value")
+    parser.add_argument("--range", action="append", default=[], metavar="FIELD=LOW:HIGH",
+                        help="vary a field over [LOW, HIGH] (repeatable; overrides --space)")
+    parser.add_argument("--fix", action="append", default=[], metavar="FIELD=VALUE",
+                        help="hold a field at VALUE (repeatable; overrides --space)")
+    parser.add_argument("--probes", type=int, default=d.n_probes, help=f"probe HVs carrying the sample (default {d.n_probes})")
+    parser.add_argument("--n-hvs", type=int, default=d.n_hvs, help=f"HVs on the road (default {d.n_hvs})")
+    parser.add_argument("--duration", type=float, default=d.duration, help=f"seconds per episode (default {d.duration:g})")
+    parser.add_argument("--policy-frequency", type=float, default=d.policy_frequency,
+                        help=f"recorded frames per second (default {d.policy_frequency:g})")
+    parser.add_argument("--radius", type=float, default=d.radius, help=f"traffic-graph radius in m (default {d.radius:g})")
+    parser.add_argument("--statistic", default=d.statistic, choices=STATISTICS, help=f"SLE per probe (default {d.statistic})")
+    parser.add_argument("--chunk", type=int, default=None, help="samples per task (default: 8 fast, 1 highway)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+
+
+def build_config(args):
+    from calibration.protocol import Protocol
+    from calibration.space import ParameterSpace
+    from calibration.sweep import SweepConfig
+
+    space = ParameterSpace.from_toml(args.space) if args.space else ParameterSpace.default()
+    space = space.with_flags(ranges=args.range, fixed=args.fix)
+    protocol = Protocol(scenario=args.scenario, n_hvs=args.n_hvs, n_probes=args.probes, duration=args.duration,
+                        policy_frequency=args.policy_frequency, radius=args.radius, statistic=args.statistic,
+                        backend=args.backend)
+    return SweepConfig(space=space, protocol=protocol, samples=args.samples, seeds=args.seeds,
+                       sampler=args.sampler, seed=args.seed)
+
+
+def run(args) -> int:
+    from calibration.sweep import run_sweep
+
+    if args.samples is None or args.samples <= 0:
+        raise ValueError(f"--samples {args.samples} must be a positive integer (>= 1)")
+    config = build_config(args)
+    result = run_sweep(config, args.out, workers=args.workers, executor=args.executor,
+                       ray_address=args.ray_address, chunk=args.chunk, progress=not args.no_progress)
+    if args.json:
+        print(json.dumps({k: result[k] for k in ("dir", "simulated", "skipped", "seconds", "samples_per_minute",
+                                                 "workers", "executor", "class_counts", "validation")},
+                         default=float))
+        return 0
+    print(f"{result['dir']}: {result['simulated']} samples simulated, {result['skipped']} resumed, "
+          f"{result['seconds']:.1f} s ({result['samples_per_minute']:.0f} samples/min with {args.workers} "
+          f"{args.executor} worker(s))")
+    counts = result["class_counts"]
+    print("classes: " + ", ".join(f"{n} {counts[n]}" for n in counts))
+    for name, v in result["validation"].items():
+        print(f"calibrated {name}: SLE_l {v['sle_l']:.4g}, SLE_o {v['sle_o']:.4g}, score {v['score']:.3f} -> {v['behavior']}")
+    print(f"wrote {result['dir']}/presets.json, sweep.parquet, figures/, summary.md")
+    return 0
