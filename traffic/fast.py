@@ -153,6 +153,9 @@ class FastSimulator:
         self.width = np.r_[np.full(N, VEHICLE_WIDTH), np.full(M, OBSTACLE_WIDTH)]
         self.diagonal = np.hypot(self.length, self.width)
         self.is_vehicle = np.r_[np.ones(N, bool), np.zeros(M, bool)]
+        self._cols = np.arange(self.n_total)
+        # Where the auxiliary lane exists (``ScenarioNetwork.aux_range``).
+        self.aux_range = (L.ramp_start, L.aux_end) if L.scenario == "merge" else (L.aux_start, L.ramp_end)
 
     # -- episodes -----------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> TrafficState:
@@ -171,13 +174,17 @@ class FastSimulator:
         self.target_speed = f(np.nan)
         self.impact_x, self.impact_y = f(), f()
         self.impact = np.zeros((B, Nt), dtype=bool)
-        self.params = {name: np.zeros((B, N)) for name in FIELD_RANGES}
+        # Per object; the obstacle columns carry the AV parameters, as highway-env's vehicles
+        # predict any entity without parameters with them (it only ever has speed 0).
+        self.params = {name: np.zeros((B, Nt)) for name in FIELD_RANGES}
         self.acc_max = np.zeros((B, N))
         self.time = np.zeros(B)
         self.steps = np.zeros(B, dtype=np.int64)
         self.episode = np.zeros(B, dtype=np.int64)
         self.mission_done = np.zeros(B, dtype=bool)
         self.mission_time = np.full(B, np.nan)
+        self._bb = np.repeat(np.arange(B), N)
+        self._ii = np.tile(np.arange(N), B)
         T = self.max_steps + 1
         self._frames = {k: np.zeros((T, B, N)) for k in ("x", "y", "vx", "vy", "heading")}
         self._frames["lane"] = np.zeros((T, B, N), dtype=np.int64)
@@ -211,14 +218,15 @@ class FastSimulator:
         if M:
             self.x[b, N:], self.y[b, N:] = self.obstacles[:, 0], self.obstacles[:, 1]
             self.speed[b, N:] = 0.0
-            self.lane[b, N:] = self.target[b, N:] = self._closest_lane(self.x[b, N:], self.y[b, N:])
+            self.lane[b, N:] = self.target[b, N:] = self._lane_number(self.x[b, N:], self.y[b, N:])
             self.present[b, N:] = True
         # IDMVehicle timer: (x + y) pi mod LANE_CHANGE_DELAY, from the starting position.
+        self.timer[b] = 0.0
         self.timer[b, :N] = np.mod((ic.x + lane_y) * np.pi, LANE_CHANGE_DELAY)
-        all_params = [self.av_params] * self.n_avs + list(hv_params)
+        all_params = [self.av_params] * self.n_avs + list(hv_params) + [self.av_params] * M
         for name in FIELD_RANGES:
             self.params[name][b] = [getattr(p, name) for p in all_params]
-        self.acc_max[b] = np.maximum(ACC_MAX, self.params["max_accel"][b])
+        self.acc_max[b] = np.maximum(ACC_MAX, self.params["max_accel"][b, :N])
         # MDPVehicle: target speed = the allowed speed closest to the initial speed.
         ts = np.full(N, np.nan)
         ts[self.is_av] = TARGET_SPEEDS[_speed_to_index(ic.speed[self.is_av])]
@@ -230,64 +238,67 @@ class FastSimulator:
         self.mission_time[b] = np.nan
 
     # -- lanes and neighbours -----------------------------------------------------------------
-    def _closest_lane(self, x, y):
-        """highway-env's ``get_closest_lane_index`` on straight lanes: argmin over lanes of
-        |lateral| + distance beyond the lane's ends (the heading term is the same for all)."""
-        x = np.asarray(x)[..., None]
-        y = np.asarray(y)[..., None]
-        d = (np.abs(y - self.lane_y) + np.maximum(x - self.lane_x1, 0.0)
-             + np.maximum(self.lane_x0 - x, 0.0))
-        return np.argmin(d, axis=-1)
+    def _lane_number(self, x, y):
+        """The scenario lane of a position (``ScenarioNetwork.number_of``): the nearest lane
+        centre, the auxiliary lane only within 5 m of its extent (else the rightmost main lane)."""
+        L = self.layout
+        n = np.clip(np.round(np.asarray(y) / L.lane_width), 0, L.lanes).astype(np.int64)
+        lo, hi = self.aux_range
+        off_aux = (n == L.lanes) & ~((x >= lo - 5.0) & (x <= hi + 5.0))
+        return np.where(off_aux, L.lanes - 1, n)
 
     def _membership(self):
-        """(B, L, Nt) whether each object is on each lane for neighbour search (``on_lane`` with
-        margin 1 m; longitudinally within the lane's extent, highway-env's +-VEHICLE_LENGTH)."""
-        y = self.y[:, None, :]
-        x = self.x[:, None, :]
+        """(B, L, Nt) whether each object counts as on each lane for neighbour search:
+        ``|y - lane y| <= w/2 + 1 m`` (highway-env's ``on_lane`` margin), present objects only."""
         half = self.layout.lane_width / 2.0 + ON_LANE_MARGIN
-        on = np.abs(y - self.lane_y[None, :, None]) <= half
-        on &= (x >= self.lane_x0[None, :, None] - VEHICLE_LENGTH) & (x < self.lane_x1[None, :, None] + VEHICLE_LENGTH)
+        on = np.abs(self.y[:, None, :] - self.lane_y[None, :, None]) <= half
         on &= self.present[:, None, :]
         return on
 
     def _neighbours(self, on, b, i, q):
-        """Leader and follower of vehicle ``i`` of slot ``b`` on lane ``q`` (flat index arrays of
-        one length): column indices, -1 for none (``Road.neighbour_vehicles``)."""
+        """Leader (nearest with x >= x_i) and follower (nearest with x < x_i) of vehicle ``i`` of
+        slot ``b`` on lane ``q`` (flat index arrays of one length): columns, -1 for none."""
         mask = on[b, q]                                   # (M, Nt)
-        ds = self.x[b] - self.x[b, i][:, None]            # s_v - s along the (straight) lane
-        cols = np.arange(self.n_total)
-        mask = mask & (cols[None, :] != i[:, None])
+        ds = self.x[b] - self.x[b, i][:, None]
+        mask = mask & (self._cols[None, :] != i[:, None])
         ahead = mask & (ds >= 0.0)
         behind = mask & (ds < 0.0)
-        d_front = np.where(ahead, ds, np.inf)
-        d_rear = np.where(behind, ds, -np.inf)
-        front = np.argmin(d_front, axis=1)
-        rear = np.argmax(d_rear, axis=1)
+        front = np.argmin(np.where(ahead, ds, np.inf), axis=1)
+        rear = np.argmax(np.where(behind, ds, -np.inf), axis=1)
         front = np.where(ahead.any(axis=1), front, -1)
         rear = np.where(behind.any(axis=1), rear, -1)
         return front, rear
 
+    def _is_side_lane(self, lane, x, side):
+        """Whether ``lane + side`` is a side lane of the section the vehicle is in
+        (``RoadNetwork.side_lanes`` of its lane index; every such lane is reachable): main
+        lanes among themselves everywhere, the auxiliary lane beside the rightmost main lane in
+        the section ``aux_start <= x <= aux_end`` only."""
+        L = self.layout
+        cand = lane + side
+        in_bc = (x >= L.aux_start) & (x <= L.aux_end)
+        aux_in_bc = (x >= L.aux_start) if L.scenario == "merge" else (x <= L.aux_end)
+        main = lane < L.lanes
+        ok_main = main & (cand >= 0) & ((cand < L.lanes) | ((cand == L.lanes) & in_bc))
+        ok_aux = (lane == L.lanes) & aux_in_bc & (side == -1)
+        return ok_main | ok_aux
+
     def _param_rows(self, b, i) -> DriverParamArrays:
         return DriverParamArrays(**{name: self.params[name][b, i] for name in FIELD_RANGES})
 
-    def _idm(self, b, ego, front, params: DriverParamArrays | None = None):
-        """IDM acceleration of vehicle ``ego`` (with its own parameters unless ``params``) toward
-        ``front`` (-1: free road). ``ego`` -1 or an obstacle gives 0 (highway-env: not a vehicle)."""
+    def _idm(self, b, ego, front):
+        """IDM acceleration of ``ego`` with its own parameters toward ``front`` (-1: free road),
+        as ``highway_vehicles.idm_of``: bumper-to-bumper gap (centre distance minus half of each
+        length), approach rate = speed difference. No ego (-1) gives 0."""
         valid = ego >= 0
         e = np.where(valid, ego, 0)
-        is_veh = valid & self.is_vehicle[e]
-        e_veh = np.where(is_veh, e, 0)
         has = front >= 0
         fr = np.where(has, front, 0)
         v_e = self.speed[b, e]
-        h_e = self.heading[b, e]
         gap = np.where(has, self.x[b, fr] - self.x[b, e] - 0.5 * (self.length[e] + self.length[fr]), np.inf)
-        # Approach rate projected on the ego's direction: (v_e - v_f) . d_e (highway-env's desired_gap).
-        approach = np.where(has, v_e - self.speed[b, fr] * np.cos(self.heading[b, fr] - h_e), 0.0)
-        if params is None:
-            params = self._param_rows(b, e_veh)
-        acc = drivers.idm_acceleration(params, v_e, gap, approach)
-        return np.where(is_veh, acc, 0.0)
+        approach = np.where(has, v_e - self.speed[b, fr], 0.0)
+        acc = drivers.idm_acceleration(self._param_rows(b, e), v_e, gap, approach)
+        return np.where(valid, acc, 0.0)
 
     # -- stepping -----------------------------------------------------------------------------
     def _check_actions(self, actions):
@@ -343,9 +354,34 @@ class FastSimulator:
         return state, StepInfo(terminated=terminated, truncated=truncated, final_state=final_state,
                                episode_metrics=metrics, trajectories=trajectories if self.record else [])
 
+    def _target_section(self, target, x):
+        """(x0, x1, lanes) of the road section holding each target lane, as highway-env's
+        ``follow_road`` advances it (to the next section once ``x > x1 - VEHICLE_LENGTH / 2``)."""
+        L = self.layout
+        lead = x + VEHICLE_LENGTH / 2.0
+        aux = target == L.aux_lane
+        if L.scenario == "merge":
+            first_end = L.aux_start
+            first_x0 = np.where(aux, L.ramp_start, 0.0)
+            first_n = np.where(aux, 1, L.lanes)
+            third_x0, third_x1, third_n = L.aux_end, L.length, L.lanes
+        else:
+            first_end, first_x0, first_n = L.aux_start, 0.0, L.lanes
+            third_x0 = L.aux_end
+            third_x1 = np.where(aux, L.ramp_end, L.length)
+            third_n = np.where(aux, 1, L.lanes)
+        in_first = lead <= first_end
+        in_second = ~in_first & (lead <= L.aux_end)
+        x0 = np.where(in_first, first_x0, np.where(in_second, L.aux_start, third_x0))
+        x1 = np.where(in_first, first_end, np.where(in_second, L.aux_end, third_x1))
+        n = np.where(in_first, first_n, np.where(in_second, L.lanes + 1, third_n))
+        return x0, x1, n
+
     def _meta_actions(self, actions) -> None:
         """``MDPVehicle.act`` of each AV: FASTER/SLOWER move the speed index of the current
-        speed by one; LANE_LEFT/RIGHT move the target lane by one when reachable."""
+        speed by one; LANE_LEFT/RIGHT move the target lane by one within its road section when
+        the new lane is reachable (a non-mission AV's move into the auxiliary lane is ignored)."""
+        L = self.layout
         av = np.nonzero(self.is_av)[0]
         spd = self.speed[:, av]
         idx = _speed_to_index(spd)
@@ -353,34 +389,40 @@ class FastSimulator:
         new_idx = np.clip(np.where(faster, idx + 1, idx - 1), 0, len(TARGET_SPEEDS) - 1)
         ts = self.target_speed[:, av]
         self.target_speed[:, av] = np.where(faster | slower, TARGET_SPEEDS[new_idx], ts)
-        tgt = self.target[:, av]
+        x, y = self.x[:, av], self.y[:, av]
+        tgt = self._follow_road(self.target[:, av], x)
         step = np.where(actions == LANE_LEFT, -1, np.where(actions == LANE_RIGHT, 1, 0))
-        top = np.where(self.is_mission[av], self.layout.lanes, self.layout.lanes - 1)  # aux for the mission AV only
-        cand = np.clip(tgt + step, 0, top[None, :])
-        ok = (step != 0) & self._reachable(self.x[:, av], self.y[:, av], cand)
-        ok &= ~self.crashed[:, av] & self.present[:, av]
+        x0, x1, n_sec = self._target_section(tgt, x)
+        # Lane ids within the section: the single-lane ramps have id 0, other lanes their number.
+        single = n_sec == 1
+        cand = np.where(single, tgt, np.clip(tgt + step, 0, n_sec - 1))
+        allowed = (cand != L.aux_lane) | single | self.is_mission[av][None, :]
+        reachable = ((np.abs(y - self.lane_y[cand]) <= 2.0 * L.lane_width)
+                     & (x - x0 >= 0.0) & (x - x0 < x1 - x0 + VEHICLE_LENGTH))
+        ok = (step != 0) & allowed & reachable
         self.target[:, av] = np.where(ok, cand, tgt)
 
-    def _reachable(self, x, y, lane):
-        """``AbstractLane.is_reachable_from``: |lateral| <= 2 w and 0 <= s < length + 5."""
-        w = self.layout.lane_width
-        return ((np.abs(y - self.lane_y[lane]) <= 2.0 * w)
-                & (x - self.lane_x0[lane] >= 0.0) & (x - self.lane_x0[lane] < self.lane_x1[lane] - self.lane_x0[lane] + VEHICLE_LENGTH))
+    def _follow_road(self, target, x):
+        """``ControlledVehicle.follow_road``: the merge lane's continuation past its end is the
+        rightmost main lane (the only lane after node c); every other lane keeps its number."""
+        L = self.layout
+        if L.scenario == "merge":
+            return np.where((target == L.aux_lane) & (x > L.aux_end - VEHICLE_LENGTH / 2.0), L.lanes - 1, target)
+        return target
 
     def _act(self, autopilot: bool) -> None:
+        """``Road.act``: every vehicle's decisions (lane-change policy, steering, acceleration)."""
         B, N = self.num_envs, self.n_vehicles
         on = self._membership()
-        bb = np.repeat(np.arange(B), N)
-        ii = np.tile(np.arange(N), B)
+        bb, ii = self._bb, self._ii
         lane = self.lane[:, :N]
         alive = self.present[:, :N] & ~self.crashed[:, :N]
-        hv = ~self.is_av[None, :] & alive
+        self.target[:, :N] = np.where(alive, self._follow_road(self.target[:, :N], self.x[:, :N]), self.target[:, :N])
         front_cur, rear_cur = self._neighbours(on, bb, ii, lane.ravel())
         front_cur, rear_cur = front_cur.reshape(B, N), rear_cur.reshape(B, N)
-        self._lane_change_policy(on, hv, front_cur, rear_cur)
+        self._lane_change_policy(on, alive, front_cur, autopilot)
         target = self.target[:, :N]
-        lane_y = self.lane_y[target]
-        steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N], lane_y)
+        steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N], self.lane_y[target])
         # Longitudinal: IDM toward the current lane's leader, and the target lane's while changing.
         acc = self._idm(bb, ii, front_cur.ravel()).reshape(B, N)
         changing = target != lane
@@ -395,99 +437,103 @@ class FastSimulator:
         self._steering = steering
         self._acceleration = acc
 
-    def _lane_change_policy(self, on, hv, front_cur, rear_cur) -> None:
-        """``IDMVehicle.change_lane_policy`` of every HV (and the mission HV's route)."""
+    def _goal_direction(self, lane):
+        """+1 / -1: the side the mission vehicle must move to; 0 on its goal lane."""
+        L = self.layout
+        if L.scenario == "merge":
+            return np.where(lane == L.aux_lane, -1, 0)
+        return np.where(lane < L.aux_lane, 1, 0)
+
+    def _lane_change_policy(self, on, alive, front_cur, autopilot: bool) -> None:
+        """``DriverVehicle.change_lane_policy`` of every HV and the autopilot mission AV's route."""
         B, N = self.num_envs, self.n_vehicles
-        lane, target = self.lane[:, :N], self.target[:, :N]
-        changing = hv & (lane != target)
-        old_target = target.copy()
-        # MOBIL decisions first (they read positions and speeds only, so their order does not
-        # matter); the abort rule below sees the new targets of vehicles earlier in the list.
-        due = hv & ~changing & (self.timer[:, :N] > LANE_CHANGE_DELAY)
+        L = self.layout
+        lane, x = self.lane[:, :N], self.x[:, :N]
+        old_target = self.target[:, :N].copy()
+        new_target = old_target.copy()
+        deciders = alive & ~self.is_av[None, :]
+        mission_av = self.is_av & self.is_mission
+        if autopilot and mission_av.any():
+            deciders |= alive & mission_av[None, :]
+        changing = deciders & (lane != old_target) & ~self.is_av[None, :]
+        due = deciders & (lane == old_target) & (self.timer[:, :N] > LANE_CHANGE_DELAY)
         self.timer[:, :N] = np.where(due, 0.0, self.timer[:, :N])
         moving = np.abs(self.speed[:, :N]) >= 1.0
-        new_target = target.copy()
         if due.any():
-            mission_col = self.mission_index if self.config["mission"] == "HV" else -1
+            direction = np.where(self.is_mission[None, :], self._goal_direction(lane), 0)
+            route = due & (direction != 0)
+            mobil = due & (direction == 0) & ~self.is_av[None, :]
             for side in (-1, 1):  # left, then right: a later acceptance overrides (highway-env)
+                side_ok = self._is_side_lane(lane, x, side) & moving
                 cand_lane = lane + side
-                ok = due & moving & (cand_lane >= 0) & (cand_lane <= self.layout.lanes - 1) & (lane <= self.layout.lanes - 1)
-                if mission_col >= 0:
-                    ok[:, mission_col] = False
+                # Only the mission vehicle may change into the auxiliary lane.
+                side_ok &= (cand_lane != L.aux_lane) | self.is_mission[None, :]
+                ok = mobil & side_ok
                 if ok.any():
                     cb, ci = np.nonzero(ok)
-                    accept = self._mobil(on, cb, ci, cand_lane[cb, ci], front_cur[cb, ci], rear_cur[cb, ci])
+                    accept = self._mobil(on, cb, ci, cand_lane[cb, ci], front_cur[cb, ci])
                     new_target[cb[accept], ci[accept]] = cand_lane[cb[accept], ci[accept]]
-            if mission_col >= 0:
-                self._mission_route(on, due[:, mission_col], front_cur, rear_cur, new_target)
-        # Abort rule (changes already in progress).
+                ok = route & side_ok & (direction == side)
+                if ok.any():
+                    cb, ci = np.nonzero(ok)
+                    accept = self._route_accepts(on, cb, ci, cand_lane[cb, ci])
+                    new_target[cb[accept], ci[accept]] = cand_lane[cb[accept], ci[accept]]
         if changing.any():
-            cb, ci = np.nonzero(changing)
-            tgt = target[cb, ci]
-            # Other vehicles' targets as highway-env's sequential loop sees them: updated for
-            # vehicles before i in the list, previous for those after.
-            cols = np.arange(N)
-            before = cols[None, :] < ci[:, None]
-            others_t = np.where(before, new_target[cb], old_target[cb])
-            others_l = lane[cb]
-            rival = (others_t == tgt[:, None]) & (others_l != tgt[:, None]) & (cols[None, :] != ci[:, None])
-            rival &= self.present[cb, :N] & ~self.crashed[cb, :N]
-            d = self.x[cb, :N] - self.x[cb, ci][:, None]
-            params = self._param_rows(cb, ci)
-            v_i = self.speed[cb, ci][:, None]
-            approach = v_i - self.speed[cb, :N] * np.cos(self.heading[cb, :N] - self.heading[cb, ci][:, None])
-            pr = DriverParamArrays(**{k: getattr(params, k)[:, None] for k in FIELD_RANGES})
-            d_star = drivers.desired_gap(pr, v_i, approach) + VEHICLE_LENGTH
-            abort = (rival & (d > 0) & (d < d_star)).any(axis=1)
-            new_target[cb[abort], ci[abort]] = lane[cb[abort], ci[abort]]
+            self._abort(changing, lane, old_target, new_target)
         self.target[:, :N] = new_target
 
-    def _mobil(self, on, b, i, cand, front_cur, rear_cur):
-        """MOBIL for candidate changes of vehicles (b, i) into lanes ``cand``; every acceleration
-        is the IDM of that vehicle with its own parameters; a missing follower contributes 0."""
-        new_pre, new_fol = self._neighbours(on, b, i, cand)
-        ego = i
-        a_n = self._idm(b, new_fol, new_pre)
-        a_n_new = self._idm(b, new_fol, np.where(new_fol >= 0, ego, -1))
-        a_ego = self._idm(b, ego, front_cur)
-        a_ego_new = self._idm(b, ego, new_pre)
-        a_o = self._idm(b, rear_cur, np.where(rear_cur >= 0, ego, -1))
-        a_o_new = self._idm(b, rear_cur, front_cur)
-        return np.asarray(drivers.mobil_accepts(self._param_rows(b, i), a_ego, a_ego_new, a_n, a_n_new,
-                                                a_o, a_o_new), dtype=bool)
+    def _abort(self, changing, lane, old_target, new_target) -> None:
+        """Abort a change in progress when another vehicle changing into the same lane is ahead
+        within ``0 < d < d* + length`` (highway-env's rule). highway-env decides vehicle after
+        vehicle, so vehicle i sees the decisions of the vehicles before it in the list: iterate
+        to the fixed point of that (acyclic) dependence."""
+        N = self.n_vehicles
+        cb, ci = np.nonzero(changing)
+        tgt = old_target[cb, ci]
+        before = self._cols[None, :N] < ci[:, None]
+        d = self.x[cb, :N] - self.x[cb, ci][:, None]
+        v_i = self.speed[cb, ci][:, None]
+        p = self._param_rows(cb[:, None], ci[:, None])
+        d_star = drivers.desired_gap(p, v_i, v_i - self.speed[cb, :N]) + VEHICLE_LENGTH
+        close = (d > 0) & (d < d_star) & self.present[cb, :N] & (self._cols[None, :N] != ci[:, None])
+        close &= lane[cb] != tgt[:, None]
+        abort = np.zeros(len(cb), dtype=bool)
+        decided = new_target.copy()
+        for _ in range(N):
+            seen = np.where(before, decided[cb], old_target[cb])
+            new_abort = (close & (seen == tgt[:, None])).any(axis=1)
+            if np.array_equal(new_abort, abort):
+                break
+            abort = new_abort
+            decided = new_target.copy()
+            decided[cb[abort], ci[abort]] = lane[cb[abort], ci[abort]]
+        new_target[cb[abort], ci[abort]] = lane[cb[abort], ci[abort]]
 
-    def _mission_route(self, on, due, front_cur, rear_cur, new_target) -> None:
-        """The mission HV's lateral rule: toward its goal lane only, when the new follower and
-        itself need not brake harder than b_safe (no incentive term)."""
-        L = self.layout
-        m = self.mission_index
-        lane = self.lane[:, m]
-        x = self.x[:, m]
-        alive = self.present[:, m] & ~self.crashed[:, m]
-        in_window = (x >= L.aux_start) & (x <= L.aux_end)
-        if L.scenario == "merge":
-            goal_side = np.where((lane == L.aux_lane) & in_window, -1, 0)
-        else:
-            goal_side = np.where(lane < L.lanes - 1, 1, np.where((lane == L.lanes - 1) & in_window, 1, 0))
-        want = due & alive & (goal_side != 0) & ~self.mission_done & (np.abs(self.speed[:, m]) >= 1.0)
-        if not want.any():
-            return
-        cb = np.nonzero(want)[0]
-        ci = np.full(len(cb), m)
-        cand = lane[cb] + goal_side[cb]
-        new_pre, new_fol = self._neighbours(on, cb, ci, cand)
-        a_n_new = self._idm(cb, new_fol, np.where(new_fol >= 0, ci, -1))
-        a_ego_new = self._idm(cb, ci, new_pre)
-        b_safe = self.params["safe_braking"][cb, m]
-        accept = (a_n_new > -b_safe) & (a_ego_new > -b_safe)
-        new_target[cb[accept], m] = cand[accept]
+    def _mobil(self, on, b, i, cand, front_cur):
+        """MOBIL (``traffic.drivers.mobil_accepts``) for changes of vehicles (b, i) into lanes
+        ``cand``; each acceleration is the IDM of that vehicle with its own parameters and a
+        missing follower contributes 0 (``DriverVehicle.mobil``)."""
+        new_pre, new_fol = self._neighbours(on, b, i, cand)
+        _, old_fol = self._neighbours(on, b, i, self.lane[b, i])
+        return np.asarray(drivers.mobil_accepts(
+            self._param_rows(b, i),
+            a_ego=self._idm(b, i, front_cur), a_ego_new=self._idm(b, i, new_pre),
+            a_new_follower=self._idm(b, new_fol, new_pre), a_new_follower_new=self._idm(b, new_fol, i),
+            a_old_follower=self._idm(b, old_fol, i), a_old_follower_new=self._idm(b, old_fol, front_cur)), dtype=bool)
+
+    def _route_accepts(self, on, b, i, cand):
+        """The mission vehicle's route rule: new follower ``a'_n > -b_safe`` and itself
+        ``a'_ego > -b_safe`` in the lane toward its goal (``LaneMixin.route_accepts``)."""
+        new_pre, new_fol = self._neighbours(on, b, i, cand)
+        b_safe = self.params["safe_braking"][b, i]
+        return (self._idm(b, new_fol, i) > -b_safe) & (self._idm(b, i, new_pre) > -b_safe)
 
     def _integrate(self) -> None:
         """``IDMVehicle.step`` / ``Vehicle.step`` of every present vehicle; then its lane."""
         N = self.n_vehicles
         moving = self.present[:, :N]
         x, y, h, v = (a[:, :N].copy() for a in (self.x, self.y, self.heading, self.speed))
-        self.timer[:, :N] += np.where(~self.is_av[None, :], self.sim_dt, 0.0)
+        self.timer[:, :N] += self.sim_dt
         K.bicycle_step(x, y, h, v, self._steering, self._acceleration, self.crashed[:, :N], self.sim_dt)
         # Pending impacts (from the previous collision check) move the vehicle and crash it.
         imp = self.impact[:, :N]
@@ -497,7 +543,7 @@ class FastSimulator:
         self.impact[:, :N] = False
         for arr, new in ((self.x, x), (self.y, y), (self.heading, h), (self.speed, v)):
             arr[:, :N] = np.where(moving, new, arr[:, :N])
-        self.lane[:, :N] = np.where(moving, self._closest_lane(self.x[:, :N], self.y[:, :N]), self.lane[:, :N])
+        self.lane[:, :N] = np.where(moving, self._lane_number(self.x[:, :N], self.y[:, :N]), self.lane[:, :N])
         # Leaving the road: past the main road's end, or past the end of the exit ramp.
         L = self.layout
         on_ramp = self.lane[:, :N] == L.aux_lane
@@ -538,9 +584,10 @@ class FastSimulator:
             rows_v = np.concatenate([a, c[~obstacle]])
             rows_tx = np.concatenate([share * tx, -0.5 * tx[~obstacle]])
             rows_ty = np.concatenate([share * ty, -0.5 * ty[~obstacle]])
-            # Processing position of each write in highway-env's loop: pair (i, j) is handled
-            # while iterating i, in order of j (objects after all vehicles).
-            rank = np.concatenate([a * Nt + c, (a * Nt + c)[~obstacle]])
+            # Order of the writes in ScenarioRoad.step: vehicle pairs (i, j) row by row, then each
+            # object against the vehicles in order; the last write of a vehicle's impact wins.
+            pair_rank = np.where(obstacle, Nt * Nt + (c - N) * N + a, a * Nt + c)
+            rank = np.concatenate([pair_rank, pair_rank[~obstacle]])
             o = np.argsort(rank, kind="stable")
             self.impact_x[rows_b[o], rows_v[o]] = rows_tx[o]
             self.impact_y[rows_b[o], rows_v[o]] = rows_ty[o]
