@@ -44,13 +44,15 @@ Semantics both backends implement (the highway backend, ``traffic.envs``, is the
   IDM acceleration of that vehicle with its own parameters (AVs: the moderate preset), and a
   missing follower contributes 0. A change in progress is aborted when another vehicle changing
   into the same target lane is ahead with ``0 < centre distance < d* + length``.
-  Non-mission HVs never consider the auxiliary lane.
+  Non-mission HVs never consider the auxiliary lane. Approach rate = speed difference.
 - Mission vehicle (an HV): longitudinally an IDM driver with its DriverParams; laterally it
   follows its route: while not on its goal lane (merge: the rightmost main lane, reached from the
   ramp; exit: rightmost main lane, then the auxiliary lane within ``aux_start..aux_end``) it
   considers only the side lane toward the goal and changes when both safety criteria hold:
-  new follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe`` (no incentive term); it never
-  moves away from the goal. Once the merge succeeded it drives as a normal HV.
+  new follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe`` (no incentive term), also when
+  stopped (a merging vehicle halted at the lane end takes a gap once one opens); it never moves
+  away from the goal (after merging it never re-enters the auxiliary lane; on the exit lane it
+  stays). Once the merge succeeded it drives as a normal HV.
 - AVs: highway-env ``MDPVehicle`` semantics (target speeds 20, 25, 30 m/s; speed control
   ``(v_target - v)/0.6 s``; lateral controller of ``ControlledVehicle``). Without actions they
   drive the autopilot: IDM with the moderate preset, no lane changes. A non-mission AV's

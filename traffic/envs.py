@@ -1,0 +1,509 @@
+"""The scenarios on highway-env (the reference backend): ``socialdrive/merge-v0``, ``socialdrive/exit-v0``.
+
+``make_env(scenario, behavior, n_avs=4, n_hvs=18, seed=None, **config)`` builds one; the rules of
+the road, the drivers, the AVs and the mission are in the ``traffic.scenarios`` docstring.
+
+Differences from highway-env's single-agent envs, on purpose: rewards, terminations and infos are
+kept per AV (``info["agents_rewards"]``, ``info["agents_terminated"]``), a crash ends the episode
+only when it is the mission vehicle's or every AV has crashed, and a crashed vehicle brakes to a
+stop and stays on the road. The observation is cheap (per-AV relative kinematics from numpy, not
+highway-env's pandas ``Kinematics``); ``info["state"]`` carries the ``TrafficState`` (B = 1).
+
+>>> env = make_env("merge", "moderate", n_avs=1, n_hvs=3, seed=0, duration=2)
+>>> obs, info = env.reset(seed=0)
+>>> obs.shape  # (n_avs, N, features)
+(1, 4, 7)
+>>> obs, reward, terminated, truncated, info = env.step(None)  # AVs on autopilot
+>>> info["state"].time.tolist()
+[1.0]
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from highway_env.envs.common.abstract import AbstractEnv
+
+from .highway_road import build_road
+from .highway_vehicles import DriverVehicle, ScenarioAV
+from .params import DriverParams
+from .recording import Recorder
+from .scenarios import (SCENARIOS, RoadLayout, check_choice, default_layout, initial_conditions,
+                        resolve_behavior, resolve_seed)
+from .state import ACTIONS, TrafficState, episode_rng
+from .trajectory import Trajectory
+
+ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0"}
+ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
+#: Per-AV observation features, relative to the observing AV where it makes sense.
+OBS_FEATURES = ("present", "dx", "dy", "dvx", "dvy", "is_av", "is_mission")
+
+
+def _int_at_least(name: str, value, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float)) \
+            or not float(value).is_integer() or int(value) < low:
+        raise ValueError(f"{name}={value!r} must be an integer >= {low}")
+    return int(value)
+
+
+class ScenarioEnv(AbstractEnv):
+    """A mixed-traffic scenario on highway-env: HVs with per-vehicle DriverParams, AVs with
+    meta-actions, one mission vehicle. Subclasses set ``scenario``."""
+
+    scenario: str = "merge"
+    metadata = {"render_modes": ["human", "rgb_array"]}
+
+    @classmethod
+    def default_config(cls) -> dict:
+        road = default_layout(cls.scenario).to_dict()
+        road.pop("scenario")
+        road["spawn_speed"] = list(road["spawn_speed"])
+        return {
+            # traffic
+            "n_avs": 4,
+            "n_hvs": 18,
+            "mission": "HV",            # the mission vehicle: "HV" (vehicle n_avs) or "AV" (av_0)
+            "behavior": "moderate",     # preset name | "mixed" | DriverParams | list (one per HV)
+            "presets": None,            # name -> DriverParams (default: the paper's Table 3)
+            "seed": None,               # run seed used by reset() without a seed
+            # time
+            "simulation_frequency": 15,  # [Hz]
+            "policy_frequency": 1,       # [Hz]
+            "duration": 20.0,            # [s]
+            "end_on_mission_success": False,
+            # per-AV reward (the marl package computes its own social reward from the state)
+            "collision_reward": -1.0,
+            "high_speed_reward": 0.4,
+            "mission_reward": 1.0,
+            "reward_speed_range": [20.0, 30.0],
+            # road (RoadLayout)
+            **road,
+            # rendering (highway-env)
+            "screen_width": 1200,
+            "screen_height": 160,
+            "centering_position": [0.4, 0.5],
+            "scaling": 3.0,
+            "show_trajectories": False,
+            "render_agent": True,
+            "offscreen_rendering": None,
+            "manual_control": False,
+            "real_time_rendering": False,
+        }
+
+    def __init__(self, config: dict | None = None, render_mode: str | None = None):
+        self.run_seed: int | None = None
+        self.episode = -1
+        self.vehicles: list = []
+        self.mission_vehicle = None
+        self.mission_status = "running"
+        self.mission_time = float("nan")
+        self.episode_terminated = self.episode_truncated = False
+        self._frames: list | None = None
+        self._frame_every = 1
+        super().__init__(config=config, render_mode=render_mode)
+
+    # -- configuration ------------------------------------------------------------------------
+    def configure(self, config: dict | None) -> None:
+        config = dict(config or {})
+        unknown = set(config) - set(self.default_config())
+        if unknown:
+            raise ValueError(f"unknown {self.scenario} option(s) {', '.join(sorted(unknown))}; accepted: "
+                             f"{', '.join(self.default_config())}")
+        super().configure(config)
+        self._validate()
+
+    def _validate(self) -> None:
+        c = self.config
+        c["n_avs"] = _int_at_least("n_avs", c["n_avs"], 0)
+        c["n_hvs"] = _int_at_least("n_hvs", c["n_hvs"], 0)
+        check_choice("mission", c["mission"], ("HV", "AV"))
+        c["simulation_frequency"] = _int_at_least("simulation_frequency", c["simulation_frequency"], 1)
+        c["policy_frequency"] = _int_at_least("policy_frequency", c["policy_frequency"], 1)
+        if c["simulation_frequency"] % c["policy_frequency"]:
+            raise ValueError(f"simulation_frequency={c['simulation_frequency']} must be a multiple of "
+                             f"policy_frequency={c['policy_frequency']}")
+        try:
+            duration = float(c["duration"])
+        except (TypeError, ValueError):
+            duration = float("nan")
+        if not duration > 0 or not np.isfinite(duration):
+            raise ValueError(f"duration={c['duration']!r} must be a number of seconds > 0")
+        c["duration"] = duration
+        if c["presets"] is not None and (not isinstance(c["presets"], Mapping) or not all(
+                isinstance(p, DriverParams) for p in c["presets"].values())):
+            raise ValueError("presets must map preset names to DriverParams (see traffic.presets.load)")
+        if c["seed"] is not None:
+            resolve_seed(c["seed"])
+        road = {k: c[k] for k in ROAD_OPTIONS}
+        road["spawn_speed"] = tuple(road["spawn_speed"])
+        self.layout = default_layout(self.scenario, **road)
+        # Fail now, not at the first reset: bad behaviour names, a list of the wrong length, or more
+        # vehicles than the road holds.
+        probe = np.random.default_rng(0)
+        initial_conditions(self.layout, c["n_avs"], c["n_hvs"], probe, mission=c["mission"])
+        resolve_behavior(c["behavior"], c["n_hvs"], probe, c["presets"])
+        self.n_avs = c["n_avs"]
+        self.n_hvs = c["n_hvs"]
+        self.n_vehicles = self.n_avs + self.n_hvs
+
+    def define_spaces(self) -> None:
+        n = self.config["n_avs"] + self.config["n_hvs"]
+        self.action_type = None
+        self.observation_type = None
+        self.action_space = spaces.Tuple([spaces.Discrete(len(ACTIONS))] * self.config["n_avs"])
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.config["n_avs"], n, len(OBS_FEATURES)),
+                                            dtype=np.float32)
+
+    @property
+    def policy_dt(self) -> float:
+        return 1.0 / self.config["policy_frequency"]
+
+    # -- episodes -----------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start episode ``options["episode"]`` of run ``seed``. Without a seed: the next episode of
+        the current run (the config's ``seed``, else a fresh one). Episode k of seed S is the same
+        on every backend (``traffic.state.episode_rng(S, k)``)."""
+        options = dict(options or {})
+        unknown = set(options) - {"episode", "config"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {', '.join(sorted(unknown))}; accepted: episode, config")
+        gym.Env.reset(self, seed=seed)
+        if "config" in options:
+            self.configure(options["config"])
+        if seed is not None:
+            self.run_seed = resolve_seed(seed)
+            episode = options.get("episode", 0)
+        else:
+            if self.run_seed is None:
+                self.run_seed = resolve_seed(self.config["seed"])
+            episode = options.get("episode", self.episode + 1)
+        self.episode = _int_at_least("episode", episode, 0)
+        self.define_spaces()
+        self.time = self.steps = 0
+        self.done = False
+        self.mission_status = "running"
+        self.mission_time = float("nan")
+        self.episode_terminated = self.episode_truncated = False
+        self._rng = episode_rng(self.run_seed, self.episode)
+        self._reset()
+        state = self.traffic_state()
+        self.recorder = Recorder(dt=self.policy_dt, meta=self._meta())
+        self.recorder.add(state)
+        if self.viewer is not None:
+            self._set_observer()
+        obs = self._observe(state)
+        info = self._info(state, (0.0,) * self.n_avs, (False,) * self.n_avs)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def _reset(self) -> None:
+        self._make_road()
+        self._make_vehicles()
+
+    def _make_road(self) -> None:
+        self.road = build_road(self.layout, np_random=self._rng, record_history=self.config["show_trajectories"])
+
+    def _make_vehicles(self) -> None:
+        """Vehicles from ``initial_conditions`` then ``resolve_behavior`` on the episode's generator."""
+        c, lay = self.config, self.layout
+        ic = initial_conditions(lay, c["n_avs"], c["n_hvs"], self._rng, mission=c["mission"])
+        params = resolve_behavior(c["behavior"], c["n_hvs"], self._rng, c["presets"])
+        self.vehicles = []
+        for i in range(self.n_vehicles):
+            position = [float(ic.x[i]), float(ic.lane[i]) * lay.lane_width]
+            is_mission = bool(ic.is_mission[i])
+            goal = self.scenario if is_mission else None
+            if ic.kind[i] == "AV":
+                v = ScenarioAV(self.road, position, speed=float(ic.speed[i]), is_mission=is_mission, goal=goal)
+            else:
+                v = DriverVehicle(self.road, position, params[i - self.n_avs], speed=float(ic.speed[i]),
+                                  is_mission=is_mission, goal=goal)
+            v.index, v.present = i, True
+            self.road.vehicles.append(v)
+            self.vehicles.append(v)
+        self.controlled_vehicles = self.vehicles[:self.n_avs]
+        self.mission_vehicle = self.vehicles[ic.mission_index]
+        self.hv_params = params
+
+    def _meta(self) -> dict[str, Any]:
+        b = self.config["behavior"]
+        return {"scenario": self.scenario, "backend": "highway", "seed": self.run_seed, "episode": self.episode,
+                "behavior": b if isinstance(b, str) else "custom", "n_avs": self.n_avs, "n_hvs": self.n_hvs,
+                "mission": self.config["mission"]}
+
+    # -- stepping -----------------------------------------------------------------------------
+    def _check_action(self, action) -> tuple[int, ...] | None:
+        if action is None:
+            return None
+        if np.isscalar(action):
+            action = (action,)
+        action = tuple(np.asarray(action).reshape(-1).tolist())
+        if len(action) != self.n_avs:
+            raise ValueError(f"action must hold one meta-action per AV ({self.n_avs}), got {len(action)}")
+        for a in action:
+            if isinstance(a, bool) or not float(a).is_integer() or not 0 <= a < len(ACTIONS):
+                raise ValueError(f"action {a!r} is not a meta-action index 0..4 ({', '.join(ACTIONS)})")
+        return tuple(int(a) for a in action)
+
+    def step(self, action=None):
+        """Advance one policy step. ``action``: one meta-action index per AV (``traffic.state.ACTIONS``),
+        or ``None`` for the scripted IDM autopilot."""
+        if self.road is None:
+            raise RuntimeError("call reset() before step()")
+        if self.episode_terminated or self.episode_truncated:
+            raise RuntimeError("the episode has ended; call reset()")
+        actions = self._check_action(action)
+        for av in self.controlled_vehicles:
+            av.autopilot = actions is None
+        frames = self.config["simulation_frequency"] // self.config["policy_frequency"]
+        dt = 1.0 / self.config["simulation_frequency"]
+        for frame in range(frames):
+            if frame == 0 and actions is not None:
+                for av, a in zip(self.controlled_vehicles, actions):
+                    if av.present:
+                        av.act(ACTIONS[a])
+            self.road.act()
+            self.road.step(dt)
+            self.steps += 1
+            self._after_sub_step(self.steps * dt)
+            if self._frames is not None and self.steps % self._frame_every == 0:
+                self._frames.append(self.render())
+        self.time = self.steps * dt
+        state = self.traffic_state()
+        self.recorder.add(state)
+        rewards = self._agent_rewards(state)
+        agents_terminated = self._agents_terminated(state)
+        self.episode_terminated = bool(self._is_terminated())
+        self.episode_truncated = bool(self._is_truncated()) and not self.episode_terminated
+        obs = self._observe(state)
+        reward = self._reward(rewards)
+        info = self._info(state, rewards, agents_terminated)
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, self.episode_terminated, self.episode_truncated, info
+
+    def _after_sub_step(self, t: float) -> None:
+        """Vehicles past the end of their road leave; the mission resolves."""
+        lay, net = self.layout, self.road.network
+        left = False
+        for v in self.vehicles:
+            if not v.present:
+                continue
+            on_ramp = lay.scenario == "exit" and v.lane_number == net.n_main and v.position[0] > lay.aux_end
+            if v.position[0] > (lay.ramp_end if on_ramp else lay.length):
+                v.present = False
+                self.road.vehicles.remove(v)
+                left = True
+        if left:
+            self.road.invalidate()
+        if self.mission_status == "running":
+            mv = self.mission_vehicle
+            if mv.crashed:
+                self.mission_status, self.mission_time = "failed", t
+            elif self._mission_reached(mv):
+                self.mission_status, self.mission_time = "success", t
+
+    def _mission_reached(self, v) -> bool:
+        """merge: on a main lane past the merge section; exit: on the off-ramp (aux lane past aux_end)."""
+        past = v.position[0] > self.layout.aux_end
+        on_aux = v.lane_number == self.road.network.n_main
+        return past and (on_aux if self.scenario == "exit" else not on_aux)
+
+    def _agent_rewards(self, state: TrafficState) -> tuple[float, ...]:
+        """Per-AV reward: high_speed_reward * speed mapped from reward_speed_range to [0, 1],
+        collision_reward when crashed, mission_reward at the step the mission AV succeeds."""
+        c = self.config
+        lo, hi = c["reward_speed_range"]
+        out = []
+        for i, av in enumerate(self.controlled_vehicles):
+            r = c["high_speed_reward"] * float(np.clip((av.speed - lo) / (hi - lo), 0.0, 1.0))
+            if av.crashed:
+                r = c["collision_reward"]
+            if av is self.mission_vehicle and self.mission_status == "success" \
+                    and self.time - self.policy_dt < self.mission_time <= self.time + 1e-9:
+                r += c["mission_reward"]
+            out.append(float(r))
+        return tuple(out)
+
+    def _agents_terminated(self, state: TrafficState) -> tuple[bool, ...]:
+        """An AV is done when it crashed or left the road."""
+        return tuple(bool(av.crashed or not av.present) for av in self.controlled_vehicles)
+
+    def _reward(self, rewards: Sequence[float]) -> float:
+        """The scalar gymnasium reward: the mean of the per-AV rewards (0 without AVs)."""
+        return float(np.mean(rewards)) if len(rewards) else 0.0
+
+    def _is_terminated(self) -> bool:
+        """The mission vehicle crashed, every AV is done (with AVs), or, with
+        ``end_on_mission_success``, the mission succeeded."""
+        if self.mission_vehicle.crashed:
+            return True
+        if self.controlled_vehicles and all(av.crashed or not av.present for av in self.controlled_vehicles):
+            return True
+        return bool(self.config["end_on_mission_success"] and self.mission_status == "success")
+
+    def _is_truncated(self) -> bool:
+        return self.time >= self.config["duration"] - 1e-9
+
+    # -- views --------------------------------------------------------------------------------
+    def traffic_state(self) -> TrafficState:
+        """The ``TrafficState`` (B = 1) of the current instant."""
+        n = self.n_vehicles
+        x, y, speed, heading = (np.zeros((1, n)) for _ in range(4))
+        lane = np.full((1, n), -1, dtype=np.int64)
+        target_lane = np.full((1, n), -1, dtype=np.int64)
+        present = np.zeros((1, n), dtype=bool)
+        crashed = np.zeros((1, n), dtype=bool)
+        target_speed = np.full((1, n), np.nan)
+        for i, v in enumerate(self.vehicles):
+            x[0, i], y[0, i] = v.position
+            speed[0, i], heading[0, i] = v.speed, v.heading
+            present[0, i], crashed[0, i] = v.present, v.crashed
+            if v.present:
+                lane[0, i], target_lane[0, i] = v.lane_number, v.target_lane_number
+            if i < self.n_avs:
+                target_speed[0, i] = v.target_speed
+        is_av = np.arange(n) < self.n_avs
+        is_mission = np.array([v is self.mission_vehicle for v in self.vehicles], dtype=bool)
+        return TrafficState(x=x, y=y, vx=speed * np.cos(heading), vy=speed * np.sin(heading), speed=speed,
+                            heading=heading, lane=lane, target_lane=target_lane, present=present, crashed=crashed,
+                            target_speed=target_speed, is_av=is_av, is_mission=is_mission,
+                            time=np.array([float(self.time)]),
+                            mission_done=np.array([self.mission_status == "success"]),
+                            mission_time=np.array([self.mission_time if self.mission_status == "success" else np.nan]),
+                            episode=np.array([self.episode]), layout=self.layout)
+
+    def _observe(self, state: TrafficState) -> np.ndarray:
+        """(n_avs, N, 7) float32: for each AV, every vehicle's presence, position and velocity
+        relative to that AV, and whether it is an AV / the mission vehicle (absent rows are 0)."""
+        n_avs = self.n_avs
+        obs = np.zeros((n_avs, self.n_vehicles, len(OBS_FEATURES)), dtype=np.float32)
+        if not n_avs:
+            return obs
+        present = state.present[0]
+        rel = np.stack([state.x[0], state.y[0], state.vx[0], state.vy[0]], axis=-1)
+        obs[:, :, 0] = present
+        obs[:, :, 1:5] = rel[None, :, :] - rel[:n_avs, None, :]
+        obs[:, :, 5] = state.is_av
+        obs[:, :, 6] = state.is_mission
+        obs[:, ~present, :] = 0.0
+        return obs
+
+    def _info(self, state: TrafficState, rewards, agents_terminated) -> dict[str, Any]:
+        return {"state": state, "agents_rewards": tuple(rewards), "agents_terminated": tuple(agents_terminated),
+                "mission_status": self.mission_status, "crashed": bool(state.crashed.any()),
+                "time": float(self.time), "seed": self.run_seed, "episode": self.episode}
+
+    def trajectory(self) -> Trajectory:
+        """The episode so far as a ``Trajectory`` (one frame per policy step)."""
+        return self.recorder.build(final=self.episode_terminated or self.episode_truncated)
+
+    # -- rendering ----------------------------------------------------------------------------
+    def _set_observer(self) -> None:
+        # Follow the first AV (highway-env's default) or, without AVs, the mission vehicle.
+        if self.viewer is not None:
+            self.viewer.observer_vehicle = None if self.controlled_vehicles else self.mission_vehicle
+
+    def render(self):
+        if self.render_mode == "rgb_array" and self.viewer is None:
+            os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+            from highway_env.envs.common.graphics import EnvViewer
+            self.viewer = EnvViewer(self)
+            self.viewer.enabled = True  # highway-env disables drawing under the dummy video driver
+            self._set_observer()
+        return super().render()
+
+    def capture_frames(self, every: int = 1) -> list:
+        """Collect an rgb frame every ``every`` simulation steps from now on (for GIFs)."""
+        if self.render_mode != "rgb_array":
+            raise ValueError("capture_frames needs render_mode='rgb_array'")
+        self._frames, self._frame_every = [self.render()], max(1, int(every))
+        return self._frames
+
+
+class MergeEnv(ScenarioEnv):
+    """``socialdrive/merge-v0`` (f_m): the mission vehicle merges from the on-ramp."""
+
+    scenario = "merge"
+
+
+class ExitEnv(ScenarioEnv):
+    """``socialdrive/exit-v0`` (f_e): the mission vehicle takes the off-ramp."""
+
+    scenario = "exit"
+
+
+ENV_CLASSES = {"merge": MergeEnv, "exit": ExitEnv}
+
+
+def register() -> None:
+    """Register the scenarios with gymnasium (idempotent)."""
+    for scenario, env_id in ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=f"traffic.envs:{ENV_CLASSES[scenario].__name__}")
+
+
+register()
+
+
+def make_env(scenario: str, behavior="moderate", n_avs: int = 4, n_hvs: int = 18, backend: str = "highway",
+             seed: int | None = None, render_mode: str | None = None, **config) -> ScenarioEnv:
+    """A single-episode gymnasium env of ``scenario`` (``"merge"`` | ``"exit"``).
+
+    ``behavior``: a preset name, ``"mixed"``, one DriverParams, or a list with one per HV;
+    ``config``: any key of ``ScenarioEnv.default_config()`` (frequencies, duration, mission,
+    presets, road options of ``RoadLayout`` ...). Unknown keys are a ``ValueError`` naming them.
+    """
+    check_choice("scenario", scenario, SCENARIOS)
+    check_choice("backend", backend, ("highway", "fast"))
+    if render_mode is not None:
+        check_choice("render_mode", render_mode, ScenarioEnv.metadata["render_modes"])
+    if backend == "fast":
+        try:
+            from .fast import make_env as fast_make_env
+        except ImportError:
+            raise ValueError("backend 'fast' has no single-episode env; use traffic.make_simulator(..., "
+                             "backend='fast') or backend='highway'") from None
+        return fast_make_env(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, seed=seed, **config)
+    return ENV_CLASSES[scenario](config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, "seed": seed,
+                                         **config}, render_mode=render_mode)
+
+
+def write_gif(frames: Sequence[np.ndarray], path: str | os.PathLike, fps: float = 5.0) -> Path:
+    """Write rgb frames as a GIF atomically."""
+    import imageio.v2 as imageio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".gif")
+    os.close(fd)
+    try:
+        imageio.mimsave(tmp, list(frames), format="GIF", duration=1.0 / fps, loop=0)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def render_episode(env: ScenarioEnv, path: str | os.PathLike, seed: int | None = None, episode: int = 0,
+                   fps: float = 5.0, policy=None) -> Path:
+    """Run one episode of ``env`` (AVs on autopilot, or ``policy(obs, info) -> actions``) and write
+    it as a GIF at ``fps`` frames per second of simulated time."""
+    if env.render_mode != "rgb_array":
+        raise ValueError("render_episode needs an env made with render_mode='rgb_array'")
+    obs, info = env.reset(seed=seed, options={"episode": episode})
+    every = max(1, int(round(env.config["simulation_frequency"] / fps)))
+    frames = env.capture_frames(every)
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(None if policy is None else policy(obs, info))
+        done = terminated or truncated
+    env._frames = None
+    return write_gif(frames, path, fps=env.config["simulation_frequency"] / every)

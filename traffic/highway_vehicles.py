@@ -1,0 +1,242 @@
+"""highway-env vehicles of the scenarios: human drivers parameterised by ``DriverParams`` and AVs.
+
+``DriverVehicle`` is a highway-env ``IDMVehicle`` whose IDM acceleration and MOBIL decision are
+``traffic.drivers.idm_acceleration`` / ``mobil_accepts`` with its own parameters (per instance,
+not highway-env's class attributes). ``ScenarioAV`` is a highway-env ``MDPVehicle`` taking the 5
+meta-actions, with a scripted IDM autopilot when no action is given. The rules they implement are
+listed in the ``traffic.scenarios`` docstring.
+"""
+from __future__ import annotations
+
+import numpy as np
+from highway_env import utils
+from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.controller import MDPVehicle
+from highway_env.vehicle.kinematics import Vehicle
+
+from .drivers import desired_gap, idm_acceleration, mobil_accepts
+from .params import DriverParams
+from .presets import paper
+
+#: Parameters every AV is assumed to drive with (its autopilot, and when others predict it).
+AUTOPILOT_PARAMS = paper()["moderate"]
+
+
+def params_of(vehicle) -> DriverParams:
+    return getattr(vehicle, "params", None) or AUTOPILOT_PARAMS
+
+
+def idm_of(ego, front) -> float:
+    """IDM acceleration of ``ego`` with its own parameters behind ``front`` (None: free road).
+
+    The gap is bumper to bumper (centre distance along x minus half of each length); the
+    approach rate is the speed difference. A missing ego (no follower) gives 0."""
+    if ego is None:
+        return 0.0
+    if front is None:
+        gap, approach = np.inf, 0.0
+    else:
+        gap = front.position[0] - ego.position[0] - (ego.LENGTH + front.LENGTH) / 2.0
+        approach = ego.speed - front.speed
+    return float(idm_acceleration(params_of(ego), ego.speed, gap, approach))
+
+
+class LaneMixin:
+    """Scenario lane numbers (0..lanes-1 main, ``lanes`` auxiliary) and the route rule."""
+
+    is_mission = False
+    goal = None  # "merge" | "exit" for the mission vehicle
+
+    @property
+    def lane_number(self) -> int:
+        return self.road.network.lane_number(self.lane_index)
+
+    @property
+    def target_lane_number(self) -> int:
+        return self.road.network.lane_number(self.target_lane_index)
+
+    def may_enter(self, lane_index) -> bool:
+        """Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
+        vehicle starts there and never goes back)."""
+        is_aux = self.road.network.lane_number(lane_index) == self.road.network.n_main
+        return not is_aux or (self.is_mission and self.goal == "exit")
+
+    def at_exit_goal(self) -> bool:
+        """The exit's mission vehicle on the exit lane stays there."""
+        return self.is_mission and self.goal == "exit" and self.goal_direction() == 0
+
+    def goal_direction(self) -> int:
+        """+1 / -1: the side the mission vehicle must move to; 0 when on its goal lane."""
+        net = self.road.network
+        n = self.lane_number
+        if self.goal == "merge":
+            return -1 if n == net.n_main else 0
+        if self.goal == "exit":
+            return 1 if n < net.n_main else 0
+        return 0
+
+    def route_accepts(self, lane_index) -> bool:
+        """Route rule of the mission vehicle: toward the goal only, when both safety criteria hold
+        (new follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe``), no incentive term."""
+        direction = self.goal_direction()
+        if direction == 0 or np.sign(self.road.network.lane_number(lane_index) - self.lane_number) != direction:
+            return False
+        new_front, new_rear = self.road.neighbour_vehicles(self, lane_index)
+        b_safe = params_of(self).safe_braking
+        return idm_of(new_rear, self) > -b_safe and idm_of(self, new_front) > -b_safe
+
+    def mission_lane_change(self) -> bool:
+        """Try the route rule toward the goal; True when it applies (the goal is not reached yet)."""
+        if self.goal_direction() == 0:
+            return False
+        # Unlike other vehicles, the mission vehicle may also change lane when stopped: a merging
+        # vehicle halted at the lane end must still be able to take a gap once one opens.
+        for lane_index in self.road.network.side_lanes(self.lane_index):
+            if (self.road.network.get_lane(lane_index).is_reachable_from(self.position)
+                    and self.route_accepts(lane_index)):
+                self.target_lane_index = lane_index
+        return True
+
+    def on_state_update(self) -> None:
+        if self.road:
+            self.lane_index = self.road.network.get_closest_lane_index(self.position)
+            self.lane = self.road.network.get_lane(self.lane_index)
+            if self.road.record_history:
+                self.history.appendleft(self.create_from(self))
+
+
+class DriverVehicle(LaneMixin, IDMVehicle):
+    """A human driver: highway-env's IDM/MOBIL vehicle with per-instance ``DriverParams``.
+
+    Longitudinal: ``idm_acceleration`` toward the leader of its lane (and of the target lane while
+    changing, the smaller of the two), clipped to ``+-max(ACC_MAX, max_accel)``. Lateral: every
+    ``LANE_CHANGE_DELAY`` s, ``mobil_accepts`` on each side lane (the mission vehicle: the route
+    rule), with highway-env's abort of a change when someone else is merging into the same gap.
+    """
+
+    def __init__(self, road, position, params: DriverParams, heading: float = 0.0, speed: float = 0.0,
+                 is_mission: bool = False, goal: str | None = None, **kwargs):
+        self.params = params
+        self.is_mission = bool(is_mission)
+        self.goal = goal
+        super().__init__(road, position, heading=heading, speed=speed, target_speed=params.desired_speed, **kwargs)
+        # highway-env's hard clip is 6 m/s^2; a preset with a larger acc_max needs more.
+        self.ACC_MAX = max(IDMVehicle.ACC_MAX, params.max_accel)
+        self.COMFORT_ACC_MAX = params.max_accel
+        self.COMFORT_ACC_MIN = -params.comfort_decel
+
+    def acceleration(self, ego_vehicle, front_vehicle=None, rear_vehicle=None) -> float:
+        return idm_of(ego_vehicle, front_vehicle)
+
+    def desired_gap(self, ego_vehicle, front_vehicle=None, projected: bool = True) -> float:
+        """highway-env's d* measured centre to centre: IDM d* plus a vehicle length."""
+        return float(desired_gap(params_of(ego_vehicle), ego_vehicle.speed,
+                                 ego_vehicle.speed - front_vehicle.speed)) + ego_vehicle.LENGTH
+
+    def act(self, action=None):
+        if self.crashed:
+            return
+        self.follow_road()
+        if self.enable_lane_change:
+            self.change_lane_policy()
+        steering = np.clip(self.steering_control(self.target_lane_index),
+                           -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+        front, _ = self.road.neighbour_vehicles(self, self.lane_index)
+        acc = idm_of(self, front)
+        if self.lane_number != self.target_lane_number:
+            front, _ = self.road.neighbour_vehicles(self, self.target_lane_index)
+            acc = min(acc, idm_of(self, front))
+        acc = float(np.clip(acc, -self.ACC_MAX, self.ACC_MAX))
+        Vehicle.act(self, {"steering": float(steering), "acceleration": acc})
+
+    def change_lane_policy(self) -> None:
+        target = self.target_lane_number
+        if self.lane_number != target:
+            # A change in progress: abort it when another vehicle changing into the same lane is
+            # just ahead (highway-env's rule, with the scenario lane numbers).
+            for v in self.road.vehicles:
+                if (v is not self and isinstance(v, LaneMixin) and v.lane_number != target
+                        and v.target_lane_number == target):
+                    d = v.position[0] - self.position[0]
+                    if 0 < d < self.desired_gap(self, v):
+                        self.target_lane_index = self.lane_index
+                        break
+            return
+        if not utils.do_every(self.LANE_CHANGE_DELAY, self.timer):
+            return
+        self.timer = 0
+        if self.is_mission and (self.mission_lane_change() or self.at_exit_goal()):
+            return
+        for lane_index in self.road.network.side_lanes(self.lane_index):
+            if not self.may_enter(lane_index):
+                continue
+            if not self.road.network.get_lane(lane_index).is_reachable_from(self.position):
+                continue
+            if abs(self.speed) < 1:
+                continue
+            if self.mobil(lane_index):
+                self.target_lane_index = lane_index
+
+    def mobil(self, lane_index) -> bool:
+        """MOBIL (``traffic.drivers.mobil_accepts``); each vehicle predicted with its own params."""
+        new_front, new_rear = self.road.neighbour_vehicles(self, lane_index)
+        old_front, old_rear = self.road.neighbour_vehicles(self)
+        return bool(mobil_accepts(
+            self.params,
+            a_ego=idm_of(self, old_front), a_ego_new=idm_of(self, new_front),
+            a_new_follower=idm_of(new_rear, new_front), a_new_follower_new=idm_of(new_rear, self),
+            a_old_follower=idm_of(old_rear, self), a_old_follower_new=idm_of(old_rear, old_front)))
+
+
+class ScenarioAV(LaneMixin, MDPVehicle):
+    """An autonomous vehicle: highway-env's ``MDPVehicle`` (meta-actions, target speeds 20/25/30).
+
+    With ``autopilot`` set (no action this policy step) it drives with IDM and the moderate
+    preset and keeps its lane; a mission AV on autopilot changes lanes with the route rule.
+    A non-mission AV's lane change into the auxiliary lane is ignored.
+    """
+
+    LANE_CHANGE_DELAY = IDMVehicle.LANE_CHANGE_DELAY
+
+    def __init__(self, road, position, heading: float = 0.0, speed: float = 0.0,
+                 is_mission: bool = False, goal: str | None = None, **kwargs):
+        self.is_mission = bool(is_mission)
+        self.goal = goal
+        self.params = AUTOPILOT_PARAMS
+        self.autopilot = True
+        super().__init__(road, position, heading=heading, speed=speed, **kwargs)
+        self.timer = (np.sum(self.position) * np.pi) % self.LANE_CHANGE_DELAY
+
+    def act(self, action=None):
+        if action is None and self.autopilot:
+            self._autopilot()
+            return
+        if action in ("LANE_LEFT", "LANE_RIGHT"):
+            _from, _to, _id = self.target_lane_index
+            n_lanes = len(self.road.network.graph[_from][_to])
+            new = (_from, _to, int(np.clip(_id + (1 if action == "LANE_RIGHT" else -1), 0, n_lanes - 1)))
+            if not self.may_enter(new):
+                action = None  # holds the current target, like IDLE
+        super().act(action)
+
+    def _autopilot(self) -> None:
+        if self.crashed:
+            return
+        self.follow_road()
+        if self.is_mission and self.lane_number == self.target_lane_number \
+                and utils.do_every(self.LANE_CHANGE_DELAY, self.timer):
+            self.timer = 0
+            self.mission_lane_change()
+        steering = np.clip(self.steering_control(self.target_lane_index),
+                           -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+        front, _ = self.road.neighbour_vehicles(self, self.lane_index)
+        acc = idm_of(self, front)
+        if self.lane_number != self.target_lane_number:
+            front, _ = self.road.neighbour_vehicles(self, self.target_lane_index)
+            acc = min(acc, idm_of(self, front))
+        acc = float(np.clip(acc, -IDMVehicle.ACC_MAX, IDMVehicle.ACC_MAX))
+        Vehicle.act(self, {"steering": float(steering), "acceleration": acc})
+
+    def step(self, dt: float) -> None:
+        self.timer += dt
+        super().step(dt)
