@@ -1,0 +1,117 @@
+"""``socialdrive report STUDY|all --profile P --out DIR``: run a study's grid and write the report.
+
+Runs (or resumes) every cell the chosen studies' grids ask for under ``DIR`` (see
+``reports.runner``), then writes ``DIR/index.html`` (self-contained) and ``DIR/report.md``, the
+tidy results ``DIR/results/STUDY.parquet|csv``, every table as ``DIR/tables/*.csv``, every figure
+as ``DIR/figures/*.png``, the hypotheses' verdicts as ``DIR/hypotheses.json`` and the wall time
+of each invocation in ``DIR/timings.json``. A failed cell does not stop the others; it is listed
+in ``DIR/failures.json`` and the exit status is 1. Rerunning the same command resumes.
+
+    socialdrive report all --profile smoke --out runs/report-smoke
+    socialdrive report adaptation,safety --profile standard --out runs/report-standard --workers 2
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from .profiles import PROFILES, STUDIES, check_profile, expand_studies, load_grid
+
+
+def add_arguments(parser):
+    parser.add_argument("study", help=f"a study ({', '.join(STUDIES)}), a comma-separated list, or all")
+    parser.add_argument("--profile", default="smoke", help=f"scale: {', '.join(PROFILES)} (default smoke)")
+    parser.add_argument("--out", required=True, help="results and report folder (resumed when rerun)")
+    parser.add_argument("--workers", type=int, default=None, help="cells run at once (default: the profile's)")
+    parser.add_argument("--executor", default="local", help="local (process per cell) or ray")
+    parser.add_argument("--ray-address", default=None, help="a running Ray cluster (default: start a local one)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="write the report from the finished cells without running anything")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def build_report(studies: list[str], profile: str, out: str | Path, workers: int | None = None,
+                 executor: str = "local", ray_address: str | None = None, run_cells: bool = True,
+                 progress: bool = True, backend=None, grids_dir=None) -> dict:
+    """Plan, run and report; returns {"index": path, "report_md": path, "failures": [...], ...}.
+    ``backend`` replaces the CLI subprocesses (tests); ``grids_dir`` another grid folder."""
+    from .html import write_report
+    from .runner import Runner, write_json_atomic
+    from .studies import STUDY_CLASSES, Context
+
+    t0 = time.time()
+    check_profile(profile)
+    if executor not in ("local", "ray"):
+        raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
+    grids = {s: load_grid(s, profile, grids_dir) for s in studies}
+    workers = int(workers or grids[studies[0]]["workers"])
+    out = Path(out)
+    runner = Runner(out, profile, backend=backend, workers=workers, executor=executor, ray_address=ray_address,
+                    progress=progress)
+    ctx = Context(out_dir=out, profile=profile, runner=runner, workers=workers, progress=progress)
+    objs = {s: STUDY_CLASSES[s]() for s in studies}
+    plans = {s: objs[s].plan(grids[s], ctx) for s in studies}  # grid mistakes surface here, before any run
+
+    failures: list[str] = []
+    counts = {"trained": 0, "evaluated": 0, "skipped": 0}
+    if run_cells:
+        if "calibration" in objs:
+            failures += objs["calibration"].run(grids["calibration"], ctx)
+        trainings = [t for p in plans.values() for t in p.trainings]
+        evaluations = [e for p in plans.values() for e in p.evaluations]
+        rep = runner.run(trainings, evaluations)
+        counts = {"trained": rep.trained, "evaluated": rep.evaluated, "skipped": rep.skipped}
+        failures += [f"{task}: {msg}" for task, msg in rep.failures]
+        if "qualitative" in objs:
+            failures += objs["qualitative"].run(grids["qualitative"], ctx)
+        write_json_atomic(failures, out / "failures.json")
+
+    sections, hypotheses, n_cells, n_episodes = [], [], 0, 0
+    for s in studies:
+        df = runner.results(plans[s].evaluations)
+        if not df.empty:
+            runner.write_results(s, df)
+            n_cells += len(df)
+            n_episodes += int(df["episodes"].sum())
+        sec = objs[s].analyze(grids[s], ctx, df, plans[s])
+        sections.append(sec)
+        hypotheses += [h.to_dict() for h in sec.hypotheses]
+    write_json_atomic(hypotheses, out / "hypotheses.json")
+
+    wall = time.time() - t0
+    timings_path = out / "timings.json"
+    timings = json.loads(timings_path.read_text()) if timings_path.exists() else {"invocations": []}
+    timings["invocations"].append({"studies": studies, "workers": workers, "executor": executor,
+                                   "run_cells": run_cells, "wall_s": round(wall, 1), **counts,
+                                   "finished": time.strftime("%Y-%m-%dT%H:%M:%S")})
+    timings["total_wall_s"] = round(sum(i["wall_s"] for i in timings["invocations"]), 1)
+    write_json_atomic(timings, timings_path)
+
+    meta = {"profile": profile, "studies": ", ".join(studies), "cells with results": n_cells,
+            "evaluation episodes": n_episodes, "workers": workers,
+            "wall time (all invocations)": f"{timings['total_wall_s']:.0f} s",
+            "command": f"socialdrive report {','.join(studies) if studies != list(STUDIES) else 'all'} "
+                       f"--profile {profile} --out {out}"}
+    if failures:
+        meta["failures"] = f"{len(failures)} (see failures.json)"
+    index, md = write_report(sections, out, title=f"socialdrive report — {profile} profile", meta=meta)
+    return {"index": str(index.resolve()), "report_md": str(md.resolve()), "failures": failures,
+            "hypotheses": hypotheses, "wall_s": wall, **counts}
+
+
+def run(args) -> int:
+    studies = expand_studies(args.study)
+    check_profile(args.profile)
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers {args.workers} must be >= 1")
+    result = build_report(studies, args.profile, args.out, workers=args.workers, executor=args.executor,
+                          ray_address=args.ray_address, run_cells=not args.report_only,
+                          progress=not args.no_progress)
+    for f in result["failures"]:
+        print(f"socialdrive report: failed: {f}", file=sys.stderr)
+    for h in result["hypotheses"]:
+        print(f"{h['name']}: {h['summary']}", file=sys.stderr)
+    print(result["index"])
+    return 1 if result["failures"] else 0

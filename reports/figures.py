@@ -1,0 +1,197 @@
+"""Figures of the report: matplotlib (Agg) functions on plain tables, each writing one PNG.
+
+- ``heatmap``: a matrix on a logarithmic colour scale (the paper's adaptation matrices), values
+  written in the cells; zeros and negatives are drawn at the scale's floor.
+- ``curves``: y against x per group, with the 95 % interval as a band.
+- ``bars``: grouped bars with 95 % error bars.
+- ``trajectories``: vehicles' paths with circles whose size is the speed (paper's qualitative plots).
+- ``learning_curves``: training metric against episode, a trailing mean and a band of +- one
+  standard deviation over the window.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.colors import LogNorm  # noqa: E402
+
+DPI = 110
+KIND_COLOURS = {"AV": "#2ca02c", "HV": "#1f77b4", "M": "#d62728"}
+
+
+def _save(fig, path: str | os.PathLike) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    fig.savefig(tmp, dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def heatmap(matrix: pd.DataFrame, path, title: str, cbar_label: str, log: bool = True,
+            fmt: str = "{:.3g}", floor: float | None = None) -> Path:
+    """Matrix (rows x columns) on a log colour scale. ``floor`` (default: a tenth of the smallest
+    positive value, or 0.1) is where zeros are drawn, so a 0 % cell is the darkest, not blank."""
+    values = matrix.to_numpy(dtype=float)
+    finite = values[np.isfinite(values)]
+    positive = finite[finite > 0]
+    if floor is None:
+        floor = float(positive.min()) / 10.0 if positive.size else 0.1
+    fig, ax = plt.subplots(figsize=(1.1 * values.shape[1] + 3.0, 0.7 * values.shape[0] + 2.0))
+    if log:
+        shown = np.where(np.isfinite(values), np.maximum(values, floor), np.nan)
+        vmax = max(float(np.nanmax(shown)) if np.isfinite(shown).any() else 1.0, floor * 10)
+        norm = LogNorm(vmin=floor, vmax=vmax)
+    else:
+        shown, norm = values, None
+    im = ax.imshow(np.ma.masked_invalid(shown), cmap="viridis_r", norm=norm, aspect="auto")
+    ax.set_xticks(range(values.shape[1]), [str(c) for c in matrix.columns], rotation=40, ha="right")
+    ax.set_yticks(range(values.shape[0]), [str(r) for r in matrix.index])
+    ax.set_xlabel(matrix.columns.name or "test")
+    ax.set_ylabel(matrix.index.name or "train")
+    for i in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            if np.isfinite(values[i, j]):
+                ax.text(j, i, fmt.format(values[i, j]), ha="center", va="center", fontsize=8,
+                        color="white" if norm is not None and shown[i, j] > np.sqrt(norm.vmin * norm.vmax) else "black")
+    fig.colorbar(im, ax=ax, label=cbar_label + (" (log scale)" if log else ""))
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def curves(df: pd.DataFrame, x: str, y: str, path, title: str, xlabel: str, ylabel: str,
+           group: str | None = None, lo: str | None = None, hi: str | None = None,
+           hline: float | None = 0.0) -> Path:
+    """y(x) per ``group`` with the [lo, hi] interval as a band."""
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    groups = [(None, df)] if group is None else list(df.groupby(group, sort=True))
+    for gval, g in groups:
+        g = g.sort_values(x)
+        label = None if gval is None else f"{group} = {gval}"
+        line, = ax.plot(g[x], g[y], marker="o", label=label)
+        if lo and hi:
+            ax.fill_between(g[x].to_numpy(float), g[lo].to_numpy(float), g[hi].to_numpy(float),
+                            color=line.get_color(), alpha=0.2, linewidth=0)
+    if hline is not None:
+        ax.axhline(hline, color="grey", linewidth=0.8, linestyle=":")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    if group is not None:
+        ax.legend()
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def bars(df: pd.DataFrame, category: str, group: str, y: str, path, title: str, ylabel: str,
+         lo: str | None = None, hi: str | None = None, categories: Sequence | None = None) -> Path:
+    """Grouped bars: one cluster per ``category``, one bar per ``group``, 95 % error bars."""
+    cats = list(categories) if categories is not None else list(dict.fromkeys(df[category]))
+    grps = list(dict.fromkeys(df[group]))
+    width = 0.8 / max(len(grps), 1)
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.4 * len(cats) * max(1, len(grps)) / 2 + 3), 4.0))
+    for k, gval in enumerate(grps):
+        g = df[df[group] == gval].set_index(category).reindex(cats)
+        xs = np.arange(len(cats)) + (k - (len(grps) - 1) / 2) * width
+        vals = g[y].to_numpy(float)
+        err = None
+        if lo and hi:
+            err = np.vstack([np.clip(vals - g[lo].to_numpy(float), 0, None), np.clip(g[hi].to_numpy(float) - vals, 0, None)])
+            err = np.nan_to_num(err)
+        ax.bar(xs, np.nan_to_num(vals), width=width, yerr=err, capsize=3, label=str(gval))
+    ax.set_xticks(range(len(cats)), [str(c) for c in cats])
+    ax.set_xlabel(category)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def map2d(pivot: pd.DataFrame, path, title: str, cbar_label: str, fmt: str = "{:.2g}") -> Path:
+    """A 2-D map on a linear, diverging colour scale centred on 0 (gains can be negative)."""
+    values = pivot.to_numpy(dtype=float)
+    vmax = float(np.nanmax(np.abs(values))) if np.isfinite(values).any() else 1.0
+    vmax = vmax or 1.0
+    fig, ax = plt.subplots(figsize=(1.0 * values.shape[1] + 3.0, 0.8 * values.shape[0] + 2.0))
+    im = ax.imshow(np.ma.masked_invalid(values), cmap="RdBu", vmin=-vmax, vmax=vmax, origin="lower", aspect="auto")
+    ax.set_xticks(range(values.shape[1]), [f"{c:g}" for c in pivot.columns])
+    ax.set_yticks(range(values.shape[0]), [f"{r:g}" for r in pivot.index])
+    ax.set_xlabel(f"{pivot.columns.name} aggressiveness (0 conservative, 1 aggressive)")
+    ax.set_ylabel(f"{pivot.index.name} aggressiveness")
+    for i in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            if np.isfinite(values[i, j]):
+                ax.text(j, i, fmt.format(values[i, j]), ha="center", va="center", fontsize=8)
+    fig.colorbar(im, ax=ax, label=cbar_label)
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def errorbars(df: pd.DataFrame, x: str, ys: Sequence[tuple[str, str, str, str]], path, title: str,
+              xlabel: str) -> Path:
+    """One panel per (column, lo, hi, label) in ``ys``, points with 95 % error bars against x."""
+    fig, axes = plt.subplots(1, len(ys), figsize=(4.5 * len(ys), 3.8), squeeze=False)
+    d = df.sort_values(x)
+    for ax, (col, lo, hi, label) in zip(axes[0], ys):
+        v = d[col].to_numpy(float)
+        err = np.nan_to_num(np.vstack([np.clip(v - d[lo].to_numpy(float), 0, None),
+                                       np.clip(d[hi].to_numpy(float) - v, 0, None)]))
+        ax.errorbar(d[x].to_numpy(float), v, yerr=err, marker="o", capsize=3)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def learning_curves(df: pd.DataFrame, x: str, y: str, group: str, path, title: str, ylabel: str,
+                    window: int = 10, threshold: float | None = None) -> Path:
+    """Trailing mean of y over ``window`` rows per group, band +- one standard deviation."""
+    fig, ax = plt.subplots(figsize=(6.5, 4.0))
+    for gval, g in df.groupby(group, sort=True):
+        g = g.sort_values(x)
+        r = g[y].rolling(window, min_periods=1)
+        m, s = r.mean().to_numpy(float), np.nan_to_num(r.std().to_numpy(float))
+        line, = ax.plot(g[x], m, label=str(gval))
+        ax.fill_between(g[x].to_numpy(float), m - s, m + s, color=line.get_color(), alpha=0.15, linewidth=0)
+    if threshold is not None:
+        ax.axhline(threshold, color="grey", linestyle="--", linewidth=0.8, label=f"threshold {threshold:g}")
+    ax.set_xlabel(x)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def trajectories(x: np.ndarray, y: np.ndarray, speed: np.ndarray, kind: Sequence[str], path, title: str,
+                 every: int = 1, size_scale: float = 3.0) -> Path:
+    """Paths of vehicles over (T, N) arrays; a circle every ``every`` frames with its area
+    proportional to the speed (NaN = absent). ``kind`` per vehicle: AV / HV / M (mission)."""
+    x, y, speed = (np.asarray(a, float) for a in (x, y, speed))
+    fig, ax = plt.subplots(figsize=(11.0, 3.2))
+    for v in range(x.shape[1]):
+        k = str(kind[v])
+        c = KIND_COLOURS.get(k, "grey")
+        ok = np.isfinite(x[:, v]) & np.isfinite(y[:, v])
+        ax.plot(x[ok, v], y[ok, v], color=c, linewidth=0.6, alpha=0.6)
+        idx = np.nonzero(ok)[0][::max(1, int(every))]
+        ax.scatter(x[idx, v], y[idx, v], s=size_scale * np.nan_to_num(speed[idx, v]), facecolors="none",
+                   edgecolors=c, linewidths=0.7)
+    for k, c in KIND_COLOURS.items():
+        ax.scatter([], [], s=40, facecolors="none", edgecolors=c, label={"M": "mission vehicle"}.get(k, k))
+    ax.invert_yaxis()  # lane 0 (leftmost) on top, as highway-env draws it
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title + " (circle size = speed)")
+    ax.legend(fontsize=8, loc="upper right")
+    return _save(fig, path)
