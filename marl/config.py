@@ -1,0 +1,218 @@
+"""Training configuration: one flat hyper-parameter dataclass and the TOML profiles.
+
+A run is fully described by a ``TrainConfig``. Profiles are data (``marl/profiles/*.toml``):
+``smoke`` (minutes, tests), ``standard`` (a 2-core CPU within hours), ``paper`` (the paper's
+Table 5 scale). ``load_config(profile=..., path=..., overrides=[...])`` resolves, in order, the
+dataclass defaults, the profile or file, and ``key=value`` overrides; an unknown key is a
+``ValueError`` that names it.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, asdict, fields
+from pathlib import Path
+from typing import Any, Iterable
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from traffic.scenarios import BEHAVIORS, SCENARIOS
+
+PROFILE_DIR = Path(__file__).with_name("profiles")
+PROFILES = ("smoke", "standard", "paper")
+MODES = ("AV_S", "AV_E", "SAA")
+ALGORITHMS = ("ddqn", "a2c")
+TRAINING = ("semi_sequential", "simultaneous")
+
+
+@dataclass
+class TrainConfig:
+    # --- scenario (traffic) ---
+    scenario: str = "merge"
+    behavior: str = "aggressive"
+    presets: str = ""                  # a presets JSON file; empty: the paper's presets
+    n_avs: int = 4
+    n_hvs: int = 18
+    backend: str = "auto"              # auto: fast when available, else highway
+    num_envs: int = 4                  # episodes stepped together during training
+    duration: float = 0.0              # episode length [s]; 0: the scenario's default
+    # --- social reward (equations sympcoop .. missionreward) ---
+    mode: str = "AV_S"                 # AV_S: phi = phi; AV_E: phi = 0; SAA: only av_0 altruistic
+    phi: float = math.pi / 4           # phi* of AV_S [rad]
+    theta: float = math.pi / 4
+    lam: float = 1.0
+    mu: float = 1.0
+    w_hv: float = 10.0
+    w_av: float = 10.0
+    omega_speed: float = 1.0
+    omega_crash: float = -5.0
+    mission_weight: float = 100.0
+    mission_window: float = 1.0
+    # --- safety prioritizer (Algorithms 2, 3) ---
+    safe_th: float = 1.5               # [s]; 0 disables
+    n_steps: int = 12
+    plan_dt: float = 0.25
+    r_unsafe: float = -5.0
+    # --- VelocityMap ---
+    vm_alpha: float = 1.0
+    vm_beta: float = 0.3
+    vm_v0: float = 1.0
+    extent_along: float = 160.0
+    extent_across: float = 24.0
+    grid_w: int = 128
+    grid_h: int = 16
+    see_behind: float = 0.25
+    frames: int = 10
+    k_nearest: int = 8                 # kinematic features of the MLP baseline
+    # --- learner ---
+    architecture: str = "conv3d"       # conv3d | conv2d | mlp
+    algorithm: str = "ddqn"            # ddqn | a2c
+    training: str = "semi_sequential"  # semi_sequential (Algorithm 1) | simultaneous
+    n_iterations: int = 50             # policy steps a learner keeps w+ before w- <- w+
+    store: str = "all"                 # replay: "all" agents' transitions or only the "learner"'s
+    net_width: int = 8
+    net_features: int = 256
+    episodes: int = 10000
+    prefill_episodes: int = 50
+    buffer_size: int = 8000
+    batch_size: int = 32
+    lr: float = 5e-4
+    gamma: float = 0.95
+    target_update: int = 300           # gradient steps between target-network copies
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    eps_decay_episodes: int = 5000     # linear decay over this many episodes after the pre-fill
+    updates_per_step: int = 1          # gradient steps per batched environment step
+    rare_fraction: float = 0.25        # share of each mini-batch drawn from crash/mission transitions
+    grad_clip: float = 10.0
+    a2c_rollout: int = 5               # A2C: policy steps per update
+    a2c_entropy: float = 0.01
+    a2c_value: float = 0.5
+    # --- run ---
+    seed: int = 0
+    threads: int = 1
+    checkpoint_episodes: int = 50
+    checkpoint_seconds: float = 60.0   # also checkpoint when this much wall time has passed
+
+    def validate(self) -> "TrainConfig":
+        def choice(name, options):
+            if getattr(self, name) not in options:
+                raise ValueError(f"{name}={getattr(self, name)!r} is not accepted; accepted: {', '.join(options)}")
+        choice("scenario", SCENARIOS)
+        choice("behavior", BEHAVIORS)
+        choice("mode", MODES)
+        choice("algorithm", ALGORITHMS)
+        choice("training", TRAINING)
+        choice("architecture", ("conv3d", "conv2d", "mlp"))
+        choice("backend", ("auto", "fast", "highway"))
+        choice("store", ("all", "learner"))
+        if self.algorithm == "a2c" and self.architecture != "conv3d":
+            raise ValueError("algorithm='a2c' runs on the conv3d features; set architecture='conv3d'")
+        positive = ("n_avs", "n_hvs", "num_envs", "episodes", "buffer_size", "batch_size", "lr",
+                    "target_update", "eps_decay_episodes", "n_iterations", "frames", "grid_w", "grid_h",
+                    "checkpoint_episodes", "checkpoint_seconds", "threads", "net_width", "net_features",
+                    "a2c_rollout", "n_steps", "plan_dt", "k_nearest")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}={getattr(self, name)!r} must be > 0")
+        for name in ("prefill_episodes", "updates_per_step", "seed", "safe_th", "duration"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}={getattr(self, name)!r} must be >= 0")
+        for name in ("gamma", "eps_start", "eps_end", "rare_fraction"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"{name}={getattr(self, name)!r} must be in [0, 1]")
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @property
+    def grid_key(self) -> dict[str, Any]:
+        """What a checkpoint must match to be loaded into this configuration."""
+        return {k: getattr(self, k) for k in ("architecture", "algorithm", "grid_w", "grid_h", "frames",
+                                             "extent_along", "extent_across", "see_behind", "net_width",
+                                             "net_features", "k_nearest")}
+
+
+FIELDS = {f.name: f for f in fields(TrainConfig)}
+
+
+def _coerce(name: str, value: Any) -> Any:
+    if name not in FIELDS:
+        raise ValueError(f"unknown config key {name!r}; accepted keys: {', '.join(FIELDS)}")
+    kind = type(getattr(TrainConfig(), name))
+    if isinstance(value, str) and kind is not str:
+        text = value.strip()
+        try:
+            if kind is bool:
+                return {"true": True, "false": False, "1": True, "0": False}[text.lower()]
+            if kind is int:
+                return int(float(text)) if float(text) == int(float(text)) else int(text)
+            if kind is float:
+                return float(eval(text, {"__builtins__": {}}, {"pi": math.pi}))  # allows pi/4
+        except Exception:
+            raise ValueError(f"config key {name!r}: {value!r} is not a valid {kind.__name__}") from None
+    if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if kind is int and isinstance(value, float) and value == int(value):
+        return int(value)
+    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+        raise ValueError(f"config key {name!r}: {value!r} is not a valid {kind.__name__}")
+    return value
+
+
+def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
+    """``["key=value", ...]`` -> dict (values coerced to the key's type)."""
+    out = {}
+    for item in items or ():
+        if "=" not in item:
+            raise ValueError(f"--set {item!r} must look like key=value")
+        k, v = item.split("=", 1)
+        out[k.strip()] = _coerce(k.strip(), v)
+    return out
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"config file {str(path)!r} does not exist")
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
+    flat: dict[str, Any] = {}
+    for k, v in doc.items():  # tables are allowed for grouping; their keys are the flat keys
+        if isinstance(v, dict):
+            flat.update(v)
+        else:
+            flat[k] = v
+    return {k: _coerce(k, v) for k, v in flat.items()}
+
+
+def profile_path(name: str) -> Path:
+    if name not in PROFILES:
+        raise ValueError(f"unknown profile {name!r}; accepted: {', '.join(PROFILES)}")
+    return PROFILE_DIR / f"{name}.toml"
+
+
+def load_config(profile: str | None = None, path: str | Path | None = None,
+                overrides: Iterable[str] | dict | None = None) -> TrainConfig:
+    values: dict[str, Any] = {}
+    if profile and path:
+        raise ValueError("give either a profile or a config file, not both")
+    if profile:
+        values.update(read_toml(profile_path(profile)))
+    elif path:
+        values.update(read_toml(path))
+    if isinstance(overrides, dict):
+        values.update({k: _coerce(k, v) for k, v in overrides.items()})
+    else:
+        values.update(parse_overrides(overrides or ()))
+    return TrainConfig(**values).validate()
+
+
+def from_dict(values: dict[str, Any]) -> TrainConfig:
+    return TrainConfig(**{k: _coerce(k, v) for k, v in values.items()}).validate()

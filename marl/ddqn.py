@@ -1,0 +1,346 @@
+"""Safety-prioritized multi-agent double DQN (paper, Algorithm 1 with Algorithms 2-3).
+
+Reads top to bottom (CleanRL style); every hyper-parameter is a field of ``marl.config.TrainConfig``.
+
+- Double DQN: ``Target = r + gamma Q(s', argmax_a' Q(s', a'; w); w_hat)``, squared loss,
+  Adam; the target network ``w_hat`` is reset every ``target_update`` gradient steps.
+- One network shared by the AVs. ``training="semi_sequential"`` (Algorithm 1): agent ``I_i``
+  learns and acts with ``w+`` (epsilon-greedy), the others act greedily with the frozen ``w-``;
+  after ``n_iterations`` policy steps ``w- <- w+`` and the next agent learns; the target network
+  is reset from ``w-``. ``training="simultaneous"``: every agent acts with ``w+`` and the target
+  is reset from ``w+`` (plain parameter sharing, for comparison).
+- Safety prioritizer: the proposed action of every agent is checked (TTC over ``n_steps``);
+  an unsafe proposal is stored as ``(s, a, r_unsafe, terminal)`` and replaced by a safe action
+  chosen with the exploration policy on the safe set (``marl.safety.prioritize``).
+- Replay buffer of ``buffer_size`` transitions; each mini-batch draws ``rare_fraction`` of its
+  samples from the rare transitions (an AV crashed, or a mission was accomplished) so the skewed
+  data is balanced. The first ``prefill_episodes`` episodes act at random and only fill it.
+- Epsilon decays linearly from ``eps_start`` to ``eps_end`` over ``eps_decay_episodes``
+  episodes after the pre-fill.
+
+Resumable: the run folder (``marl.run``) holds a checkpoint of the weights, optimiser, counters
+and RNG states (not the replay buffer, which is refilled) written every ``checkpoint_episodes``
+episodes or ``checkpoint_seconds`` seconds; running the same command again continues from it.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+from torch import nn
+
+from .config import TrainConfig
+from .env import BatchedMARLEnv
+from .networks import make_q_network
+from .reward import mission_accomplished
+from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, load_checkpoint, load_model,
+                  plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
+from .safety import prioritize
+
+COLUMNS = ["episode", "env_steps", "grad_steps", "epsilon", "return", "crashed", "mission_failed",
+           "distance_travelled_av", "interventions", "loss", "wall_s"]
+
+
+class TrainingDiverged(RuntimeError):
+    """The loss stopped being finite; the last good checkpoint is kept."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Replay buffer
+# ---------------------------------------------------------------------------------------------
+class ReplayBuffer:
+    """Transitions ``(s, a, r, s', done)`` with a rare flag for balanced sampling.
+
+    VelocityMap stacks are stored as uint8 (Z quantised to 1/255), and of ``s'`` only its newest
+    frame (``s'`` is ``s`` shifted by one frame), which keeps 8,000 transitions at the default
+    grid under 1 GB.
+    """
+
+    def __init__(self, capacity: int, obs_shape: tuple[int, ...], stacked: bool, rng: np.random.Generator):
+        self.capacity, self.stacked, self.rng = int(capacity), stacked, rng
+        if stacked:
+            c, f, h, w = obs_shape
+            self.obs = np.zeros((capacity, c, f, h, w), dtype=np.uint8)
+            self.next_frame = np.zeros((capacity, c, h, w), dtype=np.uint8)
+        else:
+            self.obs = np.zeros((capacity, *obs_shape), dtype=np.float32)
+            self.next_obs = np.zeros((capacity, *obs_shape), dtype=np.float32)
+        self.action = np.zeros(capacity, dtype=np.int64)
+        self.reward = np.zeros(capacity, dtype=np.float32)
+        self.done = np.zeros(capacity, dtype=bool)
+        self.rare = np.zeros(capacity, dtype=bool)
+        self.pos = 0
+        self.size = 0
+
+    @staticmethod
+    def _q(x):
+        return np.rint(np.clip(x, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+    def add(self, obs, action, reward, next_obs, done, rare) -> None:
+        for k in range(len(action)):
+            i = self.pos
+            if self.stacked:
+                self.obs[i] = self._q(obs[k])
+                self.next_frame[i] = 0 if next_obs is None else self._q(next_obs[k][:, -1])
+            else:
+                self.obs[i] = obs[k]
+                self.next_obs[i] = 0.0 if next_obs is None else next_obs[k]
+            self.action[i], self.reward[i], self.done[i], self.rare[i] = action[k], reward[k], done[k], rare[k]
+            self.pos = (self.pos + 1) % self.capacity
+            self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, batch_size: int, rare_fraction: float):
+        rare = np.flatnonzero(self.rare[: self.size])
+        n_rare = min(int(round(rare_fraction * batch_size)), batch_size) if len(rare) else 0
+        idx = np.concatenate([self.rng.choice(rare, n_rare) if n_rare else np.zeros(0, dtype=np.int64),
+                              self.rng.integers(0, self.size, batch_size - n_rare)])
+        if self.stacked:
+            obs = self.obs[idx].astype(np.float32) / 255.0
+            nxt = np.concatenate([obs[:, :, 1:], self.next_frame[idx][:, :, None].astype(np.float32) / 255.0], axis=2)
+        else:
+            obs, nxt = self.obs[idx], self.next_obs[idx]
+        t = torch.from_numpy
+        return (t(np.ascontiguousarray(obs)), t(self.action[idx]), t(self.reward[idx]),
+                t(np.ascontiguousarray(nxt)), t(self.done[idx].astype(np.float32)))
+
+
+# ---------------------------------------------------------------------------------------------
+# Pieces of the algorithm
+# ---------------------------------------------------------------------------------------------
+def epsilon_at(cfg: TrainConfig, episode: int) -> float:
+    """Linear decay from eps_start to eps_end over eps_decay_episodes after the pre-fill."""
+    if episode < cfg.prefill_episodes:
+        return 1.0
+    frac = min(1.0, (episode - cfg.prefill_episodes) / cfg.eps_decay_episodes)
+    return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
+
+
+@torch.no_grad()
+def q_values(net: nn.Module, obs: np.ndarray, chunk: int = 64) -> np.ndarray:
+    """Q values (M, 5) of observations (M, ...)."""
+    net.eval()
+    out = [net(torch.from_numpy(np.ascontiguousarray(obs[i:i + chunk], dtype=np.float32))).numpy()
+           for i in range(0, len(obs), chunk)]
+    net.train()
+    return np.concatenate(out) if out else np.zeros((0, 5), dtype=np.float32)
+
+
+def td_loss(online: nn.Module, target: nn.Module, batch, gamma: float) -> torch.Tensor:
+    """Squared double-DQN error (equations loss2, DDQNtarget); terminal s' (done) gives Target = r."""
+    obs, action, reward, nxt, done = batch
+    q = online(obs).gather(1, action[:, None]).squeeze(1)
+    with torch.no_grad():
+        best = online(nxt).argmax(dim=1, keepdim=True)
+        target_q = reward + gamma * (1.0 - done) * target(nxt).gather(1, best).squeeze(1)
+    return ((target_q - q) ** 2).mean()
+
+
+def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores):
+    """Algorithm 1's action choice with the prioritizer: (actions, proposed, intervened), (B, A)."""
+    B, A = alive.shape
+    flat = obs.reshape(B * A, *obs.shape[2:])
+    explorer = np.ones((B, A), dtype=bool)
+    if eps >= 1.0:  # pre-fill / full exploration: no forward pass needed
+        q = np.zeros((B * A, 5), dtype=np.float32)
+    elif cfg.training == "semi_sequential":
+        explorer[:] = False
+        explorer[:, learner] = True
+        q = q_values(frozen, flat).reshape(B, A, 5)
+        q[:, learner] = q_values(online, obs[:, learner])
+        q = q.reshape(B * A, 5)
+    else:
+        q = q_values(online, flat)
+    eps_arr = np.where(explorer, eps, 0.0).ravel()
+    proposed = q.argmax(axis=1)
+    explore = rng.random(B * A) < eps_arr
+    proposed = np.where(explore, rng.integers(0, 5, B * A), proposed)
+    if scores is None or cfg.safe_th <= 0:
+        return proposed.reshape(B, A), proposed.reshape(B, A), np.zeros((B, A), dtype=bool)
+    actions, intervened = prioritize(proposed, q, scores.reshape(B * A, 5), cfg.safe_th, eps_arr, rng)
+    return actions.reshape(B, A), proposed.reshape(B, A), intervened.reshape(B, A) & alive
+
+
+# ---------------------------------------------------------------------------------------------
+# Training
+# ---------------------------------------------------------------------------------------------
+def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None, progress: bool = True,
+          log: Callable[[str], None] = print, env: BatchedMARLEnv | None = None) -> dict:
+    """Train (or resume) the run in folder ``run``; returns a summary dict."""
+    run = Path(run)
+    torch.set_num_threads(cfg.threads)
+    resume = prepare(run, cfg)
+    if (run / DONE).is_file() and resume:
+        ck = load_checkpoint(run)
+        if int(ck["counters"]["episodes"]) >= cfg.episodes:
+            log(f"run {run} is already complete ({int(ck['counters']['episodes'])} episodes); nothing to do")
+            release_lock(run)
+            return {"resumed": False, "complete": True, **{k: int(v) for k, v in ck["counters"].items()}}
+
+    # --- seeding, networks, optimiser -------------------------------------------------------
+    rng = np.random.default_rng(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    env = env or BatchedMARLEnv(cfg)
+    online = make_q_network(cfg.architecture, env.obs_shape, cfg.net_width, cfg.net_features)
+    frozen, target = copy.deepcopy(online), copy.deepcopy(online)
+    optimizer = torch.optim.Adam(online.parameters(), lr=cfg.lr)
+    counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "learner": 0, "turn_steps": 0,
+                "interventions": 0, "unsafe_stored": 0, "resumes": 0, "wall_s": 0.0}
+    csv = MetricsCSV(run / METRICS, COLUMNS)
+
+    if resume:
+        ck = load_checkpoint(run)
+        check_grid(ck["grid_key"], cfg, str(run / CHECKPOINT))
+        online.load_state_dict(ck["online"])
+        frozen.load_state_dict(ck["frozen"])
+        target.load_state_dict(ck["target"])
+        optimizer.load_state_dict(ck["optimizer"])
+        counters.update({k: (float(v) if k == "wall_s" else int(v)) for k, v in ck["counters"].items()})
+        set_rng_state(rng, ck["numpy_rng"])
+        torch.set_rng_state(ck["torch_rng"])
+        counters["resumes"] += 1
+        csv.truncate(counters["episodes"])
+        log(f"resumed {run} from its checkpoint at episode {counters['episodes']} "
+            f"({counters['grad_steps']} gradient steps); episodes after it are run again")
+    else:
+        csv.truncate(0)
+        if init_from:
+            state, _ = load_model(init_from)
+            src = torch.load(Path(init_from) / "model.pt", weights_only=True)["grid_key"]
+            check_grid(src, cfg, str(init_from))
+            online.load_state_dict(state)
+            frozen.load_state_dict(state)
+            target.load_state_dict(state)
+            log(f"initialised the network from {init_from} (transfer)")
+
+    from torch.utils.tensorboard import SummaryWriter
+    writer = SummaryWriter(str(run / "tb"), purge_step=counters["episodes"] if resume else None)
+    buffer = ReplayBuffer(cfg.buffer_size, env.obs_shape, stacked=not env.kinematic, rng=rng)
+    learning_starts = 2 * cfg.batch_size
+
+    def checkpoint():
+        state = {"online": online.state_dict(), "frozen": frozen.state_dict(), "target": target.state_dict(),
+                 "optimizer": optimizer.state_dict(), "counters": dict(counters),
+                 "numpy_rng": rng_state(rng), "torch_rng": torch.get_rng_state()}
+        save_checkpoint(run, state, online.state_dict(), cfg)
+        plot_learning_curve(run)
+
+    # A resumed run starts new episodes (the in-flight ones were lost with the process).
+    obs = env.reset(seed=cfg.seed + 1_000_003 * counters["resumes"])
+    B, A = env.num_envs, env.n_agents
+    ep_return = np.zeros((B, A))
+    ep_interventions = np.zeros(B, dtype=np.int64)
+    losses: list[float] = []
+    start = time.monotonic()
+    wall0 = counters["wall_s"]
+    last_save = start
+    next_save_ep = counters["episodes"] + cfg.checkpoint_episodes
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=cfg.episodes, initial=counters["episodes"], desc="train", unit="ep", dynamic_ncols=True)
+
+    try:
+        while counters["episodes"] < cfg.episodes:
+            eps = epsilon_at(cfg, counters["episodes"])
+            alive = env.alive.copy()
+            scores = env.safety_scores() if cfg.safe_th > 0 else None
+            actions, proposed, intervened = select_actions(cfg, online, frozen, obs, alive, counters["learner"],
+                                                           eps, rng, scores)
+            next_obs, reward, done, info = env.step(actions)
+
+            # --- store transitions (Algorithm 1: the unsafe pair, then the executed one) ------
+            keep = alive.copy()
+            if cfg.store == "learner" and cfg.training == "semi_sequential" and eps < 1.0:
+                keep[:] = False
+                keep[:, counters["learner"]] = alive[:, counters["learner"]]
+            g = mission_accomplished(info["post_state"], cfg.mission_window).any(axis=1)
+            crashed = info["post_state"].crashed[:, :A]
+            rare = crashed | g[:, None]
+            unsafe = keep & intervened
+            if unsafe.any():
+                buffer.add(obs[unsafe], proposed[unsafe], np.full(unsafe.sum(), cfg.r_unsafe), None,
+                           np.ones(unsafe.sum(), dtype=bool), np.zeros(unsafe.sum(), dtype=bool))
+                counters["unsafe_stored"] += int(unsafe.sum())
+            buffer.add(obs[keep], actions[keep], reward[keep], info["bootstrap_obs"][keep], done[keep], rare[keep])
+            counters["interventions"] += int(intervened.sum())
+            ep_interventions += intervened.sum(axis=1)
+            ep_return += np.where(alive, reward, 0.0)
+            obs = next_obs
+            counters["env_steps"] += 1
+            counters["turn_steps"] += 1
+
+            # --- gradient steps on w+ ---------------------------------------------------------
+            if counters["episodes"] >= cfg.prefill_episodes and buffer.size >= learning_starts:
+                for _ in range(cfg.updates_per_step):
+                    loss = td_loss(online, target, buffer.sample(cfg.batch_size, cfg.rare_fraction), cfg.gamma)
+                    if not torch.isfinite(loss):
+                        raise TrainingDiverged(
+                            f"the loss became {loss.item()} at gradient step {counters['grad_steps']} "
+                            f"(episode {counters['episodes']}); training stopped and the last good checkpoint "
+                            f"in {run / CHECKPOINT} is kept; lower lr or check the reward weights")
+                    optimizer.zero_grad()
+                    loss.backward()
+                    nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip)
+                    optimizer.step()
+                    losses.append(float(loss.item()))
+                    counters["grad_steps"] += 1
+                    if counters["grad_steps"] % cfg.target_update == 0:
+                        target.load_state_dict((frozen if cfg.training == "semi_sequential" else online).state_dict())
+
+            # --- semi-sequential rotation: w- <- w+, next learner ------------------------------
+            if cfg.training == "semi_sequential" and counters["turn_steps"] >= cfg.n_iterations:
+                frozen.load_state_dict(online.state_dict())
+                counters["learner"] = (counters["learner"] + 1) % A
+                counters["turn_steps"] = 0
+            elif cfg.training == "simultaneous":
+                counters["turn_steps"] = 0
+
+            # --- finished episodes: metrics rows ------------------------------------------------
+            rows = []
+            loss_mean = float(np.mean(losses)) if losses else float("nan")
+            for b in np.flatnonzero(info["ended"]):
+                m = info["episode_metrics"][b] or {}
+                counters["episodes"] += 1
+                row = {"episode": counters["episodes"], "env_steps": counters["env_steps"],
+                       "grad_steps": counters["grad_steps"], "epsilon": round(eps, 4),
+                       "return": float(ep_return[b].mean()), "crashed": int(bool(m.get("crashed", False))),
+                       "mission_failed": int(bool(m.get("mission_failed", False))),
+                       "distance_travelled_av": float(m.get("distance_travelled_av", float("nan"))),
+                       "interventions": int(ep_interventions[b]),
+                       "loss": loss_mean,
+                       "wall_s": round(wall0 + time.monotonic() - start, 2)}
+                rows.append(row)
+                for k in ("return", "crashed", "mission_failed", "distance_travelled_av", "interventions", "epsilon"):
+                    writer.add_scalar(f"episode/{k}", row[k], counters["episodes"])
+                if losses:
+                    writer.add_scalar("train/loss", row["loss"], counters["episodes"])
+                ep_return[b] = 0.0
+                ep_interventions[b] = 0
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(eps=f"{eps:.2f}", C=row["crashed"], R=f"{row['return']:.1f}",
+                                    buf=buffer.size, upd=counters["grad_steps"])
+            if rows:
+                csv.append(rows)
+                losses.clear()
+            now = time.monotonic()
+            counters["wall_s"] = wall0 + now - start
+            if counters["episodes"] >= next_save_ep or now - last_save >= cfg.checkpoint_seconds:
+                checkpoint()
+                last_save = now
+                next_save_ep = counters["episodes"] + cfg.checkpoint_episodes
+        checkpoint()
+        summary = {"resumed": resume, "complete": True, **counters}
+        atomic_json(summary, run / DONE)
+    finally:
+        if bar is not None:
+            bar.close()
+        writer.close()
+        env.close()
+        release_lock(run)
+    return summary

@@ -1,0 +1,145 @@
+"""Evaluation of a trained run: greedy policy with the safety prioritizer in test mode.
+
+``evaluate(run, ...)`` plays N episodes (episode indices 0..N-1 of a seed, so the result does not
+depend on how many are stepped together) and summarises them with ``traffic.metrics.summarize``:
+the keys of ``socialdrive simulate --json`` (crash_rate, mission_failure_rate,
+distance_travelled_av, ... each with ``_ci``) plus the prioritizer's interventions.
+``render_gif(run, path)`` writes one episode on the highway backend as a GIF.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from traffic.state import TrafficState
+from .config import TrainConfig, from_dict
+from .env import BatchedMARLEnv, safety_config, velocity_map_config
+from .networks import ActorCritic, make_q_network
+from .env import observation_shape
+from .run import load_model
+from .safety import prioritize, safety_scores
+from .velocity_map import FrameStack, kinematic_features, render
+
+
+class GreedyPolicy:
+    """A run's network acting greedily, with the prioritizer (``safe_th``; 0 disables) in test
+    mode: among the safe actions the one with the highest Q (or policy logit), none safe: the
+    highest safety score."""
+
+    def __init__(self, run: str | Path, safe_th: float | None = None, threads: int = 1):
+        torch.set_num_threads(threads)
+        state, cfg = load_model(run)
+        self.cfg = cfg
+        self.safe_th = cfg.safe_th if safe_th is None else float(safe_th)
+        shape = observation_shape(cfg)
+        if cfg.algorithm == "a2c":
+            self.net = ActorCritic(shape[0], cfg.net_width, cfg.net_features)
+        else:
+            self.net = make_q_network(cfg.architecture, shape, cfg.net_width, cfg.net_features)
+        try:
+            self.net.load_state_dict(state)
+        except RuntimeError as exc:
+            raise ValueError(f"the model in {run} does not match its recorded architecture: "
+                             f"{str(exc).splitlines()[0]}") from None
+        self.net.eval()
+        self.vm = velocity_map_config(cfg)
+        self.safety = dataclasses.replace(safety_config(cfg), safe_th=self.safe_th) if self.safe_th > 0 else None
+
+    @torch.no_grad()
+    def scores(self, obs: np.ndarray) -> np.ndarray:
+        out = self.net(torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32)))
+        return (out[0] if isinstance(out, tuple) else out).numpy()
+
+    def act(self, obs: np.ndarray, state: TrafficState, agents=None):
+        """obs (B, A, ...) -> (actions (B, A), intervened (B, A))."""
+        B, A = obs.shape[:2]
+        q = self.scores(obs.reshape(B * A, *obs.shape[2:]))
+        proposed = q.argmax(axis=1)
+        if self.safety is None:
+            return proposed.reshape(B, A), np.zeros((B, A), dtype=bool)
+        sc = safety_scores(state, self.safety, self.vm, agents).reshape(B * A, 5)
+        actions, hit = prioritize(proposed, q, sc, self.safe_th, 0.0)
+        return actions.reshape(B, A), hit.reshape(B, A)
+
+
+def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None = None, episodes: int = 100,
+             safe_th: float | None = None, backend: str | None = None, seed: int = 12345, num_envs: int = 8,
+             n_avs: int | None = None, n_hvs: int | None = None, progress: bool = False) -> dict[str, Any]:
+    """Summary of ``episodes`` greedy episodes (episodes 0..N-1 of ``seed``)."""
+    from traffic.metrics import summarize
+
+    if int(episodes) != episodes or episodes < 1:
+        raise ValueError(f"episodes={episodes!r} must be an integer >= 1")
+    policy = GreedyPolicy(run, safe_th)
+    changes = {k: v for k, v in (("scenario", scenario), ("behavior", behavior), ("n_avs", n_avs),
+                                 ("n_hvs", n_hvs)) if v is not None}
+    cfg: TrainConfig = from_dict({**policy.cfg.to_dict(), **changes, "seed": seed,
+                                  "safe_th": policy.safe_th, "num_envs": min(num_envs, episodes)})
+    env = BatchedMARLEnv(cfg, backend=backend or cfg.backend)
+    obs = env.reset(seed=seed)
+    results: dict[int, dict] = {}
+    interventions = np.zeros(0)
+    per_slot = np.zeros(env.num_envs)
+    episode_of = env.state.episode.copy()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=episodes, desc="evaluate", unit="ep")
+    inter_by_ep: dict[int, float] = {}
+    while len(results) < episodes:
+        actions, hit = policy.act(obs, env.state)
+        per_slot += (hit & env.alive).sum(axis=1)
+        obs, _, _, info = env.step(actions)
+        for b in np.flatnonzero(info["ended"]):
+            ep = int(episode_of[b])
+            if ep < episodes and info["episode_metrics"][b] is not None:
+                results[ep] = info["episode_metrics"][b]
+                inter_by_ep[ep] = per_slot[b]
+                if bar is not None:
+                    bar.update(1)
+            per_slot[b] = 0
+        episode_of = env.state.episode.copy()
+    if bar is not None:
+        bar.close()
+    env.close()
+    ordered = [results[k] for k in sorted(results)]
+    summary = summarize(ordered)
+    interventions = np.array([inter_by_ep[k] for k in sorted(results)])
+    summary.update({"checkpoint": str(run), "scenario": cfg.scenario, "behavior": cfg.behavior,
+                    "safe_th": policy.safe_th, "backend": env.backend, "seed": seed,
+                    "interventions_per_episode": float(interventions.mean())})
+    return summary
+
+
+def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, behavior: str | None = None,
+               safe_th: float | None = None, seed: int = 0, episode: int = 0, fps: float = 5.0) -> Path:
+    """One greedy episode on the highway backend, written as a GIF."""
+    from traffic.envs import make_env, render_episode
+
+    policy = GreedyPolicy(run, safe_th)
+    cfg = policy.cfg
+    extra = {"duration": cfg.duration} if cfg.duration > 0 else {}
+    env = make_env(scenario or cfg.scenario, behavior or cfg.behavior, n_avs=cfg.n_avs, n_hvs=cfg.n_hvs,
+                   backend="highway", render_mode="rgb_array", **extra)
+    stack = FrameStack(1, cfg.n_avs, policy.vm)
+    agents = np.arange(cfg.n_avs)
+
+    def act(obs, info):
+        state: TrafficState = info["state"]
+        if state.time[0] <= 1e-9:
+            stack.reset()
+        if cfg.architecture == "mlp":
+            o = kinematic_features(state, policy.vm, agents, cfg.k_nearest)
+        else:
+            o = stack.push(render(state, policy.vm, agents))
+        actions, _ = policy.act(o, state, agents)
+        return tuple(int(a) for a in actions[0])
+
+    try:
+        return render_episode(env, path, seed=seed, episode=episode, fps=fps, policy=act)
+    finally:
+        env.close()

@@ -1,0 +1,51 @@
+"""``socialdrive evaluate``: C %, MF %, DT (with 95 % CIs) of a trained run's greedy policy.
+
+    socialdrive evaluate --checkpoint runs/merge --scenario merge --behavior aggressive --episodes 200 --json
+
+The JSON has the keys of ``socialdrive simulate --json`` (episodes, crash_rate,
+mission_failure_rate, distance_travelled_av, distance_travelled_all, each with ``_ci``) plus
+``interventions_per_episode`` of the safety prioritizer.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+
+def add_arguments(parser):
+    parser.add_argument("--checkpoint", required=True, metavar="RUN", help="a run folder of `socialdrive train`")
+    parser.add_argument("--scenario", choices=("merge", "exit"), help="test scenario (default: the training one)")
+    parser.add_argument("--behavior", help="HV behaviour: aggressive | moderate | conservative | mixed")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--safe-th", type=float, default=None,
+                        help="safety threshold [s] at test time (0 disables; default: the training one)")
+    parser.add_argument("--backend", choices=("auto", "fast", "highway"), default=None)
+    parser.add_argument("--seed", type=int, default=12345, help="evaluation episodes are 0..N-1 of this seed")
+    parser.add_argument("--num-envs", type=int, default=8, help="episodes stepped together")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--progress", action="store_true")
+
+
+def _pct(x):
+    return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}"
+
+
+def run(args) -> int:
+    from marl.evaluate import evaluate
+
+    s = evaluate(args.checkpoint, scenario=args.scenario, behavior=args.behavior, episodes=args.episodes,
+                 safe_th=args.safe_th, backend=args.backend, seed=args.seed, num_envs=args.num_envs,
+                 progress=args.progress)
+    if args.json:
+        print(json.dumps(s, sort_keys=True, default=float))
+        return 0
+    lo, hi = s["crash_rate_ci"]
+    mlo, mhi = s["mission_failure_rate_ci"]
+    dlo, dhi = s["distance_travelled_av_ci"]
+    print(f"{s['checkpoint']} on {s['scenario']}/{s['behavior']}, {s['episodes']} episodes, "
+          f"safe_th={s['safe_th']} ({s['backend']} backend)")
+    print(f"  C  = {_pct(s['crash_rate'])} %  [{_pct(lo)}, {_pct(hi)}]")
+    print(f"  MF = {_pct(s['mission_failure_rate'])} %  [{_pct(mlo)}, {_pct(mhi)}]")
+    print(f"  DT = {s['distance_travelled_av']:.1f} m  [{dlo:.1f}, {dhi:.1f}]")
+    print(f"  safety interventions per episode: {s['interventions_per_episode']:.2f}")
+    return 0

@@ -1,0 +1,25 @@
+"""``socialdrive render --checkpoint RUN --out episode.gif``: one greedy episode of a trained run
+on the highway backend, as a GIF."""
+from __future__ import annotations
+
+
+def add_arguments(parser):
+    parser.add_argument("--checkpoint", required=True, metavar="RUN")
+    parser.add_argument("--out", required=True, metavar="FILE.gif")
+    parser.add_argument("--scenario", choices=("merge", "exit"))
+    parser.add_argument("--behavior")
+    parser.add_argument("--safe-th", type=float, default=None)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episode", type=int, default=0)
+    parser.add_argument("--fps", type=float, default=5.0)
+
+
+def run(args) -> int:
+    from marl.evaluate import render_gif
+
+    if not str(args.out).lower().endswith(".gif"):
+        raise ValueError(f"--out {args.out!r} must end in .gif")
+    path = render_gif(args.checkpoint, args.out, scenario=args.scenario, behavior=args.behavior,
+                      safe_th=args.safe_th, seed=args.seed, episode=args.episode, fps=args.fps)
+    print(f"wrote {path}")
+    return 0
