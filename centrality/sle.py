@@ -5,7 +5,7 @@ SLE_o = |d C_D / dt| (overspeeding, from degree); SLE_max is the maximum over a 
 """
 from __future__ import annotations
 
-import warnings
+import math
 
 import numpy as np
 from scipy.signal import savgol_filter
@@ -13,6 +13,7 @@ from scipy.signal import savgol_filter
 from ._checks import as_dt, as_series, as_smooth, as_window
 from .closeness import closeness_centrality
 from .degree import degree_centrality
+from .graph import CHUNK_ENTRIES, frame_chunks
 
 #: columns of :func:`style_estimates`, in order
 COLUMNS = ("sle_l_max", "sle_o_max", "sle_l_mean", "sle_o_mean", "frames")
@@ -50,14 +51,23 @@ def sle(series, dt, smooth=None) -> np.ndarray:
     values = as_series(series)
     dt = as_dt(dt)
     smooth = as_smooth(smooth)
-    flat = values.reshape(values.shape[0], -1).copy()
+    flat = values.reshape(values.shape[0], -1)
     if smooth is not None:
         window, order = smooth
+        flat = flat.copy()
         for column in flat.T:
             for start, stop in _finite_runs(column):
                 if stop - start >= window:
                     column[start:stop] = savgol_filter(column[start:stop], window, order)
-    return np.abs(_gradient(flat, dt)).reshape(values.shape)
+    out = np.empty_like(flat)
+    # Time chunks with one frame of halo either side: the derivative at t needs t - 1 and t + 1
+    # only, so chunks give exactly the whole-series result with bounded temporaries.
+    n_frames = flat.shape[0]
+    for sl in frame_chunks(n_frames, 1, max(1, CHUNK_ENTRIES // max(1, flat.shape[1]))):
+        lo, hi = max(sl.start - 1, 0), min(sl.stop + 1, n_frames)
+        grad = _gradient(flat[lo:hi], dt)
+        np.abs(grad[sl.start - lo: sl.stop - lo], out=out[sl])
+    return out.reshape(values.shape)
 
 
 def _finite_runs(column: np.ndarray):
@@ -129,35 +139,43 @@ def style_estimates(positions, speeds, dt, radius, window=None, *, smooth=None):
 
     dt = as_dt(dt)
     span = as_window(window)
+    # Whole (T, N) series are kept one or two at a time (8 N bytes a frame each); everything
+    # else works in chunks of frames.
     closeness = closeness_centrality(positions, radius)
-    degree = degree_centrality(positions, speeds, radius)
-    sle_l = sle(closeness, dt, smooth)
-    sle_o = sle(degree, dt, smooth)
     n_frames, n = closeness.shape
     if span is None:
-        rows = slice(None)
+        rows = slice(0, n_frames)
     else:
-        # Half-open [start, stop) in seconds; the tolerance keeps t = k * dt on the boundary
-        # it was meant to be on despite rounding (e.g. 3 * 0.1 != 0.3).
-        times = np.arange(n_frames) * dt
-        eps = 1e-9 * dt
-        rows = (times >= span[0] - eps) & (times < span[1] - eps)
-    sle_l, sle_o, present = sle_l[rows], sle_o[rows], ~np.isnan(closeness[rows])
-    with warnings.catch_warnings():
-        # numpy warns on "All-NaN slice" / "Mean of empty slice": NaN is the intended result.
-        warnings.simplefilter("ignore", RuntimeWarning)
-        table = {
-            "sle_l_max": _nan_reduce(np.nanmax, sle_l),
-            "sle_o_max": _nan_reduce(np.nanmax, sle_o),
-            "sle_l_mean": _nan_reduce(np.nanmean, sle_l),
-            "sle_o_mean": _nan_reduce(np.nanmean, sle_o),
-            "frames": present.sum(axis=0).astype(np.int64),
-        }
+        # Frames with start <= k * dt < stop; the tolerance keeps k * dt on the side of a
+        # boundary it was meant to be on despite rounding (3 * 0.1 != 0.3).
+        eps = 1e-9
+        rows = slice(min(n_frames, max(0, math.ceil(span[0] / dt - eps))),
+                     min(n_frames, max(0, math.ceil(span[1] / dt - eps))))
+    frames = (~np.isnan(closeness[rows])).sum(axis=0)
+    sle_l = sle(closeness, dt, smooth)
+    del closeness
+    l_max, l_mean = _max_and_mean(sle_l[rows])
+    del sle_l
+    sle_o = sle(degree_centrality(positions, speeds, radius), dt, smooth)
+    o_max, o_mean = _max_and_mean(sle_o[rows])
+    table = {"sle_l_max": l_max, "sle_o_max": o_max, "sle_l_mean": l_mean, "sle_o_mean": o_mean,
+             "frames": frames.astype(np.int64)}
     return pd.DataFrame(table, index=pd.RangeIndex(n, name="vehicle"), columns=list(COLUMNS))
 
 
-def _nan_reduce(func, values: np.ndarray) -> np.ndarray:
-    """Reduce over time ignoring NaN; NaN for a vehicle with no value (not 0, nor a warning)."""
-    if values.shape[0] == 0:
-        return np.full(values.shape[1], np.nan)
-    return func(values, axis=0)
+def _max_and_mean(values: np.ndarray):
+    """Per column maximum and mean over time ignoring NaN (NaN for a column without values),
+    accumulated over chunks of frames."""
+    n_frames, n = values.shape
+    peak = np.full(n, -np.inf)
+    total = np.zeros(n)
+    count = np.zeros(n)
+    for sl in frame_chunks(n_frames, 1, max(1, CHUNK_ENTRIES // max(1, n))):
+        block = values[sl]
+        known = ~np.isnan(block)
+        np.fmax(peak, np.fmax.reduce(block, axis=0, initial=-np.inf), out=peak)
+        total += np.where(known, block, 0.0).sum(axis=0)
+        count += known.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = total / count
+    return np.where(count > 0, peak, np.nan), np.where(count > 0, mean, np.nan)
