@@ -60,6 +60,7 @@ SIM_DEFAULTS: dict[str, Any] = {
     "policy_frequency": 1,
     "duration": 20.0,
     "mission": "HV",
+    "mission_behavior": "moderate",   # the mission HV's preset name | DriverParams | None (its draw)
     "end_on_mission_success": False,
 }
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
@@ -121,6 +122,7 @@ class FastSimulator:
         probe = np.random.default_rng(0)
         ic = initial_conditions(self.layout, n_avs, n_hvs, probe, mission=self.config["mission"])
         resolve_behavior(behavior, int(n_hvs), probe, self.presets)
+        self.mission_params = self._mission_params()
         self.n_avs, self.n_hvs = int(n_avs), int(n_hvs)
         self.n_vehicles = self.n_avs + self.n_hvs
         self.is_av = ic.kind == "AV"
@@ -130,6 +132,15 @@ class FastSimulator:
         self.seed: int | None = None
         self._next_episode = 0
         self._ready = False
+
+    def _mission_params(self) -> DriverParams | None:
+        b = self.config["mission_behavior"]
+        if b is None or isinstance(b, DriverParams):
+            return b
+        if not isinstance(b, str) or b not in self.presets:
+            raise ValueError(f"unknown mission_behavior {b!r}; accepted: {', '.join(self.presets)}, "
+                             f"a DriverParams or None")
+        return self.presets[b]
 
     # -- road -------------------------------------------------------------------------------
     def _build_road(self) -> None:
@@ -154,6 +165,9 @@ class FastSimulator:
         self.diagonal = np.hypot(self.length, self.width)
         self.is_vehicle = np.r_[np.ones(N, bool), np.zeros(M, bool)]
         self._cols = np.arange(self.n_total)
+        # Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
+        # vehicle starts there and never goes back): ``LaneMixin.may_enter``.
+        self._may_enter_aux = self.is_mission & (L.scenario == "exit")
         # Where the auxiliary lane exists (``ScenarioNetwork.aux_range``).
         self.aux_range = (L.ramp_start, L.aux_end) if L.scenario == "merge" else (L.aux_start, L.ramp_end)
 
@@ -183,6 +197,7 @@ class FastSimulator:
         self.episode = np.zeros(B, dtype=np.int64)
         self.mission_done = np.zeros(B, dtype=bool)
         self.mission_time = np.full(B, np.nan)
+        self.mission_failed = np.zeros(B, dtype=bool)
         self._bb = np.repeat(np.arange(B), N)
         self._ii = np.tile(np.arange(N), B)
         T = self.max_steps + 1
@@ -203,7 +218,9 @@ class FastSimulator:
         order, as the highway backend (``initial_conditions`` then ``resolve_behavior``)."""
         rng = episode_rng(self.seed, episode)
         ic = initial_conditions(self.layout, self.n_avs, self.n_hvs, rng, mission=self.config["mission"])
-        hv_params = resolve_behavior(self.behavior, self.n_hvs, rng, self.presets)
+        hv_params = list(resolve_behavior(self.behavior, self.n_hvs, rng, self.presets))
+        if self.config["mission"] == "HV" and self.mission_params is not None:
+            hv_params[ic.mission_index - self.n_avs] = self.mission_params
         N, L = self.n_vehicles, self.layout
         lane_y = ic.lane * L.lane_width
         self.x[b, :N], self.y[b, :N], self.speed[b, :N] = ic.x, lane_y, ic.speed
@@ -235,6 +252,7 @@ class FastSimulator:
         self.steps[b] = 0
         self.episode[b] = episode
         self.mission_done[b] = False
+        self.mission_failed[b] = False
         self.mission_time[b] = np.nan
 
     # -- lanes and neighbours -----------------------------------------------------------------
@@ -323,14 +341,15 @@ class FastSimulator:
             self._act(autopilot=actions is None)
             self._integrate()
             self._collide()
-            self._update_mission()
+            self._after_sub_step(self.time + (frame + 1) * self.sim_dt)
         self.time += self.policy_dt
         self.steps += 1
         B = self.num_envs
         mission_crashed = (self.crashed[:, :self.n_vehicles] & self.is_mission).any(axis=1)
         terminated = mission_crashed.copy()
         if self.n_avs:
-            terminated |= self.crashed[:, :self.n_vehicles][:, self.is_av].all(axis=1)
+            av = np.nonzero(self.is_av)[0]
+            terminated |= (self.crashed[:, av] | ~self.present[:, av]).all(axis=1)
         if self.config["end_on_mission_success"]:
             terminated |= self.mission_done
         truncated = ~terminated & (self.steps >= self.max_steps)
@@ -396,10 +415,10 @@ class FastSimulator:
         # Lane ids within the section: the single-lane ramps have id 0, other lanes their number.
         single = n_sec == 1
         cand = np.where(single, tgt, np.clip(tgt + step, 0, n_sec - 1))
-        allowed = (cand != L.aux_lane) | single | self.is_mission[av][None, :]
+        allowed = (cand != L.aux_lane) | single | self._may_enter_aux[av][None, :]
         reachable = ((np.abs(y - self.lane_y[cand]) <= 2.0 * L.lane_width)
                      & (x - x0 >= 0.0) & (x - x0 < x1 - x0 + VEHICLE_LENGTH))
-        ok = (step != 0) & allowed & reachable
+        ok = (step != 0) & allowed & reachable & self.present[:, av]
         self.target[:, av] = np.where(ok, cand, tgt)
 
     def _follow_road(self, target, x):
@@ -463,20 +482,24 @@ class FastSimulator:
             direction = np.where(self.is_mission[None, :], self._goal_direction(lane), 0)
             route = due & (direction != 0)
             mobil = due & (direction == 0) & ~self.is_av[None, :]
+            if L.scenario == "exit":  # the exit's mission vehicle stays on the exit lane
+                mobil &= ~(self.is_mission[None, :] & (lane == L.aux_lane))
             for side in (-1, 1):  # left, then right: a later acceptance overrides (highway-env)
-                side_ok = self._is_side_lane(lane, x, side) & moving
+                side_ok = self._is_side_lane(lane, x, side)
                 cand_lane = lane + side
-                # Only the mission vehicle may change into the auxiliary lane.
-                side_ok &= (cand_lane != L.aux_lane) | self.is_mission[None, :]
+                # The mission vehicle's route rule applies also when stopped (a merging vehicle
+                # halted at the lane end takes a gap once one opens); MOBIL needs > 1 m/s.
+                ok = route & side_ok & (direction == side)
+                side_ok &= (cand_lane != L.aux_lane) | self._may_enter_aux[None, :]
+                side_ok &= moving
+                if ok.any():
+                    cb, ci = np.nonzero(ok)
+                    accept = self._route_accepts(on, cb, ci, cand_lane[cb, ci])
+                    new_target[cb[accept], ci[accept]] = cand_lane[cb[accept], ci[accept]]
                 ok = mobil & side_ok
                 if ok.any():
                     cb, ci = np.nonzero(ok)
                     accept = self._mobil(on, cb, ci, cand_lane[cb, ci], front_cur[cb, ci])
-                    new_target[cb[accept], ci[accept]] = cand_lane[cb[accept], ci[accept]]
-                ok = route & side_ok & (direction == side)
-                if ok.any():
-                    cb, ci = np.nonzero(ok)
-                    accept = self._route_accepts(on, cb, ci, cand_lane[cb, ci])
                     new_target[cb[accept], ci[accept]] = cand_lane[cb[accept], ci[accept]]
         if changing.any():
             self._abort(changing, lane, old_target, new_target)
@@ -544,11 +567,6 @@ class FastSimulator:
         for arr, new in ((self.x, x), (self.y, y), (self.heading, h), (self.speed, v)):
             arr[:, :N] = np.where(moving, new, arr[:, :N])
         self.lane[:, :N] = np.where(moving, self._lane_number(self.x[:, :N], self.y[:, :N]), self.lane[:, :N])
-        # Leaving the road: past the main road's end, or past the end of the exit ramp.
-        L = self.layout
-        on_ramp = self.lane[:, :N] == L.aux_lane
-        end = np.where(on_ramp & (L.scenario == "exit"), L.ramp_end, L.length)
-        self.present[:, :N] &= ~(self.x[:, :N] > end)
 
     def _collide(self) -> None:
         """``Road.step`` collisions: every pair (i < j) of present objects; an intersection crashes
@@ -593,19 +611,22 @@ class FastSimulator:
             self.impact_y[rows_b[o], rows_v[o]] = rows_ty[o]
             self.impact[rows_b[o], rows_v[o]] = True
 
-    def _update_mission(self) -> None:
-        """Mission success: merge, on a main lane past the merge section; exit, on the off-ramp
-        past the end of the exit lane."""
-        L = self.layout
+    def _after_sub_step(self, t) -> None:
+        """Vehicles past the end of their road leave (main: ``x > length``; exit ramp:
+        ``x > ramp_end``); then the mission resolves, once: failed at the mission vehicle's crash,
+        else success when merge: on a main lane past the merge section / exit: on the off-ramp."""
+        L, N = self.layout, self.n_vehicles
+        x = self.x[:, :N]
+        on_ramp = (L.scenario == "exit") & (self.lane[:, :N] == L.aux_lane) & (x > L.aux_end)
+        self.present[:, :N] &= ~(x > np.where(on_ramp, L.ramp_end, L.length))
         m = self.mission_index
-        lane, x = self.lane[:, m], self.x[:, m]
-        ok = self.present[:, m] & ~self.crashed[:, m]
-        if L.scenario == "merge":
-            success = ok & (lane <= L.lanes - 1) & (x > L.aux_end)
-        else:
-            success = ok & (lane == L.aux_lane) & (x > L.aux_end)
-        new = success & ~self.mission_done
-        self.mission_time = np.where(new, self.time + 0.0, self.mission_time)
+        running = ~self.mission_done & ~self.mission_failed
+        failed = running & self.crashed[:, m]
+        on_aux = self.lane[:, m] == L.aux_lane
+        reached = (self.x[:, m] > L.aux_end) & (on_aux if L.scenario == "exit" else ~on_aux)
+        success = running & ~failed & reached
+        self.mission_failed |= failed
+        self.mission_time = np.where(success, t, self.mission_time)
         self.mission_done |= success
 
     # -- reporting ----------------------------------------------------------------------------
