@@ -32,6 +32,7 @@ from highway_env.envs.common.abstract import AbstractEnv
 from .highway_road import build_road
 from .highway_vehicles import DriverVehicle, ScenarioAV
 from .params import DriverParams
+from .presets import paper as paper_presets
 from .recording import Recorder
 from .scenarios import (SCENARIOS, RoadLayout, check_choice, default_layout, initial_conditions,
                         resolve_behavior, resolve_seed)
@@ -70,6 +71,7 @@ class ScenarioEnv(AbstractEnv):
             "mission": "HV",            # the mission vehicle: "HV" (vehicle n_avs) or "AV" (av_0)
             "behavior": "moderate",     # preset name | "mixed" | DriverParams | list (one per HV)
             "presets": None,            # name -> DriverParams (default: the paper's Table 3)
+            "mission_behavior": None,   # the mission HV's preset name | DriverParams | None (its own draw)
             "seed": None,               # run seed used by reset() without a seed
             # time
             "simulation_frequency": 15,  # [Hz]
@@ -147,6 +149,8 @@ class ScenarioEnv(AbstractEnv):
         probe = np.random.default_rng(0)
         initial_conditions(self.layout, c["n_avs"], c["n_hvs"], probe, mission=c["mission"])
         resolve_behavior(c["behavior"], c["n_hvs"], probe, c["presets"])
+        if c["mission_behavior"] is not None:
+            self._mission_params()
         self.n_avs = c["n_avs"]
         self.n_hvs = c["n_hvs"]
         self.n_vehicles = self.n_avs + self.n_hvs
@@ -214,6 +218,8 @@ class ScenarioEnv(AbstractEnv):
         c, lay = self.config, self.layout
         ic = initial_conditions(lay, c["n_avs"], c["n_hvs"], self._rng, mission=c["mission"])
         params = resolve_behavior(c["behavior"], c["n_hvs"], self._rng, c["presets"])
+        if c["mission"] == "HV" and c["mission_behavior"] is not None:
+            params[ic.mission_index - self.n_avs] = self._mission_params()
         self.vehicles = []
         for i in range(self.n_vehicles):
             position = [float(ic.x[i]), float(ic.lane[i]) * lay.lane_width]
@@ -230,6 +236,15 @@ class ScenarioEnv(AbstractEnv):
         self.controlled_vehicles = self.vehicles[:self.n_avs]
         self.mission_vehicle = self.vehicles[ic.mission_index]
         self.hv_params = params
+
+    def _mission_params(self) -> DriverParams:
+        b = self.config["mission_behavior"]
+        if isinstance(b, DriverParams):
+            return b
+        table = self.config["presets"] or paper_presets()
+        if b not in table:
+            raise ValueError(f"unknown mission_behavior {b!r}; accepted: {', '.join(table)}, a DriverParams or None")
+        return table[b]
 
     def _meta(self) -> dict[str, Any]:
         b = self.config["behavior"]

@@ -45,7 +45,10 @@ Semantics both backends implement (the highway backend, ``traffic.envs``, is the
   missing follower contributes 0. A change in progress is aborted when another vehicle changing
   into the same target lane is ahead with ``0 < centre distance < d* + length``.
   Non-mission HVs never consider the auxiliary lane. Approach rate = speed difference.
-- Mission vehicle (an HV): longitudinally an IDM driver with its DriverParams; laterally it
+- Mission vehicle (an HV): its DriverParams are its entry of ``resolve_behavior`` (it drives like
+  the traffic it is drawn from), unless the option ``mission_behavior`` (a preset name or a
+  DriverParams; default None) replaces that entry after the draw (the draw itself is unchanged).
+  Longitudinally an IDM driver with its DriverParams; laterally it
   follows its route: while not on its goal lane (merge: the rightmost main lane, reached from the
   ramp; exit: rightmost main lane, then the auxiliary lane within ``aux_start..aux_end``) it
   considers only the side lane toward the goal and changes when both safety criteria hold:
