@@ -162,7 +162,7 @@ class FastSimulator:
         self.n_total = N + M
         self.length = np.r_[np.full(N, VEHICLE_LENGTH), np.full(M, OBSTACLE_LENGTH)]
         self.width = np.r_[np.full(N, VEHICLE_WIDTH), np.full(M, OBSTACLE_WIDTH)]
-        self.diagonal = np.hypot(self.length, self.width)
+        self.diagonal = np.sqrt(self.length ** 2 + self.width ** 2)  # RoadObject.diagonal
         self.is_vehicle = np.r_[np.ones(N, bool), np.zeros(M, bool)]
         self._cols = np.arange(self.n_total)
         # Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
@@ -577,8 +577,9 @@ class FastSimulator:
         iu, ju = np.triu_indices(Nt, k=1)
         keep = self.is_vehicle[iu]          # obstacle-obstacle pairs never matter
         iu, ju = iu[keep], ju[keep]
-        dist = np.hypot(self.x[:, ju] - self.x[:, iu], self.y[:, ju] - self.y[:, iu])
-        near = dist <= (self.diagonal[iu] + self.diagonal[ju]) / 2.0 + self.speed[:, iu] * dt
+        dx, dy = self.x[:, ju] - self.x[:, iu], self.y[:, ju] - self.y[:, iu]
+        dist = np.sqrt(K.dot2(dx, dy, dx, dy))  # np.linalg.norm of the 2-vector, bit for bit
+        near = ~(dist > (self.diagonal[iu] + self.diagonal[ju]) / 2.0 + self.speed[:, iu] * dt)
         near &= self.present[:, iu] & self.present[:, ju]
         if not near.any():
             return

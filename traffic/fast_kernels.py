@@ -82,47 +82,92 @@ def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt):
     speed += acceleration * dt
 
 
+_SPLIT = 134217729.0  # 2**27 + 1, Veltkamp's splitting constant for float64
+
+
+def fma(a, b, c):
+    """a * b + c rounded once (a fused multiply-add), vectorised, from error-free transformations
+    (Dekker's product, Knuth's sum). numpy's 2-vector ``dot`` / ``linalg.norm``, which highway-env
+    uses for its rectangle projections, evaluate ``fma(x1, y1, x0 * y0)``; reproducing that
+    rounding keeps a collision's impact identical to the last bit on both backends."""
+    p = a * b
+    ta = _SPLIT * a
+    a_hi = ta - (ta - a)
+    a_lo = a - a_hi
+    tb = _SPLIT * b
+    b_hi = tb - (tb - b)
+    b_lo = b - b_hi
+    e = ((a_hi * b_hi - p) + a_hi * b_lo + a_lo * b_hi) + a_lo * b_lo
+    s = p + c
+    bb = s - p
+    t = (p - (s - bb)) + (c - bb)
+    return s + (t + e)
+
+
+def dot2(x0, x1, y0, y1):
+    """numpy's ``dot`` of two 2-vectors, bit for bit: fma(x1, y1, x0 y0)."""
+    return fma(x1, y1, x0 * y0)
+
+
 def _interval_distance(min_a, max_a, min_b, max_b):
     """``utils.interval_distance``: negative when the intervals overlap."""
     return np.where(min_a < min_b, min_b - max_a, min_a - max_b)
+
+
+def rectangle_corners(x, y, heading, length, width):
+    """Corners (..., 4) of oriented rectangles in ``RoadObject.polygon``'s order and arithmetic
+    (rotate the corner offsets, then add the centre), so both backends get the same bits."""
+    c, s = np.cos(heading)[..., None], np.sin(heading)[..., None]
+    hl, hw = (np.asarray(length, float) / 2.0)[..., None], (np.asarray(width, float) / 2.0)[..., None]
+    px = np.concatenate([-hl, -hl, hl, hl], axis=-1)
+    py = np.concatenate([-hw, hw, hw, -hw], axis=-1)
+    return c * px + (-s) * py + np.asarray(x)[..., None], s * px + c * py + np.asarray(y)[..., None]
 
 
 def rectangles_collide(xa, ya, ha, la, wa, vxa, vya, xb, yb, hb, lb, wb, vxb, vyb, dt):
     """Separating-axis test of pairs of oriented rectangles (``utils.are_polygons_intersecting``).
 
     Rectangle a has centre (xa, ya), heading ha, length la, width wa and velocity (vxa, vya); the
-    same for b. Returns ``(intersecting, will_intersect, tx, ty)``: overlapping now; overlapping
-    within ``dt`` when a sweeps by its displacement relative to b; and the translation of
-    smallest magnitude that separates them (pointing from b to a), as highway-env uses for the
-    impact. The axes are visited in highway-env's order (a's length axis, a's width axis, then
-    b's), and the first axis of minimal |distance| gives the translation, as there.
+    same for b (1-D arrays over pairs). Returns ``(intersecting, will_intersect, tx, ty)``:
+    overlapping now; overlapping within ``dt`` when a sweeps by its displacement relative to b;
+    and the translation of smallest magnitude that separates them (pointing from b to a),
+    which highway-env applies as the impact. The projections are taken from the corners along
+    the normalised edge normals of a then b, as highway-env does, so that a translation is the
+    same to the last bit on both backends.
     """
-    ca, sa = np.cos(ha), np.sin(ha)
-    cb, sb = np.cos(hb), np.sin(hb)
-    axes = ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb))
-    dxv, dyv = (vxa - vxb) * dt, (vya - vyb) * dt
-    cdx, cdy = xa - xb, ya - yb
-    intersecting = np.ones(np.shape(xa), dtype=bool)
-    will = np.ones(np.shape(xa), dtype=bool)
-    best = np.full(np.shape(xa), np.inf)
-    tx = np.zeros(np.shape(xa))
-    ty = np.zeros(np.shape(xa))
-    for nx, ny in axes:
-        # Half extent of a rectangle along unit axis n: L/2 |u.n| + W/2 |v.n|.
-        ra = 0.5 * la * np.abs(ca * nx + sa * ny) + 0.5 * wa * np.abs(-sa * nx + ca * ny)
-        rb = 0.5 * lb * np.abs(cb * nx + sb * ny) + 0.5 * wb * np.abs(-sb * nx + cb * ny)
-        pa = xa * nx + ya * ny
-        pb = xb * nx + yb * ny
-        min_a, max_a, min_b, max_b = pa - ra, pa + ra, pb - rb, pb + rb
-        intersecting &= _interval_distance(min_a, max_a, min_b, max_b) <= 0
-        vp = nx * dxv + ny * dyv
-        min_a = np.where(vp < 0, min_a + vp, min_a)
-        max_a = np.where(vp < 0, max_a, max_a + vp)
-        dist = _interval_distance(min_a, max_a, min_b, max_b)
-        will &= dist <= 0
-        better = np.abs(dist) < best
-        sign = np.where(cdx * nx + cdy * ny > 0, 1.0, -1.0)
-        best = np.where(better, np.abs(dist), best)
-        tx = np.where(better, sign * nx, tx)
-        ty = np.where(better, sign * ny, ty)
+    ax_, ay_ = rectangle_corners(xa, ya, ha, la, wa)
+    bx_, by_ = rectangle_corners(xb, yb, hb, lb, wb)
+    dxv = vxa * dt - vxb * dt
+    dyv = vya * dt - vyb * dt
+    # Centre difference from the corner means (the sign of the translation only).
+    cdx = ax_.mean(axis=-1) - bx_.mean(axis=-1)
+    cdy = ay_.mean(axis=-1) - by_.mean(axis=-1)
+    shape = np.shape(ax_)[:-1]
+    intersecting = np.ones(shape, dtype=bool)
+    will = np.ones(shape, dtype=bool)
+    best = np.full(shape, np.inf)
+    tx = np.zeros(shape)
+    ty = np.zeros(shape)
+    for px, py in ((ax_, ay_), (bx_, by_)):
+        for k in range(4):
+            k2 = (k + 1) % 4
+            nx = -py[..., k2] + py[..., k]
+            ny = px[..., k2] - px[..., k]
+            norm = np.sqrt(dot2(nx, ny, nx, ny))
+            nx, ny = nx / norm, ny / norm
+            proj_a = dot2(ax_, ay_, nx[..., None], ny[..., None])
+            proj_b = dot2(bx_, by_, nx[..., None], ny[..., None])
+            min_a, max_a = proj_a.min(axis=-1), proj_a.max(axis=-1)
+            min_b, max_b = proj_b.min(axis=-1), proj_b.max(axis=-1)
+            intersecting &= ~(_interval_distance(min_a, max_a, min_b, max_b) > 0)
+            vp = dot2(nx, ny, dxv, dyv)
+            min_a = np.where(vp < 0, min_a + vp, min_a)
+            max_a = np.where(vp < 0, max_a, max_a + vp)
+            dist = _interval_distance(min_a, max_a, min_b, max_b)
+            will &= ~(dist > 0)
+            better = np.abs(dist) < best
+            sign = np.where(dot2(cdx, cdy, nx, ny) > 0, 1.0, -1.0)
+            best = np.where(better, np.abs(dist), best)
+            tx = np.where(better, sign * nx, tx)
+            ty = np.where(better, sign * ny, ty)
     return intersecting, will, best * tx, best * ty
