@@ -13,6 +13,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from . import _numba
 from ._checks import as_chunk_frames, as_positions, as_radius
 from .graph import adjacency, frame_chunks, pairs, present_mask
 
@@ -80,7 +81,11 @@ def _closeness_chunk(pos: np.ndarray, radius: float | None) -> np.ndarray:
         total = pr.vehicle_sums(np.where(np.isnan(dist), 0.0, dist))
         reach = n_present
     else:
-        total, reach = _radius_graph_paths(pr, pos, radius)
+        total = np.zeros((n_frames, n))
+        reach = np.ones((n_frames, n), dtype=np.int64)
+        x, y = np.ascontiguousarray(pos[:, :, 0]), np.ascontiguousarray(pos[:, :, 1])
+        if not _numba.run_kernel(x, y, present, radius * radius, total, reach):
+            total, reach = _radius_graph_paths(pr, pos, radius)
     with np.errstate(divide="ignore", invalid="ignore"):
         closeness = ((reach - 1) / total) * ((reach - 1) / (n_present - 1))
     closeness = np.where((total > 0) & (n_present > 1), closeness, 0.0)
@@ -110,14 +115,14 @@ def _radius_graph_paths(pr, pos, radius):
                                                                                minlength=n_nodes)
     reach = degree + 1
     if rows.size:
-        _paths_outside_cliques(pr, sq, radius, rows, cols, row_count, total, reach)
+        _paths_outside_cliques(rows, cols, length, row_count, total, reach)
     return total.reshape(n_frames, n), reach.reshape(n_frames, n)
 
 
-def _paths_outside_cliques(pr, sq, radius, rows, cols, row_count, total, reach) -> None:
+def _paths_outside_cliques(rows, cols, length, row_count, total, reach) -> None:
     """Overwrite ``total`` and ``reach`` (flat, node f * N + k) for the vehicles of connected
-    components that are not cliques, by Floyd-Warshall within each component."""
-    n = pr.n
+    components that are not cliques, by Floyd-Warshall within each component: components of
+    the same size s are stacked into one (K, s, s) array and solved together."""
     n_nodes = total.size
     indptr = np.zeros(n_nodes + 1, dtype=np.int64)
     np.cumsum(row_count, out=indptr[1:])
@@ -128,26 +133,40 @@ def _paths_outside_cliques(pr, sq, radius, rows, cols, row_count, total, reach) 
     needs_paths = size * (size - 1) // 2 != edges  # not a clique, so at least 3 vehicles
     if not needs_paths.any():
         return
+    # Vehicles of those components sorted by (component size, component): each size is a run,
+    # each component s consecutive vehicles; `stack` and `slot` place a vehicle in its (K, s, s).
     nodes = np.flatnonzero(needs_paths[labels])
     node_label = labels[nodes]
-    nodes = nodes[np.lexsort((node_label, size[node_label]))]  # grouped by size, then component
+    nodes = nodes[np.argsort(size[node_label] * n_comp + node_label, kind="stable")]
     node_size = size[labels[nodes]]
-    r2 = radius * radius
-    for group in np.split(nodes, np.flatnonzero(np.diff(node_size)) + 1):
-        s = int(size[labels[group[0]]])
-        members = group.reshape(-1, s)  # (K components, s vehicles)
-        frame = members[:, :1, None] // n
-        local = members % n
-        sq_paths = sq[pr.index[local[:, :, None], local[:, None, :]], frame]  # (K, s, s)
-        paths = np.where(sq_paths <= r2, np.sqrt(sq_paths), np.inf)  # same edge weights as above
+    run_starts = np.flatnonzero(np.r_[True, node_size[1:] != node_size[:-1]])
+    rank = np.arange(nodes.size) - np.repeat(run_starts, np.diff(np.r_[run_starts, nodes.size]))
+    stack = np.empty(n_nodes, dtype=np.intp)
+    slot = np.empty(n_nodes, dtype=np.intp)
+    stack[nodes], slot[nodes] = np.divmod(rank, node_size)
+    # Size of each edge's component where it needs paths, 0 elsewhere.
+    edge_size = np.where(needs_paths, size, 0)[labels[rows]]
+    for start, stop in zip(run_starts, np.r_[run_starts[1:], nodes.size]):
+        s = int(node_size[start])
+        members = nodes[start:stop].reshape(-1, s)  # (K components, s vehicles)
+        sel = np.flatnonzero(edge_size == s)
+        e_rows, e_cols, e_len = rows[sel], cols[sel], length[sel]
+        k, a, b = stack[e_rows], slot[e_rows], slot[e_cols]
+        paths = np.full((members.shape[0], s, s), np.inf)
+        paths[:, np.arange(s), np.arange(s)] = 0.0
+        paths[k, a, b] = e_len
+        paths[k, b, a] = e_len
         _floyd_warshall(paths)
         total[members] = paths.sum(axis=2)
         reach[members] = s
 
 
 def _floyd_warshall(paths: np.ndarray) -> None:
-    """In place all-pairs shortest paths of a stack of (K, s, s) weight matrices (inf: no edge)."""
+    """In place all-pairs shortest paths of a stack of symmetric (K, s, s) weight matrices
+    (inf: no edge). Symmetric, so column m is row m (a contiguous read), and IEEE addition is
+    commutative, so the matrices stay exactly symmetric."""
     via = np.empty_like(paths)
     for m in range(paths.shape[1]):
-        np.add(paths[:, :, m, None], paths[:, None, m, :], out=via)
+        row = paths[:, m, :]
+        np.add(row[:, :, None], row[:, None, :], out=via)
         np.minimum(paths, via, out=paths)

@@ -8,8 +8,21 @@ import numpy as np
 import pytest
 
 import centrality
+import centrality._numba as accel
 from centrality import closeness_centrality, degree_centrality, sle, style_estimates, traffic_graph
 from centrality.graph import frame_chunks
+
+
+@pytest.fixture(params=["numpy", "numba"])
+def radius_path(request, monkeypatch):
+    """Run a test on the numpy path and, when numba is installed, on the compiled kernel."""
+    if request.param == "numpy":
+        monkeypatch.setattr(accel, "_kernel", False)
+    elif accel.kernel() is None:
+        pytest.skip("numba is not installed")
+    yield request.param
+    if request.param == "numba":
+        assert accel._kernel, "the numba kernel failed and the numpy path ran instead"
 
 
 def frames(*rows):
@@ -85,7 +98,7 @@ def test_traffic_graph_radius_is_inclusive():
 
 
 # -- closeness: hand-computed frames ----------------------------------------------------------
-def test_three_vehicles_on_a_line():
+def test_three_vehicles_on_a_line(radius_path):
     pos = frames([(0, 0), (10, 0), (30, 0)])
     # complete graph: (N - 1) / sum of distances
     np.testing.assert_allclose(closeness_centrality(pos)[0], [2 / 40, 2 / 30, 2 / 50], rtol=1e-15)
@@ -93,7 +106,7 @@ def test_three_vehicles_on_a_line():
     np.testing.assert_allclose(closeness_centrality(pos, radius=15.0)[0], [0.05, 0.05, 0.0], rtol=1e-15)
 
 
-def test_shortest_path_goes_through_the_middle_vehicle():
+def test_shortest_path_goes_through_the_middle_vehicle(radius_path):
     # 0-1 and 1-2 are 10 m apart, 0-2 is 14.1 m: out of a 12 m radius, so 0 -> 2 is 20 m via 1
     pos = frames([(0, 0), (10, 0), (10, 10)])
     np.testing.assert_allclose(closeness_centrality(pos, radius=12.0)[0], [2 / 30, 2 / 20, 2 / 30], rtol=1e-15)
@@ -101,14 +114,14 @@ def test_shortest_path_goes_through_the_middle_vehicle():
                                [2 / (10 + 200 ** 0.5), 2 / 20, 2 / (10 + 200 ** 0.5)], rtol=1e-15)
 
 
-def test_disconnected_pairs_use_wasserman_faust_scaling():
+def test_disconnected_pairs_use_wasserman_faust_scaling(radius_path):
     pos = frames([(0, 0), (5, 0), (100, 0), (108, 0)])
     # each reaches r = 2 of n = 4: (1 / d) * (1 / 3)
     np.testing.assert_allclose(closeness_centrality(pos, radius=10.0)[0],
                                [1 / 15, 1 / 15, 1 / 24, 1 / 24], rtol=1e-15)
 
 
-def test_absent_isolated_and_lonely_vehicles():
+def test_absent_isolated_and_lonely_vehicles(radius_path):
     pos = frames([(0, 0), None, (50, 0)],      # far apart: both isolated
                  [(0, 0), None, None],         # alone in the frame
                  [None, None, None],           # empty frame
@@ -122,7 +135,7 @@ def test_absent_isolated_and_lonely_vehicles():
     assert closeness_centrality(pos)[0, 0] == pytest.approx(1 / 50)
 
 
-def test_coincident_vehicles_are_adjacent_at_zero_distance():
+def test_coincident_vehicles_are_adjacent_at_zero_distance(radius_path):
     pos = frames([(0, 0), (0, 0), (4, 0)])
     # networkx with a 0-weight edge: vehicle 0 reaches 1 at 0 m and 2 at 4 m
     np.testing.assert_allclose(closeness_centrality(pos, radius=5.0)[0], networkx_closeness(pos[0], 5.0))
@@ -130,7 +143,7 @@ def test_coincident_vehicles_are_adjacent_at_zero_distance():
 
 # -- closeness: networkx agreement --------------------------------------------------------------
 @pytest.mark.parametrize("radius", [None, 4.0, 12.0, 25.0, 60.0])
-def test_closeness_equals_networkx_on_random_frames(radius):
+def test_closeness_equals_networkx_on_random_frames(radius, radius_path):
     rng = np.random.default_rng(7)
     pos = random_positions(rng, 40, 14)
     pos[5] = np.nan  # an all-NaN frame is fine
@@ -140,13 +153,38 @@ def test_closeness_equals_networkx_on_random_frames(radius):
     np.testing.assert_allclose(ours, reference, rtol=0, atol=1e-12, equal_nan=True)
 
 
-def test_long_chains_match_networkx():
+def test_long_chains_match_networkx(radius_path):
     # vehicles 8 m apart in one lane, radius 10 m: paths of up to 11 hops
     pos = np.zeros((3, 12, 2))
     pos[:, :, 0] = 8.0 * np.arange(12) + np.array([[0.0], [0.3], [-0.2]])
     pos[1, 5] = np.nan  # breaks the chain into two components
     for frame, ours in zip(pos, closeness_centrality(pos, 10.0)):
         np.testing.assert_allclose(ours, networkx_closeness(frame, 10.0), atol=1e-12)
+
+
+def test_numpy_path_and_kernel_agree(monkeypatch):
+    rng = np.random.default_rng(2)
+    pos = random_positions(rng, 30, 12, length=80.0)
+    monkeypatch.setattr(accel, "_kernel", False)
+    reference = closeness_centrality(pos, 10.0)
+    # the kernel's source, run as plain Python (no numba needed)
+    present = ~np.isnan(pos).any(axis=-1)
+    total, reach = np.zeros((30, 12)), np.ones((30, 12), dtype=np.int64)
+    accel.radius_path_sums(pos[:, :, 0].copy(), pos[:, :, 1].copy(), present, 100.0, total, reach)
+    n = present.sum(axis=1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        python = np.where(total > 0, (reach - 1) / total * ((reach - 1) / (n - 1)), 0.0)
+    python[~present] = np.nan
+    np.testing.assert_allclose(python, reference, rtol=0, atol=1e-13)
+    monkeypatch.setattr(accel, "_kernel", None)
+    if accel.kernel() is not None:
+        np.testing.assert_allclose(closeness_centrality(pos, 10.0), reference, rtol=0, atol=1e-13)
+
+
+def test_numba_can_be_switched_off(monkeypatch):
+    monkeypatch.setattr(accel, "_kernel", None)
+    monkeypatch.setenv("SOCIALDRIVE_NUMBA", "0")
+    assert accel.kernel() is None
 
 
 # -- degree -------------------------------------------------------------------------------------
@@ -314,7 +352,7 @@ def test_empty_inputs():
 
 
 # -- chunking and memory ------------------------------------------------------------------------
-def test_chunked_and_unchunked_results_are_identical():
+def test_chunked_and_unchunked_results_are_identical(radius_path):
     rng = np.random.default_rng(11)
     n_frames, n = 500, 50
     assert len(list(frame_chunks(n_frames, n))) > 1  # the default chunking crosses chunks here
