@@ -1,0 +1,207 @@
+"""A2C baseline on the Conv3D VelocityMap features (the paper's "Conv3D+A2C" comparison row).
+
+Reads top to bottom; hyper-parameters are ``TrainConfig`` fields (``lr``, ``gamma``,
+``a2c_rollout``, ``a2c_entropy``, ``a2c_value``, ``grad_clip``, the reward and safety keys).
+
+- One actor-critic shared by the AVs, acting on-policy in ``num_envs`` episodes at once.
+- Every ``a2c_rollout`` policy steps: n-step returns ``G_t = r_t + gamma G_{t+1}`` bootstrapped
+  with ``V(s_T)`` (0 after a terminal), advantage ``A = G - V(s)``, loss
+  ``-log pi(a|s) A + a2c_value (G - V)^2 - a2c_entropy H(pi(.|s))``, Adam.
+- Safety prioritizer during training: a sampled action that is unsafe is replaced by a sample of
+  the policy restricted to the safe actions (the exploration policy on the safe set); none safe:
+  the highest score. The executed action is the one trained on (on-policy).
+- The run folder, checkpoints and resume are those of ``marl.run`` (as in ``marl.ddqn``).
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+from torch import nn
+
+from .config import TrainConfig
+from .env import BatchedMARLEnv
+from .networks import ActorCritic
+from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, load_checkpoint,
+                  plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
+from .safety import safe_mask
+
+COLUMNS = ["episode", "env_steps", "grad_steps", "epsilon", "return", "crashed", "mission_failed",
+           "distance_travelled_av", "interventions", "loss", "wall_s"]
+
+
+class TrainingDiverged(RuntimeError):
+    """The loss stopped being finite; the last good checkpoint is kept."""
+
+
+def masked_sample(logits: torch.Tensor, mask: np.ndarray | None, rng: np.random.Generator):
+    """Sample from softmax(logits) restricted to ``mask`` (rows with no safe action: unrestricted)."""
+    probs = torch.softmax(logits, dim=-1).numpy().astype(np.float64)
+    if mask is not None:
+        ok = mask.any(axis=1, keepdims=True)
+        probs = np.where(ok & ~mask, 0.0, probs)
+    probs /= probs.sum(axis=1, keepdims=True)
+    u = rng.random((len(probs), 1))
+    return np.minimum((probs.cumsum(axis=1) < u).sum(axis=1), probs.shape[1] - 1)
+
+
+def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None, progress: bool = True,
+          log: Callable[[str], None] = print, env: BatchedMARLEnv | None = None) -> dict:
+    run = Path(run)
+    torch.set_num_threads(cfg.threads)
+    resume = prepare(run, cfg)
+    if (run / DONE).is_file() and resume:
+        ck = load_checkpoint(run)
+        if int(ck["counters"]["episodes"]) >= cfg.episodes:
+            log(f"run {run} is already complete ({int(ck['counters']['episodes'])} episodes); nothing to do")
+            release_lock(run)
+            return {"resumed": False, "complete": True, **{k: int(v) for k, v in ck["counters"].items()}}
+
+    rng = np.random.default_rng(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    env = env or BatchedMARLEnv(cfg)
+    net = ActorCritic(env.obs_shape[0], cfg.net_width, cfg.net_features)
+    optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "interventions": 0, "resumes": 0, "wall_s": 0.0}
+    csv = MetricsCSV(run / METRICS, COLUMNS)
+    if resume:
+        ck = load_checkpoint(run)
+        check_grid(ck["grid_key"], cfg, str(run / CHECKPOINT))
+        net.load_state_dict(ck["online"])
+        optimizer.load_state_dict(ck["optimizer"])
+        counters.update({k: (float(v) if k == "wall_s" else int(v)) for k, v in ck["counters"].items()})
+        set_rng_state(rng, ck["numpy_rng"])
+        torch.set_rng_state(ck["torch_rng"])
+        counters["resumes"] += 1
+        csv.truncate(counters["episodes"])
+        log(f"resumed {run} from its checkpoint at episode {counters['episodes']}; episodes after it are run again")
+    else:
+        csv.truncate(0)
+        if init_from:
+            blob = torch.load(Path(init_from) / "model.pt", weights_only=True)
+            check_grid(blob["grid_key"], cfg, str(init_from))
+            net.load_state_dict(blob["state_dict"])
+            log(f"initialised the network from {init_from} (transfer)")
+
+    from torch.utils.tensorboard import SummaryWriter
+    writer = SummaryWriter(str(run / "tb"), purge_step=counters["episodes"] if resume else None)
+
+    def checkpoint():
+        state = {"online": net.state_dict(), "optimizer": optimizer.state_dict(), "counters": dict(counters),
+                 "numpy_rng": rng_state(rng), "torch_rng": torch.get_rng_state()}
+        save_checkpoint(run, state, net.state_dict(), cfg)
+        plot_learning_curve(run)
+
+    obs = env.reset(seed=cfg.seed + 1_000_003 * counters["resumes"])
+    B, A = env.num_envs, env.n_agents
+    ep_return = np.zeros((B, A))
+    ep_interventions = np.zeros(B, dtype=np.int64)
+    start, wall0 = time.monotonic(), counters["wall_s"]
+    last_save, next_save_ep = start, counters["episodes"] + cfg.checkpoint_episodes
+    losses: list[float] = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=cfg.episodes, initial=counters["episodes"], desc="train a2c", unit="ep", dynamic_ncols=True)
+    try:
+        while counters["episodes"] < cfg.episodes:
+            # --- one rollout of a2c_rollout steps ------------------------------------------
+            roll_obs, roll_act, roll_rew, roll_done, roll_alive = [], [], [], [], []
+            for _ in range(cfg.a2c_rollout):
+                alive = env.alive.copy()
+                flat = torch.from_numpy(obs.reshape(B * A, *obs.shape[2:]))
+                with torch.no_grad():
+                    logits, _ = net(flat)
+                mask = safe_mask(env.safety_scores().reshape(B * A, 5), cfg.safe_th) if cfg.safe_th > 0 else None
+                free = masked_sample(logits, None, rng)
+                actions = free
+                if mask is not None:
+                    unsafe = ~mask[np.arange(B * A), free]
+                    if unsafe.any():
+                        restricted = masked_sample(logits, mask, rng)
+                        scores_best = env.safety_scores().reshape(B * A, 5).argmax(axis=1)
+                        restricted = np.where(mask.any(axis=1), restricted, scores_best)
+                        actions = np.where(unsafe, restricted, free)
+                        hit = unsafe.reshape(B, A) & alive
+                        counters["interventions"] += int(hit.sum())
+                        ep_interventions += hit.sum(axis=1)
+                next_obs, reward, done, info = env.step(actions.reshape(B, A))
+                roll_obs.append(obs)
+                roll_act.append(actions.reshape(B, A))
+                roll_rew.append(reward)
+                roll_done.append(done | info["ended"][:, None])   # no bootstrapping across episodes
+                roll_alive.append(alive)
+                ep_return += np.where(alive, reward, 0.0)
+                counters["env_steps"] += 1
+                rows = []
+                for b in np.flatnonzero(info["ended"]):
+                    m = info["episode_metrics"][b] or {}
+                    counters["episodes"] += 1
+                    rows.append({"episode": counters["episodes"], "env_steps": counters["env_steps"],
+                                 "grad_steps": counters["grad_steps"], "epsilon": float("nan"),
+                                 "return": float(ep_return[b].mean()), "crashed": int(bool(m.get("crashed", False))),
+                                 "mission_failed": int(bool(m.get("mission_failed", False))),
+                                 "distance_travelled_av": float(m.get("distance_travelled_av", float("nan"))),
+                                 "interventions": int(ep_interventions[b]),
+                                 "loss": float(np.mean(losses)) if losses else float("nan"),
+                                 "wall_s": round(wall0 + time.monotonic() - start, 2)})
+                    for k in ("return", "crashed", "mission_failed", "distance_travelled_av"):
+                        writer.add_scalar(f"episode/{k}", rows[-1][k], counters["episodes"])
+                    ep_return[b], ep_interventions[b] = 0.0, 0
+                    if bar is not None:
+                        bar.update(1)
+                if rows:
+                    csv.append(rows)
+                    losses.clear()
+                obs = next_obs
+
+            # --- n-step returns and the update ---------------------------------------------
+            with torch.no_grad():
+                _, v_last = net(torch.from_numpy(obs.reshape(B * A, *obs.shape[2:])))
+            G = v_last.numpy().reshape(B, A)
+            returns = []
+            for r, d in zip(reversed(roll_rew), reversed(roll_done)):
+                G = r + cfg.gamma * G * (1.0 - d)
+                returns.append(G)
+            returns.reverse()
+            keep = np.stack(roll_alive).reshape(-1)
+            o = torch.from_numpy(np.stack(roll_obs).reshape(-1, *obs.shape[2:])[keep])
+            a = torch.from_numpy(np.stack(roll_act).reshape(-1)[keep])
+            g = torch.from_numpy(np.stack(returns).reshape(-1)[keep].astype(np.float32))
+            if len(a):
+                logits, value = net(o)
+                logp = torch.log_softmax(logits, dim=-1)
+                adv = (g - value).detach()
+                policy_loss = -(logp.gather(1, a[:, None]).squeeze(1) * adv).mean()
+                value_loss = ((g - value) ** 2).mean()
+                entropy = -(logp.exp() * logp).sum(dim=1).mean()
+                loss = policy_loss + cfg.a2c_value * value_loss - cfg.a2c_entropy * entropy
+                if not torch.isfinite(loss):
+                    raise TrainingDiverged(
+                        f"the loss became {loss.item()} at update {counters['grad_steps']} (episode "
+                        f"{counters['episodes']}); training stopped and the last good checkpoint in "
+                        f"{run / CHECKPOINT} is kept; lower lr or check the reward weights")
+                optimizer.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
+                optimizer.step()
+                counters["grad_steps"] += 1
+                losses.append(float(loss.item()))
+            now = time.monotonic()
+            counters["wall_s"] = wall0 + now - start
+            if counters["episodes"] >= next_save_ep or now - last_save >= cfg.checkpoint_seconds:
+                checkpoint()
+                last_save, next_save_ep = now, counters["episodes"] + cfg.checkpoint_episodes
+        checkpoint()
+        summary = {"resumed": resume, "complete": True, **counters}
+        atomic_json(summary, run / DONE)
+    finally:
+        if bar is not None:
+            bar.close()
+        writer.close()
+        env.close()
+        release_lock(run)
+    return summary

@@ -1,0 +1,193 @@
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from marl import ddqn
+from marl.config import TrainConfig, load_config, read_toml
+from marl.ddqn import ReplayBuffer, epsilon_at, select_actions, train
+from marl.networks import N_ACTIONS
+from reports import cli
+
+TINY = ["n_avs=2", "n_hvs=4", "duration=4", "num_envs=2", "episodes=4", "prefill_episodes=1", "batch_size=8",
+        "buffer_size=300", "grid_w=32", "grid_h=8", "frames=3", "checkpoint_episodes=2", "checkpoint_seconds=1000",
+        "backend=highway", "n_iterations=3", "target_update=5", "eps_decay_episodes=2"]
+
+
+def tiny(*extra):
+    return load_config(profile="smoke", overrides=[*TINY, *extra])
+
+
+# --- configuration ------------------------------------------------------------------------------
+def test_profiles_load_and_paper_is_table_5():
+    for name in ("smoke", "standard", "paper"):
+        assert isinstance(load_config(profile=name), TrainConfig)
+    p = load_config(profile="paper")
+    assert (p.episodes, p.buffer_size, p.batch_size, p.lr, p.target_update, p.gamma) == (10000, 8000, 32, 5e-4, 300, 0.95)
+    assert (p.eps_start, p.eps_end, p.n_hvs, p.n_avs, p.grid_w, p.grid_h, p.prefill_episodes) == (1.0, 0.05, 18, 4, 512, 64, 50)
+
+
+def test_unknown_keys_are_named(tmp_path):
+    f = tmp_path / "x.toml"
+    f.write_text('[learner]\nepisodes = 3\nlearning_rate = 0.1\n')
+    with pytest.raises(ValueError, match="unknown config key 'learning_rate'"):
+        read_toml(f)
+    with pytest.raises(ValueError, match="unknown config key 'sefe_th'"):
+        load_config(profile="smoke", overrides=["sefe_th=1"])
+    with pytest.raises(ValueError, match="'episodes'"):
+        load_config(overrides=["episodes=many"])
+    assert load_config(overrides=["phi=pi/4"]).phi == pytest.approx(math.pi / 4)
+
+
+# --- pieces of the learner -------------------------------------------------------------------------
+def test_replay_buffer_rebuilds_next_stack_and_balances_rare_transitions():
+    rng = np.random.default_rng(0)
+    buf = ReplayBuffer(100, (5, 3, 2, 4), stacked=True, rng=rng)
+    obs = rng.random((50, 5, 3, 2, 4)).astype(np.float32)
+    nxt = np.concatenate([obs[:, :, 1:], rng.random((50, 5, 1, 2, 4)).astype(np.float32)], axis=2)
+    rare = np.zeros(50, bool)
+    rare[:2] = True
+    buf.add(obs, np.arange(50) % 5, np.zeros(50), nxt, np.zeros(50, bool), rare)
+    o, a, r, n, d = buf.sample(40, rare_fraction=0.5)
+    assert o.shape == (40, 5, 3, 2, 4)
+    np.testing.assert_allclose(n[:, :, :-1].numpy(), o[:, :, 1:].numpy())
+    # the stored next frame round-trips within the uint8 quantisation
+    b2 = ReplayBuffer(1, (5, 3, 2, 4), stacked=True, rng=rng)
+    b2.add(obs[:1], [0], [0.0], nxt[:1], [False], [False])
+    np.testing.assert_allclose(b2.sample(1, 0.0)[3].numpy()[0], nxt[0], atol=1 / 255)
+    # balancing: half of each batch from the 2 rare transitions (4 % of the buffer)
+    draws = [buf.sample(40, 0.5)[1].numpy() for _ in range(5)]
+    assert all(((d == 0) | (d == 1)).sum() >= 20 for d in draws)
+
+
+def test_epsilon_decays_linearly_after_the_prefill():
+    cfg = load_config(overrides=["prefill_episodes=10", "eps_decay_episodes=100", "eps_end=0.05"])
+    assert epsilon_at(cfg, 5) == 1.0 and epsilon_at(cfg, 10) == 1.0
+    assert epsilon_at(cfg, 60) == pytest.approx(1.0 - 0.5 * 0.95)
+    assert epsilon_at(cfg, 110) == pytest.approx(0.05) and epsilon_at(cfg, 5000) == pytest.approx(0.05)
+
+
+class _Const(torch.nn.Module):
+    def __init__(self, best):
+        super().__init__()
+        self.best = best
+
+    def forward(self, x):
+        q = torch.zeros(x.shape[0], N_ACTIONS)
+        q[:, self.best] = 1.0
+        return q
+
+
+def test_semi_sequential_learner_uses_w_plus_the_others_frozen_w_minus():
+    cfg = load_config(overrides=["training=semi_sequential", "safe_th=0"])
+    obs = np.zeros((3, 4, 1), dtype=np.float32)
+    alive = np.ones((3, 4), bool)
+    rng = np.random.default_rng(0)
+    a, _, _ = select_actions(cfg, _Const(3), _Const(4), obs, alive, learner=2, eps=0.0, rng=rng, scores=None)
+    assert (a[:, 2] == 3).all() and (np.delete(a, 2, axis=1) == 4).all()
+    cfg2 = load_config(overrides=["training=simultaneous", "safe_th=0"])
+    a, _, _ = select_actions(cfg2, _Const(3), _Const(4), obs, alive, learner=2, eps=0.0, rng=rng, scores=None)
+    assert (a == 3).all()
+
+
+def test_unsafe_proposals_are_replaced_and_reported():
+    cfg = load_config(overrides=["training=simultaneous", "safe_th=1.5"])
+    obs = np.zeros((1, 2, 1), dtype=np.float32)
+    scores = np.array([[[3, 3, 3, 0.5, 3], [3, 3, 3, 3, 3]]], dtype=float)   # FASTER unsafe for av_0
+    a, proposed, hit = select_actions(cfg, _Const(3), _Const(3), obs, np.ones((1, 2), bool), 0, 0.0,
+                                      np.random.default_rng(0), scores)
+    assert proposed.tolist() == [[3, 3]] and hit.tolist() == [[True, False]] and a[0, 0] != 3 and a[0, 1] == 3
+
+
+# --- training runs ---------------------------------------------------------------------------------
+def test_train_writes_the_run_folder_and_resumes(tmp_path):
+    run = tmp_path / "run"
+    logs = []
+    s = train(tiny(), run, progress=False, log=logs.append)
+    assert s["episodes"] >= 4 and s["grad_steps"] > 0
+    for name in ("config.json", "checkpoint.pt", "model.pt", "metrics.csv", "learning_curve.png", "done.json"):
+        assert (run / name).is_file(), name
+    assert any((run / "tb").iterdir())
+    blob = torch.load(run / "model.pt", weights_only=True)
+    assert blob["grid_key"]["grid_w"] == 32
+    ck = torch.load(run / "checkpoint.pt", weights_only=True)
+    assert {"online", "frozen", "target", "optimizer", "counters", "numpy_rng", "torch_rng"} <= set(ck)
+    # the same command with more episodes resumes from the checkpoint and says so
+    s2 = train(tiny("episodes=6"), run, progress=False, log=logs.append)
+    assert any("resumed" in m for m in logs) and s2["episodes"] >= 6 and s2["resumes"] == 1
+    rows = (run / "metrics.csv").read_text().strip().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == list(range(1, len(rows) + 1))
+    # a different setting on the same folder is refused, naming the key
+    with pytest.raises(ValueError, match="safe_th"):
+        train(tiny("episodes=6", "safe_th=0"), run, progress=False, log=logs.append)
+
+
+def test_nan_loss_stops_with_a_clear_message_and_keeps_the_checkpoint(tmp_path, monkeypatch):
+    run = tmp_path / "run"
+    train(tiny("episodes=2"), run, progress=False, log=lambda m: None)
+    before = (run / "checkpoint.pt").read_bytes()
+    monkeypatch.setattr(ddqn, "td_loss", lambda *a, **k: torch.tensor(float("nan"), requires_grad=True))
+    with pytest.raises(ddqn.TrainingDiverged, match="loss became nan.*last good checkpoint"):
+        train(tiny("episodes=6"), run, progress=False, log=lambda m: None)
+    assert (run / "checkpoint.pt").read_bytes() == before
+    torch.load(run / "checkpoint.pt", weights_only=True)
+
+
+def test_checkpoint_of_another_grid_or_architecture_is_refused(tmp_path):
+    src = tmp_path / "src"
+    train(tiny("episodes=2"), src, progress=False, log=lambda m: None)
+    with pytest.raises(ValueError, match="another architecture/grid.*grid_w=32"):
+        train(tiny("grid_w=64"), tmp_path / "dst", init_from=src, progress=False, log=lambda m: None)
+    with pytest.raises(ValueError, match="architecture='conv3d'"):
+        train(tiny("architecture=conv2d"), tmp_path / "dst2", init_from=src, progress=False, log=lambda m: None)
+
+
+def test_cli_train_evaluate_json(tmp_path, capsys):
+    run = tmp_path / "cli"
+    assert cli.main(["train", "--profile", "smoke", *sum([["--set", kv] for kv in TINY + ["episodes=2"]], []),
+                     "--out", str(run), "--no-progress"]) == 0
+    capsys.readouterr()
+    assert cli.main(["evaluate", "--checkpoint", str(run), "--episodes", "2", "--backend", "highway",
+                     "--json", "--safe-th", "1.0"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for k in ("episodes", "crash_rate", "mission_failure_rate", "distance_travelled_av", "distance_travelled_all"):
+        assert k in out and f"{k}_ci" in out or k == "episodes"
+    assert out["episodes"] == 2 and out["safe_th"] == 1.0
+    assert cli.main(["train", "--profile", "smoke", "--set", "bogus=1", "--out", str(tmp_path / "b")]) == 2
+    assert "unknown config key 'bogus'" in capsys.readouterr().err
+
+
+def test_a2c_baseline_trains(tmp_path):
+    from marl import a2c
+    s = a2c.train(tiny("algorithm=a2c", "episodes=2", "a2c_rollout=2"), tmp_path / "a2c", progress=False,
+                  log=lambda m: None)
+    assert s["grad_steps"] > 0 and (tmp_path / "a2c" / "model.pt").is_file()
+
+
+@pytest.mark.slow
+def test_kill_minus_nine_then_the_same_command_resumes(tmp_path):
+    run = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "reports.cli", "train", "--profile", "smoke", "--set", "backend=highway",
+           "--set", "checkpoint_seconds=2", "--set", "episodes=40", "--no-progress", "--out", str(run)]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not (run / "checkpoint.pt").is_file() and time.monotonic() < deadline:
+        time.sleep(0.5)
+    time.sleep(3)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    saved = torch.load(run / "checkpoint.pt", weights_only=True)["counters"]["episodes"]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert f"resumed {run} from its checkpoint at episode {int(saved)}" in out.stderr
+    rows = (run / "metrics.csv").read_text().strip().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == list(range(1, len(rows) + 1)) and len(rows) >= 40
