@@ -47,7 +47,8 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
         raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
     grids = {s: load_grid(s, profile, grids_dir) for s in studies}
     workers = int(workers or grids[studies[0]]["workers"])
-    out = Path(out)
+    shown_out = str(out)
+    out = Path(out).resolve()  # subprocesses run in the repository; figures are embedded by path
     runner = Runner(out, profile, backend=backend, workers=workers, executor=executor, ray_address=ray_address,
                     progress=progress)
     ctx = Context(out_dir=out, profile=profile, runner=runner, workers=workers, progress=progress)
@@ -93,7 +94,7 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
             "evaluation episodes": n_episodes, "workers": workers,
             "wall time (all invocations)": f"{timings['total_wall_s']:.0f} s",
             "command": f"socialdrive report {','.join(studies) if studies != list(STUDIES) else 'all'} "
-                       f"--profile {profile} --out {out}"}
+                       f"--profile {profile} --out {shown_out}"}
     if failures:
         meta["failures"] = f"{len(failures)} (see failures.json)"
     index, md = write_report(sections, out, title=f"socialdrive report — {profile} profile", meta=meta)

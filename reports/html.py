@@ -110,7 +110,7 @@ def render_html(sections: Sequence[Section], base: Path, title: str, meta: dict[
            f"<h1>{html.escape(title)}</h1>"]
     out.append("<p>" + " · ".join(f"<b>{html.escape(str(k))}</b>: {html.escape(str(v))}" for k, v in meta.items()) + "</p>")
     out.append("<nav>" + "".join(f"<a href='#{s.study}'>{html.escape(s.title)}</a>" for s in sections) + "</nav>")
-    hyps = [h for s in sections for h in s.hypotheses]
+    hyps = sorted((h for s in sections for h in s.hypotheses), key=lambda h: h.name)
     if hyps:
         out.append("<h2 id='hypotheses'>Hypotheses</h2><table><thead><tr><th>hypothesis</th><th>claim</th>"
                    "<th>verdict (our data)</th><th>statistic</th></tr></thead><tbody>")
@@ -157,7 +157,7 @@ def _md_table(t: Table) -> str:
 
 def render_markdown(sections: Sequence[Section], base: Path, title: str, meta: dict[str, Any]) -> str:
     out = [f"# {title}", "", " · ".join(f"**{k}**: {v}" for k, v in meta.items()), ""]
-    hyps = [h for s in sections for h in s.hypotheses]
+    hyps = sorted((h for s in sections for h in s.hypotheses), key=lambda h: h.name)
     if hyps:
         out += ["## Hypotheses", "", "| | claim | verdict | statistic |", "|---|---|---|---|"]
         out += [f"| {h.name} | {h.claim} | **{h.verdict}** | {h.summary} |" for h in hyps]

@@ -35,6 +35,8 @@ ALPHA = 0.05
 MIN_LEVELS_H1 = 4
 #: up to this many points Spearman's p is exact (all permutations), above it scipy's t approximation
 EXACT_MAX_N = 8
+#: H3 is 'not supported' when no reduction of this many crash points (as a fraction) is plausible
+H3_MARGIN = 0.05
 Z95 = 1.959963984540054
 
 
@@ -281,9 +283,10 @@ def h3(none_crashes: int, none_episodes: int, prio_crashes: int, prio_episodes: 
     """H3: the safety prioritizer reduces crashes.
 
     Statistic: d = C(no prioritizer) - C(prioritizer) with Newcombe's (1 - alpha) interval.
-    Supported when the interval's lower end is > 0; not supported when d <= 0 or the
-    interval's upper end is < 0 (the prioritizer crashes more); inconclusive when the interval
-    contains 0 with d > 0."""
+    Supported when the interval's lower end is > 0; not supported when the upper end is < 0 (the
+    prioritizer crashes more), or when d <= 0 and the interval rules out a reduction of
+    ``H3_MARGIN`` (5 percentage points) or more; inconclusive otherwise (too few episodes to tell,
+    e.g. 0 % vs 0 % on 4 episodes each)."""
     z = float(sps.norm.ppf(1 - alpha / 2))
     d, lo, hi = rate_difference_ci(none_crashes, none_episodes, prio_crashes, prio_episodes, z)
     stats_ = {"C_none": 100 * none_crashes / none_episodes if none_episodes else float("nan"),
@@ -296,7 +299,7 @@ def h3(none_crashes: int, none_episodes: int, prio_crashes: int, prio_episodes: 
         verdict = "inconclusive"
     elif lo > 0:
         verdict = "supported"
-    elif d <= 0 or hi < 0:
+    elif hi < 0 or (d <= 0 and hi < H3_MARGIN):
         verdict = "not supported"
     else:
         verdict = "inconclusive"

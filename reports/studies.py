@@ -594,8 +594,14 @@ class Qualitative:
                 failures.append(f"qualitative {domain(s, b)}: its training is not finished")
                 continue
             stem = ctx.out_dir / "qualitative" / f"{s}_{b}"
+            traj = stem.with_suffix(".parquet")
+            if not traj.exists():
+                try:
+                    record_trajectory(ctx.runner.run_dir(spec), s, b, int(grid.get("eval_seed", 0)), traj)
+                except Exception as exc:
+                    failures.append(f"trajectory {domain(s, b)}: {exc}")
             gif = stem.with_suffix(".gif")
-            if gif.exists():
+            if gif.exists() or not grid.get("gif", True):
                 continue
             argv = ["render", "--checkpoint", str(ctx.runner.run_dir(spec)), "--out", str(gif),
                     "--scenario", s, "--behavior", b, "--seed", str(grid.get("eval_seed", 0)),
@@ -612,8 +618,7 @@ class Qualitative:
         from traffic import Trajectory
         for s, b, spec in self.specs(grid):
             stem = ctx.out_dir / "qualitative" / f"{s}_{b}"
-            traj = next((p for p in (stem.with_suffix(".parquet"), stem.parent / f"{stem.name}.trajectory.parquet",
-                                     stem.with_suffix(".gif").with_suffix(".parquet")) if p.exists()), None)
+            traj = stem.with_suffix(".parquet") if stem.with_suffix(".parquet").exists() else None
             if traj is not None:
                 try:
                     t = Trajectory.load(traj)
@@ -630,6 +635,43 @@ class Qualitative:
             elif traj is None:
                 sec.notes.append(f"{domain(s, b)}: no rendered episode (see {stem.with_suffix('.log')})")
         return sec
+
+
+def record_trajectory(run: Path, scenario: str, behavior: str, seed: int, path: Path) -> Path:
+    """Play one greedy episode (episode 0 of ``seed``) of a trained run with marl's evaluation
+    policy (prioritizer in test mode) and save its ``Trajectory``, one frame per policy step."""
+    from marl.config import from_dict
+    from marl.env import BatchedMARLEnv
+    from marl.evaluate import GreedyPolicy
+    from traffic.recording import Recorder
+
+    policy = GreedyPolicy(run)
+    cfg = from_dict({**policy.cfg.to_dict(), "scenario": scenario, "behavior": behavior, "seed": int(seed),
+                     "safe_th": policy.safe_th, "num_envs": 1})
+    env = BatchedMARLEnv(cfg, num_envs=1)
+    try:
+        obs = env.reset(seed=int(seed))
+        t0 = float(np.asarray(env.state.time)[0])
+        rec = None
+        for _ in range(10_000):
+            if rec is None:
+                frames = [env.state]
+            actions, _ = policy.act(obs, env.state)
+            obs, _, _, info = env.step(actions)
+            post = info["post_state"]
+            if rec is None:  # the policy period is known after the first step
+                dt = float(np.asarray(post.time)[0]) - t0
+                rec = Recorder(dt=dt if dt > 0 else 1.0, meta={"scenario": scenario, "behavior": behavior, "seed": int(seed)})
+                rec.add(frames[0])
+            rec.add(post)
+            if bool(info["ended"][0]):
+                break
+    finally:
+        env.close()
+    traj = rec.build(final=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    traj.save(path)
+    return path
 
 
 STUDY_CLASSES: dict[str, Callable[[], Any]] = {

@@ -202,6 +202,8 @@ def test_h3_verdict_follows_the_interval_of_the_crash_difference():
     h = stats.h3(5, 100, 30, 100)
     assert h.verdict == "not supported" and h.statistics["difference_pp"] == pytest.approx(-25.0)
     assert stats.h3(3, 20, 2, 20).verdict == "inconclusive"
+    assert stats.h3(0, 4, 0, 4).verdict == "inconclusive"  # no crashes in 4 episodes says little
+    assert stats.h3(10, 1000, 10, 1000).verdict == "not supported"  # equal, and tight enough to rule out 5 pp
     d, lo, hi = stats.rate_difference_ci(30, 100, 5, 100)
     assert lo < d < hi and lo > 0
 
@@ -254,14 +256,15 @@ def test_grid_referring_to_a_missing_preset_or_checkpoint_says_which(tmp_path):
         build_report(["coordination"], "smoke", tmp_path / "o2", backend=FakeBackend(), grids_dir=d, progress=False)
 
 
-def test_report_page_has_every_table_figure_and_verdict(tmp_path):
+def test_report_page_has_every_table_figure_and_verdict(tmp_path, monkeypatch):
     studies = ["adaptation", "sensitivity", "coordination", "transfer", "safety", "comparison"]
     fake = FakeBackend()
     grids = tmp_path / "grids"  # the smoke grids with enough episodes that the rates are not all rounding
     shutil.copytree(GRIDS_DIR, grids)
     (grids / "profiles.toml").write_text((grids / "profiles.toml").read_text().replace("eval_episodes = 4", "eval_episodes = 200", 1))
-    res = build_report(studies, "smoke", tmp_path / "out", backend=fake, workers=2, progress=False, grids_dir=grids)
-    assert not res["failures"]
+    monkeypatch.chdir(tmp_path)  # a relative --out, as users type it
+    res = build_report(studies, "smoke", "out", backend=fake, workers=2, progress=False, grids_dir=grids)
+    assert not res["failures"] and res["index"] == str(tmp_path / "out" / "index.html")
     out = tmp_path / "out"
     page = (out / "index.html").read_text()
     md = (out / "report.md").read_text()
@@ -269,7 +272,7 @@ def test_report_page_has_every_table_figure_and_verdict(tmp_path):
     for study in studies:
         assert f"id='{study}'" in page
     n_png = len(list((out / "figures").glob("*.png")))
-    assert n_png >= 10 and page.count("src='data:image/png;base64,") == n_png
+    assert n_png >= 10 and page.count("src='data:image/png;base64,") == n_png and "figure missing" not in page
     assert "<script" not in page and "http" not in page.split("</style>")[1].split("written")[0].replace("https", "")
     for name in ("adaptation_A_error", "coordination", "safety", "comparison", "sensitivity_pg", "transfer"):
         assert (out / "tables" / f"{name}.csv").exists(), name
