@@ -60,7 +60,7 @@ SIM_DEFAULTS: dict[str, Any] = {
     "policy_frequency": 1,
     "duration": 20.0,
     "mission": "HV",
-    "mission_behavior": "moderate",   # the mission HV's preset name | DriverParams | None (its draw)
+    "mission_behavior": None,         # the mission HV's preset name | DriverParams | None (its own draw)
     "end_on_mission_success": False,
 }
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
