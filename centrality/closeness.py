@@ -6,12 +6,12 @@ radius graph the same argument holds inside any connected component that is a cl
 the vehicles of the other components (chains such as a - b - c with a, c out of range) need
 shortest paths, and those are found by a Floyd-Warshall pass vectorised over all components
 of the same size at once, costing K s^3 for K components of s vehicles instead of N^3 per frame.
+When numba is installed, a compiled kernel (``_numba.py``) does the radius-graph work frame by
+frame instead, several times faster; the numpy path is the reference and the fallback.
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from . import _numba
 from ._checks import as_chunk_frames, as_positions, as_radius
@@ -123,6 +123,9 @@ def _paths_outside_cliques(rows, cols, length, row_count, total, reach) -> None:
     """Overwrite ``total`` and ``reach`` (flat, node f * N + k) for the vehicles of connected
     components that are not cliques, by Floyd-Warshall within each component: components of
     the same size s are stacked into one (K, s, s) array and solved together."""
+    from scipy.sparse import csr_matrix  # imported here: only this path needs scipy.sparse
+    from scipy.sparse.csgraph import connected_components
+
     n_nodes = total.size
     indptr = np.zeros(n_nodes + 1, dtype=np.int64)
     np.cumsum(row_count, out=indptr[1:])

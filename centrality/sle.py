@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from ._checks import as_dt, as_series, as_smooth, as_window
 from .closeness import closeness_centrality
@@ -53,6 +52,8 @@ def sle(series, dt, smooth=None) -> np.ndarray:
     smooth = as_smooth(smooth)
     flat = values.reshape(values.shape[0], -1)
     if smooth is not None:
+        from scipy.signal import savgol_filter  # imported here: scipy.signal takes a second to load
+
         window, order = smooth
         flat = flat.copy()
         for column in flat.T:

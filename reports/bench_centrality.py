@@ -22,11 +22,12 @@ TOLERANCE = 1e-9
 
 
 def highway_positions(n_frames: int = N_FRAMES, n: int = N_VEHICLES, seed: int = 0) -> np.ndarray:
-    """(T, N, 2) positions of traffic on a 4-lane highway: vehicles about 15 m apart along the
-    road at 20-30 m/s, each changing lane now and then over 2 s; one vehicle leaves halfway."""
+    """(T, N, 2) positions of traffic on a 4-lane highway (lanes 4 m apart): consecutive
+    vehicles 16-28 m apart along the road (highway-env's spacing for 4 lanes at density 1,
+    about 22 m), 20-30 m/s, each changing lane now and then over 2 s; one leaves halfway."""
     rng = np.random.default_rng(seed)
     t = np.arange(n_frames) * DT
-    x0 = np.cumsum(rng.uniform(10.0, 20.0, n))
+    x0 = np.cumsum(rng.uniform(16.0, 28.0, n))
     speed = rng.uniform(20.0, 30.0, n) + 0.5 * np.sin(rng.uniform(0.2, 1.0, n) * t[:, None])
     x = x0 + np.cumsum(speed, axis=0) * DT
     lane = np.tile(rng.integers(0, 4, n).astype(float), (n_frames, 1))
@@ -68,28 +69,27 @@ def networkx_closeness(pos: np.ndarray, radius: float | None) -> tuple[np.ndarra
     return out, time.perf_counter() - start, inside
 
 
-def _best_time(func, repeats: int) -> tuple[float, np.ndarray]:
-    best, result = float("inf"), None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        result = func()
-        best = min(best, time.perf_counter() - t0)
-    return best, result
-
-
 def measure(quick: bool = False) -> dict:
     from centrality import closeness_centrality
+    from centrality.graph import adjacency, pairs
 
     pos = highway_positions()
-    ours_repeats, nx_repeats = (3, 1) if quick else (15, 2)
-    closeness_centrality(pos[:10], RADIUS)  # warm caches (pair tables, imports)
+    # Rounds alternate the two sides so that load from other processes hits both alike; each
+    # side keeps its best round.
+    rounds, inner = (1, 3) if quick else (3, 5)
+    closeness_centrality(pos[:10], RADIUS)  # warm up: pair tables, imports, the numba compile
+    pr = pairs(N_VEHICLES)
+    degree = pr.vehicle_sums(adjacency(pr.squared_distances(pos), RADIUS).astype(float))
     results = {}
     for name, radius in (("complete", None), ("radius", RADIUS)):
-        ours_s, ours = _best_time(lambda: closeness_centrality(pos, radius), ours_repeats)
-        runs = [networkx_closeness(pos, radius) for _ in range(nx_repeats)]
-        reference = runs[0][0]
-        nx_s = min(r[1] for r in runs)
-        nx_inside_s = min(r[2] for r in runs)
+        ours_s = nx_s = nx_inside_s = float("inf")
+        for _ in range(rounds):
+            for _ in range(inner):
+                t0 = time.perf_counter()
+                ours = closeness_centrality(pos, radius)
+                ours_s = min(ours_s, time.perf_counter() - t0)
+            reference, total_s, inside_s = networkx_closeness(pos, radius)
+            nx_s, nx_inside_s = min(nx_s, total_s), min(nx_inside_s, inside_s)
         same_nan = bool(np.array_equal(np.isnan(ours), np.isnan(reference)))
         diff = float(np.nanmax(np.abs(ours - reference))) if same_nan else float("inf")
         results[name] = {
@@ -103,8 +103,11 @@ def measure(quick: bool = False) -> dict:
             "goal_ratio": GOALS[name],
             "met": bool(nx_s / ours_s >= GOALS[name] and diff <= TOLERANCE),
         }
+    from centrality import _numba
     return {"benchmark": "centrality", "n_vehicles": N_VEHICLES, "n_frames": N_FRAMES,
-            "repeats_package": ours_repeats, "repeats_networkx": nx_repeats, "tolerance": TOLERANCE,
+            "mean_degree_at_radius": float(np.nanmean(np.where(np.isnan(pos[..., 0]), np.nan, degree))),
+            "radius_kernel": "numba" if _numba.kernel() is not None else "numpy",
+            "rounds": rounds, "package_runs_per_round": inner, "tolerance": TOLERANCE,
             "results": results, "met": all(r["met"] for r in results.values())}
 
 
@@ -114,8 +117,9 @@ def run(args) -> int:
         print(json.dumps(report))
     else:
         print(f"centrality closeness: N = {N_VEHICLES} vehicles, T = {N_FRAMES} frames of highway-like "
-              f"traffic (seed 0); best of {report['repeats_package']} (package) / "
-              f"{report['repeats_networkx']} (networkx) runs")
+              f"traffic (seed 0, mean degree {report['mean_degree_at_radius']:.1f} at {RADIUS:g} m); "
+              f"best of {report['rounds']} alternating rounds (package: {report['package_runs_per_round']} "
+              f"runs a round); radius path: {report['radius_kernel']}")
         print(f"{'graph':<16}{'package f/s':>13}{'networkx f/s':>14}{'ratio':>8}{'  (closeness-only':>18}"
               f"{'ratio)':>8}{'max |diff|':>12}  goal")
         for name, r in report["results"].items():

@@ -1,7 +1,10 @@
 """centrality: traffic graph, closeness (against hand values and networkx), degree, SLE, validation."""
+import ast
 import math
+import sys
 import tracemalloc
 from itertools import combinations
+from pathlib import Path
 
 import networkx as nx
 import numpy as np
@@ -185,6 +188,28 @@ def test_numba_can_be_switched_off(monkeypatch):
     monkeypatch.setattr(accel, "_kernel", None)
     monkeypatch.setenv("SOCIALDRIVE_NUMBA", "0")
     assert accel.kernel() is None
+
+
+def test_works_without_numba(monkeypatch):
+    monkeypatch.setattr(accel, "_kernel", None)
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba now raises ImportError
+    pos = frames([(0, 0), (10, 0), (10, 10)])
+    np.testing.assert_allclose(closeness_centrality(pos, radius=12.0)[0], [2 / 30, 2 / 20, 2 / 30], rtol=1e-15)
+    assert accel._kernel is False
+
+
+def test_centrality_is_a_leaf_package():
+    allowed = {"numpy", "scipy", "pandas", "numba", "math", "numbers", "os", "warnings", "__future__"}
+    for path in Path(centrality.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                assert name.split(".")[0] in allowed, (path.name, name)
 
 
 # -- degree -------------------------------------------------------------------------------------
