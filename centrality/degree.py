@@ -64,7 +64,7 @@ def degree_centrality(positions, speeds, radius, *, chunk_frames=None) -> np.nda
     n_frames, n = pos.shape[:2]
     pr = pairs(n)
     # First frame each vehicle is present (n_frames when never).
-    first = np.where(present.any(axis=0), present.argmax(axis=0), n_frames)
+    first = np.where(present.any(axis=0), present.argmax(axis=0), n_frames) if n_frames else np.zeros(n, int)
     seen = np.zeros(pr.size, dtype=bool)
     counts = np.zeros((n_frames, n))  # events first, running counts after the cumsum
     for sl in frame_chunks(n_frames, n, chunk_frames):

@@ -125,7 +125,8 @@ def traffic_graph(positions, radius=None, *, chunk_frames=None) -> np.ndarray:
 
     Returns
     -------
-    A : float64 array (T, N, N), symmetric, zero diagonal.
+    A : float64 array (T, N, N), symmetric, zero diagonal. That is 8 N^2 bytes a frame (2 GB
+    for T = 100,000, N = 50); the centrality functions never build it.
 
     Example
     -------

@@ -50,7 +50,7 @@ def sle(series, dt, smooth=None) -> np.ndarray:
     values = as_series(series)
     dt = as_dt(dt)
     smooth = as_smooth(smooth)
-    flat = values.reshape(values.shape[0], -1)
+    flat = values.reshape(values.shape[0], values.shape[1] if values.ndim == 2 else 1)
     if smooth is not None:
         from scipy.signal import savgol_filter  # imported here: scipy.signal takes a second to load
 

@@ -374,6 +374,10 @@ def test_empty_inputs():
     assert degree_centrality(np.zeros((3, 0, 2)), np.zeros((3, 0)), 5.0).shape == (3, 0)
     one = closeness_centrality(np.zeros((2, 1, 2)), 5.0)
     assert one.tolist() == [[0.0], [0.0]]
+    assert degree_centrality(np.zeros((0, 3, 2)), np.zeros((0, 3)), 5.0).shape == (0, 3)
+    assert sle(np.zeros((0, 3)), 0.1).shape == (0, 3) and np.isnan(sle([1.0], 0.1)).all()
+    table = style_estimates(np.zeros((0, 2, 2)), np.zeros((0, 2)), 0.1, 5.0)
+    assert table["frames"].tolist() == [0, 0] and table["sle_l_max"].isna().all()
 
 
 # -- chunking and memory ------------------------------------------------------------------------
