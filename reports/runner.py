@@ -497,7 +497,11 @@ class Runner:
         running: dict[Any, str] = {}
         try:
             while pending or running:
-                for tid in list(pending):
+                # Evaluations first once their training is done: results accumulate while the
+                # remaining trainings run, so an interrupted run already has whole cells to report.
+                for tid in sorted(pending, key=lambda t: not t.startswith("eval:")):
+                    if tid not in pending:
+                        continue
                     fn, args, deps = pending[tid]
                     if any(d in failed for d in deps):
                         failed.add(tid)
