@@ -98,8 +98,8 @@ def _radius_graph_paths(pr, pos, radius):
     included) in the radius graphs of the C frames of ``pos``."""
     n_frames, n = pos.shape[:2]
     n_nodes = n_frames * n
-    sq = pr.squared_distances(pos, pad=True)  # (P + 1, C), last row 0
-    adj = adjacency(sq[:-1], radius)
+    sq = pr.squared_distances(pos)  # (P, C)
+    adj = adjacency(sq, radius)
     # The edge list of the whole chunk, node f * N + k: frames are disjoint blocks, each edge
     # once (i < j). Frame-major order (a transposed copy of the small boolean array), so that
     # `rows` comes sorted as CSR needs.

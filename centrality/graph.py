@@ -34,8 +34,9 @@ def present_mask(pos: np.ndarray) -> np.ndarray:
 
 class Pairs:
     """The P = N (N - 1) / 2 unordered vehicle pairs (i < j) in row-major order, as in
-    ``scipy.spatial.distance.pdist``: per-frame quantities are ``(C, P)`` arrays, half the
-    size of square ``(C, N, N)`` ones."""
+    ``scipy.spatial.distance.pdist``. Per-chunk quantities are pair-major ``(P, C)`` arrays
+    for C frames: half the size of square ``(C, N, N)`` ones, and operations run along the
+    long, contiguous frame axis."""
 
     def __init__(self, n: int):
         self.n = n
@@ -48,15 +49,10 @@ class Pairs:
         # chunk length (a BLAS product's blocking could).
         self._by_j = np.argsort(self.j, kind="stable")
         self._col_starts = np.searchsorted(self.j[self._by_j], np.arange(1, n))
-        # index[k, m] -> pair index of {k, m}; the diagonal points one past the last pair.
-        self.index = np.full((n, n), self.size, dtype=np.intp)
-        self.index[self.i, self.j] = np.arange(self.size)
-        self.index[self.j, self.i] = np.arange(self.size)
 
-    def squared_distances(self, pos: np.ndarray, *, pad: bool = False) -> np.ndarray:
+    def squared_distances(self, pos: np.ndarray) -> np.ndarray:
         """Pair-major ``(P, C)`` squared Euclidean distances [m^2] of each pair at each of the
-        C frames of ``pos`` (C, N, 2); NaN when either vehicle is absent. ``pad`` adds a last
-        row of zeros (where :attr:`index` sends the diagonal).
+        C frames of ``pos`` (C, N, 2); NaN when either vehicle is absent.
 
         Pair-major because it is computed with one broadcast subtraction per leading vehicle
         over contiguous rows (no (C, P) gathers): about 3x faster than working frame-major.
@@ -64,17 +60,15 @@ class Pairs:
         c, n = pos.shape[:2]
         x = pos[:, :, 0].T.copy()
         y = pos[:, :, 1].T.copy()
-        dx = np.empty((self.size + int(pad), c))
-        dx[self.size:] = 0.0
+        dx = np.empty((self.size, c))
         dy = np.empty((self.size, c))
         for k in range(n - 1):
             run = slice(self._starts[k], self._starts[k + 1])
             np.subtract(x[k], x[k + 1:], out=dx[run])
             np.subtract(y[k], y[k + 1:], out=dy[run])
-        head = dx[: self.size]
-        head *= head
+        dx *= dx
         dy *= dy
-        head += dy
+        dx += dy
         return dx
 
     def vehicle_sums(self, values: np.ndarray) -> np.ndarray:
