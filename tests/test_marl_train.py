@@ -148,6 +148,13 @@ def test_checkpoint_of_another_grid_or_architecture_is_refused(tmp_path):
         train(tiny("grid_w=64"), tmp_path / "dst", init_from=src, progress=False, log=lambda m: None)
     with pytest.raises(ValueError, match="architecture='conv3d'"):
         train(tiny("architecture=conv2d"), tmp_path / "dst2", init_from=src, progress=False, log=lambda m: None)
+    # the same grid transfers: the new run starts from the source weights
+    logs = []
+    train(tiny("episodes=1", "prefill_episodes=5"), tmp_path / "dst3", init_from=src, progress=False, log=logs.append)
+    assert any("initialised the network from" in m for m in logs)
+    a = torch.load(src / "model.pt", weights_only=True)["state_dict"]
+    b = torch.load(tmp_path / "dst3" / "model.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a)      # pre-fill only: no update yet
 
 
 def test_cli_train_evaluate_json(tmp_path, capsys):
@@ -163,6 +170,22 @@ def test_cli_train_evaluate_json(tmp_path, capsys):
     assert out["episodes"] == 2 and out["safe_th"] == 1.0
     assert cli.main(["train", "--profile", "smoke", "--set", "bogus=1", "--out", str(tmp_path / "b")]) == 2
     assert "unknown config key 'bogus'" in capsys.readouterr().err
+
+
+def test_cli_render_and_show_observation(tmp_path, capsys):
+    run = tmp_path / "r"
+    train(tiny("episodes=1"), run, progress=False, log=lambda m: None)
+    gif = tmp_path / "ep.gif"
+    assert cli.main(["render", "--checkpoint", str(run), "--out", str(gif), "--fps", "1"]) == 0
+    import imageio.v2 as imageio
+    assert len(imageio.mimread(gif)) >= 2
+    png = tmp_path / "obs.png"
+    assert cli.main(["show-observation", "--out", str(png), "--steps", "2", "--set", "n_avs=2",
+                     "--set", "n_hvs=4", "--set", "grid_w=64", "--set", "grid_h=8"]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    capsys.readouterr()
+    assert cli.main(["show-observation", "--out", str(png), "--set", "grid_w=1"]) == 2
+    assert "resolution" in capsys.readouterr().err
 
 
 def test_a2c_baseline_trains(tmp_path):
