@@ -64,6 +64,7 @@ SIM_DEFAULTS: dict[str, Any] = {
     "end_on_mission_success": False,
 }
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
+_FIELD = {name: k for k, name in enumerate(FIELD_RANGES)}
 
 
 def default_config() -> dict[str, Any]:
@@ -165,6 +166,9 @@ class FastSimulator:
         self.diagonal = np.sqrt(self.length ** 2 + self.width ** 2)  # RoadObject.diagonal
         self.is_vehicle = np.r_[np.ones(N, bool), np.zeros(M, bool)]
         self._cols = np.arange(self.n_total)
+        iu, ju = np.triu_indices(self.n_total, k=1)
+        keep = self.is_vehicle[iu]          # obstacle-obstacle pairs never matter
+        self._pairs = (iu[keep], ju[keep])
         # Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
         # vehicle starts there and never goes back): ``LaneMixin.may_enter``.
         self._may_enter_aux = self.is_mission & (L.scenario == "exit")
@@ -190,7 +194,7 @@ class FastSimulator:
         self.impact = np.zeros((B, Nt), dtype=bool)
         # Per object; the obstacle columns carry the AV parameters, as highway-env's vehicles
         # predict any entity without parameters with them (it only ever has speed 0).
-        self.params = {name: np.zeros((B, Nt)) for name in FIELD_RANGES}
+        self.params = np.zeros((len(FIELD_RANGES), B, Nt))  # fields in FIELD_RANGES order
         self.acc_max = np.zeros((B, N))
         self.time = np.zeros(B)
         self.steps = np.zeros(B, dtype=np.int64)
@@ -241,9 +245,8 @@ class FastSimulator:
         self.timer[b] = 0.0
         self.timer[b, :N] = np.mod((ic.x + lane_y) * np.pi, LANE_CHANGE_DELAY)
         all_params = [self.av_params] * self.n_avs + list(hv_params) + [self.av_params] * M
-        for name in FIELD_RANGES:
-            self.params[name][b] = [getattr(p, name) for p in all_params]
-        self.acc_max[b] = np.maximum(ACC_MAX, self.params["max_accel"][b, :N])
+        self.params[:, b] = np.array([[getattr(p, name) for p in all_params] for name in FIELD_RANGES])
+        self.acc_max[b] = np.maximum(ACC_MAX, self.params[_FIELD["max_accel"], b, :N])
         # MDPVehicle: target speed = the allowed speed closest to the initial speed.
         ts = np.full(N, np.nan)
         ts[self.is_av] = TARGET_SPEEDS[_speed_to_index(ic.speed[self.is_av])]
@@ -302,7 +305,7 @@ class FastSimulator:
         return ok_main | ok_aux
 
     def _param_rows(self, b, i) -> DriverParamArrays:
-        return DriverParamArrays(**{name: self.params[name][b, i] for name in FIELD_RANGES})
+        return DriverParamArrays(*self.params[:, b, i])
 
     def _idm(self, b, ego, front):
         """IDM acceleration of ``ego`` with its own parameters toward ``front`` (-1: free road),
@@ -430,7 +433,10 @@ class FastSimulator:
         return target
 
     def _act(self, autopilot: bool) -> None:
-        """``Road.act``: every vehicle's decisions (lane-change policy, steering, acceleration)."""
+        """``Road.act``: every vehicle's decisions (lane-change policy, steering, acceleration).
+
+        Neighbour queries and IDM evaluations are batched: one query for every vehicle's current
+        lane, one for all lane-change candidates, one for the target lanes of changes in progress."""
         B, N = self.num_envs, self.n_vehicles
         on = self._membership()
         bb, ii = self._bb, self._ii
@@ -438,12 +444,13 @@ class FastSimulator:
         alive = self.present[:, :N] & ~self.crashed[:, :N]
         self.target[:, :N] = np.where(alive, self._follow_road(self.target[:, :N], self.x[:, :N]), self.target[:, :N])
         front_cur, rear_cur = self._neighbours(on, bb, ii, lane.ravel())
-        front_cur, rear_cur = front_cur.reshape(B, N), rear_cur.reshape(B, N)
-        self._lane_change_policy(on, alive, front_cur, autopilot)
+        acc_cur = self._idm(bb, ii, front_cur)
+        front_cur, rear_cur, acc_cur = front_cur.reshape(B, N), rear_cur.reshape(B, N), acc_cur.reshape(B, N)
+        self._lane_change_policy(on, alive, front_cur, rear_cur, acc_cur, autopilot)
         target = self.target[:, :N]
         steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N], self.lane_y[target])
         # Longitudinal: IDM toward the current lane's leader, and the target lane's while changing.
-        acc = self._idm(bb, ii, front_cur.ravel()).reshape(B, N)
+        acc = acc_cur
         changing = target != lane
         if changing.any():
             cb, ci = np.nonzero(changing)
@@ -463,8 +470,14 @@ class FastSimulator:
             return np.where(lane == L.aux_lane, -1, 0)
         return np.where(lane < L.aux_lane, 1, 0)
 
-    def _lane_change_policy(self, on, alive, front_cur, autopilot: bool) -> None:
-        """``DriverVehicle.change_lane_policy`` of every HV and the autopilot mission AV's route."""
+    def _lane_change_policy(self, on, alive, front_cur, rear_cur, acc_cur, autopilot: bool) -> None:
+        """``DriverVehicle.change_lane_policy`` of every HV and the autopilot mission AV's route.
+
+        Every ``LANE_CHANGE_DELAY`` of its timer a vehicle keeping its lane tries each side lane,
+        left then right (a later acceptance overrides): MOBIL (``traffic.drivers.mobil_accepts``,
+        each acceleration the IDM of that vehicle with its own parameters, a missing follower
+        contributing 0), or for the mission vehicle off its goal lane the route rule (new
+        follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe``, also when stopped)."""
         B, N = self.num_envs, self.n_vehicles
         L = self.layout
         lane, x = self.lane[:, :N], self.x[:, :N]
@@ -477,33 +490,54 @@ class FastSimulator:
         changing = deciders & (lane != old_target) & ~self.is_av[None, :]
         due = deciders & (lane == old_target) & (self.timer[:, :N] > LANE_CHANGE_DELAY)
         self.timer[:, :N] = np.where(due, 0.0, self.timer[:, :N])
-        moving = np.abs(self.speed[:, :N]) >= 1.0
         if due.any():
             direction = np.where(self.is_mission[None, :], self._goal_direction(lane), 0)
             route = due & (direction != 0)
             mobil = due & (direction == 0) & ~self.is_av[None, :]
             if L.scenario == "exit":  # the exit's mission vehicle stays on the exit lane
                 mobil &= ~(self.is_mission[None, :] & (lane == L.aux_lane))
-            for side in (-1, 1):  # left, then right: a later acceptance overrides (highway-env)
+            mobil &= np.abs(self.speed[:, :N]) >= 1.0
+            cands = []  # (side, is_route, b, i) of every candidate change, left side first
+            for side in (-1, 1):
                 side_ok = self._is_side_lane(lane, x, side)
-                cand_lane = lane + side
-                # The mission vehicle's route rule applies also when stopped (a merging vehicle
-                # halted at the lane end takes a gap once one opens); MOBIL needs > 1 m/s.
-                ok = route & side_ok & (direction == side)
-                side_ok &= (cand_lane != L.aux_lane) | self._may_enter_aux[None, :]
-                side_ok &= moving
-                if ok.any():
-                    cb, ci = np.nonzero(ok)
-                    accept = self._route_accepts(on, cb, ci, cand_lane[cb, ci])
-                    new_target[cb[accept], ci[accept]] = cand_lane[cb[accept], ci[accept]]
-                ok = mobil & side_ok
-                if ok.any():
-                    cb, ci = np.nonzero(ok)
-                    accept = self._mobil(on, cb, ci, cand_lane[cb, ci], front_cur[cb, ci])
-                    new_target[cb[accept], ci[accept]] = cand_lane[cb[accept], ci[accept]]
+                ok_route = route & side_ok & (direction == side)
+                # Only the exit's mission vehicle may change into the auxiliary lane.
+                ok_mobil = mobil & side_ok & ((lane + side != L.aux_lane) | self._may_enter_aux[None, :])
+                for flag, ok in ((True, ok_route), (False, ok_mobil)):
+                    if ok.any():
+                        cb, ci = np.nonzero(ok)
+                        cands.append((side, flag, cb, ci))
+            if cands:
+                self._decide(on, cands, lane, front_cur, rear_cur, acc_cur, new_target)
         if changing.any():
             self._abort(changing, lane, old_target, new_target)
         self.target[:, :N] = new_target
+
+    def _decide(self, on, cands, lane, front_cur, rear_cur, acc_cur, new_target) -> None:
+        """Evaluate every candidate change at once: one neighbour query in the candidate lanes,
+        one batch of IDM accelerations, then MOBIL or the route rule."""
+        sides = np.concatenate([np.full(len(c[2]), c[0]) for c in cands])
+        is_route = np.concatenate([np.full(len(c[2]), c[1]) for c in cands])
+        b = np.concatenate([c[2] for c in cands])
+        i = np.concatenate([c[3] for c in cands])
+        cand = lane[b, i] + sides
+        new_pre, new_fol = self._neighbours(on, b, i, cand)
+        old_pre, old_fol = front_cur[b, i], rear_cur[b, i]
+        m = len(b)
+        # a'_ego, a_n, a'_n, a_o, a'_o in one IDM call: (ego, leader) pairs stacked.
+        egos = np.concatenate([i, new_fol, new_fol, old_fol, old_fol])
+        leaders = np.concatenate([new_pre, new_pre, i, i, old_pre])
+        a = self._idm(np.tile(b, 5), egos, leaders)
+        a_ego_new, a_n, a_n_new, a_o, a_o_new = a[:m], a[m:2 * m], a[2 * m:3 * m], a[3 * m:4 * m], a[4 * m:]
+        a_ego = acc_cur[b, i]
+        accept = np.asarray(drivers.mobil_accepts(self._param_rows(b, i), a_ego, a_ego_new, a_n, a_n_new,
+                                                  a_o, a_o_new), dtype=bool)
+        b_safe = self.params[_FIELD["safe_braking"], b, i]
+        route_ok = (a_n_new > -b_safe) & (a_ego_new > -b_safe)
+        accept = np.where(is_route, route_ok, accept)
+        # Left candidates come first, so a right acceptance written later overrides (fancy
+        # assignment keeps the last write of a repeated index).
+        new_target[b[accept], i[accept]] = cand[accept]
 
     def _abort(self, changing, lane, old_target, new_target) -> None:
         """Abort a change in progress when another vehicle changing into the same lane is ahead
@@ -532,25 +566,6 @@ class FastSimulator:
             decided[cb[abort], ci[abort]] = lane[cb[abort], ci[abort]]
         new_target[cb[abort], ci[abort]] = lane[cb[abort], ci[abort]]
 
-    def _mobil(self, on, b, i, cand, front_cur):
-        """MOBIL (``traffic.drivers.mobil_accepts``) for changes of vehicles (b, i) into lanes
-        ``cand``; each acceleration is the IDM of that vehicle with its own parameters and a
-        missing follower contributes 0 (``DriverVehicle.mobil``)."""
-        new_pre, new_fol = self._neighbours(on, b, i, cand)
-        _, old_fol = self._neighbours(on, b, i, self.lane[b, i])
-        return np.asarray(drivers.mobil_accepts(
-            self._param_rows(b, i),
-            a_ego=self._idm(b, i, front_cur), a_ego_new=self._idm(b, i, new_pre),
-            a_new_follower=self._idm(b, new_fol, new_pre), a_new_follower_new=self._idm(b, new_fol, i),
-            a_old_follower=self._idm(b, old_fol, i), a_old_follower_new=self._idm(b, old_fol, front_cur)), dtype=bool)
-
-    def _route_accepts(self, on, b, i, cand):
-        """The mission vehicle's route rule: new follower ``a'_n > -b_safe`` and itself
-        ``a'_ego > -b_safe`` in the lane toward its goal (``LaneMixin.route_accepts``)."""
-        new_pre, new_fol = self._neighbours(on, b, i, cand)
-        b_safe = self.params["safe_braking"][b, i]
-        return (self._idm(b, new_fol, i) > -b_safe) & (self._idm(b, i, new_pre) > -b_safe)
-
     def _integrate(self) -> None:
         """``IDMVehicle.step`` / ``Vehicle.step`` of every present vehicle; then its lane."""
         N = self.n_vehicles
@@ -574,16 +589,20 @@ class FastSimulator:
         against an obstacle), applied at the next step (which also marks the crash)."""
         Nt, N = self.n_total, self.n_vehicles
         dt = self.sim_dt
-        iu, ju = np.triu_indices(Nt, k=1)
-        keep = self.is_vehicle[iu]          # obstacle-obstacle pairs never matter
-        iu, ju = iu[keep], ju[keep]
+        iu, ju = self._pairs
         dx, dy = self.x[:, ju] - self.x[:, iu], self.y[:, ju] - self.y[:, iu]
-        dist = np.sqrt(K.dot2(dx, dy, dx, dy))  # np.linalg.norm of the 2-vector, bit for bit
-        near = ~(dist > (self.diagonal[iu] + self.diagonal[ju]) / 2.0 + self.speed[:, iu] * dt)
-        near &= self.present[:, iu] & self.present[:, ju]
-        if not near.any():
+        reach = (self.diagonal[iu] + self.diagonal[ju]) / 2.0 + self.speed[:, iu] * dt
+        # A cheap superset first (squared distances), then highway-env's exact pre-check
+        # ``norm(p_j - p_i) > reach`` (numpy's norm, bit for bit) on the few candidates.
+        cand = (dx * dx + dy * dy <= (np.abs(reach) + 1e-6) ** 2) & self.present[:, iu] & self.present[:, ju]
+        if not cand.any():
             return
-        pb, pk = np.nonzero(near)
+        pb, pk = np.nonzero(cand)
+        dxc, dyc = dx[pb, pk], dy[pb, pk]
+        keep = ~(np.sqrt(K.dot2(dxc, dyc, dxc, dyc)) > reach[pb, pk])
+        if not keep.any():
+            return
+        pb, pk = pb[keep], pk[keep]
         a, c = iu[pk], ju[pk]
         vxa = self.speed[pb, a] * np.cos(self.heading[pb, a])
         vya = self.speed[pb, a] * np.sin(self.heading[pb, a])

@@ -125,49 +125,84 @@ def rectangle_corners(x, y, heading, length, width):
 
 
 def rectangles_collide(xa, ya, ha, la, wa, vxa, vya, xb, yb, hb, lb, wb, vxb, vyb, dt):
+    """``_sat(..., exact=True)`` where it matters: a plain-arithmetic pass first, then the exact
+    one for the pairs that (nearly) touch, whose translation is used. See ``_sat``."""
+    args = (xa, ya, ha, la, wa, vxa, vya, xb, yb, hb, lb, wb, vxb, vyb, dt)
+    inter, will, margin = _sat_centres(*args)
+    tx, ty = np.zeros(np.shape(xa)), np.zeros(np.shape(xa))
+    redo = inter | will | (margin < 1e-9)
+    if redo.any():
+        sub = [np.broadcast_to(np.asarray(v, dtype=float), np.shape(xa))[redo] if np.ndim(v) else v for v in args]
+        inter[redo], will[redo], tx[redo], ty[redo], _ = _sat(*sub, exact=True)
+    return inter, will, tx, ty
+
+
+def _sat_centres(xa, ya, ha, la, wa, vxa, vya, xb, yb, hb, lb, wb, vxb, vyb, dt):
+    """The decisions of ``_sat`` from centres and half extents (a rectangle projects onto a unit
+    axis n as c.n +- (L/2 |u.n| + W/2 |v.n|)): few operations, equal to ``_sat`` up to rounding,
+    with the smallest |interval distance| so that near-ties can be re-decided exactly."""
+    ca, sa, cb, sb = np.cos(ha), np.sin(ha), np.cos(hb), np.sin(hb)
+    # The four distinct axes (a's length and width directions, then b's), stacked last.
+    nx = np.stack([ca, -sa, cb, -sb], axis=-1)
+    ny = np.stack([sa, ca, sb, cb], axis=-1)
+    e = lambda v: np.asarray(v, dtype=float)[..., None]  # noqa: E731
+    ra = 0.5 * e(la) * np.abs(e(ca) * nx + e(sa) * ny) + 0.5 * e(wa) * np.abs(e(ca) * ny - e(sa) * nx)
+    rb = 0.5 * e(lb) * np.abs(e(cb) * nx + e(sb) * ny) + 0.5 * e(wb) * np.abs(e(cb) * ny - e(sb) * nx)
+    pa = e(xa - xb) * nx + e(ya - yb) * ny             # centre of a relative to b, projected
+    gap = np.abs(pa) - ra - rb                          # interval distance now
+    vp = e(vxa * dt - vxb * dt) * nx + e(vya * dt - vyb * dt) * ny
+    min_a = pa - ra + np.minimum(vp, 0.0)               # a's interval stretched by the displacement
+    max_a = pa + ra + np.maximum(vp, 0.0)
+    dist = np.where(min_a < -rb, -rb - max_a, min_a - rb)
+    inter = ~(gap > 0).any(axis=-1)
+    will = ~(dist > 0).any(axis=-1)
+    margin = np.minimum(np.abs(gap), np.abs(dist)).min(axis=-1)
+    return inter, will, margin
+
+
+def _sat(xa, ya, ha, la, wa, vxa, vya, xb, yb, hb, lb, wb, vxb, vyb, dt, exact: bool = True):
     """Separating-axis test of pairs of oriented rectangles (``utils.are_polygons_intersecting``).
 
     Rectangle a has centre (xa, ya), heading ha, length la, width wa and velocity (vxa, vya); the
-    same for b (1-D arrays over pairs). Returns ``(intersecting, will_intersect, tx, ty)``:
+    same for b (1-D arrays over pairs). Returns ``(intersecting, will_intersect, tx, ty, margin)``:
     overlapping now; overlapping within ``dt`` when a sweeps by its displacement relative to b;
-    and the translation of smallest magnitude that separates them (pointing from b to a),
-    which highway-env applies as the impact. The projections are taken from the corners along
-    the normalised edge normals of a then b, as highway-env does, so that a translation is the
-    same to the last bit on both backends.
+    the translation of smallest magnitude that separates them (pointing from b to a), which
+    highway-env applies as the impact; and the smallest |interval distance|. The projections
+    are taken from the corners along the normalised edge normals of a then b (8 axes, the first
+    of minimal |distance| giving the translation), as highway-env does; with ``exact`` the dot
+    products round as numpy's do, so that a translation is the same to the last bit.
     """
-    ax_, ay_ = rectangle_corners(xa, ya, ha, la, wa)
+    dot = dot2 if exact else (lambda x0, x1, y0, y1: x0 * y0 + x1 * y1)
+    ax_, ay_ = rectangle_corners(xa, ya, ha, la, wa)        # (M, 4)
     bx_, by_ = rectangle_corners(xb, yb, hb, lb, wb)
-    dxv = vxa * dt - vxb * dt
-    dyv = vya * dt - vyb * dt
-    # Centre difference from the corner means (the sign of the translation only).
+    # Edge normals of a's polygon then b's: (M, 8).
+    px, py = np.concatenate([ax_, bx_], axis=-1), np.concatenate([ay_, by_], axis=-1)
+    nxt = np.concatenate([np.roll(ax_, -1, axis=-1), np.roll(bx_, -1, axis=-1)], axis=-1)
+    nyt = np.concatenate([np.roll(ay_, -1, axis=-1), np.roll(by_, -1, axis=-1)], axis=-1)
+    nx = -nyt + py
+    ny = nxt - px
+    norm = np.sqrt(dot(nx, ny, nx, ny))
+    nx, ny = nx / norm, ny / norm
+    proj_a = dot(ax_[..., None, :], ay_[..., None, :], nx[..., None], ny[..., None])   # (M, 8, 4)
+    proj_b = dot(bx_[..., None, :], by_[..., None, :], nx[..., None], ny[..., None])
+    min_a, max_a = proj_a.min(axis=-1), proj_a.max(axis=-1)
+    min_b, max_b = proj_b.min(axis=-1), proj_b.max(axis=-1)
+    d0 = _interval_distance(min_a, max_a, min_b, max_b)
+    dxv = (vxa * dt - vxb * dt)[..., None]
+    dyv = (vya * dt - vyb * dt)[..., None]
+    vp = dot(nx, ny, dxv, dyv)
+    min_a = np.where(vp < 0, min_a + vp, min_a)
+    max_a = np.where(vp < 0, max_a, max_a + vp)
+    dist = _interval_distance(min_a, max_a, min_b, max_b)
+    intersecting = ~(d0 > 0).any(axis=-1)
+    will = ~(dist > 0).any(axis=-1)
+    k = np.argmin(np.abs(dist), axis=-1)[..., None]           # first axis of minimal |distance|
+    best = np.take_along_axis(np.abs(dist), k, axis=-1)[..., 0]
+    nxk = np.take_along_axis(nx, k, axis=-1)[..., 0]
+    nyk = np.take_along_axis(ny, k, axis=-1)[..., 0]
+    # Translation axis pointing from b's centre to a's (centres as corner means).
     cdx = ax_.mean(axis=-1) - bx_.mean(axis=-1)
     cdy = ay_.mean(axis=-1) - by_.mean(axis=-1)
-    shape = np.shape(ax_)[:-1]
-    intersecting = np.ones(shape, dtype=bool)
-    will = np.ones(shape, dtype=bool)
-    best = np.full(shape, np.inf)
-    tx = np.zeros(shape)
-    ty = np.zeros(shape)
-    for px, py in ((ax_, ay_), (bx_, by_)):
-        for k in range(4):
-            k2 = (k + 1) % 4
-            nx = -py[..., k2] + py[..., k]
-            ny = px[..., k2] - px[..., k]
-            norm = np.sqrt(dot2(nx, ny, nx, ny))
-            nx, ny = nx / norm, ny / norm
-            proj_a = dot2(ax_, ay_, nx[..., None], ny[..., None])
-            proj_b = dot2(bx_, by_, nx[..., None], ny[..., None])
-            min_a, max_a = proj_a.min(axis=-1), proj_a.max(axis=-1)
-            min_b, max_b = proj_b.min(axis=-1), proj_b.max(axis=-1)
-            intersecting &= ~(_interval_distance(min_a, max_a, min_b, max_b) > 0)
-            vp = dot2(nx, ny, dxv, dyv)
-            min_a = np.where(vp < 0, min_a + vp, min_a)
-            max_a = np.where(vp < 0, max_a, max_a + vp)
-            dist = _interval_distance(min_a, max_a, min_b, max_b)
-            will &= ~(dist > 0)
-            better = np.abs(dist) < best
-            sign = np.where(dot2(cdx, cdy, nx, ny) > 0, 1.0, -1.0)
-            best = np.where(better, np.abs(dist), best)
-            tx = np.where(better, sign * nx, tx)
-            ty = np.where(better, sign * ny, ty)
-    return intersecting, will, best * tx, best * ty
+    sign = np.where(dot(cdx, cdy, nxk, nyk) > 0, 1.0, -1.0)
+    margin = np.minimum(np.abs(d0), np.abs(dist)).min(axis=-1)
+    return intersecting, will, best * sign * nxk, best * sign * nyk, margin
