@@ -27,6 +27,8 @@ def add_arguments(parser):
     parser.add_argument("--workers", type=int, default=None, help="cells run at once (default: the profile's)")
     parser.add_argument("--executor", default="local", help="local (process per cell) or ray")
     parser.add_argument("--ray-address", default=None, help="a running Ray cluster (default: start a local one)")
+    parser.add_argument("--reuse-runs", default=None, metavar="DIR",
+                        help="take trained runs from DIR/KEY when their config matches (e.g. data/reference/standard/runs)")
     parser.add_argument("--report-only", action="store_true",
                         help="write the report from the finished cells without running anything")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -34,7 +36,7 @@ def add_arguments(parser):
 
 def build_report(studies: list[str], profile: str, out: str | Path, workers: int | None = None,
                  executor: str = "local", ray_address: str | None = None, run_cells: bool = True,
-                 progress: bool = True, backend=None, grids_dir=None) -> dict:
+                 progress: bool = True, backend=None, grids_dir=None, reuse_runs=None) -> dict:
     """Plan, run and report; returns {"index": path, "report_md": path, "failures": [...], ...}.
     ``backend`` replaces the CLI subprocesses (tests); ``grids_dir`` another grid folder."""
     from .html import write_report
@@ -50,7 +52,7 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     shown_out = str(out)
     out = Path(out).resolve()  # subprocesses run in the repository; figures are embedded by path
     runner = Runner(out, profile, backend=backend, workers=workers, executor=executor, ray_address=ray_address,
-                    progress=progress)
+                    progress=progress, reuse_runs=reuse_runs)
     ctx = Context(out_dir=out, profile=profile, runner=runner, workers=workers, progress=progress)
     objs = {s: STUDY_CLASSES[s]() for s in studies}
     plans = {s: objs[s].plan(grids[s], ctx) for s in studies}  # grid mistakes surface here, before any run
@@ -58,13 +60,15 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     failures: list[str] = []
     counts = {"trained": 0, "evaluated": 0, "skipped": 0}
     if run_cells:
-        if "calibration" in objs:
-            failures += objs["calibration"].run(grids["calibration"], ctx)
         trainings = [t for p in plans.values() for t in p.trainings]
         evaluations = [e for p in plans.values() for e in p.evaluations]
         rep = runner.run(trainings, evaluations)
         counts = {"trained": rep.trained, "evaluated": rep.evaluated, "skipped": rep.skipped}
         failures += [f"{task}: {msg}" for task, msg in rep.failures]
+        # The sweep feeds only the calibration section (trainings use the grids' presets), so it
+        # runs after the cells rather than delaying them.
+        if "calibration" in objs:
+            failures += objs["calibration"].run(grids["calibration"], ctx)
         if "qualitative" in objs:
             failures += objs["qualitative"].run(grids["qualitative"], ctx)
         write_json_atomic(failures, out / "failures.json")
@@ -109,7 +113,7 @@ def run(args) -> int:
         raise ValueError(f"--workers {args.workers} must be >= 1")
     result = build_report(studies, args.profile, args.out, workers=args.workers, executor=args.executor,
                           ray_address=args.ray_address, run_cells=not args.report_only,
-                          progress=not args.no_progress)
+                          progress=not args.no_progress, reuse_runs=args.reuse_runs)
     for f in result["failures"]:
         print(f"socialdrive report: failed: {f}", file=sys.stderr)
     for h in result["hypotheses"]:

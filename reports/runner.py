@@ -338,8 +338,12 @@ class Runner:
     with ``workers`` CPUs)."""
 
     def __init__(self, out_dir: str | os.PathLike, profile: str, backend: Any | None = None, workers: int = 1,
-                 executor: str = "local", ray_address: str | None = None, progress: bool = True):
+                 executor: str = "local", ray_address: str | None = None, progress: bool = True,
+                 reuse_runs: str | os.PathLike | None = None):
         self.out_dir = Path(out_dir)
+        self.reuse_runs = Path(reuse_runs) if reuse_runs else None
+        if self.reuse_runs is not None and not self.reuse_runs.is_dir():
+            raise ValueError(f"--reuse-runs {str(reuse_runs)!r} is not a folder of trained runs")
         self.profile = check_profile(profile)
         self.backend = backend or CLIBackend()
         if int(workers) < 1:
@@ -420,6 +424,24 @@ class Runner:
         write_json_atomic({"key": spec.key, "wall_s": round(time.time() - t0, 3),
                            "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}, run_dir / "report_done.json")
 
+    def _reuse(self, spec: TrainSpec) -> bool:
+        """Take a finished run with the same key from ``reuse_runs`` (e.g. the shipped reference
+        checkpoints) instead of training it: its config, network and metrics are copied."""
+        if self.reuse_runs is None or spec.external:
+            return False
+        src = self.reuse_runs / spec.key
+        if not ((src / "config.json").exists() and (src / "model.pt").exists()):
+            return False
+        import shutil
+        dst = self.run_dir(spec)
+        dst.mkdir(parents=True, exist_ok=True)
+        for name in ("config.json", "model.pt", "metrics.csv", "learning_curve.png", "spec.json"):
+            if (src / name).exists():
+                shutil.copyfile(src / name, dst / name)
+        write_json_atomic({"key": spec.key, "reused_from": str(src), "wall_s": 0.0,
+                           "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}, dst / "report_done.json")
+        return True
+
     def _eval_task(self, spec: EvalSpec) -> None:
         path = self.eval_path(spec)
         t0 = time.time()
@@ -463,6 +485,8 @@ class Runner:
 
         def add_training(spec: TrainSpec) -> str:
             tid = f"train:{spec.key}"
+            if tid not in tasks and not self.is_trained(spec):
+                self._reuse(spec)
             if tid in tasks or self.is_trained(spec):
                 if tid not in tasks:
                     report.skipped += 1

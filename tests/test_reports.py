@@ -33,6 +33,12 @@ class FakeBackend:
         self.lock = threading.Lock()
         self.fail_once = set(fail_train_once or ())
 
+    def __getstate__(self):  # picklable for Ray workers (the lock stays behind)
+        return {k: v for k, v in self.__dict__.items() if k != "lock"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state, lock=threading.Lock())
+
     def train(self, spec, run_dir, init_dir):
         with self.lock:
             self.calls.append(("train", spec.key))
@@ -298,3 +304,40 @@ def test_report_page_has_every_table_figure_and_verdict(tmp_path, monkeypatch):
     res2 = build_report(studies, "smoke", tmp_path / "out", backend=fake, workers=2, progress=False, grids_dir=grids)
     assert len(fake.calls) == n and res2["evaluated"] == 0
     assert json.loads((out / "timings.json").read_text())["total_wall_s"] >= 0
+
+
+def test_runs_are_reused_from_a_reference_folder_instead_of_trained(tmp_path):
+    t, evals = _specs(1)
+    fake = FakeBackend()
+    Runner(tmp_path / "first", "smoke", backend=fake, progress=False).run([t], evals)
+    ref = tmp_path / "reference"
+    (ref / t.key).mkdir(parents=True)
+    for name in ("config.json", "metrics.csv"):
+        shutil.copyfile(tmp_path / "first" / "runs" / t.key / name, ref / t.key / name)
+    (ref / t.key / "model.pt").write_bytes(b"weights")
+    fake2 = FakeBackend()
+    r = Runner(tmp_path / "second", "smoke", backend=fake2, progress=False, reuse_runs=ref)
+    rep = r.run([t], evals)
+    assert [k for k, _ in fake2.calls] == ["evaluate"] and rep.evaluated == 1
+    assert (r.run_dir(t) / "model.pt").read_bytes() == b"weights"
+    with pytest.raises(ValueError, match="not a folder of trained runs"):
+        Runner(tmp_path / "third", "smoke", backend=fake2, progress=False, reuse_runs=tmp_path / "nowhere")
+
+
+@pytest.mark.slow
+def test_ray_executor_gives_the_same_results_as_the_local_pool(tmp_path):
+    pytest.importorskip("ray")
+    import ray
+    t, evals = _specs()
+    local = Runner(tmp_path / "local", "smoke", backend=FakeBackend(), workers=2, progress=False)
+    local.run([t], evals)
+    try:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+                 runtime_env={"env_vars": {"PYTHONPATH": str(Path(__file__).parent)}})
+        remote = Runner(tmp_path / "ray", "smoke", backend=FakeBackend(), workers=2, executor="ray", progress=False)
+        rep = remote.run([t], evals)
+    finally:
+        ray.shutdown()
+    assert not rep.failures and rep.evaluated == 3
+    cols = ["cell", "crash_rate", "distance_travelled_av"]
+    pd.testing.assert_frame_equal(local.results(evals)[cols], remote.results(evals)[cols])
