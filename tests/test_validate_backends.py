@@ -1,0 +1,107 @@
+"""The fast backend against the highway backend (highway-env): exact checks on small scenes,
+loose statistics on a few seeds, and the ``socialdrive validate-backends`` command."""
+import json
+
+import numpy as np
+import pytest
+
+from reports import cmd_validate
+from reports.cli import main
+from traffic import make_simulator
+
+
+def _pair(scenario, behavior, n_avs, n_hvs, seed=0, **config):
+    kw = dict(num_envs=1, n_avs=n_avs, n_hvs=n_hvs, seed=seed, **config)
+    return (make_simulator(scenario, behavior, backend="highway", **kw),
+            make_simulator(scenario, behavior, backend="fast", **kw))
+
+
+def _compare_steps(h, f, actions, tol=1e-6):
+    sh, sf = h.reset(), f.reset()
+    for a in actions:
+        for name in ("x", "y", "speed", "heading"):
+            np.testing.assert_allclose(getattr(sf, name), getattr(sh, name), atol=tol, rtol=0, err_msg=name)
+        np.testing.assert_array_equal(sf.lane, sh.lane)
+        np.testing.assert_array_equal(sf.target_lane, sh.target_lane)
+        np.testing.assert_array_equal(sf.crashed, sh.crashed)
+        (sh, ih), (sf, if_) = h.step(a), f.step(a)
+        if ih.episode_metrics[0] is not None or if_.episode_metrics[0] is not None:
+            mh, mf = ih.episode_metrics[0], if_.episode_metrics[0]
+            assert mh is not None and mf is not None, "one backend ended the episode, the other not"
+            for key in ("crashed", "mission_success", "lane_changes"):
+                assert mh[key] == mf[key], key
+            for key in ("mean_speed_hv", "distance_travelled_all"):
+                assert mf[key] == pytest.approx(mh[key], abs=1e-6), key
+            return
+
+
+def test_single_hv_on_an_empty_road_accelerates_identically():
+    h, f = _pair("exit", "moderate", n_avs=0, n_hvs=1, lanes=1, duration=8)
+    _compare_steps(h, f, [None] * 8)
+
+
+def test_car_following_a_leader():
+    """One lane: every vehicle follows the one ahead (IDM gaps, approach rates, braking)."""
+    h, f = _pair("exit", "aggressive", n_avs=0, n_hvs=4, seed=3, lanes=1, duration=12)
+    _compare_steps(h, f, [None] * 12)
+
+
+def test_av_lane_change_step_by_step():
+    """An AV changes lane and speed by meta-actions: lateral controller, speed controller."""
+    from traffic.state import FASTER, IDLE, LANE_LEFT, LANE_RIGHT, SLOWER
+
+    h, f = _pair("exit", "moderate", n_avs=1, n_hvs=3, seed=1, lanes=3, duration=10)
+    plan = [LANE_RIGHT, IDLE, FASTER, LANE_LEFT, IDLE, SLOWER, LANE_LEFT, IDLE, IDLE, IDLE]
+    _compare_steps(h, f, [np.array([[a]]) for a in plan])
+
+
+@pytest.mark.parametrize("scenario,behavior", [("merge", "aggressive"), ("exit", "mixed")])
+def test_full_traffic_with_random_actions_agrees_step_by_step(scenario, behavior):
+    h, f = _pair(scenario, behavior, n_avs=4, n_hvs=18, seed=11, duration=8)
+    rng = np.random.default_rng(0)
+    _compare_steps(h, f, [rng.integers(0, 5, size=(1, 4)) for _ in range(8)])
+
+
+def test_statistics_agree_on_a_few_seeds():
+    result = cmd_validate.validate(["merge"], ["moderate"], episodes=3, seed=0, n_avs=4, sle=False, progress=False)
+    assert len(result["blocks"]) == 2
+    for block in result["blocks"]:
+        for metric, (kind, tol, floor) in cmd_validate.TOLERANCES.items():
+            h, f = block["highway"][metric], block["fast"][metric]
+            # Loose: a few seeds only (the command itself uses >= 50).
+            assert abs(f - h) <= (2 * tol * max(abs(h), floor) if kind == "rel" else 0.34), (block["traffic"], metric)
+
+
+def test_within_uses_relative_and_absolute_tolerances():
+    assert cmd_validate.within("mean_speed_hv", 20.0, 20.9)[0]
+    assert not cmd_validate.within("mean_speed_hv", 20.0, 21.1)[0]
+    assert cmd_validate.within("crash_rate", 0.10, 0.12)[0]
+    assert not cmd_validate.within("crash_rate", 0.10, 0.14)[0]
+    # Near-zero references: the floor (0.1 per vehicle-minute) keeps the test meaningful.
+    assert cmd_validate.within("lane_changes_per_vehicle_minute", 0.0, 0.02)[0]
+    assert not cmd_validate.within("lane_changes_per_vehicle_minute", 0.0, 0.05)[0]
+
+
+def test_rank_classes():
+    got = cmd_validate.rank_classes({"aggressive": (2.0, 0.1), "moderate": (1.0, 0.1), "conservative": (0.5, 0.2)})
+    assert got == {"aggressive": "aggressive", "moderate": "moderate", "conservative": "conservative"}
+
+
+def test_command_json_and_exit_status(capsys):
+    status = main(["validate-backends", "--episodes", "2", "--scenario", "exit", "--behaviors", "conservative",
+                   "--n-avs", "0", "--no-sle", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["episodes"] == 2 and len(out["blocks"]) == 1
+    assert status == (0 if out["agrees"] else 1)
+    assert set(out["blocks"][0]["highway"]) == set(cmd_validate.TOLERANCES)
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--episodes", "0"], "--episodes"),
+    (["--scenario", "roundabout"], "scenario"),
+    (["--behaviors", "reckless"], "behavior"),
+])
+def test_command_bad_input(capsys, argv, needle):
+    assert main(["validate-backends", *argv]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
