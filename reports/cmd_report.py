@@ -32,6 +32,49 @@ def add_arguments(parser):
     parser.add_argument("--report-only", action="store_true",
                         help="write the report from the finished cells without running anything")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--export-reference", default=None, metavar="DIR",
+                        help="after the report, copy its tables, figures, results, page and the trained networks "
+                             "(config.json, model.pt, metrics.csv per run) to DIR (e.g. data/reference/standard)")
+
+
+#: what --export-reference copies: the report, its data, and per run the files evaluate needs
+EXPORT_FILES = ("index.html", "report.md", "hypotheses.json", "timings.json", "failures.json", "manifest.json")
+EXPORT_DIRS = ("tables", "figures", "results", "presets")
+EXPORT_RUN_FILES = ("config.json", "model.pt", "metrics.csv", "spec.json", "report_done.json")
+
+
+def export_reference(out: str | Path, dest: str | Path) -> Path:
+    """Copy the publishable part of a results folder to ``dest`` (replacing what was there):
+    the report and its data, and each finished run's network and config, so that
+    ``socialdrive evaluate --checkpoint DEST/runs/KEY`` and ``report --reuse-runs DEST/runs`` work
+    without training. Checkpoints with optimiser state, TensorBoard logs and evaluation logs stay."""
+    import shutil
+    out, dest = Path(out), Path(dest)
+    tmp = dest.with_name(f".{dest.name}.tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for name in EXPORT_FILES:
+        if (out / name).exists():
+            shutil.copyfile(out / name, tmp / name)
+    for name in EXPORT_DIRS:
+        if (out / name).is_dir():
+            shutil.copytree(out / name, tmp / name)
+    for run in sorted((out / "runs").iterdir()) if (out / "runs").is_dir() else []:
+        if not (run / "report_done.json").exists():
+            continue  # unfinished training: nothing to ship
+        (tmp / "runs" / run.name).mkdir(parents=True)
+        for name in EXPORT_RUN_FILES:
+            if (run / name).exists():
+                shutil.copyfile(run / name, tmp / "runs" / run.name / name)
+    if (out / "calibration").is_dir():
+        for scen in (out / "calibration").iterdir():
+            for name in ("presets.json", "summary.md"):
+                if (scen / name).exists():
+                    (tmp / "calibration" / scen.name).mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(scen / name, tmp / "calibration" / scen.name / name)
+    shutil.rmtree(dest, ignore_errors=True)
+    tmp.rename(dest)
+    return dest
 
 
 def build_report(studies: list[str], profile: str, out: str | Path, workers: int | None = None,
@@ -118,5 +161,8 @@ def run(args) -> int:
         print(f"socialdrive report: failed: {f}", file=sys.stderr)
     for h in result["hypotheses"]:
         print(f"{h['name']}: {h['summary']}", file=sys.stderr)
+    if args.export_reference:
+        dest = export_reference(args.out, args.export_reference)
+        print(f"socialdrive report: reference results copied to {dest}", file=sys.stderr)
     print(result["index"])
     return 1 if result["failures"] else 0

@@ -304,6 +304,13 @@ def test_report_page_has_every_table_figure_and_verdict(tmp_path, monkeypatch):
     res2 = build_report(studies, "smoke", tmp_path / "out", backend=fake, workers=2, progress=False, grids_dir=grids)
     assert len(fake.calls) == n and res2["evaluated"] == 0
     assert json.loads((out / "timings.json").read_text())["total_wall_s"] >= 0
+    # the publishable subset, with each run's network and config (what evaluate needs)
+    from reports.cmd_report import export_reference
+    ref = export_reference(out, tmp_path / "reference")
+    assert (ref / "index.html").read_text() == (out / "index.html").read_text()
+    assert sorted(p.name for p in (ref / "tables").iterdir()) == sorted(p.name for p in (out / "tables").iterdir())
+    runs = list((ref / "runs").iterdir())
+    assert len(runs) == len(list((out / "runs").iterdir())) and all((r / "config.json").exists() for r in runs)
 
 
 def test_runs_are_reused_from_a_reference_folder_instead_of_trained(tmp_path):
