@@ -60,3 +60,8 @@ def test_modes_set_the_svo_angles():
 def test_unknown_config_key_is_named():
     with pytest.raises(ValueError, match="unknown config key 'gird_w'"):
         marl.parallel_env("merge", "aggressive", gird_w=64)
+
+
+def test_same_seed_same_episode():
+    from pettingzoo.test import parallel_seed_test
+    parallel_seed_test(lambda: marl.parallel_env("exit", "mixed", **TINY))
