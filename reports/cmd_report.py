@@ -72,9 +72,55 @@ def export_reference(out: str | Path, dest: str | Path) -> Path:
                 if (scen / name).exists():
                     (tmp / "calibration" / scen.name).mkdir(parents=True, exist_ok=True)
                     shutil.copyfile(scen / name, tmp / "calibration" / scen.name / name)
+    (tmp / "README.md").write_text(reference_readme(tmp))
     shutil.rmtree(dest, ignore_errors=True)
     tmp.rename(dest)
     return dest
+
+
+def reference_readme(ref: Path) -> str:
+    """What a reference folder holds, the command that made it, its wall time, the verdicts, and
+    the headline tables (comparison and the paper's numbers when run, else what is there)."""
+    import pandas as pd
+    manifest = json.loads((ref / "manifest.json").read_text()) if (ref / "manifest.json").exists() else {}
+    timings = json.loads((ref / "timings.json").read_text()) if (ref / "timings.json").exists() else {}
+    hyps = json.loads((ref / "hypotheses.json").read_text()) if (ref / "hypotheses.json").exists() else []
+    failures = json.loads((ref / "failures.json").read_text()) if (ref / "failures.json").exists() else []
+    lines = [f"# Reference results: {manifest.get('profile', '?')} profile", "",
+             "Made by (resumable; rerun the same command to continue an interrupted run):", "", "```"]
+    commands = []
+    for inv in timings.get("invocations", []):
+        cmd = inv.get("command") or (f"socialdrive report {','.join(inv['studies'])} --profile "
+                                     f"{manifest.get('profile')} --workers {inv['workers']}")
+        if inv.get("run_cells") and cmd not in commands:
+            commands.append(cmd)
+    lines += commands
+    lines += ["```", "",
+              f"Wall time over all invocations: {timings.get('total_wall_s', float('nan')) / 60:.0f} min "
+              f"({len(timings.get('invocations', []))} invocations; see timings.json). "
+              f"Trained networks: {len(list((ref / 'runs').iterdir())) if (ref / 'runs').is_dir() else 0} "
+              "(runs/KEY: config.json + model.pt; `socialdrive evaluate --checkpoint runs/KEY ...` works on them, "
+              "and `socialdrive report ... --reuse-runs data/reference/PROFILE/runs` reuses them).", ""]
+    if failures:
+        lines += [f"Cells that failed or did not finish: {len(failures)} (failures.json).", ""]
+    if hyps:
+        lines += ["## Hypotheses (computed from these results)", ""]
+        lines += [f"- **{h['name']}** ({h['verdict']}): {h['summary']}" for h in sorted(hyps, key=lambda h: h["name"])]
+        lines.append("")
+    for name, title in (("comparison", "Comparison with related architectures (ours beside the paper's C / MF / DT)"),
+                        ("coordination", "SAA vs MAA, C % (ours beside the paper's)"),
+                        ("safety", "Safety prioritizer: C %, MF %, DT against safe_th"),
+                        ("sensitivity_pg", "Performance gains against aggressiveness")):
+        path = ref / "tables" / f"{name}.csv"
+        if path.exists():
+            df = pd.read_csv(path)
+            lines += [f"## {title}", "", "| " + " | ".join(map(str, df.columns)) + " |", "|" + "---|" * len(df.columns)]
+            for row in df.itertuples(index=False):
+                lines.append("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row) + " |")
+            lines.append("")
+    lines += ["Everything else: index.html (self-contained page), report.md, tables/*.csv, figures/*.png, "
+              "results/STUDY.parquet|csv (tidy, one row per cell with its episodes and 95 % CIs).", ""]
+    return "\n".join(lines)
 
 
 def build_report(studies: list[str], profile: str, out: str | Path, workers: int | None = None,
@@ -131,7 +177,9 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     wall = time.time() - t0
     timings_path = out / "timings.json"
     timings = json.loads(timings_path.read_text()) if timings_path.exists() else {"invocations": []}
-    timings["invocations"].append({"studies": studies, "workers": workers, "executor": executor,
+    command = (f"socialdrive report {','.join(studies) if studies != list(STUDIES) else 'all'} --profile {profile} "
+               f"--out {shown_out} --workers {workers}" + (f" --executor {executor}" if executor != "local" else ""))
+    timings["invocations"].append({"command": command, "studies": studies, "workers": workers, "executor": executor,
                                    "run_cells": run_cells, "wall_s": round(wall, 1), **counts,
                                    "finished": time.strftime("%Y-%m-%dT%H:%M:%S")})
     timings["total_wall_s"] = round(sum(i["wall_s"] for i in timings["invocations"]), 1)
@@ -140,8 +188,7 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     meta = {"profile": profile, "studies": ", ".join(studies), "cells with results": n_cells,
             "evaluation episodes": n_episodes, "workers": workers,
             "wall time (all invocations)": f"{timings['total_wall_s']:.0f} s",
-            "command": f"socialdrive report {','.join(studies) if studies != list(STUDIES) else 'all'} "
-                       f"--profile {profile} --out {shown_out}"}
+            "command": command}
     if failures:
         meta["failures"] = f"{len(failures)} (see failures.json)"
     index, md = write_report(sections, out, title=f"socialdrive report — {profile} profile", meta=meta)
