@@ -129,7 +129,7 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     """Plan, run and report; returns {"index": path, "report_md": path, "failures": [...], ...}.
     ``backend`` replaces the CLI subprocesses (tests); ``grids_dir`` another grid folder."""
     from .html import write_report
-    from .runner import Runner, write_json_atomic
+    from .runner import REPO_ROOT, Runner, write_json_atomic
     from .studies import STUDY_CLASSES, Context
 
     t0 = time.time()
@@ -138,6 +138,15 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
         raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
     grids = {s: load_grid(s, profile, grids_dir) for s in studies}
     workers = int(workers or grids[studies[0]]["workers"])
+    if reuse_runs is None and grids[studies[0]].get("reuse_runs"):
+        # The profile's shipped networks (data/reference/PROFILE/runs): used when present, so the
+        # report works without training; a fresh checkout without them simply trains.
+        default = Path(grids[studies[0]]["reuse_runs"])
+        default = default if default.is_absolute() else REPO_ROOT / default
+        if default.is_dir():
+            reuse_runs = default
+        elif progress:
+            print(f"socialdrive report: no shipped runs at {default}; training what is missing", file=sys.stderr)
     shown_out = str(out)
     out = Path(out).resolve()  # subprocesses run in the repository; figures are embedded by path
     runner = Runner(out, profile, backend=backend, workers=workers, executor=executor, ray_address=ray_address,
