@@ -37,6 +37,7 @@ import numpy as np
 
 from . import drivers
 from . import fast_kernels as K
+from . import fast_numba
 from .params import FIELD_RANGES, DriverParamArrays, DriverParams
 from .presets import paper as paper_presets
 from .scenarios import (RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_choice, default_layout,
@@ -65,6 +66,18 @@ SIM_DEFAULTS: dict[str, Any] = {
 }
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
 _FIELD = {name: k for k, name in enumerate(FIELD_RANGES)}
+
+
+def default_kernels() -> str:
+    """``"numba"`` when numba is installed, else ``"numpy"``; the environment variable
+    ``SOCIALDRIVE_FAST_KERNELS=numpy`` forces the numpy reference path."""
+    import os
+
+    choice = os.environ.get("SOCIALDRIVE_FAST_KERNELS", "auto")
+    check_choice("SOCIALDRIVE_FAST_KERNELS", choice, ("auto", "numpy", "numba"))
+    if choice == "numba" and not fast_numba.AVAILABLE:
+        raise ValueError("SOCIALDRIVE_FAST_KERNELS=numba but numba is not installed (pip install numba)")
+    return "numba" if choice != "numpy" and fast_numba.AVAILABLE else "numpy"
 
 
 def default_config() -> dict[str, Any]:
@@ -118,6 +131,9 @@ class FastSimulator:
         self.presets = dict(presets) if presets is not None else paper_presets()
         self.av_params = self.presets.get("moderate", paper_presets()["moderate"])
         self.record = bool(record)
+        #: "numba" | "numpy": which implementation of the neighbour search and the collision
+        #: pass runs (the same numbers either way; see ``traffic.fast_numba``).
+        self.kernels = default_kernels()
         self._default_seed = seed
         # Check the counts and the behaviour now (a clear error before any episode runs).
         probe = np.random.default_rng(0)
@@ -270,7 +286,10 @@ class FastSimulator:
 
     def _membership(self):
         """(B, L, Nt) whether each object counts as on each lane for neighbour search:
-        ``|y - lane y| <= w/2 + 1 m`` (highway-env's ``on_lane`` margin), present objects only."""
+        ``|y - lane y| <= w/2 + 1 m`` (highway-env's ``on_lane`` margin), present objects only.
+        None with the numba kernels, which test membership as they search."""
+        if self.kernels == "numba":
+            return None
         half = self.layout.lane_width / 2.0 + ON_LANE_MARGIN
         on = np.abs(self.y[:, None, :] - self.lane_y[None, :, None]) <= half
         on &= self.present[:, None, :]
@@ -279,6 +298,11 @@ class FastSimulator:
     def _neighbours(self, on, b, i, q):
         """Leader (nearest with x >= x_i) and follower (nearest with x < x_i) of vehicle ``i`` of
         slot ``b`` on lane ``q`` (flat index arrays of one length): columns, -1 for none."""
+        if self.kernels == "numba":
+            return fast_numba.neighbours(self.x, self.y, self.present, self.lane_y,
+                                         self.layout.lane_width / 2.0 + ON_LANE_MARGIN,
+                                         np.asarray(b, dtype=np.int64), np.asarray(i, dtype=np.int64),
+                                         np.asarray(q, dtype=np.int64))
         mask = on[b, q]                                   # (M, Nt)
         ds = self.x[b] - self.x[b, i][:, None]
         mask = mask & (self._cols[None, :] != i[:, None])
@@ -435,27 +459,30 @@ class FastSimulator:
     def _act(self, autopilot: bool) -> None:
         """``Road.act``: every vehicle's decisions (lane-change policy, steering, acceleration).
 
-        Neighbour queries and IDM evaluations are batched: one query for every vehicle's current
-        lane, one for all lane-change candidates, one for the target lanes of changes in progress."""
+        Neighbour queries and IDM evaluations are batched: one query (and one IDM batch) for every
+        vehicle's current lane together with the target lanes of changes in progress, one for all
+        lane-change candidates; a change decided now reuses its candidate's IDM toward the new
+        leader, which is what highway-env computes for the target lane after the decision."""
         B, N = self.num_envs, self.n_vehicles
         on = self._membership()
-        bb, ii = self._bb, self._ii
         lane = self.lane[:, :N]
         alive = self.present[:, :N] & ~self.crashed[:, :N]
         self.target[:, :N] = np.where(alive, self._follow_road(self.target[:, :N], self.x[:, :N]), self.target[:, :N])
-        front_cur, rear_cur = self._neighbours(on, bb, ii, lane.ravel())
-        acc_cur = self._idm(bb, ii, front_cur)
-        front_cur, rear_cur, acc_cur = front_cur.reshape(B, N), rear_cur.reshape(B, N), acc_cur.reshape(B, N)
-        self._lane_change_policy(on, alive, front_cur, rear_cur, acc_cur, autopilot)
+        target = self.target[:, :N]
+        cb, ci = np.nonzero(target != lane)
+        b = np.concatenate([self._bb, cb])
+        i = np.concatenate([self._ii, ci])
+        front, rear = self._neighbours(on, b, i, np.concatenate([lane.ravel(), target[cb, ci]]))
+        acc_all = self._idm(b, i, front)
+        BN = B * N
+        front_cur, rear_cur, acc_cur = front[:BN].reshape(B, N), rear[:BN].reshape(B, N), acc_all[:BN].reshape(B, N)
+        acc_target = np.full((B, N), np.inf)
+        acc_target[cb, ci] = acc_all[BN:]
+        self._lane_change_policy(on, alive, front_cur, rear_cur, acc_cur, acc_target, autopilot)
         target = self.target[:, :N]
         steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N], self.lane_y[target])
         # Longitudinal: IDM toward the current lane's leader, and the target lane's while changing.
-        acc = acc_cur
-        changing = target != lane
-        if changing.any():
-            cb, ci = np.nonzero(changing)
-            f_t, _ = self._neighbours(on, cb, ci, target[cb, ci])
-            acc[cb, ci] = np.minimum(acc[cb, ci], self._idm(cb, ci, f_t))
+        acc = np.where(target != lane, np.minimum(acc_cur, acc_target), acc_cur)
         acc = np.clip(acc, -self.acc_max, self.acc_max)
         if self.n_avs and not autopilot:
             av = self.is_av
@@ -470,7 +497,7 @@ class FastSimulator:
             return np.where(lane == L.aux_lane, -1, 0)
         return np.where(lane < L.aux_lane, 1, 0)
 
-    def _lane_change_policy(self, on, alive, front_cur, rear_cur, acc_cur, autopilot: bool) -> None:
+    def _lane_change_policy(self, on, alive, front_cur, rear_cur, acc_cur, acc_target, autopilot: bool) -> None:
         """``DriverVehicle.change_lane_policy`` of every HV and the autopilot mission AV's route.
 
         Every ``LANE_CHANGE_DELAY`` of its timer a vehicle keeping its lane tries each side lane,
@@ -508,12 +535,12 @@ class FastSimulator:
                         cb, ci = np.nonzero(ok)
                         cands.append((side, flag, cb, ci))
             if cands:
-                self._decide(on, cands, lane, front_cur, rear_cur, acc_cur, new_target)
+                self._decide(on, cands, lane, front_cur, rear_cur, acc_cur, acc_target, new_target)
         if changing.any():
             self._abort(changing, lane, old_target, new_target)
         self.target[:, :N] = new_target
 
-    def _decide(self, on, cands, lane, front_cur, rear_cur, acc_cur, new_target) -> None:
+    def _decide(self, on, cands, lane, front_cur, rear_cur, acc_cur, acc_target, new_target) -> None:
         """Evaluate every candidate change at once: one neighbour query in the candidate lanes,
         one batch of IDM accelerations, then MOBIL or the route rule."""
         sides = np.concatenate([np.full(len(c[2]), c[0]) for c in cands])
@@ -538,6 +565,7 @@ class FastSimulator:
         # Left candidates come first, so a right acceptance written later overrides (fancy
         # assignment keeps the last write of a repeated index).
         new_target[b[accept], i[accept]] = cand[accept]
+        acc_target[b[accept], i[accept]] = a_ego_new[accept]   # the IDM toward the new leader
 
     def _abort(self, changing, lane, old_target, new_target) -> None:
         """Abort a change in progress when another vehicle changing into the same lane is ahead
@@ -589,6 +617,11 @@ class FastSimulator:
         against an obstacle), applied at the next step (which also marks the crash)."""
         Nt, N = self.n_total, self.n_vehicles
         dt = self.sim_dt
+        if self.kernels == "numba":
+            fast_numba.collide(self.x, self.y, np.cos(self.heading), np.sin(self.heading), self.speed, self.present,
+                               self.length, self.width, self.diagonal, N, dt, self.crashed, self.impact,
+                               self.impact_x, self.impact_y)
+            return
         iu, ju = self._pairs
         dx, dy = self.x[:, ju] - self.x[:, iu], self.y[:, ju] - self.y[:, iu]
         reach = (self.diagonal[iu] + self.diagonal[ju]) / 2.0 + self.speed[:, iu] * dt

@@ -1,0 +1,209 @@
+"""Compiled (numba) forms of the two fast-backend kernels that profiling showed to dominate a
+sub-step: neighbour search and collisions. Each computes exactly what its numpy counterpart in
+``traffic.fast`` / ``traffic.fast_kernels`` computes (same arithmetic, same order, no fused
+operations), so both paths give the same bits; the numpy path stays the reference and is used
+when numba is not installed (``AVAILABLE``).
+
+The driver equations are not here: IDM and MOBIL stay in ``traffic.drivers``, called on arrays.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+try:  # numba is an optional extra ("socialdrive[fast]")
+    import numba
+    AVAILABLE = True
+except ImportError:  # pragma: no cover - exercised only without numba
+    numba = None
+    AVAILABLE = False
+
+
+def _njit(fn):
+    return numba.njit(cache=True, nogil=True)(fn) if AVAILABLE else fn
+
+
+@_njit
+def neighbours(x, y, present, lane_y, half, b, i, q):
+    """Leader (nearest with x >= x_i) and follower (nearest with x < x_i) of vehicle ``i`` of slot
+    ``b`` among the present objects within ``half`` of lane ``q``'s centre line; -1 for none.
+    Ties go to the lower column, as numpy's argmin / argmax."""
+    m = b.shape[0]
+    nt = x.shape[1]
+    front = np.full(m, -1, dtype=np.int64)
+    rear = np.full(m, -1, dtype=np.int64)
+    for k in range(m):
+        bk, ik = b[k], i[k]
+        yl = lane_y[q[k]]
+        xi = x[bk, ik]
+        best_f = np.inf
+        best_r = -np.inf
+        for j in range(nt):
+            if j == ik or not present[bk, j] or not abs(y[bk, j] - yl) <= half:
+                continue
+            ds = x[bk, j] - xi
+            if ds >= 0.0:
+                if ds < best_f:
+                    best_f = ds
+                    front[k] = j
+            elif ds > best_r:
+                best_r = ds
+                rear[k] = j
+    return front, rear
+
+
+@_njit
+def _fma(a, b, c):
+    # Same error-free transformation as fast_kernels.fma (single rounding of a * b + c).
+    p = a * b
+    ta = 134217729.0 * a
+    a_hi = ta - (ta - a)
+    a_lo = a - a_hi
+    tb = 134217729.0 * b
+    b_hi = tb - (tb - b)
+    b_lo = b - b_hi
+    e = ((a_hi * b_hi - p) + a_hi * b_lo + a_lo * b_hi) + a_lo * b_lo
+    s = p + c
+    bb = s - p
+    t = (p - (s - bb)) + (c - bb)
+    return s + (t + e)
+
+
+@_njit
+def _dot2(x0, x1, y0, y1):
+    return _fma(x1, y1, x0 * y0)
+
+
+@_njit
+def _corners(x, y, c, s, hl, hw, out_x, out_y):
+    px = (-hl, -hl, hl, hl)
+    py = (-hw, hw, hw, -hw)
+    for k in range(4):
+        out_x[k] = c * px[k] + (-s) * py[k] + x
+        out_y[k] = s * px[k] + c * py[k] + y
+
+
+@_njit
+def _interval_distance(min_a, max_a, min_b, max_b):
+    return min_b - max_a if min_a < min_b else min_a - max_b
+
+
+@_njit
+def _sat(xa, ya, ca, sa, la, wa, dxa, dya, xb, yb, cb, sb, lb, wb, dxb, dyb, ax, ay, bx, by):
+    """``utils.are_polygons_intersecting`` of two rectangles: (intersecting, will, tx, ty)."""
+    _corners(xa, ya, ca, sa, la / 2.0, wa / 2.0, ax, ay)
+    _corners(xb, yb, cb, sb, lb / 2.0, wb / 2.0, bx, by)
+    intersecting = True
+    will = True
+    best = np.inf
+    tx = 0.0
+    ty = 0.0
+    dvx = dxa - dxb
+    dvy = dya - dyb
+    cdx = (((ax[0] + ax[1]) + ax[2]) + ax[3]) / 4.0 - (((bx[0] + bx[1]) + bx[2]) + bx[3]) / 4.0
+    cdy = (((ay[0] + ay[1]) + ay[2]) + ay[3]) / 4.0 - (((by[0] + by[1]) + by[2]) + by[3]) / 4.0
+    for poly in range(2):
+        for k in range(4):
+            k2 = (k + 1) % 4
+            if poly == 0:
+                nx = -ay[k2] + ay[k]
+                ny = ax[k2] - ax[k]
+            else:
+                nx = -by[k2] + by[k]
+                ny = bx[k2] - bx[k]
+            norm = np.sqrt(_dot2(nx, ny, nx, ny))
+            nx = nx / norm
+            ny = ny / norm
+            min_a = np.inf
+            max_a = -np.inf
+            min_b = np.inf
+            max_b = -np.inf
+            for c in range(4):
+                pa = _dot2(ax[c], ay[c], nx, ny)
+                pb = _dot2(bx[c], by[c], nx, ny)
+                min_a = min(min_a, pa)
+                max_a = max(max_a, pa)
+                min_b = min(min_b, pb)
+                max_b = max(max_b, pb)
+            if _interval_distance(min_a, max_a, min_b, max_b) > 0:
+                intersecting = False
+            vp = _dot2(nx, ny, dvx, dvy)
+            if vp < 0:
+                min_a += vp
+            else:
+                max_a += vp
+            dist = _interval_distance(min_a, max_a, min_b, max_b)
+            if dist > 0:
+                will = False
+            if abs(dist) < best:
+                best = abs(dist)
+                sign = 1.0 if _dot2(cdx, cdy, nx, ny) > 0 else -1.0
+                tx = sign * nx
+                ty = sign * ny
+    return intersecting, will, best * tx, best * ty
+
+
+@_njit
+def collide(x, y, cos_h, sin_h, speed, present, length, width, diagonal, n_vehicles, dt,
+            crashed, impact, impact_x, impact_y):
+    """``ScenarioRoad.step``'s collision pass, in place: vehicle pairs (i < j) row by row, then
+    each object against the vehicles in order; an intersection crashes both, a predicted one
+    writes the impact (the last write wins, as in the sequential loop)."""
+    nb, nt = x.shape
+    ax = np.empty(4)
+    ay = np.empty(4)
+    bx = np.empty(4)
+    by = np.empty(4)
+    for b in range(nb):
+        for i in range(n_vehicles):
+            if not present[b, i]:
+                continue
+            for j in range(i + 1, n_vehicles):
+                if not present[b, j]:
+                    continue
+                dx = x[b, j] - x[b, i]
+                dy = y[b, j] - y[b, i]
+                # Cheap rejection first (a superset of the exact test below).
+                r = (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt
+                if dx * dx + dy * dy > (abs(r) + 1e-6) ** 2:
+                    continue
+                if np.sqrt(_dot2(dx, dy, dx, dy)) > r:
+                    continue
+                _pair(b, i, j, x, y, cos_h, sin_h, speed, length, width, dt,
+                      crashed, impact, impact_x, impact_y, ax, ay, bx, by, False)
+        for j in range(n_vehicles, nt):
+            if not present[b, j]:
+                continue
+            for i in range(n_vehicles):
+                if not present[b, i]:
+                    continue
+                dx = x[b, j] - x[b, i]
+                dy = y[b, j] - y[b, i]
+                if np.sqrt(_dot2(dx, dy, dx, dy)) > (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt:
+                    continue
+                _pair(b, i, j, x, y, cos_h, sin_h, speed, length, width, dt,
+                      crashed, impact, impact_x, impact_y, ax, ay, bx, by, True)
+
+
+@_njit
+def _pair(b, i, j, x, y, cos_h, sin_h, speed, length, width, dt,
+          crashed, impact, impact_x, impact_y, ax, ay, bx, by, obstacle):
+    inter, will, tx, ty = _sat(x[b, i], y[b, i], cos_h[b, i], sin_h[b, i], length[i], width[i],
+                               speed[b, i] * cos_h[b, i] * dt, speed[b, i] * sin_h[b, i] * dt,
+                               x[b, j], y[b, j], cos_h[b, j], sin_h[b, j], length[j], width[j],
+                               speed[b, j] * cos_h[b, j] * dt, speed[b, j] * sin_h[b, j] * dt,
+                               ax, ay, bx, by)
+    if will:
+        if obstacle:
+            impact[b, i] = True
+            impact_x[b, i] = tx
+            impact_y[b, i] = ty
+        else:
+            impact[b, i] = True
+            impact_x[b, i] = tx / 2.0
+            impact_y[b, i] = ty / 2.0
+            impact[b, j] = True
+            impact_x[b, j] = -tx / 2.0
+            impact_y[b, j] = -ty / 2.0
+    if inter:
+        crashed[b, i] = True
+        crashed[b, j] = True
