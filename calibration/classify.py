@@ -70,7 +70,7 @@ def classify_params(params: DriverParams, scenario: str, presets_path: str | Pat
     n = int(seeds if seeds is not None else (clf.seeds or 3))
     if n < 1:
         raise ValueError(f"--seeds {n} must be a positive integer")
-    agg = aggregate(run_sample(params, protocol, n))
+    agg = aggregate(run_sample(params, protocol, n), protocol.aggregate)
     score = clf.score(agg["sle_l"], agg["sle_o"])
     return {"behavior": clf.classify_score(score), "sle_l": agg["sle_l"], "sle_o": agg["sle_o"],
             "score": float(score), "thresholds": list(clf.thresholds), "seeds": n,

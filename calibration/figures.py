@@ -40,7 +40,7 @@ def _save(fig, path: Path) -> Path:
 
 
 def sle_scatter(samples, anchors: Mapping[str, tuple[float, float]], calibrated: Mapping[str, tuple[float, float]],
-                path: Path, title: str = "") -> Path:
+                path: Path, title: str = "", how: str = "per sample") -> Path:
     """SLE_l vs SLE_o per sample coloured by class (``samples``: DataFrame with sle_l, sle_o, behavior)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
@@ -52,10 +52,11 @@ def sle_scatter(samples, anchors: Mapping[str, tuple[float, float]], calibrated:
         ax.annotate(f"paper {name}", (o, l), textcoords="offset points", xytext=(6, 6), fontsize=8)
     for name, (l, o) in calibrated.items():
         ax.scatter([o], [l], marker="D", s=70, color=COLORS.get(name, "k"), edgecolor="k", zorder=5)
-    ax.set_xlabel("SLE_o (median over probes and seeds)")
-    ax.set_ylabel("SLE_l (median over probes and seeds)")
-    ax.set_xscale("symlog", linthresh=0.1)
-    ax.set_title(title or "SLE of the sweep (stars: paper presets, diamonds: calibrated)")
+    ax.set_xlabel(f"SLE_o = |dC_D/dt| [vehicles/s] ({how})")
+    ax.set_ylabel(f"SLE_l = |dC_C/dt| [1/(m s)] ({how})")
+    ax.set_title(title or "SLE of the sweep")
+    ax.text(0.99, 0.01, "stars: paper presets (sweep episodes); diamonds: calibrated presets (fresh episodes)",
+            transform=ax.transAxes, ha="right", va="bottom", fontsize=7, color="0.3")
     ax.legend(fontsize=8)
     return _save(fig, path)
 
@@ -91,6 +92,6 @@ def sle_timeseries(series: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray
     axes[1].set_ylabel("SLE_o(t) = |dC_D/dt|")
     axes[1].set_xlabel("time [s]")
     axes[0].legend(fontsize=8)
-    axes[0].set_title("One probe driving each calibrated preset (seed 0)")
+    axes[0].set_title("One probe driving each calibrated preset (validation episode 0)")
     fig.tight_layout()
     return _save(fig, path)

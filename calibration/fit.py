@@ -1,12 +1,29 @@
 """From a finished sweep's rows to the classifier, the calibrated presets and the outputs.
 
-Representative preset of a class: the per-field **median** of the varied fields over the sweep
-samples of that class (fixed fields keep their fixed value). Medians, not the one sample nearest
-the class centre: a single sample carries the noise of the fields that do not affect the class,
-a median shows them at the middle of their range, i.e. as not decisive. Each calibrated preset
-is then simulated again under the same protocol and classified (``validation``), so the file
-says whether the representative really drives in its class. A class without any sample takes the
-sweep sample whose score is nearest that class's anchor score (recorded in ``notes``).
+Representative preset of a class, in two steps:
+
+1. *Candidates*: the class's ``CANDIDATES`` samples nearest the class centre in SLE space (the
+   per-feature median of its members' standardised (z_l, z_o), Euclidean distance).
+2. *Selection on fresh episodes*: the candidates and the three paper presets are simulated on
+   episodes the sweep did not use (run seed + 1, ``max(6, seeds)`` episodes); the preset is the
+   nearest candidate whose class there, relative to the paper presets on the same episodes
+   (``relative_class``: the anchor rule with the anchors re-measured), is its own class; if
+   none is, the nearest candidate (recorded in ``notes``).
+
+Then *confirmation* on a third set of episodes (run seed + 2), again beside the paper presets:
+``validation`` records for each preset its figures, its class by the stored rule
+(``behavior``) and relative to the paper presets on those episodes (``behavior_relative``).
+
+Why not simpler. Per-field medians of the members: for the tail classes (aggressive,
+conservative) each field's median lies nearer the boundary than the members, and the median
+aggressive preset of a 1,000-sample merge sweep re-simulated as moderate. The one member
+nearest the centre: a tail class's members crowd at its boundary, and a sample measured on 3
+episodes was partly lucky to be in the class, so about one in three re-simulated outside it.
+Why relative: which episodes are used shifts every SLE together (some starts leave more slower
+traffic to pass), so a fixed threshold carries the sweep's episode set with it; the order
+relative to the paper presets under the same traffic does not. Fields that do not affect the
+score (small Spearman rho in summary.md) keep the chosen sample's arbitrary values.
+A class without any sample takes the samples nearest its anchor's score as candidates.
 """
 from __future__ import annotations
 
@@ -19,8 +36,10 @@ from traffic import presets as _presets
 from traffic.params import DriverParams, FIELD_RANGES
 
 from . import classifier as _classifier
-from .protocol import METRIC_COLUMNS, Protocol, aggregate, score_trajectory, simulate
+from .protocol import Protocol, aggregate, score_trajectory, simulate_many
 
+VALIDATION_SEEDS = 6
+CANDIDATES = 6  # samples per class tried as its representative
 AGGREGATE_COLUMNS = ("sle_l", "sle_o", "mean_speed", "lane_changes_per_vehicle_minute", "min_ttc", "crash_rate")
 
 
@@ -32,7 +51,7 @@ def package_version() -> str:
         return "unknown"
 
 
-def aggregate_samples(rows):
+def aggregate_samples(rows, how: str = "trimmed"):
     """One row per sample: parameters, role, name and ``calibration.protocol.aggregate``'s figures."""
     import pandas as pd
 
@@ -41,23 +60,78 @@ def aggregate_samples(rows):
         first = group.iloc[0]
         rec = {"sample": int(sid), "role": first["role"], "name": first["name"],
                **{f: float(first[f]) for f in FIELD_RANGES}, "seeds": int(len(group))}
-        rec.update(aggregate(group.to_dict("records")))
+        rec.update(aggregate(group.to_dict("records"), how))
         out.append(rec)
     return pd.DataFrame(out)
 
 
-def representative_presets(samples, clf: _classifier.Classifier, space) -> tuple[dict[str, DriverParams], list[str]]:
-    sweep = samples[samples["role"] == "sweep"]
-    presets, notes = {}, []
+def candidates(samples, clf: _classifier.Classifier, k: int) -> tuple[dict[str, list[int]], list[str]]:
+    """Class -> row positions (in the sweep rows, sorted by sample id) of its ``k`` samples
+    nearest the class centre in z space, nearest first; and notes."""
+    sweep = samples[samples["role"] == "sweep"].reset_index(drop=True)
+    z = clf.z(sweep["sle_l"].to_numpy(), sweep["sle_o"].to_numpy())
+    out, notes = {}, []
     for name in _classifier.CLASSES:
-        members = sweep[sweep["behavior"] == name]
-        if len(members) == 0:
+        member = (sweep["behavior"] == name).to_numpy()
+        if member.any():
+            centre = np.median(z[member], axis=0)
+            dist = np.where(member, np.linalg.norm(z - centre, axis=1), np.inf)
+        else:
             target = clf.anchors.get(name, {}).get("score", 0.0)
-            members = sweep.iloc[[int(np.argmin(np.abs(sweep["score"].to_numpy() - target)))]]
-            notes.append(f"no sample classified {name}; its preset is the sample nearest its anchor's score")
-        values = {f: round(float(np.median(members[f])), 6) for f in space.names}
-        presets[name] = space.params(values)
-    return presets, notes
+            dist = np.abs(sweep["score"].to_numpy() - target)
+            notes.append(f"no sample classified {name}; its candidates are the samples nearest its anchor's score")
+        order = np.argsort(dist, kind="stable")  # ties: the lowest sample id
+        out[name] = [int(i) for i in order[:k] if np.isfinite(dist[i])]
+    return out, notes
+
+
+def _params_of(row) -> DriverParams:
+    return DriverParams(**{f: float(row[f]) for f in FIELD_RANGES})
+
+
+def simulate_beside_anchors(params: list[DriverParams], protocol: Protocol, seeds: int, clf):
+    """Simulate ``params`` and the paper presets on the same episodes: (aggregates of params,
+    anchor scores, trajectories of params)."""
+    paper = _presets.paper()
+    runs = simulate_many(list(params) + [paper[n] for n in _classifier.CLASSES], protocol, seeds)
+    scored = [aggregate([score_trajectory(tr, protocol) for tr in trajs], protocol.aggregate) for trajs in runs]
+    anchor_scores = {n: clf.score(a["sle_l"], a["sle_o"]) for n, a in zip(_classifier.CLASSES, scored[len(params):])}
+    return scored[:len(params)], anchor_scores, runs[:len(params)]
+
+
+def representative_presets(samples, clf: _classifier.Classifier, protocol: Protocol, seeds: int
+                           ) -> tuple[dict[str, DriverParams], dict[str, dict[str, Any]], list[str]]:
+    """Class -> calibrated DriverParams, class -> how it was chosen, notes (module docstring)."""
+    sweep = samples[samples["role"] == "sweep"].reset_index(drop=True)
+    cands, notes = candidates(samples, clf, CANDIDATES)
+    flat = [(name, i) for name in _classifier.CLASSES for i in cands[name]]
+    select = protocol.replace(seed=protocol.seed + 1)
+    scored, anchor_scores, _ = simulate_beside_anchors([_params_of(sweep.loc[i]) for _, i in flat], select, seeds, clf)
+    presets, chosen = {}, {}
+    for name in _classifier.CLASSES:
+        tried = [(rank, i, agg) for rank, ((n, i), agg) in enumerate(zip(flat, scored)) if n == name]
+        pick = None
+        for j, (_, i, agg) in enumerate(tried):
+            if relative_class(clf.score(agg["sle_l"], agg["sle_o"]), anchor_scores) == name:
+                pick = (j, i)
+                break
+        if pick is None:
+            pick = (0, tried[0][1])
+            notes.append(f"no {name} candidate stayed {name} on fresh episodes; took the nearest to the class centre")
+        j, i = pick
+        presets[name] = _params_of(sweep.loc[i])
+        chosen[name] = {"sample": int(sweep.loc[i, "sample"]), "candidate": j + 1, "candidates": len(tried),
+                        "selection_run_seed": select.seed}
+    return presets, chosen, notes
+
+
+def relative_class(score: float, anchor_scores: Mapping[str, float]) -> str:
+    """The class by the anchor rule with the anchors measured on the same episodes as ``score``:
+    midpoints between the conservative, moderate and aggressive anchor scores."""
+    c, m, a = (anchor_scores[n] for n in ("conservative", "moderate", "aggressive"))
+    if not c < m < a:
+        return "unordered anchors"
+    return "conservative" if score < (c + m) / 2 else "aggressive" if score > (m + a) / 2 else "moderate"
 
 
 def sle_series(trajectory, protocol: Protocol, vehicle: int):
@@ -81,7 +155,7 @@ def finish(config, out_dir: str | Path, figures: bool = True) -> dict[str, Any]:
     out = Path(out_dir)
     rows = read_rows(out)
     expected = config.samples if config.sampler != "grid" else len(config.space.sample(config.samples, "grid"))
-    samples = aggregate_samples(rows)
+    samples = aggregate_samples(rows, config.protocol.aggregate)
     n_sweep = int((samples["role"] == "sweep").sum()) if len(samples) else 0
     n_anchor = int((samples["role"] == "anchor").sum()) if len(samples) else 0
     if n_sweep < expected or n_anchor < 3:
@@ -94,27 +168,33 @@ def finish(config, out_dir: str | Path, figures: bool = True) -> dict[str, Any]:
                           seeds=config.seeds)
     samples["score"] = clf.score(samples["sle_l"].to_numpy(), samples["sle_o"].to_numpy())
     samples["behavior"] = clf.classify_score(samples["score"].to_numpy())
-    presets, notes = representative_presets(samples, clf, config.space)
+    n_valid = max(VALIDATION_SEEDS, config.seeds)
+    presets, chosen, notes = representative_presets(samples, clf, protocol, n_valid)
 
-    # Validation: simulate each calibrated preset under the same protocol and classify it.
+    # Confirmation on a third set of episodes, beside the paper presets.
+    confirm = protocol.replace(seed=protocol.seed + 2)
+    names = list(presets)
+    scored, anchor_scores, runs = simulate_beside_anchors([presets[n] for n in names], confirm, n_valid, clf)
     validation, series = {}, {}
-    for name, params in presets.items():
-        trajs = simulate(params, protocol, config.seeds)
-        prow = [{"seed": k, **score_trajectory(tr, protocol)} for k, tr in enumerate(trajs)]
-        agg = aggregate(prow)
-        validation[name] = {**agg, "score": clf.score(agg["sle_l"], agg["sle_o"]),
-                            "behavior": clf.classify(agg["sle_l"], agg["sle_o"])}
-        series[name] = sle_series(trajs[0], protocol, int(protocol.probe_vehicles[0]))
+    for name, agg, trajs in zip(names, scored, runs):
+        score = clf.score(agg["sle_l"], agg["sle_o"])
+        validation[name] = {**agg, "score": score, "behavior": clf.classify_score(score),
+                            "behavior_relative": relative_class(score, anchor_scores),
+                            **chosen[name], "run_seed": confirm.seed, "seeds": n_valid}
+        series[name] = sle_series(trajs[0], confirm, int(protocol.probe_vehicles[0]))
+    validation_anchors = {n: {"score": s, "behavior": clf.classify_score(s)} for n, s in anchor_scores.items()}
 
     provenance = {"scenario": protocol.scenario, "samples": config.samples, "seeds": config.seeds,
                   "backend": protocol.backend, "package_version": package_version(),
                   "sampler": config.sampler, "sampler_seed": int(config.seed),
                   "space": config.space.to_dict(), "protocol": protocol.to_dict(),
-                  "representative": "per-field median of the class's samples",
+                  "representative": "the nearest of the class's samples to its centre in SLE space that stays in "
+                                    "its class on fresh episodes, relative to the paper presets",
                   "class_counts": {n: int((samples.loc[samples["role"] == "sweep", "behavior"] == n).sum())
                                    for n in _classifier.CLASSES},
                   "validation": {n: {k: (float(v) if not isinstance(v, str) else v) for k, v in d.items()}
                                  for n, d in validation.items()},
+                  "validation_anchors": validation_anchors,
                   "notes": notes}
     _presets.save(presets, out / "presets.json", classifier=clf.to_dict(), provenance=provenance)
 
@@ -128,7 +208,8 @@ def finish(config, out_dir: str | Path, figures: bool = True) -> dict[str, Any]:
         sweep_view = samples[samples["role"] == "sweep"]
         _figures.sle_scatter(sweep_view, anchors,
                              {n: (v["sle_l"], v["sle_o"]) for n, v in validation.items()},
-                             fig_dir / "sle_scatter.png", title=f"{protocol.scenario}: SLE of {len(sweep_view)} samples")
+                             fig_dir / "sle_scatter.png", title=f"{protocol.scenario}: SLE of {len(sweep_view)} samples",
+                             how=f"{protocol.statistic} over the episode, {protocol.aggregate} over probes and seeds")
         _figures.params_vs_score(sweep_view, config.space.names, fig_dir / "params_vs_score.png", clf.thresholds)
         _figures.sle_timeseries(series, fig_dir / "sle_timeseries.png")
     write_summary(out / "summary.md", config, samples, clf, presets, validation, provenance)

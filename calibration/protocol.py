@@ -1,27 +1,52 @@
 """The simulation protocol of one calibration sample: probe drivers among background traffic.
 
-Why probes, not "every HV carries the sample": when every HV drives alike, the traffic moves as
-one block, nobody overtakes anybody, and the SLE figures of the paper's three presets do not
-separate (DESIGN.md, "Measured so far"). A style is visible against *other* traffic: the
-protocol puts ``n_probes`` HVs carrying the sampled ``DriverParams`` among moderate background
-HVs whose desired speeds are spread over ``background_speed`` (slower traffic the probes may
-overtake, if their parameters make them), and scores the probes only.
+Which vehicles carry the sample. When every HV drives alike, traffic moves as one block, nobody
+overtakes anybody, and the SLE figures of the paper's three presets do not separate (DESIGN.md,
+"Measured so far"). A style shows against *other* traffic, so ``n_probes`` HVs carry the sampled
+``DriverParams`` among background HVs (the moderate preset with desired speeds spread over
+``background_speed``: slower traffic the probes may overtake if their parameters make them) and
+only the probes are scored.
 
-Per sample and seed (one episode, HV-only by default):
+Per sample and seed (one episode; HV-only by default, the AV autopilot when ``n_avs`` > 0):
 
-- ``n_hvs`` HVs on the scenario's road; HV 0 is the mission vehicle (background), HVs
-  ``1 .. n_probes`` are the probes (their start slots are random per episode, as for every
-  vehicle), the other HVs are background: the ``background`` preset with desired speeds evenly
-  spread over ``background_speed`` (assigned by HV index, so which slot is slow is random too);
-- ``duration`` seconds recorded at ``policy_frequency`` (trajectory dt = 1 / policy_frequency);
-- ``centrality.style_estimates(positions, speeds, dt, radius)`` per vehicle; the probes'
-  ``sle_l`` / ``sle_o`` (the statistic chosen by ``statistic``: ``max`` is the paper's SLE_max,
-  ``mean`` the time average) and their medians over the probes;
+- ``n_hvs`` HVs; HV 0 is the mission vehicle (background); HVs ``1 .. n_probes`` are the
+  probes; the rest are background with desired speeds evenly spread over ``background_speed``
+  by HV index (start slots are random per episode for every vehicle);
+- ``duration`` seconds recorded at ``policy_frequency`` (dt = 1 / policy_frequency) on the
+  scenario's road made ``road_length`` long (default: nobody reaches the end, because a
+  vehicle leaving the graph changes every closeness value at once);
+- ``centrality.style_estimates(positions, speeds, dt, radius)``; per probe the ``statistic``
+  of SLE over the episode, and their ``aggregate`` over the probes (pooled over probes and
+  seeds for a sample, ``aggregate()``);
 - macroscopic figures of the probes: mean speed [m/s], lane changes per vehicle-minute, minimum
   time-to-collision [s] (same-lane leader, closing speed > 0; ``inf`` when never closing),
   crashed share.
 
-Common random numbers: every sample uses the same episode seeds ``seed, seed+1, ...``, so two
+Choices that differ from the first trial in DESIGN.md, measured on the fast backend along
+``interpolate(conservative, aggressive, t)`` (8 seeds x 5 probes per point, both scenarios):
+
+- ``statistic = "mean"`` (time-averaged SLE) rather than the paper's SLE_max. The degree
+  centrality is a count: each new neighbour is a unit step, so SLE_o max is 1 / (2 dt) for any
+  driver that overtakes once and saturates at that value (2.5 for every t >= 0.5); SLE_l max is
+  the single largest closeness jump, one neighbour crossing the radius. The mean counts every
+  event: SLE_o mean is new not-faster neighbours per second, SLE_l mean the total variation of
+  closeness per second. Spearman rho with t: SLE_o 0.52 (mean) vs 0.33-0.45 (max), SLE_l 0.30
+  (mean) vs 0.13-0.17 (max); SLE_l mean on radius 20 m is monotone in t, on the complete graph
+  it is flat;
+- ``aggregate = "trimmed"``: a 20 % trimmed mean over probes (and seeds). A median of small
+  integer counts (most probes overtake 0-3 vehicles in 30 s) takes only a handful of levels and
+  cannot rank a thousand samples; the trimmed mean is continuous and still ignores outliers;
+- ``background_speed = (20, 28)`` m/s rather than 24-30: with probes at 30 m/s there is always
+  slower traffic to pass, which roughly doubles the spread of SLE_o between the presets;
+- ``radius = 15`` m rather than 20 m. Separation of the paper presets, d' = difference of the
+  means over the pooled standard deviation of the sum of the standardised log(1 + SLE) over 10
+  independent runs of 3 episodes: aggressive vs moderate 2.5 / 2.6 (exit / merge) at 15 m
+  against 2.0 / 2.2 at 20 m; moderate vs conservative 3.2 / 3.1 against 3.4 / 2.8. Longer
+  episodes (60 s) separated aggressive from moderate worse (1.2 / 1.0): fast probes leave the
+  slower traffic behind and the rest of the episode dilutes the mean. 24 HVs with 8 probes
+  helped exit (3.4 / 3.7) but not merge, so the paper's 18 HVs stay.
+
+Common random numbers: every sample uses episodes ``0 .. seeds-1`` of run seed ``seed``, so two
 samples see the same starts and the same background; their difference is the parameters'.
 """
 from __future__ import annotations
@@ -29,14 +54,19 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Mapping, Sequence
 
+import math
+
 import numpy as np
 
 from traffic import presets as _presets
 from traffic.params import DriverParams
-from traffic.scenarios import SCENARIOS, VEHICLE_LENGTH, check_choice
+from traffic.scenarios import SCENARIOS, VEHICLE_LENGTH, check_choice, default_layout
 
 BACKENDS = ("fast", "highway")
-STATISTICS = ("max", "mean")
+MAX_SPEED = 40.0  # [m/s], highway-env's Vehicle.MAX_SPEED
+STATISTICS = ("mean", "max")
+AGGREGATES = ("trimmed", "median", "mean")
+TRIM = 0.2  # share cut from each end by the trimmed mean
 
 #: Per (sample, seed) columns produced by ``score_trajectory`` (besides the probe lists).
 METRIC_COLUMNS = ("sle_l", "sle_o", "mean_speed", "lane_changes_per_vehicle_minute", "min_ttc",
@@ -53,12 +83,14 @@ class Protocol:
     n_probes: int = 5
     duration: float = 30.0            # [s] recorded per episode
     policy_frequency: float = 5.0     # [Hz] frames per second of the recording
-    radius: float = 20.0              # [m] neighbourhood of the traffic graph
-    statistic: str = "max"            # which SLE per vehicle: "max" (paper) or "mean"
-    background_speed: tuple[float, float] = (24.0, 30.0)  # [m/s] background desired speeds
+    radius: float = 15.0              # [m] traffic-graph radius (closeness and degree)
+    statistic: str = "mean"           # SLE per vehicle over the episode: "mean" or "max" (the paper's SLE_max)
+    aggregate: str = "trimmed"        # over probes (and seeds): "trimmed" mean, "median" or "mean"
+    background_speed: tuple[float, float] = (20.0, 28.0)  # [m/s] background desired speeds
     background: DriverParams = field(default_factory=lambda: _presets.paper()["moderate"])
     backend: str = "fast"
-    seed: int = 0                     # first episode seed; seed k of a sample is seed + k
+    seed: int = 0                     # run seed; a sample's seed k is episode k of this run
+    road_length: float | None = None  # [m] main road; None: long enough that nobody reaches its end
 
     def __post_init__(self):
         check_choice("scenario", self.scenario, SCENARIOS)
@@ -80,6 +112,15 @@ class Protocol:
             raise ValueError(f"policy_frequency={self.policy_frequency!r} must be > 0 Hz")
         if not self.radius > 0:
             raise ValueError(f"radius={self.radius!r} must be > 0 m")
+        check_choice("aggregate", self.aggregate, AGGREGATES)
+        if self.road_length is None:
+            # Nobody reaches the end: a vehicle leaving the road changes every closeness at once.
+            spawn_end = default_layout(self.scenario).spawn_end
+            object.__setattr__(self, "road_length", float(math.ceil((spawn_end + MAX_SPEED * self.duration + 100.0) / 50.0) * 50.0))
+        elif not self.road_length > 0:
+            raise ValueError(f"road_length={self.road_length!r} must be > 0 m")
+        if int(round(self.policy_frequency)) != self.policy_frequency:
+            raise ValueError(f"policy_frequency={self.policy_frequency!r} must be a whole number of Hz dividing 15")
         low, high = (float(v) for v in self.background_speed)
         if not 0 < low <= high:
             raise ValueError(f"background_speed={self.background_speed!r} must be (low, high) with 0 < low <= high")
@@ -189,17 +230,16 @@ def score_trajectory(trajectory, protocol: Protocol) -> dict[str, Any]:
     tr = trajectory
     probes = protocol.probe_vehicles
     table = style_estimates(tr.positions, tr.speeds, tr.dt, protocol.radius)
-    col_l, col_o = f"sle_l_{protocol.statistic}", f"sle_o_{protocol.statistic}"
-    sle_l = np.asarray(table[col_l], dtype=float)[probes]
-    sle_o = np.asarray(table[col_o], dtype=float)[probes]
+    sle_l = np.asarray(table[f"sle_l_{protocol.statistic}"], dtype=float)[probes]
+    sle_o = np.asarray(table[f"sle_o_{protocol.statistic}"], dtype=float)[probes]
     present = tr.present
     speeds = tr.speeds[:, probes]
     lc = _lane_changes_per_minute(tr.lane[:, probes], present[:, probes], tr.dt)
     ttc = min_time_to_collision(tr.x, tr.lane, tr.vx, probes)
     crashed = tr.crashed[:, probes].any(axis=0)
     return {
-        "sle_l": float(np.nanmedian(sle_l)),
-        "sle_o": float(np.nanmedian(sle_o)),
+        "sle_l": centre(sle_l, protocol.aggregate),
+        "sle_o": centre(sle_o, protocol.aggregate),
         "mean_speed": float(np.nanmean(speeds)),
         "lane_changes_per_vehicle_minute": float(np.nanmean(lc)),
         "min_ttc": float(np.min(ttc)),
@@ -212,26 +252,14 @@ def score_trajectory(trajectory, protocol: Protocol) -> dict[str, Any]:
 
 # -- simulating ------------------------------------------------------------------------------
 def _sim_config(protocol: Protocol) -> dict[str, Any]:
-    return {"duration": protocol.duration, "policy_frequency": protocol.policy_frequency}
+    return {"duration": protocol.duration, "policy_frequency": int(round(protocol.policy_frequency)),
+            "length": protocol.road_length}
 
 
-def simulate(params: DriverParams, protocol: Protocol, seeds: int) -> list:
-    """Record episodes ``0 .. seeds-1`` of run seed ``protocol.seed`` with the probes carrying
-    ``params``: one Trajectory per episode, in episode order.
-
-    All episodes of a sample are one batch of the simulator (``num_envs = seeds``); an episode's
-    start depends only on (run seed, episode index), so a sample's figures do not depend on how
-    it is batched. An episode that ends early (the mission vehicle crashed) is kept as recorded.
-    """
-    from traffic import make_simulator
-
-    seeds = int(seeds)
-    sim = make_simulator(protocol.scenario, protocol.behavior(params), num_envs=seeds,
-                         n_avs=protocol.n_avs, n_hvs=protocol.n_hvs, backend=protocol.backend,
-                         seed=protocol.seed, record=True, **_sim_config(protocol))
+def _collect(sim, protocol: Protocol, n_slots: int) -> list:
+    """Step ``sim`` (AV autopilot) until every slot has handed out its first episode."""
     try:
-        sim.reset(seed=protocol.seed)
-        out: list = [None] * seeds
+        out: list = [None] * n_slots
         for _ in range(protocol.frames + 10):
             _, info = sim.step(None)
             for b, tr in enumerate(info.trajectories):
@@ -246,25 +274,124 @@ def simulate(params: DriverParams, protocol: Protocol, seeds: int) -> list:
     raise RuntimeError(f"episodes did not end within the protocol's duration ({protocol.duration} s)")
 
 
+def simulate(params: DriverParams, protocol: Protocol, seeds: int) -> list:
+    """Record episodes ``0 .. seeds-1`` of run seed ``protocol.seed`` with the probes carrying
+    ``params``: one Trajectory per episode, in episode order.
+
+    An episode's start depends only on (run seed, episode index) on either backend, so a
+    sample's figures do not depend on how it is batched. An episode that ends early (the mission
+    vehicle crashed) is kept as recorded.
+    """
+    from traffic import make_simulator
+
+    seeds = int(seeds)
+    sim = make_simulator(protocol.scenario, protocol.behavior(params), num_envs=seeds,
+                         n_avs=protocol.n_avs, n_hvs=protocol.n_hvs, backend=protocol.backend,
+                         seed=protocol.seed, record=True, **_sim_config(protocol))
+    sim.reset(seed=protocol.seed)
+    return _collect(sim, protocol, seeds)
+
+
+def _slot_plan_simulator():
+    """A ``traffic.fast.FastSimulator`` whose slot ``b`` drives its own HV behaviour and starts
+    episode ``slot_episodes[b]``: many samples' episodes in one batch.
+
+    The public interface gives every slot the same behaviour, and a sweep needs one per sample;
+    this subclass sets the behaviour (and the episode index of the first start) before the
+    backend's ``_start_episode`` draws the episode, and nothing else. ``simulate_many`` checks
+    that the backend still has that hook and falls back to one batch per sample otherwise; a
+    test checks that both ways give identical trajectories.
+    """
+    from traffic.fast import FastSimulator
+
+    class SlotPlanSimulator(FastSimulator):
+        def __init__(self, scenario, slot_behaviors, slot_episodes, **kwargs):
+            self._slot_behaviors = list(slot_behaviors)
+            self._slot_episodes = [int(e) for e in slot_episodes]
+            self._initial = False
+            super().__init__(scenario, self._slot_behaviors[0], num_envs=len(self._slot_behaviors), **kwargs)
+
+        def reset(self, seed=None):
+            self._initial = True
+            try:
+                return super().reset(seed)
+            finally:
+                self._initial = False
+
+        def _start_episode(self, b, episode):
+            self.behavior = self._slot_behaviors[b]
+            super()._start_episode(b, self._slot_episodes[b] if self._initial else episode)
+
+    return SlotPlanSimulator
+
+
+def _batching_available() -> bool:
+    try:
+        from traffic.fast import FastSimulator
+    except ImportError:
+        return False
+    import inspect
+
+    hook = getattr(FastSimulator, "_start_episode", None)
+    return hook is not None and list(inspect.signature(hook).parameters)[:3] == ["self", "b", "episode"]
+
+
+def simulate_many(params_list: Sequence[DriverParams], protocol: Protocol, seeds: int,
+                  batch: bool = True) -> list[list]:
+    """``simulate`` for each parameter set; on the fast backend all their episodes run as one
+    batch (``len(params_list) * seeds`` slots), which is several times faster per episode."""
+    params_list = list(params_list)
+    seeds = int(seeds)
+    if not (batch and protocol.backend == "fast" and len(params_list) > 1 and _batching_available()):
+        return [simulate(p, protocol, seeds) for p in params_list]
+    behaviors = [protocol.behavior(p) for p in params_list for _ in range(seeds)]
+    episodes = [k for _ in params_list for k in range(seeds)]
+    sim = _slot_plan_simulator()(protocol.scenario, behaviors, episodes, n_avs=protocol.n_avs,
+                                 n_hvs=protocol.n_hvs, seed=protocol.seed, record=True, **_sim_config(protocol))
+    sim.reset(seed=protocol.seed)
+    flat = _collect(sim, protocol, len(behaviors))
+    return [flat[i * seeds:(i + 1) * seeds] for i in range(len(params_list))]
+
+
 def run_sample(params: DriverParams, protocol: Protocol, seeds: int) -> list[dict[str, Any]]:
     """Simulate and score one parameter set: one row per seed (``seed`` = episode index k)."""
     return [{"seed": k, **score_trajectory(tr, protocol)} for k, tr in enumerate(simulate(params, protocol, seeds))]
 
 
 def run_samples(params_list: Sequence[DriverParams], protocol: Protocol, seeds: int) -> list[list[dict[str, Any]]]:
-    """``run_sample`` for each parameter set."""
-    return [run_sample(p, protocol, seeds) for p in params_list]
+    """``run_sample`` for each parameter set (batched on the fast backend)."""
+    return [[{"seed": k, **score_trajectory(tr, protocol)} for k, tr in enumerate(trajs)]
+            for trajs in simulate_many(params_list, protocol, seeds)]
 
 
-def aggregate(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
-    """One sample's figures from its per-seed rows: ``sle_l`` / ``sle_o`` are medians over all
-    probes of all seeds (pooled), the macroscopic figures means over seeds (``min_ttc``: the
-    median of the per-seed minima, robust to one close call)."""
+def centre(values, how: str = "trimmed") -> float:
+    """Centre of probe values, NaN ignored: the ``TRIM``-trimmed mean (default), median or mean.
+
+    >>> centre([0.0, 1.0, 1.0, 2.0, 100.0])   # one outlier of five is cut
+    1.3333333333333333
+    """
+    v = np.asarray(values, dtype=float)
+    v = v[~np.isnan(v)]
+    if v.size == 0:
+        return float("nan")
+    if how == "median":
+        return float(np.median(v))
+    if how == "mean":
+        return float(np.mean(v))
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(v, TRIM))
+
+
+def aggregate(rows: Sequence[Mapping[str, Any]], how: str = "trimmed") -> dict[str, float]:
+    """One sample's figures from its per-seed rows: ``sle_l`` / ``sle_o`` pooled over all probes
+    of all seeds (``centre(..., how)``), the macroscopic figures means over seeds (``min_ttc``:
+    the median of the per-seed minima, robust to one close call)."""
     pool_l = np.concatenate([np.asarray(r["probe_sle_l"], float) for r in rows])
     pool_o = np.concatenate([np.asarray(r["probe_sle_o"], float) for r in rows])
     return {
-        "sle_l": float(np.nanmedian(pool_l)),
-        "sle_o": float(np.nanmedian(pool_o)),
+        "sle_l": centre(pool_l, how),
+        "sle_o": centre(pool_o, how),
         "mean_speed": float(np.nanmean([r["mean_speed"] for r in rows])),
         "lane_changes_per_vehicle_minute": float(np.nanmean([r["lane_changes_per_vehicle_minute"] for r in rows])),
         "min_ttc": float(np.median([r["min_ttc"] for r in rows])),

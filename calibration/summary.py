@@ -45,7 +45,11 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
             cells += [_fmt(getattr(presets[n], f)), _fmt(getattr(paper[n], f))]
         varied = "" if f in config.space.ranges else " (fixed)"
         lines.append(f"| `{f}` {SYMBOLS[f]}{varied} | " + " | ".join(cells) + " |")
-    lines += ["", "Representative preset of a class: the per-field median over the sweep samples of that class.", ""]
+    lines += ["", "Representative preset of a class: the nearest of the class's samples to its centre in SLE space "
+              "that stays in its class on fresh episodes (run seed "
+              f"{validation[CLASSES[0]].get('selection_run_seed', '?')}), relative to the paper presets on the same episodes; "
+              + "; ".join(f"{n}: sample {validation[n].get('sample', '?')}, candidate {validation[n].get('candidate', '?')} "
+                          f"of {validation[n].get('candidates', '?')}" for n in CLASSES) + ".", ""]
 
     lines += ["## Classifier", "",
               f"- score s = w_l z_l + w_o z_o with z = (log(1 + SLE) - median) / (IQR / 1.349) over the sweep;",
@@ -54,15 +58,21 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
               "the aggressive anchor, negative parts set to 0)",
               f"- rule `{clf.rule}`: conservative if s < {clf.thresholds[0]:.3f}, aggressive if s > "
               f"{clf.thresholds[1]:.3f}, moderate otherwise" + (f" ({clf.note})" if clf.note else ""), ""]
-    lines += ["| preset (same protocol) | SLE_l | SLE_o | score | class |", "|---|---|---|---|---|"]
+    lines += ["| preset (same protocol) | SLE_l | SLE_o | score | class | class vs anchors on the same episodes |",
+              "|---|---|---|---|---|---|"]
     for n in CLASSES:
         a = clf.anchors.get(n)
         if a:
-            lines.append(f"| paper {n} | {_fmt(a['sle_l'])} | {_fmt(a['sle_o'])} | {a['score']:.3f} | "
-                         f"{clf.classify(a['sle_l'], a['sle_o'])} |")
+            lines.append(f"| paper {n} (sweep episodes) | {_fmt(a['sle_l'])} | {_fmt(a['sle_o'])} | {a['score']:.3f} | "
+                         f"{clf.classify(a['sle_l'], a['sle_o'])} | {n} |")
     for n in CLASSES:
         v = validation[n]
-        lines.append(f"| calibrated {n} | {_fmt(v['sle_l'])} | {_fmt(v['sle_o'])} | {v['score']:.3f} | {v['behavior']} |")
+        lines.append(f"| calibrated {n} (confirmation: run seed {v.get('run_seed', '?')}, {v.get('seeds', '?')} seeds) | "
+                     f"{_fmt(v['sle_l'])} | {_fmt(v['sle_o'])} | {v['score']:.3f} | {v['behavior']} | {v.get('behavior_relative', '?')} |")
+    fresh = provenance.get("validation_anchors", {})
+    if fresh:
+        lines += ["", "Paper presets on the confirmation episodes: " + ", ".join(
+            f"{n} score {fresh[n]['score']:.3f} ({fresh[n]['behavior']})" for n in CLASSES if n in fresh) + "."]
     lines.append("")
 
     sweep = samples[samples["role"] == "sweep"]
@@ -89,7 +99,7 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
               f"{protocol.background_speed[1]:g} m/s), {protocol.n_avs} AVs; {protocol.duration:g} s at "
               f"{protocol.policy_frequency:g} Hz, radius {protocol.radius:g} m, SLE statistic `{protocol.statistic}`; "
               f"episode seeds {protocol.seed}..{protocol.seed + config.seeds - 1} for every sample. "
-              "Per sample: SLE = median over probes and seeds; mean speed, lane changes per vehicle-minute and "
+              f"Per sample: SLE = {'20 % trimmed mean' if protocol.aggregate == 'trimmed' else protocol.aggregate} over probes and seeds; mean speed, lane changes per vehicle-minute and "
               "crash rate = means over seeds; min TTC = median over seeds of the probes' minimum.", "",
               "Figures: `figures/sle_scatter.png`, `figures/params_vs_score.png`, `figures/sle_timeseries.png`.", ""]
     if provenance.get("notes"):

@@ -228,7 +228,7 @@ def _run_ray(tasks, workers: int, address: str | None):
 
 def default_chunk(backend: str) -> int:
     """Samples per task: the fast backend batches a chunk's episodes in one simulator."""
-    return 8 if backend == "fast" else 1
+    return 32 if backend == "fast" else 1
 
 
 def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1, executor: str = "local",

@@ -12,7 +12,7 @@ import json
 
 
 def add_arguments(parser):
-    from calibration.protocol import BACKENDS, STATISTICS, Protocol
+    from calibration.protocol import AGGREGATES, BACKENDS, STATISTICS, Protocol
     from calibration.space import SAMPLERS
     from calibration.sweep import EXECUTORS
 
@@ -40,7 +40,9 @@ def add_arguments(parser):
                         help=f"recorded frames per second (default {d.policy_frequency:g})")
     parser.add_argument("--radius", type=float, default=d.radius, help=f"traffic-graph radius in m (default {d.radius:g})")
     parser.add_argument("--statistic", default=d.statistic, choices=STATISTICS, help=f"SLE per probe (default {d.statistic})")
-    parser.add_argument("--chunk", type=int, default=None, help="samples per task (default: 8 fast, 1 highway)")
+    parser.add_argument("--aggregate", default=d.aggregate, choices=AGGREGATES,
+                        help=f"centre over probes and seeds (default {d.aggregate}: 20%% trimmed mean)")
+    parser.add_argument("--chunk", type=int, default=None, help="samples per task (default: 32 fast, 1 highway)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
@@ -54,6 +56,7 @@ def build_config(args):
     space = space.with_flags(ranges=args.range, fixed=args.fix)
     protocol = Protocol(scenario=args.scenario, n_hvs=args.n_hvs, n_probes=args.probes, duration=args.duration,
                         policy_frequency=args.policy_frequency, radius=args.radius, statistic=args.statistic,
+                        aggregate=args.aggregate,
                         backend=args.backend)
     return SweepConfig(space=space, protocol=protocol, samples=args.samples, seeds=args.seeds,
                        sampler=args.sampler, seed=args.seed)
@@ -72,9 +75,12 @@ def run(args) -> int:
                                                  "workers", "executor", "class_counts", "validation")},
                          default=float))
         return 0
-    print(f"{result['dir']}: {result['simulated']} samples simulated, {result['skipped']} resumed, "
-          f"{result['seconds']:.1f} s ({result['samples_per_minute']:.0f} samples/min with {args.workers} "
-          f"{args.executor} worker(s))")
+    if result["simulated"]:
+        print(f"{result['dir']}: {result['simulated']} samples simulated, {result['skipped']} resumed, "
+              f"{result['seconds']:.1f} s ({result['samples_per_minute']:.0f} samples/min with {args.workers} "
+              f"{args.executor} worker(s))")
+    else:
+        print(f"{result['dir']}: all {result['skipped']} samples were already simulated; refitted")
     counts = result["class_counts"]
     print("classes: " + ", ".join(f"{n} {counts[n]}" for n in counts))
     for name, v in result["validation"].items():

@@ -1,0 +1,87 @@
+"""`socialdrive calibrate` / `socialdrive classify`: outputs and one-line errors for bad input."""
+import json
+
+import pytest
+
+from reports.cli import main
+from traffic import presets
+
+SHORT = ["--duration", "6", "--no-progress"]
+
+
+def run_cli(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["--range", "time_headway=3:1"], "low=3 > high=1"),
+    (["--range", "politeness=0:2"], "politeness"),
+    (["--range", "speed=1:2"], "unknown driver parameter 'speed'"),
+    (["--fix", "time_headway=-1"], "time_headway"),
+    (["--samples", "0"], "--samples 0 must be a positive integer"),
+    (["--samples", "-5"], "must be a positive integer"),
+    (["--seeds", "0"], "seeds=0"),
+    (["--probes", "40"], "n_probes=40"),
+])
+def test_calibrate_bad_input_is_one_error_line(capsys, tmp_path, argv, match):
+    code, out, err = run_cli(capsys, "calibrate", "--scenario", "merge", "--out", str(tmp_path / "o"), *SHORT, *argv)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and match in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_calibrate_refuses_a_foreign_directory(capsys, tmp_path):
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "config.json").write_text(json.dumps({"format": "socialdrive/calibration-sweep", "samples": 1}))
+    code, _, err = run_cli(capsys, "calibrate", "--scenario", "merge", "--samples", "3", "--out", str(tmp_path / "o"), *SHORT)
+    assert code == 2 and "different configuration" in err and len(err.strip().splitlines()) == 1
+
+
+def _classify(capsys, *extra):
+    return run_cli(capsys, "classify", "--scenario", "merge", "--seeds", "1", "--json", *extra)
+
+
+def test_classify_prints_behavior_and_sle(capsys):
+    code, out, err = _classify(capsys, "--params", json.dumps({"time_headway": 0.5, "max_accel": 6.0}))
+    assert code == 0, err
+    doc = json.loads(out)
+    assert set(doc) == {"behavior", "sle_l", "sle_o"}
+    assert doc["behavior"] in ("aggressive", "moderate", "conservative")
+    assert doc["sle_l"] >= 0 and doc["sle_o"] >= 0
+
+
+@pytest.mark.parametrize("params,match", [
+    ('{"time_headway": 0.0}', "time_headway"),
+    ('{"headway": 1.0}', "unknown driver parameter"),
+    ('{"time_headway": ', "not valid JSON"),
+    ('[1, 2]', "must be a JSON object"),
+])
+def test_classify_bad_params(capsys, params, match):
+    code, out, err = _classify(capsys, "--params", params)
+    assert code == 2 and out == "" and match in err and len(err.strip().splitlines()) == 1
+
+
+def test_classify_bad_presets_files(capsys, tmp_path):
+    corrupt = tmp_path / "corrupt.json"
+    corrupt.write_text('{"schema": "socialdrive/presets", "version": 1, "presets": {')
+    foreign = tmp_path / "foreign.json"
+    foreign.write_text(json.dumps({"name": "something else"}))
+    bare = tmp_path / "bare.json"
+    presets.save(presets.paper(), bare)  # presets without a classifier
+    wrong_kind = tmp_path / "kind.json"
+    presets.save(presets.paper(), wrong_kind, classifier={"kind": "other"})
+    for path, match in ((corrupt, "not valid JSON"), (foreign, "not a socialdrive presets file"),
+                        (bare, "no classifier"), (wrong_kind, "not a socialdrive SLE classifier"),
+                        (tmp_path / "missing.json", "does not exist")):
+        code, out, err = _classify(capsys, "--params", "{}", "--presets", str(path))
+        assert code == 2 and out == "", path
+        assert match in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_classify_refuses_presets_of_another_scenario(capsys):
+    from calibration.classify import shipped_presets
+
+    code, _, err = _classify(capsys, "--params", "{}", "--presets", str(shipped_presets("exit")))
+    assert code == 2 and "calibrated on scenario 'exit'" in err

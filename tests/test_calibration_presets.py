@@ -1,0 +1,67 @@
+"""The shipped calibrated presets (data/presets/merge.json, exit.json) and their classifier.
+
+Must show (issue 4): the paper's Table 3 presets classify as aggressive / moderate /
+conservative on both scenarios, and the aggressiveness score rises monotonically along
+interpolate(conservative, aggressive, t), t = 0, 0.25, ..., 1.
+"""
+import numpy as np
+import pytest
+
+from calibration.classify import classify_params, load_classifier, shipped_presets
+from calibration.protocol import Protocol, aggregate, run_samples, simulate, simulate_many
+from traffic import presets
+
+SCENARIOS = ("merge", "exit")
+T = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+@pytest.fixture(scope="module", params=SCENARIOS)
+def shipped(request):
+    path = shipped_presets(request.param)
+    clf, provenance = load_classifier(path, request.param)
+    return request.param, path, clf, provenance
+
+
+def test_shipped_files_carry_provenance_and_load(shipped):
+    scenario, path, clf, prov = shipped
+    assert prov["scenario"] == scenario and prov["samples"] >= 1000 and prov["seeds"] >= 3
+    assert prov["backend"] in ("fast", "highway") and prov["package_version"]
+    loaded = presets.load(path)
+    assert set(loaded) == {"aggressive", "moderate", "conservative"}
+    assert clf.rule == "anchors"  # the paper presets were ordered, so no tertile fallback
+    # the calibrated presets, re-simulated on fresh episodes, stay in their class relative to the
+    # paper presets on the same episodes
+    assert {n: v["behavior_relative"] for n, v in prov["validation"].items()} == {n: n for n in prov["validation"]}
+
+
+def test_paper_presets_classify_as_their_names(shipped):
+    scenario, path, clf, _ = shipped
+    got = {name: classify_params(p, scenario, path)["behavior"] for name, p in presets.paper().items()}
+    assert got == {"aggressive": "aggressive", "moderate": "moderate", "conservative": "conservative"}
+
+
+@pytest.mark.parametrize("run_seed", [None, 7], ids=["sweep-episodes", "fresh-episodes"])
+def test_score_rises_along_the_interpolation(shipped, run_seed):
+    scenario, _, clf, _ = shipped
+    protocol = Protocol.from_dict(clf.protocol)
+    if run_seed is not None:  # episodes the classifier was not fitted on
+        protocol = protocol.replace(seed=run_seed)
+    p = presets.paper()
+    path = [presets.interpolate(p["conservative"], p["aggressive"], t) for t in T]
+    results = run_samples(path, protocol, 6)
+    # the averaged score: the mean over seeds of each episode's score
+    averaged = [np.mean([clf.score(row["sle_l"], row["sle_o"]) for row in rows]) for rows in results]
+    assert all(a < b for a, b in zip(averaged, averaged[1:])), averaged
+    if run_seed is None:
+        assert clf.classify_score(averaged[0]) == "conservative" and clf.classify_score(averaged[-1]) == "aggressive"
+
+
+def test_batched_fast_simulation_equals_one_batch_per_sample():
+    protocol = Protocol(scenario="merge", duration=6.0)
+    p = presets.paper()
+    batched = simulate_many([p["aggressive"], p["conservative"]], protocol, 2)
+    for params, trajs in zip([p["aggressive"], p["conservative"]], batched):
+        alone = simulate(params, protocol, 2)
+        for a, b in zip(trajs, alone):
+            np.testing.assert_array_equal(a.x, b.x)
+            np.testing.assert_array_equal(a.lane, b.lane)

@@ -1,0 +1,112 @@
+"""calibration.sweep: a tiny sweep end to end, resume after an interruption, worker-count
+independence, refusal of a foreign directory, and (slow) the Ray executor."""
+import json
+
+import pandas as pd
+import pytest
+
+import calibration.sweep as sweep_mod
+from calibration.protocol import Protocol
+from calibration.space import ParameterSpace
+from calibration.sweep import SweepConfig, read_rows, run_sweep
+from traffic import presets
+
+# Short episodes keep the sweep tests fast; the protocol is otherwise the default one.
+PROTOCOL = Protocol(scenario="merge", duration=8.0, backend="fast")
+SPACE = ParameterSpace(ranges={"time_headway": (0.5, 3.0), "max_accel": (1.0, 7.0), "politeness": (0.0, 1.0)})
+
+
+def config(**changes):
+    base = dict(space=SPACE, protocol=PROTOCOL, samples=6, seeds=2, sampler="lhs", seed=1)
+    base.update(changes)
+    return SweepConfig(**base)
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep")
+    result = run_sweep(config(), out, workers=1, chunk=2, progress=False)
+    return out, result
+
+
+def test_sweep_writes_every_output(finished):
+    out, result = finished
+    for name in ("config.json", "sweep.parquet", "presets.json", "summary.md",
+                 "figures/sle_scatter.png", "figures/params_vs_score.png", "figures/sle_timeseries.png"):
+        assert (out / name).is_file(), name
+    df = pd.read_parquet(out / "sweep.parquet")
+    # one row per (sample, seed): 6 sweep samples + 3 anchors, 2 seeds each
+    assert len(df) == (6 + 3) * 2 and not df.duplicated(["sample", "seed"]).any()
+    assert set(df["behavior"]) <= {"aggressive", "moderate", "conservative"}
+    for col in ("sle_l", "sle_o", "mean_speed", "lane_changes_per_vehicle_minute", "min_ttc", "crash_rate"):
+        assert col in df and df[col].notna().all(), col
+    assert sorted(df.loc[df.role == "anchor", "name"].unique()) == ["aggressive", "conservative", "moderate"]
+    doc = presets.read(out / "presets.json")
+    assert set(doc["presets"]) == {"aggressive", "moderate", "conservative"}
+    prov = doc["provenance"]
+    assert (prov["scenario"], prov["samples"], prov["seeds"], prov["backend"]) == ("merge", 6, 2, "fast")
+    assert prov["package_version"]
+    assert doc["classifier"]["kind"] == "socialdrive/sle-score"
+    # The calibrated presets take the space's fixed values and vary only within its ranges.
+    for p in doc["presets"].values():
+        assert p.desired_speed == 30.0 and 0.5 <= p.time_headway <= 3.0
+    assert "paper" in (out / "summary.md").read_text()
+
+
+def test_rerun_resumes_without_simulating(finished):
+    out, _ = finished
+    before = pd.read_parquet(out / "sweep.parquet")
+    again = run_sweep(config(), out, workers=1, chunk=2, progress=False)
+    assert again["simulated"] == 0 and again["skipped"] == 9
+    pd.testing.assert_frame_equal(before, pd.read_parquet(out / "sweep.parquet"))
+
+
+def test_interruption_keeps_finished_chunks_and_resume_matches(finished, tmp_path, monkeypatch):
+    ref_dir, _ = finished
+    reference = pd.read_parquet(ref_dir / "sweep.parquet")
+    real = sweep_mod.run_chunk
+    calls = {"n": 0}
+
+    def interrupted(task):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(task)
+
+    monkeypatch.setattr(sweep_mod, "run_chunk", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(config(), tmp_path, workers=1, chunk=2, progress=False)
+    kept = read_rows(tmp_path)
+    assert kept["sample"].nunique() == 4  # the two chunks that finished, nothing of the third
+    monkeypatch.setattr(sweep_mod, "run_chunk", real)
+    result = run_sweep(config(), tmp_path, workers=1, chunk=3, progress=False)
+    assert result["simulated"] == 5 and result["skipped"] == 4
+    pd.testing.assert_frame_equal(reference, pd.read_parquet(tmp_path / "sweep.parquet"))
+
+
+def test_results_do_not_depend_on_worker_count(finished, tmp_path):
+    ref_dir, _ = finished
+    run_sweep(config(), tmp_path, workers=2, chunk=1, progress=False)
+    pd.testing.assert_frame_equal(pd.read_parquet(ref_dir / "sweep.parquet"), pd.read_parquet(tmp_path / "sweep.parquet"))
+    assert json.loads((ref_dir / "presets.json").read_text()) == json.loads((tmp_path / "presets.json").read_text())
+
+
+def test_a_directory_of_another_sweep_is_refused(finished, tmp_path):
+    out, _ = finished
+    with pytest.raises(ValueError, match="different configuration .*samples"):
+        run_sweep(config(samples=7), out, progress=False)
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not empty"):
+        run_sweep(config(), tmp_path, progress=False)
+
+
+@pytest.mark.slow
+def test_ray_executor_matches_local(finished, tmp_path):
+    ray = pytest.importorskip("ray")
+    ref_dir, _ = finished
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        run_sweep(config(), tmp_path, workers=2, executor="ray", chunk=2, progress=False)
+    finally:
+        ray.shutdown()
+    pd.testing.assert_frame_equal(pd.read_parquet(ref_dir / "sweep.parquet"), pd.read_parquet(tmp_path / "sweep.parquet"))
