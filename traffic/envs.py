@@ -41,6 +41,8 @@ from .trajectory import Trajectory
 
 ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0"}
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
+#: Rendering: the mission vehicle in orange (AVs green, HVs blue as in highway-env).
+MISSION_COLOR = (255, 150, 30)
 #: Per-AV observation features, relative to the observing AV where it makes sense.
 OBS_FEATURES = ("present", "dx", "dy", "dvx", "dvy", "is_av", "is_mission")
 
@@ -235,6 +237,7 @@ class ScenarioEnv(AbstractEnv):
             self.vehicles.append(v)
         self.controlled_vehicles = self.vehicles[:self.n_avs]
         self.mission_vehicle = self.vehicles[ic.mission_index]
+        self.mission_vehicle.color = MISSION_COLOR
         self.hv_params = params
 
     def _mission_params(self) -> DriverParams:
@@ -500,6 +503,7 @@ def write_gif(frames: Sequence[np.ndarray], path: str | os.PathLike, fps: float 
     os.close(fd)
     try:
         imageio.mimsave(tmp, list(frames), format="GIF", duration=1.0 / fps, loop=0)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a GIF is meant to be shared
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
