@@ -66,6 +66,8 @@ def test_same_seed_same_trajectory():
 
 def test_reset_without_seed_takes_the_next_episode():
     env = make_env("merge", "moderate", n_avs=1, n_hvs=3, seed=9, duration=1)
+    env.reset()
+    assert env.episode == 0 and env.run_seed == 9
     env.reset(seed=9)
     assert env.episode == 0
     env.reset()

@@ -110,6 +110,9 @@ class ScenarioEnv(AbstractEnv):
         self._frames: list | None = None
         self._frame_every = 1
         super().__init__(config=config, render_mode=render_mode)
+        # highway-env's constructor already ran one reset; the user's first reset() without a seed
+        # must still start episode 0 of the configured (or a fresh) run seed.
+        self.run_seed, self.episode = None, -1
 
     # -- configuration ------------------------------------------------------------------------
     def configure(self, config: dict | None) -> None:
