@@ -131,8 +131,8 @@ def make_simulator(scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n
     ``behavior``: a preset name, ``"mixed"``, one DriverParams or a list with one per HV;
     ``config``: scenario options of ``traffic.envs`` (frequencies, duration, road options ...).
 
-    >>> sim = make_simulator("merge", "moderate", n_avs=1, n_hvs=3, seed=0, duration=2)  # doctest: +SKIP
-    >>> state = sim.reset(); state.x.shape  # doctest: +SKIP
+    >>> sim = make_simulator("merge", "moderate", n_avs=1, n_hvs=3, seed=0, duration=2)
+    >>> state = sim.reset(); state.x.shape
     (1, 4)
     """
     if backend not in BACKENDS:
