@@ -63,7 +63,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
     env = env or BatchedMARLEnv(cfg)
-    net = ActorCritic(env.obs_shape[0], cfg.net_width, cfg.net_features)
+    net = ActorCritic(env.obs_shape[0], cfg.net_width, cfg.net_features, cfg.net_kernel_along, cfg.net_stride_along)
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "interventions": 0, "resumes": 0, "wall_s": 0.0}
     csv = MetricsCSV(run / METRICS, COLUMNS)

@@ -75,6 +75,8 @@ class TrainConfig:
     store: str = "all"                 # replay: "all" agents' transitions or only the "learner"'s
     net_width: int = 8
     net_features: int = 256
+    net_kernel_along: int = 5          # Conv3D first layer, along the road: kernel and stride (cells)
+    net_stride_along: int = 4
     episodes: int = 10000
     prefill_episodes: int = 50
     buffer_size: int = 8000
@@ -109,6 +111,9 @@ class TrainConfig:
         choice("architecture", ("conv3d", "conv2d", "mlp"))
         choice("backend", ("auto", "fast", "highway"))
         choice("store", ("all", "learner"))
+        if self.net_kernel_along < self.net_stride_along:
+            raise ValueError(f"net_kernel_along={self.net_kernel_along} must be >= net_stride_along="
+                             f"{self.net_stride_along} (a stride beyond the kernel skips cells)")
         if self.algorithm == "a2c" and self.architecture != "conv3d":
             raise ValueError("algorithm='a2c' runs on the conv3d features; set architecture='conv3d'")
         positive = ("n_avs", "n_hvs", "num_envs", "episodes", "buffer_size", "batch_size", "lr",
@@ -134,7 +139,8 @@ class TrainConfig:
         """What a checkpoint must match to be loaded into this configuration."""
         return {k: getattr(self, k) for k in ("architecture", "algorithm", "grid_w", "grid_h", "frames",
                                              "extent_along", "extent_across", "see_behind", "net_width",
-                                             "net_features", "k_nearest")}
+                                             "net_features", "net_kernel_along", "net_stride_along",
+                                             "k_nearest")}
 
 
 FIELDS = {f.name: f for f in fields(TrainConfig)}

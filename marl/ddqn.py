@@ -185,7 +185,8 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
     env = env or BatchedMARLEnv(cfg)
-    online = make_q_network(cfg.architecture, env.obs_shape, cfg.net_width, cfg.net_features)
+    online = make_q_network(cfg.architecture, env.obs_shape, cfg.net_width, cfg.net_features,
+                            cfg.net_kernel_along, cfg.net_stride_along)
     frozen, target = copy.deepcopy(online), copy.deepcopy(online)
     optimizer = torch.optim.Adam(online.parameters(), lr=cfg.lr)
     counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "learner": 0, "turn_steps": 0,

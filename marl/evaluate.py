@@ -37,9 +37,11 @@ class GreedyPolicy:
         self.safe_th = cfg.safe_th if safe_th is None else float(safe_th)
         shape = observation_shape(cfg)
         if cfg.algorithm == "a2c":
-            self.net = ActorCritic(shape[0], cfg.net_width, cfg.net_features)
+            self.net = ActorCritic(shape[0], cfg.net_width, cfg.net_features, cfg.net_kernel_along,
+                                   cfg.net_stride_along)
         else:
-            self.net = make_q_network(cfg.architecture, shape, cfg.net_width, cfg.net_features)
+            self.net = make_q_network(cfg.architecture, shape, cfg.net_width, cfg.net_features,
+                                      cfg.net_kernel_along, cfg.net_stride_along)
         try:
             self.net.load_state_dict(state)
         except RuntimeError as exc:

@@ -19,14 +19,20 @@ ARCHITECTURES = ("conv3d", "conv2d", "mlp")
 
 
 class Conv3DFeatures(nn.Module):
-    """(B, C, F, H, W) -> (B, features)."""
+    """(B, C, F, H, W) -> (B, features).
 
-    def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256):
+    First layer: stride 2 over frames, 1 across the road (lanes are 2-3 cells and must stay
+    apart), ``stride_along`` along it with a kernel of ``kernel_along`` >= the stride so no cell
+    is skipped. The default 5 / 4 (6.25 m / 5 m, one car length, at the default grid) costs about
+    half the forward time of 3 / 2 at the same accuracy of positions one layer up.
+    """
+
+    def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256,
+                 kernel_along: int = 5, stride_along: int = 4):
         super().__init__()
         self.body = nn.Sequential(
-            # First layer: stride 2 over frames and along the road, 1 across it, so lanes
-            # (2-3 cells) stay apart; this keeps a forward pass near 1.3 ms on one core.
-            nn.Conv3d(in_channels, width, kernel_size=3, stride=(2, 1, 2), padding=1), nn.ReLU(),
+            nn.Conv3d(in_channels, width, kernel_size=(3, 3, kernel_along), stride=(2, 1, stride_along),
+                      padding=(1, 1, kernel_along // 2)), nn.ReLU(),
             nn.Conv3d(width, 2 * width, kernel_size=3, stride=2, padding=1), nn.ReLU(),
             nn.Conv3d(2 * width, 2 * width, kernel_size=3, stride=2, padding=1), nn.ReLU(),
             nn.AdaptiveAvgPool3d((1, 2, 8)),
@@ -40,9 +46,10 @@ class Conv3DFeatures(nn.Module):
 
 
 class Conv3DQ(nn.Module):
-    def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256):
+    def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256,
+                 kernel_along: int = 5, stride_along: int = 4):
         super().__init__()
-        self.torso = Conv3DFeatures(in_channels, width, features)
+        self.torso = Conv3DFeatures(in_channels, width, features, kernel_along, stride_along)
         self.head = nn.Linear(features, N_ACTIONS)
 
     def forward(self, x):
@@ -81,9 +88,10 @@ class MLPQ(nn.Module):
 class ActorCritic(nn.Module):
     """Conv3D features -> (policy logits (B, 5), state value (B,))."""
 
-    def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256):
+    def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256,
+                 kernel_along: int = 5, stride_along: int = 4):
         super().__init__()
-        self.torso = Conv3DFeatures(in_channels, width, features)
+        self.torso = Conv3DFeatures(in_channels, width, features, kernel_along, stride_along)
         self.policy = nn.Linear(features, N_ACTIONS)
         self.value = nn.Linear(features, 1)
 
@@ -92,10 +100,11 @@ class ActorCritic(nn.Module):
         return self.policy(h), self.value(h).squeeze(-1)
 
 
-def make_q_network(architecture: str, obs_shape: tuple[int, ...], width: int = 8, features: int = 256) -> nn.Module:
+def make_q_network(architecture: str, obs_shape: tuple[int, ...], width: int = 8, features: int = 256,
+                   kernel_along: int = 5, stride_along: int = 4) -> nn.Module:
     """The Q-network of ``architecture`` for observations of ``obs_shape`` (without batch)."""
     if architecture == "conv3d":
-        return Conv3DQ(obs_shape[0], width, features)
+        return Conv3DQ(obs_shape[0], width, features, kernel_along, stride_along)
     if architecture == "conv2d":
         return Conv2DQ(obs_shape[0], width, features)
     if architecture == "mlp":
