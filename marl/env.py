@@ -97,7 +97,7 @@ class BatchedMARLEnv:
     ``info["reward_terms"]``."""
 
     def __init__(self, cfg: TrainConfig, num_envs: int | None = None, backend: str | None = None,
-                 record: bool = False, simulator=None):
+                 record: bool = False, simulator=None, render_mode: str | None = None):
         self.cfg = cfg
         self.backend = resolve_backend(backend or cfg.backend)
         if simulator is None:
@@ -106,6 +106,9 @@ class BatchedMARLEnv:
             extra: dict[str, Any] = {}
             if cfg.duration > 0:
                 extra["duration"] = cfg.duration
+            if render_mode is not None:  # frames come from highway-env's renderer
+                self.backend = "highway"
+                extra["render_mode"] = render_mode
             presets = _presets.load(cfg.presets) if cfg.presets else None
             simulator = traffic.make_simulator(cfg.scenario, cfg.behavior, num_envs=num_envs or cfg.num_envs,
                                                n_avs=cfg.n_avs, n_hvs=cfg.n_hvs, backend=self.backend,
@@ -211,8 +214,7 @@ class SocialDriveParallelEnv(ParallelEnv):
     def __init__(self, cfg: TrainConfig, render_mode: str | None = None, simulator=None):
         self.cfg = cfg
         self.render_mode = render_mode
-        backend = "highway" if render_mode == "rgb_array" else None
-        self._env = BatchedMARLEnv(cfg, num_envs=1, backend=backend, simulator=simulator)
+        self._env = BatchedMARLEnv(cfg, num_envs=1, simulator=simulator, render_mode=render_mode)
         self.possible_agents = [f"av_{i}" for i in range(cfg.n_avs)]
         self.agents: list[str] = []
         shape = self._env.obs_shape

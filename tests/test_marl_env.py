@@ -65,3 +65,11 @@ def test_unknown_config_key_is_named():
 def test_same_seed_same_episode():
     from pettingzoo.test import parallel_seed_test
     parallel_seed_test(lambda: marl.parallel_env("exit", "mixed", **TINY))
+
+
+def test_rgb_array_rendering_uses_the_highway_backend():
+    env = marl.parallel_env("merge", "moderate", render_mode="rgb_array", **{**TINY, "backend": "auto"})
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3
+    env.close()
