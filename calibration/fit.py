@@ -2,8 +2,11 @@
 
 Representative preset of a class, in two steps:
 
-1. *Candidates*: the class's ``CANDIDATES`` samples nearest the class centre in SLE space (the
-   per-feature median of its members' standardised (z_l, z_o), Euclidean distance).
+1. *Candidates*: the class's ``CANDIDATES`` samples nearest the class centre in SLE space
+   (Euclidean distance of the standardised (z_l, z_o)). The centre is the class's anchor (the
+   paper preset of that name under the same protocol): the anchor rule is a nearest-anchor rule
+   along the score, so each anchor is the generator of its class; with the tertile rule, the
+   per-feature median of the class's members.
 2. *Selection on fresh episodes*: the candidates and the three paper presets are simulated on
    episodes the sweep did not use (run seed + 1, ``max(6, seeds)`` episodes); the preset is the
    nearest candidate whose class there, relative to the paper presets on the same episodes
@@ -16,9 +19,11 @@ Then *confirmation* on a third set of episodes (run seed + 2), again beside the 
 
 Why not simpler. Per-field medians of the members: for the tail classes (aggressive,
 conservative) each field's median lies nearer the boundary than the members, and the median
-aggressive preset of a 1,000-sample merge sweep re-simulated as moderate. The one member
-nearest the centre: a tail class's members crowd at its boundary, and a sample measured on 3
-episodes was partly lucky to be in the class, so about one in three re-simulated outside it.
+aggressive preset of a 1,000-sample merge sweep re-simulated as moderate. The member nearest
+the median of the members: a tail class's members crowd at its boundary, so its median does
+too, and a sample measured on 3 episodes was partly lucky to be in the class; on exit the
+chosen aggressive preset confirmed as moderate. The anchor lies as deep in its class as the
+rule allows.
 Why relative: which episodes are used shifts every SLE together (some starts leave more slower
 traffic to pass), so a fixed threshold carries the sweep's episode set with it; the order
 relative to the paper presets under the same traffic does not. Fields that do not affect the
@@ -67,14 +72,19 @@ def aggregate_samples(rows, how: str = "trimmed"):
 
 def candidates(samples, clf: _classifier.Classifier, k: int) -> tuple[dict[str, list[int]], list[str]]:
     """Class -> row positions (in the sweep rows, sorted by sample id) of its ``k`` samples
-    nearest the class centre in z space, nearest first; and notes."""
+    nearest the class centre (its anchor, or the members' median) in z space, nearest first;
+    and notes."""
     sweep = samples[samples["role"] == "sweep"].reset_index(drop=True)
     z = clf.z(sweep["sle_l"].to_numpy(), sweep["sle_o"].to_numpy())
     out, notes = {}, []
     for name in _classifier.CLASSES:
         member = (sweep["behavior"] == name).to_numpy()
         if member.any():
-            centre = np.median(z[member], axis=0)
+            anchor = clf.anchors.get(name)
+            if clf.rule == "anchors" and anchor:
+                centre = clf.z(anchor["sle_l"], anchor["sle_o"])[0]
+            else:
+                centre = np.median(z[member], axis=0)
             dist = np.where(member, np.linalg.norm(z - centre, axis=1), np.inf)
         else:
             target = clf.anchors.get(name, {}).get("score", 0.0)
@@ -188,7 +198,7 @@ def finish(config, out_dir: str | Path, figures: bool = True) -> dict[str, Any]:
                   "backend": protocol.backend, "package_version": package_version(),
                   "sampler": config.sampler, "sampler_seed": int(config.seed),
                   "space": config.space.to_dict(), "protocol": protocol.to_dict(),
-                  "representative": "the nearest of the class's samples to its centre in SLE space that stays in "
+                  "representative": "the nearest of the class's samples to its anchor in SLE space that stays in "
                                     "its class on fresh episodes, relative to the paper presets",
                   "class_counts": {n: int((samples.loc[samples["role"] == "sweep", "behavior"] == n).sum())
                                    for n in _classifier.CLASSES},

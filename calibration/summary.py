@@ -45,7 +45,7 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
             cells += [_fmt(getattr(presets[n], f)), _fmt(getattr(paper[n], f))]
         varied = "" if f in config.space.ranges else " (fixed)"
         lines.append(f"| `{f}` {SYMBOLS[f]}{varied} | " + " | ".join(cells) + " |")
-    lines += ["", "Representative preset of a class: the nearest of the class's samples to its centre in SLE space "
+    lines += ["", "Representative preset of a class: the nearest of the class's samples to its anchor (the paper preset) in SLE space "
               "that stays in its class on fresh episodes (run seed "
               f"{validation[CLASSES[0]].get('selection_run_seed', '?')}), relative to the paper presets on the same episodes; "
               + "; ".join(f"{n}: sample {validation[n].get('sample', '?')}, candidate {validation[n].get('candidate', '?')} "
