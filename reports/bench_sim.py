@@ -6,6 +6,8 @@ Kinematics observation), the highway backend (``traffic.make_simulator(..., back
 merge, 4 AVs + 18 HVs), and the fast backend at B = 1, 64 and 256, with the peak memory of the
 B = 256 simulator (numpy allocations traced from construction through stepping). All AVs take
 the IDLE meta-action each policy step (1 Hz); episodes that end are restarted (resets count).
+Each figure is the best of ``ROUNDS`` rounds, the rounds of all simulators interleaved, so that
+load from other processes on a shared machine disturbs the ratios as little as possible.
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ import numpy as np
 N_AVS, N_HVS = 4, 18
 SIM_HZ, POLICY_HZ = 15, 1
 SCENARIO, BEHAVIOR = "merge", "moderate"
+ROUNDS = 3
 
 
 def _single_thread() -> None:
@@ -29,31 +32,44 @@ def _single_thread() -> None:
         pass
 
 
-def stock_vehicle_steps(steps: int) -> float:
+class StockTimer:
     """Stock highway-v0 with the same vehicle counts and frequencies."""
-    from reports.bench_highway import _time_steps, stock_env
 
-    env = stock_env()
-    rate = _time_steps(env, steps, (1,) * N_AVS)  # policy steps per second
-    env.close()
-    return rate * (SIM_HZ // POLICY_HZ) * (N_AVS + N_HVS)
+    def __init__(self):
+        from reports.bench_highway import stock_env
+
+        self.env = stock_env()
+        self.env.reset(seed=0)
+
+    def __call__(self, steps: int) -> float:
+        idle = (1,) * N_AVS
+        start = time.perf_counter()
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = self.env.step(idle)
+            if terminated or truncated:
+                self.env.reset()
+        return steps * (SIM_HZ // POLICY_HZ) * (N_AVS + N_HVS) / (time.perf_counter() - start)
 
 
-def simulator_vehicle_steps(backend: str, num_envs: int, steps: int, seed: int = 0) -> float:
-    from traffic import make_simulator
+class SimulatorTimer:
+    """A ``traffic.make_simulator`` simulator of ``num_envs`` slots on ``backend``."""
 
-    sim = make_simulator(SCENARIO, BEHAVIOR, num_envs=num_envs, n_avs=N_AVS, n_hvs=N_HVS, backend=backend,
-                         seed=seed, simulation_frequency=SIM_HZ, policy_frequency=POLICY_HZ)
-    sim.reset(seed)
-    idle = np.ones((num_envs, N_AVS), dtype=np.int64)
-    sim.step(idle)  # warm-up (first-call costs)
-    start = time.perf_counter()
-    for _ in range(steps):
-        sim.step(idle)
-    elapsed = time.perf_counter() - start
-    if hasattr(sim, "close"):
-        sim.close()
-    return steps * num_envs * (SIM_HZ // POLICY_HZ) * (N_AVS + N_HVS) / elapsed
+    def __init__(self, backend: str, num_envs: int, seed: int = 0):
+        from traffic import make_simulator
+
+        self.num_envs = num_envs
+        self.sim = make_simulator(SCENARIO, BEHAVIOR, num_envs=num_envs, n_avs=N_AVS, n_hvs=N_HVS, backend=backend,
+                                  seed=seed, simulation_frequency=SIM_HZ, policy_frequency=POLICY_HZ)
+        self.sim.reset(seed)
+        self.idle = np.ones((num_envs, N_AVS), dtype=np.int64)
+        self.sim.step(self.idle)  # warm-up (first-call costs, compiled kernels)
+
+    def __call__(self, steps: int) -> float:
+        start = time.perf_counter()
+        for _ in range(steps):
+            self.sim.step(self.idle)
+        elapsed = time.perf_counter() - start
+        return steps * self.num_envs * (SIM_HZ // POLICY_HZ) * (N_AVS + N_HVS) / elapsed
 
 
 def fast_peak_memory(num_envs: int, steps: int) -> float:
@@ -77,11 +93,18 @@ def measure(quick: bool = False) -> dict:
     s = (lambda full, short: short if quick else full)  # noqa: E731
     r = {"scenario": SCENARIO, "behavior": BEHAVIOR, "n_avs": N_AVS, "n_hvs": N_HVS,
          "simulation_frequency": SIM_HZ, "policy_frequency": POLICY_HZ, "cpu_count": os.cpu_count()}
-    r["stock_highway_v0"] = stock_vehicle_steps(s(30, 6))
-    r["highway_backend"] = simulator_vehicle_steps("highway", 1, s(30, 6))
-    r["fast_b1"] = simulator_vehicle_steps("fast", 1, s(200, 40))
-    r["fast_b64"] = simulator_vehicle_steps("fast", 64, s(40, 8))
-    r["fast_b256"] = simulator_vehicle_steps("fast", 256, s(20, 4))
+    timers = {"stock_highway_v0": (StockTimer(), s(20, 5)),
+              "highway_backend": (SimulatorTimer("highway", 1), s(20, 5)),
+              "fast_b1": (SimulatorTimer("fast", 1), s(100, 25)),
+              "fast_b64": (SimulatorTimer("fast", 64), s(20, 5)),
+              "fast_b256": (SimulatorTimer("fast", 256), s(8, 2))}
+    for key in timers:
+        r[key] = 0.0
+    rounds = 1 if quick else ROUNDS
+    for _ in range(rounds):
+        for key, (timer, steps) in timers.items():
+            r[key] = max(r[key], timer(steps))
+    r["rounds"] = rounds
     r["fast_b256_peak_bytes"] = fast_peak_memory(256, s(21, 3))
     for key in ("fast_b1", "fast_b64", "fast_b256"):
         r[f"ratio_{key}_vs_highway_backend"] = r[key] / r["highway_backend"]

@@ -234,3 +234,30 @@ def test_b256_memory_is_small():
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert peak < 200e6
+
+
+@pytest.mark.skipif(not __import__("traffic.fast_numba", fromlist=["AVAILABLE"]).AVAILABLE, reason="numba not installed")
+@pytest.mark.parametrize("scenario", ["merge", "exit"])
+def test_numba_and_numpy_kernels_give_the_same_bits(scenario):
+    runs = {}
+    for kernels in ("numpy", "numba"):
+        sim = FastSimulator(scenario, "aggressive", num_envs=3, n_avs=4, n_hvs=18, seed=4, duration=6)
+        sim.kernels = kernels
+        sim.reset()
+        rng = np.random.default_rng(0)
+        frames = []
+        for _ in range(6):
+            state, _ = sim.step(rng.integers(0, 5, size=(3, 4)))
+            frames.append((state.x.copy(), state.y.copy(), state.crashed.copy(), state.target_lane.copy()))
+        runs[kernels] = frames
+    for a, b in zip(runs["numpy"], runs["numba"]):
+        for u, v in zip(a, b):
+            np.testing.assert_array_equal(u, v)
+
+
+def test_kernel_choice_from_the_environment(monkeypatch):
+    monkeypatch.setenv("SOCIALDRIVE_FAST_KERNELS", "numpy")
+    assert FastSimulator("merge", "moderate", n_avs=0, n_hvs=2).kernels == "numpy"
+    monkeypatch.setenv("SOCIALDRIVE_FAST_KERNELS", "gpu")
+    with pytest.raises(ValueError, match="SOCIALDRIVE_FAST_KERNELS"):
+        FastSimulator("merge", "moderate", n_avs=0, n_hvs=2)

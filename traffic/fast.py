@@ -188,6 +188,7 @@ class FastSimulator:
         # Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
         # vehicle starts there and never goes back): ``LaneMixin.may_enter``.
         self._may_enter_aux = self.is_mission & (L.scenario == "exit")
+        self._mission_av = bool((self.is_av & self.is_mission).any())
         # Where the auxiliary lane exists (``ScenarioNetwork.aux_range``).
         self.aux_range = (L.ramp_start, L.aux_end) if L.scenario == "merge" else (L.aux_start, L.ramp_end)
 
@@ -279,7 +280,7 @@ class FastSimulator:
         """The scenario lane of a position (``ScenarioNetwork.number_of``): the nearest lane
         centre, the auxiliary lane only within 5 m of its extent (else the rightmost main lane)."""
         L = self.layout
-        n = np.clip(np.round(np.asarray(y) / L.lane_width), 0, L.lanes).astype(np.int64)
+        n = K._clip(np.round(np.asarray(y) / L.lane_width), 0, L.lanes).astype(np.int64)
         lo, hi = self.aux_range
         off_aux = (n == L.lanes) & ~((x >= lo - 5.0) & (x <= hi + 5.0))
         return np.where(off_aux, L.lanes - 1, n)
@@ -329,7 +330,9 @@ class FastSimulator:
         return ok_main | ok_aux
 
     def _param_rows(self, b, i) -> DriverParamArrays:
-        return DriverParamArrays(*self.params[:, b, i])
+        """The parameters of objects (b, i) (index arrays of one shape), fields as arrays."""
+        flat = self.params.reshape(len(FIELD_RANGES), -1)
+        return DriverParamArrays(*np.take(flat, np.asarray(b) * self.n_total + np.asarray(i), axis=1))
 
     def _idm(self, b, ego, front):
         """IDM acceleration of ``ego`` with its own parameters toward ``front`` (-1: free road),
@@ -483,7 +486,7 @@ class FastSimulator:
         steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N], self.lane_y[target])
         # Longitudinal: IDM toward the current lane's leader, and the target lane's while changing.
         acc = np.where(target != lane, np.minimum(acc_cur, acc_target), acc_cur)
-        acc = np.clip(acc, -self.acc_max, self.acc_max)
+        acc = K._clip(acc, -self.acc_max, self.acc_max)
         if self.n_avs and not autopilot:
             av = self.is_av
             acc[:, av] = K.speed_control(self.speed[:, :N][:, av], self.target_speed[:, :N][:, av])
@@ -505,48 +508,53 @@ class FastSimulator:
         each acceleration the IDM of that vehicle with its own parameters, a missing follower
         contributing 0), or for the mission vehicle off its goal lane the route rule (new
         follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe``, also when stopped)."""
-        B, N = self.num_envs, self.n_vehicles
+        N = self.n_vehicles
         L = self.layout
-        lane, x = self.lane[:, :N], self.x[:, :N]
+        lane = self.lane[:, :N]
         old_target = self.target[:, :N].copy()
         new_target = old_target.copy()
-        deciders = alive & ~self.is_av[None, :]
-        mission_av = self.is_av & self.is_mission
-        if autopilot and mission_av.any():
-            deciders |= alive & mission_av[None, :]
-        changing = deciders & (lane != old_target) & ~self.is_av[None, :]
-        due = deciders & (lane == old_target) & (self.timer[:, :N] > LANE_CHANGE_DELAY)
-        self.timer[:, :N] = np.where(due, 0.0, self.timer[:, :N])
+        keeping = lane == old_target
+        hv = alive & ~self.is_av[None, :]
+        due = keeping & (self.timer[:, :N] > LANE_CHANGE_DELAY)
+        deciders = hv
+        if autopilot and self._mission_av:
+            deciders = hv.copy()
+            deciders[:, self.mission_index] |= alive[:, self.mission_index]
+        due &= deciders
         if due.any():
-            direction = np.where(self.is_mission[None, :], self._goal_direction(lane), 0)
-            route = due & (direction != 0)
-            mobil = due & (direction == 0) & ~self.is_av[None, :]
+            # Work on the (few) vehicles whose timer fired.
+            db, di = np.nonzero(due)
+            self.timer[db, di] = 0.0
+            lane_d, x_d = lane[db, di], self.x[db, di]
+            mission = self.is_mission[di]
+            direction = np.where(mission, self._goal_direction(lane_d), 0)
+            route = direction != 0
+            mobil = ~route & ~self.is_av[di] & (np.abs(self.speed[db, di]) >= 1.0)
             if L.scenario == "exit":  # the exit's mission vehicle stays on the exit lane
-                mobil &= ~(self.is_mission[None, :] & (lane == L.aux_lane))
-            mobil &= np.abs(self.speed[:, :N]) >= 1.0
-            cands = []  # (side, is_route, b, i) of every candidate change, left side first
-            for side in (-1, 1):
-                side_ok = self._is_side_lane(lane, x, side)
+                mobil &= ~(mission & (lane_d == L.aux_lane))
+            picks, sides, flags = [], [], []
+            for side in (-1, 1):  # left first: a later (right) acceptance overrides
+                side_ok = self._is_side_lane(lane_d, x_d, side)
                 ok_route = route & side_ok & (direction == side)
                 # Only the exit's mission vehicle may change into the auxiliary lane.
-                ok_mobil = mobil & side_ok & ((lane + side != L.aux_lane) | self._may_enter_aux[None, :])
-                for flag, ok in ((True, ok_route), (False, ok_mobil)):
-                    if ok.any():
-                        cb, ci = np.nonzero(ok)
-                        cands.append((side, flag, cb, ci))
-            if cands:
-                self._decide(on, cands, lane, front_cur, rear_cur, acc_cur, acc_target, new_target)
+                ok_mobil = mobil & side_ok & ((lane_d + side != L.aux_lane) | self._may_enter_aux[di])
+                ok = ok_route | ok_mobil
+                k = np.nonzero(ok)[0]
+                picks.append(k)
+                sides.append(np.full(len(k), side))
+                flags.append(ok_route[k])
+            k = np.concatenate(picks)
+            if len(k):
+                self._decide(on, db[k], di[k], np.concatenate(sides), np.concatenate(flags), lane,
+                             front_cur, rear_cur, acc_cur, acc_target, new_target)
+        changing = hv & ~keeping
         if changing.any():
             self._abort(changing, lane, old_target, new_target)
         self.target[:, :N] = new_target
 
-    def _decide(self, on, cands, lane, front_cur, rear_cur, acc_cur, acc_target, new_target) -> None:
-        """Evaluate every candidate change at once: one neighbour query in the candidate lanes,
-        one batch of IDM accelerations, then MOBIL or the route rule."""
-        sides = np.concatenate([np.full(len(c[2]), c[0]) for c in cands])
-        is_route = np.concatenate([np.full(len(c[2]), c[1]) for c in cands])
-        b = np.concatenate([c[2] for c in cands])
-        i = np.concatenate([c[3] for c in cands])
+    def _decide(self, on, b, i, sides, is_route, lane, front_cur, rear_cur, acc_cur, acc_target, new_target) -> None:
+        """Evaluate every candidate change (b, i) -> lane + side at once: one neighbour query in
+        the candidate lanes, one batch of IDM accelerations, then MOBIL or the route rule."""
         cand = lane[b, i] + sides
         new_pre, new_fol = self._neighbours(on, b, i, cand)
         old_pre, old_fol = front_cur[b, i], rear_cur[b, i]
@@ -554,7 +562,7 @@ class FastSimulator:
         # a'_ego, a_n, a'_n, a_o, a'_o in one IDM call: (ego, leader) pairs stacked.
         egos = np.concatenate([i, new_fol, new_fol, old_fol, old_fol])
         leaders = np.concatenate([new_pre, new_pre, i, i, old_pre])
-        a = self._idm(np.tile(b, 5), egos, leaders)
+        a = self._idm(np.concatenate([b] * 5), egos, leaders)
         a_ego_new, a_n, a_n_new, a_o, a_o_new = a[:m], a[m:2 * m], a[2 * m:3 * m], a[3 * m:4 * m], a[4 * m:]
         a_ego = acc_cur[b, i]
         accept = np.asarray(drivers.mobil_accepts(self._param_rows(b, i), a_ego, a_ego_new, a_n, a_n_new,
@@ -598,18 +606,24 @@ class FastSimulator:
         """``IDMVehicle.step`` / ``Vehicle.step`` of every present vehicle; then its lane."""
         N = self.n_vehicles
         moving = self.present[:, :N]
-        x, y, h, v = (a[:, :N].copy() for a in (self.x, self.y, self.heading, self.speed))
+        everyone = moving.all()
+        views = tuple(a[:, :N] for a in (self.x, self.y, self.heading, self.speed))
+        # Integrate in place when every vehicle is on the road (the usual case), else on copies.
+        x, y, h, v = views if everyone else tuple(a.copy() for a in views)
         self.timer[:, :N] += self.sim_dt
         K.bicycle_step(x, y, h, v, self._steering, self._acceleration, self.crashed[:, :N], self.sim_dt)
         # Pending impacts (from the previous collision check) move the vehicle and crash it.
         imp = self.impact[:, :N]
-        x += np.where(imp, self.impact_x[:, :N], 0.0)
-        y += np.where(imp, self.impact_y[:, :N], 0.0)
-        self.crashed[:, :N] |= imp & moving
-        self.impact[:, :N] = False
-        for arr, new in ((self.x, x), (self.y, y), (self.heading, h), (self.speed, v)):
-            arr[:, :N] = np.where(moving, new, arr[:, :N])
-        self.lane[:, :N] = np.where(moving, self._lane_number(self.x[:, :N], self.y[:, :N]), self.lane[:, :N])
+        if imp.any():
+            x += np.where(imp, self.impact_x[:, :N], 0.0)
+            y += np.where(imp, self.impact_y[:, :N], 0.0)
+            self.crashed[:, :N] |= imp & moving
+            self.impact[:, :N] = False
+        if not everyone:
+            for arr, new in zip(views, (x, y, h, v)):
+                arr[...] = np.where(moving, new, arr)
+        lanes = self._lane_number(self.x[:, :N], self.y[:, :N])
+        self.lane[:, :N] = lanes if everyone else np.where(moving, lanes, self.lane[:, :N])
 
     def _collide(self) -> None:
         """``Road.step`` collisions: every pair (i < j) of present objects; an intersection crashes

@@ -41,6 +41,11 @@ def wrap_to_pi(x):
     return ((x + np.pi) % (2.0 * np.pi)) - np.pi
 
 
+def _clip(x, low, high):
+    """np.clip without its Python wrapper (same values, also for NaN)."""
+    return np.minimum(np.maximum(x, low), high)
+
+
 def steering_control(y, heading, speed, lane_y):
     """Steering angle [rad] that brings a vehicle onto the centre line ``y = lane_y`` of a straight
     lane of heading 0 (``ControlledVehicle.steering_control``).
@@ -50,12 +55,12 @@ def steering_control(y, heading, speed, lane_y):
     """
     speed_nz = not_zero(speed)
     lateral_speed_command = -KP_LATERAL * (y - lane_y)
-    heading_command = np.arcsin(np.clip(lateral_speed_command / speed_nz, -1.0, 1.0))
-    heading_ref = np.clip(heading_command, -np.pi / 4.0, np.pi / 4.0)
+    heading_command = np.arcsin(_clip(lateral_speed_command / speed_nz, -1.0, 1.0))
+    heading_ref = _clip(heading_command, -np.pi / 4.0, np.pi / 4.0)
     heading_rate_command = KP_HEADING * wrap_to_pi(heading_ref - heading)
-    slip_angle = np.arcsin(np.clip(VEHICLE_LENGTH / 2.0 / speed_nz * heading_rate_command, -1.0, 1.0))
+    slip_angle = np.arcsin(_clip(VEHICLE_LENGTH / 2.0 / speed_nz * heading_rate_command, -1.0, 1.0))
     steering = np.arctan(2.0 * np.tan(slip_angle))
-    return np.clip(steering, -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+    return _clip(steering, -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
 
 
 def speed_control(speed, target_speed):
