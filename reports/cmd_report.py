@@ -123,6 +123,52 @@ def reference_readme(ref: Path) -> str:
     return "\n".join(lines)
 
 
+class _Timings:
+    """This invocation's entry in ``timings.json``, rewritten every ``every`` seconds while it runs,
+    so an interrupted (even ``kill -9``) invocation still counts its wall time, to within ``every``."""
+
+    def __init__(self, path: Path, entry: dict, t0: float, every: float = 30.0):
+        import threading
+        self.path, self.t0 = path, t0
+        self.entry = {**entry, "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "wall_s": 0.0, "finished": None}
+        doc = self._read()
+        self.index = len(doc["invocations"])
+        self.lock = threading.Lock()
+        self._write()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._tick, args=(every,), daemon=True)
+        self.thread.start()
+
+    def _read(self) -> dict:
+        try:
+            return json.loads(self.path.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            return {"invocations": []}
+
+    def _write(self) -> dict:
+        from .runner import write_json_atomic
+        with self.lock:
+            doc = self._read()
+            inv = doc["invocations"]
+            self.entry["wall_s"] = round(time.time() - self.t0, 1)
+            if self.index < len(inv):
+                inv[self.index] = self.entry
+            else:
+                inv.append(self.entry)
+            doc["total_wall_s"] = round(sum(float(i.get("wall_s") or 0.0) for i in inv), 1)
+            write_json_atomic(doc, self.path)
+            return doc
+
+    def _tick(self, every: float) -> None:
+        while not self.stop.wait(every):
+            self._write()
+
+    def finish(self, counts: dict) -> dict:
+        self.stop.set()
+        self.entry.update(counts, finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
+        return self._write()
+
+
 def build_report(studies: list[str], profile: str, out: str | Path, workers: int | None = None,
                  executor: str = "local", ray_address: str | None = None, run_cells: bool = True,
                  progress: bool = True, backend=None, grids_dir=None, reuse_runs=None) -> dict:
@@ -155,6 +201,10 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     objs = {s: STUDY_CLASSES[s]() for s in studies}
     plans = {s: objs[s].plan(grids[s], ctx) for s in studies}  # grid mistakes surface here, before any run
 
+    command = (f"socialdrive report {','.join(studies) if studies != list(STUDIES) else 'all'} --profile {profile} "
+               f"--out {shown_out} --workers {workers}" + (f" --executor {executor}" if executor != "local" else ""))
+    clock = _Timings(out / "timings.json", {"command": command, "studies": studies, "workers": workers,
+                                            "executor": executor, "run_cells": run_cells}, t0)
     failures: list[str] = []
     counts = {"trained": 0, "evaluated": 0, "skipped": 0}
     if run_cells:
@@ -184,15 +234,7 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     write_json_atomic(hypotheses, out / "hypotheses.json")
 
     wall = time.time() - t0
-    timings_path = out / "timings.json"
-    timings = json.loads(timings_path.read_text()) if timings_path.exists() else {"invocations": []}
-    command = (f"socialdrive report {','.join(studies) if studies != list(STUDIES) else 'all'} --profile {profile} "
-               f"--out {shown_out} --workers {workers}" + (f" --executor {executor}" if executor != "local" else ""))
-    timings["invocations"].append({"command": command, "studies": studies, "workers": workers, "executor": executor,
-                                   "run_cells": run_cells, "wall_s": round(wall, 1), **counts,
-                                   "finished": time.strftime("%Y-%m-%dT%H:%M:%S")})
-    timings["total_wall_s"] = round(sum(i["wall_s"] for i in timings["invocations"]), 1)
-    write_json_atomic(timings, timings_path)
+    timings = clock.finish(counts)
 
     meta = {"profile": profile, "studies": ", ".join(studies), "cells with results": n_cells,
             "evaluation episodes": n_episodes, "workers": workers,
