@@ -34,8 +34,13 @@ def test_vehicle_counts_and_start(scenario):
     # HVs are parameterised per instance: aggressive acc_max 7 raises highway-env's 6 m/s^2 clip
     env = make_env(scenario, "aggressive", n_avs=0, n_hvs=3, seed=0, duration=1)
     env.reset(seed=0)
-    assert [v.ACC_MAX for v in env.vehicles] == [7.0, 7.0, 7.0]
-    assert env.vehicles[0].params == paper()["aggressive"]
+    assert [v.ACC_MAX for v in env.vehicles] == [6.0, 7.0, 7.0]
+    assert env.vehicles[1].params == paper()["aggressive"]
+    # the mission driver is moderate by default; mission_behavior=None keeps its own draw
+    assert env.mission_vehicle is env.vehicles[0] and env.vehicles[0].params == paper()["moderate"]
+    env = make_env(scenario, "aggressive", n_avs=0, n_hvs=3, seed=0, duration=1, mission_behavior=None)
+    env.reset(seed=0)
+    assert env.mission_vehicle.params == paper()["aggressive"]
 
 
 def test_episode_start_is_initial_conditions_of_the_episode_rng():
@@ -46,6 +51,7 @@ def test_episode_start_is_initial_conditions_of_the_episode_rng():
     rng = episode_rng(11, 4)
     ic = initial_conditions(default_layout("exit"), 2, 6, rng)
     params = resolve_behavior("mixed", 6, rng)
+    params[0] = paper()["moderate"]  # the mission HV (vehicle n_avs) drives the mission_behavior preset
     np.testing.assert_allclose(info["state"].x[0], ic.x)
     np.testing.assert_array_equal(info["state"].lane[0], ic.lane)
     np.testing.assert_allclose(info["state"].speed[0], ic.speed)

@@ -73,7 +73,7 @@ class ScenarioEnv(AbstractEnv):
             "mission": "HV",            # the mission vehicle: "HV" (vehicle n_avs) or "AV" (av_0)
             "behavior": "moderate",     # preset name | "mixed" | DriverParams | list (one per HV)
             "presets": None,            # name -> DriverParams (default: the paper's Table 3)
-            "mission_behavior": None,   # the mission HV's preset name | DriverParams | None (its own draw)
+            "mission_behavior": "moderate",  # the mission HV's preset | DriverParams | None (its own draw)
             "seed": None,               # run seed used by reset() without a seed
             # time
             "simulation_frequency": 15,  # [Hz]

@@ -26,7 +26,7 @@ def params_of(vehicle) -> DriverParams:
     return getattr(vehicle, "params", None) or AUTOPILOT_PARAMS
 
 
-def idm_of(ego, front) -> float:
+def idm_of(ego, front, params: DriverParams | None = None) -> float:
     """IDM acceleration of ``ego`` with its own parameters behind ``front`` (None: free road).
 
     The gap is bumper to bumper (centre distance along x minus half of each length); the
@@ -38,7 +38,7 @@ def idm_of(ego, front) -> float:
     else:
         gap = front.position[0] - ego.position[0] - (ego.LENGTH + front.LENGTH) / 2.0
         approach = ego.speed - front.speed
-    return float(idm_acceleration(params_of(ego), ego.speed, gap, approach))
+    return float(idm_acceleration(params or params_of(ego), ego.speed, gap, approach))
 
 
 class LaneMixin:
@@ -77,13 +77,14 @@ class LaneMixin:
 
     def route_accepts(self, lane_index) -> bool:
         """Route rule of the mission vehicle: toward the goal only, when both safety criteria hold
-        (new follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe``), no incentive term."""
+        (new follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe``, both predicted with the
+        mission driver's own parameters), no incentive term."""
         direction = self.goal_direction()
         if direction == 0 or np.sign(self.road.network.lane_number(lane_index) - self.lane_number) != direction:
             return False
         new_front, new_rear = self.road.neighbour_vehicles(self, lane_index)
-        b_safe = params_of(self).safe_braking
-        return idm_of(new_rear, self) > -b_safe and idm_of(self, new_front) > -b_safe
+        p = params_of(self)
+        return idm_of(new_rear, self, p) > -p.safe_braking and idm_of(self, new_front) > -p.safe_braking
 
     def mission_lane_change(self) -> bool:
         """Try the route rule toward the goal; True when it applies (the goal is not reached yet)."""
@@ -178,14 +179,18 @@ class DriverVehicle(LaneMixin, IDMVehicle):
                 self.target_lane_index = lane_index
 
     def mobil(self, lane_index) -> bool:
-        """MOBIL (``traffic.drivers.mobil_accepts``); each vehicle predicted with its own params."""
+        """MOBIL (``traffic.drivers.mobil_accepts``). The followers' accelerations are predicted with
+        this driver's own parameters, as highway-env's ``IDMVehicle.mobil`` does: a driver judges a
+        gap by its own standards, not by the follower's (unknown to it). An aggressive driver thus
+        expects the others to accept the short gaps it would accept itself."""
         new_front, new_rear = self.road.neighbour_vehicles(self, lane_index)
         old_front, old_rear = self.road.neighbour_vehicles(self)
+        p = self.params
         return bool(mobil_accepts(
-            self.params,
+            p,
             a_ego=idm_of(self, old_front), a_ego_new=idm_of(self, new_front),
-            a_new_follower=idm_of(new_rear, new_front), a_new_follower_new=idm_of(new_rear, self),
-            a_old_follower=idm_of(old_rear, self), a_old_follower_new=idm_of(old_rear, old_front)))
+            a_new_follower=idm_of(new_rear, new_front, p), a_new_follower_new=idm_of(new_rear, self, p),
+            a_old_follower=idm_of(old_rear, self, p), a_old_follower_new=idm_of(old_rear, old_front, p)))
 
 
 class ScenarioAV(LaneMixin, MDPVehicle):

@@ -40,19 +40,26 @@ Semantics both backends implement (the highway backend, ``traffic.envs``, is the
 - HV lateral (MOBIL): every ``LANE_CHANGE_DELAY = 1 s`` of the vehicle's own timer (started at
   ``(x + y) pi mod 1``, as highway-env), when not already changing lane and moving (> 1 m/s), each
   side lane in the order left then right (a later accepted lane overrides an earlier one, as
-  highway-env) is tried with ``traffic.drivers.mobil_accepts``; every acceleration in it is the
-  IDM acceleration of that vehicle with its own parameters (AVs: the moderate preset), and a
-  missing follower contributes 0. A change in progress is aborted when another vehicle changing
+  highway-env) is tried with ``traffic.drivers.mobil_accepts``. CHANGED (was: each vehicle with
+  its own parameters): every acceleration in it is predicted with the DECIDING driver's
+  parameters, the ego's own for ``a_ego`` and the followers' ``a_n, a'_n, a_o, a'_o`` alike, as
+  highway-env's ``IDMVehicle.mobil`` does (``self.acceleration(ego_vehicle=follower, ...)``): a
+  driver judges gaps by its own standards, it does not know the follower's. A missing follower
+  contributes 0. A change in progress is aborted when another vehicle changing
   into the same target lane is ahead with ``0 < centre distance < d* + length``.
   Non-mission HVs never consider the auxiliary lane. Approach rate = speed difference.
-- Mission vehicle (an HV): its DriverParams are its entry of ``resolve_behavior`` (it drives like
-  the traffic it is drawn from), unless the option ``mission_behavior`` (a preset name or a
-  DriverParams; default None) replaces that entry after the draw (the draw itself is unchanged).
+- Mission vehicle (an HV). CHANGED: the option ``mission_behavior`` (a preset name, a
+  DriverParams, or None) defaults to ``"moderate"``: after ``resolve_behavior`` (the draw itself is
+  unchanged, so the generator is consumed identically) the mission HV's entry is replaced by the
+  moderate preset (of ``presets`` when given), so the traffic's behaviour is what varies between
+  domains; ``mission_behavior=None`` keeps its own draw (it then drives like its traffic, and a
+  conservative mission driver, needing gaps of > 100 m, almost never merges).
   Longitudinally an IDM driver with its DriverParams; laterally it
   follows its route: while not on its goal lane (merge: the rightmost main lane, reached from the
   ramp; exit: rightmost main lane, then the auxiliary lane within ``aux_start..aux_end``) it
   considers only the side lane toward the goal and changes when both safety criteria hold:
-  new follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe`` (no incentive term), also when
+  new follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe`` (no incentive term; both with
+  the mission driver's parameters, as for MOBIL), also when
   stopped (a merging vehicle halted at the lane end takes a gap once one opens); it never moves
   away from the goal (after merging it never re-enters the auxiliary lane; on the exit lane it
   stays). Once the merge succeeded it drives as a normal HV.
