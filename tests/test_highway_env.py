@@ -213,3 +213,24 @@ def test_render_gif(tmp_path):
     assert len(frames) >= 4 and frames[0].ndim == 3
     assert np.asarray(frames[0]).std() > 0  # something was drawn
     env.close()
+
+
+def test_mobil_judges_the_follower_with_the_drivers_own_parameters():
+    """An aggressive driver behind a slow leader cuts in 10 m ahead of a conservative follower:
+    by its own standards the follower brakes ~9 m/s^2 (< b_safe = 12, accepted), although the
+    conservative follower itself would brake far harder (highway-env's convention)."""
+    from traffic.drivers import idm_acceleration
+    from traffic.highway_road import build_road
+    from traffic.highway_vehicles import DriverVehicle
+
+    p = paper()
+    road = build_road(default_layout("exit"))
+    ego = DriverVehicle(road, [200.0, 4.0], p["aggressive"], speed=25.0)
+    leader = DriverVehicle(road, [215.0, 4.0], p["moderate"], speed=15.0)
+    follower = DriverVehicle(road, [185.0, 0.0], p["conservative"], speed=25.0)
+    road.vehicles.extend([ego, leader, follower])
+    assert road.neighbour_vehicles(ego, ("a", "b", 0)) == (None, follower)
+    assert ego.mobil(("a", "b", 0))
+    gap = 200.0 - 185.0 - 5.0
+    assert float(idm_acceleration(p["aggressive"], 25.0, gap, 0.0)) > -12.0
+    assert float(idm_acceleration(p["conservative"], 25.0, gap, 0.0)) < -12.0
