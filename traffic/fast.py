@@ -61,7 +61,7 @@ SIM_DEFAULTS: dict[str, Any] = {
     "policy_frequency": 1,
     "duration": 20.0,
     "mission": "HV",
-    "mission_behavior": None,         # the mission HV's preset name | DriverParams | None (its own draw)
+    "mission_behavior": "moderate",   # the mission HV's preset name | DriverParams | None (its own draw)
     "end_on_mission_success": False,
 }
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
@@ -281,16 +281,19 @@ class FastSimulator:
         centre, the auxiliary lane only within 5 m of its extent (else the rightmost main lane)."""
         L = self.layout
         n = K._clip(np.round(np.asarray(y) / L.lane_width), 0, L.lanes).astype(np.int64)
-        lo, hi = self.aux_range
-        off_aux = (n == L.lanes) & ~((x >= lo - 5.0) & (x <= hi + 5.0))
-        return np.where(off_aux, L.lanes - 1, n)
+        aux = n == L.lanes
+        if aux.any():
+            lo, hi = self.aux_range
+            n = np.where(aux & ~((x >= lo - 5.0) & (x <= hi + 5.0)), L.lanes - 1, n)
+        return n
 
     def _membership(self):
         """(B, L, Nt) whether each object counts as on each lane for neighbour search:
         ``|y - lane y| <= w/2 + 1 m`` (highway-env's ``on_lane`` margin), present objects only.
-        None with the numba kernels, which test membership as they search."""
+        With the numba kernels: the x order of each slot's objects instead (``sort_by_x``),
+        membership being tested as they search."""
         if self.kernels == "numba":
-            return None
+            return fast_numba.sort_by_x(self.x)
         half = self.layout.lane_width / 2.0 + ON_LANE_MARGIN
         on = np.abs(self.y[:, None, :] - self.lane_y[None, :, None]) <= half
         on &= self.present[:, None, :]
@@ -300,10 +303,11 @@ class FastSimulator:
         """Leader (nearest with x >= x_i) and follower (nearest with x < x_i) of vehicle ``i`` of
         slot ``b`` on lane ``q`` (flat index arrays of one length): columns, -1 for none."""
         if self.kernels == "numba":
+            order, rank = on  # see _membership
             return fast_numba.neighbours(self.x, self.y, self.present, self.lane_y,
                                          self.layout.lane_width / 2.0 + ON_LANE_MARGIN,
                                          np.asarray(b, dtype=np.int64), np.asarray(i, dtype=np.int64),
-                                         np.asarray(q, dtype=np.int64))
+                                         np.asarray(q, dtype=np.int64), order, rank)
         mask = on[b, q]                                   # (M, Nt)
         ds = self.x[b] - self.x[b, i][:, None]
         mask = mask & (self._cols[None, :] != i[:, None])
@@ -334,10 +338,19 @@ class FastSimulator:
         flat = self.params.reshape(len(FIELD_RANGES), -1)
         return DriverParamArrays(*np.take(flat, np.asarray(b) * self.n_total + np.asarray(i), axis=1))
 
-    def _idm(self, b, ego, front):
-        """IDM acceleration of ``ego`` with its own parameters toward ``front`` (-1: free road),
-        as ``highway_vehicles.idm_of``: bumper-to-bumper gap (centre distance minus half of each
-        length), approach rate = speed difference. No ego (-1) gives 0."""
+    def _idm(self, b, ego, front, judge=None):
+        """IDM acceleration of ``ego`` toward ``front`` (-1: free road) with the parameters of
+        ``judge`` (default: the ego's own), as ``highway_vehicles.idm_of``: bumper-to-bumper gap
+        (centre distance minus half of each length), approach rate = speed difference. No ego
+        (-1) gives 0."""
+        if self.kernels == "numba":
+            ego = np.asarray(ego, dtype=np.int64)
+            judge = np.maximum(ego, 0) if judge is None else np.asarray(judge, dtype=np.int64)
+            v_e, gap, approach, rows, valid = fast_numba.idm_inputs(
+                self.x, self.speed, self.length, self.params, np.asarray(b, dtype=np.int64),
+                ego, np.asarray(front, dtype=np.int64), judge)
+            acc = drivers.idm_acceleration(DriverParamArrays(*rows), v_e, gap, approach)
+            return np.where(valid, acc, 0.0)
         valid = ego >= 0
         e = np.where(valid, ego, 0)
         has = front >= 0
@@ -345,7 +358,7 @@ class FastSimulator:
         v_e = self.speed[b, e]
         gap = np.where(has, self.x[b, fr] - self.x[b, e] - 0.5 * (self.length[e] + self.length[fr]), np.inf)
         approach = np.where(has, v_e - self.speed[b, fr], 0.0)
-        acc = drivers.idm_acceleration(self._param_rows(b, e), v_e, gap, approach)
+        acc = drivers.idm_acceleration(self._param_rows(b, e if judge is None else judge), v_e, gap, approach)
         return np.where(valid, acc, 0.0)
 
     # -- stepping -----------------------------------------------------------------------------
@@ -505,7 +518,7 @@ class FastSimulator:
 
         Every ``LANE_CHANGE_DELAY`` of its timer a vehicle keeping its lane tries each side lane,
         left then right (a later acceptance overrides): MOBIL (``traffic.drivers.mobil_accepts``,
-        each acceleration the IDM of that vehicle with its own parameters, a missing follower
+        every acceleration predicted with the deciding driver's parameters, a missing follower
         contributing 0), or for the mission vehicle off its goal lane the route rule (new
         follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe``, also when stopped)."""
         N = self.n_vehicles
@@ -559,10 +572,12 @@ class FastSimulator:
         new_pre, new_fol = self._neighbours(on, b, i, cand)
         old_pre, old_fol = front_cur[b, i], rear_cur[b, i]
         m = len(b)
-        # a'_ego, a_n, a'_n, a_o, a'_o in one IDM call: (ego, leader) pairs stacked.
+        # a'_ego, a_n, a'_n, a_o, a'_o in one IDM call: (ego, leader) pairs stacked, every one
+        # predicted with the deciding driver's parameters (highway-env's IDMVehicle.mobil: a
+        # driver judges the followers by its own standards).
         egos = np.concatenate([i, new_fol, new_fol, old_fol, old_fol])
         leaders = np.concatenate([new_pre, new_pre, i, i, old_pre])
-        a = self._idm(np.concatenate([b] * 5), egos, leaders)
+        a = self._idm(np.concatenate([b] * 5), egos, leaders, judge=np.concatenate([i] * 5))
         a_ego_new, a_n, a_n_new, a_o, a_o_new = a[:m], a[m:2 * m], a[2 * m:3 * m], a[3 * m:4 * m], a[4 * m:]
         a_ego = acc_cur[b, i]
         accept = np.asarray(drivers.mobil_accepts(self._param_rows(b, i), a_ego, a_ego_new, a_n, a_n_new,
@@ -684,10 +699,13 @@ class FastSimulator:
         else success when merge: on a main lane past the merge section / exit: on the off-ramp."""
         L, N = self.layout, self.n_vehicles
         x = self.x[:, :N]
-        on_ramp = (L.scenario == "exit") & (self.lane[:, :N] == L.aux_lane) & (x > L.aux_end)
-        self.present[:, :N] &= ~(x > np.where(on_ramp, L.ramp_end, L.length))
+        if x.max() > min(L.length, L.ramp_end if L.scenario == "exit" else L.length):
+            on_ramp = (L.scenario == "exit") & (self.lane[:, :N] == L.aux_lane) & (x > L.aux_end)
+            self.present[:, :N] &= ~(x > np.where(on_ramp, L.ramp_end, L.length))
         m = self.mission_index
         running = ~self.mission_done & ~self.mission_failed
+        if not running.any():
+            return
         failed = running & self.crashed[:, m]
         on_aux = self.lane[:, m] == L.aux_lane
         reached = (self.x[:, m] > L.aux_end) & (on_aux if L.scenario == "exit" else ~on_aux)

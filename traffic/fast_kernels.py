@@ -75,11 +75,13 @@ def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt):
     psi += v sin(beta) / (L/2) dt;  v += a dt.  A crashed vehicle steers 0 and brakes with a = -v;
     speeds beyond +-MAX_SPEED are pulled back (``clip_actions``).
     """
-    steering = np.where(crashed, 0.0, steering)
-    acceleration = np.where(crashed, -1.0 * speed, acceleration)
-    acceleration = np.where(speed > MAX_SPEED, np.minimum(acceleration, MAX_SPEED - speed),
-                            np.where(speed < MIN_SPEED, np.maximum(acceleration, MIN_SPEED - speed),
-                                     acceleration))
+    if crashed.any():
+        steering = np.where(crashed, 0.0, steering)
+        acceleration = np.where(crashed, -1.0 * speed, acceleration)
+    if (np.abs(speed) > MAX_SPEED).any():  # MIN_SPEED = -MAX_SPEED
+        acceleration = np.where(speed > MAX_SPEED, np.minimum(acceleration, MAX_SPEED - speed),
+                                np.where(speed < MIN_SPEED, np.maximum(acceleration, MIN_SPEED - speed),
+                                         acceleration))
     beta = np.arctan(0.5 * np.tan(steering))
     x += speed * np.cos(heading + beta) * dt
     y += speed * np.sin(heading + beta) * dt

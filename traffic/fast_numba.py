@@ -23,10 +23,34 @@ def _njit(fn):
 
 
 @_njit
-def neighbours(x, y, present, lane_y, half, b, i, q):
+def sort_by_x(x):
+    """(order, rank) of each slot's objects sorted by x (stable: ties by column), by insertion
+    sort (rows are short and nearly sorted from one sub-step to the next)."""
+    nb, nt = x.shape
+    order = np.empty((nb, nt), dtype=np.int64)
+    rank = np.empty((nb, nt), dtype=np.int64)
+    for b in range(nb):
+        for j in range(nt):
+            order[b, j] = j
+        for j in range(1, nt):
+            c = order[b, j]
+            xc = x[b, c]
+            p = j - 1
+            while p >= 0 and x[b, order[b, p]] > xc:
+                order[b, p + 1] = order[b, p]
+                p -= 1
+            order[b, p + 1] = c
+        for j in range(nt):
+            rank[b, order[b, j]] = j
+    return order, rank
+
+
+@_njit
+def neighbours(x, y, present, lane_y, half, b, i, q, order, rank):
     """Leader (nearest with x >= x_i) and follower (nearest with x < x_i) of vehicle ``i`` of slot
     ``b`` among the present objects within ``half`` of lane ``q``'s centre line; -1 for none.
-    Ties go to the lower column, as numpy's argmin / argmax."""
+    Ties go to the lower column, as numpy's argmin / argmax in the numpy path. Walks outward from
+    the vehicle's place in the x order (``sort_by_x``), so a query costs a few steps."""
     m = b.shape[0]
     nt = x.shape[1]
     front = np.full(m, -1, dtype=np.int64)
@@ -35,19 +59,36 @@ def neighbours(x, y, present, lane_y, half, b, i, q):
         bk, ik = b[k], i[k]
         yl = lane_y[q[k]]
         xi = x[bk, ik]
-        best_f = np.inf
-        best_r = -np.inf
-        for j in range(nt):
-            if j == ik or not present[bk, j] or not abs(y[bk, j] - yl) <= half:
-                continue
-            ds = x[bk, j] - xi
-            if ds >= 0.0:
-                if ds < best_f:
-                    best_f = ds
+        r = rank[bk, ik]
+        # Members at the same x placed before i (lower columns) are leaders at distance 0.
+        p = r - 1
+        while p >= 0 and x[bk, order[bk, p]] == xi:
+            j = order[bk, p]
+            if present[bk, j] and abs(y[bk, j] - yl) <= half:
+                front[k] = j
+            p -= 1
+        below = p  # first position with x < xi
+        if front[k] < 0:
+            for p in range(r + 1, nt):
+                j = order[bk, p]
+                if present[bk, j] and abs(y[bk, j] - yl) <= half:
                     front[k] = j
-            elif ds > best_r:
-                best_r = ds
+                    break
+        p = below
+        while p >= 0:
+            j = order[bk, p]
+            if present[bk, j] and abs(y[bk, j] - yl) <= half:
                 rear[k] = j
+                # Equal x further down have lower columns: take the lowest.
+                v = x[bk, j]
+                p -= 1
+                while p >= 0 and x[bk, order[bk, p]] == v:
+                    j2 = order[bk, p]
+                    if present[bk, j2] and abs(y[bk, j2] - yl) <= half:
+                        rear[k] = j2
+                    p -= 1
+                break
+            p -= 1
     return front, rear
 
 
@@ -207,3 +248,36 @@ def _pair(b, i, j, x, y, cos_h, sin_h, speed, length, width, dt,
     if inter:
         crashed[b, i] = True
         crashed[b, j] = True
+
+
+@_njit
+def idm_inputs(x, speed, length, params, b, ego, front, judge):
+    """The arguments of ``traffic.drivers.idm_acceleration`` for (ego, leader) pairs, as
+    ``FastSimulator._idm`` builds them: ego speed, bumper-to-bumper gap (inf without a leader),
+    approach rate, the parameters of object ``judge`` (fields x pairs), and whether there is an
+    ego."""
+    m = b.shape[0]
+    nf, _, nt = params.shape
+    v_e = np.empty(m)
+    gap = np.empty(m)
+    approach = np.empty(m)
+    rows = np.empty((nf, m))
+    valid = np.empty(m, dtype=np.bool_)
+    for k in range(m):
+        bk = b[k]
+        e = ego[k]
+        valid[k] = e >= 0
+        if e < 0:
+            e = 0
+        f = front[k]
+        v_e[k] = speed[bk, e]
+        if f >= 0:
+            gap[k] = x[bk, f] - x[bk, e] - 0.5 * (length[e] + length[f])
+            approach[k] = speed[bk, e] - speed[bk, f]
+        else:
+            gap[k] = np.inf
+            approach[k] = 0.0
+        jk = judge[k]
+        for p in range(nf):
+            rows[p, k] = params[p, bk, jk]
+    return v_e, gap, approach, rows, valid
