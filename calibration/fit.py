@@ -32,6 +32,7 @@ A class without any sample takes the samples nearest its anchor's score as candi
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -206,7 +207,7 @@ def finish(config, out_dir: str | Path, figures: bool = True) -> dict[str, Any]:
                                  for n, d in validation.items()},
                   "validation_anchors": validation_anchors,
                   "notes": notes}
-    _presets.save(presets, out / "presets.json", classifier=clf.to_dict(), provenance=provenance)
+    os.chmod(_presets.save(presets, out / "presets.json", classifier=clf.to_dict(), provenance=provenance), 0o644)
 
     table = rows.merge(samples[["sample", "score", "behavior"]], on="sample", how="left")
     _write_parquet_atomic(table, out / "sweep.parquet")

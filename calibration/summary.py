@@ -114,6 +114,7 @@ def write_summary(path: Path, config, samples, clf, presets, validation, provena
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -127,7 +127,7 @@ def prepare_dir(config: SweepConfig, out_dir: str | os.PathLike) -> Path:
         raise ValueError(f"{str(out)!r} is not empty and holds no calibration sweep (no config.json); "
                          "choose a new or empty --out")
     out.mkdir(parents=True, exist_ok=True)
-    _presets.write_json_atomic(doc, cfg_path)
+    os.chmod(_presets.write_json_atomic(doc, cfg_path), 0o644)
     return out
 
 
@@ -139,6 +139,7 @@ def _write_parquet_atomic(df, path: Path) -> Path:
     os.close(fd)
     try:
         df.to_parquet(tmp, index=False)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; results are meant to be shared
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -94,3 +94,12 @@ def test_toml_and_flags(tmp_path):
     (tmp_path / "bad.toml").write_text("[ranges\n")
     with pytest.raises(ValueError, match="not valid TOML"):
         ParameterSpace.from_toml(tmp_path / "bad.toml")
+
+
+def test_shipped_defaults_toml_is_the_default_space():
+    from pathlib import Path
+
+    import calibration.space
+
+    path = Path(calibration.space.__file__).parent / "defaults.toml"
+    assert ParameterSpace.from_toml(path) == ParameterSpace.default()

@@ -1,7 +1,5 @@
 """calibration.sweep: a tiny sweep end to end, resume after an interruption, worker-count
 independence, refusal of a foreign directory, and (slow) the Ray executor."""
-import json
-
 import pandas as pd
 import pytest
 
@@ -84,11 +82,17 @@ def test_interruption_keeps_finished_chunks_and_resume_matches(finished, tmp_pat
     pd.testing.assert_frame_equal(reference, pd.read_parquet(tmp_path / "sweep.parquet"))
 
 
+def _rows(path):
+    return read_rows(path).drop(columns=["score", "behavior"], errors="ignore")
+
+
 def test_results_do_not_depend_on_worker_count(finished, tmp_path):
+    # Two worker processes and another chunking give the same rows; the fit is a function of
+    # the rows (test_rerun_resumes_without_simulating), so the same presets follow.
     ref_dir, _ = finished
-    run_sweep(config(), tmp_path, workers=2, chunk=1, progress=False)
-    pd.testing.assert_frame_equal(pd.read_parquet(ref_dir / "sweep.parquet"), pd.read_parquet(tmp_path / "sweep.parquet"))
-    assert json.loads((ref_dir / "presets.json").read_text()) == json.loads((tmp_path / "presets.json").read_text())
+    result = run_sweep(config(), tmp_path, workers=2, chunk=4, progress=False, finish=False)
+    assert result["simulated"] == 9
+    pd.testing.assert_frame_equal(_rows(ref_dir), _rows(tmp_path))
 
 
 def test_a_directory_of_another_sweep_is_refused(finished, tmp_path):
@@ -106,7 +110,7 @@ def test_ray_executor_matches_local(finished, tmp_path):
     ref_dir, _ = finished
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        run_sweep(config(), tmp_path, workers=2, executor="ray", chunk=2, progress=False)
+        run_sweep(config(), tmp_path, workers=2, executor="ray", chunk=2, progress=False, finish=False)
     finally:
         ray.shutdown()
-    pd.testing.assert_frame_equal(pd.read_parquet(ref_dir / "sweep.parquet"), pd.read_parquet(tmp_path / "sweep.parquet"))
+    pd.testing.assert_frame_equal(_rows(ref_dir), _rows(tmp_path))
