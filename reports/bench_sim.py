@@ -6,8 +6,9 @@ Kinematics observation), the highway backend (``traffic.make_simulator(..., back
 merge, 4 AVs + 18 HVs), and the fast backend at B = 1, 64 and 256, with the peak memory of the
 B = 256 simulator (numpy allocations traced from construction through stepping). All AVs take
 the IDLE meta-action each policy step (1 Hz); episodes that end are restarted (resets count).
-Each figure is the best of ``ROUNDS`` rounds, the rounds of all simulators interleaved, so that
-load from other processes on a shared machine disturbs the ratios as little as possible.
+Rates are per CPU-second of this process (``time.process_time``: every simulator here runs on
+one core), so other processes on a shared machine do not change them; each figure is the best of
+``ROUNDS`` rounds, the rounds of all simulators interleaved.
 """
 from __future__ import annotations
 
@@ -43,12 +44,12 @@ class StockTimer:
 
     def __call__(self, steps: int) -> float:
         idle = (1,) * N_AVS
-        start = time.perf_counter()
+        start = time.process_time()
         for _ in range(steps):
             _, _, terminated, truncated, _ = self.env.step(idle)
             if terminated or truncated:
                 self.env.reset()
-        return steps * (SIM_HZ // POLICY_HZ) * (N_AVS + N_HVS) / (time.perf_counter() - start)
+        return steps * (SIM_HZ // POLICY_HZ) * (N_AVS + N_HVS) / (time.process_time() - start)
 
 
 class SimulatorTimer:
@@ -65,10 +66,10 @@ class SimulatorTimer:
         self.sim.step(self.idle)  # warm-up (first-call costs, compiled kernels)
 
     def __call__(self, steps: int) -> float:
-        start = time.perf_counter()
+        start = time.process_time()
         for _ in range(steps):
             self.sim.step(self.idle)
-        elapsed = time.perf_counter() - start
+        elapsed = time.process_time() - start
         return steps * self.num_envs * (SIM_HZ // POLICY_HZ) * (N_AVS + N_HVS) / elapsed
 
 
@@ -119,7 +120,7 @@ def run(args) -> int:
         return 0
     hb = r["highway_backend"]
     print(f"simulators, {N_AVS} AVs + {N_HVS} HVs ({SCENARIO}, {BEHAVIOR}), {SIM_HZ} Hz simulation, "
-          f"{POLICY_HZ} Hz policy, one process, vehicle-steps per second (same run)")
+          f"{POLICY_HZ} Hz policy, one process, vehicle-steps per CPU-second (same run, best of {r['rounds']})")
     rows = [("stock highway-env highway-v0", r["stock_highway_v0"]), ("highway backend (B = 1)", hb),
             ("fast backend, B = 1", r["fast_b1"]), ("fast backend, B = 64", r["fast_b64"]),
             ("fast backend, B = 256", r["fast_b256"])]

@@ -262,19 +262,3 @@ def test_kernel_choice_from_the_environment(monkeypatch):
     with pytest.raises(ValueError, match="SOCIALDRIVE_FAST_KERNELS"):
         FastSimulator("merge", "moderate", n_avs=0, n_hvs=2)
 
-
-def test_lateral_subset_path_is_exact(monkeypatch):
-    """Large batches skip the lateral mechanics of vehicles on their centre line; same bits."""
-    def run(subset_from):
-        monkeypatch.setattr(FastSimulator, "SUBSET_FROM", subset_from)
-        sim = FastSimulator("merge", "aggressive", num_envs=16, seed=3, duration=6)
-        sim.reset()
-        rng = np.random.default_rng(0)
-        frames = []
-        for _ in range(6):
-            state, _ = sim.step(rng.integers(0, 5, size=(16, 4)))
-            frames.append((state.x.copy(), state.y.copy(), state.heading.copy()))
-        return frames
-    for a, b in zip(run(1), run(10 ** 9)):
-        for u, v in zip(a, b):
-            np.testing.assert_array_equal(u, v)

@@ -496,7 +496,7 @@ class FastSimulator:
         acc_target[cb, ci] = acc_all[BN:]
         self._lane_change_policy(on, alive, front_cur, rear_cur, acc_cur, acc_target, autopilot)
         target = self.target[:, :N]
-        steering = self._steering_control(self.lane_y[target])
+        steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N], self.lane_y[target])
         # Longitudinal: IDM toward the current lane's leader, and the target lane's while changing.
         acc = np.where(target != lane, np.minimum(acc_cur, acc_target), acc_cur)
         acc = K._clip(acc, -self.acc_max, self.acc_max)
@@ -505,42 +505,6 @@ class FastSimulator:
             acc[:, av] = K.speed_control(self.speed[:, :N][:, av], self.target_speed[:, :N][:, av])
         self._steering = steering
         self._acceleration = acc
-
-    #: Above this many vehicle slots, the lateral mechanics run only on the vehicles that move
-    #: laterally (a subset costs a few extra operations, worth it for large batches only).
-    SUBSET_FROM = 256
-
-    def _steering_control(self, lane_y):
-        """``ControlledVehicle.steering_control`` toward the target lanes' centres. A vehicle on
-        the centre line with heading 0 gets exactly 0 from the formula; large batches skip it."""
-        N = self.n_vehicles
-        y, heading, speed = self.y[:, :N], self.heading[:, :N], self.speed[:, :N]
-        if y.size < self.SUBSET_FROM:
-            return K.steering_control(y, heading, speed, lane_y)
-        active = (y != lane_y) | (heading != 0.0)
-        steering = np.zeros_like(y)
-        if active.any():
-            steering[active] = K.steering_control(y[active], heading[active], speed[active], lane_y[active])
-        return steering
-
-    def _bicycle_step(self, x, y, h, v) -> None:
-        """``Vehicle.step`` on (B, N) views, in place. With steering 0 and heading 0 the bicycle
-        model reduces exactly to x += v dt (cos 0 = 1, sin 0 = 0); large batches use that."""
-        steering, acc, crashed = self._steering, self._acceleration, self.crashed[:, :self.n_vehicles]
-        if x.size < self.SUBSET_FROM:
-            K.bicycle_step(x, y, h, v, steering, acc, crashed, self.sim_dt)
-            return
-        active = (steering != 0.0) | (h != 0.0) | crashed | (np.abs(v) > K.MAX_SPEED)
-        if active.all():
-            K.bicycle_step(x, y, h, v, steering, acc, crashed, self.sim_dt)
-            return
-        rest = ~active
-        x[rest] += v[rest] * self.sim_dt
-        v[rest] += acc[rest] * self.sim_dt
-        if active.any():
-            xa, ya, ha, va = x[active], y[active], h[active], v[active]
-            K.bicycle_step(xa, ya, ha, va, steering[active], acc[active], crashed[active], self.sim_dt)
-            x[active], y[active], h[active], v[active] = xa, ya, ha, va
 
     def _goal_direction(self, lane):
         """+1 / -1: the side the mission vehicle must move to; 0 on its goal lane."""
@@ -662,7 +626,7 @@ class FastSimulator:
         # Integrate in place when every vehicle is on the road (the usual case), else on copies.
         x, y, h, v = views if everyone else tuple(a.copy() for a in views)
         self.timer[:, :N] += self.sim_dt
-        self._bicycle_step(x, y, h, v)
+        K.bicycle_step(x, y, h, v, self._steering, self._acceleration, self.crashed[:, :N], self.sim_dt)
         # Pending impacts (from the previous collision check) move the vehicle and crash it.
         imp = self.impact[:, :N]
         if imp.any():
