@@ -1,23 +1,35 @@
-"""The fast backend: B episodes of a scenario stepped at once as numpy arrays of shape (B, N).
+"""The fast backend: B episodes of a scenario stepped at once as arrays of shape (B, N).
 
-``FastSimulator`` implements the ``traffic.state.BatchedSimulator`` interface with the semantics
-of the highway backend (``traffic.envs``, highway-env 1.12.1), written out in the
-``traffic.scenarios`` docstring. Per simulation step (``1 / simulation_frequency`` s), in
-highway-env's order:
+``FastSimulator`` implements the ``traffic.state.BatchedSimulator`` interface (``reset(seed)``,
+``step(actions)`` -> ``(TrafficState, StepInfo)``, auto-reset of ended slots with the next episode
+index, final ``traffic.metrics.episode_metrics`` in ``StepInfo.episode_metrics``) with the
+semantics of the highway backend (``traffic.envs`` on highway-env 1.12.1) written out in the
+``traffic.scenarios`` docstring. Episode k of seed S starts from ``initial_conditions`` and
+``resolve_behavior`` drawn from ``episode_rng(S, k)`` in the highway backend's order, so a seed
+means the same start on both backends, and an episode's outcome depends neither on B nor on its
+slot. Per simulation step (``1 / simulation_frequency`` s), in highway-env's order:
 
 1. AV meta-actions (first sub-step of a policy step only): ``MDPVehicle.act``.
 2. Decisions of every vehicle (``Road.act``): HV lane-change policy (abort rule; MOBIL through
    ``traffic.drivers.mobil_accepts`` every ``LANE_CHANGE_DELAY`` of the vehicle's timer; the
    mission vehicle's route), steering toward the target lane, IDM acceleration
    (``traffic.drivers.idm_acceleration``) toward the leader of the current lane and, while
-   changing lane, of the target lane.
+   changing lane, of the target lane; AVs with actions track their target speed.
 3. Kinematics (``Vehicle.step``: bicycle model, explicit Euler), pending impacts, lanes.
-4. Collisions: separating-axis test of every pair of rectangles (``Road.step``).
+4. Collisions: separating-axis test of every pair of rectangles (``Road.step``), vehicles
+   leaving the road, the mission's resolution.
 
-Neighbours are found for all vehicles at once from the (B, N, N) matrix of longitudinal
-distances masked by lane membership; a vehicle mid-way through a lane change counts in both
-lanes, as highway-env's ``on_lane`` margin makes it. The only Python loops are over sub-steps,
-over the four separating axes, and over slots when episodes start.
+Decisions are vectorised over every (slot, vehicle) at once: one neighbour query for all
+current lanes (a vehicle half-way through a lane change counts in both lanes, as highway-env's
+``on_lane`` margin makes it), one batch of IDM evaluations, one for the lane-change candidates.
+No Python loop runs over vehicles. Neighbour search and the collision pass have a numpy
+reference implementation and compiled numba forms (``traffic.fast_numba``, used when numba is
+installed; ``SOCIALDRIVE_FAST_KERNELS=numpy`` forces numpy) that compute the same bits.
+
+Agreement: with the same seed and actions the two backends produce the same trajectories step
+by step (positions to ~1e-15 m). The last bits differ only where ``traffic.drivers`` squares a
+numpy scalar (``x ** 2`` goes through ``pow``) on the highway side but an array (``x * x``) here;
+that rounding difference can, rarely, flip a discrete decision many seconds later.
 
 >>> sim = FastSimulator("merge", "moderate", num_envs=2, n_avs=1, n_hvs=4, seed=0, duration=2)
 >>> state = sim.reset()

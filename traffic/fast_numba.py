@@ -226,8 +226,49 @@ def collide(x, y, cos_h, sin_h, speed, present, length, width, diagonal, n_vehic
 
 
 @_njit
+def _separated(xa, ya, ca, sa, la, wa, dxa, dya, xb, yb, cb, sb, lb, wb, dxb, dyb):
+    """True when plain arithmetic shows, with a margin far above rounding, that the rectangles
+    neither intersect nor will within the step (``fast_kernels._sat_centres``): the exact test
+    would say the same, so it can be skipped."""
+    hla, hwa, hlb, hwb = 0.5 * la, 0.5 * wa, 0.5 * lb, 0.5 * wb
+    px, py = xa - xb, ya - yb
+    dvx, dvy = dxa - dxb, dya - dyb
+    inter = True
+    will = True
+    margin = np.inf
+    for k in range(4):
+        if k == 0:
+            nx, ny = ca, sa
+        elif k == 1:
+            nx, ny = -sa, ca
+        elif k == 2:
+            nx, ny = cb, sb
+        else:
+            nx, ny = -sb, cb
+        ra = hla * abs(ca * nx + sa * ny) + hwa * abs(ca * ny - sa * nx)
+        rb = hlb * abs(cb * nx + sb * ny) + hwb * abs(cb * ny - sb * nx)
+        pa = px * nx + py * ny
+        gap = abs(pa) - ra - rb
+        if gap > 0:
+            inter = False
+        vp = dvx * nx + dvy * ny
+        min_a = pa - ra + min(vp, 0.0)
+        max_a = pa + ra + max(vp, 0.0)
+        dist = -rb - max_a if min_a < -rb else min_a - rb
+        if dist > 0:
+            will = False
+        margin = min(margin, min(abs(gap), abs(dist)))
+    return not inter and not will and margin >= 1e-9
+
+
+@_njit
 def _pair(b, i, j, x, y, cos_h, sin_h, speed, length, width, dt,
           crashed, impact, impact_x, impact_y, ax, ay, bx, by, obstacle):
+    dxa, dya = speed[b, i] * cos_h[b, i] * dt, speed[b, i] * sin_h[b, i] * dt
+    dxb, dyb = speed[b, j] * cos_h[b, j] * dt, speed[b, j] * sin_h[b, j] * dt
+    if _separated(x[b, i], y[b, i], cos_h[b, i], sin_h[b, i], length[i], width[i], dxa, dya,
+                  x[b, j], y[b, j], cos_h[b, j], sin_h[b, j], length[j], width[j], dxb, dyb):
+        return
     inter, will, tx, ty = _sat(x[b, i], y[b, i], cos_h[b, i], sin_h[b, i], length[i], width[i],
                                speed[b, i] * cos_h[b, i] * dt, speed[b, i] * sin_h[b, i] * dt,
                                x[b, j], y[b, j], cos_h[b, j], sin_h[b, j], length[j], width[j],
