@@ -111,7 +111,14 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
     ordered = [results[k] for k in sorted(results)]
     summary = summarize(ordered)
     interventions = np.array([inter_by_ep[k] for k in sorted(results)])
-    summary.update({"checkpoint": str(run), "scenario": cfg.scenario, "behavior": cfg.behavior,
+    kinds: dict[str, int] = {}
+    for m in ordered:  # episodes in which each kind of collision happened (AV-HV, HV-M, ...)
+        for k in set(m.get("collided_kinds") or ()):
+            kinds[k] = kinds.get(k, 0) + 1
+    av_crash = [any("AV" in k for k in (m.get("collided_kinds") or ())) for m in ordered]
+    summary.update({"collided_kinds_episodes": dict(sorted(kinds.items())),
+                    "av_involved_crash_rate": float(np.mean(av_crash)) if ordered else float("nan"),
+                    "checkpoint": str(run), "scenario": cfg.scenario, "behavior": cfg.behavior,
                     "safe_th": policy.safe_th, "backend": env.backend, "seed": seed,
                     "interventions_per_episode": float(interventions.mean())})
     return summary
