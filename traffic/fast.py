@@ -540,6 +540,18 @@ class FastSimulator:
         new_target = old_target.copy()
         keeping = lane == old_target
         hv = alive & ~self.is_av[None, :]
+        if self.kernels == "numba":
+            b, i, sides, flags = fast_numba.lane_change_candidates(
+                lane, old_target, self.x, self.speed, self.timer, alive, self.is_av, self.is_mission,
+                self._may_enter_aux, bool(autopilot and self._mission_av), LANE_CHANGE_DELAY, L.lanes,
+                float(L.aux_start), float(L.aux_end), L.scenario == "merge")
+            if len(b):
+                self._decide(on, b, i, sides, flags, lane, front_cur, rear_cur, acc_cur, acc_target, new_target)
+            changing = hv & ~keeping
+            if changing.any():
+                self._abort(changing, lane, old_target, new_target)
+            self.target[:, :N] = new_target
+            return
         due = keeping & (self.timer[:, :N] > LANE_CHANGE_DELAY)
         deciders = hv
         if autopilot and self._mission_av:

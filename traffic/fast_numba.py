@@ -322,3 +322,69 @@ def idm_inputs(x, speed, length, params, b, ego, front, judge):
         for p in range(nf):
             rows[p, k] = params[p, bk, jk]
     return v_e, gap, approach, rows, valid
+
+
+@_njit
+def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_mission, may_enter_aux,
+                           mission_av_decides, delay, lanes, aux_start, aux_end, merge):
+    """The candidate lane changes of this sub-step, as ``FastSimulator._lane_change_policy``
+    selects them: vehicles keeping their lane whose timer passed ``delay`` (their timer is reset
+    here, in place), each side lane left then right that is a side lane of their road section,
+    by MOBIL (moving HVs; only the exit's mission vehicle may enter the auxiliary lane) or, for
+    the mission vehicle off its goal lane, by its route rule (toward the goal only).
+    Returns (b, i, side, is_route), left candidates of all vehicles before right ones."""
+    nb, n = lane.shape
+    cap = 2 * nb * n
+    cb = np.empty(cap, dtype=np.int64)
+    ci = np.empty(cap, dtype=np.int64)
+    cs = np.empty(cap, dtype=np.int64)
+    cr = np.empty(cap, dtype=np.bool_)
+    db = np.empty(nb * n, dtype=np.int64)
+    di = np.empty(nb * n, dtype=np.int64)
+    nd = 0
+    for b in range(nb):
+        for i in range(n):
+            if not alive[b, i] or lane[b, i] != target[b, i] or not timer[b, i] > delay:
+                continue
+            if is_av[i] and not (mission_av_decides and is_mission[i]):
+                continue
+            timer[b, i] = 0.0
+            db[nd] = b
+            di[nd] = i
+            nd += 1
+    m = 0
+    for side in (-1, 1):
+        for k in range(nd):
+            b, i = db[k], di[k]
+            ln = lane[b, i]
+            xv = x[b, i]
+            direction = 0
+            if is_mission[i]:
+                if merge:
+                    direction = -1 if ln == lanes else 0
+                else:
+                    direction = 1 if ln < lanes else 0
+            cand = ln + side
+            # Side lane of the road section the vehicle is in (FastSimulator._is_side_lane).
+            if ln < lanes:
+                in_bc = xv >= aux_start and xv <= aux_end
+                side_ok = cand >= 0 and (cand < lanes or (cand == lanes and in_bc))
+            else:
+                aux_in_bc = xv >= aux_start if merge else xv <= aux_end
+                side_ok = aux_in_bc and side == -1
+            if not side_ok:
+                continue
+            if direction != 0:
+                if direction == side:
+                    cb[m], ci[m], cs[m], cr[m] = b, i, side, True
+                    m += 1
+                continue
+            if is_av[i] or not abs(speed[b, i]) >= 1.0:
+                continue
+            if not merge and is_mission[i] and ln == lanes:
+                continue  # the exit's mission vehicle stays on the exit lane
+            if cand == lanes and not may_enter_aux[i]:
+                continue
+            cb[m], ci[m], cs[m], cr[m] = b, i, side, False
+            m += 1
+    return cb[:m], ci[:m], cs[:m], cr[:m]
