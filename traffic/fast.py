@@ -661,6 +661,8 @@ class FastSimulator:
         if not everyone:
             for arr, new in zip(views, (x, y, h, v)):
                 arr[...] = np.where(moving, new, arr)
+        if self.kernels == "numba":
+            return  # lanes are updated by fast_numba.after_sub_step (collisions do not read them)
         lanes = self._lane_number(self.x[:, :N], self.y[:, :N])
         self.lane[:, :N] = lanes if everyone else np.where(moving, lanes, self.lane[:, :N])
 
@@ -722,6 +724,13 @@ class FastSimulator:
         ``x > ramp_end``); then the mission resolves, once: failed at the mission vehicle's crash,
         else success when merge: on a main lane past the merge section / exit: on the off-ramp."""
         L, N = self.layout, self.n_vehicles
+        if self.kernels == "numba":
+            fast_numba.after_sub_step(self.x, self.y, self.lane, self.present, self.crashed, self.mission_done,
+                                      self.mission_failed, self.mission_time, np.broadcast_to(np.asarray(t, dtype=float), self.time.shape),
+                                      N, L.lanes, float(L.lane_width), float(self.aux_range[0]), float(self.aux_range[1]),
+                                      L.scenario == "exit", float(L.aux_end), float(L.length), float(L.ramp_end),
+                                      self.mission_index)
+            return
         x = self.x[:, :N]
         if x.max() > min(L.length, L.ramp_end if L.scenario == "exit" else L.length):
             on_ramp = (L.scenario == "exit") & (self.lane[:, :N] == L.aux_lane) & (x > L.aux_end)

@@ -388,3 +388,35 @@ def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_missi
             cb[m], ci[m], cs[m], cr[m] = b, i, side, False
             m += 1
     return cb[:m], ci[:m], cs[:m], cr[:m]
+
+
+@_njit
+def after_sub_step(x, y, lane, present, crashed, mission_done, mission_failed, mission_time, t,
+                   n_vehicles, lanes, lane_width, aux_lo, aux_hi, exit_scenario, aux_end, length, ramp_end,
+                   mission):
+    """End of a sub-step, as ``FastSimulator._integrate`` (lanes) and ``_after_sub_step`` do it:
+    each present vehicle's lane number (nearest centre, the auxiliary lane only within 5 m of its
+    extent), then vehicles past the end of their road leave, then the mission resolves once."""
+    nb = x.shape[0]
+    for b in range(nb):
+        for i in range(n_vehicles):
+            if not present[b, i]:
+                continue
+            n = round(y[b, i] / lane_width)
+            n = min(max(n, 0), lanes)
+            if n == lanes and not (x[b, i] >= aux_lo - 5.0 and x[b, i] <= aux_hi + 5.0):
+                n = lanes - 1
+            lane[b, i] = n
+        for i in range(n_vehicles):
+            on_ramp = exit_scenario and lane[b, i] == lanes and x[b, i] > aux_end
+            if x[b, i] > (ramp_end if on_ramp else length):
+                present[b, i] = False
+        if mission_done[b] or mission_failed[b]:
+            continue
+        if crashed[b, mission]:
+            mission_failed[b] = True
+            continue
+        on_aux = lane[b, mission] == lanes
+        if x[b, mission] > aux_end and (on_aux if exit_scenario else not on_aux):
+            mission_done[b] = True
+            mission_time[b] = t[b]
