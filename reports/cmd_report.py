@@ -191,7 +191,7 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
         default = default if default.is_absolute() else REPO_ROOT / default
         if default.is_dir():
             reuse_runs = default
-        elif progress:
+        elif progress and run_cells:
             print(f"socialdrive report: no shipped runs at {default}; training what is missing", file=sys.stderr)
     shown_out = str(out)
     out = Path(out).resolve()  # subprocesses run in the repository; figures are embedded by path
