@@ -65,13 +65,14 @@ Semantics both backends implement (the highway backend, ``traffic.envs``, is the
   stays). Once the merge succeeded it drives as a normal HV.
 - AVs: highway-env ``MDPVehicle`` semantics (target speeds 20, 25, 30 m/s; speed control
   ``(v_target - v)/0.6 s``; lateral controller of ``ControlledVehicle``). Without actions they
-  drive the autopilot: IDM with the moderate preset, no lane changes. A non-mission AV's
-  lane-change action into the auxiliary lane is ignored.
+  drive the autopilot: IDM with the moderate preset, no lane changes (a mission AV on autopilot
+  changes lanes with the route rule, moderate parameters). A non-mission AV's lane-change action
+  into the auxiliary lane is ignored. Per-AV reward, termination (crashed or left) and info.
 - Collisions: overlapping vehicle rectangles (highway-env). A crashed vehicle brakes to a stop
   (acceleration = -speed) and stays on the road as an obstacle. A vehicle past the end of its
   road (main: ``x > length``; exit ramp: ``x > ramp_end``) leaves (``present`` False).
 - Episode end: terminated when the mission vehicle crashes or, with AVs, when every AV has
-  crashed (and at mission success if the config ``end_on_mission_success`` is True; default
+  crashed or left (and at mission success if the config ``end_on_mission_success`` is True; default
   False); truncated when ``time >= duration``.
 """
 from __future__ import annotations
