@@ -53,9 +53,9 @@ def sle_scatter(samples, anchors: Mapping[str, tuple[float, float]], calibrated:
         ax.annotate(f"paper {name}", (o, l), textcoords="offset points", xytext=(6, 6), fontsize=8)
     for name, (l, o) in calibrated.items():
         ax.scatter([o], [l], marker="D", s=70, color=COLORS.get(name, "k"), edgecolor="k", zorder=5)
-    ax.set_xlabel(f"SLE_o = |dC_D/dt| [vehicles/s] ({how})")
-    ax.set_ylabel(f"SLE_l = |dC_C/dt| [1/(m s)] ({how})")
-    ax.set_title(title or "SLE of the sweep")
+    ax.set_xlabel("SLE_o = |dC_D/dt| [vehicles/s]")
+    ax.set_ylabel("SLE_l = |dC_C/dt| [1/(m s)]")
+    ax.set_title((title or "SLE of the sweep") + f"\n({how})", fontsize=10)
     ax.text(0.99, 0.01, "stars: paper presets (sweep episodes); diamonds: calibrated presets (fresh episodes)",
             transform=ax.transAxes, ha="right", va="bottom", fontsize=7, color="0.3")
     ax.legend(fontsize=8)

@@ -8,10 +8,10 @@ Representative preset of a class, in two steps:
    along the score, so each anchor is the generator of its class; with the tertile rule, the
    per-feature median of the class's members.
 2. *Selection on fresh episodes*: the candidates and the three paper presets are simulated on
-   episodes the sweep did not use (run seed + 1, ``max(6, seeds)`` episodes); the preset is the
-   nearest candidate whose class there, relative to the paper presets on the same episodes
-   (``relative_class``: the anchor rule with the anchors re-measured), is its own class; if
-   none is, the nearest candidate (recorded in ``notes``).
+   episodes the sweep did not use (run seed + 1, ``max(12, 2 seeds)`` episodes); the preset is
+   the candidate nearest (z space) to its anchor on those same episodes among the candidates
+   whose class there, relative to the paper presets (``relative_class``: the anchor rule with
+   the anchors re-measured), is their own; if none is, the nearest of all (noted in ``notes``).
 
 Then *confirmation* on a third set of episodes (run seed + 2), again beside the paper presets:
 ``validation`` records for each preset its figures, its class by the stored rule
@@ -44,8 +44,9 @@ from traffic.params import DriverParams, FIELD_RANGES
 from . import classifier as _classifier
 from .protocol import Protocol, aggregate, score_trajectory, simulate_many
 
-VALIDATION_SEEDS = 6
-CANDIDATES = 6  # samples per class tried as its representative
+VALIDATION_SEEDS = 12
+CANDIDATES = 8  # samples per class tried as its representative
+SELECTION_SEEDS = 12  # fresh episodes on which the candidates are compared
 AGGREGATE_COLUMNS = ("sle_l", "sle_o", "mean_speed", "lane_changes_per_vehicle_minute", "min_ttc", "crash_rate")
 
 
@@ -106,8 +107,9 @@ def simulate_beside_anchors(params: list[DriverParams], protocol: Protocol, seed
     paper = _presets.paper()
     runs = simulate_many(list(params) + [paper[n] for n in _classifier.CLASSES], protocol, seeds)
     scored = [aggregate([score_trajectory(tr, protocol) for tr in trajs], protocol.aggregate) for trajs in runs]
-    anchor_scores = {n: clf.score(a["sle_l"], a["sle_o"]) for n, a in zip(_classifier.CLASSES, scored[len(params):])}
-    return scored[:len(params)], anchor_scores, runs[:len(params)]
+    anchors = dict(zip(_classifier.CLASSES, scored[len(params):]))
+    anchor_scores = {n: clf.score(a["sle_l"], a["sle_o"]) for n, a in anchors.items()}
+    return scored[:len(params)], anchor_scores, runs[:len(params)], anchors
 
 
 def representative_presets(samples, clf: _classifier.Classifier, protocol: Protocol, seeds: int
@@ -117,19 +119,20 @@ def representative_presets(samples, clf: _classifier.Classifier, protocol: Proto
     cands, notes = candidates(samples, clf, CANDIDATES)
     flat = [(name, i) for name in _classifier.CLASSES for i in cands[name]]
     select = protocol.replace(seed=protocol.seed + 1)
-    scored, anchor_scores, _ = simulate_beside_anchors([_params_of(sweep.loc[i]) for _, i in flat], select, seeds, clf)
+    scored, anchor_scores, _, anchor_aggs = simulate_beside_anchors(
+        [_params_of(sweep.loc[i]) for _, i in flat], select, seeds, clf)
     presets, chosen = {}, {}
     for name in _classifier.CLASSES:
-        tried = [(rank, i, agg) for rank, ((n, i), agg) in enumerate(zip(flat, scored)) if n == name]
-        pick = None
-        for j, (_, i, agg) in enumerate(tried):
-            if relative_class(clf.score(agg["sle_l"], agg["sle_o"]), anchor_scores) == name:
-                pick = (j, i)
-                break
-        if pick is None:
-            pick = (0, tried[0][1])
-            notes.append(f"no {name} candidate stayed {name} on fresh episodes; took the nearest to the class centre")
-        j, i = pick
+        tried = [(i, agg) for (n, i), agg in zip(flat, scored) if n == name]
+        # Nearest, on the fresh episodes, to the anchor on the same episodes (z space), among the
+        # candidates that are in their class there; the nearest of all if none is.
+        target = clf.z(anchor_aggs[name]["sle_l"], anchor_aggs[name]["sle_o"])[0]
+        dist = np.array([np.linalg.norm(clf.z(a["sle_l"], a["sle_o"])[0] - target) for _, a in tried])
+        ok = np.array([relative_class(clf.score(a["sle_l"], a["sle_o"]), anchor_scores) == name for _, a in tried])
+        if not ok.any():
+            notes.append(f"no {name} candidate stayed {name} on fresh episodes; took the one nearest its anchor there")
+        j = int(np.argmin(np.where(ok, dist, np.inf))) if ok.any() else int(np.argmin(dist))
+        i = tried[j][0]
         presets[name] = _params_of(sweep.loc[i])
         chosen[name] = {"sample": int(sweep.loc[i, "sample"]), "candidate": j + 1, "candidates": len(tried),
                         "selection_run_seed": select.seed}
@@ -180,12 +183,12 @@ def finish(config, out_dir: str | Path, figures: bool = True) -> dict[str, Any]:
     samples["score"] = clf.score(samples["sle_l"].to_numpy(), samples["sle_o"].to_numpy())
     samples["behavior"] = clf.classify_score(samples["score"].to_numpy())
     n_valid = max(VALIDATION_SEEDS, config.seeds)
-    presets, chosen, notes = representative_presets(samples, clf, protocol, n_valid)
+    presets, chosen, notes = representative_presets(samples, clf, protocol, max(SELECTION_SEEDS, 2 * config.seeds))
 
     # Confirmation on a third set of episodes, beside the paper presets.
     confirm = protocol.replace(seed=protocol.seed + 2)
     names = list(presets)
-    scored, anchor_scores, runs = simulate_beside_anchors([presets[n] for n in names], confirm, n_valid, clf)
+    scored, anchor_scores, runs, _ = simulate_beside_anchors([presets[n] for n in names], confirm, n_valid, clf)
     validation, series = {}, {}
     for name, agg, trajs in zip(names, scored, runs):
         score = clf.score(agg["sle_l"], agg["sle_o"])

@@ -22,8 +22,10 @@ Per sample and seed (one episode; HV-only by default, the AV autopilot when ``n_
   time-to-collision [s] (same-lane leader, closing speed > 0; ``inf`` when never closing),
   crashed share.
 
-Choices that differ from the first trial in DESIGN.md, measured on the fast backend along
-``interpolate(conservative, aggressive, t)`` (8 seeds x 5 probes per point, both scenarios):
+Choices that differ from the first trial in DESIGN.md (5 probes, background 24-30 m/s, radius
+20 m, 30 s at 5 Hz, SLE_max, medians), measured on the fast backend along
+``interpolate(conservative, aggressive, t)`` (8 seeds x 5 probes per point, both scenarios;
+the first two with background 20-28 m/s and radius 20 m on an earlier state of the backend):
 
 - ``statistic = "mean"`` (time-averaged SLE) rather than the paper's SLE_max. The degree
   centrality is a count: each new neighbour is a unit step, so SLE_o max is 1 / (2 dt) for any
@@ -36,15 +38,20 @@ Choices that differ from the first trial in DESIGN.md, measured on the fast back
 - ``aggregate = "trimmed"``: a 20 % trimmed mean over probes (and seeds). A median of small
   integer counts (most probes overtake 0-3 vehicles in 30 s) takes only a handful of levels and
   cannot rank a thousand samples; the trimmed mean is continuous and still ignores outliers;
-- ``background_speed = (20, 28)`` m/s rather than 24-30: with probes at 30 m/s there is always
-  slower traffic to pass, which roughly doubles the spread of SLE_o between the presets;
-- ``radius = 15`` m rather than 20 m. Separation of the paper presets, d' = difference of the
-  means over the pooled standard deviation of the sum of the standardised log(1 + SLE) over 10
-  independent runs of 3 episodes: aggressive vs moderate 2.5 / 2.6 (exit / merge) at 15 m
-  against 2.0 / 2.2 at 20 m; moderate vs conservative 3.2 / 3.1 against 3.4 / 2.8. Longer
-  episodes (60 s) separated aggressive from moderate worse (1.2 / 1.0): fast probes leave the
-  slower traffic behind and the rest of the episode dilutes the mean. 24 HVs with 8 probes
-  helped exit (3.4 / 3.7) but not merge, so the paper's 18 HVs stay.
+- ``radius = 15`` m rather than 20 m and ``background_speed = (16, 26)`` m/s rather than 24-30.
+  Separation of the paper presets, d' = difference of the means over the pooled standard
+  deviation of the sum of the standardised log(1 + SLE), over 10 independent runs of 3 episodes
+  (exit / merge). With too little slower traffic to pass, the conservative end of
+  ``interpolate(conservative, aggressive, t)`` is flat (SLE_o of t = 0 and 0.25 equal within
+  noise, SLE_l even U-shaped: a slow driver is passed by everybody, which moves its closeness
+  too). At 15 m: background 20-28 gave aggressive vs moderate 2.3 / 2.5 and
+  moderate vs conservative 4.1 / 2.7, but SLE_o was not monotone in t on merge; 16-26 gives
+  1.9 / 2.6 and 4.8 / 4.0 with SLE_o rising along t on every run tried; 14-24 separates
+  moderate from conservative best (5.4 / 5.5) and aggressive from moderate worst (1.6 / 1.6).
+  15 m beat 20 m (e.g. 1.6 vs 1.4 and 5.5 vs 4.9 at 14-24 on merge). Longer episodes (60 s)
+  separated aggressive from moderate worse: fast probes leave the slower traffic behind and the
+  rest of the episode dilutes the mean. 24 HVs with 8 probes helped exit but not merge, so the
+  paper's 18 HVs stay.
 
 Common random numbers: every sample uses episodes ``0 .. seeds-1`` of run seed ``seed``, so two
 samples see the same starts and the same background; their difference is the parameters'.
@@ -86,7 +93,7 @@ class Protocol:
     radius: float = 15.0              # [m] traffic-graph radius (closeness and degree)
     statistic: str = "mean"           # SLE per vehicle over the episode: "mean" or "max" (the paper's SLE_max)
     aggregate: str = "trimmed"        # over probes (and seeds): "trimmed" mean, "median" or "mean"
-    background_speed: tuple[float, float] = (20.0, 28.0)  # [m/s] background desired speeds
+    background_speed: tuple[float, float] = (16.0, 26.0)  # [m/s] background desired speeds
     background: DriverParams = field(default_factory=lambda: _presets.paper()["moderate"])
     backend: str = "fast"
     seed: int = 0                     # run seed; a sample's seed k is episode k of this run

@@ -31,7 +31,9 @@ def test_shipped_files_carry_provenance_and_load(shipped):
     assert clf.rule == "anchors"  # the paper presets were ordered, so no tertile fallback
     # the calibrated presets, re-simulated on fresh episodes, stay in their class relative to the
     # paper presets on the same episodes
-    assert {n: v["behavior_relative"] for n, v in prov["validation"].items()} == {n: n for n in prov["validation"]}
+    validation = prov["validation"]
+    assert {n: v["behavior_relative"] for n, v in validation.items()} == {n: n for n in validation}
+    assert validation["conservative"]["score"] < validation["moderate"]["score"] < validation["aggressive"]["score"]
 
 
 def test_paper_presets_classify_as_their_names(shipped):
