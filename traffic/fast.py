@@ -201,6 +201,7 @@ class FastSimulator:
         # vehicle starts there and never goes back): ``LaneMixin.may_enter``.
         self._may_enter_aux = self.is_mission & (L.scenario == "exit")
         self._mission_av = bool((self.is_av & self.is_mission).any())
+        self._av_index = np.nonzero(self.is_av)[0]
         # Where the auxiliary lane exists (``ScenarioNetwork.aux_range``).
         self.aux_range = (L.ramp_start, L.aux_end) if L.scenario == "merge" else (L.aux_start, L.ramp_end)
 
@@ -491,6 +492,8 @@ class FastSimulator:
         vehicle's current lane together with the target lanes of changes in progress, one for all
         lane-change candidates; a change decided now reuses its candidate's IDM toward the new
         leader, which is what highway-env computes for the target lane after the decision."""
+        if self.kernels == "numba":
+            return self._act_fused(autopilot)
         B, N = self.num_envs, self.n_vehicles
         on = self._membership()
         lane = self.lane[:, :N]
@@ -518,6 +521,64 @@ class FastSimulator:
         self._steering = steering
         self._acceleration = acc
 
+    def _act_fused(self, autopilot: bool) -> None:
+        """``_act`` with the compiled kernels: the candidate lane changes are selected first
+        (they depend on timers and lanes only), so that one neighbour query and one IDM batch
+        serve the current lanes, the target lanes of changes in progress and every candidate.
+        The same decisions, in the same order, as ``_act`` / ``_lane_change_policy``."""
+        B, N = self.num_envs, self.n_vehicles
+        L = self.layout
+        order_rank = fast_numba.sort_by_x(self.x)
+        lane = self.lane[:, :N]
+        alive = self.present[:, :N] & ~self.crashed[:, :N]
+        self.target[:, :N] = np.where(alive, self._follow_road(self.target[:, :N], self.x[:, :N]), self.target[:, :N])
+        old_target = self.target[:, :N].copy()
+        cb, ci = np.nonzero(old_target != lane)
+        kb, ki, sides, is_route = fast_numba.lane_change_candidates(
+            lane, old_target, self.x, self.speed, self.timer, alive, self.is_av, self.is_mission,
+            self._may_enter_aux, bool(autopilot and self._mission_av), LANE_CHANGE_DELAY, L.lanes,
+            float(L.aux_start), float(L.aux_end), L.scenario == "merge")
+        cand = lane[kb, ki] + sides
+        BN, nc, m = B * N, len(cb), len(kb)
+        front, rear = self._neighbours(order_rank, np.concatenate([self._bb, cb, kb]),
+                                       np.concatenate([self._ii, ci, ki]),
+                                       np.concatenate([lane.ravel(), old_target[cb, ci], cand]))
+        front_cur, rear_cur = front[:BN].reshape(B, N), rear[:BN].reshape(B, N)
+        new_pre, new_fol = front[BN + nc:], rear[BN + nc:]
+        old_pre, old_fol = front_cur[kb, ki], rear_cur[kb, ki]
+        # One IDM batch: current lanes, target lanes of changes in progress, then for the
+        # candidates a'_ego, a_n, a'_n, a_o, a'_o judged with the deciding driver's parameters.
+        acc_all = self._idm(np.concatenate([self._bb, cb] + [kb] * 5),
+                            np.concatenate([self._ii, ci, ki, new_fol, new_fol, old_fol, old_fol]),
+                            np.concatenate([front[:BN + nc], new_pre, new_pre, ki, ki, old_pre]),
+                            judge=np.concatenate([self._ii, ci] + [ki] * 5))
+        acc_cur = acc_all[:BN].reshape(B, N)
+        acc_target = np.full((B, N), np.inf)
+        acc_target[cb, ci] = acc_all[BN:BN + nc]
+        new_target = old_target.copy()
+        if m:
+            a = acc_all[BN + nc:]
+            a_ego_new, a_n, a_n_new, a_o, a_o_new = a[:m], a[m:2 * m], a[2 * m:3 * m], a[3 * m:4 * m], a[4 * m:]
+            accept = np.asarray(drivers.mobil_accepts(self._param_rows(kb, ki), acc_cur[kb, ki], a_ego_new, a_n,
+                                                      a_n_new, a_o, a_o_new), dtype=bool)
+            b_safe = self.params[_FIELD["safe_braking"], kb, ki]
+            accept = np.where(is_route, (a_n_new > -b_safe) & (a_ego_new > -b_safe), accept)
+            new_target[kb[accept], ki[accept]] = cand[accept]      # left first: right overrides
+            acc_target[kb[accept], ki[accept]] = a_ego_new[accept]
+        changing = alive & ~self.is_av[None, :] & (lane != old_target)
+        if changing.any():
+            self._abort(changing, lane, old_target, new_target)
+        self.target[:, :N] = new_target
+        target = new_target
+        steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N], self.lane_y[target])
+        acc = np.where(target != lane, np.minimum(acc_cur, acc_target), acc_cur)
+        acc = K._clip(acc, -self.acc_max, self.acc_max)
+        if self.n_avs and not autopilot:
+            av = self._av_index
+            acc[:, av] = K.speed_control(self.speed[:, av], self.target_speed[:, av])
+        self._steering = steering
+        self._acceleration = acc
+
     def _goal_direction(self, lane):
         """+1 / -1: the side the mission vehicle must move to; 0 on its goal lane."""
         L = self.layout
@@ -540,18 +601,6 @@ class FastSimulator:
         new_target = old_target.copy()
         keeping = lane == old_target
         hv = alive & ~self.is_av[None, :]
-        if self.kernels == "numba":
-            b, i, sides, flags = fast_numba.lane_change_candidates(
-                lane, old_target, self.x, self.speed, self.timer, alive, self.is_av, self.is_mission,
-                self._may_enter_aux, bool(autopilot and self._mission_av), LANE_CHANGE_DELAY, L.lanes,
-                float(L.aux_start), float(L.aux_end), L.scenario == "merge")
-            if len(b):
-                self._decide(on, b, i, sides, flags, lane, front_cur, rear_cur, acc_cur, acc_target, new_target)
-            changing = hv & ~keeping
-            if changing.any():
-                self._abort(changing, lane, old_target, new_target)
-            self.target[:, :N] = new_target
-            return
         due = keeping & (self.timer[:, :N] > LANE_CHANGE_DELAY)
         deciders = hv
         if autopilot and self._mission_av:
