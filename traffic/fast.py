@@ -42,7 +42,6 @@ that rounding difference can, rarely, flip a discrete decision many seconds late
 from __future__ import annotations
 
 import math
-from dataclasses import fields as dc_fields
 from typing import Any, Mapping
 
 import numpy as np
@@ -55,7 +54,7 @@ from .presets import paper as paper_presets
 from .scenarios import (RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_choice, default_layout,
                         initial_conditions, resolve_behavior)
 from .metrics import episode_metrics
-from .state import (FASTER, IDLE, LANE_LEFT, LANE_RIGHT, SLOWER, StepInfo, TrafficState,
+from .state import (FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, StepInfo, TrafficState,
                     episode_rng)
 from .trajectory import Trajectory
 
@@ -818,19 +817,14 @@ class FastSimulator:
             self._frames[name][t, slots] = getattr(state, name)[slots]
 
     def _trajectory(self, b: int) -> Trajectory:
+        """The finished episode of slot ``b`` (one frame per policy step), the highway backend's format."""
         T = int(self.steps[b]) + 1
         fr = {k: v[:T, b] for k, v in self._frames.items()}
         present = fr.pop("present")
         arrays = {k: np.where(present, fr[k], np.nan) for k in ("x", "y", "vx", "vy", "heading")}
         lane = np.where(present, fr["lane"], -1)
-        mission_crashed = bool((fr["crashed"][-1] & self.is_mission).any())
-        if not self.is_mission.any():
-            status = "none"
-        elif self.mission_done[b]:
-            status = "success"
-        else:
-            status = "failed"
-        del mission_crashed
+        # As traffic.recording.Recorder.build(final=True): success once done, else failed.
+        status = "none" if not self.is_mission.any() else ("success" if self.mission_done[b] else "failed")
         return Trajectory(**arrays, lane=lane, crashed=fr["crashed"].copy(),
                           kind=np.where(self.is_av, "AV", "HV").astype(object), is_mission=self.is_mission.copy(),
                           dt=self.policy_dt, mission_status=status,
