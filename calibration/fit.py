@@ -101,26 +101,32 @@ def _params_of(row) -> DriverParams:
     return DriverParams(**{f: float(row[f]) for f in FIELD_RANGES})
 
 
-def simulate_beside_anchors(params: list[DriverParams], protocol: Protocol, seeds: int, clf):
+def _score_in_process(params: list[DriverParams], protocol: Protocol, seeds: int) -> list[list[dict]]:
+    return [[score_trajectory(tr, protocol) for tr in trajs] for trajs in simulate_many(params, protocol, seeds)]
+
+
+def simulate_beside_anchors(params: list[DriverParams], protocol: Protocol, seeds: int, clf, score_many=None):
     """Simulate ``params`` and the paper presets on the same episodes: (aggregates of params,
-    anchor scores, trajectories of params)."""
+    anchor scores, anchor aggregates). ``score_many(params, protocol, seeds)`` -> per parameter
+    set its per-episode rows (default: in this process; the sweep passes its executor)."""
     paper = _presets.paper()
-    runs = simulate_many(list(params) + [paper[n] for n in _classifier.CLASSES], protocol, seeds)
-    scored = [aggregate([score_trajectory(tr, protocol) for tr in trajs], protocol.aggregate) for trajs in runs]
+    score_many = score_many or _score_in_process
+    per_set = score_many(list(params) + [paper[n] for n in _classifier.CLASSES], protocol, seeds)
+    scored = [aggregate(rows, protocol.aggregate) for rows in per_set]
     anchors = dict(zip(_classifier.CLASSES, scored[len(params):]))
     anchor_scores = {n: clf.score(a["sle_l"], a["sle_o"]) for n, a in anchors.items()}
-    return scored[:len(params)], anchor_scores, runs[:len(params)], anchors
+    return scored[:len(params)], anchor_scores, anchors
 
 
-def representative_presets(samples, clf: _classifier.Classifier, protocol: Protocol, seeds: int
+def representative_presets(samples, clf: _classifier.Classifier, protocol: Protocol, seeds: int, score_many=None
                            ) -> tuple[dict[str, DriverParams], dict[str, dict[str, Any]], list[str]]:
     """Class -> calibrated DriverParams, class -> how it was chosen, notes (module docstring)."""
     sweep = samples[samples["role"] == "sweep"].reset_index(drop=True)
     cands, notes = candidates(samples, clf, CANDIDATES)
     flat = [(name, i) for name in _classifier.CLASSES for i in cands[name]]
     select = protocol.replace(seed=protocol.seed + 1)
-    scored, anchor_scores, _, anchor_aggs = simulate_beside_anchors(
-        [_params_of(sweep.loc[i]) for _, i in flat], select, seeds, clf)
+    scored, anchor_scores, anchor_aggs = simulate_beside_anchors(
+        [_params_of(sweep.loc[i]) for _, i in flat], select, seeds, clf, score_many)
     presets, chosen = {}, {}
     for name in _classifier.CLASSES:
         tried = [(i, agg) for (n, i), agg in zip(flat, scored) if n == name]
@@ -159,9 +165,10 @@ def sle_series(trajectory, protocol: Protocol, vehicle: int):
     return t, sle(cc[ok], trajectory.dt), sle(cd[ok], trajectory.dt)
 
 
-def finish(config, out_dir: str | Path, figures: bool = True) -> dict[str, Any]:
+def finish(config, out_dir: str | Path, figures: bool = True, score_many=None) -> dict[str, Any]:
     """Fit the classifier on the sweep in ``out_dir`` and write sweep.parquet, presets.json,
-    figures/ and summary.md. Returns the fit's figures (classes, anchors, validation)."""
+    figures/ and summary.md. Returns the fit's figures (classes, anchors, validation).
+    ``score_many``: how the validation episodes are simulated (default: in this process)."""
     from .summary import write_summary
     from .sweep import _write_parquet_atomic, read_rows
     from . import figures as _figures
@@ -183,14 +190,17 @@ def finish(config, out_dir: str | Path, figures: bool = True) -> dict[str, Any]:
     samples["score"] = clf.score(samples["sle_l"].to_numpy(), samples["sle_o"].to_numpy())
     samples["behavior"] = clf.classify_score(samples["score"].to_numpy())
     n_valid = max(VALIDATION_SEEDS, config.seeds)
-    presets, chosen, notes = representative_presets(samples, clf, protocol, max(SELECTION_SEEDS, 2 * config.seeds))
+    presets, chosen, notes = representative_presets(samples, clf, protocol, max(SELECTION_SEEDS, 2 * config.seeds),
+                                                    score_many)
 
     # Confirmation on a third set of episodes, beside the paper presets.
     confirm = protocol.replace(seed=protocol.seed + 2)
     names = list(presets)
-    scored, anchor_scores, runs, _ = simulate_beside_anchors([presets[n] for n in names], confirm, n_valid, clf)
+    scored, anchor_scores, _ = simulate_beside_anchors([presets[n] for n in names], confirm, n_valid, clf, score_many)
+    # One recorded episode per preset for the SLE time-series figure (the confirmation's first).
+    first = simulate_many([presets[n] for n in names], confirm, 1)
     validation, series = {}, {}
-    for name, agg, trajs in zip(names, scored, runs):
+    for name, agg, trajs in zip(names, scored, first):
         score = clf.score(agg["sle_l"], agg["sle_o"])
         validation[name] = {**agg, "score": score, "behavior": clf.classify_score(score),
                             "behavior_relative": relative_class(score, anchor_scores),

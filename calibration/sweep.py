@@ -227,6 +227,22 @@ def _run_ray(tasks, workers: int, address: str | None):
             ray.shutdown()
 
 
+def score_many_with(workers: int, executor: str, ray_address: str | None, chunk: int | None = None):
+    """A ``score_many(params, protocol, seeds)`` running on the sweep's executor: per parameter
+    set its per-episode rows, in input order (for the fit's validation episodes)."""
+    def score_many(params: Sequence[DriverParams], protocol: Protocol, seeds: int) -> list[list[dict]]:
+        todo = [(i, "validation", "", p) for i, p in enumerate(params)]
+        size = int(chunk or default_chunk(protocol.backend))
+        tasks = _chunks(todo, size, protocol, seeds)
+        stream = _run_local(tasks, workers) if executor == "local" else _run_ray(tasks, workers, ray_address)
+        out: list[list[dict]] = [[] for _ in params]
+        for rows in stream:
+            for row in rows:
+                out[row["sample"]].append(row)
+        return [sorted(rows, key=lambda r: r["seed"]) for rows in out]
+    return score_many
+
+
 def default_chunk(backend: str) -> int:
     """Samples per task: the fast backend batches a chunk's episodes in one simulator."""
     return 32 if backend == "fast" else 1
@@ -288,5 +304,5 @@ def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1,
               "workers": workers, "executor": executor}
     if finish:
         from .fit import finish as _finish
-        result.update(_finish(config, out))
+        result.update(_finish(config, out, score_many=score_many_with(workers, executor, ray_address, chunk)))
     return result
