@@ -396,7 +396,7 @@ class FastSimulator:
             self._act(autopilot=actions is None)
             self._integrate()
             self._collide()
-            self._after_sub_step(self.time + (frame + 1) * self.sim_dt)
+            self._after_sub_step(self.time + (frame + 1) * self.sim_dt)  # (B,) seconds
         self.time += self.policy_dt
         self.steps += 1
         B = self.num_envs
@@ -774,7 +774,7 @@ class FastSimulator:
         L, N = self.layout, self.n_vehicles
         if self.kernels == "numba":
             fast_numba.after_sub_step(self.x, self.y, self.lane, self.present, self.crashed, self.mission_done,
-                                      self.mission_failed, self.mission_time, np.broadcast_to(np.asarray(t, dtype=float), self.time.shape),
+                                      self.mission_failed, self.mission_time, t,
                                       N, L.lanes, float(L.lane_width), float(self.aux_range[0]), float(self.aux_range[1]),
                                       L.scenario == "exit", float(L.aux_end), float(L.length), float(L.ramp_end),
                                       self.mission_index)
