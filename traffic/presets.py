@@ -96,6 +96,7 @@ def write_json_atomic(doc: Any, path: str | os.PathLike) -> Path:
         with os.fdopen(fd, "w") as fh:
             json.dump(doc, fh, indent=2, sort_keys=False)
             fh.write("\n")
+        os.chmod(tmp, 0o644)  # mkstemp makes files private; presets are ordinary output
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -121,6 +121,7 @@ class Trajectory:
         os.close(fd)
         try:
             pq.write_table(table, tmp)
+            os.chmod(tmp, 0o644)  # mkstemp makes files private; a trajectory is ordinary output
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
