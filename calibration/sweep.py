@@ -210,8 +210,9 @@ def _run_ray(tasks, workers: int, address: str | None):
         kwargs = {"address": address} if address else {"num_cpus": max(1, workers), "include_dashboard": False}
         try:
             ray.init(ignore_reinit_error=True, log_to_driver=False, **kwargs)
-        except ConnectionError as exc:
-            raise ValueError(f"cannot reach the Ray cluster at --ray-address {address!r} ({exc})") from None
+        except Exception as exc:  # Ray raises ConnectionError, RuntimeError or ValueError here
+            where = f"the Ray cluster at --ray-address {address!r}" if address else "a local Ray"
+            raise ValueError(f"cannot start {where} ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
         started = True
     remote = ray.remote(num_cpus=1)(run_chunk)
     pending = [remote.remote(t) for t in tasks]
@@ -253,8 +254,12 @@ def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1,
               finish: bool = True) -> dict[str, Any]:
     """Run (or resume) a sweep into ``out_dir`` and, with ``finish``, fit and write the results.
 
-    Returns ``{"dir", "rows", "simulated", "skipped", "seconds", "samples_per_minute", ...}``
-    plus, when finished, the fit (``calibration.summary.finish``'s result).
+    Returns ``{"dir", "simulated", "skipped", "seconds", "samples_per_minute", ...}`` plus,
+    when finished, the fit (``calibration.fit.finish``'s result). ``executor="ray"`` uses a
+    running Ray (``ray.init`` already called), the cluster at ``ray_address`` (its workers need
+    socialdrive installed), or starts a local one with ``workers`` CPUs. The local pool starts
+    its workers with ``spawn``: a script calling this must guard its entry point with
+    ``if __name__ == "__main__":``.
     """
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; accepted: {', '.join(EXECUTORS)}")

@@ -11,7 +11,8 @@ import json
 
 
 def add_arguments(parser):
-    parser.add_argument("--params", required=True, help="JSON object of DriverParams fields, e.g. '{\"time_headway\": 0.5}'")
+    parser.add_argument("--params", required=True, help="JSON object of DriverParams fields, e.g. '{\"time_headway\": 0.5}'; "
+                        "fields not given take the paper's moderate values (the DriverParams defaults)")
     parser.add_argument("--scenario", required=True, choices=("merge", "exit"), help="road scenario")
     parser.add_argument("--presets", default=None, metavar="FILE",
                         help="calibrated presets file (default: the shipped data/presets/SCENARIO.json)")
