@@ -67,3 +67,17 @@ def test_batched_fast_simulation_equals_one_batch_per_sample():
         for a, b in zip(trajs, alone):
             np.testing.assert_array_equal(a.x, b.x)
             np.testing.assert_array_equal(a.lane, b.lane)
+
+
+def test_shipped_anchors_reproduce_with_this_code(shipped):
+    # A guard against stale shipped files: the paper presets, simulated now under the stored
+    # protocol, give the SLE figures the classifier was fitted with. When the simulator changes,
+    # re-run `socialdrive calibrate --scenario S --samples 1000 --seeds 3 --sampler lhs --workers 2
+    # --out DIR` and copy DIR/presets.json to data/presets/S.json.
+    scenario, _, clf, _ = shipped
+    protocol = Protocol.from_dict(clf.protocol)
+    names = list(presets.paper())
+    for name, rows in zip(names, run_samples([presets.paper()[n] for n in names], protocol, clf.seeds)):
+        got = aggregate(rows, protocol.aggregate)
+        assert (got["sle_l"], got["sle_o"]) == pytest.approx(
+            (clf.anchors[name]["sle_l"], clf.anchors[name]["sle_o"]), rel=1e-6), (scenario, name)
