@@ -75,10 +75,6 @@ STATISTICS = ("mean", "max")
 AGGREGATES = ("trimmed", "median", "mean")
 TRIM = 0.2  # share cut from each end by the trimmed mean
 
-#: Per (sample, seed) columns produced by ``score_trajectory`` (besides the probe lists).
-METRIC_COLUMNS = ("sle_l", "sle_o", "mean_speed", "lane_changes_per_vehicle_minute", "min_ttc",
-                  "crash_rate", "frames")
-
 
 @dataclass(frozen=True)
 class Protocol:

@@ -24,14 +24,12 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
-
-import numpy as np
+from typing import Any, Mapping, Sequence
 
 from traffic import presets as _presets
-from traffic.params import FIELD_RANGES, DriverParams
+from traffic.params import DriverParams
 
-from .protocol import Protocol, aggregate, run_samples
+from .protocol import Protocol, run_samples
 from .space import SAMPLERS, ParameterSpace, check_samples
 
 CONFIG_FORMAT = "socialdrive/calibration-sweep"
