@@ -47,9 +47,9 @@ def idm_acceleration(params: Params, speed, gap, approach_rate):
     speed = np.asarray(speed, dtype=float)
     gap = np.asarray(gap, dtype=float)
     free = 1.0 - np.power(np.maximum(speed, 0.0) / params.desired_speed, params.accel_exponent)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        interaction = np.where(np.isinf(gap), 0.0,
-                               (desired_gap(params, speed, approach_rate) / np.maximum(gap, 1e-3)) ** 2)
+    # d*/inf is 0, so a free road needs no special case. np.square (not ** 2) rounds scalars and
+    # arrays alike, which keeps the scalar highway backend and the batched fast one bit-identical.
+    interaction = np.square(desired_gap(params, speed, approach_rate) / np.maximum(gap, 1e-3))
     return params.max_accel * (free - interaction)
 
 
