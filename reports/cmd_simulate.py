@@ -28,7 +28,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="run seed: episode k uses episode_rng(seed, k)")
     parser.add_argument("--n-avs", type=int, default=4, help="AVs (scripted IDM autopilot; default 4)")
     parser.add_argument("--n-hvs", type=int, default=18, help="human-driven vehicles (default 18)")
-    parser.add_argument("--backend", default="highway", help=f"one of {', '.join(BACKENDS)} (default highway)")
+    parser.add_argument("--backend", default="fast",
+                        help=f"one of {', '.join(BACKENDS)} (default fast: it agrees with highway-env, "
+                             "see `socialdrive validate-backends`)")
     parser.add_argument("--presets", metavar="FILE", help="presets JSON file (default: the paper's Table 3)")
     parser.add_argument("--mission", default="HV", help="the mission vehicle: HV (default) or AV")
     parser.add_argument("--record", metavar="DIR", help="write one Parquet Trajectory per episode into DIR")
@@ -74,7 +76,8 @@ def _jsonable(v):
 
 def run_episodes(args, presets):
     """Run ``args.episodes`` episodes; returns (metrics list, trajectories written)."""
-    num_envs = args.episodes if args.backend == "fast" else 1
+    # The fast backend steps the episodes as one batch (outcomes do not depend on the batch size).
+    num_envs = min(args.episodes, 256) if args.backend == "fast" else 1
     sim = make_simulator(args.scenario, args.behavior, num_envs=num_envs, n_avs=args.n_avs, n_hvs=args.n_hvs,
                          backend=args.backend, seed=args.seed, presets=presets, record=bool(args.record),
                          mission=args.mission)
