@@ -295,63 +295,23 @@ def simulate(params: DriverParams, protocol: Protocol, seeds: int) -> list:
     return _collect(sim, protocol, seeds)
 
 
-def _slot_plan_simulator():
-    """A ``traffic.fast.FastSimulator`` whose slot ``b`` drives its own HV behaviour and starts
-    episode ``slot_episodes[b]``: many samples' episodes in one batch.
-
-    The public interface gives every slot the same behaviour, and a sweep needs one per sample;
-    this subclass sets the behaviour (and the episode index of the first start) before the
-    backend's ``_start_episode`` draws the episode, and nothing else. ``simulate_many`` checks
-    that the backend still has that hook and falls back to one batch per sample otherwise; a
-    test checks that both ways give identical trajectories.
-    """
-    from traffic.fast import FastSimulator
-
-    class SlotPlanSimulator(FastSimulator):
-        def __init__(self, scenario, slot_behaviors, slot_episodes, **kwargs):
-            self._slot_behaviors = list(slot_behaviors)
-            self._slot_episodes = [int(e) for e in slot_episodes]
-            self._initial = False
-            super().__init__(scenario, self._slot_behaviors[0], num_envs=len(self._slot_behaviors), **kwargs)
-
-        def reset(self, seed=None):
-            self._initial = True
-            try:
-                return super().reset(seed)
-            finally:
-                self._initial = False
-
-        def _start_episode(self, b, episode):
-            self.behavior = self._slot_behaviors[b]
-            super()._start_episode(b, self._slot_episodes[b] if self._initial else episode)
-
-    return SlotPlanSimulator
-
-
-def _batching_available() -> bool:
-    try:
-        from traffic.fast import FastSimulator
-    except ImportError:
-        return False
-    import inspect
-
-    hook = getattr(FastSimulator, "_start_episode", None)
-    return hook is not None and list(inspect.signature(hook).parameters)[:3] == ["self", "b", "episode"]
-
-
 def simulate_many(params_list: Sequence[DriverParams], protocol: Protocol, seeds: int,
                   batch: bool = True) -> list[list]:
     """``simulate`` for each parameter set; on the fast backend all their episodes run as one
     batch (``len(params_list) * seeds`` slots), which is several times faster per episode."""
     params_list = list(params_list)
     seeds = int(seeds)
-    if not (batch and protocol.backend == "fast" and len(params_list) > 1 and _batching_available()):
+    if not (batch and protocol.backend == "fast" and len(params_list) > 1):
         return [simulate(p, protocol, seeds) for p in params_list]
+    from traffic.fast import FastSimulator
+
+    # Slot i * seeds + k drives parameter set i in episode k: every sample sees the same episodes.
     behaviors = [protocol.behavior(p) for p in params_list for _ in range(seeds)]
     episodes = [k for _ in params_list for k in range(seeds)]
-    sim = _slot_plan_simulator()(protocol.scenario, behaviors, episodes, n_avs=protocol.n_avs,
-                                 n_hvs=protocol.n_hvs, seed=protocol.seed, record=True, **_sim_config(protocol))
-    sim.reset(seed=protocol.seed)
+    sim = FastSimulator(protocol.scenario, behaviors[0], num_envs=len(behaviors), n_avs=protocol.n_avs,
+                        n_hvs=protocol.n_hvs, seed=protocol.seed, record=True, slot_behaviors=behaviors,
+                        **_sim_config(protocol))
+    sim.reset(seed=protocol.seed, episodes=episodes)
     flat = _collect(sim, protocol, len(behaviors))
     return [flat[i * seeds:(i + 1) * seeds] for i in range(len(params_list))]
 

@@ -262,3 +262,35 @@ def test_kernel_choice_from_the_environment(monkeypatch):
     with pytest.raises(ValueError, match="SOCIALDRIVE_FAST_KERNELS"):
         FastSimulator("merge", "moderate", n_avs=0, n_hvs=2)
 
+
+
+def test_slot_behaviors_and_chosen_episodes_match_separate_runs():
+    """A batch whose slots drive their own behaviour and start chosen episodes gives each slot
+    exactly what a run of that behaviour alone gives for that episode."""
+    from traffic import presets
+    from traffic.fast import FastSimulator
+
+    p = presets.paper()
+    kw = dict(n_avs=0, n_hvs=8, seed=5, record=True, duration=4, policy_frequency=5)
+    behaviors = [p["aggressive"], p["conservative"], "mixed"]
+    sim = FastSimulator("merge", "moderate", num_envs=3, slot_behaviors=behaviors, **kw)
+    state = sim.reset(episodes=[2, 2, 7])
+    assert state.episode.tolist() == [2, 2, 7]
+    finished = {}
+    while len(finished) < 3:
+        state, info = sim.step(None)
+        for b, tr in enumerate(info.trajectories):
+            if tr is not None and b not in finished:
+                finished[b] = tr
+    for b, (behavior, episode) in enumerate(zip(behaviors, [2, 2, 7])):
+        alone = FastSimulator("merge", behavior, num_envs=episode + 1, **kw)
+        alone.reset()
+        while True:
+            _, info = alone.step(None)
+            if info.trajectories[episode] is not None:
+                np.testing.assert_array_equal(info.trajectories[episode].x, finished[b].x)
+                break
+    with pytest.raises(ValueError, match="slot_behaviors must hold one behaviour per slot"):
+        FastSimulator("merge", "moderate", num_envs=2, slot_behaviors=["moderate"])
+    with pytest.raises(ValueError, match="episodes must hold 3 episode indices"):
+        sim.reset(episodes=[0, 1])

@@ -42,7 +42,7 @@ that rounding difference can, rarely, flip a discrete decision many seconds late
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -115,7 +115,7 @@ class FastSimulator:
 
     def __init__(self, scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
                  seed: int | None = None, presets: Mapping[str, DriverParams] | None = None,
-                 record: bool = False, **config):
+                 record: bool = False, slot_behaviors: Sequence | None = None, **config):
         check_choice("scenario", scenario, ("merge", "exit"))
         self.num_envs = _check_positive_int("num_envs", num_envs)
         unknown = set(config) - set(SIM_DEFAULTS) - set(ROAD_OPTIONS)
@@ -150,6 +150,15 @@ class FastSimulator:
         probe = np.random.default_rng(0)
         ic = initial_conditions(self.layout, n_avs, n_hvs, probe, mission=self.config["mission"])
         resolve_behavior(behavior, int(n_hvs), probe, self.presets)
+        #: Optional HV behaviour per slot (a sweep runs many parameter sets in one batch); a slot
+        #: keeps its behaviour across auto-resets. None: every slot drives ``behavior``.
+        self.slot_behaviors = None if slot_behaviors is None else list(slot_behaviors)
+        if self.slot_behaviors is not None:
+            if len(self.slot_behaviors) != self.num_envs:
+                raise ValueError(f"slot_behaviors must hold one behaviour per slot ({self.num_envs}), "
+                                 f"got {len(self.slot_behaviors)}")
+            for b in self.slot_behaviors:
+                resolve_behavior(b, int(n_hvs), probe, self.presets)
         self.mission_params = self._mission_params()
         self.n_avs, self.n_hvs = int(n_avs), int(n_hvs)
         self.n_vehicles = self.n_avs + self.n_hvs
@@ -205,10 +214,16 @@ class FastSimulator:
         self.aux_range = (L.ramp_start, L.aux_end) if L.scenario == "merge" else (L.aux_start, L.ramp_end)
 
     # -- episodes -----------------------------------------------------------------------------
-    def reset(self, seed: int | None = None) -> TrafficState:
-        """Start episodes 0..B-1 of ``seed`` (the constructor's seed, else a fresh one)."""
+    def reset(self, seed: int | None = None, episodes: Sequence[int] | None = None) -> TrafficState:
+        """Start episodes 0..B-1 of ``seed`` (the constructor's seed, else a fresh one), or slot
+        ``b`` at episode ``episodes[b]`` (indices >= 0; slots with different ``slot_behaviors``
+        may replay the same episode); auto-resets then continue after the largest."""
         from .backends import resolve_seed
 
+        if episodes is not None:
+            episodes = [int(e) for e in episodes]
+            if len(episodes) != self.num_envs or min(episodes) < 0:
+                raise ValueError(f"episodes must hold {self.num_envs} episode indices >= 0, got {episodes!r}")
         self.seed = resolve_seed(self._default_seed if seed is None else seed)
         B, Nt, N = self.num_envs, self.n_total, self.n_vehicles
         f = lambda v=0.0: np.full((B, Nt), v, dtype=float)  # noqa: E731
@@ -238,9 +253,10 @@ class FastSimulator:
         self._frames["lane"] = np.zeros((T, B, N), dtype=np.int64)
         self._frames["crashed"] = np.zeros((T, B, N), dtype=bool)
         self._frames["present"] = np.zeros((T, B, N), dtype=bool)
-        for b in range(B):
-            self._start_episode(b, b)
-        self._next_episode = B
+        starts = list(range(B)) if episodes is None else episodes
+        for b, episode in enumerate(starts):
+            self._start_episode(b, episode)
+        self._next_episode = max(starts) + 1
         self._ready = True
         state = self._state()
         self._record_frame(state, np.arange(B))
@@ -251,7 +267,8 @@ class FastSimulator:
         order, as the highway backend (``initial_conditions`` then ``resolve_behavior``)."""
         rng = episode_rng(self.seed, episode)
         ic = initial_conditions(self.layout, self.n_avs, self.n_hvs, rng, mission=self.config["mission"])
-        hv_params = list(resolve_behavior(self.behavior, self.n_hvs, rng, self.presets))
+        behavior = self.behavior if self.slot_behaviors is None else self.slot_behaviors[b]
+        hv_params = list(resolve_behavior(behavior, self.n_hvs, rng, self.presets))
         if self.config["mission"] == "HV" and self.mission_params is not None:
             hv_params[ic.mission_index - self.n_avs] = self.mission_params
         N, L = self.n_vehicles, self.layout
