@@ -14,7 +14,7 @@ import numpy as np
 from .metrics import episode_metrics
 from .params import DriverParams
 from .scenarios import resolve_seed
-from .state import StepInfo, TrafficState
+from .state import StepInfo, TrafficState, check_actions
 
 BACKENDS = ("highway", "fast")
 
@@ -77,21 +77,10 @@ class HighwaySimulator:
         self._state = stack_states([env.traffic_state() for env in self.envs])
         return self._state
 
-    def _check_actions(self, actions):
-        if actions is None:
-            return None
-        a = np.asarray(actions)
-        if a.shape != (self.num_envs, self.n_avs):
-            raise ValueError(f"actions must have shape (num_envs, n_avs) = ({self.num_envs}, {self.n_avs}), "
-                             f"got {a.shape}")
-        if a.size and (not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() > 4):
-            raise ValueError("actions must be integers in 0..4 (LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER)")
-        return a
-
     def step(self, actions: np.ndarray | None = None) -> tuple[TrafficState, StepInfo]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        actions = self._check_actions(actions)
+        actions = check_actions(actions, self.num_envs, self.n_avs)
         B = self.num_envs
         terminated = np.zeros(B, dtype=bool)
         truncated = np.zeros(B, dtype=bool)

@@ -55,7 +55,7 @@ from .scenarios import (RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_choice,
                         initial_conditions, resolve_behavior)
 from .metrics import episode_metrics
 from .state import (FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, StepInfo, TrafficState,
-                    episode_rng)
+                    check_actions, episode_rng)
 from .trajectory import Trajectory
 
 # IDMVehicle / MDPVehicle constants (highway_env.vehicle.behavior, controller).
@@ -391,22 +391,11 @@ class FastSimulator:
         return np.where(valid, acc, 0.0)
 
     # -- stepping -----------------------------------------------------------------------------
-    def _check_actions(self, actions):
-        if actions is None:
-            return None
-        a = np.asarray(actions)
-        if a.shape != (self.num_envs, self.n_avs):
-            raise ValueError(f"actions must have shape (num_envs, n_avs) = ({self.num_envs}, {self.n_avs}), "
-                             f"got {a.shape}")
-        if a.size and (not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() > 4):
-            raise ValueError("actions must be integers in 0..4 (LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER)")
-        return a.astype(np.int64)
-
     def step(self, actions: np.ndarray | None = None) -> tuple[TrafficState, StepInfo]:
         """Advance every slot by one policy step; ended slots start their next episode."""
         if not self._ready:
             raise RuntimeError("call reset() before step()")
-        actions = self._check_actions(actions)
+        actions = check_actions(actions, self.num_envs, self.n_avs)
         for frame in range(self.frames_per_step):
             if frame == 0 and actions is not None:
                 self._meta_actions(actions)

@@ -98,6 +98,20 @@ class LaneMixin:
                 self.target_lane_index = lane_index
         return True
 
+    def drive_idm(self, acc_max: float) -> None:
+        """Steer toward the target lane and apply IDM toward the leader of the current lane (and,
+        while changing, of the target lane: the smaller of the two), clipped to ``+-acc_max``:
+        highway-env's ``IDMVehicle.act`` without its decision part."""
+        steering = np.clip(self.steering_control(self.target_lane_index),
+                           -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+        front, _ = self.road.neighbour_vehicles(self, self.lane_index)
+        acc = idm_of(self, front)
+        if self.lane_number != self.target_lane_number:
+            front, _ = self.road.neighbour_vehicles(self, self.target_lane_index)
+            acc = min(acc, idm_of(self, front))
+        acc = float(np.clip(acc, -acc_max, acc_max))
+        Vehicle.act(self, {"steering": float(steering), "acceleration": acc})
+
     def on_state_update(self) -> None:
         if self.road:
             self.lane_index = self.road.network.get_closest_lane_index(self.position)
@@ -140,15 +154,7 @@ class DriverVehicle(LaneMixin, IDMVehicle):
         self.follow_road()
         if self.enable_lane_change:
             self.change_lane_policy()
-        steering = np.clip(self.steering_control(self.target_lane_index),
-                           -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
-        front, _ = self.road.neighbour_vehicles(self, self.lane_index)
-        acc = idm_of(self, front)
-        if self.lane_number != self.target_lane_number:
-            front, _ = self.road.neighbour_vehicles(self, self.target_lane_index)
-            acc = min(acc, idm_of(self, front))
-        acc = float(np.clip(acc, -self.ACC_MAX, self.ACC_MAX))
-        Vehicle.act(self, {"steering": float(steering), "acceleration": acc})
+        self.drive_idm(self.ACC_MAX)
 
     def change_lane_policy(self) -> None:
         target = self.target_lane_number
@@ -232,15 +238,7 @@ class ScenarioAV(LaneMixin, MDPVehicle):
                 and utils.do_every(self.LANE_CHANGE_DELAY, self.timer):
             self.timer = 0
             self.mission_lane_change()
-        steering = np.clip(self.steering_control(self.target_lane_index),
-                           -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
-        front, _ = self.road.neighbour_vehicles(self, self.lane_index)
-        acc = idm_of(self, front)
-        if self.lane_number != self.target_lane_number:
-            front, _ = self.road.neighbour_vehicles(self, self.target_lane_index)
-            acc = min(acc, idm_of(self, front))
-        acc = float(np.clip(acc, -IDMVehicle.ACC_MAX, IDMVehicle.ACC_MAX))
-        Vehicle.act(self, {"steering": float(steering), "acceleration": acc})
+        self.drive_idm(IDMVehicle.ACC_MAX)
 
     def step(self, dt: float) -> None:
         self.timer += dt

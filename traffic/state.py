@@ -114,6 +114,19 @@ class BatchedSimulator(Protocol):
     def step(self, actions: np.ndarray | None) -> tuple[TrafficState, StepInfo]: ...
 
 
+def check_actions(actions, num_envs: int, n_avs: int) -> np.ndarray | None:
+    """Validate a batch of AV meta-actions: shape (num_envs, n_avs), integers in 0..4 (``None``
+    passes: the AVs drive with the autopilot). Returns them as int64."""
+    if actions is None:
+        return None
+    a = np.asarray(actions)
+    if a.shape != (num_envs, n_avs):
+        raise ValueError(f"actions must have shape (num_envs, n_avs) = ({num_envs}, {n_avs}), got {a.shape}")
+    if a.size and (not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() >= len(ACTIONS)):
+        raise ValueError(f"actions must be integers in 0..{len(ACTIONS) - 1} ({', '.join(ACTIONS)})")
+    return a.astype(np.int64)
+
+
 def episode_rng(seed: int, episode: int) -> np.random.Generator:
     """The generator of episode ``episode`` of run ``seed``: the same on every backend and for
     every batch size, so a seed fixes each episode's start."""
