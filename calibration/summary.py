@@ -52,7 +52,7 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
                           f"of {validation[n].get('candidates', '?')}" for n in CLASSES) + ".", ""]
 
     lines += ["## Classifier", "",
-              f"- score s = w_l z_l + w_o z_o with z = (log(1 + SLE) - median) / (IQR / 1.349) over the sweep;",
+              "- score s = w_l z_l + w_o z_o with z = (log(1 + SLE) - median) / (IQR / 1.349) over the sweep;",
               f"  centre {_fmt(clf.center[0])}, {_fmt(clf.center[1])}; scale {_fmt(clf.scale[0])}, {_fmt(clf.scale[1])}",
               f"- weights w_l = {clf.weights[0]:.3f}, w_o = {clf.weights[1]:.3f} (direction from the conservative to "
               "the aggressive anchor, negative parts set to 0)",

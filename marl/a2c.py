@@ -25,7 +25,7 @@ from torch import nn
 from .config import TrainConfig
 from .env import BatchedMARLEnv
 from .networks import ActorCritic
-from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, load_checkpoint,
+from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint,
                   plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
 from .safety import safe_mask
 
@@ -53,12 +53,9 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     run = Path(run)
     torch.set_num_threads(cfg.threads)
     resume = prepare(run, cfg)
-    if (run / DONE).is_file() and resume:
-        ck = load_checkpoint(run)
-        if int(ck["counters"]["episodes"]) >= cfg.episodes:
-            log(f"run {run} is already complete ({int(ck['counters']['episodes'])} episodes); nothing to do")
-            release_lock(run)
-            return {"resumed": False, "complete": True, **{k: int(v) for k, v in ck["counters"].items()}}
+    finished = finished_run(run, cfg, resume, log)
+    if finished is not None:
+        return finished
 
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)

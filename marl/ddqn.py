@@ -25,7 +25,6 @@ episodes or ``checkpoint_seconds`` seconds; running the same command again conti
 from __future__ import annotations
 
 import copy
-import math
 import time
 from pathlib import Path
 from typing import Callable
@@ -38,7 +37,7 @@ from .config import TrainConfig
 from .env import BatchedMARLEnv
 from .networks import make_q_network
 from .reward import mission_accomplished
-from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, load_checkpoint, load_model,
+from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint, load_model,
                   plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
 from .safety import prioritize
 
@@ -174,12 +173,9 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     run = Path(run)
     torch.set_num_threads(cfg.threads)
     resume = prepare(run, cfg)
-    if (run / DONE).is_file() and resume:
-        ck = load_checkpoint(run)
-        if int(ck["counters"]["episodes"]) >= cfg.episodes:
-            log(f"run {run} is already complete ({int(ck['counters']['episodes'])} episodes); nothing to do")
-            release_lock(run)
-            return {"resumed": False, "complete": True, **{k: int(v) for k, v in ck["counters"].items()}}
+    finished = finished_run(run, cfg, resume, log)
+    if finished is not None:
+        return finished
 
     # --- seeding, networks, optimiser -------------------------------------------------------
     rng = np.random.default_rng(cfg.seed)

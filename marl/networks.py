@@ -11,7 +11,6 @@ The convolution stacks end with adaptive pooling so the same layer sizes serve a
 """
 from __future__ import annotations
 
-import torch
 from torch import nn
 
 N_ACTIONS = 5

@@ -116,6 +116,18 @@ def prepare(run: Path, cfg: TrainConfig) -> bool:
     return (run / CHECKPOINT).is_file()
 
 
+def finished_run(run: Path, cfg: TrainConfig, resume: bool, log) -> dict | None:
+    """The summary of a run that already trained its ``cfg.episodes`` (its lock released), else None."""
+    if not (resume and (run / DONE).is_file()):
+        return None
+    ck = load_checkpoint(run)
+    if int(ck["counters"]["episodes"]) < cfg.episodes:
+        return None
+    log(f"run {run} is already complete ({int(ck['counters']['episodes'])} episodes); nothing to do")
+    release_lock(run)
+    return {"resumed": False, "complete": True, **{k: int(v) for k, v in ck["counters"].items()}}
+
+
 def save_checkpoint(run: Path, state: dict, model_state: dict, cfg: TrainConfig) -> None:
     atomic_torch_save({**state, "grid_key": cfg.grid_key}, Path(run) / CHECKPOINT)
     atomic_torch_save({"state_dict": model_state, "grid_key": cfg.grid_key}, Path(run) / MODEL)
