@@ -54,6 +54,47 @@ def _int_at_least(name: str, value, low: int) -> int:
     return int(value)
 
 
+def kinematics_observation(state: TrafficState, n_avs: int) -> np.ndarray:
+    """(n_avs, N, 7) float32 for slot 0 of ``state``: for each AV, every vehicle's presence,
+    position and velocity relative to that AV, and whether it is an AV / the mission vehicle
+    (absent rows are 0). Cheap numpy, unlike highway-env's pandas Kinematics observation."""
+    obs = np.zeros((n_avs, state.n_vehicles, len(OBS_FEATURES)), dtype=np.float32)
+    if not n_avs:
+        return obs
+    present = state.present[0]
+    rel = np.stack([state.x[0], state.y[0], state.vx[0], state.vy[0]], axis=-1)
+    obs[:, :, 0] = present
+    obs[:, :, 1:5] = rel[None, :, :] - rel[:n_avs, None, :]
+    obs[:, :, 5] = state.is_av
+    obs[:, :, 6] = state.is_mission
+    obs[:, ~present, :] = 0.0
+    return obs
+
+
+def agent_rewards(state: TrafficState, config: Mapping[str, Any], policy_dt: float) -> tuple[float, ...]:
+    """Per-AV reward of slot 0: ``high_speed_reward`` times the speed mapped from
+    ``reward_speed_range`` to [0, 1]; ``collision_reward`` once crashed; plus ``mission_reward``
+    in the policy step where the mission AV succeeds. (The marl package computes its own social
+    reward from the state; this one is the env's plain per-agent signal.)"""
+    lo, hi = config["reward_speed_range"]
+    t, t_mission = float(state.time[0]), float(state.mission_time[0])
+    out = []
+    for i in range(state.n_avs):
+        r = config["high_speed_reward"] * float(np.clip((state.speed[0, i] - lo) / (hi - lo), 0.0, 1.0))
+        if state.crashed[0, i]:
+            r = config["collision_reward"]
+        if state.is_mission[i] and t - policy_dt < t_mission <= t + 1e-9:
+            r += config["mission_reward"]
+        out.append(float(r))
+    return tuple(out)
+
+
+def agents_done(state: TrafficState) -> tuple[bool, ...]:
+    """An AV is done when it crashed or left the road (slot 0)."""
+    n = state.n_avs
+    return tuple(bool(d) for d in (state.crashed[0, :n] | ~state.present[0, :n]))
+
+
 class ScenarioEnv(AbstractEnv):
     """A mixed-traffic scenario on highway-env: HVs with per-vehicle DriverParams, AVs with
     meta-actions, one mission vehicle. Subclasses set ``scenario``."""
@@ -337,24 +378,10 @@ class ScenarioEnv(AbstractEnv):
         return past and (on_aux if self.scenario == "exit" else not on_aux)
 
     def _agent_rewards(self, state: TrafficState) -> tuple[float, ...]:
-        """Per-AV reward: high_speed_reward * speed mapped from reward_speed_range to [0, 1],
-        collision_reward when crashed, mission_reward at the step the mission AV succeeds."""
-        c = self.config
-        lo, hi = c["reward_speed_range"]
-        out = []
-        for i, av in enumerate(self.controlled_vehicles):
-            r = c["high_speed_reward"] * float(np.clip((av.speed - lo) / (hi - lo), 0.0, 1.0))
-            if av.crashed:
-                r = c["collision_reward"]
-            if av is self.mission_vehicle and self.mission_status == "success" \
-                    and self.time - self.policy_dt < self.mission_time <= self.time + 1e-9:
-                r += c["mission_reward"]
-            out.append(float(r))
-        return tuple(out)
+        return agent_rewards(state, self.config, self.policy_dt)
 
     def _agents_terminated(self, state: TrafficState) -> tuple[bool, ...]:
-        """An AV is done when it crashed or left the road."""
-        return tuple(bool(av.crashed or not av.present) for av in self.controlled_vehicles)
+        return agents_done(state)
 
     def _reward(self, rewards: Sequence[float]) -> float:
         """The scalar gymnasium reward: the mean of the per-AV rewards (0 without AVs)."""
@@ -401,20 +428,7 @@ class ScenarioEnv(AbstractEnv):
                             episode=np.array([self.episode]), layout=self.layout)
 
     def _observe(self, state: TrafficState) -> np.ndarray:
-        """(n_avs, N, 7) float32: for each AV, every vehicle's presence, position and velocity
-        relative to that AV, and whether it is an AV / the mission vehicle (absent rows are 0)."""
-        n_avs = self.n_avs
-        obs = np.zeros((n_avs, self.n_vehicles, len(OBS_FEATURES)), dtype=np.float32)
-        if not n_avs:
-            return obs
-        present = state.present[0]
-        rel = np.stack([state.x[0], state.y[0], state.vx[0], state.vy[0]], axis=-1)
-        obs[:, :, 0] = present
-        obs[:, :, 1:5] = rel[None, :, :] - rel[:n_avs, None, :]
-        obs[:, :, 5] = state.is_av
-        obs[:, :, 6] = state.is_mission
-        obs[:, ~present, :] = 0.0
-        return obs
+        return kinematics_observation(state, self.n_avs)
 
     def _info(self, state: TrafficState, rewards, agents_terminated) -> dict[str, Any]:
         return {"state": state, "agents_rewards": tuple(rewards), "agents_terminated": tuple(agents_terminated),
@@ -486,12 +500,10 @@ def make_env(scenario: str, behavior="moderate", n_avs: int = 4, n_hvs: int = 18
     if render_mode is not None:
         check_choice("render_mode", render_mode, ScenarioEnv.metadata["render_modes"])
     if backend == "fast":
-        try:
-            from .fast import make_env as fast_make_env
-        except ImportError:
-            raise ValueError("backend 'fast' has no single-episode env; use traffic.make_simulator(..., "
-                             "backend='fast') or backend='highway'") from None
-        return fast_make_env(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, seed=seed, **config)
+        if render_mode is not None:
+            raise ValueError("the fast backend does not render; use backend='highway' for frames and GIFs")
+        from .fast_env import FastScenarioEnv
+        return FastScenarioEnv(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, seed=seed, **config)
     return ENV_CLASSES[scenario](config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, "seed": seed,
                                          **config}, render_mode=render_mode)
 
