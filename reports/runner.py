@@ -25,7 +25,6 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +32,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import pandas as pd
 
+from traffic.presets import write_json_atomic
 from .profiles import check_profile, fingerprint
 
 MANIFEST_SCHEMA = "socialdrive/report-results"
@@ -269,21 +269,6 @@ def _last_json_object(text: str) -> dict[str, Any]:
         return json.loads(text)
     except json.JSONDecodeError:
         raise RuntimeError(f"evaluate printed no JSON object: {text[-200:]!r}") from None
-
-
-def write_json_atomic(doc: Any, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(doc, fh, indent=2, default=str)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def write_table(df: pd.DataFrame, stem: Path) -> tuple[Path, Path]:

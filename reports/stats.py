@@ -28,6 +28,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
+from traffic.metrics import wilson_interval
+
 W_S = 2.0 / 3.0
 W_E = 1.0 / 3.0
 ALPHA = 0.05
@@ -41,14 +43,8 @@ Z95 = 1.959963984540054
 
 
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of k successes in n (NaN, NaN for n = 0)."""
-    if n <= 0:
-        return (float("nan"), float("nan"))
-    p = k / n
-    denom = n + z * z
-    centre = (k + z * z / 2) / denom
-    half = z * math.sqrt(n * p * (1 - p) + z * z / 4) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    """Wilson score interval of k successes in n (NaN, NaN for n = 0): ``traffic.metrics.wilson_interval``."""
+    return wilson_interval(k, n, z)
 
 
 def rate_difference_ci(k1: int, n1: int, k2: int, n2: int, z: float = Z95) -> tuple[float, float, float]:

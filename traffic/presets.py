@@ -89,12 +89,13 @@ def save(presets: Mapping[str, DriverParams], path: str | os.PathLike, *,
 
 
 def write_json_atomic(doc: Any, path: str | os.PathLike) -> Path:
+    """Write ``doc`` as indented JSON atomically (values JSON does not know are written as str)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as fh:
-            json.dump(doc, fh, indent=2, sort_keys=False)
+            json.dump(doc, fh, indent=2, default=str)
             fh.write("\n")
         os.chmod(tmp, 0o644)  # mkstemp makes files private; presets are ordinary output
         os.replace(tmp, path)
