@@ -1,5 +1,6 @@
 """reports end to end with the real commands (train / evaluate subprocesses): one study quickly,
-the whole smoke suite (``socialdrive demo`` = ``report all --profile smoke``) as a slow test."""
+the whole smoke suite (``socialdrive demo`` = ``report all --profile smoke``), which issue 7 asks
+to pass in CI (about 2-3 minutes on 2 cores)."""
 from __future__ import annotations
 
 import json
@@ -36,7 +37,6 @@ def test_one_cell_runs_train_and_evaluate_for_real_and_resumes(tmp_path):
     assert (res["trained"], res["evaluated"], res["skipped"]) == (0, 0, 2)
 
 
-@pytest.mark.slow
 def test_demo_runs_the_whole_smoke_suite(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--no-progress"]) == 0
