@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import fast_kernels
+
 try:  # numba is an optional extra ("socialdrive[fast]")
     import numba
     AVAILABLE = True
@@ -92,21 +94,9 @@ def neighbours(x, y, present, lane_y, half, b, i, q, order, rank):
     return front, rear
 
 
-@_njit
-def _fma(a, b, c):
-    # Same error-free transformation as fast_kernels.fma (single rounding of a * b + c).
-    p = a * b
-    ta = 134217729.0 * a
-    a_hi = ta - (ta - a)
-    a_lo = a - a_hi
-    tb = 134217729.0 * b
-    b_hi = tb - (tb - b)
-    b_lo = b - b_hi
-    e = ((a_hi * b_hi - p) + a_hi * b_lo + a_lo * b_hi) + a_lo * b_lo
-    s = p + c
-    bb = s - p
-    t = (p - (s - bb)) + (c - bb)
-    return s + (t + e)
+# The same error-free transformation as fast_kernels.fma (a single rounding of a * b + c),
+# compiled for scalars.
+_fma = _njit(fast_kernels.fma)
 
 
 @_njit
