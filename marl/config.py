@@ -21,6 +21,8 @@ else:  # pragma: no cover
 
 from traffic.scenarios import BEHAVIORS, SCENARIOS
 
+from .reward import SVOConfig as _SVO
+
 PROFILE_DIR = Path(__file__).with_name("profiles")
 PROFILES = ("smoke", "standard", "paper")
 MODES = ("AV_S", "AV_E", "SAA")
@@ -41,16 +43,17 @@ class TrainConfig:
     duration: float = 0.0              # episode length [s]; 0: the scenario's default
     # --- social reward (equations sympcoop .. missionreward) ---
     mode: str = "AV_S"                 # AV_S: phi = phi; AV_E: phi = 0; SAA: only av_0 altruistic
-    phi: float = math.pi / 4           # phi* of AV_S [rad]
-    theta: float = math.pi / 4
-    lam: float = 1.0
-    mu: float = 1.0
-    w_hv: float = 10.0
-    w_av: float = 10.0
-    omega_speed: float = 1.0
-    omega_crash: float = -5.0
-    mission_weight: float = 100.0
-    mission_window: float = 1.0
+    # The defaults are SVOConfig's (marl/reward.py), the one place they are defined.
+    phi: float = _SVO.phi              # phi* of AV_S [rad]
+    theta: float = _SVO.theta
+    lam: float = _SVO.lam
+    mu: float = _SVO.mu
+    w_hv: float = _SVO.w_hv
+    w_av: float = _SVO.w_av
+    omega_speed: float = _SVO.omega_speed
+    omega_crash: float = _SVO.omega_crash
+    mission_weight: float = _SVO.mission_weight
+    mission_window: float = _SVO.mission_window
     # --- safety prioritizer (Algorithms 2, 3) ---
     safe_th: float = 1.5               # [s]; 0 disables
     n_steps: int = 12
