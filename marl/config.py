@@ -19,7 +19,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from traffic.scenarios import BEHAVIORS, SCENARIOS
+from traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, SCENARIOS, check_av_target_speeds
 
 from .reward import SVOConfig as _SVO
 
@@ -41,6 +41,7 @@ class TrainConfig:
     backend: str = "auto"              # auto: fast when available, else highway
     num_envs: int = 4                  # episodes stepped together during training
     duration: float = 0.0              # episode length [s]; 0: the scenario's default
+    av_target_speeds: tuple = AV_TARGET_SPEEDS  # [m/s] the AVs' FASTER / SLOWER grid, e.g. 0,5,...,30
     # --- social reward (equations sympcoop .. missionreward) ---
     mode: str = "AV_S"                 # AV_S: phi = phi; AV_E: phi = 0; SAA: only av_0 altruistic
     # The defaults are SVOConfig's (marl/reward.py), the one place they are defined.
@@ -54,6 +55,7 @@ class TrainConfig:
     omega_crash: float = _SVO.omega_crash
     mission_weight: float = _SVO.mission_weight
     mission_window: float = _SVO.mission_window
+    social_speed_offset: float = _SVO.social_speed_offset  # 0: paper-literal; 1: others' speed deficit
     # --- safety prioritizer (Algorithms 2, 3) ---
     safe_th: float = 1.5               # [s]; 0 disables
     n_steps: int = 12
@@ -114,6 +116,7 @@ class TrainConfig:
         choice("architecture", ("conv3d", "conv2d", "mlp"))
         choice("backend", ("auto", "fast", "highway"))
         choice("store", ("all", "learner"))
+        self.av_target_speeds = check_av_target_speeds(self.av_target_speeds)
         if self.net_kernel_along < self.net_stride_along:
             raise ValueError(f"net_kernel_along={self.net_kernel_along} must be >= net_stride_along="
                              f"{self.net_stride_along} (a stride beyond the kernel skips cells)")
@@ -137,6 +140,12 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+    def key_dict(self) -> dict[str, Any]:
+        """``to_dict`` without the ``LATER_FIELDS`` that hold the value runs had before the field
+        existed: what identifies a run (``reports``' runner shares and reuses runs by its hash),
+        so runs trained before a field was added keep their identity."""
+        return {k: v for k, v in self.to_dict().items() if not (k in LATER_FIELDS and v == LATER_FIELDS[k])}
+
     @property
     def grid_key(self) -> dict[str, Any]:
         """What a checkpoint must match to be loaded into this configuration."""
@@ -147,12 +156,21 @@ class TrainConfig:
 
 
 FIELDS = {f.name: f for f in fields(TrainConfig)}
+#: Fields added after runs were already trained and shipped, with the value those runs used.
+LATER_FIELDS: dict[str, Any] = {"av_target_speeds": AV_TARGET_SPEEDS,
+                                 "social_speed_offset": _SVO.social_speed_offset}
 
 
 def _coerce(name: str, value: Any) -> Any:
     if name not in FIELDS:
         raise ValueError(f"unknown config key {name!r}; accepted keys: {', '.join(FIELDS)}")
     kind = type(getattr(TrainConfig(), name))
+    if kind is tuple:  # a list of numbers: "0,5,10" on the command line, a list in TOML / JSON
+        items = value.strip("()[] ").split(",") if isinstance(value, str) else value
+        try:
+            return tuple(float(x) for x in items)
+        except (TypeError, ValueError):
+            raise ValueError(f"config key {name!r}: {value!r} is not a list of numbers (e.g. 0,5,10)") from None
     if isinstance(value, str) and kind is not str:
         text = value.strip()
         try:

@@ -49,11 +49,13 @@ def velocity_map_config(cfg: TrainConfig) -> VelocityMapConfig:
 def svo_config(cfg: TrainConfig) -> SVOConfig:
     return SVOConfig(phi=cfg.phi, theta=cfg.theta, lam=cfg.lam, mu=cfg.mu, w_hv=cfg.w_hv, w_av=cfg.w_av,
                      omega_speed=cfg.omega_speed, omega_crash=cfg.omega_crash,
-                     mission_weight=cfg.mission_weight, mission_window=cfg.mission_window)
+                     mission_weight=cfg.mission_weight, mission_window=cfg.mission_window,
+                     social_speed_offset=cfg.social_speed_offset)
 
 
 def safety_config(cfg: TrainConfig) -> SafetyConfig:
-    return SafetyConfig(safe_th=cfg.safe_th, n_steps=cfg.n_steps, dt=cfg.plan_dt)
+    return SafetyConfig(safe_th=cfg.safe_th, n_steps=cfg.n_steps, dt=cfg.plan_dt,
+                        target_speeds=cfg.av_target_speeds)
 
 
 def agent_phis(cfg: TrainConfig) -> np.ndarray:
@@ -103,7 +105,7 @@ class BatchedMARLEnv:
         if simulator is None:
             import traffic
             from traffic import presets as _presets
-            extra: dict[str, Any] = {}
+            extra: dict[str, Any] = {"av_target_speeds": cfg.av_target_speeds}
             if cfg.duration > 0:
                 extra["duration"] = cfg.duration
             if render_mode is not None:  # frames come from highway-env's renderer

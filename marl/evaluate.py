@@ -70,15 +70,19 @@ class GreedyPolicy:
 
 def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None = None, episodes: int = 100,
              safe_th: float | None = None, backend: str | None = None, seed: int = 12345, num_envs: int = 8,
-             n_avs: int | None = None, n_hvs: int | None = None, progress: bool = False) -> dict[str, Any]:
-    """Summary of ``episodes`` greedy episodes (episodes 0..N-1 of ``seed``)."""
+             n_avs: int | None = None, n_hvs: int | None = None, progress: bool = False,
+             presets: str | None = None) -> dict[str, Any]:
+    """Summary of ``episodes`` greedy episodes (episodes 0..N-1 of ``seed``). ``presets``: a presets
+    JSON file the HVs drive (default: the run's own)."""
     from traffic.metrics import summarize
 
     if int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes={episodes!r} must be an integer >= 1")
     policy = GreedyPolicy(run, safe_th)
     changes = {k: v for k, v in (("scenario", scenario), ("behavior", behavior), ("n_avs", n_avs),
-                                 ("n_hvs", n_hvs)) if v is not None}
+                                 ("n_hvs", n_hvs), ("presets", presets)) if v is not None}
+    if presets:
+        check_presets_file(presets)
     cfg: TrainConfig = from_dict({**policy.cfg.to_dict(), **changes, "seed": seed,
                                   "safe_th": policy.safe_th, "num_envs": min(num_envs, episodes)})
     env = BatchedMARLEnv(cfg, backend=backend or cfg.backend)
@@ -119,21 +123,38 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
     summary.update({"collided_kinds_episodes": dict(sorted(kinds.items())),
                     "av_involved_crash_rate": float(np.mean(av_crash)) if ordered else float("nan"),
                     "checkpoint": str(run), "scenario": cfg.scenario, "behavior": cfg.behavior,
+                    "presets": cfg.presets or None,
                     "safe_th": policy.safe_th, "backend": env.backend, "seed": seed,
                     "interventions_per_episode": float(interventions.mean())})
     return summary
 
 
+def check_presets_file(path: str | Path) -> None:
+    """A presets file that does not exist or does not parse is a ``ValueError`` naming it."""
+    from traffic import presets as tp
+
+    if not Path(path).is_file():
+        raise ValueError(f"presets file {str(path)!r} does not exist")
+    tp.load(path)
+
+
 def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, behavior: str | None = None,
-               safe_th: float | None = None, seed: int = 0, episode: int = 0, fps: float = 5.0) -> Path:
-    """One greedy episode on the highway backend, written as a GIF."""
+               safe_th: float | None = None, seed: int = 0, episode: int = 0, fps: float = 5.0,
+               presets: str | None = None) -> Path:
+    """One greedy episode on the highway backend, written as a GIF (HVs of ``presets``, default the
+    run's own presets file)."""
+    from traffic import presets as tp
     from traffic.envs import make_env, render_episode
 
     policy = GreedyPolicy(run, safe_th)
     cfg = policy.cfg
+    presets = presets or cfg.presets
+    if presets:
+        check_presets_file(presets)
     extra = {"duration": cfg.duration} if cfg.duration > 0 else {}
     env = make_env(scenario or cfg.scenario, behavior or cfg.behavior, n_avs=cfg.n_avs, n_hvs=cfg.n_hvs,
-                   backend="highway", render_mode="rgb_array", **extra)
+                   backend="highway", render_mode="rgb_array", av_target_speeds=cfg.av_target_speeds,
+                   presets=tp.load(presets) if presets else None, **extra)
     stack = FrameStack(1, cfg.n_avs, policy.vm)
     agents = np.arange(cfg.n_avs)
 

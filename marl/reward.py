@@ -10,7 +10,12 @@ For agent i (an AV), over the vehicles it perceives (HVs k, other AVs j):
 
 ``r_i = sum_m omega_m x_m(i)`` is the ego's own utility from the same normalised metrics x_m:
 ``speed`` = (v - v_min) / (v_max - v_min) clipped to [0, 1] and ``crash`` = 1 on the policy step
-at which the vehicle crashed. g(v) holds when v is the mission vehicle and its mission succeeded
+at which the vehicle crashed. For the other vehicles (r^HV, r^AV) the speed metric is
+``x_speed - social_speed_offset``: with the paper-literal offset 0 every perceived vehicle adds a
+positive W x / d^lambda, so an altruistic agent is paid for driving close to fast traffic (a
+pull toward small gaps); with offset 1 the metric is the speed deficit in [-1, 0], a vehicle at
+``v_max`` adds nothing and a slowed one near the agent costs, the distance weight then reads
+"the slowdowns I am close to (and likely caused) matter most". g(v) holds when v is the mission vehicle and its mission succeeded
 within the last ``mission_window`` seconds. Distances d [m] are clamped below at ``d_min`` so a
 vehicle touching the agent does not get an unbounded weight. When the ego itself is the mission
 vehicle, its own accomplished mission adds ``mission_weight`` to r_i.
@@ -33,7 +38,8 @@ class SVOConfig:
     """phi: SVO angle [rad] (0 egoistic, pi/2 altruistic); theta: cooperation vs sympathy [rad]
     (pi/2 cooperation only, 0 sympathy only); lam, mu: distance exponents; w_hv, w_av: vehicle
     weights W; omega_speed, omega_crash: metric weights; mission_weight: w of the mission vehicle;
-    mission_window [s]; speed_range [m/s]; d_min [m]."""
+    mission_window [s]; speed_range [m/s]; d_min [m]; social_speed_offset: subtracted from the
+    other vehicles' speed metric (0: the paper's level, 1: the speed deficit)."""
 
     phi: float = math.pi / 4
     theta: float = math.pi / 4
@@ -47,12 +53,15 @@ class SVOConfig:
     mission_window: float = 1.0
     speed_range: tuple[float, float] = (20.0, 30.0)
     d_min: float = 1.0
+    social_speed_offset: float = 0.0
 
     def __post_init__(self):
         if not 0.0 <= self.phi <= math.pi / 2 + 1e-12:
             raise ValueError(f"phi={self.phi!r} must be in [0, pi/2] rad")
         if not 0.0 <= self.theta <= math.pi / 2 + 1e-12:
             raise ValueError(f"theta={self.theta!r} must be in [0, pi/2] rad")
+        if not 0.0 <= self.social_speed_offset <= 1.0:
+            raise ValueError(f"social_speed_offset={self.social_speed_offset!r} must be in [0, 1]")
         for name in ("lam", "mu", "mission_window"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be >= 0")
@@ -96,13 +105,14 @@ def svo_reward(prev: TrafficState, state: TrafficState, config: SVOConfig,
     agents = np.flatnonzero(state.is_av) if agents is None else np.asarray(agents)
     A = len(agents)
     phi = np.full(A, config.phi) if phi is None else np.asarray(phi, dtype=float)
-    u = vehicle_utility(prev, state, config)                              # (B, N)
+    u = vehicle_utility(prev, state, config)                              # (B, N), the ego's r_i
+    u_other = u - config.omega_speed * config.social_speed_offset         # others' metric, offset
     g = mission_accomplished(state, config.mission_window)                # (B, N)
     seen = in_perception(state, perception, agents)                      # (B, A, N)
     d = np.hypot(state.x[:, None, :] - state.x[:, agents, None], state.y[:, None, :] - state.y[:, agents, None])
     d = np.maximum(np.nan_to_num(d, nan=np.inf), config.d_min)
     with np.errstate(divide="ignore", invalid="ignore"):
-        per_vehicle = u[:, None, :] / d ** config.lam                     # u / d^lambda
+        per_vehicle = u_other[:, None, :] / d ** config.lam               # u / d^lambda
         mission = np.where(g[:, None, :], config.mission_weight / d ** config.mu, 0.0)
     is_av = state.is_av[None, None, :]
     R_av = np.where(seen & is_av, config.w_av * per_vehicle + mission, 0.0).sum(axis=2)

@@ -103,7 +103,8 @@ def prepare(run: Path, cfg: TrainConfig) -> bool:
     acquire_lock(run)
     path = run / CONFIG
     if path.is_file():
-        old = json.loads(path.read_text())
+        # Compare resolved configs: JSON lists vs tuples, and fields added since keep their defaults.
+        old = from_dict(json.loads(path.read_text())).to_dict()
         new = cfg.to_dict()
         changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
         # The budget keys may grow on a resume (train longer); everything else must match.

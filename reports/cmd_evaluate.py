@@ -16,6 +16,7 @@ def add_arguments(parser):
     parser.add_argument("--checkpoint", required=True, metavar="RUN", help="a run folder of `socialdrive train`")
     parser.add_argument("--scenario", choices=("merge", "exit"), help="test scenario (default: the training one)")
     parser.add_argument("--behavior", help="HV behaviour: aggressive | moderate | conservative | mixed")
+    parser.add_argument("--presets", metavar="FILE", help="presets JSON the HVs drive (default: the run's own)")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--safe-th", type=float, default=None,
                         help="safety threshold [s] at test time (0 disables; default: the training one)")
@@ -35,7 +36,7 @@ def run(args) -> int:
 
     s = evaluate(args.checkpoint, scenario=args.scenario, behavior=args.behavior, episodes=args.episodes,
                  safe_th=args.safe_th, backend=args.backend, seed=args.seed, num_envs=args.num_envs,
-                 progress=args.progress)
+                 progress=args.progress, presets=args.presets)
     if args.json:
         print(json.dumps(s, sort_keys=True, default=float))
         return 0

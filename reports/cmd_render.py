@@ -8,6 +8,7 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, metavar="FILE.gif")
     parser.add_argument("--scenario", choices=("merge", "exit"))
     parser.add_argument("--behavior")
+    parser.add_argument("--presets", metavar="FILE", help="presets JSON the HVs drive (default: the run's own)")
     parser.add_argument("--safe-th", type=float, default=None)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episode", type=int, default=0)
@@ -20,6 +21,6 @@ def run(args) -> int:
     if not str(args.out).lower().endswith(".gif"):
         raise ValueError(f"--out {args.out!r} must end in .gif")
     path = render_gif(args.checkpoint, args.out, scenario=args.scenario, behavior=args.behavior,
-                      safe_th=args.safe_th, seed=args.seed, episode=args.episode, fps=args.fps)
+                      safe_th=args.safe_th, seed=args.seed, episode=args.episode, fps=args.fps, presets=args.presets)
     print(f"wrote {path}")
     return 0

@@ -81,7 +81,7 @@ def resolve_training_config(profile: str, overrides: Mapping[str, Any]) -> dict[
     except ImportError:
         load_config = None
     if load_config is not None and marl_profile_file(profile).exists():
-        return {"resolved": _canonical(load_config(profile=profile, overrides=dict(overrides)).to_dict())}
+        return {"resolved": _canonical(load_config(profile=profile, overrides=dict(overrides)).key_dict())}
     path = marl_profile_file(profile)
     text = path.read_text() if path.exists() else ""
     return {"profile": profile, "profile_sha": fingerprint(text, 16), "set": _canonical(dict(overrides))}
@@ -216,36 +216,16 @@ class CLIBackend:
                 "--episodes", str(spec.episodes), "--seed", str(spec.seed), "--json"]
         if spec.safe_th is not None:
             argv += ["--safe-th", _format_value(spec.safe_th)]
+        if spec.presets:
+            argv += ["--presets", str(spec.presets)]
         return argv
 
     def train(self, spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> None:
         self._run(self.train_argv(spec, run_dir, init_dir), run_dir / "train.log")
 
     def evaluate(self, spec: EvalSpec, run_dir: Path, log: Path) -> dict[str, Any]:
-        if spec.presets:
-            run_dir = presets_view(run_dir, spec.presets, log.with_name(f"{log.stem}.view"))
         proc = self._run(self.evaluate_argv(spec, run_dir), log)
         return _last_json_object(proc.stdout)
-
-
-def presets_view(run_dir: Path, presets: str, view: Path) -> Path:
-    """A run folder that is ``run_dir`` with its config's ``presets`` replaced: the same network
-    (model.pt linked), tested among HVs of another presets file. ``socialdrive evaluate`` takes the
-    HV presets from the run's config and has no ``--presets`` of its own."""
-    run_dir, view = Path(run_dir), Path(view)
-    cfg = json.loads((run_dir / "config.json").read_text())
-    if cfg.get("presets") == presets:
-        return run_dir
-    view.mkdir(parents=True, exist_ok=True)
-    write_json_atomic({**cfg, "presets": presets}, view / "config.json")
-    target = view / "model.pt"
-    target.unlink(missing_ok=True)
-    try:
-        os.link(run_dir / "model.pt", target)
-    except OSError:
-        import shutil
-        shutil.copyfile(run_dir / "model.pt", target)
-    return view
 
 
 def _format_value(v: Any) -> str:

@@ -9,7 +9,8 @@ import pytest
 
 from traffic import make_simulator
 from traffic import fast_kernels as K
-from traffic.fast import FastSimulator, TARGET_SPEEDS
+from traffic.fast import FastSimulator
+from traffic.scenarios import AV_TARGET_SPEEDS as TARGET_SPEEDS
 from traffic.state import FASTER, IDLE, LANE_LEFT, SLOWER, TrafficState
 from traffic.trajectory import Trajectory
 
@@ -122,6 +123,23 @@ def test_av_meta_actions_and_lane_change():
     assert state.target_speed[0, 0] == TARGET_SPEEDS[min(idx + 1, 2)]
     state, _ = sim.step(np.array([[SLOWER]]))
     assert state.target_speed[0, 0] in TARGET_SPEEDS
+
+
+def test_av_target_speeds_option_lets_an_av_stop():
+    """With the default grid SLOWER never goes below 20 m/s; with 0..30 m/s it reaches a stop."""
+    for grid, floor in (((20, 25, 30), 20.0), ((0, 5, 10, 15, 20, 25, 30), 0.0)):
+        sim = FastSimulator("exit", "moderate", n_avs=1, n_hvs=1, seed=3, duration=12, lanes=1, av_target_speeds=grid)
+        state = sim.reset()
+        for _ in range(10):
+            state, _ = sim.step(np.array([[SLOWER]]))
+        assert state.target_speed[0, 0] == floor
+        assert abs(state.speed[0, 0] - floor) < 0.5
+
+
+@pytest.mark.parametrize("bad", [(20,), (30, 25, 20), (0, 5, 20), (-5, 0, 5), ("a", "b"), (0, 50)])
+def test_av_target_speeds_rejects_bad_grids(bad):
+    with pytest.raises(ValueError, match="av_target_speeds"):
+        FastSimulator("merge", "moderate", n_avs=1, n_hvs=1, av_target_speeds=bad)
 
 
 def test_crashed_vehicles_brake_to_a_stop():

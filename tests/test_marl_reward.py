@@ -103,3 +103,18 @@ def test_config_validation():
         SVOConfig(phi=2.0)
     with pytest.raises(ValueError, match="speed_range"):
         SVOConfig(speed_range=(30.0, 20.0))
+
+
+def test_social_speed_offset_turns_others_speed_into_a_deficit():
+    """Offset 1: a perceived vehicle at v_max adds nothing, a slowed one costs W (x - 1) / d; the
+    ego's own term keeps the level x."""
+    cfg = SVOConfig(phi=math.pi / 2, theta=math.pi / 2, social_speed_offset=1.0)
+    r, _ = _reward(cfg)
+    assert r["total"][0, 0] == pytest.approx(0.0, abs=1e-12)          # the other AV drives at 30 m/s
+    s = make_state(X, Y, [25, 22, 20], AV)
+    r = svo_reward(s, s, cfg)
+    assert r["coop"][0, 0] == pytest.approx(10.0 * (0.2 - 1.0) / 20.0)
+    ego = svo_reward(s, s, SVOConfig(phi=0.0, social_speed_offset=1.0))
+    assert ego["total"][0, 0] == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="social_speed_offset"):
+        SVOConfig(social_speed_offset=2.0)

@@ -45,6 +45,15 @@ def test_ego_prediction_follows_meta_action_semantics():
     assert np.allclose(predict_ego(s2, [0], CFG)[1][0, 0, LANE_RIGHT], 8.0)
 
 
+def test_ego_prediction_uses_the_configured_speed_grid():
+    """With target speeds down to 0 m/s, SLOWER from 20 m/s targets 15 m/s (default grid: stays 20)."""
+    s = make_state([200], [4], [20], [True], target_speed=[20.0])
+    wide = SafetyConfig(safe_th=1.5, target_speeds=(0, 5, 10, 15, 20, 25, 30))
+    t = wide.horizon
+    assert predict_ego(s, [0], wide)[0][0, 0, SLOWER, -1] == pytest.approx(200 + 15 * t - (-5) * 0.6 * (1 - np.exp(-t / 0.6)))
+    np.testing.assert_allclose(predict_ego(s, [0], CFG)[0][0, 0, SLOWER], predict_ego(s, [0], CFG)[0][0, 0, IDLE])
+
+
 def test_threshold_zero_disables():
     scores = np.array([[0.25, 0.5, 0.25, 0.25, 0.25]])
     assert safe_mask(scores, 0.0).all()

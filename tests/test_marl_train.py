@@ -47,6 +47,22 @@ def test_unknown_keys_are_named(tmp_path):
     assert load_config(overrides=["phi=pi/4"]).phi == pytest.approx(math.pi / 4)
 
 
+def test_av_target_speeds_key_parses_and_keeps_old_run_keys():
+    from marl.env import safety_config
+
+    cfg = load_config(overrides=["av_target_speeds=0,5,10,15,20,25,30"])
+    assert cfg.av_target_speeds == (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
+    assert safety_config(cfg).target_speeds == cfg.av_target_speeds      # the prioritizer plans on the same grid
+    assert load_config(overrides={"av_target_speeds": [0, 15, 30]}).av_target_speeds == (0.0, 15.0, 30.0)
+    with pytest.raises(ValueError, match="av_target_speeds"):
+        load_config(overrides=["av_target_speeds=0,5,20"])
+    with pytest.raises(ValueError, match="av_target_speeds"):
+        load_config(overrides=["av_target_speeds=fast"])
+    # a field added later is left out of the run identity while it holds the value old runs used
+    assert "av_target_speeds" not in TrainConfig().key_dict()
+    assert "av_target_speeds" in cfg.key_dict()
+
+
 # --- pieces of the learner -------------------------------------------------------------------------
 def test_replay_buffer_rebuilds_next_stack_and_balances_rare_transitions():
     rng = np.random.default_rng(0)
@@ -170,6 +186,16 @@ def test_cli_train_evaluate_json(tmp_path, capsys):
     assert out["episodes"] == 2 and out["safe_th"] == 1.0
     assert cli.main(["train", "--profile", "smoke", "--set", "bogus=1", "--out", str(tmp_path / "b")]) == 2
     assert "unknown config key 'bogus'" in capsys.readouterr().err
+    # HVs of another presets file: every HV drives one driver (here the paper's conservative one)
+    from traffic import presets as tp
+    table = tp.paper()
+    one = tmp_path / "one.json"
+    tp.save({name: table["conservative"] for name in table}, one)
+    assert cli.main(["evaluate", "--checkpoint", str(run), "--episodes", "2", "--backend", "fast", "--json",
+                     "--presets", str(one)]) == 0
+    assert json.loads(capsys.readouterr().out)["presets"] == str(one)
+    assert cli.main(["evaluate", "--checkpoint", str(run), "--episodes", "2", "--presets", str(tmp_path / "no.json")]) == 2
+    assert "no.json" in capsys.readouterr().err
 
 
 def test_cli_render_and_show_observation(tmp_path, capsys):

@@ -55,6 +55,16 @@ def test_av_lane_change_step_by_step():
     _compare_steps(h, f, [np.array([[a]]) for a in plan])
 
 
+def test_av_target_speeds_agree_step_by_step():
+    """A wider FASTER / SLOWER grid (down to a stop) means the same on both backends."""
+    from traffic.state import FASTER, IDLE, SLOWER
+
+    h, f = _pair("merge", "conservative", n_avs=2, n_hvs=6, seed=4, duration=10,
+                 av_target_speeds=(0, 5, 10, 15, 20, 25, 30))
+    plan = [SLOWER, SLOWER, IDLE, SLOWER, SLOWER, SLOWER, FASTER, IDLE, SLOWER, IDLE]
+    _compare_steps(h, f, [np.array([[a, (a + 1) % 5]]) for a in plan])
+
+
 @pytest.mark.parametrize("scenario,behavior", [("merge", "aggressive"), ("exit", "mixed")])
 def test_full_traffic_with_random_actions_agrees_step_by_step(scenario, behavior):
     h, f = _pair(scenario, behavior, n_avs=4, n_hvs=18, seed=11, duration=8)
@@ -105,3 +115,9 @@ def test_command_bad_input(capsys, argv, needle):
     assert main(["validate-backends", *argv]) == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("backend", ["highway", "fast"])
+def test_both_backends_reject_an_uneven_speed_grid(backend):
+    with pytest.raises(ValueError, match="evenly spaced"):
+        make_simulator("merge", "moderate", n_avs=1, n_hvs=2, backend=backend, av_target_speeds=(0, 5, 20))

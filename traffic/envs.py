@@ -34,8 +34,8 @@ from .highway_vehicles import DriverVehicle, ScenarioAV
 from .params import DriverParams
 from .presets import paper as paper_presets
 from .recording import Recorder
-from .scenarios import (SCENARIOS, RoadLayout, check_choice, default_layout, initial_conditions,
-                        resolve_behavior, resolve_seed)
+from .scenarios import (AV_TARGET_SPEEDS, SCENARIOS, RoadLayout, check_av_target_speeds, check_choice,
+                        default_layout, initial_conditions, resolve_behavior, resolve_seed)
 from .state import ACTIONS, TrafficState, episode_rng
 from .trajectory import Trajectory
 
@@ -115,6 +115,7 @@ class ScenarioEnv(AbstractEnv):
             "behavior": "moderate",     # preset name | "mixed" | DriverParams | list (one per HV)
             "presets": None,            # name -> DriverParams (default: the paper's Table 3)
             "mission_behavior": "moderate",  # the mission HV's preset | DriverParams | None (its own draw)
+            "av_target_speeds": list(AV_TARGET_SPEEDS),  # [m/s] the AVs' FASTER / SLOWER grid
             "seed": None,               # run seed used by reset() without a seed
             # time
             "simulation_frequency": 15,  # [Hz]
@@ -182,6 +183,7 @@ class ScenarioEnv(AbstractEnv):
         if not duration > 0 or not np.isfinite(duration):
             raise ValueError(f"duration={c['duration']!r} must be a number of seconds > 0")
         c["duration"] = duration
+        c["av_target_speeds"] = list(check_av_target_speeds(c["av_target_speeds"]))
         if c["presets"] is not None and (not isinstance(c["presets"], Mapping) or not all(
                 isinstance(p, DriverParams) for p in c["presets"].values())):
             raise ValueError("presets must map preset names to DriverParams (see traffic.presets.load)")
@@ -272,7 +274,8 @@ class ScenarioEnv(AbstractEnv):
             is_mission = bool(ic.is_mission[i])
             goal = self.scenario if is_mission else None
             if ic.kind[i] == "AV":
-                v = ScenarioAV(self.road, position, speed=float(ic.speed[i]), is_mission=is_mission, goal=goal)
+                v = ScenarioAV(self.road, position, speed=float(ic.speed[i]), is_mission=is_mission, goal=goal,
+                               target_speeds=c["av_target_speeds"])
             else:
                 v = DriverVehicle(self.road, position, params[i - self.n_avs], speed=float(ic.speed[i]),
                                   is_mission=is_mission, goal=goal)

@@ -51,8 +51,8 @@ from . import fast_kernels as K
 from . import fast_numba
 from .params import FIELD_RANGES, DriverParamArrays, DriverParams
 from .presets import paper as paper_presets
-from .scenarios import (RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_choice, default_layout,
-                        initial_conditions, resolve_behavior)
+from .scenarios import (AV_TARGET_SPEEDS, RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_av_target_speeds,
+                        check_choice, default_layout, initial_conditions, resolve_behavior)
 from .metrics import episode_metrics
 from .state import (FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, StepInfo, TrafficState,
                     check_actions, episode_rng)
@@ -61,7 +61,6 @@ from .trajectory import Trajectory
 # IDMVehicle / MDPVehicle constants (highway_env.vehicle.behavior, controller).
 ACC_MAX = 6.0                      # [m/s^2], raised per vehicle to max(6, max_accel)
 LANE_CHANGE_DELAY = 1.0            # [s]
-TARGET_SPEEDS = np.linspace(20.0, 30.0, 3)   # MDPVehicle.DEFAULT_TARGET_SPEEDS [m/s]
 ON_LANE_MARGIN = 1.0               # [m], Road.neighbour_vehicles uses on_lane(margin=1)
 OBSTACLE_LENGTH = 2.0              # [m], highway-env Obstacle (RoadObject.LENGTH, WIDTH)
 OBSTACLE_WIDTH = 2.0
@@ -73,6 +72,7 @@ SIM_DEFAULTS: dict[str, Any] = {
     "duration": 20.0,
     "mission": "HV",
     "mission_behavior": "moderate",   # the mission HV's preset name | DriverParams | None (its own draw)
+    "av_target_speeds": AV_TARGET_SPEEDS,  # [m/s] the AVs' FASTER / SLOWER grid (MDPVehicle.target_speeds)
     "end_on_mission_success": False,
 }
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
@@ -110,7 +110,7 @@ class FastSimulator:
     paper's); ``record=True`` hands out each finished episode's ``Trajectory`` in
     ``StepInfo.trajectories``. ``config``: ``simulation_frequency`` (15 Hz),
     ``policy_frequency`` (1 Hz), ``duration`` (20 s), ``mission`` (``"HV"`` | ``"AV"``),
-    ``end_on_mission_success`` (False) and the road options of ``RoadLayout`` (``lanes`` ...).
+    ``av_target_speeds`` (20, 25, 30 m/s), ``end_on_mission_success`` (False) and the road options of ``RoadLayout`` (``lanes`` ...).
     """
 
     def __init__(self, scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
@@ -133,6 +133,9 @@ class FastSimulator:
         if not duration > 0 or not math.isfinite(duration):
             raise ValueError(f"duration={self.config['duration']!r} must be > 0 s")
         check_choice("mission", self.config["mission"], ("HV", "AV"))
+        #: The AVs' meta-action target speeds [m/s] (evenly spaced; see ``traffic.scenarios``).
+        self.target_speeds = np.array(check_av_target_speeds(self.config["av_target_speeds"]))
+        self.config["av_target_speeds"] = tuple(self.target_speeds.tolist())
         self.sim_dt = 1.0 / sim_f
         self.policy_dt = 1.0 / pol_f
         self.frames_per_step = sim_f // pol_f
@@ -295,7 +298,7 @@ class FastSimulator:
         self.acc_max[b] = np.maximum(ACC_MAX, self.params[_FIELD["max_accel"], b, :N])
         # MDPVehicle: target speed = the allowed speed closest to the initial speed.
         ts = np.full(N, np.nan)
-        ts[self.is_av] = TARGET_SPEEDS[_speed_to_index(ic.speed[self.is_av])]
+        ts[self.is_av] = self.target_speeds[_speed_to_index(ic.speed[self.is_av], self.target_speeds)]
         self.target_speed[b, :N] = ts
         self.time[b] = 0.0
         self.steps[b] = 0
@@ -464,11 +467,11 @@ class FastSimulator:
         L = self.layout
         av = np.nonzero(self.is_av)[0]
         spd = self.speed[:, av]
-        idx = _speed_to_index(spd)
+        idx = _speed_to_index(spd, self.target_speeds)
         faster, slower = actions == FASTER, actions == SLOWER
-        new_idx = np.clip(np.where(faster, idx + 1, idx - 1), 0, len(TARGET_SPEEDS) - 1)
+        new_idx = np.clip(np.where(faster, idx + 1, idx - 1), 0, len(self.target_speeds) - 1)
         ts = self.target_speed[:, av]
-        self.target_speed[:, av] = np.where(faster | slower, TARGET_SPEEDS[new_idx], ts)
+        self.target_speed[:, av] = np.where(faster | slower, self.target_speeds[new_idx], ts)
         x, y = self.x[:, av], self.y[:, av]
         tgt = self._follow_road(self.target[:, av], x)
         step = np.where(actions == LANE_LEFT, -1, np.where(actions == LANE_RIGHT, 1, 0))
@@ -841,8 +844,8 @@ class FastSimulator:
         pass
 
 
-def _speed_to_index(speed):
-    """``MDPVehicle.speed_to_index``: the closest allowed target speed's index (numpy rounding)."""
-    ts = TARGET_SPEEDS
+def _speed_to_index(speed, ts):
+    """``MDPVehicle.speed_to_index``: the index of the allowed target speed (``ts``, evenly spaced)
+    closest to ``speed`` (numpy rounding)."""
     x = (np.asarray(speed, dtype=float) - ts[0]) / (ts[-1] - ts[0])
     return np.clip(np.round(x * (ts.size - 1)), 0, ts.size - 1).astype(np.int64)

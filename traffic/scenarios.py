@@ -63,8 +63,9 @@ Semantics both backends implement (the highway backend, ``traffic.envs``, is the
   stopped (a merging vehicle halted at the lane end takes a gap once one opens); it never moves
   away from the goal (after merging it never re-enters the auxiliary lane; on the exit lane it
   stays). Once the merge succeeded it drives as a normal HV.
-- AVs: highway-env ``MDPVehicle`` semantics (target speeds 20, 25, 30 m/s; speed control
-  ``(v_target - v)/0.6 s``; lateral controller of ``ControlledVehicle``). Without actions they
+- AVs: highway-env ``MDPVehicle`` semantics (target speeds ``av_target_speeds``, default
+  highway-env's 20, 25, 30 m/s, evenly spaced because ``MDPVehicle.speed_to_index`` rounds
+  linearly; speed control ``(v_target - v)/0.6 s``; lateral controller of ``ControlledVehicle``). Without actions they
   drive the autopilot: IDM with the moderate preset, no lane changes (a mission AV on autopilot
   changes lanes with the route rule, moderate parameters). A non-mission AV's lane-change action
   into the auxiliary lane is ignored. Per-AV reward, termination (crashed or left) and info.
@@ -89,12 +90,36 @@ SCENARIOS = ("merge", "exit")
 BEHAVIORS = ("aggressive", "moderate", "conservative", "mixed")
 VEHICLE_LENGTH = 5.0  # [m], highway-env's Vehicle.LENGTH
 VEHICLE_WIDTH = 2.0   # [m]
+#: The AVs' meta-action target speeds [m/s]: highway-env's ``MDPVehicle.DEFAULT_TARGET_SPEEDS``.
+#: With this grid an AV cannot drive slower than 20 m/s, so traffic that slows below that (the
+#: conservative preset does) is hit from behind whatever the AV does; ``(0, 5, ..., 30)`` lets it stop.
+AV_TARGET_SPEEDS = (20.0, 25.0, 30.0)
 
 
 def check_choice(name: str, value, choices: Sequence[str]) -> str:
     if value not in choices:
         raise ValueError(f"unknown {name} {value!r}; accepted: {', '.join(choices)}")
     return value
+
+
+def check_av_target_speeds(speeds) -> tuple[float, ...]:
+    """The scenario option ``av_target_speeds``: at least two increasing, evenly spaced speeds in
+    [0, 40] m/s (evenly spaced: the FASTER / SLOWER index is found by linear rounding, as
+    highway-env's ``MDPVehicle.speed_to_index``).
+
+    >>> check_av_target_speeds([0, 10, 20, 30])
+    (0.0, 10.0, 20.0, 30.0)
+    """
+    try:
+        v = np.asarray([float(x) for x in speeds], dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"av_target_speeds={speeds!r} must be a list of speeds in m/s, e.g. 0,5,10,15,20,25,30") from None
+    if v.size < 2 or not np.all(np.isfinite(v)) or v[0] < 0 or v[-1] > 40 or not np.all(np.diff(v) > 0):
+        raise ValueError(f"av_target_speeds={tuple(v.tolist())!r} must hold at least two increasing speeds in [0, 40] m/s")
+    step = (v[-1] - v[0]) / (v.size - 1)
+    if not np.allclose(np.diff(v), step, rtol=0, atol=1e-9):
+        raise ValueError(f"av_target_speeds={tuple(v.tolist())!r} must be evenly spaced (e.g. 0,5,10,15,20,25,30)")
+    return tuple(float(x) for x in v)
 
 
 @dataclass(frozen=True)
