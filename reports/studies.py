@@ -24,6 +24,8 @@ import pandas as pd
 from . import figures, stats
 from .html import Figure, Section, Table
 from .profiles import fingerprint
+from traffic.scenarios import AV_TARGET_SPEEDS
+
 from .runner import CLIBackend, EvalSpec, Runner, TrainSpec, write_table, REPO_ROOT
 
 try:
@@ -145,6 +147,30 @@ def missing_note(plan: Plan, results: pd.DataFrame, ctx: Context) -> list[str]:
     return []
 
 
+def speed_floor_note(results: pd.DataFrame) -> list[str]:
+    """A note when the cells with conservative HVs crash in most episodes and the AVs under test
+    could not drive slower than 20 m/s (``av_target_speeds``): conservative traffic slows below
+    that, so those crash rates say more about the action grid than about the policy."""
+    if results.empty or "behavior" not in results or "checkpoint" not in results:
+        return []
+    cons = results[results["behavior"] == "conservative"]
+    if cons.empty or cons["crash_rate"].mean() < 0.5:
+        return []
+    floors = set()
+    for ckpt in cons["checkpoint"].dropna().unique():
+        try:
+            cfg = json.loads((Path(ckpt) / "config.json").read_text())
+        except (OSError, ValueError):
+            continue
+        floors.add(min(cfg.get("av_target_speeds") or AV_TARGET_SPEEDS))
+    if not floors or min(floors) < 20.0:
+        return []
+    return [f"With conservative HVs the mean C is {100 * cons['crash_rate'].mean():.0f} % over {len(cons)} cells: the "
+            f"AVs' slowest target speed is {min(floors):g} m/s (av_target_speeds) and conservative traffic slows "
+            "below it, so an AV is run into or runs into the queue whatever it chooses; train and test with "
+            "av_target_speeds=0,5,10,15,20,25,30 to let AVs stop (see the README)."]
+
+
 def write_level_presets(ctx: Context, name: str, lateral: float, longitudinal: float,
                         base: str | None = None) -> str:
     """A presets file whose three names all map to one driver at the given lateral (MOBIL) and
@@ -202,6 +228,7 @@ class Adaptation:
                                     "adaptation_cells", "every cell with its 95 % CI (C: Wilson, DT: bootstrap)",
                                     index=False))
         sec.hypotheses.append(stats.h2(mats["A_error"]))
+        sec.notes += speed_floor_note(df)
         sec.notes.append("The paper shows these matrices as figures only (no numbers); it reports the best A_error on "
                          "the diagonal and the worst for conservative-trained AVs tested on aggressive HVs.")
         return sec
@@ -320,6 +347,7 @@ class Coordination:
         ptab = pd.DataFrame({b: [paper[a][b] for a in paper] for b in HV_BEHAVIORS}, index=list(paper))
         ptab.index.name = "agents"
         sec.paper.append(Table("paper, table 'Importance of Social Coordination': C %", ptab))
+        sec.notes += speed_floor_note(df)
         return sec
 
 
@@ -503,6 +531,7 @@ class Comparison:
         for key, v in paper.items():
             prow.append({"approach": v["label"], **{f"{b} C/MF/DT": "{:g} / {:g} / {:g}".format(*v[b]) for b in HV_BEHAVIORS}})
         sec.paper.append(Table("paper, comparison table (C %, MF %, DT m)", pd.DataFrame(prow).set_index("approach")))
+        sec.notes += speed_floor_note(df)
         return sec
 
 

@@ -348,3 +348,18 @@ def test_ray_executor_gives_the_same_results_as_the_local_pool(tmp_path):
     assert not rep.failures and rep.evaluated == 3
     cols = ["cell", "crash_rate", "distance_travelled_av"]
     pd.testing.assert_frame_equal(local.results(evals)[cols], remote.results(evals)[cols])
+
+
+def test_speed_floor_note_only_when_conservative_cells_crash_with_a_20_m_s_floor(tmp_path):
+    from reports.studies import speed_floor_note
+
+    old, wide = tmp_path / "old", tmp_path / "wide"
+    for run, cfg in ((old, {}), (wide, {"av_target_speeds": [0, 5, 10, 15, 20, 25, 30]})):
+        run.mkdir()
+        (run / "config.json").write_text(json.dumps(cfg))
+    df = pd.DataFrame({"behavior": ["conservative", "aggressive"], "crash_rate": [0.9, 0.1],
+                       "checkpoint": [str(old), str(old)]})
+    (note,) = speed_floor_note(df)
+    assert "90 %" in note and "20 m/s" in note
+    assert speed_floor_note(df.assign(checkpoint=str(wide))) == []
+    assert speed_floor_note(df.assign(crash_rate=[0.2, 0.1])) == []
