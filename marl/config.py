@@ -61,6 +61,7 @@ class TrainConfig:
     n_steps: int = 12
     plan_dt: float = 0.25
     r_unsafe: float = -5.0
+    safety_coordination: str = "none"  # none: Algorithm 2 as written; sequential: AVs check in turn (marl.safety)
     # --- VelocityMap ---
     vm_alpha: float = 1.0
     vm_beta: float = 0.3
@@ -116,6 +117,9 @@ class TrainConfig:
         choice("architecture", ("conv3d", "conv2d", "mlp"))
         choice("backend", ("auto", "fast", "highway"))
         choice("store", ("all", "learner"))
+        choice("safety_coordination", ("none", "sequential"))
+        if self.safety_coordination != "none" and self.algorithm == "a2c":
+            raise ValueError("safety_coordination='sequential' is implemented for algorithm='ddqn' only")
         self.av_target_speeds = check_av_target_speeds(self.av_target_speeds)
         if self.net_kernel_along < self.net_stride_along:
             raise ValueError(f"net_kernel_along={self.net_kernel_along} must be >= net_stride_along="
@@ -158,7 +162,8 @@ class TrainConfig:
 FIELDS = {f.name: f for f in fields(TrainConfig)}
 #: Fields added after runs were already trained and shipped, with the value those runs used.
 LATER_FIELDS: dict[str, Any] = {"av_target_speeds": AV_TARGET_SPEEDS,
-                                 "social_speed_offset": _SVO.social_speed_offset}
+                                 "social_speed_offset": _SVO.social_speed_offset,
+                                 "safety_coordination": "none"}
 
 
 def _coerce(name: str, value: Any) -> Any:

@@ -39,7 +39,7 @@ from .networks import make_q_network
 from .reward import mission_accomplished
 from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint, load_model,
                   plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
-from .safety import prioritize
+from .safety import prioritize, prioritize_agents
 
 COLUMNS = ["episode", "env_steps", "grad_steps", "epsilon", "return", "crashed", "mission_failed",
            "distance_travelled_av", "interventions", "loss", "wall_s"]
@@ -139,8 +139,11 @@ def td_loss(online: nn.Module, target: nn.Module, batch, gamma: float) -> torch.
     return ((target_q - q) ** 2).mean()
 
 
-def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores):
-    """Algorithm 1's action choice with the prioritizer: (actions, proposed, intervened), (B, A)."""
+def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores=None, env=None):
+    """Algorithm 1's action choice with the prioritizer: (actions, proposed, intervened), (B, A).
+
+    The prioritizer checks the current state of ``env`` (``cfg.safety_coordination``) or, without
+    an env, the given safety ``scores`` (B, A, 5); with neither, or ``safe_th = 0``, it is off."""
     B, A = alive.shape
     flat = obs.reshape(B * A, *obs.shape[2:])
     explorer = np.ones((B, A), dtype=bool)
@@ -158,9 +161,14 @@ def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores):
     proposed = q.argmax(axis=1)
     explore = rng.random(B * A) < eps_arr
     proposed = np.where(explore, rng.integers(0, 5, B * A), proposed)
-    if scores is None or cfg.safe_th <= 0:
+    if (scores is None and env is None) or cfg.safe_th <= 0:
         return proposed.reshape(B, A), proposed.reshape(B, A), np.zeros((B, A), dtype=bool)
-    actions, intervened = prioritize(proposed, q, scores.reshape(B * A, 5), cfg.safe_th, eps_arr, rng)
+    if env is not None:
+        actions, intervened, _ = prioritize_agents(env.state, proposed.reshape(B, A), q.reshape(B, A, 5), env.safety,
+                                                   env.vm, env.agents_index, eps_arr.reshape(B, A), rng,
+                                                   cfg.safety_coordination)
+    else:
+        actions, intervened = prioritize(proposed, q, scores.reshape(B * A, 5), cfg.safe_th, eps_arr, rng)
     return actions.reshape(B, A), proposed.reshape(B, A), intervened.reshape(B, A) & alive
 
 
@@ -245,9 +253,8 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
         while counters["episodes"] < cfg.episodes:
             eps = epsilon_at(cfg, counters["episodes"])
             alive = env.alive.copy()
-            scores = env.safety_scores() if cfg.safe_th > 0 else None
             actions, proposed, intervened = select_actions(cfg, online, frozen, obs, alive, counters["learner"],
-                                                           eps, rng, scores)
+                                                           eps, rng, env=env)
             next_obs, reward, done, info = env.step(actions)
 
             # --- store transitions (Algorithm 1: the unsafe pair, then the executed one) ------

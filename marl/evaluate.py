@@ -21,7 +21,7 @@ from .env import BatchedMARLEnv, safety_config, velocity_map_config
 from .networks import ActorCritic, make_q_network
 from .env import observation_shape
 from .run import load_model
-from .safety import prioritize, safety_scores
+from .safety import COORDINATION, prioritize_agents
 from .velocity_map import FrameStack, kinematic_features, render
 
 
@@ -30,11 +30,15 @@ class GreedyPolicy:
     mode: among the safe actions the one with the highest Q (or policy logit), none safe: the
     highest safety score."""
 
-    def __init__(self, run: str | Path, safe_th: float | None = None, threads: int = 1):
+    def __init__(self, run: str | Path, safe_th: float | None = None, threads: int = 1,
+                 coordination: str | None = None):
         torch.set_num_threads(threads)
         state, cfg = load_model(run)
         self.cfg = cfg
         self.safe_th = cfg.safe_th if safe_th is None else float(safe_th)
+        self.coordination = cfg.safety_coordination if coordination is None else coordination
+        if self.coordination not in COORDINATION:
+            raise ValueError(f"unknown safety coordination {self.coordination!r}; accepted: {', '.join(COORDINATION)}")
         shape = observation_shape(cfg)
         if cfg.algorithm == "a2c":
             self.net = ActorCritic(shape[0], cfg.net_width, cfg.net_features, cfg.net_kernel_along,
@@ -59,26 +63,26 @@ class GreedyPolicy:
     def act(self, obs: np.ndarray, state: TrafficState, agents=None):
         """obs (B, A, ...) -> (actions (B, A), intervened (B, A))."""
         B, A = obs.shape[:2]
-        q = self.scores(obs.reshape(B * A, *obs.shape[2:]))
-        proposed = q.argmax(axis=1)
+        q = self.scores(obs.reshape(B * A, *obs.shape[2:])).reshape(B, A, 5)
+        proposed = q.argmax(axis=2)
         if self.safety is None:
-            return proposed.reshape(B, A), np.zeros((B, A), dtype=bool)
-        sc = safety_scores(state, self.safety, self.vm, agents).reshape(B * A, 5)
-        actions, hit = prioritize(proposed, q, sc, self.safe_th, 0.0)
-        return actions.reshape(B, A), hit.reshape(B, A)
+            return proposed, np.zeros((B, A), dtype=bool)
+        actions, hit, _ = prioritize_agents(state, proposed, q, self.safety, self.vm, agents, 0.0,
+                                            coordination=self.coordination)
+        return actions, hit
 
 
 def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None = None, episodes: int = 100,
              safe_th: float | None = None, backend: str | None = None, seed: int = 12345, num_envs: int = 8,
              n_avs: int | None = None, n_hvs: int | None = None, progress: bool = False,
-             presets: str | None = None) -> dict[str, Any]:
+             presets: str | None = None, coordination: str | None = None) -> dict[str, Any]:
     """Summary of ``episodes`` greedy episodes (episodes 0..N-1 of ``seed``). ``presets``: a presets
     JSON file the HVs drive (default: the run's own)."""
     from traffic.metrics import summarize
 
     if int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes={episodes!r} must be an integer >= 1")
-    policy = GreedyPolicy(run, safe_th)
+    policy = GreedyPolicy(run, safe_th, coordination=coordination)
     changes = {k: v for k, v in (("scenario", scenario), ("behavior", behavior), ("n_avs", n_avs),
                                  ("n_hvs", n_hvs), ("presets", presets)) if v is not None}
     if presets:
@@ -124,7 +128,8 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
                     "av_involved_crash_rate": float(np.mean(av_crash)) if ordered else float("nan"),
                     "checkpoint": str(run), "scenario": cfg.scenario, "behavior": cfg.behavior,
                     "presets": cfg.presets or None,
-                    "safe_th": policy.safe_th, "backend": env.backend, "seed": seed,
+                    "safe_th": policy.safe_th, "safety_coordination": policy.coordination,
+                    "backend": env.backend, "seed": seed,
                     "interventions_per_episode": float(interventions.mean())})
     return summary
 

@@ -100,14 +100,20 @@ def predict_ego(state: TrafficState, agents, config: SafetyConfig):
 
 
 def safety_scores(state: TrafficState, config: SafetyConfig,
-                  perception: VelocityMapConfig = VelocityMapConfig(), agents=None) -> np.ndarray:
+                  perception: VelocityMapConfig = VelocityMapConfig(), agents=None, planned=None) -> np.ndarray:
     """Time-to-collision score [s] of every meta-action of every agent: (B, A, 5), in
-    (0, horizon]; ``horizon`` when no collision is predicted within it."""
+    (0, horizon]; ``horizon`` when no collision is predicted within it.
+
+    ``planned``: optional ``(vehicles (P,), x (B, P, K), y (B, P, K))``, predicted paths that
+    replace the constant-velocity prediction of those vehicles (the AVs that already chose)."""
     agents = np.flatnonzero(state.is_av) if agents is None else np.asarray(agents)
     ex, ey = predict_ego(state, agents, config)                                 # (B, A, 5, K)
     t = config.dt * np.arange(1, config.n_steps + 1)
     ox = np.nan_to_num(state.x)[..., None] + np.nan_to_num(state.vx)[..., None] * t   # (B, N, K)
     oy = np.nan_to_num(state.y)[..., None] + np.nan_to_num(state.vy)[..., None] * t
+    if planned is not None:
+        idx, px, py = planned
+        ox[:, idx], oy[:, idx] = px, py
     seen = in_perception(state, perception, agents)                            # (B, A, N)
     hit = ((np.abs(ex[:, :, :, None, :] - ox[:, None, None]) < state.length + 2 * config.margin)
            & (np.abs(ey[:, :, :, None, :] - oy[:, None, None]) < state.width + 2 * config.margin))
@@ -115,6 +121,50 @@ def safety_scores(state: TrafficState, config: SafetyConfig,
     any_hit = hit.any(axis=3)                                                   # (B, A, 5, K)
     first = np.where(any_hit.any(axis=-1), any_hit.argmax(axis=-1), config.n_steps - 1)
     return np.where(any_hit.any(axis=-1), t[first], config.horizon)
+
+
+COORDINATION = ("none", "sequential")
+
+
+def prioritize_agents(state: TrafficState, proposed: np.ndarray, q_values: np.ndarray, config: SafetyConfig,
+                      perception: VelocityMapConfig = VelocityMapConfig(), agents=None, epsilon=0.0,
+                      rng: np.random.Generator | None = None, coordination: str = "none"):
+    """Algorithm 3 for every agent of every slot: proposed (B, A), q_values (B, A, 5) ->
+    ``(actions, intervened, scores)`` of shapes (B, A), (B, A), (B, A, 5).
+
+    ``coordination="none"``: Algorithm 2 as written, every other vehicle predicted at constant
+    velocity. Two AVs that each see the other as a constant-velocity obstacle can pick the same
+    escape (both LANE_LEFT) and collide. ``"sequential"``: the AVs decide in index order and each
+    one's check predicts the AVs that already decided along their chosen meta-action (the
+    intentions cooperative AVs can share; a priority order as in priority-based supervisors).
+    ``epsilon``: scalar or (B, A) exploration rates on the safe set (0 at test time)."""
+    if coordination not in COORDINATION:
+        raise ValueError(f"unknown safety coordination {coordination!r}; accepted: {', '.join(COORDINATION)}")
+    agents = np.flatnonzero(state.is_av) if agents is None else np.asarray(agents)
+    B, A = proposed.shape
+    eps = np.broadcast_to(np.asarray(epsilon, dtype=float), (B, A))
+    if coordination == "none":
+        scores = safety_scores(state, config, perception, agents)
+        actions, hit = prioritize(proposed.ravel(), q_values.reshape(B * A, 5), scores.reshape(B * A, 5),
+                                  config.safe_th, eps.ravel(), rng)
+        return actions.reshape(B, A), hit.reshape(B, A), scores
+    actions = np.empty((B, A), dtype=np.int64)
+    hit = np.zeros((B, A), dtype=bool)
+    scores = np.empty((B, A, 5))
+    ex, ey = predict_ego(state, agents, config)                                 # (B, A, 5, K)
+    t = config.dt * np.arange(1, config.n_steps + 1)
+    # A crashed AV is not steered by its action: keep its constant-velocity prediction.
+    crashed = state.crashed[:, agents][..., None]
+    cx = np.nan_to_num(state.x[:, agents])[..., None] + np.nan_to_num(state.vx[:, agents])[..., None] * t
+    cy = np.nan_to_num(state.y[:, agents])[..., None] + np.nan_to_num(state.vy[:, agents])[..., None] * t
+    rows = np.arange(B)[:, None]
+    for a in range(A):
+        k = np.arange(a)
+        planned = (agents[:a], np.where(crashed[:, :a], cx[:, :a], ex[rows, k, actions[:, :a]]),
+                   np.where(crashed[:, :a], cy[:, :a], ey[rows, k, actions[:, :a]]))
+        scores[:, a] = safety_scores(state, config, perception, agents[a:a + 1], planned if a else None)[:, 0]
+        actions[:, a], hit[:, a] = prioritize(proposed[:, a], q_values[:, a], scores[:, a], config.safe_th, eps[:, a], rng)
+    return actions, hit, scores
 
 
 def safe_mask(scores: np.ndarray, safe_th: float) -> np.ndarray:

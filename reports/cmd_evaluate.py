@@ -20,6 +20,9 @@ def add_arguments(parser):
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--safe-th", type=float, default=None,
                         help="safety threshold [s] at test time (0 disables; default: the training one)")
+    parser.add_argument("--safety-coordination", choices=("none", "sequential"), default=None,
+                        help="prioritizer: each AV alone (none) or the AVs in turn, each seeing the chosen "
+                             "actions of those before it (sequential); default: the training one")
     parser.add_argument("--backend", choices=("auto", "fast", "highway"), default=None)
     parser.add_argument("--seed", type=int, default=12345, help="evaluation episodes are 0..N-1 of this seed")
     parser.add_argument("--num-envs", type=int, default=8, help="episodes stepped together")
@@ -36,7 +39,8 @@ def run(args) -> int:
 
     s = evaluate(args.checkpoint, scenario=args.scenario, behavior=args.behavior, episodes=args.episodes,
                  safe_th=args.safe_th, backend=args.backend, seed=args.seed, num_envs=args.num_envs,
-                 progress=args.progress, presets=args.presets)
+                 progress=args.progress, presets=args.presets,
+                 coordination=args.safety_coordination)
     if args.json:
         print(json.dumps(s, sort_keys=True, default=float))
         return 0

@@ -84,3 +84,23 @@ def test_config_validation():
         SafetyConfig(safe_th=-1)
     with pytest.raises(ValueError, match="horizon"):
         SafetyConfig(safe_th=5.0, n_steps=4, dt=0.25)
+
+
+def test_sequential_coordination_sees_the_other_avs_chosen_escape():
+    """Two AVs in lane 1, the follower 12 m behind and 8 m/s faster: under the constant-velocity
+    prediction both escape to the left lane and collide there; in sequential mode the follower
+    plans against the leader's chosen LANE_LEFT and stays out of its way."""
+    from marl.safety import prioritize_agents
+
+    s = make_state([200, 188], [4, 4], [22, 30], [True, True], target_speed=[20.0, 30.0])
+    q = np.zeros((1, 2, 5))
+    q[0, :, LANE_LEFT] = 1.0                     # both prefer the left lane
+    proposed = np.array([[LANE_LEFT, IDLE]])
+    act_none, _, sc_none = prioritize_agents(s, proposed, q, CFG, coordination="none")
+    act_seq, _, sc_seq = prioritize_agents(s, proposed, q, CFG, coordination="sequential")
+    assert act_none[0, 0] == act_seq[0, 0] == LANE_LEFT     # the first AV decides alike
+    assert act_none[0, 1] == LANE_LEFT                      # IDLE is unsafe; the escape looks free
+    assert sc_seq[0, 1, LANE_LEFT] < sc_none[0, 1, LANE_LEFT]   # ... until the leader's plan is known
+    assert act_seq[0, 1] != LANE_LEFT
+    with pytest.raises(ValueError, match="coordination"):
+        prioritize_agents(s, proposed, q, CFG, coordination="telepathy")
