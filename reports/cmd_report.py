@@ -39,7 +39,7 @@ def add_arguments(parser):
 
 #: what --export-reference copies: the report, its data, and per run the files evaluate needs
 EXPORT_FILES = ("index.html", "report.md", "hypotheses.json", "timings.json", "failures.json", "manifest.json")
-EXPORT_DIRS = ("tables", "figures", "results", "presets")
+EXPORT_DIRS = ("tables", "figures", "results", "presets", "qualitative")  # qualitative: GIFs, trajectories
 EXPORT_RUN_FILES = ("config.json", "model.pt", "metrics.csv", "spec.json", "report_done.json")
 
 
@@ -58,7 +58,7 @@ def export_reference(out: str | Path, dest: str | Path) -> Path:
             shutil.copyfile(out / name, tmp / name)
     for name in EXPORT_DIRS:
         if (out / name).is_dir():
-            shutil.copytree(out / name, tmp / name)
+            shutil.copytree(out / name, tmp / name, ignore=shutil.ignore_patterns("*.log", "*.view"))
     for run in sorted((out / "runs").iterdir()) if (out / "runs").is_dir() else []:
         if not (run / "report_done.json").exists():
             continue  # unfinished training: nothing to ship

@@ -166,9 +166,8 @@ def speed_floor_note(results: pd.DataFrame) -> list[str]:
     if not floors or min(floors) < 20.0:
         return []
     return [f"With conservative HVs the mean C is {100 * cons['crash_rate'].mean():.0f} % over {len(cons)} cells: the "
-            f"AVs' slowest target speed is {min(floors):g} m/s (av_target_speeds) and conservative traffic slows "
-            "below it, so an AV is run into or runs into the queue whatever it chooses; train and test with "
-            "av_target_speeds=0,5,10,15,20,25,30 to let AVs stop (see the README)."]
+            f"AVs' slowest target speed is {min(floors):g} m/s (av_target_speeds), moved 5 m/s per policy step, and "
+            "conservative traffic slows below it; the README's section on av_target_speeds has the measurements."]
 
 
 def write_level_presets(ctx: Context, name: str, lateral: float, longitudinal: float,

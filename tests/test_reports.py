@@ -363,3 +363,16 @@ def test_speed_floor_note_only_when_conservative_cells_crash_with_a_20_m_s_floor
     assert "90 %" in note and "20 m/s" in note
     assert speed_floor_note(df.assign(checkpoint=str(wide))) == []
     assert speed_floor_note(df.assign(crash_rate=[0.2, 0.1])) == []
+
+
+def test_shipped_reference_networks_load_and_evaluate(capsys):
+    """The standard reference ships its trained networks; each loads, and one evaluates."""
+    from marl.run import load_model
+
+    root = Path(__file__).resolve().parents[1] / "data" / "reference" / "standard" / "runs"
+    runs = sorted(p for p in root.iterdir() if (p / "model.pt").exists())
+    assert len(runs) >= 30
+    for run in runs:
+        load_model(run)
+    assert main(["evaluate", "--checkpoint", str(runs[0]), "--episodes", "2", "--backend", "fast", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 2
