@@ -19,7 +19,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, SCENARIOS, check_av_target_speeds
+from traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, SCENARIOS, check_av_target_speeds, check_urgent_merge
 
 from .reward import SVOConfig as _SVO
 
@@ -42,6 +42,8 @@ class TrainConfig:
     num_envs: int = 4                  # episodes stepped together during training
     duration: float = 0.0              # episode length [s]; 0: the scenario's default
     av_target_speeds: tuple = AV_TARGET_SPEEDS  # [m/s] the AVs' FASTER / SLOWER grid, e.g. 0,5,...,30
+    urgent_merge_distance: float = 0.0  # [m] merge: the merger forces in this close to the lane end; 0 off
+    urgent_merge_braking: float = 12.0  # [m/s^2] ... accepting a new follower braking up to this
     # --- social reward (equations sympcoop .. missionreward) ---
     mode: str = "AV_S"                 # AV_S: phi = phi; AV_E: phi = 0; SAA: only av_0 altruistic
     # The defaults are SVOConfig's (marl/reward.py), the one place they are defined.
@@ -121,6 +123,7 @@ class TrainConfig:
         if self.safety_coordination != "none" and self.algorithm == "a2c":
             raise ValueError("safety_coordination='sequential' is implemented for algorithm='ddqn' only")
         self.av_target_speeds = check_av_target_speeds(self.av_target_speeds)
+        check_urgent_merge(self.urgent_merge_distance, self.urgent_merge_braking)
         if self.net_kernel_along < self.net_stride_along:
             raise ValueError(f"net_kernel_along={self.net_kernel_along} must be >= net_stride_along="
                              f"{self.net_stride_along} (a stride beyond the kernel skips cells)")
@@ -163,7 +166,8 @@ FIELDS = {f.name: f for f in fields(TrainConfig)}
 #: Fields added after runs were already trained and shipped, with the value those runs used.
 LATER_FIELDS: dict[str, Any] = {"av_target_speeds": AV_TARGET_SPEEDS,
                                  "social_speed_offset": _SVO.social_speed_offset,
-                                 "safety_coordination": "none"}
+                                 "safety_coordination": "none", "urgent_merge_distance": 0.0,
+                                 "urgent_merge_braking": 12.0}
 
 
 def _coerce(name: str, value: Any) -> Any:

@@ -105,7 +105,9 @@ class BatchedMARLEnv:
         if simulator is None:
             import traffic
             from traffic import presets as _presets
-            extra: dict[str, Any] = {"av_target_speeds": cfg.av_target_speeds}
+            extra: dict[str, Any] = {"av_target_speeds": cfg.av_target_speeds,
+                                     "urgent_merge_distance": cfg.urgent_merge_distance,
+                                     "urgent_merge_braking": cfg.urgent_merge_braking}
             if cfg.duration > 0:
                 extra["duration"] = cfg.duration
             if render_mode is not None:  # frames come from highway-env's renderer

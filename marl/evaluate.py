@@ -159,6 +159,7 @@ def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, b
     extra = {"duration": cfg.duration} if cfg.duration > 0 else {}
     env = make_env(scenario or cfg.scenario, behavior or cfg.behavior, n_avs=cfg.n_avs, n_hvs=cfg.n_hvs,
                    backend="highway", render_mode="rgb_array", av_target_speeds=cfg.av_target_speeds,
+                   urgent_merge_distance=cfg.urgent_merge_distance, urgent_merge_braking=cfg.urgent_merge_braking,
                    presets=tp.load(presets) if presets else None, **extra)
     stack = FrameStack(1, cfg.n_avs, policy.vm)
     agents = np.arange(cfg.n_avs)

@@ -121,3 +121,27 @@ def test_command_bad_input(capsys, argv, needle):
 def test_both_backends_reject_an_uneven_speed_grid(backend):
     with pytest.raises(ValueError, match="evenly spaced"):
         make_simulator("merge", "moderate", n_avs=1, n_hvs=2, backend=backend, av_target_speeds=(0, 5, 20))
+
+
+def test_urgent_merge_agrees_step_by_step_and_forces_merges():
+    """The urgent-merge option means the same on both backends, and near the lane end the mission
+    vehicle merges where it would otherwise wait (more successes among aggressive HVs)."""
+    for seed in (4, 10):  # seeds in which the urgent rule changes the mission vehicle's path
+        rng = np.random.default_rng(1)
+        h, f = _pair("merge", "aggressive", n_avs=2, n_hvs=12, seed=seed, duration=20, urgent_merge_distance=60)
+        _compare_steps(h, f, [rng.integers(0, 5, size=(1, 2)) for _ in range(20)])
+    done = {}
+    for d in (0.0, 60.0):
+        sim = make_simulator("merge", "aggressive", num_envs=40, n_avs=0, n_hvs=18, backend="fast", seed=3,
+                             urgent_merge_distance=d)
+        sim.reset()
+        got = [None] * 40
+        while any(g is None for g in got):
+            _, info = sim.step(None)
+            for b, m in enumerate(info.episode_metrics):
+                if m is not None and got[b] is None:
+                    got[b] = m
+        done[d] = np.mean([m["mission_success"] for m in got])
+    assert done[60.0] > done[0.0]
+    with pytest.raises(ValueError, match="urgent_merge_distance"):
+        make_simulator("merge", "moderate", n_avs=1, n_hvs=2, backend="highway", urgent_merge_distance=-1)

@@ -35,7 +35,7 @@ from .params import DriverParams
 from .presets import paper as paper_presets
 from .recording import Recorder
 from .scenarios import (AV_TARGET_SPEEDS, SCENARIOS, RoadLayout, check_av_target_speeds, check_choice,
-                        default_layout, initial_conditions, resolve_behavior, resolve_seed)
+                        check_urgent_merge, default_layout, initial_conditions, resolve_behavior, resolve_seed)
 from .state import ACTIONS, TrafficState, episode_rng
 from .trajectory import Trajectory
 
@@ -116,6 +116,8 @@ class ScenarioEnv(AbstractEnv):
             "presets": None,            # name -> DriverParams (default: the paper's Table 3)
             "mission_behavior": "moderate",  # the mission HV's preset | DriverParams | None (its own draw)
             "av_target_speeds": list(AV_TARGET_SPEEDS),  # [m/s] the AVs' FASTER / SLOWER grid
+            "urgent_merge_distance": 0.0,  # [m] merge: within it of the lane end the merger forces in; 0 off
+            "urgent_merge_braking": 12.0,  # [m/s^2] ... accepting a new follower braking up to this
             "seed": None,               # run seed used by reset() without a seed
             # time
             "simulation_frequency": 15,  # [Hz]
@@ -184,6 +186,8 @@ class ScenarioEnv(AbstractEnv):
             raise ValueError(f"duration={c['duration']!r} must be a number of seconds > 0")
         c["duration"] = duration
         c["av_target_speeds"] = list(check_av_target_speeds(c["av_target_speeds"]))
+        c["urgent_merge_distance"], c["urgent_merge_braking"] = check_urgent_merge(
+            c["urgent_merge_distance"], c["urgent_merge_braking"])
         if c["presets"] is not None and (not isinstance(c["presets"], Mapping) or not all(
                 isinstance(p, DriverParams) for p in c["presets"].values())):
             raise ValueError("presets must map preset names to DriverParams (see traffic.presets.load)")
@@ -279,6 +283,9 @@ class ScenarioEnv(AbstractEnv):
             else:
                 v = DriverVehicle(self.road, position, params[i - self.n_avs], speed=float(ic.speed[i]),
                                   is_mission=is_mission, goal=goal)
+            if is_mission and self.scenario == "merge":
+                v.urgent_distance, v.urgent_braking = c["urgent_merge_distance"], c["urgent_merge_braking"]
+                v.merge_end = lay.aux_end
             v.index, v.present = i, True
             self.road.vehicles.append(v)
             self.vehicles.append(v)

@@ -52,7 +52,7 @@ from . import fast_numba
 from .params import FIELD_RANGES, DriverParamArrays, DriverParams
 from .presets import paper as paper_presets
 from .scenarios import (AV_TARGET_SPEEDS, RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_av_target_speeds,
-                        check_choice, default_layout, initial_conditions, resolve_behavior)
+                        check_choice, check_urgent_merge, default_layout, initial_conditions, resolve_behavior)
 from .metrics import episode_metrics
 from .state import (FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, StepInfo, TrafficState,
                     check_actions, episode_rng)
@@ -73,6 +73,8 @@ SIM_DEFAULTS: dict[str, Any] = {
     "mission": "HV",
     "mission_behavior": "moderate",   # the mission HV's preset name | DriverParams | None (its own draw)
     "av_target_speeds": AV_TARGET_SPEEDS,  # [m/s] the AVs' FASTER / SLOWER grid (MDPVehicle.target_speeds)
+    "urgent_merge_distance": 0.0,     # [m] merge: within it of the lane end the merger forces in; 0 off
+    "urgent_merge_braking": 12.0,     # [m/s^2] ... accepting a new follower braking up to this
     "end_on_mission_success": False,
 }
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
@@ -136,6 +138,8 @@ class FastSimulator:
         #: The AVs' meta-action target speeds [m/s] (evenly spaced; see ``traffic.scenarios``).
         self.target_speeds = np.array(check_av_target_speeds(self.config["av_target_speeds"]))
         self.config["av_target_speeds"] = tuple(self.target_speeds.tolist())
+        self.urgent_distance, self.urgent_braking = check_urgent_merge(self.config["urgent_merge_distance"],
+                                                                       self.config["urgent_merge_braking"])
         self.sim_dt = 1.0 / sim_f
         self.policy_dt = 1.0 / pol_f
         self.frames_per_step = sim_f // pol_f
@@ -569,8 +573,7 @@ class FastSimulator:
             a_ego_new, a_n, a_n_new, a_o, a_o_new = a[:m], a[m:2 * m], a[2 * m:3 * m], a[3 * m:4 * m], a[4 * m:]
             accept = np.asarray(drivers.mobil_accepts(self._param_rows(kb, ki), acc_cur[kb, ki], a_ego_new, a_n,
                                                       a_n_new, a_o, a_o_new), dtype=bool)
-            b_safe = self.params[_FIELD["safe_braking"], kb, ki]
-            accept = np.where(is_route, (a_n_new > -b_safe) & (a_ego_new > -b_safe), accept)
+            accept = np.where(is_route, self._route_accepts(kb, ki, a_n_new, a_ego_new), accept)
             new_target[kb[accept], ki[accept]] = cand[accept]      # left first: right overrides
             acc_target[kb[accept], ki[accept]] = a_ego_new[accept]
         changing = alive & ~self.is_av[None, :] & (lane != old_target)
@@ -663,13 +666,21 @@ class FastSimulator:
         a_ego = acc_cur[b, i]
         accept = np.asarray(drivers.mobil_accepts(self._param_rows(b, i), a_ego, a_ego_new, a_n, a_n_new,
                                                   a_o, a_o_new), dtype=bool)
-        b_safe = self.params[_FIELD["safe_braking"], b, i]
-        route_ok = (a_n_new > -b_safe) & (a_ego_new > -b_safe)
-        accept = np.where(is_route, route_ok, accept)
+        accept = np.where(is_route, self._route_accepts(b, i, a_n_new, a_ego_new), accept)
         # Left candidates come first, so a right acceptance written later overrides (fancy
         # assignment keeps the last write of a repeated index).
         new_target[b[accept], i[accept]] = cand[accept]
         acc_target[b[accept], i[accept]] = a_ego_new[accept]   # the IDM toward the new leader
+
+    def _route_accepts(self, b, i, a_n_new, a_ego_new):
+        """The mission vehicle's route rule: ``a'_n > -b_follower`` and ``a'_ego > -b_safe``, with
+        ``b_follower = max(b_safe, urgent_merge_braking)`` near the merge lane's end (urgent merge)."""
+        b_safe = self.params[_FIELD["safe_braking"], b, i]
+        b_follower = b_safe
+        if self.layout.scenario == "merge" and self.urgent_distance > 0:
+            urgent = self.layout.aux_end - self.x[b, i] < self.urgent_distance
+            b_follower = np.where(urgent, np.maximum(b_safe, self.urgent_braking), b_safe)
+        return (a_n_new > -b_follower) & (a_ego_new > -b_safe)
 
     def _abort(self, changing, lane, old_target, new_target) -> None:
         """Abort a change in progress when another vehicle changing into the same lane is ahead

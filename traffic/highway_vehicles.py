@@ -46,6 +46,12 @@ class LaneMixin:
 
     is_mission = False
     goal = None  # "merge" | "exit" for the mission vehicle
+    #: Urgent merge (scenario options ``urgent_merge_distance`` / ``urgent_merge_braking``): within
+    #: this distance [m] of the merge lane's end x ``merge_end`` the merging driver accepts a new
+    #: follower braking up to ``urgent_braking`` [m/s^2]. 0: off.
+    urgent_distance = 0.0
+    urgent_braking = 0.0
+    merge_end = float("inf")
 
     @property
     def lane_number(self) -> int:
@@ -78,13 +84,17 @@ class LaneMixin:
     def route_accepts(self, lane_index) -> bool:
         """Route rule of the mission vehicle: toward the goal only, when both safety criteria hold
         (new follower ``a'_n > -b_safe`` and itself ``a'_ego > -b_safe``, both predicted with the
-        mission driver's own parameters), no incentive term."""
+        mission driver's own parameters), no incentive term. Near the merge lane's end (urgent
+        merge) the follower's bound is ``max(b_safe, urgent_braking)``."""
         direction = self.goal_direction()
         if direction == 0 or np.sign(self.road.network.lane_number(lane_index) - self.lane_number) != direction:
             return False
         new_front, new_rear = self.road.neighbour_vehicles(self, lane_index)
         p = params_of(self)
-        return idm_of(new_rear, self, p) > -p.safe_braking and idm_of(self, new_front) > -p.safe_braking
+        b_follower = p.safe_braking
+        if self.goal == "merge" and self.merge_end - self.position[0] < self.urgent_distance:
+            b_follower = max(b_follower, self.urgent_braking)
+        return idm_of(new_rear, self, p) > -b_follower and idm_of(self, new_front) > -p.safe_braking
 
     def mission_lane_change(self) -> bool:
         """Try the route rule toward the goal; True when it applies (the goal is not reached yet)."""

@@ -62,7 +62,11 @@ Semantics both backends implement (the highway backend, ``traffic.envs``, is the
   the mission driver's parameters, as for MOBIL), also when
   stopped (a merging vehicle halted at the lane end takes a gap once one opens); it never moves
   away from the goal (after merging it never re-enters the auxiliary lane; on the exit lane it
-  stays). Once the merge succeeded it drives as a normal HV.
+  stays). Once the merge succeeded it drives as a normal HV. Urgent merge (options
+  ``urgent_merge_distance`` d, default 0 = off, and ``urgent_merge_braking`` b_u, default
+  12 m/s^2): on merge, while ``aux_end - x < d`` the new-follower criterion becomes
+  ``a'_n > -max(b_safe, b_u)``: near the lane end the merger forces its way in and the follower
+  has to brake hard (as drivers do at the end of a ramp), instead of waiting at the lane end.
 - AVs: highway-env ``MDPVehicle`` semantics (target speeds ``av_target_speeds``, default
   highway-env's 20, 25, 30 m/s, evenly spaced because ``MDPVehicle.speed_to_index`` rounds
   linearly; speed control ``(v_target - v)/0.6 s``; lateral controller of ``ControlledVehicle``). Without actions they
@@ -120,6 +124,20 @@ def check_av_target_speeds(speeds) -> tuple[float, ...]:
     if not np.allclose(np.diff(v), step, rtol=0, atol=1e-9):
         raise ValueError(f"av_target_speeds={tuple(v.tolist())!r} must be evenly spaced (e.g. 0,5,10,15,20,25,30)")
     return tuple(float(x) for x in v)
+
+
+def check_urgent_merge(distance, braking) -> tuple[float, float]:
+    """The scenario options ``urgent_merge_distance`` [m] (>= 0; 0 turns it off) and
+    ``urgent_merge_braking`` [m/s^2] (> 0)."""
+    try:
+        d, b = float(distance), float(braking)
+    except (TypeError, ValueError):
+        raise ValueError(f"urgent_merge_distance={distance!r} and urgent_merge_braking={braking!r} must be numbers") from None
+    if not (np.isfinite(d) and d >= 0):
+        raise ValueError(f"urgent_merge_distance={distance!r} must be >= 0 m (0: off)")
+    if not (np.isfinite(b) and b > 0):
+        raise ValueError(f"urgent_merge_braking={braking!r} must be > 0 m/s^2")
+    return d, b
 
 
 @dataclass(frozen=True)
