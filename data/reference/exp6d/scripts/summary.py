@@ -22,6 +22,8 @@ ARMS = {
     "AV_S, 2000 episodes": [("exp6f/avs_prio", 0, 2000)],
     "AV_E, 2000 episodes": [("exp6f/ave_prio", 0, 2000)],
     "AV_S, social_speed_offset=1": [("exp6e/avs_off1_s0", 0, 1000)],
+    "AV_S, urgent merge": [("exp6g/avs", 0, 1000)],
+    "AV_E, urgent merge": [("exp6g/ave", 0, 1000)],
     "AV_S, no prioritizer": [("exp6b/avs_noprio", 0, 1000)],
 }
 
@@ -67,3 +69,5 @@ compare("AV_S", "AV_E", 1, "MF lower than egoistic")
 compare("AV_S, 2000 episodes", "AV_E, 2000 episodes", 0, "C lower than egoistic, 2000 episodes")
 compare("AV_S, 2000 episodes", "AV_E, 2000 episodes", 1, "MF lower than egoistic, 2000 episodes")
 compare("AV_S, social_speed_offset=1", "AV_E", 0, "C lower than egoistic, offset 1")
+compare("AV_S, urgent merge", "AV_E, urgent merge", 0, "C lower than egoistic, urgent merge")
+compare("AV_S, urgent merge", "AV_E, urgent merge", 1, "MF lower than egoistic, urgent merge")
