@@ -1,6 +1,6 @@
 #!/bin/bash
 # Copy the evaluation JSONs, training summaries and learning curves of exp6b/d/e/f/g from runs/
-# (git-ignored) into data/reference/exp6d/results/, and the scripts that made them.
+# (git-ignored) into data/reference/exp6d/results/.
 cd /work/main
 OUT=data/reference/exp6d/results
 for exp in exp6b exp6d exp6e exp6f exp6g; do
@@ -13,6 +13,5 @@ for exp in exp6b exp6d exp6e exp6f exp6g; do
     [ -f $run/done.json ] && cp $run/done.json $OUT/$exp/$n.done.json
     [ -f $run/learning_curve.png ] && cp $run/learning_curve.png $OUT/$exp/$n.learning_curve.png
   done
-  for f in runs/$exp/*.sh; do [ -f $f ] && cp $f data/reference/exp6d/scripts/$exp.$(basename $f); done
 done
 cp runs/exp6d/diag.py data/reference/exp6d/scripts/diag.py
