@@ -146,6 +146,17 @@ def test_train_writes_the_run_folder_and_resumes(tmp_path):
         train(tiny("episodes=6", "safe_th=0"), run, progress=False, log=logs.append)
 
 
+def test_training_with_sequential_safety_coordination_and_new_scenario_options(tmp_path):
+    cfg = tiny("episodes=2", "backend=fast", "safety_coordination=sequential", "urgent_merge_distance=60",
+               "av_target_speeds=0,10,20,30")
+    s = train(cfg, tmp_path / "seq", progress=False, log=lambda m: None)
+    assert s["episodes"] >= 2
+    saved = json.loads((tmp_path / "seq" / "config.json").read_text())
+    assert saved["safety_coordination"] == "sequential" and saved["av_target_speeds"] == [0.0, 10.0, 20.0, 30.0]
+    with pytest.raises(ValueError, match="sequential"):
+        tiny("algorithm=a2c", "safety_coordination=sequential")
+
+
 def test_nan_loss_stops_with_a_clear_message_and_keeps_the_checkpoint(tmp_path, monkeypatch):
     run = tmp_path / "run"
     train(tiny("episodes=2"), run, progress=False, log=lambda m: None)
