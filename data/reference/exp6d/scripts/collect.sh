@@ -3,7 +3,7 @@
 # (git-ignored) into data/reference/exp6d/results/.
 cd /work/main
 OUT=data/reference/exp6d/results
-for exp in exp6b exp6d exp6e exp6f exp6g; do
+for exp in exp6b exp6d exp6e exp6f exp6g exp6h; do
   mkdir -p $OUT/$exp
   cp runs/$exp/*.json $OUT/$exp/ 2>/dev/null
   for run in runs/$exp/*/; do

@@ -22,6 +22,8 @@ ARMS = {
     "AV_S, 2000 episodes": [("exp6f/avs_prio", 0, 2000)],
     "AV_E, 2000 episodes": [("exp6f/ave_prio", 0, 2000)],
     "AV_S, social_speed_offset=1": [("exp6e/avs_off1_s0", 0, 1000)],
+    "AV_S, mission_weight=10": [("exp6h/avs_w10", 0, 1000), ("exp6h/avs_w10_s1", 1, 1000), ("exp6h/avs_w10_s2", 2, 1000)],
+    "AV_S, mission_weight=30": [("exp6h/avs_w30", 0, 1000), ("exp6h/avs_w30_s1", 1, 1000), ("exp6h/avs_w30_s2", 2, 1000)],
     "AV_S, urgent merge": [("exp6g/avs", 0, 1000)],
     "AV_E, urgent merge": [("exp6g/ave", 0, 1000)],
     "AV_S, no prioritizer": [("exp6b/avs_noprio", 0, 1000)],
@@ -69,5 +71,8 @@ compare("AV_S", "AV_E", 1, "MF lower than egoistic")
 compare("AV_S, 2000 episodes", "AV_E, 2000 episodes", 0, "C lower than egoistic, 2000 episodes")
 compare("AV_S, 2000 episodes", "AV_E, 2000 episodes", 1, "MF lower than egoistic, 2000 episodes")
 compare("AV_S, social_speed_offset=1", "AV_E", 0, "C lower than egoistic, offset 1")
+for w in (10, 30):
+    compare(f"AV_S, mission_weight={w}", "AV_E", 0, f"C lower than egoistic, mission_weight={w}")
+    compare(f"AV_S, mission_weight={w}", "AV_E", 1, f"MF lower than egoistic, mission_weight={w}")
 compare("AV_S, urgent merge", "AV_E, urgent merge", 0, "C lower than egoistic, urgent merge")
 compare("AV_S, urgent merge", "AV_E, urgent merge", 1, "MF lower than egoistic, urgent merge")

@@ -7,6 +7,7 @@
 #   exp6e  NAME --set mode=AV_S --set social_speed_offset=1
 #   exp6f  NAME --set mode=AV_S|AV_E --set episodes=2000  (after: cp -r runs/exp6b/NAME runs/exp6f/)
 #   exp6g  NAME --set mode=AV_S|AV_E --set urgent_merge_distance=60 --set urgent_merge_braking=30
+#   exp6h  NAME --set mode=AV_S --set mission_weight=10|30 [--set seed=1|2]
 cd "$(dirname "$0")/../../../.."
 exp=$1; name=$2; shift 2
 D=runs/$exp
