@@ -1,7 +1,7 @@
 #!/bin/bash
 # Copy the evaluation JSONs, training summaries and learning curves of exp6b/d/e/f/g from runs/
 # (git-ignored) into data/reference/exp6d/results/.
-cd /work/main
+cd "$(dirname "$0")/../../../.."
 OUT=data/reference/exp6d/results
 for exp in exp6b exp6d exp6e exp6f exp6g exp6h; do
   mkdir -p $OUT/$exp

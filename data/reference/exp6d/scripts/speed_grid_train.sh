@@ -2,7 +2,7 @@
 # exp7w: the standard report's merge/conservative AV_S network (200 training episodes, shipped under
 # data/reference/standard/runs/feaa8b1a0a62) against the same training with AV target speeds down to
 # 0 m/s; both evaluated on the same 200 episodes (seed 12345).
-cd /work/main
+cd "$(dirname "$0")/../../../.."
 D=runs/exp7w; mkdir -p $D
 SET="--set behavior=conservative --set episodes=200 --set eps_decay_episodes=150 --set prefill_episodes=20"
 f=$D/default.eval.json
