@@ -19,9 +19,11 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, SCENARIOS, check_av_target_speeds, check_urgent_merge
+from traffic.scenarios import (AV_TARGET_SPEEDS, BEHAVIORS, SCENARIOS, URGENT_MERGE_BRAKING, check_av_target_speeds,
+                               check_urgent_merge)
 
 from .reward import SVOConfig as _SVO
+from .safety import COORDINATION
 
 PROFILE_DIR = Path(__file__).with_name("profiles")
 PROFILES = ("smoke", "standard", "paper")
@@ -43,7 +45,7 @@ class TrainConfig:
     duration: float = 0.0              # episode length [s]; 0: the scenario's default
     av_target_speeds: tuple = AV_TARGET_SPEEDS  # [m/s] the AVs' FASTER / SLOWER grid, e.g. 0,5,...,30
     urgent_merge_distance: float = 0.0  # [m] merge: the merger forces in this close to the lane end; 0 off
-    urgent_merge_braking: float = 12.0  # [m/s^2] ... accepting a new follower braking up to this
+    urgent_merge_braking: float = URGENT_MERGE_BRAKING  # [m/s^2] ... accepting a follower braking up to this
     # --- social reward (equations sympcoop .. missionreward) ---
     mode: str = "AV_S"                 # AV_S: phi = phi; AV_E: phi = 0; SAA: only av_0 altruistic
     # The defaults are SVOConfig's (marl/reward.py), the one place they are defined.
@@ -119,7 +121,9 @@ class TrainConfig:
         choice("architecture", ("conv3d", "conv2d", "mlp"))
         choice("backend", ("auto", "fast", "highway"))
         choice("store", ("all", "learner"))
-        choice("safety_coordination", ("none", "sequential"))
+        choice("safety_coordination", COORDINATION)
+        if not 0.0 <= self.social_speed_offset <= 1.0:
+            raise ValueError(f"social_speed_offset={self.social_speed_offset!r} must be in [0, 1]")
         if self.safety_coordination != "none" and self.algorithm == "a2c":
             raise ValueError("safety_coordination='sequential' is implemented for algorithm='ddqn' only")
         self.av_target_speeds = check_av_target_speeds(self.av_target_speeds)
@@ -163,9 +167,9 @@ class TrainConfig:
 
 
 FIELDS = {f.name: f for f in fields(TrainConfig)}
-#: Fields added after runs were already trained and shipped, with the value those runs used.
-LATER_FIELDS: dict[str, Any] = {"av_target_speeds": AV_TARGET_SPEEDS,
-                                 "social_speed_offset": _SVO.social_speed_offset,
+#: Fields added after runs were already trained and shipped, with the value those runs used
+#: (pinned here, not read from the defaults, so a later change of a default cannot re-read them).
+LATER_FIELDS: dict[str, Any] = {"av_target_speeds": (20.0, 25.0, 30.0), "social_speed_offset": 0.0,
                                  "safety_coordination": "none", "urgent_merge_distance": 0.0,
                                  "urgent_merge_braking": 12.0}
 
@@ -251,4 +255,7 @@ def load_config(profile: str | None = None, path: str | Path | None = None,
 
 
 def from_dict(values: dict[str, Any]) -> TrainConfig:
+    """A config from a resolved dict (a run's config.json); a field added later that the dict
+    lacks takes the value runs had before it existed (``LATER_FIELDS``)."""
+    values = {**{k: v for k, v in LATER_FIELDS.items() if k not in values}, **values}
     return TrainConfig(**{k: _coerce(k, v) for k, v in values.items()}).validate()

@@ -53,6 +53,12 @@ def svo_config(cfg: TrainConfig) -> SVOConfig:
                      social_speed_offset=cfg.social_speed_offset)
 
 
+def scenario_options(cfg: TrainConfig) -> dict[str, Any]:
+    """The simulator options a run's config sets (both backends take them)."""
+    return {"av_target_speeds": cfg.av_target_speeds, "urgent_merge_distance": cfg.urgent_merge_distance,
+            "urgent_merge_braking": cfg.urgent_merge_braking}
+
+
 def safety_config(cfg: TrainConfig) -> SafetyConfig:
     return SafetyConfig(safe_th=cfg.safe_th, n_steps=cfg.n_steps, dt=cfg.plan_dt,
                         target_speeds=cfg.av_target_speeds)
@@ -105,9 +111,7 @@ class BatchedMARLEnv:
         if simulator is None:
             import traffic
             from traffic import presets as _presets
-            extra: dict[str, Any] = {"av_target_speeds": cfg.av_target_speeds,
-                                     "urgent_merge_distance": cfg.urgent_merge_distance,
-                                     "urgent_merge_braking": cfg.urgent_merge_braking}
+            extra: dict[str, Any] = scenario_options(cfg)
             if cfg.duration > 0:
                 extra["duration"] = cfg.duration
             if render_mode is not None:  # frames come from highway-env's renderer
@@ -118,6 +122,10 @@ class BatchedMARLEnv:
                                                n_avs=cfg.n_avs, n_hvs=cfg.n_hvs, backend=self.backend,
                                                seed=cfg.seed, presets=presets, record=record, **extra)
         self.sim = simulator
+        grid = getattr(simulator, "target_speeds", None)
+        if grid is not None and tuple(np.asarray(grid, dtype=float)) != tuple(cfg.av_target_speeds):
+            raise ValueError(f"the simulator's av_target_speeds {tuple(grid)} differ from the config's "
+                             f"{cfg.av_target_speeds} (the safety prioritizer plans on the config's)")
         self.num_envs, self.n_agents = self.sim.num_envs, self.sim.n_avs
         self.agents_index = np.arange(self.n_agents)
         self.vm = velocity_map_config(cfg)

@@ -17,11 +17,11 @@ import torch
 
 from traffic.state import TrafficState
 from .config import TrainConfig, from_dict
-from .env import BatchedMARLEnv, safety_config, velocity_map_config
+from .env import BatchedMARLEnv, safety_config, scenario_options, velocity_map_config
 from .networks import ActorCritic, make_q_network
 from .env import observation_shape
 from .run import load_model
-from .safety import COORDINATION, prioritize_agents
+from .safety import prioritize_agents
 from .velocity_map import FrameStack, kinematic_features, render
 
 
@@ -37,8 +37,6 @@ class GreedyPolicy:
         self.cfg = cfg
         self.safe_th = cfg.safe_th if safe_th is None else float(safe_th)
         self.coordination = cfg.safety_coordination if coordination is None else coordination
-        if self.coordination not in COORDINATION:
-            raise ValueError(f"unknown safety coordination {self.coordination!r}; accepted: {', '.join(COORDINATION)}")
         shape = observation_shape(cfg)
         if cfg.algorithm == "a2c":
             self.net = ActorCritic(shape[0], cfg.net_width, cfg.net_features, cfg.net_kernel_along,
@@ -85,8 +83,6 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
     policy = GreedyPolicy(run, safe_th, coordination=coordination)
     changes = {k: v for k, v in (("scenario", scenario), ("behavior", behavior), ("n_avs", n_avs),
                                  ("n_hvs", n_hvs), ("presets", presets)) if v is not None}
-    if presets:
-        check_presets_file(presets)
     cfg: TrainConfig = from_dict({**policy.cfg.to_dict(), **changes, "seed": seed,
                                   "safe_th": policy.safe_th, "num_envs": min(num_envs, episodes)})
     env = BatchedMARLEnv(cfg, backend=backend or cfg.backend)
@@ -134,15 +130,6 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
     return summary
 
 
-def check_presets_file(path: str | Path) -> None:
-    """A presets file that does not exist or does not parse is a ``ValueError`` naming it."""
-    from traffic import presets as tp
-
-    if not Path(path).is_file():
-        raise ValueError(f"presets file {str(path)!r} does not exist")
-    tp.load(path)
-
-
 def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, behavior: str | None = None,
                safe_th: float | None = None, seed: int = 0, episode: int = 0, fps: float = 5.0,
                presets: str | None = None) -> Path:
@@ -154,12 +141,9 @@ def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, b
     policy = GreedyPolicy(run, safe_th)
     cfg = policy.cfg
     presets = presets or cfg.presets
-    if presets:
-        check_presets_file(presets)
     extra = {"duration": cfg.duration} if cfg.duration > 0 else {}
     env = make_env(scenario or cfg.scenario, behavior or cfg.behavior, n_avs=cfg.n_avs, n_hvs=cfg.n_hvs,
-                   backend="highway", render_mode="rgb_array", av_target_speeds=cfg.av_target_speeds,
-                   urgent_merge_distance=cfg.urgent_merge_distance, urgent_merge_braking=cfg.urgent_merge_braking,
+                   backend="highway", render_mode="rgb_array", **scenario_options(cfg),
                    presets=tp.load(presets) if presets else None, **extra)
     stack = FrameStack(1, cfg.n_avs, policy.vm)
     agents = np.arange(cfg.n_avs)

@@ -20,7 +20,9 @@ def add_arguments(parser):
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--safe-th", type=float, default=None,
                         help="safety threshold [s] at test time (0 disables; default: the training one)")
-    parser.add_argument("--safety-coordination", choices=("none", "sequential"), default=None,
+    from marl.safety import COORDINATION
+
+    parser.add_argument("--safety-coordination", choices=COORDINATION, default=None,
                         help="prioritizer: each AV alone (none) or the AVs in turn, each seeing the chosen "
                              "actions of those before it (sequential); default: the training one")
     parser.add_argument("--backend", choices=("auto", "fast", "highway"), default=None)

@@ -58,7 +58,7 @@ def export_reference(out: str | Path, dest: str | Path) -> Path:
             shutil.copyfile(out / name, tmp / name)
     for name in EXPORT_DIRS:
         if (out / name).is_dir():
-            shutil.copytree(out / name, tmp / name, ignore=shutil.ignore_patterns("*.log", "*.view"))
+            shutil.copytree(out / name, tmp / name, ignore=shutil.ignore_patterns("*.log"))
     for run in sorted((out / "runs").iterdir()) if (out / "runs").is_dir() else []:
         if not (run / "report_done.json").exists():
             continue  # unfinished training: nothing to ship

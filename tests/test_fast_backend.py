@@ -136,7 +136,7 @@ def test_av_target_speeds_option_lets_an_av_stop():
         assert abs(state.speed[0, 0] - floor) < 0.5
 
 
-@pytest.mark.parametrize("bad", [(20,), (30, 25, 20), (0, 5, 20), (-5, 0, 5), ("a", "b"), (0, 50)])
+@pytest.mark.parametrize("bad", [(20,), (30, 25, 20), (0, 5, 20), (-5, 0, 5), ("a", "b"), (0, 50), "123"])
 def test_av_target_speeds_rejects_bad_grids(bad):
     with pytest.raises(ValueError, match="av_target_speeds"):
         FastSimulator("merge", "moderate", n_avs=1, n_hvs=1, av_target_speeds=bad)

@@ -58,9 +58,21 @@ def test_av_target_speeds_key_parses_and_keeps_old_run_keys():
         load_config(overrides=["av_target_speeds=0,5,20"])
     with pytest.raises(ValueError, match="av_target_speeds"):
         load_config(overrides=["av_target_speeds=fast"])
-    # a field added later is left out of the run identity while it holds the value old runs used
+    # a field added later is left out of the run identity while it holds the value old runs used,
+    # and a run's config.json written before it existed reads back with that value
     assert "av_target_speeds" not in TrainConfig().key_dict()
     assert "av_target_speeds" in cfg.key_dict()
+    from marl.config import LATER_FIELDS, from_dict
+    old = {k: v for k, v in TrainConfig().to_dict().items() if k not in LATER_FIELDS}
+    assert all(getattr(from_dict(old), k) == v for k, v in LATER_FIELDS.items())
+    with pytest.raises(ValueError, match="social_speed_offset"):
+        load_config(overrides=["social_speed_offset=2"])
+    # a simulator on another speed grid than the config's (which the prioritizer plans on) is refused
+    from marl.env import BatchedMARLEnv
+    from traffic import make_simulator
+    sim = make_simulator("merge", "moderate", n_avs=2, n_hvs=4, backend="fast", av_target_speeds=(0, 15, 30))
+    with pytest.raises(ValueError, match="av_target_speeds"):
+        BatchedMARLEnv(tiny("backend=fast"), simulator=sim)
 
 
 # --- pieces of the learner -------------------------------------------------------------------------

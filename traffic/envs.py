@@ -34,7 +34,7 @@ from .highway_vehicles import DriverVehicle, ScenarioAV
 from .params import DriverParams
 from .presets import paper as paper_presets
 from .recording import Recorder
-from .scenarios import (AV_TARGET_SPEEDS, SCENARIOS, RoadLayout, check_av_target_speeds, check_choice,
+from .scenarios import (AV_TARGET_SPEEDS, SCENARIOS, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
                         check_urgent_merge, default_layout, initial_conditions, resolve_behavior, resolve_seed)
 from .state import ACTIONS, TrafficState, episode_rng
 from .trajectory import Trajectory
@@ -117,7 +117,7 @@ class ScenarioEnv(AbstractEnv):
             "mission_behavior": "moderate",  # the mission HV's preset | DriverParams | None (its own draw)
             "av_target_speeds": list(AV_TARGET_SPEEDS),  # [m/s] the AVs' FASTER / SLOWER grid
             "urgent_merge_distance": 0.0,  # [m] merge: within it of the lane end the merger forces in; 0 off
-            "urgent_merge_braking": 12.0,  # [m/s^2] ... accepting a new follower braking up to this
+            "urgent_merge_braking": URGENT_MERGE_BRAKING,  # [m/s^2] ... accepting a follower braking up to this
             "seed": None,               # run seed used by reset() without a seed
             # time
             "simulation_frequency": 15,  # [Hz]

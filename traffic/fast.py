@@ -51,7 +51,7 @@ from . import fast_kernels as K
 from . import fast_numba
 from .params import FIELD_RANGES, DriverParamArrays, DriverParams
 from .presets import paper as paper_presets
-from .scenarios import (AV_TARGET_SPEEDS, RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_av_target_speeds,
+from .scenarios import (AV_TARGET_SPEEDS, URGENT_MERGE_BRAKING, RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_av_target_speeds,
                         check_choice, check_urgent_merge, default_layout, initial_conditions, resolve_behavior)
 from .metrics import episode_metrics
 from .state import (FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, StepInfo, TrafficState,
@@ -74,7 +74,7 @@ SIM_DEFAULTS: dict[str, Any] = {
     "mission_behavior": "moderate",   # the mission HV's preset name | DriverParams | None (its own draw)
     "av_target_speeds": AV_TARGET_SPEEDS,  # [m/s] the AVs' FASTER / SLOWER grid (MDPVehicle.target_speeds)
     "urgent_merge_distance": 0.0,     # [m] merge: within it of the lane end the merger forces in; 0 off
-    "urgent_merge_braking": 12.0,     # [m/s^2] ... accepting a new follower braking up to this
+    "urgent_merge_braking": URGENT_MERGE_BRAKING,  # [m/s^2] ... accepting a follower braking up to this
     "end_on_mission_success": False,
 }
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")

@@ -17,6 +17,7 @@ from highway_env.vehicle.kinematics import Vehicle
 from .drivers import desired_gap, idm_acceleration, mobil_accepts
 from .params import DriverParams
 from .presets import paper
+from .scenarios import URGENT_MERGE_BRAKING
 
 #: Parameters every AV is assumed to drive with (its autopilot, and when others predict it).
 AUTOPILOT_PARAMS = paper()["moderate"]
@@ -50,7 +51,7 @@ class LaneMixin:
     #: this distance [m] of the merge lane's end x ``merge_end`` the merging driver accepts a new
     #: follower braking up to ``urgent_braking`` [m/s^2]. 0: off.
     urgent_distance = 0.0
-    urgent_braking = 0.0
+    urgent_braking = URGENT_MERGE_BRAKING
     merge_end = float("inf")
 
     @property
@@ -92,7 +93,7 @@ class LaneMixin:
         new_front, new_rear = self.road.neighbour_vehicles(self, lane_index)
         p = params_of(self)
         b_follower = p.safe_braking
-        if self.goal == "merge" and self.merge_end - self.position[0] < self.urgent_distance:
+        if self.merge_end - self.position[0] < self.urgent_distance:  # set on the merge's mission vehicle only
             b_follower = max(b_follower, self.urgent_braking)
         return idm_of(new_rear, self, p) > -b_follower and idm_of(self, new_front) > -p.safe_braking
 

@@ -98,6 +98,8 @@ VEHICLE_WIDTH = 2.0   # [m]
 #: With this grid an AV cannot drive slower than 20 m/s, so traffic that slows below that (the
 #: conservative preset does) is hit from behind whatever the AV does; ``(0, 5, ..., 30)`` lets it stop.
 AV_TARGET_SPEEDS = (20.0, 25.0, 30.0)
+#: The urgent merge's default braking bound [m/s^2] for the new follower (the aggressive preset's b_safe).
+URGENT_MERGE_BRAKING = 12.0
 
 
 def check_choice(name: str, value, choices: Sequence[str]) -> str:
@@ -114,6 +116,8 @@ def check_av_target_speeds(speeds) -> tuple[float, ...]:
     >>> check_av_target_speeds([0, 10, 20, 30])
     (0.0, 10.0, 20.0, 30.0)
     """
+    if isinstance(speeds, str):
+        raise ValueError(f"av_target_speeds={speeds!r} must be a list of speeds in m/s, e.g. (0, 5, 10, 15, 20, 25, 30)")
     try:
         v = np.asarray([float(x) for x in speeds], dtype=float)
     except (TypeError, ValueError):
