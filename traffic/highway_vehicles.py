@@ -46,7 +46,9 @@ class LaneMixin:
     """Scenario lane numbers (0..lanes-1 main, ``lanes`` auxiliary) and the route rule."""
 
     is_mission = False
-    goal = None  # "merge" | "exit" for the mission vehicle
+    #: "merge" | "exit" for the mission vehicle. Not named ``goal``: highway-env (1.12.2 on) sets
+    #: ``Vehicle.goal = None`` in its constructor for its own goal-conditioned envs.
+    mission_goal = None
     #: Urgent merge (scenario options ``urgent_merge_distance`` / ``urgent_merge_braking``): within
     #: this distance [m] of the merge lane's end x ``merge_end`` the merging driver accepts a new
     #: follower braking up to ``urgent_braking`` [m/s^2]. 0: off.
@@ -66,19 +68,19 @@ class LaneMixin:
         """Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
         vehicle starts there and never goes back)."""
         is_aux = self.road.network.lane_number(lane_index) == self.road.network.n_main
-        return not is_aux or (self.is_mission and self.goal == "exit")
+        return not is_aux or (self.is_mission and self.mission_goal == "exit")
 
     def at_exit_goal(self) -> bool:
         """The exit's mission vehicle on the exit lane stays there."""
-        return self.is_mission and self.goal == "exit" and self.goal_direction() == 0
+        return self.is_mission and self.mission_goal == "exit" and self.goal_direction() == 0
 
     def goal_direction(self) -> int:
         """+1 / -1: the side the mission vehicle must move to; 0 when on its goal lane."""
         net = self.road.network
         n = self.lane_number
-        if self.goal == "merge":
+        if self.mission_goal == "merge":
             return -1 if n == net.n_main else 0
-        if self.goal == "exit":
+        if self.mission_goal == "exit":
             return 1 if n < net.n_main else 0
         return 0
 
@@ -142,10 +144,11 @@ class DriverVehicle(LaneMixin, IDMVehicle):
 
     def __init__(self, road, position, params: DriverParams, heading: float = 0.0, speed: float = 0.0,
                  is_mission: bool = False, goal: str | None = None, **kwargs):
+        super().__init__(road, position, heading=heading, speed=speed, target_speed=params.desired_speed, **kwargs)
+        # Our own attributes are set after highway-env's constructor, so none of its can shadow them.
         self.params = params
         self.is_mission = bool(is_mission)
-        self.goal = goal
-        super().__init__(road, position, heading=heading, speed=speed, target_speed=params.desired_speed, **kwargs)
+        self.mission_goal = goal
         # highway-env's hard clip is 6 m/s^2; a preset with a larger acc_max needs more.
         self.ACC_MAX = max(IDMVehicle.ACC_MAX, params.max_accel)
         self.COMFORT_ACC_MAX = params.max_accel
@@ -222,11 +225,11 @@ class ScenarioAV(LaneMixin, MDPVehicle):
 
     def __init__(self, road, position, heading: float = 0.0, speed: float = 0.0,
                  is_mission: bool = False, goal: str | None = None, **kwargs):
+        super().__init__(road, position, heading=heading, speed=speed, **kwargs)
         self.is_mission = bool(is_mission)
-        self.goal = goal
+        self.mission_goal = goal
         self.params = AUTOPILOT_PARAMS
         self.autopilot = True
-        super().__init__(road, position, heading=heading, speed=speed, **kwargs)
         self.timer = (np.sum(self.position) * np.pi) % self.LANE_CHANGE_DELAY
 
     def act(self, action=None):
