@@ -1,19 +1,24 @@
 # The README's quick start: `make demo` and `make test`.
+# Every install goes through constraints.txt, the lock of the exact versions the tests and the
+# shipped figures were made with; pyproject.toml keeps compatible ranges for library users.
 PY      ?= python3
 VENV    ?= .venv
 BIN     := $(VENV)/bin
+LOCK    := constraints.txt
 STAMP   := $(VENV)/.installed
+PIP     := $(BIN)/python -m pip install -q -c $(LOCK)
 
 .PHONY: demo test test-slow bench install clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
 
 # torch first: the CPU build on disk satisfies the range in pyproject.toml, so pip pulls no CUDA build.
-$(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e '.[test,fast]'
+# The project is built with the locked setuptools (no build isolation), so the build is pinned too.
+$(STAMP): pyproject.toml $(LOCK) | $(BIN)/python
+	$(PIP) pip setuptools
+	$(PIP) torch==2.13.0
+	$(PIP) --no-build-isolation -e '.[test,fast]'
 	touch $(STAMP)
 
 install: $(STAMP)
