@@ -25,7 +25,7 @@ from torch import nn
 from .config import TrainConfig
 from .env import BatchedMARLEnv
 from .networks import ActorCritic
-from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint,
+from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint, load_weights,
                   plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
 from .safety import safe_mask
 
@@ -78,7 +78,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     else:
         csv.truncate(0)
         if init_from:
-            blob = torch.load(Path(init_from) / "model.pt", weights_only=True)
+            blob = load_weights(Path(init_from) / "model.pt", keys=("state_dict", "grid_key"))
             check_grid(blob["grid_key"], cfg, str(init_from))
             net.load_state_dict(blob["state_dict"])
             log(f"initialised the network from {init_from} (transfer)")

@@ -37,7 +37,7 @@ from .config import TrainConfig
 from .env import BatchedMARLEnv
 from .networks import make_q_network
 from .reward import mission_accomplished
-from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint, load_model,
+from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint, load_weights, load_model,
                   plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
 from .safety import prioritize, prioritize_agents
 
@@ -215,7 +215,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
         csv.truncate(0)
         if init_from:
             state, _ = load_model(init_from)
-            src = torch.load(Path(init_from) / "model.pt", weights_only=True)["grid_key"]
+            src = load_weights(Path(init_from) / "model.pt", keys=("state_dict", "grid_key"))["grid_key"]
             check_grid(src, cfg, str(init_from))
             online.load_state_dict(state)
             frozen.load_state_dict(state)

@@ -20,7 +20,7 @@ from .config import TrainConfig, from_dict
 from .env import BatchedMARLEnv, safety_config, scenario_options, velocity_map_config
 from .networks import ActorCritic, make_q_network
 from .env import observation_shape
-from .run import load_model
+from .run import MODEL, BadCheckpoint, load_model
 from .safety import prioritize_agents
 from .velocity_map import FrameStack, kinematic_features, render
 
@@ -46,9 +46,10 @@ class GreedyPolicy:
                                       cfg.net_kernel_along, cfg.net_stride_along)
         try:
             self.net.load_state_dict(state)
-        except RuntimeError as exc:
-            raise ValueError(f"the model in {run} does not match its recorded architecture: "
-                             f"{str(exc).splitlines()[0]}") from None
+        except (RuntimeError, TypeError, AttributeError) as exc:
+            detail = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+            raise BadCheckpoint(f"{Path(run) / MODEL}: does not match the architecture in its config.json "
+                                f"({detail[:240] or type(exc).__name__})") from None
         self.net.eval()
         self.vm = velocity_map_config(cfg)
         self.safety = dataclasses.replace(safety_config(cfg), safe_th=self.safe_th) if self.safe_th > 0 else None
@@ -149,7 +150,7 @@ def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, b
     agents = np.arange(cfg.n_avs)
 
     def act(obs, info):
-        state: TrafficState = info["state"]
+        state: TrafficState = env.traffic_state()
         if state.time[0] <= 1e-9:
             stack.reset()
         if cfg.architecture == "mlp":

@@ -56,11 +56,56 @@ def atomic_json(obj: Any, path: Path) -> None:
     atomic_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, default=float) + "\n").encode())
 
 
+class BadCheckpoint(ValueError):
+    """A run folder's file that cannot be used (missing, empty, truncated, not JSON, tampered,
+    another architecture): a user-facing error naming the file."""
+
+
 def read_config(run: Path) -> TrainConfig:
     path = Path(run) / CONFIG
     if not path.is_file():
-        raise ValueError(f"{str(run)!r} is not a training run folder (no {CONFIG}); give the --out of `socialdrive train`")
-    return from_dict(json.loads(path.read_text()))
+        raise BadCheckpoint(f"{str(run)!r} is not a training run folder (no {CONFIG}); "
+                            "give the --out of `socialdrive train`")
+    try:
+        values = json.loads(path.read_text())
+    except UnicodeDecodeError:
+        raise BadCheckpoint(f"{path}: not a text file (expected the JSON config `socialdrive train` writes)") from None
+    except json.JSONDecodeError as exc:
+        raise BadCheckpoint(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})") from None
+    if not isinstance(values, dict):
+        raise BadCheckpoint(f"{path}: expected a JSON object of training settings, got {type(values).__name__}")
+    try:
+        return from_dict(values)
+    except (TypeError, ValueError) as exc:
+        raise BadCheckpoint(f"{path}: not a valid training config ({str(exc).splitlines()[0]})") from None
+
+
+def load_weights(path: Path, keys: tuple[str, ...] = ()) -> dict:
+    """``torch.load(path, weights_only=True)`` onto the CPU, with every way the file can be bad
+    reported as one ``BadCheckpoint`` line naming it. ``weights_only`` means a pickle payload that
+    would build arbitrary objects is refused, never executed. ``keys``: entries the dict must hold."""
+    import pickle
+    import zipfile
+
+    path = Path(path)
+    if not path.is_file():
+        raise BadCheckpoint(f"{path}: no such file (training has not written it yet, or the folder is not a run)")
+    if path.stat().st_size == 0:
+        raise BadCheckpoint(f"{path}: empty file")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; anything else is not ours
+        raise BadCheckpoint(f"{path}: not a PyTorch checkpoint (not a zip archive: truncated, or another format)")
+    try:
+        blob = torch.load(path, weights_only=True, map_location="cpu")
+    except pickle.UnpicklingError:
+        raise BadCheckpoint(f"{path}: refused to load: it holds objects other than tensors and plain "
+                            "containers (tampered or not written by socialdrive; nothing was executed)") from None
+    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError, KeyError, AttributeError) as exc:
+        reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0].split(". ")[0][:120]
+        raise BadCheckpoint(f"{path}: not a readable PyTorch checkpoint (truncated or corrupted: {reason})") from None
+    missing = [k for k in keys if not isinstance(blob, dict) or k not in blob]
+    if missing:
+        raise BadCheckpoint(f"{path}: not a socialdrive checkpoint (missing {', '.join(missing)})")
+    return blob
 
 
 def _pid_alive(pid: int) -> bool:
@@ -135,7 +180,7 @@ def save_checkpoint(run: Path, state: dict, model_state: dict, cfg: TrainConfig)
 
 
 def load_checkpoint(run: Path) -> dict:
-    return torch.load(Path(run) / CHECKPOINT, weights_only=True, map_location="cpu")
+    return load_weights(Path(run) / CHECKPOINT, keys=("counters",))
 
 
 def check_grid(saved: dict, cfg: TrainConfig, source: str) -> None:
@@ -143,7 +188,7 @@ def check_grid(saved: dict, cfg: TrainConfig, source: str) -> None:
     want = cfg.grid_key
     diff = [k for k in want if k in saved and saved[k] != want[k]]
     if diff:
-        raise ValueError(f"checkpoint {source} is of another architecture/grid: "
+        raise BadCheckpoint(f"checkpoint {source} is of another architecture/grid: "
                          + ", ".join(f"{k}={saved[k]!r} (this run: {want[k]!r})" for k in diff))
 
 
@@ -153,8 +198,10 @@ def load_model(run: Path) -> tuple[dict, TrainConfig]:
     cfg = read_config(run)
     path = run / MODEL
     if not path.is_file():
-        raise ValueError(f"run {str(run)!r} has no {MODEL} yet (training has not written a checkpoint)")
-    blob = torch.load(path, weights_only=True, map_location="cpu")
+        raise BadCheckpoint(f"{path}: no such file (training has not written a checkpoint yet)")
+    blob = load_weights(path, keys=("state_dict", "grid_key"))
+    if not isinstance(blob["grid_key"], dict) or not isinstance(blob["state_dict"], dict):
+        raise BadCheckpoint(f"{path}: not a socialdrive model (grid_key and state_dict must be dicts)")
     check_grid(blob["grid_key"], cfg, str(path))
     return blob["state_dict"], cfg
 

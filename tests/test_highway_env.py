@@ -23,7 +23,7 @@ def run_episode(env, seed=0, episode=0, actions=None):
 def test_vehicle_counts_and_start(scenario):
     env = make_env(scenario, "moderate", n_avs=2, n_hvs=5, seed=0, duration=1)
     obs, info = env.reset(seed=3)
-    state = info["state"]
+    state = env.traffic_state()
     assert len(env.vehicles) == 7 == len(env.road.vehicles) and len(env.controlled_vehicles) == 2
     assert state.x.shape == (1, 7) and state.is_av.tolist() == [True, True] + [False] * 5
     assert obs.shape == (2, 7, 7) and env.observation_space.contains(obs)
@@ -52,9 +52,9 @@ def test_episode_start_is_initial_conditions_of_the_episode_rng():
     ic = initial_conditions(default_layout("exit"), 2, 6, rng)
     params = resolve_behavior("mixed", 6, rng)
     params[0] = paper()["moderate"]  # the mission HV (vehicle n_avs) drives the mission_behavior preset
-    np.testing.assert_allclose(info["state"].x[0], ic.x)
-    np.testing.assert_array_equal(info["state"].lane[0], ic.lane)
-    np.testing.assert_allclose(info["state"].speed[0], ic.speed)
+    np.testing.assert_allclose(env.traffic_state().x[0], ic.x)
+    np.testing.assert_array_equal(env.traffic_state().lane[0], ic.lane)
+    np.testing.assert_allclose(env.traffic_state().speed[0], ic.speed)
     assert env.hv_params == params
 
 
@@ -85,7 +85,7 @@ def test_mission_succeeds_on_a_free_road(scenario):
     env = make_env(scenario, "conservative", n_avs=0, n_hvs=1, seed=0)
     info = run_episode(env)
     assert info["mission_status"] == "success"
-    state = info["state"]
+    state = env.traffic_state()
     lay = env.layout
     t = env.trajectory()
     assert t.mission_status == "success" and state.mission_done[0]
@@ -133,7 +133,7 @@ def test_per_agent_rewards_and_terminations():
     assert info["agents_terminated"] == (False, True, False)
     assert info["agents_rewards"][1] == env.config["collision_reward"]
     assert info["agents_rewards"][0] >= 0
-    assert info["state"].crashed[0, 1] and info["state"].speed[0, 1] < info["state"].speed[0, 0]
+    assert env.traffic_state().crashed[0, 1] and env.traffic_state().speed[0, 1] < env.traffic_state().speed[0, 0]
 
 
 def test_only_the_mission_vehicle_uses_the_auxiliary_lane():
@@ -149,7 +149,7 @@ def test_only_the_mission_vehicle_uses_the_auxiliary_lane():
 def test_gymnasium_registration():
     env = gym.make("socialdrive/exit-v0", config={"n_avs": 1, "n_hvs": 2, "duration": 1}).unwrapped
     _, info = env.reset(seed=0)
-    assert info["state"].x.shape == (1, 3) and env.scenario == "exit"
+    assert env.traffic_state().x.shape == (1, 3) and env.scenario == "exit"
 
 
 def test_batched_highway_simulator_matches_single_runs():

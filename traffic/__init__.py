@@ -1,11 +1,14 @@
 """Simulation layer: driver models, scenarios, backends, trajectories, metrics (a leaf package)."""
-from . import drivers, presets
+from . import drivers, presets, registration
 from .params import DriverParams, DriverParamArrays
 from .scenarios import BEHAVIORS, SCENARIOS, RoadLayout, default_layout
 from .trajectory import Trajectory
 
 __all__ = ["DriverParams", "DriverParamArrays", "Trajectory", "RoadLayout", "default_layout",
            "SCENARIOS", "BEHAVIORS", "drivers", "presets", "make_env", "make_simulator"]
+
+
+registration.register()  # gymnasium.make("socialdrive/merge-v0") works after ``import traffic``
 
 
 def make_env(*args, **kwargs):

@@ -7,14 +7,15 @@ Differences from highway-env's single-agent envs, on purpose: rewards, terminati
 kept per AV (``info["agents_rewards"]``, ``info["agents_terminated"]``), a crash ends the episode
 only when it is the mission vehicle's or every AV has crashed, and a crashed vehicle brakes to a
 stop and stays on the road. The observation is cheap (per-AV relative kinematics from numpy, not
-highway-env's pandas ``Kinematics``); ``info["state"]`` carries the ``TrafficState`` (B = 1).
+highway-env's pandas ``Kinematics``). Infos hold plain values only (gymnasium's checker and vector
+wrappers compare, copy and stack them); the full ``TrafficState`` (B = 1) is ``env.traffic_state()``.
 
 >>> env = make_env("merge", "moderate", n_avs=1, n_hvs=3, seed=0, duration=2)
 >>> obs, info = env.reset(seed=0)
 >>> obs.shape  # (n_avs, N, features)
 (1, 4, 7)
 >>> obs, reward, terminated, truncated, info = env.step(None)  # AVs on autopilot
->>> info["state"].time.tolist()
+>>> env.traffic_state().time.tolist()
 [1.0]
 """
 from __future__ import annotations
@@ -34,12 +35,12 @@ from .highway_vehicles import DriverVehicle, ScenarioAV
 from .params import DriverParams
 from .presets import paper as paper_presets
 from .recording import Recorder
+from .registration import ENV_IDS, register
 from .scenarios import (AV_TARGET_SPEEDS, SCENARIOS, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
                         check_urgent_merge, default_layout, initial_conditions, resolve_behavior, resolve_seed)
 from .state import ACTIONS, TrafficState, episode_rng
 from .trajectory import Trajectory
 
-ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0"}
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
 #: Rendering: the mission vehicle in orange (AVs green, HVs blue as in highway-env).
 MISSION_COLOR = (255, 150, 30)
@@ -100,7 +101,7 @@ class ScenarioEnv(AbstractEnv):
     meta-actions, one mission vehicle. Subclasses set ``scenario``."""
 
     scenario: str = "merge"
-    metadata = {"render_modes": ["human", "rgb_array"]}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 15}
 
     @classmethod
     def default_config(cls) -> dict:
@@ -441,7 +442,7 @@ class ScenarioEnv(AbstractEnv):
         return kinematics_observation(state, self.n_avs)
 
     def _info(self, state: TrafficState, rewards, agents_terminated) -> dict[str, Any]:
-        return {"state": state, "agents_rewards": tuple(rewards), "agents_terminated": tuple(agents_terminated),
+        return {"agents_rewards": tuple(rewards), "agents_terminated": tuple(agents_terminated),
                 "mission_status": self.mission_status, "crashed": bool(state.crashed.any()),
                 "time": float(self.time), "seed": self.run_seed, "episode": self.episode}
 
@@ -485,15 +486,6 @@ class ExitEnv(ScenarioEnv):
 
 
 ENV_CLASSES = {"merge": MergeEnv, "exit": ExitEnv}
-
-
-def register() -> None:
-    """Register the scenarios with gymnasium (idempotent)."""
-    for scenario, env_id in ENV_IDS.items():
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=f"traffic.envs:{ENV_CLASSES[scenario].__name__}")
-
-
 register()
 
 

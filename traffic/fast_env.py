@@ -81,9 +81,15 @@ class FastScenarioEnv(gym.Env):
         # out of time still reads "running" here (its metrics count it as failed).
         status = "success" if state.mission_done[0] else (
             "failed" if state.crashed[0, state.is_mission].any() else "running")
-        return {"state": state, "agents_rewards": tuple(rewards), "agents_terminated": agents_done(state),
+        return {"agents_rewards": tuple(rewards), "agents_terminated": agents_done(state),
                 "mission_status": status, "crashed": bool(state.crashed.any()), "time": float(state.time[0]),
                 "seed": self.run_seed, "episode": self.episode}
+
+    def traffic_state(self) -> TrafficState:
+        """The current ``TrafficState`` (B = 1; after the last step, the finished episode's)."""
+        if self._state is None:
+            raise RuntimeError("call reset() before traffic_state()")
+        return self._state
 
     def trajectory(self) -> Trajectory | None:
         """The finished episode's ``Trajectory`` (None while it runs)."""
