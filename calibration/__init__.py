@@ -17,5 +17,5 @@ behaviors, mapping parameters to behaviors"), as a tool for any scenario:
 
 Command line: ``socialdrive calibrate --scenario merge --samples 1000 --seeds 3 --workers 2
 --out DIR`` and ``socialdrive classify --params '{"time_headway": 0.5}' --scenario merge --json``.
-The shipped ``data/presets/merge.json`` / ``exit.json`` are the results of that default sweep.
+The shipped ``calibration/presets/merge.json`` / ``exit.json`` are the results of that default sweep.
 """

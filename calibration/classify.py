@@ -17,12 +17,13 @@ from traffic.params import DriverParams
 from .classifier import Classifier
 from .protocol import Protocol, aggregate, run_sample
 
-DATA_DIR = Path(__file__).resolve().parent.parent / "data" / "presets"
-
-
 def shipped_presets(scenario: str) -> Path:
-    """The presets file shipped for a scenario (``data/presets/SCENARIO.json``)."""
-    return DATA_DIR / f"{scenario}.json"
+    """The calibrated presets file shipped for a scenario: package data
+    ``calibration/presets/SCENARIO.json``, found through ``importlib.resources`` so that a regular
+    (non-editable) install has it too."""
+    from importlib.resources import files
+
+    return Path(str(files("calibration") / "presets" / f"{scenario}.json"))
 
 
 def parse_params(text: str) -> DriverParams:

@@ -15,7 +15,7 @@ def add_arguments(parser):
                         "fields not given take the paper's moderate values (the DriverParams defaults)")
     parser.add_argument("--scenario", required=True, choices=("merge", "exit"), help="road scenario")
     parser.add_argument("--presets", default=None, metavar="FILE",
-                        help="calibrated presets file (default: the shipped data/presets/SCENARIO.json)")
+                        help="calibrated presets file (default: the shipped calibration/presets/SCENARIO.json)")
     parser.add_argument("--seeds", type=int, default=None, help="episodes to simulate (default: the sweep's)")
     parser.add_argument("--backend", default=None, choices=("fast", "highway"), help="simulator (default: the sweep's)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")

@@ -11,7 +11,7 @@ mission success rate                    within 10 percentage points
 SLE class of each paper preset          the same on both backends
 ======================================  =========================================
 
-The SLE class comes from the calibrated classifier shipped in ``data/presets/SCENARIO.json``
+The SLE class comes from the calibrated classifier shipped in ``calibration/presets/SCENARIO.json``
 when there is one (``calibration.classify.classify_params`` on each backend); otherwise the
 presets are ranked by the SLE figures (``centrality.style_estimates``: mean over HVs of
 SLE_o max, then SLE_l max) of the HV-only episodes, the highest rank called aggressive.
@@ -55,18 +55,20 @@ def add_arguments(parser) -> None:
                         help="comma-separated paper presets (default: all three)")
     parser.add_argument("--seed", type=int, default=0, help="run seed (episode k uses episode_rng(seed, k))")
     parser.add_argument("--n-avs", type=int, default=4, help="scripted AVs in the 'with AVs' blocks (default 4)")
+    parser.add_argument("--presets", metavar="FILE", default=None,
+                        help="presets JSON the HVs drive (default: the paper's Table 3); the AVs keep theirs")
     parser.add_argument("--no-sle", action="store_true", help="skip the SLE class comparison")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
 
 # -- running episodes ------------------------------------------------------------------------
 def run_episodes(scenario: str, behavior: str, n_avs: int, episodes: int, seed: int, backend: str,
-                 progress=None, record: bool = False) -> tuple[list[dict], list]:
+                 progress=None, record: bool = False, presets=None) -> tuple[list[dict], list]:
     """Episodes 0..episodes-1 of ``seed`` with the AVs on the autopilot: (metrics, trajectories),
     in episode order. The fast backend runs them as one batch, the highway backend one by one."""
     num_envs = episodes if backend == "fast" else 1
     sim = make_simulator(scenario, behavior, num_envs=num_envs, n_avs=n_avs, n_hvs=18, backend=backend,
-                         seed=seed, record=record)
+                         seed=seed, record=record, presets=presets)
     sim.reset(seed)
     metrics: dict[int, dict] = {}
     trajectories: dict[int, Any] = {}
@@ -135,7 +137,8 @@ def rank_classes(figures: Mapping[str, tuple[float, float]]) -> dict[str, str]:
     return dict(zip(names, labels))
 
 
-def calibrated_classes(scenario: str, behaviors: Sequence[str], backend: str) -> dict[str, str] | None:
+def calibrated_classes(scenario: str, behaviors: Sequence[str], backend: str,
+                       presets=None) -> dict[str, str] | None:
     """Classes from the shipped calibrated classifier, or None when the scenario has none."""
     try:
         from calibration.classify import classify_params, shipped_presets
@@ -145,7 +148,7 @@ def calibrated_classes(scenario: str, behaviors: Sequence[str], backend: str) ->
     if not path.exists():
         return None
     try:
-        table = presets_mod.paper()
+        table = presets or presets_mod.paper()
         return {b: classify_params(table[b], scenario, path, backend=backend)["behavior"] for b in behaviors}
     except ValueError:  # a presets file without a classifier
         return None
@@ -153,9 +156,14 @@ def calibrated_classes(scenario: str, behaviors: Sequence[str], backend: str) ->
 
 # -- the command -----------------------------------------------------------------------------
 def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, seed: int, n_avs: int,
-             sle: bool = True, progress: bool = True) -> dict[str, Any]:
-    """Run every block on both backends; the result behind the table (see the module docstring)."""
+             sle: bool = True, progress: bool = True, presets: str | None = None) -> dict[str, Any]:
+    """Run every block on both backends; the result behind the table (see the module docstring).
+    ``presets``: a presets file the HVs drive (default: the paper's Table 3)."""
+    from importlib.metadata import version
+
     from tqdm import tqdm
+
+    table = presets_mod.load(presets) if presets else None
 
     traffic_kinds = (("HV only", 0), (f"{n_avs} AVs", n_avs)) if n_avs else (("HV only", 0),)
     total = len(scenarios) * len(behaviors) * len(traffic_kinds) * episodes * 2
@@ -171,7 +179,7 @@ def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, 
                     bar.set_postfix_str(f"{scenario} {behavior} {label} {backend}")
                     t0 = time.perf_counter()
                     metrics, trajs = run_episodes(scenario, behavior, k_avs, episodes, seed, backend, bar,
-                                                  record=sle and k_avs == 0)
+                                                  record=sle and k_avs == 0, presets=table)
                     seconds[backend] += time.perf_counter() - t0
                     figures[backend] = block_figures(metrics)
                     if sle and k_avs == 0:
@@ -182,14 +190,15 @@ def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, 
                                "agrees": {m: c[0] for m, c in checks.items()},
                                "difference": {m: c[1] for m, c in checks.items()}})
         if sle:
-            sle_rows.extend(_sle_block(scenario, behaviors, sle_data))
+            sle_rows.extend(_sle_block(scenario, behaviors, sle_data, table))
     bar.close()
     ok = all(all(b["agrees"].values()) for b in blocks) and all(r["agrees"] for r in sle_rows)
-    return {"episodes": episodes, "seed": seed, "tolerances": {m: t[:2] for m, t in TOLERANCES.items()},
+    return {"episodes": episodes, "seed": seed, "presets": presets, "highway_env_version": version("highway-env"),
+            "tolerances": {m: t[:2] for m, t in TOLERANCES.items()},
             "blocks": blocks, "sle": sle_rows, "seconds": seconds, "agrees": ok}
 
 
-def _sle_block(scenario: str, behaviors: Sequence[str], sle_data) -> list[dict[str, Any]]:
+def _sle_block(scenario: str, behaviors: Sequence[str], sle_data, presets=None) -> list[dict[str, Any]]:
     try:
         import centrality  # noqa: F401
     except ImportError:
@@ -198,7 +207,7 @@ def _sle_block(scenario: str, behaviors: Sequence[str], sle_data) -> list[dict[s
     classes = {}
     method = "calibrated classifier"
     for backend in ("highway", "fast"):
-        classes[backend] = calibrated_classes(scenario, behaviors, backend)
+        classes[backend] = calibrated_classes(scenario, behaviors, backend, presets)
     if classes["highway"] is None or classes["fast"] is None:
         method = "rank of (SLE_o max, SLE_l max) over the HV-only episodes"
         classes = {backend: rank_classes(figures[backend]) for backend in figures}
@@ -210,7 +219,8 @@ def _sle_block(scenario: str, behaviors: Sequence[str], sle_data) -> list[dict[s
 
 def format_table(result: Mapping[str, Any]) -> str:
     lines = [f"validate-backends: {result['episodes']} episodes per block and backend, seed {result['seed']} "
-             f"(highway | fast; tolerance: speed 5 %, LC 25 %, crash 3 pp, mission 10 pp)"]
+             f"(highway | fast; tolerance: speed 5 %, LC 25 %, crash 3 pp, mission 10 pp)",
+             f"highway-env {result['highway_env_version']}; presets: {result['presets'] or 'paper Table 3'}"]
     head = f"{'scenario':8} {'behavior':12} {'traffic':8}"
     for m in TOLERANCES:
         head += f" {LABELS[m]:>21}"
@@ -257,7 +267,7 @@ def run(args) -> int:
     if not behaviors:
         raise ValueError("--behaviors names no preset; accepted: " + ", ".join(presets_mod.NAMES))
     result = validate(scenarios, behaviors, args.episodes, args.seed, args.n_avs, sle=not args.no_sle,
-                      progress=not args.json)
+                      progress=not args.json, presets=args.presets)
     if args.json:
         print(json.dumps(result, default=float))
     else:

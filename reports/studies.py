@@ -25,6 +25,7 @@ from . import figures, stats
 from .html import Figure, Section, Table
 from .profiles import fingerprint
 from traffic.scenarios import AV_TARGET_SPEEDS
+from calibration.classify import shipped_presets
 
 from .runner import CLIBackend, EvalSpec, Runner, TrainSpec, write_table, REPO_ROOT
 
@@ -542,7 +543,7 @@ class Calibration:
     def plan(self, grid, ctx) -> Plan:
         for s in grid["scenarios"]:
             if grid.get("source", "sweep") == "shipped":
-                check_file({**grid, "presets": f"data/presets/{s}.json"}, "presets", "shipped presets file")
+                check_file({**grid, "presets": str(shipped_presets(s))}, "presets", "shipped presets file")
         return Plan()
 
     def run(self, grid, ctx) -> list[str]:
@@ -565,12 +566,12 @@ class Calibration:
 
     def presets_path(self, grid, ctx, s) -> Path:
         if grid.get("source", "sweep") == "shipped":
-            return REPO_ROOT / "data" / "presets" / f"{s}.json"
+            return shipped_presets(s)
         return ctx.out_dir / "calibration" / s / "presets.json"
 
     def analyze(self, grid, ctx, df, plan) -> Section:
         from traffic import presets as tp
-        src = ("the shipped data/presets/SCENARIO.json" if grid.get("source") == "shipped" else
+        src = ("the shipped calibration/presets/SCENARIO.json" if grid.get("source") == "shipped" else
                f"`socialdrive calibrate --samples {grid.get('samples')} --seeds {grid.get('seeds')} --sampler {grid.get('sampler', 'lhs')}`")
         sec = Section(self.name, self.title, f"Presets from {src}, each field beside the paper's Table 3.")
         paper = paper_results()["presets"]

@@ -1,4 +1,4 @@
-"""The shipped calibrated presets (data/presets/merge.json, exit.json) and their classifier.
+"""The shipped calibrated presets (calibration/presets/merge.json, exit.json) and their classifier.
 
 Must show (issue 4): the paper's Table 3 presets classify as aggressive / moderate /
 conservative on both scenarios, and the aggressiveness score rises monotonically along
@@ -73,7 +73,7 @@ def test_shipped_anchors_reproduce_with_this_code(shipped):
     # A guard against stale shipped files: the paper presets, simulated now under the stored
     # protocol, give the SLE figures the classifier was fitted with. When the simulator changes,
     # re-run `socialdrive calibrate --scenario S --samples 1000 --seeds 3 --sampler lhs --workers 2
-    # --out DIR` and copy DIR/presets.json to data/presets/S.json.
+    # --out DIR` and copy DIR/presets.json to calibration/presets/S.json.
     scenario, _, clf, _ = shipped
     protocol = Protocol.from_dict(clf.protocol)
     names = list(presets.paper())

@@ -50,7 +50,7 @@ from . import drivers
 from . import fast_kernels as K
 from . import fast_numba
 from .params import FIELD_RANGES, DriverParamArrays, DriverParams
-from .presets import paper as paper_presets
+from .presets import AV_DRIVER_PARAMS, paper as paper_presets
 from .scenarios import (AV_TARGET_SPEEDS, URGENT_MERGE_BRAKING, RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_av_target_speeds,
                         check_choice, check_urgent_merge, default_layout, initial_conditions, resolve_behavior)
 from .metrics import episode_metrics
@@ -147,7 +147,7 @@ class FastSimulator:
         self.max_steps = int(math.ceil(duration * pol_f - 1e-9))
         self.behavior = behavior
         self.presets = dict(presets) if presets is not None else paper_presets()
-        self.av_params = self.presets.get("moderate", paper_presets()["moderate"])
+        self.av_params = AV_DRIVER_PARAMS
         self.record = bool(record)
         #: "numba" | "numpy": which implementation of the neighbour search and the collision
         #: pass runs (the same numbers either way; see ``traffic.fast_numba``).

@@ -16,11 +16,11 @@ from highway_env.vehicle.kinematics import Vehicle
 
 from .drivers import desired_gap, idm_acceleration, mobil_accepts
 from .params import DriverParams
-from .presets import paper
+from .presets import AV_DRIVER_PARAMS
 from .scenarios import URGENT_MERGE_BRAKING
 
-#: Parameters every AV is assumed to drive with (its autopilot, and when others predict it).
-AUTOPILOT_PARAMS = paper()["moderate"]
+#: Parameters every AV drives with (its autopilot, and when others predict it): one definition.
+AUTOPILOT_PARAMS = AV_DRIVER_PARAMS
 
 
 def params_of(vehicle) -> DriverParams:

@@ -36,6 +36,12 @@ def paper() -> dict[str, DriverParams]:
     return dict(_PAPER)
 
 
+#: The AVs' driver parameters (their IDM autopilot, and how others predict them), on every
+#: backend: Table 3's moderate preset, whatever presets file the HVs drive, so that changing
+#: the human drivers never changes the machines.
+AV_DRIVER_PARAMS = _PAPER["moderate"]
+
+
 class PresetsFileError(ValueError):
     """A presets file that is missing, corrupt, or not a socialdrive presets file."""
 

@@ -70,7 +70,8 @@ Semantics both backends implement (the highway backend, ``traffic.envs``, is the
 - AVs: highway-env ``MDPVehicle`` semantics (target speeds ``av_target_speeds``, default
   highway-env's 20, 25, 30 m/s, evenly spaced because ``MDPVehicle.speed_to_index`` rounds
   linearly; speed control ``(v_target - v)/0.6 s``; lateral controller of ``ControlledVehicle``). Without actions they
-  drive the autopilot: IDM with the moderate preset, no lane changes (a mission AV on autopilot
+  drive the autopilot: IDM with Table 3's moderate preset (``presets.AV_DRIVER_PARAMS``, whatever
+  presets the HVs drive), no lane changes (a mission AV on autopilot
   changes lanes with the route rule, moderate parameters). A non-mission AV's lane-change action
   into the auxiliary lane is ignored. Per-AV reward, termination (crashed or left) and info.
 - Collisions: overlapping vehicle rectangles (highway-env). A crashed vehicle brakes to a stop
