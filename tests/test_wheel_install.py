@@ -1,0 +1,59 @@
+"""The wheel, installed (not editable) into a fresh virtual environment, works from a directory
+outside the checkout: shipped presets, profiles and grids are package data, found through
+``importlib.resources``, and ``import socialdrive`` registers the gymnasium ids.
+
+The new environment gets the project from the wheel only; its dependencies are this
+environment's (a ``.pth`` line appends our site-packages after its own, which does not run our
+editable-install hooks), so no download is needed."""
+import json
+import os
+import subprocess
+import sys
+import sysconfig
+import venv
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _run(cmd, cwd, env=None, timeout=300):
+    out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    assert out.returncode == 0, f"{cmd}: {out.stderr[-3000:]}"
+    return out.stdout
+
+
+def test_wheel_installed_outside_the_checkout(tmp_path):
+    wheels = tmp_path / "wheels"
+    _run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(wheels),
+          str(ROOT)], cwd=tmp_path)
+    wheel = next(wheels.glob("socialdrive-*.whl"))
+    env_dir = tmp_path / "venv"
+    venv.EnvBuilder(with_pip=False).create(env_dir)
+    py = env_dir / "bin" / "python"
+    site = Path(_run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], tmp_path).strip())
+    (site / "zz_parent_site.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    _run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", str(wheel)], cwd=tmp_path)
+
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    where = _run([str(py), "-c", "import traffic, calibration; print(traffic.__file__); print(calibration.__file__)"],
+                 outside, env)
+    assert str(ROOT) not in where and str(site) in where, where
+
+    script = env_dir / "bin" / "socialdrive"
+    classified = json.loads(_run([str(script), "classify", "--params", '{"time_headway": 0.5, "politeness": 0}',
+                                  "--scenario", "merge", "--json"], outside, env))
+    assert classified["behavior"] in ("aggressive", "moderate", "conservative")
+    simulated = json.loads(_run([str(script), "simulate", "--scenario", "merge", "--behavior", "moderate",
+                                 "--episodes", "2", "--json"], outside, env))
+    assert simulated["episodes"] == 2 and 0.0 <= simulated["crash_rate"] <= 1.0
+    made = _run([str(py), "-c", "import socialdrive, gymnasium as gym; env = gym.make('socialdrive/merge-v0'); "
+                                "obs, info = env.reset(seed=0); print(obs.shape)"], outside, env)
+    assert made.strip().startswith("(")
+    profiles = _run([str(py), "-c", "from marl.config import load_config; print(load_config('smoke').episodes)"],
+                    outside, env)
+    assert int(profiles.strip()) > 0
+    grid = _run([str(py), "-c", "from reports.profiles import load_grid; print(sorted(load_grid('safety', 'smoke')))"],
+                outside, env)
+    assert "profile" in grid
