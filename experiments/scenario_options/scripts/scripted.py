@@ -1,10 +1,13 @@
-"""Fixed-behaviour AVs on merge (fast backend): the README's figures on the AV speed grid and on
-the urgent merge. Prints C and MF per case.
+"""Fixed-behaviour AVs on merge (fast backend): the figures on the AV speed grid and on the
+urgent merge (../results/scripted_grid.txt, ../results/scripted_urgent.txt). Prints C and MF per case.
 
-  python data/reference/exp6d/scripts/scripted.py grid     # every AV always SLOWER / IDLE, 50 episodes
-  python data/reference/exp6d/scripts/scripted.py urgent   # IDM autopilot AVs, 200 episodes, urgent merge on / off
+  python experiments/scenario_options/scripts/scripted.py grid     # every AV always SLOWER / IDLE, 50 episodes
+  python experiments/scenario_options/scripts/scripted.py urgent   # IDM autopilot AVs, 200 episodes, urgent merge off / on
 """
 import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the checkout this script is in
 
 import numpy as np
 
