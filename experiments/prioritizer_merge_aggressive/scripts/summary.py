@@ -1,5 +1,5 @@
 """Table of the experiment: C, MF, DT with 95 % CIs (from `socialdrive evaluate --json`), training
-wall times, and the must-show comparisons (difference of proportions, Fisher's exact test).
+wall times, and the comparisons of the verdicts (difference of proportions, Fisher's exact test).
 
     python summary.py [DIR]   DIR: the results folder (default: ../results beside this script, whose
                               output is ../results/summary.txt) or the run folder runs/prioritizer_merge_aggressive
