@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("reports.cmd_render", "render one episode of a trained run as a GIF"),
     "show-observation": ("reports.cmd_show_observation", "plot one VelocityMap observation, channel by channel"),
     "report": ("reports.cmd_report", "run a study and write the HTML report"),
+    "ablate": ("reports.cmd_ablate", "run a user-written grid of settings (an ablation) and write its page"),
     "demo": ("reports.cmd_demo", "the smoke pipeline end to end (make demo)"),
     "bench": ("reports.cmd_bench", "benchmarks: speed measured against references in the same run"),
 }

@@ -18,6 +18,8 @@ def add_arguments(parser):
     parser.add_argument("--behavior", help="HV behaviour: aggressive | moderate | conservative | mixed")
     parser.add_argument("--presets", metavar="FILE", help="presets JSON the HVs drive (default: the run's own)")
     parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--n-avs", type=int, default=None, help="AVs in the test traffic (default: the training number)")
+    parser.add_argument("--n-hvs", type=int, default=None, help="HVs in the test traffic (default: the training number)")
     parser.add_argument("--safe-th", type=float, default=None,
                         help="safety threshold [s] at test time (0 disables; default: the training one)")
     from marl.safety import COORDINATION
@@ -41,7 +43,7 @@ def run(args) -> int:
 
     s = evaluate(args.checkpoint, scenario=args.scenario, behavior=args.behavior, episodes=args.episodes,
                  safe_th=args.safe_th, backend=args.backend, seed=args.seed, num_envs=args.num_envs,
-                 progress=args.progress, presets=args.presets,
+                 progress=args.progress, presets=args.presets, n_avs=args.n_avs, n_hvs=args.n_hvs,
                  coordination=args.safety_coordination)
     if args.json:
         print(json.dumps(s, sort_keys=True, default=float))

@@ -39,6 +39,10 @@ MANIFEST_SCHEMA = "socialdrive/report-results"
 MANIFEST_VERSION = 1
 #: metrics of ``socialdrive evaluate --json``; each also comes with ``_ci`` = [low, high]
 METRICS = ("crash_rate", "mission_failure_rate", "distance_travelled_av", "distance_travelled_all")
+#: ``EvalSpec.options`` -> the ``socialdrive evaluate`` flag that sets it
+EVAL_OPTIONS = {"n_avs": "--n-avs", "n_hvs": "--n-hvs"}
+#: columns of a results table that hold paths; stored relative to the results folder when inside it
+PATH_COLUMNS = ("checkpoint", "presets")
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXTERNAL = "checkpoint"  # TrainSpec.profile of an existing run folder
 
@@ -153,24 +157,31 @@ class EvalSpec:
     safe_th: float | None = None
     presets: str | None = None
     labels: tuple[tuple[str, Any], ...] = ()
+    options: tuple[tuple[str, Any], ...] = ()  # further evaluate settings: EVAL_OPTIONS
 
     @classmethod
     def make(cls, study: str, cell: str, train: TrainSpec, scenario: str, behavior: str, episodes: int,
              seed: int = 0, safe_th: float | None = None, presets: str | None = None,
-             labels: Mapping[str, Any] | None = None) -> "EvalSpec":
+             labels: Mapping[str, Any] | None = None, options: Mapping[str, Any] | None = None) -> "EvalSpec":
         if int(episodes) < 1:
             raise ValueError(f"episodes={episodes!r} must be >= 1")
+        unknown = set(options or {}) - set(EVAL_OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown evaluation option(s) {', '.join(sorted(unknown))}; accepted: {', '.join(EVAL_OPTIONS)}")
         return cls(study=study, cell=cell, train=train, scenario=scenario, behavior=behavior,
                    episodes=int(episodes), seed=int(seed), safe_th=None if safe_th is None else float(safe_th),
-                   presets=presets, labels=_freeze(labels))
+                   presets=presets, labels=_freeze(labels),
+                   options=_freeze({k: int(v) for k, v in (options or {}).items() if v is not None}))
 
     @property
     def key(self) -> str:
         """Identifies what is evaluated (not which study asks), so studies share evaluations."""
         presets_sha = fingerprint(Path(self.presets).read_text(), 16) if self.presets else None
-        return fingerprint({"train": self.train.key, "scenario": self.scenario, "behavior": self.behavior,
-                            "episodes": self.episodes, "seed": self.seed, "safe_th": self.safe_th,
-                            "presets": presets_sha})
+        ident = {"train": self.train.key, "scenario": self.scenario, "behavior": self.behavior,
+                 "episodes": self.episodes, "seed": self.seed, "safe_th": self.safe_th, "presets": presets_sha}
+        if self.options:  # only when set, so the keys of evaluations without options stay as they were
+            ident["options"] = dict(self.options)
+        return fingerprint(ident)
 
 
 class CLIBackend:
@@ -218,6 +229,8 @@ class CLIBackend:
             argv += ["--safe-th", _format_value(spec.safe_th)]
         if spec.presets:
             argv += ["--presets", str(spec.presets)]
+        for k, v in spec.options:
+            argv += [EVAL_OPTIONS[k], _format_value(v)]
         return argv
 
     def train(self, spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> None:
@@ -280,6 +293,9 @@ def flatten_result(result: Mapping[str, Any]) -> dict[str, Any]:
     for k, v in result.items():  # keep any further scalar the evaluator reports (e.g. interventions)
         if k not in row and not k.endswith("_ci") and isinstance(v, (int, float, str, bool)) and k not in METRICS:
             row[k] = v
+            ci = result.get(f"{k}_ci")  # ... and its interval, as metric_lo / metric_hi
+            if isinstance(ci, (list, tuple)) and len(ci) == 2 and not isinstance(v, (str, bool)):
+                row[f"{k}_lo"], row[f"{k}_hi"] = (float("nan") if c is None else float(c) for c in ci)
     return row
 
 
@@ -416,7 +432,8 @@ class Runner:
                 raise RuntimeError(f"evaluate's JSON lacks {m!r} (got {', '.join(result)})")
         write_json_atomic({"key": spec.key, "train": spec.train.key, "scenario": spec.scenario,
                            "behavior": spec.behavior, "episodes": spec.episodes, "seed": spec.seed,
-                           "safe_th": spec.safe_th, "presets": spec.presets, "result": result,
+                           "safe_th": spec.safe_th, "presets": spec.presets, "options": dict(spec.options),
+                           "result": result,
                            "wall_s": round(time.time() - t0, 3)}, path)
 
     def _pool(self):
@@ -544,12 +561,48 @@ class Runner:
                    "train_set": json.dumps(spec.train.settings, sort_keys=True),
                    "init_from": spec.train.init_from.key if spec.train.init_from else None}
             row.update(flatten_result(doc["result"]))
+            # where the run is now (the evaluation's JSON has the path of the machine that ran it)
+            row["checkpoint"] = str(self.run_dir(spec.train).resolve())
             row["eval_wall_s"] = doc.get("wall_s")
             rows.append(row)
         return pd.DataFrame(rows)
 
     def write_results(self, study: str, df: pd.DataFrame) -> tuple[Path, Path]:
-        return write_table(df, self.out_dir / "results" / study)
+        """``OUT/results/STUDY.parquet|csv``; paths in it relative to ``OUT`` (``read_results``)."""
+        return write_table(relative_paths(df, self.out_dir), self.out_dir / "results" / study)
+
+
+def relative_paths(df: pd.DataFrame, folder: str | os.PathLike) -> pd.DataFrame:
+    """``df`` with the paths of ``PATH_COLUMNS`` that lie inside ``folder`` made relative to it
+    (POSIX separators), so a results folder copied elsewhere still finds its runs; paths outside
+    it (a shipped checkpoint, a presets file of the repository) are kept as they are."""
+    root = Path(folder).resolve()
+    out = df.copy()
+    for col in PATH_COLUMNS:
+        if col not in out:
+            continue
+
+        def rel(v, root=root):
+            if not isinstance(v, str) or not v or not Path(v).is_absolute():
+                return v
+            try:
+                return Path(v).resolve().relative_to(root).as_posix()
+            except ValueError:
+                return v
+        out[col] = out[col].map(rel)
+    return out
+
+
+def read_results(path: str | os.PathLike, folder: str | os.PathLike | None = None) -> pd.DataFrame:
+    """A results table (``.parquet`` or ``.csv``) with its relative paths resolved against the
+    results folder ``folder`` (default: the table's folder's parent, ``OUT`` of ``OUT/results/X``)."""
+    path = Path(path)
+    df = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
+    root = Path(folder) if folder is not None else path.resolve().parent.parent
+    for col in PATH_COLUMNS:
+        if col in df:
+            df[col] = df[col].map(lambda v: str(root / v) if isinstance(v, str) and v and not Path(v).is_absolute() else v)
+    return df
 
 
 def _call(fn, *args):
