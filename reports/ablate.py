@@ -474,13 +474,6 @@ def plan(grid: AblationGrid, out_dir: Path) -> list[Cell]:
 
 
 # -- results: pooled cells, derived metrics -------------------------------------------------------
-def _metrics_of(grid: AblationGrid) -> list[Metric]:
-    out = []
-    for m in grid.metrics:
-        out += list(DERIVED.get(m, (METRICS.get(m),)))
-    return [m for m in out if m is not None]
-
-
 def pool(df: pd.DataFrame, grid: AblationGrid) -> pd.DataFrame:
     """One row per point of the grid: the training seeds' evaluations pooled (module docstring)."""
     need = {METRICS[m].column for m in ("C", "MF", "DT")} | {METRICS[m].column for m in grid.metrics if m in METRICS}
@@ -590,12 +583,13 @@ def _scaled(d: pd.DataFrame, m: Metric) -> pd.DataFrame:
 def _plot_figures(grid: AblationGrid, p: dict, cells: pd.DataFrame, pg, figdir: Path, i: int) -> tuple[list, list]:
     figs, tables = [], []
     for mname in p["metrics"]:
-        for m in DERIVED.get(mname, (METRICS[mname],)):
+        for m in DERIVED[mname] if mname in DERIVED else (METRICS[mname],):
             d = _frame_of(m, cells, pg)
             if d is None or d.empty or m.column not in d:
                 continue
             d = _scaled(d, m)
-            lo, hi = (f"{m.column}_lo", f"{m.column}_hi") if f"{m.column}_lo" in d else (None, None)
+            has_ci = f"{m.column}_lo" in d and np.isfinite(d[f"{m.column}_lo"].to_numpy(float)).any()
+            lo, hi = (f"{m.column}_lo", f"{m.column}_hi") if has_ci else (None, None)
             skip = ("mode",) if m.column.startswith("PG_") else ()
             fixed = [column(p[k]) for k in ("x", "y", "group") if k in p]
             for title_sfx, file_sfx, g in _facets(d, fixed, grid, skip):
@@ -639,8 +633,8 @@ def cells_table(cells: pd.DataFrame, grid: AblationGrid) -> pd.DataFrame:
     cols = {column(a): cells[column(a)].map(_show) for a in grid.axes}
     out = pd.DataFrame({**cols, "seeds": cells["seeds"], "episodes": cells["episodes"]})
     for mname in grid.metrics:
-        for m in DERIVED.get(mname, (METRICS.get(mname),)):
-            if m is None or m.column not in cells:
+        for m in DERIVED[mname] if mname in DERIVED else (METRICS[mname],):
+            if m.column not in cells:
                 continue
             lo, hi = cells.get(f"{m.column}_lo"), cells.get(f"{m.column}_hi")
             out[f"{mname if mname in METRICS else m.column} [{m.unit}]"] = [
@@ -704,6 +698,14 @@ def analyze(grid: AblationGrid, out_dir: Path, df: pd.DataFrame, cells: pd.DataF
 
 
 # -- run ------------------------------------------------------------------------------------------
+def _shown(path: Path) -> str:
+    """A path as the log shows it: relative to the repository when inside it."""
+    try:
+        return Path(path).resolve().relative_to(REPO_ROOT).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def _log(out_dir: Path, line: str, progress: bool) -> None:
     stamp = time.strftime("%Y-%m-%dT%H:%M:%S")
     with open(out_dir / "ablate.log", "a") as fh:
@@ -745,8 +747,11 @@ def run_ablation(grid_file: str | Path, out: str | Path, profile: str | None = N
                + (f" --executor {executor}" if executor != "local" else ""))
     n_trained = sum(runner.is_trained(t) for t in trainings)
     n_evaluated = sum(runner.is_evaluated(e) for e in evaluations)
+    n_reusable = sum(1 for t in trainings if not runner.is_trained(t) and runner.reuse_runs is not None
+                     and (runner.reuse_runs / t.key / "model.pt").exists())
     _log(out, f"{len(grid.points())} cells x {len(grid.train_seeds)} seed(s): {len(trainings)} trainings "
-              f"({n_trained} finished before), {len(evaluations)} evaluations ({n_evaluated} finished before)", progress)
+              f"({n_trained} finished before" + (f", {n_reusable} to copy from {_shown(runner.reuse_runs)}" if n_reusable else "")
+              + f"), {len(evaluations)} evaluations ({n_evaluated} finished before)", progress)
     clock = _Timings(out / "timings.json", {"command": command, "workers": workers, "executor": executor,
                                             "run_cells": run_cells}, t0)
     failures: list[str] = []

@@ -1,0 +1,321 @@
+"""socialdrive ablate: grid checks before anything runs, planning (keys shared with the studies),
+pooling over training seeds, derived metrics, the page, resuming, and the example grids run at
+smoke scale with the real train / evaluate commands (in-process, to spare the start-up of a
+subprocess per cell); plus result tables whose checkpoint paths survive a copied folder.
+
+Most tests drive a constructed backend whose numbers are functions of the cell, so they can say
+what each table must hold."""
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from reports import stats
+from reports.ablate import METRICS, load_grid, plan, run_ablation
+from reports.cli import main
+from reports.runner import CLIBackend, REPO_ROOT, Runner, TrainSpec, EvalSpec, read_results
+
+EXAMPLES = REPO_ROOT / "examples" / "ablations"
+
+
+class CellBackend:
+    """Trains nothing (writes the run's config) and evaluates to numbers derived from the cell:
+    C = 0.1 + 0.2 hv_level + 0.05 (n_avs - 2), doubled for AV_E, plus 0.1 per training seed;
+    DT = 300 - 100 C; 20 interventions per episode times safe_th."""
+
+    def __init__(self):
+        self.calls: list[tuple[str, str]] = []
+        self.lock = threading.Lock()
+
+    def train(self, spec, run_dir, init_dir):
+        with self.lock:
+            self.calls.append(("train", spec.key))
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "config.json").write_text(json.dumps(spec.settings))
+
+    @staticmethod
+    def crash(spec, cfg) -> float:
+        level = json.loads(Path(spec.presets).read_text())["provenance"]["hv_level"] if spec.presets else 0.0
+        n_avs = dict(spec.options).get("n_avs", 2)
+        c = 0.1 + 0.2 * level + 0.05 * (n_avs - 2) + 0.1 * cfg.get("seed", 0)
+        return c * (2.0 if cfg.get("mode") == "AV_E" else 1.0)
+
+    def evaluate(self, spec, run_dir, log):
+        with self.lock:
+            self.calls.append(("evaluate", spec.key))
+        cfg = json.loads((run_dir / "config.json").read_text())
+        n = spec.episodes
+        k = int(round(self.crash(spec, cfg) * n))
+        dt = 300.0 - 100.0 * k / n
+        return {"episodes": n, "crash_rate": k / n, "crash_rate_ci": list(stats.wilson(k, n)),
+                "mission_failure_rate": k / n, "mission_failure_rate_ci": list(stats.wilson(k, n)),
+                "distance_travelled_av": dt, "distance_travelled_av_ci": [dt - 5, dt + 5],
+                "distance_travelled_all": dt, "distance_travelled_all_ci": [dt - 5, dt + 5],
+                "interventions_per_episode": 20.0 * (spec.safe_th or 0.0), "checkpoint": str(run_dir)}
+
+
+class InProcessCLI(CLIBackend):
+    """The real ``socialdrive train`` / ``evaluate`` commands, called in this process."""
+
+    def _run(self, argv, log):
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            rc = main(list(argv))
+        if rc != 0:
+            raise RuntimeError(f"socialdrive {argv[0]} exited {rc}")
+        return subprocess.CompletedProcess(argv, rc, stdout=out.getvalue())
+
+
+def write_grid(tmp_path: Path, text: str, name: str = "grid.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+GOOD = """
+title = "t"
+metrics = ["C", "DT", "PG"]
+[base]
+scenario = "merge"
+behavior = "mixed"
+[axes.train]
+mode = ["AV_S", "AV_E"]
+[axes.eval]
+hv_level = [0.0, 1.0]
+n_avs = [2, 4]
+[seeds]
+train = [0, 1]
+episodes = 20
+"""
+
+
+@pytest.mark.parametrize("change, key, accepted", [
+    (("[base]", "[base]\nphj = 1.0"), "base.phj", "accepted: profile, eval, scenario"),
+    (("[axes.train]\nmode = [\"AV_S\", \"AV_E\"]\n[axes.eval]\n",
+      "[axes.train]\nsafe_th = [1.0, 2.0]\nmode = [\"AV_S\", \"AV_E\"]\n[axes.eval]\nsafe_th = [0.0, 1.0]\n"),
+     "axes.train.safe_th", "both a training axis and an evaluation axis"),
+    (("[axes.eval]", "[axes.eval]\nsafe_th = [0.0, 1.0]\n[axes.train]\nsafe_th = [1.0, 2.0]"), None, None),
+    (("n_avs = [2, 4]", "n_avs = [2]"), "axes.eval.n_avs", "at least 2 values"),
+    (("n_avs = [2, 4]", "n_avs = [0, 4]"), "axes.eval.n_avs = 0", "accepted: an integer >= 1"),
+    (("hv_level = [0.0, 1.0]", "hv_level = [0.0, 1.5]"), "axes.eval.hv_level = 1.5", "in [0, 1]"),
+    (("mode = [\"AV_S\", \"AV_E\"]", "mode = [\"AV_S\", \"AV_E\"]\nphi = [0.0, 3.0]"), "axes.train.phi = 3.0",
+     "must be in [0, pi/2]"),
+    (("mode = [\"AV_S\", \"AV_E\"]", "mode = [\"AV_S\", \"AV_X\"]"), "axes.train.mode = 'AV_X'", "accepted: AV_S, AV_E, SAA"),
+    (("[axes.eval]", "[axes.eval]\nweather = [1, 2]"), "axes.eval.weather", "accepted: scenario, behavior, safe_th"),
+    (("\"C\", \"DT\", \"PG\"", "\"C\", \"speed\""), "metrics", "accepted: C, MF, completed, DT"),
+    (("mode = [\"AV_S\", \"AV_E\"]", "phi = [0.0, 0.5]"), "metrics", "PG (of AV_S over AV_E) needs a training axis mode"),
+    (("n_avs = [2, 4]", "n_avs = [2, 3, 4]\n[axes]\ncombine = \"zip\""), "axes.combine",
+     "zip needs axes of one length; got mode: 2, hv_level: 2, n_avs: 3"),
+    (("episodes = 20", "episodes = 0"), "seeds.episodes", "accepted: an integer >= 1"),
+    (("[seeds]", "[[plots]]\nkind = \"line\"\nx = \"lvl\"\n[seeds]"), "plots[0].x", "accepted: mode, hv_level, n_avs"),
+    (("title = \"t\"", "title = \"t\"\ncolour = 1"), "colour", "accepted: title, description"),
+])
+def test_every_grid_mistake_is_one_line_naming_file_and_key_and_nothing_runs(tmp_path, capsys, monkeypatch,
+                                                                            change, key, accepted):
+    def ran(*args):
+        raise AssertionError("a command ran")
+    monkeypatch.setattr(CLIBackend, "_run", ran)
+    text = GOOD.replace(*change)
+    assert text != GOOD
+    if key is None:  # not TOML (a table given twice): still one line naming the file
+        path = write_grid(tmp_path, text)
+        out = tmp_path / "out"
+        assert main(["ablate", str(path), "--out", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and str(path) in err and not out.exists()
+        return
+    path = write_grid(tmp_path, text)
+    out = tmp_path / "out"
+    assert main(["ablate", str(path), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith(f"socialdrive ablate: error: {path}: {key}"), err
+    assert accepted in err, err
+    assert not out.exists()  # found before anything ran
+
+
+def test_a_plot_naming_no_axis_and_a_bad_profile_are_refused(tmp_path):
+    path = write_grid(tmp_path, GOOD + '\n[[plots]]\nkind = "heatmap"\nx = "hv_level"\ny = "lvl"\n')
+    with pytest.raises(ValueError, match=r"plots\[0\]\.y: 'lvl' is not an axis; accepted: mode, hv_level, n_avs"):
+        load_grid(path)
+    path = write_grid(tmp_path, GOOD + '\n[[plots]]\nkind = "line"\nx = "mode"\nmetrics = ["PG"]\n')
+    with pytest.raises(ValueError, match="PG compares the modes"):
+        load_grid(path)
+    with pytest.raises(ValueError, match=r"--profile: unknown profile 'huge'; accepted: smoke, standard, paper"):
+        load_grid(write_grid(tmp_path, GOOD), "huge")
+
+
+def test_plan_product_seeds_and_keys_shared_with_the_studies(tmp_path):
+    grid = load_grid(write_grid(tmp_path, GOOD))
+    cells = plan(grid, tmp_path / "out")
+    assert len(grid.points()) == 2 * 2 * 2 and len(cells) == 16
+    assert len({c.train.key for c in cells}) == 4            # mode x training seed
+    assert len({c.evaluation.key for c in cells}) == 16
+    assert {dict(c.evaluation.options)["n_avs"] for c in cells} == {2, 4}
+    # the AV_S seed-0 network is the one the sensitivity study trains for mixed HVs (resolved-config hash)
+    from reports import studies
+    from reports.profiles import load_grid as study_grid
+    s = studies.train(study_grid("sensitivity", "smoke"), scenario="merge", behavior="mixed", n_avs=2, mode="AV_S")
+    assert s.key in {c.train.key for c in cells if c.point["mode"] == "AV_S" and c.seed == 0}
+    # zip: the i-th values together
+    zipped = load_grid(write_grid(tmp_path, GOOD.replace("n_avs = [2, 4]", "").replace("[seeds]", "[axes]\ncombine = \"zip\"\n[seeds]")))
+    assert [(p["mode"], p["hv_level"]) for p in zipped.points()] == [("AV_S", 0.0), ("AV_E", 1.0)]
+
+
+def test_theta_example_at_the_standard_profile_reuses_the_shipped_exit_network():
+    grid = load_grid(EXAMPLES / "theta_exit.toml", "standard")
+    keys = {c.point["theta"]: c.train.key for c in plan(grid, Path("/nonexistent"))}
+    from reports import studies
+    from reports.profiles import load_grid as study_grid
+    ours = studies.train(study_grid("transfer", "standard"), scenario="exit", behavior="mixed", mode="AV_S")
+    assert keys[math.pi / 4] == ours.key
+    assert len(set(keys.values())) == 3
+
+
+def test_pooled_cells_gains_page_and_resume(tmp_path):
+    path = write_grid(tmp_path, GOOD + '\n[[plots]]\nkind = "line"\nx = "hv_level"\ngroup = "n_avs"\nmetrics = ["PG"]\n'
+                                       '[[plots]]\nkind = "heatmap"\nx = "hv_level"\ny = "n_avs"\nmetrics = ["C"]\n'
+                                       '[[plots]]\nkind = "table"\nx = "hv_level"\ny = "n_avs"\nmetrics = ["C"]\n'
+                                       '[[plots]]\nkind = "table"\n')
+    out = tmp_path / "out"
+    backend = CellBackend()
+    res = run_ablation(path, out, backend=backend, progress=False, workers=2)
+    assert res["failures"] == [] and (res["trained"], res["evaluated"]) == (4, 16)
+    results = pd.read_parquet(out / "results.parquet")
+    assert len(results) == 16 and set(results["train_seed"]) == {0, 1}
+    assert {"mode", "hv_level", "n_avs"} <= set(results.columns)
+    cells = pd.read_parquet(out / "cells.parquet")
+    assert len(cells) == 8 and (cells["episodes"] == 40).all() and (cells["seeds"] == 2).all()
+    # C pooled over the two seeds' episodes (k / n) with Wilson's interval on the pooled counts
+    c = cells[(cells["mode"] == "AV_E") & (cells["hv_level"] == 1.0) & (cells["n_avs"] == 4)].iloc[0]
+    k = sum(int(round(min(1.0, (0.1 + 0.2 + 0.1 + 0.1 * s) * 2) * 20)) for s in (0, 1))
+    assert c["crash_count"] == k and c["crash_rate"] == pytest.approx(k / 40)
+    assert (c["crash_rate_lo"], c["crash_rate_hi"]) == pytest.approx(stats.wilson(k, 40))
+    # PG_safety = C(AV_E) - C(AV_S) per (hv_level, n_avs)
+    gains = pd.read_csv(out / "tables" / "gains.csv")
+    assert len(gains) == 4
+    for _, g in gains.iterrows():
+        pair = cells[(cells["hv_level"] == g["hv_level"]) & (cells["n_avs"] == g["n_avs"])].set_index("mode")
+        assert g["PG_safety"] == pytest.approx(100 * (pair.loc["AV_E", "crash_rate"] - pair.loc["AV_S", "crash_rate"]))
+    page = (out / "index.html").read_text()
+    # a line per n_avs for each gain; a C heatmap per mode (the axis the plot does not show)
+    assert sorted(p.stem for p in (out / "figures").glob("*.png")) == [
+        "00_line_PG_efficiency", "00_line_PG_safety", "01_heatmap_crash_rate_mode_AV_E", "01_heatmap_crash_rate_mode_AV_S"]
+    assert page.count("<img") == 4 and page.count("<table>") == 2 + 1 + 1  # C pivot per mode, cells, gains
+    assert "40" in pd.read_csv(next((out / "tables").glob("*_cells.csv"))).astype(str)["episodes"].tolist()
+    assert (out / "report.md").exists() and (out / "results.csv").exists()
+    # rerun: nothing is trained or evaluated again, and the log says what was already there
+    backend2 = CellBackend()
+    res = run_ablation(path, out, backend=backend2, progress=False)
+    assert backend2.calls == [] and (res["trained"], res["evaluated"]) == (0, 0)
+    assert res["finished_before"] == {"trainings": 4, "evaluations": 16}
+    assert "4 trainings (4 finished before), 16 evaluations (16 finished before)" in (out / "ablate.log").read_text()
+
+
+def test_interrupted_ablation_resumes_where_it_stopped(tmp_path):
+    class Dies(CellBackend):
+        def evaluate(self, spec, run_dir, log):
+            if len([c for c in self.calls if c[0] == "evaluate"]) >= 3:
+                raise RuntimeError("killed")
+            return super().evaluate(spec, run_dir, log)
+
+    path = write_grid(tmp_path, GOOD)
+    out = tmp_path / "out"
+    first = Dies()
+    res = run_ablation(path, out, backend=first, progress=False, workers=1)
+    done_evals = len(list((out / "evals").glob("*.json")))
+    assert res["failures"] and 3 <= done_evals < 16
+    second = CellBackend()
+    res = run_ablation(path, out, backend=second, progress=False)
+    assert res["failures"] == [] and res["evaluated"] == 16 - done_evals
+    assert not {k for kind, k in second.calls if kind == "train"}  # every training had finished
+
+
+def test_a_metric_the_results_lack_is_named_on_the_page(tmp_path):
+    path = write_grid(tmp_path, GOOD.replace('"C", "DT", "PG"', '"C", "completed"'))
+    out = tmp_path / "out"
+    run_ablation(path, out, backend=CellBackend(), progress=False)
+    md = (out / "report.md").read_text()
+    assert "metric 'completed' (mission_completed_rate): the evaluation results have no such column" in md
+    assert not list((out / "figures").glob("*mission_completed*"))
+
+
+def test_result_tables_store_checkpoints_relative_to_a_copied_results_folder(tmp_path):
+    """Issue 11: a results folder copied elsewhere still finds its runs (old: absolute paths)."""
+    t = TrainSpec.make("smoke", {"episodes": 2, "scenario": "merge", "behavior": "aggressive"})
+    evals = [EvalSpec.make("s", f"c{i}", t, "merge", b, 10) for i, b in enumerate(["aggressive", "moderate"])]
+    old = tmp_path / "machine-a" / "out"
+    runner = Runner(old, "smoke", backend=CellBackend(), progress=False)
+    runner.run([t], evals)
+    runner.write_results("s", runner.results(evals))
+    stored = pd.read_csv(old / "results" / "s.csv")["checkpoint"]
+    assert set(stored) == {f"runs/{t.key}"}
+    new = tmp_path / "machine-b" / "copy"
+    shutil.copytree(old, new)
+    shutil.rmtree(tmp_path / "machine-a")
+    for suffix in (".csv", ".parquet"):
+        df = read_results(new / "results" / f"s{suffix}")
+        assert all((Path(p) / "config.json").exists() for p in df["checkpoint"])
+    # the ablation's table too
+    path = write_grid(tmp_path, GOOD)
+    run_ablation(path, tmp_path / "abl", backend=CellBackend(), progress=False)
+    shutil.move(tmp_path / "abl", tmp_path / "abl-moved")
+    df = read_results(tmp_path / "abl-moved" / "results.parquet", tmp_path / "abl-moved")
+    assert all(not Path(p).is_absolute() for p in pd.read_parquet(tmp_path / "abl-moved" / "results.parquet")["checkpoint"])
+    assert all((Path(p) / "config.json").exists() for p in df["checkpoint"])
+
+
+@pytest.mark.parametrize("example", sorted(p.name for p in EXAMPLES.glob("*.toml")))
+def test_example_grids_run_at_smoke_scale_with_the_real_commands(tmp_path, example, monkeypatch):
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    import torch
+    torch.set_num_threads(1)
+    out = tmp_path / "out"
+    grid = load_grid(EXAMPLES / example, "smoke")
+    res = run_ablation(EXAMPLES / example, out, profile="smoke", backend=InProcessCLI(), progress=False, workers=1)
+    assert res["failures"] == [] and res["cells"] == len(grid.points())
+    cells = pd.read_parquet(out / "cells.parquet")
+    assert ((cells["crash_rate"] >= 0) & (cells["crash_rate"] <= 1)).all()
+    assert (cells["episodes"] == grid.episodes * len(grid.train_seeds)).all()
+    assert (cells["distance_travelled_av"] > 0).all()
+    page = (out / "index.html").read_text()
+    assert page.count("<img") >= 2 and "every cell" in page
+    for m in grid.metrics:
+        if m in METRICS and METRICS[m].column in pd.read_parquet(out / "results.parquet"):
+            assert list((out / "figures").glob(f"*{METRICS[m].column}*.png")), m
+
+
+@pytest.mark.slow
+def test_kill_9_in_the_middle_then_rerun_redoes_nothing_that_finished(tmp_path):
+    """The real command in a subprocess, killed with SIGKILL once a cell has finished."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "reports.cli", "ablate", str(EXAMPLES / "theta_exit.toml"), "--out", str(out),
+           "--profile", "smoke", "--workers", "1", "--no-progress"]
+    env = {**os.environ, "PYTHONPATH": str(REPO_ROOT)}
+    proc = subprocess.Popen(cmd, cwd=REPO_ROOT, env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and not list((out / "evals").glob("*.json")):
+        time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    finished = len(list((out / "evals").glob("*.json")))
+    assert 1 <= finished < 3
+    assert subprocess.run(cmd, cwd=REPO_ROOT, env=env, timeout=600).returncode == 0
+    log = (out / "ablate.log").read_text().splitlines()
+    assert f"3 evaluations ({finished} finished before)" in log[-2]
+    assert f"{3 - finished} evaluations" in log[-1]
