@@ -116,8 +116,18 @@ TOP_KEYS = ("title", "description", "base", "axes", "seeds", "metrics", "plots")
 COLUMN = {"episodes": "train_episodes", "presets": "presets_file"}
 
 
+#: units of the axes that have one, for the figures
+AXIS_UNITS = {"phi": "rad", "theta": "rad", "safe_th": "s", "hv_level": "0 = hv_from, 1 = hv_to", "duration": "s",
+              "urgent_merge_distance": "m", "plan_dt": "s"}
+
+
 def column(axis: str) -> str:
     return COLUMN.get(axis, axis)
+
+
+def axis_label(axis: str) -> str:
+    unit = AXIS_UNITS.get(axis)
+    return f"{axis} [{unit}]" if unit else axis
 
 
 @dataclass
@@ -141,6 +151,7 @@ class AblationGrid:
     metrics: list[str]
     plots: list[dict[str, Any]]
     values: dict[str, list] = field(default_factory=dict)  # axis -> its values as the config reads them
+    files: dict[str, str] = field(default_factory=dict)    # a presets file as the grid names it -> its path
 
     @property
     def axes(self) -> list[str]:
@@ -274,6 +285,7 @@ def load_grid(grid_file: str | Path, profile: str | None = None) -> AblationGrid
     settings = profile_settings(prof)
     train_profile = settings["train_profile"]
     train_keys = _train_keys()
+    files: dict[str, str] = {}
 
     # base: training keys, checked by marl together
     for k in base:
@@ -287,6 +299,8 @@ def load_grid(grid_file: str | Path, profile: str | None = None) -> AblationGrid
         if k not in EVAL_SETTINGS:
             raise _fail(path, f"base.eval.{k}", f"unknown evaluation setting; {_accepted(EVAL_SETTINGS)}")
         eval_base[k] = _check_eval_value(path, f"base.eval.{k}", k, v)
+        if k == "presets":  # shown as named, opened where found
+            files[v], eval_base[k] = eval_base[k], v
 
     # axes
     axes_doc = dict(_table(path, doc, "axes"))
@@ -322,6 +336,9 @@ def load_grid(grid_file: str | Path, profile: str | None = None) -> AblationGrid
                 coerced = [list(v) if isinstance(v, tuple) else v for v in coerced]
             else:
                 coerced = [_check_eval_value(path, f"{key} = {v!r}", k, v) for v in vals]
+                if k == "presets":
+                    files.update(zip(vals, coerced))
+                    coerced = list(vals)
             if len({json.dumps(v, default=str) for v in coerced}) < len(coerced):
                 raise _fail(path, key, f"values {vals!r} repeat one value")
             values[k] = coerced
@@ -349,7 +366,7 @@ def load_grid(grid_file: str | Path, profile: str | None = None) -> AblationGrid
                         description=str(doc.get("description", "")), profile=prof, settings=settings,
                         train_base=base, eval_base=eval_base, train_axes={k: values[k] for k in train_axes},
                         eval_axes={k: values[k] for k in eval_axes}, combine=combine, train_seeds=train_seeds,
-                        episodes=episodes, eval_seed=eval_seed, metrics=[], plots=[], values=values)
+                        episodes=episodes, eval_seed=eval_seed, metrics=[], plots=[], values=values, files=files)
     if len(train_axes) > 1:
         for point in grid.points():
             over = {**shared, **{k: point[k] for k in train_axes}}
@@ -422,7 +439,7 @@ def hv_presets(grid: AblationGrid, level: float, out_dir: Path) -> str:
     ``level`` in ``hv_fields`` (``traffic.presets.interpolate``), so every HV drives that driver."""
     from traffic import presets as tp
     from traffic.params import LATERAL_FIELDS, LONGITUDINAL_FIELDS
-    src = grid.eval_base.get("presets") or grid.train_base.get("presets") or None
+    src = grid.files.get(grid.eval_base.get("presets")) or grid.train_base.get("presets") or None
     table = tp.load(src) if src else tp.paper()
     a, b = grid.eval_base.get("hv_from", "conservative"), grid.eval_base.get("hv_to", "aggressive")
     spec = grid.eval_base.get("hv_fields", "all")
@@ -458,7 +475,7 @@ def plan(grid: AblationGrid, out_dir: Path) -> list[Cell]:
         for seed in grid.train_seeds:
             spec = grid.training(point, seed)
             cfg = spec.resolved().get("resolved", {})
-            presets = ev.get("presets")
+            presets = grid.files.get(ev.get("presets"))
             if "hv_level" in ev:
                 presets = hv_presets(grid, ev["hv_level"], out_dir)
             label = ", ".join(f"{a}={_show(point[a])}" for a in grid.axes)
@@ -594,11 +611,11 @@ def _plot_figures(grid: AblationGrid, p: dict, cells: pd.DataFrame, pg, figdir: 
             fixed = [column(p[k]) for k in ("x", "y", "group") if k in p]
             for title_sfx, file_sfx, g in _facets(d, fixed, grid, skip):
                 stem = f"{i:02d}_{p['kind']}_{m.column}{file_sfx}"
-                ylabel = f"{m.column} [{m.unit}]"
+                ylabel = f"{mname if mname in METRICS else m.column} [{m.unit}]"
                 if p["kind"] == "line":
                     x, grp = column(p["x"]), (column(p["group"]) if "group" in p else None)
                     if _numeric(g[x]):
-                        png = figures.curves(g, x, m.column, figdir / f"{stem}.png", f"{m.label}{title_sfx}", p["x"],
+                        png = figures.curves(g, x, m.column, figdir / f"{stem}.png", f"{m.label}{title_sfx}", axis_label(p["x"]),
                                              ylabel, group=grp, lo=lo, hi=hi,
                                              hline=0.0 if m.column.startswith("PG_") else None)
                     else:  # a categorical axis (behaviour, scenario, mode): bars with their intervals
@@ -612,7 +629,7 @@ def _plot_figures(grid: AblationGrid, p: dict, cells: pd.DataFrame, pg, figdir: 
                 elif p["kind"] == "heatmap":
                     x, y = column(p["x"]), column(p["y"])
                     piv = g.pivot_table(index=y, columns=x, values=m.column, aggfunc="mean", sort=False)
-                    piv.index.name, piv.columns.name = p["y"], p["x"]
+                    piv.index.name, piv.columns.name = axis_label(p["y"]), axis_label(p["x"])
                     png = figures.heatmap(piv, figdir / f"{stem}.png", f"{m.label}{title_sfx}", ylabel, log=False)
                     figs.append(Figure(f"{m.label} [{m.unit}]: {p['y']} (rows) x {p['x']} (columns){title_sfx}; "
                                        "the table of cells has each one's interval", str(png)))
