@@ -629,10 +629,15 @@ def _plot_figures(grid: AblationGrid, p: dict, cells: pd.DataFrame, pg, figdir: 
                 elif p["kind"] == "heatmap":
                     x, y = column(p["x"]), column(p["y"])
                     piv = g.pivot_table(index=y, columns=x, values=m.column, aggfunc="mean", sort=False)
+                    piv.index = [_show(v) for v in piv.index]
+                    piv.columns = [_show(v) for v in piv.columns]
                     piv.index.name, piv.columns.name = axis_label(p["y"]), axis_label(p["x"])
-                    png = figures.heatmap(piv, figdir / f"{stem}.png", f"{m.label}{title_sfx}", ylabel, log=False)
-                    figs.append(Figure(f"{m.label} [{m.unit}]: {p['y']} (rows) x {p['x']} (columns){title_sfx}; "
-                                       "the table of cells has each one's interval", str(png)))
+                    # a log colour scale (figures.heatmap's, with legible numbers) unless a value is negative
+                    log = bool((piv.to_numpy(float)[np.isfinite(piv.to_numpy(float))] >= 0).all())
+                    png = figures.heatmap(piv, figdir / f"{stem}.png", f"{m.label}{title_sfx}", ylabel, log=log)
+                    figs.append(Figure(f"{m.label} [{m.unit}]: {p['y']} (rows) x {p['x']} (columns){title_sfx}"
+                                       f"{', log colour scale' if log else ''}; the table of cells has each one's "
+                                       "interval", str(png)))
                 elif p["kind"] == "table" and "x" in p:
                     x, y = column(p["x"]), column(p["y"])
                     eps = "episodes" if "episodes" in g else ("episodes_S" if "episodes_S" in g else None)
