@@ -66,9 +66,10 @@ import numpy as np
 import pandas as pd
 
 from . import figures, stats
-from .html import Figure, Section, Table, write_report
+from .html import Figure, Section, write_report
 from .profiles import check_profile, profile_settings
 from .runner import REPO_ROOT, EvalSpec, Runner, TrainSpec, relative_paths, write_table
+from .studies import Context
 
 try:
     import tomllib
@@ -665,8 +666,10 @@ def cells_table(cells: pd.DataFrame, grid: AblationGrid) -> pd.DataFrame:
     return out
 
 
-def analyze(grid: AblationGrid, out_dir: Path, df: pd.DataFrame, cells: pd.DataFrame, n_points: int,
+def analyze(grid: AblationGrid, ctx: Context, df: pd.DataFrame, cells: pd.DataFrame, n_points: int,
             failures: list[str]) -> Section:
+    """The page's section: the figures and tables the grid's plots ask for, the table of every
+    cell, the gains, and notes on what is missing."""
     axes_txt = "; ".join(f"{'training' if a in grid.train_axes else 'evaluation'} axis {a} = "
                          f"{', '.join(_show(v) for v in grid.values[a])}" for a in grid.axes)
     base_txt = json.dumps({**grid.train_base, **({"eval": grid.eval_base} if grid.eval_base else {})}, default=str)
@@ -690,30 +693,23 @@ def analyze(grid: AblationGrid, out_dir: Path, df: pd.DataFrame, cells: pd.DataF
                              + "; not shown")
     if cells.empty:
         return sec
-    tables_dir, figdir = out_dir / "tables", out_dir / "figures"
     pg = gains(cells, grid) if "PG" in grid.metrics else None
 
     def add_table(caption, frame, name, index=True):
-        tables_dir.mkdir(parents=True, exist_ok=True)
-        path = tables_dir / f"{name}.csv"
-        tmp = path.with_name(f".{path.name}.tmp")
-        frame.to_csv(tmp, index=index)
-        tmp.replace(path)
-        sec.tables.append(Table(caption, frame, csv=f"tables/{name}.csv"))
+        sec.tables.append(ctx.table(frame, name, caption, index=index))
 
     for i, p in enumerate(grid.plots):
         if p["kind"] == "table" and "x" not in p:
             add_table("every cell: training seeds, evaluation episodes and each metric [95 % CI]",
                       cells_table(cells, grid), f"{i:02d}_cells", index=False)
             continue
-        figs, tabs = _plot_figures(grid, p, cells, pg, figdir, i)
+        figs, tabs = _plot_figures(grid, p, cells, pg, ctx.figures_dir, i)
         sec.figures += figs
         for caption, frame, stem in tabs:
             add_table(caption, frame, stem)
     if pg is not None and not pg.empty:
-        show = pg.copy()
         add_table("performance gains of AV_S over AV_E (95 % CI: Newcombe for PG_safety, delta method for "
-                  "PG_efficiency)", show, "gains", index=False)
+                  "PG_efficiency)", pg, "gains", index=False)
     if pg is not None and pg.empty:
         sec.notes.append("PG: no pair of AV_S and AV_E cells with results yet")
     return sec
@@ -795,7 +791,8 @@ def run_ablation(grid_file: str | Path, out: str | Path, profile: str | None = N
     write_table(relative_paths(df, out), out / "results")
     pooled = pool(df, grid) if not df.empty else pd.DataFrame()
     write_table(pooled, out / "cells")
-    sec = analyze(grid, out, df, pooled, len(grid.points()), failures)
+    sec = analyze(grid, Context(out_dir=out, profile=grid.profile, runner=runner, workers=workers, progress=progress),
+                  df, pooled, len(grid.points()), failures)
     timings = clock.finish(counts)
     meta = {"grid": str(grid_file), "profile": grid.profile, "cells with results": len(pooled),
             "evaluation episodes": int(df["episodes"].sum()) if not df.empty else 0,

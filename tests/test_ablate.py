@@ -238,6 +238,18 @@ def test_pooled_cells_gains_page_and_resume(tmp_path):
     assert "4 trainings (4 finished before), 16 evaluations (16 finished before)" in (out / "ablate.log").read_text()
 
 
+def test_a_error_takes_dt_max_among_the_cells_with_the_same_evaluation_settings(tmp_path):
+    path = write_grid(tmp_path, GOOD.replace('"C", "DT", "PG"', '"C", "DT", "A_error"'))
+    run_ablation(path, tmp_path / "out", backend=CellBackend(), progress=False)
+    cells = pd.read_parquet(tmp_path / "out" / "cells.parquet")
+    for _, g in cells.groupby(["hv_level", "n_avs"]):
+        dt_max = g["distance_travelled_av"].max()
+        want = 2 / 3 * 100 * g["crash_rate"] + 1 / 3 * 100 * (1 - g["distance_travelled_av"] / dt_max)
+        np.testing.assert_allclose(g["A_error"], want)
+        assert g["A_error"].min() == pytest.approx(2 / 3 * 100 * g["crash_rate"].min())  # the best network: DT = DT_max
+    assert list((tmp_path / "out" / "figures").glob("*A_error*.png"))
+
+
 def test_interrupted_ablation_resumes_where_it_stopped(tmp_path):
     class Dies(CellBackend):
         def evaluate(self, spec, run_dir, log):
