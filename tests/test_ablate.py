@@ -178,11 +178,11 @@ def test_plan_product_seeds_and_keys_shared_with_the_studies(tmp_path):
     s = studies.train(study_grid("sensitivity", "smoke"), scenario="merge", behavior="mixed", n_avs=2, mode="AV_S")
     assert s.key in {c.train.key for c in cells if c.point["mode"] == "AV_S" and c.seed == 0}
     # a presets axis: shown as the grid names the files, evaluated with the files found
-    pg = load_grid(write_grid(tmp_path, GOOD.replace("hv_level = [0.0, 1.0]", 'presets = ["data/presets/merge.json", '
-                                                     '"data/presets/exit.json"]'), "presets.toml"))
-    assert pg.values["presets"] == ["data/presets/merge.json", "data/presets/exit.json"]
+    pg = load_grid(write_grid(tmp_path, GOOD.replace("hv_level = [0.0, 1.0]", 'presets = ["calibration/presets/merge.json", '
+                                                     '"calibration/presets/exit.json"]'), "presets.toml"))
+    assert pg.values["presets"] == ["calibration/presets/merge.json", "calibration/presets/exit.json"]
     assert {c.evaluation.presets for c in plan(pg, tmp_path / "out2")} == {
-        str(REPO_ROOT / "data" / "presets" / f"{s}.json") for s in ("merge", "exit")}
+        str(REPO_ROOT / "calibration" / "presets" / f"{s}.json") for s in ("merge", "exit")}
     # zip: the i-th values together
     zipped = load_grid(write_grid(tmp_path, GOOD.replace("n_avs = [2, 4]", "").replace("[seeds]", "[axes]\ncombine = \"zip\"\n[seeds]")))
     assert [(p["mode"], p["hv_level"]) for p in zipped.points()] == [("AV_S", 0.0), ("AV_E", 1.0)]
