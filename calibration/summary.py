@@ -108,8 +108,13 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
 
 
 def write_summary(path: Path, config, samples, clf, presets, validation, provenance) -> Path:
-    text = render(config, samples, clf, presets, validation, provenance)
+    return write_text_atomic(render(config, samples, clf, presets, validation, provenance), path)
+
+
+def write_text_atomic(text: str, path: str | os.PathLike) -> Path:
+    """Write ``text`` to ``path`` atomically (a crash never leaves a half-written file)."""
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as fh:

@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("reports.cmd_simulate", "simulate episodes of a scenario and print C %%, MF %%, DT"),
     "validate-backends": ("reports.cmd_validate", "compare the fast backend with highway-env"),
     "calibrate": ("reports.cmd_calibrate", "sweep driver parameters and write calibrated presets"),
+    "import-tracks": ("reports.cmd_import_tracks", "import highD / NGSIM recorded tracks to a trajectory Parquet file"),
     "classify": ("reports.cmd_classify", "classify one parameter set with calibrated presets"),
     "train": ("reports.cmd_train", "train social AVs (multi-agent double DQN)"),
     "evaluate": ("reports.cmd_evaluate", "evaluate a trained run"),

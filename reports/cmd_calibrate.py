@@ -5,6 +5,13 @@
 writes ``DIR/sweep.parquet``, ``DIR/presets.json``, ``DIR/figures/`` and ``DIR/summary.md``
 (``calibration.sweep``). Running the same command again resumes; a DIR from a different
 configuration is refused.
+
+    socialdrive calibrate --from-tracks tracks.parquet --out DIR [--classifier presets.json]
+
+fits every recorded driver (IDM per car-following episode, MOBIL from lane changes), classifies
+them with a calibrated presets file's classifier (default: the shipped one of ``--scenario``,
+merge) and writes presets as class medians (``calibration.tracks``). ``--radius``,
+``--duration`` (SLE window), ``--policy-frequency`` and ``--seeds`` keep their protocol meaning.
 """
 from __future__ import annotations
 
@@ -17,7 +24,13 @@ def add_arguments(parser):
     from calibration.sweep import EXECUTORS
 
     d = Protocol()
-    parser.add_argument("--scenario", required=True, choices=("merge", "exit"), help="road scenario")
+    parser.add_argument("--scenario", default=None, choices=("merge", "exit"),
+                        help="road scenario (required unless --from-tracks)")
+    parser.add_argument("--from-tracks", default=None, metavar="TRACKS.parquet",
+                        help="calibrate from recorded tracks (socialdrive import-tracks) instead of a sweep")
+    parser.add_argument("--classifier", default=None, metavar="PRESETS.json",
+                        help="with --from-tracks: presets file whose classifier classifies the drivers "
+                             "(default: the shipped presets of --scenario, merge)")
     parser.add_argument("--samples", type=int, default=1000, help="parameter sets to sample (default 1000)")
     parser.add_argument("--seeds", type=int, default=3, help="episodes (seeds) per sample (default 3)")
     parser.add_argument("--sampler", default="lhs", choices=SAMPLERS, help="sampler (default lhs)")
@@ -62,9 +75,38 @@ def build_config(args):
                        sampler=args.sampler, seed=args.seed)
 
 
+def run_from_tracks(args) -> int:
+    from calibration.protocol import Protocol
+    from calibration.tracks import TracksConfig, calibrate_from_tracks
+
+    Protocol(radius=args.radius, duration=args.duration, policy_frequency=args.policy_frequency)  # validates
+    if args.seeds is None or args.seeds <= 0:
+        raise ValueError(f"--seeds {args.seeds} must be a positive integer (>= 1)")
+    config = TracksConfig(radius=args.radius, window=args.duration, sle_frequency=args.policy_frequency,
+                          seeds=args.seeds)
+    result = calibrate_from_tracks(args.from_tracks, args.out, presets_path=args.classifier,
+                                   scenario=args.scenario or "merge", config=config,
+                                   progress=not args.no_progress)
+    if args.json:
+        print(json.dumps({k: result[k] for k in ("dir", "drivers", "episodes", "class_counts", "presets",
+                                                 "identified_share", "median_rmspe", "seconds")}, default=float))
+        return 0
+    counts = result["class_counts"]
+    print(f"{result['dir']}: {result['drivers']} drivers from {result['episodes']} car-following episodes, "
+          f"median RMSPE {result['median_rmspe']:.4f} ({result['seconds']:.1f} s)")
+    print("classes: " + ", ".join(f"{n} {counts[n]}" for n in counts))
+    print("identified: " + ", ".join(f"{f} {v:.0%}" for f, v in result["identified_share"].items()))
+    print(f"wrote {result['dir']}/presets.json, drivers.parquet, episodes.parquet, figures/, summary.md")
+    return 0
+
+
 def run(args) -> int:
     from calibration.sweep import run_sweep
 
+    if args.from_tracks:
+        return run_from_tracks(args)
+    if args.scenario is None:
+        raise ValueError("--scenario is required (merge or exit) unless --from-tracks is given")
     if args.samples is None or args.samples <= 0:
         raise ValueError(f"--samples {args.samples} must be a positive integer (>= 1)")
     config = build_config(args)

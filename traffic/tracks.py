@@ -337,13 +337,24 @@ def _prepare_highd(path, chunk_rows: int):
 
 # -- NGSIM -------------------------------------------------------------------------------------
 def smooth_positions(values: np.ndarray, dt: float, sigma: float = NGSIM_SMOOTHING) -> np.ndarray:
-    """Gaussian kernel smoothing of one vehicle's positions, standard deviation ``sigma`` seconds
-    (edges: the series is continued by its end values)."""
+    """Gaussian kernel smoothing of one vehicle's positions, standard deviation ``sigma`` seconds.
+
+    The series is continued past its ends by point reflection (``2 x_0 - x_k``), so a vehicle at
+    constant speed keeps its positions and speed up to the ends (plain padding would pull them
+    towards the end value and bias the speeds there).
+
+    >>> smooth_positions(np.arange(5.0) * 2.0, dt=0.1).round(6).tolist()
+    [0.0, 2.0, 4.0, 6.0, 8.0]
+    """
     from scipy.ndimage import gaussian_filter1d
 
+    values = np.asarray(values, dtype=float)
     if len(values) < 2 or sigma <= 0:
-        return np.asarray(values, dtype=float)
-    return gaussian_filter1d(np.asarray(values, dtype=float), sigma / dt, mode="nearest")
+        return values
+    width = sigma / dt
+    pad = int(4 * width + 0.5)  # gaussian_filter1d's default truncation: 4 standard deviations
+    padded = np.pad(values, pad, mode="reflect", reflect_type="odd")
+    return gaussian_filter1d(padded, width, mode="nearest")[pad:pad + len(values)]
 
 
 def _derivative(values: np.ndarray, frames: np.ndarray, dt: float) -> np.ndarray:

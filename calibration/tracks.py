@@ -1,0 +1,582 @@
+"""Calibration from recorded tracks: car-following episodes, per-driver IDM fits, MOBIL from lane
+changes, SLE on the recording, classes and presets.
+
+Input: a Parquet file of ``traffic.tracks.import_tracks`` (or any ``Trajectory.save`` with vehicle
+lengths in ``meta["length"]``; 5 m otherwise). Every step is a function on the long table
+(one row per vehicle and frame), so a recording of thousands of vehicles never becomes dense
+(T, N) arrays:
+
+1. :func:`add_leaders`: each row's leader is the nearest vehicle ahead in the same lane and
+   driving direction in the same frame; ``gap = x_leader - x - (length_leader + length) / 2``.
+2. :func:`following_episodes`: runs of consecutive frames behind the same leader with
+   ``0 < gap <= max_gap``, at least ``min_episode`` seconds long.
+3. :func:`fit_drivers`: ``calibration.idm_fit.fit_episode`` on every episode; per driver and field
+   the median over the episodes where the field was identified (NaN, "not identified", if none).
+4. :func:`track_style_estimates`: ``centrality.style_estimates`` per driving direction on
+   windows of ``window`` seconds, frames decimated to ``sle_frequency`` Hz: the radius, frame
+   rate, window and statistic of the sweep's protocol, so the figures mean what they mean there.
+5. :func:`lane_change_instances` / :func:`fit_mobil`: MOBIL politeness and threshold from the
+   observed lane changes (accepted) and the moments a driver stayed behind its leader while a
+   neighbouring lane was there (rejected), or "not identifiable from this recording".
+6. :func:`calibrate_from_tracks`: classify every driver with a calibrated presets file's classifier
+   by simulating its fitted parameters under that file's protocol beside the paper presets (the
+   class relative to them on the same episodes, as ``calibration.fit`` validates its presets):
+   the only way a class means what it means in the sweep, since the recording's own traffic,
+   duration and frame rate differ from the protocol's. Presets are the class medians of the
+   identified values; a field identified for no driver of the class keeps the reference preset's
+   value (the paper preset of that name), and the provenance says which.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from traffic import presets as _presets
+from traffic.drivers import idm_acceleration
+from traffic.params import FIELD_RANGES, DriverParams
+from traffic.tracks import read_tracks
+
+from .classifier import CLASSES
+from .idm_fit import FIT_FIELDS, FitConfig, fit_episode
+
+DEFAULT_LENGTH = 5.0  # [m] when the file gives no vehicle lengths
+MOBIL_FIELDS = ("politeness", "lane_change_threshold")
+
+
+@dataclass(frozen=True)
+class TracksConfig:
+    """Hyper-parameters of calibration from tracks (module docstring)."""
+
+    min_episode: float = 10.0     # [s] shortest car-following episode fitted
+    max_gap: float = 80.0         # [m] a leader farther away does not constrain the follower
+    window: float = 30.0          # [s] SLE window (the protocol's episode duration)
+    radius: float = 15.0          # [m] traffic-graph radius (the protocol's)
+    sle_frequency: float = 5.0    # [Hz] frames per second for the SLE (the protocol's)
+    mobil_step: float = 1.0       # [s] between two "stayed in lane" instances of a driver
+    mobil_decision_lead: float = 1.0  # [s] a lane change is decided this long before the lane id changes
+    mobil_quiet: float = 5.0      # [s] no lane change this close to a "stayed" instance
+    min_lane_changes: int = 3     # accepted (and rejected) instances needed for a MOBIL fit
+    seeds: int = 3                # protocol episodes per driver for the classification
+    batch: int = 64               # drivers simulated at once for the classification
+    fit: FitConfig = field(default_factory=FitConfig)
+
+    def replace(self, **changes) -> "TracksConfig":
+        return replace(self, **changes)
+
+
+# -- 1. leaders and gaps --------------------------------------------------------------------------
+def vehicle_table(header: Mapping[str, Any]):
+    """Per-vehicle table from a tracks header: ``vehicle, vehicle_id, length, direction``."""
+    import pandas as pd
+
+    n = int(header["n_vehicles"])
+    meta = header.get("meta") or {}
+    length = np.asarray(meta.get("length") or [DEFAULT_LENGTH] * n, dtype=float)
+    length = np.where(length > 0, length, DEFAULT_LENGTH)
+    return pd.DataFrame({"vehicle": np.arange(n), "vehicle_id": meta.get("vehicle_id") or list(range(n)),
+                         "length": length, "direction": meta.get("direction") or ["+x"] * n})
+
+
+def add_leaders(df, vehicles):
+    """``df`` sorted by (frame, direction, lane, x) with columns ``leader`` (-1: none), ``gap`` [m],
+    ``leader_x``, ``leader_vx`` added."""
+    d = df.merge(vehicles[["vehicle", "length", "direction"]], on="vehicle", how="left")
+    d = d.sort_values(["frame", "direction", "lane", "x"], kind="stable").reset_index(drop=True)
+    same = np.zeros(len(d), dtype=bool)
+    if len(d) > 1:
+        same[:-1] = ((d["frame"].to_numpy()[1:] == d["frame"].to_numpy()[:-1])
+                     & (d["lane"].to_numpy()[1:] == d["lane"].to_numpy()[:-1])
+                     & (d["direction"].to_numpy()[1:] == d["direction"].to_numpy()[:-1]))
+    nxt = np.arange(len(d)) + 1
+    nxt[~same] = 0
+    d["leader"] = np.where(same, d["vehicle"].to_numpy()[nxt], -1)
+    d["leader_x"] = np.where(same, d["x"].to_numpy()[nxt], np.nan)
+    d["leader_vx"] = np.where(same, d["vx"].to_numpy()[nxt], np.nan)
+    d["gap"] = np.where(same, d["leader_x"] - d["x"] - (d["length"].to_numpy()[nxt] + d["length"]) / 2.0, np.nan)
+    return d
+
+
+# -- 2. episodes ----------------------------------------------------------------------------------
+def following_episodes(d, dt: float, config: TracksConfig):
+    """Car-following episodes: ``vehicle, leader, first_frame, last_frame, duration`` [s]."""
+    import pandas as pd
+
+    ok = (d["leader"] >= 0) & (d["gap"] > 0) & (d["gap"] <= config.max_gap)
+    e = d.loc[ok, ["vehicle", "leader", "frame"]].sort_values(["vehicle", "frame"], kind="stable")
+    v, lead, f = (e[c].to_numpy() for c in ("vehicle", "leader", "frame"))
+    if not len(v):
+        return pd.DataFrame(columns=["vehicle", "leader", "first_frame", "last_frame", "duration"])
+    new = np.ones(len(v), dtype=bool)
+    new[1:] = (v[1:] != v[:-1]) | (lead[1:] != lead[:-1]) | (f[1:] != f[:-1] + 1)
+    starts = np.flatnonzero(new)
+    stops = np.r_[starts[1:], len(v)] - 1
+    out = pd.DataFrame({"vehicle": v[starts], "leader": lead[starts], "first_frame": f[starts],
+                        "last_frame": f[stops]})
+    out["duration"] = (out["last_frame"] - out["first_frame"]) * dt
+    return out[out["duration"] >= config.min_episode].reset_index(drop=True)
+
+
+# -- 3. IDM per driver ----------------------------------------------------------------------------
+def fit_drivers(d, episodes, vehicles, dt: float, config: TracksConfig, progress: bool = True):
+    """(episode fits, per-driver parameters). Per driver and field: the median over the episodes
+    where the field was identified (NaN if none); ``rmspe`` duration-weighted over its episodes."""
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    by_vehicle = {v: g.set_index("frame") for v, g in d[["vehicle", "frame", "x", "vx"]].groupby("vehicle")}
+    length = vehicles.set_index("vehicle")["length"]
+    rows = []
+    for ep in tqdm(episodes.itertuples(index=False), total=len(episodes), desc="fit IDM", unit="episode",
+                   disable=not progress, leave=False):
+        frames = np.arange(ep.first_frame, ep.last_frame + 1)
+        fol = by_vehicle[ep.vehicle].loc[frames]
+        lead = by_vehicle[ep.leader].loc[frames]
+        half = (length[ep.vehicle] + length[ep.leader]) / 2.0
+        fit = fit_episode(lead["x"].to_numpy(), lead["vx"].to_numpy(), fol["x"].to_numpy(), dt, half,
+                          follower_v=fol["vx"].to_numpy(), config=config.fit)
+        rows.append({"vehicle": int(ep.vehicle), "leader": int(ep.leader), "first_frame": int(ep.first_frame),
+                     "last_frame": int(ep.last_frame), **fit})
+    fits = pd.DataFrame(rows)
+    drivers = []
+    for v, g in (fits.groupby("vehicle") if len(fits) else []):
+        rec = {"vehicle": int(v), "episodes": int(len(g)), "following_time": float(g["duration"].sum()),
+               "rmspe": float(np.average(g["rmspe"], weights=g["duration"]))}
+        for name in FIT_FIELDS:
+            good = g[g[f"{name}_identified"]]
+            rec[name] = float(np.median(good[name])) if len(good) else float("nan")
+            rec[f"{name}_identified"] = bool(len(good))
+        rec["not_identified"] = ", ".join(n for n in FIT_FIELDS if not rec[f"{n}_identified"])
+        drivers.append(rec)
+    columns = ["vehicle", "episodes", "following_time", "rmspe", *FIT_FIELDS,
+               *[f"{n}_identified" for n in FIT_FIELDS], "not_identified"]
+    return fits, pd.DataFrame(drivers, columns=columns)
+
+
+# -- 4. SLE on the recording ----------------------------------------------------------------------
+def track_style_estimates(df, vehicles, dt: float, config: TracksConfig):
+    """(per window, per vehicle) SLE tables. Window rows: ``vehicle, window, start, sle_l_mean,
+    sle_o_mean, sle_l_max, sle_o_max, frames``; vehicle rows: ``sle_l``, ``sle_o`` (frame-weighted
+    means of the windows' mean SLE, the protocol's ``statistic = "mean"``), ``sle_l_max``,
+    ``sle_o_max`` and ``sle_frames``."""
+    import pandas as pd
+    from centrality import style_estimates
+
+    stride = max(1, int(round(1.0 / (config.sle_frequency * dt))))
+    step = stride * dt
+    per_window = max(2, int(round(config.window / step)))
+    sub = df[df["frame"] % stride == 0].merge(vehicles[["vehicle", "direction"]], on="vehicle")
+    sub = sub.assign(k=sub["frame"] // stride)
+    windows = []
+    for direction, part in sub.groupby("direction"):
+        k_lo, k_hi = int(part["k"].min()), int(part["k"].max())
+        for w, a in enumerate(range(k_lo, k_hi + 1, per_window)):
+            b = a + per_window
+            # One decimated frame of halo either side: the derivative at the window's edges.
+            block = part[(part["k"] >= a - 1) & (part["k"] <= b)]
+            ids = np.unique(block["vehicle"].to_numpy())
+            inside = part[(part["k"] >= a) & (part["k"] < b)]["vehicle"].unique()
+            if not len(inside):
+                continue
+            col = np.searchsorted(ids, block["vehicle"].to_numpy())
+            t0 = max(a - 1, k_lo)
+            row = block["k"].to_numpy() - t0
+            shape = (b + 1 - t0, len(ids))
+            pos = np.full((*shape, 2), np.nan)
+            speed = np.full(shape, np.nan)
+            pos[row, col, 0] = block["x"].to_numpy()
+            pos[row, col, 1] = block["y"].to_numpy()
+            speed[row, col] = np.hypot(block["vx"].to_numpy(), block["vy"].to_numpy())
+            est = style_estimates(pos, speed, step, config.radius, window=((a - t0) * step, (b - t0) * step))
+            est = est.assign(vehicle=ids, window=w, direction=direction, start=a * step)
+            windows.append(est[est["frames"] > 0])
+    cols = ["vehicle", "window", "direction", "start", "sle_l_mean", "sle_o_mean", "sle_l_max", "sle_o_max", "frames"]
+    if not windows:
+        return pd.DataFrame(columns=cols), pd.DataFrame(columns=["vehicle", "sle_l", "sle_o", "sle_l_max",
+                                                                 "sle_o_max", "sle_frames"])
+    win = pd.concat(windows, ignore_index=True)[cols]
+    per = []
+    for v, g in win.groupby("vehicle"):
+        w = g["frames"].to_numpy(dtype=float)
+        ok_l, ok_o = g["sle_l_mean"].notna().to_numpy(), g["sle_o_mean"].notna().to_numpy()
+        per.append({"vehicle": int(v),
+                    "sle_l": float(np.average(g["sle_l_mean"][ok_l], weights=w[ok_l])) if ok_l.any() else np.nan,
+                    "sle_o": float(np.average(g["sle_o_mean"][ok_o], weights=w[ok_o])) if ok_o.any() else np.nan,
+                    "sle_l_max": float(g["sle_l_max"].max()), "sle_o_max": float(g["sle_o_max"].max()),
+                    "sle_frames": int(w.sum())})
+    return win, pd.DataFrame(per)
+
+
+# -- 5. MOBIL from lane changes -------------------------------------------------------------------
+def _neighbours(frame_rows, lane, x):
+    """(ahead, behind) rows of ``frame_rows`` (one frame, one direction) in ``lane`` around ``x``."""
+    in_lane = frame_rows[frame_rows["lane"].to_numpy() == lane]
+    xs = in_lane["x"].to_numpy()
+    ahead = in_lane[xs > x]
+    behind = in_lane[xs < x]
+    a = ahead.iloc[int(np.argmin(ahead["x"].to_numpy()))] if len(ahead) else None
+    b = behind.iloc[int(np.argmax(behind["x"].to_numpy()))] if len(behind) else None
+    return a, b
+
+
+def _accel(params: DriverParams, follower, leader, lengths) -> float:
+    """IDM acceleration of row ``follower`` behind row ``leader`` (None: free road)."""
+    if follower is None:
+        return 0.0
+    if leader is None:
+        return float(idm_acceleration(params, follower["vx"], np.inf, 0.0))
+    gap = leader["x"] - follower["x"] - (lengths[int(leader["vehicle"])] + lengths[int(follower["vehicle"])]) / 2.0
+    return float(idm_acceleration(params, follower["vx"], gap, follower["vx"] - leader["vx"]))
+
+
+def lane_change_instances(d, vehicles, dt: float, params: Mapping[int, DriverParams], config: TracksConfig,
+                          reference: DriverParams | None = None):
+    """MOBIL's terms at every observed lane change (``accepted`` True, evaluated
+    ``mobil_decision_lead`` s before the lane id changes) and every ``mobil_step`` s a driver stayed
+    in its lane behind a leader with a neighbouring lane present (``accepted`` False; none within
+    ``mobil_quiet`` s of one of its lane changes). Columns ``vehicle, frame, accepted, gain_ego``
+    (a'_ego - a_ego), ``gain_others`` ((a'_n - a_n) + (a'_o - a_o)), ``a_new_follower`` (a'_n).
+    Accelerations use each vehicle's fitted IDM (``params``), else ``reference`` (moderate)."""
+    import pandas as pd
+
+    reference = reference or _presets.paper()["moderate"]
+    lengths = vehicles.set_index("vehicle")["length"].to_dict()
+    by_v = d.sort_values(["vehicle", "frame"], kind="stable")
+    v, f, lane = (by_v[c].to_numpy() for c in ("vehicle", "frame", "lane"))
+    change = np.zeros(len(v), dtype=bool)
+    change[1:] = (v[1:] == v[:-1]) & (f[1:] == f[:-1] + 1) & (lane[1:] != lane[:-1])
+    lead = int(round(config.mobil_decision_lead / dt))
+    quiet = int(round(config.mobil_quiet / dt))
+    step = max(1, int(round(config.mobil_step / dt)))
+    cases = []  # (vehicle, decision frame, origin lane, target lane, accepted)
+    changes_of: dict[int, list[int]] = {}
+    for i in np.flatnonzero(change):
+        changes_of.setdefault(int(v[i]), []).append(int(f[i]))
+        cases.append((int(v[i]), int(f[i]) - lead, int(lane[i - 1]), int(lane[i]), True))
+    lanes_of = d.groupby("direction")["lane"].unique().to_dict()
+    followed = d[(d["leader"] >= 0) & (d["gap"] <= config.max_gap) & (d["frame"] % step == 0)]
+    for row in followed[["vehicle", "frame", "lane", "direction"]].itertuples(index=False):
+        near = changes_of.get(int(row.vehicle), [])
+        if any(abs(row.frame - c) <= quiet for c in near):
+            continue
+        for target in (row.lane - 1, row.lane + 1):
+            if target in lanes_of[row.direction]:
+                cases.append((int(row.vehicle), int(row.frame), int(row.lane), int(target), False))
+    frames = {fr: g for fr, g in d.groupby("frame")}
+    out = []
+    for vehicle, frame, origin, target, accepted in cases:
+        rows = frames.get(frame)
+        if rows is None:
+            continue
+        me = rows[rows["vehicle"].to_numpy() == vehicle]
+        if not len(me):
+            continue
+        me = me.iloc[0]
+        rows = rows[rows["direction"].to_numpy() == me["direction"]]
+        p_ego = params.get(vehicle, reference)
+        leader, old_follower = _neighbours(rows, origin, me["x"])
+        new_leader, new_follower = _neighbours(rows, target, me["x"])
+        if new_follower is not None and not accepted:
+            gap_back = me["x"] - new_follower["x"] - (lengths[vehicle] + lengths[int(new_follower["vehicle"])]) / 2.0
+            if gap_back <= 0:
+                continue  # no room: not a choice the driver had
+        p_n = params.get(int(new_follower["vehicle"]), reference) if new_follower is not None else reference
+        p_o = params.get(int(old_follower["vehicle"]), reference) if old_follower is not None else reference
+        gain_ego = _accel(p_ego, me, new_leader, lengths) - _accel(p_ego, me, leader, lengths)
+        a_n_new = _accel(p_n, new_follower, me, lengths)
+        gain_n = a_n_new - _accel(p_n, new_follower, new_leader, lengths)
+        gain_o = _accel(p_o, old_follower, leader, lengths) - _accel(p_o, old_follower, me, lengths)
+        out.append({"vehicle": vehicle, "frame": frame, "accepted": accepted, "gain_ego": gain_ego,
+                    "gain_others": gain_n + gain_o, "a_new_follower": a_n_new})
+    return pd.DataFrame(out, columns=["vehicle", "frame", "accepted", "gain_ego", "gain_others", "a_new_follower"])
+
+
+def fit_mobil(instances, min_lane_changes: int = 3) -> dict[str, Any]:
+    """Politeness p and threshold th from accepted / rejected instances.
+
+    MOBIL changes lane when ``gain_ego + p gain_others > th`` (safety not modelled: b_safe is
+    not fitted). Over a grid (p in [0, 1] by 0.05, th in [0, 2] m/s^2 by 0.05) the balanced
+    accuracy of that rule is maximised; the estimate is the median of the grid points that reach
+    the maximum. Not identifiable when fewer than ``min_lane_changes`` accepted or rejected
+    instances exist, or the best points spread over more than half of either range.
+
+    Returns ``{"identified": bool, "politeness", "lane_change_threshold", "accuracy",
+    "accepted", "rejected", "reason"}``.
+    """
+    acc = instances[instances["accepted"]] if len(instances) else instances
+    rej = instances[~instances["accepted"].astype(bool)] if len(instances) else instances
+    out = {"identified": False, "politeness": float("nan"), "lane_change_threshold": float("nan"),
+           "accuracy": float("nan"), "accepted": int(len(acc)), "rejected": int(len(rej)), "reason": ""}
+    if len(acc) < min_lane_changes or len(rej) < min_lane_changes:
+        out["reason"] = (f"not identifiable from this recording: {len(acc)} lane changes and {len(rej)} "
+                         f"stayed-in-lane moments observed (needs >= {min_lane_changes} of each)")
+        return out
+    p = np.round(np.arange(0.0, 1.0001, 0.05), 2)
+    th = np.round(np.arange(0.0, 2.0001, 0.05), 2)
+    ge, go = instances["gain_ego"].to_numpy(), instances["gain_others"].to_numpy()
+    y = instances["accepted"].to_numpy(dtype=bool)
+    pred = (ge[None, None, :] + p[:, None, None] * go[None, None, :]) > th[None, :, None]
+    bal = 0.5 * ((pred & y).sum(-1) / y.sum() + (~pred & ~y).sum(-1) / (~y).sum())
+    best = np.argwhere(bal >= bal.max() - 1e-12)
+    bp, bt = p[best[:, 0]], th[best[:, 1]]
+    out.update(politeness=float(np.median(bp)), lane_change_threshold=float(np.median(bt)),
+               accuracy=float(bal.max()))
+    if bp.max() - bp.min() > 0.5 or bt.max() - bt.min() > 1.0:
+        out["reason"] = (f"not identifiable from this recording: the best rules (balanced accuracy "
+                         f"{bal.max():.2f}) span politeness {bp.min():g}-{bp.max():g}, threshold "
+                         f"{bt.min():g}-{bt.max():g} m/s^2")
+        return out
+    out["identified"] = True
+    return out
+
+
+# -- 6. classes and presets -----------------------------------------------------------------------
+def driver_params(row, reference: DriverParams, mobil: Mapping[str, float] | None = None) -> DriverParams:
+    """A driver's DriverParams: identified fitted fields, MOBIL fields from ``mobil``, the rest from
+    ``reference``."""
+    values = reference.to_dict()
+    for name in FIT_FIELDS:
+        if bool(row.get(f"{name}_identified", False)) and np.isfinite(row.get(name, np.nan)):
+            values[name] = float(row[name])
+    for name, value in (mobil or {}).items():
+        values[name] = float(value)
+    return DriverParams(**values)
+
+
+def classify_drivers(params: list[DriverParams], presets_path, config: TracksConfig, progress: bool = True):
+    """Class of each parameter set by the presets file's classifier, simulated under its protocol
+    beside the paper presets (``calibration.fit.simulate_beside_anchors``): (classes relative to the
+    anchors, stored-rule classes, scores, SLE_l, SLE_o, classifier)."""
+    from tqdm.auto import tqdm
+
+    from .classify import load_classifier
+    from .fit import relative_class, simulate_beside_anchors
+    from .protocol import Protocol
+
+    clf, _ = load_classifier(presets_path)
+    protocol = Protocol.from_dict(clf.protocol)
+    rel, stored, scores, sle_l, sle_o = [], [], [], [], []
+    for i in tqdm(range(0, len(params), config.batch), desc="classify", unit="batch", disable=not progress,
+                  leave=False):
+        scored, anchor_scores, _ = simulate_beside_anchors(params[i:i + config.batch], protocol, config.seeds, clf)
+        for agg in scored:
+            s = clf.score(agg["sle_l"], agg["sle_o"])
+            scores.append(float(s))
+            stored.append(clf.classify_score(s))
+            rel.append(relative_class(s, anchor_scores))
+            sle_l.append(agg["sle_l"])
+            sle_o.append(agg["sle_o"])
+    return rel, stored, scores, sle_l, sle_o, clf
+
+
+def class_presets(drivers, reference: Mapping[str, DriverParams], mobil: Mapping[str, Mapping[str, Any]]):
+    """Class -> DriverParams (medians of identified values) and class -> field -> where it came from."""
+    presets, sources = {}, {}
+    for name in CLASSES:
+        part = drivers[drivers["behavior"] == name]
+        values = reference[name].to_dict()
+        src = {f: f"reference preset ({name}): not fitted from tracks" for f in FIELD_RANGES}
+        for f in FIT_FIELDS:
+            good = part[part[f"{f}_identified"].astype(bool)] if len(part) else part
+            if len(good):
+                values[f] = float(np.median(good[f]))
+                src[f] = f"median of {len(good)} of {len(part)} drivers (identified)"
+            else:
+                src[f] = (f"reference preset ({name}): identified for none of its {len(part)} drivers")
+        m = mobil.get(name, {})
+        for f in MOBIL_FIELDS:
+            if m.get("identified"):
+                values[f] = float(m[f])
+                src[f] = f"MOBIL fit on the class's {m['accepted']} lane changes, {m['rejected']} stays"
+            else:
+                src[f] = f"reference preset ({name}): {m.get('reason') or 'no MOBIL fit'}"
+        presets[name] = DriverParams(**values)
+        sources[name] = src
+    return presets, sources
+
+
+def parameter_figure(drivers, path: Path) -> Path:
+    """Distributions of the fitted (identified) parameters per class, one panel per field."""
+    from .figures import COLORS, _plt, _save
+
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(FIT_FIELDS), figsize=(3.0 * len(FIT_FIELDS), 3.0))
+    for ax, f in zip(axes, FIT_FIELDS):
+        data, labels, colors = [], [], []
+        for name in CLASSES:
+            part = drivers[(drivers["behavior"] == name) & drivers[f"{f}_identified"].astype(bool)]
+            data.append(part[f].to_numpy() if len(part) else np.array([np.nan]))
+            labels.append(f"{name[:4]}\n({len(part)})")
+            colors.append(COLORS[name])
+        parts = ax.boxplot([x[np.isfinite(x)] if np.isfinite(x).any() else [np.nan] for x in data],
+                           patch_artist=True, showfliers=True)
+        for box, c in zip(parts["boxes"], colors):
+            box.set_facecolor(c)
+            box.set_alpha(0.6)
+        ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
+        ax.set_title(f, fontsize=9)
+    fig.suptitle("Fitted IDM parameters per class (identified drivers only; n per class)", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str = "merge",
+                          config: TracksConfig | None = None, progress: bool = True,
+                          figures: bool = True) -> dict[str, Any]:
+    """The whole pipeline of the module docstring; writes into ``out_dir``: ``drivers.parquet``
+    (one row per driver), ``episodes.parquet``, ``sle_windows.parquet``, ``lane_changes.parquet``,
+    ``presets.json`` (the presets schema, classifier and provenance), ``figures/`` and
+    ``summary.md``. ``presets_path``: the calibrated presets file whose classifier classifies
+    (default: the shipped one of ``scenario``)."""
+    from .classify import shipped_presets
+    from .fit import package_version
+    from .summary import write_text_atomic
+    from .sweep import _write_parquet_atomic
+
+    cfg = config or TracksConfig()
+    start = time.perf_counter()
+    presets_path = Path(presets_path) if presets_path else shipped_presets(scenario)
+    out = Path(out_dir)
+    df, header = read_tracks(tracks_path, columns=("frame", "vehicle", "x", "y", "vx", "vy", "lane"))
+    dt = float(header["dt"])
+    vehicles = vehicle_table(header)
+    d = add_leaders(df, vehicles)
+    episodes = following_episodes(d, dt, cfg)
+    if not len(episodes):
+        raise ValueError(f"{str(tracks_path)!r} has no car-following episode of >= {cfg.min_episode:g} s "
+                         f"(gap <= {cfg.max_gap:g} m behind the same leader)")
+    fits, drivers = fit_drivers(d, episodes, vehicles, dt, cfg, progress)
+    t_fit = time.perf_counter() - start
+    windows, sle_per = track_style_estimates(df, vehicles, dt, cfg)
+    drivers = drivers.merge(vehicles[["vehicle", "vehicle_id", "direction"]], on="vehicle", how="left")
+    drivers = drivers.merge(sle_per, on="vehicle", how="left")
+
+    reference = _presets.paper()
+    fitted = {int(r["vehicle"]): driver_params(r, reference["moderate"]) for r in drivers.to_dict("records")}
+    instances = lane_change_instances(d, vehicles, dt, fitted, cfg)
+    mobil_driver = {int(v): fit_mobil(g, cfg.min_lane_changes) for v, g in instances.groupby("vehicle")} \
+        if len(instances) else {}
+    params = []
+    for r in drivers.to_dict("records"):
+        m = mobil_driver.get(int(r["vehicle"]), {})
+        params.append(driver_params(r, reference["moderate"],
+                                    {f: m[f] for f in MOBIL_FIELDS} if m.get("identified") else None))
+    drivers["mobil_identified"] = [bool(mobil_driver.get(int(v), {}).get("identified")) for v in drivers["vehicle"]]
+    t_class = time.perf_counter()
+    rel, stored, scores, sim_l, sim_o, clf = classify_drivers(params, presets_path, cfg, progress)
+    t_class = time.perf_counter() - t_class
+    drivers["behavior"] = rel
+    drivers["behavior_stored_rule"] = stored
+    drivers["score"] = scores
+    drivers["protocol_sle_l"] = sim_l
+    drivers["protocol_sle_o"] = sim_o
+    mobil_class = {}
+    for name in CLASSES:
+        members = set(drivers.loc[drivers["behavior"] == name, "vehicle"].astype(int))
+        part = instances[instances["vehicle"].isin(members)] if len(instances) else instances
+        mobil_class[name] = fit_mobil(part, cfg.min_lane_changes)
+    presets, sources = class_presets(drivers, reference, mobil_class)
+    counts = {n: int((drivers["behavior"] == n).sum()) for n in CLASSES}
+    n_drivers = len(drivers)
+    provenance = {
+        "source": "tracks", "tracks": Path(tracks_path).name, "format": (header.get("meta") or {}).get("source", {}),
+        "vehicles": int(header["n_vehicles"]), "drivers": n_drivers, "episodes": int(len(episodes)),
+        "classifier_from": presets_path.name, "classification": "fitted parameters simulated under the "
+        "classifier's protocol beside the paper presets; class relative to them on the same episodes",
+        "seeds": cfg.seeds, "class_counts": counts,
+        "class_shares": {n: (counts[n] / n_drivers if n_drivers else float("nan")) for n in CLASSES},
+        "fields": sources, "reference": "paper Table 3 presets (traffic.presets.paper)",
+        "mobil": {n: {k: v for k, v in m.items()} for n, m in mobil_class.items()},
+        "fit": {"method": "differential evolution on log-parameters, RMSPE of the gap (Treiber-Kesting)",
+                "fit_dt": cfg.fit.fit_dt, "bounds": {k: list(v) for k, v in cfg.fit.bounds.items()},
+                "min_episode": cfg.min_episode, "max_gap": cfg.max_gap,
+                "identified_if": f"a +-{cfg.fit.profile_step:.0%} profile change raises the RMSPE by >= "
+                                 f"{cfg.fit.min_sensitivity:.0%}, not at a bound"},
+        "sle": {"radius": cfg.radius, "window": cfg.window, "frequency": cfg.sle_frequency, "statistic": "mean"},
+        "package_version": package_version()}
+    out.mkdir(parents=True, exist_ok=True)
+    _presets.save(presets, out / "presets.json", classifier=clf.to_dict(), provenance=provenance)
+    _write_parquet_atomic(drivers, out / "drivers.parquet")
+    _write_parquet_atomic(fits, out / "episodes.parquet")
+    _write_parquet_atomic(windows, out / "sle_windows.parquet")
+    _write_parquet_atomic(instances, out / "lane_changes.parquet")
+    if figures:
+        from .figures import sle_scatter
+
+        sle_scatter(drivers.dropna(subset=["sle_l", "sle_o"]), {}, {}, out / "figures" / "sle_scatter.png",
+                    title=f"{Path(tracks_path).name}: SLE of {n_drivers} recorded drivers",
+                    how=f"mean over {cfg.window:g} s windows, radius {cfg.radius:g} m, {cfg.sle_frequency:g} Hz; "
+                        "colour: class from the fitted parameters")
+        parameter_figure(drivers, out / "figures" / "parameter_distributions.png")
+    seconds = time.perf_counter() - start
+    result = {"dir": str(out), "drivers": n_drivers, "episodes": int(len(episodes)), "class_counts": counts,
+              "presets": {n: p.to_dict() for n, p in presets.items()}, "seconds": seconds,
+              "fit_seconds": t_fit, "classify_seconds": t_class,
+              "identified_share": {f: float(drivers[f"{f}_identified"].mean()) for f in FIT_FIELDS},
+              "median_rmspe": float(drivers["rmspe"].median()), "mobil": mobil_class}
+    write_text_atomic(render_summary(result, provenance, drivers, presets, sources, reference), out / "summary.md")
+    return result
+
+
+def _fmt(v) -> str:
+    from .summary import _fmt as fmt
+    return fmt(v)
+
+
+def render_summary(result, provenance, drivers, presets, sources, reference) -> str:
+    lines = [f"# Presets calibrated from recorded tracks: {provenance['tracks']}", "",
+             f"{provenance['vehicles']} vehicles, {result['drivers']} drivers with at least one car-following "
+             f"episode ({result['episodes']} episodes of >= {provenance['fit']['min_episode']:g} s, gap <= "
+             f"{provenance['fit']['max_gap']:g} m); socialdrive {provenance['package_version']}.", "",
+             "## Classes", "",
+             f"Classifier of `{provenance['classifier_from']}`: each driver's fitted parameters are simulated under "
+             f"its protocol ({provenance['seeds']} seeds) beside the paper presets; the class is relative to them "
+             "on the same episodes. The recording's own SLE (below, and `figures/sle_scatter.png`) is not "
+             "thresholded directly: its traffic, window and neighbours are not the protocol's.", "",
+             "| class | drivers | share |", "|---|---|---|"]
+    for n in CLASSES:
+        c = result["class_counts"][n]
+        lines.append(f"| {n} | {c} | {c / max(result['drivers'], 1):.1%} |")
+    lines += ["", "## Presets (class medians | reference = paper Table 3)", "",
+              "| field | " + " | ".join(f"{n} | {n} ref." for n in CLASSES) + " |",
+              "|---|" + "---|" * (2 * len(CLASSES))]
+    for f in FIELD_RANGES:
+        cells = []
+        for n in CLASSES:
+            cells += [_fmt(getattr(presets[n], f)), _fmt(getattr(reference[n], f))]
+        lines.append(f"| `{f}` | " + " | ".join(cells) + " |")
+    lines += ["", "Where each value comes from:", ""]
+    for n in CLASSES:
+        lines.append(f"- **{n}**: " + "; ".join(f"`{f}` {sources[n][f]}" for f in FIELD_RANGES))
+    lines += ["", "## Fit", "", f"{provenance['fit']['method']}; step {provenance['fit']['fit_dt']:g} s. "
+              f"Median RMSPE over drivers {result['median_rmspe']:.4f}. A field is identified when "
+              f"{provenance['fit']['identified_if']}.", "", "| field | identified for | median (identified) |",
+              "|---|---|---|"]
+    for f in FIT_FIELDS:
+        good = drivers[drivers[f"{f}_identified"].astype(bool)]
+        lines.append(f"| `{f}` | {result['identified_share'][f]:.0%} of drivers | "
+                     f"{_fmt(np.median(good[f])) if len(good) else '–'} |")
+    lines += ["", "## MOBIL (politeness, threshold) per class", ""]
+    for n in CLASSES:
+        m = result["mobil"][n]
+        lines.append(f"- {n}: " + (f"politeness {m['politeness']:.2f}, threshold {m['lane_change_threshold']:.2f} "
+                                    f"m/s² (balanced accuracy {m['accuracy']:.2f}, {m['accepted']} changes, "
+                                    f"{m['rejected']} stays)" if m["identified"] else m["reason"]))
+    lines += ["", "## SLE on the recording", "",
+              f"`centrality.style_estimates`, radius {provenance['sle']['radius']:g} m, windows of "
+              f"{provenance['sle']['window']:g} s at {provenance['sle']['frequency']:g} Hz, per driving direction; "
+              "per driver the frame-weighted mean of the windows' mean SLE (`sle_windows.parquet`).", "",
+              "| class | median SLE_l | median SLE_o |", "|---|---|---|"]
+    for n in CLASSES:
+        part = drivers[drivers["behavior"] == n]
+        lines.append(f"| {n} | {_fmt(part['sle_l'].median()) if len(part) else '–'} | "
+                     f"{_fmt(part['sle_o'].median()) if len(part) else '–'} |")
+    lines += ["", f"Time: {result['seconds']:.1f} s in all (fits {result['fit_seconds']:.1f} s, classification "
+              f"{result['classify_seconds']:.1f} s).", "",
+              "Files: `presets.json`, `drivers.parquet`, `episodes.parquet`, `sle_windows.parquet`, "
+              "`lane_changes.parquet`, `figures/parameter_distributions.png`, `figures/sle_scatter.png`.", ""]
+    return "\n".join(lines)
