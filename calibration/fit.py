@@ -26,8 +26,10 @@ chosen aggressive preset confirmed as moderate. The anchor lies as deep in its c
 rule allows.
 Why relative: which episodes are used shifts every SLE together (some starts leave more slower
 traffic to pass), so a fixed threshold carries the sweep's episode set with it; the order
-relative to the paper presets under the same traffic does not. Fields that do not affect the
-score (small Spearman rho in summary.md) keep the chosen sample's arbitrary values.
+relative to the paper presets under the same traffic does not. Fields the style estimates do not
+respond to (``calibration.identifiability``: no significant correlation ratio of the score or the
+SLE on the field) would keep the chosen sample's arbitrary draw; they take the paper preset's value
+instead, before the confirmation, and ``summary.md`` and the provenance list them.
 A class without any sample takes the samples nearest its anchor's score as candidates.
 """
 from __future__ import annotations
@@ -192,6 +194,11 @@ def finish(config, out_dir: str | Path, figures: bool = True, score_many=None) -
     n_valid = max(VALIDATION_SEEDS, config.seeds)
     presets, chosen, notes = representative_presets(samples, clf, protocol, max(SELECTION_SEEDS, 2 * config.seeds),
                                                     score_many)
+    # Fields the style estimates do not respond to keep the paper preset's value, not the sample's draw.
+    from .identifiability import keep_identified, sensitivity
+
+    sens = sensitivity(samples[samples["role"] == "sweep"], config.space.names)
+    presets, kept = keep_identified(presets, _presets.paper(), dict(zip(sens["field"], sens["identified"])))
 
     # Confirmation on a third set of episodes, beside the paper presets.
     confirm = protocol.replace(seed=protocol.seed + 2)
@@ -219,6 +226,13 @@ def finish(config, out_dir: str | Path, figures: bool = True, score_many=None) -
                   "validation": {n: {k: (float(v) if not isinstance(v, str) else v) for k, v in d.items()}
                                  for n, d in validation.items()},
                   "validation_anchors": validation_anchors,
+                  "identifiability": {"method": "correlation ratio eta^2 of the score and log(1 + SLE) on each "
+                                                "varied field (10 quantile bins) above its 99 % permutation "
+                                                "quantile and >= 0.02",
+                                      "fields": {r["field"]: {k: (bool(v) if k == "identified" else float(v))
+                                                              for k, v in r.items() if k != "field"}
+                                                 for r in sens.to_dict("records")},
+                                      "reference_values_kept": kept},
                   "notes": notes}
     os.chmod(_presets.save(presets, out / "presets.json", classifier=clf.to_dict(), provenance=provenance), 0o644)
 

@@ -12,12 +12,13 @@ one definition every backend uses; the update is ballistic (``v' = max(v + a dt,
 ``x' = x + (v + v') dt / 2``) at ``FitConfig.fit_dt`` (frames of the recording, decimated).
 
 Optimiser: ``scipy.optimize.differential_evolution`` (a global method) on log-parameters within
-``FitConfig.bounds``, the whole population simulated at once (``vectorized=True``).
+``FitConfig.bounds``, the whole population simulated at once (``vectorized=True``), then
+``scipy.optimize.least_squares`` (trust-region reflective, same bounds) from its best point.
 
 Identifiability. The error surface may be flat along a parameter: a desired speed the driver never
 came near, a comfortable deceleration when the leader never braked, a minimum gap when nobody
-stopped. At the optimum the Hessian H of J = RMSPE^2 in log-parameters (central differences,
-one vectorised call) gives, in the quadratic approximation, how much J rises when parameter k is
+stopped. At the optimum the Gauss-Newton Hessian H = 2 A^T A of J = RMSPE^2 in log-parameters
+(A: the Jacobian of the scaled gap residuals, central differences in one vectorised call) gives, in the quadratic approximation, how much J rises when parameter k is
 moved by a factor ``1 +- FitConfig.profile_step`` *while all others re-adapt* (the profile):
 ``dJ_k = h^2 / (2 (H^-1)_kk)`` with ``h = log(1 + profile_step)``. ``sensitivity_k`` is the
 resulting relative rise of the RMSPE, ``sqrt(1 + dJ_k / J) - 1``; parameter k is identified when it
@@ -59,7 +60,7 @@ class FitConfig:
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=lambda: dict(DEFAULT_BOUNDS))
     fit_dt: float = 0.1           # [s] simulation step: frames are decimated to about this
     popsize: int = 10             # differential evolution: population = popsize * 5
-    maxiter: int = 80             # generations
+    maxiter: int = 40             # generations (then a local least-squares polish)
     tol: float = 1e-4             # relative convergence tolerance of differential evolution
     seed: int = 0
     profile_step: float = 0.25    # a parameter moved by a factor 1 +- this ...
@@ -132,52 +133,68 @@ def rmspe(simulated: np.ndarray, observed: np.ndarray) -> np.ndarray:
     return np.sqrt(np.sum((simulated - observed) ** 2, axis=0) / np.sum(observed ** 2, axis=0))
 
 
-def _objective(leader_x, leader_v, gap, x0, v0, dt, length, accel_exponent):
-    def j(log_theta: np.ndarray) -> np.ndarray:
+def _residuals(leader_x, leader_v, gap, x0, v0, dt, length, accel_exponent):
+    """r(log theta) = (s_sim - s_data) / sqrt(sum s_data^2), (K, S) for (D, S) candidates: J = sum r^2."""
+    scale = math.sqrt(float(np.sum(np.asarray(gap) ** 2)))
+
+    def r(log_theta: np.ndarray) -> np.ndarray:
         sim = simulate_gaps(_population(np.exp(log_theta), accel_exponent), leader_x, leader_v, x0, v0, dt, length)
+        return (sim - np.asarray(gap)[:, None]) / scale
+    return r
+
+
+def _objective(residuals):
+    def j(log_theta: np.ndarray) -> np.ndarray:
         with np.errstate(over="ignore", invalid="ignore"):
-            err = rmspe(sim, gap) ** 2
+            err = np.sum(residuals(log_theta) ** 2, axis=0)
         return np.where(np.isfinite(err), err, 1e6)
     return j
 
 
-def _profile_sensitivity(j, best: np.ndarray, j_best: float, cfg: FitConfig) -> np.ndarray:
+def _profile_sensitivity(residuals, best: np.ndarray, j_best: float, cfg: FitConfig) -> np.ndarray:
     """Relative RMSPE rise when each log-parameter moves by log(1 + profile_step) with the others
-    re-adapting, from the Hessian of J at ``best`` (quadratic approximation; module docstring)."""
-    d = len(best)
-    eps = 0.05
-    points = [best]
-    for i in range(d):
-        for si in (1, -1):
-            e = np.zeros(d)
-            e[i] = si * eps
-            points.append(best + e)
-    pairs = [(i, k) for i in range(d) for k in range(i + 1, d)]
-    for i, k in pairs:
-        for si, sk in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
-            e = np.zeros(d)
-            e[i], e[k] = si * eps, sk * eps
-            points.append(best + e)
-    values = j(np.array(points).T)
-    f0 = values[0]
-    plus, minus = values[1:1 + 2 * d:2], values[2:2 + 2 * d:2]
-    h = np.zeros((d, d))
-    h[np.diag_indices(d)] = (plus - 2 * f0 + minus) / eps ** 2
-    for n, (i, k) in enumerate(pairs):
-        fpp, fpm, fmp, fmm = values[1 + 2 * d + 4 * n: 5 + 2 * d + 4 * n]
-        h[i, k] = h[k, i] = (fpp - fpm - fmp + fmm) / (4 * eps ** 2)
+    re-adapting, in the quadratic (Gauss-Newton) approximation of J at ``best``: H = 2 A^T A with A
+    the Jacobian of the residuals (central differences, one vectorised call). Unlike the Hessian
+    of J itself it needs no exact minimum and is never indefinite; a direction without
+    information has an eigenvalue near 0 and so a near-infinite variance."""
+    jac = _jacobian(residuals, best)
+    if not np.all(np.isfinite(jac)):
+        return np.zeros(d)
+    h = 2.0 * jac.T @ jac
     lam, vec = np.linalg.eigh(h)
-    # A flat or negative direction means no information there: its variance is taken as unbounded.
-    floor = 1e-12 * max(1.0, float(np.abs(lam).max()))
-    with np.errstate(divide="ignore"):
-        inv_diag = np.where(lam > floor, 1.0, 0.0) / np.where(lam > floor, lam, 1.0)
-    var = (vec ** 2) @ inv_diag
-    flat = (vec ** 2)[:, lam <= floor].sum(axis=1) > 1e-3
-    step = math.log1p(cfg.profile_step)
-    with np.errstate(divide="ignore"):
-        rise = np.where(var > 0, step ** 2 / (2.0 * var), 0.0)
-    rise[flat] = 0.0
+    lam = np.maximum(lam, 1e-12 * max(float(lam.max()), 1e-300))
+    var = (vec ** 2) @ (1.0 / lam)  # diagonal of H^-1
+    rise = math.log1p(cfg.profile_step) ** 2 / (2.0 * var)
     return np.sqrt(1.0 + rise / max(j_best, 1e-12)) - 1.0
+
+
+def _jacobian(residuals, theta: np.ndarray, eps: float = 0.02) -> np.ndarray:
+    """(K, D) central-difference Jacobian of the residuals in log-parameters (one vectorised call)."""
+    d = len(theta)
+    points = np.repeat(theta[:, None], 2 * d, axis=1)
+    for i in range(d):
+        points[i, 2 * i] += eps
+        points[i, 2 * i + 1] -= eps
+    with np.errstate(over="ignore", invalid="ignore"):
+        r = residuals(points)
+    return (r[:, 0::2] - r[:, 1::2]) / (2 * eps)
+
+
+def _polish(residuals, j, best: np.ndarray, j_best: float, bounds) -> tuple[np.ndarray, float]:
+    """Local least-squares refinement (``scipy.optimize.least_squares``, trust-region reflective,
+    within the bounds) from the global optimiser's best point; kept only if it lowers J."""
+    from scipy.optimize import least_squares
+
+    lo, hi = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+    start = np.clip(best, lo + 1e-9, hi - 1e-9)
+    try:
+        res = least_squares(lambda th: residuals(th[:, None])[:, 0], start,
+                            jac=lambda th: _jacobian(residuals, th, 1e-3), bounds=(lo, hi), method="trf",
+                            max_nfev=30, x_scale="jac")
+    except ValueError:  # non-finite residuals at the start: keep the global optimum
+        return best, j_best
+    j_new = float(j(res.x[:, None])[0])
+    return (np.asarray(res.x, dtype=float), j_new) if j_new < j_best else (best, j_best)
 
 
 def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: float | None = None,
@@ -190,7 +207,7 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
 
     Returns a dict: each fitted field's value, ``rmspe``, per field ``<field>_sensitivity`` and
     ``<field>_identified`` (bool), ``not_identified`` (reasons, "; "-joined), ``duration`` [s],
-    ``steps``, ``evaluations``.
+    ``steps``, ``generations``.
     """
     cfg = config or FitConfig()
     leader_x, leader_v, follower_x = (np.asarray(a, dtype=float) for a in (leader_x, leader_v, follower_x))
@@ -207,14 +224,16 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
     lx, lv, fx = leader_x[::stride], leader_v[::stride], follower_x[::stride]
     step_dt = dt * stride
     gap = lx - fx - length
-    j = _objective(lx, lv, gap, fx[0], v0, step_dt, length, cfg.accel_exponent)
+    residuals = _residuals(lx, lv, gap, fx[0], v0, step_dt, length, cfg.accel_exponent)
+    j = _objective(residuals)
     bounds = [tuple(math.log(b) for b in cfg.bounds[name]) for name in FIT_FIELDS]
     result = differential_evolution(j, bounds, popsize=cfg.popsize, maxiter=cfg.maxiter, tol=cfg.tol,
                                     seed=cfg.seed, vectorized=True, updating="deferred", polish=False,
                                     init="sobol")
     best = np.asarray(result.x, dtype=float)
     j_best = float(j(best[:, None])[0])
-    sensitivity = _profile_sensitivity(j, best, j_best, cfg)
+    best, j_best = _polish(residuals, j, best, j_best, bounds)
+    sensitivity = _profile_sensitivity(residuals, best, j_best, cfg)
     values = np.exp(best)
     out: dict[str, Any] = {name: float(v) for name, v in zip(FIT_FIELDS, values)}
     out["rmspe"] = math.sqrt(j_best)
@@ -239,5 +258,5 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
     out["not_identified"] = "; ".join(reasons)
     out["duration"] = float((len(leader_x) - 1) * dt)
     out["steps"] = int(len(lx))
-    out["evaluations"] = int(result.nfev)
+    out["generations"] = int(result.nit)
     return out

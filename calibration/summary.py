@@ -93,6 +93,18 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
         lines.append(f"| `{f}` | {_fmt(rho)} |")
     lines.append("")
 
+    ident = provenance.get("identifiability")
+    if ident:
+        lines += ["## Identifiability: which fields the style estimates respond to", "",
+                  f"{ident['method']}. A preset's not-identified fields keep the paper preset's value "
+                  "(the sample's draw would be arbitrary).", "",
+                  "| field | η² score | η² log(1+SLE_l) | η² log(1+SLE_o) | identified |", "|---|---|---|---|---|"]
+        for f, r in ident["fields"].items():
+            lines.append(f"| `{f}` | {_fmt(r.get('eta2_score', float('nan')))} | {_fmt(r.get('eta2_sle_l', float('nan')))} | "
+                         f"{_fmt(r.get('eta2_sle_o', float('nan')))} | {'yes' if r['identified'] else 'no'} |")
+        kept = {n: f for n, f in ident.get("reference_values_kept", {}).items() if f}
+        lines += ["", "Paper values kept: " + ("; ".join(f"{n}: {', '.join(f)}" for n, f in kept.items()) if kept
+                                               else "none (every varied field is identified)") + ".", ""]
     lines += ["## Protocol", "",
               f"{protocol.n_probes} probe HVs carry the sample among {protocol.n_hvs - protocol.n_probes} background HVs "
               f"(the `moderate` preset, desired speeds spread over {protocol.background_speed[0]:g}-"

@@ -53,7 +53,7 @@ class TracksConfig:
     """Hyper-parameters of calibration from tracks (module docstring)."""
 
     min_episode: float = 10.0     # [s] shortest car-following episode fitted
-    max_gap: float = 80.0         # [m] a leader farther away does not constrain the follower
+    max_gap: float = 150.0        # [m] a leader farther away hardly constrains the follower (T0 3 s at 30 m/s: d* 96 m)
     window: float = 30.0          # [s] SLE window (the protocol's episode duration)
     radius: float = 15.0          # [m] traffic-graph radius (the protocol's)
     sle_frequency: float = 5.0    # [Hz] frames per second for the SLE (the protocol's)

@@ -1,0 +1,190 @@
+"""Parameter recovery from recorded tracks: drivers with known parameters, recorded in the highD
+format, imported and fitted (README.md in this folder).
+
+    python experiments/tracks_recovery/recovery.py                 # recovery, results/ next to this file
+    python experiments/tracks_recovery/recovery.py --bench 1000    # time and memory for 1,000 vehicles
+
+Runnable from any checkout: the repository root is found from this file's location.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # timings on one core
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent.parent))
+
+import numpy as np  # noqa: E402
+
+FIELDS = ("time_headway", "min_gap", "max_accel", "desired_speed", "comfort_decel")
+PRESETS = ("aggressive", "moderate", "conservative")
+
+
+def _peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kilobytes
+
+
+def _stage(queue, name: str, kwargs: dict) -> None:
+    """One stage in a fresh process, so its peak memory is its own."""
+    start = time.perf_counter()
+    if name == "import":
+        from traffic.tracks import import_tracks
+
+        out = import_tracks(kwargs["path"], "highd", kwargs["out"], progress=False)
+    else:
+        from calibration.tracks import TracksConfig, calibrate_from_tracks
+
+        out = calibrate_from_tracks(kwargs["path"], kwargs["out"], config=TracksConfig(seeds=kwargs["seeds"]),
+                                    progress=kwargs["progress"])
+        out = {k: out[k] for k in ("drivers", "episodes", "class_counts", "fit_seconds", "classify_seconds",
+                                   "median_rmspe", "identified_share")}
+    queue.put({"stage": name, "seconds": time.perf_counter() - start, "peak_rss_mb": _peak_mb(), **out})
+
+
+def run_stage(name: str, **kwargs) -> dict:
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_stage, args=(queue, name, kwargs))
+    proc.start()
+    result = queue.get()
+    proc.join()
+    if proc.exitcode:
+        raise RuntimeError(f"stage {name} failed with exit code {proc.exitcode}")
+    return result
+
+
+def simulate(out: Path, platoons: int, size: int, duration: float, seed: int) -> Path:
+    from calibration.synthetic import simulate_platoons, write_highd
+    from traffic import presets
+
+    paper = presets.paper()
+    rec = simulate_platoons({n: paper[n] for n in PRESETS}, n_platoons=platoons, platoon_size=size,
+                            duration=duration, frame_rate=25.0, noise=0.1, seed=seed)
+    rec["truth"].to_csv(out / "truth.csv", index=False)
+    return write_highd(rec, out / "recording")
+
+
+def evaluate(cal_dir: Path, truth_csv: Path) -> dict:
+    import pandas as pd
+
+    drivers = pd.read_parquet(cal_dir / "drivers.parquet")
+    truth = pd.read_csv(truth_csv).rename(columns={"id": "vehicle_id"})
+    d = drivers.merge(truth, on="vehicle_id", suffixes=("", "_true"))
+    d = d[d["preset"] != "leader"]
+    rows = []
+    for name in PRESETS:
+        part = d[d["preset"] == name]
+        rec = {"preset": name, "drivers": int(len(part)),
+               "classified_true": float((part["behavior"] == name).mean()) if len(part) else float("nan")}
+        for f in FIELDS:
+            ok = part[f"{f}_identified"].astype(bool)
+            rel = (part.loc[ok, f] - part.loc[ok, f"{f}_true"]).abs() / part.loc[ok, f"{f}_true"]
+            rec[f"{f}_median_rel_error"] = float(rel.median()) if len(rel) else float("nan")
+            rec[f"{f}_identified"] = float(ok.mean()) if len(part) else float("nan")
+        rec["median_rmspe"] = float(part["rmspe"].median())
+        rows.append(rec)
+    table = pd.DataFrame(rows)
+    confusion = pd.crosstab(d["preset"], d["behavior"]).reindex(index=list(PRESETS), fill_value=0)
+    return {"table": table, "confusion": confusion, "joined": d,
+            "classified_true": float((d["behavior"] == d["preset"]).mean())}
+
+
+def figures(result: dict, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from calibration.figures import COLORS
+
+    d = result["joined"]
+    fig, axes = plt.subplots(1, len(FIELDS), figsize=(3.2 * len(FIELDS), 3.2))
+    for ax, f in zip(axes, FIELDS):
+        for name in PRESETS:
+            part = d[(d["preset"] == name) & d[f"{f}_identified"].astype(bool)]
+            jitter = np.random.default_rng(0).uniform(-0.03, 0.03, len(part)) * part[f"{f}_true"]
+            ax.scatter(part[f"{f}_true"] + jitter, part[f], s=10, alpha=0.6, color=COLORS[name], label=name)
+        lo = min(d[f"{f}_true"].min(), d[f].min()) * 0.8
+        hi = max(d[f"{f}_true"].max(), d[f].max()) * 1.2
+        ax.plot([lo, hi], [lo, hi], color="0.5", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(f"true {f}", fontsize=8)
+        ax.set_ylabel(f"fitted {f}", fontsize=8)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Fitted vs true IDM parameters (identified drivers; 25 Hz, position noise 0.1 m)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out / "fitted_vs_true.png", dpi=110)
+    plt.close(fig)
+
+    conf = result["confusion"]
+    fig, ax = plt.subplots(figsize=(4.2, 3.4))
+    cols = [c for c in PRESETS if c in conf.columns] + [c for c in conf.columns if c not in PRESETS]
+    m = conf.reindex(columns=cols, fill_value=0).to_numpy()
+    ax.imshow(m, cmap="Blues")
+    for i in range(m.shape[0]):
+        for j in range(m.shape[1]):
+            ax.text(j, i, str(m[i, j]), ha="center", va="center", fontsize=9)
+    ax.set_xticks(range(len(cols)), cols, fontsize=8, rotation=20)
+    ax.set_yticks(range(len(PRESETS)), PRESETS, fontsize=8)
+    ax.set_xlabel("class from the fitted parameters")
+    ax.set_ylabel("true preset")
+    ax.set_title(f"{result['classified_true']:.0%} classified into their true preset", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "confusion.png", dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(HERE / "results"), help="results folder (default: results/ here)")
+    parser.add_argument("--platoons", type=int, default=12, help="platoons of --size drivers behind a scripted leader")
+    parser.add_argument("--size", type=int, default=10, help="followers (fitted drivers) per platoon")
+    parser.add_argument("--duration", type=float, default=60.0, help="seconds each platoon is recorded")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, default=3, help="protocol episodes per driver for the classification")
+    parser.add_argument("--bench", type=int, default=0, metavar="VEHICLES",
+                        help="instead: time and memory to import and fit this many vehicles (20 s each)")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    if args.bench:
+        out = out / f"bench_{args.bench}"
+        size = 9  # a leader and 9 followers: 10 vehicles a platoon
+        platoons = int(np.ceil(args.bench / (size + 1)))
+        duration = 20.0
+    else:
+        platoons, size, duration = args.platoons, args.size, args.duration
+    out.mkdir(parents=True, exist_ok=True)
+    tracks_csv = simulate(out, platoons, size, duration, args.seed)
+    imported = run_stage("import", path=str(tracks_csv), out=str(out / "tracks.parquet"))
+    fitted = run_stage("fit", path=str(out / "tracks.parquet"), out=str(out / "calibration"), seeds=args.seeds,
+                       progress=True)
+    timing = {"vehicles": imported["vehicles"], "rows": imported["rows"], "import": imported, "fit": fitted}
+    (out / "timing.json").write_text(json.dumps(timing, indent=2, default=float) + "\n")
+    print(f"import: {imported['vehicles']} vehicles, {imported['rows']} rows in {imported['seconds']:.1f} s, "
+          f"peak {imported['peak_rss_mb']:.0f} MB")
+    print(f"fit + classify: {fitted['drivers']} drivers, {fitted['episodes']} episodes in {fitted['seconds']:.1f} s "
+          f"(fits {fitted['fit_seconds']:.1f} s, classification {fitted['classify_seconds']:.1f} s), "
+          f"peak {fitted['peak_rss_mb']:.0f} MB")
+    if args.bench:
+        return 0
+    result = evaluate(out / "calibration", out / "truth.csv")
+    result["table"].to_csv(out / "recovery.csv", index=False, float_format="%.4f")
+    result["confusion"].to_csv(out / "confusion.csv")
+    figures(result, out)
+    cols = ["preset", "drivers", "classified_true"] + [f"{f}_median_rel_error" for f in FIELDS[:3]]
+    print(result["table"][cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    print(f"classified into their true preset: {result['classified_true']:.1%}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

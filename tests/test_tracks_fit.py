@@ -1,0 +1,109 @@
+"""Per-driver IDM fit, identifiability statements, episodes and MOBIL from tracks."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from calibration.idm_fit import FIT_FIELDS, FitConfig, fit_episode, rmspe, simulate_gap
+from calibration.tracks import TracksConfig, add_leaders, fit_mobil, following_episodes, vehicle_table
+from traffic import DriverParams
+from traffic.drivers import equilibrium_gap, idm_acceleration
+
+DT = 0.1
+
+
+def leader(duration=40.0, seed=0):
+    t = np.arange(0.0, duration, DT)
+    v = 18 + 7 * np.sin(t / 4.0)
+    brake = (t > 15) & (t < 25)  # a slow-down to 2 m/s and back
+    v[brake] = np.interp(t[brake], [15, 19, 21, 25], [18 + 7 * np.sin(15 / 4.0), 2.0, 2.0, 15.0])
+    return t, 50.0 + np.cumsum(v) * DT, v
+
+
+def test_simulate_gap_is_the_idm_of_traffic_drivers():
+    p = DriverParams()
+    _, x_l, v_l = leader(5.0)
+    gap = simulate_gap(p, x_l, v_l, x0=0.0, v0=18.0, dt=DT, length=5.0)
+    a0 = float(idm_acceleration(p, 18.0, x_l[0] - 5.0, 18.0 - v_l[0]))
+    v1 = 18.0 + a0 * DT
+    assert gap[1] == pytest.approx(x_l[1] - 0.5 * (18.0 + v1) * DT - 5.0)
+    assert rmspe(gap, gap) == 0.0
+
+
+@pytest.mark.parametrize("truth", [
+    DriverParams(time_headway=0.6, min_gap=1.0, max_accel=4.0, comfort_decel=6.0, desired_speed=28.0),
+    DriverParams(time_headway=2.0, min_gap=4.0, max_accel=1.2, comfort_decel=2.0, desired_speed=28.0),
+])
+def test_fit_recovers_parameters_of_a_known_driver_under_noise(truth):
+    rng = np.random.default_rng(1)
+    _, x_l, v_l = leader()
+    gap = simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
+    x_f = x_l - gap - 5.0
+    fit = fit_episode(x_l + rng.normal(0, 0.1, len(x_l)), v_l, x_f + rng.normal(0, 0.1, len(x_l)), DT, 5.0,
+                      follower_v=np.gradient(x_f, DT), config=FitConfig(maxiter=60))
+    for name in ("time_headway", "min_gap", "max_accel"):
+        assert fit[f"{name}_identified"], fit["not_identified"]
+        assert fit[name] == pytest.approx(getattr(truth, name), rel=0.15), name
+    assert fit["rmspe"] < 0.05
+
+
+def test_steady_following_identifies_neither_desired_speed_nor_braking_nor_both_gap_terms():
+    truth = DriverParams(time_headway=1.5, min_gap=2.0, max_accel=2.0, comfort_decel=3.0, desired_speed=35.0)
+    t = np.arange(0.0, 30.0, DT)
+    v_l = np.full(len(t), 12.0)  # a steady leader far below the desired speed, the follower in equilibrium
+    x_l = 80.0 + v_l * t
+    gap = simulate_gap(truth, x_l, v_l, x0=80.0 - 5.0 - float(equilibrium_gap(truth, 12.0)), v0=12.0, dt=DT,
+                       length=5.0)
+    noise = np.random.default_rng(0).normal(0, 0.1, len(t))
+    fit = fit_episode(x_l, v_l, x_l - gap - 5.0 + noise, DT, 5.0, v0=12.0, config=FitConfig(maxiter=30))
+    assert not fit["desired_speed_identified"]
+    assert not fit["comfort_decel_identified"]
+    # One gap, one speed: only d0 + v T0 is seen, not both terms.
+    assert not (fit["time_headway_identified"] and fit["min_gap_identified"])
+    assert "comfort_decel: flat error" in fit["not_identified"]
+    assert set(f"{n}_sensitivity" for n in FIT_FIELDS) <= set(fit)
+
+
+def test_fit_config_validates_bounds():
+    with pytest.raises(ValueError, match="bounds must give exactly"):
+        FitConfig(bounds={"time_headway": (0.1, 3.0)})
+    with pytest.raises(ValueError, match=r"bounds\['min_gap'\]"):
+        FitConfig(bounds={**FitConfig().bounds, "min_gap": (5.0, 1.0)})
+
+
+def test_leaders_and_episodes_follow_lanes_directions_and_gaps():
+    frames = np.arange(150)  # 15 s at 10 Hz
+    rows = []
+    for vehicle, x0, lane in ((0, 0.0, 1), (1, 30.0, 1), (2, 10.0, 2), (3, 200.0, 1)):
+        lane_series = np.full(len(frames), lane)
+        if vehicle == 2:
+            lane_series[100:] = 1  # cuts in between 0 and 1 at 10 s
+        rows.append(pd.DataFrame({"frame": frames, "vehicle": vehicle, "x": x0 + 20.0 * frames * DT,
+                                  "y": 0.0, "vx": 20.0, "vy": 0.0, "lane": lane_series}))
+    df = pd.concat(rows, ignore_index=True)
+    header = {"n_vehicles": 4, "meta": {"length": [4.0, 4.0, 4.0, 4.0], "direction": ["+x"] * 4}}
+    d = add_leaders(df, vehicle_table(header))
+    first = d[(d["frame"] == 0) & (d["vehicle"] == 0)].iloc[0]
+    assert first["leader"] == 1 and first["gap"] == pytest.approx(26.0)
+    eps = following_episodes(d, DT, TracksConfig(min_episode=4.0, max_gap=80.0))
+    got = {(int(r.vehicle), int(r.leader)): (int(r.first_frame), int(r.last_frame)) for r in eps.itertuples()}
+    # 0 behind 1 until 2 cuts in; then 0 behind 2 (5 s); 2 behind 1 from the cut-in; 1's leader 3 is too far.
+    assert got == {(0, 1): (0, 99), (0, 2): (100, 149), (2, 1): (100, 149)}
+    assert eps["duration"].tolist() == pytest.approx([9.9, 4.9, 4.9])
+
+
+def test_mobil_is_not_identifiable_without_lane_changes_and_recovered_with_them():
+    empty = pd.DataFrame({"vehicle": [1] * 5, "frame": range(5), "accepted": [False] * 5, "gain_ego": 0.5,
+                          "gain_others": -0.1, "a_new_follower": 0.0})
+    out = fit_mobil(empty)
+    assert not out["identified"] and out["reason"].startswith("not identifiable from this recording: 0 lane changes")
+    rng = np.random.default_rng(0)
+    ge, go = rng.uniform(-1, 2, 400), rng.uniform(-2, 1, 400)
+    accepted = ge + 0.5 * go > 0.3  # a driver with politeness 0.5 and threshold 0.3 m/s^2
+    inst = pd.DataFrame({"vehicle": 1, "frame": range(400), "accepted": accepted, "gain_ego": ge, "gain_others": go,
+                         "a_new_follower": 0.0})
+    fit = fit_mobil(inst)
+    assert fit["identified"] and fit["accuracy"] > 0.97
+    assert fit["politeness"] == pytest.approx(0.5, abs=0.1)
+    assert fit["lane_change_threshold"] == pytest.approx(0.3, abs=0.1)
