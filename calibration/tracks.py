@@ -469,7 +469,8 @@ def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str
     t_class = time.perf_counter()
     rel, stored, scores, sim_l, sim_o, clf = classify_drivers(params, presets_path, cfg, progress)
     t_class = time.perf_counter() - t_class
-    drivers["behavior"] = rel
+    # Where the paper presets were not ordered on a batch's episodes, the stored rule decides.
+    drivers["behavior"] = [r if r in CLASSES else s for r, s in zip(rel, stored)]
     drivers["behavior_stored_rule"] = stored
     drivers["score"] = scores
     drivers["protocol_sle_l"] = sim_l

@@ -443,13 +443,14 @@ def read_tracks(path: str | os.PathLike, columns: tuple[str, ...] | None = None)
 
     path = Path(path)
     try:
-        table = pq.read_table(path, columns=list(columns) if columns else None)
+        schema = pq.read_schema(path)
     except FileNotFoundError:
         raise ValueError(f"tracks file {str(path)!r} does not exist") from None
     except Exception as exc:  # pyarrow raises several kinds for a file that is not Parquet
         raise ValueError(f"{str(path)!r} is not a Parquet tracks file ({str(exc).splitlines()[0]})") from None
-    raw = (table.schema.metadata or {}).get(b"socialdrive.trajectory")
+    raw = (schema.metadata or {}).get(b"socialdrive.trajectory")
     if raw is None:
         raise ValueError(f"{str(path)!r} is not a socialdrive trajectory file (import it with "
                          "`socialdrive import-tracks`)")
+    table = pq.read_table(path, columns=list(columns) if columns else None)
     return table.to_pandas(), json.loads(raw)

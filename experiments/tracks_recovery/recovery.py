@@ -46,7 +46,10 @@ def _stage(queue, name: str, kwargs: dict) -> None:
                                     progress=kwargs["progress"])
         out = {k: out[k] for k in ("drivers", "episodes", "class_counts", "fit_seconds", "classify_seconds",
                                    "median_rmspe", "identified_share")}
-    queue.put({"stage": name, "seconds": time.perf_counter() - start, "peak_rss_mb": _peak_mb(), **out})
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    # CPU seconds as well as wall seconds: on a shared machine the wall clock measures the neighbours too.
+    queue.put({"stage": name, "seconds": time.perf_counter() - start, "cpu_seconds": usage.ru_utime + usage.ru_stime,
+               "peak_rss_mb": _peak_mb(), **out})
 
 
 def run_stage(name: str, **kwargs) -> dict:
@@ -169,11 +172,11 @@ def main(argv=None) -> int:
                        progress=True)
     timing = {"vehicles": imported["vehicles"], "rows": imported["rows"], "import": imported, "fit": fitted}
     (out / "timing.json").write_text(json.dumps(timing, indent=2, default=float) + "\n")
-    print(f"import: {imported['vehicles']} vehicles, {imported['rows']} rows in {imported['seconds']:.1f} s, "
-          f"peak {imported['peak_rss_mb']:.0f} MB")
+    print(f"import: {imported['vehicles']} vehicles, {imported['rows']} rows in {imported['seconds']:.1f} s "
+          f"({imported['cpu_seconds']:.1f} CPU s), peak {imported['peak_rss_mb']:.0f} MB")
     print(f"fit + classify: {fitted['drivers']} drivers, {fitted['episodes']} episodes in {fitted['seconds']:.1f} s "
-          f"(fits {fitted['fit_seconds']:.1f} s, classification {fitted['classify_seconds']:.1f} s), "
-          f"peak {fitted['peak_rss_mb']:.0f} MB")
+          f"({fitted['cpu_seconds']:.1f} CPU s; fits {fitted['fit_seconds']:.1f} s, classification "
+          f"{fitted['classify_seconds']:.1f} s), peak {fitted['peak_rss_mb']:.0f} MB")
     if args.bench:
         return 0
     result = evaluate(out / "calibration", out / "truth.csv")

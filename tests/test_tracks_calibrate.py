@@ -1,0 +1,117 @@
+"""calibrate --from-tracks end to end on a small simulated highD recording, and the sweep's
+identifiability (which fields the style estimates respond to)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from calibration.identifiability import correlation_ratio, keep_identified, sensitivity
+from calibration.idm_fit import FitConfig
+from calibration.synthetic import simulate_platoons, write_highd
+from calibration.tracks import TracksConfig, calibrate_from_tracks
+from reports import cli
+from traffic import presets
+from traffic.tracks import import_tracks
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    root = tmp_path_factory.mktemp("tracks")
+    paper = presets.paper()
+    rec = simulate_platoons({n: paper[n] for n in ("aggressive", "conservative")}, n_platoons=2, platoon_size=3,
+                            duration=25.0, seed=3)
+    path = write_highd(rec, root / "recording")
+    import_tracks(path, "highd", root / "tracks.parquet", progress=False)
+    return root, rec["truth"]
+
+
+@pytest.fixture(scope="module")
+def calibrated(recording):
+    root, truth = recording
+    config = TracksConfig(seeds=1, fit=FitConfig(maxiter=15, popsize=6))
+    result = calibrate_from_tracks(root / "tracks.parquet", root / "cal", config=config, progress=False)
+    return root / "cal", result, truth
+
+
+def test_outputs_and_presets_load_like_any_presets_file(calibrated):
+    out, result, truth = calibrated
+    for name in ("presets.json", "drivers.parquet", "episodes.parquet", "sle_windows.parquet", "lane_changes.parquet",
+                 "summary.md", "figures/sle_scatter.png", "figures/parameter_distributions.png"):
+        assert (out / name).exists(), name
+    loaded = presets.load(out / "presets.json")
+    assert set(loaded) == {"aggressive", "moderate", "conservative"}
+    doc = json.loads((out / "presets.json").read_text())
+    assert doc["schema"] == "socialdrive/presets" and doc["classifier"]["kind"] == "socialdrive/sle-score"
+    prov = doc["provenance"]
+    assert prov["source"] == "tracks" and prov["drivers"] == result["drivers"]
+    assert sum(prov["class_counts"].values()) == result["drivers"]
+    # MOBIL: no lane change in this recording, said so, and the reference values kept.
+    for name in loaded:
+        assert "not identifiable from this recording: 0 lane changes" in prov["fields"][name]["politeness"]
+        assert loaded[name].politeness == presets.paper()[name].politeness
+    text = (out / "summary.md").read_text()
+    assert "## Classes" in text and "not identifiable from this recording" in text
+
+
+def test_every_follower_is_a_driver_with_its_fit_and_style(calibrated):
+    out, result, truth = calibrated
+    drivers = pd.read_parquet(out / "drivers.parquet")
+    followers = set(truth.loc[truth["preset"] != "leader", "id"])
+    assert set(drivers["vehicle_id"]) == followers  # scripted leaders follow nobody
+    assert drivers["rmspe"].max() < 0.1
+    assert drivers[["sle_l", "sle_o"]].notna().all().all()
+    assert set(drivers["behavior"]) <= {"aggressive", "moderate", "conservative", "unordered anchors"}
+    merged = drivers.merge(truth.rename(columns={"id": "vehicle_id"}), on="vehicle_id", suffixes=("", "_true"))
+    ok = merged["time_headway_identified"]
+    assert ok.any()
+    rel = (merged.loc[ok, "time_headway"] - merged.loc[ok, "time_headway_true"]).abs() / merged.loc[ok, "time_headway_true"]
+    assert rel.median() < 0.25
+
+
+def test_presets_run_in_simulate(calibrated, capsys):
+    out, _, _ = calibrated
+    code = cli.main(["simulate", "--scenario", "merge", "--behavior", "aggressive", "--presets",
+                     str(out / "presets.json"), "--episodes", "1", "--json"])
+    assert code == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 1
+
+
+def test_calibrate_command_from_tracks_and_its_errors(recording, tmp_path, capsys):
+    root, _ = recording
+    code = cli.main(["calibrate", "--from-tracks", str(tmp_path / "missing.parquet"), "--out", str(tmp_path / "o")])
+    assert code == 2 and "does not exist" in capsys.readouterr().err
+    code = cli.main(["calibrate", "--out", str(tmp_path / "o")])
+    assert code == 2 and "--scenario is required" in capsys.readouterr().err
+    not_tracks = tmp_path / "x.parquet"
+    pd.DataFrame({"a": [1]}).to_parquet(not_tracks)
+    code = cli.main(["calibrate", "--from-tracks", str(not_tracks), "--out", str(tmp_path / "o")])
+    assert code == 2 and "not a socialdrive trajectory file" in capsys.readouterr().err
+
+
+def test_sweep_identifiability_keeps_reference_values_for_fields_the_sle_ignores():
+    rng = np.random.default_rng(0)
+    n = 500
+    s = pd.DataFrame({"time_headway": rng.uniform(0.3, 3.0, n), "max_accel": rng.uniform(0.5, 8.0, n),
+                      "comfort_decel": rng.uniform(1.0, 15.0, n)})
+    s["sle_o"] = np.exp(-s["time_headway"]) * (1 + 0.05 * s["max_accel"]) + rng.normal(0, 0.01, n).clip(0)
+    s["sle_l"] = 0.002 + rng.uniform(0, 1e-4, n)
+    s["score"] = np.log1p(s["sle_o"])
+    table = sensitivity(s, ["time_headway", "max_accel", "comfort_decel"])
+    got = dict(zip(table["field"], table["identified"]))
+    assert got == {"time_headway": True, "max_accel": True, "comfort_decel": False}
+    assert table.loc[table["field"] == "comfort_decel", "eta2_score"].iloc[0] < 0.05
+    paper = presets.paper()
+    drawn = {"moderate": paper["moderate"].replace(comfort_decel=11.9, time_headway=1.2)}
+    kept, replaced = keep_identified(drawn, paper, got)
+    assert kept["moderate"].comfort_decel == paper["moderate"].comfort_decel
+    assert kept["moderate"].time_headway == 1.2 and replaced == {"moderate": ["comfort_decel"]}
+
+
+def test_correlation_ratio_is_one_for_a_function_of_the_bins_and_near_zero_for_noise():
+    x = np.repeat(np.arange(10.0), 50)
+    assert correlation_ratio(x, x ** 2) == pytest.approx(1.0)
+    noise = np.random.default_rng(0).normal(size=500)
+    assert correlation_ratio(np.random.default_rng(1).uniform(size=500), noise) < 0.05
