@@ -212,15 +212,20 @@ def track_style_estimates(df, vehicles, dt: float, config: TracksConfig):
 
 
 # -- 5. MOBIL from lane changes -------------------------------------------------------------------
-def _neighbours(frame_rows, lane, x):
-    """(ahead, behind) rows of ``frame_rows`` (one frame, one direction) in ``lane`` around ``x``."""
-    in_lane = frame_rows[frame_rows["lane"].to_numpy() == lane]
-    xs = in_lane["x"].to_numpy()
-    ahead = in_lane[xs > x]
-    behind = in_lane[xs < x]
-    a = ahead.iloc[int(np.argmin(ahead["x"].to_numpy()))] if len(ahead) else None
-    b = behind.iloc[int(np.argmax(behind["x"].to_numpy()))] if len(behind) else None
-    return a, b
+def _neighbours(rows: Mapping[str, np.ndarray], lane: int, x: float):
+    """(ahead, behind) of position ``x`` in ``lane`` among ``rows`` (one frame and direction, arrays
+    ``vehicle, x, vx, lane``), each a dict ``vehicle, x, vx`` or None."""
+    in_lane = rows["lane"] == lane
+    xs = rows["x"]
+
+    def pick(mask, nearest):
+        idx = np.flatnonzero(mask)
+        if not len(idx):
+            return None
+        k = idx[nearest(xs[idx])]
+        return {"vehicle": int(rows["vehicle"][k]), "x": float(xs[k]), "vx": float(rows["vx"][k])}
+
+    return pick(in_lane & (xs > x), np.argmin), pick(in_lane & (xs < x), np.argmax)
 
 
 def _accel(params: DriverParams, follower, leader, lengths) -> float:
@@ -266,17 +271,23 @@ def lane_change_instances(d, vehicles, dt: float, params: Mapping[int, DriverPar
         for target in (row.lane - 1, row.lane + 1):
             if target in lanes_of[row.direction]:
                 cases.append((int(row.vehicle), int(row.frame), int(row.lane), int(target), False))
-    frames = {fr: g for fr, g in d.groupby("frame")}
+    sub = d[d["frame"].isin({c[1] for c in cases})]
+    cols = {c: sub[c].to_numpy() for c in ("frame", "vehicle", "x", "vx", "lane", "direction")}
+    edges = np.flatnonzero(np.diff(cols["frame"])) + 1  # d is sorted by frame (add_leaders)
+    starts, stops = np.r_[0, edges], np.r_[edges, len(sub)]
+    span = {int(cols["frame"][a]): (a, b) for a, b in zip(starts, stops)} if len(sub) else {}
     out = []
     for vehicle, frame, origin, target, accepted in cases:
-        rows = frames.get(frame)
-        if rows is None:
+        if frame not in span:
             continue
-        me = rows[rows["vehicle"].to_numpy() == vehicle]
-        if not len(me):
+        a, b = span[frame]
+        k = np.flatnonzero(cols["vehicle"][a:b] == vehicle)
+        if not len(k):
             continue
-        me = me.iloc[0]
-        rows = rows[rows["direction"].to_numpy() == me["direction"]]
+        k = a + int(k[0])
+        me = {"vehicle": vehicle, "x": float(cols["x"][k]), "vx": float(cols["vx"][k])}
+        same = cols["direction"][a:b] == cols["direction"][k]
+        rows = {c: cols[c][a:b][same] for c in ("vehicle", "x", "vx", "lane")}
         p_ego = params.get(vehicle, reference)
         leader, old_follower = _neighbours(rows, origin, me["x"])
         new_leader, new_follower = _neighbours(rows, target, me["x"])

@@ -107,3 +107,27 @@ def test_mobil_is_not_identifiable_without_lane_changes_and_recovered_with_them(
     assert fit["identified"] and fit["accuracy"] > 0.97
     assert fit["politeness"] == pytest.approx(0.5, abs=0.1)
     assert fit["lane_change_threshold"] == pytest.approx(0.3, abs=0.1)
+
+
+def test_lane_change_instances_see_the_gain_of_leaving_a_slow_leader():
+    from calibration.tracks import lane_change_instances
+
+    frames = np.arange(100)
+    rows = []
+    # vehicle 0 (25 m/s) closes on slow vehicle 1 (15 m/s) in lane 1 and moves to the free lane 2 at 2 s.
+    for vehicle, x0, v, lane in ((0, 0.0, 25.0, 1), (1, 45.0, 15.0, 1), (2, -100.0, 22.0, 2), (3, 150.0, 25.0, 2)):
+        lanes = np.full(len(frames), lane)
+        if vehicle == 0:
+            lanes[20:] = 2
+        rows.append(pd.DataFrame({"frame": frames, "vehicle": vehicle, "x": x0 + v * frames * DT, "y": 0.0,
+                                  "vx": v, "vy": 0.0, "lane": lanes}))
+    df = pd.concat(rows, ignore_index=True)
+    header = {"n_vehicles": 4, "meta": {"length": [4.0] * 4, "direction": ["+x"] * 4}}
+    vehicles = vehicle_table(header)
+    inst = lane_change_instances(add_leaders(df, vehicles), vehicles, DT, {}, TracksConfig())
+    accepted = inst[inst["accepted"]]
+    assert accepted[["vehicle", "frame"]].values.tolist() == [[0, 10]]  # decided 1 s before the lane id changes
+    assert accepted["gain_ego"].iloc[0] > 1.0  # leaving a leader 20 m ahead closing at 10 m/s
+    stays = inst[~inst["accepted"].astype(bool)]
+    assert not ((stays["vehicle"] == 0) & (stays["frame"] <= 70)).any()  # none within 5 s of its change
+    assert len(stays) > 0 and set(stays["vehicle"]) <= {0, 2}
