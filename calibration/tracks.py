@@ -503,7 +503,8 @@ def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str
         "class_shares": {n: (counts[n] / n_drivers if n_drivers else float("nan")) for n in CLASSES},
         "fields": sources, "reference": "paper Table 3 presets (traffic.presets.paper)",
         "mobil": {n: {k: v for k, v in m.items()} for n, m in mobil_class.items()},
-        "fit": {"method": "differential evolution on log-parameters, RMSPE of the gap (Treiber-Kesting)",
+        "fit": {"method": "differential evolution on log-parameters, then a bounded least-squares polish, "
+                          "minimising the RMSPE of the gap (Treiber-Kesting)",
                 "fit_dt": cfg.fit.fit_dt, "bounds": {k: list(v) for k, v in cfg.fit.bounds.items()},
                 "min_episode": cfg.min_episode, "max_gap": cfg.max_gap,
                 "identified_if": f"a +-{cfg.fit.profile_step:.0%} profile change raises the RMSPE by >= "

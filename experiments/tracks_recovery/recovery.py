@@ -39,6 +39,7 @@ def _stage(queue, name: str, kwargs: dict) -> None:
         from traffic.tracks import import_tracks
 
         out = import_tracks(kwargs["path"], "highd", kwargs["out"], progress=False)
+        out.pop("out")  # results name no machine paths
     else:
         from calibration.tracks import TracksConfig, calibrate_from_tracks
 
@@ -92,6 +93,8 @@ def evaluate(cal_dir: Path, truth_csv: Path) -> dict:
             rel = (part.loc[ok, f] - part.loc[ok, f"{f}_true"]).abs() / part.loc[ok, f"{f}_true"]
             rec[f"{f}_median_rel_error"] = float(rel.median()) if len(rel) else float("nan")
             rec[f"{f}_identified"] = float(ok.mean()) if len(part) else float("nan")
+            every = (part[f] - part[f"{f}_true"]).abs() / part[f"{f}_true"]
+            rec[f"{f}_median_rel_error_all"] = float(every.median()) if len(part) else float("nan")
         rec["median_rmspe"] = float(part["rmspe"].median())
         rows.append(rec)
     table = pd.DataFrame(rows)
@@ -111,15 +114,14 @@ def figures(result: dict, out: Path) -> None:
     d = result["joined"]
     fig, axes = plt.subplots(1, len(FIELDS), figsize=(3.2 * len(FIELDS), 3.2))
     for ax, f in zip(axes, FIELDS):
+        hi_true = float(d[f"{f}_true"].max())
         for name in PRESETS:
             part = d[(d["preset"] == name) & d[f"{f}_identified"].astype(bool)]
-            jitter = np.random.default_rng(0).uniform(-0.03, 0.03, len(part)) * part[f"{f}_true"]
+            jitter = np.random.default_rng(0).uniform(-0.04, 0.04, len(part)) * hi_true
             ax.scatter(part[f"{f}_true"] + jitter, part[f], s=10, alpha=0.6, color=COLORS[name], label=name)
-        lo = min(d[f"{f}_true"].min(), d[f].min()) * 0.8
-        hi = max(d[f"{f}_true"].max(), d[f].max()) * 1.2
+        lo = 0.0
+        hi = max(d[f"{f}_true"].max(), d[f].max()) * 1.1
         ax.plot([lo, hi], [lo, hi], color="0.5", lw=0.8)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
         ax.set_xlabel(f"true {f}", fontsize=8)
         ax.set_ylabel(f"fitted {f}", fontsize=8)
     axes[0].legend(fontsize=7)
