@@ -27,8 +27,8 @@ rule allows.
 Why relative: which episodes are used shifts every SLE together (some starts leave more slower
 traffic to pass), so a fixed threshold carries the sweep's episode set with it; the order
 relative to the paper presets under the same traffic does not. Fields the style estimates do not
-respond to (``calibration.identifiability``: no significant correlation ratio of the score or the
-SLE on the field) would keep the chosen sample's arbitrary draw; they take the paper preset's value
+respond to (``calibration.identifiability``: across its range the field moves the score by less
+than a fifth of the moderate band, or not beyond noise) would keep the chosen sample's arbitrary draw; they take the paper preset's value
 instead, before the confirmation, and ``summary.md`` and the provenance list them.
 A class without any sample takes the samples nearest its anchor's score as candidates.
 """
@@ -197,7 +197,7 @@ def finish(config, out_dir: str | Path, figures: bool = True, score_many=None) -
     # Fields the style estimates do not respond to keep the paper preset's value, not the sample's draw.
     from .identifiability import keep_identified, sensitivity
 
-    sens = sensitivity(samples[samples["role"] == "sweep"], config.space.names)
+    sens = sensitivity(samples[samples["role"] == "sweep"], config.space.names, band=clf.thresholds[1] - clf.thresholds[0])
     presets, kept = keep_identified(presets, _presets.paper(), dict(zip(sens["field"], sens["identified"])))
 
     # Confirmation on a third set of episodes, beside the paper presets.
@@ -226,9 +226,10 @@ def finish(config, out_dir: str | Path, figures: bool = True, score_many=None) -
                   "validation": {n: {k: (float(v) if not isinstance(v, str) else v) for k, v in d.items()}
                                  for n, d in validation.items()},
                   "validation_anchors": validation_anchors,
-                  "identifiability": {"method": "correlation ratio eta^2 of the score and log(1 + SLE) on each "
-                                                "varied field (10 quantile bins) above its 99 % permutation "
-                                                "quantile and >= 0.02",
+                  "identifiability": {"method": "effect of each varied field on the score (range of its 10 "
+                                                "quantile-bin means, fields in order of eta^2, each one's effect "
+                                                "removed before the next) above its 99 % permutation quantile "
+                                                "and >= 0.2 x the moderate band (t_high - t_low)",
                                       "fields": {r["field"]: {k: (bool(v) if k == "identified" else float(v))
                                                               for k, v in r.items() if k != "field"}
                                                  for r in sens.to_dict("records")},

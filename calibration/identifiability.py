@@ -2,24 +2,31 @@
 
 A calibrated preset is one sample of its class; a field the SLE does not respond to takes whatever
 value that sample happened to draw (a moderate ``comfort_decel`` of 11.9 m/s^2 says nothing about
-moderate drivers). Per varied field and per output y (the aggressiveness score, log(1 + SLE_l),
-log(1 + SLE_o)) over the sweep's samples:
+moderate drivers). Over the sweep's samples, for the aggressiveness score s (what the classes are
+cut from):
 
-    eta^2 = Var(E[y | bin(x)]) / Var(y)
+- ``eta2``: the correlation ratio ``Var(E[s | bin(x)]) / Var(s)``, x cut into ``bins`` quantile
+  bins: the share of the score's variance the field explains alone (reported, with the same for
+  log(1 + SLE_l) and log(1 + SLE_o));
+- ``effect``: how far the field moves the score over its sampled range, the range of the bin
+  means of s. One field can mask the others (time_headway explains most of the score on the
+  default sweep), so fields are taken in order of ``eta2`` and each field's binned effect is
+  removed from s before the next one is measured (one pass of additive backfitting);
+- ``null``: the ``1 - alpha`` quantile of the same effect over ``permutations`` random
+  permutations of the residual (bin means of noise have a range too).
 
-the correlation ratio with x cut into ``bins`` quantile bins: the share of y's variance explained
-by the field alone (the first-order sensitivity index, any monotone or not). Under no effect eta^2
-is about (bins - 1) / (n - 1), not 0, so it is compared with the ``1 - alpha`` quantile of eta^2
-over ``permutations`` random permutations of y. A field is *identified* when, for some output,
-eta^2 exceeds that quantile and is at least ``min_share``. :func:`keep_identified` gives each
-preset the reference preset's value (the paper preset of the same name) for every field that is not.
+A field is *identified* when its effect exceeds the null and is at least ``min_effect`` times the
+width of the moderate band (``t_high - t_low`` of the classifier): a field that moves the score by
+less than that across its whole range cannot place a driver within a class, and the sample's value
+would be an accident. :func:`keep_identified` then gives each preset the reference preset's value
+(the paper preset of the same name) for every field that is not identified.
 
 >>> import numpy as np, pandas as pd
 >>> rng = np.random.default_rng(0)
 >>> s = pd.DataFrame({"time_headway": rng.uniform(0.3, 3, 400), "min_gap": rng.uniform(0.5, 8, 400)})
 >>> s["score"] = -s["time_headway"] + rng.normal(0, 0.3, 400)
 >>> s["sle_l"], s["sle_o"] = 0.001, np.exp(-s["time_headway"])
->>> sensitivity(s, ["time_headway", "min_gap"])["identified"].tolist()
+>>> sensitivity(s, ["time_headway", "min_gap"], band=1.0)["identified"].tolist()
 [True, False]
 """
 from __future__ import annotations
@@ -30,7 +37,7 @@ import numpy as np
 
 from traffic.params import DriverParams
 
-OUTPUTS = ("score", "sle_l", "sle_o")
+OUTPUTS = ("score", "sle_l", "sle_o")  # eta^2 reported for each; the effect is measured on the score
 
 
 def correlation_ratio(x: np.ndarray, y: np.ndarray, bins: int = 10) -> float:
@@ -46,33 +53,47 @@ def correlation_ratio(x: np.ndarray, y: np.ndarray, bins: int = 10) -> float:
     return float(np.sum(counts * (means - y.mean()) ** 2) / (len(y) * total))
 
 
-def sensitivity(samples, names: Sequence[str], outputs: Sequence[str] = OUTPUTS, bins: int = 10,
-                permutations: int = 200, alpha: float = 0.01, min_share: float = 0.02, seed: int = 0):
-    """One row per field: ``eta2_<output>``, ``null_<output>`` (the permutation quantile) and
-    ``identified``. SLE outputs are taken as log(1 + SLE), as the classifier uses them."""
+def _bins(x: np.ndarray, bins: int) -> np.ndarray:
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
+    return np.clip(np.searchsorted(edges, x, side="right") - 1, 0, max(len(edges) - 2, 0))
+
+
+def _bin_means(group: np.ndarray, y: np.ndarray) -> np.ndarray:
+    counts = np.bincount(group)
+    return np.bincount(group, weights=y) / np.maximum(counts, 1)
+
+
+def sensitivity(samples, names: Sequence[str], band: float, bins: int = 10, permutations: int = 200,
+                alpha: float = 0.01, min_effect: float = 0.2, seed: int = 0):
+    """One row per field, in the order measured: ``field, eta2_score, eta2_sle_l, eta2_sle_o,
+    effect, null, effect_per_band, identified`` (module docstring). ``band``: the moderate band's
+    width ``t_high - t_low`` in score units."""
     import pandas as pd
 
+    if not band > 0:
+        raise ValueError(f"band={band!r} must be > 0 (the classifier's t_high - t_low)")
     rng = np.random.default_rng(seed)
-    rows = []
-    ys = {}
-    for out in outputs:
-        y = samples[out].to_numpy(dtype=float)
-        ys[out] = np.log1p(y) if out.startswith("sle") else y
+    ys = {out: samples[out].to_numpy(dtype=float) for out in OUTPUTS}
+    ys["sle_l"], ys["sle_o"] = np.log1p(ys["sle_l"]), np.log1p(ys["sle_o"])
     ok = np.all([np.isfinite(y) for y in ys.values()], axis=0)
+    xs = {n: samples[n].to_numpy(dtype=float)[ok] for n in names}
+    varied = [n for n in names if np.unique(xs[n]).size > 1]
+    eta = {n: {out: correlation_ratio(xs[n], y[ok], bins) for out, y in ys.items()} for n in varied}
+    residual = ys["score"][ok].copy()
+    rows = []
+    for name in sorted(varied, key=lambda n: -eta[n]["score"]):
+        group = _bins(xs[name], bins)
+        means = _bin_means(group, residual)
+        effect = float(means.max() - means.min())
+        null = float(np.quantile([np.ptp(_bin_means(group, rng.permutation(residual))) for _ in range(permutations)],
+                                 1 - alpha))
+        identified = effect > null and effect >= min_effect * band
+        rows.append({"field": name, **{f"eta2_{out}": eta[name][out] for out in OUTPUTS}, "effect": effect,
+                     "null": null, "effect_per_band": effect / band, "identified": bool(identified)})
+        residual = residual - means[group]  # the next field is measured without this one's effect
     for name in names:
-        x = samples[name].to_numpy(dtype=float)[ok]
-        rec = {"field": name}
-        identified = False
-        if np.unique(x).size > 1:
-            for out, y in ys.items():
-                y = y[ok]
-                eta = correlation_ratio(x, y, bins)
-                null = np.quantile([correlation_ratio(x, rng.permutation(y), bins) for _ in range(permutations)],
-                                   1 - alpha)
-                rec[f"eta2_{out}"], rec[f"null_{out}"] = eta, float(null)
-                identified |= bool(np.isfinite(eta) and eta > null and eta >= min_share)
-        rec["identified"] = identified
-        rows.append(rec)
+        if name not in varied:
+            rows.append({"field": name, "identified": False})
     return pd.DataFrame(rows)
 
 

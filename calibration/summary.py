@@ -98,10 +98,13 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
         lines += ["## Identifiability: which fields the style estimates respond to", "",
                   f"{ident['method']}. A preset's not-identified fields keep the paper preset's value "
                   "(the sample's draw would be arbitrary).", "",
-                  "| field | η² score | η² log(1+SLE_l) | η² log(1+SLE_o) | identified |", "|---|---|---|---|---|"]
+                  "| field | η² score | η² log(1+SLE_l) | η² log(1+SLE_o) | effect on the score | noise (99 %) "
+                  "| effect / moderate band | identified |", "|---|---|---|---|---|---|---|---|"]
+        nan = float("nan")
         for f, r in ident["fields"].items():
-            lines.append(f"| `{f}` | {_fmt(r.get('eta2_score', float('nan')))} | {_fmt(r.get('eta2_sle_l', float('nan')))} | "
-                         f"{_fmt(r.get('eta2_sle_o', float('nan')))} | {'yes' if r['identified'] else 'no'} |")
+            lines.append(f"| `{f}` | {_fmt(r.get('eta2_score', nan))} | {_fmt(r.get('eta2_sle_l', nan))} | "
+                         f"{_fmt(r.get('eta2_sle_o', nan))} | {_fmt(r.get('effect', nan))} | {_fmt(r.get('null', nan))} | "
+                         f"{_fmt(r.get('effect_per_band', nan))} | {'yes' if r['identified'] else 'no'} |")
         kept = {n: f for n, f in ident.get("reference_values_kept", {}).items() if f}
         lines += ["", "Paper values kept: " + ("; ".join(f"{n}: {', '.join(f)}" for n, f in kept.items()) if kept
                                                else "none (every varied field is identified)") + ".", ""]

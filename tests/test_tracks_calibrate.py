@@ -96,13 +96,19 @@ def test_sweep_identifiability_keeps_reference_values_for_fields_the_sle_ignores
     n = 500
     s = pd.DataFrame({"time_headway": rng.uniform(0.3, 3.0, n), "max_accel": rng.uniform(0.5, 8.0, n),
                       "comfort_decel": rng.uniform(1.0, 15.0, n)})
-    s["sle_o"] = np.exp(-s["time_headway"]) * (1 + 0.05 * s["max_accel"]) + rng.normal(0, 0.01, n).clip(0)
+    # time_headway dominates, max_accel matters once its effect is removed, comfort_decel not at all.
+    s["score"] = -s["time_headway"] + 0.15 * s["max_accel"] + rng.normal(0, 0.1, n)
+    s["sle_o"] = np.exp(s["score"] - 1)
     s["sle_l"] = 0.002 + rng.uniform(0, 1e-4, n)
-    s["score"] = np.log1p(s["sle_o"])
-    table = sensitivity(s, ["time_headway", "max_accel", "comfort_decel"])
+    table = sensitivity(s, ["time_headway", "max_accel", "comfort_decel"], band=2.0)
+    assert table["field"].tolist() == ["time_headway", "max_accel", "comfort_decel"]  # by eta^2
     got = dict(zip(table["field"], table["identified"]))
     assert got == {"time_headway": True, "max_accel": True, "comfort_decel": False}
-    assert table.loc[table["field"] == "comfort_decel", "eta2_score"].iloc[0] < 0.05
+    row = table.set_index("field")
+    assert row.loc["max_accel", "effect"] == pytest.approx(0.15 * 7.5 * 0.9, rel=0.2)  # bin means span 90 % of x
+    assert row.loc["comfort_decel", "effect"] < row.loc["comfort_decel", "null"] * 1.5
+    with pytest.raises(ValueError, match="band"):
+        sensitivity(s, ["time_headway"], band=0.0)
     paper = presets.paper()
     drawn = {"moderate": paper["moderate"].replace(comfort_decel=11.9, time_headway=1.2)}
     kept, replaced = keep_identified(drawn, paper, got)
