@@ -205,8 +205,9 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
     speeds [m/s] at the recording's frame interval ``dt`` [s]; ``length``: half the sum of the two
     vehicles' lengths [m]; ``v0``: the follower's starting speed (default ``follower_v[0]``).
 
-    Returns a dict: each fitted field's value, ``rmspe``, per field ``<field>_sensitivity`` and
-    ``<field>_identified`` (bool), ``not_identified`` (reasons, "; "-joined), ``duration`` [s],
+    Returns a dict: each fitted field's value, ``rmspe``, per field ``<field>_sensitivity``,
+    ``<field>_identified`` (bool) and ``<field>_status`` ("identified", "flat", "at bound" or
+    "never approached"), ``not_identified`` (reasons, "; "-joined), ``duration`` [s],
     ``steps``, ``generations``.
     """
     cfg = config or FitConfig()
@@ -241,18 +242,18 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
     follower_speed = np.gradient(follower_x, dt) if follower_v is None else np.asarray(follower_v, dtype=float)
     for i, name in enumerate(FIT_FIELDS):
         lo, hi = cfg.bounds[name]
-        ok = sensitivity[i] >= cfg.min_sensitivity
-        why = None
-        if not ok:
+        status, why = "identified", None
+        if sensitivity[i] < cfg.min_sensitivity:
+            status = "flat"
             why = f"{name}: flat error (a +-{cfg.profile_step:.0%} change moves the RMSPE by {sensitivity[i]:.1%})"
-        at_bound = values[i] <= lo * 1.02 or values[i] >= hi / 1.02
-        if ok and at_bound:
-            ok, why = False, f"{name}: estimate {values[i]:.3g} at its bound [{lo:g}, {hi:g}]"
+        if values[i] <= lo * 1.02 or values[i] >= hi / 1.02:
+            status, why = "at bound", f"{name}: estimate {values[i]:.3g} at its bound [{lo:g}, {hi:g}]"
         if name == "desired_speed" and np.nanmax(follower_speed) < cfg.v0_reach * values[i]:
-            ok, why = False, (f"desired_speed: never approached (top speed {np.nanmax(follower_speed):.1f} m/s "
-                              f"< {cfg.v0_reach:.0%} of {values[i]:.1f})")
+            status, why = "never approached", (f"desired_speed: never approached (top speed "
+                                               f"{np.nanmax(follower_speed):.1f} m/s < {cfg.v0_reach:.0%} of {values[i]:.1f})")
         out[f"{name}_sensitivity"] = float(sensitivity[i])
-        out[f"{name}_identified"] = bool(ok)
+        out[f"{name}_identified"] = status == "identified"
+        out[f"{name}_status"] = status
         if why:
             reasons.append(why)
     out["not_identified"] = "; ".join(reasons)

@@ -11,7 +11,9 @@ lengths in ``meta["length"]``; 5 m otherwise). Every step is a function on the l
 2. :func:`following_episodes`: runs of consecutive frames behind the same leader with
    ``0 < gap <= max_gap``, at least ``min_episode`` seconds long.
 3. :func:`fit_drivers`: ``calibration.idm_fit.fit_episode`` on every episode; per driver and field
-   the median over the episodes where the field was identified (NaN, "not identified", if none).
+   the median over the episodes where the field was identified (NaN, "not identified", if none),
+   and the point estimate used to simulate the driver (median over the episodes where it is an
+   interior optimum: identified or on a flat ridge, not at a bound or an unvisited desired speed).
 4. :func:`track_style_estimates`: ``centrality.style_estimates`` per driving direction on
    windows of ``window`` seconds, frames decimated to ``sle_frequency`` Hz: the radius, frame
    rate, window and statistic of the sweep's protocol, so the figures mean what they mean there.
@@ -19,7 +21,7 @@ lengths in ``meta["length"]``; 5 m otherwise). Every step is a function on the l
    observed lane changes (accepted) and the moments a driver stayed behind its leader while a
    neighbouring lane was there (rejected), or "not identifiable from this recording".
 6. :func:`calibrate_from_tracks`: classify every driver with a calibrated presets file's classifier
-   by simulating its fitted parameters under that file's protocol beside the paper presets (the
+   by simulating its fitted point estimates (the moderate preset where there is none) under that file's protocol beside the paper presets (the
    class relative to them on the same episodes, as ``calibration.fit`` validates its presets):
    the only way a class means what it means in the sweep, since the recording's own traffic,
    duration and frame rate differ from the protocol's. Presets are the class medians of the
@@ -150,10 +152,15 @@ def fit_drivers(d, episodes, vehicles, dt: float, config: TracksConfig, progress
             good = g[g[f"{name}_identified"]]
             rec[name] = float(np.median(good[name])) if len(good) else float("nan")
             rec[f"{name}_identified"] = bool(len(good))
+            # The point estimate for simulating this driver: every episode whose estimate is an
+            # interior optimum of its data (identified or on a flat ridge), not a bound or an
+            # unvisited desired speed.
+            usable = g[g[f"{name}_status"].isin(("identified", "flat"))]
+            rec[f"{name}_estimate"] = float(np.median(usable[name])) if len(usable) else float("nan")
         rec["not_identified"] = ", ".join(n for n in FIT_FIELDS if not rec[f"{n}_identified"])
         drivers.append(rec)
     columns = ["vehicle", "episodes", "following_time", "rmspe", *FIT_FIELDS,
-               *[f"{n}_identified" for n in FIT_FIELDS], "not_identified"]
+               *[f"{n}_identified" for n in FIT_FIELDS], *[f"{n}_estimate" for n in FIT_FIELDS], "not_identified"]
     return fits, pd.DataFrame(drivers, columns=columns)
 
 
@@ -347,12 +354,15 @@ def fit_mobil(instances, min_lane_changes: int = 3) -> dict[str, Any]:
 
 # -- 6. classes and presets -----------------------------------------------------------------------
 def driver_params(row, reference: DriverParams, mobil: Mapping[str, float] | None = None) -> DriverParams:
-    """A driver's DriverParams: identified fitted fields, MOBIL fields from ``mobil``, the rest from
-    ``reference``."""
+    """The DriverParams that simulate a recorded driver: its fitted point estimates
+    (``<field>_estimate``: identified, or on a flat ridge of the error where every point reproduces
+    the recording equally well), MOBIL fields from ``mobil``, the rest (a bound, a desired speed
+    never approached, fields not fitted) from ``reference``."""
     values = reference.to_dict()
     for name in FIT_FIELDS:
-        if bool(row.get(f"{name}_identified", False)) and np.isfinite(row.get(name, np.nan)):
-            values[name] = float(row[name])
+        value = row.get(f"{name}_estimate", np.nan)
+        if value is not None and np.isfinite(value):
+            values[name] = float(value)
     for name, value in (mobil or {}).items():
         values[name] = float(value)
     return DriverParams(**values)
@@ -432,6 +442,22 @@ def parameter_figure(drivers, path: Path) -> Path:
         ax.set_title(f, fontsize=9)
     fig.suptitle("Fitted IDM parameters per class (identified drivers only; n per class)", fontsize=10)
     fig.tight_layout()
+    return _save(fig, path)
+
+
+def sle_figure(drivers, path: Path, title: str, how: str) -> Path:
+    """SLE_l vs SLE_o of the recorded drivers, coloured by class."""
+    from .figures import COLORS, _plt, _save
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    for name in CLASSES:
+        part = drivers[drivers["behavior"] == name]
+        ax.scatter(part["sle_o"], part["sle_l"], s=12, alpha=0.6, color=COLORS[name], label=f"{name} ({len(part)})")
+    ax.set_xlabel("SLE_o = |dC_D/dt| [vehicles/s]")
+    ax.set_ylabel("SLE_l = |dC_C/dt| [1/(m s)]")
+    ax.set_title(f"{title}\n({how})", fontsize=10)
+    ax.legend(fontsize=8)
     return _save(fig, path)
 
 
@@ -518,12 +544,10 @@ def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str
     _write_parquet_atomic(windows, out / "sle_windows.parquet")
     _write_parquet_atomic(instances, out / "lane_changes.parquet")
     if figures:
-        from .figures import sle_scatter
-
-        sle_scatter(drivers.dropna(subset=["sle_l", "sle_o"]), {}, {}, out / "figures" / "sle_scatter.png",
-                    title=f"{Path(tracks_path).name}: SLE of {n_drivers} recorded drivers",
-                    how=f"mean over {cfg.window:g} s windows, radius {cfg.radius:g} m, {cfg.sle_frequency:g} Hz; "
-                        "colour: class from the fitted parameters")
+        sle_figure(drivers.dropna(subset=["sle_l", "sle_o"]), out / "figures" / "sle_scatter.png",
+                   title=f"{Path(tracks_path).name}: SLE of {n_drivers} recorded drivers",
+                   how=f"mean over {cfg.window:g} s windows, radius {cfg.radius:g} m, {cfg.sle_frequency:g} Hz; "
+                       "colour: class from the fitted parameters")
         parameter_figure(drivers, out / "figures" / "parameter_distributions.png")
     seconds = time.perf_counter() - start
     result = {"dir": str(out), "drivers": n_drivers, "episodes": int(len(episodes)), "class_counts": counts,

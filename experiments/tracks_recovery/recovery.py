@@ -80,6 +80,9 @@ def evaluate(cal_dir: Path, truth_csv: Path) -> dict:
     import pandas as pd
 
     drivers = pd.read_parquet(cal_dir / "drivers.parquet")
+    # The estimate whether identified or not: the median over the driver's episodes.
+    raw = pd.read_parquet(cal_dir / "episodes.parquet").groupby("vehicle")[list(FIELDS)].median()
+    drivers = drivers.merge(raw.add_suffix("_raw"), left_on="vehicle", right_index=True, how="left")
     truth = pd.read_csv(truth_csv).rename(columns={"id": "vehicle_id"})
     d = drivers.merge(truth, on="vehicle_id", suffixes=("", "_true"))
     d = d[d["preset"] != "leader"]
@@ -93,7 +96,7 @@ def evaluate(cal_dir: Path, truth_csv: Path) -> dict:
             rel = (part.loc[ok, f] - part.loc[ok, f"{f}_true"]).abs() / part.loc[ok, f"{f}_true"]
             rec[f"{f}_median_rel_error"] = float(rel.median()) if len(rel) else float("nan")
             rec[f"{f}_identified"] = float(ok.mean()) if len(part) else float("nan")
-            every = (part[f] - part[f"{f}_true"]).abs() / part[f"{f}_true"]
+            every = (part[f"{f}_raw"] - part[f"{f}_true"]).abs() / part[f"{f}_true"]
             rec[f"{f}_median_rel_error_all"] = float(every.median()) if len(part) else float("nan")
         rec["median_rmspe"] = float(part["rmspe"].median())
         rows.append(rec)
@@ -156,6 +159,7 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=60.0, help="seconds each platoon is recorded")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--seeds", type=int, default=3, help="protocol episodes per driver for the classification")
+    parser.add_argument("--evaluate-only", action="store_true", help="re-evaluate the results in --out, no new fit")
     parser.add_argument("--bench", type=int, default=0, metavar="VEHICLES",
                         help="instead: time and memory to import and fit this many vehicles (20 s each)")
     args = parser.parse_args(argv)
@@ -168,6 +172,8 @@ def main(argv=None) -> int:
     else:
         platoons, size, duration = args.platoons, args.size, args.duration
     out.mkdir(parents=True, exist_ok=True)
+    if args.evaluate_only:
+        return report(out)
     tracks_csv = simulate(out, platoons, size, duration, args.seed)
     imported = run_stage("import", path=str(tracks_csv), out=str(out / "tracks.parquet"))
     fitted = run_stage("fit", path=str(out / "tracks.parquet"), out=str(out / "calibration"), seeds=args.seeds,
@@ -181,6 +187,10 @@ def main(argv=None) -> int:
           f"{fitted['classify_seconds']:.1f} s), peak {fitted['peak_rss_mb']:.0f} MB")
     if args.bench:
         return 0
+    return report(out)
+
+
+def report(out: Path) -> int:
     result = evaluate(out / "calibration", out / "truth.csv")
     result["table"].to_csv(out / "recovery.csv", index=False, float_format="%.4f")
     result["confusion"].to_csv(out / "confusion.csv")
