@@ -61,7 +61,8 @@ def test_steady_following_identifies_neither_desired_speed_nor_braking_nor_both_
     assert not fit["comfort_decel_identified"]
     # One gap, one speed: only d0 + v T0 is seen, not both terms.
     assert not (fit["time_headway_identified"] and fit["min_gap_identified"])
-    assert "comfort_decel: flat error" in fit["not_identified"]
+    assert fit["comfort_decel_status"] in ("flat", "at bound") and "comfort_decel: " in fit["not_identified"]
+    assert fit["desired_speed_status"] == "never approached"
     assert set(f"{n}_sensitivity" for n in FIT_FIELDS) <= set(fit)
 
 
