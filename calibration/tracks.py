@@ -523,7 +523,7 @@ def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str
     provenance = {
         "source": "tracks", "tracks": Path(tracks_path).name, "format": (header.get("meta") or {}).get("source", {}),
         "vehicles": int(header["n_vehicles"]), "drivers": n_drivers, "episodes": int(len(episodes)),
-        "classifier_from": presets_path.name, "classification": "fitted parameters simulated under the "
+        "classifier_from": presets_path.name, "classification": "fitted point estimates simulated under the "
         "classifier's protocol beside the paper presets; class relative to them on the same episodes",
         "seeds": cfg.seeds, "class_counts": counts,
         "class_shares": {n: (counts[n] / n_drivers if n_drivers else float("nan")) for n in CLASSES},
@@ -570,7 +570,7 @@ def render_summary(result, provenance, drivers, presets, sources, reference) -> 
              f"episode ({result['episodes']} episodes of >= {provenance['fit']['min_episode']:g} s, gap <= "
              f"{provenance['fit']['max_gap']:g} m); socialdrive {provenance['package_version']}.", "",
              "## Classes", "",
-             f"Classifier of `{provenance['classifier_from']}`: each driver's fitted parameters are simulated under "
+             f"Classifier of `{provenance['classifier_from']}`: each driver's fitted point estimates are simulated under "
              f"its protocol ({provenance['seeds']} seeds) beside the paper presets; the class is relative to them "
              "on the same episodes. The recording's own SLE (below, and `figures/sle_scatter.png`) is not "
              "thresholded directly: its traffic, window and neighbours are not the protocol's.", "",
