@@ -30,7 +30,6 @@ lengths in ``meta["length"]``; 5 m otherwise). Every step is a function on the l
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
