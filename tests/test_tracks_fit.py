@@ -132,3 +132,33 @@ def test_lane_change_instances_see_the_gain_of_leaving_a_slow_leader():
     stays = inst[~inst["accepted"].astype(bool)]
     assert not ((stays["vehicle"] == 0) & (stays["frame"] <= 70)).any()  # none within 5 s of its change
     assert len(stays) > 0 and set(stays["vehicle"]) <= {0, 2}
+
+
+def test_a_driver_recorded_in_ngsim_feet_is_fitted_in_metres(tmp_path):
+    """A simulated platoon written as NGSIM rows (feet, front bumper, 10 Hz) -> import -> fit."""
+    from calibration.synthetic import simulate_platoons
+    from calibration.tracks import fit_drivers
+    from traffic.tracks import FEET, import_tracks, read_tracks
+
+    truth = DriverParams(time_headway=1.5, min_gap=3.0, max_accel=2.0, comfort_decel=3.0)
+    rec = simulate_platoons({"x": truth}, n_platoons=1, platoon_size=1, duration=40.0, frame_rate=10.0,
+                            noise=0.0, lanes=1, seed=2)
+    tracks = rec["tracks"].merge(rec["tracks_meta"][["id", "drivingDirection"]], on="id")
+    sign = np.where(tracks["drivingDirection"] == 1, -1.0, 1.0)  # highD direction 1 drives towards -x
+    centre_x, centre_y = sign * (tracks["x"] + tracks["width"] / 2), sign * (tracks["y"] + tracks["height"] / 2)
+    rows = pd.DataFrame({"Vehicle_ID": tracks["id"], "Frame_ID": tracks["frame"], "Local_X": centre_y / FEET,
+                         "Local_Y": (centre_x + tracks["width"] / 2) / FEET, "v_Length": tracks["width"] / FEET,
+                         "v_Width": tracks["height"] / FEET, "v_Vel": 0.0, "Lane_ID": tracks["laneId"]})
+    path = tmp_path / "ngsim.csv"
+    rows.to_csv(path, index=False)
+    import_tracks(path, "ngsim", tmp_path / "t.parquet", progress=False)
+    df, header = read_tracks(tmp_path / "t.parquet")
+    vehicles = vehicle_table(header)
+    assert vehicles["length"].tolist() == pytest.approx(rec["tracks_meta"]["width"].tolist(), abs=1e-3)
+    d = add_leaders(df, vehicles)
+    config = TracksConfig(fit=FitConfig(maxiter=30))
+    episodes = following_episodes(d, header["dt"], config)
+    assert len(episodes) == 1 and episodes["duration"].iloc[0] == pytest.approx(39.9)
+    _, drivers = fit_drivers(d, episodes, vehicles, header["dt"], config, progress=False)
+    assert drivers["time_headway_estimate"].iloc[0] == pytest.approx(1.5, rel=0.15)
+    assert drivers["rmspe"].iloc[0] < 0.05
