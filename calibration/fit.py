@@ -26,8 +26,10 @@ chosen aggressive preset confirmed as moderate. The anchor lies as deep in its c
 rule allows.
 Why relative: which episodes are used shifts every SLE together (some starts leave more slower
 traffic to pass), so a fixed threshold carries the sweep's episode set with it; the order
-relative to the paper presets under the same traffic does not. Fields that do not affect the
-score (small Spearman rho in summary.md) keep the chosen sample's arbitrary values.
+relative to the paper presets under the same traffic does not. Fields the style estimates do not
+respond to (``calibration.identifiability``: across its range the field moves the score by less
+than a fifth of the moderate band, or not beyond noise) would keep the chosen sample's arbitrary draw; they take the paper preset's value
+instead, before the confirmation, and ``summary.md`` and the provenance list them.
 A class without any sample takes the samples nearest its anchor's score as candidates.
 """
 from __future__ import annotations
@@ -192,6 +194,11 @@ def finish(config, out_dir: str | Path, figures: bool = True, score_many=None) -
     n_valid = max(VALIDATION_SEEDS, config.seeds)
     presets, chosen, notes = representative_presets(samples, clf, protocol, max(SELECTION_SEEDS, 2 * config.seeds),
                                                     score_many)
+    # Fields the style estimates do not respond to keep the paper preset's value, not the sample's draw.
+    from .identifiability import keep_identified, sensitivity
+
+    sens = sensitivity(samples[samples["role"] == "sweep"], config.space.names, band=clf.thresholds[1] - clf.thresholds[0])
+    presets, kept = keep_identified(presets, _presets.paper(), dict(zip(sens["field"], sens["identified"])))
 
     # Confirmation on a third set of episodes, beside the paper presets.
     confirm = protocol.replace(seed=protocol.seed + 2)
@@ -219,6 +226,14 @@ def finish(config, out_dir: str | Path, figures: bool = True, score_many=None) -
                   "validation": {n: {k: (float(v) if not isinstance(v, str) else v) for k, v in d.items()}
                                  for n, d in validation.items()},
                   "validation_anchors": validation_anchors,
+                  "identifiability": {"method": "effect of each varied field on the score (range of its 10 "
+                                                "quantile-bin means, fields in order of eta^2, each one's effect "
+                                                "removed before the next) above its 99 % permutation quantile "
+                                                "and >= 0.2 x the moderate band (t_high - t_low)",
+                                      "fields": {r["field"]: {k: (bool(v) if k == "identified" else float(v))
+                                                              for k, v in r.items() if k != "field"}
+                                                 for r in sens.to_dict("records")},
+                                      "reference_values_kept": kept},
                   "notes": notes}
     os.chmod(_presets.save(presets, out / "presets.json", classifier=clf.to_dict(), provenance=provenance), 0o644)
 

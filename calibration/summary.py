@@ -93,6 +93,21 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
         lines.append(f"| `{f}` | {_fmt(rho)} |")
     lines.append("")
 
+    ident = provenance.get("identifiability")
+    if ident:
+        lines += ["## Identifiability: which fields the style estimates respond to", "",
+                  f"{ident['method']}. A preset's not-identified fields keep the paper preset's value "
+                  "(the sample's draw would be arbitrary).", "",
+                  "| field | η² score | η² log(1+SLE_l) | η² log(1+SLE_o) | effect on the score | noise (99 %) "
+                  "| effect / moderate band | identified |", "|---|---|---|---|---|---|---|---|"]
+        nan = float("nan")
+        for f, r in ident["fields"].items():
+            lines.append(f"| `{f}` | {_fmt(r.get('eta2_score', nan))} | {_fmt(r.get('eta2_sle_l', nan))} | "
+                         f"{_fmt(r.get('eta2_sle_o', nan))} | {_fmt(r.get('effect', nan))} | {_fmt(r.get('null', nan))} | "
+                         f"{_fmt(r.get('effect_per_band', nan))} | {'yes' if r['identified'] else 'no'} |")
+        kept = {n: f for n, f in ident.get("reference_values_kept", {}).items() if f}
+        lines += ["", "Paper values kept: " + ("; ".join(f"{n}: {', '.join(f)}" for n, f in kept.items()) if kept
+                                               else "none (every varied field is identified)") + ".", ""]
     lines += ["## Protocol", "",
               f"{protocol.n_probes} probe HVs carry the sample among {protocol.n_hvs - protocol.n_probes} background HVs "
               f"(the `moderate` preset, desired speeds spread over {protocol.background_speed[0]:g}-"
@@ -108,8 +123,13 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
 
 
 def write_summary(path: Path, config, samples, clf, presets, validation, provenance) -> Path:
-    text = render(config, samples, clf, presets, validation, provenance)
+    return write_text_atomic(render(config, samples, clf, presets, validation, provenance), path)
+
+
+def write_text_atomic(text: str, path: str | os.PathLike) -> Path:
+    """Write ``text`` to ``path`` atomically (a crash never leaves a half-written file)."""
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as fh:
