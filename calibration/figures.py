@@ -7,12 +7,12 @@
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
+
+from traffic.atomic import atomic_write
 
 COLORS = {"aggressive": "#d62728", "moderate": "#ff7f0e", "conservative": "#1f77b4"}
 
@@ -25,19 +25,10 @@ def _plt():
 
 
 def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight"))
     finally:
         _plt().close(fig)
-    return path
 
 
 def sle_scatter(samples, anchors: Mapping[str, tuple[float, float]], calibrated: Mapping[str, tuple[float, float]],

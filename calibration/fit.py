@@ -172,7 +172,9 @@ def finish(config, out_dir: str | Path, figures: bool = True, score_many=None) -
     figures/ and summary.md. Returns the fit's figures (classes, anchors, validation).
     ``score_many``: how the validation episodes are simulated (default: in this process)."""
     from .summary import write_summary
-    from .sweep import _write_parquet_atomic, read_rows
+    from traffic.atomic import atomic_parquet
+
+    from .parts import read_rows
     from . import figures as _figures
 
     out = Path(out_dir)
@@ -238,9 +240,9 @@ def finish(config, out_dir: str | Path, figures: bool = True, score_many=None) -
     os.chmod(_presets.save(presets, out / "presets.json", classifier=clf.to_dict(), provenance=provenance), 0o644)
 
     table = rows.merge(samples[["sample", "score", "behavior"]], on="sample", how="left")
-    _write_parquet_atomic(table, out / "sweep.parquet")
+    atomic_parquet(table, out / "sweep.parquet")
     samples_path = out / "samples.parquet"
-    _write_parquet_atomic(samples, samples_path)
+    atomic_parquet(samples, samples_path)
 
     if figures:
         fig_dir = out / "figures"

@@ -29,6 +29,9 @@ from typing import Any, Mapping, Sequence
 from traffic import presets as _presets
 from traffic.params import DriverParams
 
+from traffic.atomic import atomic_parquet
+
+from .parts import read_rows
 from .protocol import Protocol, run_samples
 from .space import SAMPLERS, ParameterSpace, check_samples
 
@@ -127,41 +130,6 @@ def prepare_dir(config: SweepConfig, out_dir: str | os.PathLike) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     os.chmod(_presets.write_json_atomic(doc, cfg_path), 0o644)
     return out
-
-
-def _write_parquet_atomic(df, path: Path) -> Path:
-    import tempfile
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        df.to_parquet(tmp, index=False)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; results are meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def read_rows(out_dir: str | os.PathLike):
-    """All finished rows of a sweep directory (parts), sorted by (role, sample, seed), deduplicated."""
-    import pandas as pd
-
-    parts = sorted((Path(out_dir) / "parts").glob("part-*.parquet"))
-    if not parts:
-        return pd.DataFrame()
-    df = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
-    df = df.drop_duplicates(subset=["sample", "seed"], keep="first")
-    return df.sort_values(["sample", "seed"], key=_anchor_last).reset_index(drop=True)
-
-
-def _anchor_last(col):
-    # Sweep samples 0..n-1 first, then the anchors -1, -2, -3.
-    if col.name == "sample":
-        return col.where(col >= 0, 10**9 - col)
-    return col
 
 
 # -- executors ---------------------------------------------------------------------------------
@@ -290,7 +258,7 @@ def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1,
         for rows in stream:
             first = rows[0]["sample"] if rows else 0
             name = f"part-{'a' if first < 0 else 's'}{abs(first):07d}-{os.getpid()}-{time.time_ns()}.parquet"
-            _write_parquet_atomic(pd.DataFrame(rows), out / "parts" / name)
+            atomic_parquet(pd.DataFrame(rows), out / "parts" / name)
             k = len({r["sample"] for r in rows})
             n_done += k
             if bar is not None:

@@ -471,7 +471,7 @@ def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str
     from .classify import shipped_presets
     from .fit import package_version
     from .summary import write_text_atomic
-    from .sweep import _write_parquet_atomic
+    from traffic.atomic import atomic_parquet
 
     cfg = config or TracksConfig()
     start = time.perf_counter()
@@ -538,10 +538,10 @@ def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str
         "package_version": package_version()}
     out.mkdir(parents=True, exist_ok=True)
     _presets.save(presets, out / "presets.json", classifier=clf.to_dict(), provenance=provenance)
-    _write_parquet_atomic(drivers, out / "drivers.parquet")
-    _write_parquet_atomic(fits, out / "episodes.parquet")
-    _write_parquet_atomic(windows, out / "sle_windows.parquet")
-    _write_parquet_atomic(instances, out / "lane_changes.parquet")
+    atomic_parquet(drivers, out / "drivers.parquet")
+    atomic_parquet(fits, out / "episodes.parquet")
+    atomic_parquet(windows, out / "sle_windows.parquet")
+    atomic_parquet(instances, out / "lane_changes.parquet")
     if figures:
         sle_figure(drivers.dropna(subset=["sle_l", "sle_o"]), out / "figures" / "sle_scatter.png",
                    title=f"{Path(tracks_path).name}: SLE of {n_drivers} recorded drivers",

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Mapping
 
+from .atomic import atomic_json
 from .params import LATERAL_FIELDS, LONGITUDINAL_FIELDS, DriverParams, FIELD_RANGES
 
 SCHEMA = "socialdrive/presets"
@@ -96,19 +96,7 @@ def save(presets: Mapping[str, DriverParams], path: str | os.PathLike, *,
 
 def write_json_atomic(doc: Any, path: str | os.PathLike) -> Path:
     """Write ``doc`` as indented JSON atomically (values JSON does not know are written as str)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(doc, fh, indent=2, default=str)
-            fh.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp makes files private; presets are ordinary output
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_json(doc, path)
 
 
 def _check_t(t: float) -> float:

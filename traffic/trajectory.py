@@ -3,12 +3,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .atomic import atomic_write
 
 KINDS = ("AV", "HV")
 MISSION_STATUSES = ("none", "running", "success", "failed")
@@ -117,16 +118,7 @@ class Trajectory:
                   "mission_status": self.mission_status, "meta": self.meta}
         table = table.replace_schema_metadata({**(table.schema.metadata or {}),
                                                b"socialdrive.trajectory": json.dumps(header, default=str).encode()})
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        os.close(fd)
-        try:
-            pq.write_table(table, tmp)
-            os.chmod(tmp, 0o644)  # mkstemp makes files private; a trajectory is ordinary output
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return atomic_write(path, lambda tmp: pq.write_table(table, tmp))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Trajectory":
