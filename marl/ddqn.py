@@ -35,7 +35,8 @@ from torch import nn
 
 from .config import TrainConfig
 from .env import BatchedMARLEnv
-from .networks import make_q_network
+from .networks import make_q_network, resolve_device, twin_q
+from .replay import make_replay
 from .reward import mission_accomplished
 from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint, load_model,
                   plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
@@ -50,65 +51,6 @@ class TrainingDiverged(RuntimeError):
 
 
 # ---------------------------------------------------------------------------------------------
-# Replay buffer
-# ---------------------------------------------------------------------------------------------
-class ReplayBuffer:
-    """Transitions ``(s, a, r, s', done)`` with a rare flag for balanced sampling.
-
-    VelocityMap stacks are stored as uint8 (Z quantised to 1/255), and of ``s'`` only its newest
-    frame (``s'`` is ``s`` shifted by one frame), which keeps 8,000 transitions at the default
-    grid under 1 GB.
-    """
-
-    def __init__(self, capacity: int, obs_shape: tuple[int, ...], stacked: bool, rng: np.random.Generator):
-        self.capacity, self.stacked, self.rng = int(capacity), stacked, rng
-        if stacked:
-            c, f, h, w = obs_shape
-            self.obs = np.zeros((capacity, c, f, h, w), dtype=np.uint8)
-            self.next_frame = np.zeros((capacity, c, h, w), dtype=np.uint8)
-        else:
-            self.obs = np.zeros((capacity, *obs_shape), dtype=np.float32)
-            self.next_obs = np.zeros((capacity, *obs_shape), dtype=np.float32)
-        self.action = np.zeros(capacity, dtype=np.int64)
-        self.reward = np.zeros(capacity, dtype=np.float32)
-        self.done = np.zeros(capacity, dtype=bool)
-        self.rare = np.zeros(capacity, dtype=bool)
-        self.pos = 0
-        self.size = 0
-
-    @staticmethod
-    def _q(x):
-        return np.rint(np.clip(x, 0.0, 1.0) * 255.0).astype(np.uint8)
-
-    def add(self, obs, action, reward, next_obs, done, rare) -> None:
-        for k in range(len(action)):
-            i = self.pos
-            if self.stacked:
-                self.obs[i] = self._q(obs[k])
-                self.next_frame[i] = 0 if next_obs is None else self._q(next_obs[k][:, -1])
-            else:
-                self.obs[i] = obs[k]
-                self.next_obs[i] = 0.0 if next_obs is None else next_obs[k]
-            self.action[i], self.reward[i], self.done[i], self.rare[i] = action[k], reward[k], done[k], rare[k]
-            self.pos = (self.pos + 1) % self.capacity
-            self.size = min(self.size + 1, self.capacity)
-
-    def sample(self, batch_size: int, rare_fraction: float):
-        rare = np.flatnonzero(self.rare[: self.size])
-        n_rare = min(int(round(rare_fraction * batch_size)), batch_size) if len(rare) else 0
-        idx = np.concatenate([self.rng.choice(rare, n_rare) if n_rare else np.zeros(0, dtype=np.int64),
-                              self.rng.integers(0, self.size, batch_size - n_rare)])
-        if self.stacked:
-            obs = self.obs[idx].astype(np.float32) / 255.0
-            nxt = np.concatenate([obs[:, :, 1:], self.next_frame[idx][:, :, None].astype(np.float32) / 255.0], axis=2)
-        else:
-            obs, nxt = self.obs[idx], self.next_obs[idx]
-        t = torch.from_numpy
-        return (t(np.ascontiguousarray(obs)), t(self.action[idx]), t(self.reward[idx]),
-                t(np.ascontiguousarray(nxt)), t(self.done[idx].astype(np.float32)))
-
-
-# ---------------------------------------------------------------------------------------------
 # Pieces of the algorithm
 # ---------------------------------------------------------------------------------------------
 def epsilon_at(cfg: TrainConfig, episode: int) -> float:
@@ -119,13 +61,14 @@ def epsilon_at(cfg: TrainConfig, episode: int) -> float:
     return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
 
 
-@torch.no_grad()
-def q_values(net: nn.Module, obs: np.ndarray, chunk: int = 64) -> np.ndarray:
-    """Q values (M, 5) of observations (M, ...)."""
-    net.eval()
-    out = [net(torch.from_numpy(np.ascontiguousarray(obs[i:i + chunk], dtype=np.float32))).numpy()
-           for i in range(0, len(obs), chunk)]
-    net.train()
+def q_values(net: nn.Module, obs: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """Q values (M, 5) of observations (M, ...): one forward pass per ``chunk`` observations (all
+    agents of all episode slots at once at the standard sizes), on the network's device, under
+    ``torch.inference_mode`` (no autograd bookkeeping)."""
+    device = next(net.parameters()).device if any(True for _ in net.parameters()) else torch.device("cpu")
+    with torch.inference_mode():
+        out = [net(torch.from_numpy(np.ascontiguousarray(obs[i:i + chunk], dtype=np.float32)).to(device)).cpu().numpy()
+               for i in range(0, len(obs), chunk)]
     return np.concatenate(out) if out else np.zeros((0, 5), dtype=np.float32)
 
 
@@ -134,8 +77,9 @@ def td_loss(online: nn.Module, target: nn.Module, batch, gamma: float) -> torch.
     obs, action, reward, nxt, done = batch
     q = online(obs).gather(1, action[:, None]).squeeze(1)
     with torch.no_grad():
-        best = online(nxt).argmax(dim=1, keepdim=True)
-        target_q = reward + gamma * (1.0 - done) * target(nxt).gather(1, best).squeeze(1)
+        q_next, q_next_target = twin_q(online, target, nxt)
+        best = q_next.argmax(dim=1, keepdim=True)
+        target_q = reward + gamma * (1.0 - done) * q_next_target.gather(1, best).squeeze(1)
     return ((target_q - q) ** 2).mean()
 
 
@@ -150,9 +94,14 @@ def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores=No
     if eps >= 1.0:  # pre-fill / full exploration: no forward pass needed
         q = np.zeros((B * A, 5), dtype=np.float32)
     elif cfg.training == "semi_sequential":
+        # the learner acts with w+, the others with the frozen w-: one batched pass each
         explorer[:] = False
         explorer[:, learner] = True
-        q = q_values(frozen, flat).reshape(B, A, 5)
+        others = np.delete(np.arange(A), learner)
+        q = np.zeros((B, A, 5), dtype=np.float32)
+        if len(others):
+            q[:, others] = q_values(frozen, obs[:, others].reshape(B * len(others), *obs.shape[2:])
+                                    ).reshape(B, len(others), 5)
         q[:, learner] = q_values(online, obs[:, learner])
         q = q.reshape(B * A, 5)
     else:
@@ -176,9 +125,12 @@ def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores=No
 # Training
 # ---------------------------------------------------------------------------------------------
 def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None, progress: bool = True,
-          log: Callable[[str], None] = print, env: BatchedMARLEnv | None = None) -> dict:
-    """Train (or resume) the run in folder ``run``; returns a summary dict."""
+          log: Callable[[str], None] = print, env: BatchedMARLEnv | None = None, device: str = "auto") -> dict:
+    """Train (or resume) the run in folder ``run``; returns a summary dict. ``device``: auto | cpu |
+    cuda (auto: CUDA when present) for the networks and replay batches; it is not part of the
+    run's config, so a run trained on one device resumes on another."""
     run = Path(run)
+    device = resolve_device(device)
     torch.set_num_threads(cfg.threads)
     resume = prepare(run, cfg)
     finished = finished_run(run, cfg, resume, log)
@@ -190,7 +142,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     torch.manual_seed(cfg.seed)
     env = env or BatchedMARLEnv(cfg)
     online = make_q_network(cfg.architecture, env.obs_shape, cfg.net_width, cfg.net_features,
-                            cfg.net_kernel_along, cfg.net_stride_along)
+                            cfg.net_kernel_along, cfg.net_stride_along, device=device)
     frozen, target = copy.deepcopy(online), copy.deepcopy(online)
     optimizer = torch.optim.Adam(online.parameters(), lr=cfg.lr)
     counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "learner": 0, "turn_steps": 0,
@@ -215,7 +167,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
         csv.truncate(0)
         if init_from:
             state, _ = load_model(init_from)
-            src = torch.load(Path(init_from) / "model.pt", weights_only=True)["grid_key"]
+            src = torch.load(Path(init_from) / "model.pt", weights_only=True, map_location="cpu")["grid_key"]
             check_grid(src, cfg, str(init_from))
             online.load_state_dict(state)
             frozen.load_state_dict(state)
@@ -224,7 +176,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
 
     from torch.utils.tensorboard import SummaryWriter
     writer = SummaryWriter(str(run / "tb"), purge_step=counters["episodes"] if resume else None)
-    buffer = ReplayBuffer(cfg.buffer_size, env.obs_shape, stacked=not env.kinematic, rng=rng)
+    buffer = make_replay(cfg.buffer_size, env.obs_shape, stacked=not env.kinematic, rng=rng, device=device)
     learning_starts = 2 * cfg.batch_size
 
     def checkpoint():
@@ -237,6 +189,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     # A resumed run starts new episodes (the in-flight ones were lost with the process).
     obs = env.reset(seed=cfg.seed + 1_000_003 * counters["resumes"])
     B, A = env.num_envs, env.n_agents
+    stream = np.arange(B * A).reshape(B, A)   # replay: one frame stream per agent and slot
     ep_return = np.zeros((B, A))
     ep_interventions = np.zeros(B, dtype=np.int64)
     losses: list[float] = []
@@ -266,11 +219,16 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             crashed = info["post_state"].crashed[:, :A]
             rare = crashed | g[:, None]
             unsafe = keep & intervened
+            # views of single stacks (obs[mask] would copy every kept stack once more)
+            flat_obs, flat_next = obs.reshape(B * A, *obs.shape[2:]), info["bootstrap_obs"].reshape(B * A, *obs.shape[2:])
             if unsafe.any():
-                buffer.add(obs[unsafe], proposed[unsafe], np.full(unsafe.sum(), cfg.r_unsafe), None,
-                           np.ones(unsafe.sum(), dtype=bool), np.zeros(unsafe.sum(), dtype=bool))
+                buffer.add([flat_obs[k] for k in np.flatnonzero(unsafe)], proposed[unsafe],
+                           np.full(unsafe.sum(), cfg.r_unsafe), None, np.ones(unsafe.sum(), dtype=bool),
+                           np.zeros(unsafe.sum(), dtype=bool), stream[unsafe])
                 counters["unsafe_stored"] += int(unsafe.sum())
-            buffer.add(obs[keep], actions[keep], reward[keep], info["bootstrap_obs"][keep], done[keep], rare[keep])
+            kept = np.flatnonzero(keep)
+            buffer.add([flat_obs[k] for k in kept], actions[keep], reward[keep], [flat_next[k] for k in kept],
+                       done[keep], rare[keep], stream[keep])
             counters["interventions"] += int(intervened.sum())
             ep_interventions += intervened.sum(axis=1)
             ep_return += np.where(alive, reward, 0.0)

@@ -125,20 +125,25 @@ def render(state: TrafficState, config: VelocityMapConfig = VelocityMapConfig(),
     cols = _intervals(dx - half_l, dx + half_l, x0, cw, W)                # (B, A, N, W)
     rows = _intervals(dy - half_w, dy + half_w, y0, ch, H)                # (B, A, N, H)
     ego_speed = state.vx[:, agents]
-    z = speed_to_pixel(state.vx[:, None, :] - ego_speed[..., None], config.alpha, config.beta, config.v0)
-    present = state.present[:, None, :].repeat(A, axis=1)
+    # float32 before the max: rounding is monotone, so the max of rounded values is the rounded max
+    z = speed_to_pixel(state.vx[:, None, :] - ego_speed[..., None], config.alpha, config.beta,
+                       config.v0).astype(np.float32)
     not_self = np.ones((A, state.n_vehicles), dtype=bool)
     not_self[np.arange(A), agents] = False
-    seen = present & not_self[None]
+    seen = state.present[:, None, :] & not_self[None]                     # (B, A, N)
     out = np.zeros((B, A, len(CHANNELS), H, W), dtype=np.float32)
-    fp = rows[..., :, None] & cols[..., None, :]                          # (B, A, N, H, W)
-    selfmask = ~not_self
-    out[:, :, 0] = (fp & selfmask[None, :, :, None, None]).any(axis=2)
-    for c, kind in ((1, ~state.is_av), (2, state.is_av), (3, state.is_mission)):
-        sel = seen & kind[None, None, :]
-        if sel.any():
-            vals = np.where(fp & sel[..., None, None], z[..., None, None], 0.0)
-            out[:, :, c] = vals.max(axis=2)
+    own = np.arange(A)
+    out[:, :, 0] = rows[:, own, agents][..., :, None] & cols[:, own, agents][..., None, :]
+    # One vehicle at a time, (B, A, H, W) each, only those some agent sees on its grid: a max over
+    # footprints without the (B, A, N, H, W) array of all of them.
+    on_grid = seen & rows.any(axis=-1) & cols.any(axis=-1)                # (B, A, N)
+    channels = [[c for c, kind in ((1, not state.is_av[n]), (2, state.is_av[n]), (3, state.is_mission[n])) if kind]
+                for n in range(state.n_vehicles)]
+    for n in np.flatnonzero(on_grid.any(axis=(0, 1))):
+        val = np.where(on_grid[:, :, n], z[:, :, n], np.float32(0.0))[..., None, None]
+        fp = np.where(rows[:, :, n, :, None] & cols[:, :, n, None, :], val, np.float32(0.0))
+        for c in channels[n]:
+            np.maximum(out[:, :, c], fp, out=out[:, :, c])
     out[:, :, 4] = _road(state, config, ex, ey, x0, y0, cw, ch)
     return out
 

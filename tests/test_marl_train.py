@@ -13,7 +13,8 @@ import torch
 
 from marl import ddqn
 from marl.config import TrainConfig, load_config, read_toml
-from marl.ddqn import ReplayBuffer, epsilon_at, select_actions, train
+from marl.ddqn import epsilon_at, select_actions, train
+from marl.replay import make_replay
 from marl.networks import N_ACTIONS
 from reports import cli
 
@@ -78,7 +79,7 @@ def test_av_target_speeds_key_parses_and_keeps_old_run_keys():
 # --- pieces of the learner -------------------------------------------------------------------------
 def test_replay_buffer_rebuilds_next_stack_and_balances_rare_transitions():
     rng = np.random.default_rng(0)
-    buf = ReplayBuffer(100, (5, 3, 2, 4), stacked=True, rng=rng)
+    buf = make_replay(100, (5, 3, 2, 4), stacked=True, rng=rng)
     obs = rng.random((50, 5, 3, 2, 4)).astype(np.float32)
     nxt = np.concatenate([obs[:, :, 1:], rng.random((50, 5, 1, 2, 4)).astype(np.float32)], axis=2)
     rare = np.zeros(50, bool)
@@ -87,10 +88,10 @@ def test_replay_buffer_rebuilds_next_stack_and_balances_rare_transitions():
     o, a, r, n, d = buf.sample(40, rare_fraction=0.5)
     assert o.shape == (40, 5, 3, 2, 4)
     np.testing.assert_allclose(n[:, :, :-1].numpy(), o[:, :, 1:].numpy())
-    # the stored next frame round-trips within the uint8 quantisation
-    b2 = ReplayBuffer(1, (5, 3, 2, 4), stacked=True, rng=rng)
+    # the stored next stack round-trips exactly (float32 frames)
+    b2 = make_replay(1, (5, 3, 2, 4), stacked=True, rng=rng)
     b2.add(obs[:1], [0], [0.0], nxt[:1], [False], [False])
-    np.testing.assert_allclose(b2.sample(1, 0.0)[3].numpy()[0], nxt[0], atol=1 / 255)
+    np.testing.assert_array_equal(b2.sample(1, 0.0)[3].numpy()[0], nxt[0])
     # balancing: half of each batch from the 2 rare transitions (4 % of the buffer)
     draws = [buf.sample(40, 0.5)[1].numpy() for _ in range(5)]
     assert all(((d == 0) | (d == 1)).sum() >= 20 for d in draws)
