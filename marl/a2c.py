@@ -24,7 +24,7 @@ from torch import nn
 
 from .config import TrainConfig
 from .env import BatchedMARLEnv
-from .networks import ActorCritic
+from .networks import ActorCritic, on_device, resolve_device
 from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint,
                   plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
 from .safety import safe_mask
@@ -39,7 +39,7 @@ class TrainingDiverged(RuntimeError):
 
 def masked_sample(logits: torch.Tensor, mask: np.ndarray | None, rng: np.random.Generator):
     """Sample from softmax(logits) restricted to ``mask`` (rows with no safe action: unrestricted)."""
-    probs = torch.softmax(logits, dim=-1).numpy().astype(np.float64)
+    probs = torch.softmax(logits, dim=-1).cpu().numpy().astype(np.float64)
     if mask is not None:
         ok = mask.any(axis=1, keepdims=True)
         probs = np.where(ok & ~mask, 0.0, probs)
@@ -49,8 +49,10 @@ def masked_sample(logits: torch.Tensor, mask: np.ndarray | None, rng: np.random.
 
 
 def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None, progress: bool = True,
-          log: Callable[[str], None] = print, env: BatchedMARLEnv | None = None) -> dict:
+          log: Callable[[str], None] = print, env: BatchedMARLEnv | None = None, device: str = "auto") -> dict:
+    """Train (or resume) the A2C run in ``run``; ``device`` as in ``marl.ddqn.train``."""
     run = Path(run)
+    device = resolve_device(device)
     torch.set_num_threads(cfg.threads)
     resume = prepare(run, cfg)
     finished = finished_run(run, cfg, resume, log)
@@ -60,7 +62,8 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
     env = env or BatchedMARLEnv(cfg)
-    net = ActorCritic(env.obs_shape[0], cfg.net_width, cfg.net_features, cfg.net_kernel_along, cfg.net_stride_along)
+    net = on_device(ActorCritic(env.obs_shape[0], cfg.net_width, cfg.net_features, cfg.net_kernel_along,
+                                cfg.net_stride_along), device)
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "interventions": 0, "resumes": 0, "wall_s": 0.0}
     csv = MetricsCSV(run / METRICS, COLUMNS)
@@ -78,7 +81,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     else:
         csv.truncate(0)
         if init_from:
-            blob = torch.load(Path(init_from) / "model.pt", weights_only=True)
+            blob = torch.load(Path(init_from) / "model.pt", weights_only=True, map_location="cpu")
             check_grid(blob["grid_key"], cfg, str(init_from))
             net.load_state_dict(blob["state_dict"])
             log(f"initialised the network from {init_from} (transfer)")
@@ -109,8 +112,8 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             roll_obs, roll_act, roll_rew, roll_done, roll_alive = [], [], [], [], []
             for _ in range(cfg.a2c_rollout):
                 alive = env.alive.copy()
-                flat = torch.from_numpy(obs.reshape(B * A, *obs.shape[2:]))
-                with torch.no_grad():
+                flat = torch.from_numpy(obs.reshape(B * A, *obs.shape[2:])).to(device)
+                with torch.inference_mode():
                     logits, _ = net(flat)
                 mask = safe_mask(env.safety_scores().reshape(B * A, 5), cfg.safe_th) if cfg.safe_th > 0 else None
                 free = masked_sample(logits, None, rng)
@@ -157,17 +160,17 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
 
             # --- n-step returns and the update ---------------------------------------------
             with torch.no_grad():
-                _, v_last = net(torch.from_numpy(obs.reshape(B * A, *obs.shape[2:])))
-            G = v_last.numpy().reshape(B, A)
+                _, v_last = net(torch.from_numpy(obs.reshape(B * A, *obs.shape[2:])).to(device))
+            G = v_last.cpu().numpy().reshape(B, A)
             returns = []
             for r, d in zip(reversed(roll_rew), reversed(roll_done)):
                 G = r + cfg.gamma * G * (1.0 - d)
                 returns.append(G)
             returns.reverse()
             keep = np.stack(roll_alive).reshape(-1)
-            o = torch.from_numpy(np.stack(roll_obs).reshape(-1, *obs.shape[2:])[keep])
-            a = torch.from_numpy(np.stack(roll_act).reshape(-1)[keep])
-            g = torch.from_numpy(np.stack(returns).reshape(-1)[keep].astype(np.float32))
+            o = torch.from_numpy(np.stack(roll_obs).reshape(-1, *obs.shape[2:])[keep]).to(device)
+            a = torch.from_numpy(np.stack(roll_act).reshape(-1)[keep]).to(device)
+            g = torch.from_numpy(np.stack(returns).reshape(-1)[keep].astype(np.float32)).to(device)
             if len(a):
                 logits, value = net(o)
                 logp = torch.log_softmax(logits, dim=-1)

@@ -18,7 +18,7 @@ import torch
 from traffic.state import TrafficState
 from .config import TrainConfig, from_dict
 from .env import BatchedMARLEnv, safety_config, scenario_options, velocity_map_config
-from .networks import ActorCritic, make_q_network
+from .networks import ActorCritic, make_q_network, on_device, resolve_device
 from .env import observation_shape
 from .run import load_model
 from .safety import prioritize_agents
@@ -31,8 +31,9 @@ class GreedyPolicy:
     highest safety score."""
 
     def __init__(self, run: str | Path, safe_th: float | None = None, threads: int = 1,
-                 coordination: str | None = None):
+                 coordination: str | None = None, device: str = "auto"):
         torch.set_num_threads(threads)
+        self.device = resolve_device(device)
         state, cfg = load_model(run)
         self.cfg = cfg
         self.safe_th = cfg.safe_th if safe_th is None else float(safe_th)
@@ -49,14 +50,15 @@ class GreedyPolicy:
         except RuntimeError as exc:
             raise ValueError(f"the model in {run} does not match its recorded architecture: "
                              f"{str(exc).splitlines()[0]}") from None
-        self.net.eval()
+        self.net = on_device(self.net, self.device).eval()
         self.vm = velocity_map_config(cfg)
         self.safety = dataclasses.replace(safety_config(cfg), safe_th=self.safe_th) if self.safe_th > 0 else None
 
-    @torch.no_grad()
     def scores(self, obs: np.ndarray) -> np.ndarray:
-        out = self.net(torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32)))
-        return (out[0] if isinstance(out, tuple) else out).numpy()
+        """Q values (or policy logits) (M, 5) of observations (M, ...), all in one forward pass."""
+        with torch.inference_mode():
+            out = self.net(torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32)).to(self.device))
+            return (out[0] if isinstance(out, tuple) else out).cpu().numpy()
 
     def act(self, obs: np.ndarray, state: TrafficState, agents=None):
         """obs (B, A, ...) -> (actions (B, A), intervened (B, A))."""
@@ -73,14 +75,15 @@ class GreedyPolicy:
 def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None = None, episodes: int = 100,
              safe_th: float | None = None, backend: str | None = None, seed: int = 12345, num_envs: int = 8,
              n_avs: int | None = None, n_hvs: int | None = None, progress: bool = False,
-             presets: str | None = None, coordination: str | None = None) -> dict[str, Any]:
+             presets: str | None = None, coordination: str | None = None, device: str = "auto") -> dict[str, Any]:
     """Summary of ``episodes`` greedy episodes (episodes 0..N-1 of ``seed``). ``presets``: a presets
-    JSON file the HVs drive (default: the run's own)."""
+    JSON file the HVs drive (default: the run's own). ``device``: where the network runs (auto:
+    CUDA when present; a model trained on either loads on either)."""
     from traffic.metrics import summarize
 
     if int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes={episodes!r} must be an integer >= 1")
-    policy = GreedyPolicy(run, safe_th, coordination=coordination)
+    policy = GreedyPolicy(run, safe_th, coordination=coordination, device=device)
     changes = {k: v for k, v in (("scenario", scenario), ("behavior", behavior), ("n_avs", n_avs),
                                  ("n_hvs", n_hvs), ("presets", presets)) if v is not None}
     cfg: TrainConfig = from_dict({**policy.cfg.to_dict(), **changes, "seed": seed,

@@ -1,12 +1,15 @@
-"""``socialdrive bench marl``: the learner's speed and memory on one CPU core.
+"""``socialdrive bench marl``: the learner's speed and memory on one CPU core (or a GPU: ``--device``).
 
 - per-agent forward latency of the Conv3D Q-network (batch 1) at the default 128 x 16 grid and
   at the paper's 512 x 64 (the paper: 3.7 ms on a V100, 65.2 ms on its CPU platform; goal here at
-  the default grid: under 2 ms), and of the Conv2D / MLP baselines;
+  the default grid: under 1 ms), of the Conv2D / MLP baselines, and per agent when all 32 agents
+  of the standard profile's step are evaluated at once (how training acts);
 - gradient updates per second (double DQN, batch 32, default grid);
 - environment transitions per second during training (agent transitions: episodes x AVs per
   second, with rendering, safety scores, replay and gradient steps) on the standard traffic;
-- peak memory (max RSS) with a full 8,000-transition replay buffer at the default grid (goal: under 2 GB).
+- peak memory (max RSS) with a full 8,000-transition replay buffer at the default grid (goal: under 1 GB);
+- the projected wall time of one paper-profile network (10,000 episodes of 20 steps, 512 x 64)
+  on this machine, from a short paper-profile training: pre-fill and learning steps timed apart.
 """
 from __future__ import annotations
 
@@ -17,69 +20,109 @@ import time
 
 
 def _latency(net, x, reps: int) -> float:
-    """Milliseconds of CPU time per forward pass (process time, so other load on a shared
-    machine does not inflate it; with one thread it equals the wall time of an idle core)."""
+    """Milliseconds per forward pass: CPU time of this process on the CPU (other load on a shared
+    machine does not inflate it; with one thread it equals the wall time of an idle core), wall
+    time with a synchronised GPU."""
     import torch
-    with torch.no_grad():
+    cuda = x.device.type == "cuda"
+    clock = time.perf_counter if cuda else time.process_time
+    with torch.inference_mode():
         for _ in range(3):
             net(x)
-        t = time.process_time()
+        if cuda:
+            torch.cuda.synchronize()
+        t = clock()
         for _ in range(reps):
             net(x)
-    return (time.process_time() - t) / reps * 1e3
+        if cuda:
+            torch.cuda.synchronize()
+    return (clock() - t) / reps * 1e3
 
 
-def measure(quick: bool = False) -> dict:
+def _fill_like_training(buf, shape, rng, episode_steps: int = 20, streams: int = 32) -> None:
+    """Fill ``buf`` to capacity with the transitions ``streams`` agents of ``episode_steps``-step
+    episodes give (random VelocityMap-like frames, zeros before each episode's first frame)."""
+    import numpy as np
+    c, f, h, w = shape
+    stacks = np.zeros((streams, c, f, h, w), dtype=np.float32)
+    step = 0
+    while buf.size < buf.capacity:
+        if step % episode_steps == 0:
+            stacks[:] = 0.0
+            stacks[:, :, -1] = rng.random((streams, c, h, w), dtype=np.float32)
+        nxt = np.concatenate([stacks[:, :, 1:], rng.random((streams, c, 1, h, w), dtype=np.float32)], axis=2)
+        n = min(streams, buf.capacity - buf.size)
+        buf.add(stacks[:n], rng.integers(0, 5, n), rng.random(n), nxt[:n], np.zeros(n, bool), np.zeros(n, bool),
+                np.arange(n))
+        stacks = nxt
+        step += 1
+
+
+def _train_timed(cfg, device):
+    from marl.ddqn import train
+    with tempfile.TemporaryDirectory() as tmp:
+        t, c = time.perf_counter(), time.process_time()
+        s = train(cfg, tmp, progress=False, log=lambda m: None, device=device)
+        return s, time.perf_counter() - t, time.process_time() - c
+
+
+def measure(quick: bool = False, device: str = "auto") -> dict:
     import numpy as np
     import torch
 
     torch.set_num_threads(1)
     from marl.config import load_config
-    from marl.ddqn import ReplayBuffer, td_loss, train
+    from marl.ddqn import td_loss
     from marl.env import observation_shape, resolve_backend
-    from marl.networks import make_q_network
+    from marl.networks import make_q_network, resolve_device
+    from marl.replay import make_replay
 
+    dev = resolve_device(device)
     reps = 20 if quick else 100
-    out: dict = {"threads": 1}
+    out: dict = {"threads": 1, "device": str(dev)}
     for grid in ((128, 16), (512, 64)):
         cfg = load_config(overrides=[f"grid_w={grid[0]}", f"grid_h={grid[1]}"])
         shape = observation_shape(cfg)
-        net = make_q_network("conv3d", shape).eval()
-        out[f"forward_ms_conv3d_{grid[0]}x{grid[1]}"] = _latency(net, torch.zeros(1, *shape),
+        net = make_q_network("conv3d", shape, device=dev).eval()
+        out[f"forward_ms_conv3d_{grid[0]}x{grid[1]}"] = _latency(net, torch.zeros(1, *shape, device=dev),
                                                                  reps if grid[0] == 128 else max(5, reps // 10))
     cfg = load_config()
     shape = observation_shape(cfg)
-    out["forward_ms_conv2d_128x16"] = _latency(make_q_network("conv2d", shape).eval(), torch.zeros(1, *shape), reps)
+    net = make_q_network("conv3d", shape, device=dev).eval()
+    out["forward_ms_conv3d_128x16_per_agent_of_32"] = _latency(net, torch.zeros(32, *shape, device=dev),
+                                                               max(5, reps // 4)) / 32
+    out["forward_ms_conv2d_128x16"] = _latency(make_q_network("conv2d", shape, device=dev).eval(),
+                                               torch.zeros(1, *shape, device=dev), reps)
     mlp_cfg = load_config(overrides=["architecture=mlp"])
     mshape = observation_shape(mlp_cfg)
-    out["forward_ms_mlp"] = _latency(make_q_network("mlp", mshape).eval(), torch.zeros(1, *mshape), reps)
+    out["forward_ms_mlp"] = _latency(make_q_network("mlp", mshape, device=dev).eval(),
+                                     torch.zeros(1, *mshape, device=dev), reps)
 
     # gradient updates per second
     rng = np.random.default_rng(0)
-    buf = ReplayBuffer(256, shape, stacked=True, rng=rng)
-    fake = rng.random((256, *shape)).astype(np.float32)
-    buf.add(fake, rng.integers(0, 5, 256), rng.random(256), fake, np.zeros(256, bool), np.zeros(256, bool))
-    online, target = make_q_network("conv3d", shape), make_q_network("conv3d", shape)
+    buf = make_replay(256, shape, stacked=True, rng=rng, device=dev)
+    _fill_like_training(buf, shape, rng)
+    online = make_q_network("conv3d", shape, device=dev)
+    target = make_q_network("conv3d", shape, device=dev)
     opt = torch.optim.Adam(online.parameters(), lr=5e-4)
     n_upd = 5 if quick else 20
-    t = time.process_time()
+    clock = time.perf_counter if dev.type == "cuda" else time.process_time
+    t = clock()
     for _ in range(n_upd):
         loss = td_loss(online, target, buf.sample(32, 0.25), 0.95)
         opt.zero_grad()
         loss.backward()
         opt.step()
-    out["gradient_updates_per_s_batch32"] = n_upd / (time.process_time() - t)
+    loss.item()     # waits for a GPU
+    out["gradient_updates_per_s_batch32"] = n_upd / (clock() - t)
 
     # transitions per second during training (standard traffic, short run)
     backend = resolve_backend("auto")
     episodes = 8 if quick else 16
     tcfg = load_config(profile="standard", overrides=[f"episodes={episodes}", "prefill_episodes=1",
                                                       "checkpoint_seconds=100000", f"checkpoint_episodes={episodes}",
-                                                      f"num_envs=8", f"backend={backend}"])
-    with tempfile.TemporaryDirectory() as tmp:
-        t, c = time.perf_counter(), time.process_time()
-        s = train(tcfg, tmp, progress=False, log=lambda m: None)
-        wall, cpu = time.perf_counter() - t, time.process_time() - c
+                                                      "num_envs=8", f"backend={backend}"])
+    s, wall, cpu = _train_timed(tcfg, dev)
     out["train_wall_s"], out["train_cpu_s"] = wall, cpu
     out["train_backend"] = backend
     out["train_env_steps"] = int(s["env_steps"])
@@ -88,23 +131,47 @@ def measure(quick: bool = False) -> dict:
     out["train_episode_steps_per_s"] = s["env_steps"] * tcfg.num_envs / cpu
     out["train_grad_steps"] = int(s["grad_steps"])
 
-    # peak memory with a full replay buffer of the standard size
-    full = ReplayBuffer(tcfg.buffer_size, shape, stacked=True, rng=rng)
-    full.obs.fill(1)
-    full.next_frame.fill(1)
-    out["replay_buffer_mb"] = (full.obs.nbytes + full.next_frame.nbytes) / 2**20
+    # peak memory with a full replay buffer of the standard size (its frames written, as in training)
+    full = make_replay(tcfg.buffer_size, shape, stacked=True, rng=rng, device=dev)
+    _fill_like_training(full, shape, rng)
+    for _ in range(2):
+        loss = td_loss(online, target, full.sample(32, 0.25), 0.95)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    out["replay_buffer_mb"] = full.nbytes / 2**20
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    del full
+
+    # projection for one paper-profile network: a pre-fill episode, then learning episodes
+    # (the two runs share their first episodes, so the difference is the learning episodes alone;
+    # the pre-fill estimate includes the set-up, an over-estimate of a small share)
+    learn_eps = 1 if quick else 2
+
+    def paper_run(n):
+        return _train_timed(load_config(profile="paper", overrides=[
+            "prefill_episodes=2", f"episodes={n}", "checkpoint_seconds=100000", f"backend={backend}"]), dev)
+    s1, w1, _ = paper_run(2)
+    s2, w2, _ = paper_run(2 + learn_eps)
+    prefill_step = w1 / max(1, s1["env_steps"])
+    learn_step = max(w2 - w1, 1e-9) / max(1, s2["env_steps"] - s1["env_steps"])
+    paper = load_config(profile="paper")
+    steps = paper.duration   # 1 decision per second: full-length episodes (a trained policy's)
+    out["paper_step_s_prefill"], out["paper_step_s_learning"] = prefill_step, learn_step
+    out["paper_projected_wall_h"] = (paper.prefill_episodes * steps * prefill_step
+                                     + (paper.episodes - paper.prefill_episodes) * steps * learn_step) / 3600
     return out
 
 
 def run(args) -> int:
-    r = measure(quick=getattr(args, "quick", False))
+    r = measure(quick=getattr(args, "quick", False), device=getattr(args, "device", "auto"))
     if getattr(args, "json", False):
         print(json.dumps({"benchmark": "marl", **r}, sort_keys=True))
         return 0
-    print("marl (one CPU core, torch threads = 1; rates per CPU-second of this process)")
-    print(f"  Conv3D forward per agent: {r['forward_ms_conv3d_128x16']:.2f} ms at 128 x 16 (goal < 2 ms), "
-          f"{r['forward_ms_conv3d_512x64']:.1f} ms at 512 x 64 (paper: 3.7 ms V100, 65.2 ms CPU)")
+    print(f"marl (one CPU core, torch threads = 1; rates per CPU-second of this process; device {r['device']})")
+    print(f"  Conv3D forward per agent: {r['forward_ms_conv3d_128x16']:.2f} ms at 128 x 16 (goal < 1 ms), "
+          f"{r['forward_ms_conv3d_512x64']:.1f} ms at 512 x 64 (paper: 3.7 ms V100, 65.2 ms CPU); "
+          f"{r['forward_ms_conv3d_128x16_per_agent_of_32']:.2f} ms at 128 x 16 with 32 agents at once")
     print(f"  baselines: Conv2D {r['forward_ms_conv2d_128x16']:.2f} ms, MLP {r['forward_ms_mlp']:.3f} ms")
     print(f"  gradient updates (batch 32, 128 x 16): {r['gradient_updates_per_s_batch32']:.1f} /s")
     print(f"  training on the {r['train_backend']} backend (4 AVs, 18 HVs, 8 episodes at once): "
@@ -112,5 +179,8 @@ def run(args) -> int:
           f"({r['train_episode_steps_per_s']:.1f} episode steps/s, {r['train_grad_steps']} gradient steps; "
           f"wall {r['train_wall_s']:.0f} s for {r['train_cpu_s']:.0f} CPU-s)")
     print(f"  peak memory with a full 8,000-transition replay buffer ({r['replay_buffer_mb']:.0f} MB): "
-          f"{r['peak_rss_mb']:.0f} MB (goal < 2048 MB)")
+          f"{r['peak_rss_mb']:.0f} MB (goal < 1024 MB)")
+    print(f"  one paper-profile network (10,000 episodes of 20 steps, 512 x 64) projected: "
+          f"{r['paper_projected_wall_h']:.1f} h wall on this machine ({r['paper_step_s_learning']:.2f} s per "
+          f"learning step, {r['paper_step_s_prefill']:.2f} s per pre-fill step)")
     return 0

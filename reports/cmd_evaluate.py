@@ -30,6 +30,8 @@ def add_arguments(parser):
     parser.add_argument("--num-envs", type=int, default=8, help="episodes stepped together")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--progress", action="store_true")
+    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
+                        help="where the network runs (auto: CUDA when present)")
 
 
 def _pct(x):
@@ -42,7 +44,7 @@ def run(args) -> int:
     s = evaluate(args.checkpoint, scenario=args.scenario, behavior=args.behavior, episodes=args.episodes,
                  safe_th=args.safe_th, backend=args.backend, seed=args.seed, num_envs=args.num_envs,
                  progress=args.progress, presets=args.presets,
-                 coordination=args.safety_coordination)
+                 coordination=args.safety_coordination, device=args.device)
     if args.json:
         print(json.dumps(s, sort_keys=True, default=float))
         return 0

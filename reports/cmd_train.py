@@ -21,6 +21,9 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, metavar="RUN", help="the run folder (created, or resumed)")
     parser.add_argument("--init-from", metavar="RUN", help="start from another run's network (transfer learning)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
+                        help="where the networks and replay batches live (auto: CUDA when present); "
+                             "not part of the run's config: a run resumes on either")
 
 
 def run(args) -> int:
@@ -33,7 +36,7 @@ def run(args) -> int:
         from marl.ddqn import TrainingDiverged, train
     try:
         summary = train(cfg, args.out, init_from=args.init_from, progress=not args.no_progress,
-                        log=lambda m: print(m, file=sys.stderr, flush=True))
+                        log=lambda m: print(m, file=sys.stderr, flush=True), device=args.device)
     except TrainingDiverged as exc:
         print(f"socialdrive train: error: {exc}", file=sys.stderr)
         return 3

@@ -1,0 +1,60 @@
+"""--device: selection, and a run's identity and checkpoints independent of the device."""
+import json
+
+import pytest
+import torch
+
+from marl.config import load_config
+from marl.ddqn import train
+from marl.networks import make_q_network, resolve_device
+from reports import cli
+
+TINY = ["n_avs=2", "n_hvs=4", "duration=3", "num_envs=2", "episodes=2", "prefill_episodes=1", "batch_size=8",
+        "buffer_size=100", "grid_w=16", "grid_h=4", "frames=3", "checkpoint_episodes=1", "checkpoint_seconds=1000",
+        "backend=fast", "n_iterations=3", "target_update=5", "eps_decay_episodes=2"]
+
+
+def test_device_selection(monkeypatch):
+    assert resolve_device("cpu") == torch.device("cpu")
+    with pytest.raises(ValueError, match="accepted: auto, cpu, cuda"):
+        resolve_device("tpu")
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    assert resolve_device("auto") == torch.device("cpu") and resolve_device(None) == torch.device("cpu")
+    with pytest.raises(ValueError, match="no CUDA device"):
+        resolve_device("cuda")
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    assert resolve_device("auto") == torch.device("cuda")
+
+
+def test_network_is_the_same_on_every_device():
+    torch.manual_seed(3)
+    a = make_q_network("conv3d", (5, 3, 4, 16))
+    torch.manual_seed(3)
+    b = make_q_network("conv3d", (5, 3, 4, 16), device="cpu")   # channels-last weights, same values
+    assert b.torso.body[0].weight.is_contiguous(memory_format=torch.channels_last_3d)
+    x = torch.rand(4, 5, 3, 4, 16)
+    torch.testing.assert_close(a(x), b(x.contiguous(memory_format=torch.channels_last_3d)))
+    assert all(torch.equal(a.state_dict()[k], b.state_dict()[k]) for k in a.state_dict())
+
+
+def test_a_run_resumes_on_another_device_with_the_same_identity(tmp_path, monkeypatch, capsys):
+    run = tmp_path / "run"
+    cfg = load_config(profile="smoke", overrides=TINY)
+    train(cfg, run, progress=False, log=lambda m: None, device="cpu")
+    saved = json.loads((run / "config.json").read_text())
+    assert "device" not in saved and saved == cfg.to_dict() | {"av_target_speeds": list(cfg.av_target_speeds)}
+    logs = []
+    s = train(load_config(profile="smoke", overrides=[*TINY, "episodes=3"]), run, progress=False,
+              log=logs.append, device="auto")
+    assert s["resumes"] == 1 and any("resumed" in m for m in logs)
+    # checkpoints are read onto the CPU whatever device wrote them
+    ck = torch.load(run / "checkpoint.pt", weights_only=True, map_location="cpu")
+    assert all(t.device.type == "cpu" for t in ck["online"].values())
+    # the command line: --device, a device that is not there is one line naming it
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    args = ["train", "--profile", "smoke", *sum([["--set", kv] for kv in TINY], []), "--out", str(tmp_path / "c"),
+            "--no-progress", "--device", "cuda"]
+    assert cli.main(args) == 2
+    assert "no CUDA device" in capsys.readouterr().err
+    assert cli.main(["evaluate", "--checkpoint", str(run), "--episodes", "1", "--device", "cpu", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 1
