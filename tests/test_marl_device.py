@@ -58,3 +58,19 @@ def test_a_run_resumes_on_another_device_with_the_same_identity(tmp_path, monkey
     assert "no CUDA device" in capsys.readouterr().err
     assert cli.main(["evaluate", "--checkpoint", str(run), "--episodes", "1", "--device", "cpu", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["episodes"] == 1
+
+
+def test_twin_forward_equals_the_two_networks():
+    from marl.networks import twin_q
+    shape = (5, 4, 8, 32)
+    torch.manual_seed(0)
+    a, b = make_q_network("conv3d", shape, device="cpu"), make_q_network("conv3d", shape, device="cpu")
+    x = torch.rand(6, *shape).contiguous(memory_format=torch.channels_last_3d)
+    with torch.no_grad():
+        qa, qb = twin_q(a, b, x)
+        torch.testing.assert_close(qa, a(x), rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(qb, b(x), rtol=1e-5, atol=1e-6)
+        assert not torch.allclose(qa, qb)
+        m = make_q_network("mlp", (9, 7))
+        xm = torch.rand(3, 9, 7)
+        assert all(torch.equal(u, v) for u, v in zip(twin_q(m, m, xm), (m(xm), m(xm))))
