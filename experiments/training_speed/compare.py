@@ -2,6 +2,8 @@
 
     python experiments/training_speed/compare.py bench --old ../old-checkout [--rounds 2]
     python experiments/training_speed/compare.py curve --old ../old-checkout [--episodes 300]
+    python experiments/training_speed/compare.py same --old ../old-checkout [--episodes 24]
+    python experiments/training_speed/compare.py profile --old ../old-checkout [--seconds 120]
     python experiments/training_speed/compare.py plot
 
 ``--old`` / ``--new`` are repository checkouts (``--new`` defaults to the one holding this
@@ -14,6 +16,10 @@ script); each measurement runs in a fresh process with ``PYTHONPATH`` set to tha
   Writes ``results/bench.json``.
 - ``curve``: one short standard training (seed 0) per checkout, one after the other; copies each
   run's ``metrics.csv`` to ``results/curve_{old,new}.csv``.
+- ``same``: the TD loss of every gradient step of a short training, old (its replay switched to
+  exact float32 stacks) vs new: ``results/same_updates.json`` (and a panel of the figure).
+- ``profile``: cProfile of a standard-profile training in each checkout (after a warm-up that
+  compiles the simulator), cumulative seconds by part: ``results/profile.{json,md}``.
 - ``plot``: ``results/bench.png`` and ``results/learning_curve.png`` from those files.
 """
 from __future__ import annotations
@@ -75,6 +81,54 @@ def _steady(episodes: int) -> dict:
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
+def _losses(episodes: int) -> dict:
+    """Runs in the measured checkout: the TD loss of every gradient step of a short standard-profile
+    training. The old replay buffer is switched to its exact float32 path (``stacked=False``:
+    whole stacks) so that both store what the agent saw; then the two differ only by the order of
+    floating-point sums."""
+    import tempfile
+
+    import torch
+    torch.set_num_threads(1)
+    import marl.ddqn as ddqn
+    from marl.config import load_config
+
+    record = []
+    loss_fn = ddqn.td_loss
+
+    def logged(*a, **k):
+        loss = loss_fn(*a, **k)
+        record.append(float(loss))
+        return loss
+    ddqn.td_loss = logged
+    if hasattr(ddqn, "ReplayBuffer"):   # 6760e49: uint8 stacks unless stacked=False
+        init = ddqn.ReplayBuffer.__init__
+        ddqn.ReplayBuffer.__init__ = lambda self, cap, shape, stacked, rng: init(self, cap, shape, False, rng)
+    cfg = load_config(profile="standard", overrides=[f"episodes={episodes}", "prefill_episodes=8", "buffer_size=600",
+                                                      "checkpoint_seconds=100000", f"checkpoint_episodes={episodes}"])
+    with tempfile.TemporaryDirectory() as tmp:
+        ddqn.train(cfg, Path(tmp) / "run", progress=False, log=lambda m: None)
+    return {"losses": record}
+
+
+def same(old: Path, new: Path, episodes: int) -> dict:
+    """Loss of each gradient step, old (float32 replay) vs new: where they part."""
+    import numpy as np
+    harness = [str(Path(__file__).resolve()), "_losses", "--episodes", str(episodes)]
+    a = np.array(_last_json(_run_in(old, harness, 3000))["losses"])
+    b = np.array(_last_json(_run_in(new, harness, 3000))["losses"])
+    n = min(len(a), len(b))
+    rel = np.abs(a[:n] - b[:n]) / np.maximum(np.abs(a[:n]), 1e-12)
+    apart = np.flatnonzero(rel > 1e-3)
+    out = {"grad_steps": [len(a), len(b)], "max_rel_diff_first_50": float(rel[:50].max()) if n else None,
+           "first_step_rel_diff_over_1e-3": int(apart[0]) if len(apart) else None,
+           "old": a.tolist(), "new": b.tolist()}
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "same_updates.json").write_text(json.dumps(out, indent=1) + "\n")
+    print({k: v for k, v in out.items() if k not in ("old", "new")})
+    return out
+
+
 def bench(old: Path, new: Path, rounds: int, episodes: int) -> dict:
     from tqdm import tqdm
 
@@ -105,6 +159,95 @@ def curve(old: Path, new: Path, episodes: int, work: Path) -> None:
                        env={**os.environ, "PYTHONPATH": str(checkout), "OMP_NUM_THREADS": "1"}, check=True)
         shutil.copy(run / "metrics.csv", RESULTS / f"curve_{name}.csv")
         print(f"{name}: {episodes} episodes in {time.process_time() - t:.0f} s (children's CPU not counted)")
+
+
+# ---------------------------------------------------------------------------------------------
+# Where the time goes: cProfile of a standard-profile training, summed by part
+# ---------------------------------------------------------------------------------------------
+#: part -> (file suffix, function) whose cumulative time it is
+PARTS = {
+    "simulator step": ("traffic/fast.py", "step"),
+    "VelocityMap rendering": ("marl/velocity_map.py", "render"),
+    "frame stack push": ("marl/velocity_map.py", "push"),
+    "reward": ("marl/reward.py", "svo_reward"),
+    "env.step in all": ("marl/env.py", "step"),
+    "inference (acting)": ("marl/ddqn.py", "q_values"),
+    "prioritizer": ("marl/safety.py", "prioritize_agents"),
+    "loss: 3 forward passes": ("marl/ddqn.py", "td_loss"),
+    "backward": ("torch/_tensor.py", "backward"),
+    "optimiser step": ("torch/optim/adam.py", "step"),
+    "replay sampling": ("sample",),
+    "replay storing": ("add",),
+    "checkpoints + learning-curve figure": ("marl/ddqn.py", "checkpoint"),
+    "tensorboard": ("tensorboard/writer.py", "add_scalar"),
+    "numba compilation": ("numba/core/dispatcher.py", "_compile_for_args"),
+}
+
+
+def _profile(seconds: int, out: str) -> dict:
+    """Runs in the measured checkout: cProfile of ``seconds`` of a standard-profile training (a
+    pre-fill of 8 episodes, then learning), after a warm-up that compiles the simulator."""
+    import cProfile
+    import pstats
+    import signal
+    import tempfile
+
+    import torch
+    torch.set_num_threads(1)
+    from marl.config import load_config
+    from marl.ddqn import train
+
+    class Stop(Exception):
+        pass
+
+    def stop(*_):
+        raise Stop()
+
+    def cfg(n):
+        return load_config(profile="standard", overrides=[f"episodes={n}", "prefill_episodes=8",
+                                                           "checkpoint_seconds=60", "checkpoint_episodes=50"])
+    prof = cProfile.Profile()
+    with tempfile.TemporaryDirectory() as tmp:
+        train(cfg(8), Path(tmp) / "warm", progress=False, log=lambda m: None)
+        signal.signal(signal.SIGALRM, stop)
+        signal.alarm(seconds)
+        prof.enable()
+        try:
+            train(cfg(100000), Path(tmp) / "run", progress=False, log=lambda m: None)
+        except Stop:
+            pass
+        prof.disable()
+    prof.dump_stats(out)
+    st = pstats.Stats(prof).stats
+    total = sum(v[2] for v in st.values())
+
+    def cum(key):
+        if len(key) == 1:   # replay methods: in marl/ddqn.py before, marl/replay.py after
+            return sum(v[3] for k, v in st.items() if k[2] == key[0] and ("marl/ddqn.py" in k[0] or "marl/replay.py" in k[0]))
+        return sum(v[3] for k, v in st.items() if k[0].endswith(key[0]) and k[2] == key[1])
+    steps = sum(v[0] for k, v in st.items() if k[0].endswith("marl/env.py") and k[2] == "step")
+    upd = sum(v[0] for k, v in st.items() if k[0].endswith("torch/_tensor.py") and k[2] == "backward")
+    return {"profiled_s": total, "env_steps": int(steps), "grad_steps": int(upd),
+            "parts_s": {name: cum(key) for name, key in PARTS.items()}}
+
+
+def profile(checkouts: dict, seconds: int) -> None:
+    RESULTS.mkdir(exist_ok=True)
+    res = {}
+    for name, checkout in checkouts.items():
+        res[name] = _last_json(_run_in(checkout, [str(Path(__file__).resolve()), "_profile", "--seconds",
+                                                  str(seconds), "--out", f"/tmp/training_speed_{name}.prof"],
+                                       seconds + 900))
+    (RESULTS / "profile.json").write_text(json.dumps(res, indent=1, sort_keys=True) + "\n")
+    lines = ["| part | " + " | ".join(f"{n}: s (ms per env step)" for n in res) + " |",
+             "|---|" + "---|" * len(res)]
+    for part in PARTS:
+        cells = [f"{r['parts_s'][part]:.1f} ({1e3 * r['parts_s'][part] / max(1, r['env_steps']):.1f})" for r in res.values()]
+        lines.append(f"| {part} | " + " | ".join(cells) + " |")
+    lines.append("| profiled in all | " + " | ".join(
+        f"{r['profiled_s']:.1f} s, {r['env_steps']} env steps, {r['grad_steps']} gradient steps" for r in res.values()) + " |")
+    (RESULTS / "profile.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -142,6 +285,22 @@ def plot() -> None:
         fig.tight_layout()
         fig.savefig(RESULTS / "bench.png", dpi=110)
         plt.close(fig)
+    if (RESULTS / "same_updates.json").is_file():
+        d = json.loads((RESULTS / "same_updates.json").read_text())
+        a, b = np.array(d["old"]), np.array(d["new"])
+        n = min(len(a), len(b))
+        fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+        axes[0].plot(a, "-", color="0.5", lw=2.5, label="old (float32 replay)")
+        axes[0].plot(b, "-", color="C0", lw=1, label="new")
+        axes[0].set_ylabel("TD loss", fontsize=8)
+        axes[0].legend(fontsize=8)
+        rel = np.abs(a[:n] - b[:n]) / np.maximum(np.abs(a[:n]), 1e-12)
+        axes[1].semilogy(np.maximum(rel, 1e-12), ".", ms=3)
+        axes[1].set_ylabel("|old - new| / |old|", fontsize=8)
+        axes[1].set_xlabel("gradient step (standard profile, seed 0)")
+        fig.tight_layout()
+        fig.savefig(RESULTS / "same_updates.png", dpi=110)
+        plt.close(fig)
     curves = {n: RESULTS / f"curve_{n}.csv" for n in ("old", "new")}
     if all(p.is_file() for p in curves.values()):
         fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
@@ -178,12 +337,33 @@ def main(argv=None) -> int:
         else:
             s.add_argument("--episodes", type=int, default=300)
             s.add_argument("--work", type=Path, default=RESULTS / "runs", help="run folders (not committed)")
+    sm = sub.add_parser("same")
+    sm.add_argument("--old", type=Path, required=True)
+    sm.add_argument("--new", type=Path, default=NEW_DEFAULT)
+    sm.add_argument("--episodes", type=int, default=24)
+    hl = sub.add_parser("_losses")
+    hl.add_argument("--episodes", type=int, default=24)
+    pr = sub.add_parser("profile")
+    pr.add_argument("--old", type=Path, required=True)
+    pr.add_argument("--new", type=Path, default=NEW_DEFAULT)
+    pr.add_argument("--seconds", type=int, default=120)
     sub.add_parser("plot")
+    hp = sub.add_parser("_profile")
+    hp.add_argument("--seconds", type=int, default=120)
+    hp.add_argument("--out", default="train.prof")
     h = sub.add_parser("_steady")
     h.add_argument("--episodes", type=int, default=24)
     a = p.parse_args(argv)
     if a.cmd == "_steady":
         print(json.dumps(_steady(a.episodes)))
+    elif a.cmd == "_losses":
+        print(json.dumps(_losses(a.episodes)))
+    elif a.cmd == "same":
+        same(a.old.resolve(), a.new.resolve(), a.episodes)
+    elif a.cmd == "_profile":
+        print(json.dumps(_profile(a.seconds, a.out)))
+    elif a.cmd == "profile":
+        profile({"old": a.old.resolve(), "new": a.new.resolve()}, a.seconds)
     elif a.cmd == "bench":
         bench(a.old.resolve(), a.new.resolve(), a.rounds, a.episodes)
         plot()
