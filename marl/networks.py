@@ -40,12 +40,11 @@ def resolve_device(device: str | torch.device | None = "auto") -> torch.device:
 
 
 def on_device(net: nn.Module, device: torch.device) -> nn.Module:
-    """``net`` moved to ``device``; 3-D convolutions on the CPU get channels-last weights, the
-    layout in which oneDNN's Conv3D trains about twice as fast (same values, other strides)."""
-    net = net.to(device)
-    if device.type == "cpu" and any(isinstance(m, nn.Conv3d) for m in net.modules()):
-        net = net.to(memory_format=torch.channels_last_3d)
-    return net
+    """``net`` moved to ``device``. The weights keep the default layout: on the CPU, oneDNN runs a
+    Conv3D channels-last when its input is (the replay batches, ``marl.replay``; about 2x faster
+    to train) and in the default layout otherwise (acting on the env's stacks, faster there);
+    channels-last weights would force the slower layout on the latter."""
+    return net.to(device)
 
 
 class Conv3DFeatures(nn.Module):

@@ -30,9 +30,8 @@ def test_network_is_the_same_on_every_device():
     torch.manual_seed(3)
     a = make_q_network("conv3d", (5, 3, 4, 16))
     torch.manual_seed(3)
-    b = make_q_network("conv3d", (5, 3, 4, 16), device="cpu")   # channels-last weights, same values
-    assert b.torso.body[0].weight.is_contiguous(memory_format=torch.channels_last_3d)
-    x = torch.rand(4, 5, 3, 4, 16)
+    b = make_q_network("conv3d", (5, 3, 4, 16), device="cpu")
+    x = torch.rand(4, 5, 3, 4, 16)      # a channels-last batch (the replay's) gives the same values
     torch.testing.assert_close(a(x), b(x.contiguous(memory_format=torch.channels_last_3d)))
     assert all(torch.equal(a.state_dict()[k], b.state_dict()[k]) for k in a.state_dict())
 

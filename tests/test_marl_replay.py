@@ -119,3 +119,14 @@ def test_training_updates_equal_those_with_whole_stacks_stored(tmp_path, monkeyp
     a = torch.load(tmp_path / "frames" / "model.pt", weights_only=True)["state_dict"]
     b = torch.load(tmp_path / "whole" / "model.pt", weights_only=True)["state_dict"]
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_bench_fills_a_replay_buffer_like_training():
+    from reports.bench_marl import _fill_like_training
+    rng = np.random.default_rng(0)
+    buf = FrameReplay(120, (2, 3, 2, 4), rng)
+    _fill_like_training(buf, (2, 3, 2, 4), rng, episode_steps=5, streams=8)
+    assert buf.size == buf.capacity
+    # one new frame per transition, two for an episode's first: about 1.2 frames per transition
+    held = int((buf.frame_serial > 0).sum())
+    assert 1.1 * buf.capacity <= held <= 1.25 * buf.capacity
