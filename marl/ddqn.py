@@ -12,7 +12,8 @@ Reads top to bottom (CleanRL style); every hyper-parameter is a field of ``marl.
 - Safety prioritizer: the proposed action of every agent is checked (TTC over ``n_steps``);
   an unsafe proposal is stored as ``(s, a, r_unsafe, terminal)`` and replaced by a safe action
   chosen with the exploration policy on the safe set (``marl.safety.prioritize``).
-- Replay buffer of ``buffer_size`` transitions; each mini-batch draws ``rare_fraction`` of its
+- Replay buffer of ``buffer_size`` transitions (``marl.replay``: VelocityMap frames stored once,
+  exactly as the agent saw them); each mini-batch draws ``rare_fraction`` of its
   samples from the rare transitions (an AV crashed, or a mission was accomplished) so the skewed
   data is balanced. The first ``prefill_episodes`` episodes act at random and only fill it.
 - Epsilon decays linearly from ``eps_start`` to ``eps_end`` over ``eps_decay_episodes``
