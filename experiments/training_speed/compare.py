@@ -47,6 +47,14 @@ def _run_in(checkout: Path, args: list[str], timeout: float) -> str:
     return out.stdout
 
 
+def _commit(checkout: Path) -> str:
+    """The checked-out commit (what the results record instead of a machine path)."""
+    out = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    dirty = subprocess.run(["git", "-C", str(checkout), "status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True).stdout.strip()
+    return (out.stdout.strip() or "unknown") + ("+changes" if dirty else "")
+
+
 def _last_json(text: str) -> dict:
     return json.loads([line for line in text.splitlines() if line.startswith("{")][-1])
 
@@ -133,7 +141,7 @@ def bench(old: Path, new: Path, rounds: int, episodes: int) -> dict:
     from tqdm import tqdm
 
     harness = [str(Path(__file__).resolve()), "_steady", "--episodes", str(episodes)]
-    out: dict = {"old": str(old), "new": str(new), "rounds": []}
+    out: dict = {"old": _commit(old), "new": _commit(new), "rounds": []}
     bar = tqdm(total=4 * rounds, desc="bench", unit="run")
     for _ in range(rounds):
         r = {}
@@ -236,7 +244,7 @@ def profile(checkouts: dict, seconds: int) -> None:
     res = {}
     for name, checkout in checkouts.items():
         res[name] = _last_json(_run_in(checkout, [str(Path(__file__).resolve()), "_profile", "--seconds",
-                                                  str(seconds), "--out", f"/tmp/training_speed_{name}.prof"],
+                                                  str(seconds), "--out", str(RESULTS / f"profile_{name}.prof")],
                                        seconds + 900))
     (RESULTS / "profile.json").write_text(json.dumps(res, indent=1, sort_keys=True) + "\n")
     lines = ["| part | " + " | ".join(f"{n}: s (ms per env step)" for n in res) + " |",
