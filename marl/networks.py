@@ -11,10 +11,40 @@ The convolution stacks end with adaptive pooling so the same layer sizes serve a
 """
 from __future__ import annotations
 
+import torch
+import torch.nn.functional as F
 from torch import nn
 
 N_ACTIONS = 5
 ARCHITECTURES = ("conv3d", "conv2d", "mlp")
+DEVICES = ("auto", "cpu", "cuda")
+
+
+def resolve_device(device: str | torch.device | None = "auto") -> torch.device:
+    """``auto`` -> CUDA when present, else the CPU; ``cpu``; ``cuda`` (refused when absent).
+
+    >>> resolve_device("cpu")
+    device(type='cpu')
+    """
+    if isinstance(device, torch.device):
+        return device
+    name = "auto" if device is None else str(device)
+    if name not in DEVICES and not name.startswith("cuda:"):
+        raise ValueError(f"device={name!r} is not accepted; accepted: {', '.join(DEVICES)}")
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"device={name!r} but no CUDA device is available (torch {torch.__version__}); "
+                         "use --device cpu or auto")
+    return torch.device(name)
+
+
+def on_device(net: nn.Module, device: torch.device) -> nn.Module:
+    """``net`` moved to ``device``. The weights keep the default layout: on the CPU, oneDNN runs a
+    Conv3D channels-last when its input is (the replay batches, ``marl.replay``; about 2x faster
+    to train) and in the default layout otherwise (acting on the env's stacks, faster there);
+    channels-last weights would force the slower layout on the latter."""
+    return net.to(device)
 
 
 class Conv3DFeatures(nn.Module):
@@ -29,14 +59,15 @@ class Conv3DFeatures(nn.Module):
     def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256,
                  kernel_along: int = 5, stride_along: int = 4):
         super().__init__()
+        # In-place ReLUs: no extra activation tensors (autograd keeps what it needs: a ReLU's output).
         self.body = nn.Sequential(
             nn.Conv3d(in_channels, width, kernel_size=(3, 3, kernel_along), stride=(2, 1, stride_along),
-                      padding=(1, 1, kernel_along // 2)), nn.ReLU(),
-            nn.Conv3d(width, 2 * width, kernel_size=3, stride=2, padding=1), nn.ReLU(),
-            nn.Conv3d(2 * width, 2 * width, kernel_size=3, stride=2, padding=1), nn.ReLU(),
+                      padding=(1, 1, kernel_along // 2)), nn.ReLU(inplace=True),
+            nn.Conv3d(width, 2 * width, kernel_size=3, stride=2, padding=1), nn.ReLU(inplace=True),
+            nn.Conv3d(2 * width, 2 * width, kernel_size=3, stride=2, padding=1), nn.ReLU(inplace=True),
             nn.AdaptiveAvgPool3d((1, 2, 8)),
             nn.Flatten(),
-            nn.Linear(2 * width * 16, features), nn.ReLU(),
+            nn.Linear(2 * width * 16, features), nn.ReLU(inplace=True),
         )
         self.features = features
 
@@ -53,6 +84,37 @@ class Conv3DQ(nn.Module):
 
     def forward(self, x):
         return self.head(self.torso(x))
+
+
+def twin_q(a: nn.Module, b: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(a(x), b(x))`` for two Q-networks on the same input (double DQN: online and target on s').
+
+    Two ``Conv3DQ`` run their convolution stacks as one: the first convolution with the output
+    channels of both (2 x 8: oneDNN's kernels fill 16-float vector registers, so 16 channels cost
+    about what 8 do), the next ones as grouped convolutions (group 1: ``a``'s channels, group 2:
+    ``b``'s), then the fully connected layers apart. Each output is the same sum as ``a(x)``,
+    ``b(x)``; about 0.6x their time at the default grid. Other networks: ``a(x), b(x)``.
+    """
+    if not (isinstance(a, Conv3DQ) and isinstance(b, Conv3DQ)) or len(a.torso.body) != len(b.torso.body):
+        return a(x), b(x)
+    y, first = x, True
+    for i, (ma, mb) in enumerate(zip(a.torso.body, b.torso.body)):
+        if isinstance(ma, nn.Conv3d) and isinstance(mb, nn.Conv3d):
+            if ma.weight.shape != mb.weight.shape or ma.bias is None or mb.bias is None or ma.groups != 1:
+                return a(x), b(x)
+            y = F.conv3d(y, torch.cat([ma.weight, mb.weight]), torch.cat([ma.bias, mb.bias]), ma.stride,
+                         ma.padding, ma.dilation, groups=1 if first else 2)
+            first = False
+        elif isinstance(ma, nn.ReLU):
+            y = F.relu_(y) if not torch.is_grad_enabled() else F.relu(y)
+        elif isinstance(ma, nn.AdaptiveAvgPool3d):
+            y = F.adaptive_avg_pool3d(y, ma.output_size)
+        else:   # from the first layer that mixes channels on, each network alone
+            h = y.shape[1] // 2
+            rest_a, rest_b = a.torso.body[i:], b.torso.body[i:]
+            return a.head(rest_a(y[:, :h])), b.head(rest_b(y[:, h:]))
+    h = y.shape[1] // 2
+    return a.head(y[:, :h]), b.head(y[:, h:])
 
 
 class Conv2DQ(nn.Module):
@@ -100,15 +162,19 @@ class ActorCritic(nn.Module):
 
 
 def make_q_network(architecture: str, obs_shape: tuple[int, ...], width: int = 8, features: int = 256,
-                   kernel_along: int = 5, stride_along: int = 4) -> nn.Module:
-    """The Q-network of ``architecture`` for observations of ``obs_shape`` (without batch)."""
+                   kernel_along: int = 5, stride_along: int = 4, device: str | torch.device | None = None) -> nn.Module:
+    """The Q-network of ``architecture`` for observations of ``obs_shape`` (without batch); with a
+    ``device``, moved there (``on_device``). The weights are drawn on the CPU first, so a seed
+    gives the same initial network on every device."""
     if architecture == "conv3d":
-        return Conv3DQ(obs_shape[0], width, features, kernel_along, stride_along)
-    if architecture == "conv2d":
-        return Conv2DQ(obs_shape[0], width, features)
-    if architecture == "mlp":
+        net = Conv3DQ(obs_shape[0], width, features, kernel_along, stride_along)
+    elif architecture == "conv2d":
+        net = Conv2DQ(obs_shape[0], width, features)
+    elif architecture == "mlp":
         n = 1
         for s in obs_shape:
             n *= int(s)
-        return MLPQ(n, features)
-    raise ValueError(f"unknown architecture {architecture!r}; accepted: {', '.join(ARCHITECTURES)}")
+        net = MLPQ(n, features)
+    else:
+        raise ValueError(f"unknown architecture {architecture!r}; accepted: {', '.join(ARCHITECTURES)}")
+    return net if device is None else on_device(net, resolve_device(device))

@@ -1,0 +1,387 @@
+"""Training speed, old checkout vs new, measured in one run on one machine (see README.md).
+
+    python experiments/training_speed/compare.py bench --old ../old-checkout [--rounds 2]
+    python experiments/training_speed/compare.py curve --old ../old-checkout [--episodes 300]
+    python experiments/training_speed/compare.py same --old ../old-checkout [--episodes 24]
+    python experiments/training_speed/compare.py profile --old ../old-checkout [--seconds 120]
+    python experiments/training_speed/compare.py plot
+
+``--old`` / ``--new`` are repository checkouts (``--new`` defaults to the one holding this
+script); each measurement runs in a fresh process with ``PYTHONPATH`` set to that checkout.
+
+- ``bench``: for each round, old then new: (1) ``socialdrive bench marl --json`` of that checkout
+  (its own figures: the new one's keys are a superset of the old one's) and (2) the same
+  learning-phase harness for both (``_steady`` below): the standard profile after its pre-fill,
+  the simulator compiled and warmed first, agent transitions per CPU-second of ``train`` itself.
+  Writes ``results/bench.json``.
+- ``curve``: one short standard training (seed 0) per checkout, one after the other; copies each
+  run's ``metrics.csv`` to ``results/curve_{old,new}.csv``.
+- ``same``: the TD loss of every gradient step of a short training, old (its replay switched to
+  exact float32 stacks) vs new: ``results/same_updates.json`` (and a panel of the figure).
+- ``profile``: cProfile of a standard-profile training in each checkout (after a warm-up that
+  compiles the simulator), cumulative seconds by part: ``results/profile.{json,md}``.
+- ``plot``: ``results/bench.png`` and ``results/learning_curve.png`` from those files.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+NEW_DEFAULT = HERE.parent.parent
+
+
+def _run_in(checkout: Path, args: list[str], timeout: float) -> str:
+    env = {**os.environ, "PYTHONPATH": str(checkout), "OMP_NUM_THREADS": "1"}
+    out = subprocess.run([sys.executable, *args], cwd=checkout, env=env, capture_output=True, text=True,
+                         timeout=timeout)
+    if out.returncode != 0:
+        raise RuntimeError(f"{args} in {checkout} failed:\n{out.stderr[-3000:]}")
+    return out.stdout
+
+
+def _commit(checkout: Path) -> str:
+    """The checked-out commit (what the results record instead of a machine path)."""
+    out = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    dirty = subprocess.run(["git", "-C", str(checkout), "status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True).stdout.strip()
+    return (out.stdout.strip() or "unknown") + ("+changes" if dirty else "")
+
+
+def _last_json(text: str) -> dict:
+    return json.loads([line for line in text.splitlines() if line.startswith("{")][-1])
+
+
+# ---------------------------------------------------------------------------------------------
+# The learning-phase harness: the same code for both checkouts (it uses only train())
+# ---------------------------------------------------------------------------------------------
+def _steady(episodes: int) -> dict:
+    """Runs in the measured checkout. The standard profile's learner (batch 32, 2 gradient steps
+    per step of 8 episodes x 4 AVs, 128 x 16 grid, full-size network); a pre-fill of 8 episodes
+    (one batch) so most of the time is the learning phase; ``episodes`` in all."""
+    import resource
+    import tempfile
+
+    import torch
+    torch.set_num_threads(1)
+    from marl.config import load_config
+    from marl.ddqn import train
+
+    def cfg(n):
+        return load_config(profile="standard", overrides=[f"episodes={n}", "prefill_episodes=8",
+                                                           "checkpoint_seconds=100000", f"checkpoint_episodes={n}"])
+    with tempfile.TemporaryDirectory() as tmp:          # warm-up: compile the simulator's kernels
+        train(cfg(8), Path(tmp) / "warm", progress=False, log=lambda m: None)
+        t, c = time.perf_counter(), time.process_time()
+        s = train(cfg(episodes), Path(tmp) / "run", progress=False, log=lambda m: None)
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+    c0 = cfg(episodes)
+    return {"cpu_s": cpu, "wall_s": wall, "env_steps": int(s["env_steps"]), "grad_steps": int(s["grad_steps"]),
+            "agent_transitions_per_cpu_s": s["env_steps"] * c0.num_envs * c0.n_avs / cpu,
+            "grad_steps_per_cpu_s": s["grad_steps"] / cpu,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def _losses(episodes: int) -> dict:
+    """Runs in the measured checkout: the TD loss of every gradient step of a short standard-profile
+    training. The old replay buffer is switched to its exact float32 path (``stacked=False``:
+    whole stacks) so that both store what the agent saw; then the two differ only by the order of
+    floating-point sums."""
+    import tempfile
+
+    import torch
+    torch.set_num_threads(1)
+    import marl.ddqn as ddqn
+    from marl.config import load_config
+
+    record = []
+    loss_fn = ddqn.td_loss
+
+    def logged(*a, **k):
+        loss = loss_fn(*a, **k)
+        record.append(float(loss))
+        return loss
+    ddqn.td_loss = logged
+    if hasattr(ddqn, "ReplayBuffer"):   # 6760e49: uint8 stacks unless stacked=False
+        init = ddqn.ReplayBuffer.__init__
+        ddqn.ReplayBuffer.__init__ = lambda self, cap, shape, stacked, rng: init(self, cap, shape, False, rng)
+    cfg = load_config(profile="standard", overrides=[f"episodes={episodes}", "prefill_episodes=8", "buffer_size=600",
+                                                      "checkpoint_seconds=100000", f"checkpoint_episodes={episodes}"])
+    with tempfile.TemporaryDirectory() as tmp:
+        ddqn.train(cfg, Path(tmp) / "run", progress=False, log=lambda m: None)
+    return {"losses": record}
+
+
+def same(old: Path, new: Path, episodes: int) -> dict:
+    """Loss of each gradient step, old (float32 replay) vs new: where they part."""
+    import numpy as np
+    harness = [str(Path(__file__).resolve()), "_losses", "--episodes", str(episodes)]
+    a = np.array(_last_json(_run_in(old, harness, 3000))["losses"])
+    b = np.array(_last_json(_run_in(new, harness, 3000))["losses"])
+    n = min(len(a), len(b))
+    rel = np.abs(a[:n] - b[:n]) / np.maximum(np.abs(a[:n]), 1e-12)
+    apart = np.flatnonzero(rel > 1e-3)
+    out = {"grad_steps": [len(a), len(b)], "max_rel_diff_first_50": float(rel[:50].max()) if n else None,
+           "first_step_rel_diff_over_1e-3": int(apart[0]) if len(apart) else None,
+           "old": a.tolist(), "new": b.tolist()}
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "same_updates.json").write_text(json.dumps(out, indent=1) + "\n")
+    print({k: v for k, v in out.items() if k not in ("old", "new")})
+    return out
+
+
+def bench(old: Path, new: Path, rounds: int, episodes: int) -> dict:
+    from tqdm import tqdm
+
+    harness = [str(Path(__file__).resolve()), "_steady", "--episodes", str(episodes)]
+    out: dict = {"old": _commit(old), "new": _commit(new), "rounds": []}
+    bar = tqdm(total=4 * rounds, desc="bench", unit="run")
+    for _ in range(rounds):
+        r = {}
+        for name, checkout in (("old", old), ("new", new)):
+            r[f"{name}_bench"] = _last_json(_run_in(checkout, ["-m", "reports.cli", "bench", "marl", "--json"], 3000))
+            bar.update(1)
+            r[f"{name}_steady"] = _last_json(_run_in(checkout, harness, 3000))
+            bar.update(1)
+        out["rounds"].append(r)
+    bar.close()
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "bench.json").write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    return out
+
+
+def curve(old: Path, new: Path, episodes: int, work: Path) -> None:
+    RESULTS.mkdir(exist_ok=True)
+    for name, checkout in (("new", new), ("old", old)):
+        run = work / f"curve_{name}"
+        t = time.process_time()
+        subprocess.run([sys.executable, "-m", "reports.cli", "train", "--profile", "standard",
+                        "--set", f"episodes={episodes}", "--set", "seed=0", "--out", str(run)], cwd=checkout,
+                       env={**os.environ, "PYTHONPATH": str(checkout), "OMP_NUM_THREADS": "1"}, check=True)
+        shutil.copy(run / "metrics.csv", RESULTS / f"curve_{name}.csv")
+        print(f"{name}: {episodes} episodes in {time.process_time() - t:.0f} s (children's CPU not counted)")
+
+
+# ---------------------------------------------------------------------------------------------
+# Where the time goes: cProfile of a standard-profile training, summed by part
+# ---------------------------------------------------------------------------------------------
+#: part -> (file suffix, function) whose cumulative time it is
+PARTS = {
+    "simulator step": ("traffic/fast.py", "step"),
+    "VelocityMap rendering": ("marl/velocity_map.py", "render"),
+    "frame stack push": ("marl/velocity_map.py", "push"),
+    "reward": ("marl/reward.py", "svo_reward"),
+    "env.step in all": ("marl/env.py", "step"),
+    "inference (acting)": ("marl/ddqn.py", "q_values"),
+    "prioritizer": ("marl/safety.py", "prioritize_agents"),
+    "loss: 3 forward passes": ("marl/ddqn.py", "td_loss"),
+    "backward": ("torch/_tensor.py", "backward"),
+    "optimiser step": ("torch/optim/adam.py", "step"),
+    "replay sampling": ("sample",),
+    "replay storing": ("add",),
+    "checkpoints + learning-curve figure": ("marl/ddqn.py", "checkpoint"),
+    "tensorboard": ("tensorboard/writer.py", "add_scalar"),
+    "numba compilation": ("numba/core/dispatcher.py", "_compile_for_args"),
+}
+
+
+def _profile(seconds: int, out: str) -> dict:
+    """Runs in the measured checkout: cProfile of ``seconds`` of a standard-profile training (a
+    pre-fill of 8 episodes, then learning), after a warm-up that compiles the simulator."""
+    import cProfile
+    import pstats
+    import signal
+    import tempfile
+
+    import torch
+    torch.set_num_threads(1)
+    from marl.config import load_config
+    from marl.ddqn import train
+
+    class Stop(Exception):
+        pass
+
+    def stop(*_):
+        raise Stop()
+
+    def cfg(n):
+        return load_config(profile="standard", overrides=[f"episodes={n}", "prefill_episodes=8",
+                                                           "checkpoint_seconds=60", "checkpoint_episodes=50"])
+    prof = cProfile.Profile()
+    with tempfile.TemporaryDirectory() as tmp:
+        train(cfg(8), Path(tmp) / "warm", progress=False, log=lambda m: None)
+        signal.signal(signal.SIGALRM, stop)
+        signal.alarm(seconds)
+        prof.enable()
+        try:
+            train(cfg(100000), Path(tmp) / "run", progress=False, log=lambda m: None)
+        except Stop:
+            pass
+        prof.disable()
+    prof.dump_stats(out)
+    st = pstats.Stats(prof).stats
+    total = sum(v[2] for v in st.values())
+
+    def cum(key):
+        if len(key) == 1:   # replay methods: in marl/ddqn.py before, marl/replay.py after
+            return sum(v[3] for k, v in st.items() if k[2] == key[0] and ("marl/ddqn.py" in k[0] or "marl/replay.py" in k[0]))
+        return sum(v[3] for k, v in st.items() if k[0].endswith(key[0]) and k[2] == key[1])
+    steps = sum(v[0] for k, v in st.items() if k[0].endswith("marl/env.py") and k[2] == "step")
+    upd = sum(v[0] for k, v in st.items() if k[0].endswith("torch/_tensor.py") and k[2] == "backward")
+    return {"profiled_s": total, "env_steps": int(steps), "grad_steps": int(upd),
+            "parts_s": {name: cum(key) for name, key in PARTS.items()}}
+
+
+def profile(checkouts: dict, seconds: int) -> None:
+    RESULTS.mkdir(exist_ok=True)
+    res = {}
+    for name, checkout in checkouts.items():
+        res[name] = _last_json(_run_in(checkout, [str(Path(__file__).resolve()), "_profile", "--seconds",
+                                                  str(seconds), "--out", str(RESULTS / f"profile_{name}.prof")],
+                                       seconds + 900))
+    (RESULTS / "profile.json").write_text(json.dumps(res, indent=1, sort_keys=True) + "\n")
+    lines = ["| part | " + " | ".join(f"{n}: s (ms per env step)" for n in res) + " |",
+             "|---|" + "---|" * len(res)]
+    for part in PARTS:
+        cells = [f"{r['parts_s'][part]:.1f} ({1e3 * r['parts_s'][part] / max(1, r['env_steps']):.1f})" for r in res.values()]
+        lines.append(f"| {part} | " + " | ".join(cells) + " |")
+    lines.append("| profiled in all | " + " | ".join(
+        f"{r['profiled_s']:.1f} s, {r['env_steps']} env steps, {r['grad_steps']} gradient steps" for r in res.values()) + " |")
+    (RESULTS / "profile.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+# ---------------------------------------------------------------------------------------------
+# Figures
+# ---------------------------------------------------------------------------------------------
+def _rolling(v, w):
+    import numpy as np
+    v = np.asarray(v, dtype=float)
+    return np.convolve(v, np.ones(w) / w, mode="valid")
+
+
+def plot() -> None:
+    import csv
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    if (RESULTS / "bench.json").is_file():
+        b = json.loads((RESULTS / "bench.json").read_text())
+        keys = [("bench", "train_agent_transitions_per_s", "bench marl: agent transitions\nper CPU-s"),
+                ("steady", "agent_transitions_per_cpu_s", "learning phase: agent\ntransitions per CPU-s"),
+                ("bench", "forward_ms_conv3d_128x16", "Conv3D forward per agent,\nbatch 1 [ms]"),
+                ("bench", "peak_rss_mb", "bench marl: peak memory,\nfull replay [MB]")]
+        fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.2))
+        for ax, (part, key, label) in zip(axes, keys):
+            vals = {n: [r[f"{n}_{part}"][key] for r in b["rounds"]] for n in ("old", "new")}
+            for i, n in enumerate(("old", "new")):
+                ax.bar(i, np.mean(vals[n]), color=("0.6", "C0")[i])
+                ax.plot([i] * len(vals[n]), vals[n], "k.", ms=5)
+            ax.set_xticks([0, 1], ["old\n6760e49", "new"])
+            ax.set_title(label, fontsize=9)
+        fig.suptitle("old vs new in one run, one CPU thread (dots: rounds)", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(RESULTS / "bench.png", dpi=110)
+        plt.close(fig)
+    if (RESULTS / "same_updates.json").is_file():
+        d = json.loads((RESULTS / "same_updates.json").read_text())
+        a, b = np.array(d["old"]), np.array(d["new"])
+        n = min(len(a), len(b))
+        fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+        axes[0].plot(a, "-", color="0.5", lw=2.5, label="old (float32 replay)")
+        axes[0].plot(b, "-", color="C0", lw=1, label="new")
+        axes[0].set_ylabel("TD loss", fontsize=8)
+        axes[0].legend(fontsize=8)
+        rel = np.abs(a[:n] - b[:n]) / np.maximum(np.abs(a[:n]), 1e-12)
+        axes[1].semilogy(np.maximum(rel, 1e-12), ".", ms=3)
+        axes[1].set_ylabel("|old - new| / |old|", fontsize=8)
+        axes[1].set_xlabel("gradient step (standard profile, seed 0)")
+        fig.tight_layout()
+        fig.savefig(RESULTS / "same_updates.png", dpi=110)
+        plt.close(fig)
+    curves = {n: RESULTS / f"curve_{n}.csv" for n in ("old", "new")}
+    if all(p.is_file() for p in curves.values()):
+        fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+        for n, p in curves.items():
+            rows = list(csv.DictReader(open(p)))
+            ep = np.array([int(r["episode"]) for r in rows])
+            for ax, key, label in zip(axes, ("return", "crashed", "loss"),
+                                      ("mean return per AV", "crash rate", "TD loss (per episode)")):
+                v = np.array([float(r[key]) for r in rows])
+                ok = np.isfinite(v)
+                w = 20
+                ax.plot(ep[ok], v[ok], ".", ms=2, alpha=0.3, color="0.5" if n == "old" else "C0")
+                if ok.sum() >= w:
+                    ax.plot(ep[ok][w - 1:], _rolling(v[ok], w), "-", color="0.3" if n == "old" else "C0",
+                            label=f"{n} (rolling mean of 20)")
+                ax.set_ylabel(label, fontsize=8)
+        axes[0].legend(fontsize=8)
+        axes[-1].set_xlabel("training episode (standard profile, seed 0)")
+        fig.tight_layout()
+        fig.savefig(RESULTS / "learning_curve.png", dpi=110)
+        plt.close(fig)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    for name in ("bench", "curve"):
+        s = sub.add_parser(name)
+        s.add_argument("--old", type=Path, required=True, help="checkout of the old commit")
+        s.add_argument("--new", type=Path, default=NEW_DEFAULT, help="checkout of the new code (default: this one)")
+        if name == "bench":
+            s.add_argument("--rounds", type=int, default=2)
+            s.add_argument("--episodes", type=int, default=24, help="episodes of the learning-phase harness")
+        else:
+            s.add_argument("--episodes", type=int, default=300)
+            s.add_argument("--work", type=Path, default=RESULTS / "runs", help="run folders (not committed)")
+    sm = sub.add_parser("same")
+    sm.add_argument("--old", type=Path, required=True)
+    sm.add_argument("--new", type=Path, default=NEW_DEFAULT)
+    sm.add_argument("--episodes", type=int, default=24)
+    hl = sub.add_parser("_losses")
+    hl.add_argument("--episodes", type=int, default=24)
+    pr = sub.add_parser("profile")
+    pr.add_argument("--old", type=Path, required=True)
+    pr.add_argument("--new", type=Path, default=NEW_DEFAULT)
+    pr.add_argument("--seconds", type=int, default=120)
+    sub.add_parser("plot")
+    hp = sub.add_parser("_profile")
+    hp.add_argument("--seconds", type=int, default=120)
+    hp.add_argument("--out", default="train.prof")
+    h = sub.add_parser("_steady")
+    h.add_argument("--episodes", type=int, default=24)
+    a = p.parse_args(argv)
+    if a.cmd == "_steady":
+        print(json.dumps(_steady(a.episodes)))
+    elif a.cmd == "_losses":
+        print(json.dumps(_losses(a.episodes)))
+    elif a.cmd == "same":
+        same(a.old.resolve(), a.new.resolve(), a.episodes)
+    elif a.cmd == "_profile":
+        print(json.dumps(_profile(a.seconds, a.out)))
+    elif a.cmd == "profile":
+        profile({"old": a.old.resolve(), "new": a.new.resolve()}, a.seconds)
+    elif a.cmd == "bench":
+        bench(a.old.resolve(), a.new.resolve(), a.rounds, a.episodes)
+        plot()
+    elif a.cmd == "curve":
+        curve(a.old.resolve(), a.new.resolve(), a.episodes, a.work.resolve())
+        plot()
+    else:
+        plot()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
