@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from traffic.atomic import atomic_json as _atomic_json, atomic_write
+
 from .config import TrainConfig, from_dict
 
 CHECKPOINT = "checkpoint.pt"
@@ -37,13 +39,7 @@ DONE = "done.json"
 
 
 def atomic_bytes(path: Path, data: bytes) -> None:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    atomic_write(path, data)
 
 
 def atomic_torch_save(obj: Any, path: Path) -> None:
@@ -53,7 +49,7 @@ def atomic_torch_save(obj: Any, path: Path) -> None:
 
 
 def atomic_json(obj: Any, path: Path) -> None:
-    atomic_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, default=float) + "\n").encode())
+    _atomic_json(obj, path, sort_keys=True, default=float)
 
 
 class BadCheckpoint(ValueError):

@@ -29,7 +29,7 @@ def run(args) -> int:
 
     from marl.config import load_config
     from marl.env import BatchedMARLEnv
-    from marl.run import atomic_bytes
+    from traffic.atomic import atomic_write
     from marl.velocity_map import CHANNELS
     from traffic.state import IDLE
 
@@ -70,7 +70,7 @@ def run(args) -> int:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
-    atomic_bytes(args.out, buf.getvalue())
+    atomic_write(args.out, buf.getvalue())
     env.close()
     print(f"wrote {args.out}")
     return 0

@@ -22,18 +22,17 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 
+from traffic.atomic import atomic_write  # noqa: E402
+
 DPI = 110
 KIND_COLOURS = {"AV": "#2ca02c", "HV": "#1f77b4", "M": "#d62728"}
 
 
 def _save(fig, path: str | os.PathLike) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=DPI, bbox_inches="tight")
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    try:
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=DPI, bbox_inches="tight"))
+    finally:
+        plt.close(fig)
 
 
 def heatmap(matrix: pd.DataFrame, path, title: str, cbar_label: str, log: bool = True,

@@ -10,13 +10,14 @@ from __future__ import annotations
 import base64
 import html
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
 import pandas as pd
+
+from traffic.atomic import atomic_write
 
 MIME = {".png": "image/png", ".gif": "image/gif", ".jpg": "image/jpeg", ".jpeg": "image/jpeg"}
 
@@ -180,12 +181,7 @@ def render_markdown(sections: Sequence[Section], base: Path, title: str, meta: d
 
 
 def _write_text_atomic(text: str, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-    return path
+    return atomic_write(path, text)
 
 
 def write_report(sections: Sequence[Section], out_dir: str | os.PathLike, title: str = "socialdrive report",

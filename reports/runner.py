@@ -32,6 +32,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import pandas as pd
 
+from traffic.atomic import atomic_parquet, atomic_write
 from traffic.presets import write_json_atomic
 from .profiles import check_profile, fingerprint
 
@@ -271,12 +272,10 @@ def write_table(df: pd.DataFrame, stem: Path) -> tuple[Path, Path]:
     out = []
     for suffix in (".parquet", ".csv"):
         path = stem.with_suffix(suffix)
-        tmp = path.with_name(f".{path.name}.tmp")
         if suffix == ".parquet":
-            df.to_parquet(tmp, index=False)
+            atomic_parquet(df, path)
         else:
-            df.to_csv(tmp, index=False)
-        os.replace(tmp, path)
+            atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
         out.append(path)
     return out[0], out[1]
 

@@ -26,6 +26,7 @@ from .html import Figure, Section, Table
 from .profiles import fingerprint
 from traffic.scenarios import AV_TARGET_SPEEDS
 from calibration.classify import shipped_presets
+from traffic.atomic import atomic_write
 
 from .runner import CLIBackend, EvalSpec, Runner, TrainSpec, write_table, REPO_ROOT
 
@@ -69,9 +70,7 @@ class Context:
         """Write ``tables/NAME.csv`` and return the report table."""
         self.tables_dir.mkdir(parents=True, exist_ok=True)
         path = self.tables_dir / f"{name}.csv"
-        tmp = path.with_name(f".{path.name}.tmp")
-        df.to_csv(tmp, index=index)
-        tmp.replace(path)
+        atomic_write(path, lambda tmp: df.to_csv(tmp, index=index))
         return Table(caption, df, note, csv=f"tables/{name}.csv")
 
 

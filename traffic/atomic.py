@@ -20,31 +20,51 @@ from typing import Any, Callable, Union
 Content = Union[bytes, str, Callable[[Path], Any]]
 
 
+class AtomicTarget:
+    """A temporary file beside ``path`` (``.tmp``) that ``commit()`` renames into place and
+    ``discard()`` removes; as a context manager, it commits when the block succeeds. For writers
+    that fill a file over many calls (streaming); ``atomic_write`` is the one-call form."""
+
+    def __init__(self, path: str | os.PathLike, mode: int = 0o644):
+        self.path, self.mode = Path(path), mode
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
+                                    suffix=".tmp" + self.path.suffix)
+        os.close(fd)
+        self.tmp = Path(name)
+
+    def commit(self) -> Path:
+        os.chmod(self.tmp, self.mode)  # temporary files are private; results are meant to be shared
+        os.replace(self.tmp, self.path)
+        return self.path
+
+    def discard(self) -> None:
+        self.tmp.unlink(missing_ok=True)
+
+    def __enter__(self) -> Path:
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.discard()
+
+
 def atomic_write(path: str | os.PathLike, content: Content, mode: int = 0o644) -> Path:
     """Write ``content`` to ``path`` through a temporary file in the same folder, renamed into
     place. ``content``: bytes, text (UTF-8), or a function that writes the file at the path it is
-    given (``df.to_parquet``, ``fig.savefig`` ...). ``mode``: the file's permissions (temporary
-    files are private; results are meant to be shared)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp" + path.suffix)
-    tmp = Path(name)
-    try:
+    given (``df.to_parquet``, ``fig.savefig`` ...). ``mode``: the file's permissions."""
+    target = AtomicTarget(path, mode)
+    with target as tmp:
         if callable(content):
-            os.close(fd)
             content(tmp)
         else:
-            data = content.encode() if isinstance(content, str) else content
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
+            with open(tmp, "wb") as fh:
+                fh.write(content.encode() if isinstance(content, str) else content)
                 fh.flush()
                 os.fsync(fh.fileno())
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return target.path
 
 
 def atomic_json(doc: Any, path: str | os.PathLike, sort_keys: bool = False, default=str) -> Path:

@@ -35,13 +35,14 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import numpy as np
+
+from .atomic import AtomicTarget
 
 FORMATS = ("highd", "ngsim")
 FEET = 0.3048  # [m] per foot
@@ -205,9 +206,8 @@ class _Writer:
         import pyarrow.parquet as pq
 
         self.out = out
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, self.tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-        os.close(fd)
+        self.target = AtomicTarget(out)
+        self.tmp = self.target.tmp
         self.schema = pa.schema([("frame", pa.int64()), ("time", pa.float64()), ("vehicle", pa.int64()),
                                  *[(c, pa.float64()) for c in ("x", "y", "vx", "vy", "heading")],
                                  ("lane", pa.int64()), ("crashed", pa.bool_()), ("kind", pa.string()),
@@ -238,15 +238,13 @@ class _Writer:
     def close(self) -> Path:
         self.flush()
         self.writer.close()
-        os.chmod(self.tmp, 0o644)  # mkstemp makes files private; tracks are ordinary output
-        os.replace(self.tmp, self.out)
-        return self.out
+        return self.target.commit()
 
     def abort(self) -> None:
         try:
             self.writer.close()
         finally:
-            Path(self.tmp).unlink(missing_ok=True)
+            self.target.discard()
 
 
 def _columns(frame0: int, dt: float, vehicle: int, frames, x, y, vx, vy, lane) -> dict[str, np.ndarray]:
