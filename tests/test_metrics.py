@@ -48,7 +48,8 @@ def test_absent_frames_and_no_avs():
     m = episode_metrics(t)
     assert math.isnan(m["distance_travelled_av"]) and math.isnan(m["mean_speed_av"])
     assert m["distance_travelled_all"] == pytest.approx((20.0 + 0.0) / 2)
-    assert m["mission_success"] and not m["mission_failed"] and not m["crashed"]
+    # Physically merged, but no recorded decision: a failure by the authors' rule.
+    assert m["mission_success"] and m["mission_completed"] and m["mission_failed"] and not m["crashed"]
     assert m["collided_kinds"] == []
     # a lane change is only counted between present frames
     assert m["lane_changes"] == 0
@@ -85,7 +86,8 @@ def test_summarize_keys_and_rates():
         assert key in s
         if key != "episodes":
             assert len(s[f"{key}_ci"]) == 2
-    assert s["episodes"] == 2 and s["crash_rate"] == 0.5 and s["mission_failure_rate"] == 0.5
+    assert s["episodes"] == 2 and s["crash_rate"] == 0.5 and s["mission_failure_rate"] == 1.0
+    assert s["mission_completed_rate"] == 0.5 and len(s["mission_completed_rate_ci"]) == 2
     assert s["crash_rate_ci"][0] <= 0.5 <= s["crash_rate_ci"][1]
     assert s["distance_travelled_av"] == pytest.approx(20.0)
 

@@ -125,7 +125,8 @@ def test_both_backends_reject_an_uneven_speed_grid(backend):
 
 def test_urgent_merge_agrees_step_by_step_and_forces_merges():
     """The urgent-merge option means the same on both backends, and near the lane end the mission
-    vehicle merges where it would otherwise wait (more successes among aggressive HVs)."""
+    vehicle merges where it would otherwise wait (earlier decisions among aggressive HVs; since
+    the lane-end deadlock fix a waiting merger also gets in, later)."""
     for seed in (4, 10):  # seeds in which the urgent rule changes the mission vehicle's path
         rng = np.random.default_rng(1)
         h, f = _pair("merge", "aggressive", n_avs=2, n_hvs=12, seed=seed, duration=20, urgent_merge_distance=60)
@@ -141,7 +142,7 @@ def test_urgent_merge_agrees_step_by_step_and_forces_merges():
             for b, m in enumerate(info.episode_metrics):
                 if m is not None and got[b] is None:
                     got[b] = m
-        done[d] = np.mean([m["mission_success"] for m in got])
-    assert done[60.0] > done[0.0]
+        done[d] = np.mean([m["mission_decision_time"] for m in got])
+    assert done[60.0] < done[0.0]
     with pytest.raises(ValueError, match="urgent_merge_distance"):
         make_simulator("merge", "moderate", n_avs=1, n_hvs=2, backend="highway", urgent_merge_distance=-1)

@@ -30,12 +30,13 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
 from .highway_road import build_road
-from .highway_vehicles import DriverVehicle, ScenarioAV
+from .highway_vehicles import AUTOPILOT_PARAMS, DriverVehicle, ScenarioAV
 from .params import DriverParams
 from .presets import paper as paper_presets
 from .recording import Recorder
-from .scenarios import (AV_TARGET_SPEEDS, SCENARIOS, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
-                        check_urgent_merge, default_layout, initial_conditions, resolve_behavior, resolve_seed)
+from .scenarios import (SCENARIOS, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
+                        check_speed_floor, check_urgent_merge, default_layout, initial_conditions, layout_defaults,
+                        mission_driver, resolve_behavior, resolve_seed, spread_to_equilibrium_gaps)
 from .state import ACTIONS, TrafficState, episode_rng
 from .trajectory import Trajectory
 
@@ -104,9 +105,9 @@ class ScenarioEnv(AbstractEnv):
 
     @classmethod
     def default_config(cls) -> dict:
-        road = default_layout(cls.scenario).to_dict()
-        road.pop("scenario")
-        road["spawn_speed"] = list(road["spawn_speed"])
+        # Road options default to None: the chosen layout's value (``scenarios.default_layout``).
+        road = {k: None for k in ROAD_OPTIONS}
+        road["layout"] = "dense"
         return {
             # traffic
             "n_avs": 4,
@@ -114,15 +115,17 @@ class ScenarioEnv(AbstractEnv):
             "mission": "HV",            # the mission vehicle: "HV" (vehicle n_avs) or "AV" (av_0)
             "behavior": "moderate",     # preset name | "mixed" | DriverParams | list (one per HV)
             "presets": None,            # name -> DriverParams (default: the paper's Table 3)
-            "mission_behavior": "moderate",  # the mission HV's preset | DriverParams | None (its own draw)
-            "av_target_speeds": list(AV_TARGET_SPEEDS),  # [m/s] the AVs' FASTER / SLOWER grid
+            # the mission HV's preset | DriverParams | None (its own draw) | "auto" (scenarios.mission_driver)
+            "mission_behavior": "auto",
+            "av_target_speeds": None,   # [m/s] the AVs' FASTER / SLOWER grid; None: the layout's
+            "speed_floor": 0.0,         # [m/s] no vehicle that has not crashed drives slower (10: the authors')
             "urgent_merge_distance": 0.0,  # [m] merge: within it of the lane end the merger forces in; 0 off
             "urgent_merge_braking": URGENT_MERGE_BRAKING,  # [m/s^2] ... accepting a follower braking up to this
             "seed": None,               # run seed used by reset() without a seed
             # time
             "simulation_frequency": 15,  # [Hz]
             "policy_frequency": 1,       # [Hz]
-            "duration": 20.0,            # [s]
+            "duration": None,            # [s]; None: the layout's (dense 20, paper 18)
             "end_on_mission_success": False,
             # per-AV reward (the marl package computes its own social reward from the state)
             "collision_reward": -1.0,
@@ -149,7 +152,7 @@ class ScenarioEnv(AbstractEnv):
         self.vehicles: list = []
         self.mission_vehicle = None
         self.mission_status = "running"
-        self.mission_time = float("nan")
+        self.mission_time = self.mission_decision_time = float("nan")
         self.episode_terminated = self.episode_truncated = False
         self._frames: list | None = None
         self._frame_every = 1
@@ -170,6 +173,14 @@ class ScenarioEnv(AbstractEnv):
 
     def _validate(self) -> None:
         c = self.config
+        road = {k: c[k] for k in ROAD_OPTIONS if c[k] is not None}
+        if "spawn_speed" in road:
+            road["spawn_speed"] = tuple(road["spawn_speed"])
+        self.layout = default_layout(self.scenario, **road)
+        for k, v in layout_defaults(self.layout.layout).items():
+            if c[k] is None:
+                c[k] = v
+        c["speed_floor"] = check_speed_floor(c["speed_floor"])
         c["n_avs"] = _int_at_least("n_avs", c["n_avs"], 0)
         c["n_hvs"] = _int_at_least("n_hvs", c["n_hvs"], 0)
         check_choice("mission", c["mission"], ("HV", "AV"))
@@ -193,9 +204,6 @@ class ScenarioEnv(AbstractEnv):
             raise ValueError("presets must map preset names to DriverParams (see traffic.presets.load)")
         if c["seed"] is not None:
             resolve_seed(c["seed"])
-        road = {k: c[k] for k in ROAD_OPTIONS}
-        road["spawn_speed"] = tuple(road["spawn_speed"])
-        self.layout = default_layout(self.scenario, **road)
         # Fail now, not at the first reset: bad behaviour names, a list of the wrong length, or more
         # vehicles than the road holds.
         probe = np.random.default_rng(0)
@@ -243,7 +251,7 @@ class ScenarioEnv(AbstractEnv):
         self.time = self.steps = 0
         self.done = False
         self.mission_status = "running"
-        self.mission_time = float("nan")
+        self.mission_time = self.mission_decision_time = float("nan")
         self.episode_terminated = self.episode_truncated = False
         self._rng = episode_rng(self.run_seed, self.episode)
         self._reset()
@@ -272,6 +280,7 @@ class ScenarioEnv(AbstractEnv):
         params = resolve_behavior(c["behavior"], c["n_hvs"], self._rng, c["presets"])
         if c["mission"] == "HV" and c["mission_behavior"] is not None:
             params[ic.mission_index - self.n_avs] = self._mission_params()
+        spread_to_equilibrium_gaps(lay, ic, [AUTOPILOT_PARAMS] * self.n_avs + list(params))
         self.vehicles = []
         for i in range(self.n_vehicles):
             position = [float(ic.x[i]), float(ic.lane[i]) * lay.lane_width]
@@ -286,7 +295,7 @@ class ScenarioEnv(AbstractEnv):
             if is_mission and self.scenario == "merge":
                 v.urgent_distance, v.urgent_braking = c["urgent_merge_distance"], c["urgent_merge_braking"]
                 v.merge_end = lay.aux_end
-            v.index, v.present = i, True
+            v.index, v.present, v.speed_floor = i, True, c["speed_floor"]
             self.road.vehicles.append(v)
             self.vehicles.append(v)
         self.controlled_vehicles = self.vehicles[:self.n_avs]
@@ -294,14 +303,8 @@ class ScenarioEnv(AbstractEnv):
         self.mission_vehicle.color = MISSION_COLOR
         self.hv_params = params
 
-    def _mission_params(self) -> DriverParams:
-        b = self.config["mission_behavior"]
-        if isinstance(b, DriverParams):
-            return b
-        table = self.config["presets"] or paper_presets()
-        if b not in table:
-            raise ValueError(f"unknown mission_behavior {b!r}; accepted: {', '.join(table)}, a DriverParams or None")
-        return table[b]
+    def _mission_params(self) -> DriverParams | None:
+        return mission_driver(self.config["mission_behavior"], self.layout, self.config["presets"])
 
     def _meta(self) -> dict[str, Any]:
         b = self.config["behavior"]
@@ -374,12 +377,20 @@ class ScenarioEnv(AbstractEnv):
                 left = True
         if left:
             self.road.invalidate()
+        mv = self.mission_vehicle
+        if np.isnan(self.mission_decision_time) and self._mission_decided(mv):
+            self.mission_decision_time = t
         if self.mission_status == "running":
-            mv = self.mission_vehicle
             if mv.crashed:
                 self.mission_status, self.mission_time = "failed", t
             elif self._mission_reached(mv):
                 self.mission_status, self.mission_time = "success", t
+
+    def _mission_decided(self, v) -> bool:
+        """The authors' mission decision: the target lane is on the goal's side (merge: a main
+        lane; exit: the exit lane)."""
+        aux = self.road.network.n_main
+        return v.target_lane_number < aux if self.scenario == "merge" else v.target_lane_number == aux
 
     def _mission_reached(self, v) -> bool:
         """merge: on a main lane past the merge section; exit: on the off-ramp (aux lane past aux_end)."""
@@ -435,7 +446,8 @@ class ScenarioEnv(AbstractEnv):
                             time=np.array([float(self.time)]),
                             mission_done=np.array([self.mission_status == "success"]),
                             mission_time=np.array([self.mission_time if self.mission_status == "success" else np.nan]),
-                            episode=np.array([self.episode]), layout=self.layout)
+                            episode=np.array([self.episode]), layout=self.layout,
+                            mission_decision_time=np.array([self.mission_decision_time]))
 
     def _observe(self, state: TrafficState) -> np.ndarray:
         return kinematics_observation(state, self.n_avs)

@@ -41,6 +41,7 @@ that rounding difference can, rarely, flip a discrete decision many seconds late
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Mapping, Sequence
 
@@ -51,8 +52,10 @@ from . import fast_kernels as K
 from . import fast_numba
 from .params import FIELD_RANGES, DriverParamArrays, DriverParams
 from .presets import paper as paper_presets
-from .scenarios import (AV_TARGET_SPEEDS, URGENT_MERGE_BRAKING, RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_av_target_speeds,
-                        check_choice, check_urgent_merge, default_layout, initial_conditions, resolve_behavior)
+from .scenarios import (LANE_END_CREEP_SPEED, LANE_END_MARGIN, MAIN_ROAD_START, URGENT_MERGE_BRAKING, RoadLayout, VEHICLE_LENGTH,
+                        VEHICLE_WIDTH, check_av_target_speeds, check_choice, check_speed_floor, check_urgent_merge,
+                        default_layout, initial_conditions, layout_defaults, mission_driver, resolve_behavior,
+                        spread_to_equilibrium_gaps)
 from .metrics import episode_metrics
 from .state import (FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, StepInfo, TrafficState,
                     check_actions, episode_rng)
@@ -69,10 +72,13 @@ OBSTACLE_WIDTH = 2.0
 SIM_DEFAULTS: dict[str, Any] = {
     "simulation_frequency": 15,
     "policy_frequency": 1,
-    "duration": 20.0,
+    "duration": None,                 # [s]; None: the layout's (dense 20, paper 18)
     "mission": "HV",
-    "mission_behavior": "moderate",   # the mission HV's preset name | DriverParams | None (its own draw)
-    "av_target_speeds": AV_TARGET_SPEEDS,  # [m/s] the AVs' FASTER / SLOWER grid (MDPVehicle.target_speeds)
+    # The mission HV's preset name | DriverParams | None (its own draw) | "auto": dense the
+    # moderate preset, paper the authors' mission driver (scenarios.PAPER_MISSION_DRIVER).
+    "mission_behavior": "auto",
+    "av_target_speeds": None,         # [m/s] the AVs' FASTER / SLOWER grid; None: the layout's
+    "speed_floor": 0.0,               # [m/s] no vehicle that has not crashed drives slower (10: the authors')
     "urgent_merge_distance": 0.0,     # [m] merge: within it of the lane end the merger forces in; 0 off
     "urgent_merge_braking": URGENT_MERGE_BRAKING,  # [m/s^2] ... accepting a follower braking up to this
     "end_on_mission_success": False,
@@ -126,6 +132,10 @@ class FastSimulator:
                              f"{', '.join((*SIM_DEFAULTS, *ROAD_OPTIONS))}")
         self.config = {**SIM_DEFAULTS, **{k: v for k, v in config.items() if k in SIM_DEFAULTS}}
         self.layout = default_layout(scenario, **{k: v for k, v in config.items() if k in ROAD_OPTIONS})
+        for k, v in layout_defaults(self.layout.layout).items():
+            if self.config[k] is None:
+                self.config[k] = v
+        self.speed_floor = check_speed_floor(self.config["speed_floor"])
         self.scenario = scenario
         sim_f = _check_positive_int("simulation_frequency", self.config["simulation_frequency"])
         pol_f = _check_positive_int("policy_frequency", self.config["policy_frequency"])
@@ -178,13 +188,7 @@ class FastSimulator:
         self._ready = False
 
     def _mission_params(self) -> DriverParams | None:
-        b = self.config["mission_behavior"]
-        if b is None or isinstance(b, DriverParams):
-            return b
-        if not isinstance(b, str) or b not in self.presets:
-            raise ValueError(f"unknown mission_behavior {b!r}; accepted: {', '.join(self.presets)}, "
-                             f"a DriverParams or None")
-        return self.presets[b]
+        return mission_driver(self.config["mission_behavior"], self.layout, self.presets)
 
     # -- road -------------------------------------------------------------------------------
     def _build_road(self) -> None:
@@ -252,6 +256,7 @@ class FastSimulator:
         self.episode = np.zeros(B, dtype=np.int64)
         self.mission_done = np.zeros(B, dtype=bool)
         self.mission_time = np.full(B, np.nan)
+        self.mission_decision_time = np.full(B, np.nan)
         self.mission_failed = np.zeros(B, dtype=bool)
         self._bb = np.repeat(np.arange(B), N)
         self._ii = np.tile(np.arange(N), B)
@@ -278,6 +283,7 @@ class FastSimulator:
         hv_params = list(resolve_behavior(behavior, self.n_hvs, rng, self.presets))
         if self.config["mission"] == "HV" and self.mission_params is not None:
             hv_params[ic.mission_index - self.n_avs] = self.mission_params
+        spread_to_equilibrium_gaps(self.layout, ic, [self.av_params] * self.n_avs + hv_params)
         N, L = self.n_vehicles, self.layout
         lane_y = ic.lane * L.lane_width
         self.x[b, :N], self.y[b, :N], self.speed[b, :N] = ic.x, lane_y, ic.speed
@@ -310,6 +316,7 @@ class FastSimulator:
         self.mission_done[b] = False
         self.mission_failed[b] = False
         self.mission_time[b] = np.nan
+        self.mission_decision_time[b] = np.nan
 
     # -- lanes and neighbours -----------------------------------------------------------------
     def _lane_number(self, x, y):
@@ -376,7 +383,8 @@ class FastSimulator:
 
     def _idm(self, b, ego, front, judge=None):
         """IDM acceleration of ``ego`` toward ``front`` (-1: free road) with the parameters of
-        ``judge`` (default: the ego's own), as ``highway_vehicles.idm_of``: bumper-to-bumper gap
+        ``judge`` (default: the ego's own; the desired speed is always the ego's, as highway-env's
+        ``IDMVehicle.acceleration``), as ``highway_vehicles.idm_of``: bumper-to-bumper gap
         (centre distance minus half of each length), approach rate = speed difference. No ego
         (-1) gives 0."""
         if self.kernels == "numba":
@@ -384,7 +392,8 @@ class FastSimulator:
             judge = np.maximum(ego, 0) if judge is None else np.asarray(judge, dtype=np.int64)
             v_e, gap, approach, rows, valid = fast_numba.idm_inputs(
                 self.x, self.speed, self.length, self.params, np.asarray(b, dtype=np.int64),
-                ego, np.asarray(front, dtype=np.int64), judge)
+                ego, np.asarray(front, dtype=np.int64), judge, self.n_vehicles, LANE_END_MARGIN,
+                _FIELD["desired_speed"])
             acc = drivers.idm_acceleration(DriverParamArrays(*rows), v_e, gap, approach)
             return np.where(valid, acc, 0.0)
         valid = ego >= 0
@@ -393,8 +402,12 @@ class FastSimulator:
         fr = np.where(has, front, 0)
         v_e = self.speed[b, e]
         gap = np.where(has, self.x[b, fr] - self.x[b, e] - 0.5 * (self.length[e] + self.length[fr]), np.inf)
+        gap = np.where(fr >= self.n_vehicles, gap - LANE_END_MARGIN, gap)  # the lane end, seen closer
         approach = np.where(has, v_e - self.speed[b, fr], 0.0)
-        acc = drivers.idm_acceleration(self._param_rows(b, e if judge is None else judge), v_e, gap, approach)
+        rows = self._param_rows(b, e)
+        if judge is not None:  # the judge's a, b, T0, d0, delta with the ego's own desired speed
+            rows = dataclasses.replace(self._param_rows(b, judge), desired_speed=rows.desired_speed)
+        acc = drivers.idm_acceleration(rows, v_e, gap, approach)
         return np.where(valid, acc, 0.0)
 
     # -- stepping -----------------------------------------------------------------------------
@@ -449,11 +462,11 @@ class FastSimulator:
         aux = target == L.aux_lane
         if L.scenario == "merge":
             first_end = L.aux_start
-            first_x0 = np.where(aux, L.ramp_start, 0.0)
+            first_x0 = np.where(aux, L.ramp_start, MAIN_ROAD_START)
             first_n = np.where(aux, 1, L.lanes)
             third_x0, third_x1, third_n = L.aux_end, L.length, L.lanes
         else:
-            first_end, first_x0, first_n = L.aux_start, 0.0, L.lanes
+            first_end, first_x0, first_n = L.aux_start, MAIN_ROAD_START, L.lanes
             third_x0 = L.aux_end
             third_x1 = np.where(aux, L.ramp_end, L.length)
             third_n = np.where(aux, 1, L.lanes)
@@ -525,8 +538,7 @@ class FastSimulator:
         target = self.target[:, :N]
         steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N], self.lane_y[target])
         # Longitudinal: IDM toward the current lane's leader, and the target lane's while changing.
-        acc = np.where(target != lane, np.minimum(acc_cur, acc_target), acc_cur)
-        acc = K._clip(acc, -self.acc_max, self.acc_max)
+        acc = self._longitudinal(lane, target, front_cur, acc_cur, acc_target)
         if self.n_avs and not autopilot:
             av = self.is_av
             acc[:, av] = K.speed_control(self.speed[:, :N][:, av], self.target_speed[:, :N][:, av])
@@ -582,13 +594,25 @@ class FastSimulator:
         self.target[:, :N] = new_target
         target = new_target
         steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N], self.lane_y[target])
-        acc = np.where(target != lane, np.minimum(acc_cur, acc_target), acc_cur)
-        acc = K._clip(acc, -self.acc_max, self.acc_max)
+        acc = self._longitudinal(lane, target, front_cur, acc_cur, acc_target)
         if self.n_avs and not autopilot:
             av = self._av_index
             acc[:, av] = K.speed_control(self.speed[:, av], self.target_speed[:, av])
         self._steering = steering
         self._acceleration = acc
+
+    def _longitudinal(self, lane, target, front_cur, acc_cur, acc_target):
+        """IDM toward the current lane's leader and, while changing lane, the smaller of that and
+        the target lane's; clipped to ``+-acc_max``. Deadlock fix (``LANE_END_CREEP_SPEED``): the
+        mission vehicle leaving the ending lane below the creep speed ignores the lane end."""
+        changing = target != lane
+        acc = np.where(changing, np.minimum(acc_cur, acc_target), acc_cur)
+        m = self.mission_index
+        creep = (changing[:, m] & (front_cur[:, m] >= self.n_vehicles)
+                 & (self.speed[:, m] < LANE_END_CREEP_SPEED))
+        if creep.any():
+            acc[:, m] = np.where(creep, acc_target[:, m], acc[:, m])
+        return K._clip(acc, -self.acc_max, self.acc_max)
 
     def _goal_direction(self, lane):
         """+1 / -1: the side the mission vehicle must move to; 0 on its goal lane."""
@@ -718,7 +742,8 @@ class FastSimulator:
         # Integrate in place when every vehicle is on the road (the usual case), else on copies.
         x, y, h, v = views if everyone else tuple(a.copy() for a in views)
         self.timer[:, :N] += self.sim_dt
-        K.bicycle_step(x, y, h, v, self._steering, self._acceleration, self.crashed[:, :N], self.sim_dt)
+        K.bicycle_step(x, y, h, v, self._steering, self._acceleration, self.crashed[:, :N], self.sim_dt,
+                       self.speed_floor)
         # Pending impacts (from the previous collision check) move the vehicle and crash it.
         imp = self.impact[:, :N]
         if imp.any():
@@ -792,6 +817,7 @@ class FastSimulator:
         ``x > ramp_end``); then the mission resolves, once: failed at the mission vehicle's crash,
         else success when merge: on a main lane past the merge section / exit: on the off-ramp."""
         L, N = self.layout, self.n_vehicles
+        self._mission_decision(t)
         if self.kernels == "numba":
             fast_numba.after_sub_step(self.x, self.y, self.lane, self.present, self.crashed, self.mission_done,
                                       self.mission_failed, self.mission_time, t,
@@ -815,6 +841,16 @@ class FastSimulator:
         self.mission_time = np.where(success, t, self.mission_time)
         self.mission_done |= success
 
+    def _mission_decision(self, t) -> None:
+        """The first time the mission vehicle's target lane is on its goal's side (merge: a main
+        lane; exit: the exit lane), as ``ScenarioEnv._after_sub_step`` records it."""
+        m, L = self.mission_index, self.layout
+        target = self.target[:, m]
+        decided = (target < L.aux_lane) if L.scenario == "merge" else (target == L.aux_lane)
+        new = decided & np.isnan(self.mission_decision_time)
+        if new.any():
+            self.mission_decision_time = np.where(new, t, self.mission_decision_time)
+
     # -- reporting ----------------------------------------------------------------------------
     def _state(self) -> TrafficState:
         N = self.n_vehicles
@@ -829,7 +865,8 @@ class FastSimulator:
             present=present, crashed=self.crashed[sl].copy(), target_speed=self.target_speed[sl].copy(),
             is_av=self.is_av.copy(), is_mission=self.is_mission.copy(), time=self.time.copy(),
             mission_done=self.mission_done.copy(), mission_time=self.mission_time.copy(),
-            episode=self.episode.copy(), layout=self.layout, length=VEHICLE_LENGTH, width=VEHICLE_WIDTH)
+            episode=self.episode.copy(), layout=self.layout, length=VEHICLE_LENGTH, width=VEHICLE_WIDTH,
+            mission_decision_time=self.mission_decision_time.copy())
 
     def _record_frame(self, state: TrafficState, slots) -> None:
         t = self.steps[slots]
@@ -849,7 +886,8 @@ class FastSimulator:
                           kind=np.where(self.is_av, "AV", "HV").astype(object), is_mission=self.is_mission.copy(),
                           dt=self.policy_dt, mission_status=status,
                           meta={"backend": "fast", "scenario": self.scenario, "seed": self.seed,
-                                "episode": int(self.episode[b])})
+                                "episode": int(self.episode[b]),
+                                "mission_decision_time": float(self.mission_decision_time[b])})
 
     def close(self) -> None:
         pass

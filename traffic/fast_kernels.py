@@ -68,12 +68,14 @@ def speed_control(speed, target_speed):
     return KP_A * (target_speed - speed)
 
 
-def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt):
+def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt, speed_floor: float = 0.0):
     """One Euler step of ``Vehicle.step`` (in place on float arrays; returns nothing).
 
     beta = arctan(tan(delta) / 2);  p += v (cos(psi + beta), sin(psi + beta)) dt;
     psi += v sin(beta) / (L/2) dt;  v += a dt.  A crashed vehicle steers 0 and brakes with a = -v;
-    speeds beyond +-MAX_SPEED are pulled back (``clip_actions``).
+    speeds beyond +-MAX_SPEED are pulled back (``clip_actions``). Then v = max(v, floor): no
+    vehicle drives backwards (floor 0), and with the option ``speed_floor`` no vehicle that has
+    not crashed drives slower than it (``highway_vehicles.LaneMixin.step``).
     """
     if crashed.any():
         steering = np.where(crashed, 0.0, steering)
@@ -87,6 +89,10 @@ def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt):
     y += speed * np.sin(heading + beta) * dt
     heading += speed * np.sin(beta) / (VEHICLE_LENGTH / 2.0) * dt
     speed += acceleration * dt
+    if speed_floor > 0.0:
+        np.maximum(speed, np.where(crashed, 0.0, speed_floor), out=speed)
+    else:
+        np.maximum(speed, 0.0, out=speed)
 
 
 _SPLIT = 134217729.0  # 2**27 + 1, Veltkamp's splitting constant for float64

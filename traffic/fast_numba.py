@@ -282,11 +282,11 @@ def _pair(b, i, j, x, y, cos_h, sin_h, speed, length, width, dt,
 
 
 @_njit
-def idm_inputs(x, speed, length, params, b, ego, front, judge):
+def idm_inputs(x, speed, length, params, b, ego, front, judge, n_vehicles, lane_end_margin, own_field):
     """The arguments of ``traffic.drivers.idm_acceleration`` for (ego, leader) pairs, as
     ``FastSimulator._idm`` builds them: ego speed, bumper-to-bumper gap (inf without a leader),
     approach rate, the parameters of object ``judge`` (fields x pairs), and whether there is an
-    ego."""
+    ego; field ``own_field`` (the desired speed) is always the ego's. A leader that is an obstacle (column >= ``n_vehicles``) is seen ``lane_end_margin`` closer."""
     m = b.shape[0]
     nf, _, nt = params.shape
     v_e = np.empty(m)
@@ -304,6 +304,8 @@ def idm_inputs(x, speed, length, params, b, ego, front, judge):
         v_e[k] = speed[bk, e]
         if f >= 0:
             gap[k] = x[bk, f] - x[bk, e] - 0.5 * (length[e] + length[f])
+            if f >= n_vehicles:
+                gap[k] = gap[k] - lane_end_margin
             approach[k] = speed[bk, e] - speed[bk, f]
         else:
             gap[k] = np.inf
@@ -311,6 +313,7 @@ def idm_inputs(x, speed, length, params, b, ego, front, judge):
         jk = judge[k]
         for p in range(nf):
             rows[p, k] = params[p, bk, jk]
+        rows[own_field, k] = params[own_field, bk, e]  # the ego's own desired speed
     return v_e, gap, approach, rows, valid
 
 

@@ -3,7 +3,7 @@
 Geometry (``traffic.scenarios``): straight lanes, lane ``i`` centred at ``y = i * lane_width``,
 the auxiliary lane has index ``lanes``. Road sections (highway-env nodes):
 
-- main road: ``a -> b`` (x in [0, aux_start]), ``b -> c`` (the main lanes plus the auxiliary
+- main road: ``a -> b`` (x in [MAIN_ROAD_START, aux_start]: the lanes begin behind x = 0), ``b -> c`` (the main lanes plus the auxiliary
   lane, x in [aux_start, aux_end]: the only place where one can change to or from it),
   ``c -> d`` (x in [aux_end, length]);
 - merge: the on-ramp ``r -> b`` at the auxiliary lane's y from ``ramp_start`` to ``aux_start``
@@ -25,7 +25,7 @@ from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.objects import Obstacle
 
-from .scenarios import RoadLayout
+from .scenarios import MAIN_ROAD_START, RoadLayout
 
 #: Lateral margin beyond half a lane width within which a vehicle counts as on a lane [m]
 #: (highway-env's ``Road.neighbour_vehicles`` uses ``on_lane(..., margin=1)``).
@@ -82,7 +82,7 @@ def build_network(layout: RoadLayout) -> ScenarioNetwork:
     net = ScenarioNetwork(layout)
     L, w = layout.lanes, layout.lane_width
     c, s, n = LineType.CONTINUOUS_LINE, LineType.STRIPED, LineType.NONE
-    sections = (("a", "b", 0.0, layout.aux_start), ("b", "c", layout.aux_start, layout.aux_end),
+    sections = (("a", "b", MAIN_ROAD_START, layout.aux_start), ("b", "c", layout.aux_start, layout.aux_end),
                 ("c", "d", layout.aux_end, layout.length))
     for _from, _to, x0, x1 in sections:
         for i in range(L):

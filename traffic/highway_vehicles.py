@@ -17,7 +17,7 @@ from highway_env.vehicle.kinematics import Vehicle
 from .drivers import desired_gap, idm_acceleration, mobil_accepts
 from .params import DriverParams
 from .presets import paper
-from .scenarios import URGENT_MERGE_BRAKING
+from .scenarios import LANE_END_CREEP_SPEED, LANE_END_MARGIN, URGENT_MERGE_BRAKING
 
 #: Parameters every AV is assumed to drive with (its autopilot, and when others predict it).
 AUTOPILOT_PARAMS = paper()["moderate"]
@@ -28,18 +28,27 @@ def params_of(vehicle) -> DriverParams:
 
 
 def idm_of(ego, front, params: DriverParams | None = None) -> float:
-    """IDM acceleration of ``ego`` with its own parameters behind ``front`` (None: free road).
+    """IDM acceleration of ``ego`` behind ``front`` (None: free road) with its own parameters, or
+    as a driver with ``params`` predicts it (``params`` with the ego's own desired speed).
 
-    The gap is bumper to bumper (centre distance along x minus half of each length); the
-    approach rate is the speed difference. A missing ego (no follower) gives 0."""
+    The gap is bumper to bumper (centre distance along x minus half of each length), toward the
+    lane-end obstacle ``LANE_END_MARGIN`` shorter; the approach rate is the speed difference.
+    A missing ego (no follower) gives 0."""
     if ego is None:
         return 0.0
     if front is None:
         gap, approach = np.inf, 0.0
     else:
         gap = front.position[0] - ego.position[0] - (ego.LENGTH + front.LENGTH) / 2.0
+        if not isinstance(front, Vehicle):  # the lane end
+            gap = gap - LANE_END_MARGIN
         approach = ego.speed - front.speed
-    return float(idm_acceleration(params or params_of(ego), ego.speed, gap, approach))
+    own = params_of(ego)
+    if params is not None and params.desired_speed != own.desired_speed:
+        # A driver judging another vehicle uses its own a, b, T0, d0, delta but the other's desired
+        # speed (highway-env's IDMVehicle.acceleration: ``ego_vehicle.target_speed``).
+        params = params.replace(desired_speed=own.desired_speed)
+    return float(idm_acceleration(params or own, ego.speed, gap, approach))
 
 
 class LaneMixin:
@@ -53,6 +62,8 @@ class LaneMixin:
     urgent_distance = 0.0
     urgent_braking = URGENT_MERGE_BRAKING
     merge_end = float("inf")
+    #: [m/s] scenario option ``speed_floor``: the slowest a vehicle that has not crashed drives.
+    speed_floor = 0.0
 
     @property
     def lane_number(self) -> int:
@@ -118,10 +129,23 @@ class LaneMixin:
         front, _ = self.road.neighbour_vehicles(self, self.lane_index)
         acc = idm_of(self, front)
         if self.lane_number != self.target_lane_number:
-            front, _ = self.road.neighbour_vehicles(self, self.target_lane_index)
-            acc = min(acc, idm_of(self, front))
+            target_front, _ = self.road.neighbour_vehicles(self, self.target_lane_index)
+            acc_target = idm_of(self, target_front)
+            # Deadlock fix (scenarios.LANE_END_CREEP_SPEED): leaving the ending lane nearly stopped,
+            # the mission vehicle no longer brakes for the lane end and moves into its gap.
+            creep = (self.is_mission and front is not None and not isinstance(front, Vehicle)
+                     and self.speed < LANE_END_CREEP_SPEED)
+            acc = acc_target if creep else min(acc, acc_target)
         acc = float(np.clip(acc, -acc_max, acc_max))
         Vehicle.act(self, {"steering": float(steering), "acceleration": acc})
+
+    def step(self, dt: float) -> None:
+        """highway-env's step, then no driving backwards (nor, with ``speed_floor``, slower than
+        it unless crashed): ``fast_kernels.bicycle_step`` does the same."""
+        super().step(dt)
+        floor = 0.0 if self.crashed else self.speed_floor
+        if self.speed < floor:
+            self.speed = floor
 
     def on_state_update(self) -> None:
         if self.road:

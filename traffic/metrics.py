@@ -3,7 +3,12 @@
 Definitions (DESIGN.md, "Definitions used in reports"):
 
 - C (%): share of episodes with any crash (``crashed``).
-- MF (%): share of episodes whose mission failed (``mission_failed``).
+- MF (%): share of episodes whose mission failed by the authors' rule (``mission_failed``): the
+  mission vehicle never decided (its target lane never reached the goal's side: merge a main
+  lane, exit the exit lane), or decided within ``MISSION_DECISION_MARGIN`` (3 s) of the episode's
+  end. The chapter's MF.
+- Completed (%): share of episodes whose mission vehicle physically merged / exited by the end
+  (``mission_completed``: on a main lane past the merge lane's end / on the off-ramp).
 - DT (m): mean distance travelled by the AVs (``distance_travelled_av``); the same over every
   vehicle is ``distance_travelled_all``.
 
@@ -17,6 +22,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .scenarios import MISSION_DECISION_MARGIN
 from .trajectory import Trajectory
 
 #: z for a two-sided 95 % interval.
@@ -74,9 +80,11 @@ def collided_kinds(trajectory: Trajectory, contact: float | None = None) -> list
 def episode_metrics(trajectory: Trajectory) -> dict[str, Any]:
     """Metrics of one episode.
 
-    ``crashed``: any vehicle crashed; ``mission_failed`` / ``mission_success``: from the
-    trajectory's mission status (``"failed"`` / ``"success"``; a ``"running"`` mission at the end
-    counts as failed, ``"none"`` as neither); ``distance_travelled_av`` / ``_all`` [m]: mean path
+    ``crashed``: any vehicle crashed; ``mission_failed``: the authors' rule, from the decision time
+    in ``trajectory.meta["mission_decision_time"]`` (none, or later than the episode's end minus
+    ``MISSION_DECISION_MARGIN``; no mission vehicle: False); ``mission_completed`` (also
+    ``mission_success``): the trajectory's mission status is ``"success"`` (physically merged /
+    exited); ``mission_decision_time`` [s] (None: none); ``distance_travelled_av`` / ``_all`` [m]: mean path
     length over the AVs (NaN with no AVs) / every vehicle; ``mean_speed_av`` / ``_hv`` / ``_all``
     [m/s]: mean over present (vehicle, frame) samples; ``lane_changes``: total count of changes of
     ``lane`` between consecutive present frames, and per vehicle-minute of presence;
@@ -101,11 +109,16 @@ def episode_metrics(trajectory: Trajectory) -> dict[str, Any]:
     changes = int(((lane[1:] != lane[:-1]) & both).sum())
     vehicle_minutes = float(both.sum()) * tr.dt / 60.0
     status = tr.mission_status
+    decision = float(tr.meta.get("mission_decision_time", float("nan")))
+    end = float(max(tr.n_frames - 1, 0) * tr.dt)
+    decided_in_time = bool(decision <= end - MISSION_DECISION_MARGIN + 1e-9)  # False for NaN
     return {
         "crashed": bool(tr.crashed.any()),
         "n_crashed": int(tr.crashed.any(axis=0).sum()),
-        "mission_failed": status in ("failed", "running"),
+        "mission_failed": status != "none" and not decided_in_time,
+        "mission_completed": status == "success",
         "mission_success": status == "success",
+        "mission_decision_time": None if math.isnan(decision) else decision,
         "distance_travelled_av": _mean_or_nan(dist[is_av & ever]),
         "distance_travelled_all": _mean_or_nan(dist[ever]),
         "mean_speed_av": _mean_or_nan(speeds[:, is_av][present[:, is_av]]),
@@ -173,14 +186,16 @@ def _mean(values: list[float]) -> tuple[float, list[float]]:
 def summarize(metrics: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     """Summary of many episodes' ``episode_metrics``: the ``socialdrive simulate --json`` object.
 
-    Keys: ``episodes``; ``crash_rate``, ``mission_failure_rate`` (in [0, 1], Wilson 95 % ``_ci``);
+    Keys: ``episodes``; ``crash_rate``, ``mission_failure_rate`` (the authors' rule),
+    ``mission_completed_rate`` (physically merged / exited) (in [0, 1], Wilson 95 % ``_ci``);
     ``distance_travelled_av``, ``distance_travelled_all``, ``mean_speed_av``, ``mean_speed_hv``,
     ``mean_speed_all``, ``lane_changes_per_vehicle_minute`` (means over episodes, bootstrap 95 %
     ``_ci``). A mean with no values (e.g. no AVs) is NaN.
     """
     metrics = list(metrics)
     out: dict[str, Any] = {"episodes": len(metrics)}
-    for key, src in (("crash_rate", "crashed"), ("mission_failure_rate", "mission_failed")):
+    for key, src in (("crash_rate", "crashed"), ("mission_failure_rate", "mission_failed"),
+                     ("mission_completed_rate", "mission_completed")):
         out[key], out[f"{key}_ci"] = _rate([m[src] for m in metrics])
     for key in ("distance_travelled_av", "distance_travelled_all", "mean_speed_av", "mean_speed_hv",
                 "mean_speed_all", "lane_changes_per_vehicle_minute"):

@@ -38,6 +38,7 @@ class Recorder:
         self._mission_done = False
         self._mission_crashed = False
         self._episode = None
+        self._decision_time = float("nan")
 
     def __len__(self) -> int:
         return len(self._frames["x"])
@@ -55,6 +56,8 @@ class Recorder:
         self._frames["crashed"].append(np.asarray(state.crashed[b], dtype=bool).copy())
         self._mission_done = bool(state.mission_done[b])
         self._mission_crashed = bool((state.crashed[b] & state.is_mission).any())
+        if state.mission_decision_time is not None:
+            self._decision_time = float(state.mission_decision_time[b])
 
     def mission_status(self, final: bool = True) -> str:
         if self._is_mission is None or not self._is_mission.any():
@@ -72,5 +75,6 @@ class Recorder:
         meta = dict(self.meta)
         if self._episode is not None:
             meta.setdefault("episode", self._episode)
+        meta["mission_decision_time"] = self._decision_time
         return Trajectory(**arrays, kind=self._kind, is_mission=self._is_mission, dt=self.dt,
                           mission_status=self.mission_status(final), meta=meta)

@@ -91,6 +91,11 @@ from .params import DriverParams
 from . import presets as _presets
 
 SCENARIOS = ("merge", "exit")
+#: Road and start layouts (scenario option ``layout``): ``dense`` (this project's first layout:
+#: 3 lanes, vehicles in random slots over 50-350 m) and ``paper`` (the authors' public
+#: configuration: one platoon per lane, see ``paper_layout``). Runs trained before the option
+#: existed used ``dense``.
+LAYOUTS = ("dense", "paper")
 BEHAVIORS = ("aggressive", "moderate", "conservative", "mixed")
 VEHICLE_LENGTH = 5.0  # [m], highway-env's Vehicle.LENGTH
 VEHICLE_WIDTH = 2.0   # [m]
@@ -98,6 +103,36 @@ VEHICLE_WIDTH = 2.0   # [m]
 #: With this grid an AV cannot drive slower than 20 m/s, so traffic that slows below that (the
 #: conservative preset does) is hit from behind whatever the AV does; ``(0, 5, ..., 30)`` lets it stop.
 AV_TARGET_SPEEDS = (20.0, 25.0, 30.0)
+#: The AVs' target speeds in the ``paper`` layout [m/s]: the authors' three longitudinal actions
+#: (slower / idle / faster) with target speeds 10 / 22.5 / 35 m/s.
+PAPER_AV_TARGET_SPEEDS = (10.0, 22.5, 35.0)
+#: The driver of the ``paper`` layout's mission vehicle, in every preset (the authors' merging
+#: vehicle: T0 0.5 s, d0 0.5 m, a 3, b 5, b_safe 2 m/s^2, desired speed 25 m/s; on exit their exit
+#: vehicle: a 9, b 12, b_safe 12 m/s^2). Chosen by ``mission_behavior="auto"`` (the default).
+PAPER_MISSION_DRIVER = {
+    "merge": DriverParams(politeness=0.0, lane_change_threshold=0.2, safe_braking=2.0, time_headway=0.5,
+                          min_gap=0.5, max_accel=3.0, comfort_decel=5.0, desired_speed=25.0),
+    "exit": DriverParams(politeness=0.0, lane_change_threshold=0.0, safe_braking=12.0, time_headway=0.5,
+                         min_gap=0.5, max_accel=9.0, comfort_decel=12.0, desired_speed=25.0),
+}
+#: The lane end (merge): a driver treats the lane-end obstacle as LANE_END_MARGIN metres closer
+#: than it is, so it stops at least that far short of it (with its d0 on top). Part of the
+#: deadlock fix (``LANE_END_CREEP_SPEED``): the kinematic bicycle model needs forward motion to
+#: move sideways, and from a standstill with 2 m of room a car steers out of the lane (about 1.5 m
+#: of travel), from 0.5 m it touches the obstacle.
+LANE_END_MARGIN = 2.0
+#: [m/s] Deadlock fix: a mission vehicle that has decided to leave the ending lane (its target lane
+#: is a main lane) and drives slower than this no longer brakes for the lane end: it accelerates
+#: toward its gap (IDM toward the target lane's leader only). Before, the smaller of the two
+#: lanes' IDM commands held a merger stopped at the lane end at 0 m/s, where it cannot steer,
+#: until the episode ended. 1 m/s is highway-env's threshold for "moving" in lane changes.
+LANE_END_CREEP_SPEED = 1.0
+#: The authors' ``paper``-layout failure rule: a mission decision within this many seconds of the
+#: episode's end counts as a failure [s].
+MISSION_DECISION_MARGIN = 3.0
+#: [m] Where the main lanes begin: behind x = 0, so that vehicles that ``spread_to_equilibrium_gaps``
+#: moved back are on a road whose lanes they can reach (highway-env's ``is_reachable_from``).
+MAIN_ROAD_START = -1000.0
 #: The urgent merge's default braking bound [m/s^2] for the new follower (the aggressive preset's b_safe).
 URGENT_MERGE_BRAKING = 12.0
 
@@ -130,6 +165,23 @@ def check_av_target_speeds(speeds) -> tuple[float, ...]:
     return tuple(float(x) for x in v)
 
 
+def default_av_target_speeds(layout: str) -> tuple[float, ...]:
+    """The AVs' target speeds when the option ``av_target_speeds`` is not given (None)."""
+    return PAPER_AV_TARGET_SPEEDS if check_choice("layout", layout, LAYOUTS) == "paper" else AV_TARGET_SPEEDS
+
+
+def check_speed_floor(value) -> float:
+    """The scenario option ``speed_floor`` [m/s] in [0, 20]: no moving (not crashed) vehicle drives
+    slower. 0 (the default) only forbids driving backwards; 10 is the authors' fork."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not (np.isfinite(v) and 0.0 <= v <= 20.0):
+        raise ValueError(f"speed_floor={value!r} must be a speed in [0, 20] m/s (0: no reversing only; 10: the authors')")
+    return v
+
+
 def check_urgent_merge(distance, braking) -> tuple[float, float]:
     """The scenario options ``urgent_merge_distance`` [m] (>= 0; 0 turns it off) and
     ``urgent_merge_braking`` [m/s^2] (> 0)."""
@@ -160,9 +212,18 @@ class RoadLayout:
     spawn_speed: tuple[float, float] = (20.0, 26.0)  # uniform range of starting speeds [m/s]
     mission_x: float = 0.0       # mission vehicle's starting x (0: scenario default)
     mission_speed: float = 20.0
+    # -- the ``paper`` layout's start (see ``paper_conditions``; unused by ``dense``) --
+    layout: str = "dense"        # "dense" | "paper" (LAYOUTS)
+    av_spawn_x: float = 102.0    # the rearmost AV's nominal x [m]
+    av_spawn_spacing: float = 30.0  # nominal centre spacing of the AVs [m]
+    av_spawn_speed: float = 30.0    # [m/s]
+    spawn_jitter: float = 2.0    # uniform +- jitter of every non-mission vehicle's x [m]
+    mission_x_jitter: float = 3.0   # uniform +- jitter of the mission vehicle's x [m]
+    mission_speed_jitter: float = 2.0  # uniform +- jitter of its speed [m/s]
 
     def __post_init__(self):
         check_choice("scenario", self.scenario, SCENARIOS)
+        check_choice("layout", self.layout, LAYOUTS)
         if int(self.lanes) != self.lanes or not 1 <= self.lanes <= 6:
             raise ValueError(f"lanes={self.lanes!r} is outside its accepted range 1..6")
         if not self.lane_width > 0:
@@ -186,6 +247,11 @@ class RoadLayout:
         return (self.mission_x or self.spawn_start + 100.0, 0)
 
     @property
+    def platoon_lane(self) -> int:
+        """``paper``: the lane of the HV platoon and the AVs (the rightmost main lane)."""
+        return self.lanes - 1
+
+    @property
     def lane_capacity(self) -> int:
         """How many vehicles fit in the spawn window of one main lane."""
         return int((self.spawn_end - self.spawn_start) // self.spawn_spacing) + 1
@@ -194,15 +260,50 @@ class RoadLayout:
         return asdict(self)
 
 
+#: The ``paper`` layout's road and start per scenario (the authors' public configuration; their
+#: on-ramp's curve (100-220 m) is straightened: no lane change is possible on it either way).
+#: merge: 1 main lane to 1430 m; on-ramp from 0 m, the parallel merge lane 220-330 m, lane end at
+#: 330 m; the HV platoon at 0-91 m (9.1 m apart, 25 m/s) behind 4 AVs from 102 m (30 m apart,
+#: 30 m/s); the merger on the ramp at 92 +- 3 m, 25 +- 2 m/s.
+#: exit: 2 main lanes to 1165 m, a 35 m exit lane (130-165 m) then the off-ramp (its 150 m radius
+#: quarter circle straightened, 235 m); the HV platoon at 0-80 m on the right lane, the AVs from
+#: 90 m (12.5 m apart, 30 m/s), the exiting vehicle on the left lane at 74 +- 1 m, 25 m/s.
+PAPER_ROADS = {
+    "merge": dict(lanes=1, length=1430.0, ramp_start=0.0, aux_start=220.0, aux_end=330.0, ramp_end=600.0,
+                  spawn_start=0.0, spawn_end=91.0, spawn_spacing=9.1, spawn_speed=(25.0, 25.0),
+                  mission_x=92.0, mission_speed=25.0, av_spawn_x=102.0, av_spawn_spacing=30.0,
+                  av_spawn_speed=30.0, spawn_jitter=2.0, mission_x_jitter=3.0, mission_speed_jitter=2.0),
+    "exit": dict(lanes=2, length=1165.0, aux_start=130.0, aux_end=165.0, ramp_end=400.0,
+                 spawn_start=0.0, spawn_end=80.0, spawn_spacing=80.0 / 11, spawn_speed=(25.0, 25.0),
+                 mission_x=74.0, mission_speed=25.0, av_spawn_x=90.0, av_spawn_spacing=12.5,
+                 av_spawn_speed=30.0, spawn_jitter=2.0, mission_x_jitter=1.0, mission_speed_jitter=0.0),
+}
+#: The ``paper`` layout's default traffic and episode (the authors': 11 HVs + 1 mission vehicle,
+#: 4 AVs, 18 s).
+PAPER_COUNTS = {"n_hvs": 12, "n_avs": 4, "duration": 18.0}
+
+
 def default_layout(scenario: str, **overrides) -> RoadLayout:
+    """The road of ``scenario`` for ``overrides["layout"]`` (default ``"dense"``), with the other
+    ``overrides`` (RoadLayout fields) on top."""
     check_choice("scenario", scenario, SCENARIOS)
     unknown = set(overrides) - set(RoadLayout.__dataclass_fields__) - {"scenario"}
     if unknown:
         raise ValueError(f"unknown road option(s) {', '.join(sorted(unknown))}; accepted: "
                          f"{', '.join(f for f in RoadLayout.__dataclass_fields__ if f != 'scenario')}")
-    if scenario == "exit":
+    layout = check_choice("layout", overrides.get("layout", "dense"), LAYOUTS)
+    if layout == "paper":
+        overrides = {**PAPER_ROADS[scenario], **overrides}
+    elif scenario == "exit":
         overrides = {"aux_start": 400.0, "aux_end": 500.0, "ramp_end": 650.0, **overrides}
     return RoadLayout(scenario=scenario, **overrides)
+
+
+def layout_defaults(layout: str) -> dict:
+    """Options whose default depends on the layout: ``duration`` [s] and ``av_target_speeds``."""
+    check_choice("layout", layout, LAYOUTS)
+    return {"duration": PAPER_COUNTS["duration"] if layout == "paper" else 20.0,
+            "av_target_speeds": default_av_target_speeds(layout)}
 
 
 @dataclass
@@ -218,6 +319,86 @@ class InitialConditions:
     mission_index: int
 
 
+def _check_counts(n_avs, n_hvs, mission: str) -> tuple[int, int, int]:
+    check_choice("mission", mission, ("HV", "AV"))
+    n_avs, n_hvs = int(n_avs), int(n_hvs)
+    if n_avs < 0 or n_hvs < 0:
+        raise ValueError(f"n_avs={n_avs} and n_hvs={n_hvs} must be >= 0")
+    if mission == "AV" and n_avs == 0:
+        raise ValueError("mission='AV' needs n_avs >= 1")
+    if mission == "HV" and n_hvs == 0:
+        raise ValueError("mission='HV' needs n_hvs >= 1 (the mission vehicle is an HV)")
+    return n_avs, n_hvs, (0 if mission == "AV" else n_avs)
+
+
+def paper_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.Generator,
+                     mission: str = "HV") -> InitialConditions:
+    """The ``paper`` layout's start (the authors' public configuration), before
+    ``spread_to_equilibrium_gaps``: on the platoon lane (the rightmost main lane) the AVs ahead,
+    the rearmost at ``av_spawn_x`` then every ``av_spawn_spacing`` metres at ``av_spawn_speed``;
+    behind them the HVs, the frontmost at ``spawn_end`` then every ``spawn_spacing`` metres
+    backwards at ``spawn_speed[0]``; every x with a uniform jitter of ``+-spawn_jitter``. The
+    mission vehicle at ``mission_start`` + U(+-mission_x_jitter), speed ``mission_speed`` +
+    U(+-mission_speed_jitter). Draws, in this order: the mission's x and speed jitters, then one
+    jitter per other vehicle in vehicle order.
+    """
+    n_avs, n_hvs, mission_index = _check_counts(n_avs, n_hvs, mission)
+    n = n_avs + n_hvs
+    mx, mlane = layout.mission_start
+    u = rng.uniform(-1.0, 1.0, size=2)
+    jitter = rng.uniform(-1.0, 1.0, size=n - 1) * layout.spawn_jitter
+    x, speed = np.empty(n), np.empty(n)
+    lane = np.full(n, layout.platoon_lane, dtype=np.int64)
+    others = [i for i in range(n) if i != mission_index]
+    k_av = k_hv = 0
+    for k, i in enumerate(others):
+        if i < n_avs:
+            x[i], speed[i] = layout.av_spawn_x + k_av * layout.av_spawn_spacing, layout.av_spawn_speed
+            k_av += 1
+        else:
+            x[i], speed[i] = layout.spawn_end - k_hv * layout.spawn_spacing, layout.spawn_speed[0]
+            k_hv += 1
+        x[i] += jitter[k]
+    x[mission_index] = mx + u[0] * layout.mission_x_jitter
+    speed[mission_index] = layout.mission_speed + u[1] * layout.mission_speed_jitter
+    lane[mission_index] = mlane
+    kind = np.array(["AV"] * n_avs + ["HV"] * n_hvs, dtype=object)
+    is_mission = np.zeros(n, dtype=bool)
+    is_mission[mission_index] = True
+    return InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission,
+                             mission_index=mission_index)
+
+
+def spread_to_equilibrium_gaps(layout: RoadLayout, ic: InitialConditions, params: Sequence[DriverParams]) -> None:
+    """``paper`` layout: move vehicles (in place) so that each starts at least its equilibrium gap
+    ``d0 + v T0`` (bumper to bumper, with its own ``params``, one per vehicle in vehicle order)
+    behind its leader in the same lane. The rearmost AV of a lane (else its frontmost vehicle)
+    stays where it is: vehicles ahead of it move forward, those behind it move back, so the
+    platoon keeps its order and the AVs still start at ``av_spawn_x`` (the authors' platoon,
+    9.1 m apart at 25 m/s, would otherwise start every HV braking hard). x may become negative
+    (the main lanes begin at ``MAIN_ROAD_START``). ``dense`` starts are left as they are (runs
+    were trained on them)."""
+    if layout.layout != "paper":
+        return
+    is_av = ic.kind == "AV"
+
+    def gap(follower: int) -> float:
+        p = params[follower]
+        return VEHICLE_LENGTH + p.min_gap + ic.speed[follower] * p.time_headway
+
+    for lane in np.unique(ic.lane):
+        members = np.nonzero(ic.lane == lane)[0]
+        members = members[np.argsort(-ic.x[members], kind="stable")]  # front to back
+        avs = np.flatnonzero(is_av[members])
+        anchor = int(avs[-1]) if avs.size else 0
+        for k in range(anchor - 1, -1, -1):  # forward of the anchor: the leader moves ahead
+            lead, follower = members[k], members[k + 1]
+            ic.x[lead] = max(ic.x[lead], ic.x[follower] + gap(follower))
+        for k in range(anchor + 1, len(members)):  # behind it: the follower moves back
+            lead, follower = members[k - 1], members[k]
+            ic.x[follower] = min(ic.x[follower], ic.x[lead] - gap(follower))
+
+
 def initial_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.Generator,
                        mission: str = "HV") -> InitialConditions:
     """Draw a start for one episode.
@@ -227,16 +408,10 @@ def initial_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.rando
     +-20 % of the spacing and speeds uniform in ``spawn_speed``; AVs take random slots.
     More vehicles than the slots is a ``ValueError`` naming the capacity.
     """
-    check_choice("mission", mission, ("HV", "AV"))
-    n_avs, n_hvs = int(n_avs), int(n_hvs)
-    if n_avs < 0 or n_hvs < 0:
-        raise ValueError(f"n_avs={n_avs} and n_hvs={n_hvs} must be >= 0")
-    if mission == "AV" and n_avs == 0:
-        raise ValueError("mission='AV' needs n_avs >= 1")
-    if mission == "HV" and n_hvs == 0:
-        raise ValueError("mission='HV' needs n_hvs >= 1 (the mission vehicle is an HV)")
+    n_avs, n_hvs, mission_index = _check_counts(n_avs, n_hvs, mission)
+    if layout.layout == "paper":
+        return paper_conditions(layout, n_avs, n_hvs, rng, mission)
     n = n_avs + n_hvs
-    mission_index = 0 if mission == "AV" else n_avs
     n_main = n - 1
     mx, mlane = layout.mission_start
     # Slots on the main lanes, minus those too close to the mission vehicle in its own lane.
@@ -299,3 +474,20 @@ def resolve_behavior(behavior: Behavior, n_hvs: int, rng: np.random.Generator,
     if len(behavior) != n_hvs or not all(isinstance(b, DriverParams) for b in behavior):
         raise ValueError(f"behavior list must hold one DriverParams per HV ({n_hvs}), got {len(behavior)} items")
     return behavior
+
+
+def mission_driver(choice, layout: RoadLayout, presets: Mapping[str, DriverParams] | None = None) -> DriverParams | None:
+    """The mission HV's driver from the option ``mission_behavior``: a preset name (of ``presets``,
+    default the paper's Table 3), a DriverParams, None (its own draw: it drives like its
+    traffic), or ``"auto"``: the moderate preset in the ``dense`` layout, the authors' mission
+    driver (``PAPER_MISSION_DRIVER``) in the ``paper`` layout."""
+    if choice is None or isinstance(choice, DriverParams):
+        return choice
+    table = dict(presets) if presets is not None else _presets.paper()
+    if choice == "auto":
+        return PAPER_MISSION_DRIVER[layout.scenario] if layout.layout == "paper" else table.get(
+            "moderate", _presets.paper()["moderate"])
+    if not isinstance(choice, str) or choice not in table:
+        raise ValueError(f"unknown mission_behavior {choice!r}; accepted: auto, {', '.join(table)}, "
+                         f"a DriverParams or None")
+    return table[choice]

@@ -30,6 +30,8 @@ class TrafficState:
     mission_time: (B,) time of success (NaN before); episode: (B,) index of the episode each
     slot is running (episode seeds derive from it, so outcomes do not depend on B).
     target_speed: (B, N) the AVs' meta-action target speed (NaN for HVs).
+    mission_decision_time: (B,) the first time [s] the mission vehicle's target lane was on its
+    goal's side (merge: a main lane; exit: the exit lane), NaN before: the authors' "decision".
     """
 
     x: np.ndarray
@@ -52,6 +54,7 @@ class TrafficState:
     layout: RoadLayout
     length: float = 5.0
     width: float = 2.0
+    mission_decision_time: np.ndarray | None = None
 
     @property
     def num_envs(self) -> int:
