@@ -18,6 +18,7 @@ SLE_o max, then SLE_l max) of the HV-only episodes, the highest rank called aggr
 The command exits with status 1 when any figure is outside its tolerance.
 
     socialdrive validate-backends --episodes 50
+    socialdrive validate-backends --layout paper --episodes 20
 """
 from __future__ import annotations
 
@@ -31,7 +32,9 @@ import numpy as np
 
 from traffic import presets as presets_mod
 from traffic.backends import make_simulator
-from traffic.scenarios import SCENARIOS, check_choice
+from traffic.scenarios import LAYOUTS, SCENARIOS, check_choice
+
+from .cmd_simulate import layout_counts
 
 #: metric -> (kind, tolerance, floor): "rel" compares |f - h| / max(|h|, floor) with tolerance,
 #: "abs" compares |f - h| (rates in [0, 1]). The floor keeps a relative test meaningful where the
@@ -55,18 +58,19 @@ def add_arguments(parser) -> None:
                         help="comma-separated paper presets (default: all three)")
     parser.add_argument("--seed", type=int, default=0, help="run seed (episode k uses episode_rng(seed, k))")
     parser.add_argument("--n-avs", type=int, default=4, help="scripted AVs in the 'with AVs' blocks (default 4)")
+    parser.add_argument("--layout", default="dense", help=f"road and start: {', '.join(LAYOUTS)} (default dense)")
     parser.add_argument("--no-sle", action="store_true", help="skip the SLE class comparison")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
 
 # -- running episodes ------------------------------------------------------------------------
 def run_episodes(scenario: str, behavior: str, n_avs: int, episodes: int, seed: int, backend: str,
-                 progress=None, record: bool = False) -> tuple[list[dict], list]:
+                 progress=None, record: bool = False, layout: str = "dense") -> tuple[list[dict], list]:
     """Episodes 0..episodes-1 of ``seed`` with the AVs on the autopilot: (metrics, trajectories),
     in episode order. The fast backend runs them as one batch, the highway backend one by one."""
     num_envs = episodes if backend == "fast" else 1
-    sim = make_simulator(scenario, behavior, num_envs=num_envs, n_avs=n_avs, n_hvs=18, backend=backend,
-                         seed=seed, record=record)
+    sim = make_simulator(scenario, behavior, num_envs=num_envs, n_avs=n_avs, n_hvs=layout_counts(layout, None),
+                         backend=backend, seed=seed, record=record, layout=layout)
     sim.reset(seed)
     metrics: dict[int, dict] = {}
     trajectories: dict[int, Any] = {}
@@ -153,7 +157,7 @@ def calibrated_classes(scenario: str, behaviors: Sequence[str], backend: str) ->
 
 # -- the command -----------------------------------------------------------------------------
 def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, seed: int, n_avs: int,
-             sle: bool = True, progress: bool = True) -> dict[str, Any]:
+             sle: bool = True, progress: bool = True, layout: str = "dense") -> dict[str, Any]:
     """Run every block on both backends; the result behind the table (see the module docstring)."""
     from tqdm import tqdm
 
@@ -171,7 +175,7 @@ def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, 
                     bar.set_postfix_str(f"{scenario} {behavior} {label} {backend}")
                     t0 = time.perf_counter()
                     metrics, trajs = run_episodes(scenario, behavior, k_avs, episodes, seed, backend, bar,
-                                                  record=sle and k_avs == 0)
+                                                  record=sle and k_avs == 0, layout=layout)
                     seconds[backend] += time.perf_counter() - t0
                     figures[backend] = block_figures(metrics)
                     if sle and k_avs == 0:
@@ -185,7 +189,7 @@ def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, 
             sle_rows.extend(_sle_block(scenario, behaviors, sle_data))
     bar.close()
     ok = all(all(b["agrees"].values()) for b in blocks) and all(r["agrees"] for r in sle_rows)
-    return {"episodes": episodes, "seed": seed, "tolerances": {m: t[:2] for m, t in TOLERANCES.items()},
+    return {"episodes": episodes, "seed": seed, "layout": layout, "tolerances": {m: t[:2] for m, t in TOLERANCES.items()},
             "blocks": blocks, "sle": sle_rows, "seconds": seconds, "agrees": ok}
 
 
@@ -209,7 +213,8 @@ def _sle_block(scenario: str, behaviors: Sequence[str], sle_data) -> list[dict[s
 
 
 def format_table(result: Mapping[str, Any]) -> str:
-    lines = [f"validate-backends: {result['episodes']} episodes per block and backend, seed {result['seed']} "
+    lines = [f"validate-backends: {result['episodes']} episodes per block and backend, seed {result['seed']}, "
+             f"layout {result.get('layout', 'dense')} "
              f"(highway | fast; tolerance: speed 5 %, LC 25 %, crash 3 pp, mission 10 pp)"]
     head = f"{'scenario':8} {'behavior':12} {'traffic':8}"
     for m in TOLERANCES:
@@ -256,8 +261,9 @@ def run(args) -> int:
         check_choice("behavior", b, presets_mod.NAMES)
     if not behaviors:
         raise ValueError("--behaviors names no preset; accepted: " + ", ".join(presets_mod.NAMES))
+    check_choice("layout", args.layout, LAYOUTS)
     result = validate(scenarios, behaviors, args.episodes, args.seed, args.n_avs, sle=not args.no_sle,
-                      progress=not args.json)
+                      progress=not args.json, layout=args.layout)
     if args.json:
         print(json.dumps(result, default=float))
     else:

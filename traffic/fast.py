@@ -561,7 +561,7 @@ class FastSimulator:
         kb, ki, sides, is_route = fast_numba.lane_change_candidates(
             lane, old_target, self.x, self.speed, self.timer, alive, self.is_av, self.is_mission,
             self._may_enter_aux, bool(autopilot and self._mission_av), LANE_CHANGE_DELAY, L.lanes,
-            float(L.aux_start), float(L.aux_end), L.scenario == "merge")
+            float(L.aux_start), float(L.aux_end), L.scenario == "merge", bool(L.hv_lane_changes))
         cand = lane[kb, ki] + sides
         BN, nc, m = B * N, len(cb), len(kb)
         front, rear = self._neighbours(order_rank, np.concatenate([self._bb, cb, kb]),
@@ -650,7 +650,7 @@ class FastSimulator:
             mission = self.is_mission[di]
             direction = np.where(mission, self._goal_direction(lane_d), 0)
             route = direction != 0
-            mobil = ~route & ~self.is_av[di] & (np.abs(self.speed[db, di]) >= 1.0)
+            mobil = ~route & ~self.is_av[di] & (np.abs(self.speed[db, di]) >= 1.0) & bool(L.hv_lane_changes)
             if L.scenario == "exit":  # the exit's mission vehicle stays on the exit lane
                 mobil &= ~(mission & (lane_d == L.aux_lane))
             picks, sides, flags = [], [], []

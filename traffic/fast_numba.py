@@ -319,7 +319,7 @@ def idm_inputs(x, speed, length, params, b, ego, front, judge, n_vehicles, lane_
 
 @_njit
 def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_mission, may_enter_aux,
-                           mission_av_decides, delay, lanes, aux_start, aux_end, merge):
+                           mission_av_decides, delay, lanes, aux_start, aux_end, merge, mobil_enabled):
     """The candidate lane changes of this sub-step, as ``FastSimulator._lane_change_policy``
     selects them: vehicles keeping their lane whose timer passed ``delay`` (their timer is reset
     here, in place), each side lane left then right that is a side lane of their road section,
@@ -372,7 +372,7 @@ def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_missi
                     cb[m], ci[m], cs[m], cr[m] = b, i, side, True
                     m += 1
                 continue
-            if is_av[i] or not abs(speed[b, i]) >= 1.0:
+            if is_av[i] or not mobil_enabled or not abs(speed[b, i]) >= 1.0:
                 continue
             if not merge and is_mission[i] and ln == lanes:
                 continue  # the exit's mission vehicle stays on the exit lane

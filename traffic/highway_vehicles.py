@@ -209,6 +209,8 @@ class DriverVehicle(LaneMixin, IDMVehicle):
         self.timer = 0
         if self.is_mission and (self.mission_lane_change() or self.at_exit_goal()):
             return
+        if not self.road.network.layout.hv_lane_changes:
+            return
         for lane_index in self.road.network.side_lanes(self.lane_index):
             if not self.may_enter(lane_index):
                 continue

@@ -31,6 +31,17 @@ _PAPER = {
 }
 
 
+#: The authors' public presets (DESIGN.md, "The paper layout"): aggressive a 9, b 12, d0 0.5,
+#: T0 0.5, politeness 0, delta a_th 0, b_safe 12; moderate 3/6/5/1.5/0.5/0.2/3; conservative
+#: 2/4/7/2/0.7/0.4/2; desired speed 25 m/s. Shipped as a presets file; ``read("authors")`` reads it.
+AUTHORS_FILE = Path(__file__).with_name("presets_authors.json")
+
+
+def authors() -> dict[str, DriverParams]:
+    """The authors' public presets (``AUTHORS_FILE``): name -> DriverParams."""
+    return load(AUTHORS_FILE)
+
+
 def paper() -> dict[str, DriverParams]:
     """The paper's Table 3: ``{"aggressive", "moderate", "conservative"}`` -> DriverParams."""
     return dict(_PAPER)
@@ -41,8 +52,9 @@ class PresetsFileError(ValueError):
 
 
 def read(path: str | os.PathLike) -> dict[str, Any]:
-    """Read and validate a whole presets document; ``presets`` values become DriverParams."""
-    path = Path(path)
+    """Read and validate a whole presets document; ``presets`` values become DriverParams. The
+    name ``"authors"`` reads the shipped ``AUTHORS_FILE``."""
+    path = AUTHORS_FILE if str(path) == "authors" else Path(path)
     try:
         doc = json.loads(path.read_text())
     except FileNotFoundError:

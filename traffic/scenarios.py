@@ -220,6 +220,7 @@ class RoadLayout:
     spawn_jitter: float = 2.0    # uniform +- jitter of every non-mission vehicle's x [m]
     mission_x_jitter: float = 3.0   # uniform +- jitter of the mission vehicle's x [m]
     mission_speed_jitter: float = 2.0  # uniform +- jitter of its speed [m/s]
+    hv_lane_changes: bool = True  # HVs other than the mission vehicle change lanes (MOBIL); paper: no
 
     def __post_init__(self):
         check_choice("scenario", self.scenario, SCENARIOS)
@@ -268,15 +269,19 @@ class RoadLayout:
 #: exit: 2 main lanes to 1165 m, a 35 m exit lane (130-165 m) then the off-ramp (its 150 m radius
 #: quarter circle straightened, 235 m); the HV platoon at 0-80 m on the right lane, the AVs from
 #: 90 m (12.5 m apart, 30 m/s), the exiting vehicle on the left lane at 74 +- 1 m, 25 m/s.
+#: As in the authors' configs, the HVs keep their lane (``hv_lane_changes``): only the mission
+#: vehicle changes lanes.
 PAPER_ROADS = {
     "merge": dict(lanes=1, length=1430.0, ramp_start=0.0, aux_start=220.0, aux_end=330.0, ramp_end=600.0,
                   spawn_start=0.0, spawn_end=91.0, spawn_spacing=9.1, spawn_speed=(25.0, 25.0),
                   mission_x=92.0, mission_speed=25.0, av_spawn_x=102.0, av_spawn_spacing=30.0,
-                  av_spawn_speed=30.0, spawn_jitter=2.0, mission_x_jitter=3.0, mission_speed_jitter=2.0),
+                  av_spawn_speed=30.0, spawn_jitter=2.0, mission_x_jitter=3.0, mission_speed_jitter=2.0,
+                  hv_lane_changes=False),
     "exit": dict(lanes=2, length=1165.0, aux_start=130.0, aux_end=165.0, ramp_end=400.0,
                  spawn_start=0.0, spawn_end=80.0, spawn_spacing=80.0 / 11, spawn_speed=(25.0, 25.0),
                  mission_x=74.0, mission_speed=25.0, av_spawn_x=90.0, av_spawn_spacing=12.5,
-                 av_spawn_speed=30.0, spawn_jitter=2.0, mission_x_jitter=1.0, mission_speed_jitter=0.0),
+                 av_spawn_speed=30.0, spawn_jitter=2.0, mission_x_jitter=1.0, mission_speed_jitter=0.0,
+                 hv_lane_changes=False),
 }
 #: The ``paper`` layout's default traffic and episode (the authors': 11 HVs + 1 mission vehicle,
 #: 4 AVs, 18 s).
