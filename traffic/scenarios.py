@@ -15,6 +15,12 @@ Coordinates: ``x`` along the highway [m]; lanes are straight, lane ``i`` is cent
   ``aux_end``, then continues as the off-ramp up to ``ramp_end``. Success: the mission vehicle
   is on the auxiliary lane with x > ``aux_end``.
 
+Layouts (scenario option ``layout``, ``LAYOUTS``): ``dense`` (the default of runs trained before
+the option existed: 3 lanes, vehicles in random slots of the spawn window) and ``paper`` (the
+authors' public configuration, ``PAPER_ROADS``: one HV platoon behind the AVs in the rightmost
+main lane, spread to equilibrium gaps, the mission vehicle beside the platoon with its own driver
+``PAPER_MISSION_DRIVER``, HVs keeping their lane, 18 s, AV target speeds 10 / 22.5 / 35 m/s).
+
 Only the mission vehicle may change into the auxiliary lane; lane changes between it and the
 rightmost main lane are possible for ``aux_start <= x <= aux_end`` only. The mission fails on a
 crash of the mission vehicle or at the episode's end.
@@ -36,7 +42,12 @@ Semantics both backends implement (the highway backend, ``traffic.envs``, is the
   the nearest leader of its lane (free road: ``gap = inf``); during a lane change the minimum of
   the commands toward the leaders of the current and the target lane; clipped to
   ``+-max(6, max_accel)`` m/s^2 (highway-env's ``ACC_MAX`` raised where a preset needs it).
-  A vehicle never exceeds 40 m/s (highway-env's ``MAX_SPEED``).
+  A vehicle never exceeds 40 m/s (highway-env's ``MAX_SPEED``) and never drives backwards (speed
+  clamped at >= 0 after each step; option ``speed_floor``: no vehicle that has not crashed below
+  it, 10 m/s in the authors' fork). The lane-end obstacle is seen ``LANE_END_MARGIN`` (2 m) closer
+  than it is. Deadlock fix: the mission vehicle changing away from the ending lane below
+  ``LANE_END_CREEP_SPEED`` (1 m/s) uses only the target lane's leader, so from a standstill it
+  steers into its gap instead of being held at 0 m/s by the lane end (where it cannot steer).
 - HV lateral (MOBIL): every ``LANE_CHANGE_DELAY = 1 s`` of the vehicle's own timer (started at
   ``(x + y) pi mod 1``, as highway-env), when not already changing lane and moving (> 1 m/s), each
   side lane in the order left then right (a later accepted lane overrides an earlier one, as
@@ -44,7 +55,10 @@ Semantics both backends implement (the highway backend, ``traffic.envs``, is the
   its own parameters): every acceleration in it is predicted with the DECIDING driver's
   parameters, the ego's own for ``a_ego`` and the followers' ``a_n, a'_n, a_o, a'_o`` alike, as
   highway-env's ``IDMVehicle.mobil`` does (``self.acceleration(ego_vehicle=follower, ...)``): a
-  driver judges gaps by its own standards, it does not know the follower's. A missing follower
+  driver judges gaps by its own standards, it does not know the follower's. CHANGED: except the
+  desired speed, which is the follower's own (``IDMVehicle.acceleration`` reads
+  ``ego_vehicle.target_speed``); before, a merger wanting 25 m/s judged every follower at 28 m/s
+  as braking and never merged. A missing follower
   contributes 0. A change in progress is aborted when another vehicle changing
   into the same target lane is ahead with ``0 < centre distance < d* + length``.
   Non-mission HVs never consider the auxiliary lane. Approach rate = speed difference.
@@ -76,6 +90,10 @@ Semantics both backends implement (the highway backend, ``traffic.envs``, is the
 - Collisions: overlapping vehicle rectangles (highway-env). A crashed vehicle brakes to a stop
   (acceleration = -speed) and stays on the road as an obstacle. A vehicle past the end of its
   road (main: ``x > length``; exit ramp: ``x > ramp_end``) leaves (``present`` False).
+- Mission decision (the authors' success rule): the first sub-step time at which the mission
+  vehicle's target lane is on its goal's side (merge: a main lane; exit: the exit lane),
+  ``TrafficState.mission_decision_time``; ``traffic.metrics`` counts a mission as failed without
+  one or with one in the last ``MISSION_DECISION_MARGIN`` (3 s) of the episode.
 - Episode end: terminated when the mission vehicle crashes or, with AVs, when every AV has
   crashed or left (and at mission success if the config ``end_on_mission_success`` is True; default
   False); truncated when ``time >= duration``.
