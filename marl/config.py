@@ -19,8 +19,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from traffic.scenarios import (AV_TARGET_SPEEDS, BEHAVIORS, SCENARIOS, URGENT_MERGE_BRAKING, check_av_target_speeds,
-                               check_urgent_merge)
+from traffic.scenarios import (AV_TARGET_SPEEDS, BEHAVIORS, LAYOUTS, SCENARIOS, URGENT_MERGE_BRAKING,
+                               check_av_target_speeds, check_urgent_merge, default_av_target_speeds)
 
 from .reward import SVOConfig as _SVO
 from .safety import COORDINATION
@@ -36,6 +36,7 @@ TRAINING = ("semi_sequential", "simultaneous")
 class TrainConfig:
     # --- scenario (traffic) ---
     scenario: str = "merge"
+    layout: str = "dense"              # road and start: dense | paper (traffic.scenarios.LAYOUTS)
     behavior: str = "aggressive"
     presets: str = ""                  # a presets JSON file; empty: the paper's presets
     n_avs: int = 4
@@ -114,6 +115,7 @@ class TrainConfig:
             if getattr(self, name) not in options:
                 raise ValueError(f"{name}={getattr(self, name)!r} is not accepted; accepted: {', '.join(options)}")
         choice("scenario", SCENARIOS)
+        choice("layout", LAYOUTS)
         choice("behavior", BEHAVIORS)
         choice("mode", MODES)
         choice("algorithm", ALGORITHMS)
@@ -127,6 +129,9 @@ class TrainConfig:
         if self.safety_coordination != "none" and self.algorithm == "a2c":
             raise ValueError("safety_coordination='sequential' is implemented for algorithm='ddqn' only")
         self.av_target_speeds = check_av_target_speeds(self.av_target_speeds)
+        if self.layout != "dense" and self.av_target_speeds == AV_TARGET_SPEEDS:
+            # Left at the dense default: the layout's own grid (paper: 10 / 22.5 / 35 m/s).
+            self.av_target_speeds = default_av_target_speeds(self.layout)
         check_urgent_merge(self.urgent_merge_distance, self.urgent_merge_braking)
         if self.net_kernel_along < self.net_stride_along:
             raise ValueError(f"net_kernel_along={self.net_kernel_along} must be >= net_stride_along="
@@ -171,7 +176,7 @@ FIELDS = {f.name: f for f in fields(TrainConfig)}
 #: (pinned here, not read from the defaults, so a later change of a default cannot re-read them).
 LATER_FIELDS: dict[str, Any] = {"av_target_speeds": (20.0, 25.0, 30.0), "social_speed_offset": 0.0,
                                  "safety_coordination": "none", "urgent_merge_distance": 0.0,
-                                 "urgent_merge_braking": 12.0}
+                                 "urgent_merge_braking": 12.0, "layout": "dense"}
 
 
 def _coerce(name: str, value: Any) -> Any:

@@ -55,8 +55,8 @@ def svo_config(cfg: TrainConfig) -> SVOConfig:
 
 def scenario_options(cfg: TrainConfig) -> dict[str, Any]:
     """The simulator options a run's config sets (both backends take them)."""
-    return {"av_target_speeds": cfg.av_target_speeds, "urgent_merge_distance": cfg.urgent_merge_distance,
-            "urgent_merge_braking": cfg.urgent_merge_braking}
+    return {"layout": cfg.layout, "av_target_speeds": cfg.av_target_speeds,
+            "urgent_merge_distance": cfg.urgent_merge_distance, "urgent_merge_braking": cfg.urgent_merge_braking}
 
 
 def safety_config(cfg: TrainConfig) -> SafetyConfig:

@@ -73,16 +73,17 @@ class GreedyPolicy:
 def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None = None, episodes: int = 100,
              safe_th: float | None = None, backend: str | None = None, seed: int = 12345, num_envs: int = 8,
              n_avs: int | None = None, n_hvs: int | None = None, progress: bool = False,
-             presets: str | None = None, coordination: str | None = None) -> dict[str, Any]:
+             presets: str | None = None, coordination: str | None = None,
+             layout: str | None = None) -> dict[str, Any]:
     """Summary of ``episodes`` greedy episodes (episodes 0..N-1 of ``seed``). ``presets``: a presets
-    JSON file the HVs drive (default: the run's own)."""
+    JSON file the HVs drive (default: the run's own); ``layout``: the road (default: the run's)."""
     from traffic.metrics import summarize
 
     if int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes={episodes!r} must be an integer >= 1")
     policy = GreedyPolicy(run, safe_th, coordination=coordination)
     changes = {k: v for k, v in (("scenario", scenario), ("behavior", behavior), ("n_avs", n_avs),
-                                 ("n_hvs", n_hvs), ("presets", presets)) if v is not None}
+                                 ("n_hvs", n_hvs), ("presets", presets), ("layout", layout)) if v is not None}
     cfg: TrainConfig = from_dict({**policy.cfg.to_dict(), **changes, "seed": seed,
                                   "safe_th": policy.safe_th, "num_envs": min(num_envs, episodes)})
     env = BatchedMARLEnv(cfg, backend=backend or cfg.backend)
@@ -123,6 +124,7 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
     summary.update({"collided_kinds_episodes": dict(sorted(kinds.items())),
                     "av_involved_crash_rate": float(np.mean(av_crash)) if ordered else float("nan"),
                     "checkpoint": str(run), "scenario": cfg.scenario, "behavior": cfg.behavior,
+                    "layout": cfg.layout,
                     "presets": cfg.presets or None,
                     "safe_th": policy.safe_th, "safety_coordination": policy.coordination,
                     "backend": env.backend, "seed": seed,
@@ -132,15 +134,17 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
 
 def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, behavior: str | None = None,
                safe_th: float | None = None, seed: int = 0, episode: int = 0, fps: float = 5.0,
-               presets: str | None = None) -> Path:
+               presets: str | None = None, layout: str | None = None) -> Path:
     """One greedy episode on the highway backend, written as a GIF (HVs of ``presets``, default the
-    run's own presets file)."""
+    run's own presets file; ``layout``: the road, default the run's)."""
     from traffic import presets as tp
     from traffic.envs import make_env, render_episode
 
     policy = GreedyPolicy(run, safe_th)
     cfg = policy.cfg
     presets = presets or cfg.presets
+    if layout is not None:
+        cfg = from_dict({**cfg.to_dict(), "layout": layout})
     extra = {"duration": cfg.duration} if cfg.duration > 0 else {}
     env = make_env(scenario or cfg.scenario, behavior or cfg.behavior, n_avs=cfg.n_avs, n_hvs=cfg.n_hvs,
                    backend="highway", render_mode="rgb_array", **scenario_options(cfg),

@@ -1,10 +1,14 @@
-"""``socialdrive evaluate``: C %, MF %, DT (with 95 % CIs) of a trained run's greedy policy.
+"""``socialdrive evaluate``: C %, MF %, DT (with 95 % CIs) of a trained run's greedy policy, or of
+scripted AVs (``--av-policy idle|faster|slower|idm|guide``, in the run's configuration when
+``--checkpoint`` is given, else in ``--scenario`` / ``--behavior`` / ``--layout``).
 
     socialdrive evaluate --checkpoint runs/merge --scenario merge --behavior aggressive --episodes 200 --json
+    socialdrive evaluate --av-policy guide --scenario merge --behavior aggressive --layout paper --json
 
 The JSON has the keys of ``socialdrive simulate --json`` (episodes, crash_rate,
-mission_failure_rate, distance_travelled_av, distance_travelled_all, each with ``_ci``) plus
-``interventions_per_episode`` of the safety prioritizer.
+mission_failure_rate (the authors' rule), mission_completed_rate, distance_travelled_av,
+distance_travelled_all, each with ``_ci``) plus ``interventions_per_episode`` of the safety
+prioritizer (trained runs).
 """
 from __future__ import annotations
 
@@ -13,7 +17,15 @@ import math
 
 
 def add_arguments(parser):
-    parser.add_argument("--checkpoint", required=True, metavar="RUN", help="a run folder of `socialdrive train`")
+    from traffic.av_policies import AV_POLICIES
+    from traffic.scenarios import LAYOUTS
+
+    parser.add_argument("--checkpoint", metavar="RUN", help="a run folder of `socialdrive train` (needed "
+                        "unless --av-policy)")
+    parser.add_argument("--av-policy", choices=AV_POLICIES, default=None,
+                        help="evaluate scripted AVs instead of the run's network")
+    parser.add_argument("--layout", choices=LAYOUTS, default=None, help="road and start (default: the run's; "
+                        "without a run: dense)")
     parser.add_argument("--scenario", choices=("merge", "exit"), help="test scenario (default: the training one)")
     parser.add_argument("--behavior", help="HV behaviour: aggressive | moderate | conservative | mixed")
     parser.add_argument("--presets", metavar="FILE", help="presets JSON the HVs drive (default: the run's own)")
@@ -36,23 +48,64 @@ def _pct(x):
     return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}"
 
 
-def run(args) -> int:
-    from marl.evaluate import evaluate
+def _scripted(args) -> dict:
+    """The ``--av-policy`` evaluation: in the run's configuration (``--checkpoint``), the command's
+    ``--scenario`` / ``--behavior`` / ``--layout`` / ``--presets`` taking precedence."""
+    from traffic import presets as presets_mod
+    from traffic.av_policies import evaluate_policy
 
-    s = evaluate(args.checkpoint, scenario=args.scenario, behavior=args.behavior, episodes=args.episodes,
-                 safe_th=args.safe_th, backend=args.backend, seed=args.seed, num_envs=args.num_envs,
-                 progress=args.progress, presets=args.presets,
-                 coordination=args.safety_coordination)
+    from .cmd_simulate import layout_counts
+
+    scenario, behavior, presets, layout = args.scenario, args.behavior, args.presets, args.layout
+    n_avs, n_hvs, options = 4, None, {}
+    if args.checkpoint:
+        from marl.env import scenario_options
+        from marl.run import read_config
+
+        cfg = read_config(args.checkpoint)
+        scenario, behavior = scenario or cfg.scenario, behavior or cfg.behavior
+        presets, n_avs, n_hvs = presets or cfg.presets or None, cfg.n_avs, cfg.n_hvs
+        options = scenario_options(cfg)
+        if layout is not None and layout != cfg.layout:
+            options.pop("av_target_speeds")  # the other layout's own grid
+        if cfg.duration > 0:
+            options["duration"] = cfg.duration
+    options["layout"] = layout or options.get("layout", "dense")
+    backend = "fast" if args.backend in (None, "auto") else args.backend
+    s = evaluate_policy(args.av_policy, scenario or "merge", behavior or "aggressive", episodes=args.episodes,
+                        seed=args.seed, backend=backend, num_envs=max(args.num_envs, 64), n_avs=n_avs,
+                        n_hvs=layout_counts(options["layout"], n_hvs),
+                        presets=presets_mod.load(presets) if presets else None, **options)
+    s.update({"checkpoint": args.checkpoint, "safe_th": 0.0, "interventions_per_episode": 0.0})
+    return s
+
+
+def run(args) -> int:
+    if args.av_policy is not None:
+        s = _scripted(args)
+    elif not args.checkpoint:
+        raise ValueError("evaluate needs --checkpoint RUN (a trained run) or --av-policy "
+                         "(idle, faster, slower, idm, guide)")
+    else:
+        from marl.evaluate import evaluate
+
+        s = evaluate(args.checkpoint, scenario=args.scenario, behavior=args.behavior, episodes=args.episodes,
+                     safe_th=args.safe_th, backend=args.backend, seed=args.seed, num_envs=args.num_envs,
+                     progress=args.progress, presets=args.presets,
+                     coordination=args.safety_coordination, layout=args.layout)
     if args.json:
         print(json.dumps(s, sort_keys=True, default=float))
         return 0
     lo, hi = s["crash_rate_ci"]
     mlo, mhi = s["mission_failure_rate_ci"]
+    clo, chi = s["mission_completed_rate_ci"]
     dlo, dhi = s["distance_travelled_av_ci"]
-    print(f"{s['checkpoint']} on {s['scenario']}/{s['behavior']}, {s['episodes']} episodes, "
+    who = s["checkpoint"] if args.av_policy is None else f"scripted AVs ({args.av_policy})"
+    print(f"{who} on {s['scenario']}/{s['behavior']}, layout {s.get('layout', 'dense')}, {s['episodes']} episodes, "
           f"safe_th={s['safe_th']} ({s['backend']} backend)")
     print(f"  C  = {_pct(s['crash_rate'])} %  [{_pct(lo)}, {_pct(hi)}]")
-    print(f"  MF = {_pct(s['mission_failure_rate'])} %  [{_pct(mlo)}, {_pct(mhi)}]")
+    print(f"  MF = {_pct(s['mission_failure_rate'])} %  [{_pct(mlo)}, {_pct(mhi)}]  (authors' rule)")
+    print(f"  completed = {_pct(s['mission_completed_rate'])} %  [{_pct(clo)}, {_pct(chi)}]")
     print(f"  DT = {s['distance_travelled_av']:.1f} m  [{dlo:.1f}, {dhi:.1f}]")
     print(f"  safety interventions per episode: {s['interventions_per_episode']:.2f}")
     return 0

@@ -169,3 +169,25 @@ def test_authors_presets_file_is_shipped():
     table = presets_mod.load("authors")
     assert table["aggressive"].max_accel == 9.0 and table["moderate"].time_headway == 1.5
     assert all(math.isclose(p.desired_speed, 25.0) for p in table.values())
+
+
+def test_evaluate_scripted_av_policy(capsys):
+    assert main(["evaluate", "--av-policy", "guide", "--scenario", "merge", "--behavior", "aggressive",
+                 "--layout", "paper", "--episodes", "4", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["layout"] == "paper" and out["av_policy"] == "guide" and out["episodes"] == 4
+    assert out["mission_failure_rate"] == 0.0 and len(out["mission_completed_rate_ci"]) == 2
+    assert main(["evaluate", "--episodes", "1"]) == 2
+    assert "--av-policy" in capsys.readouterr().err
+
+
+def test_train_config_layout_keeps_old_runs_dense():
+    from marl.config import LATER_FIELDS, TrainConfig, from_dict, load_config
+
+    old = {k: v for k, v in TrainConfig().to_dict().items() if k not in LATER_FIELDS}
+    assert from_dict(old).layout == "dense" and "layout" not in TrainConfig().key_dict()
+    cfg = load_config(overrides=["layout=paper"])
+    assert cfg.layout == "paper" and cfg.av_target_speeds == PAPER_AV_TARGET_SPEEDS
+    assert cfg.key_dict()["layout"] == "paper"
+    with pytest.raises(ValueError, match="layout"):
+        load_config(overrides=["layout=sparse"])
