@@ -28,6 +28,16 @@ from .safety import COORDINATION
 PROFILE_DIR = Path(__file__).with_name("profiles")
 PROFILES = ("smoke", "standard", "paper")
 MODES = ("AV_S", "AV_E", "SAA")
+#: ``chapter``: an episode ends when the mission vehicle or every AV crashed; ``authors``: in
+#: training any crash for a run with altruists (AV_S, SAA) and any AV's crash for egoists (AV_E),
+#: in testing any crash (``marl.env.scenario_options``).
+TERMINATIONS = ("chapter", "authors")
+#: SVOConfig field -> TrainConfig field.
+SVO_FIELDS = {"phi": "phi", "theta": "theta", "lam": "lam", "mu": "mu", "w_hv": "w_hv", "w_av": "w_av",
+              "omega_speed": "omega_speed", "omega_crash": "omega_crash", "mission_weight": "mission_weight",
+              "mission_window": "mission_window", "social_speed_offset": "social_speed_offset",
+              "speed_range": "reward_speed_range", "lane_bonus": "lane_bonus", "mission_signal": "mission_signal",
+              "social_scope": "social_scope", "normalize": "normalize_reward"}
 ALGORITHMS = ("ddqn", "a2c")
 TRAINING = ("semi_sequential", "simultaneous")
 
@@ -61,6 +71,12 @@ class TrainConfig:
     mission_weight: float = _SVO.mission_weight
     mission_window: float = _SVO.mission_window
     social_speed_offset: float = _SVO.social_speed_offset  # 0: paper-literal; 1: others' speed deficit
+    reward_speed_range: tuple = _SVO.speed_range  # [m/s] speeds mapped onto [0, 1]
+    lane_bonus: float = _SVO.lane_bonus           # omega_lane: on the rightmost main lane (the authors' 0.3)
+    mission_signal: str = _SVO.mission_signal     # g(v) after the mission's completion | "decision" (authors')
+    social_scope: str = _SVO.social_scope         # perceived vehicles | "all" (W x the mean, authors')
+    normalize_reward: bool = _SVO.normalize       # map R_i onto [0, 1] (authors')
+    termination: str = "chapter"       # chapter: mission vehicle or all AVs crashed; authors: see marl.env
     # --- safety prioritizer (Algorithms 2, 3) ---
     safe_th: float = 1.5               # [s]; 0 disables
     n_steps: int = 12
@@ -124,6 +140,9 @@ class TrainConfig:
         choice("backend", ("auto", "fast", "highway"))
         choice("store", ("all", "learner"))
         choice("safety_coordination", COORDINATION)
+        choice("termination", TERMINATIONS)
+        self.reward_speed_range = tuple(float(v) for v in self.reward_speed_range)
+        _SVO(**{k: getattr(self, f) for k, f in SVO_FIELDS.items()})  # the reward options' own checks
         if not 0.0 <= self.social_speed_offset <= 1.0:
             raise ValueError(f"social_speed_offset={self.social_speed_offset!r} must be in [0, 1]")
         if self.safety_coordination != "none" and self.algorithm == "a2c":
@@ -176,7 +195,9 @@ FIELDS = {f.name: f for f in fields(TrainConfig)}
 #: (pinned here, not read from the defaults, so a later change of a default cannot re-read them).
 LATER_FIELDS: dict[str, Any] = {"av_target_speeds": (20.0, 25.0, 30.0), "social_speed_offset": 0.0,
                                  "safety_coordination": "none", "urgent_merge_distance": 0.0,
-                                 "urgent_merge_braking": 12.0, "layout": "dense"}
+                                 "urgent_merge_braking": 12.0, "layout": "dense",
+                                 "reward_speed_range": (20.0, 30.0), "lane_bonus": 0.0, "mission_signal": "completed",
+                                 "social_scope": "perceived", "normalize_reward": False, "termination": "chapter"}
 
 
 def _coerce(name: str, value: Any) -> Any:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from traffic.state import ACTIONS, IDLE, TrafficState
-from .config import TrainConfig, from_dict
+from .config import SVO_FIELDS, TrainConfig, from_dict
 from .reward import SVOConfig, svo_reward
 from .safety import SafetyConfig, safety_scores
 from .velocity_map import FrameStack, VelocityMapConfig, kinematic_features, render
@@ -47,16 +47,25 @@ def velocity_map_config(cfg: TrainConfig) -> VelocityMapConfig:
 
 
 def svo_config(cfg: TrainConfig) -> SVOConfig:
-    return SVOConfig(phi=cfg.phi, theta=cfg.theta, lam=cfg.lam, mu=cfg.mu, w_hv=cfg.w_hv, w_av=cfg.w_av,
-                     omega_speed=cfg.omega_speed, omega_crash=cfg.omega_crash,
-                     mission_weight=cfg.mission_weight, mission_window=cfg.mission_window,
-                     social_speed_offset=cfg.social_speed_offset)
+    return SVOConfig(**{k: getattr(cfg, f) for k, f in SVO_FIELDS.items()})
 
 
-def scenario_options(cfg: TrainConfig) -> dict[str, Any]:
-    """The simulator options a run's config sets (both backends take them)."""
+def end_on_crash(cfg: TrainConfig, testing: bool = False) -> str:
+    """Which crash ends an episode (``traffic`` option ``end_on_crash``): ``chapter`` termination:
+    the mission vehicle's or every AV's (``all_avs``); ``authors``: any crash in testing and in
+    the training of a run with altruists (an altruist is answerable for everybody's crash), an
+    AV's crash in an egoist (AV_E) run's training."""
+    if cfg.termination == "chapter":
+        return "all_avs"
+    return "any" if testing or cfg.mode != "AV_E" else "av"
+
+
+def scenario_options(cfg: TrainConfig, testing: bool = False) -> dict[str, Any]:
+    """The simulator options a run's config sets (both backends take them); ``testing``: for
+    evaluation episodes (the termination rule may differ from training's)."""
     return {"layout": cfg.layout, "av_target_speeds": cfg.av_target_speeds,
-            "urgent_merge_distance": cfg.urgent_merge_distance, "urgent_merge_braking": cfg.urgent_merge_braking}
+            "urgent_merge_distance": cfg.urgent_merge_distance, "urgent_merge_braking": cfg.urgent_merge_braking,
+            "end_on_crash": end_on_crash(cfg, testing)}
 
 
 def safety_config(cfg: TrainConfig) -> SafetyConfig:
@@ -105,13 +114,13 @@ class BatchedMARLEnv:
     ``info["reward_terms"]``."""
 
     def __init__(self, cfg: TrainConfig, num_envs: int | None = None, backend: str | None = None,
-                 record: bool = False, simulator=None, render_mode: str | None = None):
+                 record: bool = False, simulator=None, render_mode: str | None = None, testing: bool = False):
         self.cfg = cfg
         self.backend = resolve_backend(backend or cfg.backend)
         if simulator is None:
             import traffic
             from traffic import presets as _presets
-            extra: dict[str, Any] = scenario_options(cfg)
+            extra: dict[str, Any] = scenario_options(cfg, testing)
             if cfg.duration > 0:
                 extra["duration"] = cfg.duration
             if render_mode is not None:  # frames come from highway-env's renderer

@@ -86,7 +86,7 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
                                  ("n_hvs", n_hvs), ("presets", presets), ("layout", layout)) if v is not None}
     cfg: TrainConfig = from_dict({**policy.cfg.to_dict(), **changes, "seed": seed,
                                   "safe_th": policy.safe_th, "num_envs": min(num_envs, episodes)})
-    env = BatchedMARLEnv(cfg, backend=backend or cfg.backend)
+    env = BatchedMARLEnv(cfg, backend=backend or cfg.backend, testing=True)
     obs = env.reset(seed=seed)
     results: dict[int, dict] = {}
     interventions = np.zeros(0)
@@ -147,7 +147,7 @@ def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, b
         cfg = from_dict({**cfg.to_dict(), "layout": layout})
     extra = {"duration": cfg.duration} if cfg.duration > 0 else {}
     env = make_env(scenario or cfg.scenario, behavior or cfg.behavior, n_avs=cfg.n_avs, n_hvs=cfg.n_hvs,
-                   backend="highway", render_mode="rgb_array", **scenario_options(cfg),
+                   backend="highway", render_mode="rgb_array", **scenario_options(cfg, testing=True),
                    presets=tp.load(presets) if presets else None, **extra)
     stack = FrameStack(1, cfg.n_avs, policy.vm)
     agents = np.arange(cfg.n_avs)

@@ -65,7 +65,7 @@ def _scripted(args) -> dict:
         cfg = read_config(args.checkpoint)
         scenario, behavior = scenario or cfg.scenario, behavior or cfg.behavior
         presets, n_avs, n_hvs = presets or cfg.presets or None, cfg.n_avs, cfg.n_hvs
-        options = scenario_options(cfg)
+        options = scenario_options(cfg, testing=True)
         if layout is not None and layout != cfg.layout:
             options.pop("av_target_speeds")  # the other layout's own grid
         if cfg.duration > 0:

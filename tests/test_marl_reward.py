@@ -118,3 +118,63 @@ def test_social_speed_offset_turns_others_speed_into_a_deficit():
     assert ego["total"][0, 0] == pytest.approx(0.5)
     with pytest.raises(ValueError, match="social_speed_offset"):
         SVOConfig(social_speed_offset=2.0)
+
+
+def _authors_state(crashed=None, decision=np.nan, time=5.0):
+    # 2 AVs and 2 HVs (the second the merger) on the paper merge: one main lane (y = 0), the ramp y = 4
+    from dataclasses import replace
+
+    from traffic.scenarios import default_layout
+
+    s = make_state([200, 230, 180, 190], [0, 0, 0, 4], [25, 35, 15, 30], [True, True, False, False],
+                   is_mission=[False, False, False, True], crashed=crashed, time=time)
+    return replace(s, layout=default_layout("merge", layout="paper"), mission_decision_time=np.array([decision]))
+
+
+def _authors_formula(x_own, lane, mean_all, mission, crash, altruist=True):
+    """The authors' merging reward (their crash weight raised to 15) mapped onto [0, 1]."""
+    raw = x_own + 0.3 * lane + (4.0 * mean_all + 5.0 * mission if altruist else 0.0) - 15.0 * crash
+    low, high = -15.0, 1.0 + 0.3 + (4.0 + 5.0 if altruist else 0.0)
+    return (raw - low) / (high - low)
+
+
+def test_authors_reward_in_the_chapter_terms():
+    from marl.reward import AUTHORS_REWARD
+
+    cfg = SVOConfig(**AUTHORS_REWARD)
+    x = lambda v: (v - 15.0) / 20.0  # noqa: E731
+    mean_all = np.mean([x(25), x(35), x(15), x(30)])
+    s = _authors_state()
+    r = svo_reward(s, s, cfg)["total"][0]
+    assert r[0] == pytest.approx(_authors_formula(x(25), 1, mean_all, 0, 0))
+    assert r[1] == pytest.approx(_authors_formula(1.0, 1, mean_all, 0, 0))
+    # 5 for the 3 policy steps from the decision on (decision at 4.2 s: steps ending 5, 6, 7 s)
+    for t, paid in ((4.0, 0), (5.0, 1), (7.0, 1), (8.0, 0)):
+        s = _authors_state(decision=4.2, time=t)
+        assert svo_reward(s, s, cfg)["total"][0, 0] == pytest.approx(_authors_formula(x(25), 1, mean_all, paid, 0))
+    # an egoist: no cooperative or mission term
+    s = _authors_state(decision=4.2)
+    ego = svo_reward(s, s, SVOConfig(**{**AUTHORS_REWARD, "phi": 0.0}))["total"][0, 0]
+    assert ego == pytest.approx(_authors_formula(x(25), 1, 0, 0, 0, altruist=False))
+    # a crash: the worst reward; it costs at least the mission bonus an agent can collect
+    prev = _authors_state()
+    s = _authors_state(crashed=[True, False, False, False])
+    crash = svo_reward(prev, s, cfg)["total"][0, 0]
+    assert crash == pytest.approx(_authors_formula(x(25), 1, mean_all, 0, 1)) and crash < r[0]
+    cos_phi, sin_phi = math.cos(cfg.phi), math.sin(cfg.phi)
+    assert cos_phi * -cfg.omega_crash >= 3 * sin_phi * math.cos(cfg.theta) * cfg.mission_weight - 1e-9
+
+
+def test_normalize_needs_a_bounded_reward():
+    with pytest.raises(ValueError, match="bounded"):
+        SVOConfig(normalize=True)
+
+
+def test_authors_termination():
+    from marl.config import TrainConfig
+    from marl.env import end_on_crash
+
+    assert end_on_crash(TrainConfig()) == "all_avs"
+    assert end_on_crash(TrainConfig(termination="authors", mode="AV_S")) == "any"
+    assert end_on_crash(TrainConfig(termination="authors", mode="AV_E")) == "av"
+    assert end_on_crash(TrainConfig(termination="authors", mode="AV_E"), testing=True) == "any"

@@ -191,3 +191,24 @@ def test_train_config_layout_keeps_old_runs_dense():
     assert cfg.key_dict()["layout"] == "paper"
     with pytest.raises(ValueError, match="layout"):
         load_config(overrides=["layout=sparse"])
+
+
+def test_end_on_crash_agrees_and_ends_at_the_first_crash():
+    """``end_on_crash="any"``: the episode ends at the policy step of the first crash, on both
+    backends (AVs braking in front of conservative traffic get rear-ended)."""
+    for seed in range(6):
+        h, f = _pair("merge", "conservative", n_avs=4, n_hvs=18, seed=seed, duration=20, end_on_crash="any")
+        f.reset()
+        first, ended = None, None
+        for step in range(1, 21):
+            state, info = f.step(np.full((1, 4), SLOWER))
+            if first is None and (state.crashed.any() or info.terminated[0]):
+                first = step
+            if info.terminated[0] or info.truncated[0]:
+                ended = step
+                break
+        if info.terminated[0] and info.episode_metrics[0]["crashed"]:
+            assert ended == first
+            _compare_steps(h, f, [np.full((1, 4), SLOWER)] * ended)
+            return
+    pytest.fail("no seed with a crash: the scene no longer tests end_on_crash")

@@ -34,7 +34,7 @@ from .highway_vehicles import AUTOPILOT_PARAMS, DriverVehicle, ScenarioAV
 from .params import DriverParams
 from .presets import paper as paper_presets
 from .recording import Recorder
-from .scenarios import (SCENARIOS, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
+from .scenarios import (END_ON_CRASH, SCENARIOS, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
                         check_speed_floor, check_urgent_merge, default_layout, initial_conditions, layout_defaults,
                         mission_driver, resolve_behavior, resolve_seed, spread_to_equilibrium_gaps)
 from .state import ACTIONS, TrafficState, episode_rng
@@ -127,6 +127,7 @@ class ScenarioEnv(AbstractEnv):
             "policy_frequency": 1,       # [Hz]
             "duration": None,            # [s]; None: the layout's (dense 20, paper 18)
             "end_on_mission_success": False,
+            "end_on_crash": "all_avs",  # which crash ends an episode besides the mission vehicle's (END_ON_CRASH)
             # per-AV reward (the marl package computes its own social reward from the state)
             "collision_reward": -1.0,
             "high_speed_reward": 0.4,
@@ -181,6 +182,7 @@ class ScenarioEnv(AbstractEnv):
             if c[k] is None:
                 c[k] = v
         c["speed_floor"] = check_speed_floor(c["speed_floor"])
+        check_choice("end_on_crash", c["end_on_crash"], END_ON_CRASH)
         c["n_avs"] = _int_at_least("n_avs", c["n_avs"], 0)
         c["n_hvs"] = _int_at_least("n_hvs", c["n_hvs"], 0)
         check_choice("mission", c["mission"], ("HV", "AV"))
@@ -414,6 +416,11 @@ class ScenarioEnv(AbstractEnv):
         if self.mission_vehicle.crashed:
             return True
         if self.controlled_vehicles and all(av.crashed or not av.present for av in self.controlled_vehicles):
+            return True
+        end = self.config["end_on_crash"]
+        if end == "any" and any(v.crashed for v in self.vehicles):
+            return True
+        if end == "av" and any(av.crashed for av in self.controlled_vehicles):
             return True
         return bool(self.config["end_on_mission_success"] and self.mission_status == "success")
 

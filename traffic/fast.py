@@ -52,7 +52,7 @@ from . import fast_kernels as K
 from . import fast_numba
 from .params import FIELD_RANGES, DriverParamArrays, DriverParams
 from .presets import paper as paper_presets
-from .scenarios import (LANE_END_CREEP_SPEED, LANE_END_MARGIN, MAIN_ROAD_START, URGENT_MERGE_BRAKING, RoadLayout, VEHICLE_LENGTH,
+from .scenarios import (END_ON_CRASH, LANE_END_CREEP_SPEED, LANE_END_MARGIN, MAIN_ROAD_START, URGENT_MERGE_BRAKING, RoadLayout, VEHICLE_LENGTH,
                         VEHICLE_WIDTH, check_av_target_speeds, check_choice, check_speed_floor, check_urgent_merge,
                         default_layout, initial_conditions, layout_defaults, mission_driver, resolve_behavior,
                         spread_to_equilibrium_gaps)
@@ -82,6 +82,7 @@ SIM_DEFAULTS: dict[str, Any] = {
     "urgent_merge_distance": 0.0,     # [m] merge: within it of the lane end the merger forces in; 0 off
     "urgent_merge_braking": URGENT_MERGE_BRAKING,  # [m/s^2] ... accepting a follower braking up to this
     "end_on_mission_success": False,
+    "end_on_crash": "all_avs",        # which crash ends an episode besides the mission vehicle's (END_ON_CRASH)
 }
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
 _FIELD = {name: k for k, name in enumerate(FIELD_RANGES)}
@@ -136,6 +137,7 @@ class FastSimulator:
             if self.config[k] is None:
                 self.config[k] = v
         self.speed_floor = check_speed_floor(self.config["speed_floor"])
+        check_choice("end_on_crash", self.config["end_on_crash"], END_ON_CRASH)
         self.scenario = scenario
         sim_f = _check_positive_int("simulation_frequency", self.config["simulation_frequency"])
         pol_f = _check_positive_int("policy_frequency", self.config["policy_frequency"])
@@ -431,6 +433,10 @@ class FastSimulator:
         if self.n_avs:
             av = np.nonzero(self.is_av)[0]
             terminated |= (self.crashed[:, av] | ~self.present[:, av]).all(axis=1)
+            if self.config["end_on_crash"] == "av":
+                terminated |= self.crashed[:, av].any(axis=1)
+        if self.config["end_on_crash"] == "any":
+            terminated |= self.crashed[:, :self.n_vehicles].any(axis=1)
         if self.config["end_on_mission_success"]:
             terminated |= self.mission_done
         truncated = ~terminated & (self.steps >= self.max_steps)

@@ -95,7 +95,8 @@ Semantics both backends implement (the highway backend, ``traffic.envs``, is the
   ``TrafficState.mission_decision_time``; ``traffic.metrics`` counts a mission as failed without
   one or with one in the last ``MISSION_DECISION_MARGIN`` (3 s) of the episode.
 - Episode end: terminated when the mission vehicle crashes or, with AVs, when every AV has
-  crashed or left (and at mission success if the config ``end_on_mission_success`` is True; default
+  crashed or left (option ``end_on_crash``: ``"av"`` any AV's crash, ``"any"`` any vehicle's
+  crash) (and at mission success if the config ``end_on_mission_success`` is True; default
   False); truncated when ``time >= duration``.
 """
 from __future__ import annotations
@@ -186,6 +187,13 @@ def check_av_target_speeds(speeds) -> tuple[float, ...]:
 def default_av_target_speeds(layout: str) -> tuple[float, ...]:
     """The AVs' target speeds when the option ``av_target_speeds`` is not given (None)."""
     return PAPER_AV_TARGET_SPEEDS if check_choice("layout", layout, LAYOUTS) == "paper" else AV_TARGET_SPEEDS
+
+
+#: Scenario option ``end_on_crash``: which crash ends an episode, besides the mission vehicle's.
+#: ``"all_avs"`` (the default): when every AV has crashed or left; ``"av"``: any AV's crash (the
+#: authors' egoist training); ``"any"``: any vehicle's crash (the authors' altruist training and
+#: all their testing).
+END_ON_CRASH = ("all_avs", "av", "any")
 
 
 def check_speed_floor(value) -> float:
