@@ -26,7 +26,9 @@ def add_arguments(parser):
                         help="evaluate scripted AVs instead of the run's network")
     parser.add_argument("--layout", choices=LAYOUTS, default=None, help="road and start (default: the run's; "
                         "without a run: dense)")
-    parser.add_argument("--scenario", choices=("merge", "exit"), help="test scenario (default: the training one)")
+    from traffic.scenarios import SCENARIOS
+
+    parser.add_argument("--scenario", choices=SCENARIOS, help="test scenario (default: the training one)")
     parser.add_argument("--behavior", help="HV behaviour: aggressive | moderate | conservative | mixed")
     parser.add_argument("--presets", metavar="FILE", help="presets JSON the HVs drive (default: the run's own)")
     parser.add_argument("--episodes", type=int, default=100)

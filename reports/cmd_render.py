@@ -6,7 +6,9 @@ from __future__ import annotations
 def add_arguments(parser):
     parser.add_argument("--checkpoint", required=True, metavar="RUN")
     parser.add_argument("--out", required=True, metavar="FILE.gif")
-    parser.add_argument("--scenario", choices=("merge", "exit"))
+    from traffic.scenarios import SCENARIOS
+
+    parser.add_argument("--scenario", choices=SCENARIOS)
     parser.add_argument("--behavior")
     parser.add_argument("--presets", metavar="FILE", help="presets JSON the HVs drive (default: the run's own)")
     from traffic.scenarios import LAYOUTS

@@ -212,3 +212,24 @@ def test_end_on_crash_agrees_and_ends_at_the_first_crash():
             _compare_steps(h, f, [np.full((1, 4), SLOWER)] * ended)
             return
     pytest.fail("no seed with a crash: the scene no longer tests end_on_crash")
+
+
+@pytest.mark.parametrize("layout,n_hvs", [("dense", 18), ("paper", 12)])
+def test_highway_scenario_has_no_mission_and_agrees(layout, n_hvs):
+    import gymnasium as gym
+
+    h, f = _pair("highway", "aggressive", n_avs=4, n_hvs=n_hvs, seed=3, layout=layout, duration=8)
+    rng = np.random.default_rng(0)
+    _compare_steps(h, f, [rng.integers(0, 5, size=(1, 4)) for _ in range(8)])
+    state = f.reset()
+    assert not state.is_mission.any() and (state.lane[0] < state.layout.aux_lane).all()
+    env = gym.make("socialdrive/highway-v0", config={"n_avs": 2, "n_hvs": 5, "layout": layout})
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (2, 7, 7) and not obs[:, :, 6].any()  # no mission vehicle in the observation
+    env.close()
+
+
+def test_simulate_highway_has_no_mission_rates(capsys):
+    assert main(["simulate", "--scenario", "highway", "--behavior", "moderate", "--episodes", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["mission_failure_rate"] is None and out["crash_rate"] is not None

@@ -34,13 +34,13 @@ from .highway_vehicles import AUTOPILOT_PARAMS, DriverVehicle, ScenarioAV
 from .params import DriverParams
 from .presets import paper as paper_presets
 from .recording import Recorder
-from .scenarios import (END_ON_CRASH, SCENARIOS, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
+from .scenarios import (END_ON_CRASH, SCENARIOS, mission_of, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
                         check_speed_floor, check_urgent_merge, default_layout, initial_conditions, layout_defaults,
                         mission_driver, resolve_behavior, resolve_seed, spread_to_equilibrium_gaps)
 from .state import ACTIONS, TrafficState, episode_rng
 from .trajectory import Trajectory
 
-ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0"}
+ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0", "highway": "socialdrive/highway-v0"}
 ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
 #: Rendering: the mission vehicle in orange (AVs green, HVs blue as in highway-env).
 MISSION_COLOR = (255, 150, 30)
@@ -185,7 +185,7 @@ class ScenarioEnv(AbstractEnv):
         check_choice("end_on_crash", c["end_on_crash"], END_ON_CRASH)
         c["n_avs"] = _int_at_least("n_avs", c["n_avs"], 0)
         c["n_hvs"] = _int_at_least("n_hvs", c["n_hvs"], 0)
-        check_choice("mission", c["mission"], ("HV", "AV"))
+        c["mission"] = mission_of(self.scenario, c["mission"])
         c["simulation_frequency"] = _int_at_least("simulation_frequency", c["simulation_frequency"], 1)
         c["policy_frequency"] = _int_at_least("policy_frequency", c["policy_frequency"], 1)
         if c["simulation_frequency"] % c["policy_frequency"]:
@@ -301,8 +301,9 @@ class ScenarioEnv(AbstractEnv):
             self.road.vehicles.append(v)
             self.vehicles.append(v)
         self.controlled_vehicles = self.vehicles[:self.n_avs]
-        self.mission_vehicle = self.vehicles[ic.mission_index]
-        self.mission_vehicle.color = MISSION_COLOR
+        self.mission_vehicle = self.vehicles[ic.mission_index] if ic.mission_index >= 0 else None
+        if self.mission_vehicle is not None:
+            self.mission_vehicle.color = MISSION_COLOR
         self.hv_params = params
 
     def _mission_params(self) -> DriverParams | None:
@@ -380,6 +381,8 @@ class ScenarioEnv(AbstractEnv):
         if left:
             self.road.invalidate()
         mv = self.mission_vehicle
+        if mv is None:
+            return
         if np.isnan(self.mission_decision_time) and self._mission_decided(mv):
             self.mission_decision_time = t
         if self.mission_status == "running":
@@ -413,7 +416,7 @@ class ScenarioEnv(AbstractEnv):
     def _is_terminated(self) -> bool:
         """The mission vehicle crashed, every AV is done (with AVs), or, with
         ``end_on_mission_success``, the mission succeeded."""
-        if self.mission_vehicle.crashed:
+        if self.mission_vehicle is not None and self.mission_vehicle.crashed:
             return True
         if self.controlled_vehicles and all(av.crashed or not av.present for av in self.controlled_vehicles):
             return True
@@ -503,7 +506,14 @@ class ExitEnv(ScenarioEnv):
     scenario = "exit"
 
 
-ENV_CLASSES = {"merge": MergeEnv, "exit": ExitEnv}
+class HighwayEnv(ScenarioEnv):
+    """``socialdrive/highway-v0``: the merge road without a mission vehicle (nobody on the ramp):
+    driving among the HVs without a mission, e.g. to pre-train AVs before a mission scenario."""
+
+    scenario = "highway"
+
+
+ENV_CLASSES = {"merge": MergeEnv, "exit": ExitEnv, "highway": HighwayEnv}
 
 
 def register() -> None:

@@ -52,7 +52,7 @@ from . import fast_kernels as K
 from . import fast_numba
 from .params import FIELD_RANGES, DriverParamArrays, DriverParams
 from .presets import paper as paper_presets
-from .scenarios import (END_ON_CRASH, LANE_END_CREEP_SPEED, LANE_END_MARGIN, MAIN_ROAD_START, URGENT_MERGE_BRAKING, RoadLayout, VEHICLE_LENGTH,
+from .scenarios import (END_ON_CRASH, SCENARIOS, mission_of, LANE_END_CREEP_SPEED, LANE_END_MARGIN, MAIN_ROAD_START, URGENT_MERGE_BRAKING, RoadLayout, VEHICLE_LENGTH,
                         VEHICLE_WIDTH, check_av_target_speeds, check_choice, check_speed_floor, check_urgent_merge,
                         default_layout, initial_conditions, layout_defaults, mission_driver, resolve_behavior,
                         spread_to_equilibrium_gaps)
@@ -125,7 +125,7 @@ class FastSimulator:
     def __init__(self, scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
                  seed: int | None = None, presets: Mapping[str, DriverParams] | None = None,
                  record: bool = False, slot_behaviors: Sequence | None = None, **config):
-        check_choice("scenario", scenario, ("merge", "exit"))
+        check_choice("scenario", scenario, SCENARIOS)
         self.num_envs = _check_positive_int("num_envs", num_envs)
         unknown = set(config) - set(SIM_DEFAULTS) - set(ROAD_OPTIONS)
         if unknown:
@@ -146,7 +146,7 @@ class FastSimulator:
         duration = float(self.config["duration"])
         if not duration > 0 or not math.isfinite(duration):
             raise ValueError(f"duration={self.config['duration']!r} must be > 0 s")
-        check_choice("mission", self.config["mission"], ("HV", "AV"))
+        self.config["mission"] = mission_of(scenario, self.config["mission"])
         #: The AVs' meta-action target speeds [m/s] (evenly spaced; see ``traffic.scenarios``).
         self.target_speeds = np.array(check_av_target_speeds(self.config["av_target_speeds"]))
         self.config["av_target_speeds"] = tuple(self.target_speeds.tolist())
@@ -614,6 +614,8 @@ class FastSimulator:
         changing = target != lane
         acc = np.where(changing, np.minimum(acc_cur, acc_target), acc_cur)
         m = self.mission_index
+        if m < 0:
+            return K._clip(acc, -self.acc_max, self.acc_max)
         creep = (changing[:, m] & (front_cur[:, m] >= self.n_vehicles)
                  & (self.speed[:, m] < LANE_END_CREEP_SPEED))
         if creep.any():
@@ -836,6 +838,8 @@ class FastSimulator:
             on_ramp = (L.scenario == "exit") & (self.lane[:, :N] == L.aux_lane) & (x > L.aux_end)
             self.present[:, :N] &= ~(x > np.where(on_ramp, L.ramp_end, L.length))
         m = self.mission_index
+        if m < 0:
+            return
         running = ~self.mission_done & ~self.mission_failed
         if not running.any():
             return
@@ -851,6 +855,8 @@ class FastSimulator:
         """The first time the mission vehicle's target lane is on its goal's side (merge: a main
         lane; exit: the exit lane), as ``ScenarioEnv._after_sub_step`` records it."""
         m, L = self.mission_index, self.layout
+        if m < 0:
+            return
         target = self.target[:, m]
         decided = (target < L.aux_lane) if L.scenario == "merge" else (target == L.aux_lane)
         new = decided & np.isnan(self.mission_decision_time)

@@ -404,7 +404,7 @@ def after_sub_step(x, y, lane, present, crashed, mission_done, mission_failed, m
             on_ramp = exit_scenario and lane[b, i] == lanes and x[b, i] > aux_end
             if x[b, i] > (ramp_end if on_ramp else length):
                 present[b, i] = False
-        if mission_done[b] or mission_failed[b]:
+        if mission < 0 or mission_done[b] or mission_failed[b]:
             continue
         if crashed[b, mission]:
             mission_failed[b] = True

@@ -115,6 +115,7 @@ def episode_metrics(trajectory: Trajectory) -> dict[str, Any]:
     return {
         "crashed": bool(tr.crashed.any()),
         "n_crashed": int(tr.crashed.any(axis=0).sum()),
+        "has_mission": status != "none",
         "mission_failed": status != "none" and not decided_in_time,
         "mission_completed": status == "success",
         "mission_success": status == "success",
@@ -187,16 +188,18 @@ def summarize(metrics: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     """Summary of many episodes' ``episode_metrics``: the ``socialdrive simulate --json`` object.
 
     Keys: ``episodes``; ``crash_rate``, ``mission_failure_rate`` (the authors' rule),
-    ``mission_completed_rate`` (physically merged / exited) (in [0, 1], Wilson 95 % ``_ci``);
+    ``mission_completed_rate`` (physically merged / exited) (in [0, 1], Wilson 95 % ``_ci``; over
+    the episodes with a mission vehicle, NaN without any);
     ``distance_travelled_av``, ``distance_travelled_all``, ``mean_speed_av``, ``mean_speed_hv``,
     ``mean_speed_all``, ``lane_changes_per_vehicle_minute`` (means over episodes, bootstrap 95 %
     ``_ci``). A mean with no values (e.g. no AVs) is NaN.
     """
     metrics = list(metrics)
     out: dict[str, Any] = {"episodes": len(metrics)}
-    for key, src in (("crash_rate", "crashed"), ("mission_failure_rate", "mission_failed"),
-                     ("mission_completed_rate", "mission_completed")):
-        out[key], out[f"{key}_ci"] = _rate([m[src] for m in metrics])
+    out["crash_rate"], out["crash_rate_ci"] = _rate([m["crashed"] for m in metrics])
+    with_mission = [m for m in metrics if m.get("has_mission", True)]  # none: NaN (scenario highway)
+    for key, src in (("mission_failure_rate", "mission_failed"), ("mission_completed_rate", "mission_completed")):
+        out[key], out[f"{key}_ci"] = _rate([m[src] for m in with_mission])
     for key in ("distance_travelled_av", "distance_travelled_all", "mean_speed_av", "mean_speed_hv",
                 "mean_speed_all", "lane_changes_per_vehicle_minute"):
         out[key], out[f"{key}_ci"] = _mean([m[key] for m in metrics])

@@ -109,7 +109,9 @@ import numpy as np
 from .params import DriverParams
 from . import presets as _presets
 
-SCENARIOS = ("merge", "exit")
+SCENARIOS = ("merge", "exit", "highway")
+#: The roads: ``highway`` (no mission vehicle, for driving without a mission) runs on the merge road.
+ROAD_SCENARIOS = ("merge", "exit")
 #: Road and start layouts (scenario option ``layout``): ``dense`` (this project's first layout:
 #: 3 lanes, vehicles in random slots over 50-350 m) and ``paper`` (the authors' public
 #: configuration: one platoon per lane, see ``paper_layout``). Runs trained before the option
@@ -249,7 +251,7 @@ class RoadLayout:
     hv_lane_changes: bool = True  # HVs other than the mission vehicle change lanes (MOBIL); paper: no
 
     def __post_init__(self):
-        check_choice("scenario", self.scenario, SCENARIOS)
+        check_choice("road scenario", self.scenario, ROAD_SCENARIOS)
         check_choice("layout", self.layout, LAYOUTS)
         if int(self.lanes) != self.lanes or not 1 <= self.lanes <= 6:
             raise ValueError(f"lanes={self.lanes!r} is outside its accepted range 1..6")
@@ -316,8 +318,9 @@ PAPER_COUNTS = {"n_hvs": 12, "n_avs": 4, "duration": 18.0}
 
 def default_layout(scenario: str, **overrides) -> RoadLayout:
     """The road of ``scenario`` for ``overrides["layout"]`` (default ``"dense"``), with the other
-    ``overrides`` (RoadLayout fields) on top."""
+    ``overrides`` (RoadLayout fields) on top. ``highway`` has the merge road (nobody on the ramp)."""
     check_choice("scenario", scenario, SCENARIOS)
+    scenario = "merge" if scenario == "highway" else scenario
     unknown = set(overrides) - set(RoadLayout.__dataclass_fields__) - {"scenario"}
     if unknown:
         raise ValueError(f"unknown road option(s) {', '.join(sorted(unknown))}; accepted: "
@@ -340,7 +343,8 @@ def layout_defaults(layout: str) -> dict:
 @dataclass
 class InitialConditions:
     """Arrays (N,) in vehicle order: AVs first (``av_i`` is vehicle ``i``), then HVs.
-    The mission vehicle is ``av_0`` when the mission vehicle is an AV, else vehicle ``n_avs``."""
+    The mission vehicle is ``av_0`` when the mission vehicle is an AV, else vehicle ``n_avs``;
+    ``mission_index`` is -1 without one (mission ``"none"``)."""
 
     x: np.ndarray
     lane: np.ndarray
@@ -351,7 +355,8 @@ class InitialConditions:
 
 
 def _check_counts(n_avs, n_hvs, mission: str) -> tuple[int, int, int]:
-    check_choice("mission", mission, ("HV", "AV"))
+    """(n_avs, n_hvs, mission_index); mission ``"none"``: no mission vehicle (index -1)."""
+    check_choice("mission", mission, MISSIONS)
     n_avs, n_hvs = int(n_avs), int(n_hvs)
     if n_avs < 0 or n_hvs < 0:
         raise ValueError(f"n_avs={n_avs} and n_hvs={n_hvs} must be >= 0")
@@ -359,7 +364,17 @@ def _check_counts(n_avs, n_hvs, mission: str) -> tuple[int, int, int]:
         raise ValueError("mission='AV' needs n_avs >= 1")
     if mission == "HV" and n_hvs == 0:
         raise ValueError("mission='HV' needs n_hvs >= 1 (the mission vehicle is an HV)")
-    return n_avs, n_hvs, (0 if mission == "AV" else n_avs)
+    return n_avs, n_hvs, {"AV": 0, "HV": n_avs, "none": -1}[mission]
+
+
+#: The mission vehicle: an HV (vehicle ``n_avs``), an AV (``av_0``), or none (scenario ``highway``).
+MISSIONS = ("HV", "AV", "none")
+
+
+def mission_of(scenario: str, mission: str) -> str:
+    """The mission option of ``scenario``: ``highway`` has none, whatever ``mission`` says."""
+    check_choice("mission", mission, MISSIONS)
+    return "none" if scenario == "highway" else mission
 
 
 def paper_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.Generator,
@@ -375,12 +390,11 @@ def paper_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.
     """
     n_avs, n_hvs, mission_index = _check_counts(n_avs, n_hvs, mission)
     n = n_avs + n_hvs
-    mx, mlane = layout.mission_start
     u = rng.uniform(-1.0, 1.0, size=2)
-    jitter = rng.uniform(-1.0, 1.0, size=n - 1) * layout.spawn_jitter
+    others = [i for i in range(n) if i != mission_index]
+    jitter = rng.uniform(-1.0, 1.0, size=len(others)) * layout.spawn_jitter
     x, speed = np.empty(n), np.empty(n)
     lane = np.full(n, layout.platoon_lane, dtype=np.int64)
-    others = [i for i in range(n) if i != mission_index]
     k_av = k_hv = 0
     for k, i in enumerate(others):
         if i < n_avs:
@@ -390,12 +404,14 @@ def paper_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.
             x[i], speed[i] = layout.spawn_end - k_hv * layout.spawn_spacing, layout.spawn_speed[0]
             k_hv += 1
         x[i] += jitter[k]
-    x[mission_index] = mx + u[0] * layout.mission_x_jitter
-    speed[mission_index] = layout.mission_speed + u[1] * layout.mission_speed_jitter
-    lane[mission_index] = mlane
-    kind = np.array(["AV"] * n_avs + ["HV"] * n_hvs, dtype=object)
     is_mission = np.zeros(n, dtype=bool)
-    is_mission[mission_index] = True
+    if mission_index >= 0:
+        mx, mlane = layout.mission_start
+        x[mission_index] = mx + u[0] * layout.mission_x_jitter
+        speed[mission_index] = layout.mission_speed + u[1] * layout.mission_speed_jitter
+        lane[mission_index] = mlane
+        is_mission[mission_index] = True
+    kind = np.array(["AV"] * n_avs + ["HV"] * n_hvs, dtype=object)
     return InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission,
                              mission_index=mission_index)
 
@@ -443,8 +459,8 @@ def initial_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.rando
     if layout.layout == "paper":
         return paper_conditions(layout, n_avs, n_hvs, rng, mission)
     n = n_avs + n_hvs
-    n_main = n - 1
-    mx, mlane = layout.mission_start
+    n_main = n - 1 if mission_index >= 0 else n
+    mx, mlane = layout.mission_start if mission_index >= 0 else (np.inf, -1)
     # Slots on the main lanes, minus those too close to the mission vehicle in its own lane.
     xs = layout.spawn_start + layout.spawn_spacing * np.arange(layout.lane_capacity)
     slots = [(lane, x) for lane in range(layout.lanes) for x in xs
@@ -465,10 +481,11 @@ def initial_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.rando
         x[vehicle] = x_k + jitter[order[k]]
         lane[vehicle] = lane_k
         speed[vehicle] = speeds[order[k]]
-    x[mission_index], lane[mission_index], speed[mission_index] = mx, mlane, layout.mission_speed
     kind = np.array(["AV"] * n_avs + ["HV"] * n_hvs, dtype=object)
     is_mission = np.zeros(n, dtype=bool)
-    is_mission[mission_index] = True
+    if mission_index >= 0:
+        x[mission_index], lane[mission_index], speed[mission_index] = mx, mlane, layout.mission_speed
+        is_mission[mission_index] = True
     return InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission,
                              mission_index=mission_index)
 
