@@ -22,7 +22,7 @@ else:  # pragma: no cover
 from traffic.scenarios import (AV_TARGET_SPEEDS, BEHAVIORS, LAYOUTS, SCENARIOS, URGENT_MERGE_BRAKING,
                                check_av_target_speeds, check_urgent_merge, default_av_target_speeds)
 
-from .reward import SVOConfig as _SVO
+from .reward import AUTHORS_REWARD, SVOConfig as _SVO
 from .safety import COORDINATION
 
 PROFILE_DIR = Path(__file__).with_name("profiles")
@@ -242,6 +242,8 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
+    """A profile or config file's values; a ``reward_preset`` key is expanded into the reward
+    fields (``reward_preset``), the file's own keys winning."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"config file {str(path)!r} does not exist")
@@ -255,6 +257,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             flat.update(v)
         else:
             flat[k] = v
+    preset = flat.pop("reward_preset", None)
+    flat = {**(reward_preset(preset) if preset is not None else {}), **flat}
     return {k: _coerce(k, v) for k, v in flat.items()}
 
 
@@ -262,6 +266,19 @@ def profile_path(name: str) -> Path:
     if name not in PROFILES:
         raise ValueError(f"unknown profile {name!r}; accepted: {', '.join(PROFILES)}")
     return PROFILE_DIR / f"{name}.toml"
+
+
+#: ``reward_preset`` in a profile or config file: named reward settings, expanded into the
+#: TrainConfig fields before the file's own keys and the overrides (which win).
+REWARD_PRESETS = ("authors",)
+
+
+def reward_preset(name: str) -> dict[str, Any]:
+    """The TrainConfig reward fields of a named preset: ``authors`` is ``marl.reward.AUTHORS_REWARD``
+    (their weights in the chapter's terms) with ``termination = "authors"``."""
+    if name not in REWARD_PRESETS:
+        raise ValueError(f"unknown reward_preset {name!r}; accepted: {', '.join(REWARD_PRESETS)}")
+    return {**{SVO_FIELDS[k]: v for k, v in AUTHORS_REWARD.items()}, "termination": "authors"}
 
 
 def load_config(profile: str | None = None, path: str | Path | None = None,
