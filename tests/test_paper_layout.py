@@ -233,3 +233,21 @@ def test_simulate_highway_has_no_mission_rates(capsys):
     assert main(["simulate", "--scenario", "highway", "--behavior", "moderate", "--episodes", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["mission_failure_rate"] is None and out["crash_rate"] is not None
+
+
+def test_profiles_default_to_the_paper_layout_and_the_authors_reward(tmp_path):
+    from marl.config import load_config, read_toml
+    from marl.reward import AUTHORS_REWARD
+
+    cfg = load_config(profile="standard")
+    assert (cfg.layout, cfg.n_hvs, cfg.duration, cfg.termination) == ("paper", 12, 18.0, "authors")
+    assert cfg.normalize_reward and cfg.mission_signal == "decision" and cfg.omega_crash == AUTHORS_REWARD["omega_crash"]
+    # the overrides win over the preset (the sensitivity study varies phi)
+    assert load_config(profile="standard", overrides=["phi=0.3"]).phi == 0.3
+    f = tmp_path / "c.toml"
+    f.write_text('[reward]\nreward_preset = "authors"\nomega_crash = -30.0\n')
+    values = read_toml(f)
+    assert values["omega_crash"] == -30.0 and values["social_scope"] == "all"
+    f.write_text('reward_preset = "kind"\n')
+    with pytest.raises(ValueError, match="reward_preset"):
+        read_toml(f)

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# AV_S vs AV_E (both with the safety prioritizer) on the paper layout, merge, aggressive HVs:
+# the standard profile (the authors' reward and termination), EPISODES training episodes per
+# network, then 200 evaluation episodes each (results/train/MODE_sSEED.json).
+# Resumable: run the same command again and every run continues from its last checkpoint;
+# finished runs and evaluations are skipped.
+#
+#   experiments/paper_layout/train_av_s_vs_av_e.sh [SEEDS (default "0")] [EPISODES (default 1000)]
+set -euo pipefail
+HERE="$(cd "$(dirname "$0")" && pwd)"
+ROOT="$(cd "$HERE/../.." && pwd)"
+PY="${PYTHON:-python}"
+SEEDS="${1:-0}"
+EPISODES="${2:-1000}"
+RUNS="$ROOT/runs/paper_layout"
+OUT="$HERE/results/train"
+mkdir -p "$RUNS" "$OUT"
+export PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}"
+for seed in $SEEDS; do
+  for mode in AV_S AV_E; do
+    run="$RUNS/merge_aggressive_${mode}_s${seed}"
+    "$PY" -m reports.cli train --profile standard --out "$run" --no-progress \
+      --set mode="$mode" --set seed="$seed" --set episodes="$EPISODES" --set threads=1
+    json="$OUT/${mode}_s${seed}.json"
+    if [ ! -s "$json" ]; then
+      "$PY" -m reports.cli evaluate --checkpoint "$run" --episodes 200 --backend fast --json > "$json.tmp"
+      mv "$json.tmp" "$json"
+    fi
+  done
+done
