@@ -106,10 +106,21 @@ def test_command_json_and_exit_status(capsys):
     assert set(out["blocks"][0]["highway"]) == set(cmd_validate.TOLERANCES)
 
 
+def test_command_on_the_paper_layout(capsys):
+    """``--layout paper``: the authors' road and start, the same figures on both backends."""
+    status = main(["validate-backends", "--episodes", "2", "--scenario", "merge", "--behaviors", "aggressive",
+                   "--layout", "paper", "--no-sle", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["layout"] == "paper" and len(out["blocks"]) == 2 and status == 0
+    for block in out["blocks"]:
+        assert block["highway"] == block["fast"]
+
+
 @pytest.mark.parametrize("argv,needle", [
     (["--episodes", "0"], "--episodes"),
     (["--scenario", "roundabout"], "scenario"),
     (["--behaviors", "reckless"], "behavior"),
+    (["--layout", "sparse"], "layout"),
 ])
 def test_command_bad_input(capsys, argv, needle):
     assert main(["validate-backends", *argv]) == 2
