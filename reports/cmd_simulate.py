@@ -47,7 +47,7 @@ def add_arguments(parser) -> None:
 
 
 def add_layout_arguments(parser) -> None:
-    """``--layout`` (and ``--speed-floor``), shared by simulate, render and validate-backends."""
+    """``--layout`` and ``--speed-floor`` of ``simulate``."""
     parser.add_argument("--layout", default="dense",
                         help=f"road and start: {', '.join(LAYOUTS)} (default dense; paper: the authors' configuration)")
     parser.add_argument("--speed-floor", type=float, default=0.0,
