@@ -5,23 +5,30 @@
 # Resumable: run the same command again and every run continues from its last checkpoint;
 # finished runs and evaluations are skipped.
 #
-#   experiments/paper_layout/train_av_s_vs_av_e.sh [SEEDS (default "0")] [EPISODES (default 1000)]
+#   experiments/paper_layout/train_av_s_vs_av_e.sh [SEEDS (default "0")] [EPISODES (default 1000)] [TAG KEY=VALUE...]
+#
+# With TAG and KEY=VALUE overrides (e.g. "w30 mission_weight=30 omega_crash=-63.64") the runs are
+# named merge_aggressive_MODE_sSEED_TAG and the evaluations MODE_sSEED_TAG.json.
 set -euo pipefail
 HERE="$(cd "$(dirname "$0")" && pwd)"
 ROOT="$(cd "$HERE/../.." && pwd)"
 PY="${PYTHON:-python}"
 SEEDS="${1:-0}"
 EPISODES="${2:-1000}"
+TAG="${3:-}"
+SETS=()
+for kv in "${@:4}"; do SETS+=(--set "$kv"); done
+SUFFIX="${TAG:+_$TAG}"
 RUNS="$ROOT/runs/paper_layout"
 OUT="$HERE/results/train"
 mkdir -p "$RUNS" "$OUT"
 export PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}"
 for seed in $SEEDS; do
   for mode in AV_S AV_E; do
-    run="$RUNS/merge_aggressive_${mode}_s${seed}"
+    run="$RUNS/merge_aggressive_${mode}_s${seed}${SUFFIX}"
     "$PY" -m reports.cli train --profile standard --out "$run" --no-progress \
-      --set mode="$mode" --set seed="$seed" --set episodes="$EPISODES" --set threads=1
-    json="$OUT/${mode}_s${seed}.json"
+      --set mode="$mode" --set seed="$seed" --set episodes="$EPISODES" --set threads=1 ${SETS[@]+"${SETS[@]}"}
+    json="$OUT/${mode}_s${seed}${SUFFIX}.json"
     if [ ! -s "$json" ]; then
       "$PY" -m reports.cli evaluate --checkpoint "$run" --episodes 200 --backend fast --json > "$json.tmp"
       mv "$json.tmp" "$json"
