@@ -32,11 +32,10 @@ from highway_env.envs.common.abstract import AbstractEnv
 from .highway_road import build_road
 from .highway_vehicles import AUTOPILOT_PARAMS, DriverVehicle, ScenarioAV
 from .params import DriverParams
-from .presets import paper as paper_presets
 from .recording import Recorder
-from .scenarios import (END_ON_CRASH, SCENARIOS, mission_of, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
+from .scenarios import (END_ON_CRASH, SCENARIOS, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
                         check_speed_floor, check_urgent_merge, default_layout, initial_conditions, layout_defaults,
-                        mission_driver, resolve_behavior, resolve_seed, spread_to_equilibrium_gaps)
+                        mission_driver, mission_of, resolve_behavior, resolve_seed, spread_to_equilibrium_gaps)
 from .state import ACTIONS, TrafficState, episode_rng
 from .trajectory import Trajectory
 

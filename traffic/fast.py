@@ -52,10 +52,10 @@ from . import fast_kernels as K
 from . import fast_numba
 from .params import FIELD_RANGES, DriverParamArrays, DriverParams
 from .presets import paper as paper_presets
-from .scenarios import (END_ON_CRASH, SCENARIOS, mission_of, LANE_END_CREEP_SPEED, LANE_END_MARGIN, MAIN_ROAD_START, URGENT_MERGE_BRAKING, RoadLayout, VEHICLE_LENGTH,
-                        VEHICLE_WIDTH, check_av_target_speeds, check_choice, check_speed_floor, check_urgent_merge,
-                        default_layout, initial_conditions, layout_defaults, mission_driver, resolve_behavior,
-                        spread_to_equilibrium_gaps)
+from .scenarios import (END_ON_CRASH, LANE_END_CREEP_SPEED, LANE_END_MARGIN, MAIN_ROAD_START, SCENARIOS,
+                        URGENT_MERGE_BRAKING, RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_av_target_speeds, check_choice, check_speed_floor, check_urgent_merge,
+                        default_layout, initial_conditions, layout_defaults, mission_driver, mission_of,
+                        resolve_behavior, spread_to_equilibrium_gaps)
 from .metrics import episode_metrics
 from .state import (FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, StepInfo, TrafficState,
                     check_actions, episode_rng)
