@@ -19,15 +19,25 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from traffic.scenarios import (AV_TARGET_SPEEDS, BEHAVIORS, SCENARIOS, URGENT_MERGE_BRAKING, check_av_target_speeds,
-                               check_urgent_merge)
+from traffic.scenarios import (AV_TARGET_SPEEDS, BEHAVIORS, LAYOUTS, SCENARIOS, URGENT_MERGE_BRAKING,
+                               check_av_target_speeds, check_urgent_merge, default_av_target_speeds)
 
-from .reward import SVOConfig as _SVO
+from .reward import AUTHORS_REWARD, SVOConfig as _SVO
 from .safety import COORDINATION
 
 PROFILE_DIR = Path(__file__).with_name("profiles")
 PROFILES = ("smoke", "standard", "paper")
 MODES = ("AV_S", "AV_E", "SAA")
+#: ``chapter``: an episode ends when the mission vehicle or every AV crashed; ``authors``: in
+#: training any crash for a run with altruists (AV_S, SAA) and any AV's crash for egoists (AV_E),
+#: in testing any crash (``marl.env.scenario_options``).
+TERMINATIONS = ("chapter", "authors")
+#: SVOConfig field -> TrainConfig field.
+SVO_FIELDS = {"phi": "phi", "theta": "theta", "lam": "lam", "mu": "mu", "w_hv": "w_hv", "w_av": "w_av",
+              "omega_speed": "omega_speed", "omega_crash": "omega_crash", "mission_weight": "mission_weight",
+              "mission_window": "mission_window", "social_speed_offset": "social_speed_offset",
+              "speed_range": "reward_speed_range", "lane_bonus": "lane_bonus", "mission_signal": "mission_signal",
+              "social_scope": "social_scope", "normalize": "normalize_reward"}
 ALGORITHMS = ("ddqn", "a2c")
 TRAINING = ("semi_sequential", "simultaneous")
 
@@ -36,6 +46,7 @@ TRAINING = ("semi_sequential", "simultaneous")
 class TrainConfig:
     # --- scenario (traffic) ---
     scenario: str = "merge"
+    layout: str = "dense"              # road and start: dense | paper (traffic.scenarios.LAYOUTS)
     behavior: str = "aggressive"
     presets: str = ""                  # a presets JSON file; empty: the paper's presets
     n_avs: int = 4
@@ -60,6 +71,12 @@ class TrainConfig:
     mission_weight: float = _SVO.mission_weight
     mission_window: float = _SVO.mission_window
     social_speed_offset: float = _SVO.social_speed_offset  # 0: paper-literal; 1: others' speed deficit
+    reward_speed_range: tuple = _SVO.speed_range  # [m/s] speeds mapped onto [0, 1]
+    lane_bonus: float = _SVO.lane_bonus           # omega_lane: on the rightmost main lane (the authors' 0.3)
+    mission_signal: str = _SVO.mission_signal     # g(v) after the mission's completion | "decision" (authors')
+    social_scope: str = _SVO.social_scope         # perceived vehicles | "all" (W x the mean, authors')
+    normalize_reward: bool = _SVO.normalize       # map R_i onto [0, 1] (authors')
+    termination: str = "chapter"       # chapter: mission vehicle or all AVs crashed; authors: see marl.env
     # --- safety prioritizer (Algorithms 2, 3) ---
     safe_th: float = 1.5               # [s]; 0 disables
     n_steps: int = 12
@@ -114,6 +131,7 @@ class TrainConfig:
             if getattr(self, name) not in options:
                 raise ValueError(f"{name}={getattr(self, name)!r} is not accepted; accepted: {', '.join(options)}")
         choice("scenario", SCENARIOS)
+        choice("layout", LAYOUTS)
         choice("behavior", BEHAVIORS)
         choice("mode", MODES)
         choice("algorithm", ALGORITHMS)
@@ -122,11 +140,17 @@ class TrainConfig:
         choice("backend", ("auto", "fast", "highway"))
         choice("store", ("all", "learner"))
         choice("safety_coordination", COORDINATION)
+        choice("termination", TERMINATIONS)
+        self.reward_speed_range = tuple(float(v) for v in self.reward_speed_range)
+        _SVO(**{k: getattr(self, f) for k, f in SVO_FIELDS.items()})  # the reward options' own checks
         if not 0.0 <= self.social_speed_offset <= 1.0:
             raise ValueError(f"social_speed_offset={self.social_speed_offset!r} must be in [0, 1]")
         if self.safety_coordination != "none" and self.algorithm == "a2c":
             raise ValueError("safety_coordination='sequential' is implemented for algorithm='ddqn' only")
         self.av_target_speeds = check_av_target_speeds(self.av_target_speeds)
+        if self.layout != "dense" and self.av_target_speeds == AV_TARGET_SPEEDS:
+            # Left at the dense default: the layout's own grid (paper: 10 / 22.5 / 35 m/s).
+            self.av_target_speeds = default_av_target_speeds(self.layout)
         check_urgent_merge(self.urgent_merge_distance, self.urgent_merge_braking)
         if self.net_kernel_along < self.net_stride_along:
             raise ValueError(f"net_kernel_along={self.net_kernel_along} must be >= net_stride_along="
@@ -171,7 +195,9 @@ FIELDS = {f.name: f for f in fields(TrainConfig)}
 #: (pinned here, not read from the defaults, so a later change of a default cannot re-read them).
 LATER_FIELDS: dict[str, Any] = {"av_target_speeds": (20.0, 25.0, 30.0), "social_speed_offset": 0.0,
                                  "safety_coordination": "none", "urgent_merge_distance": 0.0,
-                                 "urgent_merge_braking": 12.0}
+                                 "urgent_merge_braking": 12.0, "layout": "dense",
+                                 "reward_speed_range": (20.0, 30.0), "lane_bonus": 0.0, "mission_signal": "completed",
+                                 "social_scope": "perceived", "normalize_reward": False, "termination": "chapter"}
 
 
 def _coerce(name: str, value: Any) -> Any:
@@ -216,6 +242,8 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
+    """A profile or config file's values; a ``reward_preset`` key is expanded into the reward
+    fields (``reward_preset``), the file's own keys winning."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"config file {str(path)!r} does not exist")
@@ -229,6 +257,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             flat.update(v)
         else:
             flat[k] = v
+    preset = flat.pop("reward_preset", None)
+    flat = {**(reward_preset(preset) if preset is not None else {}), **flat}
     return {k: _coerce(k, v) for k, v in flat.items()}
 
 
@@ -236,6 +266,19 @@ def profile_path(name: str) -> Path:
     if name not in PROFILES:
         raise ValueError(f"unknown profile {name!r}; accepted: {', '.join(PROFILES)}")
     return PROFILE_DIR / f"{name}.toml"
+
+
+#: ``reward_preset`` in a profile or config file: named reward settings, expanded into the
+#: TrainConfig fields before the file's own keys and the overrides (which win).
+REWARD_PRESETS = ("authors",)
+
+
+def reward_preset(name: str) -> dict[str, Any]:
+    """The TrainConfig reward fields of a named preset: ``authors`` is ``marl.reward.AUTHORS_REWARD``
+    (their weights in the chapter's terms) with ``termination = "authors"``."""
+    if name not in REWARD_PRESETS:
+        raise ValueError(f"unknown reward_preset {name!r}; accepted: {', '.join(REWARD_PRESETS)}")
+    return {**{SVO_FIELDS[k]: v for k, v in AUTHORS_REWARD.items()}, "termination": "authors"}
 
 
 def load_config(profile: str | None = None, path: str | Path | None = None,

@@ -282,11 +282,11 @@ def _pair(b, i, j, x, y, cos_h, sin_h, speed, length, width, dt,
 
 
 @_njit
-def idm_inputs(x, speed, length, params, b, ego, front, judge):
+def idm_inputs(x, speed, length, params, b, ego, front, judge, n_vehicles, lane_end_margin, own_field):
     """The arguments of ``traffic.drivers.idm_acceleration`` for (ego, leader) pairs, as
     ``FastSimulator._idm`` builds them: ego speed, bumper-to-bumper gap (inf without a leader),
     approach rate, the parameters of object ``judge`` (fields x pairs), and whether there is an
-    ego."""
+    ego; field ``own_field`` (the desired speed) is always the ego's. A leader that is an obstacle (column >= ``n_vehicles``) is seen ``lane_end_margin`` closer."""
     m = b.shape[0]
     nf, _, nt = params.shape
     v_e = np.empty(m)
@@ -304,6 +304,8 @@ def idm_inputs(x, speed, length, params, b, ego, front, judge):
         v_e[k] = speed[bk, e]
         if f >= 0:
             gap[k] = x[bk, f] - x[bk, e] - 0.5 * (length[e] + length[f])
+            if f >= n_vehicles:
+                gap[k] = gap[k] - lane_end_margin
             approach[k] = speed[bk, e] - speed[bk, f]
         else:
             gap[k] = np.inf
@@ -311,12 +313,13 @@ def idm_inputs(x, speed, length, params, b, ego, front, judge):
         jk = judge[k]
         for p in range(nf):
             rows[p, k] = params[p, bk, jk]
+        rows[own_field, k] = params[own_field, bk, e]  # the ego's own desired speed
     return v_e, gap, approach, rows, valid
 
 
 @_njit
 def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_mission, may_enter_aux,
-                           mission_av_decides, delay, lanes, aux_start, aux_end, merge):
+                           mission_av_decides, delay, lanes, aux_start, aux_end, merge, mobil_enabled):
     """The candidate lane changes of this sub-step, as ``FastSimulator._lane_change_policy``
     selects them: vehicles keeping their lane whose timer passed ``delay`` (their timer is reset
     here, in place), each side lane left then right that is a side lane of their road section,
@@ -369,7 +372,7 @@ def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_missi
                     cb[m], ci[m], cs[m], cr[m] = b, i, side, True
                     m += 1
                 continue
-            if is_av[i] or not abs(speed[b, i]) >= 1.0:
+            if is_av[i] or not mobil_enabled or not abs(speed[b, i]) >= 1.0:
                 continue
             if not merge and is_mission[i] and ln == lanes:
                 continue  # the exit's mission vehicle stays on the exit lane
@@ -401,7 +404,7 @@ def after_sub_step(x, y, lane, present, crashed, mission_done, mission_failed, m
             on_ramp = exit_scenario and lane[b, i] == lanes and x[b, i] > aux_end
             if x[b, i] > (ramp_end if on_ramp else length):
                 present[b, i] = False
-        if mission_done[b] or mission_failed[b]:
+        if mission < 0 or mission_done[b] or mission_failed[b]:
             continue
         if crashed[b, mission]:
             mission_failed[b] = True

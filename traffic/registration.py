@@ -12,9 +12,9 @@ from __future__ import annotations
 import gymnasium as gym
 
 #: scenario -> gymnasium id
-ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0"}
+ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0", "highway": "socialdrive/highway-v0"}
 #: scenario -> entry point (module:class)
-ENTRY_POINTS = {"merge": "traffic.envs:MergeEnv", "exit": "traffic.envs:ExitEnv"}
+ENTRY_POINTS = {"merge": "traffic.envs:MergeEnv", "exit": "traffic.envs:ExitEnv", "highway": "traffic.envs:HighwayEnv"}
 
 
 def register() -> None:
