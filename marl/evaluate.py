@@ -143,7 +143,8 @@ def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, b
     """One greedy episode on the highway backend, written as a GIF (HVs of ``presets``, default the
     run's own presets file; ``layout``: the road, default the run's)."""
     from traffic import presets as tp
-    from traffic.envs import make_env, render_episode
+    from traffic import make_env
+    from traffic.envs import render_episode
 
     policy = GreedyPolicy(run, safe_th)
     cfg = policy.cfg

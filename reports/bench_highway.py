@@ -41,7 +41,7 @@ def measure(steps: int) -> dict:
         torch.set_num_threads(1)
     except ImportError:  # pragma: no cover
         pass
-    from traffic.envs import make_env
+    from traffic import make_env
 
     idle = (1,) * N_AVS
     results = {"n_avs": N_AVS, "n_hvs": N_HVS, "simulation_frequency": SIM_HZ, "policy_frequency": POLICY_HZ,

@@ -131,7 +131,8 @@ def run(args) -> int:
     if args.behavior != "mixed" and args.behavior not in table:
         raise ValueError(f"unknown behavior {args.behavior!r}; accepted: {', '.join((*table, 'mixed'))}")
     if args.render:
-        from traffic.envs import make_env, render_episode
+        from traffic import make_env
+        from traffic.envs import render_episode
 
         from traffic.av_policies import policy_actions
 

@@ -41,7 +41,7 @@ def test_a_run_resumes_on_another_device_with_the_same_identity(tmp_path, monkey
     cfg = load_config(profile="smoke", overrides=TINY)
     train(cfg, run, progress=False, log=lambda m: None, device="cpu")
     saved = json.loads((run / "config.json").read_text())
-    assert "device" not in saved and saved == cfg.to_dict() | {"av_target_speeds": list(cfg.av_target_speeds)}
+    assert "device" not in saved and saved == json.loads(json.dumps(cfg.to_dict()))
     logs = []
     s = train(load_config(profile="smoke", overrides=[*TINY, "episodes=3"]), run, progress=False,
               log=logs.append, device="auto")

@@ -12,8 +12,8 @@ registration.register()  # gymnasium.make("socialdrive/merge-v0") works after ``
 
 
 def make_env(*args, **kwargs):
-    """Single-episode gymnasium env of a scenario; see ``traffic.envs.make_env``."""
-    from .envs import make_env as _make_env
+    """Single-episode gymnasium env of a scenario; see ``traffic.backends.make_env``."""
+    from .backends import make_env as _make_env
     return _make_env(*args, **kwargs)
 
 

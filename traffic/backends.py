@@ -13,7 +13,7 @@ import numpy as np
 
 from .metrics import episode_metrics
 from .params import DriverParams
-from .scenarios import resolve_seed
+from .scenarios import SCENARIOS, check_choice, resolve_seed
 from .state import StepInfo, TrafficState, check_actions
 
 BACKENDS = ("highway", "fast")
@@ -51,8 +51,6 @@ class HighwaySimulator:
     def __init__(self, scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
                  seed: int | None = None, presets: Mapping[str, DriverParams] | None = None,
                  record: bool = False, **config):
-        from .envs import make_env
-
         self.num_envs = _check_num_envs(num_envs)
         self.record = bool(record)
         self._default_seed = seed
@@ -136,3 +134,27 @@ def make_simulator(scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n
         raise ValueError(f"backend 'fast' is not available ({exc}); use backend='highway'") from None
     return FastSimulator(scenario, behavior, num_envs=num_envs, n_avs=n_avs, n_hvs=n_hvs, seed=seed,
                          presets=presets, record=record, **config)
+
+
+def make_env(scenario: str, behavior="moderate", n_avs: int = 4, n_hvs: int = 18, backend: str = "highway",
+             seed: int | None = None, render_mode: str | None = None, **config):
+    """A single-episode gymnasium env of ``scenario`` (``"merge"`` | ``"exit"``).
+
+    ``behavior``: a preset name, ``"mixed"``, one DriverParams, or a list with one per HV;
+    ``config``: any key of ``ScenarioEnv.default_config()`` (frequencies, duration, mission,
+    presets, road options of ``RoadLayout`` ...). Unknown keys are a ``ValueError`` naming them.
+    """
+    from .envs import ENV_CLASSES, ScenarioEnv
+
+    check_choice("scenario", scenario, SCENARIOS)
+    check_choice("backend", backend, ("highway", "fast"))
+    if render_mode is not None:
+        check_choice("render_mode", render_mode, ScenarioEnv.metadata["render_modes"])
+    if backend == "fast":
+        if render_mode is not None:
+            raise ValueError("the fast backend does not render; use backend='highway' for frames and GIFs")
+        from .fast_env import FastScenarioEnv
+
+        return FastScenarioEnv(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, seed=seed, **config)
+    return ENV_CLASSES[scenario](config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, "seed": seed,
+                                         **config}, render_mode=render_mode)

@@ -1,6 +1,6 @@
 """The scenarios on highway-env (the reference backend): ``socialdrive/merge-v0``, ``socialdrive/exit-v0``.
 
-``make_env(scenario, behavior, n_avs=4, n_hvs=18, seed=None, **config)`` builds one; the rules of
+``traffic.make_env(scenario, behavior, n_avs=4, n_hvs=18, seed=None, **config)`` builds one; the rules of
 the road, the drivers, the AVs and the mission are in the ``traffic.scenarios`` docstring.
 
 Differences from highway-env's single-agent envs, on purpose: rewards, terminations and infos are
@@ -10,6 +10,7 @@ stop and stays on the road. The observation is cheap (per-AV relative kinematics
 highway-env's pandas ``Kinematics``). Infos hold plain values only (gymnasium's checker and vector
 wrappers compare, copy and stack them); the full ``TrafficState`` (B = 1) is ``env.traffic_state()``.
 
+>>> from traffic import make_env
 >>> env = make_env("merge", "moderate", n_avs=1, n_hvs=3, seed=0, duration=2)
 >>> obs, info = env.reset(seed=0)
 >>> obs.shape  # (n_avs, N, features)
@@ -21,7 +22,6 @@ wrappers compare, copy and stack them); the full ``TrafficState`` (B = 1) is ``e
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -33,6 +33,7 @@ from highway_env.envs.common.abstract import AbstractEnv
 from .highway_road import build_road
 from .highway_vehicles import AUTOPILOT_PARAMS, DriverVehicle, ScenarioAV
 from .params import DriverParams
+from .atomic import atomic_write
 from .recording import Recorder
 from .registration import ENV_IDS, register
 from .scenarios import (END_ON_CRASH, SCENARIOS, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
@@ -518,43 +519,12 @@ ENV_CLASSES = {"merge": MergeEnv, "exit": ExitEnv, "highway": HighwayEnv}
 register()
 
 
-def make_env(scenario: str, behavior="moderate", n_avs: int = 4, n_hvs: int = 18, backend: str = "highway",
-             seed: int | None = None, render_mode: str | None = None, **config) -> ScenarioEnv:
-    """A single-episode gymnasium env of ``scenario`` (``"merge"`` | ``"exit"``).
-
-    ``behavior``: a preset name, ``"mixed"``, one DriverParams, or a list with one per HV;
-    ``config``: any key of ``ScenarioEnv.default_config()`` (frequencies, duration, mission,
-    presets, road options of ``RoadLayout`` ...). Unknown keys are a ``ValueError`` naming them.
-    """
-    check_choice("scenario", scenario, SCENARIOS)
-    check_choice("backend", backend, ("highway", "fast"))
-    if render_mode is not None:
-        check_choice("render_mode", render_mode, ScenarioEnv.metadata["render_modes"])
-    if backend == "fast":
-        if render_mode is not None:
-            raise ValueError("the fast backend does not render; use backend='highway' for frames and GIFs")
-        from .fast_env import FastScenarioEnv
-        return FastScenarioEnv(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, seed=seed, **config)
-    return ENV_CLASSES[scenario](config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, "seed": seed,
-                                         **config}, render_mode=render_mode)
-
-
 def write_gif(frames: Sequence[np.ndarray], path: str | os.PathLike, fps: float = 5.0) -> Path:
     """Write rgb frames as a GIF atomically."""
     import imageio.v2 as imageio
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".gif")
-    os.close(fd)
-    try:
-        imageio.mimsave(tmp, list(frames), format="GIF", duration=1.0 / fps, loop=0)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a GIF is meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    frames = list(frames)
+    return atomic_write(path, lambda tmp: imageio.mimsave(tmp, frames, format="GIF", duration=1.0 / fps, loop=0))
 
 
 def render_episode(env: ScenarioEnv, path: str | os.PathLike, seed: int | None = None, episode: int = 0,

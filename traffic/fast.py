@@ -55,7 +55,7 @@ from .presets import AV_DRIVER_PARAMS, paper as paper_presets
 from .scenarios import (END_ON_CRASH, LANE_END_CREEP_SPEED, LANE_END_MARGIN, MAIN_ROAD_START, SCENARIOS,
                         URGENT_MERGE_BRAKING, RoadLayout, VEHICLE_LENGTH, VEHICLE_WIDTH, check_av_target_speeds, check_choice, check_speed_floor, check_urgent_merge,
                         default_layout, initial_conditions, layout_defaults, mission_driver, mission_of,
-                        resolve_behavior, spread_to_equilibrium_gaps)
+                        resolve_behavior, resolve_seed, spread_to_equilibrium_gaps)
 from .metrics import episode_metrics
 from .state import (FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, StepInfo, TrafficState,
                     check_actions, episode_rng)
@@ -231,7 +231,6 @@ class FastSimulator:
         """Start episodes 0..B-1 of ``seed`` (the constructor's seed, else a fresh one), or slot
         ``b`` at episode ``episodes[b]`` (indices >= 0; slots with different ``slot_behaviors``
         may replay the same episode); auto-resets then continue after the largest."""
-        from .backends import resolve_seed
 
         if episodes is not None:
             episodes = [int(e) for e in episodes]
