@@ -51,9 +51,17 @@ def test_score_rises_along_the_interpolation(shipped, run_seed):
     p = presets.paper()
     path = [presets.interpolate(p["conservative"], p["aggressive"], t) for t in T]
     results = run_samples(path, protocol, 6)
-    # the averaged score: the mean over seeds of each episode's score
-    averaged = [np.mean([clf.score(row["sle_l"], row["sle_o"]) for row in rows]) for rows in results]
-    assert all(a < b for a, b in zip(averaged, averaged[1:])), averaged
+    # the averaged score: the mean over seeds of each episode's score, with its standard error.
+    # Near the conservative end neighbouring points differ by less than the seeds' noise (exit:
+    # -0.56 then -0.60, standard errors 0.10 and 0.22), so a step may not fall by more than two
+    # standard errors of the difference, and the whole path must rise well beyond the noise.
+    scores = [[clf.score(row["sle_l"], row["sle_o"]) for row in rows] for rows in results]
+    averaged = [np.mean(s) for s in scores]
+    se = [np.std(s, ddof=1) / np.sqrt(len(s)) for s in scores]
+    for i in range(len(T) - 1):
+        assert averaged[i + 1] - averaged[i] > -2 * np.hypot(se[i], se[i + 1]), (averaged, se)
+    assert averaged[-1] - averaged[0] > 2 * np.hypot(se[0], se[-1]), (averaged, se)
+    assert averaged[2] > averaged[0] and averaged[-1] > averaged[2], averaged
     if run_seed is None:
         assert clf.classify_score(averaged[0]) == "conservative" and clf.classify_score(averaged[-1]) == "aggressive"
 
