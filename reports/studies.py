@@ -360,8 +360,9 @@ class Transfer:
         if not src:
             return None
         beh = grid.get("behavior", "mixed")
-        if src == "drive":  # learning to drive in traffic without the mission term
-            return train(grid, scenario=task["scenario"], behavior=beh, mode="AV_S", **grid.get("drive_set", {}))
+        if src == "drive":  # learning to drive in traffic without a mission (drive_set: the highway scenario)
+            settings = {"scenario": task["scenario"], "behavior": beh, "mode": "AV_S", **grid.get("drive_set", {})}
+            return train(grid, **settings)
         return train(grid, scenario=src, behavior=beh, mode="AV_S")
 
     def specs(self, grid):
@@ -389,8 +390,8 @@ class Transfer:
         metric, thr, window = grid.get("curve_metric", "return"), grid.get("threshold"), int(grid.get("window", 10))
         sec = Section(self.name, self.title,
                       "T1 merging from scratch, T2 drive-to-merging, T3 exiting-to-merging, T4 exiting from scratch, "
-                      "T5 drive-to-exiting, T6 merging-to-exiting. 'Drive' pre-training: the same scenario with "
-                      f"{json.dumps(grid.get('drive_set', {}))} (no mission reward). Episodes to threshold: the first "
+                      "T5 drive-to-exiting, T6 merging-to-exiting. 'Drive' pre-training: "
+                      f"{json.dumps(grid.get('drive_set', {}))} (no mission vehicle). Episodes to threshold: the first "
                       f"training episode whose trailing mean ({window} episodes) of '{metric}' reaches {thr}.")
         sec.notes += missing_note(plan, df, ctx)
         curves, rows = [], []
