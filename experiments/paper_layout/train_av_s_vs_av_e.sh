@@ -19,8 +19,9 @@ TAG="${3:-}"
 SETS=()
 for kv in "${@:4}"; do SETS+=(--set "$kv"); done
 SUFFIX="${TAG:+_$TAG}"
-RUNS="$ROOT/runs/paper_layout"
 OUT="$HERE/results/train"
+cd "$ROOT"  # run folders are named relative to the checkout, so the results carry no machine path
+RUNS="runs/paper_layout"
 mkdir -p "$RUNS" "$OUT"
 export PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}"
 for seed in $SEEDS; do
