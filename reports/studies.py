@@ -458,7 +458,12 @@ class Safety:
                              "C % [CI]": [with_ci(*r) for r in d[["crash_rate", "crash_rate_lo", "crash_rate_hi"]].to_numpy()],
                              "MF % [CI]": [with_ci(*r) for r in d[["mission_failure_rate", "mission_failure_rate_lo", "mission_failure_rate_hi"]].to_numpy()],
                              "DT m [CI]": [with_ci(*r, 4) for r in d[["distance_travelled_av", "distance_travelled_av_lo", "distance_travelled_av_hi"]].to_numpy()]})
-        sec.tables.append(ctx.table(show, "safety", "C %, MF % and DT against safe_th (95 % CI)", index=False))
+        if "mission_completed_rate_lo" in d:  # results from before the paper layout lack it
+            d = pct(d, "mission_completed_rate")
+            show.insert(4, "completed % [CI]", [with_ci(*r) for r in d[["mission_completed_rate", "mission_completed_rate_lo",
+                                                                          "mission_completed_rate_hi"]].to_numpy()])
+        sec.tables.append(ctx.table(show, "safety", "C %, MF % (authors' rule), missions completed and DT against "
+                                    "safe_th (95 % CI)", index=False))
         sec.figures.append(Figure("C % and DT against safe_th (95 % CI)",
                                   str(figures.errorbars(d, "threshold", [("crash_rate", "crash_rate_lo", "crash_rate_hi", "C [%]"),
                                                                          ("distance_travelled_av", "distance_travelled_av_lo",
@@ -498,7 +503,7 @@ class Comparison:
         sec.notes += missing_note(plan, df, ctx)
         paper = paper_results()["comparison"]
         if not df.empty:
-            d = pct(pct(df, "crash_rate"), "mission_failure_rate")
+            d = pct(pct(pct(df, "crash_rate"), "mission_failure_rate"), "mission_completed_rate")
             rows = []
             for key in labels:
                 row = {"approach": labels[key]}
@@ -509,13 +514,17 @@ class Comparison:
                     r = r.iloc[0]
                     row[f"{b} C %"] = with_ci(r.crash_rate, r.crash_rate_lo, r.crash_rate_hi)
                     row[f"{b} MF %"] = with_ci(r.mission_failure_rate, r.mission_failure_rate_lo, r.mission_failure_rate_hi)
+                    if "mission_completed_rate_lo" in r:  # results from before the paper layout lack it
+                        row[f"{b} completed %"] = with_ci(r.mission_completed_rate, r.mission_completed_rate_lo,
+                                                          r.mission_completed_rate_hi)
                     row[f"{b} DT m"] = with_ci(r.distance_travelled_av, r.distance_travelled_av_lo, r.distance_travelled_av_hi, 4)
                     if key in paper and b in paper[key]:
                         c, mf, dt = paper[key][b]
                         row[f"{b} paper C/MF/DT"] = f"{c:g} / {mf:g} / {dt:g}"
                 rows.append(row)
             sec.tables.append(ctx.table(pd.DataFrame(rows).set_index("approach"), "comparison",
-                                        "C %, MF %, DT [95 % CI] per HV behaviour; the paper's C / MF / DT beside ours"))
+                                        "C %, MF % (authors' rule), missions completed, DT [95 % CI] per HV behaviour; "
+                                        "the paper's C / MF / DT beside ours"))
             sec.figures.append(Figure("C % per approach and HV behaviour (95 % CI)",
                                       str(figures.bars(d.assign(approach=d.approach.map(labels)), "behavior", "approach", "crash_rate",
                                                        ctx.figures_dir / "comparison_C.png", "comparison: crashes", "C [%]",
