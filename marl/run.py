@@ -38,14 +38,10 @@ METRICS = "metrics.csv"
 DONE = "done.json"
 
 
-def atomic_bytes(path: Path, data: bytes) -> None:
-    atomic_write(path, data)
-
-
 def atomic_torch_save(obj: Any, path: Path) -> None:
     buf = io.BytesIO()
     torch.save(obj, buf)
-    atomic_bytes(path, buf.getvalue())
+    atomic_write(path, buf.getvalue())
 
 
 def atomic_json(obj: Any, path: Path) -> None:
@@ -125,7 +121,7 @@ def acquire_lock(run: Path) -> None:
             pid = 0
         if pid and pid != os.getpid() and _pid_alive(pid):
             raise ValueError(f"run folder {str(run)!r} is in use by another training process (pid {pid})")
-    atomic_bytes(lock, f"{os.getpid()}\n".encode())
+    atomic_write(lock, f"{os.getpid()}\n".encode())
 
 
 def release_lock(run: Path) -> None:
@@ -233,7 +229,7 @@ class MetricsCSV:
         w = csv.DictWriter(buf, fieldnames=self.columns, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
-        atomic_bytes(self.path, buf.getvalue().encode())
+        atomic_write(self.path, buf.getvalue().encode())
 
     def append(self, rows: list[dict]) -> None:
         if not self.path.is_file():
@@ -273,5 +269,5 @@ def plot_learning_curve(run: Path, window: int = 20) -> Path | None:
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
     out = Path(run) / "learning_curve.png"
-    atomic_bytes(out, buf.getvalue())
+    atomic_write(out, buf.getvalue())
     return out
