@@ -9,6 +9,7 @@
 #
 # With TAG and KEY=VALUE overrides (e.g. "w30 mission_weight=30 omega_crash=-63.64") the runs are
 # named merge_aggressive_MODE_sSEED_TAG and the evaluations MODE_sSEED_TAG.json.
+# MODES="AV_S" (default "AV_S AV_E") trains one arm only, e.g. to run the arms side by side.
 set -euo pipefail
 HERE="$(cd "$(dirname "$0")" && pwd)"
 ROOT="$(cd "$HERE/../.." && pwd)"
@@ -16,6 +17,7 @@ PY="${PYTHON:-python}"
 SEEDS="${1:-0}"
 EPISODES="${2:-1000}"
 TAG="${3:-}"
+MODES="${MODES:-AV_S AV_E}"
 SETS=()
 for kv in "${@:4}"; do SETS+=(--set "$kv"); done
 SUFFIX="${TAG:+_$TAG}"
@@ -25,7 +27,7 @@ RUNS="runs/paper_layout"
 mkdir -p "$RUNS" "$OUT"
 export PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}"
 for seed in $SEEDS; do
-  for mode in AV_S AV_E; do
+  for mode in $MODES; do
     run="$RUNS/merge_aggressive_${mode}_s${seed}${SUFFIX}"
     "$PY" -m reports.cli train --profile standard --out "$run" --no-progress \
       --set mode="$mode" --set seed="$seed" --set episodes="$EPISODES" --set threads=1 ${SETS[@]+"${SETS[@]}"}
