@@ -107,6 +107,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from .checks import check_choice, check_int  # noqa: F401  (check_choice: importers of scenarios)
 from .params import DriverParams
 from . import presets as _presets
 
@@ -157,12 +158,6 @@ MISSION_DECISION_MARGIN = 3.0
 MAIN_ROAD_START = -1000.0
 #: The urgent merge's default braking bound [m/s^2] for the new follower (the aggressive preset's b_safe).
 URGENT_MERGE_BRAKING = 12.0
-
-
-def check_choice(name: str, value, choices: Sequence[str]) -> str:
-    if value not in choices:
-        raise ValueError(f"unknown {name} {value!r}; accepted: {', '.join(choices)}")
-    return value
 
 
 def check_av_target_speeds(speeds) -> tuple[float, ...]:

@@ -1,0 +1,55 @@
+"""Validation at the boundary: the checks every package shares (traffic is a leaf, so the others
+may import them). Each raises ``ValueError`` with one line that names the parameter, the bad value
+and what is accepted, in the style of scikit-learn's parameter validation.
+
+>>> check_int("num_envs", 4.0, low=1)
+4
+>>> check_choice("layout", "paper", ("dense", "paper"))
+'paper'
+"""
+from __future__ import annotations
+
+import numbers
+from typing import Sequence
+
+
+def check_int(name: str, value, low: int | None = None, high: int | None = None) -> int:
+    """``value`` as an ``int`` when it is a whole number (``4``, ``4.0``, ``np.int64(4)``; not
+    ``True``) within ``[low, high]`` (either bound optional), else a ``ValueError`` naming
+    ``name``.
+
+    >>> check_int("episodes", 0, low=1)
+    Traceback (most recent call last):
+    ...
+    ValueError: episodes=0 must be an integer >= 1
+    """
+    ok = not isinstance(value, bool) and isinstance(value, numbers.Real)
+    if ok:
+        try:
+            ok = float(value).is_integer()
+        except (OverflowError, ValueError):  # inf, nan
+            ok = False
+    if ok and (low is None or int(value) >= low) and (high is None or int(value) <= high):
+        return int(value)
+    if low is not None and high is not None:
+        bound = f" in {low}..{high}"
+    elif low is not None:
+        bound = f" >= {low}"
+    elif high is not None:
+        bound = f" <= {high}"
+    else:
+        bound = ""
+    raise ValueError(f"{name}={value!r} must be an integer{bound}")
+
+
+def check_choice(name: str, value, choices: Sequence[str]) -> str:
+    """``value`` when it is one of ``choices``, else a ``ValueError`` listing them.
+
+    >>> check_choice("scenario", "ramp", ("merge", "exit"))
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown scenario 'ramp'; accepted: merge, exit
+    """
+    if value not in choices:
+        raise ValueError(f"unknown {name} {value!r}; accepted: {', '.join(choices)}")
+    return value
