@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _numba
-from ._checks import as_chunk_frames, as_positions, as_radius
+from ._checks import as_graph_inputs
 from .graph import adjacency, frame_chunks, pairs, present_mask
 
 
@@ -59,9 +59,7 @@ def closeness_centrality(positions, radius=None, *, chunk_frames=None) -> np.nda
     >>> closeness_centrality(p, radius=15.0)[0]   # (1/10) * (1/2)
     array([0.05, 0.05, 0.  ])
     """
-    pos = as_positions(positions)
-    radius = as_radius(radius)
-    chunk_frames = as_chunk_frames(chunk_frames)
+    pos, radius, chunk_frames = as_graph_inputs(positions, radius, chunk_frames)
     n_frames, n = pos.shape[:2]
     out = np.empty((n_frames, n))
     for sl in frame_chunks(n_frames, n, chunk_frames):

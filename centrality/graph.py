@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._checks import as_chunk_frames, as_positions, as_radius
+from ._checks import as_graph_inputs
 
 #: Temporary per-chunk arrays hold about this many (frame, vehicle pair) entries: 2**18 float64
 #: values are 2 MiB, so that per-chunk overheads are amortised (N = 22: about 1130 frames a
@@ -131,9 +131,7 @@ def traffic_graph(positions, radius=None, *, chunk_frames=None) -> np.ndarray:
            [5., 0., 0.],
            [0., 0., 0.]])
     """
-    pos = as_positions(positions)
-    radius = as_radius(radius)
-    chunk_frames = as_chunk_frames(chunk_frames)
+    pos, radius, chunk_frames = as_graph_inputs(positions, radius, chunk_frames)
     n_frames, n = pos.shape[:2]
     pr = pairs(n)
     out = np.zeros((n_frames, n, n))

@@ -75,12 +75,20 @@ class Conv3DFeatures(nn.Module):
         return self.body(x)
 
 
-class Conv3DQ(nn.Module):
+class _OnConv3DFeatures(nn.Module):
+    """A ``Conv3DFeatures`` torso (arguments as there) under the heads that a subclass adds after it
+    (so a seed draws the torso's weights first, then the heads')."""
+
     def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256,
                  kernel_along: int = 5, stride_along: int = 4):
         super().__init__()
         self.torso = Conv3DFeatures(in_channels, width, features, kernel_along, stride_along)
-        self.head = nn.Linear(features, N_ACTIONS)
+
+
+class Conv3DQ(_OnConv3DFeatures):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.head = nn.Linear(self.torso.features, N_ACTIONS)
 
     def forward(self, x):
         return self.head(self.torso(x))
@@ -146,15 +154,13 @@ class MLPQ(nn.Module):
         return self.body(x)
 
 
-class ActorCritic(nn.Module):
+class ActorCritic(_OnConv3DFeatures):
     """Conv3D features -> (policy logits (B, 5), state value (B,))."""
 
-    def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256,
-                 kernel_along: int = 5, stride_along: int = 4):
-        super().__init__()
-        self.torso = Conv3DFeatures(in_channels, width, features, kernel_along, stride_along)
-        self.policy = nn.Linear(features, N_ACTIONS)
-        self.value = nn.Linear(features, 1)
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.policy = nn.Linear(self.torso.features, N_ACTIONS)
+        self.value = nn.Linear(self.torso.features, 1)
 
     def forward(self, x):
         h = self.torso(x)
