@@ -14,27 +14,20 @@ Reads top to bottom; hyper-parameters are ``TrainConfig`` fields (``lr``, ``gamm
 """
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import torch
-from torch import nn
 
 from .config import TrainConfig
+# TrainingDiverged: raised here too (by gradient_step), so callers may catch marl.a2c.TrainingDiverged.
+from .ddqn import (COLUMNS, Checkpointer, TrainingDiverged, close_run, episode_row, gradient_step,  # noqa: F401
+                   open_run, progress_bar, restore)
 from .env import BatchedMARLEnv
-from .networks import ActorCritic, on_device, resolve_device
-from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint, load_weights,
-                  plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
+from .networks import ActorCritic, on_device
+from .run import METRICS, MetricsCSV, check_grid, load_weights, plot_learning_curve, rng_state, save_checkpoint
 from .safety import safe_mask
-
-COLUMNS = ["episode", "env_steps", "grad_steps", "epsilon", "return", "crashed", "mission_failed",
-           "distance_travelled_av", "interventions", "loss", "wall_s"]
-
-
-class TrainingDiverged(RuntimeError):
-    """The loss stopped being finite; the last good checkpoint is kept."""
 
 
 def masked_sample(logits: torch.Tensor, mask: np.ndarray | None, rng: np.random.Generator):
@@ -51,11 +44,7 @@ def masked_sample(logits: torch.Tensor, mask: np.ndarray | None, rng: np.random.
 def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None, progress: bool = True,
           log: Callable[[str], None] = print, env: BatchedMARLEnv | None = None, device: str = "auto") -> dict:
     """Train (or resume) the A2C run in ``run``; ``device`` as in ``marl.ddqn.train``."""
-    run = Path(run)
-    device = resolve_device(device)
-    torch.set_num_threads(cfg.threads)
-    resume = prepare(run, cfg)
-    finished = finished_run(run, cfg, resume, log)
+    run, device, resume, finished = open_run(cfg, run, device, log)
     if finished is not None:
         return finished
 
@@ -68,15 +57,9 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "interventions": 0, "resumes": 0, "wall_s": 0.0}
     csv = MetricsCSV(run / METRICS, COLUMNS)
     if resume:
-        ck = load_checkpoint(run)
-        check_grid(ck["grid_key"], cfg, str(run / CHECKPOINT))
+        ck = restore(run, cfg, counters, rng, csv)
         net.load_state_dict(ck["online"])
         optimizer.load_state_dict(ck["optimizer"])
-        counters.update({k: (float(v) if k == "wall_s" else int(v)) for k, v in ck["counters"].items()})
-        set_rng_state(rng, ck["numpy_rng"])
-        torch.set_rng_state(ck["torch_rng"])
-        counters["resumes"] += 1
-        csv.truncate(counters["episodes"])
         log(f"resumed {run} from its checkpoint at episode {counters['episodes']}; episodes after it are run again")
     else:
         csv.truncate(0)
@@ -99,13 +82,9 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     B, A = env.num_envs, env.n_agents
     ep_return = np.zeros((B, A))
     ep_interventions = np.zeros(B, dtype=np.int64)
-    start, wall0 = time.monotonic(), counters["wall_s"]
-    last_save, next_save_ep = start, counters["episodes"] + cfg.checkpoint_episodes
+    saver = Checkpointer(cfg, counters, checkpoint)
     losses: list[float] = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=cfg.episodes, initial=counters["episodes"], desc="train a2c", unit="ep", dynamic_ncols=True)
+    bar = progress_bar(progress, cfg, counters, "train a2c")
     try:
         while counters["episodes"] < cfg.episodes:
             # --- one rollout of a2c_rollout steps ------------------------------------------
@@ -138,16 +117,8 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
                 counters["env_steps"] += 1
                 rows = []
                 for b in np.flatnonzero(info["ended"]):
-                    m = info["episode_metrics"][b] or {}
-                    counters["episodes"] += 1
-                    rows.append({"episode": counters["episodes"], "env_steps": counters["env_steps"],
-                                 "grad_steps": counters["grad_steps"], "epsilon": float("nan"),
-                                 "return": float(ep_return[b].mean()), "crashed": int(bool(m.get("crashed", False))),
-                                 "mission_failed": int(bool(m.get("mission_failed", False))),
-                                 "distance_travelled_av": float(m.get("distance_travelled_av", float("nan"))),
-                                 "interventions": int(ep_interventions[b]),
-                                 "loss": float(np.mean(losses)) if losses else float("nan"),
-                                 "wall_s": round(wall0 + time.monotonic() - start, 2)})
+                    rows.append(episode_row(counters, info["episode_metrics"][b], float("nan"), ep_return[b],
+                                            ep_interventions[b], losses, saver.wall_s()))
                     for k in ("return", "crashed", "mission_failed", "distance_travelled_av"):
                         writer.add_scalar(f"episode/{k}", rows[-1][k], counters["episodes"])
                     ep_return[b], ep_interventions[b] = 0.0, 0
@@ -179,29 +150,9 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
                 value_loss = ((g - value) ** 2).mean()
                 entropy = -(logp.exp() * logp).sum(dim=1).mean()
                 loss = policy_loss + cfg.a2c_value * value_loss - cfg.a2c_entropy * entropy
-                if not torch.isfinite(loss):
-                    raise TrainingDiverged(
-                        f"the loss became {loss.item()} at update {counters['grad_steps']} (episode "
-                        f"{counters['episodes']}); training stopped and the last good checkpoint in "
-                        f"{run / CHECKPOINT} is kept; lower lr or check the reward weights")
-                optimizer.zero_grad()
-                loss.backward()
-                nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
-                optimizer.step()
-                counters["grad_steps"] += 1
-                losses.append(float(loss.item()))
-            now = time.monotonic()
-            counters["wall_s"] = wall0 + now - start
-            if counters["episodes"] >= next_save_ep or now - last_save >= cfg.checkpoint_seconds:
-                checkpoint()
-                last_save, next_save_ep = now, counters["episodes"] + cfg.checkpoint_episodes
-        checkpoint()
-        summary = {"resumed": resume, "complete": True, **counters}
-        atomic_json(summary, run / DONE)
+                gradient_step(loss, net, optimizer, cfg, counters, losses, run, step="update")
+            saver.tick()
+        summary = saver.finish(run, resume)
     finally:
-        if bar is not None:
-            bar.close()
-        writer.close()
-        env.close()
-        release_lock(run)
+        close_run(run, bar, writer, env)
     return summary

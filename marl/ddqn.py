@@ -52,6 +52,109 @@ class TrainingDiverged(RuntimeError):
 
 
 # ---------------------------------------------------------------------------------------------
+# Run bookkeeping (shared with marl.a2c): the run folder, resume, metrics rows, the update step
+# ---------------------------------------------------------------------------------------------
+def open_run(cfg: TrainConfig, run: str | Path, device: str, log: Callable[[str], None]):
+    """``(run, device, resume, finished)``: the run folder (created or checked against ``cfg``,
+    locked), the torch device, whether a checkpoint is there to resume, and the summary of a run
+    that already trained its episodes (then there is nothing to do) or None."""
+    run = Path(run)
+    device = resolve_device(device)
+    torch.set_num_threads(cfg.threads)
+    resume = prepare(run, cfg)
+    return run, device, resume, finished_run(run, cfg, resume, log)
+
+
+def restore(run: Path, cfg: TrainConfig, counters: dict, rng: np.random.Generator, csv: MetricsCSV) -> dict:
+    """Load the run's checkpoint into ``counters`` and the RNGs and drop the metrics rows after
+    it; returns the checkpoint, whose network and optimiser states the caller loads."""
+    ck = load_checkpoint(run)
+    check_grid(ck["grid_key"], cfg, str(run / CHECKPOINT))
+    counters.update({k: (float(v) if k == "wall_s" else int(v)) for k, v in ck["counters"].items()})
+    set_rng_state(rng, ck["numpy_rng"])
+    torch.set_rng_state(ck["torch_rng"])
+    counters["resumes"] += 1
+    csv.truncate(counters["episodes"])
+    return ck
+
+
+def progress_bar(progress: bool, cfg: TrainConfig, counters: dict, desc: str):
+    if not progress:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=cfg.episodes, initial=counters["episodes"], desc=desc, unit="ep", dynamic_ncols=True)
+
+
+class Checkpointer:
+    """Saves with ``save()`` every ``checkpoint_episodes`` episodes or ``checkpoint_seconds``
+    seconds, and keeps ``counters["wall_s"]``: training time summed over the sessions of the run."""
+
+    def __init__(self, cfg: TrainConfig, counters: dict, save: Callable[[], None]):
+        self.cfg, self.counters, self.save = cfg, counters, save
+        self.start = self.last_save = time.monotonic()
+        self.wall0 = counters["wall_s"]
+        self.next_save_ep = counters["episodes"] + cfg.checkpoint_episodes
+
+    def wall_s(self) -> float:
+        return round(self.wall0 + time.monotonic() - self.start, 2)
+
+    def tick(self) -> None:
+        now = time.monotonic()
+        self.counters["wall_s"] = self.wall0 + now - self.start
+        if self.counters["episodes"] >= self.next_save_ep or now - self.last_save >= self.cfg.checkpoint_seconds:
+            self.save()
+            self.last_save, self.next_save_ep = now, self.counters["episodes"] + self.cfg.checkpoint_episodes
+
+    def finish(self, run: Path, resume: bool) -> dict:
+        """The last checkpoint and ``done.json``: the summary of the complete run."""
+        self.save()
+        summary = {"resumed": resume, "complete": True, **self.counters}
+        atomic_json(summary, run / DONE)
+        return summary
+
+
+def episode_row(counters: dict, metrics: dict | None, epsilon: float, ep_return: np.ndarray, interventions,
+                losses: list[float], wall_s: float) -> dict:
+    """Count the episode that just ended in ``counters`` and return its metrics row (``COLUMNS``);
+    ``ep_return`` holds each AV's return, ``losses`` the updates since the last rows."""
+    m = metrics or {}
+    counters["episodes"] += 1
+    return {"episode": counters["episodes"], "env_steps": counters["env_steps"],
+            "grad_steps": counters["grad_steps"], "epsilon": epsilon,
+            "return": float(ep_return.mean()), "crashed": int(bool(m.get("crashed", False))),
+            "mission_failed": int(bool(m.get("mission_failed", False))),
+            "distance_travelled_av": float(m.get("distance_travelled_av", float("nan"))),
+            "interventions": int(interventions),
+            "loss": float(np.mean(losses)) if losses else float("nan"),
+            "wall_s": wall_s}
+
+
+def gradient_step(loss: torch.Tensor, net: nn.Module, optimizer, cfg: TrainConfig, counters: dict,
+                  losses: list[float], run: Path, step: str = "gradient step") -> None:
+    """One Adam step on ``loss`` (gradient norm clipped at ``grad_clip``), counted in ``counters``
+    and ``losses``; a loss that is not finite stops training (``TrainingDiverged``)."""
+    if not torch.isfinite(loss):
+        raise TrainingDiverged(
+            f"the loss became {loss.item()} at {step} {counters['grad_steps']} "
+            f"(episode {counters['episodes']}); training stopped and the last good checkpoint "
+            f"in {run / CHECKPOINT} is kept; lower lr or check the reward weights")
+    optimizer.zero_grad()
+    loss.backward()
+    nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
+    optimizer.step()
+    losses.append(float(loss.item()))
+    counters["grad_steps"] += 1
+
+
+def close_run(run: Path, bar, writer, env) -> None:
+    if bar is not None:
+        bar.close()
+    writer.close()
+    env.close()
+    release_lock(run)
+
+
+# ---------------------------------------------------------------------------------------------
 # Pieces of the algorithm
 # ---------------------------------------------------------------------------------------------
 def epsilon_at(cfg: TrainConfig, episode: int) -> float:
@@ -130,11 +233,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     """Train (or resume) the run in folder ``run``; returns a summary dict. ``device``: auto | cpu |
     cuda (auto: CUDA when present) for the networks and replay batches; it is not part of the
     run's config, so a run trained on one device resumes on another."""
-    run = Path(run)
-    device = resolve_device(device)
-    torch.set_num_threads(cfg.threads)
-    resume = prepare(run, cfg)
-    finished = finished_run(run, cfg, resume, log)
+    run, device, resume, finished = open_run(cfg, run, device, log)
     if finished is not None:
         return finished
 
@@ -151,17 +250,11 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     csv = MetricsCSV(run / METRICS, COLUMNS)
 
     if resume:
-        ck = load_checkpoint(run)
-        check_grid(ck["grid_key"], cfg, str(run / CHECKPOINT))
+        ck = restore(run, cfg, counters, rng, csv)
         online.load_state_dict(ck["online"])
         frozen.load_state_dict(ck["frozen"])
         target.load_state_dict(ck["target"])
         optimizer.load_state_dict(ck["optimizer"])
-        counters.update({k: (float(v) if k == "wall_s" else int(v)) for k, v in ck["counters"].items()})
-        set_rng_state(rng, ck["numpy_rng"])
-        torch.set_rng_state(ck["torch_rng"])
-        counters["resumes"] += 1
-        csv.truncate(counters["episodes"])
         log(f"resumed {run} from its checkpoint at episode {counters['episodes']} "
             f"({counters['grad_steps']} gradient steps); episodes after it are run again")
     else:
@@ -194,14 +287,8 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     ep_return = np.zeros((B, A))
     ep_interventions = np.zeros(B, dtype=np.int64)
     losses: list[float] = []
-    start = time.monotonic()
-    wall0 = counters["wall_s"]
-    last_save = start
-    next_save_ep = counters["episodes"] + cfg.checkpoint_episodes
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=cfg.episodes, initial=counters["episodes"], desc="train", unit="ep", dynamic_ncols=True)
+    saver = Checkpointer(cfg, counters, checkpoint)
+    bar = progress_bar(progress, cfg, counters, "train")
 
     try:
         while counters["episodes"] < cfg.episodes:
@@ -241,17 +328,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             if counters["episodes"] >= cfg.prefill_episodes and buffer.size >= learning_starts:
                 for _ in range(cfg.updates_per_step):
                     loss = td_loss(online, target, buffer.sample(cfg.batch_size, cfg.rare_fraction), cfg.gamma)
-                    if not torch.isfinite(loss):
-                        raise TrainingDiverged(
-                            f"the loss became {loss.item()} at gradient step {counters['grad_steps']} "
-                            f"(episode {counters['episodes']}); training stopped and the last good checkpoint "
-                            f"in {run / CHECKPOINT} is kept; lower lr or check the reward weights")
-                    optimizer.zero_grad()
-                    loss.backward()
-                    nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip)
-                    optimizer.step()
-                    losses.append(float(loss.item()))
-                    counters["grad_steps"] += 1
+                    gradient_step(loss, online, optimizer, cfg, counters, losses, run)
                     if counters["grad_steps"] % cfg.target_update == 0:
                         target.load_state_dict((frozen if cfg.training == "semi_sequential" else online).state_dict())
 
@@ -265,18 +342,9 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
 
             # --- finished episodes: metrics rows ------------------------------------------------
             rows = []
-            loss_mean = float(np.mean(losses)) if losses else float("nan")
             for b in np.flatnonzero(info["ended"]):
-                m = info["episode_metrics"][b] or {}
-                counters["episodes"] += 1
-                row = {"episode": counters["episodes"], "env_steps": counters["env_steps"],
-                       "grad_steps": counters["grad_steps"], "epsilon": round(eps, 4),
-                       "return": float(ep_return[b].mean()), "crashed": int(bool(m.get("crashed", False))),
-                       "mission_failed": int(bool(m.get("mission_failed", False))),
-                       "distance_travelled_av": float(m.get("distance_travelled_av", float("nan"))),
-                       "interventions": int(ep_interventions[b]),
-                       "loss": loss_mean,
-                       "wall_s": round(wall0 + time.monotonic() - start, 2)}
+                row = episode_row(counters, info["episode_metrics"][b], round(eps, 4), ep_return[b],
+                                  ep_interventions[b], losses, saver.wall_s())
                 rows.append(row)
                 for k in ("return", "crashed", "mission_failed", "distance_travelled_av", "interventions", "epsilon"):
                     writer.add_scalar(f"episode/{k}", row[k], counters["episodes"])
@@ -291,19 +359,8 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             if rows:
                 csv.append(rows)
                 losses.clear()
-            now = time.monotonic()
-            counters["wall_s"] = wall0 + now - start
-            if counters["episodes"] >= next_save_ep or now - last_save >= cfg.checkpoint_seconds:
-                checkpoint()
-                last_save = now
-                next_save_ep = counters["episodes"] + cfg.checkpoint_episodes
-        checkpoint()
-        summary = {"resumed": resume, "complete": True, **counters}
-        atomic_json(summary, run / DONE)
+            saver.tick()
+        summary = saver.finish(run, resume)
     finally:
-        if bar is not None:
-            bar.close()
-        writer.close()
-        env.close()
-        release_lock(run)
+        close_run(run, bar, writer, env)
     return summary
