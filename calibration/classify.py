@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from traffic import presets as _presets
+from traffic.checks import check_int
 from traffic.params import DriverParams
 
 from .classifier import Classifier
@@ -68,9 +69,7 @@ def classify_params(params: DriverParams, scenario: str, presets_path: str | Pat
     protocol = Protocol.from_dict(clf.protocol)
     if backend is not None:
         protocol = protocol.replace(backend=backend)
-    n = int(seeds if seeds is not None else (clf.seeds or 3))
-    if n < 1:
-        raise ValueError(f"--seeds {n} must be a positive integer")
+    n = check_int("seeds", seeds if seeds is not None else (clf.seeds or 3), low=1)
     agg = aggregate(run_sample(params, protocol, n), protocol.aggregate)
     score = clf.score(agg["sle_l"], agg["sle_o"])
     return {"behavior": clf.classify_score(score), "sle_l": agg["sle_l"], "sle_o": agg["sle_o"],

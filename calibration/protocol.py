@@ -66,8 +66,9 @@ import math
 import numpy as np
 
 from traffic import presets as _presets
+from traffic.checks import check_choice, check_int
 from traffic.params import DriverParams
-from traffic.scenarios import SCENARIOS, VEHICLE_LENGTH, check_choice, default_layout
+from traffic.scenarios import SCENARIOS, VEHICLE_LENGTH, default_layout
 
 BACKENDS = ("fast", "highway")
 MAX_SPEED = 40.0  # [m/s], highway-env's Vehicle.MAX_SPEED
@@ -100,10 +101,7 @@ class Protocol:
         check_choice("backend", self.backend, BACKENDS)
         check_choice("statistic", self.statistic, STATISTICS)
         for name in ("n_hvs", "n_avs", "n_probes", "seed"):
-            v = getattr(self, name)
-            if int(v) != v:
-                raise ValueError(f"{name}={v!r} must be an integer")
-            object.__setattr__(self, name, int(v))
+            object.__setattr__(self, name, check_int(name, getattr(self, name)))
         if self.n_avs < 0:
             raise ValueError(f"n_avs={self.n_avs} must be >= 0")
         if not 1 <= self.n_probes <= self.n_hvs - 1:

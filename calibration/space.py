@@ -33,22 +33,25 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from traffic.checks import check_choice, check_int
 from traffic.params import FIELD_RANGES, DriverParams, check_field, describe_range
 
 SAMPLERS = ("grid", "random", "lhs", "sobol")
 
-#: Default ranges: the paper's Table 3 (aggressive ... conservative) with a margin on each side.
-DEFAULT_RANGES: dict[str, tuple[float, float]] = {
-    "politeness": (0.0, 1.0),              # Table 3: 0 / 0.3 / 1
-    "lane_change_threshold": (0.0, 0.5),   # 0 / 0.1 / 0.4 m/s^2
-    "safe_braking": (1.0, 13.0),           # 12 / 6 / 2 m/s^2
-    "time_headway": (0.4, 3.2),            # 0.5 / 1 / 3 s
-    "min_gap": (0.5, 7.0),                 # 1 / 2 / 6 m
-    "max_accel": (0.5, 8.0),               # 7 / 3 / 1 m/s^2
-    "comfort_decel": (1.5, 13.0),          # 12 / 7 / 2 m/s^2
-}
-#: Fields the paper holds fixed (v0 = 30 m/s, delta = 4).
-DEFAULT_FIXED: dict[str, float] = {"desired_speed": 30.0, "accel_exponent": 4.0}
+#: The shipped default space, stated once: the paper's Table 3 (aggressive ... conservative) with a
+#: margin on each side, and the fields the paper holds fixed (v0 = 30 m/s, delta = 4).
+DEFAULTS_FILE = Path(__file__).with_name("defaults.toml")
+
+
+def _read_defaults() -> tuple[dict[str, tuple[float, float]], dict[str, float]]:
+    import tomllib
+
+    doc = tomllib.loads(DEFAULTS_FILE.read_text())
+    return ({n: (float(lo), float(hi)) for n, (lo, hi) in doc["ranges"].items()},
+            {n: float(v) for n, v in doc["fixed"].items()})
+
+
+DEFAULT_RANGES, DEFAULT_FIXED = _read_defaults()
 
 
 def _check_range(name: str, low, high) -> tuple[float, float]:
@@ -175,9 +178,8 @@ class ParameterSpace:
 
     def unit_points(self, samples: int, sampler: str = "lhs", seed: int = 0) -> np.ndarray:
         """(n, d) points of the unit hypercube from ``sampler`` (see the module docstring)."""
-        samples = check_samples(samples)
-        if sampler not in SAMPLERS:
-            raise ValueError(f"unknown sampler {sampler!r}; accepted: {', '.join(SAMPLERS)}")
+        samples = check_int("samples", samples, low=1)
+        check_choice("sampler", sampler, SAMPLERS)
         d = self.dim
         if sampler == "grid":
             k = grid_levels(samples, d)
@@ -210,16 +212,6 @@ class ParameterSpace:
         points = self.scale(self.unit_points(samples, sampler, seed))
         # Rounding to 1e-9 keeps values stable across platforms when written to and read from files.
         return [self.params({n: round(float(v), 9) for n, v in zip(self.names, row)}) for row in points]
-
-
-def check_samples(samples) -> int:
-    try:
-        n = int(samples)
-    except (TypeError, ValueError):
-        raise ValueError(f"samples={samples!r} must be a positive integer") from None
-    if n != samples or n <= 0:
-        raise ValueError(f"samples={samples!r} must be a positive integer (>= 1)")
-    return n
 
 
 def grid_levels(samples: int, dim: int) -> int:

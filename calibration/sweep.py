@@ -27,13 +27,14 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from traffic import presets as _presets
+from traffic.checks import check_choice, check_int
 from traffic.params import DriverParams
 
 from traffic.atomic import atomic_parquet
 
 from .parts import read_rows
 from .protocol import Protocol, run_samples
-from .space import SAMPLERS, ParameterSpace, check_samples
+from .space import SAMPLERS, ParameterSpace
 
 CONFIG_FORMAT = "socialdrive/calibration-sweep"
 CONFIG_VERSION = 1
@@ -53,14 +54,10 @@ class SweepConfig:
     seed: int = 0  # the sampler's seed
 
     def __post_init__(self):
-        object.__setattr__(self, "samples", check_samples(self.samples))
-        if int(self.seeds) != self.seeds or int(self.seeds) < 1:
-            raise ValueError(f"seeds={self.seeds!r} must be a positive integer (>= 1)")
-        object.__setattr__(self, "seeds", int(self.seeds))
-        if self.sampler not in SAMPLERS:
-            raise ValueError(f"unknown sampler {self.sampler!r}; accepted: {', '.join(SAMPLERS)}")
-        if int(self.seed) != self.seed or self.seed < 0:
-            raise ValueError(f"seed={self.seed!r} must be a non-negative integer")
+        object.__setattr__(self, "samples", check_int("samples", self.samples, low=1))
+        object.__setattr__(self, "seeds", check_int("seeds", self.seeds, low=1))
+        check_choice("sampler", self.sampler, SAMPLERS)
+        object.__setattr__(self, "seed", check_int("seed", self.seed, low=0))
 
     def to_dict(self) -> dict[str, Any]:
         return {"format": CONFIG_FORMAT, "version": CONFIG_VERSION, "samples": self.samples,
@@ -227,11 +224,8 @@ def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1,
     its workers with ``spawn``: a script calling this must guard its entry point with
     ``if __name__ == "__main__":``.
     """
-    if executor not in EXECUTORS:
-        raise ValueError(f"unknown executor {executor!r}; accepted: {', '.join(EXECUTORS)}")
-    if int(workers) != workers or workers < 1:
-        raise ValueError(f"workers={workers!r} must be a positive integer")
-    workers = int(workers)
+    check_choice("executor", executor, EXECUTORS)
+    workers = check_int("workers", workers, low=1)
     out = prepare_dir(config, out_dir)
     table = config.sample_table()
     done = read_rows(out)

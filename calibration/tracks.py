@@ -470,8 +470,8 @@ def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str
     (default: the shipped one of ``scenario``)."""
     from .classify import shipped_presets
     from .fit import package_version
-    from .summary import write_text_atomic
-    from traffic.atomic import atomic_parquet
+    from .summary import render_tracks
+    from traffic.atomic import atomic_parquet, atomic_write
 
     cfg = config or TracksConfig()
     start = time.perf_counter()
@@ -554,65 +554,5 @@ def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str
               "fit_seconds": t_fit, "classify_seconds": t_class,
               "identified_share": {f: float(drivers[f"{f}_identified"].mean()) for f in FIT_FIELDS},
               "median_rmspe": float(drivers["rmspe"].median()), "mobil": mobil_class}
-    write_text_atomic(render_summary(result, provenance, drivers, presets, sources, reference), out / "summary.md")
+    atomic_write(out / "summary.md", render_tracks(result, provenance, drivers, presets, sources, reference))
     return result
-
-
-def _fmt(v) -> str:
-    from .summary import _fmt as fmt
-    return fmt(v)
-
-
-def render_summary(result, provenance, drivers, presets, sources, reference) -> str:
-    lines = [f"# Presets calibrated from recorded tracks: {provenance['tracks']}", "",
-             f"{provenance['vehicles']} vehicles, {result['drivers']} drivers with at least one car-following "
-             f"episode ({result['episodes']} episodes of >= {provenance['fit']['min_episode']:g} s, gap <= "
-             f"{provenance['fit']['max_gap']:g} m); socialdrive {provenance['package_version']}.", "",
-             "## Classes", "",
-             f"Classifier of `{provenance['classifier_from']}`: each driver's fitted point estimates are simulated under "
-             f"its protocol ({provenance['seeds']} seeds) beside the paper presets; the class is relative to them "
-             "on the same episodes. The recording's own SLE (below, and `figures/sle_scatter.png`) is not "
-             "thresholded directly: its traffic, window and neighbours are not the protocol's.", "",
-             "| class | drivers | share |", "|---|---|---|"]
-    for n in CLASSES:
-        c = result["class_counts"][n]
-        lines.append(f"| {n} | {c} | {c / max(result['drivers'], 1):.1%} |")
-    lines += ["", "## Presets (class medians | reference = paper Table 3)", "",
-              "| field | " + " | ".join(f"{n} | {n} ref." for n in CLASSES) + " |",
-              "|---|" + "---|" * (2 * len(CLASSES))]
-    for f in FIELD_RANGES:
-        cells = []
-        for n in CLASSES:
-            cells += [_fmt(getattr(presets[n], f)), _fmt(getattr(reference[n], f))]
-        lines.append(f"| `{f}` | " + " | ".join(cells) + " |")
-    lines += ["", "Where each value comes from:", ""]
-    for n in CLASSES:
-        lines.append(f"- **{n}**: " + "; ".join(f"`{f}` {sources[n][f]}" for f in FIELD_RANGES))
-    lines += ["", "## Fit", "", f"{provenance['fit']['method']}; step {provenance['fit']['fit_dt']:g} s. "
-              f"Median RMSPE over drivers {result['median_rmspe']:.4f}. A field is identified when "
-              f"{provenance['fit']['identified_if']}.", "", "| field | identified for | median (identified) |",
-              "|---|---|---|"]
-    for f in FIT_FIELDS:
-        good = drivers[drivers[f"{f}_identified"].astype(bool)]
-        lines.append(f"| `{f}` | {result['identified_share'][f]:.0%} of drivers | "
-                     f"{_fmt(np.median(good[f])) if len(good) else '–'} |")
-    lines += ["", "## MOBIL (politeness, threshold) per class", ""]
-    for n in CLASSES:
-        m = result["mobil"][n]
-        lines.append(f"- {n}: " + (f"politeness {m['politeness']:.2f}, threshold {m['lane_change_threshold']:.2f} "
-                                    f"m/s² (balanced accuracy {m['accuracy']:.2f}, {m['accepted']} changes, "
-                                    f"{m['rejected']} stays)" if m["identified"] else m["reason"]))
-    lines += ["", "## SLE on the recording", "",
-              f"`centrality.style_estimates`, radius {provenance['sle']['radius']:g} m, windows of "
-              f"{provenance['sle']['window']:g} s at {provenance['sle']['frequency']:g} Hz, per driving direction; "
-              "per driver the frame-weighted mean of the windows' mean SLE (`sle_windows.parquet`).", "",
-              "| class | median SLE_l | median SLE_o |", "|---|---|---|"]
-    for n in CLASSES:
-        part = drivers[drivers["behavior"] == n]
-        lines.append(f"| {n} | {_fmt(part['sle_l'].median()) if len(part) else '–'} | "
-                     f"{_fmt(part['sle_o'].median()) if len(part) else '–'} |")
-    lines += ["", f"Time: {result['seconds']:.1f} s in all (fits {result['fit_seconds']:.1f} s, classification "
-              f"{result['classify_seconds']:.1f} s).", "",
-              "Files: `presets.json`, `drivers.parquet`, `episodes.parquet`, `sle_windows.parquet`, "
-              "`lane_changes.parquet`, `figures/parameter_distributions.png`, `figures/sle_scatter.png`.", ""]
-    return "\n".join(lines)
