@@ -106,6 +106,14 @@ def evaluate(cal_dir: Path, truth_csv: Path) -> dict:
             "classified_true": float((d["behavior"] == d["preset"]).mean())}
 
 
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def figures(result: dict, out: Path) -> None:
     import matplotlib
 
@@ -129,9 +137,7 @@ def figures(result: dict, out: Path) -> None:
         ax.set_ylabel(f"fitted {f}", fontsize=8)
     axes[0].legend(fontsize=7)
     fig.suptitle("Fitted vs true IDM parameters (identified drivers; 25 Hz, position noise 0.1 m)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(out / "fitted_vs_true.png", dpi=110)
-    plt.close(fig)
+    _save(fig, out / "fitted_vs_true.png")
 
     conf = result["confusion"]
     fig, ax = plt.subplots(figsize=(4.2, 3.4))
@@ -146,9 +152,7 @@ def figures(result: dict, out: Path) -> None:
     ax.set_xlabel("class from the fitted parameters")
     ax.set_ylabel("true preset")
     ax.set_title(f"{result['classified_true']:.0%} classified into their true preset", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(out / "confusion.png", dpi=110)
-    plt.close(fig)
+    _save(fig, out / "confusion.png")
 
 
 def main(argv=None) -> int:

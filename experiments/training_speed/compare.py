@@ -267,6 +267,14 @@ def _rolling(v, w):
     return np.convolve(v, np.ones(w) / w, mode="valid")
 
 
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def plot() -> None:
     import csv
 
@@ -290,9 +298,7 @@ def plot() -> None:
             ax.set_xticks([0, 1], ["old\n6760e49", "new"])
             ax.set_title(label, fontsize=9)
         fig.suptitle("old vs new in one run, one CPU thread (dots: rounds)", fontsize=9)
-        fig.tight_layout()
-        fig.savefig(RESULTS / "bench.png", dpi=110)
-        plt.close(fig)
+        _save(fig, RESULTS / "bench.png")
     if (RESULTS / "same_updates.json").is_file():
         d = json.loads((RESULTS / "same_updates.json").read_text())
         a, b = np.array(d["old"]), np.array(d["new"])
@@ -306,9 +312,7 @@ def plot() -> None:
         axes[1].semilogy(np.maximum(rel, 1e-12), ".", ms=3)
         axes[1].set_ylabel("|old - new| / |old|", fontsize=8)
         axes[1].set_xlabel("gradient step (standard profile, seed 0)")
-        fig.tight_layout()
-        fig.savefig(RESULTS / "same_updates.png", dpi=110)
-        plt.close(fig)
+        _save(fig, RESULTS / "same_updates.png")
     curves = {n: RESULTS / f"curve_{n}.csv" for n in ("old", "new")}
     if all(p.is_file() for p in curves.values()):
         fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
@@ -327,40 +331,33 @@ def plot() -> None:
                 ax.set_ylabel(label, fontsize=8)
         axes[0].legend(fontsize=8)
         axes[-1].set_xlabel("training episode (standard profile, seed 0)")
-        fig.tight_layout()
-        fig.savefig(RESULTS / "learning_curve.png", dpi=110)
-        plt.close(fig)
+        _save(fig, RESULTS / "learning_curve.png")
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
-    for name in ("bench", "curve"):
+
+    def old_vs_new(name):   # the commands that compare two checkouts
         s = sub.add_parser(name)
         s.add_argument("--old", type=Path, required=True, help="checkout of the old commit")
         s.add_argument("--new", type=Path, default=NEW_DEFAULT, help="checkout of the new code (default: this one)")
-        if name == "bench":
-            s.add_argument("--rounds", type=int, default=2)
-            s.add_argument("--episodes", type=int, default=24, help="episodes of the learning-phase harness")
-        else:
-            s.add_argument("--episodes", type=int, default=300)
-            s.add_argument("--work", type=Path, default=RESULTS / "runs", help="run folders (not committed)")
-    sm = sub.add_parser("same")
-    sm.add_argument("--old", type=Path, required=True)
-    sm.add_argument("--new", type=Path, default=NEW_DEFAULT)
-    sm.add_argument("--episodes", type=int, default=24)
-    hl = sub.add_parser("_losses")
-    hl.add_argument("--episodes", type=int, default=24)
-    pr = sub.add_parser("profile")
-    pr.add_argument("--old", type=Path, required=True)
-    pr.add_argument("--new", type=Path, default=NEW_DEFAULT)
-    pr.add_argument("--seconds", type=int, default=120)
+        return s
+
+    s = old_vs_new("bench")
+    s.add_argument("--rounds", type=int, default=2)
+    s.add_argument("--episodes", type=int, default=24, help="episodes of the learning-phase harness")
+    s = old_vs_new("curve")
+    s.add_argument("--episodes", type=int, default=300)
+    s.add_argument("--work", type=Path, default=RESULTS / "runs", help="run folders (not committed)")
+    old_vs_new("same").add_argument("--episodes", type=int, default=24)
+    sub.add_parser("_losses").add_argument("--episodes", type=int, default=24)
+    old_vs_new("profile").add_argument("--seconds", type=int, default=120)
     sub.add_parser("plot")
     hp = sub.add_parser("_profile")
     hp.add_argument("--seconds", type=int, default=120)
     hp.add_argument("--out", default="train.prof")
-    h = sub.add_parser("_steady")
-    h.add_argument("--episodes", type=int, default=24)
+    sub.add_parser("_steady").add_argument("--episodes", type=int, default=24)
     a = p.parse_args(argv)
     if a.cmd == "_steady":
         print(json.dumps(_steady(a.episodes)))
