@@ -32,6 +32,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from traffic.checks import check_choice
+
 CLASSES = ("aggressive", "moderate", "conservative")
 RULES = ("anchors", "tertiles")
 FEATURES = ("sle_l", "sle_o")
@@ -76,8 +78,7 @@ class Classifier:
             raise ValueError(f"classifier scale must be > 0, got {self.scale}")
         if self.thresholds[0] > self.thresholds[1]:
             raise ValueError(f"classifier thresholds must be (low, high) with low <= high, got {self.thresholds}")
-        if self.rule not in RULES:
-            raise ValueError(f"unknown classifier rule {self.rule!r}; accepted: {', '.join(RULES)}")
+        check_choice("classifier rule", self.rule, RULES)
 
     def z(self, sle_l, sle_o) -> np.ndarray:
         return (features(sle_l, sle_o) - np.array(self.center)) / np.array(self.scale)
@@ -142,8 +143,7 @@ def fit(sle_l: Sequence[float], sle_o: Sequence[float],
     >>> clf.weights, clf.classify(0.25, 2.9), clf.classify(0.25, 0.4)
     ((0.0, 1.0), 'aggressive', 'conservative')
     """
-    if rule not in RULES:
-        raise ValueError(f"unknown classifier rule {rule!r}; accepted: {', '.join(RULES)}")
+    check_choice("classifier rule", rule, RULES)
     f = features(sle_l, sle_o)
     f = f[np.all(np.isfinite(f), axis=1)]
     if len(f) < 3:

@@ -56,8 +56,7 @@ DEFAULT_RANGES, DEFAULT_FIXED = _read_defaults()
 
 def _check_range(name: str, low, high) -> tuple[float, float]:
     """Validate one field's sweep range: both ends valid for the field and low <= high."""
-    if name not in FIELD_RANGES:
-        raise ValueError(f"unknown driver parameter {name!r}; accepted: {', '.join(FIELD_RANGES)}")
+    check_choice("driver parameter", name, FIELD_RANGES)
     try:
         lo, hi = check_field(name, low), check_field(name, high)
     except ValueError as exc:
@@ -232,8 +231,7 @@ def _split_flag(text: str, form: str) -> tuple[str, str]:
         raise ValueError(f"{text!r}: expected {form}")
     name, value = text.split("=", 1)
     name = name.strip()
-    if name not in FIELD_RANGES:
-        raise ValueError(f"unknown driver parameter {name!r}; accepted: {', '.join(FIELD_RANGES)}")
+    check_choice("driver parameter", name, FIELD_RANGES)
     return name, value.strip()
 
 

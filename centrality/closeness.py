@@ -45,7 +45,7 @@ def closeness_centrality(positions, radius=None, *, chunk_frames=None) -> np.nda
 
     Returns
     -------
-    C : float64 array (T, N).
+    C_C : float64 array (T, N) [1/m]; NaN where the vehicle is absent.
 
     Example
     -------

@@ -40,7 +40,7 @@ def degree_centrality(positions, speeds, radius, *, chunk_frames=None) -> np.nda
 
     Returns
     -------
-    C : float64 array (T, N).
+    C_D : float64 array (T, N), a count of vehicles; NaN where the vehicle is absent.
 
     Example
     -------

@@ -106,10 +106,8 @@ def style_estimates(positions, speeds, dt, radius, window=None, *, smooth=None):
 
     Parameters
     ----------
-    positions : array (T, N, 2)
-        x, y [m]; a NaN row means absent.
-    speeds : array (T, N)
-        Speeds [m/s], finite wherever the position is present.
+    positions, speeds : arrays (T, N, 2) and (T, N)
+        x, y [m] (a NaN row means absent) and speeds [m/s], as in :func:`degree_centrality`.
     dt : float > 0
         Seconds between frames.
     radius : float >= 0 or None

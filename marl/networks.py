@@ -15,6 +15,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from traffic.checks import check_choice
+
 N_ACTIONS = 5
 ARCHITECTURES = ("conv3d", "conv2d", "mlp")
 DEVICES = ("auto", "cpu", "cuda")
@@ -172,15 +174,14 @@ def make_q_network(architecture: str, obs_shape: tuple[int, ...], width: int = 8
     """The Q-network of ``architecture`` for observations of ``obs_shape`` (without batch); with a
     ``device``, moved there (``on_device``). The weights are drawn on the CPU first, so a seed
     gives the same initial network on every device."""
+    check_choice("architecture", architecture, ARCHITECTURES)
     if architecture == "conv3d":
         net = Conv3DQ(obs_shape[0], width, features, kernel_along, stride_along)
     elif architecture == "conv2d":
         net = Conv2DQ(obs_shape[0], width, features)
-    elif architecture == "mlp":
+    else:   # mlp
         n = 1
         for s in obs_shape:
             n *= int(s)
         net = MLPQ(n, features)
-    else:
-        raise ValueError(f"unknown architecture {architecture!r}; accepted: {', '.join(ARCHITECTURES)}")
     return net if device is None else on_device(net, resolve_device(device))
