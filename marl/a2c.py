@@ -22,10 +22,11 @@ import numpy as np
 import torch
 from torch import nn
 
+from traffic.atomic import atomic_json
 from .config import TrainConfig
 from .env import BatchedMARLEnv
 from .networks import ActorCritic, on_device, resolve_device
-from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint, load_weights,
+from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, check_grid, finished_run, load_checkpoint, load_weights,
                   plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
 from .safety import safe_mask
 
@@ -197,7 +198,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
                 last_save, next_save_ep = now, counters["episodes"] + cfg.checkpoint_episodes
         checkpoint()
         summary = {"resumed": resume, "complete": True, **counters}
-        atomic_json(summary, run / DONE)
+        atomic_json(summary, run / DONE, sort_keys=True, default=float)
     finally:
         if bar is not None:
             bar.close()

@@ -1,16 +1,36 @@
-"""Training configuration: one flat hyper-parameter dataclass and the TOML profiles.
+"""Training configuration: one nested dataclass whose sections are the TOML profiles' tables.
 
-A run is fully described by a ``TrainConfig``. Profiles are data (``marl/profiles/*.toml``):
-``smoke`` (minutes, tests), ``standard`` (a 2-core CPU within hours), ``paper`` (the paper's
-Table 5 scale). ``load_config(profile=..., path=..., overrides=[...])`` resolves, in order, the
-dataclass defaults, the profile or file, and ``key=value`` overrides; an unknown key is a
-``ValueError`` that names it.
+A run is fully described by a ``TrainConfig``::
+
+    TrainConfig
+      scenario_options  ScenarioSection     [scenario]    what traffic the AVs train in
+      reward            marl.reward.SVOConfig   [reward]  equations sympcoop .. missionreward
+      safety            marl.safety.SafetyConfig [safety] Algorithms 2 and 3
+      observation       marl.velocity_map.VelocityMapConfig [observation]
+      learner           LearnerConfig (+ LearnerConfig.a2c: A2CConfig) [learner]
+      run               RunConfig           [run]         seed, threads, checkpoints
+      mode, termination                     [reward]      who is altruistic, which crash ends an episode
+
+Each default is stated once, in the dataclass that uses it, and each section validates its own
+fields on construction. (The section of the ``[scenario]`` table is ``scenario_options``
+because ``cfg.scenario`` is the scenario's name, ``merge`` or ``exit``, as runs have always
+stored it.)
+
+Every setting also has one flat name, unique across the sections (``safe_th``, ``grid_w``,
+``a2c_rollout`` ...; ``FLAT``): ``key=value`` overrides, a run's ``config.json``, the run
+identity (``key_dict``) and read access (``cfg.safe_th``) all use it, so runs and callers from
+before the sections still work. Profiles are data (``marl/profiles/*.toml``): ``smoke``
+(minutes, tests), ``standard`` (a 2-core CPU within hours), ``paper`` (the paper's Table 5
+scale). ``load_config(profile=..., path=..., overrides=[...])`` resolves, in order, the dataclass
+defaults, the profile or file, and the overrides; an unknown key is a ``ValueError`` naming it.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 import sys
-from dataclasses import dataclass, asdict, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -19,161 +39,268 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from traffic.checks import check_choice, check_int
 from traffic.scenarios import (AV_TARGET_SPEEDS, BEHAVIORS, LAYOUTS, SCENARIOS, URGENT_MERGE_BRAKING,
                                check_av_target_speeds, check_urgent_merge, default_av_target_speeds)
 
-from .reward import AUTHORS_REWARD, SVOConfig as _SVO
-from .safety import COORDINATION
+from .reward import AUTHORS_REWARD, SVOConfig
+from .safety import SafetyConfig
+from .velocity_map import VelocityMapConfig
 
 PROFILE_DIR = Path(__file__).with_name("profiles")
 PROFILES = ("smoke", "standard", "paper")
 MODES = ("AV_S", "AV_E", "SAA")
 #: ``chapter``: an episode ends when the mission vehicle or every AV crashed; ``authors``: in
 #: training any crash for a run with altruists (AV_S, SAA) and any AV's crash for egoists (AV_E),
-#: in testing any crash (``marl.env.scenario_options``).
+#: in testing any crash (``marl.env.end_on_crash``).
 TERMINATIONS = ("chapter", "authors")
-#: SVOConfig field -> TrainConfig field.
-SVO_FIELDS = {"phi": "phi", "theta": "theta", "lam": "lam", "mu": "mu", "w_hv": "w_hv", "w_av": "w_av",
-              "omega_speed": "omega_speed", "omega_crash": "omega_crash", "mission_weight": "mission_weight",
-              "mission_window": "mission_window", "social_speed_offset": "social_speed_offset",
-              "speed_range": "reward_speed_range", "lane_bonus": "lane_bonus", "mission_signal": "mission_signal",
-              "social_scope": "social_scope", "normalize": "normalize_reward"}
 ALGORITHMS = ("ddqn", "a2c")
 TRAINING = ("semi_sequential", "simultaneous")
+ARCHITECTURES = ("conv3d", "conv2d", "mlp")
+BACKENDS = ("auto", "fast", "highway")
+STORES = ("all", "learner")
 
 
-@dataclass
-class TrainConfig:
-    # --- scenario (traffic) ---
+def _check_positive(name: str, value) -> float:
+    if not value > 0:
+        raise ValueError(f"{name}={value!r} must be > 0")
+    return float(value)
+
+
+def _check_unit(name: str, value) -> float:
+    if not 0 <= value <= 1:
+        raise ValueError(f"{name}={value!r} must be in [0, 1]")
+    return float(value)
+
+
+def _set(obj, name: str, value) -> None:
+    object.__setattr__(obj, name, value)  # normalising a frozen dataclass's field in __post_init__
+
+
+@dataclass(frozen=True)
+class ScenarioSection:
+    """The traffic a run trains in (both backends take these) and how it is simulated.
+
+    scenario: merge | exit; layout: dense | paper (``traffic.scenarios.LAYOUTS``); behavior: the
+    HVs' preset; presets: a presets JSON file (empty: the paper's); backend: auto (fast when
+    available) | fast | highway; num_envs: episodes stepped together in training; duration [s]
+    (0: the scenario's default); av_target_speeds [m/s]: the AVs' FASTER / SLOWER grid, left at
+    the dense default it becomes the layout's own grid; urgent_merge_distance [m] (0 off) and
+    urgent_merge_braking [m/s^2]: the merger forces in that close to the lane end, accepting a
+    follower braking up to that."""
+
     scenario: str = "merge"
-    layout: str = "dense"              # road and start: dense | paper (traffic.scenarios.LAYOUTS)
+    layout: str = "dense"
     behavior: str = "aggressive"
-    presets: str = ""                  # a presets JSON file; empty: the paper's presets
+    presets: str = ""
     n_avs: int = 4
     n_hvs: int = 18
-    backend: str = "auto"              # auto: fast when available, else highway
-    num_envs: int = 4                  # episodes stepped together during training
-    duration: float = 0.0              # episode length [s]; 0: the scenario's default
-    av_target_speeds: tuple = AV_TARGET_SPEEDS  # [m/s] the AVs' FASTER / SLOWER grid, e.g. 0,5,...,30
-    urgent_merge_distance: float = 0.0  # [m] merge: the merger forces in this close to the lane end; 0 off
-    urgent_merge_braking: float = URGENT_MERGE_BRAKING  # [m/s^2] ... accepting a follower braking up to this
-    # --- social reward (equations sympcoop .. missionreward) ---
-    mode: str = "AV_S"                 # AV_S: phi = phi; AV_E: phi = 0; SAA: only av_0 altruistic
-    # The defaults are SVOConfig's (marl/reward.py), the one place they are defined.
-    phi: float = _SVO.phi              # phi* of AV_S [rad]
-    theta: float = _SVO.theta
-    lam: float = _SVO.lam
-    mu: float = _SVO.mu
-    w_hv: float = _SVO.w_hv
-    w_av: float = _SVO.w_av
-    omega_speed: float = _SVO.omega_speed
-    omega_crash: float = _SVO.omega_crash
-    mission_weight: float = _SVO.mission_weight
-    mission_window: float = _SVO.mission_window
-    social_speed_offset: float = _SVO.social_speed_offset  # 0: paper-literal; 1: others' speed deficit
-    reward_speed_range: tuple = _SVO.speed_range  # [m/s] speeds mapped onto [0, 1]
-    lane_bonus: float = _SVO.lane_bonus           # omega_lane: on the rightmost main lane (the authors' 0.3)
-    mission_signal: str = _SVO.mission_signal     # g(v) after the mission's completion | "decision" (authors')
-    social_scope: str = _SVO.social_scope         # perceived vehicles | "all" (W x the mean, authors')
-    normalize_reward: bool = _SVO.normalize       # map R_i onto [0, 1] (authors')
-    termination: str = "chapter"       # chapter: mission vehicle or all AVs crashed; authors: see marl.env
-    # --- safety prioritizer (Algorithms 2, 3) ---
-    safe_th: float = 1.5               # [s]; 0 disables
-    n_steps: int = 12
-    plan_dt: float = 0.25
-    r_unsafe: float = -5.0
-    safety_coordination: str = "none"  # none: Algorithm 2 as written; sequential: AVs check in turn (marl.safety)
-    # --- VelocityMap ---
-    vm_alpha: float = 1.0
-    vm_beta: float = 0.3
-    vm_v0: float = 1.0
-    extent_along: float = 160.0
-    extent_across: float = 24.0
-    grid_w: int = 128
-    grid_h: int = 16
-    see_behind: float = 0.25
-    frames: int = 10
-    k_nearest: int = 8                 # kinematic features of the MLP baseline
-    # --- learner ---
-    architecture: str = "conv3d"       # conv3d | conv2d | mlp
-    algorithm: str = "ddqn"            # ddqn | a2c
-    training: str = "semi_sequential"  # semi_sequential (Algorithm 1) | simultaneous
-    n_iterations: int = 50             # policy steps a learner keeps w+ before w- <- w+
-    store: str = "all"                 # replay: "all" agents' transitions or only the "learner"'s
+    backend: str = "auto"
+    num_envs: int = 4
+    duration: float = 0.0
+    av_target_speeds: tuple[float, ...] = AV_TARGET_SPEEDS
+    urgent_merge_distance: float = 0.0
+    urgent_merge_braking: float = URGENT_MERGE_BRAKING
+
+    def __post_init__(self):
+        check_choice("scenario", self.scenario, SCENARIOS)
+        check_choice("layout", self.layout, LAYOUTS)
+        check_choice("behavior", self.behavior, BEHAVIORS)
+        check_choice("backend", self.backend, BACKENDS)
+        for name in ("n_avs", "n_hvs", "num_envs"):
+            _set(self, name, check_int(name, getattr(self, name), low=1))
+        if not self.duration >= 0:
+            raise ValueError(f"duration={self.duration!r} must be >= 0 s (0: the scenario's default)")
+        speeds = check_av_target_speeds(self.av_target_speeds)
+        if self.layout != "dense" and speeds == AV_TARGET_SPEEDS:
+            speeds = default_av_target_speeds(self.layout)  # paper: 10 / 22.5 / 35 m/s
+        _set(self, "av_target_speeds", speeds)
+        check_urgent_merge(self.urgent_merge_distance, self.urgent_merge_braking)
+
+
+@dataclass(frozen=True)
+class A2CConfig:
+    """The A2C baseline: rollout policy steps per update, entropy and value loss weights."""
+
+    rollout: int = 5
+    entropy: float = 0.01
+    value: float = 0.5
+
+    def __post_init__(self):
+        _set(self, "rollout", check_int("a2c_rollout", self.rollout, low=1))
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """The learner (paper Table 5, Algorithm 1): network, double DQN (or A2C) and its budget.
+
+    architecture: conv3d | conv2d | mlp (k_nearest vehicles' kinematic features); training:
+    semi_sequential (Algorithm 1: a learner keeps w+ for n_iterations policy steps before
+    w- <- w+) | simultaneous; store: the replay holds "all" agents' transitions or only the
+    "learner"'s; net_kernel_along / net_stride_along: the Conv3D first layer along the road
+    (cells); target_update: gradient steps between target-network copies; eps_decay_episodes:
+    linear decay after the pre-fill; updates_per_step: gradient steps per batched environment
+    step; rare_fraction: share of each mini-batch drawn from crash/mission transitions."""
+
+    architecture: str = "conv3d"
+    algorithm: str = "ddqn"
+    training: str = "semi_sequential"
+    n_iterations: int = 50
+    store: str = "all"
     net_width: int = 8
     net_features: int = 256
-    net_kernel_along: int = 5          # Conv3D first layer, along the road: kernel and stride (cells)
+    net_kernel_along: int = 5
     net_stride_along: int = 4
+    k_nearest: int = 8
     episodes: int = 10000
     prefill_episodes: int = 50
     buffer_size: int = 8000
     batch_size: int = 32
     lr: float = 5e-4
     gamma: float = 0.95
-    target_update: int = 300           # gradient steps between target-network copies
+    target_update: int = 300
     eps_start: float = 1.0
     eps_end: float = 0.05
-    eps_decay_episodes: int = 5000     # linear decay over this many episodes after the pre-fill
-    updates_per_step: int = 1          # gradient steps per batched environment step
-    rare_fraction: float = 0.25        # share of each mini-batch drawn from crash/mission transitions
+    eps_decay_episodes: int = 5000
+    updates_per_step: int = 1
+    rare_fraction: float = 0.25
     grad_clip: float = 10.0
-    a2c_rollout: int = 5               # A2C: policy steps per update
-    a2c_entropy: float = 0.01
-    a2c_value: float = 0.5
-    # --- run ---
-    seed: int = 0
-    threads: int = 1
-    checkpoint_episodes: int = 50
-    checkpoint_seconds: float = 60.0   # also checkpoint when this much wall time has passed
+    a2c: A2CConfig = field(default_factory=A2CConfig)
 
-    def validate(self) -> "TrainConfig":
-        def choice(name, options):
-            if getattr(self, name) not in options:
-                raise ValueError(f"{name}={getattr(self, name)!r} is not accepted; accepted: {', '.join(options)}")
-        choice("scenario", SCENARIOS)
-        choice("layout", LAYOUTS)
-        choice("behavior", BEHAVIORS)
-        choice("mode", MODES)
-        choice("algorithm", ALGORITHMS)
-        choice("training", TRAINING)
-        choice("architecture", ("conv3d", "conv2d", "mlp"))
-        choice("backend", ("auto", "fast", "highway"))
-        choice("store", ("all", "learner"))
-        choice("safety_coordination", COORDINATION)
-        choice("termination", TERMINATIONS)
-        self.reward_speed_range = tuple(float(v) for v in self.reward_speed_range)
-        _SVO(**{k: getattr(self, f) for k, f in SVO_FIELDS.items()})  # the reward options' own checks
-        if not 0.0 <= self.social_speed_offset <= 1.0:
-            raise ValueError(f"social_speed_offset={self.social_speed_offset!r} must be in [0, 1]")
-        if self.safety_coordination != "none" and self.algorithm == "a2c":
-            raise ValueError("safety_coordination='sequential' is implemented for algorithm='ddqn' only")
-        self.av_target_speeds = check_av_target_speeds(self.av_target_speeds)
-        if self.layout != "dense" and self.av_target_speeds == AV_TARGET_SPEEDS:
-            # Left at the dense default: the layout's own grid (paper: 10 / 22.5 / 35 m/s).
-            self.av_target_speeds = default_av_target_speeds(self.layout)
-        check_urgent_merge(self.urgent_merge_distance, self.urgent_merge_braking)
+    def __post_init__(self):
+        check_choice("architecture", self.architecture, ARCHITECTURES)
+        check_choice("algorithm", self.algorithm, ALGORITHMS)
+        check_choice("training", self.training, TRAINING)
+        check_choice("store", self.store, STORES)
+        for name in ("n_iterations", "net_width", "net_features", "net_kernel_along", "net_stride_along",
+                     "k_nearest", "episodes", "buffer_size", "batch_size", "target_update", "eps_decay_episodes"):
+            _set(self, name, check_int(name, getattr(self, name), low=1))
+        for name in ("prefill_episodes", "updates_per_step"):
+            _set(self, name, check_int(name, getattr(self, name), low=0))
+        _check_positive("lr", self.lr)
+        for name in ("gamma", "eps_start", "eps_end", "rare_fraction"):
+            _check_unit(name, getattr(self, name))
         if self.net_kernel_along < self.net_stride_along:
             raise ValueError(f"net_kernel_along={self.net_kernel_along} must be >= net_stride_along="
                              f"{self.net_stride_along} (a stride beyond the kernel skips cells)")
         if self.algorithm == "a2c" and self.architecture != "conv3d":
             raise ValueError("algorithm='a2c' runs on the conv3d features; set architecture='conv3d'")
-        positive = ("n_avs", "n_hvs", "num_envs", "episodes", "buffer_size", "batch_size", "lr",
-                    "target_update", "eps_decay_episodes", "n_iterations", "frames", "grid_w", "grid_h",
-                    "checkpoint_episodes", "checkpoint_seconds", "threads", "net_width", "net_features",
-                    "a2c_rollout", "n_steps", "plan_dt", "k_nearest")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name}={getattr(self, name)!r} must be > 0")
-        for name in ("prefill_episodes", "updates_per_step", "seed", "safe_th", "duration"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name}={getattr(self, name)!r} must be >= 0")
-        for name in ("gamma", "eps_start", "eps_end", "rare_fraction"):
-            if not 0 <= getattr(self, name) <= 1:
-                raise ValueError(f"{name}={getattr(self, name)!r} must be in [0, 1]")
-        return self
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """seed; threads (torch); a checkpoint every checkpoint_episodes episodes or
+    checkpoint_seconds of wall time, whichever comes first."""
+
+    seed: int = 0
+    threads: int = 1
+    checkpoint_episodes: int = 50
+    checkpoint_seconds: float = 60.0
+
+    def __post_init__(self):
+        _set(self, "seed", check_int("seed", self.seed, low=0))
+        for name in ("threads", "checkpoint_episodes"):
+            _set(self, name, check_int(name, getattr(self, name), low=1))
+        _check_positive("checkpoint_seconds", self.checkpoint_seconds)
+
+
+#: flat name -> path of the setting in ``TrainConfig`` (attribute names; an integer indexes a
+#: tuple). In the order the flat config always had (messages list the keys in it).
+FLAT: dict[str, tuple] = {
+    "scenario": ("scenario_options", "scenario"), "layout": ("scenario_options", "layout"),
+    "behavior": ("scenario_options", "behavior"), "presets": ("scenario_options", "presets"),
+    "n_avs": ("scenario_options", "n_avs"), "n_hvs": ("scenario_options", "n_hvs"),
+    "backend": ("scenario_options", "backend"), "num_envs": ("scenario_options", "num_envs"),
+    "duration": ("scenario_options", "duration"), "av_target_speeds": ("scenario_options", "av_target_speeds"),
+    "urgent_merge_distance": ("scenario_options", "urgent_merge_distance"),
+    "urgent_merge_braking": ("scenario_options", "urgent_merge_braking"),
+    "mode": ("mode",),
+    **{k: ("reward", k) for k in ("phi", "theta", "lam", "mu", "w_hv", "w_av", "omega_speed", "omega_crash",
+                                  "mission_weight", "mission_window", "social_speed_offset")},
+    "reward_speed_range": ("reward", "speed_range"), "lane_bonus": ("reward", "lane_bonus"),
+    "mission_signal": ("reward", "mission_signal"), "social_scope": ("reward", "social_scope"),
+    "normalize_reward": ("reward", "normalize"),
+    "termination": ("termination",),
+    "safe_th": ("safety", "safe_th"), "n_steps": ("safety", "n_steps"), "plan_dt": ("safety", "dt"),
+    "r_unsafe": ("safety", "r_unsafe"), "safety_coordination": ("safety", "coordination"),
+    "vm_alpha": ("observation", "alpha"), "vm_beta": ("observation", "beta"), "vm_v0": ("observation", "v0"),
+    "extent_along": ("observation", "extent", 0), "extent_across": ("observation", "extent", 1),
+    "grid_w": ("observation", "resolution", 0), "grid_h": ("observation", "resolution", 1),
+    "see_behind": ("observation", "see_behind"), "frames": ("observation", "frames"),
+    **{k: ("learner", k) for k in ("k_nearest", "architecture", "algorithm", "training", "n_iterations", "store",
+                                   "net_width", "net_features", "net_kernel_along", "net_stride_along", "episodes",
+                                   "prefill_episodes", "buffer_size", "batch_size", "lr", "gamma", "target_update",
+                                   "eps_start", "eps_end", "eps_decay_episodes", "updates_per_step",
+                                   "rare_fraction", "grad_clip")},
+    "a2c_rollout": ("learner", "a2c", "rollout"), "a2c_entropy": ("learner", "a2c", "entropy"),
+    "a2c_value": ("learner", "a2c", "value"),
+    **{k: ("run", k) for k in ("seed", "threads", "checkpoint_episodes", "checkpoint_seconds")},
+}
+#: The TOML table of each section (``[scenario]`` holds ``scenario_options``).
+TABLES = {"scenario": "scenario_options", "reward": "reward", "safety": "safety", "observation": "observation",
+          "learner": "learner", "run": "run"}
+#: Section field -> flat name, per table, where the two differ (``[safety] dt`` is ``plan_dt``).
+_TABLE_ALIASES = {table: {path[-1]: flat for flat, path in FLAT.items()
+                          if len(path) == 2 and path[0] == section and path[1] != flat}
+                  for table, section in TABLES.items()}
+
+
+def _get(obj, path: tuple):
+    for step in path:
+        obj = obj[step] if isinstance(step, int) else getattr(obj, step)
+    return obj
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A run's configuration (see the module docstring): the sections, ``mode`` (AV_S: every
+    AV at phi*, AV_E: phi = 0, SAA: only av_0 altruistic) and ``termination`` (``TERMINATIONS``).
+    Any flat name reads as an attribute (``cfg.safe_th`` is ``cfg.safety.safe_th``)."""
+
+    scenario_options: ScenarioSection = field(default_factory=ScenarioSection)
+    reward: SVOConfig = field(default_factory=SVOConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    observation: VelocityMapConfig = field(default_factory=VelocityMapConfig)
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+    mode: str = "AV_S"
+    termination: str = "chapter"
+
+    def __post_init__(self):
+        check_choice("mode", self.mode, MODES)
+        check_choice("termination", self.termination, TERMINATIONS)
+        # The prioritizer plans on the AVs' own grid of target speeds: one value, the scenario's.
+        if self.safety.target_speeds != self.scenario_options.av_target_speeds:
+            _set(self, "safety", dataclasses.replace(self.safety, target_speeds=self.scenario_options.av_target_speeds))
+        if self.safety.coordination != "none" and self.learner.algorithm == "a2c":
+            raise ValueError("safety_coordination='sequential' is implemented for algorithm='ddqn' only")
+
+    def __getattr__(self, name: str):
+        # Only reached when normal lookup fails: the flat names of the sections' settings.
+        path = FLAT.get(name) if not name.startswith("_") else None
+        if path is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return _get(self, path)
+
+    @classmethod
+    def from_flat(cls, values: dict[str, Any]) -> "TrainConfig":
+        """A config from flat ``name: value`` settings (already coerced, ``_coerce``); the rest
+        keep their defaults."""
+        unknown = [k for k in values if k not in FLAT]
+        if unknown:
+            raise ValueError(f"unknown config key {unknown[0]!r}; accepted keys: {', '.join(FLAT)}")
+        tree: dict = {}
+        for name, value in values.items():
+            node = tree
+            *head, last = FLAT[name]
+            for step in head:
+                node = node.setdefault(step, {})
+            node[last] = value
+        return _build(cls, tree)
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The flat settings: what a run's ``config.json`` holds."""
+        return {name: _get(self, path) for name, path in FLAT.items()}
 
     def key_dict(self) -> dict[str, Any]:
         """``to_dict`` without the ``LATER_FIELDS`` that hold the value runs had before the field
@@ -190,7 +317,24 @@ class TrainConfig:
                                              "k_nearest")}
 
 
-FIELDS = {f.name: f for f in fields(TrainConfig)}
+def _build(cls, tree: dict):
+    """``cls`` from a tree of settings by field name; a tuple field given by index keeps its
+    default elsewhere, a dataclass field is built from its sub-tree."""
+    kwargs = {}
+    defaults = {f.name: f for f in dataclasses.fields(cls)}
+    for name, value in tree.items():
+        f = defaults[name]
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if isinstance(value, dict) and dataclasses.is_dataclass(default):
+            value = _build(type(default), value)
+        elif isinstance(value, dict):  # elements of a tuple, e.g. resolution[0] = grid_w
+            value = tuple(value.get(i, d) for i, d in enumerate(default))
+        kwargs[name] = value
+    return cls(**kwargs)
+
+
+#: Flat names of the defaults, with their types (for parsing ``key=value`` text).
+FIELDS: dict[str, type] = {k: type(v) for k, v in TrainConfig().to_dict().items()}
 #: Fields added after runs were already trained and shipped, with the value those runs used
 #: (pinned here, not read from the defaults, so a later change of a default cannot re-read them).
 LATER_FIELDS: dict[str, Any] = {"av_target_speeds": (20.0, 25.0, 30.0), "social_speed_offset": 0.0,
@@ -199,11 +343,35 @@ LATER_FIELDS: dict[str, Any] = {"av_target_speeds": (20.0, 25.0, 30.0), "social_
                                  "reward_speed_range": (20.0, 30.0), "lane_bonus": 0.0, "mission_signal": "completed",
                                  "social_scope": "perceived", "normalize_reward": False, "termination": "chapter"}
 
+_NUMBER = r"(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+_PI_FORM = re.compile(rf"^([+-]?)\s*(?:({_NUMBER})\s*\*?\s*)?(pi)?\s*(?:/\s*({_NUMBER}))?$")
+
+
+def parse_float(name: str, text: str) -> float:
+    """A number written as ``0.785``, ``1e-3``, ``pi``, ``pi/4``, ``3*pi/8``, ``-pi/4`` or
+    ``1/3`` (angles are in radians); anything else is a ``ValueError`` naming ``name``.
+
+    >>> parse_float("phi", "3*pi/8") == 3 * math.pi / 8
+    True
+    """
+    m = _PI_FORM.match(text.strip())
+    if not m or not (m.group(2) or m.group(3)):
+        raise ValueError(f"config key {name!r}: {text!r} is not a number (e.g. 0.785, pi/4, 3*pi/8)")
+    sign, coef, pi, denom = m.groups()
+    value = float(coef) if coef else 1.0
+    if pi:
+        value = value * math.pi if coef else math.pi
+    if denom:
+        if float(denom) == 0:
+            raise ValueError(f"config key {name!r}: {text!r} divides by zero")
+        value = value / float(denom)
+    return -value if sign == "-" else value
+
 
 def _coerce(name: str, value: Any) -> Any:
     if name not in FIELDS:
         raise ValueError(f"unknown config key {name!r}; accepted keys: {', '.join(FIELDS)}")
-    kind = type(getattr(TrainConfig(), name))
+    kind = FIELDS[name]
     if kind is tuple:  # a list of numbers: "0,5,10" on the command line, a list in TOML / JSON
         items = value.strip("()[] ").split(",") if isinstance(value, str) else value
         try:
@@ -212,14 +380,13 @@ def _coerce(name: str, value: Any) -> Any:
             raise ValueError(f"config key {name!r}: {value!r} is not a list of numbers (e.g. 0,5,10)") from None
     if isinstance(value, str) and kind is not str:
         text = value.strip()
+        if kind is float:
+            return parse_float(name, text)
         try:
             if kind is bool:
                 return {"true": True, "false": False, "1": True, "0": False}[text.lower()]
-            if kind is int:
-                return int(float(text)) if float(text) == int(float(text)) else int(text)
-            if kind is float:
-                return float(eval(text, {"__builtins__": {}}, {"pi": math.pi}))  # allows pi/4
-        except Exception:
+            return check_int(name, float(text))
+        except (KeyError, ValueError):
             raise ValueError(f"config key {name!r}: {value!r} is not a valid {kind.__name__}") from None
     if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
@@ -242,8 +409,10 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """A profile or config file's values; a ``reward_preset`` key is expanded into the reward
-    fields (``reward_preset``), the file's own keys winning."""
+    """A profile or config file's values by flat name. Keys may stand at the top or in any
+    table; in a section's own table its field names work too (``[safety] dt`` is ``plan_dt``).
+    A ``reward_preset`` key is expanded into the reward fields (``reward_preset``), the file's
+    own keys winning."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"config file {str(path)!r} does not exist")
@@ -252,9 +421,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
     flat: dict[str, Any] = {}
-    for k, v in doc.items():  # tables are allowed for grouping; their keys are the flat keys
+    for k, v in doc.items():
         if isinstance(v, dict):
-            flat.update(v)
+            aliases = _TABLE_ALIASES.get(k, {})
+            flat.update({(key if key in FIELDS else aliases.get(key, key)): val for key, val in v.items()})
         else:
             flat[k] = v
     preset = flat.pop("reward_preset", None)
@@ -263,22 +433,20 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 
 
 def profile_path(name: str) -> Path:
-    if name not in PROFILES:
-        raise ValueError(f"unknown profile {name!r}; accepted: {', '.join(PROFILES)}")
-    return PROFILE_DIR / f"{name}.toml"
+    return PROFILE_DIR / f"{check_choice('profile', name, PROFILES)}.toml"
 
 
 #: ``reward_preset`` in a profile or config file: named reward settings, expanded into the
-#: TrainConfig fields before the file's own keys and the overrides (which win).
+#: flat reward keys before the file's own keys and the overrides (which win).
 REWARD_PRESETS = ("authors",)
 
 
 def reward_preset(name: str) -> dict[str, Any]:
-    """The TrainConfig reward fields of a named preset: ``authors`` is ``marl.reward.AUTHORS_REWARD``
+    """The flat reward settings of a named preset: ``authors`` is ``marl.reward.AUTHORS_REWARD``
     (their weights in the chapter's terms) with ``termination = "authors"``."""
-    if name not in REWARD_PRESETS:
-        raise ValueError(f"unknown reward_preset {name!r}; accepted: {', '.join(REWARD_PRESETS)}")
-    return {**{SVO_FIELDS[k]: v for k, v in AUTHORS_REWARD.items()}, "termination": "authors"}
+    check_choice("reward_preset", name, REWARD_PRESETS)
+    by_field = {path[1]: flat for flat, path in FLAT.items() if path[0] == "reward"}
+    return {**{by_field[k]: v for k, v in AUTHORS_REWARD.items()}, "termination": "authors"}
 
 
 def load_config(profile: str | None = None, path: str | Path | None = None,
@@ -294,11 +462,11 @@ def load_config(profile: str | None = None, path: str | Path | None = None,
         values.update({k: _coerce(k, v) for k, v in overrides.items()})
     else:
         values.update(parse_overrides(overrides or ()))
-    return TrainConfig(**values).validate()
+    return TrainConfig.from_flat(values)
 
 
 def from_dict(values: dict[str, Any]) -> TrainConfig:
-    """A config from a resolved dict (a run's config.json); a field added later that the dict
-    lacks takes the value runs had before it existed (``LATER_FIELDS``)."""
+    """A config from a resolved flat dict (a run's config.json); a field added later that the
+    dict lacks takes the value runs had before it existed (``LATER_FIELDS``)."""
     values = {**{k: v for k, v in LATER_FIELDS.items() if k not in values}, **values}
-    return TrainConfig(**{k: _coerce(k, v) for k, v in values.items()}).validate()
+    return TrainConfig.from_flat({k: _coerce(k, v) for k, v in values.items()})

@@ -34,12 +34,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from traffic.atomic import atomic_json
 from .config import TrainConfig
 from .env import BatchedMARLEnv
 from .networks import make_q_network, resolve_device, twin_q
 from .replay import make_replay
 from .reward import mission_accomplished
-from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint, load_weights, load_model,
+from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, check_grid, finished_run, load_checkpoint, load_weights, load_model,
                   plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
 from .safety import prioritize, prioritize_agents
 
@@ -299,7 +300,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
                 next_save_ep = counters["episodes"] + cfg.checkpoint_episodes
         checkpoint()
         summary = {"resumed": resume, "complete": True, **counters}
-        atomic_json(summary, run / DONE)
+        atomic_json(summary, run / DONE, sort_keys=True, default=float)
     finally:
         if bar is not None:
             bar.close()

@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 
 from traffic.state import ACTIONS, IDLE, TrafficState
-from .config import SVO_FIELDS, TrainConfig, from_dict
-from .reward import SVOConfig, svo_reward
-from .safety import SafetyConfig, safety_scores
-from .velocity_map import FrameStack, VelocityMapConfig, kinematic_features, render
+from .config import TrainConfig, from_dict
+from .reward import svo_reward
+from .safety import safety_scores
+from .velocity_map import FrameStack, kinematic_features, render
 
 
 def fast_backend_available() -> bool:
@@ -38,16 +38,6 @@ def resolve_backend(backend: str) -> str:
     if backend == "auto":
         return "fast" if fast_backend_available() else "highway"
     return backend
-
-
-def velocity_map_config(cfg: TrainConfig) -> VelocityMapConfig:
-    return VelocityMapConfig(alpha=cfg.vm_alpha, beta=cfg.vm_beta, v0=cfg.vm_v0,
-                             extent=(cfg.extent_along, cfg.extent_across), resolution=(cfg.grid_w, cfg.grid_h),
-                             see_behind=cfg.see_behind, frames=cfg.frames)
-
-
-def svo_config(cfg: TrainConfig) -> SVOConfig:
-    return SVOConfig(**{k: getattr(cfg, f) for k, f in SVO_FIELDS.items()})
 
 
 def end_on_crash(cfg: TrainConfig, testing: bool = False) -> str:
@@ -68,11 +58,6 @@ def scenario_options(cfg: TrainConfig, testing: bool = False) -> dict[str, Any]:
             "end_on_crash": end_on_crash(cfg, testing)}
 
 
-def safety_config(cfg: TrainConfig) -> SafetyConfig:
-    return SafetyConfig(safe_th=cfg.safe_th, n_steps=cfg.n_steps, dt=cfg.plan_dt,
-                        target_speeds=cfg.av_target_speeds)
-
-
 def agent_phis(cfg: TrainConfig) -> np.ndarray:
     """Per-agent SVO angles of the mode: AV_S all phi*, AV_E all 0, SAA only av_0 altruistic."""
     phi = np.full(cfg.n_avs, cfg.phi)
@@ -86,23 +71,33 @@ def agent_phis(cfg: TrainConfig) -> np.ndarray:
 def observation_shape(cfg: TrainConfig) -> tuple[int, ...]:
     if cfg.architecture == "mlp":
         return (1 + cfg.k_nearest, 7)
-    return velocity_map_config(cfg).shape
+    return cfg.observation.shape
 
 
-def merge_final(state: TrafficState, finals: list) -> TrafficState:
-    """``state`` with the rows of ended slots replaced by their final states."""
-    if not any(f is not None for f in finals):
-        return state
+def map_arrays(state: TrafficState, fn) -> TrafficState:
+    """``state`` with ``fn(name, array)`` applied to each per-slot array field (the vehicles'
+    kinds ``is_av`` / ``is_mission`` are shared by the slots and kept)."""
     out = {}
     for f in fields(state):
         v = getattr(state, f.name)
         if isinstance(v, np.ndarray) and f.name not in ("is_av", "is_mission"):
-            v = v.copy()
-            for b, fin in enumerate(finals):
-                if fin is not None:
-                    v[b] = getattr(fin, f.name)[0]
+            v = fn(f.name, v)
         out[f.name] = v
     return TrafficState(**out)
+
+
+def merge_final(state: TrafficState, finals: list) -> TrafficState:
+    """``state`` with the rows of ended slots replaced by their final states."""
+    ended = [(b, fin) for b, fin in enumerate(finals) if fin is not None]
+    if not ended:
+        return state
+
+    def merged(name, v):
+        v = v.copy()
+        for b, fin in ended:
+            v[b] = getattr(fin, name)[0]
+        return v
+    return map_arrays(state, merged)
 
 
 class BatchedMARLEnv:
@@ -137,9 +132,7 @@ class BatchedMARLEnv:
                              f"{cfg.av_target_speeds} (the safety prioritizer plans on the config's)")
         self.num_envs, self.n_agents = self.sim.num_envs, self.sim.n_avs
         self.agents_index = np.arange(self.n_agents)
-        self.vm = velocity_map_config(cfg)
-        self.svo = svo_config(cfg)
-        self.safety = safety_config(cfg)
+        self.vm, self.svo, self.safety = cfg.observation, cfg.reward, cfg.safety
         self.phi = agent_phis(cfg)
         self.kinematic = cfg.architecture == "mlp"
         self.obs_shape = observation_shape(cfg)
@@ -205,13 +198,7 @@ class BatchedMARLEnv:
 
 def _rows(state: TrafficState, idx) -> TrafficState:
     """The sub-batch of slots ``idx``."""
-    out = {}
-    for f in fields(state):
-        v = getattr(state, f.name)
-        if isinstance(v, np.ndarray) and f.name not in ("is_av", "is_mission"):
-            v = v[idx]
-        out[f.name] = v
-    return TrafficState(**out)
+    return map_arrays(state, lambda name, v: v[idx])
 
 
 # ---------------------------------------------------------------------------------------------

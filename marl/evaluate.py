@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 import torch
 
+from traffic.checks import check_int
 from traffic.state import TrafficState
 from .config import TrainConfig, from_dict
-from .env import BatchedMARLEnv, safety_config, scenario_options, velocity_map_config
+from .env import BatchedMARLEnv, observation_shape, scenario_options
 from .networks import ActorCritic, make_q_network, on_device, resolve_device
-from .env import observation_shape
 from .run import MODEL, BadCheckpoint, load_model
 from .safety import prioritize_agents
 from .velocity_map import FrameStack, kinematic_features, render
@@ -52,8 +52,8 @@ class GreedyPolicy:
             raise BadCheckpoint(f"{Path(run) / MODEL}: does not match the architecture in its config.json "
                                 f"({detail[:240] or type(exc).__name__})") from None
         self.net = on_device(self.net, self.device).eval()
-        self.vm = velocity_map_config(cfg)
-        self.safety = dataclasses.replace(safety_config(cfg), safe_th=self.safe_th) if self.safe_th > 0 else None
+        self.vm = cfg.observation
+        self.safety = dataclasses.replace(cfg.safety, safe_th=self.safe_th) if self.safe_th > 0 else None
 
     def scores(self, obs: np.ndarray) -> np.ndarray:
         """Q values (or policy logits) (M, 5) of observations (M, ...), all in one forward pass."""
@@ -84,8 +84,7 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
     on either)."""
     from traffic.metrics import summarize
 
-    if int(episodes) != episodes or episodes < 1:
-        raise ValueError(f"episodes={episodes!r} must be an integer >= 1")
+    episodes = check_int("episodes", episodes, low=1)
     policy = GreedyPolicy(run, safe_th, coordination=coordination, device=device)
     changes = {k: v for k, v in (("scenario", scenario), ("behavior", behavior), ("n_avs", n_avs),
                                  ("n_hvs", n_hvs), ("presets", presets), ("layout", layout)) if v is not None}

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from traffic.atomic import atomic_json as _atomic_json, atomic_write
+from traffic.atomic import atomic_json, atomic_write
 
 from .config import TrainConfig, from_dict
 
@@ -42,10 +42,6 @@ def atomic_torch_save(obj: Any, path: Path) -> None:
     buf = io.BytesIO()
     torch.save(obj, buf)
     atomic_write(path, buf.getvalue())
-
-
-def atomic_json(obj: Any, path: Path) -> None:
-    _atomic_json(obj, path, sort_keys=True, default=float)
 
 
 class BadCheckpoint(ValueError):
@@ -150,7 +146,7 @@ def prepare(run: Path, cfg: TrainConfig) -> bool:
             raise ValueError(f"run folder {str(run)!r} was made with a different config "
                              f"({', '.join(f'{k}: {old.get(k)!r} -> {new.get(k)!r}' for k in changed)}); "
                              "use a new --out or the same settings")
-    atomic_json(cfg.to_dict(), path)
+    atomic_json(cfg.to_dict(), path, sort_keys=True, default=float)
     return (run / CHECKPOINT).is_file()
 
 
@@ -265,9 +261,6 @@ def plot_learning_curve(run: Path, window: int = 20) -> Path | None:
         ax.set_ylabel(label, fontsize=8)
     axes[-1].set_xlabel(f"training episode (lines: rolling mean over {window})")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
+    out = atomic_write(Path(run) / "learning_curve.png", lambda tmp: fig.savefig(tmp, format="png", dpi=90))
     plt.close(fig)
-    out = Path(run) / "learning_curve.png"
-    atomic_write(out, buf.getvalue())
     return out

@@ -27,34 +27,48 @@ from dataclasses import dataclass, asdict
 
 import numpy as np
 
+from traffic.checks import check_choice, check_int
+from traffic.fast_kernels import TAU_ACC
+from traffic.scenarios import AV_TARGET_SPEEDS
 from traffic.state import ACTIONS, FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, TrafficState
 from .velocity_map import VelocityMapConfig, in_perception
 
 
+#: How the AVs' safety checks see each other (``prioritize_agents``): ``none``: Algorithm 2 as
+#: written; ``sequential``: the AVs check in turn.
+COORDINATION = ("none", "sequential")
+
+
 @dataclass(frozen=True)
 class SafetyConfig:
-    """safe_th [s] (0 disables); n_steps planning steps of dt [s]; target_speeds [m/s];
-    tau_acc, tau_lat [s] controller time constants; margin [m] added to the box half-sizes."""
+    """safe_th [s] (0 disables); n_steps planning steps of dt [s]; target_speeds [m/s] (the AVs'
+    FASTER / SLOWER grid, ``traffic.scenarios.AV_TARGET_SPEEDS`` unless the scenario sets
+    another); tau_acc, tau_lat [s] controller time constants (tau_acc: the simulators' speed
+    controller, ``traffic.fast_kernels.TAU_ACC``); margin [m] added to the box half-sizes;
+    r_unsafe: the reward stored with an unsafe (state, action) pair in training (Algorithm 3);
+    coordination: the trainer's ``COORDINATION``."""
 
     safe_th: float = 1.5
     n_steps: int = 12
     dt: float = 0.25
-    target_speeds: tuple[float, ...] = (20.0, 25.0, 30.0)
-    tau_acc: float = 0.6
+    target_speeds: tuple[float, ...] = AV_TARGET_SPEEDS
+    tau_acc: float = TAU_ACC
     tau_lat: float = 0.8
     margin: float = 0.0
+    r_unsafe: float = -5.0
+    coordination: str = "none"
 
     def __post_init__(self):
         if not self.safe_th >= 0:
             raise ValueError(f"safe_th={self.safe_th!r} must be >= 0 s (0 disables the prioritizer)")
-        if int(self.n_steps) != self.n_steps or self.n_steps < 1:
-            raise ValueError(f"n_steps={self.n_steps!r} must be an integer >= 1")
+        object.__setattr__(self, "n_steps", check_int("n_steps", self.n_steps, low=1))
         for name in ("dt", "tau_acc", "tau_lat"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be > 0 s")
         if self.safe_th > self.n_steps * self.dt:
             raise ValueError(f"safe_th={self.safe_th} s exceeds the planning horizon n_steps*dt="
                              f"{self.n_steps * self.dt} s: every action would be unsafe")
+        check_choice("safety_coordination", self.coordination, COORDINATION)
         object.__setattr__(self, "target_speeds", tuple(float(v) for v in self.target_speeds))
 
     @property
@@ -123,9 +137,6 @@ def safety_scores(state: TrafficState, config: SafetyConfig,
     return np.where(any_hit.any(axis=-1), t[first], config.horizon)
 
 
-COORDINATION = ("none", "sequential")
-
-
 def prioritize_agents(state: TrafficState, proposed: np.ndarray, q_values: np.ndarray, config: SafetyConfig,
                       perception: VelocityMapConfig = VelocityMapConfig(), agents=None, epsilon=0.0,
                       rng: np.random.Generator | None = None, coordination: str = "none"):
@@ -138,8 +149,7 @@ def prioritize_agents(state: TrafficState, proposed: np.ndarray, q_values: np.nd
     one's check predicts the AVs that already decided along their chosen meta-action (the
     intentions cooperative AVs can share; a priority order as in priority-based supervisors).
     ``epsilon``: scalar or (B, A) exploration rates on the safe set (0 at test time)."""
-    if coordination not in COORDINATION:
-        raise ValueError(f"unknown safety coordination {coordination!r}; accepted: {', '.join(COORDINATION)}")
+    check_choice("safety coordination", coordination, COORDINATION)
     agents = np.flatnonzero(state.is_av) if agents is None else np.asarray(agents)
     B, A = proposed.shape
     eps = np.broadcast_to(np.asarray(epsilon, dtype=float), (B, A))

@@ -189,10 +189,8 @@ def _resolve_training(path: Path, key: str, train_profile: str, overrides: dict[
     """marl's config for ``overrides`` (its own checks plus the reward's ranges), or the error
     naming ``key``."""
     from marl.config import load_config
-    from marl.env import svo_config
     try:
         cfg = load_config(profile=train_profile, overrides=dict(overrides))
-        svo_config(cfg)  # phi, theta, ... are checked where the reward is built; check them now
     except (ValueError, TypeError) as exc:
         raise _fail(path, key, str(exc).splitlines()[0]) from None
     return cfg

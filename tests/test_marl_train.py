@@ -49,11 +49,9 @@ def test_unknown_keys_are_named(tmp_path):
 
 
 def test_av_target_speeds_key_parses_and_keeps_old_run_keys():
-    from marl.env import safety_config
-
     cfg = load_config(overrides=["av_target_speeds=0,5,10,15,20,25,30"])
     assert cfg.av_target_speeds == (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
-    assert safety_config(cfg).target_speeds == cfg.av_target_speeds      # the prioritizer plans on the same grid
+    assert cfg.safety.target_speeds == cfg.av_target_speeds      # the prioritizer plans on the same grid
     assert load_config(overrides={"av_target_speeds": [0, 15, 30]}).av_target_speeds == (0.0, 15.0, 30.0)
     with pytest.raises(ValueError, match="av_target_speeds"):
         load_config(overrides=["av_target_speeds=0,5,20"])
