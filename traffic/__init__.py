@@ -1,10 +1,11 @@
 """Simulation layer: driver models, scenarios, backends, trajectories, metrics (a leaf package)."""
 from . import drivers, presets, registration
+from .options import ScenarioOptions
 from .params import DriverParams, DriverParamArrays
 from .scenarios import BEHAVIORS, SCENARIOS, RoadLayout, default_layout
 from .trajectory import Trajectory
 
-__all__ = ["DriverParams", "DriverParamArrays", "Trajectory", "RoadLayout", "default_layout",
+__all__ = ["ScenarioOptions", "DriverParams", "DriverParamArrays", "Trajectory", "RoadLayout", "default_layout",
            "SCENARIOS", "BEHAVIORS", "drivers", "presets", "make_env", "make_simulator"]
 
 
