@@ -3,7 +3,8 @@
 A run is fully described by a ``TrainConfig``::
 
     TrainConfig
-      scenario_options  ScenarioSection     [scenario]    what traffic the AVs train in
+      scenario_options  traffic.ScenarioOptions [scenario] the traffic the AVs train in
+      simulation        SimulationConfig    [scenario]    presets file, backend, num_envs (marl's)
       reward            marl.reward.SVOConfig   [reward]  equations sympcoop .. missionreward
       safety            marl.safety.SafetyConfig [safety] Algorithms 2 and 3
       observation       marl.velocity_map.VelocityMapConfig [observation]
@@ -14,7 +15,10 @@ A run is fully described by a ``TrainConfig``::
 Each default is stated once, in the dataclass that uses it, and each section validates its own
 fields on construction. (The section of the ``[scenario]`` table is ``scenario_options``
 because ``cfg.scenario`` is the scenario's name, ``merge`` or ``exit``, as runs have always
-stored it.)
+stored it. marl sets a few of the scenario options itself: ``behavior`` is a preset name,
+``av_target_speeds`` is stored resolved, ``end_on_crash`` follows ``termination`` and ``mode``,
+a run's ``duration`` 0 is the option's None, the layout's length; the options marl does not
+name keep traffic's defaults.)
 
 Every setting also has one flat name, unique across the sections (``safe_th``, ``grid_w``,
 ``a2c_rollout`` ...; ``FLAT``): ``key=value`` overrides, a run's ``config.json``, the run
@@ -40,8 +44,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from traffic.checks import check_choice, check_int
-from traffic.scenarios import (AV_TARGET_SPEEDS, BEHAVIORS, LAYOUTS, SCENARIOS, URGENT_MERGE_BRAKING,
-                               check_av_target_speeds, check_urgent_merge, default_av_target_speeds)
+from traffic.options import ScenarioOptions
+from traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, default_av_target_speeds
 
 from .reward import AUTHORS_REWARD, SVOConfig
 from .safety import SafetyConfig
@@ -78,44 +82,23 @@ def _set(obj, name: str, value) -> None:
 
 
 @dataclass(frozen=True)
-class ScenarioSection:
-    """The traffic a run trains in (both backends take these) and how it is simulated.
+class SimulationConfig:
+    """How a run's episodes are simulated (marl's, not scenario options): presets, a presets
+    JSON file the HVs drive (empty: the paper's); backend: auto (fast when available) | fast |
+    highway; num_envs: episodes stepped together in training."""
 
-    scenario: merge | exit; layout: dense | paper (``traffic.scenarios.LAYOUTS``); behavior: the
-    HVs' preset; presets: a presets JSON file (empty: the paper's); backend: auto (fast when
-    available) | fast | highway; num_envs: episodes stepped together in training; duration [s]
-    (0: the scenario's default); av_target_speeds [m/s]: the AVs' FASTER / SLOWER grid, left at
-    the dense default it becomes the layout's own grid; urgent_merge_distance [m] (0 off) and
-    urgent_merge_braking [m/s^2]: the merger forces in that close to the lane end, accepting a
-    follower braking up to that."""
-
-    scenario: str = "merge"
-    layout: str = "dense"
-    behavior: str = "aggressive"
     presets: str = ""
-    n_avs: int = 4
-    n_hvs: int = 18
     backend: str = "auto"
     num_envs: int = 4
-    duration: float = 0.0
-    av_target_speeds: tuple[float, ...] = AV_TARGET_SPEEDS
-    urgent_merge_distance: float = 0.0
-    urgent_merge_braking: float = URGENT_MERGE_BRAKING
 
     def __post_init__(self):
-        check_choice("scenario", self.scenario, SCENARIOS)
-        check_choice("layout", self.layout, LAYOUTS)
-        check_choice("behavior", self.behavior, BEHAVIORS)
         check_choice("backend", self.backend, BACKENDS)
-        for name in ("n_avs", "n_hvs", "num_envs"):
-            _set(self, name, check_int(name, getattr(self, name), low=1))
-        if not self.duration >= 0:
-            raise ValueError(f"duration={self.duration!r} must be >= 0 s (0: the scenario's default)")
-        speeds = check_av_target_speeds(self.av_target_speeds)
-        if self.layout != "dense" and speeds == AV_TARGET_SPEEDS:
-            speeds = default_av_target_speeds(self.layout)  # paper: 10 / 22.5 / 35 m/s
-        _set(self, "av_target_speeds", speeds)
-        check_urgent_merge(self.urgent_merge_distance, self.urgent_merge_braking)
+        _set(self, "num_envs", check_int("num_envs", self.num_envs, low=1))
+
+
+def _training_scenario() -> ScenarioOptions:
+    # The chapter's base case trains among aggressive HVs (traffic's own default is moderate).
+    return ScenarioOptions(behavior="aggressive")
 
 
 @dataclass(frozen=True)
@@ -208,9 +191,9 @@ class RunConfig:
 #: tuple). In the order the flat config always had (messages list the keys in it).
 FLAT: dict[str, tuple] = {
     "scenario": ("scenario_options", "scenario"), "layout": ("scenario_options", "layout"),
-    "behavior": ("scenario_options", "behavior"), "presets": ("scenario_options", "presets"),
+    "behavior": ("scenario_options", "behavior"), "presets": ("simulation", "presets"),
     "n_avs": ("scenario_options", "n_avs"), "n_hvs": ("scenario_options", "n_hvs"),
-    "backend": ("scenario_options", "backend"), "num_envs": ("scenario_options", "num_envs"),
+    "backend": ("simulation", "backend"), "num_envs": ("simulation", "num_envs"),
     "duration": ("scenario_options", "duration"), "av_target_speeds": ("scenario_options", "av_target_speeds"),
     "urgent_merge_distance": ("scenario_options", "urgent_merge_distance"),
     "urgent_merge_braking": ("scenario_options", "urgent_merge_braking"),
@@ -237,12 +220,17 @@ FLAT: dict[str, tuple] = {
     **{k: ("run", k) for k in ("seed", "threads", "checkpoint_episodes", "checkpoint_seconds")},
 }
 #: The TOML table of each section (``[scenario]`` holds ``scenario_options``).
-TABLES = {"scenario": "scenario_options", "reward": "reward", "safety": "safety", "observation": "observation",
+TABLES = {"scenario": "scenario_options", "simulation": "simulation", "reward": "reward", "safety": "safety", "observation": "observation",
           "learner": "learner", "run": "run"}
 #: Section field -> flat name, per table, where the two differ (``[safety] dt`` is ``plan_dt``).
 _TABLE_ALIASES = {table: {path[-1]: flat for flat, path in FLAT.items()
                           if len(path) == 2 and path[0] == section and path[1] != flat}
                   for table, section in TABLES.items()}
+
+
+#: Flat settings whose flat value differs from the section's: (to flat, from flat). A run's
+#: ``duration`` 0 is ScenarioOptions' None (the layout's length).
+_CODECS = {"duration": (lambda v: 0.0 if v is None else v, lambda v: None if v == 0 else v)}
 
 
 def _get(obj, path: tuple):
@@ -251,13 +239,19 @@ def _get(obj, path: tuple):
     return obj
 
 
+def _flat_value(cfg, name: str):
+    value = _get(cfg, FLAT[name])
+    return _CODECS[name][0](value) if name in _CODECS else value
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """A run's configuration (see the module docstring): the sections, ``mode`` (AV_S: every
     AV at phi*, AV_E: phi = 0, SAA: only av_0 altruistic) and ``termination`` (``TERMINATIONS``).
     Any flat name reads as an attribute (``cfg.safe_th`` is ``cfg.safety.safe_th``)."""
 
-    scenario_options: ScenarioSection = field(default_factory=ScenarioSection)
+    scenario_options: ScenarioOptions = field(default_factory=_training_scenario)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
     reward: SVOConfig = field(default_factory=SVOConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     observation: VelocityMapConfig = field(default_factory=VelocityMapConfig)
@@ -269,9 +263,19 @@ class TrainConfig:
     def __post_init__(self):
         check_choice("mode", self.mode, MODES)
         check_choice("termination", self.termination, TERMINATIONS)
+        opts = self.scenario_options
+        check_choice("behavior", opts.behavior, BEHAVIORS)  # a name: it is stored in config.json
+        for name in ("n_avs", "n_hvs"):
+            check_int(name, getattr(opts, name), low=1)
+        # The AVs' grid is stored resolved; left at the dense default it is the layout's own.
+        speeds = opts.av_target_speeds
+        if speeds is None or (opts.layout != "dense" and speeds == AV_TARGET_SPEEDS):
+            speeds = default_av_target_speeds(opts.layout)  # paper: 10 / 22.5 / 35 m/s
+        if (speeds, opts.end_on_crash) != (opts.av_target_speeds, end_on_crash(self)):
+            _set(self, "scenario_options", opts.replace(av_target_speeds=speeds, end_on_crash=end_on_crash(self)))
         # The prioritizer plans on the AVs' own grid of target speeds: one value, the scenario's.
-        if self.safety.target_speeds != self.scenario_options.av_target_speeds:
-            _set(self, "safety", dataclasses.replace(self.safety, target_speeds=self.scenario_options.av_target_speeds))
+        if self.safety.target_speeds != speeds:
+            _set(self, "safety", dataclasses.replace(self.safety, target_speeds=speeds))
         if self.safety.coordination != "none" and self.learner.algorithm == "a2c":
             raise ValueError("safety_coordination='sequential' is implemented for algorithm='ddqn' only")
 
@@ -280,7 +284,7 @@ class TrainConfig:
         path = FLAT.get(name) if not name.startswith("_") else None
         if path is None:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        return _get(self, path)
+        return _flat_value(self, name)
 
     @classmethod
     def from_flat(cls, values: dict[str, Any]) -> "TrainConfig":
@@ -295,12 +299,12 @@ class TrainConfig:
             *head, last = FLAT[name]
             for step in head:
                 node = node.setdefault(step, {})
-            node[last] = value
-        return _build(cls, tree)
+            node[last] = _CODECS[name][1](value) if name in _CODECS else value
+        return _build(cls(), tree)
 
     def to_dict(self) -> dict[str, Any]:
         """The flat settings: what a run's ``config.json`` holds."""
-        return {name: _get(self, path) for name, path in FLAT.items()}
+        return {name: _flat_value(self, name) for name in FLAT}
 
     def key_dict(self) -> dict[str, Any]:
         """``to_dict`` without the ``LATER_FIELDS`` that hold the value runs had before the field
@@ -317,20 +321,29 @@ class TrainConfig:
                                              "k_nearest")}
 
 
-def _build(cls, tree: dict):
-    """``cls`` from a tree of settings by field name; a tuple field given by index keeps its
-    default elsewhere, a dataclass field is built from its sub-tree."""
-    kwargs = {}
-    defaults = {f.name: f for f in dataclasses.fields(cls)}
+def end_on_crash(cfg: "TrainConfig", testing: bool = False) -> str:
+    """Which crash ends an episode (the scenario option ``end_on_crash``): ``chapter``
+    termination: the mission vehicle's or every AV's (``all_avs``); ``authors``: any crash in
+    testing and in the training of a run with altruists (an altruist is answerable for
+    everybody's crash), an AV's crash in an egoist (AV_E) run's training. ``scenario_options``
+    holds the training rule."""
+    if cfg.termination == "chapter":
+        return "all_avs"
+    return "any" if testing or cfg.mode != "AV_E" else "av"
+
+
+def _build(base, tree: dict):
+    """``base`` (a dataclass) with the settings of ``tree`` by field name; a tuple field given
+    by index keeps its other elements, a dataclass field is updated from its sub-tree."""
+    changes = {}
     for name, value in tree.items():
-        f = defaults[name]
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        if isinstance(value, dict) and dataclasses.is_dataclass(default):
-            value = _build(type(default), value)
+        current = getattr(base, name)
+        if isinstance(value, dict) and dataclasses.is_dataclass(current):
+            value = _build(current, value)
         elif isinstance(value, dict):  # elements of a tuple, e.g. resolution[0] = grid_w
-            value = tuple(value.get(i, d) for i, d in enumerate(default))
-        kwargs[name] = value
-    return cls(**kwargs)
+            value = tuple(value.get(i, d) for i, d in enumerate(current))
+        changes[name] = value
+    return dataclasses.replace(base, **changes)
 
 
 #: Flat names of the defaults, with their types (for parsing ``key=value`` text).

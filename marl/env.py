@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from traffic.state import ACTIONS, IDLE, TrafficState
-from .config import TrainConfig, from_dict
+from .config import TrainConfig, end_on_crash, from_dict
 from .reward import svo_reward
 from .safety import safety_scores
 from .velocity_map import FrameStack, kinematic_features, render
@@ -40,22 +40,19 @@ def resolve_backend(backend: str) -> str:
     return backend
 
 
-def end_on_crash(cfg: TrainConfig, testing: bool = False) -> str:
-    """Which crash ends an episode (``traffic`` option ``end_on_crash``): ``chapter`` termination:
-    the mission vehicle's or every AV's (``all_avs``); ``authors``: any crash in testing and in
-    the training of a run with altruists (an altruist is answerable for everybody's crash), an
-    AV's crash in an egoist (AV_E) run's training."""
-    if cfg.termination == "chapter":
-        return "all_avs"
-    return "any" if testing or cfg.mode != "AV_E" else "av"
+def run_scenario(cfg: TrainConfig, testing: bool = False):
+    """``cfg.scenario_options`` (the training scenario), with the termination rule of evaluation
+    episodes when ``testing``."""
+    opts = cfg.scenario_options
+    return opts.replace(end_on_crash=end_on_crash(cfg, True)) if testing else opts
 
 
 def scenario_options(cfg: TrainConfig, testing: bool = False) -> dict[str, Any]:
-    """The simulator options a run's config sets (both backends take them); ``testing``: for
-    evaluation episodes (the termination rule may differ from training's)."""
-    return {"layout": cfg.layout, "av_target_speeds": cfg.av_target_speeds,
-            "urgent_merge_distance": cfg.urgent_merge_distance, "urgent_merge_braking": cfg.urgent_merge_braking,
-            "end_on_crash": end_on_crash(cfg, testing)}
+    """The simulator options a run's config sets besides the scenario, behaviour, counts and
+    duration (both backends take them); ``testing``: for evaluation episodes."""
+    opts = run_scenario(cfg, testing)
+    return {k: getattr(opts, k) for k in ("layout", "av_target_speeds", "urgent_merge_distance",
+                                          "urgent_merge_braking", "end_on_crash")}
 
 
 def agent_phis(cfg: TrainConfig) -> np.ndarray:
@@ -115,16 +112,18 @@ class BatchedMARLEnv:
         if simulator is None:
             import traffic
             from traffic import presets as _presets
-            extra: dict[str, Any] = scenario_options(cfg, testing)
-            if cfg.duration > 0:
-                extra["duration"] = cfg.duration
+            opts = run_scenario(cfg, testing)
+            if cfg.presets:
+                opts = opts.replace(presets=_presets.load(cfg.presets))
+            # The options left at None (the layout's road) are not passed: the backends fill them.
+            extra = {k: v for k, v in opts.to_dict().items() if v is not None}
+            scenario, behavior, presets = extra.pop("scenario"), extra.pop("behavior"), extra.pop("presets", None)
             if render_mode is not None:  # frames come from highway-env's renderer
                 self.backend = "highway"
                 extra["render_mode"] = render_mode
-            presets = _presets.load(cfg.presets) if cfg.presets else None
-            simulator = traffic.make_simulator(cfg.scenario, cfg.behavior, num_envs=num_envs or cfg.num_envs,
-                                               n_avs=cfg.n_avs, n_hvs=cfg.n_hvs, backend=self.backend,
-                                               seed=cfg.seed, presets=presets, record=record, **extra)
+            simulator = traffic.make_simulator(scenario, behavior, num_envs=num_envs or cfg.num_envs,
+                                               backend=self.backend, seed=cfg.seed, presets=presets,
+                                               record=record, **extra)
         self.sim = simulator
         grid = getattr(simulator, "target_speeds", None)
         if grid is not None and tuple(np.asarray(grid, dtype=float)) != tuple(cfg.av_target_speeds):

@@ -6,11 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from marl.config import (FLAT, LATER_FIELDS, LearnerConfig, ScenarioSection, TrainConfig, from_dict, load_config,
+from marl.config import (FLAT, LATER_FIELDS, LearnerConfig, SimulationConfig, TrainConfig, from_dict, load_config,
                          parse_float, read_toml)
 from marl.reward import SVOConfig
 from marl.safety import SafetyConfig
 from marl.velocity_map import VelocityMapConfig
+from traffic import ScenarioOptions
 from traffic.fast_kernels import TAU_ACC
 from traffic.scenarios import AV_TARGET_SPEEDS, PAPER_AV_TARGET_SPEEDS
 
@@ -46,7 +47,8 @@ def test_old_flat_config_without_later_fields_loads_with_their_old_values():
 
 def test_sections_match_the_tables_and_flat_names_read_through():
     cfg = load_config(profile="paper", overrides=["safe_th=0.5", "a2c_rollout=7", "k_nearest=3"])
-    assert isinstance(cfg.scenario_options, ScenarioSection) and isinstance(cfg.reward, SVOConfig)
+    assert isinstance(cfg.scenario_options, ScenarioOptions) and isinstance(cfg.reward, SVOConfig)
+    assert isinstance(cfg.simulation, SimulationConfig) and cfg.scenario_options.end_on_crash == "any"
     assert isinstance(cfg.safety, SafetyConfig) and isinstance(cfg.observation, VelocityMapConfig)
     assert isinstance(cfg.learner, LearnerConfig)
     assert cfg.observation.resolution == (512, 64) == (cfg.grid_w, cfg.grid_h)
