@@ -81,6 +81,12 @@ def _set(obj, name: str, value) -> None:
     object.__setattr__(obj, name, value)  # normalising a frozen dataclass's field in __post_init__
 
 
+def _check_ints(obj, low: int, names: tuple[str, ...], prefix: str = "") -> None:
+    """Each field of ``names`` an integer >= ``low`` (stored as int); messages name the flat key."""
+    for name in names:
+        _set(obj, name, check_int(prefix + name, getattr(obj, name), low=low))
+
+
 @dataclass(frozen=True)
 class SimulationConfig:
     """How a run's episodes are simulated (marl's, not scenario options): presets, a presets
@@ -93,7 +99,7 @@ class SimulationConfig:
 
     def __post_init__(self):
         check_choice("backend", self.backend, BACKENDS)
-        _set(self, "num_envs", check_int("num_envs", self.num_envs, low=1))
+        _check_ints(self, 1, ("num_envs",))
 
 
 def _training_scenario() -> ScenarioOptions:
@@ -110,7 +116,7 @@ class A2CConfig:
     value: float = 0.5
 
     def __post_init__(self):
-        _set(self, "rollout", check_int("a2c_rollout", self.rollout, low=1))
+        _check_ints(self, 1, ("rollout",), prefix="a2c_")
 
 
 @dataclass(frozen=True)
@@ -151,15 +157,13 @@ class LearnerConfig:
     a2c: A2CConfig = field(default_factory=A2CConfig)
 
     def __post_init__(self):
-        check_choice("architecture", self.architecture, ARCHITECTURES)
-        check_choice("algorithm", self.algorithm, ALGORITHMS)
-        check_choice("training", self.training, TRAINING)
-        check_choice("store", self.store, STORES)
-        for name in ("n_iterations", "net_width", "net_features", "net_kernel_along", "net_stride_along",
-                     "k_nearest", "episodes", "buffer_size", "batch_size", "target_update", "eps_decay_episodes"):
-            _set(self, name, check_int(name, getattr(self, name), low=1))
-        for name in ("prefill_episodes", "updates_per_step"):
-            _set(self, name, check_int(name, getattr(self, name), low=0))
+        for name, accepted in (("architecture", ARCHITECTURES), ("algorithm", ALGORITHMS), ("training", TRAINING),
+                               ("store", STORES)):
+            check_choice(name, getattr(self, name), accepted)
+        _check_ints(self, 1, ("n_iterations", "net_width", "net_features", "net_kernel_along", "net_stride_along",
+                              "k_nearest", "episodes", "buffer_size", "batch_size", "target_update",
+                              "eps_decay_episodes"))
+        _check_ints(self, 0, ("prefill_episodes", "updates_per_step"))
         _check_positive("lr", self.lr)
         for name in ("gamma", "eps_start", "eps_end", "rare_fraction"):
             _check_unit(name, getattr(self, name))
@@ -181,9 +185,8 @@ class RunConfig:
     checkpoint_seconds: float = 60.0
 
     def __post_init__(self):
-        _set(self, "seed", check_int("seed", self.seed, low=0))
-        for name in ("threads", "checkpoint_episodes"):
-            _set(self, name, check_int(name, getattr(self, name), low=1))
+        _check_ints(self, 0, ("seed",))
+        _check_ints(self, 1, ("threads", "checkpoint_episodes"))
         _check_positive("checkpoint_seconds", self.checkpoint_seconds)
 
 
