@@ -34,12 +34,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from traffic.atomic import atomic_json
 from .config import TrainConfig
 from .env import BatchedMARLEnv
 from .networks import make_q_network, resolve_device, twin_q
 from .replay import make_replay
 from .reward import mission_accomplished
-from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, atomic_json, check_grid, finished_run, load_checkpoint, load_weights, load_model,
+from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, check_grid, finished_run, load_checkpoint, load_weights, load_model,
                   plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
 from .safety import prioritize, prioritize_agents
 
@@ -109,7 +110,7 @@ class Checkpointer:
         """The last checkpoint and ``done.json``: the summary of the complete run."""
         self.save()
         summary = {"resumed": resume, "complete": True, **self.counters}
-        atomic_json(summary, run / DONE)
+        atomic_json(summary, run / DONE, sort_keys=True, default=float)
         return summary
 
 

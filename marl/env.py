@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 
 from traffic.state import ACTIONS, IDLE, TrafficState
-from .config import SVO_FIELDS, TrainConfig, from_dict
-from .reward import SVOConfig, svo_reward
-from .safety import SafetyConfig, safety_scores
-from .velocity_map import FrameStack, VelocityMapConfig, kinematic_features, render
+from .config import TrainConfig, end_on_crash, from_dict
+from .reward import svo_reward
+from .safety import safety_scores
+from .velocity_map import FrameStack, kinematic_features, render
 
 
 def fast_backend_available() -> bool:
@@ -40,37 +40,19 @@ def resolve_backend(backend: str) -> str:
     return backend
 
 
-def velocity_map_config(cfg: TrainConfig) -> VelocityMapConfig:
-    return VelocityMapConfig(alpha=cfg.vm_alpha, beta=cfg.vm_beta, v0=cfg.vm_v0,
-                             extent=(cfg.extent_along, cfg.extent_across), resolution=(cfg.grid_w, cfg.grid_h),
-                             see_behind=cfg.see_behind, frames=cfg.frames)
-
-
-def svo_config(cfg: TrainConfig) -> SVOConfig:
-    return SVOConfig(**{k: getattr(cfg, f) for k, f in SVO_FIELDS.items()})
-
-
-def end_on_crash(cfg: TrainConfig, testing: bool = False) -> str:
-    """Which crash ends an episode (``traffic`` option ``end_on_crash``): ``chapter`` termination:
-    the mission vehicle's or every AV's (``all_avs``); ``authors``: any crash in testing and in
-    the training of a run with altruists (an altruist is answerable for everybody's crash), an
-    AV's crash in an egoist (AV_E) run's training."""
-    if cfg.termination == "chapter":
-        return "all_avs"
-    return "any" if testing or cfg.mode != "AV_E" else "av"
+def run_scenario(cfg: TrainConfig, testing: bool = False):
+    """``cfg.scenario_options`` (the training scenario), with the termination rule of evaluation
+    episodes when ``testing``."""
+    opts = cfg.scenario_options
+    return opts.replace(end_on_crash=end_on_crash(cfg, True)) if testing else opts
 
 
 def scenario_options(cfg: TrainConfig, testing: bool = False) -> dict[str, Any]:
-    """The simulator options a run's config sets (both backends take them); ``testing``: for
-    evaluation episodes (the termination rule may differ from training's)."""
-    return {"layout": cfg.layout, "av_target_speeds": cfg.av_target_speeds,
-            "urgent_merge_distance": cfg.urgent_merge_distance, "urgent_merge_braking": cfg.urgent_merge_braking,
-            "end_on_crash": end_on_crash(cfg, testing)}
-
-
-def safety_config(cfg: TrainConfig) -> SafetyConfig:
-    return SafetyConfig(safe_th=cfg.safe_th, n_steps=cfg.n_steps, dt=cfg.plan_dt,
-                        target_speeds=cfg.av_target_speeds)
+    """The simulator options a run's config sets besides the scenario, behaviour, counts and
+    duration (both backends take them); ``testing``: for evaluation episodes."""
+    opts = run_scenario(cfg, testing)
+    return {k: getattr(opts, k) for k in ("layout", "av_target_speeds", "urgent_merge_distance",
+                                          "urgent_merge_braking", "end_on_crash")}
 
 
 def agent_phis(cfg: TrainConfig) -> np.ndarray:
@@ -86,23 +68,33 @@ def agent_phis(cfg: TrainConfig) -> np.ndarray:
 def observation_shape(cfg: TrainConfig) -> tuple[int, ...]:
     if cfg.architecture == "mlp":
         return (1 + cfg.k_nearest, 7)
-    return velocity_map_config(cfg).shape
+    return cfg.observation.shape
 
 
-def merge_final(state: TrafficState, finals: list) -> TrafficState:
-    """``state`` with the rows of ended slots replaced by their final states."""
-    if not any(f is not None for f in finals):
-        return state
+def map_arrays(state: TrafficState, fn) -> TrafficState:
+    """``state`` with ``fn(name, array)`` applied to each per-slot array field (the vehicles'
+    kinds ``is_av`` / ``is_mission`` are shared by the slots and kept)."""
     out = {}
     for f in fields(state):
         v = getattr(state, f.name)
         if isinstance(v, np.ndarray) and f.name not in ("is_av", "is_mission"):
-            v = v.copy()
-            for b, fin in enumerate(finals):
-                if fin is not None:
-                    v[b] = getattr(fin, f.name)[0]
+            v = fn(f.name, v)
         out[f.name] = v
     return TrafficState(**out)
+
+
+def merge_final(state: TrafficState, finals: list) -> TrafficState:
+    """``state`` with the rows of ended slots replaced by their final states."""
+    ended = [(b, fin) for b, fin in enumerate(finals) if fin is not None]
+    if not ended:
+        return state
+
+    def merged(name, v):
+        v = v.copy()
+        for b, fin in ended:
+            v[b] = getattr(fin, name)[0]
+        return v
+    return map_arrays(state, merged)
 
 
 class BatchedMARLEnv:
@@ -120,16 +112,18 @@ class BatchedMARLEnv:
         if simulator is None:
             import traffic
             from traffic import presets as _presets
-            extra: dict[str, Any] = scenario_options(cfg, testing)
-            if cfg.duration > 0:
-                extra["duration"] = cfg.duration
+            opts = run_scenario(cfg, testing)
+            if cfg.presets:
+                opts = opts.replace(presets=_presets.load(cfg.presets))
+            # The options left at None (the layout's road) are not passed: the backends fill them.
+            extra = {k: v for k, v in opts.to_dict().items() if v is not None}
+            scenario, behavior, presets = extra.pop("scenario"), extra.pop("behavior"), extra.pop("presets", None)
             if render_mode is not None:  # frames come from highway-env's renderer
                 self.backend = "highway"
                 extra["render_mode"] = render_mode
-            presets = _presets.load(cfg.presets) if cfg.presets else None
-            simulator = traffic.make_simulator(cfg.scenario, cfg.behavior, num_envs=num_envs or cfg.num_envs,
-                                               n_avs=cfg.n_avs, n_hvs=cfg.n_hvs, backend=self.backend,
-                                               seed=cfg.seed, presets=presets, record=record, **extra)
+            simulator = traffic.make_simulator(scenario, behavior, num_envs=num_envs or cfg.num_envs,
+                                               backend=self.backend, seed=cfg.seed, presets=presets,
+                                               record=record, **extra)
         self.sim = simulator
         grid = getattr(simulator, "target_speeds", None)
         if grid is not None and tuple(np.asarray(grid, dtype=float)) != tuple(cfg.av_target_speeds):
@@ -137,9 +131,7 @@ class BatchedMARLEnv:
                              f"{cfg.av_target_speeds} (the safety prioritizer plans on the config's)")
         self.num_envs, self.n_agents = self.sim.num_envs, self.sim.n_avs
         self.agents_index = np.arange(self.n_agents)
-        self.vm = velocity_map_config(cfg)
-        self.svo = svo_config(cfg)
-        self.safety = safety_config(cfg)
+        self.vm, self.svo, self.safety = cfg.observation, cfg.reward, cfg.safety
         self.phi = agent_phis(cfg)
         self.kinematic = cfg.architecture == "mlp"
         self.obs_shape = observation_shape(cfg)
@@ -205,13 +197,7 @@ class BatchedMARLEnv:
 
 def _rows(state: TrafficState, idx) -> TrafficState:
     """The sub-batch of slots ``idx``."""
-    out = {}
-    for f in fields(state):
-        v = getattr(state, f.name)
-        if isinstance(v, np.ndarray) and f.name not in ("is_av", "is_mission"):
-            v = v[idx]
-        out[f.name] = v
-    return TrafficState(**out)
+    return map_arrays(state, lambda name, v: v[idx])
 
 
 # ---------------------------------------------------------------------------------------------
