@@ -144,7 +144,7 @@ def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, b
     run's own presets file; ``layout``: the road, default the run's)."""
     from traffic import presets as tp
     from traffic import make_env
-    from traffic.envs import render_episode
+    from traffic.highway import render_episode
 
     policy = GreedyPolicy(run, safe_th)
     cfg = policy.cfg

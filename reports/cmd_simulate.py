@@ -132,7 +132,7 @@ def run(args) -> int:
         raise ValueError(f"unknown behavior {args.behavior!r}; accepted: {', '.join((*table, 'mixed'))}")
     if args.render:
         from traffic import make_env
-        from traffic.envs import render_episode
+        from traffic.highway import render_episode
 
         from traffic.av_policies import policy_actions
 

@@ -254,13 +254,13 @@ def test_b256_memory_is_small():
     assert peak < 200e6
 
 
-@pytest.mark.skipif(not __import__("traffic.fast_numba", fromlist=["AVAILABLE"]).AVAILABLE, reason="numba not installed")
+@pytest.mark.skipif(not __import__("traffic.fast.numba_kernels", fromlist=["AVAILABLE"]).AVAILABLE, reason="numba not installed")
 @pytest.mark.parametrize("scenario", ["merge", "exit"])
 def test_numba_and_numpy_kernels_give_the_same_bits(scenario):
     runs = {}
     for kernels in ("numpy", "numba"):
-        sim = FastSimulator(scenario, "aggressive", num_envs=3, n_avs=4, n_hvs=18, seed=4, duration=6)
-        sim.kernels = kernels
+        sim = FastSimulator(scenario, "aggressive", num_envs=3, n_avs=4, n_hvs=18, seed=4, duration=6, kernels=kernels)
+        assert sim.kernels.name == kernels
         sim.reset()
         rng = np.random.default_rng(0)
         frames = []
@@ -274,11 +274,14 @@ def test_numba_and_numpy_kernels_give_the_same_bits(scenario):
 
 
 def test_kernel_choice_from_the_environment(monkeypatch):
-    monkeypatch.setenv("SOCIALDRIVE_FAST_KERNELS", "numpy")
-    assert FastSimulator("merge", "moderate", n_avs=0, n_hvs=2).kernels == "numpy"
-    monkeypatch.setenv("SOCIALDRIVE_FAST_KERNELS", "gpu")
-    with pytest.raises(ValueError, match="SOCIALDRIVE_FAST_KERNELS"):
+    # SOCIALDRIVE_NUMBA is the one numba switch of the project (centrality reads it too).
+    monkeypatch.setenv("SOCIALDRIVE_NUMBA", "0")
+    assert FastSimulator("merge", "moderate", n_avs=0, n_hvs=2).kernels.name == "numpy"
+    monkeypatch.setenv("SOCIALDRIVE_NUMBA", "gpu")
+    with pytest.raises(ValueError, match="SOCIALDRIVE_NUMBA"):
         FastSimulator("merge", "moderate", n_avs=0, n_hvs=2)
+    with pytest.raises(ValueError, match="unknown kernels 'gpu'; accepted: numpy, numba"):
+        FastSimulator("merge", "moderate", n_avs=0, n_hvs=2, kernels="gpu")
 
 
 

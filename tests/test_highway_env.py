@@ -203,7 +203,7 @@ def test_bad_input_is_a_clear_error():
 
 
 def test_render_gif(tmp_path):
-    from traffic.envs import render_episode
+    from traffic.highway import render_episode
 
     env = make_env("merge", "moderate", n_avs=1, n_hvs=3, duration=1, render_mode="rgb_array")
     path = render_episode(env, tmp_path / "episode.gif", seed=0, fps=5)
@@ -220,8 +220,8 @@ def test_mobil_judges_the_follower_with_the_drivers_own_parameters():
     by its own standards the follower brakes ~9 m/s^2 (< b_safe = 12, accepted), although the
     conservative follower itself would brake far harder (highway-env's convention)."""
     from traffic.drivers import idm_acceleration
-    from traffic.highway_road import build_road
-    from traffic.highway_vehicles import DriverVehicle
+    from traffic.highway.road import build_road
+    from traffic.highway.vehicles import DriverVehicle
 
     p = paper()
     road = build_road(default_layout("exit"))

@@ -14,7 +14,8 @@ import gymnasium as gym
 #: scenario -> gymnasium id
 ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0", "highway": "socialdrive/highway-v0"}
 #: scenario -> entry point (module:class)
-ENTRY_POINTS = {"merge": "traffic.envs:MergeEnv", "exit": "traffic.envs:ExitEnv", "highway": "traffic.envs:HighwayEnv"}
+ENTRY_POINTS = {"merge": "traffic.highway.env:MergeEnv", "exit": "traffic.highway.env:ExitEnv",
+                "highway": "traffic.highway.env:HighwayEnv"}
 
 
 def register() -> None:

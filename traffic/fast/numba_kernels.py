@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import fast_kernels
+from . import kernels as fast_kernels
 
 try:  # numba is an optional extra ("socialdrive[fast]")
     import numba

@@ -14,10 +14,10 @@ from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import MDPVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
-from .drivers import desired_gap, idm_acceleration, mobil_accepts
-from .params import DriverParams
-from .presets import AV_DRIVER_PARAMS
-from .scenarios import LANE_END_CREEP_SPEED, LANE_END_MARGIN, URGENT_MERGE_BRAKING
+from ..drivers import desired_gap, idm_acceleration, mobil_accepts
+from ..params import DriverParams
+from ..presets import AV_DRIVER_PARAMS
+from ..scenarios import LANE_END_CREEP_SPEED, LANE_END_MARGIN, URGENT_MERGE_BRAKING
 
 #: Parameters every AV drives with (its autopilot, and when others predict it): one definition.
 AUTOPILOT_PARAMS = AV_DRIVER_PARAMS

@@ -25,7 +25,7 @@ from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.objects import Obstacle
 
-from .scenarios import MAIN_ROAD_START, RoadLayout
+from ..scenarios import MAIN_ROAD_START, RoadLayout
 
 #: Lateral margin beyond half a lane width within which a vehicle counts as on a lane [m]
 #: (highway-env's ``Road.neighbour_vehicles`` uses ``on_lane(..., margin=1)``).

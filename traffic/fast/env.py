@@ -1,8 +1,8 @@
 """The single-episode gymnasium env of a scenario on the fast backend.
 
 ``traffic.make_env(scenario, behavior, backend="fast", ...)`` returns this: the same spaces,
-observation (``envs.kinematics_observation``), per-agent rewards (``envs.agent_rewards``),
-terminations and infos as the highway backend's ``ScenarioEnv``, stepping a ``FastSimulator``
+observation, per-agent rewards and terminations (``traffic.observation``),
+and infos as the highway backend's ``ScenarioEnv``, stepping a ``FastSimulator``
 with one slot. It does not render (use the highway backend for frames and GIFs).
 """
 from __future__ import annotations
@@ -12,14 +12,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .envs import ScenarioEnv, agent_rewards, agents_done, kinematics_observation
-from .fast import FastSimulator
-from .scenarios import resolve_seed
-from .state import TrafficState
-from .trajectory import Trajectory
-
-#: Env options that only shape the per-agent reward; the rest go to the simulator.
-REWARD_KEYS = ("collision_reward", "high_speed_reward", "mission_reward", "reward_speed_range")
+from ..observation import REWARD_DEFAULTS, agent_rewards, agents_done, env_spaces, kinematics_observation, mean_reward
+from ..scenarios import resolve_seed
+from ..state import TrafficState
+from ..trajectory import Trajectory
+from .simulator import FastSimulator
 
 
 class FastScenarioEnv(gym.Env):
@@ -27,16 +24,13 @@ class FastScenarioEnv(gym.Env):
 
     def __init__(self, scenario: str, behavior="moderate", n_avs: int = 4, n_hvs: int = 18,
                  seed: int | None = None, **config):
-        defaults = ScenarioEnv.default_config()
-        self.config = {k: config.pop(k, defaults[k]) for k in REWARD_KEYS}
+        # The per-agent reward options; the rest are scenario options for the simulator.
+        self.config = {k: config.pop(k, v) for k, v in REWARD_DEFAULTS.items()}
         self.sim = FastSimulator(scenario, behavior, num_envs=1, n_avs=n_avs, n_hvs=n_hvs, seed=seed,
                                  record=True, **config)
         self.scenario, self.n_avs, self.n_vehicles = scenario, self.sim.n_avs, self.sim.n_vehicles
         self.layout, self.policy_dt = self.sim.layout, self.sim.policy_dt
-        probe = ScenarioEnv.__new__(ScenarioEnv)  # the spaces come from the highway env's definition
-        probe.config = {"n_avs": self.n_avs, "n_hvs": self.sim.n_hvs}
-        ScenarioEnv.define_spaces(probe)
-        self.action_space, self.observation_space = probe.action_space, probe.observation_space
+        self.action_space, self.observation_space = env_spaces(self.n_avs, self.sim.n_hvs)
         self._default_seed, self.run_seed, self.episode = seed, None, -1
         self._state: TrafficState | None = None
         self._trajectory: Trajectory | None = None
@@ -73,7 +67,7 @@ class FastScenarioEnv(gym.Env):
         self._state = state
         rewards = agent_rewards(state, self.config, self.policy_dt)
         obs = kinematics_observation(state, self.n_avs)
-        reward = float(np.mean(rewards)) if rewards else 0.0
+        reward = mean_reward(rewards)
         return obs, reward, terminated, truncated and not terminated, self._info(state, rewards)
 
     def _info(self, state: TrafficState, rewards) -> dict[str, Any]:

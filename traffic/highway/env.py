@@ -23,80 +23,28 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
-from .highway_road import build_road
-from .highway_vehicles import AUTOPILOT_PARAMS, DriverVehicle, ScenarioAV
-from .params import DriverParams
-from .atomic import atomic_write
-from .recording import Recorder
-from .registration import ENV_IDS, register
-from .scenarios import (END_ON_CRASH, SCENARIOS, URGENT_MERGE_BRAKING, RoadLayout, check_av_target_speeds, check_choice,
-                        check_speed_floor, check_urgent_merge, default_layout, initial_conditions, layout_defaults,
-                        mission_driver, mission_of, resolve_behavior, resolve_seed, spread_to_equilibrium_gaps)
-from .state import ACTIONS, TrafficState, episode_rng
-from .trajectory import Trajectory
+from .road import build_road
+from .vehicles import AUTOPILOT_PARAMS, DriverVehicle, ScenarioAV
+from ..atomic import atomic_write
+from ..checks import check_int
+from ..observation import (REWARD_DEFAULTS, agent_rewards, agents_done, env_spaces, kinematics_observation,
+                           mean_reward)
+from ..options import ScenarioOptions
+from ..params import DriverParams
+from ..recording import Recorder
+from ..registration import register
+from ..scenarios import initial_conditions, resolve_behavior, resolve_seed, spread_to_equilibrium_gaps
+from ..state import ACTIONS, TrafficState, episode_rng
+from ..trajectory import Trajectory
 
-ROAD_OPTIONS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
 #: Rendering: the mission vehicle in orange (AVs green, HVs blue as in highway-env).
 MISSION_COLOR = (255, 150, 30)
-#: Per-AV observation features, relative to the observing AV where it makes sense.
-OBS_FEATURES = ("present", "dx", "dy", "dvx", "dvy", "is_av", "is_mission")
-
-
-def _int_at_least(name: str, value, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float)) \
-            or not float(value).is_integer() or int(value) < low:
-        raise ValueError(f"{name}={value!r} must be an integer >= {low}")
-    return int(value)
-
-
-def kinematics_observation(state: TrafficState, n_avs: int) -> np.ndarray:
-    """(n_avs, N, 7) float32 for slot 0 of ``state``: for each AV, every vehicle's presence,
-    position and velocity relative to that AV, and whether it is an AV / the mission vehicle
-    (absent rows are 0). Cheap numpy, unlike highway-env's pandas Kinematics observation."""
-    obs = np.zeros((n_avs, state.n_vehicles, len(OBS_FEATURES)), dtype=np.float32)
-    if not n_avs:
-        return obs
-    present = state.present[0]
-    rel = np.stack([state.x[0], state.y[0], state.vx[0], state.vy[0]], axis=-1)
-    obs[:, :, 0] = present
-    obs[:, :, 1:5] = rel[None, :, :] - rel[:n_avs, None, :]
-    obs[:, :, 5] = state.is_av
-    obs[:, :, 6] = state.is_mission
-    obs[:, ~present, :] = 0.0
-    return obs
-
-
-def agent_rewards(state: TrafficState, config: Mapping[str, Any], policy_dt: float) -> tuple[float, ...]:
-    """Per-AV reward of slot 0: ``high_speed_reward`` times the speed mapped from
-    ``reward_speed_range`` to [0, 1]; ``collision_reward`` once crashed; plus ``mission_reward``
-    in the policy step where the mission AV succeeds. (The marl package computes its own social
-    reward from the state; this one is the env's plain per-agent signal.)"""
-    lo, hi = config["reward_speed_range"]
-    t, t_mission = float(state.time[0]), float(state.mission_time[0])
-    out = []
-    for i in range(state.n_avs):
-        r = config["high_speed_reward"] * float(np.clip((state.speed[0, i] - lo) / (hi - lo), 0.0, 1.0))
-        if state.crashed[0, i]:
-            r = config["collision_reward"]
-        if state.is_mission[i] and t - policy_dt < t_mission <= t + 1e-9:
-            r += config["mission_reward"]
-        out.append(float(r))
-    return tuple(out)
-
-
-def agents_done(state: TrafficState) -> tuple[bool, ...]:
-    """An AV is done when it crashed or left the road (slot 0)."""
-    n = state.n_avs
-    return tuple(bool(d) for d in (state.crashed[0, :n] | ~state.present[0, :n]))
-
-
 class ScenarioEnv(AbstractEnv):
     """A mixed-traffic scenario on highway-env: HVs with per-vehicle DriverParams, AVs with
     meta-actions, one mission vehicle. Subclasses set ``scenario``."""
@@ -106,36 +54,14 @@ class ScenarioEnv(AbstractEnv):
 
     @classmethod
     def default_config(cls) -> dict:
-        # Road options default to None: the chosen layout's value (``scenarios.default_layout``).
-        road = {k: None for k in ROAD_OPTIONS}
-        road["layout"] = "dense"
+        """``ScenarioOptions``' defaults (but ``scenario``: the class's), the run seed, the
+        per-AV reward (``traffic.observation.REWARD_DEFAULTS``) and highway-env's render keys."""
+        scenario = {k: v for k, v in ScenarioOptions().to_dict().items() if k != "scenario"}
+        reward = {k: list(v) if isinstance(v, list) else v for k, v in REWARD_DEFAULTS.items()}
         return {
-            # traffic
-            "n_avs": 4,
-            "n_hvs": 18,
-            "mission": "HV",            # the mission vehicle: "HV" (vehicle n_avs) or "AV" (av_0)
-            "behavior": "moderate",     # preset name | "mixed" | DriverParams | list (one per HV)
-            "presets": None,            # name -> DriverParams (default: the paper's Table 3)
-            # the mission HV's preset | DriverParams | None (its own draw) | "auto" (scenarios.mission_driver)
-            "mission_behavior": "auto",
-            "av_target_speeds": None,   # [m/s] the AVs' FASTER / SLOWER grid; None: the layout's
-            "speed_floor": 0.0,         # [m/s] no vehicle that has not crashed drives slower (10: the authors')
-            "urgent_merge_distance": 0.0,  # [m] merge: within it of the lane end the merger forces in; 0 off
-            "urgent_merge_braking": URGENT_MERGE_BRAKING,  # [m/s^2] ... accepting a follower braking up to this
+            **scenario,
             "seed": None,               # run seed used by reset() without a seed
-            # time
-            "simulation_frequency": 15,  # [Hz]
-            "policy_frequency": 1,       # [Hz]
-            "duration": None,            # [s]; None: the layout's (dense 20, paper 18)
-            "end_on_mission_success": False,
-            "end_on_crash": "all_avs",  # which crash ends an episode besides the mission vehicle's (END_ON_CRASH)
-            # per-AV reward (the marl package computes its own social reward from the state)
-            "collision_reward": -1.0,
-            "high_speed_reward": 0.4,
-            "mission_reward": 1.0,
-            "reward_speed_range": [20.0, 30.0],
-            # road (RoadLayout)
-            **road,
+            **reward,
             # rendering (highway-env)
             "screen_width": 1200,
             "screen_height": 160,
@@ -174,57 +100,29 @@ class ScenarioEnv(AbstractEnv):
         self._validate()
 
     def _validate(self) -> None:
+        """The scenario options through ``ScenarioOptions`` (``self.options``); the config then
+        holds their resolved values (the layout's duration and AV target speeds, the mission)."""
         c = self.config
-        road = {k: c[k] for k in ROAD_OPTIONS if c[k] is not None}
-        if "spawn_speed" in road:
-            road["spawn_speed"] = tuple(road["spawn_speed"])
-        self.layout = default_layout(self.scenario, **road)
-        for k, v in layout_defaults(self.layout.layout).items():
-            if c[k] is None:
-                c[k] = v
-        c["speed_floor"] = check_speed_floor(c["speed_floor"])
-        check_choice("end_on_crash", c["end_on_crash"], END_ON_CRASH)
-        c["n_avs"] = _int_at_least("n_avs", c["n_avs"], 0)
-        c["n_hvs"] = _int_at_least("n_hvs", c["n_hvs"], 0)
-        c["mission"] = mission_of(self.scenario, c["mission"])
-        c["simulation_frequency"] = _int_at_least("simulation_frequency", c["simulation_frequency"], 1)
-        c["policy_frequency"] = _int_at_least("policy_frequency", c["policy_frequency"], 1)
-        if c["simulation_frequency"] % c["policy_frequency"]:
-            raise ValueError(f"simulation_frequency={c['simulation_frequency']} must be a multiple of "
-                             f"policy_frequency={c['policy_frequency']}")
-        try:
-            duration = float(c["duration"])
-        except (TypeError, ValueError):
-            duration = float("nan")
-        if not duration > 0 or not np.isfinite(duration):
-            raise ValueError(f"duration={c['duration']!r} must be a number of seconds > 0")
-        c["duration"] = duration
-        c["av_target_speeds"] = list(check_av_target_speeds(c["av_target_speeds"]))
-        c["urgent_merge_distance"], c["urgent_merge_braking"] = check_urgent_merge(
-            c["urgent_merge_distance"], c["urgent_merge_braking"])
-        if c["presets"] is not None and (not isinstance(c["presets"], Mapping) or not all(
-                isinstance(p, DriverParams) for p in c["presets"].values())):
-            raise ValueError("presets must map preset names to DriverParams (see traffic.presets.load)")
+        self.options = ScenarioOptions.from_dict(
+            {"scenario": self.scenario, **{k: c[k] for k in ScenarioOptions.names() if k != "scenario"}})
+        o = self.options
+        self.layout = o.road
+        for k in ("n_avs", "n_hvs", "simulation_frequency", "policy_frequency", "speed_floor",
+                  "urgent_merge_distance", "urgent_merge_braking"):
+            c[k] = getattr(o, k)
+        c["mission"] = o.resolved_mission
+        c["duration"] = o.resolved_duration
+        c["av_target_speeds"] = list(o.resolved_av_target_speeds)
         if c["seed"] is not None:
             resolve_seed(c["seed"])
-        # Fail now, not at the first reset: bad behaviour names, a list of the wrong length, or more
-        # vehicles than the road holds.
-        probe = np.random.default_rng(0)
-        initial_conditions(self.layout, c["n_avs"], c["n_hvs"], probe, mission=c["mission"])
-        resolve_behavior(c["behavior"], c["n_hvs"], probe, c["presets"])
-        if c["mission_behavior"] is not None:
-            self._mission_params()
         self.n_avs = c["n_avs"]
         self.n_hvs = c["n_hvs"]
         self.n_vehicles = self.n_avs + self.n_hvs
 
     def define_spaces(self) -> None:
-        n = self.config["n_avs"] + self.config["n_hvs"]
         self.action_type = None
         self.observation_type = None
-        self.action_space = spaces.Tuple([spaces.Discrete(len(ACTIONS))] * self.config["n_avs"])
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.config["n_avs"], n, len(OBS_FEATURES)),
-                                            dtype=np.float32)
+        self.action_space, self.observation_space = env_spaces(self.config["n_avs"], self.config["n_hvs"])
 
     @property
     def policy_dt(self) -> float:
@@ -249,7 +147,7 @@ class ScenarioEnv(AbstractEnv):
             if self.run_seed is None:
                 self.run_seed = resolve_seed(self.config["seed"])
             episode = options.get("episode", self.episode + 1)
-        self.episode = _int_at_least("episode", episode, 0)
+        self.episode = check_int("episode", episode, low=0)
         self.define_spaces()
         self.time = self.steps = 0
         self.done = False
@@ -308,7 +206,7 @@ class ScenarioEnv(AbstractEnv):
         self.hv_params = params
 
     def _mission_params(self) -> DriverParams | None:
-        return mission_driver(self.config["mission_behavior"], self.layout, self.config["presets"])
+        return self.options.mission_params()
 
     def _meta(self) -> dict[str, Any]:
         b = self.config["behavior"]
@@ -412,7 +310,7 @@ class ScenarioEnv(AbstractEnv):
 
     def _reward(self, rewards: Sequence[float]) -> float:
         """The scalar gymnasium reward: the mean of the per-AV rewards (0 without AVs)."""
-        return float(np.mean(rewards)) if len(rewards) else 0.0
+        return mean_reward(rewards)
 
     def _is_terminated(self) -> bool:
         """The mission vehicle crashed, every AV is done (with AVs), or, with

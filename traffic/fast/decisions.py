@@ -1,0 +1,234 @@
+"""The decision rules of the fast backend (``Road.act`` of highway-env, vectorised): the AVs'
+meta-actions, the HVs' lane-change policy (MOBIL, the mission vehicle's route, the abort rule),
+steering and the IDM longitudinal control, for every (slot, vehicle) at once.
+
+``DecisionRules`` is a part of ``FastSimulator``: it reads and writes the simulator's arrays and
+runs the hot loops through the simulator's kernels (``traffic.fast.paths``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import drivers
+from ..params import FIELD_RANGES, DriverParamArrays
+from ..scenarios import LANE_END_CREEP_SPEED, MAIN_ROAD_START, VEHICLE_LENGTH
+from ..state import FASTER, LANE_LEFT, LANE_RIGHT, SLOWER
+from . import kernels as K
+from .paths import FIELD
+
+
+class DecisionRules:
+    """Every vehicle's decisions in one sub-step (``_act``) and the AVs' meta-actions."""
+
+    def _meta_actions(self, actions) -> None:
+        """``MDPVehicle.act`` of each AV: FASTER/SLOWER move the speed index of the current
+        speed by one; LANE_LEFT/RIGHT move the target lane by one within its road section when
+        the new lane is reachable (a non-mission AV's move into the auxiliary lane is ignored)."""
+        L = self.layout
+        av = np.nonzero(self.is_av)[0]
+        spd = self.speed[:, av]
+        idx = speed_to_index(spd, self.target_speeds)
+        faster, slower = actions == FASTER, actions == SLOWER
+        new_idx = np.clip(np.where(faster, idx + 1, idx - 1), 0, len(self.target_speeds) - 1)
+        ts = self.target_speed[:, av]
+        self.target_speed[:, av] = np.where(faster | slower, self.target_speeds[new_idx], ts)
+        x, y = self.x[:, av], self.y[:, av]
+        tgt = self._follow_road(self.target[:, av], x)
+        step = np.where(actions == LANE_LEFT, -1, np.where(actions == LANE_RIGHT, 1, 0))
+        x0, x1, n_sec = self._target_section(tgt, x)
+        # Lane ids within the section: the single-lane ramps have id 0, other lanes their number.
+        single = n_sec == 1
+        cand = np.where(single, tgt, np.clip(tgt + step, 0, n_sec - 1))
+        allowed = (cand != L.aux_lane) | single | self._may_enter_aux[av][None, :]
+        reachable = ((np.abs(y - self.lane_y[cand]) <= 2.0 * L.lane_width)
+                     & (x - x0 >= 0.0) & (x - x0 < x1 - x0 + VEHICLE_LENGTH))
+        ok = (step != 0) & allowed & reachable & self.present[:, av]
+        self.target[:, av] = np.where(ok, cand, tgt)
+
+    def _target_section(self, target, x):
+        """(x0, x1, lanes) of the road section holding each target lane, as highway-env's
+        ``follow_road`` advances it (to the next section once ``x > x1 - VEHICLE_LENGTH / 2``)."""
+        L = self.layout
+        lead = x + VEHICLE_LENGTH / 2.0
+        aux = target == L.aux_lane
+        if L.scenario == "merge":
+            first_end = L.aux_start
+            first_x0 = np.where(aux, L.ramp_start, MAIN_ROAD_START)
+            first_n = np.where(aux, 1, L.lanes)
+            third_x0, third_x1, third_n = L.aux_end, L.length, L.lanes
+        else:
+            first_end, first_x0, first_n = L.aux_start, MAIN_ROAD_START, L.lanes
+            third_x0 = L.aux_end
+            third_x1 = np.where(aux, L.ramp_end, L.length)
+            third_n = np.where(aux, 1, L.lanes)
+        in_first = lead <= first_end
+        in_second = ~in_first & (lead <= L.aux_end)
+        x0 = np.where(in_first, first_x0, np.where(in_second, L.aux_start, third_x0))
+        x1 = np.where(in_first, first_end, np.where(in_second, L.aux_end, third_x1))
+        n = np.where(in_first, first_n, np.where(in_second, L.lanes + 1, third_n))
+        return x0, x1, n
+
+    def _follow_road(self, target, x):
+        """``ControlledVehicle.follow_road``: the merge lane's continuation past its end is the
+        rightmost main lane (the only lane after node c); every other lane keeps its number."""
+        L = self.layout
+        if L.scenario == "merge":
+            return np.where((target == L.aux_lane) & (x > L.aux_end - VEHICLE_LENGTH / 2.0), L.lanes - 1, target)
+        return target
+
+    def _act(self, autopilot: bool) -> None:
+        """``Road.act``: every vehicle's decisions (lane-change policy, steering, acceleration).
+
+        The candidate lane changes are selected first (they depend on timers and lanes only), so
+        that one neighbour query and one batch of IDM evaluations serve every vehicle's current
+        lane, the target lanes of changes in progress and every candidate; a change decided now
+        uses its candidate's IDM toward the new leader, which is what highway-env computes for
+        the target lane after the decision. Then MOBIL (``traffic.drivers.mobil_accepts``, every
+        acceleration predicted with the deciding driver's parameters, a missing follower
+        contributing 0) or the mission vehicle's route rule, the abort rule, steering and the
+        longitudinal control."""
+        B, N = self.num_envs, self.n_vehicles
+        index = self.kernels.index(self)
+        lane = self.lane[:, :N]
+        alive = self.present[:, :N] & ~self.crashed[:, :N]
+        self.target[:, :N] = np.where(alive, self._follow_road(self.target[:, :N], self.x[:, :N]), self.target[:, :N])
+        old_target = self.target[:, :N].copy()
+        cb, ci = np.nonzero(old_target != lane)
+        kb, ki, sides, is_route = self.kernels.lane_change_candidates(self, lane, old_target, alive, autopilot)
+        cand = lane[kb, ki] + sides
+        BN, nc, m = B * N, len(cb), len(kb)
+        front, rear = self.kernels.neighbours(self, index, np.concatenate([self._bb, cb, kb]),
+                                              np.concatenate([self._ii, ci, ki]),
+                                              np.concatenate([lane.ravel(), old_target[cb, ci], cand]))
+        front_cur, rear_cur = front[:BN].reshape(B, N), rear[:BN].reshape(B, N)
+        new_pre, new_fol = front[BN + nc:], rear[BN + nc:]
+        old_pre, old_fol = front_cur[kb, ki], rear_cur[kb, ki]
+        # One IDM batch: current lanes, target lanes of changes in progress, then for the
+        # candidates a'_ego, a_n, a'_n, a_o, a'_o judged with the deciding driver's parameters.
+        acc_all = self._idm(np.concatenate([self._bb, cb] + [kb] * 5),
+                            np.concatenate([self._ii, ci, ki, new_fol, new_fol, old_fol, old_fol]),
+                            np.concatenate([front[:BN + nc], new_pre, new_pre, ki, ki, old_pre]),
+                            judge=np.concatenate([self._ii, ci] + [ki] * 5))
+        acc_cur = acc_all[:BN].reshape(B, N)
+        acc_target = np.full((B, N), np.inf)
+        acc_target[cb, ci] = acc_all[BN:BN + nc]
+        new_target = old_target.copy()
+        if m:
+            a = acc_all[BN + nc:]
+            a_ego_new, a_n, a_n_new, a_o, a_o_new = a[:m], a[m:2 * m], a[2 * m:3 * m], a[3 * m:4 * m], a[4 * m:]
+            accept = np.asarray(drivers.mobil_accepts(self._param_rows(kb, ki), acc_cur[kb, ki], a_ego_new, a_n,
+                                                      a_n_new, a_o, a_o_new), dtype=bool)
+            accept = np.where(is_route, self._route_accepts(kb, ki, a_n_new, a_ego_new), accept)
+            # Left candidates come first, so a right acceptance written later overrides (fancy
+            # assignment keeps the last write of a repeated index).
+            new_target[kb[accept], ki[accept]] = cand[accept]
+            acc_target[kb[accept], ki[accept]] = a_ego_new[accept]   # the IDM toward the new leader
+        changing = alive & ~self.is_av[None, :] & (lane != old_target)
+        if changing.any():
+            self._abort(changing, lane, old_target, new_target)
+        self.target[:, :N] = new_target
+        self._steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N],
+                                            self.lane_y[new_target])
+        # Longitudinal: IDM toward the current lane's leader, and the target lane's while changing.
+        acc = self._longitudinal(lane, new_target, front_cur, acc_cur, acc_target)
+        if self.n_avs and not autopilot:
+            av = self._av_index
+            acc[:, av] = K.speed_control(self.speed[:, av], self.target_speed[:, av])
+        self._acceleration = acc
+
+    def _route_accepts(self, b, i, a_n_new, a_ego_new):
+        """The mission vehicle's route rule: ``a'_n > -b_follower`` and ``a'_ego > -b_safe``, with
+        ``b_follower = max(b_safe, urgent_merge_braking)`` near the merge lane's end (urgent merge)."""
+        b_safe = self.params[FIELD["safe_braking"], b, i]
+        b_follower = b_safe
+        if self.layout.scenario == "merge" and self.urgent_distance > 0:
+            urgent = self.layout.aux_end - self.x[b, i] < self.urgent_distance
+            b_follower = np.where(urgent, np.maximum(b_safe, self.urgent_braking), b_safe)
+        return (a_n_new > -b_follower) & (a_ego_new > -b_safe)
+
+    def _abort(self, changing, lane, old_target, new_target) -> None:
+        """Abort a change in progress when another vehicle changing into the same lane is ahead
+        within ``0 < d < d* + length`` (highway-env's rule). highway-env decides vehicle after
+        vehicle, so vehicle i sees the decisions of the vehicles before it in the list: iterate
+        to the fixed point of that (acyclic) dependence."""
+        N = self.n_vehicles
+        cb, ci = np.nonzero(changing)
+        tgt = old_target[cb, ci]
+        before = self._cols[None, :N] < ci[:, None]
+        d = self.x[cb, :N] - self.x[cb, ci][:, None]
+        v_i = self.speed[cb, ci][:, None]
+        p = self._param_rows(cb[:, None], ci[:, None])
+        d_star = drivers.desired_gap(p, v_i, v_i - self.speed[cb, :N]) + VEHICLE_LENGTH
+        close = (d > 0) & (d < d_star) & self.present[cb, :N] & (self._cols[None, :N] != ci[:, None])
+        close &= lane[cb] != tgt[:, None]
+        abort = np.zeros(len(cb), dtype=bool)
+        decided = new_target.copy()
+        for _ in range(N):
+            seen = np.where(before, decided[cb], old_target[cb])
+            new_abort = (close & (seen == tgt[:, None])).any(axis=1)
+            if np.array_equal(new_abort, abort):
+                break
+            abort = new_abort
+            decided = new_target.copy()
+            decided[cb[abort], ci[abort]] = lane[cb[abort], ci[abort]]
+        new_target[cb[abort], ci[abort]] = lane[cb[abort], ci[abort]]
+
+    def _longitudinal(self, lane, target, front_cur, acc_cur, acc_target):
+        """IDM toward the current lane's leader and, while changing lane, the smaller of that and
+        the target lane's; clipped to ``+-acc_max``. Deadlock fix (``LANE_END_CREEP_SPEED``): the
+        mission vehicle leaving the ending lane below the creep speed ignores the lane end."""
+        changing = target != lane
+        acc = np.where(changing, np.minimum(acc_cur, acc_target), acc_cur)
+        m = self.mission_index
+        if m < 0:
+            return K._clip(acc, -self.acc_max, self.acc_max)
+        creep = (changing[:, m] & (front_cur[:, m] >= self.n_vehicles)
+                 & (self.speed[:, m] < LANE_END_CREEP_SPEED))
+        if creep.any():
+            acc[:, m] = np.where(creep, acc_target[:, m], acc[:, m])
+        return K._clip(acc, -self.acc_max, self.acc_max)
+
+    def _goal_direction(self, lane):
+        """+1 / -1: the side the mission vehicle must move to; 0 on its goal lane."""
+        L = self.layout
+        if L.scenario == "merge":
+            return np.where(lane == L.aux_lane, -1, 0)
+        return np.where(lane < L.aux_lane, 1, 0)
+
+    def _is_side_lane(self, lane, x, side):
+        """Whether ``lane + side`` is a side lane of the section the vehicle is in
+        (``RoadNetwork.side_lanes`` of its lane index; every such lane is reachable): main
+        lanes among themselves everywhere, the auxiliary lane beside the rightmost main lane in
+        the section ``aux_start <= x <= aux_end`` only."""
+        L = self.layout
+        cand = lane + side
+        in_bc = (x >= L.aux_start) & (x <= L.aux_end)
+        aux_in_bc = (x >= L.aux_start) if L.scenario == "merge" else (x <= L.aux_end)
+        main = lane < L.lanes
+        ok_main = main & (cand >= 0) & ((cand < L.lanes) | ((cand == L.lanes) & in_bc))
+        ok_aux = (lane == L.lanes) & aux_in_bc & (side == -1)
+        return ok_main | ok_aux
+
+    def _param_rows(self, b, i) -> DriverParamArrays:
+        """The parameters of objects (b, i) (index arrays of one shape), fields as arrays."""
+        flat = self.params.reshape(len(FIELD_RANGES), -1)
+        return DriverParamArrays(*np.take(flat, np.asarray(b) * self.n_total + np.asarray(i), axis=1))
+
+    def _idm(self, b, ego, front, judge=None):
+        """IDM acceleration of ``ego`` toward ``front`` (-1: free road) with the parameters of
+        ``judge`` (default: the ego's own; the desired speed is always the ego's, as highway-env's
+        ``IDMVehicle.acceleration``), as ``highway_vehicles.idm_of``: bumper-to-bumper gap
+        (centre distance minus half of each length), approach rate = speed difference. No ego
+        (-1) gives 0."""
+        ego = np.asarray(ego, dtype=np.int64)
+        judge = np.maximum(ego, 0) if judge is None else np.asarray(judge, dtype=np.int64)
+        v_e, gap, approach, rows, valid = self.kernels.idm_inputs(self, b, ego, front, judge)
+        acc = drivers.idm_acceleration(rows, v_e, gap, approach)
+        return np.where(valid, acc, 0.0)
+
+
+def speed_to_index(speed, ts):
+    """``MDPVehicle.speed_to_index``: the index of the allowed target speed (``ts``, evenly spaced)
+    closest to ``speed`` (numpy rounding)."""
+    x = (np.asarray(speed, dtype=float) - ts[0]) / (ts[-1] - ts[0])
+    return np.clip(np.round(x * (ts.size - 1)), 0, ts.size - 1).astype(np.int64)

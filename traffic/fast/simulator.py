@@ -1,0 +1,418 @@
+"""The fast backend: B episodes of a scenario stepped at once as arrays of shape (B, N).
+
+``FastSimulator`` implements the ``traffic.state.BatchedSimulator`` interface (``reset(seed)``,
+``step(actions)`` -> ``(TrafficState, StepInfo)``, auto-reset of ended slots with the next episode
+index, final ``traffic.metrics.episode_metrics`` in ``StepInfo.episode_metrics``) with the
+semantics of the highway backend (``traffic.highway`` on highway-env 1.12.1) written out in the
+``traffic.scenarios`` docstring. Episode k of seed S starts from ``initial_conditions`` and
+``resolve_behavior`` drawn from ``episode_rng(S, k)`` in the highway backend's order, so a seed
+means the same start on both backends, and an episode's outcome depends neither on B nor on its
+slot. Per simulation step (``1 / simulation_frequency`` s), in highway-env's order:
+
+1. AV meta-actions (first sub-step of a policy step only): ``MDPVehicle.act``.
+2. Decisions of every vehicle (``Road.act``): HV lane-change policy (abort rule; MOBIL through
+   ``traffic.drivers.mobil_accepts`` every ``LANE_CHANGE_DELAY`` of the vehicle's timer; the
+   mission vehicle's route), steering toward the target lane, IDM acceleration
+   (``traffic.drivers.idm_acceleration``) toward the leader of the current lane and, while
+   changing lane, of the target lane; AVs with actions track their target speed.
+3. Kinematics (``Vehicle.step``: bicycle model, explicit Euler), pending impacts, lanes.
+4. Collisions: separating-axis test of every pair of rectangles (``Road.step``), vehicles
+   leaving the road, the mission's resolution.
+
+Decisions are vectorised over every (slot, vehicle) at once: one neighbour query for all
+current lanes (a vehicle half-way through a lane change counts in both lanes, as highway-env's
+``on_lane`` margin makes it), one batch of IDM evaluations, one for the lane-change candidates.
+No Python loop runs over vehicles. The hot loops (neighbour search, IDM inputs, lane-change
+candidates, collisions, the end of a sub-step) have a numpy reference implementation and
+compiled numba forms (``traffic.fast.paths``, chosen once per simulator: numba when installed,
+``SOCIALDRIVE_NUMBA=0`` forces numpy) that compute the same bits; the decision rules that use
+them are ``traffic.fast.decisions``.
+
+Agreement: with the same seed and actions the two backends produce the same trajectories step
+by step (positions to ~1e-15 m). The last bits differ only where ``traffic.drivers`` squares a
+numpy scalar (``x ** 2`` goes through ``pow``) on the highway side but an array (``x * x``) here;
+that rounding difference can, rarely, flip a discrete decision many seconds later.
+
+>>> sim = FastSimulator("merge", "moderate", num_envs=2, n_avs=1, n_hvs=4, seed=0, duration=2)
+>>> state = sim.reset()
+>>> state.x.shape
+(2, 5)
+>>> state, info = sim.step(None)
+>>> state.time.tolist()
+[1.0, 1.0]
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..checks import check_int
+from ..metrics import episode_metrics
+from ..options import ScenarioOptions
+from ..params import FIELD_RANGES, DriverParams
+from ..presets import AV_DRIVER_PARAMS, paper as paper_presets
+from ..scenarios import (VEHICLE_LENGTH, VEHICLE_WIDTH, initial_conditions, resolve_behavior, resolve_seed,
+                         spread_to_equilibrium_gaps)
+from ..state import StepInfo, TrafficState, check_actions, episode_rng
+from ..trajectory import Trajectory
+from . import kernels as K
+from .decisions import DecisionRules, speed_to_index
+from .paths import FIELD, LANE_CHANGE_DELAY, make_kernels
+
+# IDMVehicle / MDPVehicle constants (highway_env.vehicle.behavior, controller).
+ACC_MAX = 6.0                      # [m/s^2], raised per vehicle to max(6, max_accel)
+OBSTACLE_LENGTH = 2.0              # [m], highway-env Obstacle (RoadObject.LENGTH, WIDTH)
+OBSTACLE_WIDTH = 2.0
+
+
+class FastSimulator(DecisionRules):
+    """Vectorised simulator of B episodes of ``scenario`` (``"merge"`` | ``"exit"``).
+
+    Parameters mirror ``traffic.make_simulator``: ``behavior`` is a preset name, ``"mixed"``, one
+    ``DriverParams`` or a list with one per HV; ``presets`` the preset table (default: the
+    paper's); ``record=True`` hands out each finished episode's ``Trajectory`` in
+    ``StepInfo.trajectories``; ``config``: the other ``traffic.ScenarioOptions`` (frequencies,
+    duration, mission, road options ...), validated there; ``FastSimulator.from_options`` takes a
+    ``ScenarioOptions`` directly. ``kernels``: ``"numpy"`` | ``"numba"`` (default: numba when
+    installed and not switched off, ``traffic.fast.paths.default_kernels``).
+    """
+
+    def __init__(self, scenario: str, behavior="moderate", num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
+                 seed: int | None = None, presets: Mapping[str, DriverParams] | None = None,
+                 record: bool = False, slot_behaviors: Sequence | None = None, kernels: str | None = None,
+                 **config):
+        options = ScenarioOptions.from_dict({"scenario": scenario, "behavior": behavior, "n_avs": n_avs,
+                                             "n_hvs": n_hvs, "presets": presets, **config})
+        self._setup(options, num_envs, seed, record, slot_behaviors, kernels)
+
+    @classmethod
+    def from_options(cls, options: ScenarioOptions, num_envs: int = 1, seed: int | None = None,
+                     record: bool = False, slot_behaviors: Sequence | None = None,
+                     kernels: str | None = None) -> "FastSimulator":
+        """The simulator of ``options`` (a ``traffic.ScenarioOptions``)."""
+        sim = cls.__new__(cls)
+        sim._setup(options, num_envs, seed, record, slot_behaviors, kernels)
+        return sim
+
+    def _setup(self, options: ScenarioOptions, num_envs, seed, record, slot_behaviors, kernels) -> None:
+        self.options = options
+        self.num_envs = check_int("num_envs", num_envs, low=1)
+        self.scenario = options.scenario
+        self.layout = options.road
+        self.speed_floor = options.speed_floor
+        self.mission = options.resolved_mission
+        #: The AVs' meta-action target speeds [m/s] (evenly spaced; see ``traffic.scenarios``).
+        self.target_speeds = np.array(options.resolved_av_target_speeds)
+        self.urgent_distance, self.urgent_braking = options.urgent_merge_distance, options.urgent_merge_braking
+        sim_f, pol_f = options.simulation_frequency, options.policy_frequency
+        self.sim_dt = 1.0 / sim_f
+        self.policy_dt = 1.0 / pol_f
+        self.frames_per_step = sim_f // pol_f
+        self.duration = options.resolved_duration
+        self.max_steps = int(math.ceil(self.duration * pol_f - 1e-9))
+        self.behavior = options.behavior
+        self.presets = dict(options.presets) if options.presets is not None else paper_presets()
+        self.av_params = AV_DRIVER_PARAMS
+        self.record = bool(record)
+        #: The implementation of the hot loops, chosen once (``traffic.fast.paths``: numpy or
+        #: numba, the same numbers either way).
+        self.kernels = make_kernels(kernels)
+        self._default_seed = seed
+        n_avs, n_hvs = options.n_avs, options.n_hvs
+        probe = np.random.default_rng(0)
+        ic = initial_conditions(self.layout, n_avs, n_hvs, probe, mission=self.mission)
+        #: Optional HV behaviour per slot (a sweep runs many parameter sets in one batch); a slot
+        #: keeps its behaviour across auto-resets. None: every slot drives ``behavior``.
+        self.slot_behaviors = None if slot_behaviors is None else list(slot_behaviors)
+        if self.slot_behaviors is not None:
+            if len(self.slot_behaviors) != self.num_envs:
+                raise ValueError(f"slot_behaviors must hold one behaviour per slot ({self.num_envs}), "
+                                 f"got {len(self.slot_behaviors)}")
+            for b in self.slot_behaviors:
+                resolve_behavior(b, n_hvs, probe, self.presets)
+        self.mission_params = options.mission_params()
+        self.n_avs, self.n_hvs = n_avs, n_hvs
+        self.n_vehicles = self.n_avs + self.n_hvs
+        self.is_av = ic.kind == "AV"
+        self.is_mission = ic.is_mission.copy()
+        self.mission_index = ic.mission_index
+        self._build_road()
+        self.seed: int | None = None
+        self._next_episode = 0
+        self._ready = False
+
+    # -- road -------------------------------------------------------------------------------
+    def _build_road(self) -> None:
+        """Lanes 0..lanes-1 (main, continuous in x) and the auxiliary lane ``lanes`` with its x
+        extent; static columns for the lane-end obstacle (merge)."""
+        L = self.layout
+        n_l = L.lanes + 1
+        self.n_lanes = n_l
+        self.lane_y = np.arange(n_l) * L.lane_width
+        self.lane_x0 = np.zeros(n_l)
+        self.lane_x1 = np.full(n_l, L.length)
+        if L.scenario == "merge":
+            self.lane_x0[L.aux_lane], self.lane_x1[L.aux_lane] = L.ramp_start, L.aux_end
+            self.obstacles = np.array([[L.aux_end, L.aux_lane * L.lane_width]])
+        else:
+            self.lane_x0[L.aux_lane], self.lane_x1[L.aux_lane] = L.aux_start, L.ramp_end
+            self.obstacles = np.zeros((0, 2))
+        N, M = self.n_vehicles, len(self.obstacles)
+        self.n_total = N + M
+        self.length = np.r_[np.full(N, VEHICLE_LENGTH), np.full(M, OBSTACLE_LENGTH)]
+        self.width = np.r_[np.full(N, VEHICLE_WIDTH), np.full(M, OBSTACLE_WIDTH)]
+        self.diagonal = np.sqrt(self.length ** 2 + self.width ** 2)  # RoadObject.diagonal
+        self.is_vehicle = np.r_[np.ones(N, bool), np.zeros(M, bool)]
+        self._cols = np.arange(self.n_total)
+        iu, ju = np.triu_indices(self.n_total, k=1)
+        keep = self.is_vehicle[iu]          # obstacle-obstacle pairs never matter
+        self._pairs = (iu[keep], ju[keep])
+        # Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
+        # vehicle starts there and never goes back): ``LaneMixin.may_enter``.
+        self._may_enter_aux = self.is_mission & (L.scenario == "exit")
+        self._mission_av = bool((self.is_av & self.is_mission).any())
+        self._av_index = np.nonzero(self.is_av)[0]
+        # Where the auxiliary lane exists (``ScenarioNetwork.aux_range``).
+        self.aux_range = (L.ramp_start, L.aux_end) if L.scenario == "merge" else (L.aux_start, L.ramp_end)
+
+    # -- episodes -----------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, episodes: Sequence[int] | None = None) -> TrafficState:
+        """Start episodes 0..B-1 of ``seed`` (the constructor's seed, else a fresh one), or slot
+        ``b`` at episode ``episodes[b]`` (indices >= 0; slots with different ``slot_behaviors``
+        may replay the same episode); auto-resets then continue after the largest."""
+
+        if episodes is not None:
+            episodes = [int(e) for e in episodes]
+            if len(episodes) != self.num_envs or min(episodes) < 0:
+                raise ValueError(f"episodes must hold {self.num_envs} episode indices >= 0, got {episodes!r}")
+        self.seed = resolve_seed(self._default_seed if seed is None else seed)
+        B, Nt, N = self.num_envs, self.n_total, self.n_vehicles
+        f = lambda v=0.0: np.full((B, Nt), v, dtype=float)  # noqa: E731
+        self.x, self.y, self.heading, self.speed = f(), f(), f(), f()
+        self.lane = np.zeros((B, Nt), dtype=np.int64)
+        self.target = np.zeros((B, Nt), dtype=np.int64)
+        self.crashed = np.zeros((B, Nt), dtype=bool)
+        self.present = np.zeros((B, Nt), dtype=bool)
+        self.timer = f()
+        self.target_speed = f(np.nan)
+        self.impact_x, self.impact_y = f(), f()
+        self.impact = np.zeros((B, Nt), dtype=bool)
+        # Per object; the obstacle columns carry the AV parameters, as highway-env's vehicles
+        # predict any entity without parameters with them (it only ever has speed 0).
+        self.params = np.zeros((len(FIELD_RANGES), B, Nt))  # fields in FIELD_RANGES order
+        self.acc_max = np.zeros((B, N))
+        self.time = np.zeros(B)
+        self.steps = np.zeros(B, dtype=np.int64)
+        self.episode = np.zeros(B, dtype=np.int64)
+        self.mission_done = np.zeros(B, dtype=bool)
+        self.mission_time = np.full(B, np.nan)
+        self.mission_decision_time = np.full(B, np.nan)
+        self.mission_failed = np.zeros(B, dtype=bool)
+        self._bb = np.repeat(np.arange(B), N)
+        self._ii = np.tile(np.arange(N), B)
+        T = self.max_steps + 1
+        self._frames = {k: np.zeros((T, B, N)) for k in ("x", "y", "vx", "vy", "heading")}
+        self._frames["lane"] = np.zeros((T, B, N), dtype=np.int64)
+        self._frames["crashed"] = np.zeros((T, B, N), dtype=bool)
+        self._frames["present"] = np.zeros((T, B, N), dtype=bool)
+        starts = list(range(B)) if episodes is None else episodes
+        for b, episode in enumerate(starts):
+            self._start_episode(b, episode)
+        self._next_episode = max(starts) + 1
+        self._ready = True
+        state = self._state()
+        self._record_frame(state, np.arange(B))
+        return state
+
+    def _start_episode(self, b: int, episode: int) -> None:
+        """Slot ``b`` starts episode ``episode`` of the run seed: the same draws, in the same
+        order, as the highway backend (``initial_conditions`` then ``resolve_behavior``)."""
+        rng = episode_rng(self.seed, episode)
+        ic = initial_conditions(self.layout, self.n_avs, self.n_hvs, rng, mission=self.mission)
+        behavior = self.behavior if self.slot_behaviors is None else self.slot_behaviors[b]
+        hv_params = list(resolve_behavior(behavior, self.n_hvs, rng, self.presets))
+        if self.mission == "HV" and self.mission_params is not None:
+            hv_params[ic.mission_index - self.n_avs] = self.mission_params
+        spread_to_equilibrium_gaps(self.layout, ic, [self.av_params] * self.n_avs + hv_params)
+        N, L = self.n_vehicles, self.layout
+        lane_y = ic.lane * L.lane_width
+        self.x[b, :N], self.y[b, :N], self.speed[b, :N] = ic.x, lane_y, ic.speed
+        self.heading[b] = 0.0
+        self.lane[b, :N] = ic.lane
+        self.target[b, :N] = ic.lane
+        self.crashed[b] = False
+        self.present[b, :N] = True
+        self.impact[b] = False
+        self.impact_x[b] = self.impact_y[b] = 0.0
+        M = len(self.obstacles)
+        if M:
+            self.x[b, N:], self.y[b, N:] = self.obstacles[:, 0], self.obstacles[:, 1]
+            self.speed[b, N:] = 0.0
+            self.lane[b, N:] = self.target[b, N:] = self._lane_number(self.x[b, N:], self.y[b, N:])
+            self.present[b, N:] = True
+        # IDMVehicle timer: (x + y) pi mod LANE_CHANGE_DELAY, from the starting position.
+        self.timer[b] = 0.0
+        self.timer[b, :N] = np.mod((ic.x + lane_y) * np.pi, LANE_CHANGE_DELAY)
+        all_params = [self.av_params] * self.n_avs + list(hv_params) + [self.av_params] * M
+        self.params[:, b] = np.array([[getattr(p, name) for p in all_params] for name in FIELD_RANGES])
+        self.acc_max[b] = np.maximum(ACC_MAX, self.params[FIELD["max_accel"], b, :N])
+        # MDPVehicle: target speed = the allowed speed closest to the initial speed.
+        ts = np.full(N, np.nan)
+        ts[self.is_av] = self.target_speeds[speed_to_index(ic.speed[self.is_av], self.target_speeds)]
+        self.target_speed[b, :N] = ts
+        self.time[b] = 0.0
+        self.steps[b] = 0
+        self.episode[b] = episode
+        self.mission_done[b] = False
+        self.mission_failed[b] = False
+        self.mission_time[b] = np.nan
+        self.mission_decision_time[b] = np.nan
+
+    # -- lanes and neighbours -----------------------------------------------------------------
+    def _lane_number(self, x, y):
+        """The scenario lane of a position (``ScenarioNetwork.number_of``): the nearest lane
+        centre, the auxiliary lane only within 5 m of its extent (else the rightmost main lane)."""
+        L = self.layout
+        n = K._clip(np.round(np.asarray(y) / L.lane_width), 0, L.lanes).astype(np.int64)
+        aux = n == L.lanes
+        if aux.any():
+            lo, hi = self.aux_range
+            n = np.where(aux & ~((x >= lo - 5.0) & (x <= hi + 5.0)), L.lanes - 1, n)
+        return n
+
+    # -- stepping -----------------------------------------------------------------------------
+    def step(self, actions: np.ndarray | None = None) -> tuple[TrafficState, StepInfo]:
+        """Advance every slot by one policy step; ended slots start their next episode."""
+        if not self._ready:
+            raise RuntimeError("call reset() before step()")
+        actions = check_actions(actions, self.num_envs, self.n_avs)
+        for frame in range(self.frames_per_step):
+            if frame == 0 and actions is not None:
+                self._meta_actions(actions)
+            self._act(autopilot=actions is None)
+            self._integrate()
+            self._collide()
+            self._after_sub_step(self.time + (frame + 1) * self.sim_dt)  # (B,) seconds
+        self.time += self.policy_dt
+        self.steps += 1
+        B = self.num_envs
+        mission_crashed = (self.crashed[:, :self.n_vehicles] & self.is_mission).any(axis=1)
+        terminated = mission_crashed.copy()
+        if self.n_avs:
+            av = np.nonzero(self.is_av)[0]
+            terminated |= (self.crashed[:, av] | ~self.present[:, av]).all(axis=1)
+            if self.options.end_on_crash == "av":
+                terminated |= self.crashed[:, av].any(axis=1)
+        if self.options.end_on_crash == "any":
+            terminated |= self.crashed[:, :self.n_vehicles].any(axis=1)
+        if self.options.end_on_mission_success:
+            terminated |= self.mission_done
+        truncated = ~terminated & (self.steps >= self.max_steps)
+        state = self._state()
+        self._record_frame(state, np.arange(B))
+        ended = np.nonzero(terminated | truncated)[0]
+        final_state: list[TrafficState | None] = [None] * B
+        metrics: list[dict[str, Any] | None] = [None] * B
+        trajectories: list[Any] = [None] * B
+        for b in ended:
+            final_state[b] = state.slot(b)
+            traj = self._trajectory(b)
+            metrics[b] = episode_metrics(traj)
+            if self.record:
+                trajectories[b] = traj
+            self._start_episode(b, self._next_episode)
+            self._next_episode += 1
+        if len(ended):
+            state = self._state()
+            self._record_frame(state, ended)
+        return state, StepInfo(terminated=terminated, truncated=truncated, final_state=final_state,
+                               episode_metrics=metrics, trajectories=trajectories if self.record else [])
+
+    def _integrate(self) -> None:
+        """``IDMVehicle.step`` / ``Vehicle.step`` of every present vehicle; then its lane."""
+        N = self.n_vehicles
+        moving = self.present[:, :N]
+        everyone = moving.all()
+        views = tuple(a[:, :N] for a in (self.x, self.y, self.heading, self.speed))
+        # Integrate in place when every vehicle is on the road (the usual case), else on copies.
+        x, y, h, v = views if everyone else tuple(a.copy() for a in views)
+        self.timer[:, :N] += self.sim_dt
+        K.bicycle_step(x, y, h, v, self._steering, self._acceleration, self.crashed[:, :N], self.sim_dt,
+                       self.speed_floor)
+        # Pending impacts (from the previous collision check) move the vehicle and crash it.
+        imp = self.impact[:, :N]
+        if imp.any():
+            x += np.where(imp, self.impact_x[:, :N], 0.0)
+            y += np.where(imp, self.impact_y[:, :N], 0.0)
+            self.crashed[:, :N] |= imp & moving
+            self.impact[:, :N] = False
+        if not everyone:
+            for arr, new in zip(views, (x, y, h, v)):
+                arr[...] = np.where(moving, new, arr)
+        # Lanes are updated at the end of the sub-step (``kernels.end_sub_step``; collisions do not
+        # read them).
+
+    def _collide(self) -> None:
+        """``Road.step``'s collision pass (``kernels.collide``)."""
+        self.kernels.collide(self)
+
+    def _after_sub_step(self, t) -> None:
+        """The mission decision, then lanes, vehicles leaving the road and the mission's
+        resolution (``kernels.end_sub_step``)."""
+        self._mission_decision(t)
+        self.kernels.end_sub_step(self, t)
+
+    def _mission_decision(self, t) -> None:
+        """The first time the mission vehicle's target lane is on its goal's side (merge: a main
+        lane; exit: the exit lane), as ``ScenarioEnv._after_sub_step`` records it."""
+        m, L = self.mission_index, self.layout
+        if m < 0:
+            return
+        target = self.target[:, m]
+        decided = (target < L.aux_lane) if L.scenario == "merge" else (target == L.aux_lane)
+        new = decided & np.isnan(self.mission_decision_time)
+        if new.any():
+            self.mission_decision_time = np.where(new, t, self.mission_decision_time)
+
+    # -- reporting ----------------------------------------------------------------------------
+    def _state(self) -> TrafficState:
+        N = self.n_vehicles
+        sl = np.s_[:, :N]
+        speed = self.speed[sl].copy()
+        heading = self.heading[sl].copy()
+        present = self.present[sl].copy()
+        lane = np.where(present, self.lane[sl], -1)
+        return TrafficState(
+            x=self.x[sl].copy(), y=self.y[sl].copy(), vx=speed * np.cos(heading), vy=speed * np.sin(heading),
+            speed=speed, heading=heading, lane=lane, target_lane=np.where(present, self.target[sl], -1),
+            present=present, crashed=self.crashed[sl].copy(), target_speed=self.target_speed[sl].copy(),
+            is_av=self.is_av.copy(), is_mission=self.is_mission.copy(), time=self.time.copy(),
+            mission_done=self.mission_done.copy(), mission_time=self.mission_time.copy(),
+            episode=self.episode.copy(), layout=self.layout, length=VEHICLE_LENGTH, width=VEHICLE_WIDTH,
+            mission_decision_time=self.mission_decision_time.copy())
+
+    def _record_frame(self, state: TrafficState, slots) -> None:
+        t = self.steps[slots]
+        for name in ("x", "y", "vx", "vy", "heading", "lane", "crashed", "present"):
+            self._frames[name][t, slots] = getattr(state, name)[slots]
+
+    def _trajectory(self, b: int) -> Trajectory:
+        """The finished episode of slot ``b`` (one frame per policy step), the highway backend's format."""
+        T = int(self.steps[b]) + 1
+        fr = {k: v[:T, b] for k, v in self._frames.items()}
+        present = fr.pop("present")
+        arrays = {k: np.where(present, fr[k], np.nan) for k in ("x", "y", "vx", "vy", "heading")}
+        lane = np.where(present, fr["lane"], -1)
+        # As traffic.recording.Recorder.build(final=True): success once done, else failed.
+        status = "none" if not self.is_mission.any() else ("success" if self.mission_done[b] else "failed")
+        return Trajectory(**arrays, lane=lane, crashed=fr["crashed"].copy(),
+                          kind=np.where(self.is_av, "AV", "HV").astype(object), is_mission=self.is_mission.copy(),
+                          dt=self.policy_dt, mission_status=status,
+                          meta={"backend": "fast", "scenario": self.scenario, "seed": self.seed,
+                                "episode": int(self.episode[b]),
+                                "mission_decision_time": float(self.mission_decision_time[b])})
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,100 @@
+"""The highway backend behind the batched interface: B highway-env episodes stepped one after another."""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..checks import check_choice, check_int
+from ..metrics import episode_metrics
+from ..params import DriverParams
+from ..scenarios import SCENARIOS, resolve_seed
+from ..state import StepInfo, TrafficState, check_actions
+from .env import ENV_CLASSES
+
+
+def stack_states(states: list[TrafficState]) -> TrafficState:
+    """Concatenate batch-of-one states (same vehicles) along the batch axis."""
+    first = states[0]
+    if len(states) == 1:
+        return first
+    out = {}
+    for name in first.__dataclass_fields__:
+        v = getattr(first, name)
+        if isinstance(v, np.ndarray) and name not in ("is_av", "is_mission"):
+            v = np.concatenate([getattr(s, name) for s in states], axis=0)
+        out[name] = v
+    return TrafficState(**out)
+
+
+class HighwaySimulator:
+    """B highway-env episodes stepped one after another behind the batched interface.
+
+    The reference backend: slow but exactly highway-env's vehicles and collisions. Each slot is a
+    ``traffic.highway.ScenarioEnv``; its episode ``k`` is seeded with ``episode_rng(seed, k)``.
+    Episode metrics are always computed (from a per-slot recording); ``record=True`` also hands the
+    finished ``Trajectory`` out in ``StepInfo.trajectories``.
+    """
+
+    def __init__(self, scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
+                 seed: int | None = None, presets: Mapping[str, DriverParams] | None = None,
+                 record: bool = False, **config):
+        check_choice("scenario", scenario, SCENARIOS)
+        self.num_envs = check_int("num_envs", num_envs, low=1)
+        self.record = bool(record)
+        self._default_seed = seed
+        self.envs = [ENV_CLASSES[scenario](config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs,
+                                                   "presets": presets, **config})
+                     for _ in range(self.num_envs)]
+        env = self.envs[0]
+        self.scenario = scenario
+        self.n_avs = env.n_avs
+        self.n_vehicles = env.n_vehicles
+        self.layout = env.layout
+        self.policy_dt = 1.0 / env.config["policy_frequency"]
+        self.seed: int | None = None
+        self._next_episode = 0
+        self._state: TrafficState | None = None
+
+    def reset(self, seed: int | None = None) -> TrafficState:
+        """Start episodes 0..B-1 of ``seed`` (the constructor's seed, else a fresh one)."""
+        self.seed = resolve_seed(self._default_seed if seed is None else seed)
+        for b, env in enumerate(self.envs):
+            env.reset(seed=self.seed, options={"episode": b})
+        self._next_episode = self.num_envs
+        self._state = stack_states([env.traffic_state() for env in self.envs])
+        return self._state
+
+    def step(self, actions: np.ndarray | None = None) -> tuple[TrafficState, StepInfo]:
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        actions = check_actions(actions, self.num_envs, self.n_avs)
+        B = self.num_envs
+        terminated = np.zeros(B, dtype=bool)
+        truncated = np.zeros(B, dtype=bool)
+        final_state: list[TrafficState | None] = [None] * B
+        metrics: list[dict[str, Any] | None] = [None] * B
+        trajectories: list[Any] = [None] * B
+        states = []
+        for b, env in enumerate(self.envs):
+            env.step(None if actions is None else tuple(int(x) for x in actions[b]))
+            terminated[b], truncated[b] = env.episode_terminated, env.episode_truncated
+            if terminated[b] or truncated[b]:
+                final_state[b] = env.traffic_state()
+                trajectory = env.trajectory()
+                metrics[b] = episode_metrics(trajectory)
+                if self.record:
+                    trajectories[b] = trajectory
+                env.reset(seed=self.seed, options={"episode": self._next_episode})
+                self._next_episode += 1
+            states.append(env.traffic_state())
+        self._state = stack_states(states)
+        return self._state, StepInfo(terminated=terminated, truncated=truncated, final_state=final_state,
+                                     episode_metrics=metrics, trajectories=trajectories if self.record else [])
+
+    def render(self, slot: int = 0):
+        return self.envs[slot].render()
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
