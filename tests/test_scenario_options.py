@@ -60,3 +60,27 @@ def test_from_dict_unknown_key():
         ScenarioOptions.from_dict({"lane": 2})
     with pytest.raises(ValueError, match="lane"):
         ScenarioOptions().replace(lane=2)
+
+
+def test_both_backends_take_the_options():
+    import numpy as np
+
+    from traffic import make_env, make_simulator
+    from traffic.fast import FastSimulator
+    from traffic.highway import ScenarioEnv
+
+    opts = ScenarioOptions(scenario="exit", n_avs=1, n_hvs=3, duration=2, lanes=2)
+    a = FastSimulator.from_options(opts, num_envs=2, seed=3)
+    b = make_simulator(**opts.to_dict(), num_envs=2, backend="fast", seed=3)  # None road options: the layout's
+    assert a.options == b.options == opts and a.layout == b.layout and a.layout.lanes == 2
+    np.testing.assert_array_equal(a.reset().x, b.reset().x)
+    env = make_env(**opts.to_dict())
+    assert env.options == opts and env.layout == a.layout and env.config["duration"] == 2.0
+    # the highway env's defaults are the options' defaults (but the scenario, fixed by the class)
+    defaults = ScenarioEnv.default_config()
+    assert {k: defaults[k] for k in ScenarioOptions.names() if k != "scenario"} == {
+        k: v for k, v in ScenarioOptions().to_dict().items() if k != "scenario"}
+    with pytest.raises(ValueError, match="unknown scenario option.*lane"):
+        make_simulator("merge", "moderate", backend="fast", lane=2)
+    with pytest.raises(ValueError, match="unknown merge option.*lane"):
+        make_simulator("merge", "moderate", backend="highway", lane=2)

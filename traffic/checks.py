@@ -10,7 +10,7 @@ and what is accepted, in the style of scikit-learn's parameter validation.
 from __future__ import annotations
 
 import numbers
-from typing import Sequence
+from typing import Iterable, Sequence
 
 
 def check_int(name: str, value, low: int | None = None, high: int | None = None) -> int:
@@ -53,3 +53,17 @@ def check_choice(name: str, value, choices: Sequence[str]) -> str:
     if value not in choices:
         raise ValueError(f"unknown {name} {value!r}; accepted: {', '.join(choices)}")
     return value
+
+
+def check_keys(what: str, keys: Iterable[str], accepted: Sequence[str]) -> None:
+    """A ``ValueError`` naming every key of ``keys`` not in ``accepted`` (e.g. a config dict's
+    unknown options), listing the accepted ones.
+
+    >>> check_keys("reset option", {"episode": 0, "seed": 1}, ("episode",))
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown reset option(s) seed; accepted: episode
+    """
+    unknown = set(keys) - set(accepted)
+    if unknown:
+        raise ValueError(f"unknown {what}(s) {', '.join(sorted(unknown))}; accepted: {', '.join(accepted)}")

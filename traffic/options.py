@@ -29,7 +29,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .checks import check_choice, check_int
+from .checks import check_choice, check_int, check_keys
 from .params import DriverParams
 from .scenarios import (END_ON_CRASH, LAYOUTS, MISSIONS, SCENARIOS, URGENT_MERGE_BRAKING, Behavior, RoadLayout,
                         check_av_target_speeds, check_speed_floor, check_urgent_merge, default_layout,
@@ -170,10 +170,7 @@ class ScenarioOptions:
     @classmethod
     def from_dict(cls, options: Mapping[str, Any]) -> "ScenarioOptions":
         """Options from a mapping of option names; an unknown name is a ``ValueError`` naming it."""
-        unknown = set(options) - set(cls.names())
-        if unknown:
-            raise ValueError(f"unknown scenario option(s) {', '.join(sorted(unknown))}; accepted: "
-                             f"{', '.join(cls.names())}")
+        check_keys("scenario option", options, cls.names())
         return cls(**options)
 
     def replace(self, **changes) -> "ScenarioOptions":

@@ -11,6 +11,8 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
+from .checks import check_keys
+
 #: Validity range of each field: (low, high, low_inclusive). High is always inclusive.
 #: The ranges are wide enough for any sweep of interest and narrow enough to reject typos and
 #: unit mistakes (a time headway of 100 s, a negative gap).
@@ -87,10 +89,7 @@ class DriverParams:
     @classmethod
     def from_dict(cls, data: Mapping[str, float], base: "DriverParams | None" = None) -> "DriverParams":
         """Build from a mapping; unknown keys are an error, missing keys come from ``base``."""
-        unknown = set(data) - set(FIELD_RANGES)
-        if unknown:
-            raise ValueError(f"unknown driver parameter(s) {', '.join(sorted(unknown))}; "
-                             f"accepted: {', '.join(FIELD_RANGES)}")
+        check_keys("driver parameter", data, tuple(FIELD_RANGES))
         values = (base or cls()).to_dict()
         values.update(data)
         return cls(**values)

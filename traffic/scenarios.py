@@ -25,7 +25,7 @@ Only the mission vehicle may change into the auxiliary lane; lane changes betwee
 rightmost main lane are possible for ``aux_start <= x <= aux_end`` only. The mission fails on a
 crash of the mission vehicle or at the episode's end.
 
-Semantics both backends implement (the highway backend, ``traffic.envs``, is the reference):
+Semantics both backends implement (the highway backend, ``traffic.highway``, is the reference):
 
 - Episode ``k`` of a run with seed ``S`` draws, from ``rng = traffic.state.episode_rng(S, k)``
   and in this order, ``initial_conditions(layout, n_avs, n_hvs, rng, mission)`` and then
@@ -107,7 +107,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .checks import check_choice, check_int  # noqa: F401  (check_choice: importers of scenarios)
+from .checks import check_choice, check_int, check_keys  # noqa: F401  (check_choice: importers of scenarios)
 from .params import DriverParams
 from . import presets as _presets
 
@@ -317,10 +317,7 @@ def default_layout(scenario: str, **overrides) -> RoadLayout:
     ``overrides`` (RoadLayout fields) on top. ``highway`` has the merge road (nobody on the ramp)."""
     check_choice("scenario", scenario, SCENARIOS)
     scenario = "merge" if scenario == "highway" else scenario
-    unknown = set(overrides) - set(RoadLayout.__dataclass_fields__) - {"scenario"}
-    if unknown:
-        raise ValueError(f"unknown road option(s) {', '.join(sorted(unknown))}; accepted: "
-                         f"{', '.join(f for f in RoadLayout.__dataclass_fields__ if f != 'scenario')}")
+    check_keys("road option", overrides, [f for f in RoadLayout.__dataclass_fields__ if f != "scenario"])
     layout = check_choice("layout", overrides.get("layout", "dense"), LAYOUTS)
     if layout == "paper":
         overrides = {**PAPER_ROADS[scenario], **overrides}

@@ -8,7 +8,7 @@ only this, never a simulator object, so they work the same on every backend.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from typing import Any, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -17,6 +17,10 @@ from .scenarios import RoadLayout
 #: The AV meta-actions (paper, equation action_space), as in highway-env's DiscreteMetaAction.
 ACTIONS = ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
 LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER = range(5)
+
+
+#: TrafficState fields per vehicle, shared by every slot (no batch axis).
+SHARED_FIELDS = ("is_av", "is_mission")
 
 
 @dataclass
@@ -68,15 +72,30 @@ class TrafficState:
     def n_avs(self) -> int:
         return int(self.is_av.sum())
 
-    def slot(self, b: int) -> "TrafficState":
-        """The state of episode slot ``b`` as a batch of one."""
+    def map_slots(self, fn: Callable[[str, np.ndarray], np.ndarray]) -> "TrafficState":
+        """A state whose per-slot arrays (batch axis first: every array field but ``is_av`` and
+        ``is_mission``, which every slot shares) are ``fn(name, array)``; the rest as here. The
+        one place that walks the fields: selecting, stacking or replacing slots all go through it
+        (e.g. ``state.map_slots(lambda name, a: a[[0, 2]])`` is the sub-batch of slots 0 and 2).
+        """
         out = {}
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, np.ndarray) and f.name not in ("is_av", "is_mission"):
-                v = v[b:b + 1].copy()
+            if isinstance(v, np.ndarray) and f.name not in SHARED_FIELDS:
+                v = fn(f.name, v)
             out[f.name] = v
         return TrafficState(**out)
+
+    def slot(self, b: int) -> "TrafficState":
+        """The state of episode slot ``b`` as a batch of one."""
+        return self.map_slots(lambda _, v: v[b:b + 1].copy())
+
+    @staticmethod
+    def stack(states: "list[TrafficState]") -> "TrafficState":
+        """Concatenate states of the same vehicles along the batch axis."""
+        if len(states) == 1:
+            return states[0]
+        return states[0].map_slots(lambda name, _: np.concatenate([getattr(s, name) for s in states], axis=0))
 
 
 @dataclass

@@ -217,7 +217,7 @@ class DecisionRules:
     def _idm(self, b, ego, front, judge=None):
         """IDM acceleration of ``ego`` toward ``front`` (-1: free road) with the parameters of
         ``judge`` (default: the ego's own; the desired speed is always the ego's, as highway-env's
-        ``IDMVehicle.acceleration``), as ``highway_vehicles.idm_of``: bumper-to-bumper gap
+        ``IDMVehicle.acceleration``), as ``traffic.highway.vehicles.idm_of``: bumper-to-bumper gap
         (centre distance minus half of each length), approach rate = speed difference. No ego
         (-1) gives 0."""
         ego = np.asarray(ego, dtype=np.int64)

@@ -12,6 +12,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ..checks import check_keys
 from ..observation import REWARD_DEFAULTS, agent_rewards, agents_done, env_spaces, kinematics_observation, mean_reward
 from ..scenarios import resolve_seed
 from ..state import TrafficState
@@ -39,9 +40,7 @@ class FastScenarioEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start episode ``options["episode"]`` of run ``seed`` (as ``ScenarioEnv.reset``)."""
         options = dict(options or {})
-        unknown = set(options) - {"episode"}
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {', '.join(sorted(unknown))}; accepted: episode")
+        check_keys("reset option", options, ("episode",))
         super().reset(seed=seed)
         if seed is not None:
             self.run_seed, episode = resolve_seed(seed), options.get("episode", 0)

@@ -75,7 +75,7 @@ def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt, spee
     psi += v sin(beta) / (L/2) dt;  v += a dt.  A crashed vehicle steers 0 and brakes with a = -v;
     speeds beyond +-MAX_SPEED are pulled back (``clip_actions``). Then v = max(v, floor): no
     vehicle drives backwards (floor 0), and with the option ``speed_floor`` no vehicle that has
-    not crashed drives slower than it (``highway_vehicles.LaneMixin.step``).
+    not crashed drives slower than it (``traffic.highway.vehicles.LaneMixin.step``).
     """
     if crashed.any():
         steering = np.where(crashed, 0.0, steering)

@@ -1,6 +1,6 @@
 """Compiled (numba) forms of the two fast-backend kernels that profiling showed to dominate a
 sub-step: neighbour search and collisions. Each computes exactly what its numpy counterpart in
-``traffic.fast`` / ``traffic.fast_kernels`` computes (same arithmetic, same order, no fused
+``traffic.fast.paths`` / ``traffic.fast.kernels`` computes (same arithmetic, same order, no fused
 operations), so both paths give the same bits; the numpy path stays the reference and is used
 when numba is not installed (``AVAILABLE``).
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import kernels as fast_kernels
+from . import kernels
 
 try:  # numba is an optional extra ("socialdrive[fast]")
     import numba
@@ -48,6 +48,25 @@ def sort_by_x(x):
 
 
 @_njit
+def _on_lane(present, y, b, j, yl, half):
+    """Whether object ``j`` of slot ``b`` is present within ``half`` of the lane centre ``yl``."""
+    return present[b, j] and abs(y[b, j] - yl) <= half
+
+
+@_njit
+def _last_tied_member(x, y, present, order, b, p, v, yl, half):
+    """Walk down slot ``b``'s x order from position ``p`` while x == ``v``: (the last lane member
+    met, the lowest column of the tie, or -1; the first position below the tie)."""
+    found = -1
+    while p >= 0 and x[b, order[b, p]] == v:
+        j = order[b, p]
+        if _on_lane(present, y, b, j, yl, half):
+            found = j
+        p -= 1
+    return found, p
+
+
+@_njit
 def neighbours(x, y, present, lane_y, half, b, i, q, order, rank):
     """Leader (nearest with x >= x_i) and follower (nearest with x < x_i) of vehicle ``i`` of slot
     ``b`` among the present objects within ``half`` of lane ``q``'s centre line; -1 for none.
@@ -60,43 +79,32 @@ def neighbours(x, y, present, lane_y, half, b, i, q, order, rank):
     for k in range(m):
         bk, ik = b[k], i[k]
         yl = lane_y[q[k]]
-        xi = x[bk, ik]
         r = rank[bk, ik]
         # Members at the same x placed before i (lower columns) are leaders at distance 0.
-        p = r - 1
-        while p >= 0 and x[bk, order[bk, p]] == xi:
-            j = order[bk, p]
-            if present[bk, j] and abs(y[bk, j] - yl) <= half:
-                front[k] = j
-            p -= 1
-        below = p  # first position with x < xi
+        front[k], below = _last_tied_member(x, y, present, order, bk, r - 1, x[bk, ik], yl, half)
         if front[k] < 0:
             for p in range(r + 1, nt):
                 j = order[bk, p]
-                if present[bk, j] and abs(y[bk, j] - yl) <= half:
+                if _on_lane(present, y, bk, j, yl, half):
                     front[k] = j
                     break
         p = below
         while p >= 0:
             j = order[bk, p]
-            if present[bk, j] and abs(y[bk, j] - yl) <= half:
+            if _on_lane(present, y, bk, j, yl, half):
                 rear[k] = j
                 # Equal x further down have lower columns: take the lowest.
-                v = x[bk, j]
-                p -= 1
-                while p >= 0 and x[bk, order[bk, p]] == v:
-                    j2 = order[bk, p]
-                    if present[bk, j2] and abs(y[bk, j2] - yl) <= half:
-                        rear[k] = j2
-                    p -= 1
+                tied, _ = _last_tied_member(x, y, present, order, bk, p - 1, x[bk, j], yl, half)
+                if tied >= 0:
+                    rear[k] = tied
                 break
             p -= 1
     return front, rear
 
 
-# The same error-free transformation as fast_kernels.fma (a single rounding of a * b + c),
+# The same error-free transformation as kernels.fma (a single rounding of a * b + c),
 # compiled for scalars.
-_fma = _njit(fast_kernels.fma)
+_fma = _njit(kernels.fma)
 
 
 @_njit
@@ -218,7 +226,7 @@ def collide(x, y, cos_h, sin_h, speed, present, length, width, diagonal, n_vehic
 @_njit
 def _separated(xa, ya, ca, sa, la, wa, dxa, dya, xb, yb, cb, sb, lb, wb, dxb, dyb):
     """True when plain arithmetic shows, with a margin far above rounding, that the rectangles
-    neither intersect nor will within the step (``fast_kernels._sat_centres``): the exact test
+    neither intersect nor will within the step (``kernels._sat_centres``): the exact test
     would say the same, so it can be skipped."""
     hla, hwa, hlb, hwb = 0.5 * la, 0.5 * wa, 0.5 * lb, 0.5 * wb
     px, py = xa - xb, ya - yb
@@ -284,7 +292,7 @@ def _pair(b, i, j, x, y, cos_h, sin_h, speed, length, width, dt,
 @_njit
 def idm_inputs(x, speed, length, params, b, ego, front, judge, n_vehicles, lane_end_margin, own_field):
     """The arguments of ``traffic.drivers.idm_acceleration`` for (ego, leader) pairs, as
-    ``FastSimulator._idm`` builds them: ego speed, bumper-to-bumper gap (inf without a leader),
+    ``paths.NumpyKernels.idm_inputs`` builds them: ego speed, bumper-to-bumper gap (inf without a leader),
     approach rate, the parameters of object ``judge`` (fields x pairs), and whether there is an
     ego; field ``own_field`` (the desired speed) is always the ego's. A leader that is an obstacle (column >= ``n_vehicles``) is seen ``lane_end_margin`` closer."""
     m = b.shape[0]
@@ -320,7 +328,7 @@ def idm_inputs(x, speed, length, params, b, ego, front, judge, n_vehicles, lane_
 @_njit
 def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_mission, may_enter_aux,
                            mission_av_decides, delay, lanes, aux_start, aux_end, merge, mobil_enabled):
-    """The candidate lane changes of this sub-step, as ``FastSimulator._lane_change_policy``
+    """The candidate lane changes of this sub-step, as ``paths.NumpyKernels.lane_change_candidates``
     selects them: vehicles keeping their lane whose timer passed ``delay`` (their timer is reset
     here, in place), each side lane left then right that is a side lane of their road section,
     by MOBIL (moving HVs; only the exit's mission vehicle may enter the auxiliary lane) or, for
@@ -358,7 +366,7 @@ def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_missi
                 else:
                     direction = 1 if ln < lanes else 0
             cand = ln + side
-            # Side lane of the road section the vehicle is in (FastSimulator._is_side_lane).
+            # Side lane of the road section the vehicle is in (DecisionRules._is_side_lane).
             if ln < lanes:
                 in_bc = xv >= aux_start and xv <= aux_end
                 side_ok = cand >= 0 and (cand < lanes or (cand == lanes and in_bc))
@@ -387,7 +395,7 @@ def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_missi
 def after_sub_step(x, y, lane, present, crashed, mission_done, mission_failed, mission_time, t,
                    n_vehicles, lanes, lane_width, aux_lo, aux_hi, exit_scenario, aux_end, length, ramp_end,
                    mission):
-    """End of a sub-step, as ``FastSimulator._integrate`` (lanes) and ``_after_sub_step`` do it:
+    """End of a sub-step, as ``paths.NumpyKernels.end_sub_step`` does it:
     each present vehicle's lane number (nearest centre, the auxiliary lane only within 5 m of its
     extent), then vehicles past the end of their road leave, then the mission resolves once."""
     nb = x.shape[0]

@@ -64,7 +64,7 @@ class NumpyKernels:
     def idm_inputs(self, sim, b, ego, front, judge):
         """(ego speed, bumper-to-bumper gap (inf without a leader; a lane-end obstacle seen
         ``LANE_END_MARGIN`` closer), approach rate, the parameters of ``judge`` with the ego's own
-        desired speed, whether there is an ego), as ``highway_vehicles.idm_of`` builds them."""
+        desired speed, whether there is an ego), as ``traffic.highway.vehicles.idm_of`` builds them."""
         valid = ego >= 0
         e = np.where(valid, ego, 0)
         has = front >= 0

@@ -5,7 +5,7 @@
 those envs behind the batched ``BatchedSimulator`` interface).
 """
 from .env import ENV_CLASSES, ExitEnv, HighwayEnv, MergeEnv, ScenarioEnv, render_episode, write_gif
-from .simulator import HighwaySimulator, stack_states
+from .simulator import HighwaySimulator
 
 __all__ = ["ENV_CLASSES", "ExitEnv", "HighwayEnv", "MergeEnv", "ScenarioEnv", "HighwaySimulator",
-           "render_episode", "stack_states", "write_gif"]
+           "render_episode", "write_gif"]

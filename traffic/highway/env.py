@@ -30,13 +30,14 @@ import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
 
 from .road import build_road
-from .vehicles import AUTOPILOT_PARAMS, DriverVehicle, ScenarioAV
+from .vehicles import DriverVehicle, ScenarioAV
 from ..atomic import atomic_write
-from ..checks import check_int
+from ..checks import check_int, check_keys
 from ..observation import (REWARD_DEFAULTS, agent_rewards, agents_done, env_spaces, kinematics_observation,
                            mean_reward)
 from ..options import ScenarioOptions
 from ..params import DriverParams
+from ..presets import AV_DRIVER_PARAMS
 from ..recording import Recorder
 from ..registration import register
 from ..scenarios import initial_conditions, resolve_behavior, resolve_seed, spread_to_equilibrium_gaps
@@ -79,9 +80,7 @@ class ScenarioEnv(AbstractEnv):
         self.episode = -1
         self.vehicles: list = []
         self.mission_vehicle = None
-        self.mission_status = "running"
-        self.mission_time = self.mission_decision_time = float("nan")
-        self.episode_terminated = self.episode_truncated = False
+        self._clear_outcome()
         self._frames: list | None = None
         self._frame_every = 1
         super().__init__(config=config, render_mode=render_mode)
@@ -92,10 +91,7 @@ class ScenarioEnv(AbstractEnv):
     # -- configuration ------------------------------------------------------------------------
     def configure(self, config: dict | None) -> None:
         config = dict(config or {})
-        unknown = set(config) - set(self.default_config())
-        if unknown:
-            raise ValueError(f"unknown {self.scenario} option(s) {', '.join(sorted(unknown))}; accepted: "
-                             f"{', '.join(self.default_config())}")
+        check_keys(f"{self.scenario} option", config, tuple(self.default_config()))
         super().configure(config)
         self._validate()
 
@@ -134,9 +130,7 @@ class ScenarioEnv(AbstractEnv):
         the current run (the config's ``seed``, else a fresh one). Episode k of seed S is the same
         on every backend (``traffic.state.episode_rng(S, k)``)."""
         options = dict(options or {})
-        unknown = set(options) - {"episode", "config"}
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {', '.join(sorted(unknown))}; accepted: episode, config")
+        check_keys("reset option", options, ("episode", "config"))
         gym.Env.reset(self, seed=seed)
         if "config" in options:
             self.configure(options["config"])
@@ -151,9 +145,7 @@ class ScenarioEnv(AbstractEnv):
         self.define_spaces()
         self.time = self.steps = 0
         self.done = False
-        self.mission_status = "running"
-        self.mission_time = self.mission_decision_time = float("nan")
-        self.episode_terminated = self.episode_truncated = False
+        self._clear_outcome()
         self._rng = episode_rng(self.run_seed, self.episode)
         self._reset()
         state = self.traffic_state()
@@ -166,6 +158,12 @@ class ScenarioEnv(AbstractEnv):
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    def _clear_outcome(self) -> None:
+        """No mission outcome yet, the episode not ended."""
+        self.mission_status = "running"
+        self.mission_time = self.mission_decision_time = float("nan")
+        self.episode_terminated = self.episode_truncated = False
 
     def _reset(self) -> None:
         self._make_road()
@@ -181,7 +179,7 @@ class ScenarioEnv(AbstractEnv):
         params = resolve_behavior(c["behavior"], c["n_hvs"], self._rng, c["presets"])
         if c["mission"] == "HV" and c["mission_behavior"] is not None:
             params[ic.mission_index - self.n_avs] = self._mission_params()
-        spread_to_equilibrium_gaps(lay, ic, [AUTOPILOT_PARAMS] * self.n_avs + list(params))
+        spread_to_equilibrium_gaps(lay, ic, [AV_DRIVER_PARAMS] * self.n_avs + list(params))
         self.vehicles = []
         for i in range(self.n_vehicles):
             position = [float(ic.x[i]), float(ic.lane[i]) * lay.lane_width]

@@ -13,20 +13,6 @@ from ..state import StepInfo, TrafficState, check_actions
 from .env import ENV_CLASSES
 
 
-def stack_states(states: list[TrafficState]) -> TrafficState:
-    """Concatenate batch-of-one states (same vehicles) along the batch axis."""
-    first = states[0]
-    if len(states) == 1:
-        return first
-    out = {}
-    for name in first.__dataclass_fields__:
-        v = getattr(first, name)
-        if isinstance(v, np.ndarray) and name not in ("is_av", "is_mission"):
-            v = np.concatenate([getattr(s, name) for s in states], axis=0)
-        out[name] = v
-    return TrafficState(**out)
-
-
 class HighwaySimulator:
     """B highway-env episodes stepped one after another behind the batched interface.
 
@@ -62,7 +48,7 @@ class HighwaySimulator:
         for b, env in enumerate(self.envs):
             env.reset(seed=self.seed, options={"episode": b})
         self._next_episode = self.num_envs
-        self._state = stack_states([env.traffic_state() for env in self.envs])
+        self._state = TrafficState.stack([env.traffic_state() for env in self.envs])
         return self._state
 
     def step(self, actions: np.ndarray | None = None) -> tuple[TrafficState, StepInfo]:
@@ -88,7 +74,7 @@ class HighwaySimulator:
                 env.reset(seed=self.seed, options={"episode": self._next_episode})
                 self._next_episode += 1
             states.append(env.traffic_state())
-        self._state = stack_states(states)
+        self._state = TrafficState.stack(states)
         return self._state, StepInfo(terminated=terminated, truncated=truncated, final_state=final_state,
                                      episode_metrics=metrics, trajectories=trajectories if self.record else [])
 

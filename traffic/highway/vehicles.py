@@ -19,12 +19,8 @@ from ..params import DriverParams
 from ..presets import AV_DRIVER_PARAMS
 from ..scenarios import LANE_END_CREEP_SPEED, LANE_END_MARGIN, URGENT_MERGE_BRAKING
 
-#: Parameters every AV drives with (its autopilot, and when others predict it): one definition.
-AUTOPILOT_PARAMS = AV_DRIVER_PARAMS
-
-
 def params_of(vehicle) -> DriverParams:
-    return getattr(vehicle, "params", None) or AUTOPILOT_PARAMS
+    return getattr(vehicle, "params", None) or AV_DRIVER_PARAMS
 
 
 def idm_of(ego, front, params: DriverParams | None = None) -> float:
@@ -143,7 +139,7 @@ class LaneMixin:
 
     def step(self, dt: float) -> None:
         """highway-env's step, then no driving backwards (nor, with ``speed_floor``, slower than
-        it unless crashed): ``fast_kernels.bicycle_step`` does the same."""
+        it unless crashed): ``traffic.fast.kernels.bicycle_step`` does the same."""
         super().step(dt)
         floor = 0.0 if self.crashed else self.speed_floor
         if self.speed < floor:
@@ -254,7 +250,7 @@ class ScenarioAV(LaneMixin, MDPVehicle):
         super().__init__(road, position, heading=heading, speed=speed, **kwargs)
         self.is_mission = bool(is_mission)
         self.mission_goal = goal
-        self.params = AUTOPILOT_PARAMS
+        self.params = AV_DRIVER_PARAMS
         self.autopilot = True
         self.timer = (np.sum(self.position) * np.pi) % self.LANE_CHANGE_DELAY
 
