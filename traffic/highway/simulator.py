@@ -10,7 +10,7 @@ from ..metrics import episode_metrics
 from ..params import DriverParams
 from ..scenarios import SCENARIOS, resolve_seed
 from ..state import StepInfo, TrafficState, check_actions
-from .env import ENV_CLASSES
+from .env import ENV_CLASSES, ScenarioEnv
 
 
 class HighwaySimulator:
@@ -24,13 +24,15 @@ class HighwaySimulator:
 
     def __init__(self, scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
                  seed: int | None = None, presets: Mapping[str, DriverParams] | None = None,
-                 record: bool = False, **config):
+                 record: bool = False, render_mode: str | None = None, **config):
         check_choice("scenario", scenario, SCENARIOS)
+        if render_mode is not None:
+            check_choice("render_mode", render_mode, ScenarioEnv.metadata["render_modes"])
         self.num_envs = check_int("num_envs", num_envs, low=1)
         self.record = bool(record)
         self._default_seed = seed
         self.envs = [ENV_CLASSES[scenario](config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs,
-                                                   "presets": presets, **config})
+                                                   "presets": presets, **config}, render_mode=render_mode)
                      for _ in range(self.num_envs)]
         env = self.envs[0]
         self.scenario = scenario
