@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from traffic import make_simulator
-from traffic import fast_kernels as K
+from traffic.fast import kernels as K
 from traffic.fast import FastSimulator
 from traffic.scenarios import AV_TARGET_SPEEDS as TARGET_SPEEDS
 from traffic.state import FASTER, IDLE, LANE_LEFT, SLOWER, TrafficState
