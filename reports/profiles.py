@@ -17,6 +17,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from traffic.checks import check_choice
+
 try:  # Python >= 3.11
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover
@@ -32,15 +34,12 @@ _REQUIRED = ("train_profile", "eval_episodes", "eval_seed", "workers")
 
 
 def check_study(study: str) -> str:
-    if study not in STUDIES:
-        raise ValueError(f"unknown study {study!r}; accepted: {', '.join(STUDIES)}, all")
-    return study
+    """A study's name (``expand_studies`` also takes ``all``)."""
+    return check_choice("study", study, (*STUDIES, "all")) if study not in STUDIES else study
 
 
 def check_profile(profile: str) -> str:
-    if profile not in PROFILES:
-        raise ValueError(f"unknown profile {profile!r}; accepted: {', '.join(PROFILES)}")
-    return profile
+    return check_choice("profile", profile, PROFILES)
 
 
 def expand_studies(name: str) -> list[str]:
@@ -53,21 +52,23 @@ def expand_studies(name: str) -> list[str]:
     return [check_study(n) for n in names]
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def read_toml(path: Path, invalid: str = "grid file {path!r} is not valid TOML") -> dict[str, Any]:
+    """A grid file's content; a missing file or bad TOML is a one-line ``ValueError`` naming it
+    (``invalid``: the message's start for bad TOML, ``{path}`` the file's name)."""
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise ValueError(f"grid file {str(path)!r} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"grid file {str(path)!r} is not valid TOML ({exc})") from None
+        raise ValueError(invalid.format(path=str(path)) + f" ({exc})") from None
 
 
 def profile_settings(profile: str, grids_dir: Path | None = None) -> dict[str, Any]:
     """The shared settings of ``profile`` from ``profiles.toml``."""
     check_profile(profile)
     path = Path(grids_dir or GRIDS_DIR) / "profiles.toml"
-    doc = _read_toml(path)
+    doc = read_toml(path)
     if profile not in doc:
         raise ValueError(f"{str(path)!r} has no [{profile}] section")
     section = dict(doc[profile])
@@ -85,7 +86,7 @@ def load_grid(study: str, profile: str, grids_dir: Path | None = None) -> dict[s
     check_study(study)
     grid = copy.deepcopy(profile_settings(profile, grids_dir))
     path = Path(grids_dir or GRIDS_DIR) / f"{study}.toml"
-    doc = _read_toml(path)
+    doc = read_toml(path)
     if profile not in doc:
         raise ValueError(f"grid {str(path)!r} has no [{profile}] section; it defines {', '.join(doc) or 'none'}")
     section = copy.deepcopy(doc[profile])

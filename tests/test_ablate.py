@@ -16,7 +16,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -25,33 +24,27 @@ import pandas as pd
 import pytest
 
 from reports import stats
-from reports.ablate import METRICS, load_grid, plan, run_ablation
-from reports.cli import main
-from reports.runner import CLIBackend, REPO_ROOT, Runner, TrainSpec, EvalSpec, read_results
+from reports.ablate import plan, run_ablation
+from reports.ablation_grid import METRICS, load_grid
+from socialdrive.cli import main
+from reports.cli_backend import CLIBackend
+from reports.results import read_results
+from reports.runner import Runner
+from reports.specs import REPO_ROOT, EvalSpec, TrainSpec
+
+from helpers import RecordingBackend
 
 EXAMPLES = REPO_ROOT / "examples" / "ablations"
 
 
-class CellBackend:
+class CellBackend(RecordingBackend):
     """Trains nothing (writes the run's config) and evaluates to numbers derived from the cell:
     C = 0.1 + 0.2 hv_level + 0.05 (n_avs - 2), doubled for AV_E, plus 0.1 per training seed;
     DT = 300 - 100 C; 20 interventions per episode times safe_th."""
 
-    def __init__(self):
-        self.calls: list[tuple[str, str]] = []
-        self.lock = threading.Lock()
-
-    def __getstate__(self):  # picklable for Ray workers (the lock stays behind)
-        return {k: v for k, v in self.__dict__.items() if k != "lock"}
-
-    def __setstate__(self, state):
-        self.__dict__.update(state, lock=threading.Lock())
-
     def train(self, spec, run_dir, init_dir):
-        with self.lock:
-            self.calls.append(("train", spec.key))
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.json").write_text(json.dumps(spec.settings))
+        self.record("train", spec.key)
+        self.write_config(spec, run_dir)
 
     @staticmethod
     def crash(spec, cfg) -> float:
@@ -61,17 +54,12 @@ class CellBackend:
         return c * (2.0 if cfg.get("mode") == "AV_E" else 1.0)
 
     def evaluate(self, spec, run_dir, log):
-        with self.lock:
-            self.calls.append(("evaluate", spec.key))
+        self.record("evaluate", spec.key)
         cfg = json.loads((run_dir / "config.json").read_text())
         n = spec.episodes
         k = int(round(self.crash(spec, cfg) * n))
-        dt = 300.0 - 100.0 * k / n
-        return {"episodes": n, "crash_rate": k / n, "crash_rate_ci": list(stats.wilson(k, n)),
-                "mission_failure_rate": k / n, "mission_failure_rate_ci": list(stats.wilson(k, n)),
-                "distance_travelled_av": dt, "distance_travelled_av_ci": [dt - 5, dt + 5],
-                "distance_travelled_all": dt, "distance_travelled_all_ci": [dt - 5, dt + 5],
-                "interventions_per_episode": 20.0 * (spec.safe_th or 0.0), "checkpoint": str(run_dir)}
+        return self.result(n, k, 300.0 - 100.0 * k / n, interventions_per_episode=20.0 * (spec.safe_th or 0.0),
+                           checkpoint=str(run_dir))
 
 
 class InProcessCLI(CLIBackend):
@@ -137,18 +125,14 @@ def test_every_grid_mistake_is_one_line_naming_file_and_key_and_nothing_runs(tmp
     monkeypatch.setattr(CLIBackend, "_run", ran)
     text = GOOD.replace(*change)
     assert text != GOOD
-    if key is None:  # not TOML (a table given twice): still one line naming the file
-        path = write_grid(tmp_path, text)
-        out = tmp_path / "out"
-        assert main(["ablate", str(path), "--out", str(out), "--no-progress"]) == 2
-        err = capsys.readouterr().err.strip()
-        assert len(err.splitlines()) == 1 and str(path) in err and not out.exists()
-        return
     path = write_grid(tmp_path, text)
     out = tmp_path / "out"
     assert main(["ablate", str(path), "--out", str(out), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
+    if key is None:  # not TOML (a table given twice): still one line naming the file
+        assert str(path) in err and not out.exists()
+        return
     assert err.startswith(f"socialdrive ablate: error: {path}: {key}"), err
     assert accepted in err, err
     assert not out.exists()  # found before anything ran
@@ -173,7 +157,7 @@ def test_plan_product_seeds_and_keys_shared_with_the_studies(tmp_path):
     assert len({c.evaluation.key for c in cells}) == 16
     assert {dict(c.evaluation.options)["n_avs"] for c in cells} == {2, 4}
     # the AV_S seed-0 network is the one the sensitivity study trains for mixed HVs (resolved-config hash)
-    from reports import studies
+    from reports.studies import common as studies
     from reports.profiles import load_grid as study_grid
     s = studies.train(study_grid("sensitivity", "smoke"), scenario="merge", behavior="mixed", n_avs=2, mode="AV_S")
     assert s.key in {c.train.key for c in cells if c.point["mode"] == "AV_S" and c.seed == 0}
@@ -191,7 +175,7 @@ def test_plan_product_seeds_and_keys_shared_with_the_studies(tmp_path):
 def test_theta_example_at_the_standard_profile_reuses_the_shipped_exit_network():
     grid = load_grid(EXAMPLES / "theta_exit.toml", "standard")
     keys = {c.point["theta"]: c.train.key for c in plan(grid, Path("/nonexistent"))}
-    from reports import studies
+    from reports.studies import common as studies
     from reports.profiles import load_grid as study_grid
     ours = studies.train(study_grid("transfer", "standard"), scenario="exit", behavior="mixed", mode="AV_S")
     assert keys[math.pi / 4] == ours.key
@@ -345,7 +329,7 @@ def test_example_grids_run_at_smoke_scale_with_the_real_commands(tmp_path, examp
 def test_kill_9_in_the_middle_then_rerun_redoes_nothing_that_finished(tmp_path):
     """The real command in a subprocess, killed with SIGKILL once a cell has finished."""
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "reports.cli", "ablate", str(EXAMPLES / "theta_exit.toml"), "--out", str(out),
+    cmd = [sys.executable, "-m", "socialdrive", "ablate", str(EXAMPLES / "theta_exit.toml"), "--out", str(out),
            "--profile", "smoke", "--workers", "1", "--no-progress"]
     env = {**os.environ, "PYTHONPATH": str(REPO_ROOT)}
     proc = subprocess.Popen(cmd, cwd=REPO_ROOT, env=env, start_new_session=True,

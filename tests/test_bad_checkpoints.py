@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from reports.cli import main
+from socialdrive.cli import main
 
 SHIPPED = Path(__file__).resolve().parent.parent / "data" / "reference" / "standard" / "runs"
 

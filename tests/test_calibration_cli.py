@@ -3,30 +3,28 @@ import json
 
 import pytest
 
-from reports.cli import main
+from helpers import run_cli
 from traffic import presets
 
 SHORT = ["--duration", "6", "--no-progress"]
 
 
-def run_cli(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
+#: flags -> what the one error line must say
+BAD_CALIBRATE = {
+    "--range time_headway=3:1": "low=3 > high=1",
+    "--range politeness=0:2": "politeness",
+    "--range speed=1:2": "unknown driver parameter 'speed'",
+    "--fix time_headway=-1": "time_headway",
+    "--samples 0": "--samples 0 must be a positive integer",
+    "--samples -5": "must be a positive integer",
+    "--seeds 0": "seeds=0",
+    "--probes 40": "n_probes=40",
+}
 
 
-@pytest.mark.parametrize("argv,match", [
-    (["--range", "time_headway=3:1"], "low=3 > high=1"),
-    (["--range", "politeness=0:2"], "politeness"),
-    (["--range", "speed=1:2"], "unknown driver parameter 'speed'"),
-    (["--fix", "time_headway=-1"], "time_headway"),
-    (["--samples", "0"], "--samples 0 must be a positive integer"),
-    (["--samples", "-5"], "must be a positive integer"),
-    (["--seeds", "0"], "seeds=0"),
-    (["--probes", "40"], "n_probes=40"),
-])
-def test_calibrate_bad_input_is_one_error_line(capsys, tmp_path, argv, match):
-    code, out, err = run_cli(capsys, "calibrate", "--scenario", "merge", "--out", str(tmp_path / "o"), *SHORT, *argv)
+@pytest.mark.parametrize("flags,match", BAD_CALIBRATE.items())
+def test_calibrate_bad_input_is_one_error_line(capsys, tmp_path, flags, match):
+    code, out, err = run_cli(capsys, "calibrate", "--scenario", "merge", "--out", tmp_path / "o", *SHORT, *flags.split())
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and match in err, err
     assert not (tmp_path / "o").exists()

@@ -122,7 +122,7 @@ def test_training_updates_equal_those_with_whole_stacks_stored(tmp_path, monkeyp
 
 
 def test_bench_fills_a_replay_buffer_like_training():
-    from reports.bench_marl import _fill_like_training
+    from socialdrive.bench.marl import _fill_like_training
     rng = np.random.default_rng(0)
     buf = FrameReplay(120, (2, 3, 2, 4), rng)
     _fill_like_training(buf, (2, 3, 2, 4), rng, episode_steps=5, streams=8)

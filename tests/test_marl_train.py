@@ -248,7 +248,7 @@ def test_a2c_baseline_trains(tmp_path):
 @pytest.mark.slow
 def test_kill_minus_nine_then_the_same_command_resumes(tmp_path):
     run = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "reports.cli", "train", "--profile", "smoke", "--set", "backend=highway",
+    cmd = [sys.executable, "-m", "socialdrive", "train", "--profile", "smoke", "--set", "backend=highway",
            "--set", "checkpoint_seconds=2", "--set", "episodes=40", "--no-progress", "--out", str(run)]
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

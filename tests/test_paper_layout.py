@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from reports.cli import main
+from socialdrive.cli import main
 from traffic import make_simulator
 from traffic import presets as presets_mod
 from traffic.av_policies import AV_POLICIES, guide_actions, policy_actions, run_episodes

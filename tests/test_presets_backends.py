@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 
-from reports.cli import main
+from socialdrive.cli import main
 from traffic import make_simulator, presets as tp
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import math
 import shutil
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -16,44 +15,38 @@ import pandas as pd
 import pytest
 
 from reports import stats
-from reports.cli import main
+from socialdrive.cli import main
 from reports.profiles import GRIDS_DIR, PROFILES, STUDIES, load_grid
-from reports.runner import EvalSpec, Runner, TrainSpec
-from reports.cmd_report import build_report
+from reports.runner import Runner
+from reports.specs import EvalSpec, TrainSpec
+from reports.build import build_report
+
+from helpers import RecordingBackend
 
 CRASH = {"aggressive": 0.30, "moderate": 0.15, "conservative": 0.05, "mixed": 0.12}
 
 
-class FakeBackend:
+class FakeBackend(RecordingBackend):
     """Writes a run folder like marl's and answers evaluate with numbers derived from the cell:
     crash rate by behaviour (AV_E x 2, SAA x 1.5, safe_th > 0 halves it), DT 300 m less 100 C."""
 
     def __init__(self, fail_train_once: set[str] | None = None):
-        self.calls: list[tuple[str, str]] = []
-        self.lock = threading.Lock()
+        super().__init__()
         self.fail_once = set(fail_train_once or ())
 
-    def __getstate__(self):  # picklable for Ray workers (the lock stays behind)
-        return {k: v for k, v in self.__dict__.items() if k != "lock"}
-
-    def __setstate__(self, state):
-        self.__dict__.update(state, lock=threading.Lock())
-
     def train(self, spec, run_dir, init_dir):
+        self.record("train", spec.key)
         with self.lock:
-            self.calls.append(("train", spec.key))
             if spec.key in self.fail_once:
                 self.fail_once.discard(spec.key)
                 raise RuntimeError("killed")
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.json").write_text(json.dumps(spec.settings))
+        self.write_config(spec, run_dir)
         ep = np.arange(1, 31)
         start = 0.5 if init_dir is not None else -1.0  # transfer starts higher
         pd.DataFrame({"episode": ep, "return": start + ep / 10.0}).to_csv(run_dir / "metrics.csv", index=False)
 
     def evaluate(self, spec, run_dir, log):
-        with self.lock:
-            self.calls.append(("evaluate", spec.key))
+        self.record("evaluate", spec.key)
         cfg = json.loads((run_dir / "config.json").read_text())
         c = CRASH.get(spec.behavior, 0.1)
         if spec.presets:
@@ -66,12 +59,7 @@ class FakeBackend:
         if cfg.get("behavior") != spec.behavior or cfg.get("scenario") != spec.scenario:
             c = min(1.0, c + 0.1)  # off-diagonal: worse
         n = spec.episodes
-        k = int(round(c * n))
-        dt = 300.0 - 100.0 * c
-        return {"episodes": n, "crash_rate": k / n, "crash_rate_ci": list(stats.wilson(k, n)),
-                "mission_failure_rate": k / n, "mission_failure_rate_ci": list(stats.wilson(k, n)),
-                "distance_travelled_av": dt, "distance_travelled_av_ci": [dt - 5, dt + 5],
-                "distance_travelled_all": dt, "distance_travelled_all_ci": [dt - 5, dt + 5]}
+        return self.result(n, int(round(c * n)), 300.0 - 100.0 * c)
 
 
 def _specs(n_evals=3):
@@ -305,7 +293,7 @@ def test_report_page_has_every_table_figure_and_verdict(tmp_path, monkeypatch):
     assert len(fake.calls) == n and res2["evaluated"] == 0
     assert json.loads((out / "timings.json").read_text())["total_wall_s"] >= 0
     # the publishable subset, with each run's network and config (what evaluate needs)
-    from reports.cmd_report import export_reference
+    from reports.export import export_reference
     ref = export_reference(out, tmp_path / "reference")
     assert (ref / "index.html").read_text() == (out / "index.html").read_text()
     assert sorted(p.name for p in (ref / "tables").iterdir()) == sorted(p.name for p in (out / "tables").iterdir())
@@ -351,7 +339,7 @@ def test_ray_executor_gives_the_same_results_as_the_local_pool(tmp_path):
 
 
 def test_speed_floor_note_only_when_conservative_cells_crash_with_a_20_m_s_floor(tmp_path):
-    from reports.studies import speed_floor_note
+    from reports.studies.common import speed_floor_note
 
     old, wide = tmp_path / "old", tmp_path / "wide"
     for run, cfg in ((old, {}), (wide, {"av_target_speeds": [0, 5, 10, 15, 20, 25, 30]})):

@@ -10,8 +10,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from reports.cli import main
-from reports.cmd_report import build_report
+from socialdrive.cli import main
+from reports.build import build_report
 from reports.profiles import GRIDS_DIR, STUDIES
 
 pytest.importorskip("marl.evaluate")

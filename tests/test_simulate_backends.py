@@ -1,7 +1,7 @@
 """`simulate` defaults to the fast backend; both backends give the same figures for a seed."""
 import json
 
-from reports.cli import main
+from socialdrive.cli import main
 
 
 def _simulate(capsys, *extra):

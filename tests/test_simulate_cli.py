@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from reports.cli import main
+from socialdrive.cli import main
 from traffic.trajectory import Trajectory
 
 KEYS = ("episodes", "crash_rate", "mission_failure_rate", "distance_travelled_av", "distance_travelled_all")

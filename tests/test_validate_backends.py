@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from reports import cmd_validate
-from reports.cli import main
+from reports import validate as backend_validation
+from helpers import run_cli
 from traffic import make_simulator
 
 
@@ -73,58 +73,55 @@ def test_full_traffic_with_random_actions_agrees_step_by_step(scenario, behavior
 
 
 def test_statistics_agree_on_a_few_seeds():
-    result = cmd_validate.validate(["merge"], ["moderate"], episodes=3, seed=0, n_avs=4, sle=False, progress=False)
+    result = backend_validation.validate(["merge"], ["moderate"], episodes=3, seed=0, n_avs=4, sle=False, progress=False)
     assert len(result["blocks"]) == 2
     for block in result["blocks"]:
-        for metric, (kind, tol, floor) in cmd_validate.TOLERANCES.items():
+        for metric, (kind, tol, floor) in backend_validation.TOLERANCES.items():
             h, f = block["highway"][metric], block["fast"][metric]
             # Loose: a few seeds only (the command itself uses >= 50).
             assert abs(f - h) <= (2 * tol * max(abs(h), floor) if kind == "rel" else 0.34), (block["traffic"], metric)
 
 
 def test_within_uses_relative_and_absolute_tolerances():
-    assert cmd_validate.within("mean_speed_hv", 20.0, 20.9)[0]
-    assert not cmd_validate.within("mean_speed_hv", 20.0, 21.1)[0]
-    assert cmd_validate.within("crash_rate", 0.10, 0.12)[0]
-    assert not cmd_validate.within("crash_rate", 0.10, 0.14)[0]
+    assert backend_validation.within("mean_speed_hv", 20.0, 20.9)[0]
+    assert not backend_validation.within("mean_speed_hv", 20.0, 21.1)[0]
+    assert backend_validation.within("crash_rate", 0.10, 0.12)[0]
+    assert not backend_validation.within("crash_rate", 0.10, 0.14)[0]
     # Near-zero references: the floor (0.1 per vehicle-minute) keeps the test meaningful.
-    assert cmd_validate.within("lane_changes_per_vehicle_minute", 0.0, 0.02)[0]
-    assert not cmd_validate.within("lane_changes_per_vehicle_minute", 0.0, 0.05)[0]
+    assert backend_validation.within("lane_changes_per_vehicle_minute", 0.0, 0.02)[0]
+    assert not backend_validation.within("lane_changes_per_vehicle_minute", 0.0, 0.05)[0]
 
 
 def test_rank_classes():
-    got = cmd_validate.rank_classes({"aggressive": (2.0, 0.1), "moderate": (1.0, 0.1), "conservative": (0.5, 0.2)})
+    got = backend_validation.rank_classes({"aggressive": (2.0, 0.1), "moderate": (1.0, 0.1), "conservative": (0.5, 0.2)})
     assert got == {"aggressive": "aggressive", "moderate": "moderate", "conservative": "conservative"}
 
 
+def _validate_json(capsys, *flags) -> tuple[int, dict]:
+    status, out, _ = run_cli(capsys, "validate-backends", "--episodes", "2", "--no-sle", "--json", *flags)
+    return status, json.loads(out)
+
+
 def test_command_json_and_exit_status(capsys):
-    status = main(["validate-backends", "--episodes", "2", "--scenario", "exit", "--behaviors", "conservative",
-                   "--n-avs", "0", "--no-sle", "--json"])
-    out = json.loads(capsys.readouterr().out)
+    status, out = _validate_json(capsys, "--scenario", "exit", "--behaviors", "conservative", "--n-avs", "0")
     assert out["episodes"] == 2 and len(out["blocks"]) == 1
     assert status == (0 if out["agrees"] else 1)
-    assert set(out["blocks"][0]["highway"]) == set(cmd_validate.TOLERANCES)
+    assert set(out["blocks"][0]["highway"]) == set(backend_validation.TOLERANCES)
 
 
 def test_command_on_the_paper_layout(capsys):
     """``--layout paper``: the authors' road and start, the same figures on both backends."""
-    status = main(["validate-backends", "--episodes", "2", "--scenario", "merge", "--behaviors", "aggressive",
-                   "--layout", "paper", "--no-sle", "--json"])
-    out = json.loads(capsys.readouterr().out)
+    status, out = _validate_json(capsys, "--scenario", "merge", "--behaviors", "aggressive", "--layout", "paper")
     assert out["layout"] == "paper" and len(out["blocks"]) == 2 and status == 0
     for block in out["blocks"]:
         assert block["highway"] == block["fast"]
 
 
-@pytest.mark.parametrize("argv,needle", [
-    (["--episodes", "0"], "--episodes"),
-    (["--scenario", "roundabout"], "scenario"),
-    (["--behaviors", "reckless"], "behavior"),
-    (["--layout", "sparse"], "layout"),
-])
-def test_command_bad_input(capsys, argv, needle):
-    assert main(["validate-backends", *argv]) == 2
-    err = capsys.readouterr().err
+@pytest.mark.parametrize("flags,needle", {"--episodes 0": "--episodes", "--scenario roundabout": "scenario",
+                                           "--behaviors reckless": "behavior", "--layout sparse": "layout"}.items())
+def test_command_bad_input(capsys, flags, needle):
+    status, _, err = run_cli(capsys, "validate-backends", *flags.split())
+    assert status == 2
     assert needle in err and "Traceback" not in err
 
 

@@ -29,11 +29,11 @@ export PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}"
 for seed in $SEEDS; do
   for mode in $MODES; do
     run="$RUNS/merge_aggressive_${mode}_s${seed}${SUFFIX}"
-    "$PY" -m reports.cli train --profile standard --out "$run" --no-progress \
+    "$PY" -m socialdrive train --profile standard --out "$run" --no-progress \
       --set mode="$mode" --set seed="$seed" --set episodes="$EPISODES" --set threads=1 ${SETS[@]+"${SETS[@]}"}
     json="$OUT/${mode}_s${seed}${SUFFIX}.json"
     if [ ! -s "$json" ]; then
-      "$PY" -m reports.cli evaluate --checkpoint "$run" --episodes 200 --backend fast --json > "$json.tmp"
+      "$PY" -m socialdrive evaluate --checkpoint "$run" --episodes 200 --backend fast --json > "$json.tmp"
       mv "$json.tmp" "$json"
     fi
   done

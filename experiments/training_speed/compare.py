@@ -146,7 +146,7 @@ def bench(old: Path, new: Path, rounds: int, episodes: int) -> dict:
     for _ in range(rounds):
         r = {}
         for name, checkout in (("old", old), ("new", new)):
-            r[f"{name}_bench"] = _last_json(_run_in(checkout, ["-m", "reports.cli", "bench", "marl", "--json"], 3000))
+            r[f"{name}_bench"] = _last_json(_run_in(checkout, ["-m", "socialdrive" if (checkout / "socialdrive" / "__main__.py").exists() else "reports.cli", "bench", "marl", "--json"], 3000))
             bar.update(1)
             r[f"{name}_steady"] = _last_json(_run_in(checkout, harness, 3000))
             bar.update(1)
@@ -162,7 +162,7 @@ def curve(old: Path, new: Path, episodes: int, work: Path) -> None:
     for name, checkout in (("new", new), ("old", old)):
         run = work / f"curve_{name}"
         t = time.process_time()
-        subprocess.run([sys.executable, "-m", "reports.cli", "train", "--profile", "standard",
+        subprocess.run([sys.executable, "-m", "socialdrive" if (checkout / "socialdrive" / "__main__.py").exists() else "reports.cli", "train", "--profile", "standard",
                         "--set", f"episodes={episodes}", "--set", "seed=0", "--out", str(run)], cwd=checkout,
                        env={**os.environ, "PYTHONPATH": str(checkout), "OMP_NUM_THREADS": "1"}, check=True)
         shutil.copy(run / "metrics.csv", RESULTS / f"curve_{name}.csv")

@@ -5,7 +5,8 @@ them, and writes the report; prints the path of ``index.html`` last. Equivalent 
 
     socialdrive report all --profile smoke --out runs/demo
 
-and, like it, resumes when run again (a finished demo only rewrites the report). Smoke numbers
+(``reports.build.build_report``) and, like it, resumes when run again (a finished demo only
+rewrites the report). Smoke numbers
 come from seconds of training and a few episodes: they show the pipeline works, not the paper's
 results (use ``--profile standard`` for those).
 """
@@ -13,6 +14,10 @@ from __future__ import annotations
 
 import sys
 import time
+
+from traffic.checks import check_int
+
+from ._common import print_outcome
 
 
 def add_arguments(parser):
@@ -22,19 +27,15 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from .cmd_report import build_report
-    from .profiles import STUDIES
+    from reports.build import build_report
+    from reports.profiles import STUDIES
 
-    if args.workers < 1:
-        raise ValueError(f"--workers {args.workers} must be >= 1")
+    check_int("--workers", args.workers, low=1)
     t0 = time.time()
     print(f"socialdrive demo: smoke profile, every study ({', '.join(STUDIES)}), {args.workers} workers, "
           f"into {args.out}", file=sys.stderr)
     res = build_report(list(STUDIES), "smoke", args.out, workers=args.workers, progress=not args.no_progress)
-    for f in res["failures"]:
-        print(f"socialdrive demo: failed: {f}", file=sys.stderr)
-    for h in res["hypotheses"]:
-        print(f"{h['name']}: {h['summary']}", file=sys.stderr)
+    print_outcome("demo", res)
     print(f"socialdrive demo: done in {time.time() - t0:.0f} s (trained {res['trained']}, evaluated {res['evaluated']}, "
           f"reused {res['skipped']}); the report:", file=sys.stderr)
     print(res["index"])

@@ -54,41 +54,13 @@ def _pct(x):
     return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}"
 
 
-def _scripted(args) -> dict:
-    """The ``--av-policy`` evaluation: in the run's configuration (``--checkpoint``), the command's
-    ``--scenario`` / ``--behavior`` / ``--layout`` / ``--presets`` taking precedence."""
-    from traffic import presets as presets_mod
-    from traffic.av_policies import evaluate_policy
-
-    from .cmd_simulate import layout_counts
-
-    scenario, behavior, presets, layout = args.scenario, args.behavior, args.presets, args.layout
-    n_avs, n_hvs, options = 4, None, {}
-    if args.checkpoint:
-        from marl.env import scenario_options
-        from marl.run import read_config
-
-        cfg = read_config(args.checkpoint)
-        scenario, behavior = scenario or cfg.scenario, behavior or cfg.behavior
-        presets, n_avs, n_hvs = presets or cfg.presets or None, cfg.n_avs, cfg.n_hvs
-        options = scenario_options(cfg, testing=True)
-        if layout is not None and layout != cfg.layout:
-            options.pop("av_target_speeds")  # the other layout's own grid
-        if cfg.duration > 0:
-            options["duration"] = cfg.duration
-    options["layout"] = layout or options.get("layout", "dense")
-    backend = "fast" if args.backend in (None, "auto") else args.backend
-    s = evaluate_policy(args.av_policy, scenario or "merge", behavior or "aggressive", episodes=args.episodes,
-                        seed=args.seed, backend=backend, num_envs=max(args.num_envs, 64), n_avs=n_avs,
-                        n_hvs=layout_counts(options["layout"], n_hvs),
-                        presets=presets_mod.load(presets) if presets else None, **options)
-    s.update({"checkpoint": args.checkpoint, "safe_th": 0.0, "interventions_per_episode": 0.0})
-    return s
-
-
 def run(args) -> int:
     if args.av_policy is not None:
-        s = _scripted(args)
+        from reports.simulate import evaluate_scripted
+
+        s = evaluate_scripted(args.av_policy, checkpoint=args.checkpoint, scenario=args.scenario,
+                              behavior=args.behavior, presets=args.presets, layout=args.layout,
+                              episodes=args.episodes, seed=args.seed, backend=args.backend, num_envs=args.num_envs)
     elif not args.checkpoint:
         raise ValueError("evaluate needs --checkpoint RUN (a trained run) or --av-policy "
                          "(idle, faster, slower, idm, guide)")

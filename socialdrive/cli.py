@@ -1,6 +1,6 @@
 """The ``socialdrive`` command line.
 
-Each sub-command lives in its own module of ``reports`` with two functions:
+Each sub-command lives in its own module of ``socialdrive.commands`` with two functions:
 ``add_arguments(parser)`` and ``run(args) -> int``. Modules are imported only when their
 command runs, so ``socialdrive --help`` stays fast.
 
@@ -15,19 +15,19 @@ import sys
 
 #: command -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "simulate": ("reports.cmd_simulate", "simulate episodes of a scenario and print C %%, MF %%, DT"),
-    "validate-backends": ("reports.cmd_validate", "compare the fast backend with highway-env"),
-    "calibrate": ("reports.cmd_calibrate", "sweep driver parameters and write calibrated presets"),
-    "import-tracks": ("reports.cmd_import_tracks", "import highD / NGSIM recorded tracks to a trajectory Parquet file"),
-    "classify": ("reports.cmd_classify", "classify one parameter set with calibrated presets"),
-    "train": ("reports.cmd_train", "train social AVs (multi-agent double DQN)"),
-    "evaluate": ("reports.cmd_evaluate", "evaluate a trained run"),
-    "render": ("reports.cmd_render", "render one episode of a trained run as a GIF"),
-    "show-observation": ("reports.cmd_show_observation", "plot one VelocityMap observation, channel by channel"),
-    "report": ("reports.cmd_report", "run a study and write the HTML report"),
-    "ablate": ("reports.cmd_ablate", "run a user-written grid of settings (an ablation) and write its page"),
-    "demo": ("reports.cmd_demo", "the smoke pipeline end to end (make demo)"),
-    "bench": ("reports.cmd_bench", "benchmarks: speed measured against references in the same run"),
+    "simulate": ("socialdrive.commands.simulate", "simulate episodes of a scenario and print C %%, MF %%, DT"),
+    "validate-backends": ("socialdrive.commands.validate_backends", "compare the fast backend with highway-env"),
+    "calibrate": ("socialdrive.commands.calibrate", "sweep driver parameters and write calibrated presets"),
+    "import-tracks": ("socialdrive.commands.import_tracks", "import highD / NGSIM recorded tracks to a trajectory Parquet file"),
+    "classify": ("socialdrive.commands.classify", "classify one parameter set with calibrated presets"),
+    "train": ("socialdrive.commands.train", "train social AVs (multi-agent double DQN)"),
+    "evaluate": ("socialdrive.commands.evaluate", "evaluate a trained run"),
+    "render": ("socialdrive.commands.render", "render one episode of a trained run as a GIF"),
+    "show-observation": ("socialdrive.commands.show_observation", "plot one VelocityMap observation, channel by channel"),
+    "report": ("socialdrive.commands.report", "run a study and write the HTML report"),
+    "ablate": ("socialdrive.commands.ablate", "run a user-written grid of settings (an ablation) and write its page"),
+    "demo": ("socialdrive.commands.demo", "the smoke pipeline end to end (make demo)"),
+    "bench": ("socialdrive.commands.bench", "benchmarks: speed measured against references in the same run"),
 }
 
 

@@ -1,4 +1,5 @@
-"""``socialdrive validate-backends``: does the fast backend reproduce highway-env?
+"""The backend comparison (``socialdrive validate-backends``): does the fast backend reproduce
+highway-env?
 
 For each scenario x each paper preset x {HV-only, with scripted AVs} it runs the same episodes
 (episode k of ``--seed``, k < ``--episodes``) on both backends and compares, per block:
@@ -22,7 +23,6 @@ The command exits with status 1 when any figure is outside its tolerance.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -31,10 +31,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from traffic import presets as presets_mod
-from traffic.backends import make_simulator
-from traffic.scenarios import LAYOUTS, SCENARIOS, check_choice
 
-from .cmd_simulate import layout_counts
+from .simulate import run_episodes
 
 #: metric -> (kind, tolerance, floor): "rel" compares |f - h| / max(|h|, floor) with tolerance,
 #: "abs" compares |f - h| (rates in [0, 1]). The floor keeps a relative test meaningful where the
@@ -48,50 +46,6 @@ TOLERANCES: dict[str, tuple[str, float, float]] = {
 LABELS = {"mean_speed_hv": "HV speed [m/s]", "lane_changes_per_vehicle_minute": "LC/veh-min",
           "crash_rate": "crash %", "mission_success_rate": "mission %"}
 SLE_RADIUS = 20.0  # [m], the traffic-graph radius of the calibration protocol
-
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--episodes", type=int, default=50,
-                        help="episodes (seeds) per block and backend (default 50; the tolerances assume >= 50)")
-    parser.add_argument("--scenario", default="all", help=f"{', '.join(SCENARIOS)} or all (default all)")
-    parser.add_argument("--behaviors", default="aggressive,moderate,conservative",
-                        help="comma-separated paper presets (default: all three)")
-    parser.add_argument("--seed", type=int, default=0, help="run seed (episode k uses episode_rng(seed, k))")
-    parser.add_argument("--n-avs", type=int, default=4, help="scripted AVs in the 'with AVs' blocks (default 4)")
-    parser.add_argument("--presets", metavar="FILE", default=None,
-                        help="presets JSON the HVs drive (default: the paper's Table 3); the AVs keep theirs")
-    parser.add_argument("--layout", default="dense", help=f"road and start: {', '.join(LAYOUTS)} (default dense)")
-    parser.add_argument("--no-sle", action="store_true", help="skip the SLE class comparison")
-    parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-
-
-# -- running episodes ------------------------------------------------------------------------
-def run_episodes(scenario: str, behavior: str, n_avs: int, episodes: int, seed: int, backend: str,
-                 progress=None, record: bool = False, presets=None, layout: str = "dense") -> tuple[list[dict], list]:
-    """Episodes 0..episodes-1 of ``seed`` with the AVs on the autopilot: (metrics, trajectories),
-    in episode order. The fast backend runs them as one batch, the highway backend one by one."""
-    num_envs = episodes if backend == "fast" else 1
-    sim = make_simulator(scenario, behavior, num_envs=num_envs, n_avs=n_avs, n_hvs=layout_counts(layout, None),
-                         backend=backend, seed=seed, record=record, presets=presets, layout=layout)
-    sim.reset(seed)
-    metrics: dict[int, dict] = {}
-    trajectories: dict[int, Any] = {}
-    while len(metrics) < episodes:
-        _, info = sim.step(None)
-        for b, m in enumerate(info.episode_metrics):
-            if m is None:
-                continue
-            k = int(info.final_state[b].episode[0])
-            if k < episodes and k not in metrics:
-                metrics[k] = m
-                if record:
-                    trajectories[k] = info.trajectories[b]
-                if progress is not None:
-                    progress.update(1)
-    if hasattr(sim, "close"):
-        sim.close()
-    order = sorted(metrics)
-    return [metrics[k] for k in order], [trajectories.get(k) for k in order]
 
 
 def block_figures(metrics: Sequence[Mapping[str, Any]]) -> dict[str, float]:
@@ -158,7 +112,7 @@ def calibrated_classes(scenario: str, behaviors: Sequence[str], backend: str,
         return None
 
 
-# -- the command -----------------------------------------------------------------------------
+# -- the comparison --------------------------------------------------------------------------
 def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, seed: int, n_avs: int,
              sle: bool = True, progress: bool = True, presets: str | None = None,
              layout: str = "dense") -> dict[str, Any]:
@@ -183,8 +137,9 @@ def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, 
                 for backend in ("highway", "fast"):
                     bar.set_postfix_str(f"{scenario} {behavior} {label} {backend}")
                     t0 = time.perf_counter()
-                    metrics, trajs = run_episodes(scenario, behavior, k_avs, episodes, seed, backend, bar,
-                                                  record=sle and k_avs == 0, presets=table, layout=layout)
+                    metrics, trajs = run_episodes(scenario, behavior, episodes, seed, backend, n_avs=k_avs,
+                                                  record=sle and k_avs == 0, progress=bar, presets=table,
+                                                  layout=layout)
                     seconds[backend] += time.perf_counter() - t0
                     figures[backend] = block_figures(metrics)
                     if sle and k_avs == 0:
@@ -257,26 +212,3 @@ def format_table(result: Mapping[str, Any]) -> str:
     lines.append(f"wall time: highway {s['highway']:.1f} s, fast {s['fast']:.1f} s ({ratio:.0f}x)")
     lines.append("all figures agree" if result["agrees"] else "SOME FIGURES ARE OUTSIDE THEIR TOLERANCE")
     return "\n".join(lines)
-
-
-def run(args) -> int:
-    if args.episodes < 1:
-        raise ValueError(f"--episodes={args.episodes} must be >= 1")
-    if args.seed < 0:
-        raise ValueError(f"--seed={args.seed} must be >= 0")
-    if args.n_avs < 0:
-        raise ValueError(f"--n-avs={args.n_avs} must be >= 0")
-    scenarios = list(SCENARIOS) if args.scenario == "all" else [check_choice("scenario", args.scenario, SCENARIOS)]
-    behaviors = [b.strip() for b in args.behaviors.split(",") if b.strip()]
-    for b in behaviors:
-        check_choice("behavior", b, presets_mod.NAMES)
-    if not behaviors:
-        raise ValueError("--behaviors names no preset; accepted: " + ", ".join(presets_mod.NAMES))
-    check_choice("layout", args.layout, LAYOUTS)
-    result = validate(scenarios, behaviors, args.episodes, args.seed, args.n_avs, sle=not args.no_sle,
-                      progress=not args.json, presets=args.presets, layout=args.layout)
-    if args.json:
-        print(json.dumps(result, default=float))
-    else:
-        print(format_table(result))
-    return 0 if result["agrees"] else 1

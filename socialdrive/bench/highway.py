@@ -8,6 +8,8 @@ from __future__ import annotations
 import json
 import time
 
+from . import single_thread
+
 N_AVS, N_HVS = 4, 18
 SIM_HZ, POLICY_HZ = 15, 1
 
@@ -36,11 +38,7 @@ def stock_env():
 
 
 def measure(steps: int) -> dict:
-    try:
-        import torch
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover
-        pass
+    single_thread()
     from traffic import make_env
 
     idle = (1,) * N_AVS

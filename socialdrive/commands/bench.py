@@ -6,10 +6,10 @@ import importlib
 
 #: target -> module with ``add_arguments(parser)`` (optional) and ``run(args)``
 TARGETS = {
-    "centrality": "reports.bench_centrality",
-    "highway": "reports.bench_highway",
-    "sim": "reports.bench_sim",
-    "marl": "reports.bench_marl",
+    "centrality": "socialdrive.bench.centrality",
+    "highway": "socialdrive.bench.highway",
+    "sim": "socialdrive.bench.sim",
+    "marl": "socialdrive.bench.marl",
 }
 
 

@@ -19,25 +19,19 @@ import tracemalloc
 
 import numpy as np
 
+from . import single_thread
+
 N_AVS, N_HVS = 4, 18
 SIM_HZ, POLICY_HZ = 15, 1
 SCENARIO, BEHAVIOR = "merge", "moderate"
 ROUNDS = 3
 
 
-def _single_thread() -> None:
-    try:
-        import torch
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover
-        pass
-
-
 class StockTimer:
     """Stock highway-v0 with the same vehicle counts and frequencies."""
 
     def __init__(self):
-        from reports.bench_highway import stock_env
+        from .highway import stock_env
 
         self.env = stock_env()
         self.env.reset(seed=0)
@@ -90,7 +84,7 @@ def fast_peak_memory(num_envs: int, steps: int) -> float:
 
 
 def measure(quick: bool = False) -> dict:
-    _single_thread()
+    single_thread()
     s = (lambda full, short: short if quick else full)  # noqa: E731
     r = {"scenario": SCENARIO, "behavior": BEHAVIOR, "n_avs": N_AVS, "n_hvs": N_HVS,
          "simulation_frequency": SIM_HZ, "policy_frequency": POLICY_HZ, "cpu_count": os.cpu_count()}

@@ -1,6 +1,6 @@
 """``socialdrive ablate GRID.toml --out DIR``: run a user-written grid of settings and report it.
 
-The grid file (format: ``reports.ablate``; examples in ``examples/ablations/``) declares the base
+The grid file (format: ``reports.ablation_grid``; examples in ``examples/ablations/``) declares the base
 settings, the training axes (each value trains a network) and the evaluation axes (the networks
 are tested on each value), the seeds, the metrics and the plots. Every mistake in it is found
 before anything runs. The cells run on the studies' resumable runner: rerunning the same command
@@ -16,24 +16,22 @@ from __future__ import annotations
 
 import sys
 
-from .profiles import PROFILES
+from reports.profiles import PROFILES
+
+from ._common import add_cell_arguments
 
 
 def add_arguments(parser):
     parser.add_argument("grid", metavar="GRID.toml", help="the ablation's grid file")
     parser.add_argument("--out", required=True, help="results and report folder (resumed when rerun)")
     parser.add_argument("--profile", default=None, help=f"scale: {', '.join(PROFILES)} (default: the grid's base.profile)")
-    parser.add_argument("--workers", type=int, default=None, help="cells run at once (default: the profile's)")
-    parser.add_argument("--executor", default="local", help="local (process per cell) or ray")
-    parser.add_argument("--ray-address", default=None, help="a running Ray cluster (default: start a local one)")
-    parser.add_argument("--reuse-runs", default=None, metavar="DIR",
-                        help="take trained runs from DIR/KEY when their config matches (default: the profile's shipped runs)")
-    parser.add_argument("--report-only", action="store_true", help="write the page from the finished cells, run nothing")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_cell_arguments(parser, reuse_help="take trained runs from DIR/KEY when their config matches "
+                                          "(default: the profile's shipped runs)",
+                       report_only_help="write the page from the finished cells, run nothing")
 
 
 def run(args) -> int:
-    from .ablate import run_ablation
+    from reports.ablate import run_ablation
 
     res = run_ablation(args.grid, args.out, profile=args.profile, workers=args.workers, executor=args.executor,
                        ray_address=args.ray_address, reuse_runs=args.reuse_runs, progress=not args.no_progress,

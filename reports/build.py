@@ -1,0 +1,99 @@
+"""Build the report: plan the chosen studies' grids, run (or resume) their cells, analyse and
+write ``OUT/index.html`` + ``OUT/report.md`` (``socialdrive report``, ``socialdrive demo``).
+
+Runs every cell the studies' grids ask for under ``OUT`` (see ``reports.runner``) and writes the
+tidy results ``OUT/results/STUDY.parquet|csv``, every table as ``OUT/tables/*.csv``, every figure
+as ``OUT/figures/*.png``, the hypotheses' verdicts as ``OUT/hypotheses.json`` and the wall time of
+each invocation in ``OUT/timings.json``. A failed cell does not stop the others; it is listed in
+``OUT/failures.json``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from .profiles import STUDIES, check_profile, load_grid
+from .timings import Timings
+
+
+def build_report(studies: list[str], profile: str, out: str | Path, workers: int | None = None,
+                 executor: str = "local", ray_address: str | None = None, run_cells: bool = True,
+                 progress: bool = True, backend=None, grids_dir=None, reuse_runs=None) -> dict:
+    """Plan, run and report; returns {"index": path, "report_md": path, "failures": [...], ...}.
+    ``backend`` replaces the CLI subprocesses (tests); ``grids_dir`` another grid folder."""
+    from .html import write_report
+    from traffic.presets import write_json_atomic
+
+    from .runner import Runner
+    from .specs import REPO_ROOT
+    from .studies import STUDY_CLASSES
+    from .studies.common import Context
+
+    t0 = time.time()
+    check_profile(profile)
+    if executor not in ("local", "ray"):
+        raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
+    grids = {s: load_grid(s, profile, grids_dir) for s in studies}
+    workers = int(workers or grids[studies[0]]["workers"])
+    if reuse_runs is None and grids[studies[0]].get("reuse_runs"):
+        # The profile's shipped networks (data/reference/PROFILE/runs): used when present, so the
+        # report works without training; a fresh checkout without them simply trains.
+        default = Path(grids[studies[0]]["reuse_runs"])
+        default = default if default.is_absolute() else REPO_ROOT / default
+        if default.is_dir():
+            reuse_runs = default
+        elif progress and run_cells:
+            print(f"socialdrive report: no shipped runs at {default}; training what is missing", file=sys.stderr)
+    shown_out = str(out)
+    out = Path(out).resolve()  # subprocesses run in the repository; figures are embedded by path
+    runner = Runner(out, profile, backend=backend, workers=workers, executor=executor, ray_address=ray_address,
+                    progress=progress, reuse_runs=reuse_runs)
+    ctx = Context(out_dir=out, profile=profile, runner=runner, workers=workers, progress=progress)
+    objs = {s: STUDY_CLASSES[s]() for s in studies}
+    plans = {s: objs[s].plan(grids[s], ctx) for s in studies}  # grid mistakes surface here, before any run
+
+    command = (f"socialdrive report {','.join(studies) if studies != list(STUDIES) else 'all'} --profile {profile} "
+               f"--out {shown_out} --workers {workers}" + (f" --executor {executor}" if executor != "local" else ""))
+    clock = Timings(out / "timings.json", {"command": command, "studies": studies, "workers": workers,
+                                            "executor": executor, "run_cells": run_cells}, t0)
+    failures: list[str] = []
+    counts = {"trained": 0, "evaluated": 0, "skipped": 0}
+    if run_cells:
+        trainings = [t for p in plans.values() for t in p.trainings]
+        evaluations = [e for p in plans.values() for e in p.evaluations]
+        rep = runner.run(trainings, evaluations)
+        counts = {"trained": rep.trained, "evaluated": rep.evaluated, "skipped": rep.skipped}
+        failures += [f"{task}: {msg}" for task, msg in rep.failures]
+        # The sweep feeds only the calibration section (trainings use the grids' presets), so it
+        # runs after the cells rather than delaying them.
+        if "calibration" in objs:
+            failures += objs["calibration"].run(grids["calibration"], ctx)
+        if "qualitative" in objs:
+            failures += objs["qualitative"].run(grids["qualitative"], ctx)
+        write_json_atomic(failures, out / "failures.json")
+
+    sections, hypotheses, n_cells, n_episodes = [], [], 0, 0
+    for s in studies:
+        df = runner.results(plans[s].evaluations)
+        if not df.empty:
+            runner.write_results(s, df)
+            n_cells += len(df)
+            n_episodes += int(df["episodes"].sum())
+        sec = objs[s].analyze(grids[s], ctx, df, plans[s])
+        sections.append(sec)
+        hypotheses += [h.to_dict() for h in sec.hypotheses]
+    write_json_atomic(hypotheses, out / "hypotheses.json")
+
+    wall = time.time() - t0
+    timings = clock.finish(counts)
+
+    meta = {"profile": profile, "studies": ", ".join(studies), "cells with results": n_cells,
+            "evaluation episodes": n_episodes, "workers": workers,
+            "wall time (all invocations)": f"{timings['total_wall_s']:.0f} s",
+            "command": command}
+    if failures:
+        meta["failures"] = f"{len(failures)} (see failures.json)"
+    index, md = write_report(sections, out, title=f"socialdrive report — {profile} profile", meta=meta)
+    return {"index": str(index.resolve()), "report_md": str(md.resolve()), "failures": failures,
+            "hypotheses": hypotheses, "wall_s": wall, **counts}

@@ -1,0 +1,170 @@
+"""Episodes of a scenario with scripted AVs: the loop behind ``socialdrive simulate`` and the
+backend comparison (``reports.validate``), and the summary ``simulate --json`` prints.
+
+The AVs follow a scripted policy of ``traffic.av_policies`` (``idm``: the IDM autopilot); the
+summary holds C %, MF % (the authors' rule), the completed-mission rate and DT with 95 %
+confidence intervals (``traffic.metrics.summarize``).
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from traffic import presets as presets_mod
+from traffic.av_policies import AV_POLICIES
+from traffic.av_policies import run_episodes as run_policy
+from traffic.backends import BACKENDS, make_simulator
+from traffic.checks import check_choice, check_int
+from traffic.metrics import summarize
+from traffic.scenarios import LAYOUTS, PAPER_COUNTS, SCENARIOS
+
+#: the first keys of ``simulate --json``, in this order; the rest of the summary follows
+JSON_KEYS = ("episodes", "crash_rate", "crash_rate_ci", "mission_failure_rate", "mission_failure_rate_ci",
+             "mission_completed_rate", "mission_completed_rate_ci", "distance_travelled_av", "distance_travelled_av_ci",
+             "distance_travelled_all", "distance_travelled_all_ci")
+
+
+def layout_counts(layout: str, n_hvs: int | None) -> int:
+    """``n_hvs`` or the layout's default number of HVs (dense 18, paper the authors')."""
+    check_choice("layout", layout, LAYOUTS)
+    return n_hvs if n_hvs is not None else (PAPER_COUNTS["n_hvs"] if layout == "paper" else 18)
+
+
+def run_episodes(scenario: str, behavior: str, episodes: int, seed: int = 0, backend: str = "fast",
+                 n_avs: int = 4, n_hvs: int | None = None, av_policy: str = "idm", num_envs: int | None = None,
+                 record: bool = False, on_episode=None, progress=None, **options) -> tuple[list[dict], list]:
+    """Episodes 0..episodes-1 of ``seed`` (episode k uses ``episode_rng(seed, k)``) with the AVs
+    driven by ``av_policy``: (metrics, trajectories) in episode order, trajectories None unless
+    ``record``. The fast backend steps ``num_envs`` episodes at once (default all of them; the
+    outcomes do not depend on the batch size), the highway backend one at a time.
+    ``on_episode(k, metrics, trajectory)`` is called as each finishes, ``progress`` is a tqdm bar,
+    ``options`` are scenario options (``presets``, ``layout``, ``mission``, ``speed_floor`` ...)."""
+    batch = (episodes if num_envs is None else min(int(num_envs), episodes)) if backend == "fast" else 1
+    sim = make_simulator(scenario, behavior, num_envs=batch, n_avs=n_avs,
+                         n_hvs=layout_counts(options.get("layout", "dense"), n_hvs), backend=backend, seed=seed,
+                         record=record, **options)
+    trajectories: dict[int, Any] = {}
+
+    def keep(k, metrics, trajectory):
+        trajectories[k] = trajectory
+        if on_episode is not None:
+            on_episode(k, metrics, trajectory)
+
+    try:
+        metrics = run_policy(sim, episodes, av_policy, on_episode=keep, progress=progress)
+    finally:
+        getattr(sim, "close", lambda: None)()
+    return metrics, [trajectories.get(k) for k in range(len(metrics))]
+
+
+def _jsonable(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    return v
+
+
+def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = 0, n_avs: int = 4,
+             n_hvs: int | None = None, layout: str = "dense", speed_floor: float = 0.0, av_policy: str = "idm",
+             backend: str = "fast", presets: str | None = None, mission: str = "HV", record: str | None = None,
+             render: str | None = None) -> dict[str, Any]:
+    """Validate the settings, run the episodes and return the summary of ``simulate --json``
+    (``JSON_KEYS`` first, non-finite numbers as None, then the settings). ``presets``: a presets
+    JSON file (default: the paper's Table 3); ``record``: a folder for one Parquet
+    ``Trajectory`` per episode; ``render``: a GIF of episode 0 (highway-env)."""
+    check_choice("scenario", scenario, SCENARIOS)
+    check_choice("av_policy", av_policy, AV_POLICIES)
+    n_hvs = layout_counts(layout, n_hvs)
+    check_choice("backend", backend, BACKENDS)
+    check_choice("mission", mission, ("HV", "AV"))
+    check_int("--episodes", episodes, low=1)
+    check_int("--seed", seed, low=0)
+    if n_avs < 0 or n_hvs < 0:
+        raise ValueError(f"--n-avs={n_avs} and --n-hvs={n_hvs} must be >= 0")
+    if render and not render.lower().endswith(".gif"):
+        raise ValueError(f"--render={render!r} must name a .gif file")
+    if record and Path(record).exists() and not Path(record).is_dir():
+        raise ValueError(f"--record={record!r} exists and is not a directory")
+    table_file = presets
+    presets = presets_mod.load(table_file) if table_file else None  # "authors": the shipped file
+    table = presets if presets is not None else presets_mod.paper()
+    if behavior != "mixed" and behavior not in table:
+        raise ValueError(f"unknown behavior {behavior!r}; accepted: {', '.join((*table, 'mixed'))}")
+    options = dict(presets=presets, mission=mission, layout=layout, speed_floor=speed_floor)
+    if render:
+        render_first_episode(scenario, behavior, render, seed, n_avs, n_hvs, av_policy, **options)
+    from tqdm import tqdm
+
+    record_dir = Path(record) if record else None
+
+    def save(k, metrics, trajectory):
+        if record_dir is not None and trajectory is not None:
+            trajectory.save(record_dir / f"episode_{k:05d}.parquet")
+
+    bar = tqdm(total=episodes, desc=f"simulate {scenario}/{behavior}", unit="ep", file=sys.stderr,
+               disable=episodes < 10, leave=False)
+    try:
+        # up to 256 episodes in one batch of the fast backend (memory; outcomes do not depend on it)
+        metrics, _ = run_episodes(scenario, behavior, episodes, seed, backend, n_avs, n_hvs, av_policy,
+                                  num_envs=256, record=bool(record), on_episode=save, progress=bar, **options)
+    finally:
+        bar.close()
+    summary = summarize(metrics)
+    out = {k: _jsonable(summary[k]) for k in JSON_KEYS}
+    out.update({k: _jsonable(v) for k, v in summary.items() if k not in out})
+    out.update({"scenario": scenario, "behavior": behavior, "seed": seed, "n_avs": n_avs, "n_hvs": n_hvs,
+                "backend": backend, "layout": layout, "av_policy": av_policy, "speed_floor": speed_floor})
+    return out
+
+
+def render_first_episode(scenario: str, behavior: str, path: str, seed: int, n_avs: int, n_hvs: int,
+                         av_policy: str, **options) -> None:
+    """A GIF of episode 0 of ``seed`` on highway-env, the AVs driven by ``av_policy``."""
+    from traffic import make_env
+    from traffic.av_policies import policy_actions
+    from traffic.envs import render_episode
+
+    env = make_env(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, render_mode="rgb_array", **options)
+    try:
+        def policy(obs, info):
+            a = policy_actions(av_policy, env.traffic_state()) if n_avs else None
+            return None if a is None else a[0]
+        render_episode(env, path, seed=seed, episode=0, policy=policy)
+    finally:
+        env.close()
+
+
+def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: str | None = None,
+                      behavior: str | None = None, presets: str | None = None, layout: str | None = None,
+                      episodes: int = 100, seed: int = 12345, backend: str | None = None,
+                      num_envs: int = 8) -> dict[str, Any]:
+    """``socialdrive evaluate --av-policy``: scripted AVs in a trained run's configuration
+    (``checkpoint``; ``scenario`` / ``behavior`` / ``layout`` / ``presets`` taking precedence),
+    else in ``scenario`` (merge) / ``behavior`` (aggressive) / ``layout`` (dense); the keys of
+    ``evaluate --json`` (``traffic.av_policies.evaluate_policy``)."""
+    from traffic.av_policies import evaluate_policy
+
+    n_avs, n_hvs, options = 4, None, {}
+    if checkpoint:
+        from marl.env import scenario_options
+        from marl.run import read_config
+
+        cfg = read_config(checkpoint)
+        scenario, behavior = scenario or cfg.scenario, behavior or cfg.behavior
+        presets, n_avs, n_hvs = presets or cfg.presets or None, cfg.n_avs, cfg.n_hvs
+        options = scenario_options(cfg, testing=True)
+        if layout is not None and layout != cfg.layout:
+            options.pop("av_target_speeds")  # the other layout's own grid
+        if cfg.duration > 0:
+            options["duration"] = cfg.duration
+    options["layout"] = layout or options.get("layout", "dense")
+    backend = "fast" if backend in (None, "auto") else backend
+    s = evaluate_policy(av_policy, scenario or "merge", behavior or "aggressive", episodes=episodes,
+                        seed=seed, backend=backend, num_envs=max(num_envs, 64), n_avs=n_avs,
+                        n_hvs=layout_counts(options["layout"], n_hvs),
+                        presets=presets_mod.load(presets) if presets else None, **options)
+    s.update({"checkpoint": checkpoint, "safe_th": 0.0, "interventions_per_episode": 0.0})
+    return s

@@ -1,0 +1,177 @@
+"""What the studies share: the plan and context of a study, and the helpers that turn a grid into
+cells (``train``, ``evaluation``) and results into the report's cells (``pct``, ``with_ci``, notes).
+
+Conventions: a domain is labelled ``"scenario, behavior"``; AV_S is marl's ``mode = "AV_S"``
+(phi = phi* of the training profile), AV_E is ``mode = "AV_E"`` (phi = 0), SAA ``mode = "SAA"``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from traffic.scenarios import AV_TARGET_SPEEDS
+from traffic.atomic import atomic_write
+
+from ..html import Table
+from ..runner import Runner
+from ..specs import REPO_ROOT, EvalSpec, TrainSpec
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+PAPER_RESULTS = Path(__file__).resolve().parent.parent / "paper_results.toml"
+HV_BEHAVIORS = ("aggressive", "moderate", "conservative")
+
+
+def paper_results() -> dict[str, Any]:
+    with open(PAPER_RESULTS, "rb") as fh:
+        return tomllib.load(fh)
+
+
+@dataclass
+class Plan:
+    trainings: list[TrainSpec] = field(default_factory=list)
+    evaluations: list[EvalSpec] = field(default_factory=list)
+
+
+@dataclass
+class Context:
+    out_dir: Path
+    profile: str
+    runner: Runner
+    workers: int = 1
+    progress: bool = True
+
+    @property
+    def figures_dir(self) -> Path:
+        return self.out_dir / "figures"
+
+    @property
+    def tables_dir(self) -> Path:
+        return self.out_dir / "tables"
+
+    def table(self, df: pd.DataFrame, name: str, caption: str, note: str = "", index: bool = True) -> Table:
+        """Write ``tables/NAME.csv`` and return the report table."""
+        self.tables_dir.mkdir(parents=True, exist_ok=True)
+        path = self.tables_dir / f"{name}.csv"
+        atomic_write(path, lambda tmp: df.to_csv(tmp, index=index))
+        return Table(caption, df, note, csv=f"tables/{name}.csv")
+
+
+# -- helpers shared by the studies ----------------------------------------------------------------
+def domain(scenario: str, behavior: str) -> str:
+    return f"{scenario}, {behavior}"
+
+
+def check_file(grid: dict, key: str, what: str) -> str | None:
+    """The grid's ``key`` as a path relative to the repository, checked to exist."""
+    value = grid.get(key)
+    if not value:
+        return None
+    path = Path(value)
+    path = path if path.is_absolute() else REPO_ROOT / path
+    if not path.exists():
+        raise ValueError(f"grid {grid['grid_file']} [{grid['profile']}] refers to {what} {value!r} ({key}), "
+                         f"which does not exist")
+    return str(path)
+
+
+def train(grid: dict, **settings) -> TrainSpec:
+    """The TrainSpec of this grid's profile with the grid's common overrides plus ``settings``."""
+    presets = check_file(grid, "presets", "presets file")
+    overrides = {**grid.get("train", {}), **({"presets": presets} if presets else {}), **settings}
+    spec = TrainSpec.make(grid["train_profile"], overrides)
+    spec.key  # resolves now: an unknown or invalid key is a ValueError naming it, before any run
+    return spec
+
+
+def checkpoint_or_train(grid: dict, label: str, **settings) -> TrainSpec:
+    """A shipped/existing run if the grid names one for ``label`` in its ``checkpoints`` table,
+    else a training."""
+    ckpts = grid.get("checkpoints", {})
+    if label in ckpts:
+        path = Path(ckpts[label])
+        path = path if path.is_absolute() else REPO_ROOT / path
+        if not (path / "config.json").exists():
+            raise ValueError(f"grid {grid['grid_file']} [{grid['profile']}] refers to checkpoint {ckpts[label]!r} "
+                             f"for {label!r}, which does not exist (no config.json there)")
+        return TrainSpec.checkpoint(path)
+    return train(grid, **settings)
+
+
+def evaluation(grid: dict, study: str, cell: str, spec: TrainSpec, scenario: str, behavior: str,
+               presets: str | None = None, safe_th: float | None = None, **labels) -> EvalSpec:
+    if presets is None:
+        presets = check_file(grid, "presets", "presets file")
+    return EvalSpec.make(study, cell, spec, scenario, behavior, int(grid.get("eval_episodes", 10)),
+                         seed=int(grid.get("eval_seed", 0)), safe_th=safe_th, presets=presets, labels=labels)
+
+
+def pct(df: pd.DataFrame, col: str) -> pd.DataFrame:
+    """Rates in [0, 1] -> % (value, lo, hi)."""
+    out = df.copy()
+    for c in (col, f"{col}_lo", f"{col}_hi"):
+        if c in out:
+            out[c] = 100.0 * out[c]
+    return out
+
+
+def with_ci(v: float, lo: float, hi: float, digits: int = 3) -> str:
+    if not np.isfinite(v):
+        return "–"
+    return f"{v:.{digits}g} [{lo:.{digits}g}, {hi:.{digits}g}]"
+
+
+def missing_note(plan: Plan, results: pd.DataFrame, ctx: Context) -> list[str]:
+    got = len(results)
+    want = len({e.cell for e in plan.evaluations})
+    if got < want:
+        return [f"{want - got} of {want} cells have no result yet (failed or not run); "
+                f"rerun the same command to resume (failures are listed in {ctx.out_dir / 'failures.json'})"]
+    return []
+
+
+def speed_floor_note(results: pd.DataFrame) -> list[str]:
+    """A note when the cells with conservative HVs crash in most episodes and the AVs under test
+    could not drive slower than 20 m/s (``av_target_speeds``): conservative traffic slows below
+    that, so those crash rates say more about the action grid than about the policy."""
+    if results.empty or "behavior" not in results or "checkpoint" not in results:
+        return []
+    cons = results[results["behavior"] == "conservative"]
+    if cons.empty or cons["crash_rate"].mean() < 0.5:
+        return []
+    floors = set()
+    for ckpt in cons["checkpoint"].dropna().unique():
+        try:
+            cfg = json.loads((Path(ckpt) / "config.json").read_text())
+        except (OSError, ValueError):
+            continue
+        floors.add(min(cfg.get("av_target_speeds") or AV_TARGET_SPEEDS))
+    if not floors or min(floors) < 20.0:
+        return []
+    return [f"With conservative HVs the mean C is {100 * cons['crash_rate'].mean():.0f} % over {len(cons)} cells: the "
+            f"AVs' slowest target speed is {min(floors):g} m/s (av_target_speeds), moved 5 m/s per policy step, and "
+            "conservative traffic slows below it; the README's section on av_target_speeds has the measurements."]
+
+
+def write_level_presets(ctx: Context, name: str, lateral: float, longitudinal: float,
+                        base: str | None = None) -> str:
+    """A presets file whose three names all map to one driver at the given lateral (MOBIL) and
+    longitudinal (IDM) aggressiveness levels, so ``--behavior moderate --presets FILE`` puts that
+    driver in every HV (train/evaluate accept only the preset names)."""
+    from traffic import presets as tp
+    table = tp.load(base) if base else tp.paper()
+    driver = tp.aggressiveness(lateral, lateral=lateral, longitudinal=longitudinal, presets=table)
+    path = ctx.out_dir / "presets" / f"{name}.json"
+    if not path.exists():
+        tp.save({k: driver for k in HV_BEHAVIORS}, path,
+                provenance={"made_by": "socialdrive report (sensitivity)", "lateral_level": lateral,
+                            "longitudinal_level": longitudinal, "base": base or "paper Table 3"})
+    return str(path)

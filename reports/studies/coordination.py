@@ -1,0 +1,51 @@
+"""Importance of social coordination: SAA (one altruistic AV) against MAA (all AV_S), C % per HV
+behaviour beside the paper's table."""
+from __future__ import annotations
+
+import pandas as pd
+
+from .. import figures
+from ..html import Figure, Section, Table
+from .common import Plan, checkpoint_or_train, evaluation, pct, with_ci, missing_note, speed_floor_note, paper_results, HV_BEHAVIORS
+
+class Coordination:
+    name = "coordination"
+    title = "Importance of social coordination: SAA vs MAA"
+
+    def plan(self, grid, ctx) -> Plan:
+        plan = Plan()
+        scen = grid["scenario"]
+        for b in grid["behaviors"]:
+            tb = b if grid.get("train_behavior", "same") == "same" else "mixed"
+            for label, mode in (("MAA", "AV_S"), ("SAA", "SAA")):
+                spec = checkpoint_or_train(grid, f"{label} {tb}", scenario=scen, behavior=tb, mode=mode)
+                plan.trainings.append(spec)
+                plan.evaluations.append(evaluation(grid, self.name, f"{label} {b}", spec, scen, b, agents=label))
+        return plan
+
+    def analyze(self, grid, ctx, df, plan) -> Section:
+        sec = Section(self.name, self.title,
+                      "MAA: every AV altruistic (AV_S); SAA: only av_0 altruistic, the others egoistic. "
+                      f"Scenario {grid['scenario']}, {grid['eval_episodes']} evaluation episodes per cell.")
+        sec.notes += missing_note(plan, df, ctx)
+        paper = paper_results()["coordination"]
+        if not df.empty:
+            d = pct(df, "crash_rate")
+            tab = d.pivot(index="agents", columns="behavior", values="crash_rate")
+            cols = [b for b in grid["behaviors"] if b in tab.columns]
+            show = pd.DataFrame({b: [with_ci(*d[(d.agents == a) & (d.behavior == b)][["crash_rate", "crash_rate_lo", "crash_rate_hi"]].iloc[0])
+                                     if not d[(d.agents == a) & (d.behavior == b)].empty else "–" for a in tab.index]
+                                 for b in cols}, index=tab.index)
+            show.index.name = "agents"
+            for b in cols:
+                show[f"{b} (paper)"] = [paper.get(a, {}).get(b, float("nan")) for a in show.index]
+            sec.tables.append(ctx.table(show, "coordination", "C % [95 % CI] per HV behaviour, ours beside the paper's"))
+            sec.figures.append(Figure("C % of MAA and SAA per HV behaviour (95 % CI)",
+                                      str(figures.bars(d, "behavior", "agents", "crash_rate", ctx.figures_dir / "coordination.png",
+                                                       "SAA vs MAA", "C [%]", lo="crash_rate_lo", hi="crash_rate_hi",
+                                                       categories=cols))))
+        ptab = pd.DataFrame({b: [paper[a][b] for a in paper] for b in HV_BEHAVIORS}, index=list(paper))
+        ptab.index.name = "agents"
+        sec.paper.append(Table("paper, table 'Importance of Social Coordination': C %", ptab))
+        sec.notes += speed_floor_note(df)
+        return sec

@@ -1,0 +1,78 @@
+"""Sensitivity of the altruistic gain to HV aggressiveness (H1): 1-D curves and the lateral x
+longitudinal 2-D map of PG_safety and PG_efficiency (AV_S over AV_E)."""
+from __future__ import annotations
+
+from .. import figures, stats
+from ..html import Figure, Section
+from .common import Plan, check_file, train, evaluation, missing_note, write_level_presets
+
+class Sensitivity:
+    name = "sensitivity"
+    title = "Sensitivity of the altruistic gain to aggressiveness (H1)"
+
+    def _train(self, grid, ctx, n_avs, mode, presets=None):
+        if grid.get("train_behavior", "mixed") == "level" and presets is not None:
+            return train(grid, scenario=grid["scenario"], behavior="moderate", presets=presets, n_avs=n_avs, mode=mode)
+        return train(grid, scenario=grid["scenario"], behavior="mixed", n_avs=n_avs, mode=mode)
+
+    def plan(self, grid, ctx) -> Plan:
+        plan = Plan()
+        base = check_file(grid, "presets", "presets file")
+        scen = grid["scenario"]
+
+        def cells(n, name, lat, lon, cell, **labels):
+            """AV_S and AV_E against HVs that all drive at one (lateral, longitudinal) level."""
+            pfile = write_level_presets(ctx, name, lat, lon, base)
+            for mode in ("AV_S", "AV_E"):
+                spec = self._train(grid, ctx, n, mode, pfile)
+                plan.trainings.append(spec)
+                plan.evaluations.append(evaluation(grid, self.name, f"{cell} {mode}", spec, scen, "moderate",
+                                                   presets=pfile, n_avs=int(n), **labels, mode=mode))
+
+        for n in grid["n_avs"]:
+            for level in grid["levels"]:
+                cells(n, f"level_{level:g}", level, level, f"1d n_avs={n} level={level:g}", kind="1d",
+                      level=float(level))
+        n = grid.get("map_n_avs", grid["n_avs"][-1])
+        for lat in grid.get("map_levels", []):
+            for lon in grid["map_levels"]:
+                cells(n, f"lat_{lat:g}_lon_{lon:g}", lat, lon, f"2d lat={lat:g} lon={lon:g}", kind="2d",
+                      lateral=float(lat), longitudinal=float(lon))
+        return plan
+
+    def analyze(self, grid, ctx, df, plan) -> Section:
+        sec = Section(self.name, self.title,
+                      "Aggressiveness level 0 = the conservative preset, 1 = the aggressive one, every field linear in "
+                      "between (the 2-D map varies the MOBIL and IDM fields separately). PG_safety = C(AV_E) - C(AV_S) "
+                      "in percentage points; PG_efficiency = (DT(AV_S) - DT(AV_E)) / DT(AV_E) in %. "
+                      f"Training: {'at each level' if grid.get('train_behavior') == 'level' else 'once on mixed HVs'}; "
+                      f"{grid['eval_episodes']} evaluation episodes per cell. (The paper's PG_safety also divides by "
+                      "N_episodes; with C already a share of episodes we keep the plain difference.)")
+        sec.notes += missing_note(plan, df, ctx)
+        if df.empty:
+            return sec
+        one = df[df["kind"] == "1d"]
+        if not one.empty:
+            pg = stats.performance_gains(one, ["n_avs", "level"])
+            if not pg.empty:
+                sec.tables.append(ctx.table(pg, "sensitivity_pg", "performance gains against aggressiveness (95 % CI)", index=False))
+                for m, unit in (("PG_safety", "pp"), ("PG_efficiency", "%")):
+                    sec.figures.append(Figure(f"{m} against aggressiveness, band = 95 % CI",
+                                              str(figures.curves(pg, "level", m, ctx.figures_dir / f"sensitivity_{m}.png",
+                                                                 f"{m} of AV_S over AV_E", "HV aggressiveness (0 conservative, 1 aggressive)",
+                                                                 f"{m} [{unit}]", group="n_avs", lo=f"{m}_lo", hi=f"{m}_hi"))))
+                sec.hypotheses.append(stats.h1(pg))
+        two = df[df["kind"] == "2d"]
+        if not two.empty:
+            pg2 = stats.performance_gains(two, ["lateral", "longitudinal"])
+            if not pg2.empty:
+                sec.tables.append(ctx.table(pg2, "sensitivity_pg_2d", "performance gains, lateral x longitudinal", index=False))
+                for m, unit in (("PG_safety", "pp"), ("PG_efficiency", "%")):
+                    piv = pg2.pivot(index="lateral", columns="longitudinal", values=m)
+                    piv.index.name, piv.columns.name = "lateral (MOBIL)", "longitudinal (IDM)"
+                    sec.figures.append(Figure(f"{m}: lateral (MOBIL, rows) x longitudinal (IDM, columns) aggressiveness",
+                                              str(figures.map2d(piv, ctx.figures_dir / f"sensitivity_2d_{m}.png",
+                                                                f"{m} [{unit}]", f"{m} [{unit}]"))))
+        sec.notes.append("The paper shows the sensitivity curves and the 2-D map as figures without numbers; it reports "
+                         "that the gain rises with aggressiveness for 2 and 4 AVs, more so longitudinally.")
+        return sec

@@ -1,0 +1,52 @@
+"""``socialdrive report STUDY|all --profile P --out DIR``: run a study's grid and write the report.
+
+Runs (or resumes) every cell the chosen studies' grids ask for under ``DIR`` (see
+``reports.runner``), then writes ``DIR/index.html`` (self-contained) and ``DIR/report.md``, the
+tidy results ``DIR/results/STUDY.parquet|csv``, every table as ``DIR/tables/*.csv``, every figure
+as ``DIR/figures/*.png``, the hypotheses' verdicts as ``DIR/hypotheses.json`` and the wall time
+of each invocation in ``DIR/timings.json`` (``reports.build``). A failed cell does not stop the
+others; it is listed in ``DIR/failures.json`` and the exit status is 1. Rerunning the same
+command resumes.
+
+    socialdrive report all --profile smoke --out runs/report-smoke
+    socialdrive report adaptation,safety --profile standard --out runs/report-standard --workers 2
+"""
+from __future__ import annotations
+
+import sys
+
+from reports.profiles import PROFILES, STUDIES, check_profile, expand_studies
+from traffic.checks import check_int
+
+from ._common import add_cell_arguments, print_outcome
+
+
+def add_arguments(parser):
+    parser.add_argument("study", help=f"a study ({', '.join(STUDIES)}), a comma-separated list, or all")
+    parser.add_argument("--profile", default="smoke", help=f"scale: {', '.join(PROFILES)} (default smoke)")
+    parser.add_argument("--out", required=True, help="results and report folder (resumed when rerun)")
+    add_cell_arguments(parser, reuse_help="take trained runs from DIR/KEY when their config matches "
+                                          "(e.g. data/reference/standard/runs)",
+                       report_only_help="write the report from the finished cells without running anything")
+    parser.add_argument("--export-reference", default=None, metavar="DIR",
+                        help="after the report, copy its tables, figures, results, page and the trained networks "
+                             "(config.json, model.pt, metrics.csv per run) to DIR (e.g. data/reference/standard)")
+
+
+def run(args) -> int:
+    from reports.build import build_report
+    from reports.export import export_reference
+
+    studies = expand_studies(args.study)
+    check_profile(args.profile)
+    if args.workers is not None:
+        check_int("--workers", args.workers, low=1)
+    result = build_report(studies, args.profile, args.out, workers=args.workers, executor=args.executor,
+                          ray_address=args.ray_address, run_cells=not args.report_only,
+                          progress=not args.no_progress, reuse_runs=args.reuse_runs)
+    print_outcome("report", result)
+    if args.export_reference:
+        dest = export_reference(args.out, args.export_reference)
+        print(f"socialdrive report: reference results copied to {dest}", file=sys.stderr)
+    print(result["index"])
+    return 1 if result["failures"] else 0

@@ -1,0 +1,83 @@
+"""``socialdrive simulate``: run episodes of a scenario with scripted AVs (``--av-policy``, default
+the IDM autopilot) and print C %, MF % (the authors' rule), the completed-mission rate and DT
+with 95 % confidence intervals (or one JSON object with ``--json``).
+
+    socialdrive simulate --scenario merge --behavior aggressive --episodes 20 --seed 0 --json
+    socialdrive simulate --scenario merge --behavior aggressive --layout paper --av-policy guide
+"""
+from __future__ import annotations
+
+import json
+
+from traffic.av_policies import AV_POLICIES
+from traffic.backends import BACKENDS
+from traffic.scenarios import BEHAVIORS, LAYOUTS, SCENARIOS
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--scenario", required=True, help=f"one of {', '.join(SCENARIOS)}")
+    parser.add_argument("--behavior", required=True,
+                        help=f"HV behaviour: {', '.join(BEHAVIORS)}, or a preset name of --presets")
+    parser.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
+    parser.add_argument("--seed", type=int, default=0, help="run seed: episode k uses episode_rng(seed, k)")
+    parser.add_argument("--n-avs", type=int, default=4, help="AVs (driven by --av-policy; default 4)")
+    parser.add_argument("--n-hvs", type=int, default=None,
+                        help="human-driven vehicles incl. an HV mission vehicle (default: dense 18, paper 12)")
+    add_layout_arguments(parser)
+    parser.add_argument("--av-policy", default="idm",
+                        help=f"scripted AVs: {', '.join(AV_POLICIES)} (default idm, the IDM autopilot)")
+    parser.add_argument("--backend", default="fast",
+                        help=f"one of {', '.join(BACKENDS)} (default fast: it agrees with highway-env, "
+                             "see `socialdrive validate-backends`)")
+    parser.add_argument("--presets", metavar="FILE", help="presets JSON file (default: the paper's Table 3)")
+    parser.add_argument("--mission", default="HV", help="the mission vehicle: HV (default) or AV")
+    parser.add_argument("--record", metavar="DIR", help="write one Parquet Trajectory per episode into DIR")
+    parser.add_argument("--render", metavar="FILE.gif", help="also write a GIF of the first episode (highway-env)")
+    parser.add_argument("--json", action="store_true", help="print exactly one JSON object")
+
+
+def add_layout_arguments(parser) -> None:
+    """``--layout`` and ``--speed-floor`` of ``simulate``."""
+    parser.add_argument("--layout", default="dense",
+                        help=f"road and start: {', '.join(LAYOUTS)} (default dense; paper: the authors' configuration)")
+    parser.add_argument("--speed-floor", type=float, default=0.0,
+                        help="no vehicle that has not crashed drives slower [m/s] (default 0: no reversing; "
+                             "10: the authors')")
+
+
+def _fmt_rate(s: dict, key: str) -> str:
+    lo, hi = s[f"{key}_ci"]
+    return f"{100 * s[key]:6.1f} %   [{100 * lo:5.1f}, {100 * hi:5.1f}]"
+
+
+def _fmt_mean(s: dict, key: str, unit: str) -> str:
+    if s[key] is None:  # NaN in the summary: no vehicles of this kind
+        return "     n/a (no vehicles of this kind)"
+    lo, hi = s[f"{key}_ci"]
+    return f"{s[key]:8.1f} {unit} [{lo:.1f}, {hi:.1f}]"
+
+
+def run(args) -> int:
+    from reports.simulate import simulate
+
+    summary = simulate(args.scenario, args.behavior, episodes=args.episodes, seed=args.seed, n_avs=args.n_avs,
+                       n_hvs=args.n_hvs, layout=args.layout, speed_floor=args.speed_floor, av_policy=args.av_policy,
+                       backend=args.backend, presets=args.presets, mission=args.mission, record=args.record,
+                       render=args.render)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"{args.scenario} / {args.behavior}: {summary['episodes']} episodes, seed {args.seed}, "
+          f"{args.n_avs} AVs ({args.av_policy}) + {summary['n_hvs']} HVs, layout {args.layout}, backend {args.backend}")
+    print(f"  C  (crash rate)        {_fmt_rate(summary, 'crash_rate')}")
+    print(f"  MF (mission failure)   {_fmt_rate(summary, 'mission_failure_rate')}  (no decision, or in the last 3 s)")
+    print(f"  mission completed      {_fmt_rate(summary, 'mission_completed_rate')}  (physically merged / exited)")
+    print(f"  DT AVs                 {_fmt_mean(summary, 'distance_travelled_av', 'm')}")
+    print(f"  DT all vehicles        {_fmt_mean(summary, 'distance_travelled_all', 'm')}")
+    print(f"  mean speed, all        {_fmt_mean(summary, 'mean_speed_all', 'm/s')}")
+    print("  (95 % intervals: Wilson for rates, bootstrap for means)")
+    if args.render:
+        print(f"  GIF of episode 0: {args.render}")
+    if args.record:
+        print(f"  trajectories: {args.record}/episode_*.parquet")
+    return 0
