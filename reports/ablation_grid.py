@@ -34,7 +34,7 @@ A grid file (TOML) declares::
 The profile's shared settings (``reports/grids/profiles.toml``: the marl training profile, its
 ``--set`` overrides, the evaluation episodes) come first, then ``base``, then the axes' values, so a
 cell whose resolved training configuration equals a study's trains nothing new: trainings are
-keyed by that configuration's hash (``reports.runner``), and ``--reuse-runs`` (by default the
+keyed by that configuration's hash (``reports.specs``), and ``--reuse-runs`` (by default the
 profile's shipped networks) or the same ``--out`` share them.
 
 Evaluation axes: the test ``scenario`` and HV ``behavior``, ``safe_th`` [s], ``n_avs``, ``n_hvs``,

@@ -33,6 +33,7 @@ class CLIBackend:
         env = {**os.environ, **self.extra_env}
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p)
         log.parent.mkdir(parents=True, exist_ok=True)
+        # a process per cell, not a call: crash isolation, timeouts, one torch thread (module docstring)
         cmd = [self.python, "-m", "socialdrive", *argv]
         with open(log, "a") as fh:
             fh.write(f"$ {' '.join(cmd)}\n")

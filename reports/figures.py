@@ -28,9 +28,11 @@ DPI = 110
 KIND_COLOURS = {"AV": "#2ca02c", "HV": "#1f77b4", "M": "#d62728"}
 
 
-def _save(fig, path: str | os.PathLike) -> Path:
+def save_figure(fig, path: str | os.PathLike, dpi: int = DPI, tight: bool = True) -> Path:
+    """Write ``fig`` to ``path`` atomically (format from the suffix) and close it; ``tight``: crop
+    to the drawn area."""
     try:
-        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=DPI, bbox_inches="tight"))
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, **({"bbox_inches": "tight"} if tight else {})))
     finally:
         plt.close(fig)
 
@@ -63,7 +65,7 @@ def heatmap(matrix: pd.DataFrame, path, title: str, cbar_label: str, log: bool =
                         color="white" if norm is not None and shown[i, j] > np.sqrt(norm.vmin * norm.vmax) else "black")
     fig.colorbar(im, ax=ax, label=cbar_label + (" (log scale)" if log else ""))
     ax.set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def curves(df: pd.DataFrame, x: str, y: str, path, title: str, xlabel: str, ylabel: str,
@@ -87,7 +89,7 @@ def curves(df: pd.DataFrame, x: str, y: str, path, title: str, xlabel: str, ylab
     if group is not None:
         ax.legend()
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def bars(df: pd.DataFrame, category: str, group: str, y: str, path, title: str, ylabel: str,
@@ -112,7 +114,7 @@ def bars(df: pd.DataFrame, category: str, group: str, y: str, path, title: str, 
     ax.set_title(title)
     ax.legend(fontsize=8)
     ax.grid(axis="y", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def map2d(pivot: pd.DataFrame, path, title: str, cbar_label: str, fmt: str = "{:.2g}") -> Path:
@@ -132,7 +134,7 @@ def map2d(pivot: pd.DataFrame, path, title: str, cbar_label: str, fmt: str = "{:
                 ax.text(j, i, fmt.format(values[i, j]), ha="center", va="center", fontsize=8)
     fig.colorbar(im, ax=ax, label=cbar_label)
     ax.set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def errorbars(df: pd.DataFrame, x: str, ys: Sequence[tuple[str, str, str, str]], path, title: str,
@@ -149,7 +151,7 @@ def errorbars(df: pd.DataFrame, x: str, ys: Sequence[tuple[str, str, str, str]],
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def learning_curves(df: pd.DataFrame, x: str, y: str, group: str, path, title: str, ylabel: str,
@@ -169,7 +171,7 @@ def learning_curves(df: pd.DataFrame, x: str, y: str, group: str, path, title: s
     ax.set_title(title)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def trajectories(x: np.ndarray, y: np.ndarray, speed: np.ndarray, kind: Sequence[str], path, title: str,
@@ -193,4 +195,4 @@ def trajectories(x: np.ndarray, y: np.ndarray, speed: np.ndarray, kind: Sequence
     ax.set_ylabel("y [m]")
     ax.set_title(title + " (circle size = speed)")
     ax.legend(fontsize=8, loc="upper right")
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -32,19 +32,25 @@ def layout_counts(layout: str, n_hvs: int | None) -> int:
     return n_hvs if n_hvs is not None else (PAPER_COUNTS["n_hvs"] if layout == "paper" else 18)
 
 
-def run_episodes(scenario: str, behavior: str, episodes: int, seed: int = 0, backend: str = "fast",
-                 n_avs: int = 4, n_hvs: int | None = None, av_policy: str = "idm", num_envs: int | None = None,
-                 record: bool = False, on_episode=None, progress=None, **options) -> tuple[list[dict], list]:
-    """Episodes 0..episodes-1 of ``seed`` (episode k uses ``episode_rng(seed, k)``) with the AVs
-    driven by ``av_policy``: (metrics, trajectories) in episode order, trajectories None unless
-    ``record``. The fast backend steps ``num_envs`` episodes at once (default all of them; the
-    outcomes do not depend on the batch size), the highway backend one at a time.
-    ``on_episode(k, metrics, trajectory)`` is called as each finishes, ``progress`` is a tqdm bar,
-    ``options`` are scenario options (``presets``, ``layout``, ``mission``, ``speed_floor`` ...)."""
+def episode_simulator(scenario: str, behavior: str, episodes: int, seed: int = 0, backend: str = "fast",
+                      n_avs: int = 4, n_hvs: int | None = None, num_envs: int | None = None, record: bool = False,
+                      **options):
+    """The simulator for episodes 0..episodes-1 of ``seed`` (episode k uses ``episode_rng(seed, k)``):
+    the fast backend steps ``num_envs`` episodes at once (default all of them; the outcomes do not
+    depend on the batch size), the highway backend one at a time. ``options`` are scenario options
+    (``presets``, ``layout``, ``mission``, ``speed_floor`` ...); a bad one is a ``ValueError`` here."""
     batch = (episodes if num_envs is None else min(int(num_envs), episodes)) if backend == "fast" else 1
-    sim = make_simulator(scenario, behavior, num_envs=batch, n_avs=n_avs,
-                         n_hvs=layout_counts(options.get("layout", "dense"), n_hvs), backend=backend, seed=seed,
-                         record=record, **options)
+    return make_simulator(scenario, behavior, num_envs=batch, n_avs=n_avs,
+                          n_hvs=layout_counts(options.get("layout", "dense"), n_hvs), backend=backend, seed=seed,
+                          record=record, **options)
+
+
+def run_episodes(sim, episodes: int, av_policy: str = "idm", on_episode=None,
+                 progress=None) -> tuple[list[dict], list]:
+    """Episodes 0..episodes-1 of ``sim`` (``episode_simulator``) with the AVs driven by ``av_policy``,
+    then ``sim`` closed: (metrics, trajectories) in episode order, trajectories None unless the
+    simulator records. ``on_episode(k, metrics, trajectory)`` is called as each finishes,
+    ``progress`` is a tqdm bar."""
     trajectories: dict[int, Any] = {}
 
     def keep(k, metrics, trajectory):
@@ -104,12 +110,13 @@ def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = 0, n_
         if record_dir is not None and trajectory is not None:
             trajectory.save(record_dir / f"episode_{k:05d}.parquet")
 
+    # up to 256 episodes in one batch of the fast backend (memory; outcomes do not depend on it)
+    sim = episode_simulator(scenario, behavior, episodes, seed, backend, n_avs, n_hvs, num_envs=256,
+                            record=bool(record), **options)
     bar = tqdm(total=episodes, desc=f"simulate {scenario}/{behavior}", unit="ep", file=sys.stderr,
                disable=episodes < 10, leave=False)
     try:
-        # up to 256 episodes in one batch of the fast backend (memory; outcomes do not depend on it)
-        metrics, _ = run_episodes(scenario, behavior, episodes, seed, backend, n_avs, n_hvs, av_policy,
-                                  num_envs=256, record=bool(record), on_episode=save, progress=bar, **options)
+        metrics, _ = run_episodes(sim, episodes, av_policy, on_episode=save, progress=bar)
     finally:
         bar.close()
     summary = summarize(metrics)

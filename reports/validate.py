@@ -32,7 +32,7 @@ import numpy as np
 
 from traffic import presets as presets_mod
 
-from .simulate import run_episodes
+from .simulate import episode_simulator, run_episodes
 
 #: metric -> (kind, tolerance, floor): "rel" compares |f - h| / max(|h|, floor) with tolerance,
 #: "abs" compares |f - h| (rates in [0, 1]). The floor keeps a relative test meaningful where the
@@ -137,9 +137,9 @@ def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, 
                 for backend in ("highway", "fast"):
                     bar.set_postfix_str(f"{scenario} {behavior} {label} {backend}")
                     t0 = time.perf_counter()
-                    metrics, trajs = run_episodes(scenario, behavior, episodes, seed, backend, n_avs=k_avs,
-                                                  record=sle and k_avs == 0, progress=bar, presets=table,
-                                                  layout=layout)
+                    sim = episode_simulator(scenario, behavior, episodes, seed, backend, n_avs=k_avs,
+                                            record=sle and k_avs == 0, presets=table, layout=layout)
+                    metrics, trajs = run_episodes(sim, episodes, progress=bar)
                     seconds[backend] += time.perf_counter() - t0
                     figures[backend] = block_figures(metrics)
                     if sle and k_avs == 0:

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from helpers import run_cli
 from socialdrive.cli import main
 from traffic import make_simulator
 from traffic import presets as presets_mod
@@ -153,10 +154,16 @@ def test_guide_opens_the_aggressive_merge():
     assert out["guide"]["mission_failure_rate"] <= 0.2 and out["guide"]["crash_rate"] <= 0.1
 
 
+def _json(capsys, *argv) -> dict:
+    """The JSON object a command prints (it must exit 0)."""
+    code, out, err = run_cli(capsys, *argv)
+    assert code == 0, err
+    return json.loads(out)
+
+
 def test_simulate_cli_layout_and_av_policy(capsys):
-    assert main(["simulate", "--scenario", "merge", "--behavior", "aggressive", "--layout", "paper",
-                 "--av-policy", "guide", "--episodes", "3", "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
+    out = _json(capsys, "simulate", "--scenario", "merge", "--behavior", "aggressive", "--layout", "paper",
+                "--av-policy", "guide", "--episodes", "3", "--json")
     for key in ("mission_failure_rate", "mission_completed_rate"):
         assert 0.0 <= out[key] <= 1.0 and len(out[f"{key}_ci"]) == 2
     assert out["layout"] == "paper" and out["av_policy"] == "guide" and out["n_hvs"] == 12
@@ -172,9 +179,8 @@ def test_authors_presets_file_is_shipped():
 
 
 def test_evaluate_scripted_av_policy(capsys):
-    assert main(["evaluate", "--av-policy", "guide", "--scenario", "merge", "--behavior", "aggressive",
-                 "--layout", "paper", "--episodes", "4", "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
+    out = _json(capsys, "evaluate", "--av-policy", "guide", "--scenario", "merge", "--behavior", "aggressive",
+                "--layout", "paper", "--episodes", "4", "--json")
     assert out["layout"] == "paper" and out["av_policy"] == "guide" and out["episodes"] == 4
     assert out["mission_failure_rate"] == 0.0 and len(out["mission_completed_rate_ci"]) == 2
     assert main(["evaluate", "--episodes", "1"]) == 2

@@ -8,6 +8,7 @@ import pytest
 from reports import validate as backend_validation
 from helpers import run_cli
 from traffic import make_simulator
+from traffic.av_policies import run_episodes
 
 
 def _pair(scenario, behavior, n_avs, n_hvs, seed=0, **config):
@@ -143,14 +144,7 @@ def test_urgent_merge_agrees_step_by_step_and_forces_merges():
     for d in (0.0, 60.0):
         sim = make_simulator("merge", "aggressive", num_envs=40, n_avs=0, n_hvs=18, backend="fast", seed=3,
                              urgent_merge_distance=d)
-        sim.reset()
-        got = [None] * 40
-        while any(g is None for g in got):
-            _, info = sim.step(None)
-            for b, m in enumerate(info.episode_metrics):
-                if m is not None and got[b] is None:
-                    got[b] = m
-        done[d] = np.mean([m["mission_decision_time"] for m in got])
+        done[d] = np.mean([m["mission_decision_time"] for m in run_episodes(sim, 40)])  # slot b: episode b
     assert done[60.0] < done[0.0]
     with pytest.raises(ValueError, match="urgent_merge_distance"):
         make_simulator("merge", "moderate", n_avs=1, n_hvs=2, backend="highway", urgent_merge_distance=-1)

@@ -32,7 +32,10 @@ def test_wheel_installed_outside_the_checkout(tmp_path):
     py = env_dir / "bin" / "python"
     site = Path(_run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], tmp_path).strip())
     (site / "zz_parent_site.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    _run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", str(wheel)], cwd=tmp_path)
+    # --ignore-installed: the parent environment seen through the .pth may hold an editable socialdrive,
+    # which pip would otherwise count as installed and skip
+    _run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", "--ignore-installed",
+          str(wheel)], cwd=tmp_path)
 
     outside = tmp_path / "elsewhere"
     outside.mkdir()

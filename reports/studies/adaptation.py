@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from .. import figures, stats
 from ..html import Figure, Section
-from .common import Plan, domain, checkpoint_or_train, evaluation, with_ci, missing_note, speed_floor_note
+from .common import Plan, Study, domain, checkpoint_or_train, evaluation, with_ci, speed_floor_note
 
-class Adaptation:
+class Adaptation(Study):
     name = "adaptation"
     title = "Domain adaptation (H2)"
 
@@ -23,11 +23,10 @@ class Adaptation:
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
-        sec = Section(self.name, self.title,
-                      "AV_S trained in each domain (rows) and tested in each domain (columns). "
-                      f"A_error = w_s C + w_e 100 (1 - DT/DT_max), w_s = {grid['w_s']:.3g}, w_e = {grid['w_e']:.3g}, "
-                      f"DT_max = the largest DT in the test domain's column; {grid['eval_episodes']} episodes per cell.")
-        sec.notes += missing_note(plan, df, ctx)
+        sec = self.section(plan, df, ctx,
+                           "AV_S trained in each domain (rows) and tested in each domain (columns). "
+                           f"A_error = w_s C + w_e 100 (1 - DT/DT_max), w_s = {grid['w_s']:.3g}, w_e = {grid['w_e']:.3g}, "
+                           f"DT_max = the largest DT in the test domain's column; {grid['eval_episodes']} episodes per cell.")
         if df.empty:
             return sec
         mats = stats.adaptation_matrices(df, grid["w_s"], grid["w_e"])

@@ -11,9 +11,9 @@ import pandas as pd
 from calibration.classify import shipped_presets
 
 from ..html import Figure, Section
-from .common import Plan, check_file, paper_results, HV_BEHAVIORS
+from .common import Plan, Study, check_file, paper_results, HV_BEHAVIORS
 
-class Calibration:
+class Calibration(Study):
     name = "calibration"
     title = "Calibrated driver presets beside the paper's Table 3"
 

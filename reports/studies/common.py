@@ -17,7 +17,7 @@ import pandas as pd
 from traffic.scenarios import AV_TARGET_SPEEDS
 from traffic.atomic import atomic_write
 
-from ..html import Table
+from ..html import Section, Table
 from ..runner import Runner
 from ..specs import REPO_ROOT, EvalSpec, TrainSpec
 
@@ -127,6 +127,19 @@ def with_ci(v: float, lo: float, hi: float, digits: int = 3) -> str:
     if not np.isfinite(v):
         return "–"
     return f"{v:.{digits}g} [{lo:.{digits}g}, {hi:.{digits}g}]"
+
+
+class Study:
+    """A study of the report: ``name`` (its grid, ``reports/grids/NAME.toml``) and ``title``."""
+
+    name: str
+    title: str
+
+    def section(self, plan: Plan, results: pd.DataFrame, ctx: Context, intro: str) -> Section:
+        """The study's section of the report, noting the cells without a result yet."""
+        sec = Section(self.name, self.title, intro)
+        sec.notes += missing_note(plan, results, ctx)
+        return sec
 
 
 def missing_note(plan: Plan, results: pd.DataFrame, ctx: Context) -> list[str]:

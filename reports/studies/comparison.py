@@ -8,9 +8,12 @@ import pandas as pd
 
 from .. import figures
 from ..html import Figure, Section, Table
-from .common import Plan, checkpoint_or_train, evaluation, pct, with_ci, missing_note, speed_floor_note, paper_results, HV_BEHAVIORS
+from .common import (
+    Plan, Study, checkpoint_or_train, evaluation, pct, with_ci, speed_floor_note, paper_results,
+    HV_BEHAVIORS,
+)
 
-class Comparison:
+class Comparison(Study):
     name = "comparison"
     title = "Comparison with related architectures"
 
@@ -28,11 +31,10 @@ class Comparison:
 
     def analyze(self, grid, ctx, df, plan) -> Section:
         labels = {ap["key"]: ap["label"] for ap in grid["approaches"]}
-        sec = Section(self.name, self.title,
-                      "Each approach trained with the settings of its grid entry ("
-                      + "; ".join(f"{ap['label']}: {json.dumps(ap.get('set', {}))}" for ap in grid["approaches"])
-                      + f") and evaluated on {grid['eval_episodes']} episodes per HV behaviour, scenario {grid['scenario']}.")
-        sec.notes += missing_note(plan, df, ctx)
+        sec = self.section(plan, df, ctx,
+                           "Each approach trained with the settings of its grid entry ("
+                           + "; ".join(f"{ap['label']}: {json.dumps(ap.get('set', {}))}" for ap in grid["approaches"])
+                           + f") and evaluated on {grid['eval_episodes']} episodes per HV behaviour, scenario {grid['scenario']}.")
         paper = paper_results()["comparison"]
         if not df.empty:
             d = pct(pct(pct(df, "crash_rate"), "mission_failure_rate"), "mission_completed_rate")

@@ -6,9 +6,12 @@ import pandas as pd
 
 from .. import figures
 from ..html import Figure, Section, Table
-from .common import Plan, checkpoint_or_train, evaluation, pct, with_ci, missing_note, speed_floor_note, paper_results, HV_BEHAVIORS
+from .common import (
+    Plan, Study, checkpoint_or_train, evaluation, pct, with_ci, speed_floor_note, paper_results,
+    HV_BEHAVIORS,
+)
 
-class Coordination:
+class Coordination(Study):
     name = "coordination"
     title = "Importance of social coordination: SAA vs MAA"
 
@@ -24,10 +27,9 @@ class Coordination:
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
-        sec = Section(self.name, self.title,
-                      "MAA: every AV altruistic (AV_S); SAA: only av_0 altruistic, the others egoistic. "
-                      f"Scenario {grid['scenario']}, {grid['eval_episodes']} evaluation episodes per cell.")
-        sec.notes += missing_note(plan, df, ctx)
+        sec = self.section(plan, df, ctx,
+                           "MAA: every AV altruistic (AV_S); SAA: only av_0 altruistic, the others egoistic. "
+                           f"Scenario {grid['scenario']}, {grid['eval_episodes']} evaluation episodes per cell.")
         paper = paper_results()["coordination"]
         if not df.empty:
             d = pct(df, "crash_rate")

@@ -7,9 +7,9 @@ import numpy as np
 
 from .. import figures
 from ..html import Figure, Section
-from .common import Plan, domain, checkpoint_or_train
+from .common import Plan, Study, domain, checkpoint_or_train
 
-class Qualitative:
+class Qualitative(Study):
     name = "qualitative"
     title = "Qualitative: trajectories and episodes per behaviour"
 

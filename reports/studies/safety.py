@@ -5,9 +5,9 @@ import pandas as pd
 
 from .. import figures, stats
 from ..html import Figure, Section
-from .common import Plan, train, evaluation, pct, with_ci, missing_note
+from .common import Plan, Study, train, evaluation, pct, with_ci
 
-class Safety:
+class Safety(Study):
     name = "safety"
     title = "Safety prioritizer: C % and DT against safe_th (H3)"
 
@@ -21,10 +21,9 @@ class Safety:
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
-        sec = Section(self.name, self.title,
-                      f"AV_S on ({grid['scenario']}, {grid['behavior']} HVs) trained and tested with each safe_th [s] "
-                      f"(0 = no prioritizer); {grid['eval_episodes']} evaluation episodes per threshold.")
-        sec.notes += missing_note(plan, df, ctx)
+        sec = self.section(plan, df, ctx,
+                           f"AV_S on ({grid['scenario']}, {grid['behavior']} HVs) trained and tested with each safe_th [s] "
+                           f"(0 = no prioritizer); {grid['eval_episodes']} evaluation episodes per threshold.")
         if df.empty:
             return sec
         d = pct(pct(df, "crash_rate"), "mission_failure_rate").sort_values("threshold")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from .. import figures, stats
 from ..html import Figure, Section
-from .common import Plan, check_file, train, evaluation, missing_note, write_level_presets
+from .common import Plan, Study, check_file, train, evaluation, write_level_presets
 
-class Sensitivity:
+class Sensitivity(Study):
     name = "sensitivity"
     title = "Sensitivity of the altruistic gain to aggressiveness (H1)"
 
@@ -40,39 +40,43 @@ class Sensitivity:
                       lateral=float(lat), longitudinal=float(lon))
         return plan
 
+    @staticmethod
+    def _figure(kind: str, pg, m: str, unit: str, ctx) -> Figure:
+        """``m`` against the level (1-D, a curve per number of AVs) or over lateral x longitudinal (2-D)."""
+        if kind == "1d":
+            return Figure(f"{m} against aggressiveness, band = 95 % CI",
+                          str(figures.curves(pg, "level", m, ctx.figures_dir / f"sensitivity_{m}.png",
+                                             f"{m} of AV_S over AV_E", "HV aggressiveness (0 conservative, 1 aggressive)",
+                                             f"{m} [{unit}]", group="n_avs", lo=f"{m}_lo", hi=f"{m}_hi")))
+        piv = pg.pivot(index="lateral", columns="longitudinal", values=m)
+        piv.index.name, piv.columns.name = "lateral (MOBIL)", "longitudinal (IDM)"
+        return Figure(f"{m}: lateral (MOBIL, rows) x longitudinal (IDM, columns) aggressiveness",
+                      str(figures.map2d(piv, ctx.figures_dir / f"sensitivity_2d_{m}.png", f"{m} [{unit}]",
+                                        f"{m} [{unit}]")))
+
     def analyze(self, grid, ctx, df, plan) -> Section:
-        sec = Section(self.name, self.title,
-                      "Aggressiveness level 0 = the conservative preset, 1 = the aggressive one, every field linear in "
-                      "between (the 2-D map varies the MOBIL and IDM fields separately). PG_safety = C(AV_E) - C(AV_S) "
-                      "in percentage points; PG_efficiency = (DT(AV_S) - DT(AV_E)) / DT(AV_E) in %. "
-                      f"Training: {'at each level' if grid.get('train_behavior') == 'level' else 'once on mixed HVs'}; "
-                      f"{grid['eval_episodes']} evaluation episodes per cell. (The paper's PG_safety also divides by "
-                      "N_episodes; with C already a share of episodes we keep the plain difference.)")
-        sec.notes += missing_note(plan, df, ctx)
+        sec = self.section(plan, df, ctx,
+                           "Aggressiveness level 0 = the conservative preset, 1 = the aggressive one, every field linear in "
+                           "between (the 2-D map varies the MOBIL and IDM fields separately). PG_safety = C(AV_E) - C(AV_S) "
+                           "in percentage points; PG_efficiency = (DT(AV_S) - DT(AV_E)) / DT(AV_E) in %. "
+                           f"Training: {'at each level' if grid.get('train_behavior') == 'level' else 'once on mixed HVs'}; "
+                           f"{grid['eval_episodes']} evaluation episodes per cell. (The paper's PG_safety also divides by "
+                           "N_episodes; with C already a share of episodes we keep the plain difference.)")
         if df.empty:
             return sec
-        one = df[df["kind"] == "1d"]
-        if not one.empty:
-            pg = stats.performance_gains(one, ["n_avs", "level"])
-            if not pg.empty:
-                sec.tables.append(ctx.table(pg, "sensitivity_pg", "performance gains against aggressiveness (95 % CI)", index=False))
-                for m, unit in (("PG_safety", "pp"), ("PG_efficiency", "%")):
-                    sec.figures.append(Figure(f"{m} against aggressiveness, band = 95 % CI",
-                                              str(figures.curves(pg, "level", m, ctx.figures_dir / f"sensitivity_{m}.png",
-                                                                 f"{m} of AV_S over AV_E", "HV aggressiveness (0 conservative, 1 aggressive)",
-                                                                 f"{m} [{unit}]", group="n_avs", lo=f"{m}_lo", hi=f"{m}_hi"))))
+        for kind, by, table, caption in (("1d", ["n_avs", "level"], "sensitivity_pg",
+                                          "performance gains against aggressiveness (95 % CI)"),
+                                         ("2d", ["lateral", "longitudinal"], "sensitivity_pg_2d",
+                                          "performance gains, lateral x longitudinal")):
+            part = df[df["kind"] == kind]
+            pg = stats.performance_gains(part, by) if not part.empty else part
+            if pg.empty:
+                continue
+            sec.tables.append(ctx.table(pg, table, caption, index=False))
+            for m, unit in (("PG_safety", "pp"), ("PG_efficiency", "%")):
+                sec.figures.append(self._figure(kind, pg, m, unit, ctx))
+            if kind == "1d":
                 sec.hypotheses.append(stats.h1(pg))
-        two = df[df["kind"] == "2d"]
-        if not two.empty:
-            pg2 = stats.performance_gains(two, ["lateral", "longitudinal"])
-            if not pg2.empty:
-                sec.tables.append(ctx.table(pg2, "sensitivity_pg_2d", "performance gains, lateral x longitudinal", index=False))
-                for m, unit in (("PG_safety", "pp"), ("PG_efficiency", "%")):
-                    piv = pg2.pivot(index="lateral", columns="longitudinal", values=m)
-                    piv.index.name, piv.columns.name = "lateral (MOBIL)", "longitudinal (IDM)"
-                    sec.figures.append(Figure(f"{m}: lateral (MOBIL, rows) x longitudinal (IDM, columns) aggressiveness",
-                                              str(figures.map2d(piv, ctx.figures_dir / f"sensitivity_2d_{m}.png",
-                                                                f"{m} [{unit}]", f"{m} [{unit}]"))))
         sec.notes.append("The paper shows the sensitivity curves and the 2-D map as figures without numbers; it reports "
                          "that the gain rises with aggressiveness for 2 and 4 AVs, more so longitudinally.")
         return sec

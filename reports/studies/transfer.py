@@ -10,9 +10,9 @@ from .. import figures, stats
 from ..html import Figure, Section
 from ..results import write_table
 from ..specs import TrainSpec
-from .common import Plan, train, evaluation, with_ci, missing_note
+from .common import Plan, Study, train, evaluation, with_ci
 
-class Transfer:
+class Transfer(Study):
     name = "transfer"
     title = "Transfer learning (T1–T6)"
 
@@ -49,12 +49,11 @@ class Transfer:
 
     def analyze(self, grid, ctx, df, plan) -> Section:
         metric, thr, window = grid.get("curve_metric", "return"), grid.get("threshold"), int(grid.get("window", 10))
-        sec = Section(self.name, self.title,
-                      "T1 merging from scratch, T2 drive-to-merging, T3 exiting-to-merging, T4 exiting from scratch, "
-                      "T5 drive-to-exiting, T6 merging-to-exiting. 'Drive' pre-training: "
-                      f"{json.dumps(grid.get('drive_set', {}))} (no mission vehicle). Episodes to threshold: the first "
-                      f"training episode whose trailing mean ({window} episodes) of '{metric}' reaches {thr}.")
-        sec.notes += missing_note(plan, df, ctx)
+        sec = self.section(plan, df, ctx,
+                           "T1 merging from scratch, T2 drive-to-merging, T3 exiting-to-merging, T4 exiting from scratch, "
+                           "T5 drive-to-exiting, T6 merging-to-exiting. 'Drive' pre-training: "
+                           f"{json.dumps(grid.get('drive_set', {}))} (no mission vehicle). Episodes to threshold: the first "
+                           f"training episode whose trailing mean ({window} episodes) of '{metric}' reaches {thr}.")
         curves, rows = [], []
         for task, src, spec in self.specs(grid):
             path = ctx.runner.run_dir(spec) / "metrics.csv"

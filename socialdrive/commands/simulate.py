@@ -64,20 +64,23 @@ def run(args) -> int:
                        n_hvs=args.n_hvs, layout=args.layout, speed_floor=args.speed_floor, av_policy=args.av_policy,
                        backend=args.backend, presets=args.presets, mission=args.mission, record=args.record,
                        render=args.render)
-    if args.json:
-        print(json.dumps(summary))
-        return 0
-    print(f"{args.scenario} / {args.behavior}: {summary['episodes']} episodes, seed {args.seed}, "
-          f"{args.n_avs} AVs ({args.av_policy}) + {summary['n_hvs']} HVs, layout {args.layout}, backend {args.backend}")
-    print(f"  C  (crash rate)        {_fmt_rate(summary, 'crash_rate')}")
-    print(f"  MF (mission failure)   {_fmt_rate(summary, 'mission_failure_rate')}  (no decision, or in the last 3 s)")
-    print(f"  mission completed      {_fmt_rate(summary, 'mission_completed_rate')}  (physically merged / exited)")
-    print(f"  DT AVs                 {_fmt_mean(summary, 'distance_travelled_av', 'm')}")
-    print(f"  DT all vehicles        {_fmt_mean(summary, 'distance_travelled_all', 'm')}")
-    print(f"  mean speed, all        {_fmt_mean(summary, 'mean_speed_all', 'm/s')}")
-    print("  (95 % intervals: Wilson for rates, bootstrap for means)")
-    if args.render:
-        print(f"  GIF of episode 0: {args.render}")
-    if args.record:
-        print(f"  trajectories: {args.record}/episode_*.parquet")
+    print(json.dumps(summary) if args.json else format_summary(summary, args.render, args.record))
     return 0
+
+
+def format_summary(s: dict, render: str | None = None, record: str | None = None) -> str:
+    """The table ``simulate`` prints without ``--json``."""
+    lines = [f"{s['scenario']} / {s['behavior']}: {s['episodes']} episodes, seed {s['seed']}, "
+             f"{s['n_avs']} AVs ({s['av_policy']}) + {s['n_hvs']} HVs, layout {s['layout']}, backend {s['backend']}",
+             f"  C  (crash rate)        {_fmt_rate(s, 'crash_rate')}",
+             f"  MF (mission failure)   {_fmt_rate(s, 'mission_failure_rate')}  (no decision, or in the last 3 s)",
+             f"  mission completed      {_fmt_rate(s, 'mission_completed_rate')}  (physically merged / exited)",
+             f"  DT AVs                 {_fmt_mean(s, 'distance_travelled_av', 'm')}",
+             f"  DT all vehicles        {_fmt_mean(s, 'distance_travelled_all', 'm')}",
+             f"  mean speed, all        {_fmt_mean(s, 'mean_speed_all', 'm/s')}",
+             "  (95 % intervals: Wilson for rates, bootstrap for means)"]
+    if render:
+        lines.append(f"  GIF of episode 0: {render}")
+    if record:
+        lines.append(f"  trajectories: {record}/episode_*.parquet")
+    return "\n".join(lines)

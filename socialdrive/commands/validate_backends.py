@@ -1,21 +1,9 @@
 """``socialdrive validate-backends``: does the fast backend reproduce highway-env?
 
-For each scenario x each paper preset x {HV-only, with scripted AVs} it runs the same episodes
-(episode k of ``--seed``, k < ``--episodes``) on both backends and compares, per block:
-
-======================================  =========================================
-HV mean speed                           within 5 % (relative)
-lane changes per vehicle-minute         within 25 % (relative)
-crash rate                              within 3 percentage points
-mission success rate                    within 10 percentage points
-SLE class of each paper preset          the same on both backends
-======================================  =========================================
-
-The SLE class comes from the calibrated classifier shipped in ``calibration/presets/SCENARIO.json``
-when there is one (``calibration.classify.classify_params`` on each backend); otherwise the
-presets are ranked by the SLE figures (``centrality.style_estimates``: mean over HVs of
-SLE_o max, then SLE_l max) of the HV-only episodes, the highest rank called aggressive.
-The command exits with status 1 when any figure is outside its tolerance.
+Runs the same episodes on both backends for each scenario x paper preset x {HV-only, with
+scripted AVs} and compares HV speed, lane changes, crash and mission rates and the presets' SLE
+classes within the tolerances of ``reports.validate`` (which says how each is measured). Exits
+with status 1 when any figure is outside its tolerance.
 
     socialdrive validate-backends --episodes 50
     socialdrive validate-backends --layout paper --episodes 20
