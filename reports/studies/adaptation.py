@@ -3,12 +3,10 @@ from __future__ import annotations
 
 from .. import figures, stats
 from ..html import Figure, Section
-from .common import Plan, Study, domain, checkpoint_or_train, evaluation, with_ci, speed_floor_note
+from .common import Plan, Study, checkpoint_or_train, domain, evaluation, speed_floor_note, with_ci
 
-class Adaptation(Study):
-    name = "adaptation"
-    title = "Domain adaptation (H2)"
 
+class Adaptation(Study, name="adaptation", title="Domain adaptation (H2)"):
     def domains(self, grid):
         return [(s, b) for s in grid["scenarios"] for b in grid["behaviors"]]
 

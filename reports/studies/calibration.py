@@ -11,12 +11,10 @@ import pandas as pd
 from calibration.classify import shipped_presets
 
 from ..html import Figure, Section
-from .common import Plan, Study, check_file, paper_results, HV_BEHAVIORS
+from .common import HV_BEHAVIORS, Plan, Study, check_file, paper_results
 
-class Calibration(Study):
-    name = "calibration"
-    title = "Calibrated driver presets beside the paper's Table 3"
 
+class Calibration(Study, name="calibration", title="Calibrated driver presets beside the paper's Table 3"):
     def plan(self, grid, ctx) -> Plan:
         for s in grid["scenarios"]:
             if grid.get("source", "sweep") == "shipped":

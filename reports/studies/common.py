@@ -92,6 +92,12 @@ def train(grid: dict, **settings) -> TrainSpec:
     return spec
 
 
+def training_behavior(grid: dict, behavior: str) -> str:
+    """The HV behaviour the network tested on ``behavior`` trains on: the same (the grid's
+    ``train_behavior = "same"``, the default) or mixed HVs."""
+    return behavior if grid.get("train_behavior", "same") == "same" else "mixed"
+
+
 def checkpoint_or_train(grid: dict, label: str, **settings) -> TrainSpec:
     """A shipped/existing run if the grid names one for ``label`` in its ``checkpoints`` table,
     else a training."""
@@ -130,10 +136,15 @@ def with_ci(v: float, lo: float, hi: float, digits: int = 3) -> str:
 
 
 class Study:
-    """A study of the report: ``name`` (its grid, ``reports/grids/NAME.toml``) and ``title``."""
+    """A study of the report, declared as ``class Safety(Study, name="safety", title="...")``:
+    ``name`` names its grid (``reports/grids/NAME.toml``), ``title`` its section."""
 
     name: str
     title: str
+
+    def __init_subclass__(cls, name: str = "", title: str = "", **kwargs):
+        super().__init_subclass__(**kwargs)
+        cls.name, cls.title = name, title
 
     def section(self, plan: Plan, results: pd.DataFrame, ctx: Context, intro: str) -> Section:
         """The study's section of the report, noting the cells without a result yet."""

@@ -9,19 +9,17 @@ import pandas as pd
 from .. import figures
 from ..html import Figure, Section, Table
 from .common import (
-    Plan, Study, checkpoint_or_train, evaluation, pct, with_ci, speed_floor_note, paper_results,
-    HV_BEHAVIORS,
+    HV_BEHAVIORS, Plan, Study, checkpoint_or_train, evaluation, paper_results, pct, speed_floor_note,
+    training_behavior, with_ci,
 )
 
-class Comparison(Study):
-    name = "comparison"
-    title = "Comparison with related architectures"
 
+class Comparison(Study, name="comparison", title="Comparison with related architectures"):
     def plan(self, grid, ctx) -> Plan:
         plan = Plan()
         for ap in grid["approaches"]:
             for b in grid["behaviors"]:
-                tb = b if grid.get("train_behavior", "same") == "same" else "mixed"
+                tb = training_behavior(grid, b)
                 spec = checkpoint_or_train(grid, f"{ap['key']} {tb}", scenario=grid["scenario"], behavior=tb,
                                            **ap.get("set", {}))
                 plan.trainings.append(spec)

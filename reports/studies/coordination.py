@@ -7,19 +7,17 @@ import pandas as pd
 from .. import figures
 from ..html import Figure, Section, Table
 from .common import (
-    Plan, Study, checkpoint_or_train, evaluation, pct, with_ci, speed_floor_note, paper_results,
-    HV_BEHAVIORS,
+    HV_BEHAVIORS, Plan, Study, checkpoint_or_train, evaluation, paper_results, pct, speed_floor_note,
+    training_behavior, with_ci,
 )
 
-class Coordination(Study):
-    name = "coordination"
-    title = "Importance of social coordination: SAA vs MAA"
 
+class Coordination(Study, name="coordination", title="Importance of social coordination: SAA vs MAA"):
     def plan(self, grid, ctx) -> Plan:
         plan = Plan()
         scen = grid["scenario"]
         for b in grid["behaviors"]:
-            tb = b if grid.get("train_behavior", "same") == "same" else "mixed"
+            tb = training_behavior(grid, b)
             for label, mode in (("MAA", "AV_S"), ("SAA", "SAA")):
                 spec = checkpoint_or_train(grid, f"{label} {tb}", scenario=scen, behavior=tb, mode=mode)
                 plan.trainings.append(spec)

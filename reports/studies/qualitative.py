@@ -7,12 +7,10 @@ import numpy as np
 
 from .. import figures
 from ..html import Figure, Section
-from .common import Plan, Study, domain, checkpoint_or_train
+from .common import Plan, Study, checkpoint_or_train, domain
 
-class Qualitative(Study):
-    name = "qualitative"
-    title = "Qualitative: trajectories and episodes per behaviour"
 
+class Qualitative(Study, name="qualitative", title="Qualitative: trajectories and episodes per behaviour"):
     def specs(self, grid):
         for s in grid["scenarios"]:
             for b in grid["behaviors"]:

@@ -5,12 +5,10 @@ import pandas as pd
 
 from .. import figures, stats
 from ..html import Figure, Section
-from .common import Plan, Study, train, evaluation, pct, with_ci
+from .common import Plan, Study, evaluation, pct, train, with_ci
 
-class Safety(Study):
-    name = "safety"
-    title = "Safety prioritizer: C % and DT against safe_th (H3)"
 
+class Safety(Study, name="safety", title="Safety prioritizer: C % and DT against safe_th (H3)"):
     def plan(self, grid, ctx) -> Plan:
         plan = Plan()
         for th in grid["safe_th"]:

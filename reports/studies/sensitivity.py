@@ -4,12 +4,10 @@ from __future__ import annotations
 
 from .. import figures, stats
 from ..html import Figure, Section
-from .common import Plan, Study, check_file, train, evaluation, write_level_presets
+from .common import Plan, Study, check_file, evaluation, train, write_level_presets
 
-class Sensitivity(Study):
-    name = "sensitivity"
-    title = "Sensitivity of the altruistic gain to aggressiveness (H1)"
 
+class Sensitivity(Study, name="sensitivity", title="Sensitivity of the altruistic gain to aggressiveness (H1)"):
     def _train(self, grid, ctx, n_avs, mode, presets=None):
         if grid.get("train_behavior", "mixed") == "level" and presets is not None:
             return train(grid, scenario=grid["scenario"], behavior="moderate", presets=presets, n_avs=n_avs, mode=mode)

@@ -10,12 +10,10 @@ from .. import figures, stats
 from ..html import Figure, Section
 from ..results import write_table
 from ..specs import TrainSpec
-from .common import Plan, Study, train, evaluation, with_ci
+from .common import Plan, Study, evaluation, train, with_ci
 
-class Transfer(Study):
-    name = "transfer"
-    title = "Transfer learning (T1–T6)"
 
+class Transfer(Study, name="transfer", title="Transfer learning (T1–T6)"):
     def _source(self, grid, task):
         src = task.get("from", "")
         if not src:
