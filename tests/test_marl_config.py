@@ -19,11 +19,11 @@ SHIPPED_RUNS = sorted(Path(__file__).resolve().parent.parent.glob("data/referenc
 
 
 def test_shipped_runs_keep_their_identity():
-    """Each shipped run folder is named by the runner's key of its resolved config (reports.runner
+    """Each shipped run folder is named by the runner's key of its resolved config (reports.specs
     TrainSpec.key: the fingerprint of ``{"resolved": key_dict, "init_from": ...}``): the config read
     back from its config.json must give the same key, or `report --reuse-runs` would train again."""
     from reports.profiles import fingerprint
-    from reports.runner import _canonical
+    from reports.specs import _canonical
 
     assert len(SHIPPED_RUNS) >= 30
     for path in SHIPPED_RUNS:

@@ -7,7 +7,7 @@ import torch
 from marl.config import load_config
 from marl.ddqn import train
 from marl.networks import make_q_network, resolve_device
-from reports import cli
+from socialdrive import cli
 
 TINY = ["n_avs=2", "n_hvs=4", "duration=3", "num_envs=2", "episodes=2", "prefill_episodes=1", "batch_size=8",
         "buffer_size=100", "grid_w=16", "grid_h=4", "frames=3", "checkpoint_episodes=1", "checkpoint_seconds=1000",

@@ -16,7 +16,7 @@ from marl.config import TrainConfig, load_config, read_toml
 from marl.ddqn import epsilon_at, select_actions, train
 from marl.replay import make_replay
 from marl.networks import N_ACTIONS
-from reports import cli
+from socialdrive import cli
 
 TINY = ["n_avs=2", "n_hvs=4", "duration=4", "num_envs=2", "episodes=4", "prefill_episodes=1", "batch_size=8",
         "buffer_size=300", "grid_w=32", "grid_h=8", "frames=3", "checkpoint_episodes=2", "checkpoint_seconds=1000",

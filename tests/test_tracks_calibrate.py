@@ -12,7 +12,7 @@ from calibration.identifiability import correlation_ratio, keep_identified, sens
 from calibration.idm_fit import FitConfig
 from calibration.synthetic import simulate_platoons, write_highd
 from calibration.tracks import TracksConfig, calibrate_from_tracks
-from reports import cli
+from socialdrive import cli
 from traffic import presets
 from traffic.tracks import import_tracks
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reports import cli
+from socialdrive import cli
 from traffic.trajectory import Trajectory
 from traffic.tracks import FEET, TracksFileError, import_tracks, read_tracks
 
