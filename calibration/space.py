@@ -33,7 +33,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from traffic.checks import check_choice, check_int
+from traffic.checks import check_choice, check_int, read_document
 from traffic.params import FIELD_RANGES, DriverParams, check_field, describe_range
 
 SAMPLERS = ("grid", "random", "lhs", "sobol")
@@ -131,15 +131,7 @@ class ParameterSpace:
             [fixed]
             desired_speed = 30.0
         """
-        import tomllib
-
-        path = Path(path)
-        try:
-            doc = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ValueError(f"parameter-space file {str(path)!r} does not exist") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"parameter-space file {str(path)!r} is not valid TOML ({exc})") from None
+        doc = read_document(path, "parameter-space file")
         if "space" in doc:
             doc = doc["space"]
         return cls.from_mapping(doc)

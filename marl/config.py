@@ -33,17 +33,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
-from traffic.checks import check_choice, check_int
+from traffic.checks import check_choice, check_int, read_document
 from traffic.options import ScenarioOptions
 from traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, default_av_target_speeds
 
@@ -429,13 +423,7 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     table; in a section's own table its field names work too (``[safety] dt`` is ``plan_dt``).
     A ``reward_preset`` key is expanded into the reward fields (``reward_preset``), the file's
     own keys winning."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"config file {str(path)!r} does not exist")
-    try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
+    doc = read_document(Path(path), "config file")
     flat: dict[str, Any] = {}
     for k, v in doc.items():
         if isinstance(v, dict):

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from traffic.checks import read_document
 from traffic.atomic import atomic_json, atomic_write
 
 from .config import TrainConfig, from_dict
@@ -54,12 +55,7 @@ def read_config(run: Path) -> TrainConfig:
     if not path.is_file():
         raise BadCheckpoint(f"{str(run)!r} is not a training run folder (no {CONFIG}); "
                             "give the --out of `socialdrive train`")
-    try:
-        values = json.loads(path.read_text())
-    except UnicodeDecodeError:
-        raise BadCheckpoint(f"{path}: not a text file (expected the JSON config `socialdrive train` writes)") from None
-    except json.JSONDecodeError as exc:
-        raise BadCheckpoint(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})") from None
+    values = read_document(path, "training config", BadCheckpoint)
     if not isinstance(values, dict):
         raise BadCheckpoint(f"{path}: expected a JSON object of training settings, got {type(values).__name__}")
     try:

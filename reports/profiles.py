@@ -17,12 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from traffic.checks import check_choice
-
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as tomllib
+from traffic.checks import check_choice, read_document
 
 GRIDS_DIR = Path(__file__).resolve().parent / "grids"
 PROFILES = ("smoke", "standard", "paper")
@@ -56,12 +51,11 @@ def read_toml(path: Path, invalid: str = "grid file {path!r} is not valid TOML")
     """A grid file's content; a missing file or bad TOML is a one-line ``ValueError`` naming it
     (``invalid``: the message's start for bad TOML, ``{path}`` the file's name)."""
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ValueError(f"grid file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(invalid.format(path=str(path)) + f" ({exc})") from None
+        return read_document(path, "grid file")
+    except ValueError as exc:  # bad TOML gets the caller's wording
+        if "is not valid TOML" not in str(exc):
+            raise
+        raise ValueError(invalid.format(path=str(path)) + " (" + str(exc).split(" (", 1)[1]) from None
 
 
 def profile_settings(profile: str, grids_dir: Path | None = None) -> dict[str, Any]:

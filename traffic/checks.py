@@ -67,3 +67,36 @@ def check_keys(what: str, keys: Iterable[str], accepted: Sequence[str]) -> None:
     unknown = set(keys) - set(accepted)
     if unknown:
         raise ValueError(f"unknown {what}(s) {', '.join(sorted(unknown))}; accepted: {', '.join(accepted)}")
+
+
+def read_document(path, what: str, error: type[Exception] = ValueError) -> Any:
+    """The parsed content of a user's JSON (``*.json``) or TOML (any other name) file, or one
+    line naming it: ``{what} 'PATH' does not exist`` / ``is not a text file`` / ``is not valid
+    JSON (line L, column C: reason)`` / ``is not valid TOML (reason)``, raised as ``error``.
+
+    >>> read_document("/nonexistent/presets.json", "presets file")
+    Traceback (most recent call last):
+    ...
+    ValueError: presets file '/nonexistent/presets.json' does not exist
+    """
+    import json
+    from pathlib import Path
+    try:  # Python >= 3.11
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover
+        import tomli as tomllib
+
+    path = Path(path)
+    is_json = path.suffix.lower() == ".json"
+    try:
+        text = path.read_text()
+        return json.loads(text) if is_json else tomllib.loads(text)
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError):
+        raise error(f"{what} {str(path)!r} does not exist") from None
+    except UnicodeDecodeError:
+        raise error(f"{what} {str(path)!r} is not a text file") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{what} {str(path)!r} is not valid JSON (line {exc.lineno}, column {exc.colno}: "
+                    f"{exc.msg})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what} {str(path)!r} is not valid TOML ({exc})") from None

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .atomic import atomic_json
+from .checks import read_document
 from .params import LATERAL_FIELDS, LONGITUDINAL_FIELDS, DriverParams, FIELD_RANGES
 
 SCHEMA = "socialdrive/presets"
@@ -61,12 +62,7 @@ def read(path: str | os.PathLike) -> dict[str, Any]:
     """Read and validate a whole presets document; ``presets`` values become DriverParams. The
     name ``"authors"`` reads the shipped ``AUTHORS_FILE``."""
     path = AUTHORS_FILE if str(path) == "authors" else Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise PresetsFileError(f"presets file {str(path)!r} does not exist") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise PresetsFileError(f"presets file {str(path)!r} is not valid JSON ({exc})") from None
+    doc = read_document(path, "presets file", PresetsFileError)
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         raise PresetsFileError(f"{str(path)!r} is not a socialdrive presets file (expected \"schema\": \"{SCHEMA}\")")
     if doc.get("version") != VERSION:
