@@ -43,8 +43,9 @@ class RecordingBackend:
     @staticmethod
     def result(n: int, k: int, dt: float, **extra) -> dict:
         """``evaluate --json`` of ``n`` episodes, ``k`` of them with a crash (also counted as
-        mission failures), DT ``dt`` +- 5 m."""
+        mission failures; the others completed), DT ``dt`` +- 5 m."""
         return {"episodes": n, "crash_rate": k / n, "crash_rate_ci": list(stats.wilson(k, n)),
                 "mission_failure_rate": k / n, "mission_failure_rate_ci": list(stats.wilson(k, n)),
+                "mission_completed_rate": (n - k) / n, "mission_completed_rate_ci": list(stats.wilson(n - k, n)),
                 "distance_travelled_av": dt, "distance_travelled_av_ci": [dt - 5, dt + 5],
                 "distance_travelled_all": dt, "distance_travelled_all_ci": [dt - 5, dt + 5], **extra}

@@ -272,12 +272,13 @@ def test_ray_executor_gives_the_cells_of_the_local_pool(tmp_path):
 
 
 def test_a_metric_the_results_lack_is_named_on_the_page(tmp_path):
-    path = write_grid(tmp_path, GOOD.replace('"C", "DT", "PG"', '"C", "completed"'))
+    path = write_grid(tmp_path, GOOD.replace('"C", "DT", "PG"', '"C", "lane_changes"'))
     out = tmp_path / "out"
     run_ablation(path, out, backend=CellBackend(), progress=False)
     md = (out / "report.md").read_text()
-    assert "metric 'completed' (mission_completed_rate): the evaluation results have no such column" in md
-    assert not list((out / "figures").glob("*mission_completed*"))
+    assert ("metric 'lane_changes' (lane_changes_per_vehicle_minute): the evaluation results have no such column"
+            in md)
+    assert not list((out / "figures").glob("*lane_changes*"))
 
 
 def test_result_tables_store_checkpoints_relative_to_a_copied_results_folder(tmp_path):

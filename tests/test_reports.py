@@ -273,6 +273,11 @@ def test_report_page_has_every_table_figure_and_verdict(tmp_path, monkeypatch):
         assert f"tables/{name}.csv" in page and f"tables/{name}.csv" in md
     # the paper's numbers beside ours
     assert "24.1" in page and "397" in page
+    # every mission table shows MF (the authors' rule) and the missions completed
+    missions = pd.read_csv(out / "tables" / "coordination_missions.csv")
+    assert {"MF % [CI]", "completed % [CI]"} <= set(missions.columns) and len(missions) >= 2
+    assert {"MF % [CI]", "completed % [CI]"} <= set(pd.read_csv(out / "tables" / "adaptation_cells.csv").columns)
+    assert any(c.endswith("completed %") for c in pd.read_csv(out / "tables" / "comparison.csv").columns)
     # verdicts computed from the constructed data: crash rises with level, AV_E doubles it -> H1
     # supported; the fake makes off-diagonal cells worse -> H2 supported; safe_th halves -> H3
     hyps = {h["name"]: h for h in res["hypotheses"]}

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from .. import figures, stats
 from ..html import Figure, Section
-from .common import Plan, Study, checkpoint_or_train, domain, evaluation, speed_floor_note, with_ci
+from .common import Plan, Study, checkpoint_or_train, domain, evaluation, mission_cells, speed_floor_note, with_ci
 
 
 class Adaptation(Study, name="adaptation", title="Domain adaptation (H2)"):
@@ -38,9 +38,9 @@ class Adaptation(Study, name="adaptation", title="Domain adaptation (H2)"):
         ci = df.assign(C=[with_ci(100 * r.crash_rate, 100 * r.crash_rate_lo, 100 * r.crash_rate_hi) for r in df.itertuples()],
                        DT=[with_ci(r.distance_travelled_av, r.distance_travelled_av_lo, r.distance_travelled_av_hi, 4)
                            for r in df.itertuples()])
-        sec.tables.append(ctx.table(ci[["train_domain", "test_domain", "episodes", "C", "DT"]],
-                                    "adaptation_cells", "every cell with its 95 % CI (C: Wilson, DT: bootstrap)",
-                                    index=False))
+        ci = ci[["train_domain", "test_domain", "episodes", "C", "DT"]].assign(**mission_cells(df))
+        sec.tables.append(ctx.table(ci, "adaptation_cells", "every cell with its 95 % CI (C, MF (authors' rule), "
+                                    "missions completed: Wilson; DT: bootstrap)", index=False))
         sec.hypotheses.append(stats.h2(mats["A_error"]))
         sec.notes += speed_floor_note(df)
         sec.notes.append("The paper shows these matrices as figures only (no numbers); it reports the best A_error on "

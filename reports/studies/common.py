@@ -135,6 +135,22 @@ def with_ci(v: float, lo: float, hi: float, digits: int = 3) -> str:
     return f"{v:.{digits}g} [{lo:.{digits}g}, {hi:.{digits}g}]"
 
 
+#: the mission outcome columns of an evaluation, as the tables label them: MF by the authors' rule
+#: (no merge / exit decision, or one in the last 3 s) and missions physically completed by the end
+MISSION_COLUMNS = (("mission_failure_rate", "MF % [CI]"), ("mission_completed_rate", "completed % [CI]"))
+
+
+def mission_cells(df: pd.DataFrame) -> dict[str, list[str]]:
+    """Label -> one "value [lo, hi]" string in % per row of ``df``, for the mission columns
+    ``df`` carries (results from before the paper layout have no completed rate)."""
+    out = {}
+    for col, label in MISSION_COLUMNS:
+        if f"{col}_lo" in df:
+            out[label] = [with_ci(100 * v, 100 * lo, 100 * hi)
+                          for v, lo, hi in df[[col, f"{col}_lo", f"{col}_hi"]].to_numpy(dtype=float)]
+    return out
+
+
 class Study:
     """A study of the report, declared as ``class Safety(Study, name="safety", title="...")``:
     ``name`` names its grid (``reports/grids/NAME.toml``), ``title`` its section."""

@@ -8,7 +8,7 @@ from .. import figures
 from ..html import Figure, Section, Table
 from .common import (
     HV_BEHAVIORS, Plan, Study, checkpoint_or_train, evaluation, paper_results, pct, speed_floor_note,
-    training_behavior, with_ci,
+    mission_cells, training_behavior, with_ci,
 )
 
 
@@ -40,6 +40,12 @@ class Coordination(Study, name="coordination", title="Importance of social coord
             for b in cols:
                 show[f"{b} (paper)"] = [paper.get(a, {}).get(b, float("nan")) for a in show.index]
             sec.tables.append(ctx.table(show, "coordination", "C % [95 % CI] per HV behaviour, ours beside the paper's"))
+            missions = d.sort_values(["agents", "behavior"])
+            missions = missions[["agents", "behavior", "episodes"]].assign(**mission_cells(missions))
+            if len(missions.columns) > 3:
+                sec.tables.append(ctx.table(missions, "coordination_missions",
+                                            "the merger's mission per HV behaviour: MF % (authors' rule) and "
+                                            "missions completed [95 % CI]", index=False))
             sec.figures.append(Figure("C % of MAA and SAA per HV behaviour (95 % CI)",
                                       str(figures.bars(d, "behavior", "agents", "crash_rate", ctx.figures_dir / "coordination.png",
                                                        "SAA vs MAA", "C [%]", lo="crash_rate_lo", hi="crash_rate_hi",
