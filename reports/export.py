@@ -8,7 +8,8 @@ from pathlib import Path
 
 
 #: what --export-reference copies: the report, its data, and per run the files evaluate needs
-EXPORT_FILES = ("index.html", "report.md", "hypotheses.json", "timings.json", "failures.json", "manifest.json")
+#: (not index.html: it repeats figures/ as base64; `report --report-only` writes it again)
+EXPORT_FILES = ("report.md", "hypotheses.json", "timings.json", "failures.json", "manifest.json")
 EXPORT_DIRS = ("tables", "figures", "results", "presets", "qualitative")  # qualitative: GIFs, trajectories
 EXPORT_RUN_FILES = ("config.json", "model.pt", "metrics.csv", "spec.json", "report_done.json")
 
@@ -88,6 +89,7 @@ def reference_readme(ref: Path) -> str:
             for row in df.itertuples(index=False):
                 lines.append("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row) + " |")
             lines.append("")
-    lines += ["Everything else: index.html (self-contained page), report.md, tables/*.csv, figures/*.png, "
-              "results/STUDY.parquet|csv (tidy, one row per cell with its episodes and 95 % CIs).", ""]
+    lines += ["Everything else: report.md (the page; `socialdrive report ... --report-only` also writes the "
+              "self-contained index.html), tables/*.csv, figures/*.png, results/STUDY.parquet|csv (tidy, one row "
+              "per cell with its episodes and 95 % CIs).", ""]
     return "\n".join(lines)

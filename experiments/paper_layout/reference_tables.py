@@ -30,7 +30,11 @@ def point(cell: str | None) -> str:
     """'12 [7, 19.8]' -> '12'; missing -> '-'."""
     if not cell:
         return "-"
-    return cell.split(" [")[0].strip()
+    head = cell.split(" [")[0].strip()
+    try:
+        return f"{float(head):.3g}"
+    except ValueError:
+        return head
 
 
 def comparison(new: Path, old: Path) -> list[str]:
