@@ -37,14 +37,22 @@ def point(cell: str | None) -> str:
         return head
 
 
+def paired_rows(new: Path, old: Path, table: str, key: str) -> tuple[dict, dict]:
+    """The rows of ``tables/TABLE.csv`` of both references, by their ``key`` column."""
+    return tuple({r[key]: r for r in read_csv(ref / "tables" / f"{table}.csv")} for ref in (new, old))
+
+
+def markdown(head: list[str], rows: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
+
+
 def comparison(new: Path, old: Path) -> list[str]:
-    rows_new = {r["approach"]: r for r in read_csv(new / "tables" / "comparison.csv")}
-    rows_old = {r["approach"]: r for r in read_csv(old / "tables" / "comparison.csv")}
+    rows_new, rows_old = paired_rows(new, old, "comparison", "approach")
     head = ["approach"]
     for b in BEHAVIORS:
         head += [f"{b} C % paper layout / dense / chapter", f"{b} MF % paper layout / dense / chapter",
                  f"{b} completed % (paper layout)"]
-    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows = []
     for approach, r in rows_new.items():
         o = rows_old.get(approach, {})
         cells = [approach]
@@ -53,20 +61,16 @@ def comparison(new: Path, old: Path) -> list[str]:
             cells.append(f"{point(r.get(f'{b} C %'))} / {point(o.get(f'{b} C %'))} / {chapter[0]}")
             cells.append(f"{point(r.get(f'{b} MF %'))} / {point(o.get(f'{b} MF %'))} / {chapter[1]}")
             cells.append(point(r.get(f"{b} completed %")))
-        out.append("| " + " | ".join(cells) + " |")
-    return out
+        rows.append(cells)
+    return markdown(head, rows)
 
 
 def coordination(new: Path, old: Path) -> list[str]:
-    rows_new = {r["agents"]: r for r in read_csv(new / "tables" / "coordination.csv")}
-    rows_old = {r["agents"]: r for r in read_csv(old / "tables" / "coordination.csv")}
+    rows_new, rows_old = paired_rows(new, old, "coordination", "agents")
     head = ["agents"] + [f"{b} C % paper layout / dense / chapter" for b in BEHAVIORS]
-    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for agents, r in rows_new.items():
-        o = rows_old.get(agents, {})
-        out.append("| " + " | ".join([agents] + [
-            f"{point(r.get(b))} / {point(o.get(b))} / {r.get(f'{b} (paper)', '-')}" for b in BEHAVIORS]) + " |")
-    return out
+    return markdown(head, [[agents] + [f"{point(r.get(b))} / {point(rows_old.get(agents, {}).get(b))} / "
+                                       f"{r.get(f'{b} (paper)', '-')}" for b in BEHAVIORS]
+                           for agents, r in rows_new.items()])
 
 
 def adaptation_diagonal(new: Path, old: Path) -> list[str]:
