@@ -300,7 +300,8 @@ def test_report_page_has_every_table_figure_and_verdict(tmp_path, monkeypatch):
     # the publishable subset, with each run's network and config (what evaluate needs)
     from reports.export import export_reference
     ref = export_reference(out, tmp_path / "reference")
-    assert (ref / "index.html").read_text() == (out / "index.html").read_text()
+    # report.md is the page that ships; index.html (figures again as base64) is not copied
+    assert (ref / "report.md").read_text() == (out / "report.md").read_text() and not (ref / "index.html").exists()
     assert sorted(p.name for p in (ref / "tables").iterdir()) == sorted(p.name for p in (out / "tables").iterdir())
     runs = list((ref / "runs").iterdir())
     assert len(runs) == len(list((out / "runs").iterdir())) and all((r / "config.json").exists() for r in runs)
