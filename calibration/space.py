@@ -44,9 +44,7 @@ DEFAULTS_FILE = Path(__file__).with_name("defaults.toml")
 
 
 def _read_defaults() -> tuple[dict[str, tuple[float, float]], dict[str, float]]:
-    import tomllib
-
-    doc = tomllib.loads(DEFAULTS_FILE.read_text())
+    doc = read_document(DEFAULTS_FILE, "default parameter-space file")
     return ({n: (float(lo), float(hi)) for n, (lo, hi) in doc["ranges"].items()},
             {n: float(v) for n, v in doc["fixed"].items()})
 

@@ -43,6 +43,12 @@ def test_table_output(capsys):
     assert "C  (crash rate)" in out and "MF (mission failure)" in out and "DT AVs" in out
 
 
+def test_table_output_of_the_mission_free_highway_says_no_mission(capsys):
+    code = main(["simulate", "--scenario", "highway", "--behavior", "moderate", "--episodes", "2", "--n-hvs", "4"])
+    out = capsys.readouterr().out
+    assert code == 0 and out.count("n/a (no mission vehicle)") == 2 and "DT AVs" in out
+
+
 def test_record_writes_one_trajectory_per_episode(capsys, tmp_path):
     code, _, _ = simulate(capsys, "--record", str(tmp_path / "rec"), "--json")
     assert code == 0

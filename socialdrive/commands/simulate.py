@@ -46,6 +46,8 @@ def add_layout_arguments(parser) -> None:
 
 
 def _fmt_rate(s: dict, key: str) -> str:
+    if s[key] is None:  # NaN in the summary: the highway scenario has no mission vehicle
+        return "   n/a (no mission vehicle)"
     lo, hi = s[f"{key}_ci"]
     return f"{100 * s[key]:6.1f} %   [{100 * lo:5.1f}, {100 * hi:5.1f}]"
 
