@@ -297,7 +297,10 @@ class TrainConfig:
             for step in head:
                 node = node.setdefault(step, {})
             node[last] = _CODECS[name][1](value) if name in _CODECS else value
-        return _build(cls(), tree)
+        try:
+            return _build(cls(), tree)
+        except ValueError as exc:
+            raise ValueError(_with_flat_key(str(exc), values)) from None
 
     def to_dict(self) -> dict[str, Any]:
         """The flat settings: what a run's ``config.json`` holds."""
@@ -327,6 +330,18 @@ def end_on_crash(cfg: "TrainConfig", testing: bool = False) -> str:
     if cfg.termination == "chapter":
         return "all_avs"
     return "any" if testing or cfg.mode != "AV_E" else "av"
+
+
+def _with_flat_key(message: str, names) -> str:
+    """A section checks its own field (``dt=0.0 must be > 0 s``); prefix the flat key the user
+    set (``plan_dt``) where the two names differ, so the message names what was typed."""
+    sections = {section: table for table, section in TABLES.items()}
+    for name in names:
+        path = FLAT[name]
+        leaf = path[-2] if isinstance(path[-1], int) else path[-1]
+        if name != leaf and name not in message and re.search(rf"\b{re.escape(leaf)}\b", message):
+            return f"{name} ([{sections.get(path[0], path[0])}] {leaf}): {message}"
+    return message
 
 
 def _build(base, tree: dict):

@@ -104,3 +104,12 @@ def test_each_section_names_its_bad_value():
                        ("safety_coordination=x", "safety_coordination"), ("threads=0", "threads")):
         with pytest.raises(ValueError, match=name):
             load_config(overrides=[item])
+
+
+@pytest.mark.parametrize("override, needle", [("plan_dt=0", "plan_dt ([safety] dt): dt=0.0 must be > 0 s"),
+                                              ("grid_w=0", "grid_w ([observation] resolution)"),
+                                              ("safe_th=-1", "safe_th=-1.0 must be >= 0 s")])
+def test_a_bad_override_is_named_by_the_key_the_user_typed(override, needle):
+    with pytest.raises(ValueError) as err:
+        load_config(profile="smoke", overrides=[override])
+    assert str(err.value).startswith(needle.split(":")[0]) and needle in str(err.value)
