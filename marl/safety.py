@@ -28,7 +28,7 @@ from dataclasses import dataclass, asdict
 import numpy as np
 
 from traffic.checks import check_choice, check_int
-from traffic.fast.kernels import TAU_ACC
+from traffic.controller import TAU_ACC
 from traffic.scenarios import AV_TARGET_SPEEDS
 from traffic.state import ACTIONS, FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, TrafficState
 from .velocity_map import VelocityMapConfig, in_perception
@@ -44,7 +44,7 @@ class SafetyConfig:
     """safe_th [s] (0 disables); n_steps planning steps of dt [s]; target_speeds [m/s] (the AVs'
     FASTER / SLOWER grid, ``traffic.scenarios.AV_TARGET_SPEEDS`` unless the scenario sets
     another); tau_acc, tau_lat [s] controller time constants (tau_acc: the simulators' speed
-    controller, ``traffic.fast.kernels.TAU_ACC``); margin [m] added to the box half-sizes;
+    controller, ``traffic.controller.TAU_ACC``); margin [m] added to the box half-sizes;
     r_unsafe: the reward stored with an unsafe (state, action) pair in training (Algorithm 3);
     coordination: the trainer's ``COORDINATION``."""
 

@@ -12,7 +12,7 @@ from marl.reward import SVOConfig
 from marl.safety import SafetyConfig
 from marl.velocity_map import VelocityMapConfig
 from traffic import ScenarioOptions
-from traffic.fast.kernels import TAU_ACC
+from traffic.controller import TAU_ACC
 from traffic.scenarios import AV_TARGET_SPEEDS, PAPER_AV_TARGET_SPEEDS
 
 SHIPPED_RUNS = sorted(Path(__file__).resolve().parent.parent.glob("data/reference/*/runs/*/config.json"))

@@ -17,18 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-# ControlledVehicle / Vehicle constants (highway_env.vehicle.controller, kinematics).
-TAU_ACC = 0.6            # [s]
-TAU_HEADING = 0.2        # [s]
-TAU_LATERAL = 0.6        # [s]
-TAU_PURSUIT = 0.5 * TAU_HEADING
-KP_A = 1.0 / TAU_ACC
-KP_HEADING = 1.0 / TAU_HEADING
-KP_LATERAL = 1.0 / TAU_LATERAL
-MAX_STEERING_ANGLE = np.pi / 3.0
-MAX_SPEED = 40.0         # [m/s], Vehicle.MAX_SPEED
-MIN_SPEED = -40.0
-VEHICLE_LENGTH = 5.0     # Vehicle.LENGTH: also the wheelbase of the bicycle model (LENGTH / 2 each side)
+# The controller's constants are the kernels' public names too (K.TAU_ACC ...).
+from ..controller import (KP_A, KP_HEADING, KP_LATERAL, MAX_SPEED, MAX_STEERING_ANGLE, MIN_SPEED,  # noqa: F401
+                          TAU_ACC, TAU_HEADING, TAU_LATERAL, TAU_PURSUIT, VEHICLE_LENGTH)
 
 
 def not_zero(x, eps: float = 1e-2):
