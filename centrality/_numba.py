@@ -105,7 +105,11 @@ def kernel():
     global _kernel
     if _kernel is None:
         _kernel = False
-        if os.environ.get("SOCIALDRIVE_NUMBA", "1") != "0":
+        # The project's one numba switch, read as traffic.fast reads it (0 | 1, default 1).
+        switch = os.environ.get("SOCIALDRIVE_NUMBA", "1")
+        if switch not in ("0", "1"):
+            raise ValueError(f"unknown SOCIALDRIVE_NUMBA {switch!r}; accepted: 0, 1")
+        if switch == "1":
             try:
                 import numba
             except ImportError:

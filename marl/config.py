@@ -50,7 +50,7 @@ PROFILES = ("smoke", "standard", "paper")
 MODES = ("AV_S", "AV_E", "SAA")
 #: ``chapter``: an episode ends when the mission vehicle or every AV crashed; ``authors``: in
 #: training any crash for a run with altruists (AV_S, SAA) and any AV's crash for egoists (AV_E),
-#: in testing any crash (``marl.env.end_on_crash``).
+#: in testing any crash (``marl.config.end_on_crash``).
 TERMINATIONS = ("chapter", "authors")
 ALGORITHMS = ("ddqn", "a2c")
 TRAINING = ("semi_sequential", "simultaneous")

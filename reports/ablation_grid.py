@@ -243,7 +243,7 @@ def load_grid(grid_file: str | Path, profile: str | None = None) -> AblationGrid
     Every mistake is a ``ValueError`` "FILE: KEY: what is wrong; accepted: ..." raised here,
     before anything is trained."""
     path = Path(grid_file)
-    doc = read_toml(path, invalid="{path}: not valid TOML")
+    doc = read_toml(path)
     for k in doc:
         if k not in TOP_KEYS:
             raise _fail(path, k, f"unknown key; {_accepted(TOP_KEYS)}")

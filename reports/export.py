@@ -89,7 +89,7 @@ def reference_readme(ref: Path) -> str:
             for row in df.itertuples(index=False):
                 lines.append("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row) + " |")
             lines.append("")
-    lines += ["Everything else: report.md (the page; `socialdrive report ... --report-only` also writes the "
-              "self-contained index.html), tables/*.csv, figures/*.png, results/STUDY.parquet|csv (tidy, one row "
-              "per cell with its episodes and 95 % CIs).", ""]
+    lines += ["Everything else: report.md (the page; the command above also writes the self-contained "
+              "index.html, reusing the networks here: it evaluates again, it does not train), tables/*.csv, "
+              "figures/*.png, results/STUDY.parquet|csv (tidy, one row per cell with its episodes and 95 % CIs).", ""]
     return "\n".join(lines)

@@ -29,8 +29,10 @@ _REQUIRED = ("train_profile", "eval_episodes", "eval_seed", "workers")
 
 
 def check_study(study: str) -> str:
-    """A study's name (``expand_studies`` also takes ``all``)."""
-    return check_choice("study", study, (*STUDIES, "all")) if study not in STUDIES else study
+    """A study's name; the message lists ``all`` too, which ``expand_studies`` takes."""
+    if study not in STUDIES:
+        raise ValueError(f"unknown study {study!r}; accepted: {', '.join(STUDIES)}, all")
+    return study
 
 
 def check_profile(profile: str) -> str:
@@ -47,15 +49,9 @@ def expand_studies(name: str) -> list[str]:
     return [check_study(n) for n in names]
 
 
-def read_toml(path: Path, invalid: str = "grid file {path!r} is not valid TOML") -> dict[str, Any]:
-    """A grid file's content; a missing file or bad TOML is a one-line ``ValueError`` naming it
-    (``invalid``: the message's start for bad TOML, ``{path}`` the file's name)."""
-    try:
-        return read_document(path, "grid file")
-    except ValueError as exc:  # bad TOML gets the caller's wording
-        if "is not valid TOML" not in str(exc):
-            raise
-        raise ValueError(invalid.format(path=str(path)) + " (" + str(exc).split(" (", 1)[1]) from None
+def read_toml(path: Path) -> dict[str, Any]:
+    """A grid file's content; a missing file or bad TOML is a one-line ``ValueError`` naming it."""
+    return read_document(path, "grid file")
 
 
 def profile_settings(profile: str, grids_dir: Path | None = None) -> dict[str, Any]:

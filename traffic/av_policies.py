@@ -27,7 +27,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .scenarios import check_choice
+from .checks import check_choice
 from .state import FASTER, IDLE, SLOWER, TrafficState
 
 AV_POLICIES = ("idle", "faster", "slower", "idm", "guide")

@@ -107,7 +107,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .checks import check_choice, check_int, check_keys  # noqa: F401  (check_choice: importers of scenarios)
+from .checks import check_choice, check_keys
 from .params import DriverParams
 from . import presets as _presets
 
