@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import functools
 import importlib.util
-from dataclasses import fields
 from typing import Any
 
 import numpy as np
@@ -71,18 +70,6 @@ def observation_shape(cfg: TrainConfig) -> tuple[int, ...]:
     return cfg.observation.shape
 
 
-def map_arrays(state: TrafficState, fn) -> TrafficState:
-    """``state`` with ``fn(name, array)`` applied to each per-slot array field (the vehicles'
-    kinds ``is_av`` / ``is_mission`` are shared by the slots and kept)."""
-    out = {}
-    for f in fields(state):
-        v = getattr(state, f.name)
-        if isinstance(v, np.ndarray) and f.name not in ("is_av", "is_mission"):
-            v = fn(f.name, v)
-        out[f.name] = v
-    return TrafficState(**out)
-
-
 def merge_final(state: TrafficState, finals: list) -> TrafficState:
     """``state`` with the rows of ended slots replaced by their final states."""
     ended = [(b, fin) for b, fin in enumerate(finals) if fin is not None]
@@ -94,7 +81,7 @@ def merge_final(state: TrafficState, finals: list) -> TrafficState:
         for b, fin in ended:
             v[b] = getattr(fin, name)[0]
         return v
-    return map_arrays(state, merged)
+    return state.map_slots(merged)
 
 
 class BatchedMARLEnv:
@@ -197,7 +184,7 @@ class BatchedMARLEnv:
 
 def _rows(state: TrafficState, idx) -> TrafficState:
     """The sub-batch of slots ``idx``."""
-    return map_arrays(state, lambda name, v: v[idx])
+    return state.map_slots(lambda name, v: v[idx])
 
 
 # ---------------------------------------------------------------------------------------------
