@@ -439,6 +439,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     A ``reward_preset`` key is expanded into the reward fields (``reward_preset``), the file's
     own keys winning."""
     doc = read_document(Path(path), "config file")
+    if not isinstance(doc, dict):
+        raise ValueError(f"config file {str(path)!r} must hold a table of settings, not a {type(doc).__name__}")
     flat: dict[str, Any] = {}
     for k, v in doc.items():
         if isinstance(v, dict):

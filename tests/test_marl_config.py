@@ -113,3 +113,10 @@ def test_a_bad_override_is_named_by_the_key_the_user_typed(override, needle):
     with pytest.raises(ValueError) as err:
         load_config(profile="smoke", overrides=[override])
     assert str(err.value).startswith(needle.split(":")[0]) and needle in str(err.value)
+
+
+def test_a_config_file_that_is_not_a_table_is_named(tmp_path):
+    path = tmp_path / "bad.json"
+    path.write_text("[1, 2]")
+    with pytest.raises(ValueError, match="must hold a table of settings, not a list"):
+        load_config(path=path)
