@@ -37,7 +37,7 @@ from torch import nn
 from traffic.atomic import atomic_json
 from .config import TrainConfig
 from .env import BatchedMARLEnv
-from .networks import make_q_network, resolve_device, twin_q
+from .networks import make_q_network, multiply_accumulates, resolve_device, twin_q
 from .replay import make_replay
 from .reward import mission_accomplished
 from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, check_grid, finished_run, load_checkpoint, load_weights, load_model,
@@ -186,6 +186,16 @@ def td_loss(online: nn.Module, target: nn.Module, batch, gamma: float) -> torch.
         best = q_next.argmax(dim=1, keepdim=True)
         target_q = reward + gamma * (1.0 - done) * q_next_target.gather(1, best).squeeze(1)
     return ((target_q - q) ** 2).mean()
+
+
+def gradient_step_macs(net: nn.Module, obs_shape: tuple[int, ...], batch_size: int) -> int:
+    """Multiply-adds of one double-DQN gradient step (``td_loss`` and its backward pass) on a
+    mini-batch of ``batch_size``: the online network on s forward and back (``3 F - F1``, see
+    ``marl.networks.multiply_accumulates``) plus the online and target networks on s' (``2 F``),
+    so ``batch_size * (5 F - F1)``. It is fixed by the network, the grid and the batch size: no
+    implementation of the same update does fewer dense multiply-adds."""
+    macs = multiply_accumulates(net, obs_shape)
+    return int(batch_size) * (5 * macs["forward"] - macs["first_layer"])
 
 
 def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores=None, env=None):

@@ -127,6 +127,44 @@ def twin_q(a: nn.Module, b: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, t
     return a.head(y[:, :h]), b.head(y[:, h:])
 
 
+def multiply_accumulates(net: nn.Module, obs_shape: tuple[int, ...]) -> dict[str, int]:
+    """Multiply-adds of one forward pass of ``net`` on one observation of ``obs_shape`` (no batch),
+    counted from the layers' output sizes (a forward pass on zeros, on the CPU):
+
+    - a convolution: ``out_elements * (in_channels / groups) * kernel_volume``;
+    - a linear layer: ``in_features * out_features``;
+    - biases, activations and pooling are not counted (they are not multiply-adds of weights).
+
+    Returns ``{"forward": total, "first_layer": the first such layer's}``. Backward costs follow
+    from them: the weight gradient of a layer costs its forward, the input gradient too, except
+    for the first layer (the observation needs none), so a pass forward and back costs
+    ``3 * forward - first_layer``.
+
+    >>> multiply_accumulates(nn.Sequential(nn.Flatten(), nn.Linear(6, 4), nn.ReLU(), nn.Linear(4, 5)), (2, 3))
+    {'forward': 44, 'first_layer': 24}
+    """
+    counts: list[int] = []
+
+    def count(module, _inputs, output):
+        if isinstance(module, (nn.Conv1d, nn.Conv2d, nn.Conv3d)):
+            kernel = 1
+            for k in module.kernel_size:
+                kernel *= int(k)
+            counts.append(output.numel() * (module.in_channels // module.groups) * kernel)
+        else:
+            counts.append(module.in_features * module.out_features * (output.numel() // module.out_features))
+    layers = [m for m in net.modules() if isinstance(m, (nn.Conv1d, nn.Conv2d, nn.Conv3d, nn.Linear))]
+    hooks = [m.register_forward_hook(count) for m in layers]
+    try:
+        device = next(net.parameters()).device
+        with torch.inference_mode():
+            net(torch.zeros(1, *obs_shape, device=device))
+    finally:
+        for h in hooks:
+            h.remove()
+    return {"forward": int(sum(counts)), "first_layer": int(counts[0]) if counts else 0}
+
+
 class Conv2DQ(nn.Module):
     """Uses the latest frame of the stack: input (B, C, F, H, W), reads x[:, :, -1]."""
 

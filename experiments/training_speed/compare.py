@@ -59,6 +59,22 @@ def _last_json(text: str) -> dict:
     return json.loads([line for line in text.splitlines() if line.startswith("{")][-1])
 
 
+#: The standard profile of 6760e49 (dense layout, 18 HVs, 20 s, the chapter's reward defaults),
+#: the settings both checkouts are measured at: the standard profile has since moved to the paper
+#: layout, whose episodes end sooner and which 6760e49 cannot drive.
+OLD_STANDARD = {"scenario": "merge", "behavior": "aggressive", "n_avs": 4, "n_hvs": 18, "num_envs": 8,
+                "duration": 20.0, "buffer_size": 8000, "batch_size": 32, "lr": 0.0005, "gamma": 0.95,
+                "target_update": 300, "eps_start": 1.0, "eps_end": 0.05, "eps_decay_episodes": 1200,
+                "n_iterations": 50, "updates_per_step": 2, "seed": 0}
+
+
+def old_standard(**changes):
+    """Runs in the measured checkout: ``OLD_STANDARD`` with ``changes`` as a config of that
+    checkout (``from_dict``: fields added after 6760e49 take the values its runs had)."""
+    from marl.config import from_dict
+    return from_dict({**OLD_STANDARD, **changes})
+
+
 # ---------------------------------------------------------------------------------------------
 # The learning-phase harness: the same code for both checkouts (it uses only train())
 # ---------------------------------------------------------------------------------------------
@@ -71,12 +87,10 @@ def _steady(episodes: int) -> dict:
 
     import torch
     torch.set_num_threads(1)
-    from marl.config import load_config
     from marl.ddqn import train
 
     def cfg(n):
-        return load_config(profile="standard", overrides=[f"episodes={n}", "prefill_episodes=8",
-                                                           "checkpoint_seconds=100000", f"checkpoint_episodes={n}"])
+        return old_standard(episodes=n, prefill_episodes=8, checkpoint_seconds=100000, checkpoint_episodes=n)
     with tempfile.TemporaryDirectory() as tmp:          # warm-up: compile the simulator's kernels
         train(cfg(8), Path(tmp) / "warm", progress=False, log=lambda m: None)
         t, c = time.perf_counter(), time.process_time()
@@ -99,7 +113,6 @@ def _losses(episodes: int) -> dict:
     import torch
     torch.set_num_threads(1)
     import marl.ddqn as ddqn
-    from marl.config import load_config
 
     record = []
     loss_fn = ddqn.td_loss
@@ -112,8 +125,8 @@ def _losses(episodes: int) -> dict:
     if hasattr(ddqn, "ReplayBuffer"):   # 6760e49: uint8 stacks unless stacked=False
         init = ddqn.ReplayBuffer.__init__
         ddqn.ReplayBuffer.__init__ = lambda self, cap, shape, stacked, rng: init(self, cap, shape, False, rng)
-    cfg = load_config(profile="standard", overrides=[f"episodes={episodes}", "prefill_episodes=8", "buffer_size=600",
-                                                      "checkpoint_seconds=100000", f"checkpoint_episodes={episodes}"])
+    cfg = old_standard(episodes=episodes, prefill_episodes=8, buffer_size=600, checkpoint_seconds=100000,
+                       checkpoint_episodes=episodes)
     with tempfile.TemporaryDirectory() as tmp:
         ddqn.train(cfg, Path(tmp) / "run", progress=False, log=lambda m: None)
     return {"losses": record}
@@ -157,16 +170,28 @@ def bench(old: Path, new: Path, rounds: int, episodes: int) -> dict:
     return out
 
 
+def _curve(episodes: int, out: str) -> dict:
+    """Runs in the measured checkout: one training at ``OLD_STANDARD`` (seed 0) of ``episodes``
+    episodes into the run folder ``out``."""
+    import torch
+    torch.set_num_threads(1)
+    from marl.ddqn import train
+    t = time.process_time()
+    s = train(old_standard(episodes=episodes), Path(out), progress=False, log=lambda m: None)
+    return {"cpu_s": time.process_time() - t, "env_steps": int(s["env_steps"]), "grad_steps": int(s["grad_steps"])}
+
+
 def curve(old: Path, new: Path, episodes: int, work: Path) -> None:
     RESULTS.mkdir(exist_ok=True)
     for name, checkout in (("new", new), ("old", old)):
         run = work / f"curve_{name}"
-        t = time.process_time()
-        subprocess.run([sys.executable, "-m", "socialdrive" if (checkout / "socialdrive" / "__main__.py").exists() else "reports.cli", "train", "--profile", "standard",
-                        "--set", f"episodes={episodes}", "--set", "seed=0", "--out", str(run)], cwd=checkout,
-                       env={**os.environ, "PYTHONPATH": str(checkout), "OMP_NUM_THREADS": "1"}, check=True)
+        if run.exists():
+            shutil.rmtree(run)
+        r = _last_json(_run_in(checkout, [str(Path(__file__).resolve()), "_curve", "--episodes", str(episodes),
+                                          "--out", str(run)], 7200))
         shutil.copy(run / "metrics.csv", RESULTS / f"curve_{name}.csv")
-        print(f"{name}: {episodes} episodes in {time.process_time() - t:.0f} s (children's CPU not counted)")
+        print(f"{name}: {episodes} episodes, {r['env_steps']} env steps, {r['grad_steps']} gradient steps "
+              f"in {r['cpu_s']:.0f} CPU-s")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -174,7 +199,7 @@ def curve(old: Path, new: Path, episodes: int, work: Path) -> None:
 # ---------------------------------------------------------------------------------------------
 #: part -> (file suffix, function) whose cumulative time it is
 PARTS = {
-    "simulator step": ("traffic/fast.py", "step"),
+    "simulator step": ("traffic/fast/simulator.py", "step"),
     "VelocityMap rendering": ("marl/velocity_map.py", "render"),
     "frame stack push": ("marl/velocity_map.py", "push"),
     "reward": ("marl/reward.py", "svo_reward"),
@@ -202,7 +227,6 @@ def _profile(seconds: int, out: str) -> dict:
 
     import torch
     torch.set_num_threads(1)
-    from marl.config import load_config
     from marl.ddqn import train
 
     class Stop(Exception):
@@ -212,8 +236,7 @@ def _profile(seconds: int, out: str) -> dict:
         raise Stop()
 
     def cfg(n):
-        return load_config(profile="standard", overrides=[f"episodes={n}", "prefill_episodes=8",
-                                                           "checkpoint_seconds=60", "checkpoint_episodes=50"])
+        return old_standard(episodes=n, prefill_episodes=8, checkpoint_seconds=60, checkpoint_episodes=50)
     prof = cProfile.Profile()
     with tempfile.TemporaryDirectory() as tmp:
         train(cfg(8), Path(tmp) / "warm", progress=False, log=lambda m: None)
@@ -358,9 +381,14 @@ def main(argv=None) -> int:
     hp.add_argument("--seconds", type=int, default=120)
     hp.add_argument("--out", default="train.prof")
     sub.add_parser("_steady").add_argument("--episodes", type=int, default=24)
+    hc = sub.add_parser("_curve")
+    hc.add_argument("--episodes", type=int, default=300)
+    hc.add_argument("--out", required=True)
     a = p.parse_args(argv)
     if a.cmd == "_steady":
         print(json.dumps(_steady(a.episodes)))
+    elif a.cmd == "_curve":
+        print(json.dumps(_curve(a.episodes, a.out)))
     elif a.cmd == "_losses":
         print(json.dumps(_losses(a.episodes)))
     elif a.cmd == "same":

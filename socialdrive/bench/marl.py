@@ -9,14 +9,21 @@
   second, with rendering, safety scores, replay and gradient steps) on the standard traffic;
 - peak memory (max RSS) with a full 8,000-transition replay buffer at the default grid (goal: under 1 GB);
 - the projected wall time of one paper-profile network (10,000 episodes of 20 steps, 512 x 64)
-  on this machine, from a short paper-profile training: pre-fill and learning steps timed apart.
+  on this machine, from a short paper-profile training: pre-fill and learning steps timed apart;
+- the compute the learning settings fix: multiply-adds of the Q-network per gradient step and per
+  agent transition (``marl.networks.multiply_accumulates``), the rate this core reaches on a
+  dense matrix product (its practical peak) and in the gradient steps, and the agent transitions
+  per second training could reach if the networks' multiply-adds ran at that peak and nothing
+  else took time (an upper bound, not a prediction).
 """
 from __future__ import annotations
 
 import json
+import multiprocessing
 import resource
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 
 def _latency(net, x, reps: int) -> float:
@@ -39,6 +46,26 @@ def _latency(net, x, reps: int) -> float:
     return (clock() - t) / reps * 1e3
 
 
+def _sgemm_rate(device) -> float:
+    """Multiply-adds per second (x 1e9) of a 1024 x 1024 float32 matrix product: the practical peak
+    of this core (or GPU) for dense work."""
+    import torch
+    a = torch.randn(1024, 1024, device=device)
+    cuda = a.device.type == "cuda"
+    clock = time.perf_counter if cuda else time.process_time
+    for _ in range(3):
+        a @ a
+    n = 20
+    if cuda:
+        torch.cuda.synchronize()
+    t = clock()
+    for _ in range(n):
+        a @ a
+    if cuda:
+        torch.cuda.synchronize()
+    return n * 1024 ** 3 / (clock() - t) / 1e9
+
+
 def _fill_like_training(buf, shape, rng, episode_steps: int = 20, streams: int = 32) -> None:
     """Fill ``buf`` to capacity with the transitions ``streams`` agents of ``episode_steps``-step
     episodes give (random VelocityMap-like frames, zeros before each episode's first frame)."""
@@ -58,6 +85,40 @@ def _fill_like_training(buf, shape, rng, episode_steps: int = 20, streams: int =
         step += 1
 
 
+def _full_replay_peak(device: str) -> dict:
+    """Max RSS of one process holding what a standard-profile training holds once its replay buffer
+    is full: the batched env, the online / frozen / target networks, Adam, the 8,000-transition
+    buffer (its frames written as training writes them) and two gradient steps on it."""
+    import copy
+
+    import numpy as np
+    import torch
+    torch.set_num_threads(1)
+    from marl.config import load_config
+    from marl.ddqn import td_loss
+    from marl.env import BatchedMARLEnv
+    from marl.networks import make_q_network
+    from marl.replay import make_replay
+
+    cfg = load_config(profile="standard")
+    env = BatchedMARLEnv(cfg)
+    env.reset(seed=0)
+    online = make_q_network("conv3d", env.obs_shape, device=device)
+    frozen, target = copy.deepcopy(online), copy.deepcopy(online)
+    opt = torch.optim.Adam(online.parameters(), lr=cfg.lr)
+    rng = np.random.default_rng(0)
+    full = make_replay(cfg.buffer_size, env.obs_shape, stacked=True, rng=rng, device=device)
+    _fill_like_training(full, env.obs_shape, rng)
+    for _ in range(2):
+        loss = td_loss(online, target, full.sample(cfg.batch_size, cfg.rare_fraction), cfg.gamma)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    del frozen
+    return {"replay_buffer_mb": full.nbytes / 2**20,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
 def _train_timed(cfg, device):
     from marl.ddqn import train
     with tempfile.TemporaryDirectory() as tmp:
@@ -72,9 +133,9 @@ def measure(quick: bool = False, device: str = "auto") -> dict:
 
     torch.set_num_threads(1)
     from marl.config import load_config
-    from marl.ddqn import td_loss
+    from marl.ddqn import gradient_step_macs, td_loss
     from marl.env import observation_shape, resolve_backend
-    from marl.networks import make_q_network, resolve_device
+    from marl.networks import make_q_network, multiply_accumulates, resolve_device
     from marl.replay import make_replay
 
     dev = resolve_device(device)
@@ -115,6 +176,10 @@ def measure(quick: bool = False, device: str = "auto") -> dict:
         opt.step()
     loss.item()     # waits for a GPU
     out["gradient_updates_per_s_batch32"] = n_upd / (clock() - t)
+    out["macs_forward"] = multiply_accumulates(online, shape)["forward"]
+    out["macs_per_gradient_step"] = gradient_step_macs(online, shape, 32)
+    out["gradient_step_gmacs_per_s"] = out["macs_per_gradient_step"] * out["gradient_updates_per_s_batch32"] / 1e9
+    out["sgemm_gmacs_per_s"] = _sgemm_rate(dev)
 
     # transitions per second during training (standard traffic, short run)
     backend = resolve_backend("auto")
@@ -125,23 +190,23 @@ def measure(quick: bool = False, device: str = "auto") -> dict:
     s, wall, cpu = _train_timed(tcfg, dev)
     out["train_wall_s"], out["train_cpu_s"] = wall, cpu
     out["train_backend"] = backend
+    out["train_traffic"] = (f"{tcfg.n_avs} AVs, {tcfg.n_hvs} HVs, {tcfg.num_envs} episodes at once, "
+                            f"{tcfg.layout} layout")
     out["train_env_steps"] = int(s["env_steps"])
     # per CPU-second (the run is single-threaded): what one free core would give
     out["train_agent_transitions_per_s"] = s["env_steps"] * tcfg.num_envs * tcfg.n_avs / cpu
     out["train_episode_steps_per_s"] = s["env_steps"] * tcfg.num_envs / cpu
     out["train_grad_steps"] = int(s["grad_steps"])
+    # per agent transition of the learning phase: the gradient steps' share, then acting (every AV once)
+    agents = tcfg.num_envs * tcfg.n_avs
+    out["macs_per_agent_transition"] = (tcfg.updates_per_step * gradient_step_macs(online, shape, tcfg.batch_size)
+                                        / agents + out["macs_forward"])
+    out["train_agent_transitions_per_s_bound"] = out["sgemm_gmacs_per_s"] * 1e9 / out["macs_per_agent_transition"]
 
-    # peak memory with a full replay buffer of the standard size (its frames written, as in training)
-    full = make_replay(tcfg.buffer_size, shape, stacked=True, rng=rng, device=dev)
-    _fill_like_training(full, shape, rng)
-    for _ in range(2):
-        loss = td_loss(online, target, full.sample(32, 0.25), 0.95)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    out["replay_buffer_mb"] = full.nbytes / 2**20
-    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    del full
+    # peak memory of a training's parts with a full replay buffer, in a fresh process (this one's
+    # high-water mark already holds the timed training's own buffer)
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        out.update(pool.submit(_full_replay_peak, str(dev)).result())
 
     # projection for one paper-profile network: a pre-fill episode, then learning episodes
     # (the two runs share their first episodes, so the difference is the learning episodes alone;
@@ -174,10 +239,14 @@ def run(args) -> int:
           f"{r['forward_ms_conv3d_128x16_per_agent_of_32']:.2f} ms at 128 x 16 with 32 agents at once")
     print(f"  baselines: Conv2D {r['forward_ms_conv2d_128x16']:.2f} ms, MLP {r['forward_ms_mlp']:.3f} ms")
     print(f"  gradient updates (batch 32, 128 x 16): {r['gradient_updates_per_s_batch32']:.1f} /s")
-    print(f"  training on the {r['train_backend']} backend (4 AVs, 18 HVs, 8 episodes at once): "
+    print(f"  training on the {r['train_backend']} backend ({r['train_traffic']}): "
           f"{r['train_agent_transitions_per_s']:.1f} agent transitions/s "
           f"({r['train_episode_steps_per_s']:.1f} episode steps/s, {r['train_grad_steps']} gradient steps; "
           f"wall {r['train_wall_s']:.0f} s for {r['train_cpu_s']:.0f} CPU-s)")
+    print(f"  compute fixed by the learning settings: {r['macs_per_gradient_step'] / 1e6:.0f} M multiply-adds per "
+          f"gradient step, {r['macs_per_agent_transition'] / 1e6:.1f} M per agent transition; gradient steps run at "
+          f"{r['gradient_step_gmacs_per_s']:.1f} G/s, a dense matrix product at {r['sgemm_gmacs_per_s']:.1f} G/s; "
+          f"at that rate with nothing else to do, at most {r['train_agent_transitions_per_s_bound']:.0f} agent transitions/s")
     print(f"  peak memory with a full 8,000-transition replay buffer ({r['replay_buffer_mb']:.0f} MB): "
           f"{r['peak_rss_mb']:.0f} MB (goal < 1024 MB)")
     print(f"  one paper-profile network (10,000 episodes of 20 steps, 512 x 64) projected: "
