@@ -2,7 +2,7 @@
 
     python experiments/training_speed/compare.py bench --old ../old-checkout [--rounds 2]
     python experiments/training_speed/compare.py curve --old ../old-checkout [--episodes 300]
-    python experiments/training_speed/compare.py same --old ../old-checkout [--episodes 24]
+    python experiments/training_speed/compare.py same --old ../old-checkout [--steps 80]
     python experiments/training_speed/compare.py profile --old ../old-checkout [--seconds 120]
     python experiments/training_speed/compare.py plot
 
@@ -11,13 +11,14 @@ script); each measurement runs in a fresh process with ``PYTHONPATH`` set to tha
 
 - ``bench``: for each round, old then new: (1) ``socialdrive bench marl --json`` of that checkout
   (its own figures: the new one's keys are a superset of the old one's) and (2) the same
-  learning-phase harness for both (``_steady`` below): the standard profile after its pre-fill,
-  the simulator compiled and warmed first, agent transitions per CPU-second of ``train`` itself.
+  learning-phase harness for both (``_steady`` below): 6760e49's standard profile
+  (``OLD_STANDARD``) after its pre-fill, the simulator compiled and warmed first, agent
+  transitions per CPU-second of ``train`` itself.
   Writes ``results/bench.json``.
-- ``curve``: one short standard training (seed 0) per checkout, one after the other; copies each
-  run's ``metrics.csv`` to ``results/curve_{old,new}.csv``.
-- ``same``: the TD loss of every gradient step of a short training, old (its replay switched to
-  exact float32 stacks) vs new: ``results/same_updates.json`` (and a panel of the figure).
+- ``curve``: one short training at ``OLD_STANDARD`` (seed 0) per checkout, one after the other;
+  copies each run's ``metrics.csv`` to ``results/curve_{old,new}.csv``.
+- ``same``: the TD loss of each of the first gradient steps on the same transitions and seeds, old
+  (its replay switched to exact float32 stacks) vs new: ``results/same_updates.json`` (and a figure).
 - ``profile``: cProfile of a standard-profile training in each checkout (after a warm-up that
   compiles the simulator), cumulative seconds by part: ``results/profile.{json,md}``.
 - ``plot``: ``results/bench.png`` and ``results/learning_curve.png`` from those files.
@@ -103,45 +104,67 @@ def _steady(episodes: int) -> dict:
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-def _losses(episodes: int) -> dict:
-    """Runs in the measured checkout: the TD loss of every gradient step of a short standard-profile
-    training. The old replay buffer is switched to its exact float32 path (``stacked=False``:
-    whole stacks) so that both store what the agent saw; then the two differ only by the order of
-    floating-point sums."""
-    import tempfile
+def _losses(steps: int) -> dict:
+    """Runs in the measured checkout: the TD loss of each of ``steps`` double-DQN gradient steps
+    (standard batch 32, Adam 5e-4, gamma 0.95, 25 % rare, target copied every 30 steps) on the
+    same transitions and seeds in both checkouts: 20-step episodes of 32 frame streams of sparse
+    VelocityMap-like frames (zeros before each episode's first frame), 640 transitions into a
+    600-transition replay. The old replay is switched to its exact float32 path
+    (``stacked=False``: whole stacks), so both sample the states the agent saw and the two differ
+    only by the order of floating-point sums. (Real training cannot serve here: the dense
+    layout's traffic itself changed after 6760e49, so the two checkouts see other states.)"""
+    import copy
 
+    import numpy as np
     import torch
     torch.set_num_threads(1)
     import marl.ddqn as ddqn
+    from marl.networks import make_q_network
 
+    shape, streams = (5, 10, 16, 128), 32
+    data = np.random.default_rng(1)
+    rng = np.random.default_rng(2)
+    if hasattr(ddqn, "ReplayBuffer"):   # 6760e49
+        buf = ddqn.ReplayBuffer(600, shape, False, rng)
+        add = buf.add
+    else:
+        from marl.replay import make_replay
+        buf = make_replay(600, shape, True, rng)
+        add = lambda *a: buf.add(*a, np.arange(streams))  # noqa: E731
+    stacks = np.zeros((streams, *shape), dtype=np.float32)
+    for step in range(20):
+        frame = data.random((streams, shape[0], 1, *shape[2:]), dtype=np.float32)
+        frame *= data.random(frame.shape) < 0.1
+        nxt = np.concatenate([stacks[:, :, 1:], frame], axis=2)
+        add(stacks, data.integers(0, 5, streams), data.random(streams), nxt, data.random(streams) < 0.05,
+            data.random(streams) < 0.1)
+        stacks = nxt
+    torch.manual_seed(0)
+    online = make_q_network("conv3d", shape)
+    target = copy.deepcopy(online)
+    opt = torch.optim.Adam(online.parameters(), lr=5e-4)
     record = []
-    loss_fn = ddqn.td_loss
-
-    def logged(*a, **k):
-        loss = loss_fn(*a, **k)
+    for k in range(steps):
+        loss = ddqn.td_loss(online, target, buf.sample(32, 0.25), 0.95)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
         record.append(float(loss))
-        return loss
-    ddqn.td_loss = logged
-    if hasattr(ddqn, "ReplayBuffer"):   # 6760e49: uint8 stacks unless stacked=False
-        init = ddqn.ReplayBuffer.__init__
-        ddqn.ReplayBuffer.__init__ = lambda self, cap, shape, stacked, rng: init(self, cap, shape, False, rng)
-    cfg = old_standard(episodes=episodes, prefill_episodes=8, buffer_size=600, checkpoint_seconds=100000,
-                       checkpoint_episodes=episodes)
-    with tempfile.TemporaryDirectory() as tmp:
-        ddqn.train(cfg, Path(tmp) / "run", progress=False, log=lambda m: None)
+        if (k + 1) % 30 == 0:
+            target.load_state_dict(online.state_dict())
     return {"losses": record}
 
 
-def same(old: Path, new: Path, episodes: int) -> dict:
-    """Loss of each gradient step, old (float32 replay) vs new: where they part."""
+def same(old: Path, new: Path, steps: int) -> dict:
+    """Loss of each gradient step, old (float32 replay) vs new, on the same transitions."""
     import numpy as np
-    harness = [str(Path(__file__).resolve()), "_losses", "--episodes", str(episodes)]
+    harness = [str(Path(__file__).resolve()), "_losses", "--steps", str(steps)]
     a = np.array(_last_json(_run_in(old, harness, 3000))["losses"])
     b = np.array(_last_json(_run_in(new, harness, 3000))["losses"])
     n = min(len(a), len(b))
     rel = np.abs(a[:n] - b[:n]) / np.maximum(np.abs(a[:n]), 1e-12)
     apart = np.flatnonzero(rel > 1e-3)
-    out = {"grad_steps": [len(a), len(b)], "max_rel_diff_first_50": float(rel[:50].max()) if n else None,
+    out = {"grad_steps": [len(a), len(b)], "max_rel_diff": float(rel.max()) if n else None,
            "first_step_rel_diff_over_1e-3": int(apart[0]) if len(apart) else None,
            "old": a.tolist(), "new": b.tolist()}
     RESULTS.mkdir(exist_ok=True)
@@ -373,8 +396,8 @@ def main(argv=None) -> int:
     s = old_vs_new("curve")
     s.add_argument("--episodes", type=int, default=300)
     s.add_argument("--work", type=Path, default=RESULTS / "runs", help="run folders (not committed)")
-    old_vs_new("same").add_argument("--episodes", type=int, default=24)
-    sub.add_parser("_losses").add_argument("--episodes", type=int, default=24)
+    old_vs_new("same").add_argument("--steps", type=int, default=80)
+    sub.add_parser("_losses").add_argument("--steps", type=int, default=80)
     old_vs_new("profile").add_argument("--seconds", type=int, default=120)
     sub.add_parser("plot")
     hp = sub.add_parser("_profile")
@@ -390,9 +413,9 @@ def main(argv=None) -> int:
     elif a.cmd == "_curve":
         print(json.dumps(_curve(a.episodes, a.out)))
     elif a.cmd == "_losses":
-        print(json.dumps(_losses(a.episodes)))
+        print(json.dumps(_losses(a.steps)))
     elif a.cmd == "same":
-        same(a.old.resolve(), a.new.resolve(), a.episodes)
+        same(a.old.resolve(), a.new.resolve(), a.steps)
     elif a.cmd == "_profile":
         print(json.dumps(_profile(a.seconds, a.out)))
     elif a.cmd == "profile":

@@ -5,8 +5,9 @@
   the default grid: under 1 ms), of the Conv2D / MLP baselines, and per agent when all 32 agents
   of the standard profile's step are evaluated at once (how training acts);
 - gradient updates per second (double DQN, batch 32, default grid);
-- environment transitions per second during training (agent transitions: episodes x AVs per
-  second, with rendering, safety scores, replay and gradient steps) on the standard traffic;
+- environment transitions per second in the learning phase of a training (agent transitions:
+  episodes x AVs per second, with rendering, safety scores, replay and gradient steps) on the
+  standard profile's traffic, and in its pre-fill (random actions, no gradient steps);
 - peak memory (max RSS) with a full 8,000-transition replay buffer at the default grid (goal: under 1 GB);
 - the projected wall time of one paper-profile network (10,000 episodes of 20 steps, 512 x 64)
   on this machine, from a short paper-profile training: pre-fill and learning steps timed apart;
@@ -182,23 +183,33 @@ def measure(quick: bool = False, device: str = "auto") -> dict:
     out["sgemm_gmacs_per_s"] = _sgemm_rate(dev)
 
     # transitions per second during training (standard traffic, short run)
+    # The learning phase alone: a run of one batch of pre-fill episodes and one that goes on
+    # learning, from the same seed (so the first is the second's beginning); the difference is
+    # the learning episodes. A warm-up run first compiles (or loads) the simulator's kernels.
     backend = resolve_backend("auto")
-    episodes = 8 if quick else 16
-    tcfg = load_config(profile="standard", overrides=[f"episodes={episodes}", "prefill_episodes=1",
-                                                      "checkpoint_seconds=100000", f"checkpoint_episodes={episodes}",
-                                                      "num_envs=8", f"backend={backend}"])
+    learn = 8 if quick else 24
+
+    def standard(n):
+        return load_config(profile="standard", overrides=[
+            f"episodes={n}", "prefill_episodes=8", "checkpoint_seconds=100000", f"checkpoint_episodes={n}",
+            "num_envs=8", f"backend={backend}"])
+    _train_timed(standard(8), dev)
+    s1, _, cpu1 = _train_timed(standard(8), dev)
+    tcfg = standard(8 + learn)
     s, wall, cpu = _train_timed(tcfg, dev)
+    agents = tcfg.num_envs * tcfg.n_avs
+    steps = s["env_steps"] - s1["env_steps"]
     out["train_wall_s"], out["train_cpu_s"] = wall, cpu
     out["train_backend"] = backend
     out["train_traffic"] = (f"{tcfg.n_avs} AVs, {tcfg.n_hvs} HVs, {tcfg.num_envs} episodes at once, "
                             f"{tcfg.layout} layout")
-    out["train_env_steps"] = int(s["env_steps"])
+    out["train_env_steps"] = int(steps)
     # per CPU-second (the run is single-threaded): what one free core would give
-    out["train_agent_transitions_per_s"] = s["env_steps"] * tcfg.num_envs * tcfg.n_avs / cpu
-    out["train_episode_steps_per_s"] = s["env_steps"] * tcfg.num_envs / cpu
-    out["train_grad_steps"] = int(s["grad_steps"])
+    out["train_agent_transitions_per_s"] = steps * agents / max(cpu - cpu1, 1e-9)
+    out["train_episode_steps_per_s"] = steps * tcfg.num_envs / max(cpu - cpu1, 1e-9)
+    out["train_grad_steps"] = int(s["grad_steps"] - s1["grad_steps"])
+    out["train_prefill_agent_transitions_per_s"] = s1["env_steps"] * agents / cpu1
     # per agent transition of the learning phase: the gradient steps' share, then acting (every AV once)
-    agents = tcfg.num_envs * tcfg.n_avs
     out["macs_per_agent_transition"] = (tcfg.updates_per_step * gradient_step_macs(online, shape, tcfg.batch_size)
                                         / agents + out["macs_forward"])
     out["train_agent_transitions_per_s_bound"] = out["sgemm_gmacs_per_s"] * 1e9 / out["macs_per_agent_transition"]
@@ -241,8 +252,8 @@ def run(args) -> int:
     print(f"  gradient updates (batch 32, 128 x 16): {r['gradient_updates_per_s_batch32']:.1f} /s")
     print(f"  training on the {r['train_backend']} backend ({r['train_traffic']}): "
           f"{r['train_agent_transitions_per_s']:.1f} agent transitions/s "
-          f"({r['train_episode_steps_per_s']:.1f} episode steps/s, {r['train_grad_steps']} gradient steps; "
-          f"wall {r['train_wall_s']:.0f} s for {r['train_cpu_s']:.0f} CPU-s)")
+          f"in the learning phase ({r['train_episode_steps_per_s']:.1f} episode steps/s, {r['train_env_steps']} steps, "
+          f"{r['train_grad_steps']} gradient steps), {r['train_prefill_agent_transitions_per_s']:.0f}/s in the pre-fill")
     print(f"  compute fixed by the learning settings: {r['macs_per_gradient_step'] / 1e6:.0f} M multiply-adds per "
           f"gradient step, {r['macs_per_agent_transition'] / 1e6:.1f} M per agent transition; gradient steps run at "
           f"{r['gradient_step_gmacs_per_s']:.1f} G/s, a dense matrix product at {r['sgemm_gmacs_per_s']:.1f} G/s; "
