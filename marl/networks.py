@@ -74,7 +74,27 @@ class Conv3DFeatures(nn.Module):
         self.features = features
 
     def forward(self, x):
+        if x.shape[0] == 1 and _onednn_inference(x):
+            return _forward_onednn(self.body, x)
         return self.body(x)
+
+
+def _onednn_inference(x: torch.Tensor) -> bool:
+    """Whether ``x`` is a CPU float32 batch evaluated without autograd, where oneDNN is available."""
+    return (x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_grad_enabled()
+            and torch.backends.mkldnn.is_available() and torch.backends.mkldnn.enabled)
+
+
+def _forward_onednn(body: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``body(x)`` with every Conv3d run by oneDNN. For a batch of one, torch's own choice for these
+    kernels is its im2col convolution (about 1.1 ms a pass at 128 x 16 here, against 0.7 ms with
+    oneDNN); from two on torch picks oneDNN itself. The same sums, in another order."""
+    for m in body:
+        if isinstance(m, nn.Conv3d) and m.padding_mode == "zeros" and not isinstance(m.padding, str):
+            x = torch.ops.aten.mkldnn_convolution(x, m.weight, m.bias, m.padding, m.stride, m.dilation, m.groups)
+        else:
+            x = m(x)
+    return x
 
 
 class _OnConv3DFeatures(nn.Module):
@@ -150,15 +170,15 @@ def multiply_accumulates(net: nn.Module, obs_shape: tuple[int, ...]) -> dict[str
             kernel = 1
             for k in module.kernel_size:
                 kernel *= int(k)
-            counts.append(output.numel() * (module.in_channels // module.groups) * kernel)
+            counts.append(output.numel() // 2 * (module.in_channels // module.groups) * kernel)
         else:
-            counts.append(module.in_features * module.out_features * (output.numel() // module.out_features))
+            counts.append(module.in_features * module.out_features * (output.numel() // 2 // module.out_features))
     layers = [m for m in net.modules() if isinstance(m, (nn.Conv1d, nn.Conv2d, nn.Conv3d, nn.Linear))]
     hooks = [m.register_forward_hook(count) for m in layers]
     try:
         device = next(net.parameters()).device
-        with torch.inference_mode():
-            net(torch.zeros(1, *obs_shape, device=device))
+        with torch.inference_mode():    # a batch of two: one would take the path that skips the modules
+            net(torch.zeros(2, *obs_shape, device=device))
     finally:
         for h in hooks:
             h.remove()

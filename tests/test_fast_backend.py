@@ -201,7 +201,10 @@ def test_rectangle_test_matches_highway_env():
             va[k] * np.array([np.cos(ha[k]), np.sin(ha[k])]) * dt, vb[k] * np.array([np.cos(hb[k]), np.sin(hb[k])]) * dt)
         assert (i, w) == (inter[k], will[k])
         if w:
-            assert (t[0], t[1]) == (tx[k], ty[k])      # to the last bit
+            # To rounding, not to the bit: highway-env rotates the corners with a numpy matrix
+            # product, whose rounding (fused multiply-adds or not) depends on the CPU's kernels; on
+            # an AVX-512 machine the two agreed bit for bit, on an AVX2 one they differ in the last bit.
+            np.testing.assert_allclose(t, (tx[k], ty[k]), rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True])

@@ -32,3 +32,20 @@ def test_gradient_step_macs_equal_torchs_flop_count_of_a_real_step():
     with FlopCounterMode(display=False) as counter:
         td_loss(online, target, batch, 0.95).backward()
     assert gradient_step_macs(online, shape, 6) == counter.get_total_flops() // 2
+
+
+def test_a_batch_of_one_through_onednn_equals_torchs_own_choice():
+    """Acting on one observation runs the convolutions by oneDNN (marl.networks._forward_onednn);
+    the Q values are those of torch's default path up to the order of the sums."""
+    from marl.networks import _forward_onednn
+    torch.manual_seed(0)
+    net = make_q_network("conv3d", (5, 10, 16, 128)).eval()
+    x = torch.rand(1, 5, 10, 16, 128)
+    with torch.inference_mode():
+        fast = net(x)
+        default = net.head(net.torso.body(x))
+        assert torch.equal(net.head(_forward_onednn(net.torso.body, x)), fast)
+    torch.testing.assert_close(fast, default, rtol=1e-5, atol=1e-6)
+    # with autograd on (training), torch's own path runs and gradients flow
+    net(x).sum().backward()
+    assert net.torso.body[0].weight.grad is not None

@@ -220,9 +220,10 @@ def curve(old: Path, new: Path, episodes: int, work: Path) -> None:
 # ---------------------------------------------------------------------------------------------
 # Where the time goes: cProfile of a standard-profile training, summed by part
 # ---------------------------------------------------------------------------------------------
-#: part -> (file suffix, function) whose cumulative time it is
+#: part -> (file suffix, function) whose cumulative time it is; a tuple of suffixes where the
+#: module moved between the two checkouts
 PARTS = {
-    "simulator step": ("traffic/fast/simulator.py", "step"),
+    "simulator step": (("traffic/fast.py", "traffic/fast/simulator.py"), "step"),
     "VelocityMap rendering": ("marl/velocity_map.py", "render"),
     "frame stack push": ("marl/velocity_map.py", "push"),
     "reward": ("marl/reward.py", "svo_reward"),
@@ -272,13 +273,20 @@ def _profile(seconds: int, out: str) -> dict:
             pass
         prof.disable()
     prof.dump_stats(out)
-    st = pstats.Stats(prof).stats
+    return _parts(out)
+
+
+def _parts(prof_file: str) -> dict:
+    """Cumulative seconds of each of ``PARTS`` in a saved cProfile, with its env and gradient steps."""
+    import pstats
+    st = pstats.Stats(prof_file).stats
     total = sum(v[2] for v in st.values())
 
     def cum(key):
         if len(key) == 1:   # replay methods: in marl/ddqn.py before, marl/replay.py after
             return sum(v[3] for k, v in st.items() if k[2] == key[0] and ("marl/ddqn.py" in k[0] or "marl/replay.py" in k[0]))
-        return sum(v[3] for k, v in st.items() if k[0].endswith(key[0]) and k[2] == key[1])
+        files = key[0] if isinstance(key[0], tuple) else (key[0],)
+        return sum(v[3] for k, v in st.items() if k[0].endswith(files) and k[2] == key[1])
     steps = sum(v[0] for k, v in st.items() if k[0].endswith("marl/env.py") and k[2] == "step")
     upd = sum(v[0] for k, v in st.items() if k[0].endswith("torch/_tensor.py") and k[2] == "backward")
     return {"profiled_s": total, "env_steps": int(steps), "grad_steps": int(upd),
@@ -287,11 +295,15 @@ def _profile(seconds: int, out: str) -> dict:
 
 def profile(checkouts: dict, seconds: int) -> None:
     RESULTS.mkdir(exist_ok=True)
-    res = {}
     for name, checkout in checkouts.items():
-        res[name] = _last_json(_run_in(checkout, [str(Path(__file__).resolve()), "_profile", "--seconds",
-                                                  str(seconds), "--out", str(RESULTS / f"profile_{name}.prof")],
-                                       seconds + 900))
+        _run_in(checkout, [str(Path(__file__).resolve()), "_profile", "--seconds", str(seconds),
+                           "--out", str(RESULTS / f"profile_{name}.prof")], seconds + 900)
+    profile_table(list(checkouts))
+
+
+def profile_table(names) -> None:
+    """``results/profile.{json,md}`` from the saved ``results/profile_NAME.prof`` files."""
+    res = {name: _parts(str(RESULTS / f"profile_{name}.prof")) for name in names}
     (RESULTS / "profile.json").write_text(json.dumps(res, indent=1, sort_keys=True) + "\n")
     lines = ["| part | " + " | ".join(f"{n}: s (ms per env step)" for n in res) + " |",
              "|---|" + "---|" * len(res)]
