@@ -343,8 +343,8 @@ def plot() -> None:
 
     if (RESULTS / "bench.json").is_file():
         b = json.loads((RESULTS / "bench.json").read_text())
-        keys = [("bench", "train_agent_transitions_per_s", "bench marl: agent transitions\nper CPU-s"),
-                ("steady", "agent_transitions_per_cpu_s", "learning phase: agent\ntransitions per CPU-s"),
+        keys = [("bench", "train_agent_transitions_per_s", "each bench marl's own figure\n(other traffic and method)"),
+                ("steady", "agent_transitions_per_cpu_s", "learning phase, same settings:\nagent transitions per CPU-s"),
                 ("bench", "forward_ms_conv3d_128x16", "Conv3D forward per agent,\nbatch 1 [ms]"),
                 ("bench", "peak_rss_mb", "bench marl: peak memory,\nfull replay [MB]")]
         fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.2))
@@ -355,6 +355,13 @@ def plot() -> None:
                 ax.plot([i] * len(vals[n]), vals[n], "k.", ms=5)
             ax.set_xticks([0, 1], ["old\n6760e49", "new"])
             ax.set_title(label, fontsize=9)
+            if part == "steady":    # the target and what the networks' multiply-adds allow at all
+                ax.axhline(3 * np.mean(vals["old"]), color="C3", ls="--", lw=1, label="3x old (target)")
+                bound = [r["new_bench"].get("train_agent_transitions_per_s_bound") for r in b["rounds"]]
+                if all(bound):
+                    ax.axhline(np.mean(bound), color="k", ls=":", lw=1,
+                               label="networks alone at the\nmatrix-product peak")
+                ax.legend(fontsize=7, loc="center")
         fig.suptitle("old vs new in one run, one CPU thread (dots: rounds)", fontsize=9)
         _save(fig, RESULTS / "bench.png")
     if (RESULTS / "same_updates.json").is_file():
@@ -369,7 +376,7 @@ def plot() -> None:
         rel = np.abs(a[:n] - b[:n]) / np.maximum(np.abs(a[:n]), 1e-12)
         axes[1].semilogy(np.maximum(rel, 1e-12), ".", ms=3)
         axes[1].set_ylabel("|old - new| / |old|", fontsize=8)
-        axes[1].set_xlabel("gradient step (standard profile, seed 0)")
+        axes[1].set_xlabel("gradient step (the same transitions and seeds in both)")
         _save(fig, RESULTS / "same_updates.png")
     curves = {n: RESULTS / f"curve_{n}.csv" for n in ("old", "new")}
     if all(p.is_file() for p in curves.values()):
@@ -388,7 +395,7 @@ def plot() -> None:
                             label=f"{n} (rolling mean of 20)")
                 ax.set_ylabel(label, fontsize=8)
         axes[0].legend(fontsize=8)
-        axes[-1].set_xlabel("training episode (standard profile, seed 0)")
+        axes[-1].set_xlabel("training episode (6760e49's standard settings, seed 0)")
         _save(fig, RESULTS / "learning_curve.png")
 
 
