@@ -149,7 +149,7 @@ def twin_q(a: nn.Module, b: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, t
 
 def multiply_accumulates(net: nn.Module, obs_shape: tuple[int, ...]) -> dict[str, int]:
     """Multiply-adds of one forward pass of ``net`` on one observation of ``obs_shape`` (no batch),
-    counted from the layers' output sizes (a forward pass on zeros, on the CPU):
+    counted from the layers' output sizes (a forward pass on zeros, on the network's device):
 
     - a convolution: ``out_elements * (in_channels / groups) * kernel_volume``;
     - a linear layer: ``in_features * out_features``;

@@ -115,7 +115,7 @@ def _full_replay_peak(device: str) -> dict:
         opt.zero_grad()
         loss.backward()
         opt.step()
-    del frozen
+    assert frozen is not None     # held like training holds it, to the end of the measurement
     return {"replay_buffer_mb": full.nbytes / 2**20,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
@@ -182,8 +182,7 @@ def measure(quick: bool = False, device: str = "auto") -> dict:
     out["gradient_step_gmacs_per_s"] = out["macs_per_gradient_step"] * out["gradient_updates_per_s_batch32"] / 1e9
     out["sgemm_gmacs_per_s"] = _sgemm_rate(dev)
 
-    # transitions per second during training (standard traffic, short run)
-    # The learning phase alone: a run of one batch of pre-fill episodes and one that goes on
+    # transitions per second in training. The learning phase alone: a run of one batch of pre-fill episodes and one that goes on
     # learning, from the same seed (so the first is the second's beginning); the difference is
     # the learning episodes. A warm-up run first compiles (or loads) the simulator's kernels.
     backend = resolve_backend("auto")
