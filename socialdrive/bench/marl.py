@@ -182,9 +182,10 @@ def measure(quick: bool = False, device: str = "auto") -> dict:
     out["gradient_step_gmacs_per_s"] = out["macs_per_gradient_step"] * out["gradient_updates_per_s_batch32"] / 1e9
     out["sgemm_gmacs_per_s"] = _sgemm_rate(dev)
 
-    # transitions per second in training. The learning phase alone: a run of one batch of pre-fill episodes and one that goes on
-    # learning, from the same seed (so the first is the second's beginning); the difference is
-    # the learning episodes. A warm-up run first compiles (or loads) the simulator's kernels.
+    # Transitions per second in training's learning phase: a run of one batch of pre-fill
+    # episodes and one that goes on learning, from the same seed (so the first is the second's
+    # beginning); the difference is the learning episodes. A warm-up run first compiles (or
+    # loads) the simulator's kernels.
     backend = resolve_backend("auto")
     learn = 8 if quick else 24
 
