@@ -19,7 +19,7 @@ script); each measurement runs in a fresh process with ``PYTHONPATH`` set to tha
   copies each run's ``metrics.csv`` to ``results/curve_{old,new}.csv``.
 - ``same``: the TD loss of each of the first gradient steps on the same transitions and seeds, old
   (its replay switched to exact float32 stacks) vs new: ``results/same_updates.json`` (and a figure).
-- ``profile``: cProfile of a standard-profile training in each checkout (after a warm-up that
+- ``profile``: cProfile of a training at ``OLD_STANDARD`` in each checkout (after a warm-up that
   compiles the simulator), cumulative seconds by part: ``results/profile.{json,md}``.
 - ``plot``: ``results/bench.png`` and ``results/learning_curve.png`` from those files.
 """
@@ -80,7 +80,7 @@ def old_standard(**changes):
 # The learning-phase harness: the same code for both checkouts (it uses only train())
 # ---------------------------------------------------------------------------------------------
 def _steady(episodes: int) -> dict:
-    """Runs in the measured checkout. The standard profile's learner (batch 32, 2 gradient steps
+    """Runs in the measured checkout. ``OLD_STANDARD``: the standard learner (batch 32, 2 gradient steps
     per step of 8 episodes x 4 AVs, 128 x 16 grid, full-size network); a pre-fill of 8 episodes
     (one batch) so most of the time is the learning phase; ``episodes`` in all."""
     import resource
@@ -218,7 +218,7 @@ def curve(old: Path, new: Path, episodes: int, work: Path) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# Where the time goes: cProfile of a standard-profile training, summed by part
+# Where the time goes: cProfile of a training at OLD_STANDARD, summed by part
 # ---------------------------------------------------------------------------------------------
 #: part -> (file suffix, function) whose cumulative time it is; a tuple of suffixes where the
 #: module moved between the two checkouts
@@ -242,7 +242,7 @@ PARTS = {
 
 
 def _profile(seconds: int, out: str) -> dict:
-    """Runs in the measured checkout: cProfile of ``seconds`` of a standard-profile training (a
+    """Runs in the measured checkout: cProfile of ``seconds`` of a training at ``OLD_STANDARD`` (a
     pre-fill of 8 episodes, then learning), after a warm-up that compiles the simulator."""
     import cProfile
     import pstats
