@@ -4,6 +4,7 @@
     python experiments/training_speed/compare.py curve --old ../old-checkout [--episodes 300]
     python experiments/training_speed/compare.py same --old ../old-checkout [--steps 80]
     python experiments/training_speed/compare.py profile --old ../old-checkout [--seconds 120]
+    python experiments/training_speed/compare.py threads
     python experiments/training_speed/compare.py plot
 
 ``--old`` / ``--new`` are repository checkouts (``--new`` defaults to the one holding this
@@ -21,6 +22,8 @@ script); each measurement runs in a fresh process with ``PYTHONPATH`` set to tha
   (its replay switched to exact float32 stacks) vs new: ``results/same_updates.json`` (and a figure).
 - ``profile``: cProfile of a training at ``OLD_STANDARD`` in each checkout (after a warm-up that
   compiles the simulator), cumulative seconds by part: ``results/profile.{json,md}``.
+- ``threads``: the learning-phase harness of the new checkout with 1 and 2 torch threads, per
+  wall-second and per CPU-second: ``results/threads.json``.
 - ``plot``: ``results/bench.png`` and ``results/learning_curve.png`` from those files.
 """
 from __future__ import annotations
@@ -39,8 +42,8 @@ RESULTS = HERE / "results"
 NEW_DEFAULT = HERE.parent.parent
 
 
-def _run_in(checkout: Path, args: list[str], timeout: float) -> str:
-    env = {**os.environ, "PYTHONPATH": str(checkout), "OMP_NUM_THREADS": "1"}
+def _run_in(checkout: Path, args: list[str], timeout: float, threads: int = 1) -> str:
+    env = {**os.environ, "PYTHONPATH": str(checkout), "OMP_NUM_THREADS": str(threads)}
     out = subprocess.run([sys.executable, *args], cwd=checkout, env=env, capture_output=True, text=True,
                          timeout=timeout)
     if out.returncode != 0:
@@ -79,19 +82,21 @@ def old_standard(**changes):
 # ---------------------------------------------------------------------------------------------
 # The learning-phase harness: the same code for both checkouts (it uses only train())
 # ---------------------------------------------------------------------------------------------
-def _steady(episodes: int) -> dict:
+def _steady(episodes: int, threads: int = 1) -> dict:
     """Runs in the measured checkout. ``OLD_STANDARD``: the standard learner (batch 32, 2 gradient steps
     per step of 8 episodes x 4 AVs, 128 x 16 grid, full-size network); a pre-fill of 8 episodes
-    (one batch) so most of the time is the learning phase; ``episodes`` in all."""
+    (one batch) so most of the time is the learning phase; ``episodes`` in all; ``threads`` torch
+    threads (the config's ``threads``)."""
     import resource
     import tempfile
 
     import torch
-    torch.set_num_threads(1)
+    torch.set_num_threads(threads)
     from marl.ddqn import train
 
     def cfg(n):
-        return old_standard(episodes=n, prefill_episodes=8, checkpoint_seconds=100000, checkpoint_episodes=n)
+        return old_standard(episodes=n, prefill_episodes=8, checkpoint_seconds=100000, checkpoint_episodes=n,
+                            threads=threads)
     with tempfile.TemporaryDirectory() as tmp:          # warm-up: compile the simulator's kernels
         train(cfg(8), Path(tmp) / "warm", progress=False, log=lambda m: None)
         t, c = time.perf_counter(), time.process_time()
@@ -190,6 +195,22 @@ def bench(old: Path, new: Path, rounds: int, episodes: int) -> dict:
     bar.close()
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "bench.json").write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    return out
+
+
+def threads(new: Path, episodes: int, counts=(1, 2)) -> dict:
+    """The learning-phase harness of the new checkout with 1 and 2 torch threads: agent transitions
+    per wall-second and per CPU-second. Writes ``results/threads.json``."""
+    out: dict = {"new": _commit(new), "runs": {}}
+    for n in counts:
+        r = _last_json(_run_in(new, [str(Path(__file__).resolve()), "_steady", "--episodes", str(episodes),
+                                     "--threads", str(n)], 3000, threads=n))
+        r["agent_transitions_per_wall_s"] = r["agent_transitions_per_cpu_s"] * r["cpu_s"] / r["wall_s"]
+        out["runs"][str(n)] = r
+        print(f"{n} thread(s): {r['agent_transitions_per_wall_s']:.0f} agent transitions per wall-second, "
+              f"{r['agent_transitions_per_cpu_s']:.0f} per CPU-second")
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "threads.json").write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     return out
 
 
@@ -422,13 +443,20 @@ def main(argv=None) -> int:
     hp = sub.add_parser("_profile")
     hp.add_argument("--seconds", type=int, default=120)
     hp.add_argument("--out", default="train.prof")
-    sub.add_parser("_steady").add_argument("--episodes", type=int, default=24)
+    hs = sub.add_parser("_steady")
+    hs.add_argument("--episodes", type=int, default=24)
+    hs.add_argument("--threads", type=int, default=1)
+    st = sub.add_parser("threads")
+    st.add_argument("--new", type=Path, default=NEW_DEFAULT, help="checkout of the new code (default: this one)")
+    st.add_argument("--episodes", type=int, default=24)
     hc = sub.add_parser("_curve")
     hc.add_argument("--episodes", type=int, default=300)
     hc.add_argument("--out", required=True)
     a = p.parse_args(argv)
     if a.cmd == "_steady":
-        print(json.dumps(_steady(a.episodes)))
+        print(json.dumps(_steady(a.episodes, a.threads)))
+    elif a.cmd == "threads":
+        threads(a.new.resolve(), a.episodes)
     elif a.cmd == "_curve":
         print(json.dumps(_curve(a.episodes, a.out)))
     elif a.cmd == "_losses":

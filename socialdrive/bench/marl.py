@@ -105,7 +105,7 @@ def _full_replay_peak(device: str) -> dict:
     env = BatchedMARLEnv(cfg)
     env.reset(seed=0)
     online = make_q_network("conv3d", env.obs_shape, device=device)
-    frozen, target = copy.deepcopy(online), copy.deepcopy(online)
+    frozen, target = copy.deepcopy(online), copy.deepcopy(online)   # frozen unused: held as training holds it
     opt = torch.optim.Adam(online.parameters(), lr=cfg.lr)
     rng = np.random.default_rng(0)
     full = make_replay(cfg.buffer_size, env.obs_shape, stacked=True, rng=rng, device=device)
@@ -115,7 +115,6 @@ def _full_replay_peak(device: str) -> dict:
         opt.zero_grad()
         loss.backward()
         opt.step()
-    assert frozen is not None     # held like training holds it, to the end of the measurement
     return {"replay_buffer_mb": full.nbytes / 2**20,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
@@ -178,7 +177,8 @@ def measure(quick: bool = False, device: str = "auto") -> dict:
     loss.item()     # waits for a GPU
     out["gradient_updates_per_s_batch32"] = n_upd / (clock() - t)
     out["macs_forward"] = multiply_accumulates(online, shape)["forward"]
-    out["macs_per_gradient_step"] = gradient_step_macs(online, shape, 32)
+    macs_per_sample = gradient_step_macs(online, shape, 1)      # a gradient step's, per mini-batch row
+    out["macs_per_gradient_step"] = 32 * macs_per_sample
     out["gradient_step_gmacs_per_s"] = out["macs_per_gradient_step"] * out["gradient_updates_per_s_batch32"] / 1e9
     out["sgemm_gmacs_per_s"] = _sgemm_rate(dev)
 
@@ -210,8 +210,8 @@ def measure(quick: bool = False, device: str = "auto") -> dict:
     out["train_grad_steps"] = int(s["grad_steps"] - s1["grad_steps"])
     out["train_prefill_agent_transitions_per_s"] = s1["env_steps"] * agents / cpu1
     # per agent transition of the learning phase: the gradient steps' share, then acting (every AV once)
-    out["macs_per_agent_transition"] = (tcfg.updates_per_step * gradient_step_macs(online, shape, tcfg.batch_size)
-                                        / agents + out["macs_forward"])
+    out["macs_per_agent_transition"] = (tcfg.updates_per_step * tcfg.batch_size * macs_per_sample / agents
+                                        + out["macs_forward"])
     out["train_agent_transitions_per_s_bound"] = out["sgemm_gmacs_per_s"] * 1e9 / out["macs_per_agent_transition"]
 
     # peak memory of a training's parts with a full replay buffer, in a fresh process (this one's
