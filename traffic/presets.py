@@ -5,7 +5,12 @@ File format (``schema`` = "socialdrive/presets", ``version`` = 1)::
     {"schema": "socialdrive/presets", "version": 1,
      "presets": {"aggressive": {...DriverParams fields...}, "moderate": {...}, "conservative": {...}},
      "classifier": {...optional, written by calibration...},
+     "spread": {...optional: preset -> {field: standard deviation in the field's units}...},
      "provenance": {...optional: scenario, samples, seeds, backend, package version...}}
+
+``spread`` (written by ``calibrate --from-tracks``: the per-field standard deviation of a class's
+identified drivers) is the driver heterogeneity a simulation draws from (scenario option
+``driver_spread``): each HV's field ~ N(preset value, spread), clipped to ``FIELD_RANGES``.
 """
 from __future__ import annotations
 
@@ -82,7 +87,41 @@ def read(path: str | os.PathLike) -> dict[str, Any]:
             raise PresetsFileError(f"{str(path)!r}: preset {name!r}: {exc}") from None
     doc = dict(doc)
     doc["presets"] = presets
+    doc["spread"] = _read_spread(doc.get("spread"), presets, path)
     return doc
+
+
+def _read_spread(raw, presets: Mapping[str, DriverParams], path) -> dict[str, dict[str, float]]:
+    """The optional ``spread`` object: preset name -> {field: standard deviation >= 0}."""
+    if raw is None:
+        return {}
+    where = f"{str(path)!r}: \"spread\""
+    if not isinstance(raw, dict):
+        raise PresetsFileError(f"{where} must map preset names to {{field: standard deviation}}")
+    spread = {}
+    for name, fields in raw.items():
+        if name not in presets:
+            raise PresetsFileError(f"{where} names preset {name!r}, which the file does not define; "
+                                   f"accepted: {', '.join(presets)}")
+        if not isinstance(fields, dict):
+            raise PresetsFileError(f"{where}[{name!r}] must map fields to standard deviations")
+        spread[name] = {}
+        for field, sd in fields.items():
+            if field not in FIELD_RANGES:
+                raise PresetsFileError(f"{where}[{name!r}]: unknown field {field!r}; accepted: {', '.join(FIELD_RANGES)}")
+            try:
+                value = float(sd)
+            except (TypeError, ValueError):
+                value = float("nan")
+            if not (value >= 0 and value < float("inf")):
+                raise PresetsFileError(f"{where}[{name!r}][{field!r}]={sd!r} must be a standard deviation >= 0")
+            spread[name][field] = value
+    return spread
+
+
+def load_spread(path: str | os.PathLike) -> dict[str, dict[str, float]]:
+    """The per-preset, per-field standard deviations of a presets file (``{}`` when it has none)."""
+    return read(path)["spread"]
 
 
 def load(path: str | os.PathLike) -> dict[str, DriverParams]:
@@ -91,12 +130,16 @@ def load(path: str | os.PathLike) -> dict[str, DriverParams]:
 
 
 def save(presets: Mapping[str, DriverParams], path: str | os.PathLike, *,
-         classifier: Mapping | None = None, provenance: Mapping | None = None) -> Path:
-    """Write a presets file atomically (a crash never leaves a half-written file)."""
+         classifier: Mapping | None = None, provenance: Mapping | None = None,
+         spread: Mapping[str, Mapping[str, float]] | None = None) -> Path:
+    """Write a presets file atomically (a crash never leaves a half-written file). ``spread``:
+    preset name -> {field: standard deviation in the field's units} (see the module docstring)."""
     doc: dict[str, Any] = {"schema": SCHEMA, "version": VERSION,
                            "presets": {name: p.to_dict() for name, p in presets.items()}}
     if classifier is not None:
         doc["classifier"] = dict(classifier)
+    if spread:
+        doc["spread"] = {name: {f: float(v) for f, v in fields.items()} for name, fields in spread.items()}
     if provenance is not None:
         doc["provenance"] = dict(provenance)
     return write_json_atomic(doc, path)
