@@ -39,7 +39,7 @@ from typing import Any, Iterable
 
 from traffic.checks import check_choice, check_int, read_document
 from traffic.options import ScenarioOptions
-from traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, default_av_target_speeds
+from traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, check_hv_count, default_av_target_speeds
 
 from .reward import AUTHORS_REWARD, SVOConfig
 from .safety import SafetyConfig
@@ -194,6 +194,7 @@ FLAT: dict[str, tuple] = {
     "duration": ("scenario_options", "duration"), "av_target_speeds": ("scenario_options", "av_target_speeds"),
     "urgent_merge_distance": ("scenario_options", "urgent_merge_distance"),
     "urgent_merge_braking": ("scenario_options", "urgent_merge_braking"),
+    **{k: ("scenario_options", k) for k in ("traffic", "speed_floor", "driver_spread", "gap_scale", "exit_rule")},
     "mode": ("mode",),
     **{k: ("reward", k) for k in ("phi", "theta", "lam", "mu", "w_hv", "w_av", "omega_speed", "omega_crash",
                                   "mission_weight", "mission_window", "social_speed_offset")},
@@ -236,7 +237,14 @@ def _get(obj, path: tuple):
     return obj
 
 
+#: Scenario options left at None take the layout's value; the flat settings (config.json, the run
+#: identity) hold the resolved one, so a run's config says what it ran.
+_RESOLVED = {"traffic": "resolved_traffic", "speed_floor": "resolved_speed_floor", "exit_rule": "resolved_exit_rule"}
+
+
 def _flat_value(cfg, name: str):
+    if name in _RESOLVED:
+        return getattr(cfg.scenario_options, _RESOLVED[name])
     value = _get(cfg, FLAT[name])
     return _CODECS[name][0](value) if name in _CODECS else value
 
@@ -262,8 +270,8 @@ class TrainConfig:
         check_choice("termination", self.termination, TERMINATIONS)
         opts = self.scenario_options
         check_choice("behavior", opts.behavior, BEHAVIORS)  # a name: it is stored in config.json
-        for name in ("n_avs", "n_hvs"):
-            check_int(name, getattr(opts, name), low=1)
+        check_int("n_avs", opts.n_avs, low=1)
+        check_int("n_hvs", opts.max_hvs, low=1)
         # The AVs' grid is stored resolved; left at the dense default it is the layout's own.
         speeds = opts.av_target_speeds
         if speeds is None or (opts.layout != "dense" and speeds == AV_TARGET_SPEEDS):
@@ -310,7 +318,8 @@ class TrainConfig:
         """``to_dict`` without the ``LATER_FIELDS`` that hold the value runs had before the field
         existed: what identifies a run (``reports``' runner shares and reuses runs by its hash),
         so runs trained before a field was added keep their identity."""
-        return {k: v for k, v in self.to_dict().items() if not (k in LATER_FIELDS and v == LATER_FIELDS[k])}
+        flat = self.to_dict()
+        return {k: v for k, v in flat.items() if not (k in LATER_FIELDS and v == later_value(k, flat))}
 
     @property
     def grid_key(self) -> dict[str, Any]:
@@ -329,7 +338,8 @@ def end_on_crash(cfg: "TrainConfig", testing: bool = False) -> str:
     holds the training rule."""
     if cfg.termination == "chapter":
         return "all_avs"
-    return "any" if testing or cfg.mode != "AV_E" else "av"
+    # An egoist's training episode ends on an AV's crash only, not on the merger's (their rule).
+    return "any" if testing or cfg.mode != "AV_E" else "av_only"
 
 
 def _with_flat_key(message: str, names) -> str:
@@ -366,7 +376,21 @@ LATER_FIELDS: dict[str, Any] = {"av_target_speeds": (20.0, 25.0, 30.0), "social_
                                  "safety_coordination": "none", "urgent_merge_distance": 0.0,
                                  "urgent_merge_braking": 12.0, "layout": "dense",
                                  "reward_speed_range": (20.0, 30.0), "lane_bonus": 0.0, "mission_signal": "completed",
-                                 "social_scope": "perceived", "normalize_reward": False, "termination": "chapter"}
+                                 "social_scope": "perceived", "normalize_reward": False, "termination": "chapter",
+                                 "speed_floor": 0.0, "driver_spread": 0.0, "gap_scale": (0.8, 1.6),
+                                 "exit_rule": "lane_change", "traffic": "slots"}
+#: Later fields whose value before the field existed depended on another setting: (setting,
+#: {its value: the later field's value}). Runs on the paper layout before the ``traffic`` option
+#: started from the platoon spread to equilibrium gaps (``traffic.starts.EquilibriumStart``).
+LATER_BY: dict[str, tuple[str, dict[str, Any]]] = {"traffic": ("layout", {"paper": "equilibrium"})}
+
+
+def later_value(name: str, flat: dict[str, Any]) -> Any:
+    """The value a run from before ``name`` existed had, given its other flat settings."""
+    by = LATER_BY.get(name)
+    if by is not None and flat.get(by[0], LATER_FIELDS.get(by[0])) in by[1]:
+        return by[1][flat.get(by[0], LATER_FIELDS.get(by[0]))]
+    return LATER_FIELDS[name]
 
 _NUMBER = r"(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
 _PI_FORM = re.compile(rf"^([+-]?)\s*(?:({_NUMBER})\s*\*?\s*)?(pi)?\s*(?:/\s*({_NUMBER}))?$")
@@ -396,6 +420,10 @@ def parse_float(name: str, text: str) -> float:
 def _coerce(name: str, value: Any) -> Any:
     if name not in FIELDS:
         raise ValueError(f"unknown config key {name!r}; accepted keys: {', '.join(FIELDS)}")
+    if name == "n_hvs":  # a count, or a range "LO-HI" drawn per episode (traffic = "mixed")
+        return check_hv_count(value)
+    if value is None and name in _RESOLVED:  # the layout's value
+        return None
     kind = FIELDS[name]
     if kind is tuple:  # a list of numbers: "0,5,10" on the command line, a list in TOML / JSON
         items = value.strip("()[] ").split(",") if isinstance(value, str) else value
@@ -489,5 +517,5 @@ def load_config(profile: str | None = None, path: str | Path | None = None,
 def from_dict(values: dict[str, Any]) -> TrainConfig:
     """A config from a resolved flat dict (a run's config.json); a field added later that the
     dict lacks takes the value runs had before it existed (``LATER_FIELDS``)."""
-    values = {**{k: v for k, v in LATER_FIELDS.items() if k not in values}, **values}
+    values = {**{k: later_value(k, values) for k in LATER_FIELDS if k not in values}, **values}
     return TrainConfig.from_flat({k: _coerce(k, v) for k, v in values.items()})

@@ -51,7 +51,8 @@ def scenario_options(cfg: TrainConfig, testing: bool = False) -> dict[str, Any]:
     duration (both backends take them); ``testing``: for evaluation episodes."""
     opts = run_scenario(cfg, testing)
     return {k: getattr(opts, k) for k in ("layout", "av_target_speeds", "urgent_merge_distance",
-                                          "urgent_merge_braking", "end_on_crash")}
+                                          "urgent_merge_braking", "end_on_crash", "traffic", "speed_floor",
+                                          "driver_spread", "gap_scale", "exit_rule")}
 
 
 def agent_phis(cfg: TrainConfig) -> np.ndarray:

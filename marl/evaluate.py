@@ -77,17 +77,27 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
              safe_th: float | None = None, backend: str | None = None, seed: int = 12345, num_envs: int = 8,
              n_avs: int | None = None, n_hvs: int | None = None, progress: bool = False,
              presets: str | None = None, coordination: str | None = None,
-             layout: str | None = None, device: str = "auto") -> dict[str, Any]:
+             layout: str | None = None, device: str = "auto", episodes_out: str | None = None,
+             scenario_changes: dict[str, Any] | None = None) -> dict[str, Any]:
     """Summary of ``episodes`` greedy episodes (episodes 0..N-1 of ``seed``). ``presets``: a presets
     JSON file the HVs drive (default: the run's own); ``layout``: the road (default: the run's).
     ``device``: where the network runs (auto: CUDA when present; a model trained on either loads
-    on either)."""
+    on either). ``episodes_out``: a ``.parquet`` / ``.csv`` file for one row per episode
+    (``traffic.metrics.episode_table``). ``scenario_changes``: other scenario options of the test
+    traffic by their flat names (``traffic``, ``speed_floor``, ``driver_spread`` ...)."""
     from traffic.metrics import summarize
 
+    from traffic.metrics import check_episodes_out, episode_table, write_episode_table
+
     episodes = check_int("episodes", episodes, low=1)
+    if episodes_out is not None:
+        check_episodes_out(episodes_out)
     policy = GreedyPolicy(run, safe_th, coordination=coordination, device=device)
     changes = {k: v for k, v in (("scenario", scenario), ("behavior", behavior), ("n_avs", n_avs),
                                  ("n_hvs", n_hvs), ("presets", presets), ("layout", layout)) if v is not None}
+    changes.update({k: v for k, v in (scenario_changes or {}).items() if v is not None})
+    if "layout" in changes and "traffic" not in changes:
+        changes["traffic"] = None  # the other layout's own start rule
     cfg: TrainConfig = from_dict({**policy.cfg.to_dict(), **changes, "seed": seed,
                                   "safe_th": policy.safe_th, "num_envs": min(num_envs, episodes)})
     env = BatchedMARLEnv(cfg, backend=backend or cfg.backend, testing=True)
@@ -118,6 +128,8 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
         bar.close()
     env.close()
     ordered = [results[k] for k in sorted(results)]
+    if episodes_out is not None:
+        write_episode_table(episode_table(ordered, seed), episodes_out)
     summary = summarize(ordered)
     interventions = np.array([inter_by_ep[k] for k in sorted(results)])
     kinds: dict[str, int] = {}
@@ -128,7 +140,8 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
     summary.update({"collided_kinds_episodes": dict(sorted(kinds.items())),
                     "av_involved_crash_rate": float(np.mean(av_crash)) if ordered else float("nan"),
                     "checkpoint": str(run), "scenario": cfg.scenario, "behavior": cfg.behavior,
-                    "layout": cfg.layout,
+                    "layout": cfg.layout, "traffic": cfg.traffic, "speed_floor": cfg.speed_floor,
+                    "n_hvs": cfg.n_hvs,
                     "presets": cfg.presets or None,
                     "safe_th": policy.safe_th, "safety_coordination": policy.coordination,
                     "backend": env.backend, "seed": seed,

@@ -88,7 +88,8 @@ def episode_metrics(trajectory: Trajectory) -> dict[str, Any]:
     length over the AVs (NaN with no AVs) / every vehicle; ``mean_speed_av`` / ``_hv`` / ``_all``
     [m/s]: mean over present (vehicle, frame) samples; ``lane_changes``: total count of changes of
     ``lane`` between consecutive present frames, and per vehicle-minute of presence;
-    ``n_crashed``; ``collided_kinds``; ``n_frames``; ``duration`` [s] = (n_frames - 1) dt.
+    ``n_crashed``; ``collided_kinds``; ``n_frames``; ``duration`` [s] = (n_frames - 1) dt;
+    ``n_hvs``: HVs on the road in the episode (``mixed`` traffic draws the count).
 
     >>> import numpy as np
     >>> t = Trajectory(x=np.array([[0.0], [10.0]]), y=np.zeros((2, 1)), vx=np.full((2, 1), 10.0),
@@ -113,6 +114,7 @@ def episode_metrics(trajectory: Trajectory) -> dict[str, Any]:
     end = float(max(tr.n_frames - 1, 0) * tr.dt)
     decided_in_time = bool(decision <= end - MISSION_DECISION_MARGIN + 1e-9)  # False for NaN
     return {
+        "n_hvs": int((~is_av & ever).sum()),
         "crashed": bool(tr.crashed.any()),
         "n_crashed": int(tr.crashed.any(axis=0).sum()),
         "has_mission": status != "none",
@@ -203,4 +205,76 @@ def summarize(metrics: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     for key in ("distance_travelled_av", "distance_travelled_all", "mean_speed_av", "mean_speed_hv",
                 "mean_speed_all", "lane_changes_per_vehicle_minute"):
         out[key], out[f"{key}_ci"] = _mean([m[key] for m in metrics])
+    out["distinct_outcomes"] = distinct_outcomes(metrics)
     return out
+
+
+def outcome_key(m: Mapping[str, Any]) -> tuple:
+    """An episode's outcome for counting distinct ones: (crashed, mission failed, AV distance
+    rounded to 0.1 m; NaN without AVs)."""
+    d = m.get("distance_travelled_av", float("nan"))
+    return (bool(m["crashed"]), bool(m.get("mission_failed", False)),
+            None if d is None or not math.isfinite(d) else round(float(d), 1))
+
+
+def distinct_outcomes(metrics: Iterable[Mapping[str, Any]]) -> int:
+    """How many distinct ``outcome_key`` triples the episodes have: 1 means every episode ended
+    alike (a greedy policy on a start that hardly varies), so rates over them are one outcome.
+
+    >>> distinct_outcomes([{"crashed": False, "distance_travelled_av": 400.04},
+    ...                    {"crashed": False, "distance_travelled_av": 400.01}, {"crashed": True}])
+    2
+    """
+    return len({outcome_key(m) for m in metrics})
+
+
+#: The columns of a per-episode table (``episode_table``), in order.
+EPISODE_COLUMNS = ("seed", "episode", "n_hvs", "crashed", "collided_kinds", "mission_decision_time",
+                   "mission_failed", "mission_completed", "distance_travelled_av", "distance_travelled_all",
+                   "mean_speed_av", "mean_speed_all")
+
+
+def episode_table(metrics: Sequence[Mapping[str, Any]], seed: int, episodes: Sequence[int] | None = None):
+    """One row per episode (``EPISODE_COLUMNS``, a pandas DataFrame): the run seed, the episode
+    index (``episode_rng(seed, episode)`` starts it), the HV count, crash (``collided_kinds``: who
+    with whom, ``;``-joined, e.g. ``AV-HV;M-road``), merge / exit decision time [s] (NaN: none),
+    mission failed (the authors' rule) / completed, AV and all-vehicle distance [m] and mean
+    speed [m/s]."""
+    import pandas as pd
+
+    episodes = range(len(metrics)) if episodes is None else episodes
+    rows = []
+    for k, m in zip(episodes, metrics):
+        row = {"seed": int(seed), "episode": int(k)}
+        for col in EPISODE_COLUMNS[2:]:
+            v = m.get(col)
+            if col == "collided_kinds":
+                v = ";".join(v or ())
+            elif col == "mission_decision_time" and v is None:
+                v = float("nan")
+            row[col] = v
+        rows.append(row)
+    return pd.DataFrame(rows, columns=list(EPISODE_COLUMNS))
+
+
+def check_episodes_out(path) -> str:
+    """``--episodes-out FILE``: ``.parquet`` or ``.csv``; anything else a ``ValueError``."""
+    from pathlib import Path
+
+    suffix = Path(str(path)).suffix.lower()
+    if suffix not in (".parquet", ".csv"):
+        raise ValueError(f"--episodes-out={str(path)!r} must name a .parquet or .csv file")
+    if Path(str(path)).is_dir():
+        raise ValueError(f"--episodes-out={str(path)!r} is a directory; give a .parquet or .csv file")
+    return str(path)
+
+
+def write_episode_table(table, path) -> None:
+    """Write ``episode_table`` output atomically as Parquet or CSV (by the suffix)."""
+    from .atomic import atomic_write
+
+    path = check_episodes_out(path)
+    if path.lower().endswith(".csv"):
+        atomic_write(path, lambda tmp: table.to_csv(tmp, index=False))
+    else:
+        atomic_write(path, lambda tmp: table.to_parquet(tmp, index=False))

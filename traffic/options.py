@@ -31,9 +31,11 @@ import numpy as np
 
 from .checks import check_choice, check_int, check_keys
 from .params import DriverParams
-from .scenarios import (END_ON_CRASH, LAYOUTS, MISSIONS, SCENARIOS, URGENT_MERGE_BRAKING, Behavior, RoadLayout,
-                        check_av_target_speeds, check_speed_floor, check_urgent_merge, default_layout,
-                        initial_conditions, layout_defaults, mission_driver, mission_of, resolve_behavior)
+from .scenarios import (END_ON_CRASH, EXIT_RULES, LAYOUTS, MISSIONS, SCENARIOS, URGENT_MERGE_BRAKING, Behavior,
+                        RoadLayout, check_av_target_speeds, check_gap_scale, check_hv_count, check_speed_floor,
+                        check_unit_interval, check_urgent_merge, default_layout, layout_defaults, mission_driver,
+                        mission_of)
+from .starts import GAP_SCALE, episode_start, resolve_traffic
 
 #: ``RoadLayout``'s fields that are scenario options (all but ``scenario``; ``layout`` included).
 ROAD_FIELDS = tuple(f for f in RoadLayout.__dataclass_fields__ if f != "scenario")
@@ -51,14 +53,19 @@ class ScenarioOptions:
     scenario: str = "merge"       # SCENARIOS: merge (f_m) | exit (f_e) | highway (no mission)
     layout: str = "dense"         # LAYOUTS: dense | paper (the authors' public configuration)
     n_avs: int = 4
-    n_hvs: int = 18
+    n_hvs: int | str = 18         # HVs (the mission HV included): a count, or "LO-HI" drawn per episode (mixed)
+    traffic: str | None = None    # the start rule (traffic.starts.TRAFFIC_RULES); None: the layout's
     mission: str = "HV"           # the mission vehicle: "HV" (vehicle n_avs) | "AV" (av_0) | "none"
     behavior: Behavior = "moderate"  # preset name | "mixed" | DriverParams | tuple (one per HV)
     presets: Mapping[str, DriverParams] | None = None  # name -> DriverParams (None: the paper's Table 3)
     # the mission HV's preset | DriverParams | None (its own draw) | "auto" (scenarios.mission_driver)
     mission_behavior: Any = "auto"
     av_target_speeds: tuple[float, ...] | None = None  # [m/s] the AVs' FASTER / SLOWER grid; None: the layout's
-    speed_floor: float = 0.0      # [m/s] no vehicle that has not crashed drives slower (10: the authors')
+    speed_floor: float | None = None  # [m/s] no vehicle that has not crashed drives slower; None: the layout's (paper 10, dense 0)
+    driver_spread: float = 0.0    # relative sd of each HV's fields around its preset (0: identical drivers)
+    preset_spread: Mapping[str, Mapping[str, float]] | None = None  # a presets file's per-field sd (wins)
+    gap_scale: tuple[float, float] = GAP_SCALE  # mixed: each start gap is U(lo, hi) x the equilibrium gap
+    exit_rule: str | None = None  # EXIT_RULES; None: the traffic's (platoon: the authors' swerve_at_ramp)
     urgent_merge_distance: float = 0.0  # [m] merge: within it of the lane end the merger forces in; 0 off
     urgent_merge_braking: float = URGENT_MERGE_BRAKING  # [m/s^2] ... accepting a follower braking up to this
     simulation_frequency: int = 15  # [Hz]
@@ -97,7 +104,16 @@ class ScenarioOptions:
         check_choice("mission", self.mission, MISSIONS)
         check_choice("end_on_crash", self.end_on_crash, END_ON_CRASH)
         put("n_avs", check_int("n_avs", self.n_avs, low=0))
-        put("n_hvs", check_int("n_hvs", self.n_hvs, low=0))
+        put("n_hvs", check_hv_count(self.n_hvs))
+        if self.exit_rule is not None:
+            check_choice("exit_rule", self.exit_rule, EXIT_RULES)
+        put("traffic", self.traffic if self.traffic is None else str(self.traffic))
+        resolve_traffic(self.traffic, self.layout)
+        if isinstance(self.n_hvs, str) and self.resolved_traffic != "mixed":
+            raise ValueError(f"n_hvs={self.n_hvs!r} (a range) needs traffic='mixed'; the {self.resolved_traffic!r} "
+                             f"start has a fixed count")
+        put("driver_spread", check_unit_interval("driver_spread", self.driver_spread))
+        put("gap_scale", check_gap_scale(self.gap_scale))
         sim_f = check_int("simulation_frequency", self.simulation_frequency, low=1)
         pol_f = check_int("policy_frequency", self.policy_frequency, low=1)
         if sim_f % pol_f:
@@ -114,7 +130,11 @@ class ScenarioOptions:
             put("duration", duration)
         if self.av_target_speeds is not None:
             put("av_target_speeds", check_av_target_speeds(self.av_target_speeds))
-        put("speed_floor", check_speed_floor(self.speed_floor))
+        if self.speed_floor is not None:
+            put("speed_floor", check_speed_floor(self.speed_floor))
+        if self.preset_spread is not None:
+            put("preset_spread", {str(k): {str(f): float(v) for f, v in d.items()} for k, d in self.preset_spread.items()}
+                or None)
         d, b = check_urgent_merge(self.urgent_merge_distance, self.urgent_merge_braking)
         put("urgent_merge_distance", d)
         put("urgent_merge_braking", b)
@@ -129,9 +149,7 @@ class ScenarioOptions:
         put("road", default_layout(self.scenario, **road))
         # Fail now, not at the first episode: bad behaviour names, a list of the wrong length, or
         # more vehicles than the road holds.
-        probe = np.random.default_rng(0)
-        initial_conditions(self.road, self.n_avs, self.n_hvs, probe, mission=self.resolved_mission)
-        resolve_behavior(self.behavior, self.n_hvs, probe, self.presets)
+        episode_start(self, np.random.default_rng(0))
         self.mission_params()
 
     # -- what the options resolve to ------------------------------------------------------------
@@ -139,6 +157,37 @@ class ScenarioOptions:
     def resolved_mission(self) -> str:
         """``mission``, or ``"none"`` in the ``highway`` scenario (it has no mission vehicle)."""
         return mission_of(self.scenario, self.mission)
+
+    @property
+    def max_hvs(self) -> int:
+        """The most HVs an episode holds (the vehicle arrays' HV columns)."""
+        return self.hv_range[1]
+
+    @property
+    def hv_range(self) -> tuple[int, int]:
+        """(lo, hi): the HV count's range (lo == hi for a fixed count)."""
+        if isinstance(self.n_hvs, str):
+            lo, hi = self.n_hvs.split("-")
+            return int(lo), int(hi)
+        return self.n_hvs, self.n_hvs
+
+    @property
+    def resolved_traffic(self) -> str:
+        """The start rule: ``traffic``, else the layout's (``traffic.starts.DEFAULT_TRAFFIC``)."""
+        return resolve_traffic(self.traffic, self.layout)
+
+    @property
+    def resolved_speed_floor(self) -> float:
+        """[m/s] ``speed_floor``, else the layout's (the authors' 10 on ``paper``, 0 on ``dense``)."""
+        return self.speed_floor if self.speed_floor is not None else layout_defaults(self.layout)["speed_floor"]
+
+    @property
+    def resolved_exit_rule(self) -> str:
+        """``exit_rule``, else the authors' ``swerve_at_ramp`` under their ``platoon`` start and
+        ``lane_change`` (the physical rule) under every other."""
+        if self.exit_rule is not None:
+            return self.exit_rule
+        return "swerve_at_ramp" if self.resolved_traffic == "platoon" else "lane_change"
 
     @property
     def resolved_duration(self) -> float:

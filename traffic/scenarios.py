@@ -188,10 +188,22 @@ def default_av_target_speeds(layout: str) -> tuple[float, ...]:
 
 
 #: Scenario option ``end_on_crash``: which crash ends an episode, besides the mission vehicle's.
-#: ``"all_avs"`` (the default): when every AV has crashed or left; ``"av"``: any AV's crash (the
-#: authors' egoist training); ``"any"``: any vehicle's crash (the authors' altruist training and
-#: all their testing).
-END_ON_CRASH = ("all_avs", "av", "any")
+#: ``"all_avs"`` (the default): when every AV has crashed or left; ``"av"``: any AV's crash;
+#: ``"any"``: any vehicle's crash (the authors' altruist training and all their testing);
+#: ``"av_only"``: an AV's crash (or every AV gone) and nothing else, not even the mission
+#: vehicle's crash: the authors' egoist (AV_E) training, where a merger hitting the lane end
+#: does not end the egoists' episode.
+END_ON_CRASH = ("all_avs", "av", "any", "av_only")
+
+
+def mission_crash_ends(end_on_crash: str) -> bool:
+    """Whether the mission vehicle's crash ends the episode under ``end_on_crash``."""
+    return end_on_crash != "av_only"
+
+
+def av_crash_ends(end_on_crash: str) -> bool:
+    """Whether any one AV's crash ends the episode under ``end_on_crash``."""
+    return end_on_crash in ("av", "av_only")
 
 
 def check_speed_floor(value) -> float:
@@ -204,6 +216,63 @@ def check_speed_floor(value) -> float:
     if not (np.isfinite(v) and 0.0 <= v <= 20.0):
         raise ValueError(f"speed_floor={value!r} must be a speed in [0, 20] m/s (0: no reversing only; 10: the authors')")
     return v
+
+
+#: Scenario option ``exit_rule``: how the exiting vehicle reaches the off-ramp. ``lane_change``
+#: (physical): it changes into the exit lane (aux_start..aux_end) when both safety criteria
+#: hold, and success is being on the off-ramp. ``swerve_at_ramp`` (the authors' route rule): in
+#: addition, from the ramp's start (aux_end) a vehicle still on its route heads for the ramp from
+#: whatever lane it is in, crossing the lanes between without a safety check; that target counts
+#: as the mission decision.
+EXIT_RULES = ("lane_change", "swerve_at_ramp")
+
+
+def check_hv_count(value) -> int | str:
+    """The scenario option ``n_hvs``: a count >= 0, or a range ``"LO-HI"`` (0 <= LO <= HI; also a
+    pair) drawn per episode; a range with LO == HI is that count.
+
+    >>> check_hv_count("8-14"), check_hv_count((12, 12)), check_hv_count("11")
+    ('8-14', 12, 11)
+    """
+    text = f"{value[0]}-{value[1]}" if isinstance(value, (tuple, list)) and len(value) == 2 else value
+    if isinstance(text, str) and "-" in text.strip().lstrip("-"):
+        try:
+            lo, hi = (int(part) for part in text.strip().split("-"))
+        except ValueError:
+            lo = hi = -1
+        if not 0 <= lo <= hi:
+            raise ValueError(f"n_hvs={value!r} must be a count >= 0 or a range LO-HI with 0 <= LO <= HI (e.g. 8-14)")
+        return lo if lo == hi else f"{lo}-{hi}"
+    try:
+        count = float(text)
+    except (TypeError, ValueError):
+        count = -1.0
+    if isinstance(text, bool) or not (count >= 0 and count == int(count)):
+        raise ValueError(f"n_hvs={value!r} must be a count >= 0 or a range LO-HI with 0 <= LO <= HI (e.g. 8-14)")
+    return int(count)
+
+
+def check_unit_interval(name: str, value) -> float:
+    """A number in [0, 1] (``driver_spread``)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not 0.0 <= v <= 1.0:
+        raise ValueError(f"{name}={value!r} must be a number in [0, 1] (a relative standard deviation; 0: off)")
+    return v
+
+
+def check_gap_scale(value) -> tuple[float, float]:
+    """The scenario option ``gap_scale``: (lo, hi) with 0.5 <= lo <= hi <= 10 (multiples of the
+    equilibrium gap; below 0.5 HV-only traffic starts colliding)."""
+    try:
+        lo, hi = (float(v) for v in (value.split(",") if isinstance(value, str) else value))
+    except (TypeError, ValueError):
+        lo = hi = float("nan")
+    if not 0.5 <= lo <= hi <= 10.0:
+        raise ValueError(f"gap_scale={value!r} must be two numbers lo,hi with 0.5 <= lo <= hi <= 10 (e.g. 0.8,1.6)")
+    return lo, hi
 
 
 def check_urgent_merge(distance, braking) -> tuple[float, float]:
@@ -307,6 +376,9 @@ PAPER_ROADS = {
                  av_spawn_speed=30.0, spawn_jitter=2.0, mission_x_jitter=1.0, mission_speed_jitter=0.0,
                  hv_lane_changes=False),
 }
+#: [m/s] The ``paper`` layout's speed floor: the authors' fork holds every moving vehicle at >= 10 m/s
+#: (``kinematics.py``), so a boxed-in merger cannot wait at the lane end: it hits it, a crash.
+PAPER_SPEED_FLOOR = 10.0
 #: The ``paper`` layout's default traffic and episode (the authors': 11 HVs + 1 mission vehicle,
 #: 4 AVs, 18 s).
 PAPER_COUNTS = {"n_hvs": 12, "n_avs": 4, "duration": 18.0}
@@ -327,10 +399,12 @@ def default_layout(scenario: str, **overrides) -> RoadLayout:
 
 
 def layout_defaults(layout: str) -> dict:
-    """Options whose default depends on the layout: ``duration`` [s] and ``av_target_speeds``."""
+    """Options whose default depends on the layout: ``duration`` [s], ``av_target_speeds`` and
+    ``speed_floor`` [m/s]."""
     check_choice("layout", layout, LAYOUTS)
     return {"duration": PAPER_COUNTS["duration"] if layout == "paper" else 20.0,
-            "av_target_speeds": default_av_target_speeds(layout)}
+            "av_target_speeds": default_av_target_speeds(layout),
+            "speed_floor": PAPER_SPEED_FLOOR if layout == "paper" else 0.0}
 
 
 @dataclass
@@ -345,6 +419,13 @@ class InitialConditions:
     kind: np.ndarray        # "AV" | "HV"
     is_mission: np.ndarray  # bool
     mission_index: int
+    #: bool (N,): on the road from the start (``mixed`` traffic draws the HV count; the others
+    #: start absent). None: everyone.
+    present: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.present is None:
+            self.present = np.ones(len(self.x), dtype=bool)
 
 
 def _check_counts(n_avs, n_hvs, mission: str) -> tuple[int, int, int]:

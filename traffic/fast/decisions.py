@@ -70,10 +70,15 @@ class DecisionRules:
 
     def _follow_road(self, target, x):
         """``ControlledVehicle.follow_road``: the merge lane's continuation past its end is the
-        rightmost main lane (the only lane after node c); every other lane keeps its number."""
+        rightmost main lane (the only lane after node c); every other lane keeps its number, but
+        under the exit rule ``swerve_at_ramp`` the exiting HV's target becomes the ramp once its
+        front passes the ramp's start."""
         L = self.layout
         if L.scenario == "merge":
             return np.where((target == L.aux_lane) & (x > L.aux_end - VEHICLE_LENGTH / 2.0), L.lanes - 1, target)
+        if self._swerve_at_ramp.any():  # exit rule swerve_at_ramp: past the ramp's start, the ramp from any lane
+            swerve = self._swerve_at_ramp[:target.shape[1]][None, :] & (x > L.aux_end - VEHICLE_LENGTH / 2.0)
+            return np.where(swerve, L.aux_lane, target)
         return target
 
     def _act(self, autopilot: bool) -> None:

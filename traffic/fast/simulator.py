@@ -53,8 +53,8 @@ from ..metrics import episode_metrics
 from ..options import ScenarioOptions
 from ..params import FIELD_RANGES, DriverParams
 from ..presets import AV_DRIVER_PARAMS, paper as paper_presets
-from ..scenarios import (VEHICLE_LENGTH, VEHICLE_WIDTH, initial_conditions, resolve_behavior, resolve_seed,
-                         spread_to_equilibrium_gaps)
+from ..scenarios import VEHICLE_LENGTH, VEHICLE_WIDTH, av_crash_ends, mission_crash_ends, resolve_behavior, resolve_seed
+from ..starts import episode_start
 from ..state import StepInfo, TrafficState, check_actions, episode_rng
 from ..trajectory import Trajectory
 from . import kernels as K
@@ -101,7 +101,7 @@ class FastSimulator(DecisionRules):
         self.num_envs = check_int("num_envs", num_envs, low=1)
         self.scenario = options.scenario
         self.layout = options.road
-        self.speed_floor = options.speed_floor
+        self.speed_floor = options.resolved_speed_floor
         self.mission = options.resolved_mission
         #: The AVs' meta-action target speeds [m/s] (evenly spaced; see ``traffic.scenarios``).
         self.target_speeds = np.array(options.resolved_av_target_speeds)
@@ -120,9 +120,9 @@ class FastSimulator(DecisionRules):
         #: numba, the same numbers either way).
         self.kernels = make_kernels(kernels)
         self._default_seed = seed
-        n_avs, n_hvs = options.n_avs, options.n_hvs
+        n_avs, n_hvs = options.n_avs, options.max_hvs
         probe = np.random.default_rng(0)
-        ic = initial_conditions(self.layout, n_avs, n_hvs, probe, mission=self.mission)
+        ic = episode_start(options, probe).conditions
         #: Optional HV behaviour per slot (a sweep runs many parameter sets in one batch); a slot
         #: keeps its behaviour across auto-resets. None: every slot drives ``behavior``.
         self.slot_behaviors = None if slot_behaviors is None else list(slot_behaviors)
@@ -172,6 +172,7 @@ class FastSimulator(DecisionRules):
         # Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
         # vehicle starts there and never goes back): ``LaneMixin.may_enter``.
         self._may_enter_aux = self.is_mission & (L.scenario == "exit")
+        self._swerve_at_ramp = self._may_enter_aux & ~self.is_av & (self.options.resolved_exit_rule == "swerve_at_ramp")
         self._mission_av = bool((self.is_av & self.is_mission).any())
         self._av_index = np.nonzero(self.is_av)[0]
         # Where the auxiliary lane exists (``ScenarioNetwork.aux_range``).
@@ -229,13 +230,9 @@ class FastSimulator(DecisionRules):
     def _start_episode(self, b: int, episode: int) -> None:
         """Slot ``b`` starts episode ``episode`` of the run seed: the same draws, in the same
         order, as the highway backend (``initial_conditions`` then ``resolve_behavior``)."""
-        rng = episode_rng(self.seed, episode)
-        ic = initial_conditions(self.layout, self.n_avs, self.n_hvs, rng, mission=self.mission)
-        behavior = self.behavior if self.slot_behaviors is None else self.slot_behaviors[b]
-        hv_params = list(resolve_behavior(behavior, self.n_hvs, rng, self.presets))
-        if self.mission == "HV" and self.mission_params is not None:
-            hv_params[ic.mission_index - self.n_avs] = self.mission_params
-        spread_to_equilibrium_gaps(self.layout, ic, [self.av_params] * self.n_avs + hv_params)
+        behavior = None if self.slot_behaviors is None else self.slot_behaviors[b]
+        start = episode_start(self.options, episode_rng(self.seed, episode), behavior)
+        ic, hv_params = start.conditions, start.hv_params
         N, L = self.n_vehicles, self.layout
         lane_y = ic.lane * L.lane_width
         self.x[b, :N], self.y[b, :N], self.speed[b, :N] = ic.x, lane_y, ic.speed
@@ -243,7 +240,7 @@ class FastSimulator(DecisionRules):
         self.lane[b, :N] = ic.lane
         self.target[b, :N] = ic.lane
         self.crashed[b] = False
-        self.present[b, :N] = True
+        self.present[b, :N] = ic.present
         self.impact[b] = False
         self.impact_x[b] = self.impact_y[b] = 0.0
         M = len(self.obstacles)
@@ -298,14 +295,16 @@ class FastSimulator(DecisionRules):
         self.time += self.policy_dt
         self.steps += 1
         B = self.num_envs
-        mission_crashed = (self.crashed[:, :self.n_vehicles] & self.is_mission).any(axis=1)
-        terminated = mission_crashed.copy()
+        end = self.options.end_on_crash
+        terminated = np.zeros(B, dtype=bool)
+        if mission_crash_ends(end):
+            terminated |= (self.crashed[:, :self.n_vehicles] & self.is_mission).any(axis=1)
         if self.n_avs:
             av = np.nonzero(self.is_av)[0]
             terminated |= (self.crashed[:, av] | ~self.present[:, av]).all(axis=1)
-            if self.options.end_on_crash == "av":
+            if av_crash_ends(end):
                 terminated |= self.crashed[:, av].any(axis=1)
-        if self.options.end_on_crash == "any":
+        if end == "any":
             terminated |= self.crashed[:, :self.n_vehicles].any(axis=1)
         if self.options.end_on_mission_success:
             terminated |= self.mission_done

@@ -40,7 +40,8 @@ from ..params import DriverParams
 from ..presets import AV_DRIVER_PARAMS
 from ..recording import Recorder
 from ..registration import register
-from ..scenarios import initial_conditions, resolve_behavior, resolve_seed, spread_to_equilibrium_gaps
+from ..scenarios import av_crash_ends, mission_crash_ends, resolve_seed
+from ..starts import episode_start
 from ..state import ACTIONS, TrafficState, episode_rng
 from ..trajectory import Trajectory
 
@@ -103,22 +104,23 @@ class ScenarioEnv(AbstractEnv):
             {"scenario": self.scenario, **{k: c[k] for k in ScenarioOptions.names() if k != "scenario"}})
         o = self.options
         self.layout = o.road
-        for k in ("n_avs", "n_hvs", "simulation_frequency", "policy_frequency", "speed_floor",
+        for k in ("n_avs", "n_hvs", "simulation_frequency", "policy_frequency",
                   "urgent_merge_distance", "urgent_merge_braking"):
             c[k] = getattr(o, k)
+        c["speed_floor"] = o.resolved_speed_floor
         c["mission"] = o.resolved_mission
         c["duration"] = o.resolved_duration
         c["av_target_speeds"] = list(o.resolved_av_target_speeds)
         if c["seed"] is not None:
             resolve_seed(c["seed"])
         self.n_avs = c["n_avs"]
-        self.n_hvs = c["n_hvs"]
+        self.n_hvs = o.max_hvs  # the vehicle columns; mixed traffic draws each episode's count below it
         self.n_vehicles = self.n_avs + self.n_hvs
 
     def define_spaces(self) -> None:
         self.action_type = None
         self.observation_type = None
-        self.action_space, self.observation_space = env_spaces(self.config["n_avs"], self.config["n_hvs"])
+        self.action_space, self.observation_space = env_spaces(self.n_avs, self.n_hvs)
 
     @property
     def policy_dt(self) -> float:
@@ -175,11 +177,8 @@ class ScenarioEnv(AbstractEnv):
     def _make_vehicles(self) -> None:
         """Vehicles from ``initial_conditions`` then ``resolve_behavior`` on the episode's generator."""
         c, lay = self.config, self.layout
-        ic = initial_conditions(lay, c["n_avs"], c["n_hvs"], self._rng, mission=c["mission"])
-        params = resolve_behavior(c["behavior"], c["n_hvs"], self._rng, c["presets"])
-        if c["mission"] == "HV" and c["mission_behavior"] is not None:
-            params[ic.mission_index - self.n_avs] = self._mission_params()
-        spread_to_equilibrium_gaps(lay, ic, [AV_DRIVER_PARAMS] * self.n_avs + list(params))
+        start = episode_start(self.options, self._rng)
+        ic, params = start.conditions, start.hv_params
         self.vehicles = []
         for i in range(self.n_vehicles):
             position = [float(ic.x[i]), float(ic.lane[i]) * lay.lane_width]
@@ -191,11 +190,14 @@ class ScenarioEnv(AbstractEnv):
             else:
                 v = DriverVehicle(self.road, position, params[i - self.n_avs], speed=float(ic.speed[i]),
                                   is_mission=is_mission, goal=goal)
+            if is_mission and self.scenario == "exit" and ic.kind[i] == "HV":
+                v.swerve_at_ramp = self.options.resolved_exit_rule == "swerve_at_ramp"
             if is_mission and self.scenario == "merge":
                 v.urgent_distance, v.urgent_braking = c["urgent_merge_distance"], c["urgent_merge_braking"]
                 v.merge_end = lay.aux_end
-            v.index, v.present, v.speed_floor = i, True, c["speed_floor"]
-            self.road.vehicles.append(v)
+            v.index, v.present, v.speed_floor = i, bool(ic.present[i]), c["speed_floor"]
+            if v.present:  # an HV above this episode's count (mixed traffic) never enters the road
+                self.road.vehicles.append(v)
             self.vehicles.append(v)
         self.controlled_vehicles = self.vehicles[:self.n_avs]
         self.mission_vehicle = self.vehicles[ic.mission_index] if ic.mission_index >= 0 else None
@@ -313,14 +315,14 @@ class ScenarioEnv(AbstractEnv):
     def _is_terminated(self) -> bool:
         """The mission vehicle crashed, every AV is done (with AVs), or, with
         ``end_on_mission_success``, the mission succeeded."""
-        if self.mission_vehicle is not None and self.mission_vehicle.crashed:
+        end = self.config["end_on_crash"]
+        if self.mission_vehicle is not None and self.mission_vehicle.crashed and mission_crash_ends(end):
             return True
         if self.controlled_vehicles and all(av.crashed or not av.present for av in self.controlled_vehicles):
             return True
-        end = self.config["end_on_crash"]
         if end == "any" and any(v.crashed for v in self.vehicles):
             return True
-        if end == "av" and any(av.crashed for av in self.controlled_vehicles):
+        if av_crash_ends(end) and any(av.crashed for av in self.controlled_vehicles):
             return True
         return bool(self.config["end_on_mission_success"] and self.mission_status == "success")
 

@@ -59,6 +59,9 @@ class LaneMixin:
     #: follower braking up to ``urgent_braking`` [m/s^2]. 0: off.
     urgent_distance = 0.0
     urgent_braking = URGENT_MERGE_BRAKING
+    #: Exit rule ``swerve_at_ramp`` (the authors' route): from the ramp's start this exiting driver
+    #: heads for the ramp from whatever lane it is in (``follow_road``).
+    swerve_at_ramp = False
     merge_end = float("inf")
     #: [m/s] scenario option ``speed_floor``: the slowest a vehicle that has not crashed drives.
     speed_floor = 0.0
@@ -76,6 +79,16 @@ class LaneMixin:
         vehicle starts there and never goes back)."""
         is_aux = self.road.network.lane_number(lane_index) == self.road.network.n_main
         return not is_aux or (self.is_mission and self.mission_goal == "exit")
+
+    def follow_road(self) -> None:
+        """highway-env's ``follow_road``; under the exit rule ``swerve_at_ramp``, once the front of
+        the vehicle reaches the ramp's start (``aux_end``, as ``follow_road`` advances a section) the
+        target is the ramp, from any lane, without a safety check (the authors' route rule)."""
+        super().follow_road()
+        lay = self.road.network.layout
+        if (self.swerve_at_ramp and self.position[0] > lay.aux_end - self.LENGTH / 2.0
+                and self.target_lane_number != self.road.network.n_main):
+            self.target_lane_index = self.road.network.index_of(self.road.network.n_main, self.position[0])
 
     def at_exit_goal(self) -> bool:
         """The exit's mission vehicle on the exit lane stays there."""
