@@ -6,7 +6,8 @@ HVs, 8-14 HVs per episode), each with the authors' speed floor (10 m/s: a boxed-
 the lane end, a crash) and without it (0: it waits there). Each network trains for ``--episodes``
 on the standard profile (the authors' reward and termination), then plays ``--eval-episodes``
 greedy episodes in its own condition; one row per episode goes to
-``results/episodes/NAME.parquet`` and the summary to ``results/evals/NAME.json``.
+``results/episodes/NAME.parquet``, the summary to ``results/evals/NAME.json`` and the network
+(``config.json``, ``model.pt``, ``metrics.csv``: the learning curve) to ``results/networks/NAME/``.
 
 Resumable: every training resumes from its last checkpoint, finished evaluations are skipped.
 ``--worker K --workers W`` runs every W-th job (two processes on two cores). Runs live under
@@ -19,7 +20,7 @@ Resumable: every training resumes from its last checkpoint, finished evaluations
 from __future__ import annotations
 
 import argparse
-import json
+import shutil
 import subprocess
 import sys
 import time
@@ -71,9 +72,11 @@ def run_job(cond: str, mode: str, seed: int, episodes: int, eval_episodes: int) 
                        episodes_out=str(RESULTS / "episodes" / f"{name}.parquet"))
     summary.update({"condition": cond, "mode": mode, "train_seed": seed, "train_episodes": episodes,
                     "checkpoint": f"runs/social_gain/{name}", "wall_s_this_call": round(time.time() - t0, 1)})
-    metrics = (run / "metrics.csv").read_text().splitlines()
-    (RESULTS / "curves").mkdir(parents=True, exist_ok=True)
-    (RESULTS / "curves" / f"{name}.csv").write_text("\n".join(metrics) + "\n")
+    # The network ships with its results (about 0.3 MB): evaluate --checkpoint loads it.
+    net = RESULTS / "networks" / name
+    net.mkdir(parents=True, exist_ok=True)
+    for f in ("config.json", "model.pt", "metrics.csv"):
+        shutil.copyfile(run / f, net / f)
     atomic_json(summary, summary_path)
     print(f"{name}: C {100 * summary['crash_rate']:.1f} % MF {100 * summary['mission_failure_rate']:.1f} % "
           f"DT {summary['distance_travelled_av']:.0f} m", flush=True)
