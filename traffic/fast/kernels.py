@@ -59,14 +59,17 @@ def speed_control(speed, target_speed):
     return KP_A * (target_speed - speed)
 
 
-def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt, speed_floor: float = 0.0):
+def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt, speed_floor: float = 0.0,
+                 crashing=None):
     """One Euler step of ``Vehicle.step`` (in place on float arrays; returns nothing).
 
     beta = arctan(tan(delta) / 2);  p += v (cos(psi + beta), sin(psi + beta)) dt;
     psi += v sin(beta) / (L/2) dt;  v += a dt.  A crashed vehicle steers 0 and brakes with a = -v;
     speeds beyond +-MAX_SPEED are pulled back (``clip_actions``). Then v = max(v, floor): no
     vehicle drives backwards (floor 0), and with the option ``speed_floor`` no vehicle that has
-    not crashed drives slower than it (``traffic.highway.vehicles.LaneMixin.step``).
+    not crashed drives slower than it (``traffic.highway.vehicles.LaneMixin.step``). ``crashing``:
+    vehicles whose pending impact crashes them in this step (highway-env sets ``crashed`` before
+    the floor is applied, so they get no floor either).
     """
     if crashed.any():
         steering = np.where(crashed, 0.0, steering)
@@ -81,7 +84,8 @@ def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt, spee
     heading += speed * np.sin(beta) / (VEHICLE_LENGTH / 2.0) * dt
     speed += acceleration * dt
     if speed_floor > 0.0:
-        np.maximum(speed, np.where(crashed, 0.0, speed_floor), out=speed)
+        done = crashed if crashing is None else crashed | crashing
+        np.maximum(speed, np.where(done, 0.0, speed_floor), out=speed)
     else:
         np.maximum(speed, 0.0, out=speed)
 

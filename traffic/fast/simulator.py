@@ -338,10 +338,10 @@ class FastSimulator(DecisionRules):
         # Integrate in place when every vehicle is on the road (the usual case), else on copies.
         x, y, h, v = views if everyone else tuple(a.copy() for a in views)
         self.timer[:, :N] += self.sim_dt
-        K.bicycle_step(x, y, h, v, self._steering, self._acceleration, self.crashed[:, :N], self.sim_dt,
-                       self.speed_floor)
         # Pending impacts (from the previous collision check) move the vehicle and crash it.
         imp = self.impact[:, :N]
+        K.bicycle_step(x, y, h, v, self._steering, self._acceleration, self.crashed[:, :N], self.sim_dt,
+                       self.speed_floor, crashing=imp & moving)
         if imp.any():
             x += np.where(imp, self.impact_x[:, :N], 0.0)
             y += np.where(imp, self.impact_y[:, :N], 0.0)
