@@ -101,8 +101,9 @@ class BatchedMARLEnv:
             import traffic
             from traffic import presets as _presets
             opts = run_scenario(cfg, testing)
-            if cfg.presets:
-                opts = opts.replace(presets=_presets.load(cfg.presets))
+            if cfg.presets:  # the file's per-field spread, if any, is the drivers' heterogeneity
+                doc = _presets.read(cfg.presets)
+                opts = opts.replace(presets=doc["presets"], preset_spread=doc["spread"] or None)
             # The options left at None (the layout's road) are not passed: the backends fill them.
             extra = {k: v for k, v in opts.to_dict().items() if v is not None}
             scenario, behavior, presets = extra.pop("scenario"), extra.pop("behavior"), extra.pop("presets", None)

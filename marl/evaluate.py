@@ -151,9 +151,11 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
 
 def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, behavior: str | None = None,
                safe_th: float | None = None, seed: int = 0, episode: int = 0, fps: float = 5.0,
-               presets: str | None = None, layout: str | None = None) -> Path:
+               presets: str | None = None, layout: str | None = None,
+               scenario_changes: dict[str, Any] | None = None) -> Path:
     """One greedy episode on the highway backend, written as a GIF (HVs of ``presets``, default the
-    run's own presets file; ``layout``: the road, default the run's)."""
+    run's own presets file; ``layout``: the road, default the run's; ``scenario_changes``: other
+    scenario options by their flat names, as ``evaluate``)."""
     from traffic import presets as tp
     from traffic import make_env
     from traffic.highway import render_episode
@@ -161,8 +163,11 @@ def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, b
     policy = GreedyPolicy(run, safe_th)
     cfg = policy.cfg
     presets = presets or cfg.presets
+    changes = {k: v for k, v in (scenario_changes or {}).items() if v is not None}
     if layout is not None:
-        cfg = from_dict({**cfg.to_dict(), "layout": layout})
+        changes = {"traffic": None, **changes, "layout": layout}
+    if changes:
+        cfg = from_dict({**cfg.to_dict(), **changes})
     extra = {"duration": cfg.duration} if cfg.duration > 0 else {}
     env = make_env(scenario or cfg.scenario, behavior or cfg.behavior, n_avs=cfg.n_avs, n_hvs=cfg.n_hvs,
                    backend="highway", render_mode="rgb_array", **scenario_options(cfg, testing=True),

@@ -17,8 +17,12 @@ from traffic.av_policies import AV_POLICIES
 from traffic.av_policies import run_episodes as run_policy
 from traffic.backends import BACKENDS, make_simulator
 from traffic.checks import check_choice, check_int
-from traffic.metrics import summarize
-from traffic.scenarios import LAYOUTS, PAPER_COUNTS, SCENARIOS
+from traffic.metrics import check_episodes_out, episode_table, summarize, write_episode_table
+from traffic.options import ScenarioOptions
+from traffic.scenarios import LAYOUTS, SCENARIOS, default_hv_count
+
+#: The commands' default layout (``socialdrive.commands._common.DEFAULT_LAYOUT`` says why).
+DEFAULT_LAYOUT = "paper"
 
 #: the first keys of ``simulate --json``, in this order; the rest of the summary follows
 JSON_KEYS = ("episodes", "crash_rate", "crash_rate_ci", "mission_failure_rate", "mission_failure_rate_ci",
@@ -26,10 +30,11 @@ JSON_KEYS = ("episodes", "crash_rate", "crash_rate_ci", "mission_failure_rate", 
              "distance_travelled_all", "distance_travelled_all_ci")
 
 
-def layout_counts(layout: str, n_hvs: int | None) -> int:
-    """``n_hvs`` or the layout's default number of HVs (dense 18, paper the authors')."""
+def layout_counts(layout: str, n_hvs: int | str | None, traffic: str | None = None) -> int | str:
+    """``n_hvs`` or the default number of HVs (``traffic.scenarios.default_hv_count``: dense 18,
+    paper the authors' 12, mixed traffic 8-14)."""
     check_choice("layout", layout, LAYOUTS)
-    return n_hvs if n_hvs is not None else (PAPER_COUNTS["n_hvs"] if layout == "paper" else 18)
+    return default_hv_count(layout, traffic) if n_hvs is None else n_hvs
 
 
 def episode_simulator(scenario: str, behavior: str, episodes: int, seed: int = 0, backend: str = "fast",
@@ -41,8 +46,8 @@ def episode_simulator(scenario: str, behavior: str, episodes: int, seed: int = 0
     (``presets``, ``layout``, ``mission``, ``speed_floor`` ...); a bad one is a ``ValueError`` here."""
     batch = (episodes if num_envs is None else min(int(num_envs), episodes)) if backend == "fast" else 1
     return make_simulator(scenario, behavior, num_envs=batch, n_avs=n_avs,
-                          n_hvs=layout_counts(options.get("layout", "dense"), n_hvs), backend=backend, seed=seed,
-                          record=record, **options)
+                          n_hvs=layout_counts(options.get("layout", "dense"), n_hvs, options.get("traffic")),
+                          backend=backend, seed=seed, record=record, **options)
 
 
 def run_episodes(sim, episodes: int, av_policy: str = "idm", on_episode=None,
@@ -74,32 +79,38 @@ def _jsonable(v):
 
 
 def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = 0, n_avs: int = 4,
-             n_hvs: int | None = None, layout: str = "dense", speed_floor: float = 0.0, av_policy: str = "idm",
+             n_hvs: int | str | None = None, layout: str = DEFAULT_LAYOUT, av_policy: str = "idm",
              backend: str = "fast", presets: str | None = None, mission: str = "HV", record: str | None = None,
-             render: str | None = None) -> dict[str, Any]:
+             render: str | None = None, episodes_out: str | None = None, **scenario_options) -> dict[str, Any]:
     """Validate the settings, run the episodes and return the summary of ``simulate --json``
     (``JSON_KEYS`` first, non-finite numbers as None, then the settings). ``presets``: a presets
-    JSON file (default: the paper's Table 3); ``record``: a folder for one Parquet
-    ``Trajectory`` per episode; ``render``: a GIF of episode 0 (highway-env)."""
+    JSON file (default: the paper's Table 3; its per-field ``spread``, if any, is the drivers'
+    heterogeneity); ``record``: a folder for one Parquet ``Trajectory`` per episode; ``render``: a
+    GIF of episode 0 (highway-env); ``episodes_out``: a ``.parquet`` / ``.csv`` file, one row per
+    episode (``traffic.metrics.episode_table``). ``scenario_options``: ``traffic``,
+    ``speed_floor``, ``driver_spread``, ``gap_scale``, ``exit_rule`` (``ScenarioOptions``)."""
     check_choice("scenario", scenario, SCENARIOS)
     check_choice("av_policy", av_policy, AV_POLICIES)
-    n_hvs = layout_counts(layout, n_hvs)
+    n_hvs = layout_counts(layout, n_hvs, scenario_options.get("traffic"))
     check_choice("backend", backend, BACKENDS)
     check_choice("mission", mission, ("HV", "AV"))
     check_int("--episodes", episodes, low=1)
     check_int("--seed", seed, low=0)
-    if n_avs < 0 or n_hvs < 0:
-        raise ValueError(f"--n-avs={n_avs} and --n-hvs={n_hvs} must be >= 0")
+    if n_avs < 0:
+        raise ValueError(f"--n-avs={n_avs} must be >= 0")
     if render and not render.lower().endswith(".gif"):
         raise ValueError(f"--render={render!r} must name a .gif file")
     if record and Path(record).exists() and not Path(record).is_dir():
         raise ValueError(f"--record={record!r} exists and is not a directory")
-    table_file = presets
-    presets = presets_mod.load(table_file) if table_file else None  # "authors": the shipped file
+    if episodes_out is not None:
+        check_episodes_out(episodes_out)
+    presets, spread = load_presets_file(presets)
     table = presets if presets is not None else presets_mod.paper()
     if behavior != "mixed" and behavior not in table:
         raise ValueError(f"unknown behavior {behavior!r}; accepted: {', '.join((*table, 'mixed'))}")
-    options = dict(presets=presets, mission=mission, layout=layout, speed_floor=speed_floor)
+    options = dict(presets=presets, mission=mission, layout=layout, preset_spread=spread, **scenario_options)
+    resolved = ScenarioOptions.from_dict({"scenario": scenario, "behavior": behavior, "n_avs": n_avs,
+                                          "n_hvs": n_hvs, **options})  # every option checked before any work
     if render:
         render_first_episode(scenario, behavior, render, seed, n_avs, n_hvs, av_policy, **options)
     from tqdm import tqdm
@@ -119,12 +130,26 @@ def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = 0, n_
         metrics, _ = run_episodes(sim, episodes, av_policy, on_episode=save, progress=bar)
     finally:
         bar.close()
+    if episodes_out is not None:
+        write_episode_table(episode_table(metrics, seed), episodes_out)
     summary = summarize(metrics)
     out = {k: _jsonable(summary[k]) for k in JSON_KEYS}
     out.update({k: _jsonable(v) for k, v in summary.items() if k not in out})
     out.update({"scenario": scenario, "behavior": behavior, "seed": seed, "n_avs": n_avs, "n_hvs": n_hvs,
-                "backend": backend, "layout": layout, "av_policy": av_policy, "speed_floor": speed_floor})
+                "backend": backend, "layout": layout, "av_policy": av_policy,
+                "traffic": resolved.resolved_traffic, "speed_floor": resolved.resolved_speed_floor,
+                "driver_spread": resolved.driver_spread})
+    if scenario == "exit":
+        out["exit_rule"] = resolved.resolved_exit_rule
     return out
+
+
+def load_presets_file(path: str | None):
+    """(presets, spread) of a presets file (``"authors"``: the shipped one); (None, None) without."""
+    if not path:
+        return None, None
+    doc = presets_mod.read(path)
+    return doc["presets"], doc["spread"] or None
 
 
 def render_first_episode(scenario: str, behavior: str, path: str, seed: int, n_avs: int, n_hvs: int,
@@ -147,13 +172,15 @@ def render_first_episode(scenario: str, behavior: str, path: str, seed: int, n_a
 def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: str | None = None,
                       behavior: str | None = None, presets: str | None = None, layout: str | None = None,
                       episodes: int = 100, seed: int = 12345, backend: str | None = None,
-                      num_envs: int = 8) -> dict[str, Any]:
+                      num_envs: int = 8, episodes_out: str | None = None, n_avs: int | None = None,
+                      n_hvs: int | str | None = None, **scenario_changes) -> dict[str, Any]:
     """``socialdrive evaluate --av-policy``: scripted AVs in a trained run's configuration
     (``checkpoint``; ``scenario`` / ``behavior`` / ``layout`` / ``presets`` taking precedence),
     else in ``scenario`` (merge) / ``behavior`` (aggressive) / ``layout`` (dense); the keys of
     ``evaluate --json`` (``traffic.av_policies.evaluate_policy``)."""
     from traffic.av_policies import evaluate_policy
 
+    given_avs, given_hvs = n_avs, n_hvs
     n_avs, n_hvs, options = 4, None, {}
     if checkpoint:
         from marl.env import scenario_options
@@ -167,11 +194,17 @@ def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: s
             options.pop("av_target_speeds")  # the other layout's own grid
         if cfg.duration > 0:
             options["duration"] = cfg.duration
-    options["layout"] = layout or options.get("layout", "dense")
+    if layout is not None and layout != options.get("layout"):
+        options["traffic"] = None  # the other layout's own start rule
+    options["layout"] = layout or options.get("layout", DEFAULT_LAYOUT)
+    options.update(scenario_changes)
+    n_avs = n_avs if given_avs is None else given_avs
+    n_hvs = n_hvs if given_hvs is None else given_hvs
     backend = "fast" if backend in (None, "auto") else backend
+    table, spread = load_presets_file(presets)
     s = evaluate_policy(av_policy, scenario or "merge", behavior or "aggressive", episodes=episodes,
                         seed=seed, backend=backend, num_envs=max(num_envs, 64), n_avs=n_avs,
-                        n_hvs=layout_counts(options["layout"], n_hvs),
-                        presets=presets_mod.load(presets) if presets else None, **options)
+                        n_hvs=layout_counts(options["layout"], n_hvs, options.get("traffic")),
+                        presets=table, preset_spread=spread, episodes_out=episodes_out, **options)
     s.update({"checkpoint": checkpoint, "safe_th": 0.0, "interventions_per_episode": 0.0})
     return s

@@ -321,3 +321,65 @@ def episodes_to_threshold(episode: Sequence[float], value: Sequence[float], thre
     hit = v >= threshold if higher_is_better else v <= threshold
     idx = np.nonzero(hit)[0]
     return float(ep[idx[0]]) if idx.size else float("nan")
+
+
+#: Resamples of the seed-level bootstrap and its seed (the same networks always give the same interval).
+SEED_BOOTSTRAP_RESAMPLES = 10000
+SEED_BOOTSTRAP_SEED = 20261218
+
+
+def seed_level_ci(per_network: Sequence[float], level: float = 0.95,
+                  resamples: int = SEED_BOOTSTRAP_RESAMPLES, seed: int = SEED_BOOTSTRAP_SEED) -> tuple[float, float, float]:
+    """(mean, lo, hi): the mean over networks (training seeds) of a per-network figure (a rate or a
+    mean over its evaluation episodes) and its percentile bootstrap interval over networks.
+
+    The networks are the sample: a greedy network's evaluation episodes are far from independent
+    draws of the policy class (they share one set of weights), so an interval that treats the
+    episodes as independent (Wilson over all of them) understates the spread over training seeds.
+    One network gives a zero-width interval, which the tables flag ("1 network").
+
+    >>> seed_level_ci([0.0, 1.0, 0.0, 1.0])[0]
+    0.5
+    >>> seed_level_ci([0.2])
+    (0.2, 0.2, 0.2)
+    """
+    v = np.asarray([x for x in per_network if x is not None and np.isfinite(x)], dtype=float)
+    if v.size == 0:
+        return (float("nan"), float("nan"), float("nan"))
+    rng = np.random.default_rng(seed)
+    means = v[rng.integers(0, v.size, size=(int(resamples), v.size))].mean(axis=1)
+    alpha = (1.0 - level) / 2.0
+    lo, hi = np.quantile(means, [alpha, 1.0 - alpha])
+    return (float(v.mean()), float(lo), float(hi))
+
+
+def seed_level_difference_ci(a: Sequence[float], b: Sequence[float], level: float = 0.95,
+                             resamples: int = SEED_BOOTSTRAP_RESAMPLES,
+                             seed: int = SEED_BOOTSTRAP_SEED) -> tuple[float, float, float]:
+    """(mean(a) - mean(b), lo, hi): the difference of two arms' per-network means, each arm's
+    networks resampled on their own (a two-sample bootstrap over training seeds).
+
+    >>> seed_level_difference_ci([1.0, 1.0], [0.0, 0.0])
+    (1.0, 1.0, 1.0)
+    """
+    va = np.asarray([x for x in a if x is not None and np.isfinite(x)], dtype=float)
+    vb = np.asarray([x for x in b if x is not None and np.isfinite(x)], dtype=float)
+    if va.size == 0 or vb.size == 0:
+        return (float("nan"), float("nan"), float("nan"))
+    rng = np.random.default_rng(seed)
+    da = va[rng.integers(0, va.size, size=(int(resamples), va.size))].mean(axis=1)
+    db = vb[rng.integers(0, vb.size, size=(int(resamples), vb.size))].mean(axis=1)
+    alpha = (1.0 - level) / 2.0
+    lo, hi = np.quantile(da - db, [alpha, 1.0 - alpha])
+    return (float(va.mean() - vb.mean()), float(lo), float(hi))
+
+
+def k_of_n(flags: Sequence[bool], what: str) -> str:
+    """"k of N networks WHAT" (e.g. "2 of 5 networks guide"), the count a table gives where the
+    networks of one cell split into different policies.
+
+    >>> k_of_n([True, False, True], "guide")
+    '2 of 3 networks guide'
+    """
+    flags = [bool(f) for f in flags]
+    return f"{sum(flags)} of {len(flags)} network{'s' if len(flags) != 1 else ''} {what}"

@@ -115,9 +115,10 @@ def calibrated_classes(scenario: str, behaviors: Sequence[str], backend: str,
 # -- the comparison --------------------------------------------------------------------------
 def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, seed: int, n_avs: int,
              sle: bool = True, progress: bool = True, presets: str | None = None,
-             layout: str = "dense") -> dict[str, Any]:
+             layout: str = "paper", **scenario_options) -> dict[str, Any]:
     """Run every block on both backends; the result behind the table (see the module docstring).
-    ``presets``: a presets file the HVs drive (default: the paper's Table 3)."""
+    ``presets``: a presets file the HVs drive (default: the paper's Table 3);
+    ``scenario_options``: ``traffic``, ``speed_floor``, ``driver_spread`` ... (``ScenarioOptions``)."""
     from importlib.metadata import version
 
     from tqdm import tqdm
@@ -138,7 +139,8 @@ def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, 
                     bar.set_postfix_str(f"{scenario} {behavior} {label} {backend}")
                     t0 = time.perf_counter()
                     sim = episode_simulator(scenario, behavior, episodes, seed, backend, n_avs=k_avs,
-                                            record=sle and k_avs == 0, presets=table, layout=layout)
+                                            record=sle and k_avs == 0, presets=table, layout=layout,
+                                            **scenario_options)
                     metrics, trajs = run_episodes(sim, episodes, progress=bar)
                     seconds[backend] += time.perf_counter() - t0
                     figures[backend] = block_figures(metrics)
@@ -153,7 +155,7 @@ def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, 
             sle_rows.extend(_sle_block(scenario, behaviors, sle_data, table))
     bar.close()
     ok = all(all(b["agrees"].values()) for b in blocks) and all(r["agrees"] for r in sle_rows)
-    return {"episodes": episodes, "seed": seed, "layout": layout, "presets": presets,
+    return {"episodes": episodes, "seed": seed, "layout": layout, "presets": presets, **scenario_options,
             "highway_env_version": version("highway-env"), "tolerances": {m: t[:2] for m, t in TOLERANCES.items()},
             "blocks": blocks, "sle": sle_rows, "seconds": seconds, "agrees": ok}
 
@@ -179,7 +181,7 @@ def _sle_block(scenario: str, behaviors: Sequence[str], sle_data, presets=None) 
 
 def format_table(result: Mapping[str, Any]) -> str:
     lines = [f"validate-backends: {result['episodes']} episodes per block and backend, seed {result['seed']}, "
-             f"layout {result.get('layout', 'dense')} "
+             f"layout {result.get('layout', 'dense')}, traffic {result.get('traffic') or 'the layout' + chr(39) + 's'} "
              f"(highway | fast; tolerance: speed 5 %, LC 25 %, crash 3 pp, mission 10 pp)",
              f"highway-env {result['highway_env_version']}; presets: {result['presets'] or 'paper Table 3'}"]
     head = f"{'scenario':8} {'behavior':12} {'traffic':8}"

@@ -92,7 +92,7 @@ def test_a_merger_stopped_at_the_lane_end_still_gets_in(backend):
     """The deadlock: a merger that waits at the lane end (a platoon passing beside it) must get
     in once a gap opens, not stay at 0 m/s until the episode ends."""
     sim = make_simulator("merge", "aggressive", num_envs=1, n_avs=0, n_hvs=12, seed=0, duration=30,
-                         backend=backend, layout="paper")
+                         backend=backend, layout="paper", speed_floor=0.0)  # the physical rule: a boxed-in merger waits
     state = sim.reset()
     m = int(np.flatnonzero(state.is_mission)[0])
     lay = state.layout

@@ -118,20 +118,25 @@ def run_episodes(sim, episodes: int, policy: str = "idm",
 
 def evaluate_policy(policy: str, scenario: str, behavior, episodes: int = 100, seed: int = 0,
                     backend: str = "fast", num_envs: int = 64, n_avs: int = 4, n_hvs: int = 18,
-                    presets=None, **options) -> dict[str, Any]:
+                    presets=None, episodes_out=None, **options) -> dict[str, Any]:
     """``traffic.metrics.summarize`` of episodes 0..episodes-1 of ``seed`` with scripted AVs
     (``socialdrive evaluate --av-policy``), plus the share of episodes with a crash involving an
-    AV (``av_involved_crash_rate``, the authors' C). ``options``: scenario options (``layout`` ...)."""
+    AV (``av_involved_crash_rate``, the authors' C). ``options``: scenario options (``layout`` ...);
+    ``episodes_out``: a ``.parquet`` / ``.csv`` file, one row per episode."""
     from .backends import make_simulator
-    from .metrics import summarize
+    from .metrics import check_episodes_out, episode_table, summarize, write_episode_table
 
     check_choice("av_policy", policy, AV_POLICIES)
+    if episodes_out is not None:
+        check_episodes_out(episodes_out)
     sim = make_simulator(scenario, behavior, num_envs=min(int(num_envs), int(episodes)) if backend == "fast" else 1,
                          n_avs=n_avs, n_hvs=n_hvs, backend=backend, seed=seed, presets=presets, **options)
     try:
         metrics = run_episodes(sim, episodes, policy)
     finally:
         getattr(sim, "close", lambda: None)()
+    if episodes_out is not None:
+        write_episode_table(episode_table(metrics, seed), episodes_out)
     summary = summarize(metrics)
     av_crash = [any("AV" in k for k in m["collided_kinds"]) for m in metrics]
     summary.update({"av_involved_crash_rate": float(np.mean(av_crash)), "av_policy": policy, "scenario": scenario,

@@ -1,25 +1,40 @@
 """gymnasium ids of the scenarios, registered on ``import traffic`` (and so ``import socialdrive``).
 
-The entry points are strings, so registering imports only gymnasium: highway-env and the env
-classes load when an env is made. gymnasium 1.x has no plugin hook that registers an installed
-package without an import; its ``"module:env_id"`` form imports one on the fly instead:
+The entry points are functions of this module (``make_registered``), so registering imports only
+gymnasium: highway-env and the env classes load when an env is made. gymnasium 1.x has no plugin
+hook that registers an installed package without an import; its ``"module:env_id"`` form imports
+one on the fly instead:
 
 >>> import gymnasium as gym
 >>> env = gym.make("socialdrive:socialdrive/merge-v0")  # doctest: +SKIP
 """
 from __future__ import annotations
 
+import functools
+
 import gymnasium as gym
 
 #: scenario -> gymnasium id
 ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0", "highway": "socialdrive/highway-v0"}
-#: scenario -> entry point (module:class)
-ENTRY_POINTS = {"merge": "traffic.highway.env:MergeEnv", "exit": "traffic.highway.env:ExitEnv",
-                "highway": "traffic.highway.env:HighwayEnv"}
+#: The ids' defaults under any ``config`` the caller gives: the commands' layout (``paper``, the
+#: authors' configuration, with its start rule and counts), so that ``gym.make`` and
+#: ``socialdrive simulate`` start the same episodes.
+GYM_DEFAULTS = {"layout": "paper"}
+
+
+def make_registered(scenario: str, config: dict | None = None, render_mode: str | None = None, **options):
+    """The env of a gymnasium id: ``GYM_DEFAULTS``, then ``config``, then scenario options given as
+    keyword arguments (``gym.make("socialdrive/merge-v0", n_avs=2, traffic="mixed")``)."""
+    from .highway.env import ENV_CLASSES
+    from .scenarios import default_hv_count
+
+    cfg = {**GYM_DEFAULTS, **(config or {}), **options}
+    cfg.setdefault("n_hvs", default_hv_count(cfg["layout"], cfg.get("traffic")))
+    return ENV_CLASSES[scenario](config=cfg, render_mode=render_mode)
 
 
 def register() -> None:
     """Register every scenario with gymnasium (idempotent)."""
     for scenario, env_id in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=ENTRY_POINTS[scenario])
+            gym.register(id=env_id, entry_point=functools.partial(make_registered, scenario))

@@ -384,6 +384,19 @@ PAPER_SPEED_FLOOR = 10.0
 PAPER_COUNTS = {"n_hvs": 12, "n_avs": 4, "duration": 18.0}
 
 
+#: ``mixed`` traffic's default HV count range (the mission HV included).
+MIXED_HV_RANGE = "8-14"
+
+
+def default_hv_count(layout: str, traffic: str | None = None) -> int | str:
+    """The HV count when none is given: dense 18, paper the authors' 12 (11 + the merger), mixed
+    traffic ``MIXED_HV_RANGE``."""
+    check_choice("layout", layout, LAYOUTS)
+    if traffic == "mixed":
+        return MIXED_HV_RANGE
+    return PAPER_COUNTS["n_hvs"] if layout == "paper" else 18
+
+
 def default_layout(scenario: str, **overrides) -> RoadLayout:
     """The road of ``scenario`` for ``overrides["layout"]`` (default ``"dense"``), with the other
     ``overrides`` (RoadLayout fields) on top. ``highway`` has the merge road (nobody on the ramp)."""

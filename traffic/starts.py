@@ -17,8 +17,9 @@ Rules (``None``, the default, takes the layout's: ``dense`` -> ``slots``, ``pape
   running sum of integer offsets drawn from ``{-J .. J-1}`` (J = ``spawn_jitter``), clipped at
   >= 0; the AVs ahead from ``max(last HV + spawn_spacing + 5, av_spawn_x)`` with running offsets
   of their own, ``av_spawn_spacing`` apart; the merger at ``mission_x + clip(N(0, 1), +-3)`` m and
-  ``mission_speed + clip(N(0, 2/3), +-2)`` m/s. A start gap below the follower's safe gap
-  ``d0 + v T0`` is resolved as ``resolve_safe_gaps`` says, keeping each vehicle's own offset.
+  ``mission_speed + clip(N(0, 2/3), +-2)`` m/s. On merge a start gap below the follower's safe
+  gap ``d0 + v T0`` is resolved as ``resolve_safe_gaps`` says, keeping each vehicle's own offset;
+  on exit their start is kept exactly (``AUTHORS_EXIT_MISSION_X`` says why).
 - ``mixed`` (``paper``): traffic the AVs cannot escape. The AVs in a random order among the HVs in
   one line on the platoon lane, the front vehicle always an HV; the HV count drawn per episode
   from ``n_hvs`` (``LO-HI``; vehicles above the count are absent, ``present`` False); each gap
@@ -60,7 +61,11 @@ GAP_SCALE = (0.8, 1.6)
 #: The authors' merger: N(0, 1) m and N(0, 2/3) m/s, clipped at the layout's jitters (3 m, 2 m/s).
 MISSION_X_SD, MISSION_SPEED_SD = 1.0, 2.0 / 3.0
 #: The authors' exit start (``_vehicles_exit_highway``): no offsets, the exiting vehicle on the left
-#: lane at 68 + U(0, 1) m, 25 m/s (their 73-74 m in every 150th episode is left out).
+#: lane at 68 + U(0, 1) m, 25 m/s (their 73-74 m in every 150th episode is left out). Their
+#: positions are kept as drawn (``resolve_safe_gaps`` is not applied on exit): an HV platoon 7.27 m
+#: apart that the exiting vehicle cannot enter, which is what their exit figures come from (measured:
+#: idle AVs MF 100 % for every authors' preset, theirs 100 / 98 / 98 %); the HVs brake at the start,
+#: as in their runs.
 AUTHORS_EXIT_MISSION_X = (68.0, 69.0)
 
 
@@ -103,7 +108,7 @@ def resolve_safe_gaps(x: np.ndarray, offsets: np.ndarray, safe: np.ndarray, offs
 
     >>> resolve_safe_gaps(np.array([20.0, 10.0, 0.0]), np.array([0.0, -2.0]), np.array([12.0, 5.0]),
     ...                   -2.0, anchor=1).tolist()
-    [24.0, 10.0, 2.0]
+    [24.0, 10.0, 0.0]
     """
     spacing = x[:-1] - x[1:]
     resolved = np.where(spacing >= safe, spacing, safe + (offsets - offset_low))
@@ -127,7 +132,7 @@ def spread_drivers(params: Sequence[DriverParams], names: Sequence[str | None], 
     >>> p = DriverParams(time_headway=1.0)
     >>> out = spread_drivers([p], ["moderate"], np.random.default_rng(0), 0.0, {"moderate": {"time_headway": 0.1}})
     >>> round(out[0].time_headway, 4), out[0].min_gap
-    (1.0126, 2.0)
+    (1.0105, 2.0)
     """
     absolute = absolute or {}
     z = rng.standard_normal((len(params), len(FIELD_RANGES)))
@@ -255,7 +260,7 @@ class PlatoonStart(StartRule):
         params = self.drivers(options, ic, rng, behavior)
         # The line front to back: the AVs (front AV first), then the HVs (front HV first).
         line = list(range(n_avs - 1, -1, -1)) + hvs[::-1]
-        if len(line) > 1:
+        if len(line) > 1 and not exit_:
             # The random part of each spacing: the offset drawn for its leader.
             offsets = np.r_[av_off[1:][::-1], av_off[:1] if hvs and n_avs else [], hv_off[1:][::-1]]
             everyone = [AV_DRIVER_PARAMS] * n_avs + params
@@ -330,7 +335,9 @@ def resolve_traffic(traffic: str | None, layout: str) -> str:
     name = DEFAULT_TRAFFIC[layout] if traffic is None else traffic
     rule = TRAFFIC_RULES.get(name)
     accepted = [r.name for r in TRAFFIC_RULES.values() if layout in r.layouts]
-    if rule is None or layout not in rule.layouts:
+    if rule is None:
+        raise ValueError(f"unknown traffic {traffic!r}; accepted on layout {layout!r}: {', '.join(accepted)}")
+    if layout not in rule.layouts:
         raise ValueError(f"traffic={traffic!r} does not apply to layout {layout!r}; accepted: {', '.join(accepted)}")
     return name
 

@@ -20,3 +20,44 @@ def print_outcome(command: str, result: dict) -> None:
         print(f"socialdrive {command}: failed: {f}", file=sys.stderr)
     for h in result["hypotheses"]:
         print(f"{h['name']}: {h['summary']}", file=sys.stderr)
+
+
+#: The commands' default road and start (simulate, evaluate, render, validate-backends, the gym ids
+#: and the profiles alike): the authors' public configuration, the layout the chapter's studies run on.
+DEFAULT_LAYOUT = "paper"
+
+
+def add_scenario_arguments(parser, layout_default: str | None = DEFAULT_LAYOUT, counts: bool = True) -> None:
+    """The scenario options every command that simulates takes, by the option's name: ``--layout``,
+    ``--traffic``, ``--n-hvs`` (a count or ``LO-HI``), ``--speed-floor``, ``--driver-spread``,
+    ``--gap-scale``, ``--exit-rule``. ``layout_default`` None: the run's (evaluate, render)."""
+    from traffic.scenarios import EXIT_RULES, LAYOUTS
+    from traffic.starts import TRAFFIC_RULES
+
+    where = "the run's" if layout_default is None else layout_default
+    parser.add_argument("--layout", default=layout_default,
+                        help=f"road and start: {', '.join(LAYOUTS)} (default {where}; paper: the authors' configuration)")
+    parser.add_argument("--traffic", default=None,
+                        help=f"start rule: {', '.join(TRAFFIC_RULES)} (default: the layout's; paper: platoon, "
+                             "the authors'; mixed: AVs among the HVs)")
+    if counts:
+        parser.add_argument("--n-hvs", default=None, metavar="N|LO-HI",
+                            help="HVs incl. an HV mission vehicle: a count, or LO-HI drawn per episode (mixed); "
+                                 "default: dense 18, paper 12, mixed 8-14")
+    parser.add_argument("--speed-floor", type=float, default=None,
+                        help="no vehicle that has not crashed drives slower [m/s] (default: the layout's; "
+                             "paper 10, the authors': a boxed-in merger hits the lane end; 0: it waits)")
+    parser.add_argument("--driver-spread", type=float, default=None,
+                        help="relative sd of each HV's IDM/MOBIL fields around its preset (default 0: identical "
+                             "drivers; a presets file's per-field spread takes precedence)")
+    parser.add_argument("--gap-scale", default=None, metavar="LO,HI",
+                        help="mixed: each start gap is U(LO, HI) x the follower's equilibrium gap (default 0.8,1.6)")
+    parser.add_argument("--exit-rule", default=None,
+                        help=f"exit: {', '.join(EXIT_RULES)} (default: platoon swerve_at_ramp, the authors'; "
+                             "else lane_change)")
+
+
+def scenario_arguments(args) -> dict:
+    """The scenario options the user gave (``add_scenario_arguments``), by option name."""
+    names = ("layout", "traffic", "n_hvs", "speed_floor", "driver_spread", "gap_scale", "exit_rule")
+    return {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}

@@ -18,14 +18,14 @@ import math
 
 def add_arguments(parser):
     from traffic.av_policies import AV_POLICIES
-    from traffic.scenarios import LAYOUTS
+
+    from ._common import add_scenario_arguments
 
     parser.add_argument("--checkpoint", metavar="RUN", help="a run folder of `socialdrive train` (needed "
                         "unless --av-policy)")
     parser.add_argument("--av-policy", choices=AV_POLICIES, default=None,
                         help="evaluate scripted AVs instead of the run's network")
-    parser.add_argument("--layout", choices=LAYOUTS, default=None, help="road and start (default: the run's; "
-                        "without a run: dense)")
+    add_scenario_arguments(parser, layout_default=None, counts=False)
     from traffic.scenarios import SCENARIOS
 
     parser.add_argument("--scenario", choices=SCENARIOS, help="test scenario (default: the training one)")
@@ -33,7 +33,9 @@ def add_arguments(parser):
     parser.add_argument("--presets", metavar="FILE", help="presets JSON the HVs drive (default: the run's own)")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--n-avs", type=int, default=None, help="AVs in the test traffic (default: the training number)")
-    parser.add_argument("--n-hvs", type=int, default=None, help="HVs in the test traffic (default: the training number)")
+    parser.add_argument("--n-hvs", default=None, metavar="N|LO-HI",
+                        help="HVs in the test traffic, a count or LO-HI (mixed) (default: the training number)")
+    parser.add_argument("--episodes-out", metavar="FILE", help="one row per episode (.parquet or .csv)")
     parser.add_argument("--safe-th", type=float, default=None,
                         help="safety threshold [s] at test time (0 disables; default: the training one)")
     from marl.safety import COORDINATION
@@ -55,22 +57,28 @@ def _pct(x):
 
 
 def run(args) -> int:
+    from ._common import scenario_arguments
+
     if args.av_policy is not None:
         from reports.simulate import evaluate_scripted
 
+        changes = scenario_arguments(args)
         s = evaluate_scripted(args.av_policy, checkpoint=args.checkpoint, scenario=args.scenario,
-                              behavior=args.behavior, presets=args.presets, layout=args.layout,
-                              episodes=args.episodes, seed=args.seed, backend=args.backend, num_envs=args.num_envs)
+                              behavior=args.behavior, presets=args.presets, layout=changes.pop("layout", None),
+                              episodes=args.episodes, seed=args.seed, backend=args.backend, num_envs=args.num_envs,
+                              episodes_out=args.episodes_out, n_avs=args.n_avs, n_hvs=args.n_hvs, **changes)
     elif not args.checkpoint:
         raise ValueError("evaluate needs --checkpoint RUN (a trained run) or --av-policy "
                          "(idle, faster, slower, idm, guide)")
     else:
         from marl.evaluate import evaluate
 
+        changes = scenario_arguments(args)
         s = evaluate(args.checkpoint, scenario=args.scenario, behavior=args.behavior, episodes=args.episodes,
                      safe_th=args.safe_th, backend=args.backend, seed=args.seed, num_envs=args.num_envs,
                      progress=args.progress, presets=args.presets, n_avs=args.n_avs, n_hvs=args.n_hvs,
-                     coordination=args.safety_coordination, layout=args.layout, device=args.device)
+                     coordination=args.safety_coordination, layout=changes.pop("layout", None), device=args.device,
+                     episodes_out=args.episodes_out, scenario_changes=changes)
     if args.json:
         print(json.dumps(s, sort_keys=True, default=float))
         return 0
@@ -86,4 +94,5 @@ def run(args) -> int:
     print(f"  completed = {_pct(s['mission_completed_rate'])} %  [{_pct(clo)}, {_pct(chi)}]")
     print(f"  DT = {s['distance_travelled_av']:.1f} m  [{dlo:.1f}, {dhi:.1f}]")
     print(f"  safety interventions per episode: {s['interventions_per_episode']:.2f}")
+    print(f"  distinct outcomes: {s['distinct_outcomes']} of {s['episodes']}")
     return 0

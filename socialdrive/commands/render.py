@@ -11,9 +11,9 @@ def add_arguments(parser):
     parser.add_argument("--scenario", choices=SCENARIOS)
     parser.add_argument("--behavior")
     parser.add_argument("--presets", metavar="FILE", help="presets JSON the HVs drive (default: the run's own)")
-    from traffic.scenarios import LAYOUTS
+    from ._common import add_scenario_arguments
 
-    parser.add_argument("--layout", choices=LAYOUTS, default=None, help="road and start (default: the run's)")
+    add_scenario_arguments(parser, layout_default=None)
     parser.add_argument("--safe-th", type=float, default=None)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episode", type=int, default=0)
@@ -25,8 +25,11 @@ def run(args) -> int:
 
     if not str(args.out).lower().endswith(".gif"):
         raise ValueError(f"--out {args.out!r} must end in .gif")
+    from ._common import scenario_arguments
+
+    changes = scenario_arguments(args)
     path = render_gif(args.checkpoint, args.out, scenario=args.scenario, behavior=args.behavior,
                       safe_th=args.safe_th, seed=args.seed, episode=args.episode, fps=args.fps, presets=args.presets,
-                      layout=args.layout)
+                      layout=changes.pop("layout", None), scenario_changes=changes)
     print(f"wrote {path}")
     return 0

@@ -11,7 +11,9 @@ import json
 
 from traffic.av_policies import AV_POLICIES
 from traffic.backends import BACKENDS
-from traffic.scenarios import BEHAVIORS, LAYOUTS, SCENARIOS
+from traffic.scenarios import BEHAVIORS, SCENARIOS
+
+from ._common import add_scenario_arguments, scenario_arguments
 
 
 def add_arguments(parser) -> None:
@@ -21,9 +23,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="run seed: episode k uses episode_rng(seed, k)")
     parser.add_argument("--n-avs", type=int, default=4, help="AVs (driven by --av-policy; default 4)")
-    parser.add_argument("--n-hvs", type=int, default=None,
-                        help="human-driven vehicles incl. an HV mission vehicle (default: dense 18, paper 12)")
-    add_layout_arguments(parser)
+    add_scenario_arguments(parser)
     parser.add_argument("--av-policy", default="idm",
                         help=f"scripted AVs: {', '.join(AV_POLICIES)} (default idm, the IDM autopilot)")
     parser.add_argument("--backend", default="fast",
@@ -33,16 +33,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--mission", default="HV", help="the mission vehicle: HV (default) or AV")
     parser.add_argument("--record", metavar="DIR", help="write one Parquet Trajectory per episode into DIR")
     parser.add_argument("--render", metavar="FILE.gif", help="also write a GIF of the first episode (highway-env)")
+    parser.add_argument("--episodes-out", metavar="FILE", help="one row per episode (.parquet or .csv)")
     parser.add_argument("--json", action="store_true", help="print exactly one JSON object")
-
-
-def add_layout_arguments(parser) -> None:
-    """``--layout`` and ``--speed-floor`` of ``simulate``."""
-    parser.add_argument("--layout", default="dense",
-                        help=f"road and start: {', '.join(LAYOUTS)} (default dense; paper: the authors' configuration)")
-    parser.add_argument("--speed-floor", type=float, default=0.0,
-                        help="no vehicle that has not crashed drives slower [m/s] (default 0: no reversing; "
-                             "10: the authors')")
 
 
 def _fmt_rate(s: dict, key: str) -> str:
@@ -63,9 +55,9 @@ def run(args) -> int:
     from reports.simulate import simulate
 
     summary = simulate(args.scenario, args.behavior, episodes=args.episodes, seed=args.seed, n_avs=args.n_avs,
-                       n_hvs=args.n_hvs, layout=args.layout, speed_floor=args.speed_floor, av_policy=args.av_policy,
-                       backend=args.backend, presets=args.presets, mission=args.mission, record=args.record,
-                       render=args.render)
+                       av_policy=args.av_policy, backend=args.backend, presets=args.presets, mission=args.mission,
+                       record=args.record, render=args.render, episodes_out=args.episodes_out,
+                       **scenario_arguments(args))
     print(json.dumps(summary) if args.json else format_summary(summary, args.render, args.record))
     return 0
 
@@ -73,13 +65,15 @@ def run(args) -> int:
 def format_summary(s: dict, render: str | None = None, record: str | None = None) -> str:
     """The table ``simulate`` prints without ``--json``."""
     lines = [f"{s['scenario']} / {s['behavior']}: {s['episodes']} episodes, seed {s['seed']}, "
-             f"{s['n_avs']} AVs ({s['av_policy']}) + {s['n_hvs']} HVs, layout {s['layout']}, backend {s['backend']}",
+             f"{s['n_avs']} AVs ({s['av_policy']}) + {s['n_hvs']} HVs, layout {s['layout']}, traffic {s['traffic']}, "
+             f"speed floor {s['speed_floor']:g} m/s, backend {s['backend']}",
              f"  C  (crash rate)        {_fmt_rate(s, 'crash_rate')}",
              f"  MF (mission failure)   {_fmt_rate(s, 'mission_failure_rate')}  (no decision, or in the last 3 s)",
              f"  mission completed      {_fmt_rate(s, 'mission_completed_rate')}  (physically merged / exited)",
              f"  DT AVs                 {_fmt_mean(s, 'distance_travelled_av', 'm')}",
              f"  DT all vehicles        {_fmt_mean(s, 'distance_travelled_all', 'm')}",
              f"  mean speed, all        {_fmt_mean(s, 'mean_speed_all', 'm/s')}",
+             f"  distinct outcomes      {s['distinct_outcomes']} of {s['episodes']}  (crash, MF, AV distance to 0.1 m)",
              "  (95 % intervals: Wilson for rates, bootstrap for means)"]
     if render:
         lines.append(f"  GIF of episode 0: {render}")

@@ -6,7 +6,8 @@ classes within the tolerances of ``reports.validate`` (which says how each is me
 with status 1 when any figure is outside its tolerance.
 
     socialdrive validate-backends --episodes 50
-    socialdrive validate-backends --layout paper --episodes 20
+    socialdrive validate-backends --traffic mixed --episodes 50
+    socialdrive validate-backends --layout dense --episodes 20
 """
 from __future__ import annotations
 
@@ -15,6 +16,8 @@ import json
 from traffic import presets as presets_mod
 from traffic.checks import check_choice, check_int
 from traffic.scenarios import LAYOUTS, SCENARIOS
+
+from ._common import add_scenario_arguments, scenario_arguments
 
 
 def add_arguments(parser) -> None:
@@ -27,7 +30,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--n-avs", type=int, default=4, help="scripted AVs in the 'with AVs' blocks (default 4)")
     parser.add_argument("--presets", metavar="FILE", default=None,
                         help="presets JSON the HVs drive (default: the paper's Table 3); the AVs keep theirs")
-    parser.add_argument("--layout", default="dense", help=f"road and start: {', '.join(LAYOUTS)} (default dense)")
+    add_scenario_arguments(parser, counts=False)
     parser.add_argument("--no-sle", action="store_true", help="skip the SLE class comparison")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
@@ -44,9 +47,10 @@ def run(args) -> int:
         check_choice("behavior", b, presets_mod.NAMES)
     if not behaviors:
         raise ValueError("--behaviors names no preset; accepted: " + ", ".join(presets_mod.NAMES))
-    check_choice("layout", args.layout, LAYOUTS)
+    options = scenario_arguments(args)
+    layout = check_choice("layout", options.pop("layout"), LAYOUTS)
     result = validate(scenarios, behaviors, args.episodes, args.seed, args.n_avs, sle=not args.no_sle,
-                      progress=not args.json, presets=args.presets, layout=args.layout)
+                      progress=not args.json, presets=args.presets, layout=layout, **options)
     if args.json:
         print(json.dumps(result, default=float))
     else:
