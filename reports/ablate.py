@@ -32,7 +32,7 @@ from .ablation_grid import DERIVED, METRICS, AblationGrid, Metric, axis_label, c
 from .html import Figure, Section, write_report
 from .results import relative_paths, write_table
 from .runner import Runner
-from .specs import REPO_ROOT, EvalSpec, TrainSpec
+from .specs import EVAL_OPTIONS, REPO_ROOT, EvalSpec, TrainSpec
 from .studies.common import Context
 
 
@@ -88,7 +88,7 @@ def plan(grid: AblationGrid, out_dir: Path) -> list[Cell]:
                               ev.get("behavior", cfg.get("behavior", grid.train_base.get("behavior", "aggressive"))),
                               grid.episodes, seed=grid.eval_seed, safe_th=ev.get("safe_th"), presets=presets,
                               labels={**labels, "train_seed": seed},
-                              options={k: ev[k] for k in ("n_avs", "n_hvs") if k in ev})
+                              options={k: ev[k] for k in EVAL_OPTIONS if k in ev})
             cells.append(Cell(point, seed, spec, e))
     return cells
 

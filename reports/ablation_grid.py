@@ -41,7 +41,10 @@ Evaluation axes: the test ``scenario`` and HV ``behavior``, ``safe_th`` [s], ``n
 a ``presets`` file, and ``hv_level`` in [0, 1]: every HV drives the preset ``hv_from`` (default
 conservative) interpolated towards ``hv_to`` (default aggressive) in the fields ``hv_fields``
 (all, lateral = MOBIL, longitudinal = IDM, or a list of driver parameters such as
-["politeness"]): ``traffic.presets.interpolate``.
+["politeness"]): ``traffic.presets.interpolate``; and the test traffic's scenario options
+``traffic`` (start rule), ``speed_floor`` [m/s], ``driver_spread`` and ``exit_rule``, so that one
+network is tested under several (e.g. ``speed_floor = [0, 10]``: does its gain depend on the
+failure physics?).
 
 Every mistake in the grid is a ``ValueError`` naming the file, the key and what is accepted,
 raised by ``load_grid`` before anything runs.
@@ -89,7 +92,8 @@ DERIVED: dict[str, tuple[Metric, ...]] = {
            Metric("PG_efficiency", "PG_efficiency = (DT(AV_S) - DT(AV_E)) / DT(AV_E)", "%")),
     "A_error": (Metric("A_error", "A_error = w_s C + w_e 100 (1 - DT / DT_max)", "%"),),
 }
-EVAL_AXES = ("scenario", "behavior", "safe_th", "n_avs", "n_hvs", "presets", "hv_level")
+EVAL_AXES = ("scenario", "behavior", "safe_th", "n_avs", "n_hvs", "presets", "hv_level", "traffic", "speed_floor",
+             "driver_spread", "exit_rule")
 EVAL_SETTINGS = EVAL_AXES + ("hv_fields", "hv_from", "hv_to")
 PLOT_KINDS = {"line": ("x",), "heatmap": ("x", "y"), "table": ()}
 PLOT_KEYS = ("kind", "x", "y", "group", "metrics")
@@ -213,7 +217,24 @@ def _check_eval_value(path: Path, key: str, name: str, v: Any) -> Any:
     if name == "n_avs":
         return _number(path, key, v, lo=1, integer=True)
     if name == "n_hvs":
+        if isinstance(v, str):  # a range drawn per episode (traffic = "mixed")
+            from traffic.scenarios import check_hv_count
+            try:
+                return check_hv_count(v)
+            except ValueError as exc:
+                raise _fail(path, key, str(exc)) from None
         return _number(path, key, v, lo=0, integer=True)
+    if name in ("traffic", "exit_rule"):
+        from traffic.scenarios import EXIT_RULES
+        from traffic.starts import TRAFFIC_RULES
+        choices = tuple(TRAFFIC_RULES) if name == "traffic" else EXIT_RULES
+        if v not in choices:
+            raise _fail(path, key, f"{v!r} is not accepted; {_accepted(choices)}")
+        return v
+    if name == "speed_floor":
+        return _number(path, key, v, lo=0.0, hi=20.0)
+    if name == "driver_spread":
+        return _number(path, key, v, lo=0.0, hi=1.0)
     if name == "hv_level":
         return _number(path, key, v, lo=0.0, hi=1.0)
     if name == "presets":

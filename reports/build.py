@@ -26,6 +26,7 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     from traffic.presets import write_json_atomic
 
     from .runner import Runner
+    from .seeds import check_seeds, pool_seeds, seed_note, seed_table, with_seeds
     from .specs import REPO_ROOT
     from .studies import STUDY_CLASSES
     from .studies.common import Context
@@ -52,6 +53,9 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     ctx = Context(out_dir=out, profile=profile, runner=runner, workers=workers, progress=progress)
     objs = {s: STUDY_CLASSES[s]() for s in studies}
     plans = {s: objs[s].plan(grids[s], ctx) for s in studies}  # grid mistakes surface here, before any run
+    for s in studies:  # a cell is a distribution over networks: one training per seed (reports.seeds)
+        seeds = check_seeds(grids[s].get("train_seeds"), f"grid {grids[s]['grid_file']} [{profile}]")
+        plans[s] = with_seeds(plans[s], seeds)
 
     command = (f"socialdrive report {','.join(studies) if studies != list(STUDIES) else 'all'} --profile {profile} "
                f"--out {shown_out} --workers {workers}" + (f" --executor {executor}" if executor != "local" else ""))
@@ -75,12 +79,21 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
 
     sections, hypotheses, n_cells, n_episodes = [], [], 0, 0
     for s in studies:
-        df = runner.results(plans[s].evaluations)
-        if not df.empty:
-            runner.write_results(s, df)
-            n_cells += len(df)
-            n_episodes += int(df["episodes"].sum())
+        networks = runner.results(plans[s].evaluations)  # one row per (cell, network)
+        if not networks.empty:
+            runner.write_results(s, networks)
+            n_episodes += int(networks["episodes"].sum())
+        df = pool_seeds(networks)
+        n_cells += len(df)
+        ctx.networks = networks
         sec = objs[s].analyze(grids[s], ctx, df, plans[s])
+        if not df.empty:
+            sec.notes += seed_note(df)
+            sec.tables.append(ctx.table(seed_table(df), f"{s}_networks",
+                                        "per cell: networks (training seeds); C % and MF % with the episode-level "
+                                        "95 % interval (Wilson, episodes as if independent) and the seed-level one "
+                                        "(bootstrap over networks); DT's seed-level interval; distinct outcomes; "
+                                        "how many networks fail fewer than half of their missions, where they split"))
         sections.append(sec)
         hypotheses += [h.to_dict() for h in sec.hypotheses]
     write_json_atomic(hypotheses, out / "hypotheses.json")

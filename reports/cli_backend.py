@@ -71,7 +71,9 @@ class CLIBackend:
         self._run(self.train_argv(spec, run_dir, init_dir), run_dir / "train.log")
 
     def evaluate(self, spec: EvalSpec, run_dir: Path, log: Path) -> dict[str, Any]:
-        proc = self._run(self.evaluate_argv(spec, run_dir), log)
+        # one row per episode beside the cell's JSON (evals/KEY.parquet): the report's distributions
+        argv = self.evaluate_argv(spec, run_dir) + ["--episodes-out", str(log.with_suffix(".parquet"))]
+        proc = self._run(argv, log)
         return _last_json_object(proc.stdout)
 
 

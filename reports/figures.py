@@ -196,3 +196,23 @@ def trajectories(x: np.ndarray, y: np.ndarray, speed: np.ndarray, kind: Sequence
     ax.set_title(title + " (circle size = speed)")
     ax.legend(fontsize=8, loc="upper right")
     return save_figure(fig, path)
+
+
+def distributions(tables: dict[str, pd.DataFrame], columns: Sequence[tuple[str, str, np.ndarray]], path,
+                  title: str) -> Path:
+    """Per-episode distributions side by side: one panel per ``(column, xlabel, bins)``, one step
+    histogram per label of ``tables`` (label -> the per-episode rows of its networks,
+    ``traffic.metrics.episode_table``); NaN values (no merge decision) are left out and counted in
+    the legend."""
+    fig, axes = plt.subplots(1, len(columns), figsize=(4.6 * len(columns), 3.2), squeeze=False)
+    for ax, (col, xlabel, bins) in zip(axes[0], columns):
+        for label, t in tables.items():
+            v = t[col].to_numpy(float)
+            ok = np.isfinite(v)
+            ax.hist(v[ok], bins=bins, histtype="step", lw=1.4,
+                    label=f"{label} ({ok.sum()} of {len(v)})")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("evaluation episodes")
+        ax.legend(fontsize=6)
+    fig.suptitle(title, fontsize=9)
+    return save_figure(fig, path)

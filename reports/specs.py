@@ -12,8 +12,20 @@ from typing import Any, Mapping
 
 from .profiles import fingerprint
 
-#: ``EvalSpec.options`` -> the ``socialdrive evaluate`` flag that sets it
-EVAL_OPTIONS = {"n_avs": "--n-avs", "n_hvs": "--n-hvs"}
+#: ``EvalSpec.options`` -> the ``socialdrive evaluate`` flag that sets it: the test traffic's
+#: counts and the scenario options a network can be tested under (start rule, failure physics ...)
+EVAL_OPTIONS = {"n_avs": "--n-avs", "n_hvs": "--n-hvs", "traffic": "--traffic", "speed_floor": "--speed-floor",
+                "driver_spread": "--driver-spread", "exit_rule": "--exit-rule"}
+
+
+def _eval_option(name: str, value: Any) -> Any:
+    """An evaluation option as it is hashed: counts as int (a range "LO-HI" as text), the rest as
+    given (a speed floor as float)."""
+    if name in ("n_avs", "n_hvs") and not isinstance(value, str):
+        return int(value)
+    if name in ("speed_floor", "driver_spread"):
+        return float(value)
+    return value
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXTERNAL = "checkpoint"  # TrainSpec.profile of an existing run folder
 
@@ -142,7 +154,7 @@ class EvalSpec:
         return cls(study=study, cell=cell, train=train, scenario=scenario, behavior=behavior,
                    episodes=int(episodes), seed=int(seed), safe_th=None if safe_th is None else float(safe_th),
                    presets=presets, labels=_freeze(labels),
-                   options=_freeze({k: int(v) for k, v in (options or {}).items() if v is not None}))
+                   options=_freeze({k: _eval_option(k, v) for k, v in (options or {}).items() if v is not None}))
 
     @property
     def key(self) -> str:

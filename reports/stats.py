@@ -383,3 +383,30 @@ def k_of_n(flags: Sequence[bool], what: str) -> str:
     """
     flags = [bool(f) for f in flags]
     return f"{sum(flags)} of {len(flags)} network{'s' if len(flags) != 1 else ''} {what}"
+
+
+def seed_level_gains(networks: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
+    """Seed-level 95 % intervals of the performance gains for each group of ``by`` columns, from
+    one row per network (``mode``, ``crash_rate``, ``distance_travelled_av``, ``train_seed``):
+    PG_safety = mean C(AV_E) - mean C(AV_S) over the two arms' networks (two-sample bootstrap over
+    networks, ``seed_level_difference_ci``); PG_efficiency from the networks paired by training
+    seed, (DT_S - DT_E) / DT_E per seed, bootstrapped over the seeds. Columns ``PG_safety_seed_lo``,
+    ``_hi``, ``PG_efficiency_seed_lo``, ``_hi`` [pp, %] and ``networks_S``, ``networks_E``."""
+    rows = []
+    if networks is None or networks.empty:
+        return pd.DataFrame(rows)
+    seeds = networks["train_seed"] if "train_seed" in networks else pd.Series(0, index=networks.index)
+    nets = networks.assign(train_seed=seeds)
+    for keys, g in nets.groupby(list(by), sort=True):
+        keys = keys if isinstance(keys, tuple) else (keys,)
+        s, e = g[g["mode"] == "AV_S"], g[g["mode"] == "AV_E"]
+        if s.empty or e.empty:
+            continue
+        _, lo, hi = seed_level_difference_ci(e["crash_rate"], s["crash_rate"])
+        paired = s.set_index("train_seed")["distance_travelled_av"].to_frame("S").join(
+            e.set_index("train_seed")["distance_travelled_av"].to_frame("E"), how="inner")
+        _, elo, ehi = seed_level_ci(((paired["S"] - paired["E"]) / paired["E"]).to_numpy(float))
+        rows.append({**dict(zip(by, keys)), "PG_safety_seed_lo": 100 * lo, "PG_safety_seed_hi": 100 * hi,
+                     "PG_efficiency_seed_lo": 100 * elo, "PG_efficiency_seed_hi": 100 * ehi,
+                     "networks_S": len(s), "networks_E": len(e)})
+    return pd.DataFrame(rows)

@@ -176,5 +176,6 @@ def test_authors_termination():
 
     assert end_on_crash(TrainConfig()) == "all_avs"
     assert end_on_crash(TrainConfig(termination="authors", mode="AV_S")) == "any"
-    assert end_on_crash(TrainConfig(termination="authors", mode="AV_E")) == "av"
+    # the egoists' training episode ends on an AV's crash only, not on the merger's (their code)
+    assert end_on_crash(TrainConfig(termination="authors", mode="AV_E")) == "av_only"
     assert end_on_crash(TrainConfig(termination="authors", mode="AV_E"), testing=True) == "any"

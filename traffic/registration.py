@@ -16,6 +16,9 @@ import gymnasium as gym
 
 #: scenario -> gymnasium id
 ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0", "highway": "socialdrive/highway-v0"}
+#: scenario -> the env class (module:class)
+ENTRY_POINTS = {"merge": "traffic.highway.env:MergeEnv", "exit": "traffic.highway.env:ExitEnv",
+                "highway": "traffic.highway.env:HighwayEnv"}
 #: The ids' defaults under any ``config`` the caller gives: the commands' layout (``paper``, the
 #: authors' configuration, with its start rule and counts), so that ``gym.make`` and
 #: ``socialdrive simulate`` start the same episodes.
@@ -25,12 +28,13 @@ GYM_DEFAULTS = {"layout": "paper"}
 def make_registered(scenario: str, config: dict | None = None, render_mode: str | None = None, **options):
     """The env of a gymnasium id: ``GYM_DEFAULTS``, then ``config``, then scenario options given as
     keyword arguments (``gym.make("socialdrive/merge-v0", n_avs=2, traffic="mixed")``)."""
-    from .highway.env import ENV_CLASSES
     from .scenarios import default_hv_count
 
     cfg = {**GYM_DEFAULTS, **(config or {}), **options}
     cfg.setdefault("n_hvs", default_hv_count(cfg["layout"], cfg.get("traffic")))
-    return ENV_CLASSES[scenario](config=cfg, render_mode=render_mode)
+    # The class by its entry-point string: this module imports no env module (they import it).
+    env_class = gym.envs.registration.load_env_creator(ENTRY_POINTS[scenario])
+    return env_class(config=cfg, render_mode=render_mode)
 
 
 def register() -> None:

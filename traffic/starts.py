@@ -36,7 +36,7 @@ preset (``spread_drivers``). The mission HV keeps the mission driver.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -44,9 +44,6 @@ from .params import FIELD_RANGES, DriverParams
 from .presets import AV_DRIVER_PARAMS
 from .scenarios import (MAIN_ROAD_START, VEHICLE_LENGTH, InitialConditions, RoadLayout, _check_counts,
                         initial_conditions, paper_conditions, resolve_behavior, spread_to_equilibrium_gaps)
-
-if TYPE_CHECKING:  # options imports this module
-    from .options import ScenarioOptions
 
 #: [m/s] ``mixed``: start speeds uniform in ``spawn_speed[0] +- MIXED_SPEED_JITTER`` (AVs too: they
 #: drive among the HVs, at the traffic's speed); the merger's speed likewise around ``mission_speed``.
@@ -167,12 +164,12 @@ class StartRule:
     name = ""
     layouts: tuple[str, ...] = ()
 
-    def draw(self, options: "ScenarioOptions", rng: np.random.Generator, behavior=None) -> EpisodeStart:
+    def draw(self, options: "traffic.options.ScenarioOptions", rng: np.random.Generator, behavior=None) -> EpisodeStart:
         raise NotImplementedError
 
     # -- the drivers, shared by every rule ------------------------------------------------------
     @staticmethod
-    def drivers(options: "ScenarioOptions", ic: InitialConditions, rng: np.random.Generator,
+    def drivers(options: "traffic.options.ScenarioOptions", ic: InitialConditions, rng: np.random.Generator,
                 behavior=None, spread: bool = True) -> list[DriverParams]:
         """One DriverParams per HV: the preset draw, then the mission driver in the mission HV's
         entry, then (``spread``) ``spread_drivers`` over the other present HVs."""
@@ -329,6 +326,18 @@ TRAFFIC_RULES: dict[str, StartRule] = {r.name: r for r in (SlotsStart(), Equilib
 DEFAULT_TRAFFIC = {"dense": "slots", "paper": "platoon"}
 
 
+def check_fit(road: RoadLayout, start: EpisodeStart, rule: str) -> EpisodeStart:
+    """A start whose line reaches behind the main road's start (``MAIN_ROAD_START``) or past its
+    end is a ``ValueError`` naming the count: too many vehicles (or gaps too long) for the road."""
+    c = start.conditions
+    x = c.x[c.present & ~c.is_mission]
+    if x.size and (x.min() < MAIN_ROAD_START or x.max() > road.length):
+        raise ValueError(f"{int(c.present.sum())} vehicles do not fit on the {road.scenario} road with traffic "
+                         f"{rule!r}: the line would reach from {x.min():.0f} m to {x.max():.0f} m, the road runs "
+                         f"from {MAIN_ROAD_START:.0f} to {road.length:.0f} m; lower n_hvs / n_avs")
+    return start
+
+
 def resolve_traffic(traffic: str | None, layout: str) -> str:
     """The start rule of ``traffic`` on ``layout`` (None: the layout's); a rule the layout does not
     take is a ``ValueError`` naming the accepted ones."""
@@ -342,7 +351,8 @@ def resolve_traffic(traffic: str | None, layout: str) -> str:
     return name
 
 
-def episode_start(options: "ScenarioOptions", rng: np.random.Generator, behavior=None) -> EpisodeStart:
+def episode_start(options: "traffic.options.ScenarioOptions", rng: np.random.Generator, behavior=None) -> EpisodeStart:
     """Episode start of ``options`` from ``rng`` (``traffic.state.episode_rng(seed, episode)``);
     ``behavior`` overrides ``options.behavior`` (a sweep's per-slot behaviour)."""
-    return TRAFFIC_RULES[options.resolved_traffic].draw(options, rng, behavior)
+    rule = options.resolved_traffic
+    return check_fit(options.road, TRAFFIC_RULES[rule].draw(options, rng, behavior), rule)

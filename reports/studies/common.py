@@ -48,6 +48,8 @@ class Context:
     runner: Runner
     workers: int = 1
     progress: bool = True
+    #: the study's results with one row per (cell, network), before ``reports.seeds.pool_seeds``
+    networks: pd.DataFrame | None = None
 
     @property
     def figures_dir(self) -> Path:

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 
 from .. import figures
 from ..html import Figure, Section, Table
+from ..seeds import episode_files
 from .common import (
     HV_BEHAVIORS, Plan, Study, checkpoint_or_train, evaluation, paper_results, pct, speed_floor_note,
     training_behavior, with_ci,
@@ -68,9 +70,34 @@ class Comparison(Study, name="comparison", title="Comparison with related archit
                                                        "comparison: distance travelled", "DT [m]",
                                                        lo="distance_travelled_av_lo", hi="distance_travelled_av_hi",
                                                        categories=[b for b in grid["behaviors"]]))))
+        dist = self.distribution_figure(grid, ctx, labels)
+        if dist is not None:
+            sec.figures.append(dist)
         prow = []
         for key, v in paper.items():
             prow.append({"approach": v["label"], **{f"{b} C/MF/DT": "{:g} / {:g} / {:g}".format(*v[b]) for b in HV_BEHAVIORS}})
         sec.paper.append(Table("paper, comparison table (C %, MF %, DT m)", pd.DataFrame(prow).set_index("approach")))
         sec.notes += speed_floor_note(df)
         return sec
+
+    def distribution_figure(self, grid, ctx, labels) -> Figure | None:
+        """Merge decision time and AV distance per approach, over every episode of every network,
+        for the most aggressive behaviour of the grid (where the approaches differ most)."""
+        nets = ctx.networks
+        if nets is None or nets.empty:
+            return None
+        b = grid["behaviors"][0]
+        tables = {}
+        for key, label in labels.items():
+            rows = nets[(nets.approach == key) & (nets.behavior == b)]
+            files = [f for fs in episode_files(rows, ctx.out_dir).values() for f in fs]
+            if files:
+                tables[label] = pd.concat([pd.read_parquet(f) for f in files])
+        if not tables:
+            return None
+        path = figures.distributions(tables, [("mission_decision_time", "merge decision time [s]", np.arange(0, 18.5, 0.5)),
+                                              ("distance_travelled_av", "AV distance per episode [m]", 40)],
+                                     ctx.figures_dir / "comparison_distributions.png",
+                                     f"{grid['scenario']}, {b} HVs: every evaluation episode of every network")
+        return Figure(f"Distributions per approach ({b} HVs): merge decision time (episodes without a decision "
+                      "left out) and AV distance", str(path))

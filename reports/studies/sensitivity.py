@@ -70,6 +70,10 @@ class Sensitivity(Study, name="sensitivity", title="Sensitivity of the altruisti
             pg = stats.performance_gains(part, by) if not part.empty else part
             if pg.empty:
                 continue
+            nets = ctx.networks[ctx.networks["kind"] == kind] if ctx.networks is not None else None
+            seed_pg = stats.seed_level_gains(nets, by)
+            if not seed_pg.empty:  # the spread over training seeds beside the episode-level intervals
+                pg = pg.merge(seed_pg, on=list(by), how="left")
             sec.tables.append(ctx.table(pg, table, caption, index=False))
             for m, unit in (("PG_safety", "pp"), ("PG_efficiency", "%")):
                 sec.figures.append(self._figure(kind, pg, m, unit, ctx))
