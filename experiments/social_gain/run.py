@@ -59,11 +59,11 @@ def run_job(cond: str, mode: str, seed: int, episodes: int, eval_episodes: int) 
     cmd = [sys.executable, "-m", "socialdrive", "train", "--profile", "standard", "--out", str(run), "--no-progress"]
     for k, v in sets.items():
         cmd += ["--set", f"{k}={v}"]
+    summary_path = RESULTS / "evals" / f"{name}.json"
+    if summary_path.is_file():  # done (its network ships in results/networks): a fresh checkout skips it
+        return
     t0 = time.time()
     subprocess.run(cmd, check=True, cwd=ROOT)
-    summary_path = RESULTS / "evals" / f"{name}.json"
-    if summary_path.is_file():
-        return
     from marl.evaluate import evaluate
     from traffic.atomic import atomic_json
 
