@@ -42,6 +42,7 @@ import numpy as np
 
 from .params import FIELD_RANGES, DriverParams
 from .presets import AV_DRIVER_PARAMS
+from .presets import paper as paper_presets
 from .scenarios import (MAIN_ROAD_START, VEHICLE_LENGTH, InitialConditions, RoadLayout, _check_counts,
                         initial_conditions, paper_conditions, resolve_behavior, spread_to_equilibrium_gaps)
 
@@ -175,9 +176,7 @@ class StartRule:
         entry, then (``spread``) ``spread_drivers`` over the other present HVs."""
         n_avs = options.n_avs
         n_hvs = options.max_hvs
-        table = dict(options.presets) if options.presets is not None else None
-        from . import presets as _presets
-        table = table or _presets.paper()
+        table = dict(options.presets) if options.presets is not None else paper_presets()
         params, names = _behavior_names(options.behavior if behavior is None else behavior, n_hvs, rng, table)
         mission = options.mission_params()
         if options.resolved_mission == "HV" and mission is not None:
@@ -212,10 +211,6 @@ class EquilibriumStart(StartRule):
         return EpisodeStart(ic, params)
 
 
-def _line_lane(road: RoadLayout) -> int:
-    return road.platoon_lane
-
-
 class PlatoonStart(StartRule):
     """``paper``: the authors' start (module docstring)."""
 
@@ -241,7 +236,7 @@ class PlatoonStart(StartRule):
             pos = max(0.0, pos + av_off[k])
             x[k], speed[k] = pos, road.av_spawn_speed
             pos += road.av_spawn_spacing
-        lane = np.full(n, _line_lane(road), dtype=np.int64)
+        lane = np.full(n, road.platoon_lane, dtype=np.int64)
         is_mission = np.zeros(n, dtype=bool)
         if m >= 0:
             mx, mlane = road.mission_start
@@ -283,7 +278,7 @@ class MixedStart(StartRule):
         kind = np.array(["AV"] * n_avs + ["HV"] * n_max, dtype=object)
         is_mission = np.zeros(n, dtype=bool)
         x, speed = np.full(n, MAIN_ROAD_START - 100.0), np.zeros(n)
-        lane = np.full(n, _line_lane(road), dtype=np.int64)
+        lane = np.full(n, road.platoon_lane, dtype=np.int64)
         ic = InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission,
                                mission_index=m, present=present)
         params = self.drivers(options, ic, rng, behavior)
