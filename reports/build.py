@@ -19,9 +19,11 @@ from .timings import Timings
 
 def build_report(studies: list[str], profile: str, out: str | Path, workers: int | None = None,
                  executor: str = "local", ray_address: str | None = None, run_cells: bool = True,
-                 progress: bool = True, backend=None, grids_dir=None, reuse_runs=None) -> dict:
+                 progress: bool = True, backend=None, grids_dir=None, reuse_runs=None,
+                 train_overrides: dict | None = None) -> dict:
     """Plan, run and report; returns {"index": path, "report_md": path, "failures": [...], ...}.
-    ``backend`` replaces the CLI subprocesses (tests); ``grids_dir`` another grid folder."""
+    ``backend`` replaces the CLI subprocesses (tests); ``grids_dir`` another grid folder;
+    ``train_overrides``: flat training settings for every cell, on top of the grids' own."""
     from .html import write_report
     from traffic.presets import write_json_atomic
 
@@ -36,6 +38,8 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     if executor not in ("local", "ray"):
         raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
     grids = {s: load_grid(s, profile, grids_dir) for s in studies}
+    for g in grids.values():
+        g["train"] = {**g.get("train", {}), **(train_overrides or {})}
     workers = int(workers or grids[studies[0]]["workers"])
     if reuse_runs is None and grids[studies[0]].get("reuse_runs"):
         # The profile's shipped networks (data/reference/PROFILE/runs): used when present, so the
@@ -58,7 +62,8 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
         plans[s] = with_seeds(plans[s], seeds)
 
     command = (f"socialdrive report {','.join(studies) if studies != list(STUDIES) else 'all'} --profile {profile} "
-               f"--out {shown_out} --workers {workers}" + (f" --executor {executor}" if executor != "local" else ""))
+               f"--out {shown_out} --workers {workers}" + (f" --executor {executor}" if executor != "local" else "")
+               + "".join(f" --set {k}={v}" for k, v in (train_overrides or {}).items()))
     clock = Timings(out / "timings.json", {"command": command, "studies": studies, "workers": workers,
                                             "executor": executor, "run_cells": run_cells}, t0)
     failures: list[str] = []

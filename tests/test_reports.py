@@ -370,3 +370,21 @@ def test_shipped_reference_networks_load_and_evaluate(capsys):
         load_model(run)
     assert main(["evaluate", "--checkpoint", str(runs[0]), "--episodes", "2", "--backend", "fast", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["episodes"] == 2
+
+
+def test_report_set_trains_every_cell_with_it_and_cells_pool_their_seeds(tmp_path):
+    """``report --set``: every training carries the setting; the smoke comparison grid trains two
+    seeds per cell, pooled into one row with both intervals and a per-network table."""
+    fake = FakeBackend()
+    res = build_report(["comparison"], "smoke", tmp_path / "out", backend=fake, progress=False,
+                       train_overrides={"speed_floor": 0.0, "traffic": "mixed"})
+    assert not res["failures"]
+    configs = [json.loads(p.read_text()) for p in (tmp_path / "out" / "runs").glob("*/config.json")]
+    assert configs and all(c["speed_floor"] == 0.0 and c["traffic"] == "mixed" for c in configs)
+    assert sorted({c["seed"] for c in configs}) == [0, 1]
+    nets = pd.read_csv(tmp_path / "out" / "tables" / "comparison_networks.csv")
+    assert set(nets["networks"]) == {"2 (seeds 0,1)"}
+    assert {"C % episode-level", "C % seed-level", "MF % seed-level"} <= set(nets.columns)
+    assert len(pd.read_parquet(tmp_path / "out" / "results" / "comparison.parquet")) == 2 * len(nets)
+    assert "--set speed_floor=0.0 --set traffic=mixed" in json.loads((tmp_path / "out" / "timings.json").read_text())[
+        "invocations"][0]["command"]

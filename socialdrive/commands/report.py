@@ -10,6 +10,11 @@ command resumes.
 
     socialdrive report all --profile smoke --out runs/report-smoke
     socialdrive report adaptation,safety --profile standard --out runs/report-standard --workers 2
+    socialdrive report comparison --profile standard --set traffic=mixed --set n_hvs=8-14 --out runs/cmp-mixed
+
+``--set KEY=VALUE`` (a ``socialdrive train --set`` key) trains every cell with it on top of the
+grids' own settings (each network is then tested in its own configuration), e.g. the studies on
+another start rule or speed floor.
 """
 from __future__ import annotations
 
@@ -28,6 +33,9 @@ def add_arguments(parser):
     add_cell_arguments(parser, reuse_help="take trained runs from DIR/KEY when their config matches "
                                           "(e.g. data/reference/standard/runs)",
                        report_only_help="write the report from the finished cells without running anything")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="a training setting for every cell, on top of the grids' (e.g. traffic=mixed, "
+                             "speed_floor=0); any `socialdrive train --set` key")
     parser.add_argument("--export-reference", default=None, metavar="DIR",
                         help="after the report, copy its tables, figures, results, page and the trained networks "
                              "(config.json, model.pt, metrics.csv per run) to DIR (e.g. data/reference/standard)")
@@ -41,9 +49,12 @@ def run(args) -> int:
     check_profile(args.profile)
     if args.workers is not None:
         check_int("--workers", args.workers, low=1)
+    from marl.config import parse_overrides
+
+    overrides = parse_overrides(args.overrides)  # an unknown key or a bad value: one line naming it
     result = build_report(studies, args.profile, args.out, workers=args.workers, executor=args.executor,
                           ray_address=args.ray_address, run_cells=not args.report_only,
-                          progress=not args.no_progress, reuse_runs=args.reuse_runs)
+                          progress=not args.no_progress, reuse_runs=args.reuse_runs, train_overrides=overrides)
     print_outcome("report", result)
     if args.export_reference:
         dest = export_reference(args.out, args.export_reference)
