@@ -159,10 +159,8 @@ def _road(state, config, ex, ey, x0, y0, cw, ch):
     main_row = (lane_of_row >= 0) & (lane_of_row <= lay.lanes - 1)
     main_col = (cx >= 0) & (cx <= lay.length)
     aux_row = lane_of_row == lay.aux_lane
-    if lay.scenario == "merge":
-        aux_col = (cx >= lay.ramp_start) & (cx <= lay.aux_end)
-    else:
-        aux_col = (cx >= lay.aux_start) & (cx <= lay.ramp_end)
+    aux_x0, aux_x1 = lay.kind.aux_extent(lay)
+    aux_col = (cx >= aux_x0) & (cx <= aux_x1)
     main = main_row[..., :, None] & main_col[..., None, :]
     aux = aux_row[..., :, None] & aux_col[..., None, :]
     return np.where(main, 1.0, np.where(aux, 0.5, 0.0)).astype(np.float32)

@@ -139,7 +139,7 @@ def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = 0, n_
                 "backend": backend, "layout": layout, "av_policy": av_policy,
                 "traffic": resolved.resolved_traffic, "speed_floor": resolved.resolved_speed_floor,
                 "driver_spread": resolved.driver_spread})
-    if scenario == "exit":
+    if resolved.road.kind.has_exit_rule:
         out["exit_rule"] = resolved.resolved_exit_rule
     return out
 

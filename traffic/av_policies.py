@@ -39,7 +39,7 @@ def mission_in(state: TrafficState) -> np.ndarray:
     lay = state.layout
     m = int(np.flatnonzero(state.is_mission)[0])
     lane = state.lane[:, m]
-    on_goal = (lane < lay.aux_lane) if lay.scenario == "merge" else (lane == lay.aux_lane)
+    on_goal = lay.kind.on_goal(lane, lay.aux_lane)
     return on_goal | state.mission_done | state.crashed[:, m] | ~state.present[:, m]
 
 

@@ -108,12 +108,14 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .checks import check_choice, check_keys
+from .kinds import SCENARIO_TYPES, Scenario, scenario_type
 from .params import DriverParams
 from . import presets as _presets
 
-SCENARIOS = ("merge", "exit", "highway")
+#: The scenarios (``traffic.kinds``: one class each).
+SCENARIOS = tuple(SCENARIO_TYPES)
 #: The roads: ``highway`` (no mission vehicle, for driving without a mission) runs on the merge road.
-ROAD_SCENARIOS = ("merge", "exit")
+ROAD_SCENARIOS = tuple(dict.fromkeys(k.road for k in SCENARIO_TYPES.values()))
 #: Road and start layouts (scenario option ``layout``): ``dense`` (this project's first layout:
 #: 3 lanes, vehicles in random slots over 50-350 m) and ``paper`` (the authors' public
 #: configuration: one platoon per lane, see ``paper_layout``). Runs trained before the option
@@ -334,11 +336,14 @@ class RoadLayout:
         return self.lanes
 
     @property
+    def kind(self) -> Scenario:
+        """The scenario object of this road (``traffic.kinds``)."""
+        return scenario_type(self.scenario)
+
+    @property
     def mission_start(self) -> tuple[float, int]:
         """(x, lane) where the mission vehicle starts."""
-        if self.scenario == "merge":
-            return (self.mission_x or self.aux_start - 80.0, self.aux_lane)
-        return (self.mission_x or self.spawn_start + 100.0, 0)
+        return self.kind.mission_start(self)
 
     @property
     def platoon_lane(self) -> int:
@@ -400,15 +405,11 @@ def default_hv_count(layout: str, traffic: str | None = None) -> int | str:
 def default_layout(scenario: str, **overrides) -> RoadLayout:
     """The road of ``scenario`` for ``overrides["layout"]`` (default ``"dense"``), with the other
     ``overrides`` (RoadLayout fields) on top. ``highway`` has the merge road (nobody on the ramp)."""
-    check_choice("scenario", scenario, SCENARIOS)
-    scenario = "merge" if scenario == "highway" else scenario
+    road = scenario_type(scenario).road
     check_keys("road option", overrides, [f for f in RoadLayout.__dataclass_fields__ if f != "scenario"])
     layout = check_choice("layout", overrides.get("layout", "dense"), LAYOUTS)
-    if layout == "paper":
-        overrides = {**PAPER_ROADS[scenario], **overrides}
-    elif scenario == "exit":
-        overrides = {"aux_start": 400.0, "aux_end": 500.0, "ramp_end": 650.0, **overrides}
-    return RoadLayout(scenario=scenario, **overrides)
+    defaults = PAPER_ROADS[road] if layout == "paper" else SCENARIO_TYPES[road].dense_road
+    return RoadLayout(scenario=road, **{**defaults, **overrides})
 
 
 def layout_defaults(layout: str) -> dict:
@@ -461,7 +462,7 @@ MISSIONS = ("HV", "AV", "none")
 def mission_of(scenario: str, mission: str) -> str:
     """The mission option of ``scenario``: ``highway`` has none, whatever ``mission`` says."""
     check_choice("mission", mission, MISSIONS)
-    return "none" if scenario == "highway" else mission
+    return mission if scenario_type(scenario).has_mission else "none"
 
 
 def paper_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.Generator,

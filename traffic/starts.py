@@ -19,14 +19,14 @@ Rules (``None``, the default, takes the layout's: ``dense`` -> ``slots``, ``pape
   of their own, ``av_spawn_spacing`` apart; the merger at ``mission_x + clip(N(0, 1), +-3)`` m and
   ``mission_speed + clip(N(0, 2/3), +-2)`` m/s. On merge a start gap below the follower's safe
   gap ``d0 + v T0`` is resolved as ``resolve_safe_gaps`` says, keeping each vehicle's own offset;
-  on exit their start is kept exactly (``AUTHORS_EXIT_MISSION_X`` says why).
+  on exit their start is kept exactly (``traffic.kinds.Exit``; the comment at ``GAP_SCALE`` says why).
 - ``mixed`` (``paper``): traffic the AVs cannot escape. The AVs in a random order among the HVs in
   one line on the platoon lane, the front vehicle always an HV; the HV count drawn per episode
   from ``n_hvs`` (``LO-HI``; vehicles above the count are absent, ``present`` False); each gap
   ``U(gap_scale) x`` the follower's equilibrium gap ``d0 + v T0`` (so HV-only traffic does not
   crash); start speeds ``spawn_speed[0] +- MIXED_SPEED_JITTER``; the merger over a wider window
   (``+- MIXED_MISSION_WINDOW`` m, ``+- MIXED_SPEED_JITTER`` m/s; on exit the exiting vehicle
-  ``MIXED_EXIT_UPSTREAM`` m upstream, so that the exit can be reached), level with a uniformly
+  ``traffic.kinds.MIXED_EXIT_UPSTREAM`` m upstream, so that the exit can be reached), level with a uniformly
   drawn point of the line.
 
 Every rule then draws the drivers (``resolve_behavior``: a preset per HV, ``mixed`` uniformly) and,
@@ -51,20 +51,14 @@ from .scenarios import (MAIN_ROAD_START, VEHICLE_LENGTH, InitialConditions, Road
 MIXED_SPEED_JITTER = 3.0
 #: [m] ``mixed`` merge: the merger's x uniform in ``mission_x +- MIXED_MISSION_WINDOW`` (the authors': +-3).
 MIXED_MISSION_WINDOW = 20.0
-#: [m] ``mixed`` exit: the exiting vehicle starts this far upstream of the exit lane's start (on the
-#: left lane), +- ``MIXED_MISSION_WINDOW``, with room to change into the right lane and then the exit lane.
-MIXED_EXIT_UPSTREAM = 250.0
 #: ``mixed``: each start gap is U(lo, hi) x the follower's equilibrium gap d0 + v T0.
 GAP_SCALE = (0.8, 1.6)
 #: The authors' merger: N(0, 1) m and N(0, 2/3) m/s, clipped at the layout's jitters (3 m, 2 m/s).
 MISSION_X_SD, MISSION_SPEED_SD = 1.0, 2.0 / 3.0
-#: The authors' exit start (``_vehicles_exit_highway``): no offsets, the exiting vehicle on the left
-#: lane at 68 + U(0, 1) m, 25 m/s (their 73-74 m in every 150th episode is left out). Their
-#: positions are kept as drawn (``resolve_safe_gaps`` is not applied on exit): an HV platoon 7.27 m
-#: apart that the exiting vehicle cannot enter, which is what their exit figures come from (measured:
-#: idle AVs MF 100 % for every authors' preset, theirs 100 / 98 / 98 %); the HVs brake at the start,
-#: as in their runs.
-AUTHORS_EXIT_MISSION_X = (68.0, 69.0)
+#: The authors' exit start is kept as drawn (``traffic.kinds.Exit``: no offsets, no
+#: ``resolve_safe_gaps``): an HV platoon 7.27 m apart that the exiting vehicle cannot enter, which is
+#: what their exit figures come from (measured: idle AVs MF 100 % for every authors' preset, theirs
+#: 100 / 98 / 98 %); the HVs brake at the start, as in their runs.
 
 
 @dataclass
@@ -221,8 +215,8 @@ class PlatoonStart(StartRule):
         n_avs, n_hvs, m = _check_counts(options.n_avs, options.max_hvs, options.resolved_mission)
         n = n_avs + n_hvs
         hvs = [i for i in range(n_avs, n) if i != m]  # platoon HVs, the rearmost first
-        exit_ = road.scenario == "exit"
-        J = 0 if exit_ else int(round(road.spawn_jitter))
+        scenario = road.kind
+        J = int(round(road.spawn_jitter)) if scenario.platoon_offsets else 0
         draw_offsets = (lambda k: rng.integers(-J, J, size=k).astype(float)) if J > 0 else (lambda k: np.zeros(k))
         hv_off, av_off = draw_offsets(len(hvs)), draw_offsets(n_avs)
         x, speed = np.empty(n), np.empty(n)
@@ -240,8 +234,8 @@ class PlatoonStart(StartRule):
         is_mission = np.zeros(n, dtype=bool)
         if m >= 0:
             mx, mlane = road.mission_start
-            if exit_:
-                mx, dx, dv = 0.0, rng.uniform(*AUTHORS_EXIT_MISSION_X), 0.0
+            if scenario.authors_mission_x is not None:
+                mx, dx, dv = 0.0, rng.uniform(*scenario.authors_mission_x), 0.0
             else:
                 dx = np.clip(rng.standard_normal() * MISSION_X_SD, -road.mission_x_jitter, road.mission_x_jitter)
                 dv = np.clip(rng.standard_normal() * MISSION_SPEED_SD, -road.mission_speed_jitter,
@@ -252,7 +246,7 @@ class PlatoonStart(StartRule):
         params = self.drivers(options, ic, rng, behavior)
         # The line front to back: the AVs (front AV first), then the HVs (front HV first).
         line = list(range(n_avs - 1, -1, -1)) + hvs[::-1]
-        if len(line) > 1 and not exit_:
+        if len(line) > 1 and scenario.platoon_resolves_gaps:
             # The random part of each spacing: the offset drawn for its leader.
             offsets = np.r_[av_off[1:][::-1], av_off[:1] if hvs and n_avs else [], hv_off[1:][::-1]]
             everyone = [AV_DRIVER_PARAMS] * n_avs + params
@@ -299,10 +293,8 @@ class MixedStart(StartRule):
             rel[k] = rel[k - 1] - VEHICLE_LENGTH - scale[k - 1] * equilibrium_gap(everyone[f], speed[f])
         u = rng.uniform(-1.0, 1.0, size=3)
         if m >= 0:
-            mx, mlane = road.mission_start
-            if road.scenario == "exit":
-                mx = road.aux_start - MIXED_EXIT_UPSTREAM
-            x[m] = mx + u[0] * MIXED_MISSION_WINDOW
+            _, mlane = road.mission_start
+            x[m] = road.kind.mixed_mission_x(road) + u[0] * MIXED_MISSION_WINDOW
             speed[m] = road.mission_speed + u[1] * MIXED_SPEED_JITTER
             lane[m], is_mission[m] = mlane, True
             level = x[m]

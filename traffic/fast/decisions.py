@@ -51,16 +51,13 @@ class DecisionRules:
         L = self.layout
         lead = x + VEHICLE_LENGTH / 2.0
         aux = target == L.aux_lane
-        if L.scenario == "merge":
-            first_end = L.aux_start
-            first_x0 = np.where(aux, L.ramp_start, MAIN_ROAD_START)
-            first_n = np.where(aux, 1, L.lanes)
-            third_x0, third_x1, third_n = L.aux_end, L.length, L.lanes
-        else:
-            first_end, first_x0, first_n = L.aux_start, MAIN_ROAD_START, L.lanes
-            third_x0 = L.aux_end
-            third_x1 = np.where(aux, L.ramp_end, L.length)
-            third_n = np.where(aux, 1, L.lanes)
+        # the single-lane ramp: before the merge section (on-ramp) or after the exit section (off-ramp)
+        ramp_first, ramp_third = aux & L.kind.on_ramp, aux & (not L.kind.on_ramp)
+        first_end, third_x0 = L.aux_start, L.aux_end
+        first_x0 = np.where(ramp_first, L.ramp_start, MAIN_ROAD_START)
+        first_n = np.where(ramp_first, 1, L.lanes)
+        third_x1 = np.where(ramp_third, L.ramp_end, L.length)
+        third_n = np.where(ramp_third, 1, L.lanes)
         in_first = lead <= first_end
         in_second = ~in_first & (lead <= L.aux_end)
         x0 = np.where(in_first, first_x0, np.where(in_second, L.aux_start, third_x0))
@@ -74,8 +71,7 @@ class DecisionRules:
         under the exit rule ``swerve_at_ramp`` the exiting HV's target becomes the ramp once its
         front passes the ramp's start."""
         L = self.layout
-        if L.scenario == "merge":
-            return np.where((target == L.aux_lane) & (x > L.aux_end - VEHICLE_LENGTH / 2.0), L.lanes - 1, target)
+        target = L.kind.follow_road(target, x, L, VEHICLE_LENGTH)
         if self._swerve_at_ramp.any():  # exit rule swerve_at_ramp: past the ramp's start, the ramp from any lane
             swerve = self._swerve_at_ramp[:target.shape[1]][None, :] & (x > L.aux_end - VEHICLE_LENGTH / 2.0)
             return np.where(swerve, L.aux_lane, target)
@@ -146,7 +142,7 @@ class DecisionRules:
         ``b_follower = max(b_safe, urgent_merge_braking)`` near the merge lane's end (urgent merge)."""
         b_safe = self.params[FIELD["safe_braking"], b, i]
         b_follower = b_safe
-        if self.layout.scenario == "merge" and self.urgent_distance > 0:
+        if self.layout.kind.on_ramp and self.urgent_distance > 0:  # near the on-ramp's end
             urgent = self.layout.aux_end - self.x[b, i] < self.urgent_distance
             b_follower = np.where(urgent, np.maximum(b_safe, self.urgent_braking), b_safe)
         return (a_n_new > -b_follower) & (a_ego_new > -b_safe)
@@ -195,10 +191,7 @@ class DecisionRules:
 
     def _goal_direction(self, lane):
         """+1 / -1: the side the mission vehicle must move to; 0 on its goal lane."""
-        L = self.layout
-        if L.scenario == "merge":
-            return np.where(lane == L.aux_lane, -1, 0)
-        return np.where(lane < L.aux_lane, 1, 0)
+        return self.layout.kind.goal_direction(lane, self.layout.aux_lane)
 
     def _is_side_lane(self, lane, x, side):
         """Whether ``lane + side`` is a side lane of the section the vehicle is in
@@ -208,7 +201,7 @@ class DecisionRules:
         L = self.layout
         cand = lane + side
         in_bc = (x >= L.aux_start) & (x <= L.aux_end)
-        aux_in_bc = (x >= L.aux_start) if L.scenario == "merge" else (x <= L.aux_end)
+        aux_in_bc = L.kind.aux_in_section(x, L)
         main = lane < L.lanes
         ok_main = main & (cand >= 0) & ((cand < L.lanes) | ((cand == L.lanes) & in_bc))
         ok_aux = (lane == L.lanes) & aux_in_bc & (side == -1)

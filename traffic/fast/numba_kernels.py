@@ -327,7 +327,7 @@ def idm_inputs(x, speed, length, params, b, ego, front, judge, n_vehicles, lane_
 
 @_njit
 def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_mission, may_enter_aux,
-                           mission_av_decides, delay, lanes, aux_start, aux_end, merge, mobil_enabled):
+                           mission_av_decides, delay, lanes, aux_start, aux_end, on_ramp, mobil_enabled):
     """The candidate lane changes of this sub-step, as ``paths.NumpyKernels.lane_change_candidates``
     selects them: vehicles keeping their lane whose timer passed ``delay`` (their timer is reset
     here, in place), each side lane left then right that is a side lane of their road section,
@@ -361,7 +361,7 @@ def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_missi
             xv = x[b, i]
             direction = 0
             if is_mission[i]:
-                if merge:
+                if on_ramp:
                     direction = -1 if ln == lanes else 0
                 else:
                     direction = 1 if ln < lanes else 0
@@ -371,7 +371,7 @@ def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_missi
                 in_bc = xv >= aux_start and xv <= aux_end
                 side_ok = cand >= 0 and (cand < lanes or (cand == lanes and in_bc))
             else:
-                aux_in_bc = xv >= aux_start if merge else xv <= aux_end
+                aux_in_bc = xv >= aux_start if on_ramp else xv <= aux_end
                 side_ok = aux_in_bc and side == -1
             if not side_ok:
                 continue
@@ -382,7 +382,7 @@ def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_missi
                 continue
             if is_av[i] or not mobil_enabled or not abs(speed[b, i]) >= 1.0:
                 continue
-            if not merge and is_mission[i] and ln == lanes:
+            if not on_ramp and is_mission[i] and ln == lanes:
                 continue  # the exit's mission vehicle stays on the exit lane
             if cand == lanes and not may_enter_aux[i]:
                 continue
@@ -393,7 +393,7 @@ def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_missi
 
 @_njit
 def after_sub_step(x, y, lane, present, crashed, mission_done, mission_failed, mission_time, t,
-                   n_vehicles, lanes, lane_width, aux_lo, aux_hi, exit_scenario, aux_end, length, ramp_end,
+                   n_vehicles, lanes, lane_width, aux_lo, aux_hi, off_ramp, aux_end, length, ramp_end,
                    mission):
     """End of a sub-step, as ``paths.NumpyKernels.end_sub_step`` does it:
     each present vehicle's lane number (nearest centre, the auxiliary lane only within 5 m of its
@@ -409,8 +409,8 @@ def after_sub_step(x, y, lane, present, crashed, mission_done, mission_failed, m
                 n = lanes - 1
             lane[b, i] = n
         for i in range(n_vehicles):
-            on_ramp = exit_scenario and lane[b, i] == lanes and x[b, i] > aux_end
-            if x[b, i] > (ramp_end if on_ramp else length):
+            past_exit = off_ramp and lane[b, i] == lanes and x[b, i] > aux_end
+            if x[b, i] > (ramp_end if past_exit else length):
                 present[b, i] = False
         if mission < 0 or mission_done[b] or mission_failed[b]:
             continue
@@ -418,6 +418,6 @@ def after_sub_step(x, y, lane, present, crashed, mission_done, mission_failed, m
             mission_failed[b] = True
             continue
         on_aux = lane[b, mission] == lanes
-        if x[b, mission] > aux_end and (on_aux if exit_scenario else not on_aux):
+        if x[b, mission] > aux_end and (on_aux if off_ramp else not on_aux):
             mission_done[b] = True
             mission_time[b] = t[b]

@@ -94,7 +94,7 @@ class NumpyKernels:
         direction = np.where(mission, sim._goal_direction(lane_d), 0)
         route = direction != 0
         mobil = ~route & ~sim.is_av[di] & (np.abs(sim.speed[db, di]) >= 1.0) & bool(L.hv_lane_changes)
-        if L.scenario == "exit":  # the exit's mission vehicle stays on the exit lane
+        if L.kind.stays_on_goal():  # the exit's mission vehicle stays on the exit lane
             mobil &= ~(mission & (lane_d == L.aux_lane))
         picks, sides, flags = [], [], []
         for side in (-1, 1):
@@ -163,9 +163,8 @@ class NumpyKernels:
         L, N = sim.layout, sim.n_vehicles
         x = sim.x[:, :N]
         sim.lane[:, :N] = np.where(sim.present[:, :N], sim._lane_number(x, sim.y[:, :N]), sim.lane[:, :N])
-        if x.max() > min(L.length, L.ramp_end if L.scenario == "exit" else L.length):
-            on_ramp = (L.scenario == "exit") & (sim.lane[:, :N] == L.aux_lane) & (x > L.aux_end)
-            sim.present[:, :N] &= ~(x > np.where(on_ramp, L.ramp_end, L.length))
+        if x.max() > min(L.length, L.ramp_end):  # nobody near a road's end: nothing to do
+            sim.present[:, :N] &= ~(x > L.kind.road_end(x, sim.lane[:, :N] == L.aux_lane, L))
         m = sim.mission_index
         if m < 0:
             return
@@ -174,7 +173,7 @@ class NumpyKernels:
             return
         failed = running & sim.crashed[:, m]
         on_aux = sim.lane[:, m] == L.aux_lane
-        reached = (sim.x[:, m] > L.aux_end) & (on_aux if L.scenario == "exit" else ~on_aux)
+        reached = L.kind.reached(sim.x[:, m], on_aux, L)
         success = running & ~failed & reached
         sim.mission_failed |= failed
         sim.mission_time = np.where(success, t, sim.mission_time)
@@ -208,7 +207,7 @@ class NumbaKernels(NumpyKernels):
         return numba_kernels.lane_change_candidates(
             lane, target, sim.x, sim.speed, sim.timer, alive, sim.is_av, sim.is_mission,
             sim._may_enter_aux, bool(autopilot and sim._mission_av), LANE_CHANGE_DELAY, L.lanes,
-            float(L.aux_start), float(L.aux_end), L.scenario == "merge", bool(L.hv_lane_changes))
+            float(L.aux_start), float(L.aux_end), bool(L.kind.on_ramp), bool(L.hv_lane_changes))
 
     def collide(self, sim) -> None:
         numba_kernels.collide(sim.x, sim.y, np.cos(sim.heading), np.sin(sim.heading), sim.speed, sim.present,
@@ -220,7 +219,7 @@ class NumbaKernels(NumpyKernels):
         numba_kernels.after_sub_step(
             sim.x, sim.y, sim.lane, sim.present, sim.crashed, sim.mission_done, sim.mission_failed,
             sim.mission_time, t, sim.n_vehicles, L.lanes, float(L.lane_width), float(sim.aux_range[0]),
-            float(sim.aux_range[1]), L.scenario == "exit", float(L.aux_end), float(L.length),
+            float(sim.aux_range[1]), not L.kind.on_ramp, float(L.aux_end), float(L.length),
             float(L.ramp_end), sim.mission_index)
 
 

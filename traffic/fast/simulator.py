@@ -153,12 +153,9 @@ class FastSimulator(DecisionRules):
         self.lane_y = np.arange(n_l) * L.lane_width
         self.lane_x0 = np.zeros(n_l)
         self.lane_x1 = np.full(n_l, L.length)
-        if L.scenario == "merge":
-            self.lane_x0[L.aux_lane], self.lane_x1[L.aux_lane] = L.ramp_start, L.aux_end
-            self.obstacles = np.array([[L.aux_end, L.aux_lane * L.lane_width]])
-        else:
-            self.lane_x0[L.aux_lane], self.lane_x1[L.aux_lane] = L.aux_start, L.ramp_end
-            self.obstacles = np.zeros((0, 2))
+        self.lane_x0[L.aux_lane], self.lane_x1[L.aux_lane] = L.kind.aux_extent(L)
+        # the on-ramp ends in a stopped obstacle at aux_end
+        self.obstacles = np.array([[L.aux_end, L.aux_lane * L.lane_width]]) if L.kind.on_ramp else np.zeros((0, 2))
         N, M = self.n_vehicles, len(self.obstacles)
         self.n_total = N + M
         self.length = np.r_[np.full(N, VEHICLE_LENGTH), np.full(M, OBSTACLE_LENGTH)]
@@ -171,12 +168,12 @@ class FastSimulator(DecisionRules):
         self._pairs = (iu[keep], ju[keep])
         # Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
         # vehicle starts there and never goes back): ``LaneMixin.may_enter``.
-        self._may_enter_aux = self.is_mission & (L.scenario == "exit")
+        self._may_enter_aux = self.is_mission & L.kind.mission_may_enter_aux
         self._swerve_at_ramp = self._may_enter_aux & ~self.is_av & (self.options.resolved_exit_rule == "swerve_at_ramp")
         self._mission_av = bool((self.is_av & self.is_mission).any())
         self._av_index = np.nonzero(self.is_av)[0]
         # Where the auxiliary lane exists (``ScenarioNetwork.aux_range``).
-        self.aux_range = (L.ramp_start, L.aux_end) if L.scenario == "merge" else (L.aux_start, L.ramp_end)
+        self.aux_range = L.kind.aux_extent(L)
 
     # -- episodes -----------------------------------------------------------------------------
     def reset(self, seed: int | None = None, episodes: Sequence[int] | None = None) -> TrafficState:
@@ -369,8 +366,7 @@ class FastSimulator(DecisionRules):
         m, L = self.mission_index, self.layout
         if m < 0:
             return
-        target = self.target[:, m]
-        decided = (target < L.aux_lane) if L.scenario == "merge" else (target == L.aux_lane)
+        decided = L.kind.decided(self.target[:, m], L.aux_lane)
         new = decided & np.isnan(self.mission_decision_time)
         if new.any():
             self.mission_decision_time = np.where(new, t, self.mission_decision_time)

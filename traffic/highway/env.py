@@ -183,16 +183,16 @@ class ScenarioEnv(AbstractEnv):
         for i in range(self.n_vehicles):
             position = [float(ic.x[i]), float(ic.lane[i]) * lay.lane_width]
             is_mission = bool(ic.is_mission[i])
-            goal = self.scenario if is_mission else None
+            goal = lay.kind if is_mission else None
             if ic.kind[i] == "AV":
                 v = ScenarioAV(self.road, position, speed=float(ic.speed[i]), is_mission=is_mission, goal=goal,
                                target_speeds=c["av_target_speeds"])
             else:
                 v = DriverVehicle(self.road, position, params[i - self.n_avs], speed=float(ic.speed[i]),
                                   is_mission=is_mission, goal=goal)
-            if is_mission and self.scenario == "exit" and ic.kind[i] == "HV":
+            if is_mission and lay.kind.has_exit_rule and ic.kind[i] == "HV":
                 v.swerve_at_ramp = self.options.resolved_exit_rule == "swerve_at_ramp"
-            if is_mission and self.scenario == "merge":
+            if is_mission and lay.kind.on_ramp:  # the urgent merge, near the on-ramp's end
                 v.urgent_distance, v.urgent_braking = c["urgent_merge_distance"], c["urgent_merge_braking"]
                 v.merge_end = lay.aux_end
             v.index, v.present, v.speed_floor = i, bool(ic.present[i]), c["speed_floor"]
@@ -272,8 +272,7 @@ class ScenarioEnv(AbstractEnv):
         for v in self.vehicles:
             if not v.present:
                 continue
-            on_ramp = lay.scenario == "exit" and v.lane_number == net.n_main and v.position[0] > lay.aux_end
-            if v.position[0] > (lay.ramp_end if on_ramp else lay.length):
+            if v.position[0] > lay.kind.road_end(v.position[0], v.lane_number == net.n_main, lay):
                 v.present = False
                 self.road.vehicles.remove(v)
                 left = True
@@ -293,14 +292,11 @@ class ScenarioEnv(AbstractEnv):
     def _mission_decided(self, v) -> bool:
         """The authors' mission decision: the target lane is on the goal's side (merge: a main
         lane; exit: the exit lane)."""
-        aux = self.road.network.n_main
-        return v.target_lane_number < aux if self.scenario == "merge" else v.target_lane_number == aux
+        return bool(self.layout.kind.decided(v.target_lane_number, self.road.network.n_main))
 
     def _mission_reached(self, v) -> bool:
         """merge: on a main lane past the merge section; exit: on the off-ramp (aux lane past aux_end)."""
-        past = v.position[0] > self.layout.aux_end
-        on_aux = v.lane_number == self.road.network.n_main
-        return past and (on_aux if self.scenario == "exit" else not on_aux)
+        return bool(self.layout.kind.reached(v.position[0], v.lane_number == self.road.network.n_main, self.layout))
 
     def _agent_rewards(self, state: TrafficState) -> tuple[float, ...]:
         return agent_rewards(state, self.config, self.policy_dt)

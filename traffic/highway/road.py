@@ -40,10 +40,7 @@ class ScenarioNetwork(RoadNetwork):
         self.layout = layout
         self.n_main = layout.lanes
         self.width = layout.lane_width
-        if layout.scenario == "merge":
-            self.aux_range = (layout.ramp_start, layout.aux_end)
-        else:
-            self.aux_range = (layout.aux_start, layout.ramp_end)
+        self.aux_range = layout.kind.aux_extent(layout)
 
     def lane_number(self, lane_index) -> int:
         """The scenario lane (0..lanes-1 main, ``lanes`` auxiliary) of a highway-env lane index."""
@@ -64,7 +61,7 @@ class ScenarioNetwork(RoadNetwork):
         """The highway-env lane index of scenario lane ``n`` at ``x``."""
         lay = self.layout
         if n == self.n_main:  # auxiliary
-            if lay.scenario == "merge":
+            if lay.kind.on_ramp:
                 return ("r", "b", 0) if x < lay.aux_start else ("b", "c", n)
             return ("b", "c", n) if x <= lay.aux_end else ("c", "e", 0)
         if x < lay.aux_start:
@@ -92,7 +89,7 @@ def build_network(layout: RoadLayout) -> ScenarioNetwork:
         if _from == "b":  # the auxiliary lane beside the rightmost main lane
             net.add_lane("b", "c", StraightLane([x0, L * w], [x1, L * w], width=w, line_types=[s, c],
                                                 speed_limit=None))
-    if layout.scenario == "merge":
+    if layout.kind.on_ramp:
         net.add_lane("r", "b", StraightLane([layout.ramp_start, L * w], [layout.aux_start, L * w], width=w,
                                             line_types=[c, c], forbidden=True, speed_limit=None))
     else:
@@ -184,6 +181,6 @@ class ScenarioRoad(Road):
 def build_road(layout: RoadLayout, np_random=None, record_history: bool = False) -> ScenarioRoad:
     """The road of a scenario with its lane-end obstacle (merge)."""
     road = ScenarioRoad(build_network(layout), np_random=np_random, record_history=record_history)
-    if layout.scenario == "merge":
+    if layout.kind.on_ramp:
         road.objects.append(Obstacle(road, [layout.aux_end, layout.lanes * layout.lane_width]))
     return road

@@ -51,7 +51,7 @@ class LaneMixin:
     """Scenario lane numbers (0..lanes-1 main, ``lanes`` auxiliary) and the route rule."""
 
     is_mission = False
-    #: "merge" | "exit" for the mission vehicle. Not named ``goal``: highway-env (1.12.2 on) sets
+    #: The mission vehicle's scenario (``traffic.kinds``; None for the others). Not named ``goal``: highway-env (1.12.2 on) sets
     #: ``Vehicle.goal = None`` in its constructor for its own goal-conditioned envs.
     mission_goal = None
     #: Urgent merge (scenario options ``urgent_merge_distance`` / ``urgent_merge_braking``): within
@@ -78,7 +78,7 @@ class LaneMixin:
         """Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
         vehicle starts there and never goes back)."""
         is_aux = self.road.network.lane_number(lane_index) == self.road.network.n_main
-        return not is_aux or (self.is_mission and self.mission_goal == "exit")
+        return not is_aux or (self.is_mission and self.mission_goal.mission_may_enter_aux)
 
     def follow_road(self) -> None:
         """highway-env's ``follow_road``; under the exit rule ``swerve_at_ramp``, once the front of
@@ -92,17 +92,13 @@ class LaneMixin:
 
     def at_exit_goal(self) -> bool:
         """The exit's mission vehicle on the exit lane stays there."""
-        return self.is_mission and self.mission_goal == "exit" and self.goal_direction() == 0
+        return self.is_mission and self.mission_goal.stays_on_goal() and self.goal_direction() == 0
 
     def goal_direction(self) -> int:
         """+1 / -1: the side the mission vehicle must move to; 0 when on its goal lane."""
-        net = self.road.network
-        n = self.lane_number
-        if self.mission_goal == "merge":
-            return -1 if n == net.n_main else 0
-        if self.mission_goal == "exit":
-            return 1 if n < net.n_main else 0
-        return 0
+        if self.mission_goal is None:
+            return 0
+        return int(self.mission_goal.goal_direction(self.lane_number, self.road.network.n_main))
 
     def route_accepts(self, lane_index) -> bool:
         """Route rule of the mission vehicle: toward the goal only, when both safety criteria hold
