@@ -261,3 +261,37 @@ def test_gym_ids_default_to_the_commands_layout_and_take_keywords():
     env.reset(seed=0)
     assert env.unwrapped.n_avs == 2 and env.unwrapped.options.resolved_traffic == "mixed"
     assert gym.make("socialdrive/exit-v0", config={"layout": "dense"}).unwrapped.n_hvs == 18
+
+
+def test_a_new_scenario_is_one_class_in_the_registry():
+    """ARCHITECTURE.md's example: a merge whose mission counts 50 m past the lane end, registered
+    in traffic.kinds, runs on both backends with the same outcome and no other change."""
+    from traffic.kinds import SCENARIO_TYPES, Merge
+
+    class LateMerge(Merge):
+        name = "late_merge"
+
+        def reached(self, x, on_aux, L):
+            return (np.asarray(x) > L.aux_end + 50.0) & ~np.asarray(on_aux)
+
+    SCENARIO_TYPES["late_merge"] = LateMerge()
+    try:
+        out = {}
+        for backend in ("highway", "fast"):
+            for scenario in ("merge", "late_merge"):
+                sim = make_simulator(scenario, "aggressive", num_envs=1, n_avs=4, n_hvs=12, seed=2, backend=backend,
+                                     layout="paper", record=True, speed_floor=0.0)
+                sim.reset()
+                for _ in range(18):
+                    _, info = sim.step(np.array([[4, 1, 1, 1]]))  # the rearmost AV (av_0) brakes: the merger gets in
+                    if info.episode_metrics[0] is not None:
+                        traj = info.trajectories[0]
+                        break
+                m = int(np.flatnonzero(traj.is_mission)[0])
+                done = np.flatnonzero(traj.x[:, m] > 330.0)
+                out[backend, scenario] = (info.episode_metrics[0]["mission_completed"], traj.x[-1, m])
+        assert out["highway", "late_merge"] == out["fast", "late_merge"]
+        assert out["fast", "merge"][0] and out["fast", "late_merge"][0] == (out["fast", "late_merge"][1] > 380.0)
+        assert len(done)
+    finally:
+        del SCENARIO_TYPES["late_merge"]

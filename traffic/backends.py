@@ -11,7 +11,7 @@ from typing import Mapping
 
 from .checks import check_choice, check_int
 from .params import DriverParams
-from .scenarios import SCENARIOS
+from .kinds import scenario_type
 
 BACKENDS = ("highway", "fast")
 
@@ -51,9 +51,10 @@ def make_env(scenario: str, behavior="moderate", n_avs: int = 4, n_hvs: int = 18
     ``config``: any key of ``ScenarioEnv.default_config()`` (the other ``traffic.ScenarioOptions``,
     the per-AV reward ...). Unknown keys are a ``ValueError`` naming them.
     """
-    from .highway import ENV_CLASSES, ScenarioEnv
+    from .highway import ScenarioEnv
+    from .highway.env import env_class
 
-    check_choice("scenario", scenario, SCENARIOS)
+    scenario_type(scenario)
     check_choice("backend", backend, BACKENDS)
     if render_mode is not None:
         check_choice("render_mode", render_mode, ScenarioEnv.metadata["render_modes"])
@@ -63,5 +64,5 @@ def make_env(scenario: str, behavior="moderate", n_avs: int = 4, n_hvs: int = 18
         from .fast import FastScenarioEnv
 
         return FastScenarioEnv(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, seed=seed, **config)
-    return ENV_CLASSES[scenario](config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, "seed": seed,
+    return env_class(scenario)(config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, "seed": seed,
                                          **config}, render_mode=render_mode)

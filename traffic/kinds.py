@@ -40,7 +40,7 @@ class Scenario:
     """A scenario: its road, start, mission rule and end rule (module docstring). Arrays in, arrays out."""
 
     name = ""
-    #: the road it runs on (``RoadLayout.scenario``)
+    #: the road it runs on (``scenarios.PAPER_ROADS`` and the dense defaults are per road)
     road = ""
     has_mission = True
     #: merge: the auxiliary lane is an on-ramp ending in an obstacle; exit: an off-ramp

@@ -30,6 +30,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .checks import check_choice, check_int, check_keys
+from .kinds import scenario_type
 from .params import DriverParams
 from .scenarios import (END_ON_CRASH, EXIT_RULES, LAYOUTS, MISSIONS, SCENARIOS, URGENT_MERGE_BRAKING, Behavior,
                         RoadLayout, check_av_target_speeds, check_gap_scale, check_hv_count, check_speed_floor,
@@ -99,7 +100,7 @@ class ScenarioOptions:
 
     def __post_init__(self):
         put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731 (frozen)
-        check_choice("scenario", self.scenario, SCENARIOS)
+        scenario_type(self.scenario)  # the live registry (traffic.kinds)
         check_choice("layout", self.layout, LAYOUTS)
         check_choice("mission", self.mission, MISSIONS)
         check_choice("end_on_crash", self.end_on_crash, END_ON_CRASH)

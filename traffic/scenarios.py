@@ -115,7 +115,7 @@ from . import presets as _presets
 #: The scenarios (``traffic.kinds``: one class each).
 SCENARIOS = tuple(SCENARIO_TYPES)
 #: The roads: ``highway`` (no mission vehicle, for driving without a mission) runs on the merge road.
-ROAD_SCENARIOS = tuple(dict.fromkeys(k.road for k in SCENARIO_TYPES.values()))
+ROAD_SCENARIOS = tuple(dict.fromkeys(k.road for k in SCENARIO_TYPES.values()))  # the roads they run on
 #: Road and start layouts (scenario option ``layout``): ``dense`` (this project's first layout:
 #: 3 lanes, vehicles in random slots over 50-350 m) and ``paper`` (the authors' public
 #: configuration: one platoon per lane, see ``paper_layout``). Runs trained before the option
@@ -318,7 +318,7 @@ class RoadLayout:
     hv_lane_changes: bool = True  # HVs other than the mission vehicle change lanes (MOBIL); paper: no
 
     def __post_init__(self):
-        check_choice("road scenario", self.scenario, ROAD_SCENARIOS)
+        scenario_type(self.scenario)
         check_choice("layout", self.layout, LAYOUTS)
         if int(self.lanes) != self.lanes or not 1 <= self.lanes <= 6:
             raise ValueError(f"lanes={self.lanes!r} is outside its accepted range 1..6")
@@ -405,11 +405,11 @@ def default_hv_count(layout: str, traffic: str | None = None) -> int | str:
 def default_layout(scenario: str, **overrides) -> RoadLayout:
     """The road of ``scenario`` for ``overrides["layout"]`` (default ``"dense"``), with the other
     ``overrides`` (RoadLayout fields) on top. ``highway`` has the merge road (nobody on the ramp)."""
-    road = scenario_type(scenario).road
+    kind = scenario_type(scenario)
     check_keys("road option", overrides, [f for f in RoadLayout.__dataclass_fields__ if f != "scenario"])
     layout = check_choice("layout", overrides.get("layout", "dense"), LAYOUTS)
-    defaults = PAPER_ROADS[road] if layout == "paper" else SCENARIO_TYPES[road].dense_road
-    return RoadLayout(scenario=road, **{**defaults, **overrides})
+    defaults = PAPER_ROADS[kind.road] if layout == "paper" else SCENARIO_TYPES[kind.road].dense_road
+    return RoadLayout(scenario=kind.name, **{**defaults, **overrides})
 
 
 def layout_defaults(layout: str) -> dict:
@@ -554,7 +554,7 @@ def initial_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.rando
     slots = [(lane, x) for lane in range(layout.lanes) for x in xs
              if not (lane == mlane and abs(x - mx) < layout.spawn_spacing)]
     if n_main > len(slots):
-        raise ValueError(f"{n} vehicles do not fit: the {layout.scenario} road's spawn window holds at most "
+        raise ValueError(f"{n} vehicles do not fit: the {layout.kind.road} road's spawn window holds at most "
                          f"{len(slots) + 1} (n_avs + n_hvs); lower n_hvs/n_avs or widen the window")
     chosen = rng.choice(len(slots), size=n_main, replace=False)
     jitter = rng.uniform(-0.2, 0.2, size=n_main) * layout.spawn_spacing
@@ -621,7 +621,7 @@ def mission_driver(choice, layout: RoadLayout, presets: Mapping[str, DriverParam
         return choice
     table = dict(presets) if presets is not None else _presets.paper()
     if choice == "auto":
-        return PAPER_MISSION_DRIVER[layout.scenario] if layout.layout == "paper" else table.get(
+        return PAPER_MISSION_DRIVER[layout.kind.road] if layout.layout == "paper" else table.get(
             "moderate", _presets.paper()["moderate"])
     if not isinstance(choice, str) or choice not in table:
         raise ValueError(f"unknown mission_behavior {choice!r}; accepted: auto, {', '.join(table)}, "

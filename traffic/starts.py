@@ -319,7 +319,7 @@ def check_fit(road: RoadLayout, start: EpisodeStart, rule: str) -> EpisodeStart:
     c = start.conditions
     x = c.x[c.present & ~c.is_mission]
     if x.size and (x.min() < MAIN_ROAD_START or x.max() > road.length):
-        raise ValueError(f"{int(c.present.sum())} vehicles do not fit on the {road.scenario} road with traffic "
+        raise ValueError(f"{int(c.present.sum())} vehicles do not fit on the {road.kind.road} road with traffic "
                          f"{rule!r}: the line would reach from {x.min():.0f} m to {x.max():.0f} m, the road runs "
                          f"from {MAIN_ROAD_START:.0f} to {road.length:.0f} m; lower n_hvs / n_avs")
     return start

@@ -33,11 +33,11 @@ from .road import build_road
 from .vehicles import DriverVehicle, ScenarioAV
 from ..atomic import atomic_write
 from ..checks import check_int, check_keys
+from ..kinds import scenario_type
 from ..observation import (REWARD_DEFAULTS, agent_rewards, agents_done, env_spaces, kinematics_observation,
                            mean_reward)
 from ..options import ScenarioOptions
 from ..params import DriverParams
-from ..presets import AV_DRIVER_PARAMS
 from ..recording import Recorder
 from ..registration import register
 from ..scenarios import av_crash_ends, mission_crash_ends, resolve_seed
@@ -409,6 +409,16 @@ class HighwayEnv(ScenarioEnv):
 
 
 ENV_CLASSES = {"merge": MergeEnv, "exit": ExitEnv, "highway": HighwayEnv}
+
+
+def env_class(scenario: str) -> type[ScenarioEnv]:
+    """The env class of ``scenario``: the gymnasium ids' own, else (a scenario registered in
+    ``traffic.kinds`` later) a ``ScenarioEnv`` subclass made for it."""
+    if scenario not in ENV_CLASSES:
+        kind = scenario_type(scenario)
+        ENV_CLASSES[scenario] = type(f"{kind.name.title().replace('_', '')}Env", (ScenarioEnv,),
+                                     {"scenario": kind.name, "__doc__": kind.__doc__})
+    return ENV_CLASSES[scenario]
 
 register()
 

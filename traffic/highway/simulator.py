@@ -8,9 +8,10 @@ import numpy as np
 from ..checks import check_choice, check_int
 from ..metrics import episode_metrics
 from ..params import DriverParams
-from ..scenarios import SCENARIOS, resolve_seed
+from ..scenarios import resolve_seed
 from ..state import StepInfo, TrafficState, check_actions
-from .env import ENV_CLASSES, ScenarioEnv
+from ..kinds import scenario_type
+from .env import ScenarioEnv, env_class
 
 
 class HighwaySimulator:
@@ -25,13 +26,13 @@ class HighwaySimulator:
     def __init__(self, scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
                  seed: int | None = None, presets: Mapping[str, DriverParams] | None = None,
                  record: bool = False, render_mode: str | None = None, **config):
-        check_choice("scenario", scenario, SCENARIOS)
+        scenario_type(scenario)
         if render_mode is not None:
             check_choice("render_mode", render_mode, ScenarioEnv.metadata["render_modes"])
         self.num_envs = check_int("num_envs", num_envs, low=1)
         self.record = bool(record)
         self._default_seed = seed
-        self.envs = [ENV_CLASSES[scenario](config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs,
+        self.envs = [env_class(scenario)(config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs,
                                                    "presets": presets, **config}, render_mode=render_mode)
                      for _ in range(self.num_envs)]
         env = self.envs[0]
