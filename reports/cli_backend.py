@@ -1,9 +1,11 @@
-"""Run the cells' trainings and evaluations as ``python -m socialdrive train|evaluate`` processes.
+"""Run the cells' trainings and evaluations as worker processes (``python -m reports.jobs``).
 
-A separate process per cell is the point here: one crash or memory blow-up cannot take the
+The runner hands each cell to a worker as a typed job (``reports.jobs``: a dataclass written as
+JSON beside the cell's output); the worker runs it through marl's API and writes the result as a
+file. A separate process per cell is the point here: one crash or memory blow-up cannot take the
 other cells down, a cell can be killed on its timeout, torch starts with one thread per cell
-(``OMP_NUM_THREADS`` must be set before torch loads), and each cell's output lands in its own
-log. The process runs the same command a user would, so a cell's log replays as one command line.
+(``OMP_NUM_THREADS`` must be set before torch loads), and each cell's output lands in its own log.
+The job file replays the cell: ``python -m reports.jobs runs/KEY/job.json``.
 """
 from __future__ import annotations
 
@@ -14,11 +16,12 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping
 
-from .specs import EVAL_OPTIONS, REPO_ROOT, EvalSpec, TrainSpec
+from .jobs import EvalJob, TrainJob, write_job
+from .specs import REPO_ROOT, EvalSpec, TrainSpec
 
 
 class CLIBackend:
-    """Runs ``socialdrive train`` / ``socialdrive evaluate`` as subprocesses (one per cell).
+    """Runs each cell's ``reports.jobs`` job in a process of its own (``python -m reports.jobs``).
 
     ``extra_env`` is added to the environment: by default one BLAS / torch thread per process,
     since the pool itself is the parallelism."""
@@ -29,72 +32,45 @@ class CLIBackend:
         self.extra_env = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", **(extra_env or {})}
         self.timeout = timeout
 
-    def _run(self, argv: list[str], log: Path) -> subprocess.CompletedProcess:
+    def _run(self, job_file: Path, log: Path) -> None:
         env = {**os.environ, **self.extra_env}
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p)
         log.parent.mkdir(parents=True, exist_ok=True)
         # a process per cell, not a call: crash isolation, timeouts, one torch thread (module docstring)
-        cmd = [self.python, "-m", "socialdrive", *argv]
+        cmd = [self.python, "-m", "reports.jobs", str(job_file)]
         with open(log, "a") as fh:
             fh.write(f"$ {' '.join(cmd)}\n")
             fh.flush()
-            proc = subprocess.run(cmd, cwd=str(REPO_ROOT), env=env, stdout=subprocess.PIPE,
-                                  stderr=fh, text=True, timeout=self.timeout)
-            fh.write(proc.stdout)
+            proc = subprocess.run(cmd, cwd=str(REPO_ROOT), env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                  text=True, timeout=self.timeout)
         if proc.returncode != 0:
             tail = log.read_text().strip().splitlines()[-1:] or ["(no output)"]
-            raise RuntimeError(f"`socialdrive {argv[0]}` exited {proc.returncode}: {tail[0]} (log: {log})")
-        return proc
+            raise RuntimeError(f"`python -m reports.jobs` exited {proc.returncode}: {tail[0]} (log: {log})")
 
     @staticmethod
-    def train_argv(spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> list[str]:
-        argv = ["train", "--profile", spec.profile, "--out", str(run_dir), "--no-progress"]
-        for k, v in spec.overrides:
-            argv += ["--set", f"{k}={_format_value(v)}"]
-        if init_dir is not None:
-            argv += ["--init-from", str(init_dir)]
-        return argv
+    def train_job(spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> TrainJob:
+        return TrainJob(run_dir=str(run_dir), profile=spec.profile, overrides=spec.settings,
+                        init_from=None if init_dir is None else str(init_dir),
+                        result_path=str(run_dir / "train_result.json"))
 
     @staticmethod
-    def evaluate_argv(spec: EvalSpec, run_dir: Path) -> list[str]:
-        argv = ["evaluate", "--checkpoint", str(run_dir), "--scenario", spec.scenario, "--behavior", spec.behavior,
-                "--episodes", str(spec.episodes), "--seed", str(spec.seed), "--json"]
-        if spec.safe_th is not None:
-            argv += ["--safe-th", _format_value(spec.safe_th)]
-        if spec.presets:
-            argv += ["--presets", str(spec.presets)]
-        for k, v in spec.options:
-            argv += [EVAL_OPTIONS[k], _format_value(v)]
-        return argv
+    def eval_job(spec: EvalSpec, run_dir: Path, log: Path) -> EvalJob:
+        # one row per episode beside the cell's JSON (evals/KEY.parquet): the report's distributions
+        return EvalJob(run_dir=str(run_dir), scenario=spec.scenario, behavior=spec.behavior, episodes=spec.episodes,
+                       seed=spec.seed, safe_th=spec.safe_th, presets=None if spec.presets is None else str(spec.presets),
+                       options=dict(spec.options), result_path=str(log.with_suffix(".result.json")),
+                       episodes_out=str(log.with_suffix(".parquet")))
 
     def train(self, spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> None:
-        self._run(self.train_argv(spec, run_dir, init_dir), run_dir / "train.log")
+        job = self.train_job(spec, run_dir, init_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        self._run(write_job(job, run_dir / "job.json"), run_dir / "train.log")
 
     def evaluate(self, spec: EvalSpec, run_dir: Path, log: Path) -> dict[str, Any]:
-        # one row per episode beside the cell's JSON (evals/KEY.parquet): the report's distributions
-        argv = self.evaluate_argv(spec, run_dir) + ["--episodes-out", str(log.with_suffix(".parquet"))]
-        proc = self._run(argv, log)
-        return _last_json_object(proc.stdout)
-
-
-def _format_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
-        return json.dumps(list(v))
-    return str(v)
-
-
-def _last_json_object(text: str) -> dict[str, Any]:
-    """The last line of ``text`` that parses as a JSON object (progress lines may precede it)."""
-    for line in reversed(text.strip().splitlines()):
-        line = line.strip()
-        if line.startswith("{"):
-            try:
-                return json.loads(line)
-            except json.JSONDecodeError:
-                continue
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        raise RuntimeError(f"evaluate printed no JSON object: {text[-200:]!r}") from None
+        job = self.eval_job(spec, run_dir, log)
+        self._run(write_job(job, log.with_suffix(".job.json")), log)
+        result = Path(job.result_path)
+        try:
+            return json.loads(result.read_text())
+        finally:
+            result.unlink(missing_ok=True)  # the runner keeps the result in evals/KEY.json

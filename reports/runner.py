@@ -12,9 +12,10 @@ folder ``OUT``::
     OUT/results/STUDY.parquet    tidy results, one row per (study, cell); also STUDY.csv
 
 What is finished is skipped, so an interrupted run resumes where it stopped (a training that was
-cut off resumes from its last checkpoint: ``socialdrive train`` does that itself when pointed at
-the same run folder). Each training and evaluation runs as its own process
-(``python -m socialdrive train|evaluate ...``, ``reports.cli_backend``), ``workers`` at a time, so one
+cut off resumes from its last checkpoint: marl's trainer does that itself when pointed at the
+same run folder). Each training and evaluation runs as its own process, a typed job run through
+marl's API (``python -m reports.jobs JOB.json``, ``reports.jobs`` and ``reports.cli_backend``),
+``workers`` at a time, so one
 crash or memory blow-up cannot take the others down and torch's threads stay at one per cell.
 The cells are ``reports.specs``; the tables ``reports.results``.
 """

@@ -7,8 +7,6 @@ Most tests drive a constructed backend whose numbers are functions of the cell, 
 what each table must hold."""
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 import os
@@ -28,6 +26,7 @@ from reports.ablate import plan, run_ablation
 from reports.ablation_grid import METRICS, load_grid
 from socialdrive.cli import main
 from reports.cli_backend import CLIBackend
+from reports.jobs import read_job, run_job
 from reports.results import read_results
 from reports.runner import Runner
 from reports.specs import REPO_ROOT, EvalSpec, TrainSpec
@@ -63,15 +62,11 @@ class CellBackend(RecordingBackend):
 
 
 class InProcessCLI(CLIBackend):
-    """The real ``socialdrive train`` / ``evaluate`` commands, called in this process."""
+    """The runner's real jobs (``reports.jobs``: training and evaluation through marl's API), run
+    in this process instead of a worker process."""
 
-    def _run(self, argv, log):
-        out = io.StringIO()
-        with contextlib.redirect_stdout(out):
-            rc = main(list(argv))
-        if rc != 0:
-            raise RuntimeError(f"socialdrive {argv[0]} exited {rc}")
-        return subprocess.CompletedProcess(argv, rc, stdout=out.getvalue())
+    def _run(self, job_file, log):
+        run_job(read_job(job_file), log=lambda m: None)
 
 
 def write_grid(tmp_path: Path, text: str, name: str = "grid.toml") -> Path:

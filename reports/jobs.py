@@ -1,0 +1,133 @@
+"""A cell's work as a typed job: what the runner hands a worker process, and how the worker runs it.
+
+``TrainJob`` and ``EvalJob`` are dataclasses written as JSON beside the cell's output
+(``runs/KEY/job.json``, ``evals/KEY.job.json``). A worker runs one through marl's API,
+``python -m reports.jobs JOB.json`` (``run_job``), and writes its result as a file
+(``result_path``): the training summary, or the evaluation's summary (the keys of
+``socialdrive evaluate --json``). One process per cell, as the runner always had: a crash or a
+memory blow-up of one cell cannot take the others down, a cell can be killed on its timeout, and
+torch starts with one thread per process. Nothing is parsed from a process's output.
+
+>>> job = EvalJob(run_dir="runs/abc", scenario="merge", behavior="aggressive", episodes=10, seed=3,
+...               result_path="evals/x.json")
+>>> EvalJob.from_dict(json.loads(json.dumps(job.to_dict()))) == job
+True
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+@dataclass(frozen=True)
+class TrainJob:
+    """Train (or resume) the run folder ``run_dir`` with marl's ``profile`` and flat ``overrides``
+    (``socialdrive train --set`` keys), from ``init_from``'s network when given."""
+
+    run_dir: str
+    profile: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+    init_from: str | None = None
+    result_path: str = ""
+    kind: str = "train"
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainJob":
+        return cls(**{f.name: d[f.name] for f in dataclasses.fields(cls) if f.name in d})
+
+
+@dataclass(frozen=True)
+class EvalJob:
+    """Evaluate the run folder ``run_dir`` greedily on ``episodes`` episodes of ``seed`` in the test
+    domain (``scenario``, ``behavior``, a ``presets`` file, ``safe_th``; ``options``: the test
+    traffic's counts and scenario options, ``reports.specs.EVAL_OPTIONS``); one row per episode to
+    ``episodes_out`` when given."""
+
+    run_dir: str
+    scenario: str
+    behavior: str
+    episodes: int
+    seed: int
+    result_path: str
+    safe_th: float | None = None
+    presets: str | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+    episodes_out: str | None = None
+    kind: str = "evaluate"
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "EvalJob":
+        return cls(**{f.name: d[f.name] for f in dataclasses.fields(cls) if f.name in d})
+
+
+JOB_TYPES = {"train": TrainJob, "evaluate": EvalJob}
+
+
+def read_job(path: str | Path) -> TrainJob | EvalJob:
+    """A job from its JSON file; an unknown ``kind`` is a ``ValueError`` naming the accepted ones."""
+    doc = json.loads(Path(path).read_text())
+    kind = doc.get("kind")
+    if kind not in JOB_TYPES:
+        raise ValueError(f"{str(path)!r}: unknown job kind {kind!r}; accepted: {', '.join(JOB_TYPES)}")
+    return JOB_TYPES[kind].from_dict(doc)
+
+
+def write_job(job: TrainJob | EvalJob, path: str | Path) -> Path:
+    from traffic.atomic import atomic_json
+
+    return atomic_json(job.to_dict(), path, sort_keys=True)
+
+
+def run_job(job: TrainJob | EvalJob, log=None) -> dict[str, Any]:
+    """Run ``job`` in this process through marl's API and write its result file; returns the result."""
+    from traffic.atomic import atomic_json
+
+    log = log or (lambda m: print(m, file=sys.stderr, flush=True))
+    if isinstance(job, TrainJob):
+        from marl.config import load_config
+
+        cfg = load_config(profile=job.profile, overrides=dict(job.overrides))
+        if cfg.algorithm == "a2c":
+            from marl.a2c import train
+        else:
+            from marl.ddqn import train
+        result = train(cfg, job.run_dir, init_from=job.init_from, progress=False, log=log)
+    else:
+        from marl.evaluate import evaluate
+
+        opts = dict(job.options)
+        counts = {k: opts.pop(k) for k in ("n_avs", "n_hvs") if k in opts}
+        result = evaluate(job.run_dir, scenario=job.scenario, behavior=job.behavior, episodes=job.episodes,
+                          safe_th=job.safe_th, seed=job.seed, presets=job.presets, episodes_out=job.episodes_out,
+                          scenario_changes=opts, **counts)
+    if job.result_path:
+        atomic_json(result, job.result_path, sort_keys=True, default=float)
+    return result
+
+
+def main(argv=None) -> int:
+    """``python -m reports.jobs JOB.json``: run one job; a failure is one line on stderr, exit 1."""
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 1:
+        print("usage: python -m reports.jobs JOB.json", file=sys.stderr)
+        return 2
+    try:
+        run_job(read_job(argv[0]))
+    except Exception as exc:  # the runner records the cell as failed with this line
+        print(f"reports.jobs: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
