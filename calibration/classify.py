@@ -15,8 +15,10 @@ from traffic import presets as _presets
 from traffic.checks import check_int
 from traffic.params import DriverParams
 
-from .classifier import Classifier
+from . import classifier as _classifier
+from .classifier import Classifier, StyleClassifier
 from .protocol import Protocol, aggregate, run_sample
+
 
 def shipped_presets(scenario: str) -> Path:
     """The calibrated presets file shipped for a scenario: package data
@@ -39,7 +41,8 @@ def parse_params(text: str) -> DriverParams:
     return DriverParams.from_dict(data, base=_presets.paper()["moderate"])
 
 
-def load_classifier(path: str | Path, scenario: str | None = None) -> tuple[Classifier, dict[str, Any]]:
+def load_classifier(path: str | Path, scenario: str | None = None
+                    ) -> tuple[Classifier | StyleClassifier, dict[str, Any]]:
     """The classifier and provenance of a calibrated presets file (a ``PresetsFileError`` /
     ``ValueError`` naming the file when it is not one, or was calibrated on another scenario)."""
     doc = _presets.read(path)
@@ -48,7 +51,7 @@ def load_classifier(path: str | Path, scenario: str | None = None) -> tuple[Clas
         raise _presets.PresetsFileError(f"{str(path)!r} holds presets but no classifier "
                                         "(write one with `socialdrive calibrate`)")
     try:
-        clf = Classifier.from_dict(raw)
+        clf = _classifier.from_dict(raw)
         Protocol.from_dict(clf.protocol)
     except (ValueError, TypeError) as exc:
         raise _presets.PresetsFileError(f"{str(path)!r}: classifier: {exc}") from None
@@ -62,8 +65,14 @@ def load_classifier(path: str | Path, scenario: str | None = None) -> tuple[Clas
 
 def classify_params(params: DriverParams, scenario: str, presets_path: str | Path | None = None,
                     seeds: int | None = None, backend: str | None = None) -> dict[str, Any]:
-    """Simulate the stored protocol for ``params`` and classify: ``{"behavior", "sle_l", "sle_o",
-    "score", "thresholds", "seeds", "backend", "presets"}``."""
+    """Simulate the stored protocol for ``params`` and classify.
+
+    Returns ``{"behavior", "lateral", "longitudinal", "score", "score_lateral",
+    "score_longitudinal", "thresholds", "seeds", "backend", "presets"}`` and the figures
+    (``sle_l``, ``sle_o``, the lateral ones, ``lane_changes_per_vehicle_minute`` ...).
+    ``behavior`` is the single label: the combination of the two axes (scores in moderate bands,
+    classes at -1/2, +1/2; ``calibration.classifier``). A presets file with a one-score
+    classifier (format 1) gives ``lateral`` = ``longitudinal`` = None."""
     path = Path(presets_path) if presets_path else shipped_presets(scenario)
     clf, _ = load_classifier(path, scenario)
     protocol = Protocol.from_dict(clf.protocol)
@@ -71,13 +80,32 @@ def classify_params(params: DriverParams, scenario: str, presets_path: str | Pat
         protocol = protocol.replace(backend=backend)
     n = check_int("seeds", seeds if seeds is not None else (clf.seeds or 3), low=1)
     agg = aggregate(run_sample(params, protocol, n), protocol.aggregate)
-    score = clf.score(agg["sle_l"], agg["sle_o"])
-    return {"behavior": clf.classify_score(score), "sle_l": agg["sle_l"], "sle_o": agg["sle_o"],
-            "score": float(score), "thresholds": list(clf.thresholds), "seeds": n,
-            "backend": protocol.backend, "presets": str(path), **{k: agg[k] for k in agg if k not in ("sle_l", "sle_o")}}
+    figures = {k: agg[k] for k in agg}
+    if isinstance(clf, StyleClassifier):
+        s = clf.scores(agg)
+        classes = clf.classes(agg)
+        head = {"behavior": classes["behavior"], "lateral": classes["lateral"], "longitudinal": classes["longitudinal"],
+                "score": float(s["combined"]), "score_lateral": float(s["lateral"]),
+                "score_longitudinal": float(s["longitudinal"])}
+    else:
+        score = clf.score(agg["sle_l"], agg["sle_o"])
+        head = {"behavior": clf.classify_score(score), "lateral": None, "longitudinal": None, "score": float(score),
+                "score_lateral": None, "score_longitudinal": None}
+    return {**head, "thresholds": list(clf.thresholds), "seeds": n, "backend": protocol.backend,
+            "presets": str(path), **figures}
 
 
 def classify_presets(presets: Mapping[str, DriverParams], scenario: str, presets_path: str | Path | None = None,
                      seeds: int | None = None) -> dict[str, str]:
-    """Class of each named parameter set (e.g. the paper's Table 3)."""
+    """Class (the single label) of each named parameter set (e.g. the paper's Table 3)."""
     return {name: classify_params(p, scenario, presets_path, seeds)["behavior"] for name, p in presets.items()}
+
+
+def classify_axes(presets: Mapping[str, DriverParams], scenario: str, presets_path: str | Path | None = None,
+                  seeds: int | None = None) -> dict[str, dict[str, str]]:
+    """``{"lateral", "longitudinal", "behavior"}`` classes of each named parameter set."""
+    out = {}
+    for name, p in presets.items():
+        r = classify_params(p, scenario, presets_path, seeds)
+        out[name] = {k: r[k] for k in ("lateral", "longitudinal", "behavior")}
+    return out

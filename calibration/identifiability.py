@@ -2,12 +2,13 @@
 
 A calibrated preset is one sample of its class; a field the SLE does not respond to takes whatever
 value that sample happened to draw (a moderate ``comfort_decel`` of 11.9 m/s^2 says nothing about
-moderate drivers). Over the sweep's samples, for the aggressiveness score s (what the classes are
-cut from):
+moderate drivers). Over the sweep's samples, for a score s (what the classes are cut from: each
+axis of the two-axis classifier has its own, ``score_lateral`` and ``score_longitudinal`` in
+moderate bands, and the combined ``score``):
 
 - ``eta2``: the correlation ratio ``Var(E[s | bin(x)]) / Var(s)``, x cut into ``bins`` quantile
   bins: the share of the score's variance the field explains alone (reported, with the same for
-  log(1 + SLE_l) and log(1 + SLE_o));
+  log(1 + figure) of each of the score's ``features``, default SLE_l and SLE_o);
 - ``effect``: how far the field moves the score over its sampled range, the range of the bin
   means of s. One field can mask the others (time_headway explains most of the score on the
   default sweep), so fields are taken in order of ``eta2`` and each field's binned effect is
@@ -64,17 +65,21 @@ def _bin_means(group: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def sensitivity(samples, names: Sequence[str], band: float, bins: int = 10, permutations: int = 200,
-                alpha: float = 0.01, min_effect: float = 0.2, seed: int = 0):
-    """One row per field, in the order measured: ``field, eta2_score, eta2_sle_l, eta2_sle_o,
+                alpha: float = 0.01, min_effect: float = 0.2, seed: int = 0, score: str = "score",
+                features: Sequence[str] = OUTPUTS[1:]):
+    """One row per field, in the order measured: ``field, eta2_score, eta2_<feature>...,
     effect, null, effect_per_band, identified`` (module docstring). ``band``: the moderate band's
-    width ``t_high - t_low`` in score units."""
+    width ``t_high - t_low`` in score units (1 for a band-unit score); ``score``: the column of
+    ``samples`` measured; ``features``: figure columns whose log(1 + x) eta^2 is reported too."""
     import pandas as pd
 
     if not band > 0:
         raise ValueError(f"band={band!r} must be > 0 (the classifier's t_high - t_low)")
     rng = np.random.default_rng(seed)
-    ys = {out: samples[out].to_numpy(dtype=float) for out in OUTPUTS}
-    ys["sle_l"], ys["sle_o"] = np.log1p(ys["sle_l"]), np.log1p(ys["sle_o"])
+    ys = {"score": samples[score].to_numpy(dtype=float)}
+    for f in features:
+        ys[f] = np.log1p(samples[f].to_numpy(dtype=float))
+    outputs = tuple(ys)
     ok = np.all([np.isfinite(y) for y in ys.values()], axis=0)
     xs = {n: samples[n].to_numpy(dtype=float)[ok] for n in names}
     varied = [n for n in names if np.unique(xs[n]).size > 1]
@@ -88,7 +93,7 @@ def sensitivity(samples, names: Sequence[str], band: float, bins: int = 10, perm
         null = float(np.quantile([np.ptp(_bin_means(group, rng.permutation(residual))) for _ in range(permutations)],
                                  1 - alpha))
         identified = effect > null and effect >= min_effect * band
-        rows.append({"field": name, **{f"eta2_{out}": eta[name][out] for out in OUTPUTS}, "effect": effect,
+        rows.append({"field": name, **{f"eta2_{out}": eta[name][out] for out in outputs}, "effect": effect,
                      "null": null, "effect_per_band": effect / band, "identified": bool(identified)})
         residual = residual - means[group]  # the next field is measured without this one's effect
     for name in names:

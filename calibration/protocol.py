@@ -18,6 +18,12 @@ Per sample and seed (one episode; HV-only by default, the AV autopilot when ``n_
 - ``centrality.style_estimates(positions, speeds, dt, radius)``; per probe the ``statistic``
   of SLE over the episode, and their ``aggregate`` over the probes (pooled over probes and
   seeds for a sample, ``aggregate()``);
+- the lateral figures of ``centrality.lateral_estimates`` per probe, pooled the same way
+  (``LATERAL_FEATURES``, the lateral score's: lane changes per minute, tight cut-ins per minute
+  (new follower's time gap below ``cut_in_time_gap``), braking imposed on new followers within
+  ``braking_horizon`` per minute; ``REPORTED_FEATURES``, measured but not scored: the mean SLE of
+  closeness on the lane-aware distance (``lane_cost`` metres a lane) and the cut-ins and braking
+  per lane change);
 - macroscopic figures of the probes: mean speed [m/s], lane changes per vehicle-minute, minimum
   time-to-collision [s] (same-lane leader, closing speed > 0; ``inf`` when never closing),
   crashed share.
@@ -50,8 +56,22 @@ the first two with background 20-28 m/s and radius 20 m on an earlier state of t
   moderate from conservative best (5.4 / 5.5) and aggressive from moderate worst (1.6 / 1.6).
   15 m beat 20 m (e.g. 1.6 vs 1.4 and 5.5 vs 4.9 at 14-24 on merge). Longer episodes (60 s)
   separated aggressive from moderate worse: fast probes leave the slower traffic behind and the
-  rest of the episode dilutes the mean. 24 HVs with 8 probes helped exit but not merge, so the
-  paper's 18 HVs stay.
+  rest of the episode dilutes the mean. 24 HVs with 8 probes helped exit but not merge (for the
+  one SLE score of then).
+
+The road and traffic of issue 24 (the lateral axis), chosen by measurement
+(``experiments/lateral_style``: ``protocol_choice.py`` measures, per candidate road, lane changes
+per probe-minute and the paired effect of politeness 0 vs 1 and of the threshold 0 vs 0.5 on each
+lateral figure over 24 episodes; ``protocol_sweeps.py`` the effect of every field on the refitted
+lateral score of a 400-sample sweep per candidate): ``lanes = 4``, ``n_hvs = 24``,
+``n_probes = 8``, ``background_speed = (14, 30)`` m/s rather than 3 lanes, 18 HVs, 5 probes and
+16-26 m/s. On merge the lateral score's effect of politeness / threshold / b_safe went from 0.30
+/ 0.20 / 0.27 moderate bands (before's road) to 0.55 / 0.28 / 0.38, all three above the noise
+(0.42 / 0.17 / 0.30 with 4 lanes, 24 HVs, 8 probes at 16-26 m/s; 0.33 / 0.23 / 0.44 with 5 lanes,
+30 HVs, 10 probes): more lanes give more gaps to choose between, eight probes average more
+events per episode, and background traffic up to the probes' 30 m/s puts faster followers
+behind a gap, whose braking is what politeness weighs. The merge on-ramp carries only the
+mission vehicle (the scenario options have no ramp stream), so the ramp adds no cut-ins.
 
 Common random numbers: every sample uses episodes ``0 .. seeds-1`` of run seed ``seed``, so two
 samples see the same starts and the same background; their difference is the parameters'.
@@ -73,6 +93,17 @@ from traffic.scenarios import SCENARIOS, VEHICLE_LENGTH, default_layout
 BACKENDS = ("fast", "highway")
 MAX_SPEED = 40.0  # [m/s], highway-env's Vehicle.MAX_SPEED
 STATISTICS = ("mean", "max")
+#: The per-sample figures of the longitudinal axis (SLE of Euclidean closeness and of degree) and
+#: of the lateral axis (``centrality.lateral``), each pooled over probes and seeds like SLE.
+LONGITUDINAL_FEATURES = ("sle_l", "sle_o")
+LATERAL_FEATURES = ("lane_change_rate", "cut_in_rate", "imposed_braking")
+#: lateral figures measured and pooled like the others but not in the lateral score (see above)
+REPORTED_FEATURES = ("sle_lane", "cut_ins_per_change", "braking_per_change")
+FEATURES = LONGITUDINAL_FEATURES + LATERAL_FEATURES + REPORTED_FEATURES
+#: ``centrality.lateral_estimates`` column of each lateral feature
+LATERAL_COLUMNS = {"lane_change_rate": "lane_changes_per_min", "cut_in_rate": "tight_cut_ins_per_min",
+                   "imposed_braking": "imposed_braking_per_min", "sle_lane": "sle_lane_mean",
+                   "cut_ins_per_change": "tight_cut_ins_per_change", "braking_per_change": "imposed_braking_per_change"}
 AGGREGATES = ("trimmed", "median", "mean")
 TRIM = 0.2  # share cut from each end by the trimmed mean
 
@@ -82,19 +113,24 @@ class Protocol:
     """How one parameter set is simulated and scored (see the module docstring)."""
 
     scenario: str = "merge"
-    n_hvs: int = 18
+    n_hvs: int = 24
     n_avs: int = 0
-    n_probes: int = 5
+    n_probes: int = 8
     duration: float = 30.0            # [s] recorded per episode
     policy_frequency: float = 5.0     # [Hz] frames per second of the recording
     radius: float = 15.0              # [m] traffic-graph radius (closeness and degree)
     statistic: str = "mean"           # SLE per vehicle over the episode: "mean" or "max" (the paper's SLE_max)
     aggregate: str = "trimmed"        # over probes (and seeds): "trimmed" mean, "median" or "mean"
-    background_speed: tuple[float, float] = (16.0, 26.0)  # [m/s] background desired speeds
+    background_speed: tuple[float, float] = (14.0, 30.0)  # [m/s] background desired speeds
     background: DriverParams = field(default_factory=lambda: _presets.paper()["moderate"])
     backend: str = "fast"
     seed: int = 0                     # run seed; a sample's seed k is episode k of this run
     road_length: float | None = None  # [m] main road; None: long enough that nobody reaches its end
+    lanes: int | None = 4             # main lanes; None: the scenario's (3)
+    spawn_end: float | None = None    # [m] end of the start window (density); None: the scenario's (350)
+    lane_cost: float = 15.0           # [m] one lane in the lane-aware closeness (centrality.lateral)
+    cut_in_time_gap: float = 1.0      # [s] a cut-in is tight when the new follower's time gap is below it
+    braking_horizon: float = 2.0      # [s] window after a lane change for the braking it imposed
 
     def __post_init__(self):
         check_choice("scenario", self.scenario, SCENARIOS)
@@ -114,9 +150,18 @@ class Protocol:
         if not self.radius > 0:
             raise ValueError(f"radius={self.radius!r} must be > 0 m")
         check_choice("aggregate", self.aggregate, AGGREGATES)
+        for name, unit in (("lane_cost", "m"), ("cut_in_time_gap", "s"), ("braking_horizon", "s")):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+                raise ValueError(f"{name}={value!r} must be a number > 0 {unit}")
+            object.__setattr__(self, name, float(value))
+        if self.lanes is not None:
+            object.__setattr__(self, "lanes", check_int("lanes", self.lanes, low=1))
+        if self.spawn_end is not None and not (isinstance(self.spawn_end, (int, float)) and self.spawn_end > 0):
+            raise ValueError(f"spawn_end={self.spawn_end!r} must be a number > 0 m (or None: the scenario's)")
         if self.road_length is None:
             # Nobody reaches the end: a vehicle leaving the road changes every closeness at once.
-            spawn_end = default_layout(self.scenario).spawn_end
+            spawn_end = self.spawn_end if self.spawn_end is not None else default_layout(self.scenario).spawn_end
             object.__setattr__(self, "road_length", float(math.ceil((spawn_end + MAX_SPEED * self.duration + 100.0) / 50.0) * 50.0))
         elif not self.road_length > 0:
             raise ValueError(f"road_length={self.road_length!r} must be > 0 m")
@@ -128,6 +173,12 @@ class Protocol:
         object.__setattr__(self, "background_speed", (low, high))
         if isinstance(self.background, Mapping):
             object.__setattr__(self, "background", DriverParams.from_dict(self.background))
+        # The road and the vehicles must fit: the scenario options say so now, in one line,
+        # rather than the simulator at the first episode.
+        from traffic.options import ScenarioOptions
+
+        ScenarioOptions(scenario=self.scenario, n_avs=self.n_avs, n_hvs=self.n_hvs,
+                        behavior=self.background, **_sim_config(self))
 
     # -- vehicles -----------------------------------------------------------------------------
     @property
@@ -173,6 +224,8 @@ class Protocol:
         if unknown:
             raise ValueError(f"unknown protocol option(s) {', '.join(sorted(unknown))}; accepted: {', '.join(sorted(known))}")
         data = dict(data)
+        # A protocol written before ``lanes`` existed drove the scenario's own lanes (3).
+        data.setdefault("lanes", None)
         if "background" in data:
             data["background"] = DriverParams.from_dict(data["background"])
         if "background_speed" in data:
@@ -224,37 +277,43 @@ def _lane_changes_per_minute(lane: np.ndarray, present: np.ndarray, dt: float) -
 
 
 def score_trajectory(trajectory, protocol: Protocol) -> dict[str, Any]:
-    """The per-(sample, seed) row of one recorded episode: the probes' medians, and the probe
-    values as lists (``probe_sle_l``, ``probe_sle_o``) for pooled aggregation."""
-    from centrality import style_estimates
+    """The per-(sample, seed) row of one recorded episode: each feature's centre over the probes
+    (``FEATURES``: SLE_l, SLE_o and the lateral figures of ``centrality.lateral_estimates``), the
+    probe values as lists (``probe_<feature>``) for pooled aggregation, and the macroscopic figures."""
+    from centrality import lateral_estimates, style_estimates
 
     tr = trajectory
     probes = protocol.probe_vehicles
-    table = style_estimates(tr.positions, tr.speeds, tr.dt, protocol.radius)
+    positions = tr.positions
+    table = style_estimates(positions, tr.speeds, tr.dt, protocol.radius)
     sle_l = np.asarray(table[f"sle_l_{protocol.statistic}"], dtype=float)[probes]
     sle_o = np.asarray(table[f"sle_o_{protocol.statistic}"], dtype=float)[probes]
+    lateral = lateral_estimates(positions, tr.speeds, tr.lane, tr.dt, protocol.radius, protocol.lane_cost,
+                                max_time_gap=protocol.cut_in_time_gap, length=VEHICLE_LENGTH,
+                                horizon=protocol.braking_horizon)
+    values = {"sle_l": sle_l, "sle_o": sle_o,
+              **{f: np.asarray(lateral[c], dtype=float)[probes] for f, c in LATERAL_COLUMNS.items()}}
     present = tr.present
     speeds = tr.speeds[:, probes]
     lc = _lane_changes_per_minute(tr.lane[:, probes], present[:, probes], tr.dt)
     ttc = min_time_to_collision(tr.x, tr.lane, tr.vx, probes)
     crashed = tr.crashed[:, probes].any(axis=0)
     return {
-        "sle_l": centre(sle_l, protocol.aggregate),
-        "sle_o": centre(sle_o, protocol.aggregate),
+        **{f: centre(values[f], protocol.aggregate) for f in FEATURES},
         "mean_speed": float(np.nanmean(speeds)),
         "lane_changes_per_vehicle_minute": float(np.nanmean(lc)),
         "min_ttc": float(np.min(ttc)),
         "crash_rate": float(np.mean(crashed)),
         "frames": int(tr.n_frames),
-        "probe_sle_l": [float(v) for v in sle_l],
-        "probe_sle_o": [float(v) for v in sle_o],
+        **{f"probe_{f}": [float(v) for v in values[f]] for f in FEATURES},
     }
 
 
 # -- simulating ------------------------------------------------------------------------------
 def _sim_config(protocol: Protocol) -> dict[str, Any]:
+    road = {k: getattr(protocol, k) for k in ("lanes", "spawn_end") if getattr(protocol, k) is not None}
     return {"duration": protocol.duration, "policy_frequency": int(round(protocol.policy_frequency)),
-            "length": protocol.road_length}
+            "length": protocol.road_length, **road}
 
 
 def _collect(sim, protocol: Protocol, n_slots: int) -> list:
@@ -345,14 +404,13 @@ def centre(values, how: str = "trimmed") -> float:
 
 
 def aggregate(rows: Sequence[Mapping[str, Any]], how: str = "trimmed") -> dict[str, float]:
-    """One sample's figures from its per-seed rows: ``sle_l`` / ``sle_o`` pooled over all probes
-    of all seeds (``centre(..., how)``), the macroscopic figures means over seeds (``min_ttc``:
-    the median of the per-seed minima, robust to one close call)."""
-    pool_l = np.concatenate([np.asarray(r["probe_sle_l"], float) for r in rows])
-    pool_o = np.concatenate([np.asarray(r["probe_sle_o"], float) for r in rows])
+    """One sample's figures from its per-seed rows: each feature (``FEATURES``) pooled over all
+    probes of all seeds (``centre(..., how)``), the macroscopic figures means over seeds
+    (``min_ttc``: the median of the per-seed minima, robust to one close call)."""
+    pooled = {f: centre(np.concatenate([np.asarray(r[f"probe_{f}"], float) for r in rows]), how)
+              for f in FEATURES}
     return {
-        "sle_l": centre(pool_l, how),
-        "sle_o": centre(pool_o, how),
+        **pooled,
         "mean_speed": float(np.nanmean([r["mean_speed"] for r in rows])),
         "lane_changes_per_vehicle_minute": float(np.nanmean([r["lane_changes_per_vehicle_minute"] for r in rows])),
         "min_ttc": float(np.median([r["min_ttc"] for r in rows])),

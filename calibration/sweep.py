@@ -8,9 +8,12 @@
   process as it arrives, so an interruption loses at most the chunks in flight, and a re-run
   skips every finished sample;
 - ``sweep.parquet``: one row per (sample, seed): the sample's parameters, the probes' figures
-  (``calibration.protocol``), and after the fit its ``score`` and ``behavior`` (class). Rows with
-  ``role = "anchor"`` are the paper's three presets simulated under the same protocol
-  (``sample`` -1, -2, -3 for aggressive, moderate, conservative): the classifier's anchors;
+  (``calibration.protocol``), and after the fit its scores and classes (``lateral``,
+  ``longitudinal``, ``behavior``). Rows with ``role = "anchor"`` are the paper's three presets
+  simulated under the same protocol (``sample`` -1, -2, -3 for aggressive, moderate,
+  conservative); ``"anchor_lateral"`` (-4, -5, -6) the moderate preset with each paper preset's
+  MOBIL fields, ``"anchor_longitudinal"`` (-7, -8, -9) with its IDM fields: the anchors of the
+  classifier's two axes (``axis_anchors``);
 - ``presets.json``, ``figures/``, ``summary.md`` (``calibration.summary``).
 
 Results do not depend on the number of workers or the executor: a sample's rows depend only on
@@ -37,9 +40,27 @@ from .protocol import Protocol, run_samples
 from .space import SAMPLERS, ParameterSpace
 
 CONFIG_FORMAT = "socialdrive/calibration-sweep"
-CONFIG_VERSION = 1
+CONFIG_VERSION = 2  # 2: lateral figures and the two axes' anchors
 EXECUTORS = ("local", "ray")
 ANCHOR_IDS = {"aggressive": -1, "moderate": -2, "conservative": -3}
+#: role -> class -> sample id of every anchor row (the paper presets and the two axes' anchors)
+ANCHOR_ROLES = {"anchor": ANCHOR_IDS,
+                "anchor_lateral": {"aggressive": -4, "moderate": -5, "conservative": -6},
+                "anchor_longitudinal": {"aggressive": -7, "moderate": -8, "conservative": -9}}
+
+
+def axis_anchors() -> dict[str, dict[str, DriverParams]]:
+    """Role -> class -> anchor preset: ``anchor`` the paper's Table 3; ``anchor_lateral`` the
+    moderate preset with the class's MOBIL fields (``traffic.params.LATERAL_FIELDS``);
+    ``anchor_longitudinal`` with its IDM fields (``LONGITUDINAL_FIELDS``)."""
+    from traffic.params import LATERAL_FIELDS, LONGITUDINAL_FIELDS
+
+    paper = _presets.paper()
+    base = paper["moderate"]
+    out = {"anchor": paper}
+    for role, names in (("anchor_lateral", LATERAL_FIELDS), ("anchor_longitudinal", LONGITUDINAL_FIELDS)):
+        out[role] = {c: base.replace(**{f: getattr(paper[c], f) for f in names}) for c in paper}
+    return out
 
 
 @dataclass(frozen=True)
@@ -68,9 +89,10 @@ class SweepConfig:
         """(sample id, role, name, params) of every sample: the sweep's, then the anchors."""
         points = self.space.sample(self.samples, self.sampler, self.seed)
         rows = [(i, "sweep", "", p) for i, p in enumerate(points)]
-        paper = _presets.paper()
-        for name, sid in ANCHOR_IDS.items():
-            rows.append((sid, "anchor", name, paper[name]))
+        anchors = axis_anchors()
+        for role, ids in ANCHOR_ROLES.items():
+            for name, sid in ids.items():
+                rows.append((sid, role, name, anchors[role][name]))
         return rows
 
 

@@ -19,6 +19,11 @@ BAD_CALIBRATE = {
     "--samples -5": "must be a positive integer",
     "--seeds 0": "seeds=0",
     "--probes 40": "n_probes=40",
+    "--lanes 0": "lanes=0 must be an integer >= 1",
+    "--lanes 7": "lanes=7 is outside its accepted range 1..6",
+    "--n-hvs 80": "80 vehicles do not fit",
+    "--lane-cost -1": "lane_cost=-1.0 must be a number > 0 m",
+    "--cut-in-time-gap 0": "cut_in_time_gap=0.0 must be a number > 0 s",
 }
 
 
@@ -41,13 +46,25 @@ def _classify(capsys, *extra):
     return run_cli(capsys, "classify", "--scenario", "merge", "--seeds", "1", "--json", *extra)
 
 
-def test_classify_prints_behavior_and_sle(capsys):
+def test_classify_prints_both_axes_and_their_combination(capsys):
     code, out, err = _classify(capsys, "--params", json.dumps({"time_headway": 0.5, "max_accel": 6.0}))
     assert code == 0, err
     doc = json.loads(out)
-    assert set(doc) == {"behavior", "sle_l", "sle_o"}
-    assert doc["behavior"] in ("aggressive", "moderate", "conservative")
-    assert doc["sle_l"] >= 0 and doc["sle_o"] >= 0
+    assert set(doc) == {"lateral", "longitudinal", "behavior", "score_lateral", "score_longitudinal", "score",
+                        "lane_changes_per_probe_minute", "sle_l", "sle_o", "lateral_figures"}
+    for key in ("lateral", "longitudinal", "behavior"):
+        assert doc[key] in ("aggressive", "moderate", "conservative")
+    assert doc["sle_l"] >= 0 and doc["sle_o"] >= 0 and doc["lane_changes_per_probe_minute"] >= 0
+    assert set(doc["lateral_figures"]) == {"lane_change_rate", "cut_in_rate", "imposed_braking"}
+    # the single label is the class of the mean of the two band-unit scores
+    assert doc["score"] == pytest.approx((doc["score_lateral"] + doc["score_longitudinal"]) / 2)
+    expected = "aggressive" if doc["score"] > 0.5 else "conservative" if doc["score"] < -0.5 else "moderate"
+    assert doc["behavior"] == expected
+    # same seed, same numbers
+    code, again, _ = _classify(capsys, "--params", json.dumps({"time_headway": 0.5, "max_accel": 6.0}))
+    assert json.loads(again) == doc
+    code, text, _ = run_cli(capsys, "classify", "--scenario", "merge", "--seeds", "1", "--params", "{}")
+    assert code == 0 and text.startswith("(lateral, longitudinal) = (")
 
 
 @pytest.mark.parametrize("params,match", [

@@ -2,7 +2,9 @@
 
 Must show (issue 4): the paper's Table 3 presets classify as aggressive / moderate /
 conservative on both scenarios, and the aggressiveness score rises monotonically along
-interpolate(conservative, aggressive, t), t = 0, 0.25, ..., 1.
+interpolate(conservative, aggressive, t), t = 0, 0.25, ..., 1. Issue 24: the classifier has two
+axes (lateral, longitudinal); the single label is their combination, and the lateral score rises
+along the interpolation of the MOBIL fields alone.
 """
 import numpy as np
 import pytest
@@ -28,7 +30,7 @@ def test_shipped_files_carry_provenance_and_load(shipped):
     assert prov["backend"] in ("fast", "highway") and prov["package_version"]
     loaded = presets.load(path)
     assert set(loaded) == {"aggressive", "moderate", "conservative"}
-    assert clf.rule == "anchors"  # the paper presets were ordered, so no tertile fallback
+    assert clf.lateral.rule == clf.longitudinal.rule == "anchors"  # anchors ordered: no tertile fallback
     # the calibrated presets, re-simulated on fresh episodes, stay in their class relative to the
     # paper presets on the same episodes
     validation = prov["validation"]
@@ -55,7 +57,7 @@ def test_score_rises_along_the_interpolation(shipped, run_seed):
     # Near the conservative end neighbouring points differ by less than the seeds' noise (exit:
     # -0.56 then -0.60, standard errors 0.10 and 0.22), so a step may not fall by more than two
     # standard errors of the difference, and the whole path must rise well beyond the noise.
-    scores = [[clf.score(row["sle_l"], row["sle_o"]) for row in rows] for rows in results]
+    scores = [[clf.score(row) for row in rows] for rows in results]
     averaged = [np.mean(s) for s in scores]
     se = [np.std(s, ddof=1) / np.sqrt(len(s)) for s in scores]
     for i in range(len(T) - 1):
@@ -87,5 +89,27 @@ def test_shipped_anchors_reproduce_with_this_code(shipped):
     names = list(presets.paper())
     for name, rows in zip(names, run_samples([presets.paper()[n] for n in names], protocol, clf.seeds)):
         got = aggregate(rows, protocol.aggregate)
-        assert (got["sle_l"], got["sle_o"]) == pytest.approx(
-            (clf.anchors[name]["sle_l"], clf.anchors[name]["sle_o"]), rel=1e-6), (scenario, name)
+        for f in clf.features:
+            assert got[f] == pytest.approx(clf.anchors[name][f], rel=1e-6, abs=1e-12), (scenario, name, f)
+
+
+@pytest.mark.parametrize("run_seed", [None, 7], ids=["sweep-episodes", "fresh-episodes"])
+def test_lateral_score_rises_along_the_mobil_fields(shipped, run_seed):
+    # Only politeness, lane_change_threshold and safe_braking move (the rest moderate): the lateral
+    # score must rise from the conservative to the aggressive MOBIL fields beyond the seeds' noise,
+    # and the longitudinal score must move less than the lateral one.
+    scenario, _, clf, _ = shipped
+    protocol = Protocol.from_dict(clf.protocol)
+    if run_seed is not None:
+        protocol = protocol.replace(seed=run_seed)
+    p = presets.paper()
+    base = p["moderate"]
+    path = [base.replace(**{f: (1 - t) * getattr(p["conservative"], f) + t * getattr(p["aggressive"], f)
+                            for f in ("politeness", "lane_change_threshold", "safe_braking")}) for t in (0.0, 0.5, 1.0)]
+    results = run_samples(path, protocol, 6)
+    lat = [[clf.scores(row)["lateral"] for row in rows] for rows in results]
+    lon = [[clf.scores(row)["longitudinal"] for row in rows] for rows in results]
+    m = [np.mean(s) for s in lat]
+    se = [np.std(s, ddof=1) / np.sqrt(len(s)) for s in lat]
+    assert m[2] - m[0] > 2 * np.hypot(se[0], se[2]), (m, se)
+    assert abs(np.mean(lon[2]) - np.mean(lon[0])) < m[2] - m[0], (lon, m)

@@ -29,22 +29,40 @@ def finished(tmp_path_factory):
 
 def test_sweep_writes_every_output(finished):
     out, result = finished
-    for name in ("config.json", "sweep.parquet", "presets.json", "summary.md",
-                 "figures/sle_scatter.png", "figures/params_vs_score.png", "figures/sle_timeseries.png"):
+    for name in ("config.json", "sweep.parquet", "samples.parquet", "presets.json", "summary.md",
+                 "figures/sle_scatter.png", "figures/params_vs_score.png", "figures/sle_timeseries.png",
+                 "figures/params_vs_lateral_score.png", "figures/params_vs_longitudinal_score.png"):
         assert (out / name).is_file(), name
     df = pd.read_parquet(out / "sweep.parquet")
-    # one row per (sample, seed): 6 sweep samples + 3 anchors, 2 seeds each
-    assert len(df) == (6 + 3) * 2 and not df.duplicated(["sample", "seed"]).any()
-    assert set(df["behavior"]) <= {"aggressive", "moderate", "conservative"}
-    for col in ("sle_l", "sle_o", "mean_speed", "lane_changes_per_vehicle_minute", "min_ttc", "crash_rate"):
+    # one row per (sample, seed): 6 sweep samples + 9 anchors (paper presets, lateral and
+    # longitudinal axis anchors), 2 seeds each
+    assert len(df) == (6 + 9) * 2 and not df.duplicated(["sample", "seed"]).any()
+    for col in ("behavior", "lateral", "longitudinal"):
+        assert set(df[col]) <= {"aggressive", "moderate", "conservative"}, col
+    for col in ("sle_l", "sle_o", "lane_change_rate", "cut_in_rate", "imposed_braking", "mean_speed",
+                "lane_changes_per_vehicle_minute", "min_ttc", "crash_rate", "score", "score_lateral",
+                "score_longitudinal"):
         assert col in df and df[col].notna().all(), col
-    assert sorted(df.loc[df.role == "anchor", "name"].unique()) == ["aggressive", "conservative", "moderate"]
+    for role in ("anchor", "anchor_lateral", "anchor_longitudinal"):
+        assert sorted(df.loc[df.role == role, "name"].unique()) == ["aggressive", "conservative", "moderate"], role
+    # the axis anchors differ from the moderate preset only in their axis' fields
+    lat = df[(df.role == "anchor_lateral") & (df.name == "aggressive")].iloc[0]
+    assert (lat["politeness"], lat["time_headway"]) == (0.0, 1.0)
+    lon = df[(df.role == "anchor_longitudinal") & (df.name == "aggressive")].iloc[0]
+    assert (lon["politeness"], lon["time_headway"]) == (0.3, 0.5)
     doc = presets.read(out / "presets.json")
     assert set(doc["presets"]) == {"aggressive", "moderate", "conservative"}
     prov = doc["provenance"]
     assert (prov["scenario"], prov["samples"], prov["seeds"], prov["backend"]) == ("merge", 6, 2, "fast")
     assert prov["package_version"]
-    assert doc["classifier"]["kind"] == "socialdrive/sle-score"
+    assert doc["classifier"]["kind"] == "socialdrive/style-classifier"
+    assert doc["classifier"]["lateral"]["features"] == ["lane_change_rate", "cut_in_rate", "imposed_braking"]
+    assert doc["classifier"]["longitudinal"]["features"] == ["sle_l", "sle_o"]
+    assert set(prov["identifiability"]["scores"]) == {"lateral", "longitudinal", "combined"}
+    assert set(prov["axis_class_counts"]) == {"lateral", "longitudinal"}
+    assert sum(prov["axis_class_counts"]["lateral"].values()) == 6
+    for v in prov["validation"].values():
+        assert {"lateral", "longitudinal", "behavior", "score_lateral", "score_longitudinal"} <= set(v)
     # The calibrated presets take the space's fixed values and vary only within its ranges.
     for p in doc["presets"].values():
         assert p.desired_speed == 30.0 and 0.5 <= p.time_headway <= 3.0
@@ -55,7 +73,7 @@ def test_rerun_resumes_without_simulating(finished):
     out, _ = finished
     before = pd.read_parquet(out / "sweep.parquet")
     again = run_sweep(config(), out, workers=1, chunk=2, progress=False)
-    assert again["simulated"] == 0 and again["skipped"] == 9
+    assert again["simulated"] == 0 and again["skipped"] == 15
     pd.testing.assert_frame_equal(before, pd.read_parquet(out / "sweep.parquet"))
 
 
@@ -78,12 +96,13 @@ def test_interruption_keeps_finished_chunks_and_resume_matches(finished, tmp_pat
     assert kept["sample"].nunique() == 4  # the two chunks that finished, nothing of the third
     monkeypatch.setattr(sweep_mod, "run_chunk", real)
     result = run_sweep(config(), tmp_path, workers=1, chunk=3, progress=False)
-    assert result["simulated"] == 5 and result["skipped"] == 4
+    assert result["simulated"] == 11 and result["skipped"] == 4
     pd.testing.assert_frame_equal(reference, pd.read_parquet(tmp_path / "sweep.parquet"))
 
 
 def _rows(path):
-    return read_rows(path).drop(columns=["score", "behavior"], errors="ignore")
+    return read_rows(path).drop(columns=["score", "behavior", "score_lateral", "score_longitudinal", "lateral",
+                                         "longitudinal"], errors="ignore")
 
 
 def test_results_do_not_depend_on_worker_count(finished, tmp_path):
@@ -91,7 +110,7 @@ def test_results_do_not_depend_on_worker_count(finished, tmp_path):
     # the rows (test_rerun_resumes_without_simulating), so the same presets follow.
     ref_dir, _ = finished
     result = run_sweep(config(), tmp_path, workers=2, chunk=4, progress=False, finish=False)
-    assert result["simulated"] == 9
+    assert result["simulated"] == 15
     pd.testing.assert_frame_equal(_rows(ref_dir), _rows(tmp_path))
 
 

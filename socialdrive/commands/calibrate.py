@@ -52,6 +52,12 @@ def add_arguments(parser):
     parser.add_argument("--policy-frequency", type=float, default=d.policy_frequency,
                         help=f"recorded frames per second (default {d.policy_frequency:g})")
     parser.add_argument("--radius", type=float, default=d.radius, help=f"traffic-graph radius in m (default {d.radius:g})")
+    parser.add_argument("--lanes", type=int, default=d.lanes,
+                        help=f"main lanes of the calibration road (default {d.lanes if d.lanes else 'the scenario' + chr(39) + 's'})")
+    parser.add_argument("--lane-cost", type=float, default=d.lane_cost,
+                        help=f"metres one lane counts in the lane-aware closeness (default {d.lane_cost:g})")
+    parser.add_argument("--cut-in-time-gap", type=float, default=d.cut_in_time_gap,
+                        help=f"a cut-in is tight below this time gap of the new follower, s (default {d.cut_in_time_gap:g})")
     parser.add_argument("--statistic", default=d.statistic, choices=STATISTICS, help=f"SLE per probe (default {d.statistic})")
     parser.add_argument("--aggregate", default=d.aggregate, choices=AGGREGATES,
                         help=f"centre over probes and seeds (default {d.aggregate}: 20%% trimmed mean)")
@@ -69,8 +75,8 @@ def build_config(args):
     space = space.with_flags(ranges=args.range, fixed=args.fix)
     protocol = Protocol(scenario=args.scenario, n_hvs=args.n_hvs, n_probes=args.probes, duration=args.duration,
                         policy_frequency=args.policy_frequency, radius=args.radius, statistic=args.statistic,
-                        aggregate=args.aggregate,
-                        backend=args.backend)
+                        aggregate=args.aggregate, backend=args.backend, lanes=args.lanes, lane_cost=args.lane_cost,
+                        cut_in_time_gap=args.cut_in_time_gap)
     return SweepConfig(space=space, protocol=protocol, samples=args.samples, seeds=args.seeds,
                        sampler=args.sampler, seed=args.seed)
 
@@ -114,7 +120,8 @@ def run(args) -> int:
                        ray_address=args.ray_address, chunk=args.chunk, progress=not args.no_progress)
     if args.json:
         print(json.dumps({k: result[k] for k in ("dir", "simulated", "skipped", "seconds", "samples_per_minute",
-                                                 "workers", "executor", "class_counts", "validation")},
+                                                 "workers", "executor", "class_counts", "axis_class_counts",
+                                                 "validation")},
                          default=float))
         return 0
     if result["simulated"]:
@@ -124,8 +131,12 @@ def run(args) -> int:
     else:
         print(f"{result['dir']}: all {result['skipped']} samples were already simulated; refitted")
     counts = result["class_counts"]
-    print("classes: " + ", ".join(f"{n} {counts[n]}" for n in counts))
+    print("classes (single label): " + ", ".join(f"{n} {counts[n]}" for n in counts))
+    for axis, c in result["axis_class_counts"].items():
+        print(f"{axis} classes: " + ", ".join(f"{n} {c[n]}" for n in c))
     for name, v in result["validation"].items():
-        print(f"calibrated {name}: SLE_l {v['sle_l']:.4g}, SLE_o {v['sle_o']:.4g}, score {v['score']:.3f} -> {v['behavior']}")
+        print(f"calibrated {name}: (lateral, longitudinal) = ({v['lateral']}, {v['longitudinal']}) -> {v['behavior']}; "
+              f"scores {v['score_lateral']:+.2f}, {v['score_longitudinal']:+.2f} -> {v['score']:+.2f} moderate bands; "
+              f"{v['lane_changes_per_vehicle_minute']:.2f} lane changes per probe-minute")
     print(f"wrote {result['dir']}/presets.json, sweep.parquet, figures/, summary.md")
     return 0
