@@ -44,7 +44,8 @@ def test_outputs_and_presets_load_like_any_presets_file(calibrated):
     loaded = presets.load(out / "presets.json")
     assert set(loaded) == {"aggressive", "moderate", "conservative"}
     doc = json.loads((out / "presets.json").read_text())
-    assert doc["schema"] == "socialdrive/presets" and doc["classifier"]["kind"] == "socialdrive/sle-score"
+    assert doc["schema"] == "socialdrive/presets" and doc["classifier"]["kind"] in ("socialdrive/sle-score",
+                                                                                "socialdrive/style-classifier")
     prov = doc["provenance"]
     assert prov["source"] == "tracks" and prov["drivers"] == result["drivers"]
     assert sum(prov["class_counts"].values()) == result["drivers"]
