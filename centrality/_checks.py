@@ -48,18 +48,28 @@ def as_positions(positions) -> np.ndarray:
     return pos
 
 
-def as_speeds(speeds, shape: tuple[int, int], present: np.ndarray) -> np.ndarray:
-    """``speeds`` as a float64 ``(T, N)`` array matching the positions, finite where present."""
-    v = _float_array("speeds", speeds, f"(T, N) = {shape} in m/s")
+def _per_frame(name: str, value, shape: tuple[int, int], present: np.ndarray, what: str) -> np.ndarray:
+    """``value`` as a float64 ``(T, N)`` array matching the positions, finite where present."""
+    v = _float_array(name, value, f"(T, N) = {shape} {what}")
     if v.shape != shape:
-        raise ValueError(f"speeds must have shape (T, N) = {shape} to match positions (T, N, 2); "
+        raise ValueError(f"{name} must have shape (T, N) = {shape} to match positions (T, N, 2); "
                          f"got shape {v.shape}")
     bad = present & ~np.isfinite(v)
     if bad.any():
         t, k = map(int, np.argwhere(bad)[0])
-        raise ValueError(f"speeds must be finite (m/s) wherever the vehicle's position is present; "
-                         f"speeds[{t}, {k}] = {v[t, k]}")
+        raise ValueError(f"{name} must be finite ({what}) wherever the vehicle's position is present; "
+                         f"{name}[{t}, {k}] = {v[t, k]}")
     return v
+
+
+def as_speeds(speeds, shape: tuple[int, int], present: np.ndarray) -> np.ndarray:
+    """``speeds`` as a float64 ``(T, N)`` array matching the positions, finite where present."""
+    return _per_frame("speeds", speeds, shape, present, "m/s")
+
+
+def as_lanes(lanes, shape: tuple[int, int], present: np.ndarray) -> np.ndarray:
+    """``lanes`` (lane index) as a float64 ``(T, N)`` array matching the positions, finite where present."""
+    return _per_frame("lanes", lanes, shape, present, "lane index")
 
 
 def as_radius(radius, *, allow_none: bool = True) -> float | None:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._checks import _float_array, as_dt, as_positions, as_speeds
+from ._checks import as_dt, as_lanes, as_positions, as_speeds
 from .closeness import closeness_centrality
 from .graph import present_mask
 from .sle import sle
@@ -37,19 +37,6 @@ SIDES = {"left": -1, "right": 1}
 LATERAL_COLUMNS = ("lane_changes_per_min", "left_per_min", "right_per_min", "tight_cut_ins_per_min",
                    "imposed_braking_per_min", "tight_cut_ins_per_change", "imposed_braking_per_change",
                    "sle_lane_mean", "minutes")
-
-
-def as_lanes(lanes, shape: tuple[int, int], present: np.ndarray) -> np.ndarray:
-    """``lanes`` as a float64 ``(T, N)`` array matching the positions, finite where present."""
-    lane = _float_array("lanes", lanes, f"(T, N) = {shape} (lane index)")
-    if lane.shape != shape:
-        raise ValueError(f"lanes must have shape (T, N) = {shape} to match positions (T, N, 2); "
-                         f"got shape {lane.shape}")
-    bad = present & ~np.isfinite(lane)
-    if bad.any():
-        t, k = map(int, np.argwhere(bad)[0])
-        raise ValueError(f"lanes must be finite wherever the vehicle's position is present; lanes[{t}, {k}] = {lane[t, k]}")
-    return lane
 
 
 def _as_number(name: str, value, unit: str, positive: bool = True) -> float:
