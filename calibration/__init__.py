@@ -8,8 +8,10 @@ behaviors, mapping parameters to behaviors"), as a tool for any scenario:
 - ``calibration.protocol``: how one sample is simulated and scored (probe HVs among moderate
   background traffic; SLE per probe from ``centrality.style_estimates``; the macroscopic
   figures), and why;
-- ``calibration.classifier``: the aggressiveness score from standardised log(1 + SLE_l),
-  log(1 + SLE_o) and the class boundaries fitted to the paper presets as anchors;
+- ``calibration.classifier``: two axes, each a score from standardised log(1 + figure) with class
+  boundaries between its anchors: longitudinal (SLE_l, SLE_o), lateral (lane changes, tight
+  cut-ins, imposed braking: ``centrality.lateral``); the single label is their combination;
+- ``calibration.anchors``: the sweep's anchor rows (the paper presets and the two axes' anchors);
 - ``calibration.sweep``: the executor (process pool or Ray), resumable into one directory;
 - ``calibration.fit``: the fit, the representative presets and their validation;
 - ``calibration.figures`` / ``calibration.summary``: figures/ and summary.md;

@@ -249,7 +249,7 @@ def finish(config, out_dir: str | Path, figures: bool = True, score_many=None) -
 
     from .identifiability import keep_identified
     from .parts import read_rows
-    from .sweep import ANCHOR_ROLES
+    from .anchors import ANCHOR_ROLES
     from . import figures as _figures
 
     out = Path(out_dir)

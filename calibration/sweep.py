@@ -35,6 +35,7 @@ from traffic.params import DriverParams
 
 from traffic.atomic import atomic_parquet
 
+from .anchors import ANCHOR_IDS, ANCHOR_ROLES, axis_anchors  # noqa: F401 (the sweep's anchor rows)
 from .parts import read_rows
 from .protocol import Protocol, run_samples
 from .space import SAMPLERS, ParameterSpace
@@ -42,27 +43,6 @@ from .space import SAMPLERS, ParameterSpace
 CONFIG_FORMAT = "socialdrive/calibration-sweep"
 CONFIG_VERSION = 2  # 2: lateral figures and the two axes' anchors
 EXECUTORS = ("local", "ray")
-ANCHOR_IDS = {"aggressive": -1, "moderate": -2, "conservative": -3}
-#: role -> class -> sample id of every anchor row (the paper presets and the two axes' anchors)
-ANCHOR_ROLES = {"anchor": ANCHOR_IDS,
-                "anchor_lateral": {"aggressive": -4, "moderate": -5, "conservative": -6},
-                "anchor_longitudinal": {"aggressive": -7, "moderate": -8, "conservative": -9}}
-
-
-def axis_anchors() -> dict[str, dict[str, DriverParams]]:
-    """Role -> class -> anchor preset: ``anchor`` the paper's Table 3; ``anchor_lateral`` the
-    moderate preset with the class's MOBIL fields (``traffic.params.LATERAL_FIELDS``);
-    ``anchor_longitudinal`` with its IDM fields (``LONGITUDINAL_FIELDS``)."""
-    from traffic.params import LATERAL_FIELDS, LONGITUDINAL_FIELDS
-
-    paper = _presets.paper()
-    base = paper["moderate"]
-    out = {"anchor": paper}
-    for role, names in (("anchor_lateral", LATERAL_FIELDS), ("anchor_longitudinal", LONGITUDINAL_FIELDS)):
-        out[role] = {c: base.replace(**{f: getattr(paper[c], f) for f in names}) for c in paper}
-    return out
-
-
 @dataclass(frozen=True)
 class SweepConfig:
     """Everything that determines a sweep's numbers (workers and executor do not)."""

@@ -53,9 +53,10 @@ def add_arguments(parser):
                         help=f"recorded frames per second (default {d.policy_frequency:g})")
     parser.add_argument("--radius", type=float, default=d.radius, help=f"traffic-graph radius in m (default {d.radius:g})")
     parser.add_argument("--lanes", type=int, default=d.lanes,
-                        help=f"main lanes of the calibration road (default {d.lanes if d.lanes else 'the scenario' + chr(39) + 's'})")
+                        help=f"main lanes of the calibration road (default {d.lanes})")
     parser.add_argument("--lane-cost", type=float, default=d.lane_cost,
-                        help=f"metres one lane counts in the lane-aware closeness (default {d.lane_cost:g})")
+                        help=f"metres one lane counts in the lane-aware closeness (the reported sle_lane figure; "
+                             f"default {d.lane_cost:g})")
     parser.add_argument("--cut-in-time-gap", type=float, default=d.cut_in_time_gap,
                         help=f"a cut-in is tight below this time gap of the new follower, s (default {d.cut_in_time_gap:g})")
     parser.add_argument("--statistic", default=d.statistic, choices=STATISTICS, help=f"SLE per probe (default {d.statistic})")
