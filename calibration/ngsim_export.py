@@ -1,0 +1,150 @@
+"""Synthetic files in the layout of the official NGSIM export (U.S. DOT data portal), for testing the
+importer at full size and on every quirk of the published file. Not recorded data.
+
+The layout: one CSV, 25 columns in the portal's order and spelling (``v_length`` lower case,
+``v_Width`` ...), feet and milliseconds, all four locations in one file, rows ordered by time
+(the portal sorts by ``Global_Time``, not by vehicle), ``Vehicle_ID`` restarting at 1 and
+``Frame_ID`` restarting in every 15-minute period (within a period ``Global_Time = t0 + 100
+Frame_ID``), ``Direction`` 1-4 on the arterials (blank on the freeways, as are ``O_Zone`` ...
+``Movement``), opposing directions on the same ``Lane_ID`` numbers, and a few exact duplicate rows.
+
+Motion: every vehicle drives along its lane at a speed that wanders smoothly (a sum of two
+sinusoids of random phase, clipped at >= 0), entering in order, one per ``headway`` seconds and
+lane; southbound / westbound arterial vehicles drive towards -``Local_Y``. Good enough for sizes,
+orders and keys; not a traffic model.
+
+>>> import tempfile, pathlib
+>>> p = pathlib.Path(tempfile.mkdtemp()) / "export.csv"
+>>> info = write_ngsim_export(p, SMALL, seed=0)
+>>> info["rows"] > 0 and p.read_text().splitlines()[0].startswith("Vehicle_ID,Frame_ID,Total_Frames")
+True
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+COLUMNS = ("Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "Local_X", "Local_Y", "Global_X", "Global_Y",
+           "v_length", "v_Width", "v_Class", "v_Vel", "v_Acc", "Lane_ID", "O_Zone", "D_Zone", "Int_ID",
+           "Section_ID", "Direction", "Movement", "Preceding", "Following", "Space_Headway", "Time_Headway",
+           "Location")
+LANE_WIDTH = 12.0  # [ft]
+
+
+@dataclass(frozen=True)
+class Site:
+    """One location of the export: periods (first Global_Time [ms] of each), vehicles per period,
+    section length [ft], lanes, the directions recorded (0: blank, the freeways) and speeds [ft/s]."""
+
+    location: str
+    starts: tuple[int, ...]
+    vehicles: int
+    length: float
+    lanes: int
+    directions: tuple[int, ...] = (0,)
+    speed: float = 40.0
+
+
+#: about the size of the published export: ~11.8 million rows over 10 periods
+FULL = (Site("us-101", (1118846979700, 1118847879700, 1118848779700), 2200, 2100.0, 5, speed=38.0),
+        Site("i-80", (1113433134900, 1113436734900, 1113437634900), 1930, 1650.0, 6, speed=28.0),
+        Site("lankershim", (1118935799900, 1118936699900), 1320, 1600.0, 3, (2, 4), speed=30.0),
+        Site("peachtree", (1163007899900, 1163019599900), 1100, 2100.0, 2, (2, 4), speed=28.0))
+#: a few hundred rows, every quirk present
+SMALL = (Site("us-101", (1118846979700, 1118847879700), 3, 200.0, 2, speed=40.0),
+         Site("peachtree", (1163007899900,), 4, 200.0, 1, (2, 4), speed=40.0))
+
+
+def _site_rows(site: Site, period: int, rng) -> dict[str, np.ndarray]:
+    """The rows of one period of one site, in vehicle order."""
+    t0 = site.starts[period]
+    cols: dict[str, list[np.ndarray]] = {c: [] for c in COLUMNS}
+    n_dir = len(site.directions)
+    for vid in range(1, site.vehicles + 1):
+        direction = site.directions[(vid - 1) % n_dir]
+        lane = 1 + (vid // n_dir) % site.lanes
+        enter = 1 + int(round(((vid - 1) // (n_dir * site.lanes)) * 20 + rng.uniform(0, 10)))  # [frames]
+        speed0 = site.speed * rng.uniform(0.6, 1.2)
+        # Smoothly wandering speed: enough frames to cross the section.
+        k = int(np.ceil(site.length / (0.5 * speed0) / 0.1)) + 2
+        t = np.arange(k) * 0.1
+        v = speed0 * (1 + 0.3 * np.sin(t / 7 + rng.uniform(0, 6.3)) + 0.15 * np.sin(t / 2.3 + rng.uniform(0, 6.3)))
+        v = np.maximum(v, 0.0)
+        y = np.concatenate(([0.0], np.cumsum(v[:-1]) * 0.1)) + 20.0
+        inside = y <= site.length
+        y, v = y[inside], v[inside]
+        n = len(y)
+        if direction in (3, 4):  # southbound / westbound: towards -Local_Y
+            y = site.length + 40.0 - y
+        frames = enter + np.arange(n)
+        length = float(rng.choice([14.5, 15.0, 16.0, 17.5, 45.0], p=[0.3, 0.3, 0.2, 0.15, 0.05]))
+        cols["Vehicle_ID"].append(np.full(n, vid))
+        cols["Frame_ID"].append(frames)
+        cols["Total_Frames"].append(np.full(n, n))
+        cols["Global_Time"].append(t0 + 100 * frames)
+        cols["Local_X"].append(np.round(LANE_WIDTH * (lane - 0.5) + rng.normal(0, 0.3, n), 3))
+        cols["Local_Y"].append(np.round(y, 3))
+        cols["Global_X"].append(np.round(6042800.0 + y * 0.3, 3))
+        cols["Global_Y"].append(np.round(2133000.0 + y * 0.95, 3))
+        cols["v_length"].append(np.full(n, length))
+        cols["v_Width"].append(np.full(n, 6.0 if length < 40 else 8.5))
+        cols["v_Class"].append(np.full(n, 2 if length < 40 else 3))
+        cols["v_Vel"].append(np.round(v + rng.normal(0, 1.0, n), 2))
+        cols["v_Acc"].append(np.round(np.gradient(v, 0.1), 2) if n > 1 else np.zeros(n))
+        cols["Lane_ID"].append(np.full(n, lane))
+        cols["Direction"].append(np.full(n, direction))
+        for c in ("Preceding", "Following"):
+            cols[c].append(np.zeros(n, dtype=np.int64))
+        for c in ("Space_Headway", "Time_Headway"):
+            cols[c].append(np.zeros(n))
+    out = {c: np.concatenate(v) for c, v in cols.items() if v}
+    out["Location"] = np.full(len(out["Vehicle_ID"]), site.location, dtype=object)
+    return out
+
+
+def write_ngsim_export(path, sites=SMALL, seed: int = 0, duplicates: int = 2) -> dict:
+    """Write ``sites`` as one CSV in the portal's layout, rows ordered by ``Global_Time`` (then by
+    ``Vehicle_ID``), with ``duplicates`` exact duplicate rows per period. Returns ``{"rows",
+    "vehicles", "periods"}``."""
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+
+    rng = np.random.default_rng(seed)
+    path = Path(path)
+    rows = vehicles = periods = 0
+    blank = ("O_Zone", "D_Zone", "Int_ID", "Section_ID", "Movement")
+    floats = ("Local_X", "Local_Y", "Global_X", "Global_Y", "v_length", "v_Width", "v_Vel", "v_Acc",
+              "Space_Headway", "Time_Headway")
+    schema = pa.schema([(c, pa.string() if c in (*blank, "Direction", "Location")
+                         else pa.float64() if c in floats else pa.int64()) for c in COLUMNS])
+    with open(path, "wb") as f:
+        f.write((",".join(COLUMNS) + "\n").encode())  # the portal's header is not quoted
+        writer = pcsv.CSVWriter(f, schema, write_options=pcsv.WriteOptions(include_header=False,
+                                                                           quoting_style="none"))
+        for site in sites:
+            for p in range(len(site.starts)):
+                data = _site_rows(site, p, rng)
+                n = len(data["Vehicle_ID"])
+                # every row once, a few twice; then ordered by time as the portal orders them
+                index = np.concatenate([np.arange(n), rng.choice(n, size=min(duplicates, n), replace=False)])
+                index = index[np.lexsort((data["Vehicle_ID"][index], data["Global_Time"][index]))]
+                arrays = []
+                for c in COLUMNS:
+                    if c in blank:
+                        arrays.append(pa.nulls(len(index), type=pa.string()))
+                    elif c == "Direction":
+                        d = data[c][index]
+                        arrays.append(pa.array(np.where(d == 0, None, d.astype(int).astype(str)).tolist(),
+                                               type=pa.string()))
+                    elif c == "Location":
+                        arrays.append(pa.array(data[c][index].tolist(), type=pa.string()))
+                    else:
+                        arrays.append(pa.array(data[c][index], type=schema.field(c).type))
+                writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
+                rows += len(index)
+                vehicles += site.vehicles
+                periods += 1
+        writer.close()
+    return {"rows": rows, "vehicles": vehicles, "periods": periods}
