@@ -1,30 +1,40 @@
-"""IDM parameters of one recorded driver from one car-following episode.
+"""IDM parameters of one recorded driver from one car-following episode, with 95 % intervals.
 
 The standard method (Treiber and Kesting, "Traffic Flow Dynamics", ch. 16; Kesting and Treiber
 2008): put the IDM follower behind the *recorded* leader, start it from the recorded position and
 speed, simulate, and minimise the spacing error between simulated and recorded gap,
 
-    RMSPE = sqrt( sum_t (s_sim(t) - s_data(t))^2 / sum_t s_data(t)^2 ),
+    J(theta) = RMSPE^2 = sum_t (s_sim(t) - s_data(t))^2 / sum_t s_data(t)^2,
 
 over ``FIT_FIELDS`` (desired_speed v0, time_headway T0, min_gap d0, max_accel a_max, comfort_decel
-a_des; the exponent delta stays 4). The acceleration is ``traffic.drivers.idm_acceleration``, the
-one definition every backend uses; the update is ballistic (``v' = max(v + a dt, 0)``,
-``x' = x + (v + v') dt / 2``) at ``FitConfig.fit_dt`` (frames of the recording, decimated).
+a_des; the exponent delta stays 4), in log-parameters theta within ``FitConfig.bounds``. The
+acceleration is ``traffic.drivers.idm_acceleration``, the one definition every backend uses; the
+update is ballistic (``v' = max(v + a dt, 0)``, ``x' = x + (v + v') dt / 2``) at ``FitConfig.fit_dt``.
 
-Optimiser: ``scipy.optimize.differential_evolution`` (a global method) on log-parameters within
-``FitConfig.bounds``, the whole population simulated at once (``vectorized=True``), then
-``scipy.optimize.least_squares`` (trust-region reflective, same bounds) from its best point.
+Error model. Gaussian spacing errors of unknown variance: -2 log-likelihood is, up to a constant,
+``n_eff log J``, with ``n_eff`` the number of independent residuals: ``n / (1 + 2 sum_k rho_k)``,
+``rho_k`` the autocorrelations of the residuals at the optimum summed while they exceed 0.05
+(model error makes residuals persist for seconds; counting every frame as independent would
+make the intervals far too narrow). A prior adds ``P(theta) = sum_f ((theta_f - mu_f) / tau_f)^2``.
+The objective is ``F(theta) = n_eff log J(theta) + P(theta)``.
 
-Identifiability. The error surface may be flat along a parameter: a desired speed the driver never
-came near, a comfortable deceleration when the leader never braked, a minimum gap when nobody
-stopped. At the optimum the Gauss-Newton Hessian H = 2 A^T A of J = RMSPE^2 in log-parameters
-(A: the Jacobian of the scaled gap residuals, central differences in one vectorised call) gives, in the quadratic approximation, how much J rises when parameter k is
-moved by a factor ``1 +- FitConfig.profile_step`` *while all others re-adapt* (the profile):
-``dJ_k = h^2 / (2 (H^-1)_kk)`` with ``h = log(1 + profile_step)``. ``sensitivity_k`` is the
-resulting relative rise of the RMSPE, ``sqrt(1 + dJ_k / J) - 1``; parameter k is identified when it
-is at least ``FitConfig.min_sensitivity`` and the estimate is not at a bound. Desired speed is
-also refused when the follower never exceeded ``v0_reach`` times the estimate ("desired speed never
-approached").
+Point estimate: ``scipy.optimize.differential_evolution`` on J (global), a bounded least-squares
+polish, then, with a prior, a Levenberg-Marquardt descent of F from there and from the prior
+centre (the lower F wins).
+
+Intervals: profile likelihood. For field f, F is minimised over the other fields with theta_f held
+at values either side of the estimate (0.5, 1 and 2 Wald half-widths; all profiles of all fields
+solved at once by a vectorised Levenberg-Marquardt), and the 95 % interval is where the profile
+deviance ``D = F_profile - F_min`` reaches ``chi2_1(0.95) = 3.84`` (linear interpolation of
+``sign * sqrt(D)``, which is close to linear in theta). An interval that reaches a bound is open
+there. The correlation between fields is that of the Gauss-Newton covariance at the estimate.
+
+Identified: the interval does not reach a bound, its log-width is at most
+``FitConfig.max_interval_share`` of the bounds' log-width, and the data alone (Wald interval
+without the prior) would be as narrow: a field the prior alone pins down is not identified. The
+desired speed also needs a free-flow stretch, at least ``free_flow_min`` seconds where the leader's
+term of the fitted IDM, ``(d*/d)^2``, is below ``free_flow_share`` (a gap the driver ignores), and
+the driver once above ``v0_reach`` times the estimate; congested episodes say "not identified".
 
 >>> import numpy as np
 >>> from traffic import DriverParams
@@ -34,8 +44,8 @@ approached").
 >>> truth = DriverParams(time_headway=1.2, min_gap=2.0, max_accel=1.5, comfort_decel=2.0)
 >>> gap = simulate_gap(truth, x_l, v_l, x0=0.0, v0=20.0, dt=0.1, length=5.0)
 >>> fit = fit_episode(x_l, v_l, x_l - gap - 5.0, dt=0.1, length=5.0, v0=20.0)  # doctest: +SKIP
->>> round(fit["time_headway"], 1)                                          # doctest: +SKIP
-1.2
+>>> round(fit["time_headway"], 1), fit["time_headway_lo"] < 1.2 < fit["time_headway_hi"]  # doctest: +SKIP
+(1.2, True)
 """
 from __future__ import annotations
 
@@ -45,12 +55,81 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from traffic.drivers import idm_acceleration
-from traffic.params import FIELD_RANGES, DriverParamArrays, DriverParams
+from traffic.drivers import desired_gap, idm_acceleration
+from traffic.params import FIELD_RANGES, DriverParamArrays
 
 FIT_FIELDS = ("desired_speed", "time_headway", "min_gap", "max_accel", "comfort_decel")
 DEFAULT_BOUNDS = {"desired_speed": (10.0, 50.0), "time_headway": (0.1, 5.0), "min_gap": (0.1, 12.0),
                   "max_accel": (0.2, 12.0), "comfort_decel": (0.2, 15.0)}
+PRIORS = ("literature", "population", "none")
+CHI2_95 = 3.841458820694124  # chi-square quantile, 1 degree of freedom, 0.95
+#: Published IDM ranges (the weak prior "literature": each range taken as +-1 standard deviation of a
+#: log-normal). T0, d0, a_max: Treiber and Kesting's calibrations to NGSIM data (T 0.8-1.8 s,
+#: s0 1-3 m, a 0.5-2 m/s^2). v0 and a_des are not pinned down by those calibrations; their ranges
+#: here are this project's choice around the book's usual highway values (v0 120 km/h, b 1.5 m/s^2).
+LITERATURE_RANGES = {"desired_speed": (22.0, 40.0), "time_headway": (0.8, 1.8), "min_gap": (1.0, 3.0),
+                     "max_accel": (0.5, 2.0), "comfort_decel": (0.7, 3.0)}
+STATUSES = ("identified", "wide", "at bound", "never approached", "congested")
+
+
+@dataclass(frozen=True)
+class Prior:
+    """A log-normal prior per field: ``mu`` (log of the centre), ``tau`` (standard deviation of the
+    log); fields absent are not penalised. ``name``: "literature", "population" or "none"."""
+
+    name: str = "none"
+    mu: Mapping[str, float] = field(default_factory=dict)
+    tau: Mapping[str, float] = field(default_factory=dict)
+    source: Mapping[str, str] = field(default_factory=dict)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(mu, 1/tau) over FIT_FIELDS; 1/tau = 0 where a field has no prior."""
+        mu = np.array([self.mu.get(f, 0.0) for f in FIT_FIELDS])
+        inv = np.array([1.0 / self.tau[f] if f in self.tau else 0.0 for f in FIT_FIELDS])
+        return mu, inv
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "centre": {f: math.exp(m) for f, m in self.mu.items()},
+                "log_sd": dict(self.tau), "source": dict(self.source)}
+
+
+def literature_prior() -> Prior:
+    """The weak prior of ``LITERATURE_RANGES``: mu = log sqrt(lo hi), tau = log(hi / lo) / 2.
+
+    >>> p = literature_prior()
+    >>> round(math.exp(p.mu["time_headway"]), 3), round(p.tau["time_headway"], 3)
+    (1.2, 0.405)
+    """
+    mu = {f: 0.5 * math.log(lo * hi) for f, (lo, hi) in LITERATURE_RANGES.items()}
+    tau = {f: 0.5 * math.log(hi / lo) for f, (lo, hi) in LITERATURE_RANGES.items()}
+    return Prior("literature", mu, tau, {f: f"published range {lo:g}-{hi:g}" for f, (lo, hi) in
+                                         LITERATURE_RANGES.items()})
+
+
+def population_prior(values: Mapping[str, np.ndarray], min_drivers: int = 5, min_tau: float = 0.1) -> Prior:
+    """A prior fitted across the drivers of a recording: per field, from the values of the drivers
+    for whom it is identified, mu = median of log values and tau = 1.4826 x median absolute
+    deviation of the logs (the standard deviation for normal data, robust to outliers), at least
+    ``min_tau``. A field identified for fewer than ``min_drivers`` drivers takes the literature
+    prior (said so in ``source``).
+
+    >>> p = population_prior({"time_headway": np.array([1.0, 1.2, 1.5, 1.1, 1.3])})
+    >>> round(math.exp(p.mu["time_headway"]), 2), p.source["min_gap"].startswith("literature")
+    (1.2, True)
+    """
+    lit = literature_prior()
+    mu, tau, source = dict(lit.mu), dict(lit.tau), dict(lit.source)
+    for f in FIT_FIELDS:
+        v = np.asarray(values.get(f, []), dtype=float)
+        v = v[np.isfinite(v) & (v > 0)]
+        if len(v) >= min_drivers:
+            logs = np.log(v)
+            mu[f] = float(np.median(logs))
+            tau[f] = max(float(1.4826 * np.median(np.abs(logs - mu[f]))), min_tau)
+            source[f] = f"population: {len(v)} identified drivers"
+        else:
+            source[f] = f"literature ({len(v)} identified drivers, fewer than {min_drivers})"
+    return Prior("population", mu, tau, source)
 
 
 @dataclass(frozen=True)
@@ -63,9 +142,14 @@ class FitConfig:
     maxiter: int = 40             # generations (then a local least-squares polish)
     tol: float = 1e-4             # relative convergence tolerance of differential evolution
     seed: int = 0
-    profile_step: float = 0.25    # a parameter moved by a factor 1 +- this ...
-    min_sensitivity: float = 0.05  # ... must raise the RMSPE by at least this share to be identified
+    max_interval_share: float = 0.25  # identified: interval log-width <= this share of the bounds'
+    free_flow_share: float = 0.1      # free flow: the leader's IDM term (d*/d)^2 below this ...
+    free_flow_min: float = 5.0        # ... for at least this many seconds [s]
     v0_reach: float = 0.8         # desired speed needs the driver once above this share of it
+    lm_iterations: int = 12       # Levenberg-Marquardt steps of the profiles and the prior
+    initial_state: bool = True    # fit the follower's initial position / speed offsets (nuisance)
+    initial_x: float = 2.0        # [m] their bounds: +- this ...
+    initial_v: float = 2.0        # [m/s] ... and +- this
     accel_exponent: float = 4.0   # delta, not fitted
 
     def __post_init__(self):
@@ -81,12 +165,22 @@ class FitConfig:
                 raise ValueError(f"bounds[{name!r}] = ({lo}, {hi}) must satisfy {low} < low < high <= {high}")
         if not self.fit_dt > 0:
             raise ValueError(f"fit_dt={self.fit_dt!r} must be > 0 s")
-        for name in ("popsize", "maxiter"):
+        for name in ("popsize", "maxiter", "lm_iterations"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be >= 1")
+        if not 0 < self.max_interval_share <= 1:
+            raise ValueError(f"max_interval_share={self.max_interval_share!r} must be in (0, 1]")
 
     def replace(self, **changes) -> "FitConfig":
         return replace(self, **changes)
+
+    def log_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of theta: the log bounds of FIT_FIELDS, then the initial-state offsets."""
+        lo = [math.log(self.bounds[f][0]) for f in FIT_FIELDS]
+        hi = [math.log(self.bounds[f][1]) for f in FIT_FIELDS]
+        if self.initial_state:
+            lo, hi = lo + [-self.initial_x, -self.initial_v], hi + [self.initial_x, self.initial_v]
+        return np.array(lo), np.array(hi)
 
 
 def _population(values: np.ndarray, accel_exponent: float) -> DriverParamArrays:
@@ -101,15 +195,15 @@ def simulate_gaps(params, leader_x, leader_v, x0: float, v0: float, dt: float, l
     """Gaps [m] of IDM followers (one per candidate of ``params``) behind a recorded leader.
 
     ``leader_x``, ``leader_v``: (K,) the leader's centre [m] and speed [m/s] every ``dt`` s;
-    ``x0``, ``v0``: the follower's centre and speed at step 0; ``length``: half the sum of both
+    ``x0``, ``v0``: the follower's centre and speed at step 0 (scalars, or one per candidate); ``length``: half the sum of both
     vehicles' lengths [m], so gap = leader_x - x - length. Returns (K, S): step 0 is the recorded
     start. Ballistic update with speeds clipped at 0 (no reversing).
     """
     leader_x = np.asarray(leader_x, dtype=float)
     leader_v = np.asarray(leader_v, dtype=float)
     s = len(np.atleast_1d(params.time_headway))
-    x = np.full(s, float(x0))
-    v = np.full(s, float(v0))
+    x = np.broadcast_to(np.asarray(x0, dtype=float), (s,)).copy()
+    v = np.broadcast_to(np.asarray(v0, dtype=float), (s,)).copy()
     gaps = np.empty((len(leader_x), s))
     gaps[0] = leader_x[0] - x - length
     for k in range(1, len(leader_x)):
@@ -121,8 +215,7 @@ def simulate_gaps(params, leader_x, leader_v, x0: float, v0: float, dt: float, l
     return gaps
 
 
-def simulate_gap(params: DriverParams, leader_x, leader_v, x0: float, v0: float, dt: float,
-                 length: float) -> np.ndarray:
+def simulate_gap(params, leader_x, leader_v, x0: float, v0: float, dt: float, length: float) -> np.ndarray:
     """:func:`simulate_gaps` of one driver: (K,) gaps [m]."""
     return simulate_gaps(params, leader_x, leader_v, x0, v0, dt, length)[:, 0]
 
@@ -133,84 +226,248 @@ def rmspe(simulated: np.ndarray, observed: np.ndarray) -> np.ndarray:
     return np.sqrt(np.sum((simulated - observed) ** 2, axis=0) / np.sum(observed ** 2, axis=0))
 
 
-def _residuals(leader_x, leader_v, gap, x0, v0, dt, length, accel_exponent):
-    """r(log theta) = (s_sim - s_data) / sqrt(sum s_data^2), (K, S) for (D, S) candidates: J = sum r^2."""
-    scale = math.sqrt(float(np.sum(np.asarray(gap) ** 2)))
+def effective_samples(residuals: np.ndarray, threshold: float = 0.05) -> float:
+    """Independent residuals in a series: ``n / (1 + 2 sum_k rho_k)``, the autocorrelations
+    ``rho_k`` (k >= 1) summed while they exceed ``threshold``; between 2 and n.
 
-    def r(log_theta: np.ndarray) -> np.ndarray:
-        sim = simulate_gaps(_population(np.exp(log_theta), accel_exponent), leader_x, leader_v, x0, v0, dt, length)
-        return (sim - np.asarray(gap)[:, None]) / scale
-    return r
+    >>> round(effective_samples(np.random.default_rng(0).normal(size=2000)))   # white noise: ~n
+    2000
+    >>> ar = np.zeros(2000); e = np.random.default_rng(1).normal(size=2000)
+    >>> for t in range(1, 2000): ar[t] = 0.9 * ar[t - 1] + e[t]
+    >>> 60 < effective_samples(ar) < 140            # AR(1), rho 0.9: about n (1 - rho) / (1 + rho) = 105
+    True
+    """
+    r = np.asarray(residuals, dtype=float)
+    r = r[np.isfinite(r)]
+    n = len(r)
+    if n < 3:
+        return float(max(n, 1))
+    r = r - r.mean()
+    var = float(np.dot(r, r))
+    if var <= 0:
+        return float(n)
+    # autocorrelations by FFT (all lags at once)
+    size = 1 << (2 * n - 1).bit_length()
+    spec = np.fft.rfft(r, size)
+    acf = np.fft.irfft(spec * np.conj(spec), size)[:n] / var
+    total = 0.0
+    for k in range(1, n // 2):
+        if acf[k] <= threshold:
+            break
+        total += acf[k]
+    return float(min(max(n / (1.0 + 2.0 * total), 2.0), n))
 
 
-def _objective(residuals):
-    def j(log_theta: np.ndarray) -> np.ndarray:
+def gap_speed_fit(gap, speed) -> dict[str, float]:
+    """Direct least squares of ``gap = s0 + v T`` [m] on recorded gaps and follower speeds [m/s]:
+    the steady-state relation, as a check on the IDM's T0 and d0 (no dynamics, no leader speed).
+
+    >>> gap_speed_fit([6.0, 11.0, 16.0], [2.0, 6.0, 10.0])
+    {'s0': 3.5, 'T': 1.25, 'r2': 1.0, 'n': 3}
+    """
+    g, v = np.asarray(gap, dtype=float), np.asarray(speed, dtype=float)
+    ok = np.isfinite(g) & np.isfinite(v)
+    g, v = g[ok], v[ok]
+    if len(g) < 3 or np.ptp(v) <= 0:
+        return {"s0": float("nan"), "T": float("nan"), "r2": float("nan"), "n": int(len(g))}
+    design = np.column_stack([np.ones(len(v)), v])
+    (s0, t), *_ = np.linalg.lstsq(design, g, rcond=None)
+    pred = s0 + t * v
+    r2 = 1.0 - float(np.sum((g - pred) ** 2)) / float(np.sum((g - g.mean()) ** 2))
+    return {"s0": round(float(s0), 12), "T": round(float(t), 12), "r2": round(r2, 12), "n": int(len(g))}
+
+
+# -- the objective ---------------------------------------------------------------------------------
+class _Problem:
+    """One episode's residuals: r(theta) = (s_sim - s_data) / sqrt(sum s_data^2), (K, S) for (D, S)
+    parameters, so J = sum r^2 per column. theta: the log of ``FIT_FIELDS``, then (when
+    ``initial``) the follower's initial position and speed offsets [m, m/s] from the recorded ones:
+    nuisance parameters, since a start off by a measurement error would persist as a systematic
+    spacing error for as long as the driver takes to relax it."""
+
+    def __init__(self, lx, lv, gap, x0, v0, dt, length, accel_exponent, initial: bool):
+        self.lx, self.lv, self.gap = lx, lv, np.asarray(gap, dtype=float)
+        self.x0, self.v0, self.dt, self.length, self.accel_exponent = x0, v0, dt, length, accel_exponent
+        self.initial = initial
+        self.scale = math.sqrt(float(np.sum(self.gap ** 2)))
+
+    def residuals(self, theta: np.ndarray) -> np.ndarray:
+        n = len(FIT_FIELDS)
+        x0 = self.x0 + (theta[n] if self.initial else 0.0)
+        v0 = np.maximum(self.v0 + (theta[n + 1] if self.initial else 0.0), 0.0)
         with np.errstate(over="ignore", invalid="ignore"):
-            err = np.sum(residuals(log_theta) ** 2, axis=0)
-        return np.where(np.isfinite(err), err, 1e6)
-    return j
+            sim = simulate_gaps(_population(np.exp(theta[:n]), self.accel_exponent), self.lx, self.lv, x0, v0,
+                                self.dt, self.length)
+            r = (sim - self.gap[:, None]) / self.scale
+        return np.where(np.isfinite(r), r, 1e3)
+
+    def j(self, theta: np.ndarray) -> np.ndarray:
+        return np.sum(self.residuals(theta) ** 2, axis=0)
 
 
-def _profile_sensitivity(residuals, best: np.ndarray, j_best: float, cfg: FitConfig) -> np.ndarray:
-    """Relative RMSPE rise when each log-parameter moves by log(1 + profile_step) with the others
-    re-adapting, in the quadratic (Gauss-Newton) approximation of J at ``best``: H = 2 A^T A with A
-    the Jacobian of the residuals (central differences, one vectorised call). Unlike the Hessian
-    of J itself it needs no exact minimum and is never indefinite; a direction without
-    information has an eigenvalue near 0 and so a near-infinite variance."""
-    jac = _jacobian(residuals, best)
-    if not np.all(np.isfinite(jac)):
-        return np.zeros(d)
-    h = 2.0 * jac.T @ jac
-    lam, vec = np.linalg.eigh(h)
-    lam = np.maximum(lam, 1e-12 * max(float(lam.max()), 1e-300))
-    var = (vec ** 2) @ (1.0 / lam)  # diagonal of H^-1
-    rise = math.log1p(cfg.profile_step) ** 2 / (2.0 * var)
-    return np.sqrt(1.0 + rise / max(j_best, 1e-12)) - 1.0
-
-
-def _jacobian(residuals, theta: np.ndarray, eps: float = 0.02) -> np.ndarray:
-    """(K, D) central-difference Jacobian of the residuals in log-parameters (one vectorised call)."""
+def _jacobian(problem: _Problem, theta: np.ndarray, eps: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """(r at theta (K,), central-difference Jacobian (K, D)) in log-parameters, one vectorised call."""
     d = len(theta)
-    points = np.repeat(theta[:, None], 2 * d, axis=1)
+    points = np.repeat(theta[:, None], 2 * d + 1, axis=1)
     for i in range(d):
-        points[i, 2 * i] += eps
-        points[i, 2 * i + 1] -= eps
-    with np.errstate(over="ignore", invalid="ignore"):
-        r = residuals(points)
-    return (r[:, 0::2] - r[:, 1::2]) / (2 * eps)
+        points[i, 2 * i + 1] += eps
+        points[i, 2 * i + 2] -= eps
+    r = problem.residuals(points)
+    return r[:, 0], (r[:, 1::2] - r[:, 2::2]) / (2 * eps)
 
 
-def _polish(residuals, j, best: np.ndarray, j_best: float, bounds) -> tuple[np.ndarray, float]:
-    """Local least-squares refinement (``scipy.optimize.least_squares``, trust-region reflective,
-    within the bounds) from the global optimiser's best point; kept only if it lowers J."""
+def _polish(problem: _Problem, best: np.ndarray, j_best: float, lo: np.ndarray, hi: np.ndarray):
+    """Local least-squares refinement of J (``scipy.optimize.least_squares``, trust-region
+    reflective, within the bounds) from the global optimiser's best point; kept if it lowers J."""
     from scipy.optimize import least_squares
 
-    lo, hi = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
     start = np.clip(best, lo + 1e-9, hi - 1e-9)
     try:
-        res = least_squares(lambda th: residuals(th[:, None])[:, 0], start,
-                            jac=lambda th: _jacobian(residuals, th, 1e-3), bounds=(lo, hi), method="trf",
+        res = least_squares(lambda th: problem.residuals(th[:, None])[:, 0], start,
+                            jac=lambda th: _jacobian(problem, th, 1e-3)[1], bounds=(lo, hi), method="trf",
                             max_nfev=30, x_scale="jac")
     except ValueError:  # non-finite residuals at the start: keep the global optimum
         return best, j_best
-    j_new = float(j(res.x[:, None])[0])
+    j_new = float(problem.j(res.x[:, None])[0])
     return (np.asarray(res.x, dtype=float), j_new) if j_new < j_best else (best, j_best)
 
 
+def _lm(problem: _Problem, theta: np.ndarray, free: np.ndarray, weight: float, mu: np.ndarray, inv_tau: np.ndarray,
+        lo: np.ndarray, hi: np.ndarray, iterations: int, eps: float = 0.02) -> np.ndarray:
+    """Levenberg-Marquardt on P problems at once: minimise ``G = weight J + sum ((theta - mu) inv_tau)^2``
+    over the ``free`` (P, D) coordinates of ``theta`` (P, D), within [lo, hi]. One simulation call per
+    iteration: the trial points and their Jacobians are evaluated together (a rejected step keeps the
+    previous point and Jacobian and retries with more damping). Returns the (P, D) minimisers."""
+    p, d = theta.shape
+    theta = np.clip(theta.copy(), lo, hi)
+
+    def evaluate(points):
+        # (P, D) points -> residuals (K, P) and Jacobians (K, P, D) by central differences
+        cand = np.repeat(points[:, :, None], 2 * d + 1, axis=2)  # (P, D, 2D+1)
+        for i in range(d):
+            cand[:, i, 2 * i + 1] += eps
+            cand[:, i, 2 * i + 2] -= eps
+        r = problem.residuals(cand.transpose(1, 0, 2).reshape(d, p * (2 * d + 1)))
+        r = r.reshape(len(problem.gap), p, 2 * d + 1)
+        jac = (r[:, :, 1::2] - r[:, :, 2::2]) / (2 * eps)
+        return r[:, :, 0], jac * free[None, :, :]
+
+    def objective(points, r):
+        return weight * np.sum(r ** 2, axis=0) + np.sum(((points - mu) * inv_tau) ** 2, axis=1)
+
+    r, jac = evaluate(theta)
+    g_val = objective(theta, r)
+    lam = np.full(p, 1e-2)
+    eye = np.eye(d)
+    for _ in range(iterations):
+        a = np.einsum("kpi,kpj->pij", jac, jac)
+        grad = weight * np.einsum("kpi,kp->pi", jac, r) + ((theta - mu) * inv_tau ** 2) * free
+        h = weight * a + np.einsum("pi,ij->pij", (inv_tau ** 2) * free, eye)
+        damp = h + lam[:, None, None] * (np.einsum("pii->pi", h)[:, :, None] * eye + 1e-9 * eye)
+        damp = np.where(free[:, :, None] & free[:, None, :], damp, eye)
+        step = -np.linalg.solve(damp, (grad * free)[:, :, None])[:, :, 0]
+        trial = np.clip(theta + step * free, lo, hi)
+        r_t, jac_t = evaluate(trial)
+        g_t = objective(trial, r_t)
+        better = g_t < g_val
+        theta = np.where(better[:, None], trial, theta)
+        r = np.where(better[None, :], r_t, r)
+        jac = np.where(better[None, :, None], jac_t, jac)
+        g_val = np.where(better, g_t, g_val)
+        lam = np.where(better, lam / 3.0, lam * 4.0)
+    return theta
+
+
+def _profile(problem: _Problem, best: np.ndarray, cov: np.ndarray, n_eff: float, j0: float, f_best: float,
+             mu: np.ndarray, inv_tau: np.ndarray, lo: np.ndarray, hi: np.ndarray, cfg: FitConfig):
+    """(lo, hi, open_lo, open_hi) per field in log space: the 95 % profile-likelihood interval
+    (module docstring), and a profile point whose F is below ``f_best`` by more than 0.5 (the
+    estimate was not the minimum), else None. The profile points of all fields are one
+    vectorised LM problem."""
+    d = len(best)
+    nf = len(FIT_FIELDS)
+    sd = np.sqrt(np.maximum(np.diag(cov), 1e-12))
+    half = np.minimum(1.96 * sd, hi - lo)
+    steps = np.array([-2.0, -1.0, -0.5, 0.5, 1.0, 2.0])
+    starts, free, where = [], [], []
+    for k in range(nf):
+        for c in steps:
+            value = float(np.clip(best[k] + c * half[k], lo[k], hi[k]))
+            # warm start: the other fields move along their regression on field k (Gauss-Newton)
+            start = best + cov[:, k] / max(cov[k, k], 1e-12) * (value - best[k])
+            start[k] = value
+            mask = np.ones(d, dtype=bool)
+            mask[k] = False
+            starts.append(np.clip(start, lo, hi))
+            free.append(mask)
+            where.append((k, value))
+    theta = _lm(problem, np.array(starts), np.array(free), n_eff / max(j0, 1e-300), mu, inv_tau, lo, hi,
+                cfg.lm_iterations)
+    jv = problem.j(theta.T)
+    f_prof = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((theta - mu) * inv_tau) ** 2, axis=1)
+    better = theta[int(np.argmin(f_prof))] if f_prof.min() < f_best - 0.5 else None
+    dev = np.maximum(f_prof - f_best, 0.0)
+    out_lo, out_hi = np.empty(nf), np.empty(nf)
+    open_lo, open_hi = np.zeros(nf, dtype=bool), np.zeros(nf, dtype=bool)
+    crit = math.sqrt(CHI2_95)
+    for k in range(nf):
+        pts = [(where[i][1], dev[i]) for i in range(len(where)) if where[i][0] == k]
+        for side, store, flag in ((1, out_hi, open_hi), (-1, out_lo, open_lo)):
+            bound = hi[k] if side > 0 else lo[k]
+            seq = sorted([(abs(v - best[k]), math.sqrt(dv)) for v, dv in pts if (v - best[k]) * side > 0])
+            prev = (0.0, 0.0)
+            end = None
+            for dist, root in seq:
+                if root >= crit:
+                    frac = (crit - prev[1]) / max(root - prev[1], 1e-12)
+                    end = prev[0] + frac * (dist - prev[0])
+                    break
+                prev = (dist, root)
+            if end is None:
+                if len(seq) >= 2 and seq[-1][1] > seq[-2][1] and seq[-1][0] > seq[-2][0]:
+                    # beyond the grid: extend the last slope of the signed root deviance
+                    (d1, r1), (d2, r2) = seq[-2], seq[-1]
+                    end = d2 + (crit - r2) * (d2 - d1) / (r2 - r1)
+                else:
+                    end = float("inf")
+            limit = abs(bound - best[k])
+            if end >= limit - 1e-9:
+                store[k], flag[k] = bound, True
+            else:
+                store[k] = best[k] + side * end
+    return out_lo, out_hi, open_lo, open_hi, better
+
+
+def _free_flow_seconds(params_values: np.ndarray, gap, speed, leader_speed, dt: float, cfg: FitConfig) -> float:
+    """Seconds of the episode where the leader's IDM term (d*/d)^2 of the fitted driver is below
+    ``free_flow_share``: the gap is one the driver ignores."""
+    p = _population(params_values[:, None], cfg.accel_exponent)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d_star = desired_gap(p, np.asarray(speed, dtype=float), np.asarray(speed) - np.asarray(leader_speed))
+        term = np.square(d_star / np.maximum(np.asarray(gap, dtype=float), 1e-3))
+    return float(np.sum(term < cfg.free_flow_share) * dt)
+
+
 def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: float | None = None,
-                follower_v=None, config: FitConfig | None = None) -> dict[str, Any]:
-    """Fit ``FIT_FIELDS`` to one car-following episode (module docstring).
+                follower_v=None, config: FitConfig | None = None, prior: Prior | None = None,
+                start: Mapping[str, float] | None = None) -> dict[str, Any]:
+    """Fit ``FIT_FIELDS`` to one car-following episode with 95 % intervals (module docstring).
 
     ``leader_x``, ``leader_v``, ``follower_x`` (and optionally ``follower_v``): (K,) centres [m] and
     speeds [m/s] at the recording's frame interval ``dt`` [s]; ``length``: half the sum of the two
-    vehicles' lengths [m]; ``v0``: the follower's starting speed (default ``follower_v[0]``).
+    vehicles' lengths [m]; ``v0``: the follower's starting speed (default ``follower_v[0]``);
+    ``prior``: a :class:`Prior` (None: no prior); ``start``: a previous fit of this episode (its
+    no-prior optimum ``<field>_noprior`` and ``n_eff``): the global search is skipped.
 
-    Returns a dict: each fitted field's value, ``rmspe``, per field ``<field>_sensitivity``,
-    ``<field>_identified`` (bool) and ``<field>_status`` ("identified", "flat", "at bound" or
-    "never approached"), ``not_identified`` (reasons, "; "-joined), ``duration`` [s],
-    ``steps``, ``generations``.
+    Returns a dict: per field the estimate (``<field>``, with the prior if any), ``<field>_lo`` /
+    ``<field>_hi`` (95 % interval; a bound where open), ``<field>_identified``, ``<field>_status``
+    (one of ``STATUSES``), ``<field>_noprior`` (the estimate without prior); ``corr_<a>__<b>`` (the
+    10 correlations); ``rmspe``, ``rmspe_noprior``, ``n_eff``, ``free_flow_seconds``,
+    ``gap_speed_T`` / ``gap_speed_s0`` (:func:`gap_speed_fit` on the episode), ``prior``,
+    ``not_identified`` (reasons, "; "-joined), ``duration`` [s], ``steps``, ``generations``.
     """
     cfg = config or FitConfig()
+    prior = prior or Prior()
     leader_x, leader_v, follower_x = (np.asarray(a, dtype=float) for a in (leader_x, leader_v, follower_x))
     if not (len(leader_x) == len(leader_v) == len(follower_x)) or len(leader_x) < 3:
         raise ValueError("leader_x, leader_v and follower_x must have the same length >= 3, got "
@@ -225,39 +482,128 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
     lx, lv, fx = leader_x[::stride], leader_v[::stride], follower_x[::stride]
     step_dt = dt * stride
     gap = lx - fx - length
-    residuals = _residuals(lx, lv, gap, fx[0], v0, step_dt, length, cfg.accel_exponent)
-    j = _objective(residuals)
-    bounds = [tuple(math.log(b) for b in cfg.bounds[name]) for name in FIT_FIELDS]
-    result = differential_evolution(j, bounds, popsize=cfg.popsize, maxiter=cfg.maxiter, tol=cfg.tol,
-                                    seed=cfg.seed, vectorized=True, updating="deferred", polish=False,
-                                    init="sobol")
-    best = np.asarray(result.x, dtype=float)
-    j_best = float(j(best[:, None])[0])
-    best, j_best = _polish(residuals, j, best, j_best, bounds)
-    sensitivity = _profile_sensitivity(residuals, best, j_best, cfg)
-    values = np.exp(best)
+    problem = _Problem(lx, lv, gap, fx[0], v0, step_dt, length, cfg.accel_exponent, cfg.initial_state)
+    lo, hi = cfg.log_bounds()
+    nf, d = len(FIT_FIELDS), len(lo)
+    generations = 0
+    if start is not None:
+        best = np.array([math.log(float(start[f"{f}_noprior"])) for f in FIT_FIELDS]
+                        + ([float(start.get("initial_dx_noprior", 0.0)), float(start.get("initial_dv_noprior", 0.0))]
+                           if cfg.initial_state else []))
+        j_best = float(problem.j(best[:, None])[0])
+    else:
+        def objective(th):
+            err = problem.j(th)
+            return np.where(np.isfinite(err), err, 1e6)
+
+        result = differential_evolution(objective, list(zip(lo, hi)), popsize=cfg.popsize, maxiter=cfg.maxiter,
+                                        tol=cfg.tol, seed=cfg.seed, vectorized=True, updating="deferred",
+                                        polish=False, init="sobol")
+        generations = int(result.nit)
+        best = np.asarray(result.x, dtype=float)
+        j_best = float(problem.j(best[:, None])[0])
+    best, j_best = _polish(problem, best, j_best, lo, hi)
+    mu5, inv5 = prior.arrays()
+    mu, inv_tau = np.zeros(d), np.zeros(d)
+    mu[:nf], inv_tau[:nf] = mu5, inv5
+    has_prior = bool(np.any(inv_tau > 0))
+    noprior, j_noprior = best.copy(), j_best
+    f_best = cov = cov_data = None
+    for attempt in range(4):
+        n_eff = effective_samples(_jacobian(problem, noprior)[0])
+        weight = n_eff / max(j_noprior, 1e-300)
+        if has_prior and attempt == 0:
+            # MAP: descend F from the data optimum and from the prior centre; keep the lower
+            centre = noprior.copy()
+            centre[:nf] = np.where(inv5 > 0, mu5, noprior[:nf])
+            sol = _lm(problem, np.clip(np.array([noprior, centre]), lo, hi), np.ones((2, d), dtype=bool), weight,
+                      mu, inv_tau, lo, hi, cfg.lm_iterations)
+            jv = problem.j(sol.T)
+            f = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((sol - mu) * inv_tau) ** 2, axis=1)
+            i = int(np.argmin(f))
+            best, j_best = sol[i], float(jv[i])
+        f_best = n_eff * math.log(max(j_best, 1e-300)) + float(np.sum(((best - mu) * inv_tau) ** 2))
+        _, jac = _jacobian(problem, best)
+        info_data = weight * (jac.T @ jac)
+        cov = np.linalg.pinv(info_data + np.diag(inv_tau ** 2))
+        cov_data = np.linalg.pinv(info_data)
+        lo_k, hi_k, open_lo, open_hi, better = _profile(problem, best, cov, n_eff, j_noprior, f_best, mu, inv_tau,
+                                                        lo, hi, cfg)
+        if better is None:
+            break
+        # A profile point beat the estimate: the optimiser stopped short. Restart from there.
+        cand, _ = _polish(problem, better, float(problem.j(better[:, None])[0]), lo, hi)
+        sol = _lm(problem, np.array([cand, better]), np.ones((2, d), dtype=bool), weight, mu, inv_tau, lo, hi,
+                  cfg.lm_iterations)
+        jv = problem.j(sol.T)
+        f = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((sol - mu) * inv_tau) ** 2, axis=1)
+        i = int(np.argmin(f))
+        if f[i] >= f_best:
+            break
+        best, j_best = sol[i], float(jv[i])
+        if not has_prior:
+            noprior, j_noprior = best.copy(), j_best
+        elif j_best < j_noprior:
+            noprior, j_noprior = best.copy(), j_best
+    values = np.exp(best[:nf])
+    follower_speed = (np.gradient(follower_x, dt) if follower_v is None else np.asarray(follower_v, dtype=float))
+    fv = follower_speed[::stride][:len(lx)]
+    free_flow = _free_flow_seconds(values, gap, fv, lv, step_dt, cfg)
     out: dict[str, Any] = {name: float(v) for name, v in zip(FIT_FIELDS, values)}
     out["rmspe"] = math.sqrt(j_best)
+    out["rmspe_noprior"] = math.sqrt(j_noprior)
+    out["n_eff"] = n_eff
+    out["prior"] = prior.name
+    out["free_flow_seconds"] = free_flow
+    if cfg.initial_state:
+        out["initial_dx"], out["initial_dv"] = float(best[nf]), float(best[nf + 1])
+        out["initial_dx_noprior"], out["initial_dv_noprior"] = float(noprior[nf]), float(noprior[nf + 1])
     reasons = []
-    follower_speed = np.gradient(follower_x, dt) if follower_v is None else np.asarray(follower_v, dtype=float)
     for i, name in enumerate(FIT_FIELDS):
-        lo, hi = cfg.bounds[name]
+        width = hi_k[i] - lo_k[i]
+        share = width / (hi[i] - lo[i])
+        data_share = min(2 * 1.96 * math.sqrt(max(cov_data[i, i], 0.0)), 1e9) / (hi[i] - lo[i])
         status, why = "identified", None
-        if sensitivity[i] < cfg.min_sensitivity:
-            status = "flat"
-            why = f"{name}: flat error (a +-{cfg.profile_step:.0%} change moves the RMSPE by {sensitivity[i]:.1%})"
-        if values[i] <= lo * 1.02 or values[i] >= hi / 1.02:
-            status, why = "at bound", f"{name}: estimate {values[i]:.3g} at its bound [{lo:g}, {hi:g}]"
-        if name == "desired_speed" and np.nanmax(follower_speed) < cfg.v0_reach * values[i]:
-            status, why = "never approached", (f"desired_speed: never approached (top speed "
-                                               f"{np.nanmax(follower_speed):.1f} m/s < {cfg.v0_reach:.0%} of {values[i]:.1f})")
-        out[f"{name}_sensitivity"] = float(sensitivity[i])
+        if open_lo[i] or open_hi[i] or best[i] <= lo[i] + 0.02 or best[i] >= hi[i] - 0.02:
+            status = "at bound"
+            why = (f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} reaches a bound "
+                   f"[{cfg.bounds[name][0]:g}, {cfg.bounds[name][1]:g}]")
+        elif share > cfg.max_interval_share or data_share > cfg.max_interval_share:
+            status = "wide"
+            why = (f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} spans "
+                   f"{max(share, data_share):.0%} of the range (needs <= {cfg.max_interval_share:.0%}"
+                   + ("; the data alone" if data_share > share else "") + ")")
+        if name == "desired_speed" and status == "identified":
+            if free_flow < cfg.free_flow_min:
+                status = "congested"
+                why = (f"desired_speed: not identified, congested (free flow {free_flow:.1f} s < "
+                       f"{cfg.free_flow_min:g} s: the leader constrained the driver throughout)")
+            elif np.nanmax(follower_speed) < cfg.v0_reach * values[i]:
+                status = "never approached"
+                why = (f"desired_speed: never approached (top speed {np.nanmax(follower_speed):.1f} m/s < "
+                       f"{cfg.v0_reach:.0%} of {values[i]:.1f})")
+        out[f"{name}_lo"] = float(math.exp(lo_k[i]))
+        out[f"{name}_hi"] = float(math.exp(hi_k[i]))
         out[f"{name}_identified"] = status == "identified"
         out[f"{name}_status"] = status
+        out[f"{name}_noprior"] = float(math.exp(noprior[i]))
         if why:
             reasons.append(why)
+    sd = np.sqrt(np.maximum(np.diag(cov), 1e-300))
+    corr = (cov / np.outer(sd, sd))[:nf, :nf]
+    for a in range(len(FIT_FIELDS)):
+        for b in range(a + 1, len(FIT_FIELDS)):
+            out[f"corr_{FIT_FIELDS[a]}__{FIT_FIELDS[b]}"] = float(np.clip(corr[a, b], -1, 1))
+    direct = gap_speed_fit(gap, fv)
+    out["gap_speed_T"], out["gap_speed_s0"], out["gap_speed_r2"] = direct["T"], direct["s0"], direct["r2"]
     out["not_identified"] = "; ".join(reasons)
     out["duration"] = float((len(leader_x) - 1) * dt)
     out["steps"] = int(len(lx))
-    out["generations"] = int(result.nit)
+    out["generations"] = generations
     return out
+
+
+def correlation_columns() -> list[str]:
+    """The ``corr_<a>__<b>`` keys of :func:`fit_episode`, in order."""
+    return [f"corr_{FIT_FIELDS[a]}__{FIT_FIELDS[b]}" for a in range(len(FIT_FIELDS))
+            for b in range(a + 1, len(FIT_FIELDS))]
