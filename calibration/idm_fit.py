@@ -18,9 +18,11 @@ Error model. Gaussian spacing errors of unknown variance: -2 log-likelihood is, 
 make the intervals far too narrow). A prior adds ``P(theta) = sum_f ((theta_f - mu_f) / tau_f)^2``.
 The objective is ``F(theta) = n_eff log J(theta) + P(theta)``.
 
-Point estimate: ``scipy.optimize.differential_evolution`` on J (global), a bounded least-squares
-polish, then, with a prior, a Levenberg-Marquardt descent of F from there and from the prior
-centre (the lower F wins).
+Point estimate: ``scipy.optimize.differential_evolution`` on J (global), a Levenberg-Marquardt
+descent from its best distinct members and a bounded least-squares polish of the best, then, with
+a prior, a Levenberg-Marquardt descent of F from there and from the prior centre (the lower F
+wins). The follower's initial position and speed offsets are fitted too (nuisance parameters: a
+start off by a measurement error persists as a systematic spacing error for seconds).
 
 Intervals: profile likelihood. For field f, F is minimised over the other fields with theta_f held
 at values either side of the estimate (0.5, 1 and 2 Wald half-widths; all profiles of all fields
@@ -30,8 +32,8 @@ deviance ``D = F_profile - F_min`` reaches ``chi2_1(0.95) = 3.84`` (linear inter
 there. The correlation between fields is that of the Gauss-Newton covariance at the estimate.
 
 Identified: the interval does not reach a bound, its log-width is at most
-``FitConfig.max_interval_share`` of the bounds' log-width, and the data alone (Wald interval
-without the prior) would be as narrow: a field the prior alone pins down is not identified. The
+``FitConfig.max_interval_share`` of the bounds' log-width, and, where the field has a prior, at
+most half the prior's own 95 % log-width (the data, not the prior, narrowed it). The
 desired speed also needs a free-flow stretch, at least ``free_flow_min`` seconds where the leader's
 term of the fitted IDM, ``(d*/d)^2``, is below ``free_flow_share`` (a gap the driver ignores), and
 the driver once above ``v0_reach`` times the estimate; congested episodes say "not identified".
@@ -501,14 +503,33 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
                                         polish=False, init="sobol")
         generations = int(result.nit)
         best = np.asarray(result.x, dtype=float)
-        j_best = float(problem.j(best[:, None])[0])
+        # Several starts for the local descent: the best distinct members of the final population
+        # (a trade-off valley can hold the population's best in a corner while another member sits
+        # near the true minimum).
+        pop = np.asarray(getattr(result, "population", best[None, :]), dtype=float)
+        energies = np.asarray(getattr(result, "population_energies", np.zeros(len(pop))), dtype=float)
+        picks = [best]
+        for i in np.argsort(energies):
+            if all(np.max(np.abs(pop[i] - q)) > 0.1 for q in picks):
+                picks.append(pop[i])
+            if len(picks) >= 6:
+                break
+        sol = _lm(problem, np.array(picks), np.ones((len(picks), len(lo)), dtype=bool),
+                  1.0 / max(float(result.fun), 1e-300), np.zeros(len(lo)), np.zeros(len(lo)), lo, hi,
+                  cfg.lm_iterations)
+        jv = problem.j(sol.T)
+        best = sol[int(np.argmin(jv))]
+        j_best = float(jv.min())
+        j_de = float(problem.j(np.asarray(result.x, dtype=float)[:, None])[0])
+        if j_de < j_best:
+            best, j_best = np.asarray(result.x, dtype=float), j_de
     best, j_best = _polish(problem, best, j_best, lo, hi)
     mu5, inv5 = prior.arrays()
     mu, inv_tau = np.zeros(d), np.zeros(d)
     mu[:nf], inv_tau[:nf] = mu5, inv5
     has_prior = bool(np.any(inv_tau > 0))
     noprior, j_noprior = best.copy(), j_best
-    f_best = cov = cov_data = None
+    f_best = cov = None
     for attempt in range(4):
         n_eff = effective_samples(_jacobian(problem, noprior)[0])
         weight = n_eff / max(j_noprior, 1e-300)
@@ -526,7 +547,6 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
         _, jac = _jacobian(problem, best)
         info_data = weight * (jac.T @ jac)
         cov = np.linalg.pinv(info_data + np.diag(inv_tau ** 2))
-        cov_data = np.linalg.pinv(info_data)
         lo_k, hi_k, open_lo, open_hi, better = _profile(problem, best, cov, n_eff, j_noprior, f_best, mu, inv_tau,
                                                         lo, hi, cfg)
         if better is None:
@@ -562,17 +582,21 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
     for i, name in enumerate(FIT_FIELDS):
         width = hi_k[i] - lo_k[i]
         share = width / (hi[i] - lo[i])
-        data_share = min(2 * 1.96 * math.sqrt(max(cov_data[i, i], 0.0)), 1e9) / (hi[i] - lo[i])
+        # with a prior on this field, the data must narrow its 95 % width to at most half the prior's
+        prior_width = 2 * 1.96 / inv5[i] if inv5[i] > 0 else float("inf")
         status, why = "identified", None
         if open_lo[i] or open_hi[i] or best[i] <= lo[i] + 0.02 or best[i] >= hi[i] - 0.02:
             status = "at bound"
             why = (f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} reaches a bound "
                    f"[{cfg.bounds[name][0]:g}, {cfg.bounds[name][1]:g}]")
-        elif share > cfg.max_interval_share or data_share > cfg.max_interval_share:
+        elif share > cfg.max_interval_share:
             status = "wide"
-            why = (f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} spans "
-                   f"{max(share, data_share):.0%} of the range (needs <= {cfg.max_interval_share:.0%}"
-                   + ("; the data alone" if data_share > share else "") + ")")
+            why = (f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} spans {share:.0%} of the "
+                   f"range (needs <= {cfg.max_interval_share:.0%})")
+        elif width > 0.5 * prior_width:
+            status = "wide"
+            why = (f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} is the prior's more than the "
+                   f"data's (wider than half the prior's 95 % range)")
         if name == "desired_speed" and status == "identified":
             if free_flow < cfg.free_flow_min:
                 status = "congested"

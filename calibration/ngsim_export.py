@@ -148,3 +148,43 @@ def write_ngsim_export(path, sites=SMALL, seed: int = 0, duplicates: int = 2) ->
                 periods += 1
         writer.close()
     return {"rows": rows, "vehicles": vehicles, "periods": periods}
+
+
+#: I-80, 4:00-4:15 pm period of 13 April 2005: Global_Time = this + 100 Frame_ID [ms]
+I80_1600_OFFSET = 1113433134900
+FEET = 0.3048
+
+
+def pairs_to_layout(pairs, path, offset: int = I80_1600_OFFSET, location: str = "i-80", seed: int | None = 0) -> dict:
+    """Leader-follower pairs (the columns of ``tests/data/ngsim_i80_pairs.parquet``: metres, one
+    row per follower and frame with its leader's position) written as an NGSIM CSV in the portal's
+    layout: one row per vehicle and frame (a vehicle in several pairs once; a vehicle seen only as a
+    leader takes its follower's ``Local_X`` and lane), feet, ``Total_Frames`` = its rows here,
+    ``Global_Time = offset + 100 Frame_ID``, rows shuffled (``seed``; None keeps vehicle order).
+    The recorded values are unchanged apart from the unit; the columns the pairs do not hold are
+    blank. Returns ``{"rows", "vehicles"}``."""
+    import pandas as pd
+
+    follower = pd.DataFrame({"Vehicle_ID": pairs["vehicle_id"], "Frame_ID": pairs["frame_id"],
+                             "Local_X": pairs["local_x"], "Local_Y": pairs["local_y"], "v_length": pairs["v_length"],
+                             "v_Width": pairs["v_width"], "v_Vel": pairs["v_vel"], "Lane_ID": pairs["lane_id"],
+                             "Preceding": pairs["preceding"], "role": 0})
+    leader = pd.DataFrame({"Vehicle_ID": pairs["preceding"], "Frame_ID": pairs["frame_id"],
+                           "Local_X": pairs["local_x"], "Local_Y": pairs["preceding_local_y"],
+                           "v_length": pairs["preceding_length"], "v_Width": pairs["preceding_width"],
+                           "v_Vel": pairs["preceding_vel"], "Lane_ID": pairs["lane_id"], "Preceding": 0, "role": 1})
+    rows = pd.concat([follower, leader], ignore_index=True).sort_values(["Vehicle_ID", "Frame_ID", "role"])
+    rows = rows.drop_duplicates(["Vehicle_ID", "Frame_ID"], keep="first")  # a follower's own row wins
+    rows["Total_Frames"] = rows.groupby("Vehicle_ID")["Frame_ID"].transform("size")
+    rows["Global_Time"] = offset + 100 * rows["Frame_ID"].astype("int64")
+    for c in ("Local_X", "Local_Y", "v_length", "v_Width", "v_Vel"):
+        rows[c] = (rows[c] / FEET).round(3)
+    out = pd.DataFrame({c: rows[c] if c in rows.columns else "" for c in COLUMNS})
+    out["Location"] = location
+    for c in ("Global_X", "Global_Y", "v_Class", "v_Acc", "Following", "Space_Headway", "Time_Headway",
+              "O_Zone", "D_Zone", "Int_ID", "Section_ID", "Direction", "Movement"):
+        out[c] = ""
+    if seed is not None:
+        out = out.sample(frac=1.0, random_state=seed)
+    out.to_csv(path, index=False)
+    return {"rows": int(len(out)), "vehicles": int(out["Vehicle_ID"].nunique())}

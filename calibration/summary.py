@@ -1,6 +1,6 @@
 """``summary.md`` of a calibration sweep (calibrated presets beside the paper's Table 3, the
-classifier's rule and numbers, the figures per class, and the provenance) and of a calibration
-from recorded tracks (``render_tracks``)."""
+classifier's rule and numbers, the figures per class, and the provenance). The summary of a
+calibration from recorded tracks is ``calibration.tracks_summary``."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -132,56 +132,3 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
 
 def write_summary(path: Path, config, samples, clf, presets, validation, provenance) -> Path:
     return atomic_write(path, render(config, samples, clf, presets, validation, provenance))
-
-
-def render_tracks(result, provenance, drivers, presets, sources, reference) -> str:
-    """``summary.md`` of ``calibration.tracks.calibrate_from_tracks``: classes, presets beside the
-    reference, where each value comes from, the fits, MOBIL and the recording's SLE."""
-    from .idm_fit import FIT_FIELDS
-
-    lines = [f"# Presets calibrated from recorded tracks: {provenance['tracks']}", "",
-             f"{provenance['vehicles']} vehicles, {result['drivers']} drivers with at least one car-following "
-             f"episode ({result['episodes']} episodes of >= {provenance['fit']['min_episode']:g} s, gap <= "
-             f"{provenance['fit']['max_gap']:g} m); socialdrive {provenance['package_version']}.", "",
-             "## Classes", "",
-             f"Classifier of `{provenance['classifier_from']}`: each driver's fitted point estimates are simulated under "
-             f"its protocol ({provenance['seeds']} seeds) beside the paper presets; the class is relative to them "
-             "on the same episodes. The recording's own SLE (below, and `figures/sle_scatter.png`) is not "
-             "thresholded directly: its traffic, window and neighbours are not the protocol's.", "",
-             "| class | drivers | share |", "|---|---|---|"]
-    for n in CLASSES:
-        c = result["class_counts"][n]
-        lines.append(f"| {n} | {c} | {c / max(result['drivers'], 1):.1%} |")
-    lines += ["", "## Presets (class medians | reference = paper Table 3)", ""]
-    lines += preset_table(presets, reference, ("", " ref."))
-    lines += ["", "Where each value comes from:", ""]
-    for n in CLASSES:
-        lines.append(f"- **{n}**: " + "; ".join(f"`{f}` {sources[n][f]}" for f in FIELD_RANGES))
-    lines += ["", "## Fit", "", f"{provenance['fit']['method']}; step {provenance['fit']['fit_dt']:g} s. "
-              f"Median RMSPE over drivers {result['median_rmspe']:.4f}. A field is identified when "
-              f"{provenance['fit']['identified_if']}.", "", "| field | identified for | median (identified) |",
-              "|---|---|---|"]
-    for f in FIT_FIELDS:
-        good = drivers[drivers[f"{f}_identified"].astype(bool)]
-        lines.append(f"| `{f}` | {result['identified_share'][f]:.0%} of drivers | "
-                     f"{_fmt(np.median(good[f])) if len(good) else '–'} |")
-    lines += ["", "## MOBIL (politeness, threshold) per class", ""]
-    for n in CLASSES:
-        m = result["mobil"][n]
-        lines.append(f"- {n}: " + (f"politeness {m['politeness']:.2f}, threshold {m['lane_change_threshold']:.2f} "
-                                    f"m/s² (balanced accuracy {m['accuracy']:.2f}, {m['accepted']} changes, "
-                                    f"{m['rejected']} stays)" if m["identified"] else m["reason"]))
-    lines += ["", "## SLE on the recording", "",
-              f"`centrality.style_estimates`, radius {provenance['sle']['radius']:g} m, windows of "
-              f"{provenance['sle']['window']:g} s at {provenance['sle']['frequency']:g} Hz, per driving direction; "
-              "per driver the frame-weighted mean of the windows' mean SLE (`sle_windows.parquet`).", "",
-              "| class | median SLE_l | median SLE_o |", "|---|---|---|"]
-    for n in CLASSES:
-        part = drivers[drivers["behavior"] == n]
-        lines.append(f"| {n} | {_fmt(part['sle_l'].median()) if len(part) else '–'} | "
-                     f"{_fmt(part['sle_o'].median()) if len(part) else '–'} |")
-    lines += ["", f"Time: {result['seconds']:.1f} s in all (fits {result['fit_seconds']:.1f} s, classification "
-              f"{result['classify_seconds']:.1f} s).", "",
-              "Files: `presets.json`, `drivers.parquet`, `episodes.parquet`, `sle_windows.parquet`, "
-              "`lane_changes.parquet`, `figures/parameter_distributions.png`, `figures/sle_scatter.png`.", ""]
-    return "\n".join(lines)

@@ -10,10 +10,11 @@ lengths in ``meta["length"]``; 5 m otherwise). Every step is a function on the l
    driving direction in the same frame; ``gap = x_leader - x - (length_leader + length) / 2``.
 2. :func:`following_episodes`: runs of consecutive frames behind the same leader with
    ``0 < gap <= max_gap``, at least ``min_episode`` seconds long.
-3. :func:`fit_drivers`: ``calibration.idm_fit.fit_episode`` on every episode; per driver and field
-   the median over the episodes where the field was identified (NaN, "not identified", if none),
-   and the point estimate used to simulate the driver (median over the episodes where it is an
-   interior optimum: identified or on a flat ridge, not at a bound or an unvisited desired speed).
+3. :func:`fit_drivers`: ``calibration.idm_fit.fit_episode`` on every episode (95 % profile
+   intervals, under ``TracksConfig.prior``: "literature", "population" (a prior fitted across
+   the drivers of the file, from a first pass without prior) or "none"); per driver and field the
+   estimates of its identified episodes combined by inverse variance in log space, else the
+   longest episode's estimate, interval and status.
 4. :func:`track_style_estimates`: ``centrality.style_estimates`` per driving direction on
    windows of ``window`` seconds, frames decimated to ``sle_frequency`` Hz: the radius, frame
    rate, window and statistic of the sweep's protocol, so the figures mean what they mean there.
@@ -21,15 +22,21 @@ lengths in ``meta["length"]``; 5 m otherwise). Every step is a function on the l
    observed lane changes (accepted) and the moments a driver stayed behind its leader while a
    neighbouring lane was there (rejected), or "not identifiable from this recording".
 6. :func:`calibrate_from_tracks`: classify every driver with a calibrated presets file's classifier
-   by simulating its fitted point estimates (the moderate preset where there is none) under that file's protocol beside the paper presets (the
-   class relative to them on the same episodes, as ``calibration.fit`` validates its presets):
-   the only way a class means what it means in the sweep, since the recording's own traffic,
-   duration and frame rate differ from the protocol's. Presets are the class medians of the
-   identified values; a field identified for no driver of the class keeps the reference preset's
-   value (the paper preset of that name), and the provenance says which.
+   by simulating its *identified* fields (the others at the class-neutral value, the moderate
+   paper preset's, listed per driver in ``neutral_fields``) under that file's protocol beside the
+   paper presets (the class relative to them on the same episodes, as ``calibration.fit``
+   validates its presets): the only way a class means what it means in the sweep, since the
+   recording's own traffic, duration and frame rate differ from the protocol's. Stability
+   (:func:`class_stability`): the share of ``TracksConfig.resamples`` resamples, each drawing the
+   identified fields from their intervals and simulating on other protocol seeds, that give the
+   driver's class. Presets are the class medians of the identified values with the per-field
+   standard deviation of those values as the presets file's ``spread``; a field identified for
+   no driver of the class keeps the reference preset's value (the paper preset of that name),
+   and the provenance says which.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -43,7 +50,7 @@ from traffic.params import FIELD_RANGES, DriverParams
 from traffic.tracks import read_tracks
 
 from .classifier import CLASSES
-from .idm_fit import FIT_FIELDS, FitConfig, fit_episode
+from .idm_fit import FIT_FIELDS, PRIORS, FitConfig, Prior, fit_episode, gap_speed_fit, literature_prior, population_prior
 
 DEFAULT_LENGTH = 5.0  # [m] when the file gives no vehicle lengths
 MOBIL_FIELDS = ("politeness", "lane_change_threshold")
@@ -64,7 +71,18 @@ class TracksConfig:
     min_lane_changes: int = 3     # accepted (and rejected) instances needed for a MOBIL fit
     seeds: int = 3                # protocol episodes per driver for the classification
     batch: int = 64               # drivers simulated at once for the classification
+    prior: str = "literature"     # literature | population | none (calibration.idm_fit)
+    resamples: int = 10           # class stability: resamples of the identified fields, one seed each
+    stable: float = 0.8           # a class is uncertain below this stability
     fit: FitConfig = field(default_factory=FitConfig)
+
+    def __post_init__(self):
+        if self.prior not in PRIORS:
+            raise ValueError(f"prior={self.prior!r}; accepted: {', '.join(PRIORS)}")
+        if int(self.resamples) < 0:
+            raise ValueError(f"resamples={self.resamples!r} must be >= 0")
+        if int(self.seeds) < 1:
+            raise ValueError(f"seeds={self.seeds!r} must be >= 1")
 
     def replace(self, **changes) -> "TracksConfig":
         return replace(self, **changes)
@@ -123,44 +141,124 @@ def following_episodes(d, dt: float, config: TracksConfig):
 
 
 # -- 3. IDM per driver ----------------------------------------------------------------------------
-def fit_drivers(d, episodes, vehicles, dt: float, config: TracksConfig, progress: bool = True):
-    """(episode fits, per-driver parameters). Per driver and field: the median over the episodes
-    where the field was identified (NaN if none); ``rmspe`` duration-weighted over its episodes."""
-    import pandas as pd
-    from tqdm.auto import tqdm
-
+def _episode_data(d, episodes, vehicles):
+    """Per episode: (leader x, leader v, follower x, follower v, half length)."""
     by_vehicle = {v: g.set_index("frame") for v, g in d[["vehicle", "frame", "x", "vx"]].groupby("vehicle")}
     length = vehicles.set_index("vehicle")["length"]
-    rows = []
-    for ep in tqdm(episodes.itertuples(index=False), total=len(episodes), desc="fit IDM", unit="episode",
-                   disable=not progress, leave=False):
+    out = []
+    for ep in episodes.itertuples(index=False):
         frames = np.arange(ep.first_frame, ep.last_frame + 1)
         fol = by_vehicle[ep.vehicle].loc[frames]
         lead = by_vehicle[ep.leader].loc[frames]
-        half = (length[ep.vehicle] + length[ep.leader]) / 2.0
-        fit = fit_episode(lead["x"].to_numpy(), lead["vx"].to_numpy(), fol["x"].to_numpy(), dt, half,
-                          follower_v=fol["vx"].to_numpy(), config=config.fit)
+        out.append((lead["x"].to_numpy(), lead["vx"].to_numpy(), fol["x"].to_numpy(), fol["vx"].to_numpy(),
+                    (length[ep.vehicle] + length[ep.leader]) / 2.0))
+    return out
+
+
+def _fit_all(data, episodes, dt: float, config: TracksConfig, prior: Prior, progress: bool, desc: str,
+             starts=None) -> list[dict]:
+    from tqdm.auto import tqdm
+
+    rows = []
+    for i, (ep, (lx, lv, fx, fv, half)) in enumerate(tqdm(list(zip(episodes.itertuples(index=False), data)),
+                                                          desc=desc, unit="episode", disable=not progress,
+                                                          leave=False)):
+        fit = fit_episode(lx, lv, fx, dt, half, follower_v=fv, config=config.fit, prior=prior,
+                          start=None if starts is None else starts[i])
         rows.append({"vehicle": int(ep.vehicle), "leader": int(ep.leader), "first_frame": int(ep.first_frame),
                      "last_frame": int(ep.last_frame), **fit})
-    fits = pd.DataFrame(rows)
+    return rows
+
+
+def combine_estimates(values, lo, hi, identified, duration) -> tuple[float, float, float, bool, int]:
+    """One driver's field from its episodes: (estimate, lo, hi, identified, episode used or -1).
+
+    Identified episodes are combined by inverse variance in log space, each episode's standard
+    deviation taken as ``log(hi / lo) / (2 x 1.96)`` (its 95 % interval): ``m = sum w_i log x_i /
+    sum w_i``, ``w_i = 1 / sd_i^2``, interval ``exp(m +- 1.96 / sqrt(sum w_i))``. With none
+    identified: the longest episode's estimate and interval, not identified.
+
+    >>> est, lo, hi, ok, used = combine_estimates([1.0, 1.2], [0.8, 1.0], [1.25, 1.44], [True, True], [30, 20])
+    >>> round(est, 3), ok, used
+    (1.095, True, -1)
+    """
+    values, lo, hi = (np.asarray(a, dtype=float) for a in (values, lo, hi))
+    identified, duration = np.asarray(identified, dtype=bool), np.asarray(duration, dtype=float)
+    if identified.any():
+        sd = np.log(hi[identified] / lo[identified]) / (2 * 1.96)
+        w = 1.0 / np.maximum(sd, 1e-6) ** 2
+        m = float(np.sum(w * np.log(values[identified])) / np.sum(w))
+        half = 1.96 / math.sqrt(float(np.sum(w)))
+        return math.exp(m), math.exp(m - half), math.exp(m + half), True, -1
+    k = int(np.argmax(duration))
+    return float(values[k]), float(lo[k]), float(hi[k]), False, k
+
+
+def _drivers_table(fits, gaps: Mapping[int, tuple[np.ndarray, np.ndarray]], bounds):
+    import pandas as pd
+
     drivers = []
     for v, g in (fits.groupby("vehicle") if len(fits) else []):
-        rec = {"vehicle": int(v), "episodes": int(len(g)), "following_time": float(g["duration"].sum()),
-               "rmspe": float(np.average(g["rmspe"], weights=g["duration"]))}
+        w = g["duration"].to_numpy(dtype=float)
+        rec = {"vehicle": int(v), "episodes": int(len(g)), "following_time": float(w.sum()),
+               "rmspe": float(np.average(g["rmspe"], weights=w)),
+               "rmspe_noprior": float(np.average(g["rmspe_noprior"], weights=w)),
+               "n_eff": float(g["n_eff"].sum())}
         for name in FIT_FIELDS:
-            good = g[g[f"{name}_identified"]]
-            rec[name] = float(np.median(good[name])) if len(good) else float("nan")
-            rec[f"{name}_identified"] = bool(len(good))
-            # The point estimate for simulating this driver: every episode whose estimate is an
-            # interior optimum of its data (identified or on a flat ridge), not a bound or an
-            # unvisited desired speed.
-            usable = g[g[f"{name}_status"].isin(("identified", "flat"))]
-            rec[f"{name}_estimate"] = float(np.median(usable[name])) if len(usable) else float("nan")
+            est, lo, hi, ok, k = combine_estimates(g[name], g[f"{name}_lo"], g[f"{name}_hi"], g[f"{name}_identified"],
+                                                   w)
+            rec[name], rec[f"{name}_lo"], rec[f"{name}_hi"], rec[f"{name}_identified"] = est, lo, hi, ok
+            rec[f"{name}_status"] = "identified" if ok else str(g[f"{name}_status"].iloc[k])
+            rec[f"{name}_estimate"] = est
+            longest = int(np.argmax(w))
+            rec[f"{name}_noprior"] = float(g[f"{name}_noprior"].iloc[longest])
+            b_lo, b_hi = bounds[name]
+            rec[f"{name}_noprior_at_bound"] = bool(rec[f"{name}_noprior"] <= b_lo * 1.02
+                                                   or rec[f"{name}_noprior"] >= b_hi / 1.02)
+        gap, speed = gaps.get(int(v), (np.array([]), np.array([])))
+        direct = gap_speed_fit(gap, speed)
+        rec["gap_speed_T"], rec["gap_speed_s0"], rec["gap_speed_r2"] = direct["T"], direct["s0"], direct["r2"]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rec["gap_per_speed"] = float(np.median(gap[speed > 1.0] / speed[speed > 1.0])) if (speed > 1.0).any() \
+                else float("nan")
         rec["not_identified"] = ", ".join(n for n in FIT_FIELDS if not rec[f"{n}_identified"])
         drivers.append(rec)
-    columns = ["vehicle", "episodes", "following_time", "rmspe", *FIT_FIELDS,
-               *[f"{n}_identified" for n in FIT_FIELDS], *[f"{n}_estimate" for n in FIT_FIELDS], "not_identified"]
-    return fits, pd.DataFrame(drivers, columns=columns)
+    columns = ["vehicle", "episodes", "following_time", "rmspe", "rmspe_noprior", "n_eff",
+               *[f"{n}{suffix}" for n in FIT_FIELDS for suffix in ("", "_lo", "_hi", "_identified", "_status",
+                                                                  "_estimate", "_noprior", "_noprior_at_bound")],
+               "gap_speed_T", "gap_speed_s0", "gap_speed_r2", "gap_per_speed", "not_identified"]
+    return pd.DataFrame(drivers, columns=columns)
+
+
+def fit_drivers(d, episodes, vehicles, dt: float, config: TracksConfig, progress: bool = True):
+    """(episode fits, per-driver table). Fits every episode (module docstring, step 3) under
+    ``config.prior``; ``drivers.attrs["prior"]`` is the :class:`Prior` used (its ``to_dict``).
+
+    Per driver also: ``gap_speed_T`` / ``gap_speed_s0`` (the direct least squares gap = s0 + v T
+    over all its car-following frames), ``gap_per_speed`` (median measured gap / speed above
+    1 m/s), ``<field>_noprior`` (the estimate of its longest episode without prior) and
+    ``<field>_noprior_at_bound`` (that estimate a corner solution)."""
+    import pandas as pd
+
+    data = _episode_data(d, episodes, vehicles)
+    gaps: dict[int, list] = {}
+    for ep, (lx, lv, fx, fv, half) in zip(episodes.itertuples(index=False), data):
+        gaps.setdefault(int(ep.vehicle), []).append((lx - fx - half, fv))
+    pooled = {v: (np.concatenate([g for g, _ in parts]), np.concatenate([s for _, s in parts]))
+              for v, parts in gaps.items()}
+    if config.prior == "population":
+        first = _fit_all(data, episodes, dt, config, Prior(), progress, "fit IDM (no prior)")
+        stage = _drivers_table(pd.DataFrame(first), pooled, config.fit.bounds)
+        values = {f: stage.loc[stage[f"{f}_identified"].astype(bool), f].to_numpy() for f in FIT_FIELDS}
+        prior = population_prior(values)
+        rows = _fit_all(data, episodes, dt, config, prior, progress, "fit IDM (population prior)", starts=first)
+    else:
+        prior = literature_prior() if config.prior == "literature" else Prior()
+        rows = _fit_all(data, episodes, dt, config, prior, progress, f"fit IDM ({config.prior} prior)")
+    fits = pd.DataFrame(rows)
+    drivers = _drivers_table(fits, pooled, config.fit.bounds)
+    drivers.attrs["prior"] = prior.to_dict()
+    return fits, drivers
 
 
 # -- 4. SLE on the recording ----------------------------------------------------------------------
@@ -353,23 +451,44 @@ def fit_mobil(instances, min_lane_changes: int = 3) -> dict[str, Any]:
 
 # -- 6. classes and presets -----------------------------------------------------------------------
 def driver_params(row, reference: DriverParams, mobil: Mapping[str, float] | None = None) -> DriverParams:
-    """The DriverParams that simulate a recorded driver: its fitted point estimates
-    (``<field>_estimate``: identified, or on a flat ridge of the error where every point reproduces
-    the recording equally well), MOBIL fields from ``mobil``, the rest (a bound, a desired speed
-    never approached, fields not fitted) from ``reference``."""
+    """The DriverParams that classify a recorded driver: its *identified* fields (``<field>`` where
+    ``<field>_identified``), MOBIL fields from ``mobil``, every other field at ``reference`` (the
+    class-neutral moderate preset): a field the recording does not pin down must not move the
+    class."""
     values = reference.to_dict()
     for name in FIT_FIELDS:
-        value = row.get(f"{name}_estimate", np.nan)
-        if value is not None and np.isfinite(value):
+        value = row.get(name, np.nan)
+        if bool(row.get(f"{name}_identified", False)) and value is not None and np.isfinite(value):
             values[name] = float(value)
     for name, value in (mobil or {}).items():
         values[name] = float(value)
     return DriverParams(**values)
 
 
-def classify_drivers(params: list[DriverParams], presets_path, config: TracksConfig, progress: bool = True):
+def neutral_fields(row) -> str:
+    """The fitted fields a driver is classified at the class-neutral value for (not identified)."""
+    return ", ".join(f for f in FIT_FIELDS if not bool(row.get(f"{f}_identified", False)))
+
+
+def resample_params(row, reference: DriverParams, rng, bounds: Mapping[str, tuple[float, float]],
+                    mobil: Mapping[str, float] | None = None) -> DriverParams:
+    """:func:`driver_params` with each identified field drawn from its interval: log-normal,
+    median the estimate, log standard deviation ``log(hi / lo) / (2 x 1.96)``, within ``bounds``
+    (fields drawn independently: the intervals are marginal)."""
+    values = driver_params(row, reference, mobil).to_dict()
+    for name in FIT_FIELDS:
+        if bool(row.get(f"{name}_identified", False)):
+            sd = math.log(float(row[f"{name}_hi"]) / float(row[f"{name}_lo"])) / (2 * 1.96)
+            draw = math.exp(math.log(float(row[name])) + sd * rng.standard_normal())
+            values[name] = float(np.clip(draw, *bounds[name]))
+    return DriverParams(**values)
+
+
+def classify_drivers(params: list[DriverParams], presets_path, config: TracksConfig, progress: bool = True,
+                     seed_offset: int = 0, seeds: int | None = None, desc: str = "classify"):
     """Class of each parameter set by the presets file's classifier, simulated under its protocol
-    beside the paper presets (``calibration.fit.simulate_beside_anchors``): (classes relative to the
+    (seeds ``protocol.seed + seed_offset`` on, ``seeds`` of them, default ``config.seeds``) beside
+    the paper presets (``calibration.fit.simulate_beside_anchors``): (classes relative to the
     anchors, stored-rule classes, scores, SLE_l, SLE_o, classifier)."""
     from tqdm.auto import tqdm
 
@@ -379,10 +498,13 @@ def classify_drivers(params: list[DriverParams], presets_path, config: TracksCon
 
     clf, _ = load_classifier(presets_path)
     protocol = Protocol.from_dict(clf.protocol)
+    if seed_offset:
+        protocol = protocol.replace(seed=protocol.seed + seed_offset)
     rel, stored, scores, sle_l, sle_o = [], [], [], [], []
-    for i in tqdm(range(0, len(params), config.batch), desc="classify", unit="batch", disable=not progress,
+    for i in tqdm(range(0, len(params), config.batch), desc=desc, unit="batch", disable=not progress,
                   leave=False):
-        scored, anchor_scores, _ = simulate_beside_anchors(params[i:i + config.batch], protocol, config.seeds, clf)
+        scored, anchor_scores, _ = simulate_beside_anchors(params[i:i + config.batch], protocol,
+                                                           seeds or config.seeds, clf)
         for agg in scored:
             s = clf.score(agg["sle_l"], agg["sle_o"])
             scores.append(float(s))
@@ -393,18 +515,46 @@ def classify_drivers(params: list[DriverParams], presets_path, config: TracksCon
     return rel, stored, scores, sle_l, sle_o, clf
 
 
+def class_stability(drivers, classes: list[str], reference: DriverParams, presets_path, config: TracksConfig,
+                    mobil: Mapping[int, Mapping[str, float]] | None = None, progress: bool = True):
+    """(stability per driver, (drivers, resamples) classes): resample ``b`` draws every driver's
+    identified fields from their intervals (:func:`resample_params`, seed ``config.fit.seed + b``)
+    and classifies the draws on one protocol episode of seed ``protocol.seed + 1000 + b`` (other
+    episodes than the classification's); stability = share of resamples giving ``classes``."""
+    n, b_total = len(drivers), int(config.resamples)
+    table = np.empty((n, b_total), dtype=object)
+    records = drivers.to_dict("records")
+    for b in range(b_total):
+        rng = np.random.default_rng(config.fit.seed + b)
+        params = [resample_params(r, reference, rng, config.fit.bounds, (mobil or {}).get(int(r["vehicle"])))
+                  for r in records]
+        rel, stored, *_ = classify_drivers(params, presets_path, config, progress=progress, seed_offset=1000 + b,
+                                           seeds=1, desc=f"stability {b + 1}/{b_total}")
+        table[:, b] = [r if r in CLASSES else s for r, s in zip(rel, stored)]
+    if not b_total:
+        return np.full(n, np.nan), table
+    stability = np.array([float(np.mean(table[i] == classes[i])) for i in range(n)])
+    return stability, table
+
+
 def class_presets(drivers, reference: Mapping[str, DriverParams], mobil: Mapping[str, Mapping[str, Any]]):
-    """Class -> DriverParams (medians of identified values) and class -> field -> where it came from."""
-    presets, sources = {}, {}
+    """(class -> DriverParams (medians of identified values), class -> field -> where it came from,
+    class -> field -> standard deviation of the identified values (fields with >= 2 such drivers):
+    the presets file's ``spread``)."""
+    presets, sources, spread = {}, {}, {}
     for name in CLASSES:
         part = drivers[drivers["behavior"] == name]
         values = reference[name].to_dict()
         src = {f: f"reference preset ({name}): not fitted from tracks" for f in FIELD_RANGES}
+        spread[name] = {}
         for f in FIT_FIELDS:
             good = part[part[f"{f}_identified"].astype(bool)] if len(part) else part
             if len(good):
                 values[f] = float(np.median(good[f]))
                 src[f] = f"median of {len(good)} of {len(part)} drivers (identified)"
+                if len(good) >= 2:
+                    spread[name][f] = float(np.std(good[f].to_numpy(dtype=float), ddof=1))
+                    src[f] += f", spread {spread[name][f]:.3g}"
             else:
                 src[f] = (f"reference preset ({name}): identified for none of its {len(part)} drivers")
         m = mobil.get(name, {})
@@ -416,7 +566,7 @@ def class_presets(drivers, reference: Mapping[str, DriverParams], mobil: Mapping
                 src[f] = f"reference preset ({name}): {m.get('reason') or 'no MOBIL fit'}"
         presets[name] = DriverParams(**values)
         sources[name] = src
-    return presets, sources
+    return presets, sources, {n: v for n, v in spread.items() if v}
 
 
 def parameter_figure(drivers, path: Path) -> Path:
@@ -464,13 +614,17 @@ def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str
                           config: TracksConfig | None = None, progress: bool = True,
                           figures: bool = True) -> dict[str, Any]:
     """The whole pipeline of the module docstring; writes into ``out_dir``: ``drivers.parquet``
-    (one row per driver), ``episodes.parquet``, ``sle_windows.parquet``, ``lane_changes.parquet``,
-    ``presets.json`` (the presets schema, classifier and provenance), ``figures/`` and
-    ``summary.md``. ``presets_path``: the calibrated presets file whose classifier classifies
-    (default: the shipped one of ``scenario``)."""
+    (one row per driver: estimates, intervals, statuses, class, stability), ``episodes.parquet``
+    (one row per car-following episode), ``stability.parquet`` (each resample's class),
+    ``sle_windows.parquet``, ``lane_changes.parquet``, ``presets.json`` (the presets schema,
+    classifier, ``spread`` and provenance), ``figures/`` and ``summary.md``. ``presets_path``: the
+    calibrated presets file whose classifier classifies (default: the shipped one of ``scenario``).
+    Nothing is written before every step has run."""
+    import pandas as pd
+
     from .classify import shipped_presets
     from .fit import package_version
-    from .summary import render_tracks
+    from .tracks_summary import render_tracks
     from traffic.atomic import atomic_parquet, atomic_write
 
     cfg = config or TracksConfig()
@@ -486,73 +640,101 @@ def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str
         raise ValueError(f"{str(tracks_path)!r} has no car-following episode of >= {cfg.min_episode:g} s "
                          f"(gap <= {cfg.max_gap:g} m behind the same leader)")
     fits, drivers = fit_drivers(d, episodes, vehicles, dt, cfg, progress)
+    prior = drivers.attrs.get("prior", {})
     t_fit = time.perf_counter() - start
     windows, sle_per = track_style_estimates(df, vehicles, dt, cfg)
     drivers = drivers.merge(vehicles[["vehicle", "vehicle_id", "direction"]], on="vehicle", how="left")
     drivers = drivers.merge(sle_per, on="vehicle", how="left")
+    drivers.attrs = {}
 
     reference = _presets.paper()
-    fitted = {int(r["vehicle"]): driver_params(r, reference["moderate"]) for r in drivers.to_dict("records")}
+    neutral = reference["moderate"]
+    fitted = {int(r["vehicle"]): driver_params(r, neutral) for r in drivers.to_dict("records")}
     instances = lane_change_instances(d, vehicles, dt, fitted, cfg)
     mobil_driver = {int(v): fit_mobil(g, cfg.min_lane_changes) for v, g in instances.groupby("vehicle")} \
         if len(instances) else {}
-    params = []
-    for r in drivers.to_dict("records"):
-        m = mobil_driver.get(int(r["vehicle"]), {})
-        params.append(driver_params(r, reference["moderate"],
-                                    {f: m[f] for f in MOBIL_FIELDS} if m.get("identified") else None))
-    drivers["mobil_identified"] = [bool(mobil_driver.get(int(v), {}).get("identified")) for v in drivers["vehicle"]]
+    mobil_of = {v: {f: m[f] for f in MOBIL_FIELDS} for v, m in mobil_driver.items() if m.get("identified")}
+    params = [driver_params(r, neutral, mobil_of.get(int(r["vehicle"]))) for r in drivers.to_dict("records")]
+    drivers["mobil_identified"] = [int(v) in mobil_of for v in drivers["vehicle"]]
+    drivers["neutral_fields"] = [neutral_fields(r) for r in drivers.to_dict("records")]
     t_class = time.perf_counter()
     rel, stored, scores, sim_l, sim_o, clf = classify_drivers(params, presets_path, cfg, progress)
-    t_class = time.perf_counter() - t_class
     # Where the paper presets were not ordered on a batch's episodes, the stored rule decides.
     drivers["behavior"] = [r if r in CLASSES else s for r, s in zip(rel, stored)]
     drivers["behavior_stored_rule"] = stored
     drivers["score"] = scores
     drivers["protocol_sle_l"] = sim_l
     drivers["protocol_sle_o"] = sim_o
+    stability, table = class_stability(drivers, drivers["behavior"].tolist(), neutral, presets_path, cfg, mobil_of,
+                                       progress)
+    drivers["stability"] = stability
+    drivers["class_uncertain"] = [bool(np.isfinite(x) and x < cfg.stable) for x in stability]
+    t_class = time.perf_counter() - t_class
+    resamples = pd.DataFrame({"vehicle": np.repeat(drivers["vehicle"].to_numpy(), table.shape[1]),
+                              "resample": np.tile(np.arange(table.shape[1]), len(drivers)),
+                              "behavior": table.reshape(-1).astype(str) if table.size else np.array([], dtype=str)})
     mobil_class = {}
     for name in CLASSES:
         members = set(drivers.loc[drivers["behavior"] == name, "vehicle"].astype(int))
         part = instances[instances["vehicle"].isin(members)] if len(instances) else instances
         mobil_class[name] = fit_mobil(part, cfg.min_lane_changes)
-    presets, sources = class_presets(drivers, reference, mobil_class)
+    presets, sources, spread = class_presets(drivers, reference, mobil_class)
     counts = {n: int((drivers["behavior"] == n).sum()) for n in CLASSES}
     n_drivers = len(drivers)
     provenance = {
         "source": "tracks", "tracks": Path(tracks_path).name, "format": (header.get("meta") or {}).get("source", {}),
         "vehicles": int(header["n_vehicles"]), "drivers": n_drivers, "episodes": int(len(episodes)),
-        "classifier_from": presets_path.name, "classification": "fitted point estimates simulated under the "
-        "classifier's protocol beside the paper presets; class relative to them on the same episodes",
+        "classifier_from": presets_path.name,
+        "classification": "identified fields simulated under the classifier's protocol beside the paper presets "
+                          "(the other fields at the moderate preset's, class-neutral); class relative to the "
+                          "presets on the same episodes",
         "seeds": cfg.seeds, "class_counts": counts,
         "class_shares": {n: (counts[n] / n_drivers if n_drivers else float("nan")) for n in CLASSES},
-        "fields": sources, "reference": "paper Table 3 presets (traffic.presets.paper)",
+        "stability": {"resamples": int(cfg.resamples), "uncertain_below": cfg.stable,
+                      "how": "identified fields drawn from their 95 % intervals (log-normal), one protocol episode "
+                             "of another seed per resample",
+                      "median": float(np.nanmedian(stability)) if n_drivers and np.isfinite(stability).any()
+                      else float("nan"),
+                      "uncertain": int(drivers["class_uncertain"].sum())},
+        "fields": sources, "spread": "per class and field: standard deviation of its identified drivers' values "
+                                     "(fields with >= 2 such drivers)",
+        "reference": "paper Table 3 presets (traffic.presets.paper)",
         "mobil": {n: {k: v for k, v in m.items()} for n, m in mobil_class.items()},
-        "fit": {"method": "differential evolution on log-parameters, then a bounded least-squares polish, "
-                          "minimising the RMSPE of the gap (Treiber-Kesting)",
+        "prior": prior,
+        "fit": {"method": "differential evolution on log-parameters (and the initial position / speed offsets), "
+                          "a bounded least-squares polish, then the MAP under the prior; 95 % intervals by profile "
+                          "likelihood with n_eff from the residuals' autocorrelation (Treiber-Kesting RMSPE of the gap)",
                 "fit_dt": cfg.fit.fit_dt, "bounds": {k: list(v) for k, v in cfg.fit.bounds.items()},
-                "min_episode": cfg.min_episode, "max_gap": cfg.max_gap,
-                "identified_if": f"a +-{cfg.fit.profile_step:.0%} profile change raises the RMSPE by >= "
-                                 f"{cfg.fit.min_sensitivity:.0%}, not at a bound"},
+                "min_episode": cfg.min_episode, "max_gap": cfg.max_gap, "prior": cfg.prior,
+                "identified_if": f"the 95 % interval stays inside the bounds, spans <= "
+                                 f"{cfg.fit.max_interval_share:.0%} of their log-range and, with a prior on the "
+                                 "field, <= half the prior's 95 % log-range; desired speed also needs >= "
+                                 f"{cfg.fit.free_flow_min:g} s of free flow"},
         "sle": {"radius": cfg.radius, "window": cfg.window, "frequency": cfg.sle_frequency, "statistic": "mean"},
         "package_version": package_version()}
+    seconds = time.perf_counter() - start
+    result = {"dir": str(out), "drivers": n_drivers, "episodes": int(len(episodes)), "class_counts": counts,
+              "presets": {n: p.to_dict() for n, p in presets.items()}, "spread": spread, "seconds": seconds,
+              "fit_seconds": t_fit, "classify_seconds": t_class, "prior": cfg.prior,
+              "identified_share": {f: float(drivers[f"{f}_identified"].mean()) for f in FIT_FIELDS},
+              "identified_count": {f: int(drivers[f"{f}_identified"].sum()) for f in FIT_FIELDS},
+              "median_rmspe": float(drivers["rmspe"].median()), "mobil": mobil_class,
+              "median_stability": provenance["stability"]["median"],
+              "uncertain_classes": provenance["stability"]["uncertain"]}
+    summary = render_tracks(result, provenance, drivers, presets, sources, reference, spread, fits)
     out.mkdir(parents=True, exist_ok=True)
-    _presets.save(presets, out / "presets.json", classifier=clf.to_dict(), provenance=provenance)
-    atomic_parquet(drivers, out / "drivers.parquet")
-    atomic_parquet(fits, out / "episodes.parquet")
-    atomic_parquet(windows, out / "sle_windows.parquet")
-    atomic_parquet(instances, out / "lane_changes.parquet")
     if figures:
         sle_figure(drivers.dropna(subset=["sle_l", "sle_o"]), out / "figures" / "sle_scatter.png",
                    title=f"{Path(tracks_path).name}: SLE of {n_drivers} recorded drivers",
                    how=f"mean over {cfg.window:g} s windows, radius {cfg.radius:g} m, {cfg.sle_frequency:g} Hz; "
-                       "colour: class from the fitted parameters")
+                       "colour: class from the identified parameters")
         parameter_figure(drivers, out / "figures" / "parameter_distributions.png")
-    seconds = time.perf_counter() - start
-    result = {"dir": str(out), "drivers": n_drivers, "episodes": int(len(episodes)), "class_counts": counts,
-              "presets": {n: p.to_dict() for n, p in presets.items()}, "seconds": seconds,
-              "fit_seconds": t_fit, "classify_seconds": t_class,
-              "identified_share": {f: float(drivers[f"{f}_identified"].mean()) for f in FIT_FIELDS},
-              "median_rmspe": float(drivers["rmspe"].median()), "mobil": mobil_class}
-    atomic_write(out / "summary.md", render_tracks(result, provenance, drivers, presets, sources, reference))
+    atomic_parquet(drivers, out / "drivers.parquet")
+    atomic_parquet(fits, out / "episodes.parquet")
+    atomic_parquet(resamples, out / "stability.parquet")
+    atomic_parquet(windows, out / "sle_windows.parquet")
+    atomic_parquet(instances, out / "lane_changes.parquet")
+    atomic_write(out / "summary.md", summary)
+    # presets last: a presets file in DIR means the run completed
+    _presets.save(presets, out / "presets.json", classifier=clf.to_dict(), provenance=provenance, spread=spread)
     return result

@@ -11,7 +11,8 @@ import pytest
 from calibration.identifiability import correlation_ratio, keep_identified, sensitivity
 from calibration.idm_fit import FitConfig
 from calibration.synthetic import simulate_platoons, write_highd
-from calibration.tracks import TracksConfig, calibrate_from_tracks
+from calibration.idm_fit import FIT_FIELDS
+from calibration.tracks import TracksConfig, calibrate_from_tracks, driver_params
 from socialdrive import cli
 from traffic import presets
 from traffic.tracks import import_tracks
@@ -31,15 +32,15 @@ def recording(tmp_path_factory):
 @pytest.fixture(scope="module")
 def calibrated(recording):
     root, truth = recording
-    config = TracksConfig(seeds=1, fit=FitConfig(maxiter=15, popsize=6))
+    config = TracksConfig(seeds=1, resamples=3, fit=FitConfig(maxiter=15, popsize=6))
     result = calibrate_from_tracks(root / "tracks.parquet", root / "cal", config=config, progress=False)
     return root / "cal", result, truth
 
 
 def test_outputs_and_presets_load_like_any_presets_file(calibrated):
     out, result, truth = calibrated
-    for name in ("presets.json", "drivers.parquet", "episodes.parquet", "sle_windows.parquet", "lane_changes.parquet",
-                 "summary.md", "figures/sle_scatter.png", "figures/parameter_distributions.png"):
+    for name in ("presets.json", "drivers.parquet", "episodes.parquet", "stability.parquet", "sle_windows.parquet",
+                 "lane_changes.parquet", "summary.md", "figures/sle_scatter.png", "figures/parameter_distributions.png"):
         assert (out / name).exists(), name
     loaded = presets.load(out / "presets.json")
     assert set(loaded) == {"aggressive", "moderate", "conservative"}
@@ -48,27 +49,59 @@ def test_outputs_and_presets_load_like_any_presets_file(calibrated):
     prov = doc["provenance"]
     assert prov["source"] == "tracks" and prov["drivers"] == result["drivers"]
     assert sum(prov["class_counts"].values()) == result["drivers"]
+    assert prov["prior"]["name"] == "literature" and prov["stability"]["resamples"] == 3
     # MOBIL: no lane change in this recording, said so, and the reference values kept.
     for name in loaded:
         assert "not identifiable from this recording: 0 lane changes" in prov["fields"][name]["politeness"]
         assert loaded[name].politeness == presets.paper()[name].politeness
     text = (out / "summary.md").read_text()
     assert "## Classes" in text and "not identifiable from this recording" in text
+    assert "Drivers whose class is uncertain" in text and "### What the prior changes" in text
+    assert "direct gap = s0 + v T" in text
 
 
-def test_every_follower_is_a_driver_with_its_fit_and_style(calibrated):
-    out, result, truth = calibrated
+def test_spread_is_the_standard_deviation_of_each_class_identified_drivers(calibrated):
+    out, result, _ = calibrated
     drivers = pd.read_parquet(out / "drivers.parquet")
-    followers = set(truth.loc[truth["preset"] != "leader", "id"])
-    assert set(drivers["vehicle_id"]) == followers  # scripted leaders follow nobody
-    assert drivers["rmspe"].max() < 0.1
-    assert drivers[["sle_l", "sle_o"]].notna().all().all()
-    assert set(drivers["behavior"]) <= {"aggressive", "moderate", "conservative", "unordered anchors"}
-    merged = drivers.merge(truth.rename(columns={"id": "vehicle_id"}), on="vehicle_id", suffixes=("", "_true"))
-    ok = merged["time_headway_identified"]
-    assert ok.any()
-    rel = (merged.loc[ok, "time_headway"] - merged.loc[ok, "time_headway_true"]).abs() / merged.loc[ok, "time_headway_true"]
-    assert rel.median() < 0.25
+    spread = presets.load_spread(out / "presets.json")
+    expected = {}
+    for name in ("aggressive", "moderate", "conservative"):
+        part = drivers[drivers["behavior"] == name]
+        for f in FIT_FIELDS:
+            good = part.loc[part[f"{f}_identified"].astype(bool), f]
+            if len(good) >= 2:
+                expected.setdefault(name, {})[f] = float(np.std(good, ddof=1))
+    assert expected, "no class with two identified drivers: the test recording is too small"
+    for got in (spread, result["spread"]):
+        assert set(got) == set(expected)
+        for name in expected:
+            assert got[name] == pytest.approx(expected[name])
+    # the preset value is the median of the same drivers
+    loaded = presets.load(out / "presets.json")
+    for name, fields in expected.items():
+        part = drivers[drivers["behavior"] == name]
+        for f in fields:
+            assert getattr(loaded[name], f) == pytest.approx(
+                np.median(part.loc[part[f"{f}_identified"].astype(bool), f]))
+
+
+def test_drivers_are_classified_on_identified_fields_with_a_stability(calibrated):
+    out, _, _ = calibrated
+    drivers = pd.read_parquet(out / "drivers.parquet")
+    resamples = pd.read_parquet(out / "stability.parquet")
+    assert len(resamples) == 3 * len(drivers)
+    for r in drivers.itertuples(index=False):
+        own = resamples.loc[resamples["vehicle"] == r.vehicle, "behavior"]
+        assert r.stability == pytest.approx((own == r.behavior).mean())
+        assert r.class_uncertain == (r.stability < 0.8)
+        neutral = [f for f in FIT_FIELDS if not getattr(r, f"{f}_identified")]
+        assert r.neutral_fields == ", ".join(neutral)
+    row = drivers.iloc[0].to_dict()
+    moderate = presets.paper()["moderate"]
+    params = driver_params(row, moderate)
+    for f in FIT_FIELDS:
+        expected = row[f] if row[f"{f}_identified"] else getattr(moderate, f)
+        assert getattr(params, f) == pytest.approx(expected)
 
 
 def test_presets_run_in_simulate(calibrated, capsys):
@@ -89,6 +122,14 @@ def test_calibrate_command_from_tracks_and_its_errors(recording, tmp_path, capsy
     pd.DataFrame({"a": [1]}).to_parquet(not_tracks)
     code = cli.main(["calibrate", "--from-tracks", str(not_tracks), "--out", str(tmp_path / "o")])
     assert code == 2 and "not a socialdrive trajectory file" in capsys.readouterr().err
+    code = cli.main(["calibrate", "--from-tracks", str(root / "tracks.parquet"), "--out", str(tmp_path / "o"),
+                     "--resamples", "-1"])
+    assert code == 2 and "--resamples -1 must be an integer >= 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        cli.main(["calibrate", "--from-tracks", str(root / "tracks.parquet"), "--out", str(tmp_path / "o"),
+                  "--prior", "flat"])
+    assert info.value.code == 2 and "invalid choice: 'flat'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_sweep_identifiability_keeps_reference_values_for_fields_the_sle_ignores():

@@ -5,7 +5,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from calibration.idm_fit import FIT_FIELDS, FitConfig, fit_episode, rmspe, simulate_gap
+from calibration.idm_fit import (FIT_FIELDS, FitConfig, correlation_columns, effective_samples, fit_episode,
+                                 gap_speed_fit, literature_prior, population_prior, rmspe, simulate_gap)
 from calibration.tracks import TracksConfig, add_leaders, fit_mobil, following_episodes, vehicle_table
 from traffic import DriverParams
 from traffic.drivers import equilibrium_gap, idm_acceleration
@@ -35,7 +36,7 @@ def test_simulate_gap_is_the_idm_of_traffic_drivers():
     DriverParams(time_headway=0.6, min_gap=1.0, max_accel=4.0, comfort_decel=6.0, desired_speed=28.0),
     DriverParams(time_headway=2.0, min_gap=4.0, max_accel=1.2, comfort_decel=2.0, desired_speed=28.0),
 ])
-def test_fit_recovers_parameters_of_a_known_driver_under_noise(truth):
+def test_fit_recovers_a_known_driver_under_noise_and_its_intervals_hold_the_truth(truth):
     rng = np.random.default_rng(1)
     _, x_l, v_l = leader()
     gap = simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
@@ -45,7 +46,13 @@ def test_fit_recovers_parameters_of_a_known_driver_under_noise(truth):
     for name in ("time_headway", "min_gap", "max_accel"):
         assert fit[f"{name}_identified"], fit["not_identified"]
         assert fit[name] == pytest.approx(getattr(truth, name), rel=0.15), name
+        assert fit[f"{name}_lo"] <= getattr(truth, name) <= fit[f"{name}_hi"], name
+        assert fit[f"{name}_lo"] < fit[name] < fit[f"{name}_hi"]
     assert fit["rmspe"] < 0.05
+    assert fit["n_eff"] > 0.5 * fit["steps"]  # white measurement noise: nearly every step counts
+    # T0 and d0 trade against each other: their correlation is strongly negative.
+    assert fit["corr_time_headway__min_gap"] < -0.5
+    assert set(correlation_columns()) <= set(fit)
 
 
 def test_steady_following_identifies_neither_desired_speed_nor_braking_nor_both_gap_terms():
@@ -61,9 +68,54 @@ def test_steady_following_identifies_neither_desired_speed_nor_braking_nor_both_
     assert not fit["comfort_decel_identified"]
     # One gap, one speed: only d0 + v T0 is seen, not both terms.
     assert not (fit["time_headway_identified"] and fit["min_gap_identified"])
-    assert fit["comfort_decel_status"] in ("flat", "at bound") and "comfort_decel: " in fit["not_identified"]
-    assert fit["desired_speed_status"] == "never approached"
-    assert set(f"{n}_sensitivity" for n in FIT_FIELDS) <= set(fit)
+    assert fit["comfort_decel_status"] in ("wide", "at bound") and "comfort_decel: " in fit["not_identified"]
+    # The interval of a field the data cannot pin down spans most of its range.
+    lo, hi = FitConfig().bounds["comfort_decel"]
+    assert np.log(fit["comfort_decel_hi"] / fit["comfort_decel_lo"]) > 0.25 * np.log(hi / lo)
+    assert fit["desired_speed_status"] != "identified"
+
+
+def test_desired_speed_needs_free_flow_and_the_prior_keeps_corner_solutions_out():
+    """A congested episode (a stop-and-go leader, 2-14 m/s) with a driver of v0 30 m/s: without a
+    prior the desired speed is whatever trades best against T0 / a_max; it is never identified
+    ("congested"), and the literature prior brings it to the published range."""
+    truth = DriverParams(time_headway=1.2, min_gap=2.0, max_accel=1.5, comfort_decel=2.0, desired_speed=30.0)
+    t = np.arange(0.0, 50.0, DT)
+    v_l = 8.0 + 6.0 * np.sin(t / 5.0)
+    x_l = 30.0 + np.cumsum(v_l) * DT
+    gap = simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
+    noise = np.random.default_rng(3).normal(0, 0.1, (2, len(t)))
+    args = (x_l + noise[0], v_l, x_l - gap - 5.0 + noise[1], DT, 5.0)
+    none = fit_episode(*args, v0=v_l[0], config=FitConfig(maxiter=30))
+    lit = fit_episode(*args, v0=v_l[0], config=FitConfig(maxiter=30), prior=literature_prior())
+    for fit in (none, lit):
+        assert fit["free_flow_seconds"] < 5.0
+        assert not fit["desired_speed_identified"]
+        assert fit["desired_speed_status"] in ("congested", "wide", "at bound")
+    assert 22.0 <= lit["desired_speed"] <= 40.0
+    assert lit["prior"] == "literature" and none["prior"] == "none"
+    assert lit["time_headway"] == pytest.approx(1.2, rel=0.2) and lit["time_headway_identified"]
+    # the estimate without prior is kept beside the one with it
+    assert lit["desired_speed_noprior"] == pytest.approx(none["desired_speed"], rel=1e-6)
+
+
+def test_effective_samples_gap_speed_fit_and_priors():
+    rng = np.random.default_rng(0)
+    assert effective_samples(rng.normal(size=4000)) == pytest.approx(4000, rel=0.1)
+    ar = np.zeros(4000)
+    e = rng.normal(size=4000)
+    for i in range(1, 4000):
+        ar[i] = 0.95 * ar[i - 1] + e[i]
+    assert effective_samples(ar) == pytest.approx(4000 * 0.05 / 1.95, rel=0.5)
+    v = np.linspace(2.0, 15.0, 50)
+    direct = gap_speed_fit(2.5 + 1.3 * v + rng.normal(0, 0.05, 50), v)
+    assert direct["T"] == pytest.approx(1.3, abs=0.02) and direct["s0"] == pytest.approx(2.5, abs=0.2)
+    lit = literature_prior()
+    assert np.exp(lit.mu["time_headway"]) == pytest.approx(np.sqrt(0.8 * 1.8))
+    pop = population_prior({"time_headway": np.array([1.0, 1.1, 1.2, 1.3, 1.4, 9.0])})
+    assert np.exp(pop.mu["time_headway"]) == pytest.approx(1.25, rel=0.01)  # the median: robust to 9 s
+    assert pop.source["time_headway"] == "population: 6 identified drivers"
+    assert pop.mu["min_gap"] == lit.mu["min_gap"] and pop.source["min_gap"].startswith("literature")
 
 
 def test_fit_config_validates_bounds():
@@ -160,5 +212,8 @@ def test_a_driver_recorded_in_ngsim_feet_is_fitted_in_metres(tmp_path):
     episodes = following_episodes(d, header["dt"], config)
     assert len(episodes) == 1 and episodes["duration"].iloc[0] == pytest.approx(39.9)
     _, drivers = fit_drivers(d, episodes, vehicles, header["dt"], config, progress=False)
-    assert drivers["time_headway_estimate"].iloc[0] == pytest.approx(1.5, rel=0.15)
+    assert drivers["time_headway"].iloc[0] == pytest.approx(1.5, rel=0.15)
+    # (no interval check: noise-free positions, smoothed by the importer, leave only the smoothing's
+    # tiny bias, against which any interval from the residuals is narrow)
     assert drivers["rmspe"].iloc[0] < 0.05
+    assert drivers.attrs["prior"]["name"] == "literature"

@@ -7,11 +7,14 @@ writes ``DIR/sweep.parquet``, ``DIR/presets.json``, ``DIR/figures/`` and ``DIR/s
 configuration is refused.
 
     socialdrive calibrate --from-tracks tracks.parquet --out DIR [--classifier presets.json]
+                          [--prior literature|population|none] [--resamples 10]
 
-fits every recorded driver (IDM per car-following episode, MOBIL from lane changes), classifies
-them with a calibrated presets file's classifier (default: the shipped one of ``--scenario``,
-merge) and writes presets as class medians (``calibration.tracks``). ``--radius``,
-``--duration`` (SLE window), ``--policy-frequency`` and ``--seeds`` keep their protocol meaning.
+fits every recorded driver (IDM per car-following episode with 95 % intervals under the prior,
+MOBIL from lane changes), classifies them by their identified fields with a calibrated presets
+file's classifier (default: the shipped one of ``--scenario``, merge), measures each class's
+stability over ``--resamples`` resamples and writes presets as class medians with their spread
+(``calibration.tracks``). ``--radius``, ``--duration`` (SLE window), ``--policy-frequency`` and
+``--seeds`` keep their protocol meaning.
 """
 from __future__ import annotations
 
@@ -31,6 +34,12 @@ def add_arguments(parser):
     parser.add_argument("--classifier", default=None, metavar="PRESETS.json",
                         help="with --from-tracks: presets file whose classifier classifies the drivers "
                              "(default: the shipped presets of --scenario, merge)")
+    parser.add_argument("--prior", default="literature", choices=("literature", "population", "none"),
+                        help="with --from-tracks: prior of the IDM fits: literature (weak, published IDM ranges; "
+                             "default), population (fitted across the file's drivers) or none")
+    parser.add_argument("--resamples", type=int, default=10,
+                        help="with --from-tracks: resamples of each driver's identified fields for its class "
+                             "stability (default 10; 0: none)")
     parser.add_argument("--samples", type=int, default=1000, help="parameter sets to sample (default 1000)")
     parser.add_argument("--seeds", type=int, default=3, help="episodes (seeds) per sample (default 3)")
     parser.add_argument("--sampler", default="lhs", choices=SAMPLERS, help="sampler (default lhs)")
@@ -82,21 +91,27 @@ def run_from_tracks(args) -> int:
     Protocol(radius=args.radius, duration=args.duration, policy_frequency=args.policy_frequency)  # validates
     if args.seeds is None or args.seeds <= 0:
         raise ValueError(f"--seeds {args.seeds} must be a positive integer (>= 1)")
+    if args.resamples is None or args.resamples < 0:
+        raise ValueError(f"--resamples {args.resamples} must be an integer >= 0")
     config = TracksConfig(radius=args.radius, window=args.duration, sle_frequency=args.policy_frequency,
-                          seeds=args.seeds)
+                          seeds=args.seeds, prior=args.prior, resamples=args.resamples)
     result = calibrate_from_tracks(args.from_tracks, args.out, presets_path=args.classifier,
                                    scenario=args.scenario or "merge", config=config,
                                    progress=not args.no_progress)
     if args.json:
-        print(json.dumps({k: result[k] for k in ("dir", "drivers", "episodes", "class_counts", "presets",
-                                                 "identified_share", "median_rmspe", "seconds")}, default=float))
+        print(json.dumps({k: result[k] for k in ("dir", "drivers", "episodes", "class_counts", "presets", "spread",
+                                                 "prior", "identified_share", "identified_count", "median_rmspe",
+                                                 "median_stability", "uncertain_classes", "seconds")},
+                         default=float))
         return 0
     counts = result["class_counts"]
     print(f"{result['dir']}: {result['drivers']} drivers from {result['episodes']} car-following episodes, "
           f"median RMSPE {result['median_rmspe']:.4f} ({result['seconds']:.1f} s)")
     print("classes: " + ", ".join(f"{n} {counts[n]}" for n in counts))
-    print("identified: " + ", ".join(f"{f} {v:.0%}" for f, v in result["identified_share"].items()))
-    print(f"wrote {result['dir']}/presets.json, drivers.parquet, episodes.parquet, figures/, summary.md")
+    print("identified: " + ", ".join(f"{f} {result['identified_count'][f]} ({v:.0%})"
+                                     for f, v in result["identified_share"].items()) + f" (prior {result['prior']})")
+    print(f"class stability: median {result['median_stability']:.0%}, {result['uncertain_classes']} drivers uncertain")
+    print(f"wrote {result['dir']}/presets.json (with spread), drivers.parquet, episodes.parquet, figures/, summary.md")
     return 0
 
 
