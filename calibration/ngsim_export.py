@@ -48,10 +48,10 @@ class Site:
 
 
 #: about the size of the published export: ~11.8 million rows over 10 periods
-FULL = (Site("us-101", (1118846979700, 1118847879700, 1118848779700), 2200, 2100.0, 5, speed=38.0),
-        Site("i-80", (1113433134900, 1113436734900, 1113437634900), 1930, 1650.0, 6, speed=28.0),
-        Site("lankershim", (1118935799900, 1118936699900), 1320, 1600.0, 3, (2, 4), speed=30.0),
-        Site("peachtree", (1163007899900, 1163019599900), 1100, 2100.0, 2, (2, 4), speed=28.0))
+FULL = (Site("us-101", (1118846979700, 1118847879700, 1118848779700), 2240, 2100.0, 5, speed=38.0),
+        Site("i-80", (1113433134900, 1113436734900, 1113437634900), 1970, 1650.0, 6, speed=28.0),
+        Site("lankershim", (1118935799900, 1118936699900), 1350, 1600.0, 3, (2, 4), speed=30.0),
+        Site("peachtree", (1163007899900, 1163019599900), 1120, 2100.0, 2, (2, 4), speed=28.0))
 #: a few hundred rows, every quirk present
 SMALL = (Site("us-101", (1118846979700, 1118847879700), 3, 200.0, 2, speed=40.0),
          Site("peachtree", (1163007899900,), 4, 200.0, 1, (2, 4), speed=40.0))
@@ -95,10 +95,12 @@ def _site_rows(site: Site, period: int, rng) -> dict[str, np.ndarray]:
         cols["v_Acc"].append(np.round(np.gradient(v, 0.1), 2) if n > 1 else np.zeros(n))
         cols["Lane_ID"].append(np.full(n, lane))
         cols["Direction"].append(np.full(n, direction))
-        for c in ("Preceding", "Following"):
-            cols[c].append(np.zeros(n, dtype=np.int64))
-        for c in ("Space_Headway", "Time_Headway"):
-            cols[c].append(np.zeros(n))
+        # the neighbour columns the portal fills (not used by the importer): plausible values
+        cols["Preceding"].append(np.full(n, max(vid - n_dir * site.lanes, 0), dtype=np.int64))
+        cols["Following"].append(np.full(n, vid + n_dir * site.lanes, dtype=np.int64))
+        space = np.round(rng.uniform(20.0, 120.0, n), 2)
+        cols["Space_Headway"].append(space)
+        cols["Time_Headway"].append(np.round(np.minimum(space / np.maximum(v, 0.1), 9999.99), 2))
     out = {c: np.concatenate(v) for c, v in cols.items() if v}
     out["Location"] = np.full(len(out["Vehicle_ID"]), site.location, dtype=object)
     return out

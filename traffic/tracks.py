@@ -440,7 +440,7 @@ def _write(out: Path, header: dict[str, Any], convert, rows: int, progress: bool
 
 # -- checks shared by both formats -----------------------------------------------------------------
 def _check_duplicates(path: Path, starts: np.ndarray, frame: np.ndarray, values: Sequence[np.ndarray],
-                      rows: np.ndarray, label) -> np.ndarray:
+                      rows: np.ndarray, label, hint: str = "") -> np.ndarray:
     """Keep-mask of sorted rows: exact repeats of a (vehicle, frame) row are dropped; two rows of one
     vehicle and frame that differ are a TracksFileError naming both rows."""
     n = len(frame)
@@ -459,7 +459,7 @@ def _check_duplicates(path: Path, starts: np.ndarray, frame: np.ndarray, values:
         k = int(np.searchsorted(starts, i, side="right") - 1)
         raise TracksFileError(f"{_where(path, int(rows[i]))}: {label(k)} has two different rows for frame "
                               f"{int(frame[i])} (rows {int(min(rows[i], rows[i - 1]))} and "
-                              f"{int(max(rows[i], rows[i - 1]))})")
+                              f"{int(max(rows[i], rows[i - 1]))}){hint}")
     return ~repeat
 
 
@@ -476,7 +476,7 @@ def _check_counts(path: Path, counts: np.ndarray, expected: np.ndarray | None, l
     if len(more):
         k = int(more[0])
         raise TracksFileError(f"{_where(path, None, column)}: {label(k)} has {int(counts[k])} rows but {column} says "
-                              f"{int(expected[k])} (two vehicles under one id and period?)")
+                              f"{int(expected[k])} (two vehicles under one id?)")
     short = np.flatnonzero(counts < expected)
     if len(short) and partial == "error":
         k = int(short[0])
@@ -486,6 +486,20 @@ def _check_counts(path: Path, counts: np.ndarray, expected: np.ndarray | None, l
     if partial == "drop":
         keep[short] = False
     return keep, int(len(short))
+
+
+def _per_vehicle(path: Path, values: np.ndarray, starts: np.ndarray, counts: np.ndarray, rows: np.ndarray, label,
+                 column: str) -> np.ndarray:
+    """The one value per vehicle of a column the file repeats on every row (``Total_Frames``,
+    ``Direction``); a vehicle whose rows disagree is a TracksFileError naming the row."""
+    first = values[starts]
+    changes = np.flatnonzero(values != np.repeat(first, counts))
+    if len(changes):
+        i = int(changes[0])
+        k = int(np.searchsorted(starts, i, side="right") - 1)
+        raise TracksFileError(f"{_where(path, int(rows[i]), column)}: {label(k)} changes its {column} from "
+                              f"{int(first[k])} to {int(values[i])}")
+    return first
 
 
 # -- NGSIM -----------------------------------------------------------------------------------------
@@ -591,7 +605,9 @@ def import_ngsim(path, out, *, location: Sequence[str] | None = None, period: Se
     local_x, local_y = _column(table, "local_x") * FEET, _column(table, "local_y") * FEET
     starts = run_starts(loc, per, vid)
     label = _vehicle_label(data, vid, starts)
-    keep_rows = _check_duplicates(path, starts, frame, (local_x, local_y), rows, label)
+    hint = ("" if "global_time" in data.columns else
+            " (no Global_Time column: a Vehicle_ID reused in another recording period cannot be told apart)")
+    keep_rows = _check_duplicates(path, starts, frame, (local_x, local_y), rows, label, hint)
     duplicates = int((~keep_rows).sum())
     if duplicates:
         table, loc, per, vid, frame, rows, local_x, local_y = (
@@ -603,14 +619,8 @@ def import_ngsim(path, out, *, location: Sequence[str] | None = None, period: Se
     counts = stops - starts
     total = None
     if "total_frames" in data.columns and table.column("total_frames").null_count == 0:
-        total_rows = _column(table, "total_frames")
-        total = total_rows[starts]
-        changes = np.flatnonzero(total_rows != np.repeat(total, counts))
-        if len(changes):
-            i = int(changes[0])
-            k = int(np.searchsorted(starts, i, side="right") - 1)
-            raise TracksFileError(f"{_where(path, int(rows[i]), data.columns['total_frames'])}: {label(k)} changes its "
-                                  f"Total_Frames from {int(total[k])} to {int(total_rows[i])}")
+        total = _per_vehicle(path, _column(table, "total_frames"), starts, counts, rows, label,
+                             data.columns["total_frames"])
     keep, n_short = _check_counts(path, counts, total, data.rows + 1, label,
                                   data.columns.get("total_frames", "Total_Frames"), partial)
     direction = (_column(table, "direction", fill=0) if "direction" in data.columns
@@ -620,13 +630,7 @@ def import_ngsim(path, out, *, location: Sequence[str] | None = None, period: Se
         i = int(bad[0])
         raise TracksFileError(f"{_where(path, int(rows[i]), data.columns['direction'])}: {int(direction[i])} is not a "
                               "direction (accepted: 1 east, 2 north, 3 west, 4 south, or blank)")
-    dir_v = direction[starts]
-    changes = np.flatnonzero(direction != np.repeat(dir_v, counts))
-    if len(changes):
-        i = int(changes[0])
-        k = int(np.searchsorted(starts, i, side="right") - 1)
-        raise TracksFileError(f"{_where(path, int(rows[i]), data.columns['direction'])}: {label(k)} changes its "
-                              f"Direction from {int(dir_v[k])} to {int(direction[i])}")
+    dir_v = _per_vehicle(path, direction, starts, counts, rows, label, data.columns.get("direction", "Direction"))
     if not keep.all():
         row_keep = np.repeat(keep, counts)
         table, loc, per, vid, frame, rows, local_x, local_y, direction = (
@@ -923,7 +927,7 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
     _write(Path(out), header_doc, lambda wr, bar: _convert(wr, starts, stops, out_frame, x, y, lane, dt, False, vx, vy,
                                                            bar), len(vid), progress, f"import {tracks.name}")
     return {"out": str(out), "format": "highd", "vehicles": n, "frames": int(out_frame.max()) + 1,
-            "rows": int(len(vid)), "dt": dt, "seconds": time.perf_counter() - start,
+            "rows": int(len(vid)), "dt": float(dt), "seconds": time.perf_counter() - start,
             "duplicates_dropped": duplicates, "total_frames_checked": num_frames is not None,
             "partial_vehicles": n_short}
 

@@ -43,10 +43,13 @@ def _stage(queue, name: str, kwargs: dict) -> None:
     else:
         from calibration.tracks import TracksConfig, calibrate_from_tracks
 
-        out = calibrate_from_tracks(kwargs["path"], kwargs["out"], config=TracksConfig(seeds=kwargs["seeds"]),
+        out = calibrate_from_tracks(kwargs["path"], kwargs["out"],
+                                    config=TracksConfig(seeds=kwargs["seeds"], prior=kwargs["prior"],
+                                                        resamples=kwargs["resamples"]),
                                     progress=kwargs["progress"])
         out = {k: out[k] for k in ("drivers", "episodes", "class_counts", "fit_seconds", "classify_seconds",
-                                   "median_rmspe", "identified_share")}
+                                   "median_rmspe", "identified_share", "identified_count", "median_stability",
+                                   "uncertain_classes", "prior")}
     usage = resource.getrusage(resource.RUSAGE_SELF)
     # CPU seconds as well as wall seconds: on a shared machine the wall clock measures the neighbours too.
     queue.put({"stage": name, "seconds": time.perf_counter() - start, "cpu_seconds": usage.ru_utime + usage.ru_stime,
@@ -80,9 +83,6 @@ def evaluate(cal_dir: Path, truth_csv: Path) -> dict:
     import pandas as pd
 
     drivers = pd.read_parquet(cal_dir / "drivers.parquet")
-    # The estimate whether identified or not: the median over the driver's episodes.
-    raw = pd.read_parquet(cal_dir / "episodes.parquet").groupby("vehicle")[list(FIELDS)].median()
-    drivers = drivers.merge(raw.add_suffix("_raw"), left_on="vehicle", right_index=True, how="left")
     truth = pd.read_csv(truth_csv).rename(columns={"id": "vehicle_id"})
     d = drivers.merge(truth, on="vehicle_id", suffixes=("", "_true"))
     d = d[d["preset"] != "leader"]
@@ -90,19 +90,34 @@ def evaluate(cal_dir: Path, truth_csv: Path) -> dict:
     for name in PRESETS:
         part = d[d["preset"] == name]
         rec = {"preset": name, "drivers": int(len(part)),
-               "classified_true": float((part["behavior"] == name).mean()) if len(part) else float("nan")}
+               "classified_true": float((part["behavior"] == name).mean()) if len(part) else float("nan"),
+               "median_stability": float(part["stability"].median()) if len(part) else float("nan")}
         for f in FIELDS:
             ok = part[f"{f}_identified"].astype(bool)
             rel = (part.loc[ok, f] - part.loc[ok, f"{f}_true"]).abs() / part.loc[ok, f"{f}_true"]
             rec[f"{f}_median_rel_error"] = float(rel.median()) if len(rel) else float("nan")
             rec[f"{f}_identified"] = float(ok.mean()) if len(part) else float("nan")
-            every = (part[f"{f}_raw"] - part[f"{f}_true"]).abs() / part[f"{f}_true"]
+            every = (part[f"{f}_noprior"] - part[f"{f}_true"]).abs() / part[f"{f}_true"]
             rec[f"{f}_median_rel_error_all"] = float(every.median()) if len(part) else float("nan")
+            inside = (part[f"{f}_lo"] <= part[f"{f}_true"]) & (part[f"{f}_true"] <= part[f"{f}_hi"])
+            rec[f"{f}_coverage_identified"] = float(inside[ok].mean()) if ok.any() else float("nan")
+            rec[f"{f}_coverage_all"] = float(inside.mean()) if len(part) else float("nan")
         rec["median_rmspe"] = float(part["rmspe"].median())
         rows.append(rec)
     table = pd.DataFrame(rows)
+    cover = {}
+    for f in FIELDS:
+        ok = d[f"{f}_identified"].astype(bool)
+        inside = (d[f"{f}_lo"] <= d[f"{f}_true"]) & (d[f"{f}_true"] <= d[f"{f}_hi"])
+        cover[f] = {"identified": int(ok.sum()), "covered_identified": int(inside[ok].sum()),
+                    "drivers": int(len(d)), "covered_all": int(inside.sum())}
+    ok_all = np.concatenate([d[f"{f}_identified"].astype(bool).to_numpy() for f in FIELDS])
+    in_all = np.concatenate([((d[f"{f}_lo"] <= d[f"{f}_true"]) & (d[f"{f}_true"] <= d[f"{f}_hi"])).to_numpy()
+                             for f in FIELDS])
     confusion = pd.crosstab(d["preset"], d["behavior"]).reindex(index=list(PRESETS), fill_value=0)
-    return {"table": table, "confusion": confusion, "joined": d,
+    return {"table": table, "confusion": confusion, "joined": d, "coverage": cover,
+            "coverage_identified": float(in_all[ok_all].mean()) if ok_all.any() else float("nan"),
+            "coverage_all": float(in_all.mean()),
             "classified_true": float((d["behavior"] == d["preset"]).mean())}
 
 
@@ -129,14 +144,16 @@ def figures(result: dict, out: Path) -> None:
         for name in PRESETS:
             part = d[(d["preset"] == name) & d[f"{f}_identified"].astype(bool)]
             jitter = np.random.default_rng(0).uniform(-0.04, 0.04, len(part)) * hi_true
-            ax.scatter(part[f"{f}_true"] + jitter, part[f], s=10, alpha=0.6, color=COLORS[name], label=name)
+            ax.errorbar(part[f"{f}_true"] + jitter, part[f], yerr=[part[f] - part[f"{f}_lo"], part[f"{f}_hi"] - part[f]],
+                        fmt="o", ms=3, alpha=0.6, color=COLORS[name], label=name, elinewidth=0.8)
         lo = 0.0
         hi = max(d[f"{f}_true"].max(), d[f].max()) * 1.1
         ax.plot([lo, hi], [lo, hi], color="0.5", lw=0.8)
         ax.set_xlabel(f"true {f}", fontsize=8)
         ax.set_ylabel(f"fitted {f}", fontsize=8)
     axes[0].legend(fontsize=7)
-    fig.suptitle("Fitted vs true IDM parameters (identified drivers; 25 Hz, position noise 0.1 m)", fontsize=10)
+    fig.suptitle("Fitted vs true IDM parameters with 95 % intervals (identified drivers; 25 Hz, position noise 0.1 m)",
+                 fontsize=10)
     _save(fig, out / "fitted_vs_true.png")
 
     conf = result["confusion"]
@@ -163,6 +180,9 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=60.0, help="seconds each platoon is recorded")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--seeds", type=int, default=3, help="protocol episodes per driver for the classification")
+    parser.add_argument("--prior", default="literature", choices=("literature", "population", "none"),
+                        help="prior of the fits (default literature)")
+    parser.add_argument("--resamples", type=int, default=10, help="class stability resamples (default 10)")
     parser.add_argument("--evaluate-only", action="store_true", help="re-evaluate the results in --out, no new fit")
     parser.add_argument("--bench", type=int, default=0, metavar="VEHICLES",
                         help="instead: time and memory to import and fit this many vehicles (20 s each)")
@@ -181,7 +201,7 @@ def main(argv=None) -> int:
     tracks_csv = simulate(out, platoons, size, duration, args.seed)
     imported = run_stage("import", path=str(tracks_csv), out=str(out / "tracks.parquet"))
     fitted = run_stage("fit", path=str(out / "tracks.parquet"), out=str(out / "calibration"), seeds=args.seeds,
-                       progress=True)
+                       progress=True, prior=args.prior, resamples=args.resamples)
     timing = {"vehicles": imported["vehicles"], "rows": imported["rows"], "import": imported, "fit": fitted}
     (out / "timing.json").write_text(json.dumps(timing, indent=2, default=float) + "\n")
     print(f"import: {imported['vehicles']} vehicles, {imported['rows']} rows in {imported['seconds']:.1f} s "
@@ -198,10 +218,18 @@ def report(out: Path) -> int:
     result = evaluate(out / "calibration", out / "truth.csv")
     result["table"].to_csv(out / "recovery.csv", index=False, float_format="%.4f")
     result["confusion"].to_csv(out / "confusion.csv")
+    (out / "coverage.json").write_text(json.dumps({"per_field": result["coverage"],
+                                                   "identified": result["coverage_identified"],
+                                                   "all": result["coverage_all"]}, indent=2) + "\n")
     figures(result, out)
-    cols = ["preset", "drivers", "classified_true"] + [f"{f}_median_rel_error" for f in FIELDS[:3]]
+    cols = ["preset", "drivers", "classified_true", "median_stability"] + [f"{f}_median_rel_error" for f in FIELDS[:3]]
     print(result["table"][cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     print(f"classified into their true preset: {result['classified_true']:.1%}")
+    for f, c in result["coverage"].items():
+        print(f"{f}: identified for {c['identified']} of {c['drivers']}; 95 % interval holds the truth for "
+              f"{c['covered_identified']} of those ({c['covered_identified'] / max(c['identified'], 1):.0%}), "
+              f"{c['covered_all']} of all {c['drivers']}")
+    print(f"coverage, identified fields: {result['coverage_identified']:.1%}; all fields: {result['coverage_all']:.1%}")
     return 0
 
 
