@@ -35,8 +35,9 @@ Identified: the interval does not reach a bound, its log-width is at most
 ``FitConfig.max_interval_share`` of the bounds' log-width, and, where the field has a prior, at
 most half the prior's own 95 % log-width (the data, not the prior, narrowed it). The
 desired speed also needs a free-flow stretch, at least ``free_flow_min`` seconds where the leader's
-term of the fitted IDM, ``(d*/d)^2``, is below ``free_flow_share`` (a gap the driver ignores), and
-the driver once above ``v0_reach`` times the estimate; congested episodes say "not identified".
+IDM term ``(d*/d)^2`` is below ``free_flow_share`` for the fitted driver and for a cautious
+reference driver (``FREE_FLOW_REFERENCE``): a gap the driver ignores; and the driver once above
+``v0_reach`` times the estimate. Congested episodes say "not identified" ("congested").
 
 >>> import numpy as np
 >>> from traffic import DriverParams
@@ -72,6 +73,9 @@ CHI2_95 = 3.841458820694124  # chi-square quantile, 1 degree of freedom, 0.95
 LITERATURE_RANGES = {"desired_speed": (22.0, 40.0), "time_headway": (0.8, 1.8), "min_gap": (1.0, 3.0),
                      "max_accel": (0.5, 2.0), "comfort_decel": (0.7, 3.0)}
 STATUSES = ("identified", "wide", "at bound", "never approached", "congested")
+#: the cautious driver whose reaction a free-flow gap must also be too far for: the top of the
+#: published T0 and d0 ranges, the bottom of the accelerations'
+FREE_FLOW_REFERENCE = {"time_headway": 1.8, "min_gap": 3.0, "max_accel": 0.5, "comfort_decel": 0.7}
 
 
 @dataclass(frozen=True)
@@ -441,13 +445,17 @@ def _profile(problem: _Problem, best: np.ndarray, cov: np.ndarray, n_eff: float,
 
 
 def _free_flow_seconds(params_values: np.ndarray, gap, speed, leader_speed, dt: float, cfg: FitConfig) -> float:
-    """Seconds of the episode where the leader's IDM term (d*/d)^2 of the fitted driver is below
-    ``free_flow_share``: the gap is one the driver ignores."""
-    p = _population(params_values[:, None], cfg.accel_exponent)
+    """Seconds of the episode where the gap is one the driver ignores: the leader's IDM term
+    ``(d*/d)^2`` below ``free_flow_share`` both for the fitted driver and for the cautious
+    reference driver ``FREE_FLOW_REFERENCE`` (the fit alone cannot say so: a corner solution with a
+    tiny T0 would call every gap free)."""
+    ref = np.array([params_values[0], *[FREE_FLOW_REFERENCE[f] for f in FIT_FIELDS[1:]]])
+    p = _population(np.column_stack([params_values, ref]), cfg.accel_exponent)
+    v = np.asarray(speed, dtype=float)[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
-        d_star = desired_gap(p, np.asarray(speed, dtype=float), np.asarray(speed) - np.asarray(leader_speed))
-        term = np.square(d_star / np.maximum(np.asarray(gap, dtype=float), 1e-3))
-    return float(np.sum(term < cfg.free_flow_share) * dt)
+        d_star = desired_gap(p, v, v - np.asarray(leader_speed, dtype=float)[:, None])
+        term = np.square(d_star / np.maximum(np.asarray(gap, dtype=float), 1e-3)[:, None])
+    return float(np.sum(term.max(axis=1) < cfg.free_flow_share) * dt)
 
 
 def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: float | None = None,

@@ -213,8 +213,10 @@ def _drivers_table(fits, gaps: Mapping[int, tuple[np.ndarray, np.ndarray]], boun
             longest = int(np.argmax(w))
             rec[f"{name}_noprior"] = float(g[f"{name}_noprior"].iloc[longest])
             b_lo, b_hi = bounds[name]
+            # corner solutions: an estimate within 2 % of a bound, without and with the prior
             rec[f"{name}_noprior_at_bound"] = bool(rec[f"{name}_noprior"] <= b_lo * 1.02
                                                    or rec[f"{name}_noprior"] >= b_hi / 1.02)
+            rec[f"{name}_at_bound"] = bool(est <= b_lo * 1.02 or est >= b_hi / 1.02)
         gap, speed = gaps.get(int(v), (np.array([]), np.array([])))
         direct = gap_speed_fit(gap, speed)
         rec["gap_speed_T"], rec["gap_speed_s0"], rec["gap_speed_r2"] = direct["T"], direct["s0"], direct["r2"]
@@ -225,7 +227,8 @@ def _drivers_table(fits, gaps: Mapping[int, tuple[np.ndarray, np.ndarray]], boun
         drivers.append(rec)
     columns = ["vehicle", "episodes", "following_time", "rmspe", "rmspe_noprior", "n_eff",
                *[f"{n}{suffix}" for n in FIT_FIELDS for suffix in ("", "_lo", "_hi", "_identified", "_status",
-                                                                  "_estimate", "_noprior", "_noprior_at_bound")],
+                                                                  "_estimate", "_noprior", "_noprior_at_bound",
+                                                                  "_at_bound")],
                "gap_speed_T", "gap_speed_s0", "gap_speed_r2", "gap_per_speed", "not_identified"]
     return pd.DataFrame(drivers, columns=columns)
 

@@ -48,13 +48,13 @@ def fit_table(drivers) -> list[str]:
 
 def prior_table(drivers, prior: Mapping) -> list[str]:
     """What the prior changed: per field the median estimate without and with it, and the corner
-    solutions (estimate at a bound) without and with it."""
+    solutions (estimate within 2 % of a bound) without and with it."""
     lines = [f"Prior `{prior.get('name', 'none')}`" + (": log-normal per field, centre and log-sd below." if
                                                         prior.get("centre") else ": none."), ""]
     lines += ["| field | prior centre | prior log-sd | source | median, no prior | median, with prior | "
               "at a bound, no prior | at a bound, with prior |", "|---|---|---|---|---|---|---|---|"]
     for f in FIT_FIELDS:
-        at_bound = drivers[f"{f}_status"].eq("at bound") & ~drivers[f"{f}_identified"].astype(bool)
+        at_bound = drivers[f"{f}_at_bound"].astype(bool)
         lines.append(f"| `{f}` | {_fmt(prior.get('centre', {}).get(f, float('nan')))} | "
                      f"{_fmt(prior.get('log_sd', {}).get(f, float('nan')))} | {prior.get('source', {}).get(f, '–')} | "
                      f"{_fmt(np.median(drivers[f'{f}_noprior']))} | {_fmt(np.median(drivers[f]))} | "

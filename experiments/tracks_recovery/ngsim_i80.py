@@ -59,7 +59,7 @@ def evaluate(prior: str) -> dict:
         rec["fields"][f] = {"identified": int(ok.sum()), "median_iqr_identified": _median_iqr(drivers.loc[ok, f]),
                             "median_iqr_all": _median_iqr(drivers[f]),
                             "noprior_at_bound": int(drivers[f"{f}_noprior_at_bound"].sum()),
-                            "at_bound": int((drivers[f"{f}_status"] == "at bound").sum()),
+                            "at_bound": int(drivers[f"{f}_at_bound"].sum()),
                             "statuses": {k: int(v) for k, v in drivers[f"{f}_status"].value_counts().items()},
                             "published": list(LITERATURE_RANGES[f])}
     return rec
@@ -137,12 +137,12 @@ def report(summary: dict) -> None:
     for prior, rec in summary.get("evaluation", {}).items():
         print(f"\n== prior {prior}: {rec['drivers']} drivers, median spacing RMSPE {rec['median_rmspe']:.3f} "
               f"(without prior {rec['median_rmspe_noprior']:.3f}), median n_eff {rec['median_n_eff']:.0f}")
-        print(f"{'field':<14} {'identified':>10}  {'median [IQR] identified':<26} {'no prior at bound':>17} "
-              f"{'at bound':>8}  published")
+        print(f"{'field':<14} {'identified':>10}  {'median [IQR] identified':<26} {'at bound: no prior':>18} "
+              f"{'with prior':>10}  published")
         for f, r in rec["fields"].items():
             m, q1, q3 = r["median_iqr_identified"]
-            print(f"{f:<14} {r['identified']:>10}  {m:>7.2f} [{q1:.2f}, {q3:.2f}]{'':<9} {r['noprior_at_bound']:>17} "
-                  f"{r['at_bound']:>8}  {r['published'][0]:g}-{r['published'][1]:g}")
+            print(f"{f:<14} {r['identified']:>10}  {m:>7.2f} [{q1:.2f}, {q3:.2f}]{'':<9} {r['noprior_at_bound']:>18} "
+                  f"{r['at_bound']:>10}  {r['published'][0]:g}-{r['published'][1]:g}")
         m, q1, q3 = rec["direct_T"]
         s, s1, s3 = rec["direct_s0"]
         g, g1, g3 = rec["gap_per_speed"]

@@ -43,9 +43,12 @@ def _stage(queue, name: str, kwargs: dict) -> None:
     else:
         from calibration.tracks import TracksConfig, calibrate_from_tracks
 
+        from calibration.idm_fit import FitConfig
+
         out = calibrate_from_tracks(kwargs["path"], kwargs["out"],
                                     config=TracksConfig(seeds=kwargs["seeds"], prior=kwargs["prior"],
-                                                        resamples=kwargs["resamples"]),
+                                                        resamples=kwargs["resamples"],
+                                                        fit=FitConfig(fit_dt=kwargs["fit_dt"])),
                                     progress=kwargs["progress"])
         out = {k: out[k] for k in ("drivers", "episodes", "class_counts", "fit_seconds", "classify_seconds",
                                    "median_rmspe", "identified_share", "identified_count", "median_stability",
@@ -183,6 +186,9 @@ def main(argv=None) -> int:
     parser.add_argument("--prior", default="literature", choices=("literature", "population", "none"),
                         help="prior of the fits (default literature)")
     parser.add_argument("--resamples", type=int, default=10, help="class stability resamples (default 10)")
+    parser.add_argument("--fit-dt", type=float, default=0.04,
+                        help="simulation step of the fits [s] (default 0.04: the recording's frame interval, the "
+                             "step the platoons were simulated with; coarser steps add a discretisation bias)")
     parser.add_argument("--evaluate-only", action="store_true", help="re-evaluate the results in --out, no new fit")
     parser.add_argument("--bench", type=int, default=0, metavar="VEHICLES",
                         help="instead: time and memory to import and fit this many vehicles (20 s each)")
@@ -201,7 +207,7 @@ def main(argv=None) -> int:
     tracks_csv = simulate(out, platoons, size, duration, args.seed)
     imported = run_stage("import", path=str(tracks_csv), out=str(out / "tracks.parquet"))
     fitted = run_stage("fit", path=str(out / "tracks.parquet"), out=str(out / "calibration"), seeds=args.seeds,
-                       progress=True, prior=args.prior, resamples=args.resamples)
+                       progress=True, prior=args.prior, resamples=args.resamples, fit_dt=args.fit_dt)
     timing = {"vehicles": imported["vehicles"], "rows": imported["rows"], "import": imported, "fit": fitted}
     (out / "timing.json").write_text(json.dumps(timing, indent=2, default=float) + "\n")
     print(f"import: {imported['vehicles']} vehicles, {imported['rows']} rows in {imported['seconds']:.1f} s "

@@ -1,0 +1,73 @@
+"""Do the 95 % intervals of ``calibration.idm_fit`` hold the truth 95 % of the time? A controlled test.
+
+    python experiments/tracks_recovery/coverage.py             # 20 noise draws per preset and mode
+    python experiments/tracks_recovery/coverage.py --draws 5
+
+One scripted leader (``calibration.synthetic.leader_speed``: 40 s at 10 Hz, speeds wandering
+between 4 and 28 m/s), a follower of each paper preset simulated behind it with the fit's own
+integrator and step, then ``--draws`` independent draws of measurement noise (0.1 m on both
+vehicles' positions), each fitted with the default literature prior. Two modes for the leader's
+speed, which drives the simulated follower: ``exact`` (the true speed) and ``derived`` (a 1 s
+Savitzky-Golay derivative of the noisy positions, as a tracker would give it). Writes
+``results/coverage_controlled.json``: per mode and field, identified fits and how many of their
+intervals hold the true value.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent.parent))
+
+import numpy as np  # noqa: E402
+
+DT = 0.1
+NOISE = 0.1  # [m]
+
+
+def main(argv=None) -> int:
+    from scipy.signal import savgol_filter
+
+    from calibration.idm_fit import FIT_FIELDS, FitConfig, fit_episode, literature_prior, simulate_gap
+    from calibration.synthetic import leader_speed
+    from traffic import presets
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--draws", type=int, default=20)
+    args = parser.parse_args(argv)
+    v_l = leader_speed(40.0, DT, np.random.default_rng(5))
+    x_l = 60.0 + np.concatenate(([0.0], np.cumsum(v_l[:-1]) * DT))
+    out: dict = {"draws": args.draws, "noise_m": NOISE, "dt": DT, "modes": {}}
+    for mode in ("exact", "derived"):
+        counts = {f: {"identified": 0, "covered": 0} for f in FIT_FIELDS}
+        for name, truth in presets.paper().items():
+            gap = simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
+            x_f = x_l - gap - 5.0
+            for draw in range(args.draws):
+                rng = np.random.default_rng(1000 + draw)
+                nl, nf = x_l + rng.normal(0, NOISE, len(x_l)), x_f + rng.normal(0, NOISE, len(x_l))
+                lead_v = v_l if mode == "exact" else savgol_filter(nl, 11, 2, deriv=1, delta=DT)
+                fit = fit_episode(nl, lead_v, nf, DT, 5.0, follower_v=savgol_filter(nf, 11, 2, deriv=1, delta=DT),
+                                  config=FitConfig(fit_dt=DT), prior=literature_prior())
+                for f in FIT_FIELDS:
+                    if fit[f"{f}_identified"]:
+                        counts[f]["identified"] += 1
+                        counts[f]["covered"] += int(fit[f"{f}_lo"] <= getattr(truth, f) <= fit[f"{f}_hi"])
+        total_i = sum(c["identified"] for c in counts.values())
+        total_c = sum(c["covered"] for c in counts.values())
+        out["modes"][mode] = {"fields": counts, "identified": total_i, "covered": total_c,
+                              "coverage": total_c / max(total_i, 1)}
+        print(f"leader speed {mode}: " + "; ".join(f"{f} {c['covered']}/{c['identified']}" for f, c in counts.items())
+              + f"; all {total_c}/{total_i} = {total_c / max(total_i, 1):.1%}", flush=True)
+    (HERE / "results" / "coverage_controlled.json").write_text(json.dumps(out, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
