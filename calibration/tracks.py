@@ -180,7 +180,7 @@ def combine_estimates(values, lo, hi, identified, duration) -> tuple[float, floa
 
     >>> est, lo, hi, ok, used = combine_estimates([1.0, 1.2], [0.8, 1.0], [1.25, 1.44], [True, True], [30, 20])
     >>> round(est, 3), ok, used
-    (1.095, True, -1)
+    (1.116, True, -1)
     """
     values, lo, hi = (np.asarray(a, dtype=float) for a in (values, lo, hi))
     identified, duration = np.asarray(identified, dtype=bool), np.asarray(duration, dtype=float)

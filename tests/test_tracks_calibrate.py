@@ -162,3 +162,25 @@ def test_correlation_ratio_is_one_for_a_function_of_the_bins_and_near_zero_for_n
     assert correlation_ratio(x, x ** 2) == pytest.approx(1.0)
     noise = np.random.default_rng(0).normal(size=500)
     assert correlation_ratio(np.random.default_rng(1).uniform(size=500), noise) < 0.05
+
+
+def test_population_prior_is_fitted_across_the_drivers_of_the_file(recording):
+    from calibration.tracks import add_leaders, fit_drivers, following_episodes, vehicle_table
+    from traffic.tracks import read_tracks
+
+    root, _ = recording
+    df, header = read_tracks(root / "tracks.parquet")
+    vehicles = vehicle_table(header)
+    d = add_leaders(df, vehicles)
+    config = TracksConfig(prior="population", fit=FitConfig(maxiter=15, popsize=6))
+    episodes = following_episodes(d, header["dt"], config)
+    fits, drivers = fit_drivers(d, episodes, vehicles, header["dt"], config, progress=False)
+    prior = drivers.attrs["prior"]
+    assert prior["name"] == "population"
+    # fewer than 5 drivers identify a field in the first pass: it keeps the literature prior, said so
+    for f in FIT_FIELDS:
+        assert prior["source"][f].startswith(("population: ", "literature ("))
+    assert prior["source"]["desired_speed"].startswith("literature (")
+    assert set(fits["prior"]) == {"population"} and len(fits) == len(episodes)
+    with pytest.raises(ValueError, match="prior='flat'; accepted: literature, population, none"):
+        TracksConfig(prior="flat")

@@ -273,6 +273,8 @@ def test_a_cut_export_is_reported_as_truncated(export, tmp_path):
     ("direction", "i80.csv, row 2, column 'Direction': 7 is not a direction (accepted: 1 east, 2 north, 3 west, "
                   "4 south, or blank)"),
     ("column", "i80.csv, row 1, column 'Lane_ID': missing column"),
+    ("reused id", "i80.csv, row 62: vehicle 4 (period 1) has two different rows for frame 5 (rows 7 and 62) (no "
+                  "Global_Time column: a Vehicle_ID reused in another recording period cannot be told apart)"),
 ])
 def test_malformed_ngsim_names_row_and_column(tmp_path, edit, expected):
     text = ngsim_rows().splitlines()
@@ -293,6 +295,11 @@ def test_malformed_ngsim_names_row_and_column(tmp_path, edit, expected):
         text[1:] = [line + (",7" if i == 0 else ",") for i, line in enumerate(text[1:])]
     elif edit == "column":
         text[0] = text[0].replace("Lane_ID", "Lane")
+    elif edit == "reused id":
+        parts = text[6].split(",")
+        parts[5] = "999.0"
+        text.append(",".join(parts))
+        text = [",".join(p for i, p in enumerate(line.split(",")) if i != 3) for line in text]  # no Global_Time
     path = tmp_path / "i80.csv"
     path.write_text("\n".join(text) + "\n")
     with pytest.raises(TracksFileError) as info:

@@ -120,12 +120,13 @@ def _where(path: Path, row: int | None = None, column: str | None = None) -> str
 
 # -- reading CSV columns with pyarrow --------------------------------------------------------------
 def canonical_name(name: str) -> str:
-    """A column name as compared: blanks, quotes and a byte-order mark stripped, lower case.
+    """A column name as compared: blanks, quotes and a byte-order mark stripped, lower case, inner
+    blanks as underscores (``Vehicle ID`` is ``vehicle_id``).
 
-    >>> canonical_name('\\ufeff"v_Length" ')
-    'v_length'
+    >>> canonical_name('\\ufeff"v_Length" '), canonical_name("Vehicle ID")
+    ('v_length', 'vehicle_id')
     """
-    return str(name).replace("\ufeff", "").strip().strip('"').strip().lower()
+    return "_".join(str(name).replace("\ufeff", "").strip().strip('"').strip().lower().split())
 
 
 def read_header(path: Path) -> list[str]:
