@@ -1,7 +1,7 @@
 """Do the 95 % intervals of ``calibration.idm_fit`` hold the truth 95 % of the time? A controlled test.
 
-    python experiments/tracks_recovery/coverage.py             # 20 noise draws per preset and mode
-    python experiments/tracks_recovery/coverage.py --draws 5
+    python experiments/tracks_recovery/interval_coverage.py             # 20 noise draws per preset and mode
+    python experiments/tracks_recovery/interval_coverage.py --draws 5
 
 One scripted leader (``calibration.synthetic.leader_speed``: 40 s at 10 Hz, speeds wandering
 between 4 and 28 m/s), a follower of each paper preset simulated behind it with the fit's own
