@@ -33,10 +33,23 @@ def test_agents_observations_and_infos():
 
 
 def test_default_observation_is_the_cpu_grid():
-    cfg = load_config(overrides=["n_avs=2", "n_hvs=4"])
-    assert BatchedMARLEnv.__init__  # the default stack is (channels, frames, H, W)
+    """The default stack is (channels, frames, H, W) = (5, 10, 16, 128), and the env's
+    observations are that stack for each slot and agent: (num_envs, n_avs, 5, 10, 16, 128)."""
     from marl.env import observation_shape
+
+    cfg = load_config(overrides=["n_avs=2", "n_hvs=4", "num_envs=2", "backend=fast", "duration=2"])
     assert observation_shape(cfg) == (5, 10, 16, 128)
+    env = BatchedMARLEnv(cfg)
+    obs = env.reset(seed=0)
+    assert obs.shape == (2, 2, 5, 10, 16, 128) and obs.dtype == np.float32
+    # at reset the stack holds one frame, the newest (the last along the frame axis): the earlier
+    # frames are blank, and in the newest the ego (channel 0) and the road layout (channel 4) are drawn
+    assert not obs[:, :, :, :-1].any()
+    assert obs[:, :, 0, -1].any(axis=(-2, -1)).all() and obs[:, :, 4, -1].any(axis=(-2, -1)).all()
+    assert 0.0 <= obs.min() and obs.max() <= 1.0
+    nxt, *_ = env.step(np.ones((2, 2), dtype=int))
+    assert nxt.shape == obs.shape
+    env.close()
 
 
 def test_batched_env_bootstrap_observation_is_the_shifted_stack():
