@@ -5,6 +5,7 @@ outside the checkout: shipped presets, profiles and grids are package data, foun
 The new environment gets the project from the wheel only; its dependencies are this
 environment's (a ``.pth`` line appends our site-packages after its own, which does not run our
 editable-install hooks), so no download is needed."""
+import dataclasses
 import json
 import os
 import subprocess
@@ -12,6 +13,9 @@ import sys
 import sysconfig
 import venv
 from pathlib import Path
+
+from helpers import run_cli
+from traffic import presets
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -22,7 +26,7 @@ def _run(cmd, cwd, env=None, timeout=300):
     return out.stdout
 
 
-def test_wheel_installed_outside_the_checkout(tmp_path):
+def test_wheel_installed_outside_the_checkout(tmp_path, capsys):
     wheels = tmp_path / "wheels"
     _run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(wheels),
           str(ROOT)], cwd=tmp_path)
@@ -45,18 +49,29 @@ def test_wheel_installed_outside_the_checkout(tmp_path):
     assert str(ROOT) not in where and str(site) in where, where
 
     script = env_dir / "bin" / "socialdrive"
-    classified = json.loads(_run([str(script), "classify", "--params", '{"time_headway": 0.5, "politeness": 0}',
-                                  "--scenario", "merge", "--json"], outside, env))
-    assert classified["behavior"] in ("aggressive", "moderate", "conservative")
-    simulated = json.loads(_run([str(script), "simulate", "--scenario", "merge", "--behavior", "moderate",
-                                 "--episodes", "2", "--json"], outside, env))
-    assert simulated["episodes"] == 2 and 0.0 <= simulated["crash_rate"] <= 1.0
+    # The paper's aggressive driver, classified with the wheel's shipped classifier (package data):
+    # aggressive, with the SLE figures the checkout computes.
+    aggressive = json.dumps(dataclasses.asdict(presets.paper()["aggressive"]))
+    classify = ["classify", "--params", aggressive, "--scenario", "merge", "--json"]
+    classified = json.loads(_run([str(script), *classify], outside, env))
+    assert classified["behavior"] == "aggressive", classified
+    code, here, _ = run_cli(capsys, *classify)
+    assert code == 0 and classified == json.loads(here)
+    # simulate: the same figures as in the checkout
+    simulate = ["simulate", "--scenario", "merge", "--behavior", "moderate", "--episodes", "2", "--json"]
+    simulated = json.loads(_run([str(script), *simulate], outside, env))
+    code, here, _ = run_cli(capsys, *simulate)
+    assert code == 0 and simulated["episodes"] == 2 and simulated == json.loads(here)
     made = _run([str(py), "-c", "import socialdrive, gymnasium as gym; env = gym.make('socialdrive/merge-v0'); "
                                 "obs, info = env.reset(seed=0); print(obs.shape)"], outside, env)
-    assert made.strip().startswith("(")
+    import gymnasium as gym
+    from marl.config import load_config
+    from reports.profiles import load_grid
+
+    assert made.strip() == str(gym.make("socialdrive/merge-v0").reset(seed=0)[0].shape)
     profiles = _run([str(py), "-c", "from marl.config import load_config; print(load_config('smoke').episodes)"],
                     outside, env)
-    assert int(profiles.strip()) > 0
+    assert int(profiles.strip()) == load_config("smoke").episodes > 0
     grid = _run([str(py), "-c", "from reports.profiles import load_grid; print(sorted(load_grid('safety', 'smoke')))"],
                 outside, env)
-    assert "profile" in grid
+    assert grid.strip() == str(sorted(load_grid("safety", "smoke"))) and "profile" in grid
