@@ -63,7 +63,7 @@ def _not_a_model(run: Path, marker):
 CASES = {
     "tampered": (_tamper, "model.pt", "refused"),
     "truncated": (_truncate, "model.pt", "not a PyTorch checkpoint"),
-    "corrupted inside": (_corrupt_inside, "model.pt", ""),
+    "corrupted inside": (_corrupt_inside, "model.pt", "not a readable PyTorch checkpoint (truncated or corrupted: "),
     "empty": (lambda run, m: (run / "model.pt").write_bytes(b""), "model.pt", "empty"),
     "text instead of a model": (lambda run, m: (run / "model.pt").write_text("hello"), "model.pt", "not a PyTorch"),
     "no model file": (lambda run, m: (run / "model.pt").unlink(), "model.pt", "no such file"),
