@@ -42,4 +42,8 @@ def test_validate_backends_with_a_presets_file(tmp_path, capsys):
     assert out["presets"] == str(path)
     assert out["highway_env_version"].count(".") >= 1
     assert [b["traffic"] for b in out["blocks"]] == ["HV only", "2 AVs"]
-    assert code == (0 if out["agrees"] else 1)
+    # The backends agree with this presets file: exit 0, every figure within its tolerance, and
+    # equal (the same episodes, stepped identically on both).
+    assert out["agrees"] is True and code == 0, out["blocks"]
+    for block in out["blocks"]:
+        assert all(block["agrees"].values()) and block["highway"] == block["fast"], block

@@ -106,8 +106,12 @@ def _validate_json(capsys, *flags) -> tuple[int, dict]:
 def test_command_json_and_exit_status(capsys):
     status, out = _validate_json(capsys, "--scenario", "exit", "--behaviors", "conservative", "--n-avs", "0")
     assert out["episodes"] == 2 and len(out["blocks"]) == 1
-    assert status == (0 if out["agrees"] else 1)
-    assert set(out["blocks"][0]["highway"]) == set(backend_validation.TOLERANCES)
+    # The backends agree on these episodes: every figure within its tolerance, the command says so
+    # (exit 0), and the figures are in fact equal (the same episodes, stepped identically).
+    assert out["agrees"] is True and status == 0, out["blocks"]
+    block = out["blocks"][0]
+    assert set(block["highway"]) == set(backend_validation.TOLERANCES)
+    assert all(block["agrees"].values()) and block["highway"] == block["fast"], block
 
 
 def test_command_on_the_paper_layout(capsys):
