@@ -117,12 +117,17 @@ def test_av_meta_actions_and_lane_change():
         state, _ = sim.step(np.array([[IDLE]]))
     assert state.lane[0, 0] == state.target_lane[0, 0]
     assert abs(state.y[0, 0] - state.lane[0, 0] * sim.layout.lane_width) < 0.2   # settled on the centre line
+    def index(speed):  # MDPVehicle.speed_to_index on the default grid 20, 25, 30 m/s
+        return int(np.clip(np.round((speed - 20) / 5), 0, 2))
+
     v = float(state.speed[0, 0])
     state, _ = sim.step(np.array([[FASTER]]))
-    idx = int(np.clip(np.round((v - 20) / 5), 0, 2))
-    assert state.target_speed[0, 0] == TARGET_SPEEDS[min(idx + 1, 2)]
-    state, _ = sim.step(np.array([[SLOWER]]))
-    assert state.target_speed[0, 0] in TARGET_SPEEDS
+    assert state.target_speed[0, 0] == TARGET_SPEEDS[min(index(v) + 1, 2)] == 30.0
+    # SLOWER: one step below the grid speed closest to the current speed, down to the grid's floor
+    for want in (25.0, 20.0, 20.0):
+        v = float(state.speed[0, 0])
+        state, _ = sim.step(np.array([[SLOWER]]))
+        assert state.target_speed[0, 0] == TARGET_SPEEDS[max(index(v) - 1, 0)] == want, (v, state.target_speed)
 
 
 def test_av_target_speeds_option_lets_an_av_stop():
@@ -160,14 +165,20 @@ def test_crashed_vehicles_brake_to_a_stop():
 
 
 def test_merge_succeeds_in_conservative_traffic():
+    """The README's HV-only figure for merge among conservative HVs: the mission vehicle merges in
+    97 % of 100 episodes (seed 0; 95 % CI [.92, .99]). Measured on this setting: 97 of 100 for
+    seed 0 (3 crashes), 97-97.5 % over 200 episodes of each of seeds 0-2, every one of episodes
+    0-7; asserted with the CI's lower bound as the margin."""
+    from traffic.av_policies import run_episodes
+
     # A moderate mission driver: a conservative one (acc_max 1 m/s^2) rarely reaches the gap in 20 s.
-    sim = FastSimulator("merge", "conservative", num_envs=8, n_avs=0, n_hvs=18, seed=0, mission_behavior="moderate")
-    sim.reset()
-    done = []
-    while len(done) < 8:
-        _, info = sim.step(None)
-        done += [m for m in info.episode_metrics if m is not None]
-    assert any(m["mission_success"] for m in done)
+    sim = FastSimulator("merge", "conservative", num_envs=50, n_avs=0, n_hvs=18, seed=0, mission_behavior="moderate")
+    done = run_episodes(sim, 100)
+    assert len(done) == 100
+    success = np.mean([m["mission_success"] for m in done])
+    assert success >= 0.92, success
+    assert all(m["mission_success"] for m in done[:8])
+    assert np.mean([m["crashed"] for m in done]) <= 0.05
 
 
 def test_fma_is_a_single_rounding():
