@@ -1,0 +1,65 @@
+"""``kill -9`` in the middle of training, then the same command: it resumes from the last
+checkpoint and the run ends with every episode counted once.
+
+The fast member of the kill -9 tests, in the default run: a tiny run on the fast backend (the
+slow ones, on the smoke profile's grid and on ablation grids, stay marked slow in
+tests/test_marl_train.py and tests/test_ablate.py)."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+EPISODES = 8
+TINY = ["n_avs=2", "n_hvs=4", "duration=4", "num_envs=2", f"episodes={EPISODES}", "prefill_episodes=1",
+        "batch_size=8", "buffer_size=300", "grid_w=32", "grid_h=8", "frames=3", "checkpoint_episodes=2",
+        "checkpoint_seconds=1000", "backend=fast"]
+
+
+def _rows(run: Path) -> list[int]:
+    path = run / "metrics.csv"
+    if not path.is_file():
+        return []
+    return [int(line.split(",")[0]) for line in path.read_text().splitlines()[1:] if line.split(",")[0].isdigit()]
+
+
+def test_kill_9_mid_training_then_the_same_command_resumes(tmp_path):
+    run = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "socialdrive", "train", "--profile", "smoke",
+           *sum([["--set", kv] for kv in TINY], []), "--no-progress", "--out", str(run)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while not (run / "checkpoint.pt").is_file() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        # let it finish an episode past the checkpoint, so that the kill loses work to redo
+        ckpt_rows = len(_rows(run))
+        while len(_rows(run)) <= ckpt_rows and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert proc.poll() is None, "training ended before it could be killed (make the run longer)"
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    assert not (run / "done.json").exists()
+    saved = int(torch.load(run / "checkpoint.pt", weights_only=True)["counters"]["episodes"])
+    before = _rows(run)
+    assert 2 <= saved < EPISODES and len(before) > saved, (saved, before)
+
+    out = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=400)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert f"resumed {run} from its checkpoint at episode {saved}" in out.stderr
+    # the episodes after the checkpoint were dropped and run again: each episode one row, in order
+    assert _rows(run) == list(range(1, EPISODES + 1))
+    done = json.loads((run / "done.json").read_text())
+    assert done["complete"] and done["resumed"] and done["resumes"] == 1 and done["episodes"] == EPISODES
+    torch.load(run / "model.pt", weights_only=True)
