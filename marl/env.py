@@ -297,8 +297,11 @@ def parallel_env(scenario: str = "merge", behavior: str = "aggressive", n_avs: i
     """The PettingZoo ParallelEnv of a scenario; ``config``: any ``TrainConfig`` key (``mode``,
     ``phi``, ``theta``, ``safe_th``, ``architecture``, grid keys, ``backend``, ``duration`` ...).
 
-    >>> env = parallel_env("merge", "aggressive", n_avs=2, n_hvs=6)  # doctest: +SKIP
-    >>> obs, infos = env.reset(seed=0)  # doctest: +SKIP
+    >>> env = parallel_env("merge", "aggressive", n_avs=2, n_hvs=6)
+    >>> obs, infos = env.reset(seed=0)
+    >>> sorted(obs), obs["av_0"].shape  # (channels, frames, H, W): the CPU grid
+    (['av_0', 'av_1'], (5, 10, 16, 128))
+    >>> env.close()
     """
     cfg = from_dict({"scenario": scenario, "behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, **config})
     return SocialDriveParallelEnv(cfg, render_mode=render_mode, simulator=simulator)

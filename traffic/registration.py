@@ -6,7 +6,10 @@ hook that registers an installed package without an import; its ``"module:env_id
 one on the fly instead:
 
 >>> import gymnasium as gym
->>> env = gym.make("socialdrive:socialdrive/merge-v0")  # doctest: +SKIP
+>>> env = gym.make("socialdrive:socialdrive/merge-v0")
+>>> env.unwrapped.scenario, env.unwrapped.config["layout"]
+('merge', 'paper')
+>>> env.close()
 """
 from __future__ import annotations
 
