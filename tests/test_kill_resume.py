@@ -16,8 +16,10 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 EPISODES = 8
-TINY = ["n_avs=2", "n_hvs=4", "duration=4", "num_envs=2", f"episodes={EPISODES}", "prefill_episodes=1",
-        "batch_size=8", "buffer_size=300", "grid_w=32", "grid_h=8", "frames=3", "checkpoint_episodes=2",
+# One episode at a time and a checkpoint every 3 episodes: after the first checkpoint (episode 3)
+# the next is two whole episodes away, so a kill right after episode 4 lands between checkpoints.
+TINY = ["n_avs=2", "n_hvs=4", "duration=4", "num_envs=1", f"episodes={EPISODES}", "prefill_episodes=1",
+        "batch_size=8", "buffer_size=300", "grid_w=32", "grid_h=8", "frames=3", "checkpoint_episodes=3",
         "checkpoint_seconds=1000", "backend=fast"]
 
 
@@ -38,11 +40,11 @@ def test_kill_9_mid_training_then_the_same_command_resumes(tmp_path):
     try:
         deadline = time.monotonic() + 240
         while not (run / "checkpoint.pt").is_file() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.1)
+            time.sleep(0.02)
         # let it finish an episode past the checkpoint, so that the kill loses work to redo
         ckpt_rows = len(_rows(run))
         while len(_rows(run)) <= ckpt_rows and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.1)
+            time.sleep(0.02)
         assert proc.poll() is None, "training ended before it could be killed (make the run longer)"
         os.killpg(proc.pid, signal.SIGKILL)
     finally:
@@ -53,7 +55,8 @@ def test_kill_9_mid_training_then_the_same_command_resumes(tmp_path):
     assert not (run / "done.json").exists()
     saved = int(torch.load(run / "checkpoint.pt", weights_only=True)["counters"]["episodes"])
     before = _rows(run)
-    assert 2 <= saved < EPISODES and len(before) > saved, (saved, before)
+    # killed between checkpoints: the checkpoint of episode 3, and episode 4 (at least) after it
+    assert saved == 3 and before[:4] == [1, 2, 3, 4] and len(before) < 6, (saved, before)
 
     out = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=400)
     assert out.returncode == 0, out.stderr[-3000:]
