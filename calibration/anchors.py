@@ -6,8 +6,8 @@ do not import each other.
 """
 from __future__ import annotations
 
-from traffic import presets as _presets
-from traffic.params import LATERAL_FIELDS, LONGITUDINAL_FIELDS, DriverParams
+from socialdrive.traffic import presets as _presets
+from socialdrive.traffic.params import LATERAL_FIELDS, LONGITUDINAL_FIELDS, DriverParams
 
 ANCHOR_IDS = {"aggressive": -1, "moderate": -2, "conservative": -3}
 #: role -> class -> sample id of every anchor row (the paper presets and the two axes' anchors)

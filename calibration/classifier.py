@@ -40,7 +40,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from traffic.checks import check_choice
+from socialdrive.traffic.checks import check_choice
 
 CLASSES = ("aggressive", "moderate", "conservative")
 RULES = ("anchors", "tertiles")

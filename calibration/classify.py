@@ -11,9 +11,9 @@ import json
 from pathlib import Path
 from typing import Any, Mapping
 
-from traffic import presets as _presets
-from traffic.checks import check_int
-from traffic.params import DriverParams
+from socialdrive.traffic import presets as _presets
+from socialdrive.traffic.checks import check_int
+from socialdrive.traffic.params import DriverParams
 
 from . import classifier as _classifier
 from .classifier import Classifier, StyleClassifier
@@ -26,7 +26,7 @@ def shipped_presets(scenario: str) -> Path:
     (non-editable) install has it too."""
     from importlib.resources import files
 
-    return Path(str(files("calibration") / "presets" / f"{scenario}.json"))
+    return Path(str(files(__package__) / "presets" / f"{scenario}.json"))
 
 
 def parse_params(text: str) -> DriverParams:

@@ -12,7 +12,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from traffic.atomic import atomic_write
+from socialdrive.traffic.atomic import atomic_write
 
 COLORS = {"aggressive": "#d62728", "moderate": "#ff7f0e", "conservative": "#1f77b4"}
 

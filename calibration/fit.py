@@ -46,8 +46,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from traffic import presets as _presets
-from traffic.params import DriverParams, FIELD_RANGES
+from socialdrive.traffic import presets as _presets
+from socialdrive.traffic.params import DriverParams, FIELD_RANGES
 
 from . import classifier as _classifier
 from .protocol import (FEATURES, LATERAL_FEATURES, LONGITUDINAL_FEATURES, Protocol, aggregate, score_trajectory,
@@ -214,7 +214,7 @@ def relative_class(score: float, anchor_scores: Mapping[str, float]) -> str:
 
 def sle_series(trajectory, protocol: Protocol, vehicle: int):
     """(time, SLE_l(t), SLE_o(t)) of one vehicle of a trajectory."""
-    from centrality import closeness_centrality, degree_centrality, sle
+    from socialdrive.centrality import closeness_centrality, degree_centrality, sle
 
     cc = closeness_centrality(trajectory.positions, protocol.radius)[:, vehicle]
     cd = degree_centrality(trajectory.positions, trajectory.speeds, protocol.radius)[:, vehicle]
@@ -245,7 +245,7 @@ def finish(config, out_dir: str | Path, figures: bool = True, score_many=None) -
     presets.json, figures/ and summary.md. Returns the fit's figures (classes, anchors,
     validation). ``score_many``: how the validation episodes are simulated (default: in this process)."""
     from .summary import write_summary
-    from traffic.atomic import atomic_parquet
+    from socialdrive.traffic.atomic import atomic_parquet
 
     from .identifiability import keep_identified
     from .parts import read_rows

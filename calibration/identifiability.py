@@ -36,7 +36,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from traffic.params import DriverParams
+from socialdrive.traffic.params import DriverParams
 
 OUTPUTS = ("score", "sle_l", "sle_o")  # eta^2 reported for each; the effect is measured on the score
 

@@ -40,7 +40,7 @@ reference driver (``FREE_FLOW_REFERENCE``): a gap the driver ignores; and the dr
 ``v0_reach`` times the estimate. Congested episodes say "not identified" ("congested").
 
 >>> import numpy as np
->>> from traffic import DriverParams
+>>> from socialdrive.traffic import DriverParams
 >>> t = np.arange(0, 40, 0.1)
 >>> v_l = 20 + 5 * np.sin(t / 4)                                 # a leader speeding up and slowing down
 >>> x_l = 40 + np.cumsum(v_l) * 0.1
@@ -58,8 +58,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from traffic.drivers import desired_gap, idm_acceleration
-from traffic.params import FIELD_RANGES, DriverParamArrays
+from socialdrive.traffic.drivers import desired_gap, idm_acceleration
+from socialdrive.traffic.params import FIELD_RANGES, DriverParamArrays
 
 FIT_FIELDS = ("desired_speed", "time_headway", "min_gap", "max_accel", "comfort_decel")
 DEFAULT_BOUNDS = {"desired_speed": (10.0, 50.0), "time_headway": (0.1, 5.0), "min_gap": (0.1, 12.0),

@@ -85,10 +85,10 @@ import math
 
 import numpy as np
 
-from traffic import presets as _presets
-from traffic.checks import check_choice, check_int
-from traffic.params import DriverParams
-from traffic.scenarios import SCENARIOS, VEHICLE_LENGTH, default_layout
+from socialdrive.traffic import presets as _presets
+from socialdrive.traffic.checks import check_choice, check_int
+from socialdrive.traffic.params import DriverParams
+from socialdrive.traffic.scenarios import SCENARIOS, VEHICLE_LENGTH, default_layout
 
 BACKENDS = ("fast", "highway")
 MAX_SPEED = 40.0  # [m/s], highway-env's Vehicle.MAX_SPEED
@@ -175,7 +175,7 @@ class Protocol:
             object.__setattr__(self, "background", DriverParams.from_dict(self.background))
         # The road and the vehicles must fit: the scenario options say so now, in one line,
         # rather than the simulator at the first episode.
-        from traffic.options import ScenarioOptions
+        from socialdrive.traffic.options import ScenarioOptions
 
         ScenarioOptions(scenario=self.scenario, n_avs=self.n_avs, n_hvs=self.n_hvs,
                         behavior=self.background, **_sim_config(self))
@@ -280,7 +280,7 @@ def score_trajectory(trajectory, protocol: Protocol) -> dict[str, Any]:
     """The per-(sample, seed) row of one recorded episode: each feature's centre over the probes
     (``FEATURES``: SLE_l, SLE_o and the lateral figures of ``centrality.lateral_estimates``), the
     probe values as lists (``probe_<feature>``) for pooled aggregation, and the macroscopic figures."""
-    from centrality import lateral_estimates, style_estimates
+    from socialdrive.centrality import lateral_estimates, style_estimates
 
     tr = trajectory
     probes = protocol.probe_vehicles
@@ -342,7 +342,7 @@ def simulate(params: DriverParams, protocol: Protocol, seeds: int) -> list:
     sample's figures do not depend on how it is batched. An episode that ends early (the mission
     vehicle crashed) is kept as recorded.
     """
-    from traffic import make_simulator
+    from socialdrive.traffic import make_simulator
 
     seeds = int(seeds)
     sim = make_simulator(protocol.scenario, protocol.behavior(params), num_envs=seeds,
@@ -360,7 +360,7 @@ def simulate_many(params_list: Sequence[DriverParams], protocol: Protocol, seeds
     seeds = int(seeds)
     if not (batch and protocol.backend == "fast" and len(params_list) > 1):
         return [simulate(p, protocol, seeds) for p in params_list]
-    from traffic.fast import FastSimulator
+    from socialdrive.traffic.fast import FastSimulator
 
     # Slot i * seeds + k drives parameter set i in episode k: every sample sees the same episodes.
     behaviors = [protocol.behavior(p) for p in params_list for _ in range(seeds)]

@@ -33,8 +33,8 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from traffic.checks import check_choice, check_int, read_document
-from traffic.params import FIELD_RANGES, DriverParams, check_field, describe_range
+from socialdrive.traffic.checks import check_choice, check_int, read_document
+from socialdrive.traffic.params import FIELD_RANGES, DriverParams, check_field, describe_range
 
 SAMPLERS = ("grid", "random", "lhs", "sobol")
 

@@ -8,9 +8,9 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from traffic import presets as _presets
-from traffic.atomic import atomic_write
-from traffic.params import FIELD_RANGES
+from socialdrive.traffic import presets as _presets
+from socialdrive.traffic.atomic import atomic_write
+from socialdrive.traffic.params import FIELD_RANGES
 
 from .classifier import CLASSES
 

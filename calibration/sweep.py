@@ -29,11 +29,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from traffic import presets as _presets
-from traffic.checks import check_choice, check_int
-from traffic.params import DriverParams
+from socialdrive.traffic import presets as _presets
+from socialdrive.traffic.checks import check_choice, check_int
+from socialdrive.traffic.params import DriverParams
 
-from traffic.atomic import atomic_parquet
+from socialdrive.traffic.atomic import atomic_parquet
 
 from .anchors import ANCHOR_IDS, ANCHOR_ROLES, axis_anchors  # noqa: F401 (the sweep's anchor rows)
 from .parts import read_rows

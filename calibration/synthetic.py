@@ -22,8 +22,8 @@ from typing import Mapping
 
 import numpy as np
 
-from traffic.drivers import equilibrium_gap, idm_acceleration
-from traffic.params import FIELD_RANGES, DriverParams
+from socialdrive.traffic.drivers import equilibrium_gap, idm_acceleration
+from socialdrive.traffic.params import FIELD_RANGES, DriverParams
 
 LANE_WIDTH = 3.75  # [m]
 

@@ -44,10 +44,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from traffic import presets as _presets
-from traffic.drivers import idm_acceleration
-from traffic.params import FIELD_RANGES, DriverParams
-from traffic.tracks import read_tracks
+from socialdrive.traffic import presets as _presets
+from socialdrive.traffic.drivers import idm_acceleration
+from socialdrive.traffic.params import FIELD_RANGES, DriverParams
+from socialdrive.traffic.tracks import read_tracks
 
 from .classifier import CLASSES
 from .idm_fit import FIT_FIELDS, PRIORS, FitConfig, Prior, fit_episode, gap_speed_fit, literature_prior, population_prior
@@ -271,7 +271,7 @@ def track_style_estimates(df, vehicles, dt: float, config: TracksConfig):
     means of the windows' mean SLE, the protocol's ``statistic = "mean"``), ``sle_l_max``,
     ``sle_o_max`` and ``sle_frames``."""
     import pandas as pd
-    from centrality import style_estimates
+    from socialdrive.centrality import style_estimates
 
     stride = max(1, int(round(1.0 / (config.sle_frequency * dt))))
     step = stride * dt
@@ -630,7 +630,7 @@ def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str
     from .classify import shipped_presets
     from .fit import package_version
     from .tracks_summary import render_tracks
-    from traffic.atomic import atomic_parquet, atomic_write
+    from socialdrive.traffic.atomic import atomic_parquet, atomic_write
 
     cfg = config or TracksConfig()
     start = time.perf_counter()

@@ -37,9 +37,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
-from traffic.checks import check_choice, check_int, read_document
-from traffic.options import ScenarioOptions
-from traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, check_hv_count, default_av_target_speeds
+from socialdrive.traffic.checks import check_choice, check_int, read_document
+from socialdrive.traffic.options import ScenarioOptions
+from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, check_hv_count, default_av_target_speeds
 
 from .reward import AUTHORS_REWARD, SVOConfig
 from .safety import SafetyConfig

@@ -34,7 +34,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from traffic.atomic import atomic_json
+from socialdrive.traffic.atomic import atomic_json
 from .config import TrainConfig
 from .env import BatchedMARLEnv
 from .networks import make_q_network, multiply_accumulates, resolve_device, twin_q

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from traffic.state import ACTIONS, IDLE, TrafficState
+from socialdrive.traffic.state import ACTIONS, IDLE, TrafficState
 from .config import TrainConfig, end_on_crash, from_dict
 from .reward import svo_reward
 from .safety import safety_scores
@@ -28,7 +28,7 @@ from .velocity_map import FrameStack, kinematic_features, render
 
 def fast_backend_available() -> bool:
     try:
-        return importlib.util.find_spec("traffic.fast") is not None
+        return importlib.util.find_spec("socialdrive.traffic.fast") is not None
     except (ImportError, ValueError):
         return False
 
@@ -98,8 +98,8 @@ class BatchedMARLEnv:
         self.cfg = cfg
         self.backend = resolve_backend(backend or cfg.backend)
         if simulator is None:
-            import traffic
-            from traffic import presets as _presets
+            from socialdrive import traffic
+            from socialdrive.traffic import presets as _presets
             opts = run_scenario(cfg, testing)
             if cfg.presets:  # the file's per-field spread, if any, is the drivers' heterogeneity
                 doc = _presets.read(cfg.presets)

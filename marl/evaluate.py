@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from traffic.checks import check_int
-from traffic.state import TrafficState
+from socialdrive.traffic.checks import check_int
+from socialdrive.traffic.state import TrafficState
 from .config import TrainConfig, from_dict
 from .env import BatchedMARLEnv, observation_shape, scenario_options
 from .networks import ActorCritic, make_q_network, on_device, resolve_device
@@ -85,9 +85,9 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
     on either). ``episodes_out``: a ``.parquet`` / ``.csv`` file for one row per episode
     (``traffic.metrics.episode_table``). ``scenario_changes``: other scenario options of the test
     traffic by their flat names (``traffic``, ``speed_floor``, ``driver_spread`` ...)."""
-    from traffic.metrics import summarize
+    from socialdrive.traffic.metrics import summarize
 
-    from traffic.metrics import check_episodes_out, episode_table, write_episode_table
+    from socialdrive.traffic.metrics import check_episodes_out, episode_table, write_episode_table
 
     episodes = check_int("episodes", episodes, low=1)
     if episodes_out is not None:
@@ -156,9 +156,9 @@ def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, b
     """One greedy episode on the highway backend, written as a GIF (HVs of ``presets``, default the
     run's own presets file; ``layout``: the road, default the run's; ``scenario_changes``: other
     scenario options by their flat names, as ``evaluate``)."""
-    from traffic import presets as tp
-    from traffic import make_env
-    from traffic.highway import render_episode
+    from socialdrive.traffic import presets as tp
+    from socialdrive.traffic import make_env
+    from socialdrive.traffic.highway import render_episode
 
     policy = GreedyPolicy(run, safe_th)
     cfg = policy.cfg

@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from traffic.checks import check_choice
+from socialdrive.traffic.checks import check_choice
 
 N_ACTIONS = 5
 ARCHITECTURES = ("conv3d", "conv2d", "mlp")

@@ -37,7 +37,7 @@ from dataclasses import dataclass, asdict
 
 import numpy as np
 
-from traffic.state import TrafficState
+from socialdrive.traffic.state import TrafficState
 from .velocity_map import VelocityMapConfig, in_perception
 
 METRICS = ("speed", "crash")

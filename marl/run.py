@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from traffic.checks import read_document
-from traffic.atomic import atomic_json, atomic_write
+from socialdrive.traffic.checks import read_document
+from socialdrive.traffic.atomic import atomic_json, atomic_write
 
 from .config import TrainConfig, from_dict
 

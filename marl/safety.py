@@ -27,10 +27,10 @@ from dataclasses import dataclass, asdict
 
 import numpy as np
 
-from traffic.checks import check_choice, check_int
-from traffic.controller import TAU_ACC
-from traffic.scenarios import AV_TARGET_SPEEDS
-from traffic.state import ACTIONS, FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, TrafficState
+from socialdrive.traffic.checks import check_choice, check_int
+from socialdrive.traffic.controller import TAU_ACC
+from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS
+from socialdrive.traffic.state import ACTIONS, FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, TrafficState
 from .velocity_map import VelocityMapConfig, in_perception
 
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass, asdict
 
 import numpy as np
 
-from traffic.state import TrafficState
+from socialdrive.traffic.state import TrafficState
 
 CHANNELS = ("ego", "hv", "av", "mission", "road")
 

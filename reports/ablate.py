@@ -40,8 +40,8 @@ from .studies.common import Context
 def hv_presets(grid: AblationGrid, level: float, out_dir: Path) -> str:
     """A presets file whose three names all map to ``hv_from`` interpolated towards ``hv_to`` by
     ``level`` in ``hv_fields`` (``traffic.presets.interpolate``), so every HV drives that driver."""
-    from traffic import presets as tp
-    from traffic.params import LATERAL_FIELDS, LONGITUDINAL_FIELDS
+    from socialdrive.traffic import presets as tp
+    from socialdrive.traffic.params import LATERAL_FIELDS, LONGITUDINAL_FIELDS
     src = grid.files.get(grid.eval_base.get("presets")) or grid.train_base.get("presets") or None
     table = tp.load(src) if src else tp.paper()
     a, b = grid.eval_base.get("hv_from", "conservative"), grid.eval_base.get("hv_to", "aggressive")
@@ -341,7 +341,7 @@ def run_ablation(grid_file: str | Path, out: str | Path, profile: str | None = N
     ``out/report.md``, ``out/results.parquet|csv`` (one row per evaluation), ``out/cells.parquet|csv``
     (one row per cell, seeds pooled), ``out/tables/*.csv`` and ``out/figures/*.png``.
     ``backend`` replaces the CLI subprocesses (tests). Returns paths and counts."""
-    from traffic.presets import write_json_atomic
+    from socialdrive.traffic.presets import write_json_atomic
     from .timings import Timings
 
     t0 = time.time()

@@ -166,14 +166,14 @@ def _accepted(names) -> str:
 
 
 def _train_keys() -> list[str]:
-    from marl.config import FIELDS
+    from socialdrive.marl.config import FIELDS
     return [k for k in FIELDS if k != "seed"]
 
 
 def _resolve_training(path: Path, key: str, train_profile: str, overrides: dict[str, Any]):
     """marl's config for ``overrides`` (its own checks plus the reward's ranges), or the error
     naming ``key``."""
-    from marl.config import load_config
+    from socialdrive.marl.config import load_config
     try:  # load_config builds and checks every section (the reward's phi, theta, ... included)
         cfg = load_config(profile=train_profile, overrides=dict(overrides))
     except (ValueError, TypeError) as exc:
@@ -197,16 +197,16 @@ def _presets_file(path: Path, value: Any) -> str:
     p = Path(value)
     for cand in ([p] if p.is_absolute() else [path.parent / p, REPO_ROOT / p]):
         if cand.is_file():
-            from traffic import presets as tp
+            from socialdrive.traffic import presets as tp
             tp.load(cand)  # a ValueError naming what is wrong in it
             return str(cand.resolve())
     raise ValueError(f"presets file {value!r} does not exist (looked beside the grid file and in the repository)")
 
 
 def _check_eval_value(path: Path, key: str, name: str, v: Any) -> Any:
-    from traffic import presets as tp
-    from traffic.params import FIELD_RANGES
-    from traffic.scenarios import BEHAVIORS, SCENARIOS
+    from socialdrive.traffic import presets as tp
+    from socialdrive.traffic.params import FIELD_RANGES
+    from socialdrive.traffic.scenarios import BEHAVIORS, SCENARIOS
     if name in ("scenario", "behavior", "hv_from", "hv_to"):
         choices = {"scenario": SCENARIOS, "behavior": BEHAVIORS}.get(name, tp.NAMES)
         if v not in choices:
@@ -218,15 +218,15 @@ def _check_eval_value(path: Path, key: str, name: str, v: Any) -> Any:
         return _number(path, key, v, lo=1, integer=True)
     if name == "n_hvs":
         if isinstance(v, str):  # a range drawn per episode (traffic = "mixed")
-            from traffic.scenarios import check_hv_count
+            from socialdrive.traffic.scenarios import check_hv_count
             try:
                 return check_hv_count(v)
             except ValueError as exc:
                 raise _fail(path, key, str(exc)) from None
         return _number(path, key, v, lo=0, integer=True)
     if name in ("traffic", "exit_rule"):
-        from traffic.scenarios import EXIT_RULES
-        from traffic.starts import TRAFFIC_RULES
+        from socialdrive.traffic.scenarios import EXIT_RULES
+        from socialdrive.traffic.starts import TRAFFIC_RULES
         choices = tuple(TRAFFIC_RULES) if name == "traffic" else EXIT_RULES
         if v not in choices:
             raise _fail(path, key, f"{v!r} is not accepted; {_accepted(choices)}")

@@ -25,7 +25,7 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     ``backend`` replaces the CLI subprocesses (tests); ``grids_dir`` another grid folder;
     ``train_overrides``: flat training settings for every cell, on top of the grids' own."""
     from .html import write_report
-    from traffic.presets import write_json_atomic
+    from socialdrive.traffic.presets import write_json_atomic
 
     from .runner import Runner
     from .seeds import check_seeds, pool_seeds, seed_note, seed_table, with_seeds

@@ -1,11 +1,11 @@
-"""Run the cells' trainings and evaluations as worker processes (``python -m reports.jobs``).
+"""Run the cells' trainings and evaluations as worker processes (``python -m socialdrive.reports.jobs``).
 
 The runner hands each cell to a worker as a typed job (``reports.jobs``: a dataclass written as
 JSON beside the cell's output); the worker runs it through marl's API and writes the result as a
 file. A separate process per cell is the point here: one crash or memory blow-up cannot take the
 other cells down, a cell can be killed on its timeout, torch starts with one thread per cell
 (``OMP_NUM_THREADS`` must be set before torch loads), and each cell's output lands in its own log.
-The job file replays the cell: ``python -m reports.jobs runs/KEY/job.json``.
+The job file replays the cell: ``python -m socialdrive.reports.jobs runs/KEY/job.json``.
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from .specs import REPO_ROOT, EvalSpec, TrainSpec
 
 
 class CLIBackend:
-    """Runs each cell's ``reports.jobs`` job in a process of its own (``python -m reports.jobs``).
+    """Runs each cell's ``reports.jobs`` job in a process of its own (``python -m socialdrive.reports.jobs``).
 
     ``extra_env`` is added to the environment: by default one BLAS / torch thread per process,
     since the pool itself is the parallelism."""
@@ -37,7 +37,7 @@ class CLIBackend:
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p)
         log.parent.mkdir(parents=True, exist_ok=True)
         # a process per cell, not a call: crash isolation, timeouts, one torch thread (module docstring)
-        cmd = [self.python, "-m", "reports.jobs", str(job_file)]
+        cmd = [self.python, "-m", "socialdrive.reports.jobs", str(job_file)]
         with open(log, "a") as fh:
             fh.write(f"$ {' '.join(cmd)}\n")
             fh.flush()
@@ -45,7 +45,7 @@ class CLIBackend:
                                   text=True, timeout=self.timeout)
         if proc.returncode != 0:
             tail = log.read_text().strip().splitlines()[-1:] or ["(no output)"]
-            raise RuntimeError(f"`python -m reports.jobs` exited {proc.returncode}: {tail[0]} (log: {log})")
+            raise RuntimeError(f"`python -m socialdrive.reports.jobs` exited {proc.returncode}: {tail[0]} (log: {log})")
 
     @staticmethod
     def train_job(spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> TrainJob:

@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 
-from traffic.atomic import atomic_write  # noqa: E402
+from socialdrive.traffic.atomic import atomic_write  # noqa: E402
 
 DPI = 110
 KIND_COLOURS = {"AV": "#2ca02c", "HV": "#1f77b4", "M": "#d62728"}

@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 import pandas as pd
 
-from traffic.atomic import atomic_write
+from socialdrive.traffic.atomic import atomic_write
 
 MIME = {".png": "image/png", ".gif": "image/gif", ".jpg": "image/jpeg", ".jpeg": "image/jpeg"}
 

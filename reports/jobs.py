@@ -2,7 +2,7 @@
 
 ``TrainJob`` and ``EvalJob`` are dataclasses written as JSON beside the cell's output
 (``runs/KEY/job.json``, ``evals/KEY.job.json``). A worker runs one through marl's API,
-``python -m reports.jobs JOB.json`` (``run_job``), and writes its result as a file
+``python -m socialdrive.reports.jobs JOB.json`` (``run_job``), and writes its result as a file
 (``result_path``): the training summary, or the evaluation's summary (the keys of
 ``socialdrive evaluate --json``). One process per cell, as the runner always had: a crash or a
 memory blow-up of one cell cannot take the others down, a cell can be killed on its timeout, and
@@ -83,27 +83,27 @@ def read_job(path: str | Path) -> TrainJob | EvalJob:
 
 
 def write_job(job: TrainJob | EvalJob, path: str | Path) -> Path:
-    from traffic.atomic import atomic_json
+    from socialdrive.traffic.atomic import atomic_json
 
     return atomic_json(job.to_dict(), path, sort_keys=True)
 
 
 def run_job(job: TrainJob | EvalJob, log=None) -> dict[str, Any]:
     """Run ``job`` in this process through marl's API and write its result file; returns the result."""
-    from traffic.atomic import atomic_json
+    from socialdrive.traffic.atomic import atomic_json
 
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     if isinstance(job, TrainJob):
-        from marl.config import load_config
+        from socialdrive.marl.config import load_config
 
         cfg = load_config(profile=job.profile, overrides=dict(job.overrides))
         if cfg.algorithm == "a2c":
-            from marl.a2c import train
+            from socialdrive.marl.a2c import train
         else:
-            from marl.ddqn import train
+            from socialdrive.marl.ddqn import train
         result = train(cfg, job.run_dir, init_from=job.init_from, progress=False, log=log)
     else:
-        from marl.evaluate import evaluate
+        from socialdrive.marl.evaluate import evaluate
 
         opts = dict(job.options)
         counts = {k: opts.pop(k) for k in ("n_avs", "n_hvs") if k in opts}
@@ -116,15 +116,15 @@ def run_job(job: TrainJob | EvalJob, log=None) -> dict[str, Any]:
 
 
 def main(argv=None) -> int:
-    """``python -m reports.jobs JOB.json``: run one job; a failure is one line on stderr, exit 1."""
+    """``python -m socialdrive.reports.jobs JOB.json``: run one job; a failure is one line on stderr, exit 1."""
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
-        print("usage: python -m reports.jobs JOB.json", file=sys.stderr)
+        print("usage: python -m socialdrive.reports.jobs JOB.json", file=sys.stderr)
         return 2
     try:
         run_job(read_job(argv[0]))
     except Exception as exc:  # the runner records the cell as failed with this line
-        print(f"reports.jobs: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"socialdrive.reports.jobs: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     return 0
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from traffic.checks import check_int
+from socialdrive.traffic.checks import check_int
 
 from .figures import save_figure
 
@@ -19,10 +19,10 @@ def show_observation(out: str | Path, scenario: str = "merge", behavior: str = "
     import numpy as np
     import matplotlib.pyplot as plt
 
-    from marl.config import load_config
-    from marl.env import BatchedMARLEnv
-    from marl.velocity_map import CHANNELS
-    from traffic.state import IDLE
+    from socialdrive.marl.config import load_config
+    from socialdrive.marl.env import BatchedMARLEnv
+    from socialdrive.marl.velocity_map import CHANNELS
+    from socialdrive.traffic.state import IDLE
 
     cfg = load_config(overrides=[f"scenario={scenario}", f"behavior={behavior}", "num_envs=1",
                                  f"seed={seed}", *overrides])

@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from traffic.checks import check_choice, read_document
+from socialdrive.traffic.checks import check_choice, read_document
 
 GRIDS_DIR = Path(__file__).resolve().parent / "grids"
 PROFILES = ("smoke", "standard", "paper")

@@ -8,7 +8,7 @@ from typing import Any, Mapping
 
 import pandas as pd
 
-from traffic.atomic import atomic_parquet, atomic_write
+from socialdrive.traffic.atomic import atomic_parquet, atomic_write
 
 #: metrics of ``socialdrive evaluate --json``; each also comes with ``_ci`` = [low, high]
 METRICS = ("crash_rate", "mission_failure_rate", "distance_travelled_av", "distance_travelled_all")

@@ -14,7 +14,7 @@ folder ``OUT``::
 What is finished is skipped, so an interrupted run resumes where it stopped (a training that was
 cut off resumes from its last checkpoint: marl's trainer does that itself when pointed at the
 same run folder). Each training and evaluation runs as its own process, a typed job run through
-marl's API (``python -m reports.jobs JOB.json``, ``reports.jobs`` and ``reports.cli_backend``),
+marl's API (``python -m socialdrive.reports.jobs JOB.json``, ``reports.jobs`` and ``reports.cli_backend``),
 ``workers`` at a time, so one
 crash or memory blow-up cannot take the others down and torch's threads stay at one per cell.
 The cells are ``reports.specs``; the tables ``reports.results``.
@@ -32,7 +32,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 import pandas as pd
 
-from traffic.presets import write_json_atomic
+from socialdrive.traffic.presets import write_json_atomic
 from .cli_backend import CLIBackend
 from .profiles import check_profile
 from .results import METRICS, flatten_result, relative_paths, write_table

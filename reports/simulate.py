@@ -12,14 +12,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from traffic import presets as presets_mod
-from traffic.av_policies import AV_POLICIES
-from traffic.av_policies import run_episodes as run_policy
-from traffic.backends import BACKENDS, make_simulator
-from traffic.checks import check_choice, check_int
-from traffic.metrics import check_episodes_out, episode_table, summarize, write_episode_table
-from traffic.options import ScenarioOptions
-from traffic.scenarios import LAYOUTS, SCENARIOS, default_hv_count
+from socialdrive.traffic import presets as presets_mod
+from socialdrive.traffic.av_policies import AV_POLICIES
+from socialdrive.traffic.av_policies import run_episodes as run_policy
+from socialdrive.traffic.backends import BACKENDS, make_simulator
+from socialdrive.traffic.checks import check_choice, check_int
+from socialdrive.traffic.metrics import check_episodes_out, episode_table, summarize, write_episode_table
+from socialdrive.traffic.options import ScenarioOptions
+from socialdrive.traffic.scenarios import LAYOUTS, SCENARIOS, default_hv_count
 
 #: The commands' default layout (``socialdrive.commands._common.DEFAULT_LAYOUT`` says why).
 DEFAULT_LAYOUT = "paper"
@@ -155,9 +155,9 @@ def load_presets_file(path: str | None):
 def render_first_episode(scenario: str, behavior: str, path: str, seed: int, n_avs: int, n_hvs: int,
                          av_policy: str, **options) -> None:
     """A GIF of episode 0 of ``seed`` on highway-env, the AVs driven by ``av_policy``."""
-    from traffic import make_env
-    from traffic.av_policies import policy_actions
-    from traffic.highway import render_episode
+    from socialdrive.traffic import make_env
+    from socialdrive.traffic.av_policies import policy_actions
+    from socialdrive.traffic.highway import render_episode
 
     env = make_env(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, render_mode="rgb_array", **options)
     try:
@@ -178,13 +178,13 @@ def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: s
     (``checkpoint``; ``scenario`` / ``behavior`` / ``layout`` / ``presets`` taking precedence),
     else in ``scenario`` (merge) / ``behavior`` (aggressive) / ``layout`` (dense); the keys of
     ``evaluate --json`` (``traffic.av_policies.evaluate_policy``)."""
-    from traffic.av_policies import evaluate_policy
+    from socialdrive.traffic.av_policies import evaluate_policy
 
     given_avs, given_hvs = n_avs, n_hvs
     n_avs, n_hvs, options = 4, None, {}
     if checkpoint:
-        from marl.env import scenario_options
-        from marl.run import read_config
+        from socialdrive.marl.env import scenario_options
+        from socialdrive.marl.run import read_config
 
         cfg = read_config(checkpoint)
         scenario, behavior = scenario or cfg.scenario, behavior or cfg.behavior

@@ -64,7 +64,7 @@ def resolve_training_config(profile: str, overrides: Mapping[str, Any]) -> dict[
     profile file's content hash plus the overrides stand in, which still changes whenever the
     profile does, so a stale run is never reused for a changed profile."""
     try:
-        from marl.config import load_config  # type: ignore
+        from socialdrive.marl.config import load_config  # type: ignore
     except ImportError:
         load_config = None
     if load_config is not None and marl_profile_file(profile).exists():

@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from traffic.metrics import wilson_interval
+from socialdrive.traffic.metrics import wilson_interval
 
 W_S = 2.0 / 3.0
 W_E = 1.0 / 3.0

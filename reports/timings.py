@@ -6,7 +6,7 @@ import threading
 import time
 from pathlib import Path
 
-from traffic.presets import write_json_atomic
+from socialdrive.traffic.presets import write_json_atomic
 
 
 class Timings:

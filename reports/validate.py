@@ -30,7 +30,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from traffic import presets as presets_mod
+from socialdrive.traffic import presets as presets_mod
 
 from .simulate import episode_simulator, run_episodes
 
@@ -74,7 +74,7 @@ def within(metric: str, reference: float, value: float) -> tuple[bool, float]:
 # -- SLE classes -----------------------------------------------------------------------------
 def sle_figures(trajectories) -> tuple[float, float]:
     """Mean over HV-only episodes and their non-mission HVs of (SLE_o max, SLE_l max)."""
-    from centrality import style_estimates
+    from socialdrive.centrality import style_estimates
 
     o, lat = [], []
     for tr in trajectories:
@@ -99,7 +99,7 @@ def calibrated_classes(scenario: str, behaviors: Sequence[str], backend: str,
                        presets=None) -> dict[str, str] | None:
     """Classes from the shipped calibrated classifier, or None when the scenario has none."""
     try:
-        from calibration.classify import classify_params, shipped_presets
+        from socialdrive.calibration.classify import classify_params, shipped_presets
     except ImportError:
         return None
     path = shipped_presets(scenario)
@@ -162,7 +162,7 @@ def validate(scenarios: Sequence[str], behaviors: Sequence[str], episodes: int, 
 
 def _sle_block(scenario: str, behaviors: Sequence[str], sle_data, presets=None) -> list[dict[str, Any]]:
     try:
-        import centrality  # noqa: F401
+        from socialdrive import centrality  # noqa: F401
     except ImportError:
         return []
     figures = {backend: {b: sle_figures(sle_data[backend][b]) for b in behaviors} for backend in sle_data}

@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 import threading
 
-from reports import stats
+from socialdrive.reports import stats
 from socialdrive.cli import main
 
 

@@ -21,15 +21,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from reports import stats
-from reports.ablate import plan, run_ablation
-from reports.ablation_grid import METRICS, load_grid
+from socialdrive.reports import stats
+from socialdrive.reports.ablate import plan, run_ablation
+from socialdrive.reports.ablation_grid import METRICS, load_grid
 from socialdrive.cli import main
-from reports.cli_backend import CLIBackend
-from reports.jobs import read_job, run_job
-from reports.results import read_results
-from reports.runner import Runner
-from reports.specs import REPO_ROOT, EvalSpec, TrainSpec
+from socialdrive.reports.cli_backend import CLIBackend
+from socialdrive.reports.jobs import read_job, run_job
+from socialdrive.reports.results import read_results
+from socialdrive.reports.runner import Runner
+from socialdrive.reports.specs import REPO_ROOT, EvalSpec, TrainSpec
 
 from helpers import RecordingBackend
 
@@ -152,8 +152,8 @@ def test_plan_product_seeds_and_keys_shared_with_the_studies(tmp_path):
     assert len({c.evaluation.key for c in cells}) == 16
     assert {dict(c.evaluation.options)["n_avs"] for c in cells} == {2, 4}
     # the AV_S seed-0 network is the one the sensitivity study trains for mixed HVs (resolved-config hash)
-    from reports.studies import common as studies
-    from reports.profiles import load_grid as study_grid
+    from socialdrive.reports.studies import common as studies
+    from socialdrive.reports.profiles import load_grid as study_grid
     s = studies.train(study_grid("sensitivity", "smoke"), scenario="merge", behavior="mixed", n_avs=2, mode="AV_S")
     assert s.key in {c.train.key for c in cells if c.point["mode"] == "AV_S" and c.seed == 0}
     # a presets axis: shown as the grid names the files, evaluated with the files found
@@ -170,8 +170,8 @@ def test_plan_product_seeds_and_keys_shared_with_the_studies(tmp_path):
 def test_theta_example_at_the_standard_profile_reuses_the_shipped_exit_network():
     grid = load_grid(EXAMPLES / "theta_exit.toml", "standard")
     keys = {c.point["theta"]: c.train.key for c in plan(grid, Path("/nonexistent"))}
-    from reports.studies import common as studies
-    from reports.profiles import load_grid as study_grid
+    from socialdrive.reports.studies import common as studies
+    from socialdrive.reports.profiles import load_grid as study_grid
     ours = studies.train(study_grid("transfer", "standard"), scenario="exit", behavior="mixed", mode="AV_S")
     assert keys[math.pi / 4] == ours.key
     assert len(set(keys.values())) == 3

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from reports.build import build_report
+from socialdrive.reports.build import build_report
 from test_reports import FakeBackend
 
 PROBE = """<script>

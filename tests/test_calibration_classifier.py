@@ -1,9 +1,9 @@
-"""calibration.classifier: the score, the fitted weights and boundaries, the file form."""
+"""socialdrive.calibration.classifier: the score, the fitted weights and boundaries, the file form."""
 import numpy as np
 import pytest
 
-from calibration.classifier import Classifier, fit
-from calibration.protocol import min_time_to_collision
+from socialdrive.calibration.classifier import Classifier, fit
+from socialdrive.calibration.protocol import min_time_to_collision
 
 
 def _sweep(seed=0, n=60):
@@ -97,8 +97,8 @@ def test_min_time_to_collision():
 
 
 # -- several features and the two axes ----------------------------------------------------------
-from calibration.classifier import BAND_THRESHOLDS, StyleClassifier, classify_band_units, fit_axis  # noqa: E402
-from calibration.classifier import from_dict as classifier_from_dict  # noqa: E402
+from socialdrive.calibration.classifier import BAND_THRESHOLDS, StyleClassifier, classify_band_units, fit_axis  # noqa: E402
+from socialdrive.calibration.classifier import from_dict as classifier_from_dict  # noqa: E402
 
 
 def _axis(features, weights, thresholds, axis):

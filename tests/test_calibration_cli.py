@@ -4,7 +4,7 @@ import json
 import pytest
 
 from helpers import run_cli
-from traffic import presets
+from socialdrive.traffic import presets
 
 SHORT = ["--duration", "6", "--no-progress"]
 
@@ -96,7 +96,7 @@ def test_classify_bad_presets_files(capsys, tmp_path):
 
 
 def test_classify_refuses_presets_of_another_scenario(capsys):
-    from calibration.classify import shipped_presets
+    from socialdrive.calibration.classify import shipped_presets
 
     code, _, err = _classify(capsys, "--params", "{}", "--presets", str(shipped_presets("exit")))
     assert code == 2 and "calibrated on scenario 'exit'" in err

@@ -9,9 +9,9 @@ along the interpolation of the MOBIL fields alone.
 import numpy as np
 import pytest
 
-from calibration.classify import classify_params, load_classifier, shipped_presets
-from calibration.protocol import Protocol, aggregate, run_samples, simulate, simulate_many
-from traffic import presets
+from socialdrive.calibration.classify import classify_params, load_classifier, shipped_presets
+from socialdrive.calibration.protocol import Protocol, aggregate, run_samples, simulate, simulate_many
+from socialdrive.traffic import presets
 
 SCENARIOS = ("merge", "exit")
 T = (0.0, 0.25, 0.5, 0.75, 1.0)

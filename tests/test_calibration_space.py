@@ -1,9 +1,9 @@
-"""calibration.space: parameter space validation and the four seeded samplers."""
+"""socialdrive.calibration.space: parameter space validation and the four seeded samplers."""
 import numpy as np
 import pytest
 
-from calibration.space import DEFAULT_RANGES, ParameterSpace, grid_levels
-from traffic import presets
+from socialdrive.calibration.space import DEFAULT_RANGES, ParameterSpace, grid_levels
+from socialdrive.traffic import presets
 
 
 def test_default_space_covers_the_paper_table():
@@ -99,7 +99,7 @@ def test_toml_and_flags(tmp_path):
 def test_shipped_defaults_toml_is_the_default_space():
     from pathlib import Path
 
-    import calibration.space
+    import socialdrive.calibration.space
 
-    path = Path(calibration.space.__file__).parent / "defaults.toml"
+    path = Path(socialdrive.calibration.space.__file__).parent / "defaults.toml"
     assert ParameterSpace.from_toml(path) == ParameterSpace.default()

@@ -1,13 +1,13 @@
-"""calibration.sweep: a tiny sweep end to end, resume after an interruption, worker-count
+"""socialdrive.calibration.sweep: a tiny sweep end to end, resume after an interruption, worker-count
 independence, refusal of a foreign directory, and (slow) the Ray executor."""
 import pandas as pd
 import pytest
 
-import calibration.sweep as sweep_mod
-from calibration.protocol import Protocol
-from calibration.space import ParameterSpace
-from calibration.sweep import SweepConfig, read_rows, run_sweep
-from traffic import presets
+import socialdrive.calibration.sweep as sweep_mod
+from socialdrive.calibration.protocol import Protocol
+from socialdrive.calibration.space import ParameterSpace
+from socialdrive.calibration.sweep import SweepConfig, read_rows, run_sweep
+from socialdrive.traffic import presets
 
 # Short episodes keep the sweep tests fast; the protocol is otherwise the default one.
 PROTOCOL = Protocol(scenario="merge", duration=8.0, backend="fast")

@@ -10,10 +10,10 @@ import networkx as nx
 import numpy as np
 import pytest
 
-import centrality
-import centrality._numba as accel
-from centrality import closeness_centrality, degree_centrality, sle, style_estimates, traffic_graph
-from centrality.graph import frame_chunks
+from socialdrive import centrality
+import socialdrive.centrality._numba as accel
+from socialdrive.centrality import closeness_centrality, degree_centrality, sle, style_estimates, traffic_graph
+from socialdrive.centrality.graph import frame_chunks
 
 
 @pytest.fixture(params=["numpy", "numba"])

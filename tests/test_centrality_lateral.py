@@ -1,4 +1,4 @@
-"""centrality.lateral: lane changes, cut-ins, the lateral degree and lane-aware closeness, each
+"""socialdrive.centrality.lateral: lane changes, cut-ins, the lateral degree and lane-aware closeness, each
 against a case computed by hand."""
 import doctest
 import math
@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-import centrality.lateral as lateral
-from centrality import (closeness_centrality, cut_in_degree, cut_ins, lane_change_rate, lane_changes,
+import socialdrive.centrality.lateral as lateral
+from socialdrive.centrality import (closeness_centrality, cut_in_degree, cut_ins, lane_change_rate, lane_changes,
                         lane_closeness_centrality, lateral_estimates)
 
 

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from traffic import DriverParams, DriverParamArrays, Trajectory, drivers, presets
-from traffic.params import FIELD_RANGES
+from socialdrive.traffic import DriverParams, DriverParamArrays, Trajectory, drivers, presets
+from socialdrive.traffic.params import FIELD_RANGES
 
 
 # -- DriverParams ---------------------------------------------------------------------------

@@ -6,8 +6,8 @@ import pytest
 import torch
 from torch import nn
 
-from marl.ddqn import td_loss
-from marl.networks import make_q_network
+from socialdrive.marl.ddqn import td_loss
+from socialdrive.marl.networks import make_q_network
 
 
 def _linear(rows):

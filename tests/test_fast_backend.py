@@ -7,12 +7,12 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from traffic import make_simulator
-from traffic.fast import kernels as K
-from traffic.fast import FastSimulator
-from traffic.scenarios import AV_TARGET_SPEEDS as TARGET_SPEEDS
-from traffic.state import FASTER, IDLE, LANE_LEFT, SLOWER, TrafficState
-from traffic.trajectory import Trajectory
+from socialdrive.traffic import make_simulator
+from socialdrive.traffic.fast import kernels as K
+from socialdrive.traffic.fast import FastSimulator
+from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS as TARGET_SPEEDS
+from socialdrive.traffic.state import FASTER, IDLE, LANE_LEFT, SLOWER, TrafficState
+from socialdrive.traffic.trajectory import Trajectory
 
 SHORT = dict(duration=3)
 
@@ -169,7 +169,7 @@ def test_merge_succeeds_in_conservative_traffic():
     97 % of 100 episodes (seed 0; 95 % CI [.92, .99]). Measured on this setting: 97 of 100 for
     seed 0 (3 crashes), 97-97.5 % over 200 episodes of each of seeds 0-2, every one of episodes
     0-7; asserted with the CI's lower bound as the margin."""
-    from traffic.av_policies import run_episodes
+    from socialdrive.traffic.av_policies import run_episodes
 
     # A moderate mission driver: a conservative one (acc_max 1 m/s^2) rarely reaches the gap in 20 s.
     sim = FastSimulator("merge", "conservative", num_envs=50, n_avs=0, n_hvs=18, seed=0, mission_behavior="moderate")
@@ -268,7 +268,7 @@ def test_b256_memory_is_small():
     assert peak < 200e6
 
 
-@pytest.mark.skipif(not __import__("traffic.fast.numba_kernels", fromlist=["AVAILABLE"]).AVAILABLE, reason="numba not installed")
+@pytest.mark.skipif(not __import__("socialdrive.traffic.fast.numba_kernels", fromlist=["AVAILABLE"]).AVAILABLE, reason="numba not installed")
 @pytest.mark.parametrize("scenario", ["merge", "exit"])
 def test_numba_and_numpy_kernels_give_the_same_bits(scenario):
     runs = {}
@@ -302,8 +302,8 @@ def test_kernel_choice_from_the_environment(monkeypatch):
 def test_slot_behaviors_and_chosen_episodes_match_separate_runs():
     """A batch whose slots drive their own behaviour and start chosen episodes gives each slot
     exactly what a run of that behaviour alone gives for that episode."""
-    from traffic import presets
-    from traffic.fast import FastSimulator
+    from socialdrive.traffic import presets
+    from socialdrive.traffic.fast import FastSimulator
 
     p = presets.paper()
     kw = dict(n_avs=0, n_hvs=8, seed=5, record=True, duration=4, policy_frequency=5)

@@ -3,7 +3,7 @@ same observations, per-agent rewards, terminations and mission status as the hig
 import numpy as np
 import pytest
 
-from traffic import make_env
+from socialdrive.traffic import make_env
 
 
 @pytest.mark.parametrize("scenario", ["merge", "exit"])

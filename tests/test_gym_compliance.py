@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import traffic
+from socialdrive import traffic
 
 CHECK_AFTER_IMPORT = """
 import warnings

@@ -2,12 +2,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import traffic
-from traffic import DriverParams, make_env, make_simulator
-from traffic.metrics import episode_metrics
-from traffic.presets import paper
-from traffic.scenarios import default_layout, initial_conditions, resolve_behavior
-from traffic.state import IDLE, episode_rng
+from socialdrive import traffic
+from socialdrive.traffic import DriverParams, make_env, make_simulator
+from socialdrive.traffic.metrics import episode_metrics
+from socialdrive.traffic.presets import paper
+from socialdrive.traffic.scenarios import default_layout, initial_conditions, resolve_behavior
+from socialdrive.traffic.state import IDLE, episode_rng
 
 
 def run_episode(env, seed=0, episode=0, actions=None):
@@ -203,7 +203,7 @@ def test_bad_input_is_a_clear_error():
 
 
 def test_render_gif(tmp_path):
-    from traffic.highway import render_episode
+    from socialdrive.traffic.highway import render_episode
 
     env = make_env("merge", "moderate", n_avs=1, n_hvs=3, duration=1, render_mode="rgb_array")
     path = render_episode(env, tmp_path / "episode.gif", seed=0, fps=5)
@@ -219,9 +219,9 @@ def test_mobil_judges_the_follower_with_the_drivers_own_parameters():
     """An aggressive driver behind a slow leader cuts in 10 m ahead of a conservative follower:
     by its own standards the follower brakes ~9 m/s^2 (< b_safe = 12, accepted), although the
     conservative follower itself would brake far harder (highway-env's convention)."""
-    from traffic.drivers import idm_acceleration
-    from traffic.highway.road import build_road
-    from traffic.highway.vehicles import DriverVehicle
+    from socialdrive.traffic.drivers import idm_acceleration
+    from socialdrive.traffic.highway.road import build_road
+    from socialdrive.traffic.highway.vehicles import DriverVehicle
 
     p = paper()
     road = build_road(default_layout("exit"))

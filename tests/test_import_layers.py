@@ -12,10 +12,20 @@ LEAVES = ("traffic", "centrality")
 
 
 def _module_name(path: Path) -> str:
+    """The installed name: traffic/fast/sim.py -> socialdrive.traffic.fast.sim (pyproject package-dir)."""
     parts = list(path.relative_to(ROOT).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts = parts[:-1]
+    if parts[0] != "socialdrive":
+        parts = ["socialdrive"] + parts
     return ".".join(parts)
+
+
+def concern(module: str) -> str:
+    """The design card's package a module belongs to: socialdrive.marl.ddqn -> marl; the
+    command-line modules (socialdrive.cli, socialdrive.commands...) -> socialdrive."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in LAYERS[:-1] else "socialdrive"
 
 
 def project_imports() -> dict[str, set[str]]:
@@ -83,9 +93,9 @@ def test_no_import_cycle():
 def test_no_package_imports_one_above_it():
     upward = []
     for mod, targets in project_imports().items():
-        pkg = mod.split(".")[0]
+        pkg = concern(mod)
         for t in targets:
-            tp = t.split(".")[0]
+            tp = concern(t)
             if tp == pkg:
                 continue
             if pkg in LEAVES or LAYERS.index(tp) > LAYERS.index(pkg):

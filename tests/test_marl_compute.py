@@ -4,8 +4,8 @@ import torch
 from torch import nn
 from torch.utils.flop_counter import FlopCounterMode
 
-from marl.ddqn import gradient_step_macs, td_loss
-from marl.networks import make_q_network, multiply_accumulates
+from socialdrive.marl.ddqn import gradient_step_macs, td_loss
+from socialdrive.marl.networks import make_q_network, multiply_accumulates
 
 
 def test_default_conv3d_forward_by_hand():
@@ -37,7 +37,7 @@ def test_gradient_step_macs_equal_torchs_flop_count_of_a_real_step():
 def test_a_batch_of_one_through_onednn_equals_torchs_own_choice():
     """Acting on one observation runs the convolutions by oneDNN (marl.networks._forward_onednn);
     the Q values are those of torch's default path up to the order of the sums."""
-    from marl.networks import _forward_onednn
+    from socialdrive.marl.networks import _forward_onednn
     torch.manual_seed(0)
     net = make_q_network("conv3d", (5, 10, 16, 128)).eval()
     x = torch.rand(1, 5, 10, 16, 128)

@@ -6,14 +6,14 @@ from pathlib import Path
 
 import pytest
 
-from marl.config import (FLAT, LATER_FIELDS, LearnerConfig, SimulationConfig, TrainConfig, from_dict, load_config,
+from socialdrive.marl.config import (FLAT, LATER_FIELDS, LearnerConfig, SimulationConfig, TrainConfig, from_dict, load_config,
                          parse_float, read_toml)
-from marl.reward import SVOConfig
-from marl.safety import SafetyConfig
-from marl.velocity_map import VelocityMapConfig
-from traffic import ScenarioOptions
-from traffic.controller import TAU_ACC
-from traffic.scenarios import AV_TARGET_SPEEDS, PAPER_AV_TARGET_SPEEDS
+from socialdrive.marl.reward import SVOConfig
+from socialdrive.marl.safety import SafetyConfig
+from socialdrive.marl.velocity_map import VelocityMapConfig
+from socialdrive.traffic import ScenarioOptions
+from socialdrive.traffic.controller import TAU_ACC
+from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS, PAPER_AV_TARGET_SPEEDS
 
 SHIPPED_RUNS = sorted(Path(__file__).resolve().parent.parent.glob("data/reference/*/runs/*/config.json"))
 
@@ -22,8 +22,8 @@ def test_shipped_runs_keep_their_identity():
     """Each shipped run folder is named by the runner's key of its resolved config (reports.specs
     TrainSpec.key: the fingerprint of ``{"resolved": key_dict, "init_from": ...}``): the config read
     back from its config.json must give the same key, or `report --reuse-runs` would train again."""
-    from reports.profiles import fingerprint
-    from reports.specs import _canonical
+    from socialdrive.reports.profiles import fingerprint
+    from socialdrive.reports.specs import _canonical
 
     assert len(SHIPPED_RUNS) >= 30
     for path in SHIPPED_RUNS:

@@ -4,9 +4,9 @@ import json
 import pytest
 import torch
 
-from marl.config import load_config
-from marl.ddqn import train
-from marl.networks import make_q_network, resolve_device
+from socialdrive.marl.config import load_config
+from socialdrive.marl.ddqn import train
+from socialdrive.marl.networks import make_q_network, resolve_device
 from socialdrive import cli
 
 TINY = ["n_avs=2", "n_hvs=4", "duration=3", "num_envs=2", "episodes=2", "prefill_episodes=1", "batch_size=8",
@@ -60,7 +60,7 @@ def test_a_run_resumes_on_another_device_with_the_same_identity(tmp_path, monkey
 
 
 def test_twin_forward_equals_the_two_networks():
-    from marl.networks import twin_q
+    from socialdrive.marl.networks import twin_q
     shape = (5, 4, 8, 32)
     torch.manual_seed(0)
     a, b = make_q_network("conv3d", shape, device="cpu"), make_q_network("conv3d", shape, device="cpu")

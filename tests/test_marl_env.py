@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
-import marl
-from marl.config import load_config
-from marl.env import BatchedMARLEnv, agent_phis
+from socialdrive import marl
+from socialdrive.marl.config import load_config
+from socialdrive.marl.env import BatchedMARLEnv, agent_phis
 
 TINY = dict(n_avs=2, n_hvs=4, duration=5.0, backend="highway", grid_w=32, grid_h=8, frames=3)
 
@@ -35,7 +35,7 @@ def test_agents_observations_and_infos():
 def test_default_observation_is_the_cpu_grid():
     """The default stack is (channels, frames, H, W) = (5, 10, 16, 128), and the env's
     observations are that stack for each slot and agent: (num_envs, n_avs, 5, 10, 16, 128)."""
-    from marl.env import observation_shape
+    from socialdrive.marl.env import observation_shape
 
     cfg = load_config(overrides=["n_avs=2", "n_hvs=4", "num_envs=2", "backend=fast", "duration=2"])
     assert observation_shape(cfg) == (5, 10, 16, 128)

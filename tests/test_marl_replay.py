@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 import torch
 
-from marl import ddqn
-from marl.config import load_config
-from marl.env import BatchedMARLEnv
-from marl.replay import FlatReplay, FrameReplay, make_replay
+from socialdrive.marl import ddqn
+from socialdrive.marl.config import load_config
+from socialdrive.marl.env import BatchedMARLEnv
+from socialdrive.marl.replay import FlatReplay, FrameReplay, make_replay
 
 TINY = ["n_avs=2", "n_hvs=4", "duration=2", "num_envs=2", "grid_w=16", "grid_h=4", "frames=3",
         "backend=fast", "safe_th=0"]

@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from marl.reward import SVOConfig, mission_accomplished, svo_reward, vehicle_utility
-from marl.velocity_map import VelocityMapConfig
+from socialdrive.marl.reward import SVOConfig, mission_accomplished, svo_reward, vehicle_utility
+from socialdrive.marl.velocity_map import VelocityMapConfig
 from test_marl_support import make_state
 
 # ego AV (index 0) at 25 m/s; another AV 20 m ahead at 30 m/s; an HV 10 m ahead at 20 m/s.
@@ -124,7 +124,7 @@ def _authors_state(crashed=None, decision=np.nan, time=5.0):
     # 2 AVs and 2 HVs (the second the merger) on the paper merge: one main lane (y = 0), the ramp y = 4
     from dataclasses import replace
 
-    from traffic.scenarios import default_layout
+    from socialdrive.traffic.scenarios import default_layout
 
     s = make_state([200, 230, 180, 190], [0, 0, 0, 4], [25, 35, 15, 30], [True, True, False, False],
                    is_mission=[False, False, False, True], crashed=crashed, time=time)
@@ -139,7 +139,7 @@ def _authors_formula(x_own, lane, mean_all, mission, crash, altruist=True):
 
 
 def test_authors_reward_in_the_chapter_terms():
-    from marl.reward import AUTHORS_REWARD
+    from socialdrive.marl.reward import AUTHORS_REWARD
 
     cfg = SVOConfig(**AUTHORS_REWARD)
     x = lambda v: (v - 15.0) / 20.0  # noqa: E731
@@ -171,8 +171,8 @@ def test_normalize_needs_a_bounded_reward():
 
 
 def test_authors_termination():
-    from marl.config import TrainConfig
-    from marl.env import end_on_crash
+    from socialdrive.marl.config import TrainConfig
+    from socialdrive.marl.env import end_on_crash
 
     assert end_on_crash(TrainConfig()) == "all_avs"
     assert end_on_crash(TrainConfig(termination="authors", mode="AV_S")) == "any"

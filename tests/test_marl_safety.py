@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from marl.safety import SafetyConfig, predict_ego, prioritize, safe_mask, safety_scores
-from traffic.state import FASTER, IDLE, LANE_LEFT, LANE_RIGHT, SLOWER
+from socialdrive.marl.safety import SafetyConfig, predict_ego, prioritize, safe_mask, safety_scores
+from socialdrive.traffic.state import FASTER, IDLE, LANE_LEFT, LANE_RIGHT, SLOWER
 from test_marl_support import make_state
 
 CFG = SafetyConfig(safe_th=1.5, n_steps=12, dt=0.25)
@@ -90,7 +90,7 @@ def test_sequential_coordination_sees_the_other_avs_chosen_escape():
     """Two AVs in lane 1, the follower 12 m behind and 8 m/s faster: under the constant-velocity
     prediction both escape to the left lane and collide there; in sequential mode the follower
     plans against the leader's chosen LANE_LEFT and stays out of its way."""
-    from marl.safety import prioritize_agents
+    from socialdrive.marl.safety import prioritize_agents
 
     s = make_state([200, 188], [4, 4], [22, 30], [True, True], target_speed=[20.0, 30.0])
     q = np.zeros((1, 2, 5))

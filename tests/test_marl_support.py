@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from traffic.scenarios import default_layout
-from traffic.state import TrafficState
+from socialdrive.traffic.scenarios import default_layout
+from socialdrive.traffic.state import TrafficState
 
 
 def make_state(x, y, vx, is_av, is_mission=None, crashed=None, time=5.0, mission_done=False,

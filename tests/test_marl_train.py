@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import torch
 
-from marl import ddqn
-from marl.config import TrainConfig, load_config, read_toml
-from marl.ddqn import epsilon_at, select_actions, train
-from marl.replay import make_replay
-from marl.networks import N_ACTIONS
+from socialdrive.marl import ddqn
+from socialdrive.marl.config import TrainConfig, load_config, read_toml
+from socialdrive.marl.ddqn import epsilon_at, select_actions, train
+from socialdrive.marl.replay import make_replay
+from socialdrive.marl.networks import N_ACTIONS
 from socialdrive import cli
 
 TINY = ["n_avs=2", "n_hvs=4", "duration=4", "num_envs=2", "episodes=4", "prefill_episodes=1", "batch_size=8",
@@ -61,14 +61,14 @@ def test_av_target_speeds_key_parses_and_keeps_old_run_keys():
     # and a run's config.json written before it existed reads back with that value
     assert "av_target_speeds" not in TrainConfig().key_dict()
     assert "av_target_speeds" in cfg.key_dict()
-    from marl.config import LATER_FIELDS, from_dict
+    from socialdrive.marl.config import LATER_FIELDS, from_dict
     old = {k: v for k, v in TrainConfig().to_dict().items() if k not in LATER_FIELDS}
     assert all(getattr(from_dict(old), k) == v for k, v in LATER_FIELDS.items())
     with pytest.raises(ValueError, match="social_speed_offset"):
         load_config(overrides=["social_speed_offset=2"])
     # a simulator on another speed grid than the config's (which the prioritizer plans on) is refused
-    from marl.env import BatchedMARLEnv
-    from traffic import make_simulator
+    from socialdrive.marl.env import BatchedMARLEnv
+    from socialdrive.traffic import make_simulator
     sim = make_simulator("merge", "moderate", n_avs=2, n_hvs=4, backend="fast", av_target_speeds=(0, 15, 30))
     with pytest.raises(ValueError, match="av_target_speeds"):
         BatchedMARLEnv(tiny("backend=fast"), simulator=sim)
@@ -209,7 +209,7 @@ def test_cli_train_evaluate_json(tmp_path, capsys):
     assert cli.main(["train", "--profile", "smoke", "--set", "bogus=1", "--out", str(tmp_path / "b")]) == 2
     assert "unknown config key 'bogus'" in capsys.readouterr().err
     # HVs of another presets file: every HV drives one driver (here the paper's conservative one)
-    from traffic import presets as tp
+    from socialdrive.traffic import presets as tp
     table = tp.paper()
     one = tmp_path / "one.json"
     tp.save({name: table["conservative"] for name in table}, one)
@@ -237,7 +237,7 @@ def test_cli_render_and_show_observation(tmp_path, capsys):
 
 
 def test_a2c_baseline_trains(tmp_path):
-    from marl import a2c
+    from socialdrive.marl import a2c
     s = a2c.train(tiny("algorithm=a2c", "episodes=2", "a2c_rollout=2"), tmp_path / "a2c", progress=False,
                   log=lambda m: None)
     assert s["grad_steps"] > 0 and (tmp_path / "a2c" / "model.pt").is_file()

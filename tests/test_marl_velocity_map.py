@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from marl.velocity_map import CHANNELS, FrameStack, VelocityMapConfig, in_perception, kinematic_features, render, speed_to_pixel
+from socialdrive.marl.velocity_map import CHANNELS, FrameStack, VelocityMapConfig, in_perception, kinematic_features, render, speed_to_pixel
 from test_marl_support import make_state
 
 

@@ -3,11 +3,11 @@ import math
 import numpy as np
 import pytest
 
-from traffic.metrics import bootstrap_ci, collided_kinds, episode_metrics, summarize, wilson_interval
-from traffic.recording import Recorder
-from traffic.scenarios import default_layout
-from traffic.state import TrafficState
-from traffic.trajectory import Trajectory
+from socialdrive.traffic.metrics import bootstrap_ci, collided_kinds, episode_metrics, summarize, wilson_interval
+from socialdrive.traffic.recording import Recorder
+from socialdrive.traffic.scenarios import default_layout
+from socialdrive.traffic.state import TrafficState
+from socialdrive.traffic.trajectory import Trajectory
 
 
 def hand_trajectory(**overrides):

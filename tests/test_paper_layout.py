@@ -8,14 +8,14 @@ import pytest
 
 from helpers import run_cli
 from socialdrive.cli import main
-from traffic import make_simulator
-from traffic import presets as presets_mod
-from traffic.av_policies import AV_POLICIES, guide_actions, policy_actions, run_episodes
-from traffic.metrics import episode_metrics, summarize
-from traffic.scenarios import (LANE_END_MARGIN, PAPER_AV_TARGET_SPEEDS, default_layout, initial_conditions,
+from socialdrive.traffic import make_simulator
+from socialdrive.traffic import presets as presets_mod
+from socialdrive.traffic.av_policies import AV_POLICIES, guide_actions, policy_actions, run_episodes
+from socialdrive.traffic.metrics import episode_metrics, summarize
+from socialdrive.traffic.scenarios import (LANE_END_MARGIN, PAPER_AV_TARGET_SPEEDS, default_layout, initial_conditions,
                                resolve_behavior, spread_to_equilibrium_gaps)
-from traffic.state import IDLE, SLOWER
-from traffic.trajectory import Trajectory
+from socialdrive.traffic.state import IDLE, SLOWER
+from socialdrive.traffic.trajectory import Trajectory
 
 from tests.test_validate_backends import _compare_steps, _pair
 
@@ -188,7 +188,7 @@ def test_evaluate_scripted_av_policy(capsys):
 
 
 def test_train_config_layout_keeps_old_runs_dense():
-    from marl.config import LATER_FIELDS, TrainConfig, from_dict, load_config
+    from socialdrive.marl.config import LATER_FIELDS, TrainConfig, from_dict, load_config
 
     old = {k: v for k, v in TrainConfig().to_dict().items() if k not in LATER_FIELDS}
     assert from_dict(old).layout == "dense" and "layout" not in TrainConfig().key_dict()
@@ -242,8 +242,8 @@ def test_simulate_highway_has_no_mission_rates(capsys):
 
 
 def test_profiles_default_to_the_paper_layout_and_the_authors_reward(tmp_path):
-    from marl.config import load_config, read_toml
-    from marl.reward import AUTHORS_REWARD
+    from socialdrive.marl.config import load_config, read_toml
+    from socialdrive.marl.reward import AUTHORS_REWARD
 
     cfg = load_config(profile="standard")
     assert (cfg.layout, cfg.n_hvs, cfg.duration, cfg.termination) == ("paper", 12, 18.0, "authors")

@@ -6,7 +6,7 @@ import json
 import numpy as np
 
 from socialdrive.cli import main
-from traffic import make_simulator, presets as tp
+from socialdrive.traffic import make_simulator, presets as tp
 
 
 def _custom_presets(tmp_path):

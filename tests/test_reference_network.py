@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from marl.evaluate import evaluate
+from socialdrive.marl.evaluate import evaluate
 
 REFERENCE = Path(__file__).resolve().parent.parent / "data" / "reference" / "standard"
 

@@ -3,10 +3,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from reports import stats
-from reports.seeds import check_seeds, pool_seeds, seed_note, seed_table, with_seeds
-from reports.specs import EvalSpec, TrainSpec
-from reports.studies.common import Plan
+from socialdrive.reports import stats
+from socialdrive.reports.seeds import check_seeds, pool_seeds, seed_note, seed_table, with_seeds
+from socialdrive.reports.specs import EvalSpec, TrainSpec
+from socialdrive.reports.studies.common import Plan
 
 
 def test_with_seeds_trains_each_cell_once_per_seed_and_seeds_the_pretraining():

@@ -14,12 +14,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from reports import stats
+from socialdrive.reports import stats
 from socialdrive.cli import main
-from reports.profiles import GRIDS_DIR, PROFILES, STUDIES, load_grid
-from reports.runner import Runner
-from reports.specs import EvalSpec, TrainSpec
-from reports.build import build_report
+from socialdrive.reports.profiles import GRIDS_DIR, PROFILES, STUDIES, load_grid
+from socialdrive.reports.runner import Runner
+from socialdrive.reports.specs import EvalSpec, TrainSpec
+from socialdrive.reports.build import build_report
 
 from helpers import RecordingBackend
 
@@ -115,7 +115,7 @@ def test_same_resolved_training_config_shares_one_run(tmp_path):
 
 
 def test_unknown_training_key_is_named_before_anything_runs():
-    pytest.importorskip("marl.config")
+    pytest.importorskip("socialdrive.marl.config")
     with pytest.raises(ValueError, match="no_such_key"):
         TrainSpec.make("smoke", {"no_such_key": 1}).key
 
@@ -298,7 +298,7 @@ def test_report_page_has_every_table_figure_and_verdict(tmp_path, monkeypatch):
     assert len(fake.calls) == n and res2["evaluated"] == 0
     assert json.loads((out / "timings.json").read_text())["total_wall_s"] >= 0
     # the publishable subset, with each run's network and config (what evaluate needs)
-    from reports.export import export_reference
+    from socialdrive.reports.export import export_reference
     ref = export_reference(out, tmp_path / "reference")
     # report.md is the page that ships; index.html (figures again as base64) is not copied
     assert (ref / "report.md").read_text() == (out / "report.md").read_text() and not (ref / "index.html").exists()
@@ -345,7 +345,7 @@ def test_ray_executor_gives_the_same_results_as_the_local_pool(tmp_path):
 
 
 def test_speed_floor_note_only_when_conservative_cells_crash_with_a_20_m_s_floor(tmp_path):
-    from reports.studies.common import speed_floor_note
+    from socialdrive.reports.studies.common import speed_floor_note
 
     old, wide = tmp_path / "old", tmp_path / "wide"
     for run, cfg in ((old, {}), (wide, {"av_target_speeds": [0, 5, 10, 15, 20, 25, 30]})):
@@ -361,7 +361,7 @@ def test_speed_floor_note_only_when_conservative_cells_crash_with_a_20_m_s_floor
 
 def test_shipped_reference_networks_load_and_evaluate(capsys):
     """The standard reference ships its trained networks; each loads, and one evaluates."""
-    from marl.run import load_model
+    from socialdrive.marl.run import load_model
 
     root = Path(__file__).resolve().parents[1] / "data" / "reference" / "standard" / "runs"
     runs = sorted(p for p in root.iterdir() if (p / "model.pt").exists())

@@ -11,10 +11,10 @@ import pandas as pd
 import pytest
 
 from socialdrive.cli import main
-from reports.build import build_report
-from reports.profiles import GRIDS_DIR, STUDIES
+from socialdrive.reports.build import build_report
+from socialdrive.reports.profiles import GRIDS_DIR, STUDIES
 
-pytest.importorskip("marl.evaluate")
+pytest.importorskip("socialdrive.marl.evaluate")
 
 
 def test_one_cell_runs_train_and_evaluate_for_real_and_resumes(tmp_path):

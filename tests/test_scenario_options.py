@@ -1,8 +1,8 @@
 """ScenarioOptions: one definition of the scenario options, validated once, round-tripped."""
 import pytest
 
-from traffic import ScenarioOptions, presets
-from traffic.scenarios import RoadLayout
+from socialdrive.traffic import ScenarioOptions, presets
+from socialdrive.traffic.scenarios import RoadLayout
 
 
 def test_defaults_and_layout_resolution():
@@ -65,9 +65,9 @@ def test_from_dict_unknown_key():
 def test_both_backends_take_the_options():
     import numpy as np
 
-    from traffic import make_env, make_simulator
-    from traffic.fast import FastSimulator
-    from traffic.highway import ScenarioEnv
+    from socialdrive.traffic import make_env, make_simulator
+    from socialdrive.traffic.fast import FastSimulator
+    from socialdrive.traffic.highway import ScenarioEnv
 
     opts = ScenarioOptions(scenario="exit", n_avs=1, n_hvs=3, duration=2, lanes=2)
     a = FastSimulator.from_options(opts, num_envs=2, seed=3)

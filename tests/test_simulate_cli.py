@@ -3,7 +3,7 @@ import json
 import pytest
 
 from socialdrive.cli import main
-from traffic.trajectory import Trajectory
+from socialdrive.traffic.trajectory import Trajectory
 
 KEYS = ("episodes", "crash_rate", "mission_failure_rate", "distance_travelled_av", "distance_travelled_all")
 

@@ -8,14 +8,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from calibration.identifiability import correlation_ratio, keep_identified, sensitivity
-from calibration.idm_fit import FitConfig
-from calibration.synthetic import simulate_platoons, write_highd
-from calibration.idm_fit import FIT_FIELDS
-from calibration.tracks import TracksConfig, calibrate_from_tracks, driver_params
+from socialdrive.calibration.identifiability import correlation_ratio, keep_identified, sensitivity
+from socialdrive.calibration.idm_fit import FitConfig
+from socialdrive.calibration.synthetic import simulate_platoons, write_highd
+from socialdrive.calibration.idm_fit import FIT_FIELDS
+from socialdrive.calibration.tracks import TracksConfig, calibrate_from_tracks, driver_params
 from socialdrive import cli
-from traffic import presets
-from traffic.tracks import import_tracks
+from socialdrive.traffic import presets
+from socialdrive.traffic.tracks import import_tracks
 
 
 @pytest.fixture(scope="module")
@@ -166,8 +166,8 @@ def test_correlation_ratio_is_one_for_a_function_of_the_bins_and_near_zero_for_n
 
 
 def test_population_prior_is_fitted_across_the_drivers_of_the_file(recording):
-    from calibration.tracks import add_leaders, fit_drivers, following_episodes, vehicle_table
-    from traffic.tracks import read_tracks
+    from socialdrive.calibration.tracks import add_leaders, fit_drivers, following_episodes, vehicle_table
+    from socialdrive.traffic.tracks import read_tracks
 
     root, _ = recording
     df, header = read_tracks(root / "tracks.parquet")

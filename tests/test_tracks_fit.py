@@ -5,11 +5,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from calibration.idm_fit import (FIT_FIELDS, FitConfig, correlation_columns, effective_samples, fit_episode,
+from socialdrive.calibration.idm_fit import (FIT_FIELDS, FitConfig, correlation_columns, effective_samples, fit_episode,
                                  gap_speed_fit, literature_prior, population_prior, rmspe, simulate_gap)
-from calibration.tracks import TracksConfig, add_leaders, fit_mobil, following_episodes, vehicle_table
-from traffic import DriverParams
-from traffic.drivers import equilibrium_gap, idm_acceleration
+from socialdrive.calibration.tracks import TracksConfig, add_leaders, fit_mobil, following_episodes, vehicle_table
+from socialdrive.traffic import DriverParams
+from socialdrive.traffic.drivers import equilibrium_gap, idm_acceleration
 
 DT = 0.1
 
@@ -163,7 +163,7 @@ def test_mobil_is_not_identifiable_without_lane_changes_and_recovered_with_them(
 
 
 def test_lane_change_instances_see_the_gain_of_leaving_a_slow_leader():
-    from calibration.tracks import lane_change_instances
+    from socialdrive.calibration.tracks import lane_change_instances
 
     frames = np.arange(100)
     rows = []
@@ -188,9 +188,9 @@ def test_lane_change_instances_see_the_gain_of_leaving_a_slow_leader():
 
 def test_a_driver_recorded_in_ngsim_feet_is_fitted_in_metres(tmp_path):
     """A simulated platoon written as NGSIM rows (feet, front bumper, 10 Hz) -> import -> fit."""
-    from calibration.synthetic import simulate_platoons
-    from calibration.tracks import fit_drivers
-    from traffic.tracks import FEET, import_tracks, read_tracks
+    from socialdrive.calibration.synthetic import simulate_platoons
+    from socialdrive.calibration.tracks import fit_drivers
+    from socialdrive.traffic.tracks import FEET, import_tracks, read_tracks
 
     truth = DriverParams(time_headway=1.5, min_gap=3.0, max_accel=2.0, comfort_decel=3.0)
     rec = simulate_platoons({"x": truth}, n_platoons=1, platoon_size=1, duration=40.0, frame_rate=10.0,

@@ -9,11 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from calibration.ngsim_export import SMALL, pairs_to_layout, write_ngsim_export
-from calibration.tracks import add_leaders, vehicle_table
+from socialdrive.calibration.ngsim_export import SMALL, pairs_to_layout, write_ngsim_export
+from socialdrive.calibration.tracks import add_leaders, vehicle_table
 from socialdrive import cli
-from traffic.trajectory import Trajectory
-from traffic.tracks import (FEET, TracksFileError, canonical_name, import_tracks, list_tracks, read_tracks,
+from socialdrive.traffic.trajectory import Trajectory
+from socialdrive.traffic.tracks import (FEET, TracksFileError, canonical_name, import_tracks, list_tracks, read_tracks,
                             recording_periods)
 
 DATA = Path(__file__).parent / "data"

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from calibration.idm_fit import FIT_FIELDS, FitConfig, fit_episode, literature_prior
+from socialdrive.calibration.idm_fit import FIT_FIELDS, FitConfig, fit_episode, literature_prior
 
 DATA = Path(__file__).parent / "data"
 PAIRS = ("1003-996", "1014-1003", "1073-1057")

@@ -10,13 +10,13 @@ import pytest
 
 from helpers import run_cli
 from test_validate_backends import _compare_steps, _pair
-from traffic import make_simulator
-from traffic import presets as presets_mod
-from traffic.options import ScenarioOptions
-from traffic.params import FIELD_RANGES, DriverParams
-from traffic.presets import AV_DRIVER_PARAMS
-from traffic.scenarios import VEHICLE_LENGTH, check_hv_count
-from traffic.starts import GAP_SCALE, MIXED_SPEED_JITTER, episode_start, equilibrium_gap, spread_drivers
+from socialdrive.traffic import make_simulator
+from socialdrive.traffic import presets as presets_mod
+from socialdrive.traffic.options import ScenarioOptions
+from socialdrive.traffic.params import FIELD_RANGES, DriverParams
+from socialdrive.traffic.presets import AV_DRIVER_PARAMS
+from socialdrive.traffic.scenarios import VEHICLE_LENGTH, check_hv_count
+from socialdrive.traffic.starts import GAP_SCALE, MIXED_SPEED_JITTER, episode_start, equilibrium_gap, spread_drivers
 
 
 def _starts(episodes=40, **options):
@@ -201,7 +201,7 @@ def test_swerve_at_ramp_counts_as_the_decision_and_crosses_the_right_lane():
 
 
 def test_train_config_takes_every_new_option_and_old_runs_keep_theirs(tmp_path):
-    from marl.config import from_dict, load_config
+    from socialdrive.marl.config import from_dict, load_config
 
     cfg = load_config("standard", overrides=["traffic=mixed", "n_hvs=8-14", "speed_floor=0", "driver_spread=0.1",
                                              "gap_scale=0.9,1.5"])
@@ -266,7 +266,7 @@ def test_gym_ids_default_to_the_commands_layout_and_take_keywords():
 def test_a_new_scenario_is_one_class_in_the_registry():
     """ARCHITECTURE.md's example: a merge whose mission counts 50 m past the lane end, registered
     in traffic.kinds, runs on both backends with the same outcome and no other change."""
-    from traffic.kinds import SCENARIO_TYPES, Merge
+    from socialdrive.traffic.kinds import SCENARIO_TYPES, Merge
 
     class LateMerge(Merge):
         name = "late_merge"

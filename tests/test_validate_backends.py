@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from reports import validate as backend_validation
+from socialdrive.reports import validate as backend_validation
 from helpers import run_cli
-from traffic import make_simulator
-from traffic.av_policies import run_episodes
+from socialdrive.traffic import make_simulator
+from socialdrive.traffic.av_policies import run_episodes
 
 
 def _pair(scenario, behavior, n_avs, n_hvs, seed=0, **config):
@@ -49,7 +49,7 @@ def test_car_following_a_leader():
 
 def test_av_lane_change_step_by_step():
     """An AV changes lane and speed by meta-actions: lateral controller, speed controller."""
-    from traffic.state import FASTER, IDLE, LANE_LEFT, LANE_RIGHT, SLOWER
+    from socialdrive.traffic.state import FASTER, IDLE, LANE_LEFT, LANE_RIGHT, SLOWER
 
     h, f = _pair("exit", "moderate", n_avs=1, n_hvs=3, seed=1, lanes=3, duration=10)
     plan = [LANE_RIGHT, IDLE, FASTER, LANE_LEFT, IDLE, SLOWER, LANE_LEFT, IDLE, IDLE, IDLE]
@@ -58,7 +58,7 @@ def test_av_lane_change_step_by_step():
 
 def test_av_target_speeds_agree_step_by_step():
     """A wider FASTER / SLOWER grid (down to a stop) means the same on both backends."""
-    from traffic.state import FASTER, IDLE, SLOWER
+    from socialdrive.traffic.state import FASTER, IDLE, SLOWER
 
     h, f = _pair("merge", "conservative", n_avs=2, n_hvs=6, seed=4, duration=10,
                  av_target_speeds=(0, 5, 10, 15, 20, 25, 30))

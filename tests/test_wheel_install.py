@@ -1,6 +1,8 @@
 """The wheel, installed (not editable) into a fresh virtual environment, works from a directory
 outside the checkout: shipped presets, profiles and grids are package data, found through
-``importlib.resources``, and ``import socialdrive`` registers the gymnasium ids.
+``importlib.resources``, and ``import socialdrive`` registers the gymnasium ids. The wheel's only
+top-level name is ``socialdrive``, and decoy ``traffic`` / ``marl`` / ``reports`` packages on the
+path change nothing.
 
 The new environment gets the project from the wheel only; its dependencies are this
 environment's (a ``.pth`` line appends our site-packages after its own, which does not run our
@@ -12,10 +14,11 @@ import subprocess
 import sys
 import sysconfig
 import venv
+import zipfile
 from pathlib import Path
 
 from helpers import run_cli
-from traffic import presets
+from socialdrive.traffic import presets
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -31,6 +34,11 @@ def test_wheel_installed_outside_the_checkout(tmp_path, capsys):
     _run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(wheels),
           str(ROOT)], cwd=tmp_path)
     wheel = next(wheels.glob("socialdrive-*.whl"))
+    # One import namespace: the wheel installs no top-level name but socialdrive (the source
+    # folders traffic/, marl/, ... are mapped into it by pyproject's package-dir).
+    with zipfile.ZipFile(wheel) as zf:
+        top = {n.split("/")[0] for n in zf.namelist() if not n.split("/")[0].endswith((".dist-info", ".data"))}
+    assert top == {"socialdrive"}, top
     env_dir = tmp_path / "venv"
     venv.EnvBuilder(with_pip=False).create(env_dir)
     py = env_dir / "bin" / "python"
@@ -43,10 +51,17 @@ def test_wheel_installed_outside_the_checkout(tmp_path, capsys):
 
     outside = tmp_path / "elsewhere"
     outside.mkdir()
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    where = _run([str(py), "-c", "import traffic, calibration; print(traffic.__file__); print(calibration.__file__)"],
-                 outside, env)
-    assert str(ROOT) not in where and str(site) in where, where
+    # Decoys: other packages' `traffic`, `marl` and `reports` importable beside socialdrive (as
+    # PyPI's would be), on the path of every command below; socialdrive must not pick them up.
+    decoys = tmp_path / "decoys"
+    for name in ("traffic", "marl", "reports"):
+        (decoys / name).mkdir(parents=True)
+        (decoys / name / "__init__.py").write_text(f"DECOY = {name!r}\n")
+    env = {**{k: v for k, v in os.environ.items() if k != "PYTHONPATH"}, "PYTHONPATH": str(decoys)}
+    where = _run([str(py), "-c", "import socialdrive.traffic, socialdrive.calibration, traffic, marl; "
+                                 "print(socialdrive.traffic.__file__); print(socialdrive.calibration.__file__); "
+                                 "print(traffic.DECOY, marl.DECOY)"], outside, env)
+    assert str(ROOT) not in where and str(site) in where and "traffic marl" in where, where
 
     script = env_dir / "bin" / "socialdrive"
     # The paper's aggressive driver, classified with the wheel's shipped classifier (package data):
@@ -65,13 +80,13 @@ def test_wheel_installed_outside_the_checkout(tmp_path, capsys):
     made = _run([str(py), "-c", "import socialdrive, gymnasium as gym; env = gym.make('socialdrive/merge-v0'); "
                                 "obs, info = env.reset(seed=0); print(obs.shape)"], outside, env)
     import gymnasium as gym
-    from marl.config import load_config
-    from reports.profiles import load_grid
+    from socialdrive.marl.config import load_config
+    from socialdrive.reports.profiles import load_grid
 
     assert made.strip() == str(gym.make("socialdrive/merge-v0").reset(seed=0)[0].shape)
-    profiles = _run([str(py), "-c", "from marl.config import load_config; print(load_config('smoke').episodes)"],
+    profiles = _run([str(py), "-c", "from socialdrive.marl.config import load_config; print(load_config('smoke').episodes)"],
                     outside, env)
     assert int(profiles.strip()) == load_config("smoke").episodes > 0
-    grid = _run([str(py), "-c", "from reports.profiles import load_grid; print(sorted(load_grid('safety', 'smoke')))"],
+    grid = _run([str(py), "-c", "from socialdrive.reports.profiles import load_grid; print(sorted(load_grid('safety', 'smoke')))"],
                 outside, env)
     assert grid.strip() == str(sorted(load_grid("safety", "smoke"))) and "profile" in grid

@@ -15,7 +15,7 @@ or to ``None`` for the IDM autopilot:
 ``run_episodes(sim, episodes, policy)`` plays episodes 0..N-1 of the simulator's seed with a
 policy and returns their ``traffic.metrics.episode_metrics`` in episode order.
 
->>> from traffic import make_simulator
+>>> from socialdrive.traffic import make_simulator
 >>> sim = make_simulator("merge", "aggressive", num_envs=2, n_avs=4, n_hvs=12, backend="fast", seed=0,
 ...                      layout="paper", duration=3)
 >>> [m["crashed"] for m in run_episodes(sim, 2, "guide")]

@@ -2,7 +2,7 @@
 ``kinematics``), which the fast backend's kernels and the safety prioritizer's planner share. A
 light module: importing it loads neither backend.
 
->>> from traffic.controller import TAU_ACC, KP_A
+>>> from socialdrive.traffic.controller import TAU_ACC, KP_A
 >>> TAU_ACC * KP_A
 1.0
 """

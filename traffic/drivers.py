@@ -20,7 +20,7 @@ def desired_gap(params: Params, speed, approach_rate):
     The dynamic part is clipped at 0 as in Treiber et al. (2000): a leader pulling away quickly
     must not make d* negative (its square would then read as a reason to brake).
 
-    >>> from traffic import DriverParams
+    >>> from socialdrive.traffic import DriverParams
     >>> float(desired_gap(DriverParams(), speed=20.0, approach_rate=0.0))
     22.0
     """
@@ -39,7 +39,7 @@ def idm_acceleration(params: Params, speed, gap, approach_rate):
     ``approach_rate`` is dv = v - v_leader [m/s]. A gap at or below zero (overlap) gives a
     very strong deceleration; backends clip the command to what a vehicle can do.
 
-    >>> from traffic import DriverParams
+    >>> from socialdrive.traffic import DriverParams
     >>> p = DriverParams()
     >>> float(idm_acceleration(p, speed=0.0, gap=np.inf, approach_rate=0.0)) == p.max_accel
     True
@@ -82,7 +82,7 @@ def mobil_accepts(params: Params, a_ego, a_ego_new, a_new_follower, a_new_follow
     Arguments are accelerations [m/s^2]: ``a_x`` now, ``a_x_new`` after the ego's change;
     ``n`` is the follower in the target lane, ``o`` the follower in the current lane.
 
-    >>> from traffic import DriverParams
+    >>> from socialdrive.traffic import DriverParams
     >>> bool(mobil_accepts(DriverParams(), 0.0, 1.0, 0.0, 0.0, 0.0, 0.0))
     True
     """

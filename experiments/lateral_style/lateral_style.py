@@ -31,15 +31,15 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1]))  # run from any checkout
 
-from calibration.classifier import AXES, CLASSES, StyleClassifier  # noqa: E402
-from calibration.classify import load_classifier  # noqa: E402
-from calibration.fit import aggregate_samples  # noqa: E402
-from calibration.parts import read_rows  # noqa: E402
-from calibration.protocol import Protocol, aggregate, run_samples  # noqa: E402
-from calibration.space import ParameterSpace  # noqa: E402
-from calibration.sweep import SweepConfig, run_sweep  # noqa: E402
-from traffic import presets as tp  # noqa: E402
-from traffic.params import LATERAL_FIELDS, LONGITUDINAL_FIELDS  # noqa: E402
+from socialdrive.calibration.classifier import AXES, CLASSES, StyleClassifier  # noqa: E402
+from socialdrive.calibration.classify import load_classifier  # noqa: E402
+from socialdrive.calibration.fit import aggregate_samples  # noqa: E402
+from socialdrive.calibration.parts import read_rows  # noqa: E402
+from socialdrive.calibration.protocol import Protocol, aggregate, run_samples  # noqa: E402
+from socialdrive.calibration.space import ParameterSpace  # noqa: E402
+from socialdrive.calibration.sweep import SweepConfig, run_sweep  # noqa: E402
+from socialdrive.traffic import presets as tp  # noqa: E402
+from socialdrive.traffic.params import LATERAL_FIELDS, LONGITUDINAL_FIELDS  # noqa: E402
 
 HELDOUT_SAMPLER_SEED = 1
 HELDOUT_RUN_SEED = 3

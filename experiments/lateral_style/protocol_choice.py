@@ -30,10 +30,10 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1]))  # run from any checkout
 
-from calibration.protocol import Protocol, simulate_many  # noqa: E402
-from centrality import lateral_estimates  # noqa: E402
-from traffic import presets as tp  # noqa: E402
-from traffic.params import LATERAL_FIELDS  # noqa: E402
+from socialdrive.calibration.protocol import Protocol, simulate_many  # noqa: E402
+from socialdrive.centrality import lateral_estimates  # noqa: E402
+from socialdrive.traffic import presets as tp  # noqa: E402
+from socialdrive.traffic.params import LATERAL_FIELDS  # noqa: E402
 
 #: candidate protocols: name -> Protocol fields (scenario added per run)
 OLD = {"lanes": 3, "n_hvs": 18, "n_probes": 5, "background_speed": (16.0, 26.0)}  # the protocol before issue 24

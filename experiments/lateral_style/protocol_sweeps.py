@@ -21,11 +21,11 @@ import pandas as pd
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1]))  # run from any checkout
 
-from calibration.fit import fit_classifier, score_samples  # noqa: E402
-from calibration.identifiability import sensitivity  # noqa: E402
-from calibration.protocol import Protocol  # noqa: E402
-from calibration.space import ParameterSpace  # noqa: E402
-from calibration.sweep import SweepConfig, run_sweep  # noqa: E402
+from socialdrive.calibration.fit import fit_classifier, score_samples  # noqa: E402
+from socialdrive.calibration.identifiability import sensitivity  # noqa: E402
+from socialdrive.calibration.protocol import Protocol  # noqa: E402
+from socialdrive.calibration.space import ParameterSpace  # noqa: E402
+from socialdrive.calibration.sweep import SweepConfig, run_sweep  # noqa: E402
 
 OLD = {"lanes": 3, "n_hvs": 18, "n_probes": 5, "background_speed": (16.0, 26.0)}
 CANDIDATES = {

@@ -16,7 +16,7 @@ import json
 import sys
 from pathlib import Path
 
-from traffic.atomic import atomic_write
+from socialdrive.traffic.atomic import atomic_write
 
 BEHAVIORS = ("aggressive", "moderate", "conservative")
 

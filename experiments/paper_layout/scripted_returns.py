@@ -19,9 +19,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1]))
 
-from marl.config import load_config  # noqa: E402
-from marl.env import BatchedMARLEnv  # noqa: E402
-from traffic.av_policies import policy_actions  # noqa: E402
+from socialdrive.marl.config import load_config  # noqa: E402
+from socialdrive.marl.env import BatchedMARLEnv  # noqa: E402
+from socialdrive.traffic.av_policies import policy_actions  # noqa: E402
 
 POLICIES = ("idle", "guide", "slower")
 

@@ -17,11 +17,11 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1]))
 
-from reports.stats import rate_difference_ci  # noqa: E402
-from traffic import make_simulator  # noqa: E402
-from traffic import presets as presets_mod  # noqa: E402
-from traffic.av_policies import run_episodes  # noqa: E402
-from traffic.metrics import summarize  # noqa: E402
+from socialdrive.reports.stats import rate_difference_ci  # noqa: E402
+from socialdrive.traffic import make_simulator  # noqa: E402
+from socialdrive.traffic import presets as presets_mod  # noqa: E402
+from socialdrive.traffic.av_policies import run_episodes  # noqa: E402
+from socialdrive.traffic.metrics import summarize  # noqa: E402
 
 SCENARIOS = ("merge", "exit")
 BEHAVIORS = ("aggressive", "moderate", "conservative")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from scipy.stats import fisher_exact
 
-from reports.stats import rate_difference_ci, wilson
+from socialdrive.reports.stats import rate_difference_ci, wilson
 
 HERE = Path(__file__).resolve().parent
 MODES = ("AV_S", "AV_E")

@@ -64,8 +64,8 @@ def run_job(cond: str, mode: str, seed: int, episodes: int, eval_episodes: int) 
         return
     t0 = time.time()
     subprocess.run(cmd, check=True, cwd=ROOT)
-    from marl.evaluate import evaluate
-    from traffic.atomic import atomic_json
+    from socialdrive.marl.evaluate import evaluate
+    from socialdrive.traffic.atomic import atomic_json
 
     (RESULTS / "episodes").mkdir(parents=True, exist_ok=True)
     summary = evaluate(run, episodes=eval_episodes, seed=EVAL_SEED, num_envs=100, backend="fast",

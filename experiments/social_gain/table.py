@@ -29,7 +29,7 @@ RESULTS = HERE / "results"
 sys.path.insert(0, str(HERE))
 from run import CONDITIONS, EVAL_SEED, MODES  # noqa: E402
 
-from reports.stats import k_of_n, rate_difference_ci, seed_level_ci, seed_level_difference_ci, wilson  # noqa: E402
+from socialdrive.reports.stats import k_of_n, rate_difference_ci, seed_level_ci, seed_level_difference_ci, wilson  # noqa: E402
 
 
 def load_evals() -> pd.DataFrame:
@@ -45,7 +45,7 @@ def load_evals() -> pd.DataFrame:
 
 def baselines(episodes: int) -> dict:
     """Scripted idle and guide AVs on each condition's evaluation episodes (cached in baselines.json)."""
-    from traffic.av_policies import evaluate_policy
+    from socialdrive.traffic.av_policies import evaluate_policy
 
     path = RESULTS / "baselines.json"
     cached = json.loads(path.read_text()) if path.is_file() else {}
@@ -59,7 +59,7 @@ def baselines(episodes: int) -> dict:
                                 traffic=sets["traffic"], speed_floor=sets["speed_floor"])
             cached[key] = {k: s[k] for k in ("crash_rate", "mission_failure_rate", "distance_travelled_av",
                                              "distinct_outcomes", "episodes")}
-    from traffic.atomic import atomic_json
+    from socialdrive.traffic.atomic import atomic_json
     atomic_json(cached, path, sort_keys=True)
     return cached
 
@@ -129,7 +129,7 @@ def figures(df: pd.DataFrame, base: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from traffic.atomic import atomic_write
+    from socialdrive.traffic.atomic import atomic_write
 
     conds = [c for c in CONDITIONS if (df["condition"] == c).any()]
     if not conds:
@@ -208,7 +208,7 @@ def main() -> int:
         return 2
     base = baselines(int(df["episodes"].max()))
     text = table(df, base)
-    from traffic.atomic import atomic_write
+    from socialdrive.traffic.atomic import atomic_write
     atomic_write(RESULTS / "table.md", text)
     figures(df, base)
     print(text)

@@ -34,9 +34,9 @@ NOISE = 0.1  # [m]
 def main(argv=None) -> int:
     from scipy.signal import savgol_filter
 
-    from calibration.idm_fit import FIT_FIELDS, FitConfig, fit_episode, literature_prior, simulate_gap
-    from calibration.synthetic import leader_speed
-    from traffic import presets
+    from socialdrive.calibration.idm_fit import FIT_FIELDS, FitConfig, fit_episode, literature_prior, simulate_gap
+    from socialdrive.calibration.synthetic import leader_speed
+    from socialdrive.traffic import presets
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--draws", type=int, default=20)

@@ -26,7 +26,7 @@ sys.path.insert(0, str(HERE.parent.parent))
 
 
 def _stage(queue, name: str, path: str, out: str) -> None:
-    from traffic.tracks import import_tracks, list_tracks
+    from socialdrive.traffic.tracks import import_tracks, list_tracks
 
     start, cpu = time.perf_counter(), time.process_time()
     if name == "list":
@@ -55,7 +55,7 @@ def run_stage(name: str, path: Path, out: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    from calibration.ngsim_export import FULL, write_ngsim_export
+    from socialdrive.calibration.ngsim_export import FULL, write_ngsim_export
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scale", type=float, default=1.0, help="share of the full size's vehicles (default 1)")

@@ -42,7 +42,7 @@ def _median_iqr(v) -> list[float]:
 def evaluate(prior: str) -> dict:
     import pandas as pd
 
-    from calibration.idm_fit import LITERATURE_RANGES
+    from socialdrive.calibration.idm_fit import LITERATURE_RANGES
 
     drivers = pd.read_parquet(OUT / prior / "drivers.parquet")
     rec = {"drivers": int(len(drivers)), "median_rmspe": float(drivers["rmspe"].median()),
@@ -69,9 +69,9 @@ def seeds_changes(tracks: Path, prior_dir: Path) -> dict:
     """Classes of the literature run's drivers with --seeds 1 and --seeds 3, no resampling."""
     import pandas as pd
 
-    from calibration.classify import shipped_presets
-    from calibration.tracks import CLASSES, TracksConfig, classify_drivers, driver_params
-    from traffic import presets
+    from socialdrive.calibration.classify import shipped_presets
+    from socialdrive.calibration.tracks import CLASSES, TracksConfig, classify_drivers, driver_params
+    from socialdrive.traffic import presets
 
     drivers = pd.read_parquet(prior_dir / "drivers.parquet")
     neutral = presets.paper()["moderate"]
@@ -87,9 +87,9 @@ def seeds_changes(tracks: Path, prior_dir: Path) -> dict:
 def main(argv=None) -> int:
     import pandas as pd
 
-    from calibration.ngsim_export import pairs_to_layout
-    from calibration.tracks import TracksConfig, calibrate_from_tracks
-    from traffic.tracks import import_tracks, list_tracks
+    from socialdrive.calibration.ngsim_export import pairs_to_layout
+    from socialdrive.calibration.tracks import TracksConfig, calibrate_from_tracks
+    from socialdrive.traffic.tracks import import_tracks, list_tracks
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--priors", nargs="+", default=["none", "literature", "population"],

@@ -36,14 +36,14 @@ def _stage(queue, name: str, kwargs: dict) -> None:
     """One stage in a fresh process, so its peak memory is its own."""
     start = time.perf_counter()
     if name == "import":
-        from traffic.tracks import import_tracks
+        from socialdrive.traffic.tracks import import_tracks
 
         out = import_tracks(kwargs["path"], "highd", kwargs["out"], progress=False)
         out.pop("out")  # results name no machine paths
     else:
-        from calibration.tracks import TracksConfig, calibrate_from_tracks
+        from socialdrive.calibration.tracks import TracksConfig, calibrate_from_tracks
 
-        from calibration.idm_fit import FitConfig
+        from socialdrive.calibration.idm_fit import FitConfig
 
         out = calibrate_from_tracks(kwargs["path"], kwargs["out"],
                                     config=TracksConfig(seeds=kwargs["seeds"], prior=kwargs["prior"],
@@ -72,8 +72,8 @@ def run_stage(name: str, **kwargs) -> dict:
 
 
 def simulate(out: Path, platoons: int, size: int, duration: float, seed: int) -> Path:
-    from calibration.synthetic import simulate_platoons, write_highd
-    from traffic import presets
+    from socialdrive.calibration.synthetic import simulate_platoons, write_highd
+    from socialdrive.traffic import presets
 
     paper = presets.paper()
     rec = simulate_platoons({n: paper[n] for n in PRESETS}, n_platoons=platoons, platoon_size=size,
@@ -138,7 +138,7 @@ def figures(result: dict, out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from calibration.figures import COLORS
+    from socialdrive.calibration.figures import COLORS
 
     d = result["joined"]
     fig, axes = plt.subplots(1, len(FIELDS), figsize=(3.2 * len(FIELDS), 3.2))

@@ -28,9 +28,9 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 sys.path.insert(0, str(HERE.parents[1]))
 
-from reports.simulate import simulate  # noqa: E402
-from reports.stats import rate_difference_ci  # noqa: E402
-from traffic.atomic import atomic_json, atomic_write  # noqa: E402
+from socialdrive.reports.simulate import simulate  # noqa: E402
+from socialdrive.reports.stats import rate_difference_ci  # noqa: E402
+from socialdrive.traffic.atomic import atomic_json, atomic_write  # noqa: E402
 
 BEHAVIORS = ("aggressive", "moderate", "conservative")
 POLICIES = ("HVs only", "idle", "idm", "guide")

@@ -75,7 +75,7 @@ OLD_STANDARD = {"scenario": "merge", "behavior": "aggressive", "n_avs": 4, "n_hv
 def old_standard(**changes):
     """Runs in the measured checkout: ``OLD_STANDARD`` with ``changes`` as a config of that
     checkout (``from_dict``: fields added after 6760e49 take the values its runs had)."""
-    from marl.config import from_dict
+    from socialdrive.marl.config import from_dict
     return from_dict({**OLD_STANDARD, **changes})
 
 
@@ -92,7 +92,7 @@ def _steady(episodes: int, threads: int = 1) -> dict:
 
     import torch
     torch.set_num_threads(threads)
-    from marl.ddqn import train
+    from socialdrive.marl.ddqn import train
 
     def cfg(n):
         return old_standard(episodes=n, prefill_episodes=8, checkpoint_seconds=100000, checkpoint_episodes=n,
@@ -123,8 +123,8 @@ def _losses(steps: int) -> dict:
     import numpy as np
     import torch
     torch.set_num_threads(1)
-    import marl.ddqn as ddqn
-    from marl.networks import make_q_network
+    import socialdrive.marl.ddqn as ddqn
+    from socialdrive.marl.networks import make_q_network
 
     shape, streams = (5, 10, 16, 128), 32
     data = np.random.default_rng(1)
@@ -133,7 +133,7 @@ def _losses(steps: int) -> dict:
         buf = ddqn.ReplayBuffer(600, shape, False, rng)
         add = buf.add
     else:
-        from marl.replay import make_replay
+        from socialdrive.marl.replay import make_replay
         buf = make_replay(600, shape, True, rng)
         add = lambda *a: buf.add(*a, np.arange(streams))  # noqa: E731
     stacks = np.zeros((streams, *shape), dtype=np.float32)
@@ -187,7 +187,7 @@ def bench(old: Path, new: Path, rounds: int, episodes: int) -> dict:
     for _ in range(rounds):
         r = {}
         for name, checkout in (("old", old), ("new", new)):
-            r[f"{name}_bench"] = _last_json(_run_in(checkout, ["-m", "socialdrive" if (checkout / "socialdrive" / "__main__.py").exists() else "reports.cli", "bench", "marl", "--json"], 3000))
+            r[f"{name}_bench"] = _last_json(_run_in(checkout, ["-m", "socialdrive" if (checkout / "socialdrive" / "__main__.py").exists() else "socialdrive.reports.cli", "bench", "marl", "--json"], 3000))
             bar.update(1)
             r[f"{name}_steady"] = _last_json(_run_in(checkout, harness, 3000))
             bar.update(1)
@@ -219,7 +219,7 @@ def _curve(episodes: int, out: str) -> dict:
     episodes into the run folder ``out``."""
     import torch
     torch.set_num_threads(1)
-    from marl.ddqn import train
+    from socialdrive.marl.ddqn import train
     t = time.process_time()
     s = train(old_standard(episodes=episodes), Path(out), progress=False, log=lambda m: None)
     return {"cpu_s": time.process_time() - t, "env_steps": int(s["env_steps"]), "grad_steps": int(s["grad_steps"])}
@@ -272,7 +272,7 @@ def _profile(seconds: int, out: str) -> dict:
 
     import torch
     torch.set_num_threads(1)
-    from marl.ddqn import train
+    from socialdrive.marl.ddqn import train
 
     class Stop(Exception):
         pass

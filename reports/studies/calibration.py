@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from calibration.classify import shipped_presets
+from socialdrive.calibration.classify import shipped_presets
 
 from ..html import Figure, Section
 from .common import HV_BEHAVIORS, Plan, Study, check_file, paper_results
@@ -25,9 +25,9 @@ class Calibration(Study, name="calibration", title="Calibrated driver presets be
         """Run (or resume) the sweep of ``socialdrive calibrate`` per scenario; the failures as messages.
         The grid's ``protocol`` table sets the protocol's fields (e.g. ``duration``), the rest keep
         the calibrate command's defaults."""
-        from calibration.protocol import Protocol
-        from calibration.space import ParameterSpace
-        from calibration.sweep import SweepConfig, run_sweep
+        from socialdrive.calibration.protocol import Protocol
+        from socialdrive.calibration.space import ParameterSpace
+        from socialdrive.calibration.sweep import SweepConfig, run_sweep
 
         failures = []
         if grid.get("source", "sweep") == "shipped":
@@ -53,7 +53,7 @@ class Calibration(Study, name="calibration", title="Calibrated driver presets be
         return ctx.out_dir / "calibration" / s / "presets.json"
 
     def analyze(self, grid, ctx, df, plan) -> Section:
-        from traffic import presets as tp
+        from socialdrive.traffic import presets as tp
         src = ("the shipped calibration/presets/SCENARIO.json" if grid.get("source") == "shipped" else
                f"`socialdrive calibrate --samples {grid.get('samples')} --seeds {grid.get('seeds')} --sampler {grid.get('sampler', 'lhs')}`")
         sec = Section(self.name, self.title, f"Presets from {src}, each field beside the paper's Table 3.")

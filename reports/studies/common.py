@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from traffic.scenarios import AV_TARGET_SPEEDS
-from traffic.atomic import atomic_write
+from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS
+from socialdrive.traffic.atomic import atomic_write
 
 from ..html import Section, Table
 from ..runner import Runner
@@ -208,7 +208,7 @@ def write_level_presets(ctx: Context, name: str, lateral: float, longitudinal: f
     """A presets file whose three names all map to one driver at the given lateral (MOBIL) and
     longitudinal (IDM) aggressiveness levels, so ``--behavior moderate --presets FILE`` puts that
     driver in every HV (train/evaluate accept only the preset names)."""
-    from traffic import presets as tp
+    from socialdrive.traffic import presets as tp
     table = tp.load(base) if base else tp.paper()
     driver = tp.aggressiveness(lateral, lateral=lateral, longitudinal=longitudinal, presets=table)
     path = ctx.out_dir / "presets" / f"{name}.json"

@@ -23,7 +23,7 @@ class Qualitative(Study, name="qualitative", title="Qualitative: trajectories an
         """Render a GIF (``marl.evaluate.render_gif``, the ``socialdrive render`` command; the grid's
         ``render`` table adds its options, e.g. ``fps``) and record a trajectory per (scenario,
         behaviour)."""
-        from marl.evaluate import render_gif
+        from socialdrive.marl.evaluate import render_gif
 
         failures = []
         for s, b, spec in self.specs(grid):
@@ -50,7 +50,7 @@ class Qualitative(Study, name="qualitative", title="Qualitative: trajectories an
     def analyze(self, grid, ctx, df, plan) -> Section:
         sec = Section(self.name, self.title, "One evaluation episode per scenario and HV behaviour with the AV_S "
                       "trained there: AVs green, HVs blue, the mission vehicle red; circle size = speed.")
-        from traffic import Trajectory
+        from socialdrive.traffic import Trajectory
         for s, b, spec in self.specs(grid):
             stem = ctx.out_dir / "qualitative" / f"{s}_{b}"
             traj = stem.with_suffix(".parquet") if stem.with_suffix(".parquet").exists() else None
@@ -77,10 +77,10 @@ class Qualitative(Study, name="qualitative", title="Qualitative: trajectories an
 def record_trajectory(run: Path, scenario: str, behavior: str, seed: int, path: Path) -> Path:
     """Play one greedy episode (episode 0 of ``seed``) of a trained run with marl's evaluation
     policy (prioritizer in test mode) and save its ``Trajectory``, one frame per policy step."""
-    from marl.config import from_dict
-    from marl.env import BatchedMARLEnv
-    from marl.evaluate import GreedyPolicy
-    from traffic.recording import Recorder
+    from socialdrive.marl.config import from_dict
+    from socialdrive.marl.env import BatchedMARLEnv
+    from socialdrive.marl.evaluate import GreedyPolicy
+    from socialdrive.traffic.recording import Recorder
 
     policy = GreedyPolicy(run)
     cfg = from_dict({**policy.cfg.to_dict(), "scenario": scenario, "behavior": behavior, "seed": int(seed),

@@ -70,8 +70,8 @@ def networkx_closeness(pos: np.ndarray, radius: float | None) -> tuple[np.ndarra
 
 
 def measure(quick: bool = False) -> dict:
-    from centrality import closeness_centrality
-    from centrality.graph import adjacency, pairs
+    from socialdrive.centrality import closeness_centrality
+    from socialdrive.centrality.graph import adjacency, pairs
 
     pos = highway_positions()
     # Rounds alternate the two sides so that load from other processes hits both alike; each
@@ -103,7 +103,7 @@ def measure(quick: bool = False) -> dict:
             "goal_ratio": GOALS[name],
             "met": bool(nx_s / ours_s >= GOALS[name] and diff <= TOLERANCE),
         }
-    from centrality import _numba
+    from socialdrive.centrality import _numba
     return {"benchmark": "centrality", "n_vehicles": N_VEHICLES, "n_frames": N_FRAMES,
             "mean_degree_at_radius": float(np.nanmean(np.where(np.isnan(pos[..., 0]), np.nan, degree))),
             "radius_kernel": "numba" if _numba.kernel() is not None else "numpy",

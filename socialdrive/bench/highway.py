@@ -39,7 +39,7 @@ def stock_env():
 
 def measure(steps: int) -> dict:
     single_thread()
-    from traffic import make_env
+    from socialdrive.traffic import make_env
 
     idle = (1,) * N_AVS
     results = {"n_avs": N_AVS, "n_hvs": N_HVS, "simulation_frequency": SIM_HZ, "policy_frequency": POLICY_HZ,

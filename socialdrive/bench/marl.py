@@ -95,11 +95,11 @@ def _full_replay_peak(device: str) -> dict:
     import numpy as np
     import torch
     torch.set_num_threads(1)
-    from marl.config import load_config
-    from marl.ddqn import td_loss
-    from marl.env import BatchedMARLEnv
-    from marl.networks import make_q_network
-    from marl.replay import make_replay
+    from socialdrive.marl.config import load_config
+    from socialdrive.marl.ddqn import td_loss
+    from socialdrive.marl.env import BatchedMARLEnv
+    from socialdrive.marl.networks import make_q_network
+    from socialdrive.marl.replay import make_replay
 
     cfg = load_config(profile="standard")
     env = BatchedMARLEnv(cfg)
@@ -120,7 +120,7 @@ def _full_replay_peak(device: str) -> dict:
 
 
 def _train_timed(cfg, device):
-    from marl.ddqn import train
+    from socialdrive.marl.ddqn import train
     with tempfile.TemporaryDirectory() as tmp:
         t, c = time.perf_counter(), time.process_time()
         s = train(cfg, tmp, progress=False, log=lambda m: None, device=device)
@@ -132,11 +132,11 @@ def measure(quick: bool = False, device: str = "auto") -> dict:
     import torch
 
     torch.set_num_threads(1)
-    from marl.config import load_config
-    from marl.ddqn import gradient_step_macs, td_loss
-    from marl.env import observation_shape, resolve_backend
-    from marl.networks import make_q_network, multiply_accumulates, resolve_device
-    from marl.replay import make_replay
+    from socialdrive.marl.config import load_config
+    from socialdrive.marl.ddqn import gradient_step_macs, td_loss
+    from socialdrive.marl.env import observation_shape, resolve_backend
+    from socialdrive.marl.networks import make_q_network, multiply_accumulates, resolve_device
+    from socialdrive.marl.replay import make_replay
 
     dev = resolve_device(device)
     reps = 20 if quick else 100

@@ -50,7 +50,7 @@ class SimulatorTimer:
     """A ``traffic.make_simulator`` simulator of ``num_envs`` slots on ``backend``."""
 
     def __init__(self, backend: str, num_envs: int, seed: int = 0):
-        from traffic import make_simulator
+        from socialdrive.traffic import make_simulator
 
         self.num_envs = num_envs
         self.sim = make_simulator(SCENARIO, BEHAVIOR, num_envs=num_envs, n_avs=N_AVS, n_hvs=N_HVS, backend=backend,
@@ -69,7 +69,7 @@ class SimulatorTimer:
 
 def fast_peak_memory(num_envs: int, steps: int) -> float:
     """Peak traced memory [bytes] of a fast simulator of ``num_envs`` slots, built and stepped."""
-    from traffic import make_simulator
+    from socialdrive.traffic import make_simulator
 
     tracemalloc.start()
     try:

@@ -31,8 +31,8 @@ def add_scenario_arguments(parser, layout_default: str | None = DEFAULT_LAYOUT, 
     """The scenario options every command that simulates takes, by the option's name: ``--layout``,
     ``--traffic``, ``--n-hvs`` (a count or ``LO-HI``), ``--speed-floor``, ``--driver-spread``,
     ``--gap-scale``, ``--exit-rule``. ``layout_default`` None: the run's (evaluate, render)."""
-    from traffic.scenarios import EXIT_RULES, LAYOUTS
-    from traffic.starts import TRAFFIC_RULES
+    from socialdrive.traffic.scenarios import EXIT_RULES, LAYOUTS
+    from socialdrive.traffic.starts import TRAFFIC_RULES
 
     where = "the run's" if layout_default is None else layout_default
     parser.add_argument("--layout", default=layout_default,

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import sys
 
-from reports.profiles import PROFILES
+from socialdrive.reports.profiles import PROFILES
 
 from ._common import add_cell_arguments
 
@@ -31,7 +31,7 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from reports.ablate import run_ablation
+    from socialdrive.reports.ablate import run_ablation
 
     res = run_ablation(args.grid, args.out, profile=args.profile, workers=args.workers, executor=args.executor,
                        ray_address=args.ray_address, reuse_runs=args.reuse_runs, progress=not args.no_progress,

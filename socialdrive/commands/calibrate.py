@@ -22,9 +22,9 @@ import json
 
 
 def add_arguments(parser):
-    from calibration.protocol import AGGREGATES, BACKENDS, STATISTICS, Protocol
-    from calibration.space import SAMPLERS
-    from calibration.sweep import EXECUTORS
+    from socialdrive.calibration.protocol import AGGREGATES, BACKENDS, STATISTICS, Protocol
+    from socialdrive.calibration.space import SAMPLERS
+    from socialdrive.calibration.sweep import EXECUTORS
 
     d = Protocol()
     parser.add_argument("--scenario", default=None, choices=("merge", "exit"),
@@ -77,9 +77,9 @@ def add_arguments(parser):
 
 
 def build_config(args):
-    from calibration.protocol import Protocol
-    from calibration.space import ParameterSpace
-    from calibration.sweep import SweepConfig
+    from socialdrive.calibration.protocol import Protocol
+    from socialdrive.calibration.space import ParameterSpace
+    from socialdrive.calibration.sweep import SweepConfig
 
     space = ParameterSpace.from_toml(args.space) if args.space else ParameterSpace.default()
     space = space.with_flags(ranges=args.range, fixed=args.fix)
@@ -92,8 +92,8 @@ def build_config(args):
 
 
 def run_from_tracks(args) -> int:
-    from calibration.protocol import Protocol
-    from calibration.tracks import TracksConfig, calibrate_from_tracks
+    from socialdrive.calibration.protocol import Protocol
+    from socialdrive.calibration.tracks import TracksConfig, calibrate_from_tracks
 
     Protocol(radius=args.radius, duration=args.duration, policy_frequency=args.policy_frequency)  # validates
     if args.seeds is None or args.seeds <= 0:
@@ -123,7 +123,7 @@ def run_from_tracks(args) -> int:
 
 
 def run(args) -> int:
-    from calibration.sweep import run_sweep
+    from socialdrive.calibration.sweep import run_sweep
 
     if args.from_tracks:
         return run_from_tracks(args)

@@ -25,12 +25,12 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from calibration.classify import classify_params, parse_params
+    from socialdrive.calibration.classify import classify_params, parse_params
 
     params = parse_params(args.params)
     result = classify_params(params, args.scenario, presets_path=args.presets, seeds=args.seeds,
                              backend=args.backend)
-    from calibration.protocol import LATERAL_FEATURES
+    from socialdrive.calibration.protocol import LATERAL_FEATURES
 
     if args.json:
         print(json.dumps({k: result[k] for k in ("lateral", "longitudinal", "behavior", "score_lateral",

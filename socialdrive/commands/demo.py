@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 import time
 
-from traffic.checks import check_int
+from socialdrive.traffic.checks import check_int
 
 from ._common import print_outcome
 
@@ -27,8 +27,8 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from reports.build import build_report
-    from reports.profiles import STUDIES
+    from socialdrive.reports.build import build_report
+    from socialdrive.reports.profiles import STUDIES
 
     check_int("--workers", args.workers, low=1)
     t0 = time.time()

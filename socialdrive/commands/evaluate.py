@@ -17,7 +17,7 @@ import math
 
 
 def add_arguments(parser):
-    from traffic.av_policies import AV_POLICIES
+    from socialdrive.traffic.av_policies import AV_POLICIES
 
     from ._common import add_scenario_arguments
 
@@ -26,7 +26,7 @@ def add_arguments(parser):
     parser.add_argument("--av-policy", choices=AV_POLICIES, default=None,
                         help="evaluate scripted AVs instead of the run's network")
     add_scenario_arguments(parser, layout_default=None, counts=False)
-    from traffic.scenarios import SCENARIOS
+    from socialdrive.traffic.scenarios import SCENARIOS
 
     parser.add_argument("--scenario", choices=SCENARIOS, help="test scenario (default: the training one)")
     parser.add_argument("--behavior", help="HV behaviour: aggressive | moderate | conservative | mixed")
@@ -38,7 +38,7 @@ def add_arguments(parser):
     parser.add_argument("--episodes-out", metavar="FILE", help="one row per episode (.parquet or .csv)")
     parser.add_argument("--safe-th", type=float, default=None,
                         help="safety threshold [s] at test time (0 disables; default: the training one)")
-    from marl.safety import COORDINATION
+    from socialdrive.marl.safety import COORDINATION
 
     parser.add_argument("--safety-coordination", choices=COORDINATION, default=None,
                         help="prioritizer: each AV alone (none) or the AVs in turn, each seeing the chosen "
@@ -60,7 +60,7 @@ def run(args) -> int:
     from ._common import scenario_arguments
 
     if args.av_policy is not None:
-        from reports.simulate import evaluate_scripted
+        from socialdrive.reports.simulate import evaluate_scripted
 
         changes = scenario_arguments(args)
         s = evaluate_scripted(args.av_policy, checkpoint=args.checkpoint, scenario=args.scenario,
@@ -71,7 +71,7 @@ def run(args) -> int:
         raise ValueError("evaluate needs --checkpoint RUN (a trained run) or --av-policy "
                          "(idle, faster, slower, idm, guide)")
     else:
-        from marl.evaluate import evaluate
+        from socialdrive.marl.evaluate import evaluate
 
         changes = scenario_arguments(args)
         s = evaluate(args.checkpoint, scenario=args.scenario, behavior=args.behavior, episodes=args.episodes,

@@ -15,7 +15,7 @@ import json
 
 
 def add_arguments(parser):
-    from traffic.tracks import FORMATS, PARTIAL
+    from socialdrive.traffic.tracks import FORMATS, PARTIAL
 
     parser.add_argument("path", nargs="+", help="NGSIM: the trajectories CSV; highD: the recording's folder, its "
                                                 "XX_tracks.csv, or its three files")
@@ -54,7 +54,7 @@ def _print_listing(listing) -> None:
 
 
 def run(args) -> int:
-    from traffic.tracks import import_tracks, list_tracks
+    from socialdrive.traffic.tracks import import_tracks, list_tracks
 
     path = args.path[0] if len(args.path) == 1 else args.path
     if args.list:

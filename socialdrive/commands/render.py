@@ -6,7 +6,7 @@ from __future__ import annotations
 def add_arguments(parser):
     parser.add_argument("--checkpoint", required=True, metavar="RUN")
     parser.add_argument("--out", required=True, metavar="FILE.gif")
-    from traffic.scenarios import SCENARIOS
+    from socialdrive.traffic.scenarios import SCENARIOS
 
     parser.add_argument("--scenario", choices=SCENARIOS)
     parser.add_argument("--behavior")
@@ -21,7 +21,7 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from marl.evaluate import render_gif
+    from socialdrive.marl.evaluate import render_gif
 
     if not str(args.out).lower().endswith(".gif"):
         raise ValueError(f"--out {args.out!r} must end in .gif")

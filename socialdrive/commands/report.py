@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import sys
 
-from reports.profiles import PROFILES, STUDIES, check_profile, expand_studies
-from traffic.checks import check_int
+from socialdrive.reports.profiles import PROFILES, STUDIES, check_profile, expand_studies
+from socialdrive.traffic.checks import check_int
 
 from ._common import add_cell_arguments, print_outcome
 
@@ -42,14 +42,14 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from reports.build import build_report
-    from reports.export import export_reference
+    from socialdrive.reports.build import build_report
+    from socialdrive.reports.export import export_reference
 
     studies = expand_studies(args.study)
     check_profile(args.profile)
     if args.workers is not None:
         check_int("--workers", args.workers, low=1)
-    from marl.config import parse_overrides
+    from socialdrive.marl.config import parse_overrides
 
     overrides = parse_overrides(args.overrides)  # an unknown key or a bad value: one line naming it
     result = build_report(studies, args.profile, args.out, workers=args.workers, executor=args.executor,

@@ -20,7 +20,7 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from reports.observation import show_observation
+    from socialdrive.reports.observation import show_observation
 
     path = show_observation(args.out, scenario=args.scenario, behavior=args.behavior, agent=args.agent,
                             steps=args.steps, seed=args.seed, backend=args.backend, overrides=args.overrides)

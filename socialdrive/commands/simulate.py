@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import json
 
-from traffic.av_policies import AV_POLICIES
-from traffic.backends import BACKENDS
-from traffic.scenarios import BEHAVIORS, SCENARIOS
+from socialdrive.traffic.av_policies import AV_POLICIES
+from socialdrive.traffic.backends import BACKENDS
+from socialdrive.traffic.scenarios import BEHAVIORS, SCENARIOS
 
 from ._common import add_scenario_arguments, scenario_arguments
 
@@ -52,7 +52,7 @@ def _fmt_mean(s: dict, key: str, unit: str) -> str:
 
 
 def run(args) -> int:
-    from reports.simulate import simulate
+    from socialdrive.reports.simulate import simulate
 
     summary = simulate(args.scenario, args.behavior, episodes=args.episodes, seed=args.seed, n_avs=args.n_avs,
                        av_policy=args.av_policy, backend=args.backend, presets=args.presets, mission=args.mission,

@@ -27,13 +27,13 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from marl.config import load_config
+    from socialdrive.marl.config import load_config
 
     cfg = load_config(profile=args.profile, path=args.config, overrides=args.overrides)
     if cfg.algorithm == "a2c":
-        from marl.a2c import TrainingDiverged, train
+        from socialdrive.marl.a2c import TrainingDiverged, train
     else:
-        from marl.ddqn import TrainingDiverged, train
+        from socialdrive.marl.ddqn import TrainingDiverged, train
     try:
         summary = train(cfg, args.out, init_from=args.init_from, progress=not args.no_progress,
                         log=lambda m: print(m, file=sys.stderr, flush=True), device=args.device)

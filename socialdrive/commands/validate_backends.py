@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import json
 
-from traffic import presets as presets_mod
-from traffic.checks import check_choice, check_int
-from traffic.scenarios import LAYOUTS, SCENARIOS
+from socialdrive.traffic import presets as presets_mod
+from socialdrive.traffic.checks import check_choice, check_int
+from socialdrive.traffic.scenarios import LAYOUTS, SCENARIOS
 
 from ._common import add_scenario_arguments, scenario_arguments
 
@@ -36,7 +36,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from reports.validate import format_table, validate
+    from socialdrive.reports.validate import format_table, validate
 
     check_int("--episodes", args.episodes, low=1)
     check_int("--seed", args.seed, low=0)

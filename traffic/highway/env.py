@@ -10,7 +10,7 @@ stop and stays on the road. The observation is cheap (per-AV relative kinematics
 highway-env's pandas ``Kinematics``). Infos hold plain values only (gymnasium's checker and vector
 wrappers compare, copy and stack them); the full ``TrafficState`` (B = 1) is ``env.traffic_state()``.
 
->>> from traffic import make_env
+>>> from socialdrive.traffic import make_env
 >>> env = make_env("merge", "moderate", n_avs=1, n_hvs=3, seed=0, duration=2)
 >>> obs, info = env.reset(seed=0)
 >>> obs.shape  # (n_avs, N, features)

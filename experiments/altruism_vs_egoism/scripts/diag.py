@@ -14,9 +14,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the checkout thi
 
 import numpy as np
 
-from marl.evaluate import GreedyPolicy
-from marl.config import from_dict
-from marl.env import BatchedMARLEnv
+from socialdrive.marl.evaluate import GreedyPolicy
+from socialdrive.marl.config import from_dict
+from socialdrive.marl.env import BatchedMARLEnv
 
 def diag(run, episodes=100, safe_th=None, seed=12345):
     pol = GreedyPolicy(run, safe_th)

@@ -12,9 +12,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the checkout thi
 
 import numpy as np
 
-from marl.config import load_config
-from marl.env import BatchedMARLEnv
-from marl.reward import svo_reward
+from socialdrive.marl.config import load_config
+from socialdrive.marl.env import BatchedMARLEnv
+from socialdrive.marl.reward import svo_reward
 cfg = load_config(profile="standard", overrides=["backend=fast", "num_envs=8"])
 env = BatchedMARLEnv(cfg)
 rng = np.random.default_rng(0)

@@ -10,7 +10,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the checkout this script is in
 
 import numpy as np
-import traffic
+from socialdrive import traffic
 
 for act in (1, 4, 3):
     sim = traffic.make_simulator("merge", "aggressive", num_envs=50, n_avs=4, n_hvs=18, backend="fast", seed=12345, duration=20.0)

@@ -11,8 +11,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the checkout thi
 
 import numpy as np
 
-from traffic import make_simulator
-from traffic.metrics import summarize
+from socialdrive.traffic import make_simulator
+from socialdrive.traffic.metrics import summarize
 
 
 def run(behavior, episodes, action=None, **options):
