@@ -48,12 +48,12 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     if finished is not None:
         return finished
 
-    rng = np.random.default_rng(cfg.seed)
-    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.run.seed)
+    torch.manual_seed(cfg.run.seed)
     env = env or BatchedMARLEnv(cfg)
-    net = on_device(ActorCritic(env.obs_shape[0], cfg.net_width, cfg.net_features, cfg.net_kernel_along,
-                                cfg.net_stride_along), device)
-    optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    net = on_device(ActorCritic(env.obs_shape[0], cfg.learner.net_width, cfg.learner.net_features, cfg.learner.net_kernel_along,
+                                cfg.learner.net_stride_along), device)
+    optimizer = torch.optim.Adam(net.parameters(), lr=cfg.learner.lr)
     counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "interventions": 0, "resumes": 0, "wall_s": 0.0}
     csv = MetricsCSV(run / METRICS, COLUMNS)
     if resume:
@@ -78,7 +78,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
         save_checkpoint(run, state, net.state_dict(), cfg)
         plot_learning_curve(run)
 
-    obs = env.reset(seed=cfg.seed + 1_000_003 * counters["resumes"])
+    obs = env.reset(seed=cfg.run.seed + 1_000_003 * counters["resumes"])
     B, A = env.num_envs, env.n_agents
     ep_return = np.zeros((B, A))
     ep_interventions = np.zeros(B, dtype=np.int64)
@@ -86,15 +86,15 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     losses: list[float] = []
     bar = progress_bar(progress, cfg, counters, "train a2c")
     try:
-        while counters["episodes"] < cfg.episodes:
+        while counters["episodes"] < cfg.learner.episodes:
             # --- one rollout of a2c_rollout steps ------------------------------------------
             roll_obs, roll_act, roll_rew, roll_done, roll_alive = [], [], [], [], []
-            for _ in range(cfg.a2c_rollout):
+            for _ in range(cfg.learner.a2c.rollout):
                 alive = env.alive.copy()
                 flat = torch.from_numpy(obs.reshape(B * A, *obs.shape[2:])).to(device)
                 with torch.inference_mode():
                     logits, _ = net(flat)
-                mask = safe_mask(env.safety_scores().reshape(B * A, 5), cfg.safe_th) if cfg.safe_th > 0 else None
+                mask = safe_mask(env.safety_scores().reshape(B * A, 5), cfg.safety.safe_th) if cfg.safety.safe_th > 0 else None
                 free = masked_sample(logits, None, rng)
                 actions = free
                 if mask is not None:
@@ -135,7 +135,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             G = v_last.cpu().numpy().reshape(B, A)
             returns = []
             for r, d in zip(reversed(roll_rew), reversed(roll_done)):
-                G = r + cfg.gamma * G * (1.0 - d)
+                G = r + cfg.learner.gamma * G * (1.0 - d)
                 returns.append(G)
             returns.reverse()
             keep = np.stack(roll_alive).reshape(-1)
@@ -149,7 +149,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
                 policy_loss = -(logp.gather(1, a[:, None]).squeeze(1) * adv).mean()
                 value_loss = ((g - value) ** 2).mean()
                 entropy = -(logp.exp() * logp).sum(dim=1).mean()
-                loss = policy_loss + cfg.a2c_value * value_loss - cfg.a2c_entropy * entropy
+                loss = policy_loss + cfg.learner.a2c.value * value_loss - cfg.learner.a2c.entropy * entropy
                 gradient_step(loss, net, optimizer, cfg, counters, losses, run, step="update")
             saver.tick()
         summary = saver.finish(run, resume)

@@ -14,16 +14,17 @@ A run is fully described by a ``TrainConfig``::
 
 Each default is stated once, in the dataclass that uses it, and each section validates its own
 fields on construction. (The section of the ``[scenario]`` table is ``scenario_options``
-because ``cfg.scenario`` is the scenario's name, ``merge`` or ``exit``, as runs have always
-stored it. marl sets a few of the scenario options itself: ``behavior`` is a preset name,
+because the flat key ``scenario`` is the scenario's name, ``merge`` or ``exit``, as runs have
+always stored it. marl sets a few of the scenario options itself: ``behavior`` is a preset name,
 ``av_target_speeds`` is stored resolved, ``end_on_crash`` follows ``termination`` and ``mode``,
 a run's ``duration`` 0 is the option's None, the layout's length; the options marl does not
 name keep traffic's defaults.)
 
 Every setting also has one flat name, unique across the sections (``safe_th``, ``grid_w``,
 ``a2c_rollout`` ...; ``FLAT``): ``key=value`` overrides, a run's ``config.json``, the run
-identity (``key_dict``) and read access (``cfg.safe_th``) all use it, so runs and callers from
-before the sections still work. Profiles are data (``marl/profiles/*.toml``): ``smoke``
+identity (``key_dict``) use it, so runs from before the sections still load; inside the code a
+setting is read by its place (``cfg.safety.safe_th``). A run's ``config.json`` carries a
+``schema_version``; older documents load through ``MIGRATIONS``. Profiles are data (``marl/profiles/*.toml``): ``smoke``
 (minutes, tests), ``standard`` (a 2-core CPU within hours), ``paper`` (the paper's Table 5
 scale). ``load_config(profile=..., path=..., overrides=[...])`` resolves, in order, the dataclass
 defaults, the profile or file, and the overrides; an unknown key is a ``ValueError`` naming it.
@@ -39,7 +40,8 @@ from typing import Any, Iterable
 
 from socialdrive.traffic.checks import check_choice, check_int, read_document
 from socialdrive.traffic.options import ScenarioOptions
-from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, check_hv_count, default_av_target_speeds
+from socialdrive.traffic.option_checks import check_hv_count
+from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, default_av_target_speeds
 
 from .reward import AUTHORS_REWARD, SVOConfig
 from .safety import SafetyConfig
@@ -253,7 +255,8 @@ def _flat_value(cfg, name: str):
 class TrainConfig:
     """A run's configuration (see the module docstring): the sections, ``mode`` (AV_S: every
     AV at phi*, AV_E: phi = 0, SAA: only av_0 altruistic) and ``termination`` (``TERMINATIONS``).
-    Any flat name reads as an attribute (``cfg.safe_th`` is ``cfg.safety.safe_th``)."""
+    Inside the code a setting is read by its place (``cfg.safety.safe_th``); the flat names
+    (``safe_th``) exist only at the edges: ``from_flat`` / ``to_dict``, ``--set``, TOML, grids."""
 
     scenario_options: ScenarioOptions = field(default_factory=_training_scenario)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
@@ -283,13 +286,6 @@ class TrainConfig:
             _set(self, "safety", dataclasses.replace(self.safety, target_speeds=speeds))
         if self.safety.coordination != "none" and self.learner.algorithm == "a2c":
             raise ValueError("safety_coordination='sequential' is implemented for algorithm='ddqn' only")
-
-    def __getattr__(self, name: str):
-        # Only reached when normal lookup fails: the flat names of the sections' settings.
-        path = FLAT.get(name) if not name.startswith("_") else None
-        if path is None:
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        return _flat_value(self, name)
 
     @classmethod
     def from_flat(cls, values: dict[str, Any]) -> "TrainConfig":
@@ -324,7 +320,7 @@ class TrainConfig:
     @property
     def grid_key(self) -> dict[str, Any]:
         """What a checkpoint must match to be loaded into this configuration."""
-        return {k: getattr(self, k) for k in ("architecture", "algorithm", "grid_w", "grid_h", "frames",
+        return {k: _flat_value(self, k) for k in ("architecture", "algorithm", "grid_w", "grid_h", "frames",
                                              "extent_along", "extent_across", "see_behind", "net_width",
                                              "net_features", "net_kernel_along", "net_stride_along",
                                              "k_nearest")}
@@ -514,8 +510,39 @@ def load_config(profile: str | None = None, path: str | Path | None = None,
     return TrainConfig.from_flat(values)
 
 
+#: The version of a run's ``config.json`` (the key ``schema_version``). 1: the flat settings
+#: without the key, every run written before it; 2: the same with the key. A new version adds a
+#: function to ``MIGRATIONS`` that turns the previous version's document into its own.
+CONFIG_VERSION = 2
+
+
+def _migrate_v1(values: dict[str, Any]) -> dict[str, Any]:
+    # A field added after a run was written takes the value runs had before it existed.
+    return {**{k: later_value(k, values) for k in LATER_FIELDS if k not in values}, **values}
+
+
+#: version -> the function taking a document of that version to the next one.
+MIGRATIONS = {1: _migrate_v1}
+
+
+def config_document(cfg: TrainConfig) -> dict[str, Any]:
+    """What a run's ``config.json`` holds: the flat settings and ``schema_version``."""
+    return {"schema_version": CONFIG_VERSION, **cfg.to_dict()}
+
+
 def from_dict(values: dict[str, Any]) -> TrainConfig:
-    """A config from a resolved flat dict (a run's config.json); a field added later that the
-    dict lacks takes the value runs had before it existed (``LATER_FIELDS``)."""
-    values = {**{k: later_value(k, values) for k in LATER_FIELDS if k not in values}, **values}
+    """A config from a run's ``config.json`` document (``config_document``), of any version:
+    documents of older versions go through ``MIGRATIONS`` first, so shipped runs load as they
+    were trained (a field they lack takes ``LATER_FIELDS``' value, their identity unchanged).
+
+    >>> from_dict({"scenario": "merge", "safe_th": 2.0}).safety.safe_th  # a version-1 document
+    2.0
+    """
+    values = dict(values)
+    version = values.pop("schema_version", 1)
+    if not isinstance(version, int) or not 1 <= version <= CONFIG_VERSION:
+        raise ValueError(f"config schema_version {version!r} is not one this socialdrive reads "
+                         f"(1..{CONFIG_VERSION}); a newer socialdrive wrote it")
+    for v in range(version, CONFIG_VERSION):
+        values = MIGRATIONS[v](values)
     return TrainConfig.from_flat({k: _coerce(k, v) for k, v in values.items()})

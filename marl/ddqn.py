@@ -61,7 +61,7 @@ def open_run(cfg: TrainConfig, run: str | Path, device: str, log: Callable[[str]
     that already trained its episodes (then there is nothing to do) or None."""
     run = Path(run)
     device = resolve_device(device)
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(cfg.run.threads)
     resume = prepare(run, cfg)
     return run, device, resume, finished_run(run, cfg, resume, log)
 
@@ -83,7 +83,7 @@ def progress_bar(progress: bool, cfg: TrainConfig, counters: dict, desc: str):
     if not progress:
         return None
     from tqdm import tqdm
-    return tqdm(total=cfg.episodes, initial=counters["episodes"], desc=desc, unit="ep", dynamic_ncols=True)
+    return tqdm(total=cfg.learner.episodes, initial=counters["episodes"], desc=desc, unit="ep", dynamic_ncols=True)
 
 
 class Checkpointer:
@@ -94,7 +94,7 @@ class Checkpointer:
         self.cfg, self.counters, self.save = cfg, counters, save
         self.start = self.last_save = time.monotonic()
         self.wall0 = counters["wall_s"]
-        self.next_save_ep = counters["episodes"] + cfg.checkpoint_episodes
+        self.next_save_ep = counters["episodes"] + cfg.run.checkpoint_episodes
 
     def wall_s(self) -> float:
         return round(self.wall0 + time.monotonic() - self.start, 2)
@@ -102,9 +102,9 @@ class Checkpointer:
     def tick(self) -> None:
         now = time.monotonic()
         self.counters["wall_s"] = self.wall0 + now - self.start
-        if self.counters["episodes"] >= self.next_save_ep or now - self.last_save >= self.cfg.checkpoint_seconds:
+        if self.counters["episodes"] >= self.next_save_ep or now - self.last_save >= self.cfg.run.checkpoint_seconds:
             self.save()
-            self.last_save, self.next_save_ep = now, self.counters["episodes"] + self.cfg.checkpoint_episodes
+            self.last_save, self.next_save_ep = now, self.counters["episodes"] + self.cfg.run.checkpoint_episodes
 
     def finish(self, run: Path, resume: bool) -> dict:
         """The last checkpoint and ``done.json``: the summary of the complete run."""
@@ -141,7 +141,7 @@ def gradient_step(loss: torch.Tensor, net: nn.Module, optimizer, cfg: TrainConfi
             f"in {run / CHECKPOINT} is kept; lower lr or check the reward weights")
     optimizer.zero_grad()
     loss.backward()
-    nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
+    nn.utils.clip_grad_norm_(net.parameters(), cfg.learner.grad_clip)
     optimizer.step()
     losses.append(float(loss.item()))
     counters["grad_steps"] += 1
@@ -160,10 +160,10 @@ def close_run(run: Path, bar, writer, env) -> None:
 # ---------------------------------------------------------------------------------------------
 def epsilon_at(cfg: TrainConfig, episode: int) -> float:
     """Linear decay from eps_start to eps_end over eps_decay_episodes after the pre-fill."""
-    if episode < cfg.prefill_episodes:
+    if episode < cfg.learner.prefill_episodes:
         return 1.0
-    frac = min(1.0, (episode - cfg.prefill_episodes) / cfg.eps_decay_episodes)
-    return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
+    frac = min(1.0, (episode - cfg.learner.prefill_episodes) / cfg.learner.eps_decay_episodes)
+    return cfg.learner.eps_start + frac * (cfg.learner.eps_end - cfg.learner.eps_start)
 
 
 def q_values(net: nn.Module, obs: np.ndarray, chunk: int = 256) -> np.ndarray:
@@ -201,14 +201,14 @@ def gradient_step_macs(net: nn.Module, obs_shape: tuple[int, ...], batch_size: i
 def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores=None, env=None):
     """Algorithm 1's action choice with the prioritizer: (actions, proposed, intervened), (B, A).
 
-    The prioritizer checks the current state of ``env`` (``cfg.safety_coordination``) or, without
+    The prioritizer checks the current state of ``env`` (``cfg.safety.coordination``) or, without
     an env, the given safety ``scores`` (B, A, 5); with neither, or ``safe_th = 0``, it is off."""
     B, A = alive.shape
     flat = obs.reshape(B * A, *obs.shape[2:])
     explorer = np.ones((B, A), dtype=bool)
     if eps >= 1.0:  # pre-fill / full exploration: no forward pass needed
         q = np.zeros((B * A, 5), dtype=np.float32)
-    elif cfg.training == "semi_sequential":
+    elif cfg.learner.training == "semi_sequential":
         # the learner acts with w+, the others with the frozen w-: one batched pass each
         explorer[:] = False
         explorer[:, learner] = True
@@ -225,14 +225,14 @@ def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores=No
     proposed = q.argmax(axis=1)
     explore = rng.random(B * A) < eps_arr
     proposed = np.where(explore, rng.integers(0, 5, B * A), proposed)
-    if (scores is None and env is None) or cfg.safe_th <= 0:
+    if (scores is None and env is None) or cfg.safety.safe_th <= 0:
         return proposed.reshape(B, A), proposed.reshape(B, A), np.zeros((B, A), dtype=bool)
     if env is not None:
         actions, intervened, _ = prioritize_agents(env.state, proposed.reshape(B, A), q.reshape(B, A, 5), env.safety,
                                                    env.vm, env.agents_index, eps_arr.reshape(B, A), rng,
-                                                   cfg.safety_coordination)
+                                                   cfg.safety.coordination)
     else:
-        actions, intervened = prioritize(proposed, q, scores.reshape(B * A, 5), cfg.safe_th, eps_arr, rng)
+        actions, intervened = prioritize(proposed, q, scores.reshape(B * A, 5), cfg.safety.safe_th, eps_arr, rng)
     return actions.reshape(B, A), proposed.reshape(B, A), intervened.reshape(B, A) & alive
 
 
@@ -249,13 +249,13 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
         return finished
 
     # --- seeding, networks, optimiser -------------------------------------------------------
-    rng = np.random.default_rng(cfg.seed)
-    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.run.seed)
+    torch.manual_seed(cfg.run.seed)
     env = env or BatchedMARLEnv(cfg)
-    online = make_q_network(cfg.architecture, env.obs_shape, cfg.net_width, cfg.net_features,
-                            cfg.net_kernel_along, cfg.net_stride_along, device=device)
+    online = make_q_network(cfg.learner.architecture, env.obs_shape, cfg.learner.net_width, cfg.learner.net_features,
+                            cfg.learner.net_kernel_along, cfg.learner.net_stride_along, device=device)
     frozen, target = copy.deepcopy(online), copy.deepcopy(online)
-    optimizer = torch.optim.Adam(online.parameters(), lr=cfg.lr)
+    optimizer = torch.optim.Adam(online.parameters(), lr=cfg.learner.lr)
     counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "learner": 0, "turn_steps": 0,
                 "interventions": 0, "unsafe_stored": 0, "resumes": 0, "wall_s": 0.0}
     csv = MetricsCSV(run / METRICS, COLUMNS)
@@ -281,8 +281,8 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
 
     from torch.utils.tensorboard import SummaryWriter
     writer = SummaryWriter(str(run / "tb"), purge_step=counters["episodes"] if resume else None)
-    buffer = make_replay(cfg.buffer_size, env.obs_shape, stacked=not env.kinematic, rng=rng, device=device)
-    learning_starts = 2 * cfg.batch_size
+    buffer = make_replay(cfg.learner.buffer_size, env.obs_shape, stacked=not env.kinematic, rng=rng, device=device)
+    learning_starts = 2 * cfg.learner.batch_size
 
     def checkpoint():
         state = {"online": online.state_dict(), "frozen": frozen.state_dict(), "target": target.state_dict(),
@@ -292,7 +292,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
         plot_learning_curve(run)
 
     # A resumed run starts new episodes (the in-flight ones were lost with the process).
-    obs = env.reset(seed=cfg.seed + 1_000_003 * counters["resumes"])
+    obs = env.reset(seed=cfg.run.seed + 1_000_003 * counters["resumes"])
     B, A = env.num_envs, env.n_agents
     stream = np.arange(B * A).reshape(B, A)   # replay: one frame stream per agent and slot
     ep_return = np.zeros((B, A))
@@ -302,7 +302,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     bar = progress_bar(progress, cfg, counters, "train")
 
     try:
-        while counters["episodes"] < cfg.episodes:
+        while counters["episodes"] < cfg.learner.episodes:
             eps = epsilon_at(cfg, counters["episodes"])
             alive = env.alive.copy()
             actions, proposed, intervened = select_actions(cfg, online, frozen, obs, alive, counters["learner"],
@@ -311,10 +311,10 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
 
             # --- store transitions (Algorithm 1: the unsafe pair, then the executed one) ------
             keep = alive.copy()
-            if cfg.store == "learner" and cfg.training == "semi_sequential" and eps < 1.0:
+            if cfg.learner.store == "learner" and cfg.learner.training == "semi_sequential" and eps < 1.0:
                 keep[:] = False
                 keep[:, counters["learner"]] = alive[:, counters["learner"]]
-            g = mission_accomplished(info["post_state"], cfg.mission_window).any(axis=1)
+            g = mission_accomplished(info["post_state"], cfg.reward.mission_window).any(axis=1)
             crashed = info["post_state"].crashed[:, :A]
             rare = crashed | g[:, None]
             unsafe = keep & intervened
@@ -322,7 +322,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             flat_obs, flat_next = obs.reshape(B * A, *obs.shape[2:]), info["bootstrap_obs"].reshape(B * A, *obs.shape[2:])
             if unsafe.any():
                 buffer.add([flat_obs[k] for k in np.flatnonzero(unsafe)], proposed[unsafe],
-                           np.full(unsafe.sum(), cfg.r_unsafe), None, np.ones(unsafe.sum(), dtype=bool),
+                           np.full(unsafe.sum(), cfg.safety.r_unsafe), None, np.ones(unsafe.sum(), dtype=bool),
                            np.zeros(unsafe.sum(), dtype=bool), stream[unsafe])
                 counters["unsafe_stored"] += int(unsafe.sum())
             kept = np.flatnonzero(keep)
@@ -336,19 +336,19 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             counters["turn_steps"] += 1
 
             # --- gradient steps on w+ ---------------------------------------------------------
-            if counters["episodes"] >= cfg.prefill_episodes and buffer.size >= learning_starts:
-                for _ in range(cfg.updates_per_step):
-                    loss = td_loss(online, target, buffer.sample(cfg.batch_size, cfg.rare_fraction), cfg.gamma)
+            if counters["episodes"] >= cfg.learner.prefill_episodes and buffer.size >= learning_starts:
+                for _ in range(cfg.learner.updates_per_step):
+                    loss = td_loss(online, target, buffer.sample(cfg.learner.batch_size, cfg.learner.rare_fraction), cfg.learner.gamma)
                     gradient_step(loss, online, optimizer, cfg, counters, losses, run)
-                    if counters["grad_steps"] % cfg.target_update == 0:
-                        target.load_state_dict((frozen if cfg.training == "semi_sequential" else online).state_dict())
+                    if counters["grad_steps"] % cfg.learner.target_update == 0:
+                        target.load_state_dict((frozen if cfg.learner.training == "semi_sequential" else online).state_dict())
 
             # --- semi-sequential rotation: w- <- w+, next learner ------------------------------
-            if cfg.training == "semi_sequential" and counters["turn_steps"] >= cfg.n_iterations:
+            if cfg.learner.training == "semi_sequential" and counters["turn_steps"] >= cfg.learner.n_iterations:
                 frozen.load_state_dict(online.state_dict())
                 counters["learner"] = (counters["learner"] + 1) % A
                 counters["turn_steps"] = 0
-            elif cfg.training == "simultaneous":
+            elif cfg.learner.training == "simultaneous":
                 counters["turn_steps"] = 0
 
             # --- finished episodes: metrics rows ------------------------------------------------

@@ -57,7 +57,7 @@ def scenario_options(cfg: TrainConfig, testing: bool = False) -> dict[str, Any]:
 
 def agent_phis(cfg: TrainConfig) -> np.ndarray:
     """Per-agent SVO angles of the mode: AV_S all phi*, AV_E all 0, SAA only av_0 altruistic."""
-    phi = np.full(cfg.n_avs, cfg.phi)
+    phi = np.full(cfg.scenario_options.n_avs, cfg.reward.phi)
     if cfg.mode == "AV_E":
         phi[:] = 0.0
     elif cfg.mode == "SAA":
@@ -66,8 +66,8 @@ def agent_phis(cfg: TrainConfig) -> np.ndarray:
 
 
 def observation_shape(cfg: TrainConfig) -> tuple[int, ...]:
-    if cfg.architecture == "mlp":
-        return (1 + cfg.k_nearest, 7)
+    if cfg.learner.architecture == "mlp":
+        return (1 + cfg.learner.k_nearest, 7)
     return cfg.observation.shape
 
 
@@ -96,13 +96,13 @@ class BatchedMARLEnv:
     def __init__(self, cfg: TrainConfig, num_envs: int | None = None, backend: str | None = None,
                  record: bool = False, simulator=None, render_mode: str | None = None, testing: bool = False):
         self.cfg = cfg
-        self.backend = resolve_backend(backend or cfg.backend)
+        self.backend = resolve_backend(backend or cfg.simulation.backend)
         if simulator is None:
             from socialdrive import traffic
             from socialdrive.traffic import presets as _presets
             opts = run_scenario(cfg, testing)
-            if cfg.presets:  # the file's per-field spread, if any, is the drivers' heterogeneity
-                doc = _presets.read(cfg.presets)
+            if cfg.simulation.presets:  # the file's per-field spread, if any, is the drivers' heterogeneity
+                doc = _presets.read(cfg.simulation.presets)
                 opts = opts.replace(presets=doc["presets"], preset_spread=doc["spread"] or None)
             # The options left at None (the layout's road) are not passed: the backends fill them.
             extra = {k: v for k, v in opts.to_dict().items() if v is not None}
@@ -110,19 +110,19 @@ class BatchedMARLEnv:
             if render_mode is not None:  # frames come from highway-env's renderer
                 self.backend = "highway"
                 extra["render_mode"] = render_mode
-            simulator = traffic.make_simulator(scenario, behavior, num_envs=num_envs or cfg.num_envs,
-                                               backend=self.backend, seed=cfg.seed, presets=presets,
+            simulator = traffic.make_simulator(scenario, behavior, num_envs=num_envs or cfg.simulation.num_envs,
+                                               backend=self.backend, seed=cfg.run.seed, presets=presets,
                                                record=record, **extra)
         self.sim = simulator
         grid = getattr(simulator, "target_speeds", None)
-        if grid is not None and tuple(np.asarray(grid, dtype=float)) != tuple(cfg.av_target_speeds):
+        if grid is not None and tuple(np.asarray(grid, dtype=float)) != tuple(cfg.scenario_options.av_target_speeds):
             raise ValueError(f"the simulator's av_target_speeds {tuple(grid)} differ from the config's "
-                             f"{cfg.av_target_speeds} (the safety prioritizer plans on the config's)")
+                             f"{cfg.scenario_options.av_target_speeds} (the safety prioritizer plans on the config's)")
         self.num_envs, self.n_agents = self.sim.num_envs, self.sim.n_avs
         self.agents_index = np.arange(self.n_agents)
         self.vm, self.svo, self.safety = cfg.observation, cfg.reward, cfg.safety
         self.phi = agent_phis(cfg)
-        self.kinematic = cfg.architecture == "mlp"
+        self.kinematic = cfg.learner.architecture == "mlp"
         self.obs_shape = observation_shape(cfg)
         self.stack = FrameStack(self.num_envs, self.n_agents, self.vm)
         self.state: TrafficState | None = None
@@ -131,7 +131,7 @@ class BatchedMARLEnv:
     # -- observation ---------------------------------------------------------------------------
     def _observe(self, state: TrafficState, reset_slots=None) -> np.ndarray:
         if self.kinematic:
-            return kinematic_features(state, self.vm, self.agents_index, self.cfg.k_nearest)
+            return kinematic_features(state, self.vm, self.agents_index, self.cfg.learner.k_nearest)
         if reset_slots is not None:
             self.stack.reset(reset_slots)
         return self.stack.push(render(state, self.vm, self.agents_index)).copy()
@@ -156,8 +156,8 @@ class BatchedMARLEnv:
         done = crashed | sinfo.terminated[:, None]
         alive_before = self.alive.copy()
         if self.kinematic:
-            bootstrap = kinematic_features(post, self.vm, self.agents_index, self.cfg.k_nearest)
-            obs = kinematic_features(state, self.vm, self.agents_index, self.cfg.k_nearest)
+            bootstrap = kinematic_features(post, self.vm, self.agents_index, self.cfg.learner.k_nearest)
+            obs = kinematic_features(state, self.vm, self.agents_index, self.cfg.learner.k_nearest)
         else:
             bootstrap = self.stack.push(render(post, self.vm, self.agents_index)).copy()
             if ended.any():
@@ -211,7 +211,7 @@ class SocialDriveParallelEnv(ParallelEnv):
         self.cfg = cfg
         self.render_mode = render_mode
         self._env = BatchedMARLEnv(cfg, num_envs=1, simulator=simulator, render_mode=render_mode)
-        self.possible_agents = [f"av_{i}" for i in range(cfg.n_avs)]
+        self.possible_agents = [f"av_{i}" for i in range(cfg.scenario_options.n_avs)]
         self.agents: list[str] = []
         shape = self._env.obs_shape
         if self._env.kinematic:
@@ -252,7 +252,7 @@ class SocialDriveParallelEnv(ParallelEnv):
                 self._infos(scores))
 
     def step(self, actions):
-        acts = np.full((1, self.cfg.n_avs), IDLE, dtype=np.int64)
+        acts = np.full((1, self.cfg.scenario_options.n_avs), IDLE, dtype=np.int64)
         for i, a in enumerate(self.possible_agents):
             if a in actions and a in self.agents:
                 acts[0, i] = int(actions[a])

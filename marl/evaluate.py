@@ -36,15 +36,15 @@ class GreedyPolicy:
         self.device = resolve_device(device)
         state, cfg = load_model(run)
         self.cfg = cfg
-        self.safe_th = cfg.safe_th if safe_th is None else float(safe_th)
-        self.coordination = cfg.safety_coordination if coordination is None else coordination
+        self.safe_th = cfg.safety.safe_th if safe_th is None else float(safe_th)
+        self.coordination = cfg.safety.coordination if coordination is None else coordination
         shape = observation_shape(cfg)
-        if cfg.algorithm == "a2c":
-            self.net = ActorCritic(shape[0], cfg.net_width, cfg.net_features, cfg.net_kernel_along,
-                                   cfg.net_stride_along)
+        if cfg.learner.algorithm == "a2c":
+            self.net = ActorCritic(shape[0], cfg.learner.net_width, cfg.learner.net_features, cfg.learner.net_kernel_along,
+                                   cfg.learner.net_stride_along)
         else:
-            self.net = make_q_network(cfg.architecture, shape, cfg.net_width, cfg.net_features,
-                                      cfg.net_kernel_along, cfg.net_stride_along)
+            self.net = make_q_network(cfg.learner.architecture, shape, cfg.learner.net_width, cfg.learner.net_features,
+                                      cfg.learner.net_kernel_along, cfg.learner.net_stride_along)
         try:
             self.net.load_state_dict(state)
         except (RuntimeError, TypeError, AttributeError) as exc:
@@ -100,7 +100,7 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
         changes["traffic"] = None  # the other layout's own start rule
     cfg: TrainConfig = from_dict({**policy.cfg.to_dict(), **changes, "seed": seed,
                                   "safe_th": policy.safe_th, "num_envs": min(num_envs, episodes)})
-    env = BatchedMARLEnv(cfg, backend=backend or cfg.backend, testing=True)
+    env = BatchedMARLEnv(cfg, backend=backend or cfg.simulation.backend, testing=True)
     obs = env.reset(seed=seed)
     results: dict[int, dict] = {}
     interventions = np.zeros(0)
@@ -139,10 +139,10 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
     av_crash = [any("AV" in k for k in (m.get("collided_kinds") or ())) for m in ordered]
     summary.update({"collided_kinds_episodes": dict(sorted(kinds.items())),
                     "av_involved_crash_rate": float(np.mean(av_crash)) if ordered else float("nan"),
-                    "checkpoint": str(run), "scenario": cfg.scenario, "behavior": cfg.behavior,
-                    "layout": cfg.layout, "traffic": cfg.traffic, "speed_floor": cfg.speed_floor,
-                    "n_hvs": cfg.n_hvs,
-                    "presets": cfg.presets or None,
+                    "checkpoint": str(run), "scenario": cfg.scenario_options.scenario, "behavior": cfg.scenario_options.behavior,
+                    "layout": cfg.scenario_options.layout, "traffic": cfg.scenario_options.resolved_traffic, "speed_floor": cfg.scenario_options.resolved_speed_floor,
+                    "n_hvs": cfg.scenario_options.n_hvs,
+                    "presets": cfg.simulation.presets or None,
                     "safe_th": policy.safe_th, "safety_coordination": policy.coordination,
                     "backend": env.backend, "seed": seed,
                     "interventions_per_episode": float(interventions.mean())})
@@ -162,25 +162,25 @@ def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, b
 
     policy = GreedyPolicy(run, safe_th)
     cfg = policy.cfg
-    presets = presets or cfg.presets
+    presets = presets or cfg.simulation.presets
     changes = {k: v for k, v in (scenario_changes or {}).items() if v is not None}
     if layout is not None:
         changes = {"traffic": None, **changes, "layout": layout}
     if changes:
         cfg = from_dict({**cfg.to_dict(), **changes})
-    extra = {"duration": cfg.duration} if cfg.duration > 0 else {}
-    env = make_env(scenario or cfg.scenario, behavior or cfg.behavior, n_avs=cfg.n_avs, n_hvs=cfg.n_hvs,
+    extra = {"duration": cfg.scenario_options.duration} if cfg.scenario_options.duration is not None else {}
+    env = make_env(scenario or cfg.scenario_options.scenario, behavior or cfg.scenario_options.behavior, n_avs=cfg.scenario_options.n_avs, n_hvs=cfg.scenario_options.n_hvs,
                    backend="highway", render_mode="rgb_array", **scenario_options(cfg, testing=True),
                    presets=tp.load(presets) if presets else None, **extra)
-    stack = FrameStack(1, cfg.n_avs, policy.vm)
-    agents = np.arange(cfg.n_avs)
+    stack = FrameStack(1, cfg.scenario_options.n_avs, policy.vm)
+    agents = np.arange(cfg.scenario_options.n_avs)
 
     def act(obs, info):
         state: TrafficState = env.traffic_state()
         if state.time[0] <= 1e-9:
             stack.reset()
-        if cfg.architecture == "mlp":
-            o = kinematic_features(state, policy.vm, agents, cfg.k_nearest)
+        if cfg.learner.architecture == "mlp":
+            o = kinematic_features(state, policy.vm, agents, cfg.learner.k_nearest)
         else:
             o = stack.push(render(state, policy.vm, agents))
         actions, _ = policy.act(o, state, agents)

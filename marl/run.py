@@ -30,7 +30,7 @@ import torch
 from socialdrive.traffic.checks import read_document
 from socialdrive.traffic.atomic import atomic_json, atomic_write
 
-from .config import TrainConfig, from_dict
+from .config import TrainConfig, config_document, from_dict
 
 CHECKPOINT = "checkpoint.pt"
 MODEL = "model.pt"
@@ -142,16 +142,16 @@ def prepare(run: Path, cfg: TrainConfig) -> bool:
             raise ValueError(f"run folder {str(run)!r} was made with a different config "
                              f"({', '.join(f'{k}: {old.get(k)!r} -> {new.get(k)!r}' for k in changed)}); "
                              "use a new --out or the same settings")
-    atomic_json(cfg.to_dict(), path, sort_keys=True, default=float)
+    atomic_json(config_document(cfg), path, sort_keys=True, default=float)
     return (run / CHECKPOINT).is_file()
 
 
 def finished_run(run: Path, cfg: TrainConfig, resume: bool, log) -> dict | None:
-    """The summary of a run that already trained its ``cfg.episodes`` (its lock released), else None."""
+    """The summary of a run that already trained its ``cfg.learner.episodes`` (its lock released), else None."""
     if not (resume and (run / DONE).is_file()):
         return None
     ck = load_checkpoint(run)
-    if int(ck["counters"]["episodes"]) < cfg.episodes:
+    if int(ck["counters"]["episodes"]) < cfg.learner.episodes:
         return None
     log(f"run {run} is already complete ({int(ck['counters']['episodes'])} episodes); nothing to do")
     release_lock(run)

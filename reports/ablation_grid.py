@@ -218,14 +218,14 @@ def _check_eval_value(path: Path, key: str, name: str, v: Any) -> Any:
         return _number(path, key, v, lo=1, integer=True)
     if name == "n_hvs":
         if isinstance(v, str):  # a range drawn per episode (traffic = "mixed")
-            from socialdrive.traffic.scenarios import check_hv_count
+            from socialdrive.traffic.option_checks import check_hv_count
             try:
                 return check_hv_count(v)
             except ValueError as exc:
                 raise _fail(path, key, str(exc)) from None
         return _number(path, key, v, lo=0, integer=True)
     if name in ("traffic", "exit_rule"):
-        from socialdrive.traffic.scenarios import EXIT_RULES
+        from socialdrive.traffic.option_checks import EXIT_RULES
         from socialdrive.traffic.starts import TRAFFIC_RULES
         choices = tuple(TRAFFIC_RULES) if name == "traffic" else EXIT_RULES
         if v not in choices:
@@ -327,7 +327,7 @@ def load_grid(grid_file: str | Path, profile: str | None = None) -> AblationGrid
                 raise _fail(path, key, f"an axis needs a list of at least 2 values, got {vals!r} "
                                        f"(a single value belongs in [base{'' if group == 'train' else '.eval'}])")
             if group == "train":
-                coerced = [getattr(_resolve_training(path, f"{key} = {v!r}", train_profile, {**shared, k: v}), k)
+                coerced = [_resolve_training(path, f"{key} = {v!r}", train_profile, {**shared, k: v}).to_dict()[k]
                            for v in vals]
                 coerced = [list(v) if isinstance(v, tuple) else v for v in coerced]
             else:

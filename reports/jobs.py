@@ -97,7 +97,7 @@ def run_job(job: TrainJob | EvalJob, log=None) -> dict[str, Any]:
         from socialdrive.marl.config import load_config
 
         cfg = load_config(profile=job.profile, overrides=dict(job.overrides))
-        if cfg.algorithm == "a2c":
+        if cfg.learner.algorithm == "a2c":
             from socialdrive.marl.a2c import train
         else:
             from socialdrive.marl.ddqn import train

@@ -26,20 +26,20 @@ def show_observation(out: str | Path, scenario: str = "merge", behavior: str = "
 
     cfg = load_config(overrides=[f"scenario={scenario}", f"behavior={behavior}", "num_envs=1",
                                  f"seed={seed}", *overrides])
-    check_int("--agent", agent, low=0, high=cfg.n_avs - 1)
+    check_int("--agent", agent, low=0, high=cfg.scenario_options.n_avs - 1)
     check_int("--steps", steps, low=0)
     env = BatchedMARLEnv(cfg, num_envs=1, backend=backend)
     obs = env.reset(seed=seed)
     for _ in range(steps):
-        obs, _, _, info = env.step(np.full((1, cfg.n_avs), IDLE))
+        obs, _, _, info = env.step(np.full((1, cfg.scenario_options.n_avs), IDLE))
         if info["ended"][0]:
             break
     o = obs[0, agent]  # (C, F, H, W)
     frames = sorted({0, o.shape[1] // 2, o.shape[1] - 1})
     fig, axes = plt.subplots(len(CHANNELS), len(frames), figsize=(4.2 * len(frames), 1.1 * len(CHANNELS) + 0.8),
                              squeeze=False)
-    along, across = cfg.extent_along, cfg.extent_across
-    behind = along * cfg.see_behind
+    along, across = cfg.observation.extent[0], cfg.observation.extent[1]
+    behind = along * cfg.observation.see_behind
     for r, name in enumerate(CHANNELS):
         for c, f in enumerate(frames):
             ax = axes[r, c]
@@ -53,8 +53,8 @@ def show_observation(out: str | Path, scenario: str = "merge", behavior: str = "
                 ax.set_ylabel(name, fontsize=9)
             if r == len(CHANNELS) - 1:
                 ax.set_xlabel("x relative to the ego [m]", fontsize=8)
-    fig.suptitle(f"VelocityMap of av_{agent}, {cfg.scenario}/{cfg.behavior}, after {steps} steps; "
-                 f"grid {cfg.grid_w} x {cfg.grid_h} over {along:g} m x {across:g} m", fontsize=9)
+    fig.suptitle(f"VelocityMap of av_{agent}, {cfg.scenario_options.scenario}/{cfg.scenario_options.behavior}, after {steps} steps; "
+                 f"grid {cfg.observation.resolution[0]} x {cfg.observation.resolution[1]} over {along:g} m x {across:g} m", fontsize=9)
     fig.tight_layout()
     env.close()
     return save_figure(fig, out, dpi=100, tight=False)

@@ -187,13 +187,13 @@ def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: s
         from socialdrive.marl.run import read_config
 
         cfg = read_config(checkpoint)
-        scenario, behavior = scenario or cfg.scenario, behavior or cfg.behavior
-        presets, n_avs, n_hvs = presets or cfg.presets or None, cfg.n_avs, cfg.n_hvs
+        scenario, behavior = scenario or cfg.scenario_options.scenario, behavior or cfg.scenario_options.behavior
+        presets, n_avs, n_hvs = presets or cfg.simulation.presets or None, cfg.scenario_options.n_avs, cfg.scenario_options.n_hvs
         options = scenario_options(cfg, testing=True)
-        if layout is not None and layout != cfg.layout:
+        if layout is not None and layout != cfg.scenario_options.layout:
             options.pop("av_target_speeds")  # the other layout's own grid
-        if cfg.duration > 0:
-            options["duration"] = cfg.duration
+        if cfg.scenario_options.duration is not None:
+            options["duration"] = cfg.scenario_options.duration
     if layout is not None and layout != options.get("layout"):
         options["traffic"] = None  # the other layout's own start rule
     options["layout"] = layout or options.get("layout", DEFAULT_LAYOUT)

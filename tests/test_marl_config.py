@@ -41,34 +41,36 @@ def test_shipped_runs_keep_their_identity():
 def test_old_flat_config_without_later_fields_loads_with_their_old_values():
     old = {k: v for k, v in json.loads(SHIPPED_RUNS[0].read_text()).items() if k not in LATER_FIELDS}
     cfg = from_dict(old)
-    assert {k: getattr(cfg, k) for k in LATER_FIELDS} == LATER_FIELDS
+    assert {k: cfg.to_dict()[k] for k in LATER_FIELDS} == LATER_FIELDS
     assert not set(LATER_FIELDS) & set(cfg.key_dict())
 
 
-def test_sections_match_the_tables_and_flat_names_read_through():
+def test_sections_match_the_tables_and_flat_names():
     cfg = load_config(profile="paper", overrides=["safe_th=0.5", "a2c_rollout=7", "k_nearest=3"])
     assert isinstance(cfg.scenario_options, ScenarioOptions) and isinstance(cfg.reward, SVOConfig)
     assert isinstance(cfg.simulation, SimulationConfig) and cfg.scenario_options.end_on_crash == "any"
     assert isinstance(cfg.safety, SafetyConfig) and isinstance(cfg.observation, VelocityMapConfig)
     assert isinstance(cfg.learner, LearnerConfig)
-    assert cfg.observation.resolution == (512, 64) == (cfg.grid_w, cfg.grid_h)
-    assert cfg.safety.safe_th == cfg.safe_th == 0.5 and cfg.learner.a2c.rollout == cfg.a2c_rollout == 7
-    assert cfg.scenario == "merge" and cfg.learner.k_nearest == 3
+    flat = cfg.to_dict()
+    assert cfg.observation.resolution == (512, 64) == (flat["grid_w"], flat["grid_h"])
+    assert cfg.safety.safe_th == flat["safe_th"] == 0.5 and cfg.learner.a2c.rollout == flat["a2c_rollout"] == 7
+    assert cfg.scenario_options.scenario == "merge" and cfg.learner.k_nearest == 3
     # the prioritizer plans on the scenario's grid of target speeds
-    assert cfg.safety.target_speeds == cfg.av_target_speeds == PAPER_AV_TARGET_SPEEDS
+    assert cfg.safety.target_speeds == cfg.scenario_options.av_target_speeds == PAPER_AV_TARGET_SPEEDS
     assert set(cfg.to_dict()) == set(FLAT)
     with pytest.raises(dataclasses.FrozenInstanceError):
-        cfg.safe_th = 1.0
-    with pytest.raises(AttributeError):
-        cfg.sefe_th
+        cfg.mode = "AV_E"
+    # One name per setting inside the code: no flat alias reads as an attribute.
+    for name in set(FLAT) - {f.name for f in dataclasses.fields(TrainConfig)}:
+        assert not hasattr(cfg, name), name
 
 
 def test_defaults_are_those_of_the_dataclasses_that_use_them():
-    cfg = TrainConfig()
-    assert cfg.safe_th == SafetyConfig().safe_th and cfg.plan_dt == SafetyConfig().dt
+    flat = TrainConfig().to_dict()
+    assert flat["safe_th"] == SafetyConfig().safe_th and flat["plan_dt"] == SafetyConfig().dt
     assert SafetyConfig().target_speeds == AV_TARGET_SPEEDS and SafetyConfig().tau_acc == TAU_ACC
-    assert cfg.phi == SVOConfig().phi and cfg.reward_speed_range == SVOConfig().speed_range
-    assert (cfg.extent_along, cfg.extent_across) == VelocityMapConfig().extent
+    assert flat["phi"] == SVOConfig().phi and flat["reward_speed_range"] == SVOConfig().speed_range
+    assert (flat["extent_along"], flat["extent_across"]) == VelocityMapConfig().extent
 
 
 def test_a_sections_own_field_names_work_in_its_table(tmp_path):
@@ -76,8 +78,8 @@ def test_a_sections_own_field_names_work_in_its_table(tmp_path):
     f.write_text('[safety]\ndt = 0.5\ncoordination = "sequential"\n[reward]\nspeed_range = [10, 30]\n'
                  '[observation]\nalpha = 2.0\ngrid_w = 64\n')
     cfg = load_config(path=f)
-    assert (cfg.plan_dt, cfg.safety_coordination, cfg.reward_speed_range) == (0.5, "sequential", (10.0, 30.0))
-    assert (cfg.vm_alpha, cfg.observation.resolution) == (2.0, (64, 16))
+    assert (cfg.safety.dt, cfg.safety.coordination, cfg.reward.speed_range) == (0.5, "sequential", (10.0, 30.0))
+    assert (cfg.observation.alpha, cfg.observation.resolution) == (2.0, (64, 16))
     f.write_text('[safety]\nalpha = 2.0\n')  # another section's field
     with pytest.raises(ValueError, match="unknown config key 'alpha'"):
         read_toml(f)
@@ -88,7 +90,7 @@ def test_a_sections_own_field_names_work_in_its_table(tmp_path):
                                          ("1e-3", 1e-3), ("1/3", 1 / 3), (".5", 0.5)])
 def test_numbers_and_multiples_of_pi_parse_without_eval(text, value):
     assert parse_float("phi", text) == value
-    assert load_config(overrides=[f"lr={text}"] if value > 0 else ["lr=1"]).lr == (value if value > 0 else 1.0)
+    assert load_config(overrides=[f"lr={text}"] if value > 0 else ["lr=1"]).learner.lr == (value if value > 0 else 1.0)
 
 
 @pytest.mark.parametrize("text", ["__import__('os')", "pi*pi", "4/0", "", "pi/", "45deg", "0.5*0.5"])
@@ -120,3 +122,16 @@ def test_a_config_file_that_is_not_a_table_is_named(tmp_path):
     path.write_text("[1, 2]")
     with pytest.raises(ValueError, match="must hold a table of settings, not a list"):
         load_config(path=path)
+
+
+def test_config_json_carries_its_schema_version_and_older_documents_migrate(tmp_path):
+    from socialdrive.marl.config import CONFIG_VERSION, config_document
+
+    cfg = load_config(profile="smoke", overrides=["safe_th=0.5"])
+    doc = config_document(cfg)
+    assert doc["schema_version"] == CONFIG_VERSION and from_dict(doc).to_dict() == cfg.to_dict()
+    # a version-1 document (no schema_version, written before it existed) lacking later fields
+    old = {k: v for k, v in cfg.to_dict().items() if k not in LATER_FIELDS}
+    assert from_dict(old).to_dict()["safety_coordination"] == LATER_FIELDS["safety_coordination"]
+    with pytest.raises(ValueError, match="schema_version 99"):
+        from_dict({**doc, "schema_version": 99})

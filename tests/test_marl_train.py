@@ -32,8 +32,10 @@ def test_profiles_load_and_paper_is_table_5():
     for name in ("smoke", "standard", "paper"):
         assert isinstance(load_config(profile=name), TrainConfig)
     p = load_config(profile="paper")
-    assert (p.episodes, p.buffer_size, p.batch_size, p.lr, p.target_update, p.gamma) == (10000, 8000, 32, 5e-4, 300, 0.95)
-    assert (p.eps_start, p.eps_end, p.n_hvs, p.n_avs, p.grid_w, p.grid_h, p.prefill_episodes) == (1.0, 0.05, 18, 4, 512, 64, 50)
+    lr = p.learner
+    assert (lr.episodes, lr.buffer_size, lr.batch_size, lr.lr, lr.target_update, lr.gamma) == (10000, 8000, 32, 5e-4, 300, 0.95)
+    assert (lr.eps_start, lr.eps_end, lr.prefill_episodes) == (1.0, 0.05, 50)
+    assert (p.scenario_options.n_hvs, p.scenario_options.n_avs, p.observation.resolution) == (18, 4, (512, 64))
 
 
 def test_unknown_keys_are_named(tmp_path):
@@ -45,14 +47,14 @@ def test_unknown_keys_are_named(tmp_path):
         load_config(profile="smoke", overrides=["sefe_th=1"])
     with pytest.raises(ValueError, match="'episodes'"):
         load_config(overrides=["episodes=many"])
-    assert load_config(overrides=["phi=pi/4"]).phi == pytest.approx(math.pi / 4)
+    assert load_config(overrides=["phi=pi/4"]).reward.phi == pytest.approx(math.pi / 4)
 
 
 def test_av_target_speeds_key_parses_and_keeps_old_run_keys():
     cfg = load_config(overrides=["av_target_speeds=0,5,10,15,20,25,30"])
-    assert cfg.av_target_speeds == (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
-    assert cfg.safety.target_speeds == cfg.av_target_speeds      # the prioritizer plans on the same grid
-    assert load_config(overrides={"av_target_speeds": [0, 15, 30]}).av_target_speeds == (0.0, 15.0, 30.0)
+    assert cfg.scenario_options.av_target_speeds == (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
+    assert cfg.safety.target_speeds == cfg.scenario_options.av_target_speeds      # the prioritizer plans on the same grid
+    assert load_config(overrides={"av_target_speeds": [0, 15, 30]}).scenario_options.av_target_speeds == (0.0, 15.0, 30.0)
     with pytest.raises(ValueError, match="av_target_speeds"):
         load_config(overrides=["av_target_speeds=0,5,20"])
     with pytest.raises(ValueError, match="av_target_speeds"):
@@ -63,7 +65,7 @@ def test_av_target_speeds_key_parses_and_keeps_old_run_keys():
     assert "av_target_speeds" in cfg.key_dict()
     from socialdrive.marl.config import LATER_FIELDS, from_dict
     old = {k: v for k, v in TrainConfig().to_dict().items() if k not in LATER_FIELDS}
-    assert all(getattr(from_dict(old), k) == v for k, v in LATER_FIELDS.items())
+    assert all(from_dict(old).to_dict()[k] == v for k, v in LATER_FIELDS.items())
     with pytest.raises(ValueError, match="social_speed_offset"):
         load_config(overrides=["social_speed_offset=2"])
     # a simulator on another speed grid than the config's (which the prioritizer plans on) is refused

@@ -191,9 +191,9 @@ def test_train_config_layout_keeps_old_runs_dense():
     from socialdrive.marl.config import LATER_FIELDS, TrainConfig, from_dict, load_config
 
     old = {k: v for k, v in TrainConfig().to_dict().items() if k not in LATER_FIELDS}
-    assert from_dict(old).layout == "dense" and "layout" not in TrainConfig().key_dict()
+    assert from_dict(old).scenario_options.layout == "dense" and "layout" not in TrainConfig().key_dict()
     cfg = load_config(overrides=["layout=paper"])
-    assert cfg.layout == "paper" and cfg.av_target_speeds == PAPER_AV_TARGET_SPEEDS
+    assert cfg.scenario_options.layout == "paper" and cfg.scenario_options.av_target_speeds == PAPER_AV_TARGET_SPEEDS
     assert cfg.key_dict()["layout"] == "paper"
     with pytest.raises(ValueError, match="layout"):
         load_config(overrides=["layout=sparse"])
@@ -246,10 +246,10 @@ def test_profiles_default_to_the_paper_layout_and_the_authors_reward(tmp_path):
     from socialdrive.marl.reward import AUTHORS_REWARD
 
     cfg = load_config(profile="standard")
-    assert (cfg.layout, cfg.n_hvs, cfg.duration, cfg.termination) == ("paper", 12, 18.0, "authors")
-    assert cfg.normalize_reward and cfg.mission_signal == "decision" and cfg.omega_crash == AUTHORS_REWARD["omega_crash"]
+    assert (cfg.scenario_options.layout, cfg.scenario_options.n_hvs, cfg.scenario_options.duration, cfg.termination) == ("paper", 12, 18.0, "authors")
+    assert cfg.reward.normalize and cfg.reward.mission_signal == "decision" and cfg.reward.omega_crash == AUTHORS_REWARD["omega_crash"]
     # the overrides win over the preset (the sensitivity study varies phi)
-    assert load_config(profile="standard", overrides=["phi=0.3"]).phi == 0.3
+    assert load_config(profile="standard", overrides=["phi=0.3"]).reward.phi == 0.3
     f = tmp_path / "c.toml"
     f.write_text('[reward]\nreward_preset = "authors"\nomega_crash = -30.0\n')
     values = read_toml(f)

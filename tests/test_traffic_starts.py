@@ -15,7 +15,8 @@ from socialdrive.traffic import presets as presets_mod
 from socialdrive.traffic.options import ScenarioOptions
 from socialdrive.traffic.params import FIELD_RANGES, DriverParams
 from socialdrive.traffic.presets import AV_DRIVER_PARAMS
-from socialdrive.traffic.scenarios import VEHICLE_LENGTH, check_hv_count
+from socialdrive.traffic.option_checks import check_hv_count
+from socialdrive.traffic.scenarios import VEHICLE_LENGTH
 from socialdrive.traffic.starts import GAP_SCALE, MIXED_SPEED_JITTER, episode_start, equilibrium_gap, spread_drivers
 
 
@@ -214,7 +215,7 @@ def test_train_config_takes_every_new_option_and_old_runs_keep_theirs(tmp_path):
     old = {k: v for k, v in flat.items() if k not in ("traffic", "speed_floor", "driver_spread", "gap_scale",
                                                       "exit_rule")}
     was = from_dict(old)
-    assert (was.traffic, was.speed_floor) == ("equilibrium", 0.0)
+    assert (was.scenario_options.resolved_traffic, was.scenario_options.resolved_speed_floor) == ("equilibrium", 0.0)
     assert not {"traffic", "speed_floor", "driver_spread", "gap_scale", "exit_rule"} & set(was.key_dict())
     with pytest.raises(ValueError, match="n_hvs"):
         load_config("standard", overrides=["n_hvs=14-8"])

@@ -84,9 +84,9 @@ def test_wheel_installed_outside_the_checkout(tmp_path, capsys):
     from socialdrive.reports.profiles import load_grid
 
     assert made.strip() == str(gym.make("socialdrive/merge-v0").reset(seed=0)[0].shape)
-    profiles = _run([str(py), "-c", "from socialdrive.marl.config import load_config; print(load_config('smoke').episodes)"],
+    profiles = _run([str(py), "-c", "from socialdrive.marl.config import load_config; print(load_config('smoke').learner.episodes)"],
                     outside, env)
-    assert int(profiles.strip()) == load_config("smoke").episodes > 0
+    assert int(profiles.strip()) == load_config("smoke").learner.episodes > 0
     grid = _run([str(py), "-c", "from socialdrive.reports.profiles import load_grid; print(sorted(load_grid('safety', 'smoke')))"],
                 outside, env)
     assert grid.strip() == str(sorted(load_grid("safety", "smoke"))) and "profile" in grid

@@ -32,10 +32,10 @@ import numpy as np
 from .checks import check_choice, check_int, check_keys
 from .kinds import scenario_type
 from .params import DriverParams
-from .scenarios import (END_ON_CRASH, EXIT_RULES, LAYOUTS, MISSIONS, SCENARIOS, URGENT_MERGE_BRAKING, Behavior,
-                        RoadLayout, check_av_target_speeds, check_gap_scale, check_hv_count, check_speed_floor,
-                        check_unit_interval, check_urgent_merge, default_layout, layout_defaults, mission_driver,
-                        mission_of)
+from .option_checks import (END_ON_CRASH, EXIT_RULES, check_av_target_speeds, check_gap_scale, check_hv_count,
+                            check_speed_floor, check_unit_interval, check_urgent_merge)
+from .scenarios import (LAYOUTS, MISSIONS, SCENARIOS, URGENT_MERGE_BRAKING, Behavior, RoadLayout, default_layout,
+                        layout_defaults, mission_driver, mission_of)
 from .starts import GAP_SCALE, episode_start, resolve_traffic
 
 #: ``RoadLayout``'s fields that are scenario options (all but ``scenario``; ``layout`` included).

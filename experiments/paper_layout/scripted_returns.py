@@ -32,7 +32,7 @@ def returns(mode: str, policy: str, episodes: int, overrides=()) -> dict:
     cfg = load_config(profile="standard", overrides=[f"mode={mode}", f"num_envs={episodes}", "seed=5", *overrides])
     env = BatchedMARLEnv(cfg, backend="fast")
     env.reset(seed=5)
-    ret = np.zeros((episodes, cfg.n_avs))
+    ret = np.zeros((episodes, cfg.scenario_options.n_avs))
     over = np.zeros(episodes, dtype=bool)
     metrics = [None] * episodes
     while not over.all():

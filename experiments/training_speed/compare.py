@@ -104,7 +104,7 @@ def _steady(episodes: int, threads: int = 1) -> dict:
         wall, cpu = time.perf_counter() - t, time.process_time() - c
     c0 = cfg(episodes)
     return {"cpu_s": cpu, "wall_s": wall, "env_steps": int(s["env_steps"]), "grad_steps": int(s["grad_steps"]),
-            "agent_transitions_per_cpu_s": s["env_steps"] * c0.num_envs * c0.n_avs / cpu,
+            "agent_transitions_per_cpu_s": s["env_steps"] * c0.to_dict()["num_envs"] * c0.to_dict()["n_avs"] / cpu,
             "grad_steps_per_cpu_s": s["grad_steps"] / cpu,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 

@@ -106,12 +106,12 @@ def _full_replay_peak(device: str) -> dict:
     env.reset(seed=0)
     online = make_q_network("conv3d", env.obs_shape, device=device)
     frozen, target = copy.deepcopy(online), copy.deepcopy(online)   # frozen unused: held as training holds it
-    opt = torch.optim.Adam(online.parameters(), lr=cfg.lr)
+    opt = torch.optim.Adam(online.parameters(), lr=cfg.learner.lr)
     rng = np.random.default_rng(0)
-    full = make_replay(cfg.buffer_size, env.obs_shape, stacked=True, rng=rng, device=device)
+    full = make_replay(cfg.learner.buffer_size, env.obs_shape, stacked=True, rng=rng, device=device)
     _fill_like_training(full, env.obs_shape, rng)
     for _ in range(2):
-        loss = td_loss(online, target, full.sample(cfg.batch_size, cfg.rare_fraction), cfg.gamma)
+        loss = td_loss(online, target, full.sample(cfg.learner.batch_size, cfg.learner.rare_fraction), cfg.learner.gamma)
         opt.zero_grad()
         loss.backward()
         opt.step()

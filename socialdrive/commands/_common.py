@@ -31,7 +31,8 @@ def add_scenario_arguments(parser, layout_default: str | None = DEFAULT_LAYOUT, 
     """The scenario options every command that simulates takes, by the option's name: ``--layout``,
     ``--traffic``, ``--n-hvs`` (a count or ``LO-HI``), ``--speed-floor``, ``--driver-spread``,
     ``--gap-scale``, ``--exit-rule``. ``layout_default`` None: the run's (evaluate, render)."""
-    from socialdrive.traffic.scenarios import EXIT_RULES, LAYOUTS
+    from socialdrive.traffic.option_checks import EXIT_RULES
+    from socialdrive.traffic.scenarios import LAYOUTS
     from socialdrive.traffic.starts import TRAFFIC_RULES
 
     where = "the run's" if layout_default is None else layout_default

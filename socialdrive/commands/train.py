@@ -30,7 +30,7 @@ def run(args) -> int:
     from socialdrive.marl.config import load_config
 
     cfg = load_config(profile=args.profile, path=args.config, overrides=args.overrides)
-    if cfg.algorithm == "a2c":
+    if cfg.learner.algorithm == "a2c":
         from socialdrive.marl.a2c import TrainingDiverged, train
     else:
         from socialdrive.marl.ddqn import TrainingDiverged, train

@@ -53,7 +53,8 @@ from ..metrics import episode_metrics
 from ..options import ScenarioOptions
 from ..params import FIELD_RANGES, DriverParams
 from ..presets import AV_DRIVER_PARAMS, paper as paper_presets
-from ..scenarios import VEHICLE_LENGTH, VEHICLE_WIDTH, av_crash_ends, mission_crash_ends, resolve_behavior, resolve_seed
+from ..option_checks import av_crash_ends, mission_crash_ends
+from ..scenarios import VEHICLE_LENGTH, VEHICLE_WIDTH, resolve_behavior, resolve_seed
 from ..starts import episode_start
 from ..state import StepInfo, TrafficState, check_actions, episode_rng
 from ..trajectory import Trajectory

@@ -40,7 +40,8 @@ from ..options import ScenarioOptions
 from ..params import DriverParams
 from ..recording import Recorder
 from ..registration import register
-from ..scenarios import av_crash_ends, mission_crash_ends, resolve_seed
+from ..option_checks import av_crash_ends, mission_crash_ends
+from ..scenarios import resolve_seed
 from ..starts import episode_start
 from ..state import ACTIONS, TrafficState, episode_rng
 from ..trajectory import Trajectory
