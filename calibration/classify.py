@@ -41,6 +41,22 @@ def parse_params(text: str) -> DriverParams:
     return DriverParams.from_dict(data, base=_presets.paper()["moderate"])
 
 
+def as_driver_params(params: DriverParams | Mapping[str, float]) -> DriverParams:
+    """``params`` as a DriverParams: one as is, a dict of its fields with the missing ones taken
+    from the moderate preset (as ``--params``); an unknown field is a ``ValueError`` naming the
+    accepted ones, anything else a ``TypeError``.
+
+    >>> as_driver_params({"time_headway": 0.5}).time_headway
+    0.5
+    """
+    if isinstance(params, DriverParams):
+        return params
+    if isinstance(params, Mapping):
+        return DriverParams.from_dict(params, base=_presets.paper()["moderate"])
+    raise TypeError(f"params must be a DriverParams or a dict of its fields (e.g. {{\"time_headway\": 0.5}}), "
+                    f"got {type(params).__name__}")
+
+
 def load_classifier(path: str | Path, scenario: str | None = None
                     ) -> tuple[Classifier | StyleClassifier, dict[str, Any]]:
     """The classifier and provenance of a calibrated presets file (a ``PresetsFileError`` /
@@ -63,7 +79,7 @@ def load_classifier(path: str | Path, scenario: str | None = None
     return clf, provenance
 
 
-def classify_params(params: DriverParams, scenario: str, presets_path: str | Path | None = None,
+def classify_params(params: DriverParams | Mapping[str, float], scenario: str, presets_path: str | Path | None = None,
                     seeds: int | None = None, backend: str | None = None) -> dict[str, Any]:
     """Simulate the stored protocol for ``params`` and classify.
 
@@ -72,7 +88,9 @@ def classify_params(params: DriverParams, scenario: str, presets_path: str | Pat
     (``sle_l``, ``sle_o``, the lateral ones, ``lane_changes_per_vehicle_minute`` ...).
     ``behavior`` is the single label: the combination of the two axes (scores in moderate bands,
     classes at -1/2, +1/2; ``calibration.classifier``). A presets file with a one-score
-    classifier (format 1) gives ``lateral`` = ``longitudinal`` = None."""
+    classifier (format 1) gives ``lateral`` = ``longitudinal`` = None. ``params``: a DriverParams
+    or a dict of its fields (``as_driver_params``)."""
+    params = as_driver_params(params)
     path = Path(presets_path) if presets_path else shipped_presets(scenario)
     clf, _ = load_classifier(path, scenario)
     protocol = Protocol.from_dict(clf.protocol)

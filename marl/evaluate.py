@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from socialdrive.traffic.checks import check_int
+from socialdrive.traffic.defaults import EVAL_SEED
 from socialdrive.traffic.state import TrafficState
 from .config import TrainConfig, from_dict
 from .env import BatchedMARLEnv, observation_shape, scenario_options
@@ -74,12 +75,13 @@ class GreedyPolicy:
 
 
 def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None = None, episodes: int = 100,
-             safe_th: float | None = None, backend: str | None = None, seed: int = 12345, num_envs: int = 8,
+             safe_th: float | None = None, backend: str | None = None, seed: int = EVAL_SEED, num_envs: int = 8,
              n_avs: int | None = None, n_hvs: int | None = None, progress: bool = False,
              presets: str | None = None, coordination: str | None = None,
              layout: str | None = None, device: str = "auto", episodes_out: str | None = None,
              scenario_changes: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Summary of ``episodes`` greedy episodes (episodes 0..N-1 of ``seed``). ``presets``: a presets
+    """Summary of ``episodes`` greedy episodes (episodes 0..N-1 of ``seed``, default ``EVAL_SEED``,
+    the studies' evaluation seed). ``presets``: a presets
     JSON file the HVs drive (default: the run's own); ``layout``: the road (default: the run's).
     ``device``: where the network runs (auto: CUDA when present; a model trained on either loads
     on either). ``episodes_out``: a ``.parquet`` / ``.csv`` file for one row per episode

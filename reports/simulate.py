@@ -17,12 +17,10 @@ from socialdrive.traffic.av_policies import AV_POLICIES
 from socialdrive.traffic.av_policies import run_episodes as run_policy
 from socialdrive.traffic.backends import BACKENDS, make_simulator
 from socialdrive.traffic.checks import check_choice, check_int
+from socialdrive.traffic.defaults import DEFAULT_BACKEND, DEFAULT_LAYOUT, EVAL_SEED, RUN_SEED
 from socialdrive.traffic.metrics import check_episodes_out, episode_table, summarize, write_episode_table
 from socialdrive.traffic.options import ScenarioOptions
 from socialdrive.traffic.scenarios import LAYOUTS, SCENARIOS, default_hv_count
-
-#: The commands' default layout (``socialdrive.commands._common.DEFAULT_LAYOUT`` says why).
-DEFAULT_LAYOUT = "paper"
 
 #: the first keys of ``simulate --json``, in this order; the rest of the summary follows
 JSON_KEYS = ("episodes", "crash_rate", "crash_rate_ci", "mission_failure_rate", "mission_failure_rate_ci",
@@ -37,7 +35,7 @@ def layout_counts(layout: str, n_hvs: int | str | None, traffic: str | None = No
     return default_hv_count(layout, traffic) if n_hvs is None else n_hvs
 
 
-def episode_simulator(scenario: str, behavior: str, episodes: int, seed: int = 0, backend: str = "fast",
+def episode_simulator(scenario: str, behavior: str, episodes: int, seed: int = RUN_SEED, backend: str = DEFAULT_BACKEND,
                       n_avs: int = 4, n_hvs: int | None = None, num_envs: int | None = None, record: bool = False,
                       **options):
     """The simulator for episodes 0..episodes-1 of ``seed`` (episode k uses ``episode_rng(seed, k)``):
@@ -78,9 +76,9 @@ def _jsonable(v):
     return v
 
 
-def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = 0, n_avs: int = 4,
+def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_SEED, n_avs: int = 4,
              n_hvs: int | str | None = None, layout: str = DEFAULT_LAYOUT, av_policy: str = "idm",
-             backend: str = "fast", presets: str | None = None, mission: str = "HV", record: str | None = None,
+             backend: str = DEFAULT_BACKEND, presets: str | None = None, mission: str = "HV", record: str | None = None,
              render: str | None = None, episodes_out: str | None = None, **scenario_options) -> dict[str, Any]:
     """Validate the settings, run the episodes and return the summary of ``simulate --json``
     (``JSON_KEYS`` first, non-finite numbers as None, then the settings). ``presets``: a presets
@@ -171,7 +169,7 @@ def render_first_episode(scenario: str, behavior: str, path: str, seed: int, n_a
 
 def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: str | None = None,
                       behavior: str | None = None, presets: str | None = None, layout: str | None = None,
-                      episodes: int = 100, seed: int = 12345, backend: str | None = None,
+                      episodes: int = 100, seed: int = EVAL_SEED, backend: str | None = None,
                       num_envs: int = 8, episodes_out: str | None = None, n_avs: int | None = None,
                       n_hvs: int | str | None = None, **scenario_changes) -> dict[str, Any]:
     """``socialdrive evaluate --av-policy``: scripted AVs in a trained run's configuration
@@ -200,7 +198,7 @@ def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: s
     options.update(scenario_changes)
     n_avs = n_avs if given_avs is None else given_avs
     n_hvs = n_hvs if given_hvs is None else given_hvs
-    backend = "fast" if backend in (None, "auto") else backend
+    backend = DEFAULT_BACKEND if backend in (None, "auto") else backend
     table, spread = load_presets_file(presets)
     s = evaluate_policy(av_policy, scenario or "merge", behavior or "aggressive", episodes=episodes,
                         seed=seed, backend=backend, num_envs=max(num_envs, 64), n_avs=n_avs,

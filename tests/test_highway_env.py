@@ -153,7 +153,7 @@ def test_gymnasium_registration():
 
 
 def test_batched_highway_simulator_matches_single_runs():
-    kwargs = dict(n_avs=1, n_hvs=4, seed=3, duration=2)
+    kwargs = dict(n_avs=1, n_hvs=4, seed=3, duration=2, backend="highway")  # make_simulator defaults to fast
     sim = make_simulator("merge", "moderate", num_envs=2, record=True, **kwargs)
     state = sim.reset()
     assert state.x.shape == (2, 5) and state.episode.tolist() == [0, 1]

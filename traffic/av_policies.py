@@ -28,6 +28,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .checks import check_choice
+from .defaults import DEFAULT_BACKEND, RUN_SEED
 from .state import FASTER, IDLE, SLOWER, TrafficState
 
 AV_POLICIES = ("idle", "faster", "slower", "idm", "guide")
@@ -116,8 +117,8 @@ def run_episodes(sim, episodes: int, policy: str = "idm",
     return [metrics[k] for k in range(episodes)]
 
 
-def evaluate_policy(policy: str, scenario: str, behavior, episodes: int = 100, seed: int = 0,
-                    backend: str = "fast", num_envs: int = 64, n_avs: int = 4, n_hvs: int = 18,
+def evaluate_policy(policy: str, scenario: str, behavior, episodes: int = 100, seed: int = RUN_SEED,
+                    backend: str = DEFAULT_BACKEND, num_envs: int = 64, n_avs: int = 4, n_hvs: int = 18,
                     presets=None, episodes_out=None, **options) -> dict[str, Any]:
     """``traffic.metrics.summarize`` of episodes 0..episodes-1 of ``seed`` with scripted AVs
     (``socialdrive evaluate --av-policy``), plus the share of episodes with a crash involving an

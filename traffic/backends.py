@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Mapping
 
 from .checks import check_choice, check_int
+from .defaults import DEFAULT_BACKEND
 from .params import DriverParams
 from .kinds import scenario_type
 
@@ -17,9 +18,10 @@ BACKENDS = ("highway", "fast")
 
 
 def make_simulator(scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
-                   backend: str = "highway", seed: int | None = None,
+                   backend: str = DEFAULT_BACKEND, seed: int | None = None,
                    presets: Mapping[str, DriverParams] | None = None, record: bool = False, **config):
-    """A ``BatchedSimulator`` of ``num_envs`` episode slots of a scenario on a backend.
+    """A ``BatchedSimulator`` of ``num_envs`` episode slots of a scenario on a backend (default
+    ``DEFAULT_BACKEND``, fast, as the commands).
 
     ``behavior``: a preset name, ``"mixed"``, one DriverParams or a list with one per HV;
     ``config``: the other ``traffic.ScenarioOptions`` (frequencies, duration, road options ...).

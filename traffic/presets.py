@@ -63,10 +63,24 @@ class PresetsFileError(ValueError):
     """A presets file that is missing, corrupt, or not a socialdrive presets file."""
 
 
+#: Names ``read`` / ``load`` accept instead of a path: the two shipped tables.
+SHIPPED = ("paper", "authors")
+
+
 def read(path: str | os.PathLike) -> dict[str, Any]:
     """Read and validate a whole presets document; ``presets`` values become DriverParams. The
-    name ``"authors"`` reads the shipped ``AUTHORS_FILE``."""
+    names ``"authors"`` (the shipped ``AUTHORS_FILE``) and ``"paper"`` (Table 3, ``paper()``)
+    need no file.
+
+    >>> sorted(read("paper")["presets"]) == sorted(read("authors")["presets"]) == sorted(NAMES)
+    True
+    """
+    if str(path) == "paper":  # Table 3 lives in the code, not in a file
+        return {"schema": SCHEMA, "version": VERSION, "presets": paper(), "spread": {}}
     path = AUTHORS_FILE if str(path) == "authors" else Path(path)
+    if not path.exists():  # the one line also names the shipped tables one may have meant
+        raise PresetsFileError(f"presets file {str(path)!r} does not exist; give a presets JSON file or a "
+                               f"shipped name: {', '.join(SHIPPED)}")
     doc = read_document(path, "presets file", PresetsFileError)
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         raise PresetsFileError(f"{str(path)!r} is not a socialdrive presets file (expected \"schema\": \"{SCHEMA}\")")
@@ -125,7 +139,8 @@ def load_spread(path: str | os.PathLike) -> dict[str, dict[str, float]]:
 
 
 def load(path: str | os.PathLike) -> dict[str, DriverParams]:
-    """Load the presets of a versioned JSON presets file: name -> DriverParams."""
+    """Load the presets of a versioned JSON presets file, or of a name of ``SHIPPED`` (``"paper"``,
+    ``"authors"``): name -> DriverParams."""
     return read(path)["presets"]
 
 

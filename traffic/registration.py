@@ -17,6 +17,8 @@ import functools
 
 import gymnasium as gym
 
+from .defaults import DEFAULT_LAYOUT
+
 #: scenario -> gymnasium id
 ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0", "highway": "socialdrive/highway-v0"}
 #: scenario -> the env class (module:class)
@@ -25,7 +27,7 @@ ENTRY_POINTS = {"merge": "socialdrive.traffic.highway.env:MergeEnv", "exit": "so
 #: The ids' defaults under any ``config`` the caller gives: the commands' layout (``paper``, the
 #: authors' configuration, with its start rule and counts), so that ``gym.make`` and
 #: ``socialdrive simulate`` start the same episodes.
-GYM_DEFAULTS = {"layout": "paper"}
+GYM_DEFAULTS = {"layout": DEFAULT_LAYOUT}
 
 
 def make_registered(scenario: str, config: dict | None = None, render_mode: str | None = None, **options):

@@ -3,6 +3,10 @@ from __future__ import annotations
 
 import sys
 
+# The commands' default road and start (simulate, evaluate, render, validate-backends, the gym ids
+# and the profiles alike): one constant for every entry point, the API's included.
+from socialdrive.traffic.defaults import DEFAULT_LAYOUT
+
 
 def add_cell_arguments(parser, reuse_help: str, report_only_help: str) -> None:
     """The runner's flags of the commands that run experiment cells (``reports.runner``)."""
@@ -20,11 +24,6 @@ def print_outcome(command: str, result: dict) -> None:
         print(f"socialdrive {command}: failed: {f}", file=sys.stderr)
     for h in result["hypotheses"]:
         print(f"{h['name']}: {h['summary']}", file=sys.stderr)
-
-
-#: The commands' default road and start (simulate, evaluate, render, validate-backends, the gym ids
-#: and the profiles alike): the authors' public configuration, the layout the chapter's studies run on.
-DEFAULT_LAYOUT = "paper"
 
 
 def add_scenario_arguments(parser, layout_default: str | None = DEFAULT_LAYOUT, counts: bool = True) -> None:

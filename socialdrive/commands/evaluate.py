@@ -44,7 +44,10 @@ def add_arguments(parser):
                         help="prioritizer: each AV alone (none) or the AVs in turn, each seeing the chosen "
                              "actions of those before it (sequential); default: the training one")
     parser.add_argument("--backend", choices=("auto", "fast", "highway"), default=None)
-    parser.add_argument("--seed", type=int, default=12345, help="evaluation episodes are 0..N-1 of this seed")
+    from socialdrive.traffic.defaults import EVAL_SEED
+
+    parser.add_argument("--seed", type=int, default=EVAL_SEED,
+                        help=f"evaluation episodes are 0..N-1 of this seed (default {EVAL_SEED}: the studies' eval_seed)")
     parser.add_argument("--num-envs", type=int, default=8, help="episodes stepped together")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--progress", action="store_true")

@@ -11,6 +11,7 @@ import json
 
 from socialdrive.traffic.av_policies import AV_POLICIES
 from socialdrive.traffic.backends import BACKENDS
+from socialdrive.traffic.defaults import DEFAULT_BACKEND, RUN_SEED
 from socialdrive.traffic.scenarios import BEHAVIORS, SCENARIOS
 
 from ._common import add_scenario_arguments, scenario_arguments
@@ -21,12 +22,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--behavior", required=True,
                         help=f"HV behaviour: {', '.join(BEHAVIORS)}, or a preset name of --presets")
     parser.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
-    parser.add_argument("--seed", type=int, default=0, help="run seed: episode k uses episode_rng(seed, k)")
+    parser.add_argument("--seed", type=int, default=RUN_SEED, help="run seed: episode k uses episode_rng(seed, k)")
     parser.add_argument("--n-avs", type=int, default=4, help="AVs (driven by --av-policy; default 4)")
     add_scenario_arguments(parser)
     parser.add_argument("--av-policy", default="idm",
                         help=f"scripted AVs: {', '.join(AV_POLICIES)} (default idm, the IDM autopilot)")
-    parser.add_argument("--backend", default="fast",
+    parser.add_argument("--backend", default=DEFAULT_BACKEND,
                         help=f"one of {', '.join(BACKENDS)} (default fast: it agrees with highway-env, "
                              "see `socialdrive validate-backends`)")
     parser.add_argument("--presets", metavar="FILE", help="presets JSON file (default: the paper's Table 3)")

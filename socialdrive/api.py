@@ -1,0 +1,435 @@
+"""The public API: the functions a researcher calls from a script, each a thin, documented name
+over what a command already calls, with the commands' defaults (``socialdrive.traffic.defaults``:
+backend ``fast``, layout ``paper``, run seed 0, evaluation seed 10000).
+
+    import socialdrive as sd
+    summary = sd.simulate("merge", "aggressive", episodes=20)          # socialdrive simulate
+    sd.classify_driver({"time_headway": 0.5}, "merge")["behavior"]      # socialdrive classify
+    net = sd.reference_network("comparison", "ours aggressive")         # a shipped network
+    net.evaluate()                                                      # socialdrive evaluate
+
+Every name is exported by ``socialdrive`` itself (lazily: ``import socialdrive`` loads none of
+the heavier packages; torch loads on the first ``train`` / ``evaluate``). ``docs/api.md`` shows
+each in a few lines. Units: distances in m, speeds in m/s, times in s, rates in [0, 1].
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+from socialdrive.traffic.defaults import DEFAULT_BACKEND, DEFAULT_LAYOUT, EVAL_SEED, RUN_SEED
+from socialdrive.traffic.params import DriverParams
+
+__all__ = ["simulate", "run_episodes", "summarize", "make_env", "make_simulator", "load_presets",
+           "classify_driver", "calibrate", "train", "evaluate", "reference_networks", "reference_network",
+           "ReferenceNetwork", "run_ablation", "DEFAULT_BACKEND", "DEFAULT_LAYOUT", "RUN_SEED", "EVAL_SEED"]
+
+#: The shipped reference results of a checkout: data/reference/PROFILE (results/, runs/KEY/).
+REFERENCE_DIR = Path(__file__).resolve().parent.parent / "data" / "reference"
+
+
+# -- scripted episodes ------------------------------------------------------------------------
+
+def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_SEED, *, n_avs: int = 4,
+             n_hvs: int | str | None = None, layout: str = DEFAULT_LAYOUT, av_policy: str = "idm",
+             backend: str = DEFAULT_BACKEND, presets: str | None = None, **options) -> dict[str, Any]:
+    """Run episodes 0..episodes-1 of ``seed`` with scripted AVs and summarise them: the object
+    ``socialdrive simulate --json`` prints (``crash_rate``, ``mission_failure_rate``,
+    ``mission_completed_rate`` in [0, 1]; ``distance_travelled_av`` / ``_all`` in m;
+    ``mean_speed_*`` in m/s; each with its 95 % ``_ci``), then the settings.
+
+    ``behavior``: aggressive | moderate | conservative | mixed (or a preset of ``presets``);
+    ``av_policy``: idle | faster | slower | idm | guide; ``presets``: a presets JSON file or
+    ``"paper"`` / ``"authors"`` (default: the paper's Table 3); ``options``: the other scenario
+    options (``traffic``, ``speed_floor``, ``driver_spread``, ``mission``, ``record``,
+    ``episodes_out`` ...; ``reports.simulate.simulate``).
+
+    >>> s = simulate("merge", "aggressive", episodes=2, n_avs=2)
+    >>> s["episodes"], s["layout"], s["backend"], 0 <= s["crash_rate"] <= 1
+    (2, 'paper', 'fast', True)
+    """
+    from socialdrive.reports.simulate import simulate as _simulate
+
+    return _simulate(scenario, behavior, episodes=episodes, seed=seed, n_avs=n_avs, n_hvs=n_hvs, layout=layout,
+                     av_policy=av_policy, backend=backend, presets=presets, **options)
+
+
+def run_episodes(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_SEED, *,
+                 av_policy: str = "idm", n_avs: int = 4, n_hvs: int | str | None = None,
+                 layout: str = DEFAULT_LAYOUT, backend: str = DEFAULT_BACKEND, presets: str | None = None,
+                 **options) -> list[dict[str, Any]]:
+    """The per-episode metrics of the episodes ``simulate`` runs (same arguments, same episodes):
+    one dict per episode, in episode order (``crashed``, ``mission_status``,
+    ``distance_travelled_av`` [m] ...). ``summarize`` of them gives ``simulate``'s numbers.
+
+    >>> ms = run_episodes("merge", "moderate", episodes=2, n_avs=1)
+    >>> len(ms), sorted(summarize(ms))[:2]
+    (2, ['crash_rate', 'crash_rate_ci'])
+    """
+    from socialdrive.reports.simulate import episode_simulator, load_presets_file
+    from socialdrive.reports.simulate import run_episodes as _run
+
+    table, spread = load_presets_file(presets)
+    # the batch simulate uses (up to 256 slots; the outcomes do not depend on it)
+    sim = episode_simulator(scenario, behavior, episodes, seed, backend, n_avs, n_hvs, num_envs=256,
+                            presets=table, preset_spread=spread, layout=layout, **options)
+    metrics, _ = _run(sim, episodes, av_policy)
+    return metrics
+
+
+def summarize(metrics: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
+    """Summary of per-episode metrics (``run_episodes``; ``info.episode_metrics`` of a simulator):
+    rates in [0, 1] with Wilson 95 % ``_ci``, means with bootstrap 95 % ``_ci``; NaN where there
+    is nothing to average (``traffic.metrics.summarize``).
+
+    >>> summarize([{"crashed": False, "mission_status": "completed", "mission_time": 5.0,
+    ...             "distance_travelled_av": 100.0}])["crash_rate"]  # doctest: +SKIP
+    0.0
+    """
+    from socialdrive.traffic.metrics import summarize as _summarize
+
+    return _summarize(metrics)
+
+
+# -- envs and simulators ----------------------------------------------------------------------
+
+def _presets_table(presets) -> tuple[Mapping[str, DriverParams] | None, dict | None]:
+    """(name -> DriverParams, spread) of a presets argument: None, a name, a file or a dict."""
+    if presets is None or isinstance(presets, Mapping):
+        return presets, None
+    from socialdrive.reports.simulate import load_presets_file
+
+    return load_presets_file(str(presets))
+
+
+def make_simulator(scenario: str, behavior="moderate", num_envs: int = 1, *, n_avs: int = 4,
+                   n_hvs: int | str | None = None, layout: str = DEFAULT_LAYOUT, backend: str = DEFAULT_BACKEND,
+                   seed: int | None = RUN_SEED, presets=None, record: bool = False, **options):
+    """A batched simulator of ``num_envs`` episode slots (``traffic.state.BatchedSimulator``):
+    ``reset()`` -> ``TrafficState`` (arrays (num_envs, vehicles): ``x`` [m], ``speed`` [m/s] ...),
+    ``step(actions (num_envs, n_avs) or None)`` -> (state, info). Slot k starts episode k of
+    ``seed``; a slot that ends takes the next unused episode.
+
+    ``n_hvs`` defaults to the layout's (paper 12, dense 18); ``presets``: a name (``"paper"``,
+    ``"authors"``), a presets file or a dict name -> DriverParams; ``options``: other scenario
+    options (``duration`` [s], ``speed_floor`` [m/s], ``traffic`` ...).
+
+    >>> sim = make_simulator("merge", "aggressive", num_envs=2, n_avs=1, duration=2)
+    >>> sim.reset().x.shape
+    (2, 13)
+    """
+    from socialdrive.traffic.backends import make_simulator as _make
+    from socialdrive.traffic.scenarios import default_hv_count
+
+    table, spread = _presets_table(presets)
+    if spread:
+        options.setdefault("preset_spread", spread)
+    n_hvs = default_hv_count(layout, options.get("traffic")) if n_hvs is None else n_hvs
+    return _make(scenario, behavior, num_envs=num_envs, n_avs=n_avs, n_hvs=n_hvs, backend=backend, seed=seed,
+                 presets=table, record=record, layout=layout, **options)
+
+
+def make_env(scenario: str, behavior="moderate", *, n_avs: int = 4, n_hvs: int | str | None = None,
+             layout: str = DEFAULT_LAYOUT, backend: str | None = None, seed: int | None = None,
+             render_mode: str | None = None, presets=None, **options):
+    """A single-episode gymnasium env of ``scenario`` (merge | exit | highway): observations are
+    the AVs' kinematics, the action one of 5 meta-actions per AV (a tuple), the reward the mean of the AVs'.
+
+    ``backend``: default ``DEFAULT_BACKEND`` (fast), or highway when ``render_mode`` is given
+    (only highway-env draws frames). ``gym.make("socialdrive/merge-v0", n_avs=2)`` gives the
+    highway-env class with the same defaults.
+
+    >>> env = make_env("merge", "moderate", n_avs=2, duration=2)
+    >>> obs, info = env.reset(seed=0); env.action_space
+    Tuple(Discrete(5), Discrete(5))
+    """
+    from socialdrive.traffic.backends import make_env as _make
+    from socialdrive.traffic.scenarios import default_hv_count
+
+    if backend is None:
+        backend = "highway" if render_mode is not None else DEFAULT_BACKEND
+    table, spread = _presets_table(presets)
+    if table is not None:
+        options["presets"] = table
+    if spread:
+        options.setdefault("preset_spread", spread)
+    n_hvs = default_hv_count(layout, options.get("traffic")) if n_hvs is None else n_hvs
+    return _make(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, backend=backend, seed=seed,
+                 render_mode=render_mode, layout=layout, **options)
+
+
+# -- drivers ----------------------------------------------------------------------------------
+
+def load_presets(name: str = "paper") -> dict[str, DriverParams]:
+    """Driver presets, name -> DriverParams (IDM: ``time_headway`` [s], ``min_gap`` [m],
+    ``max_accel`` / ``comfort_decel`` [m/s²], ``desired_speed`` [m/s]; MOBIL: ``politeness``,
+    ``lane_change_threshold`` [m/s²], ``safe_braking`` [m/s²]). ``name``: ``"paper"`` (Table 3),
+    ``"authors"`` (the authors' public presets) or a presets JSON file (``socialdrive calibrate``).
+
+    >>> load_presets("paper")["aggressive"].time_headway
+    0.5
+    """
+    from socialdrive.traffic import presets as _presets
+
+    return _presets.load(name)
+
+
+def classify_driver(params: DriverParams | Mapping[str, float] | str, scenario: str = "merge", *,
+                    presets: str | None = None, seeds: int | None = None,
+                    backend: str | None = None) -> dict[str, Any]:
+    """Classify one driver as ``socialdrive classify`` does: simulate the probe protocol stored
+    with a calibrated presets file (default: the shipped one of ``scenario``) and apply its
+    classifier. ``params``: a DriverParams, a dict of its fields or a JSON object string (fields
+    not given take the moderate preset's). Returns ``behavior`` (the single label), ``lateral``,
+    ``longitudinal`` (aggressive | moderate | conservative), the scores and the figures
+    (``sle_l``, ``sle_o``, ``lane_changes_per_vehicle_minute`` ...).
+
+    >>> classify_driver({"time_headway": 0.5, "max_accel": 6.0}, "merge", seeds=1)["longitudinal"]  # doctest: +SKIP
+    'aggressive'
+    """
+    from socialdrive.calibration.classify import classify_params, parse_params
+
+    if isinstance(params, str):
+        params = parse_params(params)
+    return classify_params(params, scenario, presets_path=presets, seeds=seeds, backend=backend)
+
+
+def calibrate(scenario: str, out: str | Path, *, samples: int = 1000, seeds: int = 3, sampler: str = "lhs",
+              seed: int = 0, workers: int = 1, ranges: Mapping[str, tuple[float, float]] | None = None,
+              fixed: Mapping[str, float] | None = None, space: str | Path | None = None,
+              executor: str = "local", progress: bool = False, **protocol) -> dict[str, Any]:
+    """Run (or resume) a calibration sweep into ``out``, as ``socialdrive calibrate``: sample
+    ``samples`` parameter sets, simulate ``seeds`` episodes of each, classify by SLE, write
+    ``out/presets.json`` (with its classifier), ``sweep.parquet``, ``figures/``, ``summary.md``.
+
+    ``ranges``: field -> (low, high) to vary, ``fixed``: field -> value (over ``space``, a TOML
+    file, else the default space); ``protocol``: ``calibration.protocol.Protocol`` fields
+    (``n_hvs``, ``duration`` [s], ``radius`` [m], ``backend`` ...). Returns the command's result
+    (``class_counts``, ``validation`` of the paper presets, ``seconds`` ...).
+
+    >>> calibrate("merge", "runs/cal", samples=4, seeds=1, duration=5)["class_counts"]  # doctest: +SKIP
+    """
+    from socialdrive.calibration.protocol import Protocol
+    from socialdrive.calibration.space import ParameterSpace
+    from socialdrive.calibration.sweep import SweepConfig, run_sweep
+
+    base = ParameterSpace.from_toml(space) if space else ParameterSpace.default()
+    base = base.with_flags(ranges=[f"{k}={lo}:{hi}" for k, (lo, hi) in (ranges or {}).items()],
+                           fixed=[f"{k}={v}" for k, v in (fixed or {}).items()])
+    config = SweepConfig(space=base, protocol=Protocol(scenario=scenario, **protocol), samples=samples,
+                         seeds=seeds, sampler=sampler, seed=seed)
+    return run_sweep(config, out, workers=workers, executor=executor, progress=progress)
+
+
+# -- training and evaluation ------------------------------------------------------------------
+
+def train(out: str | Path, profile: str | None = None, *, config: str | Path | None = None,
+          overrides: Mapping[str, Any] | Iterable[str] | None = None, init_from: str | Path | None = None,
+          progress: bool = False, device: str = "auto",
+          log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Train social AVs into the run folder ``out`` (created, or resumed after any interruption),
+    as ``socialdrive train``: multi-agent double DQN, or A2C when the config says so.
+
+    ``profile``: smoke | standard | paper (default smoke when no ``config`` TOML is given);
+    ``overrides``: config keys, ``{"episodes": 4}`` or ``["episodes=4"]``; ``init_from``: a run
+    whose network starts this one (transfer). Returns ``{"episodes", "grad_steps",
+    "interventions", ...}``. ``out`` holds config.json, model.pt, metrics.csv, tb/.
+
+    >>> train("runs/smoke", "smoke", overrides={"episodes": 4})["episodes"]  # doctest: +SKIP
+    4
+    """
+    from socialdrive.marl.config import load_config
+
+    if profile is None and config is None:
+        profile = "smoke"
+    cfg = load_config(profile=profile, path=config, overrides=dict(overrides) if isinstance(overrides, Mapping)
+                      else list(overrides or ()))
+    if cfg.algorithm == "a2c":
+        from socialdrive.marl.a2c import train as _train
+    else:
+        from socialdrive.marl.ddqn import train as _train
+    return _train(cfg, out, init_from=init_from, progress=progress, log=log or (lambda m: None), device=device)
+
+
+def evaluate(run: str | Path | None = None, scenario: str | None = None, behavior: str | None = None,
+             episodes: int = 100, seed: int = EVAL_SEED, *, av_policy: str | None = None,
+             safe_th: float | None = None, backend: str | None = None, num_envs: int = 8,
+             presets: str | None = None, n_avs: int | None = None, n_hvs: int | str | None = None,
+             layout: str | None = None, device: str = "auto", **scenario_changes) -> dict[str, Any]:
+    """Evaluate a trained run's greedy policy (with its safety prioritizer, ``safe_th`` [s], 0:
+    off) on episodes 0..episodes-1 of ``seed``, as ``socialdrive evaluate --checkpoint RUN``; or,
+    with ``av_policy`` (idle | faster | slower | idm | guide), scripted AVs in the run's
+    configuration (or in ``scenario`` / ``behavior`` without a run). Settings left at None take
+    the run's. Returns ``simulate``'s keys plus ``interventions_per_episode``.
+
+    >>> evaluate(av_policy="idm", scenario="merge", behavior="aggressive", episodes=2)["episodes"]
+    2
+    """
+    if av_policy is not None:
+        from socialdrive.reports.simulate import evaluate_scripted
+
+        return evaluate_scripted(av_policy, checkpoint=None if run is None else str(run), scenario=scenario,
+                                 behavior=behavior, presets=presets, layout=layout, episodes=episodes, seed=seed,
+                                 backend=backend, num_envs=num_envs, n_avs=n_avs, n_hvs=n_hvs, **scenario_changes)
+    if run is None:
+        raise ValueError("evaluate needs a run folder (a trained network) or av_policy "
+                         "(idle, faster, slower, idm, guide)")
+    from socialdrive.marl.evaluate import evaluate as _evaluate
+
+    return _evaluate(run, scenario=scenario, behavior=behavior, episodes=episodes, safe_th=safe_th, backend=backend,
+                     seed=seed, num_envs=num_envs, presets=presets, n_avs=n_avs, n_hvs=n_hvs, layout=layout,
+                     device=device, scenario_changes=scenario_changes)
+
+
+# -- the shipped reference networks -----------------------------------------------------------
+
+def _reference_root(profile: str, root: str | Path | None) -> Path:
+    base = Path(root) if root is not None else REFERENCE_DIR
+    if not base.is_dir():
+        raise ValueError(f"no shipped reference at {str(base)!r} (it lives in a checkout's data/reference, "
+                         "not in the wheel); pass root=<checkout>/data/reference")
+    profiles = sorted(p.name for p in base.iterdir() if (p / "results").is_dir())
+    if profile not in profiles:
+        raise ValueError(f"unknown reference profile {profile!r}; accepted: {', '.join(profiles)}")
+    return base / profile
+
+
+def _results(ref: Path):
+    import pandas as pd
+
+    frames = [pd.read_parquet(p) for p in sorted((ref / "results").glob("*.parquet"))]
+    if not frames:  # a reference written without pyarrow has the CSVs only
+        frames = [pd.read_csv(p) for p in sorted((ref / "results").glob("*.csv"))]
+    return pd.concat(frames, ignore_index=True, sort=False)
+
+
+#: the study whose cell names a network best, first (``reference_networks``' ``label``)
+_LABEL_ORDER = ("comparison", "safety", "coordination", "transfer", "sensitivity", "adaptation")
+
+
+def reference_networks(profile: str = "standard", root: str | Path | None = None):
+    """A readable index of the shipped networks (``data/reference/PROFILE/runs/KEY``): a pandas
+    DataFrame, one row per network: ``key`` (the folder), ``label`` (its most telling cell, e.g.
+    ``comparison: ours aggressive``), ``scenario`` and ``behavior`` (the HVs it trained with),
+    ``n_avs``, ``safe_th`` [s], ``episodes`` (of training), ``cells`` (every ``study: cell`` of
+    the results it was evaluated in; ``reference_network`` takes one) and ``path``.
+
+    >>> idx = reference_networks().set_index("key")
+    >>> idx.loc["318044b49fdf", "label"], len(idx)
+    ('comparison: ours aggressive', 42)
+    """
+    import pandas as pd
+
+    ref = _reference_root(profile, root)
+    df = _results(ref)
+    rank = {s: i for i, s in enumerate(_LABEL_ORDER)}
+    cells_of: dict[str, list[str]] = {}
+    for s, c, ckpt in zip(df["study"], df["cell"], df["checkpoint"]):
+        cells_of.setdefault(Path(ckpt).name, []).append(f"{s}: {c}")
+    starts = {k: [] for k in df["init_from"].dropna().unique()} if "init_from" in df else {}
+    for s, c, k in zip(df["study"], df["cell"], df.get("init_from", ())):
+        if isinstance(k, str):
+            starts[k].append(f"{s}: {c}")
+    rows = []
+    for run in sorted(p for p in (ref / "runs").iterdir() if (p / "config.json").is_file()):
+        key = run.name
+        cfg = json.loads((run / "config.json").read_text())
+        cells = cells_of.get(key, [])
+        if cells:
+            label = min(cells, key=lambda c: rank.get(c.split(":")[0], len(rank)))
+        elif key in starts:  # trained only to start another (transfer learning)
+            label = f"start of {', '.join(starts[key])}"
+        else:
+            label = f"in no results table ({cfg.get('scenario')}, {cfg.get('behavior')})"
+        rows.append({"key": key, "label": label, "scenario": cfg.get("scenario"), "behavior": cfg.get("behavior"),
+                     "n_avs": cfg.get("n_avs"), "safe_th": cfg.get("safe_th"), "episodes": cfg.get("episodes"),
+                     "cells": cells, "path": str(run)})
+    return pd.DataFrame(rows)
+
+
+@dataclass(frozen=True)
+class ReferenceNetwork:
+    """A shipped network and one cell of the reference results it produced.
+
+    ``path``: its run folder (config.json, model.pt); ``config``: its training config;
+    ``reference``: the results row (``crash_rate``, ``mission_failure_rate``,
+    ``distance_travelled_av`` [m] ... and their ``_lo`` / ``_hi``); ``settings``: the
+    ``evaluate`` arguments that produced the row. ``evaluate()`` runs them again."""
+
+    study: str
+    cell: str
+    key: str
+    path: Path
+    config: dict[str, Any] = field(repr=False)
+    reference: dict[str, Any] = field(repr=False)
+    settings: dict[str, Any] = field(repr=False)
+
+    def evaluate(self, **changes) -> dict[str, Any]:
+        """``evaluate`` of this network with the cell's settings (``changes`` on top, e.g.
+        ``episodes=10``). All the cell's episodes run in one batch: episode k of the seed is the
+        same whatever its slot, so the numbers are the reference's."""
+        settings = {**self.settings, **changes}
+        settings.setdefault("num_envs", min(int(settings["episodes"]), 100))
+        return evaluate(self.path, **settings)
+
+
+def reference_network(study: str, cell: str, profile: str = "standard",
+                      root: str | Path | None = None) -> ReferenceNetwork:
+    """The shipped network of a study cell (``study``: comparison | safety | coordination |
+    adaptation | sensitivity | transfer; ``cell`` as in ``results/STUDY.csv``, e.g.
+    ``"ours aggressive"``, ``"safe_th=1.5"``, ``"T1"``). A name not found is a ``ValueError``
+    listing the accepted ones.
+
+    >>> net = reference_network("comparison", "ours aggressive")
+    >>> net.config["scenario"], net.settings["seed"], net.settings["episodes"]
+    ('merge', 10000, 100)
+    """
+    ref = _reference_root(profile, root)
+    df = _results(ref)
+    studies = sorted(df["study"].unique())
+    if study not in studies:
+        raise ValueError(f"unknown study {study!r}; accepted: {', '.join(studies)}")
+    rows = df[(df["study"] == study) & (df["cell"] == cell)]
+    if len(rows) != 1:
+        cells = list(dict.fromkeys(df.loc[df["study"] == study, "cell"]))
+        raise ValueError(f"unknown {study} cell {cell!r}; accepted: {', '.join(cells)}")
+    row = {k: _plain(v) for k, v in rows.iloc[0].to_dict().items()}
+    path = ref / row["checkpoint"]
+    config = json.loads((path / "config.json").read_text())
+    settings = {"scenario": row["scenario"], "behavior": row["behavior"], "episodes": int(row["episodes"]),
+                "seed": int(row["seed"]), "safe_th": float(row["safe_th"]), "backend": row["backend"]}
+    if row.get("presets"):  # a study's own presets file (sensitivity levels), shipped beside the runs
+        settings["presets"] = str(ref / row["presets"])
+    if row.get("n_avs") is not None:  # a study that tests with another number of AVs
+        settings["n_avs"] = int(row["n_avs"])
+    return ReferenceNetwork(study=study, cell=cell, key=path.name, path=path, config=config, reference=row,
+                            settings=settings)
+
+
+def _plain(v):
+    """A results value as a plain Python value (NaN and missing as None)."""
+    if hasattr(v, "item"):
+        v = v.item()
+    return None if isinstance(v, float) and math.isnan(v) else v
+
+
+# -- ablations --------------------------------------------------------------------------------
+
+def run_ablation(grid: str | Path, out: str | Path, *, profile: str | None = None, workers: int | None = None,
+                 executor: str = "local", reuse_runs: str | Path | None = None, progress: bool = False,
+                 run_cells: bool = True) -> dict[str, Any]:
+    """Run (or resume) a grid of settings and report it, as ``socialdrive ablate GRID --out DIR``:
+    the grid file (``examples/ablations/*.toml``) names the training and evaluation axes, seeds
+    and metrics. Writes ``out/index.html``, ``report.md``, ``results.parquet|csv``,
+    ``cells.parquet|csv``, ``figures/``; returns their paths and ``failures`` (cells that failed).
+    ``run_cells=False``: the report from the cells already finished.
+
+    >>> run_ablation("examples/ablations/phi_safe_th.toml", "runs/abl", profile="smoke")  # doctest: +SKIP
+    """
+    from socialdrive.reports.ablate import run_ablation as _run
+
+    return _run(grid, out, profile=profile, workers=workers, executor=executor, reuse_runs=reuse_runs,
+                progress=progress, run_cells=run_cells)
