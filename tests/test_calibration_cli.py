@@ -52,10 +52,23 @@ def test_classify_prints_both_axes_and_their_combination(capsys):
     doc = json.loads(out)
     assert set(doc) == {"lateral", "longitudinal", "behavior", "score_lateral", "score_longitudinal", "score",
                         "lane_changes_per_probe_minute", "sle_l", "sle_o", "lateral_figures"}
-    for key in ("lateral", "longitudinal", "behavior"):
-        assert doc[key] in ("aggressive", "moderate", "conservative")
-    assert doc["sle_l"] >= 0 and doc["sle_o"] >= 0 and doc["lane_changes_per_probe_minute"] >= 0
+    # A 0.5 s headway and 6 m/s² acceleration (the moderate preset's 1 s and 3 m/s² otherwise):
+    # an aggressive longitudinal driver, and aggressive as a whole. (Its lateral class is
+    # aggressive too although its MOBIL fields are moderate's: on the shipped classifier a short
+    # headway alone raises the lateral figures; not asserted, the axis is not the point here.)
+    assert doc["longitudinal"] == "aggressive" and doc["score_longitudinal"] > 0.5, doc
+    assert doc["behavior"] == "aggressive", doc
     assert set(doc["lateral_figures"]) == {"lane_change_rate", "cut_in_rate", "imposed_braking"}
+    # the printed figures are the ones classified: the shipped classifier scores them to the
+    # printed scores (a figure printed from another probe or seed would not)
+    from socialdrive.calibration.classify import load_classifier, shipped_presets
+
+    clf, _ = load_classifier(shipped_presets("merge"), "merge")
+    figures = {"sle_l": doc["sle_l"], "sle_o": doc["sle_o"], **doc["lateral_figures"]}
+    scores = clf.scores(figures)
+    assert scores["longitudinal"] == pytest.approx(doc["score_longitudinal"], rel=1e-9)
+    assert scores["lateral"] == pytest.approx(doc["score_lateral"], rel=1e-9)
+    assert doc["sle_l"] > 0 and doc["sle_o"] > 0 and doc["lane_changes_per_probe_minute"] > 0  # probes interact
     # the single label is the class of the mean of the two band-unit scores
     assert doc["score"] == pytest.approx((doc["score_lateral"] + doc["score_longitudinal"]) / 2)
     expected = "aggressive" if doc["score"] > 0.5 else "conservative" if doc["score"] < -0.5 else "moderate"
@@ -63,8 +76,9 @@ def test_classify_prints_both_axes_and_their_combination(capsys):
     # same seed, same numbers
     code, again, _ = _classify(capsys, "--params", json.dumps({"time_headway": 0.5, "max_accel": 6.0}))
     assert json.loads(again) == doc
+    # no field given: the moderate preset, moderate on both axes
     code, text, _ = run_cli(capsys, "classify", "--scenario", "merge", "--seeds", "1", "--params", "{}")
-    assert code == 0 and text.startswith("(lateral, longitudinal) = (")
+    assert code == 0 and text.startswith("(lateral, longitudinal) = (moderate, moderate) -> moderate"), text
 
 
 @pytest.mark.parametrize("params,match", [

@@ -37,8 +37,26 @@ def test_sweep_writes_every_output(finished):
     # one row per (sample, seed): 6 sweep samples + 9 anchors (paper presets, lateral and
     # longitudinal axis anchors), 2 seeds each
     assert len(df) == (6 + 9) * 2 and not df.duplicated(["sample", "seed"]).any()
-    for col in ("behavior", "lateral", "longitudinal"):
-        assert set(df[col]) <= {"aggressive", "moderate", "conservative"}, col
+    # Each class is its score's (classes at -1/2 and +1/2 band units), one per sample (its seeds
+    # pooled), and the sweep's class counts are the samples' classes.
+    def band(score):
+        return "aggressive" if score > 0.5 else "conservative" if score < -0.5 else "moderate"
+
+    for col, score in (("behavior", "score"), ("lateral", "score_lateral"), ("longitudinal", "score_longitudinal")):
+        assert (df[col] == df[score].map(band)).all(), col
+        assert (df.groupby("sample")[col].nunique() == 1).all(), col
+    per_sample = df[df.role == "sweep"].drop_duplicates("sample")
+    assert result["class_counts"] == {c: int((per_sample.behavior == c).sum())
+                                      for c in ("aggressive", "moderate", "conservative")}
+    # The anchors the classifier is fitted on fall in their own classes: the paper presets on
+    # both axes, each axis anchor on its axis; a lateral anchor (moderate IDM fields) stays
+    # longitudinally moderate. (A longitudinal anchor does move the lateral figures: not asserted.)
+    for role, cols in (("anchor", ("behavior", "lateral", "longitudinal")), ("anchor_lateral", ("lateral",)),
+                       ("anchor_longitudinal", ("longitudinal",))):
+        rows = df[df.role == role]
+        for col in cols:
+            assert (rows[col] == rows["name"]).all(), (role, col, rows[["name", col]])
+    assert (df.loc[df.role == "anchor_lateral", "longitudinal"] == "moderate").all()
     for col in ("sle_l", "sle_o", "lane_change_rate", "cut_in_rate", "imposed_braking", "mean_speed",
                 "lane_changes_per_vehicle_minute", "min_ttc", "crash_rate", "score", "score_lateral",
                 "score_longitudinal"):
