@@ -1,0 +1,191 @@
+"""The public API (``socialdrive.api``, exported by ``socialdrive``): a light import, one set of
+defaults shared with the commands, the same numbers as the commands, options as gym.make
+keywords, presets by name, a dict where a DriverParams is expected, and the shipped networks
+found (and reproduced) by their study cell."""
+import argparse
+import inspect
+import json
+import subprocess
+import sys
+
+import gymnasium as gym
+import pytest
+
+import socialdrive as sd
+from helpers import run_cli
+from socialdrive import api
+from socialdrive.traffic.defaults import DEFAULT_BACKEND, DEFAULT_LAYOUT, EVAL_SEED, RUN_SEED
+
+LIGHT_IMPORT = """
+import sys
+import socialdrive
+names = dir(socialdrive)
+heavy = sorted(m for m in ("torch", "socialdrive.api", "socialdrive.marl", "pandas") if m in sys.modules)
+print(heavy)
+print(all(n in names for n in socialdrive.__all__), "simulate" in names, "reference_network" in names)
+sim = socialdrive.make_simulator("merge", "moderate", n_avs=1, duration=1)
+print(type(sim).__name__, "torch" in sys.modules)
+try:
+    socialdrive.simulat
+except AttributeError as exc:
+    print(exc)
+"""
+
+
+def test_import_is_light_and_lists_the_exports(tmp_path):
+    out = subprocess.run([sys.executable, "-c", LIGHT_IMPORT], cwd=tmp_path, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.splitlines() == ["[]", "True True True", "FastSimulator False",
+                                       "module 'socialdrive' has no attribute 'simulat'"], out.stdout
+
+
+def test_every_export_resolves_and_is_documented():
+    for name in sd.__all__:
+        value = getattr(sd, name)
+        if callable(value) and not isinstance(value, type):
+            doc = inspect.getdoc(value) or ""
+            assert len(doc.splitlines()) >= 3 and ">>>" in doc, name  # what it does, and an example
+    assert set(api.__all__) <= set(sd.__all__) and {"simulate", "evaluate", "train"} <= set(dir(sd))
+
+
+def _defaults(func) -> dict:
+    return {k: p.default for k, p in inspect.signature(func).parameters.items() if p.default is not p.empty}
+
+
+def _command_defaults(name: str, *argv) -> argparse.Namespace:
+    import importlib
+
+    parser = argparse.ArgumentParser()
+    importlib.import_module(f"socialdrive.commands.{name}").add_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
+def test_one_set_of_defaults_for_the_api_the_commands_and_the_library():
+    from socialdrive.marl.evaluate import evaluate as marl_evaluate
+    from socialdrive.reports.profiles import PROFILES, load_grid
+    from socialdrive.reports.simulate import evaluate_scripted, simulate as reports_simulate
+    from socialdrive.traffic import backends, registration
+    from socialdrive.traffic.av_policies import evaluate_policy
+
+    assert (DEFAULT_BACKEND, DEFAULT_LAYOUT, RUN_SEED, EVAL_SEED) == ("fast", "paper", 0, 10000)
+    cmd = _command_defaults("simulate", "--scenario", "merge", "--behavior", "moderate")
+    assert (cmd.backend, cmd.layout, cmd.seed) == (DEFAULT_BACKEND, DEFAULT_LAYOUT, RUN_SEED)
+    assert _command_defaults("evaluate").seed == EVAL_SEED
+    for func in (api.simulate, api.run_episodes, reports_simulate):
+        d = _defaults(func)
+        assert (d["backend"], d["layout"], d["seed"]) == (DEFAULT_BACKEND, DEFAULT_LAYOUT, RUN_SEED), func
+    for func in (api.make_simulator, backends.make_simulator, evaluate_policy):
+        assert _defaults(func)["backend"] == DEFAULT_BACKEND, func
+    assert _defaults(api.make_simulator)["layout"] == _defaults(api.make_env)["layout"] == DEFAULT_LAYOUT
+    assert registration.GYM_DEFAULTS["layout"] == DEFAULT_LAYOUT
+    for func in (api.evaluate, marl_evaluate, evaluate_scripted):
+        assert _defaults(func)["seed"] == EVAL_SEED, func
+    # the studies evaluate on the same seed, so evaluate's default reproduces their cells
+    assert {p: load_grid("safety", p)["eval_seed"] for p in PROFILES} == {p: EVAL_SEED for p in PROFILES}
+
+
+def test_simulate_gives_the_commands_numbers(capsys):
+    code, out, _ = run_cli(capsys, "simulate", "--scenario", "merge", "--behavior", "aggressive", "--episodes", "6",
+                           "--av-policy", "guide", "--json")
+    assert code == 0
+    s = sd.simulate("merge", "aggressive", episodes=6, av_policy="guide")
+    assert json.loads(json.dumps(s)) == json.loads(out)
+    assert (s["layout"], s["backend"], s["n_hvs"], s["seed"]) == ("paper", "fast", 12, 0)
+    # the same episodes one by one: summarize gives simulate's numbers
+    summary = sd.summarize(sd.run_episodes("merge", "aggressive", episodes=6, av_policy="guide"))
+    for key in ("crash_rate", "mission_failure_rate", "mission_completed_rate", "distance_travelled_av",
+                "distance_travelled_all", "mean_speed_all"):
+        assert summary[key] == s[key], key
+
+
+def test_make_simulator_and_make_env_start_the_commands_episodes():
+    from socialdrive.reports.simulate import episode_simulator
+
+    sim = sd.make_simulator("merge", "aggressive", num_envs=2)
+    ref = episode_simulator("merge", "aggressive", 2, layout=DEFAULT_LAYOUT)
+    a, b = sim.reset(), ref.reset()
+    assert type(sim).__name__ == "FastSimulator" and a.x.shape == (2, 16)  # 4 AVs + 12 HVs (paper)
+    assert (a.x == b.x).all() and (a.speed == b.speed).all()
+    env = sd.make_env("merge", "aggressive", n_avs=2, duration=2)
+    assert type(env).__name__ == "FastScenarioEnv" and env.layout.kind.name == sim.layout.kind.name
+    with pytest.raises(ValueError, match="does not render"):
+        sd.make_env("merge", backend="fast", render_mode="rgb_array")
+
+
+def test_gym_make_takes_scenario_options_as_keywords():
+    env = gym.make("socialdrive/merge-v0", n_avs=2, traffic="mixed", duration=3)
+    cfg = env.unwrapped.config
+    assert (cfg["n_avs"], cfg["traffic"], cfg["duration"], cfg["layout"]) == (2, "mixed", 3, "paper")
+    obs, info = env.reset(seed=0)
+    assert env.unwrapped.traffic_state().n_avs == 2
+    env.close()
+    # keywords over config=, as highway-env's configure order
+    env = gym.make("socialdrive/exit-v0", config={"n_avs": 3, "duration": 2}, n_avs=1)
+    assert env.unwrapped.config["n_avs"] == 1 and env.unwrapped.config["duration"] == 2
+    env.close()
+    with pytest.raises(ValueError, match="bogus"):
+        gym.make("socialdrive/merge-v0", bogus=1)
+
+
+def test_presets_by_name():
+    from socialdrive.traffic import presets
+
+    assert sd.load_presets("paper") == presets.paper() == presets.load("paper")
+    assert sd.load_presets("authors") == presets.authors()
+    assert sd.load_presets("paper")["aggressive"].time_headway == 0.5
+    with pytest.raises(ValueError, match="does not exist; give a presets JSON file or a shipped name: paper, authors"):
+        sd.load_presets("papers")
+    # a presets name works where a presets file is taken
+    named = sd.simulate("merge", "moderate", episodes=2, presets="paper")
+    assert named["crash_rate"] == sd.simulate("merge", "moderate", episodes=2)["crash_rate"]
+
+
+def test_a_dict_where_driver_params_are_expected():
+    from socialdrive.calibration.classify import classify_params
+    from socialdrive.traffic import presets
+
+    as_dict = classify_params({"time_headway": 0.5}, "merge", seeds=1)
+    as_params = classify_params(presets.paper()["moderate"].replace(time_headway=0.5), "merge", seeds=1)
+    assert as_dict == as_params and as_dict["longitudinal"] == "aggressive"
+    assert sd.classify_driver('{"time_headway": 0.5}', "merge", seeds=1) == as_dict
+    with pytest.raises(ValueError, match="unknown driver parameter.*headway; accepted: politeness"):
+        classify_params({"headway": 0.5}, "merge")
+    with pytest.raises(TypeError, match="params must be a DriverParams or a dict of its fields"):
+        classify_params([0.5], "merge")
+
+
+def test_the_shipped_networks_by_their_cell():
+    index = sd.reference_networks().set_index("key")
+    assert index.loc["318044b49fdf", "label"] == "comparison: ours aggressive"
+    assert (index.loc["318044b49fdf", "scenario"], index.loc["318044b49fdf", "behavior"]) == ("merge", "aggressive")
+    assert "safety: safe_th=1.5" in index.loc["318044b49fdf", "cells"]
+    assert index.loc["0f35db968c55", "label"] == "start of transfer: T2, transfer: T5"
+    net = sd.reference_network("comparison", "ours aggressive")
+    assert net.key == "318044b49fdf" and (net.path / "model.pt").is_file()
+    assert net.settings == {"scenario": "merge", "behavior": "aggressive", "episodes": 100, "seed": EVAL_SEED,
+                            "safe_th": 1.5, "backend": "fast"}
+    with pytest.raises(ValueError, match="unknown study 'comparisons'; accepted: adaptation, comparison"):
+        sd.reference_network("comparisons", "ours aggressive")
+    with pytest.raises(ValueError, match="unknown comparison cell 'ours, aggressive'; accepted: conv2d_dqn aggressive"):
+        sd.reference_network("comparison", "ours, aggressive")
+    with pytest.raises(ValueError, match="unknown reference profile 'huge'; accepted: standard"):
+        sd.reference_networks("huge")
+
+
+def test_a_sensitivity_cell_is_reproduced_through_the_api():
+    """Its own presets file (level 0.5) and 2 AVs, both read from the results row; the numbers are
+    the shipped ones exactly (rates are counts; the means summed in the same order). About 5 s."""
+    net = sd.reference_network("sensitivity", "1d n_avs=2 level=0.5 AV_E")
+    assert net.settings["n_avs"] == 2 and net.settings["presets"].endswith("level_0.5.json")
+    out = net.evaluate()
+    for key in ("episodes", "crash_rate", "mission_failure_rate", "mission_completed_rate", "distance_travelled_av",
+                "distance_travelled_all", "mean_speed_all", "mean_speed_hv", "interventions_per_episode"):
+        assert out[key] == net.reference[key], key
+
+
+def test_evaluate_needs_a_run_or_a_policy():
+    with pytest.raises(ValueError, match="needs a run folder .* or av_policy"):
+        sd.evaluate()
+    s = sd.evaluate(av_policy="idle", scenario="merge", behavior="moderate", episodes=2)
+    assert (s["seed"], s["backend"], s["layout"]) == (EVAL_SEED, "fast", "paper")
