@@ -79,13 +79,15 @@ def _jsonable(v):
 def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_SEED, n_avs: int = 4,
              n_hvs: int | str | None = None, layout: str = DEFAULT_LAYOUT, av_policy: str = "idm",
              backend: str = DEFAULT_BACKEND, presets: str | None = None, mission: str = "HV", record: str | None = None,
-             render: str | None = None, episodes_out: str | None = None, **scenario_options) -> dict[str, Any]:
+             render: str | None = None, episodes_out: str | None = None, progress: bool | None = None,
+             **scenario_options) -> dict[str, Any]:
     """Validate the settings, run the episodes and return the summary of ``simulate --json``
     (``JSON_KEYS`` first, non-finite numbers as None, then the settings). ``presets``: a presets
     JSON file (default: the paper's Table 3; its per-field ``spread``, if any, is the drivers'
     heterogeneity); ``record``: a folder for one Parquet ``Trajectory`` per episode; ``render``: a
     GIF of episode 0 (highway-env); ``episodes_out``: a ``.parquet`` / ``.csv`` file, one row per
-    episode (``traffic.metrics.episode_table``). ``scenario_options``: ``traffic``,
+    episode (``traffic.metrics.episode_table``); ``progress``: a bar on stderr (default: from 10
+    episodes on). ``scenario_options``: ``traffic``,
     ``speed_floor``, ``driver_spread``, ``gap_scale``, ``exit_rule`` (``ScenarioOptions``)."""
     check_choice("scenario", scenario, SCENARIOS)
     check_choice("av_policy", av_policy, AV_POLICIES)
@@ -123,7 +125,7 @@ def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_S
     sim = episode_simulator(scenario, behavior, episodes, seed, backend, n_avs, n_hvs, num_envs=256,
                             record=bool(record), **options)
     bar = tqdm(total=episodes, desc=f"simulate {scenario}/{behavior}", unit="ep", file=sys.stderr,
-               disable=episodes < 10, leave=False)
+               disable=episodes < 10 if progress is None else not progress, leave=False)
     try:
         metrics, _ = run_episodes(sim, episodes, av_policy, on_episode=save, progress=bar)
     finally:

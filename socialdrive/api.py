@@ -35,7 +35,8 @@ REFERENCE_DIR = Path(__file__).resolve().parent.parent / "data" / "reference"
 
 def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_SEED, *, n_avs: int = 4,
              n_hvs: int | str | None = None, layout: str = DEFAULT_LAYOUT, av_policy: str = "idm",
-             backend: str = DEFAULT_BACKEND, presets: str | None = None, **options) -> dict[str, Any]:
+             backend: str = DEFAULT_BACKEND, presets: str | None = None, progress: bool = False,
+             **options) -> dict[str, Any]:
     """Run episodes 0..episodes-1 of ``seed`` with scripted AVs and summarise them: the object
     ``socialdrive simulate --json`` prints (``crash_rate``, ``mission_failure_rate``,
     ``mission_completed_rate`` in [0, 1]; ``distance_travelled_av`` / ``_all`` in m;
@@ -45,7 +46,7 @@ def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_S
     ``av_policy``: idle | faster | slower | idm | guide; ``presets``: a presets JSON file or
     ``"paper"`` / ``"authors"`` (default: the paper's Table 3); ``options``: the other scenario
     options (``traffic``, ``speed_floor``, ``driver_spread``, ``mission``, ``record``,
-    ``episodes_out`` ...; ``reports.simulate.simulate``).
+    ``episodes_out`` ...; ``reports.simulate.simulate``); ``progress``: a bar on stderr.
 
     >>> s = simulate("merge", "aggressive", episodes=2, n_avs=2)
     >>> s["episodes"], s["layout"], s["backend"], 0 <= s["crash_rate"] <= 1
@@ -54,7 +55,7 @@ def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_S
     from socialdrive.reports.simulate import simulate as _simulate
 
     return _simulate(scenario, behavior, episodes=episodes, seed=seed, n_avs=n_avs, n_hvs=n_hvs, layout=layout,
-                     av_policy=av_policy, backend=backend, presets=presets, **options)
+                     av_policy=av_policy, backend=backend, presets=presets, progress=progress, **options)
 
 
 def run_episodes(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_SEED, *,
