@@ -86,9 +86,9 @@ def summarize(metrics: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     rates in [0, 1] with Wilson 95 % ``_ci``, means with bootstrap 95 % ``_ci``; NaN where there
     is nothing to average (``traffic.metrics.summarize``).
 
-    >>> summarize([{"crashed": False, "mission_status": "completed", "mission_time": 5.0,
-    ...             "distance_travelled_av": 100.0}])["crash_rate"]  # doctest: +SKIP
-    0.0
+    >>> s = summarize(run_episodes("merge", "moderate", episodes=2, n_avs=1))
+    >>> s["episodes"], len(s["crash_rate_ci"])
+    (2, 2)
     """
     from socialdrive.traffic.metrics import summarize as _summarize
 
@@ -188,7 +188,7 @@ def classify_driver(params: DriverParams | Mapping[str, float] | str, scenario: 
     ``longitudinal`` (aggressive | moderate | conservative), the scores and the figures
     (``sle_l``, ``sle_o``, ``lane_changes_per_vehicle_minute`` ...).
 
-    >>> classify_driver({"time_headway": 0.5, "max_accel": 6.0}, "merge", seeds=1)["longitudinal"]  # doctest: +SKIP
+    >>> classify_driver({"time_headway": 0.5, "max_accel": 6.0}, "merge", seeds=1)["longitudinal"]
     'aggressive'
     """
     from socialdrive.calibration.classify import classify_params, parse_params
@@ -319,8 +319,8 @@ def reference_networks(profile: str = "standard", root: str | Path | None = None
     the results it was evaluated in; ``reference_network`` takes one) and ``path``.
 
     >>> idx = reference_networks().set_index("key")
-    >>> idx.loc["318044b49fdf", "label"], len(idx)
-    ('comparison: ours aggressive', 42)
+    >>> idx.loc[reference_network("comparison", "ours aggressive").key, "label"]
+    'comparison: ours aggressive'
     """
     import pandas as pd
 

@@ -156,15 +156,25 @@ def test_a_dict_where_driver_params_are_expected():
 
 
 def test_the_shipped_networks_by_their_cell():
-    index = sd.reference_networks().set_index("key")
-    assert index.loc["318044b49fdf", "label"] == "comparison: ours aggressive"
-    assert (index.loc["318044b49fdf", "scenario"], index.loc["318044b49fdf", "behavior"]) == ("merge", "aggressive")
-    assert "safety: safe_th=1.5" in index.loc["318044b49fdf", "cells"]
-    assert index.loc["0f35db968c55", "label"] == "start of transfer: T2, transfer: T5"
+    import pandas as pd
+
     net = sd.reference_network("comparison", "ours aggressive")
-    assert net.key == "318044b49fdf" and (net.path / "model.pt").is_file()
+    assert (net.path / "model.pt").is_file() and net.path.parent.name == "runs"
+    assert (net.config["scenario"], net.config["behavior"], net.config["safe_th"]) == ("merge", "aggressive", 1.5)
     assert net.settings == {"scenario": "merge", "behavior": "aggressive", "episodes": 100, "seed": EVAL_SEED,
                             "safe_th": 1.5, "backend": "fast"}
+    index = sd.reference_networks().set_index("key")
+    assert index.index.is_unique and set(index.index) == {p.name for p in net.path.parent.iterdir()
+                                                          if (p / "config.json").is_file()}
+    row = index.loc[net.key]
+    assert (row["label"], row["scenario"], row["behavior"]) == ("comparison: ours aggressive", "merge", "aggressive")
+    # every results row names its network in the index
+    results = pd.concat(pd.read_parquet(p) for p in (net.path.parent.parent / "results").glob("*.parquet"))
+    for study, cell, ckpt in zip(results["study"], results["cell"], results["checkpoint"]):
+        assert f"{study}: {cell}" in index.loc[ckpt.split("/")[-1], "cells"]
+    # a network trained only to start a transfer says so
+    t2 = results[(results.study == "transfer") & (results.cell == "T2")].iloc[0]
+    assert "transfer: T2" in index.loc[t2["init_from"], "label"]
     with pytest.raises(ValueError, match="unknown study 'comparisons'; accepted: adaptation, comparison"):
         sd.reference_network("comparisons", "ours aggressive")
     with pytest.raises(ValueError, match="unknown comparison cell 'ours, aggressive'; accepted: conv2d_dqn aggressive"):
