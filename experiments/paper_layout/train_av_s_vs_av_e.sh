@@ -33,7 +33,7 @@ for seed in $SEEDS; do
       --set mode="$mode" --set seed="$seed" --set episodes="$EPISODES" --set threads=1 ${SETS[@]+"${SETS[@]}"}
     json="$OUT/${mode}_s${seed}${SUFFIX}.json"
     if [ ! -s "$json" ]; then
-      "$PY" -m socialdrive evaluate --checkpoint "$run" --episodes 200 --backend fast --json > "$json.tmp"
+      "$PY" -m socialdrive evaluate --checkpoint "$run" --episodes 200 --seed 12345 --backend fast --json > "$json.tmp"
       mv "$json.tmp" "$json"
     fi
   done

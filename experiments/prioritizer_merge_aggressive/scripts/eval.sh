@@ -16,7 +16,7 @@ for tag in "$@"; do
   esac
   [ -s "$f" ] && continue
   stamp "eval start $name $tag" >> "$D/$name.times"
-  "$SOCIALDRIVE" evaluate --checkpoint "$D/$name" --episodes 200 --backend fast --json "${arg[@]}" \
+  "$SOCIALDRIVE" evaluate --checkpoint "$D/$name" --episodes 200 --seed 12345 --backend fast --json "${arg[@]}" \
     > "$f.tmp" 2>> "$D/$name.log" && mv "$f.tmp" "$f" || exit 1
   stamp "eval end $name $tag" >> "$D/$name.times"
 done

@@ -10,14 +10,14 @@ SOCIALDRIVE="$ROOT/.venv/bin/socialdrive"   # the checkout's virtualenv, else so
 D=runs/scenario_options; mkdir -p $D
 SET=(--set behavior=conservative --set episodes=200 --set eps_decay_episodes=150 --set prefill_episodes=20)
 f=$D/default.eval.json
-[ -s $f ] || { "$SOCIALDRIVE" evaluate --checkpoint data/reference/standard_dense/runs/feaa8b1a0a62 --episodes 200 --backend fast --json \
+[ -s $f ] || { "$SOCIALDRIVE" evaluate --checkpoint data/reference/standard_dense/runs/feaa8b1a0a62 --episodes 200 --seed 12345 --backend fast --json \
   > $f.tmp 2>> $D/default.log && mv $f.tmp $f; } || exit 1
 echo "$(date -u +%FT%TZ) train start" >> $D/wide.times
 "$SOCIALDRIVE" train --profile standard "${SET[@]}" --set av_target_speeds=0,5,10,15,20,25,30 --out $D/wide --no-progress \
   >> $D/wide.log 2>&1 || exit 1
 echo "$(date -u +%FT%TZ) train end" >> $D/wide.times
 f=$D/wide.eval.json
-[ -s $f ] || { "$SOCIALDRIVE" evaluate --checkpoint $D/wide --episodes 200 --backend fast --json \
+[ -s $f ] || { "$SOCIALDRIVE" evaluate --checkpoint $D/wide --episodes 200 --seed 12345 --backend fast --json \
   > $f.tmp 2>> $D/wide.log && mv $f.tmp $f; } || exit 1
 R=experiments/scenario_options/results
 cp $D/default.eval.json $D/wide.eval.json $R/
