@@ -199,3 +199,16 @@ def test_evaluate_needs_a_run_or_a_policy():
         sd.evaluate()
     s = sd.evaluate(av_policy="idle", scenario="merge", behavior="moderate", episodes=2)
     assert (s["seed"], s["backend"], s["layout"]) == (EVAL_SEED, "fast", "paper")
+
+
+@pytest.mark.slow
+def test_the_api_tour_runs_from_another_folder(tmp_path):
+    """examples/api_tour.py, run from outside the checkout: the shipped network's cell comes out
+    equal (about 30 s)."""
+    from pathlib import Path
+
+    tour = Path(__file__).resolve().parent.parent / "examples" / "api_tour.py"
+    out = subprocess.run([sys.executable, str(tour)], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.count("   equal") == 4 and "DIFFERENT" not in out.stdout, out.stdout
+    assert "-> aggressive" in out.stdout and out.stderr == "", out.stderr[-2000:]
