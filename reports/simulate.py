@@ -17,12 +17,10 @@ from socialdrive.traffic.av_policies import AV_POLICIES
 from socialdrive.traffic.av_policies import run_episodes as run_policy
 from socialdrive.traffic.backends import BACKENDS, make_simulator
 from socialdrive.traffic.checks import check_choice, check_int
+from socialdrive.traffic.defaults import DEFAULT_BACKEND, DEFAULT_LAYOUT, EVAL_SEED, RUN_SEED
 from socialdrive.traffic.metrics import check_episodes_out, episode_table, summarize, write_episode_table
 from socialdrive.traffic.options import ScenarioOptions
 from socialdrive.traffic.scenarios import LAYOUTS, SCENARIOS, default_hv_count
-
-#: The commands' default layout (``socialdrive.commands._common.DEFAULT_LAYOUT`` says why).
-DEFAULT_LAYOUT = "paper"
 
 #: the first keys of ``simulate --json``, in this order; the rest of the summary follows
 JSON_KEYS = ("episodes", "crash_rate", "crash_rate_ci", "mission_failure_rate", "mission_failure_rate_ci",
@@ -37,7 +35,7 @@ def layout_counts(layout: str, n_hvs: int | str | None, traffic: str | None = No
     return default_hv_count(layout, traffic) if n_hvs is None else n_hvs
 
 
-def episode_simulator(scenario: str, behavior: str, episodes: int, seed: int = 0, backend: str = "fast",
+def episode_simulator(scenario: str, behavior: str, episodes: int, seed: int = RUN_SEED, backend: str = DEFAULT_BACKEND,
                       n_avs: int = 4, n_hvs: int | None = None, num_envs: int | None = None, record: bool = False,
                       **options):
     """The simulator for episodes 0..episodes-1 of ``seed`` (episode k uses ``episode_rng(seed, k)``):
@@ -78,16 +76,18 @@ def _jsonable(v):
     return v
 
 
-def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = 0, n_avs: int = 4,
+def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_SEED, n_avs: int = 4,
              n_hvs: int | str | None = None, layout: str = DEFAULT_LAYOUT, av_policy: str = "idm",
-             backend: str = "fast", presets: str | None = None, mission: str = "HV", record: str | None = None,
-             render: str | None = None, episodes_out: str | None = None, **scenario_options) -> dict[str, Any]:
+             backend: str = DEFAULT_BACKEND, presets: str | None = None, mission: str = "HV", record: str | None = None,
+             render: str | None = None, episodes_out: str | None = None, progress: bool | None = None,
+             **scenario_options) -> dict[str, Any]:
     """Validate the settings, run the episodes and return the summary of ``simulate --json``
     (``JSON_KEYS`` first, non-finite numbers as None, then the settings). ``presets``: a presets
     JSON file (default: the paper's Table 3; its per-field ``spread``, if any, is the drivers'
     heterogeneity); ``record``: a folder for one Parquet ``Trajectory`` per episode; ``render``: a
     GIF of episode 0 (highway-env); ``episodes_out``: a ``.parquet`` / ``.csv`` file, one row per
-    episode (``traffic.metrics.episode_table``). ``scenario_options``: ``traffic``,
+    episode (``traffic.metrics.episode_table``); ``progress``: a bar on stderr (default: from 10
+    episodes on). ``scenario_options``: ``traffic``,
     ``speed_floor``, ``driver_spread``, ``gap_scale``, ``exit_rule`` (``ScenarioOptions``)."""
     check_choice("scenario", scenario, SCENARIOS)
     check_choice("av_policy", av_policy, AV_POLICIES)
@@ -125,7 +125,7 @@ def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = 0, n_
     sim = episode_simulator(scenario, behavior, episodes, seed, backend, n_avs, n_hvs, num_envs=256,
                             record=bool(record), **options)
     bar = tqdm(total=episodes, desc=f"simulate {scenario}/{behavior}", unit="ep", file=sys.stderr,
-               disable=episodes < 10, leave=False)
+               disable=episodes < 10 if progress is None else not progress, leave=False)
     try:
         metrics, _ = run_episodes(sim, episodes, av_policy, on_episode=save, progress=bar)
     finally:
@@ -171,7 +171,7 @@ def render_first_episode(scenario: str, behavior: str, path: str, seed: int, n_a
 
 def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: str | None = None,
                       behavior: str | None = None, presets: str | None = None, layout: str | None = None,
-                      episodes: int = 100, seed: int = 12345, backend: str | None = None,
+                      episodes: int = 100, seed: int = EVAL_SEED, backend: str | None = None,
                       num_envs: int = 8, episodes_out: str | None = None, n_avs: int | None = None,
                       n_hvs: int | str | None = None, **scenario_changes) -> dict[str, Any]:
     """``socialdrive evaluate --av-policy``: scripted AVs in a trained run's configuration
@@ -200,7 +200,7 @@ def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: s
     options.update(scenario_changes)
     n_avs = n_avs if given_avs is None else given_avs
     n_hvs = n_hvs if given_hvs is None else given_hvs
-    backend = "fast" if backend in (None, "auto") else backend
+    backend = DEFAULT_BACKEND if backend in (None, "auto") else backend
     table, spread = load_presets_file(presets)
     s = evaluate_policy(av_policy, scenario or "merge", behavior or "aggressive", episodes=episodes,
                         seed=seed, backend=backend, num_envs=max(num_envs, 64), n_avs=n_avs,
