@@ -248,7 +248,7 @@ def train(out: str | Path, profile: str | None = None, *, config: str | Path | N
         profile = "smoke"
     cfg = load_config(profile=profile, path=config, overrides=dict(overrides) if isinstance(overrides, Mapping)
                       else list(overrides or ()))
-    if cfg.algorithm == "a2c":
+    if cfg.learner.algorithm == "a2c":
         from socialdrive.marl.a2c import train as _train
     else:
         from socialdrive.marl.ddqn import train as _train
