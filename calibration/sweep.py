@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +39,7 @@ from socialdrive.traffic.atomic import atomic_parquet
 from .anchors import ANCHOR_IDS, ANCHOR_ROLES, axis_anchors  # noqa: F401 (the sweep's anchor rows)
 from .parts import read_rows
 from .protocol import Protocol, run_samples
+from .ray_session import RayOptions, ray_session, scope, wait_one
 from .space import SAMPLERS, ParameterSpace
 
 CONFIG_FORMAT = "socialdrive/calibration-sweep"
@@ -143,11 +145,27 @@ def _chunks(todo: Sequence[tuple[int, str, str, DriverParams]], size: int, proto
     return tasks
 
 
-def _run_local(tasks, workers: int):
-    """Yield each chunk's rows as it finishes (in-process for one worker, else a process pool)."""
+def _retry_note(task: Mapping[str, Any], attempt: int, retries: int, exc: BaseException) -> None:
+    first = task["ids"][0][0] if task["ids"] else 0
+    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    print(f"socialdrive calibrate: the chunk from sample {first} failed ({msg}); retry {attempt} of {retries}",
+          file=sys.stderr, flush=True)
+
+
+def _run_local(tasks, workers: int, retries: int = 0):
+    """Yield each chunk's rows as it finishes (in-process for one worker, else a process pool);
+    a failed chunk is retried ``retries`` times before the sweep stops with its error."""
     if workers <= 1:
         for task in tasks:
-            yield run_chunk(task)
+            for attempt in range(retries + 1):
+                try:
+                    rows = run_chunk(task)
+                    break
+                except Exception as exc:
+                    if attempt == retries:
+                        raise
+                    _retry_note(task, attempt + 1, retries, exc)
+            yield rows
         return
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -156,57 +174,78 @@ def _run_local(tasks, workers: int):
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
                                initializer=_limit_threads)
     try:
-        pending = {pool.submit(run_chunk, t) for t in tasks}
+        pending = {pool.submit(run_chunk, t): (t, 0) for t in tasks}
         while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            done, _ = wait(set(pending), return_when=FIRST_COMPLETED)
             for fut in done:
-                yield fut.result()
+                task, attempt = pending.pop(fut)
+                exc = fut.exception()
+                if exc is None:
+                    yield fut.result()
+                elif attempt < retries:
+                    _retry_note(task, attempt + 1, retries, exc)
+                    pending[pool.submit(run_chunk, task)] = (task, attempt + 1)
+                else:
+                    raise exc
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _run_ray(tasks, workers: int, address: str | None):
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("--executor ray needs Ray: pip install 'socialdrive[ray]'") from None
-    started = False
-    if not ray.is_initialized():
-        kwargs = {"address": address} if address else {"num_cpus": max(1, workers), "include_dashboard": False}
+def _run_ray(tasks, workers: int, ray_options: RayOptions):
+    """Yield each chunk's rows as a Ray task returns them (plain data through the object store;
+    only the caller writes files). Runs in the caller's session, or opens one (``ray_session``)."""
+    with ray_session(ray_options, num_cpus=workers) as ray:
+        remote = ray.remote(run_chunk).options(max_retries=0, **ray_options.task_options())
+        pending = {remote.remote(t): (t, 0) for t in tasks}
         try:
-            ray.init(ignore_reinit_error=True, log_to_driver=False, **kwargs)
-        except Exception as exc:  # Ray raises ConnectionError, RuntimeError or ValueError here
-            where = f"the Ray cluster at --ray-address {address!r}" if address else "a local Ray"
-            raise ValueError(f"cannot start {where} ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
-        started = True
-    remote = ray.remote(num_cpus=1)(run_chunk)
-    pending = [remote.remote(t) for t in tasks]
-    try:
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                yield ray.get(ref)
-    finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
-        if started and not address:
-            ray.shutdown()
+            while pending:
+                done, _ = wait_one(ray, list(pending))
+                for ref in done:
+                    task, attempt = pending.pop(ref)
+                    try:
+                        rows = ray.get(ref)
+                    except Exception as exc:  # a task's error, or its worker or node lost
+                        if attempt >= ray_options.retries:
+                            raise RuntimeError(f"a calibration chunk failed on Ray: {str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__}") from None
+                        _retry_note(task, attempt + 1, ray_options.retries, exc)
+                        pending[remote.remote(task)] = (task, attempt + 1)
+                        continue
+                    yield rows
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
 
 
-def score_many_with(workers: int, executor: str, ray_address: str | None, chunk: int | None = None):
+def _stream(tasks, workers: int, executor: str, ray_options: RayOptions):
+    if executor == "local":
+        return _run_local(tasks, workers, ray_options.retries)
+    return _run_ray(tasks, workers, ray_options)
+
+
+def score_many_with(workers: int, executor: str, ray_address: str | None = None, chunk: int | None = None,
+                    ray_options: RayOptions | None = None):
     """A ``score_many(params, protocol, seeds)`` running on the sweep's executor: per parameter
     set its per-episode rows, in input order (for the fit's validation episodes)."""
+    ray_options = _with_address(ray_options, ray_address)
+
     def score_many(params: Sequence[DriverParams], protocol: Protocol, seeds: int) -> list[list[dict]]:
         todo = [(i, "validation", "", p) for i, p in enumerate(params)]
         size = int(chunk or default_chunk(protocol.backend))
         tasks = _chunks(todo, size, protocol, seeds)
-        stream = _run_local(tasks, workers) if executor == "local" else _run_ray(tasks, workers, ray_address)
+        stream = _stream(tasks, workers, executor, ray_options)
         out: list[list[dict]] = [[] for _ in params]
         for rows in stream:
             for row in rows:
                 out[row["sample"]].append(row)
         return [sorted(rows, key=lambda r: r["seed"]) for rows in out]
     return score_many
+
+
+def _with_address(ray_options: RayOptions | None, ray_address: str | None) -> RayOptions:
+    import dataclasses
+
+    ray_options = ray_options or RayOptions()
+    return dataclasses.replace(ray_options, address=ray_address) if ray_address else ray_options
 
 
 def default_chunk(backend: str) -> int:
@@ -216,18 +255,33 @@ def default_chunk(backend: str) -> int:
 
 def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1, executor: str = "local",
               ray_address: str | None = None, chunk: int | None = None, progress: bool = True,
-              finish: bool = True) -> dict[str, Any]:
+              finish: bool = True, ray_options: RayOptions | None = None) -> dict[str, Any]:
     """Run (or resume) a sweep into ``out_dir`` and, with ``finish``, fit and write the results.
 
     Returns ``{"dir", "simulated", "skipped", "seconds", "samples_per_minute", ...}`` plus,
-    when finished, the fit (``calibration.fit.finish``'s result). ``executor="ray"`` uses a
-    running Ray (``ray.init`` already called), the cluster at ``ray_address`` (its workers need
-    socialdrive installed), or starts a local one with ``workers`` CPUs. The local pool starts
-    its workers with ``spawn``: a script calling this must guard its entry point with
-    ``if __name__ == "__main__":``.
+    when finished, the fit (``calibration.fit.finish``'s result). ``executor="ray"`` runs the
+    sweep and the fit's validation episodes in one Ray session (``calibration.ray_session``):
+    a running Ray (``ray.init`` already called), the cluster at ``ray_address`` or
+    ``ray_options.address`` or ``RAY_ADDRESS`` (its workers need socialdrive installed, or
+    ``ray_options.runtime_env``), or else a local one with ``workers`` CPUs. Chunks come back
+    through the object store and only this process writes ``out_dir``; nothing is written when
+    Ray is missing or the cluster does not answer. A failed chunk is retried
+    ``ray_options.retries`` times (either executor). The local pool starts its workers with
+    ``spawn``: a script calling this must guard its entry point with ``if __name__ == "__main__":``.
     """
     check_choice("executor", executor, EXECUTORS)
     workers = check_int("workers", workers, low=1)
+    ray_options = _with_address(ray_options, ray_address)
+    size = int(chunk or default_chunk(config.protocol.backend))
+    if size < 1:
+        raise ValueError(f"chunk={chunk!r} must be >= 1")
+    with scope(executor, ray_options, num_cpus=workers):  # one session for the sweep and the fit
+        return _sweep(config, out_dir, workers, executor, size, chunk, progress, finish, ray_options)
+
+
+def _sweep(config: SweepConfig, out_dir, workers: int, executor: str, size: int, chunk: int | None,
+           progress: bool, finish: bool,
+           ray_options: RayOptions) -> dict[str, Any]:
     out = prepare_dir(config, out_dir)
     table = config.sample_table()
     done = read_rows(out)
@@ -236,9 +290,6 @@ def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1,
         counts = done.groupby("sample")["seed"].nunique()
         finished = set(int(s) for s, n in counts.items() if n >= config.seeds)
     todo = [t for t in table if t[0] not in finished]
-    size = int(chunk or default_chunk(config.protocol.backend))
-    if size < 1:
-        raise ValueError(f"chunk={chunk!r} must be >= 1")
     tasks = _chunks(todo, size, config.protocol, config.seeds)
     bar = None
     if progress:
@@ -246,7 +297,7 @@ def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1,
         bar = tqdm(total=len(table), initial=len(table) - len(todo), unit="sample", desc="calibrate",
                    dynamic_ncols=True)
     t0 = time.perf_counter()
-    stream = _run_local(tasks, workers) if executor == "local" else _run_ray(tasks, workers, ray_address)
+    stream = _stream(tasks, workers, executor, ray_options)
     import pandas as pd
 
     n_done = 0
@@ -271,5 +322,6 @@ def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1,
               "workers": workers, "executor": executor}
     if finish:
         from .fit import finish as _finish
-        result.update(_finish(config, out, score_many=score_many_with(workers, executor, ray_address, chunk)))
+        result.update(_finish(config, out, score_many=score_many_with(workers, executor, chunk=chunk,
+                                                                      ray_options=ray_options)))
     return result

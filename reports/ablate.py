@@ -336,13 +336,18 @@ def _log(out_dir: Path, line: str, progress: bool) -> None:
 
 def run_ablation(grid_file: str | Path, out: str | Path, profile: str | None = None, workers: int | None = None,
                  executor: str = "local", ray_address: str | None = None, reuse_runs: str | Path | None = None,
-                 progress: bool = True, backend: Any = None, run_cells: bool = True) -> dict[str, Any]:
+                 progress: bool = True, backend: Any = None, run_cells: bool = True,
+                 ray_options: Any = None) -> dict[str, Any]:
     """Check the grid, run (or resume) its cells under ``out`` and write ``out/index.html``,
     ``out/report.md``, ``out/results.parquet|csv`` (one row per evaluation), ``out/cells.parquet|csv``
     (one row per cell, seeds pooled), ``out/tables/*.csv`` and ``out/figures/*.png``.
-    ``backend`` replaces the CLI subprocesses (tests). Returns paths and counts."""
-    from socialdrive.traffic.presets import write_json_atomic
-    from .timings import Timings
+    ``backend`` replaces the CLI subprocesses (tests). ``executor="ray"``: the cells run in one
+    Ray session (``ray_options``, a ``calibration.ray_session.RayOptions``; docs/ray.md), opened
+    before anything is written, so Ray missing or a cluster that does not answer leaves ``out``
+    untouched. Returns paths and counts."""
+    import dataclasses
+
+    from socialdrive.calibration.ray_session import RayOptions, scope
 
     t0 = time.time()
     grid = load_grid(grid_file, profile)  # every grid mistake surfaces here, before anything runs
@@ -355,10 +360,26 @@ def run_ablation(grid_file: str | Path, out: str | Path, profile: str | None = N
         default = Path(grid.settings["reuse_runs"])
         default = default if default.is_absolute() else REPO_ROOT / default
         reuse_runs = default if default.is_dir() else None
+    ray_options = ray_options or RayOptions()
+    if ray_address:
+        ray_options = dataclasses.replace(ray_options, address=ray_address)
+    if executor == "ray" and run_cells:
+        with scope(executor, ray_options, num_cpus=workers):  # connected (or failed) before anything is written
+            return _run_and_report(grid, grid_file, out, profile, workers, executor, ray_options, reuse_runs,
+                                   progress, backend, run_cells, t0)
+    return _run_and_report(grid, grid_file, out, profile, workers, executor, ray_options, reuse_runs,
+                           progress, backend, run_cells, t0)
+
+
+def _run_and_report(grid, grid_file, out, profile, workers, executor, ray_options, reuse_runs, progress, backend,
+                    run_cells, t0) -> dict[str, Any]:
+    from socialdrive.traffic.presets import write_json_atomic
+    from .timings import Timings
+
     shown_out = str(out)
     out = Path(out).resolve()
-    runner = Runner(out, grid.profile, backend=backend, workers=workers, executor=executor, ray_address=ray_address,
-                    progress=progress, reuse_runs=reuse_runs)
+    runner = Runner(out, grid.profile, backend=backend, workers=workers, executor=executor,
+                    progress=progress, reuse_runs=reuse_runs, ray_options=ray_options)
     (out / "grid.toml").write_text(grid.path.read_text())  # what was asked, beside what came of it
     cells = plan(grid, out)
     trainings = list(dict.fromkeys(c.train for c in cells))

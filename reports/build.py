@@ -20,10 +20,29 @@ from .timings import Timings
 def build_report(studies: list[str], profile: str, out: str | Path, workers: int | None = None,
                  executor: str = "local", ray_address: str | None = None, run_cells: bool = True,
                  progress: bool = True, backend=None, grids_dir=None, reuse_runs=None,
-                 train_overrides: dict | None = None) -> dict:
+                 train_overrides: dict | None = None, ray_options=None) -> dict:
     """Plan, run and report; returns {"index": path, "report_md": path, "failures": [...], ...}.
     ``backend`` replaces the CLI subprocesses (tests); ``grids_dir`` another grid folder;
-    ``train_overrides``: flat training settings for every cell, on top of the grids' own."""
+    ``train_overrides``: flat training settings for every cell, on top of the grids' own.
+    ``executor="ray"``: every cell and the calibration sweep run in one Ray session
+    (``ray_options``; docs/ray.md), opened before anything is written."""
+    import dataclasses
+
+    from socialdrive.calibration.ray_session import RayOptions, scope
+
+    check_profile(profile)
+    if executor not in ("local", "ray"):
+        raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
+    ray_options = ray_options or RayOptions()
+    if ray_address:
+        ray_options = dataclasses.replace(ray_options, address=ray_address)
+    with scope(executor if run_cells else "local", ray_options, num_cpus=workers or None):
+        return _build(studies, profile, out, workers, executor, run_cells, progress, backend, grids_dir, reuse_runs,
+                      train_overrides, ray_options)
+
+
+def _build(studies, profile, out, workers, executor, run_cells, progress, backend, grids_dir, reuse_runs,
+           train_overrides, ray_options) -> dict:
     from .html import write_report
     from socialdrive.traffic.presets import write_json_atomic
 
@@ -52,8 +71,8 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
             print(f"socialdrive report: no shipped runs at {default}; training what is missing", file=sys.stderr)
     shown_out = str(out)
     out = Path(out).resolve()  # subprocesses run in the repository; figures are embedded by path
-    runner = Runner(out, profile, backend=backend, workers=workers, executor=executor, ray_address=ray_address,
-                    progress=progress, reuse_runs=reuse_runs)
+    runner = Runner(out, profile, backend=backend, workers=workers, executor=executor,
+                    progress=progress, reuse_runs=reuse_runs, ray_options=ray_options)
     ctx = Context(out_dir=out, profile=profile, runner=runner, workers=workers, progress=progress)
     objs = {s: STUDY_CLASSES[s]() for s in studies}
     plans = {s: objs[s].plan(grids[s], ctx) for s in studies}  # grid mistakes surface here, before any run

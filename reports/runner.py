@@ -17,7 +17,11 @@ same run folder). Each training and evaluation runs as its own process, a typed 
 marl's API (``python -m socialdrive.reports.jobs JOB.json``, ``reports.jobs`` and ``reports.cli_backend``),
 ``workers`` at a time, so one
 crash or memory blow-up cannot take the others down and torch's threads stay at one per cell.
-The cells are ``reports.specs``; the tables ``reports.results``.
+On Ray (``executor="ray"``, docs/ray.md) a cell runs on a worker in a temporary directory of its
+own, its inputs and outputs travel as bytes through the object store (``reports.remote``) and
+only this process writes ``OUT``, so the nodes need no shared filesystem and no copy of the
+driver's checkout. A failed cell is retried ``retries`` times, then reported without stopping
+the others (either executor). The cells are ``reports.specs``; the tables ``reports.results``.
 """
 from __future__ import annotations
 
@@ -32,6 +36,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 import pandas as pd
 
+from socialdrive.calibration.ray_session import RayOptions, import_ray, ray_session
 from socialdrive.traffic.presets import write_json_atomic
 from .cli_backend import CLIBackend
 from .profiles import check_profile
@@ -57,18 +62,22 @@ class Runner:
     """Execute ``TrainSpec`` s and ``EvalSpec`` s under ``out_dir`` (see the module docstring).
 
     ``backend`` has ``train(spec, run_dir, init_dir)`` and ``evaluate(spec, run_dir, log) -> dict``
-    (the ``evaluate --json`` object); the default runs the CLI in subprocesses.
-    ``executor``: ``"local"`` (a pool of ``workers``) or ``"ray"`` (``ray_address`` or a local Ray
-    with ``workers`` CPUs)."""
+    (the ``evaluate --json`` object); the default runs the CLI in subprocesses (on Ray: the job
+    in the worker process, ``reports.remote.JobBackend``). ``executor``: ``"local"`` (a pool of
+    ``workers``) or ``"ray"`` (``ray_options``: the cluster at ``ray_address``, its address, or
+    ``RAY_ADDRESS``, else a local Ray with ``workers`` CPUs; ``workers`` cells in flight at once).
+    ``retries``: how often a failed cell is tried again (default ``ray_options.retries``)."""
 
     def __init__(self, out_dir: str | os.PathLike, profile: str, backend: Any | None = None, workers: int = 1,
                  executor: str = "local", ray_address: str | None = None, progress: bool = True,
-                 reuse_runs: str | os.PathLike | None = None):
+                 reuse_runs: str | os.PathLike | None = None, ray_options: RayOptions | None = None,
+                 retries: int | None = None):
         self.out_dir = Path(out_dir)
         self.reuse_runs = Path(reuse_runs) if reuse_runs else None
         if self.reuse_runs is not None and not self.reuse_runs.is_dir():
             raise ValueError(f"--reuse-runs {str(reuse_runs)!r} is not a folder of trained runs")
         self.profile = check_profile(profile)
+        self._own_backend = backend is not None  # else the default: CLI subprocesses, on Ray the job in the worker
         self.backend = backend or CLIBackend()
         if int(workers) < 1:
             raise ValueError(f"workers={workers!r} must be >= 1")
@@ -76,7 +85,14 @@ class Runner:
         if executor not in ("local", "ray"):
             raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
         self.executor = executor
-        self.ray_address = ray_address
+        options = ray_options or RayOptions()
+        self.ray_options = RayOptions(**{**options.__dict__, "address": ray_address or options.address})
+        self.ray_address = self.ray_options.address
+        self.retries = self.ray_options.retries if retries is None else int(retries)
+        if self.retries < 0:
+            raise ValueError(f"--retries {retries} must be >= 0")
+        if executor == "ray":
+            import_ray()  # Ray missing: one line, before the folder is touched
         self.progress = progress
         self._check_manifest()
 
@@ -139,13 +155,21 @@ class Runner:
             raise ValueError(f"checkpoint {spec.settings['path']!r} does not exist (no config.json there)")
         run_dir = self.run_dir(spec)
         run_dir.mkdir(parents=True, exist_ok=True)
-        write_json_atomic({"key": spec.key, "profile": spec.profile, "set": spec.settings,
-                           "init_from": spec.init_from.key if spec.init_from else None,
-                           "resolved": spec.resolved()}, run_dir / "spec.json")
+        self._write_spec(spec, run_dir)
         t0 = time.time()
         init_dir = self.run_dir(spec.init_from) if spec.init_from is not None else None
         self.backend.train(spec, run_dir, init_dir)
-        write_json_atomic({"key": spec.key, "wall_s": round(time.time() - t0, 3),
+        self._mark_trained(spec, run_dir, time.time() - t0)
+
+    @staticmethod
+    def _write_spec(spec: TrainSpec, run_dir: Path) -> None:
+        write_json_atomic({"key": spec.key, "profile": spec.profile, "set": spec.settings,
+                           "init_from": spec.init_from.key if spec.init_from else None,
+                           "resolved": spec.resolved()}, run_dir / "spec.json")
+
+    @staticmethod
+    def _mark_trained(spec: TrainSpec, run_dir: Path, wall_s: float) -> None:
+        write_json_atomic({"key": spec.key, "wall_s": round(wall_s, 3),
                            "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}, run_dir / "report_done.json")
 
     def _reuse(self, spec: TrainSpec) -> bool:
@@ -173,35 +197,81 @@ class Runner:
         for m in ("episodes", *METRICS):
             if m not in result:
                 raise RuntimeError(f"evaluate's JSON lacks {m!r} (got {', '.join(result)})")
-        write_json_atomic({"key": spec.key, "train": spec.train.key, "scenario": spec.scenario,
-                           "behavior": spec.behavior, "episodes": spec.episodes, "seed": spec.seed,
-                           "safe_th": spec.safe_th, "presets": spec.presets, "options": dict(spec.options),
-                           "result": result,
-                           "wall_s": round(time.time() - t0, 3)}, path)
+        write_json_atomic(self._eval_doc(spec, result, time.time() - t0), path)
 
-    def _pool(self):
-        if self.executor == "ray":
-            import ray  # optional extra
-            if not ray.is_initialized():
-                if self.ray_address:
-                    ray.init(address=self.ray_address, ignore_reinit_error=True, log_to_driver=False)
-                else:
-                    ray.init(num_cpus=self.workers, ignore_reinit_error=True, log_to_driver=False,
-                             include_dashboard=False)
-            remote = ray.remote(num_cpus=1)(_call)
+    # -- on Ray: inputs and outputs as bytes (reports.remote) ----------------------------
+    def _rel(self, spec: TrainSpec, slot: str) -> str:
+        """Where a run sits in a cell's temporary directory: as under OUT, or ``inputs/SLOT``
+        for a run folder outside it (a shipped checkpoint)."""
+        return f"inputs/{slot}" if spec.external else f"runs/{spec.key}"
 
-            class _RayPool:
-                def submit(self, fn, *args):
-                    return remote.remote(fn, *args).future()
+    def _submit_ray(self, ray, remote, kind: str, spec) -> tuple[Any, Any]:
+        """Start one cell on Ray; returns (its future, its object ref)."""
+        from .remote import NOT_FOR_EVALUATION, read_tree
 
-                def shutdown(self, wait=True):
-                    pass
+        backend = self.backend if self._own_backend else None
+        threads = max(1, int(self.ray_options.cpus_per_task))
+        if kind == "train":
+            if spec.external:
+                raise ValueError(f"checkpoint {spec.settings['path']!r} does not exist (no config.json there)")
+            rel = self._rel(spec, "run")
+            files = read_tree(self.run_dir(spec), rel)  # a checkpoint of an interrupted local run resumes
+            init_rel = None
+            if spec.init_from is not None:
+                init_rel = self._rel(spec.init_from, "init")
+                files.update(read_tree(self.run_dir(spec.init_from), init_rel, NOT_FOR_EVALUATION))
+            ref = remote.remote(backend, "train", spec, files, rel, init_rel=init_rel, threads=threads)
+        else:
+            rel = self._rel(spec.train, "run")
+            files = read_tree(self.run_dir(spec.train), rel, NOT_FOR_EVALUATION)
+            presets_rel = None
+            if spec.presets:
+                presets_rel = f"inputs/presets/{Path(spec.presets).name}"
+                files[presets_rel] = Path(spec.presets).read_bytes()
+            ref = remote.remote(backend, "evaluate", spec, files, rel, eval_rel=f"evals/{spec.key}.log",
+                                presets_rel=presets_rel, threads=threads)
+        return ref.future(), ref
 
-            return _RayPool()
-        # Threads suffice: each task is a subprocess (CLIBackend), the threads only wait on it.
-        return cf.ThreadPoolExecutor(max_workers=self.workers)
+    def _store_ray(self, kind: str, spec, returned, wall_s: float) -> None:
+        """Write what a Ray cell returned (``reports.remote.store``), then the records a local
+        run has (``spec.json``, ``job.json`` on this machine's paths), the cell's marker last."""
+        from .jobs import write_job
+        from .remote import store
+
+        files, result = returned
+        if kind == "train":
+            run_dir = self.run_dir(spec)
+            store(self.out_dir, files)
+            self._write_spec(spec, run_dir)
+            if not self._own_backend:
+                init_dir = self.run_dir(spec.init_from) if spec.init_from is not None else None
+                write_job(CLIBackend.train_job(spec, run_dir, init_dir), run_dir / "job.json")
+            self._mark_trained(spec, run_dir, wall_s)
+            return
+        for m in ("episodes", *METRICS):
+            if m not in result:
+                raise RuntimeError(f"evaluate's JSON lacks {m!r} (got {', '.join(result)})")
+        path = self.eval_path(spec)
+        store(self.out_dir, files)
+        if not self._own_backend:
+            write_job(CLIBackend.eval_job(spec, self.run_dir(spec.train), path.with_suffix(".log")),
+                      path.with_suffix(".job.json"))
+        write_json_atomic(self._eval_doc(spec, result, wall_s), path)
+
+    def _eval_doc(self, spec: EvalSpec, result: dict, wall_s: float) -> dict:
+        return {"key": spec.key, "train": spec.train.key, "scenario": spec.scenario,
+                "behavior": spec.behavior, "episodes": spec.episodes, "seed": spec.seed,
+                "safe_th": spec.safe_th, "presets": spec.presets, "options": dict(spec.options),
+                "result": result, "wall_s": round(wall_s, 3)}
 
     def run(self, trainings: Iterable[TrainSpec], evaluations: Iterable[EvalSpec]) -> RunReport:
+        """Execute what is not finished yet (``_run``), on Ray in one session for all cells."""
+        if self.executor == "ray":
+            with ray_session(self.ray_options, num_cpus=self.workers) as ray:
+                return self._run(trainings, evaluations, ray)
+        return self._run(trainings, evaluations, None)
+
+    def _run(self, trainings: Iterable[TrainSpec], evaluations: Iterable[EvalSpec], ray) -> RunReport:
         """Execute what is not finished yet. Trainings first as their dependencies allow
         (``init_from``), each evaluation as soon as its training is done."""
         t_start = time.time()
@@ -242,8 +312,30 @@ class Runner:
             from tqdm import tqdm
             bar = tqdm(total=len(pending), desc=f"report [{self.profile}]", unit="cell", file=sys.stderr,
                        dynamic_ncols=True)
-        pool = self._pool() if pending else None
+        # Local: threads suffice, each task is a subprocess (CLIBackend) the thread only waits on.
+        # Ray: this thread submits; a fresh worker process per cell (max_calls=1) isolates it.
+        pool = cf.ThreadPoolExecutor(max_workers=self.workers) if pending and ray is None else None
+        remote = None
+        if ray is not None and pending:
+            from .remote import run_cell
+            remote = ray.remote(run_cell).options(max_calls=1, max_retries=0, **self.ray_options.task_options())
         running: dict[Any, str] = {}
+        started: dict[Any, tuple[float, Any]] = {}  # future -> (start time, object ref on Ray)
+        attempts: dict[str, int] = {}
+
+        def submit(tid: str, fn, args) -> None:
+            t0 = time.time()
+            if ray is None:
+                fut, ref = pool.submit(_call, fn, *args), None
+            else:
+                try:
+                    fut, ref = self._submit_ray(ray, remote, tid.split(":")[0], args[0])
+                except Exception as exc:  # e.g. an input file that is missing: the cell fails, not the run
+                    fut, ref = cf.Future(), None
+                    fut.set_exception(exc)
+            running[fut] = tid
+            started[fut] = (t0, ref)
+
         try:
             while pending or running:
                 # Evaluations first once their training is done: results accumulate while the
@@ -259,7 +351,7 @@ class Runner:
                         if bar is not None:
                             bar.update(1)
                     elif all(d in done for d in deps) and len(running) < self.workers:
-                        running[pool.submit(_call, fn, *args)] = tid
+                        submit(tid, fn, args)
                         del pending[tid]
                 if not running:
                     if pending:  # unreachable dependencies (a cycle cannot happen: init_from is a tree)
@@ -268,7 +360,19 @@ class Runner:
                 finished, _ = cf.wait(list(running), return_when=cf.FIRST_COMPLETED)
                 for fut in finished:
                     tid = running.pop(fut)
+                    t0, _ = started.pop(fut)
                     exc = fut.exception()
+                    if exc is None and ray is not None:
+                        try:  # only this process writes OUT
+                            self._store_ray(tid.split(":")[0], tasks[tid][1][0], fut.result(), time.time() - t0)
+                        except Exception as store_exc:
+                            exc = store_exc
+                    if exc is not None and attempts.get(tid, 0) < self.retries:
+                        attempts[tid] = attempts.get(tid, 0) + 1
+                        print(f"socialdrive: {tid} failed ({one_line(exc)}); retry {attempts[tid]} of {self.retries}",
+                              file=sys.stderr, flush=True)
+                        submit(tid, tasks[tid][0], tasks[tid][1])
+                        continue
                     if exc is None:
                         done.add(tid)
                         if tid.startswith("train:"):
@@ -277,7 +381,7 @@ class Runner:
                             report.evaluated += 1
                     else:
                         failed.add(tid)
-                        report.failures.append((tid, str(exc).splitlines()[0] if str(exc) else repr(exc)))
+                        report.failures.append((tid, one_line(exc)))
                     if bar is not None:
                         bar.update(1)
                         bar.set_postfix_str(tid.split(":")[0])
@@ -286,6 +390,9 @@ class Runner:
                 bar.close()
             if pool is not None:
                 pool.shutdown(wait=True)
+            for _, ref in started.values():  # interrupted: stop the cells still running on Ray
+                if ref is not None:
+                    ray.cancel(ref, force=True)
         report.wall_s = time.time() - t_start
         return report
 
@@ -317,3 +424,12 @@ class Runner:
 
 def _call(fn, *args):
     return fn(*args)
+
+
+def one_line(exc: BaseException) -> str:
+    """A failure as one line: a Ray task's error as its cause's (not Ray's traceback header)."""
+    cause = getattr(exc, "cause", None)
+    if isinstance(cause, BaseException) and cause is not exc:
+        exc = cause
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else repr(exc)

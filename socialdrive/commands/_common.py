@@ -8,10 +8,45 @@ def add_cell_arguments(parser, reuse_help: str, report_only_help: str) -> None:
     """The runner's flags of the commands that run experiment cells (``reports.runner``)."""
     parser.add_argument("--workers", type=int, default=None, help="cells run at once (default: the profile's)")
     parser.add_argument("--executor", default="local", help="local (process per cell) or ray")
-    parser.add_argument("--ray-address", default=None, help="a running Ray cluster (default: start a local one)")
+    add_ray_arguments(parser, "cell")
     parser.add_argument("--reuse-runs", default=None, metavar="DIR", help=reuse_help)
     parser.add_argument("--report-only", action="store_true", help=report_only_help)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def add_ray_arguments(parser, task: str) -> None:
+    """The ray executor's flags (``calibration.ray_session``; docs/ray.md) and ``--retries``."""
+    parser.add_argument("--ray-address", default=None, metavar="HOST:PORT|auto",
+                        help="with --executor ray: a running Ray cluster (default: $RAY_ADDRESS, else start a local Ray)")
+    parser.add_argument("--ray-timeout", type=float, default=None, metavar="S",
+                        help="with --executor ray: seconds to wait for the cluster to answer (default 30)")
+    parser.add_argument("--cpus-per-task", type=float, default=None, metavar="N",
+                        help=f"with --executor ray: CPUs each {task} asks of the cluster (default 1)")
+    parser.add_argument("--gpus-per-task", type=float, default=None, metavar="N",
+                        help=f"with --executor ray: GPUs each {task} asks of the cluster (default 0; e.g. 1 to "
+                             "train on CUDA)")
+    parser.add_argument("--ray-runtime-env", default=None, metavar="JSON|FILE",
+                        help="with --executor ray: Ray's runtime_env for the workers, e.g. "
+                             "'{\"pip\": [\"socialdrive[ray]\"]}' (default: none; workers use their installed socialdrive)")
+    parser.add_argument("--retries", type=int, default=0, metavar="N",
+                        help=f"retry a failed {task} N times before it counts as failed (default 0)")
+
+
+def ray_options(args):
+    """``calibration.ray_session.RayOptions`` from the flags; a Ray flag without ``--executor ray``
+    is a mistake (the command would silently run locally)."""
+    from socialdrive.calibration.ray_session import DEFAULT_TIMEOUT, RayOptions, parse_runtime_env
+
+    given = [flag for flag, value in (("--ray-address", args.ray_address), ("--ray-timeout", args.ray_timeout),
+                                      ("--cpus-per-task", args.cpus_per_task), ("--gpus-per-task", args.gpus_per_task),
+                                      ("--ray-runtime-env", args.ray_runtime_env)) if value is not None]
+    if given and args.executor != "ray":
+        raise ValueError(f"{given[0]} needs --executor ray (got --executor {args.executor})")
+    return RayOptions(address=args.ray_address,
+                      timeout=DEFAULT_TIMEOUT if args.ray_timeout is None else args.ray_timeout,
+                      cpus_per_task=1.0 if args.cpus_per_task is None else args.cpus_per_task,
+                      gpus_per_task=0.0 if args.gpus_per_task is None else args.gpus_per_task,
+                      retries=args.retries, runtime_env=parse_runtime_env(args.ray_runtime_env))
 
 
 def print_outcome(command: str, result: dict) -> None:

@@ -33,9 +33,11 @@ def add_arguments(parser):
 def run(args) -> int:
     from socialdrive.reports.ablate import run_ablation
 
+    from ._common import ray_options
+
     res = run_ablation(args.grid, args.out, profile=args.profile, workers=args.workers, executor=args.executor,
-                       ray_address=args.ray_address, reuse_runs=args.reuse_runs, progress=not args.no_progress,
-                       run_cells=not args.report_only)
+                       reuse_runs=args.reuse_runs, progress=not args.no_progress, run_cells=not args.report_only,
+                       ray_options=ray_options(args))
     for f in res["failures"]:
         print(f"socialdrive ablate: failed: {f}", file=sys.stderr)
     print(res["index"])

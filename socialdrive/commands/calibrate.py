@@ -22,6 +22,7 @@ import json
 
 
 def add_arguments(parser):
+    from ._common import add_ray_arguments
     from socialdrive.calibration.protocol import AGGREGATES, BACKENDS, STATISTICS, Protocol
     from socialdrive.calibration.space import SAMPLERS
     from socialdrive.calibration.sweep import EXECUTORS
@@ -47,7 +48,7 @@ def add_arguments(parser):
     parser.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
     parser.add_argument("--out", required=True, help="output directory (resumed when it holds this sweep)")
     parser.add_argument("--executor", default="local", choices=EXECUTORS, help="local process pool or Ray")
-    parser.add_argument("--ray-address", default=None, help="address of a running Ray cluster (default: start a local one)")
+    add_ray_arguments(parser, "chunk of samples")
     parser.add_argument("--backend", default=d.backend, choices=BACKENDS, help=f"simulator (default {d.backend})")
     parser.add_argument("--space", default=None, metavar="FILE.toml",
                         help="parameter space: [ranges] field = [low, high], [fixed] field = value")
@@ -131,9 +132,12 @@ def run(args) -> int:
         raise ValueError("--scenario is required (merge or exit) unless --from-tracks is given")
     if args.samples is None or args.samples <= 0:
         raise ValueError(f"--samples {args.samples} must be a positive integer (>= 1)")
+    from ._common import ray_options
+
+    options = ray_options(args)  # a bad Ray flag is found before anything is written
     config = build_config(args)
-    result = run_sweep(config, args.out, workers=args.workers, executor=args.executor,
-                       ray_address=args.ray_address, chunk=args.chunk, progress=not args.no_progress)
+    result = run_sweep(config, args.out, workers=args.workers, executor=args.executor, chunk=args.chunk,
+                       progress=not args.no_progress, ray_options=options)
     if args.json:
         print(json.dumps({k: result[k] for k in ("dir", "simulated", "skipped", "seconds", "samples_per_minute",
                                                  "workers", "executor", "class_counts", "axis_class_counts",

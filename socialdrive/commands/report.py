@@ -52,8 +52,10 @@ def run(args) -> int:
     from socialdrive.marl.config import parse_overrides
 
     overrides = parse_overrides(args.overrides)  # an unknown key or a bad value: one line naming it
+    from ._common import ray_options
+
     result = build_report(studies, args.profile, args.out, workers=args.workers, executor=args.executor,
-                          ray_address=args.ray_address, run_cells=not args.report_only,
+                          ray_options=ray_options(args), run_cells=not args.report_only,
                           progress=not args.no_progress, reuse_runs=args.reuse_runs, train_overrides=overrides)
     print_outcome("report", result)
     if args.export_reference:
