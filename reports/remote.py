@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any, Mapping
@@ -56,13 +57,14 @@ def _unpack(files: Mapping[str, bytes], root: Path) -> None:
 
 
 def _limit_threads(threads: int) -> None:
+    """Torch's and BLAS's threads: the task's CPUs (1 by default, as in the local pool). A fresh
+    worker has not loaded torch yet, so the variables suffice; importing torch here only to set
+    them would cost seconds per cell."""
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[var] = str(threads)
-    try:
-        import torch
+    torch = sys.modules.get("torch")
+    if torch is not None:
         torch.set_num_threads(threads)
-    except ImportError:  # a fake backend in the tests needs no torch
-        pass
 
 
 class JobBackend:
@@ -106,6 +108,7 @@ def run_cell(backend: Any, kind: str, spec: TrainSpec | EvalSpec, files: Mapping
         if presets_rel:  # the same content, so the same evaluation key, at the worker's path
             spec = dataclasses.replace(spec, presets=str(root / presets_rel))
         log = root / eval_rel
+        log.parent.mkdir(parents=True, exist_ok=True)
         result = backend.evaluate(spec, run_dir, log)
         return read_tree(log.parent, log.parent.relative_to(root).as_posix()), result
 

@@ -252,6 +252,8 @@ class Runner:
             if m not in result:
                 raise RuntimeError(f"evaluate's JSON lacks {m!r} (got {', '.join(result)})")
         path = self.eval_path(spec)
+        if "checkpoint" in result:  # the run as this machine has it, not the worker's temporary copy
+            result = {**result, "checkpoint": str(self.run_dir(spec.train))}
         store(self.out_dir, files)
         if not self._own_backend:
             write_job(CLIBackend.eval_job(spec, self.run_dir(spec.train), path.with_suffix(".log")),
@@ -318,7 +320,7 @@ class Runner:
         remote = None
         if ray is not None and pending:
             from .remote import run_cell
-            remote = ray.remote(run_cell).options(max_calls=1, max_retries=0, **self.ray_options.task_options())
+            remote = ray.remote(max_calls=1)(run_cell).options(max_retries=0, **self.ray_options.task_options())
         running: dict[Any, str] = {}
         started: dict[Any, tuple[float, Any]] = {}  # future -> (start time, object ref on Ray)
         attempts: dict[str, int] = {}

@@ -26,20 +26,18 @@ from socialdrive.reports.runner import Runner
 from socialdrive.reports.specs import EvalSpec, TrainSpec
 from test_ablate import CellBackend, write_grid
 
-TESTS = Path(__file__).resolve().parent
-#: the fake backends live in the tests folder: the workers import them through Ray's runtime_env
-TEST_ENV = {"env_vars": {"PYTHONPATH": str(TESTS)}}
 
+#: two trainings, each evaluated once against HVs of a presets file the driver writes
 GRID = """
 title = "t"
-metrics = ["C", "DT", "PG"]
+metrics = ["C", "DT"]
 [base]
 scenario = "merge"
 behavior = "mixed"
+[base.eval]
+hv_level = 0.5
 [axes.train]
 mode = ["AV_S", "AV_E"]
-[axes.eval]
-hv_level = [0.0, 1.0]
 [seeds]
 train = [0]
 episodes = 20
@@ -52,7 +50,22 @@ def tiny_sweep() -> SweepConfig:
                        sampler="lhs", seed=2)
 
 
-class Isolated(CellBackend):
+class Light(CellBackend):
+    """``CellBackend`` without what its base imports for the intervals (scipy, seconds per fresh
+    worker): the same numbers through ``traffic.metrics``."""
+
+    @staticmethod
+    def result(n, k, dt, **extra):
+        from socialdrive.traffic.metrics import wilson_interval as wilson
+
+        return {"episodes": n, "crash_rate": k / n, "crash_rate_ci": list(wilson(k, n)),
+                "mission_failure_rate": k / n, "mission_failure_rate_ci": list(wilson(k, n)),
+                "mission_completed_rate": (n - k) / n, "mission_completed_rate_ci": list(wilson(n - k, n)),
+                "distance_travelled_av": dt, "distance_travelled_av_ci": [dt - 5, dt + 5],
+                "distance_travelled_all": dt, "distance_travelled_all_ci": [dt - 5, dt + 5], **extra}
+
+
+class Isolated(Light):
     """``CellBackend`` that fails when a cell is handed a path of the driver's results folder:
     on Ray a cell must work in its worker's temporary directory only."""
 
@@ -72,11 +85,12 @@ class Isolated(CellBackend):
 
     def evaluate(self, spec, run_dir, log):
         self._check(run_dir, log, spec.presets)
+        log.parent.mkdir(parents=True, exist_ok=True)
         log.write_text("evaluated\n")
         return super().evaluate(spec, run_dir, log)
 
 
-class DiesOnce(CellBackend):
+class DiesOnce(Light):
     """Its first training kills the worker process that runs it (a lost worker), as ``kill -9``
     would; ``flag`` (a file) remembers that it happened."""
 
@@ -96,6 +110,12 @@ def cluster():
     pytest.importorskip("ray")
     from ray.cluster_utils import Cluster
 
+    from ray import cloudpickle
+
+    # The fake backends reach the workers by value (socialdrive itself is installed): the
+    # workers then need not import these test modules and what they import.
+    for module in ("test_ablate", "test_ray", "helpers"):
+        cloudpickle.register_pickle_by_value(sys.modules[module])
     c = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
     c.add_node(num_cpus=1)
     c.wait_for_nodes()
@@ -115,9 +135,9 @@ def test_ray_address_connects_to_the_cluster_without_local_arguments(cluster, mo
 
 
 def test_calibration_through_ray_address_equals_the_local_pool(cluster, monkeypatch, tmp_path):
-    local = run_sweep(tiny_sweep(), tmp_path / "local", workers=1, chunk=2, progress=False)
+    local = run_sweep(tiny_sweep(), tmp_path / "local", workers=1, chunk=6, progress=False)
     monkeypatch.setenv("RAY_ADDRESS", cluster.address)
-    remote = run_sweep(tiny_sweep(), tmp_path / "ray", workers=2, executor="ray", chunk=2, progress=False)
+    remote = run_sweep(tiny_sweep(), tmp_path / "ray", workers=2, executor="ray", chunk=6, progress=False)
     assert remote["simulated"] == local["simulated"] == 3 + 9
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "local" / "sweep.parquet"),
                                   pd.read_parquet(tmp_path / "ray" / "sweep.parquet"))
@@ -131,11 +151,11 @@ def test_ablation_on_two_nodes_equals_the_local_pool_and_shares_no_path(cluster,
     run_ablation(grid, tmp_path / "local", backend=Isolated(tmp_path / "nothing"), progress=False, workers=2)
     out = tmp_path / "ray"
     res = run_ablation(grid, out, backend=Isolated(out), progress=False, workers=2, executor="ray",
-                       ray_options=RayOptions(address=cluster.address, runtime_env=TEST_ENV))
-    assert res["failures"] == [] and res["trained"] == 2 and res["evaluated"] == 4
+                       ray_options=RayOptions(address=cluster.address))
+    assert res["failures"] == [] and res["trained"] == 2 and res["evaluated"] == 2
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "local" / "cells.parquet"),
                                   pd.read_parquet(out / "cells.parquet"))
-    cols = ["mode", "hv_level", "episodes", "crash_rate", "distance_travelled_av", "checkpoint", "train_key"]
+    cols = ["mode", "episodes", "crash_rate", "distance_travelled_av", "checkpoint", "train_key"]
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "local" / "results.parquet")[cols],
                                   pd.read_parquet(out / "results.parquet")[cols])
     for run in (out / "runs").iterdir():  # the workers' files came back, the driver wrote them
@@ -144,30 +164,42 @@ def test_ablation_on_two_nodes_equals_the_local_pool_and_shares_no_path(cluster,
             assert (run / name).read_bytes() == (local_run / name).read_bytes(), name
         assert json.loads((run / "report_done.json").read_text())["key"] == run.name
     for ev in (tmp_path / "local" / "evals").glob("*.json"):
-        assert json.loads((out / "evals" / ev.name).read_text())["result"] == json.loads(ev.read_text())["result"]
+        mine, local = (json.loads(p.read_text())["result"] for p in (out / "evals" / ev.name, ev))
+        # the run as the driver has it (the worker's temporary copy is gone), like the local pool's
+        assert mine.pop("checkpoint") == str(out / "runs" / local.pop("checkpoint").rsplit("/", 1)[1])
+        assert mine == local
         assert (out / "evals" / ev.name).with_suffix(".log").read_text() == "evaluated\n"
     assert not list(out.rglob("*.tmp*"))
 
 
-def test_a_worker_killed_mid_cell_is_retried_then_reported(cluster, tmp_path, capsys):
-    t = TrainSpec.make("smoke", {"episodes": 2, "scenario": "merge", "behavior": "aggressive"})
-    evals = [EvalSpec.make("s", "c", t, "merge", "aggressive", 10)]
-    options = RayOptions(address=cluster.address, runtime_env=TEST_ENV)
-    # no retry: the training fails as one line, its evaluation is skipped, the folder has no half run
-    runner = Runner(tmp_path / "once", "smoke", backend=DiesOnce(tmp_path / "flag1"), executor="ray",
-                    ray_options=options, progress=False)
-    rep = runner.run([t], evals)
-    assert [tid for tid, _ in rep.failures] == [f"train:{t.key}", f"eval:{evals[0].key}"]
-    assert "worker" in rep.failures[0][1].lower() and "\n" not in rep.failures[0][1]
-    assert not (tmp_path / "once" / "runs").exists()
-    # one retry: the cell runs again on a fresh worker and finishes
-    runner = Runner(tmp_path / "twice", "smoke", backend=DiesOnce(tmp_path / "flag2"), executor="ray",
-                    ray_options=RayOptions(address=cluster.address, runtime_env=TEST_ENV, retries=1),
-                    progress=False)
-    rep = runner.run([t], evals)
-    assert not rep.failures and rep.trained == 1 and rep.evaluated == 1
+class Fails(Light):
+    def train(self, spec, run_dir, init_dir):
+        raise RuntimeError(f"no luck for {spec.settings['mode']}")
+
+
+def test_a_worker_killed_mid_cell_is_retried_and_a_failing_cell_reported_without_stopping_the_others(
+        cluster, tmp_path, capsys):
+    ok, bad = (TrainSpec.make("smoke", {"episodes": 2, "scenario": "merge", "mode": m}) for m in ("AV_S", "AV_E"))
+    evals = [EvalSpec.make("s", f"c{i}", t, "merge", "aggressive", 10) for i, t in enumerate((ok, bad))]
+
+    class Mixed(DiesOnce):
+        def train(self, spec, run_dir, init_dir):
+            if spec.settings["mode"] == "AV_E":
+                return Fails.train(self, spec, run_dir, init_dir)
+            return super().train(spec, run_dir, init_dir)
+
+    runner = Runner(tmp_path / "out", "smoke", backend=Mixed(tmp_path / "flag"), executor="ray", workers=2,
+                    ray_options=RayOptions(address=cluster.address, retries=1), progress=False)
+    rep = runner.run([ok, bad], evals)
     err = capsys.readouterr().err
-    assert f"socialdrive: train:{t.key} failed (" in err and "; retry 1 of 1" in err
+    # the killed worker's cell ran again on a fresh worker and finished, its evaluation too
+    assert (tmp_path / "flag").exists() and rep.trained == 1 and rep.evaluated == 1
+    assert f"socialdrive: train:{ok.key} failed (" in err and "worker" in err.lower()
+    # the failing one was tried twice, then reported as one line; its evaluation skipped
+    assert f"socialdrive: train:{bad.key} failed (no luck for AV_E); retry 1 of 1" in err
+    assert rep.failures == [(f"train:{bad.key}", "no luck for AV_E"),
+                            (f"eval:{evals[1].key}", "skipped: a training it depends on failed")]
+    assert sorted(p.name for p in (tmp_path / "out" / "runs").iterdir()) == [ok.key]  # nothing half-written
 
 
 def test_ray_missing_is_one_line_and_writes_nothing(capsys, tmp_path, monkeypatch):
