@@ -248,24 +248,6 @@ def test_interrupted_ablation_resumes_where_it_stopped(tmp_path):
     assert not {k for kind, k in second.calls if kind == "train"}  # every training had finished
 
 
-@pytest.mark.slow  # starting Ray takes 10-45 s on a shared 2-core machine
-def test_ray_executor_gives_the_cells_of_the_local_pool(tmp_path):
-    pytest.importorskip("ray")
-    import ray
-    path = write_grid(tmp_path, GOOD)
-    run_ablation(path, tmp_path / "local", backend=CellBackend(), progress=False, workers=2)
-    try:
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
-                 runtime_env={"env_vars": {"PYTHONPATH": str(Path(__file__).parent)}})
-        res = run_ablation(path, tmp_path / "ray", backend=CellBackend(), progress=False, workers=2, executor="ray")
-    finally:
-        ray.shutdown()
-    assert res["failures"] == [] and res["evaluated"] == 16
-    cols = ["mode", "hv_level", "n_avs", "episodes", "crash_rate", "crash_rate_lo", "distance_travelled_av"]
-    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "local" / "cells.parquet")[cols],
-                                  pd.read_parquet(tmp_path / "ray" / "cells.parquet")[cols])
-
-
 def test_a_metric_the_results_lack_is_named_on_the_page(tmp_path):
     path = write_grid(tmp_path, GOOD.replace('"C", "DT", "PG"', '"C", "lane_changes"'))
     out = tmp_path / "out"

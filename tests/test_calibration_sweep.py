@@ -1,5 +1,5 @@
 """socialdrive.calibration.sweep: a tiny sweep end to end, resume after an interruption, worker-count
-independence, refusal of a foreign directory, and (slow) the Ray executor."""
+independence and refusal of a foreign directory (the Ray executor: tests/test_ray.py)."""
 import pandas as pd
 import pytest
 
@@ -121,15 +121,3 @@ def test_a_directory_of_another_sweep_is_refused(finished, tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
     with pytest.raises(ValueError, match="not empty"):
         run_sweep(config(), tmp_path, progress=False)
-
-
-@pytest.mark.slow
-def test_ray_executor_matches_local(finished, tmp_path):
-    ray = pytest.importorskip("ray")
-    ref_dir, _ = finished
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        run_sweep(config(), tmp_path, workers=2, executor="ray", chunk=2, progress=False, finish=False)
-    finally:
-        ray.shutdown()
-    pd.testing.assert_frame_equal(_rows(ref_dir), _rows(tmp_path))

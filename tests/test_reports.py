@@ -325,25 +325,6 @@ def test_runs_are_reused_from_a_reference_folder_instead_of_trained(tmp_path):
         Runner(tmp_path / "third", "smoke", backend=fake2, progress=False, reuse_runs=tmp_path / "nowhere")
 
 
-@pytest.mark.slow
-def test_ray_executor_gives_the_same_results_as_the_local_pool(tmp_path):
-    pytest.importorskip("ray")
-    import ray
-    t, evals = _specs()
-    local = Runner(tmp_path / "local", "smoke", backend=FakeBackend(), workers=2, progress=False)
-    local.run([t], evals)
-    try:
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
-                 runtime_env={"env_vars": {"PYTHONPATH": str(Path(__file__).parent)}})
-        remote = Runner(tmp_path / "ray", "smoke", backend=FakeBackend(), workers=2, executor="ray", progress=False)
-        rep = remote.run([t], evals)
-    finally:
-        ray.shutdown()
-    assert not rep.failures and rep.evaluated == 3
-    cols = ["cell", "crash_rate", "distance_travelled_av"]
-    pd.testing.assert_frame_equal(local.results(evals)[cols], remote.results(evals)[cols])
-
-
 def test_speed_floor_note_only_when_conservative_cells_crash_with_a_20_m_s_floor(tmp_path):
     from socialdrive.reports.studies.common import speed_floor_note
 
