@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import socket
 import sys
 import tempfile
 from pathlib import Path
@@ -72,20 +73,23 @@ class JobBackend:
     the job is the one ``CLIBackend`` would write, on the worker's paths."""
 
     @staticmethod
-    def _log(path: Path):
+    def _log(path: Path, job) -> Any:
         def log(message: str) -> None:
             with open(path, "a") as fh:
                 fh.write(f"{message}\n")
+        # where it ran, as the local pool's log starts with the command it ran
+        log(f"# reports.jobs {job.kind} in a Ray worker (host {socket.gethostname()}, pid {os.getpid()})")
         return log
 
     def train(self, spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> None:
         run_dir.mkdir(parents=True, exist_ok=True)
-        run_job(CLIBackend.train_job(spec, run_dir, init_dir), log=self._log(run_dir / "train.log"))
+        job = CLIBackend.train_job(spec, run_dir, init_dir)
+        run_job(job, log=self._log(run_dir / "train.log", job))
 
     def evaluate(self, spec: EvalSpec, run_dir: Path, log: Path) -> dict[str, Any]:
         log.parent.mkdir(parents=True, exist_ok=True)
         job = CLIBackend.eval_job(spec, run_dir, log)
-        result = run_job(job, log=self._log(log))
+        result = run_job(job, log=self._log(log, job))
         Path(job.result_path).unlink(missing_ok=True)  # the runner keeps the result in evals/KEY.json
         return result
 
