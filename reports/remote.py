@@ -17,6 +17,7 @@ cell (``max_calls=1``), which keeps the isolation a process per cell gives the l
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import socket
 import sys
@@ -89,9 +90,14 @@ class JobBackend:
     def evaluate(self, spec: EvalSpec, run_dir: Path, log: Path) -> dict[str, Any]:
         log.parent.mkdir(parents=True, exist_ok=True)
         job = CLIBackend.eval_job(spec, run_dir, log)
-        result = run_job(job, log=self._log(log, job))
-        Path(job.result_path).unlink(missing_ok=True)  # the runner keeps the result in evals/KEY.json
-        return result
+        run_job(job, log=self._log(log, job))
+        # the result as the local pool's CLIBackend reads it back (JSON, sorted keys), so evals/KEY.json
+        # and the results tables come out the same, column order included
+        result = Path(job.result_path)
+        try:
+            return json.loads(result.read_text())
+        finally:
+            result.unlink(missing_ok=True)  # the runner keeps the result in evals/KEY.json
 
 
 def run_cell(backend: Any, kind: str, spec: TrainSpec | EvalSpec, files: Mapping[str, bytes], run_rel: str,

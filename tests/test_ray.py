@@ -239,3 +239,26 @@ def test_an_address_that_does_not_answer_fails_in_bounded_time_with_one_line(tmp
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and "'127.0.0.1:1'" in lines[0], proc.stderr
     assert elapsed < 30 and not out.exists()
+
+
+def test_the_workers_job_backend_returns_the_result_as_the_local_pool_reads_it(tmp_path, monkeypatch):
+    """On Ray the job runs in the worker (``JobBackend``): its result must come back as the CLI
+    backend's does (JSON read back, keys sorted), or the result tables' columns change order."""
+    import socialdrive.reports.remote as remote
+
+    def fake_run_job(job, log):
+        log("evaluating")
+        # as reports.jobs.run_job: the file with sorted keys, the dict in the evaluator's order
+        Path(job.result_path).write_text(json.dumps({"z": 1, "episodes": 2, "a": 0.5}, sort_keys=True))
+        return {"z": 1, "episodes": 2, "a": 0.5}
+
+    monkeypatch.setattr(remote, "run_job", fake_run_job)
+    t = TrainSpec.make("smoke", {"episodes": 2})
+    spec = EvalSpec.make("s", "c", t, "merge", "aggressive", 2)
+    log = tmp_path / "evals" / "k.log"
+    result = remote.JobBackend().evaluate(spec, tmp_path / "runs" / "r", log)
+    assert list(result) == ["a", "episodes", "z"]
+    assert log.read_text().splitlines()[0].startswith("# reports.jobs evaluate in a Ray worker (host ")
+    assert not (tmp_path / "evals" / "k.result.json").exists()
+    with pytest.raises(ValueError, match="outside"):
+        remote.store(tmp_path / "out", {"../escape.txt": b"x"})
