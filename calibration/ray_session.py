@@ -112,6 +112,15 @@ def _first_line(exc: BaseException) -> str:
     return text.splitlines()[0] if text else type(exc).__name__
 
 
+def one_line(exc: BaseException) -> str:
+    """A failed task as one line: a Ray task's error as its cause's (Ray's own first line is a
+    traceback header, ``ray::f() (pid=..., ip=...)``); a lost worker's as Ray says it."""
+    cause = getattr(exc, "cause", None)
+    if isinstance(cause, BaseException) and cause is not exc:
+        exc = cause
+    return _first_line(exc)
+
+
 @contextlib.contextmanager
 def _stderr_held():
     """Hold back what Ray's C++ core writes to stderr (fd 2) while it connects: it repeats

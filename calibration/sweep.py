@@ -39,7 +39,7 @@ from socialdrive.traffic.atomic import atomic_parquet
 from .anchors import ANCHOR_IDS, ANCHOR_ROLES, axis_anchors  # noqa: F401 (the sweep's anchor rows)
 from .parts import read_rows
 from .protocol import Protocol, run_samples
-from .ray_session import RayOptions, ray_session, scope, wait_one
+from .ray_session import RayOptions, one_line, ray_session, scope, wait_one
 from .space import SAMPLERS, ParameterSpace
 
 CONFIG_FORMAT = "socialdrive/calibration-sweep"
@@ -147,8 +147,7 @@ def _chunks(todo: Sequence[tuple[int, str, str, DriverParams]], size: int, proto
 
 def _retry_note(task: Mapping[str, Any], attempt: int, retries: int, exc: BaseException) -> None:
     first = task["ids"][0][0] if task["ids"] else 0
-    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-    print(f"socialdrive calibrate: the chunk from sample {first} failed ({msg}); retry {attempt} of {retries}",
+    print(f"socialdrive calibrate: the chunk from sample {first} failed ({one_line(exc)}); retry {attempt} of {retries}",
           file=sys.stderr, flush=True)
 
 
@@ -206,7 +205,10 @@ def _run_ray(tasks, workers: int, ray_options: RayOptions):
                         rows = ray.get(ref)
                     except Exception as exc:  # a task's error, or its worker or node lost
                         if attempt >= ray_options.retries:
-                            raise RuntimeError(f"a calibration chunk failed on Ray: {str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__}") from None
+                            # one line for the command (a ValueError is what it prints as one line);
+                            # the finished chunks are already written
+                            raise ValueError(f"a chunk of samples failed on Ray ({one_line(exc)}); the finished ones are kept: "
+                                             f"rerun the same command to resume, or give --retries N") from None
                         _retry_note(task, attempt + 1, ray_options.retries, exc)
                         pending[remote.remote(task)] = (task, attempt + 1)
                         continue

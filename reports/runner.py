@@ -26,6 +26,7 @@ the others (either executor). The cells are ``reports.specs``; the tables ``repo
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses
 import json
 import os
 import sys
@@ -36,7 +37,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 import pandas as pd
 
-from socialdrive.calibration.ray_session import RayOptions, import_ray, ray_session
+from socialdrive.calibration.ray_session import RayOptions, import_ray, one_line, ray_session
 from socialdrive.traffic.presets import write_json_atomic
 from .cli_backend import CLIBackend
 from .profiles import check_profile
@@ -85,8 +86,9 @@ class Runner:
         if executor not in ("local", "ray"):
             raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
         self.executor = executor
-        options = ray_options or RayOptions()
-        self.ray_options = RayOptions(**{**options.__dict__, "address": ray_address or options.address})
+        self.ray_options = ray_options or RayOptions()
+        if ray_address:
+            self.ray_options = dataclasses.replace(self.ray_options, address=ray_address)
         self.ray_address = self.ray_options.address
         self.retries = self.ray_options.retries if retries is None else int(retries)
         if self.retries < 0:
@@ -427,11 +429,3 @@ class Runner:
 def _call(fn, *args):
     return fn(*args)
 
-
-def one_line(exc: BaseException) -> str:
-    """A failure as one line: a Ray task's error as its cause's (not Ray's traceback header)."""
-    cause = getattr(exc, "cause", None)
-    if isinstance(cause, BaseException) and cause is not exc:
-        exc = cause
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else repr(exc)
