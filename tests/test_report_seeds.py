@@ -69,3 +69,31 @@ def test_seed_level_intervals():
     g = stats.seed_level_gains(nets, ["level"]).iloc[0]
     assert g.PG_safety_seed_lo == pytest.approx(20.0) and g.PG_safety_seed_hi == pytest.approx(40.0)
     assert g.PG_efficiency_seed_lo == pytest.approx(-20.0) and g.PG_efficiency_seed_hi == pytest.approx(0.0)
+
+
+def test_h1_is_tested_over_the_training_seeds_gains():
+    from socialdrive.reports.studies.sensitivity import h1_over_networks, paired_seed_gains
+
+    rows = []
+    for level in (0.0, 0.25, 0.5, 1.0):
+        for seed in (0, 1, 2):
+            # AV_E crashes more the more aggressive the HVs; AV_S stays at 10 %: the gain rises with level
+            c_e = 0.1 + 0.4 * level + 0.01 * seed
+            rows += [{"n_avs": 4, "level": level, "train_seed": seed, "mode": "AV_S", "crash_rate": 0.1,
+                      "distance_travelled_av": 500.0},
+                     {"n_avs": 4, "level": level, "train_seed": seed, "mode": "AV_E", "crash_rate": c_e,
+                      "distance_travelled_av": 400.0}]
+    nets = pd.DataFrame(rows)
+    gains = paired_seed_gains(nets, ["n_avs", "level"])
+    assert len(gains) == 12
+    assert gains.loc[(gains.level == 1.0) & (gains.train_seed == 2), "PG_safety"].item() == pytest.approx(42.0)
+    assert gains["PG_efficiency"].tolist() == pytest.approx([25.0] * 12)
+    h = h1_over_networks(nets, pd.DataFrame())
+    safety = [s for s in h.statistics["series"] if s["metric"] == "PG_safety"][0]
+    assert safety["n"] == 12 and safety["rho"] > 0.9 and safety["p"] < 0.05
+    assert "seed level" in h.summary and h.statistics["unit"].startswith("network pair")
+    # one seed per level: the pooled per-level gains decide, and the summary says so
+    one = nets[nets.train_seed == 0]
+    pooled = paired_seed_gains(one, ["n_avs", "level"])
+    h1 = h1_over_networks(one, pooled)
+    assert "pooled per level" in h1.summary and h1.statistics["unit"] == "level (pooled)"

@@ -78,7 +78,43 @@ class Sensitivity(Study, name="sensitivity", title="Sensitivity of the altruisti
             for m, unit in (("PG_safety", "pp"), ("PG_efficiency", "%")):
                 sec.figures.append(self._figure(kind, pg, m, unit, ctx))
             if kind == "1d":
-                sec.hypotheses.append(stats.h1(pg))
+                sec.hypotheses.append(h1_over_networks(nets, pg))
         sec.notes.append("The paper shows the sensitivity curves and the 2-D map as figures without numbers; it reports "
                          "that the gain rises with aggressiveness for 2 and 4 AVs, more so longitudinally.")
         return sec
+
+
+def paired_seed_gains(networks, by) -> "pd.DataFrame":
+    """One row per group of ``by`` and training seed: the gains of that seed's AV_S network over
+    its AV_E network, PG_safety = 100 (C_E - C_S) [pp] and PG_efficiency = 100 (DT_S - DT_E) / DT_E
+    [%]; a seed missing either arm is left out."""
+    import pandas as pd
+
+    if networks is None or networks.empty or "train_seed" not in networks:
+        return pd.DataFrame()
+    cols = list(by) + ["train_seed"]
+    s = networks[networks["mode"] == "AV_S"].set_index(cols)
+    e = networks[networks["mode"] == "AV_E"].set_index(cols)
+    both = s[["crash_rate", "distance_travelled_av"]].join(e[["crash_rate", "distance_travelled_av"]],
+                                                           lsuffix="_S", rsuffix="_E", how="inner")
+    out = pd.DataFrame({"PG_safety": 100 * (both["crash_rate_E"] - both["crash_rate_S"]),
+                        "PG_efficiency": 100 * (both["distance_travelled_av_S"] - both["distance_travelled_av_E"])
+                        / both["distance_travelled_av_E"]})
+    return out.reset_index()
+
+
+def h1_over_networks(networks, pooled):
+    """H1 on the training seeds' gains (``paired_seed_gains``: each network pair is one point of
+    the Spearman series, so the spread over seeds enters the test), where every level has at
+    least two seeds; else on the pooled per-level gains, and the summary says which."""
+    per_seed = paired_seed_gains(networks, ["n_avs", "level"])
+    if not per_seed.empty and per_seed.groupby(["n_avs", "level"]).size().min() >= 2:
+        h = stats.h1(per_seed)
+        seeds = per_seed["train_seed"].nunique()
+        h.summary = f"{h.summary} (seed level: one point per training seed and level, {seeds} seeds)"
+        h.statistics["unit"] = "network pair (training seed)"
+        return h
+    h = stats.h1(pooled)
+    h.summary = f"{h.summary} (pooled per level: fewer than two training seeds per level)"
+    h.statistics["unit"] = "level (pooled)"
+    return h
