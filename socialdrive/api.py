@@ -330,7 +330,7 @@ def reference_networks(profile: str = "standard", root: str | Path | None = None
     cells_of: dict[str, list[str]] = {}
     for s, c, ckpt in zip(df["study"], df["cell"], df["checkpoint"]):
         cells_of.setdefault(Path(ckpt).name, []).append(f"{s}: {c}")
-    starts = {k: [] for k in df["init_from"].dropna().unique()} if "init_from" in df else {}
+    starts: dict[str, list[str]] = {k: [] for k in df["init_from"].dropna().unique()} if "init_from" in df else {}
     for s, c, k in zip(df["study"], df["cell"], df.get("init_from", ())):
         if isinstance(k, str):
             starts[k].append(f"{s}: {c}")
