@@ -4,7 +4,7 @@ import json
 import pytest
 import torch
 
-from socialdrive.marl.config import load_config
+from socialdrive.marl.config import config_document, load_config
 from socialdrive.marl.ddqn import train
 from socialdrive.marl.networks import make_q_network, resolve_device
 from socialdrive import cli
@@ -41,7 +41,7 @@ def test_a_run_resumes_on_another_device_with_the_same_identity(tmp_path, monkey
     cfg = load_config(profile="smoke", overrides=TINY)
     train(cfg, run, progress=False, log=lambda m: None, device="cpu")
     saved = json.loads((run / "config.json").read_text())
-    assert "device" not in saved and saved == json.loads(json.dumps(cfg.to_dict()))
+    assert "device" not in saved and saved == json.loads(json.dumps(config_document(cfg)))
     logs = []
     s = train(load_config(profile="smoke", overrides=[*TINY, "episodes=3"]), run, progress=False,
               log=logs.append, device="auto")
