@@ -8,7 +8,7 @@ LOCK    := constraints.txt
 STAMP   := $(VENV)/.installed
 PIP     := $(BIN)/python -m pip install -q -c $(LOCK)
 
-.PHONY: demo test test-slow bench install clean
+.PHONY: demo test test-slow bench install clean format
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -26,8 +26,12 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/socialdrive demo
 
+# Lint and format check (ruff), types on the public API (mypy), then the suite.
 test: $(STAMP)
 	-@bash scripts/ensure-browser.sh
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 	$(BIN)/python -m pytest -q
 
 test-slow: $(STAMP)
@@ -38,3 +42,8 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build *.egg-info
+
+# Apply the formatter and the safe lint fixes (what `make test` checks).
+format: $(STAMP)
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
