@@ -22,11 +22,11 @@ import torch
 
 from .config import TrainConfig
 # TrainingDiverged: raised here too (by gradient_step), so callers may catch marl.a2c.TrainingDiverged.
-from .ddqn import (COLUMNS, Checkpointer, TrainingDiverged, close_run, episode_row, gradient_step,  # noqa: F401
-                   open_run, progress_bar, restore)
+from .ddqn import (COLUMNS, Checkpointer, TrainingDiverged, closing_run, episode_row, gradient_step,  # noqa: F401
+                   open_run, progress_bar, restore, save_session)
 from .env import BatchedMARLEnv
 from .networks import ActorCritic, on_device
-from .run import METRICS, MetricsCSV, check_grid, load_weights, plot_learning_curve, rng_state, save_checkpoint
+from .run import METRICS, MetricsCSV, check_grid, load_weights
 from .safety import safe_mask
 
 
@@ -44,22 +44,16 @@ def masked_sample(logits: torch.Tensor, mask: np.ndarray | None, rng: np.random.
 def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None, progress: bool = True,
           log: Callable[[str], None] = print, env: BatchedMARLEnv | None = None, device: str = "auto") -> dict:
     """Train (or resume) the A2C run in ``run``; ``device`` as in ``marl.ddqn.train``."""
-    run, device, resume, finished = open_run(cfg, run, device, log)
+    run, device, resume, finished, rng, env = open_run(cfg, run, device, log, env)
     if finished is not None:
         return finished
-
-    rng = np.random.default_rng(cfg.run.seed)
-    torch.manual_seed(cfg.run.seed)
-    env = env or BatchedMARLEnv(cfg)
     net = on_device(ActorCritic(env.obs_shape[0], cfg.learner.net_width, cfg.learner.net_features, cfg.learner.net_kernel_along,
                                 cfg.learner.net_stride_along), device)
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.learner.lr)
     counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "interventions": 0, "resumes": 0, "wall_s": 0.0}
     csv = MetricsCSV(run / METRICS, COLUMNS)
     if resume:
-        ck = restore(run, cfg, counters, rng, csv)
-        net.load_state_dict(ck["online"])
-        optimizer.load_state_dict(ck["optimizer"])
+        restore(run, cfg, counters, rng, csv, optimizer, online=net)
         log(f"resumed {run} from its checkpoint at episode {counters['episodes']}; episodes after it are run again")
     else:
         csv.truncate(0)
@@ -73,10 +67,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     writer = SummaryWriter(str(run / "tb"), purge_step=counters["episodes"] if resume else None)
 
     def checkpoint():
-        state = {"online": net.state_dict(), "optimizer": optimizer.state_dict(), "counters": dict(counters),
-                 "numpy_rng": rng_state(rng), "torch_rng": torch.get_rng_state()}
-        save_checkpoint(run, state, net.state_dict(), cfg)
-        plot_learning_curve(run)
+        save_session(run, cfg, counters, rng, optimizer, online=net)
 
     obs = env.reset(seed=cfg.run.seed + 1_000_003 * counters["resumes"])
     B, A = env.num_envs, env.n_agents
@@ -85,7 +76,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     saver = Checkpointer(cfg, counters, checkpoint)
     losses: list[float] = []
     bar = progress_bar(progress, cfg, counters, "train a2c")
-    try:
+    with closing_run(run, bar, writer, env):
         while counters["episodes"] < cfg.learner.episodes:
             # --- one rollout of a2c_rollout steps ------------------------------------------
             roll_obs, roll_act, roll_rew, roll_done, roll_alive = [], [], [], [], []
@@ -152,7 +143,4 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
                 loss = policy_loss + cfg.learner.a2c.value * value_loss - cfg.learner.a2c.entropy * entropy
                 gradient_step(loss, net, optimizer, cfg, counters, losses, run, step="update")
             saver.tick()
-        summary = saver.finish(run, resume)
-    finally:
-        close_run(run, bar, writer, env)
-    return summary
+        return saver.finish(run, resume)

@@ -25,6 +25,7 @@ episodes or ``checkpoint_seconds`` seconds; running the same command again conti
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import time
 from pathlib import Path
@@ -55,20 +56,40 @@ class TrainingDiverged(RuntimeError):
 # ---------------------------------------------------------------------------------------------
 # Run bookkeeping (shared with marl.a2c): the run folder, resume, metrics rows, the update step
 # ---------------------------------------------------------------------------------------------
-def open_run(cfg: TrainConfig, run: str | Path, device: str, log: Callable[[str], None]):
-    """``(run, device, resume, finished)``: the run folder (created or checked against ``cfg``,
-    locked), the torch device, whether a checkpoint is there to resume, and the summary of a run
-    that already trained its episodes (then there is nothing to do) or None."""
+def open_run(cfg: TrainConfig, run: str | Path, device: str, log: Callable[[str], None],
+             env: BatchedMARLEnv | None = None):
+    """``(run, device, resume, finished, rng, env)``: the run folder (created or checked against
+    ``cfg``, locked), the torch device, whether a checkpoint is there to resume, and the summary of
+    a run that already trained its episodes (then there is nothing to do, and ``rng`` and ``env``
+    are None) or None; then numpy and torch seeded from ``cfg.run.seed`` and the given env or a
+    new ``BatchedMARLEnv`` (in that order, so that the same seed gives the same run)."""
     run = Path(run)
     device = resolve_device(device)
     torch.set_num_threads(cfg.run.threads)
     resume = prepare(run, cfg)
-    return run, device, resume, finished_run(run, cfg, resume, log)
+    finished = finished_run(run, cfg, resume, log)
+    if finished is not None:
+        return run, device, resume, finished, None, None
+    rng = np.random.default_rng(cfg.run.seed)
+    torch.manual_seed(cfg.run.seed)
+    return run, device, resume, None, rng, env or BatchedMARLEnv(cfg)
 
 
-def restore(run: Path, cfg: TrainConfig, counters: dict, rng: np.random.Generator, csv: MetricsCSV) -> dict:
-    """Load the run's checkpoint into ``counters`` and the RNGs and drop the metrics rows after
-    it; returns the checkpoint, whose network and optimiser states the caller loads."""
+def save_session(run: Path, cfg: TrainConfig, counters: dict, rng: np.random.Generator, optimizer,
+                 **nets: nn.Module) -> None:
+    """Checkpoint a session: the state of each of ``nets`` (by name; ``online`` is also saved as the
+    run's model), the optimiser, the counters and both RNGs; then redraw the learning curve."""
+    state = {**{name: net.state_dict() for name, net in nets.items()}, "optimizer": optimizer.state_dict(),
+             "counters": dict(counters), "numpy_rng": rng_state(rng), "torch_rng": torch.get_rng_state()}
+    save_checkpoint(run, state, nets["online"].state_dict(), cfg)
+    plot_learning_curve(run)
+
+
+def restore(run: Path, cfg: TrainConfig, counters: dict, rng: np.random.Generator, csv: MetricsCSV, optimizer,
+            **nets: nn.Module) -> dict:
+    """Load the run's checkpoint into ``counters``, the RNGs, the optimiser and each of ``nets``
+    (by the name it was saved under, see ``save_session``) and drop the metrics rows after it;
+    returns the checkpoint."""
     ck = load_checkpoint(run)
     check_grid(ck["grid_key"], cfg, str(run / CHECKPOINT))
     counters.update({k: (float(v) if k == "wall_s" else int(v)) for k, v in ck["counters"].items()})
@@ -76,6 +97,9 @@ def restore(run: Path, cfg: TrainConfig, counters: dict, rng: np.random.Generato
     torch.set_rng_state(ck["torch_rng"])
     counters["resumes"] += 1
     csv.truncate(counters["episodes"])
+    for name, net in nets.items():
+        net.load_state_dict(ck[name])
+    optimizer.load_state_dict(ck["optimizer"])
     return ck
 
 
@@ -153,6 +177,15 @@ def close_run(run: Path, bar, writer, env) -> None:
     writer.close()
     env.close()
     release_lock(run)
+
+
+@contextlib.contextmanager
+def closing_run(run: Path, bar, writer, env):
+    """``close_run`` when the block ends, however it ends (the lock is released on errors too)."""
+    try:
+        yield
+    finally:
+        close_run(run, bar, writer, env)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -244,14 +277,10 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     """Train (or resume) the run in folder ``run``; returns a summary dict. ``device``: auto | cpu |
     cuda (auto: CUDA when present) for the networks and replay batches; it is not part of the
     run's config, so a run trained on one device resumes on another."""
-    run, device, resume, finished = open_run(cfg, run, device, log)
+    # --- seeding, networks, optimiser -------------------------------------------------------
+    run, device, resume, finished, rng, env = open_run(cfg, run, device, log, env)
     if finished is not None:
         return finished
-
-    # --- seeding, networks, optimiser -------------------------------------------------------
-    rng = np.random.default_rng(cfg.run.seed)
-    torch.manual_seed(cfg.run.seed)
-    env = env or BatchedMARLEnv(cfg)
     online = make_q_network(cfg.learner.architecture, env.obs_shape, cfg.learner.net_width, cfg.learner.net_features,
                             cfg.learner.net_kernel_along, cfg.learner.net_stride_along, device=device)
     frozen, target = copy.deepcopy(online), copy.deepcopy(online)
@@ -261,11 +290,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     csv = MetricsCSV(run / METRICS, COLUMNS)
 
     if resume:
-        ck = restore(run, cfg, counters, rng, csv)
-        online.load_state_dict(ck["online"])
-        frozen.load_state_dict(ck["frozen"])
-        target.load_state_dict(ck["target"])
-        optimizer.load_state_dict(ck["optimizer"])
+        restore(run, cfg, counters, rng, csv, optimizer, online=online, frozen=frozen, target=target)
         log(f"resumed {run} from its checkpoint at episode {counters['episodes']} "
             f"({counters['grad_steps']} gradient steps); episodes after it are run again")
     else:
@@ -285,11 +310,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     learning_starts = 2 * cfg.learner.batch_size
 
     def checkpoint():
-        state = {"online": online.state_dict(), "frozen": frozen.state_dict(), "target": target.state_dict(),
-                 "optimizer": optimizer.state_dict(), "counters": dict(counters),
-                 "numpy_rng": rng_state(rng), "torch_rng": torch.get_rng_state()}
-        save_checkpoint(run, state, online.state_dict(), cfg)
-        plot_learning_curve(run)
+        save_session(run, cfg, counters, rng, optimizer, online=online, frozen=frozen, target=target)
 
     # A resumed run starts new episodes (the in-flight ones were lost with the process).
     obs = env.reset(seed=cfg.run.seed + 1_000_003 * counters["resumes"])
@@ -301,7 +322,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     saver = Checkpointer(cfg, counters, checkpoint)
     bar = progress_bar(progress, cfg, counters, "train")
 
-    try:
+    with closing_run(run, bar, writer, env):
         while counters["episodes"] < cfg.learner.episodes:
             eps = epsilon_at(cfg, counters["episodes"])
             alive = env.alive.copy()
@@ -371,7 +392,4 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
                 csv.append(rows)
                 losses.clear()
             saver.tick()
-        summary = saver.finish(run, resume)
-    finally:
-        close_run(run, bar, writer, env)
-    return summary
+        return saver.finish(run, resume)
