@@ -83,6 +83,26 @@ def _tuple(name: str, value, k: int | None = None) -> tuple[float, ...]:
     return v
 
 
+def _check_kind(data, kind: str, what: str, expected: str = "") -> None:
+    """Raise ``ValueError`` unless ``data`` is a mapping whose ``"kind"`` is ``kind``; the message
+    names ``what`` was expected and the accepted kind(s) (``expected``, default ``kind``)."""
+    if not isinstance(data, Mapping) or data.get("kind") != kind:
+        expected = expected or f'"{kind}"'
+        raise ValueError(f"not a socialdrive {what} (expected \"kind\": {expected})")
+
+
+def _provenance(c) -> dict[str, Any]:
+    """The file form of the fields both classifiers carry: anchors, protocol, seeds, note."""
+    return {"anchors": {k: dict(v) for k, v in c.anchors.items()},
+            "protocol": dict(c.protocol), "seeds": int(c.seeds), "note": c.note}
+
+
+def _provenance_from(data: Mapping[str, Any]) -> dict[str, Any]:
+    """Those fields read back from a file form (each with its default when missing)."""
+    return {"anchors": data.get("anchors", {}), "protocol": data.get("protocol", {}),
+            "seeds": int(data.get("seeds", 0)), "note": data.get("note", "")}
+
+
 @dataclass(frozen=True)
 class Classifier:
     """One axis: the fitted rule of the module docstring (all numbers in feature / z space).
@@ -165,14 +185,11 @@ class Classifier:
     def to_dict(self) -> dict[str, Any]:
         return {"kind": KIND, "format": FORMAT_VERSION, "axis": self.axis, "features": list(self.features),
                 "transform": "log1p", "rule": self.rule, "center": list(self.center), "scale": list(self.scale),
-                "weights": list(self.weights), "thresholds": list(self.thresholds),
-                "anchors": {k: dict(v) for k, v in self.anchors.items()},
-                "protocol": dict(self.protocol), "seeds": int(self.seeds), "note": self.note}
+                "weights": list(self.weights), "thresholds": list(self.thresholds), **_provenance(self)}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "Classifier":
-        if not isinstance(data, Mapping) or data.get("kind") != KIND:
-            raise ValueError(f"not a socialdrive SLE classifier (expected \"kind\": \"{KIND}\")")
+        _check_kind(data, KIND, "SLE classifier")
         if data.get("format") not in READS:
             raise ValueError(f"classifier format {data.get('format')!r}; this socialdrive reads "
                              f"{', '.join(map(str, READS))}")
@@ -181,10 +198,8 @@ class Classifier:
             raise ValueError("classifier is missing 'features' (a list of figure names)")
         try:
             return cls(center=data["center"], scale=data["scale"], weights=data["weights"],
-                       thresholds=data["thresholds"], rule=data.get("rule", "anchors"),
-                       anchors=data.get("anchors", {}), protocol=data.get("protocol", {}),
-                       seeds=int(data.get("seeds", 0)), note=data.get("note", ""), features=tuple(names),
-                       axis=str(data.get("axis", "")))
+                       thresholds=data["thresholds"], rule=data.get("rule", "anchors"), **_provenance_from(data),
+                       features=tuple(names), axis=str(data.get("axis", "")))
         except KeyError as exc:
             raise ValueError(f"classifier is missing {exc.args[0]!r}") from None
 
@@ -356,14 +371,11 @@ class StyleClassifier:
                 "rule": "each axis in moderate bands u = (s - band middle) / band width; classes at u = "
                         "-1/2, +1/2; the single label: the class of (u_lateral + u_longitudinal) / 2",
                 "thresholds": list(BAND_THRESHOLDS),
-                "lateral": self.lateral.to_dict(), "longitudinal": self.longitudinal.to_dict(),
-                "anchors": {k: dict(v) for k, v in self.anchors.items()},
-                "protocol": dict(self.protocol), "seeds": int(self.seeds), "note": self.note}
+                "lateral": self.lateral.to_dict(), "longitudinal": self.longitudinal.to_dict(), **_provenance(self)}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "StyleClassifier":
-        if not isinstance(data, Mapping) or data.get("kind") != STYLE_KIND:
-            raise ValueError(f"not a socialdrive style classifier (expected \"kind\": \"{STYLE_KIND}\")")
+        _check_kind(data, STYLE_KIND, "style classifier")
         if data.get("format") != STYLE_FORMAT:
             raise ValueError(f"style classifier format {data.get('format')!r}; this socialdrive reads {STYLE_FORMAT}")
         try:
@@ -372,14 +384,12 @@ class StyleClassifier:
             raise ValueError(f"style classifier is missing its {exc.args[0]!r} axis") from None
         except ValueError as exc:
             raise ValueError(f"style classifier axis: {exc}") from None
-        return cls(**axes, anchors=data.get("anchors", {}), protocol=data.get("protocol", {}),
-                   seeds=int(data.get("seeds", 0)), note=data.get("note", ""))
+        return cls(**axes, **_provenance_from(data))
 
 
 def from_dict(data: Mapping[str, Any]) -> Classifier | StyleClassifier:
     """A classifier of either kind from its file form (``"kind"`` decides)."""
     if isinstance(data, Mapping) and data.get("kind") == STYLE_KIND:
         return StyleClassifier.from_dict(data)
-    if not isinstance(data, Mapping) or data.get("kind") != KIND:
-        raise ValueError(f"not a socialdrive SLE classifier (expected \"kind\": \"{STYLE_KIND}\" or \"{KIND}\")")
+    _check_kind(data, KIND, "SLE classifier", expected=f'"{STYLE_KIND}" or "{KIND}"')
     return Classifier.from_dict(data)
