@@ -145,36 +145,31 @@ def test_backends_agree_step_by_step_on_the_new_starts(scenario, traffic, n_hvs,
     _compare_steps(h, f, [rng.integers(0, 5, size=(1, 4)) for _ in range(18)])
 
 
+def _idle_episode(scenario, backend="fast", seed=7, **options):
+    """One aggressive paper-layout episode (4 AVs, 12 HVs) with idle AVs, at most 18 policy steps:
+    ``(steps, metrics, trajectory)`` of it when it ended (trajectory None unless ``record=True``)."""
+    sim = make_simulator(scenario, "aggressive", num_envs=1, n_avs=4, n_hvs=12, seed=seed, backend=backend,
+                         layout="paper", **options)
+    sim.reset()
+    for t in range(18):
+        _, info = sim.step(np.full((1, 4), 1))
+        if info.episode_metrics[0] is not None:
+            return t + 1, info.episode_metrics[0], (info.trajectories[0] if info.trajectories else None)
+    raise AssertionError("the episode did not end within 18 steps")
+
+
 @pytest.mark.parametrize("backend", ["highway", "fast"])
 def test_the_authors_floor_makes_a_boxed_in_merger_crash(backend):
     """Aggressive HVs, idle AVs ahead: with the 10 m/s floor the merger hits the lane end (a crash
     that ends the episode); with floor 0 it waits there (no crash, the mission failed)."""
-    out = {}
-    for floor in (10.0, 0.0):
-        sim = make_simulator("merge", "aggressive", num_envs=1, n_avs=4, n_hvs=12, seed=7, backend=backend,
-                             layout="paper", speed_floor=floor)
-        sim.reset()
-        for _ in range(18):
-            _, info = sim.step(np.full((1, 4), 1))
-            if info.episode_metrics[0] is not None:
-                out[floor] = info.episode_metrics[0]
-                break
+    out = {floor: _idle_episode("merge", backend, speed_floor=floor)[1] for floor in (10.0, 0.0)}
     assert out[10.0]["crashed"] and any("M" in k for k in out[10.0]["collided_kinds"]) and out[10.0]["duration"] < 18
     assert not out[0.0]["crashed"] and out[0.0]["mission_failed"] and out[0.0]["duration"] == 18
 
 
 @pytest.mark.parametrize("backend", ["highway", "fast"])
 def test_egoist_training_does_not_end_on_the_mergers_crash(backend):
-    ends = {}
-    for rule in ("av", "av_only"):
-        sim = make_simulator("merge", "aggressive", num_envs=1, n_avs=4, n_hvs=12, seed=7, backend=backend,
-                             layout="paper", end_on_crash=rule)
-        sim.reset()
-        for t in range(18):
-            _, info = sim.step(np.full((1, 4), 1))
-            if info.episode_metrics[0] is not None:
-                ends[rule] = (t + 1, info.episode_metrics[0])
-                break
+    ends = {rule: _idle_episode("merge", backend, end_on_crash=rule) for rule in ("av", "av_only")}
     assert ends["av"][0] < 18 and ends["av_only"][0] == 18
     assert any("M" in k for k in ends["av_only"][1]["collided_kinds"])  # the merger crashed; the episode went on
 
@@ -182,16 +177,8 @@ def test_egoist_training_does_not_end_on_the_mergers_crash(backend):
 def test_swerve_at_ramp_counts_as_the_decision_and_crosses_the_right_lane():
     """The authors' exit rule: the exiting vehicle, boxed in on the left lane, heads for the ramp at
     aux_end from the left lane; the physical rule never gets it there."""
-    res = {}
-    for rule in ("swerve_at_ramp", "lane_change"):
-        sim = make_simulator("exit", "aggressive", num_envs=1, n_avs=4, n_hvs=12, seed=0, backend="fast",
-                             layout="paper", presets=presets_mod.authors(), exit_rule=rule, record=True)
-        sim.reset()
-        for _ in range(18):
-            _, info = sim.step(np.full((1, 4), 1))
-            if info.episode_metrics[0] is not None:
-                res[rule] = (info.episode_metrics[0], info.trajectories[0])
-                break
+    res = {rule: _idle_episode("exit", seed=0, presets=presets_mod.authors(), exit_rule=rule, record=True)[1:]
+           for rule in ("swerve_at_ramp", "lane_change")}
     m, traj = res["swerve_at_ramp"]
     assert m["mission_decision_time"] is not None
     mission = int(np.flatnonzero(traj.is_mission)[0])
