@@ -239,19 +239,15 @@ def test_bad_actions():
         sim.step(np.full((2, 2), 1.0))
 
 
-def test_bad_options():
-    with pytest.raises(ValueError, match="wheels"):
-        FastSimulator("merge", "moderate", wheels=3)
-    with pytest.raises(ValueError, match="scenario"):
-        FastSimulator("roundabout", "moderate")
-    with pytest.raises(ValueError, match="behavior"):
-        FastSimulator("merge", "reckless")
-    with pytest.raises(ValueError, match="lanes"):
-        FastSimulator("merge", "moderate", lanes=9)
-    with pytest.raises(ValueError, match="mission_behavior"):
-        FastSimulator("merge", "moderate", mission_behavior="reckless")
-    with pytest.raises(ValueError, match="do not fit"):
-        FastSimulator("merge", "moderate", n_hvs=200)
+@pytest.mark.parametrize("match, options", [
+    ("wheels", {"wheels": 3}), ("scenario", {"scenario": "roundabout"}), ("behavior", {"behavior": "reckless"}),
+    ("lanes", {"lanes": 9}), ("mission_behavior", {"mission_behavior": "reckless"}), ("do not fit", {"n_hvs": 200})])
+def test_bad_options(match, options):
+    with pytest.raises(ValueError, match=match):
+        FastSimulator(**{"scenario": "merge", "behavior": "moderate", **options})
+
+
+def test_step_before_reset_is_an_error():
     with pytest.raises(RuntimeError, match="reset"):
         FastSimulator("merge", "moderate", n_avs=0, n_hvs=2).step(None)
 
