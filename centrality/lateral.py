@@ -121,6 +121,24 @@ def _acceleration(speeds: np.ndarray, present: np.ndarray, dt: float) -> np.ndar
     return out
 
 
+def _tracks(positions, speeds, lanes):
+    """``(pos, present, v, lane)``: the checked (T, N, 2) positions, their presence mask, (T, N)
+    speeds and lanes, as every cut-in measure reads them."""
+    pos = as_positions(positions)
+    present = present_mask(pos)
+    return pos, present, as_speeds(speeds, pos.shape[:2], present), as_lanes(lanes, pos.shape[:2], present)
+
+
+def example_cut_in():
+    """``(positions, speeds, lanes)`` of the examples below: vehicle 0 (lane 1, x = 30 m, 25 m/s)
+    moves to lane 0 at frame 1, 15 m ahead of vehicle 1 (20 m/s), which then brakes at 2 m/s^2
+    (4 frames, 1 s apart)."""
+    x = np.array([[30.0, 15.0], [55.0, 35.0], [80.0, 54.0], [105.0, 71.0]])
+    v = np.array([[25.0, 20.0], [25.0, 20.0], [25.0, 18.0], [25.0, 16.0]])
+    lane = np.array([[1, 0], [0, 0], [0, 0], [0, 0]])
+    return np.stack([x, np.zeros_like(x)], axis=-1), v, lane
+
+
 def cut_ins(positions, speeds, lanes, dt, length=5.0, horizon=2.0):
     """One record per lane change: where it went, the gaps it accepted and the braking it imposed.
 
@@ -145,21 +163,14 @@ def cut_ins(positions, speeds, lanes, dt, length=5.0, horizon=2.0):
     Example
     -------
     Vehicle 0 (lane 1, x = 30 m, 25 m/s) moves to lane 0 at frame 1, 15 m ahead of vehicle 1
-    (20 m/s), which then brakes at 2 m/s^2:
+    (20 m/s), which then brakes at 2 m/s^2 (:func:`example_cut_in`):
 
-    >>> import numpy as np
-    >>> x = np.array([[30.0, 15.0], [55.0, 35.0], [80.0, 54.0], [105.0, 71.0]])
-    >>> p = np.stack([x, np.zeros_like(x)], axis=-1)
-    >>> v = np.array([[25.0, 20.0], [25.0, 20.0], [25.0, 18.0], [25.0, 16.0]])
-    >>> lane = np.array([[1, 0], [0, 0], [0, 0], [0, 0]])
+    >>> p, v, lane = example_cut_in()
     >>> ev = cut_ins(p, v, lane, dt=1.0, horizon=2.0)
     >>> ev["rear_gap"].tolist(), ev["rear_time_gap"].tolist(), ev["imposed_braking"].tolist()
     ([15.0], [0.75], [2.0])
     """
-    pos = as_positions(positions)
-    present = present_mask(pos)
-    v = as_speeds(speeds, pos.shape[:2], present)
-    lane = as_lanes(lanes, pos.shape[:2], present)
+    pos, present, v, lane = _tracks(positions, speeds, lanes)
     dt = as_dt(dt)
     length = _as_number("length", length, "metres", positive=False)
     horizon = _as_number("horizon", horizon, "seconds", positive=False)
@@ -229,10 +240,7 @@ def cut_in_degree(positions, speeds, lanes, max_time_gap, side=None, length=5.0)
     >>> cut_in_degree(p, v, lane, max_time_gap=3.0, side="right")[:, 0].tolist()
     [0.0, 0.0]
     """
-    pos = as_positions(positions)
-    present = present_mask(pos)
-    v = as_speeds(speeds, pos.shape[:2], present)
-    lane = as_lanes(lanes, pos.shape[:2], present)
+    pos, present, v, lane = _tracks(positions, speeds, lanes)
     tau = _as_number("max_time_gap", max_time_gap, "seconds")
     sign = _as_side(side)
     length = _as_number("length", length, "metres", positive=False)
@@ -305,11 +313,9 @@ def lateral_estimates(positions, speeds, lanes, dt, radius, lane_cost, max_time_
 
     Example
     -------
-    >>> import numpy as np
-    >>> x = np.array([[30.0, 15.0], [55.0, 35.0], [80.0, 54.0], [105.0, 71.0]])
-    >>> p = np.stack([x, np.zeros_like(x)], axis=-1)
-    >>> v = np.array([[25.0, 20.0], [25.0, 20.0], [25.0, 18.0], [25.0, 16.0]])
-    >>> lane = np.array([[1, 0], [0, 0], [0, 0], [0, 0]])
+    The cut-in of :func:`example_cut_in`:
+
+    >>> p, v, lane = example_cut_in()
     >>> est = lateral_estimates(p, v, lane, dt=1.0, radius=None, lane_cost=30.0)
     >>> est.loc[0, ["lane_changes_per_min", "tight_cut_ins_per_min", "imposed_braking_per_min"]].tolist()
     [20.0, 20.0, 40.0]
