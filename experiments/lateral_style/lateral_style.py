@@ -23,14 +23,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parents[1]))  # run from any checkout
-
+from shared import HERE, write_results  # beside this script; it puts the checkout on sys.path
 from socialdrive.calibration.classifier import AXES, CLASSES, StyleClassifier  # noqa: E402
 from socialdrive.calibration.classify import load_classifier  # noqa: E402
 from socialdrive.calibration.fit import aggregate_samples  # noqa: E402
@@ -171,8 +168,7 @@ def markdown(scenario: str, r: dict) -> str:
     for source, per_axis in r["preset_confusion"].items():
         lines.append(f"{source}: " + "; ".join(f"{axis} {c['agreement'] * c['n']:.0f} of {c['n']} on the diagonal"
                                               for axis, c in per_axis.items()))
-    lines.append("")
-    return "\n".join(lines)
+    return "\n".join([*lines, ""])
 
 
 def main(argv=None) -> int:
@@ -218,10 +214,7 @@ def main(argv=None) -> int:
     result["preset_confusion"] = {source: {axis: confusion(list(block), [block[n][axis] for n in block])
                                            for axis in (*AXES, "behavior")}
                                   for source, block in result["presets"].items()}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / f"{scenario}.json").write_text(json.dumps(result, indent=1, default=float))
-    (out / f"{scenario}.md").write_text(markdown(scenario, result))
+    out = write_results(args.out, scenario, result, markdown(scenario, result), say=False, default=float).parent
     import pandas as pd
     figure(pd.read_parquet(sweep / "samples.parquet"), clf, out / "figures" / f"{scenario}_axes.png",
            f"{scenario}: {config.samples} samples x {config.seeds} seeds, (lateral, longitudinal) scores")

@@ -20,23 +20,17 @@ its mean, its standard deviation (the spread) and their ratio ``d``.
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parents[1]))  # run from any checkout
-
+from shared import CHOSEN, HERE, OLD, write_results  # beside this script; it puts the checkout on sys.path
 from socialdrive.calibration.protocol import Protocol, simulate_many  # noqa: E402
 from socialdrive.centrality import lateral_estimates  # noqa: E402
 from socialdrive.traffic import presets as tp  # noqa: E402
 from socialdrive.traffic.params import LATERAL_FIELDS  # noqa: E402
 
-#: candidate protocols: name -> Protocol fields (scenario added per run)
-OLD = {"lanes": 3, "n_hvs": 18, "n_probes": 5, "background_speed": (16.0, 26.0)}  # the protocol before issue 24
+#: candidate protocols: name -> Protocol fields (scenario added per run); OLD: the protocol before issue 24
 CANDIDATES = {
     "3 lanes, 18 HVs, 5 probes, 16-26 m/s (before)": OLD,
     "4 lanes": {**OLD, "lanes": 4},
@@ -46,8 +40,7 @@ CANDIDATES = {
     "4 lanes, background 14-30": {**OLD, "lanes": 4, "background_speed": (14.0, 30.0)},
     "8 probes": {**OLD, "n_probes": 8},
     "4 lanes, 24 HVs, 8 probes": {**OLD, "lanes": 4, "n_hvs": 24, "n_probes": 8},
-    "4 lanes, 24 HVs, 8 probes, 14-30 (chosen)": {"lanes": 4, "n_hvs": 24, "n_probes": 8,
-                                                   "background_speed": (14.0, 30.0)},
+    "4 lanes, 24 HVs, 8 probes, 14-30 (chosen)": CHOSEN,
     "5 lanes, 30 HVs, 10 probes": {**OLD, "lanes": 5, "n_hvs": 30, "n_probes": 10},
 }
 #: lateral-figure settings computed from the same trajectories: (lane_cost m, cut-in time gap s)
@@ -159,11 +152,7 @@ def main(argv=None) -> int:
                   f"  politeness d: braking {p['imposed_braking_per_min@15m,1s']['d']:.2f}, cut-ins "
                   f"{p['tight_cut_ins_per_min@15m,1s']['d']:.2f}, lc {p['lane_changes_per_min@15m,1s']['d']:.2f} "
                   f"({r['seconds']:.0f} s)", flush=True)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "protocol_choice.json").write_text(json.dumps(results, indent=1))
-    (out / "protocol_choice.md").write_text(markdown(results))
-    print(f"wrote {out / 'protocol_choice.json'} and protocol_choice.md")
+    write_results(args.out, "protocol_choice", results, markdown(results))
     return 0
 
 

@@ -12,27 +12,21 @@ the default parameter space; the lateral axis is refitted from their samples
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from pathlib import Path
 
 import pandas as pd
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parents[1]))  # run from any checkout
-
+from shared import CHOSEN, HERE, OLD, write_results  # beside this script; it puts the checkout on sys.path
 from socialdrive.calibration.fit import fit_classifier, score_samples  # noqa: E402
 from socialdrive.calibration.identifiability import sensitivity  # noqa: E402
 from socialdrive.calibration.protocol import Protocol  # noqa: E402
 from socialdrive.calibration.space import ParameterSpace  # noqa: E402
 from socialdrive.calibration.sweep import SweepConfig, run_sweep  # noqa: E402
 
-OLD = {"lanes": 3, "n_hvs": 18, "n_probes": 5, "background_speed": (16.0, 26.0)}
 CANDIDATES = {
     "before: 3 lanes, 18 HVs, 5 probes, 16-26 m/s": OLD,
     "4 lanes, 24 HVs, 8 probes, 16-26 m/s": {**OLD, "lanes": 4, "n_hvs": 24, "n_probes": 8},
-    "4 lanes, 24 HVs, 8 probes, 14-30 m/s (chosen)": {"lanes": 4, "n_hvs": 24, "n_probes": 8,
-                                                       "background_speed": (14.0, 30.0)},
+    "4 lanes, 24 HVs, 8 probes, 14-30 m/s (chosen)": CHOSEN,
     "5 lanes, 30 HVs, 10 probes, 16-26 m/s": {**OLD, "lanes": 5, "n_hvs": 30, "n_probes": 10},
 }
 SUBSETS = {
@@ -80,9 +74,6 @@ def main(argv=None) -> int:
                 f"{f[:12]} {e['effect_per_band'][f]:.2f}{'*' if e['identified'][f] else ' '}" for f in MOBIL)
                 + f"  time_headway {e['effect_per_band']['time_headway']:.2f}", flush=True)
         result[name] = block
-    dest = Path(args.out)
-    dest.mkdir(parents=True, exist_ok=True)
-    (dest / f"protocol_sweeps_{args.scenario}.json").write_text(json.dumps(result, indent=1))
     lines = [f"# Lateral score per protocol and figure subset ({args.scenario}, {args.samples} samples x "
              f"{args.seeds} seeds)", "", "Effect on the lateral score in moderate bands (* identified).", "",
              "| protocol | lateral figures | weights | " + " | ".join(f"`{f}`" for f in space.names) + " |",
@@ -92,8 +83,7 @@ def main(argv=None) -> int:
             w = ", ".join(f"{v:.2f}" for v in e["weights"].values())
             lines.append(f"| {name} | {label} | {w} | " + " | ".join(
                 f"{e['effect_per_band'][f]:.2f}{' *' if e['identified'][f] else ''}" for f in space.names) + " |")
-    (dest / f"protocol_sweeps_{args.scenario}.md").write_text("\n".join(lines) + "\n")
-    print(f"wrote {dest / f'protocol_sweeps_{args.scenario}.md'}")
+    write_results(args.out, f"protocol_sweeps_{args.scenario}", result, "\n".join(lines) + "\n")
     return 0
 
 
