@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from socialdrive.traffic.metrics import wilson_interval
+from socialdrive.traffic.metrics import percentile_interval, resampled_means, wilson_interval
 
 W_S = 2.0 / 3.0
 W_E = 1.0 / 3.0
@@ -102,6 +102,15 @@ def adaptation_matrices(df: pd.DataFrame, w_s: float = W_S, w_e: float = W_E) ->
     return {"C": c, "DT": dt, "A_error": ae, "DT_max": dt_max.to_frame("DT_max").T}
 
 
+def _mode_pairs(df: pd.DataFrame, by: Sequence[str]):
+    """``(keys, S, E)`` for each group of ``by`` columns (in sorted order) that has both arms: its
+    key values as a tuple, and its ``AV_S`` and ``AV_E`` rows."""
+    for keys, g in df.groupby(list(by), sort=True):
+        s, e = g[g["mode"] == "AV_S"], g[g["mode"] == "AV_E"]
+        if not (s.empty or e.empty):
+            yield (keys if isinstance(keys, tuple) else (keys,)), s, e
+
+
 def performance_gains(df: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
     """PG_safety [pp] and PG_efficiency [%] of AV_S over AV_E for each group of ``by`` columns.
 
@@ -110,11 +119,7 @@ def performance_gains(df: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
     Newcombe's for the difference of the two crash rates; PG_efficiency's is the delta method on
     the two DT intervals (normal approximation)."""
     rows = []
-    for keys, g in df.groupby(list(by), sort=True):
-        keys = keys if isinstance(keys, tuple) else (keys,)
-        s, e = g[g["mode"] == "AV_S"], g[g["mode"] == "AV_E"]
-        if s.empty or e.empty:
-            continue
+    for keys, s, e in _mode_pairs(df, by):
         s, e = s.iloc[0], e.iloc[0]
         d, lo, hi = rate_difference_ci(int(e["crash_count"]), int(e["episodes"]), int(s["crash_count"]), int(s["episodes"]))
         dts, dte = float(s["distance_travelled_av"]), float(e["distance_travelled_av"])
@@ -346,11 +351,8 @@ def seed_level_ci(per_network: Sequence[float], level: float = 0.95,
     v = np.asarray([x for x in per_network if x is not None and np.isfinite(x)], dtype=float)
     if v.size == 0:
         return (float("nan"), float("nan"), float("nan"))
-    rng = np.random.default_rng(seed)
-    means = v[rng.integers(0, v.size, size=(int(resamples), v.size))].mean(axis=1)
-    alpha = (1.0 - level) / 2.0
-    lo, hi = np.quantile(means, [alpha, 1.0 - alpha])
-    return (float(v.mean()), float(lo), float(hi))
+    lo, hi = percentile_interval(resampled_means(v, np.random.default_rng(seed), resamples), level)
+    return (float(v.mean()), lo, hi)
 
 
 def seed_level_difference_ci(a: Sequence[float], b: Sequence[float], level: float = 0.95,
@@ -367,11 +369,9 @@ def seed_level_difference_ci(a: Sequence[float], b: Sequence[float], level: floa
     if va.size == 0 or vb.size == 0:
         return (float("nan"), float("nan"), float("nan"))
     rng = np.random.default_rng(seed)
-    da = va[rng.integers(0, va.size, size=(int(resamples), va.size))].mean(axis=1)
-    db = vb[rng.integers(0, vb.size, size=(int(resamples), vb.size))].mean(axis=1)
-    alpha = (1.0 - level) / 2.0
-    lo, hi = np.quantile(da - db, [alpha, 1.0 - alpha])
-    return (float(va.mean() - vb.mean()), float(lo), float(hi))
+    da, db = resampled_means(va, rng, resamples), resampled_means(vb, rng, resamples)
+    lo, hi = percentile_interval(da - db, level)
+    return (float(va.mean() - vb.mean()), lo, hi)
 
 
 def k_of_n(flags: Sequence[bool], what: str) -> str:
@@ -397,11 +397,7 @@ def seed_level_gains(networks: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
         return pd.DataFrame(rows)
     seeds = networks["train_seed"] if "train_seed" in networks else pd.Series(0, index=networks.index)
     nets = networks.assign(train_seed=seeds)
-    for keys, g in nets.groupby(list(by), sort=True):
-        keys = keys if isinstance(keys, tuple) else (keys,)
-        s, e = g[g["mode"] == "AV_S"], g[g["mode"] == "AV_E"]
-        if s.empty or e.empty:
-            continue
+    for keys, s, e in _mode_pairs(nets, by):
         _, lo, hi = seed_level_difference_ci(e["crash_rate"], s["crash_rate"])
         paired = s.set_index("train_seed")["distance_travelled_av"].to_frame("S").join(
             e.set_index("train_seed")["distance_travelled_av"].to_frame("E"), how="inner")

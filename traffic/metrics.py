@@ -156,6 +156,18 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def resampled_means(v: np.ndarray, rng: np.random.Generator, resamples: int) -> np.ndarray:
+    """The bootstrap's draws: ``resamples`` means of ``v`` resampled with replacement from ``rng``."""
+    return v[rng.integers(0, v.size, size=(int(resamples), v.size))].mean(axis=1)
+
+
+def percentile_interval(draws: np.ndarray, level: float) -> tuple[float, float]:
+    """The central ``level`` interval of bootstrap ``draws`` (percentile method)."""
+    alpha = (1.0 - level) / 2.0
+    low, high = np.quantile(draws, [alpha, 1.0 - alpha])
+    return (float(low), float(high))
+
+
 def bootstrap_ci(values: Sequence[float], level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES,
                  seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
     """Percentile bootstrap interval of the mean of ``values`` (NaNs dropped), seeded so the same
@@ -170,11 +182,7 @@ def bootstrap_ci(values: Sequence[float], level: float = 0.95, resamples: int = 
         return (float("nan"), float("nan"))
     if not 0.0 < level < 1.0:
         raise ValueError(f"level={level!r} must be in (0, 1)")
-    rng = np.random.default_rng(seed)
-    means = v[rng.integers(0, v.size, size=(int(resamples), v.size))].mean(axis=1)
-    alpha = (1.0 - level) / 2.0
-    low, high = np.quantile(means, [alpha, 1.0 - alpha])
-    return (float(low), float(high))
+    return percentile_interval(resampled_means(v, np.random.default_rng(seed), resamples), level)
 
 
 def _rate(flags: list[bool]) -> tuple[float, list[float]]:
