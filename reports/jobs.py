@@ -23,8 +23,20 @@ from pathlib import Path
 from typing import Any
 
 
+class _Job:
+    """A job's file form: its fields as a flat dict (``kind`` says which job it is); ``from_dict``
+    ignores keys that are not fields."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]):
+        return cls(**{f.name: d[f.name] for f in dataclasses.fields(cls) if f.name in d})
+
+
 @dataclass(frozen=True)
-class TrainJob:
+class TrainJob(_Job):
     """Train (or resume) the run folder ``run_dir`` with marl's ``profile`` and flat ``overrides``
     (``socialdrive train --set`` keys), from ``init_from``'s network when given."""
 
@@ -35,16 +47,9 @@ class TrainJob:
     result_path: str = ""
     kind: str = "train"
 
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "TrainJob":
-        return cls(**{f.name: d[f.name] for f in dataclasses.fields(cls) if f.name in d})
-
 
 @dataclass(frozen=True)
-class EvalJob:
+class EvalJob(_Job):
     """Evaluate the run folder ``run_dir`` greedily on ``episodes`` episodes of ``seed`` in the test
     domain (``scenario``, ``behavior``, a ``presets`` file, ``safe_th``; ``options``: the test
     traffic's counts and scenario options, ``reports.specs.EVAL_OPTIONS``); one row per episode to
@@ -61,13 +66,6 @@ class EvalJob:
     options: dict[str, Any] = field(default_factory=dict)
     episodes_out: str | None = None
     kind: str = "evaluate"
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "EvalJob":
-        return cls(**{f.name: d[f.name] for f in dataclasses.fields(cls) if f.name in d})
 
 
 JOB_TYPES = {"train": TrainJob, "evaluate": EvalJob}

@@ -71,6 +71,11 @@ def _seed_of(df: pd.DataFrame) -> pd.Series:
     return df["train_seed"] if "train_seed" in df else pd.Series(np.zeros(len(df), int), index=df.index)
 
 
+def _columns(g: pd.DataFrame, cols):
+    """``(col, values as floats)`` for each of ``cols`` that ``g`` has."""
+    return ((col, g[col].to_numpy(float)) for col in cols if col in g)
+
+
 def pool_seeds(df: pd.DataFrame) -> pd.DataFrame:
     """One row per (study, cell): the cell's networks pooled (module docstring)."""
     if df.empty:
@@ -81,10 +86,7 @@ def pool_seeds(df: pd.DataFrame) -> pd.DataFrame:
         n_i = g["episodes"].to_numpy(float)
         n = float(n_i.sum())
         row.update(episodes=int(n), networks=len(g))
-        for col in RATES:
-            if col not in g:
-                continue
-            v = g[col].to_numpy(float)
+        for col, v in _columns(g, RATES):
             ok = np.isfinite(v)
             if not ok.any():
                 continue
@@ -95,10 +97,7 @@ def pool_seeds(df: pd.DataFrame) -> pd.DataFrame:
                         f"{col}_seed_lo": slo, f"{col}_seed_hi": shi})
             if col in ("crash_rate", "mission_failure_rate"):
                 row[col.replace("_rate", "_count")] = int(k)
-        for col in MEANS:
-            if col not in g:
-                continue
-            v = g[col].to_numpy(float)
+        for col, v in _columns(g, MEANS):
             if len(g) > 1 and np.isfinite(v).any():
                 mean, slo, shi = seed_level_ci(v)
                 row.update({col: mean, f"{col}_seed_lo": slo, f"{col}_seed_hi": shi})

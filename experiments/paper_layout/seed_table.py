@@ -71,10 +71,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", type=Path, default=HERE / "results" / "train")
     args = ap.parse_args(argv)
     try:
-        print(build(args.results, args.seeds, args.tag), end="")
+        table = build(args.results, args.seeds, args.tag)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    print(table, end="")
     return 0
 
 
