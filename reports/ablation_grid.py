@@ -203,15 +203,19 @@ def _presets_file(path: Path, value: Any) -> str:
     raise ValueError(f"presets file {value!r} does not exist (looked beside the grid file and in the repository)")
 
 
+def _choice(path: Path, key: str, v: Any, choices) -> Any:
+    """``v`` when it is one of ``choices``; else the grid error naming the accepted ones."""
+    if v not in choices:
+        raise _fail(path, key, f"{v!r} is not accepted; {_accepted(choices)}")
+    return v
+
+
 def _check_eval_value(path: Path, key: str, name: str, v: Any) -> Any:
     from socialdrive.traffic import presets as tp
     from socialdrive.traffic.params import FIELD_RANGES
     from socialdrive.traffic.scenarios import BEHAVIORS, SCENARIOS
     if name in ("scenario", "behavior", "hv_from", "hv_to"):
-        choices = {"scenario": SCENARIOS, "behavior": BEHAVIORS}.get(name, tp.NAMES)
-        if v not in choices:
-            raise _fail(path, key, f"{v!r} is not accepted; {_accepted(choices)}")
-        return v
+        return _choice(path, key, v, {"scenario": SCENARIOS, "behavior": BEHAVIORS}.get(name, tp.NAMES))
     if name == "safe_th":
         return _number(path, key, v, lo=0.0)
     if name == "n_avs":
@@ -227,10 +231,7 @@ def _check_eval_value(path: Path, key: str, name: str, v: Any) -> Any:
     if name in ("traffic", "exit_rule"):
         from socialdrive.traffic.option_checks import EXIT_RULES
         from socialdrive.traffic.starts import TRAFFIC_RULES
-        choices = tuple(TRAFFIC_RULES) if name == "traffic" else EXIT_RULES
-        if v not in choices:
-            raise _fail(path, key, f"{v!r} is not accepted; {_accepted(choices)}")
-        return v
+        return _choice(path, key, v, tuple(TRAFFIC_RULES) if name == "traffic" else EXIT_RULES)
     if name == "speed_floor":
         return _number(path, key, v, lo=0.0, hi=20.0)
     if name == "driver_spread":

@@ -124,12 +124,20 @@ def table(df: pd.DataFrame, base: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def save(fig, name: str) -> None:
+    """Lay out ``fig``, write it to ``RESULTS / name`` (PNG, atomically) and close it."""
+    import matplotlib.pyplot as plt
+    from socialdrive.traffic.atomic import atomic_write
+
+    fig.tight_layout()
+    atomic_write(RESULTS / name, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+
+
 def figures(df: pd.DataFrame, base: dict) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from socialdrive.traffic.atomic import atomic_write
 
     conds = [c for c in CONDITIONS if (df["condition"] == c).any()]
     if not conds:
@@ -154,9 +162,7 @@ def figures(df: pd.DataFrame, base: dict) -> None:
         ax.set_ylim(-5, 105)
     axes[0][0].set_ylabel("MF % per network (mean, seed-level 95 %)")
     axes[0][-1].legend(fontsize=7)
-    fig.tight_layout()
-    atomic_write(RESULTS / "mf_per_network.png", lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
+    save(fig, "mf_per_network.png")
 
     fig, axes = plt.subplots(2, len(conds), figsize=(4 * len(conds), 5.5), sharex=True, squeeze=False)
     for j, cond in enumerate(conds):
@@ -179,9 +185,7 @@ def figures(df: pd.DataFrame, base: dict) -> None:
     handles, labels = axes[0][0].get_legend_handles_labels()
     uniq = dict(zip(labels, handles))
     axes[0][-1].legend(uniq.values(), uniq.keys(), fontsize=7)
-    fig.tight_layout()
-    atomic_write(RESULTS / "learning_curves.png", lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
+    save(fig, "learning_curves.png")
 
     fig, axes = plt.subplots(1, len(conds), figsize=(4 * len(conds), 3.2), sharey=True, squeeze=False)
     for ax, cond in zip(axes[0], conds):
@@ -196,9 +200,7 @@ def figures(df: pd.DataFrame, base: dict) -> None:
         ax.set_xlabel("merge decision time [s]")
         ax.legend(fontsize=7)
     axes[0][0].set_ylabel("evaluation episodes")
-    fig.tight_layout()
-    atomic_write(RESULTS / "decision_times.png", lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
+    save(fig, "decision_times.png")
 
 
 def main() -> int:
