@@ -13,6 +13,19 @@ import numbers
 from typing import Iterable, Sequence
 
 
+def as_float(value, default: float = float("nan")) -> float:
+    """``float(value)``, or ``default`` (NaN) when ``value`` is not a number, so that one range test
+    rejects both a bad value and a non-number with the same message.
+
+    >>> as_float("2.5"), as_float("fast"), as_float(None, -1.0)
+    (2.5, nan, -1.0)
+    """
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return default
+
+
 def check_int(name: str, value, low: int | None = None, high: int | None = None) -> int:
     """``value`` as an ``int`` when it is a whole number (``4``, ``4.0``, ``np.int64(4)``; not
     ``True``) within ``[low, high]`` (either bound optional), else a ``ValueError`` naming

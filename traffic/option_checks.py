@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .checks import as_float
+
 
 def check_av_target_speeds(speeds) -> tuple[float, ...]:
     """The scenario option ``av_target_speeds``: at least two increasing, evenly spaced speeds in
@@ -50,10 +52,7 @@ def av_crash_ends(end_on_crash: str) -> bool:
 def check_speed_floor(value) -> float:
     """The scenario option ``speed_floor`` [m/s] in [0, 20]: no moving (not crashed) vehicle drives
     slower. 0 (the default) only forbids driving backwards; 10 is the authors' fork."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = float("nan")
+    v = as_float(value)
     if not (np.isfinite(v) and 0.0 <= v <= 20.0):
         raise ValueError(f"speed_floor={value!r} must be a speed in [0, 20] m/s (0: no reversing only; 10: the authors')")
     return v
@@ -84,10 +83,7 @@ def check_hv_count(value) -> int | str:
         if not 0 <= lo <= hi:
             raise ValueError(f"n_hvs={value!r} must be a count >= 0 or a range LO-HI with 0 <= LO <= HI (e.g. 8-14)")
         return lo if lo == hi else f"{lo}-{hi}"
-    try:
-        count = float(text)
-    except (TypeError, ValueError):
-        count = -1.0
+    count = as_float(text, -1.0)
     if isinstance(text, bool) or not (count >= 0 and count == int(count)):
         raise ValueError(f"n_hvs={value!r} must be a count >= 0 or a range LO-HI with 0 <= LO <= HI (e.g. 8-14)")
     return int(count)
@@ -95,10 +91,7 @@ def check_hv_count(value) -> int | str:
 
 def check_unit_interval(name: str, value) -> float:
     """A number in [0, 1] (``driver_spread``)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = float("nan")
+    v = as_float(value)
     if not 0.0 <= v <= 1.0:
         raise ValueError(f"{name}={value!r} must be a number in [0, 1] (a relative standard deviation; 0: off)")
     return v

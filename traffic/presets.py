@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .atomic import atomic_json
-from .checks import read_document
+from .checks import as_float, read_document
 from .params import LATERAL_FIELDS, LONGITUDINAL_FIELDS, DriverParams, FIELD_RANGES
 
 SCHEMA = "socialdrive/presets"
@@ -123,10 +123,7 @@ def _read_spread(raw, presets: Mapping[str, DriverParams], path) -> dict[str, di
         for field, sd in fields.items():
             if field not in FIELD_RANGES:
                 raise PresetsFileError(f"{where}[{name!r}]: unknown field {field!r}; accepted: {', '.join(FIELD_RANGES)}")
-            try:
-                value = float(sd)
-            except (TypeError, ValueError):
-                value = float("nan")
+            value = as_float(sd)
             if not (value >= 0 and value < float("inf")):
                 raise PresetsFileError(f"{where}[{name!r}][{field!r}]={sd!r} must be a standard deviation >= 0")
             spread[name][field] = value
@@ -167,9 +164,9 @@ def write_json_atomic(doc: Any, path: str | os.PathLike) -> Path:
 
 def _check_t(t: float) -> float:
     t = float(t)
-    if not 0.0 <= t <= 1.0:
-        raise ValueError(f"t={t!r} is outside its accepted range [0, 1]")
-    return t
+    if 0.0 <= t <= 1.0:
+        return t
+    raise ValueError(f"t={t!r} is outside its accepted range [0, 1]")
 
 
 def interpolate(a: DriverParams, b: DriverParams, t: float,
