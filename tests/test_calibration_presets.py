@@ -24,6 +24,19 @@ def shipped(request):
     return request.param, path, clf, provenance
 
 
+@pytest.fixture(params=[None, 7], ids=["sweep-episodes", "fresh-episodes"])
+def run_seed(request):
+    """None: the episodes the classifier was fitted on; 7: fresh ones."""
+    return request.param
+
+
+def _classifier_and_protocol(shipped, run_seed=None):
+    """The shipped classifier and its protocol (on the episodes of ``run_seed`` when given)."""
+    clf = shipped[2]
+    protocol = Protocol.from_dict(clf.protocol)
+    return clf, (protocol if run_seed is None else protocol.replace(seed=run_seed))
+
+
 def test_shipped_files_carry_provenance_and_load(shipped):
     scenario, path, clf, prov = shipped
     assert prov["scenario"] == scenario and prov["samples"] >= 1000 and prov["seeds"] >= 3
@@ -44,12 +57,8 @@ def test_paper_presets_classify_as_their_names(shipped):
     assert got == {"aggressive": "aggressive", "moderate": "moderate", "conservative": "conservative"}
 
 
-@pytest.mark.parametrize("run_seed", [None, 7], ids=["sweep-episodes", "fresh-episodes"])
 def test_score_rises_along_the_interpolation(shipped, run_seed):
-    scenario, _, clf, _ = shipped
-    protocol = Protocol.from_dict(clf.protocol)
-    if run_seed is not None:  # episodes the classifier was not fitted on
-        protocol = protocol.replace(seed=run_seed)
+    clf, protocol = _classifier_and_protocol(shipped, run_seed)
     p = presets.paper()
     path = [presets.interpolate(p["conservative"], p["aggressive"], t) for t in T]
     results = run_samples(path, protocol, 6)
@@ -84,8 +93,8 @@ def test_shipped_anchors_reproduce_with_this_code(shipped):
     # protocol, give the SLE figures the classifier was fitted with. When the simulator changes,
     # re-run `socialdrive calibrate --scenario S --samples 1000 --seeds 3 --sampler lhs --workers 2
     # --out DIR` and copy DIR/presets.json to calibration/presets/S.json.
-    scenario, _, clf, _ = shipped
-    protocol = Protocol.from_dict(clf.protocol)
+    scenario = shipped[0]
+    clf, protocol = _classifier_and_protocol(shipped)
     names = list(presets.paper())
     for name, rows in zip(names, run_samples([presets.paper()[n] for n in names], protocol, clf.seeds)):
         got = aggregate(rows, protocol.aggregate)
@@ -93,15 +102,11 @@ def test_shipped_anchors_reproduce_with_this_code(shipped):
             assert got[f] == pytest.approx(clf.anchors[name][f], rel=1e-6, abs=1e-12), (scenario, name, f)
 
 
-@pytest.mark.parametrize("run_seed", [None, 7], ids=["sweep-episodes", "fresh-episodes"])
 def test_lateral_score_rises_along_the_mobil_fields(shipped, run_seed):
     # Only politeness, lane_change_threshold and safe_braking move (the rest moderate): the lateral
     # score must rise from the conservative to the aggressive MOBIL fields beyond the seeds' noise,
     # and the longitudinal score must move less than the lateral one.
-    scenario, _, clf, _ = shipped
-    protocol = Protocol.from_dict(clf.protocol)
-    if run_seed is not None:
-        protocol = protocol.replace(seed=run_seed)
+    clf, protocol = _classifier_and_protocol(shipped, run_seed)
     p = presets.paper()
     base = p["moderate"]
     path = [base.replace(**{f: (1 - t) * getattr(p["conservative"], f) + t * getattr(p["aggressive"], f)

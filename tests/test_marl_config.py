@@ -117,10 +117,13 @@ def test_a_bad_override_is_named_by_the_key_the_user_typed(override, needle):
     assert str(err.value).startswith(needle.split(":")[0]) and needle in str(err.value)
 
 
-def test_a_config_file_that_is_not_a_table_is_named(tmp_path):
-    path = tmp_path / "bad.json"
-    path.write_text("[1, 2]")
-    with pytest.raises(ValueError, match="must hold a table of settings, not a list"):
+@pytest.mark.parametrize("name, text, match", [
+    ("bad.json", "[1, 2]", "must hold a table of settings, not a list"),
+    ("x.toml", "[learner]\nepisodes = 3\nlearning_rate = 0.1\n", "unknown config key 'learning_rate'")])
+def test_a_bad_config_file_is_named(tmp_path, name, text, match):
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(ValueError, match=match):
         load_config(path=path)
 
 

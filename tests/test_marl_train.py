@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from socialdrive.marl import ddqn
-from socialdrive.marl.config import TrainConfig, load_config, read_toml
+from socialdrive.marl.config import TrainConfig, load_config
 from socialdrive.marl.ddqn import epsilon_at, select_actions, train
 from socialdrive.marl.replay import make_replay
 from socialdrive.marl.networks import N_ACTIONS
@@ -38,11 +38,8 @@ def test_profiles_load_and_paper_is_table_5():
     assert (p.scenario_options.n_hvs, p.scenario_options.n_avs, p.observation.resolution) == (18, 4, (512, 64))
 
 
-def test_unknown_keys_are_named(tmp_path):
-    f = tmp_path / "x.toml"
-    f.write_text('[learner]\nepisodes = 3\nlearning_rate = 0.1\n')
-    with pytest.raises(ValueError, match="unknown config key 'learning_rate'"):
-        read_toml(f)
+def test_unknown_keys_are_named():
+    # (an unknown key in a config file: tests/test_marl_config.py::test_a_bad_config_file_is_named)
     with pytest.raises(ValueError, match="unknown config key 'sefe_th'"):
         load_config(profile="smoke", overrides=["sefe_th=1"])
     with pytest.raises(ValueError, match="'episodes'"):
