@@ -83,13 +83,10 @@ def test_frame_stack_is_oldest_first():
     assert st.stack.sum() == 0
 
 
-def test_config_validation_names_the_parameter():
-    with pytest.raises(ValueError, match="see_behind"):
-        VelocityMapConfig(see_behind=1.5)
-    with pytest.raises(ValueError, match="beta"):
-        VelocityMapConfig(beta=0)
-    with pytest.raises(ValueError, match="resolution"):
-        VelocityMapConfig(resolution=(1, 16))
+@pytest.mark.parametrize("field, value", [("see_behind", 1.5), ("beta", 0), ("resolution", (1, 16))])
+def test_config_validation_names_the_parameter(field, value):
+    with pytest.raises(ValueError, match=field):
+        VelocityMapConfig(**{field: value})
 
 
 def test_kinematic_features_nearest_first():
