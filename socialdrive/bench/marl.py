@@ -27,24 +27,29 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 
-def _latency(net, x, reps: int) -> float:
-    """Milliseconds per forward pass: CPU time of this process on the CPU (other load on a shared
-    machine does not inflate it; with one thread it equals the wall time of an idle core), wall
-    time with a synchronised GPU."""
+def _per_call(fn, reps: int, cuda: bool) -> float:
+    """Seconds per call of ``fn`` over ``reps`` calls after 3 warm-up calls: CPU time of this
+    process on the CPU (other load on a shared machine does not inflate it; with one thread it
+    equals the wall time of an idle core), wall time with a synchronised GPU."""
     import torch
-    cuda = x.device.type == "cuda"
     clock = time.perf_counter if cuda else time.process_time
+    for _ in range(3):
+        fn()
+    if cuda:
+        torch.cuda.synchronize()
+    t = clock()
+    for _ in range(reps):
+        fn()
+    if cuda:
+        torch.cuda.synchronize()
+    return (clock() - t) / reps
+
+
+def _latency(net, x, reps: int) -> float:
+    """Milliseconds per forward pass (timed as in ``_per_call``)."""
+    import torch
     with torch.inference_mode():
-        for _ in range(3):
-            net(x)
-        if cuda:
-            torch.cuda.synchronize()
-        t = clock()
-        for _ in range(reps):
-            net(x)
-        if cuda:
-            torch.cuda.synchronize()
-    return (clock() - t) / reps * 1e3
+        return _per_call(lambda: net(x), reps, x.device.type == "cuda") * 1e3
 
 
 def _sgemm_rate(device) -> float:
@@ -52,19 +57,7 @@ def _sgemm_rate(device) -> float:
     of this core (or GPU) for dense work."""
     import torch
     a = torch.randn(1024, 1024, device=device)
-    cuda = a.device.type == "cuda"
-    clock = time.perf_counter if cuda else time.process_time
-    for _ in range(3):
-        a @ a
-    n = 20
-    if cuda:
-        torch.cuda.synchronize()
-    t = clock()
-    for _ in range(n):
-        a @ a
-    if cuda:
-        torch.cuda.synchronize()
-    return n * 1024 ** 3 / (clock() - t) / 1e9
+    return 1024 ** 3 / _per_call(lambda: a @ a, 20, a.device.type == "cuda") / 1e9
 
 
 def _fill_like_training(buf, shape, rng, episode_steps: int = 20, streams: int = 32) -> None:
