@@ -42,10 +42,12 @@ import numpy as np
 
 from socialdrive.traffic.checks import check_choice
 
+from .protocol import LONGITUDINAL_FEATURES
+
 CLASSES = ("aggressive", "moderate", "conservative")
 RULES = ("anchors", "tertiles")
 #: the features of a classifier that names none (format 1 files): the longitudinal axis
-FEATURES = ("sle_l", "sle_o")
+FEATURES = LONGITUDINAL_FEATURES
 #: the axes of a :class:`StyleClassifier`, in the order ``(lateral, longitudinal)``
 AXES = ("lateral", "longitudinal")
 KIND = "socialdrive/sle-score"

@@ -11,11 +11,11 @@ from .common import Plan, Study, evaluation, pct, train, with_ci
 class Safety(Study, name="safety", title="Safety prioritizer: C % and DT against safe_th (H3)"):
     def plan(self, grid, ctx) -> Plan:
         plan = Plan()
-        for th in grid["safe_th"]:
-            spec = train(grid, scenario=grid["scenario"], behavior=grid["behavior"], mode="AV_S", safe_th=float(th))
+        for th in map(float, grid["safe_th"]):
+            spec = train(grid, scenario=grid["scenario"], behavior=grid["behavior"], mode="AV_S", safe_th=th)
             plan.trainings.append(spec)
             plan.evaluations.append(evaluation(grid, self.name, f"safe_th={th:g}", spec, grid["scenario"], grid["behavior"],
-                                               safe_th=float(th), threshold=float(th)))
+                                               safe_th=th, threshold=th))
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
