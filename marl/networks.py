@@ -98,19 +98,22 @@ def _forward_onednn(body: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
 
 
 class _OnConv3DFeatures(nn.Module):
-    """A ``Conv3DFeatures`` torso (arguments as there) under the heads that a subclass adds after it
-    (so a seed draws the torso's weights first, then the heads')."""
+    """A ``Conv3DFeatures`` torso (arguments as there) under a subclass's linear ``HEADS`` (attribute
+    name -> outputs), made after it in that order (so a seed draws the torso's weights first, then
+    the heads')."""
+
+    HEADS: dict[str, int] = {}
 
     def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256,
                  kernel_along: int = 5, stride_along: int = 4):
         super().__init__()
         self.torso = Conv3DFeatures(in_channels, width, features, kernel_along, stride_along)
+        for name, outputs in self.HEADS.items():
+            setattr(self, name, nn.Linear(self.torso.features, outputs))
 
 
 class Conv3DQ(_OnConv3DFeatures):
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.head = nn.Linear(self.torso.features, N_ACTIONS)
+    HEADS = {"head": N_ACTIONS}
 
     def forward(self, x):
         return self.head(self.torso(x))
@@ -217,10 +220,7 @@ class MLPQ(nn.Module):
 class ActorCritic(_OnConv3DFeatures):
     """Conv3D features -> (policy logits (B, 5), state value (B,))."""
 
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.policy = nn.Linear(self.torso.features, N_ACTIONS)
-        self.value = nn.Linear(self.torso.features, 1)
+    HEADS = {"policy": N_ACTIONS, "value": 1}
 
     def forward(self, x):
         h = self.torso(x)
