@@ -6,11 +6,10 @@
 #   experiments/same_numbers/snapshot.sh OUT        # then: diff -r OUT_BEFORE OUT_AFTER
 set -euo pipefail
 OUT="${1:?usage: snapshot.sh OUT}"
-HERE="$(cd "$(dirname "$0")" && pwd)"
-ROOT="$(cd "$HERE/../.." && pwd)"
+mkdir -p "$OUT"
+ROOT="$(cd "$(dirname "$0")/../.." && pwd)"
 SD="${SOCIALDRIVE:-$ROOT/.venv/bin/socialdrive}"
 PY="${PYTHON:-$ROOT/.venv/bin/python}"
-mkdir -p "$OUT"
 strip() { "$PY" -c 'import json,sys; d=json.load(sys.stdin); [d.pop(k, None) for k in ("seconds","wall_s")]; print(json.dumps(d, sort_keys=True, indent=1))'; }
 for scen in merge exit; do
   for spec in "dense:" "paper:equilibrium" "paper:platoon" "paper:mixed"; do
