@@ -347,11 +347,11 @@ def _rolling(v, w):
 
 
 def _save(fig, path: Path) -> None:
-    import matplotlib.pyplot as plt
+    """Lay ``fig`` out, write it to ``path`` (atomically, 110 dpi) and close it."""
+    from socialdrive.reports.figures import save_figure
 
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110, tight=False)
 
 
 def plot() -> None:
