@@ -6,6 +6,12 @@ from ..html import Figure, Section
 from .common import Plan, Study, checkpoint_or_train, domain, evaluation, mission_cells, speed_floor_note, with_ci
 
 
+#: the section's introduction (the grid's weights and episode count filled in)
+INTRO = ("AV_S trained in each domain (rows) and tested in each domain (columns). "
+         "A_error = w_s C + w_e 100 (1 - DT/DT_max), w_s = {w_s:.3g}, w_e = {w_e:.3g}, "
+         "DT_max = the largest DT in the test domain's column; {episodes} episodes per cell.")
+
+
 class Adaptation(Study, name="adaptation", title="Domain adaptation (H2)"):
     def domains(self, grid):
         return [(s, b) for s in grid["scenarios"] for b in grid["behaviors"]]
@@ -21,10 +27,7 @@ class Adaptation(Study, name="adaptation", title="Domain adaptation (H2)"):
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
-        sec = self.section(plan, df, ctx,
-                           "AV_S trained in each domain (rows) and tested in each domain (columns). "
-                           f"A_error = w_s C + w_e 100 (1 - DT/DT_max), w_s = {grid['w_s']:.3g}, w_e = {grid['w_e']:.3g}, "
-                           f"DT_max = the largest DT in the test domain's column; {grid['eval_episodes']} episodes per cell.")
+        sec = self.section(plan, df, ctx, INTRO.format(w_s=grid["w_s"], w_e=grid["w_e"], episodes=grid["eval_episodes"]))
         if df.empty:
             return sec
         mats = stats.adaptation_matrices(df, grid["w_s"], grid["w_e"])
