@@ -21,8 +21,7 @@ def add_arguments(parser):
 
     from ._common import add_scenario_arguments
 
-    parser.add_argument("--checkpoint", metavar="RUN", help="a run folder of `socialdrive train` (needed "
-                        "unless --av-policy)")
+    parser.add_argument("--checkpoint", metavar="RUN", help="a run folder of `socialdrive train` (needed unless --av-policy)")
     parser.add_argument("--av-policy", choices=AV_POLICIES, default=None,
                         help="evaluate scripted AVs instead of the run's network")
     add_scenario_arguments(parser, layout_default=None, counts=False)
