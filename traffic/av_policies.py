@@ -36,8 +36,11 @@ AV_POLICIES = ("idle", "faster", "slower", "idm", "guide")
 
 def mission_in(state: TrafficState) -> np.ndarray:
     """(B,) whether the mission vehicle is "in": merge: on a main lane; exit: on the exit lane
-    (or the mission already resolved, or the mission vehicle crashed / left)."""
+    (or the mission already resolved, or the mission vehicle crashed / left). Without a mission
+    vehicle (the ``highway`` scenario) there is nobody to wait for: always in."""
     lay = state.layout
+    if not state.is_mission.any():
+        return np.ones(state.num_envs, dtype=bool)
     m = int(np.flatnonzero(state.is_mission)[0])
     lane = state.lane[:, m]
     on_goal = lay.kind.on_goal(lane, lay.aux_lane)
