@@ -4,6 +4,7 @@ classifier's two axes, simulated under the sweep's protocol beside its samples.
 A module of its own so that the sweep (which adds these rows) and the fit (which reads them)
 do not import each other.
 """
+
 from __future__ import annotations
 
 from socialdrive.traffic import presets as _presets
@@ -11,9 +12,11 @@ from socialdrive.traffic.params import LATERAL_FIELDS, LONGITUDINAL_FIELDS, Driv
 
 ANCHOR_IDS = {"aggressive": -1, "moderate": -2, "conservative": -3}
 #: role -> class -> sample id of every anchor row (the paper presets and the two axes' anchors)
-ANCHOR_ROLES = {"anchor": ANCHOR_IDS,
-                "anchor_lateral": {"aggressive": -4, "moderate": -5, "conservative": -6},
-                "anchor_longitudinal": {"aggressive": -7, "moderate": -8, "conservative": -9}}
+ANCHOR_ROLES = {
+    "anchor": ANCHOR_IDS,
+    "anchor_lateral": {"aggressive": -4, "moderate": -5, "conservative": -6},
+    "anchor_longitudinal": {"aggressive": -7, "moderate": -8, "conservative": -9},
+}
 
 
 def axis_anchors() -> dict[str, dict[str, DriverParams]]:

@@ -33,6 +33,7 @@ and conservative on the other is moderate).
 >>> clf.classify(0.0, 10.0), clf.classify(0.0, 0.0)
 ('aggressive', 'moderate')
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -90,19 +91,27 @@ def _check_kind(data, kind: str, what: str, expected: str = "") -> None:
     names ``what`` was expected and the accepted kind(s) (``expected``, default ``kind``)."""
     if not isinstance(data, Mapping) or data.get("kind") != kind:
         expected = expected or f'"{kind}"'
-        raise ValueError(f"not a socialdrive {what} (expected \"kind\": {expected})")
+        raise ValueError(f'not a socialdrive {what} (expected "kind": {expected})')
 
 
 def _provenance(c) -> dict[str, Any]:
     """The file form of the fields both classifiers carry: anchors, protocol, seeds, note."""
-    return {"anchors": {k: dict(v) for k, v in c.anchors.items()},
-            "protocol": dict(c.protocol), "seeds": int(c.seeds), "note": c.note}
+    return {
+        "anchors": {k: dict(v) for k, v in c.anchors.items()},
+        "protocol": dict(c.protocol),
+        "seeds": int(c.seeds),
+        "note": c.note,
+    }
 
 
 def _provenance_from(data: Mapping[str, Any]) -> dict[str, Any]:
     """Those fields read back from a file form (each with its default when missing)."""
-    return {"anchors": data.get("anchors", {}), "protocol": data.get("protocol", {}),
-            "seeds": int(data.get("seeds", 0)), "note": data.get("note", "")}
+    return {
+        "anchors": data.get("anchors", {}),
+        "protocol": data.get("protocol", {}),
+        "seeds": int(data.get("seeds", 0)),
+        "note": data.get("note", ""),
+    }
 
 
 @dataclass(frozen=True)
@@ -144,12 +153,16 @@ class Classifier:
             figures = values[0]
             missing = [f for f in self.features if f not in figures]
             if missing:
-                raise ValueError(f"classifier{' ' + self.axis if self.axis else ''} needs the figure(s) "
-                                 f"{', '.join(missing)}; got {', '.join(map(str, figures)) or 'none'}")
+                raise ValueError(
+                    f"classifier{' ' + self.axis if self.axis else ''} needs the figure(s) "
+                    f"{', '.join(missing)}; got {', '.join(map(str, figures)) or 'none'}"
+                )
             return [figures[f] for f in self.features]
         if len(values) != len(self.features):
-            raise ValueError(f"classifier takes {len(self.features)} figures ({', '.join(self.features)}) "
-                             f"or one mapping of them; got {len(values)} values")
+            raise ValueError(
+                f"classifier takes {len(self.features)} figures ({', '.join(self.features)}) "
+                f"or one mapping of them; got {len(values)} values"
+            )
         return list(values)
 
     def _scalar(self, values) -> bool:
@@ -185,23 +198,41 @@ class Classifier:
 
     # -- file form ----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": KIND, "format": FORMAT_VERSION, "axis": self.axis, "features": list(self.features),
-                "transform": "log1p", "rule": self.rule, "center": list(self.center), "scale": list(self.scale),
-                "weights": list(self.weights), "thresholds": list(self.thresholds), **_provenance(self)}
+        return {
+            "kind": KIND,
+            "format": FORMAT_VERSION,
+            "axis": self.axis,
+            "features": list(self.features),
+            "transform": "log1p",
+            "rule": self.rule,
+            "center": list(self.center),
+            "scale": list(self.scale),
+            "weights": list(self.weights),
+            "thresholds": list(self.thresholds),
+            **_provenance(self),
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "Classifier":
         _check_kind(data, KIND, "SLE classifier")
         if data.get("format") not in READS:
-            raise ValueError(f"classifier format {data.get('format')!r}; this socialdrive reads "
-                             f"{', '.join(map(str, READS))}")
+            raise ValueError(
+                f"classifier format {data.get('format')!r}; this socialdrive reads {', '.join(map(str, READS))}"
+            )
         names = FEATURES if data.get("format") == 1 else data.get("features")
         if not isinstance(names, (list, tuple)):
             raise ValueError("classifier is missing 'features' (a list of figure names)")
         try:
-            return cls(center=data["center"], scale=data["scale"], weights=data["weights"],
-                       thresholds=data["thresholds"], rule=data.get("rule", "anchors"), **_provenance_from(data),
-                       features=tuple(names), axis=str(data.get("axis", "")))
+            return cls(
+                center=data["center"],
+                scale=data["scale"],
+                weights=data["weights"],
+                thresholds=data["thresholds"],
+                rule=data.get("rule", "anchors"),
+                **_provenance_from(data),
+                features=tuple(names),
+                axis=str(data.get("axis", "")),
+            )
         except KeyError as exc:
             raise ValueError(f"classifier is missing {exc.args[0]!r}") from None
 
@@ -215,9 +246,15 @@ def _robust_scale(f: np.ndarray) -> np.ndarray:
     return scale
 
 
-def fit_axis(values: Mapping[str, Sequence[float]], names: Sequence[str],
-             anchors: Mapping[str, Mapping[str, float]] | None = None, rule: str = "anchors",
-             protocol: Mapping[str, Any] | None = None, seeds: int = 0, axis: str = "") -> Classifier:
+def fit_axis(
+    values: Mapping[str, Sequence[float]],
+    names: Sequence[str],
+    anchors: Mapping[str, Mapping[str, float]] | None = None,
+    rule: str = "anchors",
+    protocol: Mapping[str, Any] | None = None,
+    seeds: int = 0,
+    axis: str = "",
+) -> Classifier:
     """Fit one axis (module docstring) on a sweep's per-sample figures ``values[name]``.
 
     ``anchors``: ``{"aggressive": {name: value}, "moderate": ..., "conservative": ...}``, the
@@ -266,21 +303,38 @@ def fit_axis(values: Mapping[str, Sequence[float]], names: Sequence[str],
             thresholds = ((s_c + s_m) / 2.0, (s_m + s_a) / 2.0)
         else:
             used = "tertiles"
-            notes.append(f"anchor scores not ordered (conservative {s_c:.3g}, moderate {s_m:.3g}, "
-                         f"aggressive {s_a:.3g}); boundaries at the sweep's tertiles")
+            notes.append(
+                f"anchor scores not ordered (conservative {s_c:.3g}, moderate {s_m:.3g}, "
+                f"aggressive {s_a:.3g}); boundaries at the sweep's tertiles"
+            )
     if used == "tertiles":
         thresholds = tuple(float(v) for v in np.quantile(scores, [1 / 3, 2 / 3]))
-    anchors_out = {name: {**{n: float(anchors[name][n]) for n in names}, "score": anchor_scores[name]}
-                   for name in anchor_z}
-    return Classifier(center=tuple(center), scale=tuple(scale), weights=tuple(weights),
-                      thresholds=tuple(thresholds), rule=used, anchors=anchors_out,
-                      protocol=dict(protocol or {}), seeds=int(seeds), note="; ".join(notes),
-                      features=names, axis=axis)
+    anchors_out = {
+        name: {**{n: float(anchors[name][n]) for n in names}, "score": anchor_scores[name]} for name in anchor_z
+    }
+    return Classifier(
+        center=tuple(center),
+        scale=tuple(scale),
+        weights=tuple(weights),
+        thresholds=tuple(thresholds),
+        rule=used,
+        anchors=anchors_out,
+        protocol=dict(protocol or {}),
+        seeds=int(seeds),
+        note="; ".join(notes),
+        features=names,
+        axis=axis,
+    )
 
 
-def fit(sle_l: Sequence[float], sle_o: Sequence[float],
-        anchors: Mapping[str, tuple[float, float]] | None = None, rule: str = "anchors",
-        protocol: Mapping[str, Any] | None = None, seeds: int = 0) -> Classifier:
+def fit(
+    sle_l: Sequence[float],
+    sle_o: Sequence[float],
+    anchors: Mapping[str, tuple[float, float]] | None = None,
+    rule: str = "anchors",
+    protocol: Mapping[str, Any] | None = None,
+    seeds: int = 0,
+) -> Classifier:
     """The (SLE_l, SLE_o) axis fitted on a sweep's per-sample ``sle_l`` / ``sle_o``
     (:func:`fit_axis` with ``FEATURES``); ``anchors``: ``{"aggressive": (sle_l, sle_o), ...}``.
 
@@ -341,8 +395,11 @@ class StyleClassifier:
     def classes(self, figures: Mapping[str, Any]) -> dict[str, Any]:
         """``{"lateral", "longitudinal", "behavior"}``: each axis' class and the combination's."""
         s = self.scores(figures)
-        return {"lateral": classify_band_units(s["lateral"]), "longitudinal": classify_band_units(s["longitudinal"]),
-                "behavior": classify_band_units(s["combined"])}
+        return {
+            "lateral": classify_band_units(s["lateral"]),
+            "longitudinal": classify_band_units(s["longitudinal"]),
+            "behavior": classify_band_units(s["combined"]),
+        }
 
     def score(self, figures, sle_o=None):
         """The combined band-unit score of a figures mapping; with two numbers ``(sle_l, sle_o)``
@@ -350,8 +407,10 @@ class StyleClassifier:
         if isinstance(figures, Mapping):
             return self.scores(figures)["combined"]
         if sle_o is None:
-            raise ValueError("score takes a mapping of figures (e.g. calibration.protocol.aggregate's) "
-                             "or the two numbers sle_l, sle_o")
+            raise ValueError(
+                "score takes a mapping of figures (e.g. calibration.protocol.aggregate's) "
+                "or the two numbers sle_l, sle_o"
+            )
         lon = self.longitudinal
         u = lon.band_units(lon.score({"sle_l": figures, "sle_o": sle_o}))
         return float(u) if np.ndim(u) == 0 else u
@@ -369,11 +428,16 @@ class StyleClassifier:
 
     # -- file form ----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": STYLE_KIND, "format": STYLE_FORMAT,
-                "rule": "each axis in moderate bands u = (s - band middle) / band width; classes at u = "
-                        "-1/2, +1/2; the single label: the class of (u_lateral + u_longitudinal) / 2",
-                "thresholds": list(BAND_THRESHOLDS),
-                "lateral": self.lateral.to_dict(), "longitudinal": self.longitudinal.to_dict(), **_provenance(self)}
+        return {
+            "kind": STYLE_KIND,
+            "format": STYLE_FORMAT,
+            "rule": "each axis in moderate bands u = (s - band middle) / band width; classes at u = "
+            "-1/2, +1/2; the single label: the class of (u_lateral + u_longitudinal) / 2",
+            "thresholds": list(BAND_THRESHOLDS),
+            "lateral": self.lateral.to_dict(),
+            "longitudinal": self.longitudinal.to_dict(),
+            **_provenance(self),
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "StyleClassifier":

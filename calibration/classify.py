@@ -5,6 +5,7 @@ probe protocol it was fitted under; ``classify_params`` simulates that protocol 
 ``DriverParams`` and applies the rule, so a new parameter set is judged exactly as the sweep's
 samples were.
 """
+
 from __future__ import annotations
 
 import json
@@ -34,8 +35,10 @@ def parse_params(text: str) -> DriverParams:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ValueError(f"--params is not valid JSON ({exc.msg} at position {exc.pos}); "
-                         "give an object such as '{\"time_headway\": 0.5}'") from None
+        raise ValueError(
+            f"--params is not valid JSON ({exc.msg} at position {exc.pos}); "
+            "give an object such as '{\"time_headway\": 0.5}'"
+        ) from None
     if not isinstance(data, dict):
         raise ValueError("--params must be a JSON object such as '{\"time_headway\": 0.5}'")
     return DriverParams.from_dict(data, base=_presets.paper()["moderate"])
@@ -53,19 +56,23 @@ def as_driver_params(params: DriverParams | Mapping[str, float]) -> DriverParams
         return params
     if isinstance(params, Mapping):
         return DriverParams.from_dict(params, base=_presets.paper()["moderate"])
-    raise TypeError(f"params must be a DriverParams or a dict of its fields (e.g. {{\"time_headway\": 0.5}}), "
-                    f"got {type(params).__name__}")
+    raise TypeError(
+        f'params must be a DriverParams or a dict of its fields (e.g. {{"time_headway": 0.5}}), '
+        f"got {type(params).__name__}"
+    )
 
 
-def load_classifier(path: str | Path, scenario: str | None = None
-                    ) -> tuple[Classifier | StyleClassifier, dict[str, Any]]:
+def load_classifier(
+    path: str | Path, scenario: str | None = None
+) -> tuple[Classifier | StyleClassifier, dict[str, Any]]:
     """The classifier and provenance of a calibrated presets file (a ``PresetsFileError`` /
     ``ValueError`` naming the file when it is not one, or was calibrated on another scenario)."""
     doc = _presets.read(path)
     raw = doc.get("classifier")
     if raw is None:
-        raise _presets.PresetsFileError(f"{str(path)!r} holds presets but no classifier "
-                                        "(write one with `socialdrive calibrate`)")
+        raise _presets.PresetsFileError(
+            f"{str(path)!r} holds presets but no classifier (write one with `socialdrive calibrate`)"
+        )
     try:
         clf = _classifier.from_dict(raw)
         Protocol.from_dict(clf.protocol)
@@ -74,13 +81,20 @@ def load_classifier(path: str | Path, scenario: str | None = None
     provenance = doc.get("provenance") or {}
     calibrated_on = clf.protocol.get("scenario")
     if scenario is not None and calibrated_on != scenario:
-        raise ValueError(f"{str(path)!r} was calibrated on scenario {calibrated_on!r}, not {scenario!r}; "
-                         f"give --presets of a {scenario} sweep")
+        raise ValueError(
+            f"{str(path)!r} was calibrated on scenario {calibrated_on!r}, not {scenario!r}; "
+            f"give --presets of a {scenario} sweep"
+        )
     return clf, provenance
 
 
-def classify_params(params: DriverParams | Mapping[str, float], scenario: str, presets_path: str | Path | None = None,
-                    seeds: int | None = None, backend: str | None = None) -> dict[str, Any]:
+def classify_params(
+    params: DriverParams | Mapping[str, float],
+    scenario: str,
+    presets_path: str | Path | None = None,
+    seeds: int | None = None,
+    backend: str | None = None,
+) -> dict[str, Any]:
     """Simulate the stored protocol for ``params`` and classify.
 
     Returns ``{"behavior", "lateral", "longitudinal", "score", "score_lateral",
@@ -102,25 +116,44 @@ def classify_params(params: DriverParams | Mapping[str, float], scenario: str, p
     if isinstance(clf, StyleClassifier):
         s = clf.scores(agg)
         classes = clf.classes(agg)
-        head = {"behavior": classes["behavior"], "lateral": classes["lateral"], "longitudinal": classes["longitudinal"],
-                "score": float(s["combined"]), "score_lateral": float(s["lateral"]),
-                "score_longitudinal": float(s["longitudinal"])}
+        head = {
+            "behavior": classes["behavior"],
+            "lateral": classes["lateral"],
+            "longitudinal": classes["longitudinal"],
+            "score": float(s["combined"]),
+            "score_lateral": float(s["lateral"]),
+            "score_longitudinal": float(s["longitudinal"]),
+        }
     else:
         score = clf.score(agg["sle_l"], agg["sle_o"])
-        head = {"behavior": clf.classify_score(score), "lateral": None, "longitudinal": None, "score": float(score),
-                "score_lateral": None, "score_longitudinal": None}
-    return {**head, "thresholds": list(clf.thresholds), "seeds": n, "backend": protocol.backend,
-            "presets": str(path), **figures}
+        head = {
+            "behavior": clf.classify_score(score),
+            "lateral": None,
+            "longitudinal": None,
+            "score": float(score),
+            "score_lateral": None,
+            "score_longitudinal": None,
+        }
+    return {
+        **head,
+        "thresholds": list(clf.thresholds),
+        "seeds": n,
+        "backend": protocol.backend,
+        "presets": str(path),
+        **figures,
+    }
 
 
-def classify_presets(presets: Mapping[str, DriverParams], scenario: str, presets_path: str | Path | None = None,
-                     seeds: int | None = None) -> dict[str, str]:
+def classify_presets(
+    presets: Mapping[str, DriverParams], scenario: str, presets_path: str | Path | None = None, seeds: int | None = None
+) -> dict[str, str]:
     """Class (the single label) of each named parameter set (e.g. the paper's Table 3)."""
     return {name: classify_params(p, scenario, presets_path, seeds)["behavior"] for name, p in presets.items()}
 
 
-def classify_axes(presets: Mapping[str, DriverParams], scenario: str, presets_path: str | Path | None = None,
-                  seeds: int | None = None) -> dict[str, dict[str, str]]:
+def classify_axes(
+    presets: Mapping[str, DriverParams], scenario: str, presets_path: str | Path | None = None, seeds: int | None = None
+) -> dict[str, dict[str, str]]:
     """``{"lateral", "longitudinal", "behavior"}`` classes of each named parameter set."""
     out = {}
     for name, p in presets.items():

@@ -5,6 +5,7 @@
 - ``params_vs_score.png``: each varied parameter against the aggressiveness score;
 - ``sle_timeseries.png``: SLE_l(t) and SLE_o(t) of one probe driving each calibrated preset.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -19,8 +20,10 @@ COLORS = {"aggressive": "#d62728", "moderate": "#ff7f0e", "conservative": "#1f77
 
 def _plt():
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -31,8 +34,14 @@ def _save(fig, path: Path) -> Path:
         _plt().close(fig)
 
 
-def sle_scatter(samples, anchors: Mapping[str, tuple[float, float]], calibrated: Mapping[str, tuple[float, float]],
-                path: Path, title: str = "", how: str = "per sample") -> Path:
+def sle_scatter(
+    samples,
+    anchors: Mapping[str, tuple[float, float]],
+    calibrated: Mapping[str, tuple[float, float]],
+    path: Path,
+    title: str = "",
+    how: str = "per sample",
+) -> Path:
     """SLE_l vs SLE_o per sample coloured by class (``samples``: DataFrame with sle_l, sle_o, behavior)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
@@ -47,8 +56,16 @@ def sle_scatter(samples, anchors: Mapping[str, tuple[float, float]], calibrated:
     ax.set_xlabel("SLE_o = |dC_D/dt| [vehicles/s]")
     ax.set_ylabel("SLE_l = |dC_C/dt| [1/(m s)]")
     ax.set_title((title or "SLE of the sweep") + f"\n({how})", fontsize=10)
-    ax.text(0.99, 0.01, "stars: paper presets (sweep episodes); diamonds: calibrated presets (fresh episodes)",
-            transform=ax.transAxes, ha="right", va="bottom", fontsize=7, color="0.3")
+    ax.text(
+        0.99,
+        0.01,
+        "stars: paper presets (sweep episodes); diamonds: calibrated presets (fresh episodes)",
+        transform=ax.transAxes,
+        ha="right",
+        va="bottom",
+        fontsize=7,
+        color="0.3",
+    )
     ax.legend(fontsize=8)
     return _save(fig, path)
 

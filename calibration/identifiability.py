@@ -30,6 +30,7 @@ would be an accident. :func:`keep_identified` then gives each preset the referen
 >>> sensitivity(s, ["time_headway", "min_gap"], band=1.0)["identified"].tolist()
 [True, False]
 """
+
 from __future__ import annotations
 
 from typing import Mapping, Sequence
@@ -64,9 +65,18 @@ def _bin_means(group: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.bincount(group, weights=y) / np.maximum(counts, 1)
 
 
-def sensitivity(samples, names: Sequence[str], band: float, bins: int = 10, permutations: int = 200,
-                alpha: float = 0.01, min_effect: float = 0.2, seed: int = 0, score: str = "score",
-                features: Sequence[str] = OUTPUTS[1:]):
+def sensitivity(
+    samples,
+    names: Sequence[str],
+    band: float,
+    bins: int = 10,
+    permutations: int = 200,
+    alpha: float = 0.01,
+    min_effect: float = 0.2,
+    seed: int = 0,
+    score: str = "score",
+    features: Sequence[str] = OUTPUTS[1:],
+):
     """One row per field, in the order measured: ``field, eta2_score, eta2_<feature>...,
     effect, null, effect_per_band, identified`` (module docstring). ``band``: the moderate band's
     width ``t_high - t_low`` in score units (1 for a band-unit score); ``score``: the column of
@@ -90,11 +100,20 @@ def sensitivity(samples, names: Sequence[str], band: float, bins: int = 10, perm
         group = _bins(xs[name], bins)
         means = _bin_means(group, residual)
         effect = float(means.max() - means.min())
-        null = float(np.quantile([np.ptp(_bin_means(group, rng.permutation(residual))) for _ in range(permutations)],
-                                 1 - alpha))
+        null = float(
+            np.quantile([np.ptp(_bin_means(group, rng.permutation(residual))) for _ in range(permutations)], 1 - alpha)
+        )
         identified = effect > null and effect >= min_effect * band
-        rows.append({"field": name, **{f"eta2_{out}": eta[name][out] for out in outputs}, "effect": effect,
-                     "null": null, "effect_per_band": effect / band, "identified": bool(identified)})
+        rows.append(
+            {
+                "field": name,
+                **{f"eta2_{out}": eta[name][out] for out in outputs},
+                "effect": effect,
+                "null": null,
+                "effect_per_band": effect / band,
+                "identified": bool(identified),
+            }
+        )
         residual = residual - means[group]  # the next field is measured without this one's effect
     for name in names:
         if name not in varied:
@@ -102,8 +121,9 @@ def sensitivity(samples, names: Sequence[str], band: float, bins: int = 10, perm
     return pd.DataFrame(rows)
 
 
-def keep_identified(presets: Mapping[str, DriverParams], reference: Mapping[str, DriverParams],
-                    identified: Mapping[str, bool]) -> tuple[dict[str, DriverParams], dict[str, list[str]]]:
+def keep_identified(
+    presets: Mapping[str, DriverParams], reference: Mapping[str, DriverParams], identified: Mapping[str, bool]
+) -> tuple[dict[str, DriverParams], dict[str, list[str]]]:
     """Each preset with its not-identified fields set to the reference preset of the same name
     (unchanged where there is no such reference); and per preset the fields replaced."""
     out, replaced = {}, {}

@@ -3,6 +3,7 @@
 Read by the sweep (what is left to run) and by the fit (the finished table); a module of its own
 so that neither imports the other in a circle.
 """
+
 from __future__ import annotations
 
 import os

@@ -76,12 +76,12 @@ mission vehicle (the scenario options have no ramp stream), so the ramp adds no 
 Common random numbers: every sample uses episodes ``0 .. seeds-1`` of run seed ``seed``, so two
 samples see the same starts and the same background; their difference is the parameters'.
 """
+
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Mapping, Sequence
-
-import math
 
 import numpy as np
 
@@ -101,9 +101,14 @@ LATERAL_FEATURES = ("lane_change_rate", "cut_in_rate", "imposed_braking")
 REPORTED_FEATURES = ("sle_lane", "cut_ins_per_change", "braking_per_change")
 FEATURES = LONGITUDINAL_FEATURES + LATERAL_FEATURES + REPORTED_FEATURES
 #: ``centrality.lateral_estimates`` column of each lateral feature
-LATERAL_COLUMNS = {"lane_change_rate": "lane_changes_per_min", "cut_in_rate": "tight_cut_ins_per_min",
-                   "imposed_braking": "imposed_braking_per_min", "sle_lane": "sle_lane_mean",
-                   "cut_ins_per_change": "tight_cut_ins_per_change", "braking_per_change": "imposed_braking_per_change"}
+LATERAL_COLUMNS = {
+    "lane_change_rate": "lane_changes_per_min",
+    "cut_in_rate": "tight_cut_ins_per_min",
+    "imposed_braking": "imposed_braking_per_min",
+    "sle_lane": "sle_lane_mean",
+    "cut_ins_per_change": "tight_cut_ins_per_change",
+    "braking_per_change": "imposed_braking_per_change",
+}
 AGGREGATES = ("trimmed", "median", "mean")
 TRIM = 0.2  # share cut from each end by the trimmed mean
 
@@ -116,21 +121,21 @@ class Protocol:
     n_hvs: int = 24
     n_avs: int = 0
     n_probes: int = 8
-    duration: float = 30.0            # [s] recorded per episode
-    policy_frequency: float = 5.0     # [Hz] frames per second of the recording
-    radius: float = 15.0              # [m] traffic-graph radius (closeness and degree)
-    statistic: str = "mean"           # SLE per vehicle over the episode: "mean" or "max" (the paper's SLE_max)
-    aggregate: str = "trimmed"        # over probes (and seeds): "trimmed" mean, "median" or "mean"
+    duration: float = 30.0  # [s] recorded per episode
+    policy_frequency: float = 5.0  # [Hz] frames per second of the recording
+    radius: float = 15.0  # [m] traffic-graph radius (closeness and degree)
+    statistic: str = "mean"  # SLE per vehicle over the episode: "mean" or "max" (the paper's SLE_max)
+    aggregate: str = "trimmed"  # over probes (and seeds): "trimmed" mean, "median" or "mean"
     background_speed: tuple[float, float] = (14.0, 30.0)  # [m/s] background desired speeds
     background: DriverParams = field(default_factory=lambda: _presets.paper()["moderate"])
     backend: str = "fast"
-    seed: int = 0                     # run seed; a sample's seed k is episode k of this run
+    seed: int = 0  # run seed; a sample's seed k is episode k of this run
     road_length: float | None = None  # [m] main road; None: long enough that nobody reaches its end
-    lanes: int | None = 4             # main lanes; None: the scenario's (3)
-    spawn_end: float | None = None    # [m] end of the start window (density); None: the scenario's (350)
-    lane_cost: float = 15.0           # [m] one lane in the lane-aware closeness (centrality.lateral)
-    cut_in_time_gap: float = 1.0      # [s] a cut-in is tight when the new follower's time gap is below it
-    braking_horizon: float = 2.0      # [s] window after a lane change for the braking it imposed
+    lanes: int | None = 4  # main lanes; None: the scenario's (3)
+    spawn_end: float | None = None  # [m] end of the start window (density); None: the scenario's (350)
+    lane_cost: float = 15.0  # [m] one lane in the lane-aware closeness (centrality.lateral)
+    cut_in_time_gap: float = 1.0  # [s] a cut-in is tight when the new follower's time gap is below it
+    braking_horizon: float = 2.0  # [s] window after a lane change for the braking it imposed
 
     def __post_init__(self):
         check_choice("scenario", self.scenario, SCENARIOS)
@@ -141,8 +146,9 @@ class Protocol:
         if self.n_avs < 0:
             raise ValueError(f"n_avs={self.n_avs} must be >= 0")
         if not 1 <= self.n_probes <= self.n_hvs - 1:
-            raise ValueError(f"n_probes={self.n_probes} must be in 1..n_hvs-1 = {self.n_hvs - 1} "
-                             "(HV 0 is the mission vehicle)")
+            raise ValueError(
+                f"n_probes={self.n_probes} must be in 1..n_hvs-1 = {self.n_hvs - 1} (HV 0 is the mission vehicle)"
+            )
         if not self.duration > 0:
             raise ValueError(f"duration={self.duration!r} must be > 0 s")
         if not self.policy_frequency > 0:
@@ -162,7 +168,9 @@ class Protocol:
         if self.road_length is None:
             # Nobody reaches the end: a vehicle leaving the road changes every closeness at once.
             spawn_end = self.spawn_end if self.spawn_end is not None else default_layout(self.scenario).spawn_end
-            object.__setattr__(self, "road_length", float(math.ceil((spawn_end + MAX_SPEED * self.duration + 100.0) / 50.0) * 50.0))
+            object.__setattr__(
+                self, "road_length", float(math.ceil((spawn_end + MAX_SPEED * self.duration + 100.0) / 50.0) * 50.0)
+            )
         elif not self.road_length > 0:
             raise ValueError(f"road_length={self.road_length!r} must be > 0 m")
         if int(round(self.policy_frequency)) != self.policy_frequency:
@@ -177,8 +185,9 @@ class Protocol:
         # rather than the simulator at the first episode.
         from socialdrive.traffic.options import ScenarioOptions
 
-        ScenarioOptions(scenario=self.scenario, n_avs=self.n_avs, n_hvs=self.n_hvs,
-                        behavior=self.background, **_sim_config(self))
+        ScenarioOptions(
+            scenario=self.scenario, n_avs=self.n_avs, n_hvs=self.n_hvs, behavior=self.background, **_sim_config(self)
+        )
 
     # -- vehicles -----------------------------------------------------------------------------
     @property
@@ -222,7 +231,9 @@ class Protocol:
         known = {f.name for f in fields(cls)}
         unknown = set(data) - known
         if unknown:
-            raise ValueError(f"unknown protocol option(s) {', '.join(sorted(unknown))}; accepted: {', '.join(sorted(known))}")
+            raise ValueError(
+                f"unknown protocol option(s) {', '.join(sorted(unknown))}; accepted: {', '.join(sorted(known))}"
+            )
         data = dict(data)
         # A protocol written before ``lanes`` existed drove the scenario's own lanes (3).
         data.setdefault("lanes", None)
@@ -237,8 +248,9 @@ class Protocol:
 
 
 # -- scoring one trajectory ------------------------------------------------------------------
-def min_time_to_collision(x: np.ndarray, lane: np.ndarray, vx: np.ndarray, vehicles: Sequence[int],
-                          length: float = VEHICLE_LENGTH) -> np.ndarray:
+def min_time_to_collision(
+    x: np.ndarray, lane: np.ndarray, vx: np.ndarray, vehicles: Sequence[int], length: float = VEHICLE_LENGTH
+) -> np.ndarray:
     """(len(vehicles),) minimum time-to-collision [s] of each vehicle behind its same-lane leader.
 
     TTC = (x_leader - x - length) / (v - v_leader) at frames where the closing speed
@@ -253,7 +265,7 @@ def min_time_to_collision(x: np.ndarray, lane: np.ndarray, vx: np.ndarray, vehic
     lane = np.asarray(lane)
     out = np.full(len(vehicles), np.inf)
     for i, k in enumerate(vehicles):
-        dx = x - x[:, [k]]                                   # (T, N) ahead > 0
+        dx = x - x[:, [k]]  # (T, N) ahead > 0
         same = (lane == lane[:, [k]]) & (dx > 0) & ~np.isnan(x)
         same[:, k] = False
         dx = np.where(same, dx, np.inf)
@@ -288,11 +300,22 @@ def score_trajectory(trajectory, protocol: Protocol) -> dict[str, Any]:
     table = style_estimates(positions, tr.speeds, tr.dt, protocol.radius)
     sle_l = np.asarray(table[f"sle_l_{protocol.statistic}"], dtype=float)[probes]
     sle_o = np.asarray(table[f"sle_o_{protocol.statistic}"], dtype=float)[probes]
-    lateral = lateral_estimates(positions, tr.speeds, tr.lane, tr.dt, protocol.radius, protocol.lane_cost,
-                                max_time_gap=protocol.cut_in_time_gap, length=VEHICLE_LENGTH,
-                                horizon=protocol.braking_horizon)
-    values = {"sle_l": sle_l, "sle_o": sle_o,
-              **{f: np.asarray(lateral[c], dtype=float)[probes] for f, c in LATERAL_COLUMNS.items()}}
+    lateral = lateral_estimates(
+        positions,
+        tr.speeds,
+        tr.lane,
+        tr.dt,
+        protocol.radius,
+        protocol.lane_cost,
+        max_time_gap=protocol.cut_in_time_gap,
+        length=VEHICLE_LENGTH,
+        horizon=protocol.braking_horizon,
+    )
+    values = {
+        "sle_l": sle_l,
+        "sle_o": sle_o,
+        **{f: np.asarray(lateral[c], dtype=float)[probes] for f, c in LATERAL_COLUMNS.items()},
+    }
     present = tr.present
     speeds = tr.speeds[:, probes]
     lc = _lane_changes_per_minute(tr.lane[:, probes], present[:, probes], tr.dt)
@@ -312,8 +335,12 @@ def score_trajectory(trajectory, protocol: Protocol) -> dict[str, Any]:
 # -- simulating ------------------------------------------------------------------------------
 def _sim_config(protocol: Protocol) -> dict[str, Any]:
     road = {k: getattr(protocol, k) for k in ("lanes", "spawn_end") if getattr(protocol, k) is not None}
-    return {"duration": protocol.duration, "policy_frequency": int(round(protocol.policy_frequency)),
-            "length": protocol.road_length, **road}
+    return {
+        "duration": protocol.duration,
+        "policy_frequency": int(round(protocol.policy_frequency)),
+        "length": protocol.road_length,
+        **road,
+    }
 
 
 def _collect(sim, protocol: Protocol, n_slots: int) -> list:
@@ -345,15 +372,24 @@ def simulate(params: DriverParams, protocol: Protocol, seeds: int) -> list:
     from socialdrive.traffic import make_simulator
 
     seeds = int(seeds)
-    sim = make_simulator(protocol.scenario, protocol.behavior(params), num_envs=seeds,
-                         n_avs=protocol.n_avs, n_hvs=protocol.n_hvs, backend=protocol.backend,
-                         seed=protocol.seed, record=True, **_sim_config(protocol))
+    sim = make_simulator(
+        protocol.scenario,
+        protocol.behavior(params),
+        num_envs=seeds,
+        n_avs=protocol.n_avs,
+        n_hvs=protocol.n_hvs,
+        backend=protocol.backend,
+        seed=protocol.seed,
+        record=True,
+        **_sim_config(protocol),
+    )
     sim.reset(seed=protocol.seed)
     return _collect(sim, protocol, seeds)
 
 
-def simulate_many(params_list: Sequence[DriverParams], protocol: Protocol, seeds: int,
-                  batch: bool = True) -> list[list]:
+def simulate_many(
+    params_list: Sequence[DriverParams], protocol: Protocol, seeds: int, batch: bool = True
+) -> list[list]:
     """``simulate`` for each parameter set; on the fast backend all their episodes run as one
     batch (``len(params_list) * seeds`` slots), which is several times faster per episode."""
     params_list = list(params_list)
@@ -365,12 +401,20 @@ def simulate_many(params_list: Sequence[DriverParams], protocol: Protocol, seeds
     # Slot i * seeds + k drives parameter set i in episode k: every sample sees the same episodes.
     behaviors = [protocol.behavior(p) for p in params_list for _ in range(seeds)]
     episodes = [k for _ in params_list for k in range(seeds)]
-    sim = FastSimulator(protocol.scenario, behaviors[0], num_envs=len(behaviors), n_avs=protocol.n_avs,
-                        n_hvs=protocol.n_hvs, seed=protocol.seed, record=True, slot_behaviors=behaviors,
-                        **_sim_config(protocol))
+    sim = FastSimulator(
+        protocol.scenario,
+        behaviors[0],
+        num_envs=len(behaviors),
+        n_avs=protocol.n_avs,
+        n_hvs=protocol.n_hvs,
+        seed=protocol.seed,
+        record=True,
+        slot_behaviors=behaviors,
+        **_sim_config(protocol),
+    )
     sim.reset(seed=protocol.seed, episodes=episodes)
     flat = _collect(sim, protocol, len(behaviors))
-    return [flat[i * seeds:(i + 1) * seeds] for i in range(len(params_list))]
+    return [flat[i * seeds : (i + 1) * seeds] for i in range(len(params_list))]
 
 
 def run_sample(params: DriverParams, protocol: Protocol, seeds: int) -> list[dict[str, Any]]:
@@ -380,8 +424,10 @@ def run_sample(params: DriverParams, protocol: Protocol, seeds: int) -> list[dic
 
 def run_samples(params_list: Sequence[DriverParams], protocol: Protocol, seeds: int) -> list[list[dict[str, Any]]]:
     """``run_sample`` for each parameter set (batched on the fast backend)."""
-    return [[{"seed": k, **score_trajectory(tr, protocol)} for k, tr in enumerate(trajs)]
-            for trajs in simulate_many(params_list, protocol, seeds)]
+    return [
+        [{"seed": k, **score_trajectory(tr, protocol)} for k, tr in enumerate(trajs)]
+        for trajs in simulate_many(params_list, protocol, seeds)
+    ]
 
 
 def centre(values, how: str = "trimmed") -> float:
@@ -407,8 +453,7 @@ def aggregate(rows: Sequence[Mapping[str, Any]], how: str = "trimmed") -> dict[s
     """One sample's figures from its per-seed rows: each feature (``FEATURES``) pooled over all
     probes of all seeds (``centre(..., how)``), the macroscopic figures means over seeds
     (``min_ttc``: the median of the per-seed minima, robust to one close call)."""
-    pooled = {f: centre(np.concatenate([np.asarray(r[f"probe_{f}"], float) for r in rows]), how)
-              for f in FEATURES}
+    pooled = {f: centre(np.concatenate([np.asarray(r[f"probe_{f}"], float) for r in rows]), how) for f in FEATURES}
     return {
         **pooled,
         "mean_speed": float(np.nanmean([r["mean_speed"] for r in rows])),

@@ -17,6 +17,7 @@ reports and the command line may use it, calibration may not import reports).
 - SIGTERM inside the session stops the command like Ctrl-C (``KeyboardInterrupt``): the
   pending tasks are cancelled and the session is shut down on the way out.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -50,8 +51,7 @@ class RayOptions:
     runtime_env: Mapping[str, Any] | None = field(default=None, hash=False)
 
     def __post_init__(self):
-        for name, low, strict in (("timeout", 0.0, True), ("cpus_per_task", 0.0, False),
-                                  ("gpus_per_task", 0.0, False)):
+        for name, low, strict in (("timeout", 0.0, True), ("cpus_per_task", 0.0, False), ("gpus_per_task", 0.0, False)):
             v = getattr(self, name)
             try:
                 v = float(v)
@@ -94,7 +94,7 @@ def parse_runtime_env(text: str | None) -> dict[str, Any] | None:
     except json.JSONDecodeError as exc:
         raise ValueError(f"--ray-runtime-env {text!r} is neither a JSON object nor a JSON file ({exc.msg})") from None
     if not isinstance(doc, dict):
-        raise ValueError(f"--ray-runtime-env {text!r} must be a JSON object, e.g. '{{\"pip\": [\"socialdrive\"]}}'")
+        raise ValueError(f'--ray-runtime-env {text!r} must be a JSON object, e.g. \'{{"pip": ["socialdrive"]}}\'')
     return doc
 
 
@@ -148,8 +148,12 @@ def _connect(ray, address: str, timeout: float, runtime_env) -> None:
 
     def init():
         try:
-            ray.init(address=address, log_to_driver=False, logging_level=logging.ERROR,
-                     runtime_env=dict(runtime_env) if runtime_env else None)
+            ray.init(
+                address=address,
+                log_to_driver=False,
+                logging_level=logging.ERROR,
+                runtime_env=dict(runtime_env) if runtime_env else None,
+            )
             box["ok"] = True
         except BaseException as exc:  # noqa: BLE001 - handed to the main thread
             box["error"] = exc
@@ -164,14 +168,21 @@ def _connect(ray, address: str, timeout: float, runtime_env) -> None:
         raise ValueError(f"cannot connect to the Ray cluster at {address!r} ({_first_line(box['error'])})") from None
     if helper.is_alive():
         # The helper keeps trying in the background (a daemon thread: it does not keep the process up).
-        raise ValueError(f"the Ray cluster at {address!r} did not answer within {timeout:g} s (is a head running "
-                         f"there, `ray start --head`? a longer wait: --ray-timeout)")
+        raise ValueError(
+            f"the Ray cluster at {address!r} did not answer within {timeout:g} s (is a head running "
+            f"there, `ray start --head`? a longer wait: --ray-timeout)"
+        )
 
 
 def _start_local(ray, num_cpus: int | None, runtime_env) -> None:
     try:
-        ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
-                 runtime_env=dict(runtime_env) if runtime_env else None)
+        ray.init(
+            num_cpus=num_cpus,
+            include_dashboard=False,
+            log_to_driver=False,
+            logging_level=logging.ERROR,
+            runtime_env=dict(runtime_env) if runtime_env else None,
+        )
     except Exception as exc:  # Ray raises ConnectionError, RuntimeError or ValueError here
         raise ValueError(f"cannot start a local Ray ({_first_line(exc)})") from None
 

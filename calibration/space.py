@@ -23,6 +23,7 @@ All are seeded: the same space, sampler, count and seed give the same samples.
 >>> len(samples), samples[0].desired_speed
 (4, 30.0)
 """
+
 from __future__ import annotations
 
 import math
@@ -45,8 +46,10 @@ DEFAULTS_FILE = Path(__file__).with_name("defaults.toml")
 
 def _read_defaults() -> tuple[dict[str, tuple[float, float]], dict[str, float]]:
     doc = read_document(DEFAULTS_FILE, "default parameter-space file")
-    return ({n: (float(lo), float(hi)) for n, (lo, hi) in doc["ranges"].items()},
-            {n: float(v) for n, v in doc["fixed"].items()})
+    return (
+        {n: (float(lo), float(hi)) for n, (lo, hi) in doc["ranges"].items()},
+        {n: float(v) for n, v in doc["fixed"].items()},
+    )
 
 
 DEFAULT_RANGES, DEFAULT_FIXED = _read_defaults()
@@ -60,8 +63,7 @@ def _check_range(name: str, low, high) -> tuple[float, float]:
     except ValueError as exc:
         raise ValueError(f"range of {name}: {exc}") from None
     if lo > hi:
-        raise ValueError(f"range of {name}: low={lo:g} > high={hi:g}; give low <= high "
-                         f"within {describe_range(name)}")
+        raise ValueError(f"range of {name}: low={lo:g} > high={hi:g}; give low <= high within {describe_range(name)}")
     return lo, hi
 
 
@@ -123,11 +125,11 @@ class ParameterSpace:
     def from_toml(cls, path: str | Path) -> "ParameterSpace":
         """Read ``[ranges]`` / ``[fixed]`` tables from a TOML file (or its ``[space]`` table)::
 
-            [ranges]
-            time_headway = [0.5, 3.0]
-            politeness = [0.0, 1.0]
-            [fixed]
-            desired_speed = 30.0
+        [ranges]
+        time_headway = [0.5, 3.0]
+        politeness = [0.0, 1.0]
+        [fixed]
+        desired_speed = 30.0
         """
         doc = read_document(path, "parameter-space file")
         if "space" in doc:
@@ -152,8 +154,11 @@ class ParameterSpace:
         return ParameterSpace(ranges=new_ranges, fixed=new_fixed, base=self.base)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"ranges": {n: [lo, hi] for n, (lo, hi) in self.ranges.items()},
-                "fixed": dict(self.fixed), "base": self.base.to_dict()}
+        return {
+            "ranges": {n: [lo, hi] for n, (lo, hi) in self.ranges.items()},
+            "fixed": dict(self.fixed),
+            "base": self.base.to_dict(),
+        }
 
     # -- sampling -----------------------------------------------------------------------------
     @property
@@ -208,11 +213,13 @@ def grid_levels(samples: int, dim: int) -> int:
     k = int(math.floor(samples ** (1.0 / dim) + 1e-9))
     while (k + 1) ** dim <= samples:
         k += 1
-    while k > 1 and k ** dim > samples:
+    while k > 1 and k**dim > samples:
         k -= 1
     if k < 2:
-        raise ValueError(f"samples={samples} is too few for a grid over {dim} fields: a grid needs at least "
-                         f"2^{dim} = {2 ** dim} samples; use --sampler lhs|sobol|random or vary fewer fields")
+        raise ValueError(
+            f"samples={samples} is too few for a grid over {dim} fields: a grid needs at least "
+            f"2^{dim} = {2**dim} samples; use --sampler lhs|sobol|random or vary fewer fields"
+        )
     return k
 
 

@@ -20,6 +20,7 @@ Results do not depend on the number of workers or the executor: a sample's rows 
 its parameters and the protocol (fixed episode seeds), samples come from the seeded sampler, and
 rows are sorted before anything is fitted.
 """
+
 from __future__ import annotations
 
 import json
@@ -31,10 +32,9 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from socialdrive.traffic import presets as _presets
+from socialdrive.traffic.atomic import atomic_parquet
 from socialdrive.traffic.checks import check_choice, check_int
 from socialdrive.traffic.params import DriverParams
-
-from socialdrive.traffic.atomic import atomic_parquet
 
 from .anchors import ANCHOR_IDS, ANCHOR_ROLES, axis_anchors  # noqa: F401 (the sweep's anchor rows)
 from .parts import read_rows
@@ -45,6 +45,8 @@ from .space import SAMPLERS, ParameterSpace
 CONFIG_FORMAT = "socialdrive/calibration-sweep"
 CONFIG_VERSION = 2  # 2: lateral figures and the two axes' anchors
 EXECUTORS = ("local", "ray")
+
+
 @dataclass(frozen=True)
 class SweepConfig:
     """Everything that determines a sweep's numbers (workers and executor do not)."""
@@ -63,9 +65,16 @@ class SweepConfig:
         object.__setattr__(self, "seed", check_int("seed", self.seed, low=0))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"format": CONFIG_FORMAT, "version": CONFIG_VERSION, "samples": self.samples,
-                "seeds": self.seeds, "sampler": self.sampler, "seed": int(self.seed),
-                "space": self.space.to_dict(), "protocol": self.protocol.to_dict()}
+        return {
+            "format": CONFIG_FORMAT,
+            "version": CONFIG_VERSION,
+            "samples": self.samples,
+            "seeds": self.seeds,
+            "sampler": self.sampler,
+            "seed": int(self.seed),
+            "space": self.space.to_dict(),
+            "protocol": self.protocol.to_dict(),
+        }
 
     def sample_table(self) -> list[tuple[int, str, str, DriverParams]]:
         """(sample id, role, name, params) of every sample: the sweep's, then the anchors."""
@@ -85,6 +94,7 @@ def _limit_threads() -> None:
         os.environ.setdefault(var, "1")
     try:
         import torch
+
         torch.set_num_threads(1)
     except Exception:  # torch is not needed here; only limit it when present
         pass
@@ -122,33 +132,45 @@ def prepare_dir(config: SweepConfig, out_dir: str | os.PathLike) -> Path:
             raise ValueError(f"{str(cfg_path)!r} is corrupt; remove {str(out)!r} or choose another --out") from None
         if _canonical(old) != _canonical(json.loads(_canonical(doc))):
             diff = sorted(k for k in set(old) | set(doc) if _canonical(old.get(k)) != _canonical(doc.get(k)))
-            raise ValueError(f"{str(out)!r} holds a sweep with a different configuration (differs in: "
-                             f"{', '.join(diff)}); use another --out, or the same options to resume")
+            raise ValueError(
+                f"{str(out)!r} holds a sweep with a different configuration (differs in: "
+                f"{', '.join(diff)}); use another --out, or the same options to resume"
+            )
         return out
     if out.exists() and any(out.iterdir()):
-        raise ValueError(f"{str(out)!r} is not empty and holds no calibration sweep (no config.json); "
-                         "choose a new or empty --out")
+        raise ValueError(
+            f"{str(out)!r} is not empty and holds no calibration sweep (no config.json); choose a new or empty --out"
+        )
     out.mkdir(parents=True, exist_ok=True)
     os.chmod(_presets.write_json_atomic(doc, cfg_path), 0o644)
     return out
 
 
 # -- executors ---------------------------------------------------------------------------------
-def _chunks(todo: Sequence[tuple[int, str, str, DriverParams]], size: int, protocol: Protocol,
-            seeds: int) -> list[dict[str, Any]]:
+def _chunks(
+    todo: Sequence[tuple[int, str, str, DriverParams]], size: int, protocol: Protocol, seeds: int
+) -> list[dict[str, Any]]:
     tasks = []
     for i in range(0, len(todo), size):
-        part = todo[i:i + size]
-        tasks.append({"ids": [(sid, role, name) for sid, role, name, _ in part],
-                      "params": [p.to_dict() for *_, p in part],
-                      "protocol": protocol.to_dict(), "seeds": seeds})
+        part = todo[i : i + size]
+        tasks.append(
+            {
+                "ids": [(sid, role, name) for sid, role, name, _ in part],
+                "params": [p.to_dict() for *_, p in part],
+                "protocol": protocol.to_dict(),
+                "seeds": seeds,
+            }
+        )
     return tasks
 
 
 def _retry_note(task: Mapping[str, Any], attempt: int, retries: int, exc: BaseException) -> None:
     first = task["ids"][0][0] if task["ids"] else 0
-    print(f"socialdrive calibrate: the chunk from sample {first} failed ({one_line(exc)}); retry {attempt} of {retries}",
-          file=sys.stderr, flush=True)
+    print(
+        f"socialdrive calibrate: the chunk from sample {first} failed ({one_line(exc)}); retry {attempt} of {retries}",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def _run_local(tasks, workers: int, retries: int = 0):
@@ -170,8 +192,7 @@ def _run_local(tasks, workers: int, retries: int = 0):
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     # spawn: workers start clean (no inherited threads or simulator state) on every platform.
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                               initializer=_limit_threads)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_limit_threads)
     try:
         pending = {pool.submit(run_chunk, t): (t, 0) for t in tasks}
         while pending:
@@ -207,8 +228,10 @@ def _run_ray(tasks, workers: int, ray_options: RayOptions):
                         if attempt >= ray_options.retries:
                             # one line for the command (a ValueError is what it prints as one line);
                             # the finished chunks are already written
-                            raise ValueError(f"a chunk of samples failed on Ray ({one_line(exc)}); the finished ones are kept: "
-                                             f"rerun the same command to resume, or give --retries N") from None
+                            raise ValueError(
+                                f"a chunk of samples failed on Ray ({one_line(exc)}); the finished ones are kept: "
+                                f"rerun the same command to resume, or give --retries N"
+                            ) from None
                         _retry_note(task, attempt + 1, ray_options.retries, exc)
                         pending[remote.remote(task)] = (task, attempt + 1)
                         continue
@@ -224,8 +247,13 @@ def _stream(tasks, workers: int, executor: str, ray_options: RayOptions):
     return _run_ray(tasks, workers, ray_options)
 
 
-def score_many_with(workers: int, executor: str, ray_address: str | None = None, chunk: int | None = None,
-                    ray_options: RayOptions | None = None):
+def score_many_with(
+    workers: int,
+    executor: str,
+    ray_address: str | None = None,
+    chunk: int | None = None,
+    ray_options: RayOptions | None = None,
+):
     """A ``score_many(params, protocol, seeds)`` running on the sweep's executor: per parameter
     set its per-episode rows, in input order (for the fit's validation episodes)."""
     ray_options = _with_address(ray_options, ray_address)
@@ -240,6 +268,7 @@ def score_many_with(workers: int, executor: str, ray_address: str | None = None,
             for row in rows:
                 out[row["sample"]].append(row)
         return [sorted(rows, key=lambda r: r["seed"]) for rows in out]
+
     return score_many
 
 
@@ -255,9 +284,17 @@ def default_chunk(backend: str) -> int:
     return 32 if backend == "fast" else 1
 
 
-def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1, executor: str = "local",
-              ray_address: str | None = None, chunk: int | None = None, progress: bool = True,
-              finish: bool = True, ray_options: RayOptions | None = None) -> dict[str, Any]:
+def run_sweep(
+    config: SweepConfig,
+    out_dir: str | os.PathLike,
+    workers: int = 1,
+    executor: str = "local",
+    ray_address: str | None = None,
+    chunk: int | None = None,
+    progress: bool = True,
+    finish: bool = True,
+    ray_options: RayOptions | None = None,
+) -> dict[str, Any]:
     """Run (or resume) a sweep into ``out_dir`` and, with ``finish``, fit and write the results.
 
     Returns ``{"dir", "simulated", "skipped", "seconds", "samples_per_minute", ...}`` plus,
@@ -281,9 +318,17 @@ def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, workers: int = 1,
         return _sweep(config, out_dir, workers, executor, size, chunk, progress, finish, ray_options)
 
 
-def _sweep(config: SweepConfig, out_dir, workers: int, executor: str, size: int, chunk: int | None,
-           progress: bool, finish: bool,
-           ray_options: RayOptions) -> dict[str, Any]:
+def _sweep(
+    config: SweepConfig,
+    out_dir,
+    workers: int,
+    executor: str,
+    size: int,
+    chunk: int | None,
+    progress: bool,
+    finish: bool,
+    ray_options: RayOptions,
+) -> dict[str, Any]:
     out = prepare_dir(config, out_dir)
     table = config.sample_table()
     done = read_rows(out)
@@ -296,8 +341,10 @@ def _sweep(config: SweepConfig, out_dir, workers: int, executor: str, size: int,
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=len(table), initial=len(table) - len(todo), unit="sample", desc="calibrate",
-                   dynamic_ncols=True)
+
+        bar = tqdm(
+            total=len(table), initial=len(table) - len(todo), unit="sample", desc="calibrate", dynamic_ncols=True
+        )
     t0 = time.perf_counter()
     stream = _stream(tasks, workers, executor, ray_options)
     import pandas as pd
@@ -319,11 +366,19 @@ def _sweep(config: SweepConfig, out_dir, workers: int, executor: str, size: int,
         if close:
             close()
     seconds = time.perf_counter() - t0
-    result = {"dir": str(out), "simulated": n_done, "skipped": len(table) - len(todo),
-              "seconds": seconds, "samples_per_minute": (60.0 * n_done / seconds) if n_done and seconds > 0 else float("nan"),
-              "workers": workers, "executor": executor}
+    result = {
+        "dir": str(out),
+        "simulated": n_done,
+        "skipped": len(table) - len(todo),
+        "seconds": seconds,
+        "samples_per_minute": (60.0 * n_done / seconds) if n_done and seconds > 0 else float("nan"),
+        "workers": workers,
+        "executor": executor,
+    }
     if finish:
         from .fit import finish as _finish
-        result.update(_finish(config, out, score_many=score_many_with(workers, executor, chunk=chunk,
-                                                                      ray_options=ray_options)))
+
+        result.update(
+            _finish(config, out, score_many=score_many_with(workers, executor, chunk=chunk, ray_options=ray_options))
+        )
     return result

@@ -15,6 +15,7 @@ tracking pipeline would estimate them.
 >>> sorted(rec["truth"]["preset"].unique())
 ['leader', 'moderate']
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -28,8 +29,9 @@ from socialdrive.traffic.params import FIELD_RANGES, DriverParams
 LANE_WIDTH = 3.75  # [m]
 
 
-def leader_speed(duration: float, dt: float, rng, speed_range=(4.0, 28.0), leg: float = 8.0,
-                 max_accel: float = 2.0) -> np.ndarray:
+def leader_speed(
+    duration: float, dt: float, rng, speed_range=(4.0, 28.0), leg: float = 8.0, max_accel: float = 2.0
+) -> np.ndarray:
     """(K,) leader speeds [m/s]: a random walk through waypoints, acceleration-limited."""
     n = int(round(duration / dt))
     knots = np.arange(0.0, duration + leg, leg)
@@ -42,8 +44,9 @@ def leader_speed(duration: float, dt: float, rng, speed_range=(4.0, 28.0), leg: 
     return v
 
 
-def simulate_platoon(drivers: list[DriverParams], v_leader: np.ndarray, dt: float, lengths: np.ndarray,
-                     rng) -> tuple[np.ndarray, np.ndarray]:
+def simulate_platoon(
+    drivers: list[DriverParams], v_leader: np.ndarray, dt: float, lengths: np.ndarray, rng
+) -> tuple[np.ndarray, np.ndarray]:
     """(K, n + 1) true centres [m] and speeds [m/s] of the leader (column 0) and its followers.
 
     Followers start at their equilibrium gap for the leader's first speed (+-20 %)."""
@@ -61,16 +64,28 @@ def simulate_platoon(drivers: list[DriverParams], v_leader: np.ndarray, dt: floa
         v[k, 0] = v_leader[k]
         x[k, 0] = x[k - 1, 0] + 0.5 * (v[k - 1, 0] + v[k, 0]) * dt
         gaps = x[k - 1, :-1] - x[k - 1, 1:] - half
-        a = np.array([float(idm_acceleration(p, v[k - 1, i + 1], gaps[i], v[k - 1, i + 1] - v[k - 1, i]))
-                      for i, p in enumerate(drivers)])
+        a = np.array(
+            [
+                float(idm_acceleration(p, v[k - 1, i + 1], gaps[i], v[k - 1, i + 1] - v[k - 1, i]))
+                for i, p in enumerate(drivers)
+            ]
+        )
         v[k, 1:] = np.maximum(v[k - 1, 1:] + a * dt, 0.0)
         x[k, 1:] = x[k - 1, 1:] + 0.5 * (v[k - 1, 1:] + v[k, 1:]) * dt
     return x, v
 
 
-def simulate_platoons(presets: Mapping[str, DriverParams], n_platoons: int = 12, platoon_size: int = 10,
-                      duration: float = 60.0, frame_rate: float = 25.0, noise: float = 0.1, lanes: int = 3,
-                      seed: int = 0, speed_range=(4.0, 28.0)) -> dict:
+def simulate_platoons(
+    presets: Mapping[str, DriverParams],
+    n_platoons: int = 12,
+    platoon_size: int = 10,
+    duration: float = 60.0,
+    frame_rate: float = 25.0,
+    noise: float = 0.1,
+    lanes: int = 3,
+    seed: int = 0,
+    speed_range=(4.0, 28.0),
+) -> dict:
     """Simulate the recording of the module docstring.
 
     ``presets``: name -> DriverParams; each follower draws one uniformly. Returns
@@ -112,24 +127,67 @@ def simulate_platoons(presets: Mapping[str, DriverParams], n_platoons: int = 12,
             ax = savgol_filter(xn, window, 2, deriv=2, delta=dt)
             sign = -1.0 if direction == 1 else 1.0
             # highD: x, y is the upper-left corner of the box; direction 1 is mirrored through the origin.
-            rows.append(pd.DataFrame({
-                "frame": frames, "id": ids[i], "x": sign * xn - lengths[i] / 2.0, "y": sign * yn - widths[i] / 2.0,
-                "width": lengths[i], "height": widths[i], "xVelocity": sign * vx, "yVelocity": sign * vy,
-                "xAcceleration": sign * ax, "yAcceleration": 0.0,
-                "precedingId": ids[i - 1] if i else 0, "followingId": ids[i + 1] if i < platoon_size else 0,
-                "laneId": 2 + lane}))
-            meta.append({"id": ids[i], "width": lengths[i], "height": widths[i], "initialFrame": frames[0],
-                         "finalFrame": frames[-1], "numFrames": k_steps, "class": "Car",
-                         "drivingDirection": direction, "numLaneChanges": 0})
+            rows.append(
+                pd.DataFrame(
+                    {
+                        "frame": frames,
+                        "id": ids[i],
+                        "x": sign * xn - lengths[i] / 2.0,
+                        "y": sign * yn - widths[i] / 2.0,
+                        "width": lengths[i],
+                        "height": widths[i],
+                        "xVelocity": sign * vx,
+                        "yVelocity": sign * vy,
+                        "xAcceleration": sign * ax,
+                        "yAcceleration": 0.0,
+                        "precedingId": ids[i - 1] if i else 0,
+                        "followingId": ids[i + 1] if i < platoon_size else 0,
+                        "laneId": 2 + lane,
+                    }
+                )
+            )
+            meta.append(
+                {
+                    "id": ids[i],
+                    "width": lengths[i],
+                    "height": widths[i],
+                    "initialFrame": frames[0],
+                    "finalFrame": frames[-1],
+                    "numFrames": k_steps,
+                    "class": "Car",
+                    "drivingDirection": direction,
+                    "numLaneChanges": 0,
+                }
+            )
             params = DriverParams() if i == 0 else drivers[i - 1]
-            truth.append({"id": ids[i], "preset": "leader" if i == 0 else picks[i - 1], "platoon": p,
-                          **{f: (np.nan if i == 0 else getattr(params, f)) for f in FIELD_RANGES}})
+            truth.append(
+                {
+                    "id": ids[i],
+                    "preset": "leader" if i == 0 else picks[i - 1],
+                    "platoon": p,
+                    **{f: (np.nan if i == 0 else getattr(params, f)) for f in FIELD_RANGES},
+                }
+            )
         vid += platoon_size + 1
     tracks = pd.concat(rows, ignore_index=True)
-    recording = pd.DataFrame([{"id": 1, "frameRate": frame_rate, "duration": tracks["frame"].max() * dt,
-                               "numVehicles": vid, "numCars": vid, "numTrucks": 0}])
-    return {"tracks": tracks, "tracks_meta": pd.DataFrame(meta), "recording_meta": recording,
-            "truth": pd.DataFrame(truth)}
+    recording = pd.DataFrame(
+        [
+            {
+                "id": 1,
+                "frameRate": frame_rate,
+                "duration": tracks["frame"].max() * dt,
+                "numVehicles": vid,
+                "numCars": vid,
+                "numTrucks": 0,
+            }
+        ]
+    )
+    return {
+        "tracks": tracks,
+        "tracks_meta": pd.DataFrame(meta),
+        "recording_meta": recording,
+        "truth": pd.DataFrame(truth),
+    }
 
 
 def write_highd(recording: Mapping, directory: str | Path, number: int = 1) -> Path:

@@ -19,13 +19,30 @@ Lateral style (``centrality.lateral``; lanes ``(T, N)`` as well):
 - :func:`lane_closeness_centrality` -- closeness on the lane-aware distance sqrt(dx^2 + (c dlane)^2)
 - :func:`lateral_estimates` -- their per-vehicle rates and the mean SLE of lane-aware closeness
 """
+
 from .closeness import closeness_centrality
 from .degree import degree_centrality
 from .graph import traffic_graph
-from .lateral import (cut_in_degree, cut_ins, lane_change_rate, lane_changes, lane_closeness_centrality,
-                      lateral_estimates)
+from .lateral import (
+    cut_in_degree,
+    cut_ins,
+    lane_change_rate,
+    lane_changes,
+    lane_closeness_centrality,
+    lateral_estimates,
+)
 from .sle import sle, style_estimates
 
-__all__ = ["traffic_graph", "closeness_centrality", "degree_centrality", "sle", "style_estimates",
-           "lane_changes", "lane_change_rate", "cut_ins", "cut_in_degree", "lane_closeness_centrality",
-           "lateral_estimates"]
+__all__ = [
+    "traffic_graph",
+    "closeness_centrality",
+    "degree_centrality",
+    "sle",
+    "style_estimates",
+    "lane_changes",
+    "lane_change_rate",
+    "cut_ins",
+    "cut_in_degree",
+    "lane_closeness_centrality",
+    "lateral_estimates",
+]

@@ -4,6 +4,7 @@ Messages name the parameter, the expected shape or range and the value received,
 caller (and the command line, which prints ``ValueError`` messages as one line) can act on them.
 centrality is a leaf package, so it keeps these few checks of its own rather than importing them.
 """
+
 from __future__ import annotations
 
 import math
@@ -41,8 +42,9 @@ def as_positions(positions) -> np.ndarray:
     """``positions`` as a float64 ``(T, N, 2)`` array; NaN marks an absent vehicle."""
     pos = _float_array("positions", positions, "(T, N, 2) in metres")
     if pos.ndim != 3 or pos.shape[2] != 2:
-        raise ValueError(f"positions must have shape (T, N, 2) (frames, vehicles, x/y in metres); "
-                         f"got shape {pos.shape}")
+        raise ValueError(
+            f"positions must have shape (T, N, 2) (frames, vehicles, x/y in metres); got shape {pos.shape}"
+        )
     if np.isinf(pos).any():
         raise ValueError("positions must be finite, or NaN where a vehicle is absent; got an infinite value")
     return pos
@@ -52,13 +54,13 @@ def _per_frame(name: str, value, shape: tuple[int, int], present: np.ndarray, wh
     """``value`` as a float64 ``(T, N)`` array matching the positions, finite where present."""
     v = _float_array(name, value, f"(T, N) = {shape} {what}")
     if v.shape != shape:
-        raise ValueError(f"{name} must have shape (T, N) = {shape} to match positions (T, N, 2); "
-                         f"got shape {v.shape}")
+        raise ValueError(f"{name} must have shape (T, N) = {shape} to match positions (T, N, 2); got shape {v.shape}")
     bad = present & ~np.isfinite(v)
     if bad.any():
         t, k = map(int, np.argwhere(bad)[0])
-        raise ValueError(f"{name} must be finite ({what}) wherever the vehicle's position is present; "
-                         f"{name}[{t}, {k}] = {v[t, k]}")
+        raise ValueError(
+            f"{name} must be finite ({what}) wherever the vehicle's position is present; {name}[{t}, {k}] = {v[t, k]}"
+        )
     return v
 
 

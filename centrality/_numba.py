@@ -8,6 +8,7 @@ variable ``SOCIALDRIVE_NUMBA=0`` to use the numpy path. Both agree to rounding (
 ``radius_path_sums`` is plain Python that numba can compile, so its logic is also testable
 without numba (slowly, on small inputs).
 """
+
 from __future__ import annotations
 
 import math
@@ -26,10 +27,10 @@ def radius_path_sums(x, y, present, r2, total, reach):
     x, y, present: (C, N); total, reach: (C, N) outputs (float64, int64), written where present.
     """
     n_frames, n = x.shape
-    members = np.empty(n, dtype=np.int64)   # present vehicles of the frame
-    label = np.empty(n, dtype=np.int64)     # component of each present slot
+    members = np.empty(n, dtype=np.int64)  # present vehicles of the frame
+    label = np.empty(n, dtype=np.int64)  # component of each present slot
     queue = np.empty(n, dtype=np.int64)
-    dist = np.empty((n, n))                 # edge lengths between present slots, inf: no edge
+    dist = np.empty((n, n))  # edge lengths between present slots, inf: no edge
     sub = np.empty((n, n))
     for f in range(n_frames):
         m = 0
@@ -129,8 +130,11 @@ def run_kernel(x, y, present, r2, total, reach) -> bool:
     try:
         compiled(x, y, present, r2, total, reach)
     except Exception as exc:  # a numba / numpy version mismatch must not break the package
-        warnings.warn(f"centrality: numba kernel unavailable ({exc.__class__.__name__}: {exc}); "
-                      "using the numpy path", RuntimeWarning, stacklevel=3)
+        warnings.warn(
+            f"centrality: numba kernel unavailable ({exc.__class__.__name__}: {exc}); using the numpy path",
+            RuntimeWarning,
+            stacklevel=3,
+        )
         _kernel = False
         return False
     return True

@@ -9,6 +9,7 @@ of the same size at once, costing K s^3 for K components of s vehicles instead o
 When numba is installed, a compiled kernel (``_numba.py``) does the radius-graph work frame by
 frame instead, several times faster; the numpy path is the reference and the fallback.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -109,8 +110,7 @@ def _radius_graph_paths(pr, pos, radius):
     # Direct edges are shortest paths (triangle inequality): exact wherever a component is a clique.
     row_count = np.bincount(rows, minlength=n_nodes)
     degree = row_count + np.bincount(cols, minlength=n_nodes)
-    total = np.bincount(rows, weights=length, minlength=n_nodes) + np.bincount(cols, weights=length,
-                                                                               minlength=n_nodes)
+    total = np.bincount(rows, weights=length, minlength=n_nodes) + np.bincount(cols, weights=length, minlength=n_nodes)
     reach = degree + 1
     if rows.size:
         _paths_outside_cliques(rows, cols, length, row_count, total, reach)

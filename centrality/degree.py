@@ -6,6 +6,7 @@ per pair. Chunks of frames find the first adjacency of the pairs not seen before
 adds 1 to the vehicle(s) not slower than the other at that frame, and a cumulative sum over time
 turns the events into the running counts.
 """
+
 from __future__ import annotations
 
 import numpy as np

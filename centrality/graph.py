@@ -4,6 +4,7 @@ Everything here works frame by frame on plain arrays; long recordings are proces
 frames (:func:`frame_chunks`) so that the temporary ``(chunk, N, N)`` arrays, not ``(T, N, N)``
 ones, bound the memory.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,7 +14,7 @@ from ._checks import as_graph_inputs
 #: Temporary per-chunk arrays hold about this many (frame, vehicle pair) entries: 2**18 float64
 #: values are 2 MiB, so that per-chunk overheads are amortised (N = 22: about 1130 frames a
 #: chunk) while peak memory stays flat for any T (N = 50: about 210 frames a chunk).
-CHUNK_ENTRIES = 2 ** 18
+CHUNK_ENTRIES = 2**18
 
 
 def frame_chunks(n_frames: int, n_vehicles: int, chunk_frames: int | None = None):
@@ -64,8 +65,8 @@ class Pairs:
         dy = np.empty((self.size, c))
         for k in range(n - 1):
             run = slice(self._starts[k], self._starts[k + 1])
-            np.subtract(x[k], x[k + 1:], out=dx[run])
-            np.subtract(y[k], y[k + 1:], out=dy[run])
+            np.subtract(x[k], x[k + 1 :], out=dx[run])
+            np.subtract(y[k], y[k + 1 :], out=dy[run])
         dx *= dx
         dy *= dy
         dx += dy

@@ -22,6 +22,7 @@ lane index (any numbers; compared for equality; ignored where the vehicle is abs
 numbers lane 0 leftmost, so a *left* change lowers the index and a *right* change raises it),
 ``dt`` [s]. Longitudinal order is by ``x`` (positions[..., 0]), the road's direction of travel.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -34,15 +35,27 @@ from .sle import sle
 #: Sides of a lane change: ``-1`` lowers the lane index (left in highway-env), ``+1`` raises it.
 SIDES = {"left": -1, "right": 1}
 #: columns of :func:`lateral_estimates`, in order
-LATERAL_COLUMNS = ("lane_changes_per_min", "left_per_min", "right_per_min", "tight_cut_ins_per_min",
-                   "imposed_braking_per_min", "tight_cut_ins_per_change", "imposed_braking_per_change",
-                   "sle_lane_mean", "minutes")
+LATERAL_COLUMNS = (
+    "lane_changes_per_min",
+    "left_per_min",
+    "right_per_min",
+    "tight_cut_ins_per_min",
+    "imposed_braking_per_min",
+    "tight_cut_ins_per_change",
+    "imposed_braking_per_change",
+    "sle_lane_mean",
+    "minutes",
+)
 
 
 def _as_number(name: str, value, unit: str, positive: bool = True) -> float:
     """``value`` as a float: finite and > 0 (``positive``) or >= 0, else a ``ValueError`` naming it."""
-    ok = not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating)) \
-        and np.isfinite(value) and (value > 0 if positive else value >= 0)
+    ok = (
+        not isinstance(value, bool)
+        and isinstance(value, (int, float, np.integer, np.floating))
+        and np.isfinite(value)
+        and (value > 0 if positive else value >= 0)
+    )
     if not ok:
         raise ValueError(f"{name} must be a finite number {'>' if positive else '>='} 0 ({unit}); got {value!r}")
     return float(value)
@@ -115,8 +128,11 @@ def _acceleration(speeds: np.ndarray, present: np.ndarray, dt: float) -> np.ndar
     nxt = np.full_like(v, np.nan)
     prev[1:], nxt[:-1] = v[:-1], v[1:]
     with np.errstate(invalid="ignore"):
-        out = np.where(np.isfinite(prev) & np.isfinite(nxt), (nxt - prev) / (2 * dt),
-                       np.where(np.isfinite(nxt), (nxt - v) / dt, (v - prev) / dt))
+        out = np.where(
+            np.isfinite(prev) & np.isfinite(nxt),
+            (nxt - prev) / (2 * dt),
+            np.where(np.isfinite(nxt), (nxt - v) / dt, (v - prev) / dt),
+        )
     out[~present] = np.nan
     return out
 
@@ -177,11 +193,16 @@ def cut_ins(positions, speeds, lanes, dt, length=5.0, horizon=2.0):
     change = lane_changes(lane, pos)
     t_idx, k_idx = np.nonzero(change)
     n_events = t_idx.size
-    out = {"frame": t_idx.astype(np.int64), "vehicle": k_idx.astype(np.int64),
-           "side": np.sign(change[t_idx, k_idx]).astype(np.int64),
-           "rear_gap": np.full(n_events, np.inf), "rear_time_gap": np.full(n_events, np.inf),
-           "front_gap": np.full(n_events, np.inf), "follower": np.full(n_events, -1, dtype=np.int64),
-           "imposed_braking": np.zeros(n_events)}
+    out = {
+        "frame": t_idx.astype(np.int64),
+        "vehicle": k_idx.astype(np.int64),
+        "side": np.sign(change[t_idx, k_idx]).astype(np.int64),
+        "rear_gap": np.full(n_events, np.inf),
+        "rear_time_gap": np.full(n_events, np.inf),
+        "front_gap": np.full(n_events, np.inf),
+        "follower": np.full(n_events, -1, dtype=np.int64),
+        "imposed_braking": np.zeros(n_events),
+    }
     if not n_events:
         return out
     accel = _acceleration(v, present, dt)
@@ -190,7 +211,7 @@ def cut_ins(positions, speeds, lanes, dt, length=5.0, horizon=2.0):
     for e, (t, k) in enumerate(zip(t_idx, k_idx)):
         same = present[t] & (lane[t] == lane[t, k])
         same[k] = False
-        dx = x[t] - x[t, k]                      # > 0 ahead
+        dx = x[t] - x[t, k]  # > 0 ahead
         behind = same & (dx <= 0)
         ahead = same & (dx > 0)
         if ahead.any():
@@ -201,7 +222,7 @@ def cut_ins(positions, speeds, lanes, dt, length=5.0, horizon=2.0):
             out["follower"][e] = f
             out["rear_gap"][e] = gap
             out["rear_time_gap"][e] = gap / v[t, f] if v[t, f] > 0 else np.inf
-            window = accel[t:t + steps + 1, f]
+            window = accel[t : t + steps + 1, f]
             window = window[np.isfinite(window)]
             if window.size:
                 out["imposed_braking"][e] = float(max(0.0, -window.min()))
@@ -292,8 +313,7 @@ def lane_closeness_centrality(positions, lanes, lane_cost, radius=None) -> np.nd
     return closeness_centrality(aware, radius)
 
 
-def lateral_estimates(positions, speeds, lanes, dt, radius, lane_cost, max_time_gap=1.0,
-                      length=5.0, horizon=2.0):
+def lateral_estimates(positions, speeds, lanes, dt, radius, lane_cost, max_time_gap=1.0, length=5.0, horizon=2.0):
     """Per-vehicle lateral style figures from :func:`cut_ins`, :func:`cut_in_degree` and
     :func:`lane_closeness_centrality`.
 
@@ -339,14 +359,23 @@ def lateral_estimates(positions, speeds, lanes, dt, radius, lane_cost, max_time_
     count = known.sum(axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         sle_mean = np.where(count > 0, np.where(known, sle_lane, 0.0).sum(axis=0) / count, np.nan)
-        per_min = {name: np.where(minutes > 0, values / minutes, np.nan)
-                   for name, values in (("tight", final), ("braking", braking))}
-        per_change = {name: np.where(n_changes > 0, values / n_changes, np.nan)
-                      for name, values in (("tight", final), ("braking", braking))}
-    table = {"lane_changes_per_min": lane_change_rate(lanes, pos, dt),
-             "left_per_min": lane_change_rate(lanes, pos, dt, "left"),
-             "right_per_min": lane_change_rate(lanes, pos, dt, "right"),
-             "tight_cut_ins_per_min": per_min["tight"], "imposed_braking_per_min": per_min["braking"],
-             "tight_cut_ins_per_change": per_change["tight"], "imposed_braking_per_change": per_change["braking"],
-             "sle_lane_mean": sle_mean, "minutes": minutes}
+        per_min = {
+            name: np.where(minutes > 0, values / minutes, np.nan)
+            for name, values in (("tight", final), ("braking", braking))
+        }
+        per_change = {
+            name: np.where(n_changes > 0, values / n_changes, np.nan)
+            for name, values in (("tight", final), ("braking", braking))
+        }
+    table = {
+        "lane_changes_per_min": lane_change_rate(lanes, pos, dt),
+        "left_per_min": lane_change_rate(lanes, pos, dt, "left"),
+        "right_per_min": lane_change_rate(lanes, pos, dt, "right"),
+        "tight_cut_ins_per_min": per_min["tight"],
+        "imposed_braking_per_min": per_min["braking"],
+        "tight_cut_ins_per_change": per_change["tight"],
+        "imposed_braking_per_change": per_change["braking"],
+        "sle_lane_mean": sle_mean,
+        "minutes": minutes,
+    }
     return pd.DataFrame(table, index=pd.RangeIndex(n, name="vehicle"), columns=list(LATERAL_COLUMNS))

@@ -3,6 +3,7 @@
 SLE_l = |d C_C / dt| (overtaking and sudden lane changes, from closeness) and
 SLE_o = |d C_D / dt| (overspeeding, from degree); SLE_max is the maximum over a time window.
 """
+
 from __future__ import annotations
 
 import math
@@ -67,7 +68,7 @@ def sle(series, dt, smooth=None) -> np.ndarray:
     for sl in frame_chunks(n_frames, 1, max(1, CHUNK_ENTRIES // max(1, flat.shape[1]))):
         lo, hi = max(sl.start - 1, 0), min(sl.stop + 1, n_frames)
         grad = _gradient(flat[lo:hi], dt)
-        np.abs(grad[sl.start - lo: sl.stop - lo], out=out[sl])
+        np.abs(grad[sl.start - lo : sl.stop - lo], out=out[sl])
     return out.reshape(values.shape)
 
 
@@ -90,8 +91,7 @@ def _gradient(values: np.ndarray, dt: float) -> np.ndarray:
         central = (nxt - prev) / (2.0 * dt)
         forward = (nxt - values) / dt
         backward = (values - prev) / dt
-    out = np.where(has_prev & has_next, central,
-                   np.where(has_next, forward, np.where(has_prev, backward, np.nan)))
+    out = np.where(has_prev & has_next, central, np.where(has_next, forward, np.where(has_prev, backward, np.nan)))
     out[~np.isfinite(values)] = np.nan
     return out
 
@@ -148,8 +148,9 @@ def style_estimates(positions, speeds, dt, radius, window=None, *, smooth=None):
         # Frames with start <= k * dt < stop; the tolerance keeps k * dt on the side of a
         # boundary it was meant to be on despite rounding (3 * 0.1 != 0.3).
         eps = 1e-9
-        rows = slice(min(n_frames, max(0, math.ceil(span[0] / dt - eps))),
-                     min(n_frames, max(0, math.ceil(span[1] / dt - eps))))
+        rows = slice(
+            min(n_frames, max(0, math.ceil(span[0] / dt - eps))), min(n_frames, max(0, math.ceil(span[1] / dt - eps)))
+        )
     frames = (~np.isnan(closeness[rows])).sum(axis=0)
     sle_l = sle(closeness, dt, smooth)
     del closeness
@@ -157,8 +158,13 @@ def style_estimates(positions, speeds, dt, radius, window=None, *, smooth=None):
     del sle_l
     sle_o = sle(degree_centrality(positions, speeds, radius), dt, smooth)
     o_max, o_mean = _max_and_mean(sle_o[rows])
-    table = {"sle_l_max": l_max, "sle_o_max": o_max, "sle_l_mean": l_mean, "sle_o_mean": o_mean,
-             "frames": frames.astype(np.int64)}
+    table = {
+        "sle_l_max": l_max,
+        "sle_o_max": o_max,
+        "sle_l_mean": l_mean,
+        "sle_o_mean": o_mean,
+        "frames": frames.astype(np.int64),
+    }
     return pd.DataFrame(table, index=pd.RangeIndex(n, name="vehicle"), columns=list(COLUMNS))
 
 

@@ -12,6 +12,7 @@ Reads top to bottom; hyper-parameters are ``TrainConfig`` fields (``lr``, ``gamm
   the highest score. The executed action is the one trained on (on-policy).
 - The run folder, checkpoints and resume are those of ``marl.run`` (as in ``marl.ddqn``).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -21,9 +22,19 @@ import numpy as np
 import torch
 
 from .config import TrainConfig
+
 # TrainingDiverged: raised here too (by gradient_step), so callers may catch marl.a2c.TrainingDiverged.
-from .ddqn import (COLUMNS, Checkpointer, TrainingDiverged, closing_run, episode_row, gradient_step,  # noqa: F401
-                   open_run, progress_bar, restore, save_session)
+from .ddqn import (
+    COLUMNS,
+    Checkpointer,
+    closing_run,
+    episode_row,
+    gradient_step,  # noqa: F401
+    open_run,
+    progress_bar,
+    restore,
+    save_session,
+)
 from .env import BatchedMARLEnv
 from .networks import ActorCritic, on_device
 from .run import METRICS, MetricsCSV, check_grid, load_weights
@@ -41,14 +52,29 @@ def masked_sample(logits: torch.Tensor, mask: np.ndarray | None, rng: np.random.
     return np.minimum((probs.cumsum(axis=1) < u).sum(axis=1), probs.shape[1] - 1)
 
 
-def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None, progress: bool = True,
-          log: Callable[[str], None] = print, env: BatchedMARLEnv | None = None, device: str = "auto") -> dict:
+def train(
+    cfg: TrainConfig,
+    run: str | Path,
+    init_from: str | Path | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+    env: BatchedMARLEnv | None = None,
+    device: str = "auto",
+) -> dict:
     """Train (or resume) the A2C run in ``run``; ``device`` as in ``marl.ddqn.train``."""
     run, device, resume, finished, rng, env = open_run(cfg, run, device, log, env)
     if finished is not None:
         return finished
-    net = on_device(ActorCritic(env.obs_shape[0], cfg.learner.net_width, cfg.learner.net_features, cfg.learner.net_kernel_along,
-                                cfg.learner.net_stride_along), device)
+    net = on_device(
+        ActorCritic(
+            env.obs_shape[0],
+            cfg.learner.net_width,
+            cfg.learner.net_features,
+            cfg.learner.net_kernel_along,
+            cfg.learner.net_stride_along,
+        ),
+        device,
+    )
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.learner.lr)
     counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "interventions": 0, "resumes": 0, "wall_s": 0.0}
     csv = MetricsCSV(run / METRICS, COLUMNS)
@@ -64,6 +90,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             log(f"initialised the network from {init_from} (transfer)")
 
     from torch.utils.tensorboard import SummaryWriter
+
     writer = SummaryWriter(str(run / "tb"), purge_step=counters["episodes"] if resume else None)
 
     def checkpoint():
@@ -85,7 +112,11 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
                 flat = torch.from_numpy(obs.reshape(B * A, *obs.shape[2:])).to(device)
                 with torch.inference_mode():
                     logits, _ = net(flat)
-                mask = safe_mask(env.safety_scores().reshape(B * A, 5), cfg.safety.safe_th) if cfg.safety.safe_th > 0 else None
+                mask = (
+                    safe_mask(env.safety_scores().reshape(B * A, 5), cfg.safety.safe_th)
+                    if cfg.safety.safe_th > 0
+                    else None
+                )
                 free = masked_sample(logits, None, rng)
                 actions = free
                 if mask is not None:
@@ -102,14 +133,23 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
                 roll_obs.append(obs)
                 roll_act.append(actions.reshape(B, A))
                 roll_rew.append(reward)
-                roll_done.append(done | info["ended"][:, None])   # no bootstrapping across episodes
+                roll_done.append(done | info["ended"][:, None])  # no bootstrapping across episodes
                 roll_alive.append(alive)
                 ep_return += np.where(alive, reward, 0.0)
                 counters["env_steps"] += 1
                 rows = []
                 for b in np.flatnonzero(info["ended"]):
-                    rows.append(episode_row(counters, info["episode_metrics"][b], float("nan"), ep_return[b],
-                                            ep_interventions[b], losses, saver.wall_s()))
+                    rows.append(
+                        episode_row(
+                            counters,
+                            info["episode_metrics"][b],
+                            float("nan"),
+                            ep_return[b],
+                            ep_interventions[b],
+                            losses,
+                            saver.wall_s(),
+                        )
+                    )
                     for k in ("return", "crashed", "mission_failed", "distance_travelled_av"):
                         writer.add_scalar(f"episode/{k}", rows[-1][k], counters["episodes"])
                     ep_return[b], ep_interventions[b] = 0.0, 0

@@ -29,6 +29,7 @@ setting is read by its place (``cfg.safety.safe_th``). A run's ``config.json`` c
 scale). ``load_config(profile=..., path=..., overrides=[...])`` resolves, in order, the dataclass
 defaults, the profile or file, and the overrides; an unknown key is a ``ValueError`` naming it.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -39,8 +40,8 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from socialdrive.traffic.checks import check_choice, check_int, read_document
-from socialdrive.traffic.options import ScenarioOptions
 from socialdrive.traffic.option_checks import check_hv_count
+from socialdrive.traffic.options import ScenarioOptions
 from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS, BEHAVIORS, default_av_target_speeds
 
 from .reward import AUTHORS_REWARD, SVOConfig
@@ -153,19 +154,39 @@ class LearnerConfig:
     a2c: A2CConfig = field(default_factory=A2CConfig)
 
     def __post_init__(self):
-        for name, accepted in (("architecture", ARCHITECTURES), ("algorithm", ALGORITHMS), ("training", TRAINING),
-                               ("store", STORES)):
+        for name, accepted in (
+            ("architecture", ARCHITECTURES),
+            ("algorithm", ALGORITHMS),
+            ("training", TRAINING),
+            ("store", STORES),
+        ):
             check_choice(name, getattr(self, name), accepted)
-        _check_ints(self, 1, ("n_iterations", "net_width", "net_features", "net_kernel_along", "net_stride_along",
-                              "k_nearest", "episodes", "buffer_size", "batch_size", "target_update",
-                              "eps_decay_episodes"))
+        _check_ints(
+            self,
+            1,
+            (
+                "n_iterations",
+                "net_width",
+                "net_features",
+                "net_kernel_along",
+                "net_stride_along",
+                "k_nearest",
+                "episodes",
+                "buffer_size",
+                "batch_size",
+                "target_update",
+                "eps_decay_episodes",
+            ),
+        )
         _check_ints(self, 0, ("prefill_episodes", "updates_per_step"))
         _check_positive("lr", self.lr)
         for name in ("gamma", "eps_start", "eps_end", "rare_fraction"):
             _check_unit(name, getattr(self, name))
         if self.net_kernel_along < self.net_stride_along:
-            raise ValueError(f"net_kernel_along={self.net_kernel_along} must be >= net_stride_along="
-                             f"{self.net_stride_along} (a stride beyond the kernel skips cells)")
+            raise ValueError(
+                f"net_kernel_along={self.net_kernel_along} must be >= net_stride_along="
+                f"{self.net_stride_along} (a stride beyond the kernel skips cells)"
+            )
         if self.algorithm == "a2c" and self.architecture != "conv3d":
             raise ValueError("algorithm='a2c' runs on the conv3d features; set architecture='conv3d'")
 
@@ -189,43 +210,104 @@ class RunConfig:
 #: flat name -> path of the setting in ``TrainConfig`` (attribute names; an integer indexes a
 #: tuple). In the order the flat config always had (messages list the keys in it).
 FLAT: dict[str, tuple] = {
-    "scenario": ("scenario_options", "scenario"), "layout": ("scenario_options", "layout"),
-    "behavior": ("scenario_options", "behavior"), "presets": ("simulation", "presets"),
-    "n_avs": ("scenario_options", "n_avs"), "n_hvs": ("scenario_options", "n_hvs"),
-    "backend": ("simulation", "backend"), "num_envs": ("simulation", "num_envs"),
-    "duration": ("scenario_options", "duration"), "av_target_speeds": ("scenario_options", "av_target_speeds"),
+    "scenario": ("scenario_options", "scenario"),
+    "layout": ("scenario_options", "layout"),
+    "behavior": ("scenario_options", "behavior"),
+    "presets": ("simulation", "presets"),
+    "n_avs": ("scenario_options", "n_avs"),
+    "n_hvs": ("scenario_options", "n_hvs"),
+    "backend": ("simulation", "backend"),
+    "num_envs": ("simulation", "num_envs"),
+    "duration": ("scenario_options", "duration"),
+    "av_target_speeds": ("scenario_options", "av_target_speeds"),
     "urgent_merge_distance": ("scenario_options", "urgent_merge_distance"),
     "urgent_merge_braking": ("scenario_options", "urgent_merge_braking"),
     **{k: ("scenario_options", k) for k in ("traffic", "speed_floor", "driver_spread", "gap_scale", "exit_rule")},
     "mode": ("mode",),
-    **{k: ("reward", k) for k in ("phi", "theta", "lam", "mu", "w_hv", "w_av", "omega_speed", "omega_crash",
-                                  "mission_weight", "mission_window", "social_speed_offset")},
-    "reward_speed_range": ("reward", "speed_range"), "lane_bonus": ("reward", "lane_bonus"),
-    "mission_signal": ("reward", "mission_signal"), "social_scope": ("reward", "social_scope"),
+    **{
+        k: ("reward", k)
+        for k in (
+            "phi",
+            "theta",
+            "lam",
+            "mu",
+            "w_hv",
+            "w_av",
+            "omega_speed",
+            "omega_crash",
+            "mission_weight",
+            "mission_window",
+            "social_speed_offset",
+        )
+    },
+    "reward_speed_range": ("reward", "speed_range"),
+    "lane_bonus": ("reward", "lane_bonus"),
+    "mission_signal": ("reward", "mission_signal"),
+    "social_scope": ("reward", "social_scope"),
     "normalize_reward": ("reward", "normalize"),
     "termination": ("termination",),
-    "safe_th": ("safety", "safe_th"), "n_steps": ("safety", "n_steps"), "plan_dt": ("safety", "dt"),
-    "r_unsafe": ("safety", "r_unsafe"), "safety_coordination": ("safety", "coordination"),
-    "vm_alpha": ("observation", "alpha"), "vm_beta": ("observation", "beta"), "vm_v0": ("observation", "v0"),
-    "extent_along": ("observation", "extent", 0), "extent_across": ("observation", "extent", 1),
-    "grid_w": ("observation", "resolution", 0), "grid_h": ("observation", "resolution", 1),
-    "see_behind": ("observation", "see_behind"), "frames": ("observation", "frames"),
-    **{k: ("learner", k) for k in ("k_nearest", "architecture", "algorithm", "training", "n_iterations", "store",
-                                   "net_width", "net_features", "net_kernel_along", "net_stride_along", "episodes",
-                                   "prefill_episodes", "buffer_size", "batch_size", "lr", "gamma", "target_update",
-                                   "eps_start", "eps_end", "eps_decay_episodes", "updates_per_step",
-                                   "rare_fraction", "grad_clip")},
-    "a2c_rollout": ("learner", "a2c", "rollout"), "a2c_entropy": ("learner", "a2c", "entropy"),
+    "safe_th": ("safety", "safe_th"),
+    "n_steps": ("safety", "n_steps"),
+    "plan_dt": ("safety", "dt"),
+    "r_unsafe": ("safety", "r_unsafe"),
+    "safety_coordination": ("safety", "coordination"),
+    "vm_alpha": ("observation", "alpha"),
+    "vm_beta": ("observation", "beta"),
+    "vm_v0": ("observation", "v0"),
+    "extent_along": ("observation", "extent", 0),
+    "extent_across": ("observation", "extent", 1),
+    "grid_w": ("observation", "resolution", 0),
+    "grid_h": ("observation", "resolution", 1),
+    "see_behind": ("observation", "see_behind"),
+    "frames": ("observation", "frames"),
+    **{
+        k: ("learner", k)
+        for k in (
+            "k_nearest",
+            "architecture",
+            "algorithm",
+            "training",
+            "n_iterations",
+            "store",
+            "net_width",
+            "net_features",
+            "net_kernel_along",
+            "net_stride_along",
+            "episodes",
+            "prefill_episodes",
+            "buffer_size",
+            "batch_size",
+            "lr",
+            "gamma",
+            "target_update",
+            "eps_start",
+            "eps_end",
+            "eps_decay_episodes",
+            "updates_per_step",
+            "rare_fraction",
+            "grad_clip",
+        )
+    },
+    "a2c_rollout": ("learner", "a2c", "rollout"),
+    "a2c_entropy": ("learner", "a2c", "entropy"),
     "a2c_value": ("learner", "a2c", "value"),
     **{k: ("run", k) for k in ("seed", "threads", "checkpoint_episodes", "checkpoint_seconds")},
 }
 #: The TOML table of each section (``[scenario]`` holds ``scenario_options``).
-TABLES = {"scenario": "scenario_options", "simulation": "simulation", "reward": "reward", "safety": "safety", "observation": "observation",
-          "learner": "learner", "run": "run"}
+TABLES = {
+    "scenario": "scenario_options",
+    "simulation": "simulation",
+    "reward": "reward",
+    "safety": "safety",
+    "observation": "observation",
+    "learner": "learner",
+    "run": "run",
+}
 #: Section field -> flat name, per table, where the two differ (``[safety] dt`` is ``plan_dt``).
-_TABLE_ALIASES = {table: {path[-1]: flat for flat, path in FLAT.items()
-                          if len(path) == 2 and path[0] == section and path[1] != flat}
-                  for table, section in TABLES.items()}
+_TABLE_ALIASES = {
+    table: {path[-1]: flat for flat, path in FLAT.items() if len(path) == 2 and path[0] == section and path[1] != flat}
+    for table, section in TABLES.items()
+}
 
 
 #: Flat settings whose flat value differs from the section's: (to flat, from flat). A run's
@@ -320,10 +402,24 @@ class TrainConfig:
     @property
     def grid_key(self) -> dict[str, Any]:
         """What a checkpoint must match to be loaded into this configuration."""
-        return {k: _flat_value(self, k) for k in ("architecture", "algorithm", "grid_w", "grid_h", "frames",
-                                             "extent_along", "extent_across", "see_behind", "net_width",
-                                             "net_features", "net_kernel_along", "net_stride_along",
-                                             "k_nearest")}
+        return {
+            k: _flat_value(self, k)
+            for k in (
+                "architecture",
+                "algorithm",
+                "grid_w",
+                "grid_h",
+                "frames",
+                "extent_along",
+                "extent_across",
+                "see_behind",
+                "net_width",
+                "net_features",
+                "net_kernel_along",
+                "net_stride_along",
+                "k_nearest",
+            )
+        }
 
 
 def end_on_crash(cfg: "TrainConfig", testing: bool = False) -> str:
@@ -368,13 +464,25 @@ def _build(base, tree: dict):
 FIELDS: dict[str, type] = {k: type(v) for k, v in TrainConfig().to_dict().items()}
 #: Fields added after runs were already trained and shipped, with the value those runs used
 #: (pinned here, not read from the defaults, so a later change of a default cannot re-read them).
-LATER_FIELDS: dict[str, Any] = {"av_target_speeds": (20.0, 25.0, 30.0), "social_speed_offset": 0.0,
-                                 "safety_coordination": "none", "urgent_merge_distance": 0.0,
-                                 "urgent_merge_braking": 12.0, "layout": "dense",
-                                 "reward_speed_range": (20.0, 30.0), "lane_bonus": 0.0, "mission_signal": "completed",
-                                 "social_scope": "perceived", "normalize_reward": False, "termination": "chapter",
-                                 "speed_floor": 0.0, "driver_spread": 0.0, "gap_scale": (0.8, 1.6),
-                                 "exit_rule": "lane_change", "traffic": "slots"}
+LATER_FIELDS: dict[str, Any] = {
+    "av_target_speeds": (20.0, 25.0, 30.0),
+    "social_speed_offset": 0.0,
+    "safety_coordination": "none",
+    "urgent_merge_distance": 0.0,
+    "urgent_merge_braking": 12.0,
+    "layout": "dense",
+    "reward_speed_range": (20.0, 30.0),
+    "lane_bonus": 0.0,
+    "mission_signal": "completed",
+    "social_scope": "perceived",
+    "normalize_reward": False,
+    "termination": "chapter",
+    "speed_floor": 0.0,
+    "driver_spread": 0.0,
+    "gap_scale": (0.8, 1.6),
+    "exit_rule": "lane_change",
+    "traffic": "slots",
+}
 #: Later fields whose value before the field existed depended on another setting: (setting,
 #: {its value: the later field's value}). Runs on the paper layout before the ``traffic`` option
 #: started from the platoon spread to equilibrium gaps (``traffic.starts.EquilibriumStart``).
@@ -387,6 +495,7 @@ def later_value(name: str, flat: dict[str, Any]) -> Any:
     if by is not None and flat.get(by[0], LATER_FIELDS.get(by[0])) in by[1]:
         return by[1][flat.get(by[0], LATER_FIELDS.get(by[0]))]
     return LATER_FIELDS[name]
+
 
 _NUMBER = r"(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
 _PI_FORM = re.compile(rf"^([+-]?)\s*(?:({_NUMBER})\s*\*?\s*)?(pi)?\s*(?:/\s*({_NUMBER}))?$")
@@ -494,8 +603,9 @@ def reward_preset(name: str) -> dict[str, Any]:
     return {**{by_field[k]: v for k, v in AUTHORS_REWARD.items()}, "termination": "authors"}
 
 
-def load_config(profile: str | None = None, path: str | Path | None = None,
-                overrides: Iterable[str] | dict | None = None) -> TrainConfig:
+def load_config(
+    profile: str | None = None, path: str | Path | None = None, overrides: Iterable[str] | dict | None = None
+) -> TrainConfig:
     values: dict[str, Any] = {}
     if profile and path:
         raise ValueError("give either a profile or a config file, not both")
@@ -541,8 +651,10 @@ def from_dict(values: dict[str, Any]) -> TrainConfig:
     values = dict(values)
     version = values.pop("schema_version", 1)
     if not isinstance(version, int) or not 1 <= version <= CONFIG_VERSION:
-        raise ValueError(f"config schema_version {version!r} is not one this socialdrive reads "
-                         f"(1..{CONFIG_VERSION}); a newer socialdrive wrote it")
+        raise ValueError(
+            f"config schema_version {version!r} is not one this socialdrive reads "
+            f"(1..{CONFIG_VERSION}); a newer socialdrive wrote it"
+        )
     for v in range(version, CONFIG_VERSION):
         values = MIGRATIONS[v](values)
     return TrainConfig.from_flat({k: _coerce(k, v) for k, v in values.items()})

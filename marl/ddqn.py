@@ -23,6 +23,7 @@ Resumable: the run folder (``marl.run``) holds a checkpoint of the weights, opti
 and RNG states (not the replay buffer, which is refilled) written every ``checkpoint_episodes``
 episodes or ``checkpoint_seconds`` seconds; running the same command again continues from it.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -36,17 +37,44 @@ import torch
 from torch import nn
 
 from socialdrive.traffic.atomic import atomic_json
+
 from .config import TrainConfig
 from .env import BatchedMARLEnv
 from .networks import make_q_network, multiply_accumulates, resolve_device, twin_q
 from .replay import make_replay
 from .reward import mission_accomplished
-from .run import (CHECKPOINT, DONE, METRICS, MetricsCSV, check_grid, finished_run, load_checkpoint, load_weights, load_model,
-                  plot_learning_curve, prepare, release_lock, rng_state, save_checkpoint, set_rng_state)
+from .run import (
+    CHECKPOINT,
+    DONE,
+    METRICS,
+    MetricsCSV,
+    check_grid,
+    finished_run,
+    load_checkpoint,
+    load_model,
+    load_weights,
+    plot_learning_curve,
+    prepare,
+    release_lock,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
 from .safety import prioritize, prioritize_agents
 
-COLUMNS = ["episode", "env_steps", "grad_steps", "epsilon", "return", "crashed", "mission_failed",
-           "distance_travelled_av", "interventions", "loss", "wall_s"]
+COLUMNS = [
+    "episode",
+    "env_steps",
+    "grad_steps",
+    "epsilon",
+    "return",
+    "crashed",
+    "mission_failed",
+    "distance_travelled_av",
+    "interventions",
+    "loss",
+    "wall_s",
+]
 
 
 class TrainingDiverged(RuntimeError):
@@ -56,8 +84,9 @@ class TrainingDiverged(RuntimeError):
 # ---------------------------------------------------------------------------------------------
 # Run bookkeeping (shared with marl.a2c): the run folder, resume, metrics rows, the update step
 # ---------------------------------------------------------------------------------------------
-def open_run(cfg: TrainConfig, run: str | Path, device: str, log: Callable[[str], None],
-             env: BatchedMARLEnv | None = None):
+def open_run(
+    cfg: TrainConfig, run: str | Path, device: str, log: Callable[[str], None], env: BatchedMARLEnv | None = None
+):
     """``(run, device, resume, finished, rng, env)``: the run folder (created or checked against
     ``cfg``, locked), the torch device, whether a checkpoint is there to resume, and the summary of
     a run that already trained its episodes (then there is nothing to do, and ``rng`` and ``env``
@@ -75,18 +104,25 @@ def open_run(cfg: TrainConfig, run: str | Path, device: str, log: Callable[[str]
     return run, device, resume, None, rng, env or BatchedMARLEnv(cfg)
 
 
-def save_session(run: Path, cfg: TrainConfig, counters: dict, rng: np.random.Generator, optimizer,
-                 **nets: nn.Module) -> None:
+def save_session(
+    run: Path, cfg: TrainConfig, counters: dict, rng: np.random.Generator, optimizer, **nets: nn.Module
+) -> None:
     """Checkpoint a session: the state of each of ``nets`` (by name; ``online`` is also saved as the
     run's model), the optimiser, the counters and both RNGs; then redraw the learning curve."""
-    state = {**{name: net.state_dict() for name, net in nets.items()}, "optimizer": optimizer.state_dict(),
-             "counters": dict(counters), "numpy_rng": rng_state(rng), "torch_rng": torch.get_rng_state()}
+    state = {
+        **{name: net.state_dict() for name, net in nets.items()},
+        "optimizer": optimizer.state_dict(),
+        "counters": dict(counters),
+        "numpy_rng": rng_state(rng),
+        "torch_rng": torch.get_rng_state(),
+    }
     save_checkpoint(run, state, nets["online"].state_dict(), cfg)
     plot_learning_curve(run)
 
 
-def restore(run: Path, cfg: TrainConfig, counters: dict, rng: np.random.Generator, csv: MetricsCSV, optimizer,
-            **nets: nn.Module) -> dict:
+def restore(
+    run: Path, cfg: TrainConfig, counters: dict, rng: np.random.Generator, csv: MetricsCSV, optimizer, **nets: nn.Module
+) -> dict:
     """Load the run's checkpoint into ``counters``, the RNGs, the optimiser and each of ``nets``
     (by the name it was saved under, see ``save_session``) and drop the metrics rows after it;
     returns the checkpoint."""
@@ -107,6 +143,7 @@ def progress_bar(progress: bool, cfg: TrainConfig, counters: dict, desc: str):
     if not progress:
         return None
     from tqdm import tqdm
+
     return tqdm(total=cfg.learner.episodes, initial=counters["episodes"], desc=desc, unit="ep", dynamic_ncols=True)
 
 
@@ -138,31 +175,52 @@ class Checkpointer:
         return summary
 
 
-def episode_row(counters: dict, metrics: dict | None, epsilon: float, ep_return: np.ndarray, interventions,
-                losses: list[float], wall_s: float) -> dict:
+def episode_row(
+    counters: dict,
+    metrics: dict | None,
+    epsilon: float,
+    ep_return: np.ndarray,
+    interventions,
+    losses: list[float],
+    wall_s: float,
+) -> dict:
     """Count the episode that just ended in ``counters`` and return its metrics row (``COLUMNS``);
     ``ep_return`` holds each AV's return, ``losses`` the updates since the last rows."""
     m = metrics or {}
     counters["episodes"] += 1
-    return {"episode": counters["episodes"], "env_steps": counters["env_steps"],
-            "grad_steps": counters["grad_steps"], "epsilon": epsilon,
-            "return": float(ep_return.mean()), "crashed": int(bool(m.get("crashed", False))),
-            "mission_failed": int(bool(m.get("mission_failed", False))),
-            "distance_travelled_av": float(m.get("distance_travelled_av", float("nan"))),
-            "interventions": int(interventions),
-            "loss": float(np.mean(losses)) if losses else float("nan"),
-            "wall_s": wall_s}
+    return {
+        "episode": counters["episodes"],
+        "env_steps": counters["env_steps"],
+        "grad_steps": counters["grad_steps"],
+        "epsilon": epsilon,
+        "return": float(ep_return.mean()),
+        "crashed": int(bool(m.get("crashed", False))),
+        "mission_failed": int(bool(m.get("mission_failed", False))),
+        "distance_travelled_av": float(m.get("distance_travelled_av", float("nan"))),
+        "interventions": int(interventions),
+        "loss": float(np.mean(losses)) if losses else float("nan"),
+        "wall_s": wall_s,
+    }
 
 
-def gradient_step(loss: torch.Tensor, net: nn.Module, optimizer, cfg: TrainConfig, counters: dict,
-                  losses: list[float], run: Path, step: str = "gradient step") -> None:
+def gradient_step(
+    loss: torch.Tensor,
+    net: nn.Module,
+    optimizer,
+    cfg: TrainConfig,
+    counters: dict,
+    losses: list[float],
+    run: Path,
+    step: str = "gradient step",
+) -> None:
     """One Adam step on ``loss`` (gradient norm clipped at ``grad_clip``), counted in ``counters``
     and ``losses``; a loss that is not finite stops training (``TrainingDiverged``)."""
     if not torch.isfinite(loss):
         raise TrainingDiverged(
             f"the loss became {loss.item()} at {step} {counters['grad_steps']} "
             f"(episode {counters['episodes']}); training stopped and the last good checkpoint "
-            f"in {run / CHECKPOINT} is kept; lower lr or check the reward weights")
+            f"in {run / CHECKPOINT} is kept; lower lr or check the reward weights"
+        )
     optimizer.zero_grad()
     loss.backward()
     nn.utils.clip_grad_norm_(net.parameters(), cfg.learner.grad_clip)
@@ -205,8 +263,10 @@ def q_values(net: nn.Module, obs: np.ndarray, chunk: int = 256) -> np.ndarray:
     ``torch.inference_mode`` (no autograd bookkeeping)."""
     device = next(net.parameters()).device if any(True for _ in net.parameters()) else torch.device("cpu")
     with torch.inference_mode():
-        out = [net(torch.from_numpy(np.ascontiguousarray(obs[i:i + chunk], dtype=np.float32)).to(device)).cpu().numpy()
-               for i in range(0, len(obs), chunk)]
+        out = [
+            net(torch.from_numpy(np.ascontiguousarray(obs[i : i + chunk], dtype=np.float32)).to(device)).cpu().numpy()
+            for i in range(0, len(obs), chunk)
+        ]
     return np.concatenate(out) if out else np.zeros((0, 5), dtype=np.float32)
 
 
@@ -248,8 +308,9 @@ def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores=No
         others = np.delete(np.arange(A), learner)
         q = np.zeros((B, A, 5), dtype=np.float32)
         if len(others):
-            q[:, others] = q_values(frozen, obs[:, others].reshape(B * len(others), *obs.shape[2:])
-                                    ).reshape(B, len(others), 5)
+            q[:, others] = q_values(frozen, obs[:, others].reshape(B * len(others), *obs.shape[2:])).reshape(
+                B, len(others), 5
+            )
         q[:, learner] = q_values(online, obs[:, learner])
         q = q.reshape(B * A, 5)
     else:
@@ -261,9 +322,17 @@ def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores=No
     if (scores is None and env is None) or cfg.safety.safe_th <= 0:
         return proposed.reshape(B, A), proposed.reshape(B, A), np.zeros((B, A), dtype=bool)
     if env is not None:
-        actions, intervened, _ = prioritize_agents(env.state, proposed.reshape(B, A), q.reshape(B, A, 5), env.safety,
-                                                   env.vm, env.agents_index, eps_arr.reshape(B, A), rng,
-                                                   cfg.safety.coordination)
+        actions, intervened, _ = prioritize_agents(
+            env.state,
+            proposed.reshape(B, A),
+            q.reshape(B, A, 5),
+            env.safety,
+            env.vm,
+            env.agents_index,
+            eps_arr.reshape(B, A),
+            rng,
+            cfg.safety.coordination,
+        )
     else:
         actions, intervened = prioritize(proposed, q, scores.reshape(B * A, 5), cfg.safety.safe_th, eps_arr, rng)
     return actions.reshape(B, A), proposed.reshape(B, A), intervened.reshape(B, A) & alive
@@ -272,8 +341,15 @@ def select_actions(cfg, online, frozen, obs, alive, learner, eps, rng, scores=No
 # ---------------------------------------------------------------------------------------------
 # Training
 # ---------------------------------------------------------------------------------------------
-def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None, progress: bool = True,
-          log: Callable[[str], None] = print, env: BatchedMARLEnv | None = None, device: str = "auto") -> dict:
+def train(
+    cfg: TrainConfig,
+    run: str | Path,
+    init_from: str | Path | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+    env: BatchedMARLEnv | None = None,
+    device: str = "auto",
+) -> dict:
     """Train (or resume) the run in folder ``run``; returns a summary dict. ``device``: auto | cpu |
     cuda (auto: CUDA when present) for the networks and replay batches; it is not part of the
     run's config, so a run trained on one device resumes on another."""
@@ -281,18 +357,36 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     run, device, resume, finished, rng, env = open_run(cfg, run, device, log, env)
     if finished is not None:
         return finished
-    online = make_q_network(cfg.learner.architecture, env.obs_shape, cfg.learner.net_width, cfg.learner.net_features,
-                            cfg.learner.net_kernel_along, cfg.learner.net_stride_along, device=device)
+    online = make_q_network(
+        cfg.learner.architecture,
+        env.obs_shape,
+        cfg.learner.net_width,
+        cfg.learner.net_features,
+        cfg.learner.net_kernel_along,
+        cfg.learner.net_stride_along,
+        device=device,
+    )
     frozen, target = copy.deepcopy(online), copy.deepcopy(online)
     optimizer = torch.optim.Adam(online.parameters(), lr=cfg.learner.lr)
-    counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "learner": 0, "turn_steps": 0,
-                "interventions": 0, "unsafe_stored": 0, "resumes": 0, "wall_s": 0.0}
+    counters = {
+        "episodes": 0,
+        "env_steps": 0,
+        "grad_steps": 0,
+        "learner": 0,
+        "turn_steps": 0,
+        "interventions": 0,
+        "unsafe_stored": 0,
+        "resumes": 0,
+        "wall_s": 0.0,
+    }
     csv = MetricsCSV(run / METRICS, COLUMNS)
 
     if resume:
         restore(run, cfg, counters, rng, csv, optimizer, online=online, frozen=frozen, target=target)
-        log(f"resumed {run} from its checkpoint at episode {counters['episodes']} "
-            f"({counters['grad_steps']} gradient steps); episodes after it are run again")
+        log(
+            f"resumed {run} from its checkpoint at episode {counters['episodes']} "
+            f"({counters['grad_steps']} gradient steps); episodes after it are run again"
+        )
     else:
         csv.truncate(0)
         if init_from:
@@ -305,6 +399,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             log(f"initialised the network from {init_from} (transfer)")
 
     from torch.utils.tensorboard import SummaryWriter
+
     writer = SummaryWriter(str(run / "tb"), purge_step=counters["episodes"] if resume else None)
     buffer = make_replay(cfg.learner.buffer_size, env.obs_shape, stacked=not env.kinematic, rng=rng, device=device)
     learning_starts = 2 * cfg.learner.batch_size
@@ -315,7 +410,7 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
     # A resumed run starts new episodes (the in-flight ones were lost with the process).
     obs = env.reset(seed=cfg.run.seed + 1_000_003 * counters["resumes"])
     B, A = env.num_envs, env.n_agents
-    stream = np.arange(B * A).reshape(B, A)   # replay: one frame stream per agent and slot
+    stream = np.arange(B * A).reshape(B, A)  # replay: one frame stream per agent and slot
     ep_return = np.zeros((B, A))
     ep_interventions = np.zeros(B, dtype=np.int64)
     losses: list[float] = []
@@ -326,8 +421,9 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
         while counters["episodes"] < cfg.learner.episodes:
             eps = epsilon_at(cfg, counters["episodes"])
             alive = env.alive.copy()
-            actions, proposed, intervened = select_actions(cfg, online, frozen, obs, alive, counters["learner"],
-                                                           eps, rng, env=env)
+            actions, proposed, intervened = select_actions(
+                cfg, online, frozen, obs, alive, counters["learner"], eps, rng, env=env
+            )
             next_obs, reward, done, info = env.step(actions)
 
             # --- store transitions (Algorithm 1: the unsafe pair, then the executed one) ------
@@ -340,15 +436,31 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             rare = crashed | g[:, None]
             unsafe = keep & intervened
             # views of single stacks (obs[mask] would copy every kept stack once more)
-            flat_obs, flat_next = obs.reshape(B * A, *obs.shape[2:]), info["bootstrap_obs"].reshape(B * A, *obs.shape[2:])
+            flat_obs, flat_next = (
+                obs.reshape(B * A, *obs.shape[2:]),
+                info["bootstrap_obs"].reshape(B * A, *obs.shape[2:]),
+            )
             if unsafe.any():
-                buffer.add([flat_obs[k] for k in np.flatnonzero(unsafe)], proposed[unsafe],
-                           np.full(unsafe.sum(), cfg.safety.r_unsafe), None, np.ones(unsafe.sum(), dtype=bool),
-                           np.zeros(unsafe.sum(), dtype=bool), stream[unsafe])
+                buffer.add(
+                    [flat_obs[k] for k in np.flatnonzero(unsafe)],
+                    proposed[unsafe],
+                    np.full(unsafe.sum(), cfg.safety.r_unsafe),
+                    None,
+                    np.ones(unsafe.sum(), dtype=bool),
+                    np.zeros(unsafe.sum(), dtype=bool),
+                    stream[unsafe],
+                )
                 counters["unsafe_stored"] += int(unsafe.sum())
             kept = np.flatnonzero(keep)
-            buffer.add([flat_obs[k] for k in kept], actions[keep], reward[keep], [flat_next[k] for k in kept],
-                       done[keep], rare[keep], stream[keep])
+            buffer.add(
+                [flat_obs[k] for k in kept],
+                actions[keep],
+                reward[keep],
+                [flat_next[k] for k in kept],
+                done[keep],
+                rare[keep],
+                stream[keep],
+            )
             counters["interventions"] += int(intervened.sum())
             ep_interventions += intervened.sum(axis=1)
             ep_return += np.where(alive, reward, 0.0)
@@ -359,10 +471,17 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             # --- gradient steps on w+ ---------------------------------------------------------
             if counters["episodes"] >= cfg.learner.prefill_episodes and buffer.size >= learning_starts:
                 for _ in range(cfg.learner.updates_per_step):
-                    loss = td_loss(online, target, buffer.sample(cfg.learner.batch_size, cfg.learner.rare_fraction), cfg.learner.gamma)
+                    loss = td_loss(
+                        online,
+                        target,
+                        buffer.sample(cfg.learner.batch_size, cfg.learner.rare_fraction),
+                        cfg.learner.gamma,
+                    )
                     gradient_step(loss, online, optimizer, cfg, counters, losses, run)
                     if counters["grad_steps"] % cfg.learner.target_update == 0:
-                        target.load_state_dict((frozen if cfg.learner.training == "semi_sequential" else online).state_dict())
+                        target.load_state_dict(
+                            (frozen if cfg.learner.training == "semi_sequential" else online).state_dict()
+                        )
 
             # --- semi-sequential rotation: w- <- w+, next learner ------------------------------
             if cfg.learner.training == "semi_sequential" and counters["turn_steps"] >= cfg.learner.n_iterations:
@@ -375,8 +494,15 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
             # --- finished episodes: metrics rows ------------------------------------------------
             rows = []
             for b in np.flatnonzero(info["ended"]):
-                row = episode_row(counters, info["episode_metrics"][b], round(eps, 4), ep_return[b],
-                                  ep_interventions[b], losses, saver.wall_s())
+                row = episode_row(
+                    counters,
+                    info["episode_metrics"][b],
+                    round(eps, 4),
+                    ep_return[b],
+                    ep_interventions[b],
+                    losses,
+                    saver.wall_s(),
+                )
                 rows.append(row)
                 for k in ("return", "crashed", "mission_failed", "distance_travelled_av", "interventions", "epsilon"):
                     writer.add_scalar(f"episode/{k}", row[k], counters["episodes"])
@@ -386,8 +512,13 @@ def train(cfg: TrainConfig, run: str | Path, init_from: str | Path | None = None
                 ep_interventions[b] = 0
                 if bar is not None:
                     bar.update(1)
-                    bar.set_postfix(eps=f"{eps:.2f}", C=row["crashed"], R=f"{row['return']:.1f}",
-                                    buf=buffer.size, upd=counters["grad_steps"])
+                    bar.set_postfix(
+                        eps=f"{eps:.2f}",
+                        C=row["crashed"],
+                        R=f"{row['return']:.1f}",
+                        buf=buffer.size,
+                        upd=counters["grad_steps"],
+                    )
             if rows:
                 csv.append(rows)
                 losses.clear()

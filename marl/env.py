@@ -11,6 +11,7 @@ An agent whose vehicle crashed is terminated (its transitions end there); the ep
 the simulator says so (terminated: mission vehicle crashed or every AV crashed; truncated: time
 limit). Everything is read from ``traffic.state.TrafficState``; nothing here knows a backend.
 """
+
 from __future__ import annotations
 
 import functools
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from socialdrive.traffic.state import ACTIONS, IDLE, TrafficState
+
 from .config import TrainConfig, end_on_crash, from_dict
 from .reward import svo_reward
 from .safety import safety_scores
@@ -50,9 +52,21 @@ def scenario_options(cfg: TrainConfig, testing: bool = False) -> dict[str, Any]:
     """The simulator options a run's config sets besides the scenario, behaviour, counts and
     duration (both backends take them); ``testing``: for evaluation episodes."""
     opts = run_scenario(cfg, testing)
-    return {k: getattr(opts, k) for k in ("layout", "av_target_speeds", "urgent_merge_distance",
-                                          "urgent_merge_braking", "end_on_crash", "traffic", "speed_floor",
-                                          "driver_spread", "gap_scale", "exit_rule")}
+    return {
+        k: getattr(opts, k)
+        for k in (
+            "layout",
+            "av_target_speeds",
+            "urgent_merge_distance",
+            "urgent_merge_braking",
+            "end_on_crash",
+            "traffic",
+            "speed_floor",
+            "driver_spread",
+            "gap_scale",
+            "exit_rule",
+        )
+    }
 
 
 def agent_phis(cfg: TrainConfig) -> np.ndarray:
@@ -82,6 +96,7 @@ def merge_final(state: TrafficState, finals: list) -> TrafficState:
         for b, fin in ended:
             v[b] = getattr(fin, name)[0]
         return v
+
     return state.map_slots(merged)
 
 
@@ -93,13 +108,22 @@ class BatchedMARLEnv:
     ``info["alive"]`` (B, A) which agents were acting before the step, ``info["episode_metrics"]``,
     ``info["reward_terms"]``."""
 
-    def __init__(self, cfg: TrainConfig, num_envs: int | None = None, backend: str | None = None,
-                 record: bool = False, simulator=None, render_mode: str | None = None, testing: bool = False):
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        num_envs: int | None = None,
+        backend: str | None = None,
+        record: bool = False,
+        simulator=None,
+        render_mode: str | None = None,
+        testing: bool = False,
+    ):
         self.cfg = cfg
         self.backend = resolve_backend(backend or cfg.simulation.backend)
         if simulator is None:
             from socialdrive import traffic
             from socialdrive.traffic import presets as _presets
+
             opts = run_scenario(cfg, testing)
             if cfg.simulation.presets:  # the file's per-field spread, if any, is the drivers' heterogeneity
                 doc = _presets.read(cfg.simulation.presets)
@@ -110,14 +134,23 @@ class BatchedMARLEnv:
             if render_mode is not None:  # frames come from highway-env's renderer
                 self.backend = "highway"
                 extra["render_mode"] = render_mode
-            simulator = traffic.make_simulator(scenario, behavior, num_envs=num_envs or cfg.simulation.num_envs,
-                                               backend=self.backend, seed=cfg.run.seed, presets=presets,
-                                               record=record, **extra)
+            simulator = traffic.make_simulator(
+                scenario,
+                behavior,
+                num_envs=num_envs or cfg.simulation.num_envs,
+                backend=self.backend,
+                seed=cfg.run.seed,
+                presets=presets,
+                record=record,
+                **extra,
+            )
         self.sim = simulator
         grid = getattr(simulator, "target_speeds", None)
         if grid is not None and tuple(np.asarray(grid, dtype=float)) != tuple(cfg.scenario_options.av_target_speeds):
-            raise ValueError(f"the simulator's av_target_speeds {tuple(grid)} differ from the config's "
-                             f"{cfg.scenario_options.av_target_speeds} (the safety prioritizer plans on the config's)")
+            raise ValueError(
+                f"the simulator's av_target_speeds {tuple(grid)} differ from the config's "
+                f"{cfg.scenario_options.av_target_speeds} (the safety prioritizer plans on the config's)"
+            )
         self.num_envs, self.n_agents = self.sim.num_envs, self.sim.n_avs
         self.agents_index = np.arange(self.n_agents)
         self.vm, self.svo, self.safety = cfg.observation, cfg.reward, cfg.safety
@@ -163,16 +196,23 @@ class BatchedMARLEnv:
             if ended.any():
                 idx = np.flatnonzero(ended)
                 self.stack.stack[idx] = 0.0
-                self.stack.stack[idx, :, :, -1] = render(_rows(state, idx),
-                                                         self.vm, self.agents_index)
+                self.stack.stack[idx, :, :, -1] = render(_rows(state, idx), self.vm, self.agents_index)
             obs = self.stack.stack.copy() if ended.any() else bootstrap
         self.alive = alive_before & ~crashed
         self.alive[ended] = ~state.crashed[ended][:, : self.n_agents]
         self.state = state
-        info = {"ended": ended, "terminated": sinfo.terminated, "truncated": sinfo.truncated,
-                "alive": alive_before, "bootstrap_obs": bootstrap, "episode_metrics": sinfo.episode_metrics,
-                "final_state": sinfo.final_state, "reward_terms": terms, "post_state": post,
-                "trajectories": getattr(sinfo, "trajectories", [])}
+        info = {
+            "ended": ended,
+            "terminated": sinfo.terminated,
+            "truncated": sinfo.truncated,
+            "alive": alive_before,
+            "bootstrap_obs": bootstrap,
+            "episode_metrics": sinfo.episode_metrics,
+            "final_state": sinfo.final_state,
+            "reward_terms": terms,
+            "post_state": post,
+            "trajectories": getattr(sinfo, "trajectories", []),
+        }
         return obs, terms["total"].astype(np.float32), done, info
 
     def render_frame(self, slot: int = 0):
@@ -248,8 +288,7 @@ class SocialDriveParallelEnv(ParallelEnv):
         self._episode += 1
         self.agents = [a for i, a in enumerate(self.possible_agents) if self._env.alive[0, i]]
         scores = self._env.safety_scores()
-        return ({a: obs[0, i] for i, a in enumerate(self.possible_agents) if a in self.agents},
-                self._infos(scores))
+        return ({a: obs[0, i] for i, a in enumerate(self.possible_agents) if a in self.agents}, self._infos(scores))
 
     def step(self, actions):
         acts = np.full((1, self.cfg.scenario_options.n_avs), IDLE, dtype=np.int64)
@@ -292,8 +331,15 @@ class SocialDriveParallelEnv(ParallelEnv):
         self._env.close()
 
 
-def parallel_env(scenario: str = "merge", behavior: str = "aggressive", n_avs: int = 4, n_hvs: int = 18,
-                 render_mode: str | None = None, simulator=None, **config) -> SocialDriveParallelEnv:
+def parallel_env(
+    scenario: str = "merge",
+    behavior: str = "aggressive",
+    n_avs: int = 4,
+    n_hvs: int = 18,
+    render_mode: str | None = None,
+    simulator=None,
+    **config,
+) -> SocialDriveParallelEnv:
     """The PettingZoo ParallelEnv of a scenario; ``config``: any ``TrainConfig`` key (``mode``,
     ``phi``, ``theta``, ``safe_th``, ``architecture``, grid keys, ``backend``, ``duration`` ...).
 

@@ -6,6 +6,7 @@ the keys of ``socialdrive simulate --json`` (crash_rate, mission_failure_rate,
 distance_travelled_av, ... each with ``_ci``) plus the prioritizer's interventions.
 ``render_gif(run, path)`` writes one episode on the highway backend as a GIF.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -18,6 +19,7 @@ import torch
 from socialdrive.traffic.checks import check_int
 from socialdrive.traffic.defaults import EVAL_SEED
 from socialdrive.traffic.state import TrafficState
+
 from .config import TrainConfig, from_dict
 from .env import BatchedMARLEnv, observation_shape, scenario_options
 from .networks import ActorCritic, make_q_network, on_device, resolve_device
@@ -31,8 +33,14 @@ class GreedyPolicy:
     mode: among the safe actions the one with the highest Q (or policy logit), none safe: the
     highest safety score."""
 
-    def __init__(self, run: str | Path, safe_th: float | None = None, threads: int = 1,
-                 coordination: str | None = None, device: str = "auto"):
+    def __init__(
+        self,
+        run: str | Path,
+        safe_th: float | None = None,
+        threads: int = 1,
+        coordination: str | None = None,
+        device: str = "auto",
+    ):
         torch.set_num_threads(threads)
         self.device = resolve_device(device)
         state, cfg = load_model(run)
@@ -41,17 +49,30 @@ class GreedyPolicy:
         self.coordination = cfg.safety.coordination if coordination is None else coordination
         shape = observation_shape(cfg)
         if cfg.learner.algorithm == "a2c":
-            self.net = ActorCritic(shape[0], cfg.learner.net_width, cfg.learner.net_features, cfg.learner.net_kernel_along,
-                                   cfg.learner.net_stride_along)
+            self.net = ActorCritic(
+                shape[0],
+                cfg.learner.net_width,
+                cfg.learner.net_features,
+                cfg.learner.net_kernel_along,
+                cfg.learner.net_stride_along,
+            )
         else:
-            self.net = make_q_network(cfg.learner.architecture, shape, cfg.learner.net_width, cfg.learner.net_features,
-                                      cfg.learner.net_kernel_along, cfg.learner.net_stride_along)
+            self.net = make_q_network(
+                cfg.learner.architecture,
+                shape,
+                cfg.learner.net_width,
+                cfg.learner.net_features,
+                cfg.learner.net_kernel_along,
+                cfg.learner.net_stride_along,
+            )
         try:
             self.net.load_state_dict(state)
         except (RuntimeError, TypeError, AttributeError) as exc:
             detail = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
-            raise BadCheckpoint(f"{Path(run) / MODEL}: does not match the architecture in its config.json "
-                                f"({detail[:240] or type(exc).__name__})") from None
+            raise BadCheckpoint(
+                f"{Path(run) / MODEL}: does not match the architecture in its config.json "
+                f"({detail[:240] or type(exc).__name__})"
+            ) from None
         self.net = on_device(self.net, self.device).eval()
         self.vm = cfg.observation
         self.safety = dataclasses.replace(cfg.safety, safe_th=self.safe_th) if self.safe_th > 0 else None
@@ -69,17 +90,31 @@ class GreedyPolicy:
         proposed = q.argmax(axis=2)
         if self.safety is None:
             return proposed, np.zeros((B, A), dtype=bool)
-        actions, hit, _ = prioritize_agents(state, proposed, q, self.safety, self.vm, agents, 0.0,
-                                            coordination=self.coordination)
+        actions, hit, _ = prioritize_agents(
+            state, proposed, q, self.safety, self.vm, agents, 0.0, coordination=self.coordination
+        )
         return actions, hit
 
 
-def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None = None, episodes: int = 100,
-             safe_th: float | None = None, backend: str | None = None, seed: int = EVAL_SEED, num_envs: int = 8,
-             n_avs: int | None = None, n_hvs: int | None = None, progress: bool = False,
-             presets: str | None = None, coordination: str | None = None,
-             layout: str | None = None, device: str = "auto", episodes_out: str | None = None,
-             scenario_changes: dict[str, Any] | None = None) -> dict[str, Any]:
+def evaluate(
+    run: str | Path,
+    scenario: str | None = None,
+    behavior: str | None = None,
+    episodes: int = 100,
+    safe_th: float | None = None,
+    backend: str | None = None,
+    seed: int = EVAL_SEED,
+    num_envs: int = 8,
+    n_avs: int | None = None,
+    n_hvs: int | None = None,
+    progress: bool = False,
+    presets: str | None = None,
+    coordination: str | None = None,
+    layout: str | None = None,
+    device: str = "auto",
+    episodes_out: str | None = None,
+    scenario_changes: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """Summary of ``episodes`` greedy episodes (episodes 0..N-1 of ``seed``, default ``EVAL_SEED``,
     the studies' evaluation seed). ``presets``: a presets
     JSON file the HVs drive (default: the run's own); ``layout``: the road (default: the run's).
@@ -87,21 +122,36 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
     on either). ``episodes_out``: a ``.parquet`` / ``.csv`` file for one row per episode
     (``traffic.metrics.episode_table``). ``scenario_changes``: other scenario options of the test
     traffic by their flat names (``traffic``, ``speed_floor``, ``driver_spread`` ...)."""
-    from socialdrive.traffic.metrics import summarize
-
-    from socialdrive.traffic.metrics import check_episodes_out, episode_table, write_episode_table
+    from socialdrive.traffic.metrics import check_episodes_out, episode_table, summarize, write_episode_table
 
     episodes = check_int("episodes", episodes, low=1)
     if episodes_out is not None:
         check_episodes_out(episodes_out)
     policy = GreedyPolicy(run, safe_th, coordination=coordination, device=device)
-    changes = {k: v for k, v in (("scenario", scenario), ("behavior", behavior), ("n_avs", n_avs),
-                                 ("n_hvs", n_hvs), ("presets", presets), ("layout", layout)) if v is not None}
+    changes = {
+        k: v
+        for k, v in (
+            ("scenario", scenario),
+            ("behavior", behavior),
+            ("n_avs", n_avs),
+            ("n_hvs", n_hvs),
+            ("presets", presets),
+            ("layout", layout),
+        )
+        if v is not None
+    }
     changes.update({k: v for k, v in (scenario_changes or {}).items() if v is not None})
     if "layout" in changes and "traffic" not in changes:
         changes["traffic"] = None  # the other layout's own start rule
-    cfg: TrainConfig = from_dict({**policy.cfg.to_dict(), **changes, "seed": seed,
-                                  "safe_th": policy.safe_th, "num_envs": min(num_envs, episodes)})
+    cfg: TrainConfig = from_dict(
+        {
+            **policy.cfg.to_dict(),
+            **changes,
+            "seed": seed,
+            "safe_th": policy.safe_th,
+            "num_envs": min(num_envs, episodes),
+        }
+    )
     env = BatchedMARLEnv(cfg, backend=backend or cfg.simulation.backend, testing=True)
     obs = env.reset(seed=seed)
     results: dict[int, dict] = {}
@@ -111,6 +161,7 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
     bar = None
     if progress:
         from tqdm import tqdm
+
         bar = tqdm(total=episodes, desc="evaluate", unit="ep")
     inter_by_ep: dict[int, float] = {}
     while len(results) < episodes:
@@ -139,27 +190,46 @@ def evaluate(run: str | Path, scenario: str | None = None, behavior: str | None 
         for k in set(m.get("collided_kinds") or ()):
             kinds[k] = kinds.get(k, 0) + 1
     av_crash = [any("AV" in k for k in (m.get("collided_kinds") or ())) for m in ordered]
-    summary.update({"collided_kinds_episodes": dict(sorted(kinds.items())),
-                    "av_involved_crash_rate": float(np.mean(av_crash)) if ordered else float("nan"),
-                    "checkpoint": str(run), "scenario": cfg.scenario_options.scenario, "behavior": cfg.scenario_options.behavior,
-                    "layout": cfg.scenario_options.layout, "traffic": cfg.scenario_options.resolved_traffic, "speed_floor": cfg.scenario_options.resolved_speed_floor,
-                    "n_hvs": cfg.scenario_options.n_hvs,
-                    "presets": cfg.simulation.presets or None,
-                    "safe_th": policy.safe_th, "safety_coordination": policy.coordination,
-                    "backend": env.backend, "seed": seed,
-                    "interventions_per_episode": float(interventions.mean())})
+    summary.update(
+        {
+            "collided_kinds_episodes": dict(sorted(kinds.items())),
+            "av_involved_crash_rate": float(np.mean(av_crash)) if ordered else float("nan"),
+            "checkpoint": str(run),
+            "scenario": cfg.scenario_options.scenario,
+            "behavior": cfg.scenario_options.behavior,
+            "layout": cfg.scenario_options.layout,
+            "traffic": cfg.scenario_options.resolved_traffic,
+            "speed_floor": cfg.scenario_options.resolved_speed_floor,
+            "n_hvs": cfg.scenario_options.n_hvs,
+            "presets": cfg.simulation.presets or None,
+            "safe_th": policy.safe_th,
+            "safety_coordination": policy.coordination,
+            "backend": env.backend,
+            "seed": seed,
+            "interventions_per_episode": float(interventions.mean()),
+        }
+    )
     return summary
 
 
-def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, behavior: str | None = None,
-               safe_th: float | None = None, seed: int = 0, episode: int = 0, fps: float = 5.0,
-               presets: str | None = None, layout: str | None = None,
-               scenario_changes: dict[str, Any] | None = None) -> Path:
+def render_gif(
+    run: str | Path,
+    path: str | Path,
+    scenario: str | None = None,
+    behavior: str | None = None,
+    safe_th: float | None = None,
+    seed: int = 0,
+    episode: int = 0,
+    fps: float = 5.0,
+    presets: str | None = None,
+    layout: str | None = None,
+    scenario_changes: dict[str, Any] | None = None,
+) -> Path:
     """One greedy episode on the highway backend, written as a GIF (HVs of ``presets``, default the
     run's own presets file; ``layout``: the road, default the run's; ``scenario_changes``: other
     scenario options by their flat names, as ``evaluate``)."""
-    from socialdrive.traffic import presets as tp
     from socialdrive.traffic import make_env
+    from socialdrive.traffic import presets as tp
     from socialdrive.traffic.highway import render_episode
 
     policy = GreedyPolicy(run, safe_th)
@@ -171,9 +241,17 @@ def render_gif(run: str | Path, path: str | Path, scenario: str | None = None, b
     if changes:
         cfg = from_dict({**cfg.to_dict(), **changes})
     extra = {"duration": cfg.scenario_options.duration} if cfg.scenario_options.duration is not None else {}
-    env = make_env(scenario or cfg.scenario_options.scenario, behavior or cfg.scenario_options.behavior, n_avs=cfg.scenario_options.n_avs, n_hvs=cfg.scenario_options.n_hvs,
-                   backend="highway", render_mode="rgb_array", **scenario_options(cfg, testing=True),
-                   presets=tp.load(presets) if presets else None, **extra)
+    env = make_env(
+        scenario or cfg.scenario_options.scenario,
+        behavior or cfg.scenario_options.behavior,
+        n_avs=cfg.scenario_options.n_avs,
+        n_hvs=cfg.scenario_options.n_hvs,
+        backend="highway",
+        render_mode="rgb_array",
+        **scenario_options(cfg, testing=True),
+        presets=tp.load(presets) if presets else None,
+        **extra,
+    )
     stack = FrameStack(1, cfg.scenario_options.n_avs, policy.vm)
     agents = np.arange(cfg.scenario_options.n_avs)
 

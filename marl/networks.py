@@ -9,6 +9,7 @@
 The convolution stacks end with adaptive pooling so the same layer sizes serve any grid
 (128 x 16 default, 512 x 64 paper); a checkpoint still records its grid and is refused on another.
 """
+
 from __future__ import annotations
 
 import torch
@@ -36,8 +37,9 @@ def resolve_device(device: str | torch.device | None = "auto") -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"device={name!r} but no CUDA device is available (torch {torch.__version__}); "
-                         "use --device cpu or auto")
+        raise ValueError(
+            f"device={name!r} but no CUDA device is available (torch {torch.__version__}); use --device cpu or auto"
+        )
     return torch.device(name)
 
 
@@ -58,18 +60,28 @@ class Conv3DFeatures(nn.Module):
     half the forward time of 3 / 2 at the same accuracy of positions one layer up.
     """
 
-    def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256,
-                 kernel_along: int = 5, stride_along: int = 4):
+    def __init__(
+        self, in_channels: int = 5, width: int = 8, features: int = 256, kernel_along: int = 5, stride_along: int = 4
+    ):
         super().__init__()
         # In-place ReLUs: no extra activation tensors (autograd keeps what it needs: a ReLU's output).
         self.body = nn.Sequential(
-            nn.Conv3d(in_channels, width, kernel_size=(3, 3, kernel_along), stride=(2, 1, stride_along),
-                      padding=(1, 1, kernel_along // 2)), nn.ReLU(inplace=True),
-            nn.Conv3d(width, 2 * width, kernel_size=3, stride=2, padding=1), nn.ReLU(inplace=True),
-            nn.Conv3d(2 * width, 2 * width, kernel_size=3, stride=2, padding=1), nn.ReLU(inplace=True),
+            nn.Conv3d(
+                in_channels,
+                width,
+                kernel_size=(3, 3, kernel_along),
+                stride=(2, 1, stride_along),
+                padding=(1, 1, kernel_along // 2),
+            ),
+            nn.ReLU(inplace=True),
+            nn.Conv3d(width, 2 * width, kernel_size=3, stride=2, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv3d(2 * width, 2 * width, kernel_size=3, stride=2, padding=1),
+            nn.ReLU(inplace=True),
             nn.AdaptiveAvgPool3d((1, 2, 8)),
             nn.Flatten(),
-            nn.Linear(2 * width * 16, features), nn.ReLU(inplace=True),
+            nn.Linear(2 * width * 16, features),
+            nn.ReLU(inplace=True),
         )
         self.features = features
 
@@ -81,8 +93,13 @@ class Conv3DFeatures(nn.Module):
 
 def _onednn_inference(x: torch.Tensor) -> bool:
     """Whether ``x`` is a CPU float32 batch evaluated without autograd, where oneDNN is available."""
-    return (x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_grad_enabled()
-            and torch.backends.mkldnn.is_available() and torch.backends.mkldnn.enabled)
+    return (
+        x.device.type == "cpu"
+        and x.dtype == torch.float32
+        and not torch.is_grad_enabled()
+        and torch.backends.mkldnn.is_available()
+        and torch.backends.mkldnn.enabled
+    )
 
 
 def _forward_onednn(body: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
@@ -104,8 +121,9 @@ class _OnConv3DFeatures(nn.Module):
 
     HEADS: dict[str, int] = {}
 
-    def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256,
-                 kernel_along: int = 5, stride_along: int = 4):
+    def __init__(
+        self, in_channels: int = 5, width: int = 8, features: int = 256, kernel_along: int = 5, stride_along: int = 4
+    ):
         super().__init__()
         self.torso = Conv3DFeatures(in_channels, width, features, kernel_along, stride_along)
         for name, outputs in self.HEADS.items():
@@ -135,14 +153,21 @@ def twin_q(a: nn.Module, b: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, t
         if isinstance(ma, nn.Conv3d) and isinstance(mb, nn.Conv3d):
             if ma.weight.shape != mb.weight.shape or ma.bias is None or mb.bias is None or ma.groups != 1:
                 return a(x), b(x)
-            y = F.conv3d(y, torch.cat([ma.weight, mb.weight]), torch.cat([ma.bias, mb.bias]), ma.stride,
-                         ma.padding, ma.dilation, groups=1 if first else 2)
+            y = F.conv3d(
+                y,
+                torch.cat([ma.weight, mb.weight]),
+                torch.cat([ma.bias, mb.bias]),
+                ma.stride,
+                ma.padding,
+                ma.dilation,
+                groups=1 if first else 2,
+            )
             first = False
         elif isinstance(ma, nn.ReLU):
             y = F.relu_(y) if not torch.is_grad_enabled() else F.relu(y)
         elif isinstance(ma, nn.AdaptiveAvgPool3d):
             y = F.adaptive_avg_pool3d(y, ma.output_size)
-        else:   # from the first layer that mixes channels on, each network alone
+        else:  # from the first layer that mixes channels on, each network alone
             h = y.shape[1] // 2
             rest_a, rest_b = a.torso.body[i:], b.torso.body[i:]
             return a.head(rest_a(y[:, :h])), b.head(rest_b(y[:, h:]))
@@ -176,11 +201,12 @@ def multiply_accumulates(net: nn.Module, obs_shape: tuple[int, ...]) -> dict[str
             counts.append(output.numel() // 2 * (module.in_channels // module.groups) * kernel)
         else:
             counts.append(module.in_features * module.out_features * (output.numel() // 2 // module.out_features))
+
     layers = [m for m in net.modules() if isinstance(m, (nn.Conv1d, nn.Conv2d, nn.Conv3d, nn.Linear))]
     hooks = [m.register_forward_hook(count) for m in layers]
     try:
         device = next(net.parameters()).device
-        with torch.inference_mode():    # a batch of two: one would take the path that skips the modules
+        with torch.inference_mode():  # a batch of two: one would take the path that skips the modules
             net(torch.zeros(2, *obs_shape, device=device))
     finally:
         for h in hooks:
@@ -194,11 +220,17 @@ class Conv2DQ(nn.Module):
     def __init__(self, in_channels: int = 5, width: int = 8, features: int = 256):
         super().__init__()
         self.body = nn.Sequential(
-            nn.Conv2d(in_channels, width, kernel_size=3, stride=(1, 2), padding=1), nn.ReLU(),
-            nn.Conv2d(width, 2 * width, kernel_size=3, stride=2, padding=1), nn.ReLU(),
-            nn.Conv2d(2 * width, 2 * width, kernel_size=3, stride=2, padding=1), nn.ReLU(),
-            nn.AdaptiveAvgPool2d((2, 8)), nn.Flatten(),
-            nn.Linear(2 * width * 16, features), nn.ReLU(), nn.Linear(features, N_ACTIONS),
+            nn.Conv2d(in_channels, width, kernel_size=3, stride=(1, 2), padding=1),
+            nn.ReLU(),
+            nn.Conv2d(width, 2 * width, kernel_size=3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(2 * width, 2 * width, kernel_size=3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.AdaptiveAvgPool2d((2, 8)),
+            nn.Flatten(),
+            nn.Linear(2 * width * 16, features),
+            nn.ReLU(),
+            nn.Linear(features, N_ACTIONS),
         )
 
     def forward(self, x):
@@ -210,8 +242,14 @@ class MLPQ(nn.Module):
 
     def __init__(self, in_features: int, hidden: int = 256):
         super().__init__()
-        self.body = nn.Sequential(nn.Flatten(), nn.Linear(in_features, hidden), nn.ReLU(),
-                                  nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, N_ACTIONS))
+        self.body = nn.Sequential(
+            nn.Flatten(),
+            nn.Linear(in_features, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, N_ACTIONS),
+        )
 
     def forward(self, x):
         return self.body(x)
@@ -227,8 +265,15 @@ class ActorCritic(_OnConv3DFeatures):
         return self.policy(h), self.value(h).squeeze(-1)
 
 
-def make_q_network(architecture: str, obs_shape: tuple[int, ...], width: int = 8, features: int = 256,
-                   kernel_along: int = 5, stride_along: int = 4, device: str | torch.device | None = None) -> nn.Module:
+def make_q_network(
+    architecture: str,
+    obs_shape: tuple[int, ...],
+    width: int = 8,
+    features: int = 256,
+    kernel_along: int = 5,
+    stride_along: int = 4,
+    device: str | torch.device | None = None,
+) -> nn.Module:
     """The Q-network of ``architecture`` for observations of ``obs_shape`` (without batch); with a
     ``device``, moved there (``on_device``). The weights are drawn on the CPU first, so a seed
     gives the same initial network on every device."""
@@ -237,7 +282,7 @@ def make_q_network(architecture: str, obs_shape: tuple[int, ...], width: int = 8
         net = Conv3DQ(obs_shape[0], width, features, kernel_along, stride_along)
     elif architecture == "conv2d":
         net = Conv2DQ(obs_shape[0], width, features)
-    else:   # mlp
+    else:  # mlp
         n = 1
         for s in obs_shape:
             n *= int(s)

@@ -21,6 +21,7 @@ Both sample like this: ``round(rare_fraction * batch)`` indices uniformly among 
 transitions (``rng.choice``), the rest uniformly among all (``rng.integers``), in that order, so a
 seed gives the same batches as the buffers these replaced.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -52,14 +53,23 @@ class _Transitions:
             raise ValueError("cannot sample from an empty replay buffer")
         rare = np.flatnonzero(self.rare[: self.size])
         n_rare = min(int(round(rare_fraction * batch_size)), batch_size) if len(rare) else 0
-        return np.concatenate([self.rng.choice(rare, n_rare) if n_rare else np.zeros(0, dtype=np.int64),
-                               self.rng.integers(0, self.size, batch_size - n_rare)])
+        return np.concatenate(
+            [
+                self.rng.choice(rare, n_rare) if n_rare else np.zeros(0, dtype=np.int64),
+                self.rng.integers(0, self.size, batch_size - n_rare),
+            ]
+        )
 
     def _tensors(self, idx, obs, nxt):
         dev = self.device
         t = lambda a: torch.from_numpy(a).to(dev, non_blocking=True)  # noqa: E731
-        return (obs.to(dev, non_blocking=True), t(self.action[idx]), t(self.reward[idx]),
-                nxt.to(dev, non_blocking=True), t(self.done[idx].astype(np.float32)))
+        return (
+            obs.to(dev, non_blocking=True),
+            t(self.action[idx]),
+            t(self.reward[idx]),
+            nxt.to(dev, non_blocking=True),
+            t(self.done[idx].astype(np.float32)),
+        )
 
 
 class FlatReplay(_Transitions):
@@ -96,24 +106,30 @@ class FrameReplay(_Transitions):
 
     ZERO = 0  # frame serial and row 0: all zeros (the padding before an episode's first frame)
 
-    def __init__(self, capacity: int, obs_shape: tuple[int, int, int, int], rng: np.random.Generator,
-                 device="cpu", frame_capacity: int | None = None):
+    def __init__(
+        self,
+        capacity: int,
+        obs_shape: tuple[int, int, int, int],
+        rng: np.random.Generator,
+        device="cpu",
+        frame_capacity: int | None = None,
+    ):
         super().__init__(capacity, rng, device)
         c, f, h, w = obs_shape
         self.obs_shape, self.n_frames = tuple(obs_shape), f
         # One new frame per continuing transition, F + 1 for one that starts a stream: start at
         # 1.25 frames per transition and grow when needed.
         n = max(int(frame_capacity or self.capacity + self.capacity // 4), 2 * (f + 2))
-        self.frames = np.zeros((n, h, w, c), dtype=np.float32)   # channels last
-        self.frame_serial = np.full(n, -1, dtype=np.int64)       # the serial each row holds
+        self.frames = np.zeros((n, h, w, c), dtype=np.float32)  # channels last
+        self.frame_serial = np.full(n, -1, dtype=np.int64)  # the serial each row holds
         self.frame_serial[self.ZERO] = 0
         self.next_serial = 1
         # Transitions hold frame serials (s, then the newest frame of s'); serial q > 0 lives in
         # row 1 + (q - 1) % (rows - 1) while it is in use.
         self.idx = np.zeros((self.capacity, f + 1), dtype=np.int64)
-        self.oldest = np.zeros(self.capacity, dtype=np.int64)             # oldest serial each uses
-        self._oldest_live = 0                                             # a lower bound of min(oldest)
-        self._streams: dict[int, tuple[np.ndarray, np.ndarray]] = {}      # stream -> (its last s', serials)
+        self.oldest = np.zeros(self.capacity, dtype=np.int64)  # oldest serial each uses
+        self._oldest_live = 0  # a lower bound of min(oldest)
+        self._streams: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # stream -> (its last s', serials)
 
     # -- frame ring -----------------------------------------------------------------------------
     def rows(self, serials: np.ndarray) -> np.ndarray:
@@ -134,7 +150,7 @@ class FrameReplay(_Transitions):
         old = self.frame_serial[row]
         if old > 0 and old >= self._oldest_live:
             self._oldest_live = self._live_oldest()
-            if old >= self._oldest_live:      # still in use: grow the ring instead of overwriting
+            if old >= self._oldest_live:  # still in use: grow the ring instead of overwriting
                 self._grow()
                 return self._store_frame(frame_chw)
         self.frames[row] = frame_chw.transpose(1, 2, 0)
@@ -166,11 +182,14 @@ class FrameReplay(_Transitions):
             s = obs[k]
             key = None if stream is None else int(stream[k])
             prev = self._streams.get(key) if key is not None else None
-            i = self._advance()                # evicts transition i first: its frames may be reused
+            i = self._advance()  # evicts transition i first: its frames may be reused
             self.oldest[i] = np.iinfo(np.int64).max
             # Reuse the stream's frames when s is its last s' and none was overwritten since.
-            if (prev is not None and np.array_equal(self.frame_serial[self.rows(prev[1])], prev[1])
-                    and np.array_equal(prev[0], s)):
+            if (
+                prev is not None
+                and np.array_equal(self.frame_serial[self.rows(prev[1])], prev[1])
+                and np.array_equal(prev[0], s)
+            ):
                 serials = prev[1]
             else:
                 serials = np.array([self._store_frame(s[:, j]) for j in range(f)], dtype=np.int64)

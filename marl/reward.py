@@ -30,14 +30,16 @@ their number, i.e. W times the mean (with lam = mu = 0 the authors' "mean speed 
 vehicles"); ``normalize`` maps R_i affinely from its range [R_min, R_max] (crash, nothing else;
 top speed, lane, everybody at top speed, mission) onto [0, 1], as the authors' ``lmap``.
 """
+
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, asdict
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from socialdrive.traffic.state import TrafficState
+
 from .velocity_map import VelocityMapConfig, in_perception
 
 METRICS = ("speed", "crash")
@@ -67,8 +69,8 @@ class SVOConfig:
     d_min: float = 1.0
     social_speed_offset: float = 0.0
     lane_bonus: float = 0.0
-    mission_signal: str = "completed"   # "completed" | "decision" (the authors')
-    social_scope: str = "perceived"     # "perceived" | "all" (W times the mean over every vehicle)
+    mission_signal: str = "completed"  # "completed" | "decision" (the authors')
+    social_scope: str = "perceived"  # "perceived" | "all" (W times the mean over every vehicle)
     normalize: bool = False
 
     def __post_init__(self):
@@ -76,10 +78,12 @@ class SVOConfig:
             raise ValueError(f"mission_signal={self.mission_signal!r}; accepted: {', '.join(MISSION_SIGNALS)}")
         if self.social_scope not in SOCIAL_SCOPES:
             raise ValueError(f"social_scope={self.social_scope!r}; accepted: {', '.join(SOCIAL_SCOPES)}")
-        if self.normalize and not (self.social_scope == "all" and self.lam == 0 and self.mu == 0
-                                   and self.social_speed_offset == 0):
-            raise ValueError("normalize=True needs a bounded reward: social_scope='all', lam=0, mu=0 and "
-                             "social_speed_offset=0")
+        if self.normalize and not (
+            self.social_scope == "all" and self.lam == 0 and self.mu == 0 and self.social_speed_offset == 0
+        ):
+            raise ValueError(
+                "normalize=True needs a bounded reward: social_scope='all', lam=0, mu=0 and social_speed_offset=0"
+            )
         if not 0.0 <= self.phi <= math.pi / 2 + 1e-12:
             raise ValueError(f"phi={self.phi!r} must be in [0, pi/2] rad")
         if not 0.0 <= self.theta <= math.pi / 2 + 1e-12:
@@ -110,11 +114,23 @@ class SVOConfig:
 #: -15 sqrt 2 (cos phi omega_crash = -15), not -10, so that a crash costs at least the mission
 #: bonus an agent can collect (3 x 5 = 15). An egoist (phi = 0) gets sqrt 2 (x_speed + 0.3 x_lane
 #: - 15 x_crash): the authors' egoist reward up to the scale (normalised away) and that crash weight.
-AUTHORS_REWARD = {"phi": math.pi / 4, "theta": math.pi / 4, "lam": 0.0, "mu": 0.0, "w_hv": 4.0 * math.sqrt(2.0), "w_av": 4.0 * math.sqrt(2.0),
-                  "omega_speed": math.sqrt(2.0), "omega_crash": -15.0 * math.sqrt(2.0),
-                  "mission_weight": 10.0, "mission_window": 3.0, "speed_range": (15.0, 35.0),
-                  "lane_bonus": 0.3 * math.sqrt(2.0), "mission_signal": "decision", "social_scope": "all",
-                  "normalize": True}
+AUTHORS_REWARD = {
+    "phi": math.pi / 4,
+    "theta": math.pi / 4,
+    "lam": 0.0,
+    "mu": 0.0,
+    "w_hv": 4.0 * math.sqrt(2.0),
+    "w_av": 4.0 * math.sqrt(2.0),
+    "omega_speed": math.sqrt(2.0),
+    "omega_crash": -15.0 * math.sqrt(2.0),
+    "mission_weight": 10.0,
+    "mission_window": 3.0,
+    "speed_range": (15.0, 35.0),
+    "lane_bonus": 0.3 * math.sqrt(2.0),
+    "mission_signal": "decision",
+    "social_scope": "all",
+    "normalize": True,
+}
 
 
 def vehicle_utility(prev: TrafficState, state: TrafficState, config: SVOConfig) -> np.ndarray:
@@ -156,13 +172,20 @@ def reward_bounds(config: SVOConfig, phi: np.ndarray, av_share: float) -> tuple[
     st, ct = math.sin(config.theta), math.cos(config.theta)
     low = cos_phi * min(config.omega_crash, 0.0)
     social = config.omega_speed * (st * config.w_av * av_share + ct * config.w_hv * (1.0 - av_share))
-    high = cos_phi * (config.omega_speed + max(config.lane_bonus, 0.0)) + sin_phi * (social + ct * config.mission_weight)
+    high = cos_phi * (config.omega_speed + max(config.lane_bonus, 0.0)) + sin_phi * (
+        social + ct * config.mission_weight
+    )
     return low, high
 
 
-def svo_reward(prev: TrafficState, state: TrafficState, config: SVOConfig,
-               perception: VelocityMapConfig = VelocityMapConfig(), agents=None,
-               phi=None) -> dict[str, np.ndarray]:
+def svo_reward(
+    prev: TrafficState,
+    state: TrafficState,
+    config: SVOConfig,
+    perception: VelocityMapConfig = VelocityMapConfig(),
+    agents=None,
+    phi=None,
+) -> dict[str, np.ndarray]:
     """Rewards of the AVs for the step prev -> state: a dict of (B, A) arrays ``total``, ``ego``
     (cos phi r_i), ``coop``, ``symp`` and the raw sums ``r_i``, ``R_av``, ``R_hv``.
 
@@ -174,8 +197,8 @@ def svo_reward(prev: TrafficState, state: TrafficState, config: SVOConfig,
     agents = np.flatnonzero(state.is_av) if agents is None else np.asarray(agents)
     A = len(agents)
     phi = np.full(A, config.phi) if phi is None else np.asarray(phi, dtype=float)
-    u = vehicle_utility(prev, state, config)                              # (B, N), the ego's r_i
-    u_other = u - config.omega_speed * config.social_speed_offset         # others' metric, offset
+    u = vehicle_utility(prev, state, config)  # (B, N), the ego's r_i
+    u_other = u - config.omega_speed * config.social_speed_offset  # others' metric, offset
     g = mission_accomplished(state, config.mission_window, config.mission_signal)  # (B, N)
     d = np.hypot(state.x[:, None, :] - state.x[:, agents, None], state.y[:, None, :] - state.y[:, agents, None])
     d = np.maximum(np.nan_to_num(d, nan=np.inf), config.d_min)
@@ -187,11 +210,11 @@ def svo_reward(prev: TrafficState, state: TrafficState, config: SVOConfig,
         lo, hi = config.speed_range
         u_other = config.omega_speed * np.clip((np.nan_to_num(state.speed) - lo) / (hi - lo), 0.0, 1.0)
     else:
-        seen = in_perception(state, perception, agents)                  # (B, A, N)
+        seen = in_perception(state, perception, agents)  # (B, A, N)
         share = 1.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        per_vehicle = share * u_other[:, None, :] / d ** config.lam       # (W / N) u / d^lambda
-        mission = np.where(g[:, None, :], config.mission_weight / d ** config.mu, 0.0)
+        per_vehicle = share * u_other[:, None, :] / d**config.lam  # (W / N) u / d^lambda
+        mission = np.where(g[:, None, :], config.mission_weight / d**config.mu, 0.0)
     is_av = state.is_av[None, None, :]
     R_av = np.where(seen & is_av, config.w_av * per_vehicle + mission, 0.0).sum(axis=2)
     R_hv = np.where(seen & ~is_av, config.w_hv * per_vehicle + mission, 0.0).sum(axis=2)
@@ -205,5 +228,4 @@ def svo_reward(prev: TrafficState, state: TrafficState, config: SVOConfig,
     if config.normalize:
         low, high = reward_bounds(config, phi, float(state.is_av.mean()))
         total = (total - low[None]) / (high - low)[None]
-    return {"total": total, "ego": ego, "coop": coop, "symp": symp,
-            "r_i": r_i, "R_av": R_av, "R_hv": R_hv}
+    return {"total": total, "ego": ego, "coop": coop, "symp": symp, "r_i": r_i, "R_av": R_av, "R_hv": R_hv}

@@ -15,6 +15,7 @@ Layout of ``RUN/``::
 Every write goes to a temporary name first and is renamed into place, so a ``kill -9`` leaves
 either the previous or the new file, never half of one.
 """
+
 from __future__ import annotations
 
 import csv
@@ -27,8 +28,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from socialdrive.traffic.checks import read_document
 from socialdrive.traffic.atomic import atomic_json, atomic_write
+from socialdrive.traffic.checks import read_document
 
 from .config import TrainConfig, config_document, from_dict
 
@@ -53,8 +54,9 @@ class BadCheckpoint(ValueError):
 def read_config(run: Path) -> TrainConfig:
     path = Path(run) / CONFIG
     if not path.is_file():
-        raise BadCheckpoint(f"{str(run)!r} is not a training run folder (no {CONFIG}); "
-                            "give the --out of `socialdrive train`")
+        raise BadCheckpoint(
+            f"{str(run)!r} is not a training run folder (no {CONFIG}); give the --out of `socialdrive train`"
+        )
     values = read_document(path, "training config", BadCheckpoint)
     if not isinstance(values, dict):
         raise BadCheckpoint(f"{path}: expected a JSON object of training settings, got {type(values).__name__}")
@@ -81,8 +83,10 @@ def load_weights(path: Path, keys: tuple[str, ...] = ()) -> dict:
     try:
         blob = torch.load(path, weights_only=True, map_location="cpu")
     except pickle.UnpicklingError:
-        raise BadCheckpoint(f"{path}: refused to load: it holds objects other than tensors and plain "
-                            "containers (tampered or not written by socialdrive; nothing was executed)") from None
+        raise BadCheckpoint(
+            f"{path}: refused to load: it holds objects other than tensors and plain "
+            "containers (tampered or not written by socialdrive; nothing was executed)"
+        ) from None
     except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError, KeyError, AttributeError) as exc:
         reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0].split(". ")[0][:120]
         raise BadCheckpoint(f"{path}: not a readable PyTorch checkpoint (truncated or corrupted: {reason})") from None
@@ -139,9 +143,11 @@ def prepare(run: Path, cfg: TrainConfig) -> bool:
         # The budget keys may grow on a resume (train longer); everything else must match.
         changed = [k for k in changed if k not in ("episodes", "checkpoint_episodes", "checkpoint_seconds")]
         if changed:
-            raise ValueError(f"run folder {str(run)!r} was made with a different config "
-                             f"({', '.join(f'{k}: {old.get(k)!r} -> {new.get(k)!r}' for k in changed)}); "
-                             "use a new --out or the same settings")
+            raise ValueError(
+                f"run folder {str(run)!r} was made with a different config "
+                f"({', '.join(f'{k}: {old.get(k)!r} -> {new.get(k)!r}' for k in changed)}); "
+                "use a new --out or the same settings"
+            )
     atomic_json(config_document(cfg), path, sort_keys=True, default=float)
     return (run / CHECKPOINT).is_file()
 
@@ -172,8 +178,10 @@ def check_grid(saved: dict, cfg: TrainConfig, source: str) -> None:
     want = cfg.grid_key
     diff = [k for k in want if k in saved and saved[k] != want[k]]
     if diff:
-        raise BadCheckpoint(f"checkpoint {source} is of another architecture/grid: "
-                         + ", ".join(f"{k}={saved[k]!r} (this run: {want[k]!r})" for k in diff))
+        raise BadCheckpoint(
+            f"checkpoint {source} is of another architecture/grid: "
+            + ", ".join(f"{k}={saved[k]!r} (this run: {want[k]!r})" for k in diff)
+        )
 
 
 def load_model(run: Path) -> tuple[dict, TrainConfig]:
@@ -192,14 +200,22 @@ def load_model(run: Path) -> tuple[dict, TrainConfig]:
 
 def rng_state(rng: np.random.Generator) -> dict:
     s = rng.bit_generator.state
-    return {"bit_generator": s["bit_generator"], "state": str(s["state"]["state"]), "inc": str(s["state"]["inc"]),
-            "has_uint32": int(s["has_uint32"]), "uinteger": int(s["uinteger"])}
+    return {
+        "bit_generator": s["bit_generator"],
+        "state": str(s["state"]["state"]),
+        "inc": str(s["state"]["inc"]),
+        "has_uint32": int(s["has_uint32"]),
+        "uinteger": int(s["uinteger"]),
+    }
 
 
 def set_rng_state(rng: np.random.Generator, saved: dict) -> None:
-    rng.bit_generator.state = {"bit_generator": saved["bit_generator"],
-                               "state": {"state": int(saved["state"]), "inc": int(saved["inc"])},
-                               "has_uint32": int(saved["has_uint32"]), "uinteger": int(saved["uinteger"])}
+    rng.bit_generator.state = {
+        "bit_generator": saved["bit_generator"],
+        "state": {"state": int(saved["state"]), "inc": int(saved["inc"])},
+        "has_uint32": int(saved["has_uint32"]),
+        "uinteger": int(saved["uinteger"]),
+    }
 
 
 class MetricsCSV:
@@ -235,6 +251,7 @@ class MetricsCSV:
 def plot_learning_curve(run: Path, window: int = 20) -> Path | None:
     """learning_curve.png from metrics.csv: rolling means over ``window`` episodes."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -242,8 +259,12 @@ def plot_learning_curve(run: Path, window: int = 20) -> Path | None:
     if not rows:
         return None
     ep = np.array([float(r["episode"]) for r in rows])
-    series = {"mean return per AV": "return", "crash rate": "crashed", "mission failure rate": "mission_failed",
-              "distance travelled by AVs [m]": "distance_travelled_av"}
+    series = {
+        "mean return per AV": "return",
+        "crash rate": "crashed",
+        "mission failure rate": "mission_failed",
+        "distance travelled by AVs [m]": "distance_travelled_av",
+    }
     fig, axes = plt.subplots(len(series), 1, figsize=(7, 2.2 * len(series)), sharex=True)
     for ax, (label, key) in zip(axes, series.items()):
         v = np.array([float(r[key]) if r.get(key) not in (None, "", "nan") else np.nan for r in rows])
@@ -253,7 +274,7 @@ def plot_learning_curve(run: Path, window: int = 20) -> Path | None:
         count = np.convolve(~np.isnan(v), kernel, mode="valid")
         roll = np.convolve(finite, kernel, mode="valid") / np.maximum(count, 1e-9)
         ax.plot(ep, v, ".", alpha=0.25, ms=3)
-        ax.plot(ep[w - 1:], roll, "-")
+        ax.plot(ep[w - 1 :], roll, "-")
         ax.set_ylabel(label, fontsize=8)
     axes[-1].set_xlabel(f"training episode (lines: rolling mean over {window})")
     fig.tight_layout()

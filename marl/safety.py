@@ -21,9 +21,10 @@ are removed and the choice is made among the rest, during training with the expl
 (epsilon-greedy on the safe set), during testing greedily on Q. When no action is safe, the one
 with the highest score is returned.
 """
+
 from __future__ import annotations
 
-from dataclasses import dataclass, asdict
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -31,8 +32,8 @@ from socialdrive.traffic.checks import check_choice, check_int
 from socialdrive.traffic.controller import TAU_ACC
 from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS
 from socialdrive.traffic.state import ACTIONS, FASTER, LANE_LEFT, LANE_RIGHT, SLOWER, TrafficState
-from .velocity_map import VelocityMapConfig, in_perception
 
+from .velocity_map import VelocityMapConfig, in_perception
 
 #: How the AVs' safety checks see each other (``prioritize_agents``): ``none``: Algorithm 2 as
 #: written; ``sequential``: the AVs check in turn.
@@ -66,8 +67,10 @@ class SafetyConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be > 0 s")
         if self.safe_th > self.n_steps * self.dt:
-            raise ValueError(f"safe_th={self.safe_th} s exceeds the planning horizon n_steps*dt="
-                             f"{self.n_steps * self.dt} s: every action would be unsafe")
+            raise ValueError(
+                f"safe_th={self.safe_th} s exceeds the planning horizon n_steps*dt="
+                f"{self.n_steps * self.dt} s: every action would be unsafe"
+            )
         check_choice("safety_coordination", self.coordination, COORDINATION)
         object.__setattr__(self, "target_speeds", tuple(float(v) for v in self.target_speeds))
 
@@ -84,12 +87,12 @@ def predict_ego(state: TrafficState, agents, config: SafetyConfig):
     agents = np.asarray(agents)
     lay = state.layout
     speeds = np.asarray(config.target_speeds)
-    v = np.nan_to_num(state.speed[:, agents])                                   # (B, A)
+    v = np.nan_to_num(state.speed[:, agents])  # (B, A)
     vt = state.target_speed[:, agents]
     vt = np.where(np.isnan(vt), v, vt)
     idx = np.abs(vt[..., None] - speeds).argmin(axis=-1)
     n_act = len(ACTIONS)
-    tidx = np.repeat(idx[..., None], n_act, axis=-1)                            # (B, A, 5)
+    tidx = np.repeat(idx[..., None], n_act, axis=-1)  # (B, A, 5)
     tidx[..., FASTER] = np.minimum(idx + 1, len(speeds) - 1)
     tidx[..., SLOWER] = np.maximum(idx - 1, 0)
     v_target = speeds[tidx]
@@ -102,10 +105,10 @@ def predict_ego(state: TrafficState, agents, config: SafetyConfig):
     tlane = np.repeat(lane[..., None], n_act, axis=-1).astype(float)
     tlane[..., LANE_LEFT] = np.where(lane - 1 >= 0, lane - 1, lane)
     tlane[..., LANE_RIGHT] = np.where(lane + 1 <= max_lane, lane + 1, lane)
-    t = config.dt * np.arange(1, config.n_steps + 1)                            # (K,)
+    t = config.dt * np.arange(1, config.n_steps + 1)  # (K,)
     decay = np.exp(-t / config.tau_acc)
     v0 = v[..., None, None]
-    dv = v_target[..., None] - v0                                               # (B, A, 5, 1)
+    dv = v_target[..., None] - v0  # (B, A, 5, 1)
     x = state.x[:, agents][..., None, None] + v_target[..., None] * t - dv * config.tau_acc * (1 - decay)
     y_goal = tlane[..., None] * lay.lane_width
     y0 = state.y[:, agents][..., None, None]
@@ -113,33 +116,47 @@ def predict_ego(state: TrafficState, agents, config: SafetyConfig):
     return x, y
 
 
-def safety_scores(state: TrafficState, config: SafetyConfig,
-                  perception: VelocityMapConfig = VelocityMapConfig(), agents=None, planned=None) -> np.ndarray:
+def safety_scores(
+    state: TrafficState,
+    config: SafetyConfig,
+    perception: VelocityMapConfig = VelocityMapConfig(),
+    agents=None,
+    planned=None,
+) -> np.ndarray:
     """Time-to-collision score [s] of every meta-action of every agent: (B, A, 5), in
     (0, horizon]; ``horizon`` when no collision is predicted within it.
 
     ``planned``: optional ``(vehicles (P,), x (B, P, K), y (B, P, K))``, predicted paths that
     replace the constant-velocity prediction of those vehicles (the AVs that already chose)."""
     agents = np.flatnonzero(state.is_av) if agents is None else np.asarray(agents)
-    ex, ey = predict_ego(state, agents, config)                                 # (B, A, 5, K)
+    ex, ey = predict_ego(state, agents, config)  # (B, A, 5, K)
     t = config.dt * np.arange(1, config.n_steps + 1)
-    ox = np.nan_to_num(state.x)[..., None] + np.nan_to_num(state.vx)[..., None] * t   # (B, N, K)
+    ox = np.nan_to_num(state.x)[..., None] + np.nan_to_num(state.vx)[..., None] * t  # (B, N, K)
     oy = np.nan_to_num(state.y)[..., None] + np.nan_to_num(state.vy)[..., None] * t
     if planned is not None:
         idx, px, py = planned
         ox[:, idx], oy[:, idx] = px, py
-    seen = in_perception(state, perception, agents)                            # (B, A, N)
-    hit = ((np.abs(ex[:, :, :, None, :] - ox[:, None, None]) < state.length + 2 * config.margin)
-           & (np.abs(ey[:, :, :, None, :] - oy[:, None, None]) < state.width + 2 * config.margin))
-    hit &= seen[:, :, None, :, None]                                            # (B, A, 5, N, K)
-    any_hit = hit.any(axis=3)                                                   # (B, A, 5, K)
+    seen = in_perception(state, perception, agents)  # (B, A, N)
+    hit = (np.abs(ex[:, :, :, None, :] - ox[:, None, None]) < state.length + 2 * config.margin) & (
+        np.abs(ey[:, :, :, None, :] - oy[:, None, None]) < state.width + 2 * config.margin
+    )
+    hit &= seen[:, :, None, :, None]  # (B, A, 5, N, K)
+    any_hit = hit.any(axis=3)  # (B, A, 5, K)
     first = np.where(any_hit.any(axis=-1), any_hit.argmax(axis=-1), config.n_steps - 1)
     return np.where(any_hit.any(axis=-1), t[first], config.horizon)
 
 
-def prioritize_agents(state: TrafficState, proposed: np.ndarray, q_values: np.ndarray, config: SafetyConfig,
-                      perception: VelocityMapConfig = VelocityMapConfig(), agents=None, epsilon=0.0,
-                      rng: np.random.Generator | None = None, coordination: str = "none"):
+def prioritize_agents(
+    state: TrafficState,
+    proposed: np.ndarray,
+    q_values: np.ndarray,
+    config: SafetyConfig,
+    perception: VelocityMapConfig = VelocityMapConfig(),
+    agents=None,
+    epsilon=0.0,
+    rng: np.random.Generator | None = None,
+    coordination: str = "none",
+):
     """Algorithm 3 for every agent of every slot: proposed (B, A), q_values (B, A, 5) ->
     ``(actions, intervened, scores)`` of shapes (B, A), (B, A), (B, A, 5).
 
@@ -155,13 +172,14 @@ def prioritize_agents(state: TrafficState, proposed: np.ndarray, q_values: np.nd
     eps = np.broadcast_to(np.asarray(epsilon, dtype=float), (B, A))
     if coordination == "none":
         scores = safety_scores(state, config, perception, agents)
-        actions, hit = prioritize(proposed.ravel(), q_values.reshape(B * A, 5), scores.reshape(B * A, 5),
-                                  config.safe_th, eps.ravel(), rng)
+        actions, hit = prioritize(
+            proposed.ravel(), q_values.reshape(B * A, 5), scores.reshape(B * A, 5), config.safe_th, eps.ravel(), rng
+        )
         return actions.reshape(B, A), hit.reshape(B, A), scores
     actions = np.empty((B, A), dtype=np.int64)
     hit = np.zeros((B, A), dtype=bool)
     scores = np.empty((B, A, 5))
-    ex, ey = predict_ego(state, agents, config)                                 # (B, A, 5, K)
+    ex, ey = predict_ego(state, agents, config)  # (B, A, 5, K)
     t = config.dt * np.arange(1, config.n_steps + 1)
     # A crashed AV is not steered by its action: keep its constant-velocity prediction.
     crashed = state.crashed[:, agents][..., None]
@@ -170,10 +188,15 @@ def prioritize_agents(state: TrafficState, proposed: np.ndarray, q_values: np.nd
     rows = np.arange(B)[:, None]
     for a in range(A):
         k = np.arange(a)
-        planned = (agents[:a], np.where(crashed[:, :a], cx[:, :a], ex[rows, k, actions[:, :a]]),
-                   np.where(crashed[:, :a], cy[:, :a], ey[rows, k, actions[:, :a]]))
-        scores[:, a] = safety_scores(state, config, perception, agents[a:a + 1], planned if a else None)[:, 0]
-        actions[:, a], hit[:, a] = prioritize(proposed[:, a], q_values[:, a], scores[:, a], config.safe_th, eps[:, a], rng)
+        planned = (
+            agents[:a],
+            np.where(crashed[:, :a], cx[:, :a], ex[rows, k, actions[:, :a]]),
+            np.where(crashed[:, :a], cy[:, :a], ey[rows, k, actions[:, :a]]),
+        )
+        scores[:, a] = safety_scores(state, config, perception, agents[a : a + 1], planned if a else None)[:, 0]
+        actions[:, a], hit[:, a] = prioritize(
+            proposed[:, a], q_values[:, a], scores[:, a], config.safe_th, eps[:, a], rng
+        )
     return actions, hit, scores
 
 
@@ -182,8 +205,14 @@ def safe_mask(scores: np.ndarray, safe_th: float) -> np.ndarray:
     return scores >= safe_th
 
 
-def prioritize(proposed: np.ndarray, q_values: np.ndarray, scores: np.ndarray, safe_th: float,
-               epsilon: float = 0.0, rng: np.random.Generator | None = None):
+def prioritize(
+    proposed: np.ndarray,
+    q_values: np.ndarray,
+    scores: np.ndarray,
+    safe_th: float,
+    epsilon: float = 0.0,
+    rng: np.random.Generator | None = None,
+):
     """Algorithm 3 for a batch of agents.
 
     proposed: (M,) actions the policy chose; q_values, scores: (M, 5); epsilon: the exploration
@@ -207,7 +236,7 @@ def prioritize(proposed: np.ndarray, q_values: np.ndarray, scores: np.ndarray, s
     epsilon = np.broadcast_to(np.asarray(epsilon, dtype=float), proposed.shape)
     if (epsilon > 0).any():
         rng = rng or np.random.default_rng()
-        u = rng.random(mask.shape) * mask                   # a uniform pick among the safe actions
+        u = rng.random(mask.shape) * mask  # a uniform pick among the safe actions
         random_safe = u.argmax(axis=1)
         explore = rng.random(len(proposed)) < epsilon
         greedy = np.where(explore, random_safe, greedy)

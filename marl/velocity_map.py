@@ -21,9 +21,10 @@ length stay distinguishable; +-12 m across reaches every lane of the 3-lane road
 auxiliary lane from any lane. The paper's 512 x 64 has 16 times the cells and costs ~13x the
 forward time on a CPU (see ``socialdrive bench marl``) for no information the policy needs here.
 """
+
 from __future__ import annotations
 
-from dataclasses import dataclass, asdict
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -116,29 +117,32 @@ def render(state: TrafficState, config: VelocityMapConfig = VelocityMapConfig(),
     W, H = config.resolution
     along, across = config.extent
     cw, ch = along / W, across / H
-    x0 = -along * config.see_behind   # relative x of the grid's rear edge
+    x0 = -along * config.see_behind  # relative x of the grid's rear edge
     y0 = -across / 2
-    ex, ey = state.x[:, agents], state.y[:, agents]                      # (B, A)
-    dx = state.x[:, None, :] - ex[..., None]                              # (B, A, N)
+    ex, ey = state.x[:, agents], state.y[:, agents]  # (B, A)
+    dx = state.x[:, None, :] - ex[..., None]  # (B, A, N)
     dy = state.y[:, None, :] - ey[..., None]
     half_l, half_w = state.length / 2, state.width / 2
-    cols = _intervals(dx - half_l, dx + half_l, x0, cw, W)                # (B, A, N, W)
-    rows = _intervals(dy - half_w, dy + half_w, y0, ch, H)                # (B, A, N, H)
+    cols = _intervals(dx - half_l, dx + half_l, x0, cw, W)  # (B, A, N, W)
+    rows = _intervals(dy - half_w, dy + half_w, y0, ch, H)  # (B, A, N, H)
     ego_speed = state.vx[:, agents]
     # float32 before the max: rounding is monotone, so the max of rounded values is the rounded max
-    z = speed_to_pixel(state.vx[:, None, :] - ego_speed[..., None], config.alpha, config.beta,
-                       config.v0).astype(np.float32)
+    z = speed_to_pixel(state.vx[:, None, :] - ego_speed[..., None], config.alpha, config.beta, config.v0).astype(
+        np.float32
+    )
     not_self = np.ones((A, state.n_vehicles), dtype=bool)
     not_self[np.arange(A), agents] = False
-    seen = state.present[:, None, :] & not_self[None]                     # (B, A, N)
+    seen = state.present[:, None, :] & not_self[None]  # (B, A, N)
     out = np.zeros((B, A, len(CHANNELS), H, W), dtype=np.float32)
     own = np.arange(A)
     out[:, :, 0] = rows[:, own, agents][..., :, None] & cols[:, own, agents][..., None, :]
     # One vehicle at a time, (B, A, H, W) each, only those some agent sees on its grid: a max over
     # footprints without the (B, A, N, H, W) array of all of them.
-    on_grid = seen & rows.any(axis=-1) & cols.any(axis=-1)                # (B, A, N)
-    channels = [[c for c, kind in ((1, not state.is_av[n]), (2, state.is_av[n]), (3, state.is_mission[n])) if kind]
-                for n in range(state.n_vehicles)]
+    on_grid = seen & rows.any(axis=-1) & cols.any(axis=-1)  # (B, A, N)
+    channels = [
+        [c for c, kind in ((1, not state.is_av[n]), (2, state.is_av[n]), (3, state.is_mission[n])) if kind]
+        for n in range(state.n_vehicles)
+    ]
     for n in np.flatnonzero(on_grid.any(axis=(0, 1))):
         val = np.where(on_grid[:, :, n], z[:, :, n], np.float32(0.0))[..., None, None]
         fp = np.where(rows[:, :, n, :, None] & cols[:, :, n, None, :], val, np.float32(0.0))
@@ -153,9 +157,9 @@ def _road(state, config, ex, ey, x0, y0, cw, ch):
     lane where that lane exists, else 0."""
     lay = state.layout
     W, H = config.resolution
-    cx = ex[..., None] + x0 + cw * (np.arange(W) + 0.5)        # (B, A, W) absolute x of column centres
-    cy = ey[..., None] + y0 + ch * (np.arange(H) + 0.5)        # (B, A, H)
-    lane_of_row = np.floor(cy / lay.lane_width + 0.5)           # lane index whose band holds the row
+    cx = ex[..., None] + x0 + cw * (np.arange(W) + 0.5)  # (B, A, W) absolute x of column centres
+    cy = ey[..., None] + y0 + ch * (np.arange(H) + 0.5)  # (B, A, H)
+    lane_of_row = np.floor(cy / lay.lane_width + 0.5)  # lane index whose band holds the row
     main_row = (lane_of_row >= 0) & (lane_of_row <= lay.lanes - 1)
     main_col = (cx >= 0) & (cx <= lay.length)
     aux_row = lane_of_row == lay.aux_lane
@@ -166,8 +170,9 @@ def _road(state, config, ex, ey, x0, y0, cw, ch):
     return np.where(main, 1.0, np.where(aux, 0.5, 0.0)).astype(np.float32)
 
 
-def kinematic_features(state: TrafficState, config: VelocityMapConfig = VelocityMapConfig(),
-                       agents=None, k_nearest: int = 8) -> np.ndarray:
+def kinematic_features(
+    state: TrafficState, config: VelocityMapConfig = VelocityMapConfig(), agents=None, k_nearest: int = 8
+) -> np.ndarray:
     """Kinematic features for the MLP baseline: float32 (B, A, 1 + k_nearest, 7).
 
     Row 0 is the ego (x / length of the road, lane centre offset, vx/30, vy/30, 1, is_mission,
@@ -180,7 +185,7 @@ def kinematic_features(state: TrafficState, config: VelocityMapConfig = Velocity
     dx = state.x[:, None, :] - state.x[:, agents, None]
     dy = state.y[:, None, :] - state.y[:, agents, None]
     dist = np.where(seen, np.hypot(dx, dy), np.inf)
-    order = np.argsort(dist, axis=2, kind="stable")[..., :k_nearest]      # (B, A, k)
+    order = np.argsort(dist, axis=2, kind="stable")[..., :k_nearest]  # (B, A, k)
     take = lambda a: np.take_along_axis(a, order, axis=2)  # noqa: E731
     feat = np.zeros((B, A, 1 + k_nearest, 7), dtype=np.float32)
     lay = state.layout
@@ -195,12 +200,17 @@ def kinematic_features(state: TrafficState, config: VelocityMapConfig = Velocity
     dvx = state.vx[:, None, :] - state.vx[:, agents, None]
     dvy = state.vy[:, None, :] - state.vy[:, agents, None]
     n = order.shape[-1]
-    cols = [dx / config.extent[0], dy / config.extent[1], dvx / 30.0, dvy / 30.0,
-            np.broadcast_to(state.is_av, dist.shape).astype(float),
-            np.broadcast_to(state.is_mission, dist.shape).astype(float)]
+    cols = [
+        dx / config.extent[0],
+        dy / config.extent[1],
+        dvx / 30.0,
+        dvy / 30.0,
+        np.broadcast_to(state.is_av, dist.shape).astype(float),
+        np.broadcast_to(state.is_mission, dist.shape).astype(float),
+    ]
     for c, v in enumerate(cols):
-        feat[:, :, 1:1 + n, c] = np.where(ok, take(v), 0.0)
-    feat[:, :, 1:1 + n, 6] = ok
+        feat[:, :, 1 : 1 + n, c] = np.where(ok, take(v), 0.0)
+    feat[:, :, 1 : 1 + n, 6] = ok
     return feat
 
 

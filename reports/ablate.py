@@ -14,6 +14,7 @@ means with the normal interval of the pooled standard error (each seed's from it
 interval), so it measures the evaluation noise, not the spread between seeds (``seed_sd`` has
 that).
 """
+
 from __future__ import annotations
 
 import json
@@ -42,19 +43,34 @@ def hv_presets(grid: AblationGrid, level: float, out_dir: Path) -> str:
     ``level`` in ``hv_fields`` (``traffic.presets.interpolate``), so every HV drives that driver."""
     from socialdrive.traffic import presets as tp
     from socialdrive.traffic.params import LATERAL_FIELDS, LONGITUDINAL_FIELDS
+
     src = grid.files.get(grid.eval_base.get("presets")) or grid.train_base.get("presets") or None
     table = tp.load(src) if src else tp.paper()
     a, b = grid.eval_base.get("hv_from", "conservative"), grid.eval_base.get("hv_to", "aggressive")
     spec = grid.eval_base.get("hv_fields", "all")
-    fields = {"all": None, "lateral": LATERAL_FIELDS, "longitudinal": LONGITUDINAL_FIELDS}.get(spec) \
-        if isinstance(spec, str) else tuple(spec)
+    fields = (
+        {"all": None, "lateral": LATERAL_FIELDS, "longitudinal": LONGITUDINAL_FIELDS}.get(spec)
+        if isinstance(spec, str)
+        else tuple(spec)
+    )
     driver = tp.interpolate(table[a], table[b], float(level), fields)
-    name = "hv_level_" + re.sub(r"[^0-9a-zA-Z_.-]", "_", f"{level:g}_{a}_{b}_{spec if isinstance(spec, str) else '-'.join(spec)}")
+    name = "hv_level_" + re.sub(
+        r"[^0-9a-zA-Z_.-]", "_", f"{level:g}_{a}_{b}_{spec if isinstance(spec, str) else '-'.join(spec)}"
+    )
     path = out_dir / "presets" / f"{name}.json"
     if not path.exists():  # the content (and so the evaluation's key) depends on the settings only
-        tp.save({k: driver for k in tp.NAMES}, path,
-                provenance={"made_by": "socialdrive ablate", "hv_level": float(level), "from": a, "to": b,
-                            "fields": spec, "base": str(src) if src else "paper Table 3"})
+        tp.save(
+            {k: driver for k in tp.NAMES},
+            path,
+            provenance={
+                "made_by": "socialdrive ablate",
+                "hv_level": float(level),
+                "from": a,
+                "to": b,
+                "fields": spec,
+                "base": str(src) if src else "paper Table 3",
+            },
+        )
     return str(path)
 
 
@@ -67,7 +83,9 @@ class Cell:
 
 
 def _show(v: Any) -> str:
-    return f"{v:g}" if isinstance(v, float) else (Path(v).stem if isinstance(v, str) and v.endswith(".json") else str(v))
+    return (
+        f"{v:g}" if isinstance(v, float) else (Path(v).stem if isinstance(v, str) and v.endswith(".json") else str(v))
+    )
 
 
 def plan(grid: AblationGrid, out_dir: Path) -> list[Cell]:
@@ -83,12 +101,19 @@ def plan(grid: AblationGrid, out_dir: Path) -> list[Cell]:
                 presets = hv_presets(grid, ev["hv_level"], out_dir)
             label = ", ".join(f"{a}={_show(point[a])}" for a in grid.axes)
             labels = {a: (json.dumps(point[a]) if isinstance(point[a], list) else point[a]) for a in grid.axes}
-            e = EvalSpec.make(f"ablation {grid.name}", f"{label}, seed={seed}", spec,
-                              ev.get("scenario", cfg.get("scenario", grid.train_base.get("scenario", "merge"))),
-                              ev.get("behavior", cfg.get("behavior", grid.train_base.get("behavior", "aggressive"))),
-                              grid.episodes, seed=grid.eval_seed, safe_th=ev.get("safe_th"), presets=presets,
-                              labels={**labels, "train_seed": seed},
-                              options={k: ev[k] for k in EVAL_OPTIONS if k in ev})
+            e = EvalSpec.make(
+                f"ablation {grid.name}",
+                f"{label}, seed={seed}",
+                spec,
+                ev.get("scenario", cfg.get("scenario", grid.train_base.get("scenario", "merge"))),
+                ev.get("behavior", cfg.get("behavior", grid.train_base.get("behavior", "aggressive"))),
+                grid.episodes,
+                seed=grid.eval_seed,
+                safe_th=ev.get("safe_th"),
+                presets=presets,
+                labels={**labels, "train_seed": seed},
+                options={k: ev[k] for k in EVAL_OPTIONS if k in ev},
+            )
             cells.append(Cell(point, seed, spec, e))
     return cells
 
@@ -123,7 +148,7 @@ def pool(df: pd.DataFrame, grid: AblationGrid) -> pd.DataFrame:
                 mean = float((w * v[ok]).sum()) if ok.any() else float("nan")
                 if f"{col}_lo" in g:
                     se_i = (g[f"{col}_hi"].to_numpy(float) - g[f"{col}_lo"].to_numpy(float))[ok] / (2 * stats.Z95)
-                    se = float(np.sqrt((w ** 2 * se_i ** 2).sum())) if ok.any() else float("nan")
+                    se = float(np.sqrt((w**2 * se_i**2).sum())) if ok.any() else float("nan")
                     if len(g) == 1:  # one seed: the evaluator's own (bootstrap) interval
                         lo, hi = float(g[f"{col}_lo"].iloc[0]), float(g[f"{col}_hi"].iloc[0])
                     else:
@@ -218,17 +243,42 @@ def _plot_figures(grid: AblationGrid, p: dict, cells: pd.DataFrame, pg, figdir: 
                 if p["kind"] == "line":
                     x, grp = column(p["x"]), (column(p["group"]) if "group" in p else None)
                     if _numeric(g[x]):
-                        png = figures.curves(g, x, m.column, figdir / f"{stem}.png", f"{m.label}{title_sfx}", axis_label(p["x"]),
-                                             ylabel, group=grp, lo=lo, hi=hi,
-                                             hline=0.0 if m.column.startswith("PG_") else None)
+                        png = figures.curves(
+                            g,
+                            x,
+                            m.column,
+                            figdir / f"{stem}.png",
+                            f"{m.label}{title_sfx}",
+                            axis_label(p["x"]),
+                            ylabel,
+                            group=grp,
+                            lo=lo,
+                            hi=hi,
+                            hline=0.0 if m.column.startswith("PG_") else None,
+                        )
                     else:  # a categorical axis (behaviour, scenario, mode): bars with their intervals
                         g = g if grp else g.assign(_all="all")
-                        png = figures.bars(g, x, grp or "_all", m.column, figdir / f"{stem}.png",
-                                           f"{m.label}{title_sfx}", ylabel, lo=lo, hi=hi,
-                                           categories=list(dict.fromkeys(g[x])))
-                    figs.append(Figure(f"{m.label} [{m.unit}] against {p['x']}"
-                                       + (f", a line per {p['group']}" if "group" in p else "")
-                                       + (", band = 95 % CI" if lo else "") + title_sfx, str(png)))
+                        png = figures.bars(
+                            g,
+                            x,
+                            grp or "_all",
+                            m.column,
+                            figdir / f"{stem}.png",
+                            f"{m.label}{title_sfx}",
+                            ylabel,
+                            lo=lo,
+                            hi=hi,
+                            categories=list(dict.fromkeys(g[x])),
+                        )
+                    figs.append(
+                        Figure(
+                            f"{m.label} [{m.unit}] against {p['x']}"
+                            + (f", a line per {p['group']}" if "group" in p else "")
+                            + (", band = 95 % CI" if lo else "")
+                            + title_sfx,
+                            str(png),
+                        )
+                    )
                 elif p["kind"] == "heatmap":
                     x, y = column(p["x"]), column(p["y"])
                     piv = g.pivot_table(index=y, columns=x, values=m.column, aggfunc="mean", sort=False)
@@ -238,18 +288,34 @@ def _plot_figures(grid: AblationGrid, p: dict, cells: pd.DataFrame, pg, figdir: 
                     # a log colour scale (figures.heatmap's, with legible numbers) unless a value is negative
                     log = bool((piv.to_numpy(float)[np.isfinite(piv.to_numpy(float))] >= 0).all())
                     png = figures.heatmap(piv, figdir / f"{stem}.png", f"{m.label}{title_sfx}", ylabel, log=log)
-                    figs.append(Figure(f"{m.label} [{m.unit}]: {p['y']} (rows) x {p['x']} (columns){title_sfx}"
-                                       f"{', log colour scale' if log else ''}; the table of cells has each one's "
-                                       "interval", str(png)))
+                    figs.append(
+                        Figure(
+                            f"{m.label} [{m.unit}]: {p['y']} (rows) x {p['x']} (columns){title_sfx}"
+                            f"{', log colour scale' if log else ''}; the table of cells has each one's "
+                            "interval",
+                            str(png),
+                        )
+                    )
                 elif p["kind"] == "table" and "x" in p:
                     x, y = column(p["x"]), column(p["y"])
                     eps = "episodes" if "episodes" in g else ("episodes_S" if "episodes_S" in g else None)
-                    txt = g.assign(_v=[_ci(r[m.column], r[lo] if lo else np.nan, r[hi] if hi else np.nan, False)
-                                       + (f" (n={int(r[eps])})" if eps else "") for _, r in g.iterrows()])
+                    txt = g.assign(
+                        _v=[
+                            _ci(r[m.column], r[lo] if lo else np.nan, r[hi] if hi else np.nan, False)
+                            + (f" (n={int(r[eps])})" if eps else "")
+                            for _, r in g.iterrows()
+                        ]
+                    )
                     piv = txt.pivot(index=y, columns=x, values="_v")
                     piv.index.name, piv.columns.name = p["y"], p["x"]
-                    tables.append((f"{m.label} [{m.unit}] [95 % CI] (episodes): {p['y']} (rows) x {p['x']} "
-                                   f"(columns){title_sfx}", piv, stem))
+                    tables.append(
+                        (
+                            f"{m.label} [{m.unit}] [95 % CI] (episodes): {p['y']} (rows) x {p['x']} "
+                            f"(columns){title_sfx}",
+                            piv,
+                            stem,
+                        )
+                    )
     return figs, tables
 
 
@@ -264,35 +330,45 @@ def cells_table(cells: pd.DataFrame, grid: AblationGrid) -> pd.DataFrame:
             lo, hi = cells.get(f"{m.column}_lo"), cells.get(f"{m.column}_hi")
             out[f"{mname if mname in METRICS else m.column} [{m.unit}]"] = [
                 _ci(v, lo.iloc[j] if lo is not None else np.nan, hi.iloc[j] if hi is not None else np.nan, m.rate)
-                for j, v in enumerate(cells[m.column])]
+                for j, v in enumerate(cells[m.column])
+            ]
     return out
 
 
-def analyze(grid: AblationGrid, ctx: Context, df: pd.DataFrame, cells: pd.DataFrame, n_points: int,
-            failures: list[str]) -> Section:
+def analyze(
+    grid: AblationGrid, ctx: Context, df: pd.DataFrame, cells: pd.DataFrame, n_points: int, failures: list[str]
+) -> Section:
     """The page's section: the figures and tables the grid's plots ask for, the table of every
     cell, the gains, and notes on what is missing."""
-    axes_txt = "; ".join(f"{'training' if a in grid.train_axes else 'evaluation'} axis {a} = "
-                         f"{', '.join(_show(v) for v in grid.values[a])}" for a in grid.axes)
+    axes_txt = "; ".join(
+        f"{'training' if a in grid.train_axes else 'evaluation'} axis {a} = "
+        f"{', '.join(_show(v) for v in grid.values[a])}"
+        for a in grid.axes
+    )
     base_txt = json.dumps({**grid.train_base, **({"eval": grid.eval_base} if grid.eval_base else {})}, default=str)
     intro = (f"{grid.description} " if grid.description else "") + (
         f"{axes_txt} ({grid.combine}); base {base_txt}; profile {grid.profile} (marl profile "
         f"{grid.settings['train_profile']} with {json.dumps(grid.settings.get('train', {}))}); "
         f"{len(grid.train_seeds)} training seed(s) {grid.train_seeds}, {grid.episodes} evaluation episodes per network "
         f"(seed {grid.eval_seed}). C, MF, completed: pooled over the seeds' episodes, Wilson 95 % CI; means: "
-        "episode-weighted over the seeds, 95 % CI of the pooled evaluation standard error.")
+        "episode-weighted over the seeds, 95 % CI of the pooled evaluation standard error."
+    )
     sec = Section("ablation", grid.title, intro)
     got = len(cells)
     if got < n_points:
-        sec.notes.append(f"{n_points - got} of {n_points} cells have no result yet (failed or not run); rerun the same "
-                         f"command to resume (failures: failures.json)")
+        sec.notes.append(
+            f"{n_points - got} of {n_points} cells have no result yet (failed or not run); rerun the same "
+            f"command to resume (failures: failures.json)"
+        )
     for f in failures[:10]:
         sec.notes.append(f"failed: {f}")
     for mname in grid.metrics:
         if mname in METRICS and (df.empty or METRICS[mname].column not in df):
-            sec.notes.append(f"metric {mname!r} ({METRICS[mname].column}): the evaluation results have no such column"
-                             + ("" if df.empty else " (this version of `socialdrive evaluate` does not report it)")
-                             + "; not shown")
+            sec.notes.append(
+                f"metric {mname!r} ({METRICS[mname].column}): the evaluation results have no such column"
+                + ("" if df.empty else " (this version of `socialdrive evaluate` does not report it)")
+                + "; not shown"
+            )
     if cells.empty:
         return sec
     pg = gains(cells, grid) if "PG" in grid.metrics else None
@@ -302,16 +378,24 @@ def analyze(grid: AblationGrid, ctx: Context, df: pd.DataFrame, cells: pd.DataFr
 
     for i, p in enumerate(grid.plots):
         if p["kind"] == "table" and "x" not in p:
-            add_table("every cell: training seeds, evaluation episodes and each metric [95 % CI]",
-                      cells_table(cells, grid), f"{i:02d}_cells", index=False)
+            add_table(
+                "every cell: training seeds, evaluation episodes and each metric [95 % CI]",
+                cells_table(cells, grid),
+                f"{i:02d}_cells",
+                index=False,
+            )
             continue
         figs, tabs = _plot_figures(grid, p, cells, pg, ctx.figures_dir, i)
         sec.figures += figs
         for caption, frame, stem in tabs:
             add_table(caption, frame, stem)
     if pg is not None and not pg.empty:
-        add_table("performance gains of AV_S over AV_E (95 % CI: Newcombe for PG_safety, delta method for "
-                  "PG_efficiency)", pg, "gains", index=False)
+        add_table(
+            "performance gains of AV_S over AV_E (95 % CI: Newcombe for PG_safety, delta method for PG_efficiency)",
+            pg,
+            "gains",
+            index=False,
+        )
     if pg is not None and pg.empty:
         sec.notes.append("PG: no pair of AV_S and AV_E cells with results yet")
     return sec
@@ -334,10 +418,19 @@ def _log(out_dir: Path, line: str, progress: bool) -> None:
         print(f"socialdrive ablate: {line}", file=sys.stderr)
 
 
-def run_ablation(grid_file: str | Path, out: str | Path, profile: str | None = None, workers: int | None = None,
-                 executor: str = "local", ray_address: str | None = None, reuse_runs: str | Path | None = None,
-                 progress: bool = True, backend: Any = None, run_cells: bool = True,
-                 ray_options: Any = None) -> dict[str, Any]:
+def run_ablation(
+    grid_file: str | Path,
+    out: str | Path,
+    profile: str | None = None,
+    workers: int | None = None,
+    executor: str = "local",
+    ray_address: str | None = None,
+    reuse_runs: str | Path | None = None,
+    progress: bool = True,
+    backend: Any = None,
+    run_cells: bool = True,
+    ray_options: Any = None,
+) -> dict[str, Any]:
     """Check the grid, run (or resume) its cells under ``out`` and write ``out/index.html``,
     ``out/report.md``, ``out/results.parquet|csv`` (one row per evaluation), ``out/cells.parquet|csv``
     (one row per cell, seeds pooled), ``out/tables/*.csv`` and ``out/figures/*.png``.
@@ -365,46 +458,89 @@ def run_ablation(grid_file: str | Path, out: str | Path, profile: str | None = N
         ray_options = dataclasses.replace(ray_options, address=ray_address)
     if executor == "ray" and run_cells:
         with scope(executor, ray_options, num_cpus=workers):  # connected (or failed) before anything is written
-            return _run_and_report(grid, grid_file, out, profile, workers, executor, ray_options, reuse_runs,
-                                   progress, backend, run_cells, t0)
-    return _run_and_report(grid, grid_file, out, profile, workers, executor, ray_options, reuse_runs,
-                           progress, backend, run_cells, t0)
+            return _run_and_report(
+                grid,
+                grid_file,
+                out,
+                profile,
+                workers,
+                executor,
+                ray_options,
+                reuse_runs,
+                progress,
+                backend,
+                run_cells,
+                t0,
+            )
+    return _run_and_report(
+        grid, grid_file, out, profile, workers, executor, ray_options, reuse_runs, progress, backend, run_cells, t0
+    )
 
 
-def _run_and_report(grid, grid_file, out, profile, workers, executor, ray_options, reuse_runs, progress, backend,
-                    run_cells, t0) -> dict[str, Any]:
+def _run_and_report(
+    grid, grid_file, out, profile, workers, executor, ray_options, reuse_runs, progress, backend, run_cells, t0
+) -> dict[str, Any]:
     from socialdrive.traffic.presets import write_json_atomic
+
     from .timings import Timings
 
     shown_out = str(out)
     out = Path(out).resolve()
-    runner = Runner(out, grid.profile, backend=backend, workers=workers, executor=executor,
-                    progress=progress, reuse_runs=reuse_runs, ray_options=ray_options)
+    runner = Runner(
+        out,
+        grid.profile,
+        backend=backend,
+        workers=workers,
+        executor=executor,
+        progress=progress,
+        reuse_runs=reuse_runs,
+        ray_options=ray_options,
+    )
     (out / "grid.toml").write_text(grid.path.read_text())  # what was asked, beside what came of it
     cells = plan(grid, out)
     trainings = list(dict.fromkeys(c.train for c in cells))
     evaluations = [c.evaluation for c in cells]
-    command = (f"socialdrive ablate {grid_file} --out {shown_out} --profile {grid.profile} --workers {workers}"
-               + (f" --executor {executor}" if executor != "local" else ""))
+    command = f"socialdrive ablate {grid_file} --out {shown_out} --profile {grid.profile} --workers {workers}" + (
+        f" --executor {executor}" if executor != "local" else ""
+    )
     n_trained = sum(runner.is_trained(t) for t in trainings)
     n_evaluated = sum(runner.is_evaluated(e) for e in evaluations)
-    n_reusable = sum(1 for t in trainings if not runner.is_trained(t) and runner.reuse_runs is not None
-                     and (runner.reuse_runs / t.key / "model.pt").exists())
-    _log(out, f"{len(grid.points())} cells x {len(grid.train_seeds)} seed(s): {len(trainings)} trainings "
-              f"({n_trained} finished before" + (f", {n_reusable} to copy from {_shown(runner.reuse_runs)}" if n_reusable else "")
-              + f"), {len(evaluations)} evaluations ({n_evaluated} finished before)", progress)
-    clock = Timings(out / "timings.json", {"command": command, "workers": workers, "executor": executor,
-                                            "run_cells": run_cells}, t0)
+    n_reusable = sum(
+        1
+        for t in trainings
+        if not runner.is_trained(t)
+        and runner.reuse_runs is not None
+        and (runner.reuse_runs / t.key / "model.pt").exists()
+    )
+    _log(
+        out,
+        f"{len(grid.points())} cells x {len(grid.train_seeds)} seed(s): {len(trainings)} trainings "
+        f"({n_trained} finished before"
+        + (f", {n_reusable} to copy from {_shown(runner.reuse_runs)}" if n_reusable else "")
+        + f"), {len(evaluations)} evaluations ({n_evaluated} finished before)",
+        progress,
+    )
+    clock = Timings(
+        out / "timings.json", {"command": command, "workers": workers, "executor": executor, "run_cells": run_cells}, t0
+    )
     failures: list[str] = []
-    counts = {"trained": 0, "evaluated": 0, "skipped": 0, "finished_before": {"trainings": n_trained,
-                                                                               "evaluations": n_evaluated}}
+    counts = {
+        "trained": 0,
+        "evaluated": 0,
+        "skipped": 0,
+        "finished_before": {"trainings": n_trained, "evaluations": n_evaluated},
+    }
     if run_cells:
         rep = runner.run(trainings, evaluations)
         counts.update(trained=rep.trained, evaluated=rep.evaluated, skipped=rep.skipped)
         failures = [f"{task}: {msg}" for task, msg in rep.failures]
         write_json_atomic(failures, out / "failures.json")
-        _log(out, f"ran {rep.trained} trainings and {rep.evaluated} evaluations, skipped {rep.skipped} finished, "
-                  f"{len(failures)} failed, in {rep.wall_s:.0f} s", progress)
+        _log(
+            out,
+            f"ran {rep.trained} trainings and {rep.evaluated} evaluations, skipped {rep.skipped} finished, "
+            f"{len(failures)} failed, in {rep.wall_s:.0f} s",
+            progress,
+        )
 
     df = runner.results(evaluations)
     if not df.empty:
@@ -414,16 +550,35 @@ def _run_and_report(grid, grid_file, out, profile, workers, executor, ray_option
     write_table(relative_paths(df, out), out / "results")
     pooled = pool(df, grid) if not df.empty else pd.DataFrame()
     write_table(pooled, out / "cells")
-    sec = analyze(grid, Context(out_dir=out, profile=grid.profile, runner=runner, workers=workers, progress=progress),
-                  df, pooled, len(grid.points()), failures)
+    sec = analyze(
+        grid,
+        Context(out_dir=out, profile=grid.profile, runner=runner, workers=workers, progress=progress),
+        df,
+        pooled,
+        len(grid.points()),
+        failures,
+    )
     timings = clock.finish(counts)
-    meta = {"grid": str(grid_file), "profile": grid.profile, "cells with results": len(pooled),
-            "evaluation episodes": int(df["episodes"].sum()) if not df.empty else 0,
-            "trainings": len(trainings), "workers": workers,
-            "wall time (all invocations)": f"{timings['total_wall_s']:.0f} s", "command": command}
+    meta = {
+        "grid": str(grid_file),
+        "profile": grid.profile,
+        "cells with results": len(pooled),
+        "evaluation episodes": int(df["episodes"].sum()) if not df.empty else 0,
+        "trainings": len(trainings),
+        "workers": workers,
+        "wall time (all invocations)": f"{timings['total_wall_s']:.0f} s",
+        "command": command,
+    }
     if failures:
         meta["failures"] = f"{len(failures)} (see failures.json)"
     index, md = write_report([sec], out, title=f"socialdrive ablation — {grid.title}", meta=meta)
-    return {"index": str(index), "report_md": str(md), "results": str(out / "results.parquet"),
-            "failures": failures, "cells": len(pooled), "points": len(grid.points()), "wall_s": time.time() - t0,
-            **counts}
+    return {
+        "index": str(index),
+        "report_md": str(md),
+        "results": str(out / "results.parquet"),
+        "failures": failures,
+        "cells": len(pooled),
+        "points": len(grid.points()),
+        "wall_s": time.time() - t0,
+        **counts,
+    }

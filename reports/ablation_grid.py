@@ -49,6 +49,7 @@ failure physics?).
 Every mistake in the grid is a ``ValueError`` naming the file, the key and what is accepted,
 raised by ``load_grid`` before anything runs.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -88,12 +89,25 @@ METRICS: dict[str, Metric] = {
 #: metrics computed from the cells: PG (of AV_S over AV_E; needs a training axis ``mode`` with
 #: both) and A_error (DT_max = the largest DT among the cells with the same evaluation settings)
 DERIVED: dict[str, tuple[Metric, ...]] = {
-    "PG": (Metric("PG_safety", "PG_safety = C(AV_E) - C(AV_S)", "pp"),
-           Metric("PG_efficiency", "PG_efficiency = (DT(AV_S) - DT(AV_E)) / DT(AV_E)", "%")),
+    "PG": (
+        Metric("PG_safety", "PG_safety = C(AV_E) - C(AV_S)", "pp"),
+        Metric("PG_efficiency", "PG_efficiency = (DT(AV_S) - DT(AV_E)) / DT(AV_E)", "%"),
+    ),
     "A_error": (Metric("A_error", "A_error = w_s C + w_e 100 (1 - DT / DT_max)", "%"),),
 }
-EVAL_AXES = ("scenario", "behavior", "safe_th", "n_avs", "n_hvs", "presets", "hv_level", "traffic", "speed_floor",
-             "driver_spread", "exit_rule")
+EVAL_AXES = (
+    "scenario",
+    "behavior",
+    "safe_th",
+    "n_avs",
+    "n_hvs",
+    "presets",
+    "hv_level",
+    "traffic",
+    "speed_floor",
+    "driver_spread",
+    "exit_rule",
+)
 EVAL_SETTINGS = EVAL_AXES + ("hv_fields", "hv_from", "hv_to")
 PLOT_KINDS = {"line": ("x",), "heatmap": ("x", "y"), "table": ()}
 PLOT_KEYS = ("kind", "x", "y", "group", "metrics")
@@ -103,8 +117,15 @@ COLUMN = {"episodes": "train_episodes", "presets": "presets_file"}
 
 
 #: units of the axes that have one, for the figures
-AXIS_UNITS = {"phi": "rad", "theta": "rad", "safe_th": "s", "hv_level": "0 = hv_from, 1 = hv_to", "duration": "s",
-              "urgent_merge_distance": "m", "plan_dt": "s"}
+AXIS_UNITS = {
+    "phi": "rad",
+    "theta": "rad",
+    "safe_th": "s",
+    "hv_level": "0 = hv_from, 1 = hv_to",
+    "duration": "s",
+    "urgent_merge_distance": "m",
+    "plan_dt": "s",
+}
 
 
 def column(axis: str) -> str:
@@ -125,7 +146,7 @@ class AblationGrid:
     title: str
     description: str
     profile: str
-    settings: dict[str, Any]                    # the profile's shared settings (profiles.toml)
+    settings: dict[str, Any]  # the profile's shared settings (profiles.toml)
     train_base: dict[str, Any]
     eval_base: dict[str, Any]
     train_axes: dict[str, list]
@@ -137,7 +158,7 @@ class AblationGrid:
     metrics: list[str]
     plots: list[dict[str, Any]]
     values: dict[str, list] = field(default_factory=dict)  # axis -> its values as the config reads them
-    files: dict[str, str] = field(default_factory=dict)    # a presets file as the grid names it -> its path
+    files: dict[str, str] = field(default_factory=dict)  # a presets file as the grid names it -> its path
 
     @property
     def axes(self) -> list[str]:
@@ -151,8 +172,12 @@ class AblationGrid:
         return [dict(zip(names, c)) for c in combos]
 
     def training(self, point: dict[str, Any], seed: int) -> TrainSpec:
-        overrides = {**self.settings.get("train", {}), **self.train_base,
-                     **{k: point[k] for k in self.train_axes}, "seed": int(seed)}
+        overrides = {
+            **self.settings.get("train", {}),
+            **self.train_base,
+            **{k: point[k] for k in self.train_axes},
+            "seed": int(seed),
+        }
         return TrainSpec.make(self.settings["train_profile"], overrides)
 
 
@@ -167,6 +192,7 @@ def _accepted(names) -> str:
 
 def _train_keys() -> list[str]:
     from socialdrive.marl.config import FIELDS
+
     return [k for k in FIELDS if k != "seed"]
 
 
@@ -174,6 +200,7 @@ def _resolve_training(path: Path, key: str, train_profile: str, overrides: dict[
     """marl's config for ``overrides`` (its own checks plus the reward's ranges), or the error
     naming ``key``."""
     from socialdrive.marl.config import load_config
+
     try:  # load_config builds and checks every section (the reward's phi, theta, ... included)
         cfg = load_config(profile=train_profile, overrides=dict(overrides))
     except (ValueError, TypeError) as exc:
@@ -195,9 +222,10 @@ def _presets_file(path: Path, value: Any) -> str:
     if not isinstance(value, str) or not value:
         raise ValueError(f"{value!r} is not a presets file name")
     p = Path(value)
-    for cand in ([p] if p.is_absolute() else [path.parent / p, REPO_ROOT / p]):
+    for cand in [p] if p.is_absolute() else [path.parent / p, REPO_ROOT / p]:
         if cand.is_file():
             from socialdrive.traffic import presets as tp
+
             tp.load(cand)  # a ValueError naming what is wrong in it
             return str(cand.resolve())
     raise ValueError(f"presets file {value!r} does not exist (looked beside the grid file and in the repository)")
@@ -214,6 +242,7 @@ def _check_eval_value(path: Path, key: str, name: str, v: Any) -> Any:
     from socialdrive.traffic import presets as tp
     from socialdrive.traffic.params import FIELD_RANGES
     from socialdrive.traffic.scenarios import BEHAVIORS, SCENARIOS
+
     if name in ("scenario", "behavior", "hv_from", "hv_to"):
         return _choice(path, key, v, {"scenario": SCENARIOS, "behavior": BEHAVIORS}.get(name, tp.NAMES))
     if name == "safe_th":
@@ -223,6 +252,7 @@ def _check_eval_value(path: Path, key: str, name: str, v: Any) -> Any:
     if name == "n_hvs":
         if isinstance(v, str):  # a range drawn per episode (traffic = "mixed")
             from socialdrive.traffic.option_checks import check_hv_count
+
             try:
                 return check_hv_count(v)
             except ValueError as exc:
@@ -231,6 +261,7 @@ def _check_eval_value(path: Path, key: str, name: str, v: Any) -> Any:
     if name in ("traffic", "exit_rule"):
         from socialdrive.traffic.option_checks import EXIT_RULES
         from socialdrive.traffic.starts import TRAFFIC_RULES
+
         return _choice(path, key, v, tuple(TRAFFIC_RULES) if name == "traffic" else EXIT_RULES)
     if name == "speed_floor":
         return _number(path, key, v, lo=0.0, hi=20.0)
@@ -248,8 +279,11 @@ def _check_eval_value(path: Path, key: str, name: str, v: Any) -> Any:
             return v
         if isinstance(v, list) and v and all(f in FIELD_RANGES for f in v):
             return list(v)
-        raise _fail(path, key, f"{v!r} is not accepted; accepted: all, lateral, longitudinal, or a list of "
-                               f"{', '.join(FIELD_RANGES)}")
+        raise _fail(
+            path,
+            key,
+            f"{v!r} is not accepted; accepted: all, lateral, longitudinal, or a list of {', '.join(FIELD_RANGES)}",
+        )
     raise _fail(path, key, f"unknown evaluation setting; {_accepted(EVAL_SETTINGS)}")  # pragma: no cover
 
 
@@ -322,14 +356,23 @@ def load_grid(grid_file: str | Path, profile: str | None = None) -> AblationGrid
             if k == "seed":
                 raise _fail(path, key, "training seeds are [seeds] train = [...], not an axis")
             if k not in accepted:
-                raise _fail(path, key, f"unknown {'training key' if group == 'train' else 'evaluation axis'}; "
-                                       f"{_accepted(accepted)}")
+                raise _fail(
+                    path,
+                    key,
+                    f"unknown {'training key' if group == 'train' else 'evaluation axis'}; {_accepted(accepted)}",
+                )
             if not isinstance(vals, list) or len(vals) < 2:
-                raise _fail(path, key, f"an axis needs a list of at least 2 values, got {vals!r} "
-                                       f"(a single value belongs in [base{'' if group == 'train' else '.eval'}])")
+                raise _fail(
+                    path,
+                    key,
+                    f"an axis needs a list of at least 2 values, got {vals!r} "
+                    f"(a single value belongs in [base{'' if group == 'train' else '.eval'}])",
+                )
             if group == "train":
-                coerced = [_resolve_training(path, f"{key} = {v!r}", train_profile, {**shared, k: v}).to_dict()[k]
-                           for v in vals]
+                coerced = [
+                    _resolve_training(path, f"{key} = {v!r}", train_profile, {**shared, k: v}).to_dict()[k]
+                    for v in vals
+                ]
                 coerced = [list(v) if isinstance(v, tuple) else v for v in coerced]
             else:
                 coerced = [_check_eval_value(path, f"{key} = {v!r}", k, v) for v in vals]
@@ -342,8 +385,11 @@ def load_grid(grid_file: str | Path, profile: str | None = None) -> AblationGrid
     if "presets" in eval_axes and ("hv_level" in eval_axes or "hv_level" in eval_base):
         raise _fail(path, "axes.eval.presets", "presets and hv_level both set the HVs' drivers; keep one")
     if combine == "zip" and len({len(v) for v in values.values()}) > 1:
-        raise _fail(path, "axes.combine", "zip needs axes of one length; got "
-                    + ", ".join(f"{k}: {len(v)}" for k, v in values.items()))
+        raise _fail(
+            path,
+            "axes.combine",
+            "zip needs axes of one length; got " + ", ".join(f"{k}: {len(v)}" for k, v in values.items()),
+        )
 
     # seeds
     seeds = dict(_table(path, doc, "seeds"))
@@ -351,24 +397,43 @@ def load_grid(grid_file: str | Path, profile: str | None = None) -> AblationGrid
         if k not in ("train", "episodes", "eval_seed"):
             raise _fail(path, f"seeds.{k}", "unknown key; accepted: train, episodes, eval_seed")
     train_seeds = seeds.get("train", [0])
-    if (not isinstance(train_seeds, list) or not train_seeds
-            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in train_seeds)
-            or len(set(train_seeds)) < len(train_seeds)):
+    if (
+        not isinstance(train_seeds, list)
+        or not train_seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in train_seeds)
+        or len(set(train_seeds)) < len(train_seeds)
+    ):
         raise _fail(path, "seeds.train", f"{train_seeds!r} is not accepted; accepted: a list of distinct integers >= 0")
     episodes = _number(path, "seeds.episodes", seeds.get("episodes", settings["eval_episodes"]), lo=1, integer=True)
     eval_seed = _number(path, "seeds.eval_seed", seeds.get("eval_seed", settings["eval_seed"]), lo=0, integer=True)
 
     # every training of the grid resolves (combinations of axis values included)
-    grid = AblationGrid(path=path, name=path.stem, title=str(doc.get("title", path.stem)),
-                        description=str(doc.get("description", "")), profile=prof, settings=settings,
-                        train_base=base, eval_base=eval_base, train_axes={k: values[k] for k in train_axes},
-                        eval_axes={k: values[k] for k in eval_axes}, combine=combine, train_seeds=train_seeds,
-                        episodes=episodes, eval_seed=eval_seed, metrics=[], plots=[], values=values, files=files)
+    grid = AblationGrid(
+        path=path,
+        name=path.stem,
+        title=str(doc.get("title", path.stem)),
+        description=str(doc.get("description", "")),
+        profile=prof,
+        settings=settings,
+        train_base=base,
+        eval_base=eval_base,
+        train_axes={k: values[k] for k in train_axes},
+        eval_axes={k: values[k] for k in eval_axes},
+        combine=combine,
+        train_seeds=train_seeds,
+        episodes=episodes,
+        eval_seed=eval_seed,
+        metrics=[],
+        plots=[],
+        values=values,
+        files=files,
+    )
     if len(train_axes) > 1:
         for point in grid.points():
             over = {**shared, **{k: point[k] for k in train_axes}}
-            _resolve_training(path, "axes.train (" + ", ".join(f"{k} = {point[k]!r}" for k in train_axes) + ")",
-                              train_profile, over)
+            _resolve_training(
+                path, "axes.train (" + ", ".join(f"{k} = {point[k]!r}" for k in train_axes) + ")", train_profile, over
+            )
 
     # metrics
     metrics = doc.get("metrics", ["C", "DT"])
@@ -381,7 +446,7 @@ def load_grid(grid_file: str | Path, profile: str | None = None) -> AblationGrid
     if "PG" in metrics:
         modes = values.get("mode", []) if "mode" in train_axes else []
         if not {"AV_S", "AV_E"} <= set(modes):
-            raise _fail(path, "metrics", "PG (of AV_S over AV_E) needs a training axis mode = [\"AV_S\", \"AV_E\", ...]")
+            raise _fail(path, "metrics", 'PG (of AV_S over AV_E) needs a training axis mode = ["AV_S", "AV_E", ...]')
     grid.metrics = list(dict.fromkeys(metrics))
 
     # plots
@@ -414,8 +479,7 @@ def load_grid(grid_file: str | Path, profile: str | None = None) -> AblationGrid
             raise _fail(path, f"{key}.metrics", f"{pm!r} is not accepted; a list of the grid's metrics")
         for m in pm:
             if m not in grid.metrics:
-                raise _fail(path, f"{key}.metrics", f"{m!r} is not among the grid's metrics; "
-                                                    f"{_accepted(grid.metrics)}")
+                raise _fail(path, f"{key}.metrics", f"{m!r} is not among the grid's metrics; {_accepted(grid.metrics)}")
             if m == "PG" and "mode" in named:
                 raise _fail(path, key, "PG compares the modes, so its plots cannot have mode as an axis")
     grid.plots = [dict(p, metrics=list(p.get("metrics", grid.metrics))) for p in plots]

@@ -7,6 +7,7 @@ as ``OUT/figures/*.png``, the hypotheses' verdicts as ``OUT/hypotheses.json`` an
 each invocation in ``OUT/timings.json``. A failed cell does not stop the others; it is listed in
 ``OUT/failures.json``.
 """
+
 from __future__ import annotations
 
 import sys
@@ -17,10 +18,21 @@ from .profiles import STUDIES, check_profile, load_grid
 from .timings import Timings
 
 
-def build_report(studies: list[str], profile: str, out: str | Path, workers: int | None = None,
-                 executor: str = "local", ray_address: str | None = None, run_cells: bool = True,
-                 progress: bool = True, backend=None, grids_dir=None, reuse_runs=None,
-                 train_overrides: dict | None = None, ray_options=None) -> dict:
+def build_report(
+    studies: list[str],
+    profile: str,
+    out: str | Path,
+    workers: int | None = None,
+    executor: str = "local",
+    ray_address: str | None = None,
+    run_cells: bool = True,
+    progress: bool = True,
+    backend=None,
+    grids_dir=None,
+    reuse_runs=None,
+    train_overrides: dict | None = None,
+    ray_options=None,
+) -> dict:
     """Plan, run and report; returns {"index": path, "report_md": path, "failures": [...], ...}.
     ``backend`` replaces the CLI subprocesses (tests); ``grids_dir`` another grid folder;
     ``train_overrides``: flat training settings for every cell, on top of the grids' own.
@@ -37,15 +49,39 @@ def build_report(studies: list[str], profile: str, out: str | Path, workers: int
     if ray_address:
         ray_options = dataclasses.replace(ray_options, address=ray_address)
     with scope(executor if run_cells else "local", ray_options, num_cpus=workers or None):
-        return _build(studies, profile, out, workers, executor, run_cells, progress, backend, grids_dir, reuse_runs,
-                      train_overrides, ray_options)
+        return _build(
+            studies,
+            profile,
+            out,
+            workers,
+            executor,
+            run_cells,
+            progress,
+            backend,
+            grids_dir,
+            reuse_runs,
+            train_overrides,
+            ray_options,
+        )
 
 
-def _build(studies, profile, out, workers, executor, run_cells, progress, backend, grids_dir, reuse_runs,
-           train_overrides, ray_options) -> dict:
-    from .html import write_report
+def _build(
+    studies,
+    profile,
+    out,
+    workers,
+    executor,
+    run_cells,
+    progress,
+    backend,
+    grids_dir,
+    reuse_runs,
+    train_overrides,
+    ray_options,
+) -> dict:
     from socialdrive.traffic.presets import write_json_atomic
 
+    from .html import write_report
     from .runner import Runner
     from .seeds import check_seeds, pool_seeds, seed_note, seed_table, with_seeds
     from .specs import REPO_ROOT
@@ -71,8 +107,16 @@ def _build(studies, profile, out, workers, executor, run_cells, progress, backen
             print(f"socialdrive report: no shipped runs at {default}; training what is missing", file=sys.stderr)
     shown_out = str(out)
     out = Path(out).resolve()  # subprocesses run in the repository; figures are embedded by path
-    runner = Runner(out, profile, backend=backend, workers=workers, executor=executor,
-                    progress=progress, reuse_runs=reuse_runs, ray_options=ray_options)
+    runner = Runner(
+        out,
+        profile,
+        backend=backend,
+        workers=workers,
+        executor=executor,
+        progress=progress,
+        reuse_runs=reuse_runs,
+        ray_options=ray_options,
+    )
     ctx = Context(out_dir=out, profile=profile, runner=runner, workers=workers, progress=progress)
     objs = {s: STUDY_CLASSES[s]() for s in studies}
     plans = {s: objs[s].plan(grids[s], ctx) for s in studies}  # grid mistakes surface here, before any run
@@ -80,11 +124,17 @@ def _build(studies, profile, out, workers, executor, run_cells, progress, backen
         seeds = check_seeds(grids[s].get("train_seeds"), f"grid {grids[s]['grid_file']} [{profile}]")
         plans[s] = with_seeds(plans[s], seeds)
 
-    command = (f"socialdrive report {','.join(studies) if studies != list(STUDIES) else 'all'} --profile {profile} "
-               f"--out {shown_out} --workers {workers}" + (f" --executor {executor}" if executor != "local" else "")
-               + "".join(f" --set {k}={v}" for k, v in (train_overrides or {}).items()))
-    clock = Timings(out / "timings.json", {"command": command, "studies": studies, "workers": workers,
-                                            "executor": executor, "run_cells": run_cells}, t0)
+    command = (
+        f"socialdrive report {','.join(studies) if studies != list(STUDIES) else 'all'} --profile {profile} "
+        f"--out {shown_out} --workers {workers}"
+        + (f" --executor {executor}" if executor != "local" else "")
+        + "".join(f" --set {k}={v}" for k, v in (train_overrides or {}).items())
+    )
+    clock = Timings(
+        out / "timings.json",
+        {"command": command, "studies": studies, "workers": workers, "executor": executor, "run_cells": run_cells},
+        t0,
+    )
     failures: list[str] = []
     counts = {"trained": 0, "evaluated": 0, "skipped": 0}
     if run_cells:
@@ -113,11 +163,16 @@ def _build(studies, profile, out, workers, executor, run_cells, progress, backen
         sec = objs[s].analyze(grids[s], ctx, df, plans[s])
         if not df.empty:
             sec.notes += seed_note(df)
-            sec.tables.append(ctx.table(seed_table(df), f"{s}_networks",
-                                        "per cell: networks (training seeds); C % and MF % with the episode-level "
-                                        "95 % interval (Wilson, episodes as if independent) and the seed-level one "
-                                        "(bootstrap over networks); DT's seed-level interval; distinct outcomes; "
-                                        "how many networks fail fewer than half of their missions, where they split"))
+            sec.tables.append(
+                ctx.table(
+                    seed_table(df),
+                    f"{s}_networks",
+                    "per cell: networks (training seeds); C % and MF % with the episode-level "
+                    "95 % interval (Wilson, episodes as if independent) and the seed-level one "
+                    "(bootstrap over networks); DT's seed-level interval; distinct outcomes; "
+                    "how many networks fail fewer than half of their missions, where they split",
+                )
+            )
         sections.append(sec)
         hypotheses += [h.to_dict() for h in sec.hypotheses]
     write_json_atomic(hypotheses, out / "hypotheses.json")
@@ -125,12 +180,23 @@ def _build(studies, profile, out, workers, executor, run_cells, progress, backen
     wall = time.time() - t0
     timings = clock.finish(counts)
 
-    meta = {"profile": profile, "studies": ", ".join(studies), "cells with results": n_cells,
-            "evaluation episodes": n_episodes, "workers": workers,
-            "wall time (all invocations)": f"{timings['total_wall_s']:.0f} s",
-            "command": command}
+    meta = {
+        "profile": profile,
+        "studies": ", ".join(studies),
+        "cells with results": n_cells,
+        "evaluation episodes": n_episodes,
+        "workers": workers,
+        "wall time (all invocations)": f"{timings['total_wall_s']:.0f} s",
+        "command": command,
+    }
     if failures:
         meta["failures"] = f"{len(failures)} (see failures.json)"
     index, md = write_report(sections, out, title=f"socialdrive report — {profile} profile", meta=meta)
-    return {"index": str(index.resolve()), "report_md": str(md.resolve()), "failures": failures,
-            "hypotheses": hypotheses, "wall_s": wall, **counts}
+    return {
+        "index": str(index.resolve()),
+        "report_md": str(md.resolve()),
+        "failures": failures,
+        "hypotheses": hypotheses,
+        "wall_s": wall,
+        **counts,
+    }

@@ -7,6 +7,7 @@ other cells down, a cell can be killed on its timeout, torch starts with one thr
 (``OMP_NUM_THREADS`` must be set before torch loads), and each cell's output lands in its own log.
 The job file replays the cell: ``python -m socialdrive.reports.jobs runs/KEY/job.json``.
 """
+
 from __future__ import annotations
 
 import json
@@ -26,8 +27,9 @@ class CLIBackend:
     ``extra_env`` is added to the environment: by default one BLAS / torch thread per process,
     since the pool itself is the parallelism."""
 
-    def __init__(self, python: str | None = None, extra_env: Mapping[str, str] | None = None,
-                 timeout: float | None = None):
+    def __init__(
+        self, python: str | None = None, extra_env: Mapping[str, str] | None = None, timeout: float | None = None
+    ):
         self.python = python or sys.executable
         self.extra_env = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", **(extra_env or {})}
         self.timeout = timeout
@@ -41,25 +43,38 @@ class CLIBackend:
         with open(log, "a") as fh:
             fh.write(f"$ {' '.join(cmd)}\n")
             fh.flush()
-            proc = subprocess.run(cmd, cwd=str(REPO_ROOT), env=env, stdout=fh, stderr=subprocess.STDOUT,
-                                  text=True, timeout=self.timeout)
+            proc = subprocess.run(
+                cmd, cwd=str(REPO_ROOT), env=env, stdout=fh, stderr=subprocess.STDOUT, text=True, timeout=self.timeout
+            )
         if proc.returncode != 0:
             tail = log.read_text().strip().splitlines()[-1:] or ["(no output)"]
             raise RuntimeError(f"`python -m socialdrive.reports.jobs` exited {proc.returncode}: {tail[0]} (log: {log})")
 
     @staticmethod
     def train_job(spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> TrainJob:
-        return TrainJob(run_dir=str(run_dir), profile=spec.profile, overrides=spec.settings,
-                        init_from=None if init_dir is None else str(init_dir),
-                        result_path=str(run_dir / "train_result.json"))
+        return TrainJob(
+            run_dir=str(run_dir),
+            profile=spec.profile,
+            overrides=spec.settings,
+            init_from=None if init_dir is None else str(init_dir),
+            result_path=str(run_dir / "train_result.json"),
+        )
 
     @staticmethod
     def eval_job(spec: EvalSpec, run_dir: Path, log: Path) -> EvalJob:
         # one row per episode beside the cell's JSON (evals/KEY.parquet): the report's distributions
-        return EvalJob(run_dir=str(run_dir), scenario=spec.scenario, behavior=spec.behavior, episodes=spec.episodes,
-                       seed=spec.seed, safe_th=spec.safe_th, presets=None if spec.presets is None else str(spec.presets),
-                       options=dict(spec.options), result_path=str(log.with_suffix(".result.json")),
-                       episodes_out=str(log.with_suffix(".parquet")))
+        return EvalJob(
+            run_dir=str(run_dir),
+            scenario=spec.scenario,
+            behavior=spec.behavior,
+            episodes=spec.episodes,
+            seed=spec.seed,
+            safe_th=spec.safe_th,
+            presets=None if spec.presets is None else str(spec.presets),
+            options=dict(spec.options),
+            result_path=str(log.with_suffix(".result.json")),
+            episodes_out=str(log.with_suffix(".parquet")),
+        )
 
     def train(self, spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> None:
         job = self.train_job(spec, run_dir, init_dir)

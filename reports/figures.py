@@ -8,6 +8,7 @@
 - ``learning_curves``: training metric against episode, a trailing mean and a band of +- one
   standard deviation over the window.
 """
+
 from __future__ import annotations
 
 import os
@@ -37,8 +38,15 @@ def save_figure(fig, path: str | os.PathLike, dpi: int = DPI, tight: bool = True
         plt.close(fig)
 
 
-def heatmap(matrix: pd.DataFrame, path, title: str, cbar_label: str, log: bool = True,
-            fmt: str = "{:.3g}", floor: float | None = None) -> Path:
+def heatmap(
+    matrix: pd.DataFrame,
+    path,
+    title: str,
+    cbar_label: str,
+    log: bool = True,
+    fmt: str = "{:.3g}",
+    floor: float | None = None,
+) -> Path:
     """Matrix (rows x columns) on a log colour scale. ``floor`` (default: a tenth of the smallest
     positive value, or 0.1) is where zeros are drawn, so a 0 % cell is the darkest, not blank."""
     values = matrix.to_numpy(dtype=float)
@@ -61,26 +69,49 @@ def heatmap(matrix: pd.DataFrame, path, title: str, cbar_label: str, log: bool =
     for i in range(values.shape[0]):
         for j in range(values.shape[1]):
             if np.isfinite(values[i, j]):
-                ax.text(j, i, fmt.format(values[i, j]), ha="center", va="center", fontsize=8,
-                        color="white" if norm is not None and shown[i, j] > np.sqrt(norm.vmin * norm.vmax) else "black")
+                ax.text(
+                    j,
+                    i,
+                    fmt.format(values[i, j]),
+                    ha="center",
+                    va="center",
+                    fontsize=8,
+                    color="white" if norm is not None and shown[i, j] > np.sqrt(norm.vmin * norm.vmax) else "black",
+                )
     fig.colorbar(im, ax=ax, label=cbar_label + (" (log scale)" if log else ""))
     ax.set_title(title)
     return save_figure(fig, path)
 
 
-def curves(df: pd.DataFrame, x: str, y: str, path, title: str, xlabel: str, ylabel: str,
-           group: str | None = None, lo: str | None = None, hi: str | None = None,
-           hline: float | None = 0.0) -> Path:
+def curves(
+    df: pd.DataFrame,
+    x: str,
+    y: str,
+    path,
+    title: str,
+    xlabel: str,
+    ylabel: str,
+    group: str | None = None,
+    lo: str | None = None,
+    hi: str | None = None,
+    hline: float | None = 0.0,
+) -> Path:
     """y(x) per ``group`` with the [lo, hi] interval as a band."""
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
     groups = [(None, df)] if group is None else list(df.groupby(group, sort=True))
     for gval, g in groups:
         g = g.sort_values(x)
         label = None if gval is None else f"{group} = {gval}"
-        line, = ax.plot(g[x], g[y], marker="o", label=label)
+        (line,) = ax.plot(g[x], g[y], marker="o", label=label)
         if lo and hi:
-            ax.fill_between(g[x].to_numpy(float), g[lo].to_numpy(float), g[hi].to_numpy(float),
-                            color=line.get_color(), alpha=0.2, linewidth=0)
+            ax.fill_between(
+                g[x].to_numpy(float),
+                g[lo].to_numpy(float),
+                g[hi].to_numpy(float),
+                color=line.get_color(),
+                alpha=0.2,
+                linewidth=0,
+            )
     if hline is not None:
         ax.axhline(hline, color="grey", linewidth=0.8, linestyle=":")
     ax.set_xlabel(xlabel)
@@ -92,8 +123,18 @@ def curves(df: pd.DataFrame, x: str, y: str, path, title: str, xlabel: str, ylab
     return save_figure(fig, path)
 
 
-def bars(df: pd.DataFrame, category: str, group: str, y: str, path, title: str, ylabel: str,
-         lo: str | None = None, hi: str | None = None, categories: Sequence | None = None) -> Path:
+def bars(
+    df: pd.DataFrame,
+    category: str,
+    group: str,
+    y: str,
+    path,
+    title: str,
+    ylabel: str,
+    lo: str | None = None,
+    hi: str | None = None,
+    categories: Sequence | None = None,
+) -> Path:
     """Grouped bars: one cluster per ``category``, one bar per ``group``, 95 % error bars."""
     cats = list(categories) if categories is not None else list(dict.fromkeys(df[category]))
     grps = list(dict.fromkeys(df[group]))
@@ -105,7 +146,9 @@ def bars(df: pd.DataFrame, category: str, group: str, y: str, path, title: str, 
         vals = g[y].to_numpy(float)
         err = None
         if lo and hi:
-            err = np.vstack([np.clip(vals - g[lo].to_numpy(float), 0, None), np.clip(g[hi].to_numpy(float) - vals, 0, None)])
+            err = np.vstack(
+                [np.clip(vals - g[lo].to_numpy(float), 0, None), np.clip(g[hi].to_numpy(float) - vals, 0, None)]
+            )
             err = np.nan_to_num(err)
         ax.bar(xs, np.nan_to_num(vals), width=width, yerr=err, capsize=3, label=str(gval))
     ax.set_xticks(range(len(cats)), [str(c) for c in cats])
@@ -137,15 +180,15 @@ def map2d(pivot: pd.DataFrame, path, title: str, cbar_label: str, fmt: str = "{:
     return save_figure(fig, path)
 
 
-def errorbars(df: pd.DataFrame, x: str, ys: Sequence[tuple[str, str, str, str]], path, title: str,
-              xlabel: str) -> Path:
+def errorbars(df: pd.DataFrame, x: str, ys: Sequence[tuple[str, str, str, str]], path, title: str, xlabel: str) -> Path:
     """One panel per (column, lo, hi, label) in ``ys``, points with 95 % error bars against x."""
     fig, axes = plt.subplots(1, len(ys), figsize=(4.5 * len(ys), 3.8), squeeze=False)
     d = df.sort_values(x)
     for ax, (col, lo, hi, label) in zip(axes[0], ys):
         v = d[col].to_numpy(float)
-        err = np.nan_to_num(np.vstack([np.clip(v - d[lo].to_numpy(float), 0, None),
-                                       np.clip(d[hi].to_numpy(float) - v, 0, None)]))
+        err = np.nan_to_num(
+            np.vstack([np.clip(v - d[lo].to_numpy(float), 0, None), np.clip(d[hi].to_numpy(float) - v, 0, None)])
+        )
         ax.errorbar(d[x].to_numpy(float), v, yerr=err, marker="o", capsize=3)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(label)
@@ -154,15 +197,24 @@ def errorbars(df: pd.DataFrame, x: str, ys: Sequence[tuple[str, str, str, str]],
     return save_figure(fig, path)
 
 
-def learning_curves(df: pd.DataFrame, x: str, y: str, group: str, path, title: str, ylabel: str,
-                    window: int = 10, threshold: float | None = None) -> Path:
+def learning_curves(
+    df: pd.DataFrame,
+    x: str,
+    y: str,
+    group: str,
+    path,
+    title: str,
+    ylabel: str,
+    window: int = 10,
+    threshold: float | None = None,
+) -> Path:
     """Trailing mean of y over ``window`` rows per group, band +- one standard deviation."""
     fig, ax = plt.subplots(figsize=(6.5, 4.0))
     for gval, g in df.groupby(group, sort=True):
         g = g.sort_values(x)
         r = g[y].rolling(window, min_periods=1)
         m, s = r.mean().to_numpy(float), np.nan_to_num(r.std().to_numpy(float))
-        line, = ax.plot(g[x], m, label=str(gval))
+        (line,) = ax.plot(g[x], m, label=str(gval))
         ax.fill_between(g[x].to_numpy(float), m - s, m + s, color=line.get_color(), alpha=0.15, linewidth=0)
     if threshold is not None:
         ax.axhline(threshold, color="grey", linestyle="--", linewidth=0.8, label=f"threshold {threshold:g}")
@@ -174,8 +226,16 @@ def learning_curves(df: pd.DataFrame, x: str, y: str, group: str, path, title: s
     return save_figure(fig, path)
 
 
-def trajectories(x: np.ndarray, y: np.ndarray, speed: np.ndarray, kind: Sequence[str], path, title: str,
-                 every: int = 1, size_scale: float = 3.0) -> Path:
+def trajectories(
+    x: np.ndarray,
+    y: np.ndarray,
+    speed: np.ndarray,
+    kind: Sequence[str],
+    path,
+    title: str,
+    every: int = 1,
+    size_scale: float = 3.0,
+) -> Path:
     """Paths of vehicles over (T, N) arrays; a circle every ``every`` frames with its area
     proportional to the speed (NaN = absent). ``kind`` per vehicle: AV / HV / M (mission)."""
     x, y, speed = (np.asarray(a, float) for a in (x, y, speed))
@@ -185,9 +245,15 @@ def trajectories(x: np.ndarray, y: np.ndarray, speed: np.ndarray, kind: Sequence
         c = KIND_COLOURS.get(k, "grey")
         ok = np.isfinite(x[:, v]) & np.isfinite(y[:, v])
         ax.plot(x[ok, v], y[ok, v], color=c, linewidth=0.6, alpha=0.6)
-        idx = np.nonzero(ok)[0][::max(1, int(every))]
-        ax.scatter(x[idx, v], y[idx, v], s=size_scale * np.nan_to_num(speed[idx, v]), facecolors="none",
-                   edgecolors=c, linewidths=0.7)
+        idx = np.nonzero(ok)[0][:: max(1, int(every))]
+        ax.scatter(
+            x[idx, v],
+            y[idx, v],
+            s=size_scale * np.nan_to_num(speed[idx, v]),
+            facecolors="none",
+            edgecolors=c,
+            linewidths=0.7,
+        )
     for k, c in KIND_COLOURS.items():
         ax.scatter([], [], s=40, facecolors="none", edgecolors=c, label={"M": "mission vehicle"}.get(k, k))
     ax.invert_yaxis()  # lane 0 (leftmost) on top, as highway-env draws it
@@ -198,8 +264,9 @@ def trajectories(x: np.ndarray, y: np.ndarray, speed: np.ndarray, kind: Sequence
     return save_figure(fig, path)
 
 
-def distributions(tables: dict[str, pd.DataFrame], columns: Sequence[tuple[str, str, np.ndarray]], path,
-                  title: str) -> Path:
+def distributions(
+    tables: dict[str, pd.DataFrame], columns: Sequence[tuple[str, str, np.ndarray]], path, title: str
+) -> Path:
     """Per-episode distributions side by side: one panel per ``(column, xlabel, bins)``, one step
     histogram per label of ``tables`` (label -> the per-episode rows of its networks,
     ``traffic.metrics.episode_table``); NaN values (no merge decision) are left out and counted in
@@ -209,8 +276,7 @@ def distributions(tables: dict[str, pd.DataFrame], columns: Sequence[tuple[str, 
         for label, t in tables.items():
             v = t[col].to_numpy(float)
             ok = np.isfinite(v)
-            ax.hist(v[ok], bins=bins, histtype="step", lw=1.4,
-                    label=f"{label} ({ok.sum()} of {len(v)})")
+            ax.hist(v[ok], bins=bins, histtype="step", lw=1.4, label=f"{label} ({ok.sum()} of {len(v)})")
         ax.set_xlabel(xlabel)
         ax.set_ylabel("evaluation episodes")
         ax.legend(fontsize=6)

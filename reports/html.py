@@ -5,6 +5,7 @@ verdicts computed in ``reports.stats``), the paper's numbers beside ours, and no
 missing and why). The page has no script and no external resource, so it opens anywhere,
 offline, and a headless browser renders it without console errors.
 """
+
 from __future__ import annotations
 
 import base64
@@ -58,7 +59,9 @@ def _fmt_cell(v: Any) -> str:
 
 def _table_html(t: Table) -> str:
     df = t.df
-    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in ([df.index.name or ""] if _show_index(df) else []) + list(df.columns))
+    head = "".join(
+        f"<th>{html.escape(str(c))}</th>" for c in ([df.index.name or ""] if _show_index(df) else []) + list(df.columns)
+    )
     rows = []
     for idx, r in df.iterrows():
         cells = [f"<th>{html.escape(str(idx))}</th>"] if _show_index(df) else []
@@ -66,8 +69,10 @@ def _table_html(t: Table) -> str:
         rows.append("<tr>" + "".join(cells) + "</tr>")
     note = f"<p class='note'>{html.escape(t.note)}</p>" if t.note else ""
     csv = f" <span class='csv'>({html.escape(t.csv)})</span>" if t.csv else ""
-    return (f"<figure class='table'><figcaption>{html.escape(t.caption)}{csv}</figcaption>"
-            f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>{note}</figure>")
+    return (
+        f"<figure class='table'><figcaption>{html.escape(t.caption)}{csv}</figcaption>"
+        f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>{note}</figure>"
+    )
 
 
 def _show_index(df: pd.DataFrame) -> bool:
@@ -81,8 +86,10 @@ def _img_html(fig: Figure, base: Path) -> str:
         return f"<p class='missing'>figure missing: {html.escape(str(fig.path))}</p>"
     mime = MIME.get(path.suffix.lower(), "application/octet-stream")
     data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return (f"<figure><img alt='{html.escape(fig.caption, quote=True)}' src='data:{mime};base64,{data}'>"
-            f"<figcaption>{html.escape(fig.caption)}</figcaption></figure>")
+    return (
+        f"<figure><img alt='{html.escape(fig.caption, quote=True)}' src='data:{mime};base64,{data}'>"
+        f"<figcaption>{html.escape(fig.caption)}</figcaption></figure>"
+    )
 
 
 CSS = """
@@ -105,28 +112,38 @@ def _verdict_class(verdict: str) -> str:
 
 
 def render_html(sections: Sequence[Section], base: Path, title: str, meta: dict[str, Any]) -> str:
-    out = ["<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
-           "<meta name='viewport' content='width=device-width, initial-scale=1'>",
-           f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>",
-           f"<h1>{html.escape(title)}</h1>"]
-    out.append("<p>" + " · ".join(f"<b>{html.escape(str(k))}</b>: {html.escape(str(v))}" for k, v in meta.items()) + "</p>")
+    out = [
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        "<meta name='viewport' content='width=device-width, initial-scale=1'>",
+        f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>",
+        f"<h1>{html.escape(title)}</h1>",
+    ]
+    out.append(
+        "<p>" + " · ".join(f"<b>{html.escape(str(k))}</b>: {html.escape(str(v))}" for k, v in meta.items()) + "</p>"
+    )
     out.append("<nav>" + "".join(f"<a href='#{s.study}'>{html.escape(s.title)}</a>" for s in sections) + "</nav>")
     hyps = sorted((h for s in sections for h in s.hypotheses), key=lambda h: h.name)
     if hyps:
-        out.append("<h2 id='hypotheses'>Hypotheses</h2><table><thead><tr><th>hypothesis</th><th>claim</th>"
-                   "<th>verdict (our data)</th><th>statistic</th></tr></thead><tbody>")
+        out.append(
+            "<h2 id='hypotheses'>Hypotheses</h2><table><thead><tr><th>hypothesis</th><th>claim</th>"
+            "<th>verdict (our data)</th><th>statistic</th></tr></thead><tbody>"
+        )
         for h in hyps:
-            out.append(f"<tr><th>{h.name}</th><td style='text-align:left'>{html.escape(h.claim)}</td>"
-                       f"<td><span class='verdict {_verdict_class(h.verdict)}'>{html.escape(h.verdict)}</span></td>"
-                       f"<td style='text-align:left'>{html.escape(h.summary)}</td></tr>")
+            out.append(
+                f"<tr><th>{h.name}</th><td style='text-align:left'>{html.escape(h.claim)}</td>"
+                f"<td><span class='verdict {_verdict_class(h.verdict)}'>{html.escape(h.verdict)}</span></td>"
+                f"<td style='text-align:left'>{html.escape(h.summary)}</td></tr>"
+            )
         out.append("</tbody></table>")
     for s in sections:
         out.append(f"<h2 id='{s.study}'>{html.escape(s.title)}</h2>")
         if s.intro:
             out.append(f"<p>{html.escape(s.intro)}</p>")
         for h in s.hypotheses:
-            out.append(f"<p><b>{h.name}</b> <span class='verdict {_verdict_class(h.verdict)}'>"
-                       f"{html.escape(h.verdict)}</span> {html.escape(h.summary)}</p>")
+            out.append(
+                f"<p><b>{h.name}</b> <span class='verdict {_verdict_class(h.verdict)}'>"
+                f"{html.escape(h.verdict)}</span> {html.escape(h.summary)}</p>"
+            )
         for t in s.tables:
             out.append(_table_html(t))
         if s.paper:
@@ -146,8 +163,12 @@ def _md_table(t: Table) -> str:
     df = t.df
     show = _show_index(df)
     cols = ([df.index.name or ""] if show else []) + [str(c) for c in df.columns]
-    lines = [f"**{t.caption}**" + (f" (`{t.csv}`)" if t.csv else ""), "",
-             "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines = [
+        f"**{t.caption}**" + (f" (`{t.csv}`)" if t.csv else ""),
+        "",
+        "| " + " | ".join(cols) + " |",
+        "|" + "---|" * len(cols),
+    ]
     for idx, r in df.iterrows():
         cells = ([str(idx)] if show else []) + [_fmt_cell(v) for v in r.tolist()]
         lines.append("| " + " | ".join(cells) + " |")
@@ -184,8 +205,12 @@ def _write_text_atomic(text: str, path: Path) -> Path:
     return atomic_write(path, text)
 
 
-def write_report(sections: Sequence[Section], out_dir: str | os.PathLike, title: str = "socialdrive report",
-                 meta: dict[str, Any] | None = None) -> tuple[Path, Path]:
+def write_report(
+    sections: Sequence[Section],
+    out_dir: str | os.PathLike,
+    title: str = "socialdrive report",
+    meta: dict[str, Any] | None = None,
+) -> tuple[Path, Path]:
     """Write ``out_dir/index.html`` and ``out_dir/report.md``; returns both paths."""
     base = Path(out_dir)
     meta = dict(meta or {})

@@ -13,6 +13,7 @@ torch starts with one thread per process. Nothing is parsed from a process's out
 >>> EvalJob.from_dict(json.loads(json.dumps(job.to_dict()))) == job
 True
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -105,9 +106,18 @@ def run_job(job: TrainJob | EvalJob, log=None) -> dict[str, Any]:
 
         opts = dict(job.options)
         counts = {k: opts.pop(k) for k in ("n_avs", "n_hvs") if k in opts}
-        result = evaluate(job.run_dir, scenario=job.scenario, behavior=job.behavior, episodes=job.episodes,
-                          safe_th=job.safe_th, seed=job.seed, presets=job.presets, episodes_out=job.episodes_out,
-                          scenario_changes=opts, **counts)
+        result = evaluate(
+            job.run_dir,
+            scenario=job.scenario,
+            behavior=job.behavior,
+            episodes=job.episodes,
+            safe_th=job.safe_th,
+            seed=job.seed,
+            presets=job.presets,
+            episodes_out=job.episodes_out,
+            scenario_changes=opts,
+            **counts,
+        )
     if job.result_path:
         atomic_json(result, job.result_path, sort_keys=True, default=float)
     return result

@@ -9,6 +9,7 @@ the study's section laid over the shared one (the study's keys win; ``train`` ta
 >>> g["profile"], g["train_profile"], isinstance(g["eval_episodes"], int)
 ('smoke', 'smoke', True)
 """
+
 from __future__ import annotations
 
 import copy
@@ -22,8 +23,16 @@ from socialdrive.traffic.checks import check_choice, read_document
 GRIDS_DIR = Path(__file__).resolve().parent / "grids"
 PROFILES = ("smoke", "standard", "paper")
 #: the studies in the order the report shows them
-STUDIES = ("calibration", "adaptation", "sensitivity", "coordination", "transfer", "safety",
-           "comparison", "qualitative")
+STUDIES = (
+    "calibration",
+    "adaptation",
+    "sensitivity",
+    "coordination",
+    "transfer",
+    "safety",
+    "comparison",
+    "qualitative",
+)
 #: keys every profile must set in profiles.toml
 _REQUIRED = ("train_profile", "eval_episodes", "eval_seed", "workers")
 

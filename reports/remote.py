@@ -14,6 +14,7 @@ through marl's API: the code comes from the socialdrive installed on the worker 
 ``runtime_env``), never from the driver's checkout. Ray starts a fresh worker process for each
 cell (``max_calls=1``), which keeps the isolation a process per cell gives the local pool.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -78,6 +79,7 @@ class JobBackend:
         def log(message: str) -> None:
             with open(path, "a") as fh:
                 fh.write(f"{message}\n")
+
         # where it ran, as the local pool's log starts with the command it ran
         log(f"# reports.jobs {job.kind} in a Ray worker (host {socket.gethostname()}, pid {os.getpid()})")
         return log
@@ -100,9 +102,17 @@ class JobBackend:
             result.unlink(missing_ok=True)  # the runner keeps the result in evals/KEY.json
 
 
-def run_cell(backend: Any, kind: str, spec: TrainSpec | EvalSpec, files: Mapping[str, bytes], run_rel: str,
-             init_rel: str | None = None, eval_rel: str | None = None, presets_rel: str | None = None,
-             threads: int = 1) -> tuple[dict[str, bytes], dict[str, Any] | None]:
+def run_cell(
+    backend: Any,
+    kind: str,
+    spec: TrainSpec | EvalSpec,
+    files: Mapping[str, bytes],
+    run_rel: str,
+    init_rel: str | None = None,
+    eval_rel: str | None = None,
+    presets_rel: str | None = None,
+    threads: int = 1,
+) -> tuple[dict[str, bytes], dict[str, Any] | None]:
     """Run one cell in a temporary directory (module docstring); returns (files written, the
     evaluation's result or None). Paths are relative to that directory."""
     _limit_threads(max(1, int(threads)))

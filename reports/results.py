@@ -1,5 +1,6 @@
 """Tidy results tables: the flat row of one evaluation, and tables written atomically with the
 paths inside the results folder relative to it (so a copied folder still finds its runs)."""
+
 from __future__ import annotations
 
 import os
@@ -66,6 +67,7 @@ def relative_paths(df: pd.DataFrame, folder: str | os.PathLike) -> pd.DataFrame:
                 return Path(v).resolve().relative_to(root).as_posix()
             except ValueError:
                 return v
+
         out[col] = out[col].map(rel)
     return out
 
@@ -78,5 +80,7 @@ def read_results(path: str | os.PathLike, folder: str | os.PathLike | None = Non
     root = Path(folder) if folder is not None else path.resolve().parent.parent
     for col in PATH_COLUMNS:
         if col in df:
-            df[col] = df[col].map(lambda v: str(root / v) if isinstance(v, str) and v and not Path(v).is_absolute() else v)
+            df[col] = df[col].map(
+                lambda v: str(root / v) if isinstance(v, str) and v and not Path(v).is_absolute() else v
+            )
     return df

@@ -23,6 +23,7 @@ only this process writes ``OUT``, so the nodes need no shared filesystem and no 
 driver's checkout. A failed cell is retried ``retries`` times, then reported without stopping
 the others (either executor). The cells are ``reports.specs``; the tables ``reports.results``.
 """
+
 from __future__ import annotations
 
 import concurrent.futures as cf
@@ -39,6 +40,7 @@ import pandas as pd
 
 from socialdrive.calibration.ray_session import RayOptions, import_ray, one_line, ray_session
 from socialdrive.traffic.presets import write_json_atomic
+
 from .cli_backend import CLIBackend
 from .profiles import check_profile
 from .results import METRICS, flatten_result, relative_paths, write_table
@@ -69,10 +71,19 @@ class Runner:
     ``RAY_ADDRESS``, else a local Ray with ``workers`` CPUs; ``workers`` cells in flight at once).
     ``retries``: how often a failed cell is tried again (default ``ray_options.retries``)."""
 
-    def __init__(self, out_dir: str | os.PathLike, profile: str, backend: Any | None = None, workers: int = 1,
-                 executor: str = "local", ray_address: str | None = None, progress: bool = True,
-                 reuse_runs: str | os.PathLike | None = None, ray_options: RayOptions | None = None,
-                 retries: int | None = None):
+    def __init__(
+        self,
+        out_dir: str | os.PathLike,
+        profile: str,
+        backend: Any | None = None,
+        workers: int = 1,
+        executor: str = "local",
+        ray_address: str | None = None,
+        progress: bool = True,
+        reuse_runs: str | os.PathLike | None = None,
+        ray_options: RayOptions | None = None,
+        retries: int | None = None,
+    ):
         self.out_dir = Path(out_dir)
         self.reuse_runs = Path(reuse_runs) if reuse_runs else None
         if self.reuse_runs is not None and not self.reuse_runs.is_dir():
@@ -109,19 +120,30 @@ class Runner:
             try:
                 doc = json.loads(path.read_text())
             except json.JSONDecodeError:
-                raise ValueError(f"results folder {str(self.out_dir)!r} has a corrupt manifest.json; "
-                                 f"use another --out") from None
+                raise ValueError(
+                    f"results folder {str(self.out_dir)!r} has a corrupt manifest.json; use another --out"
+                ) from None
             if doc.get("schema") != MANIFEST_SCHEMA:
                 raise ValueError(f"{str(self.out_dir)!r} is not a socialdrive results folder; use another --out")
             if doc.get("profile") != self.profile:
-                raise ValueError(f"results folder {str(self.out_dir)!r} holds profile {doc.get('profile')!r} "
-                                 f"results, not {self.profile!r}; use another --out or --profile {doc.get('profile')}")
+                raise ValueError(
+                    f"results folder {str(self.out_dir)!r} holds profile {doc.get('profile')!r} "
+                    f"results, not {self.profile!r}; use another --out or --profile {doc.get('profile')}"
+                )
         elif self.out_dir.exists() and any(self.out_dir.iterdir()):
-            raise ValueError(f"{str(self.out_dir)!r} exists, is not empty and is not a socialdrive results folder; "
-                             f"use another --out")
+            raise ValueError(
+                f"{str(self.out_dir)!r} exists, is not empty and is not a socialdrive results folder; use another --out"
+            )
         else:
-            write_json_atomic({"schema": MANIFEST_SCHEMA, "version": MANIFEST_VERSION, "profile": self.profile,
-                               "created": time.strftime("%Y-%m-%dT%H:%M:%S")}, path)
+            write_json_atomic(
+                {
+                    "schema": MANIFEST_SCHEMA,
+                    "version": MANIFEST_VERSION,
+                    "profile": self.profile,
+                    "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                },
+                path,
+            )
 
     def run_dir(self, spec: TrainSpec) -> Path:
         if spec.external:
@@ -165,14 +187,23 @@ class Runner:
 
     @staticmethod
     def _write_spec(spec: TrainSpec, run_dir: Path) -> None:
-        write_json_atomic({"key": spec.key, "profile": spec.profile, "set": spec.settings,
-                           "init_from": spec.init_from.key if spec.init_from else None,
-                           "resolved": spec.resolved()}, run_dir / "spec.json")
+        write_json_atomic(
+            {
+                "key": spec.key,
+                "profile": spec.profile,
+                "set": spec.settings,
+                "init_from": spec.init_from.key if spec.init_from else None,
+                "resolved": spec.resolved(),
+            },
+            run_dir / "spec.json",
+        )
 
     @staticmethod
     def _mark_trained(spec: TrainSpec, run_dir: Path, wall_s: float) -> None:
-        write_json_atomic({"key": spec.key, "wall_s": round(wall_s, 3),
-                           "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}, run_dir / "report_done.json")
+        write_json_atomic(
+            {"key": spec.key, "wall_s": round(wall_s, 3), "finished": time.strftime("%Y-%m-%dT%H:%M:%S")},
+            run_dir / "report_done.json",
+        )
 
     def _reuse(self, spec: TrainSpec) -> bool:
         """Take a finished run with the same key from ``reuse_runs`` (e.g. the shipped reference
@@ -183,13 +214,16 @@ class Runner:
         if not ((src / "config.json").exists() and (src / "model.pt").exists()):
             return False
         import shutil
+
         dst = self.run_dir(spec)
         dst.mkdir(parents=True, exist_ok=True)
         for name in ("config.json", "model.pt", "metrics.csv", "learning_curve.png", "spec.json"):
             if (src / name).exists():
                 shutil.copyfile(src / name, dst / name)
-        write_json_atomic({"key": spec.key, "reused_from": str(src), "wall_s": 0.0,
-                           "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}, dst / "report_done.json")
+        write_json_atomic(
+            {"key": spec.key, "reused_from": str(src), "wall_s": 0.0, "finished": time.strftime("%Y-%m-%dT%H:%M:%S")},
+            dst / "report_done.json",
+        )
         return True
 
     def _eval_task(self, spec: EvalSpec) -> None:
@@ -230,8 +264,16 @@ class Runner:
             if spec.presets:
                 presets_rel = f"inputs/presets/{Path(spec.presets).name}"
                 files[presets_rel] = Path(spec.presets).read_bytes()
-            ref = remote.remote(backend, "evaluate", spec, files, rel, eval_rel=f"evals/{spec.key}.log",
-                                presets_rel=presets_rel, threads=threads)
+            ref = remote.remote(
+                backend,
+                "evaluate",
+                spec,
+                files,
+                rel,
+                eval_rel=f"evals/{spec.key}.log",
+                presets_rel=presets_rel,
+                threads=threads,
+            )
         return ref.future(), ref
 
     def _store_ray(self, kind: str, spec, returned, wall_s: float) -> None:
@@ -258,15 +300,26 @@ class Runner:
             result = {**result, "checkpoint": str(self.run_dir(spec.train))}
         store(self.out_dir, files)
         if not self._own_backend:
-            write_job(CLIBackend.eval_job(spec, self.run_dir(spec.train), path.with_suffix(".log")),
-                      path.with_suffix(".job.json"))
+            write_job(
+                CLIBackend.eval_job(spec, self.run_dir(spec.train), path.with_suffix(".log")),
+                path.with_suffix(".job.json"),
+            )
         write_json_atomic(self._eval_doc(spec, result, wall_s), path)
 
     def _eval_doc(self, spec: EvalSpec, result: dict, wall_s: float) -> dict:
-        return {"key": spec.key, "train": spec.train.key, "scenario": spec.scenario,
-                "behavior": spec.behavior, "episodes": spec.episodes, "seed": spec.seed,
-                "safe_th": spec.safe_th, "presets": spec.presets, "options": dict(spec.options),
-                "result": result, "wall_s": round(wall_s, 3)}
+        return {
+            "key": spec.key,
+            "train": spec.train.key,
+            "scenario": spec.scenario,
+            "behavior": spec.behavior,
+            "episodes": spec.episodes,
+            "seed": spec.seed,
+            "safe_th": spec.safe_th,
+            "presets": spec.presets,
+            "options": dict(spec.options),
+            "result": result,
+            "wall_s": round(wall_s, 3),
+        }
 
     def run(self, trainings: Iterable[TrainSpec], evaluations: Iterable[EvalSpec]) -> RunReport:
         """Execute what is not finished yet (``_run``), on Ray in one session for all cells."""
@@ -314,14 +367,17 @@ class Runner:
         bar = None
         if self.progress and pending:
             from tqdm import tqdm
-            bar = tqdm(total=len(pending), desc=f"report [{self.profile}]", unit="cell", file=sys.stderr,
-                       dynamic_ncols=True)
+
+            bar = tqdm(
+                total=len(pending), desc=f"report [{self.profile}]", unit="cell", file=sys.stderr, dynamic_ncols=True
+            )
         # Local: threads suffice, each task is a subprocess (CLIBackend) the thread only waits on.
         # Ray: this thread submits; a fresh worker process per cell (max_calls=1) isolates it.
         pool = cf.ThreadPoolExecutor(max_workers=self.workers) if pending and ray is None else None
         remote = None
         if ray is not None and pending:
             from .remote import run_cell
+
             remote = ray.remote(max_calls=1)(run_cell).options(max_retries=0, **self.ray_options.task_options())
         running: dict[Any, str] = {}
         started: dict[Any, tuple[float, Any]] = {}  # future -> (start time, object ref on Ray)
@@ -373,8 +429,11 @@ class Runner:
                             exc = store_exc
                     if exc is not None and attempts.get(tid, 0) < self.retries:
                         attempts[tid] = attempts.get(tid, 0) + 1
-                        print(f"socialdrive: {tid} failed ({one_line(exc)}); retry {attempts[tid]} of {self.retries}",
-                              file=sys.stderr, flush=True)
+                        print(
+                            f"socialdrive: {tid} failed ({one_line(exc)}); retry {attempts[tid]} of {self.retries}",
+                            file=sys.stderr,
+                            flush=True,
+                        )
                         submit(tid, tasks[tid][0], tasks[tid][1])
                         continue
                     if exc is None:
@@ -409,11 +468,19 @@ class Runner:
             if not self.is_evaluated(spec):
                 continue
             doc = json.loads(path.read_text())
-            row = {"study": spec.study, "cell": spec.cell, **dict(spec.labels), "scenario": spec.scenario,
-                   "behavior": spec.behavior, "safe_th": spec.safe_th, "seed": spec.seed,
-                   "train_key": spec.train.key, "eval_key": spec.key,
-                   "train_set": json.dumps(spec.train.settings, sort_keys=True),
-                   "init_from": spec.train.init_from.key if spec.train.init_from else None}
+            row = {
+                "study": spec.study,
+                "cell": spec.cell,
+                **dict(spec.labels),
+                "scenario": spec.scenario,
+                "behavior": spec.behavior,
+                "safe_th": spec.safe_th,
+                "seed": spec.seed,
+                "train_key": spec.train.key,
+                "eval_key": spec.key,
+                "train_set": json.dumps(spec.train.settings, sort_keys=True),
+                "init_from": spec.train.init_from.key if spec.train.init_from else None,
+            }
             row.update(flatten_result(doc["result"]))
             # where the run is now (the evaluation's JSON has the path of the machine that ran it)
             row["checkpoint"] = str(self.run_dir(spec.train).resolve())
@@ -428,4 +495,3 @@ class Runner:
 
 def _call(fn, *args):
     return fn(*args)
-

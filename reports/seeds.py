@@ -17,6 +17,7 @@ results, ``pool_seeds`` folds a cell's networks into one row, so the study's tab
 ``seed_table`` is the per-cell table each study's section carries: both intervals side by side
 and "k of N networks" where the networks split; with one network per cell it says so.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -31,16 +32,26 @@ from .stats import k_of_n, seed_level_ci, wilson
 #: Pooled as k / n with Wilson's interval.
 RATES = ("crash_rate", "mission_failure_rate", "mission_completed_rate", "av_involved_crash_rate")
 #: Pooled as the mean of the networks' means.
-MEANS = ("distance_travelled_av", "distance_travelled_all", "mean_speed_av", "mean_speed_hv", "mean_speed_all",
-         "interventions_per_episode")
+MEANS = (
+    "distance_travelled_av",
+    "distance_travelled_all",
+    "mean_speed_av",
+    "mean_speed_hv",
+    "mean_speed_all",
+    "interventions_per_episode",
+)
 
 
 def check_seeds(value, where: str) -> list[int] | None:
     """``train_seeds`` of a grid: None, or a list of distinct integers >= 0."""
     if value is None:
         return None
-    if (not isinstance(value, list) or not value or len(set(value)) < len(value)
-            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)):
+    if (
+        not isinstance(value, list)
+        or not value
+        or len(set(value)) < len(value)
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)
+    ):
         raise ValueError(f"{where}: train_seeds={value!r} is not accepted; accepted: a list of distinct integers >= 0")
     return list(value)
 
@@ -61,9 +72,12 @@ def with_seeds(plan, seeds: Sequence[int] | None):
     trainings = list(dict.fromkeys(seeded(t, s) for t in plan.trainings for s in seeds))
     evaluations = []
     for e in plan.evaluations:
-        for s in (seeds if not e.train.external else seeds[:1]):
-            evaluations.append(dataclasses.replace(e, train=seeded(e.train, s),
-                                                   labels=tuple(sorted({**dict(e.labels), "train_seed": s}.items()))))
+        for s in seeds if not e.train.external else seeds[:1]:
+            evaluations.append(
+                dataclasses.replace(
+                    e, train=seeded(e.train, s), labels=tuple(sorted({**dict(e.labels), "train_seed": s}.items()))
+                )
+            )
     return type(plan)(trainings=trainings, evaluations=evaluations)
 
 
@@ -93,8 +107,9 @@ def pool_seeds(df: pd.DataFrame) -> pd.DataFrame:
             k = float(np.round(v[ok] * n_i[ok]).sum())
             lo, hi = wilson(int(k), int(n_i[ok].sum()))
             _, slo, shi = seed_level_ci(v[ok])
-            row.update({col: k / n_i[ok].sum(), f"{col}_lo": lo, f"{col}_hi": hi,
-                        f"{col}_seed_lo": slo, f"{col}_seed_hi": shi})
+            row.update(
+                {col: k / n_i[ok].sum(), f"{col}_lo": lo, f"{col}_hi": hi, f"{col}_seed_lo": slo, f"{col}_seed_hi": shi}
+            )
             if col in ("crash_rate", "mission_failure_rate"):
                 row[col.replace("_rate", "_count")] = int(k)
         for col, v in _columns(g, MEANS):
@@ -104,7 +119,7 @@ def pool_seeds(df: pd.DataFrame) -> pd.DataFrame:
                 # the episode-level interval of the pooled mean: the networks' standard errors combined
                 if f"{col}_lo" in g:
                     se = (g[f"{col}_hi"].to_numpy(float) - g[f"{col}_lo"].to_numpy(float)) / (2 * 1.96)
-                    half = 1.96 * np.sqrt(np.nansum(se ** 2)) / np.isfinite(se).sum()
+                    half = 1.96 * np.sqrt(np.nansum(se**2)) / np.isfinite(se).sum()
                     row.update({f"{col}_lo": mean - half, f"{col}_hi": mean + half})
             elif len(g) == 1 and np.isfinite(v).any():
                 row.update({f"{col}_seed_lo": float(v[0]), f"{col}_seed_hi": float(v[0])})
@@ -133,10 +148,17 @@ def seed_table(pooled: pd.DataFrame) -> pd.DataFrame:
         for col, label in (("crash_rate", "C %"), ("mission_failure_rate", "MF %")):
             if col in r and np.isfinite(r[col]):
                 row[f"{label} episode-level"] = _ci(r[col], r[f"{col}_lo"], r[f"{col}_hi"])
-                row[f"{label} seed-level"] = _ci(r[col], r.get(f"{col}_seed_lo", np.nan), r.get(f"{col}_seed_hi", np.nan))
+                row[f"{label} seed-level"] = _ci(
+                    r[col], r.get(f"{col}_seed_lo", np.nan), r.get(f"{col}_seed_hi", np.nan)
+                )
         if "distance_travelled_av" in r:
-            row["DT m seed-level"] = _ci(r["distance_travelled_av"], r.get("distance_travelled_av_seed_lo", np.nan),
-                                         r.get("distance_travelled_av_seed_hi", np.nan), scale=1.0, digits=4)
+            row["DT m seed-level"] = _ci(
+                r["distance_travelled_av"],
+                r.get("distance_travelled_av_seed_lo", np.nan),
+                r.get("distance_travelled_av_seed_hi", np.nan),
+                scale=1.0,
+                digits=4,
+            )
         if "distinct_outcomes" in r and pd.notna(r["distinct_outcomes"]):
             row["distinct outcomes (max over networks)"] = int(r["distinct_outcomes"])
         n = int(r.get("networks", 1))
@@ -152,17 +174,23 @@ def seed_note(pooled: pd.DataFrame) -> list[str]:
         return []
     n = pooled["networks"].astype(int)
     if (n <= 1).all():
-        notes = ["One training seed per cell: every interval is over the evaluation episodes of one network, so it "
-                 "says nothing about the spread between training runs (the seed-level intervals have zero width)."]
+        notes = [
+            "One training seed per cell: every interval is over the evaluation episodes of one network, so it "
+            "says nothing about the spread between training runs (the seed-level intervals have zero width)."
+        ]
     else:
-        notes = [f"Cells pool {n.min()}-{n.max()} networks (training seeds); the per-network table gives the "
-                 "episode-level interval (Wilson over every episode, as if independent) beside the seed-level one "
-                 "(a bootstrap over networks)."]
+        notes = [
+            f"Cells pool {n.min()}-{n.max()} networks (training seeds); the per-network table gives the "
+            "episode-level interval (Wilson over every episode, as if independent) beside the seed-level one "
+            "(a bootstrap over networks)."
+        ]
     flat = pooled[(pooled.get("distinct_outcomes", pd.Series(0, index=pooled.index)) == 1)]
     if len(flat):
-        notes.append(f"{len(flat)} cell(s) with a single distinct outcome (every evaluation episode of every network "
-                     f"ended alike: same crash flag, MF and AV distance to 0.1 m), so their intervals have zero "
-                     f"width: {', '.join(flat['cell'])}.")
+        notes.append(
+            f"{len(flat)} cell(s) with a single distinct outcome (every evaluation episode of every network "
+            f"ended alike: same crash flag, MF and AV distance to 0.1 m), so their intervals have zero "
+            f"width: {', '.join(flat['cell'])}."
+        )
     return notes
 
 

@@ -5,6 +5,7 @@ The AVs follow a scripted policy of ``traffic.av_policies`` (``idm``: the IDM au
 summary holds C %, MF % (the authors' rule), the completed-mission rate and DT with 95 %
 confidence intervals (``traffic.metrics.summarize``).
 """
+
 from __future__ import annotations
 
 import math
@@ -23,9 +24,19 @@ from socialdrive.traffic.options import ScenarioOptions
 from socialdrive.traffic.scenarios import LAYOUTS, SCENARIOS, default_hv_count
 
 #: the first keys of ``simulate --json``, in this order; the rest of the summary follows
-JSON_KEYS = ("episodes", "crash_rate", "crash_rate_ci", "mission_failure_rate", "mission_failure_rate_ci",
-             "mission_completed_rate", "mission_completed_rate_ci", "distance_travelled_av", "distance_travelled_av_ci",
-             "distance_travelled_all", "distance_travelled_all_ci")
+JSON_KEYS = (
+    "episodes",
+    "crash_rate",
+    "crash_rate_ci",
+    "mission_failure_rate",
+    "mission_failure_rate_ci",
+    "mission_completed_rate",
+    "mission_completed_rate_ci",
+    "distance_travelled_av",
+    "distance_travelled_av_ci",
+    "distance_travelled_all",
+    "distance_travelled_all_ci",
+)
 
 
 def layout_counts(layout: str, n_hvs: int | str | None, traffic: str | None = None) -> int | str:
@@ -35,21 +46,37 @@ def layout_counts(layout: str, n_hvs: int | str | None, traffic: str | None = No
     return default_hv_count(layout, traffic) if n_hvs is None else n_hvs
 
 
-def episode_simulator(scenario: str, behavior: str, episodes: int, seed: int = RUN_SEED, backend: str = DEFAULT_BACKEND,
-                      n_avs: int = 4, n_hvs: int | None = None, num_envs: int | None = None, record: bool = False,
-                      **options):
+def episode_simulator(
+    scenario: str,
+    behavior: str,
+    episodes: int,
+    seed: int = RUN_SEED,
+    backend: str = DEFAULT_BACKEND,
+    n_avs: int = 4,
+    n_hvs: int | None = None,
+    num_envs: int | None = None,
+    record: bool = False,
+    **options,
+):
     """The simulator for episodes 0..episodes-1 of ``seed`` (episode k uses ``episode_rng(seed, k)``):
     the fast backend steps ``num_envs`` episodes at once (default all of them; the outcomes do not
     depend on the batch size), the highway backend one at a time. ``options`` are scenario options
     (``presets``, ``layout``, ``mission``, ``speed_floor`` ...); a bad one is a ``ValueError`` here."""
     batch = (episodes if num_envs is None else min(int(num_envs), episodes)) if backend == "fast" else 1
-    return make_simulator(scenario, behavior, num_envs=batch, n_avs=n_avs,
-                          n_hvs=layout_counts(options.get("layout", "dense"), n_hvs, options.get("traffic")),
-                          backend=backend, seed=seed, record=record, **options)
+    return make_simulator(
+        scenario,
+        behavior,
+        num_envs=batch,
+        n_avs=n_avs,
+        n_hvs=layout_counts(options.get("layout", "dense"), n_hvs, options.get("traffic")),
+        backend=backend,
+        seed=seed,
+        record=record,
+        **options,
+    )
 
 
-def run_episodes(sim, episodes: int, av_policy: str = "idm", on_episode=None,
-                 progress=None) -> tuple[list[dict], list]:
+def run_episodes(sim, episodes: int, av_policy: str = "idm", on_episode=None, progress=None) -> tuple[list[dict], list]:
     """Episodes 0..episodes-1 of ``sim`` (``episode_simulator``) with the AVs driven by ``av_policy``,
     then ``sim`` closed: (metrics, trajectories) in episode order, trajectories None unless the
     simulator records. ``on_episode(k, metrics, trajectory)`` is called as each finishes,
@@ -76,11 +103,24 @@ def _jsonable(v):
     return v
 
 
-def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_SEED, n_avs: int = 4,
-             n_hvs: int | str | None = None, layout: str = DEFAULT_LAYOUT, av_policy: str = "idm",
-             backend: str = DEFAULT_BACKEND, presets: str | None = None, mission: str = "HV", record: str | None = None,
-             render: str | None = None, episodes_out: str | None = None, progress: bool | None = None,
-             **scenario_options) -> dict[str, Any]:
+def simulate(
+    scenario: str,
+    behavior: str,
+    episodes: int = 20,
+    seed: int = RUN_SEED,
+    n_avs: int = 4,
+    n_hvs: int | str | None = None,
+    layout: str = DEFAULT_LAYOUT,
+    av_policy: str = "idm",
+    backend: str = DEFAULT_BACKEND,
+    presets: str | None = None,
+    mission: str = "HV",
+    record: str | None = None,
+    render: str | None = None,
+    episodes_out: str | None = None,
+    progress: bool | None = None,
+    **scenario_options,
+) -> dict[str, Any]:
     """Validate the settings, run the episodes and return the summary of ``simulate --json``
     (``JSON_KEYS`` first, non-finite numbers as None, then the settings). ``presets``: a presets
     JSON file (default: the paper's Table 3; its per-field ``spread``, if any, is the drivers'
@@ -109,8 +149,9 @@ def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_S
     if behavior != "mixed" and behavior not in table:
         raise ValueError(f"unknown behavior {behavior!r}; accepted: {', '.join((*table, 'mixed'))}")
     options = dict(presets=presets, mission=mission, layout=layout, preset_spread=spread, **scenario_options)
-    resolved = ScenarioOptions.from_dict({"scenario": scenario, "behavior": behavior, "n_avs": n_avs,
-                                          "n_hvs": n_hvs, **options})  # every option checked before any work
+    resolved = ScenarioOptions.from_dict(
+        {"scenario": scenario, "behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, **options}
+    )  # every option checked before any work
     if render:
         render_first_episode(scenario, behavior, render, seed, n_avs, n_hvs, av_policy, **options)
     from tqdm import tqdm
@@ -122,10 +163,17 @@ def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_S
             trajectory.save(record_dir / f"episode_{k:05d}.parquet")
 
     # up to 256 episodes in one batch of the fast backend (memory; outcomes do not depend on it)
-    sim = episode_simulator(scenario, behavior, episodes, seed, backend, n_avs, n_hvs, num_envs=256,
-                            record=bool(record), **options)
-    bar = tqdm(total=episodes, desc=f"simulate {scenario}/{behavior}", unit="ep", file=sys.stderr,
-               disable=episodes < 10 if progress is None else not progress, leave=False)
+    sim = episode_simulator(
+        scenario, behavior, episodes, seed, backend, n_avs, n_hvs, num_envs=256, record=bool(record), **options
+    )
+    bar = tqdm(
+        total=episodes,
+        desc=f"simulate {scenario}/{behavior}",
+        unit="ep",
+        file=sys.stderr,
+        disable=episodes < 10 if progress is None else not progress,
+        leave=False,
+    )
     try:
         metrics, _ = run_episodes(sim, episodes, av_policy, on_episode=save, progress=bar)
     finally:
@@ -135,10 +183,21 @@ def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_S
     summary = summarize(metrics)
     out = {k: _jsonable(summary[k]) for k in JSON_KEYS}
     out.update({k: _jsonable(v) for k, v in summary.items() if k not in out})
-    out.update({"scenario": scenario, "behavior": behavior, "seed": seed, "n_avs": n_avs, "n_hvs": n_hvs,
-                "backend": backend, "layout": layout, "av_policy": av_policy,
-                "traffic": resolved.resolved_traffic, "speed_floor": resolved.resolved_speed_floor,
-                "driver_spread": resolved.driver_spread})
+    out.update(
+        {
+            "scenario": scenario,
+            "behavior": behavior,
+            "seed": seed,
+            "n_avs": n_avs,
+            "n_hvs": n_hvs,
+            "backend": backend,
+            "layout": layout,
+            "av_policy": av_policy,
+            "traffic": resolved.resolved_traffic,
+            "speed_floor": resolved.resolved_speed_floor,
+            "driver_spread": resolved.driver_spread,
+        }
+    )
     if resolved.road.kind.has_exit_rule:
         out["exit_rule"] = resolved.resolved_exit_rule
     return out
@@ -152,8 +211,9 @@ def load_presets_file(path: str | None):
     return doc["presets"], doc["spread"] or None
 
 
-def render_first_episode(scenario: str, behavior: str, path: str, seed: int, n_avs: int, n_hvs: int,
-                         av_policy: str, **options) -> None:
+def render_first_episode(
+    scenario: str, behavior: str, path: str, seed: int, n_avs: int, n_hvs: int, av_policy: str, **options
+) -> None:
     """A GIF of episode 0 of ``seed`` on highway-env, the AVs driven by ``av_policy``."""
     from socialdrive.traffic import make_env
     from socialdrive.traffic.av_policies import policy_actions
@@ -161,19 +221,32 @@ def render_first_episode(scenario: str, behavior: str, path: str, seed: int, n_a
 
     env = make_env(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, render_mode="rgb_array", **options)
     try:
+
         def policy(obs, info):
             a = policy_actions(av_policy, env.traffic_state()) if n_avs else None
             return None if a is None else a[0]
+
         render_episode(env, path, seed=seed, episode=0, policy=policy)
     finally:
         env.close()
 
 
-def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: str | None = None,
-                      behavior: str | None = None, presets: str | None = None, layout: str | None = None,
-                      episodes: int = 100, seed: int = EVAL_SEED, backend: str | None = None,
-                      num_envs: int = 8, episodes_out: str | None = None, n_avs: int | None = None,
-                      n_hvs: int | str | None = None, **scenario_changes) -> dict[str, Any]:
+def evaluate_scripted(
+    av_policy: str,
+    checkpoint: str | None = None,
+    scenario: str | None = None,
+    behavior: str | None = None,
+    presets: str | None = None,
+    layout: str | None = None,
+    episodes: int = 100,
+    seed: int = EVAL_SEED,
+    backend: str | None = None,
+    num_envs: int = 8,
+    episodes_out: str | None = None,
+    n_avs: int | None = None,
+    n_hvs: int | str | None = None,
+    **scenario_changes,
+) -> dict[str, Any]:
     """``socialdrive evaluate --av-policy``: scripted AVs in a trained run's configuration
     (``checkpoint``; ``scenario`` / ``behavior`` / ``layout`` / ``presets`` taking precedence),
     else in ``scenario`` (merge) / ``behavior`` (aggressive) / ``layout`` (dense); the keys of
@@ -188,7 +261,11 @@ def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: s
 
         cfg = read_config(checkpoint)
         scenario, behavior = scenario or cfg.scenario_options.scenario, behavior or cfg.scenario_options.behavior
-        presets, n_avs, n_hvs = presets or cfg.simulation.presets or None, cfg.scenario_options.n_avs, cfg.scenario_options.n_hvs
+        presets, n_avs, n_hvs = (
+            presets or cfg.simulation.presets or None,
+            cfg.scenario_options.n_avs,
+            cfg.scenario_options.n_hvs,
+        )
         options = scenario_options(cfg, testing=True)
         if layout is not None and layout != cfg.scenario_options.layout:
             options.pop("av_target_speeds")  # the other layout's own grid
@@ -202,9 +279,20 @@ def evaluate_scripted(av_policy: str, checkpoint: str | None = None, scenario: s
     n_hvs = n_hvs if given_hvs is None else given_hvs
     backend = DEFAULT_BACKEND if backend in (None, "auto") else backend
     table, spread = load_presets_file(presets)
-    s = evaluate_policy(av_policy, scenario or "merge", behavior or "aggressive", episodes=episodes,
-                        seed=seed, backend=backend, num_envs=max(num_envs, 64), n_avs=n_avs,
-                        n_hvs=layout_counts(options["layout"], n_hvs, options.get("traffic")),
-                        presets=table, preset_spread=spread, episodes_out=episodes_out, **options)
+    s = evaluate_policy(
+        av_policy,
+        scenario or "merge",
+        behavior or "aggressive",
+        episodes=episodes,
+        seed=seed,
+        backend=backend,
+        num_envs=max(num_envs, 64),
+        n_avs=n_avs,
+        n_hvs=layout_counts(options["layout"], n_hvs, options.get("traffic")),
+        presets=table,
+        preset_spread=spread,
+        episodes_out=episodes_out,
+        **options,
+    )
     s.update({"checkpoint": checkpoint, "safe_th": 0.0, "interventions_per_episode": 0.0})
     return s

@@ -2,6 +2,7 @@
 a trained run in a test domain), each identified by a hash of what it resolves to, so studies and
 ablations that ask for the same configuration share one run (``reports.runner`` executes them).
 """
+
 from __future__ import annotations
 
 import functools
@@ -14,8 +15,14 @@ from .profiles import fingerprint
 
 #: ``EvalSpec.options`` -> the ``socialdrive evaluate`` flag that sets it: the test traffic's
 #: counts and the scenario options a network can be tested under (start rule, failure physics ...)
-EVAL_OPTIONS = {"n_avs": "--n-avs", "n_hvs": "--n-hvs", "traffic": "--traffic", "speed_floor": "--speed-floor",
-                "driver_spread": "--driver-spread", "exit_rule": "--exit-rule"}
+EVAL_OPTIONS = {
+    "n_avs": "--n-avs",
+    "n_hvs": "--n-hvs",
+    "traffic": "--traffic",
+    "speed_floor": "--speed-floor",
+    "driver_spread": "--driver-spread",
+    "exit_rule": "--exit-rule",
+}
 
 
 def _eval_option(name: str, value: Any) -> Any:
@@ -26,6 +33,8 @@ def _eval_option(name: str, value: Any) -> Any:
     if name in ("speed_floor", "driver_spread"):
         return float(value)
     return value
+
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 EXTERNAL = "checkpoint"  # TrainSpec.profile of an existing run folder
 
@@ -88,8 +97,9 @@ class TrainSpec:
     init_from: "TrainSpec | None" = None
 
     @classmethod
-    def make(cls, profile: str, overrides: Mapping[str, Any] | None = None,
-             init_from: "TrainSpec | None" = None) -> "TrainSpec":
+    def make(
+        cls, profile: str, overrides: Mapping[str, Any] | None = None, init_from: "TrainSpec | None" = None
+    ) -> "TrainSpec":
         return cls(profile=profile, overrides=_freeze(overrides), init_from=init_from)
 
     @classmethod
@@ -110,7 +120,10 @@ class TrainSpec:
         if self.external:
             path = Path(self.settings["path"])
             cfg_file = path / "config.json"
-            return {"checkpoint": str(path), "config_sha": fingerprint(cfg_file.read_text(), 16) if cfg_file.exists() else None}
+            return {
+                "checkpoint": str(path),
+                "config_sha": fingerprint(cfg_file.read_text(), 16) if cfg_file.exists() else None,
+            }
         cfg = dict(_resolved_cached(self.profile, self.overrides))
         if self.init_from is not None:
             cfg["init_from"] = self.init_from.key
@@ -143,25 +156,54 @@ class EvalSpec:
     options: tuple[tuple[str, Any], ...] = ()  # further evaluate settings: EVAL_OPTIONS
 
     @classmethod
-    def make(cls, study: str, cell: str, train: TrainSpec, scenario: str, behavior: str, episodes: int,
-             seed: int = 0, safe_th: float | None = None, presets: str | None = None,
-             labels: Mapping[str, Any] | None = None, options: Mapping[str, Any] | None = None) -> "EvalSpec":
+    def make(
+        cls,
+        study: str,
+        cell: str,
+        train: TrainSpec,
+        scenario: str,
+        behavior: str,
+        episodes: int,
+        seed: int = 0,
+        safe_th: float | None = None,
+        presets: str | None = None,
+        labels: Mapping[str, Any] | None = None,
+        options: Mapping[str, Any] | None = None,
+    ) -> "EvalSpec":
         if int(episodes) < 1:
             raise ValueError(f"episodes={episodes!r} must be >= 1")
         unknown = set(options or {}) - set(EVAL_OPTIONS)
         if unknown:
-            raise ValueError(f"unknown evaluation option(s) {', '.join(sorted(unknown))}; accepted: {', '.join(EVAL_OPTIONS)}")
-        return cls(study=study, cell=cell, train=train, scenario=scenario, behavior=behavior,
-                   episodes=int(episodes), seed=int(seed), safe_th=None if safe_th is None else float(safe_th),
-                   presets=presets, labels=_freeze(labels),
-                   options=_freeze({k: _eval_option(k, v) for k, v in (options or {}).items() if v is not None}))
+            raise ValueError(
+                f"unknown evaluation option(s) {', '.join(sorted(unknown))}; accepted: {', '.join(EVAL_OPTIONS)}"
+            )
+        return cls(
+            study=study,
+            cell=cell,
+            train=train,
+            scenario=scenario,
+            behavior=behavior,
+            episodes=int(episodes),
+            seed=int(seed),
+            safe_th=None if safe_th is None else float(safe_th),
+            presets=presets,
+            labels=_freeze(labels),
+            options=_freeze({k: _eval_option(k, v) for k, v in (options or {}).items() if v is not None}),
+        )
 
     @property
     def key(self) -> str:
         """Identifies what is evaluated (not which study asks), so studies share evaluations."""
         presets_sha = fingerprint(Path(self.presets).read_text(), 16) if self.presets else None
-        ident = {"train": self.train.key, "scenario": self.scenario, "behavior": self.behavior,
-                 "episodes": self.episodes, "seed": self.seed, "safe_th": self.safe_th, "presets": presets_sha}
+        ident = {
+            "train": self.train.key,
+            "scenario": self.scenario,
+            "behavior": self.behavior,
+            "episodes": self.episodes,
+            "seed": self.seed,
+            "safe_th": self.safe_th,
+            "presets": presets_sha,
+        }
         if self.options:  # only when set, so the keys of evaluations without options stay as they were
             ident["options"] = dict(self.options)
         return fingerprint(ident)

@@ -17,6 +17,7 @@ Hypotheses (each a ``Hypothesis`` with its statistic and a verdict computed from
 Verdicts: ``"supported"``, ``"not supported"`` (the effect is absent or reversed) or
 ``"inconclusive"`` (too little data to tell).
 """
+
 from __future__ import annotations
 
 import itertools
@@ -121,7 +122,9 @@ def performance_gains(df: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
     rows = []
     for keys, s, e in _mode_pairs(df, by):
         s, e = s.iloc[0], e.iloc[0]
-        d, lo, hi = rate_difference_ci(int(e["crash_count"]), int(e["episodes"]), int(s["crash_count"]), int(s["episodes"]))
+        d, lo, hi = rate_difference_ci(
+            int(e["crash_count"]), int(e["episodes"]), int(s["crash_count"]), int(s["episodes"])
+        )
         dts, dte = float(s["distance_travelled_av"]), float(e["distance_travelled_av"])
         pg_e = (dts - dte) / dte if dte else float("nan")
         ses = _se_from_ci(s["distance_travelled_av_lo"], s["distance_travelled_av_hi"])
@@ -129,11 +132,23 @@ def performance_gains(df: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
         # Var(S/E) ~ (S/E)^2 (se_S^2 / S^2 + se_E^2 / E^2)
         ratio = dts / dte if dte else float("nan")
         se_pg = abs(ratio) * math.sqrt((ses / dts) ** 2 + (see / dte) ** 2) if dts and dte else float("nan")
-        rows.append({**dict(zip(by, keys)), "PG_safety": 100 * d, "PG_safety_lo": 100 * lo, "PG_safety_hi": 100 * hi,
-                     "PG_efficiency": 100 * pg_e, "PG_efficiency_lo": 100 * (pg_e - Z95 * se_pg),
-                     "PG_efficiency_hi": 100 * (pg_e + Z95 * se_pg),
-                     "C_S": 100 * float(s["crash_rate"]), "C_E": 100 * float(e["crash_rate"]),
-                     "DT_S": dts, "DT_E": dte, "episodes_S": int(s["episodes"]), "episodes_E": int(e["episodes"])})
+        rows.append(
+            {
+                **dict(zip(by, keys)),
+                "PG_safety": 100 * d,
+                "PG_safety_lo": 100 * lo,
+                "PG_safety_hi": 100 * hi,
+                "PG_efficiency": 100 * pg_e,
+                "PG_efficiency_lo": 100 * (pg_e - Z95 * se_pg),
+                "PG_efficiency_hi": 100 * (pg_e + Z95 * se_pg),
+                "C_S": 100 * float(s["crash_rate"]),
+                "C_E": 100 * float(e["crash_rate"]),
+                "DT_S": dts,
+                "DT_E": dte,
+                "episodes_S": int(s["episodes"]),
+                "episodes_E": int(e["episodes"]),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -148,8 +163,13 @@ class Hypothesis:
     statistics: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "claim": self.claim, "verdict": self.verdict, "summary": self.summary,
-                "statistics": self.statistics}
+        return {
+            "name": self.name,
+            "claim": self.claim,
+            "verdict": self.verdict,
+            "summary": self.summary,
+            "statistics": self.statistics,
+        }
 
 
 def _fmt(x: float, digits: int = 3) -> str:
@@ -183,8 +203,13 @@ def spearman_trend(levels: Sequence[float], values: Sequence[float]) -> tuple[fl
     return (rho, p, n)
 
 
-def h1(gains: pd.DataFrame, level: str = "level", metrics: Sequence[str] = ("PG_safety", "PG_efficiency"),
-       group: str | None = "n_avs", alpha: float = ALPHA) -> Hypothesis:
+def h1(
+    gains: pd.DataFrame,
+    level: str = "level",
+    metrics: Sequence[str] = ("PG_safety", "PG_efficiency"),
+    group: str | None = "n_avs",
+    alpha: float = ALPHA,
+) -> Hypothesis:
     """H1: the altruistic gain rises with aggressiveness.
 
     For each gain metric and each ``group`` value (e.g. the number of AVs), a series: the Spearman
@@ -202,8 +227,15 @@ def h1(gains: pd.DataFrame, level: str = "level", metrics: Sequence[str] = ("PG_
             if m not in g.columns:
                 continue
             rho, p, n = spearman_trend(g[level], g[m])
-            series.append({"metric": m, group or "group": None if gval is None else (gval.item() if hasattr(gval, "item") else gval),
-                           "rho": rho, "p": p, "n": n})
+            series.append(
+                {
+                    "metric": m,
+                    group or "group": None if gval is None else (gval.item() if hasattr(gval, "item") else gval),
+                    "rho": rho,
+                    "p": p,
+                    "n": n,
+                }
+            )
     tested = [s for s in series if np.isfinite(s["rho"])]
     if not tested:
         verdict = "inconclusive"
@@ -218,12 +250,18 @@ def h1(gains: pd.DataFrame, level: str = "level", metrics: Sequence[str] = ("PG_
         label = s["metric"] + (f" ({group}={s[group]})" if group and s.get(group) is not None else "")
         parts.append(f"{label}: rho = {_fmt(s['rho'])}, p = {_fmt(s['p'])}, n = {s['n']}")
     summary = f"{verdict}: " + ("; ".join(parts) if parts else "no performance-gain data")
-    return Hypothesis("H1", "the higher the HVs' aggressiveness, the larger the altruistic performance gain",
-                      verdict, summary, {"series": series, "alpha": alpha})
+    return Hypothesis(
+        "H1",
+        "the higher the HVs' aggressiveness, the larger the altruistic performance gain",
+        verdict,
+        summary,
+        {"series": series, "alpha": alpha},
+    )
 
 
-def h2(a_err: pd.DataFrame, conservative: str = "conservative", aggressive: str = "aggressive",
-       alpha: float = ALPHA) -> Hypothesis:
+def h2(
+    a_err: pd.DataFrame, conservative: str = "conservative", aggressive: str = "aggressive", alpha: float = ALPHA
+) -> Hypothesis:
     """H2: adaptation error is lowest where the test domain equals the training domain.
 
     Statistic: mean A_error off the diagonal minus on it, and a one-sided Mann-Whitney U p
@@ -247,8 +285,9 @@ def h2(a_err: pd.DataFrame, conservative: str = "conservative", aggressive: str 
     else:
         md, mo = float(np.mean(diag)), float(np.mean(off))
         res = sps.mannwhitneyu(diag, off, alternative="less")
-        stats_.update(mean_diagonal=md, mean_off_diagonal=mo, difference=mo - md, U=float(res.statistic),
-                      p=float(res.pvalue))
+        stats_.update(
+            mean_diagonal=md, mean_off_diagonal=mo, difference=mo - md, U=float(res.statistic), p=float(res.pvalue)
+        )
         # The smallest p a one-sided U test can give is 1 / C(n1 + n2, n1): below alpha or not at all.
         min_p = 1.0 / math.comb(len(diag) + len(off), len(diag))
         stats_["min_attainable_p"] = min_p
@@ -258,8 +297,10 @@ def h2(a_err: pd.DataFrame, conservative: str = "conservative", aggressive: str 
             verdict = "inconclusive"
         else:
             verdict = "not supported"
-        summary = (f"{verdict}: mean A_error {_fmt(md)} % on the diagonal vs {_fmt(mo)} % off it "
-                   f"(difference {_fmt(mo - md)} pp, Mann-Whitney U = {_fmt(res.statistic)}, one-sided p = {_fmt(res.pvalue)})")
+        summary = (
+            f"{verdict}: mean A_error {_fmt(md)} % on the diagonal vs {_fmt(mo)} % off it "
+            f"(difference {_fmt(mo - md)} pp, Mann-Whitney U = {_fmt(res.statistic)}, one-sided p = {_fmt(res.pvalue)})"
+        )
     ca = []
     for r in m.index:
         if not str(r).endswith(f", {conservative})") and not str(r).endswith(f"{conservative}"):
@@ -274,13 +315,23 @@ def h2(a_err: pd.DataFrame, conservative: str = "conservative", aggressive: str 
     stats_["conservative_to_aggressive"] = ca
     if ca:
         summary += "; conservative-trained on aggressive: " + ", ".join(
-            f"{x['A_error']:.3g} % (rank {x['rank_among_off_diagonal']} of {len(off)} off-diagonal, 1 = worst)" for x in ca)
-    return Hypothesis("H2", "A_error is lowest when the test domain matches the training domain",
-                      verdict, summary, stats_)
+            f"{x['A_error']:.3g} % (rank {x['rank_among_off_diagonal']} of {len(off)} off-diagonal, 1 = worst)"
+            for x in ca
+        )
+    return Hypothesis(
+        "H2", "A_error is lowest when the test domain matches the training domain", verdict, summary, stats_
+    )
 
 
-def h3(none_crashes: int, none_episodes: int, prio_crashes: int, prio_episodes: int,
-       none_dt: float | None = None, prio_dt: float | None = None, alpha: float = ALPHA) -> Hypothesis:
+def h3(
+    none_crashes: int,
+    none_episodes: int,
+    prio_crashes: int,
+    prio_episodes: int,
+    none_dt: float | None = None,
+    prio_dt: float | None = None,
+    alpha: float = ALPHA,
+) -> Hypothesis:
     """H3: the safety prioritizer reduces crashes.
 
     Statistic: d = C(no prioritizer) - C(prioritizer) with Newcombe's (1 - alpha) interval.
@@ -290,10 +341,14 @@ def h3(none_crashes: int, none_episodes: int, prio_crashes: int, prio_episodes: 
     e.g. 0 % vs 0 % on 4 episodes each)."""
     z = float(sps.norm.ppf(1 - alpha / 2))
     d, lo, hi = rate_difference_ci(none_crashes, none_episodes, prio_crashes, prio_episodes, z)
-    stats_ = {"C_none": 100 * none_crashes / none_episodes if none_episodes else float("nan"),
-              "C_prioritizer": 100 * prio_crashes / prio_episodes if prio_episodes else float("nan"),
-              "difference_pp": 100 * d, "ci_pp": [100 * lo, 100 * hi],
-              "episodes_none": none_episodes, "episodes_prioritizer": prio_episodes}
+    stats_ = {
+        "C_none": 100 * none_crashes / none_episodes if none_episodes else float("nan"),
+        "C_prioritizer": 100 * prio_crashes / prio_episodes if prio_episodes else float("nan"),
+        "difference_pp": 100 * d,
+        "ci_pp": [100 * lo, 100 * hi],
+        "episodes_none": none_episodes,
+        "episodes_prioritizer": prio_episodes,
+    }
     if none_dt is not None and prio_dt is not None:
         stats_["DT_none"], stats_["DT_prioritizer"] = float(none_dt), float(prio_dt)
     if not np.isfinite(d):
@@ -304,17 +359,21 @@ def h3(none_crashes: int, none_episodes: int, prio_crashes: int, prio_episodes: 
         verdict = "not supported"
     else:
         verdict = "inconclusive"
-    summary = (f"{verdict}: C = {_fmt(stats_['C_none'])} % without the prioritizer ({none_episodes} episodes) vs "
-               f"{_fmt(stats_['C_prioritizer'])} % with it ({prio_episodes} episodes); difference "
-               f"{_fmt(100 * d)} pp, 95 % CI [{_fmt(100 * lo)}, {_fmt(100 * hi)}]")
+    summary = (
+        f"{verdict}: C = {_fmt(stats_['C_none'])} % without the prioritizer ({none_episodes} episodes) vs "
+        f"{_fmt(stats_['C_prioritizer'])} % with it ({prio_episodes} episodes); difference "
+        f"{_fmt(100 * d)} pp, 95 % CI [{_fmt(100 * lo)}, {_fmt(100 * hi)}]"
+    )
     if "DT_none" in stats_:
         summary += f"; DT {_fmt(stats_['DT_none'], 4)} m vs {_fmt(stats_['DT_prioritizer'], 4)} m"
-    return Hypothesis("H3", "with the safety prioritizer the AVs crash less than without (safe_th = 0)",
-                      verdict, summary, stats_)
+    return Hypothesis(
+        "H3", "with the safety prioritizer the AVs crash less than without (safe_th = 0)", verdict, summary, stats_
+    )
 
 
-def episodes_to_threshold(episode: Sequence[float], value: Sequence[float], threshold: float,
-                          window: int = 10, higher_is_better: bool = True) -> float:
+def episodes_to_threshold(
+    episode: Sequence[float], value: Sequence[float], threshold: float, window: int = 10, higher_is_better: bool = True
+) -> float:
     """First episode at which the trailing mean of ``value`` over ``window`` episodes reaches
     ``threshold`` (NaN if never).
 
@@ -333,8 +392,12 @@ SEED_BOOTSTRAP_RESAMPLES = 10000
 SEED_BOOTSTRAP_SEED = 20261218
 
 
-def seed_level_ci(per_network: Sequence[float], level: float = 0.95,
-                  resamples: int = SEED_BOOTSTRAP_RESAMPLES, seed: int = SEED_BOOTSTRAP_SEED) -> tuple[float, float, float]:
+def seed_level_ci(
+    per_network: Sequence[float],
+    level: float = 0.95,
+    resamples: int = SEED_BOOTSTRAP_RESAMPLES,
+    seed: int = SEED_BOOTSTRAP_SEED,
+) -> tuple[float, float, float]:
     """(mean, lo, hi): the mean over networks (training seeds) of a per-network figure (a rate or a
     mean over its evaluation episodes) and its percentile bootstrap interval over networks.
 
@@ -355,9 +418,13 @@ def seed_level_ci(per_network: Sequence[float], level: float = 0.95,
     return (float(v.mean()), lo, hi)
 
 
-def seed_level_difference_ci(a: Sequence[float], b: Sequence[float], level: float = 0.95,
-                             resamples: int = SEED_BOOTSTRAP_RESAMPLES,
-                             seed: int = SEED_BOOTSTRAP_SEED) -> tuple[float, float, float]:
+def seed_level_difference_ci(
+    a: Sequence[float],
+    b: Sequence[float],
+    level: float = 0.95,
+    resamples: int = SEED_BOOTSTRAP_RESAMPLES,
+    seed: int = SEED_BOOTSTRAP_SEED,
+) -> tuple[float, float, float]:
     """(mean(a) - mean(b), lo, hi): the difference of two arms' per-network means, each arm's
     networks resampled on their own (a two-sample bootstrap over training seeds).
 
@@ -375,7 +442,7 @@ def seed_level_difference_ci(a: Sequence[float], b: Sequence[float], level: floa
 
 
 def k_of_n(flags: Sequence[bool], what: str) -> str:
-    """"k of N networks WHAT" (e.g. "2 of 5 networks guide"), the count a table gives where the
+    """ "k of N networks WHAT" (e.g. "2 of 5 networks guide"), the count a table gives where the
     networks of one cell split into different policies.
 
     >>> k_of_n([True, False, True], "guide")
@@ -399,10 +466,21 @@ def seed_level_gains(networks: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
     nets = networks.assign(train_seed=seeds)
     for keys, s, e in _mode_pairs(nets, by):
         _, lo, hi = seed_level_difference_ci(e["crash_rate"], s["crash_rate"])
-        paired = s.set_index("train_seed")["distance_travelled_av"].to_frame("S").join(
-            e.set_index("train_seed")["distance_travelled_av"].to_frame("E"), how="inner")
+        paired = (
+            s.set_index("train_seed")["distance_travelled_av"]
+            .to_frame("S")
+            .join(e.set_index("train_seed")["distance_travelled_av"].to_frame("E"), how="inner")
+        )
         _, elo, ehi = seed_level_ci(((paired["S"] - paired["E"]) / paired["E"]).to_numpy(float))
-        rows.append({**dict(zip(by, keys)), "PG_safety_seed_lo": 100 * lo, "PG_safety_seed_hi": 100 * hi,
-                     "PG_efficiency_seed_lo": 100 * elo, "PG_efficiency_seed_hi": 100 * ehi,
-                     "networks_S": len(s), "networks_E": len(e)})
+        rows.append(
+            {
+                **dict(zip(by, keys)),
+                "PG_safety_seed_lo": 100 * lo,
+                "PG_safety_seed_hi": 100 * hi,
+                "PG_efficiency_seed_lo": 100 * elo,
+                "PG_efficiency_seed_hi": 100 * ehi,
+                "networks_S": len(s),
+                "networks_E": len(e),
+            }
+        )
     return pd.DataFrame(rows)

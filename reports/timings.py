@@ -1,4 +1,5 @@
 """Wall time of each invocation of a resumable command, kept in ``OUT/timings.json``."""
+
 from __future__ import annotations
 
 import json

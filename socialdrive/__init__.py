@@ -15,6 +15,7 @@ source folders sit at the top of the repository and the build maps them into thi
 Importing it registers the scenarios with gymnasium, as ``import highway_env`` does for its own;
 the exports and the heavier packages (torch for ``marl``) load on first use.
 """
+
 from importlib import import_module as _import_module
 
 from . import traffic as _traffic  # noqa: F401  registers socialdrive/merge-v0, exit-v0, highway-v0
@@ -25,12 +26,26 @@ _PACKAGES = ("traffic", "centrality", "calibration", "marl", "reports")
 #: exported name -> the module that defines it (imported on first use: ``import socialdrive``
 #: stays light, no torch)
 _EXPORTS = {
-    **{name: "socialdrive.api" for name in (
-        "simulate", "run_episodes", "summarize", "make_env", "make_simulator", "load_presets", "classify_driver",
-        "calibrate", "train", "evaluate", "reference_networks", "reference_network", "ReferenceNetwork",
-        "run_ablation")},
-    **{name: "socialdrive.traffic.defaults" for name in ("DEFAULT_BACKEND", "DEFAULT_LAYOUT", "RUN_SEED",
-                                                          "EVAL_SEED")},
+    **{
+        name: "socialdrive.api"
+        for name in (
+            "simulate",
+            "run_episodes",
+            "summarize",
+            "make_env",
+            "make_simulator",
+            "load_presets",
+            "classify_driver",
+            "calibrate",
+            "train",
+            "evaluate",
+            "reference_networks",
+            "reference_network",
+            "ReferenceNetwork",
+            "run_ablation",
+        )
+    },
+    **{name: "socialdrive.traffic.defaults" for name in ("DEFAULT_BACKEND", "DEFAULT_LAYOUT", "RUN_SEED", "EVAL_SEED")},
     "DriverParams": "socialdrive.traffic.params",
     "ScenarioOptions": "socialdrive.traffic.options",
     "SCENARIOS": "socialdrive.traffic.scenarios",

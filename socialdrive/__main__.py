@@ -1,4 +1,5 @@
 """``python -m socialdrive``: the command line (``socialdrive.cli``)."""
+
 import sys
 
 from .cli import main

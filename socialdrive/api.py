@@ -12,6 +12,7 @@ Every name is exported by ``socialdrive`` itself (lazily: ``import socialdrive``
 the heavier packages; torch loads on the first ``train`` / ``evaluate``). ``docs/api.md`` shows
 each in a few lines. Units: distances in m, speeds in m/s, times in s, rates in [0, 1].
 """
+
 from __future__ import annotations
 
 import json
@@ -23,9 +24,26 @@ from typing import Any, Callable, Iterable, Mapping
 from socialdrive.traffic.defaults import DEFAULT_BACKEND, DEFAULT_LAYOUT, EVAL_SEED, RUN_SEED
 from socialdrive.traffic.params import DriverParams
 
-__all__ = ["simulate", "run_episodes", "summarize", "make_env", "make_simulator", "load_presets",
-           "classify_driver", "calibrate", "train", "evaluate", "reference_networks", "reference_network",
-           "ReferenceNetwork", "run_ablation", "DEFAULT_BACKEND", "DEFAULT_LAYOUT", "RUN_SEED", "EVAL_SEED"]
+__all__ = [
+    "simulate",
+    "run_episodes",
+    "summarize",
+    "make_env",
+    "make_simulator",
+    "load_presets",
+    "classify_driver",
+    "calibrate",
+    "train",
+    "evaluate",
+    "reference_networks",
+    "reference_network",
+    "ReferenceNetwork",
+    "run_ablation",
+    "DEFAULT_BACKEND",
+    "DEFAULT_LAYOUT",
+    "RUN_SEED",
+    "EVAL_SEED",
+]
 
 #: The shipped reference results of a checkout: data/reference/PROFILE (results/, runs/KEY/).
 REFERENCE_DIR = Path(__file__).resolve().parent.parent / "data" / "reference"
@@ -33,10 +51,22 @@ REFERENCE_DIR = Path(__file__).resolve().parent.parent / "data" / "reference"
 
 # -- scripted episodes ------------------------------------------------------------------------
 
-def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_SEED, *, n_avs: int = 4,
-             n_hvs: int | str | None = None, layout: str = DEFAULT_LAYOUT, av_policy: str = "idm",
-             backend: str = DEFAULT_BACKEND, presets: str | None = None, progress: bool = False,
-             **options) -> dict[str, Any]:
+
+def simulate(
+    scenario: str,
+    behavior: str,
+    episodes: int = 20,
+    seed: int = RUN_SEED,
+    *,
+    n_avs: int = 4,
+    n_hvs: int | str | None = None,
+    layout: str = DEFAULT_LAYOUT,
+    av_policy: str = "idm",
+    backend: str = DEFAULT_BACKEND,
+    presets: str | None = None,
+    progress: bool = False,
+    **options,
+) -> dict[str, Any]:
     """Run episodes 0..episodes-1 of ``seed`` with scripted AVs and summarise them: the object
     ``socialdrive simulate --json`` prints (``crash_rate``, ``mission_failure_rate``,
     ``mission_completed_rate`` in [0, 1]; ``distance_travelled_av`` / ``_all`` in m;
@@ -54,14 +84,36 @@ def simulate(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_S
     """
     from socialdrive.reports.simulate import simulate as _simulate
 
-    return _simulate(scenario, behavior, episodes=episodes, seed=seed, n_avs=n_avs, n_hvs=n_hvs, layout=layout,
-                     av_policy=av_policy, backend=backend, presets=presets, progress=progress, **options)
+    return _simulate(
+        scenario,
+        behavior,
+        episodes=episodes,
+        seed=seed,
+        n_avs=n_avs,
+        n_hvs=n_hvs,
+        layout=layout,
+        av_policy=av_policy,
+        backend=backend,
+        presets=presets,
+        progress=progress,
+        **options,
+    )
 
 
-def run_episodes(scenario: str, behavior: str, episodes: int = 20, seed: int = RUN_SEED, *,
-                 av_policy: str = "idm", n_avs: int = 4, n_hvs: int | str | None = None,
-                 layout: str = DEFAULT_LAYOUT, backend: str = DEFAULT_BACKEND, presets: str | None = None,
-                 **options) -> list[dict[str, Any]]:
+def run_episodes(
+    scenario: str,
+    behavior: str,
+    episodes: int = 20,
+    seed: int = RUN_SEED,
+    *,
+    av_policy: str = "idm",
+    n_avs: int = 4,
+    n_hvs: int | str | None = None,
+    layout: str = DEFAULT_LAYOUT,
+    backend: str = DEFAULT_BACKEND,
+    presets: str | None = None,
+    **options,
+) -> list[dict[str, Any]]:
     """The per-episode metrics of the episodes ``simulate`` runs (same arguments, same episodes):
     one dict per episode, in episode order (``crashed``, ``mission_status``,
     ``distance_travelled_av`` [m] ...). ``summarize`` of them gives ``simulate``'s numbers.
@@ -75,8 +127,20 @@ def run_episodes(scenario: str, behavior: str, episodes: int = 20, seed: int = R
 
     table, spread = load_presets_file(presets)
     # the batch simulate uses (up to 256 slots; the outcomes do not depend on it)
-    sim = episode_simulator(scenario, behavior, episodes, seed, backend, n_avs, n_hvs, num_envs=256,
-                            presets=table, preset_spread=spread, layout=layout, **options)
+    sim = episode_simulator(
+        scenario,
+        behavior,
+        episodes,
+        seed,
+        backend,
+        n_avs,
+        n_hvs,
+        num_envs=256,
+        presets=table,
+        preset_spread=spread,
+        layout=layout,
+        **options,
+    )
     metrics, _ = _run(sim, episodes, av_policy)
     return metrics
 
@@ -97,6 +161,7 @@ def summarize(metrics: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
 
 # -- envs and simulators ----------------------------------------------------------------------
 
+
 def _presets_table(presets) -> tuple[Mapping[str, DriverParams] | None, dict | None]:
     """(name -> DriverParams, spread) of a presets argument: None, a name, a file or a dict."""
     if presets is None or isinstance(presets, Mapping):
@@ -106,9 +171,20 @@ def _presets_table(presets) -> tuple[Mapping[str, DriverParams] | None, dict | N
     return load_presets_file(str(presets))
 
 
-def make_simulator(scenario: str, behavior="moderate", num_envs: int = 1, *, n_avs: int = 4,
-                   n_hvs: int | str | None = None, layout: str = DEFAULT_LAYOUT, backend: str = DEFAULT_BACKEND,
-                   seed: int | None = RUN_SEED, presets=None, record: bool = False, **options):
+def make_simulator(
+    scenario: str,
+    behavior="moderate",
+    num_envs: int = 1,
+    *,
+    n_avs: int = 4,
+    n_hvs: int | str | None = None,
+    layout: str = DEFAULT_LAYOUT,
+    backend: str = DEFAULT_BACKEND,
+    seed: int | None = RUN_SEED,
+    presets=None,
+    record: bool = False,
+    **options,
+):
     """A batched simulator of ``num_envs`` episode slots (``traffic.state.BatchedSimulator``):
     ``reset()`` -> ``TrafficState`` (arrays (num_envs, vehicles): ``x`` [m], ``speed`` [m/s] ...),
     ``step(actions (num_envs, n_avs) or None)`` -> (state, info). Slot k starts episode k of
@@ -129,13 +205,34 @@ def make_simulator(scenario: str, behavior="moderate", num_envs: int = 1, *, n_a
     if spread:
         options.setdefault("preset_spread", spread)
     n_hvs = default_hv_count(layout, options.get("traffic")) if n_hvs is None else n_hvs
-    return _make(scenario, behavior, num_envs=num_envs, n_avs=n_avs, n_hvs=n_hvs, backend=backend, seed=seed,
-                 presets=table, record=record, layout=layout, **options)
+    return _make(
+        scenario,
+        behavior,
+        num_envs=num_envs,
+        n_avs=n_avs,
+        n_hvs=n_hvs,
+        backend=backend,
+        seed=seed,
+        presets=table,
+        record=record,
+        layout=layout,
+        **options,
+    )
 
 
-def make_env(scenario: str, behavior="moderate", *, n_avs: int = 4, n_hvs: int | str | None = None,
-             layout: str = DEFAULT_LAYOUT, backend: str | None = None, seed: int | None = None,
-             render_mode: str | None = None, presets=None, **options):
+def make_env(
+    scenario: str,
+    behavior="moderate",
+    *,
+    n_avs: int = 4,
+    n_hvs: int | str | None = None,
+    layout: str = DEFAULT_LAYOUT,
+    backend: str | None = None,
+    seed: int | None = None,
+    render_mode: str | None = None,
+    presets=None,
+    **options,
+):
     """A single-episode gymnasium env of ``scenario`` (merge | exit | highway): observations are
     the AVs' kinematics, the action one of 5 meta-actions per AV (a tuple), the reward the mean of the AVs'.
 
@@ -158,11 +255,21 @@ def make_env(scenario: str, behavior="moderate", *, n_avs: int = 4, n_hvs: int |
     if spread:
         options.setdefault("preset_spread", spread)
     n_hvs = default_hv_count(layout, options.get("traffic")) if n_hvs is None else n_hvs
-    return _make(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, backend=backend, seed=seed,
-                 render_mode=render_mode, layout=layout, **options)
+    return _make(
+        scenario,
+        behavior,
+        n_avs=n_avs,
+        n_hvs=n_hvs,
+        backend=backend,
+        seed=seed,
+        render_mode=render_mode,
+        layout=layout,
+        **options,
+    )
 
 
 # -- drivers ----------------------------------------------------------------------------------
+
 
 def load_presets(name: str = "paper") -> dict[str, DriverParams]:
     """Driver presets, name -> DriverParams (IDM: ``time_headway`` [s], ``min_gap`` [m],
@@ -178,9 +285,14 @@ def load_presets(name: str = "paper") -> dict[str, DriverParams]:
     return _presets.load(name)
 
 
-def classify_driver(params: DriverParams | Mapping[str, float] | str, scenario: str = "merge", *,
-                    presets: str | None = None, seeds: int | None = None,
-                    backend: str | None = None) -> dict[str, Any]:
+def classify_driver(
+    params: DriverParams | Mapping[str, float] | str,
+    scenario: str = "merge",
+    *,
+    presets: str | None = None,
+    seeds: int | None = None,
+    backend: str | None = None,
+) -> dict[str, Any]:
     """Classify one driver as ``socialdrive classify`` does: simulate the probe protocol stored
     with a calibrated presets file (default: the shipped one of ``scenario``) and apply its
     classifier. ``params``: a DriverParams, a dict of its fields or a JSON object string (fields
@@ -198,10 +310,22 @@ def classify_driver(params: DriverParams | Mapping[str, float] | str, scenario: 
     return classify_params(params, scenario, presets_path=presets, seeds=seeds, backend=backend)
 
 
-def calibrate(scenario: str, out: str | Path, *, samples: int = 1000, seeds: int = 3, sampler: str = "lhs",
-              seed: int = 0, workers: int = 1, ranges: Mapping[str, tuple[float, float]] | None = None,
-              fixed: Mapping[str, float] | None = None, space: str | Path | None = None,
-              executor: str = "local", progress: bool = False, **protocol) -> dict[str, Any]:
+def calibrate(
+    scenario: str,
+    out: str | Path,
+    *,
+    samples: int = 1000,
+    seeds: int = 3,
+    sampler: str = "lhs",
+    seed: int = 0,
+    workers: int = 1,
+    ranges: Mapping[str, tuple[float, float]] | None = None,
+    fixed: Mapping[str, float] | None = None,
+    space: str | Path | None = None,
+    executor: str = "local",
+    progress: bool = False,
+    **protocol,
+) -> dict[str, Any]:
     """Run (or resume) a calibration sweep into ``out``, as ``socialdrive calibrate``: sample
     ``samples`` parameter sets, simulate ``seeds`` episodes of each, classify by SLE, write
     ``out/presets.json`` (with its classifier), ``sweep.parquet``, ``figures/``, ``summary.md``.
@@ -218,19 +342,35 @@ def calibrate(scenario: str, out: str | Path, *, samples: int = 1000, seeds: int
     from socialdrive.calibration.sweep import SweepConfig, run_sweep
 
     base = ParameterSpace.from_toml(space) if space else ParameterSpace.default()
-    base = base.with_flags(ranges=[f"{k}={lo}:{hi}" for k, (lo, hi) in (ranges or {}).items()],
-                           fixed=[f"{k}={v}" for k, v in (fixed or {}).items()])
-    config = SweepConfig(space=base, protocol=Protocol(scenario=scenario, **protocol), samples=samples,
-                         seeds=seeds, sampler=sampler, seed=seed)
+    base = base.with_flags(
+        ranges=[f"{k}={lo}:{hi}" for k, (lo, hi) in (ranges or {}).items()],
+        fixed=[f"{k}={v}" for k, v in (fixed or {}).items()],
+    )
+    config = SweepConfig(
+        space=base,
+        protocol=Protocol(scenario=scenario, **protocol),
+        samples=samples,
+        seeds=seeds,
+        sampler=sampler,
+        seed=seed,
+    )
     return run_sweep(config, out, workers=workers, executor=executor, progress=progress)
 
 
 # -- training and evaluation ------------------------------------------------------------------
 
-def train(out: str | Path, profile: str | None = None, *, config: str | Path | None = None,
-          overrides: Mapping[str, Any] | Iterable[str] | None = None, init_from: str | Path | None = None,
-          progress: bool = False, device: str = "auto",
-          log: Callable[[str], None] | None = None) -> dict[str, Any]:
+
+def train(
+    out: str | Path,
+    profile: str | None = None,
+    *,
+    config: str | Path | None = None,
+    overrides: Mapping[str, Any] | Iterable[str] | None = None,
+    init_from: str | Path | None = None,
+    progress: bool = False,
+    device: str = "auto",
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
     """Train social AVs into the run folder ``out`` (created, or resumed after any interruption),
     as ``socialdrive train``: multi-agent double DQN, or A2C when the config says so.
 
@@ -246,8 +386,11 @@ def train(out: str | Path, profile: str | None = None, *, config: str | Path | N
 
     if profile is None and config is None:
         profile = "smoke"
-    cfg = load_config(profile=profile, path=config, overrides=dict(overrides) if isinstance(overrides, Mapping)
-                      else list(overrides or ()))
+    cfg = load_config(
+        profile=profile,
+        path=config,
+        overrides=dict(overrides) if isinstance(overrides, Mapping) else list(overrides or ()),
+    )
     if cfg.learner.algorithm == "a2c":
         from socialdrive.marl.a2c import train as _train
     else:
@@ -255,11 +398,24 @@ def train(out: str | Path, profile: str | None = None, *, config: str | Path | N
     return _train(cfg, out, init_from=init_from, progress=progress, log=log or (lambda m: None), device=device)
 
 
-def evaluate(run: str | Path | None = None, scenario: str | None = None, behavior: str | None = None,
-             episodes: int = 100, seed: int = EVAL_SEED, *, av_policy: str | None = None,
-             safe_th: float | None = None, backend: str | None = None, num_envs: int = 8,
-             presets: str | None = None, n_avs: int | None = None, n_hvs: int | str | None = None,
-             layout: str | None = None, device: str = "auto", **scenario_changes) -> dict[str, Any]:
+def evaluate(
+    run: str | Path | None = None,
+    scenario: str | None = None,
+    behavior: str | None = None,
+    episodes: int = 100,
+    seed: int = EVAL_SEED,
+    *,
+    av_policy: str | None = None,
+    safe_th: float | None = None,
+    backend: str | None = None,
+    num_envs: int = 8,
+    presets: str | None = None,
+    n_avs: int | None = None,
+    n_hvs: int | str | None = None,
+    layout: str | None = None,
+    device: str = "auto",
+    **scenario_changes,
+) -> dict[str, Any]:
     """Evaluate a trained run's greedy policy (with its safety prioritizer, ``safe_th`` [s], 0:
     off) on episodes 0..episodes-1 of ``seed``, as ``socialdrive evaluate --checkpoint RUN``; or,
     with ``av_policy`` (idle | faster | slower | idm | guide), scripted AVs in the run's
@@ -272,26 +428,55 @@ def evaluate(run: str | Path | None = None, scenario: str | None = None, behavio
     if av_policy is not None:
         from socialdrive.reports.simulate import evaluate_scripted
 
-        return evaluate_scripted(av_policy, checkpoint=None if run is None else str(run), scenario=scenario,
-                                 behavior=behavior, presets=presets, layout=layout, episodes=episodes, seed=seed,
-                                 backend=backend, num_envs=num_envs, n_avs=n_avs, n_hvs=n_hvs, **scenario_changes)
+        return evaluate_scripted(
+            av_policy,
+            checkpoint=None if run is None else str(run),
+            scenario=scenario,
+            behavior=behavior,
+            presets=presets,
+            layout=layout,
+            episodes=episodes,
+            seed=seed,
+            backend=backend,
+            num_envs=num_envs,
+            n_avs=n_avs,
+            n_hvs=n_hvs,
+            **scenario_changes,
+        )
     if run is None:
-        raise ValueError("evaluate needs a run folder (a trained network) or av_policy "
-                         "(idle, faster, slower, idm, guide)")
+        raise ValueError(
+            "evaluate needs a run folder (a trained network) or av_policy (idle, faster, slower, idm, guide)"
+        )
     from socialdrive.marl.evaluate import evaluate as _evaluate
 
-    return _evaluate(run, scenario=scenario, behavior=behavior, episodes=episodes, safe_th=safe_th, backend=backend,
-                     seed=seed, num_envs=num_envs, presets=presets, n_avs=n_avs, n_hvs=n_hvs, layout=layout,
-                     device=device, scenario_changes=scenario_changes)
+    return _evaluate(
+        run,
+        scenario=scenario,
+        behavior=behavior,
+        episodes=episodes,
+        safe_th=safe_th,
+        backend=backend,
+        seed=seed,
+        num_envs=num_envs,
+        presets=presets,
+        n_avs=n_avs,
+        n_hvs=n_hvs,
+        layout=layout,
+        device=device,
+        scenario_changes=scenario_changes,
+    )
 
 
 # -- the shipped reference networks -----------------------------------------------------------
 
+
 def _reference_root(profile: str, root: str | Path | None) -> Path:
     base = Path(root) if root is not None else REFERENCE_DIR
     if not base.is_dir():
-        raise ValueError(f"no shipped reference at {str(base)!r} (it lives in a checkout's data/reference, "
-                         "not in the wheel); pass root=<checkout>/data/reference")
+        raise ValueError(
+            f"no shipped reference at {str(base)!r} (it lives in a checkout's data/reference, "
+            "not in the wheel); pass root=<checkout>/data/reference"
+        )
     profiles = sorted(p.name for p in base.iterdir() if (p / "results").is_dir())
     if profile not in profiles:
         raise ValueError(f"unknown reference profile {profile!r}; accepted: {', '.join(profiles)}")
@@ -345,9 +530,19 @@ def reference_networks(profile: str = "standard", root: str | Path | None = None
             label = f"start of {', '.join(starts[key])}"
         else:
             label = f"in no results table ({cfg.get('scenario')}, {cfg.get('behavior')})"
-        rows.append({"key": key, "label": label, "scenario": cfg.get("scenario"), "behavior": cfg.get("behavior"),
-                     "n_avs": cfg.get("n_avs"), "safe_th": cfg.get("safe_th"), "episodes": cfg.get("episodes"),
-                     "cells": cells, "path": str(run)})
+        rows.append(
+            {
+                "key": key,
+                "label": label,
+                "scenario": cfg.get("scenario"),
+                "behavior": cfg.get("behavior"),
+                "n_avs": cfg.get("n_avs"),
+                "safe_th": cfg.get("safe_th"),
+                "episodes": cfg.get("episodes"),
+                "cells": cells,
+                "path": str(run),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -377,8 +572,9 @@ class ReferenceNetwork:
         return evaluate(self.path, **settings)
 
 
-def reference_network(study: str, cell: str, profile: str = "standard",
-                      root: str | Path | None = None) -> ReferenceNetwork:
+def reference_network(
+    study: str, cell: str, profile: str = "standard", root: str | Path | None = None
+) -> ReferenceNetwork:
     """The shipped network of a study cell (``study``: comparison | safety | coordination |
     adaptation | sensitivity | transfer; ``cell`` as in ``results/STUDY.csv``, e.g.
     ``"ours aggressive"``, ``"safe_th=1.5"``, ``"T1"``). A name not found is a ``ValueError``
@@ -400,14 +596,21 @@ def reference_network(study: str, cell: str, profile: str = "standard",
     row = {k: _plain(v) for k, v in rows.iloc[0].to_dict().items()}
     path = ref / row["checkpoint"]
     config = json.loads((path / "config.json").read_text())
-    settings = {"scenario": row["scenario"], "behavior": row["behavior"], "episodes": int(row["episodes"]),
-                "seed": int(row["seed"]), "safe_th": float(row["safe_th"]), "backend": row["backend"]}
+    settings = {
+        "scenario": row["scenario"],
+        "behavior": row["behavior"],
+        "episodes": int(row["episodes"]),
+        "seed": int(row["seed"]),
+        "safe_th": float(row["safe_th"]),
+        "backend": row["backend"],
+    }
     if row.get("presets"):  # a study's own presets file (sensitivity levels), shipped beside the runs
         settings["presets"] = str(ref / row["presets"])
     if row.get("n_avs") is not None:  # a study that tests with another number of AVs
         settings["n_avs"] = int(row["n_avs"])
-    return ReferenceNetwork(study=study, cell=cell, key=path.name, path=path, config=config, reference=row,
-                            settings=settings)
+    return ReferenceNetwork(
+        study=study, cell=cell, key=path.name, path=path, config=config, reference=row, settings=settings
+    )
 
 
 def _plain(v):
@@ -419,9 +622,18 @@ def _plain(v):
 
 # -- ablations --------------------------------------------------------------------------------
 
-def run_ablation(grid: str | Path, out: str | Path, *, profile: str | None = None, workers: int | None = None,
-                 executor: str = "local", reuse_runs: str | Path | None = None, progress: bool = False,
-                 run_cells: bool = True) -> dict[str, Any]:
+
+def run_ablation(
+    grid: str | Path,
+    out: str | Path,
+    *,
+    profile: str | None = None,
+    workers: int | None = None,
+    executor: str = "local",
+    reuse_runs: str | Path | None = None,
+    progress: bool = False,
+    run_cells: bool = True,
+) -> dict[str, Any]:
     """Run (or resume) a grid of settings and report it, as ``socialdrive ablate GRID --out DIR``:
     the grid file (``examples/ablations/*.toml``) names the training and evaluation axes, seeds
     and metrics. Writes ``out/index.html``, ``report.md``, ``results.parquet|csv``,
@@ -432,5 +644,13 @@ def run_ablation(grid: str | Path, out: str | Path, *, profile: str | None = Non
     """
     from socialdrive.reports.ablate import run_ablation as _run
 
-    return _run(grid, out, profile=profile, workers=workers, executor=executor, reuse_runs=reuse_runs,
-                progress=progress, run_cells=run_cells)
+    return _run(
+        grid,
+        out,
+        profile=profile,
+        workers=workers,
+        executor=executor,
+        reuse_runs=reuse_runs,
+        progress=progress,
+        run_cells=run_cells,
+    )

@@ -7,6 +7,7 @@ command runs, so ``socialdrive --help`` stays fast.
 A user mistake (``ValueError`` / ``UsageError``, bad flags) prints one line
 ``socialdrive <command>: error: ...`` to stderr and exits with status 2, without a traceback.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -18,12 +19,18 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("socialdrive.commands.simulate", "simulate episodes of a scenario and print C %%, MF %%, DT"),
     "validate-backends": ("socialdrive.commands.validate_backends", "compare the fast backend with highway-env"),
     "calibrate": ("socialdrive.commands.calibrate", "sweep driver parameters and write calibrated presets"),
-    "import-tracks": ("socialdrive.commands.import_tracks", "import highD / NGSIM recorded tracks to a trajectory Parquet file"),
+    "import-tracks": (
+        "socialdrive.commands.import_tracks",
+        "import highD / NGSIM recorded tracks to a trajectory Parquet file",
+    ),
     "classify": ("socialdrive.commands.classify", "classify one parameter set with calibrated presets"),
     "train": ("socialdrive.commands.train", "train social AVs (multi-agent double DQN)"),
     "evaluate": ("socialdrive.commands.evaluate", "evaluate a trained run"),
     "render": ("socialdrive.commands.render", "render one episode of a trained run as a GIF"),
-    "show-observation": ("socialdrive.commands.show_observation", "plot one VelocityMap observation, channel by channel"),
+    "show-observation": (
+        "socialdrive.commands.show_observation",
+        "plot one VelocityMap observation, channel by channel",
+    ),
     "report": ("socialdrive.commands.report", "run a study and write the HTML report"),
     "ablate": ("socialdrive.commands.ablate", "run a user-written grid of settings (an ablation) and write its page"),
     "demo": ("socialdrive.commands.demo", "the smoke pipeline end to end (make demo)"),
@@ -66,6 +73,7 @@ def _load(module: str):
 def _version() -> str:
     try:
         from importlib.metadata import version
+
         return version("socialdrive")
     except Exception:  # pragma: no cover - running from a checkout without install
         return "unknown"
@@ -84,8 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(_load(args._module).run(args) or 0)
     except KeyboardInterrupt:
-        print(f"socialdrive {args.command}: interrupted; finished work is kept, run the same command to resume",
-              file=sys.stderr)
+        print(
+            f"socialdrive {args.command}: interrupted; finished work is kept, run the same command to resume",
+            file=sys.stderr,
+        )
         return 130
     except ValueError as exc:  # user mistakes are ValueErrors with a message naming what is wrong
         message = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__

@@ -2,13 +2,14 @@
 base of the fake runner backends: a record of the calls (thread-safe, picklable for Ray workers),
 a run folder with the spec's settings as its config, and an ``evaluate --json`` object from a
 crash count and a DT (each test module derives its numbers from the cell)."""
+
 from __future__ import annotations
 
 import json
 import threading
 
-from socialdrive.reports import stats
 from socialdrive.cli import main
+from socialdrive.reports import stats
 
 
 def run_cli(capsys, *argv) -> tuple[int, str, str]:
@@ -44,8 +45,17 @@ class RecordingBackend:
     def result(n: int, k: int, dt: float, **extra) -> dict:
         """``evaluate --json`` of ``n`` episodes, ``k`` of them with a crash (also counted as
         mission failures; the others completed), DT ``dt`` +- 5 m."""
-        return {"episodes": n, "crash_rate": k / n, "crash_rate_ci": list(stats.wilson(k, n)),
-                "mission_failure_rate": k / n, "mission_failure_rate_ci": list(stats.wilson(k, n)),
-                "mission_completed_rate": (n - k) / n, "mission_completed_rate_ci": list(stats.wilson(n - k, n)),
-                "distance_travelled_av": dt, "distance_travelled_av_ci": [dt - 5, dt + 5],
-                "distance_travelled_all": dt, "distance_travelled_all_ci": [dt - 5, dt + 5], **extra}
+        return {
+            "episodes": n,
+            "crash_rate": k / n,
+            "crash_rate_ci": list(stats.wilson(k, n)),
+            "mission_failure_rate": k / n,
+            "mission_failure_rate_ci": list(stats.wilson(k, n)),
+            "mission_completed_rate": (n - k) / n,
+            "mission_completed_rate_ci": list(stats.wilson(n - k, n)),
+            "distance_travelled_av": dt,
+            "distance_travelled_av_ci": [dt - 5, dt + 5],
+            "distance_travelled_all": dt,
+            "distance_travelled_all_ci": [dt - 5, dt + 5],
+            **extra,
+        }

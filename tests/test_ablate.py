@@ -5,6 +5,7 @@ subprocess per cell); plus result tables whose checkpoint paths survive a copied
 
 Most tests drive a constructed backend whose numbers are functions of the cell, so they can say
 what each table must hold."""
+
 from __future__ import annotations
 
 import json
@@ -20,18 +21,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import RecordingBackend
 
+from socialdrive.cli import main
 from socialdrive.reports import stats
 from socialdrive.reports.ablate import plan, run_ablation
 from socialdrive.reports.ablation_grid import METRICS, load_grid
-from socialdrive.cli import main
 from socialdrive.reports.cli_backend import CLIBackend
 from socialdrive.reports.jobs import read_job, run_job
 from socialdrive.reports.results import read_results
 from socialdrive.reports.runner import Runner
 from socialdrive.reports.specs import REPO_ROOT, EvalSpec, TrainSpec
-
-from helpers import RecordingBackend
 
 EXAMPLES = REPO_ROOT / "examples" / "ablations"
 
@@ -57,8 +57,9 @@ class CellBackend(RecordingBackend):
         cfg = json.loads((run_dir / "config.json").read_text())
         n = spec.episodes
         k = int(round(self.crash(spec, cfg) * n))
-        return self.result(n, k, 300.0 - 100.0 * k / n, interventions_per_episode=20.0 * (spec.safe_th or 0.0),
-                           checkpoint=str(run_dir))
+        return self.result(
+            n, k, 300.0 - 100.0 * k / n, interventions_per_episode=20.0 * (spec.safe_th or 0.0), checkpoint=str(run_dir)
+        )
 
 
 class InProcessCLI(CLIBackend):
@@ -92,31 +93,59 @@ episodes = 20
 """
 
 
-@pytest.mark.parametrize("change, key, accepted", [
-    (("[base]", "[base]\nphj = 1.0"), "base.phj", "accepted: profile, eval, scenario"),
-    (("[axes.train]\nmode = [\"AV_S\", \"AV_E\"]\n[axes.eval]\n",
-      "[axes.train]\nsafe_th = [1.0, 2.0]\nmode = [\"AV_S\", \"AV_E\"]\n[axes.eval]\nsafe_th = [0.0, 1.0]\n"),
-     "axes.train.safe_th", "both a training axis and an evaluation axis"),
-    (("[axes.eval]", "[axes.eval]\nsafe_th = [0.0, 1.0]\n[axes.train]\nsafe_th = [1.0, 2.0]"), None, None),
-    (("n_avs = [2, 4]", "n_avs = [2]"), "axes.eval.n_avs", "at least 2 values"),
-    (("n_avs = [2, 4]", "n_avs = [0, 4]"), "axes.eval.n_avs = 0", "accepted: an integer >= 1"),
-    (("hv_level = [0.0, 1.0]", "hv_level = [0.0, 1.5]"), "axes.eval.hv_level = 1.5", "in [0, 1]"),
-    (("mode = [\"AV_S\", \"AV_E\"]", "mode = [\"AV_S\", \"AV_E\"]\nphi = [0.0, 3.0]"), "axes.train.phi = 3.0",
-     "must be in [0, pi/2]"),
-    (("mode = [\"AV_S\", \"AV_E\"]", "mode = [\"AV_S\", \"AV_X\"]"), "axes.train.mode = 'AV_X'", "accepted: AV_S, AV_E, SAA"),
-    (("[axes.eval]", "[axes.eval]\nweather = [1, 2]"), "axes.eval.weather", "accepted: scenario, behavior, safe_th"),
-    (("\"C\", \"DT\", \"PG\"", "\"C\", \"speed\""), "metrics", "accepted: C, MF, completed, DT"),
-    (("mode = [\"AV_S\", \"AV_E\"]", "phi = [0.0, 0.5]"), "metrics", "PG (of AV_S over AV_E) needs a training axis mode"),
-    (("n_avs = [2, 4]", "n_avs = [2, 3, 4]\n[axes]\ncombine = \"zip\""), "axes.combine",
-     "zip needs axes of one length; got mode: 2, hv_level: 2, n_avs: 3"),
-    (("episodes = 20", "episodes = 0"), "seeds.episodes", "accepted: an integer >= 1"),
-    (("[seeds]", "[[plots]]\nkind = \"line\"\nx = \"lvl\"\n[seeds]"), "plots[0].x", "accepted: mode, hv_level, n_avs"),
-    (("title = \"t\"", "title = \"t\"\ncolour = 1"), "colour", "accepted: title, description"),
-])
-def test_every_grid_mistake_is_one_line_naming_file_and_key_and_nothing_runs(tmp_path, capsys, monkeypatch,
-                                                                            change, key, accepted):
+@pytest.mark.parametrize(
+    "change, key, accepted",
+    [
+        (("[base]", "[base]\nphj = 1.0"), "base.phj", "accepted: profile, eval, scenario"),
+        (
+            (
+                '[axes.train]\nmode = ["AV_S", "AV_E"]\n[axes.eval]\n',
+                '[axes.train]\nsafe_th = [1.0, 2.0]\nmode = ["AV_S", "AV_E"]\n[axes.eval]\nsafe_th = [0.0, 1.0]\n',
+            ),
+            "axes.train.safe_th",
+            "both a training axis and an evaluation axis",
+        ),
+        (("[axes.eval]", "[axes.eval]\nsafe_th = [0.0, 1.0]\n[axes.train]\nsafe_th = [1.0, 2.0]"), None, None),
+        (("n_avs = [2, 4]", "n_avs = [2]"), "axes.eval.n_avs", "at least 2 values"),
+        (("n_avs = [2, 4]", "n_avs = [0, 4]"), "axes.eval.n_avs = 0", "accepted: an integer >= 1"),
+        (("hv_level = [0.0, 1.0]", "hv_level = [0.0, 1.5]"), "axes.eval.hv_level = 1.5", "in [0, 1]"),
+        (
+            ('mode = ["AV_S", "AV_E"]', 'mode = ["AV_S", "AV_E"]\nphi = [0.0, 3.0]'),
+            "axes.train.phi = 3.0",
+            "must be in [0, pi/2]",
+        ),
+        (
+            ('mode = ["AV_S", "AV_E"]', 'mode = ["AV_S", "AV_X"]'),
+            "axes.train.mode = 'AV_X'",
+            "accepted: AV_S, AV_E, SAA",
+        ),
+        (
+            ("[axes.eval]", "[axes.eval]\nweather = [1, 2]"),
+            "axes.eval.weather",
+            "accepted: scenario, behavior, safe_th",
+        ),
+        (('"C", "DT", "PG"', '"C", "speed"'), "metrics", "accepted: C, MF, completed, DT"),
+        (
+            ('mode = ["AV_S", "AV_E"]', "phi = [0.0, 0.5]"),
+            "metrics",
+            "PG (of AV_S over AV_E) needs a training axis mode",
+        ),
+        (
+            ("n_avs = [2, 4]", 'n_avs = [2, 3, 4]\n[axes]\ncombine = "zip"'),
+            "axes.combine",
+            "zip needs axes of one length; got mode: 2, hv_level: 2, n_avs: 3",
+        ),
+        (("episodes = 20", "episodes = 0"), "seeds.episodes", "accepted: an integer >= 1"),
+        (("[seeds]", '[[plots]]\nkind = "line"\nx = "lvl"\n[seeds]'), "plots[0].x", "accepted: mode, hv_level, n_avs"),
+        (('title = "t"', 'title = "t"\ncolour = 1'), "colour", "accepted: title, description"),
+    ],
+)
+def test_every_grid_mistake_is_one_line_naming_file_and_key_and_nothing_runs(
+    tmp_path, capsys, monkeypatch, change, key, accepted
+):
     def ran(*args):
         raise AssertionError("a command ran")
+
     monkeypatch.setattr(CLIBackend, "_run", ran)
     text = GOOD.replace(*change)
     assert text != GOOD
@@ -148,40 +177,55 @@ def test_plan_product_seeds_and_keys_shared_with_the_studies(tmp_path):
     grid = load_grid(write_grid(tmp_path, GOOD))
     cells = plan(grid, tmp_path / "out")
     assert len(grid.points()) == 2 * 2 * 2 and len(cells) == 16
-    assert len({c.train.key for c in cells}) == 4            # mode x training seed
+    assert len({c.train.key for c in cells}) == 4  # mode x training seed
     assert len({c.evaluation.key for c in cells}) == 16
     assert {dict(c.evaluation.options)["n_avs"] for c in cells} == {2, 4}
     # the AV_S seed-0 network is the one the sensitivity study trains for mixed HVs (resolved-config hash)
-    from socialdrive.reports.studies import common as studies
     from socialdrive.reports.profiles import load_grid as study_grid
+    from socialdrive.reports.studies import common as studies
+
     s = studies.train(study_grid("sensitivity", "smoke"), scenario="merge", behavior="mixed", n_avs=2, mode="AV_S")
     assert s.key in {c.train.key for c in cells if c.point["mode"] == "AV_S" and c.seed == 0}
     # a presets axis: shown as the grid names the files, evaluated with the files found
-    pg = load_grid(write_grid(tmp_path, GOOD.replace("hv_level = [0.0, 1.0]", 'presets = ["calibration/presets/merge.json", '
-                                                     '"calibration/presets/exit.json"]'), "presets.toml"))
+    pg = load_grid(
+        write_grid(
+            tmp_path,
+            GOOD.replace(
+                "hv_level = [0.0, 1.0]", 'presets = ["calibration/presets/merge.json", "calibration/presets/exit.json"]'
+            ),
+            "presets.toml",
+        )
+    )
     assert pg.values["presets"] == ["calibration/presets/merge.json", "calibration/presets/exit.json"]
     assert {c.evaluation.presets for c in plan(pg, tmp_path / "out2")} == {
-        str(REPO_ROOT / "calibration" / "presets" / f"{s}.json") for s in ("merge", "exit")}
+        str(REPO_ROOT / "calibration" / "presets" / f"{s}.json") for s in ("merge", "exit")
+    }
     # zip: the i-th values together
-    zipped = load_grid(write_grid(tmp_path, GOOD.replace("n_avs = [2, 4]", "").replace("[seeds]", "[axes]\ncombine = \"zip\"\n[seeds]")))
+    zipped = load_grid(
+        write_grid(tmp_path, GOOD.replace("n_avs = [2, 4]", "").replace("[seeds]", '[axes]\ncombine = "zip"\n[seeds]'))
+    )
     assert [(p["mode"], p["hv_level"]) for p in zipped.points()] == [("AV_S", 0.0), ("AV_E", 1.0)]
 
 
 def test_theta_example_at_the_standard_profile_reuses_the_shipped_exit_network():
     grid = load_grid(EXAMPLES / "theta_exit.toml", "standard")
     keys = {c.point["theta"]: c.train.key for c in plan(grid, Path("/nonexistent"))}
-    from socialdrive.reports.studies import common as studies
     from socialdrive.reports.profiles import load_grid as study_grid
+    from socialdrive.reports.studies import common as studies
+
     ours = studies.train(study_grid("transfer", "standard"), scenario="exit", behavior="mixed", mode="AV_S")
     assert keys[math.pi / 4] == ours.key
     assert len(set(keys.values())) == 3
 
 
 def test_pooled_cells_gains_page_and_resume(tmp_path):
-    path = write_grid(tmp_path, GOOD + '\n[[plots]]\nkind = "line"\nx = "hv_level"\ngroup = "n_avs"\nmetrics = ["PG"]\n'
-                                       '[[plots]]\nkind = "heatmap"\nx = "hv_level"\ny = "n_avs"\nmetrics = ["C"]\n'
-                                       '[[plots]]\nkind = "table"\nx = "hv_level"\ny = "n_avs"\nmetrics = ["C"]\n'
-                                       '[[plots]]\nkind = "table"\n')
+    path = write_grid(
+        tmp_path,
+        GOOD + '\n[[plots]]\nkind = "line"\nx = "hv_level"\ngroup = "n_avs"\nmetrics = ["PG"]\n'
+        '[[plots]]\nkind = "heatmap"\nx = "hv_level"\ny = "n_avs"\nmetrics = ["C"]\n'
+        '[[plots]]\nkind = "table"\nx = "hv_level"\ny = "n_avs"\nmetrics = ["C"]\n'
+        '[[plots]]\nkind = "table"\n',
+    )
     out = tmp_path / "out"
     backend = CellBackend()
     res = run_ablation(path, out, backend=backend, progress=False, workers=2)
@@ -205,7 +249,11 @@ def test_pooled_cells_gains_page_and_resume(tmp_path):
     page = (out / "index.html").read_text()
     # a line per n_avs for each gain; a C heatmap per mode (the axis the plot does not show)
     assert sorted(p.stem for p in (out / "figures").glob("*.png")) == [
-        "00_line_PG_efficiency", "00_line_PG_safety", "01_heatmap_crash_rate_mode_AV_E", "01_heatmap_crash_rate_mode_AV_S"]
+        "00_line_PG_efficiency",
+        "00_line_PG_safety",
+        "01_heatmap_crash_rate_mode_AV_E",
+        "01_heatmap_crash_rate_mode_AV_S",
+    ]
     assert page.count("<img") == 4 and page.count("<table>") == 2 + 1 + 1  # C pivot per mode, cells, gains
     assert "40" in pd.read_csv(next((out / "tables").glob("*_cells.csv"))).astype(str)["episodes"].tolist()
     assert (out / "report.md").exists() and (out / "results.csv").exists()
@@ -253,8 +301,7 @@ def test_a_metric_the_results_lack_is_named_on_the_page(tmp_path):
     out = tmp_path / "out"
     run_ablation(path, out, backend=CellBackend(), progress=False)
     md = (out / "report.md").read_text()
-    assert ("metric 'lane_changes' (lane_changes_per_vehicle_minute): the evaluation results have no such column"
-            in md)
+    assert "metric 'lane_changes' (lane_changes_per_vehicle_minute): the evaluation results have no such column" in md
     assert not list((out / "figures").glob("*lane_changes*"))
 
 
@@ -279,7 +326,9 @@ def test_result_tables_store_checkpoints_relative_to_a_copied_results_folder(tmp
     run_ablation(path, tmp_path / "abl", backend=CellBackend(), progress=False)
     shutil.move(tmp_path / "abl", tmp_path / "abl-moved")
     df = read_results(tmp_path / "abl-moved" / "results.parquet", tmp_path / "abl-moved")
-    assert all(not Path(p).is_absolute() for p in pd.read_parquet(tmp_path / "abl-moved" / "results.parquet")["checkpoint"])
+    assert all(
+        not Path(p).is_absolute() for p in pd.read_parquet(tmp_path / "abl-moved" / "results.parquet")["checkpoint"]
+    )
     assert all((Path(p) / "config.json").exists() for p in df["checkpoint"])
 
 
@@ -287,6 +336,7 @@ def test_result_tables_store_checkpoints_relative_to_a_copied_results_folder(tmp
 def test_example_grids_run_at_smoke_scale_with_the_real_commands(tmp_path, example, monkeypatch):
     monkeypatch.setenv("OMP_NUM_THREADS", "1")
     import torch
+
     torch.set_num_threads(1)
     out = tmp_path / "out"
     grid = load_grid(EXAMPLES / example, "smoke")
@@ -307,11 +357,24 @@ def test_example_grids_run_at_smoke_scale_with_the_real_commands(tmp_path, examp
 def test_kill_9_in_the_middle_then_rerun_redoes_nothing_that_finished(tmp_path):
     """The real command in a subprocess, killed with SIGKILL once a cell has finished."""
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "socialdrive", "ablate", str(EXAMPLES / "theta_exit.toml"), "--out", str(out),
-           "--profile", "smoke", "--workers", "1", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "socialdrive",
+        "ablate",
+        str(EXAMPLES / "theta_exit.toml"),
+        "--out",
+        str(out),
+        "--profile",
+        "smoke",
+        "--workers",
+        "1",
+        "--no-progress",
+    ]
     env = {**os.environ, "PYTHONPATH": str(REPO_ROOT)}
-    proc = subprocess.Popen(cmd, cwd=REPO_ROOT, env=env, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        cmd, cwd=REPO_ROOT, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     deadline = time.time() + 300
     while time.time() < deadline and not list((out / "evals").glob("*.json")):
         time.sleep(0.5)

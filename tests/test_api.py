@@ -2,6 +2,7 @@
 defaults shared with the commands, the same numbers as the commands, options as gym.make
 keywords, presets by name, a dict where a DriverParams is expected, and the shipped networks
 found (and reproduced) by their study cell."""
+
 import argparse
 import inspect
 import json
@@ -10,9 +11,9 @@ import sys
 
 import gymnasium as gym
 import pytest
+from helpers import run_cli
 
 import socialdrive as sd
-from helpers import run_cli
 from socialdrive import api
 from socialdrive.traffic.defaults import DEFAULT_BACKEND, DEFAULT_LAYOUT, EVAL_SEED, RUN_SEED
 
@@ -33,11 +34,16 @@ except AttributeError as exc:
 
 
 def test_import_is_light_and_lists_the_exports(tmp_path):
-    out = subprocess.run([sys.executable, "-c", LIGHT_IMPORT], cwd=tmp_path, capture_output=True, text=True,
-                         timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", LIGHT_IMPORT], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.splitlines() == ["[]", "True True True", "FastSimulator False",
-                                       "module 'socialdrive' has no attribute 'simulat'"], out.stdout
+    assert out.stdout.splitlines() == [
+        "[]",
+        "True True True",
+        "FastSimulator False",
+        "module 'socialdrive' has no attribute 'simulat'",
+    ], out.stdout
 
 
 def test_every_export_resolves_and_is_documented():
@@ -64,7 +70,8 @@ def _command_defaults(name: str, *argv) -> argparse.Namespace:
 def test_one_set_of_defaults_for_the_api_the_commands_and_the_library():
     from socialdrive.marl.evaluate import evaluate as marl_evaluate
     from socialdrive.reports.profiles import PROFILES, load_grid
-    from socialdrive.reports.simulate import evaluate_scripted, simulate as reports_simulate
+    from socialdrive.reports.simulate import evaluate_scripted
+    from socialdrive.reports.simulate import simulate as reports_simulate
     from socialdrive.traffic import backends, registration
     from socialdrive.traffic.av_policies import evaluate_policy
 
@@ -86,16 +93,33 @@ def test_one_set_of_defaults_for_the_api_the_commands_and_the_library():
 
 
 def test_simulate_gives_the_commands_numbers(capsys):
-    code, out, _ = run_cli(capsys, "simulate", "--scenario", "merge", "--behavior", "aggressive", "--episodes", "6",
-                           "--av-policy", "guide", "--json")
+    code, out, _ = run_cli(
+        capsys,
+        "simulate",
+        "--scenario",
+        "merge",
+        "--behavior",
+        "aggressive",
+        "--episodes",
+        "6",
+        "--av-policy",
+        "guide",
+        "--json",
+    )
     assert code == 0
     s = sd.simulate("merge", "aggressive", episodes=6, av_policy="guide")
     assert json.loads(json.dumps(s)) == json.loads(out)
     assert (s["layout"], s["backend"], s["n_hvs"], s["seed"]) == ("paper", "fast", 12, 0)
     # the same episodes one by one: summarize gives simulate's numbers
     summary = sd.summarize(sd.run_episodes("merge", "aggressive", episodes=6, av_policy="guide"))
-    for key in ("crash_rate", "mission_failure_rate", "mission_completed_rate", "distance_travelled_av",
-                "distance_travelled_all", "mean_speed_all"):
+    for key in (
+        "crash_rate",
+        "mission_failure_rate",
+        "mission_completed_rate",
+        "distance_travelled_av",
+        "distance_travelled_all",
+        "mean_speed_all",
+    ):
         assert summary[key] == s[key], key
 
 
@@ -161,11 +185,18 @@ def test_the_shipped_networks_by_their_cell():
     net = sd.reference_network("comparison", "ours aggressive")
     assert (net.path / "model.pt").is_file() and net.path.parent.name == "runs"
     assert (net.config["scenario"], net.config["behavior"], net.config["safe_th"]) == ("merge", "aggressive", 1.5)
-    assert net.settings == {"scenario": "merge", "behavior": "aggressive", "episodes": 100, "seed": EVAL_SEED,
-                            "safe_th": 1.5, "backend": "fast"}
+    assert net.settings == {
+        "scenario": "merge",
+        "behavior": "aggressive",
+        "episodes": 100,
+        "seed": EVAL_SEED,
+        "safe_th": 1.5,
+        "backend": "fast",
+    }
     index = sd.reference_networks().set_index("key")
-    assert index.index.is_unique and set(index.index) == {p.name for p in net.path.parent.iterdir()
-                                                          if (p / "config.json").is_file()}
+    assert index.index.is_unique and set(index.index) == {
+        p.name for p in net.path.parent.iterdir() if (p / "config.json").is_file()
+    }
     row = index.loc[net.key]
     assert (row["label"], row["scenario"], row["behavior"]) == ("comparison: ours aggressive", "merge", "aggressive")
     # every results row names its network in the index
@@ -189,8 +220,17 @@ def test_a_sensitivity_cell_is_reproduced_through_the_api():
     net = sd.reference_network("sensitivity", "1d n_avs=2 level=0.5 AV_E")
     assert net.settings["n_avs"] == 2 and net.settings["presets"].endswith("level_0.5.json")
     out = net.evaluate()
-    for key in ("episodes", "crash_rate", "mission_failure_rate", "mission_completed_rate", "distance_travelled_av",
-                "distance_travelled_all", "mean_speed_all", "mean_speed_hv", "interventions_per_episode"):
+    for key in (
+        "episodes",
+        "crash_rate",
+        "mission_failure_rate",
+        "mission_completed_rate",
+        "distance_travelled_av",
+        "distance_travelled_all",
+        "mean_speed_all",
+        "mean_speed_hv",
+        "interventions_per_episode",
+    ):
         assert out[key] == net.reference[key], key
 
 

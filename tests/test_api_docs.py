@@ -1,6 +1,7 @@
 """Every python example of docs/api.md runs: the blocks in order in one namespace (as a reader
 would paste them), in a scratch folder. A block right after ``<!-- not run: REASON -->`` is only
 compiled (it trains for long); the reason must be given."""
+
 import re
 from pathlib import Path
 

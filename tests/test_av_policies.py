@@ -1,4 +1,5 @@
 """Every scripted AV policy runs on every scenario, the highway one (no mission vehicle) included."""
+
 import pytest
 
 from socialdrive.traffic import make_simulator

@@ -1,5 +1,6 @@
 """Every bad checkpoint is one line naming the file and what is wrong, exit status 2, and nothing
 in it is ever executed."""
+
 import json
 import os
 import shutil
@@ -39,7 +40,7 @@ def _truncate(run: Path, marker):
 def _corrupt_inside(run: Path, marker):
     data = bytearray((run / "model.pt").read_bytes())
     at = data.index(b"data.pkl") + 40  # the zip directory survives, the pickled index does not
-    data[at:at + 64] = b"\xff" * 64
+    data[at : at + 64] = b"\xff" * 64
     (run / "model.pt").write_bytes(bytes(data))
 
 
@@ -70,11 +71,19 @@ CASES = {
     "other architecture": (_other_architecture, "model.pt", "does not match"),
     "other grid size": (_other_grid, "model.pt", "grid_w=512"),
     "not a socialdrive model": (_not_a_model, "model.pt", "missing state_dict"),
-    "config not JSON": (lambda run, m: (run / "config.json").write_text('{"algorithm": "ddqn",'), "config.json",
-                        "not valid JSON"),
+    "config not JSON": (
+        lambda run, m: (run / "config.json").write_text('{"algorithm": "ddqn",'),
+        "config.json",
+        "not valid JSON",
+    ),
     "config a list": (lambda run, m: (run / "config.json").write_text("[1, 2]"), "config.json", "JSON object"),
-    "config unknown key": (lambda run, m: (run / "config.json").write_text(json.dumps(
-        {**json.loads((run / "config.json").read_text()), "bogus": 1})), "config.json", "bogus"),
+    "config unknown key": (
+        lambda run, m: (run / "config.json").write_text(
+            json.dumps({**json.loads((run / "config.json").read_text()), "bogus": 1})
+        ),
+        "config.json",
+        "bogus",
+    ),
     "no config": (lambda run, m: (run / "config.json").unlink(), "config.json", "not a training run folder"),
 }
 

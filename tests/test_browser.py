@@ -5,6 +5,7 @@ errors and every <img> decodes (naturalWidth > 0). ``scripts/ensure-browser.sh``
 A probe script is put at the top of a copy of the page: it records errors (script errors, failed
 resource loads, console.error) and, on load, writes them with each image's naturalWidth into the
 DOM, which ``--dump-dom`` prints. A page with a broken image shows the probe can fail."""
+
 from __future__ import annotations
 
 import html
@@ -15,9 +16,9 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from test_reports import FakeBackend
 
 from socialdrive.reports.build import build_report
-from test_reports import FakeBackend
 
 PROBE = """<script>
 window.__errors = [];
@@ -45,10 +46,24 @@ def _probe(page: Path, tmp_path: Path) -> tuple[dict, str]:
     text = page.read_text()
     probed = page.with_name(f"probe-{page.name}")
     probed.write_text(text.replace("<head>", "<head>" + PROBE, 1))
-    cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           "--disable-dev-shm-usage", f"--user-data-dir={tmp_path / 'chromium-profile'}", "--enable-logging=stderr",
-           "--v=0", "--virtual-time-budget=10000", "--dump-dom", probed.resolve().as_uri()]
+    cmd = [
+        _chromium(),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--disable-dev-shm-usage",
+        f"--user-data-dir={tmp_path / 'chromium-profile'}",
+        "--enable-logging=stderr",
+        "--v=0",
+        "--virtual-time-budget=10000",
+        "--dump-dom",
+        probed.resolve().as_uri(),
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     m = re.search(r'<pre id="__probe">(.*?)</pre>', proc.stdout, re.S)
     assert m, f"the probe did not run (chromium exit {proc.returncode}): {proc.stderr[-800:]}"
@@ -56,10 +71,19 @@ def _probe(page: Path, tmp_path: Path) -> tuple[dict, str]:
     return json.loads(html.unescape(m.group(1))), console
 
 
-@pytest.mark.skipif(_chromium() is None, reason="chromium not installed (scripts/ensure-browser.sh installs Debian's chromium with apt-get)")
+@pytest.mark.skipif(
+    _chromium() is None,
+    reason="chromium not installed (scripts/ensure-browser.sh installs Debian's chromium with apt-get)",
+)
 def test_report_page_renders_in_headless_chromium(tmp_path):
-    res = build_report(["adaptation", "coordination", "safety", "comparison"], "smoke", tmp_path / "out",
-                       backend=FakeBackend(), workers=2, progress=False)
+    res = build_report(
+        ["adaptation", "coordination", "safety", "comparison"],
+        "smoke",
+        tmp_path / "out",
+        backend=FakeBackend(),
+        workers=2,
+        progress=False,
+    )
     page = Path(res["index"])
     result, console = _probe(page, tmp_path)
     assert result["errors"] == [] and console == "", (result["errors"], console)
@@ -69,8 +93,10 @@ def test_report_page_renders_in_headless_chromium(tmp_path):
 
     # The probe can fail: a page with an undecodable image is caught.
     broken = tmp_path / "broken.html"
-    broken.write_text("<!DOCTYPE html><html><head><meta charset='utf-8'></head><body>"
-                      "<img alt='bad' src='data:image/png;base64,AAAA'></body></html>")
+    broken.write_text(
+        "<!DOCTYPE html><html><head><meta charset='utf-8'></head><body>"
+        "<img alt='bad' src='data:image/png;base64,AAAA'></body></html>"
+    )
     result, _ = _probe(broken, tmp_path)
     assert result["images"] == [{"alt": "bad", "w": 0, "h": 0}]
     assert result["errors"], "a failed image load should be recorded"

@@ -1,4 +1,5 @@
 """socialdrive.calibration.classifier: the score, the fitted weights and boundaries, the file form."""
+
 import numpy as np
 import pytest
 
@@ -103,8 +104,9 @@ from socialdrive.calibration.classifier import from_dict as classifier_from_dict
 
 def _axis(features, weights, thresholds, axis):
     k = len(features)
-    return Classifier(center=(0.0,) * k, scale=(1.0,) * k, weights=weights, thresholds=thresholds,
-                      features=features, axis=axis)
+    return Classifier(
+        center=(0.0,) * k, scale=(1.0,) * k, weights=weights, thresholds=thresholds, features=features, axis=axis
+    )
 
 
 def _style():
@@ -116,8 +118,11 @@ def _style():
 def test_fit_axis_with_named_features_and_three_anchors():
     rng = np.random.default_rng(1)
     values = {"a": rng.uniform(0, 2, 80), "b": rng.uniform(0, 1, 80), "c": rng.uniform(0, 5, 80)}
-    anchors = {"aggressive": {"a": 1.8, "b": 0.5, "c": 4.0}, "moderate": {"a": 1.0, "b": 0.5, "c": 2.0},
-               "conservative": {"a": 0.2, "b": 0.6, "c": 0.5}}
+    anchors = {
+        "aggressive": {"a": 1.8, "b": 0.5, "c": 4.0},
+        "moderate": {"a": 1.0, "b": 0.5, "c": 2.0},
+        "conservative": {"a": 0.2, "b": 0.6, "c": 0.5},
+    }
     clf = fit_axis(values, ["a", "b", "c"], anchors=anchors, axis="lateral")
     assert clf.features == ("a", "b", "c") and clf.axis == "lateral"
     assert clf.weights[1] == 0.0 and clf.weights[0] > 0 and clf.weights[2] > 0  # b does not separate them
@@ -139,7 +144,12 @@ def test_band_units_put_the_boundaries_at_plus_minus_one_half():
     assert clf.band_units(2.0) == pytest.approx(-0.5) and clf.band_units(6.0) == pytest.approx(0.5)
     assert clf.band_units(4.0) == pytest.approx(0.0)
     assert classify_band_units([-0.6, -0.5, 0.0, 0.5, 0.6]).tolist() == [
-        "conservative", "moderate", "moderate", "moderate", "aggressive"]
+        "conservative",
+        "moderate",
+        "moderate",
+        "moderate",
+        "aggressive",
+    ]
     assert BAND_THRESHOLDS == (-0.5, 0.5)
 
 
@@ -147,21 +157,21 @@ def test_style_classifier_combines_the_axes_by_hand():
     clf = _style()
     # lateral: s = 0.5 log1p(lcr) + 0.5 log1p(ib); band [1, 3] -> u = (s - 2) / 2
     # longitudinal: s = log1p(sle_o); band [-1, 1] -> u = s / 2
-    figures = {"lane_change_rate": np.e ** 4 - 1, "imposed_braking": np.e ** 4 - 1, "sle_l": 0.0, "sle_o": 0.0}
+    figures = {"lane_change_rate": np.e**4 - 1, "imposed_braking": np.e**4 - 1, "sle_l": 0.0, "sle_o": 0.0}
     s = clf.scores(figures)
     assert s["lateral"] == pytest.approx(1.0) and s["longitudinal"] == pytest.approx(0.0)
     assert s["combined"] == pytest.approx(0.5)
     assert clf.classes(figures) == {"lateral": "aggressive", "longitudinal": "moderate", "behavior": "moderate"}
     # aggressive on one axis and conservative on the other: moderate
     figures2 = dict(figures)
-    figures2["lane_change_rate"] = figures2["imposed_braking"] = 0.0     # lateral u = -1
-    figures2["sle_o"] = np.e ** 2.4 - 1                                  # longitudinal u = 1.2
+    figures2["lane_change_rate"] = figures2["imposed_braking"] = 0.0  # lateral u = -1
+    figures2["sle_o"] = np.e**2.4 - 1  # longitudinal u = 1.2
     c = clf.classes(figures2)
     assert (c["lateral"], c["longitudinal"], c["behavior"]) == ("conservative", "aggressive", "moderate")
     assert clf.score(figures2) == pytest.approx((-1.0 + 1.2) / 2)
     assert clf.classify(figures2) == "moderate" and clf.classify_score(0.51) == "aggressive"
     # the legacy call with two numbers scores the longitudinal axis (the only one they determine)
-    assert clf.score(0.0, np.e ** 2.4 - 1) == pytest.approx(1.2)
+    assert clf.score(0.0, np.e**2.4 - 1) == pytest.approx(1.2)
     # arrays
     arr = {k: np.array([v, v]) for k, v in figures.items()}
     assert list(clf.classes(arr)["lateral"]) == ["aggressive", "aggressive"]
@@ -185,8 +195,15 @@ def test_style_classifier_file_form():
 
 def test_format_1_documents_still_load():
     # the shipped files before the lateral axis: no "features", format 1
-    doc = {"kind": "socialdrive/sle-score", "format": 1, "rule": "anchors", "center": [0.0, 0.0],
-           "scale": [1.0, 1.0], "weights": [0.5, 0.5], "thresholds": [-1.0, 1.0]}
+    doc = {
+        "kind": "socialdrive/sle-score",
+        "format": 1,
+        "rule": "anchors",
+        "center": [0.0, 0.0],
+        "scale": [1.0, 1.0],
+        "weights": [0.5, 0.5],
+        "thresholds": [-1.0, 1.0],
+    }
     clf = Classifier.from_dict(doc)
     assert clf.features == ("sle_l", "sle_o") and clf.classify(0.0, 20.0) == "aggressive"
     with pytest.raises(ValueError, match="format 3"):

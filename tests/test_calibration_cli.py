@@ -1,9 +1,10 @@
 """`socialdrive calibrate` / `socialdrive classify`: outputs and one-line errors for bad input."""
+
 import json
 
 import pytest
-
 from helpers import run_cli
+
 from socialdrive.traffic import presets
 
 SHORT = ["--duration", "6", "--no-progress"]
@@ -29,7 +30,9 @@ BAD_CALIBRATE = {
 
 @pytest.mark.parametrize("flags,match", BAD_CALIBRATE.items())
 def test_calibrate_bad_input_is_one_error_line(capsys, tmp_path, flags, match):
-    code, out, err = run_cli(capsys, "calibrate", "--scenario", "merge", "--out", tmp_path / "o", *SHORT, *flags.split())
+    code, out, err = run_cli(
+        capsys, "calibrate", "--scenario", "merge", "--out", tmp_path / "o", *SHORT, *flags.split()
+    )
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and match in err, err
     assert not (tmp_path / "o").exists()
@@ -38,7 +41,9 @@ def test_calibrate_bad_input_is_one_error_line(capsys, tmp_path, flags, match):
 def test_calibrate_refuses_a_foreign_directory(capsys, tmp_path):
     (tmp_path / "o").mkdir()
     (tmp_path / "o" / "config.json").write_text(json.dumps({"format": "socialdrive/calibration-sweep", "samples": 1}))
-    code, _, err = run_cli(capsys, "calibrate", "--scenario", "merge", "--samples", "3", "--out", str(tmp_path / "o"), *SHORT)
+    code, _, err = run_cli(
+        capsys, "calibrate", "--scenario", "merge", "--samples", "3", "--out", str(tmp_path / "o"), *SHORT
+    )
     assert code == 2 and "different configuration" in err and len(err.strip().splitlines()) == 1
 
 
@@ -50,8 +55,18 @@ def test_classify_prints_both_axes_and_their_combination(capsys):
     code, out, err = _classify(capsys, "--params", json.dumps({"time_headway": 0.5, "max_accel": 6.0}))
     assert code == 0, err
     doc = json.loads(out)
-    assert set(doc) == {"lateral", "longitudinal", "behavior", "score_lateral", "score_longitudinal", "score",
-                        "lane_changes_per_probe_minute", "sle_l", "sle_o", "lateral_figures"}
+    assert set(doc) == {
+        "lateral",
+        "longitudinal",
+        "behavior",
+        "score_lateral",
+        "score_longitudinal",
+        "score",
+        "lane_changes_per_probe_minute",
+        "sle_l",
+        "sle_o",
+        "lateral_figures",
+    }
     # A 0.5 s headway and 6 m/s² acceleration (the moderate preset's 1 s and 3 m/s² otherwise):
     # an aggressive longitudinal driver, and aggressive as a whole. (Its lateral class is
     # aggressive too although its MOBIL fields are moderate's: on the shipped classifier a short
@@ -81,12 +96,15 @@ def test_classify_prints_both_axes_and_their_combination(capsys):
     assert code == 0 and text.startswith("(lateral, longitudinal) = (moderate, moderate) -> moderate"), text
 
 
-@pytest.mark.parametrize("params,match", [
-    ('{"time_headway": 0.0}', "time_headway"),
-    ('{"headway": 1.0}', "unknown driver parameter"),
-    ('{"time_headway": ', "not valid JSON"),
-    ('[1, 2]', "must be a JSON object"),
-])
+@pytest.mark.parametrize(
+    "params,match",
+    [
+        ('{"time_headway": 0.0}', "time_headway"),
+        ('{"headway": 1.0}', "unknown driver parameter"),
+        ('{"time_headway": ', "not valid JSON"),
+        ("[1, 2]", "must be a JSON object"),
+    ],
+)
 def test_classify_bad_params(capsys, params, match):
     code, out, err = _classify(capsys, "--params", params)
     assert code == 2 and out == "" and match in err and len(err.strip().splitlines()) == 1
@@ -101,9 +119,13 @@ def test_classify_bad_presets_files(capsys, tmp_path):
     presets.save(presets.paper(), bare)  # presets without a classifier
     wrong_kind = tmp_path / "kind.json"
     presets.save(presets.paper(), wrong_kind, classifier={"kind": "other"})
-    for path, match in ((corrupt, "not valid JSON"), (foreign, "not a socialdrive presets file"),
-                        (bare, "no classifier"), (wrong_kind, "not a socialdrive SLE classifier"),
-                        (tmp_path / "missing.json", "does not exist")):
+    for path, match in (
+        (corrupt, "not valid JSON"),
+        (foreign, "not a socialdrive presets file"),
+        (bare, "no classifier"),
+        (wrong_kind, "not a socialdrive SLE classifier"),
+        (tmp_path / "missing.json", "does not exist"),
+    ):
         code, out, err = _classify(capsys, "--params", "{}", "--presets", str(path))
         assert code == 2 and out == "", path
         assert match in err and len(err.strip().splitlines()) == 1, err

@@ -6,6 +6,7 @@ interpolate(conservative, aggressive, t), t = 0, 0.25, ..., 1. Issue 24: the cla
 axes (lateral, longitudinal); the single label is their combination, and the lateral score rises
 along the interpolation of the MOBIL fields alone.
 """
+
 import numpy as np
 import pytest
 
@@ -109,8 +110,15 @@ def test_lateral_score_rises_along_the_mobil_fields(shipped, run_seed):
     clf, protocol = _classifier_and_protocol(shipped, run_seed)
     p = presets.paper()
     base = p["moderate"]
-    path = [base.replace(**{f: (1 - t) * getattr(p["conservative"], f) + t * getattr(p["aggressive"], f)
-                            for f in ("politeness", "lane_change_threshold", "safe_braking")}) for t in (0.0, 0.5, 1.0)]
+    path = [
+        base.replace(
+            **{
+                f: (1 - t) * getattr(p["conservative"], f) + t * getattr(p["aggressive"], f)
+                for f in ("politeness", "lane_change_threshold", "safe_braking")
+            }
+        )
+        for t in (0.0, 0.5, 1.0)
+    ]
     results = run_samples(path, protocol, 6)
     lat = [[clf.scores(row)["lateral"] for row in rows] for rows in results]
     lon = [[clf.scores(row)["longitudinal"] for row in rows] for rows in results]

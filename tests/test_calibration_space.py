@@ -1,4 +1,5 @@
 """socialdrive.calibration.space: parameter space validation and the four seeded samplers."""
+
 import numpy as np
 import pytest
 
@@ -51,15 +52,18 @@ def test_unvaried_fields_take_moderate_values():
     assert p.replace(time_headway=1.0) == presets.paper()["moderate"]
 
 
-@pytest.mark.parametrize("ranges,fixed,match", [
-    ({"time_headway": (3.0, 1.0)}, {}, "low=3 > high=1"),
-    ({"politeness": (0.0, 1.5)}, {}, "politeness"),
-    ({"time_headway": (0.0, 1.0)}, {}, "time_headway"),
-    ({"speed": (1.0, 2.0)}, {}, "unknown driver parameter 'speed'"),
-    ({"time_headway": (1.0, 2.0)}, {"time_headway": 1.0}, "both varied and fixed"),
-    ({}, {}, "varies no field"),
-    ({"time_headway": (1.0, 2.0)}, {"desired_speed": -1}, "desired_speed"),
-])
+@pytest.mark.parametrize(
+    "ranges,fixed,match",
+    [
+        ({"time_headway": (3.0, 1.0)}, {}, "low=3 > high=1"),
+        ({"politeness": (0.0, 1.5)}, {}, "politeness"),
+        ({"time_headway": (0.0, 1.0)}, {}, "time_headway"),
+        ({"speed": (1.0, 2.0)}, {}, "unknown driver parameter 'speed'"),
+        ({"time_headway": (1.0, 2.0)}, {"time_headway": 1.0}, "both varied and fixed"),
+        ({}, {}, "varies no field"),
+        ({"time_headway": (1.0, 2.0)}, {"desired_speed": -1}, "desired_speed"),
+    ],
+)
 def test_bad_spaces_name_the_problem(ranges, fixed, match):
     with pytest.raises(ValueError, match=match):
         ParameterSpace(ranges=ranges, fixed=fixed)

@@ -1,5 +1,6 @@
 """socialdrive.calibration.sweep: a tiny sweep end to end, resume after an interruption, worker-count
 independence and refusal of a foreign directory (the Ray executor: tests/test_ray.py)."""
+
 import pandas as pd
 import pytest
 
@@ -29,14 +30,24 @@ def finished(tmp_path_factory):
 
 def test_sweep_writes_every_output(finished):
     out, result = finished
-    for name in ("config.json", "sweep.parquet", "samples.parquet", "presets.json", "summary.md",
-                 "figures/sle_scatter.png", "figures/params_vs_score.png", "figures/sle_timeseries.png",
-                 "figures/params_vs_lateral_score.png", "figures/params_vs_longitudinal_score.png"):
+    for name in (
+        "config.json",
+        "sweep.parquet",
+        "samples.parquet",
+        "presets.json",
+        "summary.md",
+        "figures/sle_scatter.png",
+        "figures/params_vs_score.png",
+        "figures/sle_timeseries.png",
+        "figures/params_vs_lateral_score.png",
+        "figures/params_vs_longitudinal_score.png",
+    ):
         assert (out / name).is_file(), name
     df = pd.read_parquet(out / "sweep.parquet")
     # one row per (sample, seed): 6 sweep samples + 9 anchors (paper presets, lateral and
     # longitudinal axis anchors), 2 seeds each
     assert len(df) == (6 + 9) * 2 and not df.duplicated(["sample", "seed"]).any()
+
     # Each class is its score's (classes at -1/2 and +1/2 band units), one per sample (its seeds
     # pooled), and the sweep's class counts are the samples' classes.
     def band(score):
@@ -46,20 +57,35 @@ def test_sweep_writes_every_output(finished):
         assert (df[col] == df[score].map(band)).all(), col
         assert (df.groupby("sample")[col].nunique() == 1).all(), col
     per_sample = df[df.role == "sweep"].drop_duplicates("sample")
-    assert result["class_counts"] == {c: int((per_sample.behavior == c).sum())
-                                      for c in ("aggressive", "moderate", "conservative")}
+    assert result["class_counts"] == {
+        c: int((per_sample.behavior == c).sum()) for c in ("aggressive", "moderate", "conservative")
+    }
     # The anchors the classifier is fitted on fall in their own classes: the paper presets on
     # both axes, each axis anchor on its axis; a lateral anchor (moderate IDM fields) stays
     # longitudinally moderate. (A longitudinal anchor does move the lateral figures: not asserted.)
-    for role, cols in (("anchor", ("behavior", "lateral", "longitudinal")), ("anchor_lateral", ("lateral",)),
-                       ("anchor_longitudinal", ("longitudinal",))):
+    for role, cols in (
+        ("anchor", ("behavior", "lateral", "longitudinal")),
+        ("anchor_lateral", ("lateral",)),
+        ("anchor_longitudinal", ("longitudinal",)),
+    ):
         rows = df[df.role == role]
         for col in cols:
             assert (rows[col] == rows["name"]).all(), (role, col, rows[["name", col]])
     assert (df.loc[df.role == "anchor_lateral", "longitudinal"] == "moderate").all()
-    for col in ("sle_l", "sle_o", "lane_change_rate", "cut_in_rate", "imposed_braking", "mean_speed",
-                "lane_changes_per_vehicle_minute", "min_ttc", "crash_rate", "score", "score_lateral",
-                "score_longitudinal"):
+    for col in (
+        "sle_l",
+        "sle_o",
+        "lane_change_rate",
+        "cut_in_rate",
+        "imposed_braking",
+        "mean_speed",
+        "lane_changes_per_vehicle_minute",
+        "min_ttc",
+        "crash_rate",
+        "score",
+        "score_lateral",
+        "score_longitudinal",
+    ):
         assert col in df and df[col].notna().all(), col
     for role in ("anchor", "anchor_lateral", "anchor_longitudinal"):
         assert sorted(df.loc[df.role == role, "name"].unique()) == ["aggressive", "conservative", "moderate"], role
@@ -119,8 +145,9 @@ def test_interruption_keeps_finished_chunks_and_resume_matches(finished, tmp_pat
 
 
 def _rows(path):
-    return read_rows(path).drop(columns=["score", "behavior", "score_lateral", "score_longitudinal", "lateral",
-                                         "longitudinal"], errors="ignore")
+    return read_rows(path).drop(
+        columns=["score", "behavior", "score_lateral", "score_longitudinal", "lateral", "longitudinal"], errors="ignore"
+    )
 
 
 def test_results_do_not_depend_on_worker_count(finished, tmp_path):

@@ -1,4 +1,5 @@
 """centrality: traffic graph, closeness (against hand values and networkx), degree, SLE, validation."""
+
 import ast
 import math
 import sys
@@ -10,8 +11,8 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from socialdrive import centrality
 import socialdrive.centrality._numba as accel
+from socialdrive import centrality
 from socialdrive.centrality import closeness_centrality, degree_centrality, sle, style_estimates, traffic_graph
 from socialdrive.centrality.graph import frame_chunks
 
@@ -40,8 +41,13 @@ def frames(*rows):
 
 def random_positions(rng, n_frames, n, absent=0.15, length=120.0):
     """Highway-like clusters: x along a stretch, y over four 4 m lanes, some vehicles absent."""
-    pos = np.stack([rng.uniform(0, length, (n_frames, n)), 4.0 * rng.integers(0, 4, (n_frames, n))
-                    + rng.normal(0, 0.5, (n_frames, n))], axis=-1)
+    pos = np.stack(
+        [
+            rng.uniform(0, length, (n_frames, n)),
+            4.0 * rng.integers(0, 4, (n_frames, n)) + rng.normal(0, 0.5, (n_frames, n)),
+        ],
+        axis=-1,
+    )
     pos[rng.random((n_frames, n)) < absent] = np.nan
     return pos
 
@@ -75,8 +81,13 @@ def naive_degree(pos, speeds, radius):
                     adjacent[k, m] = radius is None or math.dist(pos[t, k], pos[t, m]) <= radius
         for k in range(n):
             for m in range(n):
-                if adjacent[k, m] and not seen[k, m] and t != first[k] and t != first[m] \
-                        and speeds[t, m] <= speeds[t, k]:
+                if (
+                    adjacent[k, m]
+                    and not seen[k, m]
+                    and t != first[k]
+                    and t != first[m]
+                    and speeds[t, m] <= speeds[t, k]
+                ):
                     count[k] += 1
         seen |= adjacent
         out[t, present[t]] = count[present[t]]
@@ -113,22 +124,24 @@ def test_shortest_path_goes_through_the_middle_vehicle(radius_path):
     # 0-1 and 1-2 are 10 m apart, 0-2 is 14.1 m: out of a 12 m radius, so 0 -> 2 is 20 m via 1
     pos = frames([(0, 0), (10, 0), (10, 10)])
     np.testing.assert_allclose(closeness_centrality(pos, radius=12.0)[0], [2 / 30, 2 / 20, 2 / 30], rtol=1e-15)
-    np.testing.assert_allclose(closeness_centrality(pos)[0],
-                               [2 / (10 + 200 ** 0.5), 2 / 20, 2 / (10 + 200 ** 0.5)], rtol=1e-15)
+    np.testing.assert_allclose(
+        closeness_centrality(pos)[0], [2 / (10 + 200**0.5), 2 / 20, 2 / (10 + 200**0.5)], rtol=1e-15
+    )
 
 
 def test_disconnected_pairs_use_wasserman_faust_scaling(radius_path):
     pos = frames([(0, 0), (5, 0), (100, 0), (108, 0)])
     # each reaches r = 2 of n = 4: (1 / d) * (1 / 3)
-    np.testing.assert_allclose(closeness_centrality(pos, radius=10.0)[0],
-                               [1 / 15, 1 / 15, 1 / 24, 1 / 24], rtol=1e-15)
+    np.testing.assert_allclose(closeness_centrality(pos, radius=10.0)[0], [1 / 15, 1 / 15, 1 / 24, 1 / 24], rtol=1e-15)
 
 
 def test_absent_isolated_and_lonely_vehicles(radius_path):
-    pos = frames([(0, 0), None, (50, 0)],      # far apart: both isolated
-                 [(0, 0), None, None],         # alone in the frame
-                 [None, None, None],           # empty frame
-                 [(0, 0), (1, 0), (2, 0)])
+    pos = frames(
+        [(0, 0), None, (50, 0)],  # far apart: both isolated
+        [(0, 0), None, None],  # alone in the frame
+        [None, None, None],  # empty frame
+        [(0, 0), (1, 0), (2, 0)],
+    )
     for radius in (None, 10.0):
         c = closeness_centrality(pos, radius)
         assert np.isnan(c[0, 1]) and np.isnan(c[1, 1:]).all() and np.isnan(c[2]).all()
@@ -246,19 +259,23 @@ def test_neighbour_seen_again_is_not_counted_again():
 
 
 def test_vehicles_adjacent_at_their_first_frame_are_not_counted():
-    pos = frames([(0, 0), (5, 0), None],
-                 [(1, 0), (6, 0), (9, 0)],     # vehicle 2 enters next to both
-                 [(2, 0), (7, 0), (9, 0)])
+    pos = frames(
+        [(0, 0), (5, 0), None],
+        [(1, 0), (6, 0), (9, 0)],  # vehicle 2 enters next to both
+        [(2, 0), (7, 0), (9, 0)],
+    )
     speeds = np.array([[30.0, 10.0, np.nan], [30.0, 10.0, 5.0], [30.0, 10.0, 5.0]])
     c = degree_centrality(pos, speeds, radius=20.0)
     np.testing.assert_array_equal(c, [[0, 0, np.nan], [0, 0, 0], [0, 0, 0]])
 
 
 def test_absent_vehicle_keeps_its_seen_pairs_and_count():
-    pos = frames([(0, 0), (100, 0)],
-                 [(90, 0), (100, 0)],   # 0 comes near 1 and counts it
-                 [None, (100, 0)],      # 0 leaves ...
-                 [(95, 0), (100, 0)])   # ... and comes back next to 1: already seen
+    pos = frames(
+        [(0, 0), (100, 0)],
+        [(90, 0), (100, 0)],  # 0 comes near 1 and counts it
+        [None, (100, 0)],  # 0 leaves ...
+        [(95, 0), (100, 0)],
+    )  # ... and comes back next to 1: already seen
     speeds = np.array([[30.0, 10.0], [30.0, 10.0], [np.nan, 10.0], [30.0, 10.0]])
     c = degree_centrality(pos, speeds, radius=20.0)
     np.testing.assert_array_equal(c, [[0, 0], [1, 0], [np.nan, 0], [1, 0]])
@@ -306,9 +323,10 @@ def test_sle_smoothing():
     raw, smoothed = sle(noisy, 0.1), sle(noisy, 0.1, smooth=(21, 1))
     assert np.abs(smoothed - 2.0).max() < 0.5 * np.abs(raw - 2.0).max()
     from scipy.signal import savgol_filter
+
     np.testing.assert_allclose(smoothed, np.abs(np.gradient(savgol_filter(noisy, 21, 1), 0.1)), rtol=1e-12)
     # a quadratic passes an order-2 filter unchanged
-    quad = 0.5 * t ** 2
+    quad = 0.5 * t**2
     np.testing.assert_allclose(sle(quad, 0.1, smooth=(7, 2)), sle(quad, 0.1), atol=1e-9)
     # a run shorter than the window is left as it is
     short = np.array([0.0, 1.0, 3.0, np.nan])
@@ -342,27 +360,30 @@ def test_style_estimates_of_a_vehicle_never_present():
 
 
 # -- validation ---------------------------------------------------------------------------------
-@pytest.mark.parametrize("call,words", [
-    (lambda: closeness_centrality(np.zeros((5, 3))), "(T, N, 2)"),
-    (lambda: closeness_centrality(np.zeros((5, 3, 3))), "(T, N, 2)"),
-    (lambda: traffic_graph(np.zeros((5, 3, 2)), radius=-1.0), ">= 0"),
-    (lambda: closeness_centrality(np.zeros((5, 3, 2)), radius=float("nan")), ">= 0"),
-    (lambda: closeness_centrality(np.full((5, 3, 2), np.inf)), "finite"),
-    (lambda: closeness_centrality(np.zeros((5, 3, 2)), radius="far"), "radius"),
-    (lambda: degree_centrality(np.zeros((5, 3, 2)), np.zeros((4, 3)), 20.0), "(T, N) = (5, 3)"),
-    (lambda: degree_centrality(np.zeros((5, 3, 2)), np.zeros((5, 2)), 20.0), "(T, N) = (5, 3)"),
-    (lambda: degree_centrality(np.zeros((5, 3, 2)), np.full((5, 3), np.nan), 20.0), "finite"),
-    (lambda: degree_centrality(np.zeros((5, 3, 2)), np.zeros((5, 3)), -3), ">= 0"),
-    (lambda: sle(np.zeros(5), dt=0.0), "> 0"),
-    (lambda: sle(np.zeros(5), dt=-0.1), "> 0"),
-    (lambda: sle(np.zeros((5, 2, 2)), dt=0.1), "(T,) or (T, N)"),
-    (lambda: sle(np.zeros(5), dt=0.1, smooth=(4, 1)), "odd"),
-    (lambda: sle(np.zeros(5), dt=0.1, smooth=(5, 5)), "order < window"),
-    (lambda: sle(np.zeros(5), dt=0.1, smooth=5), "(window, order)"),
-    (lambda: style_estimates(np.zeros((5, 3, 2)), np.zeros((5, 3)), 0, 20.0), "dt"),
-    (lambda: style_estimates(np.zeros((5, 3, 2)), np.zeros((5, 3)), 0.1, 20.0, window=(3, 1)), "start < stop"),
-    (lambda: closeness_centrality(np.zeros((5, 3, 2)), chunk_frames=0), "chunk_frames"),
-])
+@pytest.mark.parametrize(
+    "call,words",
+    [
+        (lambda: closeness_centrality(np.zeros((5, 3))), "(T, N, 2)"),
+        (lambda: closeness_centrality(np.zeros((5, 3, 3))), "(T, N, 2)"),
+        (lambda: traffic_graph(np.zeros((5, 3, 2)), radius=-1.0), ">= 0"),
+        (lambda: closeness_centrality(np.zeros((5, 3, 2)), radius=float("nan")), ">= 0"),
+        (lambda: closeness_centrality(np.full((5, 3, 2), np.inf)), "finite"),
+        (lambda: closeness_centrality(np.zeros((5, 3, 2)), radius="far"), "radius"),
+        (lambda: degree_centrality(np.zeros((5, 3, 2)), np.zeros((4, 3)), 20.0), "(T, N) = (5, 3)"),
+        (lambda: degree_centrality(np.zeros((5, 3, 2)), np.zeros((5, 2)), 20.0), "(T, N) = (5, 3)"),
+        (lambda: degree_centrality(np.zeros((5, 3, 2)), np.full((5, 3), np.nan), 20.0), "finite"),
+        (lambda: degree_centrality(np.zeros((5, 3, 2)), np.zeros((5, 3)), -3), ">= 0"),
+        (lambda: sle(np.zeros(5), dt=0.0), "> 0"),
+        (lambda: sle(np.zeros(5), dt=-0.1), "> 0"),
+        (lambda: sle(np.zeros((5, 2, 2)), dt=0.1), "(T,) or (T, N)"),
+        (lambda: sle(np.zeros(5), dt=0.1, smooth=(4, 1)), "odd"),
+        (lambda: sle(np.zeros(5), dt=0.1, smooth=(5, 5)), "order < window"),
+        (lambda: sle(np.zeros(5), dt=0.1, smooth=5), "(window, order)"),
+        (lambda: style_estimates(np.zeros((5, 3, 2)), np.zeros((5, 3)), 0, 20.0), "dt"),
+        (lambda: style_estimates(np.zeros((5, 3, 2)), np.zeros((5, 3)), 0.1, 20.0, window=(3, 1)), "start < stop"),
+        (lambda: closeness_centrality(np.zeros((5, 3, 2)), chunk_frames=0), "chunk_frames"),
+    ],
+)
 def test_bad_input_raises_value_error_naming_the_expectation(call, words):
     with pytest.raises(ValueError) as err:
         call()
@@ -391,8 +412,10 @@ def test_chunked_and_unchunked_results_are_identical(radius_path):
         whole = closeness_centrality(pos, radius, chunk_frames=n_frames)
         for chunk in (None, 1, 7, 64):
             np.testing.assert_array_equal(closeness_centrality(pos, radius, chunk_frames=chunk), whole)
-            np.testing.assert_array_equal(degree_centrality(pos, speeds, radius, chunk_frames=chunk),
-                                          degree_centrality(pos, speeds, radius, chunk_frames=n_frames))
+            np.testing.assert_array_equal(
+                degree_centrality(pos, speeds, radius, chunk_frames=chunk),
+                degree_centrality(pos, speeds, radius, chunk_frames=n_frames),
+            )
     np.testing.assert_array_equal(traffic_graph(pos[:40], 20.0, chunk_frames=3), traffic_graph(pos[:40], 20.0))
 
 
@@ -410,8 +433,11 @@ def test_peak_memory_does_not_grow_with_the_number_of_frames():
     rng = np.random.default_rng(5)
     pos = random_positions(rng, 4000, 50, length=600.0)
     speeds = rng.uniform(15, 30, (4000, 50))
-    for func, args in ((closeness_centrality, (20.0,)), (closeness_centrality, (None,)),
-                       (degree_centrality, (speeds, 20.0))):
+    for func, args in (
+        (closeness_centrality, (20.0,)),
+        (closeness_centrality, (None,)),
+        (degree_centrality, (speeds, 20.0)),
+    ):
         small = _peak_extra_bytes(func, pos[:1000], *[a[:1000] if isinstance(a, np.ndarray) else a for a in args])
         large = _peak_extra_bytes(func, pos, *args)
         # 4x the frames: temporaries stay chunk-sized (per-frame bookkeeping such as the
@@ -435,5 +461,10 @@ def test_hundred_thousand_frames_of_fifty_vehicles_under_one_gigabyte():
 
 
 def test_public_names():
-    assert set(centrality.__all__) >= {"traffic_graph", "closeness_centrality", "degree_centrality", "sle",
-                                       "style_estimates"}
+    assert set(centrality.__all__) >= {
+        "traffic_graph",
+        "closeness_centrality",
+        "degree_centrality",
+        "sle",
+        "style_estimates",
+    }

@@ -1,5 +1,6 @@
 """socialdrive.centrality.lateral: lane changes, cut-ins, the lateral degree and lane-aware closeness, each
 against a case computed by hand."""
+
 import doctest
 import math
 
@@ -7,8 +8,15 @@ import numpy as np
 import pytest
 
 import socialdrive.centrality.lateral as lateral
-from socialdrive.centrality import (closeness_centrality, cut_in_degree, cut_ins, lane_change_rate, lane_changes,
-                        lane_closeness_centrality, lateral_estimates)
+from socialdrive.centrality import (
+    closeness_centrality,
+    cut_in_degree,
+    cut_ins,
+    lane_change_rate,
+    lane_changes,
+    lane_closeness_centrality,
+    lateral_estimates,
+)
 
 
 def on_road(x, lanes, lane_width=4.0):
@@ -50,14 +58,22 @@ def _cut_in_case():
     behind it then, 20 m/s, brakes 3 m/s^2 for one second) and vehicle 2 (40 m ahead); vehicle 3
     is further back in lane 0 and vehicle 4 stays in lane 1."""
     dt = 1.0
-    x = np.array([[0.0, -20.0, 40.0, -60.0, 10.0],
-                  [25.0, 2.0, 65.0, -40.0, 35.0],
-                  [50.0, 22.0, 90.0, -20.0, 60.0],
-                  [75.0, 39.0, 115.0, 0.0, 85.0]])
-    v = np.array([[25.0, 20.0, 25.0, 20.0, 25.0],
-                  [25.0, 20.0, 25.0, 20.0, 25.0],
-                  [25.0, 17.0, 25.0, 20.0, 25.0],
-                  [25.0, 17.0, 25.0, 20.0, 25.0]])
+    x = np.array(
+        [
+            [0.0, -20.0, 40.0, -60.0, 10.0],
+            [25.0, 2.0, 65.0, -40.0, 35.0],
+            [50.0, 22.0, 90.0, -20.0, 60.0],
+            [75.0, 39.0, 115.0, 0.0, 85.0],
+        ]
+    )
+    v = np.array(
+        [
+            [25.0, 20.0, 25.0, 20.0, 25.0],
+            [25.0, 20.0, 25.0, 20.0, 25.0],
+            [25.0, 17.0, 25.0, 20.0, 25.0],
+            [25.0, 17.0, 25.0, 20.0, 25.0],
+        ]
+    )
     lanes = np.array([[1, 0, 0, 0, 1], [0, 0, 0, 0, 1], [0, 0, 0, 0, 1], [0, 0, 0, 0, 1]])
     return on_road(x, lanes), v, lanes, dt
 
@@ -67,9 +83,9 @@ def test_cut_ins_gaps_and_imposed_braking_by_hand():
     ev = cut_ins(pos, v, lanes, dt, length=5.0, horizon=2.0)
     assert ev["frame"].tolist() == [1] and ev["vehicle"].tolist() == [0] and ev["side"].tolist() == [-1]
     assert ev["follower"].tolist() == [1]
-    assert ev["rear_gap"][0] == pytest.approx(25.0 - 2.0 - 5.0)          # 18 m
-    assert ev["rear_time_gap"][0] == pytest.approx(18.0 / 20.0)          # 0.9 s
-    assert ev["front_gap"][0] == pytest.approx(65.0 - 25.0 - 5.0)        # 35 m
+    assert ev["rear_gap"][0] == pytest.approx(25.0 - 2.0 - 5.0)  # 18 m
+    assert ev["rear_time_gap"][0] == pytest.approx(18.0 / 20.0)  # 0.9 s
+    assert ev["front_gap"][0] == pytest.approx(65.0 - 25.0 - 5.0)  # 35 m
     # follower's dv/dt by central differences: frame 1: (17 - 20) / 2 = -1.5, frame 2: (17 - 20) / 2
     # = -1.5, frame 3 (backward): 0. Largest braking in frames 1..3: 1.5 m/s^2.
     assert ev["imposed_braking"][0] == pytest.approx(1.5)
@@ -157,18 +173,21 @@ def test_lateral_estimates_by_hand():
     assert est.loc[1, "lane_changes_per_min"] == 0.0
 
 
-@pytest.mark.parametrize("call,match", [
-    (lambda p, v, l: lane_changes(l[:, :1], p), r"lanes must have shape \(T, N\)"),
-    (lambda p, v, l: lane_changes(np.where(l == 0, np.nan, l), p), "lanes must be finite"),
-    (lambda p, v, l: lane_change_rate(l, p, 1.0, side="up"), "side must be one of left, right"),
-    (lambda p, v, l: lane_change_rate(l, p, 0.0), "dt must be"),
-    (lambda p, v, l: cut_ins(p, v, l, 1.0, length=-1.0), "length must be a finite number >= 0"),
-    (lambda p, v, l: cut_ins(p, v, l, 1.0, horizon=float("nan")), "horizon must be"),
-    (lambda p, v, l: cut_in_degree(p, v, l, 0.0), "max_time_gap must be a finite number > 0"),
-    (lambda p, v, l: cut_in_degree(p, v[:, :2], l, 1.0), "speeds must have shape"),
-    (lambda p, v, l: lane_closeness_centrality(p, l, lane_cost="wide"), "lane_cost must be a finite number > 0"),
-    (lambda p, v, l: lane_closeness_centrality(p[..., 0], l, 15.0), r"positions must have shape \(T, N, 2\)"),
-])
+@pytest.mark.parametrize(
+    "call,match",
+    [
+        (lambda p, v, l: lane_changes(l[:, :1], p), r"lanes must have shape \(T, N\)"),
+        (lambda p, v, l: lane_changes(np.where(l == 0, np.nan, l), p), "lanes must be finite"),
+        (lambda p, v, l: lane_change_rate(l, p, 1.0, side="up"), "side must be one of left, right"),
+        (lambda p, v, l: lane_change_rate(l, p, 0.0), "dt must be"),
+        (lambda p, v, l: cut_ins(p, v, l, 1.0, length=-1.0), "length must be a finite number >= 0"),
+        (lambda p, v, l: cut_ins(p, v, l, 1.0, horizon=float("nan")), "horizon must be"),
+        (lambda p, v, l: cut_in_degree(p, v, l, 0.0), "max_time_gap must be a finite number > 0"),
+        (lambda p, v, l: cut_in_degree(p, v[:, :2], l, 1.0), "speeds must have shape"),
+        (lambda p, v, l: lane_closeness_centrality(p, l, lane_cost="wide"), "lane_cost must be a finite number > 0"),
+        (lambda p, v, l: lane_closeness_centrality(p[..., 0], l, 15.0), r"positions must have shape \(T, N, 2\)"),
+    ],
+)
 def test_bad_input_names_the_parameter(call, match):
     pos, v, lanes, _ = _cut_in_case()
     with pytest.raises(ValueError, match=match):

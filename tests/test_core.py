@@ -1,18 +1,28 @@
 """DriverParams, presets, the IDM / MOBIL equations and Trajectory round trips."""
+
 import json
 import math
 
 import numpy as np
 import pytest
 
-from socialdrive.traffic import DriverParams, DriverParamArrays, Trajectory, drivers, presets
+from socialdrive.traffic import DriverParamArrays, DriverParams, Trajectory, drivers, presets
 from socialdrive.traffic.params import FIELD_RANGES
 
 
 # -- DriverParams ---------------------------------------------------------------------------
 def test_fields_are_the_design_names():
-    assert list(FIELD_RANGES) == ["politeness", "lane_change_threshold", "safe_braking", "time_headway",
-                                  "min_gap", "max_accel", "comfort_decel", "desired_speed", "accel_exponent"]
+    assert list(FIELD_RANGES) == [
+        "politeness",
+        "lane_change_threshold",
+        "safe_braking",
+        "time_headway",
+        "min_gap",
+        "max_accel",
+        "comfort_decel",
+        "desired_speed",
+        "accel_exponent",
+    ]
     assert set(DriverParams().to_dict()) == set(FIELD_RANGES)
 
 
@@ -22,8 +32,17 @@ def test_driver_params_are_immutable():
         p.time_headway = 2.0  # type: ignore[misc]
 
 
-@pytest.mark.parametrize("field,value", [("politeness", 1.5), ("time_headway", 0.0), ("time_headway", -1),
-                                         ("max_accel", float("nan")), ("min_gap", -0.1), ("desired_speed", "fast")])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("politeness", 1.5),
+        ("time_headway", 0.0),
+        ("time_headway", -1),
+        ("max_accel", float("nan")),
+        ("min_gap", -0.1),
+        ("desired_speed", "fast"),
+    ],
+)
 def test_invalid_values_name_field_value_and_range(field, value):
     with pytest.raises(ValueError) as err:
         DriverParams(**{field: value})
@@ -46,8 +65,14 @@ def test_paper_presets_are_table_3():
     p = presets.paper()
     assert set(p) == {"aggressive", "moderate", "conservative"}
     table = {  # field: (aggressive, moderate, conservative)
-        "politeness": (0, 0.3, 1), "lane_change_threshold": (0, 0.1, 0.4), "safe_braking": (12, 6, 2),
-        "time_headway": (0.5, 1, 3), "min_gap": (1, 2, 6), "max_accel": (7, 3, 1), "comfort_decel": (12, 7, 2)}
+        "politeness": (0, 0.3, 1),
+        "lane_change_threshold": (0, 0.1, 0.4),
+        "safe_braking": (12, 6, 2),
+        "time_headway": (0.5, 1, 3),
+        "min_gap": (1, 2, 6),
+        "max_accel": (7, 3, 1),
+        "comfort_decel": (12, 7, 2),
+    }
     for field, values in table.items():
         assert tuple(getattr(p[name], field) for name in ("aggressive", "moderate", "conservative")) == values
     for preset in p.values():
@@ -62,10 +87,15 @@ def test_presets_round_trip_and_versioned_schema(tmp_path):
     assert presets.read(path)["provenance"] == {"scenario": "merge"}
 
 
-@pytest.mark.parametrize("content,match", [("not json", "not valid JSON"), ('{"a": 1}', "not a socialdrive presets"),
-                                           ('{"schema": "socialdrive/presets", "version": 99, "presets": {}}', "version"),
-                                           ('{"schema": "socialdrive/presets", "version": 1, "presets": {"x": {"politeness": 0}}}',
-                                            "exactly the fields")])
+@pytest.mark.parametrize(
+    "content,match",
+    [
+        ("not json", "not valid JSON"),
+        ('{"a": 1}', "not a socialdrive presets"),
+        ('{"schema": "socialdrive/presets", "version": 99, "presets": {}}', "version"),
+        ('{"schema": "socialdrive/presets", "version": 1, "presets": {"x": {"politeness": 0}}}', "exactly the fields"),
+    ],
+)
 def test_corrupt_or_foreign_presets_file_is_a_clear_error(tmp_path, content, match):
     path = tmp_path / "bad.json"
     path.write_text(content)
@@ -157,8 +187,9 @@ def test_mobil_politeness_zero_ignores_others_and_threshold_is_strict():
 
 def test_mobil_vectorised():
     p = DriverParamArrays.stack(presets.paper().values())
-    out = drivers.mobil_accepts(p, np.zeros(3), np.full(3, 0.35), np.zeros(3), np.full(3, -1.0),
-                                np.zeros(3), np.zeros(3))
+    out = drivers.mobil_accepts(
+        p, np.zeros(3), np.full(3, 0.35), np.zeros(3), np.full(3, -1.0), np.zeros(3), np.zeros(3)
+    )
     # aggressive: 0.35 > 0; moderate: 0.35 - 0.3 = 0.05 < 0.1; conservative: 0.35 - 1 < 0.4
     assert out.tolist() == [True, False, False]
 
@@ -177,9 +208,20 @@ def _trajectory():
     crashed[3, 1] = True
     vx, vy, heading = np.ones((T, N)), np.zeros((T, N)), np.zeros((T, N))
     vx[0, 2] = vy[0, 2] = heading[0, 2] = np.nan
-    return Trajectory(x=x, y=y, vx=vx, vy=vy, heading=heading,
-                      lane=lane, crashed=crashed, kind=["AV", "HV", "HV"], is_mission=[False, True, False],
-                      dt=0.2, mission_status="failed", meta={"scenario": "merge", "seed": 3})
+    return Trajectory(
+        x=x,
+        y=y,
+        vx=vx,
+        vy=vy,
+        heading=heading,
+        lane=lane,
+        crashed=crashed,
+        kind=["AV", "HV", "HV"],
+        is_mission=[False, True, False],
+        dt=0.2,
+        mission_status="failed",
+        meta={"scenario": "merge", "seed": 3},
+    )
 
 
 def test_trajectory_parquet_round_trip(tmp_path):

@@ -2,6 +2,7 @@
 
 Target = r + gamma Q_target(s', argmax_a Q_online(s', a)) (1 - done); loss = mean (Target - Q_online(s, a))^2.
 """
+
 import pytest
 import torch
 from torch import nn
@@ -25,11 +26,13 @@ GAMMA = 0.5
 # 1           (1, 0)  0  1     (0, 1)  0    | 1              | [0, 2, 1]     1      | [0, 1.5, 5]   1.5
 # 2           (0, 1)  2  -1    (1, 0)  1    | 1              | (terminal: the target is r)
 # 3           (1, 1)  1  1     (1, 2)  0    | 2              | [1, 4, 1]     1      | [3, 3, 15]    3
-BATCH = (torch.tensor([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]], dtype=torch.float64),
-         torch.tensor([0, 2, 1]),
-         torch.tensor([1.0, -1.0, 1.0], dtype=torch.float64),
-         torch.tensor([[0.0, 1.0], [1.0, 0.0], [1.0, 2.0]], dtype=torch.float64),
-         torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64))
+BATCH = (
+    torch.tensor([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]], dtype=torch.float64),
+    torch.tensor([0, 2, 1]),
+    torch.tensor([1.0, -1.0, 1.0], dtype=torch.float64),
+    torch.tensor([[0.0, 1.0], [1.0, 0.0], [1.0, 2.0]], dtype=torch.float64),
+    torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64),
+)
 # Targets: 1 + 0.5 * 1.5 = 1.75;  -1;  1 + 0.5 * 3 = 2.5.
 # Errors (target - Q): 0.75, -2, 0.5;  squares 0.5625, 4, 0.25;  mean 4.8125 / 3.
 LOSS = 4.8125 / 3

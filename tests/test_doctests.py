@@ -5,6 +5,7 @@ from the source folders: pytest's ``--doctest-modules`` would import ``traffic/t
 top-level ``traffic`` and load a second copy of the package beside ``socialdrive.traffic``.
 An example that needs a display or the network is marked ``# doctest: +SKIP``.
 """
+
 from __future__ import annotations
 
 import doctest
@@ -24,8 +25,11 @@ def _modules() -> list[str]:
         sub = importlib.import_module(f"socialdrive.{pkg}")
         names.append(sub.__name__)
         names += [m.name for m in pkgutil.walk_packages(sub.__path__, prefix=f"{sub.__name__}.")]
-    names += [m.name for m in pkgutil.walk_packages(socialdrive.__path__, prefix="socialdrive.")
-              if m.name.split(".")[1] not in socialdrive._PACKAGES]
+    names += [
+        m.name
+        for m in pkgutil.walk_packages(socialdrive.__path__, prefix="socialdrive.")
+        if m.name.split(".")[1] not in socialdrive._PACKAGES
+    ]
     return sorted(set(names))
 
 

@@ -2,14 +2,15 @@
 
 Agreement with the highway backend is in tests/test_validate_backends.py.
 """
+
 from fractions import Fraction
 
 import numpy as np
 import pytest
 
 from socialdrive.traffic import make_simulator
-from socialdrive.traffic.fast import kernels as K
 from socialdrive.traffic.fast import FastSimulator
+from socialdrive.traffic.fast import kernels as K
 from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS as TARGET_SPEEDS
 from socialdrive.traffic.state import FASTER, IDLE, LANE_LEFT, SLOWER, TrafficState
 from socialdrive.traffic.trajectory import Trajectory
@@ -22,7 +23,7 @@ def test_reset_and_step_shapes():
     state = sim.reset()
     assert isinstance(state, TrafficState)
     assert state.x.shape == (3, 7) and state.is_av.tolist() == [True, True] + [False] * 5
-    assert state.is_mission.sum() == 1 and state.is_mission[2]        # the mission HV is vehicle n_avs
+    assert state.is_mission.sum() == 1 and state.is_mission[2]  # the mission HV is vehicle n_avs
     assert state.episode.tolist() == [0, 1, 2]
     assert np.all(state.present) and not state.crashed.any()
     assert np.isnan(state.target_speed[:, 2:]).all() and np.isin(state.target_speed[:, :2], TARGET_SPEEDS).all()
@@ -81,9 +82,9 @@ def test_same_seed_same_trajectory():
 
 
 def test_episode_outcome_does_not_depend_on_batch_size_or_slot():
-    alone = _run(1, 3)          # episodes 0, 1, 2 one after the other in slot 0
-    batch = _run(2, 3)          # episode 2 runs in whichever slot ended first
-    wide = _run(4, 3)           # episode 2 in slot 2
+    alone = _run(1, 3)  # episodes 0, 1, 2 one after the other in slot 0
+    batch = _run(2, 3)  # episode 2 runs in whichever slot ended first
+    wide = _run(4, 3)  # episode 2 in slot 2
     for k in range(3):
         for other in (batch, wide):
             np.testing.assert_array_equal(alone[k].x, other[k].x)
@@ -116,7 +117,8 @@ def test_av_meta_actions_and_lane_change():
     for _ in range(4):
         state, _ = sim.step(np.array([[IDLE]]))
     assert state.lane[0, 0] == state.target_lane[0, 0]
-    assert abs(state.y[0, 0] - state.lane[0, 0] * sim.layout.lane_width) < 0.2   # settled on the centre line
+    assert abs(state.y[0, 0] - state.lane[0, 0] * sim.layout.lane_width) < 0.2  # settled on the centre line
+
     def index(speed):  # MDPVehicle.speed_to_index on the default grid 20, 25, 30 m/s
         return int(np.clip(np.round((speed - 20) / 5), 0, 2))
 
@@ -197,8 +199,23 @@ def test_rectangle_test_matches_highway_env():
     xa, ya, ha = rng.uniform(0, 5, m), rng.uniform(-2, 2, m), rng.normal(0, 0.3, m)
     xb, yb, hb = xa + rng.uniform(-7, 7, m), ya + rng.uniform(-4, 4, m), rng.normal(0, 0.3, m)
     va, vb, dt = rng.uniform(0, 30, m), rng.uniform(0, 30, m), 1 / 15
-    inter, will, tx, ty = K.rectangles_collide(xa, ya, ha, 5.0, 2.0, va * np.cos(ha), va * np.sin(ha),
-                                               xb, yb, hb, 5.0, 2.0, vb * np.cos(hb), vb * np.sin(hb), dt)
+    inter, will, tx, ty = K.rectangles_collide(
+        xa,
+        ya,
+        ha,
+        5.0,
+        2.0,
+        va * np.cos(ha),
+        va * np.sin(ha),
+        xb,
+        yb,
+        hb,
+        5.0,
+        2.0,
+        vb * np.cos(hb),
+        vb * np.sin(hb),
+        dt,
+    )
 
     def polygon(x, y, h):
         pts = np.array([[-2.5, -1.0], [-2.5, 1.0], [2.5, 1.0], [2.5, -1.0]]).T
@@ -208,8 +225,11 @@ def test_rectangle_test_matches_highway_env():
 
     for k in range(m):
         i, w, t = utils.are_polygons_intersecting(
-            polygon(xa[k], ya[k], ha[k]), polygon(xb[k], yb[k], hb[k]),
-            va[k] * np.array([np.cos(ha[k]), np.sin(ha[k])]) * dt, vb[k] * np.array([np.cos(hb[k]), np.sin(hb[k])]) * dt)
+            polygon(xa[k], ya[k], ha[k]),
+            polygon(xb[k], yb[k], hb[k]),
+            va[k] * np.array([np.cos(ha[k]), np.sin(ha[k])]) * dt,
+            vb[k] * np.array([np.cos(hb[k]), np.sin(hb[k])]) * dt,
+        )
         assert (i, w) == (inter[k], will[k])
         if w:
             # To rounding, not to the bit: highway-env rotates the corners with a numpy matrix
@@ -239,9 +259,17 @@ def test_bad_actions():
         sim.step(np.full((2, 2), 1.0))
 
 
-@pytest.mark.parametrize("match, options", [
-    ("wheels", {"wheels": 3}), ("scenario", {"scenario": "roundabout"}), ("behavior", {"behavior": "reckless"}),
-    ("lanes", {"lanes": 9}), ("mission_behavior", {"mission_behavior": "reckless"}), ("do not fit", {"n_hvs": 200})])
+@pytest.mark.parametrize(
+    "match, options",
+    [
+        ("wheels", {"wheels": 3}),
+        ("scenario", {"scenario": "roundabout"}),
+        ("behavior", {"behavior": "reckless"}),
+        ("lanes", {"lanes": 9}),
+        ("mission_behavior", {"mission_behavior": "reckless"}),
+        ("do not fit", {"n_hvs": 200}),
+    ],
+)
 def test_bad_options(match, options):
     with pytest.raises(ValueError, match=match):
         FastSimulator(**{"scenario": "merge", "behavior": "moderate", **options})
@@ -264,7 +292,10 @@ def test_b256_memory_is_small():
     assert peak < 200e6
 
 
-@pytest.mark.skipif(not __import__("socialdrive.traffic.fast.numba_kernels", fromlist=["AVAILABLE"]).AVAILABLE, reason="numba not installed")
+@pytest.mark.skipif(
+    not __import__("socialdrive.traffic.fast.numba_kernels", fromlist=["AVAILABLE"]).AVAILABLE,
+    reason="numba not installed",
+)
 @pytest.mark.parametrize("scenario", ["merge", "exit"])
 def test_numba_and_numpy_kernels_give_the_same_bits(scenario):
     runs = {}
@@ -292,7 +323,6 @@ def test_kernel_choice_from_the_environment(monkeypatch):
         FastSimulator("merge", "moderate", n_avs=0, n_hvs=2)
     with pytest.raises(ValueError, match="unknown kernels 'gpu'; accepted: numpy, numba"):
         FastSimulator("merge", "moderate", n_avs=0, n_hvs=2, kernels="gpu")
-
 
 
 def test_slot_behaviors_and_chosen_episodes_match_separate_runs():

@@ -1,5 +1,6 @@
 """`traffic.make_env(..., backend="fast")`: the single-episode env on the fast backend gives the
 same observations, per-agent rewards, terminations and mission status as the highway env."""
+
 import numpy as np
 import pytest
 

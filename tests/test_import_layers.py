@@ -1,6 +1,7 @@
 """The packages' imports, read from the source (ast), run one way (DESIGN.md, Layout): no module
 imports one of a package above its own, and no modules import each other in a circle, lazy
 (function-level) imports included."""
+
 import ast
 from pathlib import Path
 
@@ -38,7 +39,17 @@ def project_imports() -> dict[str, set[str]]:
     for name, path in modules.items():
         is_pkg = path.name == "__init__.py"
         targets = set()
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        tree = ast.parse(path.read_text(), str(path))
+        # imports under `if TYPE_CHECKING:` are for annotations only: they never run
+        typing_only = {
+            id(n)
+            for node in ast.walk(tree)
+            if isinstance(node, ast.If) and ast.unparse(node.test).endswith("TYPE_CHECKING")
+            for n in ast.walk(node)
+        }
+        for node in ast.walk(tree):
+            if id(node) in typing_only:
+                continue
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom):
@@ -73,7 +84,7 @@ def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
             if v.startswith(u + "."):
                 continue
             if state.get(v) == 1:
-                cycles.append(stack[stack.index(v):] + [v])
+                cycles.append(stack[stack.index(v) :] + [v])
             elif v not in state:
                 visit(v)
         stack.pop()

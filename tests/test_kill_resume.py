@@ -4,6 +4,7 @@ checkpoint and the run ends with every episode counted once.
 The fast member of the kill -9 tests, in the default run: a tiny run on the fast backend (the
 slow ones, on the smoke profile's grid and on ablation grids, stay marked slow in
 tests/test_marl_train.py and tests/test_ablate.py)."""
+
 import json
 import os
 import signal
@@ -18,9 +19,22 @@ ROOT = Path(__file__).resolve().parents[1]
 EPISODES = 8
 # One episode at a time and a checkpoint every 3 episodes: after the first checkpoint (episode 3)
 # the next is two whole episodes away, so a kill right after episode 4 lands between checkpoints.
-TINY = ["n_avs=2", "n_hvs=4", "duration=4", "num_envs=1", f"episodes={EPISODES}", "prefill_episodes=1",
-        "batch_size=8", "buffer_size=300", "grid_w=32", "grid_h=8", "frames=3", "checkpoint_episodes=3",
-        "checkpoint_seconds=1000", "backend=fast"]
+TINY = [
+    "n_avs=2",
+    "n_hvs=4",
+    "duration=4",
+    "num_envs=1",
+    f"episodes={EPISODES}",
+    "prefill_episodes=1",
+    "batch_size=8",
+    "buffer_size=300",
+    "grid_w=32",
+    "grid_h=8",
+    "frames=3",
+    "checkpoint_episodes=3",
+    "checkpoint_seconds=1000",
+    "backend=fast",
+]
 
 
 def _rows(run: Path) -> list[int]:
@@ -32,11 +46,22 @@ def _rows(run: Path) -> list[int]:
 
 def test_kill_9_mid_training_then_the_same_command_resumes(tmp_path):
     run = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "socialdrive", "train", "--profile", "smoke",
-           *sum([["--set", kv] for kv in TINY], []), "--no-progress", "--out", str(run)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "socialdrive",
+        "train",
+        "--profile",
+        "smoke",
+        *sum([["--set", kv] for kv in TINY], []),
+        "--no-progress",
+        "--out",
+        str(run),
+    ]
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
-    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        cmd, cwd=tmp_path, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     try:
         deadline = time.monotonic() + 240
         while not (run / "checkpoint.pt").is_file() and proc.poll() is None and time.monotonic() < deadline:

@@ -1,4 +1,5 @@
 """The nested training config: sections, flat names, number parsing, and run identities."""
+
 import dataclasses
 import json
 import math
@@ -6,8 +7,17 @@ from pathlib import Path
 
 import pytest
 
-from socialdrive.marl.config import (FLAT, LATER_FIELDS, LearnerConfig, SimulationConfig, TrainConfig, from_dict, load_config,
-                         parse_float, read_toml)
+from socialdrive.marl.config import (
+    FLAT,
+    LATER_FIELDS,
+    LearnerConfig,
+    SimulationConfig,
+    TrainConfig,
+    from_dict,
+    load_config,
+    parse_float,
+    read_toml,
+)
 from socialdrive.marl.reward import SVOConfig
 from socialdrive.marl.safety import SafetyConfig
 from socialdrive.marl.velocity_map import VelocityMapConfig
@@ -75,19 +85,32 @@ def test_defaults_are_those_of_the_dataclasses_that_use_them():
 
 def test_a_sections_own_field_names_work_in_its_table(tmp_path):
     f = tmp_path / "c.toml"
-    f.write_text('[safety]\ndt = 0.5\ncoordination = "sequential"\n[reward]\nspeed_range = [10, 30]\n'
-                 '[observation]\nalpha = 2.0\ngrid_w = 64\n')
+    f.write_text(
+        '[safety]\ndt = 0.5\ncoordination = "sequential"\n[reward]\nspeed_range = [10, 30]\n'
+        "[observation]\nalpha = 2.0\ngrid_w = 64\n"
+    )
     cfg = load_config(path=f)
     assert (cfg.safety.dt, cfg.safety.coordination, cfg.reward.speed_range) == (0.5, "sequential", (10.0, 30.0))
     assert (cfg.observation.alpha, cfg.observation.resolution) == (2.0, (64, 16))
-    f.write_text('[safety]\nalpha = 2.0\n')  # another section's field
+    f.write_text("[safety]\nalpha = 2.0\n")  # another section's field
     with pytest.raises(ValueError, match="unknown config key 'alpha'"):
         read_toml(f)
 
 
-@pytest.mark.parametrize("text, value", [("pi/4", math.pi / 4), ("3*pi/8", 3 * math.pi / 8), ("0.785", 0.785),
-                                         ("-pi/4", -math.pi / 4), ("pi", math.pi), ("2pi/3", 2 * math.pi / 3),
-                                         ("1e-3", 1e-3), ("1/3", 1 / 3), (".5", 0.5)])
+@pytest.mark.parametrize(
+    "text, value",
+    [
+        ("pi/4", math.pi / 4),
+        ("3*pi/8", 3 * math.pi / 8),
+        ("0.785", 0.785),
+        ("-pi/4", -math.pi / 4),
+        ("pi", math.pi),
+        ("2pi/3", 2 * math.pi / 3),
+        ("1e-3", 1e-3),
+        ("1/3", 1 / 3),
+        (".5", 0.5),
+    ],
+)
 def test_numbers_and_multiples_of_pi_parse_without_eval(text, value):
     assert parse_float("phi", text) == value
     assert load_config(overrides=[f"lr={text}"] if value > 0 else ["lr=1"]).learner.lr == (value if value > 0 else 1.0)
@@ -101,25 +124,41 @@ def test_bad_numbers_are_one_line_errors_naming_the_key(text):
 
 
 def test_each_section_names_its_bad_value():
-    for item, name in (("n_avs=0", "n_avs"), ("a2c_rollout=0", "a2c_rollout"), ("grid_w=1", "resolution"),
-                       ("safe_th=9", "safe_th"), ("gamma=2", "gamma"), ("backend=gpu", "backend"),
-                       ("safety_coordination=x", "safety_coordination"), ("threads=0", "threads")):
+    for item, name in (
+        ("n_avs=0", "n_avs"),
+        ("a2c_rollout=0", "a2c_rollout"),
+        ("grid_w=1", "resolution"),
+        ("safe_th=9", "safe_th"),
+        ("gamma=2", "gamma"),
+        ("backend=gpu", "backend"),
+        ("safety_coordination=x", "safety_coordination"),
+        ("threads=0", "threads"),
+    ):
         with pytest.raises(ValueError, match=name):
             load_config(overrides=[item])
 
 
-@pytest.mark.parametrize("override, needle", [("plan_dt=0", "plan_dt ([safety] dt): dt=0.0 must be > 0 s"),
-                                              ("grid_w=0", "grid_w ([observation] resolution)"),
-                                              ("safe_th=-1", "safe_th=-1.0 must be >= 0 s")])
+@pytest.mark.parametrize(
+    "override, needle",
+    [
+        ("plan_dt=0", "plan_dt ([safety] dt): dt=0.0 must be > 0 s"),
+        ("grid_w=0", "grid_w ([observation] resolution)"),
+        ("safe_th=-1", "safe_th=-1.0 must be >= 0 s"),
+    ],
+)
 def test_a_bad_override_is_named_by_the_key_the_user_typed(override, needle):
     with pytest.raises(ValueError) as err:
         load_config(profile="smoke", overrides=[override])
     assert str(err.value).startswith(needle.split(":")[0]) and needle in str(err.value)
 
 
-@pytest.mark.parametrize("name, text, match", [
-    ("bad.json", "[1, 2]", "must hold a table of settings, not a list"),
-    ("x.toml", "[learner]\nepisodes = 3\nlearning_rate = 0.1\n", "unknown config key 'learning_rate'")])
+@pytest.mark.parametrize(
+    "name, text, match",
+    [
+        ("bad.json", "[1, 2]", "must hold a table of settings, not a list"),
+        ("x.toml", "[learner]\nepisodes = 3\nlearning_rate = 0.1\n", "unknown config key 'learning_rate'"),
+    ],
+)
 def test_a_bad_config_file_is_named(tmp_path, name, text, match):
     path = tmp_path / name
     path.write_text(text)

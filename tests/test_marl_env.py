@@ -77,6 +77,7 @@ def test_unknown_config_key_is_named():
 
 def test_same_seed_same_episode():
     from pettingzoo.test import parallel_seed_test
+
     parallel_seed_test(lambda: marl.parallel_env("exit", "mixed", **TINY))
 
 

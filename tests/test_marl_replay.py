@@ -1,4 +1,5 @@
 """Replay buffers (marl.replay): what sampling returns is what the agent saw, bit for bit."""
+
 import copy
 
 import numpy as np
@@ -10,8 +11,17 @@ from socialdrive.marl.config import load_config
 from socialdrive.marl.env import BatchedMARLEnv
 from socialdrive.marl.replay import FlatReplay, FrameReplay, make_replay
 
-TINY = ["n_avs=2", "n_hvs=4", "duration=2", "num_envs=2", "grid_w=16", "grid_h=4", "frames=3",
-        "backend=fast", "safe_th=0"]
+TINY = [
+    "n_avs=2",
+    "n_hvs=4",
+    "duration=2",
+    "num_envs=2",
+    "grid_w=16",
+    "grid_h=4",
+    "frames=3",
+    "backend=fast",
+    "safe_th=0",
+]
 
 
 def _play(cfg, steps, capacity, stream_ids=True, seed=0):
@@ -22,7 +32,7 @@ def _play(cfg, steps, capacity, stream_ids=True, seed=0):
     buf = FrameReplay(capacity, env.obs_shape, np.random.default_rng(1), frame_capacity=capacity // 2 + 8)
     B, A = env.num_envs, env.n_agents
     stream = np.arange(B * A).reshape(B, A)
-    if not stream_ids:       # wrong ids: every transition claims stream 0; data must stay exact
+    if not stream_ids:  # wrong ids: every transition claims stream 0; data must stay exact
         stream = np.zeros((B, A), dtype=np.int64)
     ref = []
     obs = env.reset(seed=seed)
@@ -33,13 +43,27 @@ def _play(cfg, steps, capacity, stream_ids=True, seed=0):
         nxt, reward, done, info = env.step(actions)
         unsafe = alive & (rng.random((B, A)) < 0.2)
         if unsafe.any():
-            buf.add(obs[unsafe], actions[unsafe], np.full(unsafe.sum(), -5.0), None, np.ones(unsafe.sum(), bool),
-                    np.zeros(unsafe.sum(), bool), stream[unsafe])
+            buf.add(
+                obs[unsafe],
+                actions[unsafe],
+                np.full(unsafe.sum(), -5.0),
+                None,
+                np.ones(unsafe.sum(), bool),
+                np.zeros(unsafe.sum(), bool),
+                stream[unsafe],
+            )
             for s in obs[unsafe]:
                 ref.append((s.copy(), np.concatenate([s[:, 1:], np.zeros_like(s[:, :1])], axis=1), True))
         boot = info["bootstrap_obs"]
-        buf.add(obs[alive], actions[alive], reward[alive], boot[alive], done[alive], np.zeros(alive.sum(), bool),
-                stream[alive])
+        buf.add(
+            obs[alive],
+            actions[alive],
+            reward[alive],
+            boot[alive],
+            done[alive],
+            np.zeros(alive.sum(), bool),
+            stream[alive],
+        )
         for s, n, d in zip(obs[alive], boot[alive], done[alive]):
             ref.append((s.copy(), n.copy(), bool(d)))
         if info["ended"].any():
@@ -63,7 +87,7 @@ def _play(cfg, steps, capacity, stream_ids=True, seed=0):
 def test_frame_replay_returns_exactly_the_states_the_agent_saw(stream_ids):
     cfg = load_config(profile="smoke", overrides=TINY)
     buf, ref, boundaries = _play(cfg, steps=24, capacity=40, stream_ids=stream_ids)
-    assert boundaries >= 2 and len(ref) > buf.capacity        # episode ends and a wrapped ring were seen
+    assert boundaries >= 2 and len(ref) > buf.capacity  # episode ends and a wrapped ring were seen
     # the frames are shared: far fewer stored than the 2 x F a stacked copy would hold
     if stream_ids:
         assert len(buf.frames) < 2 * buf.capacity
@@ -72,7 +96,7 @@ def test_frame_replay_returns_exactly_the_states_the_agent_saw(stream_ids):
     buf.rare[:5] = True
     twin = copy.deepcopy(buf.rng)
     o, a, r, n, d = buf.sample(16, 0.25)
-    idx = np.concatenate([twin.choice(np.flatnonzero(buf.rare[:buf.size]), 4), twin.integers(0, buf.size, 12)])
+    idx = np.concatenate([twin.choice(np.flatnonzero(buf.rare[: buf.size]), 4), twin.integers(0, buf.size, 12)])
     assert o.is_contiguous(memory_format=torch.channels_last_3d)
     for k, i in enumerate(idx):
         s, nx = buf.get(int(i))
@@ -99,10 +123,23 @@ def test_frame_replay_refuses_a_next_state_that_is_not_the_shifted_state():
 def test_training_updates_equal_those_with_whole_stacks_stored(tmp_path, monkeypatch):
     """The frame-sharing buffer changes no update: a run with every stack stored whole (the same
     values in the same memory layout) writes the same losses and weights."""
-    cfg = load_config(profile="smoke", overrides=[*TINY, "duration=3", "episodes=4", "prefill_episodes=1",
-                                                  "batch_size=8", "buffer_size=60", "checkpoint_episodes=10",
-                                                  "checkpoint_seconds=1000", "n_iterations=3", "target_update=5",
-                                                  "eps_decay_episodes=2", "safe_th=1.5"])
+    cfg = load_config(
+        profile="smoke",
+        overrides=[
+            *TINY,
+            "duration=3",
+            "episodes=4",
+            "prefill_episodes=1",
+            "batch_size=8",
+            "buffer_size=60",
+            "checkpoint_episodes=10",
+            "checkpoint_seconds=1000",
+            "n_iterations=3",
+            "target_update=5",
+            "eps_decay_episodes=2",
+            "safe_th=1.5",
+        ],
+    )
     ddqn.train(cfg, tmp_path / "frames", progress=False, log=lambda m: None, device="cpu")
 
     class WholeStacks(FlatReplay):
@@ -123,6 +160,7 @@ def test_training_updates_equal_those_with_whole_stacks_stored(tmp_path, monkeyp
 
 def test_bench_fills_a_replay_buffer_like_training():
     from socialdrive.bench.marl import _fill_like_training
+
     rng = np.random.default_rng(0)
     buf = FrameReplay(120, (2, 3, 2, 4), rng)
     _fill_like_training(buf, (2, 3, 2, 4), rng, episode_steps=5, streams=8)

@@ -2,10 +2,10 @@ import math
 
 import numpy as np
 import pytest
+from test_marl_support import make_state
 
 from socialdrive.marl.reward import SVOConfig, mission_accomplished, svo_reward, vehicle_utility
 from socialdrive.marl.velocity_map import VelocityMapConfig
-from test_marl_support import make_state
 
 # ego AV (index 0) at 25 m/s; another AV 20 m ahead at 30 m/s; an HV 10 m ahead at 20 m/s.
 X, Y, V, AV = [200, 220, 210], [4, 4, 0], [25, 30, 20], [True, True, False]
@@ -21,7 +21,7 @@ def test_egoistic_only_when_phi_is_zero():
     r, s = _reward(cfg)
     u = vehicle_utility(s, s, cfg)
     assert r["coop"][0, 0] == 0 and r["symp"][0, 0] == 0
-    assert r["total"][0, 0] == pytest.approx(u[0, 0]) == pytest.approx(0.5)   # (25-20)/(30-20)
+    assert r["total"][0, 0] == pytest.approx(u[0, 0]) == pytest.approx(0.5)  # (25-20)/(30-20)
 
 
 def test_cooperation_only_and_sympathy_only():
@@ -44,8 +44,9 @@ def test_mixed_angles_decompose_as_equation_sympcoop():
     cfg = SVOConfig(phi=0.6, theta=0.3)
     s = make_state(X, Y, [25, 30, 28], AV)
     r = svo_reward(s, s, cfg)
-    expect = (math.cos(0.6) * r["r_i"] + math.sin(0.3) * math.sin(0.6) * r["R_av"]
-              + math.cos(0.3) * math.sin(0.6) * r["R_hv"])
+    expect = (
+        math.cos(0.6) * r["r_i"] + math.sin(0.3) * math.sin(0.6) * r["R_av"] + math.cos(0.3) * math.sin(0.6) * r["R_hv"]
+    )
     np.testing.assert_allclose(r["total"], expect)
 
 
@@ -56,10 +57,11 @@ def test_distance_weighting(lam):
     far = make_state([200, 220], [4, 4], [25, 30], [True, True])
     r_near = svo_reward(near, near, cfg)["coop"][0, 0]
     r_far = svo_reward(far, far, cfg)["coop"][0, 0]
-    assert r_near / r_far == pytest.approx(2.0 ** lam)
+    assert r_near / r_far == pytest.approx(2.0**lam)
     # W scales linearly
-    assert svo_reward(far, far, SVOConfig(phi=math.pi / 2, theta=math.pi / 2, lam=lam, w_av=20.0))["coop"][0, 0] \
-        == pytest.approx(2 * r_far)
+    assert svo_reward(far, far, SVOConfig(phi=math.pi / 2, theta=math.pi / 2, lam=lam, w_av=20.0))["coop"][
+        0, 0
+    ] == pytest.approx(2 * r_far)
 
 
 def test_vehicles_outside_the_perception_range_do_not_count():
@@ -71,7 +73,7 @@ def test_vehicles_outside_the_perception_range_do_not_count():
 
 def test_mission_reward_only_inside_the_window():
     cfg = SVOConfig(phi=math.pi / 2, theta=0.0, mission_window=1.0, mission_weight=100.0, mu=1.0)
-    args = ([200, 230], [8, 8], [20, 20], [True, False])   # mission HV 30 m ahead, both slow (utility 0)
+    args = ([200, 230], [8, 8], [20, 20], [True, False])  # mission HV 30 m ahead, both slow (utility 0)
     recent = make_state(*args, is_mission=[False, True], time=10.0, mission_done=True, mission_time=9.5)
     old = make_state(*args, is_mission=[False, True], time=10.0, mission_done=True, mission_time=8.0)
     none = make_state(*args, is_mission=[False, True], time=10.0, mission_done=False)
@@ -80,8 +82,9 @@ def test_mission_reward_only_inside_the_window():
     assert svo_reward(old, old, cfg)["symp"][0, 0] == 0.0
     assert svo_reward(none, none, cfg)["symp"][0, 0] == 0.0
     # mu weights the mission distance separately from lambda
-    assert svo_reward(recent, recent, SVOConfig(phi=math.pi / 2, theta=0.0, mu=2.0))["symp"][0, 0] \
-        == pytest.approx(100.0 / 900.0)
+    assert svo_reward(recent, recent, SVOConfig(phi=math.pi / 2, theta=0.0, mu=2.0))["symp"][0, 0] == pytest.approx(
+        100.0 / 900.0
+    )
 
 
 def test_crash_counts_on_the_step_it_happens():
@@ -89,7 +92,7 @@ def test_crash_counts_on_the_step_it_happens():
     before = make_state([200, 300], [4, 4], [20, 20], [True, False])
     after = make_state([200, 300], [4, 4], [20, 20], [True, False], crashed=[True, False])
     assert svo_reward(before, after, cfg)["total"][0, 0] == pytest.approx(-5.0)
-    assert svo_reward(after, after, cfg)["total"][0, 0] == pytest.approx(0.0)   # already crashed
+    assert svo_reward(after, after, cfg)["total"][0, 0] == pytest.approx(0.0)  # already crashed
 
 
 def test_per_agent_phi_saa_mode():
@@ -110,7 +113,7 @@ def test_social_speed_offset_turns_others_speed_into_a_deficit():
     ego's own term keeps the level x."""
     cfg = SVOConfig(phi=math.pi / 2, theta=math.pi / 2, social_speed_offset=1.0)
     r, _ = _reward(cfg)
-    assert r["total"][0, 0] == pytest.approx(0.0, abs=1e-12)          # the other AV drives at 30 m/s
+    assert r["total"][0, 0] == pytest.approx(0.0, abs=1e-12)  # the other AV drives at 30 m/s
     s = make_state(X, Y, [25, 22, 20], AV)
     r = svo_reward(s, s, cfg)
     assert r["coop"][0, 0] == pytest.approx(10.0 * (0.2 - 1.0) / 20.0)
@@ -126,8 +129,15 @@ def _authors_state(crashed=None, decision=np.nan, time=5.0):
 
     from socialdrive.traffic.scenarios import default_layout
 
-    s = make_state([200, 230, 180, 190], [0, 0, 0, 4], [25, 35, 15, 30], [True, True, False, False],
-                   is_mission=[False, False, False, True], crashed=crashed, time=time)
+    s = make_state(
+        [200, 230, 180, 190],
+        [0, 0, 0, 4],
+        [25, 35, 15, 30],
+        [True, True, False, False],
+        is_mission=[False, False, False, True],
+        crashed=crashed,
+        time=time,
+    )
     return replace(s, layout=default_layout("merge", layout="paper"), mission_decision_time=np.array([decision]))
 
 

@@ -11,16 +11,32 @@ import numpy as np
 import pytest
 import torch
 
+from socialdrive import cli
 from socialdrive.marl import ddqn
 from socialdrive.marl.config import TrainConfig, load_config
 from socialdrive.marl.ddqn import epsilon_at, select_actions, train
-from socialdrive.marl.replay import make_replay
 from socialdrive.marl.networks import N_ACTIONS
-from socialdrive import cli
+from socialdrive.marl.replay import make_replay
 
-TINY = ["n_avs=2", "n_hvs=4", "duration=4", "num_envs=2", "episodes=4", "prefill_episodes=1", "batch_size=8",
-        "buffer_size=300", "grid_w=32", "grid_h=8", "frames=3", "checkpoint_episodes=2", "checkpoint_seconds=1000",
-        "backend=highway", "n_iterations=3", "target_update=5", "eps_decay_episodes=2"]
+TINY = [
+    "n_avs=2",
+    "n_hvs=4",
+    "duration=4",
+    "num_envs=2",
+    "episodes=4",
+    "prefill_episodes=1",
+    "batch_size=8",
+    "buffer_size=300",
+    "grid_w=32",
+    "grid_h=8",
+    "frames=3",
+    "checkpoint_episodes=2",
+    "checkpoint_seconds=1000",
+    "backend=highway",
+    "n_iterations=3",
+    "target_update=5",
+    "eps_decay_episodes=2",
+]
 
 
 def tiny(*extra):
@@ -33,7 +49,14 @@ def test_profiles_load_and_paper_is_table_5():
         assert isinstance(load_config(profile=name), TrainConfig)
     p = load_config(profile="paper")
     lr = p.learner
-    assert (lr.episodes, lr.buffer_size, lr.batch_size, lr.lr, lr.target_update, lr.gamma) == (10000, 8000, 32, 5e-4, 300, 0.95)
+    assert (lr.episodes, lr.buffer_size, lr.batch_size, lr.lr, lr.target_update, lr.gamma) == (
+        10000,
+        8000,
+        32,
+        5e-4,
+        300,
+        0.95,
+    )
     assert (lr.eps_start, lr.eps_end, lr.prefill_episodes) == (1.0, 0.05, 50)
     assert (p.scenario_options.n_hvs, p.scenario_options.n_avs, p.observation.resolution) == (18, 4, (512, 64))
 
@@ -50,8 +73,12 @@ def test_unknown_keys_are_named():
 def test_av_target_speeds_key_parses_and_keeps_old_run_keys():
     cfg = load_config(overrides=["av_target_speeds=0,5,10,15,20,25,30"])
     assert cfg.scenario_options.av_target_speeds == (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
-    assert cfg.safety.target_speeds == cfg.scenario_options.av_target_speeds      # the prioritizer plans on the same grid
-    assert load_config(overrides={"av_target_speeds": [0, 15, 30]}).scenario_options.av_target_speeds == (0.0, 15.0, 30.0)
+    assert cfg.safety.target_speeds == cfg.scenario_options.av_target_speeds  # the prioritizer plans on the same grid
+    assert load_config(overrides={"av_target_speeds": [0, 15, 30]}).scenario_options.av_target_speeds == (
+        0.0,
+        15.0,
+        30.0,
+    )
     with pytest.raises(ValueError, match="av_target_speeds"):
         load_config(overrides=["av_target_speeds=0,5,20"])
     with pytest.raises(ValueError, match="av_target_speeds"):
@@ -61,6 +88,7 @@ def test_av_target_speeds_key_parses_and_keeps_old_run_keys():
     assert "av_target_speeds" not in TrainConfig().key_dict()
     assert "av_target_speeds" in cfg.key_dict()
     from socialdrive.marl.config import LATER_FIELDS, from_dict
+
     old = {k: v for k, v in TrainConfig().to_dict().items() if k not in LATER_FIELDS}
     assert all(from_dict(old).to_dict()[k] == v for k, v in LATER_FIELDS.items())
     with pytest.raises(ValueError, match="social_speed_offset"):
@@ -68,6 +96,7 @@ def test_av_target_speeds_key_parses_and_keeps_old_run_keys():
     # a simulator on another speed grid than the config's (which the prioritizer plans on) is refused
     from socialdrive.marl.env import BatchedMARLEnv
     from socialdrive.traffic import make_simulator
+
     sim = make_simulator("merge", "moderate", n_avs=2, n_hvs=4, backend="fast", av_target_speeds=(0, 15, 30))
     with pytest.raises(ValueError, match="av_target_speeds"):
         BatchedMARLEnv(tiny("backend=fast"), simulator=sim)
@@ -127,9 +156,10 @@ def test_semi_sequential_learner_uses_w_plus_the_others_frozen_w_minus():
 def test_unsafe_proposals_are_replaced_and_reported():
     cfg = load_config(overrides=["training=simultaneous", "safe_th=1.5"])
     obs = np.zeros((1, 2, 1), dtype=np.float32)
-    scores = np.array([[[3, 3, 3, 0.5, 3], [3, 3, 3, 3, 3]]], dtype=float)   # FASTER unsafe for av_0
-    a, proposed, hit = select_actions(cfg, _Const(3), _Const(3), obs, np.ones((1, 2), bool), 0, 0.0,
-                                      np.random.default_rng(0), scores)
+    scores = np.array([[[3, 3, 3, 0.5, 3], [3, 3, 3, 3, 3]]], dtype=float)  # FASTER unsafe for av_0
+    a, proposed, hit = select_actions(
+        cfg, _Const(3), _Const(3), obs, np.ones((1, 2), bool), 0, 0.0, np.random.default_rng(0), scores
+    )
     assert proposed.tolist() == [[3, 3]] and hit.tolist() == [[True, False]] and a[0, 0] != 3 and a[0, 1] == 3
 
 
@@ -157,8 +187,13 @@ def test_train_writes_the_run_folder_and_resumes(tmp_path):
 
 
 def test_training_with_sequential_safety_coordination_and_new_scenario_options(tmp_path):
-    cfg = tiny("episodes=2", "backend=fast", "safety_coordination=sequential", "urgent_merge_distance=60",
-               "av_target_speeds=0,10,20,30")
+    cfg = tiny(
+        "episodes=2",
+        "backend=fast",
+        "safety_coordination=sequential",
+        "urgent_merge_distance=60",
+        "av_target_speeds=0,10,20,30",
+    )
     s = train(cfg, tmp_path / "seq", progress=False, log=lambda m: None)
     assert s["episodes"] >= 2
     saved = json.loads((tmp_path / "seq" / "config.json").read_text())
@@ -191,16 +226,43 @@ def test_checkpoint_of_another_grid_or_architecture_is_refused(tmp_path):
     assert any("initialised the network from" in m for m in logs)
     a = torch.load(src / "model.pt", weights_only=True)["state_dict"]
     b = torch.load(tmp_path / "dst3" / "model.pt", weights_only=True)["state_dict"]
-    assert all(torch.equal(a[k], b[k]) for k in a)      # pre-fill only: no update yet
+    assert all(torch.equal(a[k], b[k]) for k in a)  # pre-fill only: no update yet
 
 
 def test_cli_train_evaluate_json(tmp_path, capsys):
     run = tmp_path / "cli"
-    assert cli.main(["train", "--profile", "smoke", *sum([["--set", kv] for kv in TINY + ["episodes=2"]], []),
-                     "--out", str(run), "--no-progress"]) == 0
+    assert (
+        cli.main(
+            [
+                "train",
+                "--profile",
+                "smoke",
+                *sum([["--set", kv] for kv in TINY + ["episodes=2"]], []),
+                "--out",
+                str(run),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
-    assert cli.main(["evaluate", "--checkpoint", str(run), "--episodes", "2", "--backend", "highway",
-                     "--json", "--safe-th", "1.0"]) == 0
+    assert (
+        cli.main(
+            [
+                "evaluate",
+                "--checkpoint",
+                str(run),
+                "--episodes",
+                "2",
+                "--backend",
+                "highway",
+                "--json",
+                "--safe-th",
+                "1.0",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     for k in ("episodes", "crash_rate", "mission_failure_rate", "distance_travelled_av", "distance_travelled_all"):
         assert k in out and f"{k}_ci" in out or k == "episodes"
@@ -209,13 +271,31 @@ def test_cli_train_evaluate_json(tmp_path, capsys):
     assert "unknown config key 'bogus'" in capsys.readouterr().err
     # HVs of another presets file: every HV drives one driver (here the paper's conservative one)
     from socialdrive.traffic import presets as tp
+
     table = tp.paper()
     one = tmp_path / "one.json"
     tp.save({name: table["conservative"] for name in table}, one)
-    assert cli.main(["evaluate", "--checkpoint", str(run), "--episodes", "2", "--backend", "fast", "--json",
-                     "--presets", str(one)]) == 0
+    assert (
+        cli.main(
+            [
+                "evaluate",
+                "--checkpoint",
+                str(run),
+                "--episodes",
+                "2",
+                "--backend",
+                "fast",
+                "--json",
+                "--presets",
+                str(one),
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["presets"] == str(one)
-    assert cli.main(["evaluate", "--checkpoint", str(run), "--episodes", "2", "--presets", str(tmp_path / "no.json")]) == 2
+    assert (
+        cli.main(["evaluate", "--checkpoint", str(run), "--episodes", "2", "--presets", str(tmp_path / "no.json")]) == 2
+    )
     assert "no.json" in capsys.readouterr().err
 
 
@@ -225,10 +305,29 @@ def test_cli_render_and_show_observation(tmp_path, capsys):
     gif = tmp_path / "ep.gif"
     assert cli.main(["render", "--checkpoint", str(run), "--out", str(gif), "--fps", "1"]) == 0
     import imageio.v2 as imageio
+
     assert len(imageio.mimread(gif)) >= 2
     png = tmp_path / "obs.png"
-    assert cli.main(["show-observation", "--out", str(png), "--steps", "2", "--set", "n_avs=2",
-                     "--set", "n_hvs=4", "--set", "grid_w=64", "--set", "grid_h=8"]) == 0
+    assert (
+        cli.main(
+            [
+                "show-observation",
+                "--out",
+                str(png),
+                "--steps",
+                "2",
+                "--set",
+                "n_avs=2",
+                "--set",
+                "n_hvs=4",
+                "--set",
+                "grid_w=64",
+                "--set",
+                "grid_h=8",
+            ]
+        )
+        == 0
+    )
     assert png.read_bytes()[:4] == b"\x89PNG"
     capsys.readouterr()
     assert cli.main(["show-observation", "--out", str(png), "--set", "grid_w=1"]) == 2
@@ -237,16 +336,33 @@ def test_cli_render_and_show_observation(tmp_path, capsys):
 
 def test_a2c_baseline_trains(tmp_path):
     from socialdrive.marl import a2c
-    s = a2c.train(tiny("algorithm=a2c", "episodes=2", "a2c_rollout=2"), tmp_path / "a2c", progress=False,
-                  log=lambda m: None)
+
+    s = a2c.train(
+        tiny("algorithm=a2c", "episodes=2", "a2c_rollout=2"), tmp_path / "a2c", progress=False, log=lambda m: None
+    )
     assert s["grad_steps"] > 0 and (tmp_path / "a2c" / "model.pt").is_file()
 
 
 @pytest.mark.slow
 def test_kill_minus_nine_then_the_same_command_resumes(tmp_path):
     run = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "socialdrive", "train", "--profile", "smoke", "--set", "backend=highway",
-           "--set", "checkpoint_seconds=2", "--set", "episodes=40", "--no-progress", "--out", str(run)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "socialdrive",
+        "train",
+        "--profile",
+        "smoke",
+        "--set",
+        "backend=highway",
+        "--set",
+        "checkpoint_seconds=2",
+        "--set",
+        "episodes=40",
+        "--no-progress",
+        "--out",
+        str(run),
+    ]
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120

@@ -15,12 +15,19 @@ def hand_trajectory(**overrides):
     5 m/s that changes from lane 1 to lane 0 and is crashed from frame 2 on, 3 m behind the AV."""
     x = np.array([[0.0, -10.0], [10.0, -5.0], [20.0, 0.0]])
     x[2, 1] = 17.0  # the HV moves 22 m along and 4 m across in the last second
-    fields = dict(x=x, y=np.array([[0.0, 4.0], [0.0, 4.0], [0.0, 0.0]]),
-                  vx=np.array([[10.0, 5.0], [10.0, 5.0], [10.0, 5.0]]), vy=np.zeros((3, 2)),
-                  heading=np.zeros((3, 2)), lane=np.array([[0, 1], [0, 1], [0, 0]]),
-                  crashed=np.array([[False, False], [False, False], [False, True]]),
-                  kind=np.array(["AV", "HV"]), is_mission=np.array([False, True]), dt=1.0,
-                  mission_status="failed")
+    fields = dict(
+        x=x,
+        y=np.array([[0.0, 4.0], [0.0, 4.0], [0.0, 0.0]]),
+        vx=np.array([[10.0, 5.0], [10.0, 5.0], [10.0, 5.0]]),
+        vy=np.zeros((3, 2)),
+        heading=np.zeros((3, 2)),
+        lane=np.array([[0, 1], [0, 1], [0, 0]]),
+        crashed=np.array([[False, False], [False, False], [False, True]]),
+        kind=np.array(["AV", "HV"]),
+        is_mission=np.array([False, True]),
+        dt=1.0,
+        mission_status="failed",
+    )
     fields.update(overrides)
     return Trajectory(**fields)
 
@@ -42,8 +49,7 @@ def test_episode_metrics_on_hand_built_trajectory():
 
 
 def test_absent_frames_and_no_avs():
-    t = hand_trajectory(kind=np.array(["HV", "HV"]), mission_status="success",
-                        crashed=np.zeros((3, 2), dtype=bool))
+    t = hand_trajectory(kind=np.array(["HV", "HV"]), mission_status="success", crashed=np.zeros((3, 2), dtype=bool))
     t.x[1, 1] = np.nan  # absent in the middle frame: no distance credited across the gap
     m = episode_metrics(t)
     assert math.isnan(m["distance_travelled_av"]) and math.isnan(m["mean_speed_av"])
@@ -79,8 +85,10 @@ def test_bootstrap_ci_is_seeded_and_brackets_the_mean():
 
 
 def test_summarize_keys_and_rates():
-    ms = [episode_metrics(hand_trajectory()),
-          episode_metrics(hand_trajectory(mission_status="success", crashed=np.zeros((3, 2), dtype=bool)))]
+    ms = [
+        episode_metrics(hand_trajectory()),
+        episode_metrics(hand_trajectory(mission_status="success", crashed=np.zeros((3, 2), dtype=bool))),
+    ]
     s = summarize(ms)
     for key in ("episodes", "crash_rate", "mission_failure_rate", "distance_travelled_av", "distance_travelled_all"):
         assert key in s
@@ -94,13 +102,30 @@ def test_summarize_keys_and_rates():
 
 def _state(x, lane, present, crashed, mission_done):
     n = len(x)
-    f = lambda v: np.array([v], dtype=float)
-    return TrafficState(x=f(x), y=f(np.array(lane) * 4.0), vx=np.full((1, n), 10.0), vy=np.zeros((1, n)),
-                        speed=np.full((1, n), 10.0), heading=np.zeros((1, n)), lane=np.array([lane]),
-                        target_lane=np.array([lane]), present=np.array([present]), crashed=np.array([crashed]),
-                        target_speed=np.full((1, n), np.nan), is_av=np.array([True, False]),
-                        is_mission=np.array([False, True]), time=np.zeros(1), mission_done=np.array([mission_done]),
-                        mission_time=np.full(1, np.nan), episode=np.array([7]), layout=default_layout("merge"))
+
+    def f(v):
+        return np.array([v], dtype=float)
+
+    return TrafficState(
+        x=f(x),
+        y=f(np.array(lane) * 4.0),
+        vx=np.full((1, n), 10.0),
+        vy=np.zeros((1, n)),
+        speed=np.full((1, n), 10.0),
+        heading=np.zeros((1, n)),
+        lane=np.array([lane]),
+        target_lane=np.array([lane]),
+        present=np.array([present]),
+        crashed=np.array([crashed]),
+        target_speed=np.full((1, n), np.nan),
+        is_av=np.array([True, False]),
+        is_mission=np.array([False, True]),
+        time=np.zeros(1),
+        mission_done=np.array([mission_done]),
+        mission_time=np.full(1, np.nan),
+        episode=np.array([7]),
+        layout=default_layout("merge"),
+    )
 
 
 def test_recorder_builds_trajectory_and_status():

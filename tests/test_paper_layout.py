@@ -1,27 +1,35 @@
 """The ``paper`` layout (the authors' public configuration), the lane-end deadlock fix, the speed
 clamp, the mission outcome both ways and the scripted AV policies."""
+
 import json
 import math
 
 import numpy as np
 import pytest
-
 from helpers import run_cli
+
 from socialdrive.cli import main
 from socialdrive.traffic import make_simulator
 from socialdrive.traffic import presets as presets_mod
 from socialdrive.traffic.av_policies import AV_POLICIES, guide_actions, policy_actions, run_episodes
 from socialdrive.traffic.metrics import episode_metrics, summarize
-from socialdrive.traffic.scenarios import (LANE_END_MARGIN, PAPER_AV_TARGET_SPEEDS, default_layout, initial_conditions,
-                               resolve_behavior, spread_to_equilibrium_gaps)
+from socialdrive.traffic.scenarios import (
+    LANE_END_MARGIN,
+    PAPER_AV_TARGET_SPEEDS,
+    default_layout,
+    initial_conditions,
+    resolve_behavior,
+    spread_to_equilibrium_gaps,
+)
 from socialdrive.traffic.state import IDLE, SLOWER
 from socialdrive.traffic.trajectory import Trajectory
-
 from tests.test_validate_backends import _compare_steps, _pair
 
 
-@pytest.mark.parametrize("scenario,behavior,seed", [("merge", "aggressive", 0), ("merge", "moderate", 1),
-                                                     ("exit", "aggressive", 2), ("exit", "conservative", 3)])
+@pytest.mark.parametrize(
+    "scenario,behavior,seed",
+    [("merge", "aggressive", 0), ("merge", "moderate", 1), ("exit", "aggressive", 2), ("exit", "conservative", 3)],
+)
 def test_paper_layout_agrees_step_by_step(scenario, behavior, seed):
     """Both backends: the same trajectories, with random meta-actions, for the whole 18 s."""
     h, f = _pair(scenario, behavior, n_avs=4, n_hvs=12, seed=seed, layout="paper")
@@ -70,8 +78,9 @@ def test_paper_layout_defaults_and_old_layout_untouched():
 def test_no_vehicle_drives_backwards_and_the_speed_floor(backend):
     """Conservative traffic behind AVs braking to a stop: never a negative speed; with the
     authors' 10 m/s floor no vehicle that has not crashed goes below 10 m/s."""
-    kw = dict(num_envs=1, n_avs=2, n_hvs=6, seed=4, duration=10, backend=backend,
-              av_target_speeds=(0, 5, 10, 15, 20, 25, 30))
+    kw = dict(
+        num_envs=1, n_avs=2, n_hvs=6, seed=4, duration=10, backend=backend, av_target_speeds=(0, 5, 10, 15, 20, 25, 30)
+    )
     for floor, low in ((0.0, 0.0), (10.0, 10.0)):
         sim = make_simulator("merge", "conservative", speed_floor=floor, **kw)
         state = sim.reset()
@@ -91,8 +100,18 @@ def test_no_vehicle_drives_backwards_and_the_speed_floor(backend):
 def test_a_merger_stopped_at_the_lane_end_still_gets_in(backend):
     """The deadlock: a merger that waits at the lane end (a platoon passing beside it) must get
     in once a gap opens, not stay at 0 m/s until the episode ends."""
-    sim = make_simulator("merge", "aggressive", num_envs=1, n_avs=0, n_hvs=12, seed=0, duration=30,
-                         backend=backend, layout="paper", speed_floor=0.0)  # the physical rule: a boxed-in merger waits
+    sim = make_simulator(
+        "merge",
+        "aggressive",
+        num_envs=1,
+        n_avs=0,
+        n_hvs=12,
+        seed=0,
+        duration=30,
+        backend=backend,
+        layout="paper",
+        speed_floor=0.0,
+    )  # the physical rule: a boxed-in merger waits
     state = sim.reset()
     m = int(np.flatnonzero(state.is_mission)[0])
     lay = state.layout
@@ -112,10 +131,20 @@ def test_a_merger_stopped_at_the_lane_end_still_gets_in(backend):
 
 def _trajectory(frames, decision):
     n = frames
-    return Trajectory(x=np.zeros((n, 1)), y=np.zeros((n, 1)), vx=np.zeros((n, 1)), vy=np.zeros((n, 1)),
-                      heading=np.zeros((n, 1)), lane=np.zeros((n, 1)), crashed=np.zeros((n, 1), bool),
-                      kind=np.array(["HV"]), is_mission=np.array([True]), dt=1.0, mission_status="success",
-                      meta={"mission_decision_time": decision})
+    return Trajectory(
+        x=np.zeros((n, 1)),
+        y=np.zeros((n, 1)),
+        vx=np.zeros((n, 1)),
+        vy=np.zeros((n, 1)),
+        heading=np.zeros((n, 1)),
+        lane=np.zeros((n, 1)),
+        crashed=np.zeros((n, 1), bool),
+        kind=np.array(["HV"]),
+        is_mission=np.array([True]),
+        dt=1.0,
+        mission_status="success",
+        meta={"mission_decision_time": decision},
+    )
 
 
 def test_mission_failure_by_the_authors_rule():
@@ -147,8 +176,9 @@ def test_guide_opens_the_aggressive_merge():
     AV holds the platoon back."""
     out = {}
     for policy in ("idle", "guide"):
-        sim = make_simulator("merge", "aggressive", num_envs=20, n_avs=4, n_hvs=12, backend="fast", seed=1,
-                             layout="paper")
+        sim = make_simulator(
+            "merge", "aggressive", num_envs=20, n_avs=4, n_hvs=12, backend="fast", seed=1, layout="paper"
+        )
         out[policy] = summarize(run_episodes(sim, 20, policy))
     assert out["idle"]["mission_failure_rate"] >= 0.8
     assert out["guide"]["mission_failure_rate"] <= 0.2 and out["guide"]["crash_rate"] <= 0.1
@@ -162,13 +192,28 @@ def _json(capsys, *argv) -> dict:
 
 
 def test_simulate_cli_layout_and_av_policy(capsys):
-    out = _json(capsys, "simulate", "--scenario", "merge", "--behavior", "aggressive", "--layout", "paper",
-                "--av-policy", "guide", "--episodes", "3", "--json")
+    out = _json(
+        capsys,
+        "simulate",
+        "--scenario",
+        "merge",
+        "--behavior",
+        "aggressive",
+        "--layout",
+        "paper",
+        "--av-policy",
+        "guide",
+        "--episodes",
+        "3",
+        "--json",
+    )
     for key in ("mission_failure_rate", "mission_completed_rate"):
         assert 0.0 <= out[key] <= 1.0 and len(out[f"{key}_ci"]) == 2
     assert out["layout"] == "paper" and out["av_policy"] == "guide" and out["n_hvs"] == 12
-    assert main(["simulate", "--scenario", "merge", "--behavior", "moderate", "--av-policy", "wild",
-                 "--episodes", "1"]) == 2
+    assert (
+        main(["simulate", "--scenario", "merge", "--behavior", "moderate", "--av-policy", "wild", "--episodes", "1"])
+        == 2
+    )
     assert "av_policy" in capsys.readouterr().err
 
 
@@ -179,8 +224,21 @@ def test_authors_presets_file_is_shipped():
 
 
 def test_evaluate_scripted_av_policy(capsys):
-    out = _json(capsys, "evaluate", "--av-policy", "guide", "--scenario", "merge", "--behavior", "aggressive",
-                "--layout", "paper", "--episodes", "4", "--json")
+    out = _json(
+        capsys,
+        "evaluate",
+        "--av-policy",
+        "guide",
+        "--scenario",
+        "merge",
+        "--behavior",
+        "aggressive",
+        "--layout",
+        "paper",
+        "--episodes",
+        "4",
+        "--json",
+    )
     assert out["layout"] == "paper" and out["av_policy"] == "guide" and out["episodes"] == 4
     assert out["mission_failure_rate"] == 0.0 and len(out["mission_completed_rate_ci"]) == 2
     assert main(["evaluate", "--episodes", "1"]) == 2
@@ -246,8 +304,17 @@ def test_profiles_default_to_the_paper_layout_and_the_authors_reward(tmp_path):
     from socialdrive.marl.reward import AUTHORS_REWARD
 
     cfg = load_config(profile="standard")
-    assert (cfg.scenario_options.layout, cfg.scenario_options.n_hvs, cfg.scenario_options.duration, cfg.termination) == ("paper", 12, 18.0, "authors")
-    assert cfg.reward.normalize and cfg.reward.mission_signal == "decision" and cfg.reward.omega_crash == AUTHORS_REWARD["omega_crash"]
+    assert (
+        cfg.scenario_options.layout,
+        cfg.scenario_options.n_hvs,
+        cfg.scenario_options.duration,
+        cfg.termination,
+    ) == ("paper", 12, 18.0, "authors")
+    assert (
+        cfg.reward.normalize
+        and cfg.reward.mission_signal == "decision"
+        and cfg.reward.omega_crash == AUTHORS_REWARD["omega_crash"]
+    )
     # the overrides win over the preset (the sensitivity study varies phi)
     assert load_config(profile="standard", overrides=["phi=0.3"]).reward.phi == 0.3
     f = tmp_path / "c.toml"

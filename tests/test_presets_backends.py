@@ -1,12 +1,14 @@
 """A presets file changes the HVs only: the AVs drive with ``traffic.presets.AV_DRIVER_PARAMS`` on
 both backends, and the backends agree step by step and in ``validate-backends``."""
+
 import dataclasses
 import json
 
 import numpy as np
 
 from socialdrive.cli import main
-from socialdrive.traffic import make_simulator, presets as tp
+from socialdrive.traffic import make_simulator
+from socialdrive.traffic import presets as tp
 
 
 def _custom_presets(tmp_path):
@@ -36,8 +38,23 @@ def test_avs_drive_the_same_parameters_on_both_backends_with_a_presets_file(tmp_
 
 def test_validate_backends_with_a_presets_file(tmp_path, capsys):
     path, _ = _custom_presets(tmp_path)
-    code = main(["validate-backends", "--episodes", "2", "--scenario", "exit", "--behaviors", "aggressive",
-                 "--n-avs", "2", "--presets", str(path), "--no-sle", "--json"])
+    code = main(
+        [
+            "validate-backends",
+            "--episodes",
+            "2",
+            "--scenario",
+            "exit",
+            "--behaviors",
+            "aggressive",
+            "--n-avs",
+            "2",
+            "--presets",
+            str(path),
+            "--no-sle",
+            "--json",
+        ]
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["presets"] == str(path)
     assert out["highway_env_version"].count(".") >= 1

@@ -4,6 +4,7 @@
 cells see only their own temporary directories (no shared filesystem); a worker killed mid-cell
 is retried; Ray missing, a bad flag and an address that does not answer are one line each and
 write nothing. Kept small: one cluster for the module, 1 CPU per node."""
+
 from __future__ import annotations
 
 import json
@@ -15,8 +16,9 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
 from helpers import run_cli
+from test_ablate import CellBackend, write_grid
+
 from socialdrive.calibration.protocol import Protocol
 from socialdrive.calibration.ray_session import RAY_MISSING, RayOptions, ray_session
 from socialdrive.calibration.space import ParameterSpace
@@ -24,8 +26,6 @@ from socialdrive.calibration.sweep import SweepConfig, run_sweep
 from socialdrive.reports.ablate import run_ablation
 from socialdrive.reports.runner import Runner
 from socialdrive.reports.specs import EvalSpec, TrainSpec
-from test_ablate import CellBackend, write_grid
-
 
 #: two trainings, each evaluated once against HVs of a presets file the driver writes
 GRID = """
@@ -45,9 +45,14 @@ episodes = 20
 
 
 def tiny_sweep() -> SweepConfig:
-    return SweepConfig(space=ParameterSpace(ranges={"time_headway": (0.5, 3.0), "politeness": (0.0, 1.0)}),
-                       protocol=Protocol(scenario="merge", duration=6.0, backend="fast"), samples=3, seeds=1,
-                       sampler="lhs", seed=2)
+    return SweepConfig(
+        space=ParameterSpace(ranges={"time_headway": (0.5, 3.0), "politeness": (0.0, 1.0)}),
+        protocol=Protocol(scenario="merge", duration=6.0, backend="fast"),
+        samples=3,
+        seeds=1,
+        sampler="lhs",
+        seed=2,
+    )
 
 
 class Light(CellBackend):
@@ -58,11 +63,20 @@ class Light(CellBackend):
     def result(n, k, dt, **extra):
         from socialdrive.traffic.metrics import wilson_interval as wilson
 
-        return {"episodes": n, "crash_rate": k / n, "crash_rate_ci": list(wilson(k, n)),
-                "mission_failure_rate": k / n, "mission_failure_rate_ci": list(wilson(k, n)),
-                "mission_completed_rate": (n - k) / n, "mission_completed_rate_ci": list(wilson(n - k, n)),
-                "distance_travelled_av": dt, "distance_travelled_av_ci": [dt - 5, dt + 5],
-                "distance_travelled_all": dt, "distance_travelled_all_ci": [dt - 5, dt + 5], **extra}
+        return {
+            "episodes": n,
+            "crash_rate": k / n,
+            "crash_rate_ci": list(wilson(k, n)),
+            "mission_failure_rate": k / n,
+            "mission_failure_rate_ci": list(wilson(k, n)),
+            "mission_completed_rate": (n - k) / n,
+            "mission_completed_rate_ci": list(wilson(n - k, n)),
+            "distance_travelled_av": dt,
+            "distance_travelled_av_ci": [dt - 5, dt + 5],
+            "distance_travelled_all": dt,
+            "distance_travelled_all_ci": [dt - 5, dt + 5],
+            **extra,
+        }
 
 
 class Isolated(Light):
@@ -108,9 +122,8 @@ class DiesOnce(Light):
 @pytest.fixture(scope="module")
 def cluster():
     pytest.importorskip("ray")
-    from ray.cluster_utils import Cluster
-
     from ray import cloudpickle
+    from ray.cluster_utils import Cluster
 
     # The fake backends reach the workers by value (socialdrive itself is installed): the
     # workers then need not import these test modules and what they import.
@@ -139,8 +152,9 @@ def test_calibration_through_ray_address_equals_the_local_pool(cluster, monkeypa
     monkeypatch.setenv("RAY_ADDRESS", cluster.address)
     remote = run_sweep(tiny_sweep(), tmp_path / "ray", workers=2, executor="ray", chunk=6, progress=False)
     assert remote["simulated"] == local["simulated"] == 3 + 9
-    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "local" / "sweep.parquet"),
-                                  pd.read_parquet(tmp_path / "ray" / "sweep.parquet"))
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(tmp_path / "local" / "sweep.parquet"), pd.read_parquet(tmp_path / "ray" / "sweep.parquet")
+    )
     presets = [json.loads((tmp_path / d / "presets.json").read_text()) for d in ("local", "ray")]
     assert presets[0]["presets"] == presets[1]["presets"] and presets[0]["classifier"] == presets[1]["classifier"]
     assert remote["validation"] == local["validation"]
@@ -150,14 +164,23 @@ def test_ablation_on_two_nodes_equals_the_local_pool_and_shares_no_path(cluster,
     grid = write_grid(tmp_path, GRID)
     run_ablation(grid, tmp_path / "local", backend=Isolated(tmp_path / "nothing"), progress=False, workers=2)
     out = tmp_path / "ray"
-    res = run_ablation(grid, out, backend=Isolated(out), progress=False, workers=2, executor="ray",
-                       ray_options=RayOptions(address=cluster.address))
+    res = run_ablation(
+        grid,
+        out,
+        backend=Isolated(out),
+        progress=False,
+        workers=2,
+        executor="ray",
+        ray_options=RayOptions(address=cluster.address),
+    )
     assert res["failures"] == [] and res["trained"] == 2 and res["evaluated"] == 2
-    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "local" / "cells.parquet"),
-                                  pd.read_parquet(out / "cells.parquet"))
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(tmp_path / "local" / "cells.parquet"), pd.read_parquet(out / "cells.parquet")
+    )
     cols = ["mode", "episodes", "crash_rate", "distance_travelled_av", "checkpoint", "train_key"]
-    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "local" / "results.parquet")[cols],
-                                  pd.read_parquet(out / "results.parquet")[cols])
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(tmp_path / "local" / "results.parquet")[cols], pd.read_parquet(out / "results.parquet")[cols]
+    )
     for run in (out / "runs").iterdir():  # the workers' files came back, the driver wrote them
         local_run = tmp_path / "local" / "runs" / run.name
         for name in ("config.json", "model.pt", "spec.json"):
@@ -178,7 +201,8 @@ class Fails(Light):
 
 
 def test_a_worker_killed_mid_cell_is_retried_and_a_failing_cell_reported_without_stopping_the_others(
-        cluster, tmp_path, capsys):
+    cluster, tmp_path, capsys
+):
     ok, bad = (TrainSpec.make("smoke", {"episodes": 2, "scenario": "merge", "mode": m}) for m in ("AV_S", "AV_E"))
     evals = [EvalSpec.make("s", f"c{i}", t, "merge", "aggressive", 10) for i, t in enumerate((ok, bad))]
 
@@ -188,8 +212,15 @@ def test_a_worker_killed_mid_cell_is_retried_and_a_failing_cell_reported_without
                 return Fails.train(self, spec, run_dir, init_dir)
             return super().train(spec, run_dir, init_dir)
 
-    runner = Runner(tmp_path / "out", "smoke", backend=Mixed(tmp_path / "flag"), executor="ray", workers=2,
-                    ray_options=RayOptions(address=cluster.address, retries=1), progress=False)
+    runner = Runner(
+        tmp_path / "out",
+        "smoke",
+        backend=Mixed(tmp_path / "flag"),
+        executor="ray",
+        workers=2,
+        ray_options=RayOptions(address=cluster.address, retries=1),
+        progress=False,
+    )
     rep = runner.run([ok, bad], evals)
     err = capsys.readouterr().err
     # the killed worker's cell ran again on a fresh worker and finished, its evaluation too
@@ -197,30 +228,47 @@ def test_a_worker_killed_mid_cell_is_retried_and_a_failing_cell_reported_without
     assert f"socialdrive: train:{ok.key} failed (" in err and "worker" in err.lower()
     # the failing one was tried twice, then reported as one line; its evaluation skipped
     assert f"socialdrive: train:{bad.key} failed (no luck for AV_E); retry 1 of 1" in err
-    assert rep.failures == [(f"train:{bad.key}", "no luck for AV_E"),
-                            (f"eval:{evals[1].key}", "skipped: a training it depends on failed")]
+    assert rep.failures == [
+        (f"train:{bad.key}", "no luck for AV_E"),
+        (f"eval:{evals[1].key}", "skipped: a training it depends on failed"),
+    ]
     assert sorted(p.name for p in (tmp_path / "out" / "runs").iterdir()) == [ok.key]  # nothing half-written
 
 
 def test_ray_missing_is_one_line_and_writes_nothing(capsys, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
     grid = write_grid(tmp_path, GRID)
-    for argv in (["ablate", grid, "--out", tmp_path / "abl", "--executor", "ray"],
-                 ["report", "adaptation", "--out", tmp_path / "rep", "--executor", "ray"],
-                 ["calibrate", "--scenario", "merge", "--samples", "2", "--out", tmp_path / "cal",
-                  "--executor", "ray", "--no-progress"]):
+    for argv in (
+        ["ablate", grid, "--out", tmp_path / "abl", "--executor", "ray"],
+        ["report", "adaptation", "--out", tmp_path / "rep", "--executor", "ray"],
+        [
+            "calibrate",
+            "--scenario",
+            "merge",
+            "--samples",
+            "2",
+            "--out",
+            tmp_path / "cal",
+            "--executor",
+            "ray",
+            "--no-progress",
+        ],
+    ):
         code, out, err = run_cli(capsys, *argv)
         assert code == 2 and out == "" and err.strip() == f"socialdrive {argv[0]}: error: {RAY_MISSING}", err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["grid.toml"]
 
 
-@pytest.mark.parametrize("flags, message", [
-    (["--ray-address", "10.0.0.1:6379"], "--ray-address needs --executor ray (got --executor local)"),
-    (["--executor", "ray", "--ray-timeout", "0"], "--ray-timeout 0.0 must be a number > 0"),
-    (["--executor", "ray", "--retries", "-1"], "--retries -1 must be an integer >= 0"),
-    (["--executor", "ray", "--cpus-per-task", "-2"], "--cpus-per-task -2.0 must be a number >= 0"),
-    (["--executor", "ray", "--ray-runtime-env", "{pip"], "--ray-runtime-env '{pip' is neither a JSON object"),
-])
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--ray-address", "10.0.0.1:6379"], "--ray-address needs --executor ray (got --executor local)"),
+        (["--executor", "ray", "--ray-timeout", "0"], "--ray-timeout 0.0 must be a number > 0"),
+        (["--executor", "ray", "--retries", "-1"], "--retries -1 must be an integer >= 0"),
+        (["--executor", "ray", "--cpus-per-task", "-2"], "--cpus-per-task -2.0 must be a number >= 0"),
+        (["--executor", "ray", "--ray-runtime-env", "{pip"], "--ray-runtime-env '{pip' is neither a JSON object"),
+    ],
+)
 def test_bad_ray_flags_are_one_line_and_write_nothing(capsys, tmp_path, flags, message):
     grid = write_grid(tmp_path, GRID)
     code, out, err = run_cli(capsys, "ablate", grid, "--out", tmp_path / "abl", *flags)
@@ -231,8 +279,25 @@ def test_bad_ray_flags_are_one_line_and_write_nothing(capsys, tmp_path, flags, m
 def test_an_address_that_does_not_answer_fails_in_bounded_time_with_one_line(tmp_path):
     """A real command in its own process: Ray's connection attempt outlives the error there."""
     out = tmp_path / "cal"
-    cmd = [sys.executable, "-m", "socialdrive", "calibrate", "--scenario", "merge", "--samples", "2", "--out",
-           str(out), "--executor", "ray", "--ray-address", "127.0.0.1:1", "--ray-timeout", "3", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "socialdrive",
+        "calibrate",
+        "--scenario",
+        "merge",
+        "--samples",
+        "2",
+        "--out",
+        str(out),
+        "--executor",
+        "ray",
+        "--ray-address",
+        "127.0.0.1:1",
+        "--ray-timeout",
+        "3",
+        "--no-progress",
+    ]
     t0 = time.monotonic()
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env={**os.environ, "RAY_ADDRESS": ""})
     elapsed = time.monotonic() - t0

@@ -5,6 +5,7 @@ The cell: the comparison study's "ours aggressive" (merge, aggressive HVs, safe_
 folder the row's ``checkpoint`` names under ``data/reference/standard/``. The reference was made
 with the command's 8 episodes stepped together; here all 100 run in one batch (episode k of the
 seed is the same episode whatever its slot). Measured: about 13 s of CPU (a 2-core machine)."""
+
 from pathlib import Path
 
 import pandas as pd
@@ -27,8 +28,16 @@ def test_ours_aggressive_reproduces_its_reference_cell():
     assert (ref["scenario"], ref["backend"], int(ref["seed"]), int(ref["episodes"])) == ("merge", "fast", 10000, 100)
     run = REFERENCE / ref["checkpoint"]
     assert (run / "model.pt").is_file() and (run / "config.json").is_file()
-    out = evaluate(run, scenario=ref["scenario"], behavior=ref["behavior"], episodes=int(ref["episodes"]),
-                   safe_th=float(ref["safe_th"]), backend="fast", seed=int(ref["seed"]), num_envs=100)
+    out = evaluate(
+        run,
+        scenario=ref["scenario"],
+        behavior=ref["behavior"],
+        episodes=int(ref["episodes"]),
+        safe_th=float(ref["safe_th"]),
+        backend="fast",
+        seed=int(ref["seed"]),
+        num_envs=100,
+    )
     assert out["episodes"] == 100 and out["backend"] == "fast" and out["safe_th"] == 1.5
     # rates are counts over 100 episodes: equal exactly
     assert out["crash_rate"] == ref["crash_rate"]

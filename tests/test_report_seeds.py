@@ -1,4 +1,5 @@
 """Training seeds in the studies (reports.seeds) and the seed-level statistics (reports.stats)."""
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -20,8 +21,10 @@ def test_with_seeds_trains_each_cell_once_per_seed_and_seeds_the_pretraining():
     assert len({e.key for e in out.evaluations}) == 2
     assert with_seeds(plan, None) is plan
     # seed 0 is the profile's own seed: the same run as the unseeded plan's
-    assert TrainSpec.make("smoke", {"behavior": "aggressive", "seed": 0}).key == TrainSpec.make(
-        "smoke", {"behavior": "aggressive"}).key
+    assert (
+        TrainSpec.make("smoke", {"behavior": "aggressive", "seed": 0}).key
+        == TrainSpec.make("smoke", {"behavior": "aggressive"}).key
+    )
 
 
 @pytest.mark.parametrize("bad", [[], [1, 1], [-1], [0.5], "0,1", [True]])
@@ -31,13 +34,22 @@ def test_check_seeds_refuses(bad):
 
 
 def test_pool_seeds_episode_and_seed_level():
-    df = pd.DataFrame({"study": "s", "cell": ["a", "a", "a", "b"], "episodes": [100, 100, 100, 100],
-                       "crash_rate": [0.0, 0.5, 1.0, 0.2], "crash_rate_lo": 0.0, "crash_rate_hi": 1.0,
-                       "mission_failure_rate": [0.1, 0.9, 0.2, 0.0],
-                       "distance_travelled_av": [400.0, 420.0, 440.0, 500.0],
-                       "distance_travelled_av_lo": [399.0, 419.0, 439.0, 499.0],
-                       "distance_travelled_av_hi": [401.0, 421.0, 441.0, 501.0],
-                       "distinct_outcomes": [10, 20, 30, 1], "train_seed": [0, 1, 2, 0]})
+    df = pd.DataFrame(
+        {
+            "study": "s",
+            "cell": ["a", "a", "a", "b"],
+            "episodes": [100, 100, 100, 100],
+            "crash_rate": [0.0, 0.5, 1.0, 0.2],
+            "crash_rate_lo": 0.0,
+            "crash_rate_hi": 1.0,
+            "mission_failure_rate": [0.1, 0.9, 0.2, 0.0],
+            "distance_travelled_av": [400.0, 420.0, 440.0, 500.0],
+            "distance_travelled_av_lo": [399.0, 419.0, 439.0, 499.0],
+            "distance_travelled_av_hi": [401.0, 421.0, 441.0, 501.0],
+            "distinct_outcomes": [10, 20, 30, 1],
+            "train_seed": [0, 1, 2, 0],
+        }
+    )
     p = pool_seeds(df).set_index("cell")
     a = p.loc["a"]
     assert a.networks == 3 and a.episodes == 300 and a.crash_rate == pytest.approx(0.5)
@@ -46,7 +58,11 @@ def test_pool_seeds_episode_and_seed_level():
     # the seed-level interval is the bootstrap over the three networks: much wider than Wilson's
     assert a.crash_rate_seed_lo == pytest.approx(0.0) and a.crash_rate_seed_hi == pytest.approx(1.0)
     assert a.distance_travelled_av == pytest.approx(420.0)
-    assert a.distance_travelled_av_hi - a.distance_travelled_av_lo < 2.0 < a.distance_travelled_av_seed_hi - a.distance_travelled_av_seed_lo
+    assert (
+        a.distance_travelled_av_hi - a.distance_travelled_av_lo
+        < 2.0
+        < a.distance_travelled_av_seed_hi - a.distance_travelled_av_seed_lo
+    )
     assert a.networks_mf_below_half == 2 and a.train_seeds == "0,1,2"
     b = p.loc["b"]
     assert b.networks == 1 and b.crash_rate_seed_lo == b.crash_rate_seed_hi == pytest.approx(0.2)
@@ -64,8 +80,15 @@ def test_seed_level_intervals():
     d, lo, hi = stats.seed_level_difference_ci([0.9, 0.8, 1.0], [0.1, 0.0, 0.2])
     assert d == pytest.approx(0.8) and lo > 0.5 and hi < 1.0
     assert np.isnan(stats.seed_level_ci([])[0])
-    nets = pd.DataFrame({"level": [0.0] * 4, "mode": ["AV_S", "AV_S", "AV_E", "AV_E"], "train_seed": [0, 1, 0, 1],
-                         "crash_rate": [0.1, 0.1, 0.3, 0.5], "distance_travelled_av": [400.0, 400.0, 500.0, 400.0]})
+    nets = pd.DataFrame(
+        {
+            "level": [0.0] * 4,
+            "mode": ["AV_S", "AV_S", "AV_E", "AV_E"],
+            "train_seed": [0, 1, 0, 1],
+            "crash_rate": [0.1, 0.1, 0.3, 0.5],
+            "distance_travelled_av": [400.0, 400.0, 500.0, 400.0],
+        }
+    )
     g = stats.seed_level_gains(nets, ["level"]).iloc[0]
     assert g.PG_safety_seed_lo == pytest.approx(20.0) and g.PG_safety_seed_hi == pytest.approx(40.0)
     assert g.PG_efficiency_seed_lo == pytest.approx(-20.0) and g.PG_efficiency_seed_hi == pytest.approx(0.0)
@@ -79,10 +102,24 @@ def test_h1_is_tested_over_the_training_seeds_gains():
         for seed in (0, 1, 2):
             # AV_E crashes more the more aggressive the HVs; AV_S stays at 10 %: the gain rises with level
             c_e = 0.1 + 0.4 * level + 0.01 * seed
-            rows += [{"n_avs": 4, "level": level, "train_seed": seed, "mode": "AV_S", "crash_rate": 0.1,
-                      "distance_travelled_av": 500.0},
-                     {"n_avs": 4, "level": level, "train_seed": seed, "mode": "AV_E", "crash_rate": c_e,
-                      "distance_travelled_av": 400.0}]
+            rows += [
+                {
+                    "n_avs": 4,
+                    "level": level,
+                    "train_seed": seed,
+                    "mode": "AV_S",
+                    "crash_rate": 0.1,
+                    "distance_travelled_av": 500.0,
+                },
+                {
+                    "n_avs": 4,
+                    "level": level,
+                    "train_seed": seed,
+                    "mode": "AV_E",
+                    "crash_rate": c_e,
+                    "distance_travelled_av": 400.0,
+                },
+            ]
     nets = pd.DataFrame(rows)
     gains = paired_seed_gains(nets, ["n_avs", "level"])
     assert len(gains) == 12

@@ -3,6 +3,7 @@ data, the HTML page and report.md, and the command's bad-input messages.
 
 The machinery is driven by a constructed backend (no training): its numbers are functions of the
 cell, so the tests can say what each table must hold."""
+
 from __future__ import annotations
 
 import json
@@ -13,15 +14,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import RecordingBackend
 
-from socialdrive.reports import stats
 from socialdrive.cli import main
+from socialdrive.reports import stats
+from socialdrive.reports.build import build_report
 from socialdrive.reports.profiles import GRIDS_DIR, PROFILES, STUDIES, load_grid
 from socialdrive.reports.runner import Runner
 from socialdrive.reports.specs import EvalSpec, TrainSpec
-from socialdrive.reports.build import build_report
-
-from helpers import RecordingBackend
 
 CRASH = {"aggressive": 0.30, "moderate": 0.15, "conservative": 0.05, "mixed": 0.12}
 
@@ -64,7 +64,10 @@ class FakeBackend(RecordingBackend):
 
 def _specs(n_evals=3):
     t = TrainSpec.make("smoke", {"episodes": 2, "scenario": "merge", "behavior": "aggressive"})
-    evals = [EvalSpec.make("s", f"c{i}", t, "merge", b, 10) for i, b in enumerate(["aggressive", "moderate", "conservative"][:n_evals])]
+    evals = [
+        EvalSpec.make("s", f"c{i}", t, "merge", b, 10)
+        for i, b in enumerate(["aggressive", "moderate", "conservative"][:n_evals])
+    ]
     return t, evals
 
 
@@ -133,11 +136,30 @@ def test_transfer_training_runs_after_its_source(tmp_path):
 def test_a_error_and_gains_follow_their_definitions():
     assert stats.a_error(0.0, 400.0, 400.0) == 0.0
     assert math.isclose(stats.a_error(30.0, 300.0, 400.0), 2 / 3 * 30 + 1 / 3 * 100 * 0.25)
-    rows = pd.DataFrame([
-        {"level": 1.0, "mode": "AV_S", "episodes": 100, "crash_count": 5, "crash_rate": 0.05,
-         "distance_travelled_av": 330.0, "distance_travelled_av_lo": 320.0, "distance_travelled_av_hi": 340.0},
-        {"level": 1.0, "mode": "AV_E", "episodes": 100, "crash_count": 25, "crash_rate": 0.25,
-         "distance_travelled_av": 300.0, "distance_travelled_av_lo": 290.0, "distance_travelled_av_hi": 310.0}])
+    rows = pd.DataFrame(
+        [
+            {
+                "level": 1.0,
+                "mode": "AV_S",
+                "episodes": 100,
+                "crash_count": 5,
+                "crash_rate": 0.05,
+                "distance_travelled_av": 330.0,
+                "distance_travelled_av_lo": 320.0,
+                "distance_travelled_av_hi": 340.0,
+            },
+            {
+                "level": 1.0,
+                "mode": "AV_E",
+                "episodes": 100,
+                "crash_count": 25,
+                "crash_rate": 0.25,
+                "distance_travelled_av": 300.0,
+                "distance_travelled_av_lo": 290.0,
+                "distance_travelled_av_hi": 310.0,
+            },
+        ]
+    )
     pg = stats.performance_gains(rows, ["level"]).iloc[0]
     assert math.isclose(pg.PG_safety, 20.0) and pg.PG_safety_lo > 0 and pg.PG_safety_hi < 40
     assert math.isclose(pg.PG_efficiency, 10.0) and pg.PG_efficiency_lo < 10 < pg.PG_efficiency_hi
@@ -145,8 +167,9 @@ def test_a_error_and_gains_follow_their_definitions():
 
 def test_h1_supported_when_gain_rises_and_not_when_it_falls():
     levels = np.repeat([0.0, 0.25, 0.5, 0.75, 1.0], 1)
-    rising = pd.DataFrame({"level": levels, "PG_safety": [1, 3, 4, 8, 12], "PG_efficiency": [0.5, 1, 2, 2.5, 4],
-                           "n_avs": 4})
+    rising = pd.DataFrame(
+        {"level": levels, "PG_safety": [1, 3, 4, 8, 12], "PG_efficiency": [0.5, 1, 2, 2.5, 4], "n_avs": 4}
+    )
     h = stats.h1(rising)
     assert h.verdict == "supported"
     assert all(s["rho"] == pytest.approx(1.0) for s in h.statistics["series"])
@@ -175,15 +198,21 @@ def test_h2_compares_diagonal_and_off_diagonal_adaptation_error():
     assert h.verdict == "supported" and h.statistics["p"] < 0.01
     assert h.statistics["difference"] > 15
     ca = h.statistics["conservative_to_aggressive"]
-    assert {(x["train"], x["test"]) for x in ca} == {("merge, conservative", "merge, aggressive"),
-                                                    ("exit, conservative", "exit, aggressive")}
+    assert {(x["train"], x["test"]) for x in ca} == {
+        ("merge, conservative", "merge, aggressive"),
+        ("exit, conservative", "exit, aggressive"),
+    }
     assert stats.h2(_matrix(False)).verdict == "not supported"
     assert stats.h2(_matrix(True).iloc[:1, :1]).verdict == "inconclusive"
 
 
 def test_adaptation_matrices_take_dt_max_per_test_column():
-    df = pd.DataFrame([{"train_domain": a, "test_domain": b, "crash_rate": c, "distance_travelled_av": dt}
-                       for a, b, c, dt in [("A", "A", 0.0, 300), ("A", "B", 0.1, 200), ("B", "A", 0.2, 150), ("B", "B", 0.0, 400)]])
+    df = pd.DataFrame(
+        [
+            {"train_domain": a, "test_domain": b, "crash_rate": c, "distance_travelled_av": dt}
+            for a, b, c, dt in [("A", "A", 0.0, 300), ("A", "B", 0.1, 200), ("B", "A", 0.2, 150), ("B", "B", 0.0, 400)]
+        ]
+    )
     m = stats.adaptation_matrices(df)
     assert m["C"].loc["B", "A"] == pytest.approx(20.0)
     assert m["A_error"].loc["A", "A"] == pytest.approx(0.0)
@@ -215,10 +244,16 @@ def test_every_study_has_every_profile():
             assert g["study"] == study and g["eval_episodes"] >= 1
 
 
-@pytest.mark.parametrize("argv,expect", [
-    (["report", "nonsense", "--out", "x"], "unknown study 'nonsense'; accepted: calibration, adaptation"),
-    (["report", "all", "--profile", "huge", "--out", "x"], "unknown profile 'huge'; accepted: smoke, standard, paper"),
-])
+@pytest.mark.parametrize(
+    "argv,expect",
+    [
+        (["report", "nonsense", "--out", "x"], "unknown study 'nonsense'; accepted: calibration, adaptation"),
+        (
+            ["report", "all", "--profile", "huge", "--out", "x"],
+            "unknown profile 'huge'; accepted: smoke, standard, paper",
+        ),
+    ],
+)
 def test_report_bad_names_list_the_choices(argv, expect, capsys, tmp_path):
     assert main(argv[:-1] + [str(tmp_path / argv[-1])]) == 2
     err = capsys.readouterr().err
@@ -237,14 +272,17 @@ def _grids(tmp_path, **extra) -> Path:
 def test_grid_referring_to_a_missing_preset_or_checkpoint_says_which(tmp_path):
     d = tmp_path / "g1"
     shutil.copytree(GRIDS_DIR, d)
-    text = (d / "safety.toml").read_text().replace('[smoke]\n', '[smoke]\npresets = "data/presets/nowhere.json"\n', 1)
+    text = (d / "safety.toml").read_text().replace("[smoke]\n", '[smoke]\npresets = "data/presets/nowhere.json"\n', 1)
     (d / "safety.toml").write_text(text)
     with pytest.raises(ValueError, match="presets file 'data/presets/nowhere.json'"):
         build_report(["safety"], "smoke", tmp_path / "o1", backend=FakeBackend(), grids_dir=d, progress=False)
     d = tmp_path / "g2"
     shutil.copytree(GRIDS_DIR, d)
-    text = (d / "coordination.toml").read_text().replace(
-        '[standard]', '[smoke.checkpoints]\n"MAA aggressive" = "data/reference/no-run"\n\n[standard]', 1)
+    text = (
+        (d / "coordination.toml")
+        .read_text()
+        .replace("[standard]", '[smoke.checkpoints]\n"MAA aggressive" = "data/reference/no-run"\n\n[standard]', 1)
+    )
     (d / "coordination.toml").write_text(text)
     with pytest.raises(ValueError, match="checkpoint 'data/reference/no-run' for 'MAA aggressive'"):
         build_report(["coordination"], "smoke", tmp_path / "o2", backend=FakeBackend(), grids_dir=d, progress=False)
@@ -255,7 +293,9 @@ def test_report_page_has_every_table_figure_and_verdict(tmp_path, monkeypatch):
     fake = FakeBackend()
     grids = tmp_path / "grids"  # the smoke grids with enough episodes that the rates are not all rounding
     shutil.copytree(GRIDS_DIR, grids)
-    (grids / "profiles.toml").write_text((grids / "profiles.toml").read_text().replace("eval_episodes = 4", "eval_episodes = 200", 1))
+    (grids / "profiles.toml").write_text(
+        (grids / "profiles.toml").read_text().replace("eval_episodes = 4", "eval_episodes = 200", 1)
+    )
     monkeypatch.chdir(tmp_path)  # a relative --out, as users type it
     res = build_report(studies, "smoke", "out", backend=fake, workers=2, progress=False, grids_dir=grids)
     assert not res["failures"] and res["index"] == str(tmp_path / "out" / "index.html")
@@ -299,6 +339,7 @@ def test_report_page_has_every_table_figure_and_verdict(tmp_path, monkeypatch):
     assert json.loads((out / "timings.json").read_text())["total_wall_s"] >= 0
     # the publishable subset, with each run's network and config (what evaluate needs)
     from socialdrive.reports.export import export_reference
+
     ref = export_reference(out, tmp_path / "reference")
     # report.md is the page that ships; index.html (figures again as base64) is not copied
     assert (ref / "report.md").read_text() == (out / "report.md").read_text() and not (ref / "index.html").exists()
@@ -332,8 +373,9 @@ def test_speed_floor_note_only_when_conservative_cells_crash_with_a_20_m_s_floor
     for run, cfg in ((old, {}), (wide, {"av_target_speeds": [0, 5, 10, 15, 20, 25, 30]})):
         run.mkdir()
         (run / "config.json").write_text(json.dumps(cfg))
-    df = pd.DataFrame({"behavior": ["conservative", "aggressive"], "crash_rate": [0.9, 0.1],
-                       "checkpoint": [str(old), str(old)]})
+    df = pd.DataFrame(
+        {"behavior": ["conservative", "aggressive"], "crash_rate": [0.9, 0.1], "checkpoint": [str(old), str(old)]}
+    )
     (note,) = speed_floor_note(df)
     assert "90 %" in note and "20 m/s" in note
     assert speed_floor_note(df.assign(checkpoint=str(wide))) == []
@@ -357,8 +399,14 @@ def test_report_set_trains_every_cell_with_it_and_cells_pool_their_seeds(tmp_pat
     """``report --set``: every training carries the setting; the smoke comparison grid trains two
     seeds per cell, pooled into one row with both intervals and a per-network table."""
     fake = FakeBackend()
-    res = build_report(["comparison"], "smoke", tmp_path / "out", backend=fake, progress=False,
-                       train_overrides={"speed_floor": 0.0, "traffic": "mixed"})
+    res = build_report(
+        ["comparison"],
+        "smoke",
+        tmp_path / "out",
+        backend=fake,
+        progress=False,
+        train_overrides={"speed_floor": 0.0, "traffic": "mixed"},
+    )
     assert not res["failures"]
     configs = [json.loads(p.read_text()) for p in (tmp_path / "out" / "runs").glob("*/config.json")]
     assert configs and all(c["speed_floor"] == 0.0 and c["traffic"] == "mixed" for c in configs)
@@ -367,5 +415,7 @@ def test_report_set_trains_every_cell_with_it_and_cells_pool_their_seeds(tmp_pat
     assert set(nets["networks"]) == {"2 (seeds 0,1)"}
     assert {"C % episode-level", "C % seed-level", "MF % seed-level"} <= set(nets.columns)
     assert len(pd.read_parquet(tmp_path / "out" / "results" / "comparison.parquet")) == 2 * len(nets)
-    assert "--set speed_floor=0.0 --set traffic=mixed" in json.loads((tmp_path / "out" / "timings.json").read_text())[
-        "invocations"][0]["command"]
+    assert (
+        "--set speed_floor=0.0 --set traffic=mixed"
+        in json.loads((tmp_path / "out" / "timings.json").read_text())["invocations"][0]["command"]
+    )

@@ -1,6 +1,7 @@
 """reports end to end with the real commands (train / evaluate subprocesses): one study quickly,
 the whole smoke suite (``socialdrive demo`` = ``report all --profile smoke``), which issue 7 asks
 to pass in CI (about 2-3 minutes on 2 cores)."""
+
 from __future__ import annotations
 
 import json
@@ -20,7 +21,9 @@ pytest.importorskip("socialdrive.marl.evaluate")
 def test_one_cell_runs_train_and_evaluate_for_real_and_resumes(tmp_path):
     grids = tmp_path / "grids"
     shutil.copytree(GRIDS_DIR, grids)
-    (grids / "profiles.toml").write_text((grids / "profiles.toml").read_text().replace("eval_episodes = 4", "eval_episodes = 2", 1))
+    (grids / "profiles.toml").write_text(
+        (grids / "profiles.toml").read_text().replace("eval_episodes = 4", "eval_episodes = 2", 1)
+    )
     safety = (grids / "safety.toml").read_text().replace("safe_th = [0.0, 0.5]", "safe_th = [0.5]", 1)
     (grids / "safety.toml").write_text(safety)
     out = tmp_path / "out"

@@ -1,4 +1,5 @@
 """ScenarioOptions: one definition of the scenario options, validated once, round-tripped."""
+
 import pytest
 
 from socialdrive.traffic import ScenarioOptions, presets
@@ -21,8 +22,9 @@ def test_defaults_and_layout_resolution():
 
 def test_round_trip_and_normalisation():
     moderate = presets.paper()["moderate"]
-    opts = ScenarioOptions(n_avs=2.0, n_hvs=3, behavior=[moderate] * 3, spawn_speed=[20, 22],
-                           av_target_speeds=[10, 20, 30], duration=5)
+    opts = ScenarioOptions(
+        n_avs=2.0, n_hvs=3, behavior=[moderate] * 3, spawn_speed=[20, 22], av_target_speeds=[10, 20, 30], duration=5
+    )
     assert opts.n_avs == 2 and isinstance(opts.n_avs, int)
     assert opts.behavior == (moderate,) * 3 and opts.spawn_speed == (20, 22)
     assert opts.av_target_speeds == (10.0, 20.0, 30.0) and opts.duration == 5.0
@@ -32,24 +34,27 @@ def test_round_trip_and_normalisation():
         opts.n_avs = 3
 
 
-@pytest.mark.parametrize("bad, match", [
-    (dict(n_avs=-1), "n_avs=-1"),
-    (dict(n_hvs=2.5), "n_hvs=2.5"),
-    (dict(scenario="ramp"), "accepted: merge, exit, highway"),
-    (dict(layout="sparse"), "accepted: dense, paper"),
-    (dict(mission="bus"), "accepted: HV, AV, none"),
-    (dict(end_on_crash="never"), "accepted: all_avs, av, any"),
-    (dict(policy_frequency=2), "multiple of policy_frequency=2"),
-    (dict(simulation_frequency=0), "simulation_frequency=0"),
-    (dict(duration=-1), "duration=-1"),
-    (dict(av_target_speeds=[30, 20]), "av_target_speeds"),
-    (dict(speed_floor=50), "speed_floor=50"),
-    (dict(lanes=9), "lanes=9"),
-    (dict(behavior="reckless"), "unknown behavior 'reckless'"),
-    (dict(mission_behavior="reckless"), "unknown mission_behavior"),
-    (dict(presets={"x": 1}), "presets must map"),
-    (dict(n_hvs=200), "do not fit"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (dict(n_avs=-1), "n_avs=-1"),
+        (dict(n_hvs=2.5), "n_hvs=2.5"),
+        (dict(scenario="ramp"), "accepted: merge, exit, highway"),
+        (dict(layout="sparse"), "accepted: dense, paper"),
+        (dict(mission="bus"), "accepted: HV, AV, none"),
+        (dict(end_on_crash="never"), "accepted: all_avs, av, any"),
+        (dict(policy_frequency=2), "multiple of policy_frequency=2"),
+        (dict(simulation_frequency=0), "simulation_frequency=0"),
+        (dict(duration=-1), "duration=-1"),
+        (dict(av_target_speeds=[30, 20]), "av_target_speeds"),
+        (dict(speed_floor=50), "speed_floor=50"),
+        (dict(lanes=9), "lanes=9"),
+        (dict(behavior="reckless"), "unknown behavior 'reckless'"),
+        (dict(mission_behavior="reckless"), "unknown mission_behavior"),
+        (dict(presets={"x": 1}), "presets must map"),
+        (dict(n_hvs=200), "do not fit"),
+    ],
+)
 def test_validation_names_the_field(bad, match):
     with pytest.raises(ValueError, match=match):
         ScenarioOptions(**bad)
@@ -79,7 +84,8 @@ def test_both_backends_take_the_options():
     # the highway env's defaults are the options' defaults (but the scenario, fixed by the class)
     defaults = ScenarioEnv.default_config()
     assert {k: defaults[k] for k in ScenarioOptions.names() if k != "scenario"} == {
-        k: v for k, v in ScenarioOptions().to_dict().items() if k != "scenario"}
+        k: v for k, v in ScenarioOptions().to_dict().items() if k != "scenario"
+    }
     with pytest.raises(ValueError, match="unknown scenario option.*lane"):
         make_simulator("merge", "moderate", backend="fast", lane=2)
     with pytest.raises(ValueError, match="unknown merge option.*lane"):

@@ -1,12 +1,33 @@
 """`simulate` defaults to the fast backend; both backends give the same figures for a seed."""
+
 import json
 
 from socialdrive.cli import main
 
 
 def _simulate(capsys, *extra):
-    assert main(["simulate", "--scenario", "exit", "--behavior", "mixed", "--episodes", "3", "--seed", "11",
-                 "--n-hvs", "10", "--n-avs", "2", "--json", *extra]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--scenario",
+                "exit",
+                "--behavior",
+                "mixed",
+                "--episodes",
+                "3",
+                "--seed",
+                "11",
+                "--n-hvs",
+                "10",
+                "--n-avs",
+                "2",
+                "--json",
+                *extra,
+            ]
+        )
+        == 0
+    )
     return json.loads(capsys.readouterr().out)
 
 

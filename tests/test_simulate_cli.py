@@ -9,8 +9,24 @@ KEYS = ("episodes", "crash_rate", "mission_failure_rate", "distance_travelled_av
 
 
 def simulate(capsys, *extra):
-    code = main(["simulate", "--scenario", "merge", "--behavior", "aggressive", "--episodes", "2",
-                 "--n-avs", "1", "--n-hvs", "4", "--seed", "3", *extra])
+    code = main(
+        [
+            "simulate",
+            "--scenario",
+            "merge",
+            "--behavior",
+            "aggressive",
+            "--episodes",
+            "2",
+            "--n-avs",
+            "1",
+            "--n-hvs",
+            "4",
+            "--seed",
+            "3",
+            *extra,
+        ]
+    )
     out = capsys.readouterr()
     return code, out.out, out.err
 
@@ -58,14 +74,17 @@ def test_record_writes_one_trajectory_per_episode(capsys, tmp_path):
     assert t.n_vehicles == 5 and t.meta["scenario"] == "merge" and t.meta["episode"] == 0
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["--scenario", "roundabout", "--behavior", "moderate"], "merge, exit"),
-    (["--scenario", "merge", "--behavior", "reckless"], "aggressive, moderate, conservative"),
-    (["--scenario", "merge", "--behavior", "moderate", "--episodes", "0"], "--episodes"),
-    (["--scenario", "merge", "--behavior", "moderate", "--n-hvs", "500"], "do not fit"),
-    (["--scenario", "merge", "--behavior", "moderate", "--backend", "carla"], "highway, fast"),
-    (["--scenario", "merge", "--behavior", "moderate", "--presets", "/nonexistent.json"], "does not exist"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--scenario", "roundabout", "--behavior", "moderate"], "merge, exit"),
+        (["--scenario", "merge", "--behavior", "reckless"], "aggressive, moderate, conservative"),
+        (["--scenario", "merge", "--behavior", "moderate", "--episodes", "0"], "--episodes"),
+        (["--scenario", "merge", "--behavior", "moderate", "--n-hvs", "500"], "do not fit"),
+        (["--scenario", "merge", "--behavior", "moderate", "--backend", "carla"], "highway, fast"),
+        (["--scenario", "merge", "--behavior", "moderate", "--presets", "/nonexistent.json"], "does not exist"),
+    ],
+)
 def test_bad_input_exit_code_2_and_one_line(capsys, argv, needle):
     code = main(["simulate", *argv])
     err = capsys.readouterr().err

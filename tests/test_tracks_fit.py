@@ -1,12 +1,22 @@
 """Per-driver IDM fit, identifiability statements, episodes and MOBIL from tracks."""
+
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from socialdrive.calibration.idm_fit import (FIT_FIELDS, FitConfig, correlation_columns, effective_samples, fit_episode,
-                                 gap_speed_fit, literature_prior, population_prior, rmspe, simulate_gap)
+from socialdrive.calibration.idm_fit import (
+    FitConfig,
+    correlation_columns,
+    effective_samples,
+    fit_episode,
+    gap_speed_fit,
+    literature_prior,
+    population_prior,
+    rmspe,
+    simulate_gap,
+)
 from socialdrive.calibration.tracks import TracksConfig, add_leaders, fit_mobil, following_episodes, vehicle_table
 from socialdrive.traffic import DriverParams
 from socialdrive.traffic.drivers import equilibrium_gap, idm_acceleration
@@ -32,17 +42,27 @@ def test_simulate_gap_is_the_idm_of_traffic_drivers():
     assert rmspe(gap, gap) == 0.0
 
 
-@pytest.mark.parametrize("truth", [
-    DriverParams(time_headway=0.6, min_gap=1.0, max_accel=4.0, comfort_decel=6.0, desired_speed=28.0),
-    DriverParams(time_headway=2.0, min_gap=4.0, max_accel=1.2, comfort_decel=2.0, desired_speed=28.0),
-])
+@pytest.mark.parametrize(
+    "truth",
+    [
+        DriverParams(time_headway=0.6, min_gap=1.0, max_accel=4.0, comfort_decel=6.0, desired_speed=28.0),
+        DriverParams(time_headway=2.0, min_gap=4.0, max_accel=1.2, comfort_decel=2.0, desired_speed=28.0),
+    ],
+)
 def test_fit_recovers_a_known_driver_under_noise_and_its_intervals_hold_the_truth(truth):
     rng = np.random.default_rng(1)
     _, x_l, v_l = leader()
     gap = simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
     x_f = x_l - gap - 5.0
-    fit = fit_episode(x_l + rng.normal(0, 0.1, len(x_l)), v_l, x_f + rng.normal(0, 0.1, len(x_l)), DT, 5.0,
-                      follower_v=np.gradient(x_f, DT), config=FitConfig(maxiter=60))
+    fit = fit_episode(
+        x_l + rng.normal(0, 0.1, len(x_l)),
+        v_l,
+        x_f + rng.normal(0, 0.1, len(x_l)),
+        DT,
+        5.0,
+        follower_v=np.gradient(x_f, DT),
+        config=FitConfig(maxiter=60),
+    )
     for name in ("time_headway", "min_gap", "max_accel"):
         assert fit[f"{name}_identified"], fit["not_identified"]
         assert fit[name] == pytest.approx(getattr(truth, name), rel=0.15), name
@@ -60,8 +80,7 @@ def test_steady_following_identifies_neither_desired_speed_nor_braking_nor_both_
     t = np.arange(0.0, 30.0, DT)
     v_l = np.full(len(t), 12.0)  # a steady leader far below the desired speed, the follower in equilibrium
     x_l = 80.0 + v_l * t
-    gap = simulate_gap(truth, x_l, v_l, x0=80.0 - 5.0 - float(equilibrium_gap(truth, 12.0)), v0=12.0, dt=DT,
-                       length=5.0)
+    gap = simulate_gap(truth, x_l, v_l, x0=80.0 - 5.0 - float(equilibrium_gap(truth, 12.0)), v0=12.0, dt=DT, length=5.0)
     noise = np.random.default_rng(0).normal(0, 0.1, len(t))
     fit = fit_episode(x_l, v_l, x_l - gap - 5.0 + noise, DT, 5.0, v0=12.0, config=FitConfig(maxiter=30))
     assert not fit["desired_speed_identified"]
@@ -132,8 +151,19 @@ def test_leaders_and_episodes_follow_lanes_directions_and_gaps():
         lane_series = np.full(len(frames), lane)
         if vehicle == 2:
             lane_series[100:] = 1  # cuts in between 0 and 1 at 10 s
-        rows.append(pd.DataFrame({"frame": frames, "vehicle": vehicle, "x": x0 + 20.0 * frames * DT,
-                                  "y": 0.0, "vx": 20.0, "vy": 0.0, "lane": lane_series}))
+        rows.append(
+            pd.DataFrame(
+                {
+                    "frame": frames,
+                    "vehicle": vehicle,
+                    "x": x0 + 20.0 * frames * DT,
+                    "y": 0.0,
+                    "vx": 20.0,
+                    "vy": 0.0,
+                    "lane": lane_series,
+                }
+            )
+        )
     df = pd.concat(rows, ignore_index=True)
     header = {"n_vehicles": 4, "meta": {"length": [4.0, 4.0, 4.0, 4.0], "direction": ["+x"] * 4}}
     d = add_leaders(df, vehicle_table(header))
@@ -147,15 +177,31 @@ def test_leaders_and_episodes_follow_lanes_directions_and_gaps():
 
 
 def test_mobil_is_not_identifiable_without_lane_changes_and_recovered_with_them():
-    empty = pd.DataFrame({"vehicle": [1] * 5, "frame": range(5), "accepted": [False] * 5, "gain_ego": 0.5,
-                          "gain_others": -0.1, "a_new_follower": 0.0})
+    empty = pd.DataFrame(
+        {
+            "vehicle": [1] * 5,
+            "frame": range(5),
+            "accepted": [False] * 5,
+            "gain_ego": 0.5,
+            "gain_others": -0.1,
+            "a_new_follower": 0.0,
+        }
+    )
     out = fit_mobil(empty)
     assert not out["identified"] and out["reason"].startswith("not identifiable from this recording: 0 lane changes")
     rng = np.random.default_rng(0)
     ge, go = rng.uniform(-1, 2, 400), rng.uniform(-2, 1, 400)
     accepted = ge + 0.5 * go > 0.3  # a driver with politeness 0.5 and threshold 0.3 m/s^2
-    inst = pd.DataFrame({"vehicle": 1, "frame": range(400), "accepted": accepted, "gain_ego": ge, "gain_others": go,
-                         "a_new_follower": 0.0})
+    inst = pd.DataFrame(
+        {
+            "vehicle": 1,
+            "frame": range(400),
+            "accepted": accepted,
+            "gain_ego": ge,
+            "gain_others": go,
+            "a_new_follower": 0.0,
+        }
+    )
     fit = fit_mobil(inst)
     assert fit["identified"] and fit["accuracy"] > 0.97
     assert fit["politeness"] == pytest.approx(0.5, abs=0.1)
@@ -172,8 +218,19 @@ def test_lane_change_instances_see_the_gain_of_leaving_a_slow_leader():
         lanes = np.full(len(frames), lane)
         if vehicle == 0:
             lanes[20:] = 2
-        rows.append(pd.DataFrame({"frame": frames, "vehicle": vehicle, "x": x0 + v * frames * DT, "y": 0.0,
-                                  "vx": v, "vy": 0.0, "lane": lanes}))
+        rows.append(
+            pd.DataFrame(
+                {
+                    "frame": frames,
+                    "vehicle": vehicle,
+                    "x": x0 + v * frames * DT,
+                    "y": 0.0,
+                    "vx": v,
+                    "vy": 0.0,
+                    "lane": lanes,
+                }
+            )
+        )
     df = pd.concat(rows, ignore_index=True)
     header = {"n_vehicles": 4, "meta": {"length": [4.0] * 4, "direction": ["+x"] * 4}}
     vehicles = vehicle_table(header)
@@ -193,14 +250,24 @@ def test_a_driver_recorded_in_ngsim_feet_is_fitted_in_metres(tmp_path):
     from socialdrive.traffic.tracks import FEET, import_tracks, read_tracks
 
     truth = DriverParams(time_headway=1.5, min_gap=3.0, max_accel=2.0, comfort_decel=3.0)
-    rec = simulate_platoons({"x": truth}, n_platoons=1, platoon_size=1, duration=40.0, frame_rate=10.0,
-                            noise=0.0, lanes=1, seed=2)
+    rec = simulate_platoons(
+        {"x": truth}, n_platoons=1, platoon_size=1, duration=40.0, frame_rate=10.0, noise=0.0, lanes=1, seed=2
+    )
     tracks = rec["tracks"].merge(rec["tracks_meta"][["id", "drivingDirection"]], on="id")
     sign = np.where(tracks["drivingDirection"] == 1, -1.0, 1.0)  # highD direction 1 drives towards -x
     centre_x, centre_y = sign * (tracks["x"] + tracks["width"] / 2), sign * (tracks["y"] + tracks["height"] / 2)
-    rows = pd.DataFrame({"Vehicle_ID": tracks["id"], "Frame_ID": tracks["frame"], "Local_X": centre_y / FEET,
-                         "Local_Y": (centre_x + tracks["width"] / 2) / FEET, "v_Length": tracks["width"] / FEET,
-                         "v_Width": tracks["height"] / FEET, "v_Vel": 0.0, "Lane_ID": tracks["laneId"]})
+    rows = pd.DataFrame(
+        {
+            "Vehicle_ID": tracks["id"],
+            "Frame_ID": tracks["frame"],
+            "Local_X": centre_y / FEET,
+            "Local_Y": (centre_x + tracks["width"] / 2) / FEET,
+            "v_Length": tracks["width"] / FEET,
+            "v_Width": tracks["height"] / FEET,
+            "v_Vel": 0.0,
+            "Lane_ID": tracks["laneId"],
+        }
+    )
     path = tmp_path / "ngsim.csv"
     rows.to_csv(path, index=False)
     import_tracks(path, "ngsim", tmp_path / "t.parquet", progress=False)

@@ -1,6 +1,7 @@
 """Importers of recorded tracks (traffic.tracks): hand-written highD / NGSIM files, files in the
 layout of the official NGSIM export (calibration.ngsim_export), real NGSIM I-80 trajectories
 (tests/data), and the errors: one line naming file, row, column or vehicle; nothing written."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,12 +10,19 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from socialdrive import cli
 from socialdrive.calibration.ngsim_export import SMALL, pairs_to_layout, write_ngsim_export
 from socialdrive.calibration.tracks import add_leaders, vehicle_table
-from socialdrive import cli
+from socialdrive.traffic.tracks import (
+    FEET,
+    TracksFileError,
+    canonical_name,
+    import_tracks,
+    list_tracks,
+    read_tracks,
+    recording_periods,
+)
 from socialdrive.traffic.trajectory import Trajectory
-from socialdrive.traffic.tracks import (FEET, TracksFileError, canonical_name, import_tracks, list_tracks, read_tracks,
-                            recording_periods)
 
 DATA = Path(__file__).parent / "data"
 
@@ -47,12 +55,16 @@ def write_highd(tmp_path, tracks=HIGHD_TRACKS, meta=HIGHD_META, recording=HIGHD_
 
 def ngsim_rows(vehicles=((4, 0, 100.0, 50.0, 2), (9, 2, 40.0, 45.0, 3)), frames=30):
     """Vehicles (id, first frame, Local_Y [ft], speed [ft/s], lane) at 10 Hz, one per row block."""
-    lines = ["Vehicle_ID,Frame_ID,Total_Frames,Global_Time,Local_X,Local_Y,Global_X,Global_Y,v_Length,v_Width,"
-             "v_Class,v_Vel,v_Acc,Lane_ID,Preceding,Following,Space_Headway,Time_Headway"]
+    lines = [
+        "Vehicle_ID,Frame_ID,Total_Frames,Global_Time,Local_X,Local_Y,Global_X,Global_Y,v_Length,v_Width,"
+        "v_Class,v_Vel,v_Acc,Lane_ID,Preceding,Following,Space_Headway,Time_Headway"
+    ]
     for vid, first, y0, speed, lane in vehicles:
         for k in range(frames):
-            lines.append(f"{vid},{first + k},{frames},{1118846979700 + 100 * (first + k)},{12.0 * lane:.1f},"
-                         f"{y0 + speed * 0.1 * k:.3f},0,0,15.0,6.0,2,{speed + (-3 if k % 2 else 3):.1f},0,{lane},0,0,0,0")
+            lines.append(
+                f"{vid},{first + k},{frames},{1118846979700 + 100 * (first + k)},{12.0 * lane:.1f},"
+                f"{y0 + speed * 0.1 * k:.3f},0,0,15.0,6.0,2,{speed + (-3 if k % 2 else 3):.1f},0,{lane},0,0,0,0"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -85,8 +97,12 @@ def test_highd_folder_one_file_three_files_and_any_row_order_give_the_same_table
     tracks = write_highd(tmp_path)
     import_tracks(tracks, "highd", tmp_path / "a.parquet", progress=False)
     import_tracks(tmp_path, "highd", tmp_path / "b.parquet", progress=False)
-    import_tracks([tracks, tmp_path / "07_tracksMeta.csv", tmp_path / "07_recordingMeta.csv"], None,
-                  tmp_path / "c.parquet", progress=False)
+    import_tracks(
+        [tracks, tmp_path / "07_tracksMeta.csv", tmp_path / "07_recordingMeta.csv"],
+        None,
+        tmp_path / "c.parquet",
+        progress=False,
+    )
     import_tracks(tmp_path / "07_recordingMeta.csv", None, tmp_path / "d.parquet", progress=False)
     shuffled = tmp_path / "shuffled"
     shuffled.mkdir()
@@ -101,17 +117,29 @@ def test_highd_folder_one_file_three_files_and_any_row_order_give_the_same_table
         assert other.equals(ref), name
 
 
-@pytest.mark.parametrize("case, expected", [
-    ("missing column", "07_tracks.csv, row 1, column 'xVelocity': missing column"),
-    ("not a number", "07_tracks.csv, row 4, column 'y': 'abc' is not a number"),
-    ("frame rate 0", "07_recordingMeta.csv, row 2, column 'frameRate': frame rate 0 must be > 0 Hz"),
-    ("bad direction", "07_tracksMeta.csv, row 3, column 'drivingDirection': 3 is not 1 (-x, upper carriageway) or 2"),
-    ("cut file", "07_tracks.csv, row 8: truncated: vehicle 3 has 2 of its 3 rows (numFrames); 1 vehicle(s) miss rows"),
-    ("no meta row", "07_tracks.csv, row 7, column 'id': vehicle 3 has no row in 07_tracksMeta.csv"),
-    ("off its carriageway", "07_tracks.csv, row 7, column 'y': vehicle 3 (drivingDirection 1) drives at y 8.90 m, "
-                            "outside its carriageway 4.00-11.60 m (upperLaneMarkings"),
-    ("two different rows", "07_tracks.csv, row 10: vehicle 1 has two different rows for frame 3 (rows 4 and 10)"),
-])
+@pytest.mark.parametrize(
+    "case, expected",
+    [
+        ("missing column", "07_tracks.csv, row 1, column 'xVelocity': missing column"),
+        ("not a number", "07_tracks.csv, row 4, column 'y': 'abc' is not a number"),
+        ("frame rate 0", "07_recordingMeta.csv, row 2, column 'frameRate': frame rate 0 must be > 0 Hz"),
+        (
+            "bad direction",
+            "07_tracksMeta.csv, row 3, column 'drivingDirection': 3 is not 1 (-x, upper carriageway) or 2",
+        ),
+        (
+            "cut file",
+            "07_tracks.csv, row 8: truncated: vehicle 3 has 2 of its 3 rows (numFrames); 1 vehicle(s) miss rows",
+        ),
+        ("no meta row", "07_tracks.csv, row 7, column 'id': vehicle 3 has no row in 07_tracksMeta.csv"),
+        (
+            "off its carriageway",
+            "07_tracks.csv, row 7, column 'y': vehicle 3 (drivingDirection 1) drives at y 8.90 m, "
+            "outside its carriageway 4.00-11.60 m (upperLaneMarkings",
+        ),
+        ("two different rows", "07_tracks.csv, row 10: vehicle 1 has two different rows for frame 3 (rows 4 and 10)"),
+    ],
+)
 def test_malformed_highd_is_one_line_naming_file_row_column_and_writes_nothing(tmp_path, case, expected):
     tracks, meta, recording = HIGHD_TRACKS, HIGHD_META, HIGHD_RECORDING
     if case == "missing column":
@@ -204,14 +232,15 @@ def test_official_layout_imports_with_vehicles_keyed_by_location_period_and_id(e
     result = import_tracks(path, None, out, progress=False)
     assert result["vehicles"] == 10 and result["duplicates_dropped"] == 6
     assert result["rows"] == info["rows"] - 6
-    assert result["locations"] == {"peachtree": {"vehicles": 4, "rows": pytest.approx(result["locations"]["peachtree"]
-                                                                                      ["rows"]), "periods": [1]},
-                                   "us-101": {"vehicles": 6, "rows": result["locations"]["us-101"]["rows"],
-                                              "periods": [1, 2]}}
+    assert result["locations"] == {
+        "peachtree": {"vehicles": 4, "rows": pytest.approx(result["locations"]["peachtree"]["rows"]), "periods": [1]},
+        "us-101": {"vehicles": 6, "rows": result["locations"]["us-101"]["rows"], "periods": [1, 2]},
+    }
     df, header = read_tracks(out)
     meta = header["meta"]
     assert sorted(zip(meta["location"], meta["period"], meta["vehicle_id"])) == sorted(
-        [("peachtree", 1, v) for v in (1, 2, 3, 4)] + [("us-101", p, v) for p in (1, 2) for v in (1, 2, 3)])
+        [("peachtree", 1, v) for v in (1, 2, 3, 4)] + [("us-101", p, v) for p in (1, 2) for v in (1, 2, 3)]
+    )
     assert set(meta["direction"]) == {"+x", "northbound", "southbound"}
     # Frames never shared between two (location, period) blocks.
     blocks = [(b["first_frame"], b["last_frame"]) for b in header["meta"]["blocks"]]
@@ -261,21 +290,32 @@ def test_a_cut_export_is_reported_as_truncated(export, tmp_path):
     assert kept["vehicles"] == 10 and kept["partial_vehicles"] >= 1
     half = tmp_path / "half.csv"
     half.write_text("\n".join(lines[:-40]) + "\n" + lines[-40][:9])  # cut in the middle of a line
-    with pytest.raises(TracksFileError, match=rf"^half.csv, row {len(lines) - 39}: has \d+ fields where the header has 25"):
+    with pytest.raises(
+        TracksFileError, match=rf"^half.csv, row {len(lines) - 39}: has \d+ fields where the header has 25"
+    ):
         import_tracks(half, "ngsim", tmp_path / "o.parquet", progress=False)
 
 
-@pytest.mark.parametrize("edit, expected", [
-    ("empty", "i80.csv, row 13, column 'v_Width': empty value (a number is required)"),
-    ("text", "i80.csv, row 13, column 'Local_Y': 'abc' is not a number"),
-    ("conflict", "i80.csv, row 62: vehicle 4 (period 1) has two different rows for frame 5 (rows 7 and 62)"),
-    ("total", "i80.csv, column 'Total_Frames': vehicle 4 (period 1) has 30 rows but Total_Frames says 29"),
-    ("direction", "i80.csv, row 2, column 'Direction': 7 is not a direction (accepted: 1 east, 2 north, 3 west, "
-                  "4 south, or blank)"),
-    ("column", "i80.csv, row 1, column 'Lane_ID': missing column"),
-    ("reused id", "i80.csv, row 62: vehicle 4 (period 1) has two different rows for frame 5 (rows 7 and 62) (no "
-                  "Global_Time column: a Vehicle_ID reused in another recording period cannot be told apart)"),
-])
+@pytest.mark.parametrize(
+    "edit, expected",
+    [
+        ("empty", "i80.csv, row 13, column 'v_Width': empty value (a number is required)"),
+        ("text", "i80.csv, row 13, column 'Local_Y': 'abc' is not a number"),
+        ("conflict", "i80.csv, row 62: vehicle 4 (period 1) has two different rows for frame 5 (rows 7 and 62)"),
+        ("total", "i80.csv, column 'Total_Frames': vehicle 4 (period 1) has 30 rows but Total_Frames says 29"),
+        (
+            "direction",
+            "i80.csv, row 2, column 'Direction': 7 is not a direction (accepted: 1 east, 2 north, 3 west, "
+            "4 south, or blank)",
+        ),
+        ("column", "i80.csv, row 1, column 'Lane_ID': missing column"),
+        (
+            "reused id",
+            "i80.csv, row 62: vehicle 4 (period 1) has two different rows for frame 5 (rows 7 and 62) (no "
+            "Global_Time column: a Vehicle_ID reused in another recording period cannot be told apart)",
+        ),
+    ],
+)
 def test_malformed_ngsim_names_row_and_column(tmp_path, edit, expected):
     text = ngsim_rows().splitlines()
     if edit == "empty":
@@ -346,8 +386,9 @@ def test_import_tracks_command(tmp_path, capsys, export):
     (tmp_path / "07_recordingMeta.csv").write_text("id,frameRate\n1,0\n")
     assert cli.main(["import-tracks", "--format", "highd", str(path), "--out", str(tmp_path / "u.parquet")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == ("socialdrive import-tracks: error: 07_recordingMeta.csv, row 2, column 'frameRate': "
-                   "frame rate 0 must be > 0 Hz")
+    assert err == (
+        "socialdrive import-tracks: error: 07_recordingMeta.csv, row 2, column 'frameRate': frame rate 0 must be > 0 Hz"
+    )
     with pytest.raises(SystemExit) as info:
         cli.main(["import-tracks", "--format", "waymo", str(path), "--out", str(out)])
     assert info.value.code == 2 and "invalid choice: 'waymo'" in capsys.readouterr().err
@@ -359,7 +400,25 @@ def test_import_tracks_command(tmp_path, capsys, export):
     assert "--out is required" in capsys.readouterr().err
     assert cli.main(["import-tracks", str(csv_path), "--location", "lankershim", "--out", str(out)]) == 2
     assert "location 'lankershim' is not in the file (it holds: peachtree, us-101)" in capsys.readouterr().err
-    assert cli.main(["import-tracks", str(csv_path), "--period", "2", "--location", "us-101", "--out",
-                     str(tmp_path / "p2.parquet"), "--no-progress"]) == 0
+    assert (
+        cli.main(
+            [
+                "import-tracks",
+                str(csv_path),
+                "--period",
+                "2",
+                "--location",
+                "us-101",
+                "--out",
+                str(tmp_path / "p2.parquet"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
-    assert "3 vehicles" in printed and "us-101: periods 2, 3 vehicles" in printed and "2 exact duplicate rows dropped" in printed
+    assert (
+        "3 vehicles" in printed
+        and "us-101: periods 2, 3 vehicles" in printed
+        and "2 exact duplicate rows dropped" in printed
+    )

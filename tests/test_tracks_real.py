@@ -1,5 +1,6 @@
 """The IDM fit on real recordings: NGSIM I-80 leader-follower pairs in stop-and-go traffic
 (tests/data/README.md), not constructed tracks."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -19,8 +20,13 @@ def episode(pairs, pair_id):
     assert (np.diff(g["frame_id"]) == 1).all()
     lf, ll = float(g["v_length"].iloc[0]), float(g["preceding_length"].iloc[0])
     # local_y is the front bumper: the centres lie half a length behind
-    return (g["preceding_local_y"].to_numpy() - ll / 2, g["preceding_vel"].to_numpy(), g["local_y"].to_numpy() - lf / 2,
-            0.1, (lf + ll) / 2), g
+    return (
+        g["preceding_local_y"].to_numpy() - ll / 2,
+        g["preceding_vel"].to_numpy(),
+        g["local_y"].to_numpy() - lf / 2,
+        0.1,
+        (lf + ll) / 2,
+    ), g
 
 
 @pytest.fixture(scope="module")
@@ -29,11 +35,18 @@ def fits():
     out = {}
     for pid in PAIRS:
         args, g = episode(pairs, pid)
-        out[pid] = {prior: fit_episode(*args, follower_v=g["v_vel"].to_numpy(), config=FitConfig(),
-                                       prior=literature_prior() if prior == "literature" else None)
-                    for prior in ("none", "literature")}
-        out[pid]["gap_per_speed"] = float(np.median(((g["preceding_local_y"] - g["local_y"] - g["preceding_length"])
-                                                     / g["v_vel"])[g["v_vel"] > 1.0]))
+        out[pid] = {
+            prior: fit_episode(
+                *args,
+                follower_v=g["v_vel"].to_numpy(),
+                config=FitConfig(),
+                prior=literature_prior() if prior == "literature" else None,
+            )
+            for prior in ("none", "literature")
+        }
+        out[pid]["gap_per_speed"] = float(
+            np.median(((g["preceding_local_y"] - g["local_y"] - g["preceding_length"]) / g["v_vel"])[g["v_vel"] > 1.0])
+        )
     return out
 
 

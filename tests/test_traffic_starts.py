@@ -1,21 +1,22 @@
 """The start rules (scenario option ``traffic``), the paper layout's failure physics and the
 per-episode outcomes: platoon (the authors' start), mixed, driver heterogeneity, the egoists'
 termination, the exit rules, both backends step by step, and the commands' flags."""
+
 import json
 
 import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
-
 from helpers import run_cli
 from test_validate_backends import _compare_steps, _pair
+
 from socialdrive.traffic import make_simulator
 from socialdrive.traffic import presets as presets_mod
-from socialdrive.traffic.options import ScenarioOptions
-from socialdrive.traffic.params import FIELD_RANGES, DriverParams
-from socialdrive.traffic.presets import AV_DRIVER_PARAMS
 from socialdrive.traffic.option_checks import check_hv_count
+from socialdrive.traffic.options import ScenarioOptions
+from socialdrive.traffic.params import FIELD_RANGES
+from socialdrive.traffic.presets import AV_DRIVER_PARAMS
 from socialdrive.traffic.scenarios import VEHICLE_LENGTH
 from socialdrive.traffic.starts import GAP_SCALE, MIXED_SPEED_JITTER, episode_start, equilibrium_gap, spread_drivers
 
@@ -70,7 +71,7 @@ def test_mixed_draws_counts_orders_gaps_and_speeds():
     counts, av_ranks = set(), []
     for s in starts:
         c = s.conditions
-        assert 8 <= s.n_hvs <= 14 and c.present[:4 + s.n_hvs].all() and not c.present[4 + s.n_hvs:].any()
+        assert 8 <= s.n_hvs <= 14 and c.present[: 4 + s.n_hvs].all() and not c.present[4 + s.n_hvs :].any()
         counts.add(s.n_hvs)
         line = _line(s)
         assert line[0] >= 4, "an HV leads the line: the AVs cannot drive off ahead"
@@ -98,8 +99,7 @@ def test_driver_spread_and_a_presets_files_spread():
             v = getattr(d, f)
             assert (v >= lo if inclusive else v > lo) and v <= hi
     # the file's absolute sd wins over the relative one, field by field
-    out = spread_drivers([p] * 200, ["moderate"] * 200, np.random.default_rng(2), 0.0,
-                         {"moderate": {"min_gap": 0.5}})
+    out = spread_drivers([p] * 200, ["moderate"] * 200, np.random.default_rng(2), 0.0, {"moderate": {"min_gap": 0.5}})
     assert all(d.time_headway == p.time_headway for d in out)
     assert 0.4 < np.std([d.min_gap for d in out]) < 0.6
     # through the options: the mission driver keeps its parameters, the HVs spread
@@ -117,7 +117,9 @@ def test_hv_count_and_option_errors():
             check_hv_count(bad)
     with pytest.raises(ValueError, match="needs traffic='mixed'"):
         ScenarioOptions(layout="paper", n_hvs="8-14")
-    with pytest.raises(ValueError, match="unknown traffic 'mixd'; accepted on layout 'paper': equilibrium, platoon, mixed"):
+    with pytest.raises(
+        ValueError, match="unknown traffic 'mixd'; accepted on layout 'paper': equilibrium, platoon, mixed"
+    ):
         ScenarioOptions(layout="paper", traffic="mixd")
     with pytest.raises(ValueError, match="does not apply to layout 'dense'; accepted: slots"):
         ScenarioOptions(layout="dense", traffic="mixed")
@@ -135,12 +137,27 @@ def test_layout_defaults_floor_and_start():
     assert ScenarioOptions(scenario="exit", layout="paper", traffic="mixed").resolved_exit_rule == "lane_change"
 
 
-@pytest.mark.parametrize("scenario,traffic,n_hvs,behavior,seed", [
-    ("merge", "mixed", "8-14", "mixed", 0), ("merge", "platoon", 12, "aggressive", 1),
-    ("exit", "mixed", "8-14", "moderate", 2), ("exit", "platoon", 12, "aggressive", 3)])
+@pytest.mark.parametrize(
+    "scenario,traffic,n_hvs,behavior,seed",
+    [
+        ("merge", "mixed", "8-14", "mixed", 0),
+        ("merge", "platoon", 12, "aggressive", 1),
+        ("exit", "mixed", "8-14", "moderate", 2),
+        ("exit", "platoon", 12, "aggressive", 3),
+    ],
+)
 def test_backends_agree_step_by_step_on_the_new_starts(scenario, traffic, n_hvs, behavior, seed):
-    h, f = _pair(scenario, behavior, n_avs=4, n_hvs=n_hvs, seed=seed, layout="paper", traffic=traffic,
-                 driver_spread=0.1, presets=presets_mod.authors() if traffic == "platoon" else None)
+    h, f = _pair(
+        scenario,
+        behavior,
+        n_avs=4,
+        n_hvs=n_hvs,
+        seed=seed,
+        layout="paper",
+        traffic=traffic,
+        driver_spread=0.1,
+        presets=presets_mod.authors() if traffic == "platoon" else None,
+    )
     rng = np.random.default_rng(seed)
     _compare_steps(h, f, [rng.integers(0, 5, size=(1, 4)) for _ in range(18)])
 
@@ -148,8 +165,9 @@ def test_backends_agree_step_by_step_on_the_new_starts(scenario, traffic, n_hvs,
 def _idle_episode(scenario, backend="fast", seed=7, **options):
     """One aggressive paper-layout episode (4 AVs, 12 HVs) with idle AVs, at most 18 policy steps:
     ``(steps, metrics, trajectory)`` of it when it ended (trajectory None unless ``record=True``)."""
-    sim = make_simulator(scenario, "aggressive", num_envs=1, n_avs=4, n_hvs=12, seed=seed, backend=backend,
-                         layout="paper", **options)
+    sim = make_simulator(
+        scenario, "aggressive", num_envs=1, n_avs=4, n_hvs=12, seed=seed, backend=backend, layout="paper", **options
+    )
     sim.reset()
     for t in range(18):
         _, info = sim.step(np.full((1, 4), 1))
@@ -177,8 +195,10 @@ def test_egoist_training_does_not_end_on_the_mergers_crash(backend):
 def test_swerve_at_ramp_counts_as_the_decision_and_crosses_the_right_lane():
     """The authors' exit rule: the exiting vehicle, boxed in on the left lane, heads for the ramp at
     aux_end from the left lane; the physical rule never gets it there."""
-    res = {rule: _idle_episode("exit", seed=0, presets=presets_mod.authors(), exit_rule=rule, record=True)[1:]
-           for rule in ("swerve_at_ramp", "lane_change")}
+    res = {
+        rule: _idle_episode("exit", seed=0, presets=presets_mod.authors(), exit_rule=rule, record=True)[1:]
+        for rule in ("swerve_at_ramp", "lane_change")
+    }
     m, traj = res["swerve_at_ramp"]
     assert m["mission_decision_time"] is not None
     mission = int(np.flatnonzero(traj.is_mission)[0])
@@ -191,16 +211,23 @@ def test_swerve_at_ramp_counts_as_the_decision_and_crosses_the_right_lane():
 def test_train_config_takes_every_new_option_and_old_runs_keep_theirs(tmp_path):
     from socialdrive.marl.config import from_dict, load_config
 
-    cfg = load_config("standard", overrides=["traffic=mixed", "n_hvs=8-14", "speed_floor=0", "driver_spread=0.1",
-                                             "gap_scale=0.9,1.5"])
+    cfg = load_config(
+        "standard", overrides=["traffic=mixed", "n_hvs=8-14", "speed_floor=0", "driver_spread=0.1", "gap_scale=0.9,1.5"]
+    )
     opts = cfg.scenario_options
-    assert (opts.traffic, opts.n_hvs, opts.speed_floor, opts.driver_spread, opts.gap_scale) == \
-        ("mixed", "8-14", 0.0, 0.1, (0.9, 1.5))
+    assert (opts.traffic, opts.n_hvs, opts.speed_floor, opts.driver_spread, opts.gap_scale) == (
+        "mixed",
+        "8-14",
+        0.0,
+        0.1,
+        (0.9, 1.5),
+    )
     flat = load_config("standard").to_dict()
     assert (flat["traffic"], flat["speed_floor"], flat["exit_rule"]) == ("platoon", 10.0, "swerve_at_ramp")
     assert load_config("standard", overrides=["mode=AV_E"]).scenario_options.end_on_crash == "av_only"
-    old = {k: v for k, v in flat.items() if k not in ("traffic", "speed_floor", "driver_spread", "gap_scale",
-                                                      "exit_rule")}
+    old = {
+        k: v for k, v in flat.items() if k not in ("traffic", "speed_floor", "driver_spread", "gap_scale", "exit_rule")
+    }
     was = from_dict(old)
     assert (was.scenario_options.resolved_traffic, was.scenario_options.resolved_speed_floor) == ("equilibrium", 0.0)
     assert not {"traffic", "speed_floor", "driver_spread", "gap_scale", "exit_rule"} & set(was.key_dict())
@@ -210,9 +237,27 @@ def test_train_config_takes_every_new_option_and_old_runs_keep_theirs(tmp_path):
 
 def test_simulate_episodes_out_and_distinct_outcomes(capsys, tmp_path):
     out = tmp_path / "eps.csv"
-    code, stdout, _ = run_cli(capsys, "simulate", "--scenario", "merge", "--behavior", "aggressive", "--av-policy",
-                              "idm", "--episodes", "30", "--traffic", "mixed", "--speed-floor", "0", "--seed", "2",
-                              "--episodes-out", out, "--json")
+    code, stdout, _ = run_cli(
+        capsys,
+        "simulate",
+        "--scenario",
+        "merge",
+        "--behavior",
+        "aggressive",
+        "--av-policy",
+        "idm",
+        "--episodes",
+        "30",
+        "--traffic",
+        "mixed",
+        "--speed-floor",
+        "0",
+        "--seed",
+        "2",
+        "--episodes-out",
+        out,
+        "--json",
+    )
     s = json.loads(stdout)
     assert code == 0 and (s["layout"], s["traffic"], s["speed_floor"], s["n_hvs"]) == ("paper", "mixed", 0.0, "8-14")
     df = pd.read_csv(out)
@@ -222,22 +267,45 @@ def test_simulate_episodes_out_and_distinct_outcomes(capsys, tmp_path):
     keys = {(bool(r.crashed), bool(r.mission_failed), round(r.distance_travelled_av, 1)) for r in df.itertuples()}
     assert s["distinct_outcomes"] == len(keys) > 15
     pq = tmp_path / "eps.parquet"
-    code, stdout, _ = run_cli(capsys, "simulate", "--scenario", "merge", "--behavior", "aggressive", "--episodes",
-                              "5", "--episodes-out", pq, "--json")
+    code, stdout, _ = run_cli(
+        capsys,
+        "simulate",
+        "--scenario",
+        "merge",
+        "--behavior",
+        "aggressive",
+        "--episodes",
+        "5",
+        "--episodes-out",
+        pq,
+        "--json",
+    )
     assert code == 0 and len(pd.read_parquet(pq)) == 5 and json.loads(stdout)["traffic"] == "platoon"
 
 
-@pytest.mark.parametrize("flags,needle", [
-    (["--traffic", "mixd"], "unknown traffic 'mixd'"),
-    (["--n-hvs", "8-14"], "needs traffic='mixed'"),
-    (["--episodes-out", "eps.txt"], "must name a .parquet or .csv file"),
-    (["--layout", "dense", "--traffic", "mixed"], "does not apply to layout 'dense'"),
-    (["--exit-rule", "jump"], "unknown exit_rule 'jump'"),
-    (["--driver-spread", "3"], "driver_spread"),
-])
+@pytest.mark.parametrize(
+    "flags,needle",
+    [
+        (["--traffic", "mixd"], "unknown traffic 'mixd'"),
+        (["--n-hvs", "8-14"], "needs traffic='mixed'"),
+        (["--episodes-out", "eps.txt"], "must name a .parquet or .csv file"),
+        (["--layout", "dense", "--traffic", "mixed"], "does not apply to layout 'dense'"),
+        (["--exit-rule", "jump"], "unknown exit_rule 'jump'"),
+        (["--driver-spread", "3"], "driver_spread"),
+    ],
+)
 def test_simulate_bad_scenario_flags(capsys, tmp_path, flags, needle):
-    code, out, err = run_cli(capsys, "simulate", "--scenario", "merge", "--behavior", "aggressive",
-                             "--episodes", "2", *[str(tmp_path / f) if f.endswith(".txt") else f for f in flags])
+    code, out, err = run_cli(
+        capsys,
+        "simulate",
+        "--scenario",
+        "merge",
+        "--behavior",
+        "aggressive",
+        "--episodes",
+        "2",
+        *[str(tmp_path / f) if f.endswith(".txt") else f for f in flags],
+    )
     assert code == 2 and needle in err and "Traceback" not in err and out == ""
     assert not list(tmp_path.iterdir())
 
@@ -267,8 +335,18 @@ def test_a_new_scenario_is_one_class_in_the_registry():
         out = {}
         for backend in ("highway", "fast"):
             for scenario in ("merge", "late_merge"):
-                sim = make_simulator(scenario, "aggressive", num_envs=1, n_avs=4, n_hvs=12, seed=2, backend=backend,
-                                     layout="paper", record=True, speed_floor=0.0)
+                sim = make_simulator(
+                    scenario,
+                    "aggressive",
+                    num_envs=1,
+                    n_avs=4,
+                    n_hvs=12,
+                    seed=2,
+                    backend=backend,
+                    layout="paper",
+                    record=True,
+                    speed_floor=0.0,
+                )
                 sim.reset()
                 for _ in range(18):
                     _, info = sim.step(np.array([[4, 1, 1, 1]]))  # the rearmost AV (av_0) brakes: the merger gets in

@@ -1,20 +1,23 @@
 """The fast backend against the highway backend (highway-env): exact checks on small scenes,
 loose statistics on a few seeds, and the ``socialdrive validate-backends`` command."""
+
 import json
 
 import numpy as np
 import pytest
+from helpers import run_cli
 
 from socialdrive.reports import validate as backend_validation
-from helpers import run_cli
 from socialdrive.traffic import make_simulator
 from socialdrive.traffic.av_policies import run_episodes
 
 
 def _pair(scenario, behavior, n_avs, n_hvs, seed=0, **config):
     kw = dict(num_envs=1, n_avs=n_avs, n_hvs=n_hvs, seed=seed, **config)
-    return (make_simulator(scenario, behavior, backend="highway", **kw),
-            make_simulator(scenario, behavior, backend="fast", **kw))
+    return (
+        make_simulator(scenario, behavior, backend="highway", **kw),
+        make_simulator(scenario, behavior, backend="fast", **kw),
+    )
 
 
 def _compare_steps(h, f, actions, tol=1e-6):
@@ -60,8 +63,9 @@ def test_av_target_speeds_agree_step_by_step():
     """A wider FASTER / SLOWER grid (down to a stop) means the same on both backends."""
     from socialdrive.traffic.state import FASTER, IDLE, SLOWER
 
-    h, f = _pair("merge", "conservative", n_avs=2, n_hvs=6, seed=4, duration=10,
-                 av_target_speeds=(0, 5, 10, 15, 20, 25, 30))
+    h, f = _pair(
+        "merge", "conservative", n_avs=2, n_hvs=6, seed=4, duration=10, av_target_speeds=(0, 5, 10, 15, 20, 25, 30)
+    )
     plan = [SLOWER, SLOWER, IDLE, SLOWER, SLOWER, SLOWER, FASTER, IDLE, SLOWER, IDLE]
     _compare_steps(h, f, [np.array([[a, (a + 1) % 5]]) for a in plan])
 
@@ -74,7 +78,9 @@ def test_full_traffic_with_random_actions_agrees_step_by_step(scenario, behavior
 
 
 def test_statistics_agree_on_a_few_seeds():
-    result = backend_validation.validate(["merge"], ["moderate"], episodes=3, seed=0, n_avs=4, sle=False, progress=False)
+    result = backend_validation.validate(
+        ["merge"], ["moderate"], episodes=3, seed=0, n_avs=4, sle=False, progress=False
+    )
     assert len(result["blocks"]) == 2
     for block in result["blocks"]:
         for metric, (kind, tol, floor) in backend_validation.TOLERANCES.items():
@@ -94,7 +100,9 @@ def test_within_uses_relative_and_absolute_tolerances():
 
 
 def test_rank_classes():
-    got = backend_validation.rank_classes({"aggressive": (2.0, 0.1), "moderate": (1.0, 0.1), "conservative": (0.5, 0.2)})
+    got = backend_validation.rank_classes(
+        {"aggressive": (2.0, 0.1), "moderate": (1.0, 0.1), "conservative": (0.5, 0.2)}
+    )
     assert got == {"aggressive": "aggressive", "moderate": "moderate", "conservative": "conservative"}
 
 
@@ -122,8 +130,15 @@ def test_command_on_the_paper_layout(capsys):
         assert block["highway"] == block["fast"]
 
 
-@pytest.mark.parametrize("flags,needle", {"--episodes 0": "--episodes", "--scenario roundabout": "scenario",
-                                           "--behaviors reckless": "behavior", "--layout sparse": "layout"}.items())
+@pytest.mark.parametrize(
+    "flags,needle",
+    {
+        "--episodes 0": "--episodes",
+        "--scenario roundabout": "scenario",
+        "--behaviors reckless": "behavior",
+        "--layout sparse": "layout",
+    }.items(),
+)
 def test_command_bad_input(capsys, flags, needle):
     status, _, err = run_cli(capsys, "validate-backends", *flags.split())
     assert status == 2
@@ -146,8 +161,9 @@ def test_urgent_merge_agrees_step_by_step_and_forces_merges():
         _compare_steps(h, f, [rng.integers(0, 5, size=(1, 2)) for _ in range(20)])
     done = {}
     for d in (0.0, 60.0):
-        sim = make_simulator("merge", "aggressive", num_envs=40, n_avs=0, n_hvs=18, backend="fast", seed=3,
-                             urgent_merge_distance=d)
+        sim = make_simulator(
+            "merge", "aggressive", num_envs=40, n_avs=0, n_hvs=18, backend="fast", seed=3, urgent_merge_distance=d
+        )
         done[d] = np.mean([m["mission_decision_time"] for m in run_episodes(sim, 40)])  # slot b: episode b
     assert done[60.0] < done[0.0]
     with pytest.raises(ValueError, match="urgent_merge_distance"):

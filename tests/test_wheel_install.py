@@ -7,6 +7,7 @@ path change nothing.
 The new environment gets the project from the wheel only; its dependencies are this
 environment's (a ``.pth`` line appends our site-packages after its own, which does not run our
 editable-install hooks), so no download is needed."""
+
 import dataclasses
 import json
 import os
@@ -18,6 +19,7 @@ import zipfile
 from pathlib import Path
 
 from helpers import run_cli
+
 from socialdrive.traffic import presets
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -31,8 +33,10 @@ def _run(cmd, cwd, env=None, timeout=300):
 
 def test_wheel_installed_outside_the_checkout(tmp_path, capsys):
     wheels = tmp_path / "wheels"
-    _run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(wheels),
-          str(ROOT)], cwd=tmp_path)
+    _run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(wheels), str(ROOT)],
+        cwd=tmp_path,
+    )
     wheel = next(wheels.glob("socialdrive-*.whl"))
     # One import namespace: the wheel installs no top-level name but socialdrive (the source
     # folders traffic/, marl/, ... are mapped into it by pyproject's package-dir).
@@ -46,8 +50,21 @@ def test_wheel_installed_outside_the_checkout(tmp_path, capsys):
     (site / "zz_parent_site.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     # --ignore-installed: the parent environment seen through the .pth may hold an editable socialdrive,
     # which pip would otherwise count as installed and skip
-    _run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", "--ignore-installed",
-          str(wheel)], cwd=tmp_path)
+    _run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "--python",
+            str(py),
+            "install",
+            "-q",
+            "--no-deps",
+            "--ignore-installed",
+            str(wheel),
+        ],
+        cwd=tmp_path,
+    )
 
     outside = tmp_path / "elsewhere"
     outside.mkdir()
@@ -58,9 +75,17 @@ def test_wheel_installed_outside_the_checkout(tmp_path, capsys):
         (decoys / name).mkdir(parents=True)
         (decoys / name / "__init__.py").write_text(f"DECOY = {name!r}\n")
     env = {**{k: v for k, v in os.environ.items() if k != "PYTHONPATH"}, "PYTHONPATH": str(decoys)}
-    where = _run([str(py), "-c", "import socialdrive.traffic, socialdrive.calibration, traffic, marl; "
-                                 "print(socialdrive.traffic.__file__); print(socialdrive.calibration.__file__); "
-                                 "print(traffic.DECOY, marl.DECOY)"], outside, env)
+    where = _run(
+        [
+            str(py),
+            "-c",
+            "import socialdrive.traffic, socialdrive.calibration, traffic, marl; "
+            "print(socialdrive.traffic.__file__); print(socialdrive.calibration.__file__); "
+            "print(traffic.DECOY, marl.DECOY)",
+        ],
+        outside,
+        env,
+    )
     assert str(ROOT) not in where and str(site) in where and "traffic marl" in where, where
 
     script = env_dir / "bin" / "socialdrive"
@@ -77,16 +102,39 @@ def test_wheel_installed_outside_the_checkout(tmp_path, capsys):
     simulated = json.loads(_run([str(script), *simulate], outside, env))
     code, here, _ = run_cli(capsys, *simulate)
     assert code == 0 and simulated["episodes"] == 2 and simulated == json.loads(here)
-    made = _run([str(py), "-c", "import socialdrive, gymnasium as gym; env = gym.make('socialdrive/merge-v0'); "
-                                "obs, info = env.reset(seed=0); print(obs.shape)"], outside, env)
+    made = _run(
+        [
+            str(py),
+            "-c",
+            "import socialdrive, gymnasium as gym; env = gym.make('socialdrive/merge-v0'); "
+            "obs, info = env.reset(seed=0); print(obs.shape)",
+        ],
+        outside,
+        env,
+    )
     import gymnasium as gym
+
     from socialdrive.marl.config import load_config
     from socialdrive.reports.profiles import load_grid
 
     assert made.strip() == str(gym.make("socialdrive/merge-v0").reset(seed=0)[0].shape)
-    profiles = _run([str(py), "-c", "from socialdrive.marl.config import load_config; print(load_config('smoke').learner.episodes)"],
-                    outside, env)
+    profiles = _run(
+        [
+            str(py),
+            "-c",
+            "from socialdrive.marl.config import load_config; print(load_config('smoke').learner.episodes)",
+        ],
+        outside,
+        env,
+    )
     assert int(profiles.strip()) == load_config("smoke").learner.episodes > 0
-    grid = _run([str(py), "-c", "from socialdrive.reports.profiles import load_grid; print(sorted(load_grid('safety', 'smoke')))"],
-                outside, env)
+    grid = _run(
+        [
+            str(py),
+            "-c",
+            "from socialdrive.reports.profiles import load_grid; print(sorted(load_grid('safety', 'smoke')))",
+        ],
+        outside,
+        env,
+    )
     assert grid.strip() == str(sorted(load_grid("safety", "smoke"))) and "profile" in grid

@@ -9,6 +9,7 @@ or the new one, never half of one, and a failed write removes its temporary file
 >>> atomic_write(p, lambda tmp: tmp.write_text("by a writer\\n")).read_text()
 'by a writer\\n'
 """
+
 from __future__ import annotations
 
 import json
@@ -28,8 +29,9 @@ class AtomicTarget:
     def __init__(self, path: str | os.PathLike, mode: int = 0o644):
         self.path, self.mode = Path(path), mode
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, name = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
-                                    suffix=".tmp" + self.path.suffix)
+        fd, name = tempfile.mkstemp(
+            dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp" + self.path.suffix
+        )
         os.close(fd)
         self.tmp = Path(name)
 

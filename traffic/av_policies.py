@@ -21,6 +21,7 @@ policy and returns their ``traffic.metrics.episode_metrics`` in episode order.
 >>> [m["crashed"] for m in run_episodes(sim, 2, "guide")]
 [False, False]
 """
+
 from __future__ import annotations
 
 from typing import Any, Callable
@@ -54,8 +55,9 @@ def guide_actions(state: TrafficState) -> np.ndarray:
     if not n:
         return actions
     lay = state.layout
-    av_x = np.where(state.present[:, :n] & ~state.crashed[:, :n] & (state.lane[:, :n] == lay.platoon_lane),
-                    state.x[:, :n], np.inf)
+    av_x = np.where(
+        state.present[:, :n] & ~state.crashed[:, :n] & (state.lane[:, :n] == lay.platoon_lane), state.x[:, :n], np.inf
+    )
     has = np.isfinite(av_x).any(axis=1)
     guide = np.argmin(av_x, axis=1)
     rows = np.flatnonzero(has)
@@ -94,8 +96,9 @@ def policy_actions(policy: str, state: TrafficState) -> np.ndarray | None:
     return np.full((state.num_envs, state.n_avs), action, dtype=np.int64)
 
 
-def run_episodes(sim, episodes: int, policy: str = "idm",
-                 on_episode: Callable[[int, dict, Any], None] | None = None, progress=None) -> list[dict]:
+def run_episodes(
+    sim, episodes: int, policy: str = "idm", on_episode: Callable[[int, dict, Any], None] | None = None, progress=None
+) -> list[dict]:
     """Episodes 0..episodes-1 of ``sim``'s seed (``sim.reset()`` is called) with the AVs driven by
     ``policy``; their metrics in episode order. ``on_episode(k, metrics, trajectory)`` is called as
     each finishes (trajectory None unless the simulator records); ``progress`` a tqdm bar."""
@@ -120,9 +123,20 @@ def run_episodes(sim, episodes: int, policy: str = "idm",
     return [metrics[k] for k in range(episodes)]
 
 
-def evaluate_policy(policy: str, scenario: str, behavior, episodes: int = 100, seed: int = RUN_SEED,
-                    backend: str = DEFAULT_BACKEND, num_envs: int = 64, n_avs: int = 4, n_hvs: int = 18,
-                    presets=None, episodes_out=None, **options) -> dict[str, Any]:
+def evaluate_policy(
+    policy: str,
+    scenario: str,
+    behavior,
+    episodes: int = 100,
+    seed: int = RUN_SEED,
+    backend: str = DEFAULT_BACKEND,
+    num_envs: int = 64,
+    n_avs: int = 4,
+    n_hvs: int = 18,
+    presets=None,
+    episodes_out=None,
+    **options,
+) -> dict[str, Any]:
     """``traffic.metrics.summarize`` of episodes 0..episodes-1 of ``seed`` with scripted AVs
     (``socialdrive evaluate --av-policy``), plus the share of episodes with a crash involving an
     AV (``av_involved_crash_rate``, the authors' C). ``options``: scenario options (``layout`` ...);
@@ -133,8 +147,17 @@ def evaluate_policy(policy: str, scenario: str, behavior, episodes: int = 100, s
     check_choice("av_policy", policy, AV_POLICIES)
     if episodes_out is not None:
         check_episodes_out(episodes_out)
-    sim = make_simulator(scenario, behavior, num_envs=min(int(num_envs), int(episodes)) if backend == "fast" else 1,
-                         n_avs=n_avs, n_hvs=n_hvs, backend=backend, seed=seed, presets=presets, **options)
+    sim = make_simulator(
+        scenario,
+        behavior,
+        num_envs=min(int(num_envs), int(episodes)) if backend == "fast" else 1,
+        n_avs=n_avs,
+        n_hvs=n_hvs,
+        backend=backend,
+        seed=seed,
+        presets=presets,
+        **options,
+    )
     try:
         metrics = run_episodes(sim, episodes, policy)
     finally:
@@ -143,8 +166,17 @@ def evaluate_policy(policy: str, scenario: str, behavior, episodes: int = 100, s
         write_episode_table(episode_table(metrics, seed), episodes_out)
     summary = summarize(metrics)
     av_crash = [any("AV" in k for k in m["collided_kinds"]) for m in metrics]
-    summary.update({"av_involved_crash_rate": float(np.mean(av_crash)), "av_policy": policy, "scenario": scenario,
-                    "behavior": behavior if isinstance(behavior, str) else "custom", "seed": seed,
-                    "backend": backend, "n_avs": n_avs, "n_hvs": n_hvs, **{k: v for k, v in options.items()
-                                                                           if isinstance(v, (str, int, float))}})
+    summary.update(
+        {
+            "av_involved_crash_rate": float(np.mean(av_crash)),
+            "av_policy": policy,
+            "scenario": scenario,
+            "behavior": behavior if isinstance(behavior, str) else "custom",
+            "seed": seed,
+            "backend": backend,
+            "n_avs": n_avs,
+            "n_hvs": n_hvs,
+            **{k: v for k, v in options.items() if isinstance(v, (str, int, float))},
+        }
+    )
     return summary

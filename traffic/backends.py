@@ -5,21 +5,31 @@ batched ``BatchedSimulator`` interface of ``traffic.state``; ``backend="fast"`` 
 simulator of ``traffic.fast``. Both read their options through ``traffic.ScenarioOptions``. Episode ``k`` of a run with seed ``S`` starts identically on both
 (see the ``traffic.scenarios`` docstring), and a slot that ends takes the next unused episode index.
 """
+
 from __future__ import annotations
 
 from typing import Mapping
 
 from .checks import check_choice, check_int
 from .defaults import DEFAULT_BACKEND
-from .params import DriverParams
 from .kinds import scenario_type
+from .params import DriverParams
 
 BACKENDS = ("highway", "fast")
 
 
-def make_simulator(scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
-                   backend: str = DEFAULT_BACKEND, seed: int | None = None,
-                   presets: Mapping[str, DriverParams] | None = None, record: bool = False, **config):
+def make_simulator(
+    scenario: str,
+    behavior,
+    num_envs: int = 1,
+    n_avs: int = 4,
+    n_hvs: int = 18,
+    backend: str = DEFAULT_BACKEND,
+    seed: int | None = None,
+    presets: Mapping[str, DriverParams] | None = None,
+    record: bool = False,
+    **config,
+):
     """A ``BatchedSimulator`` of ``num_envs`` episode slots of a scenario on a backend (default
     ``DEFAULT_BACKEND``, fast, as the commands).
 
@@ -35,18 +45,44 @@ def make_simulator(scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n
     if backend == "highway":
         from .highway import HighwaySimulator
 
-        return HighwaySimulator(scenario, behavior, num_envs=num_envs, n_avs=n_avs, n_hvs=n_hvs, seed=seed,
-                                presets=presets, record=record, **config)
+        return HighwaySimulator(
+            scenario,
+            behavior,
+            num_envs=num_envs,
+            n_avs=n_avs,
+            n_hvs=n_hvs,
+            seed=seed,
+            presets=presets,
+            record=record,
+            **config,
+        )
     try:
         from .fast import FastSimulator
     except ImportError as exc:
         raise ValueError(f"backend 'fast' is not available ({exc}); use backend='highway'") from None
-    return FastSimulator(scenario, behavior, num_envs=num_envs, n_avs=n_avs, n_hvs=n_hvs, seed=seed,
-                         presets=presets, record=record, **config)
+    return FastSimulator(
+        scenario,
+        behavior,
+        num_envs=num_envs,
+        n_avs=n_avs,
+        n_hvs=n_hvs,
+        seed=seed,
+        presets=presets,
+        record=record,
+        **config,
+    )
 
 
-def make_env(scenario: str, behavior="moderate", n_avs: int = 4, n_hvs: int = 18, backend: str = "highway",
-             seed: int | None = None, render_mode: str | None = None, **config):
+def make_env(
+    scenario: str,
+    behavior="moderate",
+    n_avs: int = 4,
+    n_hvs: int = 18,
+    backend: str = "highway",
+    seed: int | None = None,
+    render_mode: str | None = None,
+    **config,
+):
     """A single-episode gymnasium env of ``scenario`` (``"merge"`` | ``"exit"``).
 
     ``behavior``: a preset name, ``"mixed"``, one DriverParams, or a list with one per HV;
@@ -66,5 +102,6 @@ def make_env(scenario: str, behavior="moderate", n_avs: int = 4, n_hvs: int = 18
         from .fast import FastScenarioEnv
 
         return FastScenarioEnv(scenario, behavior, n_avs=n_avs, n_hvs=n_hvs, seed=seed, **config)
-    return env_class(scenario)(config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, "seed": seed,
-                                         **config}, render_mode=render_mode)
+    return env_class(scenario)(
+        config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, "seed": seed, **config}, render_mode=render_mode
+    )

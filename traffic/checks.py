@@ -7,10 +7,11 @@ and what is accepted, in the style of scikit-learn's parameter validation.
 >>> check_choice("layout", "paper", ("dense", "paper"))
 'paper'
 """
+
 from __future__ import annotations
 
 import numbers
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 
 def as_float(value, default: float = float("nan")) -> float:
@@ -94,6 +95,7 @@ def read_document(path, what: str, error: type[Exception] = ValueError) -> Any:
     """
     import json
     from pathlib import Path
+
     try:  # Python >= 3.11
         import tomllib
     except ModuleNotFoundError:  # pragma: no cover
@@ -109,7 +111,8 @@ def read_document(path, what: str, error: type[Exception] = ValueError) -> Any:
     except UnicodeDecodeError:
         raise error(f"{what} {str(path)!r} is not a text file") from None
     except json.JSONDecodeError as exc:
-        raise error(f"{what} {str(path)!r} is not valid JSON (line {exc.lineno}, column {exc.colno}: "
-                    f"{exc.msg})") from None
+        raise error(
+            f"{what} {str(path)!r} is not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{what} {str(path)!r} is not valid TOML ({exc})") from None

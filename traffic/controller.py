@@ -6,18 +6,19 @@ light module: importing it loads neither backend.
 >>> TAU_ACC * KP_A
 1.0
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-TAU_ACC = 0.6            # [s]
-TAU_HEADING = 0.2        # [s]
-TAU_LATERAL = 0.6        # [s]
+TAU_ACC = 0.6  # [s]
+TAU_HEADING = 0.2  # [s]
+TAU_LATERAL = 0.6  # [s]
 TAU_PURSUIT = 0.5 * TAU_HEADING
 KP_A = 1.0 / TAU_ACC
 KP_HEADING = 1.0 / TAU_HEADING
 KP_LATERAL = 1.0 / TAU_LATERAL
 MAX_STEERING_ANGLE = np.pi / 3.0
-MAX_SPEED = 40.0         # [m/s], Vehicle.MAX_SPEED
+MAX_SPEED = 40.0  # [m/s], Vehicle.MAX_SPEED
 MIN_SPEED = -40.0
-VEHICLE_LENGTH = 5.0     # Vehicle.LENGTH: also the wheelbase of the bicycle model (LENGTH / 2 each side)
+VEHICLE_LENGTH = 5.0  # Vehicle.LENGTH: also the wheelbase of the bicycle model (LENGTH / 2 each side)

@@ -3,6 +3,7 @@
 This is the one definition every backend uses: the highway-env vehicles of the reference backend
 call these functions, and so does the batched fast backend.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -26,7 +27,8 @@ def desired_gap(params: Params, speed, approach_rate):
     """
     speed = np.maximum(np.asarray(speed, dtype=float), 0.0)
     dynamic = speed * params.time_headway + speed * np.asarray(approach_rate, dtype=float) / (
-        2.0 * np.sqrt(params.max_accel * params.comfort_decel))
+        2.0 * np.sqrt(params.max_accel * params.comfort_decel)
+    )
     return params.min_gap + np.maximum(dynamic, 0.0)
 
 
@@ -60,20 +62,26 @@ def equilibrium_gap(params: Params, speed):
     """
     speed = np.asarray(speed, dtype=float)
     return (params.min_gap + speed * params.time_headway) / np.sqrt(
-        1.0 - np.power(speed / params.desired_speed, params.accel_exponent))
+        1.0 - np.power(speed / params.desired_speed, params.accel_exponent)
+    )
 
 
-def mobil_incentive(params: Params, a_ego, a_ego_new, a_new_follower, a_new_follower_new,
-                    a_old_follower, a_old_follower_new):
+def mobil_incentive(
+    params: Params, a_ego, a_ego_new, a_new_follower, a_new_follower_new, a_old_follower, a_old_follower_new
+):
     """MOBIL total acceleration gain [m/s^2]:
     a'_ego - a_ego + p ((a'_n - a_n) + (a'_o - a_o)).  A missing follower contributes 0 to both."""
-    return (np.asarray(a_ego_new) - a_ego
-            + params.politeness * ((np.asarray(a_new_follower_new) - a_new_follower)
-                                   + (np.asarray(a_old_follower_new) - a_old_follower)))
+    return (
+        np.asarray(a_ego_new)
+        - a_ego
+        + params.politeness
+        * ((np.asarray(a_new_follower_new) - a_new_follower) + (np.asarray(a_old_follower_new) - a_old_follower))
+    )
 
 
-def mobil_accepts(params: Params, a_ego, a_ego_new, a_new_follower, a_new_follower_new,
-                  a_old_follower, a_old_follower_new):
+def mobil_accepts(
+    params: Params, a_ego, a_ego_new, a_new_follower, a_new_follower_new, a_old_follower, a_old_follower_new
+):
     """MOBIL lane-change decision (booleans, vectorised).
 
     Safety:    a'_n > -b_safe   (the new follower is not made to brake harder than b_safe)
@@ -87,6 +95,7 @@ def mobil_accepts(params: Params, a_ego, a_ego_new, a_new_follower, a_new_follow
     True
     """
     safe = np.asarray(a_new_follower_new) > -params.safe_braking
-    gain = mobil_incentive(params, a_ego, a_ego_new, a_new_follower, a_new_follower_new,
-                           a_old_follower, a_old_follower_new)
+    gain = mobil_incentive(
+        params, a_ego, a_ego_new, a_new_follower, a_new_follower_new, a_old_follower, a_old_follower_new
+    )
     return safe & (gain > params.lane_change_threshold)

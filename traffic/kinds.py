@@ -22,6 +22,7 @@ Adding a scenario is a subclass here and its entry in ``SCENARIO_TYPES``:
 >>> scenario_type("highway").has_mission, scenario_type("highway").road
 (False, 'merge')
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -15,6 +15,7 @@ Definitions (DESIGN.md, "Definitions used in reports"):
 Each summary figure carries a 95 % interval: Wilson for rates, a seeded percentile bootstrap for
 means, so the same episodes always give the same interval.
 """
+
 from __future__ import annotations
 
 import math
@@ -168,8 +169,9 @@ def percentile_interval(draws: np.ndarray, level: float) -> tuple[float, float]:
     return (float(low), float(high))
 
 
-def bootstrap_ci(values: Sequence[float], level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES,
-                 seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
+def bootstrap_ci(
+    values: Sequence[float], level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> tuple[float, float]:
     """Percentile bootstrap interval of the mean of ``values`` (NaNs dropped), seeded so the same
     values always give the same interval. No values gives (NaN, NaN); one value gives (v, v).
 
@@ -210,8 +212,14 @@ def summarize(metrics: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     with_mission = [m for m in metrics if m.get("has_mission", True)]  # none: NaN (scenario highway)
     for key, src in (("mission_failure_rate", "mission_failed"), ("mission_completed_rate", "mission_completed")):
         out[key], out[f"{key}_ci"] = _rate([m[src] for m in with_mission])
-    for key in ("distance_travelled_av", "distance_travelled_all", "mean_speed_av", "mean_speed_hv",
-                "mean_speed_all", "lane_changes_per_vehicle_minute"):
+    for key in (
+        "distance_travelled_av",
+        "distance_travelled_all",
+        "mean_speed_av",
+        "mean_speed_hv",
+        "mean_speed_all",
+        "lane_changes_per_vehicle_minute",
+    ):
         out[key], out[f"{key}_ci"] = _mean([m[key] for m in metrics])
     out["distinct_outcomes"] = distinct_outcomes(metrics)
     return out
@@ -221,8 +229,11 @@ def outcome_key(m: Mapping[str, Any]) -> tuple:
     """An episode's outcome for counting distinct ones: (crashed, mission failed, AV distance
     rounded to 0.1 m; NaN without AVs)."""
     d = m.get("distance_travelled_av", float("nan"))
-    return (bool(m["crashed"]), bool(m.get("mission_failed", False)),
-            None if d is None or not math.isfinite(d) else round(float(d), 1))
+    return (
+        bool(m["crashed"]),
+        bool(m.get("mission_failed", False)),
+        None if d is None or not math.isfinite(d) else round(float(d), 1),
+    )
 
 
 def distinct_outcomes(metrics: Iterable[Mapping[str, Any]]) -> int:
@@ -237,9 +248,20 @@ def distinct_outcomes(metrics: Iterable[Mapping[str, Any]]) -> int:
 
 
 #: The columns of a per-episode table (``episode_table``), in order.
-EPISODE_COLUMNS = ("seed", "episode", "n_hvs", "crashed", "collided_kinds", "mission_decision_time",
-                   "mission_failed", "mission_completed", "distance_travelled_av", "distance_travelled_all",
-                   "mean_speed_av", "mean_speed_all")
+EPISODE_COLUMNS = (
+    "seed",
+    "episode",
+    "n_hvs",
+    "crashed",
+    "collided_kinds",
+    "mission_decision_time",
+    "mission_failed",
+    "mission_completed",
+    "distance_travelled_av",
+    "distance_travelled_all",
+    "mean_speed_av",
+    "mean_speed_all",
+)
 
 
 def episode_table(metrics: Sequence[Mapping[str, Any]], seed: int, episodes: Sequence[int] | None = None):

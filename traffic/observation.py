@@ -2,6 +2,7 @@
 ``traffic.fast.FastScenarioEnv``): the spaces, the per-AV kinematics observation, the plain per-AV
 reward and the per-AV termination, all read from a ``TrafficState`` (slot 0).
 """
+
 from __future__ import annotations
 
 from typing import Any, Mapping, Sequence
@@ -68,8 +69,7 @@ def agents_done(state: TrafficState) -> tuple[bool, ...]:
 def env_spaces(n_avs: int, n_hvs: int) -> tuple[spaces.Tuple, spaces.Box]:
     """(action space, observation space): one meta-action per AV; ``(n_avs, N, features)``."""
     action_space = spaces.Tuple([spaces.Discrete(len(ACTIONS))] * n_avs)
-    observation_space = spaces.Box(-np.inf, np.inf, shape=(n_avs, n_avs + n_hvs, len(OBS_FEATURES)),
-                                   dtype=np.float32)
+    observation_space = spaces.Box(-np.inf, np.inf, shape=(n_avs, n_avs + n_hvs, len(OBS_FEATURES)), dtype=np.float32)
     return action_space, observation_space
 
 

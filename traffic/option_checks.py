@@ -1,6 +1,7 @@
 """The scenario options' values: validation and the rules they name (``ScenarioOptions`` and
 ``RoadLayout`` check their fields with these; each message names the option and what it accepts).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -17,13 +18,19 @@ def check_av_target_speeds(speeds) -> tuple[float, ...]:
     (0.0, 10.0, 20.0, 30.0)
     """
     if isinstance(speeds, str):
-        raise ValueError(f"av_target_speeds={speeds!r} must be a list of speeds in m/s, e.g. (0, 5, 10, 15, 20, 25, 30)")
+        raise ValueError(
+            f"av_target_speeds={speeds!r} must be a list of speeds in m/s, e.g. (0, 5, 10, 15, 20, 25, 30)"
+        )
     try:
         v = np.asarray([float(x) for x in speeds], dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"av_target_speeds={speeds!r} must be a list of speeds in m/s, e.g. 0,5,10,15,20,25,30") from None
+        raise ValueError(
+            f"av_target_speeds={speeds!r} must be a list of speeds in m/s, e.g. 0,5,10,15,20,25,30"
+        ) from None
     if v.size < 2 or not np.all(np.isfinite(v)) or v[0] < 0 or v[-1] > 40 or not np.all(np.diff(v) > 0):
-        raise ValueError(f"av_target_speeds={tuple(v.tolist())!r} must hold at least two increasing speeds in [0, 40] m/s")
+        raise ValueError(
+            f"av_target_speeds={tuple(v.tolist())!r} must hold at least two increasing speeds in [0, 40] m/s"
+        )
     step = (v[-1] - v[0]) / (v.size - 1)
     if not np.allclose(np.diff(v), step, rtol=0, atol=1e-9):
         raise ValueError(f"av_target_speeds={tuple(v.tolist())!r} must be evenly spaced (e.g. 0,5,10,15,20,25,30)")
@@ -54,7 +61,9 @@ def check_speed_floor(value) -> float:
     slower. 0 (the default) only forbids driving backwards; 10 is the authors' fork."""
     v = as_float(value)
     if not (np.isfinite(v) and 0.0 <= v <= 20.0):
-        raise ValueError(f"speed_floor={value!r} must be a speed in [0, 20] m/s (0: no reversing only; 10: the authors')")
+        raise ValueError(
+            f"speed_floor={value!r} must be a speed in [0, 20] m/s (0: no reversing only; 10: the authors')"
+        )
     return v
 
 
@@ -115,7 +124,9 @@ def check_urgent_merge(distance, braking) -> tuple[float, float]:
     try:
         d, b = float(distance), float(braking)
     except (TypeError, ValueError):
-        raise ValueError(f"urgent_merge_distance={distance!r} and urgent_merge_braking={braking!r} must be numbers") from None
+        raise ValueError(
+            f"urgent_merge_distance={distance!r} and urgent_merge_braking={braking!r} must be numbers"
+        ) from None
     if not (np.isfinite(d) and d >= 0):
         raise ValueError(f"urgent_merge_distance={distance!r} must be >= 0 m (0: off)")
     if not (np.isfinite(b) and b > 0):

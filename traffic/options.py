@@ -20,6 +20,7 @@ Traceback (most recent call last):
 ...
 ValueError: unknown scenario option(s) lane; accepted: scenario, layout, n_avs, ...
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -31,11 +32,28 @@ import numpy as np
 
 from .checks import check_choice, check_int, check_keys
 from .kinds import scenario_type
+from .option_checks import (
+    END_ON_CRASH,
+    EXIT_RULES,
+    check_av_target_speeds,
+    check_gap_scale,
+    check_hv_count,
+    check_speed_floor,
+    check_unit_interval,
+    check_urgent_merge,
+)
 from .params import DriverParams
-from .option_checks import (END_ON_CRASH, EXIT_RULES, check_av_target_speeds, check_gap_scale, check_hv_count,
-                            check_speed_floor, check_unit_interval, check_urgent_merge)
-from .scenarios import (LAYOUTS, MISSIONS, SCENARIOS, URGENT_MERGE_BRAKING, Behavior, RoadLayout, default_layout,
-                        layout_defaults, mission_driver, mission_of)
+from .scenarios import (
+    LAYOUTS,
+    MISSIONS,
+    URGENT_MERGE_BRAKING,
+    Behavior,
+    RoadLayout,
+    default_layout,
+    layout_defaults,
+    mission_driver,
+    mission_of,
+)
 from .starts import GAP_SCALE, episode_start, resolve_traffic
 
 #: ``RoadLayout``'s fields that are scenario options (all but ``scenario``; ``layout`` included).
@@ -51,29 +69,31 @@ def _road_field():
 class ScenarioOptions:
     """Every option of a scenario (both backends accept exactly these)."""
 
-    scenario: str = "merge"       # SCENARIOS: merge (f_m) | exit (f_e) | highway (no mission)
-    layout: str = "dense"         # LAYOUTS: dense | paper (the authors' public configuration)
+    scenario: str = "merge"  # SCENARIOS: merge (f_m) | exit (f_e) | highway (no mission)
+    layout: str = "dense"  # LAYOUTS: dense | paper (the authors' public configuration)
     n_avs: int = 4
-    n_hvs: int | str = 18         # HVs (the mission HV included): a count, or "LO-HI" drawn per episode (mixed)
-    traffic: str | None = None    # the start rule (traffic.starts.TRAFFIC_RULES); None: the layout's
-    mission: str = "HV"           # the mission vehicle: "HV" (vehicle n_avs) | "AV" (av_0) | "none"
+    n_hvs: int | str = 18  # HVs (the mission HV included): a count, or "LO-HI" drawn per episode (mixed)
+    traffic: str | None = None  # the start rule (traffic.starts.TRAFFIC_RULES); None: the layout's
+    mission: str = "HV"  # the mission vehicle: "HV" (vehicle n_avs) | "AV" (av_0) | "none"
     behavior: Behavior = "moderate"  # preset name | "mixed" | DriverParams | tuple (one per HV)
     presets: Mapping[str, DriverParams] | None = None  # name -> DriverParams (None: the paper's Table 3)
     # the mission HV's preset | DriverParams | None (its own draw) | "auto" (scenarios.mission_driver)
     mission_behavior: Any = "auto"
     av_target_speeds: tuple[float, ...] | None = None  # [m/s] the AVs' FASTER / SLOWER grid; None: the layout's
-    speed_floor: float | None = None  # [m/s] no vehicle that has not crashed drives slower; None: the layout's (paper 10, dense 0)
-    driver_spread: float = 0.0    # relative sd of each HV's fields around its preset (0: identical drivers)
+    speed_floor: float | None = (
+        None  # [m/s] no vehicle that has not crashed drives slower; None: the layout's (paper 10, dense 0)
+    )
+    driver_spread: float = 0.0  # relative sd of each HV's fields around its preset (0: identical drivers)
     preset_spread: Mapping[str, Mapping[str, float]] | None = None  # a presets file's per-field sd (wins)
     gap_scale: tuple[float, float] = GAP_SCALE  # mixed: each start gap is U(lo, hi) x the equilibrium gap
     exit_rule: str | None = None  # EXIT_RULES; None: the traffic's (platoon: the authors' swerve_at_ramp)
     urgent_merge_distance: float = 0.0  # [m] merge: within it of the lane end the merger forces in; 0 off
     urgent_merge_braking: float = URGENT_MERGE_BRAKING  # [m/s^2] ... accepting a follower braking up to this
     simulation_frequency: int = 15  # [Hz]
-    policy_frequency: int = 1       # [Hz]
-    duration: float | None = None   # [s]; None: the layout's (dense 20, paper 18)
+    policy_frequency: int = 1  # [Hz]
+    duration: float | None = None  # [s]; None: the layout's (dense 20, paper 18)
     end_on_mission_success: bool = False
-    end_on_crash: str = "all_avs"   # which crash ends an episode besides the mission vehicle's (END_ON_CRASH)
+    end_on_crash: str = "all_avs"  # which crash ends an episode besides the mission vehicle's (END_ON_CRASH)
     # -- road (RoadLayout's fields; None: the layout's value) --
     lanes: int | None = _road_field()
     lane_width: float | None = _road_field()
@@ -111,8 +131,10 @@ class ScenarioOptions:
         put("traffic", self.traffic if self.traffic is None else str(self.traffic))
         resolve_traffic(self.traffic, self.layout)
         if isinstance(self.n_hvs, str) and self.resolved_traffic != "mixed":
-            raise ValueError(f"n_hvs={self.n_hvs!r} (a range) needs traffic='mixed'; the {self.resolved_traffic!r} "
-                             f"start has a fixed count")
+            raise ValueError(
+                f"n_hvs={self.n_hvs!r} (a range) needs traffic='mixed'; the {self.resolved_traffic!r} "
+                f"start has a fixed count"
+            )
         put("driver_spread", check_unit_interval("driver_spread", self.driver_spread))
         put("gap_scale", check_gap_scale(self.gap_scale))
         sim_f = check_int("simulation_frequency", self.simulation_frequency, low=1)
@@ -134,13 +156,16 @@ class ScenarioOptions:
         if self.speed_floor is not None:
             put("speed_floor", check_speed_floor(self.speed_floor))
         if self.preset_spread is not None:
-            put("preset_spread", {str(k): {str(f): float(v) for f, v in d.items()} for k, d in self.preset_spread.items()}
-                or None)
+            put(
+                "preset_spread",
+                {str(k): {str(f): float(v) for f, v in d.items()} for k, d in self.preset_spread.items()} or None,
+            )
         d, b = check_urgent_merge(self.urgent_merge_distance, self.urgent_merge_braking)
         put("urgent_merge_distance", d)
         put("urgent_merge_braking", b)
-        if self.presets is not None and (not isinstance(self.presets, Mapping) or not all(
-                isinstance(p, DriverParams) for p in self.presets.values())):
+        if self.presets is not None and (
+            not isinstance(self.presets, Mapping) or not all(isinstance(p, DriverParams) for p in self.presets.values())
+        ):
             raise ValueError("presets must map preset names to DriverParams (see traffic.presets.load)")
         if not isinstance(self.behavior, (str, DriverParams)):
             put("behavior", tuple(self.behavior))

@@ -2,6 +2,7 @@
 
 Field names follow DESIGN.md and the paper's Table 3 (section "Modeling Driver Behaviors").
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -17,21 +18,20 @@ from .checks import check_keys
 #: The ranges are wide enough for any sweep of interest and narrow enough to reject typos and
 #: unit mistakes (a time headway of 100 s, a negative gap).
 FIELD_RANGES: dict[str, tuple[float, float, bool]] = {
-    "politeness": (0.0, 1.0, True),             # sin(phi_e), MOBIL politeness factor
+    "politeness": (0.0, 1.0, True),  # sin(phi_e), MOBIL politeness factor
     "lane_change_threshold": (0.0, 5.0, True),  # Delta a_th [m/s^2]
-    "safe_braking": (0.0, 20.0, False),         # b_safe [m/s^2]
-    "time_headway": (0.0, 10.0, False),         # T0 [s]
-    "min_gap": (0.0, 30.0, True),               # d0 [m], bumper to bumper
-    "max_accel": (0.0, 15.0, False),            # acc_max [m/s^2]
-    "comfort_decel": (0.0, 20.0, False),        # acc_des [m/s^2]
-    "desired_speed": (0.0, 60.0, False),        # v0 [m/s]
-    "accel_exponent": (0.0, 10.0, False),       # delta
+    "safe_braking": (0.0, 20.0, False),  # b_safe [m/s^2]
+    "time_headway": (0.0, 10.0, False),  # T0 [s]
+    "min_gap": (0.0, 30.0, True),  # d0 [m], bumper to bumper
+    "max_accel": (0.0, 15.0, False),  # acc_max [m/s^2]
+    "comfort_decel": (0.0, 20.0, False),  # acc_des [m/s^2]
+    "desired_speed": (0.0, 60.0, False),  # v0 [m/s]
+    "accel_exponent": (0.0, 10.0, False),  # delta
 }
 
 #: Lateral (MOBIL) and longitudinal (IDM) fields, for the 2-D sensitivity study.
 LATERAL_FIELDS = ("politeness", "lane_change_threshold", "safe_braking")
-LONGITUDINAL_FIELDS = ("time_headway", "min_gap", "max_accel", "comfort_decel",
-                       "desired_speed", "accel_exponent")
+LONGITUDINAL_FIELDS = ("time_headway", "min_gap", "max_accel", "comfort_decel", "desired_speed", "accel_exponent")
 
 
 def describe_range(name: str) -> str:
@@ -118,8 +118,7 @@ class DriverParamArrays:
     @classmethod
     def stack(cls, params: Iterable[DriverParams]) -> "DriverParamArrays":
         params = list(params)
-        return cls(**{name: np.array([getattr(p, name) for p in params], dtype=float)
-                      for name in FIELD_RANGES})
+        return cls(**{name: np.array([getattr(p, name) for p in params], dtype=float) for name in FIELD_RANGES})
 
     def __len__(self) -> int:
         return len(self.politeness)

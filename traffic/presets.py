@@ -12,28 +12,49 @@ File format (``schema`` = "socialdrive/presets", ``version`` = 1)::
 identified drivers) is the driver heterogeneity a simulation draws from (scenario option
 ``driver_spread``): each HV's field ~ N(preset value, spread), clipped to ``FIELD_RANGES``.
 """
+
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any, Mapping
 
 from .atomic import atomic_json
 from .checks import as_float, read_document
-from .params import LATERAL_FIELDS, LONGITUDINAL_FIELDS, DriverParams, FIELD_RANGES
+from .params import FIELD_RANGES, LATERAL_FIELDS, LONGITUDINAL_FIELDS, DriverParams
 
 SCHEMA = "socialdrive/presets"
 VERSION = 1
 NAMES = ("aggressive", "moderate", "conservative")
 
 _PAPER = {
-    "aggressive": DriverParams(politeness=0.0, lane_change_threshold=0.0, safe_braking=12.0,
-                               time_headway=0.5, min_gap=1.0, max_accel=7.0, comfort_decel=12.0),
-    "moderate": DriverParams(politeness=0.3, lane_change_threshold=0.1, safe_braking=6.0,
-                             time_headway=1.0, min_gap=2.0, max_accel=3.0, comfort_decel=7.0),
-    "conservative": DriverParams(politeness=1.0, lane_change_threshold=0.4, safe_braking=2.0,
-                                 time_headway=3.0, min_gap=6.0, max_accel=1.0, comfort_decel=2.0),
+    "aggressive": DriverParams(
+        politeness=0.0,
+        lane_change_threshold=0.0,
+        safe_braking=12.0,
+        time_headway=0.5,
+        min_gap=1.0,
+        max_accel=7.0,
+        comfort_decel=12.0,
+    ),
+    "moderate": DriverParams(
+        politeness=0.3,
+        lane_change_threshold=0.1,
+        safe_braking=6.0,
+        time_headway=1.0,
+        min_gap=2.0,
+        max_accel=3.0,
+        comfort_decel=7.0,
+    ),
+    "conservative": DriverParams(
+        politeness=1.0,
+        lane_change_threshold=0.4,
+        safe_braking=2.0,
+        time_headway=3.0,
+        min_gap=6.0,
+        max_accel=1.0,
+        comfort_decel=2.0,
+    ),
 }
 
 
@@ -79,22 +100,26 @@ def read(path: str | os.PathLike) -> dict[str, Any]:
         return {"schema": SCHEMA, "version": VERSION, "presets": paper(), "spread": {}}
     path = AUTHORS_FILE if str(path) == "authors" else Path(path)
     if not path.exists():  # the one line also names the shipped tables one may have meant
-        raise PresetsFileError(f"presets file {str(path)!r} does not exist; give a presets JSON file or a "
-                               f"shipped name: {', '.join(SHIPPED)}")
+        raise PresetsFileError(
+            f"presets file {str(path)!r} does not exist; give a presets JSON file or a "
+            f"shipped name: {', '.join(SHIPPED)}"
+        )
     doc = read_document(path, "presets file", PresetsFileError)
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
-        raise PresetsFileError(f"{str(path)!r} is not a socialdrive presets file (expected \"schema\": \"{SCHEMA}\")")
+        raise PresetsFileError(f'{str(path)!r} is not a socialdrive presets file (expected "schema": "{SCHEMA}")')
     if doc.get("version") != VERSION:
-        raise PresetsFileError(f"{str(path)!r} has presets schema version {doc.get('version')!r}; "
-                               f"this socialdrive reads version {VERSION}")
+        raise PresetsFileError(
+            f"{str(path)!r} has presets schema version {doc.get('version')!r}; this socialdrive reads version {VERSION}"
+        )
     raw = doc.get("presets")
     if not isinstance(raw, dict) or not raw:
-        raise PresetsFileError(f"{str(path)!r} has no \"presets\" object")
+        raise PresetsFileError(f'{str(path)!r} has no "presets" object')
     presets = {}
     for name, values in raw.items():
         if not isinstance(values, dict) or set(values) != set(FIELD_RANGES):
-            raise PresetsFileError(f"{str(path)!r}: preset {name!r} must give exactly the fields "
-                                   f"{', '.join(FIELD_RANGES)}")
+            raise PresetsFileError(
+                f"{str(path)!r}: preset {name!r} must give exactly the fields {', '.join(FIELD_RANGES)}"
+            )
         try:
             presets[name] = DriverParams(**values)
         except ValueError as exc:
@@ -109,20 +134,23 @@ def _read_spread(raw, presets: Mapping[str, DriverParams], path) -> dict[str, di
     """The optional ``spread`` object: preset name -> {field: standard deviation >= 0}."""
     if raw is None:
         return {}
-    where = f"{str(path)!r}: \"spread\""
+    where = f'{str(path)!r}: "spread"'
     if not isinstance(raw, dict):
         raise PresetsFileError(f"{where} must map preset names to {{field: standard deviation}}")
     spread = {}
     for name, fields in raw.items():
         if name not in presets:
-            raise PresetsFileError(f"{where} names preset {name!r}, which the file does not define; "
-                                   f"accepted: {', '.join(presets)}")
+            raise PresetsFileError(
+                f"{where} names preset {name!r}, which the file does not define; accepted: {', '.join(presets)}"
+            )
         if not isinstance(fields, dict):
             raise PresetsFileError(f"{where}[{name!r}] must map fields to standard deviations")
         spread[name] = {}
         for field, sd in fields.items():
             if field not in FIELD_RANGES:
-                raise PresetsFileError(f"{where}[{name!r}]: unknown field {field!r}; accepted: {', '.join(FIELD_RANGES)}")
+                raise PresetsFileError(
+                    f"{where}[{name!r}]: unknown field {field!r}; accepted: {', '.join(FIELD_RANGES)}"
+                )
             value = as_float(sd)
             if not (value >= 0 and value < float("inf")):
                 raise PresetsFileError(f"{where}[{name!r}][{field!r}]={sd!r} must be a standard deviation >= 0")
@@ -141,13 +169,21 @@ def load(path: str | os.PathLike) -> dict[str, DriverParams]:
     return read(path)["presets"]
 
 
-def save(presets: Mapping[str, DriverParams], path: str | os.PathLike, *,
-         classifier: Mapping | None = None, provenance: Mapping | None = None,
-         spread: Mapping[str, Mapping[str, float]] | None = None) -> Path:
+def save(
+    presets: Mapping[str, DriverParams],
+    path: str | os.PathLike,
+    *,
+    classifier: Mapping | None = None,
+    provenance: Mapping | None = None,
+    spread: Mapping[str, Mapping[str, float]] | None = None,
+) -> Path:
     """Write a presets file atomically (a crash never leaves a half-written file). ``spread``:
     preset name -> {field: standard deviation in the field's units} (see the module docstring)."""
-    doc: dict[str, Any] = {"schema": SCHEMA, "version": VERSION,
-                           "presets": {name: p.to_dict() for name, p in presets.items()}}
+    doc: dict[str, Any] = {
+        "schema": SCHEMA,
+        "version": VERSION,
+        "presets": {name: p.to_dict() for name, p in presets.items()},
+    }
     if classifier is not None:
         doc["classifier"] = dict(classifier)
     if spread:
@@ -169,8 +205,7 @@ def _check_t(t: float) -> float:
     raise ValueError(f"t={t!r} is outside its accepted range [0, 1]")
 
 
-def interpolate(a: DriverParams, b: DriverParams, t: float,
-                fields: tuple[str, ...] | None = None) -> DriverParams:
+def interpolate(a: DriverParams, b: DriverParams, t: float, fields: tuple[str, ...] | None = None) -> DriverParams:
     """Linear interpolation ``(1 - t) a + t b`` of the given fields (all fields by default);
     other fields keep ``a``'s values. ``t = 0`` gives ``a``, ``t = 1`` gives ``b``.
 
@@ -182,7 +217,9 @@ def interpolate(a: DriverParams, b: DriverParams, t: float,
     names = tuple(FIELD_RANGES) if fields is None else fields
     unknown = set(names) - set(FIELD_RANGES)
     if unknown:
-        raise ValueError(f"unknown driver parameter(s) {', '.join(sorted(unknown))}; accepted: {', '.join(FIELD_RANGES)}")
+        raise ValueError(
+            f"unknown driver parameter(s) {', '.join(sorted(unknown))}; accepted: {', '.join(FIELD_RANGES)}"
+        )
     values = a.to_dict()
     for name in names:
         values[name] = (1.0 - t) * getattr(a, name) + t * getattr(b, name)
@@ -199,8 +236,12 @@ def interpolate_longitudinal(a: DriverParams, b: DriverParams, t: float) -> Driv
     return interpolate(a, b, t, LONGITUDINAL_FIELDS)
 
 
-def aggressiveness(level: float, lateral: float | None = None, longitudinal: float | None = None,
-                   presets: Mapping[str, DriverParams] | None = None) -> DriverParams:
+def aggressiveness(
+    level: float,
+    lateral: float | None = None,
+    longitudinal: float | None = None,
+    presets: Mapping[str, DriverParams] | None = None,
+) -> DriverParams:
     """A driver at aggressiveness ``level`` in [0, 1] (0 = conservative, 1 = aggressive), or with
     separate lateral / longitudinal levels for the 2-D study."""
     p = dict(presets or paper())

@@ -1,4 +1,5 @@
 """Recording one episode slot of a ``TrafficState`` stream into a ``Trajectory``."""
+
 from __future__ import annotations
 
 from typing import Any
@@ -32,7 +33,9 @@ class Recorder:
         self.clear()
 
     def clear(self) -> None:
-        self._frames: dict[str, list[np.ndarray]] = {k: [] for k in ("x", "y", "vx", "vy", "heading", "lane", "crashed")}
+        self._frames: dict[str, list[np.ndarray]] = {
+            k: [] for k in ("x", "y", "vx", "vy", "heading", "lane", "crashed")
+        }
         self._kind = None
         self._is_mission = None
         self._mission_done = False
@@ -76,5 +79,11 @@ class Recorder:
         if self._episode is not None:
             meta.setdefault("episode", self._episode)
         meta["mission_decision_time"] = self._decision_time
-        return Trajectory(**arrays, kind=self._kind, is_mission=self._is_mission, dt=self.dt,
-                          mission_status=self.mission_status(final), meta=meta)
+        return Trajectory(
+            **arrays,
+            kind=self._kind,
+            is_mission=self._is_mission,
+            dt=self.dt,
+            mission_status=self.mission_status(final),
+            meta=meta,
+        )

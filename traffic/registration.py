@@ -11,6 +11,7 @@ one on the fly instead:
 ('merge', 'paper')
 >>> env.close()
 """
+
 from __future__ import annotations
 
 import functools
@@ -22,8 +23,11 @@ from .defaults import DEFAULT_LAYOUT
 #: scenario -> gymnasium id
 ENV_IDS = {"merge": "socialdrive/merge-v0", "exit": "socialdrive/exit-v0", "highway": "socialdrive/highway-v0"}
 #: scenario -> the env class (module:class)
-ENTRY_POINTS = {"merge": "socialdrive.traffic.highway.env:MergeEnv", "exit": "socialdrive.traffic.highway.env:ExitEnv",
-                "highway": "socialdrive.traffic.highway.env:HighwayEnv"}
+ENTRY_POINTS = {
+    "merge": "socialdrive.traffic.highway.env:MergeEnv",
+    "exit": "socialdrive.traffic.highway.env:ExitEnv",
+    "highway": "socialdrive.traffic.highway.env:HighwayEnv",
+}
 #: The ids' defaults under any ``config`` the caller gives: the commands' layout (``paper``, the
 #: authors' configuration, with its start rule and counts), so that ``gym.make`` and
 #: ``socialdrive simulate`` start the same episodes.

@@ -100,17 +100,18 @@ Semantics both backends implement (the highway backend, ``traffic.highway``, is 
   crash) (and at mission success if the config ``end_on_mission_success`` is True; default
   False); truncated when ``time >= duration``.
 """
+
 from __future__ import annotations
 
-from dataclasses import dataclass, asdict
+from dataclasses import asdict, dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
 
+from . import presets as _presets
 from .checks import check_choice, check_keys
 from .kinds import SCENARIO_TYPES, Scenario, scenario_type
 from .params import DriverParams
-from . import presets as _presets
 
 #: The scenarios (``traffic.kinds``: one class each).
 SCENARIOS = tuple(SCENARIO_TYPES)
@@ -123,7 +124,7 @@ ROAD_SCENARIOS = tuple(dict.fromkeys(k.road for k in SCENARIO_TYPES.values()))  
 LAYOUTS = ("dense", "paper")
 BEHAVIORS = ("aggressive", "moderate", "conservative", "mixed")
 VEHICLE_LENGTH = 5.0  # [m], highway-env's Vehicle.LENGTH
-VEHICLE_WIDTH = 2.0   # [m]
+VEHICLE_WIDTH = 2.0  # [m]
 #: The AVs' meta-action target speeds [m/s]: highway-env's ``MDPVehicle.DEFAULT_TARGET_SPEEDS``.
 #: With this grid an AV cannot drive slower than 20 m/s, so traffic that slows below that (the
 #: conservative preset does) is hit from behind whatever the AV does; ``(0, 5, ..., 30)`` lets it stop.
@@ -135,10 +136,26 @@ PAPER_AV_TARGET_SPEEDS = (10.0, 22.5, 35.0)
 #: vehicle: T0 0.5 s, d0 0.5 m, a 3, b 5, b_safe 2 m/s^2, desired speed 25 m/s; on exit their exit
 #: vehicle: a 9, b 12, b_safe 12 m/s^2). Chosen by ``mission_behavior="auto"`` (the default).
 PAPER_MISSION_DRIVER = {
-    "merge": DriverParams(politeness=0.0, lane_change_threshold=0.2, safe_braking=2.0, time_headway=0.5,
-                          min_gap=0.5, max_accel=3.0, comfort_decel=5.0, desired_speed=25.0),
-    "exit": DriverParams(politeness=0.0, lane_change_threshold=0.0, safe_braking=12.0, time_headway=0.5,
-                         min_gap=0.5, max_accel=9.0, comfort_decel=12.0, desired_speed=25.0),
+    "merge": DriverParams(
+        politeness=0.0,
+        lane_change_threshold=0.2,
+        safe_braking=2.0,
+        time_headway=0.5,
+        min_gap=0.5,
+        max_accel=3.0,
+        comfort_decel=5.0,
+        desired_speed=25.0,
+    ),
+    "exit": DriverParams(
+        politeness=0.0,
+        lane_change_threshold=0.0,
+        safe_braking=12.0,
+        time_headway=0.5,
+        min_gap=0.5,
+        max_accel=9.0,
+        comfort_decel=12.0,
+        desired_speed=25.0,
+    ),
 }
 #: The lane end (merge): a driver treats the lane-end obstacle as LANE_END_MARGIN metres closer
 #: than it is, so it stops at least that far short of it (with its d0 on top). Part of the
@@ -172,24 +189,24 @@ class RoadLayout:
     scenario: str
     lanes: int = 3
     lane_width: float = 4.0
-    length: float = 1200.0       # main road, x in [0, length]
-    aux_start: float = 300.0     # auxiliary lane becomes adjacent to the rightmost main lane
-    aux_end: float = 400.0       # merge: the merge lane ends; exit: the off-ramp begins
-    ramp_start: float = 120.0    # merge: the on-ramp's first x
-    ramp_end: float = 600.0      # exit: the off-ramp's last x
-    spawn_start: float = 50.0    # main-lane vehicles start with x in [spawn_start, spawn_end]
+    length: float = 1200.0  # main road, x in [0, length]
+    aux_start: float = 300.0  # auxiliary lane becomes adjacent to the rightmost main lane
+    aux_end: float = 400.0  # merge: the merge lane ends; exit: the off-ramp begins
+    ramp_start: float = 120.0  # merge: the on-ramp's first x
+    ramp_end: float = 600.0  # exit: the off-ramp's last x
+    spawn_start: float = 50.0  # main-lane vehicles start with x in [spawn_start, spawn_end]
     spawn_end: float = 350.0
     spawn_spacing: float = 25.0  # minimum centre-to-centre spacing of starting vehicles [m]
     spawn_speed: tuple[float, float] = (20.0, 26.0)  # uniform range of starting speeds [m/s]
-    mission_x: float = 0.0       # mission vehicle's starting x (0: scenario default)
+    mission_x: float = 0.0  # mission vehicle's starting x (0: scenario default)
     mission_speed: float = 20.0
     # -- the ``paper`` layout's start (see ``paper_conditions``; unused by ``dense``) --
-    layout: str = "dense"        # "dense" | "paper" (LAYOUTS)
-    av_spawn_x: float = 102.0    # the rearmost AV's nominal x [m]
+    layout: str = "dense"  # "dense" | "paper" (LAYOUTS)
+    av_spawn_x: float = 102.0  # the rearmost AV's nominal x [m]
     av_spawn_spacing: float = 30.0  # nominal centre spacing of the AVs [m]
-    av_spawn_speed: float = 30.0    # [m/s]
-    spawn_jitter: float = 2.0    # uniform +- jitter of every non-mission vehicle's x [m]
-    mission_x_jitter: float = 3.0   # uniform +- jitter of the mission vehicle's x [m]
+    av_spawn_speed: float = 30.0  # [m/s]
+    spawn_jitter: float = 2.0  # uniform +- jitter of every non-mission vehicle's x [m]
+    mission_x_jitter: float = 3.0  # uniform +- jitter of the mission vehicle's x [m]
     mission_speed_jitter: float = 2.0  # uniform +- jitter of its speed [m/s]
     hv_lane_changes: bool = True  # HVs other than the mission vehicle change lanes (MOBIL); paper: no
 
@@ -246,16 +263,47 @@ class RoadLayout:
 #: As in the authors' configs, the HVs keep their lane (``hv_lane_changes``): only the mission
 #: vehicle changes lanes.
 PAPER_ROADS = {
-    "merge": dict(lanes=1, length=1430.0, ramp_start=0.0, aux_start=220.0, aux_end=330.0, ramp_end=600.0,
-                  spawn_start=0.0, spawn_end=91.0, spawn_spacing=9.1, spawn_speed=(25.0, 25.0),
-                  mission_x=92.0, mission_speed=25.0, av_spawn_x=102.0, av_spawn_spacing=30.0,
-                  av_spawn_speed=30.0, spawn_jitter=2.0, mission_x_jitter=3.0, mission_speed_jitter=2.0,
-                  hv_lane_changes=False),
-    "exit": dict(lanes=2, length=1165.0, aux_start=130.0, aux_end=165.0, ramp_end=400.0,
-                 spawn_start=0.0, spawn_end=80.0, spawn_spacing=80.0 / 11, spawn_speed=(25.0, 25.0),
-                 mission_x=74.0, mission_speed=25.0, av_spawn_x=90.0, av_spawn_spacing=12.5,
-                 av_spawn_speed=30.0, spawn_jitter=2.0, mission_x_jitter=1.0, mission_speed_jitter=0.0,
-                 hv_lane_changes=False),
+    "merge": dict(
+        lanes=1,
+        length=1430.0,
+        ramp_start=0.0,
+        aux_start=220.0,
+        aux_end=330.0,
+        ramp_end=600.0,
+        spawn_start=0.0,
+        spawn_end=91.0,
+        spawn_spacing=9.1,
+        spawn_speed=(25.0, 25.0),
+        mission_x=92.0,
+        mission_speed=25.0,
+        av_spawn_x=102.0,
+        av_spawn_spacing=30.0,
+        av_spawn_speed=30.0,
+        spawn_jitter=2.0,
+        mission_x_jitter=3.0,
+        mission_speed_jitter=2.0,
+        hv_lane_changes=False,
+    ),
+    "exit": dict(
+        lanes=2,
+        length=1165.0,
+        aux_start=130.0,
+        aux_end=165.0,
+        ramp_end=400.0,
+        spawn_start=0.0,
+        spawn_end=80.0,
+        spawn_spacing=80.0 / 11,
+        spawn_speed=(25.0, 25.0),
+        mission_x=74.0,
+        mission_speed=25.0,
+        av_spawn_x=90.0,
+        av_spawn_spacing=12.5,
+        av_spawn_speed=30.0,
+        spawn_jitter=2.0,
+        mission_x_jitter=1.0,
+        mission_speed_jitter=0.0,
+        hv_lane_changes=False,
+    ),
 }
 #: [m/s] The ``paper`` layout's speed floor: the authors' fork holds every moving vehicle at >= 10 m/s
 #: (``kinematics.py``), so a boxed-in merger cannot wait at the lane end: it hits it, a crash.
@@ -292,9 +340,11 @@ def layout_defaults(layout: str) -> dict:
     """Options whose default depends on the layout: ``duration`` [s], ``av_target_speeds`` and
     ``speed_floor`` [m/s]."""
     check_choice("layout", layout, LAYOUTS)
-    return {"duration": PAPER_COUNTS["duration"] if layout == "paper" else 20.0,
-            "av_target_speeds": default_av_target_speeds(layout),
-            "speed_floor": PAPER_SPEED_FLOOR if layout == "paper" else 0.0}
+    return {
+        "duration": PAPER_COUNTS["duration"] if layout == "paper" else 20.0,
+        "av_target_speeds": default_av_target_speeds(layout),
+        "speed_floor": PAPER_SPEED_FLOOR if layout == "paper" else 0.0,
+    }
 
 
 @dataclass
@@ -306,7 +356,7 @@ class InitialConditions:
     x: np.ndarray
     lane: np.ndarray
     speed: np.ndarray
-    kind: np.ndarray        # "AV" | "HV"
+    kind: np.ndarray  # "AV" | "HV"
     is_mission: np.ndarray  # bool
     mission_index: int
     #: bool (N,): on the road from the start (``mixed`` traffic draws the HV count; the others
@@ -341,8 +391,9 @@ def mission_of(scenario: str, mission: str) -> str:
     return mission if scenario_type(scenario).has_mission else "none"
 
 
-def paper_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.Generator,
-                     mission: str = "HV") -> InitialConditions:
+def paper_conditions(
+    layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.Generator, mission: str = "HV"
+) -> InitialConditions:
     """The ``paper`` layout's start (the authors' public configuration), before
     ``spread_to_equilibrium_gaps``: on the platoon lane (the rightmost main lane) the AVs ahead,
     the rearmost at ``av_spawn_x`` then every ``av_spawn_spacing`` metres at ``av_spawn_speed``;
@@ -376,8 +427,7 @@ def paper_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.
         lane[mission_index] = mlane
         is_mission[mission_index] = True
     kind = np.array(["AV"] * n_avs + ["HV"] * n_hvs, dtype=object)
-    return InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission,
-                             mission_index=mission_index)
+    return InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission, mission_index=mission_index)
 
 
 def spread_to_equilibrium_gaps(layout: RoadLayout, ic: InitialConditions, params: Sequence[DriverParams]) -> None:
@@ -410,8 +460,9 @@ def spread_to_equilibrium_gaps(layout: RoadLayout, ic: InitialConditions, params
             ic.x[follower] = min(ic.x[follower], ic.x[lead] - gap(follower))
 
 
-def initial_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.Generator,
-                       mission: str = "HV") -> InitialConditions:
+def initial_conditions(
+    layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.random.Generator, mission: str = "HV"
+) -> InitialConditions:
     """Draw a start for one episode.
 
     The mission vehicle starts at ``layout.mission_start``. The other vehicles take distinct
@@ -427,11 +478,17 @@ def initial_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.rando
     mx, mlane = layout.mission_start if mission_index >= 0 else (np.inf, -1)
     # Slots on the main lanes, minus those too close to the mission vehicle in its own lane.
     xs = layout.spawn_start + layout.spawn_spacing * np.arange(layout.lane_capacity)
-    slots = [(lane, x) for lane in range(layout.lanes) for x in xs
-             if not (lane == mlane and abs(x - mx) < layout.spawn_spacing)]
+    slots = [
+        (lane, x)
+        for lane in range(layout.lanes)
+        for x in xs
+        if not (lane == mlane and abs(x - mx) < layout.spawn_spacing)
+    ]
     if n_main > len(slots):
-        raise ValueError(f"{n} vehicles do not fit: the {layout.kind.road} road's spawn window holds at most "
-                         f"{len(slots) + 1} (n_avs + n_hvs); lower n_hvs/n_avs or widen the window")
+        raise ValueError(
+            f"{n} vehicles do not fit: the {layout.kind.road} road's spawn window holds at most "
+            f"{len(slots) + 1} (n_avs + n_hvs); lower n_hvs/n_avs or widen the window"
+        )
     chosen = rng.choice(len(slots), size=n_main, replace=False)
     jitter = rng.uniform(-0.2, 0.2, size=n_main) * layout.spawn_spacing
     speeds = rng.uniform(*layout.spawn_speed, size=n_main)
@@ -450,8 +507,7 @@ def initial_conditions(layout: RoadLayout, n_avs: int, n_hvs: int, rng: np.rando
     if mission_index >= 0:
         x[mission_index], lane[mission_index], speed[mission_index] = mx, mlane, layout.mission_speed
         is_mission[mission_index] = True
-    return InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission,
-                             mission_index=mission_index)
+    return InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission, mission_index=mission_index)
 
 
 def resolve_seed(seed) -> int:
@@ -466,8 +522,9 @@ def resolve_seed(seed) -> int:
 Behavior = str | DriverParams | Sequence[DriverParams]
 
 
-def resolve_behavior(behavior: Behavior, n_hvs: int, rng: np.random.Generator,
-                     presets: Mapping[str, DriverParams] | None = None) -> list[DriverParams]:
+def resolve_behavior(
+    behavior: Behavior, n_hvs: int, rng: np.random.Generator, presets: Mapping[str, DriverParams] | None = None
+) -> list[DriverParams]:
     """One DriverParams per HV from a preset name, ``"mixed"`` (each HV draws a preset
     uniformly), one DriverParams for all, or a list with one per HV."""
     table = dict(presets) if presets is not None else _presets.paper()
@@ -488,7 +545,9 @@ def resolve_behavior(behavior: Behavior, n_hvs: int, rng: np.random.Generator,
     return behavior
 
 
-def mission_driver(choice, layout: RoadLayout, presets: Mapping[str, DriverParams] | None = None) -> DriverParams | None:
+def mission_driver(
+    choice, layout: RoadLayout, presets: Mapping[str, DriverParams] | None = None
+) -> DriverParams | None:
     """The mission HV's driver from the option ``mission_behavior``: a preset name (of ``presets``,
     default the paper's Table 3), a DriverParams, None (its own draw: it drives like its
     traffic), or ``"auto"``: the moderate preset in the ``dense`` layout, the authors' mission
@@ -497,9 +556,13 @@ def mission_driver(choice, layout: RoadLayout, presets: Mapping[str, DriverParam
         return choice
     table = dict(presets) if presets is not None else _presets.paper()
     if choice == "auto":
-        return PAPER_MISSION_DRIVER[layout.kind.road] if layout.layout == "paper" else table.get(
-            "moderate", _presets.paper()["moderate"])
+        return (
+            PAPER_MISSION_DRIVER[layout.kind.road]
+            if layout.layout == "paper"
+            else table.get("moderate", _presets.paper()["moderate"])
+        )
     if not isinstance(choice, str) or choice not in table:
-        raise ValueError(f"unknown mission_behavior {choice!r}; accepted: auto, {', '.join(table)}, "
-                         f"a DriverParams or None")
+        raise ValueError(
+            f"unknown mission_behavior {choice!r}; accepted: auto, {', '.join(table)}, a DriverParams or None"
+        )
     return table[choice]

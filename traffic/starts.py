@@ -33,18 +33,30 @@ Every rule then draws the drivers (``resolve_behavior``: a preset per HV, ``mixe
 with ``driver_spread`` > 0 or a presets file's ``spread``, spreads each HV's fields around its
 preset (``spread_drivers``). The mission HV keeps the mission driver.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
 from .params import FIELD_RANGES, DriverParams
 from .presets import AV_DRIVER_PARAMS
 from .presets import paper as paper_presets
-from .scenarios import (MAIN_ROAD_START, VEHICLE_LENGTH, InitialConditions, RoadLayout, _check_counts,
-                        initial_conditions, paper_conditions, resolve_behavior, spread_to_equilibrium_gaps)
+from .scenarios import (
+    MAIN_ROAD_START,
+    VEHICLE_LENGTH,
+    InitialConditions,
+    RoadLayout,
+    _check_counts,
+    initial_conditions,
+    resolve_behavior,
+    spread_to_equilibrium_gaps,
+)
+
+if TYPE_CHECKING:  # options imports this module: for the annotations only
+    from .options import ScenarioOptions
 
 #: [m/s] ``mixed``: start speeds uniform in ``spawn_speed[0] +- MIXED_SPEED_JITTER`` (AVs too: they
 #: drive among the HVs, at the traffic's speed); the merger's speed likewise around ``mission_speed``.
@@ -86,8 +98,9 @@ def equilibrium_gap(params: DriverParams, speed: float) -> float:
     return float(params.min_gap + speed * params.time_headway)
 
 
-def resolve_safe_gaps(x: np.ndarray, offsets: np.ndarray, safe: np.ndarray, offset_low: float,
-                      anchor: int) -> np.ndarray:
+def resolve_safe_gaps(
+    x: np.ndarray, offsets: np.ndarray, safe: np.ndarray, offset_low: float, anchor: int
+) -> np.ndarray:
     """Positions of one lane's line (front to back) with every centre spacing at least safe.
 
     ``x`` (n,) the drawn positions, front first; ``offsets`` (n - 1,) the random part of each
@@ -112,8 +125,13 @@ def resolve_safe_gaps(x: np.ndarray, offsets: np.ndarray, safe: np.ndarray, offs
     return out
 
 
-def spread_drivers(params: Sequence[DriverParams], names: Sequence[str | None], rng: np.random.Generator,
-                   relative: float, absolute: Mapping[str, Mapping[str, float]] | None = None) -> list[DriverParams]:
+def spread_drivers(
+    params: Sequence[DriverParams],
+    names: Sequence[str | None],
+    rng: np.random.Generator,
+    relative: float,
+    absolute: Mapping[str, Mapping[str, float]] | None = None,
+) -> list[DriverParams]:
     """Driver heterogeneity: each field of driver ``i`` drawn from N(value, sd), clipped into
     ``FIELD_RANGES`` (an open bound by 1e-6 of the range). ``sd`` is the presets file's
     per-field ``absolute[names[i]][field]`` where given (in the field's units), else
@@ -159,13 +177,18 @@ class StartRule:
     name = ""
     layouts: tuple[str, ...] = ()
 
-    def draw(self, options: "traffic.options.ScenarioOptions", rng: np.random.Generator, behavior=None) -> EpisodeStart:
+    def draw(self, options: "ScenarioOptions", rng: np.random.Generator, behavior=None) -> EpisodeStart:
         raise NotImplementedError
 
     # -- the drivers, shared by every rule ------------------------------------------------------
     @staticmethod
-    def drivers(options: "traffic.options.ScenarioOptions", ic: InitialConditions, rng: np.random.Generator,
-                behavior=None, spread: bool = True) -> list[DriverParams]:
+    def drivers(
+        options: "ScenarioOptions",
+        ic: InitialConditions,
+        rng: np.random.Generator,
+        behavior=None,
+        spread: bool = True,
+    ) -> list[DriverParams]:
         """One DriverParams per HV: the preset draw, then the mission driver in the mission HV's
         entry, then (``spread``) ``spread_drivers`` over the other present HVs."""
         n_avs = options.n_avs
@@ -238,8 +261,9 @@ class PlatoonStart(StartRule):
                 mx, dx, dv = 0.0, rng.uniform(*scenario.authors_mission_x), 0.0
             else:
                 dx = np.clip(rng.standard_normal() * MISSION_X_SD, -road.mission_x_jitter, road.mission_x_jitter)
-                dv = np.clip(rng.standard_normal() * MISSION_SPEED_SD, -road.mission_speed_jitter,
-                             road.mission_speed_jitter)
+                dv = np.clip(
+                    rng.standard_normal() * MISSION_SPEED_SD, -road.mission_speed_jitter, road.mission_speed_jitter
+                )
             x[m], speed[m], lane[m], is_mission[m] = mx + dx, road.mission_speed + dv, mlane, True
         kind = np.array(["AV"] * n_avs + ["HV"] * n_hvs, dtype=object)
         ic = InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission, mission_index=m)
@@ -268,13 +292,14 @@ class MixedStart(StartRule):
         lo, hi = options.hv_range
         count = int(rng.integers(lo, hi + 1))
         present = np.ones(n, dtype=bool)
-        present[n_avs + count:] = False  # the HVs above this episode's count stay off the road
+        present[n_avs + count :] = False  # the HVs above this episode's count stay off the road
         kind = np.array(["AV"] * n_avs + ["HV"] * n_max, dtype=object)
         is_mission = np.zeros(n, dtype=bool)
         x, speed = np.full(n, MAIN_ROAD_START - 100.0), np.zeros(n)
         lane = np.full(n, road.platoon_lane, dtype=np.int64)
-        ic = InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission,
-                               mission_index=m, present=present)
+        ic = InitialConditions(
+            x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission, mission_index=m, present=present
+        )
         params = self.drivers(options, ic, rng, behavior)
         everyone = [AV_DRIVER_PARAMS] * n_avs + params
         hvs = [i for i in range(n_avs, n_avs + count) if i != m]
@@ -308,7 +333,9 @@ class MixedStart(StartRule):
 
 
 #: The start rules by the option's value.
-TRAFFIC_RULES: dict[str, StartRule] = {r.name: r for r in (SlotsStart(), EquilibriumStart(), PlatoonStart(), MixedStart())}
+TRAFFIC_RULES: dict[str, StartRule] = {
+    r.name: r for r in (SlotsStart(), EquilibriumStart(), PlatoonStart(), MixedStart())
+}
 #: Each layout's rule when ``traffic`` is None.
 DEFAULT_TRAFFIC = {"dense": "slots", "paper": "platoon"}
 
@@ -319,9 +346,11 @@ def check_fit(road: RoadLayout, start: EpisodeStart, rule: str) -> EpisodeStart:
     c = start.conditions
     x = c.x[c.present & ~c.is_mission]
     if x.size and (x.min() < MAIN_ROAD_START or x.max() > road.length):
-        raise ValueError(f"{int(c.present.sum())} vehicles do not fit on the {road.kind.road} road with traffic "
-                         f"{rule!r}: the line would reach from {x.min():.0f} m to {x.max():.0f} m, the road runs "
-                         f"from {MAIN_ROAD_START:.0f} to {road.length:.0f} m; lower n_hvs / n_avs")
+        raise ValueError(
+            f"{int(c.present.sum())} vehicles do not fit on the {road.kind.road} road with traffic "
+            f"{rule!r}: the line would reach from {x.min():.0f} m to {x.max():.0f} m, the road runs "
+            f"from {MAIN_ROAD_START:.0f} to {road.length:.0f} m; lower n_hvs / n_avs"
+        )
     return start
 
 
@@ -338,7 +367,7 @@ def resolve_traffic(traffic: str | None, layout: str) -> str:
     return name
 
 
-def episode_start(options: "traffic.options.ScenarioOptions", rng: np.random.Generator, behavior=None) -> EpisodeStart:
+def episode_start(options: "ScenarioOptions", rng: np.random.Generator, behavior=None) -> EpisodeStart:
     """Episode start of ``options`` from ``rng`` (``traffic.state.episode_rng(seed, episode)``);
     ``behavior`` overrides ``options.behavior`` (a sweep's per-slot behaviour)."""
     rule = options.resolved_traffic

@@ -5,6 +5,7 @@ vehicle order of ``traffic.scenarios.initial_conditions`` (AVs first: ``av_i`` i
 Consumers (metrics, ``marl``'s VelocityMap, SVO reward and safety prioritizer, trajectories) read
 only this, never a simulator object, so they work the same on every backend.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
@@ -88,7 +89,7 @@ class TrafficState:
 
     def slot(self, b: int) -> "TrafficState":
         """The state of episode slot ``b`` as a batch of one."""
-        return self.map_slots(lambda _, v: v[b:b + 1].copy())
+        return self.map_slots(lambda _, v: v[b : b + 1].copy())
 
     @staticmethod
     def stack(states: "list[TrafficState]") -> "TrafficState":

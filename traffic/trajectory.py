@@ -1,4 +1,5 @@
 """What every simulation records: arrays over (time, vehicle), saved to / loaded from Parquet."""
+
 from __future__ import annotations
 
 import json
@@ -113,11 +114,18 @@ class Trajectory:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         table = pa.Table.from_pandas(self.to_frame(), preserve_index=False)
-        header = {"n_frames": self.n_frames, "n_vehicles": self.n_vehicles, "dt": self.dt,
-                  "kind": self.kind.astype(str).tolist(), "is_mission": self.is_mission.tolist(),
-                  "mission_status": self.mission_status, "meta": self.meta}
-        table = table.replace_schema_metadata({**(table.schema.metadata or {}),
-                                               b"socialdrive.trajectory": json.dumps(header, default=str).encode()})
+        header = {
+            "n_frames": self.n_frames,
+            "n_vehicles": self.n_vehicles,
+            "dt": self.dt,
+            "kind": self.kind.astype(str).tolist(),
+            "is_mission": self.is_mission.tolist(),
+            "mission_status": self.mission_status,
+            "meta": self.meta,
+        }
+        table = table.replace_schema_metadata(
+            {**(table.schema.metadata or {}), b"socialdrive.trajectory": json.dumps(header, default=str).encode()}
+        )
         return atomic_write(path, lambda tmp: pq.write_table(table, tmp))
 
     @classmethod
@@ -141,6 +149,13 @@ class Trajectory:
         lane[t, v] = df["lane"].to_numpy()
         crashed = np.zeros((T, N), dtype=bool)
         crashed[t, v] = df["crashed"].to_numpy()
-        return cls(**arrays, lane=lane, crashed=crashed, kind=np.array(header["kind"], dtype=object),
-                   is_mission=np.array(header["is_mission"], dtype=bool), dt=header["dt"],
-                   mission_status=header["mission_status"], meta=header.get("meta", {}))
+        return cls(
+            **arrays,
+            lane=lane,
+            crashed=crashed,
+            kind=np.array(header["kind"], dtype=object),
+            is_mission=np.array(header["is_mission"], dtype=bool),
+            dt=header["dt"],
+            mission_status=header["mission_status"],
+            meta=header.get("meta", {}),
+        )

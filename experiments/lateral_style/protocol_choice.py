@@ -17,14 +17,15 @@ its mean, its standard deviation (the spread) and their ratio ``d``.
     python experiments/lateral_style/protocol_choice.py              # results/protocol_choice.{json,md}
     python experiments/lateral_style/protocol_choice.py --episodes 8 # quicker, noisier
 """
+
 from __future__ import annotations
 
 import argparse
 import time
 
 import numpy as np
-
 from shared import CHOSEN, HERE, OLD, write_results  # beside this script; it puts the checkout on sys.path
+
 from socialdrive.calibration.protocol import Protocol, simulate_many  # noqa: E402
 from socialdrive.centrality import lateral_estimates  # noqa: E402
 from socialdrive.traffic import presets as tp  # noqa: E402
@@ -45,10 +46,17 @@ CANDIDATES = {
 }
 #: lateral-figure settings computed from the same trajectories: (lane_cost m, cut-in time gap s)
 SETTINGS = [(15.0, 1.0), (8.0, 1.0), (8.0, 2.0), (15.0, 2.0)]
-FIGURES = {"lane_changes_per_min": "lane changes / min", "tight_cut_ins_per_min": "tight cut-ins / min",
-           "imposed_braking_per_min": "imposed braking (m/s² per min)", "sle_lane_mean": "SLE lane-aware closeness"}
-PAIRS = {"politeness": ("politeness", 0.0, 1.0), "lane_change_threshold": ("lane_change_threshold", 0.0, 0.5),
-         "safe_braking": ("safe_braking", 12.0, 2.0)}
+FIGURES = {
+    "lane_changes_per_min": "lane changes / min",
+    "tight_cut_ins_per_min": "tight cut-ins / min",
+    "imposed_braking_per_min": "imposed braking (m/s² per min)",
+    "sle_lane_mean": "SLE lane-aware closeness",
+}
+PAIRS = {
+    "politeness": ("politeness", 0.0, 1.0),
+    "lane_change_threshold": ("lane_change_threshold", 0.0, 0.5),
+    "safe_braking": ("safe_braking", 12.0, 2.0),
+}
 
 
 def parameter_sets() -> dict[str, object]:
@@ -65,12 +73,30 @@ def parameter_sets() -> dict[str, object]:
 
 def episode_figures(trajectory, protocol: Protocol) -> dict[str, float]:
     probes = protocol.probe_vehicles
-    out = {"lc_per_probe_min": float(np.nanmean(
-        lateral_estimates(trajectory.positions, trajectory.speeds, trajectory.lane, trajectory.dt, protocol.radius,
-                          SETTINGS[0][0])["lane_changes_per_min"].to_numpy()[probes]))}
+    out = {
+        "lc_per_probe_min": float(
+            np.nanmean(
+                lateral_estimates(
+                    trajectory.positions,
+                    trajectory.speeds,
+                    trajectory.lane,
+                    trajectory.dt,
+                    protocol.radius,
+                    SETTINGS[0][0],
+                )["lane_changes_per_min"].to_numpy()[probes]
+            )
+        )
+    }
     for cost, tau in SETTINGS:
-        est = lateral_estimates(trajectory.positions, trajectory.speeds, trajectory.lane, trajectory.dt,
-                                protocol.radius, cost, max_time_gap=tau)
+        est = lateral_estimates(
+            trajectory.positions,
+            trajectory.speeds,
+            trajectory.lane,
+            trajectory.dt,
+            protocol.radius,
+            cost,
+            max_time_gap=tau,
+        )
         for col in FIGURES:
             out[f"{col}@{cost:g}m,{tau:g}s"] = float(np.nanmean(est[col].to_numpy()[probes]))
     return out
@@ -84,11 +110,15 @@ def measure(scenario: str, fields: dict, episodes: int) -> dict:
     per = {name: [episode_figures(tr, protocol) for tr in ts] for name, ts in zip(sets, trajs)}
     keys = list(per[next(iter(per))][0])
     arr = {name: {k: np.array([e[k] for e in rows]) for k in keys} for name, rows in per.items()}
-    result = {"protocol": {k: (list(v) if isinstance(v, tuple) else v) for k, v in fields.items()},
-              "episodes": episodes, "seconds": time.perf_counter() - t0,
-              "lane_changes_per_probe_minute": {n: float(arr[f"paper {n}"]["lc_per_probe_min"].mean())
-                                                for n in ("aggressive", "moderate", "conservative")},
-              "effects": {}}
+    result = {
+        "protocol": {k: (list(v) if isinstance(v, tuple) else v) for k, v in fields.items()},
+        "episodes": episodes,
+        "seconds": time.perf_counter() - t0,
+        "lane_changes_per_probe_minute": {
+            n: float(arr[f"paper {n}"]["lc_per_probe_min"].mean()) for n in ("aggressive", "moderate", "conservative")
+        },
+        "effects": {},
+    }
     for name, (f, hi, lo) in PAIRS.items():
         a, b = arr[f"{name}={hi:g}"], arr[f"{name}={lo:g}"]
         eff = {}
@@ -98,34 +128,54 @@ def measure(scenario: str, fields: dict, episodes: int) -> dict:
             eff[k] = {"mean": float(diff.mean()), "sd": sd, "d": float(diff.mean() / sd) if sd > 0 else 0.0}
         result["effects"][name] = eff
     a, b = arr["lateral aggressive"], arr["lateral conservative"]
-    result["effects"]["lateral anchors"] = {k: {"mean": float((a[k] - b[k]).mean()), "sd": float((a[k] - b[k]).std(ddof=1)),
-                                                "d": float((a[k] - b[k]).mean() / max((a[k] - b[k]).std(ddof=1), 1e-12))}
-                                            for k in keys}
-    result["lane_changes_politeness"] = {f"{v:g}": float(arr[f"politeness={v:g}"]["lc_per_probe_min"].mean())
-                                         for v in (0.0, 1.0)}
+    result["effects"]["lateral anchors"] = {
+        k: {
+            "mean": float((a[k] - b[k]).mean()),
+            "sd": float((a[k] - b[k]).std(ddof=1)),
+            "d": float((a[k] - b[k]).mean() / max((a[k] - b[k]).std(ddof=1), 1e-12)),
+        }
+        for k in keys
+    }
+    result["lane_changes_politeness"] = {
+        f"{v:g}": float(arr[f"politeness={v:g}"]["lc_per_probe_min"].mean()) for v in (0.0, 1.0)
+    }
     return result
 
 
 def markdown(results: dict) -> str:
-    lines = ["# Protocol choice: lane changes and MOBIL's effect per candidate road", "",
-             "Per scenario and candidate: lane changes per probe-minute of the paper presets (aggressive / "
-             "moderate / conservative), and for politeness 0 vs 1, lane_change_threshold 0 vs 0.5 and the "
-             "lateral anchors (moderate preset with aggressive vs conservative MOBIL fields), the paired "
-             "effect over episodes on each lateral figure as `mean ± sd (d = mean / sd)`.", ""]
+    lines = [
+        "# Protocol choice: lane changes and MOBIL's effect per candidate road",
+        "",
+        "Per scenario and candidate: lane changes per probe-minute of the paper presets (aggressive / "
+        "moderate / conservative), and for politeness 0 vs 1, lane_change_threshold 0 vs 0.5 and the "
+        "lateral anchors (moderate preset with aggressive vs conservative MOBIL fields), the paired "
+        "effect over episodes on each lateral figure as `mean ± sd (d = mean / sd)`.",
+        "",
+    ]
     for scenario, cands in results.items():
         for cost, tau in SETTINGS:
             tag = f"@{cost:g}m,{tau:g}s"
-            lines += [f"## {scenario}, lane cost {cost:g} m, tight cut-in < {tau:g} s", "",
-                      "| candidate | lc / probe-min (a / m / c) | field | " + " | ".join(FIGURES.values()) + " |",
-                      "|---|---|---|" + "---|" * len(FIGURES)]
+            lines += [
+                f"## {scenario}, lane cost {cost:g} m, tight cut-in < {tau:g} s",
+                "",
+                "| candidate | lc / probe-min (a / m / c) | field | " + " | ".join(FIGURES.values()) + " |",
+                "|---|---|---|" + "---|" * len(FIGURES),
+            ]
             for name, r in cands.items():
                 lc = r["lane_changes_per_probe_minute"]
                 lc_txt = f"{lc['aggressive']:.2f} / {lc['moderate']:.2f} / {lc['conservative']:.2f}"
-                for k, (field, eff) in enumerate((f, r["effects"][f]) for f in ("politeness", "lane_change_threshold",
-                                                                                 "lateral anchors")):
-                    cells = [f"{eff[c + tag]['mean']:.3g} ± {eff[c + tag]['sd']:.2g} ({eff[c + tag]['d']:.2f})"
-                             for c in FIGURES]
-                    lines.append(f"| {name if k == 0 else ''} | {lc_txt if k == 0 else ''} | {field} | " + " | ".join(cells) + " |")
+                for k, (field, eff) in enumerate(
+                    (f, r["effects"][f]) for f in ("politeness", "lane_change_threshold", "lateral anchors")
+                ):
+                    cells = [
+                        f"{eff[c + tag]['mean']:.3g} ± {eff[c + tag]['sd']:.2g} ({eff[c + tag]['d']:.2f})"
+                        for c in FIGURES
+                    ]
+                    lines.append(
+                        f"| {name if k == 0 else ''} | {lc_txt if k == 0 else ''} | {field} | "
+                        + " | ".join(cells)
+                        + " |"
+                    )
             lines.append("")
     return "\n".join(lines)
 
@@ -148,10 +198,13 @@ def main(argv=None) -> int:
             results[scenario][name] = r
             lc = r["lane_changes_per_probe_minute"]
             p = r["effects"]["politeness"]
-            print(f"{scenario:5s} {name:40s} lc/probe-min {lc['aggressive']:.2f}/{lc['moderate']:.2f}/{lc['conservative']:.2f}"
-                  f"  politeness d: braking {p['imposed_braking_per_min@15m,1s']['d']:.2f}, cut-ins "
-                  f"{p['tight_cut_ins_per_min@15m,1s']['d']:.2f}, lc {p['lane_changes_per_min@15m,1s']['d']:.2f} "
-                  f"({r['seconds']:.0f} s)", flush=True)
+            print(
+                f"{scenario:5s} {name:40s} lc/probe-min {lc['aggressive']:.2f}/{lc['moderate']:.2f}/{lc['conservative']:.2f}"
+                f"  politeness d: braking {p['imposed_braking_per_min@15m,1s']['d']:.2f}, cut-ins "
+                f"{p['tight_cut_ins_per_min@15m,1s']['d']:.2f}, lc {p['lane_changes_per_min@15m,1s']['d']:.2f} "
+                f"({r['seconds']:.0f} s)",
+                flush=True,
+            )
     write_results(args.out, "protocol_choice", results, markdown(results))
     return 0
 

@@ -9,14 +9,15 @@ the default parameter space; the lateral axis is refitted from their samples
 
     python experiments/lateral_style/protocol_sweeps.py --runs runs/lateral_style/protocol_sweeps
 """
+
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
 import pandas as pd
-
 from shared import CHOSEN, HERE, OLD, write_results  # beside this script; it puts the checkout on sys.path
+
 from socialdrive.calibration.fit import fit_classifier, score_samples  # noqa: E402
 from socialdrive.calibration.identifiability import sensitivity  # noqa: E402
 from socialdrive.calibration.protocol import Protocol  # noqa: E402
@@ -57,32 +58,48 @@ def main(argv=None) -> int:
         out = Path(args.runs) / f"{args.scenario}-{k}"
         run = run_sweep(cfg, out, workers=args.workers, progress=False)
         samples = pd.read_parquet(out / "samples.parquet")
-        block = {"protocol": {f: (list(v) if isinstance(v, tuple) else v) for f, v in fields.items()},
-                 "sweep_seconds": run["seconds"], "subsets": {}}
+        block = {
+            "protocol": {f: (list(v) if isinstance(v, tuple) else v) for f, v in fields.items()},
+            "sweep_seconds": run["seconds"],
+            "subsets": {},
+        }
         for label, subset in SUBSETS.items():
             clf = fit_classifier(samples, protocol, args.seeds, lateral_features=subset)
             scored = score_samples(samples, clf)
-            t = sensitivity(scored[scored["role"] == "sweep"], space.names, band=1.0, score="score_lateral",
-                            features=()).set_index("field")
+            t = sensitivity(
+                scored[scored["role"] == "sweep"], space.names, band=1.0, score="score_lateral", features=()
+            ).set_index("field")
             block["subsets"][label] = {
                 "weights": dict(zip(subset, clf.lateral.weights)),
                 "effect_per_band": {f: float(t.loc[f, "effect_per_band"]) for f in space.names},
                 "identified": {f: bool(t.loc[f, "identified"]) for f in space.names},
-                "paper_lateral_u": {n: float(a["score_lateral"]) for n, a in clf.anchors.items()}}
+                "paper_lateral_u": {n: float(a["score_lateral"]) for n, a in clf.anchors.items()},
+            }
             e = block["subsets"][label]
-            print(f"{name[:45]:45s} {label:36s} " + " ".join(
-                f"{f[:12]} {e['effect_per_band'][f]:.2f}{'*' if e['identified'][f] else ' '}" for f in MOBIL)
-                + f"  time_headway {e['effect_per_band']['time_headway']:.2f}", flush=True)
+            print(
+                f"{name[:45]:45s} {label:36s} "
+                + " ".join(f"{f[:12]} {e['effect_per_band'][f]:.2f}{'*' if e['identified'][f] else ' '}" for f in MOBIL)
+                + f"  time_headway {e['effect_per_band']['time_headway']:.2f}",
+                flush=True,
+            )
         result[name] = block
-    lines = [f"# Lateral score per protocol and figure subset ({args.scenario}, {args.samples} samples x "
-             f"{args.seeds} seeds)", "", "Effect on the lateral score in moderate bands (* identified).", "",
-             "| protocol | lateral figures | weights | " + " | ".join(f"`{f}`" for f in space.names) + " |",
-             "|---|---|---|" + "---|" * len(space.names)]
+    lines = [
+        f"# Lateral score per protocol and figure subset ({args.scenario}, {args.samples} samples x "
+        f"{args.seeds} seeds)",
+        "",
+        "Effect on the lateral score in moderate bands (* identified).",
+        "",
+        "| protocol | lateral figures | weights | " + " | ".join(f"`{f}`" for f in space.names) + " |",
+        "|---|---|---|" + "---|" * len(space.names),
+    ]
     for name, block in result.items():
         for label, e in block["subsets"].items():
             w = ", ".join(f"{v:.2f}" for v in e["weights"].values())
-            lines.append(f"| {name} | {label} | {w} | " + " | ".join(
-                f"{e['effect_per_band'][f]:.2f}{' *' if e['identified'][f] else ''}" for f in space.names) + " |")
+            lines.append(
+                f"| {name} | {label} | {w} | "
+                + " | ".join(f"{e['effect_per_band'][f]:.2f}{' *' if e['identified'][f] else ''}" for f in space.names)
+                + " |"
+            )
     write_results(args.out, f"protocol_sweeps_{args.scenario}", result, "\n".join(lines) + "\n")
     return 0
 

@@ -1,5 +1,6 @@
 """What the lateral-style scripts share: the protocols compared, and writing a result as
 ``<stem>.json`` and ``<stem>.md``."""
+
 from __future__ import annotations
 
 import json

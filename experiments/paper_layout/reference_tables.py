@@ -8,6 +8,7 @@ diagonal of the adaptation matrix (C), and the H1-H3 verdicts. Writes markdown t
         --paper-layout data/reference/standard --dense data/reference/standard_dense \
         --out experiments/paper_layout/results/reference_vs_dense.md
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,8 +51,11 @@ def comparison(new: Path, old: Path) -> list[str]:
     rows_new, rows_old = paired_rows(new, old, "comparison", "approach")
     head = ["approach"]
     for b in BEHAVIORS:
-        head += [f"{b} C % paper layout / dense / chapter", f"{b} MF % paper layout / dense / chapter",
-                 f"{b} completed % (paper layout)"]
+        head += [
+            f"{b} C % paper layout / dense / chapter",
+            f"{b} MF % paper layout / dense / chapter",
+            f"{b} completed % (paper layout)",
+        ]
     rows = []
     for approach, r in rows_new.items():
         o = rows_old.get(approach, {})
@@ -68,14 +72,23 @@ def comparison(new: Path, old: Path) -> list[str]:
 def coordination(new: Path, old: Path) -> list[str]:
     rows_new, rows_old = paired_rows(new, old, "coordination", "agents")
     head = ["agents"] + [f"{b} C % paper layout / dense / chapter" for b in BEHAVIORS]
-    return markdown(head, [[agents] + [f"{point(r.get(b))} / {point(rows_old.get(agents, {}).get(b))} / "
-                                       f"{r.get(f'{b} (paper)', '-')}" for b in BEHAVIORS]
-                           for agents, r in rows_new.items()])
+    return markdown(
+        head,
+        [
+            [agents]
+            + [
+                f"{point(r.get(b))} / {point(rows_old.get(agents, {}).get(b))} / {r.get(f'{b} (paper)', '-')}"
+                for b in BEHAVIORS
+            ]
+            for agents, r in rows_new.items()
+        ],
+    )
 
 
 def adaptation_diagonal(new: Path, old: Path) -> list[str]:
     def diagonal(path: Path) -> dict[str, str]:
         return {r["train"]: r.get(r["train"], "") for r in read_csv(path / "tables" / "adaptation_C.csv")}
+
     d_new, d_old = diagonal(new), diagonal(old)
     out = ["| trained and tested on | C % paper layout | C % dense |", "|---|---|---|"]
     out += [f"| {domain} | {point(c)} | {point(d_old.get(domain))} |" for domain, c in d_new.items()]
@@ -85,21 +98,39 @@ def adaptation_diagonal(new: Path, old: Path) -> list[str]:
 def hypotheses(new: Path, old: Path) -> list[str]:
     def verdicts(path: Path) -> dict[str, dict]:
         return {h["name"]: h for h in json.loads((path / "hypotheses.json").read_text())}
+
     h_new, h_old = verdicts(new), verdicts(old)
     out = ["| hypothesis | paper layout | dense |", "|---|---|---|"]
     for name in sorted(h_new):
-        out.append(f"| {name}: {h_new[name]['claim']} | {h_new[name]['summary']} | "
-                   f"{h_old.get(name, {}).get('summary', '-')} |")
+        out.append(
+            f"| {name}: {h_new[name]['claim']} | {h_new[name]['summary']} | {h_old.get(name, {}).get('summary', '-')} |"
+        )
     return out
 
 
 def build(new: Path, old: Path) -> str:
-    parts = [f"# Standard reference: paper layout (`{new}`) beside the dense layout (`{old}`) and the chapter",
-             "", "Point estimates; the intervals and episode counts are in each reference's report.md.", "",
-             "## Comparison with related architectures (merge)", "", *comparison(new, old), "",
-             "## SAA vs MAA (merge), C %", "", *coordination(new, old), "",
-             "## Adaptation matrix, diagonal (trained and tested in the same domain), C %", "",
-             *adaptation_diagonal(new, old), "", "## Hypotheses", "", *hypotheses(new, old), ""]
+    parts = [
+        f"# Standard reference: paper layout (`{new}`) beside the dense layout (`{old}`) and the chapter",
+        "",
+        "Point estimates; the intervals and episode counts are in each reference's report.md.",
+        "",
+        "## Comparison with related architectures (merge)",
+        "",
+        *comparison(new, old),
+        "",
+        "## SAA vs MAA (merge), C %",
+        "",
+        *coordination(new, old),
+        "",
+        "## Adaptation matrix, diagonal (trained and tested in the same domain), C %",
+        "",
+        *adaptation_diagonal(new, old),
+        "",
+        "## Hypotheses",
+        "",
+        *hypotheses(new, old),
+        "",
+    ]
     return "\n".join(parts)
 
 
@@ -111,8 +142,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     for label, path in (("--paper-layout", args.paper_layout), ("--dense", args.dense)):
         if not (path / "tables" / "comparison.csv").is_file():
-            print(f"error: {label} {path} has no tables/comparison.csv (a `socialdrive report` output folder)",
-                  file=sys.stderr)
+            print(
+                f"error: {label} {path} has no tables/comparison.csv (a `socialdrive report` output folder)",
+                file=sys.stderr,
+            )
             return 2
     text = build(args.paper_layout, args.dense)
     if args.out is None:

@@ -7,6 +7,7 @@ prefer the guide AV, the only policy that opens this merge?
 
 Runs from any checkout: it imports the packages of the checkout it is in.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -42,10 +43,16 @@ def returns(mode: str, policy: str, episodes: int, overrides=()) -> dict:
             metrics[b] = info["episode_metrics"][b]
         over |= info["ended"]
     env.close()
-    return {"mode": mode, "policy": policy, "episodes": episodes, "overrides": list(overrides),
-            "return_per_av": ret.mean(axis=0).round(3).tolist(), "return_mean": round(float(ret.mean()), 3),
-            "crash_rate": float(np.mean([m["crashed"] for m in metrics])),
-            "mission_failure_rate": float(np.mean([m["mission_failed"] for m in metrics]))}
+    return {
+        "mode": mode,
+        "policy": policy,
+        "episodes": episodes,
+        "overrides": list(overrides),
+        "return_per_av": ret.mean(axis=0).round(3).tolist(),
+        "return_mean": round(float(ret.mean()), 3),
+        "crash_rate": float(np.mean([m["crashed"] for m in metrics])),
+        "mission_failure_rate": float(np.mean([m["mission_failed"] for m in metrics])),
+    }
 
 
 def main(argv=None) -> int:
@@ -56,8 +63,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     rows = [returns(mode, policy, args.episodes, args.overrides) for mode in ("AV_S", "AV_E") for policy in POLICIES]
     for r in rows:
-        print(f"{r['mode']:5} {r['policy']:7} return per AV {r['return_per_av']}  mean {r['return_mean']:6.2f}  "
-              f"C {100 * r['crash_rate']:5.1f} %  MF {100 * r['mission_failure_rate']:5.1f} %")
+        print(
+            f"{r['mode']:5} {r['policy']:7} return per AV {r['return_per_av']}  mean {r['return_mean']:6.2f}  "
+            f"C {100 * r['crash_rate']:5.1f} %  MF {100 * r['mission_failure_rate']:5.1f} %"
+        )
     if args.out:
         Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
     return 0

@@ -7,10 +7,10 @@ the guide-vs-idle difference of MF in each cell (Newcombe 95 % interval).
 
 Runs from any checkout: it imports the packages of the checkout it is in.
 """
+
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -30,17 +30,42 @@ SEED = 2024
 
 
 def cell(scenario, behavior, policy, episodes, presets, n_avs=4):
-    sim = make_simulator(scenario, behavior, num_envs=min(episodes, 200), n_avs=n_avs, n_hvs=12, backend="fast",
-                         seed=SEED, layout="paper", presets=presets)
+    sim = make_simulator(
+        scenario,
+        behavior,
+        num_envs=min(episodes, 200),
+        n_avs=n_avs,
+        n_hvs=12,
+        backend="fast",
+        seed=SEED,
+        layout="paper",
+        presets=presets,
+    )
     metrics = run_episodes(sim, episodes, policy)
     s = summarize(metrics)
     av_crash = sum(any("AV" in k for k in m["collided_kinds"]) for m in metrics)
-    return {"scenario": scenario, "behavior": behavior, "policy": policy if n_avs else "HV only",
-            "episodes": episodes, "crashed": sum(m["crashed"] for m in metrics), "av_crashed": av_crash,
-            "mission_failed": sum(m["mission_failed"] for m in metrics),
-            "mission_completed": sum(m["mission_completed"] for m in metrics),
-            **{k: s[k] for k in ("crash_rate", "crash_rate_ci", "mission_failure_rate", "mission_failure_rate_ci",
-                                 "mission_completed_rate", "mission_completed_rate_ci", "mean_speed_hv")}}
+    return {
+        "scenario": scenario,
+        "behavior": behavior,
+        "policy": policy if n_avs else "HV only",
+        "episodes": episodes,
+        "crashed": sum(m["crashed"] for m in metrics),
+        "av_crashed": av_crash,
+        "mission_failed": sum(m["mission_failed"] for m in metrics),
+        "mission_completed": sum(m["mission_completed"] for m in metrics),
+        **{
+            k: s[k]
+            for k in (
+                "crash_rate",
+                "crash_rate_ci",
+                "mission_failure_rate",
+                "mission_failure_rate_ci",
+                "mission_completed_rate",
+                "mission_completed_rate_ci",
+                "mean_speed_hv",
+            )
+        },
+    }
 
 
 def table(episodes, presets_name):
@@ -64,8 +89,16 @@ def differences(rows):
     for k in sorted({key(r) for r in rows}):
         g, i = by[(k, "guide")], by[(k, "idle")]
         d, lo, hi = rate_difference_ci(g["mission_failed"], g["episodes"], i["mission_failed"], i["episodes"])
-        out.append({"presets": k[0], "scenario": k[1], "behavior": k[2], "mf_guide_minus_idle": d,
-                    "ci": [lo, hi], "excludes_0": bool(hi < 0 or lo > 0)})
+        out.append(
+            {
+                "presets": k[0],
+                "scenario": k[1],
+                "behavior": k[2],
+                "mf_guide_minus_idle": d,
+                "ci": [lo, hi],
+                "excludes_0": bool(hi < 0 or lo > 0),
+            }
+        )
     return out
 
 
@@ -77,26 +110,33 @@ def pct(r, key):
 def format_rows(rows, diffs):
     lines = []
     for presets in sorted({r["presets"] for r in rows}, reverse=True):
-        lines.append(f"presets: {presets} (paper layout, fast backend, {rows[0]['episodes']} episodes per cell, seed {SEED})")
-        lines.append(f"{'scenario':8} {'behavior':12} {'AVs':8} {'C % [95 % CI]':>20} {'MF % (authors)':>20} "
-                     f"{'completed %':>20}")
+        lines.append(
+            f"presets: {presets} (paper layout, fast backend, {rows[0]['episodes']} episodes per cell, seed {SEED})"
+        )
+        lines.append(
+            f"{'scenario':8} {'behavior':12} {'AVs':8} {'C % [95 % CI]':>20} {'MF % (authors)':>20} {'completed %':>20}"
+        )
         for r in rows:
             if r["presets"] != presets:
                 continue
-            lines.append(f"{r['scenario']:8} {r['behavior']:12} {r['policy']:8} {pct(r, 'crash_rate'):>20} "
-                         f"{pct(r, 'mission_failure_rate'):>20} {pct(r, 'mission_completed_rate'):>20}")
+            lines.append(
+                f"{r['scenario']:8} {r['behavior']:12} {r['policy']:8} {pct(r, 'crash_rate'):>20} "
+                f"{pct(r, 'mission_failure_rate'):>20} {pct(r, 'mission_completed_rate'):>20}"
+            )
         lines.append("MF guide - idle (Newcombe 95 % CI):")
         for d in diffs:
             if d["presets"] == presets:
-                lines.append(f"  {d['scenario']:8} {d['behavior']:12} {100 * d['mf_guide_minus_idle']:6.1f} pp "
-                             f"[{100 * d['ci'][0]:6.1f}, {100 * d['ci'][1]:6.1f}]"
-                             + ("  excludes 0" if d["excludes_0"] else ""))
+                lines.append(
+                    f"  {d['scenario']:8} {d['behavior']:12} {100 * d['mf_guide_minus_idle']:6.1f} pp "
+                    f"[{100 * d['ci'][0]:6.1f}, {100 * d['ci'][1]:6.1f}]" + ("  excludes 0" if d["excludes_0"] else "")
+                )
         lines.append("")
     return "\n".join(lines)
 
 
 def figure(rows, path):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
@@ -108,7 +148,9 @@ def figure(rows, path):
         for j, scenario in enumerate(SCENARIOS):
             ax = axes[i, j]
             for k, policy in enumerate(("HV only", *POLICIES)):
-                sel = [r for r in rows if r["presets"] == presets and r["scenario"] == scenario and r["policy"] == policy]
+                sel = [
+                    r for r in rows if r["presets"] == presets and r["scenario"] == scenario and r["policy"] == policy
+                ]
                 x = np.arange(len(BEHAVIORS)) + (k - 1.5) * 0.2
                 mf = np.array([100 * r["mission_failure_rate"] for r in sel])
                 lo = np.array([100 * r["mission_failure_rate_ci"][0] for r in sel])

@@ -9,6 +9,7 @@ exact test of "networks whose MF is below 50 %" (they guide) between the arms.
     python experiments/paper_layout/seed_table.py --seeds 0 1 2            # the authors' weights
     python experiments/paper_layout/seed_table.py --seeds 0 1 2 --tag w30  # 3x mission weight
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,26 +42,38 @@ def build(results: Path, seeds: list[int], tag: str) -> str:
     lines = ["| network | C % | MF % (authors') | completed % | DT m |", "|---|---|---|---|---|"]
     for m in MODES:
         for s, r in zip(seeds, rows[m]):
-            lines.append(f"| {m}, seed {s} | {100 * r['crash_rate']:.3g} | {100 * r['mission_failure_rate']:.3g} | "
-                         f"{100 * r['mission_completed_rate']:.3g} | {r['distance_travelled_av']:.0f} |")
+            lines.append(
+                f"| {m}, seed {s} | {100 * r['crash_rate']:.3g} | {100 * r['mission_failure_rate']:.3g} | "
+                f"{100 * r['mission_completed_rate']:.3g} | {r['distance_travelled_av']:.0f} |"
+            )
     pooled = {}
     for m in MODES:
         n = sum(r["episodes"] for r in rows[m])
-        pooled[m] = {key: (round(sum(r[key] * r["episodes"] for r in rows[m])), n)
-                     for key in ("crash_rate", "mission_failure_rate")}
-        lines.append(f"| {m}, pooled ({n} episodes) | {pct_ci(*pooled[m]['crash_rate'])} | "
-                     f"{pct_ci(*pooled[m]['mission_failure_rate'])} | | |")
+        pooled[m] = {
+            key: (round(sum(r[key] * r["episodes"] for r in rows[m])), n)
+            for key in ("crash_rate", "mission_failure_rate")
+        }
+        lines.append(
+            f"| {m}, pooled ({n} episodes) | {pct_ci(*pooled[m]['crash_rate'])} | "
+            f"{pct_ci(*pooled[m]['mission_failure_rate'])} | | |"
+        )
     lines.append("")
     for key, label in (("crash_rate", "C"), ("mission_failure_rate", "MF")):
         (k1, n1), (k2, n2) = pooled["AV_S"][key], pooled["AV_E"][key]
         d, lo, hi = rate_difference_ci(k1, n1, k2, n2)
-        lines.append(f"- AV_S - AV_E, {label}: {100 * d:+.3g} pp, Newcombe 95 % CI [{100 * lo:+.3g}, {100 * hi:+.3g}] "
-                     "(episodes pooled as independent)")
+        lines.append(
+            f"- AV_S - AV_E, {label}: {100 * d:+.3g} pp, Newcombe 95 % CI [{100 * lo:+.3g}, {100 * hi:+.3g}] "
+            "(episodes pooled as independent)"
+        )
     guides = {m: sum(r["mission_failure_rate"] < 0.5 for r in rows[m]) for m in MODES}
-    _, p = fisher_exact([[guides["AV_S"], len(seeds) - guides["AV_S"]],
-                         [guides["AV_E"], len(seeds) - guides["AV_E"]]], alternative="greater")
-    lines.append(f"- networks that let the merger in (MF < 50 %): AV_S {guides['AV_S']} of {len(seeds)}, "
-                 f"AV_E {guides['AV_E']} of {len(seeds)}; Fisher's exact test, one-sided (AV_S more): p = {p:.3g}")
+    _, p = fisher_exact(
+        [[guides["AV_S"], len(seeds) - guides["AV_S"]], [guides["AV_E"], len(seeds) - guides["AV_E"]]],
+        alternative="greater",
+    )
+    lines.append(
+        f"- networks that let the merger in (MF < 50 %): AV_S {guides['AV_S']} of {len(seeds)}, "
+        f"AV_E {guides['AV_E']} of {len(seeds)}; Fisher's exact test, one-sided (AV_S more): p = {p:.3g}"
+    )
     return "\n".join(lines) + "\n"
 
 

@@ -17,6 +17,7 @@ Resumable: every training resumes from its last checkpoint, finished evaluations
     python experiments/social_gain/run.py --seeds 0 1 2 3 4 --worker 1 --workers 2
     python experiments/social_gain/table.py          # the tables and figures from what is done
 """
+
 from __future__ import annotations
 
 import argparse
@@ -68,18 +69,35 @@ def run_job(cond: str, mode: str, seed: int, episodes: int, eval_episodes: int) 
     from socialdrive.traffic.atomic import atomic_json
 
     (RESULTS / "episodes").mkdir(parents=True, exist_ok=True)
-    summary = evaluate(run, episodes=eval_episodes, seed=EVAL_SEED, num_envs=100, backend="fast",
-                       episodes_out=str(RESULTS / "episodes" / f"{name}.parquet"))
-    summary.update({"condition": cond, "mode": mode, "train_seed": seed, "train_episodes": episodes,
-                    "checkpoint": f"runs/social_gain/{name}", "wall_s_this_call": round(time.time() - t0, 1)})
+    summary = evaluate(
+        run,
+        episodes=eval_episodes,
+        seed=EVAL_SEED,
+        num_envs=100,
+        backend="fast",
+        episodes_out=str(RESULTS / "episodes" / f"{name}.parquet"),
+    )
+    summary.update(
+        {
+            "condition": cond,
+            "mode": mode,
+            "train_seed": seed,
+            "train_episodes": episodes,
+            "checkpoint": f"runs/social_gain/{name}",
+            "wall_s_this_call": round(time.time() - t0, 1),
+        }
+    )
     # The network ships with its results (about 0.3 MB): evaluate --checkpoint loads it.
     net = RESULTS / "networks" / name
     net.mkdir(parents=True, exist_ok=True)
     for f in ("config.json", "model.pt", "metrics.csv"):
         shutil.copyfile(run / f, net / f)
     atomic_json(summary, summary_path)
-    print(f"{name}: C {100 * summary['crash_rate']:.1f} % MF {100 * summary['mission_failure_rate']:.1f} % "
-          f"DT {summary['distance_travelled_av']:.0f} m", flush=True)
+    print(
+        f"{name}: C {100 * summary['crash_rate']:.1f} % MF {100 * summary['mission_failure_rate']:.1f} % "
+        f"DT {summary['distance_travelled_av']:.0f} m",
+        flush=True,
+    )
 
 
 def main(argv=None) -> int:
@@ -95,7 +113,7 @@ def main(argv=None) -> int:
     if not 0 <= args.worker < args.workers:
         print(f"run.py: --worker must be in 0..{args.workers - 1}", file=sys.stderr)
         return 2
-    todo = list(jobs(args.seeds, args.conditions, args.modes))[args.worker::args.workers]
+    todo = list(jobs(args.seeds, args.conditions, args.modes))[args.worker :: args.workers]
     for k, (cond, mode, seed) in enumerate(todo):
         print(f"[{k + 1}/{len(todo)}] {name_of(cond, mode, seed)}", flush=True)
         run_job(cond, mode, seed, args.episodes, args.eval_episodes)

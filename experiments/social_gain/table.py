@@ -15,6 +15,7 @@ network, arms side by side, with the scripted baselines), ``results/learning_cur
 MF and C per 100 episodes, every network) and ``results/decision_times.png`` (the merge decision
 time's distribution per arm, from the per-episode tables).
 """
+
 from __future__ import annotations
 
 import json
@@ -36,10 +37,21 @@ def load_evals() -> pd.DataFrame:
     rows = []
     for path in sorted((RESULTS / "evals").glob("*.json")):
         s = json.loads(path.read_text())
-        rows.append({"name": path.stem, "condition": s["condition"], "mode": s["mode"], "seed": s["train_seed"],
-                     "episodes": s["episodes"], "C": s["crash_rate"], "MF": s["mission_failure_rate"],
-                     "completed": s["mission_completed_rate"], "DT": s["distance_travelled_av"],
-                     "distinct": s["distinct_outcomes"], "av_crash": s.get("av_involved_crash_rate")})
+        rows.append(
+            {
+                "name": path.stem,
+                "condition": s["condition"],
+                "mode": s["mode"],
+                "seed": s["train_seed"],
+                "episodes": s["episodes"],
+                "C": s["crash_rate"],
+                "MF": s["mission_failure_rate"],
+                "completed": s["mission_completed_rate"],
+                "DT": s["distance_travelled_av"],
+                "distinct": s["distinct_outcomes"],
+                "av_crash": s.get("av_involved_crash_rate"),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -54,12 +66,32 @@ def baselines(episodes: int) -> dict:
             key = f"{cond}/{policy}/{episodes}"
             if key in cached:
                 continue
-            s = evaluate_policy(policy, "merge", "aggressive", episodes=episodes, seed=EVAL_SEED, backend="fast",
-                                num_envs=episodes, n_avs=4, n_hvs=sets.get("n_hvs", 12), layout="paper",
-                                traffic=sets["traffic"], speed_floor=sets["speed_floor"])
-            cached[key] = {k: s[k] for k in ("crash_rate", "mission_failure_rate", "distance_travelled_av",
-                                             "distinct_outcomes", "episodes")}
+            s = evaluate_policy(
+                policy,
+                "merge",
+                "aggressive",
+                episodes=episodes,
+                seed=EVAL_SEED,
+                backend="fast",
+                num_envs=episodes,
+                n_avs=4,
+                n_hvs=sets.get("n_hvs", 12),
+                layout="paper",
+                traffic=sets["traffic"],
+                speed_floor=sets["speed_floor"],
+            )
+            cached[key] = {
+                k: s[k]
+                for k in (
+                    "crash_rate",
+                    "mission_failure_rate",
+                    "distance_travelled_av",
+                    "distinct_outcomes",
+                    "episodes",
+                )
+            }
     from socialdrive.traffic.atomic import atomic_json
+
     atomic_json(cached, path, sort_keys=True)
     return cached
 
@@ -69,21 +101,28 @@ def pct(x: float) -> str:
 
 
 def table(df: pd.DataFrame, base: dict) -> str:
-    lines = ["# AV_S vs AV_E on merge, aggressive HVs: what is done so far", "",
-             f"Evaluation: {int(df['episodes'].max()) if len(df) else 0} greedy episodes per network (episodes "
-             f"0..N-1 of seed {EVAL_SEED}); seed-level intervals: bootstrap over networks; episode-level: Wilson "
-             "over the pooled episodes (treats episodes as independent). \"beats idle\": MF below scripted idle "
-             "AVs' on the same episodes, Newcombe 95 % interval excluding 0.", ""]
+    lines = [
+        "# AV_S vs AV_E on merge, aggressive HVs: what is done so far",
+        "",
+        f"Evaluation: {int(df['episodes'].max()) if len(df) else 0} greedy episodes per network (episodes "
+        f"0..N-1 of seed {EVAL_SEED}); seed-level intervals: bootstrap over networks; episode-level: Wilson "
+        'over the pooled episodes (treats episodes as independent). "beats idle": MF below scripted idle '
+        "AVs' on the same episodes, Newcombe 95 % interval excluding 0.",
+        "",
+    ]
     for cond in CONDITIONS:
         sub = df[df["condition"] == cond]
         if sub.empty:
             continue
         n_ep = int(sub["episodes"].iloc[0])
         idle, guide = base.get(f"{cond}/idle/{n_ep}"), base.get(f"{cond}/guide/{n_ep}")
-        lines += [f"## {cond} ({', '.join(f'{k}={v}' for k, v in CONDITIONS[cond].items())})", "",
-                  "| arm | networks | C % per network | MF % per network | C % seed-level [95 %] | "
-                  "MF % seed-level [95 %] | MF % episode-level [95 %] | DT m | networks beating idle |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"## {cond} ({', '.join(f'{k}={v}' for k, v in CONDITIONS[cond].items())})",
+            "",
+            "| arm | networks | C % per network | MF % per network | C % seed-level [95 %] | "
+            "MF % seed-level [95 %] | MF % episode-level [95 %] | DT m | networks beating idle |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         arms = {}
         for mode in MODES:
             a = sub[sub["mode"] == mode].sort_values("seed")
@@ -100,26 +139,35 @@ def table(df: pd.DataFrame, base: dict) -> str:
                 if idle is None:
                     beats.append(False)
                     continue
-                d, lo, hi = rate_difference_ci(int(round(r["MF"] * r["episodes"])), int(r["episodes"]),
-                                               int(round(idle["mission_failure_rate"] * idle["episodes"])),
-                                               int(idle["episodes"]))
+                d, lo, hi = rate_difference_ci(
+                    int(round(r["MF"] * r["episodes"])),
+                    int(r["episodes"]),
+                    int(round(idle["mission_failure_rate"] * idle["episodes"])),
+                    int(idle["episodes"]),
+                )
                 beats.append(hi < 0)
             one = " (1 network)" if len(a) == 1 else ""
-            lines.append(f"| {mode} | {len(a)} (seeds {', '.join(str(s) for s in a['seed'])}) | "
-                         f"{' / '.join(pct(x) for x in a['C'])} | {' / '.join(pct(x) for x in a['MF'])} | "
-                         f"{pct(c)} [{pct(clo)}, {pct(chi)}]{one} | {pct(m)} [{pct(mlo)}, {pct(mhi)}]{one} | "
-                         f"{pct(k_mf / n_all)} [{pct(elo)}, {pct(ehi)}] | {a['DT'].mean():.0f} | "
-                         f"{k_of_n(beats, 'beat idle')} |")
+            lines.append(
+                f"| {mode} | {len(a)} (seeds {', '.join(str(s) for s in a['seed'])}) | "
+                f"{' / '.join(pct(x) for x in a['C'])} | {' / '.join(pct(x) for x in a['MF'])} | "
+                f"{pct(c)} [{pct(clo)}, {pct(chi)}]{one} | {pct(m)} [{pct(mlo)}, {pct(mhi)}]{one} | "
+                f"{pct(k_mf / n_all)} [{pct(elo)}, {pct(ehi)}] | {a['DT'].mean():.0f} | "
+                f"{k_of_n(beats, 'beat idle')} |"
+            )
         for name, b in (("scripted idle", idle), ("scripted guide", guide)):
             if b is not None:
-                lines.append(f"| {name} | | | | {pct(b['crash_rate'])} | | {pct(b['mission_failure_rate'])} | "
-                             f"{b['distance_travelled_av']:.0f} | |")
+                lines.append(
+                    f"| {name} | | | | {pct(b['crash_rate'])} | | {pct(b['mission_failure_rate'])} | "
+                    f"{b['distance_travelled_av']:.0f} | |"
+                )
         if len(arms) == 2:
             lines.append("")
             for key, label in (("C", "C"), ("MF", "MF")):
                 d, lo, hi = seed_level_difference_ci(arms["AV_S"][key], arms["AV_E"][key])
-                lines.append(f"- AV_S - AV_E, {label}: {100 * d:+.1f} pp, seed-level 95 % [{100 * lo:+.1f}, "
-                             f"{100 * hi:+.1f}] ({len(arms['AV_S'])} vs {len(arms['AV_E'])} networks)")
+                lines.append(
+                    f"- AV_S - AV_E, {label}: {100 * d:+.1f} pp, seed-level 95 % [{100 * lo:+.1f}, "
+                    f"{100 * hi:+.1f}] ({len(arms['AV_S'])} vs {len(arms['AV_E'])} networks)"
+                )
         lines.append("")
     return "\n".join(lines) + "\n"
 
@@ -127,6 +175,7 @@ def table(df: pd.DataFrame, base: dict) -> str:
 def save(fig, name: str) -> None:
     """Lay out ``fig``, write it to ``RESULTS / name`` (PNG, atomically) and close it."""
     import matplotlib.pyplot as plt
+
     from socialdrive.traffic.atomic import atomic_write
 
     fig.tight_layout()
@@ -136,6 +185,7 @@ def save(fig, name: str) -> None:
 
 def figures(df: pd.DataFrame, base: dict) -> None:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -147,8 +197,12 @@ def figures(df: pd.DataFrame, base: dict) -> None:
         sub = df[df["condition"] == cond]
         for j, mode in enumerate(MODES):
             a = sub[sub["mode"] == mode]
-            ax.scatter(np.full(len(a), j) + np.linspace(-0.1, 0.1, max(len(a), 1))[:len(a)], 100 * a["MF"],
-                       label=mode, zorder=3)
+            ax.scatter(
+                np.full(len(a), j) + np.linspace(-0.1, 0.1, max(len(a), 1))[: len(a)],
+                100 * a["MF"],
+                label=mode,
+                zorder=3,
+            )
             if len(a):
                 m, lo, hi = seed_level_ci(a["MF"])
                 ax.errorbar(j + 0.25, 100 * m, yerr=[[100 * (m - lo)], [100 * (hi - m)]], fmt="_k", capsize=4)
@@ -176,8 +230,9 @@ def figures(df: pd.DataFrame, base: dict) -> None:
             color = "C0" if mode == "AV_S" else "C1"
             for i, col in enumerate(("mission_failed", "crashed")):
                 if col in m:
-                    axes[i][j].plot(100 * (block.ngroup().unique() + 1), 100 * block[col].mean(), c=color, alpha=0.6,
-                                    label=mode)
+                    axes[i][j].plot(
+                        100 * (block.ngroup().unique() + 1), 100 * block[col].mean(), c=color, alpha=0.6, label=mode
+                    )
         axes[0][j].set_title(cond)
         axes[1][j].set_xlabel("training episode")
     axes[0][0].set_ylabel("MF % (training, per 100)")
@@ -191,8 +246,11 @@ def figures(df: pd.DataFrame, base: dict) -> None:
     for ax, cond in zip(axes[0], conds):
         for mode, color in zip(MODES, ("C0", "C1")):
             names = df[(df["condition"] == cond) & (df["mode"] == mode)]["name"]
-            frames = [pd.read_parquet(RESULTS / "episodes" / f"{n}.parquet") for n in names
-                      if (RESULTS / "episodes" / f"{n}.parquet").is_file()]
+            frames = [
+                pd.read_parquet(RESULTS / "episodes" / f"{n}.parquet")
+                for n in names
+                if (RESULTS / "episodes" / f"{n}.parquet").is_file()
+            ]
             if frames:
                 t = pd.concat(frames)["mission_decision_time"].dropna()
                 ax.hist(t, bins=np.arange(0, 18.5, 0.5), alpha=0.5, color=color, label=f"{mode} ({len(t)} decisions)")
@@ -211,6 +269,7 @@ def main() -> int:
     base = baselines(int(df["episodes"].max()))
     text = table(df, base)
     from socialdrive.traffic.atomic import atomic_write
+
     atomic_write(RESULTS / "table.md", text)
     figures(df, base)
     print(text)

@@ -17,10 +17,10 @@ with the chapter's Table 3 presets; merge on platoon with the authors' presets (
 scripted figures, DESIGN.md); exit on platoon with both exit rules and the authors' presets
 (beside their exit figures), and exit on mixed (physical rule).
 """
+
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -40,22 +40,39 @@ GRIDS = {
     "mixed_floor10": ("merge", {"traffic": "mixed", "speed_floor": 10.0}, None),
     "platoon_floor10": ("merge", {"traffic": "platoon", "speed_floor": 10.0}, None),
     "platoon_floor0": ("merge", {"traffic": "platoon", "speed_floor": 0.0}, None),
-    "platoon_floor10_authors": ("merge", {"traffic": "platoon", "speed_floor": 10.0, "presets": "authors"},
-                                "the authors' scripted AVs (50 episodes, a constant action): MF 80-84 % aggressive, "
-                                "14 % moderate, 0 % conservative; AV crashes 0-4 %"),
-    "exit_platoon_swerve_authors": ("exit", {"traffic": "platoon", "exit_rule": "swerve_at_ramp", "presets": "authors"},
-                                    "the authors' exit code (50 episodes per cell): idle AVs MF 100 / 98 / 98 % "
-                                    "(aggressive / moderate / conservative), HVs only 62 %"),
-    "exit_platoon_lane_change_authors": ("exit", {"traffic": "platoon", "exit_rule": "lane_change",
-                                                  "presets": "authors"}, None),
+    "platoon_floor10_authors": (
+        "merge",
+        {"traffic": "platoon", "speed_floor": 10.0, "presets": "authors"},
+        "the authors' scripted AVs (50 episodes, a constant action): MF 80-84 % aggressive, "
+        "14 % moderate, 0 % conservative; AV crashes 0-4 %",
+    ),
+    "exit_platoon_swerve_authors": (
+        "exit",
+        {"traffic": "platoon", "exit_rule": "swerve_at_ramp", "presets": "authors"},
+        "the authors' exit code (50 episodes per cell): idle AVs MF 100 / 98 / 98 % "
+        "(aggressive / moderate / conservative), HVs only 62 %",
+    ),
+    "exit_platoon_lane_change_authors": (
+        "exit",
+        {"traffic": "platoon", "exit_rule": "lane_change", "presets": "authors"},
+        None,
+    ),
     "exit_mixed_floor0": ("exit", {"traffic": "mixed", "speed_floor": 0.0}, None),
 }
 
 
 def cell(scenario: str, behavior: str, policy: str, options: dict, episodes: int, seed: int) -> dict:
     n_avs = 0 if policy == "HVs only" else 4
-    return simulate(scenario, behavior, episodes=episodes, seed=seed, n_avs=n_avs, layout="paper",
-                    av_policy="idle" if policy == "HVs only" else policy, **options)
+    return simulate(
+        scenario,
+        behavior,
+        episodes=episodes,
+        seed=seed,
+        n_avs=n_avs,
+        layout="paper",
+        av_policy="idle" if policy == "HVs only" else policy,
+        **options,
+    )
 
 
 def best_pair(row: dict, episodes: int) -> str:
@@ -63,7 +80,7 @@ def best_pair(row: dict, episodes: int) -> str:
     pols = [p for p in POLICIES if p != "HVs only"]
     best = None
     for i, a in enumerate(pols):
-        for b in pols[i + 1:]:
+        for b in pols[i + 1 :]:
             ka, kb = round(row[a]["mission_failure_rate"] * episodes), round(row[b]["mission_failure_rate"] * episodes)
             d, lo, hi = rate_difference_ci(ka, episodes, kb, episodes)
             if best is None or abs(d) > abs(best[2]):
@@ -76,15 +93,24 @@ def best_pair(row: dict, episodes: int) -> str:
 def run_grid(name: str, episodes: int, seed: int) -> str:
     scenario, options, authors = GRIDS[name]
     rows = {b: {p: cell(scenario, b, p, options, episodes, seed) for p in POLICIES} for b in BEHAVIORS}
-    atomic_json({"grid": name, "scenario": scenario, "options": options, "episodes": episodes, "seed": seed,
-                 "cells": rows}, RESULTS / f"{name}.json")
+    atomic_json(
+        {"grid": name, "scenario": scenario, "options": options, "episodes": episodes, "seed": seed, "cells": rows},
+        RESULTS / f"{name}.json",
+    )
     opts = ", ".join(f"{k}={v}" for k, v in options.items())
-    lines = [f"## {name}: {scenario}, layout paper, {opts} ({episodes} episodes per cell, seed {seed})", "",
-             "C % / MF % / distinct outcomes per cell; MF pair: the policies whose MF differ most (Newcombe 95 %).", "",
-             "| HVs | " + " | ".join(POLICIES) + " | MF pair |", "|---|" + "---|" * (len(POLICIES) + 1)]
+    lines = [
+        f"## {name}: {scenario}, layout paper, {opts} ({episodes} episodes per cell, seed {seed})",
+        "",
+        "C % / MF % / distinct outcomes per cell; MF pair: the policies whose MF differ most (Newcombe 95 %).",
+        "",
+        "| HVs | " + " | ".join(POLICIES) + " | MF pair |",
+        "|---|" + "---|" * (len(POLICIES) + 1),
+    ]
     for b in BEHAVIORS:
-        cells = [f"{100 * r['crash_rate']:.1f} / {100 * r['mission_failure_rate']:.1f} / {r['distinct_outcomes']}"
-                 for r in (rows[b][p] for p in POLICIES)]
+        cells = [
+            f"{100 * r['crash_rate']:.1f} / {100 * r['mission_failure_rate']:.1f} / {r['distinct_outcomes']}"
+            for r in (rows[b][p] for p in POLICIES)
+        ]
         lines.append(f"| {b} | " + " | ".join(cells) + f" | {best_pair(rows[b], episodes)} |")
     if authors:
         lines += ["", f"Beside: {authors}."]
@@ -96,6 +122,7 @@ def run_grid(name: str, episodes: int, seed: int) -> str:
 
 def figure(name: str, rows: dict) -> None:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
@@ -104,9 +131,15 @@ def figure(name: str, rows: dict) -> None:
     width = 0.2
     for j, p in enumerate(POLICIES):
         mf = [100 * rows[b][p]["mission_failure_rate"] for b in BEHAVIORS]
-        err = np.array([[100 * (rows[b][p]["mission_failure_rate"] - rows[b][p]["mission_failure_rate_ci"][0]),
-                         100 * (rows[b][p]["mission_failure_rate_ci"][1] - rows[b][p]["mission_failure_rate"])]
-                        for b in BEHAVIORS]).T
+        err = np.array(
+            [
+                [
+                    100 * (rows[b][p]["mission_failure_rate"] - rows[b][p]["mission_failure_rate_ci"][0]),
+                    100 * (rows[b][p]["mission_failure_rate_ci"][1] - rows[b][p]["mission_failure_rate"]),
+                ]
+                for b in BEHAVIORS
+            ]
+        ).T
         ax.bar(np.arange(len(BEHAVIORS)) + (j - 1.5) * width, mf, width, yerr=err, capsize=2, label=p)
     ax.set_xticks(range(len(BEHAVIORS)), BEHAVIORS)
     ax.set_ylabel("MF % (Wilson 95 %)")

@@ -26,6 +26,7 @@ script); each measurement runs in a fresh process with ``PYTHONPATH`` set to tha
   wall-second and per CPU-second: ``results/threads.json``.
 - ``plot``: ``results/bench.png`` and ``results/learning_curve.png`` from those files.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -44,8 +45,9 @@ NEW_DEFAULT = HERE.parent.parent
 
 def _run_in(checkout: Path, args: list[str], timeout: float, threads: int = 1) -> str:
     env = {**os.environ, "PYTHONPATH": str(checkout), "OMP_NUM_THREADS": str(threads)}
-    out = subprocess.run([sys.executable, *args], cwd=checkout, env=env, capture_output=True, text=True,
-                         timeout=timeout)
+    out = subprocess.run(
+        [sys.executable, *args], cwd=checkout, env=env, capture_output=True, text=True, timeout=timeout
+    )
     if out.returncode != 0:
         raise RuntimeError(f"{args} in {checkout} failed:\n{out.stderr[-3000:]}")
     return out.stdout
@@ -54,8 +56,9 @@ def _run_in(checkout: Path, args: list[str], timeout: float, threads: int = 1) -
 def _commit(checkout: Path) -> str:
     """The checked-out commit (what the results record instead of a machine path)."""
     out = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    dirty = subprocess.run(["git", "-C", str(checkout), "status", "--porcelain", "--untracked-files=no"],
-                           capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(
+        ["git", "-C", str(checkout), "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True
+    ).stdout.strip()
     return (out.stdout.strip() or "unknown") + ("+changes" if dirty else "")
 
 
@@ -66,16 +69,32 @@ def _last_json(text: str) -> dict:
 #: The standard profile of 6760e49 (dense layout, 18 HVs, 20 s, the chapter's reward defaults),
 #: the settings both checkouts are measured at: the standard profile has since moved to the paper
 #: layout, whose episodes end sooner and which 6760e49 cannot drive.
-OLD_STANDARD = {"scenario": "merge", "behavior": "aggressive", "n_avs": 4, "n_hvs": 18, "num_envs": 8,
-                "duration": 20.0, "buffer_size": 8000, "batch_size": 32, "lr": 0.0005, "gamma": 0.95,
-                "target_update": 300, "eps_start": 1.0, "eps_end": 0.05, "eps_decay_episodes": 1200,
-                "n_iterations": 50, "updates_per_step": 2, "seed": 0}
+OLD_STANDARD = {
+    "scenario": "merge",
+    "behavior": "aggressive",
+    "n_avs": 4,
+    "n_hvs": 18,
+    "num_envs": 8,
+    "duration": 20.0,
+    "buffer_size": 8000,
+    "batch_size": 32,
+    "lr": 0.0005,
+    "gamma": 0.95,
+    "target_update": 300,
+    "eps_start": 1.0,
+    "eps_end": 0.05,
+    "eps_decay_episodes": 1200,
+    "n_iterations": 50,
+    "updates_per_step": 2,
+    "seed": 0,
+}
 
 
 def old_standard(**changes):
     """Runs in the measured checkout: ``OLD_STANDARD`` with ``changes`` as a config of that
     checkout (``from_dict``: fields added after 6760e49 take the values its runs had)."""
     from socialdrive.marl.config import from_dict
+
     return from_dict({**OLD_STANDARD, **changes})
 
 
@@ -91,22 +110,30 @@ def _steady(episodes: int, threads: int = 1) -> dict:
     import tempfile
 
     import torch
+
     torch.set_num_threads(threads)
     from socialdrive.marl.ddqn import train
 
     def cfg(n):
-        return old_standard(episodes=n, prefill_episodes=8, checkpoint_seconds=100000, checkpoint_episodes=n,
-                            threads=threads)
-    with tempfile.TemporaryDirectory() as tmp:          # warm-up: compile the simulator's kernels
+        return old_standard(
+            episodes=n, prefill_episodes=8, checkpoint_seconds=100000, checkpoint_episodes=n, threads=threads
+        )
+
+    with tempfile.TemporaryDirectory() as tmp:  # warm-up: compile the simulator's kernels
         train(cfg(8), Path(tmp) / "warm", progress=False, log=lambda m: None)
         t, c = time.perf_counter(), time.process_time()
         s = train(cfg(episodes), Path(tmp) / "run", progress=False, log=lambda m: None)
         wall, cpu = time.perf_counter() - t, time.process_time() - c
     c0 = cfg(episodes)
-    return {"cpu_s": cpu, "wall_s": wall, "env_steps": int(s["env_steps"]), "grad_steps": int(s["grad_steps"]),
-            "agent_transitions_per_cpu_s": s["env_steps"] * c0.to_dict()["num_envs"] * c0.to_dict()["n_avs"] / cpu,
-            "grad_steps_per_cpu_s": s["grad_steps"] / cpu,
-            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    return {
+        "cpu_s": cpu,
+        "wall_s": wall,
+        "env_steps": int(s["env_steps"]),
+        "grad_steps": int(s["grad_steps"]),
+        "agent_transitions_per_cpu_s": s["env_steps"] * c0.to_dict()["num_envs"] * c0.to_dict()["n_avs"] / cpu,
+        "grad_steps_per_cpu_s": s["grad_steps"] / cpu,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
 
 
 def _losses(steps: int) -> dict:
@@ -122,6 +149,7 @@ def _losses(steps: int) -> dict:
 
     import numpy as np
     import torch
+
     torch.set_num_threads(1)
     import socialdrive.marl.ddqn as ddqn
     from socialdrive.marl.networks import make_q_network
@@ -129,11 +157,12 @@ def _losses(steps: int) -> dict:
     shape, streams = (5, 10, 16, 128), 32
     data = np.random.default_rng(1)
     rng = np.random.default_rng(2)
-    if hasattr(ddqn, "ReplayBuffer"):   # 6760e49
+    if hasattr(ddqn, "ReplayBuffer"):  # 6760e49
         buf = ddqn.ReplayBuffer(600, shape, False, rng)
         add = buf.add
     else:
         from socialdrive.marl.replay import make_replay
+
         buf = make_replay(600, shape, True, rng)
         add = lambda *a: buf.add(*a, np.arange(streams))  # noqa: E731
     stacks = np.zeros((streams, *shape), dtype=np.float32)
@@ -141,8 +170,14 @@ def _losses(steps: int) -> dict:
         frame = data.random((streams, shape[0], 1, *shape[2:]), dtype=np.float32)
         frame *= data.random(frame.shape) < 0.1
         nxt = np.concatenate([stacks[:, :, 1:], frame], axis=2)
-        add(stacks, data.integers(0, 5, streams), data.random(streams), nxt, data.random(streams) < 0.05,
-            data.random(streams) < 0.1)
+        add(
+            stacks,
+            data.integers(0, 5, streams),
+            data.random(streams),
+            nxt,
+            data.random(streams) < 0.05,
+            data.random(streams) < 0.1,
+        )
         stacks = nxt
     torch.manual_seed(0)
     online = make_q_network("conv3d", shape)
@@ -163,15 +198,20 @@ def _losses(steps: int) -> dict:
 def same(old: Path, new: Path, steps: int) -> dict:
     """Loss of each gradient step, old (float32 replay) vs new, on the same transitions."""
     import numpy as np
+
     harness = [str(Path(__file__).resolve()), "_losses", "--steps", str(steps)]
     a = np.array(_last_json(_run_in(old, harness, 3000))["losses"])
     b = np.array(_last_json(_run_in(new, harness, 3000))["losses"])
     n = min(len(a), len(b))
     rel = np.abs(a[:n] - b[:n]) / np.maximum(np.abs(a[:n]), 1e-12)
     apart = np.flatnonzero(rel > 1e-3)
-    out = {"grad_steps": [len(a), len(b)], "max_rel_diff": float(rel.max()) if n else None,
-           "first_step_rel_diff_over_1e-3": int(apart[0]) if len(apart) else None,
-           "old": a.tolist(), "new": b.tolist()}
+    out = {
+        "grad_steps": [len(a), len(b)],
+        "max_rel_diff": float(rel.max()) if n else None,
+        "first_step_rel_diff_over_1e-3": int(apart[0]) if len(apart) else None,
+        "old": a.tolist(),
+        "new": b.tolist(),
+    }
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "same_updates.json").write_text(json.dumps(out, indent=1) + "\n")
     print({k: v for k, v in out.items() if k not in ("old", "new")})
@@ -187,7 +227,21 @@ def bench(old: Path, new: Path, rounds: int, episodes: int) -> dict:
     for _ in range(rounds):
         r = {}
         for name, checkout in (("old", old), ("new", new)):
-            r[f"{name}_bench"] = _last_json(_run_in(checkout, ["-m", "socialdrive" if (checkout / "socialdrive" / "__main__.py").exists() else "socialdrive.reports.cli", "bench", "marl", "--json"], 3000))
+            r[f"{name}_bench"] = _last_json(
+                _run_in(
+                    checkout,
+                    [
+                        "-m",
+                        "socialdrive"
+                        if (checkout / "socialdrive" / "__main__.py").exists()
+                        else "socialdrive.reports.cli",
+                        "bench",
+                        "marl",
+                        "--json",
+                    ],
+                    3000,
+                )
+            )
             bar.update(1)
             r[f"{name}_steady"] = _last_json(_run_in(checkout, harness, 3000))
             bar.update(1)
@@ -203,12 +257,20 @@ def threads(new: Path, episodes: int, counts=(1, 2)) -> dict:
     per wall-second and per CPU-second. Writes ``results/threads.json``."""
     out: dict = {"new": _commit(new), "runs": {}}
     for n in counts:
-        r = _last_json(_run_in(new, [str(Path(__file__).resolve()), "_steady", "--episodes", str(episodes),
-                                     "--threads", str(n)], 3000, threads=n))
+        r = _last_json(
+            _run_in(
+                new,
+                [str(Path(__file__).resolve()), "_steady", "--episodes", str(episodes), "--threads", str(n)],
+                3000,
+                threads=n,
+            )
+        )
         r["agent_transitions_per_wall_s"] = r["agent_transitions_per_cpu_s"] * r["cpu_s"] / r["wall_s"]
         out["runs"][str(n)] = r
-        print(f"{n} thread(s): {r['agent_transitions_per_wall_s']:.0f} agent transitions per wall-second, "
-              f"{r['agent_transitions_per_cpu_s']:.0f} per CPU-second")
+        print(
+            f"{n} thread(s): {r['agent_transitions_per_wall_s']:.0f} agent transitions per wall-second, "
+            f"{r['agent_transitions_per_cpu_s']:.0f} per CPU-second"
+        )
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "threads.json").write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     return out
@@ -218,8 +280,10 @@ def _curve(episodes: int, out: str) -> dict:
     """Runs in the measured checkout: one training at ``OLD_STANDARD`` (seed 0) of ``episodes``
     episodes into the run folder ``out``."""
     import torch
+
     torch.set_num_threads(1)
     from socialdrive.marl.ddqn import train
+
     t = time.process_time()
     s = train(old_standard(episodes=episodes), Path(out), progress=False, log=lambda m: None)
     return {"cpu_s": time.process_time() - t, "env_steps": int(s["env_steps"]), "grad_steps": int(s["grad_steps"])}
@@ -231,11 +295,18 @@ def curve(old: Path, new: Path, episodes: int, work: Path) -> None:
         run = work / f"curve_{name}"
         if run.exists():
             shutil.rmtree(run)
-        r = _last_json(_run_in(checkout, [str(Path(__file__).resolve()), "_curve", "--episodes", str(episodes),
-                                          "--out", str(run)], 7200))
+        r = _last_json(
+            _run_in(
+                checkout,
+                [str(Path(__file__).resolve()), "_curve", "--episodes", str(episodes), "--out", str(run)],
+                7200,
+            )
+        )
         shutil.copy(run / "metrics.csv", RESULTS / f"curve_{name}.csv")
-        print(f"{name}: {episodes} episodes, {r['env_steps']} env steps, {r['grad_steps']} gradient steps "
-              f"in {r['cpu_s']:.0f} CPU-s")
+        print(
+            f"{name}: {episodes} episodes, {r['env_steps']} env steps, {r['grad_steps']} gradient steps "
+            f"in {r['cpu_s']:.0f} CPU-s"
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -266,11 +337,11 @@ def _profile(seconds: int, out: str) -> dict:
     """Runs in the measured checkout: cProfile of ``seconds`` of a training at ``OLD_STANDARD`` (a
     pre-fill of 8 episodes, then learning), after a warm-up that compiles the simulator."""
     import cProfile
-    import pstats
     import signal
     import tempfile
 
     import torch
+
     torch.set_num_threads(1)
     from socialdrive.marl.ddqn import train
 
@@ -282,6 +353,7 @@ def _profile(seconds: int, out: str) -> dict:
 
     def cfg(n):
         return old_standard(episodes=n, prefill_episodes=8, checkpoint_seconds=60, checkpoint_episodes=50)
+
     prof = cProfile.Profile()
     with tempfile.TemporaryDirectory() as tmp:
         train(cfg(8), Path(tmp) / "warm", progress=False, log=lambda m: None)
@@ -300,25 +372,43 @@ def _profile(seconds: int, out: str) -> dict:
 def _parts(prof_file: str) -> dict:
     """Cumulative seconds of each of ``PARTS`` in a saved cProfile, with its env and gradient steps."""
     import pstats
+
     st = pstats.Stats(prof_file).stats
     total = sum(v[2] for v in st.values())
 
     def cum(key):
-        if len(key) == 1:   # replay methods: in marl/ddqn.py before, marl/replay.py after
-            return sum(v[3] for k, v in st.items() if k[2] == key[0] and ("marl/ddqn.py" in k[0] or "marl/replay.py" in k[0]))
+        if len(key) == 1:  # replay methods: in marl/ddqn.py before, marl/replay.py after
+            return sum(
+                v[3] for k, v in st.items() if k[2] == key[0] and ("marl/ddqn.py" in k[0] or "marl/replay.py" in k[0])
+            )
         files = key[0] if isinstance(key[0], tuple) else (key[0],)
         return sum(v[3] for k, v in st.items() if k[0].endswith(files) and k[2] == key[1])
+
     steps = sum(v[0] for k, v in st.items() if k[0].endswith("marl/env.py") and k[2] == "step")
     upd = sum(v[0] for k, v in st.items() if k[0].endswith("torch/_tensor.py") and k[2] == "backward")
-    return {"profiled_s": total, "env_steps": int(steps), "grad_steps": int(upd),
-            "parts_s": {name: cum(key) for name, key in PARTS.items()}}
+    return {
+        "profiled_s": total,
+        "env_steps": int(steps),
+        "grad_steps": int(upd),
+        "parts_s": {name: cum(key) for name, key in PARTS.items()},
+    }
 
 
 def profile(checkouts: dict, seconds: int) -> None:
     RESULTS.mkdir(exist_ok=True)
     for name, checkout in checkouts.items():
-        _run_in(checkout, [str(Path(__file__).resolve()), "_profile", "--seconds", str(seconds),
-                           "--out", str(RESULTS / f"profile_{name}.prof")], seconds + 900)
+        _run_in(
+            checkout,
+            [
+                str(Path(__file__).resolve()),
+                "_profile",
+                "--seconds",
+                str(seconds),
+                "--out",
+                str(RESULTS / f"profile_{name}.prof"),
+            ],
+            seconds + 900,
+        )
     profile_table(list(checkouts))
 
 
@@ -326,13 +416,20 @@ def profile_table(names) -> None:
     """``results/profile.{json,md}`` from the saved ``results/profile_NAME.prof`` files."""
     res = {name: _parts(str(RESULTS / f"profile_{name}.prof")) for name in names}
     (RESULTS / "profile.json").write_text(json.dumps(res, indent=1, sort_keys=True) + "\n")
-    lines = ["| part | " + " | ".join(f"{n}: s (ms per env step)" for n in res) + " |",
-             "|---|" + "---|" * len(res)]
+    lines = ["| part | " + " | ".join(f"{n}: s (ms per env step)" for n in res) + " |", "|---|" + "---|" * len(res)]
     for part in PARTS:
-        cells = [f"{r['parts_s'][part]:.1f} ({1e3 * r['parts_s'][part] / max(1, r['env_steps']):.1f})" for r in res.values()]
+        cells = [
+            f"{r['parts_s'][part]:.1f} ({1e3 * r['parts_s'][part] / max(1, r['env_steps']):.1f})" for r in res.values()
+        ]
         lines.append(f"| {part} | " + " | ".join(cells) + " |")
-    lines.append("| profiled in all | " + " | ".join(
-        f"{r['profiled_s']:.1f} s, {r['env_steps']} env steps, {r['grad_steps']} gradient steps" for r in res.values()) + " |")
+    lines.append(
+        "| profiled in all | "
+        + " | ".join(
+            f"{r['profiled_s']:.1f} s, {r['env_steps']} env steps, {r['grad_steps']} gradient steps"
+            for r in res.values()
+        )
+        + " |"
+    )
     (RESULTS / "profile.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
@@ -342,6 +439,7 @@ def profile_table(names) -> None:
 # ---------------------------------------------------------------------------------------------
 def _rolling(v, w):
     import numpy as np
+
     v = np.asarray(v, dtype=float)
     return np.convolve(v, np.ones(w) / w, mode="valid")
 
@@ -358,16 +456,19 @@ def plot() -> None:
     import csv
 
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
     if (RESULTS / "bench.json").is_file():
         b = json.loads((RESULTS / "bench.json").read_text())
-        keys = [("bench", "train_agent_transitions_per_s", "each bench marl's own figure\n(other traffic and method)"),
-                ("steady", "agent_transitions_per_cpu_s", "learning phase, same settings:\nagent transitions per CPU-s"),
-                ("bench", "forward_ms_conv3d_128x16", "Conv3D forward per agent,\nbatch 1 [ms]"),
-                ("bench", "peak_rss_mb", "bench marl: peak memory,\nfull replay [MB]")]
+        keys = [
+            ("bench", "train_agent_transitions_per_s", "each bench marl's own figure\n(other traffic and method)"),
+            ("steady", "agent_transitions_per_cpu_s", "learning phase, same settings:\nagent transitions per CPU-s"),
+            ("bench", "forward_ms_conv3d_128x16", "Conv3D forward per agent,\nbatch 1 [ms]"),
+            ("bench", "peak_rss_mb", "bench marl: peak memory,\nfull replay [MB]"),
+        ]
         fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.2))
         for ax, (part, key, label) in zip(axes, keys):
             vals = {n: [r[f"{n}_{part}"][key] for r in b["rounds"]] for n in ("old", "new")}
@@ -376,12 +477,13 @@ def plot() -> None:
                 ax.plot([i] * len(vals[n]), vals[n], "k.", ms=5)
             ax.set_xticks([0, 1], ["old\n6760e49", "new"])
             ax.set_title(label, fontsize=9)
-            if part == "steady":    # the target and what the networks' multiply-adds allow at all
+            if part == "steady":  # the target and what the networks' multiply-adds allow at all
                 ax.axhline(3 * np.mean(vals["old"]), color="C3", ls="--", lw=1, label="3x old (target)")
                 bound = [r["new_bench"].get("train_agent_transitions_per_s_bound") for r in b["rounds"]]
                 if all(bound):
-                    ax.axhline(np.mean(bound), color="k", ls=":", lw=1,
-                               label="networks alone at the\nmatrix-product peak")
+                    ax.axhline(
+                        np.mean(bound), color="k", ls=":", lw=1, label="networks alone at the\nmatrix-product peak"
+                    )
                 ax.legend(fontsize=7, loc="center")
         fig.suptitle("old vs new in one run, one CPU thread (dots: rounds)", fontsize=9)
         _save(fig, RESULTS / "bench.png")
@@ -405,15 +507,21 @@ def plot() -> None:
         for n, p in curves.items():
             rows = list(csv.DictReader(open(p)))
             ep = np.array([int(r["episode"]) for r in rows])
-            for ax, key, label in zip(axes, ("return", "crashed", "loss"),
-                                      ("mean return per AV", "crash rate", "TD loss (per episode)")):
+            for ax, key, label in zip(
+                axes, ("return", "crashed", "loss"), ("mean return per AV", "crash rate", "TD loss (per episode)")
+            ):
                 v = np.array([float(r[key]) for r in rows])
                 ok = np.isfinite(v)
                 w = 20
                 ax.plot(ep[ok], v[ok], ".", ms=2, alpha=0.3, color="0.5" if n == "old" else "C0")
                 if ok.sum() >= w:
-                    ax.plot(ep[ok][w - 1:], _rolling(v[ok], w), "-", color="0.3" if n == "old" else "C0",
-                            label=f"{n} (rolling mean of 20)")
+                    ax.plot(
+                        ep[ok][w - 1 :],
+                        _rolling(v[ok], w),
+                        "-",
+                        color="0.3" if n == "old" else "C0",
+                        label=f"{n} (rolling mean of 20)",
+                    )
                 ax.set_ylabel(label, fontsize=8)
         axes[0].legend(fontsize=8)
         axes[-1].set_xlabel("training episode (6760e49's standard settings, seed 0)")
@@ -424,7 +532,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
 
-    def old_vs_new(name):   # the commands that compare two checkouts
+    def old_vs_new(name):  # the commands that compare two checkouts
         s = sub.add_parser(name)
         s.add_argument("--old", type=Path, required=True, help="checkout of the old commit")
         s.add_argument("--new", type=Path, default=NEW_DEFAULT, help="checkout of the new code (default: this one)")

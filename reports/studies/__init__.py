@@ -7,6 +7,7 @@ resolved config, so the AV_S run trained on (merge, aggressive) for the adaptati
 one the coordination, safety and comparison studies evaluate as well ("ours"). What they share:
 ``reports.studies.common``.
 """
+
 from __future__ import annotations
 
 from typing import Any, Callable
@@ -21,6 +22,12 @@ from .sensitivity import Sensitivity
 from .transfer import Transfer
 
 STUDY_CLASSES: dict[str, Callable[[], Any]] = {
-    "calibration": Calibration, "adaptation": Adaptation, "sensitivity": Sensitivity, "coordination": Coordination,
-    "transfer": Transfer, "safety": Safety, "comparison": Comparison, "qualitative": Qualitative,
+    "calibration": Calibration,
+    "adaptation": Adaptation,
+    "sensitivity": Sensitivity,
+    "coordination": Coordination,
+    "transfer": Transfer,
+    "safety": Safety,
+    "comparison": Comparison,
+    "qualitative": Qualitative,
 }

@@ -1,5 +1,6 @@
 """Calibrated driver presets beside the paper's Table 3: a sweep per scenario
 (``calibration.sweep.run_sweep``, resumed when rerun) or the shipped presets."""
+
 from __future__ import annotations
 
 import json
@@ -37,10 +38,14 @@ class Calibration(Study, name="calibration", title="Calibrated driver presets be
             if (out / "presets.json").exists() and (out / "summary.md").exists():
                 continue
             try:
-                config = SweepConfig(space=ParameterSpace.default(),
-                                     protocol=Protocol(scenario=s, **grid.get("protocol", {})),
-                                     samples=int(grid["samples"]), seeds=int(grid["seeds"]),
-                                     sampler=grid.get("sampler", "lhs"), seed=0)
+                config = SweepConfig(
+                    space=ParameterSpace.default(),
+                    protocol=Protocol(scenario=s, **grid.get("protocol", {})),
+                    samples=int(grid["samples"]),
+                    seeds=int(grid["seeds"]),
+                    sampler=grid.get("sampler", "lhs"),
+                    seed=0,
+                )
                 # the sweep's own pool of worker processes is the parallelism
                 run_sweep(config, out, workers=ctx.workers, progress=False)
             except Exception as exc:  # the rest of the report still runs
@@ -54,8 +59,12 @@ class Calibration(Study, name="calibration", title="Calibrated driver presets be
 
     def analyze(self, grid, ctx, df, plan) -> Section:
         from socialdrive.traffic import presets as tp
-        src = ("the shipped calibration/presets/SCENARIO.json" if grid.get("source") == "shipped" else
-               f"`socialdrive calibrate --samples {grid.get('samples')} --seeds {grid.get('seeds')} --sampler {grid.get('sampler', 'lhs')}`")
+
+        src = (
+            "the shipped calibration/presets/SCENARIO.json"
+            if grid.get("source") == "shipped"
+            else f"`socialdrive calibrate --samples {grid.get('samples')} --seeds {grid.get('seeds')} --sampler {grid.get('sampler', 'lhs')}`"
+        )
         sec = Section(self.name, self.title, f"Presets from {src}, each field beside the paper's Table 3.")
         paper = paper_results()["presets"]
         fields = list(paper["aggressive"])
@@ -73,9 +82,14 @@ class Calibration(Study, name="calibration", title="Calibrated driver presets be
                     row[f"{b}"] = getattr(p, f) if p is not None else float("nan")
                     row[f"{b} (paper)"] = paper[b][f]
                 rows.append(row)
-            sec.tables.append(ctx.table(pd.DataFrame(rows).set_index("field"), f"calibration_{s}",
-                                        f"{s}: calibrated presets beside the paper's Table 3",
-                                        note=f"provenance: {json.dumps(doc.get('provenance', {}))[:400]}"))
+            sec.tables.append(
+                ctx.table(
+                    pd.DataFrame(rows).set_index("field"),
+                    f"calibration_{s}",
+                    f"{s}: calibrated presets beside the paper's Table 3",
+                    note=f"provenance: {json.dumps(doc.get('provenance', {}))[:400]}",
+                )
+            )
             figdir = path.parent / "figures"
             for png in sorted(figdir.glob("*.png")) if figdir.is_dir() else []:
                 dest = ctx.figures_dir / f"calibration_{s}_{png.name}"

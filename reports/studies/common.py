@@ -4,6 +4,7 @@ cells (``train``, ``evaluation``) and results into the report's cells (``pct``, 
 Conventions: a domain is labelled ``"scenario, behavior"``; AV_S is marl's ``mode = "AV_S"``
 (phi = phi* of the training profile), AV_E is ``mode = "AV_E"`` (phi = 0), SAA ``mode = "SAA"``.
 """
+
 from __future__ import annotations
 
 import json
@@ -14,8 +15,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS
 from socialdrive.traffic.atomic import atomic_write
+from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS
 
 from ..html import Section, Table
 from ..runner import Runner
@@ -80,8 +81,9 @@ def check_file(grid: dict, key: str, what: str) -> str | None:
     path = Path(value)
     path = path if path.is_absolute() else REPO_ROOT / path
     if not path.exists():
-        raise ValueError(f"grid {grid['grid_file']} [{grid['profile']}] refers to {what} {value!r} ({key}), "
-                         f"which does not exist")
+        raise ValueError(
+            f"grid {grid['grid_file']} [{grid['profile']}] refers to {what} {value!r} ({key}), which does not exist"
+        )
     return str(path)
 
 
@@ -108,18 +110,39 @@ def checkpoint_or_train(grid: dict, label: str, **settings) -> TrainSpec:
         path = Path(ckpts[label])
         path = path if path.is_absolute() else REPO_ROOT / path
         if not (path / "config.json").exists():
-            raise ValueError(f"grid {grid['grid_file']} [{grid['profile']}] refers to checkpoint {ckpts[label]!r} "
-                             f"for {label!r}, which does not exist (no config.json there)")
+            raise ValueError(
+                f"grid {grid['grid_file']} [{grid['profile']}] refers to checkpoint {ckpts[label]!r} "
+                f"for {label!r}, which does not exist (no config.json there)"
+            )
         return TrainSpec.checkpoint(path)
     return train(grid, **settings)
 
 
-def evaluation(grid: dict, study: str, cell: str, spec: TrainSpec, scenario: str, behavior: str,
-               presets: str | None = None, safe_th: float | None = None, **labels) -> EvalSpec:
+def evaluation(
+    grid: dict,
+    study: str,
+    cell: str,
+    spec: TrainSpec,
+    scenario: str,
+    behavior: str,
+    presets: str | None = None,
+    safe_th: float | None = None,
+    **labels,
+) -> EvalSpec:
     if presets is None:
         presets = check_file(grid, "presets", "presets file")
-    return EvalSpec.make(study, cell, spec, scenario, behavior, int(grid.get("eval_episodes", 10)),
-                         seed=int(grid.get("eval_seed", 0)), safe_th=safe_th, presets=presets, labels=labels)
+    return EvalSpec.make(
+        study,
+        cell,
+        spec,
+        scenario,
+        behavior,
+        int(grid.get("eval_episodes", 10)),
+        seed=int(grid.get("eval_seed", 0)),
+        safe_th=safe_th,
+        presets=presets,
+        labels=labels,
+    )
 
 
 def pct(df: pd.DataFrame, col: str) -> pd.DataFrame:
@@ -148,8 +171,10 @@ def mission_cells(df: pd.DataFrame) -> dict[str, list[str]]:
     out = {}
     for col, label in MISSION_COLUMNS:
         if f"{col}_lo" in df:
-            out[label] = [with_ci(100 * v, 100 * lo, 100 * hi)
-                          for v, lo, hi in df[[col, f"{col}_lo", f"{col}_hi"]].to_numpy(dtype=float)]
+            out[label] = [
+                with_ci(100 * v, 100 * lo, 100 * hi)
+                for v, lo, hi in df[[col, f"{col}_lo", f"{col}_hi"]].to_numpy(dtype=float)
+            ]
     return out
 
 
@@ -175,8 +200,10 @@ def missing_note(plan: Plan, results: pd.DataFrame, ctx: Context) -> list[str]:
     got = len(results)
     want = len({e.cell for e in plan.evaluations})
     if got < want:
-        return [f"{want - got} of {want} cells have no result yet (failed or not run); "
-                f"rerun the same command to resume (failures are listed in {ctx.out_dir / 'failures.json'})"]
+        return [
+            f"{want - got} of {want} cells have no result yet (failed or not run); "
+            f"rerun the same command to resume (failures are listed in {ctx.out_dir / 'failures.json'})"
+        ]
     return []
 
 
@@ -198,22 +225,31 @@ def speed_floor_note(results: pd.DataFrame) -> list[str]:
         floors.add(min(cfg.get("av_target_speeds") or AV_TARGET_SPEEDS))
     if not floors or min(floors) < 20.0:
         return []
-    return [f"With conservative HVs the mean C is {100 * cons['crash_rate'].mean():.0f} % over {len(cons)} cells: the "
-            f"AVs' slowest target speed is {min(floors):g} m/s (av_target_speeds), moved 5 m/s per policy step, and "
-            "conservative traffic slows below it; the README's section on av_target_speeds has the measurements."]
+    return [
+        f"With conservative HVs the mean C is {100 * cons['crash_rate'].mean():.0f} % over {len(cons)} cells: the "
+        f"AVs' slowest target speed is {min(floors):g} m/s (av_target_speeds), moved 5 m/s per policy step, and "
+        "conservative traffic slows below it; the README's section on av_target_speeds has the measurements."
+    ]
 
 
-def write_level_presets(ctx: Context, name: str, lateral: float, longitudinal: float,
-                        base: str | None = None) -> str:
+def write_level_presets(ctx: Context, name: str, lateral: float, longitudinal: float, base: str | None = None) -> str:
     """A presets file whose three names all map to one driver at the given lateral (MOBIL) and
     longitudinal (IDM) aggressiveness levels, so ``--behavior moderate --presets FILE`` puts that
     driver in every HV (train/evaluate accept only the preset names)."""
     from socialdrive.traffic import presets as tp
+
     table = tp.load(base) if base else tp.paper()
     driver = tp.aggressiveness(lateral, lateral=lateral, longitudinal=longitudinal, presets=table)
     path = ctx.out_dir / "presets" / f"{name}.json"
     if not path.exists():
-        tp.save({k: driver for k in HV_BEHAVIORS}, path,
-                provenance={"made_by": "socialdrive report (sensitivity)", "lateral_level": lateral,
-                            "longitudinal_level": longitudinal, "base": base or "paper Table 3"})
+        tp.save(
+            {k: driver for k in HV_BEHAVIORS},
+            path,
+            provenance={
+                "made_by": "socialdrive report (sensitivity)",
+                "lateral_level": lateral,
+                "longitudinal_level": longitudinal,
+                "base": base or "paper Table 3",
+            },
+        )
     return str(path)

@@ -1,5 +1,6 @@
 """Comparison with related architectures: each approach's C %, MF %, DT per HV behaviour beside the
 paper's comparison table."""
+
 from __future__ import annotations
 
 import json
@@ -11,8 +12,16 @@ from .. import figures
 from ..html import Figure, Section, Table
 from ..seeds import episode_files
 from .common import (
-    HV_BEHAVIORS, Plan, Study, checkpoint_or_train, evaluation, paper_results, pct, speed_floor_note,
-    training_behavior, with_ci,
+    HV_BEHAVIORS,
+    Plan,
+    Study,
+    checkpoint_or_train,
+    evaluation,
+    paper_results,
+    pct,
+    speed_floor_note,
+    training_behavior,
+    with_ci,
 )
 
 
@@ -22,19 +31,34 @@ class Comparison(Study, name="comparison", title="Comparison with related archit
         for ap in grid["approaches"]:
             for b in grid["behaviors"]:
                 tb = training_behavior(grid, b)
-                spec = checkpoint_or_train(grid, f"{ap['key']} {tb}", scenario=grid["scenario"], behavior=tb,
-                                           **ap.get("set", {}))
+                spec = checkpoint_or_train(
+                    grid, f"{ap['key']} {tb}", scenario=grid["scenario"], behavior=tb, **ap.get("set", {})
+                )
                 plan.trainings.append(spec)
-                plan.evaluations.append(evaluation(grid, self.name, f"{ap['key']} {b}", spec, grid["scenario"], b,
-                                                   approach=ap["key"], approach_label=ap["label"]))
+                plan.evaluations.append(
+                    evaluation(
+                        grid,
+                        self.name,
+                        f"{ap['key']} {b}",
+                        spec,
+                        grid["scenario"],
+                        b,
+                        approach=ap["key"],
+                        approach_label=ap["label"],
+                    )
+                )
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
         labels = {ap["key"]: ap["label"] for ap in grid["approaches"]}
-        sec = self.section(plan, df, ctx,
-                           "Each approach trained with the settings of its grid entry ("
-                           + "; ".join(f"{ap['label']}: {json.dumps(ap.get('set', {}))}" for ap in grid["approaches"])
-                           + f") and evaluated on {grid['eval_episodes']} episodes per HV behaviour, scenario {grid['scenario']}.")
+        sec = self.section(
+            plan,
+            df,
+            ctx,
+            "Each approach trained with the settings of its grid entry ("
+            + "; ".join(f"{ap['label']}: {json.dumps(ap.get('set', {}))}" for ap in grid["approaches"])
+            + f") and evaluated on {grid['eval_episodes']} episodes per HV behaviour, scenario {grid['scenario']}.",
+        )
         paper = paper_results()["comparison"]
         if not df.empty:
             d = pct(pct(pct(df, "crash_rate"), "mission_failure_rate"), "mission_completed_rate")
@@ -47,35 +71,74 @@ class Comparison(Study, name="comparison", title="Comparison with related archit
                         continue
                     r = r.iloc[0]
                     row[f"{b} C %"] = with_ci(r.crash_rate, r.crash_rate_lo, r.crash_rate_hi)
-                    row[f"{b} MF %"] = with_ci(r.mission_failure_rate, r.mission_failure_rate_lo, r.mission_failure_rate_hi)
+                    row[f"{b} MF %"] = with_ci(
+                        r.mission_failure_rate, r.mission_failure_rate_lo, r.mission_failure_rate_hi
+                    )
                     if "mission_completed_rate_lo" in r:  # results from before the paper layout lack it
-                        row[f"{b} completed %"] = with_ci(r.mission_completed_rate, r.mission_completed_rate_lo,
-                                                          r.mission_completed_rate_hi)
-                    row[f"{b} DT m"] = with_ci(r.distance_travelled_av, r.distance_travelled_av_lo, r.distance_travelled_av_hi, 4)
+                        row[f"{b} completed %"] = with_ci(
+                            r.mission_completed_rate, r.mission_completed_rate_lo, r.mission_completed_rate_hi
+                        )
+                    row[f"{b} DT m"] = with_ci(
+                        r.distance_travelled_av, r.distance_travelled_av_lo, r.distance_travelled_av_hi, 4
+                    )
                     if key in paper and b in paper[key]:
                         c, mf, dt = paper[key][b]
                         row[f"{b} paper C/MF/DT"] = f"{c:g} / {mf:g} / {dt:g}"
                 rows.append(row)
-            sec.tables.append(ctx.table(pd.DataFrame(rows).set_index("approach"), "comparison",
-                                        "C %, MF % (authors' rule), missions completed, DT [95 % CI] per HV behaviour; "
-                                        "the paper's C / MF / DT beside ours"))
-            sec.figures.append(Figure("C % per approach and HV behaviour (95 % CI)",
-                                      str(figures.bars(d.assign(approach=d.approach.map(labels)), "behavior", "approach", "crash_rate",
-                                                       ctx.figures_dir / "comparison_C.png", "comparison: crashes", "C [%]",
-                                                       lo="crash_rate_lo", hi="crash_rate_hi",
-                                                       categories=[b for b in grid["behaviors"]]))))
-            sec.figures.append(Figure("DT per approach and HV behaviour (95 % CI)",
-                                      str(figures.bars(d.assign(approach=d.approach.map(labels)), "behavior", "approach",
-                                                       "distance_travelled_av", ctx.figures_dir / "comparison_DT.png",
-                                                       "comparison: distance travelled", "DT [m]",
-                                                       lo="distance_travelled_av_lo", hi="distance_travelled_av_hi",
-                                                       categories=[b for b in grid["behaviors"]]))))
+            sec.tables.append(
+                ctx.table(
+                    pd.DataFrame(rows).set_index("approach"),
+                    "comparison",
+                    "C %, MF % (authors' rule), missions completed, DT [95 % CI] per HV behaviour; "
+                    "the paper's C / MF / DT beside ours",
+                )
+            )
+            sec.figures.append(
+                Figure(
+                    "C % per approach and HV behaviour (95 % CI)",
+                    str(
+                        figures.bars(
+                            d.assign(approach=d.approach.map(labels)),
+                            "behavior",
+                            "approach",
+                            "crash_rate",
+                            ctx.figures_dir / "comparison_C.png",
+                            "comparison: crashes",
+                            "C [%]",
+                            lo="crash_rate_lo",
+                            hi="crash_rate_hi",
+                            categories=[b for b in grid["behaviors"]],
+                        )
+                    ),
+                )
+            )
+            sec.figures.append(
+                Figure(
+                    "DT per approach and HV behaviour (95 % CI)",
+                    str(
+                        figures.bars(
+                            d.assign(approach=d.approach.map(labels)),
+                            "behavior",
+                            "approach",
+                            "distance_travelled_av",
+                            ctx.figures_dir / "comparison_DT.png",
+                            "comparison: distance travelled",
+                            "DT [m]",
+                            lo="distance_travelled_av_lo",
+                            hi="distance_travelled_av_hi",
+                            categories=[b for b in grid["behaviors"]],
+                        )
+                    ),
+                )
+            )
         dist = self.distribution_figure(grid, ctx, labels)
         if dist is not None:
             sec.figures.append(dist)
         prow = []
         for key, v in paper.items():
-            prow.append({"approach": v["label"], **{f"{b} C/MF/DT": "{:g} / {:g} / {:g}".format(*v[b]) for b in HV_BEHAVIORS}})
+            prow.append(
+                {"approach": v["label"], **{f"{b} C/MF/DT": "{:g} / {:g} / {:g}".format(*v[b]) for b in HV_BEHAVIORS}}
+            )
         sec.paper.append(Table("paper, comparison table (C %, MF %, DT m)", pd.DataFrame(prow).set_index("approach")))
         sec.notes += speed_floor_note(df)
         return sec
@@ -95,9 +158,17 @@ class Comparison(Study, name="comparison", title="Comparison with related archit
                 tables[label] = pd.concat([pd.read_parquet(f) for f in files])
         if not tables:
             return None
-        path = figures.distributions(tables, [("mission_decision_time", "merge decision time [s]", np.arange(0, 18.5, 0.5)),
-                                              ("distance_travelled_av", "AV distance per episode [m]", 40)],
-                                     ctx.figures_dir / "comparison_distributions.png",
-                                     f"{grid['scenario']}, {b} HVs: every evaluation episode of every network")
-        return Figure(f"Distributions per approach ({b} HVs): merge decision time (episodes without a decision "
-                      "left out) and AV distance", str(path))
+        path = figures.distributions(
+            tables,
+            [
+                ("mission_decision_time", "merge decision time [s]", np.arange(0, 18.5, 0.5)),
+                ("distance_travelled_av", "AV distance per episode [m]", 40),
+            ],
+            ctx.figures_dir / "comparison_distributions.png",
+            f"{grid['scenario']}, {b} HVs: every evaluation episode of every network",
+        )
+        return Figure(
+            f"Distributions per approach ({b} HVs): merge decision time (episodes without a decision "
+            "left out) and AV distance",
+            str(path),
+        )

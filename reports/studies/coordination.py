@@ -1,5 +1,6 @@
 """Importance of social coordination: SAA (one altruistic AV) against MAA (all AV_S), C % per HV
 behaviour beside the paper's table."""
+
 from __future__ import annotations
 
 import pandas as pd
@@ -7,8 +8,17 @@ import pandas as pd
 from .. import figures
 from ..html import Figure, Section, Table
 from .common import (
-    HV_BEHAVIORS, Plan, Study, checkpoint_or_train, evaluation, paper_results, pct, speed_floor_note,
-    mission_cells, training_behavior, with_ci,
+    HV_BEHAVIORS,
+    Plan,
+    Study,
+    checkpoint_or_train,
+    evaluation,
+    mission_cells,
+    paper_results,
+    pct,
+    speed_floor_note,
+    training_behavior,
+    with_ci,
 )
 
 
@@ -25,31 +35,70 @@ class Coordination(Study, name="coordination", title="Importance of social coord
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
-        sec = self.section(plan, df, ctx,
-                           "MAA: every AV altruistic (AV_S); SAA: only av_0 altruistic, the others egoistic. "
-                           f"Scenario {grid['scenario']}, {grid['eval_episodes']} evaluation episodes per cell.")
+        sec = self.section(
+            plan,
+            df,
+            ctx,
+            "MAA: every AV altruistic (AV_S); SAA: only av_0 altruistic, the others egoistic. "
+            f"Scenario {grid['scenario']}, {grid['eval_episodes']} evaluation episodes per cell.",
+        )
         paper = paper_results()["coordination"]
         if not df.empty:
             d = pct(df, "crash_rate")
             tab = d.pivot(index="agents", columns="behavior", values="crash_rate")
             cols = [b for b in grid["behaviors"] if b in tab.columns]
-            show = pd.DataFrame({b: [with_ci(*d[(d.agents == a) & (d.behavior == b)][["crash_rate", "crash_rate_lo", "crash_rate_hi"]].iloc[0])
-                                     if not d[(d.agents == a) & (d.behavior == b)].empty else "–" for a in tab.index]
-                                 for b in cols}, index=tab.index)
+            show = pd.DataFrame(
+                {
+                    b: [
+                        with_ci(
+                            *d[(d.agents == a) & (d.behavior == b)][
+                                ["crash_rate", "crash_rate_lo", "crash_rate_hi"]
+                            ].iloc[0]
+                        )
+                        if not d[(d.agents == a) & (d.behavior == b)].empty
+                        else "–"
+                        for a in tab.index
+                    ]
+                    for b in cols
+                },
+                index=tab.index,
+            )
             show.index.name = "agents"
             for b in cols:
                 show[f"{b} (paper)"] = [paper.get(a, {}).get(b, float("nan")) for a in show.index]
-            sec.tables.append(ctx.table(show, "coordination", "C % [95 % CI] per HV behaviour, ours beside the paper's"))
+            sec.tables.append(
+                ctx.table(show, "coordination", "C % [95 % CI] per HV behaviour, ours beside the paper's")
+            )
             missions = d.sort_values(["agents", "behavior"])
             missions = missions[["agents", "behavior", "episodes"]].assign(**mission_cells(missions))
             if len(missions.columns) > 3:
-                sec.tables.append(ctx.table(missions, "coordination_missions",
-                                            "the merger's mission per HV behaviour: MF % (authors' rule) and "
-                                            "missions completed [95 % CI]", index=False))
-            sec.figures.append(Figure("C % of MAA and SAA per HV behaviour (95 % CI)",
-                                      str(figures.bars(d, "behavior", "agents", "crash_rate", ctx.figures_dir / "coordination.png",
-                                                       "SAA vs MAA", "C [%]", lo="crash_rate_lo", hi="crash_rate_hi",
-                                                       categories=cols))))
+                sec.tables.append(
+                    ctx.table(
+                        missions,
+                        "coordination_missions",
+                        "the merger's mission per HV behaviour: MF % (authors' rule) and missions completed [95 % CI]",
+                        index=False,
+                    )
+                )
+            sec.figures.append(
+                Figure(
+                    "C % of MAA and SAA per HV behaviour (95 % CI)",
+                    str(
+                        figures.bars(
+                            d,
+                            "behavior",
+                            "agents",
+                            "crash_rate",
+                            ctx.figures_dir / "coordination.png",
+                            "SAA vs MAA",
+                            "C [%]",
+                            lo="crash_rate_lo",
+                            hi="crash_rate_hi",
+                            categories=cols,
+                        )
+                    ),
+                )
+            )
         ptab = pd.DataFrame({b: [paper[a][b] for a in paper] for b in HV_BEHAVIORS}, index=list(paper))
         ptab.index.name = "agents"
         sec.paper.append(Table("paper, table 'Importance of Social Coordination': C %", ptab))

@@ -1,4 +1,5 @@
 """Qualitative: one greedy episode per scenario and HV behaviour, as a trajectory figure and a GIF."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -41,16 +42,27 @@ class Qualitative(Study, name="qualitative", title="Qualitative: trajectories an
             if gif.exists() or not grid.get("gif", True):
                 continue
             try:
-                render_gif(ctx.runner.run_dir(spec), gif, scenario=s, behavior=b, seed=int(grid.get("eval_seed", 0)),
-                           **grid.get("render", {}))
+                render_gif(
+                    ctx.runner.run_dir(spec),
+                    gif,
+                    scenario=s,
+                    behavior=b,
+                    seed=int(grid.get("eval_seed", 0)),
+                    **grid.get("render", {}),
+                )
             except Exception as exc:
                 failures.append(f"render {domain(s, b)}: {exc}")
         return failures
 
     def analyze(self, grid, ctx, df, plan) -> Section:
-        sec = Section(self.name, self.title, "One evaluation episode per scenario and HV behaviour with the AV_S "
-                      "trained there: AVs green, HVs blue, the mission vehicle red; circle size = speed.")
+        sec = Section(
+            self.name,
+            self.title,
+            "One evaluation episode per scenario and HV behaviour with the AV_S "
+            "trained there: AVs green, HVs blue, the mission vehicle red; circle size = speed.",
+        )
         from socialdrive.traffic import Trajectory
+
         for s, b, spec in self.specs(grid):
             stem = ctx.out_dir / "qualitative" / f"{s}_{b}"
             traj = stem.with_suffix(".parquet") if stem.with_suffix(".parquet").exists() else None
@@ -59,8 +71,15 @@ class Qualitative(Study, name="qualitative", title="Qualitative: trajectories an
                     t = Trajectory.load(traj)
                     kind = np.where(t.is_mission, "M", t.kind.astype(str))
                     every = max(1, int(round(1.0 / t.dt)))  # one circle per second
-                    png = figures.trajectories(t.x, t.y, t.speeds, kind, ctx.figures_dir / f"trajectory_{s}_{b}.png",
-                                               f"{s}, {b} HVs", every=every)
+                    png = figures.trajectories(
+                        t.x,
+                        t.y,
+                        t.speeds,
+                        kind,
+                        ctx.figures_dir / f"trajectory_{s}_{b}.png",
+                        f"{s}, {b} HVs",
+                        every=every,
+                    )
                     sec.figures.append(Figure(f"trajectories, {s} with {b} HVs (circle size = speed)", str(png)))
                 except Exception as exc:
                     sec.notes.append(f"{domain(s, b)}: trajectory {traj} unreadable ({exc})")
@@ -72,8 +91,6 @@ class Qualitative(Study, name="qualitative", title="Qualitative: trajectories an
         return sec
 
 
-
-
 def record_trajectory(run: Path, scenario: str, behavior: str, seed: int, path: Path) -> Path:
     """Play one greedy episode (episode 0 of ``seed``) of a trained run with marl's evaluation
     policy (prioritizer in test mode) and save its ``Trajectory``, one frame per policy step."""
@@ -83,8 +100,16 @@ def record_trajectory(run: Path, scenario: str, behavior: str, seed: int, path: 
     from socialdrive.traffic.recording import Recorder
 
     policy = GreedyPolicy(run)
-    cfg = from_dict({**policy.cfg.to_dict(), "scenario": scenario, "behavior": behavior, "seed": int(seed),
-                     "safe_th": policy.safe_th, "num_envs": 1})
+    cfg = from_dict(
+        {
+            **policy.cfg.to_dict(),
+            "scenario": scenario,
+            "behavior": behavior,
+            "seed": int(seed),
+            "safe_th": policy.safe_th,
+            "num_envs": 1,
+        }
+    )
     env = BatchedMARLEnv(cfg, num_envs=1)
     try:
         obs = env.reset(seed=int(seed))
@@ -98,7 +123,9 @@ def record_trajectory(run: Path, scenario: str, behavior: str, seed: int, path: 
             post = info["post_state"]
             if rec is None:  # the policy period is known after the first step
                 dt = float(np.asarray(post.time)[0]) - t0
-                rec = Recorder(dt=dt if dt > 0 else 1.0, meta={"scenario": scenario, "behavior": behavior, "seed": int(seed)})
+                rec = Recorder(
+                    dt=dt if dt > 0 else 1.0, meta={"scenario": scenario, "behavior": behavior, "seed": int(seed)}
+                )
                 rec.add(frames[0])
             rec.add(post)
             if bool(info["ended"][0]):

@@ -1,5 +1,6 @@
 """Transfer learning (T1-T6): learning curves and episodes to a threshold of networks trained from
 scratch or from another task."""
+
 from __future__ import annotations
 
 import json
@@ -41,17 +42,31 @@ class Transfer(Study, name="transfer", title="Transfer learning (T1–T6)"):
             if src is not None:
                 plan.trainings.append(src)
             plan.trainings.append(spec)
-            plan.evaluations.append(evaluation(grid, self.name, task["id"], spec, task["scenario"], grid.get("behavior", "mixed"),
-                                               task=task["id"], label=task["label"]))
+            plan.evaluations.append(
+                evaluation(
+                    grid,
+                    self.name,
+                    task["id"],
+                    spec,
+                    task["scenario"],
+                    grid.get("behavior", "mixed"),
+                    task=task["id"],
+                    label=task["label"],
+                )
+            )
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
         metric, thr, window = grid.get("curve_metric", "return"), grid.get("threshold"), int(grid.get("window", 10))
-        sec = self.section(plan, df, ctx,
-                           "T1 merging from scratch, T2 drive-to-merging, T3 exiting-to-merging, T4 exiting from scratch, "
-                           "T5 drive-to-exiting, T6 merging-to-exiting. 'Drive' pre-training: "
-                           f"{json.dumps(grid.get('drive_set', {}))} (no mission vehicle). Episodes to threshold: the first "
-                           f"training episode whose trailing mean ({window} episodes) of '{metric}' reaches {thr}.")
+        sec = self.section(
+            plan,
+            df,
+            ctx,
+            "T1 merging from scratch, T2 drive-to-merging, T3 exiting-to-merging, T4 exiting from scratch, "
+            "T5 drive-to-exiting, T6 merging-to-exiting. 'Drive' pre-training: "
+            f"{json.dumps(grid.get('drive_set', {}))} (no mission vehicle). Episodes to threshold: the first "
+            f"training episode whose trailing mean ({window} episodes) of '{metric}' reaches {thr}.",
+        )
         curves, rows = [], []
         for task, src, spec in self.specs(grid):
             path = ctx.runner.run_dir(spec) / "metrics.csv"
@@ -65,26 +80,60 @@ class Transfer(Study, name="transfer", title="Transfer learning (T1–T6)"):
             curves.append(m[["task", "episode", metric]])
             r = df[df["task"] == task["id"]] if not df.empty else df
             higher = grid.get("higher_is_better", True)
-            rows.append({"task": task["id"], "label": task["label"], "from": task.get("from") or "scratch",
-                         "training_episodes": int(m["episode"].max()),
-                         "episodes_to_threshold": stats.episodes_to_threshold(m["episode"], m[metric], float(thr), window, higher)
-                         if thr is not None else float("nan"),
-                         "final_" + metric: float(m[metric].tail(window).mean()),
-                         "C_eval": with_ci(*(100 * r[["crash_rate", "crash_rate_lo", "crash_rate_hi"]].iloc[0])) if not r.empty else "–",
-                         "DT_eval": with_ci(*r[["distance_travelled_av", "distance_travelled_av_lo", "distance_travelled_av_hi"]].iloc[0], 4)
-                         if not r.empty else "–"})
+            rows.append(
+                {
+                    "task": task["id"],
+                    "label": task["label"],
+                    "from": task.get("from") or "scratch",
+                    "training_episodes": int(m["episode"].max()),
+                    "episodes_to_threshold": stats.episodes_to_threshold(
+                        m["episode"], m[metric], float(thr), window, higher
+                    )
+                    if thr is not None
+                    else float("nan"),
+                    "final_" + metric: float(m[metric].tail(window).mean()),
+                    "C_eval": with_ci(*(100 * r[["crash_rate", "crash_rate_lo", "crash_rate_hi"]].iloc[0]))
+                    if not r.empty
+                    else "–",
+                    "DT_eval": with_ci(
+                        *r[["distance_travelled_av", "distance_travelled_av_lo", "distance_travelled_av_hi"]].iloc[0], 4
+                    )
+                    if not r.empty
+                    else "–",
+                }
+            )
         if rows:
-            sec.tables.append(ctx.table(pd.DataFrame(rows), "transfer", "transfer tasks: episodes to threshold and evaluation", index=False))
+            sec.tables.append(
+                ctx.table(
+                    pd.DataFrame(rows), "transfer", "transfer tasks: episodes to threshold and evaluation", index=False
+                )
+            )
         if curves:
             c = pd.concat(curves, ignore_index=True)
             write_table(c, ctx.tables_dir / "transfer_curves")
             for scen, ids in (("merging", ("T1", "T2", "T3")), ("exiting", ("T4", "T5", "T6"))):
                 part = c[c["task"].str.split().str[0].isin(ids)]
                 if not part.empty:
-                    sec.figures.append(Figure(f"learning curves, {scen} tasks (trailing mean over {window}, band +- 1 sd)",
-                                              str(figures.learning_curves(part, "episode", metric, "task",
-                                                                          ctx.figures_dir / f"transfer_{scen}.png",
-                                                                          f"transfer learning: {scen}", metric, window, thr))))
-        sec.notes.append("The paper shows the transfer curves as a figure without numbers; it reports faster learning "
-                         "with similar final performance.")
+                    sec.figures.append(
+                        Figure(
+                            f"learning curves, {scen} tasks (trailing mean over {window}, band +- 1 sd)",
+                            str(
+                                figures.learning_curves(
+                                    part,
+                                    "episode",
+                                    metric,
+                                    "task",
+                                    ctx.figures_dir / f"transfer_{scen}.png",
+                                    f"transfer learning: {scen}",
+                                    metric,
+                                    window,
+                                    thr,
+                                )
+                            ),
+                        )
+                    )
+        sec.notes.append(
+            "The paper shows the transfer curves as a figure without numbers; it reports faster learning "
+            "with similar final performance."
+        )
         return sec

@@ -6,6 +6,7 @@ def single_thread() -> None:
     """One torch thread: the timings compare one core with one core."""
     try:
         import torch
+
         torch.set_num_threads(1)
     except ImportError:  # pragma: no cover
         pass

@@ -6,6 +6,7 @@ route); its closeness call alone is timed too, and the ratio against it is print
 Goals (issue 3): at least 200x networkx on the complete graph, 50x with a 20 m radius (the
 calibration default), identical to 1e-9.
 """
+
 from __future__ import annotations
 
 import json
@@ -39,7 +40,7 @@ def highway_positions(n_frames: int = N_FRAMES, n: int = N_VEHICLES, seed: int =
             lane[:, k] += step * ramp
             lane[:, k] = np.clip(lane[:, k], 0, 3)
     pos = np.stack([x, 4.0 * lane + rng.normal(0.0, 0.1, (n_frames, n))], axis=-1)
-    pos[n_frames // 2:, n - 1] = np.nan
+    pos[n_frames // 2 :, n - 1] = np.nan
     return pos
 
 
@@ -104,11 +105,19 @@ def measure(quick: bool = False) -> dict:
             "met": bool(nx_s / ours_s >= GOALS[name] and diff <= TOLERANCE),
         }
     from socialdrive.centrality import _numba
-    return {"benchmark": "centrality", "n_vehicles": N_VEHICLES, "n_frames": N_FRAMES,
-            "mean_degree_at_radius": float(np.nanmean(np.where(np.isnan(pos[..., 0]), np.nan, degree))),
-            "radius_kernel": "numba" if _numba.kernel() is not None else "numpy",
-            "rounds": rounds, "package_runs_per_round": inner, "tolerance": TOLERANCE,
-            "results": results, "met": all(r["met"] for r in results.values())}
+
+    return {
+        "benchmark": "centrality",
+        "n_vehicles": N_VEHICLES,
+        "n_frames": N_FRAMES,
+        "mean_degree_at_radius": float(np.nanmean(np.where(np.isnan(pos[..., 0]), np.nan, degree))),
+        "radius_kernel": "numba" if _numba.kernel() is not None else "numpy",
+        "rounds": rounds,
+        "package_runs_per_round": inner,
+        "tolerance": TOLERANCE,
+        "results": results,
+        "met": all(r["met"] for r in results.values()),
+    }
 
 
 def run(args) -> int:
@@ -116,19 +125,27 @@ def run(args) -> int:
     if getattr(args, "json", False):
         print(json.dumps(report))
     else:
-        print(f"centrality closeness: N = {N_VEHICLES} vehicles, T = {N_FRAMES} frames of highway-like "
-              f"traffic (seed 0, mean degree {report['mean_degree_at_radius']:.1f} at {RADIUS:g} m); "
-              f"best of {report['rounds']} alternating rounds (package: {report['package_runs_per_round']} "
-              f"runs a round); radius path: {report['radius_kernel']}")
-        print(f"{'graph':<16}{'package f/s':>13}{'networkx f/s':>14}{'ratio':>8}{'  (closeness-only':>18}"
-              f"{'ratio)':>8}{'max |diff|':>12}  goal")
+        print(
+            f"centrality closeness: N = {N_VEHICLES} vehicles, T = {N_FRAMES} frames of highway-like "
+            f"traffic (seed 0, mean degree {report['mean_degree_at_radius']:.1f} at {RADIUS:g} m); "
+            f"best of {report['rounds']} alternating rounds (package: {report['package_runs_per_round']} "
+            f"runs a round); radius path: {report['radius_kernel']}"
+        )
+        print(
+            f"{'graph':<16}{'package f/s':>13}{'networkx f/s':>14}{'ratio':>8}{'  (closeness-only':>18}"
+            f"{'ratio)':>8}{'max |diff|':>12}  goal"
+        )
         for name, r in report["results"].items():
             label = "complete" if r["radius_m"] is None else f"radius {r['radius_m']:g} m"
-            print(f"{label:<16}{r['package_frames_per_s']:>13,.0f}{r['networkx_frames_per_s']:>14,.0f}"
-                  f"{r['ratio']:>7.0f}x{r['networkx_closeness_only_frames_per_s']:>18,.0f}"
-                  f"{r['ratio_vs_closeness_only']:>7.0f}x{r['max_abs_diff']:>12.1e}  "
-                  f">= {r['goal_ratio']:g}x, <= {TOLERANCE:g}: {'met' if r['met'] else 'MISSED'}")
-        print("networkx f/s counts building each frame's graph from a numpy distance matrix; "
-              "closeness-only counts its closeness_centrality call alone")
+            print(
+                f"{label:<16}{r['package_frames_per_s']:>13,.0f}{r['networkx_frames_per_s']:>14,.0f}"
+                f"{r['ratio']:>7.0f}x{r['networkx_closeness_only_frames_per_s']:>18,.0f}"
+                f"{r['ratio_vs_closeness_only']:>7.0f}x{r['max_abs_diff']:>12.1e}  "
+                f">= {r['goal_ratio']:g}x, <= {TOLERANCE:g}: {'met' if r['met'] else 'MISSED'}"
+            )
+        print(
+            "networkx f/s counts building each frame's graph from a numpy distance matrix; "
+            "closeness-only counts its closeness_centrality call alone"
+        )
     # Speed depends on the machine; a difference beyond the tolerance is a bug.
     return 0 if all(r["max_abs_diff"] <= TOLERANCE for r in report["results"].values()) else 1

@@ -10,6 +10,7 @@ Rates are per CPU-second of this process (``time.process_time``: every simulator
 one core), so other processes on a shared machine do not change them; each figure is the best of
 ``ROUNDS`` rounds, the rounds of all simulators interleaved.
 """
+
 from __future__ import annotations
 
 import json
@@ -53,8 +54,17 @@ class SimulatorTimer:
         from socialdrive.traffic import make_simulator
 
         self.num_envs = num_envs
-        self.sim = make_simulator(SCENARIO, BEHAVIOR, num_envs=num_envs, n_avs=N_AVS, n_hvs=N_HVS, backend=backend,
-                                  seed=seed, simulation_frequency=SIM_HZ, policy_frequency=POLICY_HZ)
+        self.sim = make_simulator(
+            SCENARIO,
+            BEHAVIOR,
+            num_envs=num_envs,
+            n_avs=N_AVS,
+            n_hvs=N_HVS,
+            backend=backend,
+            seed=seed,
+            simulation_frequency=SIM_HZ,
+            policy_frequency=POLICY_HZ,
+        )
         self.sim.reset(seed)
         self.idle = np.ones((num_envs, N_AVS), dtype=np.int64)
         self.sim.step(self.idle)  # warm-up (first-call costs, compiled kernels)
@@ -85,14 +95,23 @@ def fast_peak_memory(num_envs: int, steps: int) -> float:
 
 def measure(quick: bool = False) -> dict:
     single_thread()
-    s = (lambda full, short: short if quick else full)  # noqa: E731
-    r = {"scenario": SCENARIO, "behavior": BEHAVIOR, "n_avs": N_AVS, "n_hvs": N_HVS,
-         "simulation_frequency": SIM_HZ, "policy_frequency": POLICY_HZ, "cpu_count": os.cpu_count()}
-    timers = {"stock_highway_v0": (StockTimer(), s(20, 5)),
-              "highway_backend": (SimulatorTimer("highway", 1), s(20, 5)),
-              "fast_b1": (SimulatorTimer("fast", 1), s(100, 25)),
-              "fast_b64": (SimulatorTimer("fast", 64), s(20, 5)),
-              "fast_b256": (SimulatorTimer("fast", 256), s(8, 2))}
+    s = lambda full, short: short if quick else full  # noqa: E731
+    r = {
+        "scenario": SCENARIO,
+        "behavior": BEHAVIOR,
+        "n_avs": N_AVS,
+        "n_hvs": N_HVS,
+        "simulation_frequency": SIM_HZ,
+        "policy_frequency": POLICY_HZ,
+        "cpu_count": os.cpu_count(),
+    }
+    timers = {
+        "stock_highway_v0": (StockTimer(), s(20, 5)),
+        "highway_backend": (SimulatorTimer("highway", 1), s(20, 5)),
+        "fast_b1": (SimulatorTimer("fast", 1), s(100, 25)),
+        "fast_b64": (SimulatorTimer("fast", 64), s(20, 5)),
+        "fast_b256": (SimulatorTimer("fast", 256), s(8, 2)),
+    }
     for key in timers:
         r[key] = 0.0
     rounds = 1 if quick else ROUNDS
@@ -113,11 +132,17 @@ def run(args) -> int:
         print(json.dumps({"benchmark": "sim", **r}))
         return 0
     hb = r["highway_backend"]
-    print(f"simulators, {N_AVS} AVs + {N_HVS} HVs ({SCENARIO}, {BEHAVIOR}), {SIM_HZ} Hz simulation, "
-          f"{POLICY_HZ} Hz policy, one process, vehicle-steps per CPU-second (same run, best of {r['rounds']})")
-    rows = [("stock highway-env highway-v0", r["stock_highway_v0"]), ("highway backend (B = 1)", hb),
-            ("fast backend, B = 1", r["fast_b1"]), ("fast backend, B = 64", r["fast_b64"]),
-            ("fast backend, B = 256", r["fast_b256"])]
+    print(
+        f"simulators, {N_AVS} AVs + {N_HVS} HVs ({SCENARIO}, {BEHAVIOR}), {SIM_HZ} Hz simulation, "
+        f"{POLICY_HZ} Hz policy, one process, vehicle-steps per CPU-second (same run, best of {r['rounds']})"
+    )
+    rows = [
+        ("stock highway-env highway-v0", r["stock_highway_v0"]),
+        ("highway backend (B = 1)", hb),
+        ("fast backend, B = 1", r["fast_b1"]),
+        ("fast backend, B = 64", r["fast_b64"]),
+        ("fast backend, B = 256", r["fast_b256"]),
+    ]
     for name, v in rows:
         print(f"  {name:30s} {v:12,.0f}   x{v / hb:7.1f} vs highway backend")
     print(f"  fast backend B = 256 peak memory {r['fast_b256_peak_bytes'] / 2**20:.1f} MiB (traced numpy allocations)")

@@ -1,4 +1,5 @@
 """Arguments and printing that several commands share (``report``, ``ablate``, ``demo``)."""
+
 from __future__ import annotations
 
 import sys
@@ -20,20 +21,47 @@ def add_cell_arguments(parser, reuse_help: str, report_only_help: str) -> None:
 
 def add_ray_arguments(parser, task: str) -> None:
     """The ray executor's flags (``calibration.ray_session``; docs/ray.md) and ``--retries``."""
-    parser.add_argument("--ray-address", default=None, metavar="HOST:PORT|auto",
-                        help="with --executor ray: a running Ray cluster (default: $RAY_ADDRESS, else start a local Ray)")
-    parser.add_argument("--ray-timeout", type=float, default=None, metavar="S",
-                        help="with --executor ray: seconds to wait for the cluster to answer (default 30)")
-    parser.add_argument("--cpus-per-task", type=float, default=None, metavar="N",
-                        help=f"with --executor ray: CPUs each {task} asks of the cluster (default 1)")
-    parser.add_argument("--gpus-per-task", type=float, default=None, metavar="N",
-                        help=f"with --executor ray: GPUs each {task} asks of the cluster (default 0; e.g. 1 to "
-                             "train on CUDA)")
-    parser.add_argument("--ray-runtime-env", default=None, metavar="JSON|FILE",
-                        help="with --executor ray: Ray's runtime_env for the workers, e.g. "
-                             "'{\"pip\": [\"socialdrive[ray]\"]}' (default: none; workers use their installed socialdrive)")
-    parser.add_argument("--retries", type=int, default=0, metavar="N",
-                        help=f"retry a failed {task} N times before it counts as failed (default 0)")
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="HOST:PORT|auto",
+        help="with --executor ray: a running Ray cluster (default: $RAY_ADDRESS, else start a local Ray)",
+    )
+    parser.add_argument(
+        "--ray-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --executor ray: seconds to wait for the cluster to answer (default 30)",
+    )
+    parser.add_argument(
+        "--cpus-per-task",
+        type=float,
+        default=None,
+        metavar="N",
+        help=f"with --executor ray: CPUs each {task} asks of the cluster (default 1)",
+    )
+    parser.add_argument(
+        "--gpus-per-task",
+        type=float,
+        default=None,
+        metavar="N",
+        help=f"with --executor ray: GPUs each {task} asks of the cluster (default 0; e.g. 1 to train on CUDA)",
+    )
+    parser.add_argument(
+        "--ray-runtime-env",
+        default=None,
+        metavar="JSON|FILE",
+        help="with --executor ray: Ray's runtime_env for the workers, e.g. "
+        '\'{"pip": ["socialdrive[ray]"]}\' (default: none; workers use their installed socialdrive)',
+    )
+    parser.add_argument(
+        "--retries",
+        type=int,
+        default=0,
+        metavar="N",
+        help=f"retry a failed {task} N times before it counts as failed (default 0)",
+    )
 
 
 def ray_options(args):
@@ -41,16 +69,27 @@ def ray_options(args):
     is a mistake (the command would silently run locally)."""
     from socialdrive.calibration.ray_session import DEFAULT_TIMEOUT, RayOptions, parse_runtime_env
 
-    given = [flag for flag, value in (("--ray-address", args.ray_address), ("--ray-timeout", args.ray_timeout),
-                                      ("--cpus-per-task", args.cpus_per_task), ("--gpus-per-task", args.gpus_per_task),
-                                      ("--ray-runtime-env", args.ray_runtime_env)) if value is not None]
+    given = [
+        flag
+        for flag, value in (
+            ("--ray-address", args.ray_address),
+            ("--ray-timeout", args.ray_timeout),
+            ("--cpus-per-task", args.cpus_per_task),
+            ("--gpus-per-task", args.gpus_per_task),
+            ("--ray-runtime-env", args.ray_runtime_env),
+        )
+        if value is not None
+    ]
     if given and args.executor != "ray":
         raise ValueError(f"{given[0]} needs --executor ray (got --executor {args.executor})")
-    return RayOptions(address=args.ray_address,
-                      timeout=DEFAULT_TIMEOUT if args.ray_timeout is None else args.ray_timeout,
-                      cpus_per_task=1.0 if args.cpus_per_task is None else args.cpus_per_task,
-                      gpus_per_task=0.0 if args.gpus_per_task is None else args.gpus_per_task,
-                      retries=args.retries, runtime_env=parse_runtime_env(args.ray_runtime_env))
+    return RayOptions(
+        address=args.ray_address,
+        timeout=DEFAULT_TIMEOUT if args.ray_timeout is None else args.ray_timeout,
+        cpus_per_task=1.0 if args.cpus_per_task is None else args.cpus_per_task,
+        gpus_per_task=0.0 if args.gpus_per_task is None else args.gpus_per_task,
+        retries=args.retries,
+        runtime_env=parse_runtime_env(args.ray_runtime_env),
+    )
 
 
 def print_outcome(command: str, result: dict) -> None:
@@ -70,26 +109,50 @@ def add_scenario_arguments(parser, layout_default: str | None = DEFAULT_LAYOUT, 
     from socialdrive.traffic.starts import TRAFFIC_RULES
 
     where = "the run's" if layout_default is None else layout_default
-    parser.add_argument("--layout", default=layout_default,
-                        help=f"road and start: {', '.join(LAYOUTS)} (default {where}; paper: the authors' configuration)")
-    parser.add_argument("--traffic", default=None,
-                        help=f"start rule: {', '.join(TRAFFIC_RULES)} (default: the layout's; paper: platoon, "
-                             "the authors'; mixed: AVs among the HVs)")
+    parser.add_argument(
+        "--layout",
+        default=layout_default,
+        help=f"road and start: {', '.join(LAYOUTS)} (default {where}; paper: the authors' configuration)",
+    )
+    parser.add_argument(
+        "--traffic",
+        default=None,
+        help=f"start rule: {', '.join(TRAFFIC_RULES)} (default: the layout's; paper: platoon, "
+        "the authors'; mixed: AVs among the HVs)",
+    )
     if counts:
-        parser.add_argument("--n-hvs", default=None, metavar="N|LO-HI",
-                            help="HVs incl. an HV mission vehicle: a count, or LO-HI drawn per episode (mixed); "
-                                 "default: dense 18, paper 12, mixed 8-14")
-    parser.add_argument("--speed-floor", type=float, default=None,
-                        help="no vehicle that has not crashed drives slower [m/s] (default: the layout's; "
-                             "paper 10, the authors': a boxed-in merger hits the lane end; 0: it waits)")
-    parser.add_argument("--driver-spread", type=float, default=None,
-                        help="relative sd of each HV's IDM/MOBIL fields around its preset (default 0: identical "
-                             "drivers; a presets file's per-field spread takes precedence)")
-    parser.add_argument("--gap-scale", default=None, metavar="LO,HI",
-                        help="mixed: each start gap is U(LO, HI) x the follower's equilibrium gap (default 0.8,1.6)")
-    parser.add_argument("--exit-rule", default=None,
-                        help=f"exit: {', '.join(EXIT_RULES)} (default: platoon swerve_at_ramp, the authors'; "
-                             "else lane_change)")
+        parser.add_argument(
+            "--n-hvs",
+            default=None,
+            metavar="N|LO-HI",
+            help="HVs incl. an HV mission vehicle: a count, or LO-HI drawn per episode (mixed); "
+            "default: dense 18, paper 12, mixed 8-14",
+        )
+    parser.add_argument(
+        "--speed-floor",
+        type=float,
+        default=None,
+        help="no vehicle that has not crashed drives slower [m/s] (default: the layout's; "
+        "paper 10, the authors': a boxed-in merger hits the lane end; 0: it waits)",
+    )
+    parser.add_argument(
+        "--driver-spread",
+        type=float,
+        default=None,
+        help="relative sd of each HV's IDM/MOBIL fields around its preset (default 0: identical "
+        "drivers; a presets file's per-field spread takes precedence)",
+    )
+    parser.add_argument(
+        "--gap-scale",
+        default=None,
+        metavar="LO,HI",
+        help="mixed: each start gap is U(LO, HI) x the follower's equilibrium gap (default 0.8,1.6)",
+    )
+    parser.add_argument(
+        "--exit-rule",
+        default=None,
+        help=f"exit: {', '.join(EXIT_RULES)} (default: platoon swerve_at_ramp, the authors'; else lane_change)",
+    )
 
 
 def scenario_arguments(args) -> dict:

@@ -12,6 +12,7 @@ after an interruption (even ``kill -9``) redoes nothing that finished. Writes ``
 
     socialdrive ablate examples/ablations/phi_safe_th.toml --out runs/ablate-phi --profile smoke
 """
+
 from __future__ import annotations
 
 import sys
@@ -24,10 +25,14 @@ from ._common import add_cell_arguments
 def add_arguments(parser):
     parser.add_argument("grid", metavar="GRID.toml", help="the ablation's grid file")
     parser.add_argument("--out", required=True, help="results and report folder (resumed when rerun)")
-    parser.add_argument("--profile", default=None, help=f"scale: {', '.join(PROFILES)} (default: the grid's base.profile)")
-    add_cell_arguments(parser, reuse_help="take trained runs from DIR/KEY when their config matches "
-                                          "(default: the profile's shipped runs)",
-                       report_only_help="write the page from the finished cells, run nothing")
+    parser.add_argument(
+        "--profile", default=None, help=f"scale: {', '.join(PROFILES)} (default: the grid's base.profile)"
+    )
+    add_cell_arguments(
+        parser,
+        reuse_help="take trained runs from DIR/KEY when their config matches (default: the profile's shipped runs)",
+        report_only_help="write the page from the finished cells, run nothing",
+    )
 
 
 def run(args) -> int:
@@ -35,9 +40,17 @@ def run(args) -> int:
 
     from ._common import ray_options
 
-    res = run_ablation(args.grid, args.out, profile=args.profile, workers=args.workers, executor=args.executor,
-                       reuse_runs=args.reuse_runs, progress=not args.no_progress, run_cells=not args.report_only,
-                       ray_options=ray_options(args))
+    res = run_ablation(
+        args.grid,
+        args.out,
+        profile=args.profile,
+        workers=args.workers,
+        executor=args.executor,
+        reuse_runs=args.reuse_runs,
+        progress=not args.no_progress,
+        run_cells=not args.report_only,
+        ray_options=ray_options(args),
+    )
     for f in res["failures"]:
         print(f"socialdrive ablate: failed: {f}", file=sys.stderr)
     print(res["index"])

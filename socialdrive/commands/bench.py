@@ -1,5 +1,6 @@
 """``socialdrive bench TARGET``: benchmarks that print ratios against a reference measured in the
 same run. Not tests: tests check correctness, benchmarks check speed."""
+
 from __future__ import annotations
 
 import importlib
@@ -17,8 +18,12 @@ def add_arguments(parser):
     parser.add_argument("target", choices=[*TARGETS, "all"], help="what to measure")
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (a quick look, noisier)")
     parser.add_argument("--json", action="store_true", help="print one JSON object per benchmark")
-    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
-                        help="marl: where the networks run (auto: CUDA when present)")
+    parser.add_argument(
+        "--device",
+        choices=("auto", "cpu", "cuda"),
+        default="auto",
+        help="marl: where the networks run (auto: CUDA when present)",
+    )
 
 
 def run(args) -> int:

@@ -16,31 +16,50 @@ stability over ``--resamples`` resamples and writes presets as class medians wit
 (``calibration.tracks``). ``--radius``, ``--duration`` (SLE window), ``--policy-frequency`` and
 ``--seeds`` keep their protocol meaning.
 """
+
 from __future__ import annotations
 
 import json
 
 
 def add_arguments(parser):
-    from ._common import add_ray_arguments
     from socialdrive.calibration.protocol import AGGREGATES, BACKENDS, STATISTICS, Protocol
     from socialdrive.calibration.space import SAMPLERS
     from socialdrive.calibration.sweep import EXECUTORS
 
+    from ._common import add_ray_arguments
+
     d = Protocol()
-    parser.add_argument("--scenario", default=None, choices=("merge", "exit"),
-                        help="road scenario (required unless --from-tracks)")
-    parser.add_argument("--from-tracks", default=None, metavar="TRACKS.parquet",
-                        help="calibrate from recorded tracks (socialdrive import-tracks) instead of a sweep")
-    parser.add_argument("--classifier", default=None, metavar="PRESETS.json",
-                        help="with --from-tracks: presets file whose classifier classifies the drivers "
-                             "(default: the shipped presets of --scenario, merge)")
-    parser.add_argument("--prior", default="literature", choices=("literature", "population", "none"),
-                        help="with --from-tracks: prior of the IDM fits: literature (weak, published IDM ranges; "
-                             "default), population (fitted across the file's drivers) or none")
-    parser.add_argument("--resamples", type=int, default=10,
-                        help="with --from-tracks: resamples of each driver's identified fields for its class "
-                             "stability (default 10; 0: none)")
+    parser.add_argument(
+        "--scenario", default=None, choices=("merge", "exit"), help="road scenario (required unless --from-tracks)"
+    )
+    parser.add_argument(
+        "--from-tracks",
+        default=None,
+        metavar="TRACKS.parquet",
+        help="calibrate from recorded tracks (socialdrive import-tracks) instead of a sweep",
+    )
+    parser.add_argument(
+        "--classifier",
+        default=None,
+        metavar="PRESETS.json",
+        help="with --from-tracks: presets file whose classifier classifies the drivers "
+        "(default: the shipped presets of --scenario, merge)",
+    )
+    parser.add_argument(
+        "--prior",
+        default="literature",
+        choices=("literature", "population", "none"),
+        help="with --from-tracks: prior of the IDM fits: literature (weak, published IDM ranges; "
+        "default), population (fitted across the file's drivers) or none",
+    )
+    parser.add_argument(
+        "--resamples",
+        type=int,
+        default=10,
+        help="with --from-tracks: resamples of each driver's identified fields for its class "
+        "stability (default 10; 0: none)",
+    )
     parser.add_argument("--samples", type=int, default=1000, help="parameter sets to sample (default 1000)")
     parser.add_argument("--seeds", type=int, default=3, help="episodes (seeds) per sample (default 3)")
     parser.add_argument("--sampler", default="lhs", choices=SAMPLERS, help="sampler (default lhs)")
@@ -50,28 +69,67 @@ def add_arguments(parser):
     parser.add_argument("--executor", default="local", choices=EXECUTORS, help="local process pool or Ray")
     add_ray_arguments(parser, "chunk of samples")
     parser.add_argument("--backend", default=d.backend, choices=BACKENDS, help=f"simulator (default {d.backend})")
-    parser.add_argument("--space", default=None, metavar="FILE.toml",
-                        help="parameter space: [ranges] field = [low, high], [fixed] field = value")
-    parser.add_argument("--range", action="append", default=[], metavar="FIELD=LOW:HIGH",
-                        help="vary a field over [LOW, HIGH] (repeatable; overrides --space)")
-    parser.add_argument("--fix", action="append", default=[], metavar="FIELD=VALUE",
-                        help="hold a field at VALUE (repeatable; overrides --space)")
-    parser.add_argument("--probes", type=int, default=d.n_probes, help=f"probe HVs carrying the sample (default {d.n_probes})")
+    parser.add_argument(
+        "--space",
+        default=None,
+        metavar="FILE.toml",
+        help="parameter space: [ranges] field = [low, high], [fixed] field = value",
+    )
+    parser.add_argument(
+        "--range",
+        action="append",
+        default=[],
+        metavar="FIELD=LOW:HIGH",
+        help="vary a field over [LOW, HIGH] (repeatable; overrides --space)",
+    )
+    parser.add_argument(
+        "--fix",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="hold a field at VALUE (repeatable; overrides --space)",
+    )
+    parser.add_argument(
+        "--probes", type=int, default=d.n_probes, help=f"probe HVs carrying the sample (default {d.n_probes})"
+    )
     parser.add_argument("--n-hvs", type=int, default=d.n_hvs, help=f"HVs on the road (default {d.n_hvs})")
-    parser.add_argument("--duration", type=float, default=d.duration, help=f"seconds per episode (default {d.duration:g})")
-    parser.add_argument("--policy-frequency", type=float, default=d.policy_frequency,
-                        help=f"recorded frames per second (default {d.policy_frequency:g})")
-    parser.add_argument("--radius", type=float, default=d.radius, help=f"traffic-graph radius in m (default {d.radius:g})")
-    parser.add_argument("--lanes", type=int, default=d.lanes,
-                        help=f"main lanes of the calibration road (default {d.lanes})")
-    parser.add_argument("--lane-cost", type=float, default=d.lane_cost,
-                        help=f"metres one lane counts in the lane-aware closeness (the reported sle_lane figure; "
-                             f"default {d.lane_cost:g})")
-    parser.add_argument("--cut-in-time-gap", type=float, default=d.cut_in_time_gap,
-                        help=f"a cut-in is tight below this time gap of the new follower, s (default {d.cut_in_time_gap:g})")
-    parser.add_argument("--statistic", default=d.statistic, choices=STATISTICS, help=f"SLE per probe (default {d.statistic})")
-    parser.add_argument("--aggregate", default=d.aggregate, choices=AGGREGATES,
-                        help=f"centre over probes and seeds (default {d.aggregate}: 20%% trimmed mean)")
+    parser.add_argument(
+        "--duration", type=float, default=d.duration, help=f"seconds per episode (default {d.duration:g})"
+    )
+    parser.add_argument(
+        "--policy-frequency",
+        type=float,
+        default=d.policy_frequency,
+        help=f"recorded frames per second (default {d.policy_frequency:g})",
+    )
+    parser.add_argument(
+        "--radius", type=float, default=d.radius, help=f"traffic-graph radius in m (default {d.radius:g})"
+    )
+    parser.add_argument(
+        "--lanes", type=int, default=d.lanes, help=f"main lanes of the calibration road (default {d.lanes})"
+    )
+    parser.add_argument(
+        "--lane-cost",
+        type=float,
+        default=d.lane_cost,
+        help=f"metres one lane counts in the lane-aware closeness (the reported sle_lane figure; "
+        f"default {d.lane_cost:g})",
+    )
+    parser.add_argument(
+        "--cut-in-time-gap",
+        type=float,
+        default=d.cut_in_time_gap,
+        help=f"a cut-in is tight below this time gap of the new follower, s (default {d.cut_in_time_gap:g})",
+    )
+    parser.add_argument(
+        "--statistic", default=d.statistic, choices=STATISTICS, help=f"SLE per probe (default {d.statistic})"
+    )
+    parser.add_argument(
+        "--aggregate",
+        default=d.aggregate,
+        choices=AGGREGATES,
+        help=f"centre over probes and seeds (default {d.aggregate}: 20%% trimmed mean)",
+    )
     parser.add_argument("--chunk", type=int, default=None, help="samples per task (default: 32 fast, 1 highway)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -84,12 +142,23 @@ def build_config(args):
 
     space = ParameterSpace.from_toml(args.space) if args.space else ParameterSpace.default()
     space = space.with_flags(ranges=args.range, fixed=args.fix)
-    protocol = Protocol(scenario=args.scenario, n_hvs=args.n_hvs, n_probes=args.probes, duration=args.duration,
-                        policy_frequency=args.policy_frequency, radius=args.radius, statistic=args.statistic,
-                        aggregate=args.aggregate, backend=args.backend, lanes=args.lanes, lane_cost=args.lane_cost,
-                        cut_in_time_gap=args.cut_in_time_gap)
-    return SweepConfig(space=space, protocol=protocol, samples=args.samples, seeds=args.seeds,
-                       sampler=args.sampler, seed=args.seed)
+    protocol = Protocol(
+        scenario=args.scenario,
+        n_hvs=args.n_hvs,
+        n_probes=args.probes,
+        duration=args.duration,
+        policy_frequency=args.policy_frequency,
+        radius=args.radius,
+        statistic=args.statistic,
+        aggregate=args.aggregate,
+        backend=args.backend,
+        lanes=args.lanes,
+        lane_cost=args.lane_cost,
+        cut_in_time_gap=args.cut_in_time_gap,
+    )
+    return SweepConfig(
+        space=space, protocol=protocol, samples=args.samples, seeds=args.seeds, sampler=args.sampler, seed=args.seed
+    )
 
 
 def run_from_tracks(args) -> int:
@@ -101,23 +170,58 @@ def run_from_tracks(args) -> int:
         raise ValueError(f"--seeds {args.seeds} must be a positive integer (>= 1)")
     if args.resamples is None or args.resamples < 0:
         raise ValueError(f"--resamples {args.resamples} must be an integer >= 0")
-    config = TracksConfig(radius=args.radius, window=args.duration, sle_frequency=args.policy_frequency,
-                          seeds=args.seeds, prior=args.prior, resamples=args.resamples)
-    result = calibrate_from_tracks(args.from_tracks, args.out, presets_path=args.classifier,
-                                   scenario=args.scenario or "merge", config=config,
-                                   progress=not args.no_progress)
+    config = TracksConfig(
+        radius=args.radius,
+        window=args.duration,
+        sle_frequency=args.policy_frequency,
+        seeds=args.seeds,
+        prior=args.prior,
+        resamples=args.resamples,
+    )
+    result = calibrate_from_tracks(
+        args.from_tracks,
+        args.out,
+        presets_path=args.classifier,
+        scenario=args.scenario or "merge",
+        config=config,
+        progress=not args.no_progress,
+    )
     if args.json:
-        print(json.dumps({k: result[k] for k in ("dir", "drivers", "episodes", "class_counts", "presets", "spread",
-                                                 "prior", "identified_share", "identified_count", "median_rmspe",
-                                                 "median_stability", "uncertain_classes", "seconds")},
-                         default=float))
+        print(
+            json.dumps(
+                {
+                    k: result[k]
+                    for k in (
+                        "dir",
+                        "drivers",
+                        "episodes",
+                        "class_counts",
+                        "presets",
+                        "spread",
+                        "prior",
+                        "identified_share",
+                        "identified_count",
+                        "median_rmspe",
+                        "median_stability",
+                        "uncertain_classes",
+                        "seconds",
+                    )
+                },
+                default=float,
+            )
+        )
         return 0
     counts = result["class_counts"]
-    print(f"{result['dir']}: {result['drivers']} drivers from {result['episodes']} car-following episodes, "
-          f"median RMSPE {result['median_rmspe']:.4f} ({result['seconds']:.1f} s)")
+    print(
+        f"{result['dir']}: {result['drivers']} drivers from {result['episodes']} car-following episodes, "
+        f"median RMSPE {result['median_rmspe']:.4f} ({result['seconds']:.1f} s)"
+    )
     print("classes: " + ", ".join(f"{n} {counts[n]}" for n in counts))
-    print("identified: " + ", ".join(f"{f} {result['identified_count'][f]} ({v:.0%})"
-                                     for f, v in result["identified_share"].items()) + f" (prior {result['prior']})")
+    print(
+        "identified: "
+        + ", ".join(f"{f} {result['identified_count'][f]} ({v:.0%})" for f, v in result["identified_share"].items())
+        + f" (prior {result['prior']})"
+    )
     print(f"class stability: median {result['median_stability']:.0%}, {result['uncertain_classes']} drivers uncertain")
     print(f"wrote {result['dir']}/presets.json (with spread), drivers.parquet, episodes.parquet, figures/, summary.md")
     return 0
@@ -136,18 +240,43 @@ def run(args) -> int:
 
     options = ray_options(args)  # a bad Ray flag is found before anything is written
     config = build_config(args)
-    result = run_sweep(config, args.out, workers=args.workers, executor=args.executor, chunk=args.chunk,
-                       progress=not args.no_progress, ray_options=options)
+    result = run_sweep(
+        config,
+        args.out,
+        workers=args.workers,
+        executor=args.executor,
+        chunk=args.chunk,
+        progress=not args.no_progress,
+        ray_options=options,
+    )
     if args.json:
-        print(json.dumps({k: result[k] for k in ("dir", "simulated", "skipped", "seconds", "samples_per_minute",
-                                                 "workers", "executor", "class_counts", "axis_class_counts",
-                                                 "validation")},
-                         default=float))
+        print(
+            json.dumps(
+                {
+                    k: result[k]
+                    for k in (
+                        "dir",
+                        "simulated",
+                        "skipped",
+                        "seconds",
+                        "samples_per_minute",
+                        "workers",
+                        "executor",
+                        "class_counts",
+                        "axis_class_counts",
+                        "validation",
+                    )
+                },
+                default=float,
+            )
+        )
         return 0
     if result["simulated"]:
-        print(f"{result['dir']}: {result['simulated']} samples simulated, {result['skipped']} resumed, "
-              f"{result['seconds']:.1f} s ({result['samples_per_minute']:.0f} samples/min with {args.workers} "
-              f"{args.executor} worker(s))")
+        print(
+            f"{result['dir']}: {result['simulated']} samples simulated, {result['skipped']} resumed, "
+            f"{result['seconds']:.1f} s ({result['samples_per_minute']:.0f} samples/min with {args.workers} "
+            f"{args.executor} worker(s))"
+        )
     else:
         print(f"{result['dir']}: all {result['skipped']} samples were already simulated; refitted")
     counts = result["class_counts"]
@@ -155,8 +284,10 @@ def run(args) -> int:
     for axis, c in result["axis_class_counts"].items():
         print(f"{axis} classes: " + ", ".join(f"{n} {c[n]}" for n in c))
     for name, v in result["validation"].items():
-        print(f"calibrated {name}: (lateral, longitudinal) = ({v['lateral']}, {v['longitudinal']}) -> {v['behavior']}; "
-              f"scores {v['score_lateral']:+.2f}, {v['score_longitudinal']:+.2f} -> {v['score']:+.2f} moderate bands; "
-              f"{v['lane_changes_per_vehicle_minute']:.2f} lane changes per probe-minute")
+        print(
+            f"calibrated {name}: (lateral, longitudinal) = ({v['lateral']}, {v['longitudinal']}) -> {v['behavior']}; "
+            f"scores {v['score_lateral']:+.2f}, {v['score_longitudinal']:+.2f} -> {v['score']:+.2f} moderate bands; "
+            f"{v['lane_changes_per_vehicle_minute']:.2f} lane changes per probe-minute"
+        )
     print(f"wrote {result['dir']}/presets.json, sweep.parquet, figures/, summary.md")
     return 0

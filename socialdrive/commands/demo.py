@@ -10,6 +10,7 @@ rewrites the report). Smoke numbers
 come from seconds of training and a few episodes: they show the pipeline works, not the paper's
 results (use ``--profile standard`` for those).
 """
+
 from __future__ import annotations
 
 import sys
@@ -32,11 +33,16 @@ def run(args) -> int:
 
     check_int("--workers", args.workers, low=1)
     t0 = time.time()
-    print(f"socialdrive demo: smoke profile, every study ({', '.join(STUDIES)}), {args.workers} workers, "
-          f"into {args.out}", file=sys.stderr)
+    print(
+        f"socialdrive demo: smoke profile, every study ({', '.join(STUDIES)}), {args.workers} workers, into {args.out}",
+        file=sys.stderr,
+    )
     res = build_report(list(STUDIES), "smoke", args.out, workers=args.workers, progress=not args.no_progress)
     print_outcome("demo", res)
-    print(f"socialdrive demo: done in {time.time() - t0:.0f} s (trained {res['trained']}, evaluated {res['evaluated']}, "
-          f"reused {res['skipped']}); the report:", file=sys.stderr)
+    print(
+        f"socialdrive demo: done in {time.time() - t0:.0f} s (trained {res['trained']}, evaluated {res['evaluated']}, "
+        f"reused {res['skipped']}); the report:",
+        file=sys.stderr,
+    )
     print(res["index"])
     return 1 if res["failures"] else 0

@@ -10,6 +10,7 @@ mission_failure_rate (the authors' rule), mission_completed_rate, distance_trave
 distance_travelled_all, each with ``_ci``) plus ``interventions_per_episode`` of the safety
 prioritizer (trained runs).
 """
+
 from __future__ import annotations
 
 import json
@@ -21,9 +22,12 @@ def add_arguments(parser):
 
     from ._common import add_scenario_arguments
 
-    parser.add_argument("--checkpoint", metavar="RUN", help="a run folder of `socialdrive train` (needed unless --av-policy)")
-    parser.add_argument("--av-policy", choices=AV_POLICIES, default=None,
-                        help="evaluate scripted AVs instead of the run's network")
+    parser.add_argument(
+        "--checkpoint", metavar="RUN", help="a run folder of `socialdrive train` (needed unless --av-policy)"
+    )
+    parser.add_argument(
+        "--av-policy", choices=AV_POLICIES, default=None, help="evaluate scripted AVs instead of the run's network"
+    )
     add_scenario_arguments(parser, layout_default=None, counts=False)
     from socialdrive.traffic.scenarios import SCENARIOS
 
@@ -31,27 +35,49 @@ def add_arguments(parser):
     parser.add_argument("--behavior", help="HV behaviour: aggressive | moderate | conservative | mixed")
     parser.add_argument("--presets", metavar="FILE", help="presets JSON the HVs drive (default: the run's own)")
     parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--n-avs", type=int, default=None, help="AVs in the test traffic (default: the training number)")
-    parser.add_argument("--n-hvs", default=None, metavar="N|LO-HI",
-                        help="HVs in the test traffic, a count or LO-HI (mixed) (default: the training number)")
+    parser.add_argument(
+        "--n-avs", type=int, default=None, help="AVs in the test traffic (default: the training number)"
+    )
+    parser.add_argument(
+        "--n-hvs",
+        default=None,
+        metavar="N|LO-HI",
+        help="HVs in the test traffic, a count or LO-HI (mixed) (default: the training number)",
+    )
     parser.add_argument("--episodes-out", metavar="FILE", help="one row per episode (.parquet or .csv)")
-    parser.add_argument("--safe-th", type=float, default=None,
-                        help="safety threshold [s] at test time (0 disables; default: the training one)")
+    parser.add_argument(
+        "--safe-th",
+        type=float,
+        default=None,
+        help="safety threshold [s] at test time (0 disables; default: the training one)",
+    )
     from socialdrive.marl.safety import COORDINATION
 
-    parser.add_argument("--safety-coordination", choices=COORDINATION, default=None,
-                        help="prioritizer: each AV alone (none) or the AVs in turn, each seeing the chosen "
-                             "actions of those before it (sequential); default: the training one")
+    parser.add_argument(
+        "--safety-coordination",
+        choices=COORDINATION,
+        default=None,
+        help="prioritizer: each AV alone (none) or the AVs in turn, each seeing the chosen "
+        "actions of those before it (sequential); default: the training one",
+    )
     parser.add_argument("--backend", choices=("auto", "fast", "highway"), default=None)
     from socialdrive.traffic.defaults import EVAL_SEED
 
-    parser.add_argument("--seed", type=int, default=EVAL_SEED,
-                        help=f"evaluation episodes are 0..N-1 of this seed (default {EVAL_SEED}: the studies' eval_seed)")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=EVAL_SEED,
+        help=f"evaluation episodes are 0..N-1 of this seed (default {EVAL_SEED}: the studies' eval_seed)",
+    )
     parser.add_argument("--num-envs", type=int, default=8, help="episodes stepped together")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--progress", action="store_true")
-    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
-                        help="where the network runs (auto: CUDA when present)")
+    parser.add_argument(
+        "--device",
+        choices=("auto", "cpu", "cuda"),
+        default="auto",
+        help="where the network runs (auto: CUDA when present)",
+    )
 
 
 def _pct(x):
@@ -65,22 +91,49 @@ def run(args) -> int:
         from socialdrive.reports.simulate import evaluate_scripted
 
         changes = scenario_arguments(args)
-        s = evaluate_scripted(args.av_policy, checkpoint=args.checkpoint, scenario=args.scenario,
-                              behavior=args.behavior, presets=args.presets, layout=changes.pop("layout", None),
-                              episodes=args.episodes, seed=args.seed, backend=args.backend, num_envs=args.num_envs,
-                              episodes_out=args.episodes_out, n_avs=args.n_avs, n_hvs=args.n_hvs, **changes)
+        s = evaluate_scripted(
+            args.av_policy,
+            checkpoint=args.checkpoint,
+            scenario=args.scenario,
+            behavior=args.behavior,
+            presets=args.presets,
+            layout=changes.pop("layout", None),
+            episodes=args.episodes,
+            seed=args.seed,
+            backend=args.backend,
+            num_envs=args.num_envs,
+            episodes_out=args.episodes_out,
+            n_avs=args.n_avs,
+            n_hvs=args.n_hvs,
+            **changes,
+        )
     elif not args.checkpoint:
-        raise ValueError("evaluate needs --checkpoint RUN (a trained run) or --av-policy "
-                         "(idle, faster, slower, idm, guide)")
+        raise ValueError(
+            "evaluate needs --checkpoint RUN (a trained run) or --av-policy (idle, faster, slower, idm, guide)"
+        )
     else:
         from socialdrive.marl.evaluate import evaluate
 
         changes = scenario_arguments(args)
-        s = evaluate(args.checkpoint, scenario=args.scenario, behavior=args.behavior, episodes=args.episodes,
-                     safe_th=args.safe_th, backend=args.backend, seed=args.seed, num_envs=args.num_envs,
-                     progress=args.progress, presets=args.presets, n_avs=args.n_avs, n_hvs=args.n_hvs,
-                     coordination=args.safety_coordination, layout=changes.pop("layout", None), device=args.device,
-                     episodes_out=args.episodes_out, scenario_changes=changes)
+        s = evaluate(
+            args.checkpoint,
+            scenario=args.scenario,
+            behavior=args.behavior,
+            episodes=args.episodes,
+            safe_th=args.safe_th,
+            backend=args.backend,
+            seed=args.seed,
+            num_envs=args.num_envs,
+            progress=args.progress,
+            presets=args.presets,
+            n_avs=args.n_avs,
+            n_hvs=args.n_hvs,
+            coordination=args.safety_coordination,
+            layout=changes.pop("layout", None),
+            device=args.device,
+            episodes_out=args.episodes_out,
+            scenario_changes=changes,
+        )
     if args.json:
         print(json.dumps(s, sort_keys=True, default=float))
         return 0
@@ -89,8 +142,10 @@ def run(args) -> int:
     clo, chi = s["mission_completed_rate_ci"]
     dlo, dhi = s["distance_travelled_av_ci"]
     who = s["checkpoint"] if args.av_policy is None else f"scripted AVs ({args.av_policy})"
-    print(f"{who} on {s['scenario']}/{s['behavior']}, layout {s.get('layout', 'dense')}, {s['episodes']} episodes, "
-          f"safe_th={s['safe_th']} ({s['backend']} backend)")
+    print(
+        f"{who} on {s['scenario']}/{s['behavior']}, layout {s.get('layout', 'dense')}, {s['episodes']} episodes, "
+        f"safe_th={s['safe_th']} ({s['backend']} backend)"
+    )
     print(f"  C  = {_pct(s['crash_rate'])} %  [{_pct(lo)}, {_pct(hi)}]")
     print(f"  MF = {_pct(s['mission_failure_rate'])} %  [{_pct(mlo)}, {_pct(mhi)}]  (authors' rule)")
     print(f"  completed = {_pct(s['mission_completed_rate'])} %  [{_pct(clo)}, {_pct(chi)}]")

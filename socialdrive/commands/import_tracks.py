@@ -9,6 +9,7 @@ period, several locations, both directions of the arterials, ``Total_Frames`` ch
 highD recording (its folder, one of its files, or the three files); a malformed file is one line
 naming the file, row and column or vehicle, and ``--out`` is left untouched.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,20 +18,44 @@ import json
 def add_arguments(parser):
     from socialdrive.traffic.tracks import FORMATS, PARTIAL
 
-    parser.add_argument("path", nargs="+", help="NGSIM: the trajectories CSV; highD: the recording's folder, its "
-                                                "XX_tracks.csv, or its three files")
-    parser.add_argument("--format", default=None, choices=FORMATS,
-                        help="recording format (default: told from the file)")
-    parser.add_argument("--out", default=None, help="Parquet file to write (a traffic.Trajectory); required unless --list")
-    parser.add_argument("--list", action="store_true", help="print what the file holds (locations, periods, "
-                                                           "vehicles, time span) and write nothing")
-    parser.add_argument("--location", action="append", default=None, metavar="NAME",
-                        help="NGSIM: keep this Location (repeatable; e.g. us-101, i-80, lankershim, peachtree)")
-    parser.add_argument("--period", action="append", type=int, default=None, metavar="N",
-                        help="NGSIM: keep recording period N (repeatable; numbers as --list prints them)")
-    parser.add_argument("--partial", default="error", choices=PARTIAL,
-                        help="vehicles with fewer rows than Total_Frames / numFrames: error (default: a file cut "
-                             "short is refused), drop them, or keep them")
+    parser.add_argument(
+        "path",
+        nargs="+",
+        help="NGSIM: the trajectories CSV; highD: the recording's folder, its XX_tracks.csv, or its three files",
+    )
+    parser.add_argument(
+        "--format", default=None, choices=FORMATS, help="recording format (default: told from the file)"
+    )
+    parser.add_argument(
+        "--out", default=None, help="Parquet file to write (a traffic.Trajectory); required unless --list"
+    )
+    parser.add_argument(
+        "--list",
+        action="store_true",
+        help="print what the file holds (locations, periods, vehicles, time span) and write nothing",
+    )
+    parser.add_argument(
+        "--location",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="NGSIM: keep this Location (repeatable; e.g. us-101, i-80, lankershim, peachtree)",
+    )
+    parser.add_argument(
+        "--period",
+        action="append",
+        type=int,
+        default=None,
+        metavar="N",
+        help="NGSIM: keep recording period N (repeatable; numbers as --list prints them)",
+    )
+    parser.add_argument(
+        "--partial",
+        default="error",
+        choices=PARTIAL,
+        help="vehicles with fewer rows than Total_Frames / numFrames: error (default: a file cut "
+        "short is refused), drop them, or keep them",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
@@ -41,15 +66,20 @@ def _print_listing(listing) -> None:
         for name, r in listing["recordings"].items():
             rows = "" if r["rows"] is None else r["rows"]
             lanes = ", ".join(f"{k} {v}" for k, v in r["lanes"].items())
-            print(f"{name:<10} {r['vehicles']:>8} {r['towards -x (1)']:>7} {r['towards +x (2)']:>7} {rows:>9} "
-                  f"{r['frame_rate']:>4g}  {lanes}")
+            print(
+                f"{name:<10} {r['vehicles']:>8} {r['towards -x (1)']:>7} {r['towards +x (2)']:>7} {rows:>9} "
+                f"{r['frame_rate']:>4g}  {lanes}"
+            )
         return
     print(f"{listing['file']}: {listing['rows']} rows")
     print(f"{'location':<12} {'period':>6} {'vehicles':>8} {'rows':>9}  time span")
     for name, loc in listing["locations"].items():
         for p, info in loc["periods"].items():
-            span = (f"{info['start']} .. {info['end'][11:]} ({info['seconds'] / 60:.1f} min)" if "start" in info
-                    else f"{info['frames']} frames (no Global_Time)")
+            span = (
+                f"{info['start']} .. {info['end'][11:]} ({info['seconds'] / 60:.1f} min)"
+                if "start" in info
+                else f"{info['frames']} frames (no Global_Time)"
+            )
             print(f"{name or '(none)':<12} {p:>6} {info['vehicles']:>8} {info['rows']:>9}  {span}")
 
 
@@ -66,22 +96,32 @@ def run(args) -> int:
         return 0
     if not args.out:
         raise ValueError("--out is required (the Parquet file to write), unless --list")
-    result = import_tracks(path, args.format, args.out, progress=not args.no_progress, location=args.location,
-                           period=args.period, partial=args.partial)
+    result = import_tracks(
+        path,
+        args.format,
+        args.out,
+        progress=not args.no_progress,
+        location=args.location,
+        period=args.period,
+        partial=args.partial,
+    )
     if args.json:
         print(json.dumps(result, default=str))
         return 0
-    print(f"{result['out']}: {result['vehicles']} vehicles, {result['frames']} frames at "
-          f"{1.0 / result['dt']:g} Hz, {result['rows']} rows ({result['seconds']:.1f} s)")
+    print(
+        f"{result['out']}: {result['vehicles']} vehicles, {result['frames']} frames at "
+        f"{1.0 / result['dt']:g} Hz, {result['rows']} rows ({result['seconds']:.1f} s)"
+    )
     for name, loc in (result.get("locations") or {}).items():
-        print(f"  {name or '(no Location column)'}: periods {', '.join(map(str, loc['periods']))}, "
-              f"{loc['vehicles']} vehicles, {loc['rows']} rows")
+        print(
+            f"  {name or '(no Location column)'}: periods {', '.join(map(str, loc['periods']))}, "
+            f"{loc['vehicles']} vehicles, {loc['rows']} rows"
+        )
     notes = []
     if result.get("duplicates_dropped"):
         notes.append(f"{result['duplicates_dropped']} exact duplicate rows dropped")
     if result.get("partial_vehicles"):
-        notes.append(f"{result['partial_vehicles']} vehicles with fewer rows than their frame count "
-                     f"({args.partial})")
+        notes.append(f"{result['partial_vehicles']} vehicles with fewer rows than their frame count ({args.partial})")
     if not result.get("total_frames_checked"):
         notes.append("rows per vehicle not checked (no Total_Frames / numFrames column)")
     if notes:

@@ -1,5 +1,6 @@
 """``socialdrive render --checkpoint RUN --out episode.gif``: one greedy episode of a trained run
 on the highway backend, as a GIF."""
+
 from __future__ import annotations
 
 
@@ -28,8 +29,18 @@ def run(args) -> int:
     from ._common import scenario_arguments
 
     changes = scenario_arguments(args)
-    path = render_gif(args.checkpoint, args.out, scenario=args.scenario, behavior=args.behavior,
-                      safe_th=args.safe_th, seed=args.seed, episode=args.episode, fps=args.fps, presets=args.presets,
-                      layout=changes.pop("layout", None), scenario_changes=changes)
+    path = render_gif(
+        args.checkpoint,
+        args.out,
+        scenario=args.scenario,
+        behavior=args.behavior,
+        safe_th=args.safe_th,
+        seed=args.seed,
+        episode=args.episode,
+        fps=args.fps,
+        presets=args.presets,
+        layout=changes.pop("layout", None),
+        scenario_changes=changes,
+    )
     print(f"wrote {path}")
     return 0

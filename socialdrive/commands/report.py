@@ -16,6 +16,7 @@ command resumes.
 grids' own settings (each network is then tested in its own configuration), e.g. the studies on
 another start rule or speed floor.
 """
+
 from __future__ import annotations
 
 import sys
@@ -30,15 +31,27 @@ def add_arguments(parser):
     parser.add_argument("study", help=f"a study ({', '.join(STUDIES)}), a comma-separated list, or all")
     parser.add_argument("--profile", default="smoke", help=f"scale: {', '.join(PROFILES)} (default smoke)")
     parser.add_argument("--out", required=True, help="results and report folder (resumed when rerun)")
-    add_cell_arguments(parser, reuse_help="take trained runs from DIR/KEY when their config matches "
-                                          "(e.g. data/reference/standard/runs)",
-                       report_only_help="write the report from the finished cells without running anything")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="a training setting for every cell, on top of the grids' (e.g. traffic=mixed, "
-                             "speed_floor=0); any `socialdrive train --set` key")
-    parser.add_argument("--export-reference", default=None, metavar="DIR",
-                        help="after the report, copy its tables, figures, results, page and the trained networks "
-                             "(config.json, model.pt, metrics.csv per run) to DIR (e.g. data/reference/standard)")
+    add_cell_arguments(
+        parser,
+        reuse_help="take trained runs from DIR/KEY when their config matches (e.g. data/reference/standard/runs)",
+        report_only_help="write the report from the finished cells without running anything",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a training setting for every cell, on top of the grids' (e.g. traffic=mixed, "
+        "speed_floor=0); any `socialdrive train --set` key",
+    )
+    parser.add_argument(
+        "--export-reference",
+        default=None,
+        metavar="DIR",
+        help="after the report, copy its tables, figures, results, page and the trained networks "
+        "(config.json, model.pt, metrics.csv per run) to DIR (e.g. data/reference/standard)",
+    )
 
 
 def run(args) -> int:
@@ -54,9 +67,18 @@ def run(args) -> int:
     overrides = parse_overrides(args.overrides)  # an unknown key or a bad value: one line naming it
     from ._common import ray_options
 
-    result = build_report(studies, args.profile, args.out, workers=args.workers, executor=args.executor,
-                          ray_options=ray_options(args), run_cells=not args.report_only,
-                          progress=not args.no_progress, reuse_runs=args.reuse_runs, train_overrides=overrides)
+    result = build_report(
+        studies,
+        args.profile,
+        args.out,
+        workers=args.workers,
+        executor=args.executor,
+        ray_options=ray_options(args),
+        run_cells=not args.report_only,
+        progress=not args.no_progress,
+        reuse_runs=args.reuse_runs,
+        train_overrides=overrides,
+    )
     print_outcome("report", result)
     if args.export_reference:
         dest = export_reference(args.out, args.export_reference)

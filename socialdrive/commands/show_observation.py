@@ -3,6 +3,7 @@
 
     socialdrive show-observation --scenario merge --behavior aggressive --steps 5 --out obs.png
 """
+
 from __future__ import annotations
 
 
@@ -13,16 +14,30 @@ def add_arguments(parser):
     parser.add_argument("--steps", type=int, default=5, help="policy steps (autopilot) before the snapshot")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--backend", choices=("auto", "fast", "highway"), default="highway")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="VelocityMap keys: grid_w, grid_h, extent_along, extent_across, see_behind, "
-                             "frames, vm_alpha, vm_beta, vm_v0")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="VelocityMap keys: grid_w, grid_h, extent_along, extent_across, see_behind, "
+        "frames, vm_alpha, vm_beta, vm_v0",
+    )
     parser.add_argument("--out", required=True, metavar="FILE.png")
 
 
 def run(args) -> int:
     from socialdrive.reports.observation import show_observation
 
-    path = show_observation(args.out, scenario=args.scenario, behavior=args.behavior, agent=args.agent,
-                            steps=args.steps, seed=args.seed, backend=args.backend, overrides=args.overrides)
+    path = show_observation(
+        args.out,
+        scenario=args.scenario,
+        behavior=args.behavior,
+        agent=args.agent,
+        steps=args.steps,
+        seed=args.seed,
+        backend=args.backend,
+        overrides=args.overrides,
+    )
     print(f"wrote {path}")
     return 0

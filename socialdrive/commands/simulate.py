@@ -5,6 +5,7 @@ with 95 % confidence intervals (or one JSON object with ``--json``).
     socialdrive simulate --scenario merge --behavior aggressive --episodes 20 --seed 0 --json
     socialdrive simulate --scenario merge --behavior aggressive --layout paper --av-policy guide
 """
+
 from __future__ import annotations
 
 import json
@@ -19,17 +20,22 @@ from ._common import add_scenario_arguments, scenario_arguments
 
 def add_arguments(parser) -> None:
     parser.add_argument("--scenario", required=True, help=f"one of {', '.join(SCENARIOS)}")
-    parser.add_argument("--behavior", required=True,
-                        help=f"HV behaviour: {', '.join(BEHAVIORS)}, or a preset name of --presets")
+    parser.add_argument(
+        "--behavior", required=True, help=f"HV behaviour: {', '.join(BEHAVIORS)}, or a preset name of --presets"
+    )
     parser.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
     parser.add_argument("--seed", type=int, default=RUN_SEED, help="run seed: episode k uses episode_rng(seed, k)")
     parser.add_argument("--n-avs", type=int, default=4, help="AVs (driven by --av-policy; default 4)")
     add_scenario_arguments(parser)
-    parser.add_argument("--av-policy", default="idm",
-                        help=f"scripted AVs: {', '.join(AV_POLICIES)} (default idm, the IDM autopilot)")
-    parser.add_argument("--backend", default=DEFAULT_BACKEND,
-                        help=f"one of {', '.join(BACKENDS)} (default fast: it agrees with highway-env, "
-                             "see `socialdrive validate-backends`)")
+    parser.add_argument(
+        "--av-policy", default="idm", help=f"scripted AVs: {', '.join(AV_POLICIES)} (default idm, the IDM autopilot)"
+    )
+    parser.add_argument(
+        "--backend",
+        default=DEFAULT_BACKEND,
+        help=f"one of {', '.join(BACKENDS)} (default fast: it agrees with highway-env, "
+        "see `socialdrive validate-backends`)",
+    )
     parser.add_argument("--presets", metavar="FILE", help="presets JSON file (default: the paper's Table 3)")
     parser.add_argument("--mission", default="HV", help="the mission vehicle: HV (default) or AV")
     parser.add_argument("--record", metavar="DIR", help="write one Parquet Trajectory per episode into DIR")
@@ -55,27 +61,40 @@ def _fmt_mean(s: dict, key: str, unit: str) -> str:
 def run(args) -> int:
     from socialdrive.reports.simulate import simulate
 
-    summary = simulate(args.scenario, args.behavior, episodes=args.episodes, seed=args.seed, n_avs=args.n_avs,
-                       av_policy=args.av_policy, backend=args.backend, presets=args.presets, mission=args.mission,
-                       record=args.record, render=args.render, episodes_out=args.episodes_out,
-                       **scenario_arguments(args))
+    summary = simulate(
+        args.scenario,
+        args.behavior,
+        episodes=args.episodes,
+        seed=args.seed,
+        n_avs=args.n_avs,
+        av_policy=args.av_policy,
+        backend=args.backend,
+        presets=args.presets,
+        mission=args.mission,
+        record=args.record,
+        render=args.render,
+        episodes_out=args.episodes_out,
+        **scenario_arguments(args),
+    )
     print(json.dumps(summary) if args.json else format_summary(summary, args.render, args.record))
     return 0
 
 
 def format_summary(s: dict, render: str | None = None, record: str | None = None) -> str:
     """The table ``simulate`` prints without ``--json``."""
-    lines = [f"{s['scenario']} / {s['behavior']}: {s['episodes']} episodes, seed {s['seed']}, "
-             f"{s['n_avs']} AVs ({s['av_policy']}) + {s['n_hvs']} HVs, layout {s['layout']}, traffic {s['traffic']}, "
-             f"speed floor {s['speed_floor']:g} m/s, backend {s['backend']}",
-             f"  C  (crash rate)        {_fmt_rate(s, 'crash_rate')}",
-             f"  MF (mission failure)   {_fmt_rate(s, 'mission_failure_rate')}  (no decision, or in the last 3 s)",
-             f"  mission completed      {_fmt_rate(s, 'mission_completed_rate')}  (physically merged / exited)",
-             f"  DT AVs                 {_fmt_mean(s, 'distance_travelled_av', 'm')}",
-             f"  DT all vehicles        {_fmt_mean(s, 'distance_travelled_all', 'm')}",
-             f"  mean speed, all        {_fmt_mean(s, 'mean_speed_all', 'm/s')}",
-             f"  distinct outcomes      {s['distinct_outcomes']} of {s['episodes']}  (crash, MF, AV distance to 0.1 m)",
-             "  (95 % intervals: Wilson for rates, bootstrap for means)"]
+    lines = [
+        f"{s['scenario']} / {s['behavior']}: {s['episodes']} episodes, seed {s['seed']}, "
+        f"{s['n_avs']} AVs ({s['av_policy']}) + {s['n_hvs']} HVs, layout {s['layout']}, traffic {s['traffic']}, "
+        f"speed floor {s['speed_floor']:g} m/s, backend {s['backend']}",
+        f"  C  (crash rate)        {_fmt_rate(s, 'crash_rate')}",
+        f"  MF (mission failure)   {_fmt_rate(s, 'mission_failure_rate')}  (no decision, or in the last 3 s)",
+        f"  mission completed      {_fmt_rate(s, 'mission_completed_rate')}  (physically merged / exited)",
+        f"  DT AVs                 {_fmt_mean(s, 'distance_travelled_av', 'm')}",
+        f"  DT all vehicles        {_fmt_mean(s, 'distance_travelled_all', 'm')}",
+        f"  mean speed, all        {_fmt_mean(s, 'mean_speed_all', 'm/s')}",
+        f"  distinct outcomes      {s['distinct_outcomes']} of {s['episodes']}  (crash, MF, AV distance to 0.1 m)",
+        "  (95 % intervals: Wilson for rates, bootstrap for means)",
+    ]
     if render:
         lines.append(f"  GIF of episode 0: {render}")
     if record:

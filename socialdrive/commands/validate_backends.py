@@ -9,6 +9,7 @@ with status 1 when any figure is outside its tolerance.
     socialdrive validate-backends --traffic mixed --episodes 50
     socialdrive validate-backends --layout dense --episodes 20
 """
+
 from __future__ import annotations
 
 import json
@@ -21,15 +22,26 @@ from ._common import add_scenario_arguments, scenario_arguments
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--episodes", type=int, default=50,
-                        help="episodes (seeds) per block and backend (default 50; the tolerances assume >= 50)")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        default=50,
+        help="episodes (seeds) per block and backend (default 50; the tolerances assume >= 50)",
+    )
     parser.add_argument("--scenario", default="all", help=f"{', '.join(SCENARIOS)} or all (default all)")
-    parser.add_argument("--behaviors", default="aggressive,moderate,conservative",
-                        help="comma-separated paper presets (default: all three)")
+    parser.add_argument(
+        "--behaviors",
+        default="aggressive,moderate,conservative",
+        help="comma-separated paper presets (default: all three)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="run seed (episode k uses episode_rng(seed, k))")
     parser.add_argument("--n-avs", type=int, default=4, help="scripted AVs in the 'with AVs' blocks (default 4)")
-    parser.add_argument("--presets", metavar="FILE", default=None,
-                        help="presets JSON the HVs drive (default: the paper's Table 3); the AVs keep theirs")
+    parser.add_argument(
+        "--presets",
+        metavar="FILE",
+        default=None,
+        help="presets JSON the HVs drive (default: the paper's Table 3); the AVs keep theirs",
+    )
     add_scenario_arguments(parser, counts=False)
     parser.add_argument("--no-sle", action="store_true", help="skip the SLE class comparison")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
@@ -49,8 +61,18 @@ def run(args) -> int:
         raise ValueError("--behaviors names no preset; accepted: " + ", ".join(presets_mod.NAMES))
     options = scenario_arguments(args)
     layout = check_choice("layout", options.pop("layout"), LAYOUTS)
-    result = validate(scenarios, behaviors, args.episodes, args.seed, args.n_avs, sle=not args.no_sle,
-                      progress=not args.json, presets=args.presets, layout=layout, **options)
+    result = validate(
+        scenarios,
+        behaviors,
+        args.episodes,
+        args.seed,
+        args.n_avs,
+        sle=not args.no_sle,
+        progress=not args.json,
+        presets=args.presets,
+        layout=layout,
+        **options,
+    )
     if args.json:
         print(json.dumps(result, default=float))
     else:

@@ -6,6 +6,7 @@ chosen once), ``kernels`` (array forms of highway-env's controllers, kinematics 
 geometry), ``numba_kernels`` (their compiled forms) and ``env`` (``FastScenarioEnv``, the
 single-episode gymnasium env).
 """
+
 from .env import FastScenarioEnv
 from .paths import default_kernels, make_kernels
 from .simulator import FastSimulator

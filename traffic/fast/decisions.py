@@ -5,6 +5,7 @@ steering and the IDM longitudinal control, for every (slot, vehicle) at once.
 ``DecisionRules`` is a part of ``FastSimulator``: it reads and writes the simulator's arrays and
 runs the hot loops through the simulator's kernels (``traffic.fast.paths``).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -40,8 +41,11 @@ class DecisionRules:
         single = n_sec == 1
         cand = np.where(single, tgt, np.clip(tgt + step, 0, n_sec - 1))
         allowed = (cand != L.aux_lane) | single | self._may_enter_aux[av][None, :]
-        reachable = ((np.abs(y - self.lane_y[cand]) <= 2.0 * L.lane_width)
-                     & (x - x0 >= 0.0) & (x - x0 < x1 - x0 + VEHICLE_LENGTH))
+        reachable = (
+            (np.abs(y - self.lane_y[cand]) <= 2.0 * L.lane_width)
+            & (x - x0 >= 0.0)
+            & (x - x0 < x1 - x0 + VEHICLE_LENGTH)
+        )
         ok = (step != 0) & allowed & reachable & self.present[:, av]
         self.target[:, av] = np.where(ok, cand, tgt)
 
@@ -73,7 +77,7 @@ class DecisionRules:
         L = self.layout
         target = L.kind.follow_road(target, x, L, VEHICLE_LENGTH)
         if self._swerve_at_ramp.any():  # exit rule swerve_at_ramp: past the ramp's start, the ramp from any lane
-            swerve = self._swerve_at_ramp[:target.shape[1]][None, :] & (x > L.aux_end - VEHICLE_LENGTH / 2.0)
+            swerve = self._swerve_at_ramp[: target.shape[1]][None, :] & (x > L.aux_end - VEHICLE_LENGTH / 2.0)
             return np.where(swerve, L.aux_lane, target)
         return target
 
@@ -98,38 +102,47 @@ class DecisionRules:
         kb, ki, sides, is_route = self.kernels.lane_change_candidates(self, lane, old_target, alive, autopilot)
         cand = lane[kb, ki] + sides
         BN, nc, m = B * N, len(cb), len(kb)
-        front, rear = self.kernels.neighbours(self, index, np.concatenate([self._bb, cb, kb]),
-                                              np.concatenate([self._ii, ci, ki]),
-                                              np.concatenate([lane.ravel(), old_target[cb, ci], cand]))
+        front, rear = self.kernels.neighbours(
+            self,
+            index,
+            np.concatenate([self._bb, cb, kb]),
+            np.concatenate([self._ii, ci, ki]),
+            np.concatenate([lane.ravel(), old_target[cb, ci], cand]),
+        )
         front_cur, rear_cur = front[:BN].reshape(B, N), rear[:BN].reshape(B, N)
-        new_pre, new_fol = front[BN + nc:], rear[BN + nc:]
+        new_pre, new_fol = front[BN + nc :], rear[BN + nc :]
         old_pre, old_fol = front_cur[kb, ki], rear_cur[kb, ki]
         # One IDM batch: current lanes, target lanes of changes in progress, then for the
         # candidates a'_ego, a_n, a'_n, a_o, a'_o judged with the deciding driver's parameters.
-        acc_all = self._idm(np.concatenate([self._bb, cb] + [kb] * 5),
-                            np.concatenate([self._ii, ci, ki, new_fol, new_fol, old_fol, old_fol]),
-                            np.concatenate([front[:BN + nc], new_pre, new_pre, ki, ki, old_pre]),
-                            judge=np.concatenate([self._ii, ci] + [ki] * 5))
+        acc_all = self._idm(
+            np.concatenate([self._bb, cb] + [kb] * 5),
+            np.concatenate([self._ii, ci, ki, new_fol, new_fol, old_fol, old_fol]),
+            np.concatenate([front[: BN + nc], new_pre, new_pre, ki, ki, old_pre]),
+            judge=np.concatenate([self._ii, ci] + [ki] * 5),
+        )
         acc_cur = acc_all[:BN].reshape(B, N)
         acc_target = np.full((B, N), np.inf)
-        acc_target[cb, ci] = acc_all[BN:BN + nc]
+        acc_target[cb, ci] = acc_all[BN : BN + nc]
         new_target = old_target.copy()
         if m:
-            a = acc_all[BN + nc:]
-            a_ego_new, a_n, a_n_new, a_o, a_o_new = a[:m], a[m:2 * m], a[2 * m:3 * m], a[3 * m:4 * m], a[4 * m:]
-            accept = np.asarray(drivers.mobil_accepts(self._param_rows(kb, ki), acc_cur[kb, ki], a_ego_new, a_n,
-                                                      a_n_new, a_o, a_o_new), dtype=bool)
+            a = acc_all[BN + nc :]
+            a_ego_new, a_n, a_n_new, a_o, a_o_new = a[:m], a[m : 2 * m], a[2 * m : 3 * m], a[3 * m : 4 * m], a[4 * m :]
+            accept = np.asarray(
+                drivers.mobil_accepts(self._param_rows(kb, ki), acc_cur[kb, ki], a_ego_new, a_n, a_n_new, a_o, a_o_new),
+                dtype=bool,
+            )
             accept = np.where(is_route, self._route_accepts(kb, ki, a_n_new, a_ego_new), accept)
             # Left candidates come first, so a right acceptance written later overrides (fancy
             # assignment keeps the last write of a repeated index).
             new_target[kb[accept], ki[accept]] = cand[accept]
-            acc_target[kb[accept], ki[accept]] = a_ego_new[accept]   # the IDM toward the new leader
+            acc_target[kb[accept], ki[accept]] = a_ego_new[accept]  # the IDM toward the new leader
         changing = alive & ~self.is_av[None, :] & (lane != old_target)
         if changing.any():
             self._abort(changing, lane, old_target, new_target)
         self.target[:, :N] = new_target
-        self._steering = K.steering_control(self.y[:, :N], self.heading[:, :N], self.speed[:, :N],
-                                            self.lane_y[new_target])
+        self._steering = K.steering_control(
+            self.y[:, :N], self.heading[:, :N], self.speed[:, :N], self.lane_y[new_target]
+        )
         # Longitudinal: IDM toward the current lane's leader, and the target lane's while changing.
         acc = self._longitudinal(lane, new_target, front_cur, acc_cur, acc_target)
         if self.n_avs and not autopilot:
@@ -183,8 +196,7 @@ class DecisionRules:
         m = self.mission_index
         if m < 0:
             return K._clip(acc, -self.acc_max, self.acc_max)
-        creep = (changing[:, m] & (front_cur[:, m] >= self.n_vehicles)
-                 & (self.speed[:, m] < LANE_END_CREEP_SPEED))
+        creep = changing[:, m] & (front_cur[:, m] >= self.n_vehicles) & (self.speed[:, m] < LANE_END_CREEP_SPEED)
         if creep.any():
             acc[:, m] = np.where(creep, acc_target[:, m], acc[:, m])
         return K._clip(acc, -self.acc_max, self.acc_max)

@@ -5,6 +5,7 @@ observation, per-agent rewards and terminations (``traffic.observation``),
 and infos as the highway backend's ``ScenarioEnv``, stepping a ``FastSimulator``
 with one slot. It does not render (use the highway backend for frames and GIFs).
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -23,12 +24,14 @@ from .simulator import FastSimulator
 class FastScenarioEnv(gym.Env):
     metadata = {"render_modes": []}
 
-    def __init__(self, scenario: str, behavior="moderate", n_avs: int = 4, n_hvs: int = 18,
-                 seed: int | None = None, **config):
+    def __init__(
+        self, scenario: str, behavior="moderate", n_avs: int = 4, n_hvs: int = 18, seed: int | None = None, **config
+    ):
         # The per-agent reward options; the rest are scenario options for the simulator.
         self.config = {k: config.pop(k, v) for k, v in REWARD_DEFAULTS.items()}
-        self.sim = FastSimulator(scenario, behavior, num_envs=1, n_avs=n_avs, n_hvs=n_hvs, seed=seed,
-                                 record=True, **config)
+        self.sim = FastSimulator(
+            scenario, behavior, num_envs=1, n_avs=n_avs, n_hvs=n_hvs, seed=seed, record=True, **config
+        )
         self.scenario, self.n_avs, self.n_vehicles = scenario, self.sim.n_avs, self.sim.n_vehicles
         self.layout, self.policy_dt = self.sim.layout, self.sim.policy_dt
         self.action_space, self.observation_space = env_spaces(self.n_avs, self.sim.n_hvs)
@@ -72,11 +75,20 @@ class FastScenarioEnv(gym.Env):
     def _info(self, state: TrafficState, rewards) -> dict[str, Any]:
         # As the highway env: "failed" as soon as the mission vehicle crashes; an episode that runs
         # out of time still reads "running" here (its metrics count it as failed).
-        status = "success" if state.mission_done[0] else (
-            "failed" if state.crashed[0, state.is_mission].any() else "running")
-        return {"agents_rewards": tuple(rewards), "agents_terminated": agents_done(state),
-                "mission_status": status, "crashed": bool(state.crashed.any()), "time": float(state.time[0]),
-                "seed": self.run_seed, "episode": self.episode}
+        status = (
+            "success"
+            if state.mission_done[0]
+            else ("failed" if state.crashed[0, state.is_mission].any() else "running")
+        )
+        return {
+            "agents_rewards": tuple(rewards),
+            "agents_terminated": agents_done(state),
+            "mission_status": status,
+            "crashed": bool(state.crashed.any()),
+            "time": float(state.time[0]),
+            "seed": self.run_seed,
+            "episode": self.episode,
+        }
 
     def traffic_state(self) -> TrafficState:
         """The current ``TrafficState`` (B = 1; after the last step, the finished episode's)."""

@@ -13,13 +13,21 @@ the same equations with the same constants:
 
 No Python loop over vehicles: every function takes arrays of any broadcastable shape.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 # The controller's constants are the kernels' public names too (K.TAU_ACC ...).
-from ..controller import (KP_A, KP_HEADING, KP_LATERAL, MAX_SPEED, MAX_STEERING_ANGLE, MIN_SPEED,  # noqa: F401
-                          TAU_ACC, TAU_HEADING, TAU_LATERAL, TAU_PURSUIT, VEHICLE_LENGTH)
+from ..controller import (
+    KP_A,
+    KP_HEADING,
+    KP_LATERAL,
+    MAX_SPEED,
+    MAX_STEERING_ANGLE,
+    MIN_SPEED,  # noqa: F401
+    VEHICLE_LENGTH,
+)
 
 
 def not_zero(x, eps: float = 1e-2):
@@ -59,8 +67,7 @@ def speed_control(speed, target_speed):
     return KP_A * (target_speed - speed)
 
 
-def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt, speed_floor: float = 0.0,
-                 crashing=None):
+def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt, speed_floor: float = 0.0, crashing=None):
     """One Euler step of ``Vehicle.step`` (in place on float arrays; returns nothing).
 
     beta = arctan(tan(delta) / 2);  p += v (cos(psi + beta), sin(psi + beta)) dt;
@@ -75,9 +82,11 @@ def bicycle_step(x, y, heading, speed, steering, acceleration, crashed, dt, spee
         steering = np.where(crashed, 0.0, steering)
         acceleration = np.where(crashed, -1.0 * speed, acceleration)
     if (np.abs(speed) > MAX_SPEED).any():  # MIN_SPEED = -MAX_SPEED
-        acceleration = np.where(speed > MAX_SPEED, np.minimum(acceleration, MAX_SPEED - speed),
-                                np.where(speed < MIN_SPEED, np.maximum(acceleration, MIN_SPEED - speed),
-                                         acceleration))
+        acceleration = np.where(
+            speed > MAX_SPEED,
+            np.minimum(acceleration, MAX_SPEED - speed),
+            np.where(speed < MIN_SPEED, np.maximum(acceleration, MIN_SPEED - speed), acceleration),
+        )
     beta = np.arctan(0.5 * np.tan(steering))
     x += speed * np.cos(heading + beta) * dt
     y += speed * np.sin(heading + beta) * dt
@@ -156,10 +165,10 @@ def _sat_centres(xa, ya, ha, la, wa, vxa, vya, xb, yb, hb, lb, wb, vxb, vyb, dt)
     e = lambda v: np.asarray(v, dtype=float)[..., None]  # noqa: E731
     ra = 0.5 * e(la) * np.abs(e(ca) * nx + e(sa) * ny) + 0.5 * e(wa) * np.abs(e(ca) * ny - e(sa) * nx)
     rb = 0.5 * e(lb) * np.abs(e(cb) * nx + e(sb) * ny) + 0.5 * e(wb) * np.abs(e(cb) * ny - e(sb) * nx)
-    pa = e(xa - xb) * nx + e(ya - yb) * ny             # centre of a relative to b, projected
-    gap = np.abs(pa) - ra - rb                          # interval distance now
+    pa = e(xa - xb) * nx + e(ya - yb) * ny  # centre of a relative to b, projected
+    gap = np.abs(pa) - ra - rb  # interval distance now
     vp = e(vxa * dt - vxb * dt) * nx + e(vya * dt - vyb * dt) * ny
-    min_a = pa - ra + np.minimum(vp, 0.0)               # a's interval stretched by the displacement
+    min_a = pa - ra + np.minimum(vp, 0.0)  # a's interval stretched by the displacement
     max_a = pa + ra + np.maximum(vp, 0.0)
     dist = np.where(min_a < -rb, -rb - max_a, min_a - rb)
     inter = ~(gap > 0).any(axis=-1)
@@ -181,7 +190,7 @@ def _sat(xa, ya, ha, la, wa, vxa, vya, xb, yb, hb, lb, wb, vxb, vyb, dt, exact: 
     products round as numpy's do, so that a translation is the same to the last bit.
     """
     dot = dot2 if exact else (lambda x0, x1, y0, y1: x0 * y0 + x1 * y1)
-    ax_, ay_ = rectangle_corners(xa, ya, ha, la, wa)        # (M, 4)
+    ax_, ay_ = rectangle_corners(xa, ya, ha, la, wa)  # (M, 4)
     bx_, by_ = rectangle_corners(xb, yb, hb, lb, wb)
     # Edge normals of a's polygon then b's: (M, 8).
     px, py = np.concatenate([ax_, bx_], axis=-1), np.concatenate([ay_, by_], axis=-1)
@@ -191,7 +200,7 @@ def _sat(xa, ya, ha, la, wa, vxa, vya, xb, yb, hb, lb, wb, vxb, vyb, dt, exact: 
     ny = nxt - px
     norm = np.sqrt(dot(nx, ny, nx, ny))
     nx, ny = nx / norm, ny / norm
-    proj_a = dot(ax_[..., None, :], ay_[..., None, :], nx[..., None], ny[..., None])   # (M, 8, 4)
+    proj_a = dot(ax_[..., None, :], ay_[..., None, :], nx[..., None], ny[..., None])  # (M, 8, 4)
     proj_b = dot(bx_[..., None, :], by_[..., None, :], nx[..., None], ny[..., None])
     min_a, max_a = proj_a.min(axis=-1), proj_a.max(axis=-1)
     min_b, max_b = proj_b.min(axis=-1), proj_b.max(axis=-1)
@@ -204,7 +213,7 @@ def _sat(xa, ya, ha, la, wa, vxa, vya, xb, yb, hb, lb, wb, vxb, vyb, dt, exact: 
     dist = _interval_distance(min_a, max_a, min_b, max_b)
     intersecting = ~(d0 > 0).any(axis=-1)
     will = ~(dist > 0).any(axis=-1)
-    k = np.argmin(np.abs(dist), axis=-1)[..., None]           # first axis of minimal |distance|
+    k = np.argmin(np.abs(dist), axis=-1)[..., None]  # first axis of minimal |distance|
     best = np.take_along_axis(np.abs(dist), k, axis=-1)[..., 0]
     nxk = np.take_along_axis(nx, k, axis=-1)[..., 0]
     nyk = np.take_along_axis(ny, k, axis=-1)[..., 0]

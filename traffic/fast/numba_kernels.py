@@ -6,6 +6,7 @@ when numba is not installed (``AVAILABLE``).
 
 The driver equations are not here: IDM and MOBIL stay in ``traffic.drivers``, called on arrays.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,6 +15,7 @@ from . import kernels
 
 try:  # numba is an optional extra ("socialdrive[fast]")
     import numba
+
     AVAILABLE = True
 except ImportError:  # pragma: no cover - exercised only without numba
     numba = None
@@ -182,8 +184,9 @@ def _sat(xa, ya, ca, sa, la, wa, dxa, dya, xb, yb, cb, sb, lb, wb, dxb, dyb, ax,
 
 
 @_njit
-def collide(x, y, cos_h, sin_h, speed, present, length, width, diagonal, n_vehicles, dt,
-            crashed, impact, impact_x, impact_y):
+def collide(
+    x, y, cos_h, sin_h, speed, present, length, width, diagonal, n_vehicles, dt, crashed, impact, impact_x, impact_y
+):
     """``ScenarioRoad.step``'s collision pass, in place: vehicle pairs (i < j) row by row, then
     each object against the vehicles in order; an intersection crashes both, a predicted one
     writes the impact (the last write wins, as in the sequential loop)."""
@@ -207,8 +210,28 @@ def collide(x, y, cos_h, sin_h, speed, present, length, width, diagonal, n_vehic
                     continue
                 if np.sqrt(_dot2(dx, dy, dx, dy)) > r:
                     continue
-                _pair(b, i, j, x, y, cos_h, sin_h, speed, length, width, dt,
-                      crashed, impact, impact_x, impact_y, ax, ay, bx, by, False)
+                _pair(
+                    b,
+                    i,
+                    j,
+                    x,
+                    y,
+                    cos_h,
+                    sin_h,
+                    speed,
+                    length,
+                    width,
+                    dt,
+                    crashed,
+                    impact,
+                    impact_x,
+                    impact_y,
+                    ax,
+                    ay,
+                    bx,
+                    by,
+                    False,
+                )
         for j in range(n_vehicles, nt):
             if not present[b, j]:
                 continue
@@ -219,8 +242,28 @@ def collide(x, y, cos_h, sin_h, speed, present, length, width, diagonal, n_vehic
                 dy = y[b, j] - y[b, i]
                 if np.sqrt(_dot2(dx, dy, dx, dy)) > (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt:
                     continue
-                _pair(b, i, j, x, y, cos_h, sin_h, speed, length, width, dt,
-                      crashed, impact, impact_x, impact_y, ax, ay, bx, by, True)
+                _pair(
+                    b,
+                    i,
+                    j,
+                    x,
+                    y,
+                    cos_h,
+                    sin_h,
+                    speed,
+                    length,
+                    width,
+                    dt,
+                    crashed,
+                    impact,
+                    impact_x,
+                    impact_y,
+                    ax,
+                    ay,
+                    bx,
+                    by,
+                    True,
+                )
 
 
 @_njit
@@ -260,18 +303,52 @@ def _separated(xa, ya, ca, sa, la, wa, dxa, dya, xb, yb, cb, sb, lb, wb, dxb, dy
 
 
 @_njit
-def _pair(b, i, j, x, y, cos_h, sin_h, speed, length, width, dt,
-          crashed, impact, impact_x, impact_y, ax, ay, bx, by, obstacle):
+def _pair(
+    b, i, j, x, y, cos_h, sin_h, speed, length, width, dt, crashed, impact, impact_x, impact_y, ax, ay, bx, by, obstacle
+):
     dxa, dya = speed[b, i] * cos_h[b, i] * dt, speed[b, i] * sin_h[b, i] * dt
     dxb, dyb = speed[b, j] * cos_h[b, j] * dt, speed[b, j] * sin_h[b, j] * dt
-    if _separated(x[b, i], y[b, i], cos_h[b, i], sin_h[b, i], length[i], width[i], dxa, dya,
-                  x[b, j], y[b, j], cos_h[b, j], sin_h[b, j], length[j], width[j], dxb, dyb):
+    if _separated(
+        x[b, i],
+        y[b, i],
+        cos_h[b, i],
+        sin_h[b, i],
+        length[i],
+        width[i],
+        dxa,
+        dya,
+        x[b, j],
+        y[b, j],
+        cos_h[b, j],
+        sin_h[b, j],
+        length[j],
+        width[j],
+        dxb,
+        dyb,
+    ):
         return
-    inter, will, tx, ty = _sat(x[b, i], y[b, i], cos_h[b, i], sin_h[b, i], length[i], width[i],
-                               speed[b, i] * cos_h[b, i] * dt, speed[b, i] * sin_h[b, i] * dt,
-                               x[b, j], y[b, j], cos_h[b, j], sin_h[b, j], length[j], width[j],
-                               speed[b, j] * cos_h[b, j] * dt, speed[b, j] * sin_h[b, j] * dt,
-                               ax, ay, bx, by)
+    inter, will, tx, ty = _sat(
+        x[b, i],
+        y[b, i],
+        cos_h[b, i],
+        sin_h[b, i],
+        length[i],
+        width[i],
+        speed[b, i] * cos_h[b, i] * dt,
+        speed[b, i] * sin_h[b, i] * dt,
+        x[b, j],
+        y[b, j],
+        cos_h[b, j],
+        sin_h[b, j],
+        length[j],
+        width[j],
+        speed[b, j] * cos_h[b, j] * dt,
+        speed[b, j] * sin_h[b, j] * dt,
+        ax,
+        ay,
+        bx,
+        by,
+    )
     if will:
         if obstacle:
             impact[b, i] = True
@@ -326,8 +403,24 @@ def idm_inputs(x, speed, length, params, b, ego, front, judge, n_vehicles, lane_
 
 
 @_njit
-def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_mission, may_enter_aux,
-                           mission_av_decides, delay, lanes, aux_start, aux_end, on_ramp, mobil_enabled):
+def lane_change_candidates(
+    lane,
+    target,
+    x,
+    speed,
+    timer,
+    alive,
+    is_av,
+    is_mission,
+    may_enter_aux,
+    mission_av_decides,
+    delay,
+    lanes,
+    aux_start,
+    aux_end,
+    on_ramp,
+    mobil_enabled,
+):
     """The candidate lane changes of this sub-step, as ``paths.NumpyKernels.lane_change_candidates``
     selects them: vehicles keeping their lane whose timer passed ``delay`` (their timer is reset
     here, in place), each side lane left then right that is a side lane of their road section,
@@ -392,9 +485,27 @@ def lane_change_candidates(lane, target, x, speed, timer, alive, is_av, is_missi
 
 
 @_njit
-def after_sub_step(x, y, lane, present, crashed, mission_done, mission_failed, mission_time, t,
-                   n_vehicles, lanes, lane_width, aux_lo, aux_hi, off_ramp, aux_end, length, ramp_end,
-                   mission):
+def after_sub_step(
+    x,
+    y,
+    lane,
+    present,
+    crashed,
+    mission_done,
+    mission_failed,
+    mission_time,
+    t,
+    n_vehicles,
+    lanes,
+    lane_width,
+    aux_lo,
+    aux_hi,
+    off_ramp,
+    aux_end,
+    length,
+    ramp_end,
+    mission,
+):
     """End of a sub-step, as ``paths.NumpyKernels.end_sub_step`` does it:
     each present vehicle's lane number (nearest centre, the auxiliary lane only within 5 m of its
     extent), then vehicles past the end of their road leave, then the mission resolves once."""

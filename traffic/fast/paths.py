@@ -13,6 +13,7 @@ the project's one numba switch, also read by ``centrality``) and calls only thes
 - ``collide(sim)``: the collision pass;
 - ``end_sub_step(sim, t)``: lanes, vehicles leaving the road, the mission's resolution.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -26,8 +27,8 @@ from ..scenarios import LANE_END_MARGIN
 from . import kernels as K
 from . import numba_kernels
 
-LANE_CHANGE_DELAY = 1.0            # [s], IDMVehicle.LANE_CHANGE_DELAY
-ON_LANE_MARGIN = 1.0               # [m], Road.neighbour_vehicles uses on_lane(margin=1)
+LANE_CHANGE_DELAY = 1.0  # [s], IDMVehicle.LANE_CHANGE_DELAY
+ON_LANE_MARGIN = 1.0  # [m], Road.neighbour_vehicles uses on_lane(margin=1)
 #: Row of each driver parameter in ``FastSimulator.params``.
 FIELD = {name: k for k, name in enumerate(FIELD_RANGES)}
 #: The environment variable that switches numba off (``0``) for every package of the project.
@@ -50,7 +51,7 @@ class NumpyKernels:
     def neighbours(self, sim, on, b, i, q):
         """Leader (nearest with x >= x_i) and follower (nearest with x < x_i) of vehicle ``i`` of
         slot ``b`` on lane ``q`` (flat index arrays of one length): columns, -1 for none."""
-        mask = on[b, q]                                   # (M, Nt)
+        mask = on[b, q]  # (M, Nt)
         ds = sim.x[b] - sim.x[b, i][:, None]
         mask = mask & (sim._cols[None, :] != i[:, None])
         ahead = mask & (ds >= 0.0)
@@ -86,7 +87,7 @@ class NumpyKernels:
         deciders = alive & ~sim.is_av[None, :]
         if autopilot and sim._mission_av:  # the autopilot mission AV follows its route
             deciders[:, sim.mission_index] |= alive[:, sim.mission_index]
-        due = deciders & (lane == target) & (sim.timer[:, :sim.n_vehicles] > LANE_CHANGE_DELAY)
+        due = deciders & (lane == target) & (sim.timer[:, : sim.n_vehicles] > LANE_CHANGE_DELAY)
         db, di = np.nonzero(due)
         sim.timer[db, di] = 0.0
         lane_d, x_d = lane[db, di], sim.x[db, di]
@@ -133,8 +134,22 @@ class NumpyKernels:
         vxc = sim.speed[pb, c] * np.cos(sim.heading[pb, c])
         vyc = sim.speed[pb, c] * np.sin(sim.heading[pb, c])
         inter, will, tx, ty = K.rectangles_collide(
-            sim.x[pb, a], sim.y[pb, a], sim.heading[pb, a], sim.length[a], sim.width[a], vxa, vya,
-            sim.x[pb, c], sim.y[pb, c], sim.heading[pb, c], sim.length[c], sim.width[c], vxc, vyc, dt)
+            sim.x[pb, a],
+            sim.y[pb, a],
+            sim.heading[pb, a],
+            sim.length[a],
+            sim.width[a],
+            vxa,
+            vya,
+            sim.x[pb, c],
+            sim.y[pb, c],
+            sim.heading[pb, c],
+            sim.length[c],
+            sim.width[c],
+            vxc,
+            vyc,
+            dt,
+        )
         sim.crashed[pb[inter], a[inter]] = True
         sim.crashed[pb[inter], c[inter]] = True
         if will.any():
@@ -190,37 +205,98 @@ class NumbaKernels(NumpyKernels):
 
     def neighbours(self, sim, index, b, i, q):
         order, rank = index
-        return numba_kernels.neighbours(sim.x, sim.y, sim.present, sim.lane_y,
-                                        sim.layout.lane_width / 2.0 + ON_LANE_MARGIN,
-                                        np.asarray(b, dtype=np.int64), np.asarray(i, dtype=np.int64),
-                                        np.asarray(q, dtype=np.int64), order, rank)
+        return numba_kernels.neighbours(
+            sim.x,
+            sim.y,
+            sim.present,
+            sim.lane_y,
+            sim.layout.lane_width / 2.0 + ON_LANE_MARGIN,
+            np.asarray(b, dtype=np.int64),
+            np.asarray(i, dtype=np.int64),
+            np.asarray(q, dtype=np.int64),
+            order,
+            rank,
+        )
 
     def idm_inputs(self, sim, b, ego, front, judge):
         v_e, gap, approach, rows, valid = numba_kernels.idm_inputs(
-            sim.x, sim.speed, sim.length, sim.params, np.asarray(b, dtype=np.int64),
-            np.asarray(ego, dtype=np.int64), np.asarray(front, dtype=np.int64),
-            np.asarray(judge, dtype=np.int64), sim.n_vehicles, LANE_END_MARGIN, FIELD["desired_speed"])
+            sim.x,
+            sim.speed,
+            sim.length,
+            sim.params,
+            np.asarray(b, dtype=np.int64),
+            np.asarray(ego, dtype=np.int64),
+            np.asarray(front, dtype=np.int64),
+            np.asarray(judge, dtype=np.int64),
+            sim.n_vehicles,
+            LANE_END_MARGIN,
+            FIELD["desired_speed"],
+        )
         return v_e, gap, approach, DriverParamArrays(*rows), valid
 
     def lane_change_candidates(self, sim, lane, target, alive, autopilot: bool):
         L = sim.layout
         return numba_kernels.lane_change_candidates(
-            lane, target, sim.x, sim.speed, sim.timer, alive, sim.is_av, sim.is_mission,
-            sim._may_enter_aux, bool(autopilot and sim._mission_av), LANE_CHANGE_DELAY, L.lanes,
-            float(L.aux_start), float(L.aux_end), bool(L.kind.on_ramp), bool(L.hv_lane_changes))
+            lane,
+            target,
+            sim.x,
+            sim.speed,
+            sim.timer,
+            alive,
+            sim.is_av,
+            sim.is_mission,
+            sim._may_enter_aux,
+            bool(autopilot and sim._mission_av),
+            LANE_CHANGE_DELAY,
+            L.lanes,
+            float(L.aux_start),
+            float(L.aux_end),
+            bool(L.kind.on_ramp),
+            bool(L.hv_lane_changes),
+        )
 
     def collide(self, sim) -> None:
-        numba_kernels.collide(sim.x, sim.y, np.cos(sim.heading), np.sin(sim.heading), sim.speed, sim.present,
-                              sim.length, sim.width, sim.diagonal, sim.n_vehicles, sim.sim_dt, sim.crashed,
-                              sim.impact, sim.impact_x, sim.impact_y)
+        numba_kernels.collide(
+            sim.x,
+            sim.y,
+            np.cos(sim.heading),
+            np.sin(sim.heading),
+            sim.speed,
+            sim.present,
+            sim.length,
+            sim.width,
+            sim.diagonal,
+            sim.n_vehicles,
+            sim.sim_dt,
+            sim.crashed,
+            sim.impact,
+            sim.impact_x,
+            sim.impact_y,
+        )
 
     def end_sub_step(self, sim, t) -> None:
         L = sim.layout
         numba_kernels.after_sub_step(
-            sim.x, sim.y, sim.lane, sim.present, sim.crashed, sim.mission_done, sim.mission_failed,
-            sim.mission_time, t, sim.n_vehicles, L.lanes, float(L.lane_width), float(sim.aux_range[0]),
-            float(sim.aux_range[1]), not L.kind.on_ramp, float(L.aux_end), float(L.length),
-            float(L.ramp_end), sim.mission_index)
+            sim.x,
+            sim.y,
+            sim.lane,
+            sim.present,
+            sim.crashed,
+            sim.mission_done,
+            sim.mission_failed,
+            sim.mission_time,
+            t,
+            sim.n_vehicles,
+            L.lanes,
+            float(L.lane_width),
+            float(sim.aux_range[0]),
+            float(sim.aux_range[1]),
+            not L.kind.on_ramp,
+            float(L.aux_end),
+            float(L.length),
+            float(L.ramp_end),
+            sim.mission_index,
+        )
 
 
 KERNELS = {"numpy": NumpyKernels, "numba": NumbaKernels}

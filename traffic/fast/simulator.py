@@ -41,6 +41,7 @@ that rounding difference can, rarely, flip a discrete decision many seconds late
 >>> state.time.tolist()
 [1.0, 1.0]
 """
+
 from __future__ import annotations
 
 import math
@@ -50,10 +51,11 @@ import numpy as np
 
 from ..checks import check_int
 from ..metrics import episode_metrics
+from ..option_checks import av_crash_ends, mission_crash_ends
 from ..options import ScenarioOptions
 from ..params import FIELD_RANGES, DriverParams
-from ..presets import AV_DRIVER_PARAMS, paper as paper_presets
-from ..option_checks import av_crash_ends, mission_crash_ends
+from ..presets import AV_DRIVER_PARAMS
+from ..presets import paper as paper_presets
 from ..scenarios import VEHICLE_LENGTH, VEHICLE_WIDTH, resolve_behavior, resolve_seed
 from ..starts import episode_start
 from ..state import StepInfo, TrafficState, check_actions, episode_rng
@@ -63,8 +65,8 @@ from .decisions import DecisionRules, speed_to_index
 from .paths import FIELD, LANE_CHANGE_DELAY, make_kernels
 
 # IDMVehicle / MDPVehicle constants (highway_env.vehicle.behavior, controller).
-ACC_MAX = 6.0                      # [m/s^2], raised per vehicle to max(6, max_accel)
-OBSTACLE_LENGTH = 2.0              # [m], highway-env Obstacle (RoadObject.LENGTH, WIDTH)
+ACC_MAX = 6.0  # [m/s^2], raised per vehicle to max(6, max_accel)
+OBSTACLE_LENGTH = 2.0  # [m], highway-env Obstacle (RoadObject.LENGTH, WIDTH)
 OBSTACLE_WIDTH = 2.0
 
 
@@ -80,18 +82,35 @@ class FastSimulator(DecisionRules):
     installed and not switched off, ``traffic.fast.paths.default_kernels``).
     """
 
-    def __init__(self, scenario: str, behavior="moderate", num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
-                 seed: int | None = None, presets: Mapping[str, DriverParams] | None = None,
-                 record: bool = False, slot_behaviors: Sequence | None = None, kernels: str | None = None,
-                 **config):
-        options = ScenarioOptions.from_dict({"scenario": scenario, "behavior": behavior, "n_avs": n_avs,
-                                             "n_hvs": n_hvs, "presets": presets, **config})
+    def __init__(
+        self,
+        scenario: str,
+        behavior="moderate",
+        num_envs: int = 1,
+        n_avs: int = 4,
+        n_hvs: int = 18,
+        seed: int | None = None,
+        presets: Mapping[str, DriverParams] | None = None,
+        record: bool = False,
+        slot_behaviors: Sequence | None = None,
+        kernels: str | None = None,
+        **config,
+    ):
+        options = ScenarioOptions.from_dict(
+            {"scenario": scenario, "behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, "presets": presets, **config}
+        )
         self._setup(options, num_envs, seed, record, slot_behaviors, kernels)
 
     @classmethod
-    def from_options(cls, options: ScenarioOptions, num_envs: int = 1, seed: int | None = None,
-                     record: bool = False, slot_behaviors: Sequence | None = None,
-                     kernels: str | None = None) -> "FastSimulator":
+    def from_options(
+        cls,
+        options: ScenarioOptions,
+        num_envs: int = 1,
+        seed: int | None = None,
+        record: bool = False,
+        slot_behaviors: Sequence | None = None,
+        kernels: str | None = None,
+    ) -> "FastSimulator":
         """The simulator of ``options`` (a ``traffic.ScenarioOptions``)."""
         sim = cls.__new__(cls)
         sim._setup(options, num_envs, seed, record, slot_behaviors, kernels)
@@ -129,8 +148,9 @@ class FastSimulator(DecisionRules):
         self.slot_behaviors = None if slot_behaviors is None else list(slot_behaviors)
         if self.slot_behaviors is not None:
             if len(self.slot_behaviors) != self.num_envs:
-                raise ValueError(f"slot_behaviors must hold one behaviour per slot ({self.num_envs}), "
-                                 f"got {len(self.slot_behaviors)}")
+                raise ValueError(
+                    f"slot_behaviors must hold one behaviour per slot ({self.num_envs}), got {len(self.slot_behaviors)}"
+                )
             for b in self.slot_behaviors:
                 resolve_behavior(b, n_hvs, probe, self.presets)
         self.mission_params = options.mission_params()
@@ -161,11 +181,11 @@ class FastSimulator(DecisionRules):
         self.n_total = N + M
         self.length = np.r_[np.full(N, VEHICLE_LENGTH), np.full(M, OBSTACLE_LENGTH)]
         self.width = np.r_[np.full(N, VEHICLE_WIDTH), np.full(M, OBSTACLE_WIDTH)]
-        self.diagonal = np.sqrt(self.length ** 2 + self.width ** 2)  # RoadObject.diagonal
+        self.diagonal = np.sqrt(self.length**2 + self.width**2)  # RoadObject.diagonal
         self.is_vehicle = np.r_[np.ones(N, bool), np.zeros(M, bool)]
         self._cols = np.arange(self.n_total)
         iu, ju = np.triu_indices(self.n_total, k=1)
-        keep = self.is_vehicle[iu]          # obstacle-obstacle pairs never matter
+        keep = self.is_vehicle[iu]  # obstacle-obstacle pairs never matter
         self._pairs = (iu[keep], ju[keep])
         # Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
         # vehicle starts there and never goes back): ``LaneMixin.may_enter``.
@@ -296,14 +316,14 @@ class FastSimulator(DecisionRules):
         end = self.options.end_on_crash
         terminated = np.zeros(B, dtype=bool)
         if mission_crash_ends(end):
-            terminated |= (self.crashed[:, :self.n_vehicles] & self.is_mission).any(axis=1)
+            terminated |= (self.crashed[:, : self.n_vehicles] & self.is_mission).any(axis=1)
         if self.n_avs:
             av = np.nonzero(self.is_av)[0]
             terminated |= (self.crashed[:, av] | ~self.present[:, av]).all(axis=1)
             if av_crash_ends(end):
                 terminated |= self.crashed[:, av].any(axis=1)
         if end == "any":
-            terminated |= self.crashed[:, :self.n_vehicles].any(axis=1)
+            terminated |= self.crashed[:, : self.n_vehicles].any(axis=1)
         if self.options.end_on_mission_success:
             terminated |= self.mission_done
         truncated = ~terminated & (self.steps >= self.max_steps)
@@ -324,8 +344,13 @@ class FastSimulator(DecisionRules):
         if len(ended):
             state = self._state()
             self._record_frame(state, ended)
-        return state, StepInfo(terminated=terminated, truncated=truncated, final_state=final_state,
-                               episode_metrics=metrics, trajectories=trajectories if self.record else [])
+        return state, StepInfo(
+            terminated=terminated,
+            truncated=truncated,
+            final_state=final_state,
+            episode_metrics=metrics,
+            trajectories=trajectories if self.record else [],
+        )
 
     def _integrate(self) -> None:
         """``IDMVehicle.step`` / ``Vehicle.step`` of every present vehicle; then its lane."""
@@ -338,8 +363,18 @@ class FastSimulator(DecisionRules):
         self.timer[:, :N] += self.sim_dt
         # Pending impacts (from the previous collision check) move the vehicle and crash it.
         imp = self.impact[:, :N]
-        K.bicycle_step(x, y, h, v, self._steering, self._acceleration, self.crashed[:, :N], self.sim_dt,
-                       self.speed_floor, crashing=imp & moving)
+        K.bicycle_step(
+            x,
+            y,
+            h,
+            v,
+            self._steering,
+            self._acceleration,
+            self.crashed[:, :N],
+            self.sim_dt,
+            self.speed_floor,
+            crashing=imp & moving,
+        )
         if imp.any():
             x += np.where(imp, self.impact_x[:, :N], 0.0)
             y += np.where(imp, self.impact_y[:, :N], 0.0)
@@ -381,13 +416,28 @@ class FastSimulator(DecisionRules):
         present = self.present[sl].copy()
         lane = np.where(present, self.lane[sl], -1)
         return TrafficState(
-            x=self.x[sl].copy(), y=self.y[sl].copy(), vx=speed * np.cos(heading), vy=speed * np.sin(heading),
-            speed=speed, heading=heading, lane=lane, target_lane=np.where(present, self.target[sl], -1),
-            present=present, crashed=self.crashed[sl].copy(), target_speed=self.target_speed[sl].copy(),
-            is_av=self.is_av.copy(), is_mission=self.is_mission.copy(), time=self.time.copy(),
-            mission_done=self.mission_done.copy(), mission_time=self.mission_time.copy(),
-            episode=self.episode.copy(), layout=self.layout, length=VEHICLE_LENGTH, width=VEHICLE_WIDTH,
-            mission_decision_time=self.mission_decision_time.copy())
+            x=self.x[sl].copy(),
+            y=self.y[sl].copy(),
+            vx=speed * np.cos(heading),
+            vy=speed * np.sin(heading),
+            speed=speed,
+            heading=heading,
+            lane=lane,
+            target_lane=np.where(present, self.target[sl], -1),
+            present=present,
+            crashed=self.crashed[sl].copy(),
+            target_speed=self.target_speed[sl].copy(),
+            is_av=self.is_av.copy(),
+            is_mission=self.is_mission.copy(),
+            time=self.time.copy(),
+            mission_done=self.mission_done.copy(),
+            mission_time=self.mission_time.copy(),
+            episode=self.episode.copy(),
+            layout=self.layout,
+            length=VEHICLE_LENGTH,
+            width=VEHICLE_WIDTH,
+            mission_decision_time=self.mission_decision_time.copy(),
+        )
 
     def _record_frame(self, state: TrafficState, slots) -> None:
         t = self.steps[slots]
@@ -403,12 +453,22 @@ class FastSimulator(DecisionRules):
         lane = np.where(present, fr["lane"], -1)
         # As traffic.recording.Recorder.build(final=True): success once done, else failed.
         status = "none" if not self.is_mission.any() else ("success" if self.mission_done[b] else "failed")
-        return Trajectory(**arrays, lane=lane, crashed=fr["crashed"].copy(),
-                          kind=np.where(self.is_av, "AV", "HV").astype(object), is_mission=self.is_mission.copy(),
-                          dt=self.policy_dt, mission_status=status,
-                          meta={"backend": "fast", "scenario": self.scenario, "seed": self.seed,
-                                "episode": int(self.episode[b]),
-                                "mission_decision_time": float(self.mission_decision_time[b])})
+        return Trajectory(
+            **arrays,
+            lane=lane,
+            crashed=fr["crashed"].copy(),
+            kind=np.where(self.is_av, "AV", "HV").astype(object),
+            is_mission=self.is_mission.copy(),
+            dt=self.policy_dt,
+            mission_status=status,
+            meta={
+                "backend": "fast",
+                "scenario": self.scenario,
+                "seed": self.seed,
+                "episode": int(self.episode[b]),
+                "mission_decision_time": float(self.mission_decision_time[b]),
+            },
+        )
 
     def close(self) -> None:
         pass

@@ -4,8 +4,17 @@
 ``vehicles`` (HVs with per-vehicle DriverParams, AVs with meta-actions) and ``simulator`` (B of
 those envs behind the batched ``BatchedSimulator`` interface).
 """
+
 from .env import ENV_CLASSES, ExitEnv, HighwayEnv, MergeEnv, ScenarioEnv, render_episode, write_gif
 from .simulator import HighwaySimulator
 
-__all__ = ["ENV_CLASSES", "ExitEnv", "HighwayEnv", "MergeEnv", "ScenarioEnv", "HighwaySimulator",
-           "render_episode", "write_gif"]
+__all__ = [
+    "ENV_CLASSES",
+    "ExitEnv",
+    "HighwayEnv",
+    "MergeEnv",
+    "ScenarioEnv",
+    "HighwaySimulator",
+    "render_episode",
+    "write_gif",
+]

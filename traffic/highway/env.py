@@ -19,6 +19,7 @@ wrappers compare, copy and stack them); the full ``TrafficState`` (B = 1) is ``e
 >>> env.traffic_state().time.tolist()
 [1.0]
 """
+
 from __future__ import annotations
 
 import os
@@ -29,25 +30,26 @@ import gymnasium as gym
 import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
 
-from .road import build_road
-from .vehicles import DriverVehicle, ScenarioAV
 from ..atomic import atomic_write
 from ..checks import check_int, check_keys
 from ..kinds import scenario_type
-from ..observation import (REWARD_DEFAULTS, agent_rewards, agents_done, env_spaces, kinematics_observation,
-                           mean_reward)
+from ..observation import REWARD_DEFAULTS, agent_rewards, agents_done, env_spaces, kinematics_observation, mean_reward
+from ..option_checks import av_crash_ends, mission_crash_ends
 from ..options import ScenarioOptions
 from ..params import DriverParams
 from ..recording import Recorder
 from ..registration import register
-from ..option_checks import av_crash_ends, mission_crash_ends
 from ..scenarios import resolve_seed
 from ..starts import episode_start
 from ..state import ACTIONS, TrafficState, episode_rng
 from ..trajectory import Trajectory
+from .road import build_road
+from .vehicles import DriverVehicle, ScenarioAV
 
 #: Rendering: the mission vehicle in orange (AVs green, HVs blue as in highway-env).
 MISSION_COLOR = (255, 150, 30)
+
+
 class ScenarioEnv(AbstractEnv):
     """A mixed-traffic scenario on highway-env: HVs with per-vehicle DriverParams, AVs with
     meta-actions, one mission vehicle. Subclasses set ``scenario``."""
@@ -63,7 +65,7 @@ class ScenarioEnv(AbstractEnv):
         reward = {k: list(v) if isinstance(v, list) else v for k, v in REWARD_DEFAULTS.items()}
         return {
             **scenario,
-            "seed": None,               # run seed used by reset() without a seed
+            "seed": None,  # run seed used by reset() without a seed
             **reward,
             # rendering (highway-env)
             "screen_width": 1200,
@@ -102,11 +104,18 @@ class ScenarioEnv(AbstractEnv):
         holds their resolved values (the layout's duration and AV target speeds, the mission)."""
         c = self.config
         self.options = ScenarioOptions.from_dict(
-            {"scenario": self.scenario, **{k: c[k] for k in ScenarioOptions.names() if k != "scenario"}})
+            {"scenario": self.scenario, **{k: c[k] for k in ScenarioOptions.names() if k != "scenario"}}
+        )
         o = self.options
         self.layout = o.road
-        for k in ("n_avs", "n_hvs", "simulation_frequency", "policy_frequency",
-                  "urgent_merge_distance", "urgent_merge_braking"):
+        for k in (
+            "n_avs",
+            "n_hvs",
+            "simulation_frequency",
+            "policy_frequency",
+            "urgent_merge_distance",
+            "urgent_merge_braking",
+        ):
             c[k] = getattr(o, k)
         c["speed_floor"] = o.resolved_speed_floor
         c["mission"] = o.resolved_mission
@@ -186,11 +195,23 @@ class ScenarioEnv(AbstractEnv):
             is_mission = bool(ic.is_mission[i])
             goal = lay.kind if is_mission else None
             if ic.kind[i] == "AV":
-                v = ScenarioAV(self.road, position, speed=float(ic.speed[i]), is_mission=is_mission, goal=goal,
-                               target_speeds=c["av_target_speeds"])
+                v = ScenarioAV(
+                    self.road,
+                    position,
+                    speed=float(ic.speed[i]),
+                    is_mission=is_mission,
+                    goal=goal,
+                    target_speeds=c["av_target_speeds"],
+                )
             else:
-                v = DriverVehicle(self.road, position, params[i - self.n_avs], speed=float(ic.speed[i]),
-                                  is_mission=is_mission, goal=goal)
+                v = DriverVehicle(
+                    self.road,
+                    position,
+                    params[i - self.n_avs],
+                    speed=float(ic.speed[i]),
+                    is_mission=is_mission,
+                    goal=goal,
+                )
             if is_mission and lay.kind.has_exit_rule and ic.kind[i] == "HV":
                 v.swerve_at_ramp = self.options.resolved_exit_rule == "swerve_at_ramp"
             if is_mission and lay.kind.on_ramp:  # the urgent merge, near the on-ramp's end
@@ -200,7 +221,7 @@ class ScenarioEnv(AbstractEnv):
             if v.present:  # an HV above this episode's count (mixed traffic) never enters the road
                 self.road.vehicles.append(v)
             self.vehicles.append(v)
-        self.controlled_vehicles = self.vehicles[:self.n_avs]
+        self.controlled_vehicles = self.vehicles[: self.n_avs]
         self.mission_vehicle = self.vehicles[ic.mission_index] if ic.mission_index >= 0 else None
         if self.mission_vehicle is not None:
             self.mission_vehicle.color = MISSION_COLOR
@@ -211,9 +232,16 @@ class ScenarioEnv(AbstractEnv):
 
     def _meta(self) -> dict[str, Any]:
         b = self.config["behavior"]
-        return {"scenario": self.scenario, "backend": "highway", "seed": self.run_seed, "episode": self.episode,
-                "behavior": b if isinstance(b, str) else "custom", "n_avs": self.n_avs, "n_hvs": self.n_hvs,
-                "mission": self.config["mission"]}
+        return {
+            "scenario": self.scenario,
+            "backend": "highway",
+            "seed": self.run_seed,
+            "episode": self.episode,
+            "behavior": b if isinstance(b, str) else "custom",
+            "n_avs": self.n_avs,
+            "n_hvs": self.n_hvs,
+            "mission": self.config["mission"],
+        }
 
     # -- stepping -----------------------------------------------------------------------------
     def _check_action(self, action) -> tuple[int, ...] | None:
@@ -346,22 +374,41 @@ class ScenarioEnv(AbstractEnv):
                 target_speed[0, i] = v.target_speed
         is_av = np.arange(n) < self.n_avs
         is_mission = np.array([v is self.mission_vehicle for v in self.vehicles], dtype=bool)
-        return TrafficState(x=x, y=y, vx=speed * np.cos(heading), vy=speed * np.sin(heading), speed=speed,
-                            heading=heading, lane=lane, target_lane=target_lane, present=present, crashed=crashed,
-                            target_speed=target_speed, is_av=is_av, is_mission=is_mission,
-                            time=np.array([float(self.time)]),
-                            mission_done=np.array([self.mission_status == "success"]),
-                            mission_time=np.array([self.mission_time if self.mission_status == "success" else np.nan]),
-                            episode=np.array([self.episode]), layout=self.layout,
-                            mission_decision_time=np.array([self.mission_decision_time]))
+        return TrafficState(
+            x=x,
+            y=y,
+            vx=speed * np.cos(heading),
+            vy=speed * np.sin(heading),
+            speed=speed,
+            heading=heading,
+            lane=lane,
+            target_lane=target_lane,
+            present=present,
+            crashed=crashed,
+            target_speed=target_speed,
+            is_av=is_av,
+            is_mission=is_mission,
+            time=np.array([float(self.time)]),
+            mission_done=np.array([self.mission_status == "success"]),
+            mission_time=np.array([self.mission_time if self.mission_status == "success" else np.nan]),
+            episode=np.array([self.episode]),
+            layout=self.layout,
+            mission_decision_time=np.array([self.mission_decision_time]),
+        )
 
     def _observe(self, state: TrafficState) -> np.ndarray:
         return kinematics_observation(state, self.n_avs)
 
     def _info(self, state: TrafficState, rewards, agents_terminated) -> dict[str, Any]:
-        return {"agents_rewards": tuple(rewards), "agents_terminated": tuple(agents_terminated),
-                "mission_status": self.mission_status, "crashed": bool(state.crashed.any()),
-                "time": float(self.time), "seed": self.run_seed, "episode": self.episode}
+        return {
+            "agents_rewards": tuple(rewards),
+            "agents_terminated": tuple(agents_terminated),
+            "mission_status": self.mission_status,
+            "crashed": bool(state.crashed.any()),
+            "time": float(self.time),
+            "seed": self.run_seed,
+            "episode": self.episode,
+        }
 
     def trajectory(self) -> Trajectory:
         """The episode so far as a ``Trajectory`` (one frame per policy step)."""
@@ -377,6 +424,7 @@ class ScenarioEnv(AbstractEnv):
         if self.render_mode == "rgb_array" and self.viewer is None:
             os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
             from highway_env.envs.common.graphics import EnvViewer
+
             self.viewer = EnvViewer(self)
             self.viewer.enabled = True  # highway-env disables drawing under the dummy video driver
             self._set_observer()
@@ -417,9 +465,11 @@ def env_class(scenario: str) -> type[ScenarioEnv]:
     ``traffic.kinds`` later) a ``ScenarioEnv`` subclass made for it."""
     if scenario not in ENV_CLASSES:
         kind = scenario_type(scenario)
-        ENV_CLASSES[scenario] = type(f"{kind.name.title().replace('_', '')}Env", (ScenarioEnv,),
-                                     {"scenario": kind.name, "__doc__": kind.__doc__})
+        ENV_CLASSES[scenario] = type(
+            f"{kind.name.title().replace('_', '')}Env", (ScenarioEnv,), {"scenario": kind.name, "__doc__": kind.__doc__}
+        )
     return ENV_CLASSES[scenario]
+
 
 register()
 
@@ -432,8 +482,9 @@ def write_gif(frames: Sequence[np.ndarray], path: str | os.PathLike, fps: float 
     return atomic_write(path, lambda tmp: imageio.mimsave(tmp, frames, format="GIF", duration=1.0 / fps, loop=0))
 
 
-def render_episode(env: ScenarioEnv, path: str | os.PathLike, seed: int | None = None, episode: int = 0,
-                   fps: float = 5.0, policy=None) -> Path:
+def render_episode(
+    env: ScenarioEnv, path: str | os.PathLike, seed: int | None = None, episode: int = 0, fps: float = 5.0, policy=None
+) -> Path:
     """Run one episode of ``env`` (AVs on autopilot, or ``policy(obs, info) -> actions``) and write
     it as a GIF at ``fps`` frames per second of simulated time."""
     if env.render_mode != "rgb_array":

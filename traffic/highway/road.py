@@ -16,6 +16,7 @@ over every vehicle, each time it is asked; with straight lanes both are simple a
 per-sub-step sorted index of the vehicles in each lane (see the ``traffic.scenarios`` docstring
 for the lane-membership rule, which is highway-env's ``on_lane`` margin).
 """
+
 from __future__ import annotations
 
 from bisect import bisect_left
@@ -79,22 +80,49 @@ def build_network(layout: RoadLayout) -> ScenarioNetwork:
     net = ScenarioNetwork(layout)
     L, w = layout.lanes, layout.lane_width
     c, s, n = LineType.CONTINUOUS_LINE, LineType.STRIPED, LineType.NONE
-    sections = (("a", "b", MAIN_ROAD_START, layout.aux_start), ("b", "c", layout.aux_start, layout.aux_end),
-                ("c", "d", layout.aux_end, layout.length))
+    sections = (
+        ("a", "b", MAIN_ROAD_START, layout.aux_start),
+        ("b", "c", layout.aux_start, layout.aux_end),
+        ("c", "d", layout.aux_end, layout.length),
+    )
     for _from, _to, x0, x1 in sections:
         for i in range(L):
             right = c if i == L - 1 and _from != "b" else (s if i == L - 1 else n)
-            net.add_lane(_from, _to, StraightLane([x0, i * w], [x1, i * w], width=w,
-                                                  line_types=[c if i == 0 else s, right], speed_limit=None))
+            net.add_lane(
+                _from,
+                _to,
+                StraightLane(
+                    [x0, i * w], [x1, i * w], width=w, line_types=[c if i == 0 else s, right], speed_limit=None
+                ),
+            )
         if _from == "b":  # the auxiliary lane beside the rightmost main lane
-            net.add_lane("b", "c", StraightLane([x0, L * w], [x1, L * w], width=w, line_types=[s, c],
-                                                speed_limit=None))
+            net.add_lane("b", "c", StraightLane([x0, L * w], [x1, L * w], width=w, line_types=[s, c], speed_limit=None))
     if layout.kind.on_ramp:
-        net.add_lane("r", "b", StraightLane([layout.ramp_start, L * w], [layout.aux_start, L * w], width=w,
-                                            line_types=[c, c], forbidden=True, speed_limit=None))
+        net.add_lane(
+            "r",
+            "b",
+            StraightLane(
+                [layout.ramp_start, L * w],
+                [layout.aux_start, L * w],
+                width=w,
+                line_types=[c, c],
+                forbidden=True,
+                speed_limit=None,
+            ),
+        )
     else:
-        net.add_lane("c", "e", StraightLane([layout.aux_end, L * w], [layout.ramp_end, L * w], width=w,
-                                            line_types=[c, c], forbidden=True, speed_limit=None))
+        net.add_lane(
+            "c",
+            "e",
+            StraightLane(
+                [layout.aux_end, L * w],
+                [layout.ramp_end, L * w],
+                width=w,
+                line_types=[c, c],
+                forbidden=True,
+                speed_limit=None,
+            ),
+        )
     return net
 
 

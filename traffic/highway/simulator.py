@@ -1,4 +1,5 @@
 """The highway backend behind the batched interface: B highway-env episodes stepped one after another."""
+
 from __future__ import annotations
 
 from typing import Any, Mapping
@@ -6,11 +7,11 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..checks import check_choice, check_int
+from ..kinds import scenario_type
 from ..metrics import episode_metrics
 from ..params import DriverParams
 from ..scenarios import resolve_seed
 from ..state import StepInfo, TrafficState, check_actions
-from ..kinds import scenario_type
 from .env import ScenarioEnv, env_class
 
 
@@ -23,18 +24,32 @@ class HighwaySimulator:
     finished ``Trajectory`` out in ``StepInfo.trajectories``.
     """
 
-    def __init__(self, scenario: str, behavior, num_envs: int = 1, n_avs: int = 4, n_hvs: int = 18,
-                 seed: int | None = None, presets: Mapping[str, DriverParams] | None = None,
-                 record: bool = False, render_mode: str | None = None, **config):
+    def __init__(
+        self,
+        scenario: str,
+        behavior,
+        num_envs: int = 1,
+        n_avs: int = 4,
+        n_hvs: int = 18,
+        seed: int | None = None,
+        presets: Mapping[str, DriverParams] | None = None,
+        record: bool = False,
+        render_mode: str | None = None,
+        **config,
+    ):
         scenario_type(scenario)
         if render_mode is not None:
             check_choice("render_mode", render_mode, ScenarioEnv.metadata["render_modes"])
         self.num_envs = check_int("num_envs", num_envs, low=1)
         self.record = bool(record)
         self._default_seed = seed
-        self.envs = [env_class(scenario)(config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs,
-                                                   "presets": presets, **config}, render_mode=render_mode)
-                     for _ in range(self.num_envs)]
+        self.envs = [
+            env_class(scenario)(
+                config={"behavior": behavior, "n_avs": n_avs, "n_hvs": n_hvs, "presets": presets, **config},
+                render_mode=render_mode,
+            )
+            for _ in range(self.num_envs)
+        ]
         env = self.envs[0]
         self.scenario = scenario
         self.n_avs = env.n_avs
@@ -78,8 +93,13 @@ class HighwaySimulator:
                 self._next_episode += 1
             states.append(env.traffic_state())
         self._state = TrafficState.stack(states)
-        return self._state, StepInfo(terminated=terminated, truncated=truncated, final_state=final_state,
-                                     episode_metrics=metrics, trajectories=trajectories if self.record else [])
+        return self._state, StepInfo(
+            terminated=terminated,
+            truncated=truncated,
+            final_state=final_state,
+            episode_metrics=metrics,
+            trajectories=trajectories if self.record else [],
+        )
 
     def render(self, slot: int = 0):
         return self.envs[slot].render()

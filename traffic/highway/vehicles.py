@@ -6,6 +6,7 @@ not highway-env's class attributes). ``ScenarioAV`` is a highway-env ``MDPVehicl
 meta-actions, with a scripted IDM autopilot when no action is given. The rules they implement are
 listed in the ``traffic.scenarios`` docstring.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -18,6 +19,7 @@ from ..drivers import desired_gap, idm_acceleration, mobil_accepts
 from ..params import DriverParams
 from ..presets import AV_DRIVER_PARAMS
 from ..scenarios import LANE_END_CREEP_SPEED, LANE_END_MARGIN, URGENT_MERGE_BRAKING
+
 
 def params_of(vehicle) -> DriverParams:
     return getattr(vehicle, "params", None) or AV_DRIVER_PARAMS
@@ -86,8 +88,11 @@ class LaneMixin:
         target is the ramp, from any lane, without a safety check (the authors' route rule)."""
         super().follow_road()
         lay = self.road.network.layout
-        if (self.swerve_at_ramp and self.position[0] > lay.aux_end - self.LENGTH / 2.0
-                and self.target_lane_number != self.road.network.n_main):
+        if (
+            self.swerve_at_ramp
+            and self.position[0] > lay.aux_end - self.LENGTH / 2.0
+            and self.target_lane_number != self.road.network.n_main
+        ):
             self.target_lane_index = self.road.network.index_of(self.road.network.n_main, self.position[0])
 
     def at_exit_goal(self) -> bool:
@@ -122,8 +127,9 @@ class LaneMixin:
         # Unlike other vehicles, the mission vehicle may also change lane when stopped: a merging
         # vehicle halted at the lane end must still be able to take a gap once one opens.
         for lane_index in self.road.network.side_lanes(self.lane_index):
-            if (self.road.network.get_lane(lane_index).is_reachable_from(self.position)
-                    and self.route_accepts(lane_index)):
+            if self.road.network.get_lane(lane_index).is_reachable_from(self.position) and self.route_accepts(
+                lane_index
+            ):
                 self.target_lane_index = lane_index
         return True
 
@@ -131,8 +137,9 @@ class LaneMixin:
         """Steer toward the target lane and apply IDM toward the leader of the current lane (and,
         while changing, of the target lane: the smaller of the two), clipped to ``+-acc_max``:
         highway-env's ``IDMVehicle.act`` without its decision part."""
-        steering = np.clip(self.steering_control(self.target_lane_index),
-                           -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+        steering = np.clip(
+            self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE
+        )
         front, _ = self.road.neighbour_vehicles(self, self.lane_index)
         acc = idm_of(self, front)
         if self.lane_number != self.target_lane_number:
@@ -140,8 +147,12 @@ class LaneMixin:
             acc_target = idm_of(self, target_front)
             # Deadlock fix (scenarios.LANE_END_CREEP_SPEED): leaving the ending lane nearly stopped,
             # the mission vehicle no longer brakes for the lane end and moves into its gap.
-            creep = (self.is_mission and front is not None and not isinstance(front, Vehicle)
-                     and self.speed < LANE_END_CREEP_SPEED)
+            creep = (
+                self.is_mission
+                and front is not None
+                and not isinstance(front, Vehicle)
+                and self.speed < LANE_END_CREEP_SPEED
+            )
             acc = acc_target if creep else min(acc, acc_target)
         acc = float(np.clip(acc, -acc_max, acc_max))
         Vehicle.act(self, {"steering": float(steering), "acceleration": acc})
@@ -171,8 +182,17 @@ class DriverVehicle(LaneMixin, IDMVehicle):
     rule), with highway-env's abort of a change when someone else is merging into the same gap.
     """
 
-    def __init__(self, road, position, params: DriverParams, heading: float = 0.0, speed: float = 0.0,
-                 is_mission: bool = False, goal: str | None = None, **kwargs):
+    def __init__(
+        self,
+        road,
+        position,
+        params: DriverParams,
+        heading: float = 0.0,
+        speed: float = 0.0,
+        is_mission: bool = False,
+        goal: str | None = None,
+        **kwargs,
+    ):
         super().__init__(road, position, heading=heading, speed=speed, target_speed=params.desired_speed, **kwargs)
         # Our own attributes are set after highway-env's constructor, so none of its can shadow them.
         self.params = params
@@ -188,8 +208,10 @@ class DriverVehicle(LaneMixin, IDMVehicle):
 
     def desired_gap(self, ego_vehicle, front_vehicle=None, projected: bool = True) -> float:
         """highway-env's d* measured centre to centre: IDM d* plus a vehicle length."""
-        return float(desired_gap(params_of(ego_vehicle), ego_vehicle.speed,
-                                 ego_vehicle.speed - front_vehicle.speed)) + ego_vehicle.LENGTH
+        return (
+            float(desired_gap(params_of(ego_vehicle), ego_vehicle.speed, ego_vehicle.speed - front_vehicle.speed))
+            + ego_vehicle.LENGTH
+        )
 
     def act(self, action=None):
         if self.crashed:
@@ -205,8 +227,12 @@ class DriverVehicle(LaneMixin, IDMVehicle):
             # A change in progress: abort it when another vehicle changing into the same lane is
             # just ahead (highway-env's rule, with the scenario lane numbers).
             for v in self.road.vehicles:
-                if (v is not self and isinstance(v, LaneMixin) and v.lane_number != target
-                        and v.target_lane_number == target):
+                if (
+                    v is not self
+                    and isinstance(v, LaneMixin)
+                    and v.lane_number != target
+                    and v.target_lane_number == target
+                ):
                     d = v.position[0] - self.position[0]
                     if 0 < d < self.desired_gap(self, v):
                         self.target_lane_index = self.lane_index
@@ -237,11 +263,17 @@ class DriverVehicle(LaneMixin, IDMVehicle):
         new_front, new_rear = self.road.neighbour_vehicles(self, lane_index)
         old_front, old_rear = self.road.neighbour_vehicles(self)
         p = self.params
-        return bool(mobil_accepts(
-            p,
-            a_ego=idm_of(self, old_front), a_ego_new=idm_of(self, new_front),
-            a_new_follower=idm_of(new_rear, new_front, p), a_new_follower_new=idm_of(new_rear, self, p),
-            a_old_follower=idm_of(old_rear, self, p), a_old_follower_new=idm_of(old_rear, old_front, p)))
+        return bool(
+            mobil_accepts(
+                p,
+                a_ego=idm_of(self, old_front),
+                a_ego_new=idm_of(self, new_front),
+                a_new_follower=idm_of(new_rear, new_front, p),
+                a_new_follower_new=idm_of(new_rear, self, p),
+                a_old_follower=idm_of(old_rear, self, p),
+                a_old_follower_new=idm_of(old_rear, old_front, p),
+            )
+        )
 
 
 class ScenarioAV(LaneMixin, MDPVehicle):
@@ -254,8 +286,16 @@ class ScenarioAV(LaneMixin, MDPVehicle):
 
     LANE_CHANGE_DELAY = IDMVehicle.LANE_CHANGE_DELAY
 
-    def __init__(self, road, position, heading: float = 0.0, speed: float = 0.0,
-                 is_mission: bool = False, goal: str | None = None, **kwargs):
+    def __init__(
+        self,
+        road,
+        position,
+        heading: float = 0.0,
+        speed: float = 0.0,
+        is_mission: bool = False,
+        goal: str | None = None,
+        **kwargs,
+    ):
         super().__init__(road, position, heading=heading, speed=speed, **kwargs)
         self.is_mission = bool(is_mission)
         self.mission_goal = goal
@@ -279,8 +319,11 @@ class ScenarioAV(LaneMixin, MDPVehicle):
         if self.crashed:
             return
         self.follow_road()
-        if self.is_mission and self.lane_number == self.target_lane_number \
-                and utils.do_every(self.LANE_CHANGE_DELAY, self.timer):
+        if (
+            self.is_mission
+            and self.lane_number == self.target_lane_number
+            and utils.do_every(self.LANE_CHANGE_DELAY, self.timer)
+        ):
             self.timer = 0
             self.mission_lane_change()
         self.drive_idm(IDMVehicle.ACC_MAX)

@@ -12,6 +12,7 @@ Usage: python summary.py [TAG] [--results DIR] [--seed0 DIR]
   --seed0: the seed-0 networks avs_prio, ave_prio, avs_noprio; default
     ../../prioritizer_merge_aggressive/results, or runs/prioritizer_merge_aggressive.
 ../results/summary.txt is the output for thdefault, th2.5 and seq."""
+
 import argparse
 import json
 import os
@@ -26,8 +27,13 @@ parser.add_argument("--results", default=str(HERE.parent / "results"))
 parser.add_argument("--seed0", default=str(HERE.parents[1] / "prioritizer_merge_aggressive" / "results"))
 args = parser.parse_args()
 TAG = args.tag
-FOLDERS = {"seed0": args.seed0, **{v: os.path.join(args.results, v) for v in
-           ("seeds", "social_speed_offset", "episodes_2000", "urgent_merge", "mission_weight")}}
+FOLDERS = {
+    "seed0": args.seed0,
+    **{
+        v: os.path.join(args.results, v)
+        for v in ("seeds", "social_speed_offset", "episodes_2000", "urgent_merge", "mission_weight")
+    },
+}
 # arm -> [(folder, name, training seed, training episodes)]
 ARMS = {
     "AV_S": [("seed0", "avs_prio", 0, 1000), ("seeds", "avs_s1", 1, 1000), ("seeds", "avs_s2", 2, 1000)],
@@ -35,10 +41,16 @@ ARMS = {
     "AV_S, 2000 episodes": [("episodes_2000", "avs_prio", 0, 2000)],
     "AV_E, 2000 episodes": [("episodes_2000", "ave_prio", 0, 2000)],
     "AV_S, social_speed_offset=1": [("social_speed_offset", "avs_off1_s0", 0, 1000)],
-    "AV_S, mission_weight=10": [("mission_weight", "avs_w10", 0, 1000), ("mission_weight", "avs_w10_s1", 1, 1000),
-                                ("mission_weight", "avs_w10_s2", 2, 1000)],
-    "AV_S, mission_weight=30": [("mission_weight", "avs_w30", 0, 1000), ("mission_weight", "avs_w30_s1", 1, 1000),
-                                ("mission_weight", "avs_w30_s2", 2, 1000)],
+    "AV_S, mission_weight=10": [
+        ("mission_weight", "avs_w10", 0, 1000),
+        ("mission_weight", "avs_w10_s1", 1, 1000),
+        ("mission_weight", "avs_w10_s2", 2, 1000),
+    ],
+    "AV_S, mission_weight=30": [
+        ("mission_weight", "avs_w30", 0, 1000),
+        ("mission_weight", "avs_w30_s1", 1, 1000),
+        ("mission_weight", "avs_w30_s2", 2, 1000),
+    ],
     "AV_S, urgent merge": [("urgent_merge", "avs", 0, 1000)],
     "AV_E, urgent merge": [("urgent_merge", "ave", 0, 1000)],
     "AV_S, no prioritizer": [("seed0", "avs_noprio", 0, 1000)],
@@ -64,9 +76,11 @@ for arm, runs in ARMS.items():
         c, m = round(d["crash_rate"] * e), round(d["mission_failure_rate"] * e)
         lo, hi = d["crash_rate_ci"]
         mlo, mhi = d["mission_failure_rate_ci"]
-        print(f"  {arm:30s} seed {seed} ({episodes} ep): C {100 * c / e:5.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]  "
-              f"MF {100 * m / e:5.1f} % [{100 * mlo:.1f}, {100 * mhi:.1f}]  DT {d['distance_travelled_av']:.0f} m  "
-              f"safe_th {d['safe_th']}  {d.get('safety_coordination', 'none')}  kinds {d.get('collided_kinds_episodes')}")
+        print(
+            f"  {arm:30s} seed {seed} ({episodes} ep): C {100 * c / e:5.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]  "
+            f"MF {100 * m / e:5.1f} % [{100 * mlo:.1f}, {100 * mhi:.1f}]  DT {d['distance_travelled_av']:.0f} m  "
+            f"safe_th {d['safe_th']}  {d.get('safety_coordination', 'none')}  kinds {d.get('collided_kinds_episodes')}"
+        )
         k, km, n = k + c, km + m, n + e
     if n:
         pooled[arm] = (k, km, n)

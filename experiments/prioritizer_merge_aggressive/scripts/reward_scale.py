@@ -4,6 +4,7 @@ for the reward settings compared here. Prints the mean per AV-episode of each te
 
     python experiments/prioritizer_merge_aggressive/scripts/reward_scale.py
 """
+
 import dataclasses
 import sys
 from pathlib import Path
@@ -15,6 +16,7 @@ import numpy as np
 from socialdrive.marl.config import load_config
 from socialdrive.marl.env import BatchedMARLEnv
 from socialdrive.marl.reward import svo_reward
+
 cfg = load_config(profile="standard", overrides=["backend=fast", "num_envs=8"])
 env = BatchedMARLEnv(cfg)
 rng = np.random.default_rng(0)
@@ -27,10 +29,10 @@ for ep in range(2):
         _, _, _, info = env.step(a)
         pairs.append((prev, info["post_state"], info["alive"]))
 settings = {
-  "standard (mu=1,W=10,wM=100)": dict(),
-  "mu=0,wM=100": dict(mu=0.0),
-  "mu=0,wM=100,W=1": dict(mu=0.0, w_hv=1.0, w_av=1.0),
-  "mu=0,wM=200,W=2": dict(mu=0.0, w_hv=2.0, w_av=2.0, mission_weight=200.0),
+    "standard (mu=1,W=10,wM=100)": dict(),
+    "mu=0,wM=100": dict(mu=0.0),
+    "mu=0,wM=100,W=1": dict(mu=0.0, w_hv=1.0, w_av=1.0),
+    "mu=0,wM=200,W=2": dict(mu=0.0, w_hv=2.0, w_av=2.0, mission_weight=200.0),
 }
 for name, kw in settings.items():
     svo = dataclasses.replace(env.svo, **kw)
@@ -39,8 +41,11 @@ for name, kw in settings.items():
         t = svo_reward(prev, post, svo, env.vm, env.agents_index)
         svo0 = dataclasses.replace(svo, mission_weight=0.0)
         t0 = svo_reward(prev, post, svo0, env.vm, env.agents_index)
-        parts = {"ego": t["ego"], "social_speed_crash": t0["coop"] + t0["symp"],
-                 "social_mission": (t["coop"] + t["symp"]) - (t0["coop"] + t0["symp"])}
+        parts = {
+            "ego": t["ego"],
+            "social_speed_crash": t0["coop"] + t0["symp"],
+            "social_mission": (t["coop"] + t["symp"]) - (t0["coop"] + t0["symp"]),
+        }
         for k, v in parts.items():
             tot[k] = tot.get(k, 0.0) + np.where(alive, v, 0).sum()
     n = 2 * env.num_envs * env.n_agents
