@@ -33,6 +33,9 @@ lengths in ``meta["length"]``; 5 m otherwise). Every step is a function on the l
    standard deviation of those values as the presets file's ``spread``; a field identified for
    no driver of the class keeps the reference preset's value (the paper preset of that name),
    and the provenance says which.
+
+Steps 5 and 6 live in ``tracks_mobil`` and ``tracks_classes`` (importable from here), the
+summary in ``tracks_summary``.
 """
 from __future__ import annotations
 
@@ -45,15 +48,20 @@ from typing import Any, Mapping
 import numpy as np
 
 from socialdrive.traffic import presets as _presets
-from socialdrive.traffic.drivers import idm_acceleration
-from socialdrive.traffic.params import FIELD_RANGES, DriverParams
 from socialdrive.traffic.tracks import read_tracks
 
 from .classifier import CLASSES
 from .idm_fit import FIT_FIELDS, PRIORS, FitConfig, Prior, fit_episode, gap_speed_fit, literature_prior, population_prior
+from .tracks_classes import (class_presets, class_stability, classify_drivers, driver_params,  # noqa: F401
+                             neutral_fields, parameter_figure, resample_params, sle_figure)
+from .tracks_mobil import MOBIL_FIELDS, fit_mobil, lane_change_instances  # noqa: F401
+
+__all__ = ["DEFAULT_LENGTH", "MOBIL_FIELDS", "TracksConfig", "add_leaders", "calibrate_from_tracks", "class_presets",
+           "class_stability", "classify_drivers", "combine_estimates", "driver_params", "fit_drivers", "fit_mobil",
+           "following_episodes", "lane_change_instances", "neutral_fields", "parameter_figure", "resample_params",
+           "sle_figure", "track_style_estimates", "vehicle_table"]
 
 DEFAULT_LENGTH = 5.0  # [m] when the file gives no vehicle lengths
-MOBIL_FIELDS = ("politeness", "lane_change_threshold")
 
 
 @dataclass(frozen=True)
@@ -316,303 +324,6 @@ def track_style_estimates(df, vehicles, dt: float, config: TracksConfig):
                     "sle_l_max": float(g["sle_l_max"].max()), "sle_o_max": float(g["sle_o_max"].max()),
                     "sle_frames": int(w.sum())})
     return win, pd.DataFrame(per)
-
-
-# -- 5. MOBIL from lane changes -------------------------------------------------------------------
-def _neighbours(rows: Mapping[str, np.ndarray], lane: int, x: float):
-    """(ahead, behind) of position ``x`` in ``lane`` among ``rows`` (one frame and direction, arrays
-    ``vehicle, x, vx, lane``), each a dict ``vehicle, x, vx`` or None."""
-    in_lane = rows["lane"] == lane
-    xs = rows["x"]
-
-    def pick(mask, nearest):
-        idx = np.flatnonzero(mask)
-        if not len(idx):
-            return None
-        k = idx[nearest(xs[idx])]
-        return {"vehicle": int(rows["vehicle"][k]), "x": float(xs[k]), "vx": float(rows["vx"][k])}
-
-    return pick(in_lane & (xs > x), np.argmin), pick(in_lane & (xs < x), np.argmax)
-
-
-def _accel(params: DriverParams, follower, leader, lengths) -> float:
-    """IDM acceleration of row ``follower`` behind row ``leader`` (None: free road)."""
-    if follower is None:
-        return 0.0
-    if leader is None:
-        return float(idm_acceleration(params, follower["vx"], np.inf, 0.0))
-    gap = leader["x"] - follower["x"] - (lengths[int(leader["vehicle"])] + lengths[int(follower["vehicle"])]) / 2.0
-    return float(idm_acceleration(params, follower["vx"], gap, follower["vx"] - leader["vx"]))
-
-
-def lane_change_instances(d, vehicles, dt: float, params: Mapping[int, DriverParams], config: TracksConfig,
-                          reference: DriverParams | None = None):
-    """MOBIL's terms at every observed lane change (``accepted`` True, evaluated
-    ``mobil_decision_lead`` s before the lane id changes) and every ``mobil_step`` s a driver stayed
-    in its lane behind a leader with a neighbouring lane present (``accepted`` False; none within
-    ``mobil_quiet`` s of one of its lane changes). Columns ``vehicle, frame, accepted, gain_ego``
-    (a'_ego - a_ego), ``gain_others`` ((a'_n - a_n) + (a'_o - a_o)), ``a_new_follower`` (a'_n).
-    Accelerations use each vehicle's fitted IDM (``params``), else ``reference`` (moderate)."""
-    import pandas as pd
-
-    reference = reference or _presets.paper()["moderate"]
-    lengths = vehicles.set_index("vehicle")["length"].to_dict()
-    by_v = d.sort_values(["vehicle", "frame"], kind="stable")
-    v, f, lane = (by_v[c].to_numpy() for c in ("vehicle", "frame", "lane"))
-    change = np.zeros(len(v), dtype=bool)
-    change[1:] = (v[1:] == v[:-1]) & (f[1:] == f[:-1] + 1) & (lane[1:] != lane[:-1])
-    lead = int(round(config.mobil_decision_lead / dt))
-    quiet = int(round(config.mobil_quiet / dt))
-    step = max(1, int(round(config.mobil_step / dt)))
-    cases = []  # (vehicle, decision frame, origin lane, target lane, accepted)
-    changes_of: dict[int, list[int]] = {}
-    for i in np.flatnonzero(change):
-        changes_of.setdefault(int(v[i]), []).append(int(f[i]))
-        cases.append((int(v[i]), int(f[i]) - lead, int(lane[i - 1]), int(lane[i]), True))
-    lanes_of = d.groupby("direction")["lane"].unique().to_dict()
-    followed = d[(d["leader"] >= 0) & (d["gap"] <= config.max_gap) & (d["frame"] % step == 0)]
-    for row in followed[["vehicle", "frame", "lane", "direction"]].itertuples(index=False):
-        near = changes_of.get(int(row.vehicle), [])
-        if any(abs(row.frame - c) <= quiet for c in near):
-            continue
-        for target in (row.lane - 1, row.lane + 1):
-            if target in lanes_of[row.direction]:
-                cases.append((int(row.vehicle), int(row.frame), int(row.lane), int(target), False))
-    sub = d[d["frame"].isin({c[1] for c in cases})]
-    cols = {c: sub[c].to_numpy() for c in ("frame", "vehicle", "x", "vx", "lane", "direction")}
-    edges = np.flatnonzero(np.diff(cols["frame"])) + 1  # d is sorted by frame (add_leaders)
-    starts, stops = np.r_[0, edges], np.r_[edges, len(sub)]
-    span = {int(cols["frame"][a]): (a, b) for a, b in zip(starts, stops)} if len(sub) else {}
-    out = []
-    for vehicle, frame, origin, target, accepted in cases:
-        if frame not in span:
-            continue
-        a, b = span[frame]
-        k = np.flatnonzero(cols["vehicle"][a:b] == vehicle)
-        if not len(k):
-            continue
-        k = a + int(k[0])
-        me = {"vehicle": vehicle, "x": float(cols["x"][k]), "vx": float(cols["vx"][k])}
-        same = cols["direction"][a:b] == cols["direction"][k]
-        rows = {c: cols[c][a:b][same] for c in ("vehicle", "x", "vx", "lane")}
-        p_ego = params.get(vehicle, reference)
-        leader, old_follower = _neighbours(rows, origin, me["x"])
-        new_leader, new_follower = _neighbours(rows, target, me["x"])
-        if new_follower is not None and not accepted:
-            gap_back = me["x"] - new_follower["x"] - (lengths[vehicle] + lengths[int(new_follower["vehicle"])]) / 2.0
-            if gap_back <= 0:
-                continue  # no room: not a choice the driver had
-        p_n = params.get(int(new_follower["vehicle"]), reference) if new_follower is not None else reference
-        p_o = params.get(int(old_follower["vehicle"]), reference) if old_follower is not None else reference
-        gain_ego = _accel(p_ego, me, new_leader, lengths) - _accel(p_ego, me, leader, lengths)
-        a_n_new = _accel(p_n, new_follower, me, lengths)
-        gain_n = a_n_new - _accel(p_n, new_follower, new_leader, lengths)
-        gain_o = _accel(p_o, old_follower, leader, lengths) - _accel(p_o, old_follower, me, lengths)
-        out.append({"vehicle": vehicle, "frame": frame, "accepted": accepted, "gain_ego": gain_ego,
-                    "gain_others": gain_n + gain_o, "a_new_follower": a_n_new})
-    return pd.DataFrame(out, columns=["vehicle", "frame", "accepted", "gain_ego", "gain_others", "a_new_follower"])
-
-
-def fit_mobil(instances, min_lane_changes: int = 3) -> dict[str, Any]:
-    """Politeness p and threshold th from accepted / rejected instances.
-
-    MOBIL changes lane when ``gain_ego + p gain_others > th`` (safety not modelled: b_safe is
-    not fitted). Over a grid (p in [0, 1] by 0.05, th in [0, 2] m/s^2 by 0.05) the balanced
-    accuracy of that rule is maximised; the estimate is the median of the grid points that reach
-    the maximum. Not identifiable when fewer than ``min_lane_changes`` accepted or rejected
-    instances exist, or the best points spread over more than half of either range.
-
-    Returns ``{"identified": bool, "politeness", "lane_change_threshold", "accuracy",
-    "accepted", "rejected", "reason"}``.
-    """
-    acc = instances[instances["accepted"]] if len(instances) else instances
-    rej = instances[~instances["accepted"].astype(bool)] if len(instances) else instances
-    out = {"identified": False, "politeness": float("nan"), "lane_change_threshold": float("nan"),
-           "accuracy": float("nan"), "accepted": int(len(acc)), "rejected": int(len(rej)), "reason": ""}
-    if len(acc) < min_lane_changes or len(rej) < min_lane_changes:
-        out["reason"] = (f"not identifiable from this recording: {len(acc)} lane changes and {len(rej)} "
-                         f"stayed-in-lane moments observed (needs >= {min_lane_changes} of each)")
-        return out
-    p = np.round(np.arange(0.0, 1.0001, 0.05), 2)
-    th = np.round(np.arange(0.0, 2.0001, 0.05), 2)
-    ge, go = instances["gain_ego"].to_numpy(), instances["gain_others"].to_numpy()
-    y = instances["accepted"].to_numpy(dtype=bool)
-    pred = (ge[None, None, :] + p[:, None, None] * go[None, None, :]) > th[None, :, None]
-    bal = 0.5 * ((pred & y).sum(-1) / y.sum() + (~pred & ~y).sum(-1) / (~y).sum())
-    best = np.argwhere(bal >= bal.max() - 1e-12)
-    bp, bt = p[best[:, 0]], th[best[:, 1]]
-    out.update(politeness=float(np.median(bp)), lane_change_threshold=float(np.median(bt)),
-               accuracy=float(bal.max()))
-    if bp.max() - bp.min() > 0.5 or bt.max() - bt.min() > 1.0:
-        out["reason"] = (f"not identifiable from this recording: the best rules (balanced accuracy "
-                         f"{bal.max():.2f}) span politeness {bp.min():g}-{bp.max():g}, threshold "
-                         f"{bt.min():g}-{bt.max():g} m/s^2")
-        return out
-    out["identified"] = True
-    return out
-
-
-# -- 6. classes and presets -----------------------------------------------------------------------
-def driver_params(row, reference: DriverParams, mobil: Mapping[str, float] | None = None) -> DriverParams:
-    """The DriverParams that classify a recorded driver: its *identified* fields (``<field>`` where
-    ``<field>_identified``), MOBIL fields from ``mobil``, every other field at ``reference`` (the
-    class-neutral moderate preset): a field the recording does not pin down must not move the
-    class."""
-    values = reference.to_dict()
-    for name in FIT_FIELDS:
-        value = row.get(name, np.nan)
-        if bool(row.get(f"{name}_identified", False)) and value is not None and np.isfinite(value):
-            values[name] = float(value)
-    for name, value in (mobil or {}).items():
-        values[name] = float(value)
-    return DriverParams(**values)
-
-
-def neutral_fields(row) -> str:
-    """The fitted fields a driver is classified at the class-neutral value for (not identified)."""
-    return ", ".join(f for f in FIT_FIELDS if not bool(row.get(f"{f}_identified", False)))
-
-
-def resample_params(row, reference: DriverParams, rng, bounds: Mapping[str, tuple[float, float]],
-                    mobil: Mapping[str, float] | None = None) -> DriverParams:
-    """:func:`driver_params` with each identified field drawn from its interval: log-normal,
-    median the estimate, log standard deviation ``log(hi / lo) / (2 x 1.96)``, within ``bounds``
-    (fields drawn independently: the intervals are marginal)."""
-    values = driver_params(row, reference, mobil).to_dict()
-    for name in FIT_FIELDS:
-        if bool(row.get(f"{name}_identified", False)):
-            sd = math.log(float(row[f"{name}_hi"]) / float(row[f"{name}_lo"])) / (2 * 1.96)
-            draw = math.exp(math.log(float(row[name])) + sd * rng.standard_normal())
-            values[name] = float(np.clip(draw, *bounds[name]))
-    return DriverParams(**values)
-
-
-def classify_drivers(params: list[DriverParams], presets_path, config: TracksConfig, progress: bool = True,
-                     seed_offset: int = 0, seeds: int | None = None, desc: str = "classify"):
-    """Class of each parameter set by the presets file's classifier, simulated under its protocol
-    (seeds ``protocol.seed + seed_offset`` on, ``seeds`` of them, default ``config.seeds``) beside
-    the paper presets (``calibration.fit.simulate_beside_anchors``): (classes relative to the
-    anchors, stored-rule classes, scores, SLE_l, SLE_o, classifier)."""
-    from tqdm.auto import tqdm
-
-    from .classify import load_classifier
-    from .fit import relative_class, simulate_beside_anchors
-    from .protocol import Protocol
-
-    clf, _ = load_classifier(presets_path)
-    protocol = Protocol.from_dict(clf.protocol)
-    if seed_offset:
-        protocol = protocol.replace(seed=protocol.seed + seed_offset)
-    rel, stored, scores, sle_l, sle_o = [], [], [], [], []
-    for i in tqdm(range(0, len(params), config.batch), desc=desc, unit="batch", disable=not progress,
-                  leave=False):
-        scored, anchor_scores, _ = simulate_beside_anchors(params[i:i + config.batch], protocol,
-                                                           seeds or config.seeds, clf)
-        for agg in scored:
-            # the two-axis classifier scores the whole figures mapping (its combination, on the
-            # anchors' scale); a single-axis one from before scores (SLE_l, SLE_o)
-            s = clf.score(agg) if hasattr(clf, "scores") else clf.score(agg["sle_l"], agg["sle_o"])
-            scores.append(float(s))
-            stored.append(clf.classify_score(s))
-            rel.append(relative_class(s, anchor_scores))
-            sle_l.append(agg["sle_l"])
-            sle_o.append(agg["sle_o"])
-    return rel, stored, scores, sle_l, sle_o, clf
-
-
-def class_stability(drivers, classes: list[str], reference: DriverParams, presets_path, config: TracksConfig,
-                    mobil: Mapping[int, Mapping[str, float]] | None = None, progress: bool = True):
-    """(stability per driver, (drivers, resamples) classes): resample ``b`` draws every driver's
-    identified fields from their intervals (:func:`resample_params`, seed ``config.fit.seed + b``)
-    and classifies the draws on one protocol episode of seed ``protocol.seed + 1000 + b`` (other
-    episodes than the classification's); stability = share of resamples giving ``classes``."""
-    n, b_total = len(drivers), int(config.resamples)
-    table = np.empty((n, b_total), dtype=object)
-    records = drivers.to_dict("records")
-    for b in range(b_total):
-        rng = np.random.default_rng(config.fit.seed + b)
-        params = [resample_params(r, reference, rng, config.fit.bounds, (mobil or {}).get(int(r["vehicle"])))
-                  for r in records]
-        rel, stored, *_ = classify_drivers(params, presets_path, config, progress=progress, seed_offset=1000 + b,
-                                           seeds=1, desc=f"stability {b + 1}/{b_total}")
-        table[:, b] = [r if r in CLASSES else s for r, s in zip(rel, stored)]
-    if not b_total:
-        return np.full(n, np.nan), table
-    stability = np.array([float(np.mean(table[i] == classes[i])) for i in range(n)])
-    return stability, table
-
-
-def class_presets(drivers, reference: Mapping[str, DriverParams], mobil: Mapping[str, Mapping[str, Any]]):
-    """(class -> DriverParams (medians of identified values), class -> field -> where it came from,
-    class -> field -> standard deviation of the identified values (fields with >= 2 such drivers):
-    the presets file's ``spread``)."""
-    presets, sources, spread = {}, {}, {}
-    for name in CLASSES:
-        part = drivers[drivers["behavior"] == name]
-        values = reference[name].to_dict()
-        src = {f: f"reference preset ({name}): not fitted from tracks" for f in FIELD_RANGES}
-        spread[name] = {}
-        for f in FIT_FIELDS:
-            good = part[part[f"{f}_identified"].astype(bool)] if len(part) else part
-            if len(good):
-                values[f] = float(np.median(good[f]))
-                src[f] = f"median of {len(good)} of {len(part)} drivers (identified)"
-                if len(good) >= 2:
-                    spread[name][f] = float(np.std(good[f].to_numpy(dtype=float), ddof=1))
-                    src[f] += f", spread {spread[name][f]:.3g}"
-            else:
-                src[f] = (f"reference preset ({name}): identified for none of its {len(part)} drivers")
-        m = mobil.get(name, {})
-        for f in MOBIL_FIELDS:
-            if m.get("identified"):
-                values[f] = float(m[f])
-                src[f] = f"MOBIL fit on the class's {m['accepted']} lane changes, {m['rejected']} stays"
-            else:
-                src[f] = f"reference preset ({name}): {m.get('reason') or 'no MOBIL fit'}"
-        presets[name] = DriverParams(**values)
-        sources[name] = src
-    return presets, sources, {n: v for n, v in spread.items() if v}
-
-
-def parameter_figure(drivers, path: Path) -> Path:
-    """Distributions of the fitted (identified) parameters per class, one panel per field."""
-    from .figures import COLORS, _plt, _save
-
-    plt = _plt()
-    fig, axes = plt.subplots(1, len(FIT_FIELDS), figsize=(3.0 * len(FIT_FIELDS), 3.0))
-    for ax, f in zip(axes, FIT_FIELDS):
-        data, labels, colors = [], [], []
-        for name in CLASSES:
-            part = drivers[(drivers["behavior"] == name) & drivers[f"{f}_identified"].astype(bool)]
-            data.append(part[f].to_numpy() if len(part) else np.array([np.nan]))
-            labels.append(f"{name[:4]}\n({len(part)})")
-            colors.append(COLORS[name])
-        parts = ax.boxplot([x[np.isfinite(x)] if np.isfinite(x).any() else [np.nan] for x in data],
-                           patch_artist=True, showfliers=True)
-        for box, c in zip(parts["boxes"], colors):
-            box.set_facecolor(c)
-            box.set_alpha(0.6)
-        ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
-        ax.set_title(f, fontsize=9)
-    fig.suptitle("Fitted IDM parameters per class (identified drivers only; n per class)", fontsize=10)
-    fig.tight_layout()
-    return _save(fig, path)
-
-
-def sle_figure(drivers, path: Path, title: str, how: str) -> Path:
-    """SLE_l vs SLE_o of the recorded drivers, coloured by class."""
-    from .figures import COLORS, _plt, _save
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    for name in CLASSES:
-        part = drivers[drivers["behavior"] == name]
-        ax.scatter(part["sle_o"], part["sle_l"], s=12, alpha=0.6, color=COLORS[name], label=f"{name} ({len(part)})")
-    ax.set_xlabel("SLE_o = |dC_D/dt| [vehicles/s]")
-    ax.set_ylabel("SLE_l = |dC_C/dt| [1/(m s)]")
-    ax.set_title(f"{title}\n({how})", fontsize=10)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
 
 
 def calibrate_from_tracks(tracks_path, out_dir, presets_path=None, scenario: str = "merge",
