@@ -61,6 +61,20 @@ def test_outputs_and_presets_load_like_any_presets_file(calibrated):
     assert "direct gap = s0 + v T" in text
 
 
+def test_each_simulated_driver_is_classified_into_its_true_preset(calibrated):
+    """The recording's followers are the paper's aggressive and conservative presets: every driver
+    with an episode must come out in its own class (not merely in some class)."""
+    out, result, truth = calibrated
+    drivers = pd.read_parquet(out / "drivers.parquet")
+    joined = drivers.merge(truth.rename(columns={"id": "vehicle_id"}), on="vehicle_id")
+    joined = joined[joined["preset"] != "leader"]
+    assert len(joined) == len(drivers) >= 4  # every fitted driver is a follower of known preset
+    assert set(joined["preset"]) == {"aggressive", "conservative"}
+    wrong = joined.loc[joined["behavior"] != joined["preset"], ["vehicle_id", "preset", "behavior"]]
+    assert wrong.empty, wrong.to_dict("records")
+    assert result["class_counts"]["moderate"] == 0
+
+
 def test_spread_is_the_standard_deviation_of_each_class_identified_drivers(calibrated):
     out, result, _ = calibrated
     drivers = pd.read_parquet(out / "drivers.parquet")
