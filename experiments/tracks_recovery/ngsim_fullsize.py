@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
 import os
 import resource
 import sys
@@ -24,11 +23,13 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 
+from stages import run_in_process  # noqa: E402  (this folder: sys.path[0] when run as a script)
+
 
 def _stage(queue, name: str, path: str, out: str) -> None:
     from socialdrive.traffic.tracks import import_tracks, list_tracks
 
-    start, cpu = time.perf_counter(), time.process_time()
+    start = time.perf_counter()
     if name == "list":
         listing = list_tracks(path)
         result = {"locations": {k: {"periods": len(v["periods"]), "vehicles": v["vehicles"], "rows": v["rows"]}
@@ -43,15 +44,7 @@ def _stage(queue, name: str, path: str, out: str) -> None:
 
 
 def run_stage(name: str, path: Path, out: Path) -> dict:
-    ctx = multiprocessing.get_context("spawn")
-    queue = ctx.Queue()
-    proc = ctx.Process(target=_stage, args=(queue, name, str(path), str(out)))
-    proc.start()
-    result = queue.get()
-    proc.join()
-    if proc.exitcode:
-        raise RuntimeError(f"stage {name} failed with exit code {proc.exitcode}")
-    return result
+    return run_in_process(name, _stage, name, str(path), str(out))
 
 
 def main(argv=None) -> int:

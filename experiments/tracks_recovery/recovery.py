@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
 import os
 import resource
 import sys
@@ -23,6 +22,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 
 import numpy as np  # noqa: E402
+from stages import run_in_process  # noqa: E402  (this folder: sys.path[0] when run as a script)
 
 FIELDS = ("time_headway", "min_gap", "max_accel", "desired_speed", "comfort_decel")
 PRESETS = ("aggressive", "moderate", "conservative")
@@ -60,15 +60,7 @@ def _stage(queue, name: str, kwargs: dict) -> None:
 
 
 def run_stage(name: str, **kwargs) -> dict:
-    ctx = multiprocessing.get_context("spawn")
-    queue = ctx.Queue()
-    proc = ctx.Process(target=_stage, args=(queue, name, kwargs))
-    proc.start()
-    result = queue.get()
-    proc.join()
-    if proc.exitcode:
-        raise RuntimeError(f"stage {name} failed with exit code {proc.exitcode}")
-    return result
+    return run_in_process(name, _stage, name, kwargs)
 
 
 def simulate(out: Path, platoons: int, size: int, duration: float, seed: int) -> Path:

@@ -1,0 +1,26 @@
+"""One measured stage in a fresh process (so that its peak memory is its own), for the scripts of
+this folder: ``run_in_process(target, *args)`` calls ``target(queue, *args)`` in a spawned
+process and returns the one dict it puts on ``queue``; a stage that dies without a result is a
+RuntimeError naming it (not a wait for ever)."""
+from __future__ import annotations
+
+import multiprocessing
+import queue as _queue
+
+
+def run_in_process(name: str, target, *args) -> dict:
+    ctx = multiprocessing.get_context("spawn")
+    results = ctx.Queue()
+    proc = ctx.Process(target=target, args=(results, *args))
+    proc.start()
+    while True:
+        try:
+            result = results.get(timeout=1.0)
+            break
+        except _queue.Empty:
+            if not proc.is_alive():
+                raise RuntimeError(f"stage {name} failed with exit code {proc.exitcode} (no result)") from None
+    proc.join()
+    if proc.exitcode:
+        raise RuntimeError(f"stage {name} failed with exit code {proc.exitcode}")
+    return result
