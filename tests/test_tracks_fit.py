@@ -45,8 +45,8 @@ def test_fit_recovers_a_known_driver_under_noise_and_its_intervals_hold_the_trut
                       follower_v=np.gradient(x_f, DT), config=FitConfig(maxiter=60))
     for name in ("time_headway", "min_gap", "max_accel"):
         assert fit[f"{name}_identified"], fit["not_identified"]
-        # within the 6 % the recovery experiment's README states as the worst median error of an
-        # identified field (measured here: at most 1.9 %, d0 of the first driver)
+        # 6 %: below the worst median error of an identified field in the recovery experiment's README
+        # (6.6 %, the aggressive drivers' a_max; 0.6-4.6 % for T0 and d0); measured here: at most 1.9 %
         assert fit[name] == pytest.approx(getattr(truth, name), rel=0.06), name
         assert fit[f"{name}_lo"] <= getattr(truth, name) <= fit[f"{name}_hi"], name
         assert fit[f"{name}_lo"] < fit[name] < fit[f"{name}_hi"]

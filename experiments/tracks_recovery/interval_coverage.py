@@ -2,14 +2,17 @@
 
     python experiments/tracks_recovery/interval_coverage.py             # 20 noise draws per preset and mode
     python experiments/tracks_recovery/interval_coverage.py --draws 5
+    python experiments/tracks_recovery/interval_coverage.py --prior none   # the data alone
+    python experiments/tracks_recovery/interval_coverage.py --prior none --leader-noise 0  # an exact leader
 
 One scripted leader (``calibration.synthetic.leader_speed``: 40 s at 10 Hz, speeds wandering
 between 4 and 28 m/s), a follower of each paper preset simulated behind it with the fit's own
 integrator and step, then ``--draws`` independent draws of measurement noise (0.1 m on both
-vehicles' positions), each fitted with the default literature prior. Two modes for the leader's
+vehicles' positions; ``--leader-noise`` sets the leader's, 0 for an exactly known leader), each fitted with the prior ``--prior`` (default: the literature prior, as ``calibrate --from-tracks``). Two modes for the leader's
 speed, which drives the simulated follower: ``exact`` (the true speed) and ``derived`` (a 1 s
 Savitzky-Golay derivative of the noisy positions, as a tracker would give it). Writes
-``results/coverage_controlled.json``: per mode and field, identified fits and how many of their
+``results/coverage_controlled.json`` (``coverage_controlled_<prior>[_leader<m>].json`` for another
+prior or leader noise): per mode and field, identified fits and how many of their
 intervals hold the true value.
 """
 from __future__ import annotations
@@ -34,16 +37,24 @@ NOISE = 0.1  # [m]
 def main(argv=None) -> int:
     from scipy.signal import savgol_filter
 
-    from socialdrive.calibration.idm_fit import FIT_FIELDS, FitConfig, fit_episode, literature_prior, simulate_gap
+    from socialdrive.calibration.idm_fit import FIT_FIELDS, FitConfig, Prior, fit_episode, literature_prior, simulate_gap
     from socialdrive.calibration.synthetic import leader_speed
     from socialdrive.traffic import presets
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--draws", type=int, default=20)
+    parser.add_argument("--prior", choices=("literature", "none"), default="literature")
+    parser.add_argument("--leader-noise", type=float, default=NOISE, metavar="M",
+                        help=f"measurement noise on the leader's positions [m] (default {NOISE:g}, as the follower's)")
     args = parser.parse_args(argv)
+    if args.draws < 1:
+        parser.error(f"--draws {args.draws}: must be >= 1")
+    if not args.leader_noise >= 0:
+        parser.error(f"--leader-noise {args.leader_noise:g}: must be >= 0 m")
+    prior = literature_prior() if args.prior == "literature" else Prior()
     v_l = leader_speed(40.0, DT, np.random.default_rng(5))
     x_l = 60.0 + np.concatenate(([0.0], np.cumsum(v_l[:-1]) * DT))
-    out: dict = {"draws": args.draws, "noise_m": NOISE, "dt": DT, "modes": {}}
+    out: dict = {"prior": args.prior, "draws": args.draws, "noise_m": NOISE, "leader_noise_m": args.leader_noise, "dt": DT, "modes": {}}
     for mode in ("exact", "derived"):
         counts = {f: {"identified": 0, "covered": 0} for f in FIT_FIELDS}
         for name, truth in presets.paper().items():
@@ -51,21 +62,29 @@ def main(argv=None) -> int:
             x_f = x_l - gap - 5.0
             for draw in range(args.draws):
                 rng = np.random.default_rng(1000 + draw)
-                nl, nf = x_l + rng.normal(0, NOISE, len(x_l)), x_f + rng.normal(0, NOISE, len(x_l))
+                nl = x_l + args.leader_noise * rng.standard_normal(len(x_l))
+                nf = x_f + rng.normal(0, NOISE, len(x_l))
                 lead_v = v_l if mode == "exact" else savgol_filter(nl, 11, 2, deriv=1, delta=DT)
                 fit = fit_episode(nl, lead_v, nf, DT, 5.0, follower_v=savgol_filter(nf, 11, 2, deriv=1, delta=DT),
-                                  config=FitConfig(fit_dt=DT), prior=literature_prior())
+                                  config=FitConfig(fit_dt=DT), prior=prior)
                 for f in FIT_FIELDS:
+                    per_preset = counts[f].setdefault("by_preset", {}).setdefault(name, [0, 0])  # identified, covered
                     if fit[f"{f}_identified"]:
+                        inside = int(fit[f"{f}_lo"] <= getattr(truth, f) <= fit[f"{f}_hi"])
+                        per_preset[0] += 1
+                        per_preset[1] += inside
                         counts[f]["identified"] += 1
-                        counts[f]["covered"] += int(fit[f"{f}_lo"] <= getattr(truth, f) <= fit[f"{f}_hi"])
+                        counts[f]["covered"] += inside
         total_i = sum(c["identified"] for c in counts.values())
         total_c = sum(c["covered"] for c in counts.values())
         out["modes"][mode] = {"fields": counts, "identified": total_i, "covered": total_c,
                               "coverage": total_c / max(total_i, 1)}
         print(f"leader speed {mode}: " + "; ".join(f"{f} {c['covered']}/{c['identified']}" for f, c in counts.items())
               + f"; all {total_c}/{total_i} = {total_c / max(total_i, 1):.1%}", flush=True)
-    (HERE / "results" / "coverage_controlled.json").write_text(json.dumps(out, indent=2) + "\n")
+    suffix = ("" if args.prior == "literature" else f"_{args.prior}") + (
+        "" if args.leader_noise == NOISE else f"_leader{args.leader_noise:g}")
+    target = f"coverage_controlled{suffix}.json"
+    (HERE / "results" / target).write_text(json.dumps(out, indent=2) + "\n")
     return 0
 
 
