@@ -77,7 +77,7 @@ def test_each_simulated_driver_is_classified_into_its_true_preset(calibrated):
 
 def test_spread_is_the_standard_deviation_of_each_class_identified_drivers(calibrated):
     out, result, _ = calibrated
-    drivers = pd.read_parquet(out / "drivers.parquet")
+    drivers, loaded = pd.read_parquet(out / "drivers.parquet"), presets.load(out / "presets.json")
     spread = presets.load_spread(out / "presets.json")
     expected = {}
     for name in ("aggressive", "moderate", "conservative"):
@@ -86,18 +86,13 @@ def test_spread_is_the_standard_deviation_of_each_class_identified_drivers(calib
             good = part.loc[part[f"{f}_identified"].astype(bool), f]
             if len(good) >= 2:
                 expected.setdefault(name, {})[f] = float(np.std(good, ddof=1))
+                # the preset value is the median of the same drivers
+                assert getattr(loaded[name], f) == pytest.approx(np.median(good))
     assert expected, "no class with two identified drivers: the test recording is too small"
     for got in (spread, result["spread"]):
         assert set(got) == set(expected)
         for name in expected:
             assert got[name] == pytest.approx(expected[name])
-    # the preset value is the median of the same drivers
-    loaded = presets.load(out / "presets.json")
-    for name, fields in expected.items():
-        part = drivers[drivers["behavior"] == name]
-        for f in fields:
-            assert getattr(loaded[name], f) == pytest.approx(
-                np.median(part.loc[part[f"{f}_identified"].astype(bool), f]))
 
 
 def test_drivers_are_classified_on_identified_fields_with_a_stability(calibrated):

@@ -113,16 +113,16 @@ def test_highd_folder_one_file_three_files_and_any_row_order_give_the_same_table
     ("two different rows", "07_tracks.csv, row 10: vehicle 1 has two different rows for frame 3 (rows 4 and 10)"),
 ])
 def test_malformed_highd_is_one_line_naming_file_row_column_and_writes_nothing(tmp_path, case, expected):
-    tracks, meta, recording = HIGHD_TRACKS, HIGHD_META, HIGHD_RECORDING
-    if case == "missing column":
-        tracks = tracks.replace("xVelocity,", "speed,")
-    elif case == "not a number":
-        tracks = tracks.replace("3,1,11.6,20.1", "3,1,11.6,abc")
-    elif case == "frame rate 0":
-        recording = recording.replace("1,25,", "1,0,")
-    elif case == "bad direction":
-        meta = meta.replace("2,5.0,2.0,2,3,2,Car,2", "2,5.0,2.0,2,3,2,Car,3")
-    elif case == "cut file":
+    files = {"tracks": HIGHD_TRACKS, "meta": HIGHD_META, "recording": HIGHD_RECORDING}
+    replace = {"missing column": ("tracks", "xVelocity,", "speed,"),
+               "not a number": ("tracks", "3,1,11.6,20.1", "3,1,11.6,abc"),
+               "frame rate 0": ("recording", "1,25,", "1,0,"),
+               "bad direction": ("meta", "2,5.0,2.0,2,3,2,Car,2", "2,5.0,2.0,2,3,2,Car,3")}
+    if case in replace:
+        which, old, new = replace[case]
+        files[which] = files[which].replace(old, new)
+    tracks, meta, recording = files["tracks"], files["meta"], files["recording"]
+    if case == "cut file":
         tracks = "\n".join(tracks.splitlines()[:-1]) + "\n"  # the cut falls at a line end
     elif case == "no meta row":
         meta = "\n".join(meta.splitlines()[:-1]) + "\n"
@@ -284,10 +284,12 @@ def test_malformed_ngsim_names_row_and_column(tmp_path, edit, expected):
         parts = text[12].split(",")
         parts[5] = "abc"
         text[12] = ",".join(parts)
-    elif edit == "conflict":
+    elif edit in ("conflict", "reused id"):
         parts = text[6].split(",")
         parts[5] = "999.0"
-        text.append(",".join(parts))
+        text.append(",".join(parts))  # vehicle 4, frame 5 again, elsewhere
+        if edit == "reused id":  # ... in a file without Global_Time
+            text = [",".join(p for i, p in enumerate(line.split(",")) if i != 3) for line in text]
     elif edit == "total":
         text = [text[0]] + [line.replace(",30,", ",29,", 1) if line.startswith("4,") else line for line in text[1:]]
     elif edit == "direction":
@@ -295,11 +297,6 @@ def test_malformed_ngsim_names_row_and_column(tmp_path, edit, expected):
         text[1:] = [line + (",7" if i == 0 else ",") for i, line in enumerate(text[1:])]
     elif edit == "column":
         text[0] = text[0].replace("Lane_ID", "Lane")
-    elif edit == "reused id":
-        parts = text[6].split(",")
-        parts[5] = "999.0"
-        text.append(",".join(parts))
-        text = [",".join(p for i, p in enumerate(line.split(",")) if i != 3) for line in text]  # no Global_Time
     path = tmp_path / "i80.csv"
     path.write_text("\n".join(text) + "\n")
     with pytest.raises(TracksFileError) as info:
