@@ -164,7 +164,12 @@ def simulate_gap(params, leader_x, leader_v, x0: float, v0: float, dt: float, le
 
 
 def rmspe(simulated: np.ndarray, observed: np.ndarray) -> np.ndarray:
-    """sqrt(sum (s_sim - s_obs)^2 / sum s_obs^2) over axis 0 (per candidate column)."""
+    """Root mean square percentage error of the spacing, ``sqrt(sum (s_sim - s_obs)^2 / sum s_obs^2)``
+    over axis 0 (per candidate column); dimensionless (gaps in any one unit).
+
+    >>> rmspe(np.array([[10.0, 11.0], [20.0, 20.0]]), np.array([10.0, 20.0])).round(4).tolist()
+    [0.0, 0.0447]
+    """
     observed = np.asarray(observed, dtype=float).reshape(len(observed), *([1] * (np.ndim(simulated) - 1)))
     return np.sqrt(np.sum((simulated - observed) ** 2, axis=0) / np.sum(observed ** 2, axis=0))
 

@@ -122,7 +122,17 @@ def fit_mobil(instances, min_lane_changes: int = 3) -> dict[str, Any]:
     instances exist, or the best points spread over more than half of either range.
 
     Returns ``{"identified": bool, "politeness", "lane_change_threshold", "accuracy",
-    "accepted", "rejected", "reason"}``.
+    "accepted", "rejected", "reason"}``. Gains and threshold in m/s^2, politeness dimensionless.
+
+    >>> import pandas as pd
+    >>> rng = np.random.default_rng(0)
+    >>> ge, go = rng.uniform(-1, 1, 300), rng.uniform(-1, 1, 300)  # own gain, others' gain [m/s^2]
+    >>> seen = pd.DataFrame({"gain_ego": ge, "gain_others": go, "accepted": ge + 0.5 * go > 0.2})  # p 0.5, th 0.2
+    >>> fit = fit_mobil(seen)
+    >>> fit["identified"], fit["politeness"], fit["lane_change_threshold"], fit["accuracy"]
+    (True, 0.5, 0.2, 1.0)
+    >>> fit_mobil(seen.head(4))["reason"][:56]
+    'not identifiable from this recording: 1 lane changes and'
     """
     acc = instances[instances["accepted"]] if len(instances) else instances
     rej = instances[~instances["accepted"].astype(bool)] if len(instances) else instances
