@@ -11,6 +11,15 @@ then ``calibrate --from-tracks --prior P``; the outputs go to ``results/ngsim_i8
 (presets.json, summary.md, drivers / episodes / stability tables). Also the class of every driver
 with ``--seeds 1`` and ``--seeds 3`` (literature prior): how many change. ``results/ngsim_i80.json``
 gathers the figures the README quotes; the generated CSV and Parquet files are deleted.
+
+The excerpt holds 222 of the period's vehicles: the 142 followers and their leaders. The pipeline
+takes as a driver's leader the nearest vehicle ahead *in the file*, which is the recorded leader
+for the 142 followers but, for a vehicle seen only as a leader, some vehicle further ahead with the
+real leader missing from the excerpt. Every figure is therefore given twice: over all drivers the
+pipeline found, and over the **recorded pairs** (drivers all of whose episodes follow the
+``preceding`` vehicle the pairs name), the real car-following data.
+
+    python experiments/tracks_recovery/ngsim_i80.py --evaluate-only --seeds-check   # only the seeds 1 vs 3 check
 """
 from __future__ import annotations
 
@@ -39,12 +48,31 @@ def _median_iqr(v) -> list[float]:
     return [float(x) for x in np.percentile(v, [50, 25, 75])] if len(v) else [float("nan")] * 3
 
 
-def evaluate(prior: str) -> dict:
+def recorded_pair_drivers(pairs, tracks: Path, prior_dir: Path) -> list[int]:
+    """Drivers (``vehicle`` of drivers.parquet) all of whose episodes follow the leader the pairs
+    record for them (``preceding``), from the imported file's vehicle ids."""
+    import pandas as pd
+
+    from socialdrive.traffic.tracks import read_tracks
+
+    _, header = read_tracks(tracks, columns=("frame",))
+    ids = np.asarray(header["meta"]["vehicle_id"])
+    recorded = set(zip(pairs["vehicle_id"].astype(int), pairs["preceding"].astype(int)))
+    episodes = pd.read_parquet(prior_dir / "episodes.parquet")
+    ok = [(int(ids[v]), int(ids[lead])) in recorded for v, lead in zip(episodes["vehicle"], episodes["leader"])]
+    per_driver = pd.Series(ok).groupby(episodes["vehicle"].to_numpy()).all()
+    return sorted(int(v) for v, good in per_driver.items() if good)
+
+
+def evaluate(prior: str, keep: list[int] | None = None) -> dict:
+    """The README's figures over the drivers of one prior's run (``keep``: only these drivers)."""
     import pandas as pd
 
     from socialdrive.calibration.idm_fit import LITERATURE_RANGES
 
     drivers = pd.read_parquet(OUT / prior / "drivers.parquet")
+    if keep is not None:
+        drivers = drivers[drivers["vehicle"].isin(keep)]
     rec = {"drivers": int(len(drivers)), "median_rmspe": float(drivers["rmspe"].median()),
            "median_rmspe_noprior": float(drivers["rmspe_noprior"].median()),
            "median_n_eff": float(drivers["n_eff"].median()),
@@ -81,7 +109,16 @@ def seeds_changes(tracks: Path, prior_dir: Path) -> dict:
         rel, stored, *_ = classify_drivers(params, shipped_presets("merge"), TracksConfig(seeds=seeds), progress=False)
         out[seeds] = [r if r in CLASSES else s for r, s in zip(rel, stored)]
     changed = int(sum(a != b for a, b in zip(out[1], out[3])))
-    return {"drivers": len(params), "changed_between_seeds_1_and_3": changed}
+    vehicles = drivers["vehicle"].astype(int).tolist()
+    return {"drivers": len(params), "changed_between_seeds_1_and_3": changed,
+            "classes": {str(v): [a, b] for v, a, b in zip(vehicles, out[1], out[3])}}
+
+
+def _changed(check: dict, keep: list[int]) -> dict:
+    """The seeds 1 vs 3 check over the drivers ``keep``."""
+    classes = check.get("classes", {})
+    rows = [classes[str(v)] for v in keep if str(v) in classes]
+    return {"drivers": len(rows), "changed_between_seeds_1_and_3": int(sum(a != b for a, b in rows))}
 
 
 def main(argv=None) -> int:
@@ -96,20 +133,26 @@ def main(argv=None) -> int:
                         choices=("none", "literature", "population"))
     parser.add_argument("--resamples", type=int, default=10)
     parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--evaluate-only", action="store_true")
+    parser.add_argument("--evaluate-only", action="store_true", help="re-read results/ngsim_i80/, no new fit")
+    parser.add_argument("--seeds-check", action="store_true",
+                        help="with --evaluate-only: (re)run the --seeds 1 vs 3 classification of the literature run")
     args = parser.parse_args(argv)
+    if args.resamples < 0 or args.seeds < 1:
+        parser.error(f"--resamples {args.resamples} must be >= 0 and --seeds {args.seeds} >= 1")
     OUT.mkdir(parents=True, exist_ok=True)
     summary_path = HERE / "results" / "ngsim_i80.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     csv_path, tracks = OUT / "i80_layout.csv", OUT / "i80.parquet"
     try:
+        pairs = pd.read_parquet(ROOT / "tests" / "data" / "ngsim_i80_pairs.parquet")
+        pairs_to_layout(pairs, csv_path, seed=0)  # seconds: made again for --evaluate-only too
+        listing = list_tracks(csv_path)
+        imported = import_tracks(csv_path, None, tracks, progress=False)
+        summary["import"] = {"listing": listing["locations"], "vehicles": imported["vehicles"],
+                             "rows": imported["rows"]}
+        if args.evaluate_only and args.seeds_check and (OUT / "literature" / "drivers.parquet").exists():
+            summary["seeds_1_vs_3"] = seeds_changes(tracks, OUT / "literature")
         if not args.evaluate_only:
-            pairs = pd.read_parquet(ROOT / "tests" / "data" / "ngsim_i80_pairs.parquet")
-            pairs_to_layout(pairs, csv_path, seed=0)
-            listing = list_tracks(csv_path)
-            imported = import_tracks(csv_path, None, tracks, progress=False)
-            summary["import"] = {"listing": listing["locations"], "vehicles": imported["vehicles"],
-                                 "rows": imported["rows"]}
             for prior in args.priors:
                 t = time.perf_counter()
                 cpu = time.process_time()
@@ -124,7 +167,11 @@ def main(argv=None) -> int:
                 summary["seeds_1_vs_3"] = seeds_changes(tracks, OUT / "literature")
         for prior in ("none", "literature", "population"):
             if (OUT / prior / "drivers.parquet").exists():
+                keep = recorded_pair_drivers(pairs, tracks, OUT / prior)
                 summary.setdefault("evaluation", {})[prior] = evaluate(prior)
+                summary.setdefault("evaluation_recorded_pairs", {})[prior] = evaluate(prior, keep)
+                if prior == "literature" and "seeds_1_vs_3" in summary:
+                    summary["seeds_1_vs_3_recorded_pairs"] = _changed(summary["seeds_1_vs_3"], keep)
         summary_path.write_text(json.dumps(summary, indent=2, default=float) + "\n")
     finally:
         for p in (csv_path, tracks):
@@ -134,8 +181,20 @@ def main(argv=None) -> int:
 
 
 def report(summary: dict) -> None:
-    for prior, rec in summary.get("evaluation", {}).items():
-        print(f"\n== prior {prior}: {rec['drivers']} drivers, median spacing RMSPE {rec['median_rmspe']:.3f} "
+    sets = [("all drivers found", summary.get("evaluation", {})),
+            ("recorded pairs", summary.get("evaluation_recorded_pairs", {}))]
+    for label, evaluation in sets:
+        _report(label, evaluation)
+    for key, label in (("seeds_1_vs_3", "all drivers found"), ("seeds_1_vs_3_recorded_pairs", "recorded pairs")):
+        if key in summary:
+            s = summary[key]
+            print(f"--seeds 1 vs --seeds 3 (literature prior, {label}): {s['changed_between_seeds_1_and_3']} of "
+                  f"{s['drivers']} drivers change class")
+
+
+def _report(label: str, evaluation: dict) -> None:
+    for prior, rec in evaluation.items():
+        print(f"\n== {label}, prior {prior}: {rec['drivers']} drivers, median spacing RMSPE {rec['median_rmspe']:.3f} "
               f"(without prior {rec['median_rmspe_noprior']:.3f}), median n_eff {rec['median_n_eff']:.0f}")
         print(f"{'field':<14} {'identified':>10}  {'median [IQR] identified':<26} {'at bound: no prior':>18} "
               f"{'with prior':>10}  published")
@@ -150,10 +209,6 @@ def report(summary: dict) -> None:
               f"measured gap / speed {g:.2f} [{g1:.2f}, {g3:.2f}] s")
         print(f"classes {rec['classes']}; stability median {rec['stability_median']:.0%}, "
               f"{rec['stability_share_1']:.0%} of drivers at 100 %, {rec['uncertain']} uncertain (< 80 %)")
-    if "seeds_1_vs_3" in summary:
-        s = summary["seeds_1_vs_3"]
-        print(f"\n--seeds 1 vs --seeds 3 (literature prior): {s['changed_between_seeds_1_and_3']} of {s['drivers']} "
-              "drivers change class")
 
 
 if __name__ == "__main__":
