@@ -390,12 +390,23 @@ def _free_flow_seconds(params_values: np.ndarray, gap, speed, leader_speed, dt: 
     """Seconds of the episode where the gap is one the driver ignores: the leader's IDM term
     ``(d*/d)^2`` below ``free_flow_share`` both for the fitted driver and for the cautious
     reference driver ``FREE_FLOW_REFERENCE`` (the fit alone cannot say so: a corner solution with a
-    tiny T0 would call every gap free)."""
+    tiny T0 would call every gap free). The reference driver's ``d*`` never drops below its
+    steady-state gap ``s0 + v T`` (approach rate ``max(dv, 0)``): a leader pulling away shrinks the
+    IDM's ``d*`` to ``s0`` at any gap, and congested stop-and-go would read as free flow.
+
+    >>> v = np.full(60, 11.0); gap = np.full(60, 26.0)                 # 26 m at 11 m/s, 6 s at 10 Hz
+    >>> fitted = np.array([11.4, 0.8, 2.0, 0.9, 1.5])                 # v0, T0, d0, a_max, a_des
+    >>> _free_flow_seconds(fitted, gap, v, v + 2.0, 0.1, FitConfig())  # the leader pulls away: not free
+    0.0
+    >>> _free_flow_seconds(fitted, np.full(60, 120.0), v, v, 0.1, FitConfig())  # 120 m: free
+    6.0
+    """
     ref = np.array([params_values[0], *[FREE_FLOW_REFERENCE[f] for f in FIT_FIELDS[1:]]])
     p = _population(np.column_stack([params_values, ref]), cfg.accel_exponent)
     v = np.asarray(speed, dtype=float)[:, None]
+    dv = v - np.asarray(leader_speed, dtype=float)[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
-        d_star = desired_gap(p, v, v - np.asarray(leader_speed, dtype=float)[:, None])
+        d_star = desired_gap(p, v, np.column_stack([dv[:, 0], np.maximum(dv[:, 0], 0.0)]))
         term = np.square(d_star / np.maximum(np.asarray(gap, dtype=float), 1e-3)[:, None])
     return float(np.sum(term.max(axis=1) < cfg.free_flow_share) * dt)
 
