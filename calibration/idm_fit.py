@@ -36,8 +36,8 @@ Identified: the interval does not reach a bound, its log-width is at most
 most half the prior's own 95 % log-width (the data, not the prior, narrowed it). The
 desired speed also needs a free-flow stretch, at least ``free_flow_min`` seconds where the leader's
 IDM term ``(d*/d)^2`` is below ``free_flow_share`` for the fitted driver and for a cautious
-reference driver (``FREE_FLOW_REFERENCE``): a gap the driver ignores; and the driver once above
-``v0_reach`` times the estimate. Congested episodes say "not identified" ("congested").
+reference driver (``FREE_FLOW_REFERENCE``, its d* at least its steady-state gap): a gap the driver
+ignores; and the driver once above ``v0_reach`` times the estimate. Congested episodes say "not identified" ("congested").
 
 >>> import numpy as np
 >>> from socialdrive.traffic import DriverParams
