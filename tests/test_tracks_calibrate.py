@@ -61,9 +61,23 @@ def test_outputs_and_presets_load_like_any_presets_file(calibrated):
     assert "direct gap = s0 + v T" in text
 
 
+def test_each_simulated_driver_is_classified_into_its_true_preset(calibrated):
+    """The recording's followers are the paper's aggressive and conservative presets: every driver
+    with an episode must come out in its own class (not merely in some class)."""
+    out, result, truth = calibrated
+    drivers = pd.read_parquet(out / "drivers.parquet")
+    joined = drivers.merge(truth.rename(columns={"id": "vehicle_id"}), on="vehicle_id")
+    joined = joined[joined["preset"] != "leader"]
+    assert len(joined) == len(drivers) >= 4  # every fitted driver is a follower of known preset
+    assert set(joined["preset"]) == {"aggressive", "conservative"}
+    wrong = joined.loc[joined["behavior"] != joined["preset"], ["vehicle_id", "preset", "behavior"]]
+    assert wrong.empty, wrong.to_dict("records")
+    assert result["class_counts"]["moderate"] == 0
+
+
 def test_spread_is_the_standard_deviation_of_each_class_identified_drivers(calibrated):
     out, result, _ = calibrated
-    drivers = pd.read_parquet(out / "drivers.parquet")
+    drivers, loaded = pd.read_parquet(out / "drivers.parquet"), presets.load(out / "presets.json")
     spread = presets.load_spread(out / "presets.json")
     expected = {}
     for name in ("aggressive", "moderate", "conservative"):
@@ -72,18 +86,13 @@ def test_spread_is_the_standard_deviation_of_each_class_identified_drivers(calib
             good = part.loc[part[f"{f}_identified"].astype(bool), f]
             if len(good) >= 2:
                 expected.setdefault(name, {})[f] = float(np.std(good, ddof=1))
+                # the preset value is the median of the same drivers
+                assert getattr(loaded[name], f) == pytest.approx(np.median(good))
     assert expected, "no class with two identified drivers: the test recording is too small"
     for got in (spread, result["spread"]):
         assert set(got) == set(expected)
         for name in expected:
             assert got[name] == pytest.approx(expected[name])
-    # the preset value is the median of the same drivers
-    loaded = presets.load(out / "presets.json")
-    for name, fields in expected.items():
-        part = drivers[drivers["behavior"] == name]
-        for f in fields:
-            assert getattr(loaded[name], f) == pytest.approx(
-                np.median(part.loc[part[f"{f}_identified"].astype(bool), f]))
 
 
 def test_drivers_are_classified_on_identified_fields_with_a_stability(calibrated):

@@ -65,7 +65,9 @@ def test_fit_recovers_a_known_driver_under_noise_and_its_intervals_hold_the_trut
     )
     for name in ("time_headway", "min_gap", "max_accel"):
         assert fit[f"{name}_identified"], fit["not_identified"]
-        assert fit[name] == pytest.approx(getattr(truth, name), rel=0.15), name
+        # 6 %: below the worst median error of an identified field in the recovery experiment's README
+        # (6.6 %, the aggressive drivers' a_max; 0.6-4.6 % for T0 and d0); measured here: at most 1.9 %
+        assert fit[name] == pytest.approx(getattr(truth, name), rel=0.06), name
         assert fit[f"{name}_lo"] <= getattr(truth, name) <= fit[f"{name}_hi"], name
         assert fit[f"{name}_lo"] < fit[name] < fit[f"{name}_hi"]
     assert fit["rmspe"] < 0.05
