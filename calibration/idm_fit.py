@@ -50,6 +50,7 @@ ignores; and the driver once above ``v0_reach`` times the estimate. Congested ep
 >>> round(fit["time_headway"], 1), fit["time_headway_lo"] < 1.2 < fit["time_headway_hi"]  # doctest: +SKIP
 (1.2, True)
 """
+
 from __future__ import annotations
 
 import math
@@ -63,11 +64,33 @@ from socialdrive.traffic.params import FIELD_RANGES, DriverParamArrays
 
 from .idm_prior import FIT_FIELDS, LITERATURE_RANGES, PRIORS, Prior, literature_prior, population_prior  # noqa: F401
 
-DEFAULT_BOUNDS = {"desired_speed": (10.0, 50.0), "time_headway": (0.1, 5.0), "min_gap": (0.1, 12.0),
-                  "max_accel": (0.2, 12.0), "comfort_decel": (0.2, 15.0)}
-__all__ = ["CHI2_95", "DEFAULT_BOUNDS", "FIT_FIELDS", "FREE_FLOW_REFERENCE", "FitConfig", "LITERATURE_RANGES",
-           "PRIORS", "Prior", "STATUSES", "correlation_columns", "effective_samples", "fit_episode", "gap_speed_fit",
-           "literature_prior", "population_prior", "rmspe", "simulate_gap", "simulate_gaps"]
+DEFAULT_BOUNDS = {
+    "desired_speed": (10.0, 50.0),
+    "time_headway": (0.1, 5.0),
+    "min_gap": (0.1, 12.0),
+    "max_accel": (0.2, 12.0),
+    "comfort_decel": (0.2, 15.0),
+}
+__all__ = [
+    "CHI2_95",
+    "DEFAULT_BOUNDS",
+    "FIT_FIELDS",
+    "FREE_FLOW_REFERENCE",
+    "FitConfig",
+    "LITERATURE_RANGES",
+    "PRIORS",
+    "Prior",
+    "STATUSES",
+    "correlation_columns",
+    "effective_samples",
+    "fit_episode",
+    "gap_speed_fit",
+    "literature_prior",
+    "population_prior",
+    "rmspe",
+    "simulate_gap",
+    "simulate_gaps",
+]
 CHI2_95 = 3.841458820694124  # chi-square quantile, 1 degree of freedom, 0.95
 STATUSES = ("identified", "wide", "at bound", "never approached", "congested")
 #: the cautious driver whose reaction a free-flow gap must also be too far for: the top of the
@@ -80,28 +103,30 @@ class FitConfig:
     """Hyper-parameters of the per-episode fit (module docstring)."""
 
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=lambda: dict(DEFAULT_BOUNDS))
-    fit_dt: float = 0.1           # [s] simulation step: frames are decimated to about this
-    popsize: int = 10             # differential evolution: population = popsize * 5
-    maxiter: int = 40             # generations (then a local least-squares polish)
-    tol: float = 1e-4             # relative convergence tolerance of differential evolution
+    fit_dt: float = 0.1  # [s] simulation step: frames are decimated to about this
+    popsize: int = 10  # differential evolution: population = popsize * 5
+    maxiter: int = 40  # generations (then a local least-squares polish)
+    tol: float = 1e-4  # relative convergence tolerance of differential evolution
     seed: int = 0
     max_interval_share: float = 0.25  # identified: interval log-width <= this share of the bounds'
-    free_flow_share: float = 0.1      # free flow: the leader's IDM term (d*/d)^2 below this ...
-    free_flow_min: float = 5.0        # ... for at least this many seconds [s]
-    v0_reach: float = 0.8         # desired speed needs the driver once above this share of it
-    lm_iterations: int = 12       # Levenberg-Marquardt steps of the profiles and the prior
-    initial_state: bool = True    # fit the follower's initial position / speed offsets (nuisance)
-    initial_x: float = 2.0        # [m] their bounds: +- this ...
-    initial_v: float = 2.0        # [m/s] ... and +- this
-    accel_exponent: float = 4.0   # delta, not fitted
+    free_flow_share: float = 0.1  # free flow: the leader's IDM term (d*/d)^2 below this ...
+    free_flow_min: float = 5.0  # ... for at least this many seconds [s]
+    v0_reach: float = 0.8  # desired speed needs the driver once above this share of it
+    lm_iterations: int = 12  # Levenberg-Marquardt steps of the profiles and the prior
+    initial_state: bool = True  # fit the follower's initial position / speed offsets (nuisance)
+    initial_x: float = 2.0  # [m] their bounds: +- this ...
+    initial_v: float = 2.0  # [m/s] ... and +- this
+    accel_exponent: float = 4.0  # delta, not fitted
 
     def __post_init__(self):
         unknown = set(self.bounds) - set(FIT_FIELDS)
         missing = set(FIT_FIELDS) - set(self.bounds)
         if unknown or missing:
-            raise ValueError(f"bounds must give exactly {', '.join(FIT_FIELDS)}"
-                             + (f"; unknown {', '.join(sorted(unknown))}" if unknown else "")
-                             + (f"; missing {', '.join(sorted(missing))}" if missing else ""))
+            raise ValueError(
+                f"bounds must give exactly {', '.join(FIT_FIELDS)}"
+                + (f"; unknown {', '.join(sorted(unknown))}" if unknown else "")
+                + (f"; missing {', '.join(sorted(missing))}" if missing else "")
+            )
         for name, (lo, hi) in self.bounds.items():
             low, high, _ = FIELD_RANGES[name]
             if not (low < lo < hi <= high):
@@ -130,8 +155,9 @@ def _population(values: np.ndarray, accel_exponent: float) -> DriverParamArrays:
     """DriverParamArrays of S candidates from a (len(FIT_FIELDS), S) array (MOBIL fields unused)."""
     s = values.shape[1]
     fixed = {name: np.zeros(s) for name in ("politeness", "lane_change_threshold", "safe_braking")}
-    return DriverParamArrays(**fixed, **{name: values[i] for i, name in enumerate(FIT_FIELDS)},
-                             accel_exponent=np.full(s, accel_exponent))
+    return DriverParamArrays(
+        **fixed, **{name: values[i] for i, name in enumerate(FIT_FIELDS)}, accel_exponent=np.full(s, accel_exponent)
+    )
 
 
 def simulate_gaps(params, leader_x, leader_v, x0: float, v0: float, dt: float, length: float) -> np.ndarray:
@@ -171,7 +197,7 @@ def rmspe(simulated: np.ndarray, observed: np.ndarray) -> np.ndarray:
     [0.0, 0.0447]
     """
     observed = np.asarray(observed, dtype=float).reshape(len(observed), *([1] * (np.ndim(simulated) - 1)))
-    return np.sqrt(np.sum((simulated - observed) ** 2, axis=0) / np.sum(observed ** 2, axis=0))
+    return np.sqrt(np.sum((simulated - observed) ** 2, axis=0) / np.sum(observed**2, axis=0))
 
 
 def effective_samples(residuals: np.ndarray, threshold: float = 0.05) -> float:
@@ -237,15 +263,16 @@ class _Problem:
         self.lx, self.lv, self.gap = lx, lv, np.asarray(gap, dtype=float)
         self.x0, self.v0, self.dt, self.length, self.accel_exponent = x0, v0, dt, length, accel_exponent
         self.initial = initial
-        self.scale = math.sqrt(float(np.sum(self.gap ** 2)))
+        self.scale = math.sqrt(float(np.sum(self.gap**2)))
 
     def residuals(self, theta: np.ndarray) -> np.ndarray:
         n = len(FIT_FIELDS)
         x0 = self.x0 + (theta[n] if self.initial else 0.0)
         v0 = np.maximum(self.v0 + (theta[n + 1] if self.initial else 0.0), 0.0)
         with np.errstate(over="ignore", invalid="ignore"):
-            sim = simulate_gaps(_population(np.exp(theta[:n]), self.accel_exponent), self.lx, self.lv, x0, v0,
-                                self.dt, self.length)
+            sim = simulate_gaps(
+                _population(np.exp(theta[:n]), self.accel_exponent), self.lx, self.lv, x0, v0, self.dt, self.length
+            )
             r = (sim - self.gap[:, None]) / self.scale
         return np.where(np.isfinite(r), r, 1e3)
 
@@ -271,17 +298,33 @@ def _polish(problem: _Problem, best: np.ndarray, j_best: float, lo: np.ndarray, 
 
     start = np.clip(best, lo + 1e-9, hi - 1e-9)
     try:
-        res = least_squares(lambda th: problem.residuals(th[:, None])[:, 0], start,
-                            jac=lambda th: _jacobian(problem, th, 1e-3)[1], bounds=(lo, hi), method="trf",
-                            max_nfev=30, x_scale="jac")
+        res = least_squares(
+            lambda th: problem.residuals(th[:, None])[:, 0],
+            start,
+            jac=lambda th: _jacobian(problem, th, 1e-3)[1],
+            bounds=(lo, hi),
+            method="trf",
+            max_nfev=30,
+            x_scale="jac",
+        )
     except ValueError:  # non-finite residuals at the start: keep the global optimum
         return best, j_best
     j_new = float(problem.j(res.x[:, None])[0])
     return (np.asarray(res.x, dtype=float), j_new) if j_new < j_best else (best, j_best)
 
 
-def _lm(problem: _Problem, theta: np.ndarray, free: np.ndarray, weight: float, mu: np.ndarray, inv_tau: np.ndarray,
-        lo: np.ndarray, hi: np.ndarray, iterations: int, eps: float = 0.02) -> np.ndarray:
+def _lm(
+    problem: _Problem,
+    theta: np.ndarray,
+    free: np.ndarray,
+    weight: float,
+    mu: np.ndarray,
+    inv_tau: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    iterations: int,
+    eps: float = 0.02,
+) -> np.ndarray:
     """Levenberg-Marquardt on P problems at once: minimise ``G = weight J + sum ((theta - mu) inv_tau)^2``
     over the ``free`` (P, D) coordinates of ``theta`` (P, D), within [lo, hi]. One simulation call per
     iteration: the trial points and their Jacobians are evaluated together (a rejected step keeps the
@@ -301,7 +344,7 @@ def _lm(problem: _Problem, theta: np.ndarray, free: np.ndarray, weight: float, m
         return r[:, :, 0], jac * free[None, :, :]
 
     def objective(points, r):
-        return weight * np.sum(r ** 2, axis=0) + np.sum(((points - mu) * inv_tau) ** 2, axis=1)
+        return weight * np.sum(r**2, axis=0) + np.sum(((points - mu) * inv_tau) ** 2, axis=1)
 
     r, jac = evaluate(theta)
     g_val = objective(theta, r)
@@ -309,8 +352,8 @@ def _lm(problem: _Problem, theta: np.ndarray, free: np.ndarray, weight: float, m
     eye = np.eye(d)
     for _ in range(iterations):
         a = np.einsum("kpi,kpj->pij", jac, jac)
-        grad = weight * np.einsum("kpi,kp->pi", jac, r) + ((theta - mu) * inv_tau ** 2) * free
-        h = weight * a + np.einsum("pi,ij->pij", (inv_tau ** 2) * free, eye)
+        grad = weight * np.einsum("kpi,kp->pi", jac, r) + ((theta - mu) * inv_tau**2) * free
+        h = weight * a + np.einsum("pi,ij->pij", (inv_tau**2) * free, eye)
         damp = h + lam[:, None, None] * (np.einsum("pii->pi", h)[:, :, None] * eye + 1e-9 * eye)
         damp = np.where(free[:, :, None] & free[:, None, :], damp, eye)
         step = -np.linalg.solve(damp, (grad * free)[:, :, None])[:, :, 0]
@@ -326,8 +369,19 @@ def _lm(problem: _Problem, theta: np.ndarray, free: np.ndarray, weight: float, m
     return theta
 
 
-def _profile(problem: _Problem, best: np.ndarray, cov: np.ndarray, n_eff: float, j0: float, f_best: float,
-             mu: np.ndarray, inv_tau: np.ndarray, lo: np.ndarray, hi: np.ndarray, cfg: FitConfig):
+def _profile(
+    problem: _Problem,
+    best: np.ndarray,
+    cov: np.ndarray,
+    n_eff: float,
+    j0: float,
+    f_best: float,
+    mu: np.ndarray,
+    inv_tau: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    cfg: FitConfig,
+):
     """(lo, hi, open_lo, open_hi) per field in log space: the 95 % profile-likelihood interval
     (module docstring), and a profile point whose F is below ``f_best`` by more than 0.5 (the
     estimate was not the minimum), else None. The profile points of all fields are one
@@ -349,8 +403,9 @@ def _profile(problem: _Problem, best: np.ndarray, cov: np.ndarray, n_eff: float,
             starts.append(np.clip(start, lo, hi))
             free.append(mask)
             where.append((k, value))
-    theta = _lm(problem, np.array(starts), np.array(free), n_eff / max(j0, 1e-300), mu, inv_tau, lo, hi,
-                cfg.lm_iterations)
+    theta = _lm(
+        problem, np.array(starts), np.array(free), n_eff / max(j0, 1e-300), mu, inv_tau, lo, hi, cfg.lm_iterations
+    )
     jv = problem.j(theta.T)
     f_prof = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((theta - mu) * inv_tau) ** 2, axis=1)
     better = theta[int(np.argmin(f_prof))] if f_prof.min() < f_best - 0.5 else None
@@ -411,9 +466,18 @@ def _free_flow_seconds(params_values: np.ndarray, gap, speed, leader_speed, dt: 
     return float(np.sum(term.max(axis=1) < cfg.free_flow_share) * dt)
 
 
-def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: float | None = None,
-                follower_v=None, config: FitConfig | None = None, prior: Prior | None = None,
-                start: Mapping[str, float] | None = None) -> dict[str, Any]:
+def fit_episode(
+    leader_x,
+    leader_v,
+    follower_x,
+    dt: float,
+    length: float,
+    v0: float | None = None,
+    follower_v=None,
+    config: FitConfig | None = None,
+    prior: Prior | None = None,
+    start: Mapping[str, float] | None = None,
+) -> dict[str, Any]:
     """Fit ``FIT_FIELDS`` to one car-following episode with 95 % intervals (module docstring).
 
     ``leader_x``, ``leader_v``, ``follower_x`` (and optionally ``follower_v``): (K,) centres [m] and
@@ -433,8 +497,10 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
     prior = prior or Prior()
     leader_x, leader_v, follower_x = (np.asarray(a, dtype=float) for a in (leader_x, leader_v, follower_x))
     if not (len(leader_x) == len(leader_v) == len(follower_x)) or len(leader_x) < 3:
-        raise ValueError("leader_x, leader_v and follower_x must have the same length >= 3, got "
-                         f"{len(leader_x)}, {len(leader_v)}, {len(follower_x)}")
+        raise ValueError(
+            "leader_x, leader_v and follower_x must have the same length >= 3, got "
+            f"{len(leader_x)}, {len(leader_v)}, {len(follower_x)}"
+        )
     if v0 is None:
         if follower_v is None:
             raise ValueError("give v0 or follower_v")
@@ -450,18 +516,33 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
     nf, d = len(FIT_FIELDS), len(lo)
     generations = 0
     if start is not None:
-        best = np.array([math.log(float(start[f"{f}_noprior"])) for f in FIT_FIELDS]
-                        + ([float(start.get("initial_dx_noprior", 0.0)), float(start.get("initial_dv_noprior", 0.0))]
-                           if cfg.initial_state else []))
+        best = np.array(
+            [math.log(float(start[f"{f}_noprior"])) for f in FIT_FIELDS]
+            + (
+                [float(start.get("initial_dx_noprior", 0.0)), float(start.get("initial_dv_noprior", 0.0))]
+                if cfg.initial_state
+                else []
+            )
+        )
         j_best = float(problem.j(best[:, None])[0])
     else:
+
         def objective(th):
             err = problem.j(th)
             return np.where(np.isfinite(err), err, 1e6)
 
-        result = differential_evolution(objective, list(zip(lo, hi)), popsize=cfg.popsize, maxiter=cfg.maxiter,
-                                        tol=cfg.tol, seed=cfg.seed, vectorized=True, updating="deferred",
-                                        polish=False, init="sobol")
+        result = differential_evolution(
+            objective,
+            list(zip(lo, hi)),
+            popsize=cfg.popsize,
+            maxiter=cfg.maxiter,
+            tol=cfg.tol,
+            seed=cfg.seed,
+            vectorized=True,
+            updating="deferred",
+            polish=False,
+            init="sobol",
+        )
         generations = int(result.nit)
         best = np.asarray(result.x, dtype=float)
         # Several starts for the local descent: the best distinct members of the final population
@@ -475,9 +556,17 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
                 picks.append(pop[i])
             if len(picks) >= 6:
                 break
-        sol = _lm(problem, np.array(picks), np.ones((len(picks), len(lo)), dtype=bool),
-                  1.0 / max(float(result.fun), 1e-300), np.zeros(len(lo)), np.zeros(len(lo)), lo, hi,
-                  cfg.lm_iterations)
+        sol = _lm(
+            problem,
+            np.array(picks),
+            np.ones((len(picks), len(lo)), dtype=bool),
+            1.0 / max(float(result.fun), 1e-300),
+            np.zeros(len(lo)),
+            np.zeros(len(lo)),
+            lo,
+            hi,
+            cfg.lm_iterations,
+        )
         jv = problem.j(sol.T)
         best = sol[int(np.argmin(jv))]
         j_best = float(jv.min())
@@ -498,8 +587,17 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
             # MAP: descend F from the data optimum and from the prior centre; keep the lower
             centre = noprior.copy()
             centre[:nf] = np.where(inv5 > 0, mu5, noprior[:nf])
-            sol = _lm(problem, np.clip(np.array([noprior, centre]), lo, hi), np.ones((2, d), dtype=bool), weight,
-                      mu, inv_tau, lo, hi, cfg.lm_iterations)
+            sol = _lm(
+                problem,
+                np.clip(np.array([noprior, centre]), lo, hi),
+                np.ones((2, d), dtype=bool),
+                weight,
+                mu,
+                inv_tau,
+                lo,
+                hi,
+                cfg.lm_iterations,
+            )
             jv = problem.j(sol.T)
             f = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((sol - mu) * inv_tau) ** 2, axis=1)
             i = int(np.argmin(f))
@@ -507,15 +605,25 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
         f_best = n_eff * math.log(max(j_best, 1e-300)) + float(np.sum(((best - mu) * inv_tau) ** 2))
         _, jac = _jacobian(problem, best)
         info_data = weight * (jac.T @ jac)
-        cov = np.linalg.pinv(info_data + np.diag(inv_tau ** 2))
-        lo_k, hi_k, open_lo, open_hi, better = _profile(problem, best, cov, n_eff, j_noprior, f_best, mu, inv_tau,
-                                                        lo, hi, cfg)
+        cov = np.linalg.pinv(info_data + np.diag(inv_tau**2))
+        lo_k, hi_k, open_lo, open_hi, better = _profile(
+            problem, best, cov, n_eff, j_noprior, f_best, mu, inv_tau, lo, hi, cfg
+        )
         if better is None:
             break
         # A profile point beat the estimate: the optimiser stopped short. Restart from there.
         cand, _ = _polish(problem, better, float(problem.j(better[:, None])[0]), lo, hi)
-        sol = _lm(problem, np.array([cand, better]), np.ones((2, d), dtype=bool), weight, mu, inv_tau, lo, hi,
-                  cfg.lm_iterations)
+        sol = _lm(
+            problem,
+            np.array([cand, better]),
+            np.ones((2, d), dtype=bool),
+            weight,
+            mu,
+            inv_tau,
+            lo,
+            hi,
+            cfg.lm_iterations,
+        )
         jv = problem.j(sol.T)
         f = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((sol - mu) * inv_tau) ** 2, axis=1)
         i = int(np.argmin(f))
@@ -527,8 +635,8 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
         elif j_best < j_noprior:
             noprior, j_noprior = best.copy(), j_best
     values = np.exp(best[:nf])
-    follower_speed = (np.gradient(follower_x, dt) if follower_v is None else np.asarray(follower_v, dtype=float))
-    fv = follower_speed[::stride][:len(lx)]
+    follower_speed = np.gradient(follower_x, dt) if follower_v is None else np.asarray(follower_v, dtype=float)
+    fv = follower_speed[::stride][: len(lx)]
     free_flow = _free_flow_seconds(values, gap, fv, lv, step_dt, cfg)
     out: dict[str, Any] = {name: float(v) for name, v in zip(FIT_FIELDS, values)}
     out["rmspe"] = math.sqrt(j_best)
@@ -548,25 +656,35 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
         status, why = "identified", None
         if open_lo[i] or open_hi[i] or best[i] <= lo[i] + 0.02 or best[i] >= hi[i] - 0.02:
             status = "at bound"
-            why = (f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} reaches a bound "
-                   f"[{cfg.bounds[name][0]:g}, {cfg.bounds[name][1]:g}]")
+            why = (
+                f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} reaches a bound "
+                f"[{cfg.bounds[name][0]:g}, {cfg.bounds[name][1]:g}]"
+            )
         elif share > cfg.max_interval_share:
             status = "wide"
-            why = (f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} spans {share:.0%} of the "
-                   f"range (needs <= {cfg.max_interval_share:.0%})")
+            why = (
+                f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} spans {share:.0%} of the "
+                f"range (needs <= {cfg.max_interval_share:.0%})"
+            )
         elif width > 0.5 * prior_width:
             status = "wide"
-            why = (f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} is the prior's more than the "
-                   f"data's (wider than half the prior's 95 % range)")
+            why = (
+                f"{name}: interval {math.exp(lo_k[i]):.3g}-{math.exp(hi_k[i]):.3g} is the prior's more than the "
+                f"data's (wider than half the prior's 95 % range)"
+            )
         if name == "desired_speed" and status == "identified":
             if free_flow < cfg.free_flow_min:
                 status = "congested"
-                why = (f"desired_speed: not identified, congested (free flow {free_flow:.1f} s < "
-                       f"{cfg.free_flow_min:g} s: the leader constrained the driver throughout)")
+                why = (
+                    f"desired_speed: not identified, congested (free flow {free_flow:.1f} s < "
+                    f"{cfg.free_flow_min:g} s: the leader constrained the driver throughout)"
+                )
             elif np.nanmax(follower_speed) < cfg.v0_reach * values[i]:
                 status = "never approached"
-                why = (f"desired_speed: never approached (top speed {np.nanmax(follower_speed):.1f} m/s < "
-                       f"{cfg.v0_reach:.0%} of {values[i]:.1f})")
+                why = (
+                    f"desired_speed: never approached (top speed {np.nanmax(follower_speed):.1f} m/s < "
+                    f"{cfg.v0_reach:.0%} of {values[i]:.1f})"
+                )
         out[f"{name}_lo"] = float(math.exp(lo_k[i]))
         out[f"{name}_hi"] = float(math.exp(hi_k[i]))
         out[f"{name}_identified"] = status == "identified"
@@ -590,5 +708,6 @@ def fit_episode(leader_x, leader_v, follower_x, dt: float, length: float, v0: fl
 
 def correlation_columns() -> list[str]:
     """The ``corr_<a>__<b>`` keys of :func:`fit_episode`, in order."""
-    return [f"corr_{FIT_FIELDS[a]}__{FIT_FIELDS[b]}" for a in range(len(FIT_FIELDS))
-            for b in range(a + 1, len(FIT_FIELDS))]
+    return [
+        f"corr_{FIT_FIELDS[a]}__{FIT_FIELDS[b]}" for a in range(len(FIT_FIELDS)) for b in range(a + 1, len(FIT_FIELDS))
+    ]

@@ -2,6 +2,7 @@
 ``P(theta) = sum_f ((theta_f - mu_f) / tau_f)^2`` in log-parameters, from published ranges
 ("literature") or fitted across the drivers of a recording ("population"); "none" is no prior.
 """
+
 from __future__ import annotations
 
 import math
@@ -17,8 +18,13 @@ PRIORS = ("literature", "population", "none")
 #: log-normal). T0, d0, a_max: Treiber and Kesting's calibrations to NGSIM data (T 0.8-1.8 s,
 #: s0 1-3 m, a 0.5-2 m/s^2). v0 and a_des are not pinned down by those calibrations; their ranges
 #: here are this project's choice around the book's usual highway values (v0 120 km/h, b 1.5 m/s^2).
-LITERATURE_RANGES = {"desired_speed": (22.0, 40.0), "time_headway": (0.8, 1.8), "min_gap": (1.0, 3.0),
-                     "max_accel": (0.5, 2.0), "comfort_decel": (0.7, 3.0)}
+LITERATURE_RANGES = {
+    "desired_speed": (22.0, 40.0),
+    "time_headway": (0.8, 1.8),
+    "min_gap": (1.0, 3.0),
+    "max_accel": (0.5, 2.0),
+    "comfort_decel": (0.7, 3.0),
+}
 
 
 @dataclass(frozen=True)
@@ -38,8 +44,12 @@ class Prior:
         return mu, inv
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "centre": {f: math.exp(m) for f, m in self.mu.items()},
-                "log_sd": dict(self.tau), "source": dict(self.source)}
+        return {
+            "name": self.name,
+            "centre": {f: math.exp(m) for f, m in self.mu.items()},
+            "log_sd": dict(self.tau),
+            "source": dict(self.source),
+        }
 
 
 def literature_prior() -> Prior:
@@ -51,8 +61,9 @@ def literature_prior() -> Prior:
     """
     mu = {f: 0.5 * math.log(lo * hi) for f, (lo, hi) in LITERATURE_RANGES.items()}
     tau = {f: 0.5 * math.log(hi / lo) for f, (lo, hi) in LITERATURE_RANGES.items()}
-    return Prior("literature", mu, tau, {f: f"published range {lo:g}-{hi:g}" for f, (lo, hi) in
-                                         LITERATURE_RANGES.items()})
+    return Prior(
+        "literature", mu, tau, {f: f"published range {lo:g}-{hi:g}" for f, (lo, hi) in LITERATURE_RANGES.items()}
+    )
 
 
 def population_prior(values: Mapping[str, np.ndarray], min_drivers: int = 5, min_tau: float = 0.1) -> Prior:

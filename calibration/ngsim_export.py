@@ -19,6 +19,7 @@ orders and keys; not a traffic model.
 >>> info["rows"] > 0 and p.read_text().splitlines()[0].startswith("Vehicle_ID,Frame_ID,Total_Frames")
 True
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -26,10 +27,33 @@ from pathlib import Path
 
 import numpy as np
 
-COLUMNS = ("Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "Local_X", "Local_Y", "Global_X", "Global_Y",
-           "v_length", "v_Width", "v_Class", "v_Vel", "v_Acc", "Lane_ID", "O_Zone", "D_Zone", "Int_ID",
-           "Section_ID", "Direction", "Movement", "Preceding", "Following", "Space_Headway", "Time_Headway",
-           "Location")
+COLUMNS = (
+    "Vehicle_ID",
+    "Frame_ID",
+    "Total_Frames",
+    "Global_Time",
+    "Local_X",
+    "Local_Y",
+    "Global_X",
+    "Global_Y",
+    "v_length",
+    "v_Width",
+    "v_Class",
+    "v_Vel",
+    "v_Acc",
+    "Lane_ID",
+    "O_Zone",
+    "D_Zone",
+    "Int_ID",
+    "Section_ID",
+    "Direction",
+    "Movement",
+    "Preceding",
+    "Following",
+    "Space_Headway",
+    "Time_Headway",
+    "Location",
+)
 LANE_WIDTH = 12.0  # [ft]
 
 
@@ -48,13 +72,17 @@ class Site:
 
 
 #: about the size of the published export: ~11.8 million rows over 10 periods
-FULL = (Site("us-101", (1118846979700, 1118847879700, 1118848779700), 2240, 2100.0, 5, speed=38.0),
-        Site("i-80", (1113433134900, 1113436734900, 1113437634900), 1970, 1650.0, 6, speed=28.0),
-        Site("lankershim", (1118935799900, 1118936699900), 1350, 1600.0, 3, (2, 4), speed=30.0),
-        Site("peachtree", (1163007899900, 1163019599900), 1120, 2100.0, 2, (2, 4), speed=28.0))
+FULL = (
+    Site("us-101", (1118846979700, 1118847879700, 1118848779700), 2240, 2100.0, 5, speed=38.0),
+    Site("i-80", (1113433134900, 1113436734900, 1113437634900), 1970, 1650.0, 6, speed=28.0),
+    Site("lankershim", (1118935799900, 1118936699900), 1350, 1600.0, 3, (2, 4), speed=30.0),
+    Site("peachtree", (1163007899900, 1163019599900), 1120, 2100.0, 2, (2, 4), speed=28.0),
+)
 #: a few hundred rows, every quirk present
-SMALL = (Site("us-101", (1118846979700, 1118847879700), 3, 200.0, 2, speed=40.0),
-         Site("peachtree", (1163007899900,), 4, 200.0, 1, (2, 4), speed=40.0))
+SMALL = (
+    Site("us-101", (1118846979700, 1118847879700), 3, 200.0, 2, speed=40.0),
+    Site("peachtree", (1163007899900,), 4, 200.0, 1, (2, 4), speed=40.0),
+)
 
 
 def _site_rows(site: Site, period: int, rng) -> dict[str, np.ndarray]:
@@ -117,14 +145,27 @@ def write_ngsim_export(path, sites=SMALL, seed: int = 0, duplicates: int = 2) ->
     path = Path(path)
     rows = vehicles = periods = 0
     blank = ("O_Zone", "D_Zone", "Int_ID", "Section_ID", "Movement")
-    floats = ("Local_X", "Local_Y", "Global_X", "Global_Y", "v_length", "v_Width", "v_Vel", "v_Acc",
-              "Space_Headway", "Time_Headway")
-    schema = pa.schema([(c, pa.string() if c in (*blank, "Direction", "Location")
-                         else pa.float64() if c in floats else pa.int64()) for c in COLUMNS])
+    floats = (
+        "Local_X",
+        "Local_Y",
+        "Global_X",
+        "Global_Y",
+        "v_length",
+        "v_Width",
+        "v_Vel",
+        "v_Acc",
+        "Space_Headway",
+        "Time_Headway",
+    )
+    schema = pa.schema(
+        [
+            (c, pa.string() if c in (*blank, "Direction", "Location") else pa.float64() if c in floats else pa.int64())
+            for c in COLUMNS
+        ]
+    )
     with open(path, "wb") as f:
         f.write((",".join(COLUMNS) + "\n").encode())  # the portal's header is not quoted
-        writer = pcsv.CSVWriter(f, schema, write_options=pcsv.WriteOptions(include_header=False,
-                                                                           quoting_style="none"))
+        writer = pcsv.CSVWriter(f, schema, write_options=pcsv.WriteOptions(include_header=False, quoting_style="none"))
         for site in sites:
             for p in range(len(site.starts)):
                 data = _site_rows(site, p, rng)
@@ -138,8 +179,9 @@ def write_ngsim_export(path, sites=SMALL, seed: int = 0, duplicates: int = 2) ->
                         arrays.append(pa.nulls(len(index), type=pa.string()))
                     elif c == "Direction":
                         d = data[c][index]
-                        arrays.append(pa.array(np.where(d == 0, None, d.astype(int).astype(str)).tolist(),
-                                               type=pa.string()))
+                        arrays.append(
+                            pa.array(np.where(d == 0, None, d.astype(int).astype(str)).tolist(), type=pa.string())
+                        )
                     elif c == "Location":
                         arrays.append(pa.array(data[c][index].tolist(), type=pa.string()))
                     else:
@@ -167,14 +209,34 @@ def pairs_to_layout(pairs, path, offset: int = I80_1600_OFFSET, location: str = 
     blank. Returns ``{"rows", "vehicles"}``."""
     import pandas as pd
 
-    follower = pd.DataFrame({"Vehicle_ID": pairs["vehicle_id"], "Frame_ID": pairs["frame_id"],
-                             "Local_X": pairs["local_x"], "Local_Y": pairs["local_y"], "v_length": pairs["v_length"],
-                             "v_Width": pairs["v_width"], "v_Vel": pairs["v_vel"], "Lane_ID": pairs["lane_id"],
-                             "Preceding": pairs["preceding"], "role": 0})
-    leader = pd.DataFrame({"Vehicle_ID": pairs["preceding"], "Frame_ID": pairs["frame_id"],
-                           "Local_X": pairs["local_x"], "Local_Y": pairs["preceding_local_y"],
-                           "v_length": pairs["preceding_length"], "v_Width": pairs["preceding_width"],
-                           "v_Vel": pairs["preceding_vel"], "Lane_ID": pairs["lane_id"], "Preceding": 0, "role": 1})
+    follower = pd.DataFrame(
+        {
+            "Vehicle_ID": pairs["vehicle_id"],
+            "Frame_ID": pairs["frame_id"],
+            "Local_X": pairs["local_x"],
+            "Local_Y": pairs["local_y"],
+            "v_length": pairs["v_length"],
+            "v_Width": pairs["v_width"],
+            "v_Vel": pairs["v_vel"],
+            "Lane_ID": pairs["lane_id"],
+            "Preceding": pairs["preceding"],
+            "role": 0,
+        }
+    )
+    leader = pd.DataFrame(
+        {
+            "Vehicle_ID": pairs["preceding"],
+            "Frame_ID": pairs["frame_id"],
+            "Local_X": pairs["local_x"],
+            "Local_Y": pairs["preceding_local_y"],
+            "v_length": pairs["preceding_length"],
+            "v_Width": pairs["preceding_width"],
+            "v_Vel": pairs["preceding_vel"],
+            "Lane_ID": pairs["lane_id"],
+            "Preceding": 0,
+            "role": 1,
+        }
+    )
     rows = pd.concat([follower, leader], ignore_index=True).sort_values(["Vehicle_ID", "Frame_ID", "role"])
     rows = rows.drop_duplicates(["Vehicle_ID", "Frame_ID"], keep="first")  # a follower's own row wins
     rows["Total_Frames"] = rows.groupby("Vehicle_ID")["Frame_ID"].transform("size")
@@ -183,8 +245,21 @@ def pairs_to_layout(pairs, path, offset: int = I80_1600_OFFSET, location: str = 
         rows[c] = (rows[c] / FEET).round(3)
     out = pd.DataFrame({c: rows[c] if c in rows.columns else "" for c in COLUMNS})
     out["Location"] = location
-    for c in ("Global_X", "Global_Y", "v_Class", "v_Acc", "Following", "Space_Headway", "Time_Headway",
-              "O_Zone", "D_Zone", "Int_ID", "Section_ID", "Direction", "Movement"):
+    for c in (
+        "Global_X",
+        "Global_Y",
+        "v_Class",
+        "v_Acc",
+        "Following",
+        "Space_Headway",
+        "Time_Headway",
+        "O_Zone",
+        "D_Zone",
+        "Int_ID",
+        "Section_ID",
+        "Direction",
+        "Movement",
+    ):
         out[c] = ""
     if seed is not None:
         out = out.sample(frac=1.0, random_state=seed)

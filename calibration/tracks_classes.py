@@ -3,6 +3,7 @@ parameters a driver is classified with (identified fields only), the classificat
 presets file's protocol, the stability over resamples, the class presets with their ``spread``,
 and the two figures.
 """
+
 from __future__ import annotations
 
 import math
@@ -41,8 +42,13 @@ def neutral_fields(row) -> str:
     return ", ".join(f for f in FIT_FIELDS if not bool(row.get(f"{f}_identified", False)))
 
 
-def resample_params(row, reference: DriverParams, rng, bounds: Mapping[str, tuple[float, float]],
-                    mobil: Mapping[str, float] | None = None) -> DriverParams:
+def resample_params(
+    row,
+    reference: DriverParams,
+    rng,
+    bounds: Mapping[str, tuple[float, float]],
+    mobil: Mapping[str, float] | None = None,
+) -> DriverParams:
     """:func:`driver_params` with each identified field drawn from its interval: log-normal,
     median the estimate, log standard deviation ``log(hi / lo) / (2 x 1.96)``, within ``bounds``
     (fields drawn independently: the intervals are marginal)."""
@@ -55,8 +61,15 @@ def resample_params(row, reference: DriverParams, rng, bounds: Mapping[str, tupl
     return DriverParams(**values)
 
 
-def classify_drivers(params: list[DriverParams], presets_path, config: TracksConfig, progress: bool = True,
-                     seed_offset: int = 0, seeds: int | None = None, desc: str = "classify"):
+def classify_drivers(
+    params: list[DriverParams],
+    presets_path,
+    config: TracksConfig,
+    progress: bool = True,
+    seed_offset: int = 0,
+    seeds: int | None = None,
+    desc: str = "classify",
+):
     """Class of each parameter set by the presets file's classifier, simulated under its protocol
     (seeds ``protocol.seed + seed_offset`` on, ``seeds`` of them, default ``config.seeds``) beside
     the paper presets (``calibration.fit.simulate_beside_anchors``): (classes relative to the
@@ -72,10 +85,10 @@ def classify_drivers(params: list[DriverParams], presets_path, config: TracksCon
     if seed_offset:
         protocol = protocol.replace(seed=protocol.seed + seed_offset)
     rel, stored, scores, sle_l, sle_o = [], [], [], [], []
-    for i in tqdm(range(0, len(params), config.batch), desc=desc, unit="batch", disable=not progress,
-                  leave=False):
-        scored, anchor_scores, _ = simulate_beside_anchors(params[i:i + config.batch], protocol,
-                                                           seeds or config.seeds, clf)
+    for i in tqdm(range(0, len(params), config.batch), desc=desc, unit="batch", disable=not progress, leave=False):
+        scored, anchor_scores, _ = simulate_beside_anchors(
+            params[i : i + config.batch], protocol, seeds or config.seeds, clf
+        )
         for agg in scored:
             # the two-axis classifier scores the whole figures mapping (its combination, on the
             # anchors' scale); a single-axis one from before scores (SLE_l, SLE_o)
@@ -88,8 +101,15 @@ def classify_drivers(params: list[DriverParams], presets_path, config: TracksCon
     return rel, stored, scores, sle_l, sle_o, clf
 
 
-def class_stability(drivers, classes: list[str], reference: DriverParams, presets_path, config: TracksConfig,
-                    mobil: Mapping[int, Mapping[str, float]] | None = None, progress: bool = True):
+def class_stability(
+    drivers,
+    classes: list[str],
+    reference: DriverParams,
+    presets_path,
+    config: TracksConfig,
+    mobil: Mapping[int, Mapping[str, float]] | None = None,
+    progress: bool = True,
+):
     """(stability per driver, (drivers, resamples) classes): resample ``b`` draws every driver's
     identified fields from their intervals (:func:`resample_params`, seed ``config.fit.seed + b``)
     and classifies the draws on one protocol episode of seed ``protocol.seed + 1000 + b`` (other
@@ -99,10 +119,18 @@ def class_stability(drivers, classes: list[str], reference: DriverParams, preset
     records = drivers.to_dict("records")
     for b in range(b_total):
         rng = np.random.default_rng(config.fit.seed + b)
-        params = [resample_params(r, reference, rng, config.fit.bounds, (mobil or {}).get(int(r["vehicle"])))
-                  for r in records]
-        rel, stored, *_ = classify_drivers(params, presets_path, config, progress=progress, seed_offset=1000 + b,
-                                           seeds=1, desc=f"stability {b + 1}/{b_total}")
+        params = [
+            resample_params(r, reference, rng, config.fit.bounds, (mobil or {}).get(int(r["vehicle"]))) for r in records
+        ]
+        rel, stored, *_ = classify_drivers(
+            params,
+            presets_path,
+            config,
+            progress=progress,
+            seed_offset=1000 + b,
+            seeds=1,
+            desc=f"stability {b + 1}/{b_total}",
+        )
         table[:, b] = [r if r in CLASSES else s for r, s in zip(rel, stored)]
     if not b_total:
         return np.full(n, np.nan), table
@@ -129,7 +157,7 @@ def class_presets(drivers, reference: Mapping[str, DriverParams], mobil: Mapping
                     spread[name][f] = float(np.std(good[f].to_numpy(dtype=float), ddof=1))
                     src[f] += f", spread {spread[name][f]:.3g}"
             else:
-                src[f] = (f"reference preset ({name}): identified for none of its {len(part)} drivers")
+                src[f] = f"reference preset ({name}): identified for none of its {len(part)} drivers"
         m = mobil.get(name, {})
         for f in MOBIL_FIELDS:
             if m.get("identified"):
@@ -155,8 +183,9 @@ def parameter_figure(drivers, path: Path) -> Path:
             data.append(part[f].to_numpy() if len(part) else np.array([np.nan]))
             labels.append(f"{name[:4]}\n({len(part)})")
             colors.append(COLORS[name])
-        parts = ax.boxplot([x[np.isfinite(x)] if np.isfinite(x).any() else [np.nan] for x in data],
-                           patch_artist=True, showfliers=True)
+        parts = ax.boxplot(
+            [x[np.isfinite(x)] if np.isfinite(x).any() else [np.nan] for x in data], patch_artist=True, showfliers=True
+        )
         for box, c in zip(parts["boxes"], colors):
             box.set_facecolor(c)
             box.set_alpha(0.6)

@@ -2,6 +2,7 @@
 step 5): MOBIL's terms at every observed lane change and at the moments a driver stayed in its
 lane, and the rule that separates them best.
 """
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, Mapping
@@ -44,8 +45,14 @@ def _accel(params: DriverParams, follower, leader, lengths) -> float:
     return float(idm_acceleration(params, follower["vx"], gap, follower["vx"] - leader["vx"]))
 
 
-def lane_change_instances(d, vehicles, dt: float, params: Mapping[int, DriverParams], config: TracksConfig,
-                          reference: DriverParams | None = None):
+def lane_change_instances(
+    d,
+    vehicles,
+    dt: float,
+    params: Mapping[int, DriverParams],
+    config: TracksConfig,
+    reference: DriverParams | None = None,
+):
     """MOBIL's terms at every observed lane change (``accepted`` True, evaluated
     ``mobil_decision_lead`` s before the lane id changes) and every ``mobil_step`` s a driver stayed
     in its lane behind a leader with a neighbouring lane present (``accepted`` False; none within
@@ -107,8 +114,16 @@ def lane_change_instances(d, vehicles, dt: float, params: Mapping[int, DriverPar
         a_n_new = _accel(p_n, new_follower, me, lengths)
         gain_n = a_n_new - _accel(p_n, new_follower, new_leader, lengths)
         gain_o = _accel(p_o, old_follower, leader, lengths) - _accel(p_o, old_follower, me, lengths)
-        out.append({"vehicle": vehicle, "frame": frame, "accepted": accepted, "gain_ego": gain_ego,
-                    "gain_others": gain_n + gain_o, "a_new_follower": a_n_new})
+        out.append(
+            {
+                "vehicle": vehicle,
+                "frame": frame,
+                "accepted": accepted,
+                "gain_ego": gain_ego,
+                "gain_others": gain_n + gain_o,
+                "a_new_follower": a_n_new,
+            }
+        )
     return pd.DataFrame(out, columns=["vehicle", "frame", "accepted", "gain_ego", "gain_others", "a_new_follower"])
 
 
@@ -136,11 +151,20 @@ def fit_mobil(instances, min_lane_changes: int = 3) -> dict[str, Any]:
     """
     acc = instances[instances["accepted"]] if len(instances) else instances
     rej = instances[~instances["accepted"].astype(bool)] if len(instances) else instances
-    out = {"identified": False, "politeness": float("nan"), "lane_change_threshold": float("nan"),
-           "accuracy": float("nan"), "accepted": int(len(acc)), "rejected": int(len(rej)), "reason": ""}
+    out = {
+        "identified": False,
+        "politeness": float("nan"),
+        "lane_change_threshold": float("nan"),
+        "accuracy": float("nan"),
+        "accepted": int(len(acc)),
+        "rejected": int(len(rej)),
+        "reason": "",
+    }
     if len(acc) < min_lane_changes or len(rej) < min_lane_changes:
-        out["reason"] = (f"not identifiable from this recording: {len(acc)} lane changes and {len(rej)} "
-                         f"stayed-in-lane moments observed (needs >= {min_lane_changes} of each)")
+        out["reason"] = (
+            f"not identifiable from this recording: {len(acc)} lane changes and {len(rej)} "
+            f"stayed-in-lane moments observed (needs >= {min_lane_changes} of each)"
+        )
         return out
     p = np.round(np.arange(0.0, 1.0001, 0.05), 2)
     th = np.round(np.arange(0.0, 2.0001, 0.05), 2)
@@ -150,12 +174,13 @@ def fit_mobil(instances, min_lane_changes: int = 3) -> dict[str, Any]:
     bal = 0.5 * ((pred & y).sum(-1) / y.sum() + (~pred & ~y).sum(-1) / (~y).sum())
     best = np.argwhere(bal >= bal.max() - 1e-12)
     bp, bt = p[best[:, 0]], th[best[:, 1]]
-    out.update(politeness=float(np.median(bp)), lane_change_threshold=float(np.median(bt)),
-               accuracy=float(bal.max()))
+    out.update(politeness=float(np.median(bp)), lane_change_threshold=float(np.median(bt)), accuracy=float(bal.max()))
     if bp.max() - bp.min() > 0.5 or bt.max() - bt.min() > 1.0:
-        out["reason"] = (f"not identifiable from this recording: the best rules (balanced accuracy "
-                         f"{bal.max():.2f}) span politeness {bp.min():g}-{bp.max():g}, threshold "
-                         f"{bt.min():g}-{bt.max():g} m/s^2")
+        out["reason"] = (
+            f"not identifiable from this recording: the best rules (balanced accuracy "
+            f"{bal.max():.2f}) span politeness {bp.min():g}-{bp.max():g}, threshold "
+            f"{bt.min():g}-{bt.max():g} m/s^2"
+        )
         return out
     out["identified"] = True
     return out

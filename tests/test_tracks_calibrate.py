@@ -1,5 +1,6 @@
 """calibrate --from-tracks end to end on a small simulated highD recording, and the sweep's
 identifiability (which fields the style estimates respond to)."""
+
 from __future__ import annotations
 
 import json
@@ -8,12 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from socialdrive.calibration.identifiability import correlation_ratio, keep_identified, sensitivity
-from socialdrive.calibration.idm_fit import FitConfig
-from socialdrive.calibration.synthetic import simulate_platoons, write_highd
-from socialdrive.calibration.idm_fit import FIT_FIELDS
-from socialdrive.calibration.tracks import TracksConfig, calibrate_from_tracks, driver_params
 from socialdrive import cli
+from socialdrive.calibration.identifiability import correlation_ratio, keep_identified, sensitivity
+from socialdrive.calibration.idm_fit import FIT_FIELDS, FitConfig
+from socialdrive.calibration.synthetic import simulate_platoons, write_highd
+from socialdrive.calibration.tracks import TracksConfig, calibrate_from_tracks, driver_params
 from socialdrive.traffic import presets
 from socialdrive.traffic.tracks import import_tracks
 
@@ -22,8 +22,9 @@ from socialdrive.traffic.tracks import import_tracks
 def recording(tmp_path_factory):
     root = tmp_path_factory.mktemp("tracks")
     paper = presets.paper()
-    rec = simulate_platoons({n: paper[n] for n in ("aggressive", "conservative")}, n_platoons=2, platoon_size=3,
-                            duration=25.0, seed=3)
+    rec = simulate_platoons(
+        {n: paper[n] for n in ("aggressive", "conservative")}, n_platoons=2, platoon_size=3, duration=25.0, seed=3
+    )
     path = write_highd(rec, root / "recording")
     import_tracks(path, "highd", root / "tracks.parquet", progress=False)
     return root, rec["truth"]
@@ -39,14 +40,25 @@ def calibrated(recording):
 
 def test_outputs_and_presets_load_like_any_presets_file(calibrated):
     out, result, truth = calibrated
-    for name in ("presets.json", "drivers.parquet", "episodes.parquet", "stability.parquet", "sle_windows.parquet",
-                 "lane_changes.parquet", "summary.md", "figures/sle_scatter.png", "figures/parameter_distributions.png"):
+    for name in (
+        "presets.json",
+        "drivers.parquet",
+        "episodes.parquet",
+        "stability.parquet",
+        "sle_windows.parquet",
+        "lane_changes.parquet",
+        "summary.md",
+        "figures/sle_scatter.png",
+        "figures/parameter_distributions.png",
+    ):
         assert (out / name).exists(), name
     loaded = presets.load(out / "presets.json")
     assert set(loaded) == {"aggressive", "moderate", "conservative"}
     doc = json.loads((out / "presets.json").read_text())
-    assert doc["schema"] == "socialdrive/presets" and doc["classifier"]["kind"] in ("socialdrive/sle-score",
-                                                                                "socialdrive/style-classifier")
+    assert doc["schema"] == "socialdrive/presets" and doc["classifier"]["kind"] in (
+        "socialdrive/sle-score",
+        "socialdrive/style-classifier",
+    )
     prov = doc["provenance"]
     assert prov["source"] == "tracks" and prov["drivers"] == result["drivers"]
     assert sum(prov["class_counts"].values()) == result["drivers"]
@@ -116,8 +128,20 @@ def test_drivers_are_classified_on_identified_fields_with_a_stability(calibrated
 
 def test_presets_run_in_simulate(calibrated, capsys):
     out, _, _ = calibrated
-    code = cli.main(["simulate", "--scenario", "merge", "--behavior", "aggressive", "--presets",
-                     str(out / "presets.json"), "--episodes", "1", "--json"])
+    code = cli.main(
+        [
+            "simulate",
+            "--scenario",
+            "merge",
+            "--behavior",
+            "aggressive",
+            "--presets",
+            str(out / "presets.json"),
+            "--episodes",
+            "1",
+            "--json",
+        ]
+    )
     assert code == 0
     assert json.loads(capsys.readouterr().out)["episodes"] == 1
 
@@ -132,12 +156,22 @@ def test_calibrate_command_from_tracks_and_its_errors(recording, tmp_path, capsy
     pd.DataFrame({"a": [1]}).to_parquet(not_tracks)
     code = cli.main(["calibrate", "--from-tracks", str(not_tracks), "--out", str(tmp_path / "o")])
     assert code == 2 and "not a socialdrive trajectory file" in capsys.readouterr().err
-    code = cli.main(["calibrate", "--from-tracks", str(root / "tracks.parquet"), "--out", str(tmp_path / "o"),
-                     "--resamples", "-1"])
+    code = cli.main(
+        ["calibrate", "--from-tracks", str(root / "tracks.parquet"), "--out", str(tmp_path / "o"), "--resamples", "-1"]
+    )
     assert code == 2 and "--resamples -1 must be an integer >= 0" in capsys.readouterr().err
     with pytest.raises(SystemExit) as info:
-        cli.main(["calibrate", "--from-tracks", str(root / "tracks.parquet"), "--out", str(tmp_path / "o"),
-                  "--prior", "flat"])
+        cli.main(
+            [
+                "calibrate",
+                "--from-tracks",
+                str(root / "tracks.parquet"),
+                "--out",
+                str(tmp_path / "o"),
+                "--prior",
+                "flat",
+            ]
+        )
     assert info.value.code == 2 and "invalid choice: 'flat'" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
@@ -145,8 +179,13 @@ def test_calibrate_command_from_tracks_and_its_errors(recording, tmp_path, capsy
 def test_sweep_identifiability_keeps_reference_values_for_fields_the_sle_ignores():
     rng = np.random.default_rng(0)
     n = 500
-    s = pd.DataFrame({"time_headway": rng.uniform(0.3, 3.0, n), "max_accel": rng.uniform(0.5, 8.0, n),
-                      "comfort_decel": rng.uniform(1.0, 15.0, n)})
+    s = pd.DataFrame(
+        {
+            "time_headway": rng.uniform(0.3, 3.0, n),
+            "max_accel": rng.uniform(0.5, 8.0, n),
+            "comfort_decel": rng.uniform(1.0, 15.0, n),
+        }
+    )
     # time_headway dominates, max_accel matters once its effect is removed, comfort_decel not at all.
     s["score"] = -s["time_headway"] + 0.15 * s["max_accel"] + rng.normal(0, 0.1, n)
     s["sle_o"] = np.exp(s["score"] - 1)
@@ -169,7 +208,7 @@ def test_sweep_identifiability_keeps_reference_values_for_fields_the_sle_ignores
 
 def test_correlation_ratio_is_one_for_a_function_of_the_bins_and_near_zero_for_noise():
     x = np.repeat(np.arange(10.0), 50)
-    assert correlation_ratio(x, x ** 2) == pytest.approx(1.0)
+    assert correlation_ratio(x, x**2) == pytest.approx(1.0)
     noise = np.random.default_rng(0).normal(size=500)
     assert correlation_ratio(np.random.default_rng(1).uniform(size=500), noise) < 0.05
 

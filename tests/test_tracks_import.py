@@ -142,10 +142,12 @@ def test_highd_folder_one_file_three_files_and_any_row_order_give_the_same_table
 )
 def test_malformed_highd_is_one_line_naming_file_row_column_and_writes_nothing(tmp_path, case, expected):
     files = {"tracks": HIGHD_TRACKS, "meta": HIGHD_META, "recording": HIGHD_RECORDING}
-    replace = {"missing column": ("tracks", "xVelocity,", "speed,"),
-               "not a number": ("tracks", "3,1,11.6,20.1", "3,1,11.6,abc"),
-               "frame rate 0": ("recording", "1,25,", "1,0,"),
-               "bad direction": ("meta", "2,5.0,2.0,2,3,2,Car,2", "2,5.0,2.0,2,3,2,Car,3")}
+    replace = {
+        "missing column": ("tracks", "xVelocity,", "speed,"),
+        "not a number": ("tracks", "3,1,11.6,20.1", "3,1,11.6,abc"),
+        "frame rate 0": ("recording", "1,25,", "1,0,"),
+        "bad direction": ("meta", "2,5.0,2.0,2,3,2,Car,2", "2,5.0,2.0,2,3,2,Car,3"),
+    }
     if case in replace:
         which, old, new = replace[case]
         files[which] = files[which].replace(old, new)

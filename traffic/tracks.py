@@ -58,6 +58,7 @@ ValueError: format='csv'; accepted: highd, ngsim
 >>> list_tracks("trajectories.csv")["locations"]["i-80"]["periods"][1]["vehicles"]  # doctest: +SKIP
 2052
 """
+
 from __future__ import annotations
 
 import json
@@ -66,23 +67,75 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .tracks_highd import highd_files, import_highd, lane_markings, list_highd  # noqa: F401
-from .tracks_io import (BLOCK_GAP, CHUNK_ROWS, FEET, FORMATS, HIGHD_META_REQUIRED,  # noqa: F401
-                        HIGHD_RECORDING_REQUIRED, HIGHD_REQUIRED, NGSIM_DIRECTIONS, NGSIM_FRAME_RATE, NGSIM_OPTIONAL, NGSIM_REQUIRED,
-                        NGSIM_SMOOTHING, NGSIM_TIME_ZONES, OUTPUT_COLUMNS, PARTIAL, PERIOD_TOLERANCE, ROW_GROUP,
-                        SPELLING, TracksFileError, canonical_name, match_columns, read_columns, read_header,
-                        run_starts, smooth_positions)
+from .tracks_io import (
+    BLOCK_GAP,
+    CHUNK_ROWS,
+    FEET,
+    FORMATS,
+    HIGHD_META_REQUIRED,  # noqa: F401
+    HIGHD_RECORDING_REQUIRED,
+    HIGHD_REQUIRED,
+    NGSIM_DIRECTIONS,
+    NGSIM_FRAME_RATE,
+    NGSIM_OPTIONAL,
+    NGSIM_REQUIRED,
+    NGSIM_SMOOTHING,
+    NGSIM_TIME_ZONES,
+    OUTPUT_COLUMNS,
+    PARTIAL,
+    PERIOD_TOLERANCE,
+    ROW_GROUP,
+    SPELLING,
+    TracksFileError,
+    canonical_name,
+    match_columns,
+    read_columns,
+    read_header,
+    run_starts,
+    smooth_positions,
+)
 from .tracks_ngsim import import_ngsim, list_ngsim, recording_periods  # noqa: F401
 
 #: the public names, importable from here wherever they are defined (``tracks_io``: shared reading,
 #: writing and checks; ``tracks_ngsim``, ``tracks_highd``: one format each)
-__all__ = ["BLOCK_GAP", "CHUNK_ROWS", "FEET", "FORMATS", "HIGHD_META_REQUIRED", "HIGHD_RECORDING_REQUIRED",
-           "HIGHD_REQUIRED", "NGSIM_DIRECTIONS", "NGSIM_FRAME_RATE", "NGSIM_OPTIONAL", "NGSIM_REQUIRED",
-           "NGSIM_SMOOTHING", "NGSIM_TIME_ZONES", "OUTPUT_COLUMNS", "PARTIAL", "PERIOD_TOLERANCE", "ROW_GROUP",
-           "SPELLING", "TracksFileError", "canonical_name", "detect_format", "highd_files", "import_highd",
-           "import_ngsim", "import_tracks", "lane_markings", "list_highd", "list_ngsim", "list_tracks",
-           "match_columns", "read_columns", "read_header", "read_tracks", "recording_periods", "run_starts",
-           "smooth_positions"]
-
+__all__ = [
+    "BLOCK_GAP",
+    "CHUNK_ROWS",
+    "FEET",
+    "FORMATS",
+    "HIGHD_META_REQUIRED",
+    "HIGHD_RECORDING_REQUIRED",
+    "HIGHD_REQUIRED",
+    "NGSIM_DIRECTIONS",
+    "NGSIM_FRAME_RATE",
+    "NGSIM_OPTIONAL",
+    "NGSIM_REQUIRED",
+    "NGSIM_SMOOTHING",
+    "NGSIM_TIME_ZONES",
+    "OUTPUT_COLUMNS",
+    "PARTIAL",
+    "PERIOD_TOLERANCE",
+    "ROW_GROUP",
+    "SPELLING",
+    "TracksFileError",
+    "canonical_name",
+    "detect_format",
+    "highd_files",
+    "import_highd",
+    "import_ngsim",
+    "import_tracks",
+    "lane_markings",
+    "list_highd",
+    "list_ngsim",
+    "list_tracks",
+    "match_columns",
+    "read_columns",
+    "read_header",
+    "read_tracks",
+    "recording_periods",
+    "run_starts",
+    "smooth_positions",
+]
 
 
 # -- entry points ----------------------------------------------------------------------------------
@@ -96,13 +149,23 @@ def detect_format(paths) -> str:
     header = [canonical_name(c) for c in read_header(p)]
     if "vehicle_id" in header:
         return "ngsim"
-    raise ValueError(f"{p.name}: cannot tell the format (no Vehicle_ID column and not a highD XX_tracks.csv); "
-                     f"give --format ({', '.join(FORMATS)})")
+    raise ValueError(
+        f"{p.name}: cannot tell the format (no Vehicle_ID column and not a highD XX_tracks.csv); "
+        f"give --format ({', '.join(FORMATS)})"
+    )
 
 
-def import_tracks(path, format: str | None, out, *, progress: bool = True, location: Sequence[str] | None = None,
-                  period: Sequence[int] | None = None, partial: str = "error", chunk_rows: int | None = None
-                  ) -> dict[str, Any]:
+def import_tracks(
+    path,
+    format: str | None,
+    out,
+    *,
+    progress: bool = True,
+    location: Sequence[str] | None = None,
+    period: Sequence[int] | None = None,
+    partial: str = "error",
+    chunk_rows: int | None = None,
+) -> dict[str, Any]:
     """Convert a recording to a ``traffic.Trajectory`` Parquet file (module docstring).
 
     Parameters
@@ -165,7 +228,8 @@ def read_tracks(path: str | os.PathLike, columns: tuple[str, ...] | None = None)
         raise ValueError(f"{str(path)!r} is not a Parquet tracks file ({str(exc).splitlines()[0]})") from None
     raw = (schema.metadata or {}).get(b"socialdrive.trajectory")
     if raw is None:
-        raise ValueError(f"{str(path)!r} is not a socialdrive trajectory file (import it with "
-                         "`socialdrive import-tracks`)")
+        raise ValueError(
+            f"{str(path)!r} is not a socialdrive trajectory file (import it with `socialdrive import-tracks`)"
+        )
     table = pq.read_table(path, columns=list(columns) if columns else None)
     return table.to_pandas(), json.loads(raw)

@@ -2,6 +2,7 @@
 ``traffic.tracks`` (module docstring there): a folder, one file or the three files; driving
 directions normalised to +x, lane markings and ``numFrames`` checked.
 """
+
 from __future__ import annotations
 
 import os
@@ -11,9 +12,25 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .tracks_io import (HIGHD_META_REQUIRED, HIGHD_RECORDING_REQUIRED, HIGHD_REQUIRED, PARTIAL, TracksFileError,
-                        _check_codes, _check_counts, _check_duplicates, _column, _convert, _where, _write,
-                        canonical_name, match_columns, read_columns, read_header, run_starts)
+from .tracks_io import (
+    HIGHD_META_REQUIRED,
+    HIGHD_RECORDING_REQUIRED,
+    HIGHD_REQUIRED,
+    PARTIAL,
+    TracksFileError,
+    _check_codes,
+    _check_counts,
+    _check_duplicates,
+    _column,
+    _convert,
+    _where,
+    _write,
+    canonical_name,
+    match_columns,
+    read_columns,
+    read_header,
+    run_starts,
+)
 
 
 def highd_files(paths) -> tuple[Path, Path, Path]:
@@ -26,8 +43,10 @@ def highd_files(paths) -> tuple[Path, Path, Path]:
         found = sorted(items[0].glob("*_tracks.csv"))
         if len(found) != 1:
             names = ", ".join(p.name[: -len("_tracks.csv")] for p in found) or "none"
-            raise ValueError(f"{str(items[0])!r} holds {len(found)} highD recordings (XX_tracks.csv: {names}); "
-                             "give the XX_tracks.csv of one (or its three files)")
+            raise ValueError(
+                f"{str(items[0])!r} holds {len(found)} highD recordings (XX_tracks.csv: {names}); "
+                "give the XX_tracks.csv of one (or its three files)"
+            )
         items = found
     prefixes = set()
     for p in items:
@@ -36,11 +55,15 @@ def highd_files(paths) -> tuple[Path, Path, Path]:
                 prefixes.add((p.parent, p.name[: -len(suffix)]))
                 break
         else:
-            raise ValueError(f"{p.name!r} is not a highD file (accepted: XX_tracks.csv, XX_tracksMeta.csv, "
-                             "XX_recordingMeta.csv, or their folder)")
+            raise ValueError(
+                f"{p.name!r} is not a highD file (accepted: XX_tracks.csv, XX_tracksMeta.csv, "
+                "XX_recordingMeta.csv, or their folder)"
+            )
     if len(prefixes) != 1:
-        raise ValueError(f"the files given belong to {len(prefixes)} recordings "
-                         f"({', '.join(sorted(p for _, p in prefixes))}); give one recording")
+        raise ValueError(
+            f"the files given belong to {len(prefixes)} recordings "
+            f"({', '.join(sorted(p for _, p in prefixes))}); give one recording"
+        )
     folder, prefix = prefixes.pop()
     return folder / f"{prefix}_tracks.csv", folder / f"{prefix}_tracksMeta.csv", folder / f"{prefix}_recordingMeta.csv"
 
@@ -92,18 +115,27 @@ def _highd_meta(tracks_meta: Path, recording_meta: Path):
             try:
                 markings[direction] = lane_markings(rec[column].iloc[0])
             except ValueError:
-                raise TracksFileError(f"{_where(recording_meta, 2, column)}: {rec[column].iloc[0]!r} is not a "
-                                      "';'-separated list of y positions [m]") from None
+                raise TracksFileError(
+                    f"{_where(recording_meta, 2, column)}: {rec[column].iloc[0]!r} is not a "
+                    "';'-separated list of y positions [m]"
+                ) from None
     meta = _read_small(tracks_meta, HIGHD_META_REQUIRED)
     ids = _numbers(tracks_meta, meta, "id", "int").astype(np.int64)
     direction = _numbers(tracks_meta, meta, "drivingdirection", "int").astype(np.int64)
-    _check_codes(tracks_meta, direction, (1, 2), np.arange(2, len(direction) + 2), "drivingDirection",
-                 "1 (-x, upper carriageway) or 2 (+x, lower carriageway)")
+    _check_codes(
+        tracks_meta,
+        direction,
+        (1, 2),
+        np.arange(2, len(direction) + 2),
+        "drivingDirection",
+        "1 (-x, upper carriageway) or 2 (+x, lower carriageway)",
+    )
     dup = np.flatnonzero(np.diff(np.sort(ids)) == 0)
     if len(dup):
         raise TracksFileError(f"{_where(tracks_meta, None, 'id')}: vehicle {int(np.sort(ids)[dup[0]])} has two rows")
-    num_frames = (_numbers(tracks_meta, meta, "numframes", "int").astype(np.int64) if "numframes" in meta.columns
-                  else None)
+    num_frames = (
+        _numbers(tracks_meta, meta, "numframes", "int").astype(np.int64) if "numframes" in meta.columns else None
+    )
     vclass = meta["class"].astype(str).str.strip().to_numpy() if "class" in meta.columns else np.full(len(ids), "")
     location = str(rec["locationid"].iloc[0]).strip() if "locationid" in rec.columns else ""
     return frame_rate, markings, ids, direction, num_frames, vclass, location
@@ -118,8 +150,9 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
     if partial not in PARTIAL:
         raise ValueError(f"partial={partial!r}; accepted: {', '.join(PARTIAL)}")
     tracks, tracks_meta, recording_meta = highd_files(paths)
-    frame_rate, markings, meta_ids, meta_dir, num_frames, meta_class, location = _highd_meta(tracks_meta,
-                                                                                            recording_meta)
+    frame_rate, markings, meta_ids, meta_dir, num_frames, meta_class, location = _highd_meta(
+        tracks_meta, recording_meta
+    )
     header = read_header(tracks)
     columns = match_columns(tracks, header, HIGHD_REQUIRED)
     table = read_columns(tracks, columns, HIGHD_REQUIRED)
@@ -145,8 +178,10 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
     missing = [int(v) for v in ids if int(v) not in pos]
     if missing:
         first = int(rows[starts[np.flatnonzero(ids == missing[0])[0]]])
-        raise TracksFileError(f"{_where(tracks, first, 'id')}: vehicle {missing[0]} has no row in {tracks_meta.name} "
-                              f"({len(missing)} vehicle(s) missing there)")
+        raise TracksFileError(
+            f"{_where(tracks, first, 'id')}: vehicle {missing[0]} has no row in {tracks_meta.name} "
+            f"({len(missing)} vehicle(s) missing there)"
+        )
     m = np.array([pos[int(v)] for v in ids])
     expected = num_frames[m] if num_frames is not None else None
     keep, n_short = _check_counts(tracks, counts, expected, int(rows.max()), label, "numFrames", partial)
@@ -162,9 +197,11 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
         off = np.flatnonzero((direction == d) & ((med < lo) | (med > hi)))
         if len(off):
             k = int(off[0])
-            raise TracksFileError(f"{_where(tracks, int(rows[starts[k]]), 'y')}: vehicle {int(ids[k])} "
-                                  f"(drivingDirection {d}) drives at y {med[k]:.2f} m, outside its carriageway "
-                                  f"{lo + 1:.2f}-{hi - 1:.2f} m ({name} of {recording_meta.name})")
+            raise TracksFileError(
+                f"{_where(tracks, int(rows[starts[k]]), 'y')}: vehicle {int(ids[k])} "
+                f"(drivingDirection {d}) drives at y {med[k]:.2f} m, outside its carriageway "
+                f"{lo + 1:.2f}-{hi - 1:.2f} m ({name} of {recording_meta.name})"
+            )
     if not keep.all():
         row_keep = np.repeat(keep, counts)
         table = table.filter(pa.array(row_keep))
@@ -185,25 +222,53 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
     n = len(ids)
     length = np.add.reduceat(w, starts) / counts
     width = np.add.reduceat(h, starts) / counts
-    header_doc = {"n_frames": int(out_frame.max()) + 1, "n_vehicles": n, "dt": dt, "kind": ["HV"] * n,
-                  "is_mission": [False] * n, "mission_status": "none",
-                  "meta": {"source": {"format": "highd", "files": [tracks.name, tracks_meta.name, recording_meta.name],
-                                      "first_frame": first, "frame_rate": frame_rate, "location_id": location,
-                                      "duplicates_dropped": duplicates, "partial": partial,
-                                      "lane_markings": {("upper" if d == 1 else "lower"): v.tolist()
-                                                        for d, v in markings.items()}},
-                           "vehicle_id": ids.astype(int).tolist(), "length": np.round(length, 4).tolist(),
-                           "width": np.round(width, 4).tolist(),
-                           "direction": ["-x" if d == 1 else "+x" for d in direction],
-                           "vehicle_class": [str(meta_class[i]) for i in m],
-                           "position": "vehicle centre [m]; every direction normalised to drive towards +x"}}
+    header_doc = {
+        "n_frames": int(out_frame.max()) + 1,
+        "n_vehicles": n,
+        "dt": dt,
+        "kind": ["HV"] * n,
+        "is_mission": [False] * n,
+        "mission_status": "none",
+        "meta": {
+            "source": {
+                "format": "highd",
+                "files": [tracks.name, tracks_meta.name, recording_meta.name],
+                "first_frame": first,
+                "frame_rate": frame_rate,
+                "location_id": location,
+                "duplicates_dropped": duplicates,
+                "partial": partial,
+                "lane_markings": {("upper" if d == 1 else "lower"): v.tolist() for d, v in markings.items()},
+            },
+            "vehicle_id": ids.astype(int).tolist(),
+            "length": np.round(length, 4).tolist(),
+            "width": np.round(width, 4).tolist(),
+            "direction": ["-x" if d == 1 else "+x" for d in direction],
+            "vehicle_class": [str(meta_class[i]) for i in m],
+            "position": "vehicle centre [m]; every direction normalised to drive towards +x",
+        },
+    }
     lane = _column(table, "laneid")
-    _write(Path(out), header_doc, lambda wr, bar: _convert(wr, starts, stops, out_frame, x, y, lane, dt, False, vx, vy,
-                                                           bar), len(vid), progress, f"import {tracks.name}")
-    return {"out": str(out), "format": "highd", "vehicles": n, "frames": int(out_frame.max()) + 1,
-            "rows": int(len(vid)), "dt": float(dt), "seconds": time.perf_counter() - start,
-            "duplicates_dropped": duplicates, "total_frames_checked": num_frames is not None,
-            "partial_vehicles": n_short}
+    _write(
+        Path(out),
+        header_doc,
+        lambda wr, bar: _convert(wr, starts, stops, out_frame, x, y, lane, dt, False, vx, vy, bar),
+        len(vid),
+        progress,
+        f"import {tracks.name}",
+    )
+    return {
+        "out": str(out),
+        "format": "highd",
+        "vehicles": n,
+        "frames": int(out_frame.max()) + 1,
+        "rows": int(len(vid)),
+        "dt": float(dt),
+        "seconds": time.perf_counter() - start,
+        "duplicates_dropped": duplicates,
+        "total_frames_checked": num_frames is not None,
+        "partial_vehicles": n_short,
+    }
 
 
 def list_highd(paths) -> dict[str, Any]:
@@ -221,9 +286,12 @@ def list_highd(paths) -> dict[str, Any]:
         frame_rate, markings, ids, direction, num_frames, _, location = _highd_meta(tracks_meta, recording_meta)
         frames = int(num_frames.sum()) if num_frames is not None else None
         out["recordings"][tracks.name[: -len("_tracks.csv")]] = {
-            "vehicles": int(len(ids)), "towards -x (1)": int((direction == 1).sum()),
-            "towards +x (2)": int((direction == 2).sum()), "frame_rate": float(frame_rate), "rows": frames,
-            "location_id": location, "lanes": {("upper" if d == 1 else "lower"): max(len(v) - 1, 0)
-                                               for d, v in markings.items()}}
+            "vehicles": int(len(ids)),
+            "towards -x (1)": int((direction == 1).sum()),
+            "towards +x (2)": int((direction == 2).sum()),
+            "frame_rate": float(frame_rate),
+            "rows": frames,
+            "location_id": location,
+            "lanes": {("upper" if d == 1 else "lower"): max(len(v) - 1, 0) for d, v in markings.items()},
+        }
     return out
-

@@ -4,6 +4,7 @@ one-line errors naming file, row and column), the writer of the ``Trajectory`` l
 NGSIM position smoothing, and the per-vehicle checks (duplicate rows, rows against the file's own
 count, values a vehicle repeats on every row).
 """
+
 from __future__ import annotations
 
 import csv
@@ -28,29 +29,69 @@ CHUNK_ROWS = ROW_GROUP  # kept for callers of the streaming importer
 #: NGSIM ``Direction`` codes; 0: the column is blank (the freeways), one direction as recorded
 NGSIM_DIRECTIONS = {0: "as recorded", 1: "eastbound", 2: "northbound", 3: "westbound", 4: "southbound"}
 #: time zones of the NGSIM sites, for listing a period's local clock time
-NGSIM_TIME_ZONES = {"us-101": "America/Los_Angeles", "i-80": "America/Los_Angeles",
-                    "lankershim": "America/Los_Angeles", "peachtree": "America/New_York"}
+NGSIM_TIME_ZONES = {
+    "us-101": "America/Los_Angeles",
+    "i-80": "America/Los_Angeles",
+    "lankershim": "America/Los_Angeles",
+    "peachtree": "America/New_York",
+}
 
 # canonical (lower-case) column -> arrow type name; required first
-NGSIM_REQUIRED = {"vehicle_id": "int64", "frame_id": "int64", "local_x": "float64", "local_y": "float64",
-                  "v_length": "float64", "v_width": "float64", "lane_id": "int64"}
-NGSIM_OPTIONAL = {"total_frames": "int64", "global_time": "int64", "direction": "int64", "location": "string",
-                  "v_class": "int64"}
-HIGHD_REQUIRED = {"frame": "int64", "id": "int64", "x": "float64", "y": "float64", "width": "float64",
-                  "height": "float64", "xvelocity": "float64", "yvelocity": "float64", "laneid": "int64"}
+NGSIM_REQUIRED = {
+    "vehicle_id": "int64",
+    "frame_id": "int64",
+    "local_x": "float64",
+    "local_y": "float64",
+    "v_length": "float64",
+    "v_width": "float64",
+    "lane_id": "int64",
+}
+NGSIM_OPTIONAL = {
+    "total_frames": "int64",
+    "global_time": "int64",
+    "direction": "int64",
+    "location": "string",
+    "v_class": "int64",
+}
+HIGHD_REQUIRED = {
+    "frame": "int64",
+    "id": "int64",
+    "x": "float64",
+    "y": "float64",
+    "width": "float64",
+    "height": "float64",
+    "xvelocity": "float64",
+    "yvelocity": "float64",
+    "laneid": "int64",
+}
 HIGHD_META_REQUIRED = ("id", "drivingdirection")
 #: canonical name -> the spelling of the published files (for messages)
-SPELLING = {"vehicle_id": "Vehicle_ID", "frame_id": "Frame_ID", "total_frames": "Total_Frames",
-            "global_time": "Global_Time", "local_x": "Local_X", "local_y": "Local_Y", "v_length": "v_length",
-            "v_width": "v_Width", "v_class": "v_Class", "lane_id": "Lane_ID", "direction": "Direction",
-            "location": "Location", "xvelocity": "xVelocity", "yvelocity": "yVelocity", "laneid": "laneId",
-            "drivingdirection": "drivingDirection", "framerate": "frameRate", "numframes": "numFrames",
-            "upperlanemarkings": "upperLaneMarkings", "lowerlanemarkings": "lowerLaneMarkings"}
+SPELLING = {
+    "vehicle_id": "Vehicle_ID",
+    "frame_id": "Frame_ID",
+    "total_frames": "Total_Frames",
+    "global_time": "Global_Time",
+    "local_x": "Local_X",
+    "local_y": "Local_Y",
+    "v_length": "v_length",
+    "v_width": "v_Width",
+    "v_class": "v_Class",
+    "lane_id": "Lane_ID",
+    "direction": "Direction",
+    "location": "Location",
+    "xvelocity": "xVelocity",
+    "yvelocity": "yVelocity",
+    "laneid": "laneId",
+    "drivingdirection": "drivingDirection",
+    "framerate": "frameRate",
+    "numframes": "numFrames",
+    "upperlanemarkings": "upperLaneMarkings",
+    "lowerlanemarkings": "lowerLaneMarkings",
+}
 HIGHD_RECORDING_REQUIRED = ("framerate",)
 
 #: columns of the long table, as ``Trajectory.to_frame`` writes them
-OUTPUT_COLUMNS = ("frame", "time", "vehicle", "x", "y", "vx", "vy", "heading", "lane", "crashed",
-                  "kind", "is_mission")
+OUTPUT_COLUMNS = ("frame", "time", "vehicle", "x", "y", "vx", "vy", "heading", "lane", "crashed", "kind", "is_mission")
 
 
 class TracksFileError(ValueError):
@@ -92,8 +133,9 @@ def read_header(path: Path) -> list[str]:
     return next(csv.reader([first]))
 
 
-def match_columns(path: Path, header: Sequence[str], required: Iterable[str], optional: Iterable[str] = ()
-                  ) -> dict[str, str]:
+def match_columns(
+    path: Path, header: Sequence[str], required: Iterable[str], optional: Iterable[str] = ()
+) -> dict[str, str]:
     """canonical name -> the name as the file spells it, for the ``required`` and the ``optional``
     columns present (names compared by :func:`canonical_name`). A missing required column, or a
     name the file has twice, is a TracksFileError naming what the header holds."""
@@ -101,15 +143,19 @@ def match_columns(path: Path, header: Sequence[str], required: Iterable[str], op
     for name in header:
         key = canonical_name(name)
         if key in seen:
-            raise TracksFileError(f"{_where(path, 1, name)}: the header names this column twice "
-                                  f"({seen[key]!r} and {name!r}, compared without regard to case)")
+            raise TracksFileError(
+                f"{_where(path, 1, name)}: the header names this column twice "
+                f"({seen[key]!r} and {name!r}, compared without regard to case)"
+            )
         seen[key] = name
     out = {}
     for key in required:
         if key not in seen:
             shown = ", ".join(header[:12]) + (" ..." if len(header) > 12 else "")
-            raise TracksFileError(f"{_where(path, 1, SPELLING.get(key, key))}: missing column (compared without regard to "
-                                  f"case; the header has {shown})")
+            raise TracksFileError(
+                f"{_where(path, 1, SPELLING.get(key, key))}: missing column (compared without regard to "
+                f"case; the header has {shown})"
+            )
         out[key] = seen[key]
     for key in optional:
         if key in seen:
@@ -135,10 +181,14 @@ def _locate_parse_error(path: Path) -> tuple[int | None, str]:
         return "error"
 
     try:
-        pcsv.read_csv(path, read_options=pcsv.ReadOptions(use_threads=False),
-                      parse_options=pcsv.ParseOptions(invalid_row_handler=handler),
-                      convert_options=pcsv.ConvertOptions(include_columns=[read_header(path)[0]],
-                                                          column_types={read_header(path)[0]: _arrow_type("string")}))
+        pcsv.read_csv(
+            path,
+            read_options=pcsv.ReadOptions(use_threads=False),
+            parse_options=pcsv.ParseOptions(invalid_row_handler=handler),
+            convert_options=pcsv.ConvertOptions(
+                include_columns=[read_header(path)[0]], column_types={read_header(path)[0]: _arrow_type("string")}
+            ),
+        )
     except Exception:  # the handler stops the read at the first bad row
         pass
     if not found:
@@ -152,8 +202,12 @@ def _locate_bad_value(path: Path, name: str, kind: str) -> tuple[int, str] | Non
     import pandas as pd
     import pyarrow.csv as pcsv
 
-    reader = pcsv.open_csv(path, convert_options=pcsv.ConvertOptions(
-        include_columns=[name], column_types={name: _arrow_type("string")}, strings_can_be_null=False))
+    reader = pcsv.open_csv(
+        path,
+        convert_options=pcsv.ConvertOptions(
+            include_columns=[name], column_types={name: _arrow_type("string")}, strings_can_be_null=False
+        ),
+    )
     row = 2
     for batch in reader:
         text = pd.Series(batch.column(0).to_numpy(zero_copy_only=False)).astype(str).str.strip()
@@ -182,10 +236,17 @@ def read_columns(path: Path, columns: dict[str, str], kinds: dict[str, str], nul
     nullable = set(nullable)
     types = {columns[k]: _arrow_type(kinds[k]) for k in columns}
     try:
-        table = pcsv.read_csv(path, read_options=pcsv.ReadOptions(block_size=1 << 24),
-                              convert_options=pcsv.ConvertOptions(
-                                  include_columns=list(types), column_types=types, null_values=["", " "],
-                                  strings_can_be_null=True, quoted_strings_can_be_null=True))
+        table = pcsv.read_csv(
+            path,
+            read_options=pcsv.ReadOptions(block_size=1 << 24),
+            convert_options=pcsv.ConvertOptions(
+                include_columns=list(types),
+                column_types=types,
+                null_values=["", " "],
+                strings_can_be_null=True,
+                quoted_strings_can_be_null=True,
+            ),
+        )
     except pa.ArrowInvalid as exc:
         message = str(exc)
         if "conversion error" in message or "In CSV column" in message:
@@ -249,11 +310,19 @@ class _Writer:
         import pyarrow.parquet as pq
 
         self.target = AtomicTarget(out)
-        self.schema = pa.schema([("frame", pa.int64()), ("time", pa.float64()), ("vehicle", pa.int64()),
-                                 *[(c, pa.float64()) for c in ("x", "y", "vx", "vy", "heading")],
-                                 ("lane", pa.int64()), ("crashed", pa.bool_()), ("kind", pa.string()),
-                                 ("is_mission", pa.bool_())],
-                                metadata={b"socialdrive.trajectory": json.dumps(header, default=str).encode()})
+        self.schema = pa.schema(
+            [
+                ("frame", pa.int64()),
+                ("time", pa.float64()),
+                ("vehicle", pa.int64()),
+                *[(c, pa.float64()) for c in ("x", "y", "vx", "vy", "heading")],
+                ("lane", pa.int64()),
+                ("crashed", pa.bool_()),
+                ("kind", pa.string()),
+                ("is_mission", pa.bool_()),
+            ],
+            metadata={b"socialdrive.trajectory": json.dumps(header, default=str).encode()},
+        )
         self.writer = pq.ParquetWriter(self.target.tmp, self.schema)
 
     def add(self, columns: dict[str, np.ndarray]) -> None:
@@ -262,8 +331,12 @@ class _Writer:
         n = len(columns["frame"])
         if not n:
             return
-        arrays = [pa.array(np.full(n, "HV", dtype=object), type=pa.string()) if c == "kind"
-                  else pa.array(columns[c], type=self.schema.field(c).type) for c in OUTPUT_COLUMNS]
+        arrays = [
+            pa.array(np.full(n, "HV", dtype=object), type=pa.string())
+            if c == "kind"
+            else pa.array(columns[c], type=self.schema.field(c).type)
+            for c in OUTPUT_COLUMNS
+        ]
         self.writer.write_table(pa.Table.from_arrays(arrays, schema=self.schema))
 
     def close(self) -> Path:
@@ -301,7 +374,7 @@ def smooth_positions(values: np.ndarray, dt: float, sigma: float = NGSIM_SMOOTHI
     width = sigma / dt
     pad = int(4 * width + 0.5)  # gaussian_filter1d's default truncation: 4 standard deviations
     padded = np.pad(values, pad, mode="reflect", reflect_type="odd")
-    return gaussian_filter1d(padded, width, mode="nearest")[pad:pad + len(values)]
+    return gaussian_filter1d(padded, width, mode="nearest")[pad : pad + len(values)]
 
 
 def _derivative(values: np.ndarray, frames: np.ndarray, dt: float) -> np.ndarray:
@@ -310,8 +383,20 @@ def _derivative(values: np.ndarray, frames: np.ndarray, dt: float) -> np.ndarray
     return np.gradient(values, frames * dt)
 
 
-def _convert(writer: _Writer, starts: np.ndarray, stops: np.ndarray, frame: np.ndarray, x: np.ndarray,
-             y: np.ndarray, lane: np.ndarray, dt: float, smooth: bool, vx=None, vy=None, bar=None) -> None:
+def _convert(
+    writer: _Writer,
+    starts: np.ndarray,
+    stops: np.ndarray,
+    frame: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    lane: np.ndarray,
+    dt: float,
+    smooth: bool,
+    vx=None,
+    vy=None,
+    bar=None,
+) -> None:
     """Write vehicles ``k`` = rows ``starts[k]:stops[k]`` (already in output coordinates: centre x,
     y [m], frames unique over the file). ``smooth``: Gaussian-smoothed positions and their central
     differences as velocities (NGSIM); else the given ``vx, vy`` (highD)."""
@@ -326,9 +411,21 @@ def _convert(writer: _Writer, starts: np.ndarray, stops: np.ndarray, frame: np.n
         else:
             px, py, ux, uy = x[a:b], y[a:b], vx[a:b], vy[a:b]
         m = b - a
-        buffer.append({"frame": f, "time": f * dt, "vehicle": np.full(m, k, dtype=np.int64), "x": px, "y": py,
-                       "vx": ux, "vy": uy, "heading": np.arctan2(uy, ux), "lane": lane[a:b],
-                       "crashed": np.zeros(m, dtype=bool), "is_mission": np.zeros(m, dtype=bool)})
+        buffer.append(
+            {
+                "frame": f,
+                "time": f * dt,
+                "vehicle": np.full(m, k, dtype=np.int64),
+                "x": px,
+                "y": py,
+                "vx": ux,
+                "vy": uy,
+                "heading": np.arctan2(uy, ux),
+                "lane": lane[a:b],
+                "crashed": np.zeros(m, dtype=bool),
+                "is_mission": np.zeros(m, dtype=bool),
+            }
+        )
         held += m
         if held >= ROW_GROUP or b == n:
             writer.add({c: np.concatenate([part[c] for part in buffer]) for c in buffer[0]})
@@ -351,8 +448,15 @@ def _write(out: Path, header: dict[str, Any], convert, rows: int, progress: bool
 
 
 # -- checks shared by both formats -----------------------------------------------------------------
-def _check_duplicates(path: Path, starts: np.ndarray, frame: np.ndarray, values: Sequence[np.ndarray],
-                      rows: np.ndarray, label, hint: str = "") -> np.ndarray:
+def _check_duplicates(
+    path: Path,
+    starts: np.ndarray,
+    frame: np.ndarray,
+    values: Sequence[np.ndarray],
+    rows: np.ndarray,
+    label,
+    hint: str = "",
+) -> np.ndarray:
     """Keep-mask of sorted rows: exact repeats of a (vehicle, frame) row are dropped; two rows of one
     vehicle and frame that differ are a TracksFileError naming both rows."""
     n = len(frame)
@@ -369,14 +473,17 @@ def _check_duplicates(path: Path, starts: np.ndarray, frame: np.ndarray, values:
     if not same.all():
         i = int(idx[~same][0])
         k = int(np.searchsorted(starts, i, side="right") - 1)
-        raise TracksFileError(f"{_where(path, int(rows[i]))}: {label(k)} has two different rows for frame "
-                              f"{int(frame[i])} (rows {int(min(rows[i], rows[i - 1]))} and "
-                              f"{int(max(rows[i], rows[i - 1]))}){hint}")
+        raise TracksFileError(
+            f"{_where(path, int(rows[i]))}: {label(k)} has two different rows for frame "
+            f"{int(frame[i])} (rows {int(min(rows[i], rows[i - 1]))} and "
+            f"{int(max(rows[i], rows[i - 1]))}){hint}"
+        )
     return ~repeat
 
 
-def _check_counts(path: Path, counts: np.ndarray, expected: np.ndarray | None, last_row: int, label,
-                  column: str, partial: str) -> tuple[np.ndarray, int]:
+def _check_counts(
+    path: Path, counts: np.ndarray, expected: np.ndarray | None, last_row: int, label, column: str, partial: str
+) -> tuple[np.ndarray, int]:
     """Vehicles to keep given rows found (``counts``) against the file's own count (``expected``,
     ``Total_Frames`` / ``numFrames``). Fewer rows: ``partial`` "error" (a TracksFileError: a file
     cut short, or an excerpt), "drop" (leave those vehicles out) or "keep". More rows than the
@@ -387,14 +494,18 @@ def _check_counts(path: Path, counts: np.ndarray, expected: np.ndarray | None, l
     more = np.flatnonzero(counts > expected)
     if len(more):
         k = int(more[0])
-        raise TracksFileError(f"{_where(path, None, column)}: {label(k)} has {int(counts[k])} rows but {column} says "
-                              f"{int(expected[k])} (two vehicles under one id?)")
+        raise TracksFileError(
+            f"{_where(path, None, column)}: {label(k)} has {int(counts[k])} rows but {column} says "
+            f"{int(expected[k])} (two vehicles under one id?)"
+        )
     short = np.flatnonzero(counts < expected)
     if len(short) and partial == "error":
         k = int(short[0])
-        raise TracksFileError(f"{_where(path, last_row)}: truncated: {label(k)} has {int(counts[k])} of its "
-                              f"{int(expected[k])} rows ({column}); {len(short)} vehicle(s) miss rows "
-                              "(a file cut short or an excerpt; partial: error | drop | keep)")
+        raise TracksFileError(
+            f"{_where(path, last_row)}: truncated: {label(k)} has {int(counts[k])} of its "
+            f"{int(expected[k])} rows ({column}); {len(short)} vehicle(s) miss rows "
+            "(a file cut short or an excerpt; partial: error | drop | keep)"
+        )
     if partial == "drop":
         keep[short] = False
     return keep, int(len(short))
@@ -409,8 +520,9 @@ def _check_codes(path: Path, values: np.ndarray, accepted, rows: np.ndarray, col
         raise TracksFileError(f"{_where(path, int(rows[i]), column)}: {int(values[i])} is not {expected}")
 
 
-def _per_vehicle(path: Path, values: np.ndarray, starts: np.ndarray, counts: np.ndarray, rows: np.ndarray, label,
-                 column: str) -> np.ndarray:
+def _per_vehicle(
+    path: Path, values: np.ndarray, starts: np.ndarray, counts: np.ndarray, rows: np.ndarray, label, column: str
+) -> np.ndarray:
     """The one value per vehicle of a column the file repeats on every row (``Total_Frames``,
     ``Direction``); a vehicle whose rows disagree is a TracksFileError naming the row."""
     first = values[starts]
@@ -418,8 +530,8 @@ def _per_vehicle(path: Path, values: np.ndarray, starts: np.ndarray, counts: np.
     if len(changes):
         i = int(changes[0])
         k = int(np.searchsorted(starts, i, side="right") - 1)
-        raise TracksFileError(f"{_where(path, int(rows[i]), column)}: {label(k)} changes its {column} from "
-                              f"{int(first[k])} to {int(values[i])}")
+        raise TracksFileError(
+            f"{_where(path, int(rows[i]), column)}: {label(k)} changes its {column} from "
+            f"{int(first[k])} to {int(values[i])}"
+        )
     return first
-
-

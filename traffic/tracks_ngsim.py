@@ -2,6 +2,7 @@
 docstring there): vehicles keyed by (location, recording period, ``Vehicle_ID``), the period from
 the frame clock, ``Direction`` honoured, ``Total_Frames`` checked, ``--list`` of what a file holds.
 """
+
 from __future__ import annotations
 
 import time
@@ -12,14 +13,36 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .tracks_io import (BLOCK_GAP, FEET, NGSIM_DIRECTIONS, NGSIM_FRAME_RATE, NGSIM_OPTIONAL, NGSIM_REQUIRED,
-                        NGSIM_TIME_ZONES, PARTIAL, PERIOD_TOLERANCE, TracksFileError, _check_codes, _check_counts,
-                        _check_duplicates, _column, _convert, _per_vehicle, _where, _write, canonical_name,
-                        match_columns, read_columns, read_header, run_starts)
+from .tracks_io import (
+    BLOCK_GAP,
+    FEET,
+    NGSIM_DIRECTIONS,
+    NGSIM_FRAME_RATE,
+    NGSIM_OPTIONAL,
+    NGSIM_REQUIRED,
+    NGSIM_TIME_ZONES,
+    PARTIAL,
+    PERIOD_TOLERANCE,
+    TracksFileError,
+    _check_codes,
+    _check_counts,
+    _check_duplicates,
+    _column,
+    _convert,
+    _per_vehicle,
+    _where,
+    _write,
+    canonical_name,
+    match_columns,
+    read_columns,
+    read_header,
+    run_starts,
+)
 
 
-def recording_periods(location: np.ndarray, global_time: np.ndarray, frame: np.ndarray,
-                      tolerance: int = PERIOD_TOLERANCE) -> np.ndarray:
+def recording_periods(
+    location: np.ndarray, global_time: np.ndarray, frame: np.ndarray, tolerance: int = PERIOD_TOLERANCE
+) -> np.ndarray:
     """The recording period (1, 2, ... in time order, per location) of every NGSIM row.
 
     Within one period the frame clock is ``Global_Time = t0 + 100 Frame_ID`` [ms] (10 Hz), so
@@ -60,12 +83,12 @@ def _local_time(ms: float, location: str) -> str:
 class _Ngsim:
     """An NGSIM file read, keyed and sorted (see :func:`_read_ngsim`)."""
 
-    table: Any                 # pyarrow Table, sorted by (location, period, vehicle, frame)
-    locations: list[str]       # location names (lower case; "" without a Location column)
-    loc: np.ndarray            # per row: index into ``locations``
-    period: np.ndarray         # per row: period number
-    columns: dict[str, str]    # canonical -> file spelling
-    rows: int                  # data rows of the file
+    table: Any  # pyarrow Table, sorted by (location, period, vehicle, frame)
+    locations: list[str]  # location names (lower case; "" without a Location column)
+    loc: np.ndarray  # per row: index into ``locations``
+    period: np.ndarray  # per row: period number
+    columns: dict[str, str]  # canonical -> file spelling
+    rows: int  # data rows of the file
 
 
 def _read_ngsim(path: Path, wanted: dict[str, str]) -> _Ngsim:
@@ -73,8 +96,9 @@ def _read_ngsim(path: Path, wanted: dict[str, str]) -> _Ngsim:
     import pyarrow.compute as pc
 
     header = read_header(path)
-    columns = match_columns(path, header, [k for k in wanted if k in NGSIM_REQUIRED],
-                            [k for k in wanted if k not in NGSIM_REQUIRED])
+    columns = match_columns(
+        path, header, [k for k in wanted if k in NGSIM_REQUIRED], [k for k in wanted if k not in NGSIM_REQUIRED]
+    )
     kinds = {k: wanted[k] for k in columns}
     table = read_columns(path, columns, kinds, nullable=[k for k in columns if k in NGSIM_OPTIONAL])
     n = table.num_rows
@@ -98,11 +122,24 @@ def _read_ngsim(path: Path, wanted: dict[str, str]) -> _Ngsim:
     else:
         period = np.ones(n, dtype=np.int64)
     table = table.append_column("_loc", pa.array(loc)).append_column("_period", pa.array(period))
-    order = pc.sort_indices(table, sort_keys=[("_loc", "ascending"), ("_period", "ascending"),
-                                             ("vehicle_id", "ascending"), ("frame_id", "ascending")])
+    order = pc.sort_indices(
+        table,
+        sort_keys=[
+            ("_loc", "ascending"),
+            ("_period", "ascending"),
+            ("vehicle_id", "ascending"),
+            ("frame_id", "ascending"),
+        ],
+    )
     table = table.take(order)
-    return _Ngsim(table=table, locations=locations, loc=_column(table, "_loc"), period=_column(table, "_period"),
-                  columns=columns, rows=n)
+    return _Ngsim(
+        table=table,
+        locations=locations,
+        loc=_column(table, "_loc"),
+        period=_column(table, "_period"),
+        columns=columns,
+        rows=n,
+    )
 
 
 def _select(path: Path, data: _Ngsim, location: Sequence[str] | None, period: Sequence[int] | None) -> np.ndarray:
@@ -115,17 +152,21 @@ def _select(path: Path, data: _Ngsim, location: Sequence[str] | None, period: Se
             key = canonical_name(name)
             if key not in data.locations:
                 held = ", ".join(x or "(no Location column)" for x in data.locations)
-                raise TracksFileError(f"{_where(path, None, data.columns.get('location', 'Location'))}: location "
-                                      f"{name!r} is not in the file (it holds: {held})")
+                raise TracksFileError(
+                    f"{_where(path, None, data.columns.get('location', 'Location'))}: location "
+                    f"{name!r} is not in the file (it holds: {held})"
+                )
             wanted.append(data.locations.index(key))
         mask &= np.isin(data.loc, wanted)
     if period:
         held = sorted(set(data.period[mask].tolist()))
         for p in period:
             if int(p) not in held:
-                raise TracksFileError(f"{_where(path)}: period {p} is not in the "
-                                      f"{'selected locations' if location else 'file'} (periods: "
-                                      f"{', '.join(map(str, held))}; see import-tracks --list)")
+                raise TracksFileError(
+                    f"{_where(path)}: period {p} is not in the "
+                    f"{'selected locations' if location else 'file'} (periods: "
+                    f"{', '.join(map(str, held))}; see import-tracks --list)"
+                )
         mask &= np.isin(data.period, [int(p) for p in period])
     if not mask.any():
         raise TracksFileError(f"{_where(path)}: no rows left after the location / period choice")
@@ -137,11 +178,19 @@ def _vehicle_label(data: _Ngsim, vid: np.ndarray, first: np.ndarray):
         i = int(first[k])
         where = ", ".join(x for x in (data.locations[data.loc[i]], f"period {int(data.period[i])}") if x)
         return f"vehicle {int(vid[i])} ({where})"
+
     return label
 
 
-def import_ngsim(path, out, *, location: Sequence[str] | None = None, period: Sequence[int] | None = None,
-                 partial: str = "error", progress: bool = True) -> dict[str, Any]:
+def import_ngsim(
+    path,
+    out,
+    *,
+    location: Sequence[str] | None = None,
+    period: Sequence[int] | None = None,
+    partial: str = "error",
+    progress: bool = True,
+) -> dict[str, Any]:
     """An NGSIM CSV to a Trajectory Parquet file (module docstring); ``location`` / ``period``
     keep only those (names without regard to case; period numbers as :func:`list_tracks` gives)."""
     import pyarrow as pa
@@ -158,34 +207,48 @@ def import_ngsim(path, out, *, location: Sequence[str] | None = None, period: Se
     local_x, local_y = _column(table, "local_x") * FEET, _column(table, "local_y") * FEET
     starts = run_starts(loc, per, vid)
     label = _vehicle_label(data, vid, starts)
-    hint = ("" if "global_time" in data.columns else
-            " (no Global_Time column: a Vehicle_ID reused in another recording period cannot be told apart)")
+    hint = (
+        ""
+        if "global_time" in data.columns
+        else " (no Global_Time column: a Vehicle_ID reused in another recording period cannot be told apart)"
+    )
     keep_rows = _check_duplicates(path, starts, frame, (local_x, local_y), rows, label, hint)
     duplicates = int((~keep_rows).sum())
     if duplicates:
         table, loc, per, vid, frame, rows, local_x, local_y = (
             a.filter(pa.array(keep_rows)) if a is table else a[keep_rows]
-            for a in (table, loc, per, vid, frame, rows, local_x, local_y))
+            for a in (table, loc, per, vid, frame, rows, local_x, local_y)
+        )
         starts = run_starts(loc, per, vid)
         label = _vehicle_label(data, vid, starts)
     stops = np.r_[starts[1:], len(vid)]
     counts = stops - starts
     total = None
     if "total_frames" in data.columns and table.column("total_frames").null_count == 0:
-        total = _per_vehicle(path, _column(table, "total_frames"), starts, counts, rows, label,
-                             data.columns["total_frames"])
-    keep, n_short = _check_counts(path, counts, total, data.rows + 1, label,
-                                  data.columns.get("total_frames", "Total_Frames"), partial)
-    direction = (_column(table, "direction", fill=0) if "direction" in data.columns
-                 else np.zeros(len(vid), dtype=np.int64))
-    _check_codes(path, direction, NGSIM_DIRECTIONS, rows, data.columns.get("direction", "Direction"),
-                 "a direction (accepted: 1 east, 2 north, 3 west, 4 south, or blank)")
+        total = _per_vehicle(
+            path, _column(table, "total_frames"), starts, counts, rows, label, data.columns["total_frames"]
+        )
+    keep, n_short = _check_counts(
+        path, counts, total, data.rows + 1, label, data.columns.get("total_frames", "Total_Frames"), partial
+    )
+    direction = (
+        _column(table, "direction", fill=0) if "direction" in data.columns else np.zeros(len(vid), dtype=np.int64)
+    )
+    _check_codes(
+        path,
+        direction,
+        NGSIM_DIRECTIONS,
+        rows,
+        data.columns.get("direction", "Direction"),
+        "a direction (accepted: 1 east, 2 north, 3 west, 4 south, or blank)",
+    )
     dir_v = _per_vehicle(path, direction, starts, counts, rows, label, data.columns.get("direction", "Direction"))
     if not keep.all():
         row_keep = np.repeat(keep, counts)
         table, loc, per, vid, frame, rows, local_x, local_y, direction = (
             a.filter(pa.array(row_keep)) if a is table else a[row_keep]
-            for a in (table, loc, per, vid, frame, rows, local_x, local_y, direction))
+            for a in (table, loc, per, vid, frame, rows, local_x, local_y, direction)
+        )
         starts, counts, dir_v = run_starts(loc, per, vid), counts[keep], dir_v[keep]
         stops = np.r_[starts[1:], len(vid)]
     if not len(vid):
@@ -216,45 +279,90 @@ def import_ngsim(path, out, *, location: Sequence[str] | None = None, period: Se
     for a, b in zip(block_starts, block_stops):
         lo, hi = int(frame[a:b].min()), int(frame[a:b].max())
         out_frame[a:b] = frame[a:b] - lo + base
-        gt = (_column(table.slice(int(a), int(b - a)), "global_time", fill=0) if "global_time" in data.columns
-              else None)
-        blocks.append({"location": data.locations[loc[a]], "period": int(per[a]), "first_frame": base,
-                       "last_frame": base + hi - lo, "frame_id_first": lo, "frame_id_last": hi,
-                       "start": _local_time(float(gt.min()), data.locations[loc[a]]) if gt is not None and gt.max() > 0
-                       else None})
+        gt = _column(table.slice(int(a), int(b - a)), "global_time", fill=0) if "global_time" in data.columns else None
+        blocks.append(
+            {
+                "location": data.locations[loc[a]],
+                "period": int(per[a]),
+                "first_frame": base,
+                "last_frame": base + hi - lo,
+                "frame_id_first": lo,
+                "frame_id_last": hi,
+                "start": _local_time(float(gt.min()), data.locations[loc[a]])
+                if gt is not None and gt.max() > 0
+                else None,
+            }
+        )
         base += hi - lo + 1 + BLOCK_GAP
     dt = 1.0 / NGSIM_FRAME_RATE
     n_frames = int(out_frame.max()) + 1
     first_row = starts
-    vehicle_class = (_column(table, "v_class", fill=0)[first_row].astype(str).tolist() if "v_class" in data.columns
-                     else [""] * n)
+    vehicle_class = (
+        _column(table, "v_class", fill=0)[first_row].astype(str).tolist() if "v_class" in data.columns else [""] * n
+    )
     dir_names = [("+x" if d == 0 else NGSIM_DIRECTIONS[int(d)]) for d in dir_v]
-    header = {"n_frames": n_frames, "n_vehicles": n, "dt": dt, "kind": ["HV"] * n, "is_mission": [False] * n,
-              "mission_status": "none",
-              "meta": {"source": {"format": "ngsim", "files": [path.name], "frame_rate": NGSIM_FRAME_RATE,
-                                  "columns": data.columns, "rows": data.rows, "duplicates_dropped": duplicates,
-                                  "partial": partial},
-                       "blocks": blocks, "vehicle_id": vid[starts].astype(int).tolist(),
-                       "location": [data.locations[i] for i in loc[starts]],
-                       "period": per[starts].astype(int).tolist(),
-                       "length": np.round(sizes["v_length"], 4).tolist(),
-                       "width": np.round(sizes["v_width"], 4).tolist(), "direction": dir_names,
-                       "vehicle_class": vehicle_class,
-                       "position": "vehicle centre [m]; every direction normalised to drive towards +x"}}
-    _write(out, header, lambda w, bar: _convert(w, starts, stops, out_frame, x, y, lane, dt, True, bar=bar),
-           len(vid), progress, f"import {path.name}")
+    header = {
+        "n_frames": n_frames,
+        "n_vehicles": n,
+        "dt": dt,
+        "kind": ["HV"] * n,
+        "is_mission": [False] * n,
+        "mission_status": "none",
+        "meta": {
+            "source": {
+                "format": "ngsim",
+                "files": [path.name],
+                "frame_rate": NGSIM_FRAME_RATE,
+                "columns": data.columns,
+                "rows": data.rows,
+                "duplicates_dropped": duplicates,
+                "partial": partial,
+            },
+            "blocks": blocks,
+            "vehicle_id": vid[starts].astype(int).tolist(),
+            "location": [data.locations[i] for i in loc[starts]],
+            "period": per[starts].astype(int).tolist(),
+            "length": np.round(sizes["v_length"], 4).tolist(),
+            "width": np.round(sizes["v_width"], 4).tolist(),
+            "direction": dir_names,
+            "vehicle_class": vehicle_class,
+            "position": "vehicle centre [m]; every direction normalised to drive towards +x",
+        },
+    }
+    _write(
+        out,
+        header,
+        lambda w, bar: _convert(w, starts, stops, out_frame, x, y, lane, dt, True, bar=bar),
+        len(vid),
+        progress,
+        f"import {path.name}",
+    )
     summary = _summarise(np.array([data.locations[i] for i in loc[starts]]), per[starts], counts)
-    return {"out": str(out), "format": "ngsim", "vehicles": n, "frames": n_frames, "rows": int(len(vid)),
-            "dt": dt, "seconds": time.perf_counter() - start, "duplicates_dropped": duplicates,
-            "partial_vehicles": n_short, "total_frames_checked": total is not None, "locations": summary, "blocks": blocks}
+    return {
+        "out": str(out),
+        "format": "ngsim",
+        "vehicles": n,
+        "frames": n_frames,
+        "rows": int(len(vid)),
+        "dt": dt,
+        "seconds": time.perf_counter() - start,
+        "duplicates_dropped": duplicates,
+        "partial_vehicles": n_short,
+        "total_frames_checked": total is not None,
+        "locations": summary,
+        "blocks": blocks,
+    }
 
 
 def _summarise(locations: np.ndarray, periods: np.ndarray, counts: np.ndarray) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name in sorted(set(locations.tolist())):
         m = locations == name
-        out[name] = {"vehicles": int(m.sum()), "rows": int(counts[m].sum()),
-                     "periods": sorted(set(periods[m].astype(int).tolist()))}
+        out[name] = {
+            "vehicles": int(m.sum()),
+            "rows": int(counts[m].sum()),
+            "periods": sorted(set(periods[m].astype(int).tolist())),
+        }
     return out
 
 
@@ -262,8 +370,11 @@ def list_ngsim(path) -> dict[str, Any]:
     """What an NGSIM file holds: per location and period the vehicles, rows and time span (first
     and last ``Global_Time`` as local clock time, and the duration), without converting it."""
     path = Path(path)
-    wanted = {k: v for k, v in {**NGSIM_REQUIRED, **NGSIM_OPTIONAL}.items()
-              if k in ("vehicle_id", "frame_id", "global_time", "location", "total_frames")}
+    wanted = {
+        k: v
+        for k, v in {**NGSIM_REQUIRED, **NGSIM_OPTIONAL}.items()
+        if k in ("vehicle_id", "frame_id", "global_time", "location", "total_frames")
+    }
     header = read_header(path)
     match_columns(path, header, NGSIM_REQUIRED)  # the same columns an import needs
     data = _read_ngsim(path, wanted)
@@ -276,8 +387,11 @@ def list_ngsim(path) -> dict[str, Any]:
         name = data.locations[data.loc[a]]
         p = int(data.period[a])
         entry = out["locations"].setdefault(name, {"periods": {}})
-        info = {"vehicles": int(len(run_starts(vid[a:b]))), "rows": int(b - a),
-                "frames": int(frame[a:b].max() - frame[a:b].min() + 1)}
+        info = {
+            "vehicles": int(len(run_starts(vid[a:b]))),
+            "rows": int(b - a),
+            "frames": int(frame[a:b].max() - frame[a:b].min() + 1),
+        }
         if has_time and gt[a:b].max() > 0:
             t0, t1 = float(gt[a:b].min()), float(gt[a:b].max())
             info.update(start=_local_time(t0, name), end=_local_time(t1, name), seconds=(t1 - t0) / 1000.0)
@@ -286,5 +400,3 @@ def list_ngsim(path) -> dict[str, Any]:
         entry["vehicles"] = sum(p["vehicles"] for p in entry["periods"].values())
         entry["rows"] = sum(p["rows"] for p in entry["periods"].values())
     return out
-
-

@@ -15,6 +15,7 @@ Savitzky-Golay derivative of the noisy positions, as a tracker would give it). W
 prior or leader noise): per mode and field, identified fits and how many of their
 intervals hold the true value.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,15 +38,27 @@ NOISE = 0.1  # [m]
 def main(argv=None) -> int:
     from scipy.signal import savgol_filter
 
-    from socialdrive.calibration.idm_fit import FIT_FIELDS, FitConfig, Prior, fit_episode, literature_prior, simulate_gap
+    from socialdrive.calibration.idm_fit import (
+        FIT_FIELDS,
+        FitConfig,
+        Prior,
+        fit_episode,
+        literature_prior,
+        simulate_gap,
+    )
     from socialdrive.calibration.synthetic import leader_speed
     from socialdrive.traffic import presets
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--draws", type=int, default=20)
     parser.add_argument("--prior", choices=("literature", "none"), default="literature")
-    parser.add_argument("--leader-noise", type=float, default=NOISE, metavar="M",
-                        help=f"measurement noise on the leader's positions [m] (default {NOISE:g}, as the follower's)")
+    parser.add_argument(
+        "--leader-noise",
+        type=float,
+        default=NOISE,
+        metavar="M",
+        help=f"measurement noise on the leader's positions [m] (default {NOISE:g}, as the follower's)",
+    )
     args = parser.parse_args(argv)
     if args.draws < 1:
         parser.error(f"--draws {args.draws}: must be >= 1")
@@ -54,7 +67,14 @@ def main(argv=None) -> int:
     prior = literature_prior() if args.prior == "literature" else Prior()
     v_l = leader_speed(40.0, DT, np.random.default_rng(5))
     x_l = 60.0 + np.concatenate(([0.0], np.cumsum(v_l[:-1]) * DT))
-    out: dict = {"prior": args.prior, "draws": args.draws, "noise_m": NOISE, "leader_noise_m": args.leader_noise, "dt": DT, "modes": {}}
+    out: dict = {
+        "prior": args.prior,
+        "draws": args.draws,
+        "noise_m": NOISE,
+        "leader_noise_m": args.leader_noise,
+        "dt": DT,
+        "modes": {},
+    }
     for mode in ("exact", "derived"):
         counts = {f: {"identified": 0, "covered": 0} for f in FIT_FIELDS}
         for name, truth in presets.paper().items():
@@ -65,8 +85,16 @@ def main(argv=None) -> int:
                 nl = x_l + args.leader_noise * rng.standard_normal(len(x_l))
                 nf = x_f + rng.normal(0, NOISE, len(x_l))
                 lead_v = v_l if mode == "exact" else savgol_filter(nl, 11, 2, deriv=1, delta=DT)
-                fit = fit_episode(nl, lead_v, nf, DT, 5.0, follower_v=savgol_filter(nf, 11, 2, deriv=1, delta=DT),
-                                  config=FitConfig(fit_dt=DT), prior=prior)
+                fit = fit_episode(
+                    nl,
+                    lead_v,
+                    nf,
+                    DT,
+                    5.0,
+                    follower_v=savgol_filter(nf, 11, 2, deriv=1, delta=DT),
+                    config=FitConfig(fit_dt=DT),
+                    prior=prior,
+                )
                 for f in FIT_FIELDS:
                     per_preset = counts[f].setdefault("by_preset", {}).setdefault(name, [0, 0])  # identified, covered
                     if fit[f"{f}_identified"]:
@@ -77,12 +105,21 @@ def main(argv=None) -> int:
                         counts[f]["covered"] += inside
         total_i = sum(c["identified"] for c in counts.values())
         total_c = sum(c["covered"] for c in counts.values())
-        out["modes"][mode] = {"fields": counts, "identified": total_i, "covered": total_c,
-                              "coverage": total_c / max(total_i, 1)}
-        print(f"leader speed {mode}: " + "; ".join(f"{f} {c['covered']}/{c['identified']}" for f, c in counts.items())
-              + f"; all {total_c}/{total_i} = {total_c / max(total_i, 1):.1%}", flush=True)
+        out["modes"][mode] = {
+            "fields": counts,
+            "identified": total_i,
+            "covered": total_c,
+            "coverage": total_c / max(total_i, 1),
+        }
+        print(
+            f"leader speed {mode}: "
+            + "; ".join(f"{f} {c['covered']}/{c['identified']}" for f, c in counts.items())
+            + f"; all {total_c}/{total_i} = {total_c / max(total_i, 1):.1%}",
+            flush=True,
+        )
     suffix = ("" if args.prior == "literature" else f"_{args.prior}") + (
-        "" if args.leader_noise == NOISE else f"_leader{args.leader_noise:g}")
+        "" if args.leader_noise == NOISE else f"_leader{args.leader_noise:g}"
+    )
     target = f"coverage_controlled{suffix}.json"
     (HERE / "results" / target).write_text(json.dumps(out, indent=2) + "\n")
     return 0

@@ -9,6 +9,7 @@ in a fresh process so that peak memory is its own: ``list_tracks`` (= ``import-t
 ``import_tracks`` of the whole file (= ``import-tracks FILE --out OUT``). Writes
 ``results/ngsim_fullsize.json`` and deletes the generated CSV and Parquet files (disk is limited).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,15 +33,27 @@ def _stage(queue, name: str, path: str, out: str) -> None:
     start = time.perf_counter()
     if name == "list":
         listing = list_tracks(path)
-        result = {"locations": {k: {"periods": len(v["periods"]), "vehicles": v["vehicles"], "rows": v["rows"]}
-                                for k, v in listing["locations"].items()}, "rows": listing["rows"]}
+        result = {
+            "locations": {
+                k: {"periods": len(v["periods"]), "vehicles": v["vehicles"], "rows": v["rows"]}
+                for k, v in listing["locations"].items()
+            },
+            "rows": listing["rows"],
+        }
     else:
         r = import_tracks(path, "ngsim", out, progress=False)
         result = {k: r[k] for k in ("vehicles", "frames", "rows", "duplicates_dropped", "locations")}
         result["out_bytes"] = os.path.getsize(out)
     usage = resource.getrusage(resource.RUSAGE_SELF)
-    queue.put({"stage": name, "wall_seconds": time.perf_counter() - start,
-               "cpu_seconds": usage.ru_utime + usage.ru_stime, "peak_rss_mb": usage.ru_maxrss / 1024.0, **result})
+    queue.put(
+        {
+            "stage": name,
+            "wall_seconds": time.perf_counter() - start,
+            "cpu_seconds": usage.ru_utime + usage.ru_stime,
+            "peak_rss_mb": usage.ru_maxrss / 1024.0,
+            **result,
+        }
+    )
 
 
 def run_stage(name: str, path: Path, out: Path) -> dict:
@@ -52,8 +65,11 @@ def main(argv=None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scale", type=float, default=1.0, help="share of the full size's vehicles (default 1)")
-    parser.add_argument("--work", default=str(HERE / "results" / "fullsize_work"),
-                        help="folder for the generated files (deleted afterwards)")
+    parser.add_argument(
+        "--work",
+        default=str(HERE / "results" / "fullsize_work"),
+        help="folder for the generated files (deleted afterwards)",
+    )
     parser.add_argument("--keep", action="store_true", help="keep the generated files")
     args = parser.parse_args(argv)
     work = Path(args.work)
@@ -66,12 +82,16 @@ def main(argv=None) -> int:
         info.update(generate_seconds=time.perf_counter() - t, csv_bytes=os.path.getsize(csv_path))
         print(f"generated {info['rows']:,} rows, {info['csv_bytes'] / 1e9:.2f} GB in {info['generate_seconds']:.0f} s")
         listing = run_stage("list", csv_path, out)
-        print(f"list:   {listing['wall_seconds']:.1f} s wall, {listing['cpu_seconds']:.1f} s CPU, "
-              f"peak {listing['peak_rss_mb']:.0f} MB")
+        print(
+            f"list:   {listing['wall_seconds']:.1f} s wall, {listing['cpu_seconds']:.1f} s CPU, "
+            f"peak {listing['peak_rss_mb']:.0f} MB"
+        )
         imported = run_stage("import", csv_path, out)
-        print(f"import: {imported['wall_seconds']:.1f} s wall, {imported['cpu_seconds']:.1f} s CPU, "
-              f"peak {imported['peak_rss_mb']:.0f} MB; {imported['vehicles']:,} vehicles, {imported['rows']:,} rows, "
-              f"{imported['duplicates_dropped']} duplicates dropped, output {imported['out_bytes'] / 1e6:.0f} MB")
+        print(
+            f"import: {imported['wall_seconds']:.1f} s wall, {imported['cpu_seconds']:.1f} s CPU, "
+            f"peak {imported['peak_rss_mb']:.0f} MB; {imported['vehicles']:,} vehicles, {imported['rows']:,} rows, "
+            f"{imported['duplicates_dropped']} duplicates dropped, output {imported['out_bytes'] / 1e6:.0f} MB"
+        )
         result = {"scale": args.scale, "cpus": os.cpu_count(), "generated": info, "list": listing, "import": imported}
         name = "ngsim_fullsize.json" if args.scale == 1.0 else f"ngsim_fullsize_scale{args.scale:g}.json"
         (HERE / "results" / name).write_text(json.dumps(result, indent=2, default=str) + "\n")

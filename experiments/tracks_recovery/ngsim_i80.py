@@ -21,6 +21,7 @@ pipeline found, and over the **recorded pairs** (drivers all of whose episodes f
 
     python experiments/tracks_recovery/ngsim_i80.py --evaluate-only --seeds-check   # only the seeds 1 vs 3 check
 """
+
 from __future__ import annotations
 
 import argparse
@@ -73,23 +74,31 @@ def evaluate(prior: str, keep: list[int] | None = None) -> dict:
     drivers = pd.read_parquet(OUT / prior / "drivers.parquet")
     if keep is not None:
         drivers = drivers[drivers["vehicle"].isin(keep)]
-    rec = {"drivers": int(len(drivers)), "median_rmspe": float(drivers["rmspe"].median()),
-           "median_rmspe_noprior": float(drivers["rmspe_noprior"].median()),
-           "median_n_eff": float(drivers["n_eff"].median()),
-           "stability_median": float(drivers["stability"].median()),
-           "stability_share_1": float((drivers["stability"] >= 1.0).mean()),
-           "uncertain": int(drivers["class_uncertain"].sum()),
-           "classes": {k: int(v) for k, v in drivers["behavior"].value_counts().items()},
-           "direct_T": _median_iqr(drivers["gap_speed_T"]), "direct_s0": _median_iqr(drivers["gap_speed_s0"]),
-           "gap_per_speed": _median_iqr(drivers["gap_per_speed"]), "fields": {}}
+    rec = {
+        "drivers": int(len(drivers)),
+        "median_rmspe": float(drivers["rmspe"].median()),
+        "median_rmspe_noprior": float(drivers["rmspe_noprior"].median()),
+        "median_n_eff": float(drivers["n_eff"].median()),
+        "stability_median": float(drivers["stability"].median()),
+        "stability_share_1": float((drivers["stability"] >= 1.0).mean()),
+        "uncertain": int(drivers["class_uncertain"].sum()),
+        "classes": {k: int(v) for k, v in drivers["behavior"].value_counts().items()},
+        "direct_T": _median_iqr(drivers["gap_speed_T"]),
+        "direct_s0": _median_iqr(drivers["gap_speed_s0"]),
+        "gap_per_speed": _median_iqr(drivers["gap_per_speed"]),
+        "fields": {},
+    }
     for f in FIELDS:
         ok = drivers[f"{f}_identified"].astype(bool)
-        rec["fields"][f] = {"identified": int(ok.sum()), "median_iqr_identified": _median_iqr(drivers.loc[ok, f]),
-                            "median_iqr_all": _median_iqr(drivers[f]),
-                            "noprior_at_bound": int(drivers[f"{f}_noprior_at_bound"].sum()),
-                            "at_bound": int(drivers[f"{f}_at_bound"].sum()),
-                            "statuses": {k: int(v) for k, v in drivers[f"{f}_status"].value_counts().items()},
-                            "published": list(LITERATURE_RANGES[f])}
+        rec["fields"][f] = {
+            "identified": int(ok.sum()),
+            "median_iqr_identified": _median_iqr(drivers.loc[ok, f]),
+            "median_iqr_all": _median_iqr(drivers[f]),
+            "noprior_at_bound": int(drivers[f"{f}_noprior_at_bound"].sum()),
+            "at_bound": int(drivers[f"{f}_at_bound"].sum()),
+            "statuses": {k: int(v) for k, v in drivers[f"{f}_status"].value_counts().items()},
+            "published": list(LITERATURE_RANGES[f]),
+        }
     return rec
 
 
@@ -110,8 +119,11 @@ def seeds_changes(tracks: Path, prior_dir: Path) -> dict:
         out[seeds] = [r if r in CLASSES else s for r, s in zip(rel, stored)]
     changed = int(sum(a != b for a, b in zip(out[1], out[3])))
     vehicles = drivers["vehicle"].astype(int).tolist()
-    return {"drivers": len(params), "changed_between_seeds_1_and_3": changed,
-            "classes": {str(v): [a, b] for v, a, b in zip(vehicles, out[1], out[3])}}
+    return {
+        "drivers": len(params),
+        "changed_between_seeds_1_and_3": changed,
+        "classes": {str(v): [a, b] for v, a, b in zip(vehicles, out[1], out[3])},
+    }
 
 
 def _changed(check: dict, keep: list[int]) -> dict:
@@ -129,13 +141,20 @@ def main(argv=None) -> int:
     from socialdrive.traffic.tracks import import_tracks, list_tracks
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--priors", nargs="+", default=["none", "literature", "population"],
-                        choices=("none", "literature", "population"))
+    parser.add_argument(
+        "--priors",
+        nargs="+",
+        default=["none", "literature", "population"],
+        choices=("none", "literature", "population"),
+    )
     parser.add_argument("--resamples", type=int, default=10)
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--evaluate-only", action="store_true", help="re-read results/ngsim_i80/, no new fit")
-    parser.add_argument("--seeds-check", action="store_true",
-                        help="with --evaluate-only: (re)run the --seeds 1 vs 3 classification of the literature run")
+    parser.add_argument(
+        "--seeds-check",
+        action="store_true",
+        help="with --evaluate-only: (re)run the --seeds 1 vs 3 classification of the literature run",
+    )
     args = parser.parse_args(argv)
     if args.resamples < 0 or args.seeds < 1:
         parser.error(f"--resamples {args.resamples} must be >= 0 and --seeds {args.seeds} >= 1")
@@ -148,21 +167,34 @@ def main(argv=None) -> int:
         pairs_to_layout(pairs, csv_path, seed=0)  # seconds: made again for --evaluate-only too
         listing = list_tracks(csv_path)
         imported = import_tracks(csv_path, None, tracks, progress=False)
-        summary["import"] = {"listing": listing["locations"], "vehicles": imported["vehicles"],
-                             "rows": imported["rows"]}
+        summary["import"] = {
+            "listing": listing["locations"],
+            "vehicles": imported["vehicles"],
+            "rows": imported["rows"],
+        }
         if args.evaluate_only and args.seeds_check and (OUT / "literature" / "drivers.parquet").exists():
             summary["seeds_1_vs_3"] = seeds_changes(tracks, OUT / "literature")
         if not args.evaluate_only:
             for prior in args.priors:
                 t = time.perf_counter()
                 cpu = time.process_time()
-                result = calibrate_from_tracks(tracks, OUT / prior, config=TracksConfig(
-                    prior=prior, resamples=args.resamples, seeds=args.seeds), progress=False)
+                result = calibrate_from_tracks(
+                    tracks,
+                    OUT / prior,
+                    config=TracksConfig(prior=prior, resamples=args.resamples, seeds=args.seeds),
+                    progress=False,
+                )
                 summary.setdefault("runs", {})[prior] = {
-                    "seconds": time.perf_counter() - t, "cpu_seconds": time.process_time() - cpu,
-                    "episodes": result["episodes"], "drivers": result["drivers"]}
-                print(f"{prior}: {result['drivers']} drivers, {result['episodes']} episodes, "
-                      f"{time.perf_counter() - t:.0f} s", flush=True)
+                    "seconds": time.perf_counter() - t,
+                    "cpu_seconds": time.process_time() - cpu,
+                    "episodes": result["episodes"],
+                    "drivers": result["drivers"],
+                }
+                print(
+                    f"{prior}: {result['drivers']} drivers, {result['episodes']} episodes, "
+                    f"{time.perf_counter() - t:.0f} s",
+                    flush=True,
+                )
             if "literature" in args.priors:
                 summary["seeds_1_vs_3"] = seeds_changes(tracks, OUT / "literature")
         for prior in ("none", "literature", "population"):
@@ -181,34 +213,48 @@ def main(argv=None) -> int:
 
 
 def report(summary: dict) -> None:
-    sets = [("all drivers found", summary.get("evaluation", {})),
-            ("recorded pairs", summary.get("evaluation_recorded_pairs", {}))]
+    sets = [
+        ("all drivers found", summary.get("evaluation", {})),
+        ("recorded pairs", summary.get("evaluation_recorded_pairs", {})),
+    ]
     for label, evaluation in sets:
         _report(label, evaluation)
     for key, label in (("seeds_1_vs_3", "all drivers found"), ("seeds_1_vs_3_recorded_pairs", "recorded pairs")):
         if key in summary:
             s = summary[key]
-            print(f"--seeds 1 vs --seeds 3 (literature prior, {label}): {s['changed_between_seeds_1_and_3']} of "
-                  f"{s['drivers']} drivers change class")
+            print(
+                f"--seeds 1 vs --seeds 3 (literature prior, {label}): {s['changed_between_seeds_1_and_3']} of "
+                f"{s['drivers']} drivers change class"
+            )
 
 
 def _report(label: str, evaluation: dict) -> None:
     for prior, rec in evaluation.items():
-        print(f"\n== {label}, prior {prior}: {rec['drivers']} drivers, median spacing RMSPE {rec['median_rmspe']:.3f} "
-              f"(without prior {rec['median_rmspe_noprior']:.3f}), median n_eff {rec['median_n_eff']:.0f}")
-        print(f"{'field':<14} {'identified':>10}  {'median [IQR] identified':<26} {'at bound: no prior':>18} "
-              f"{'with prior':>10}  published")
+        print(
+            f"\n== {label}, prior {prior}: {rec['drivers']} drivers, median spacing RMSPE {rec['median_rmspe']:.3f} "
+            f"(without prior {rec['median_rmspe_noprior']:.3f}), median n_eff {rec['median_n_eff']:.0f}"
+        )
+        print(
+            f"{'field':<14} {'identified':>10}  {'median [IQR] identified':<26} {'at bound: no prior':>18} "
+            f"{'with prior':>10}  published"
+        )
         for f, r in rec["fields"].items():
             m, q1, q3 = r["median_iqr_identified"]
-            print(f"{f:<14} {r['identified']:>10}  {m:>7.2f} [{q1:.2f}, {q3:.2f}]{'':<9} {r['noprior_at_bound']:>18} "
-                  f"{r['at_bound']:>10}  {r['published'][0]:g}-{r['published'][1]:g}")
+            print(
+                f"{f:<14} {r['identified']:>10}  {m:>7.2f} [{q1:.2f}, {q3:.2f}]{'':<9} {r['noprior_at_bound']:>18} "
+                f"{r['at_bound']:>10}  {r['published'][0]:g}-{r['published'][1]:g}"
+            )
         m, q1, q3 = rec["direct_T"]
         s, s1, s3 = rec["direct_s0"]
         g, g1, g3 = rec["gap_per_speed"]
-        print(f"direct gap = s0 + v T, all drivers: T {m:.2f} [{q1:.2f}, {q3:.2f}] s, s0 {s:.2f} [{s1:.2f}, {s3:.2f}] m; "
-              f"measured gap / speed {g:.2f} [{g1:.2f}, {g3:.2f}] s")
-        print(f"classes {rec['classes']}; stability median {rec['stability_median']:.0%}, "
-              f"{rec['stability_share_1']:.0%} of drivers at 100 %, {rec['uncertain']} uncertain (< 80 %)")
+        print(
+            f"direct gap = s0 + v T, all drivers: T {m:.2f} [{q1:.2f}, {q3:.2f}] s, s0 {s:.2f} [{s1:.2f}, {s3:.2f}] m; "
+            f"measured gap / speed {g:.2f} [{g1:.2f}, {g3:.2f}] s"
+        )
+        print(
+            f"classes {rec['classes']}; stability median {rec['stability_median']:.0%}, "
+            f"{rec['stability_share_1']:.0%} of drivers at 100 %, {rec['uncertain']} uncertain (< 80 %)"
+        )
 
 
 if __name__ == "__main__":

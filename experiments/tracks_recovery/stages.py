@@ -2,6 +2,7 @@
 this folder: ``run_in_process(target, *args)`` calls ``target(queue, *args)`` in a spawned
 process and returns the one dict it puts on ``queue``; a stage that dies without a result is a
 RuntimeError naming it (not a wait for ever)."""
+
 from __future__ import annotations
 
 import multiprocessing
