@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The outputs a restructuring must not change, written into OUT (one file per command):
-# simulate on merge and exit for every layout and start rule, evaluate on a shipped network,
+# simulate on merge and exit for every layout and start rule, classify, evaluate on a shipped network,
 # validate-backends --json, and a smoke training's metrics.csv (wall-time columns dropped).
 #
 #   experiments/same_numbers/snapshot.sh OUT        # then: diff -r OUT_BEFORE OUT_AFTER
@@ -25,6 +25,8 @@ done
   --seed 4 --json 2>/dev/null | strip > "$OUT/simulate_merge_mixed_spread.json"
 "$SD" evaluate --checkpoint "$ROOT/data/reference/standard/runs/318044b49fdf" --scenario merge --behavior aggressive \
   --episodes 40 --seed 10000 --json 2>/dev/null | "$PY" -c 'import json,sys; d=json.load(sys.stdin); d.pop("checkpoint"); print(json.dumps(d, sort_keys=True, indent=1))' > "$OUT/evaluate_shipped.json"
+"$SD" classify --params '{"time_headway": 0.5, "max_accel": 6.0}' --scenario merge --json 2>/dev/null > "$OUT/classify.json"
+"$SD" classify --params '{"time_headway": 2.0, "politeness": 0.8}' --scenario exit --json 2>/dev/null > "$OUT/classify_exit.json"
 "$SD" validate-backends --episodes 3 --json --no-sle 2>/dev/null | strip > "$OUT/validate_backends.json"
 rm -rf "$OUT/smoke"
 "$SD" train --profile smoke --out "$OUT/smoke" --no-progress --set episodes=12 > /dev/null 2>&1
