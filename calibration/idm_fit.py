@@ -59,10 +59,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from socialdrive.traffic.drivers import desired_gap, idm_acceleration
-from socialdrive.traffic.params import FIELD_RANGES, DriverParamArrays
+from socialdrive.traffic.drivers import desired_gap
+from socialdrive.traffic.params import FIELD_RANGES
 
+from .idm_intervals import CHI2_95, _profile, estimate_leader_noise, leader_covariance, widen_interval  # noqa: F401
 from .idm_prior import FIT_FIELDS, LITERATURE_RANGES, PRIORS, Prior, literature_prior, population_prior  # noqa: F401
+from .idm_problem import _jacobian, _lm, _polish, _population, _Problem, simulate_gap, simulate_gaps  # noqa: F401
 
 DEFAULT_BOUNDS = {
     "desired_speed": (10.0, 50.0),
@@ -91,7 +93,6 @@ __all__ = [
     "simulate_gap",
     "simulate_gaps",
 ]
-CHI2_95 = 3.841458820694124  # chi-square quantile, 1 degree of freedom, 0.95
 STATUSES = ("identified", "wide", "at bound", "never approached", "congested")
 #: the cautious driver whose reaction a free-flow gap must also be too far for: the top of the
 #: published T0 and d0 ranges, the bottom of the accelerations'
@@ -117,6 +118,9 @@ class FitConfig:
     initial_x: float = 2.0  # [m] their bounds: +- this ...
     initial_v: float = 2.0  # [m/s] ... and +- this
     accel_exponent: float = 4.0  # delta, not fitted
+    leader_noise: float | None = None  # [m] the leader's position noise; None: estimated from its positions
+    leader_speed_window: float = 1.0  # [s] the leader's speed: Savitzky-Golay derivative of this window; 0: not derived
+    leader_draws: int = 200  # perturbations of the leader propagated into the intervals (0: none)
 
     def __post_init__(self):
         unknown = set(self.bounds) - set(FIT_FIELDS)
@@ -136,6 +140,12 @@ class FitConfig:
         for name in ("popsize", "maxiter", "lm_iterations"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be >= 1")
+        if self.leader_noise is not None and not self.leader_noise >= 0:
+            raise ValueError(f"leader_noise={self.leader_noise!r} must be >= 0 m (or None: estimated)")
+        if not self.leader_speed_window >= 0 or int(self.leader_draws) < 0:
+            raise ValueError(
+                f"leader_speed_window={self.leader_speed_window!r} s and leader_draws={self.leader_draws!r} must be >= 0"
+            )
         if not 0 < self.max_interval_share <= 1:
             raise ValueError(f"max_interval_share={self.max_interval_share!r} must be in (0, 1]")
 
@@ -149,44 +159,6 @@ class FitConfig:
         if self.initial_state:
             lo, hi = lo + [-self.initial_x, -self.initial_v], hi + [self.initial_x, self.initial_v]
         return np.array(lo), np.array(hi)
-
-
-def _population(values: np.ndarray, accel_exponent: float) -> DriverParamArrays:
-    """DriverParamArrays of S candidates from a (len(FIT_FIELDS), S) array (MOBIL fields unused)."""
-    s = values.shape[1]
-    fixed = {name: np.zeros(s) for name in ("politeness", "lane_change_threshold", "safe_braking")}
-    return DriverParamArrays(
-        **fixed, **{name: values[i] for i, name in enumerate(FIT_FIELDS)}, accel_exponent=np.full(s, accel_exponent)
-    )
-
-
-def simulate_gaps(params, leader_x, leader_v, x0: float, v0: float, dt: float, length: float) -> np.ndarray:
-    """Gaps [m] of IDM followers (one per candidate of ``params``) behind a recorded leader.
-
-    ``leader_x``, ``leader_v``: (K,) the leader's centre [m] and speed [m/s] every ``dt`` s;
-    ``x0``, ``v0``: the follower's centre and speed at step 0 (scalars, or one per candidate); ``length``: half the sum of both
-    vehicles' lengths [m], so gap = leader_x - x - length. Returns (K, S): step 0 is the recorded
-    start. Ballistic update with speeds clipped at 0 (no reversing).
-    """
-    leader_x = np.asarray(leader_x, dtype=float)
-    leader_v = np.asarray(leader_v, dtype=float)
-    s = len(np.atleast_1d(params.time_headway))
-    x = np.broadcast_to(np.asarray(x0, dtype=float), (s,)).copy()
-    v = np.broadcast_to(np.asarray(v0, dtype=float), (s,)).copy()
-    gaps = np.empty((len(leader_x), s))
-    gaps[0] = leader_x[0] - x - length
-    for k in range(1, len(leader_x)):
-        a = idm_acceleration(params, v, gaps[k - 1], v - leader_v[k - 1])
-        v_new = np.maximum(v + a * dt, 0.0)
-        x = x + 0.5 * (v + v_new) * dt
-        v = v_new
-        gaps[k] = leader_x[k] - x - length
-    return gaps
-
-
-def simulate_gap(params, leader_x, leader_v, x0: float, v0: float, dt: float, length: float) -> np.ndarray:
-    """:func:`simulate_gaps` of one driver: (K,) gaps [m]."""
-    return simulate_gaps(params, leader_x, leader_v, x0, v0, dt, length)[:, 0]
 
 
 def rmspe(simulated: np.ndarray, observed: np.ndarray) -> np.ndarray:
@@ -249,196 +221,6 @@ def gap_speed_fit(gap, speed) -> dict[str, float]:
     pred = s0 + t * v
     r2 = 1.0 - float(np.sum((g - pred) ** 2)) / float(np.sum((g - g.mean()) ** 2))
     return {"s0": round(float(s0), 12), "T": round(float(t), 12), "r2": round(r2, 12), "n": int(len(g))}
-
-
-# -- the objective ---------------------------------------------------------------------------------
-class _Problem:
-    """One episode's residuals: r(theta) = (s_sim - s_data) / sqrt(sum s_data^2), (K, S) for (D, S)
-    parameters, so J = sum r^2 per column. theta: the log of ``FIT_FIELDS``, then (when
-    ``initial``) the follower's initial position and speed offsets [m, m/s] from the recorded ones:
-    nuisance parameters, since a start off by a measurement error would persist as a systematic
-    spacing error for as long as the driver takes to relax it."""
-
-    def __init__(self, lx, lv, gap, x0, v0, dt, length, accel_exponent, initial: bool):
-        self.lx, self.lv, self.gap = lx, lv, np.asarray(gap, dtype=float)
-        self.x0, self.v0, self.dt, self.length, self.accel_exponent = x0, v0, dt, length, accel_exponent
-        self.initial = initial
-        self.scale = math.sqrt(float(np.sum(self.gap**2)))
-
-    def residuals(self, theta: np.ndarray) -> np.ndarray:
-        n = len(FIT_FIELDS)
-        x0 = self.x0 + (theta[n] if self.initial else 0.0)
-        v0 = np.maximum(self.v0 + (theta[n + 1] if self.initial else 0.0), 0.0)
-        with np.errstate(over="ignore", invalid="ignore"):
-            sim = simulate_gaps(
-                _population(np.exp(theta[:n]), self.accel_exponent), self.lx, self.lv, x0, v0, self.dt, self.length
-            )
-            r = (sim - self.gap[:, None]) / self.scale
-        return np.where(np.isfinite(r), r, 1e3)
-
-    def j(self, theta: np.ndarray) -> np.ndarray:
-        return np.sum(self.residuals(theta) ** 2, axis=0)
-
-
-def _jacobian(problem: _Problem, theta: np.ndarray, eps: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
-    """(r at theta (K,), central-difference Jacobian (K, D)) in log-parameters, one vectorised call."""
-    d = len(theta)
-    points = np.repeat(theta[:, None], 2 * d + 1, axis=1)
-    for i in range(d):
-        points[i, 2 * i + 1] += eps
-        points[i, 2 * i + 2] -= eps
-    r = problem.residuals(points)
-    return r[:, 0], (r[:, 1::2] - r[:, 2::2]) / (2 * eps)
-
-
-def _polish(problem: _Problem, best: np.ndarray, j_best: float, lo: np.ndarray, hi: np.ndarray):
-    """Local least-squares refinement of J (``scipy.optimize.least_squares``, trust-region
-    reflective, within the bounds) from the global optimiser's best point; kept if it lowers J."""
-    from scipy.optimize import least_squares
-
-    start = np.clip(best, lo + 1e-9, hi - 1e-9)
-    try:
-        res = least_squares(
-            lambda th: problem.residuals(th[:, None])[:, 0],
-            start,
-            jac=lambda th: _jacobian(problem, th, 1e-3)[1],
-            bounds=(lo, hi),
-            method="trf",
-            max_nfev=30,
-            x_scale="jac",
-        )
-    except ValueError:  # non-finite residuals at the start: keep the global optimum
-        return best, j_best
-    j_new = float(problem.j(res.x[:, None])[0])
-    return (np.asarray(res.x, dtype=float), j_new) if j_new < j_best else (best, j_best)
-
-
-def _lm(
-    problem: _Problem,
-    theta: np.ndarray,
-    free: np.ndarray,
-    weight: float,
-    mu: np.ndarray,
-    inv_tau: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    iterations: int,
-    eps: float = 0.02,
-) -> np.ndarray:
-    """Levenberg-Marquardt on P problems at once: minimise ``G = weight J + sum ((theta - mu) inv_tau)^2``
-    over the ``free`` (P, D) coordinates of ``theta`` (P, D), within [lo, hi]. One simulation call per
-    iteration: the trial points and their Jacobians are evaluated together (a rejected step keeps the
-    previous point and Jacobian and retries with more damping). Returns the (P, D) minimisers."""
-    p, d = theta.shape
-    theta = np.clip(theta.copy(), lo, hi)
-
-    def evaluate(points):
-        # (P, D) points -> residuals (K, P) and Jacobians (K, P, D) by central differences
-        cand = np.repeat(points[:, :, None], 2 * d + 1, axis=2)  # (P, D, 2D+1)
-        for i in range(d):
-            cand[:, i, 2 * i + 1] += eps
-            cand[:, i, 2 * i + 2] -= eps
-        r = problem.residuals(cand.transpose(1, 0, 2).reshape(d, p * (2 * d + 1)))
-        r = r.reshape(len(problem.gap), p, 2 * d + 1)
-        jac = (r[:, :, 1::2] - r[:, :, 2::2]) / (2 * eps)
-        return r[:, :, 0], jac * free[None, :, :]
-
-    def objective(points, r):
-        return weight * np.sum(r**2, axis=0) + np.sum(((points - mu) * inv_tau) ** 2, axis=1)
-
-    r, jac = evaluate(theta)
-    g_val = objective(theta, r)
-    lam = np.full(p, 1e-2)
-    eye = np.eye(d)
-    for _ in range(iterations):
-        a = np.einsum("kpi,kpj->pij", jac, jac)
-        grad = weight * np.einsum("kpi,kp->pi", jac, r) + ((theta - mu) * inv_tau**2) * free
-        h = weight * a + np.einsum("pi,ij->pij", (inv_tau**2) * free, eye)
-        damp = h + lam[:, None, None] * (np.einsum("pii->pi", h)[:, :, None] * eye + 1e-9 * eye)
-        damp = np.where(free[:, :, None] & free[:, None, :], damp, eye)
-        step = -np.linalg.solve(damp, (grad * free)[:, :, None])[:, :, 0]
-        trial = np.clip(theta + step * free, lo, hi)
-        r_t, jac_t = evaluate(trial)
-        g_t = objective(trial, r_t)
-        better = g_t < g_val
-        theta = np.where(better[:, None], trial, theta)
-        r = np.where(better[None, :], r_t, r)
-        jac = np.where(better[None, :, None], jac_t, jac)
-        g_val = np.where(better, g_t, g_val)
-        lam = np.where(better, lam / 3.0, lam * 4.0)
-    return theta
-
-
-def _profile(
-    problem: _Problem,
-    best: np.ndarray,
-    cov: np.ndarray,
-    n_eff: float,
-    j0: float,
-    f_best: float,
-    mu: np.ndarray,
-    inv_tau: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    cfg: FitConfig,
-):
-    """(lo, hi, open_lo, open_hi) per field in log space: the 95 % profile-likelihood interval
-    (module docstring), and a profile point whose F is below ``f_best`` by more than 0.5 (the
-    estimate was not the minimum), else None. The profile points of all fields are one
-    vectorised LM problem."""
-    d = len(best)
-    nf = len(FIT_FIELDS)
-    sd = np.sqrt(np.maximum(np.diag(cov), 1e-12))
-    half = np.minimum(1.96 * sd, hi - lo)
-    steps = np.array([-2.0, -1.0, -0.5, 0.5, 1.0, 2.0])
-    starts, free, where = [], [], []
-    for k in range(nf):
-        for c in steps:
-            value = float(np.clip(best[k] + c * half[k], lo[k], hi[k]))
-            # warm start: the other fields move along their regression on field k (Gauss-Newton)
-            start = best + cov[:, k] / max(cov[k, k], 1e-12) * (value - best[k])
-            start[k] = value
-            mask = np.ones(d, dtype=bool)
-            mask[k] = False
-            starts.append(np.clip(start, lo, hi))
-            free.append(mask)
-            where.append((k, value))
-    theta = _lm(
-        problem, np.array(starts), np.array(free), n_eff / max(j0, 1e-300), mu, inv_tau, lo, hi, cfg.lm_iterations
-    )
-    jv = problem.j(theta.T)
-    f_prof = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((theta - mu) * inv_tau) ** 2, axis=1)
-    better = theta[int(np.argmin(f_prof))] if f_prof.min() < f_best - 0.5 else None
-    dev = np.maximum(f_prof - f_best, 0.0)
-    out_lo, out_hi = np.empty(nf), np.empty(nf)
-    open_lo, open_hi = np.zeros(nf, dtype=bool), np.zeros(nf, dtype=bool)
-    crit = math.sqrt(CHI2_95)
-    for k in range(nf):
-        pts = [(where[i][1], dev[i]) for i in range(len(where)) if where[i][0] == k]
-        for side, store, flag in ((1, out_hi, open_hi), (-1, out_lo, open_lo)):
-            bound = hi[k] if side > 0 else lo[k]
-            seq = sorted([(abs(v - best[k]), math.sqrt(dv)) for v, dv in pts if (v - best[k]) * side > 0])
-            prev = (0.0, 0.0)
-            end = None
-            for dist, root in seq:
-                if root >= crit:
-                    frac = (crit - prev[1]) / max(root - prev[1], 1e-12)
-                    end = prev[0] + frac * (dist - prev[0])
-                    break
-                prev = (dist, root)
-            if end is None:
-                if len(seq) >= 2 and seq[-1][1] > seq[-2][1] and seq[-1][0] > seq[-2][0]:
-                    # beyond the grid: extend the last slope of the signed root deviance
-                    (d1, r1), (d2, r2) = seq[-2], seq[-1]
-                    end = d2 + (crit - r2) * (d2 - d1) / (r2 - r1)
-                else:
-                    end = float("inf")
-            limit = abs(bound - best[k])
-            if end >= limit - 1e-9:
-                store[k], flag[k] = bound, True
-            else:
-                store[k] = best[k] + side * end
-    return out_lo, out_hi, open_lo, open_hi, better
 
 
 def _free_flow_seconds(params_values: np.ndarray, gap, speed, leader_speed, dt: float, cfg: FitConfig) -> float:
@@ -634,6 +416,26 @@ def fit_episode(
             noprior, j_noprior = best.copy(), j_best
         elif j_best < j_noprior:
             noprior, j_noprior = best.copy(), j_best
+    # the leader's measurement error, propagated (calibration.idm_intervals)
+    sigma_l = estimate_leader_noise(leader_x) if cfg.leader_noise is None else float(cfg.leader_noise)
+    lo_given, hi_given = lo_k.copy(), hi_k.copy()
+    if sigma_l > 0 and cfg.leader_draws > 0:
+        cov_l = leader_covariance(
+            problem,
+            best,
+            weight,
+            inv_tau,
+            sigma_l,
+            dt,
+            stride,
+            len(leader_x),
+            cfg.leader_speed_window,
+            int(cfg.leader_draws),
+            cfg.seed,
+        )
+        sd_l = np.sqrt(np.maximum(np.diag(cov_l)[:nf], 0.0))
+        lo_k, hi_k, open_lo, open_hi = widen_interval(best[:nf], lo_k, hi_k, open_lo, open_hi, sd_l, lo[:nf], hi[:nf])
+        cov = cov + cov_l
     values = np.exp(best[:nf])
     follower_speed = np.gradient(follower_x, dt) if follower_v is None else np.asarray(follower_v, dtype=float)
     fv = follower_speed[::stride][: len(lx)]
@@ -644,6 +446,7 @@ def fit_episode(
     out["n_eff"] = n_eff
     out["prior"] = prior.name
     out["free_flow_seconds"] = free_flow
+    out["leader_noise"] = sigma_l
     if cfg.initial_state:
         out["initial_dx"], out["initial_dv"] = float(best[nf]), float(best[nf + 1])
         out["initial_dx_noprior"], out["initial_dv_noprior"] = float(noprior[nf]), float(noprior[nf + 1])
@@ -687,6 +490,8 @@ def fit_episode(
                 )
         out[f"{name}_lo"] = float(math.exp(lo_k[i]))
         out[f"{name}_hi"] = float(math.exp(hi_k[i]))
+        out[f"{name}_lo_given_leader"] = float(math.exp(lo_given[i]))
+        out[f"{name}_hi_given_leader"] = float(math.exp(hi_given[i]))
         out[f"{name}_identified"] = status == "identified"
         out[f"{name}_status"] = status
         out[f"{name}_noprior"] = float(math.exp(noprior[i]))

@@ -4,6 +4,7 @@
     python experiments/tracks_recovery/interval_coverage.py --draws 5
     python experiments/tracks_recovery/interval_coverage.py --prior none   # the data alone
     python experiments/tracks_recovery/interval_coverage.py --prior none --leader-noise 0  # an exact leader
+    python experiments/tracks_recovery/interval_coverage.py --leader-draws 0   # intervals given the leader (as before)
 
 One scripted leader (``calibration.synthetic.leader_speed``: 40 s at 10 Hz, speeds wandering
 between 4 and 28 m/s), a follower of each paper preset simulated behind it with the fit's own
@@ -12,8 +13,11 @@ vehicles' positions; ``--leader-noise`` sets the leader's, 0 for an exactly know
 speed, which drives the simulated follower: ``exact`` (the true speed) and ``derived`` (a 1 s
 Savitzky-Golay derivative of the noisy positions, as a tracker would give it). Writes
 ``results/coverage_controlled.json`` (``coverage_controlled_<prior>[_leader<m>].json`` for another
-prior or leader noise): per mode and field, identified fits and how many of their
-intervals hold the true value.
+prior or leader noise, ``..._given_leader`` with ``--leader-draws 0``): per mode and field,
+identified fits, how many of their intervals hold the true value, the median relative width
+``(hi - lo) / truth`` of those intervals, and every fit's point estimates. ``--leader-draws``
+(default ``FitConfig``'s 200) sets how many perturbations of the leader the intervals propagate
+(``calibration.idm_intervals``); 0 gives the intervals conditional on the recorded leader.
 """
 
 from __future__ import annotations
@@ -59,7 +63,16 @@ def main(argv=None) -> int:
         metavar="M",
         help=f"measurement noise on the leader's positions [m] (default {NOISE:g}, as the follower's)",
     )
+    parser.add_argument(
+        "--leader-draws",
+        type=int,
+        default=FitConfig().leader_draws,
+        metavar="N",
+        help="leader perturbations propagated into the intervals (0: intervals given the recorded leader)",
+    )
     args = parser.parse_args(argv)
+    if args.leader_draws < 0:
+        parser.error(f"--leader-draws {args.leader_draws}: must be >= 0")
     if args.draws < 1:
         parser.error(f"--draws {args.draws}: must be >= 1")
     if not args.leader_noise >= 0:
@@ -72,11 +85,14 @@ def main(argv=None) -> int:
         "draws": args.draws,
         "noise_m": NOISE,
         "leader_noise_m": args.leader_noise,
+        "leader_draws": args.leader_draws,
         "dt": DT,
         "modes": {},
     }
     for mode in ("exact", "derived"):
         counts = {f: {"identified": 0, "covered": 0} for f in FIT_FIELDS}
+        widths = {f: [] for f in FIT_FIELDS}
+        estimates = []
         for name, truth in presets.paper().items():
             gap = simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
             x_f = x_l - gap - 5.0
@@ -92,9 +108,15 @@ def main(argv=None) -> int:
                     DT,
                     5.0,
                     follower_v=savgol_filter(nf, 11, 2, deriv=1, delta=DT),
-                    config=FitConfig(fit_dt=DT),
+                    config=FitConfig(
+                        fit_dt=DT,
+                        leader_draws=args.leader_draws,
+                        # the leader's speed perturbed as it was derived: not at all when it is exact
+                        leader_speed_window=0.0 if mode == "exact" else 1.0,
+                    ),
                     prior=prior,
                 )
+                estimates.append([fit[f] for f in FIT_FIELDS])
                 for f in FIT_FIELDS:
                     per_preset = counts[f].setdefault("by_preset", {}).setdefault(name, [0, 0])  # identified, covered
                     if fit[f"{f}_identified"]:
@@ -103,6 +125,9 @@ def main(argv=None) -> int:
                         per_preset[1] += inside
                         counts[f]["identified"] += 1
                         counts[f]["covered"] += inside
+                        widths[f].append((fit[f"{f}_hi"] - fit[f"{f}_lo"]) / getattr(truth, f))
+        for f in FIT_FIELDS:
+            counts[f]["median_relative_width"] = float(np.median(widths[f])) if widths[f] else None
         total_i = sum(c["identified"] for c in counts.values())
         total_c = sum(c["covered"] for c in counts.values())
         out["modes"][mode] = {
@@ -110,15 +135,20 @@ def main(argv=None) -> int:
             "identified": total_i,
             "covered": total_c,
             "coverage": total_c / max(total_i, 1),
+            "median_relative_width": float(np.median(np.concatenate([w for w in widths.values() if w]))),
+            "estimates": estimates,
         }
         print(
             f"leader speed {mode}: "
             + "; ".join(f"{f} {c['covered']}/{c['identified']}" for f, c in counts.items())
-            + f"; all {total_c}/{total_i} = {total_c / max(total_i, 1):.1%}",
+            + f"; all {total_c}/{total_i} = {total_c / max(total_i, 1):.1%}; median relative width "
+            + ", ".join(f"{f} {c['median_relative_width'] or float('nan'):.3f}" for f, c in counts.items()),
             flush=True,
         )
-    suffix = ("" if args.prior == "literature" else f"_{args.prior}") + (
-        "" if args.leader_noise == NOISE else f"_leader{args.leader_noise:g}"
+    suffix = (
+        ("" if args.prior == "literature" else f"_{args.prior}")
+        + ("" if args.leader_noise == NOISE else f"_leader{args.leader_noise:g}")
+        + ("_given_leader" if args.leader_draws == 0 else "")
     )
     target = f"coverage_controlled{suffix}.json"
     (HERE / "results" / target).write_text(json.dumps(out, indent=2) + "\n")

@@ -1,0 +1,129 @@
+"""The recovery experiment's intervals with and without the leader's measurement error propagated.
+
+    python experiments/tracks_recovery/recovery_intervals.py                    # all episodes
+    python experiments/tracks_recovery/recovery_intervals.py --episodes 40      # the first 40
+
+Re-fits every car-following episode of ``results/tracks.parquet`` (written by ``recovery.py``)
+from its stored no-prior optimum (``results/calibration/episodes.parquet``: ``fit_episode(...,
+start=...)``, no new global search) with the recovery run's settings (literature prior,
+``--fit-dt 0.04``), twice: ``leader_draws=0`` (the intervals conditional on the recorded leader,
+as ``recovery.py`` made them) and the default ``FitConfig().leader_draws`` (the leader's
+measurement error propagated, ``calibration.idm_intervals``). Per driver the episodes are combined
+as ``calibrate --from-tracks`` does. Prints and writes ``results/coverage_leader.json``: per
+setting and field, identified drivers, how many intervals hold the true value, the median relative
+width ``(hi - lo) / truth``, the leader noise the fits estimated, and the largest change of a point
+estimate between the two settings and against the stored fits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent.parent))
+
+import numpy as np  # noqa: E402
+
+FIELDS = ("time_headway", "min_gap", "max_accel", "comfort_decel", "desired_speed")
+
+
+def main(argv=None) -> int:
+    import pandas as pd
+
+    from socialdrive.calibration import tracks as T
+    from socialdrive.calibration.idm_fit import FitConfig, literature_prior
+    from socialdrive.traffic.tracks import read_tracks
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(HERE / "results"), help="recovery results folder")
+    parser.add_argument("--episodes", type=int, default=0, help="only the first N episodes (0: all)")
+    parser.add_argument("--fit-dt", type=float, default=0.04)
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    stored = pd.read_parquet(out / "calibration" / "episodes.parquet")
+    truth = pd.read_csv(out / "truth.csv").rename(columns={"id": "vehicle_id"})
+    df, header = read_tracks(out / "tracks.parquet", columns=("frame", "vehicle", "x", "y", "vx", "vy", "lane"))
+    dt = float(header["dt"])
+    vehicles = T.vehicle_table(header)
+    d = T.add_leaders(df, vehicles)
+    episodes = stored[["vehicle", "leader", "first_frame", "last_frame"]].copy()
+    episodes["duration"] = (episodes["last_frame"] - episodes["first_frame"]) * dt
+    if args.episodes:
+        episodes, stored = episodes.iloc[: args.episodes], stored.iloc[: args.episodes]
+    data = T._episode_data(d, episodes, vehicles)
+    gaps = {}
+    for ep, (lx, lv, fx, fv, half) in zip(episodes.itertuples(index=False), data):
+        gaps.setdefault(int(ep.vehicle), []).append((lx - fx - half, fv))
+    pooled = {v: (np.concatenate([g for g, _ in p]), np.concatenate([s for _, s in p])) for v, p in gaps.items()}
+    starts = stored.to_dict("records")
+    result: dict = {"episodes": int(len(episodes)), "settings": {}}
+    fits_by = {}
+    for draws in (0, FitConfig().leader_draws):
+        cfg = T.TracksConfig(prior="literature", fit=FitConfig(fit_dt=args.fit_dt, leader_draws=draws))
+        t0 = time.process_time()
+        rows = T._fit_all(data, episodes, dt, cfg, literature_prior(), False, "", starts=starts)
+        cpu = time.process_time() - t0
+        fits = pd.DataFrame(rows)
+        fits_by[draws] = fits
+        drivers = T._drivers_table(fits, pooled, cfg.fit.bounds).merge(
+            vehicles[["vehicle", "vehicle_id"]], on="vehicle"
+        )
+        j = drivers.merge(truth, on="vehicle_id", suffixes=("", "_true"))
+        j = j[j["preset"] != "leader"]
+        per, covered, identified, widths = {}, 0, 0, []
+        for f in FIELDS:
+            ok = j[f"{f}_identified"].astype(bool)
+            inside = (j[f"{f}_lo"] <= j[f"{f}_true"]) & (j[f"{f}_true"] <= j[f"{f}_hi"])
+            w = ((j[f"{f}_hi"] - j[f"{f}_lo"]) / j[f"{f}_true"])[ok]
+            per[f] = {
+                "identified": int(ok.sum()),
+                "covered": int(inside[ok].sum()),
+                "median_relative_width": float(w.median()) if len(w) else None,
+            }
+            covered, identified = covered + int(inside[ok].sum()), identified + int(ok.sum())
+            widths.extend(w.tolist())
+        name = "given_leader" if draws == 0 else f"leader_propagated_{draws}"
+        result["settings"][name] = {
+            "drivers": int(len(j)),
+            "fields": per,
+            "covered": covered,
+            "identified": identified,
+            "coverage": covered / max(identified, 1),
+            "median_relative_width": float(np.median(widths)) if widths else None,
+            "leader_noise_median_m": float(fits["leader_noise"].median()),
+            "cpu_seconds": cpu,
+        }
+        print(
+            f"{name}: "
+            + "; ".join(f"{f} {c['covered']}/{c['identified']}" for f, c in per.items())
+            + f"; all {covered}/{identified} = {covered / max(identified, 1):.1%}; median relative width "
+            + ", ".join(f"{f} {c['median_relative_width'] or float('nan'):.4f}" for f, c in per.items())
+            + f"; leader noise median {fits['leader_noise'].median():.4f} m; {cpu:.0f} CPU s",
+            flush=True,
+        )
+    a, b = fits_by[0], fits_by[FitConfig().leader_draws]
+    result["max_rel_change_estimate_between_settings"] = float(
+        max(np.max(np.abs(a[f] - b[f]) / np.abs(a[f])) for f in FIELDS)
+    )
+    result["max_rel_change_estimate_vs_stored"] = float(
+        max(np.max(np.abs(a[f].to_numpy() - stored[f].to_numpy()) / np.abs(stored[f].to_numpy())) for f in FIELDS)
+    )
+    print(
+        f"point estimates: largest relative change between the settings "
+        f"{result['max_rel_change_estimate_between_settings']:.2e}, against the stored fits "
+        f"{result['max_rel_change_estimate_vs_stored']:.2e}"
+    )
+    suffix = f"_first{args.episodes}" if args.episodes else ""
+    (out / f"coverage_leader{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
