@@ -29,7 +29,13 @@ at values either side of the estimate (0.5, 1 and 2 Wald half-widths; all profil
 solved at once by a vectorised Levenberg-Marquardt), and the 95 % interval is where the profile
 deviance ``D = F_profile - F_min`` reaches ``chi2_1(0.95) = 3.84`` (linear interpolation of
 ``sign * sqrt(D)``, which is close to linear in theta). An interval that reaches a bound is open
-there. The correlation between fields is that of the Gauss-Newton covariance at the estimate.
+there. This interval is conditional on the recorded leader; the leader's own measurement error
+(its positions, and the speed derived from them, drive the simulated follower) is then propagated
+by a linearised parametric bootstrap over the leader's trajectory and added in quadrature to each
+side (``calibration.idm_intervals``: the formula, the leader's noise estimated from its third
+differences; ``FitConfig.leader_noise`` / ``leader_speed_window`` / ``leader_draws``). The
+correlation between fields is that of the Gauss-Newton covariance at the estimate plus the
+leader term.
 
 Identified: the interval does not reach a bound, its log-width is at most
 ``FitConfig.max_interval_share`` of the bounds' log-width, and, where the field has a prior, at
@@ -269,9 +275,11 @@ def fit_episode(
     no-prior optimum ``<field>_noprior`` and ``n_eff``): the global search is skipped.
 
     Returns a dict: per field the estimate (``<field>``, with the prior if any), ``<field>_lo`` /
-    ``<field>_hi`` (95 % interval; a bound where open), ``<field>_identified``, ``<field>_status``
+    ``<field>_hi`` (95 % interval with the leader's error; a bound where open), ``<field>_lo_given_leader``
+    / ``<field>_hi_given_leader`` (the profile interval alone, conditional on the recorded leader), ``<field>_identified``, ``<field>_status``
     (one of ``STATUSES``), ``<field>_noprior`` (the estimate without prior); ``corr_<a>__<b>`` (the
-    10 correlations); ``rmspe``, ``rmspe_noprior``, ``n_eff``, ``free_flow_seconds``,
+    10 correlations); ``rmspe``, ``rmspe_noprior``, ``n_eff``, ``free_flow_seconds``, ``leader_noise`` [m] (the leader's
+    position noise used),
     ``gap_speed_T`` / ``gap_speed_s0`` (:func:`gap_speed_fit` on the episode), ``prior``,
     ``not_identified`` (reasons, "; "-joined), ``duration`` [s], ``steps``, ``generations``.
     """
