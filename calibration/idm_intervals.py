@@ -204,3 +204,27 @@ def _profile(
             else:
                 store[k] = best[k] + side * end
     return out_lo, out_hi, open_lo, open_hi, better
+
+
+def combine_estimates(values, lo, hi, identified, duration) -> tuple[float, float, float, bool, int]:
+    """One driver's field from its episodes: (estimate, lo, hi, identified, episode used or -1).
+
+    Identified episodes are combined by inverse variance in log space, each episode's standard
+    deviation taken as ``log(hi / lo) / (2 x 1.96)`` (its 95 % interval): ``m = sum w_i log x_i /
+    sum w_i``, ``w_i = 1 / sd_i^2``, interval ``exp(m +- 1.96 / sqrt(sum w_i))``. With none
+    identified: the longest episode's estimate and interval, not identified.
+
+    >>> est, lo, hi, ok, used = combine_estimates([1.0, 1.2], [0.8, 1.0], [1.25, 1.44], [True, True], [30, 20])
+    >>> round(est, 3), ok, used
+    (1.116, True, -1)
+    """
+    values, lo, hi = (np.asarray(a, dtype=float) for a in (values, lo, hi))
+    identified, duration = np.asarray(identified, dtype=bool), np.asarray(duration, dtype=float)
+    if identified.any():
+        sd = np.log(hi[identified] / lo[identified]) / (2 * 1.96)
+        w = 1.0 / np.maximum(sd, 1e-6) ** 2
+        m = float(np.sum(w * np.log(values[identified])) / np.sum(w))
+        half = 1.96 / math.sqrt(float(np.sum(w)))
+        return math.exp(m), math.exp(m - half), math.exp(m + half), True, -1
+    k = int(np.argmax(duration))
+    return float(values[k]), float(lo[k]), float(hi[k]), False, k

@@ -40,7 +40,6 @@ summary in ``tracks_summary``.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -62,6 +61,7 @@ from .idm_fit import (
     literature_prior,
     population_prior,
 )
+from .idm_intervals import combine_estimates
 from .tracks_classes import (
     class_presets,
     class_stability,
@@ -249,30 +249,6 @@ def _fit_all(
             }
         )
     return rows
-
-
-def combine_estimates(values, lo, hi, identified, duration) -> tuple[float, float, float, bool, int]:
-    """One driver's field from its episodes: (estimate, lo, hi, identified, episode used or -1).
-
-    Identified episodes are combined by inverse variance in log space, each episode's standard
-    deviation taken as ``log(hi / lo) / (2 x 1.96)`` (its 95 % interval): ``m = sum w_i log x_i /
-    sum w_i``, ``w_i = 1 / sd_i^2``, interval ``exp(m +- 1.96 / sqrt(sum w_i))``. With none
-    identified: the longest episode's estimate and interval, not identified.
-
-    >>> est, lo, hi, ok, used = combine_estimates([1.0, 1.2], [0.8, 1.0], [1.25, 1.44], [True, True], [30, 20])
-    >>> round(est, 3), ok, used
-    (1.116, True, -1)
-    """
-    values, lo, hi = (np.asarray(a, dtype=float) for a in (values, lo, hi))
-    identified, duration = np.asarray(identified, dtype=bool), np.asarray(duration, dtype=float)
-    if identified.any():
-        sd = np.log(hi[identified] / lo[identified]) / (2 * 1.96)
-        w = 1.0 / np.maximum(sd, 1e-6) ** 2
-        m = float(np.sum(w * np.log(values[identified])) / np.sum(w))
-        half = 1.96 / math.sqrt(float(np.sum(w)))
-        return math.exp(m), math.exp(m - half), math.exp(m + half), True, -1
-    k = int(np.argmax(duration))
-    return float(values[k]), float(lo[k]), float(hi[k]), False, k
 
 
 def _drivers_table(fits, gaps: Mapping[int, tuple[np.ndarray, np.ndarray]], bounds):
