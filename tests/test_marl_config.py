@@ -49,7 +49,9 @@ def test_shipped_runs_keep_their_identity():
 
 
 def test_old_flat_config_without_later_fields_loads_with_their_old_values():
-    old = {k: v for k, v in json.loads(SHIPPED_RUNS[0].read_text()).items() if k not in LATER_FIELDS}
+    # a run written before config.json had a schema_version (version 1), its later fields removed
+    v1 = next(p for p in SHIPPED_RUNS if "schema_version" not in json.loads(p.read_text()))
+    old = {k: v for k, v in json.loads(v1.read_text()).items() if k not in LATER_FIELDS}
     cfg = from_dict(old)
     assert {k: cfg.to_dict()[k] for k in LATER_FIELDS} == LATER_FIELDS
     assert not set(LATER_FIELDS) & set(cfg.key_dict())
