@@ -254,6 +254,16 @@ def _free_flow_seconds(params_values: np.ndarray, gap, speed, leader_speed, dt: 
     return float(np.sum(term.max(axis=1) < cfg.free_flow_share) * dt)
 
 
+def _best_start(problem, starts, weight, mu, inv_tau, lo, hi, n_eff, cfg):
+    """Levenberg-Marquardt from each row of ``starts``; the solution with the smallest penalised
+    objective n_eff log J + sum(((p - mu) / tau)^2): (parameters, J, objective)."""
+    sol = _lm(problem, starts, np.ones(starts.shape, dtype=bool), weight, mu, inv_tau, lo, hi, cfg.lm_iterations)
+    jv = problem.j(sol.T)
+    f = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((sol - mu) * inv_tau) ** 2, axis=1)
+    i = int(np.argmin(f))
+    return sol[i], float(jv[i]), float(f[i])
+
+
 def fit_episode(
     leader_x,
     leader_v,
@@ -377,21 +387,9 @@ def fit_episode(
             # MAP: descend F from the data optimum and from the prior centre; keep the lower
             centre = noprior.copy()
             centre[:nf] = np.where(inv5 > 0, mu5, noprior[:nf])
-            sol = _lm(
-                problem,
-                np.clip(np.array([noprior, centre]), lo, hi),
-                np.ones((2, d), dtype=bool),
-                weight,
-                mu,
-                inv_tau,
-                lo,
-                hi,
-                cfg.lm_iterations,
+            best, j_best, _ = _best_start(
+                problem, np.clip(np.array([noprior, centre]), lo, hi), weight, mu, inv_tau, lo, hi, n_eff, cfg
             )
-            jv = problem.j(sol.T)
-            f = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((sol - mu) * inv_tau) ** 2, axis=1)
-            i = int(np.argmin(f))
-            best, j_best = sol[i], float(jv[i])
         f_best = n_eff * math.log(max(j_best, 1e-300)) + float(np.sum(((best - mu) * inv_tau) ** 2))
         _, jac = _jacobian(problem, best)
         info_data = weight * (jac.T @ jac)
@@ -403,23 +401,12 @@ def fit_episode(
             break
         # A profile point beat the estimate: the optimiser stopped short. Restart from there.
         cand, _ = _polish(problem, better, float(problem.j(better[:, None])[0]), lo, hi)
-        sol = _lm(
-            problem,
-            np.array([cand, better]),
-            np.ones((2, d), dtype=bool),
-            weight,
-            mu,
-            inv_tau,
-            lo,
-            hi,
-            cfg.lm_iterations,
+        cand_best, cand_j, cand_f = _best_start(
+            problem, np.array([cand, better]), weight, mu, inv_tau, lo, hi, n_eff, cfg
         )
-        jv = problem.j(sol.T)
-        f = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((sol - mu) * inv_tau) ** 2, axis=1)
-        i = int(np.argmin(f))
-        if f[i] >= f_best:
+        if cand_f >= f_best:
             break
-        best, j_best = sol[i], float(jv[i])
+        best, j_best = cand_best, cand_j
         if not has_prior:
             noprior, j_noprior = best.copy(), j_best
         elif j_best < j_noprior:
