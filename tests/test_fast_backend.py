@@ -33,6 +33,29 @@ def test_reset_and_step_shapes():
     assert sim.policy_dt == 1.0 and sim.n_vehicles == 7 and sim.layout.scenario == "merge"
 
 
+def test_every_array_of_the_running_episodes_is_a_field_of_the_state():
+    """The simulator holds no loose (B, ...) array: they are the fields of its ``FastState``, which
+    allocates them and resets a slot from one list; the static ``FastRoad`` is read-only."""
+    from dataclasses import fields
+
+    from socialdrive.traffic.fast.state import FastState
+
+    B = 7  # unlike any other leading size here (vehicles, target speeds)
+    sim = FastSimulator("merge", "moderate", num_envs=B, n_avs=2, n_hvs=5, seed=1, **SHORT)
+    sim.reset()
+    sim.step(np.full((B, 2), FASTER))
+    assert [k for k, v in vars(sim).items() if isinstance(v, np.ndarray) and v.shape[:1] == (B,)] == []
+    fresh = FastState.allocate(B, sim.road)
+    sim.state.clear_slot(3)
+    for f in fields(FastState):
+        got, want = getattr(sim.state, f.name), getattr(fresh, f.name)
+        assert got.shape == want.shape and got.dtype == want.dtype, f.name
+        slot = np.s_[:, 3] if f.name == "params" else np.s_[3]
+        np.testing.assert_array_equal(got[slot], want[slot], err_msg=f.name)
+    with pytest.raises(ValueError, match="read-only"):
+        sim.road.lane_y[0] = 1.0
+
+
 def test_make_simulator_builds_the_fast_backend():
     sim = make_simulator("exit", "aggressive", num_envs=2, n_avs=1, n_hvs=4, backend="fast", seed=0, **SHORT)
     assert isinstance(sim, FastSimulator)
@@ -153,16 +176,17 @@ def test_crashed_vehicles_brake_to_a_stop():
     """Two vehicles placed on top of each other crash and then lose speed as v (1 - dt)^k."""
     sim = FastSimulator("exit", "moderate", n_avs=0, n_hvs=2, seed=0, lanes=1, duration=3)
     sim.reset()
-    sim.x[0, 1] = sim.x[0, 0] + 1.0
-    v0 = sim.speed[0, :2].copy()
+    s = sim.state
+    s.x[0, 1] = s.x[0, 0] + 1.0
+    v0 = s.speed[0, :2].copy()
     sim._act(True)
     sim._integrate()
     sim._collide()
-    assert sim.crashed[0, :2].all()
-    v1 = sim.speed[0, :2].copy()
+    assert s.crashed[0, :2].all()
+    v1 = s.speed[0, :2].copy()
     sim._act(True)
     sim._integrate()
-    np.testing.assert_allclose(sim.speed[0, :2], v1 * (1 - 1 / 15), rtol=1e-12)
+    np.testing.assert_allclose(s.speed[0, :2], v1 * (1 - 1 / 15), rtol=1e-12)
     assert np.all(v1 != v0)
 
 

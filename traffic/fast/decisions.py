@@ -2,8 +2,9 @@
 meta-actions, the HVs' lane-change policy (MOBIL, the mission vehicle's route, the abort rule),
 steering and the IDM longitudinal control, for every (slot, vehicle) at once.
 
-``DecisionRules`` is a part of ``FastSimulator``: it reads and writes the simulator's arrays and
-runs the hot loops through the simulator's kernels (``traffic.fast.paths``).
+``DecisionRules`` is a part of ``FastSimulator``: it reads and writes the arrays of its
+``FastState`` (``self.state``; the static road: ``self.road``, ``traffic.fast.state``) and runs the
+hot loops through the simulator's kernels (``traffic.fast.paths``), which take those two objects.
 """
 
 from __future__ import annotations
@@ -11,11 +12,10 @@ from __future__ import annotations
 import numpy as np
 
 from .. import drivers
-from ..params import FIELD_RANGES, DriverParamArrays
 from ..scenarios import LANE_END_CREEP_SPEED, MAIN_ROAD_START, VEHICLE_LENGTH
 from ..state import FASTER, LANE_LEFT, LANE_RIGHT, SLOWER
 from . import kernels as K
-from .paths import FIELD
+from .state import FIELD
 
 
 class DecisionRules:
@@ -25,29 +25,29 @@ class DecisionRules:
         """``MDPVehicle.act`` of each AV: FASTER/SLOWER move the speed index of the current
         speed by one; LANE_LEFT/RIGHT move the target lane by one within its road section when
         the new lane is reachable (a non-mission AV's move into the auxiliary lane is ignored)."""
-        L = self.layout
-        av = np.nonzero(self.is_av)[0]
-        spd = self.speed[:, av]
+        s, road, L = self.state, self.road, self.layout
+        av = road.av_index
+        spd = s.speed[:, av]
         idx = speed_to_index(spd, self.target_speeds)
         faster, slower = actions == FASTER, actions == SLOWER
         new_idx = np.clip(np.where(faster, idx + 1, idx - 1), 0, len(self.target_speeds) - 1)
-        ts = self.target_speed[:, av]
-        self.target_speed[:, av] = np.where(faster | slower, self.target_speeds[new_idx], ts)
-        x, y = self.x[:, av], self.y[:, av]
-        tgt = self._follow_road(self.target[:, av], x)
+        ts = s.target_speed[:, av]
+        s.target_speed[:, av] = np.where(faster | slower, self.target_speeds[new_idx], ts)
+        x, y = s.x[:, av], s.y[:, av]
+        tgt = self._follow_road(s.target[:, av], x)
         step = np.where(actions == LANE_LEFT, -1, np.where(actions == LANE_RIGHT, 1, 0))
         x0, x1, n_sec = self._target_section(tgt, x)
         # Lane ids within the section: the single-lane ramps have id 0, other lanes their number.
         single = n_sec == 1
         cand = np.where(single, tgt, np.clip(tgt + step, 0, n_sec - 1))
-        allowed = (cand != L.aux_lane) | single | self._may_enter_aux[av][None, :]
+        allowed = (cand != L.aux_lane) | single | road.may_enter_aux[av][None, :]
         reachable = (
-            (np.abs(y - self.lane_y[cand]) <= 2.0 * L.lane_width)
+            (np.abs(y - road.lane_y[cand]) <= 2.0 * L.lane_width)
             & (x - x0 >= 0.0)
             & (x - x0 < x1 - x0 + VEHICLE_LENGTH)
         )
-        ok = (step != 0) & allowed & reachable & self.present[:, av]
-        self.target[:, av] = np.where(ok, cand, tgt)
+        ok = (step != 0) & allowed & reachable & s.present[:, av]
+        s.target[:, av] = np.where(ok, cand, tgt)
 
     def _target_section(self, target, x):
         """(x0, x1, lanes) of the road section holding each target lane, as highway-env's
@@ -76,8 +76,9 @@ class DecisionRules:
         front passes the ramp's start."""
         L = self.layout
         target = L.kind.follow_road(target, x, L, VEHICLE_LENGTH)
-        if self._swerve_at_ramp.any():  # exit rule swerve_at_ramp: past the ramp's start, the ramp from any lane
-            swerve = self._swerve_at_ramp[: target.shape[1]][None, :] & (x > L.aux_end - VEHICLE_LENGTH / 2.0)
+        swerving = self.road.swerve_at_ramp
+        if swerving.any():  # exit rule swerve_at_ramp: past the ramp's start, the ramp from any lane
+            swerve = swerving[: target.shape[1]][None, :] & (x > L.aux_end - VEHICLE_LENGTH / 2.0)
             return np.where(swerve, L.aux_lane, target)
         return target
 
@@ -92,21 +93,23 @@ class DecisionRules:
         acceleration predicted with the deciding driver's parameters, a missing follower
         contributing 0) or the mission vehicle's route rule, the abort rule, steering and the
         longitudinal control."""
+        s, road, kernels = self.state, self.road, self.kernels
         B, N = self.num_envs, self.n_vehicles
-        index = self.kernels.index(self)
-        lane = self.lane[:, :N]
-        alive = self.present[:, :N] & ~self.crashed[:, :N]
-        self.target[:, :N] = np.where(alive, self._follow_road(self.target[:, :N], self.x[:, :N]), self.target[:, :N])
-        old_target = self.target[:, :N].copy()
+        index = kernels.index(s, road)
+        lane = s.lane[:, :N]
+        alive = s.present[:, :N] & ~s.crashed[:, :N]
+        s.target[:, :N] = np.where(alive, self._follow_road(s.target[:, :N], s.x[:, :N]), s.target[:, :N])
+        old_target = s.target[:, :N].copy()
         cb, ci = np.nonzero(old_target != lane)
-        kb, ki, sides, is_route = self.kernels.lane_change_candidates(self, lane, old_target, alive, autopilot)
+        kb, ki, sides, is_route = kernels.lane_change_candidates(s, road, lane, old_target, alive, autopilot)
         cand = lane[kb, ki] + sides
         BN, nc, m = B * N, len(cb), len(kb)
-        front, rear = self.kernels.neighbours(
-            self,
+        front, rear = kernels.neighbours(
+            s,
+            road,
             index,
-            np.concatenate([self._bb, cb, kb]),
-            np.concatenate([self._ii, ci, ki]),
+            np.concatenate([self._slot_of, cb, kb]),
+            np.concatenate([self._vehicle_of, ci, ki]),
             np.concatenate([lane.ravel(), old_target[cb, ci], cand]),
         )
         front_cur, rear_cur = front[:BN].reshape(B, N), rear[:BN].reshape(B, N)
@@ -115,10 +118,10 @@ class DecisionRules:
         # One IDM batch: current lanes, target lanes of changes in progress, then for the
         # candidates a'_ego, a_n, a'_n, a_o, a'_o judged with the deciding driver's parameters.
         acc_all = self._idm(
-            np.concatenate([self._bb, cb] + [kb] * 5),
-            np.concatenate([self._ii, ci, ki, new_fol, new_fol, old_fol, old_fol]),
+            np.concatenate([self._slot_of, cb] + [kb] * 5),
+            np.concatenate([self._vehicle_of, ci, ki, new_fol, new_fol, old_fol, old_fol]),
             np.concatenate([front[: BN + nc], new_pre, new_pre, ki, ki, old_pre]),
-            judge=np.concatenate([self._ii, ci] + [ki] * 5),
+            judge=np.concatenate([self._vehicle_of, ci] + [ki] * 5),
         )
         acc_cur = acc_all[:BN].reshape(B, N)
         acc_target = np.full((B, N), np.inf)
@@ -128,7 +131,7 @@ class DecisionRules:
             a = acc_all[BN + nc :]
             a_ego_new, a_n, a_n_new, a_o, a_o_new = a[:m], a[m : 2 * m], a[2 * m : 3 * m], a[3 * m : 4 * m], a[4 * m :]
             accept = np.asarray(
-                drivers.mobil_accepts(self._param_rows(kb, ki), acc_cur[kb, ki], a_ego_new, a_n, a_n_new, a_o, a_o_new),
+                drivers.mobil_accepts(s.param_rows(kb, ki), acc_cur[kb, ki], a_ego_new, a_n, a_n_new, a_o, a_o_new),
                 dtype=bool,
             )
             accept = np.where(is_route, self._route_accepts(kb, ki, a_n_new, a_ego_new), accept)
@@ -136,27 +139,25 @@ class DecisionRules:
             # assignment keeps the last write of a repeated index).
             new_target[kb[accept], ki[accept]] = cand[accept]
             acc_target[kb[accept], ki[accept]] = a_ego_new[accept]  # the IDM toward the new leader
-        changing = alive & ~self.is_av[None, :] & (lane != old_target)
+        changing = alive & ~road.is_av[None, :] & (lane != old_target)
         if changing.any():
             self._abort(changing, lane, old_target, new_target)
-        self.target[:, :N] = new_target
-        self._steering = K.steering_control(
-            self.y[:, :N], self.heading[:, :N], self.speed[:, :N], self.lane_y[new_target]
-        )
+        s.target[:, :N] = new_target
+        s.steering[...] = K.steering_control(s.y[:, :N], s.heading[:, :N], s.speed[:, :N], road.lane_y[new_target])
         # Longitudinal: IDM toward the current lane's leader, and the target lane's while changing.
         acc = self._longitudinal(lane, new_target, front_cur, acc_cur, acc_target)
         if self.n_avs and not autopilot:
-            av = self._av_index
-            acc[:, av] = K.speed_control(self.speed[:, av], self.target_speed[:, av])
-        self._acceleration = acc
+            av = road.av_index
+            acc[:, av] = K.speed_control(s.speed[:, av], s.target_speed[:, av])
+        s.acceleration[...] = acc
 
     def _route_accepts(self, b, i, a_n_new, a_ego_new):
         """The mission vehicle's route rule: ``a'_n > -b_follower`` and ``a'_ego > -b_safe``, with
         ``b_follower = max(b_safe, urgent_merge_braking)`` near the merge lane's end (urgent merge)."""
-        b_safe = self.params[FIELD["safe_braking"], b, i]
+        b_safe = self.state.params[FIELD["safe_braking"], b, i]
         b_follower = b_safe
         if self.layout.kind.on_ramp and self.urgent_distance > 0:  # near the on-ramp's end
-            urgent = self.layout.aux_end - self.x[b, i] < self.urgent_distance
+            urgent = self.layout.aux_end - self.state.x[b, i] < self.urgent_distance
             b_follower = np.where(urgent, np.maximum(b_safe, self.urgent_braking), b_safe)
         return (a_n_new > -b_follower) & (a_ego_new > -b_safe)
 
@@ -165,15 +166,16 @@ class DecisionRules:
         within ``0 < d < d* + length`` (highway-env's rule). highway-env decides vehicle after
         vehicle, so vehicle i sees the decisions of the vehicles before it in the list: iterate
         to the fixed point of that (acyclic) dependence."""
-        N = self.n_vehicles
+        s, N = self.state, self.n_vehicles
+        cols = self.road.columns[None, :N]
         cb, ci = np.nonzero(changing)
         tgt = old_target[cb, ci]
-        before = self._cols[None, :N] < ci[:, None]
-        d = self.x[cb, :N] - self.x[cb, ci][:, None]
-        v_i = self.speed[cb, ci][:, None]
-        p = self._param_rows(cb[:, None], ci[:, None])
-        d_star = drivers.desired_gap(p, v_i, v_i - self.speed[cb, :N]) + VEHICLE_LENGTH
-        close = (d > 0) & (d < d_star) & self.present[cb, :N] & (self._cols[None, :N] != ci[:, None])
+        before = cols < ci[:, None]
+        d = s.x[cb, :N] - s.x[cb, ci][:, None]
+        v_i = s.speed[cb, ci][:, None]
+        p = s.param_rows(cb[:, None], ci[:, None])
+        d_star = drivers.desired_gap(p, v_i, v_i - s.speed[cb, :N]) + VEHICLE_LENGTH
+        close = (d > 0) & (d < d_star) & s.present[cb, :N] & (cols != ci[:, None])
         close &= lane[cb] != tgt[:, None]
         abort = np.zeros(len(cb), dtype=bool)
         decided = new_target.copy()
@@ -193,36 +195,13 @@ class DecisionRules:
         mission vehicle leaving the ending lane below the creep speed ignores the lane end."""
         changing = target != lane
         acc = np.where(changing, np.minimum(acc_cur, acc_target), acc_cur)
-        m = self.mission_index
+        m, acc_max = self.road.mission_index, self.state.acc_max
         if m < 0:
-            return K._clip(acc, -self.acc_max, self.acc_max)
-        creep = changing[:, m] & (front_cur[:, m] >= self.n_vehicles) & (self.speed[:, m] < LANE_END_CREEP_SPEED)
+            return K._clip(acc, -acc_max, acc_max)
+        creep = changing[:, m] & (front_cur[:, m] >= self.n_vehicles) & (self.state.speed[:, m] < LANE_END_CREEP_SPEED)
         if creep.any():
             acc[:, m] = np.where(creep, acc_target[:, m], acc[:, m])
-        return K._clip(acc, -self.acc_max, self.acc_max)
-
-    def _goal_direction(self, lane):
-        """+1 / -1: the side the mission vehicle must move to; 0 on its goal lane."""
-        return self.layout.kind.goal_direction(lane, self.layout.aux_lane)
-
-    def _is_side_lane(self, lane, x, side):
-        """Whether ``lane + side`` is a side lane of the section the vehicle is in
-        (``RoadNetwork.side_lanes`` of its lane index; every such lane is reachable): main
-        lanes among themselves everywhere, the auxiliary lane beside the rightmost main lane in
-        the section ``aux_start <= x <= aux_end`` only."""
-        L = self.layout
-        cand = lane + side
-        in_bc = (x >= L.aux_start) & (x <= L.aux_end)
-        aux_in_bc = L.kind.aux_in_section(x, L)
-        main = lane < L.lanes
-        ok_main = main & (cand >= 0) & ((cand < L.lanes) | ((cand == L.lanes) & in_bc))
-        ok_aux = (lane == L.lanes) & aux_in_bc & (side == -1)
-        return ok_main | ok_aux
-
-    def _param_rows(self, b, i) -> DriverParamArrays:
-        """The parameters of objects (b, i) (index arrays of one shape), fields as arrays."""
-        flat = self.params.reshape(len(FIELD_RANGES), -1)
-        return DriverParamArrays(*np.take(flat, np.asarray(b) * self.n_total + np.asarray(i), axis=1))
+        return K._clip(acc, -acc_max, acc_max)
 
     def _idm(self, b, ego, front, judge=None):
         """IDM acceleration of ``ego`` toward ``front`` (-1: free road) with the parameters of
@@ -232,7 +211,7 @@ class DecisionRules:
         (-1) gives 0."""
         ego = np.asarray(ego, dtype=np.int64)
         judge = np.maximum(ego, 0) if judge is None else np.asarray(judge, dtype=np.int64)
-        v_e, gap, approach, rows, valid = self.kernels.idm_inputs(self, b, ego, front, judge)
+        v_e, gap, approach, rows, valid = self.kernels.idm_inputs(self.state, self.road, b, ego, front, judge)
         acc = drivers.idm_acceleration(rows, v_e, gap, approach)
         return np.where(valid, acc, 0.0)
 

@@ -184,86 +184,88 @@ def _sat(xa, ya, ca, sa, la, wa, dxa, dya, xb, yb, cb, sb, lb, wb, dxb, dyb, ax,
 
 
 @_njit
+def _close_pairs(b, x, y, speed, present, diagonal, n_vehicles, dt, first, second):
+    """The pairs of present objects of slot ``b`` that may touch within the step (highway-env's
+    pre-check ``norm(p_j - p_i) > reach`` fails), in ``ScenarioRoad.step``'s order: vehicle pairs
+    (i < j) row by row, then each object against the vehicles in order. Written into ``first`` /
+    ``second``; returns their number."""
+    nt = x.shape[1]
+    m = 0
+    for i in range(n_vehicles):
+        if not present[b, i]:
+            continue
+        for j in range(i + 1, n_vehicles):
+            if not present[b, j]:
+                continue
+            dx = x[b, j] - x[b, i]
+            dy = y[b, j] - y[b, i]
+            # Cheap rejection first (a superset of the exact test below).
+            r = (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt
+            if dx * dx + dy * dy > (abs(r) + 1e-6) ** 2:
+                continue
+            if np.sqrt(_dot2(dx, dy, dx, dy)) > r:
+                continue
+            first[m] = i
+            second[m] = j
+            m += 1
+    for j in range(n_vehicles, nt):
+        if not present[b, j]:
+            continue
+        for i in range(n_vehicles):
+            if not present[b, i]:
+                continue
+            dx = x[b, j] - x[b, i]
+            dy = y[b, j] - y[b, i]
+            if np.sqrt(_dot2(dx, dy, dx, dy)) > (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt:
+                continue
+            first[m] = i
+            second[m] = j
+            m += 1
+    return m
+
+
+@_njit
 def collide(
     x, y, cos_h, sin_h, speed, present, length, width, diagonal, n_vehicles, dt, crashed, impact, impact_x, impact_y
 ):
     """``ScenarioRoad.step``'s collision pass, in place: vehicle pairs (i < j) row by row, then
     each object against the vehicles in order; an intersection crashes both, a predicted one
-    writes the impact (the last write wins, as in the sequential loop)."""
+    writes the impact (the last write wins, as in the sequential loop). The pairs of a slot are
+    found first (``_close_pairs`` reads no array that ``_pair`` writes), then tested in order."""
     nb, nt = x.shape
     ax = np.empty(4)
     ay = np.empty(4)
     bx = np.empty(4)
     by = np.empty(4)
+    first = np.empty(n_vehicles * nt, dtype=np.int64)
+    second = np.empty(n_vehicles * nt, dtype=np.int64)
     for b in range(nb):
-        for i in range(n_vehicles):
-            if not present[b, i]:
-                continue
-            for j in range(i + 1, n_vehicles):
-                if not present[b, j]:
-                    continue
-                dx = x[b, j] - x[b, i]
-                dy = y[b, j] - y[b, i]
-                # Cheap rejection first (a superset of the exact test below).
-                r = (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt
-                if dx * dx + dy * dy > (abs(r) + 1e-6) ** 2:
-                    continue
-                if np.sqrt(_dot2(dx, dy, dx, dy)) > r:
-                    continue
-                _pair(
-                    b,
-                    i,
-                    j,
-                    x,
-                    y,
-                    cos_h,
-                    sin_h,
-                    speed,
-                    length,
-                    width,
-                    dt,
-                    crashed,
-                    impact,
-                    impact_x,
-                    impact_y,
-                    ax,
-                    ay,
-                    bx,
-                    by,
-                    False,
-                )
-        for j in range(n_vehicles, nt):
-            if not present[b, j]:
-                continue
-            for i in range(n_vehicles):
-                if not present[b, i]:
-                    continue
-                dx = x[b, j] - x[b, i]
-                dy = y[b, j] - y[b, i]
-                if np.sqrt(_dot2(dx, dy, dx, dy)) > (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt:
-                    continue
-                _pair(
-                    b,
-                    i,
-                    j,
-                    x,
-                    y,
-                    cos_h,
-                    sin_h,
-                    speed,
-                    length,
-                    width,
-                    dt,
-                    crashed,
-                    impact,
-                    impact_x,
-                    impact_y,
-                    ax,
-                    ay,
-                    bx,
-                    by,
-                    True,
-                )
+        m = _close_pairs(b, x, y, speed, present, diagonal, n_vehicles, dt, first, second)
+        for k in range(m):
+            i, j = first[k], second[k]
+            obstacle = j >= n_vehicles  # an object against a vehicle: the vehicle takes the whole impact
+            _pair(
+                b,
+                i,
+                j,
+                x,
+                y,
+                cos_h,
+                sin_h,
+                speed,
+                length,
+                width,
+                dt,
+                crashed,
+                impact,
+                impact_x,
+                impact_y,
+                ax,
+                ay,
+                bx,
+                by,
+                obstacle,
+            )
 
 
 @_njit
@@ -306,6 +308,10 @@ def _separated(xa, ya, ca, sa, la, wa, dxa, dya, xb, yb, cb, sb, lb, wb, dxb, dy
 def _pair(
     b, i, j, x, y, cos_h, sin_h, speed, length, width, dt, crashed, impact, impact_x, impact_y, ax, ay, bx, by, obstacle
 ):
+    """Objects ``i`` and ``j`` of slot ``b``: the exact separating-axis test unless plain
+    arithmetic already separates them (``_separated``); an intersection crashes both, a predicted
+    one writes the impact (all of it to ``i`` against an ``obstacle``, else half each)."""
+    # Each object's displacement over the step [m].
     dxa, dya = speed[b, i] * cos_h[b, i] * dt, speed[b, i] * sin_h[b, i] * dt
     dxb, dyb = speed[b, j] * cos_h[b, j] * dt, speed[b, j] * sin_h[b, j] * dt
     if _separated(
@@ -334,16 +340,16 @@ def _pair(
         sin_h[b, i],
         length[i],
         width[i],
-        speed[b, i] * cos_h[b, i] * dt,
-        speed[b, i] * sin_h[b, i] * dt,
+        dxa,
+        dya,
         x[b, j],
         y[b, j],
         cos_h[b, j],
         sin_h[b, j],
         length[j],
         width[j],
-        speed[b, j] * cos_h[b, j] * dt,
-        speed[b, j] * sin_h[b, j] * dt,
+        dxb,
+        dyb,
         ax,
         ay,
         bx,

@@ -3,15 +3,17 @@
 ``NumpyKernels`` is the reference (array expressions); ``NumbaKernels`` runs the compiled forms
 of ``traffic.fast.numba_kernels``. Both compute the same bits (tested). A ``FastSimulator`` picks
 one at construction (``make_kernels()``: numba when installed, unless ``SOCIALDRIVE_NUMBA=0``,
-the project's one numba switch, also read by ``centrality``) and calls only these methods:
+the project's one numba switch, also read by ``centrality``) and calls only these methods, each
+on its ``FastState`` ``s`` and ``FastRoad`` ``road`` (``traffic.fast.state``; the kernels read no
+simulator):
 
-- ``index(sim)``: what neighbour queries need this sub-step (numpy: lane membership; numba: the
-  x order of each slot's objects);
-- ``neighbours(sim, index, b, i, q)``: leader and follower of vehicle ``i`` of slot ``b`` on lane ``q``;
-- ``idm_inputs(sim, b, ego, front, judge)``: the arguments of ``traffic.drivers.idm_acceleration``;
-- ``lane_change_candidates(sim, lane, target, alive, autopilot)``: the lane changes to evaluate;
-- ``collide(sim)``: the collision pass;
-- ``end_sub_step(sim, t)``: lanes, vehicles leaving the road, the mission's resolution.
+- ``index(s, road)``: what neighbour queries need this sub-step (numpy: lane membership; numba:
+  the x order of each slot's objects);
+- ``neighbours(s, road, index, b, i, q)``: leader and follower of vehicle ``i`` of slot ``b`` on lane ``q``;
+- ``idm_inputs(s, road, b, ego, front, judge)``: the arguments of ``traffic.drivers.idm_acceleration``;
+- ``lane_change_candidates(s, road, lane, target, alive, autopilot)``: the lane changes to evaluate;
+- ``collide(s, road, dt)``: the collision pass over a sub-step of ``dt`` seconds;
+- ``end_sub_step(s, road, t)``: lanes, vehicles leaving the road, the mission's resolution.
 """
 
 from __future__ import annotations
@@ -22,17 +24,21 @@ import os
 import numpy as np
 
 from ..checks import check_choice
-from ..params import FIELD_RANGES, DriverParamArrays
+from ..params import DriverParamArrays
 from ..scenarios import LANE_END_MARGIN
 from . import kernels as K
 from . import numba_kernels
+from .state import FIELD, FastRoad, FastState
 
 LANE_CHANGE_DELAY = 1.0  # [s], IDMVehicle.LANE_CHANGE_DELAY
 ON_LANE_MARGIN = 1.0  # [m], Road.neighbour_vehicles uses on_lane(margin=1)
-#: Row of each driver parameter in ``FastSimulator.params``.
-FIELD = {name: k for k, name in enumerate(FIELD_RANGES)}
 #: The environment variable that switches numba off (``0``) for every package of the project.
 NUMBA_SWITCH = "SOCIALDRIVE_NUMBA"
+
+
+def _on_lane_half_width(road: FastRoad) -> float:
+    """[m] how far from a lane's centre an object counts as on it (highway-env's ``on_lane`` margin)."""
+    return road.layout.lane_width / 2.0 + ON_LANE_MARGIN
 
 
 class NumpyKernels:
@@ -40,20 +46,19 @@ class NumpyKernels:
 
     name = "numpy"
 
-    def index(self, sim):
+    def index(self, s: FastState, road: FastRoad):
         """(B, L, Nt) whether each object counts as on each lane for neighbour search:
         ``|y - lane y| <= w/2 + 1 m`` (highway-env's ``on_lane`` margin), present objects only."""
-        half = sim.layout.lane_width / 2.0 + ON_LANE_MARGIN
-        on = np.abs(sim.y[:, None, :] - sim.lane_y[None, :, None]) <= half
-        on &= sim.present[:, None, :]
+        on = np.abs(s.y[:, None, :] - road.lane_y[None, :, None]) <= _on_lane_half_width(road)
+        on &= s.present[:, None, :]
         return on
 
-    def neighbours(self, sim, on, b, i, q):
+    def neighbours(self, s: FastState, road: FastRoad, on, b, i, q):
         """Leader (nearest with x >= x_i) and follower (nearest with x < x_i) of vehicle ``i`` of
         slot ``b`` on lane ``q`` (flat index arrays of one length): columns, -1 for none."""
         mask = on[b, q]  # (M, Nt)
-        ds = sim.x[b] - sim.x[b, i][:, None]
-        mask = mask & (sim._cols[None, :] != i[:, None])
+        ds = s.x[b] - s.x[b, i][:, None]
+        mask = mask & (road.columns[None, :] != i[:, None])
         ahead = mask & (ds >= 0.0)
         behind = mask & (ds < 0.0)
         front = np.argmin(np.where(ahead, ds, np.inf), axis=1)
@@ -62,7 +67,7 @@ class NumpyKernels:
         rear = np.where(behind.any(axis=1), rear, -1)
         return front, rear
 
-    def idm_inputs(self, sim, b, ego, front, judge):
+    def idm_inputs(self, s: FastState, road: FastRoad, b, ego, front, judge):
         """(ego speed, bumper-to-bumper gap (inf without a leader; a lane-end obstacle seen
         ``LANE_END_MARGIN`` closer), approach rate, the parameters of ``judge`` with the ego's own
         desired speed, whether there is an ego), as ``traffic.highway.vehicles.idm_of`` builds them."""
@@ -70,38 +75,38 @@ class NumpyKernels:
         e = np.where(valid, ego, 0)
         has = front >= 0
         fr = np.where(has, front, 0)
-        v_e = sim.speed[b, e]
-        gap = np.where(has, sim.x[b, fr] - sim.x[b, e] - 0.5 * (sim.length[e] + sim.length[fr]), np.inf)
-        gap = np.where(fr >= sim.n_vehicles, gap - LANE_END_MARGIN, gap)  # the lane end, seen closer
-        approach = np.where(has, v_e - sim.speed[b, fr], 0.0)
-        rows = dataclasses.replace(sim._param_rows(b, judge), desired_speed=sim._param_rows(b, e).desired_speed)
+        v_e = s.speed[b, e]
+        gap = np.where(has, s.x[b, fr] - s.x[b, e] - 0.5 * (road.length[e] + road.length[fr]), np.inf)
+        gap = np.where(fr >= road.n_vehicles, gap - LANE_END_MARGIN, gap)  # the lane end, seen closer
+        approach = np.where(has, v_e - s.speed[b, fr], 0.0)
+        rows = dataclasses.replace(s.param_rows(b, judge), desired_speed=s.param_rows(b, e).desired_speed)
         return v_e, gap, approach, rows, valid
 
-    def lane_change_candidates(self, sim, lane, target, alive, autopilot: bool):
+    def lane_change_candidates(self, s: FastState, road: FastRoad, lane, target, alive, autopilot: bool):
         """``DriverVehicle.change_lane_policy``'s candidates: every ``LANE_CHANGE_DELAY`` of its
         timer (reset here) a vehicle keeping its lane tries each side lane of its road section,
         left then right: MOBIL (moving HVs; only the exit's mission vehicle may enter the
         auxiliary lane) or, for the mission vehicle off its goal lane, its route toward the goal.
         Returns (b, i, side, is_route), left candidates of all vehicles before right ones."""
-        L = sim.layout
-        deciders = alive & ~sim.is_av[None, :]
-        if autopilot and sim._mission_av:  # the autopilot mission AV follows its route
-            deciders[:, sim.mission_index] |= alive[:, sim.mission_index]
-        due = deciders & (lane == target) & (sim.timer[:, : sim.n_vehicles] > LANE_CHANGE_DELAY)
+        L = road.layout
+        deciders = alive & ~road.is_av[None, :]
+        if autopilot and road.mission_av:  # the autopilot mission AV follows its route
+            deciders[:, road.mission_index] |= alive[:, road.mission_index]
+        due = deciders & (lane == target) & (s.timer[:, : road.n_vehicles] > LANE_CHANGE_DELAY)
         db, di = np.nonzero(due)
-        sim.timer[db, di] = 0.0
-        lane_d, x_d = lane[db, di], sim.x[db, di]
-        mission = sim.is_mission[di]
-        direction = np.where(mission, sim._goal_direction(lane_d), 0)
+        s.timer[db, di] = 0.0
+        lane_d, x_d = lane[db, di], s.x[db, di]
+        mission = road.is_mission[di]
+        direction = np.where(mission, road.goal_direction(lane_d), 0)
         route = direction != 0
-        mobil = ~route & ~sim.is_av[di] & (np.abs(sim.speed[db, di]) >= 1.0) & bool(L.hv_lane_changes)
+        mobil = ~route & ~road.is_av[di] & (np.abs(s.speed[db, di]) >= 1.0) & bool(L.hv_lane_changes)
         if L.kind.stays_on_goal():  # the exit's mission vehicle stays on the exit lane
             mobil &= ~(mission & (lane_d == L.aux_lane))
         picks, sides, flags = [], [], []
         for side in (-1, 1):
-            side_ok = sim._is_side_lane(lane_d, x_d, side)
+            side_ok = road.is_side_lane(lane_d, x_d, side)
             ok_route = route & side_ok & (direction == side)
-            ok_mobil = mobil & side_ok & ((lane_d + side != L.aux_lane) | sim._may_enter_aux[di])
+            ok_mobil = mobil & side_ok & ((lane_d + side != L.aux_lane) | road.may_enter_aux[di])
             k = np.nonzero(ok_route | ok_mobil)[0]
             picks.append(k)
             sides.append(np.full(len(k), side, dtype=np.int64))
@@ -109,17 +114,17 @@ class NumpyKernels:
         k = np.concatenate(picks)
         return db[k], di[k], np.concatenate(sides), np.concatenate(flags)
 
-    def collide(self, sim) -> None:
+    def collide(self, s: FastState, road: FastRoad, dt: float) -> None:
         """``Road.step`` collisions: every pair (i < j) of present objects; an intersection
         crashes both, a predicted one within dt gives each half the separating translation (all
         of it against an obstacle), applied at the next step (which also marks the crash)."""
-        Nt, N, dt = sim.n_total, sim.n_vehicles, sim.sim_dt
-        iu, ju = sim._pairs
-        dx, dy = sim.x[:, ju] - sim.x[:, iu], sim.y[:, ju] - sim.y[:, iu]
-        reach = (sim.diagonal[iu] + sim.diagonal[ju]) / 2.0 + sim.speed[:, iu] * dt
+        Nt, N = road.n_total, road.n_vehicles
+        iu, ju = road.pairs
+        dx, dy = s.x[:, ju] - s.x[:, iu], s.y[:, ju] - s.y[:, iu]
+        reach = (road.diagonal[iu] + road.diagonal[ju]) / 2.0 + s.speed[:, iu] * dt
         # A cheap superset first (squared distances), then highway-env's exact pre-check
         # ``norm(p_j - p_i) > reach`` (numpy's norm, bit for bit) on the few candidates.
-        cand = (dx * dx + dy * dy <= (np.abs(reach) + 1e-6) ** 2) & sim.present[:, iu] & sim.present[:, ju]
+        cand = (dx * dx + dy * dy <= (np.abs(reach) + 1e-6) ** 2) & s.present[:, iu] & s.present[:, ju]
         if not cand.any():
             return
         pb, pk = np.nonzero(cand)
@@ -129,32 +134,32 @@ class NumpyKernels:
             return
         pb, pk = pb[keep], pk[keep]
         a, c = iu[pk], ju[pk]
-        vxa = sim.speed[pb, a] * np.cos(sim.heading[pb, a])
-        vya = sim.speed[pb, a] * np.sin(sim.heading[pb, a])
-        vxc = sim.speed[pb, c] * np.cos(sim.heading[pb, c])
-        vyc = sim.speed[pb, c] * np.sin(sim.heading[pb, c])
+        vxa = s.speed[pb, a] * np.cos(s.heading[pb, a])
+        vya = s.speed[pb, a] * np.sin(s.heading[pb, a])
+        vxc = s.speed[pb, c] * np.cos(s.heading[pb, c])
+        vyc = s.speed[pb, c] * np.sin(s.heading[pb, c])
         inter, will, tx, ty = K.rectangles_collide(
-            sim.x[pb, a],
-            sim.y[pb, a],
-            sim.heading[pb, a],
-            sim.length[a],
-            sim.width[a],
+            s.x[pb, a],
+            s.y[pb, a],
+            s.heading[pb, a],
+            road.length[a],
+            road.width[a],
             vxa,
             vya,
-            sim.x[pb, c],
-            sim.y[pb, c],
-            sim.heading[pb, c],
-            sim.length[c],
-            sim.width[c],
+            s.x[pb, c],
+            s.y[pb, c],
+            s.heading[pb, c],
+            road.length[c],
+            road.width[c],
             vxc,
             vyc,
             dt,
         )
-        sim.crashed[pb[inter], a[inter]] = True
-        sim.crashed[pb[inter], c[inter]] = True
+        s.crashed[pb[inter], a[inter]] = True
+        s.crashed[pb[inter], c[inter]] = True
         if will.any():
             pb, a, c, tx, ty = pb[will], a[will], c[will], tx[will], ty[will]
-            obstacle = ~sim.is_vehicle[c]
+            obstacle = ~road.is_vehicle[c]
             share = np.where(obstacle, 1.0, 0.5)
             # Vehicle a gets +share t, vehicle c (if a vehicle) gets -t/2.
             rows_b = np.concatenate([pb, pb[~obstacle]])
@@ -166,87 +171,92 @@ class NumpyKernels:
             pair_rank = np.where(obstacle, Nt * Nt + (c - N) * N + a, a * Nt + c)
             rank = np.concatenate([pair_rank, pair_rank[~obstacle]])
             o = np.argsort(rank, kind="stable")
-            sim.impact_x[rows_b[o], rows_v[o]] = rows_tx[o]
-            sim.impact_y[rows_b[o], rows_v[o]] = rows_ty[o]
-            sim.impact[rows_b[o], rows_v[o]] = True
+            s.impact_x[rows_b[o], rows_v[o]] = rows_tx[o]
+            s.impact_y[rows_b[o], rows_v[o]] = rows_ty[o]
+            s.impact[rows_b[o], rows_v[o]] = True
 
-    def end_sub_step(self, sim, t) -> None:
+    def end_sub_step(self, s: FastState, road: FastRoad, t) -> None:
         """Each present vehicle's lane (collisions do not read lanes, so they may come first);
         vehicles past the end of their road leave (main: ``x > length``; exit ramp:
         ``x > ramp_end``); then the mission resolves, once: failed at the mission vehicle's crash,
         else success when merge: on a main lane past the merge section / exit: on the off-ramp."""
-        L, N = sim.layout, sim.n_vehicles
-        x = sim.x[:, :N]
-        sim.lane[:, :N] = np.where(sim.present[:, :N], sim._lane_number(x, sim.y[:, :N]), sim.lane[:, :N])
+        L, N = road.layout, road.n_vehicles
+        x = s.x[:, :N]
+        s.lane[:, :N] = np.where(s.present[:, :N], road.lane_number(x, s.y[:, :N]), s.lane[:, :N])
         if x.max() > min(L.length, L.ramp_end):  # nobody near a road's end: nothing to do
-            sim.present[:, :N] &= ~(x > L.kind.road_end(x, sim.lane[:, :N] == L.aux_lane, L))
-        m = sim.mission_index
+            s.present[:, :N] &= ~(x > L.kind.road_end(x, s.lane[:, :N] == L.aux_lane, L))
+        m = road.mission_index
         if m < 0:
             return
-        running = ~sim.mission_done & ~sim.mission_failed
+        running = ~s.mission_done & ~s.mission_failed
         if not running.any():
             return
-        failed = running & sim.crashed[:, m]
-        on_aux = sim.lane[:, m] == L.aux_lane
-        reached = L.kind.reached(sim.x[:, m], on_aux, L)
+        failed = running & s.crashed[:, m]
+        on_aux = s.lane[:, m] == L.aux_lane
+        reached = L.kind.reached(s.x[:, m], on_aux, L)
         success = running & ~failed & reached
-        sim.mission_failed |= failed
-        sim.mission_time = np.where(success, t, sim.mission_time)
-        sim.mission_done |= success
+        s.mission_failed |= failed
+        s.mission_time[...] = np.where(success, t, s.mission_time)
+        s.mission_done |= success
+
+
+def _indices(a) -> np.ndarray:
+    return np.asarray(a, dtype=np.int64)
 
 
 class NumbaKernels(NumpyKernels):
-    """The compiled forms (``traffic.fast.numba_kernels``): the same arithmetic in the same order."""
+    """The compiled forms (``traffic.fast.numba_kernels``): the same arithmetic in the same order.
+    Each method hands its kernel the plain arrays of the state and road it needs."""
 
     name = "numba"
 
-    def index(self, sim):
-        return numba_kernels.sort_by_x(sim.x)
+    def index(self, s: FastState, road: FastRoad):
+        return numba_kernels.sort_by_x(s.x)
 
-    def neighbours(self, sim, index, b, i, q):
+    def neighbours(self, s: FastState, road: FastRoad, index, b, i, q):
         order, rank = index
         return numba_kernels.neighbours(
-            sim.x,
-            sim.y,
-            sim.present,
-            sim.lane_y,
-            sim.layout.lane_width / 2.0 + ON_LANE_MARGIN,
-            np.asarray(b, dtype=np.int64),
-            np.asarray(i, dtype=np.int64),
-            np.asarray(q, dtype=np.int64),
+            s.x,
+            s.y,
+            s.present,
+            road.lane_y,
+            _on_lane_half_width(road),
+            _indices(b),
+            _indices(i),
+            _indices(q),
             order,
             rank,
         )
 
-    def idm_inputs(self, sim, b, ego, front, judge):
+    def idm_inputs(self, s: FastState, road: FastRoad, b, ego, front, judge):
         v_e, gap, approach, rows, valid = numba_kernels.idm_inputs(
-            sim.x,
-            sim.speed,
-            sim.length,
-            sim.params,
-            np.asarray(b, dtype=np.int64),
-            np.asarray(ego, dtype=np.int64),
-            np.asarray(front, dtype=np.int64),
-            np.asarray(judge, dtype=np.int64),
-            sim.n_vehicles,
+            s.x,
+            s.speed,
+            road.length,
+            s.params,
+            _indices(b),
+            _indices(ego),
+            _indices(front),
+            _indices(judge),
+            road.n_vehicles,
             LANE_END_MARGIN,
             FIELD["desired_speed"],
         )
         return v_e, gap, approach, DriverParamArrays(*rows), valid
 
-    def lane_change_candidates(self, sim, lane, target, alive, autopilot: bool):
-        L = sim.layout
+    def lane_change_candidates(self, s: FastState, road: FastRoad, lane, target, alive, autopilot: bool):
+        L = road.layout
         return numba_kernels.lane_change_candidates(
             lane,
             target,
-            sim.x,
-            sim.speed,
-            sim.timer,
+            s.x,
+            s.speed,
+            s.timer,
             alive,
-            sim.is_av,
-            sim.is_mission,
-            sim._may_enter_aux,
-            bool(autopilot and sim._mission_av),
+            road.is_av,
+            road.is_mission,
+            road.may_enter_aux,
+            bool(autopilot and road.mission_av),
             LANE_CHANGE_DELAY,
             L.lanes,
             float(L.aux_start),
@@ -255,47 +265,47 @@ class NumbaKernels(NumpyKernels):
             bool(L.hv_lane_changes),
         )
 
-    def collide(self, sim) -> None:
+    def collide(self, s: FastState, road: FastRoad, dt: float) -> None:
         numba_kernels.collide(
-            sim.x,
-            sim.y,
-            np.cos(sim.heading),
-            np.sin(sim.heading),
-            sim.speed,
-            sim.present,
-            sim.length,
-            sim.width,
-            sim.diagonal,
-            sim.n_vehicles,
-            sim.sim_dt,
-            sim.crashed,
-            sim.impact,
-            sim.impact_x,
-            sim.impact_y,
+            s.x,
+            s.y,
+            np.cos(s.heading),
+            np.sin(s.heading),
+            s.speed,
+            s.present,
+            road.length,
+            road.width,
+            road.diagonal,
+            road.n_vehicles,
+            dt,
+            s.crashed,
+            s.impact,
+            s.impact_x,
+            s.impact_y,
         )
 
-    def end_sub_step(self, sim, t) -> None:
-        L = sim.layout
+    def end_sub_step(self, s: FastState, road: FastRoad, t) -> None:
+        L = road.layout
         numba_kernels.after_sub_step(
-            sim.x,
-            sim.y,
-            sim.lane,
-            sim.present,
-            sim.crashed,
-            sim.mission_done,
-            sim.mission_failed,
-            sim.mission_time,
+            s.x,
+            s.y,
+            s.lane,
+            s.present,
+            s.crashed,
+            s.mission_done,
+            s.mission_failed,
+            s.mission_time,
             t,
-            sim.n_vehicles,
+            road.n_vehicles,
             L.lanes,
             float(L.lane_width),
-            float(sim.aux_range[0]),
-            float(sim.aux_range[1]),
+            float(road.aux_range[0]),
+            float(road.aux_range[1]),
             not L.kind.on_ramp,
             float(L.aux_end),
             float(L.length),
             float(L.ramp_end),
-            sim.mission_index,
+            road.mission_index,
         )
 
 

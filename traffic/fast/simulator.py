@@ -26,7 +26,9 @@ No Python loop runs over vehicles. The hot loops (neighbour search, IDM inputs, 
 candidates, collisions, the end of a sub-step) have a numpy reference implementation and
 compiled numba forms (``traffic.fast.paths``, chosen once per simulator: numba when installed,
 ``SOCIALDRIVE_NUMBA=0`` forces numpy) that compute the same bits; the decision rules that use
-them are ``traffic.fast.decisions``.
+them are ``traffic.fast.decisions``. Every array they read or write is a field of one
+``traffic.fast.state.FastState`` (``FastSimulator.state``); what stays fixed during a run (lane
+geometry, the lane-end obstacle, each column's role) is its ``FastRoad`` (``FastSimulator.road``).
 
 Agreement: with the same seed and actions the two backends produce the same trajectories step
 by step (positions to ~1e-15 m). The last bits differ only where ``traffic.drivers`` squares a
@@ -56,18 +58,17 @@ from ..options import ScenarioOptions
 from ..params import FIELD_RANGES, DriverParams
 from ..presets import AV_DRIVER_PARAMS
 from ..presets import paper as paper_presets
-from ..scenarios import VEHICLE_LENGTH, VEHICLE_WIDTH, resolve_behavior, resolve_seed
+from ..scenarios import resolve_behavior, resolve_seed
 from ..starts import episode_start
 from ..state import StepInfo, TrafficState, check_actions, episode_rng
 from ..trajectory import Trajectory
 from . import kernels as K
 from .decisions import DecisionRules, speed_to_index
-from .paths import FIELD, LANE_CHANGE_DELAY, make_kernels
+from .paths import LANE_CHANGE_DELAY, make_kernels
+from .state import FIELD, EpisodeFrames, FastRoad, FastState
 
 # IDMVehicle / MDPVehicle constants (highway_env.vehicle.behavior, controller).
 ACC_MAX = 6.0  # [m/s^2], raised per vehicle to max(6, max_accel)
-OBSTACLE_LENGTH = 2.0  # [m], highway-env Obstacle (RoadObject.LENGTH, WIDTH)
-OBSTACLE_WIDTH = 2.0
 
 
 class FastSimulator(DecisionRules):
@@ -156,45 +157,20 @@ class FastSimulator(DecisionRules):
         self.mission_params = options.mission_params()
         self.n_avs, self.n_hvs = n_avs, n_hvs
         self.n_vehicles = self.n_avs + self.n_hvs
-        self.is_av = ic.kind == "AV"
-        self.is_mission = ic.is_mission.copy()
-        self.mission_index = ic.mission_index
-        self._build_road()
+        #: What stays fixed during the run: the road, its lane-end obstacle and each column's role
+        #: (``traffic.fast.state.FastRoad``; every episode starts the same vehicles in the same roles).
+        self.road = FastRoad.build(options, ic)
+        #: The arrays of the B running episodes (``traffic.fast.state.FastState``); ``reset`` starts them.
+        self.state = FastState.allocate(self.num_envs, self.road)
+        # Each slot's frames of its running episode; only frames 0..steps of a slot are ever read,
+        # and a new episode writes its frame 0 at its start.
+        self._frames = EpisodeFrames.allocate(self.max_steps + 1, self.num_envs, self.n_vehicles)
+        # Every (slot, vehicle) pair as two flat index arrays, for the batched neighbour and IDM queries.
+        self._slot_of = np.repeat(np.arange(self.num_envs), self.n_vehicles)
+        self._vehicle_of = np.tile(np.arange(self.n_vehicles), self.num_envs)
         self.seed: int | None = None
         self._next_episode = 0
         self._ready = False
-
-    # -- road -------------------------------------------------------------------------------
-    def _build_road(self) -> None:
-        """Lanes 0..lanes-1 (main, continuous in x) and the auxiliary lane ``lanes`` with its x
-        extent; static columns for the lane-end obstacle (merge)."""
-        L = self.layout
-        n_l = L.lanes + 1
-        self.n_lanes = n_l
-        self.lane_y = np.arange(n_l) * L.lane_width
-        self.lane_x0 = np.zeros(n_l)
-        self.lane_x1 = np.full(n_l, L.length)
-        self.lane_x0[L.aux_lane], self.lane_x1[L.aux_lane] = L.kind.aux_extent(L)
-        # the on-ramp ends in a stopped obstacle at aux_end
-        self.obstacles = np.array([[L.aux_end, L.aux_lane * L.lane_width]]) if L.kind.on_ramp else np.zeros((0, 2))
-        N, M = self.n_vehicles, len(self.obstacles)
-        self.n_total = N + M
-        self.length = np.r_[np.full(N, VEHICLE_LENGTH), np.full(M, OBSTACLE_LENGTH)]
-        self.width = np.r_[np.full(N, VEHICLE_WIDTH), np.full(M, OBSTACLE_WIDTH)]
-        self.diagonal = np.sqrt(self.length**2 + self.width**2)  # RoadObject.diagonal
-        self.is_vehicle = np.r_[np.ones(N, bool), np.zeros(M, bool)]
-        self._cols = np.arange(self.n_total)
-        iu, ju = np.triu_indices(self.n_total, k=1)
-        keep = self.is_vehicle[iu]  # obstacle-obstacle pairs never matter
-        self._pairs = (iu[keep], ju[keep])
-        # Only the exit's mission vehicle may change into the auxiliary lane (the merge's mission
-        # vehicle starts there and never goes back): ``LaneMixin.may_enter``.
-        self._may_enter_aux = self.is_mission & L.kind.mission_may_enter_aux
-        self._swerve_at_ramp = self._may_enter_aux & ~self.is_av & (self.options.resolved_exit_rule == "swerve_at_ramp")
-        self._mission_av = bool((self.is_av & self.is_mission).any())
-        self._av_index = np.nonzero(self.is_av)[0]
-        # Where the auxiliary lane exists (``ScenarioNetwork.aux_range``).
-        self.aux_range = L.kind.aux_extent(L)
 
     # -- episodes -----------------------------------------------------------------------------
     def reset(self, seed: int | None = None, episodes: Sequence[int] | None = None) -> TrafficState:
@@ -207,43 +183,12 @@ class FastSimulator(DecisionRules):
             if len(episodes) != self.num_envs or min(episodes) < 0:
                 raise ValueError(f"episodes must hold {self.num_envs} episode indices >= 0, got {episodes!r}")
         self.seed = resolve_seed(self._default_seed if seed is None else seed)
-        B, Nt, N = self.num_envs, self.n_total, self.n_vehicles
-        f = lambda v=0.0: np.full((B, Nt), v, dtype=float)  # noqa: E731
-        self.x, self.y, self.heading, self.speed = f(), f(), f(), f()
-        self.lane = np.zeros((B, Nt), dtype=np.int64)
-        self.target = np.zeros((B, Nt), dtype=np.int64)
-        self.crashed = np.zeros((B, Nt), dtype=bool)
-        self.present = np.zeros((B, Nt), dtype=bool)
-        self.timer = f()
-        self.target_speed = f(np.nan)
-        self.impact_x, self.impact_y = f(), f()
-        self.impact = np.zeros((B, Nt), dtype=bool)
-        # Per object; the obstacle columns carry the AV parameters, as highway-env's vehicles
-        # predict any entity without parameters with them (it only ever has speed 0).
-        self.params = np.zeros((len(FIELD_RANGES), B, Nt))  # fields in FIELD_RANGES order
-        self.acc_max = np.zeros((B, N))
-        self.time = np.zeros(B)
-        self.steps = np.zeros(B, dtype=np.int64)
-        self.episode = np.zeros(B, dtype=np.int64)
-        self.mission_done = np.zeros(B, dtype=bool)
-        self.mission_time = np.full(B, np.nan)
-        self.mission_decision_time = np.full(B, np.nan)
-        self.mission_failed = np.zeros(B, dtype=bool)
-        self._bb = np.repeat(np.arange(B), N)
-        self._ii = np.tile(np.arange(N), B)
-        T = self.max_steps + 1
-        self._frames = {k: np.zeros((T, B, N)) for k in ("x", "y", "vx", "vy", "heading")}
-        self._frames["lane"] = np.zeros((T, B, N), dtype=np.int64)
-        self._frames["crashed"] = np.zeros((T, B, N), dtype=bool)
-        self._frames["present"] = np.zeros((T, B, N), dtype=bool)
-        starts = list(range(B)) if episodes is None else episodes
-        for b, episode in enumerate(starts):
+        starts = list(range(self.num_envs)) if episodes is None else episodes
+        for b, episode in enumerate(starts):  # every slot: each array is written afresh
             self._start_episode(b, episode)
         self._next_episode = max(starts) + 1
         self._ready = True
-        state = self._state()
-        self._record_frame(state, np.arange(B))
-        return state
+        return self._observe(np.arange(self.num_envs))
 
     def _start_episode(self, b: int, episode: int) -> None:
         """Slot ``b`` starts episode ``episode`` of the run seed: the same draws, in the same
@@ -251,51 +196,30 @@ class FastSimulator(DecisionRules):
         behavior = None if self.slot_behaviors is None else self.slot_behaviors[b]
         start = episode_start(self.options, episode_rng(self.seed, episode), behavior)
         ic, hv_params = start.conditions, start.hv_params
-        N, L = self.n_vehicles, self.layout
-        lane_y = ic.lane * L.lane_width
-        self.x[b, :N], self.y[b, :N], self.speed[b, :N] = ic.x, lane_y, ic.speed
-        self.heading[b] = 0.0
-        self.lane[b, :N] = ic.lane
-        self.target[b, :N] = ic.lane
-        self.crashed[b] = False
-        self.present[b, :N] = ic.present
-        self.impact[b] = False
-        self.impact_x[b] = self.impact_y[b] = 0.0
-        M = len(self.obstacles)
+        s, road, N = self.state, self.road, self.n_vehicles
+        # Every array of the slot to its fill value (heading 0, no crash, no impact, timers 0,
+        # mission open, time 0 ...), then the episode's start.
+        s.clear_slot(b)
+        lane_y = ic.lane * self.layout.lane_width
+        s.x[b, :N], s.y[b, :N], s.speed[b, :N] = ic.x, lane_y, ic.speed
+        s.lane[b, :N] = ic.lane
+        s.target[b, :N] = ic.lane
+        s.present[b, :N] = ic.present
+        M = len(road.obstacles)
         if M:
-            self.x[b, N:], self.y[b, N:] = self.obstacles[:, 0], self.obstacles[:, 1]
-            self.speed[b, N:] = 0.0
-            self.lane[b, N:] = self.target[b, N:] = self._lane_number(self.x[b, N:], self.y[b, N:])
-            self.present[b, N:] = True
+            s.x[b, N:], s.y[b, N:] = road.obstacles[:, 0], road.obstacles[:, 1]
+            s.lane[b, N:] = s.target[b, N:] = road.lane_number(s.x[b, N:], s.y[b, N:])
+            s.present[b, N:] = True
         # IDMVehicle timer: (x + y) pi mod LANE_CHANGE_DELAY, from the starting position.
-        self.timer[b] = 0.0
-        self.timer[b, :N] = np.mod((ic.x + lane_y) * np.pi, LANE_CHANGE_DELAY)
+        s.timer[b, :N] = np.mod((ic.x + lane_y) * np.pi, LANE_CHANGE_DELAY)
         all_params = [self.av_params] * self.n_avs + list(hv_params) + [self.av_params] * M
-        self.params[:, b] = np.array([[getattr(p, name) for p in all_params] for name in FIELD_RANGES])
-        self.acc_max[b] = np.maximum(ACC_MAX, self.params[FIELD["max_accel"], b, :N])
+        s.params[:, b] = np.array([[getattr(p, name) for p in all_params] for name in FIELD_RANGES])
+        s.acc_max[b] = np.maximum(ACC_MAX, s.params[FIELD["max_accel"], b, :N])
         # MDPVehicle: target speed = the allowed speed closest to the initial speed.
         ts = np.full(N, np.nan)
-        ts[self.is_av] = self.target_speeds[speed_to_index(ic.speed[self.is_av], self.target_speeds)]
-        self.target_speed[b, :N] = ts
-        self.time[b] = 0.0
-        self.steps[b] = 0
-        self.episode[b] = episode
-        self.mission_done[b] = False
-        self.mission_failed[b] = False
-        self.mission_time[b] = np.nan
-        self.mission_decision_time[b] = np.nan
-
-    # -- lanes and neighbours -----------------------------------------------------------------
-    def _lane_number(self, x, y):
-        """The scenario lane of a position (``ScenarioNetwork.number_of``): the nearest lane
-        centre, the auxiliary lane only within 5 m of its extent (else the rightmost main lane)."""
-        L = self.layout
-        n = K._clip(np.round(np.asarray(y) / L.lane_width), 0, L.lanes).astype(np.int64)
-        aux = n == L.lanes
-        if aux.any():
-            lo, hi = self.aux_range
-            n = np.where(aux & ~((x >= lo - 5.0) & (x <= hi + 5.0)), L.lanes - 1, n)
-        return n
+        ts[road.is_av] = self.target_speeds[speed_to_index(ic.speed[road.is_av], self.target_speeds)]
+        s.target_speed[b, :N] = ts
+        s.episode[b] = episode
 
     # -- stepping -----------------------------------------------------------------------------
     def step(self, actions: np.ndarray | None = None) -> tuple[TrafficState, StepInfo]:
@@ -303,32 +227,32 @@ class FastSimulator(DecisionRules):
         if not self._ready:
             raise RuntimeError("call reset() before step()")
         actions = check_actions(actions, self.num_envs, self.n_avs)
+        s, road = self.state, self.road
         for frame in range(self.frames_per_step):
             if frame == 0 and actions is not None:
                 self._meta_actions(actions)
             self._act(autopilot=actions is None)
             self._integrate()
             self._collide()
-            self._after_sub_step(self.time + (frame + 1) * self.sim_dt)  # (B,) seconds
-        self.time += self.policy_dt
-        self.steps += 1
-        B = self.num_envs
+            self._after_sub_step(s.time + (frame + 1) * self.sim_dt)  # (B,) seconds
+        s.time += self.policy_dt
+        s.steps += 1
+        B, N = self.num_envs, self.n_vehicles
         end = self.options.end_on_crash
         terminated = np.zeros(B, dtype=bool)
         if mission_crash_ends(end):
-            terminated |= (self.crashed[:, : self.n_vehicles] & self.is_mission).any(axis=1)
+            terminated |= (s.crashed[:, :N] & road.is_mission).any(axis=1)
         if self.n_avs:
-            av = np.nonzero(self.is_av)[0]
-            terminated |= (self.crashed[:, av] | ~self.present[:, av]).all(axis=1)
+            av = road.av_index
+            terminated |= (s.crashed[:, av] | ~s.present[:, av]).all(axis=1)
             if av_crash_ends(end):
-                terminated |= self.crashed[:, av].any(axis=1)
+                terminated |= s.crashed[:, av].any(axis=1)
         if end == "any":
-            terminated |= self.crashed[:, : self.n_vehicles].any(axis=1)
+            terminated |= s.crashed[:, :N].any(axis=1)
         if self.options.end_on_mission_success:
-            terminated |= self.mission_done
-        truncated = ~terminated & (self.steps >= self.max_steps)
-        state = self._state()
-        self._record_frame(state, np.arange(B))
+            terminated |= s.mission_done
+        truncated = ~terminated & (s.steps >= self.max_steps)
+        state = self._observe(np.arange(B))
         ended = np.nonzero(terminated | truncated)[0]
         final_state: list[TrafficState | None] = [None] * B
         metrics: list[dict[str, Any] | None] = [None] * B
@@ -342,8 +266,7 @@ class FastSimulator(DecisionRules):
             self._start_episode(b, self._next_episode)
             self._next_episode += 1
         if len(ended):
-            state = self._state()
-            self._record_frame(state, ended)
+            state = self._observe(ended)
         return state, StepInfo(
             terminated=terminated,
             truncated=truncated,
@@ -354,32 +277,32 @@ class FastSimulator(DecisionRules):
 
     def _integrate(self) -> None:
         """``IDMVehicle.step`` / ``Vehicle.step`` of every present vehicle; then its lane."""
-        N = self.n_vehicles
-        moving = self.present[:, :N]
+        s, N = self.state, self.n_vehicles
+        moving = s.present[:, :N]
         everyone = moving.all()
-        views = tuple(a[:, :N] for a in (self.x, self.y, self.heading, self.speed))
+        views = tuple(a[:, :N] for a in (s.x, s.y, s.heading, s.speed))
         # Integrate in place when every vehicle is on the road (the usual case), else on copies.
         x, y, h, v = views if everyone else tuple(a.copy() for a in views)
-        self.timer[:, :N] += self.sim_dt
+        s.timer[:, :N] += self.sim_dt
         # Pending impacts (from the previous collision check) move the vehicle and crash it.
-        imp = self.impact[:, :N]
+        imp = s.impact[:, :N]
         K.bicycle_step(
             x,
             y,
             h,
             v,
-            self._steering,
-            self._acceleration,
-            self.crashed[:, :N],
+            s.steering,
+            s.acceleration,
+            s.crashed[:, :N],
             self.sim_dt,
             self.speed_floor,
             crashing=imp & moving,
         )
         if imp.any():
-            x += np.where(imp, self.impact_x[:, :N], 0.0)
-            y += np.where(imp, self.impact_y[:, :N], 0.0)
-            self.crashed[:, :N] |= imp & moving
-            self.impact[:, :N] = False
+            x += np.where(imp, s.impact_x[:, :N], 0.0)
+            y += np.where(imp, s.impact_y[:, :N], 0.0)
+            s.crashed[:, :N] |= imp & moving
+            s.impact[:, :N] = False
         if not everyone:
             for arr, new in zip(views, (x, y, h, v)):
                 arr[...] = np.where(moving, new, arr)
@@ -388,85 +311,55 @@ class FastSimulator(DecisionRules):
 
     def _collide(self) -> None:
         """``Road.step``'s collision pass (``kernels.collide``)."""
-        self.kernels.collide(self)
+        self.kernels.collide(self.state, self.road, self.sim_dt)
 
     def _after_sub_step(self, t) -> None:
         """The mission decision, then lanes, vehicles leaving the road and the mission's
         resolution (``kernels.end_sub_step``)."""
         self._mission_decision(t)
-        self.kernels.end_sub_step(self, t)
+        self.kernels.end_sub_step(self.state, self.road, t)
 
     def _mission_decision(self, t) -> None:
         """The first time the mission vehicle's target lane is on its goal's side (merge: a main
         lane; exit: the exit lane), as ``ScenarioEnv._after_sub_step`` records it."""
-        m, L = self.mission_index, self.layout
+        s, m, L = self.state, self.road.mission_index, self.layout
         if m < 0:
             return
-        decided = L.kind.decided(self.target[:, m], L.aux_lane)
-        new = decided & np.isnan(self.mission_decision_time)
+        decided = L.kind.decided(s.target[:, m], L.aux_lane)
+        new = decided & np.isnan(s.mission_decision_time)
         if new.any():
-            self.mission_decision_time = np.where(new, t, self.mission_decision_time)
+            s.mission_decision_time[...] = np.where(new, t, s.mission_decision_time)
 
     # -- reporting ----------------------------------------------------------------------------
-    def _state(self) -> TrafficState:
-        N = self.n_vehicles
-        sl = np.s_[:, :N]
-        speed = self.speed[sl].copy()
-        heading = self.heading[sl].copy()
-        present = self.present[sl].copy()
-        lane = np.where(present, self.lane[sl], -1)
-        return TrafficState(
-            x=self.x[sl].copy(),
-            y=self.y[sl].copy(),
-            vx=speed * np.cos(heading),
-            vy=speed * np.sin(heading),
-            speed=speed,
-            heading=heading,
-            lane=lane,
-            target_lane=np.where(present, self.target[sl], -1),
-            present=present,
-            crashed=self.crashed[sl].copy(),
-            target_speed=self.target_speed[sl].copy(),
-            is_av=self.is_av.copy(),
-            is_mission=self.is_mission.copy(),
-            time=self.time.copy(),
-            mission_done=self.mission_done.copy(),
-            mission_time=self.mission_time.copy(),
-            episode=self.episode.copy(),
-            layout=self.layout,
-            length=VEHICLE_LENGTH,
-            width=VEHICLE_WIDTH,
-            mission_decision_time=self.mission_decision_time.copy(),
-        )
-
-    def _record_frame(self, state: TrafficState, slots) -> None:
-        t = self.steps[slots]
-        for name in ("x", "y", "vx", "vy", "heading", "lane", "crashed", "present"):
-            self._frames[name][t, slots] = getattr(state, name)[slots]
+    def _observe(self, slots) -> TrafficState:
+        """The ``TrafficState`` now, recorded as the current frame of each of ``slots``."""
+        state = self.state.traffic_state(self.road)
+        self._frames.record(state, slots, self.state.steps[slots])
+        return state
 
     def _trajectory(self, b: int) -> Trajectory:
         """The finished episode of slot ``b`` (one frame per policy step), the highway backend's format."""
-        T = int(self.steps[b]) + 1
-        fr = {k: v[:T, b] for k, v in self._frames.items()}
+        s, road = self.state, self.road
+        fr = self._frames.episode(b, int(s.steps[b]) + 1)
         present = fr.pop("present")
         arrays = {k: np.where(present, fr[k], np.nan) for k in ("x", "y", "vx", "vy", "heading")}
         lane = np.where(present, fr["lane"], -1)
         # As traffic.recording.Recorder.build(final=True): success once done, else failed.
-        status = "none" if not self.is_mission.any() else ("success" if self.mission_done[b] else "failed")
+        status = "none" if not road.is_mission.any() else ("success" if s.mission_done[b] else "failed")
         return Trajectory(
             **arrays,
             lane=lane,
             crashed=fr["crashed"].copy(),
-            kind=np.where(self.is_av, "AV", "HV").astype(object),
-            is_mission=self.is_mission.copy(),
+            kind=np.where(road.is_av, "AV", "HV").astype(object),
+            is_mission=road.is_mission.copy(),
             dt=self.policy_dt,
             mission_status=status,
             meta={
                 "backend": "fast",
                 "scenario": self.scenario,
                 "seed": self.seed,
-                "episode": int(self.episode[b]),
-                "mission_decision_time": float(self.mission_decision_time[b]),
+                "episode": int(s.episode[b]),
+                "mission_decision_time": float(s.mission_decision_time[b]),
             },
         )
 
