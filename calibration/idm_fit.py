@@ -68,7 +68,14 @@ import numpy as np
 from socialdrive.traffic.drivers import desired_gap
 from socialdrive.traffic.params import FIELD_RANGES
 
-from .idm_intervals import CHI2_95, _profile, estimate_leader_noise, leader_covariance, widen_interval  # noqa: F401
+from .idm_intervals import (  # noqa: F401
+    CHI2_95,
+    _profile,
+    derivative_filter,
+    estimate_leader_noise,
+    leader_covariance,
+    widen_interval,
+)
 from .idm_prior import FIT_FIELDS, LITERATURE_RANGES, PRIORS, Prior, literature_prior, population_prior  # noqa: F401
 from .idm_problem import _jacobian, _lm, _polish, _population, _Problem, simulate_gap, simulate_gaps  # noqa: F401
 
@@ -85,6 +92,7 @@ __all__ = [
     "FIT_FIELDS",
     "FREE_FLOW_REFERENCE",
     "FitConfig",
+    "LEADER_SPEED_FILTERS",
     "LITERATURE_RANGES",
     "PRIORS",
     "Prior",
@@ -99,6 +107,9 @@ __all__ = [
     "simulate_gap",
     "simulate_gaps",
 ]
+#: FitConfig.leader_speed_filter: the recorded leader speed, or a Savitzky-Golay derivative of the
+#: leader's positions of polynomial order 2 or 4
+LEADER_SPEED_FILTERS = ("recorded", "savgol2", "savgol4")
 STATUSES = ("identified", "wide", "at bound", "never approached", "congested")
 #: the cautious driver whose reaction a free-flow gap must also be too far for: the top of the
 #: published T0 and d0 ranges, the bottom of the accelerations'
@@ -126,6 +137,10 @@ class FitConfig:
     accel_exponent: float = 4.0  # delta, not fitted
     leader_noise: float | None = None  # [m] the leader's position noise; None: estimated from its positions
     leader_speed_window: float = 1.0  # [s] the leader's speed: Savitzky-Golay derivative of this window; 0: not derived
+    # the leader's speed in the fit: "recorded" as given (its noise propagated as an order-2 derivative
+    # of leader_speed_window), or re-derived from the leader's positions by a Savitzky-Golay
+    # derivative of this polynomial order over leader_speed_window (order 4: less smoothing bias)
+    leader_speed_filter: str = "recorded"
     leader_draws: int = 200  # perturbations of the leader propagated into the intervals (0: none)
 
     def __post_init__(self):
@@ -151,6 +166,15 @@ class FitConfig:
         if not self.leader_speed_window >= 0 or int(self.leader_draws) < 0:
             raise ValueError(
                 f"leader_speed_window={self.leader_speed_window!r} s and leader_draws={self.leader_draws!r} must be >= 0"
+            )
+        if self.leader_speed_filter not in LEADER_SPEED_FILTERS:
+            raise ValueError(
+                f"leader_speed_filter={self.leader_speed_filter!r} must be one of {', '.join(LEADER_SPEED_FILTERS)}"
+            )
+        if self.leader_speed_filter != "recorded" and not self.leader_speed_window > 0:
+            raise ValueError(
+                f"leader_speed_window={self.leader_speed_window!r} s must be > 0 to re-derive the leader's speed "
+                f"(leader_speed_filter={self.leader_speed_filter!r})"
             )
         if not 0 < self.max_interval_share <= 1:
             raise ValueError(f"max_interval_share={self.max_interval_share!r} must be in (0, 1]")
@@ -307,6 +331,10 @@ def fit_episode(
         v0 = float(np.asarray(follower_v, dtype=float)[0])
     from scipy.optimize import differential_evolution
 
+    order = 2 if cfg.leader_speed_filter == "recorded" else int(cfg.leader_speed_filter[-1])
+    if cfg.leader_speed_filter != "recorded":
+        # re-derived from the leader's positions: the recorded speed's filter is unknown or too smooth
+        leader_v = derivative_filter(leader_x, dt, cfg.leader_speed_window, order)
     stride = max(1, int(round(cfg.fit_dt / dt)))
     lx, lv, fx = leader_x[::stride], leader_v[::stride], follower_x[::stride]
     step_dt = dt * stride
@@ -427,6 +455,7 @@ def fit_episode(
             cfg.leader_speed_window,
             int(cfg.leader_draws),
             cfg.seed,
+            order,
         )
         sd_l = np.sqrt(np.maximum(np.diag(cov_l)[:nf], 0.0))
         lo_k, hi_k, open_lo, open_hi = widen_interval(best[:nf], lo_k, hi_k, open_lo, open_hi, sd_l, lo[:nf], hi[:nf])

@@ -20,7 +20,10 @@ of variance ``sigma^2`` leaves variance ``(1 + 9 + 9 + 1) sigma^2 = 20 sigma^2``
 Propagation (parametric bootstrap, linearised). ``B = FitConfig.leader_draws`` perturbations
 ``e_b ~ N(0, sigma_l^2)`` white over the frames, the speed perturbed as the code's recordings derive
 it, ``D e_b`` with ``D`` a Savitzky-Golay first derivative (order 2, ``FitConfig.leader_speed_window``
-s, odd, >= 5 frames; 0: the speed is not derived from the positions and keeps its value). With the
+s, odd, >= 5 frames; 0: the speed is not derived from the positions and keeps its value). With
+``FitConfig.leader_speed_filter`` ``"savgol2"`` / ``"savgol4"`` the fit re-derives the leader's
+speed from its positions with that filter (:func:`derivative_filter`, order 2 or 4), and ``D`` is
+that same filter, so the intervals describe the speed the fit used. With the
 residuals ``r_b = r(theta^; x~_l + e_b, v~_l + D e_b)`` at the estimate, each draw's estimate
 moves by one Gauss-Newton step of the fit's objective,
 
@@ -76,6 +79,31 @@ def speed_filter_frames(window: float, dt: float, frames: int) -> int:
     return w if w >= 3 else 0
 
 
+def derivative_filter(x, dt: float, window: float, order: int = 2) -> np.ndarray:
+    """Savitzky-Golay first derivative [m/s] of positions ``x`` [m] (along axis 0) at frame interval
+    ``dt`` [s], polynomial ``order`` over a ``window`` [s] (:func:`speed_filter_frames`; the order
+    is lowered below the window's frames for very short series); zeros when ``window`` is 0.
+
+    An order-2 filter (the tracker's usual choice) is exact where the acceleration is constant but
+    rounds off its changes: where the leader stops braking at 2 m/s^2, a 1.1 s window misses the
+    speed by 0.20 m/s. Order 4 over the same window misses it by 0.08 m/s, for about 2.6 times the
+    noise (which the intervals propagate; the bias they cannot).
+
+    >>> t = np.arange(0, 20, 0.1)
+    >>> v = np.where(t < 10, 10 + 2 * (t - 10), 10.0)              # braking at 2 m/s^2, then steady
+    >>> x = np.where(t < 10, 10 * t + (t - 10) ** 2, 10 * t)        # its positions
+    >>> [round(float(np.abs(derivative_filter(x, 0.1, 1.1, k) - v)[25:-25].max()), 2) for k in (2, 4)]
+    [0.2, 0.08]
+    """
+    from scipy.signal import savgol_filter
+
+    x = np.asarray(x, dtype=float)
+    w = speed_filter_frames(window, dt, len(x))
+    if not w:
+        return np.zeros_like(x)
+    return savgol_filter(x, w, min(int(order), w - 1), deriv=1, delta=dt, axis=0)
+
+
 def leader_covariance(
     problem: _Problem,
     theta: np.ndarray,
@@ -88,16 +116,15 @@ def leader_covariance(
     window: float,
     draws: int,
     seed: int,
+    order: int = 2,
 ) -> np.ndarray:
     """(D, D) covariance of the estimate ``theta`` (log-parameters, then the initial-state offsets)
     from the leader's measurement noise ``sigma`` [m] (module docstring). ``dt`` [s]: the
-    recording's frame interval; the fit uses every ``stride``-th of its ``frames`` frames."""
-    from scipy.signal import savgol_filter
-
+    recording's frame interval; the fit uses every ``stride``-th of its ``frames`` frames; the
+    leader's speed is the :func:`derivative_filter` of ``window`` [s] and ``order``."""
     rng = np.random.default_rng(seed)
     e = sigma * rng.standard_normal((frames, draws))
-    w = speed_filter_frames(window, dt, frames)
-    de = savgol_filter(e, w, 2, deriv=1, delta=dt, axis=0) if w else np.zeros_like(e)
+    de = derivative_filter(e, dt, window, order)
     e, de = e[::stride][: len(problem.lx)], de[::stride][: len(problem.lx)]
     n = len(FIT_FIELDS)
     x0 = problem.x0 + (theta[n] if problem.initial else 0.0)

@@ -5,15 +5,25 @@
     python experiments/tracks_recovery/interval_coverage.py --prior none   # the data alone
     python experiments/tracks_recovery/interval_coverage.py --prior none --leader-noise 0  # an exact leader
     python experiments/tracks_recovery/interval_coverage.py --leader-draws 0   # intervals given the leader (as before)
+    python experiments/tracks_recovery/interval_coverage.py --leader-speed-filter savgol4 --modes derived
+    python experiments/tracks_recovery/interval_coverage.py --leader-positions euler   # the construction before issue 22's round 3
 
 One scripted leader (``calibration.synthetic.leader_speed``: 40 s at 10 Hz, speeds wandering
 between 4 and 28 m/s), a follower of each paper preset simulated behind it with the fit's own
 integrator and step, then ``--draws`` independent draws of measurement noise (0.1 m on both
 vehicles' positions; ``--leader-noise`` sets the leader's, 0 for an exactly known leader), each fitted with the prior ``--prior`` (default: the literature prior, as ``calibrate --from-tracks``). Two modes for the leader's
-speed, which drives the simulated follower: ``exact`` (the true speed) and ``derived`` (a 1 s
-Savitzky-Golay derivative of the noisy positions, as a tracker would give it). Writes
+speed, which drives the simulated follower: ``exact`` (the true speed) and ``derived`` (a 1.1 s
+order-2 Savitzky-Golay derivative of the noisy positions, as a tracker would give it; with
+``--leader-speed-filter savgol2|savgol4`` the fit re-derives it from the noisy positions with that
+order over ``--leader-speed-window`` seconds, ``FitConfig.leader_speed_filter``). The leader's
+positions are the trapezoidal integral of its speed (``--leader-positions trapezoid``, as
+``calibration.synthetic`` and the fit's own update integrate), so the exact derivative of the
+positions is the leader's speed; ``euler`` (``x(t + dt) = x(t) + v(t) dt``, the construction of the
+earlier rounds) makes the positions' derivative lag the speed by half a frame (a_l dt / 2, up to
+0.1 m/s), an error of the experiment rather than of any tracker. Writes
 ``results/coverage_controlled.json`` (``coverage_controlled_<prior>[_leader<m>].json`` for another
-prior or leader noise, ``..._given_leader`` with ``--leader-draws 0``): per mode and field,
+prior or leader noise, ``..._<filter>[_w<s>]`` for a re-derived leader speed, ``..._euler`` for
+the earlier positions, ``..._given_leader`` with ``--leader-draws 0``): per mode and field,
 identified fits, how many of their intervals hold the true value, the median relative width
 ``(hi - lo) / truth`` of those intervals, and every fit's point estimates. ``--leader-draws``
 (default ``FitConfig``'s 200) sets how many perturbations of the leader the intervals propagate
@@ -37,6 +47,7 @@ import numpy as np  # noqa: E402
 
 DT = 0.1
 NOISE = 0.1  # [m]
+TRACKER_WINDOW = 11  # frames (1.1 s): the tracker's order-2 derivative of the leader's positions
 
 
 def main(argv=None) -> int:
@@ -44,6 +55,7 @@ def main(argv=None) -> int:
 
     from socialdrive.calibration.idm_fit import (
         FIT_FIELDS,
+        LEADER_SPEED_FILTERS,
         FitConfig,
         Prior,
         fit_episode,
@@ -70,7 +82,27 @@ def main(argv=None) -> int:
         metavar="N",
         help="leader perturbations propagated into the intervals (0: intervals given the recorded leader)",
     )
+    parser.add_argument(
+        "--leader-speed-filter",
+        choices=LEADER_SPEED_FILTERS,
+        default="recorded",
+        help="derived mode: the tracker's speed as recorded, or re-derived in the fit (FitConfig.leader_speed_filter)",
+    )
+    parser.add_argument(
+        "--leader-speed-window",
+        type=float,
+        default=TRACKER_WINDOW * DT,
+        metavar="S",
+        help=f"window of the re-derived speed [s] (default {TRACKER_WINDOW * DT:g}, the tracker's)",
+    )
+    parser.add_argument("--leader-positions", choices=("trapezoid", "euler"), default="trapezoid")
+    parser.add_argument("--modes", default="exact,derived", help="comma-separated: exact, derived")
     args = parser.parse_args(argv)
+    modes = [m for m in args.modes.split(",") if m]
+    if not modes or set(modes) - {"exact", "derived"}:
+        parser.error(f"--modes {args.modes!r}: give exact, derived or both, comma-separated")
+    if not args.leader_speed_window > 0:
+        parser.error(f"--leader-speed-window {args.leader_speed_window:g}: must be > 0 s")
     if args.leader_draws < 0:
         parser.error(f"--leader-draws {args.leader_draws}: must be >= 0")
     if args.draws < 1:
@@ -79,7 +111,8 @@ def main(argv=None) -> int:
         parser.error(f"--leader-noise {args.leader_noise:g}: must be >= 0 m")
     prior = literature_prior() if args.prior == "literature" else Prior()
     v_l = leader_speed(40.0, DT, np.random.default_rng(5))
-    x_l = 60.0 + np.concatenate(([0.0], np.cumsum(v_l[:-1]) * DT))
+    steps = 0.5 * (v_l[:-1] + v_l[1:]) if args.leader_positions == "trapezoid" else v_l[:-1]
+    x_l = 60.0 + np.concatenate(([0.0], np.cumsum(steps) * DT))
     out: dict = {
         "prior": args.prior,
         "draws": args.draws,
@@ -87,9 +120,14 @@ def main(argv=None) -> int:
         "leader_noise_m": args.leader_noise,
         "leader_draws": args.leader_draws,
         "dt": DT,
+        "leader_positions": args.leader_positions,
+        "leader_speed_filter": args.leader_speed_filter,
+        "leader_speed_window_s": args.leader_speed_window
+        if args.leader_speed_filter != "recorded"
+        else TRACKER_WINDOW * DT,
         "modes": {},
     }
-    for mode in ("exact", "derived"):
+    for mode in modes:
         counts = {f: {"identified": 0, "covered": 0} for f in FIT_FIELDS}
         widths = {f: [] for f in FIT_FIELDS}
         estimates = []
@@ -100,7 +138,8 @@ def main(argv=None) -> int:
                 rng = np.random.default_rng(1000 + draw)
                 nl = x_l + args.leader_noise * rng.standard_normal(len(x_l))
                 nf = x_f + rng.normal(0, NOISE, len(x_l))
-                lead_v = v_l if mode == "exact" else savgol_filter(nl, 11, 2, deriv=1, delta=DT)
+                lead_v = v_l if mode == "exact" else savgol_filter(nl, TRACKER_WINDOW, 2, deriv=1, delta=DT)
+                refit = mode == "derived" and args.leader_speed_filter != "recorded"
                 fit = fit_episode(
                     nl,
                     lead_v,
@@ -112,7 +151,10 @@ def main(argv=None) -> int:
                         fit_dt=DT,
                         leader_draws=args.leader_draws,
                         # the leader's speed perturbed as it was derived: not at all when it is exact
-                        leader_speed_window=0.0 if mode == "exact" else 1.0,
+                        leader_speed_window=0.0
+                        if mode == "exact"
+                        else (args.leader_speed_window if refit else TRACKER_WINDOW * DT),
+                        leader_speed_filter=args.leader_speed_filter if refit else "recorded",
                     ),
                     prior=prior,
                 )
@@ -148,6 +190,14 @@ def main(argv=None) -> int:
     suffix = (
         ("" if args.prior == "literature" else f"_{args.prior}")
         + ("" if args.leader_noise == NOISE else f"_leader{args.leader_noise:g}")
+        + ("" if args.leader_speed_filter == "recorded" else f"_{args.leader_speed_filter}")
+        + (
+            ""
+            if args.leader_speed_filter == "recorded" or abs(args.leader_speed_window - TRACKER_WINDOW * DT) < 1e-9
+            else f"_w{args.leader_speed_window:g}"
+        )
+        + ("" if args.leader_positions == "trapezoid" else "_euler")
+        + ("" if modes == ["exact", "derived"] else "_" + "_".join(modes))
         + ("_given_leader" if args.leader_draws == 0 else "")
     )
     target = f"coverage_controlled{suffix}.json"

@@ -2,13 +2,19 @@
 
     python experiments/tracks_recovery/recovery_intervals.py                    # all episodes
     python experiments/tracks_recovery/recovery_intervals.py --episodes 40      # the first 40
+    python experiments/tracks_recovery/recovery_intervals.py --leader-speed-filter savgol4 --leader-draws 200
 
 Re-fits every car-following episode of ``results/tracks.parquet`` (written by ``recovery.py``)
 from its stored no-prior optimum (``results/calibration/episodes.parquet``: ``fit_episode(...,
 start=...)``, no new global search) with the recovery run's settings (literature prior,
 ``--fit-dt 0.04``), twice: ``leader_draws=0`` (the intervals conditional on the recorded leader,
 as ``recovery.py`` made them) and the default ``FitConfig().leader_draws`` (the leader's
-measurement error propagated, ``calibration.idm_intervals``). Per driver the episodes are combined
+measurement error propagated, ``calibration.idm_intervals``; ``--leader-draws`` chooses), with the
+leader's speed as recorded (the tracker's 1 s order-2 Savitzky-Golay derivative) or, with
+``--leader-speed-filter savgol2|savgol4``, re-derived in the fit from the leader's positions over
+``--leader-speed-window`` seconds (``FitConfig.leader_speed_filter``; the result file is then
+``coverage_leader_<filter>[_w<s>].json``). ``results/tracks.parquet`` (not kept in the repository)
+is made again from ``recovery.py``'s recording, same seed, when it is missing. Per driver the episodes are combined
 as ``calibrate --from-tracks`` does. Prints and writes ``results/coverage_leader.json``: per
 setting and field, identified drivers, how many intervals hold the true value, the median relative
 width ``(hi - lo) / truth``, the leader noise the fits estimated, and the largest change of a point
@@ -38,15 +44,43 @@ def main(argv=None) -> int:
     import pandas as pd
 
     from socialdrive.calibration import tracks as T
-    from socialdrive.calibration.idm_fit import FitConfig, literature_prior
+    from socialdrive.calibration.idm_fit import LEADER_SPEED_FILTERS, FitConfig, literature_prior
     from socialdrive.traffic.tracks import read_tracks
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(HERE / "results"), help="recovery results folder")
     parser.add_argument("--episodes", type=int, default=0, help="only the first N episodes (0: all)")
     parser.add_argument("--fit-dt", type=float, default=0.04)
+    parser.add_argument("--leader-speed-filter", choices=LEADER_SPEED_FILTERS, default="recorded")
+    parser.add_argument(
+        "--leader-speed-window",
+        type=float,
+        default=FitConfig().leader_speed_window,
+        metavar="S",
+        help="window of the leader's speed derivative [s] (default: FitConfig's, the recording's tracker)",
+    )
+    parser.add_argument(
+        "--leader-draws",
+        default=f"0,{FitConfig().leader_draws}",
+        metavar="N[,N]",
+        help="settings: leader perturbations propagated (0: intervals given the recorded leader)",
+    )
     args = parser.parse_args(argv)
+    try:
+        settings = [int(n) for n in args.leader_draws.split(",")]
+    except ValueError:
+        parser.error(f"--leader-draws {args.leader_draws!r}: give comma-separated integers >= 0")
+    if not settings or min(settings) < 0:
+        parser.error(f"--leader-draws {args.leader_draws!r}: give comma-separated integers >= 0")
     out = Path(args.out)
+    if not (out / "tracks.parquet").exists():
+        # the recording is not kept in the repository: recovery.py's, made again (same seed)
+        from recovery import simulate
+
+        from socialdrive.traffic.tracks import import_tracks
+
+        print("making results/tracks.parquet again from recovery.py's recording", flush=True)
+        import_tracks(simulate(out, 12, 10, 60.0, 0), "highd", out / "tracks.parquet", progress=False)
     stored = pd.read_parquet(out / "calibration" / "episodes.parquet")
     truth = pd.read_csv(out / "truth.csv").rename(columns={"id": "vehicle_id"})
     df, header = read_tracks(out / "tracks.parquet", columns=("frame", "vehicle", "x", "y", "vx", "vy", "lane"))
@@ -63,10 +97,21 @@ def main(argv=None) -> int:
         gaps.setdefault(int(ep.vehicle), []).append((lx - fx - half, fv))
     pooled = {v: (np.concatenate([g for g, _ in p]), np.concatenate([s for _, s in p])) for v, p in gaps.items()}
     starts = stored.to_dict("records")
-    result: dict = {"episodes": int(len(episodes)), "settings": {}}
+    result: dict = {
+        "episodes": int(len(episodes)),
+        "leader_speed_filter": args.leader_speed_filter,
+        "leader_speed_window_s": args.leader_speed_window,
+        "settings": {},
+    }
     fits_by = {}
-    for draws in (0, FitConfig().leader_draws):
-        cfg = T.TracksConfig(prior="literature", fit=FitConfig(fit_dt=args.fit_dt, leader_draws=draws))
+    for draws in settings:
+        fit_config = FitConfig(
+            fit_dt=args.fit_dt,
+            leader_draws=draws,
+            leader_speed_filter=args.leader_speed_filter,
+            leader_speed_window=args.leader_speed_window,
+        )
+        cfg = T.TracksConfig(prior="literature", fit=fit_config)
         t0 = time.process_time()
         rows = T._fit_all(data, episodes, dt, cfg, literature_prior(), False, "", starts=starts)
         cpu = time.process_time() - t0
@@ -108,7 +153,7 @@ def main(argv=None) -> int:
             + f"; leader noise median {fits['leader_noise'].median():.4f} m; {cpu:.0f} CPU s",
             flush=True,
         )
-    a, b = fits_by[0], fits_by[FitConfig().leader_draws]
+    a, b = fits_by[settings[0]], fits_by[settings[-1]]
     result["max_rel_change_estimate_between_settings"] = float(
         max(np.max(np.abs(a[f] - b[f]) / np.abs(a[f])) for f in FIELDS)
     )
@@ -120,7 +165,12 @@ def main(argv=None) -> int:
         f"{result['max_rel_change_estimate_between_settings']:.2e}, against the stored fits "
         f"{result['max_rel_change_estimate_vs_stored']:.2e}"
     )
-    suffix = f"_first{args.episodes}" if args.episodes else ""
+    suffix = (
+        ("" if args.leader_speed_filter == "recorded" else f"_{args.leader_speed_filter}")
+        + ("" if args.leader_speed_window == FitConfig().leader_speed_window else f"_w{args.leader_speed_window:g}")
+        + ("" if settings == [0, FitConfig().leader_draws] else "_draws" + "_".join(map(str, settings)))
+        + (f"_first{args.episodes}" if args.episodes else "")
+    )
     (out / f"coverage_leader{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
     return 0
 
