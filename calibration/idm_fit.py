@@ -33,7 +33,9 @@ there. This interval is conditional on the recorded leader; the leader's own mea
 (its positions, and the speed derived from them, drive the simulated follower) is then propagated
 by a linearised parametric bootstrap over the leader's trajectory and added in quadrature to each
 side (``calibration.idm_intervals``: the formula, the leader's noise estimated from its third
-differences; ``FitConfig.leader_noise`` / ``leader_speed_window`` / ``leader_draws``). The
+differences; ``FitConfig.leader_noise`` / ``leader_speed_window`` / ``leader_draws``; with
+``leader_speed_filter`` "savgol2" / "savgol4" the leader's speed is re-derived from its positions
+and its noise propagated through that same filter). The
 correlation between fields is that of the Gauss-Newton covariance at the estimate plus the
 leader term.
 

@@ -14,7 +14,9 @@ leader's speed as recorded (the tracker's 1 s order-2 Savitzky-Golay derivative)
 ``--leader-speed-filter savgol2|savgol4``, re-derived in the fit from the leader's positions over
 ``--leader-speed-window`` seconds (``FitConfig.leader_speed_filter``; the result file is then
 ``coverage_leader_<filter>[_w<s>].json``). ``results/tracks.parquet`` (not kept in the repository)
-is made again from ``recovery.py``'s recording, same seed, when it is missing. Per driver the episodes are combined
+is made again from ``recovery.py``'s recording, same seed, when it is missing. ``--seed N``: a
+held-out recording of the same kind instead (``results/heldout_seed<N>/``), its episodes found as
+``calibrate --from-tracks`` finds them and each fitted from a global search (no stored fits). Per driver the episodes are combined
 as ``calibrate --from-tracks`` does. Prints and writes ``results/coverage_leader.json``: per
 setting and field, identified drivers, how many intervals hold the true value, the median relative
 width ``(hi - lo) / truth``, the leader noise the fits estimated, and the largest change of a point
@@ -65,6 +67,13 @@ def main(argv=None) -> int:
         metavar="N[,N]",
         help="settings: leader perturbations propagated (0: intervals given the recorded leader)",
     )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="0: recovery.py's recording and its stored fits; another: a held-out recording of the same "
+        "kind with that seed, in <out>/heldout_seed<N>/, each episode fitted from a global search",
+    )
     args = parser.parse_args(argv)
     try:
         settings = [int(n) for n in args.leader_draws.split(",")]
@@ -72,31 +81,36 @@ def main(argv=None) -> int:
         parser.error(f"--leader-draws {args.leader_draws!r}: give comma-separated integers >= 0")
     if not settings or min(settings) < 0:
         parser.error(f"--leader-draws {args.leader_draws!r}: give comma-separated integers >= 0")
-    out = Path(args.out)
+    out = Path(args.out) if args.seed == 0 else Path(args.out) / f"heldout_seed{args.seed}"
+    out.mkdir(parents=True, exist_ok=True)
     if not (out / "tracks.parquet").exists():
         # the recording is not kept in the repository: recovery.py's, made again (same seed)
         from recovery import simulate
 
         from socialdrive.traffic.tracks import import_tracks
 
-        print("making results/tracks.parquet again from recovery.py's recording", flush=True)
-        import_tracks(simulate(out, 12, 10, 60.0, 0), "highd", out / "tracks.parquet", progress=False)
-    stored = pd.read_parquet(out / "calibration" / "episodes.parquet")
+        print(f"making {out.name}/tracks.parquet from recovery.py's recording, seed {args.seed}", flush=True)
+        import_tracks(simulate(out, 12, 10, 60.0, args.seed), "highd", out / "tracks.parquet", progress=False)
+    stored = pd.read_parquet(out / "calibration" / "episodes.parquet") if args.seed == 0 else None
     truth = pd.read_csv(out / "truth.csv").rename(columns={"id": "vehicle_id"})
     df, header = read_tracks(out / "tracks.parquet", columns=("frame", "vehicle", "x", "y", "vx", "vy", "lane"))
     dt = float(header["dt"])
     vehicles = T.vehicle_table(header)
     d = T.add_leaders(df, vehicles)
-    episodes = stored[["vehicle", "leader", "first_frame", "last_frame"]].copy()
-    episodes["duration"] = (episodes["last_frame"] - episodes["first_frame"]) * dt
+    if stored is not None:
+        episodes = stored[["vehicle", "leader", "first_frame", "last_frame"]].copy()
+        episodes["duration"] = (episodes["last_frame"] - episodes["first_frame"]) * dt
+    else:
+        episodes = T.following_episodes(d, dt, T.TracksConfig()).reset_index(drop=True)
     if args.episodes:
-        episodes, stored = episodes.iloc[: args.episodes], stored.iloc[: args.episodes]
+        episodes = episodes.iloc[: args.episodes]
+        stored = None if stored is None else stored.iloc[: args.episodes]
     data = T._episode_data(d, episodes, vehicles)
     gaps = {}
     for ep, (lx, lv, fx, fv, half) in zip(episodes.itertuples(index=False), data):
         gaps.setdefault(int(ep.vehicle), []).append((lx - fx - half, fv))
     pooled = {v: (np.concatenate([g for g, _ in p]), np.concatenate([s for _, s in p])) for v, p in gaps.items()}
-    starts = stored.to_dict("records")
+    starts = None if stored is None else stored.to_dict("records")
     result: dict = {
         "episodes": int(len(episodes)),
         "leader_speed_filter": args.leader_speed_filter,
@@ -131,6 +145,9 @@ def main(argv=None) -> int:
                 "identified": int(ok.sum()),
                 "covered": int(inside[ok].sum()),
                 "median_relative_width": float(w.median()) if len(w) else None,
+                # identified intervals that miss the truth: which drivers (the first of a platoon
+                # follows the scripted leader, the others an IDM follower)
+                "missed_vehicle_ids": [int(v) for v in j.loc[ok & ~inside, "vehicle_id"]],
             }
             covered, identified = covered + int(inside[ok].sum()), identified + int(ok.sum())
             widths.extend(w.tolist())
@@ -157,13 +174,14 @@ def main(argv=None) -> int:
     result["max_rel_change_estimate_between_settings"] = float(
         max(np.max(np.abs(a[f] - b[f]) / np.abs(a[f])) for f in FIELDS)
     )
-    result["max_rel_change_estimate_vs_stored"] = float(
-        max(np.max(np.abs(a[f].to_numpy() - stored[f].to_numpy()) / np.abs(stored[f].to_numpy())) for f in FIELDS)
-    )
+    if stored is not None:
+        result["max_rel_change_estimate_vs_stored"] = float(
+            max(np.max(np.abs(a[f].to_numpy() - stored[f].to_numpy()) / np.abs(stored[f].to_numpy())) for f in FIELDS)
+        )
     print(
         f"point estimates: largest relative change between the settings "
         f"{result['max_rel_change_estimate_between_settings']:.2e}, against the stored fits "
-        f"{result['max_rel_change_estimate_vs_stored']:.2e}"
+        f"{result.get('max_rel_change_estimate_vs_stored', float('nan')):.2e}"
     )
     suffix = (
         ("" if args.leader_speed_filter == "recorded" else f"_{args.leader_speed_filter}")
