@@ -6,7 +6,7 @@
     python experiments/tracks_recovery/interval_coverage.py --prior none --leader-noise 0  # an exact leader
     python experiments/tracks_recovery/interval_coverage.py --leader-draws 0   # intervals given the leader (as before)
     python experiments/tracks_recovery/interval_coverage.py --leader-speed-filter savgol4 --modes derived
-    python experiments/tracks_recovery/interval_coverage.py --leader-positions euler   # the construction before issue 22's round 3
+    python experiments/tracks_recovery/interval_coverage.py --leader-positions euler   # the earlier construction
 
 One scripted leader (``calibration.synthetic.leader_speed``: 40 s at 10 Hz, speeds wandering
 between 4 and 28 m/s), a follower of each paper preset simulated behind it with the fit's own
