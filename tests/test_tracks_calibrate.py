@@ -160,6 +160,14 @@ def test_calibrate_command_from_tracks_and_its_errors(recording, tmp_path, capsy
         ["calibrate", "--from-tracks", str(root / "tracks.parquet"), "--out", str(tmp_path / "o"), "--resamples", "-1"]
     )
     assert code == 2 and "--resamples -1 must be an integer >= 0" in capsys.readouterr().err
+    tracks = ["calibrate", "--from-tracks", str(root / "tracks.parquet"), "--out", str(tmp_path / "o")]
+    assert cli.main([*tracks, "--leader-speed-window", "-1"]) == 2
+    assert "--leader-speed-window -1 must be >= 0 seconds" in capsys.readouterr().err
+    assert cli.main([*tracks, "--leader-speed-filter", "savgol4", "--leader-speed-window", "0"]) == 2
+    assert "needs --leader-speed-window > 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        cli.main([*tracks, "--leader-speed-filter", "savgol3"])
+    assert info.value.code == 2 and "invalid choice: 'savgol3'" in capsys.readouterr().err
     with pytest.raises(SystemExit) as info:
         cli.main(
             [

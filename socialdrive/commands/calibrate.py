@@ -8,6 +8,7 @@ configuration is refused.
 
     socialdrive calibrate --from-tracks tracks.parquet --out DIR [--classifier presets.json]
                           [--prior literature|population|none] [--resamples 10]
+                          [--leader-speed-filter recorded|savgol2|savgol4] [--leader-speed-window S]
 
 fits every recorded driver (IDM per car-following episode with 95 % intervals under the prior,
 MOBIL from lane changes), classifies them by their identified fields with a calibrated presets
@@ -23,6 +24,7 @@ import json
 
 
 def add_arguments(parser):
+    from socialdrive.calibration.idm_fit import LEADER_SPEED_FILTERS, FitConfig
     from socialdrive.calibration.protocol import AGGREGATES, BACKENDS, STATISTICS, Protocol
     from socialdrive.calibration.space import SAMPLERS
     from socialdrive.calibration.sweep import EXECUTORS
@@ -59,6 +61,22 @@ def add_arguments(parser):
         default=10,
         help="with --from-tracks: resamples of each driver's identified fields for its class "
         "stability (default 10; 0: none)",
+    )
+    parser.add_argument(
+        "--leader-speed-filter",
+        default="recorded",
+        choices=LEADER_SPEED_FILTERS,
+        help="with --from-tracks: the leader's speed in the IDM fits: recorded (as the file gives it; default), "
+        "or re-derived from the leader's positions by a Savitzky-Golay derivative of order 2 or 4 over "
+        "--leader-speed-window (order 4: less smoothing bias at the leader's speed changes)",
+    )
+    parser.add_argument(
+        "--leader-speed-window",
+        type=float,
+        default=FitConfig.leader_speed_window,
+        metavar="S",
+        help=f"with --from-tracks: seconds of that derivative (default {FitConfig.leader_speed_window:g}; "
+        "with recorded: the window the file's speeds were derived with, for the leader's noise; 0: not derived)",
     )
     parser.add_argument("--samples", type=int, default=1000, help="parameter sets to sample (default 1000)")
     parser.add_argument("--seeds", type=int, default=3, help="episodes (seeds) per sample (default 3)")
@@ -162,6 +180,7 @@ def build_config(args):
 
 
 def run_from_tracks(args) -> int:
+    from socialdrive.calibration.idm_fit import FitConfig
     from socialdrive.calibration.protocol import Protocol
     from socialdrive.calibration.tracks import TracksConfig, calibrate_from_tracks
 
@@ -170,6 +189,13 @@ def run_from_tracks(args) -> int:
         raise ValueError(f"--seeds {args.seeds} must be a positive integer (>= 1)")
     if args.resamples is None or args.resamples < 0:
         raise ValueError(f"--resamples {args.resamples} must be an integer >= 0")
+    if not args.leader_speed_window >= 0:
+        raise ValueError(f"--leader-speed-window {args.leader_speed_window:g} must be >= 0 seconds")
+    if args.leader_speed_filter != "recorded" and args.leader_speed_window == 0:
+        raise ValueError(
+            f"--leader-speed-filter {args.leader_speed_filter} re-derives the leader's speed and needs "
+            "--leader-speed-window > 0 seconds"
+        )
     config = TracksConfig(
         radius=args.radius,
         window=args.duration,
@@ -177,6 +203,8 @@ def run_from_tracks(args) -> int:
         seeds=args.seeds,
         prior=args.prior,
         resamples=args.resamples,
+        # validated by FitConfig: a bad filter or window is one line naming the accepted values
+        fit=FitConfig(leader_speed_filter=args.leader_speed_filter, leader_speed_window=args.leader_speed_window),
     )
     result = calibrate_from_tracks(
         args.from_tracks,
