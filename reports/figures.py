@@ -264,19 +264,42 @@ def trajectories(
     return save_figure(fig, path)
 
 
+def shared_bin_edges(samples: Sequence[np.ndarray], bins) -> np.ndarray:
+    """Histogram edges for all ``samples`` together: ``bins`` itself when it is the edges, else
+    that many equal bins over their finite values. Values that (nearly) coincide, such as one
+    network's AV distance that differs only in the last bits between episodes, get one bin of
+    1 unit around them rather than edges that numpy cannot tell apart.
+
+    >>> shared_bin_edges([np.array([521.375, 521.3749999999998]), np.array([np.nan])], 4).round(3).tolist()
+    [520.875, 521.125, 521.375, 521.625, 521.875]
+    >>> shared_bin_edges([np.array([0.0, 2.0]), np.array([4.0])], 2).tolist()
+    [0.0, 2.0, 4.0]
+    """
+    if np.ndim(bins):
+        return np.asarray(bins, dtype=float)
+    v = np.concatenate([np.asarray(s, dtype=float).ravel() for s in samples] or [np.zeros(0)])
+    v = v[np.isfinite(v)]
+    lo, hi = (float(v.min()), float(v.max())) if len(v) else (0.0, 1.0)
+    if hi - lo <= 1e-9 * max(1.0, abs(hi)):
+        lo, hi = lo - 0.5, hi + 0.5
+    return np.linspace(lo, hi, int(bins) + 1)
+
+
 def distributions(
     tables: dict[str, pd.DataFrame], columns: Sequence[tuple[str, str, np.ndarray]], path, title: str
 ) -> Path:
     """Per-episode distributions side by side: one panel per ``(column, xlabel, bins)``, one step
     histogram per label of ``tables`` (label -> the per-episode rows of its networks,
     ``traffic.metrics.episode_table``); NaN values (no merge decision) are left out and counted in
-    the legend."""
+    the legend. ``bins`` is the edges, or a count of equal bins over all labels' values (one set
+    of edges, so that the labels compare bin by bin)."""
     fig, axes = plt.subplots(1, len(columns), figsize=(4.6 * len(columns), 3.2), squeeze=False)
     for ax, (col, xlabel, bins) in zip(axes[0], columns):
-        for label, t in tables.items():
-            v = t[col].to_numpy(float)
+        values = {label: t[col].to_numpy(float) for label, t in tables.items()}
+        edges = shared_bin_edges(list(values.values()), bins)
+        for label, v in values.items():
             ok = np.isfinite(v)
-            ax.hist(v[ok], bins=bins, histtype="step", lw=1.4, label=f"{label} ({ok.sum()} of {len(v)})")
+            ax.hist(v[ok], bins=edges, histtype="step", lw=1.4, label=f"{label} ({ok.sum()} of {len(v)})")
         ax.set_xlabel(xlabel)
         ax.set_ylabel("evaluation episodes")
         ax.legend(fontsize=6)

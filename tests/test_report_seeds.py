@@ -134,3 +134,21 @@ def test_h1_is_tested_over_the_training_seeds_gains():
     pooled = paired_seed_gains(one, ["n_avs", "level"])
     h1 = h1_over_networks(one, pooled)
     assert "pooled per level" in h1.summary and h1.statistics["unit"] == "level (pooled)"
+
+
+def test_distribution_figure_takes_episodes_whose_values_coincide(tmp_path):
+    """A network whose AV distance differs only in the last bits between episodes (idle AVs at
+    a constant speed) is drawn, not refused by numpy's histogram ("Too many bins for data range")."""
+    from socialdrive.reports import figures
+
+    same = pd.DataFrame({"distance_travelled_av": [521.375, 521.3749999999998] * 50, "t": [np.nan, 3.0] * 50})
+    spread = pd.DataFrame({"distance_travelled_av": np.linspace(300.0, 600.0, 100), "t": np.linspace(0, 9, 100)})
+    path = figures.distributions(
+        {"idle": same, "learned": spread},
+        [("t", "decision time [s]", np.arange(0, 10, 0.5)), ("distance_travelled_av", "AV distance [m]", 40)],
+        tmp_path / "d.png",
+        "test",
+    )
+    assert path.exists() and path.stat().st_size > 0
+    edges = figures.shared_bin_edges([same["distance_travelled_av"].to_numpy()], 40)
+    assert len(edges) == 41 and edges[0] < 521.375 < edges[-1] and np.all(np.diff(edges) > 0)
