@@ -191,6 +191,17 @@ def seed_note(pooled: pd.DataFrame) -> list[str]:
             f"ended alike: same crash flag, MF and AV distance to 0.1 m), so their intervals have zero "
             f"width: {', '.join(flat['cell'])}."
         )
+    # Several outcomes, yet no spread between networks: every network scored the same episodes alike.
+    lo, hi = (
+        pooled.get(f"distance_travelled_av_seed_{e}", pd.Series(np.nan, index=pooled.index)) for e in ("lo", "hi")
+    )
+    same = pooled[(n > 1) & (pooled.get("distinct_outcomes", pd.Series(1, index=pooled.index)) > 1) & (lo == hi)]
+    if len(same):
+        notes.append(
+            f"{len(same)} cell(s) whose seed-level DT interval has zero width although their episodes differ: "
+            "every network gave the same mean AV distance on the same evaluation episodes (the networks act "
+            f"alike; the episodes differ in the HVs' and the merger's outcome): {', '.join(same['cell'])}."
+        )
     return notes
 
 

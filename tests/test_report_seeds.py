@@ -71,6 +71,14 @@ def test_pool_seeds_episode_and_seed_level():
     notes = " ".join(seed_note(pool_seeds(df)))
     assert "pool 1-3 networks" in notes and "single distinct outcome" in notes and ": b." in notes
     assert "One training seed per cell" in seed_note(pool_seeds(df[df.cell == "b"]))[0]
+    assert "act alike" not in notes
+    # three networks that score the same episodes alike: several outcomes, no spread between networks
+    alike = df[df.cell == "a"].assign(
+        cell="c", crash_rate=0.4, mission_failure_rate=0.4, distance_travelled_av=510.2, distinct_outcomes=2
+    )
+    notes = " ".join(seed_note(pool_seeds(pd.concat([df, alike]))))
+    assert "1 cell(s) whose seed-level DT interval has zero width" in notes and "act alike" in notes
+    assert notes.endswith(": c.")
 
 
 def test_seed_level_intervals():
