@@ -142,26 +142,35 @@ class ReferenceNetwork:
 
 
 def reference_network(
-    study: str, cell: str, profile: str = "standard", root: str | Path | None = None
+    study: str, cell: str, train_seed: int = 0, profile: str = "standard", root: str | Path | None = None
 ) -> ReferenceNetwork:
     """The shipped network of a study cell (``study``: comparison | safety | coordination |
     adaptation | sensitivity | transfer; ``cell`` as in ``results/STUDY.csv``, e.g.
-    ``"ours aggressive"``, ``"safe_th=1.5"``, ``"T1"``). A name not found is a ``ValueError``
-    listing the accepted ones.
+    ``"ours aggressive"``, ``"safe_th=1.5"``, ``"T1"``) and training seed (a cell trained with
+    several seeds has one network per seed; 0 is the profile's own seed). A name or seed not found
+    is a ``ValueError`` listing the accepted ones.
 
-    >>> net = reference_network("comparison", "ours aggressive")
-    >>> net.config["scenario"], net.settings["seed"], net.settings["episodes"]
-    ('merge', 10000, 100)
+    >>> net = reference_network("comparison", "ours aggressive", train_seed=1)
+    >>> net.config["scenario"], net.config["seed"], net.settings["seed"], net.settings["episodes"]
+    ('merge', 1, 10000, 500)
     """
+    import pandas as pd
+
     ref = _reference_root(profile, root)
     df = _results(ref)
     studies = sorted(df["study"].unique())
     if study not in studies:
         raise ValueError(f"unknown study {study!r}; accepted: {', '.join(studies)}")
     rows = df[(df["study"] == study) & (df["cell"] == cell)]
-    if len(rows) != 1:
+    if rows.empty:
         cells = list(dict.fromkeys(df.loc[df["study"] == study, "cell"]))
         raise ValueError(f"unknown {study} cell {cell!r}; accepted: {', '.join(cells)}")
+    # results written before training seeds were a grid axis have no column: one network, seed 0
+    seeds = rows["train_seed"].fillna(0).astype(int) if "train_seed" in rows else pd.Series(0, index=rows.index)
+    if train_seed not in set(seeds):
+        accepted = ", ".join(str(k) for k in sorted(set(seeds)))
+        raise ValueError(f"{study} cell {cell!r} has no network of train_seed={train_seed!r}; accepted: {accepted}")
+    rows = rows[seeds == train_seed]
     row = {k: _plain(v) for k, v in rows.iloc[0].to_dict().items()}
     path = ref / row["checkpoint"]
     config = json.loads((path / "config.json").read_text())

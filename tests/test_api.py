@@ -188,7 +188,7 @@ def test_the_shipped_networks_by_their_cell():
     assert net.settings == {
         "scenario": "merge",
         "behavior": "aggressive",
-        "episodes": 100,
+        "episodes": 500,
         "seed": EVAL_SEED,
         "safe_th": 1.5,
         "backend": "fast",
@@ -210,6 +210,12 @@ def test_the_shipped_networks_by_their_cell():
         sd.reference_network("comparisons", "ours aggressive")
     with pytest.raises(ValueError, match="unknown comparison cell 'ours, aggressive'; accepted: conv2d_dqn aggressive"):
         sd.reference_network("comparison", "ours, aggressive")
+    # a cell trained with three seeds: one network per seed, seed 0 unless another is asked for
+    seeds = {k: sd.reference_network("comparison", "ours aggressive", train_seed=k) for k in (0, 1, 2)}
+    assert seeds[0].key == net.key and len({n.key for n in seeds.values()}) == 3
+    assert [n.config["seed"] for n in seeds.values()] == [0, 1, 2]
+    with pytest.raises(ValueError, match="has no network of train_seed=7; accepted: 0, 1, 2"):
+        sd.reference_network("comparison", "ours aggressive", train_seed=7)
     with pytest.raises(ValueError, match="unknown reference profile 'huge'; accepted: standard"):
         sd.reference_networks("huge")
 

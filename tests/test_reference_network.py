@@ -1,10 +1,11 @@
 """A shipped reference network, evaluated again, reproduces its cell of the shipped results.
 
-The cell: the comparison study's "ours aggressive" (merge, aggressive HVs, safe_th 1.5, seed 10000,
-100 episodes, fast backend), found through ``results/comparison.parquet``; its network is the
-folder the row's ``checkpoint`` names under ``data/reference/standard/``. The reference was made
-with the command's 8 episodes stepped together; here all 100 run in one batch (episode k of the
-seed is the same episode whatever its slot). Measured: about 13 s of CPU (a 2-core machine)."""
+The cell: the comparison study's "ours moderate", training seed 0 (merge, moderate HVs, safe_th
+1.5, seed 10000, 500 episodes, fast backend; its episodes end in several ways: MF 55.6 %), found
+through ``results/comparison.parquet``; its network is the folder the row's ``checkpoint`` names
+under ``data/reference/standard/``. The reference was made with the command's batch of episodes;
+here all 500 run in batches of 250 (episode k of the seed is the same episode whatever its slot).
+Measured: about a minute of CPU (a 2-core machine)."""
 
 from pathlib import Path
 
@@ -16,16 +17,17 @@ from socialdrive.marl.evaluate import evaluate
 REFERENCE = Path(__file__).resolve().parent.parent / "data" / "reference" / "standard"
 
 
-def _cell(approach: str, behavior: str) -> pd.Series:
+def _cell(approach: str, behavior: str, train_seed: int = 0) -> pd.Series:
     df = pd.read_parquet(REFERENCE / "results" / "comparison.parquet")
-    rows = df[(df["approach"] == approach) & (df["behavior"] == behavior)]
+    rows = df[(df["approach"] == approach) & (df["behavior"] == behavior) & (df["train_seed"] == train_seed)]
     assert len(rows) == 1, rows
     return rows.iloc[0]
 
 
-def test_ours_aggressive_reproduces_its_reference_cell():
-    ref = _cell("ours", "aggressive")
-    assert (ref["scenario"], ref["backend"], int(ref["seed"]), int(ref["episodes"])) == ("merge", "fast", 10000, 100)
+def test_ours_moderate_reproduces_its_reference_cell():
+    ref = _cell("ours", "moderate")
+    assert (ref["scenario"], ref["backend"], int(ref["seed"]), int(ref["episodes"])) == ("merge", "fast", 10000, 500)
+    assert 0.0 < ref["mission_failure_rate"] < 1.0  # a cell whose episodes differ
     run = REFERENCE / ref["checkpoint"]
     assert (run / "model.pt").is_file() and (run / "config.json").is_file()
     out = evaluate(
@@ -36,10 +38,10 @@ def test_ours_aggressive_reproduces_its_reference_cell():
         safe_th=float(ref["safe_th"]),
         backend="fast",
         seed=int(ref["seed"]),
-        num_envs=100,
+        num_envs=250,
     )
-    assert out["episodes"] == 100 and out["backend"] == "fast" and out["safe_th"] == 1.5
-    # rates are counts over 100 episodes: equal exactly
+    assert out["episodes"] == 500 and out["backend"] == "fast" and out["safe_th"] == 1.5
+    # rates are counts over 500 episodes: equal exactly
     assert out["crash_rate"] == ref["crash_rate"]
     assert out["mission_failure_rate"] == ref["mission_failure_rate"]
     assert out["mission_completed_rate"] == ref["mission_completed_rate"]

@@ -23,7 +23,7 @@ for scen in merge exit; do
 done
 "$SD" simulate --scenario merge --behavior mixed --traffic mixed --driver-spread 0.1 --speed-floor 0 --episodes 30 \
   --seed 4 --json 2>/dev/null | strip > "$OUT/simulate_merge_mixed_spread.json"
-"$SD" evaluate --checkpoint "$ROOT/data/reference/standard/runs/318044b49fdf" --scenario merge --behavior aggressive \
+"$SD" evaluate --checkpoint "$ROOT/data/reference/standard/runs/68d43023093b" --scenario merge --behavior aggressive \
   --episodes 40 --seed 10000 --json 2>/dev/null | "$PY" -c 'import json,sys; d=json.load(sys.stdin); d.pop("checkpoint"); print(json.dumps(d, sort_keys=True, indent=1))' > "$OUT/evaluate_shipped.json"
 "$SD" classify --params '{"time_headway": 0.5, "max_accel": 6.0}' --scenario merge --json 2>/dev/null > "$OUT/classify.json"
 "$SD" classify --params '{"time_headway": 2.0, "politeness": 0.8}' --scenario exit --json 2>/dev/null > "$OUT/classify_exit.json"

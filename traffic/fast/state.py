@@ -32,7 +32,7 @@ line at ``k * lane_width``), heading 0 along the road.
 (5, 6)
 >>> state = FastState.allocate(num_envs=2, road=road)
 >>> state.x.shape, state.acc_max.shape, state.params.shape, state.time.shape
-((2, 6), (2, 5), (7, 2, 6), (2,))
+((2, 6), (2, 5), (9, 2, 6), (2,))
 """
 
 from __future__ import annotations
