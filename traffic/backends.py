@@ -43,24 +43,13 @@ def make_simulator(
     check_choice("backend", backend, BACKENDS)
     num_envs = check_int("num_envs", num_envs, low=1)
     if backend == "highway":
-        from .highway import HighwaySimulator
-
-        return HighwaySimulator(
-            scenario,
-            behavior,
-            num_envs=num_envs,
-            n_avs=n_avs,
-            n_hvs=n_hvs,
-            seed=seed,
-            presets=presets,
-            record=record,
-            **config,
-        )
-    try:
-        from .fast import FastSimulator
-    except ImportError as exc:
-        raise ValueError(f"backend 'fast' is not available ({exc}); use backend='highway'") from None
-    return FastSimulator(
+        from .highway import HighwaySimulator as simulator
+    else:
+        try:
+            from .fast import FastSimulator as simulator
+        except ImportError as exc:
+            raise ValueError(f"backend 'fast' is not available ({exc}); use backend='highway'") from None
+    return simulator(
         scenario,
         behavior,
         num_envs=num_envs,
