@@ -36,7 +36,7 @@ from .ddqn import (
     save_session,
 )
 from .env import BatchedMARLEnv
-from .networks import ActorCritic, on_device
+from .networks import make_network
 from .run import METRICS, MetricsCSV, check_grid, load_weights
 from .safety import safe_mask
 
@@ -65,16 +65,7 @@ def train(
     run, device, resume, finished, rng, env = open_run(cfg, run, device, log, env)
     if finished is not None:
         return finished
-    net = on_device(
-        ActorCritic(
-            env.obs_shape[0],
-            cfg.learner.net_width,
-            cfg.learner.net_features,
-            cfg.learner.net_kernel_along,
-            cfg.learner.net_stride_along,
-        ),
-        device,
-    )
+    net = make_network(cfg.learner, env.obs_shape, device)
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.learner.lr)
     counters = {"episodes": 0, "env_steps": 0, "grad_steps": 0, "interventions": 0, "resumes": 0, "wall_s": 0.0}
     csv = MetricsCSV(run / METRICS, COLUMNS)

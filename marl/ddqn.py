@@ -40,7 +40,7 @@ from socialdrive.traffic.atomic import atomic_json
 
 from .config import TrainConfig
 from .env import BatchedMARLEnv
-from .networks import make_q_network, multiply_accumulates, resolve_device, twin_q
+from .networks import make_network, multiply_accumulates, resolve_device, twin_q
 from .replay import make_replay
 from .reward import mission_accomplished
 from .run import (
@@ -357,15 +357,7 @@ def train(
     run, device, resume, finished, rng, env = open_run(cfg, run, device, log, env)
     if finished is not None:
         return finished
-    online = make_q_network(
-        cfg.learner.architecture,
-        env.obs_shape,
-        cfg.learner.net_width,
-        cfg.learner.net_features,
-        cfg.learner.net_kernel_along,
-        cfg.learner.net_stride_along,
-        device=device,
-    )
+    online = make_network(cfg.learner, env.obs_shape, device)
     frozen, target = copy.deepcopy(online), copy.deepcopy(online)
     optimizer = torch.optim.Adam(online.parameters(), lr=cfg.learner.lr)
     counters = {

@@ -22,7 +22,7 @@ from socialdrive.traffic.state import TrafficState
 
 from .config import TrainConfig, from_dict
 from .env import BatchedMARLEnv, observation_shape, scenario_options
-from .networks import ActorCritic, make_q_network, on_device, resolve_device
+from .networks import make_network, on_device, resolve_device
 from .run import MODEL, BadCheckpoint, load_model
 from .safety import prioritize_agents
 from .velocity_map import FrameStack, kinematic_features, render
@@ -47,24 +47,7 @@ class GreedyPolicy:
         self.cfg = cfg
         self.safe_th = cfg.safety.safe_th if safe_th is None else float(safe_th)
         self.coordination = cfg.safety.coordination if coordination is None else coordination
-        shape = observation_shape(cfg)
-        if cfg.learner.algorithm == "a2c":
-            self.net = ActorCritic(
-                shape[0],
-                cfg.learner.net_width,
-                cfg.learner.net_features,
-                cfg.learner.net_kernel_along,
-                cfg.learner.net_stride_along,
-            )
-        else:
-            self.net = make_q_network(
-                cfg.learner.architecture,
-                shape,
-                cfg.learner.net_width,
-                cfg.learner.net_features,
-                cfg.learner.net_kernel_along,
-                cfg.learner.net_stride_along,
-            )
+        self.net = make_network(cfg.learner, observation_shape(cfg))
         try:
             self.net.load_state_dict(state)
         except (RuntimeError, TypeError, AttributeError) as exc:

@@ -288,3 +288,14 @@ def make_q_network(
             n *= int(s)
         net = MLPQ(n, features)
     return net if device is None else on_device(net, resolve_device(device))
+
+
+def make_network(learner, obs_shape: tuple[int, ...], device: str | torch.device | None = None) -> nn.Module:
+    """The network a run of ``learner`` (a ``TrainConfig.learner``) trains and evaluates: A2C's
+    ``ActorCritic`` or the Q-network of its architecture, sized by its ``net_*`` fields; with a
+    ``device``, moved there (as ``make_q_network``)."""
+    sizes = (learner.net_width, learner.net_features, learner.net_kernel_along, learner.net_stride_along)
+    if learner.algorithm == "a2c":
+        net = ActorCritic(obs_shape[0], *sizes)
+        return net if device is None else on_device(net, resolve_device(device))
+    return make_q_network(learner.architecture, obs_shape, *sizes, device=device)
