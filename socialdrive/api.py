@@ -167,6 +167,17 @@ def _presets_table(presets) -> tuple[Mapping[str, DriverParams] | None, dict | N
     return load_presets_file(str(presets))
 
 
+def _drivers(presets, layout: str, n_hvs: int | str | None, options: dict):
+    """(presets table, HV count) of ``make_simulator`` / ``make_env``: a file's ``spread`` becomes
+    the ``preset_spread`` option unless one is given; no ``n_hvs``: the layout's default."""
+    from socialdrive.traffic.scenarios import default_hv_count
+
+    table, spread = _presets_table(presets)
+    if spread:
+        options.setdefault("preset_spread", spread)
+    return table, default_hv_count(layout, options.get("traffic")) if n_hvs is None else n_hvs
+
+
 def make_simulator(
     scenario: str,
     behavior="moderate",
@@ -195,12 +206,8 @@ def make_simulator(
     (2, 13)
     """
     from socialdrive.traffic.backends import make_simulator as _make
-    from socialdrive.traffic.scenarios import default_hv_count
 
-    table, spread = _presets_table(presets)
-    if spread:
-        options.setdefault("preset_spread", spread)
-    n_hvs = default_hv_count(layout, options.get("traffic")) if n_hvs is None else n_hvs
+    table, n_hvs = _drivers(presets, layout, n_hvs, options)
     return _make(
         scenario,
         behavior,
@@ -241,16 +248,12 @@ def make_env(
     Tuple(Discrete(5), Discrete(5))
     """
     from socialdrive.traffic.backends import make_env as _make
-    from socialdrive.traffic.scenarios import default_hv_count
 
     if backend is None:
         backend = "highway" if render_mode is not None else DEFAULT_BACKEND
-    table, spread = _presets_table(presets)
+    table, n_hvs = _drivers(presets, layout, n_hvs, options)
     if table is not None:
         options["presets"] = table
-    if spread:
-        options.setdefault("preset_spread", spread)
-    n_hvs = default_hv_count(layout, options.get("traffic")) if n_hvs is None else n_hvs
     return _make(
         scenario,
         behavior,
