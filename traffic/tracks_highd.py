@@ -23,6 +23,7 @@ from .tracks_io import (
     _check_duplicates,
     _column,
     _convert,
+    _hv_header,
     _where,
     _write,
     canonical_name,
@@ -222,32 +223,26 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
     n = len(ids)
     length = np.add.reduceat(w, starts) / counts
     width = np.add.reduceat(h, starts) / counts
-    header_doc = {
-        "n_frames": int(out_frame.max()) + 1,
-        "n_vehicles": n,
-        "dt": dt,
-        "kind": ["HV"] * n,
-        "is_mission": [False] * n,
-        "mission_status": "none",
-        "meta": {
-            "source": {
-                "format": "highd",
-                "files": [tracks.name, tracks_meta.name, recording_meta.name],
-                "first_frame": first,
-                "frame_rate": frame_rate,
-                "location_id": location,
-                "duplicates_dropped": duplicates,
-                "partial": partial,
-                "lane_markings": {("upper" if d == 1 else "lower"): v.tolist() for d, v in markings.items()},
-            },
-            "vehicle_id": ids.astype(int).tolist(),
-            "length": np.round(length, 4).tolist(),
-            "width": np.round(width, 4).tolist(),
-            "direction": ["-x" if d == 1 else "+x" for d in direction],
-            "vehicle_class": [str(meta_class[i]) for i in m],
-            "position": "vehicle centre [m]; every direction normalised to drive towards +x",
+    header_doc = _hv_header(
+        int(out_frame.max()) + 1,
+        n,
+        dt,
+        {
+            "format": "highd",
+            "files": [tracks.name, tracks_meta.name, recording_meta.name],
+            "first_frame": first,
+            "frame_rate": frame_rate,
+            "location_id": location,
+            "duplicates_dropped": duplicates,
+            "partial": partial,
+            "lane_markings": {("upper" if d == 1 else "lower"): v.tolist() for d, v in markings.items()},
         },
-    }
+        vehicle_id=ids.astype(int).tolist(),
+        length=np.round(length, 4).tolist(),
+        width=np.round(width, 4).tolist(),
+        direction=["-x" if d == 1 else "+x" for d in direction],
+        vehicle_class=[str(meta_class[i]) for i in m],
+    )
     lane = _column(table, "laneid")
     _write(
         Path(out),

@@ -434,6 +434,25 @@ def _convert(
             buffer, held = [], 0
 
 
+def _hv_header(n_frames: int, n: int, dt: float, source: dict[str, Any], **meta) -> dict[str, Any]:
+    """The header of an imported recording: ``n`` human drivers, no mission, their positions the
+    vehicle centres driving towards +x; ``meta``: per-vehicle columns after the ``source`` (file
+    format, files, dropped rows ...)."""
+    return {
+        "n_frames": n_frames,
+        "n_vehicles": n,
+        "dt": dt,
+        "kind": ["HV"] * n,
+        "is_mission": [False] * n,
+        "mission_status": "none",
+        "meta": {
+            "source": source,
+            **meta,
+            "position": "vehicle centre [m]; every direction normalised to drive towards +x",
+        },
+    }
+
+
 def _write(out: Path, header: dict[str, Any], convert, rows: int, progress: bool, desc: str) -> None:
     writer = _Writer(Path(out), header)
     bar = _progress_bar(rows, progress, desc)

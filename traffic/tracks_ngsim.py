@@ -29,6 +29,7 @@ from .tracks_io import (
     _check_duplicates,
     _column,
     _convert,
+    _hv_header,
     _per_vehicle,
     _where,
     _write,
@@ -301,34 +302,28 @@ def import_ngsim(
         _column(table, "v_class", fill=0)[first_row].astype(str).tolist() if "v_class" in data.columns else [""] * n
     )
     dir_names = [("+x" if d == 0 else NGSIM_DIRECTIONS[int(d)]) for d in dir_v]
-    header = {
-        "n_frames": n_frames,
-        "n_vehicles": n,
-        "dt": dt,
-        "kind": ["HV"] * n,
-        "is_mission": [False] * n,
-        "mission_status": "none",
-        "meta": {
-            "source": {
-                "format": "ngsim",
-                "files": [path.name],
-                "frame_rate": NGSIM_FRAME_RATE,
-                "columns": data.columns,
-                "rows": data.rows,
-                "duplicates_dropped": duplicates,
-                "partial": partial,
-            },
-            "blocks": blocks,
-            "vehicle_id": vid[starts].astype(int).tolist(),
-            "location": [data.locations[i] for i in loc[starts]],
-            "period": per[starts].astype(int).tolist(),
-            "length": np.round(sizes["v_length"], 4).tolist(),
-            "width": np.round(sizes["v_width"], 4).tolist(),
-            "direction": dir_names,
-            "vehicle_class": vehicle_class,
-            "position": "vehicle centre [m]; every direction normalised to drive towards +x",
+    header = _hv_header(
+        n_frames,
+        n,
+        dt,
+        {
+            "format": "ngsim",
+            "files": [path.name],
+            "frame_rate": NGSIM_FRAME_RATE,
+            "columns": data.columns,
+            "rows": data.rows,
+            "duplicates_dropped": duplicates,
+            "partial": partial,
         },
-    }
+        blocks=blocks,
+        vehicle_id=vid[starts].astype(int).tolist(),
+        location=[data.locations[i] for i in loc[starts]],
+        period=per[starts].astype(int).tolist(),
+        length=np.round(sizes["v_length"], 4).tolist(),
+        width=np.round(sizes["v_width"], 4).tolist(),
+        direction=dir_names,
+        vehicle_class=vehicle_class,
+    )
     _write(
         out,
         header,
