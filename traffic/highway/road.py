@@ -97,32 +97,15 @@ def build_network(layout: RoadLayout) -> ScenarioNetwork:
             )
         if _from == "b":  # the auxiliary lane beside the rightmost main lane
             net.add_lane("b", "c", StraightLane([x0, L * w], [x1, L * w], width=w, line_types=[s, c], speed_limit=None))
+    # the on-ramp joins before the auxiliary lane, the off-ramp leaves after it
     if layout.kind.on_ramp:
-        net.add_lane(
-            "r",
-            "b",
-            StraightLane(
-                [layout.ramp_start, L * w],
-                [layout.aux_start, L * w],
-                width=w,
-                line_types=[c, c],
-                forbidden=True,
-                speed_limit=None,
-            ),
-        )
+        ramp, (start, end) = ("r", "b"), (layout.ramp_start, layout.aux_start)
     else:
-        net.add_lane(
-            "c",
-            "e",
-            StraightLane(
-                [layout.aux_end, L * w],
-                [layout.ramp_end, L * w],
-                width=w,
-                line_types=[c, c],
-                forbidden=True,
-                speed_limit=None,
-            ),
-        )
+        ramp, (start, end) = ("c", "e"), (layout.aux_end, layout.ramp_end)
+    net.add_lane(
+        *ramp,
+        StraightLane([start, L * w], [end, L * w], width=w, line_types=[c, c], forbidden=True, speed_limit=None),
+    )
     return net
 
 
