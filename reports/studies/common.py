@@ -41,6 +41,11 @@ class Plan:
     trainings: list[TrainSpec] = field(default_factory=list)
     evaluations: list[EvalSpec] = field(default_factory=list)
 
+    def add(self, spec: TrainSpec, *evaluations: EvalSpec) -> None:
+        """One training and the evaluations of its network."""
+        self.trainings.append(spec)
+        self.evaluations.extend(evaluations)
+
 
 @dataclass
 class Context:

@@ -34,8 +34,8 @@ class Comparison(Study, name="comparison", title="Comparison with related archit
                 spec = checkpoint_or_train(
                     grid, f"{ap['key']} {tb}", scenario=grid["scenario"], behavior=tb, **ap.get("set", {})
                 )
-                plan.trainings.append(spec)
-                plan.evaluations.append(
+                plan.add(
+                    spec,
                     evaluation(
                         grid,
                         self.name,
@@ -45,7 +45,7 @@ class Comparison(Study, name="comparison", title="Comparison with related archit
                         b,
                         approach=ap["key"],
                         approach_label=ap["label"],
-                    )
+                    ),
                 )
         return plan
 
@@ -93,44 +93,23 @@ class Comparison(Study, name="comparison", title="Comparison with related archit
                     "the paper's C / MF / DT beside ours",
                 )
             )
-            sec.figures.append(
-                Figure(
-                    "C % per approach and HV behaviour (95 % CI)",
-                    str(
-                        figures.bars(
-                            d.assign(approach=d.approach.map(labels)),
-                            "behavior",
-                            "approach",
-                            "crash_rate",
-                            ctx.figures_dir / "comparison_C.png",
-                            "comparison: crashes",
-                            "C [%]",
-                            lo="crash_rate_lo",
-                            hi="crash_rate_hi",
-                            categories=[b for b in grid["behaviors"]],
-                        )
-                    ),
+            for metric, short, caption, title, unit in (
+                ("crash_rate", "C", "C % per approach", "crashes", "C [%]"),
+                ("distance_travelled_av", "DT", "DT per approach", "distance travelled", "DT [m]"),
+            ):
+                path = figures.bars(
+                    d.assign(approach=d.approach.map(labels)),
+                    "behavior",
+                    "approach",
+                    metric,
+                    ctx.figures_dir / f"comparison_{short}.png",
+                    f"comparison: {title}",
+                    unit,
+                    lo=f"{metric}_lo",
+                    hi=f"{metric}_hi",
+                    categories=[b for b in grid["behaviors"]],
                 )
-            )
-            sec.figures.append(
-                Figure(
-                    "DT per approach and HV behaviour (95 % CI)",
-                    str(
-                        figures.bars(
-                            d.assign(approach=d.approach.map(labels)),
-                            "behavior",
-                            "approach",
-                            "distance_travelled_av",
-                            ctx.figures_dir / "comparison_DT.png",
-                            "comparison: distance travelled",
-                            "DT [m]",
-                            lo="distance_travelled_av_lo",
-                            hi="distance_travelled_av_hi",
-                            categories=[b for b in grid["behaviors"]],
-                        )
-                    ),
-                )
-            )
+                sec.figures.append(Figure(f"{caption} and HV behaviour (95 % CI)", str(path)))
         dist = self.distribution_figure(grid, ctx, labels)
         if dist is not None:
             sec.figures.append(dist)

@@ -30,8 +30,7 @@ class Coordination(Study, name="coordination", title="Importance of social coord
             tb = training_behavior(grid, b)
             for label, mode in (("MAA", "AV_S"), ("SAA", "SAA")):
                 spec = checkpoint_or_train(grid, f"{label} {tb}", scenario=scen, behavior=tb, mode=mode)
-                plan.trainings.append(spec)
-                plan.evaluations.append(evaluation(grid, self.name, f"{label} {b}", spec, scen, b, agents=label))
+                plan.add(spec, evaluation(grid, self.name, f"{label} {b}", spec, scen, b, agents=label))
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:

@@ -14,8 +14,8 @@ class Safety(Study, name="safety", title="Safety prioritizer: C % and DT against
         plan = Plan()
         for th in map(float, grid["safe_th"]):
             spec = train(grid, scenario=grid["scenario"], behavior=grid["behavior"], mode="AV_S", safe_th=th)
-            plan.trainings.append(spec)
-            plan.evaluations.append(
+            plan.add(
+                spec,
                 evaluation(
                     grid,
                     self.name,
@@ -25,7 +25,7 @@ class Safety(Study, name="safety", title="Safety prioritizer: C % and DT against
                     grid["behavior"],
                     safe_th=th,
                     threshold=th,
-                )
+                ),
             )
         return plan
 

@@ -26,8 +26,8 @@ class Sensitivity(Study, name="sensitivity", title="Sensitivity of the altruisti
             pfile = write_level_presets(ctx, name, lat, lon, base)
             for mode in ("AV_S", "AV_E"):
                 spec = self._train(grid, ctx, n, mode, pfile)
-                plan.trainings.append(spec)
-                plan.evaluations.append(
+                plan.add(
+                    spec,
                     evaluation(
                         grid,
                         self.name,
@@ -39,7 +39,7 @@ class Sensitivity(Study, name="sensitivity", title="Sensitivity of the altruisti
                         n_avs=int(n),
                         **labels,
                         mode=mode,
-                    )
+                    ),
                 )
 
         for n in grid["n_avs"]:

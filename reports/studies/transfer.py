@@ -41,8 +41,8 @@ class Transfer(Study, name="transfer", title="Transfer learning (T1–T6)"):
         for task, src, spec in self.specs(grid):
             if src is not None:
                 plan.trainings.append(src)
-            plan.trainings.append(spec)
-            plan.evaluations.append(
+            plan.add(
+                spec,
                 evaluation(
                     grid,
                     self.name,
@@ -52,7 +52,7 @@ class Transfer(Study, name="transfer", title="Transfer learning (T1–T6)"):
                     grid.get("behavior", "mixed"),
                     task=task["id"],
                     label=task["label"],
-                )
+                ),
             )
         return plan
 
