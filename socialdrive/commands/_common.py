@@ -19,6 +19,16 @@ def add_cell_arguments(parser, reuse_help: str, report_only_help: str) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def add_set_argument(parser, help: str) -> None:
+    """``--set KEY=VALUE``, repeatable, into ``args.overrides``."""
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help)
+
+
+def add_device_argument(parser, help: str) -> None:
+    """``--device auto|cpu|cuda`` (default auto: CUDA when present)."""
+    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help=help)
+
+
 def add_ray_arguments(parser, task: str) -> None:
     """The ray executor's flags (``calibration.ray_session``; docs/ray.md) and ``--retries``."""
     parser.add_argument(

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import importlib
 
+from ._common import add_device_argument
+
 #: target -> module with ``add_arguments(parser)`` (optional) and ``run(args)``
 TARGETS = {
     "centrality": "socialdrive.bench.centrality",
@@ -18,12 +20,7 @@ def add_arguments(parser):
     parser.add_argument("target", choices=[*TARGETS, "all"], help="what to measure")
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (a quick look, noisier)")
     parser.add_argument("--json", action="store_true", help="print one JSON object per benchmark")
-    parser.add_argument(
-        "--device",
-        choices=("auto", "cpu", "cuda"),
-        default="auto",
-        help="marl: where the networks run (auto: CUDA when present)",
-    )
+    add_device_argument(parser, "marl: where the networks run (auto: CUDA when present)")
 
 
 def run(args) -> int:

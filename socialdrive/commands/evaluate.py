@@ -20,7 +20,7 @@ import math
 def add_arguments(parser):
     from socialdrive.traffic.av_policies import AV_POLICIES
 
-    from ._common import add_scenario_arguments
+    from ._common import add_device_argument, add_scenario_arguments
 
     parser.add_argument(
         "--checkpoint", metavar="RUN", help="a run folder of `socialdrive train` (needed unless --av-policy)"
@@ -72,12 +72,7 @@ def add_arguments(parser):
     parser.add_argument("--num-envs", type=int, default=8, help="episodes stepped together")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--progress", action="store_true")
-    parser.add_argument(
-        "--device",
-        choices=("auto", "cpu", "cuda"),
-        default="auto",
-        help="where the network runs (auto: CUDA when present)",
-    )
+    add_device_argument(parser, "where the network runs (auto: CUDA when present)")
 
 
 def _pct(x):

@@ -24,7 +24,7 @@ import sys
 from socialdrive.reports.profiles import PROFILES, STUDIES, check_profile, expand_studies
 from socialdrive.traffic.checks import check_int
 
-from ._common import add_cell_arguments, print_outcome
+from ._common import add_cell_arguments, add_set_argument, print_outcome
 
 
 def add_arguments(parser):
@@ -36,13 +36,9 @@ def add_arguments(parser):
         reuse_help="take trained runs from DIR/KEY when their config matches (e.g. data/reference/standard/runs)",
         report_only_help="write the report from the finished cells without running anything",
     )
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a training setting for every cell, on top of the grids' (e.g. traffic=mixed, "
+    add_set_argument(
+        parser,
+        "a training setting for every cell, on top of the grids' (e.g. traffic=mixed, "
         "speed_floor=0); any `socialdrive train --set` key",
     )
     parser.add_argument(

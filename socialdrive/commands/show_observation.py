@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+from ._common import add_set_argument
+
 
 def add_arguments(parser):
     parser.add_argument("--scenario", choices=("merge", "exit"), default="merge")
@@ -14,14 +16,9 @@ def add_arguments(parser):
     parser.add_argument("--steps", type=int, default=5, help="policy steps (autopilot) before the snapshot")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--backend", choices=("auto", "fast", "highway"), default="highway")
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="VelocityMap keys: grid_w, grid_h, extent_along, extent_across, see_behind, "
-        "frames, vm_alpha, vm_beta, vm_v0",
+    add_set_argument(
+        parser,
+        "VelocityMap keys: grid_w, grid_h, extent_along, extent_across, see_behind, frames, vm_alpha, vm_beta, vm_v0",
     )
     parser.add_argument("--out", required=True, metavar="FILE.png")
 

@@ -12,27 +12,20 @@ from __future__ import annotations
 
 import sys
 
+from ._common import add_device_argument, add_set_argument
+
 
 def add_arguments(parser):
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--config", metavar="FILE.toml", help="a TOML file of TrainConfig keys")
     src.add_argument("--profile", choices=("smoke", "standard", "paper"), help="a shipped profile")
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override one config key (repeatable), e.g. --set safe_th=0 --set phi=pi/4",
-    )
+    add_set_argument(parser, "override one config key (repeatable), e.g. --set safe_th=0 --set phi=pi/4")
     parser.add_argument("--out", required=True, metavar="RUN", help="the run folder (created, or resumed)")
     parser.add_argument("--init-from", metavar="RUN", help="start from another run's network (transfer learning)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument(
-        "--device",
-        choices=("auto", "cpu", "cuda"),
-        default="auto",
-        help="where the networks and replay batches live (auto: CUDA when present); "
+    add_device_argument(
+        parser,
+        "where the networks and replay batches live (auto: CUDA when present); "
         "not part of the run's config: a run resumes on either",
     )
 
