@@ -6,10 +6,16 @@ crash count and a DT (each test module derives its numbers from the cell)."""
 from __future__ import annotations
 
 import json
+import sys
 import threading
 
 from socialdrive.cli import main
 from socialdrive.reports import stats
+
+#: ``socialdrive`` in a fresh process of this interpreter (the tests that kill or time a command).
+SOCIALDRIVE = (sys.executable, "-m", "socialdrive")
+#: The start of most ``simulate`` command lines in the tests: the merge road, aggressive HVs.
+SIMULATE_MERGE = ("simulate", "--scenario", "merge", "--behavior", "aggressive")
 
 
 def run_cli(capsys, *argv) -> tuple[int, str, str]:

@@ -14,14 +14,13 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import RecordingBackend
+from helpers import SOCIALDRIVE, RecordingBackend
 
 from socialdrive.cli import main
 from socialdrive.reports import stats
@@ -358,9 +357,7 @@ def test_kill_9_in_the_middle_then_rerun_redoes_nothing_that_finished(tmp_path):
     """The real command in a subprocess, killed with SIGKILL once a cell has finished."""
     out = tmp_path / "out"
     cmd = [
-        sys.executable,
-        "-m",
-        "socialdrive",
+        *SOCIALDRIVE,
         "ablate",
         str(EXAMPLES / "theta_exit.toml"),
         "--out",

@@ -11,7 +11,7 @@ import sys
 
 import gymnasium as gym
 import pytest
-from helpers import run_cli
+from helpers import SIMULATE_MERGE, run_cli
 
 import socialdrive as sd
 from socialdrive import api
@@ -95,11 +95,7 @@ def test_one_set_of_defaults_for_the_api_the_commands_and_the_library():
 def test_simulate_gives_the_commands_numbers(capsys):
     code, out, _ = run_cli(
         capsys,
-        "simulate",
-        "--scenario",
-        "merge",
-        "--behavior",
-        "aggressive",
+        *SIMULATE_MERGE,
         "--episodes",
         "6",
         "--av-policy",

@@ -9,11 +9,11 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import torch
+from helpers import SOCIALDRIVE
 
 ROOT = Path(__file__).resolve().parents[1]
 EPISODES = 8
@@ -47,9 +47,7 @@ def _rows(run: Path) -> list[int]:
 def test_kill_9_mid_training_then_the_same_command_resumes(tmp_path):
     run = tmp_path / "killed"
     cmd = [
-        sys.executable,
-        "-m",
-        "socialdrive",
+        *SOCIALDRIVE,
         "train",
         "--profile",
         "smoke",

@@ -3,13 +3,13 @@ import math
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from helpers import SOCIALDRIVE, run_cli
 
 from socialdrive import cli
 from socialdrive.marl import ddqn
@@ -246,24 +246,10 @@ def test_cli_train_evaluate_json(tmp_path, capsys):
         == 0
     )
     capsys.readouterr()
-    assert (
-        cli.main(
-            [
-                "evaluate",
-                "--checkpoint",
-                str(run),
-                "--episodes",
-                "2",
-                "--backend",
-                "highway",
-                "--json",
-                "--safe-th",
-                "1.0",
-            ]
-        )
-        == 0
-    )
-    out = json.loads(capsys.readouterr().out)
+    evaluate = ("evaluate", "--checkpoint", run, "--episodes", "2")
+    code, stdout, _ = run_cli(capsys, *evaluate, "--backend", "highway", "--json", "--safe-th", "1.0")
+    assert code == 0
+    out = json.loads(stdout)
     for k in ("episodes", "crash_rate", "mission_failure_rate", "distance_travelled_av", "distance_travelled_all"):
         assert k in out and f"{k}_ci" in out or k == "episodes"
     assert out["episodes"] == 2 and out["safe_th"] == 1.0
@@ -275,28 +261,10 @@ def test_cli_train_evaluate_json(tmp_path, capsys):
     table = tp.paper()
     one = tmp_path / "one.json"
     tp.save({name: table["conservative"] for name in table}, one)
-    assert (
-        cli.main(
-            [
-                "evaluate",
-                "--checkpoint",
-                str(run),
-                "--episodes",
-                "2",
-                "--backend",
-                "fast",
-                "--json",
-                "--presets",
-                str(one),
-            ]
-        )
-        == 0
-    )
-    assert json.loads(capsys.readouterr().out)["presets"] == str(one)
-    assert (
-        cli.main(["evaluate", "--checkpoint", str(run), "--episodes", "2", "--presets", str(tmp_path / "no.json")]) == 2
-    )
-    assert "no.json" in capsys.readouterr().err
+    code, stdout, _ = run_cli(capsys, *evaluate, "--backend", "fast", "--json", "--presets", one)
+    assert code == 0 and json.loads(stdout)["presets"] == str(one)
+    code, _, err = run_cli(capsys, *evaluate, "--presets", tmp_path / "no.json")
+    assert code == 2 and "no.json" in err
 
 
 def test_cli_render_and_show_observation(tmp_path, capsys):
@@ -347,9 +315,7 @@ def test_a2c_baseline_trains(tmp_path):
 def test_kill_minus_nine_then_the_same_command_resumes(tmp_path):
     run = tmp_path / "killed"
     cmd = [
-        sys.executable,
-        "-m",
-        "socialdrive",
+        *SOCIALDRIVE,
         "train",
         "--profile",
         "smoke",

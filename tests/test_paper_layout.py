@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import SIMULATE_MERGE, run_cli
 
 from socialdrive.cli import main
 from socialdrive.traffic import make_simulator
@@ -194,11 +194,7 @@ def _json(capsys, *argv) -> dict:
 def test_simulate_cli_layout_and_av_policy(capsys):
     out = _json(
         capsys,
-        "simulate",
-        "--scenario",
-        "merge",
-        "--behavior",
-        "aggressive",
+        *SIMULATE_MERGE,
         "--layout",
         "paper",
         "--av-policy",

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from helpers import run_cli
+from helpers import SOCIALDRIVE, run_cli
 from test_ablate import CellBackend, write_grid
 
 from socialdrive.calibration.protocol import Protocol
@@ -280,9 +280,7 @@ def test_an_address_that_does_not_answer_fails_in_bounded_time_with_one_line(tmp
     """A real command in its own process: Ray's connection attempt outlives the error there."""
     out = tmp_path / "cal"
     cmd = [
-        sys.executable,
-        "-m",
-        "socialdrive",
+        *SOCIALDRIVE,
         "calibrate",
         "--scenario",
         "merge",

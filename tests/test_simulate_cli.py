@@ -1,6 +1,7 @@
 import json
 
 import pytest
+from helpers import SIMULATE_MERGE, run_cli
 
 from socialdrive.cli import main
 from socialdrive.traffic.trajectory import Trajectory
@@ -9,26 +10,7 @@ KEYS = ("episodes", "crash_rate", "mission_failure_rate", "distance_travelled_av
 
 
 def simulate(capsys, *extra):
-    code = main(
-        [
-            "simulate",
-            "--scenario",
-            "merge",
-            "--behavior",
-            "aggressive",
-            "--episodes",
-            "2",
-            "--n-avs",
-            "1",
-            "--n-hvs",
-            "4",
-            "--seed",
-            "3",
-            *extra,
-        ]
-    )
-    out = capsys.readouterr()
-    return code, out.out, out.err
+    return run_cli(capsys, *SIMULATE_MERGE, "--episodes", "2", "--n-avs", "1", "--n-hvs", "4", "--seed", "3", *extra)
 
 
 def test_json_object_keys_and_ranges(capsys):

@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import SIMULATE_MERGE
 
 from socialdrive import cli
 from socialdrive.calibration.identifiability import correlation_ratio, keep_identified, sensitivity
@@ -130,11 +131,7 @@ def test_presets_run_in_simulate(calibrated, capsys):
     out, _, _ = calibrated
     code = cli.main(
         [
-            "simulate",
-            "--scenario",
-            "merge",
-            "--behavior",
-            "aggressive",
+            *SIMULATE_MERGE,
             "--presets",
             str(out / "presets.json"),
             "--episodes",

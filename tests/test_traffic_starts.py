@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import run_cli
+from helpers import SIMULATE_MERGE, run_cli
 from test_validate_backends import _compare_steps, _pair
 
 from socialdrive.traffic import make_simulator
@@ -239,11 +239,7 @@ def test_simulate_episodes_out_and_distinct_outcomes(capsys, tmp_path):
     out = tmp_path / "eps.csv"
     code, stdout, _ = run_cli(
         capsys,
-        "simulate",
-        "--scenario",
-        "merge",
-        "--behavior",
-        "aggressive",
+        *SIMULATE_MERGE,
         "--av-policy",
         "idm",
         "--episodes",
@@ -269,11 +265,7 @@ def test_simulate_episodes_out_and_distinct_outcomes(capsys, tmp_path):
     pq = tmp_path / "eps.parquet"
     code, stdout, _ = run_cli(
         capsys,
-        "simulate",
-        "--scenario",
-        "merge",
-        "--behavior",
-        "aggressive",
+        *SIMULATE_MERGE,
         "--episodes",
         "5",
         "--episodes-out",
@@ -297,11 +289,7 @@ def test_simulate_episodes_out_and_distinct_outcomes(capsys, tmp_path):
 def test_simulate_bad_scenario_flags(capsys, tmp_path, flags, needle):
     code, out, err = run_cli(
         capsys,
-        "simulate",
-        "--scenario",
-        "merge",
-        "--behavior",
-        "aggressive",
+        *SIMULATE_MERGE,
         "--episodes",
         "2",
         *[str(tmp_path / f) if f.endswith(".txt") else f for f in flags],
