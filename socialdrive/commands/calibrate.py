@@ -89,25 +89,17 @@ def add_arguments(parser):
         metavar="FIELD=VALUE",
         help="hold a field at VALUE (repeatable; overrides --space)",
     )
-    parser.add_argument(
-        "--probes", type=int, default=d.n_probes, help=f"probe HVs carrying the sample (default {d.n_probes})"
-    )
-    parser.add_argument("--n-hvs", type=int, default=d.n_hvs, help=f"HVs on the road (default {d.n_hvs})")
-    parser.add_argument(
-        "--duration", type=float, default=d.duration, help=f"seconds per episode (default {d.duration:g})"
-    )
-    parser.add_argument(
-        "--policy-frequency",
-        type=float,
-        default=d.policy_frequency,
-        help=f"recorded frames per second (default {d.policy_frequency:g})",
-    )
-    parser.add_argument(
-        "--radius", type=float, default=d.radius, help=f"traffic-graph radius in m (default {d.radius:g})"
-    )
-    parser.add_argument(
-        "--lanes", type=int, default=d.lanes, help=f"main lanes of the calibration road (default {d.lanes})"
-    )
+    # the protocol's numeric settings, each with its default from Protocol()
+    for flag, field, kind, what in (
+        ("--probes", "n_probes", int, "probe HVs carrying the sample"),
+        ("--n-hvs", "n_hvs", int, "HVs on the road"),
+        ("--duration", "duration", float, "seconds per episode"),
+        ("--policy-frequency", "policy_frequency", float, "recorded frames per second"),
+        ("--radius", "radius", float, "traffic-graph radius in m"),
+        ("--lanes", "lanes", int, "main lanes of the calibration road"),
+    ):
+        default = getattr(d, field)
+        parser.add_argument(flag, type=kind, default=default, help=f"{what} (default {default:g})")
     parser.add_argument(
         "--lane-cost",
         type=float,
