@@ -127,6 +127,11 @@ def add_arguments(parser):
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
+def _print_json(result: dict, keys) -> None:
+    """The ``--json`` object: the ``keys`` of ``result``, in that order."""
+    print(json.dumps({k: result[k] for k in keys}, default=float))
+
+
 def build_config(args):
     from socialdrive.calibration.protocol import Protocol
     from socialdrive.calibration.space import ParameterSpace
@@ -179,28 +184,23 @@ def run_from_tracks(args) -> int:
         progress=not args.no_progress,
     )
     if args.json:
-        print(
-            json.dumps(
-                {
-                    k: result[k]
-                    for k in (
-                        "dir",
-                        "drivers",
-                        "episodes",
-                        "class_counts",
-                        "presets",
-                        "spread",
-                        "prior",
-                        "identified_share",
-                        "identified_count",
-                        "median_rmspe",
-                        "median_stability",
-                        "uncertain_classes",
-                        "seconds",
-                    )
-                },
-                default=float,
-            )
+        _print_json(
+            result,
+            (
+                "dir",
+                "drivers",
+                "episodes",
+                "class_counts",
+                "presets",
+                "spread",
+                "prior",
+                "identified_share",
+                "identified_count",
+                "median_rmspe",
+                "median_stability",
+                "uncertain_classes",
+                "seconds",
+            ),
         )
         return 0
     counts = result["class_counts"]
@@ -242,25 +242,20 @@ def run(args) -> int:
         ray_options=options,
     )
     if args.json:
-        print(
-            json.dumps(
-                {
-                    k: result[k]
-                    for k in (
-                        "dir",
-                        "simulated",
-                        "skipped",
-                        "seconds",
-                        "samples_per_minute",
-                        "workers",
-                        "executor",
-                        "class_counts",
-                        "axis_class_counts",
-                        "validation",
-                    )
-                },
-                default=float,
-            )
+        _print_json(
+            result,
+            (
+                "dir",
+                "simulated",
+                "skipped",
+                "seconds",
+                "samples_per_minute",
+                "workers",
+                "executor",
+                "class_counts",
+                "axis_class_counts",
+                "validation",
+            ),
         )
         return 0
     if result["simulated"]:
