@@ -107,25 +107,17 @@ def add_arguments(parser):
         metavar="FIELD=VALUE",
         help="hold a field at VALUE (repeatable; overrides --space)",
     )
-    parser.add_argument(
-        "--probes", type=int, default=d.n_probes, help=f"probe HVs carrying the sample (default {d.n_probes})"
-    )
-    parser.add_argument("--n-hvs", type=int, default=d.n_hvs, help=f"HVs on the road (default {d.n_hvs})")
-    parser.add_argument(
-        "--duration", type=float, default=d.duration, help=f"seconds per episode (default {d.duration:g})"
-    )
-    parser.add_argument(
-        "--policy-frequency",
-        type=float,
-        default=d.policy_frequency,
-        help=f"recorded frames per second (default {d.policy_frequency:g})",
-    )
-    parser.add_argument(
-        "--radius", type=float, default=d.radius, help=f"traffic-graph radius in m (default {d.radius:g})"
-    )
-    parser.add_argument(
-        "--lanes", type=int, default=d.lanes, help=f"main lanes of the calibration road (default {d.lanes})"
-    )
+    # the protocol's numeric settings, each with its default from Protocol()
+    for flag, field, kind, what in (
+        ("--probes", "n_probes", int, "probe HVs carrying the sample"),
+        ("--n-hvs", "n_hvs", int, "HVs on the road"),
+        ("--duration", "duration", float, "seconds per episode"),
+        ("--policy-frequency", "policy_frequency", float, "recorded frames per second"),
+        ("--radius", "radius", float, "traffic-graph radius in m"),
+        ("--lanes", "lanes", int, "main lanes of the calibration road"),
+    ):
+        default = getattr(d, field)
+        parser.add_argument(flag, type=kind, default=default, help=f"{what} (default {default:g})")
     parser.add_argument(
         "--lane-cost",
         type=float,
@@ -151,6 +143,11 @@ def add_arguments(parser):
     parser.add_argument("--chunk", type=int, default=None, help="samples per task (default: 32 fast, 1 highway)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+
+
+def _print_json(result: dict, keys) -> None:
+    """The ``--json`` object: the ``keys`` of ``result``, in that order."""
+    print(json.dumps({k: result[k] for k in keys}, default=float))
 
 
 def build_config(args):
@@ -215,28 +212,23 @@ def run_from_tracks(args) -> int:
         progress=not args.no_progress,
     )
     if args.json:
-        print(
-            json.dumps(
-                {
-                    k: result[k]
-                    for k in (
-                        "dir",
-                        "drivers",
-                        "episodes",
-                        "class_counts",
-                        "presets",
-                        "spread",
-                        "prior",
-                        "identified_share",
-                        "identified_count",
-                        "median_rmspe",
-                        "median_stability",
-                        "uncertain_classes",
-                        "seconds",
-                    )
-                },
-                default=float,
-            )
+        _print_json(
+            result,
+            (
+                "dir",
+                "drivers",
+                "episodes",
+                "class_counts",
+                "presets",
+                "spread",
+                "prior",
+                "identified_share",
+                "identified_count",
+                "median_rmspe",
+                "median_stability",
+                "uncertain_classes",
+                "seconds",
+            ),
         )
         return 0
     counts = result["class_counts"]
@@ -278,25 +270,20 @@ def run(args) -> int:
         ray_options=options,
     )
     if args.json:
-        print(
-            json.dumps(
-                {
-                    k: result[k]
-                    for k in (
-                        "dir",
-                        "simulated",
-                        "skipped",
-                        "seconds",
-                        "samples_per_minute",
-                        "workers",
-                        "executor",
-                        "class_counts",
-                        "axis_class_counts",
-                        "validation",
-                    )
-                },
-                default=float,
-            )
+        _print_json(
+            result,
+            (
+                "dir",
+                "simulated",
+                "skipped",
+                "seconds",
+                "samples_per_minute",
+                "workers",
+                "executor",
+                "class_counts",
+                "axis_class_counts",
+                "validation",
+            ),
         )
         return 0
     if result["simulated"]:
