@@ -372,12 +372,18 @@ def test_kill_9_in_the_middle_then_rerun_redoes_nothing_that_finished(tmp_path):
     proc = subprocess.Popen(
         cmd, cwd=REPO_ROOT, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
+
+    def finished_cells() -> int:
+        # evals/KEY.json is a finished cell; KEY.job.json (the worker's job spec, written when the
+        # cell starts) and KEY.result.json (its result on the way back) are not
+        return sum(1 for p in (out / "evals").glob("*.json") if not p.name.endswith((".job.json", ".result.json")))
+
     deadline = time.time() + 300
-    while time.time() < deadline and not list((out / "evals").glob("*.json")):
+    while time.time() < deadline and not ((out / "evals").is_dir() and finished_cells()):
         time.sleep(0.5)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    finished = len(list((out / "evals").glob("*.json")))
+    finished = finished_cells()
     assert 1 <= finished < 3
     assert subprocess.run(cmd, cwd=REPO_ROOT, env=env, timeout=600).returncode == 0
     log = (out / "ablate.log").read_text().splitlines()
