@@ -86,6 +86,21 @@ def test_mixed_draws_counts_orders_gaps_and_speeds():
     assert min(av_ranks) >= 1 and max(av_ranks) >= 10, "the AVs are spread through the line"
 
 
+def test_mixed_keeps_a_long_conservative_line_on_the_road():
+    """14 conservative HVs and 4 AVs make a line longer than the road ahead of the merger: drawn
+    level with its rear it would reach past the road's end, so its front is held at the end."""
+    opts, starts = _starts(behavior="conservative", n_hvs="8-14", traffic="mixed", episodes=60)
+    m_x, long_lines = [], 0
+    for s in starts:
+        c = s.conditions
+        line = _line(s)
+        assert c.x[line[0]] <= opts.road.length and c.x[line[-1]] >= -1000.0
+        m_x.append(c.x[c.mission_index])
+        long_lines += bool(np.isclose(c.x[line[0]], opts.road.length))
+        assert c.x[line[-1]] <= c.x[c.mission_index] <= c.x[line[0]], "the merger stays level with the line"
+    assert long_lines >= 1, "the case the rule is for occurs"
+
+
 def test_driver_spread_and_a_presets_files_spread():
     p = presets_mod.paper()["moderate"]
     rng = np.random.default_rng(0)

@@ -27,7 +27,7 @@ Rules (``None``, the default, takes the layout's: ``dense`` -> ``slots``, ``pape
   crash); start speeds ``spawn_speed[0] +- MIXED_SPEED_JITTER``; the merger over a wider window
   (``+- MIXED_MISSION_WINDOW`` m, ``+- MIXED_SPEED_JITTER`` m/s; on exit the exiting vehicle
   ``traffic.kinds.MIXED_EXIT_UPSTREAM`` m upstream, so that the exit can be reached), level with a uniformly
-  drawn point of the line.
+  drawn point of the line, moved back where the line would reach past the road's end.
 
 Every rule then draws the drivers (``resolve_behavior``: a preset per HV, ``mixed`` uniformly) and,
 with ``driver_spread`` > 0 or a presets file's ``spread``, spreads each HV's fields around its
@@ -325,9 +325,11 @@ class MixedStart(StartRule):
             level = x[m]
         else:
             level = road.mission_start[0]
-        # The merger level with a uniformly drawn point of the line; the line's rear kept on the road.
+        # The merger level with a uniformly drawn point of the line; the line's rear kept on the road,
+        # then its front: a long line (many conservative HVs) drawn level with its rear would reach
+        # past the road's end. Only starts that did not fit before move, so trained runs keep theirs.
         front = level + (u[2] + 1.0) / 2.0 * (-rel[-1])
-        front = max(front, MAIN_ROAD_START + 10.0 - rel[-1])
+        front = min(max(front, MAIN_ROAD_START + 10.0 - rel[-1]), road.length)
         x[order] = front + rel
         return EpisodeStart(ic, params)
 
