@@ -68,12 +68,24 @@ def features(*columns) -> np.ndarray:
     return np.log1p(a)
 
 
+def _classes(score, thresholds):
+    """Class of scores: below ``thresholds[0]`` conservative, above ``thresholds[1]`` aggressive,
+    else moderate (a str for a scalar, an object array otherwise)."""
+    s = np.asarray(score, dtype=float)
+    low, high = thresholds
+    out = np.where(s < low, "conservative", np.where(s > high, "aggressive", "moderate"))
+    return str(out) if out.ndim == 0 else out.astype(object)
+
+
 def classify_band_units(u):
     """Class of band-unit scores: ``u < -1/2`` conservative, ``u > 1/2`` aggressive, else moderate."""
-    u = np.asarray(u, dtype=float)
-    low, high = BAND_THRESHOLDS
-    out = np.where(u < low, "conservative", np.where(u > high, "aggressive", "moderate"))
-    return str(out) if out.ndim == 0 else out.astype(object)
+    return _classes(u, BAND_THRESHOLDS)
+
+
+def _band_score(axis: Classifier, figures):
+    """One axis' band-unit score of ``figures`` (a float for scalars, else an array)."""
+    u = axis.band_units(axis.score(figures))
+    return float(u) if np.ndim(u) == 0 else u
 
 
 def _tuple(name: str, value, k: int | None = None) -> tuple[float, ...]:
@@ -188,10 +200,7 @@ class Classifier:
         return (np.asarray(score, dtype=float) - sum(self.thresholds) / 2.0) / self.band
 
     def classify_score(self, score):
-        s = np.asarray(score, dtype=float)
-        low, high = self.thresholds
-        out = np.where(s < low, "conservative", np.where(s > high, "aggressive", "moderate"))
-        return str(out) if out.ndim == 0 else out.astype(object)
+        return _classes(score, self.thresholds)
 
     def classify(self, *values):
         return self.classify_score(self.score(*values))
@@ -384,11 +393,7 @@ class StyleClassifier:
 
     def scores(self, figures: Mapping[str, Any]) -> dict[str, Any]:
         """Band-unit scores of both axes and their mean (floats for scalar figures, else arrays)."""
-        out = {}
-        for name in AXES:
-            ax = self.axis(name)
-            u = ax.band_units(ax.score(figures))
-            out[name] = float(u) if np.ndim(u) == 0 else u
+        out = {name: _band_score(self.axis(name), figures) for name in AXES}
         out["combined"] = (out["lateral"] + out["longitudinal"]) / 2.0
         return out
 
@@ -411,9 +416,7 @@ class StyleClassifier:
                 "score takes a mapping of figures (e.g. calibration.protocol.aggregate's) "
                 "or the two numbers sle_l, sle_o"
             )
-        lon = self.longitudinal
-        u = lon.band_units(lon.score({"sle_l": figures, "sle_o": sle_o}))
-        return float(u) if np.ndim(u) == 0 else u
+        return _band_score(self.longitudinal, {"sle_l": figures, "sle_o": sle_o})
 
     def classify_score(self, score):
         return classify_band_units(score)

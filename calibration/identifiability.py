@@ -42,19 +42,6 @@ from socialdrive.traffic.params import DriverParams
 OUTPUTS = ("score", "sle_l", "sle_o")  # eta^2 reported for each; the effect is measured on the score
 
 
-def correlation_ratio(x: np.ndarray, y: np.ndarray, bins: int = 10) -> float:
-    """eta^2 of y on x cut into ``bins`` quantile bins (module docstring); NaN if y is constant."""
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
-    group = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, max(len(edges) - 2, 0))
-    total = np.var(y)
-    if total <= 0:
-        return float("nan")
-    counts = np.bincount(group)
-    means = np.bincount(group, weights=y) / np.maximum(counts, 1)
-    return float(np.sum(counts * (means - y.mean()) ** 2) / (len(y) * total))
-
-
 def _bins(x: np.ndarray, bins: int) -> np.ndarray:
     edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
     return np.clip(np.searchsorted(edges, x, side="right") - 1, 0, max(len(edges) - 2, 0))
@@ -63,6 +50,17 @@ def _bins(x: np.ndarray, bins: int) -> np.ndarray:
 def _bin_means(group: np.ndarray, y: np.ndarray) -> np.ndarray:
     counts = np.bincount(group)
     return np.bincount(group, weights=y) / np.maximum(counts, 1)
+
+
+def correlation_ratio(x: np.ndarray, y: np.ndarray, bins: int = 10) -> float:
+    """eta^2 of y on x cut into ``bins`` quantile bins (module docstring); NaN if y is constant."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    group = _bins(x, bins)
+    total = np.var(y)
+    if total <= 0:
+        return float("nan")
+    means = _bin_means(group, y)
+    return float(np.sum(np.bincount(group) * (means - y.mean()) ** 2) / (len(y) * total))
 
 
 def sensitivity(

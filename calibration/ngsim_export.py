@@ -27,33 +27,36 @@ from pathlib import Path
 
 import numpy as np
 
-COLUMNS = (
-    "Vehicle_ID",
-    "Frame_ID",
-    "Total_Frames",
-    "Global_Time",
-    "Local_X",
-    "Local_Y",
-    "Global_X",
-    "Global_Y",
-    "v_length",
-    "v_Width",
-    "v_Class",
-    "v_Vel",
-    "v_Acc",
-    "Lane_ID",
-    "O_Zone",
-    "D_Zone",
-    "Int_ID",
-    "Section_ID",
-    "Direction",
-    "Movement",
-    "Preceding",
-    "Following",
-    "Space_Headway",
-    "Time_Headway",
-    "Location",
-)
+#: The portal's columns in its order, each with the type this module writes: "int", "float",
+#: "text" or "blank" (never filled in the rows written here, as on the freeways).
+COLUMN_TYPES = {
+    "Vehicle_ID": "int",
+    "Frame_ID": "int",
+    "Total_Frames": "int",
+    "Global_Time": "int",
+    "Local_X": "float",
+    "Local_Y": "float",
+    "Global_X": "float",
+    "Global_Y": "float",
+    "v_length": "float",
+    "v_Width": "float",
+    "v_Class": "int",
+    "v_Vel": "float",
+    "v_Acc": "float",
+    "Lane_ID": "int",
+    "O_Zone": "blank",
+    "D_Zone": "blank",
+    "Int_ID": "blank",
+    "Section_ID": "blank",
+    "Direction": "text",
+    "Movement": "blank",
+    "Preceding": "int",
+    "Following": "int",
+    "Space_Headway": "float",
+    "Time_Headway": "float",
+    "Location": "text",
+}
+COLUMNS = tuple(COLUMN_TYPES)
 LANE_WIDTH = 12.0  # [ft]
 
 
@@ -144,25 +147,9 @@ def write_ngsim_export(path, sites=SMALL, seed: int = 0, duplicates: int = 2) ->
     rng = np.random.default_rng(seed)
     path = Path(path)
     rows = vehicles = periods = 0
-    blank = ("O_Zone", "D_Zone", "Int_ID", "Section_ID", "Movement")
-    floats = (
-        "Local_X",
-        "Local_Y",
-        "Global_X",
-        "Global_Y",
-        "v_length",
-        "v_Width",
-        "v_Vel",
-        "v_Acc",
-        "Space_Headway",
-        "Time_Headway",
-    )
-    schema = pa.schema(
-        [
-            (c, pa.string() if c in (*blank, "Direction", "Location") else pa.float64() if c in floats else pa.int64())
-            for c in COLUMNS
-        ]
-    )
+    blank = tuple(c for c, kind in COLUMN_TYPES.items() if kind == "blank")
+    arrow_types = {"int": pa.int64(), "float": pa.float64(), "text": pa.string(), "blank": pa.string()}
+    schema = pa.schema([(c, arrow_types[kind]) for c, kind in COLUMN_TYPES.items()])
     with open(path, "wb") as f:
         f.write((",".join(COLUMNS) + "\n").encode())  # the portal's header is not quoted
         writer = pcsv.CSVWriter(f, schema, write_options=pcsv.WriteOptions(include_header=False, quoting_style="none"))
@@ -209,33 +196,23 @@ def pairs_to_layout(pairs, path, offset: int = I80_1600_OFFSET, location: str = 
     blank. Returns ``{"rows", "vehicles"}``."""
     import pandas as pd
 
-    follower = pd.DataFrame(
-        {
-            "Vehicle_ID": pairs["vehicle_id"],
-            "Frame_ID": pairs["frame_id"],
-            "Local_X": pairs["local_x"],
-            "Local_Y": pairs["local_y"],
-            "v_length": pairs["v_length"],
-            "v_Width": pairs["v_width"],
-            "v_Vel": pairs["v_vel"],
-            "Lane_ID": pairs["lane_id"],
-            "Preceding": pairs["preceding"],
-            "role": 0,
-        }
-    )
-    leader = pd.DataFrame(
-        {
-            "Vehicle_ID": pairs["preceding"],
-            "Frame_ID": pairs["frame_id"],
-            "Local_X": pairs["local_x"],
-            "Local_Y": pairs["preceding_local_y"],
-            "v_length": pairs["preceding_length"],
-            "v_Width": pairs["preceding_width"],
-            "v_Vel": pairs["preceding_vel"],
-            "Lane_ID": pairs["lane_id"],
-            "Preceding": 0,
-            "role": 1,
-        }
+    # each column of a vehicle's row from the pair's columns, as follower and as leader (a number:
+    # that value); ``role`` orders a follower's own row before its row as somebody's leader
+    sources = {
+        "Vehicle_ID": ("vehicle_id", "preceding"),
+        "Frame_ID": ("frame_id", "frame_id"),
+        "Local_X": ("local_x", "local_x"),
+        "Local_Y": ("local_y", "preceding_local_y"),
+        "v_length": ("v_length", "preceding_length"),
+        "v_Width": ("v_width", "preceding_width"),
+        "v_Vel": ("v_vel", "preceding_vel"),
+        "Lane_ID": ("lane_id", "lane_id"),
+        "Preceding": ("preceding", 0),
+        "role": (0, 1),
+    }
+    follower, leader = (
+        pd.DataFrame({c: pairs[src[k]] if isinstance(src[k], str) else src[k] for c, src in sources.items()})
+        for k in (0, 1)
     )
     rows = pd.concat([follower, leader], ignore_index=True).sort_values(["Vehicle_ID", "Frame_ID", "role"])
     rows = rows.drop_duplicates(["Vehicle_ID", "Frame_ID"], keep="first")  # a follower's own row wins
@@ -245,22 +222,6 @@ def pairs_to_layout(pairs, path, offset: int = I80_1600_OFFSET, location: str = 
         rows[c] = (rows[c] / FEET).round(3)
     out = pd.DataFrame({c: rows[c] if c in rows.columns else "" for c in COLUMNS})
     out["Location"] = location
-    for c in (
-        "Global_X",
-        "Global_Y",
-        "v_Class",
-        "v_Acc",
-        "Following",
-        "Space_Headway",
-        "Time_Headway",
-        "O_Zone",
-        "D_Zone",
-        "Int_ID",
-        "Section_ID",
-        "Direction",
-        "Movement",
-    ):
-        out[c] = ""
     if seed is not None:
         out = out.sample(frac=1.0, random_state=seed)
     out.to_csv(path, index=False)

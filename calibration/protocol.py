@@ -343,6 +343,17 @@ def _sim_config(protocol: Protocol) -> dict[str, Any]:
     }
 
 
+def _recording(protocol: Protocol) -> dict[str, Any]:
+    """The simulator arguments of a recorded run under ``protocol`` (either backend's constructor)."""
+    return {
+        "n_avs": protocol.n_avs,
+        "n_hvs": protocol.n_hvs,
+        "seed": protocol.seed,
+        "record": True,
+        **_sim_config(protocol),
+    }
+
+
 def _collect(sim, protocol: Protocol, n_slots: int) -> list:
     """Step ``sim`` (AV autopilot) until every slot has handed out its first episode."""
     try:
@@ -376,12 +387,8 @@ def simulate(params: DriverParams, protocol: Protocol, seeds: int) -> list:
         protocol.scenario,
         protocol.behavior(params),
         num_envs=seeds,
-        n_avs=protocol.n_avs,
-        n_hvs=protocol.n_hvs,
         backend=protocol.backend,
-        seed=protocol.seed,
-        record=True,
-        **_sim_config(protocol),
+        **_recording(protocol),
     )
     sim.reset(seed=protocol.seed)
     return _collect(sim, protocol, seeds)
@@ -405,29 +412,26 @@ def simulate_many(
         protocol.scenario,
         behaviors[0],
         num_envs=len(behaviors),
-        n_avs=protocol.n_avs,
-        n_hvs=protocol.n_hvs,
-        seed=protocol.seed,
-        record=True,
         slot_behaviors=behaviors,
-        **_sim_config(protocol),
+        **_recording(protocol),
     )
     sim.reset(seed=protocol.seed, episodes=episodes)
     flat = _collect(sim, protocol, len(behaviors))
     return [flat[i * seeds : (i + 1) * seeds] for i in range(len(params_list))]
 
 
+def _score_episodes(trajectories: Sequence, protocol: Protocol) -> list[dict[str, Any]]:
+    return [{"seed": k, **score_trajectory(tr, protocol)} for k, tr in enumerate(trajectories)]
+
+
 def run_sample(params: DriverParams, protocol: Protocol, seeds: int) -> list[dict[str, Any]]:
     """Simulate and score one parameter set: one row per seed (``seed`` = episode index k)."""
-    return [{"seed": k, **score_trajectory(tr, protocol)} for k, tr in enumerate(simulate(params, protocol, seeds))]
+    return _score_episodes(simulate(params, protocol, seeds), protocol)
 
 
 def run_samples(params_list: Sequence[DriverParams], protocol: Protocol, seeds: int) -> list[list[dict[str, Any]]]:
     """``run_sample`` for each parameter set (batched on the fast backend)."""
-    return [
-        [{"seed": k, **score_trajectory(tr, protocol)} for k, tr in enumerate(trajs)]
-        for trajs in simulate_many(params_list, protocol, seeds)
-    ]
+    return [_score_episodes(trajs, protocol) for trajs in simulate_many(params_list, protocol, seeds)]
 
 
 def centre(values, how: str = "trimmed") -> float:

@@ -140,6 +140,17 @@ def _stderr_held():
             os.close(saved)
 
 
+def _init(ray, runtime_env, **how) -> None:
+    """``ray.init`` as every session opens it: the workers' logs and Ray's own INFO lines kept off
+    the terminal (the commands print their own progress)."""
+    ray.init(
+        **how,
+        log_to_driver=False,
+        logging_level=logging.ERROR,
+        runtime_env=dict(runtime_env) if runtime_env else None,
+    )
+
+
 def _connect(ray, address: str, timeout: float, runtime_env) -> None:
     """``ray.init(address=...)`` bounded by ``timeout``: Ray itself retries an address that does
     not answer for minutes, blocked in C++ where neither Ctrl-C nor SIGTERM reach Python, so the
@@ -148,12 +159,7 @@ def _connect(ray, address: str, timeout: float, runtime_env) -> None:
 
     def init():
         try:
-            ray.init(
-                address=address,
-                log_to_driver=False,
-                logging_level=logging.ERROR,
-                runtime_env=dict(runtime_env) if runtime_env else None,
-            )
+            _init(ray, runtime_env, address=address)
             box["ok"] = True
         except BaseException as exc:  # noqa: BLE001 - handed to the main thread
             box["error"] = exc
@@ -176,13 +182,7 @@ def _connect(ray, address: str, timeout: float, runtime_env) -> None:
 
 def _start_local(ray, num_cpus: int | None, runtime_env) -> None:
     try:
-        ray.init(
-            num_cpus=num_cpus,
-            include_dashboard=False,
-            log_to_driver=False,
-            logging_level=logging.ERROR,
-            runtime_env=dict(runtime_env) if runtime_env else None,
-        )
+        _init(ray, runtime_env, num_cpus=num_cpus, include_dashboard=False)
     except Exception as exc:  # Ray raises ConnectionError, RuntimeError or ValueError here
         raise ValueError(f"cannot start a local Ray ({_first_line(exc)})") from None
 

@@ -73,20 +73,7 @@ def parameter_sets() -> dict[str, object]:
 
 def episode_figures(trajectory, protocol: Protocol) -> dict[str, float]:
     probes = protocol.probe_vehicles
-    out = {
-        "lc_per_probe_min": float(
-            np.nanmean(
-                lateral_estimates(
-                    trajectory.positions,
-                    trajectory.speeds,
-                    trajectory.lane,
-                    trajectory.dt,
-                    protocol.radius,
-                    SETTINGS[0][0],
-                )["lane_changes_per_min"].to_numpy()[probes]
-            )
-        )
-    }
+    out = {}
     for cost, tau in SETTINGS:
         est = lateral_estimates(
             trajectory.positions,
@@ -99,7 +86,8 @@ def episode_figures(trajectory, protocol: Protocol) -> dict[str, float]:
         )
         for col in FIGURES:
             out[f"{col}@{cost:g}m,{tau:g}s"] = float(np.nanmean(est[col].to_numpy()[probes]))
-    return out
+    cost, tau = SETTINGS[0]  # lane changes depend on neither the lane cost nor the cut-in gap
+    return {"lc_per_probe_min": out[f"lane_changes_per_min@{cost:g}m,{tau:g}s"], **out}
 
 
 def measure(scenario: str, fields: dict, episodes: int) -> dict:

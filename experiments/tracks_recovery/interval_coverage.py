@@ -44,6 +44,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 
 import numpy as np  # noqa: E402
+from leader_flags import add_leader_speed_arguments  # noqa: E402  (this folder: sys.path[0] when run as a script)
 
 DT = 0.1
 NOISE = 0.1  # [m]
@@ -55,7 +56,6 @@ def main(argv=None) -> int:
 
     from socialdrive.calibration.idm_fit import (
         FIT_FIELDS,
-        LEADER_SPEED_FILTERS,
         FitConfig,
         Prior,
         fit_episode,
@@ -82,18 +82,11 @@ def main(argv=None) -> int:
         metavar="N",
         help="leader perturbations propagated into the intervals (0: intervals given the recorded leader)",
     )
-    parser.add_argument(
-        "--leader-speed-filter",
-        choices=LEADER_SPEED_FILTERS,
-        default="recorded",
-        help="derived mode: the tracker's speed as recorded, or re-derived in the fit (FitConfig.leader_speed_filter)",
-    )
-    parser.add_argument(
-        "--leader-speed-window",
-        type=float,
-        default=TRACKER_WINDOW * DT,
-        metavar="S",
-        help=f"window of the re-derived speed [s] (default {TRACKER_WINDOW * DT:g}, the tracker's)",
+    add_leader_speed_arguments(
+        parser,
+        TRACKER_WINDOW * DT,
+        f"window of the re-derived speed [s] (default {TRACKER_WINDOW * DT:g}, the tracker's)",
+        "derived mode: the tracker's speed as recorded, or re-derived in the fit (FitConfig.leader_speed_filter)",
     )
     parser.add_argument("--leader-positions", choices=("trapezoid", "euler"), default="trapezoid")
     parser.add_argument("--modes", default="exact,derived", help="comma-separated: exact, derived")

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import sys
 import time
 from dataclasses import replace
@@ -24,7 +23,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 
-from stages import run_in_process  # noqa: E402  (this folder: sys.path[0] when run as a script)
+from stages import put_measured, run_in_process  # noqa: E402  (this folder: sys.path[0] when run as a script)
 
 
 def _stage(queue, name: str, path: str, out: str) -> None:
@@ -44,16 +43,7 @@ def _stage(queue, name: str, path: str, out: str) -> None:
         r = import_tracks(path, "ngsim", out, progress=False)
         result = {k: r[k] for k in ("vehicles", "frames", "rows", "duplicates_dropped", "locations")}
         result["out_bytes"] = os.path.getsize(out)
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    queue.put(
-        {
-            "stage": name,
-            "wall_seconds": time.perf_counter() - start,
-            "cpu_seconds": usage.ru_utime + usage.ru_stime,
-            "peak_rss_mb": usage.ru_maxrss / 1024.0,
-            **result,
-        }
-    )
+    put_measured(queue, name, start, result, wall="wall_seconds")
 
 
 def run_stage(name: str, path: Path, out: Path) -> dict:

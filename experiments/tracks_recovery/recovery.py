@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import sys
 import time
 from pathlib import Path
@@ -23,14 +22,10 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 
 import numpy as np  # noqa: E402
-from stages import run_in_process  # noqa: E402  (this folder: sys.path[0] when run as a script)
+from stages import put_measured, run_in_process  # noqa: E402  (this folder: sys.path[0] when run as a script)
 
 FIELDS = ("time_headway", "min_gap", "max_accel", "desired_speed", "comfort_decel")
 PRESETS = ("aggressive", "moderate", "conservative")
-
-
-def _peak_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kilobytes
 
 
 def _stage(queue, name: str, kwargs: dict) -> None:
@@ -72,17 +67,7 @@ def _stage(queue, name: str, kwargs: dict) -> None:
                 "prior",
             )
         }
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    # CPU seconds as well as wall seconds: on a shared machine the wall clock measures the neighbours too.
-    queue.put(
-        {
-            "stage": name,
-            "seconds": time.perf_counter() - start,
-            "cpu_seconds": usage.ru_utime + usage.ru_stime,
-            "peak_rss_mb": _peak_mb(),
-            **out,
-        }
-    )
+    put_measured(queue, name, start, out)
 
 
 def run_stage(name: str, **kwargs) -> dict:
@@ -107,13 +92,25 @@ def simulate(out: Path, platoons: int, size: int, duration: float, seed: int) ->
     return write_highd(rec, out / "recording")
 
 
+def with_truth(drivers, truth_csv: Path):
+    """The fitted drivers joined with their true parameters (``<field>_true``), the scripted
+    leaders (not fitted) left out."""
+    import pandas as pd
+
+    truth = pd.read_csv(truth_csv).rename(columns={"id": "vehicle_id"})
+    d = drivers.merge(truth, on="vehicle_id", suffixes=("", "_true"))
+    return d[d["preset"] != "leader"]
+
+
+def holds_truth(d, f: str):
+    """Per driver of ``with_truth``'s table: does the 95 % interval of field ``f`` hold its true value?"""
+    return (d[f"{f}_lo"] <= d[f"{f}_true"]) & (d[f"{f}_true"] <= d[f"{f}_hi"])
+
+
 def evaluate(cal_dir: Path, truth_csv: Path) -> dict:
     import pandas as pd
 
-    drivers = pd.read_parquet(cal_dir / "drivers.parquet")
-    truth = pd.read_csv(truth_csv).rename(columns={"id": "vehicle_id"})
-    d = drivers.merge(truth, on="vehicle_id", suffixes=("", "_true"))
-    d = d[d["preset"] != "leader"]
+    d = with_truth(pd.read_parquet(cal_dir / "drivers.parquet"), truth_csv)
     rows = []
     for name in PRESETS:
         part = d[d["preset"] == name]
@@ -130,7 +127,7 @@ def evaluate(cal_dir: Path, truth_csv: Path) -> dict:
             rec[f"{f}_identified"] = float(ok.mean()) if len(part) else float("nan")
             every = (part[f"{f}_noprior"] - part[f"{f}_true"]).abs() / part[f"{f}_true"]
             rec[f"{f}_median_rel_error_all"] = float(every.median()) if len(part) else float("nan")
-            inside = (part[f"{f}_lo"] <= part[f"{f}_true"]) & (part[f"{f}_true"] <= part[f"{f}_hi"])
+            inside = holds_truth(part, f)
             rec[f"{f}_coverage_identified"] = float(inside[ok].mean()) if ok.any() else float("nan")
             rec[f"{f}_coverage_all"] = float(inside.mean()) if len(part) else float("nan")
         rec["median_rmspe"] = float(part["rmspe"].median())
@@ -139,7 +136,7 @@ def evaluate(cal_dir: Path, truth_csv: Path) -> dict:
     cover = {}
     for f in FIELDS:
         ok = d[f"{f}_identified"].astype(bool)
-        inside = (d[f"{f}_lo"] <= d[f"{f}_true"]) & (d[f"{f}_true"] <= d[f"{f}_hi"])
+        inside = holds_truth(d, f)
         cover[f] = {
             "identified": int(ok.sum()),
             "covered_identified": int(inside[ok].sum()),
@@ -147,9 +144,7 @@ def evaluate(cal_dir: Path, truth_csv: Path) -> dict:
             "covered_all": int(inside.sum()),
         }
     ok_all = np.concatenate([d[f"{f}_identified"].astype(bool).to_numpy() for f in FIELDS])
-    in_all = np.concatenate(
-        [((d[f"{f}_lo"] <= d[f"{f}_true"]) & (d[f"{f}_true"] <= d[f"{f}_hi"])).to_numpy() for f in FIELDS]
-    )
+    in_all = np.concatenate([holds_truth(d, f).to_numpy() for f in FIELDS])
     confusion = pd.crosstab(d["preset"], d["behavior"]).reindex(index=list(PRESETS), fill_value=0)
     return {
         "table": table,
@@ -225,6 +220,8 @@ def figures(result: dict, out: Path) -> None:
 
 
 def main(argv=None) -> int:
+    from socialdrive.calibration.idm_prior import PRIORS
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(HERE / "results"), help="results folder (default: results/ here)")
     parser.add_argument("--platoons", type=int, default=12, help="platoons of --size drivers behind a scripted leader")
@@ -232,12 +229,7 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=60.0, help="seconds each platoon is recorded")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--seeds", type=int, default=3, help="protocol episodes per driver for the classification")
-    parser.add_argument(
-        "--prior",
-        default="literature",
-        choices=("literature", "population", "none"),
-        help="prior of the fits (default literature)",
-    )
+    parser.add_argument("--prior", default="literature", choices=PRIORS, help="prior of the fits (default literature)")
     parser.add_argument("--resamples", type=int, default=10, help="class stability resamples (default 10)")
     parser.add_argument(
         "--fit-dt",

@@ -38,6 +38,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 
 import numpy as np  # noqa: E402
+from leader_flags import add_leader_speed_arguments  # noqa: E402  (this folder: sys.path[0] when run as a script)
+from recovery import holds_truth, simulate, with_truth  # noqa: E402
 
 FIELDS = ("time_headway", "min_gap", "max_accel", "comfort_decel", "desired_speed")
 
@@ -46,20 +48,17 @@ def main(argv=None) -> int:
     import pandas as pd
 
     from socialdrive.calibration import tracks as T
-    from socialdrive.calibration.idm_fit import LEADER_SPEED_FILTERS, FitConfig, literature_prior
+    from socialdrive.calibration.idm_fit import FitConfig, literature_prior
     from socialdrive.traffic.tracks import read_tracks
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(HERE / "results"), help="recovery results folder")
     parser.add_argument("--episodes", type=int, default=0, help="only the first N episodes (0: all)")
     parser.add_argument("--fit-dt", type=float, default=0.04)
-    parser.add_argument("--leader-speed-filter", choices=LEADER_SPEED_FILTERS, default="recorded")
-    parser.add_argument(
-        "--leader-speed-window",
-        type=float,
-        default=FitConfig().leader_speed_window,
-        metavar="S",
-        help="window of the leader's speed derivative [s] (default: FitConfig's, the recording's tracker)",
+    add_leader_speed_arguments(
+        parser,
+        FitConfig().leader_speed_window,
+        "window of the leader's speed derivative [s] (default: FitConfig's, the recording's tracker)",
     )
     parser.add_argument(
         "--leader-draws",
@@ -85,14 +84,11 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if not (out / "tracks.parquet").exists():
         # the recording is not kept in the repository: recovery.py's, made again (same seed)
-        from recovery import simulate
-
         from socialdrive.traffic.tracks import import_tracks
 
         print(f"making {out.name}/tracks.parquet from recovery.py's recording, seed {args.seed}", flush=True)
         import_tracks(simulate(out, 12, 10, 60.0, args.seed), "highd", out / "tracks.parquet", progress=False)
     stored = pd.read_parquet(out / "calibration" / "episodes.parquet") if args.seed == 0 else None
-    truth = pd.read_csv(out / "truth.csv").rename(columns={"id": "vehicle_id"})
     df, header = read_tracks(out / "tracks.parquet", columns=("frame", "vehicle", "x", "y", "vx", "vy", "lane"))
     dt = float(header["dt"])
     vehicles = T.vehicle_table(header)
@@ -134,12 +130,11 @@ def main(argv=None) -> int:
         drivers = T._drivers_table(fits, pooled, cfg.fit.bounds).merge(
             vehicles[["vehicle", "vehicle_id"]], on="vehicle"
         )
-        j = drivers.merge(truth, on="vehicle_id", suffixes=("", "_true"))
-        j = j[j["preset"] != "leader"]
+        j = with_truth(drivers, out / "truth.csv")
         per, covered, identified, widths = {}, 0, 0, []
         for f in FIELDS:
             ok = j[f"{f}_identified"].astype(bool)
-            inside = (j[f"{f}_lo"] <= j[f"{f}_true"]) & (j[f"{f}_true"] <= j[f"{f}_hi"])
+            inside = holds_truth(j, f)
             w = ((j[f"{f}_hi"] - j[f"{f}_lo"]) / j[f"{f}_true"])[ok]
             per[f] = {
                 "identified": int(ok.sum()),
