@@ -82,15 +82,23 @@ class _Problem:
         return np.sum(self.residuals(theta) ** 2, axis=0)
 
 
+def _differences(problem: _Problem, points: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+    """(r at P points (K, P), central-difference Jacobians (K, P, D)) of (P, D) points: every
+    point and its 2D shifted copies in one vectorised call."""
+    p, d = points.shape
+    cand = np.repeat(points[:, :, None], 2 * d + 1, axis=2)  # (P, D, 2D+1)
+    for i in range(d):
+        cand[:, i, 2 * i + 1] += eps
+        cand[:, i, 2 * i + 2] -= eps
+    r = problem.residuals(cand.transpose(1, 0, 2).reshape(d, p * (2 * d + 1)))
+    r = r.reshape(len(problem.gap), p, 2 * d + 1)
+    return r[:, :, 0], (r[:, :, 1::2] - r[:, :, 2::2]) / (2 * eps)
+
+
 def _jacobian(problem: _Problem, theta: np.ndarray, eps: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
     """(r at theta (K,), central-difference Jacobian (K, D)) in log-parameters, one vectorised call."""
-    d = len(theta)
-    points = np.repeat(theta[:, None], 2 * d + 1, axis=1)
-    for i in range(d):
-        points[i, 2 * i + 1] += eps
-        points[i, 2 * i + 2] -= eps
-    r = problem.residuals(points)
-    return r[:, 0], (r[:, 1::2] - r[:, 2::2]) / (2 * eps)
+    r, jac = _differences(problem, theta[None, :], eps)
+    return r[:, 0], jac[:, 0, :]
 
 
 def _polish(problem: _Problem, best: np.ndarray, j_best: float, lo: np.ndarray, hi: np.ndarray):
@@ -135,15 +143,8 @@ def _lm(
     theta = np.clip(theta.copy(), lo, hi)
 
     def evaluate(points):
-        # (P, D) points -> residuals (K, P) and Jacobians (K, P, D) by central differences
-        cand = np.repeat(points[:, :, None], 2 * d + 1, axis=2)  # (P, D, 2D+1)
-        for i in range(d):
-            cand[:, i, 2 * i + 1] += eps
-            cand[:, i, 2 * i + 2] -= eps
-        r = problem.residuals(cand.transpose(1, 0, 2).reshape(d, p * (2 * d + 1)))
-        r = r.reshape(len(problem.gap), p, 2 * d + 1)
-        jac = (r[:, :, 1::2] - r[:, :, 2::2]) / (2 * eps)
-        return r[:, :, 0], jac * free[None, :, :]
+        r, jac = _differences(problem, points, eps)
+        return r, jac * free[None, :, :]
 
     def objective(points, r):
         return weight * np.sum(r**2, axis=0) + np.sum(((points - mu) * inv_tau) ** 2, axis=1)
