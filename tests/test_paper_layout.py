@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from helpers import SIMULATE_MERGE, run_cli
+from test_validate_backends import _compare_steps, _pair
 
 from socialdrive.cli import main
 from socialdrive.traffic import make_simulator
@@ -23,7 +24,6 @@ from socialdrive.traffic.scenarios import (
 )
 from socialdrive.traffic.state import IDLE, SLOWER
 from socialdrive.traffic.trajectory import Trajectory
-from tests.test_validate_backends import _compare_steps, _pair
 
 
 @pytest.mark.parametrize(
