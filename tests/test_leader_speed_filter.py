@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import scripted_leader_case
 
 from socialdrive.calibration.idm_fit import (
     FIT_FIELDS,
@@ -11,10 +12,7 @@ from socialdrive.calibration.idm_fit import (
     FitConfig,
     derivative_filter,
     fit_episode,
-    simulate_gap,
 )
-from socialdrive.calibration.synthetic import leader_speed
-from socialdrive.traffic import presets
 
 DT = 0.1
 WINDOW = 1.1  # [s]: 11 frames, the tracker's window of experiments/tracks_recovery/interval_coverage.py
@@ -46,13 +44,7 @@ def test_order_4_derivative_is_exact_on_smooth_stretches_and_rounds_off_a_kink_l
 def derived_case():
     """The controlled case of interval_coverage.py, derived mode: the moderate preset behind the 40-s
     scripted leader (trapezoidal positions), 0.1 m noise on both vehicles' positions (draw 0)."""
-    v_l = leader_speed(40.0, DT, np.random.default_rng(5))
-    x_l = 60.0 + np.concatenate(([0.0], np.cumsum(0.5 * (v_l[:-1] + v_l[1:])) * DT))
-    truth = presets.paper()["moderate"]
-    gap = simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
-    rng = np.random.default_rng(1000)
-    nl = x_l + 0.1 * rng.standard_normal(len(x_l))
-    nf = x_l - gap - 5.0 + rng.normal(0, 0.1, len(x_l))
+    truth, _, nl, nf = scripted_leader_case("moderate", draw=0, trapezoid=True, dt=DT)
     fv = derivative_filter(nf, DT, WINDOW, 2)
 
     def fit(leader_v, **changes):

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
+from helpers import scripted_leader_case
 from scipy.signal import savgol_filter
 
-from socialdrive.calibration.idm_fit import FIT_FIELDS, FitConfig, estimate_leader_noise, fit_episode, simulate_gap
-from socialdrive.calibration.synthetic import leader_speed
-from socialdrive.traffic import presets
+from socialdrive.calibration.idm_fit import FIT_FIELDS, FitConfig, estimate_leader_noise, fit_episode
 
 DT = 0.1
 
@@ -18,13 +16,7 @@ def noisy_leader_case():
     """The controlled case of experiments/tracks_recovery/interval_coverage.py: the aggressive preset
     behind a 40-s scripted leader at 10 Hz, 0.1 m noise on both vehicles' positions (draw 1), the
     leader's true speed."""
-    v_l = leader_speed(40.0, DT, np.random.default_rng(5))
-    x_l = 60.0 + np.concatenate(([0.0], np.cumsum(v_l[:-1]) * DT))
-    truth = presets.paper()["aggressive"]
-    gap = simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
-    rng = np.random.default_rng(1001)
-    nl = x_l + 0.1 * rng.standard_normal(len(x_l))
-    nf = x_l - gap - 5.0 + rng.normal(0, 0.1, len(x_l))
+    truth, v_l, nl, nf = scripted_leader_case("aggressive", draw=1, trapezoid=False, dt=DT)
     fv = savgol_filter(nf, 11, 2, deriv=1, delta=DT)
 
     def fit(**changes):
