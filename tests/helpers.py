@@ -25,6 +25,21 @@ from socialdrive.reports import stats
 SOCIALDRIVE = (sys.executable, "-m", "socialdrive")
 #: The start of most ``simulate`` command lines in the tests: the merge road, aggressive HVs.
 SIMULATE_MERGE = ("simulate", "--scenario", "merge", "--behavior", "aggressive")
+#: What the tiny training runs share (each module adds its envs, episodes, checkpoints and backend):
+#: 2 AVs among 4 HVs for 4 s, a 32 x 8 grid of 3 frames, a small batch and buffer, one pre-fill
+#: episode, no checkpoint by the clock.
+TINY_TRAIN = (
+    "n_avs=2",
+    "n_hvs=4",
+    "duration=4",
+    "prefill_episodes=1",
+    "batch_size=8",
+    "buffer_size=300",
+    "grid_w=32",
+    "grid_h=8",
+    "frames=3",
+    "checkpoint_seconds=1000",
+)
 #: The checkout (the folder above tests/).
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -63,6 +78,12 @@ def wait_until(done: Callable[[], object], deadline: float, poll: float) -> None
     (the caller asserts what it needs afterwards)."""
     while not done() and time.monotonic() < deadline:
         time.sleep(poll)
+
+
+def assert_files(folder, *names: str) -> None:
+    """Each of ``names`` (paths relative to ``folder``) is a file there."""
+    for name in names:
+        assert (Path(folder) / name).is_file(), name
 
 
 def run_python(code: str, cwd) -> str:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import SOCIALDRIVE, RecordingBackend
+from helpers import SOCIALDRIVE, RecordingBackend, checkout_env, start_quiet, wait_until
 
 from socialdrive.cli import main
 from socialdrive.reports import stats
@@ -368,19 +368,15 @@ def test_kill_9_in_the_middle_then_rerun_redoes_nothing_that_finished(tmp_path):
         "1",
         "--no-progress",
     ]
-    env = {**os.environ, "PYTHONPATH": str(REPO_ROOT)}
-    proc = subprocess.Popen(
-        cmd, cwd=REPO_ROOT, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
+    env = checkout_env()
+    proc = start_quiet(cmd, cwd=REPO_ROOT, env=env)
 
     def finished_cells() -> int:
         # evals/KEY.json is a finished cell; KEY.job.json (the worker's job spec, written when the
         # cell starts) and KEY.result.json (its result on the way back) are not
         return sum(1 for p in (out / "evals").glob("*.json") if not p.name.endswith((".job.json", ".result.json")))
 
-    deadline = time.time() + 300
-    while time.time() < deadline and not ((out / "evals").is_dir() and finished_cells()):
-        time.sleep(0.5)
+    wait_until(lambda: (out / "evals").is_dir() and finished_cells(), time.monotonic() + 300, 0.5)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     finished = finished_cells()

@@ -11,11 +11,21 @@ import sys
 
 import gymnasium as gym
 import pytest
-from helpers import SIMULATE_MERGE, run_cli
+from helpers import SIMULATE_MERGE, run_cli, run_python
 
 import socialdrive as sd
 from socialdrive import api
 from socialdrive.traffic.defaults import DEFAULT_BACKEND, DEFAULT_LAYOUT, EVAL_SEED, RUN_SEED
+
+#: The rates and means that the API's numbers and the commands' share (and the shipped cells).
+SUMMARY_KEYS = (
+    "crash_rate",
+    "mission_failure_rate",
+    "mission_completed_rate",
+    "distance_travelled_av",
+    "distance_travelled_all",
+    "mean_speed_all",
+)
 
 LIGHT_IMPORT = """
 import sys
@@ -34,16 +44,13 @@ except AttributeError as exc:
 
 
 def test_import_is_light_and_lists_the_exports(tmp_path):
-    out = subprocess.run(
-        [sys.executable, "-c", LIGHT_IMPORT], cwd=tmp_path, capture_output=True, text=True, timeout=300
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.splitlines() == [
+    stdout = run_python(LIGHT_IMPORT, tmp_path)
+    assert stdout.splitlines() == [
         "[]",
         "True True True",
         "FastSimulator False",
         "module 'socialdrive' has no attribute 'simulat'",
-    ], out.stdout
+    ], stdout
 
 
 def test_every_export_resolves_and_is_documented():
@@ -108,14 +115,7 @@ def test_simulate_gives_the_commands_numbers(capsys):
     assert (s["layout"], s["backend"], s["n_hvs"], s["seed"]) == ("paper", "fast", 12, 0)
     # the same episodes one by one: summarize gives simulate's numbers
     summary = sd.summarize(sd.run_episodes("merge", "aggressive", episodes=6, av_policy="guide"))
-    for key in (
-        "crash_rate",
-        "mission_failure_rate",
-        "mission_completed_rate",
-        "distance_travelled_av",
-        "distance_travelled_all",
-        "mean_speed_all",
-    ):
+    for key in SUMMARY_KEYS:
         assert summary[key] == s[key], key
 
 
@@ -222,17 +222,7 @@ def test_a_sensitivity_cell_is_reproduced_through_the_api():
     net = sd.reference_network("sensitivity", "1d n_avs=2 level=0.5 AV_E")
     assert net.settings["n_avs"] == 2 and net.settings["presets"].endswith("level_0.5.json")
     out = net.evaluate()
-    for key in (
-        "episodes",
-        "crash_rate",
-        "mission_failure_rate",
-        "mission_completed_rate",
-        "distance_travelled_av",
-        "distance_travelled_all",
-        "mean_speed_all",
-        "mean_speed_hv",
-        "interventions_per_episode",
-    ):
+    for key in ("episodes", *SUMMARY_KEYS, "mean_speed_hv", "interventions_per_episode"):
         assert out[key] == net.reference[key], key
 
 

@@ -3,6 +3,7 @@ independence and refusal of a foreign directory (the Ray executor: tests/test_ra
 
 import pandas as pd
 import pytest
+from helpers import assert_files
 
 import socialdrive.calibration.sweep as sweep_mod
 from socialdrive.calibration.protocol import Protocol
@@ -30,7 +31,8 @@ def finished(tmp_path_factory):
 
 def test_sweep_writes_every_output(finished):
     out, result = finished
-    for name in (
+    assert_files(
+        out,
         "config.json",
         "sweep.parquet",
         "samples.parquet",
@@ -41,8 +43,7 @@ def test_sweep_writes_every_output(finished):
         "figures/sle_timeseries.png",
         "figures/params_vs_lateral_score.png",
         "figures/params_vs_longitudinal_score.png",
-    ):
-        assert (out / name).is_file(), name
+    )
     df = pd.read_parquet(out / "sweep.parquet")
     # one row per (sample, seed): 6 sweep samples + 9 anchors (paper presets, lateral and
     # longitudinal axis anchors), 2 seeds each

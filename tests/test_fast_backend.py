@@ -223,23 +223,12 @@ def test_rectangle_test_matches_highway_env():
     xa, ya, ha = rng.uniform(0, 5, m), rng.uniform(-2, 2, m), rng.normal(0, 0.3, m)
     xb, yb, hb = xa + rng.uniform(-7, 7, m), ya + rng.uniform(-4, 4, m), rng.normal(0, 0.3, m)
     va, vb, dt = rng.uniform(0, 30, m), rng.uniform(0, 30, m), 1 / 15
-    inter, will, tx, ty = K.rectangles_collide(
-        xa,
-        ya,
-        ha,
-        5.0,
-        2.0,
-        va * np.cos(ha),
-        va * np.sin(ha),
-        xb,
-        yb,
-        hb,
-        5.0,
-        2.0,
-        vb * np.cos(hb),
-        vb * np.sin(hb),
-        dt,
-    )
+
+    def car(x, y, h, v):
+        """``rectangles_collide``'s arguments for one side: a 5 m x 2 m box at (x, y), heading h, speed v."""
+        return x, y, h, 5.0, 2.0, v * np.cos(h), v * np.sin(h)
+
+    inter, will, tx, ty = K.rectangles_collide(*car(xa, ya, ha, va), *car(xb, yb, hb, vb), dt)
 
     def polygon(x, y, h):
         pts = np.array([[-2.5, -1.0], [-2.5, 1.0], [2.5, 1.0], [2.5, -1.0]]).T

@@ -2,12 +2,11 @@
 gymnasium's own ``check_env`` on both backends (infos hold plain values only)."""
 
 import copy
-import subprocess
-import sys
 import warnings
 
 import pytest
 from gymnasium.utils.env_checker import check_env
+from helpers import run_python
 
 from socialdrive import traffic
 
@@ -30,17 +29,14 @@ print("ok")
 
 
 def test_import_socialdrive_registers_and_check_env_passes(tmp_path):
-    out = subprocess.run(
-        [sys.executable, "-c", CHECK_AFTER_IMPORT], cwd=tmp_path, capture_output=True, text=True, timeout=300
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    lines = out.stdout.strip().splitlines()
+    stdout = run_python(CHECK_AFTER_IMPORT, tmp_path)
+    lines = stdout.strip().splitlines()
     assert lines == [
         "checked socialdrive/exit-v0 exit",
         "checked socialdrive/highway-v0 highway",
         "checked socialdrive/merge-v0 merge",
         "ok",
-    ], out.stdout
+    ], stdout
 
 
 @pytest.mark.parametrize("scenario", ["merge", "exit", "highway"])

@@ -13,28 +13,12 @@ import time
 from pathlib import Path
 
 import torch
-from helpers import SOCIALDRIVE
+from helpers import SOCIALDRIVE, TINY_TRAIN, checkout_env, smoke_train_argv, start_quiet, wait_until
 
-ROOT = Path(__file__).resolve().parents[1]
 EPISODES = 8
 # One episode at a time and a checkpoint every 3 episodes: after the first checkpoint (episode 3)
 # the next is two whole episodes away, so a kill right after episode 4 lands between checkpoints.
-TINY = [
-    "n_avs=2",
-    "n_hvs=4",
-    "duration=4",
-    "num_envs=1",
-    f"episodes={EPISODES}",
-    "prefill_episodes=1",
-    "batch_size=8",
-    "buffer_size=300",
-    "grid_w=32",
-    "grid_h=8",
-    "frames=3",
-    "checkpoint_episodes=3",
-    "checkpoint_seconds=1000",
-    "backend=fast",
-]
+TINY = [*TINY_TRAIN, "num_envs=1", f"episodes={EPISODES}", "checkpoint_episodes=3", "backend=fast"]
 
 
 def _rows(run: Path) -> list[int]:
@@ -46,28 +30,15 @@ def _rows(run: Path) -> list[int]:
 
 def test_kill_9_mid_training_then_the_same_command_resumes(tmp_path):
     run = tmp_path / "killed"
-    cmd = [
-        *SOCIALDRIVE,
-        "train",
-        "--profile",
-        "smoke",
-        *sum([["--set", kv] for kv in TINY], []),
-        "--no-progress",
-        "--out",
-        str(run),
-    ]
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
-    proc = subprocess.Popen(
-        cmd, cwd=tmp_path, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
+    cmd = [*SOCIALDRIVE, *smoke_train_argv(run, *TINY)]
+    env = checkout_env(OMP_NUM_THREADS="1")
+    proc = start_quiet(cmd, cwd=tmp_path, env=env)
     try:
         deadline = time.monotonic() + 240
-        while not (run / "checkpoint.pt").is_file() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.02)
+        wait_until(lambda: (run / "checkpoint.pt").is_file() or proc.poll() is not None, deadline, 0.02)
         # let it finish an episode past the checkpoint, so that the kill loses work to redo
         ckpt_rows = len(_rows(run))
-        while len(_rows(run)) <= ckpt_rows and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.02)
+        wait_until(lambda: len(_rows(run)) > ckpt_rows or proc.poll() is not None, deadline, 0.02)
         assert proc.poll() is None, "training ended before it could be killed (make the run longer)"
         os.killpg(proc.pid, signal.SIGKILL)
     finally:

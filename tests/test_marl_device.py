@@ -4,6 +4,7 @@ import json
 
 import pytest
 import torch
+from helpers import smoke_train_argv
 
 from socialdrive import cli
 from socialdrive.marl.config import config_document, load_config
@@ -73,18 +74,7 @@ def test_a_run_resumes_on_another_device_with_the_same_identity(tmp_path, monkey
     assert all(t.device.type == "cpu" for t in ck["online"].values())
     # the command line: --device, a device that is not there is one line naming it
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
-    args = [
-        "train",
-        "--profile",
-        "smoke",
-        *sum([["--set", kv] for kv in TINY], []),
-        "--out",
-        str(tmp_path / "c"),
-        "--no-progress",
-        "--device",
-        "cuda",
-    ]
-    assert cli.main(args) == 2
+    assert cli.main([*smoke_train_argv(tmp_path / "c", *TINY), "--device", "cuda"]) == 2
     assert "no CUDA device" in capsys.readouterr().err
     assert cli.main(["evaluate", "--checkpoint", str(run), "--episodes", "1", "--device", "cpu", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["episodes"] == 1

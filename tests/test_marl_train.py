@@ -1,15 +1,22 @@
 import json
 import math
-import os
 import signal
 import subprocess
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from helpers import SOCIALDRIVE, run_cli
+from helpers import (
+    SOCIALDRIVE,
+    TINY_TRAIN,
+    assert_files,
+    checkout_env,
+    run_cli,
+    smoke_train_argv,
+    start_quiet,
+    wait_until,
+)
 
 from socialdrive import cli
 from socialdrive.marl import ddqn
@@ -19,19 +26,10 @@ from socialdrive.marl.networks import N_ACTIONS
 from socialdrive.marl.replay import make_replay
 
 TINY = [
-    "n_avs=2",
-    "n_hvs=4",
-    "duration=4",
+    *TINY_TRAIN,
     "num_envs=2",
     "episodes=4",
-    "prefill_episodes=1",
-    "batch_size=8",
-    "buffer_size=300",
-    "grid_w=32",
-    "grid_h=8",
-    "frames=3",
     "checkpoint_episodes=2",
-    "checkpoint_seconds=1000",
     "backend=highway",
     "n_iterations=3",
     "target_update=5",
@@ -169,8 +167,7 @@ def test_train_writes_the_run_folder_and_resumes(tmp_path):
     logs = []
     s = train(tiny(), run, progress=False, log=logs.append)
     assert s["episodes"] >= 4 and s["grad_steps"] > 0
-    for name in ("config.json", "checkpoint.pt", "model.pt", "metrics.csv", "learning_curve.png", "done.json"):
-        assert (run / name).is_file(), name
+    assert_files(run, "config.json", "checkpoint.pt", "model.pt", "metrics.csv", "learning_curve.png", "done.json")
     assert any((run / "tb").iterdir())
     blob = torch.load(run / "model.pt", weights_only=True)
     assert blob["grid_key"]["grid_w"] == 32
@@ -231,20 +228,7 @@ def test_checkpoint_of_another_grid_or_architecture_is_refused(tmp_path):
 
 def test_cli_train_evaluate_json(tmp_path, capsys):
     run = tmp_path / "cli"
-    assert (
-        cli.main(
-            [
-                "train",
-                "--profile",
-                "smoke",
-                *sum([["--set", kv] for kv in TINY + ["episodes=2"]], []),
-                "--out",
-                str(run),
-                "--no-progress",
-            ]
-        )
-        == 0
-    )
+    assert cli.main(smoke_train_argv(run, *TINY, "episodes=2")) == 0
     capsys.readouterr()
     evaluate = ("evaluate", "--checkpoint", run, "--episodes", "2")
     code, stdout, _ = run_cli(capsys, *evaluate, "--backend", "highway", "--json", "--safe-th", "1.0")
@@ -314,26 +298,10 @@ def test_a2c_baseline_trains(tmp_path):
 @pytest.mark.slow
 def test_kill_minus_nine_then_the_same_command_resumes(tmp_path):
     run = tmp_path / "killed"
-    cmd = [
-        *SOCIALDRIVE,
-        "train",
-        "--profile",
-        "smoke",
-        "--set",
-        "backend=highway",
-        "--set",
-        "checkpoint_seconds=2",
-        "--set",
-        "episodes=40",
-        "--no-progress",
-        "--out",
-        str(run),
-    ]
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    while not (run / "checkpoint.pt").is_file() and time.monotonic() < deadline:
-        time.sleep(0.5)
+    cmd = [*SOCIALDRIVE, *smoke_train_argv(run, "backend=highway", "checkpoint_seconds=2", "episodes=40")]
+    env = checkout_env()
+    p = start_quiet(cmd, env=env)
+    wait_until(lambda: (run / "checkpoint.pt").is_file(), time.monotonic() + 120, 0.5)
     time.sleep(3)
     p.send_signal(signal.SIGKILL)
     p.wait()

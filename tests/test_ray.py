@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from helpers import SOCIALDRIVE, run_cli
+from helpers import SOCIALDRIVE, evaluate_json, run_cli
 from test_ablate import CellBackend, write_grid
 
 from socialdrive.calibration.protocol import Protocol
@@ -44,6 +44,12 @@ episodes = 20
 """
 
 
+def calibrate_on_ray(out: Path, *flags: str) -> list[str]:
+    """``calibrate`` of two samples on the merge road into ``out``, on the ray executor."""
+    head = ("calibrate", "--scenario", "merge", "--samples", "2", "--out", str(out))
+    return [*head, "--executor", "ray", *flags, "--no-progress"]
+
+
 def tiny_sweep() -> SweepConfig:
     return SweepConfig(
         space=ParameterSpace(ranges={"time_headway": (0.5, 3.0), "politeness": (0.0, 1.0)}),
@@ -61,22 +67,9 @@ class Light(CellBackend):
 
     @staticmethod
     def result(n, k, dt, **extra):
-        from socialdrive.traffic.metrics import wilson_interval as wilson
+        from socialdrive.traffic.metrics import wilson_interval
 
-        return {
-            "episodes": n,
-            "crash_rate": k / n,
-            "crash_rate_ci": list(wilson(k, n)),
-            "mission_failure_rate": k / n,
-            "mission_failure_rate_ci": list(wilson(k, n)),
-            "mission_completed_rate": (n - k) / n,
-            "mission_completed_rate_ci": list(wilson(n - k, n)),
-            "distance_travelled_av": dt,
-            "distance_travelled_av_ci": [dt - 5, dt + 5],
-            "distance_travelled_all": dt,
-            "distance_travelled_all_ci": [dt - 5, dt + 5],
-            **extra,
-        }
+        return evaluate_json(n, k, dt, wilson_interval, **extra)
 
 
 class Isolated(Light):
@@ -241,18 +234,7 @@ def test_ray_missing_is_one_line_and_writes_nothing(capsys, tmp_path, monkeypatc
     for argv in (
         ["ablate", grid, "--out", tmp_path / "abl", "--executor", "ray"],
         ["report", "adaptation", "--out", tmp_path / "rep", "--executor", "ray"],
-        [
-            "calibrate",
-            "--scenario",
-            "merge",
-            "--samples",
-            "2",
-            "--out",
-            tmp_path / "cal",
-            "--executor",
-            "ray",
-            "--no-progress",
-        ],
+        calibrate_on_ray(tmp_path / "cal"),
     ):
         code, out, err = run_cli(capsys, *argv)
         assert code == 2 and out == "" and err.strip() == f"socialdrive {argv[0]}: error: {RAY_MISSING}", err
@@ -279,23 +261,7 @@ def test_bad_ray_flags_are_one_line_and_write_nothing(capsys, tmp_path, flags, m
 def test_an_address_that_does_not_answer_fails_in_bounded_time_with_one_line(tmp_path):
     """A real command in its own process: Ray's connection attempt outlives the error there."""
     out = tmp_path / "cal"
-    cmd = [
-        *SOCIALDRIVE,
-        "calibrate",
-        "--scenario",
-        "merge",
-        "--samples",
-        "2",
-        "--out",
-        str(out),
-        "--executor",
-        "ray",
-        "--ray-address",
-        "127.0.0.1:1",
-        "--ray-timeout",
-        "3",
-        "--no-progress",
-    ]
+    cmd = [*SOCIALDRIVE, *calibrate_on_ray(out, "--ray-address", "127.0.0.1:1", "--ray-timeout", "3")]
     t0 = time.monotonic()
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env={**os.environ, "RAY_ADDRESS": ""})
     elapsed = time.monotonic() - t0

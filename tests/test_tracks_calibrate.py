@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import SIMULATE_MERGE
+from helpers import SIMULATE_MERGE, assert_files
 
 from socialdrive import cli
 from socialdrive.calibration.identifiability import correlation_ratio, keep_identified, sensitivity
@@ -41,7 +41,8 @@ def calibrated(recording):
 
 def test_outputs_and_presets_load_like_any_presets_file(calibrated):
     out, result, truth = calibrated
-    for name in (
+    assert_files(
+        out,
         "presets.json",
         "drivers.parquet",
         "episodes.parquet",
@@ -51,8 +52,7 @@ def test_outputs_and_presets_load_like_any_presets_file(calibrated):
         "summary.md",
         "figures/sle_scatter.png",
         "figures/parameter_distributions.png",
-    ):
-        assert (out / name).exists(), name
+    )
     loaded = presets.load(out / "presets.json")
     assert set(loaded) == {"aggressive", "moderate", "conservative"}
     doc = json.loads((out / "presets.json").read_text())

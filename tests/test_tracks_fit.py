@@ -146,29 +146,38 @@ def test_fit_config_validates_bounds():
         FitConfig(bounds={**FitConfig().bounds, "min_gap": (5.0, 1.0)})
 
 
-def test_leaders_and_episodes_follow_lanes_directions_and_gaps():
-    frames = np.arange(150)  # 15 s at 10 Hz
+def _constant_speed_tracks(n_frames, cars, lane_change):
+    """Tracks at 10 Hz of 4-m vehicles driving along +x at constant speeds: ``cars`` holds
+    (vehicle, x at frame 0, speed, lane); ``lane_change`` (vehicle, frame, lane) moves one of them
+    to another lane from that frame on. Returns (the tracks, their vehicle table)."""
+    frames = np.arange(n_frames)
     rows = []
-    for vehicle, x0, lane in ((0, 0.0, 1), (1, 30.0, 1), (2, 10.0, 2), (3, 200.0, 1)):
-        lane_series = np.full(len(frames), lane)
-        if vehicle == 2:
-            lane_series[100:] = 1  # cuts in between 0 and 1 at 10 s
+    for vehicle, x0, v, lane in cars:
+        lanes = np.full(n_frames, lane)
+        if vehicle == lane_change[0]:
+            lanes[lane_change[1] :] = lane_change[2]
         rows.append(
             pd.DataFrame(
                 {
                     "frame": frames,
                     "vehicle": vehicle,
-                    "x": x0 + 20.0 * frames * DT,
+                    "x": x0 + v * frames * DT,
                     "y": 0.0,
-                    "vx": 20.0,
+                    "vx": v,
                     "vy": 0.0,
-                    "lane": lane_series,
+                    "lane": lanes,
                 }
             )
         )
-    df = pd.concat(rows, ignore_index=True)
-    header = {"n_vehicles": 4, "meta": {"length": [4.0, 4.0, 4.0, 4.0], "direction": ["+x"] * 4}}
-    d = add_leaders(df, vehicle_table(header))
+    header = {"n_vehicles": len(cars), "meta": {"length": [4.0] * len(cars), "direction": ["+x"] * len(cars)}}
+    return pd.concat(rows, ignore_index=True), vehicle_table(header)
+
+
+def test_leaders_and_episodes_follow_lanes_directions_and_gaps():
+    # 15 s at 10 Hz, all at 20 m/s; 2 cuts in between 0 and 1 at 10 s
+    cars = ((0, 0.0, 20.0, 1), (1, 30.0, 20.0, 1), (2, 10.0, 20.0, 2), (3, 200.0, 20.0, 1))
+    df, vehicles = _constant_speed_tracks(150, cars, lane_change=(2, 100, 1))
+    d = add_leaders(df, vehicles)
     first = d[(d["frame"] == 0) & (d["vehicle"] == 0)].iloc[0]
     assert first["leader"] == 1 and first["gap"] == pytest.approx(26.0)
     eps = following_episodes(d, DT, TracksConfig(min_episode=4.0, max_gap=80.0))
@@ -213,29 +222,9 @@ def test_mobil_is_not_identifiable_without_lane_changes_and_recovered_with_them(
 def test_lane_change_instances_see_the_gain_of_leaving_a_slow_leader():
     from socialdrive.calibration.tracks import lane_change_instances
 
-    frames = np.arange(100)
-    rows = []
     # vehicle 0 (25 m/s) closes on slow vehicle 1 (15 m/s) in lane 1 and moves to the free lane 2 at 2 s.
-    for vehicle, x0, v, lane in ((0, 0.0, 25.0, 1), (1, 45.0, 15.0, 1), (2, -100.0, 22.0, 2), (3, 150.0, 25.0, 2)):
-        lanes = np.full(len(frames), lane)
-        if vehicle == 0:
-            lanes[20:] = 2
-        rows.append(
-            pd.DataFrame(
-                {
-                    "frame": frames,
-                    "vehicle": vehicle,
-                    "x": x0 + v * frames * DT,
-                    "y": 0.0,
-                    "vx": v,
-                    "vy": 0.0,
-                    "lane": lanes,
-                }
-            )
-        )
-    df = pd.concat(rows, ignore_index=True)
-    header = {"n_vehicles": 4, "meta": {"length": [4.0] * 4, "direction": ["+x"] * 4}}
-    vehicles = vehicle_table(header)
+    cars = ((0, 0.0, 25.0, 1), (1, 45.0, 15.0, 1), (2, -100.0, 22.0, 2), (3, 150.0, 25.0, 2))
+    df, vehicles = _constant_speed_tracks(100, cars, lane_change=(0, 20, 2))
     inst = lane_change_instances(add_leaders(df, vehicles), vehicles, DT, {}, TracksConfig())
     accepted = inst[inst["accepted"]]
     assert accepted[["vehicle", "frame"]].values.tolist() == [[0, 10]]  # decided 1 s before the lane id changes
