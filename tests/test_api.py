@@ -17,7 +17,8 @@ import socialdrive as sd
 from socialdrive import api
 from socialdrive.traffic.defaults import DEFAULT_BACKEND, DEFAULT_LAYOUT, EVAL_SEED, RUN_SEED
 
-#: The rates and means that the API's numbers and the commands' share (and the shipped cells).
+#: The outcome rates and means compared key by key: summarize's against simulate's, and (with more
+#: keys) a shipped cell's against its results row.
 SUMMARY_KEYS = (
     "crash_rate",
     "mission_failure_rate",
