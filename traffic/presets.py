@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 from .atomic import atomic_json
 from .checks import as_float, read_document
@@ -27,35 +27,29 @@ SCHEMA = "socialdrive/presets"
 VERSION = 1
 NAMES = ("aggressive", "moderate", "conservative")
 
-_PAPER = {
-    "aggressive": DriverParams(
-        politeness=0.0,
-        lane_change_threshold=0.0,
-        safe_braking=12.0,
-        time_headway=0.5,
-        min_gap=1.0,
-        max_accel=7.0,
-        comfort_decel=12.0,
-    ),
-    "moderate": DriverParams(
-        politeness=0.3,
-        lane_change_threshold=0.1,
-        safe_braking=6.0,
-        time_headway=1.0,
-        min_gap=2.0,
-        max_accel=3.0,
-        comfort_decel=7.0,
-    ),
-    "conservative": DriverParams(
-        politeness=1.0,
-        lane_change_threshold=0.4,
-        safe_braking=2.0,
-        time_headway=3.0,
-        min_gap=6.0,
-        max_accel=1.0,
-        comfort_decel=2.0,
-    ),
-}
+#: Table 3's columns, in its order; the rows of ``_PAPER`` (and other driver tables) follow it.
+TABLE3_FIELDS = (*LATERAL_FIELDS, "time_headway", "min_gap", "max_accel", "comfort_decel")
+
+
+def driver_table(
+    rows: Mapping[str, Sequence[float]], columns: Sequence[str] = TABLE3_FIELDS
+) -> dict[str, DriverParams]:
+    """A table of drivers as the paper prints one: name -> DriverParams of one row of values, in
+    the order of ``columns`` (the other fields keep their defaults).
+
+    >>> driver_table({"slow": (0.5, 0.1, 4.0, 2.0, 3.0, 1.5, 2.0)})["slow"].time_headway
+    2.0
+    """
+    return {name: DriverParams(**dict(zip(columns, values, strict=True))) for name, values in rows.items()}
+
+
+_PAPER = driver_table(
+    {  # politeness, lane_change_threshold, safe_braking, time_headway, min_gap, max_accel, comfort_decel
+        "aggressive": (0.0, 0.0, 12.0, 0.5, 1.0, 7.0, 12.0),
+        "moderate": (0.3, 0.1, 6.0, 1.0, 2.0, 3.0, 7.0),
+        "conservative": (1.0, 0.4, 2.0, 3.0, 6.0, 1.0, 2.0),
+    }
+)
 
 
 #: The authors' public presets (DESIGN.md, "The paper layout"): aggressive a 9, b 12, d0 0.5,

@@ -135,28 +135,13 @@ PAPER_AV_TARGET_SPEEDS = (10.0, 22.5, 35.0)
 #: The driver of the ``paper`` layout's mission vehicle, in every preset (the authors' merging
 #: vehicle: T0 0.5 s, d0 0.5 m, a 3, b 5, b_safe 2 m/s^2, desired speed 25 m/s; on exit their exit
 #: vehicle: a 9, b 12, b_safe 12 m/s^2). Chosen by ``mission_behavior="auto"`` (the default).
-PAPER_MISSION_DRIVER = {
-    "merge": DriverParams(
-        politeness=0.0,
-        lane_change_threshold=0.2,
-        safe_braking=2.0,
-        time_headway=0.5,
-        min_gap=0.5,
-        max_accel=3.0,
-        comfort_decel=5.0,
-        desired_speed=25.0,
-    ),
-    "exit": DriverParams(
-        politeness=0.0,
-        lane_change_threshold=0.0,
-        safe_braking=12.0,
-        time_headway=0.5,
-        min_gap=0.5,
-        max_accel=9.0,
-        comfort_decel=12.0,
-        desired_speed=25.0,
-    ),
-}
+PAPER_MISSION_DRIVER = _presets.driver_table(
+    {  # Table 3's columns, then desired_speed
+        "merge": (0.0, 0.2, 2.0, 0.5, 0.5, 3.0, 5.0, 25.0),
+        "exit": (0.0, 0.0, 12.0, 0.5, 0.5, 9.0, 12.0, 25.0),
+    },
+    (*_presets.TABLE3_FIELDS, "desired_speed"),
+)
 #: The lane end (merge): a driver treats the lane-end obstacle as LANE_END_MARGIN metres closer
 #: than it is, so it stops at least that far short of it (with its d0 on top). Part of the
 #: deadlock fix (``LANE_END_CREEP_SPEED``): the kinematic bicycle model needs forward motion to
@@ -262,48 +247,30 @@ class RoadLayout:
 #: 90 m (12.5 m apart, 30 m/s), the exiting vehicle on the left lane at 74 +- 1 m, 25 m/s.
 #: As in the authors' configs, the HVs keep their lane (``hv_lane_changes``): only the mission
 #: vehicle changes lanes.
+_PAPER_ROAD_TABLE = {  # field: (merge, exit); None keeps RoadLayout's default (exit has no on-ramp)
+    "lanes": (1, 2),
+    "length": (1430.0, 1165.0),
+    "ramp_start": (0.0, None),
+    "aux_start": (220.0, 130.0),
+    "aux_end": (330.0, 165.0),
+    "ramp_end": (600.0, 400.0),
+    "spawn_start": (0.0, 0.0),
+    "spawn_end": (91.0, 80.0),
+    "spawn_spacing": (9.1, 80.0 / 11),
+    "spawn_speed": ((25.0, 25.0), (25.0, 25.0)),
+    "mission_x": (92.0, 74.0),
+    "mission_speed": (25.0, 25.0),
+    "av_spawn_x": (102.0, 90.0),
+    "av_spawn_spacing": (30.0, 12.5),
+    "av_spawn_speed": (30.0, 30.0),
+    "spawn_jitter": (2.0, 2.0),
+    "mission_x_jitter": (3.0, 1.0),
+    "mission_speed_jitter": (2.0, 0.0),
+    "hv_lane_changes": (False, False),
+}
 PAPER_ROADS = {
-    "merge": dict(
-        lanes=1,
-        length=1430.0,
-        ramp_start=0.0,
-        aux_start=220.0,
-        aux_end=330.0,
-        ramp_end=600.0,
-        spawn_start=0.0,
-        spawn_end=91.0,
-        spawn_spacing=9.1,
-        spawn_speed=(25.0, 25.0),
-        mission_x=92.0,
-        mission_speed=25.0,
-        av_spawn_x=102.0,
-        av_spawn_spacing=30.0,
-        av_spawn_speed=30.0,
-        spawn_jitter=2.0,
-        mission_x_jitter=3.0,
-        mission_speed_jitter=2.0,
-        hv_lane_changes=False,
-    ),
-    "exit": dict(
-        lanes=2,
-        length=1165.0,
-        aux_start=130.0,
-        aux_end=165.0,
-        ramp_end=400.0,
-        spawn_start=0.0,
-        spawn_end=80.0,
-        spawn_spacing=80.0 / 11,
-        spawn_speed=(25.0, 25.0),
-        mission_x=74.0,
-        mission_speed=25.0,
-        av_spawn_x=90.0,
-        av_spawn_spacing=12.5,
-        av_spawn_speed=30.0,
-        spawn_jitter=2.0,
-        mission_x_jitter=1.0,
-        mission_speed_jitter=0.0,
-        hv_lane_changes=False,
-    ),
+    road: {field: values[k] for field, values in _PAPER_ROAD_TABLE.items() if values[k] is not None}
+    for k, road in enumerate(("merge", "exit"))
 }
 #: [m/s] The ``paper`` layout's speed floor: the authors' fork holds every moving vehicle at >= 10 m/s
 #: (``kinematics.py``), so a boxed-in merger cannot wait at the lane end: it hits it, a crash.
