@@ -348,6 +348,11 @@ def _check_counts(n_avs, n_hvs, mission: str) -> tuple[int, int, int]:
     return n_avs, n_hvs, {"AV": 0, "HV": n_avs, "none": -1}[mission]
 
 
+def vehicle_kinds(n_avs: int, n_hvs: int) -> np.ndarray:
+    """``InitialConditions.kind`` in vehicle order: the AVs first, then the HVs."""
+    return np.array(["AV"] * n_avs + ["HV"] * n_hvs, dtype=object)
+
+
 #: The mission vehicle: an HV (vehicle ``n_avs``), an AV (``av_0``), or none (scenario ``highway``).
 MISSIONS = ("HV", "AV", "none")
 
@@ -393,7 +398,7 @@ def paper_conditions(
         speed[mission_index] = layout.mission_speed + u[1] * layout.mission_speed_jitter
         lane[mission_index] = mlane
         is_mission[mission_index] = True
-    kind = np.array(["AV"] * n_avs + ["HV"] * n_hvs, dtype=object)
+    kind = vehicle_kinds(n_avs, n_hvs)
     return InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission, mission_index=mission_index)
 
 
@@ -469,7 +474,7 @@ def initial_conditions(
         x[vehicle] = x_k + jitter[order[k]]
         lane[vehicle] = lane_k
         speed[vehicle] = speeds[order[k]]
-    kind = np.array(["AV"] * n_avs + ["HV"] * n_hvs, dtype=object)
+    kind = vehicle_kinds(n_avs, n_hvs)
     is_mission = np.zeros(n, dtype=bool)
     if mission_index >= 0:
         x[mission_index], lane[mission_index], speed[mission_index] = mx, mlane, layout.mission_speed
@@ -498,18 +503,22 @@ def resolve_behavior(
     if isinstance(behavior, DriverParams):
         return [behavior] * n_hvs
     if isinstance(behavior, str):
-        names = tuple(table) if behavior != "mixed" else ()
         if behavior == "mixed":
-            keys = [k for k in ("aggressive", "moderate", "conservative") if k in table]
-            picks = rng.integers(0, len(keys), size=n_hvs)
-            return [table[keys[i]] for i in picks]
+            return [table[name] for name in mixed_presets(table, n_hvs, rng)]
         if behavior not in table:
-            raise ValueError(f"unknown behavior {behavior!r}; accepted: {', '.join((*names, 'mixed'))}")
+            raise ValueError(f"unknown behavior {behavior!r}; accepted: {', '.join((*table, 'mixed'))}")
         return [table[behavior]] * n_hvs
     behavior = list(behavior)
     if len(behavior) != n_hvs or not all(isinstance(b, DriverParams) for b in behavior):
         raise ValueError(f"behavior list must hold one DriverParams per HV ({n_hvs}), got {len(behavior)} items")
     return behavior
+
+
+def mixed_presets(table: Mapping[str, DriverParams], n_hvs: int, rng: np.random.Generator) -> list[str]:
+    """``mixed`` traffic: the preset name each of ``n_hvs`` HVs draws, uniformly among Table 3's
+    names that ``table`` has (one draw of ``rng`` for all)."""
+    names = [name for name in _presets.NAMES if name in table]
+    return [names[i] for i in rng.integers(0, len(names), size=n_hvs)]
 
 
 def mission_driver(

@@ -51,8 +51,10 @@ from .scenarios import (
     RoadLayout,
     _check_counts,
     initial_conditions,
+    mixed_presets,
     resolve_behavior,
     spread_to_equilibrium_gaps,
+    vehicle_kinds,
 )
 
 if TYPE_CHECKING:  # options imports this module: for the annotations only
@@ -163,10 +165,8 @@ def spread_drivers(
 def _behavior_names(behavior, n: int, rng: np.random.Generator, presets) -> tuple[list[DriverParams], list]:
     """``resolve_behavior`` and, for spreading, the preset name each HV drew (None: not a preset)."""
     if isinstance(behavior, str) and behavior == "mixed":
-        table = presets
-        keys = [k for k in ("aggressive", "moderate", "conservative") if k in table]
-        picks = rng.integers(0, len(keys), size=n)
-        return [table[keys[i]] for i in picks], [keys[i] for i in picks]
+        names = mixed_presets(presets, n, rng)
+        return [presets[name] for name in names], names
     params = resolve_behavior(behavior, n, rng, presets)
     return params, [behavior if isinstance(behavior, str) else None] * n
 
@@ -216,16 +216,16 @@ class SlotsStart(StartRule):
         return EpisodeStart(ic, self.drivers(options, ic, rng, behavior))
 
 
-class EquilibriumStart(StartRule):
-    """``paper`` before the ``traffic`` option: the nominal platoon, spread to equilibrium gaps."""
+class EquilibriumStart(SlotsStart):
+    """``paper`` before the ``traffic`` option: the nominal platoon (``initial_conditions`` draws it
+    on ``paper``, as the slots on ``dense``), spread to equilibrium gaps."""
 
     name, layouts = "equilibrium", ("paper",)
 
     def draw(self, options, rng, behavior=None):
-        ic = initial_conditions(options.road, options.n_avs, options.max_hvs, rng, mission=options.resolved_mission)
-        params = self.drivers(options, ic, rng, behavior)
-        spread_to_equilibrium_gaps(options.road, ic, [AV_DRIVER_PARAMS] * options.n_avs + params)
-        return EpisodeStart(ic, params)
+        start = super().draw(options, rng, behavior)
+        spread_to_equilibrium_gaps(options.road, start.conditions, [AV_DRIVER_PARAMS] * options.n_avs + start.hv_params)
+        return start
 
 
 class PlatoonStart(StartRule):
@@ -265,7 +265,7 @@ class PlatoonStart(StartRule):
                     rng.standard_normal() * MISSION_SPEED_SD, -road.mission_speed_jitter, road.mission_speed_jitter
                 )
             x[m], speed[m], lane[m], is_mission[m] = mx + dx, road.mission_speed + dv, mlane, True
-        kind = np.array(["AV"] * n_avs + ["HV"] * n_hvs, dtype=object)
+        kind = vehicle_kinds(n_avs, n_hvs)
         ic = InitialConditions(x=x, lane=lane, speed=speed, kind=kind, is_mission=is_mission, mission_index=m)
         params = self.drivers(options, ic, rng, behavior)
         # The line front to back: the AVs (front AV first), then the HVs (front HV first).
@@ -293,7 +293,7 @@ class MixedStart(StartRule):
         count = int(rng.integers(lo, hi + 1))
         present = np.ones(n, dtype=bool)
         present[n_avs + count :] = False  # the HVs above this episode's count stay off the road
-        kind = np.array(["AV"] * n_avs + ["HV"] * n_max, dtype=object)
+        kind = vehicle_kinds(n_avs, n_max)
         is_mission = np.zeros(n, dtype=bool)
         x, speed = np.full(n, MAIN_ROAD_START - 100.0), np.zeros(n)
         lane = np.full(n, road.platoon_lane, dtype=np.int64)
