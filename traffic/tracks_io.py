@@ -467,6 +467,11 @@ def _write(out: Path, header: dict[str, Any], convert, rows: int, progress: bool
 
 
 # -- checks shared by both formats -----------------------------------------------------------------
+def _vehicle_of(starts: np.ndarray, row: int) -> int:
+    """The vehicle (index into ``starts``, the first sorted row of each) that sorted row ``row`` belongs to."""
+    return int(np.searchsorted(starts, row, side="right") - 1)
+
+
 def _check_duplicates(
     path: Path,
     starts: np.ndarray,
@@ -491,7 +496,7 @@ def _check_duplicates(
         same &= np.isclose(v[idx], v[idx - 1], rtol=0, atol=1e-9)
     if not same.all():
         i = int(idx[~same][0])
-        k = int(np.searchsorted(starts, i, side="right") - 1)
+        k = _vehicle_of(starts, i)
         raise TracksFileError(
             f"{_where(path, int(rows[i]))}: {label(k)} has two different rows for frame "
             f"{int(frame[i])} (rows {int(min(rows[i], rows[i - 1]))} and "
@@ -548,7 +553,7 @@ def _per_vehicle(
     changes = np.flatnonzero(values != np.repeat(first, counts))
     if len(changes):
         i = int(changes[0])
-        k = int(np.searchsorted(starts, i, side="right") - 1)
+        k = _vehicle_of(starts, i)
         raise TracksFileError(
             f"{_where(path, int(rows[i]), column)}: {label(k)} changes its {column} from "
             f"{int(first[k])} to {int(values[i])}"

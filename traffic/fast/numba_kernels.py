@@ -305,56 +305,34 @@ def _separated(xa, ya, ca, sa, la, wa, dxa, dya, xb, yb, cb, sb, lb, wb, dxb, dy
 
 
 @_njit
+def _box(b, i, x, y, cos_h, sin_h, speed, length, width, dt):
+    """Object ``i`` of slot ``b`` as ``_separated`` and ``_sat`` take each rectangle: centre,
+    heading (cos, sin), length, width and displacement over the step [m]."""
+    return (
+        x[b, i],
+        y[b, i],
+        cos_h[b, i],
+        sin_h[b, i],
+        length[i],
+        width[i],
+        speed[b, i] * cos_h[b, i] * dt,
+        speed[b, i] * sin_h[b, i] * dt,
+    )
+
+
+@_njit
 def _pair(
     b, i, j, x, y, cos_h, sin_h, speed, length, width, dt, crashed, impact, impact_x, impact_y, ax, ay, bx, by, obstacle
 ):
     """Objects ``i`` and ``j`` of slot ``b``: the exact separating-axis test unless plain
     arithmetic already separates them (``_separated``); an intersection crashes both, a predicted
     one writes the impact (all of it to ``i`` against an ``obstacle``, else half each)."""
-    # Each object's displacement over the step [m].
-    dxa, dya = speed[b, i] * cos_h[b, i] * dt, speed[b, i] * sin_h[b, i] * dt
-    dxb, dyb = speed[b, j] * cos_h[b, j] * dt, speed[b, j] * sin_h[b, j] * dt
-    if _separated(
-        x[b, i],
-        y[b, i],
-        cos_h[b, i],
-        sin_h[b, i],
-        length[i],
-        width[i],
-        dxa,
-        dya,
-        x[b, j],
-        y[b, j],
-        cos_h[b, j],
-        sin_h[b, j],
-        length[j],
-        width[j],
-        dxb,
-        dyb,
-    ):
-        return
-    inter, will, tx, ty = _sat(
-        x[b, i],
-        y[b, i],
-        cos_h[b, i],
-        sin_h[b, i],
-        length[i],
-        width[i],
-        dxa,
-        dya,
-        x[b, j],
-        y[b, j],
-        cos_h[b, j],
-        sin_h[b, j],
-        length[j],
-        width[j],
-        dxb,
-        dyb,
-        ax,
-        ay,
-        bx,
-        by,
+    pair = _box(b, i, x, y, cos_h, sin_h, speed, length, width, dt) + _box(
+        b, j, x, y, cos_h, sin_h, speed, length, width, dt
     )
+    if _separated(*pair):
+        return
+    inter, will, tx, ty = _sat(*(pair + (ax, ay, bx, by)))
     if will:
         if obstacle:
             impact[b, i] = True

@@ -134,27 +134,21 @@ class NumpyKernels:
             return
         pb, pk = pb[keep], pk[keep]
         a, c = iu[pk], ju[pk]
-        vxa = s.speed[pb, a] * np.cos(s.heading[pb, a])
-        vya = s.speed[pb, a] * np.sin(s.heading[pb, a])
-        vxc = s.speed[pb, c] * np.cos(s.heading[pb, c])
-        vyc = s.speed[pb, c] * np.sin(s.heading[pb, c])
-        inter, will, tx, ty = K.rectangles_collide(
-            s.x[pb, a],
-            s.y[pb, a],
-            s.heading[pb, a],
-            road.length[a],
-            road.width[a],
-            vxa,
-            vya,
-            s.x[pb, c],
-            s.y[pb, c],
-            s.heading[pb, c],
-            road.length[c],
-            road.width[c],
-            vxc,
-            vyc,
-            dt,
-        )
+
+        def box(k):  # object k of each pair as rectangles_collide takes it: centre, heading, size, velocity
+            heading = s.heading[pb, k]
+            speed = s.speed[pb, k]
+            return (
+                s.x[pb, k],
+                s.y[pb, k],
+                heading,
+                road.length[k],
+                road.width[k],
+                speed * np.cos(heading),
+                speed * np.sin(heading),
+            )
+
+        inter, will, tx, ty = K.rectangles_collide(*box(a), *box(c), dt)
         s.crashed[pb[inter], a[inter]] = True
         s.crashed[pb[inter], c[inter]] = True
         if will.any():
