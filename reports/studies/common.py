@@ -200,6 +200,21 @@ class Study:
         sec.notes += missing_note(plan, results, ctx)
         return sec
 
+    def add_cell(
+        self, plan: Plan, grid: dict, cell: str, spec: TrainSpec, scenario: str, behavior: str, **options
+    ) -> None:
+        """Add the training ``spec`` to ``plan`` with the evaluation of its network as this study's
+        ``cell`` (``evaluation``: ``options`` are ``presets``, ``safe_th`` and the cell's labels)."""
+        plan.add(spec, evaluation(grid, self.name, cell, spec, scenario, behavior, **options))
+
+    def add_trained_cell(self, plan: Plan, grid: dict, network: str, behavior: str, settings: dict, **labels) -> None:
+        """The cell ``"NETWORK BEHAVIOR"``: the network ``network`` trained with ``settings`` on the
+        grid's scenario and the HVs ``training_behavior`` gives (or the checkpoint the grid names
+        for it, ``checkpoint_or_train``), evaluated against ``behavior`` HVs."""
+        scenario, trained_on = grid["scenario"], training_behavior(grid, behavior)
+        spec = checkpoint_or_train(grid, f"{network} {trained_on}", scenario=scenario, behavior=trained_on, **settings)
+        self.add_cell(plan, grid, f"{network} {behavior}", spec, scenario, behavior, **labels)
+
 
 def missing_note(plan: Plan, results: pd.DataFrame, ctx: Context) -> list[str]:
     got = len(results)

@@ -11,18 +11,7 @@ import pandas as pd
 from .. import figures
 from ..html import Figure, Section, Table
 from ..seeds import episode_files
-from .common import (
-    HV_BEHAVIORS,
-    Plan,
-    Study,
-    checkpoint_or_train,
-    evaluation,
-    paper_results,
-    pct,
-    speed_floor_note,
-    training_behavior,
-    with_ci,
-)
+from .common import HV_BEHAVIORS, Plan, Study, paper_results, pct, speed_floor_note, with_ci
 
 
 class Comparison(Study, name="comparison", title="Comparison with related architectures"):
@@ -30,35 +19,19 @@ class Comparison(Study, name="comparison", title="Comparison with related archit
         plan = Plan()
         for ap in grid["approaches"]:
             for b in grid["behaviors"]:
-                tb = training_behavior(grid, b)
-                spec = checkpoint_or_train(
-                    grid, f"{ap['key']} {tb}", scenario=grid["scenario"], behavior=tb, **ap.get("set", {})
-                )
-                plan.add(
-                    spec,
-                    evaluation(
-                        grid,
-                        self.name,
-                        f"{ap['key']} {b}",
-                        spec,
-                        grid["scenario"],
-                        b,
-                        approach=ap["key"],
-                        approach_label=ap["label"],
-                    ),
+                self.add_trained_cell(
+                    plan, grid, ap["key"], b, ap.get("set", {}), approach=ap["key"], approach_label=ap["label"]
                 )
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
         labels = {ap["key"]: ap["label"] for ap in grid["approaches"]}
-        sec = self.section(
-            plan,
-            df,
-            ctx,
-            "Each approach trained with the settings of its grid entry ("
-            + "; ".join(f"{ap['label']}: {json.dumps(ap.get('set', {}))}" for ap in grid["approaches"])
-            + f") and evaluated on {grid['eval_episodes']} episodes per HV behaviour, scenario {grid['scenario']}.",
+        settings = "; ".join(f"{ap['label']}: {json.dumps(ap.get('set', {}))}" for ap in grid["approaches"])
+        intro = (
+            f"Each approach trained with the settings of its grid entry ({settings}) and evaluated on "
+            f"{grid['eval_episodes']} episodes per HV behaviour, scenario {grid['scenario']}."
         )
+        sec = self.section(plan, df, ctx, intro)
         paper = paper_results()["comparison"]
         if not df.empty:
             d = pct(pct(pct(df, "crash_rate"), "mission_failure_rate"), "mission_completed_rate")

@@ -7,40 +7,23 @@ import pandas as pd
 
 from .. import figures
 from ..html import Figure, Section, Table
-from .common import (
-    HV_BEHAVIORS,
-    Plan,
-    Study,
-    checkpoint_or_train,
-    evaluation,
-    mission_cells,
-    paper_results,
-    pct,
-    speed_floor_note,
-    training_behavior,
-    with_ci,
-)
+from .common import HV_BEHAVIORS, Plan, Study, mission_cells, paper_results, pct, speed_floor_note, with_ci
 
 
 class Coordination(Study, name="coordination", title="Importance of social coordination: SAA vs MAA"):
     def plan(self, grid, ctx) -> Plan:
         plan = Plan()
-        scen = grid["scenario"]
         for b in grid["behaviors"]:
-            tb = training_behavior(grid, b)
             for label, mode in (("MAA", "AV_S"), ("SAA", "SAA")):
-                spec = checkpoint_or_train(grid, f"{label} {tb}", scenario=scen, behavior=tb, mode=mode)
-                plan.add(spec, evaluation(grid, self.name, f"{label} {b}", spec, scen, b, agents=label))
+                self.add_trained_cell(plan, grid, label, b, {"mode": mode}, agents=label)
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
-        sec = self.section(
-            plan,
-            df,
-            ctx,
+        intro = (
             "MAA: every AV altruistic (AV_S); SAA: only av_0 altruistic, the others egoistic. "
-            f"Scenario {grid['scenario']}, {grid['eval_episodes']} evaluation episodes per cell.",
+            f"Scenario {grid['scenario']}, {grid['eval_episodes']} evaluation episodes per cell."
         )
+        sec = self.section(plan, df, ctx, intro)
         paper = paper_results()["coordination"]
         if not df.empty:
             d = pct(df, "crash_rate")

@@ -6,7 +6,7 @@ import pandas as pd
 
 from .. import figures, stats
 from ..html import Figure, Section
-from .common import Plan, Study, evaluation, pct, train, with_ci
+from .common import Plan, Study, pct, train, with_ci
 
 
 class Safety(Study, name="safety", title="Safety prioritizer: C % and DT against safe_th (H3)"):
@@ -14,29 +14,17 @@ class Safety(Study, name="safety", title="Safety prioritizer: C % and DT against
         plan = Plan()
         for th in map(float, grid["safe_th"]):
             spec = train(grid, scenario=grid["scenario"], behavior=grid["behavior"], mode="AV_S", safe_th=th)
-            plan.add(
-                spec,
-                evaluation(
-                    grid,
-                    self.name,
-                    f"safe_th={th:g}",
-                    spec,
-                    grid["scenario"],
-                    grid["behavior"],
-                    safe_th=th,
-                    threshold=th,
-                ),
+            self.add_cell(
+                plan, grid, f"safe_th={th:g}", spec, grid["scenario"], grid["behavior"], safe_th=th, threshold=th
             )
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
-        sec = self.section(
-            plan,
-            df,
-            ctx,
+        intro = (
             f"AV_S on ({grid['scenario']}, {grid['behavior']} HVs) trained and tested with each safe_th [s] "
-            f"(0 = no prioritizer); {grid['eval_episodes']} evaluation episodes per threshold.",
+            f"(0 = no prioritizer); {grid['eval_episodes']} evaluation episodes per threshold."
         )
+        sec = self.section(plan, df, ctx, intro)
         if df.empty:
             return sec
         d = pct(pct(df, "crash_rate"), "mission_failure_rate").sort_values("threshold")

@@ -7,7 +7,7 @@ import pandas as pd
 
 from .. import figures, stats
 from ..html import Figure, Section
-from .common import Plan, Study, check_file, evaluation, train, write_level_presets
+from .common import Plan, Study, check_file, train, write_level_presets
 
 
 class Sensitivity(Study, name="sensitivity", title="Sensitivity of the altruistic gain to aggressiveness (H1)"):
@@ -26,21 +26,8 @@ class Sensitivity(Study, name="sensitivity", title="Sensitivity of the altruisti
             pfile = write_level_presets(ctx, name, lat, lon, base)
             for mode in ("AV_S", "AV_E"):
                 spec = self._train(grid, ctx, n, mode, pfile)
-                plan.add(
-                    spec,
-                    evaluation(
-                        grid,
-                        self.name,
-                        f"{cell} {mode}",
-                        spec,
-                        scen,
-                        "moderate",
-                        presets=pfile,
-                        n_avs=int(n),
-                        **labels,
-                        mode=mode,
-                    ),
-                )
+                cell_labels = {"n_avs": int(n), **labels, "mode": mode}
+                self.add_cell(plan, grid, f"{cell} {mode}", spec, scen, "moderate", presets=pfile, **cell_labels)
 
         for n in grid["n_avs"]:
             for level in grid["levels"]:
@@ -91,17 +78,15 @@ class Sensitivity(Study, name="sensitivity", title="Sensitivity of the altruisti
         )
 
     def analyze(self, grid, ctx, df, plan) -> Section:
-        sec = self.section(
-            plan,
-            df,
-            ctx,
+        intro = (
             "Aggressiveness level 0 = the conservative preset, 1 = the aggressive one, every field linear in "
             "between (the 2-D map varies the MOBIL and IDM fields separately). PG_safety = C(AV_E) - C(AV_S) "
             "in percentage points; PG_efficiency = (DT(AV_S) - DT(AV_E)) / DT(AV_E) in %. "
             f"Training: {'at each level' if grid.get('train_behavior') == 'level' else 'once on mixed HVs'}; "
             f"{grid['eval_episodes']} evaluation episodes per cell. (The paper's PG_safety also divides by "
-            "N_episodes; with C already a share of episodes we keep the plain difference.)",
+            "N_episodes; with C already a share of episodes we keep the plain difference.)"
         )
+        sec = self.section(plan, df, ctx, intro)
         if df.empty:
             return sec
         for kind, by, table, caption in (

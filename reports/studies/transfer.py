@@ -11,7 +11,7 @@ from .. import figures, stats
 from ..html import Figure, Section
 from ..results import write_table
 from ..specs import TrainSpec
-from .common import Plan, Study, evaluation, train, with_ci
+from .common import Plan, Study, train, with_ci
 
 
 class Transfer(Study, name="transfer", title="Transfer learning (T1–T6)"):
@@ -41,32 +41,19 @@ class Transfer(Study, name="transfer", title="Transfer learning (T1–T6)"):
         for task, src, spec in self.specs(grid):
             if src is not None:
                 plan.trainings.append(src)
-            plan.add(
-                spec,
-                evaluation(
-                    grid,
-                    self.name,
-                    task["id"],
-                    spec,
-                    task["scenario"],
-                    grid.get("behavior", "mixed"),
-                    task=task["id"],
-                    label=task["label"],
-                ),
-            )
+            beh, tid = grid.get("behavior", "mixed"), task["id"]
+            self.add_cell(plan, grid, tid, spec, task["scenario"], beh, task=tid, label=task["label"])
         return plan
 
     def analyze(self, grid, ctx, df, plan) -> Section:
         metric, thr, window = grid.get("curve_metric", "return"), grid.get("threshold"), int(grid.get("window", 10))
-        sec = self.section(
-            plan,
-            df,
-            ctx,
+        intro = (
             "T1 merging from scratch, T2 drive-to-merging, T3 exiting-to-merging, T4 exiting from scratch, "
             "T5 drive-to-exiting, T6 merging-to-exiting. 'Drive' pre-training: "
             f"{json.dumps(grid.get('drive_set', {}))} (no mission vehicle). Episodes to threshold: the first "
-            f"training episode whose trailing mean ({window} episodes) of '{metric}' reaches {thr}.",
+            f"training episode whose trailing mean ({window} episodes) of '{metric}' reaches {thr}."
         )
+        sec = self.section(plan, df, ctx, intro)
         curves, rows = [], []
         for task, src, spec in self.specs(grid):
             path = ctx.runner.run_dir(spec) / "metrics.csv"
