@@ -28,10 +28,10 @@ from .ddqn import (
     COLUMNS,
     Checkpointer,
     closing_run,
-    episode_row,
     gradient_step,  # noqa: F401
     open_run,
     progress_bar,
+    record_ended_episodes,
     restore,
     save_session,
 )
@@ -39,6 +39,11 @@ from .env import BatchedMARLEnv
 from .networks import make_network
 from .run import METRICS, MetricsCSV, check_grid, load_weights
 from .safety import safe_mask
+
+#: the episode metrics on TensorBoard (its interventions are in metrics.csv)
+SCALARS = ("return", "crashed", "mission_failed", "distance_travelled_av")
+#: the epsilon column of metrics.csv: A2C explores by sampling its policy, not epsilon-greedily
+EPSILON = float("nan")
 
 
 def masked_sample(logits: torch.Tensor, mask: np.ndarray | None, rng: np.random.Generator):
@@ -94,6 +99,11 @@ def train(
     saver = Checkpointer(cfg, counters, checkpoint)
     losses: list[float] = []
     bar = progress_bar(progress, cfg, counters, "train a2c")
+
+    def shown(row):
+        if bar is not None:
+            bar.update(1)
+
     with closing_run(run, bar, writer, env):
         while counters["episodes"] < cfg.learner.episodes:
             # --- one rollout of a2c_rollout steps ------------------------------------------
@@ -128,27 +138,9 @@ def train(
                 roll_alive.append(alive)
                 ep_return += np.where(alive, reward, 0.0)
                 counters["env_steps"] += 1
-                rows = []
-                for b in np.flatnonzero(info["ended"]):
-                    rows.append(
-                        episode_row(
-                            counters,
-                            info["episode_metrics"][b],
-                            float("nan"),
-                            ep_return[b],
-                            ep_interventions[b],
-                            losses,
-                            saver.wall_s(),
-                        )
-                    )
-                    for k in ("return", "crashed", "mission_failed", "distance_travelled_av"):
-                        writer.add_scalar(f"episode/{k}", rows[-1][k], counters["episodes"])
-                    ep_return[b], ep_interventions[b] = 0.0, 0
-                    if bar is not None:
-                        bar.update(1)
-                if rows:
-                    csv.append(rows)
-                    losses.clear()
+                record_ended_episodes(
+                    info, counters, EPSILON, ep_return, ep_interventions, losses, saver, csv, writer, SCALARS, shown
+                )
                 obs = next_obs
 
             # --- n-step returns and the update ---------------------------------------------

@@ -203,6 +203,41 @@ def episode_row(
     }
 
 
+#: the episode metrics on TensorBoard
+SCALARS = ("return", "crashed", "mission_failed", "distance_travelled_av", "interventions", "epsilon")
+
+
+def record_ended_episodes(
+    info: dict,
+    counters: dict,
+    epsilon: float,
+    ep_return: np.ndarray,
+    ep_interventions: np.ndarray,
+    losses: list[float],
+    saver: Checkpointer,
+    csv: MetricsCSV,
+    writer,
+    scalars: tuple[str, ...],
+    on_row: Callable[[dict], None],
+) -> None:
+    """The metrics row (``episode_row``) of each episode that ended this step, its ``scalars`` on
+    TensorBoard, its slot's return and interventions zeroed for the next episode, then
+    ``on_row(row)``; the rows go to ``csv`` and ``losses`` starts again for the next ones."""
+    rows = []
+    for b in np.flatnonzero(info["ended"]):
+        row = episode_row(
+            counters, info["episode_metrics"][b], epsilon, ep_return[b], ep_interventions[b], losses, saver.wall_s()
+        )
+        rows.append(row)
+        for k in scalars:
+            writer.add_scalar(f"episode/{k}", row[k], counters["episodes"])
+        ep_return[b], ep_interventions[b] = 0.0, 0
+        on_row(row)
+    if rows:
+        csv.append(rows)
+        losses.clear()
+
+
 def gradient_step(
     loss: torch.Tensor,
     net: nn.Module,
@@ -409,6 +444,19 @@ def train(
     saver = Checkpointer(cfg, counters, checkpoint)
     bar = progress_bar(progress, cfg, counters, "train")
 
+    def shown(row):  # after each finished episode's metrics row
+        if losses:
+            writer.add_scalar("train/loss", row["loss"], counters["episodes"])
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(
+                eps=f"{eps:.2f}",
+                C=row["crashed"],
+                R=f"{row['return']:.1f}",
+                buf=buffer.size,
+                upd=counters["grad_steps"],
+            )
+
     with closing_run(run, bar, writer, env):
         while counters["episodes"] < cfg.learner.episodes:
             eps = epsilon_at(cfg, counters["episodes"])
@@ -484,35 +532,8 @@ def train(
                 counters["turn_steps"] = 0
 
             # --- finished episodes: metrics rows ------------------------------------------------
-            rows = []
-            for b in np.flatnonzero(info["ended"]):
-                row = episode_row(
-                    counters,
-                    info["episode_metrics"][b],
-                    round(eps, 4),
-                    ep_return[b],
-                    ep_interventions[b],
-                    losses,
-                    saver.wall_s(),
-                )
-                rows.append(row)
-                for k in ("return", "crashed", "mission_failed", "distance_travelled_av", "interventions", "epsilon"):
-                    writer.add_scalar(f"episode/{k}", row[k], counters["episodes"])
-                if losses:
-                    writer.add_scalar("train/loss", row["loss"], counters["episodes"])
-                ep_return[b] = 0.0
-                ep_interventions[b] = 0
-                if bar is not None:
-                    bar.update(1)
-                    bar.set_postfix(
-                        eps=f"{eps:.2f}",
-                        C=row["crashed"],
-                        R=f"{row['return']:.1f}",
-                        buf=buffer.size,
-                        upd=counters["grad_steps"],
-                    )
-            if rows:
-                csv.append(rows)
-                losses.clear()
+            record_ended_episodes(
+                info, counters, round(eps, 4), ep_return, ep_interventions, losses, saver, csv, writer, SCALARS, shown
+            )
             saver.tick()
         return saver.finish(run, resume)
