@@ -95,6 +95,29 @@ def run_episodes(sim, episodes: int, av_policy: str = "idm", on_episode=None, pr
     return metrics, [trajectories.get(k) for k in range(len(metrics))]
 
 
+def simulated_metrics(
+    scenario: str,
+    behavior: str,
+    episodes: int,
+    seed: int,
+    backend: str,
+    n_avs: int,
+    n_hvs: int | str | None,
+    av_policy: str = "idm",
+    record: bool = False,
+    on_episode=None,
+    progress=None,
+    **options,
+) -> list[dict]:
+    """The per-episode metrics of ``simulate``'s episodes (``run_episodes``), up to 256 of them in
+    one batch of the fast backend (memory; the outcomes do not depend on it)."""
+    sim = episode_simulator(
+        scenario, behavior, episodes, seed, backend, n_avs, n_hvs, num_envs=256, record=record, **options
+    )
+    metrics, _ = run_episodes(sim, episodes, av_policy, on_episode=on_episode, progress=progress)
+    return metrics
+
+
 def _jsonable(v):
     if isinstance(v, float) and not math.isfinite(v):
         return None
@@ -162,10 +185,6 @@ def simulate(
         if record_dir is not None and trajectory is not None:
             trajectory.save(record_dir / f"episode_{k:05d}.parquet")
 
-    # up to 256 episodes in one batch of the fast backend (memory; outcomes do not depend on it)
-    sim = episode_simulator(
-        scenario, behavior, episodes, seed, backend, n_avs, n_hvs, num_envs=256, record=bool(record), **options
-    )
     bar = tqdm(
         total=episodes,
         desc=f"simulate {scenario}/{behavior}",
@@ -175,7 +194,9 @@ def simulate(
         leave=False,
     )
     try:
-        metrics, _ = run_episodes(sim, episodes, av_policy, on_episode=save, progress=bar)
+        metrics = simulated_metrics(
+            scenario, behavior, episodes, seed, backend, n_avs, n_hvs, av_policy, bool(record), save, bar, **options
+        )
     finally:
         bar.close()
     if episodes_out is not None:

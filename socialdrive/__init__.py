@@ -23,25 +23,25 @@ from . import traffic as _traffic  # noqa: F401  registers socialdrive/merge-v0,
 __version__ = "0.1.0"
 _PACKAGES = ("traffic", "centrality", "calibration", "marl", "reports")
 
+#: the functions ``socialdrive.api`` defines (its ``__all__`` lists them, then what it re-exports)
+_API_FUNCTIONS = (
+    "simulate",
+    "run_episodes",
+    "summarize",
+    "make_env",
+    "make_simulator",
+    "load_presets",
+    "classify_driver",
+    "calibrate",
+    "train",
+    "evaluate",
+    "run_ablation",
+)
+
 #: exported name -> the module that defines it (imported on first use: ``import socialdrive``
 #: stays light, no torch)
 _EXPORTS = {
-    **{
-        name: "socialdrive.api"
-        for name in (
-            "simulate",
-            "run_episodes",
-            "summarize",
-            "make_env",
-            "make_simulator",
-            "load_presets",
-            "classify_driver",
-            "calibrate",
-            "train",
-            "evaluate",
-            "run_ablation",
-        )
-    },
+    **{name: "socialdrive.api" for name in _API_FUNCTIONS},
     **{name: "socialdrive.traffic.defaults" for name in ("DEFAULT_BACKEND", "DEFAULT_LAYOUT", "RUN_SEED", "EVAL_SEED")},
     **{name: "socialdrive.reference" for name in ("reference_networks", "reference_network", "ReferenceNetwork")},
     "DriverParams": "socialdrive.traffic.params",

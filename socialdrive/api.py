@@ -21,23 +21,15 @@ from typing import Any, Callable, Iterable, Mapping
 from socialdrive.traffic.defaults import DEFAULT_BACKEND, DEFAULT_LAYOUT, EVAL_SEED, RUN_SEED
 from socialdrive.traffic.params import DriverParams
 
+from . import _API_FUNCTIONS
 from .reference import ReferenceNetwork, reference_network, reference_networks
 
+# the functions below (one list with the package's exports), then the names re-exported here
 __all__ = [
-    "simulate",
-    "run_episodes",
-    "summarize",
-    "make_env",
-    "make_simulator",
-    "load_presets",
-    "classify_driver",
-    "calibrate",
-    "train",
-    "evaluate",
+    *_API_FUNCTIONS,
     "reference_networks",
     "reference_network",
     "ReferenceNetwork",
-    "run_ablation",
     "DEFAULT_BACKEND",
     "DEFAULT_LAYOUT",
     "RUN_SEED",
@@ -118,27 +110,11 @@ def run_episodes(
     >>> len(ms), sorted(summarize(ms))[:2]
     (2, ['crash_rate', 'crash_rate_ci'])
     """
-    from socialdrive.reports.simulate import episode_simulator, load_presets_file
-    from socialdrive.reports.simulate import run_episodes as _run
+    from socialdrive.reports.simulate import load_presets_file, simulated_metrics
 
     table, spread = load_presets_file(presets)
-    # the batch simulate uses (up to 256 slots; the outcomes do not depend on it)
-    sim = episode_simulator(
-        scenario,
-        behavior,
-        episodes,
-        seed,
-        backend,
-        n_avs,
-        n_hvs,
-        num_envs=256,
-        presets=table,
-        preset_spread=spread,
-        layout=layout,
-        **options,
-    )
-    metrics, _ = _run(sim, episodes, av_policy)
-    return metrics
+    options = dict(presets=table, preset_spread=spread, layout=layout, **options)
+    return simulated_metrics(scenario, behavior, episodes, seed, backend, n_avs, n_hvs, av_policy, **options)
 
 
 def summarize(metrics: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
