@@ -27,6 +27,7 @@ from .config import TrainConfig
 from .ddqn import (
     COLUMNS,
     Checkpointer,
+    TrainingDiverged,  # noqa: F401
     closing_run,
     gradient_step,  # noqa: F401
     open_run,

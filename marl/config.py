@@ -48,6 +48,7 @@ from .config_keys import (
     _TABLE_ALIASES,
     FLAT,
     LATER_FIELDS,
+    NET_FIELDS,
     TABLES,
     later_value,
     parse_float,
@@ -174,10 +175,7 @@ class LearnerConfig:
             1,
             (
                 "n_iterations",
-                "net_width",
-                "net_features",
-                "net_kernel_along",
-                "net_stride_along",
+                *NET_FIELDS,
                 "k_nearest",
                 "episodes",
                 "buffer_size",
@@ -313,10 +311,7 @@ class TrainConfig:
                 "extent_along",
                 "extent_across",
                 "see_behind",
-                "net_width",
-                "net_features",
-                "net_kernel_along",
-                "net_stride_along",
+                *NET_FIELDS,
                 "k_nearest",
             )
         }

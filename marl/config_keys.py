@@ -13,6 +13,10 @@ import math
 import re
 from typing import Any
 
+#: The learner fields that size its network (``marl.networks.make_network``); a checkpoint's
+#: ``grid_key`` holds them.
+NET_FIELDS = ("net_width", "net_features", "net_kernel_along", "net_stride_along")
+
 #: flat name -> path of the setting in ``TrainConfig`` (attribute names; an integer indexes a
 #: tuple). In the order the flat config always had (messages list the keys in it).
 FLAT: dict[str, tuple] = {
@@ -75,10 +79,7 @@ FLAT: dict[str, tuple] = {
             "training",
             "n_iterations",
             "store",
-            "net_width",
-            "net_features",
-            "net_kernel_along",
-            "net_stride_along",
+            *NET_FIELDS,
             "episodes",
             "prefill_episodes",
             "buffer_size",

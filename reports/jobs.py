@@ -94,13 +94,10 @@ def run_job(job: TrainJob | EvalJob, log=None) -> dict[str, Any]:
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     if isinstance(job, TrainJob):
         from socialdrive.marl.config import load_config
+        from socialdrive.marl.training import trainer
 
         cfg = load_config(profile=job.profile, overrides=dict(job.overrides))
-        if cfg.learner.algorithm == "a2c":
-            from socialdrive.marl.a2c import train
-        else:
-            from socialdrive.marl.ddqn import train
-        result = train(cfg, job.run_dir, init_from=job.init_from, progress=False, log=log)
+        result = trainer(cfg)(cfg, job.run_dir, init_from=job.init_from, progress=False, log=log)
     else:
         from socialdrive.marl.evaluate import evaluate
 

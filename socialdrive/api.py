@@ -358,6 +358,7 @@ def train(
     4
     """
     from socialdrive.marl.config import load_config
+    from socialdrive.marl.training import trainer
 
     if profile is None and config is None:
         profile = "smoke"
@@ -366,11 +367,7 @@ def train(
         path=config,
         overrides=dict(overrides) if isinstance(overrides, Mapping) else list(overrides or ()),
     )
-    if cfg.learner.algorithm == "a2c":
-        from socialdrive.marl.a2c import train as _train
-    else:
-        from socialdrive.marl.ddqn import train as _train
-    return _train(cfg, out, init_from=init_from, progress=progress, log=log or (lambda m: None), device=device)
+    return trainer(cfg)(cfg, out, init_from=init_from, progress=progress, log=log or (lambda m: None), device=device)
 
 
 def evaluate(

@@ -82,52 +82,40 @@ def _pct(x):
 def run(args) -> int:
     from ._common import scenario_arguments
 
-    if args.av_policy is not None:
-        from socialdrive.reports.simulate import evaluate_scripted
-
-        changes = scenario_arguments(args)
-        s = evaluate_scripted(
-            args.av_policy,
-            checkpoint=args.checkpoint,
-            scenario=args.scenario,
-            behavior=args.behavior,
-            presets=args.presets,
-            layout=changes.pop("layout", None),
-            episodes=args.episodes,
-            seed=args.seed,
-            backend=args.backend,
-            num_envs=args.num_envs,
-            episodes_out=args.episodes_out,
-            n_avs=args.n_avs,
-            n_hvs=args.n_hvs,
-            **changes,
-        )
-    elif not args.checkpoint:
+    if args.av_policy is None and not args.checkpoint:
         raise ValueError(
             "evaluate needs --checkpoint RUN (a trained run) or --av-policy (idle, faster, slower, idm, guide)"
         )
+    changes = scenario_arguments(args)
+    # the settings a trained run's network and scripted AVs are evaluated under alike
+    settings = dict(
+        scenario=args.scenario,
+        behavior=args.behavior,
+        presets=args.presets,
+        layout=changes.pop("layout", None),
+        episodes=args.episodes,
+        seed=args.seed,
+        backend=args.backend,
+        num_envs=args.num_envs,
+        episodes_out=args.episodes_out,
+        n_avs=args.n_avs,
+        n_hvs=args.n_hvs,
+    )
+    if args.av_policy is not None:
+        from socialdrive.reports.simulate import evaluate_scripted
+
+        s = evaluate_scripted(args.av_policy, checkpoint=args.checkpoint, **settings, **changes)
     else:
         from socialdrive.marl.evaluate import evaluate
 
-        changes = scenario_arguments(args)
         s = evaluate(
             args.checkpoint,
-            scenario=args.scenario,
-            behavior=args.behavior,
-            episodes=args.episodes,
             safe_th=args.safe_th,
-            backend=args.backend,
-            seed=args.seed,
-            num_envs=args.num_envs,
             progress=args.progress,
-            presets=args.presets,
-            n_avs=args.n_avs,
-            n_hvs=args.n_hvs,
             coordination=args.safety_coordination,
-            layout=changes.pop("layout", None),
             device=args.device,
-            episodes_out=args.episodes_out,
             scenario_changes=changes,
+            **settings,
         )
     if args.json:
         print(json.dumps(s, sort_keys=True, default=float))

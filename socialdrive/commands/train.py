@@ -32,14 +32,12 @@ def add_arguments(parser):
 
 def run(args) -> int:
     from socialdrive.marl.config import load_config
+    from socialdrive.marl.ddqn import TrainingDiverged
+    from socialdrive.marl.training import trainer
 
     cfg = load_config(profile=args.profile, path=args.config, overrides=args.overrides)
-    if cfg.learner.algorithm == "a2c":
-        from socialdrive.marl.a2c import TrainingDiverged, train
-    else:
-        from socialdrive.marl.ddqn import TrainingDiverged, train
     try:
-        summary = train(
+        summary = trainer(cfg)(
             cfg,
             args.out,
             init_from=args.init_from,
