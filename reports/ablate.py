@@ -32,7 +32,7 @@ from . import figures, stats
 from .ablation_grid import DERIVED, METRICS, AblationGrid, Metric, axis_label, column, load_grid
 from .html import Figure, Section, write_report
 from .results import relative_paths, write_table
-from .runner import Runner
+from .runner import Runner, cell_ray_options, run_meta
 from .specs import EVAL_OPTIONS, REPO_ROOT, EvalSpec, TrainSpec
 from .studies.common import Context
 
@@ -438,14 +438,11 @@ def run_ablation(
     Ray session (``ray_options``, a ``calibration.ray_session.RayOptions``; docs/ray.md), opened
     before anything is written, so Ray missing or a cluster that does not answer leaves ``out``
     untouched. Returns paths and counts."""
-    import dataclasses
-
-    from socialdrive.calibration.ray_session import RayOptions, scope
+    from socialdrive.calibration.ray_session import scope
 
     t0 = time.time()
     grid = load_grid(grid_file, profile)  # every grid mistake surfaces here, before anything runs
-    if executor not in ("local", "ray"):
-        raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
+    ray_options = cell_ray_options(executor, ray_options, ray_address)
     if workers is not None and int(workers) < 1:
         raise ValueError(f"--workers {workers} must be >= 1")
     workers = int(workers or grid.settings.get("workers", 1))
@@ -453,28 +450,11 @@ def run_ablation(
         default = Path(grid.settings["reuse_runs"])
         default = default if default.is_absolute() else REPO_ROOT / default
         reuse_runs = default if default.is_dir() else None
-    ray_options = ray_options or RayOptions()
-    if ray_address:
-        ray_options = dataclasses.replace(ray_options, address=ray_address)
-    if executor == "ray" and run_cells:
-        with scope(executor, ray_options, num_cpus=workers):  # connected (or failed) before anything is written
-            return _run_and_report(
-                grid,
-                grid_file,
-                out,
-                profile,
-                workers,
-                executor,
-                ray_options,
-                reuse_runs,
-                progress,
-                backend,
-                run_cells,
-                t0,
-            )
-    return _run_and_report(
-        grid, grid_file, out, profile, workers, executor, ray_options, reuse_runs, progress, backend, run_cells, t0
-    )
+    # the Ray session (for cells to run on Ray) connected, or failed, before anything is written
+    with scope(executor if run_cells else "local", ray_options, num_cpus=workers):
+        return _run_and_report(
+            grid, grid_file, out, profile, workers, executor, ray_options, reuse_runs, progress, backend, run_cells, t0
+        )
 
 
 def _run_and_report(
@@ -559,18 +539,14 @@ def _run_and_report(
         failures,
     )
     timings = clock.finish(counts)
-    meta = {
+    facts = {
         "grid": str(grid_file),
         "profile": grid.profile,
         "cells with results": len(pooled),
         "evaluation episodes": int(df["episodes"].sum()) if not df.empty else 0,
         "trainings": len(trainings),
-        "workers": workers,
-        "wall time (all invocations)": f"{timings['total_wall_s']:.0f} s",
-        "command": command,
     }
-    if failures:
-        meta["failures"] = f"{len(failures)} (see failures.json)"
+    meta = run_meta(facts, workers, timings, command, failures)
     index, md = write_report([sec], out, title=f"socialdrive ablation — {grid.title}", meta=meta)
     return {
         "index": str(index),

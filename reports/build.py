@@ -38,24 +38,18 @@ def build_report(
     ``train_overrides``: flat training settings for every cell, on top of the grids' own.
     ``executor="ray"``: every cell and the calibration sweep run in one Ray session
     (``ray_options``; docs/ray.md), opened before anything is written."""
-    import dataclasses
-
-    from socialdrive.calibration.ray_session import RayOptions, scope
+    from socialdrive.calibration.ray_session import scope
     from socialdrive.traffic.presets import write_json_atomic
 
     from .html import write_report
-    from .runner import Runner
+    from .runner import Runner, cell_ray_options, run_meta
     from .seeds import check_seeds, pool_seeds, seed_note, seed_table, with_seeds
     from .specs import REPO_ROOT
     from .studies import STUDY_CLASSES
     from .studies.common import Context
 
     check_profile(profile)
-    if executor not in ("local", "ray"):
-        raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
-    ray_options = ray_options or RayOptions()
-    if ray_address:
-        ray_options = dataclasses.replace(ray_options, address=ray_address)
+    ray_options = cell_ray_options(executor, ray_options, ray_address)
     # the Ray session (if any) is open before anything is written
     with scope(executor if run_cells else "local", ray_options, num_cpus=workers or None):
         t0 = time.time()
@@ -147,17 +141,13 @@ def build_report(
         wall = time.time() - t0
         timings = clock.finish(counts)
 
-        meta = {
+        facts = {
             "profile": profile,
             "studies": ", ".join(studies),
             "cells with results": n_cells,
             "evaluation episodes": n_episodes,
-            "workers": workers,
-            "wall time (all invocations)": f"{timings['total_wall_s']:.0f} s",
-            "command": command,
         }
-        if failures:
-            meta["failures"] = f"{len(failures)} (see failures.json)"
+        meta = run_meta(facts, workers, timings, command, failures)
         index, md = write_report(sections, out, title=f"socialdrive report — {profile} profile", meta=meta)
         return {
             "index": str(index.resolve()),

@@ -50,6 +50,31 @@ MANIFEST_SCHEMA = "socialdrive/report-results"
 MANIFEST_VERSION = 1
 
 
+def cell_ray_options(
+    executor: str, ray_options: RayOptions | None = None, ray_address: str | None = None
+) -> RayOptions:
+    """The Ray options of a report's or an ablation's cells (``ray_address``, when given, over
+    theirs), once ``executor`` is checked: local or ray."""
+    if executor not in ("local", "ray"):
+        raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
+    options = ray_options or RayOptions()
+    return dataclasses.replace(options, address=ray_address) if ray_address else options
+
+
+def run_meta(facts: dict[str, Any], workers: int, timings: dict, command: str, failures: Sequence[str]) -> dict:
+    """The header of a report's page: ``facts`` about its cells, then how they ran (workers, the
+    wall time of all invocations, the command) and how many failed."""
+    meta = {
+        **facts,
+        "workers": workers,
+        "wall time (all invocations)": f"{timings['total_wall_s']:.0f} s",
+        "command": command,
+    }
+    if failures:
+        meta["failures"] = f"{len(failures)} (see failures.json)"
+    return meta
+
+
 @dataclass
 class RunReport:
     """What a ``Runner.run`` did: counts and the failures (task, message)."""

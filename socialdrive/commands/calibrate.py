@@ -93,20 +93,13 @@ def add_arguments(parser):
         metavar="FILE.toml",
         help="parameter space: [ranges] field = [low, high], [fixed] field = value",
     )
-    parser.add_argument(
-        "--range",
-        action="append",
-        default=[],
-        metavar="FIELD=LOW:HIGH",
-        help="vary a field over [LOW, HIGH] (repeatable; overrides --space)",
-    )
-    parser.add_argument(
-        "--fix",
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help="hold a field at VALUE (repeatable; overrides --space)",
-    )
+    for flag, metavar, what in (
+        ("--range", "FIELD=LOW:HIGH", "vary a field over [LOW, HIGH]"),
+        ("--fix", "FIELD=VALUE", "hold a field at VALUE"),
+    ):
+        parser.add_argument(
+            flag, action="append", default=[], metavar=metavar, help=f"{what} (repeatable; overrides --space)"
+        )
     # the protocol's numeric settings, each with its default from Protocol()
     for flag, field, kind, what in (
         ("--probes", "n_probes", int, "probe HVs carrying the sample"),
@@ -143,6 +136,37 @@ def add_arguments(parser):
     parser.add_argument("--chunk", type=int, default=None, help="samples per task (default: 32 fast, 1 highway)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+
+
+#: the keys of ``calibrate --from-tracks --json``, in this order
+TRACKS_JSON_KEYS = (
+    "dir",
+    "drivers",
+    "episodes",
+    "class_counts",
+    "presets",
+    "spread",
+    "prior",
+    "identified_share",
+    "identified_count",
+    "median_rmspe",
+    "median_stability",
+    "uncertain_classes",
+    "seconds",
+)
+#: the keys of ``calibrate --json`` (a sweep), in this order
+SWEEP_JSON_KEYS = (
+    "dir",
+    "simulated",
+    "skipped",
+    "seconds",
+    "samples_per_minute",
+    "workers",
+    "executor",
+    "class_counts",
+    "axis_class_counts",
+    "validation",
+)
 
 
 def _print_json(result: dict, keys) -> None:
@@ -212,24 +236,7 @@ def run_from_tracks(args) -> int:
         progress=not args.no_progress,
     )
     if args.json:
-        _print_json(
-            result,
-            (
-                "dir",
-                "drivers",
-                "episodes",
-                "class_counts",
-                "presets",
-                "spread",
-                "prior",
-                "identified_share",
-                "identified_count",
-                "median_rmspe",
-                "median_stability",
-                "uncertain_classes",
-                "seconds",
-            ),
-        )
+        _print_json(result, TRACKS_JSON_KEYS)
         return 0
     counts = result["class_counts"]
     print(
@@ -270,21 +277,7 @@ def run(args) -> int:
         ray_options=options,
     )
     if args.json:
-        _print_json(
-            result,
-            (
-                "dir",
-                "simulated",
-                "skipped",
-                "seconds",
-                "samples_per_minute",
-                "workers",
-                "executor",
-                "class_counts",
-                "axis_class_counts",
-                "validation",
-            ),
-        )
+        _print_json(result, SWEEP_JSON_KEYS)
         return 0
     if result["simulated"]:
         print(
