@@ -76,6 +76,16 @@ class CLIBackend:
             episodes_out=str(log.with_suffix(".parquet")),
         )
 
+    @staticmethod
+    def take_result(job: EvalJob) -> dict[str, Any]:
+        """The result the job wrote, read back and its file removed (the runner keeps the result in
+        evals/KEY.json)."""
+        result = Path(job.result_path)
+        try:
+            return json.loads(result.read_text())
+        finally:
+            result.unlink(missing_ok=True)
+
     def train(self, spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> None:
         job = self.train_job(spec, run_dir, init_dir)
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -84,8 +94,4 @@ class CLIBackend:
     def evaluate(self, spec: EvalSpec, run_dir: Path, log: Path) -> dict[str, Any]:
         job = self.eval_job(spec, run_dir, log)
         self._run(write_job(job, log.with_suffix(".job.json")), log)
-        result = Path(job.result_path)
-        try:
-            return json.loads(result.read_text())
-        finally:
-            result.unlink(missing_ok=True)  # the runner keeps the result in evals/KEY.json
+        return self.take_result(job)

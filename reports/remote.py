@@ -18,7 +18,6 @@ cell (``max_calls=1``), which keeps the isolation a process per cell gives the l
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import socket
 import sys
@@ -95,11 +94,7 @@ class JobBackend:
         run_job(job, log=self._log(log, job))
         # the result as the local pool's CLIBackend reads it back (JSON, sorted keys), so evals/KEY.json
         # and the results tables come out the same, column order included
-        result = Path(job.result_path)
-        try:
-            return json.loads(result.read_text())
-        finally:
-            result.unlink(missing_ok=True)  # the runner keeps the result in evals/KEY.json
+        return CLIBackend.take_result(job)
 
 
 def run_cell(

@@ -392,6 +392,11 @@ SEED_BOOTSTRAP_RESAMPLES = 10000
 SEED_BOOTSTRAP_SEED = 20261218
 
 
+def _finite(per_network: Sequence[float]) -> np.ndarray:
+    """The per-network figures that exist (None and NaN: a network without that figure)."""
+    return np.asarray([x for x in per_network if x is not None and np.isfinite(x)], dtype=float)
+
+
 def seed_level_ci(
     per_network: Sequence[float],
     level: float = 0.95,
@@ -411,7 +416,7 @@ def seed_level_ci(
     >>> seed_level_ci([0.2])
     (0.2, 0.2, 0.2)
     """
-    v = np.asarray([x for x in per_network if x is not None and np.isfinite(x)], dtype=float)
+    v = _finite(per_network)
     if v.size == 0:
         return (float("nan"), float("nan"), float("nan"))
     lo, hi = percentile_interval(resampled_means(v, np.random.default_rng(seed), resamples), level)
@@ -431,8 +436,7 @@ def seed_level_difference_ci(
     >>> seed_level_difference_ci([1.0, 1.0], [0.0, 0.0])
     (1.0, 1.0, 1.0)
     """
-    va = np.asarray([x for x in a if x is not None and np.isfinite(x)], dtype=float)
-    vb = np.asarray([x for x in b if x is not None and np.isfinite(x)], dtype=float)
+    va, vb = _finite(a), _finite(b)
     if va.size == 0 or vb.size == 0:
         return (float("nan"), float("nan"), float("nan"))
     rng = np.random.default_rng(seed)

@@ -9,10 +9,7 @@ from __future__ import annotations
 import json
 import time
 
-from . import single_thread
-
-N_AVS, N_HVS = 4, 18
-SIM_HZ, POLICY_HZ = 15, 1
+from . import N_AVS, N_HVS, POLICY_HZ, SIM_HZ, single_thread, traffic_settings
 
 
 def _time_steps(env, steps: int, action, seed: int = 0) -> float:
@@ -49,13 +46,7 @@ def measure(steps: int) -> dict:
     from socialdrive.traffic import make_env
 
     idle = (1,) * N_AVS
-    results = {
-        "n_avs": N_AVS,
-        "n_hvs": N_HVS,
-        "simulation_frequency": SIM_HZ,
-        "policy_frequency": POLICY_HZ,
-        "steps": steps,
-    }
+    results = {**traffic_settings(), "steps": steps}
     stock = stock_env()
     results["stock_highway_v0_steps_per_s"] = _time_steps(stock, steps, idle)
     stock.close()

@@ -20,10 +20,8 @@ import tracemalloc
 
 import numpy as np
 
-from . import single_thread
+from . import N_AVS, N_HVS, POLICY_HZ, SIM_HZ, single_thread, traffic_settings
 
-N_AVS, N_HVS = 4, 18
-SIM_HZ, POLICY_HZ = 15, 1
 SCENARIO, BEHAVIOR = "merge", "moderate"
 ROUNDS = 3
 
@@ -96,15 +94,7 @@ def fast_peak_memory(num_envs: int, steps: int) -> float:
 def measure(quick: bool = False) -> dict:
     single_thread()
     s = lambda full, short: short if quick else full  # noqa: E731
-    r = {
-        "scenario": SCENARIO,
-        "behavior": BEHAVIOR,
-        "n_avs": N_AVS,
-        "n_hvs": N_HVS,
-        "simulation_frequency": SIM_HZ,
-        "policy_frequency": POLICY_HZ,
-        "cpu_count": os.cpu_count(),
-    }
+    r = {"scenario": SCENARIO, "behavior": BEHAVIOR, **traffic_settings(), "cpu_count": os.cpu_count()}
     timers = {
         "stock_highway_v0": (StockTimer(), s(20, 5)),
         "highway_backend": (SimulatorTimer("highway", 1), s(20, 5)),
