@@ -75,6 +75,21 @@ def add_arguments(parser):
     add_device_argument(parser, "where the network runs (auto: CUDA when present)")
 
 
+#: the flags both kinds of evaluation take, as their keyword arguments
+SHARED_FLAGS = (
+    "scenario",
+    "behavior",
+    "presets",
+    "episodes",
+    "seed",
+    "backend",
+    "num_envs",
+    "episodes_out",
+    "n_avs",
+    "n_hvs",
+)
+
+
 def _pct(x):
     return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}"
 
@@ -87,20 +102,9 @@ def run(args) -> int:
             "evaluate needs --checkpoint RUN (a trained run) or --av-policy (idle, faster, slower, idm, guide)"
         )
     changes = scenario_arguments(args)
-    # the settings a trained run's network and scripted AVs are evaluated under alike
-    settings = dict(
-        scenario=args.scenario,
-        behavior=args.behavior,
-        presets=args.presets,
-        layout=changes.pop("layout", None),
-        episodes=args.episodes,
-        seed=args.seed,
-        backend=args.backend,
-        num_envs=args.num_envs,
-        episodes_out=args.episodes_out,
-        n_avs=args.n_avs,
-        n_hvs=args.n_hvs,
-    )
+    # the flags a trained run's network and scripted AVs are evaluated under alike, by name
+    settings = {k: getattr(args, k) for k in SHARED_FLAGS}
+    settings["layout"] = changes.pop("layout", None)
     if args.av_policy is not None:
         from socialdrive.reports.simulate import evaluate_scripted
 
