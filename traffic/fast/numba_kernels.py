@@ -184,43 +184,41 @@ def _sat(xa, ya, ca, sa, la, wa, dxa, dya, xb, yb, cb, sb, lb, wb, dxb, dyb, ax,
 
 
 @_njit
+def _may_touch(b, i, j, x, y, speed, diagonal, dt):
+    """highway-env's pre-check for objects ``i``, ``j`` of slot ``b``: not ``norm(p_j - p_i) >
+    reach``, after a cheap rejection on squared distances (a superset of the exact test, which
+    the numpy path applies to every pair as well)."""
+    dx = x[b, j] - x[b, i]
+    dy = y[b, j] - y[b, i]
+    r = (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt
+    if dx * dx + dy * dy > (abs(r) + 1e-6) ** 2:
+        return False
+    return not (np.sqrt(_dot2(dx, dy, dx, dy)) > r)
+
+
+@_njit
 def _close_pairs(b, x, y, speed, present, diagonal, n_vehicles, dt, first, second):
-    """The pairs of present objects of slot ``b`` that may touch within the step (highway-env's
-    pre-check ``norm(p_j - p_i) > reach`` fails), in ``ScenarioRoad.step``'s order: vehicle pairs
-    (i < j) row by row, then each object against the vehicles in order. Written into ``first`` /
-    ``second``; returns their number."""
+    """The pairs of present objects of slot ``b`` that may touch within the step (``_may_touch``),
+    in ``ScenarioRoad.step``'s order: vehicle pairs (i < j) row by row, then each object against
+    the vehicles in order. Written into ``first`` / ``second``; returns their number."""
     nt = x.shape[1]
     m = 0
     for i in range(n_vehicles):
         if not present[b, i]:
             continue
         for j in range(i + 1, n_vehicles):
-            if not present[b, j]:
-                continue
-            dx = x[b, j] - x[b, i]
-            dy = y[b, j] - y[b, i]
-            # Cheap rejection first (a superset of the exact test below).
-            r = (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt
-            if dx * dx + dy * dy > (abs(r) + 1e-6) ** 2:
-                continue
-            if np.sqrt(_dot2(dx, dy, dx, dy)) > r:
-                continue
-            first[m] = i
-            second[m] = j
-            m += 1
+            if present[b, j] and _may_touch(b, i, j, x, y, speed, diagonal, dt):
+                first[m] = i
+                second[m] = j
+                m += 1
     for j in range(n_vehicles, nt):
         if not present[b, j]:
             continue
         for i in range(n_vehicles):
-            if not present[b, i]:
-                continue
-            dx = x[b, j] - x[b, i]
-            dy = y[b, j] - y[b, i]
-            if np.sqrt(_dot2(dx, dy, dx, dy)) > (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt:
-                continue
-            first[m] = i
-            second[m] = j
-            m += 1
+            if present[b, i] and _may_touch(b, i, j, x, y, speed, diagonal, dt):
+                first[m] = i
+                second[m] = j
+                m += 1
     return m
 
 
@@ -305,56 +303,34 @@ def _separated(xa, ya, ca, sa, la, wa, dxa, dya, xb, yb, cb, sb, lb, wb, dxb, dy
 
 
 @_njit
+def _box(b, i, x, y, cos_h, sin_h, speed, length, width, dt):
+    """Object ``i`` of slot ``b`` as ``_separated`` and ``_sat`` take each rectangle: centre,
+    heading (cos, sin), length, width and displacement over the step [m]."""
+    return (
+        x[b, i],
+        y[b, i],
+        cos_h[b, i],
+        sin_h[b, i],
+        length[i],
+        width[i],
+        speed[b, i] * cos_h[b, i] * dt,
+        speed[b, i] * sin_h[b, i] * dt,
+    )
+
+
+@_njit
 def _pair(
     b, i, j, x, y, cos_h, sin_h, speed, length, width, dt, crashed, impact, impact_x, impact_y, ax, ay, bx, by, obstacle
 ):
     """Objects ``i`` and ``j`` of slot ``b``: the exact separating-axis test unless plain
     arithmetic already separates them (``_separated``); an intersection crashes both, a predicted
     one writes the impact (all of it to ``i`` against an ``obstacle``, else half each)."""
-    # Each object's displacement over the step [m].
-    dxa, dya = speed[b, i] * cos_h[b, i] * dt, speed[b, i] * sin_h[b, i] * dt
-    dxb, dyb = speed[b, j] * cos_h[b, j] * dt, speed[b, j] * sin_h[b, j] * dt
-    if _separated(
-        x[b, i],
-        y[b, i],
-        cos_h[b, i],
-        sin_h[b, i],
-        length[i],
-        width[i],
-        dxa,
-        dya,
-        x[b, j],
-        y[b, j],
-        cos_h[b, j],
-        sin_h[b, j],
-        length[j],
-        width[j],
-        dxb,
-        dyb,
-    ):
-        return
-    inter, will, tx, ty = _sat(
-        x[b, i],
-        y[b, i],
-        cos_h[b, i],
-        sin_h[b, i],
-        length[i],
-        width[i],
-        dxa,
-        dya,
-        x[b, j],
-        y[b, j],
-        cos_h[b, j],
-        sin_h[b, j],
-        length[j],
-        width[j],
-        dxb,
-        dyb,
-        ax,
-        ay,
-        bx,
-        by,
+    pair = _box(b, i, x, y, cos_h, sin_h, speed, length, width, dt) + _box(
+        b, j, x, y, cos_h, sin_h, speed, length, width, dt
     )
+    if _separated(*pair):
+        return
+    inter, will, tx, ty = _sat(*(pair + (ax, ay, bx, by)))
     if will:
         if obstacle:
             impact[b, i] = True
