@@ -13,6 +13,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
+from .metrics import episode_metrics
 from .scenarios import RoadLayout
 
 #: The AV meta-actions (paper, equation action_space), as in highway-env's DiscreteMetaAction.
@@ -60,6 +61,13 @@ class TrafficState:
     length: float = 5.0
     width: float = 2.0
     mission_decision_time: np.ndarray | None = None
+
+    @classmethod
+    def from_speed_heading(cls, speed: np.ndarray, heading: np.ndarray, **rest: Any) -> "TrafficState":
+        """The state whose velocity components follow from each vehicle's speed and heading,
+        ``vx = v cos(heading)``, ``vy = v sin(heading)`` (the kinematic bicycle model both backends
+        integrate); ``rest``: every other field."""
+        return cls(vx=speed * np.cos(heading), vy=speed * np.sin(heading), speed=speed, heading=heading, **rest)
 
     @property
     def num_envs(self) -> int:
@@ -115,6 +123,35 @@ class StepInfo:
     final_state: list[TrafficState | None]
     episode_metrics: list[dict[str, Any] | None]
     trajectories: list[Any] = field(default_factory=list)
+
+
+class EpisodeEnds:
+    """The episodes that end in one batched step, collected slot by slot into its ``StepInfo``:
+    each ended slot's final state, its ``episode_metrics`` and (when recording) its Trajectory.
+    Both backends report their episode ends through it, so they hand out the same fields."""
+
+    def __init__(self, num_envs: int, record: bool):
+        self.record = record
+        self.final_state: list[TrafficState | None] = [None] * num_envs
+        self.metrics: list[dict[str, Any] | None] = [None] * num_envs
+        self.trajectories: list[Any] = [None] * num_envs
+
+    def add(self, b: int, final_state: TrafficState, trajectory) -> None:
+        """Slot ``b``'s episode ended in ``final_state``, recorded as ``trajectory``."""
+        self.final_state[b] = final_state
+        self.metrics[b] = episode_metrics(trajectory)
+        if self.record:
+            self.trajectories[b] = trajectory
+
+    def info(self, terminated: np.ndarray, truncated: np.ndarray) -> StepInfo:
+        """The step's ``StepInfo`` (trajectories only when recording)."""
+        return StepInfo(
+            terminated=terminated,
+            truncated=truncated,
+            final_state=self.final_state,
+            episode_metrics=self.metrics,
+            trajectories=self.trajectories if self.record else [],
+        )
 
 
 class BatchedSimulator(Protocol):

@@ -47,12 +47,11 @@ that rounding difference can, rarely, flip a discrete decision many seconds late
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
 from ..checks import check_int
-from ..metrics import episode_metrics
 from ..option_checks import av_crash_ends, mission_crash_ends
 from ..options import ScenarioOptions
 from ..params import FIELD_RANGES, DriverParams
@@ -60,7 +59,7 @@ from ..presets import AV_DRIVER_PARAMS
 from ..presets import paper as paper_presets
 from ..scenarios import resolve_behavior, resolve_seed
 from ..starts import episode_start
-from ..state import StepInfo, TrafficState, check_actions, episode_rng
+from ..state import EpisodeEnds, StepInfo, TrafficState, check_actions, episode_rng
 from ..trajectory import Trajectory
 from . import kernels as K
 from .decisions import DecisionRules, speed_to_index
@@ -254,26 +253,14 @@ class FastSimulator(DecisionRules):
         truncated = ~terminated & (s.steps >= self.max_steps)
         state = self._observe(np.arange(B))
         ended = np.nonzero(terminated | truncated)[0]
-        final_state: list[TrafficState | None] = [None] * B
-        metrics: list[dict[str, Any] | None] = [None] * B
-        trajectories: list[Any] = [None] * B
+        ends = EpisodeEnds(B, self.record)
         for b in ended:
-            final_state[b] = state.slot(b)
-            traj = self._trajectory(b)
-            metrics[b] = episode_metrics(traj)
-            if self.record:
-                trajectories[b] = traj
+            ends.add(b, state.slot(b), self._trajectory(b))
             self._start_episode(b, self._next_episode)
             self._next_episode += 1
         if len(ended):
             state = self._observe(ended)
-        return state, StepInfo(
-            terminated=terminated,
-            truncated=truncated,
-            final_state=final_state,
-            episode_metrics=metrics,
-            trajectories=trajectories if self.record else [],
-        )
+        return state, ends.info(terminated, truncated)
 
     def _integrate(self) -> None:
         """``IDMVehicle.step`` / ``Vehicle.step`` of every present vehicle; then its lane."""

@@ -130,13 +130,11 @@ class FastState:
         speed = self.speed[sl].copy()
         heading = self.heading[sl].copy()
         present = self.present[sl].copy()
-        return TrafficState(
+        return TrafficState.from_speed_heading(
+            speed,
+            heading,
             x=self.x[sl].copy(),
             y=self.y[sl].copy(),
-            vx=speed * np.cos(heading),
-            vy=speed * np.sin(heading),
-            speed=speed,
-            heading=heading,
             lane=np.where(present, self.lane[sl], -1),
             target_lane=np.where(present, self.target[sl], -1),
             present=present,

@@ -374,13 +374,11 @@ class ScenarioEnv(AbstractEnv):
                 target_speed[0, i] = v.target_speed
         is_av = np.arange(n) < self.n_avs
         is_mission = np.array([v is self.mission_vehicle for v in self.vehicles], dtype=bool)
-        return TrafficState(
+        return TrafficState.from_speed_heading(
+            speed,
+            heading,
             x=x,
             y=y,
-            vx=speed * np.cos(heading),
-            vy=speed * np.sin(heading),
-            speed=speed,
-            heading=heading,
             lane=lane,
             target_lane=target_lane,
             present=present,

@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Mapping
 
 import numpy as np
 
 from ..checks import check_choice, check_int
 from ..kinds import scenario_type
-from ..metrics import episode_metrics
 from ..params import DriverParams
 from ..scenarios import resolve_seed
-from ..state import StepInfo, TrafficState, check_actions
+from ..state import EpisodeEnds, StepInfo, TrafficState, check_actions
 from .env import ScenarioEnv, env_class
 
 
@@ -76,30 +75,18 @@ class HighwaySimulator:
         B = self.num_envs
         terminated = np.zeros(B, dtype=bool)
         truncated = np.zeros(B, dtype=bool)
-        final_state: list[TrafficState | None] = [None] * B
-        metrics: list[dict[str, Any] | None] = [None] * B
-        trajectories: list[Any] = [None] * B
+        ends = EpisodeEnds(B, self.record)
         states = []
         for b, env in enumerate(self.envs):
             env.step(None if actions is None else tuple(int(x) for x in actions[b]))
             terminated[b], truncated[b] = env.episode_terminated, env.episode_truncated
             if terminated[b] or truncated[b]:
-                final_state[b] = env.traffic_state()
-                trajectory = env.trajectory()
-                metrics[b] = episode_metrics(trajectory)
-                if self.record:
-                    trajectories[b] = trajectory
+                ends.add(b, env.traffic_state(), env.trajectory())
                 env.reset(seed=self.seed, options={"episode": self._next_episode})
                 self._next_episode += 1
             states.append(env.traffic_state())
         self._state = TrafficState.stack(states)
-        return self._state, StepInfo(
-            terminated=terminated,
-            truncated=truncated,
-            final_state=final_state,
-            episode_metrics=metrics,
-            trajectories=trajectories if self.record else [],
-        )
+        return self._state, ends.info(terminated, truncated)
 
     def render(self, slot: int = 0):
         return self.envs[slot].render()
