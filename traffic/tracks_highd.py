@@ -16,21 +16,22 @@ from .tracks_io import (
     HIGHD_META_REQUIRED,
     HIGHD_RECORDING_REQUIRED,
     HIGHD_REQUIRED,
-    PARTIAL,
     TracksFileError,
     _check_codes,
     _check_counts,
     _check_duplicates,
+    _check_partial,
     _column,
     _convert,
     _hv_header,
+    _keep_rows,
+    _run_bounds,
     _where,
     _write,
     canonical_name,
     match_columns,
     read_columns,
     read_header,
-    run_starts,
 )
 
 
@@ -144,12 +145,10 @@ def _highd_meta(tracks_meta: Path, recording_meta: Path):
 
 def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -> dict[str, Any]:
     """A highD recording to a Trajectory Parquet file (module docstring)."""
-    import pyarrow as pa
     import pyarrow.compute as pc
 
     start = time.perf_counter()
-    if partial not in PARTIAL:
-        raise ValueError(f"partial={partial!r}; accepted: {', '.join(PARTIAL)}")
+    _check_partial(partial)
     tracks, tracks_meta, recording_meta = highd_files(paths)
     frame_rate, markings, meta_ids, meta_dir, num_frames, meta_class, location = _highd_meta(
         tracks_meta, recording_meta
@@ -161,7 +160,7 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
         raise TracksFileError(f"{_where(tracks, 2)}: the file has no data rows")
     table = table.take(pc.sort_indices(table, sort_keys=[("id", "ascending"), ("frame", "ascending")]))
     vid, frame, rows = _column(table, "id"), _column(table, "frame"), _column(table, "row")
-    starts = run_starts(vid)
+    starts, stops = _run_bounds(vid)
 
     def label(k: int) -> str:
         return f"vehicle {int(vid[starts[k]])}"
@@ -169,10 +168,8 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
     keep_rows = _check_duplicates(tracks, starts, frame, (_column(table, "x"), _column(table, "y")), rows, label)
     duplicates = int((~keep_rows).sum())
     if duplicates:
-        table = table.filter(pa.array(keep_rows))
-        vid, frame, rows = _column(table, "id"), _column(table, "frame"), _column(table, "row")
-        starts = run_starts(vid)
-    stops = np.r_[starts[1:], len(vid)]
+        table, vid, frame, rows = _keep_rows(keep_rows, table, vid, frame, rows)
+        starts, stops = _run_bounds(vid)
     counts = stops - starts
     ids = vid[starts]
     pos = {int(v): i for i, v in enumerate(meta_ids)}
@@ -205,11 +202,10 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
             )
     if not keep.all():
         row_keep = np.repeat(keep, counts)
-        table = table.filter(pa.array(row_keep))
-        vid, frame, w, h, cy = _column(table, "id"), _column(table, "frame"), w[row_keep], h[row_keep], cy[row_keep]
+        table, w, h, cy = _keep_rows(row_keep, table, w, h, cy)
+        vid, frame = _column(table, "id"), _column(table, "frame")
         ids, direction, m, counts = ids[keep], direction[keep], m[keep], counts[keep]
-        starts = run_starts(vid)
-        stops = np.r_[starts[1:], len(vid)]
+        starts, stops = _run_bounds(vid)
     if not len(vid):
         raise TracksFileError(f"{tracks.name}: no vehicle left (every vehicle misses rows; partial=keep keeps them)")
     sign = np.repeat(np.where(direction == 1, -1.0, 1.0), counts)

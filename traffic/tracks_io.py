@@ -283,6 +283,14 @@ def _column(table, name: str, fill=None) -> np.ndarray:
     return col.to_numpy(zero_copy_only=False)
 
 
+def _keep_rows(mask: np.ndarray, table, *arrays: np.ndarray) -> tuple:
+    """``table`` and its per-row ``arrays`` restricted to the rows where ``mask`` holds: how a
+    reader drops repeated rows and the vehicles it leaves out, keeping the arrays beside the table."""
+    import pyarrow as pa
+
+    return (table.filter(pa.array(mask)), *(a[mask] for a in arrays))
+
+
 # -- vehicles of a sorted table --------------------------------------------------------------------
 def run_starts(*keys: np.ndarray) -> np.ndarray:
     """Indices where any of the (equally long, sorted together) ``keys`` changes: run starts.
@@ -298,6 +306,13 @@ def run_starts(*keys: np.ndarray) -> np.ndarray:
     for k in keys:
         change[1:] |= k[1:] != k[:-1]
     return np.flatnonzero(change)
+
+
+def _run_bounds(*keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, stops) of the runs of ``keys`` (:func:`run_starts`): run ``k``, one vehicle of a
+    sorted table, is rows ``starts[k]:stops[k]``."""
+    starts = run_starts(*keys)
+    return starts, np.r_[starts[1:], len(keys[0])]
 
 
 # -- writing ---------------------------------------------------------------------------------------
@@ -503,6 +518,13 @@ def _check_duplicates(
             f"{int(max(rows[i], rows[i - 1]))}){hint}"
         )
     return ~repeat
+
+
+def _check_partial(partial: str) -> None:
+    """A ValueError unless ``partial`` (what to do with a vehicle short of its recorded row count)
+    is one of ``PARTIAL``; both readers check it before reading anything."""
+    if partial not in PARTIAL:
+        raise ValueError(f"partial={partial!r}; accepted: {', '.join(PARTIAL)}")
 
 
 def _check_counts(

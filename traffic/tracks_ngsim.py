@@ -21,16 +21,18 @@ from .tracks_io import (
     NGSIM_OPTIONAL,
     NGSIM_REQUIRED,
     NGSIM_TIME_ZONES,
-    PARTIAL,
     PERIOD_TOLERANCE,
     TracksFileError,
     _check_codes,
     _check_counts,
     _check_duplicates,
+    _check_partial,
     _column,
     _convert,
     _hv_header,
+    _keep_rows,
     _per_vehicle,
+    _run_bounds,
     _where,
     _write,
     canonical_name,
@@ -198,15 +200,14 @@ def import_ngsim(
 
     start = time.perf_counter()
     path, out = Path(path), Path(out)
-    if partial not in PARTIAL:
-        raise ValueError(f"partial={partial!r}; accepted: {', '.join(PARTIAL)}")
+    _check_partial(partial)
     data = _read_ngsim(path, {**NGSIM_REQUIRED, **NGSIM_OPTIONAL})
     mask = _select(path, data, location, period)
     table = data.table.filter(pa.array(mask)) if not mask.all() else data.table
     loc, per = data.loc[mask], data.period[mask]
     vid, frame, rows = _column(table, "vehicle_id"), _column(table, "frame_id"), _column(table, "row")
     local_x, local_y = _column(table, "local_x") * FEET, _column(table, "local_y") * FEET
-    starts = run_starts(loc, per, vid)
+    starts, stops = _run_bounds(loc, per, vid)
     label = _vehicle_label(data, vid, starts)
     hint = (
         ""
@@ -216,13 +217,11 @@ def import_ngsim(
     keep_rows = _check_duplicates(path, starts, frame, (local_x, local_y), rows, label, hint)
     duplicates = int((~keep_rows).sum())
     if duplicates:
-        table, loc, per, vid, frame, rows, local_x, local_y = (
-            a.filter(pa.array(keep_rows)) if a is table else a[keep_rows]
-            for a in (table, loc, per, vid, frame, rows, local_x, local_y)
+        table, loc, per, vid, frame, rows, local_x, local_y = _keep_rows(
+            keep_rows, table, loc, per, vid, frame, rows, local_x, local_y
         )
-        starts = run_starts(loc, per, vid)
+        starts, stops = _run_bounds(loc, per, vid)
         label = _vehicle_label(data, vid, starts)
-    stops = np.r_[starts[1:], len(vid)]
     counts = stops - starts
     total = None
     if "total_frames" in data.columns and table.column("total_frames").null_count == 0:
@@ -246,12 +245,11 @@ def import_ngsim(
     dir_v = _per_vehicle(path, direction, starts, counts, rows, label, data.columns.get("direction", "Direction"))
     if not keep.all():
         row_keep = np.repeat(keep, counts)
-        table, loc, per, vid, frame, rows, local_x, local_y, direction = (
-            a.filter(pa.array(row_keep)) if a is table else a[row_keep]
-            for a in (table, loc, per, vid, frame, rows, local_x, local_y, direction)
+        table, loc, per, vid, frame, rows, local_x, local_y, direction = _keep_rows(
+            row_keep, table, loc, per, vid, frame, rows, local_x, local_y, direction
         )
-        starts, counts, dir_v = run_starts(loc, per, vid), counts[keep], dir_v[keep]
-        stops = np.r_[starts[1:], len(vid)]
+        starts, stops = _run_bounds(loc, per, vid)
+        counts, dir_v = counts[keep], dir_v[keep]
     if not len(vid):
         raise TracksFileError(f"{_where(path)}: no vehicle left (every vehicle misses rows; partial=keep keeps them)")
     n = len(starts)
@@ -273,8 +271,7 @@ def import_ngsim(
     x = sign * local_y - length_row / 2.0  # Local_Y is the front bumper: the centre lies half a length behind
     y = sign * local_x
     # Frames unique over the file: each (location, period) block gets its own range.
-    block_starts = run_starts(loc, per)
-    block_stops = np.r_[block_starts[1:], len(vid)]
+    block_starts, block_stops = _run_bounds(loc, per)
     out_frame = np.empty(len(frame), dtype=np.int64)
     blocks, base = [], 0
     for a, b in zip(block_starts, block_stops):
@@ -378,7 +375,7 @@ def list_ngsim(path) -> dict[str, Any]:
     gt = _column(data.table, "global_time", fill=0) if has_time else None
     frame = _column(data.table, "frame_id")
     out: dict[str, Any] = {"file": path.name, "format": "ngsim", "rows": data.rows, "locations": {}}
-    for a, b in zip(run_starts(data.loc, data.period), np.r_[run_starts(data.loc, data.period)[1:], len(vid)]):
+    for a, b in zip(*_run_bounds(data.loc, data.period)):
         name = data.locations[data.loc[a]]
         p = int(data.period[a])
         entry = out["locations"].setdefault(name, {"periods": {}})
