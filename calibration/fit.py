@@ -55,6 +55,7 @@ from .protocol import (
     FEATURES,
     LATERAL_FEATURES,
     LONGITUDINAL_FEATURES,
+    TRAFFIC_FIGURES,
     Protocol,
     aggregate,
     score_trajectory,
@@ -64,7 +65,7 @@ from .protocol import (
 VALIDATION_SEEDS = 12
 CANDIDATES = 8  # samples per class tried as its representative
 SELECTION_SEEDS = 12  # fresh episodes on which the candidates are compared
-AGGREGATE_COLUMNS = (*FEATURES, "mean_speed", "lane_changes_per_vehicle_minute", "min_ttc", "crash_rate")
+AGGREGATE_COLUMNS = (*FEATURES, *TRAFFIC_FIGURES)
 #: the band-unit score columns of a fitted sweep's samples, and the class column of each
 SCORE_COLUMNS = {"score_lateral": "lateral", "score_longitudinal": "longitudinal", "score": "behavior"}
 

@@ -100,6 +100,8 @@ LATERAL_FEATURES = ("lane_change_rate", "cut_in_rate", "imposed_braking")
 #: lateral figures measured and pooled like the others but not in the lateral score (see above)
 REPORTED_FEATURES = ("sle_lane", "cut_ins_per_change", "braking_per_change")
 FEATURES = LONGITUDINAL_FEATURES + LATERAL_FEATURES + REPORTED_FEATURES
+#: the macroscopic figures of a sample beside its features (``score_trajectory``, ``aggregate``)
+TRAFFIC_FIGURES = ("mean_speed", "lane_changes_per_vehicle_minute", "min_ttc", "crash_rate")
 #: ``centrality.lateral_estimates`` column of each lateral feature
 LATERAL_COLUMNS = {
     "lane_change_rate": "lane_changes_per_min",

@@ -14,6 +14,7 @@ from socialdrive.traffic.atomic import atomic_write
 from socialdrive.traffic.params import FIELD_RANGES
 
 from .classifier import CLASSES
+from .protocol import LATERAL_FEATURES, LONGITUDINAL_FEATURES, TRAFFIC_FIGURES
 
 SYMBOLS = {
     "politeness": "sin φ_e",
@@ -153,18 +154,7 @@ def render(config, samples, clf, presets: Mapping, validation: Mapping, provenan
     ]
 
     sweep = samples[samples["role"] == "sweep"]
-    cols = (
-        "sle_l",
-        "sle_o",
-        "lane_change_rate",
-        "cut_in_rate",
-        "imposed_braking",
-        "sle_lane",
-        "mean_speed",
-        "lane_changes_per_vehicle_minute",
-        "min_ttc",
-        "crash_rate",
-    )
+    cols = (*LONGITUDINAL_FEATURES, *LATERAL_FEATURES, "sle_lane", *TRAFFIC_FIGURES)
     cols = tuple(c for c in cols if c in sweep)
     lines += [
         "## Samples per class (medians over the class's samples)",
