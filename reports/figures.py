@@ -38,6 +38,14 @@ def save_figure(fig, path: str | os.PathLike, dpi: int = DPI, tight: bool = True
         plt.close(fig)
 
 
+def error_extents(values: np.ndarray, lo, hi) -> np.ndarray:
+    """The (2, n) lengths of 95 % error bars below and above ``values`` from the interval's ends
+    ``lo``, ``hi``: never negative (an end on the wrong side draws no bar), 0 where unknown."""
+    below = np.clip(values - np.asarray(lo, dtype=float), 0, None)
+    above = np.clip(np.asarray(hi, dtype=float) - values, 0, None)
+    return np.nan_to_num(np.vstack([below, above]))
+
+
 def heatmap(
     matrix: pd.DataFrame,
     path,
@@ -144,12 +152,7 @@ def bars(
         g = df[df[group] == gval].set_index(category).reindex(cats)
         xs = np.arange(len(cats)) + (k - (len(grps) - 1) / 2) * width
         vals = g[y].to_numpy(float)
-        err = None
-        if lo and hi:
-            err = np.vstack(
-                [np.clip(vals - g[lo].to_numpy(float), 0, None), np.clip(g[hi].to_numpy(float) - vals, 0, None)]
-            )
-            err = np.nan_to_num(err)
+        err = error_extents(vals, g[lo], g[hi]) if lo and hi else None
         ax.bar(xs, np.nan_to_num(vals), width=width, yerr=err, capsize=3, label=str(gval))
     ax.set_xticks(range(len(cats)), [str(c) for c in cats])
     ax.set_xlabel(category)
@@ -186,10 +189,7 @@ def errorbars(df: pd.DataFrame, x: str, ys: Sequence[tuple[str, str, str, str]],
     d = df.sort_values(x)
     for ax, (col, lo, hi, label) in zip(axes[0], ys):
         v = d[col].to_numpy(float)
-        err = np.nan_to_num(
-            np.vstack([np.clip(v - d[lo].to_numpy(float), 0, None), np.clip(d[hi].to_numpy(float) - v, 0, None)])
-        )
-        ax.errorbar(d[x].to_numpy(float), v, yerr=err, marker="o", capsize=3)
+        ax.errorbar(d[x].to_numpy(float), v, yerr=error_extents(v, d[lo], d[hi]), marker="o", capsize=3)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .. import figures, stats
 from ..html import Figure, Section
-from .common import Plan, Study, checkpoint_or_train, domain, evaluation, mission_cells, speed_floor_note, with_ci
+from .common import Plan, Study, checkpoint_or_train, ci_column, domain, evaluation, mission_cells, speed_floor_note
 
 #: the section's introduction (the grid's weights and episode count filled in)
 INTRO = (
@@ -62,13 +62,7 @@ class Adaptation(Study, name="adaptation", title="Domain adaptation (H2)"):
                     ),
                 )
             )
-        ci = df.assign(
-            C=[with_ci(100 * r.crash_rate, 100 * r.crash_rate_lo, 100 * r.crash_rate_hi) for r in df.itertuples()],
-            DT=[
-                with_ci(r.distance_travelled_av, r.distance_travelled_av_lo, r.distance_travelled_av_hi, 4)
-                for r in df.itertuples()
-            ],
-        )
+        ci = df.assign(C=ci_column(df, "crash_rate", scale=100), DT=ci_column(df, "distance_travelled_av", 4))
         ci = ci[["train_domain", "test_domain", "episodes", "C", "DT"]].assign(**mission_cells(df))
         sec.tables.append(
             ctx.table(

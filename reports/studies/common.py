@@ -1,5 +1,5 @@
 """What the studies share: the plan and context of a study, and the helpers that turn a grid into
-cells (``train``, ``evaluation``) and results into the report's cells (``pct``, ``with_ci``, notes).
+cells (``train``, ``evaluation``) and results into the report's cells (``pct``, ``with_ci``, ``ci_text``, notes).
 
 Conventions: a domain is labelled ``"scenario, behavior"``; AV_S is marl's ``mode = "AV_S"``
 (phi = phi* of the training profile), AV_E is ``mode = "AV_E"`` (phi = 0), SAA ``mode = "SAA"``.
@@ -20,7 +20,7 @@ from socialdrive.traffic.scenarios import AV_TARGET_SPEEDS
 
 from ..html import Section, Table
 from ..runner import Runner
-from ..specs import REPO_ROOT, EvalSpec, TrainSpec
+from ..specs import EvalSpec, TrainSpec, repo_path
 
 try:
     import tomllib
@@ -83,8 +83,7 @@ def check_file(grid: dict, key: str, what: str) -> str | None:
     value = grid.get(key)
     if not value:
         return None
-    path = Path(value)
-    path = path if path.is_absolute() else REPO_ROOT / path
+    path = repo_path(value)
     if not path.exists():
         raise ValueError(
             f"grid {grid['grid_file']} [{grid['profile']}] refers to {what} {value!r} ({key}), which does not exist"
@@ -112,8 +111,7 @@ def checkpoint_or_train(grid: dict, label: str, **settings) -> TrainSpec:
     else a training."""
     ckpts = grid.get("checkpoints", {})
     if label in ckpts:
-        path = Path(ckpts[label])
-        path = path if path.is_absolute() else REPO_ROOT / path
+        path = repo_path(ckpts[label])
         if not (path / "config.json").exists():
             raise ValueError(
                 f"grid {grid['grid_file']} [{grid['profile']}] refers to checkpoint {ckpts[label]!r} "
@@ -165,6 +163,20 @@ def with_ci(v: float, lo: float, hi: float, digits: int = 3) -> str:
     return f"{v:.{digits}g} [{lo:.{digits}g}, {hi:.{digits}g}]"
 
 
+def ci_text(row, col: str, digits: int = 3, scale: float = 1.0) -> str:
+    """One result row's ``col`` with its 95 % interval (the ``col_lo``, ``col_hi`` columns) as the
+    tables print it, ``value [lo, hi]`` (``with_ci``); ``scale`` 100: a rate in %."""
+    return with_ci(scale * row[col], scale * row[f"{col}_lo"], scale * row[f"{col}_hi"], digits)
+
+
+def ci_column(df: pd.DataFrame, col: str, digits: int = 3, scale: float = 1.0) -> list[str]:
+    """``ci_text`` of every row of ``df``, in row order: a table column of figures with intervals."""
+    return [
+        with_ci(scale * v, scale * lo, scale * hi, digits)
+        for v, lo, hi in df[[col, f"{col}_lo", f"{col}_hi"]].to_numpy(dtype=float)
+    ]
+
+
 #: the mission outcome columns of an evaluation, as the tables label them: MF by the authors' rule
 #: (no merge / exit decision, or one in the last 3 s) and missions physically completed by the end
 MISSION_COLUMNS = (("mission_failure_rate", "MF % [CI]"), ("mission_completed_rate", "completed % [CI]"))
@@ -176,10 +188,7 @@ def mission_cells(df: pd.DataFrame) -> dict[str, list[str]]:
     out = {}
     for col, label in MISSION_COLUMNS:
         if f"{col}_lo" in df:
-            out[label] = [
-                with_ci(100 * v, 100 * lo, 100 * hi)
-                for v, lo, hi in df[[col, f"{col}_lo", f"{col}_hi"]].to_numpy(dtype=float)
-            ]
+            out[label] = ci_column(df, col, scale=100)
     return out
 
 

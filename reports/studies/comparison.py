@@ -11,7 +11,7 @@ import pandas as pd
 from .. import figures
 from ..html import Figure, Section, Table
 from ..seeds import episode_files
-from .common import HV_BEHAVIORS, Plan, Study, paper_results, pct, speed_floor_note, with_ci
+from .common import HV_BEHAVIORS, Plan, Study, ci_text, paper_results, pct, speed_floor_note
 
 
 class Comparison(Study, name="comparison", title="Comparison with related architectures"):
@@ -43,17 +43,11 @@ class Comparison(Study, name="comparison", title="Comparison with related archit
                     if r.empty:
                         continue
                     r = r.iloc[0]
-                    row[f"{b} C %"] = with_ci(r.crash_rate, r.crash_rate_lo, r.crash_rate_hi)
-                    row[f"{b} MF %"] = with_ci(
-                        r.mission_failure_rate, r.mission_failure_rate_lo, r.mission_failure_rate_hi
-                    )
+                    row[f"{b} C %"] = ci_text(r, "crash_rate")
+                    row[f"{b} MF %"] = ci_text(r, "mission_failure_rate")
                     if "mission_completed_rate_lo" in r:  # results from before the paper layout lack it
-                        row[f"{b} completed %"] = with_ci(
-                            r.mission_completed_rate, r.mission_completed_rate_lo, r.mission_completed_rate_hi
-                        )
-                    row[f"{b} DT m"] = with_ci(
-                        r.distance_travelled_av, r.distance_travelled_av_lo, r.distance_travelled_av_hi, 4
-                    )
+                        row[f"{b} completed %"] = ci_text(r, "mission_completed_rate")
+                    row[f"{b} DT m"] = ci_text(r, "distance_travelled_av", 4)
                     if key in paper and b in paper[key]:
                         c, mf, dt = paper[key][b]
                         row[f"{b} paper C/MF/DT"] = f"{c:g} / {mf:g} / {dt:g}"

@@ -7,7 +7,7 @@ import pandas as pd
 
 from .. import figures
 from ..html import Figure, Section, Table
-from .common import HV_BEHAVIORS, Plan, Study, mission_cells, paper_results, pct, speed_floor_note, with_ci
+from .common import HV_BEHAVIORS, Plan, Study, ci_text, mission_cells, paper_results, pct, speed_floor_note
 
 
 class Coordination(Study, name="coordination", title="Importance of social coordination: SAA vs MAA"):
@@ -32,11 +32,7 @@ class Coordination(Study, name="coordination", title="Importance of social coord
             show = pd.DataFrame(
                 {
                     b: [
-                        with_ci(
-                            *d[(d.agents == a) & (d.behavior == b)][
-                                ["crash_rate", "crash_rate_lo", "crash_rate_hi"]
-                            ].iloc[0]
-                        )
+                        ci_text(d[(d.agents == a) & (d.behavior == b)].iloc[0], "crash_rate")
                         if not d[(d.agents == a) & (d.behavior == b)].empty
                         else "–"
                         for a in tab.index

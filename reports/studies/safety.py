@@ -6,7 +6,7 @@ import pandas as pd
 
 from .. import figures, stats
 from ..html import Figure, Section
-from .common import Plan, Study, pct, train, with_ci
+from .common import Plan, Study, ci_column, pct, train
 
 
 class Safety(Study, name="safety", title="Safety prioritizer: C % and DT against safe_th (H3)"):
@@ -32,33 +32,14 @@ class Safety(Study, name="safety", title="Safety prioritizer: C % and DT against
             {
                 "safe_th [s]": d["threshold"],
                 "episodes": d["episodes"],
-                "C % [CI]": [with_ci(*r) for r in d[["crash_rate", "crash_rate_lo", "crash_rate_hi"]].to_numpy()],
-                "MF % [CI]": [
-                    with_ci(*r)
-                    for r in d[
-                        ["mission_failure_rate", "mission_failure_rate_lo", "mission_failure_rate_hi"]
-                    ].to_numpy()
-                ],
-                "DT m [CI]": [
-                    with_ci(*r, 4)
-                    for r in d[
-                        ["distance_travelled_av", "distance_travelled_av_lo", "distance_travelled_av_hi"]
-                    ].to_numpy()
-                ],
+                "C % [CI]": ci_column(d, "crash_rate"),
+                "MF % [CI]": ci_column(d, "mission_failure_rate"),
+                "DT m [CI]": ci_column(d, "distance_travelled_av", 4),
             }
         )
         if "mission_completed_rate_lo" in d:  # results from before the paper layout lack it
             d = pct(d, "mission_completed_rate")
-            show.insert(
-                4,
-                "completed % [CI]",
-                [
-                    with_ci(*r)
-                    for r in d[
-                        ["mission_completed_rate", "mission_completed_rate_lo", "mission_completed_rate_hi"]
-                    ].to_numpy()
-                ],
-            )
+            show.insert(4, "completed % [CI]", ci_column(d, "mission_completed_rate"))
         sec.tables.append(
             ctx.table(
                 show,

@@ -11,7 +11,7 @@ from .. import figures, stats
 from ..html import Figure, Section
 from ..results import write_table
 from ..specs import TrainSpec
-from .common import Plan, Study, train, with_ci
+from .common import Plan, Study, ci_text, train
 
 
 class Transfer(Study, name="transfer", title="Transfer learning (T1–T6)"):
@@ -79,14 +79,8 @@ class Transfer(Study, name="transfer", title="Transfer learning (T1–T6)"):
                     if thr is not None
                     else float("nan"),
                     "final_" + metric: float(m[metric].tail(window).mean()),
-                    "C_eval": with_ci(*(100 * r[["crash_rate", "crash_rate_lo", "crash_rate_hi"]].iloc[0]))
-                    if not r.empty
-                    else "–",
-                    "DT_eval": with_ci(
-                        *r[["distance_travelled_av", "distance_travelled_av_lo", "distance_travelled_av_hi"]].iloc[0], 4
-                    )
-                    if not r.empty
-                    else "–",
+                    "C_eval": ci_text(r.iloc[0], "crash_rate", scale=100) if not r.empty else "–",
+                    "DT_eval": ci_text(r.iloc[0], "distance_travelled_av", 4) if not r.empty else "–",
                 }
             )
         if rows:
