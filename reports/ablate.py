@@ -33,7 +33,7 @@ from .ablation_grid import DERIVED, METRICS, AblationGrid, Metric, axis_label, c
 from .html import Figure, Section, write_report
 from .results import relative_paths, write_table
 from .runner import Runner, cell_ray_options, run_meta
-from .specs import EVAL_OPTIONS, REPO_ROOT, EvalSpec, TrainSpec
+from .specs import EVAL_OPTIONS, REPO_ROOT, EvalSpec, TrainSpec, repo_path
 from .studies.common import Context
 
 
@@ -447,8 +447,7 @@ def run_ablation(
         raise ValueError(f"--workers {workers} must be >= 1")
     workers = int(workers or grid.settings.get("workers", 1))
     if reuse_runs is None and grid.settings.get("reuse_runs"):
-        default = Path(grid.settings["reuse_runs"])
-        default = default if default.is_absolute() else REPO_ROOT / default
+        default = repo_path(grid.settings["reuse_runs"])
         reuse_runs = default if default.is_dir() else None
     # the Ray session (for cells to run on Ray) connected, or failed, before anything is written
     with scope(executor if run_cells else "local", ray_options, num_cpus=workers):
@@ -513,7 +512,7 @@ def _run_and_report(
     if run_cells:
         rep = runner.run(trainings, evaluations)
         counts.update(trained=rep.trained, evaluated=rep.evaluated, skipped=rep.skipped)
-        failures = [f"{task}: {msg}" for task, msg in rep.failures]
+        failures = rep.failure_lines()
         write_json_atomic(failures, out / "failures.json")
         _log(
             out,

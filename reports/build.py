@@ -44,7 +44,7 @@ def build_report(
     from .html import write_report
     from .runner import Runner, cell_ray_options, run_meta
     from .seeds import check_seeds, pool_seeds, seed_note, seed_table, with_seeds
-    from .specs import REPO_ROOT
+    from .specs import repo_path
     from .studies import STUDY_CLASSES
     from .studies.common import Context
 
@@ -60,8 +60,7 @@ def build_report(
         if reuse_runs is None and grids[studies[0]].get("reuse_runs"):
             # The profile's shipped networks (data/reference/PROFILE/runs): used when present, so the
             # report works without training; a fresh checkout without them simply trains.
-            default = Path(grids[studies[0]]["reuse_runs"])
-            default = default if default.is_absolute() else REPO_ROOT / default
+            default = repo_path(grids[studies[0]]["reuse_runs"])
             if default.is_dir():
                 reuse_runs = default
             elif progress and run_cells:
@@ -103,7 +102,7 @@ def build_report(
             evaluations = [e for p in plans.values() for e in p.evaluations]
             rep = runner.run(trainings, evaluations)
             counts = {"trained": rep.trained, "evaluated": rep.evaluated, "skipped": rep.skipped}
-            failures += [f"{task}: {msg}" for task, msg in rep.failures]
+            failures += rep.failure_lines()
             # The sweep feeds only the calibration section (trainings use the grids' presets), so it
             # runs after the cells rather than delaying them.
             if "calibration" in objs:

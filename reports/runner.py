@@ -85,6 +85,10 @@ class RunReport:
     failures: list[tuple[str, str]] = field(default_factory=list)
     wall_s: float = 0.0
 
+    def failure_lines(self) -> list[str]:
+        """The failures as a report lists them (``failures.json``, stderr): ``task: message``."""
+        return [f"{task}: {msg}" for task, msg in self.failures]
+
 
 class Runner:
     """Execute ``TrainSpec`` s and ``EvalSpec`` s under ``out_dir`` (see the module docstring).

@@ -39,6 +39,13 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 EXTERNAL = "checkpoint"  # TrainSpec.profile of an existing run folder
 
 
+def repo_path(value: str | os.PathLike) -> Path:
+    """A path a grid or profile names: as given when absolute, else under the repository (grids
+    name shipped presets and networks from there, whatever the working directory)."""
+    path = Path(value)
+    return path if path.is_absolute() else REPO_ROOT / path
+
+
 def _canonical(value: Any) -> Any:
     """Values as they appear in a config hash: floats that are integers stay distinct from ints
     only through their type, so 1 and 1.0 hash the same (both mean the same to the trainer)."""

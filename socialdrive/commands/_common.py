@@ -102,10 +102,29 @@ def ray_options(args):
     )
 
 
+def cell_options(args) -> dict:
+    """The runner's settings from the flags ``add_cell_arguments`` adds, as the keyword arguments
+    ``reports.build.build_report`` and ``reports.ablate.run_ablation`` both take (a bad Ray flag is
+    a ``ValueError`` here, before anything runs)."""
+    return {
+        "workers": args.workers,
+        "executor": args.executor,
+        "ray_options": ray_options(args),
+        "run_cells": not args.report_only,
+        "progress": not args.no_progress,
+        "reuse_runs": args.reuse_runs,
+    }
+
+
+def print_failures(command: str, failures: list[str]) -> None:
+    """The cells that failed (``task: message``), one line each on stderr."""
+    for f in failures:
+        print(f"socialdrive {command}: failed: {f}", file=sys.stderr)
+
+
 def print_outcome(command: str, result: dict) -> None:
     """The failed cells and the hypotheses' verdicts of a report, on stderr."""
-    for f in result["failures"]:
-        print(f"socialdrive {command}: failed: {f}", file=sys.stderr)
+    print_failures(command, result["failures"])
     for h in result["hypotheses"]:
         print(f"{h['name']}: {h['summary']}", file=sys.stderr)
 

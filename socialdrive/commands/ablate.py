@@ -15,11 +15,9 @@ after an interruption (even ``kill -9``) redoes nothing that finished. Writes ``
 
 from __future__ import annotations
 
-import sys
-
 from socialdrive.reports.profiles import PROFILES
 
-from ._common import add_cell_arguments
+from ._common import add_cell_arguments, cell_options, print_failures
 
 
 def add_arguments(parser):
@@ -38,20 +36,7 @@ def add_arguments(parser):
 def run(args) -> int:
     from socialdrive.reports.ablate import run_ablation
 
-    from ._common import ray_options
-
-    res = run_ablation(
-        args.grid,
-        args.out,
-        profile=args.profile,
-        workers=args.workers,
-        executor=args.executor,
-        reuse_runs=args.reuse_runs,
-        progress=not args.no_progress,
-        run_cells=not args.report_only,
-        ray_options=ray_options(args),
-    )
-    for f in res["failures"]:
-        print(f"socialdrive ablate: failed: {f}", file=sys.stderr)
+    res = run_ablation(args.grid, args.out, profile=args.profile, **cell_options(args))
+    print_failures("ablate", res["failures"])
     print(res["index"])
     return 1 if res["failures"] else 0

@@ -24,7 +24,7 @@ import sys
 from socialdrive.reports.profiles import PROFILES, STUDIES, check_profile, expand_studies
 from socialdrive.traffic.checks import check_int
 
-from ._common import add_cell_arguments, add_set_argument, print_outcome
+from ._common import add_cell_arguments, add_set_argument, cell_options, print_outcome
 
 
 def add_arguments(parser):
@@ -61,20 +61,7 @@ def run(args) -> int:
     from socialdrive.marl.config import parse_overrides
 
     overrides = parse_overrides(args.overrides)  # an unknown key or a bad value: one line naming it
-    from ._common import ray_options
-
-    result = build_report(
-        studies,
-        args.profile,
-        args.out,
-        workers=args.workers,
-        executor=args.executor,
-        ray_options=ray_options(args),
-        run_cells=not args.report_only,
-        progress=not args.no_progress,
-        reuse_runs=args.reuse_runs,
-        train_overrides=overrides,
-    )
+    result = build_report(studies, args.profile, args.out, train_overrides=overrides, **cell_options(args))
     print_outcome("report", result)
     if args.export_reference:
         dest = export_reference(args.out, args.export_reference)
