@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import pandas as pd
 
+from socialdrive.reports.figures import save_figure
 from socialdrive.reports.html import Table, _md_table
 from socialdrive.reports.stats import seed_level_ci, seed_level_difference_ci
 
@@ -85,8 +86,7 @@ def figure(per_floor: dict[int, pd.DataFrame], path: Path) -> None:
     axes[0].set_ylabel("C % (one point per network)")
     axes[0].legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, tight=False)
 
 
 def main() -> int:

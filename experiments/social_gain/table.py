@@ -174,13 +174,10 @@ def table(df: pd.DataFrame, base: dict) -> str:
 
 def save(fig, name: str) -> None:
     """Lay out ``fig``, write it to ``RESULTS / name`` (PNG, atomically) and close it."""
-    import matplotlib.pyplot as plt
-
-    from socialdrive.traffic.atomic import atomic_write
+    from socialdrive.reports.figures import save_figure
 
     fig.tight_layout()
-    atomic_write(RESULTS / name, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
+    save_figure(fig, RESULTS / name, tight=False)
 
 
 def figures(df: pd.DataFrame, base: dict) -> None:
