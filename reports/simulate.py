@@ -14,9 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from socialdrive.traffic import presets as presets_mod
-from socialdrive.traffic.av_policies import AV_POLICIES
-from socialdrive.traffic.av_policies import run_episodes as run_policy
-from socialdrive.traffic.backends import BACKENDS, make_simulator
+from socialdrive.traffic.av_policies import AV_POLICIES, run_and_close
+from socialdrive.traffic.backends import BACKENDS, simulator_for_episodes
 from socialdrive.traffic.checks import check_choice, check_int
 from socialdrive.traffic.defaults import DEFAULT_BACKEND, DEFAULT_LAYOUT, EVAL_SEED, RUN_SEED
 from socialdrive.traffic.metrics import check_episodes_out, episode_table, summarize, write_episode_table
@@ -58,21 +57,13 @@ def episode_simulator(
     record: bool = False,
     **options,
 ):
-    """The simulator for episodes 0..episodes-1 of ``seed`` (episode k uses ``episode_rng(seed, k)``):
-    the fast backend steps ``num_envs`` episodes at once (default all of them; the outcomes do not
-    depend on the batch size), the highway backend one at a time. ``options`` are scenario options
+    """The simulator for episodes 0..episodes-1 of ``seed`` (episode k uses ``episode_rng(seed, k)``),
+    ``num_envs`` of them at once on the fast backend (``traffic.backends.simulator_for_episodes``),
+    with the layout's HV count unless ``n_hvs`` is given. ``options`` are scenario options
     (``presets``, ``layout``, ``mission``, ``speed_floor`` ...); a bad one is a ``ValueError`` here."""
-    batch = (episodes if num_envs is None else min(int(num_envs), episodes)) if backend == "fast" else 1
-    return make_simulator(
-        scenario,
-        behavior,
-        num_envs=batch,
-        n_avs=n_avs,
-        n_hvs=layout_counts(options.get("layout", "dense"), n_hvs, options.get("traffic")),
-        backend=backend,
-        seed=seed,
-        record=record,
-        **options,
+    n_hvs = layout_counts(options.get("layout", "dense"), n_hvs, options.get("traffic"))
+    return simulator_for_episodes(
+        scenario, behavior, episodes, num_envs, backend, n_avs=n_avs, n_hvs=n_hvs, seed=seed, record=record, **options
     )
 
 
@@ -88,10 +79,7 @@ def run_episodes(sim, episodes: int, av_policy: str = "idm", on_episode=None, pr
         if on_episode is not None:
             on_episode(k, metrics, trajectory)
 
-    try:
-        metrics = run_policy(sim, episodes, av_policy, on_episode=keep, progress=progress)
-    finally:
-        getattr(sim, "close", lambda: None)()
+    metrics = run_and_close(sim, episodes, av_policy, on_episode=keep, progress=progress)
     return metrics, [trajectories.get(k) for k in range(len(metrics))]
 
 

@@ -123,6 +123,17 @@ def run_episodes(
     return [metrics[k] for k in range(episodes)]
 
 
+def run_and_close(
+    sim, episodes: int, policy: str = "idm", on_episode: Callable[[int, dict, Any], None] | None = None, progress=None
+) -> list[dict]:
+    """``run_episodes``, then ``sim`` closed (also when an episode raises): a simulator made for
+    one run of episodes, whose highway-env slots would otherwise stay open."""
+    try:
+        return run_episodes(sim, episodes, policy, on_episode=on_episode, progress=progress)
+    finally:
+        getattr(sim, "close", lambda: None)()
+
+
 def evaluate_policy(
     policy: str,
     scenario: str,
@@ -141,27 +152,16 @@ def evaluate_policy(
     (``socialdrive evaluate --av-policy``), plus the share of episodes with a crash involving an
     AV (``av_involved_crash_rate``, the authors' C). ``options``: scenario options (``layout`` ...);
     ``episodes_out``: a ``.parquet`` / ``.csv`` file, one row per episode."""
-    from .backends import make_simulator
+    from .backends import simulator_for_episodes
     from .metrics import check_episodes_out, episode_table, summarize, write_episode_table
 
     check_choice("av_policy", policy, AV_POLICIES)
     if episodes_out is not None:
         check_episodes_out(episodes_out)
-    sim = make_simulator(
-        scenario,
-        behavior,
-        num_envs=min(int(num_envs), int(episodes)) if backend == "fast" else 1,
-        n_avs=n_avs,
-        n_hvs=n_hvs,
-        backend=backend,
-        seed=seed,
-        presets=presets,
-        **options,
+    sim = simulator_for_episodes(
+        scenario, behavior, episodes, num_envs, backend, n_avs=n_avs, n_hvs=n_hvs, seed=seed, presets=presets, **options
     )
-    try:
-        metrics = run_episodes(sim, episodes, policy)
-    finally:
-        getattr(sim, "close", lambda: None)()
+    metrics = run_and_close(sim, episodes, policy)
     if episodes_out is not None:
         write_episode_table(episode_table(metrics, seed), episodes_out)
     summary = summarize(metrics)

@@ -62,6 +62,20 @@ def make_simulator(
     )
 
 
+def simulator_for_episodes(
+    scenario: str, behavior, episodes: int, num_envs: int | None = None, backend: str = DEFAULT_BACKEND, **settings
+):
+    """``make_simulator`` for a run of episodes 0..episodes-1: on the fast backend ``num_envs`` of
+    them at once (default all; the outcomes do not depend on the batch size), on the highway
+    backend one at a time (its slots are stepped one after another anyway). ``settings``: the
+    other arguments of ``make_simulator`` (``n_avs``, ``n_hvs``, ``seed``, scenario options ...)."""
+    if backend != "fast":
+        slots = 1
+    else:
+        slots = int(episodes) if num_envs is None else min(int(num_envs), int(episodes))
+    return make_simulator(scenario, behavior, num_envs=slots, backend=backend, **settings)
+
+
 def make_env(
     scenario: str,
     behavior="moderate",
