@@ -22,15 +22,20 @@ from socialdrive.traffic.metrics import check_episodes_out, episode_table, summa
 from socialdrive.traffic.options import ScenarioOptions
 from socialdrive.traffic.scenarios import LAYOUTS, SCENARIOS, default_hv_count
 
-#: the first keys of ``simulate --json``, in this order; the rest of the summary follows
-JSON_KEYS = (
-    "episodes",
+#: the summary's three rates of the paper, C, MF and the completed-mission rate, each with its 95 % CI
+RATE_KEYS = (
     "crash_rate",
     "crash_rate_ci",
     "mission_failure_rate",
     "mission_failure_rate_ci",
     "mission_completed_rate",
     "mission_completed_rate_ci",
+)
+
+#: the first keys of ``simulate --json``, in this order; the rest of the summary follows
+JSON_KEYS = (
+    "episodes",
+    *RATE_KEYS,
     "distance_travelled_av",
     "distance_travelled_av_ci",
     "distance_travelled_all",

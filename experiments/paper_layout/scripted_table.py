@@ -17,6 +17,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1]))
 
+from socialdrive.reports.simulate import RATE_KEYS  # noqa: E402
 from socialdrive.reports.stats import rate_difference_ci  # noqa: E402
 from socialdrive.traffic import make_simulator  # noqa: E402
 from socialdrive.traffic import presets as presets_mod  # noqa: E402
@@ -53,18 +54,7 @@ def cell(scenario, behavior, policy, episodes, presets, n_avs=4):
         "av_crashed": av_crash,
         "mission_failed": sum(m["mission_failed"] for m in metrics),
         "mission_completed": sum(m["mission_completed"] for m in metrics),
-        **{
-            k: s[k]
-            for k in (
-                "crash_rate",
-                "crash_rate_ci",
-                "mission_failure_rate",
-                "mission_failure_rate_ci",
-                "mission_completed_rate",
-                "mission_completed_rate_ci",
-                "mean_speed_hv",
-            )
-        },
+        **{k: s[k] for k in (*RATE_KEYS, "mean_speed_hv")},
     }
 
 
