@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Collection, Mapping, Sequence
 
 from .atomic import atomic_json
 from .checks import as_float, read_document
@@ -124,6 +124,13 @@ def read(path: str | os.PathLike) -> dict[str, Any]:
     return doc
 
 
+def _check_named(name: str, accepted: Collection[str], problem: str) -> None:
+    """Nothing when ``name`` is one of ``accepted``, else a ``PresetsFileError``: ``problem``, then
+    the accepted names (a file's author sees at once what the file may say instead)."""
+    if name not in accepted:
+        raise PresetsFileError(f"{problem}; accepted: {', '.join(accepted)}")
+
+
 def _read_spread(raw, presets: Mapping[str, DriverParams], path) -> dict[str, dict[str, float]]:
     """The optional ``spread`` object: preset name -> {field: standard deviation >= 0}."""
     if raw is None:
@@ -133,18 +140,12 @@ def _read_spread(raw, presets: Mapping[str, DriverParams], path) -> dict[str, di
         raise PresetsFileError(f"{where} must map preset names to {{field: standard deviation}}")
     spread = {}
     for name, fields in raw.items():
-        if name not in presets:
-            raise PresetsFileError(
-                f"{where} names preset {name!r}, which the file does not define; accepted: {', '.join(presets)}"
-            )
+        _check_named(name, presets, f"{where} names preset {name!r}, which the file does not define")
         if not isinstance(fields, dict):
             raise PresetsFileError(f"{where}[{name!r}] must map fields to standard deviations")
         spread[name] = {}
         for field, sd in fields.items():
-            if field not in FIELD_RANGES:
-                raise PresetsFileError(
-                    f"{where}[{name!r}]: unknown field {field!r}; accepted: {', '.join(FIELD_RANGES)}"
-                )
+            _check_named(field, FIELD_RANGES, f"{where}[{name!r}]: unknown field {field!r}")
             value = as_float(sd)
             if not (value >= 0 and value < float("inf")):
                 raise PresetsFileError(f"{where}[{name!r}][{field!r}]={sd!r} must be a standard deviation >= 0")
