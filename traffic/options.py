@@ -205,7 +205,7 @@ class ScenarioOptions:
     @property
     def resolved_speed_floor(self) -> float:
         """[m/s] ``speed_floor``, else the layout's (the authors' 10 on ``paper``, 0 on ``dense``)."""
-        return self.speed_floor if self.speed_floor is not None else layout_defaults(self.layout)["speed_floor"]
+        return self._or_layout_default("speed_floor")
 
     @property
     def resolved_exit_rule(self) -> str:
@@ -218,14 +218,17 @@ class ScenarioOptions:
     @property
     def resolved_duration(self) -> float:
         """[s] ``duration``, else the layout's."""
-        return self.duration if self.duration is not None else layout_defaults(self.layout)["duration"]
+        return self._or_layout_default("duration")
 
     @property
     def resolved_av_target_speeds(self) -> tuple[float, ...]:
         """[m/s] ``av_target_speeds``, else the layout's."""
-        if self.av_target_speeds is not None:
-            return self.av_target_speeds
-        return layout_defaults(self.layout)["av_target_speeds"]
+        return self._or_layout_default("av_target_speeds")
+
+    def _or_layout_default(self, name: str) -> Any:
+        """Option ``name`` as given, else (None) its layout's default (``scenarios.layout_defaults``)."""
+        value = getattr(self, name)
+        return value if value is not None else layout_defaults(self.layout)[name]
 
     def mission_params(self) -> DriverParams | None:
         """The mission HV's driver from ``mission_behavior`` (``scenarios.mission_driver``)."""
