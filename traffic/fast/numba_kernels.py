@@ -197,6 +197,17 @@ def _may_touch(b, i, j, x, y, speed, diagonal, dt):
 
 
 @_njit
+def _add_if_close(b, i, j, x, y, speed, present, diagonal, dt, first, second, m):
+    """Write the pair (i, j) at ``m`` of ``first`` / ``second`` when both objects are present and
+    may touch (``_may_touch``); returns the pair count after it."""
+    if present[b, i] and present[b, j] and _may_touch(b, i, j, x, y, speed, diagonal, dt):
+        first[m] = i
+        second[m] = j
+        return m + 1
+    return m
+
+
+@_njit
 def _close_pairs(b, x, y, speed, present, diagonal, n_vehicles, dt, first, second):
     """The pairs of present objects of slot ``b`` that may touch within the step (``_may_touch``),
     in ``ScenarioRoad.step``'s order: vehicle pairs (i < j) row by row, then each object against
@@ -204,21 +215,15 @@ def _close_pairs(b, x, y, speed, present, diagonal, n_vehicles, dt, first, secon
     nt = x.shape[1]
     m = 0
     for i in range(n_vehicles):
-        if not present[b, i]:
+        if not present[b, i]:  # skips the row; ``_add_if_close`` checks both ends of each pair
             continue
         for j in range(i + 1, n_vehicles):
-            if present[b, j] and _may_touch(b, i, j, x, y, speed, diagonal, dt):
-                first[m] = i
-                second[m] = j
-                m += 1
+            m = _add_if_close(b, i, j, x, y, speed, present, diagonal, dt, first, second, m)
     for j in range(n_vehicles, nt):
         if not present[b, j]:
             continue
         for i in range(n_vehicles):
-            if present[b, i] and _may_touch(b, i, j, x, y, speed, diagonal, dt):
-                first[m] = i
-                second[m] = j
-                m += 1
+            m = _add_if_close(b, i, j, x, y, speed, present, diagonal, dt, first, second, m)
     return m
 
 
