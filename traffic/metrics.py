@@ -30,6 +30,15 @@ from .trajectory import Trajectory
 Z95 = 1.959963984540054
 BOOTSTRAP_SEED = 20240601
 BOOTSTRAP_RESAMPLES = 2000
+#: The distance and speed figures of ``episode_metrics``; ``summarize`` reports each as a mean over
+#: episodes with its bootstrap ``_ci``.
+DISTANCE_SPEED_METRICS = (
+    "distance_travelled_av",
+    "distance_travelled_all",
+    "mean_speed_av",
+    "mean_speed_hv",
+    "mean_speed_all",
+)
 
 
 def _path_length(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -212,14 +221,7 @@ def summarize(metrics: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     with_mission = [m for m in metrics if m.get("has_mission", True)]  # none: NaN (scenario highway)
     for key, src in (("mission_failure_rate", "mission_failed"), ("mission_completed_rate", "mission_completed")):
         out[key], out[f"{key}_ci"] = _rate([m[src] for m in with_mission])
-    for key in (
-        "distance_travelled_av",
-        "distance_travelled_all",
-        "mean_speed_av",
-        "mean_speed_hv",
-        "mean_speed_all",
-        "lane_changes_per_vehicle_minute",
-    ):
+    for key in (*DISTANCE_SPEED_METRICS, "lane_changes_per_vehicle_minute"):
         out[key], out[f"{key}_ci"] = _mean([m[key] for m in metrics])
     out["distinct_outcomes"] = distinct_outcomes(metrics)
     return out
