@@ -2,6 +2,7 @@
 
 import ast
 import math
+import re
 import sys
 import tracemalloc
 from itertools import combinations
@@ -461,10 +462,7 @@ def test_hundred_thousand_frames_of_fifty_vehicles_under_one_gigabyte():
 
 
 def test_public_names():
-    assert set(centrality.__all__) >= {
-        "traffic_graph",
-        "closeness_centrality",
-        "degree_centrality",
-        "sle",
-        "style_estimates",
-    }
+    """The package exports exactly the functions its docstring lists, each importable."""
+    documented = set(re.findall(r":func:`(\w+)`", centrality.__doc__ or ""))
+    assert set(centrality.__all__) == documented
+    assert all(callable(getattr(centrality, name)) for name in documented)
