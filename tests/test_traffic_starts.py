@@ -177,15 +177,16 @@ def test_backends_agree_step_by_step_on_the_new_starts(scenario, traffic, n_hvs,
     _compare_steps(h, f, [rng.integers(0, 5, size=(1, 4)) for _ in range(18)])
 
 
-def _idle_episode(scenario, backend="fast", seed=7, **options):
-    """One aggressive paper-layout episode (4 AVs, 12 HVs) with idle AVs, at most 18 policy steps:
-    ``(steps, metrics, trajectory)`` of it when it ended (trajectory None unless ``record=True``)."""
+def _episode(scenario, backend="fast", seed=7, actions=((1, 1, 1, 1),), **options):
+    """One aggressive paper-layout episode (4 AVs, 12 HVs), at most 18 policy steps of the same
+    ``actions`` (default: every AV idle): ``(steps, metrics, trajectory)`` of it when it ended
+    (trajectory None unless ``record=True``)."""
     sim = make_simulator(
         scenario, "aggressive", num_envs=1, n_avs=4, n_hvs=12, seed=seed, backend=backend, layout="paper", **options
     )
     sim.reset()
     for t in range(18):
-        _, info = sim.step(np.full((1, 4), 1))
+        _, info = sim.step(np.array(actions))
         if info.episode_metrics[0] is not None:
             return t + 1, info.episode_metrics[0], (info.trajectories[0] if info.trajectories else None)
     raise AssertionError("the episode did not end within 18 steps")
@@ -195,14 +196,14 @@ def _idle_episode(scenario, backend="fast", seed=7, **options):
 def test_the_authors_floor_makes_a_boxed_in_merger_crash(backend):
     """Aggressive HVs, idle AVs ahead: with the 10 m/s floor the merger hits the lane end (a crash
     that ends the episode); with floor 0 it waits there (no crash, the mission failed)."""
-    out = {floor: _idle_episode("merge", backend, speed_floor=floor)[1] for floor in (10.0, 0.0)}
+    out = {floor: _episode("merge", backend, speed_floor=floor)[1] for floor in (10.0, 0.0)}
     assert out[10.0]["crashed"] and any("M" in k for k in out[10.0]["collided_kinds"]) and out[10.0]["duration"] < 18
     assert not out[0.0]["crashed"] and out[0.0]["mission_failed"] and out[0.0]["duration"] == 18
 
 
 @pytest.mark.parametrize("backend", ["highway", "fast"])
 def test_egoist_training_does_not_end_on_the_mergers_crash(backend):
-    ends = {rule: _idle_episode("merge", backend, end_on_crash=rule) for rule in ("av", "av_only")}
+    ends = {rule: _episode("merge", backend, end_on_crash=rule) for rule in ("av", "av_only")}
     assert ends["av"][0] < 18 and ends["av_only"][0] == 18
     assert any("M" in k for k in ends["av_only"][1]["collided_kinds"])  # the merger crashed; the episode went on
 
@@ -211,7 +212,7 @@ def test_swerve_at_ramp_counts_as_the_decision_and_crosses_the_right_lane():
     """The authors' exit rule: the exiting vehicle, boxed in on the left lane, heads for the ramp at
     aux_end from the left lane; the physical rule never gets it there."""
     res = {
-        rule: _idle_episode("exit", seed=0, presets=presets_mod.authors(), exit_rule=rule, record=True)[1:]
+        rule: _episode("exit", seed=0, presets=presets_mod.authors(), exit_rule=rule, record=True)[1:]
         for rule in ("swerve_at_ramp", "lane_change")
     }
     m, traj = res["swerve_at_ramp"]
@@ -250,26 +251,16 @@ def test_train_config_takes_every_new_option_and_old_runs_keep_theirs(tmp_path):
         load_config("standard", overrides=["n_hvs=14-8"])
 
 
+def _simulate_episodes_out(capsys, out, *flags):
+    """``simulate`` on merge with ``flags``, its episodes written to ``out``: (exit code, summary)."""
+    code, stdout, _ = run_cli(capsys, *SIMULATE_MERGE, *flags, "--episodes-out", out, "--json")
+    return code, json.loads(stdout)
+
+
 def test_simulate_episodes_out_and_distinct_outcomes(capsys, tmp_path):
     out = tmp_path / "eps.csv"
-    code, stdout, _ = run_cli(
-        capsys,
-        *SIMULATE_MERGE,
-        "--av-policy",
-        "idm",
-        "--episodes",
-        "30",
-        "--traffic",
-        "mixed",
-        "--speed-floor",
-        "0",
-        "--seed",
-        "2",
-        "--episodes-out",
-        out,
-        "--json",
-    )
-    s = json.loads(stdout)
+    flags = ("--av-policy", "idm", "--episodes", "30", "--traffic", "mixed", "--speed-floor", "0", "--seed", "2")
+    code, s = _simulate_episodes_out(capsys, out, *flags)
     assert code == 0 and (s["layout"], s["traffic"], s["speed_floor"], s["n_hvs"]) == ("paper", "mixed", 0.0, "8-14")
     df = pd.read_csv(out)
     assert list(df["episode"]) == list(range(30)) and set(df["seed"]) == {2}
@@ -278,16 +269,8 @@ def test_simulate_episodes_out_and_distinct_outcomes(capsys, tmp_path):
     keys = {(bool(r.crashed), bool(r.mission_failed), round(r.distance_travelled_av, 1)) for r in df.itertuples()}
     assert s["distinct_outcomes"] == len(keys) > 15
     pq = tmp_path / "eps.parquet"
-    code, stdout, _ = run_cli(
-        capsys,
-        *SIMULATE_MERGE,
-        "--episodes",
-        "5",
-        "--episodes-out",
-        pq,
-        "--json",
-    )
-    assert code == 0 and len(pd.read_parquet(pq)) == 5 and json.loads(stdout)["traffic"] == "platoon"
+    code, s = _simulate_episodes_out(capsys, pq, "--episodes", "5")
+    assert code == 0 and len(pd.read_parquet(pq)) == 5 and s["traffic"] == "platoon"
 
 
 @pytest.mark.parametrize(
@@ -338,27 +321,13 @@ def test_a_new_scenario_is_one_class_in_the_registry():
         out = {}
         for backend in ("highway", "fast"):
             for scenario in ("merge", "late_merge"):
-                sim = make_simulator(
-                    scenario,
-                    "aggressive",
-                    num_envs=1,
-                    n_avs=4,
-                    n_hvs=12,
-                    seed=2,
-                    backend=backend,
-                    layout="paper",
-                    record=True,
-                    speed_floor=0.0,
+                # the rearmost AV (av_0) brakes, the others idle: the merger gets in
+                _, metrics, traj = _episode(
+                    scenario, backend, seed=2, actions=[[4, 1, 1, 1]], record=True, speed_floor=0.0
                 )
-                sim.reset()
-                for _ in range(18):
-                    _, info = sim.step(np.array([[4, 1, 1, 1]]))  # the rearmost AV (av_0) brakes: the merger gets in
-                    if info.episode_metrics[0] is not None:
-                        traj = info.trajectories[0]
-                        break
                 m = int(np.flatnonzero(traj.is_mission)[0])
                 done = np.flatnonzero(traj.x[:, m] > 330.0)
-                out[backend, scenario] = (info.episode_metrics[0]["mission_completed"], traj.x[-1, m])
+                out[backend, scenario] = (metrics["mission_completed"], traj.x[-1, m])
         assert out["highway", "late_merge"] == out["fast", "late_merge"]
         assert out["fast", "merge"][0] and out["fast", "late_merge"][0] == (out["fast", "late_merge"][1] > 380.0)
         assert len(done)
