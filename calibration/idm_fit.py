@@ -79,7 +79,7 @@ from .idm_intervals import (  # noqa: F401
     widen_interval,
 )
 from .idm_prior import FIT_FIELDS, LITERATURE_RANGES, PRIORS, Prior, literature_prior, population_prior  # noqa: F401
-from .idm_problem import _jacobian, _lm, _polish, _population, _Problem, simulate_gap, simulate_gaps  # noqa: F401
+from .idm_problem import _jacobian, _lm, _polish, _population, _Problem, _Search, simulate_gap, simulate_gaps  # noqa: F401
 
 DEFAULT_BOUNDS = {
     "desired_speed": (10.0, 50.0),
@@ -280,12 +280,12 @@ def _free_flow_seconds(params_values: np.ndarray, gap, speed, leader_speed, dt: 
     return float(np.sum(term.max(axis=1) < cfg.free_flow_share) * dt)
 
 
-def _best_start(problem, starts, weight, mu, inv_tau, lo, hi, n_eff, cfg):
+def _best_start(problem, starts, weight, search, n_eff, cfg):
     """Levenberg-Marquardt from each row of ``starts``; the solution with the smallest penalised
-    objective n_eff log J + sum(((p - mu) / tau)^2): (parameters, J, objective)."""
-    sol = _lm(problem, starts, np.ones(starts.shape, dtype=bool), weight, mu, inv_tau, lo, hi, cfg.lm_iterations)
+    objective n_eff log J + sum(((p - mu) / tau)^2) (``_Search.objective``): (parameters, J, objective)."""
+    sol = _lm(problem, starts, np.ones(starts.shape, dtype=bool), weight, search, cfg.lm_iterations)
     jv = problem.j(sol.T)
-    f = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((sol - mu) * inv_tau) ** 2, axis=1)
+    f = search.objective(n_eff, jv, sol)
     i = int(np.argmin(f))
     return sol[i], float(jv[i]), float(f[i])
 
@@ -391,10 +391,7 @@ def fit_episode(
             np.array(picks),
             np.ones((len(picks), len(lo)), dtype=bool),
             1.0 / max(float(result.fun), 1e-300),
-            np.zeros(len(lo)),
-            np.zeros(len(lo)),
-            lo,
-            hi,
+            _Search(np.zeros(len(lo)), np.zeros(len(lo)), lo, hi),  # the data alone: no prior
             cfg.lm_iterations,
         )
         jv = problem.j(sol.T)
@@ -407,6 +404,7 @@ def fit_episode(
     mu5, inv5 = prior.arrays()
     mu, inv_tau = np.zeros(d), np.zeros(d)
     mu[:nf], inv_tau[:nf] = mu5, inv5
+    search = _Search(mu, inv_tau, lo, hi)
     has_prior = bool(np.any(inv_tau > 0))
     noprior, j_noprior = best.copy(), j_best
     f_best = cov = None
@@ -418,22 +416,18 @@ def fit_episode(
             centre = noprior.copy()
             centre[:nf] = np.where(inv5 > 0, mu5, noprior[:nf])
             best, j_best, _ = _best_start(
-                problem, np.clip(np.array([noprior, centre]), lo, hi), weight, mu, inv_tau, lo, hi, n_eff, cfg
+                problem, np.clip(np.array([noprior, centre]), lo, hi), weight, search, n_eff, cfg
             )
-        f_best = n_eff * math.log(max(j_best, 1e-300)) + float(np.sum(((best - mu) * inv_tau) ** 2))
+        f_best = n_eff * math.log(max(j_best, 1e-300)) + float(search.penalty(best))
         _, jac = _jacobian(problem, best)
         info_data = weight * (jac.T @ jac)
         cov = np.linalg.pinv(info_data + np.diag(inv_tau**2))
-        lo_k, hi_k, open_lo, open_hi, better = _profile(
-            problem, best, cov, n_eff, j_noprior, f_best, mu, inv_tau, lo, hi, cfg
-        )
+        lo_k, hi_k, open_lo, open_hi, better = _profile(problem, best, cov, n_eff, j_noprior, f_best, search, cfg)
         if better is None:
             break
         # A profile point beat the estimate: the optimiser stopped short. Restart from there.
         cand, _ = _polish(problem, better, float(problem.j(better[:, None])[0]), lo, hi)
-        cand_best, cand_j, cand_f = _best_start(
-            problem, np.array([cand, better]), weight, mu, inv_tau, lo, hi, n_eff, cfg
-        )
+        cand_best, cand_j, cand_f = _best_start(problem, np.array([cand, better]), weight, search, n_eff, cfg)
         if cand_f >= f_best:
             break
         best, j_best = cand_best, cand_j

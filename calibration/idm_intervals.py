@@ -42,7 +42,7 @@ import math
 import numpy as np
 
 from .idm_prior import FIT_FIELDS
-from .idm_problem import _jacobian, _lm, _population, _Problem, simulate_gaps
+from .idm_problem import _jacobian, _lm, _population, _Problem, _Search, simulate_gaps
 
 CHI2_95 = 3.841458820694124  # chi-square quantile, 1 degree of freedom, 0.95
 
@@ -168,16 +168,14 @@ def _profile(
     n_eff: float,
     j0: float,
     f_best: float,
-    mu: np.ndarray,
-    inv_tau: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
+    search: _Search,
     cfg,  # FitConfig
 ):
     """(lo, hi, open_lo, open_hi) per field in log space: the 95 % profile-likelihood interval
     (module docstring), and a profile point whose F is below ``f_best`` by more than 0.5 (the
     estimate was not the minimum), else None. The profile points of all fields are one
     vectorised LM problem."""
+    lo, hi = search.lo, search.hi
     d = len(best)
     nf = len(FIT_FIELDS)
     sd = np.sqrt(np.maximum(np.diag(cov), 1e-12))
@@ -195,11 +193,8 @@ def _profile(
             starts.append(np.clip(start, lo, hi))
             free.append(mask)
             where.append((k, value))
-    theta = _lm(
-        problem, np.array(starts), np.array(free), n_eff / max(j0, 1e-300), mu, inv_tau, lo, hi, cfg.lm_iterations
-    )
-    jv = problem.j(theta.T)
-    f_prof = n_eff * np.log(np.maximum(jv, 1e-300)) + np.sum(((theta - mu) * inv_tau) ** 2, axis=1)
+    theta = _lm(problem, np.array(starts), np.array(free), n_eff / max(j0, 1e-300), search, cfg.lm_iterations)
+    f_prof = search.objective(n_eff, problem.j(theta.T), theta)
     better = theta[int(np.argmin(f_prof))] if f_prof.min() < f_best - 0.5 else None
     dev = np.maximum(f_prof - f_best, 0.0)
     out_lo, out_hi = np.empty(nf), np.empty(nf)

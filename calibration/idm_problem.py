@@ -6,6 +6,7 @@ their Jacobian and the (vectorised) local optimisers. Split out of :mod:`calibra
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -123,22 +124,40 @@ def _polish(problem: _Problem, best: np.ndarray, j_best: float, lo: np.ndarray, 
     return (np.asarray(res.x, dtype=float), j_new) if j_new < j_best else (best, j_best)
 
 
+class _Search(NamedTuple):
+    """Where one fit searches, in log space: each coordinate within [``lo``, ``hi``], pulled
+    towards ``mu`` by the Gaussian prior's penalty ``((theta - mu) inv_tau)^2`` (``inv_tau`` 0: no
+    prior on that coordinate). The local optimisers, the profile and the fit share it."""
+
+    mu: np.ndarray
+    inv_tau: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def penalty(self, theta: np.ndarray) -> np.ndarray:
+        """``sum ((theta - mu) inv_tau)^2`` over the last axis of ``theta`` (D,) or (P, D)."""
+        return np.sum(((theta - self.mu) * self.inv_tau) ** 2, axis=-1)
+
+    def objective(self, n_eff: float, j: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """The penalised objective ``F = n_eff log J + penalty`` of points ``theta`` (P, D) whose
+        mean squared spacing errors are ``j`` (P,)."""
+        return n_eff * np.log(np.maximum(j, 1e-300)) + self.penalty(theta)
+
+
 def _lm(
     problem: _Problem,
     theta: np.ndarray,
     free: np.ndarray,
     weight: float,
-    mu: np.ndarray,
-    inv_tau: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
+    search: _Search,
     iterations: int,
     eps: float = 0.02,
 ) -> np.ndarray:
-    """Levenberg-Marquardt on P problems at once: minimise ``G = weight J + sum ((theta - mu) inv_tau)^2``
+    """Levenberg-Marquardt on P problems at once: minimise ``G = weight J + search.penalty(theta)``
     over the ``free`` (P, D) coordinates of ``theta`` (P, D), within [lo, hi]. One simulation call per
     iteration: the trial points and their Jacobians are evaluated together (a rejected step keeps the
     previous point and Jacobian and retries with more damping). Returns the (P, D) minimisers."""
+    mu, inv_tau, lo, hi = search
     p, d = theta.shape
     theta = np.clip(theta.copy(), lo, hi)
 
@@ -147,7 +166,7 @@ def _lm(
         return r, jac * free[None, :, :]
 
     def objective(points, r):
-        return weight * np.sum(r**2, axis=0) + np.sum(((points - mu) * inv_tau) ** 2, axis=1)
+        return weight * np.sum(r**2, axis=0) + search.penalty(points)
 
     r, jac = evaluate(theta)
     g_val = objective(theta, r)
