@@ -26,20 +26,16 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from socialdrive.traffic.metrics import DISTANCE_SPEED_METRICS
+
 from .specs import TrainSpec
 from .stats import k_of_n, seed_level_ci, wilson
 
 #: Pooled as k / n with Wilson's interval.
 RATES = ("crash_rate", "mission_failure_rate", "mission_completed_rate", "av_involved_crash_rate")
-#: Pooled as the mean of the networks' means.
-MEANS = (
-    "distance_travelled_av",
-    "distance_travelled_all",
-    "mean_speed_av",
-    "mean_speed_hv",
-    "mean_speed_all",
-    "interventions_per_episode",
-)
+#: Pooled as the mean of the networks' means (the episode figures ``summarize`` averages, and the
+#: prioritizer's interventions).
+MEANS = (*DISTANCE_SPEED_METRICS, "interventions_per_episode")
 
 
 def check_seeds(value, where: str) -> list[int] | None:
