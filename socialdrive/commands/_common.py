@@ -29,42 +29,40 @@ def add_device_argument(parser, help: str) -> None:
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help=help)
 
 
-def add_ray_arguments(parser, task: str) -> None:
-    """The ray executor's flags (``calibration.ray_session``; docs/ray.md) and ``--retries``."""
-    parser.add_argument(
-        "--ray-address",
-        default=None,
-        metavar="HOST:PORT|auto",
-        help="with --executor ray: a running Ray cluster (default: $RAY_ADDRESS, else start a local Ray)",
-    )
-    parser.add_argument(
-        "--ray-timeout",
-        type=float,
-        default=None,
-        metavar="S",
-        help="with --executor ray: seconds to wait for the cluster to answer (default 30)",
-    )
-    parser.add_argument(
-        "--cpus-per-task",
-        type=float,
-        default=None,
-        metavar="N",
-        help=f"with --executor ray: CPUs each {task} asks of the cluster (default 1)",
-    )
-    parser.add_argument(
-        "--gpus-per-task",
-        type=float,
-        default=None,
-        metavar="N",
-        help=f"with --executor ray: GPUs each {task} asks of the cluster (default 0; e.g. 1 to train on CUDA)",
-    )
-    parser.add_argument(
-        "--ray-runtime-env",
-        default=None,
-        metavar="JSON|FILE",
-        help="with --executor ray: Ray's runtime_env for the workers, e.g. "
+#: The Ray executor's flags (``calibration.ray_session``; docs/ray.md): flag -> (type, metavar, help
+#: after "with --executor ray: "; TASK stands for the command's unit of work). Each defaults to None,
+#: "not given": ``ray_options`` fills in the defaults the help names, and refuses a given one
+#: without ``--executor ray``.
+RAY_FLAGS: dict[str, tuple] = {
+    "--ray-address": (
+        None,
+        "HOST:PORT|auto",
+        "a running Ray cluster (default: $RAY_ADDRESS, else start a local Ray)",
+    ),
+    "--ray-timeout": (float, "S", "seconds to wait for the cluster to answer (default 30)"),
+    "--cpus-per-task": (float, "N", "CPUs each TASK asks of the cluster (default 1)"),
+    "--gpus-per-task": (float, "N", "GPUs each TASK asks of the cluster (default 0; e.g. 1 to train on CUDA)"),
+    "--ray-runtime-env": (
+        None,
+        "JSON|FILE",
+        "Ray's runtime_env for the workers, e.g. "
         '\'{"pip": ["socialdrive[ray]"]}\' (default: none; workers use their installed socialdrive)',
-    )
+    ),
+}
+
+
+def flag_dest(flag: str) -> str:
+    """The attribute argparse stores ``flag`` under (``--ray-address`` -> ``ray_address``): for the
+    tables of flags that are declared and read back by name."""
+    return flag.lstrip("-").replace("-", "_")
+
+
+def add_ray_arguments(parser, task: str) -> None:
+    """The ray executor's flags (``RAY_FLAGS``) and ``--retries``; ``task`` names the unit of work."""
+    for flag, (kind, metavar, what) in RAY_FLAGS.items():
+        # replace, not str.format: the runtime_env example holds braces
+        text = "with --executor ray: " + what.replace("TASK", task)
+        parser.add_argument(flag, type=kind, default=None, metavar=metavar, help=text)
     parser.add_argument(
         "--retries",
         type=int,
@@ -79,17 +77,7 @@ def ray_options(args):
     is a mistake (the command would silently run locally)."""
     from socialdrive.calibration.ray_session import DEFAULT_TIMEOUT, RayOptions, parse_runtime_env
 
-    given = [
-        flag
-        for flag, value in (
-            ("--ray-address", args.ray_address),
-            ("--ray-timeout", args.ray_timeout),
-            ("--cpus-per-task", args.cpus_per_task),
-            ("--gpus-per-task", args.gpus_per_task),
-            ("--ray-runtime-env", args.ray_runtime_env),
-        )
-        if value is not None
-    ]
+    given = [flag for flag in RAY_FLAGS if getattr(args, flag_dest(flag)) is not None]
     if given and args.executor != "ray":
         raise ValueError(f"{given[0]} needs --executor ray (got --executor {args.executor})")
     return RayOptions(
@@ -129,10 +117,18 @@ def print_outcome(command: str, result: dict) -> None:
         print(f"{h['name']}: {h['summary']}", file=sys.stderr)
 
 
+def add_n_hvs_argument(parser, help: str) -> None:
+    """``--n-hvs N|LO-HI``: the HV count, or a range drawn per episode (default None: the layout's,
+    or the trained run's); ``help`` says which for the command."""
+    parser.add_argument("--n-hvs", default=None, metavar="N|LO-HI", help=help)
+
+
 def add_scenario_arguments(parser, layout_default: str | None = DEFAULT_LAYOUT, counts: bool = True) -> None:
     """The scenario options every command that simulates takes, by the option's name: ``--layout``,
     ``--traffic``, ``--n-hvs`` (a count or ``LO-HI``), ``--speed-floor``, ``--driver-spread``,
-    ``--gap-scale``, ``--exit-rule``. ``layout_default`` None: the run's (evaluate, render)."""
+    ``--gap-scale``, ``--exit-rule``. ``layout_default`` None: the run's (evaluate, render); ``counts``
+    False: no ``--n-hvs`` (validate-backends has none; evaluate adds its own help of it with
+    ``add_n_hvs_argument``)."""
     from socialdrive.traffic.option_checks import EXIT_RULES
     from socialdrive.traffic.scenarios import LAYOUTS
     from socialdrive.traffic.starts import TRAFFIC_RULES
@@ -150,11 +146,9 @@ def add_scenario_arguments(parser, layout_default: str | None = DEFAULT_LAYOUT, 
         "the authors'; mixed: AVs among the HVs)",
     )
     if counts:
-        parser.add_argument(
-            "--n-hvs",
-            default=None,
-            metavar="N|LO-HI",
-            help="HVs incl. an HV mission vehicle: a count, or LO-HI drawn per episode (mixed); "
+        add_n_hvs_argument(
+            parser,
+            "HVs incl. an HV mission vehicle: a count, or LO-HI drawn per episode (mixed); "
             "default: dense 18, paper 12, mixed 8-14",
         )
     parser.add_argument(

@@ -20,7 +20,7 @@ import math
 def add_arguments(parser):
     from socialdrive.traffic.av_policies import AV_POLICIES
 
-    from ._common import add_device_argument, add_scenario_arguments
+    from ._common import add_device_argument, add_n_hvs_argument, add_scenario_arguments
 
     parser.add_argument(
         "--checkpoint", metavar="RUN", help="a run folder of `socialdrive train` (needed unless --av-policy)"
@@ -38,12 +38,7 @@ def add_arguments(parser):
     parser.add_argument(
         "--n-avs", type=int, default=None, help="AVs in the test traffic (default: the training number)"
     )
-    parser.add_argument(
-        "--n-hvs",
-        default=None,
-        metavar="N|LO-HI",
-        help="HVs in the test traffic, a count or LO-HI (mixed) (default: the training number)",
-    )
+    add_n_hvs_argument(parser, "HVs in the test traffic, a count or LO-HI (mixed) (default: the training number)")
     parser.add_argument("--episodes-out", metavar="FILE", help="one row per episode (.parquet or .csv)")
     parser.add_argument(
         "--safe-th",
