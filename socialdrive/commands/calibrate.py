@@ -22,6 +22,29 @@ from __future__ import annotations
 
 import json
 
+#: The sweep protocol's numeric settings: flag, ``Protocol`` field, type and help ({:g}: the
+#: default, ``Protocol()``'s). ``add_arguments`` declares them, ``build_config`` hands them over.
+PROTOCOL_NUMBERS = (
+    ("--probes", "n_probes", int, "probe HVs carrying the sample (default {:g})"),
+    ("--n-hvs", "n_hvs", int, "HVs on the road (default {:g})"),
+    ("--duration", "duration", float, "seconds per episode (default {:g})"),
+    ("--policy-frequency", "policy_frequency", float, "recorded frames per second (default {:g})"),
+    ("--radius", "radius", float, "traffic-graph radius in m (default {:g})"),
+    ("--lanes", "lanes", int, "main lanes of the calibration road (default {:g})"),
+    (
+        "--lane-cost",
+        "lane_cost",
+        float,
+        "metres one lane counts in the lane-aware closeness (the reported sle_lane figure; default {:g})",
+    ),
+    (
+        "--cut-in-time-gap",
+        "cut_in_time_gap",
+        float,
+        "a cut-in is tight below this time gap of the new follower, s (default {:g})",
+    ),
+)
+
 
 def add_arguments(parser):
     from socialdrive.calibration.idm_fit import LEADER_SPEED_FILTERS, FitConfig
@@ -100,30 +123,9 @@ def add_arguments(parser):
         parser.add_argument(
             flag, action="append", default=[], metavar=metavar, help=f"{what} (repeatable; overrides --space)"
         )
-    # the protocol's numeric settings, each with its default from Protocol()
-    for flag, field, kind, what in (
-        ("--probes", "n_probes", int, "probe HVs carrying the sample"),
-        ("--n-hvs", "n_hvs", int, "HVs on the road"),
-        ("--duration", "duration", float, "seconds per episode"),
-        ("--policy-frequency", "policy_frequency", float, "recorded frames per second"),
-        ("--radius", "radius", float, "traffic-graph radius in m"),
-        ("--lanes", "lanes", int, "main lanes of the calibration road"),
-    ):
+    for flag, field, kind, what in PROTOCOL_NUMBERS:
         default = getattr(d, field)
-        parser.add_argument(flag, type=kind, default=default, help=f"{what} (default {default:g})")
-    parser.add_argument(
-        "--lane-cost",
-        type=float,
-        default=d.lane_cost,
-        help=f"metres one lane counts in the lane-aware closeness (the reported sle_lane figure; "
-        f"default {d.lane_cost:g})",
-    )
-    parser.add_argument(
-        "--cut-in-time-gap",
-        type=float,
-        default=d.cut_in_time_gap,
-        help=f"a cut-in is tight below this time gap of the new follower, s (default {d.cut_in_time_gap:g})",
-    )
+        parser.add_argument(flag, type=kind, default=default, help=what.format(default))
     parser.add_argument(
         "--statistic", default=d.statistic, choices=STATISTICS, help=f"SLE per probe (default {d.statistic})"
     )
@@ -179,21 +181,13 @@ def build_config(args):
     from socialdrive.calibration.space import ParameterSpace
     from socialdrive.calibration.sweep import SweepConfig
 
+    from ._common import flag_dest
+
     space = ParameterSpace.from_toml(args.space) if args.space else ParameterSpace.default()
     space = space.with_flags(ranges=args.range, fixed=args.fix)
+    numbers = {field: getattr(args, flag_dest(flag)) for flag, field, _, _ in PROTOCOL_NUMBERS}
     protocol = Protocol(
-        scenario=args.scenario,
-        n_hvs=args.n_hvs,
-        n_probes=args.probes,
-        duration=args.duration,
-        policy_frequency=args.policy_frequency,
-        radius=args.radius,
-        statistic=args.statistic,
-        aggregate=args.aggregate,
-        backend=args.backend,
-        lanes=args.lanes,
-        lane_cost=args.lane_cost,
-        cut_in_time_gap=args.cut_in_time_gap,
+        scenario=args.scenario, statistic=args.statistic, aggregate=args.aggregate, backend=args.backend, **numbers
     )
     return SweepConfig(
         space=space, protocol=protocol, samples=args.samples, seeds=args.seeds, sampler=args.sampler, seed=args.seed

@@ -34,21 +34,12 @@ def add_arguments(parser):
         action="store_true",
         help="print what the file holds (locations, periods, vehicles, time span) and write nothing",
     )
-    parser.add_argument(
-        "--location",
-        action="append",
-        default=None,
-        metavar="NAME",
-        help="NGSIM: keep this Location (repeatable; e.g. us-101, i-80, lankershim, peachtree)",
-    )
-    parser.add_argument(
-        "--period",
-        action="append",
-        type=int,
-        default=None,
-        metavar="N",
-        help="NGSIM: keep recording period N (repeatable; numbers as --list prints them)",
-    )
+    # the NGSIM selections: repeatable, each a list for import_tracks to keep (None: all)
+    for flag, kind, metavar, what in (
+        ("--location", None, "NAME", "this Location (repeatable; e.g. us-101, i-80, lankershim, peachtree)"),
+        ("--period", int, "N", "recording period N (repeatable; numbers as --list prints them)"),
+    ):
+        parser.add_argument(flag, action="append", type=kind, default=None, metavar=metavar, help=f"NGSIM: keep {what}")
     parser.add_argument(
         "--partial",
         default="error",
