@@ -34,17 +34,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-from pathlib import Path
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent.parent))
+from script_setup import HERE  # first: one thread, this checkout on sys.path (script_setup.py)
 
-import numpy as np  # noqa: E402
-from leader_flags import add_leader_speed_arguments  # noqa: E402  (this folder: sys.path[0] when run as a script)
+# isort: split
+import numpy as np
+from leader_flags import add_leader_speed_arguments  # this folder: sys.path[0] when run as a script
 
 DT = 0.1
 NOISE = 0.1  # [m]

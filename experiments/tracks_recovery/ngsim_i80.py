@@ -26,18 +26,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
-sys.path.insert(0, str(ROOT))
+from script_setup import HERE, ROOT  # first: one thread, this checkout on sys.path (script_setup.py)
 
-import numpy as np  # noqa: E402
+# isort: split
+import numpy as np
 
 FIELDS = ("desired_speed", "time_headway", "min_gap", "max_accel", "comfort_decel")
 OUT = HERE / "results" / "ngsim_i80"

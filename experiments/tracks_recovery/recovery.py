@@ -11,18 +11,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")  # timings on one core
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent.parent))
+from script_setup import HERE  # first: one thread, this checkout on sys.path (script_setup.py)
 
-import numpy as np  # noqa: E402
-from stages import put_measured, run_in_process  # noqa: E402  (this folder: sys.path[0] when run as a script)
+# isort: split
+import numpy as np
+from stages import put_measured, run_in_process  # this folder: sys.path[0] when run as a script
 
 FIELDS = ("time_headway", "min_gap", "max_accel", "desired_speed", "comfort_decel")
 PRESETS = ("aggressive", "moderate", "conservative")

@@ -27,19 +27,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent.parent))
+from script_setup import HERE  # first: one thread, this checkout on sys.path (script_setup.py)
 
-import numpy as np  # noqa: E402
-from leader_flags import add_leader_speed_arguments  # noqa: E402  (this folder: sys.path[0] when run as a script)
-from recovery import holds_truth, simulate, with_truth  # noqa: E402
+# isort: split
+import numpy as np
+from leader_flags import add_leader_speed_arguments  # this folder: sys.path[0] when run as a script
+from recovery import holds_truth, simulate, with_truth
 
 FIELDS = ("time_headway", "min_gap", "max_accel", "comfort_decel", "desired_speed")
 
