@@ -53,6 +53,12 @@ def _run_in(checkout: Path, args: list[str], timeout: float, threads: int = 1) -
     return out.stdout
 
 
+def _harness(name: str, *options) -> list[str]:
+    """This script's own subcommand ``name`` (``_steady``, ``_curve`` ...) with ``options``, as the
+    arguments ``_run_in`` runs: the harness is this file, the code it measures the checkout's."""
+    return [str(Path(__file__).resolve()), name, *map(str, options)]
+
+
 def _commit(checkout: Path) -> str:
     """The checked-out commit (what the results record instead of a machine path)."""
     out = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
@@ -199,7 +205,7 @@ def same(old: Path, new: Path, steps: int) -> dict:
     """Loss of each gradient step, old (float32 replay) vs new, on the same transitions."""
     import numpy as np
 
-    harness = [str(Path(__file__).resolve()), "_losses", "--steps", str(steps)]
+    harness = _harness("_losses", "--steps", steps)
     a = np.array(_last_json(_run_in(old, harness, 3000))["losses"])
     b = np.array(_last_json(_run_in(new, harness, 3000))["losses"])
     n = min(len(a), len(b))
@@ -221,7 +227,7 @@ def same(old: Path, new: Path, steps: int) -> dict:
 def bench(old: Path, new: Path, rounds: int, episodes: int) -> dict:
     from tqdm import tqdm
 
-    harness = [str(Path(__file__).resolve()), "_steady", "--episodes", str(episodes)]
+    harness = _harness("_steady", "--episodes", episodes)
     out: dict = {"old": _commit(old), "new": _commit(new), "rounds": []}
     bar = tqdm(total=4 * rounds, desc="bench", unit="run")
     for _ in range(rounds):
@@ -257,14 +263,7 @@ def threads(new: Path, episodes: int, counts=(1, 2)) -> dict:
     per wall-second and per CPU-second. Writes ``results/threads.json``."""
     out: dict = {"new": _commit(new), "runs": {}}
     for n in counts:
-        r = _last_json(
-            _run_in(
-                new,
-                [str(Path(__file__).resolve()), "_steady", "--episodes", str(episodes), "--threads", str(n)],
-                3000,
-                threads=n,
-            )
-        )
+        r = _last_json(_run_in(new, _harness("_steady", "--episodes", episodes, "--threads", n), 3000, threads=n))
         r["agent_transitions_per_wall_s"] = r["agent_transitions_per_cpu_s"] * r["cpu_s"] / r["wall_s"]
         out["runs"][str(n)] = r
         print(
@@ -295,13 +294,7 @@ def curve(old: Path, new: Path, episodes: int, work: Path) -> None:
         run = work / f"curve_{name}"
         if run.exists():
             shutil.rmtree(run)
-        r = _last_json(
-            _run_in(
-                checkout,
-                [str(Path(__file__).resolve()), "_curve", "--episodes", str(episodes), "--out", str(run)],
-                7200,
-            )
-        )
+        r = _last_json(_run_in(checkout, _harness("_curve", "--episodes", episodes, "--out", run), 7200))
         shutil.copy(run / "metrics.csv", RESULTS / f"curve_{name}.csv")
         print(
             f"{name}: {episodes} episodes, {r['env_steps']} env steps, {r['grad_steps']} gradient steps "
@@ -399,14 +392,7 @@ def profile(checkouts: dict, seconds: int) -> None:
     for name, checkout in checkouts.items():
         _run_in(
             checkout,
-            [
-                str(Path(__file__).resolve()),
-                "_profile",
-                "--seconds",
-                str(seconds),
-                "--out",
-                str(RESULTS / f"profile_{name}.prof"),
-            ],
+            _harness("_profile", "--seconds", seconds, "--out", RESULTS / f"profile_{name}.prof"),
             seconds + 900,
         )
     profile_table(list(checkouts))
