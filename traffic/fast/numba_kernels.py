@@ -184,46 +184,45 @@ def _sat(xa, ya, ca, sa, la, wa, dxa, dya, xb, yb, cb, sb, lb, wb, dxb, dyb, ax,
 
 
 @_njit
-def _may_touch(b, i, j, x, y, speed, diagonal, dt):
-    """highway-env's pre-check for objects ``i``, ``j`` of slot ``b``: not ``norm(p_j - p_i) >
-    reach``, after a cheap rejection on squared distances (a superset of the exact test, which
-    the numpy path applies to every pair as well)."""
-    dx = x[b, j] - x[b, i]
-    dy = y[b, j] - y[b, i]
-    r = (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt
-    if dx * dx + dy * dy > (abs(r) + 1e-6) ** 2:
-        return False
-    return not (np.sqrt(_dot2(dx, dy, dx, dy)) > r)
-
-
-@_njit
-def _add_if_close(b, i, j, x, y, speed, present, diagonal, dt, first, second, m):
-    """Write the pair (i, j) at ``m`` of ``first`` / ``second`` when both objects are present and
-    may touch (``_may_touch``); returns the pair count after it."""
-    if present[b, i] and present[b, j] and _may_touch(b, i, j, x, y, speed, diagonal, dt):
-        first[m] = i
-        second[m] = j
-        return m + 1
-    return m
-
-
-@_njit
 def _close_pairs(b, x, y, speed, present, diagonal, n_vehicles, dt, first, second):
-    """The pairs of present objects of slot ``b`` that may touch within the step (``_may_touch``),
-    in ``ScenarioRoad.step``'s order: vehicle pairs (i < j) row by row, then each object against
-    the vehicles in order. Written into ``first`` / ``second``; returns their number."""
+    """The pairs of present objects of slot ``b`` that may touch within the step (highway-env's
+    pre-check ``norm(p_j - p_i) > reach`` fails), in ``ScenarioRoad.step``'s order: vehicle pairs
+    (i < j) row by row, then each object against the vehicles in order. Written into ``first`` /
+    ``second``; returns their number."""
+    # The two loops spell the test out: it runs for every pair of every sub-step, and a shared
+    # helper called per pair made a whole scripted run about 2.3x slower (the hot path of the backend).
     nt = x.shape[1]
     m = 0
     for i in range(n_vehicles):
-        if not present[b, i]:  # skips the row; ``_add_if_close`` checks both ends of each pair
+        if not present[b, i]:
             continue
         for j in range(i + 1, n_vehicles):
-            m = _add_if_close(b, i, j, x, y, speed, present, diagonal, dt, first, second, m)
+            if not present[b, j]:
+                continue
+            dx = x[b, j] - x[b, i]
+            dy = y[b, j] - y[b, i]
+            # Cheap rejection first (a superset of the exact test below).
+            r = (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt
+            if dx * dx + dy * dy > (abs(r) + 1e-6) ** 2:
+                continue
+            if np.sqrt(_dot2(dx, dy, dx, dy)) > r:
+                continue
+            first[m] = i
+            second[m] = j
+            m += 1
     for j in range(n_vehicles, nt):
         if not present[b, j]:
             continue
         for i in range(n_vehicles):
-            m = _add_if_close(b, i, j, x, y, speed, present, diagonal, dt, first, second, m)
+            if not present[b, i]:
+                continue
+            dx = x[b, j] - x[b, i]
+            dy = y[b, j] - y[b, i]
+            if np.sqrt(_dot2(dx, dy, dx, dy)) > (diagonal[i] + diagonal[j]) / 2.0 + speed[b, i] * dt:
+                continue
+            first[m] = i
+            second[m] = j
+            m += 1
     return m
 
 
