@@ -188,7 +188,18 @@ def simulate(
     )
     try:
         metrics = simulated_metrics(
-            scenario, behavior, episodes, seed, backend, n_avs, n_hvs, av_policy, bool(record), save, bar, **options
+            scenario,
+            behavior,
+            episodes,
+            seed,
+            backend,
+            n_avs,
+            n_hvs,
+            av_policy,
+            record=bool(record),
+            on_episode=save,
+            progress=bar,
+            **options,
         )
     finally:
         bar.close()
