@@ -8,15 +8,7 @@ import numpy as np
 import pytest
 
 import socialdrive.centrality.lateral as lateral
-from socialdrive.centrality import (
-    closeness_centrality,
-    cut_in_degree,
-    cut_ins,
-    lane_change_rate,
-    lane_changes,
-    lane_closeness_centrality,
-    lateral_estimates,
-)
+from socialdrive.centrality import closeness_centrality
 
 
 def on_road(x, lanes, lane_width=4.0):
@@ -35,7 +27,7 @@ def test_lane_changes_sign_and_absence():
     # and reappears in another lane: not a change (no consecutive presence).
     x = np.array([[0.0, 10.0], [1.0, np.nan], [2.0, 12.0], [3.0, 13.0]])
     lanes = np.array([[1, 1], [0, -1], [2, 2], [2, 2]])
-    out = lane_changes(lanes, on_road(x, lanes))
+    out = lateral.lane_changes(lanes, on_road(x, lanes))
     assert out[:, 0].tolist() == [0.0, -1.0, 2.0, 0.0]
     assert out[:, 1].tolist() == [0.0, 0.0, 0.0, 0.0]
 
@@ -45,12 +37,12 @@ def test_lane_change_rate_by_hand():
     x = np.zeros((5, 1))
     lanes = np.array([[0], [1], [1], [0], [0]])
     pos = on_road(x, lanes)
-    assert lane_change_rate(lanes, pos, 0.5)[0] == pytest.approx(2 * 30.0)
-    assert lane_change_rate(lanes, pos, 0.5, side="left")[0] == pytest.approx(30.0)
-    assert lane_change_rate(lanes, pos, 0.5, side="right")[0] == pytest.approx(30.0)
+    assert lateral.lane_change_rate(lanes, pos, 0.5)[0] == pytest.approx(2 * 30.0)
+    assert lateral.lane_change_rate(lanes, pos, 0.5, side="left")[0] == pytest.approx(30.0)
+    assert lateral.lane_change_rate(lanes, pos, 0.5, side="right")[0] == pytest.approx(30.0)
     # never present at two consecutive frames: NaN
     lone = on_road(np.array([[0.0], [np.nan], [0.0]]), np.zeros((3, 1)))
-    assert math.isnan(lane_change_rate(np.zeros((3, 1)), lone, 1.0)[0])
+    assert math.isnan(lateral.lane_change_rate(np.zeros((3, 1)), lone, 1.0)[0])
 
 
 def _cut_in_case():
@@ -80,7 +72,7 @@ def _cut_in_case():
 
 def test_cut_ins_gaps_and_imposed_braking_by_hand():
     pos, v, lanes, dt = _cut_in_case()
-    ev = cut_ins(pos, v, lanes, dt, length=5.0, horizon=2.0)
+    ev = lateral.cut_ins(pos, v, lanes, dt, length=5.0, horizon=2.0)
     assert ev["frame"].tolist() == [1] and ev["vehicle"].tolist() == [0] and ev["side"].tolist() == [-1]
     assert ev["follower"].tolist() == [1]
     assert ev["rear_gap"][0] == pytest.approx(25.0 - 2.0 - 5.0)  # 18 m
@@ -90,19 +82,19 @@ def test_cut_ins_gaps_and_imposed_braking_by_hand():
     # = -1.5, frame 3 (backward): 0. Largest braking in frames 1..3: 1.5 m/s^2.
     assert ev["imposed_braking"][0] == pytest.approx(1.5)
     # a horizon of 0 looks at the change's own frame only
-    assert cut_ins(pos, v, lanes, dt, horizon=0.0)["imposed_braking"][0] == pytest.approx(1.5)
+    assert lateral.cut_ins(pos, v, lanes, dt, horizon=0.0)["imposed_braking"][0] == pytest.approx(1.5)
 
 
 def test_cut_in_without_follower_or_with_a_stopped_one():
     x = np.array([[0.0, 30.0], [10.0, 30.0]])
     lanes = np.array([[1, 0], [0, 0]])
     v = np.array([[10.0, 0.0], [10.0, 0.0]])
-    ev = cut_ins(on_road(x, lanes), v, lanes, 1.0)
+    ev = lateral.cut_ins(on_road(x, lanes), v, lanes, 1.0)
     # vehicle 1 (stopped) is ahead: no follower; gap ahead 30 - 10 - 5 = 15 m
     assert ev["follower"].tolist() == [-1] and np.isinf(ev["rear_gap"][0]) and ev["imposed_braking"][0] == 0.0
     assert ev["front_gap"][0] == pytest.approx(15.0)
     x2 = np.array([[20.0, 0.0], [30.0, 0.0]])
-    ev2 = cut_ins(on_road(x2, lanes), v, lanes, 1.0)
+    ev2 = lateral.cut_ins(on_road(x2, lanes), v, lanes, 1.0)
     assert ev2["follower"].tolist() == [1] and ev2["rear_gap"][0] == pytest.approx(25.0)
     assert np.isinf(ev2["rear_time_gap"][0])  # a stopped follower: infinite time gap
 
@@ -110,29 +102,29 @@ def test_cut_in_without_follower_or_with_a_stopped_one():
 def test_no_lane_change_no_events():
     x = np.cumsum(np.ones((5, 3)), axis=0) + np.array([0.0, 20.0, 40.0])
     lanes = np.zeros((5, 3))
-    ev = cut_ins(on_road(x, lanes), np.ones((5, 3)), lanes, 0.2)
+    ev = lateral.cut_ins(on_road(x, lanes), np.ones((5, 3)), lanes, 0.2)
     assert all(len(a) == 0 for a in ev.values())
-    assert (cut_in_degree(on_road(x, lanes), np.ones((5, 3)), lanes, 2.0) == 0).all()
+    assert (lateral.cut_in_degree(on_road(x, lanes), np.ones((5, 3)), lanes, 2.0) == 0).all()
 
 
 def test_cut_in_degree_by_hand():
     pos, v, lanes, dt = _cut_in_case()
     # behind vehicle 0 in lane 0 at frame 1: vehicle 1 (gap 18 m / 20 m/s = 0.9 s) and vehicle 3
     # (25 + 40 - 5 = 60 m / 20 m/s = 3 s).
-    assert cut_in_degree(pos, v, lanes, 1.0)[:, 0].tolist() == [0.0, 1.0, 1.0, 1.0]
-    assert cut_in_degree(pos, v, lanes, 0.9)[:, 0].tolist() == [0.0, 0.0, 0.0, 0.0]  # strictly below
-    assert cut_in_degree(pos, v, lanes, 3.5)[:, 0].tolist() == [0.0, 2.0, 2.0, 2.0]
-    assert cut_in_degree(pos, v, lanes, 3.5, side="right")[:, 0].tolist() == [0.0, 0.0, 0.0, 0.0]
-    assert cut_in_degree(pos, v, lanes, 3.5, side="left")[:, 0].tolist() == [0.0, 2.0, 2.0, 2.0]
+    assert lateral.cut_in_degree(pos, v, lanes, 1.0)[:, 0].tolist() == [0.0, 1.0, 1.0, 1.0]
+    assert lateral.cut_in_degree(pos, v, lanes, 0.9)[:, 0].tolist() == [0.0, 0.0, 0.0, 0.0]  # strictly below
+    assert lateral.cut_in_degree(pos, v, lanes, 3.5)[:, 0].tolist() == [0.0, 2.0, 2.0, 2.0]
+    assert lateral.cut_in_degree(pos, v, lanes, 3.5, side="right")[:, 0].tolist() == [0.0, 0.0, 0.0, 0.0]
+    assert lateral.cut_in_degree(pos, v, lanes, 3.5, side="left")[:, 0].tolist() == [0.0, 2.0, 2.0, 2.0]
     # nobody else changes lane: their counts stay 0
-    assert (cut_in_degree(pos, v, lanes, 3.5)[:, 1:] == 0).all()
+    assert (lateral.cut_in_degree(pos, v, lanes, 3.5)[:, 1:] == 0).all()
 
 
 def test_cut_in_degree_is_nan_where_absent_and_keeps_its_count():
     x = np.array([[30.0, 10.0], [55.0, 35.0], [np.nan, 55.0], [100.0, 75.0]])
     lanes = np.array([[1, 0], [0, 0], [0, 0], [0, 0]])
     v = np.full((4, 2), 20.0)
-    out = cut_in_degree(on_road(x, lanes), v, lanes, 2.0)[:, 0]
+    out = lateral.cut_in_degree(on_road(x, lanes), v, lanes, 2.0)[:, 0]
     assert out[1] == 1.0 and math.isnan(out[2]) and out[3] == 1.0
 
 
@@ -142,7 +134,7 @@ def test_lane_closeness_by_hand_and_against_euclidean():
     x = np.array([[0.0, 20.0, 40.0], [0.0, 20.0, 40.0]])
     lanes = np.array([[0, 1, 0], [0, 0, 0]])  # frame 1: B has moved into lane 0
     pos = on_road(x, lanes)
-    c = lane_closeness_centrality(pos, lanes, lane_cost=30.0)
+    c = lateral.lane_closeness_centrality(pos, lanes, lane_cost=30.0)
     dab = math.sqrt(400 + 900)
     assert c[0, 0] == pytest.approx(2 / (dab + 40.0))
     assert c[0, 1] == pytest.approx(2 / (2 * dab))
@@ -151,14 +143,14 @@ def test_lane_closeness_by_hand_and_against_euclidean():
     e = closeness_centrality(pos)
     assert abs(e[1, 1] - e[0, 1]) < 0.1 * abs(c[1, 1] - c[0, 1])
     # radius graph: with a radius of 25 m only same-lane neighbours within 25 m are adjacent
-    r = lane_closeness_centrality(pos, lanes, lane_cost=30.0, radius=25.0)
+    r = lateral.lane_closeness_centrality(pos, lanes, lane_cost=30.0, radius=25.0)
     assert r[0].tolist() == [0.0, 0.0, 0.0]
     assert r[1, 1] == pytest.approx(1.0 / 20.0)  # reaches A and C at 20 m each: (2 / 40) * (2 / 2)
 
 
 def test_lateral_estimates_by_hand():
     pos, v, lanes, dt = _cut_in_case()
-    est = lateral_estimates(pos, v, lanes, dt, radius=None, lane_cost=15.0, max_time_gap=1.0, horizon=2.0)
+    est = lateral.lateral_estimates(pos, v, lanes, dt, radius=None, lane_cost=15.0, max_time_gap=1.0, horizon=2.0)
     minutes = 3 * dt / 60.0
     row = est.loc[0]
     assert row["minutes"] == pytest.approx(minutes)
@@ -176,16 +168,22 @@ def test_lateral_estimates_by_hand():
 @pytest.mark.parametrize(
     "call,match",
     [
-        (lambda p, v, l: lane_changes(l[:, :1], p), r"lanes must have shape \(T, N\)"),
-        (lambda p, v, l: lane_changes(np.where(l == 0, np.nan, l), p), "lanes must be finite"),
-        (lambda p, v, l: lane_change_rate(l, p, 1.0, side="up"), "side must be one of left, right"),
-        (lambda p, v, l: lane_change_rate(l, p, 0.0), "dt must be"),
-        (lambda p, v, l: cut_ins(p, v, l, 1.0, length=-1.0), "length must be a finite number >= 0"),
-        (lambda p, v, l: cut_ins(p, v, l, 1.0, horizon=float("nan")), "horizon must be"),
-        (lambda p, v, l: cut_in_degree(p, v, l, 0.0), "max_time_gap must be a finite number > 0"),
-        (lambda p, v, l: cut_in_degree(p, v[:, :2], l, 1.0), "speeds must have shape"),
-        (lambda p, v, l: lane_closeness_centrality(p, l, lane_cost="wide"), "lane_cost must be a finite number > 0"),
-        (lambda p, v, l: lane_closeness_centrality(p[..., 0], l, 15.0), r"positions must have shape \(T, N, 2\)"),
+        (lambda p, v, l: lateral.lane_changes(l[:, :1], p), r"lanes must have shape \(T, N\)"),
+        (lambda p, v, l: lateral.lane_changes(np.where(l == 0, np.nan, l), p), "lanes must be finite"),
+        (lambda p, v, l: lateral.lane_change_rate(l, p, 1.0, side="up"), "side must be one of left, right"),
+        (lambda p, v, l: lateral.lane_change_rate(l, p, 0.0), "dt must be"),
+        (lambda p, v, l: lateral.cut_ins(p, v, l, 1.0, length=-1.0), "length must be a finite number >= 0"),
+        (lambda p, v, l: lateral.cut_ins(p, v, l, 1.0, horizon=float("nan")), "horizon must be"),
+        (lambda p, v, l: lateral.cut_in_degree(p, v, l, 0.0), "max_time_gap must be a finite number > 0"),
+        (lambda p, v, l: lateral.cut_in_degree(p, v[:, :2], l, 1.0), "speeds must have shape"),
+        (
+            lambda p, v, l: lateral.lane_closeness_centrality(p, l, lane_cost="wide"),
+            "lane_cost must be a finite number > 0",
+        ),
+        (
+            lambda p, v, l: lateral.lane_closeness_centrality(p[..., 0], l, 15.0),
+            r"positions must have shape \(T, N, 2\)",
+        ),
     ],
 )
 def test_bad_input_names_the_parameter(call, match):
@@ -201,6 +199,6 @@ def test_same_input_same_numbers():
     lanes = np.maximum.accumulate(lanes, axis=0) % 3  # some changes
     v = rng.uniform(15, 30, (40, 8))
     pos = on_road(x, lanes)
-    a = lateral_estimates(pos, v, lanes, 0.2, 15.0, 15.0)
-    b = lateral_estimates(pos.copy(), v.copy(), lanes.copy(), 0.2, 15.0, 15.0)
+    a = lateral.lateral_estimates(pos, v, lanes, 0.2, 15.0, 15.0)
+    b = lateral.lateral_estimates(pos.copy(), v.copy(), lanes.copy(), 0.2, 15.0, 15.0)
     assert a.equals(b)

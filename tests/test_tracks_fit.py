@@ -6,17 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from socialdrive.calibration.idm_fit import (
-    FitConfig,
-    correlation_columns,
-    effective_samples,
-    fit_episode,
-    gap_speed_fit,
-    literature_prior,
-    population_prior,
-    rmspe,
-    simulate_gap,
-)
+from socialdrive.calibration import idm_fit
 from socialdrive.calibration.tracks import TracksConfig, add_leaders, fit_mobil, following_episodes, vehicle_table
 from socialdrive.traffic import DriverParams
 from socialdrive.traffic.drivers import equilibrium_gap, idm_acceleration
@@ -35,11 +25,11 @@ def leader(duration=40.0, seed=0):
 def test_simulate_gap_is_the_idm_of_traffic_drivers():
     p = DriverParams()
     _, x_l, v_l = leader(5.0)
-    gap = simulate_gap(p, x_l, v_l, x0=0.0, v0=18.0, dt=DT, length=5.0)
+    gap = idm_fit.simulate_gap(p, x_l, v_l, x0=0.0, v0=18.0, dt=DT, length=5.0)
     a0 = float(idm_acceleration(p, 18.0, x_l[0] - 5.0, 18.0 - v_l[0]))
     v1 = 18.0 + a0 * DT
     assert gap[1] == pytest.approx(x_l[1] - 0.5 * (18.0 + v1) * DT - 5.0)
-    assert rmspe(gap, gap) == 0.0
+    assert idm_fit.rmspe(gap, gap) == 0.0
 
 
 @pytest.mark.parametrize(
@@ -52,16 +42,16 @@ def test_simulate_gap_is_the_idm_of_traffic_drivers():
 def test_fit_recovers_a_known_driver_under_noise_and_its_intervals_hold_the_truth(truth):
     rng = np.random.default_rng(1)
     _, x_l, v_l = leader()
-    gap = simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
+    gap = idm_fit.simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
     x_f = x_l - gap - 5.0
-    fit = fit_episode(
+    fit = idm_fit.fit_episode(
         x_l + rng.normal(0, 0.1, len(x_l)),
         v_l,
         x_f + rng.normal(0, 0.1, len(x_l)),
         DT,
         5.0,
         follower_v=np.gradient(x_f, DT),
-        config=FitConfig(maxiter=60),
+        config=idm_fit.FitConfig(maxiter=60),
     )
     for name in ("time_headway", "min_gap", "max_accel"):
         assert fit[f"{name}_identified"], fit["not_identified"]
@@ -74,7 +64,7 @@ def test_fit_recovers_a_known_driver_under_noise_and_its_intervals_hold_the_trut
     assert fit["n_eff"] > 0.5 * fit["steps"]  # white measurement noise: nearly every step counts
     # T0 and d0 trade against each other: their correlation is strongly negative.
     assert fit["corr_time_headway__min_gap"] < -0.5
-    assert set(correlation_columns()) <= set(fit)
+    assert set(idm_fit.correlation_columns()) <= set(fit)
 
 
 def test_steady_following_identifies_neither_desired_speed_nor_braking_nor_both_gap_terms():
@@ -82,16 +72,18 @@ def test_steady_following_identifies_neither_desired_speed_nor_braking_nor_both_
     t = np.arange(0.0, 30.0, DT)
     v_l = np.full(len(t), 12.0)  # a steady leader far below the desired speed, the follower in equilibrium
     x_l = 80.0 + v_l * t
-    gap = simulate_gap(truth, x_l, v_l, x0=80.0 - 5.0 - float(equilibrium_gap(truth, 12.0)), v0=12.0, dt=DT, length=5.0)
+    gap = idm_fit.simulate_gap(
+        truth, x_l, v_l, x0=80.0 - 5.0 - float(equilibrium_gap(truth, 12.0)), v0=12.0, dt=DT, length=5.0
+    )
     noise = np.random.default_rng(0).normal(0, 0.1, len(t))
-    fit = fit_episode(x_l, v_l, x_l - gap - 5.0 + noise, DT, 5.0, v0=12.0, config=FitConfig(maxiter=30))
+    fit = idm_fit.fit_episode(x_l, v_l, x_l - gap - 5.0 + noise, DT, 5.0, v0=12.0, config=idm_fit.FitConfig(maxiter=30))
     assert not fit["desired_speed_identified"]
     assert not fit["comfort_decel_identified"]
     # One gap, one speed: only d0 + v T0 is seen, not both terms.
     assert not (fit["time_headway_identified"] and fit["min_gap_identified"])
     assert fit["comfort_decel_status"] in ("wide", "at bound") and "comfort_decel: " in fit["not_identified"]
     # The interval of a field the data cannot pin down spans most of its range.
-    lo, hi = FitConfig().bounds["comfort_decel"]
+    lo, hi = idm_fit.FitConfig().bounds["comfort_decel"]
     assert np.log(fit["comfort_decel_hi"] / fit["comfort_decel_lo"]) > 0.25 * np.log(hi / lo)
     assert fit["desired_speed_status"] != "identified"
 
@@ -104,11 +96,11 @@ def test_desired_speed_needs_free_flow_and_the_prior_keeps_corner_solutions_out(
     t = np.arange(0.0, 50.0, DT)
     v_l = 8.0 + 6.0 * np.sin(t / 5.0)
     x_l = 30.0 + np.cumsum(v_l) * DT
-    gap = simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
+    gap = idm_fit.simulate_gap(truth, x_l, v_l, x0=0.0, v0=v_l[0], dt=DT, length=5.0)
     noise = np.random.default_rng(3).normal(0, 0.1, (2, len(t)))
     args = (x_l + noise[0], v_l, x_l - gap - 5.0 + noise[1], DT, 5.0)
-    none = fit_episode(*args, v0=v_l[0], config=FitConfig(maxiter=30))
-    lit = fit_episode(*args, v0=v_l[0], config=FitConfig(maxiter=30), prior=literature_prior())
+    none = idm_fit.fit_episode(*args, v0=v_l[0], config=idm_fit.FitConfig(maxiter=30))
+    lit = idm_fit.fit_episode(*args, v0=v_l[0], config=idm_fit.FitConfig(maxiter=30), prior=idm_fit.literature_prior())
     for fit in (none, lit):
         assert fit["free_flow_seconds"] < 5.0
         assert not fit["desired_speed_identified"]
@@ -122,18 +114,18 @@ def test_desired_speed_needs_free_flow_and_the_prior_keeps_corner_solutions_out(
 
 def test_effective_samples_gap_speed_fit_and_priors():
     rng = np.random.default_rng(0)
-    assert effective_samples(rng.normal(size=4000)) == pytest.approx(4000, rel=0.1)
+    assert idm_fit.effective_samples(rng.normal(size=4000)) == pytest.approx(4000, rel=0.1)
     ar = np.zeros(4000)
     e = rng.normal(size=4000)
     for i in range(1, 4000):
         ar[i] = 0.95 * ar[i - 1] + e[i]
-    assert effective_samples(ar) == pytest.approx(4000 * 0.05 / 1.95, rel=0.5)
+    assert idm_fit.effective_samples(ar) == pytest.approx(4000 * 0.05 / 1.95, rel=0.5)
     v = np.linspace(2.0, 15.0, 50)
-    direct = gap_speed_fit(2.5 + 1.3 * v + rng.normal(0, 0.05, 50), v)
+    direct = idm_fit.gap_speed_fit(2.5 + 1.3 * v + rng.normal(0, 0.05, 50), v)
     assert direct["T"] == pytest.approx(1.3, abs=0.02) and direct["s0"] == pytest.approx(2.5, abs=0.2)
-    lit = literature_prior()
+    lit = idm_fit.literature_prior()
     assert np.exp(lit.mu["time_headway"]) == pytest.approx(np.sqrt(0.8 * 1.8))
-    pop = population_prior({"time_headway": np.array([1.0, 1.1, 1.2, 1.3, 1.4, 9.0])})
+    pop = idm_fit.population_prior({"time_headway": np.array([1.0, 1.1, 1.2, 1.3, 1.4, 9.0])})
     assert np.exp(pop.mu["time_headway"]) == pytest.approx(1.25, rel=0.01)  # the median: robust to 9 s
     assert pop.source["time_headway"] == "population: 6 identified drivers"
     assert pop.mu["min_gap"] == lit.mu["min_gap"] and pop.source["min_gap"].startswith("literature")
@@ -141,9 +133,9 @@ def test_effective_samples_gap_speed_fit_and_priors():
 
 def test_fit_config_validates_bounds():
     with pytest.raises(ValueError, match="bounds must give exactly"):
-        FitConfig(bounds={"time_headway": (0.1, 3.0)})
+        idm_fit.FitConfig(bounds={"time_headway": (0.1, 3.0)})
     with pytest.raises(ValueError, match=r"bounds\['min_gap'\]"):
-        FitConfig(bounds={**FitConfig().bounds, "min_gap": (5.0, 1.0)})
+        idm_fit.FitConfig(bounds={**idm_fit.FitConfig().bounds, "min_gap": (5.0, 1.0)})
 
 
 def _constant_speed_tracks(n_frames, cars, lane_change):
@@ -266,7 +258,7 @@ def test_a_driver_recorded_in_ngsim_feet_is_fitted_in_metres(tmp_path):
     vehicles = vehicle_table(header)
     assert vehicles["length"].tolist() == pytest.approx(rec["tracks_meta"]["width"].tolist(), abs=1e-3)
     d = add_leaders(df, vehicles)
-    config = TracksConfig(fit=FitConfig(maxiter=30))
+    config = TracksConfig(fit=idm_fit.FitConfig(maxiter=30))
     episodes = following_episodes(d, header["dt"], config)
     assert len(episodes) == 1 and episodes["duration"].iloc[0] == pytest.approx(39.9)
     _, drivers = fit_drivers(d, episodes, vehicles, header["dt"], config, progress=False)

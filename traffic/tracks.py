@@ -48,7 +48,8 @@ the output is written to a temporary file that replaces ``out`` only when the wh
 converted, so nothing is half-written.
 
 The code: ``tracks_io`` (shared reading, writing and checks), ``tracks_ngsim`` and ``tracks_highd``
-(one format each); every public name is importable from here.
+(one format each); every name meant for users is importable from here (the other public names of
+``tracks_io``, ``where``, ``column``, ``check_counts`` ..., are what the two readers share).
 
 >>> import_tracks("trajectories.csv", "csv", "tracks.parquet")
 Traceback (most recent call last):
@@ -96,7 +97,7 @@ from .tracks_io import (
 )
 from .tracks_ngsim import import_ngsim, list_ngsim, recording_periods  # noqa: F401
 
-#: the public names, importable from here wherever they are defined (``tracks_io``: shared reading,
+#: the names for users, importable from here wherever they are defined (``tracks_io``: shared reading,
 #: writing and checks; ``tracks_ngsim``, ``tracks_highd``: one format each)
 __all__ = [
     "BLOCK_GAP",

@@ -12,27 +12,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .tracks_io import (
-    HIGHD_META_REQUIRED,
-    HIGHD_RECORDING_REQUIRED,
-    HIGHD_REQUIRED,
-    TracksFileError,
-    _check_codes,
-    _check_counts,
-    _check_duplicates,
-    _check_partial,
-    _column,
-    _convert,
-    _hv_header,
-    _keep_rows,
-    _run_bounds,
-    _where,
-    _write,
-    canonical_name,
-    match_columns,
-    read_columns,
-    read_header,
-)
+# io: the readers' shared reading, writing and checks (not the standard library's io)
+from . import tracks_io as io
+from .tracks_io import TracksFileError
 
 
 def highd_files(paths) -> tuple[Path, Path, Path]:
@@ -74,12 +56,12 @@ def _read_small(path: Path, required: Sequence[str]):
     """A small CSV (highD meta files) as a DataFrame with canonical column names."""
     import pandas as pd
 
-    header = read_header(path)
-    match_columns(path, header, required)
+    header = io.read_header(path)
+    io.match_columns(path, header, required)
     table = pd.read_csv(path, dtype=str, keep_default_na=False, encoding="utf-8-sig")
-    table.columns = [canonical_name(c) for c in table.columns]
+    table.columns = [io.canonical_name(c) for c in table.columns]
     if not len(table):
-        raise TracksFileError(f"{_where(path, 2)}: the file has no data rows")
+        raise TracksFileError(f"{io.where(path, 2)}: the file has no data rows")
     return table
 
 
@@ -92,7 +74,7 @@ def _numbers(path: Path, table, column: str, kind: str = "float") -> np.ndarray:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         what = "a whole number" if kind == "int" else "a number"
-        raise TracksFileError(f"{_where(path, i + 2, column)}: {text.iloc[i]!r} is not {what}")
+        raise TracksFileError(f"{io.where(path, i + 2, column)}: {text.iloc[i]!r} is not {what}")
     return values
 
 
@@ -107,10 +89,10 @@ def lane_markings(text: str) -> np.ndarray:
 
 
 def _highd_meta(tracks_meta: Path, recording_meta: Path):
-    rec = _read_small(recording_meta, HIGHD_RECORDING_REQUIRED)
+    rec = _read_small(recording_meta, io.HIGHD_RECORDING_REQUIRED)
     frame_rate = _numbers(recording_meta, rec, "framerate")[0]
     if not frame_rate > 0:
-        raise TracksFileError(f"{_where(recording_meta, 2, 'frameRate')}: frame rate {frame_rate:g} must be > 0 Hz")
+        raise TracksFileError(f"{io.where(recording_meta, 2, 'frameRate')}: frame rate {frame_rate:g} must be > 0 Hz")
     markings = {}
     for direction, column in ((1, "upperlanemarkings"), (2, "lowerlanemarkings")):
         if column in rec.columns and str(rec[column].iloc[0]).strip():
@@ -118,13 +100,13 @@ def _highd_meta(tracks_meta: Path, recording_meta: Path):
                 markings[direction] = lane_markings(rec[column].iloc[0])
             except ValueError:
                 raise TracksFileError(
-                    f"{_where(recording_meta, 2, column)}: {rec[column].iloc[0]!r} is not a "
+                    f"{io.where(recording_meta, 2, column)}: {rec[column].iloc[0]!r} is not a "
                     "';'-separated list of y positions [m]"
                 ) from None
-    meta = _read_small(tracks_meta, HIGHD_META_REQUIRED)
+    meta = _read_small(tracks_meta, io.HIGHD_META_REQUIRED)
     ids = _numbers(tracks_meta, meta, "id", "int").astype(np.int64)
     direction = _numbers(tracks_meta, meta, "drivingdirection", "int").astype(np.int64)
-    _check_codes(
+    io.check_codes(
         tracks_meta,
         direction,
         (1, 2),
@@ -134,7 +116,7 @@ def _highd_meta(tracks_meta: Path, recording_meta: Path):
     )
     dup = np.flatnonzero(np.diff(np.sort(ids)) == 0)
     if len(dup):
-        raise TracksFileError(f"{_where(tracks_meta, None, 'id')}: vehicle {int(np.sort(ids)[dup[0]])} has two rows")
+        raise TracksFileError(f"{io.where(tracks_meta, None, 'id')}: vehicle {int(np.sort(ids)[dup[0]])} has two rows")
     num_frames = (
         _numbers(tracks_meta, meta, "numframes", "int").astype(np.int64) if "numframes" in meta.columns else None
     )
@@ -148,28 +130,28 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
     import pyarrow.compute as pc
 
     start = time.perf_counter()
-    _check_partial(partial)
+    io.check_partial(partial)
     tracks, tracks_meta, recording_meta = highd_files(paths)
     frame_rate, markings, meta_ids, meta_dir, num_frames, meta_class, location = _highd_meta(
         tracks_meta, recording_meta
     )
-    header = read_header(tracks)
-    columns = match_columns(tracks, header, HIGHD_REQUIRED)
-    table = read_columns(tracks, columns, HIGHD_REQUIRED)
+    header = io.read_header(tracks)
+    columns = io.match_columns(tracks, header, io.HIGHD_REQUIRED)
+    table = io.read_columns(tracks, columns, io.HIGHD_REQUIRED)
     if not table.num_rows:
-        raise TracksFileError(f"{_where(tracks, 2)}: the file has no data rows")
+        raise TracksFileError(f"{io.where(tracks, 2)}: the file has no data rows")
     table = table.take(pc.sort_indices(table, sort_keys=[("id", "ascending"), ("frame", "ascending")]))
-    vid, frame, rows = _column(table, "id"), _column(table, "frame"), _column(table, "row")
-    starts, stops = _run_bounds(vid)
+    vid, frame, rows = io.column(table, "id"), io.column(table, "frame"), io.column(table, "row")
+    starts, stops = io.run_bounds(vid)
 
     def label(k: int) -> str:
         return f"vehicle {int(vid[starts[k]])}"
 
-    keep_rows = _check_duplicates(tracks, starts, frame, (_column(table, "x"), _column(table, "y")), rows, label)
+    keep_rows = io.check_duplicates(tracks, starts, frame, (io.column(table, "x"), io.column(table, "y")), rows, label)
     duplicates = int((~keep_rows).sum())
     if duplicates:
-        table, vid, frame, rows = _keep_rows(keep_rows, table, vid, frame, rows)
-        starts, stops = _run_bounds(vid)
+        table, vid, frame, rows = io.keep_rows(keep_rows, table, vid, frame, rows)
+        starts, stops = io.run_bounds(vid)
     counts = stops - starts
     ids = vid[starts]
     pos = {int(v): i for i, v in enumerate(meta_ids)}
@@ -177,49 +159,48 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
     if missing:
         first = int(rows[starts[np.flatnonzero(ids == missing[0])[0]]])
         raise TracksFileError(
-            f"{_where(tracks, first, 'id')}: vehicle {missing[0]} has no row in {tracks_meta.name} "
+            f"{io.where(tracks, first, 'id')}: vehicle {missing[0]} has no row in {tracks_meta.name} "
             f"({len(missing)} vehicle(s) missing there)"
         )
     m = np.array([pos[int(v)] for v in ids])
     expected = num_frames[m] if num_frames is not None else None
-    keep, n_short = _check_counts(tracks, counts, expected, int(rows.max()), label, "numFrames", partial)
+    keep, n_short = io.check_counts(tracks, counts, expected, int(rows.max()), label, "numFrames", partial)
     direction = meta_dir[m]
-    w, h = _column(table, "width"), _column(table, "height")
-    cy = _column(table, "y") + h / 2.0
+    w, h = io.column(table, "width"), io.column(table, "height")
+    cy = io.column(table, "y") + h / 2.0
     # A vehicle must lie on its direction's carriageway: between the outer markings, 1 m slack.
     for d, name in ((1, "upperLaneMarkings"), (2, "lowerLaneMarkings")):
         if d not in markings or not len(markings[d]):
             continue
         lo, hi = float(markings[d].min()) - 1.0, float(markings[d].max()) + 1.0
         med = np.array([np.median(cy[a:b]) for a, b in zip(starts, stops)])
-        off = np.flatnonzero((direction == d) & ((med < lo) | (med > hi)))
-        if len(off):
-            k = int(off[0])
+        k = io.first_index((direction == d) & ((med < lo) | (med > hi)))
+        if k is not None:
             raise TracksFileError(
-                f"{_where(tracks, int(rows[starts[k]]), 'y')}: vehicle {int(ids[k])} "
+                f"{io.where(tracks, int(rows[starts[k]]), 'y')}: vehicle {int(ids[k])} "
                 f"(drivingDirection {d}) drives at y {med[k]:.2f} m, outside its carriageway "
                 f"{lo + 1:.2f}-{hi - 1:.2f} m ({name} of {recording_meta.name})"
             )
     if not keep.all():
         row_keep = np.repeat(keep, counts)
-        table, w, h, cy = _keep_rows(row_keep, table, w, h, cy)
-        vid, frame = _column(table, "id"), _column(table, "frame")
+        table, w, h, cy = io.keep_rows(row_keep, table, w, h, cy)
+        vid, frame = io.column(table, "id"), io.column(table, "frame")
         ids, direction, m, counts = ids[keep], direction[keep], m[keep], counts[keep]
-        starts, stops = _run_bounds(vid)
+        starts, stops = io.run_bounds(vid)
     if not len(vid):
         raise TracksFileError(f"{tracks.name}: no vehicle left (every vehicle misses rows; partial=keep keeps them)")
     sign = np.repeat(np.where(direction == 1, -1.0, 1.0), counts)
     # Centre of the box, turned by 180 degrees for the vehicles driving towards -x.
-    x = sign * (_column(table, "x") + w / 2.0)
+    x = sign * (io.column(table, "x") + w / 2.0)
     y = sign * cy
-    vx, vy = sign * _column(table, "xvelocity"), sign * _column(table, "yvelocity")
+    vx, vy = sign * io.column(table, "xvelocity"), sign * io.column(table, "yvelocity")
     first = int(frame.min())
     out_frame = frame - first
     dt = 1.0 / frame_rate
     n = len(ids)
     length = np.add.reduceat(w, starts) / counts
     width = np.add.reduceat(h, starts) / counts
-    header_doc = _hv_header(
+    header_doc = io.hv_header(
         int(out_frame.max()) + 1,
         n,
         dt,
@@ -239,11 +220,11 @@ def import_highd(paths, out, *, partial: str = "error", progress: bool = True) -
         direction=["-x" if d == 1 else "+x" for d in direction],
         vehicle_class=[str(meta_class[i]) for i in m],
     )
-    lane = _column(table, "laneid")
-    _write(
+    lane = io.column(table, "laneid")
+    io.write(
         Path(out),
         header_doc,
-        lambda wr, bar: _convert(wr, starts, stops, out_frame, x, y, lane, dt, False, vx, vy, bar),
+        lambda wr, bar: io.convert(wr, starts, stops, out_frame, x, y, lane, dt, False, vx, vy, bar),
         len(vid),
         progress,
         f"import {tracks.name}",

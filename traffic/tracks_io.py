@@ -3,6 +3,10 @@
 one-line errors naming file, row and column), the writer of the ``Trajectory`` long table, the
 NGSIM position smoothing, and the per-vehicle checks (duplicate rows, rows against the file's own
 count, values a vehicle repeats on every row).
+
+The names without an underscore are the interface of the two format readers, which import the
+module (``from . import tracks_io as io``; ``io.column``, ``io.check_counts`` ...);
+``traffic.tracks`` re-exports those meant for users.
 """
 
 from __future__ import annotations
@@ -98,7 +102,7 @@ class TracksFileError(ValueError):
     """A malformed tracks file: the message names the file, the row and the column or vehicle."""
 
 
-def _where(path: Path, row: int | None = None, column: str | None = None) -> str:
+def where(path: Path, row: int | None = None, column: str | None = None) -> str:
     parts = [str(Path(path).name)]
     if row is not None:
         parts.append(f"row {row}")
@@ -127,9 +131,9 @@ def read_header(path: Path) -> list[str]:
         with open(path, newline="", encoding="utf-8-sig") as f:
             first = f.readline()
     except UnicodeDecodeError:
-        raise TracksFileError(f"{_where(path, 1)}: not a text CSV file") from None
+        raise TracksFileError(f"{where(path, 1)}: not a text CSV file") from None
     if not first.strip():
-        raise TracksFileError(f"{_where(path, 1)}: the file is empty (no header line)")
+        raise TracksFileError(f"{where(path, 1)}: the file is empty (no header line)")
     return next(csv.reader([first]))
 
 
@@ -144,7 +148,7 @@ def match_columns(
         key = canonical_name(name)
         if key in seen:
             raise TracksFileError(
-                f"{_where(path, 1, name)}: the header names this column twice "
+                f"{where(path, 1, name)}: the header names this column twice "
                 f"({seen[key]!r} and {name!r}, compared without regard to case)"
             )
         seen[key] = name
@@ -153,7 +157,7 @@ def match_columns(
         if key not in seen:
             shown = ", ".join(header[:12]) + (" ..." if len(header) > 12 else "")
             raise TracksFileError(
-                f"{_where(path, 1, SPELLING.get(key, key))}: missing column (compared without regard to "
+                f"{where(path, 1, SPELLING.get(key, key))}: missing column (compared without regard to "
                 f"case; the header has {shown})"
             )
         out[key] = seen[key]
@@ -256,24 +260,24 @@ def read_columns(path: Path, columns: dict[str, str], kinds: dict[str, str], nul
                 hit = _locate_bad_value(path, name, kinds[key])
                 if hit and hit[1] != "" and hit[1].lower() != "nan":
                     what = "a whole number" if kinds[key] == "int64" else "a number"
-                    raise TracksFileError(f"{_where(path, hit[0], name)}: {hit[1]!r} is not {what}") from None
+                    raise TracksFileError(f"{where(path, hit[0], name)}: {hit[1]!r} is not {what}") from None
         row, why = _locate_parse_error(path)
         if row is not None:
-            raise TracksFileError(f"{_where(path, row)}: {why} (a file cut short or a broken line?)") from None
-        raise TracksFileError(f"{_where(path)}: cannot read the CSV ({message.splitlines()[0]})") from None
+            raise TracksFileError(f"{where(path, row)}: {why} (a file cut short or a broken line?)") from None
+        raise TracksFileError(f"{where(path)}: cannot read the CSV ({message.splitlines()[0]})") from None
     out = {}
     for key, name in columns.items():
         col = table.column(name)
         if key not in nullable and col.null_count:
             i = int(np.flatnonzero(pc.is_null(col).to_numpy(zero_copy_only=False))[0])
-            raise TracksFileError(f"{_where(path, i + 2, name)}: empty value (a number is required)")
+            raise TracksFileError(f"{where(path, i + 2, name)}: empty value (a number is required)")
         out[key] = col
     n = table.num_rows
     out["row"] = pa.array(np.arange(2, n + 2, dtype=np.int64))
     return pa.table(out)
 
 
-def _column(table, name: str, fill=None) -> np.ndarray:
+def column(table, name: str, fill=None) -> np.ndarray:
     """A Table column as numpy (nulls replaced by ``fill`` where given)."""
     col = table.column(name)
     if fill is not None and col.null_count:
@@ -283,7 +287,7 @@ def _column(table, name: str, fill=None) -> np.ndarray:
     return col.to_numpy(zero_copy_only=False)
 
 
-def _keep_rows(mask: np.ndarray, table, *arrays: np.ndarray) -> tuple:
+def keep_rows(mask: np.ndarray, table, *arrays: np.ndarray) -> tuple:
     """``table`` and its per-row ``arrays`` restricted to the rows where ``mask`` holds: how a
     reader drops repeated rows and the vehicles it leaves out, keeping the arrays beside the table."""
     import pyarrow as pa
@@ -308,7 +312,7 @@ def run_starts(*keys: np.ndarray) -> np.ndarray:
     return np.flatnonzero(change)
 
 
-def _run_bounds(*keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def run_bounds(*keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(starts, stops) of the runs of ``keys`` (:func:`run_starts`): run ``k``, one vehicle of a
     sorted table, is rows ``starts[k]:stops[k]``."""
     starts = run_starts(*keys)
@@ -398,7 +402,7 @@ def _derivative(values: np.ndarray, frames: np.ndarray, dt: float) -> np.ndarray
     return np.gradient(values, frames * dt)
 
 
-def _convert(
+def convert(
     writer: _Writer,
     starts: np.ndarray,
     stops: np.ndarray,
@@ -449,7 +453,7 @@ def _convert(
             buffer, held = [], 0
 
 
-def _hv_header(n_frames: int, n: int, dt: float, source: dict[str, Any], **meta) -> dict[str, Any]:
+def hv_header(n_frames: int, n: int, dt: float, source: dict[str, Any], **meta) -> dict[str, Any]:
     """The header of an imported recording: ``n`` human drivers, no mission, their positions the
     vehicle centres driving towards +x; ``meta``: per-vehicle columns after the ``source`` (file
     format, files, dropped rows ...)."""
@@ -468,7 +472,7 @@ def _hv_header(n_frames: int, n: int, dt: float, source: dict[str, Any], **meta)
     }
 
 
-def _write(out: Path, header: dict[str, Any], convert, rows: int, progress: bool, desc: str) -> None:
+def write(out: Path, header: dict[str, Any], convert, rows: int, progress: bool, desc: str) -> None:
     writer = _Writer(Path(out), header)
     bar = _progress_bar(rows, progress, desc)
     try:
@@ -482,12 +486,23 @@ def _write(out: Path, header: dict[str, Any], convert, rows: int, progress: bool
 
 
 # -- checks shared by both formats -----------------------------------------------------------------
+def first_index(mask: np.ndarray) -> int | None:
+    """The index of the first True of ``mask``, None where there is none: the row or vehicle a
+    failed check names.
+
+    >>> first_index(np.array([False, True, True])), first_index(np.zeros(2, dtype=bool))
+    (1, None)
+    """
+    hit = np.flatnonzero(mask)
+    return int(hit[0]) if len(hit) else None
+
+
 def _vehicle_of(starts: np.ndarray, row: int) -> int:
     """The vehicle (index into ``starts``, the first sorted row of each) that sorted row ``row`` belongs to."""
     return int(np.searchsorted(starts, row, side="right") - 1)
 
 
-def _check_duplicates(
+def check_duplicates(
     path: Path,
     starts: np.ndarray,
     frame: np.ndarray,
@@ -513,21 +528,21 @@ def _check_duplicates(
         i = int(idx[~same][0])
         k = _vehicle_of(starts, i)
         raise TracksFileError(
-            f"{_where(path, int(rows[i]))}: {label(k)} has two different rows for frame "
+            f"{where(path, int(rows[i]))}: {label(k)} has two different rows for frame "
             f"{int(frame[i])} (rows {int(min(rows[i], rows[i - 1]))} and "
             f"{int(max(rows[i], rows[i - 1]))}){hint}"
         )
     return ~repeat
 
 
-def _check_partial(partial: str) -> None:
+def check_partial(partial: str) -> None:
     """A ValueError unless ``partial`` (what to do with a vehicle short of its recorded row count)
     is one of ``PARTIAL``; both readers check it before reading anything."""
     if partial not in PARTIAL:
         raise ValueError(f"partial={partial!r}; accepted: {', '.join(PARTIAL)}")
 
 
-def _check_counts(
+def check_counts(
     path: Path, counts: np.ndarray, expected: np.ndarray | None, last_row: int, label, column: str, partial: str
 ) -> tuple[np.ndarray, int]:
     """Vehicles to keep given rows found (``counts``) against the file's own count (``expected``,
@@ -537,47 +552,44 @@ def _check_counts(
     keep = np.ones(len(counts), dtype=bool)
     if expected is None:
         return keep, 0
-    more = np.flatnonzero(counts > expected)
-    if len(more):
-        k = int(more[0])
+    k = first_index(counts > expected)
+    if k is not None:
         raise TracksFileError(
-            f"{_where(path, None, column)}: {label(k)} has {int(counts[k])} rows but {column} says "
+            f"{where(path, None, column)}: {label(k)} has {int(counts[k])} rows but {column} says "
             f"{int(expected[k])} (two vehicles under one id?)"
         )
-    short = np.flatnonzero(counts < expected)
-    if len(short) and partial == "error":
-        k = int(short[0])
+    short = counts < expected
+    k = first_index(short)
+    if k is not None and partial == "error":
         raise TracksFileError(
-            f"{_where(path, last_row)}: truncated: {label(k)} has {int(counts[k])} of its "
-            f"{int(expected[k])} rows ({column}); {len(short)} vehicle(s) miss rows "
+            f"{where(path, last_row)}: truncated: {label(k)} has {int(counts[k])} of its "
+            f"{int(expected[k])} rows ({column}); {int(short.sum())} vehicle(s) miss rows "
             "(a file cut short or an excerpt; partial: error | drop | keep)"
         )
     if partial == "drop":
         keep[short] = False
-    return keep, int(len(short))
+    return keep, int(short.sum())
 
 
-def _check_codes(path: Path, values: np.ndarray, accepted, rows: np.ndarray, column: str, expected: str) -> None:
+def check_codes(path: Path, values: np.ndarray, accepted, rows: np.ndarray, column: str, expected: str) -> None:
     """A TracksFileError naming the first row whose code (``Direction``, ``drivingDirection``) is not
     in ``accepted``; ``expected`` says what is accepted."""
-    bad = np.flatnonzero(~np.isin(values, list(accepted)))
-    if len(bad):
-        i = int(bad[0])
-        raise TracksFileError(f"{_where(path, int(rows[i]), column)}: {int(values[i])} is not {expected}")
+    i = first_index(~np.isin(values, list(accepted)))
+    if i is not None:
+        raise TracksFileError(f"{where(path, int(rows[i]), column)}: {int(values[i])} is not {expected}")
 
 
-def _per_vehicle(
+def per_vehicle(
     path: Path, values: np.ndarray, starts: np.ndarray, counts: np.ndarray, rows: np.ndarray, label, column: str
 ) -> np.ndarray:
     """The one value per vehicle of a column the file repeats on every row (``Total_Frames``,
     ``Direction``); a vehicle whose rows disagree is a TracksFileError naming the row."""
     first = values[starts]
-    changes = np.flatnonzero(values != np.repeat(first, counts))
-    if len(changes):
-        i = int(changes[0])
+    i = first_index(values != np.repeat(first, counts))
+    if i is not None:
         k = _vehicle_of(starts, i)
         raise TracksFileError(
-            f"{_where(path, int(rows[i]), column)}: {label(k)} changes its {column} from "
+            f"{where(path, int(rows[i]), column)}: {label(k)} changes its {column} from "
             f"{int(first[k])} to {int(values[i])}"
         )
     return first

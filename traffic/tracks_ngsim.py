@@ -13,38 +13,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .tracks_io import (
-    BLOCK_GAP,
-    FEET,
-    NGSIM_DIRECTIONS,
-    NGSIM_FRAME_RATE,
-    NGSIM_OPTIONAL,
-    NGSIM_REQUIRED,
-    NGSIM_TIME_ZONES,
-    PERIOD_TOLERANCE,
-    TracksFileError,
-    _check_codes,
-    _check_counts,
-    _check_duplicates,
-    _check_partial,
-    _column,
-    _convert,
-    _hv_header,
-    _keep_rows,
-    _per_vehicle,
-    _run_bounds,
-    _where,
-    _write,
-    canonical_name,
-    match_columns,
-    read_columns,
-    read_header,
-    run_starts,
-)
+# io: the readers' shared reading, writing and checks (not the standard library's io)
+from . import tracks_io as io
+from .tracks_io import TracksFileError
 
 
 def recording_periods(
-    location: np.ndarray, global_time: np.ndarray, frame: np.ndarray, tolerance: int = PERIOD_TOLERANCE
+    location: np.ndarray, global_time: np.ndarray, frame: np.ndarray, tolerance: int = io.PERIOD_TOLERANCE
 ) -> np.ndarray:
     """The recording period (1, 2, ... in time order, per location) of every NGSIM row.
 
@@ -70,7 +45,7 @@ def recording_periods(
 
 def _local_time(ms: float, location: str) -> str:
     t = datetime.fromtimestamp(ms / 1000.0, tz=timezone.utc)
-    zone = NGSIM_TIME_ZONES.get(location)
+    zone = io.NGSIM_TIME_ZONES.get(location)
     if zone:
         try:
             from zoneinfo import ZoneInfo
@@ -98,15 +73,15 @@ def _read_ngsim(path: Path, wanted: dict[str, str]) -> _Ngsim:
     import pyarrow as pa
     import pyarrow.compute as pc
 
-    header = read_header(path)
-    columns = match_columns(
-        path, header, [k for k in wanted if k in NGSIM_REQUIRED], [k for k in wanted if k not in NGSIM_REQUIRED]
+    header = io.read_header(path)
+    columns = io.match_columns(
+        path, header, [k for k in wanted if k in io.NGSIM_REQUIRED], [k for k in wanted if k not in io.NGSIM_REQUIRED]
     )
     kinds = {k: wanted[k] for k in columns}
-    table = read_columns(path, columns, kinds, nullable=[k for k in columns if k in NGSIM_OPTIONAL])
+    table = io.read_columns(path, columns, kinds, nullable=[k for k in columns if k in io.NGSIM_OPTIONAL])
     n = table.num_rows
     if not n:
-        raise TracksFileError(f"{_where(path, 2)}: the file has no data rows")
+        raise TracksFileError(f"{io.where(path, 2)}: the file has no data rows")
     if "location" in columns:
         raw = pc.utf8_lower(pc.utf8_trim_whitespace(pc.fill_null(table.column("location"), "")))
         encoded = pc.dictionary_encode(raw).combine_chunks()
@@ -118,9 +93,9 @@ def _read_ngsim(path: Path, wanted: dict[str, str]) -> _Ngsim:
         locations = [names[i] for i in order]
     else:
         loc, locations = np.zeros(n, dtype=np.int64), [""]
-    frame = _column(table, "frame_id")
+    frame = io.column(table, "frame_id")
     if "global_time" in columns and table.column("global_time").null_count < n:
-        gt = _column(table, "global_time", fill=0)
+        gt = io.column(table, "global_time", fill=0)
         period = recording_periods(loc, gt, frame)
     else:
         period = np.ones(n, dtype=np.int64)
@@ -138,8 +113,8 @@ def _read_ngsim(path: Path, wanted: dict[str, str]) -> _Ngsim:
     return _Ngsim(
         table=table,
         locations=locations,
-        loc=_column(table, "_loc"),
-        period=_column(table, "_period"),
+        loc=io.column(table, "_loc"),
+        period=io.column(table, "_period"),
         columns=columns,
         rows=n,
     )
@@ -152,11 +127,11 @@ def _select(path: Path, data: _Ngsim, location: Sequence[str] | None, period: Se
     if location:
         wanted = []
         for name in location:
-            key = canonical_name(name)
+            key = io.canonical_name(name)
             if key not in data.locations:
                 held = ", ".join(x or "(no Location column)" for x in data.locations)
                 raise TracksFileError(
-                    f"{_where(path, None, data.columns.get('location', 'Location'))}: location "
+                    f"{io.where(path, None, data.columns.get('location', 'Location'))}: location "
                     f"{name!r} is not in the file (it holds: {held})"
                 )
             wanted.append(data.locations.index(key))
@@ -166,13 +141,13 @@ def _select(path: Path, data: _Ngsim, location: Sequence[str] | None, period: Se
         for p in period:
             if int(p) not in held:
                 raise TracksFileError(
-                    f"{_where(path)}: period {p} is not in the "
+                    f"{io.where(path)}: period {p} is not in the "
                     f"{'selected locations' if location else 'file'} (periods: "
                     f"{', '.join(map(str, held))}; see import-tracks --list)"
                 )
         mask &= np.isin(data.period, [int(p) for p in period])
     if not mask.any():
-        raise TracksFileError(f"{_where(path)}: no rows left after the location / period choice")
+        raise TracksFileError(f"{io.where(path)}: no rows left after the location / period choice")
     return mask
 
 
@@ -200,64 +175,64 @@ def import_ngsim(
 
     start = time.perf_counter()
     path, out = Path(path), Path(out)
-    _check_partial(partial)
-    data = _read_ngsim(path, {**NGSIM_REQUIRED, **NGSIM_OPTIONAL})
+    io.check_partial(partial)
+    data = _read_ngsim(path, {**io.NGSIM_REQUIRED, **io.NGSIM_OPTIONAL})
     mask = _select(path, data, location, period)
     table = data.table.filter(pa.array(mask)) if not mask.all() else data.table
     loc, per = data.loc[mask], data.period[mask]
-    vid, frame, rows = _column(table, "vehicle_id"), _column(table, "frame_id"), _column(table, "row")
-    local_x, local_y = _column(table, "local_x") * FEET, _column(table, "local_y") * FEET
-    starts, stops = _run_bounds(loc, per, vid)
+    vid, frame, rows = io.column(table, "vehicle_id"), io.column(table, "frame_id"), io.column(table, "row")
+    local_x, local_y = io.column(table, "local_x") * io.FEET, io.column(table, "local_y") * io.FEET
+    starts, stops = io.run_bounds(loc, per, vid)
     label = _vehicle_label(data, vid, starts)
     hint = (
         ""
         if "global_time" in data.columns
         else " (no Global_Time column: a Vehicle_ID reused in another recording period cannot be told apart)"
     )
-    keep_rows = _check_duplicates(path, starts, frame, (local_x, local_y), rows, label, hint)
+    keep_rows = io.check_duplicates(path, starts, frame, (local_x, local_y), rows, label, hint)
     duplicates = int((~keep_rows).sum())
     if duplicates:
-        table, loc, per, vid, frame, rows, local_x, local_y = _keep_rows(
+        table, loc, per, vid, frame, rows, local_x, local_y = io.keep_rows(
             keep_rows, table, loc, per, vid, frame, rows, local_x, local_y
         )
-        starts, stops = _run_bounds(loc, per, vid)
+        starts, stops = io.run_bounds(loc, per, vid)
         label = _vehicle_label(data, vid, starts)
     counts = stops - starts
     total = None
     if "total_frames" in data.columns and table.column("total_frames").null_count == 0:
-        total = _per_vehicle(
-            path, _column(table, "total_frames"), starts, counts, rows, label, data.columns["total_frames"]
+        total = io.per_vehicle(
+            path, io.column(table, "total_frames"), starts, counts, rows, label, data.columns["total_frames"]
         )
-    keep, n_short = _check_counts(
+    keep, n_short = io.check_counts(
         path, counts, total, data.rows + 1, label, data.columns.get("total_frames", "Total_Frames"), partial
     )
     direction = (
-        _column(table, "direction", fill=0) if "direction" in data.columns else np.zeros(len(vid), dtype=np.int64)
+        io.column(table, "direction", fill=0) if "direction" in data.columns else np.zeros(len(vid), dtype=np.int64)
     )
-    _check_codes(
+    io.check_codes(
         path,
         direction,
-        NGSIM_DIRECTIONS,
+        io.NGSIM_DIRECTIONS,
         rows,
         data.columns.get("direction", "Direction"),
         "a direction (accepted: 1 east, 2 north, 3 west, 4 south, or blank)",
     )
-    dir_v = _per_vehicle(path, direction, starts, counts, rows, label, data.columns.get("direction", "Direction"))
+    dir_v = io.per_vehicle(path, direction, starts, counts, rows, label, data.columns.get("direction", "Direction"))
     if not keep.all():
         row_keep = np.repeat(keep, counts)
-        table, loc, per, vid, frame, rows, local_x, local_y, direction = _keep_rows(
+        table, loc, per, vid, frame, rows, local_x, local_y, direction = io.keep_rows(
             row_keep, table, loc, per, vid, frame, rows, local_x, local_y, direction
         )
-        starts, stops = _run_bounds(loc, per, vid)
+        starts, stops = io.run_bounds(loc, per, vid)
         counts, dir_v = counts[keep], dir_v[keep]
     if not len(vid):
-        raise TracksFileError(f"{_where(path)}: no vehicle left (every vehicle misses rows; partial=keep keeps them)")
+        raise TracksFileError(f"{io.where(path)}: no vehicle left (every vehicle misses rows; partial=keep keeps them)")
     n = len(starts)
     sizes = {}
     for c in ("v_length", "v_width"):
         # per-vehicle mean: the export repeats one size per row, occasionally with rounding noise
-        sizes[c] = np.add.reduceat(_column(table, c), starts) / counts * FEET
-    lane = _column(table, "lane_id")
+        sizes[c] = np.add.reduceat(io.column(table, c), starts) / counts * io.FEET
+    lane = io.column(table, "lane_id")
     # Direction of travel along Local_Y per (location, period, Direction) group: the sign of the
     # vehicles' median net displacement; a group driving towards -Local_Y is turned by 180 degrees.
     first_y, last_y = local_y[starts], local_y[stops - 1]
@@ -271,13 +246,15 @@ def import_ngsim(
     x = sign * local_y - length_row / 2.0  # Local_Y is the front bumper: the centre lies half a length behind
     y = sign * local_x
     # Frames unique over the file: each (location, period) block gets its own range.
-    block_starts, block_stops = _run_bounds(loc, per)
+    block_starts, block_stops = io.run_bounds(loc, per)
     out_frame = np.empty(len(frame), dtype=np.int64)
     blocks, base = [], 0
     for a, b in zip(block_starts, block_stops):
         lo, hi = int(frame[a:b].min()), int(frame[a:b].max())
         out_frame[a:b] = frame[a:b] - lo + base
-        gt = _column(table.slice(int(a), int(b - a)), "global_time", fill=0) if "global_time" in data.columns else None
+        gt = (
+            io.column(table.slice(int(a), int(b - a)), "global_time", fill=0) if "global_time" in data.columns else None
+        )
         blocks.append(
             {
                 "location": data.locations[loc[a]],
@@ -291,22 +268,22 @@ def import_ngsim(
                 else None,
             }
         )
-        base += hi - lo + 1 + BLOCK_GAP
-    dt = 1.0 / NGSIM_FRAME_RATE
+        base += hi - lo + 1 + io.BLOCK_GAP
+    dt = 1.0 / io.NGSIM_FRAME_RATE
     n_frames = int(out_frame.max()) + 1
     first_row = starts
     vehicle_class = (
-        _column(table, "v_class", fill=0)[first_row].astype(str).tolist() if "v_class" in data.columns else [""] * n
+        io.column(table, "v_class", fill=0)[first_row].astype(str).tolist() if "v_class" in data.columns else [""] * n
     )
-    dir_names = [("+x" if d == 0 else NGSIM_DIRECTIONS[int(d)]) for d in dir_v]
-    header = _hv_header(
+    dir_names = [("+x" if d == 0 else io.NGSIM_DIRECTIONS[int(d)]) for d in dir_v]
+    header = io.hv_header(
         n_frames,
         n,
         dt,
         {
             "format": "ngsim",
             "files": [path.name],
-            "frame_rate": NGSIM_FRAME_RATE,
+            "frame_rate": io.NGSIM_FRAME_RATE,
             "columns": data.columns,
             "rows": data.rows,
             "duplicates_dropped": duplicates,
@@ -321,10 +298,10 @@ def import_ngsim(
         direction=dir_names,
         vehicle_class=vehicle_class,
     )
-    _write(
+    io.write(
         out,
         header,
-        lambda w, bar: _convert(w, starts, stops, out_frame, x, y, lane, dt, True, bar=bar),
+        lambda w, bar: io.convert(w, starts, stops, out_frame, x, y, lane, dt, True, bar=bar),
         len(vid),
         progress,
         f"import {path.name}",
@@ -364,23 +341,23 @@ def list_ngsim(path) -> dict[str, Any]:
     path = Path(path)
     wanted = {
         k: v
-        for k, v in {**NGSIM_REQUIRED, **NGSIM_OPTIONAL}.items()
+        for k, v in {**io.NGSIM_REQUIRED, **io.NGSIM_OPTIONAL}.items()
         if k in ("vehicle_id", "frame_id", "global_time", "location", "total_frames")
     }
-    header = read_header(path)
-    match_columns(path, header, NGSIM_REQUIRED)  # the same columns an import needs
+    header = io.read_header(path)
+    io.match_columns(path, header, io.NGSIM_REQUIRED)  # the same columns an import needs
     data = _read_ngsim(path, wanted)
-    vid = _column(data.table, "vehicle_id")
+    vid = io.column(data.table, "vehicle_id")
     has_time = "global_time" in data.columns
-    gt = _column(data.table, "global_time", fill=0) if has_time else None
-    frame = _column(data.table, "frame_id")
+    gt = io.column(data.table, "global_time", fill=0) if has_time else None
+    frame = io.column(data.table, "frame_id")
     out: dict[str, Any] = {"file": path.name, "format": "ngsim", "rows": data.rows, "locations": {}}
-    for a, b in zip(*_run_bounds(data.loc, data.period)):
+    for a, b in zip(*io.run_bounds(data.loc, data.period)):
         name = data.locations[data.loc[a]]
         p = int(data.period[a])
         entry = out["locations"].setdefault(name, {"periods": {}})
         info = {
-            "vehicles": int(len(run_starts(vid[a:b]))),
+            "vehicles": int(len(io.run_starts(vid[a:b]))),
             "rows": int(b - a),
             "frames": int(frame[a:b].max() - frame[a:b].min() + 1),
         }
