@@ -71,6 +71,10 @@ class EvalJob(_Job):
 
 JOB_TYPES = {"train": TrainJob, "evaluate": EvalJob}
 
+#: the fields of an ``EvalJob`` that marl's ``evaluate`` takes as keyword arguments of the same
+#: name (``run_dir`` goes first; ``options`` is split into the counts and the scenario changes)
+EVAL_ARGUMENTS = ("scenario", "behavior", "episodes", "safe_th", "seed", "presets", "episodes_out")
+
 
 def read_job(path: str | Path) -> TrainJob | EvalJob:
     """A job from its JSON file; an unknown ``kind`` is a ``ValueError`` naming the accepted ones."""
@@ -103,18 +107,8 @@ def run_job(job: TrainJob | EvalJob, log=None) -> dict[str, Any]:
 
         opts = dict(job.options)
         counts = {k: opts.pop(k) for k in ("n_avs", "n_hvs") if k in opts}
-        result = evaluate(
-            job.run_dir,
-            scenario=job.scenario,
-            behavior=job.behavior,
-            episodes=job.episodes,
-            safe_th=job.safe_th,
-            seed=job.seed,
-            presets=job.presets,
-            episodes_out=job.episodes_out,
-            scenario_changes=opts,
-            **counts,
-        )
+        settings = {k: getattr(job, k) for k in EVAL_ARGUMENTS}
+        result = evaluate(job.run_dir, **settings, scenario_changes=opts, **counts)
     if job.result_path:
         atomic_json(result, job.result_path, sort_keys=True, default=float)
     return result

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 # The commands' default road and start (simulate, evaluate, render, validate-backends, the gym ids
 # and the profiles alike): one constant for every entry point, the API's included.
@@ -55,6 +56,13 @@ def flag_dest(flag: str) -> str:
     """The attribute argparse stores ``flag`` under (``--ray-address`` -> ``ray_address``): for the
     tables of flags that are declared and read back by name."""
     return flag.lstrip("-").replace("-", "_")
+
+
+def flags(args, *names: str) -> dict[str, Any]:
+    """The values of the flags ``names`` (argparse dests), by name: the keyword arguments of a call
+    whose parameters are named as the flags, so a call lists the flags it forwards unchanged. A flag
+    stored under another name than the parameter's stays an explicit keyword at the call."""
+    return {name: getattr(args, name) for name in names}
 
 
 def add_ray_arguments(parser, task: str) -> None:

@@ -181,17 +181,13 @@ def build_config(args):
     from socialdrive.calibration.space import ParameterSpace
     from socialdrive.calibration.sweep import SweepConfig
 
-    from ._common import flag_dest
+    from ._common import flag_dest, flags
 
     space = ParameterSpace.from_toml(args.space) if args.space else ParameterSpace.default()
     space = space.with_flags(ranges=args.range, fixed=args.fix)
     numbers = {field: getattr(args, flag_dest(flag)) for flag, field, _, _ in PROTOCOL_NUMBERS}
-    protocol = Protocol(
-        scenario=args.scenario, statistic=args.statistic, aggregate=args.aggregate, backend=args.backend, **numbers
-    )
-    return SweepConfig(
-        space=space, protocol=protocol, samples=args.samples, seeds=args.seeds, sampler=args.sampler, seed=args.seed
-    )
+    protocol = Protocol(**flags(args, "scenario", "statistic", "aggregate", "backend"), **numbers)
+    return SweepConfig(space=space, protocol=protocol, **flags(args, "samples", "seeds", "sampler", "seed"))
 
 
 def run_from_tracks(args) -> int:
@@ -199,7 +195,9 @@ def run_from_tracks(args) -> int:
     from socialdrive.calibration.protocol import Protocol
     from socialdrive.calibration.tracks import TracksConfig, calibrate_from_tracks
 
-    Protocol(radius=args.radius, duration=args.duration, policy_frequency=args.policy_frequency)  # validates
+    from ._common import flags
+
+    Protocol(**flags(args, "radius", "duration", "policy_frequency"))  # validates
     if args.seeds is None or args.seeds <= 0:
         raise ValueError(f"--seeds {args.seeds} must be a positive integer (>= 1)")
     if args.resamples is None or args.resamples < 0:
@@ -215,9 +213,7 @@ def run_from_tracks(args) -> int:
         radius=args.radius,
         window=args.duration,
         sle_frequency=args.policy_frequency,
-        seeds=args.seeds,
-        prior=args.prior,
-        resamples=args.resamples,
+        **flags(args, "seeds", "prior", "resamples"),
         # validated by FitConfig: a bad filter or window is one line naming the accepted values
         fit=FitConfig(leader_speed_filter=args.leader_speed_filter, leader_speed_window=args.leader_speed_window),
     )
@@ -257,16 +253,14 @@ def run(args) -> int:
         raise ValueError("--scenario is required (merge or exit) unless --from-tracks is given")
     if args.samples is None or args.samples <= 0:
         raise ValueError(f"--samples {args.samples} must be a positive integer (>= 1)")
-    from ._common import ray_options
+    from ._common import flags, ray_options
 
     options = ray_options(args)  # a bad Ray flag is found before anything is written
     config = build_config(args)
     result = run_sweep(
         config,
         args.out,
-        workers=args.workers,
-        executor=args.executor,
-        chunk=args.chunk,
+        **flags(args, "workers", "executor", "chunk"),
         progress=not args.no_progress,
         ray_options=options,
     )

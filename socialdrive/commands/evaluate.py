@@ -90,7 +90,7 @@ def _pct(x):
 
 
 def run(args) -> int:
-    from ._common import scenario_arguments
+    from ._common import flags, scenario_arguments
 
     if args.av_policy is None and not args.checkpoint:
         raise ValueError(
@@ -98,7 +98,7 @@ def run(args) -> int:
         )
     changes = scenario_arguments(args)
     # the flags a trained run's network and scripted AVs are evaluated under alike, by name
-    settings = {k: getattr(args, k) for k in SHARED_FLAGS}
+    settings = flags(args, *SHARED_FLAGS)
     settings["layout"] = changes.pop("layout", None)
     if args.av_policy is not None:
         from socialdrive.reports.simulate import evaluate_scripted
@@ -109,10 +109,8 @@ def run(args) -> int:
 
         s = evaluate(
             args.checkpoint,
-            safe_th=args.safe_th,
-            progress=args.progress,
+            **flags(args, "safe_th", "progress", "device"),
             coordination=args.safety_coordination,
-            device=args.device,
             scenario_changes=changes,
             **settings,
         )

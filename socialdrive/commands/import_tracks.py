@@ -77,6 +77,8 @@ def _print_listing(listing) -> None:
 def run(args) -> int:
     from socialdrive.traffic.tracks import import_tracks, list_tracks
 
+    from ._common import flags
+
     path = args.path[0] if len(args.path) == 1 else args.path
     if args.list:
         listing = list_tracks(path, args.format)
@@ -92,9 +94,7 @@ def run(args) -> int:
         args.format,
         args.out,
         progress=not args.no_progress,
-        location=args.location,
-        period=args.period,
-        partial=args.partial,
+        **flags(args, "location", "period", "partial"),
     )
     if args.json:
         print(json.dumps(result, default=str))

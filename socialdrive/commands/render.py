@@ -26,19 +26,13 @@ def run(args) -> int:
 
     if not str(args.out).lower().endswith(".gif"):
         raise ValueError(f"--out {args.out!r} must end in .gif")
-    from ._common import scenario_arguments
+    from ._common import flags, scenario_arguments
 
     changes = scenario_arguments(args)
     path = render_gif(
         args.checkpoint,
         args.out,
-        scenario=args.scenario,
-        behavior=args.behavior,
-        safe_th=args.safe_th,
-        seed=args.seed,
-        episode=args.episode,
-        fps=args.fps,
-        presets=args.presets,
+        **flags(args, "scenario", "behavior", "safe_th", "seed", "episode", "fps", "presets"),
         layout=changes.pop("layout", None),
         scenario_changes=changes,
     )

@@ -6,7 +6,7 @@
 
 from __future__ import annotations
 
-from ._common import add_set_argument
+from ._common import add_set_argument, flags
 
 
 def add_arguments(parser):
@@ -27,14 +27,7 @@ def run(args) -> int:
     from socialdrive.reports.observation import show_observation
 
     path = show_observation(
-        args.out,
-        scenario=args.scenario,
-        behavior=args.behavior,
-        agent=args.agent,
-        steps=args.steps,
-        seed=args.seed,
-        backend=args.backend,
-        overrides=args.overrides,
+        args.out, **flags(args, "scenario", "behavior", "agent", "steps", "seed", "backend", "overrides")
     )
     print(f"wrote {path}")
     return 0

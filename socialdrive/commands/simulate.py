@@ -15,7 +15,7 @@ from socialdrive.traffic.backends import BACKENDS
 from socialdrive.traffic.defaults import DEFAULT_BACKEND, RUN_SEED
 from socialdrive.traffic.scenarios import BEHAVIORS, SCENARIOS
 
-from ._common import add_scenario_arguments, scenario_arguments
+from ._common import add_scenario_arguments, flags, scenario_arguments
 
 
 def add_arguments(parser) -> None:
@@ -64,16 +64,8 @@ def run(args) -> int:
     summary = simulate(
         args.scenario,
         args.behavior,
-        episodes=args.episodes,
-        seed=args.seed,
-        n_avs=args.n_avs,
-        av_policy=args.av_policy,
-        backend=args.backend,
-        presets=args.presets,
-        mission=args.mission,
-        record=args.record,
-        render=args.render,
-        episodes_out=args.episodes_out,
+        **flags(args, "episodes", "seed", "n_avs", "av_policy", "backend", "presets", "mission"),
+        **flags(args, "record", "render", "episodes_out"),  # what it writes besides the summary
         **scenario_arguments(args),
     )
     print(json.dumps(summary) if args.json else format_summary(summary, args.render, args.record))
