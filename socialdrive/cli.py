@@ -14,27 +14,21 @@ import argparse
 import importlib
 import sys
 
-#: command -> (module, one-line help)
-COMMANDS: dict[str, tuple[str, str]] = {
-    "simulate": ("socialdrive.commands.simulate", "simulate episodes of a scenario and print C %%, MF %%, DT"),
-    "validate-backends": ("socialdrive.commands.validate_backends", "compare the fast backend with highway-env"),
-    "calibrate": ("socialdrive.commands.calibrate", "sweep driver parameters and write calibrated presets"),
-    "import-tracks": (
-        "socialdrive.commands.import_tracks",
-        "import highD / NGSIM recorded tracks to a trajectory Parquet file",
-    ),
-    "classify": ("socialdrive.commands.classify", "classify one parameter set with calibrated presets"),
-    "train": ("socialdrive.commands.train", "train social AVs (multi-agent double DQN)"),
-    "evaluate": ("socialdrive.commands.evaluate", "evaluate a trained run"),
-    "render": ("socialdrive.commands.render", "render one episode of a trained run as a GIF"),
-    "show-observation": (
-        "socialdrive.commands.show_observation",
-        "plot one VelocityMap observation, channel by channel",
-    ),
-    "report": ("socialdrive.commands.report", "run a study and write the HTML report"),
-    "ablate": ("socialdrive.commands.ablate", "run a user-written grid of settings (an ablation) and write its page"),
-    "demo": ("socialdrive.commands.demo", "the smoke pipeline end to end (make demo)"),
-    "bench": ("socialdrive.commands.bench", "benchmarks: speed measured against references in the same run"),
+#: command -> one-line help; each lives in the module of its name (``import-tracks``: ``socialdrive.commands.import_tracks``)
+COMMANDS: dict[str, str] = {
+    "simulate": "simulate episodes of a scenario and print C %%, MF %%, DT",
+    "validate-backends": "compare the fast backend with highway-env",
+    "calibrate": "sweep driver parameters and write calibrated presets",
+    "import-tracks": "import highD / NGSIM recorded tracks to a trajectory Parquet file",
+    "classify": "classify one parameter set with calibrated presets",
+    "train": "train social AVs (multi-agent double DQN)",
+    "evaluate": "evaluate a trained run",
+    "render": "render one episode of a trained run as a GIF",
+    "show-observation": "plot one VelocityMap observation, channel by channel",
+    "report": "run a study and write the HTML report",
+    "ablate": "run a user-written grid of settings (an ablation) and write its page",
+    "demo": "the smoke pipeline end to end (make demo)",
+    "bench": "benchmarks: speed measured against references in the same run",
 }
 
 
@@ -51,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="socialdrive", description="Mixed-autonomy traffic research toolkit.")
     parser.add_argument("--version", action="version", version=_version())
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name, (module, help_text) in COMMANDS.items():
+    for name, help_text in COMMANDS.items():
+        module = f"socialdrive.commands.{name.replace('-', '_')}"
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(_module=module)
         if name in _selected_commands():
