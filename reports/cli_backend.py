@@ -5,7 +5,7 @@ JSON beside the cell's output); the worker runs it through marl's API and writes
 file. A separate process per cell is the point here: one crash or memory blow-up cannot take the
 other cells down, a cell can be killed on its timeout, torch starts with one thread per cell
 (``OMP_NUM_THREADS`` must be set before torch loads), and each cell's output lands in its own log.
-The job file replays the cell: ``python -m socialdrive.reports.jobs runs/KEY/job.json``.
+The job file replays the cell, from any folder: ``python -m socialdrive.reports.jobs OUT/runs/KEY/job.json``.
 """
 
 from __future__ import annotations
@@ -89,9 +89,10 @@ class CLIBackend:
     def train(self, spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> None:
         job = self.train_job(spec, run_dir, init_dir)
         run_dir.mkdir(parents=True, exist_ok=True)
-        self._run(write_job(job, run_dir / "job.json"), run_dir / "train.log")
+        # the results folder: OUT of OUT/runs/KEY (the runner's layout)
+        self._run(write_job(job, run_dir / "job.json", run_dir.parent.parent), run_dir / "train.log")
 
     def evaluate(self, spec: EvalSpec, run_dir: Path, log: Path) -> dict[str, Any]:
         job = self.eval_job(spec, run_dir, log)
-        self._run(write_job(job, log.with_suffix(".job.json")), log)
+        self._run(write_job(job, log.with_suffix(".job.json"), log.parent.parent), log)  # OUT of OUT/evals/KEY.log
         return self.take_result(job)

@@ -6,7 +6,9 @@
 (``result_path``): the training summary, or the evaluation's summary (the keys of
 ``socialdrive evaluate --json``). One process per cell, as the runner always had: a crash or a
 memory blow-up of one cell cannot take the others down, a cell can be killed on its timeout, and
-torch starts with one thread per process. Nothing is parsed from a process's output.
+torch starts with one thread per process. Nothing is parsed from a process's output. A job file
+names what lies inside its results folder relative to that folder (``results_folder``), so a
+folder that is moved, copied or committed replays from wherever it is.
 
 >>> job = EvalJob(run_dir="runs/abc", scenario="merge", behavior="aggressive", episodes=10, seed=3,
 ...               result_path="evals/x.json")
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,19 +75,42 @@ class EvalJob(_Job):
 JOB_TYPES = {"train": TrainJob, "evaluate": EvalJob}
 
 
+#: the fields that name files or folders; a job file written with its ``results_folder`` holds
+#: those inside that folder relative to it, so a results folder moves or is committed as it is
+PATH_FIELDS = ("run_dir", "init_from", "result_path", "episodes_out")
+
+
 def read_job(path: str | Path) -> TrainJob | EvalJob:
-    """A job from its JSON file; an unknown ``kind`` is a ``ValueError`` naming the accepted ones."""
+    """A job from its JSON file; an unknown ``kind`` is a ``ValueError`` naming the accepted ones.
+    With ``results_folder`` (that folder, relative to the job file's), the relative paths of
+    ``PATH_FIELDS`` are read against it; without it (files written before), as they are."""
     doc = json.loads(Path(path).read_text())
     kind = doc.get("kind")
     if kind not in JOB_TYPES:
         raise ValueError(f"{str(path)!r}: unknown job kind {kind!r}; accepted: {', '.join(JOB_TYPES)}")
+    if doc.get("results_folder") is not None:
+        root = (Path(path).parent / doc["results_folder"]).resolve()
+        for name in PATH_FIELDS:
+            if doc.get(name) and not Path(doc[name]).is_absolute():
+                doc[name] = str(root / doc[name])
     return JOB_TYPES[kind].from_dict(doc)
 
 
-def write_job(job: TrainJob | EvalJob, path: str | Path) -> Path:
+def write_job(job: TrainJob | EvalJob, path: str | Path, results_folder: str | Path | None = None) -> Path:
+    """Write ``job`` to ``path`` as JSON; with ``results_folder``, the paths of ``PATH_FIELDS``
+    inside it relative to it (``read_job`` reads them back as they were)."""
     from socialdrive.traffic.atomic import atomic_json
 
-    return atomic_json(job.to_dict(), path, sort_keys=True)
+    from .results import folder_relative
+
+    doc = job.to_dict()
+    if results_folder is not None:
+        for name in PATH_FIELDS:
+            if doc.get(name):  # resolved first: a path relative to this process's folder means nothing in the file
+                doc[name] = folder_relative(str(Path(doc[name]).resolve()), results_folder)
+        here = Path(path).resolve().parent
+        doc["results_folder"] = Path(os.path.relpath(Path(results_folder).resolve(), here)).as_posix()
+    return atomic_json(doc, path, sort_keys=True)
 
 
 def run_job(job: TrainJob | EvalJob, log=None) -> dict[str, Any]:

@@ -50,25 +50,29 @@ def flatten_result(result: Mapping[str, Any]) -> dict[str, Any]:
     return row
 
 
+def folder_relative(path: Any, folder: str | os.PathLike) -> Any:
+    """``path`` relative to ``folder`` (POSIX separators) when it is an absolute path inside it;
+    anything else as it is (a path outside, a relative one, None).
+
+    >>> folder_relative("/data/out/runs/abc", "/data/out"), folder_relative("/elsewhere/x", "/data/out")
+    ('runs/abc', '/elsewhere/x')
+    """
+    if not isinstance(path, str) or not path or not Path(path).is_absolute():
+        return path
+    try:
+        return Path(path).resolve().relative_to(Path(folder).resolve()).as_posix()
+    except ValueError:
+        return path
+
+
 def relative_paths(df: pd.DataFrame, folder: str | os.PathLike) -> pd.DataFrame:
     """``df`` with the paths of ``PATH_COLUMNS`` that lie inside ``folder`` made relative to it
-    (POSIX separators), so a results folder copied elsewhere still finds its runs; paths outside
+    (``folder_relative``), so a results folder copied elsewhere still finds its runs; paths outside
     it (a shipped checkpoint, a presets file of the repository) are kept as they are."""
-    root = Path(folder).resolve()
     out = df.copy()
     for col in PATH_COLUMNS:
-        if col not in out:
-            continue
-
-        def rel(v, root=root):
-            if not isinstance(v, str) or not v or not Path(v).is_absolute():
-                return v
-            try:
-                return Path(v).resolve().relative_to(root).as_posix()
-            except ValueError:
-                return v
-
-        out[col] = out[col].map(rel)
+        if col in out:
+            out[col] = out[col].map(lambda v: folder_relative(v, folder))
     return out
 
 

@@ -43,7 +43,7 @@ from socialdrive.traffic.presets import write_json_atomic
 
 from .cli_backend import CLIBackend
 from .profiles import check_profile
-from .results import METRICS, flatten_result, relative_paths, write_table
+from .results import METRICS, flatten_result, folder_relative, relative_paths, write_table
 from .specs import EvalSpec, TrainSpec
 
 MANIFEST_SCHEMA = "socialdrive/report-results"
@@ -318,7 +318,7 @@ class Runner:
             self._write_spec(spec, run_dir)
             if not self._own_backend:
                 init_dir = self.run_dir(spec.init_from) if spec.init_from is not None else None
-                write_job(CLIBackend.train_job(spec, run_dir, init_dir), run_dir / "job.json")
+                write_job(CLIBackend.train_job(spec, run_dir, init_dir), run_dir / "job.json", self.out_dir)
             self._mark_trained(spec, run_dir, wall_s)
             return
         for m in ("episodes", *METRICS):
@@ -326,16 +326,19 @@ class Runner:
                 raise RuntimeError(f"evaluate's JSON lacks {m!r} (got {', '.join(result)})")
         path = self.eval_path(spec)
         if "checkpoint" in result:  # the run as this machine has it, not the worker's temporary copy
-            result = {**result, "checkpoint": str(self.run_dir(spec.train))}
+            result = {**result, "checkpoint": str(self.run_dir(spec.train).resolve())}
         store(self.out_dir, files)
         if not self._own_backend:
             write_job(
                 CLIBackend.eval_job(spec, self.run_dir(spec.train), path.with_suffix(".log")),
                 path.with_suffix(".job.json"),
+                self.out_dir,
             )
         write_json_atomic(self._eval_doc(spec, result, wall_s), path)
 
     def _eval_doc(self, spec: EvalSpec, result: dict, wall_s: float) -> dict:
+        if "checkpoint" in result:  # a run inside the folder by its place in it (a folder moves whole)
+            result = {**result, "checkpoint": folder_relative(result["checkpoint"], self.out_dir)}
         return {
             "key": spec.key,
             "train": spec.train.key,

@@ -331,6 +331,35 @@ def test_result_tables_store_checkpoints_relative_to_a_copied_results_folder(tmp
     assert all((Path(p) / "config.json").exists() for p in df["checkpoint"])
 
 
+def test_a_results_folder_names_its_runs_by_their_place_and_its_jobs_replay_after_a_move(tmp_path):
+    """The job files (``runs/KEY/job.json``, ``evals/KEY.job.json``) and the evaluation records
+    (``evals/KEY.json``) name what is inside the results folder relative to it, not by a path of
+    the machine that ran it: the folder moves or is committed whole, and a job replays there."""
+    tiny = {"n_avs": 2, "n_hvs": 4, "duration": 4, "prefill_episodes": 1, "batch_size": 8, "buffer_size": 300}
+    t = TrainSpec.make("smoke", {"episodes": 2, "scenario": "merge", "behavior": "aggressive", **tiny})
+    e = EvalSpec.make("s", "c", t, "merge", "aggressive", 3)
+    old = tmp_path / "machine-a" / "out"
+    report = Runner(old, "smoke", backend=InProcessCLI(), progress=False).run([t], [e])
+    assert report.failures == []
+    records = [old / "runs" / t.key / "job.json", old / "evals" / f"{e.key}.job.json", old / "evals" / f"{e.key}.json"]
+    for path in records:
+        assert str(tmp_path) not in path.read_text(), path.name
+    recorded = json.loads(records[2].read_text())["result"]
+    assert recorded["checkpoint"] == f"runs/{t.key}"
+    job = json.loads(records[1].read_text())
+    assert (job["run_dir"], job["results_folder"]) == (f"runs/{t.key}", "..")
+    assert json.loads(records[0].read_text())["results_folder"] == "../.."
+    new = tmp_path / "machine-b" / "copy"
+    shutil.copytree(old, new)
+    shutil.rmtree(tmp_path / "machine-a")
+    moved = read_job(new / "evals" / f"{e.key}.job.json")
+    assert Path(moved.run_dir) == (new / "runs" / t.key).resolve()
+    result = run_job(moved, log=lambda m: None)  # the same episodes of the same network: the same numbers
+    assert (new / "evals" / f"{e.key}.result.json").exists()
+    for m in ("episodes", "crash_rate", "mission_failure_rate", "distance_travelled_av"):
+        assert result[m] == recorded[m], m
+
+
 @pytest.mark.parametrize("example", sorted(p.name for p in EXAMPLES.glob("*.toml")))
 def test_example_grids_run_at_smoke_scale_with_the_real_commands(tmp_path, example, monkeypatch):
     monkeypatch.setenv("OMP_NUM_THREADS", "1")

@@ -181,8 +181,8 @@ def test_ablation_on_two_nodes_equals_the_local_pool_and_shares_no_path(cluster,
         assert json.loads((run / "report_done.json").read_text())["key"] == run.name
     for ev in (tmp_path / "local" / "evals").glob("*.json"):
         mine, local = (json.loads(p.read_text())["result"] for p in (out / "evals" / ev.name, ev))
-        # the run as the driver has it (the worker's temporary copy is gone), like the local pool's
-        assert mine.pop("checkpoint") == str(out / "runs" / local.pop("checkpoint").rsplit("/", 1)[1])
+        # the run by its place in the results folder (not the worker's temporary copy), like the local pool's
+        assert mine["checkpoint"].startswith("runs/")
         assert mine == local
         assert (out / "evals" / ev.name).with_suffix(".log").read_text() == "evaluated\n"
     assert not list(out.rglob("*.tmp*"))
