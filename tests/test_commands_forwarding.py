@@ -3,6 +3,7 @@ recorder, and what it got is compared with the flags given (``_common.flags`` fo
 name; a flag stored under another name stays an explicit keyword). Nothing is simulated."""
 
 import argparse
+import json
 
 import pytest
 
@@ -93,8 +94,8 @@ def test_evaluate_forwards_its_flags_to_the_trained_run(monkeypatch, capsys):
     args, kwargs = fake.only
     assert args == ("run",)
     own = dict(safe_th=0.0, progress=True, coordination="sequential", device="cpu")
-    # --n-hvs is a count and a scenario option alike: marl's evaluate gets it both ways
-    assert kwargs == {**EVALUATE_SETTINGS, **own, "n_hvs": "5", "scenario_changes": {"n_hvs": "5", "gap_scale": "1,2"}}
+    # --n-hvs is a shared flag: marl's evaluate gets it once, not again among the scenario changes
+    assert kwargs == {**EVALUATE_SETTINGS, **own, "n_hvs": "5", "scenario_changes": {"gap_scale": "1,2"}}
 
 
 def test_evaluate_forwards_its_flags_to_scripted_avs(monkeypatch, capsys):
@@ -103,6 +104,14 @@ def test_evaluate_forwards_its_flags_to_scripted_avs(monkeypatch, capsys):
     args, kwargs = fake.only
     assert args == ("idm",)
     assert kwargs == {**EVALUATE_SETTINGS, "checkpoint": None, "gap_scale": "1,2"}
+
+
+def test_evaluate_scripted_avs_among_a_given_number_of_hvs(capsys):
+    """``--n-hvs`` with ``--av-policy``: it used to reach evaluate_scripted twice (a TypeError)."""
+    argv = ["evaluate", "--av-policy", "idm", "--scenario", "merge", "--behavior", "aggressive", "--episodes", "2"]
+    assert main(argv + ["--n-hvs", "5", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert (s["episodes"], str(s["n_hvs"])) == (2, "5")  # as given (a count or LO-HI), like simulate
 
 
 def test_import_tracks_forwards_its_flags(monkeypatch, capsys):

@@ -100,6 +100,7 @@ def run(args) -> int:
     # the flags a trained run's network and scripted AVs are evaluated under alike, by name
     settings = flags(args, *SHARED_FLAGS)
     settings["layout"] = changes.pop("layout", None)
+    changes.pop("n_hvs", None)  # a shared flag, in settings (given twice it was a TypeError on scripted AVs)
     if args.av_policy is not None:
         from socialdrive.reports.simulate import evaluate_scripted
 
