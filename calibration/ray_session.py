@@ -21,6 +21,7 @@ reports and the command line may use it, calibration may not import reports).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import logging
 import os
@@ -79,6 +80,17 @@ class RayOptions:
         if self.gpus_per_task:
             opts["num_gpus"] = self.gpus_per_task
         return opts
+
+
+def with_address(ray_options: RayOptions | None, address: str | None) -> RayOptions:
+    """``ray_options`` (default ``RayOptions()``) with ``address`` over its own when one is given:
+    the ``ray_address`` argument the sweep, the reports and the ablations take beside their options.
+
+    >>> with_address(RayOptions(retries=1), "auto").address, with_address(None, None).address is None
+    ('auto', True)
+    """
+    ray_options = ray_options or RayOptions()
+    return dataclasses.replace(ray_options, address=address) if address else ray_options
 
 
 def parse_runtime_env(text: str | None) -> dict[str, Any] | None:

@@ -39,7 +39,7 @@ from socialdrive.traffic.params import DriverParams
 from .anchors import ANCHOR_IDS, ANCHOR_ROLES, axis_anchors  # noqa: F401 (the sweep's anchor rows)
 from .parts import read_rows
 from .protocol import Protocol, run_samples
-from .ray_session import RayOptions, one_line, ray_session, scope, wait_one
+from .ray_session import RayOptions, one_line, ray_session, scope, wait_one, with_address
 from .space import SAMPLERS, ParameterSpace
 
 CONFIG_FORMAT = "socialdrive/calibration-sweep"
@@ -256,7 +256,7 @@ def score_many_with(
 ):
     """A ``score_many(params, protocol, seeds)`` running on the sweep's executor: per parameter
     set its per-episode rows, in input order (for the fit's validation episodes)."""
-    ray_options = _with_address(ray_options, ray_address)
+    ray_options = with_address(ray_options, ray_address)
 
     def score_many(params: Sequence[DriverParams], protocol: Protocol, seeds: int) -> list[list[dict]]:
         todo = [(i, "validation", "", p) for i, p in enumerate(params)]
@@ -270,13 +270,6 @@ def score_many_with(
         return [sorted(rows, key=lambda r: r["seed"]) for rows in out]
 
     return score_many
-
-
-def _with_address(ray_options: RayOptions | None, ray_address: str | None) -> RayOptions:
-    import dataclasses
-
-    ray_options = ray_options or RayOptions()
-    return dataclasses.replace(ray_options, address=ray_address) if ray_address else ray_options
 
 
 def default_chunk(backend: str) -> int:
@@ -310,7 +303,7 @@ def run_sweep(
     """
     check_choice("executor", executor, EXECUTORS)
     workers = check_int("workers", workers, low=1)
-    ray_options = _with_address(ray_options, ray_address)
+    ray_options = with_address(ray_options, ray_address)
     size = int(chunk or default_chunk(config.protocol.backend))
     if size < 1:
         raise ValueError(f"chunk={chunk!r} must be >= 1")

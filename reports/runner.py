@@ -27,7 +27,6 @@ the others (either executor). The cells are ``reports.specs``; the tables ``repo
 from __future__ import annotations
 
 import concurrent.futures as cf
-import dataclasses
 import json
 import os
 import sys
@@ -38,7 +37,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 import pandas as pd
 
-from socialdrive.calibration.ray_session import RayOptions, import_ray, one_line, ray_session
+from socialdrive.calibration.ray_session import RayOptions, import_ray, one_line, ray_session, with_address
 from socialdrive.traffic.presets import write_json_atomic
 
 from .cli_backend import CLIBackend
@@ -57,8 +56,7 @@ def cell_ray_options(
     theirs), once ``executor`` is checked: local or ray."""
     if executor not in ("local", "ray"):
         raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
-    options = ray_options or RayOptions()
-    return dataclasses.replace(options, address=ray_address) if ray_address else options
+    return with_address(ray_options, ray_address)
 
 
 def run_meta(facts: dict[str, Any], workers: int, timings: dict, command: str, failures: Sequence[str]) -> dict:
@@ -126,9 +124,7 @@ class Runner:
         if executor not in ("local", "ray"):
             raise ValueError(f"unknown executor {executor!r}; accepted: local, ray")
         self.executor = executor
-        self.ray_options = ray_options or RayOptions()
-        if ray_address:
-            self.ray_options = dataclasses.replace(self.ray_options, address=ray_address)
+        self.ray_options = with_address(ray_options, ray_address)
         self.ray_address = self.ray_options.address
         self.retries = self.ray_options.retries if retries is None else int(retries)
         if self.retries < 0:
