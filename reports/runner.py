@@ -43,7 +43,7 @@ from socialdrive.traffic.presets import write_json_atomic
 from .cli_backend import CLIBackend
 from .profiles import check_profile
 from .results import METRICS, flatten_result, folder_relative, relative_paths, write_table
-from .specs import EvalSpec, TrainSpec
+from .specs import REPO_ROOT, EvalSpec, TrainSpec
 
 MANIFEST_SCHEMA = "socialdrive/report-results"
 MANIFEST_VERSION = 1
@@ -245,8 +245,10 @@ class Runner:
         for name in ("config.json", "model.pt", "metrics.csv", "learning_curve.png", "spec.json"):
             if (src / name).exists():
                 shutil.copyfile(src / name, dst / name)
+        # the source by its place in the repository when it is there (the shipped runs), as committed
+        origin = folder_relative(str(src.resolve()), REPO_ROOT)
         write_json_atomic(
-            {"key": spec.key, "reused_from": str(src), "wall_s": 0.0, "finished": time.strftime("%Y-%m-%dT%H:%M:%S")},
+            {"key": spec.key, "reused_from": origin, "wall_s": 0.0, "finished": time.strftime("%Y-%m-%dT%H:%M:%S")},
             dst / "report_done.json",
         )
         return True

@@ -348,7 +348,7 @@ def test_report_page_has_every_table_figure_and_verdict(tmp_path, monkeypatch):
     assert len(runs) == len(list((out / "runs").iterdir())) and all((r / "config.json").exists() for r in runs)
 
 
-def test_runs_are_reused_from_a_reference_folder_instead_of_trained(tmp_path):
+def test_runs_are_reused_from_a_reference_folder_instead_of_trained(tmp_path, monkeypatch):
     t, evals = _specs(1)
     fake = FakeBackend()
     Runner(tmp_path / "first", "smoke", backend=fake, progress=False).run([t], evals)
@@ -362,6 +362,12 @@ def test_runs_are_reused_from_a_reference_folder_instead_of_trained(tmp_path):
     rep = r.run([t], evals)
     assert [k for k, _ in fake2.calls] == ["evaluate"] and rep.evaluated == 1
     assert (r.run_dir(t) / "model.pt").read_bytes() == b"weights"
+    # the source as given outside the repository, by its place in it inside (the shipped runs)
+    assert json.loads((r.run_dir(t) / "report_done.json").read_text())["reused_from"] == str((ref / t.key).resolve())
+    monkeypatch.setattr("socialdrive.reports.runner.REPO_ROOT", tmp_path)
+    Runner(tmp_path / "fourth", "smoke", backend=FakeBackend(), progress=False, reuse_runs=ref).run([t], evals)
+    done = json.loads((tmp_path / "fourth" / "runs" / t.key / "report_done.json").read_text())
+    assert done["reused_from"] == f"reference/{t.key}"
     with pytest.raises(ValueError, match="not a folder of trained runs"):
         Runner(tmp_path / "third", "smoke", backend=fake2, progress=False, reuse_runs=tmp_path / "nowhere")
 
