@@ -79,41 +79,46 @@ JOB_TYPES = {"train": TrainJob, "evaluate": EvalJob}
 EVAL_ARGUMENTS = ("scenario", "behavior", "episodes", "safe_th", "seed", "presets", "episodes_out")
 
 
-#: the fields that name files or folders; a job file written with its ``results_folder`` holds
-#: those inside that folder relative to it, so a results folder moves or is committed as it is
-PATH_FIELDS = ("run_dir", "init_from", "result_path", "episodes_out")
+#: the fields that name files or folders (``presets`` may also be a name: paper, authors). A job
+#: file written with its ``results_folder`` holds those inside that folder relative to it and
+#: lists them in ``in_results_folder``, so a results folder moves or is committed as it is.
+PATH_FIELDS = ("run_dir", "init_from", "result_path", "episodes_out", "presets")
 
 
 def read_job(path: str | Path) -> TrainJob | EvalJob:
     """A job from its JSON file; an unknown ``kind`` is a ``ValueError`` naming the accepted ones.
-    With ``results_folder`` (that folder, relative to the job file's), the relative paths of
-    ``PATH_FIELDS`` are read against it; without it (files written before), as they are."""
+    The fields listed in ``in_results_folder`` are read against ``results_folder`` (that folder,
+    relative to the job file's); a file written without them, as it is."""
     doc = json.loads(Path(path).read_text())
     kind = doc.get("kind")
     if kind not in JOB_TYPES:
         raise ValueError(f"{str(path)!r}: unknown job kind {kind!r}; accepted: {', '.join(JOB_TYPES)}")
-    if doc.get("results_folder") is not None:
-        root = (Path(path).parent / doc["results_folder"]).resolve()
-        for name in PATH_FIELDS:
-            if doc.get(name) and not Path(doc[name]).is_absolute():
-                doc[name] = str(root / doc[name])
+    for name in doc.get("in_results_folder", ()):
+        doc[name] = str((Path(path).parent / doc["results_folder"] / doc[name]).resolve())
     return JOB_TYPES[kind].from_dict(doc)
 
 
 def write_job(job: TrainJob | EvalJob, path: str | Path, results_folder: str | Path | None = None) -> Path:
     """Write ``job`` to ``path`` as JSON; with ``results_folder``, the paths of ``PATH_FIELDS``
-    inside it relative to it (``read_job`` reads them back as they were)."""
+    inside it relative to it, the others absolute (``read_job`` reads them back as they were)."""
     from socialdrive.traffic.atomic import atomic_json
 
     from .results import folder_relative
 
     doc = job.to_dict()
     if results_folder is not None:
+        inside = []
         for name in PATH_FIELDS:
-            if doc.get(name):  # resolved first: a path relative to this process's folder means nothing in the file
-                doc[name] = folder_relative(str(Path(doc[name]).resolve()), results_folder)
+            value = doc.get(name)
+            if not value or (name == "presets" and not Path(value).is_file()):
+                continue  # nothing there, or a presets name
+            # resolved first: a path relative to this process's folder means nothing in the file
+            doc[name] = folder_relative(str(Path(value).resolve()), results_folder)
+            if not Path(doc[name]).is_absolute():
+                inside.append(name)
         here = Path(path).resolve().parent
         doc["results_folder"] = Path(os.path.relpath(Path(results_folder).resolve(), here)).as_posix()
+        doc["in_results_folder"] = inside
     return atomic_json(doc, path, sort_keys=True)
 
 

@@ -78,13 +78,18 @@ def relative_paths(df: pd.DataFrame, folder: str | os.PathLike) -> pd.DataFrame:
 
 def read_results(path: str | os.PathLike, folder: str | os.PathLike | None = None) -> pd.DataFrame:
     """A results table (``.parquet`` or ``.csv``) with its relative paths resolved against the
-    results folder ``folder`` (default: the table's folder's parent, ``OUT`` of ``OUT/results/X``)."""
+    results folder ``folder`` (default: the table's folder's parent, ``OUT`` of ``OUT/results/X``);
+    a ``presets`` value that is no file there stays as it is (a name: paper, authors)."""
     path = Path(path)
     df = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
     root = Path(folder) if folder is not None else path.resolve().parent.parent
+
+    def resolve(v, col):
+        if not isinstance(v, str) or not v or Path(v).is_absolute():
+            return v
+        return str(root / v) if col != "presets" or (root / v).is_file() else v
+
     for col in PATH_COLUMNS:
         if col in df:
-            df[col] = df[col].map(
-                lambda v: str(root / v) if isinstance(v, str) and v and not Path(v).is_absolute() else v
-            )
+            df[col] = df[col].map(lambda v, col=col: resolve(v, col))
     return df

@@ -42,7 +42,7 @@ from socialdrive.traffic.presets import write_json_atomic
 
 from .cli_backend import CLIBackend
 from .profiles import check_profile
-from .results import METRICS, flatten_result, folder_relative, relative_paths, write_table
+from .results import METRICS, PATH_COLUMNS, flatten_result, folder_relative, relative_paths, write_table
 from .specs import REPO_ROOT, EvalSpec, TrainSpec
 
 MANIFEST_SCHEMA = "socialdrive/report-results"
@@ -335,8 +335,8 @@ class Runner:
         write_json_atomic(self._eval_doc(spec, result, wall_s), path)
 
     def _eval_doc(self, spec: EvalSpec, result: dict, wall_s: float) -> dict:
-        if "checkpoint" in result:  # a run inside the folder by its place in it (a folder moves whole)
-            result = {**result, "checkpoint": folder_relative(result["checkpoint"], self.out_dir)}
+        # what lies inside the folder by its place in it (the folder moves, or is committed, whole)
+        result = {k: folder_relative(v, self.out_dir) if k in PATH_COLUMNS else v for k, v in result.items()}
         return {
             "key": spec.key,
             "train": spec.train.key,
@@ -345,7 +345,7 @@ class Runner:
             "episodes": spec.episodes,
             "seed": spec.seed,
             "safe_th": spec.safe_th,
-            "presets": spec.presets,
+            "presets": folder_relative(spec.presets, self.out_dir),
             "options": dict(spec.options),
             "result": result,
             "wall_s": round(wall_s, 3),

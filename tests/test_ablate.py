@@ -8,6 +8,7 @@ what each table must hold."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -27,7 +28,7 @@ from socialdrive.reports import stats
 from socialdrive.reports.ablate import plan, run_ablation
 from socialdrive.reports.ablation_grid import METRICS, load_grid
 from socialdrive.reports.cli_backend import CLIBackend
-from socialdrive.reports.jobs import read_job, run_job
+from socialdrive.reports.jobs import read_job, run_job, write_job
 from socialdrive.reports.results import read_results
 from socialdrive.reports.runner import Runner
 from socialdrive.reports.specs import REPO_ROOT, EvalSpec, TrainSpec
@@ -331,31 +332,55 @@ def test_result_tables_store_checkpoints_relative_to_a_copied_results_folder(tmp
     assert all((Path(p) / "config.json").exists() for p in df["checkpoint"])
 
 
+def test_read_results_resolves_the_folder_paths_and_keeps_a_presets_name(tmp_path):
+    (tmp_path / "presets").mkdir()
+    (tmp_path / "presets" / "p.json").write_text("{}")
+    df = pd.DataFrame({"checkpoint": ["runs/a", "runs/b"], "presets": ["presets/p.json", "authors"]})
+    (tmp_path / "results").mkdir()
+    df.to_csv(tmp_path / "results" / "s.csv", index=False)
+    back = read_results(tmp_path / "results" / "s.csv")
+    assert list(back["checkpoint"]) == [str(tmp_path / "runs" / "a"), str(tmp_path / "runs" / "b")]
+    assert list(back["presets"]) == [str(tmp_path / "presets" / "p.json"), "authors"]
+
+
 def test_a_results_folder_names_its_runs_by_their_place_and_its_jobs_replay_after_a_move(tmp_path):
     """The job files (``runs/KEY/job.json``, ``evals/KEY.job.json``) and the evaluation records
-    (``evals/KEY.json``) name what is inside the results folder relative to it, not by a path of
-    the machine that ran it: the folder moves or is committed whole, and a job replays there."""
+    (``evals/KEY.json``) name what is inside the results folder (runs, a presets file written
+    there) relative to it, not by a path of the machine that ran it: the folder moves or is
+    committed whole, and a job replays there. A job's presets name (``authors``) stays a name."""
+    from socialdrive.traffic import presets
+
     tiny = {"n_avs": 2, "n_hvs": 4, "duration": 4, "prefill_episodes": 1, "batch_size": 8, "buffer_size": 300}
     t = TrainSpec.make("smoke", {"episodes": 2, "scenario": "merge", "behavior": "aggressive", **tiny})
-    e = EvalSpec.make("s", "c", t, "merge", "aggressive", 3)
     old = tmp_path / "machine-a" / "out"
-    report = Runner(old, "smoke", backend=InProcessCLI(), progress=False).run([t], [e])
+    runner = Runner(old, "smoke", backend=InProcessCLI(), progress=False)
+    table = presets.save(presets.paper(), old / "presets" / "paper_copy.json")  # as the sensitivity study's
+    e = EvalSpec.make("s", "c", t, "merge", "aggressive", 3, presets=str(table))
+    report = runner.run([t], [e])
     assert report.failures == []
     records = [old / "runs" / t.key / "job.json", old / "evals" / f"{e.key}.job.json", old / "evals" / f"{e.key}.json"]
     for path in records:
         assert str(tmp_path) not in path.read_text(), path.name
-    recorded = json.loads(records[2].read_text())["result"]
-    assert recorded["checkpoint"] == f"runs/{t.key}"
+    doc = json.loads(records[2].read_text())
+    recorded = doc["result"]
+    assert (recorded["checkpoint"], doc["presets"]) == (f"runs/{t.key}", "presets/paper_copy.json")
     job = json.loads(records[1].read_text())
-    assert (job["run_dir"], job["results_folder"]) == (f"runs/{t.key}", "..")
+    assert (job["run_dir"], job["presets"], job["results_folder"]) == (f"runs/{t.key}", doc["presets"], "..")
+    assert set(job["in_results_folder"]) == {"run_dir", "result_path", "episodes_out", "presets"}
     assert json.loads(records[0].read_text())["results_folder"] == "../.."
+    # a job's presets may also be a name: it stays one
+    named = dataclasses.replace(read_job(records[1]), presets="authors")
+    write_job(named, old / "evals" / "named.job.json", old)
+    assert json.loads((old / "evals" / "named.job.json").read_text())["presets"] == "authors"
+    assert read_job(old / "evals" / "named.job.json") == named
     new = tmp_path / "machine-b" / "copy"
     shutil.copytree(old, new)
     shutil.rmtree(tmp_path / "machine-a")
-    moved = read_job(new / "evals" / f"{e.key}.job.json")
+    moved = read_job(new / records[1].relative_to(old))
     assert Path(moved.run_dir) == (new / "runs" / t.key).resolve()
+    assert Path(moved.presets) == (new / "presets" / "paper_copy.json").resolve()
     result = run_job(moved, log=lambda m: None)  # the same episodes of the same network: the same numbers
-    assert (new / "evals" / f"{e.key}.result.json").exists()
+    assert (new / "evals" / f"{records[2].stem}.result.json").exists()
     for m in ("episodes", "crash_rate", "mission_failure_rate", "distance_travelled_av"):
         assert result[m] == recorded[m], m
 
