@@ -86,13 +86,24 @@ class CLIBackend:
         finally:
             result.unlink(missing_ok=True)
 
-    def train(self, spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> None:
-        job = self.train_job(spec, run_dir, init_dir)
+    # The job files beside a cell's output, their paths relative to the results folder OUT of the
+    # runner's layout (OUT/runs/KEY, OUT/evals/KEY.log); the runner writes them too for Ray cells.
+    @classmethod
+    def write_train_job(cls, spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> Path:
+        """``runs/KEY/job.json``: the training job of ``spec``."""
         run_dir.mkdir(parents=True, exist_ok=True)
-        # the results folder: OUT of OUT/runs/KEY (the runner's layout)
-        self._run(write_job(job, run_dir / "job.json", run_dir.parent.parent), run_dir / "train.log")
+        return write_job(cls.train_job(spec, run_dir, init_dir), run_dir / "job.json", run_dir.parent.parent)
+
+    @classmethod
+    def write_eval_job(cls, spec: EvalSpec, run_dir: Path, log: Path) -> tuple[EvalJob, Path]:
+        """``evals/KEY.job.json`` (``log`` is ``evals/KEY.log``): the evaluation job of ``spec``, and its file."""
+        job = cls.eval_job(spec, run_dir, log)
+        return job, write_job(job, log.with_suffix(".job.json"), log.parent.parent)
+
+    def train(self, spec: TrainSpec, run_dir: Path, init_dir: Path | None) -> None:
+        self._run(self.write_train_job(spec, run_dir, init_dir), run_dir / "train.log")
 
     def evaluate(self, spec: EvalSpec, run_dir: Path, log: Path) -> dict[str, Any]:
-        job = self.eval_job(spec, run_dir, log)
-        self._run(write_job(job, log.with_suffix(".job.json"), log.parent.parent), log)  # OUT of OUT/evals/KEY.log
+        job, job_file = self.write_eval_job(spec, run_dir, log)
+        self._run(job_file, log)
         return self.take_result(job)

@@ -306,7 +306,6 @@ class Runner:
     def _store_ray(self, kind: str, spec, returned, wall_s: float) -> None:
         """Write what a Ray cell returned (``reports.remote.store``), then the records a local
         run has (``spec.json``, ``job.json`` on this machine's paths), the cell's marker last."""
-        from .jobs import write_job
         from .remote import store
 
         files, result = returned
@@ -316,7 +315,7 @@ class Runner:
             self._write_spec(spec, run_dir)
             if not self._own_backend:
                 init_dir = self.run_dir(spec.init_from) if spec.init_from is not None else None
-                write_job(CLIBackend.train_job(spec, run_dir, init_dir), run_dir / "job.json", self.out_dir)
+                CLIBackend.write_train_job(spec, run_dir, init_dir)
             self._mark_trained(spec, run_dir, wall_s)
             return
         for m in ("episodes", *METRICS):
@@ -327,11 +326,7 @@ class Runner:
             result = {**result, "checkpoint": str(self.run_dir(spec.train).resolve())}
         store(self.out_dir, files)
         if not self._own_backend:
-            write_job(
-                CLIBackend.eval_job(spec, self.run_dir(spec.train), path.with_suffix(".log")),
-                path.with_suffix(".job.json"),
-                self.out_dir,
-            )
+            CLIBackend.write_eval_job(spec, self.run_dir(spec.train), path.with_suffix(".log"))
         write_json_atomic(self._eval_doc(spec, result, wall_s), path)
 
     def _eval_doc(self, spec: EvalSpec, result: dict, wall_s: float) -> dict:

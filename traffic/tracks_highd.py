@@ -71,8 +71,8 @@ def _numbers(path: Path, table, column: str, kind: str = "float") -> np.ndarray:
     text = table[column].astype(str).str.strip()
     values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=float)
     bad = ~np.isfinite(values) | ((values != np.round(values)) if kind == "int" else False)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
+    i = io.first_index(bad)
+    if i is not None:
         what = "a whole number" if kind == "int" else "a number"
         raise TracksFileError(f"{io.where(path, i + 2, column)}: {text.iloc[i]!r} is not {what}")
     return values
@@ -114,9 +114,10 @@ def _highd_meta(tracks_meta: Path, recording_meta: Path):
         "drivingDirection",
         "1 (-x, upper carriageway) or 2 (+x, lower carriageway)",
     )
-    dup = np.flatnonzero(np.diff(np.sort(ids)) == 0)
-    if len(dup):
-        raise TracksFileError(f"{io.where(tracks_meta, None, 'id')}: vehicle {int(np.sort(ids)[dup[0]])} has two rows")
+    sorted_ids = np.sort(ids)
+    k = io.first_index(np.diff(sorted_ids) == 0)
+    if k is not None:
+        raise TracksFileError(f"{io.where(tracks_meta, None, 'id')}: vehicle {int(sorted_ids[k])} has two rows")
     num_frames = (
         _numbers(tracks_meta, meta, "numframes", "int").astype(np.int64) if "numframes" in meta.columns else None
     )

@@ -219,8 +219,8 @@ def _locate_bad_value(path: Path, name: str, kind: str) -> tuple[int, str] | Non
         bad = ~np.isfinite(values)
         if kind == "int64":
             bad |= np.isfinite(values) & (values != np.round(values))
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
+        i = first_index(bad)
+        if i is not None:
             return row + i, text.iloc[i]
         row += batch.num_rows
     return None
